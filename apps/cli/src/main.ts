@@ -1,0 +1,263 @@
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import { Command, CommanderError, InvalidArgumentError } from 'commander';
+import { openPointFile, createPointWriter, type LasHeader } from '@vantage/las';
+import { DEFAULT_MEMORY, datasetIdFrom, ingest, type IngestProgress } from '@vantage/lod';
+import { Store } from '@vantage/store';
+import { Progress } from './progress.ts';
+
+/** Parses sizes such as 512M, 2G, 1.5GiB or 25% (of RAM). */
+export function parseBytes(v: string): number {
+  const m = /^(\d+(?:\.\d+)?)\s*(%|[kmgt]?i?b?)?$/i.exec(v.trim());
+  if (!m) throw new InvalidArgumentError(`"${v}" is not a size (examples: 512M, 2G, 25%)`);
+  const n = Number(m[1]);
+  const unit = (m[2] ?? '').toLowerCase();
+  if (unit === '%') return Math.floor((n / 100) * os.totalmem());
+  const pow = { '': 0, k: 1, m: 2, g: 3, t: 4 }[unit.replace(/i?b$/, '')] ?? 0;
+  return Math.floor(n * 1024 ** pow);
+}
+
+function parseCount(v: string): number {
+  const m = /^(\d+(?:\.\d+)?)([kmb]?)$/i.exec(v.trim());
+  if (!m) throw new InvalidArgumentError(`"${v}" is not a count (examples: 100000, 2.5M)`);
+  const f = { '': 1, k: 1e3, m: 1e6, b: 1e9 }[m[2].toLowerCase()]!;
+  const n = Math.round(Number(m[1]) * f);
+  if (n < 1) throw new InvalidArgumentError('count must be at least 1');
+  return n;
+}
+
+function parseIntOpt(v: string): number {
+  const n = Number(v);
+  if (!Number.isInteger(n)) throw new InvalidArgumentError(`"${v}" is not an integer`);
+  return n;
+}
+
+const fmt = (n: number): string => n.toLocaleString('en-US');
+const mib = (n: number): string => `${(n / 2 ** 20).toFixed(1)} MiB`;
+
+function out(json: boolean, data: unknown, text: () => string): void {
+  process.stdout.write(json ? `${JSON.stringify(data, null, 2)}\n` : `${text()}\n`);
+}
+
+async function info(file: string, o: { json?: boolean; counts?: boolean }): Promise<void> {
+  const reader = await openPointFile(file);
+  const h = reader.header;
+  const classes = new Map<number, number>();
+  const returns = new Map<number, number>();
+  if (o.counts !== false) {
+    const bar = new Progress('reading', h.pointCount, 'points', !o.json);
+    let done = 0;
+    for await (const c of reader.chunks({ maxPoints: 1 << 18 })) {
+      const cls = c.attributes.classification as Uint8Array;
+      const rn = c.attributes.returnNumber as Uint8Array;
+      for (let i = 0; i < c.count; i++) {
+        classes.set(cls[i], (classes.get(cls[i]) ?? 0) + 1);
+        returns.set(rn[i], (returns.get(rn[i]) ?? 0) + 1);
+      }
+      done += c.count;
+      bar.update(done);
+    }
+    bar.stop();
+  }
+  await reader.close();
+  const classCounts = Object.fromEntries([...classes].sort((a, b) => a[0] - b[0]));
+  const data = {
+    file: path.resolve(file), version: `${h.versionMajor}.${h.versionMinor}`, pointFormat: h.pointFormat,
+    recordLength: h.recordLength, compressed: h.compressed, copc: h.copc, pointCount: h.pointCount,
+    scale: h.scale, offset: h.offset, min: h.min, max: h.max, crs: h.crs,
+    systemIdentifier: h.systemIdentifier, generatingSoftware: h.generatingSoftware,
+    creation: { day: h.creationDay, year: h.creationYear },
+    dimensions: h.dimensions.map((d) => ({ name: d.name, type: d.type, ...(d.extra ? { extra: true } : {}), ...(d.scale !== undefined ? { scale: d.scale, offset: d.offset } : {}) })),
+    vlrs: h.vlrs.map((v) => ({ userId: v.userId, recordId: v.recordId, description: v.description, bytes: v.data.length })),
+    evlrs: h.evlrs.map((v) => ({ userId: v.userId, recordId: v.recordId, description: v.description, bytes: v.data.length })),
+    ...(o.counts !== false ? { classCounts, returnCounts: Object.fromEntries([...returns].sort((a, b) => a[0] - b[0])) } : {}),
+  };
+  out(!!o.json, data, () => {
+    const lines = [
+      `${data.file}`,
+      `  LAS ${data.version}, point format ${h.pointFormat} (${h.recordLength} bytes)${h.compressed ? ', LAZ' : ''}${h.copc ? ' (COPC)' : ''}`,
+      `  points       ${fmt(h.pointCount)}`,
+      `  bounds       x ${h.min[0]} … ${h.max[0]}`,
+      `               y ${h.min[1]} … ${h.max[1]}`,
+      `               z ${h.min[2]} … ${h.max[2]}`,
+      `  scale        ${h.scale.join(' ')}   offset ${h.offset.join(' ')}`,
+      `  CRS          ${crsLine(h)}`,
+      `  software     ${h.generatingSoftware || '-'} / ${h.systemIdentifier || '-'}`,
+      `  dimensions   ${h.dimensions.map((d) => d.name + (d.extra ? '*' : '')).join(', ')}`,
+    ];
+    if (h.vlrs.length || h.evlrs.length) lines.push(`  VLRs         ${[...h.vlrs, ...h.evlrs].map((v) => `${v.userId}/${v.recordId}`).join(', ')}`);
+    if (o.counts !== false) {
+      lines.push('  classes');
+      for (const [c, n] of Object.entries(classCounts)) lines.push(`    ${String(c).padStart(3)}  ${fmt(n).padStart(14)}  ${CLASS_NAMES[Number(c)] ?? ''}`);
+    }
+    return lines.join('\n');
+  });
+}
+
+const CLASS_NAMES: Record<number, string> = {
+  0: 'never classified', 1: 'unclassified', 2: 'ground', 3: 'low vegetation', 4: 'medium vegetation',
+  5: 'high vegetation', 6: 'building', 7: 'low noise', 8: 'model key point', 9: 'water', 10: 'rail', 11: 'road surface',
+  12: 'overlap', 13: 'wire guard', 14: 'wire conductor', 15: 'transmission tower', 16: 'wire connector',
+  17: 'bridge deck', 18: 'high noise',
+};
+
+function crsLine(h: LasHeader): string {
+  const c = h.crs;
+  if (c.source === 'none') return 'none';
+  const name = /^[A-Z_]+\["([^"]+)"/.exec(c.wkt ?? '')?.[1];
+  return [c.epsg ? `EPSG:${c.epsg}` : undefined, name, `(${c.source})`, c.warning ? `WARNING: ${c.warning}` : undefined].filter(Boolean).join(' ');
+}
+
+async function generate(o: { points: number; seed: number; epochs: number; out: string; json?: boolean }): Promise<void> {
+  if (o.epochs !== 1 && o.epochs !== 2) throw new Error('--epochs must be 1 or 2');
+  const ext = path.extname(o.out).toLowerCase();
+  if (ext !== '.las' && ext !== '.laz') throw new Error(`--out must end in .las or .laz, got "${o.out}"`);
+  fs.mkdirSync(path.dirname(path.resolve(o.out)), { recursive: true });
+  const { describeScene, generateScene, sceneChanges } = await import('@vantage/scene');
+  const files: string[] = [];
+  const t0 = performance.now();
+  for (let e = 1; e <= o.epochs; e++) {
+    const file = o.epochs === 1 ? o.out : o.out.replace(/(\.la[sz])$/i, `-epoch${e}$1`);
+    const opts = { points: o.points, seed: o.seed, epoch: e as 1 | 2 };
+    const sc = describeScene(opts);
+    const w = await createPointWriter(file, {
+      pointFormat: sc.pointFormat, version: '1.4', scale: sc.scale, offset: sc.offset, crs: { ...sc.crs, source: 'wkt' },
+      generatingSoftware: 'vantage generate', systemIdentifier: `vantage scene seed ${o.seed} epoch ${e}`,
+    });
+    const bar = new Progress(`epoch ${e}`, o.points, 'points', !o.json);
+    let done = 0;
+    try {
+      for (const chunk of generateScene(opts)) {
+        await w.writeChunk(chunk);
+        done += chunk.count;
+        bar.update(done);
+      }
+      await w.close();
+    } catch (err) {
+      await w.abort();
+      throw err;
+    } finally {
+      bar.stop();
+    }
+    files.push(path.resolve(file));
+  }
+  let changes: string | undefined;
+  if (o.epochs === 2) {
+    changes = path.resolve(o.out.replace(/\.la[sz]$/i, '-changes.json'));
+    const tmp = `${changes}.tmp-${process.pid}`;
+    fs.writeFileSync(tmp, JSON.stringify(sceneChanges({ points: o.points, seed: o.seed, epoch: 2 }), null, 2));
+    fs.renameSync(tmp, changes);
+  }
+  const seconds = (performance.now() - t0) / 1000;
+  out(!!o.json, { files, changes, points: o.points, seed: o.seed, seconds }, () =>
+    [...files.map((f) => `wrote ${f}`), ...(changes ? [`wrote ${changes}`] : []),
+      `${fmt(o.points * o.epochs)} points in ${seconds.toFixed(1)} s`].join('\n'));
+}
+
+async function ingestCmd(files: string[], o: { into: string; memory?: number; workers?: number; dataset?: string; json?: boolean }): Promise<void> {
+  for (const f of files) if (!fs.existsSync(f)) throw new Error(`${f}: no such file`);
+  // One dataset per file, unless --dataset joins them.
+  const groups = o.dataset ? [{ id: o.dataset, files }] : files.map((f) => ({ id: datasetIdFrom(f), files: [f] }));
+  const results = [];
+  for (const g of groups) {
+    let bar: Progress | undefined;
+    let phase = '';
+    const onProgress = (p: IngestProgress): void => {
+      if (p.phase !== phase) {
+        bar?.stop();
+        phase = p.phase;
+        bar = new Progress(`${g.id} ${p.phase}`, p.total, p.unit, !o.json);
+      }
+      bar!.update(p.done);
+    };
+    const r = await ingest(o.into, g.files, { id: g.id, memory: o.memory, workers: o.workers, onProgress });
+    bar?.stop();
+    results.push({
+      id: r.dataset.id, points: r.dataset.pointCount, nodes: r.dataset.nodeCount, depth: r.dataset.depth,
+      bytes: r.dataset.bytes, bytesPerPoint: r.bytesPerPoint, seconds: r.seconds,
+      pointsPerSecond: r.dataset.pointCount / r.seconds, peakRss: r.peakRss, frame: r.dataset.frame, quadKey: r.dataset.quadKey,
+      ...(r.dataset.crs.warning ? { crsWarning: r.dataset.crs.warning } : {}),
+    });
+  }
+  out(!!o.json, { store: path.resolve(o.into), datasets: results }, () => results.map((r) =>
+    `${r.id}: ${fmt(r.points)} points, ${fmt(r.nodes)} nodes, depth ${r.depth}, ${mib(r.bytes)} (${r.bytesPerPoint.toFixed(2)} B/pt) ` +
+    `in ${r.seconds.toFixed(1)} s (${fmt(Math.round(r.pointsPerSecond))} pts/s, peak RSS ${mib(r.peakRss)})` +
+    (r.crsWarning ? `\n  warning: ${r.crsWarning}` : '')).join('\n'));
+}
+
+function datasetsCmd(storeDir: string, o: { json?: boolean }): void {
+  const store = Store.open(storeDir, { create: false });
+  try {
+    const list = store.listDatasets().map((d) => ({
+      id: d.id, name: d.name, points: d.pointCount, nodes: d.nodeCount, depth: d.depth, bytes: d.bytes,
+      bytesPerPoint: d.bytes / Math.max(1, d.pointCount), crs: d.crs.epsg ? `EPSG:${d.crs.epsg}` : d.crs.source,
+      frame: d.frame, quadKey: d.quadKey, min: d.min, max: d.max, createdAt: d.createdAt,
+    }));
+    out(!!o.json, { store: path.resolve(storeDir), datasets: list }, () => {
+      if (!list.length) return 'no datasets';
+      const head = ['id', 'points', 'nodes', 'depth', 'bytes', 'B/pt', 'crs'];
+      const rows = list.map((d) => [d.id, fmt(d.points), fmt(d.nodes), String(d.depth), mib(d.bytes), d.bytesPerPoint.toFixed(2), d.crs]);
+      const w = head.map((h, i) => Math.max(h.length, ...rows.map((r) => r[i].length)));
+      return [head, ...rows].map((r) => r.map((c, i) => (i === 0 || i === 6 ? c.padEnd(w[i]) : c.padStart(w[i]))).join('  ')).join('\n');
+    });
+  } finally {
+    store.close();
+  }
+}
+
+export function program(): Command {
+  const p = new Command('vantage')
+    .description('Vantage: ingest, index and serve massive LiDAR point clouds')
+    .version('0.1.0')
+    .showHelpAfterError()
+    .exitOverride();
+  p.command('info')
+    .description('show a LAS/LAZ file: header, CRS, bounds, dimensions and counts per class')
+    .argument('<file>', 'LAS or LAZ (COPC too) file')
+    .option('--no-counts', 'header only: skip reading the points for class counts')
+    .option('--json', 'machine-readable output')
+    .action(info);
+  p.command('generate')
+    .description('write a deterministic airborne-style demo scene with ASPRS ground truth (LAS 1.4, PDRF 7)')
+    .option('--points <n>', 'number of points per epoch (e.g. 2M)', parseCount, 1_000_000)
+    .option('--seed <n>', 'random seed', parseIntOpt, 1)
+    .option('--epochs <n>', '1, or 2 for a second epoch with known changes (+ <out>-changes.json)', parseIntOpt, 1)
+    .option('--out <file>', 'output .las or .laz', 'demo.laz')
+    .option('--json', 'machine-readable output')
+    .action(generate);
+  p.command('ingest')
+    .description('build the level-of-detail index of LAS/LAZ files into a store (one dataset per file unless --dataset)')
+    .argument('<files...>', 'LAS/LAZ files')
+    .requiredOption('--into <store>', 'store folder (created if missing)')
+    .option('--dataset <id>', 'put all files into one dataset with this id')
+    .option('--memory <size>', `memory budget (e.g. 2G, 25%); default ${mib(DEFAULT_MEMORY)}`, parseBytes)
+    .option('--workers <n>', 'worker threads (default: all cores)', parseIntOpt)
+    .option('--json', 'machine-readable output')
+    .action(ingestCmd);
+  p.command('datasets')
+    .description("list a store's datasets: points, nodes, depth, bytes on disk, bytes per point")
+    .argument('<store>', 'store folder')
+    .option('--json', 'machine-readable output')
+    .action(datasetsCmd);
+  p.command('serve')
+    .description('serve a store to browsers (NOT AVAILABLE YET: the tile service and viewer land with the next milestone)')
+    .option('--store <dir>', 'store folder')
+    .action(() => {
+      throw new Error('"vantage serve" is not implemented yet: the tile service and web viewer are the next milestone');
+    });
+  return p;
+}
+
+export async function main(argv: string[]): Promise<number> {
+  try {
+    await program().parseAsync(argv);
+    return 0;
+  } catch (e) {
+    if (e instanceof CommanderError) return e.exitCode;
+    const err = e as Error;
+    process.stderr.write(`vantage: ${err.message}\n`);
+    if (process.env.VANTAGE_DEBUG) process.stderr.write(`${err.stack}\n`);
+    return 1;
+  }
+}

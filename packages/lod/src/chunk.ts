@@ -1,0 +1,198 @@
+import fs from 'node:fs';
+import zlib from 'node:zlib';
+import { decodeRecords, type DimensionInfo, type TypedArray } from '@vantage/las';
+import { buildTree, type BuiltNode } from './build.ts';
+import { encodeNode } from './codec.ts';
+
+/** What the builder needs to know about the dataset's record layout and grid. */
+export interface DatasetLayout {
+  pointFormat: number;
+  recordLength: number;
+  dimensions: DimensionInfo[];
+  scale: [number, number, number];
+  offset: [number, number, number];
+  cubeMin: [number, number, number];
+  cubeBits: number;
+  gridSize: number;
+  maxLeafPoints: number;
+  compressionLevel: number;
+}
+
+export interface EncodedNode {
+  key: string;
+  level: number;
+  numPoints: number;
+  min: [number, number, number];
+  max: [number, number, number];
+  spacing: number;
+  geometricError: number;
+  childMask: number;
+  payload: Uint8Array;
+}
+
+export interface ChunkResult {
+  key: string;
+  nodes: EncodedNode[];
+  /** Records still held by the chunk's root, handed to the upper levels. */
+  rootRecords: Uint8Array;
+  rootCount: number;
+  rootChildMask: number;
+  ranges: Record<string, [number, number]>;
+}
+
+export function keyOrigin(layout: DatasetLayout, key: string): [number, number, number] {
+  const o: [number, number, number] = [...layout.cubeMin];
+  let bits = layout.cubeBits;
+  for (let i = 1; i < key.length; i++) {
+    bits--;
+    const d = key.charCodeAt(i) - 48;
+    if (d & 4) o[0] += 2 ** bits;
+    if (d & 2) o[1] += 2 ** bits;
+    if (d & 1) o[2] += 2 ** bits;
+  }
+  return o;
+}
+
+/** Reads the X/Y/Z integers of the records relative to an origin. */
+export function relativeCoords(records: Uint8Array, count: number, recordLength: number, origin: number[]): { x: Int32Array; y: Int32Array; z: Int32Array } {
+  const dv = new DataView(records.buffer, records.byteOffset, records.byteLength);
+  const x = new Int32Array(count), y = new Int32Array(count), z = new Int32Array(count);
+  const [ox, oy, oz] = origin;
+  for (let i = 0, p = 0; i < count; i++, p += recordLength) {
+    x[i] = dv.getInt32(p, true) - ox;
+    y[i] = dv.getInt32(p + 4, true) - oy;
+    z[i] = dv.getInt32(p + 8, true) - oz;
+  }
+  return { x, y, z };
+}
+
+// One loop per element width keeps each call site monomorphic (a generic loop over TypedArray is 10x slower).
+function gather(src: TypedArray, idx: Uint32Array): TypedArray {
+  const n = idx.length;
+  if (src instanceof BigInt64Array || src instanceof BigUint64Array || src instanceof Float64Array) {
+    const out = new (src.constructor as new (n: number) => Float64Array)(n);
+    const s = new Float64Array(src.buffer, src.byteOffset, src.length);
+    const o = new Float64Array(out.buffer);
+    for (let i = 0; i < n; i++) o[i] = s[idx[i]];
+    return out;
+  }
+  const size = src.BYTES_PER_ELEMENT;
+  const out = new (src.constructor as new (n: number) => TypedArray)(n);
+  if (size === 4) {
+    const s = new Uint32Array(src.buffer, src.byteOffset, src.length);
+    const o = new Uint32Array(out.buffer);
+    for (let i = 0; i < n; i++) o[i] = s[idx[i]];
+  } else if (size === 2) {
+    const s = new Uint16Array(src.buffer, src.byteOffset, src.length);
+    const o = new Uint16Array(out.buffer);
+    for (let i = 0; i < n; i++) o[i] = s[idx[i]];
+  } else {
+    const s = new Uint8Array(src.buffer, src.byteOffset, src.length);
+    const o = new Uint8Array(out.buffer);
+    for (let i = 0; i < n; i++) o[i] = s[idx[i]];
+  }
+  return out;
+}
+
+function minMax(v: ArrayLike<number>): [number, number] {
+  let lo = Infinity, hi = -Infinity;
+  for (let i = 0; i < v.length; i++) { const t = v[i]; if (t < lo) lo = t; if (t > hi) hi = t; }
+  return [lo, hi];
+}
+
+// Monomorphic per element type: the generic version was a hot spot.
+const MIN_MAX: Record<string, (v: TypedArray) => [number, number]> = {
+  Uint8Array: (v) => minMax(v as Uint8Array), Int8Array: (v) => minMax(v as Int8Array),
+  Uint16Array: (v) => minMax(v as Uint16Array), Int16Array: (v) => minMax(v as Int16Array),
+  Uint32Array: (v) => minMax(v as Uint32Array), Int32Array: (v) => minMax(v as Int32Array),
+  Float32Array: (v) => minMax(v as Float32Array), Float64Array: (v) => minMax(v as Float64Array),
+};
+
+export function updateRanges(ranges: Record<string, [number, number]>, cols: Record<string, TypedArray>): void {
+  for (const [name, a] of Object.entries(cols)) {
+    const f = MIN_MAX[a.constructor.name];
+    if (!f || a.length === 0) continue;
+    const [lo, hi] = f(a);
+    const r = ranges[name];
+    if (r) { r[0] = Math.min(r[0], lo); r[1] = Math.max(r[1], hi); } else ranges[name] = [lo, hi];
+  }
+}
+
+/** Encodes and compresses the points of built nodes. */
+export function encodeNodes(layout: DatasetLayout, records: Uint8Array, count: number, built: BuiltNode[], skipKey?: string): { nodes: EncodedNode[]; ranges: Record<string, [number, number]> } {
+  const chunk = decodeRecords(layout, records, count);
+  const ranges: Record<string, [number, number]> = {};
+  updateRanges(ranges, chunk.attributes);
+  const nodes: EncodedNode[] = [];
+  const rootSide = 2 ** layout.cubeBits;
+  for (const b of built) {
+    if (b.key === skipKey || b.points.length === 0) continue;
+    const X = gather(chunk.X, b.points) as Int32Array;
+    const Y = gather(chunk.Y, b.points) as Int32Array;
+    const Z = gather(chunk.Z, b.points) as Int32Array;
+    const attributes: Record<string, TypedArray> = {};
+    for (const [name, a] of Object.entries(chunk.attributes)) attributes[name] = gather(a, b.points);
+    const raw = encodeNode({ count: b.points.length, X, Y, Z, attributes });
+    const payload = zlib.brotliCompressSync(raw, {
+      params: { [zlib.constants.BROTLI_PARAM_QUALITY]: layout.compressionLevel, [zlib.constants.BROTLI_PARAM_SIZE_HINT]: raw.length },
+    });
+    const min: [number, number, number] = [Infinity, Infinity, Infinity];
+    const max: [number, number, number] = [-Infinity, -Infinity, -Infinity];
+    const axes = [X, Y, Z];
+    for (let a = 0; a < 3; a++) {
+      const v = axes[a];
+      let lo = 2 ** 31, hi = -(2 ** 31);
+      for (let i = 0; i < v.length; i++) { if (v[i] < lo) lo = v[i]; if (v[i] > hi) hi = v[i]; }
+      min[a] = lo * layout.scale[a] + layout.offset[a];
+      max[a] = hi * layout.scale[a] + layout.offset[a];
+    }
+    // Spacing: the node's sampling grid cell, in real units (x scale; the grid is cubic in integer units).
+    const side = (rootSide / 2 ** b.level) * layout.scale[0];
+    const spacing = side / layout.gridSize;
+    nodes.push({
+      key: b.key, level: b.level, numPoints: b.points.length, min, max, spacing,
+      geometricError: b.leaf ? 0 : spacing, childMask: b.childMask, payload,
+    });
+  }
+  return { nodes, ranges };
+}
+
+export interface ChunkTask {
+  key: string;
+  spillPath: string;
+  count: number;
+  layout: DatasetLayout;
+}
+
+/** Builds the subtree of one chunk, all but its root's points encoded; the root's are handed back. */
+export function processChunk(task: ChunkTask): ChunkResult {
+  const { layout, key, count } = task;
+  const rl = layout.recordLength;
+  const records = new Uint8Array(count * rl);
+  const fd = fs.openSync(task.spillPath, 'r');
+  try {
+    let off = 0;
+    while (off < records.length) {
+      const n = fs.readSync(fd, records, off, Math.min(records.length - off, 1 << 26), off);
+      if (n <= 0) throw new Error(`Spill file ${task.spillPath} is shorter than its ${count} points`);
+      off += n;
+    }
+  } finally {
+    fs.closeSync(fd);
+  }
+  const level = key.length - 1;
+  const sideBits = layout.cubeBits - level;
+  const { x, y, z } = relativeCoords(records, count, rl, keyOrigin(layout, key));
+  const built = buildTree({
+    x, y, z, count, rootKey: key, rootLevel: level, sideBits, gridSize: layout.gridSize,
+    shouldSplit: (_k, n) => n > layout.maxLeafPoints,
+  });
+  const { nodes, ranges } = encodeNodes(layout, records, count, built, key);
+  const root = built.find((b) => b.key === key)!;
+  const rootRecords = new Uint8Array(root.points.length * rl);
+  for (let i = 0; i < root.points.length; i++) {
+    const p = root.points[i] * rl;
+    rootRecords.set(records.subarray(p, p + rl), i * rl);
+  }
+  return { key, nodes, rootRecords, rootCount: root.points.length, rootChildMask: root.childMask, ranges };
+}

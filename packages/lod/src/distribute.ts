@@ -1,0 +1,129 @@
+import fs from 'node:fs';
+import path from 'node:path';
+import type { DatasetLayout } from './chunk.ts';
+
+/**
+ * Out-of-core distribution of raw point records into cells of one octree level ("chunks").
+ * Each cell buffers records and appends them to its spill file; memory stays at
+ * cells × buffer size. Cells that end up too big for one worker are split again from their spill file.
+ */
+export interface Cell {
+  key: string;
+  count: number;
+  spillPath: string;
+  buf: Uint8Array;
+  fill: number;
+}
+
+export class Distributor {
+  readonly cells = new Map<number, Cell>();
+  private readonly shift: number;
+  private readonly dim: number;
+  private readonly side: number;
+  private last: Cell | undefined;
+  private lastId = -1;
+  /** Bytes held in cell buffers; past `maxBuffered` every cell is flushed and its buffer released. */
+  private allocated = 0;
+
+  constructor(
+    private readonly layout: DatasetLayout,
+    readonly level: number,
+    private readonly dir: string,
+    private readonly maxBuffered: number,
+    /** Key of the cube being distributed ('r' for the whole dataset) and its origin. */
+    private readonly parentKey = 'r',
+    private readonly origin: [number, number, number] = layout.cubeMin,
+  ) {
+    this.shift = layout.cubeBits - level;
+    this.dim = 2 ** (level - (parentKey.length - 1));
+    this.side = 2 ** (layout.cubeBits - (parentKey.length - 1));
+    fs.mkdirSync(dir, { recursive: true });
+  }
+
+  private cellFor(cx: number, cy: number, cz: number): Cell {
+    const id = (cx * this.dim + cy) * this.dim + cz;
+    if (id === this.lastId) return this.last!;
+    let c = this.cells.get(id);
+    if (!c) {
+      let key = this.parentKey;
+      const depth = this.level - (this.parentKey.length - 1);
+      for (let b = depth - 1; b >= 0; b--) key += String((((cx >> b) & 1) << 2) | (((cy >> b) & 1) << 1) | ((cz >> b) & 1));
+      c = { key, count: 0, spillPath: path.join(this.dir, `${key}.bin`), buf: new Uint8Array(0), fill: 0 };
+      fs.writeFileSync(c.spillPath, new Uint8Array(0));
+      this.cells.set(id, c);
+    }
+    this.last = c;
+    this.lastId = id;
+    return c;
+  }
+
+  /** Adds `count` records; every record must already be on the dataset's integer grid. */
+  add(records: Uint8Array, count: number): void {
+    const rl = this.layout.recordLength;
+    const dv = new DataView(records.buffer, records.byteOffset, records.byteLength);
+    const [ox, oy, oz] = this.origin;
+    const s = this.shift;
+    const lim = this.dim - 1;
+    for (let i = 0, p = 0; i < count; i++, p += rl) {
+      const rx = dv.getInt32(p, true) - ox, ry = dv.getInt32(p + 4, true) - oy, rz = dv.getInt32(p + 8, true) - oz;
+      const side = this.side;
+      if (rx < 0 || ry < 0 || rz < 0 || rx >= side || ry >= side || rz >= side) {
+        throw new Error(`point ${i} of a batch lies outside the dataset cube (header bounds are wrong?); rerun with --scan-bounds`);
+      }
+      const c = this.cellFor(Math.min(lim, rx >> s), Math.min(lim, ry >> s), Math.min(lim, rz >> s));
+      if (c.fill + rl > c.buf.length) this.grow(c, rl);
+      c.buf.set(records.subarray(p, p + rl), c.fill);
+      c.fill += rl;
+      c.count++;
+    }
+  }
+
+  private grow(c: Cell, rl: number): void {
+    const cap = Math.max(rl, Math.min(4 << 20, this.maxBuffered >> 4));
+    if (c.buf.length + rl > cap) { this.flushCell(c); return; }
+    if (this.allocated + c.buf.length > this.maxBuffered) {
+      for (const o of this.cells.values()) { this.flushCell(o); this.allocated -= o.buf.length; o.buf = new Uint8Array(0); }
+    }
+    const size = Math.min(cap, Math.max(rl * 256, c.buf.length * 2));
+    const nb = new Uint8Array(size - (size % rl));
+    nb.set(c.buf.subarray(0, c.fill));
+    this.allocated += nb.length - c.buf.length;
+    c.buf = nb;
+  }
+
+  private flushCell(c: Cell): void {
+    if (!c.fill) return;
+    fs.appendFileSync(c.spillPath, c.buf.subarray(0, c.fill));
+    c.fill = 0;
+  }
+
+  finish(): Cell[] {
+    for (const c of this.cells.values()) {
+      this.flushCell(c);
+      c.buf = new Uint8Array(0);
+    }
+    return [...this.cells.values()];
+  }
+}
+
+/** Splits an oversized cell into its children `levels` levels down, reading its spill file in blocks. */
+export function splitCell(layout: DatasetLayout, cell: Cell, levels: number, dir: string, maxBuffered: number, origin: [number, number, number]): Cell[] {
+  const level = cell.key.length - 1 + levels;
+  const d = new Distributor(layout, level, dir, maxBuffered, cell.key, origin);
+  const rl = layout.recordLength;
+  const block = new Uint8Array(Math.max(1, Math.floor((16 << 20) / rl)) * rl);
+  const fd = fs.openSync(cell.spillPath, 'r');
+  try {
+    let pos = 0;
+    for (;;) {
+      const n = fs.readSync(fd, block, 0, block.length, pos);
+      if (n <= 0) break;
+      pos += n;
+      d.add(block, Math.floor(n / rl));
+    }
+  } finally {
+    fs.closeSync(fd);
+  }
+  fs.rmSync(cell.spillPath);
+  return d.finish();
+}

@@ -1,0 +1,277 @@
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import { openPointFile, type LasHeader } from '@vantage/las';
+import { footprintOf, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
+import { buildTree } from './build.ts';
+import { encodeNodes, keyOrigin, relativeCoords, updateRanges, type ChunkResult, type ChunkTask, type DatasetLayout, type EncodedNode } from './chunk.ts';
+import { Distributor, splitCell, type Cell } from './distribute.ts';
+import { WorkerPool } from './pool.ts';
+
+export interface IngestProgress {
+  phase: 'scan' | 'distribute' | 'split' | 'build' | 'top' | 'publish';
+  done: number;
+  total: number;
+  unit: 'points' | 'chunks';
+}
+
+export interface IngestOptions {
+  /** Dataset id (lowercase letters, digits, '-'); default from the first file name. */
+  id?: string;
+  name?: string;
+  /** Memory budget in bytes for the whole ingest. Default: a quarter of RAM, at most 8 GiB. */
+  memory?: number;
+  workers?: number;
+  gridSize?: number;
+  maxLeafPoints?: number;
+  /** Brotli quality of node payloads (0–11); 2 compresses like deflate -6 at seven times its speed. */
+  compressionLevel?: number;
+  onProgress?: (p: IngestProgress) => void;
+}
+
+export interface IngestResult {
+  dataset: DatasetMeta;
+  seconds: number;
+  peakRss: number;
+  bytesPerPoint: number;
+}
+
+export const DEFAULT_MEMORY = Math.min(8 * 2 ** 30, Math.floor(os.totalmem() / 4));
+
+export function datasetIdFrom(file: string): string {
+  const base = path.basename(file).replace(/\.(copc\.)?(las|laz)$/i, '');
+  const id = base.toLowerCase().replace(/[^a-z0-9]+/g, '-').replace(/^-+|-+$/g, '').slice(0, 64);
+  return id || 'dataset';
+}
+
+/** Per-point memory of a chunk in a worker: records, columns, coordinates, indices, payloads. */
+function bytesPerChunkPoint(recordLength: number): number {
+  return recordLength * 3 + 40;
+}
+
+function sameLayout(a: LasHeader, b: LasHeader): boolean {
+  return a.pointFormat === b.pointFormat && a.recordLength === b.recordLength &&
+    JSON.stringify(a.dimensions.map((d) => [d.name, d.type])) === JSON.stringify(b.dimensions.map((d) => [d.name, d.type]));
+}
+
+/** Rewrites record X/Y/Z from one file's grid to the dataset's (exact when the scales agree). */
+function regrid(records: Uint8Array, count: number, rl: number, from: LasHeader, layout: DatasetLayout): void {
+  const dv = new DataView(records.buffer, records.byteOffset, records.byteLength);
+  for (let a = 0; a < 3; a++) {
+    const fs_ = from.scale[a], fo = from.offset[a], ts = layout.scale[a], to = layout.offset[a];
+    if (fs_ === ts && fo === to) continue;
+    for (let i = 0, p = a * 4; i < count; i++, p += rl) {
+      dv.setInt32(p, Math.round((dv.getInt32(p, true) * fs_ + fo - to) / ts), true);
+    }
+  }
+}
+
+/**
+ * Builds the LOD index of one dataset from one or more LAS/LAZ files (all files become one dataset)
+ * and publishes it into the store atomically.
+ */
+export async function ingest(storeDir: string, files: string[], opts: IngestOptions = {}): Promise<IngestResult> {
+  if (!files.length) throw new Error('ingest needs at least one input file');
+  const t0 = performance.now();
+  let peakRss = process.memoryUsage().rss;
+  const sampleRss = (): void => { peakRss = Math.max(peakRss, process.memoryUsage().rss); };
+  const rssTimer = setInterval(sampleRss, 100);
+  const progress = opts.onProgress ?? (() => {});
+  const memory = opts.memory ?? DEFAULT_MEMORY;
+  const workers = Math.max(1, opts.workers ?? Math.min(os.availableParallelism(), 8));
+  const gridSize = opts.gridSize ?? 128;
+
+  const readers = [];
+  for (const f of files) readers.push(await openPointFile(f));
+  const store = Store.open(storeDir);
+  const id = opts.id ?? datasetIdFrom(files[0]);
+  if (!/^[a-z0-9][a-z0-9-]{0,63}$/.test(id)) throw new Error(`Invalid dataset id "${id}": use lowercase letters, digits and '-'`);
+  const jobId = store.beginJob(id, files.map((f) => path.resolve(f)));
+  const work = store.makeWorkDir(`ingest-${id}`);
+  let pool: WorkerPool<ChunkTask, ChunkResult> | undefined;
+  try {
+    const h0 = readers[0].header;
+    for (const r of readers.slice(1)) {
+      if (!sameLayout(h0, r.header)) {
+        throw new Error(`${r.header.path}: point format ${r.header.pointFormat}/${r.header.recordLength} bytes differs from ${h0.path} (${h0.pointFormat}/${h0.recordLength}); files of one dataset must share their point layout`);
+      }
+    }
+    const totalPoints = readers.reduce((s, r) => s + r.header.pointCount, 0);
+    const min = [0, 1, 2].map((a) => Math.min(...readers.map((r) => r.header.min[a])));
+    const max = [0, 1, 2].map((a) => Math.max(...readers.map((r) => r.header.max[a])));
+    const scale = h0.scale;
+    const offset = h0.offset;
+    const imin = [0, 1, 2].map((a) => Math.floor((min[a] - offset[a]) / scale[a]) - 1) as [number, number, number];
+    const imax = [0, 1, 2].map((a) => Math.ceil((max[a] - offset[a]) / scale[a]) + 1);
+    const extent = Math.max(...[0, 1, 2].map((a) => imax[a] - imin[a] + 1));
+    const cubeBits = Math.max(1, Math.ceil(Math.log2(extent)));
+    if (cubeBits > 31) throw new Error(`Dataset extent of ${extent} grid units is too large for 32-bit coordinates; check the header bounds and scale`);
+
+    // Chunks must fit the budget with every worker busy, and be small enough to keep all workers busy.
+    const maxChunkPoints = Math.max(50_000, Math.min(
+      Math.floor((memory * 0.6) / workers / bytesPerChunkPoint(h0.recordLength)),
+      Math.ceil(totalPoints / (workers * 4)),
+    ));
+    const layout: DatasetLayout = {
+      pointFormat: h0.pointFormat, recordLength: h0.recordLength, dimensions: h0.dimensions,
+      scale, offset, cubeMin: imin, cubeBits, gridSize,
+      maxLeafPoints: opts.maxLeafPoints ?? 60_000, compressionLevel: opts.compressionLevel ?? 2,
+    };
+    // First distribution level: assume a surface (airborne data is ~2D), about half a chunk per cell.
+    let level = 0;
+    while (totalPoints / 4 ** level > maxChunkPoints / 2 && level < 10) level++;
+    level = Math.min(level, cubeBits);
+    const spillDir = path.join(work, 'spill');
+    const maxBuffered = Math.max(16 << 20, Math.floor(memory * 0.25));
+    const dist = new Distributor(layout, level, spillDir, maxBuffered);
+    let done = 0;
+    for (const r of readers) {
+      const h = r.header;
+      for await (const batch of r.records({ maxPoints: 1 << 18 })) {
+        regrid(batch.data, batch.count, h.recordLength, h, layout);
+        try {
+          dist.add(batch.data, batch.count);
+        } catch (e) {
+          throw new Error(`${h.path}: ${(e as Error).message}`);
+        }
+        done += batch.count;
+        progress({ phase: 'distribute', done, total: totalPoints, unit: 'points' });
+        sampleRss();
+      }
+      await r.close();
+    }
+    if (done !== totalPoints) throw new Error(`Read ${done} points but the headers announce ${totalPoints}`);
+
+    // Split cells too big for one worker.
+    let pending = dist.finish();
+    const chunks: Cell[] = [];
+    while (pending.length) {
+      const c = pending.pop()!;
+      const bits = cubeBits - (c.key.length - 1);
+      if (c.count <= maxChunkPoints || bits <= 1) { chunks.push(c); continue; }
+      progress({ phase: 'split', done: 0, total: c.count, unit: 'points' });
+      const levels = Math.min(bits - 1, Math.max(1, Math.ceil(Math.log(c.count / (maxChunkPoints / 2)) / Math.log(4))));
+      const origin = keyOrigin(layout, c.key);
+      pending.push(...splitCell(layout, c, levels, path.join(spillDir, c.key), maxBuffered, origin));
+    }
+
+    // Build each chunk's subtree in the worker pool, largest first.
+    chunks.sort((a, b) => b.count - a.count);
+    const outDir = path.join(work, 'out');
+    fs.mkdirSync(outDir, { recursive: true });
+    const nodesPath = path.join(outDir, 'nodes.bin');
+    const fd = fs.openSync(nodesPath, 'w');
+    let offsetBytes = 0;
+    const records: NodeRecord[] = [];
+    const writeNode = (n: EncodedNode, childMask = n.childMask, geometricError = n.geometricError): void => {
+      fs.writeSync(fd, n.payload, 0, n.payload.length, offsetBytes);
+      records.push({
+        key: n.key, level: n.level, numPoints: n.numPoints, byteOffset: offsetBytes, byteSize: n.payload.length,
+        min: n.min, max: n.max, spacing: n.spacing, geometricError, childMask,
+      });
+      offsetBytes += n.payload.length;
+    };
+    const ranges: Record<string, [number, number]> = {};
+    const roots: ChunkResult[] = [];
+    let chunksDone = 0;
+    const useWorkers = workers > 1 && chunks.length > 1;
+    const runChunk = async (task: ChunkTask): Promise<ChunkResult> => {
+      if (useWorkers) {
+        pool ??= new WorkerPool<ChunkTask, ChunkResult>(new URL('./worker-entry.mjs', import.meta.url), Math.min(workers, chunks.length));
+        return pool.run(task);
+      }
+      const { processChunk } = await import('./chunk.ts');
+      return processChunk(task);
+    };
+    await Promise.all(chunks.map(async (c) => {
+      const r = await runChunk({ key: c.key, spillPath: c.spillPath, count: c.count, layout });
+      fs.rmSync(c.spillPath, { force: true });
+      for (const n of r.nodes) writeNode(n);
+      for (const [k, v] of Object.entries(r.ranges)) updateRanges(ranges, { [k]: new Float64Array(v) });
+      roots.push(r);
+      chunksDone++;
+      progress({ phase: 'build', done: chunksDone, total: chunks.length, unit: 'chunks' });
+      sampleRss();
+    }));
+    await pool?.close();
+    pool = undefined;
+
+    // Upper levels: subsample from the chunk roots' points, up to the dataset root.
+    progress({ phase: 'top', done: 0, total: 1, unit: 'chunks' });
+    const topCount = roots.reduce((s, r) => s + r.rootCount, 0);
+    const topRecords = new Uint8Array(topCount * layout.recordLength);
+    let at = 0;
+    for (const r of roots) { topRecords.set(r.rootRecords, at); at += r.rootRecords.length; }
+    const chunkKeys = new Set(roots.map((r) => r.key));
+    const prefixes = new Set<string>();
+    for (const k of chunkKeys) for (let i = 1; i < k.length; i++) prefixes.add(k.slice(0, i));
+    const rel = relativeCoords(topRecords, topCount, layout.recordLength, layout.cubeMin);
+    const top = buildTree({
+      ...rel, count: topCount, rootKey: 'r', rootLevel: 0, sideBits: cubeBits, gridSize,
+      shouldSplit: (k) => prefixes.has(k),
+    });
+    const enc = encodeNodes(layout, topRecords, topCount, top);
+    updateRanges(ranges, Object.fromEntries(Object.entries(enc.ranges).map(([k, v]) => [k, new Float64Array(v)])));
+    const rootMasks = new Map(roots.map((r) => [r.key, r.rootChildMask]));
+    for (const n of enc.nodes) {
+      const m = rootMasks.get(n.key);
+      if (m === undefined) writeNode(n);
+      else writeNode(n, m, m ? n.spacing : 0);
+    }
+    fs.fsyncSync(fd);
+    fs.closeSync(fd);
+    fs.rmSync(spillDir, { recursive: true, force: true });
+
+    // Inner nodes above the chunks may have no points of their own; make sure every ancestor row exists.
+    const have = new Set(records.map((r) => r.key));
+    const masks = new Map<string, number>();
+    for (const r of records) {
+      for (let i = 2; i <= r.key.length; i++) {
+        const parent = r.key.slice(0, i - 1);
+        masks.set(parent, (masks.get(parent) ?? 0) | (1 << (r.key.charCodeAt(i - 1) - 48)));
+      }
+    }
+    for (const r of records) r.childMask |= masks.get(r.key) ?? 0;
+    for (const [k, m] of masks) {
+      if (have.has(k)) continue;
+      const side = (2 ** (cubeBits - (k.length - 1))) * scale[0];
+      const o = keyOrigin(layout, k);
+      const mn = [0, 1, 2].map((a) => o[a] * scale[a] + offset[a]) as [number, number, number];
+      records.push({ key: k, level: k.length - 1, numPoints: 0, byteOffset: offsetBytes, byteSize: 0, min: mn, max: mn, spacing: side / gridSize, geometricError: side / gridSize, childMask: m });
+      have.add(k);
+    }
+    records.sort((a, b) => a.level - b.level || (a.key < b.key ? -1 : 1));
+    const stored = records.reduce((s, r) => s + r.numPoints, 0);
+    if (stored !== totalPoints) throw new Error(`internal: ${stored} points stored in nodes for ${totalPoints} read`);
+
+    progress({ phase: 'publish', done: 0, total: 1, unit: 'chunks' });
+    const fp = footprintOf(h0.crs, min, max);
+    const dims = h0.dimensions.map((d) => {
+      const r = ranges[d.name];
+      return { ...d, ...(r ? { min: r[0], max: r[1] } : {}) };
+    });
+    const meta: DatasetMeta = {
+      id, name: opts.name ?? path.basename(files[0]), sources: files.map((f) => path.resolve(f)),
+      pointCount: totalPoints, nodeCount: records.length, depth: Math.max(...records.map((r) => r.level)),
+      bytes: offsetBytes, min: min as [number, number, number], max: max as [number, number, number],
+      scale, offset, cubeMin: imin, cubeBits, gridSize, dimensions: dims,
+      crs: { ...h0.crs, ...(fp.note && h0.crs.source !== 'none' ? { warning: [h0.crs.warning, fp.note].filter(Boolean).join('; ') } : {}) },
+      pointFormat: h0.pointFormat, codec: 'vpc1+br',
+      frame: fp.frame, footprint: fp.footprint, quadKey: quadKeyFor(fp.frame, fp.footprint),
+      createdAt: new Date().toISOString(), dir: `${id}@${jobId}`,
+    };
+    store.publishDataset(outDir, meta, records);
+    store.finishJob(jobId);
+    sampleRss();
+    return { dataset: meta, seconds: (performance.now() - t0) / 1000, peakRss, bytesPerPoint: offsetBytes / Math.max(1, totalPoints) };
+  } catch (e) {
+    store.finishJob(jobId, (e as Error).message);
+    throw e;
+  } finally {
+    clearInterval(rssTimer);
+    await pool?.close();
+    for (const r of readers) await r.close().catch(() => {});
+    fs.rmSync(work, { recursive: true, force: true });
+    store.close();
+  }
+}

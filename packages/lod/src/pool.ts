@@ -1,0 +1,66 @@
+import { Worker } from 'node:worker_threads';
+
+/** A fixed pool of worker threads; the entry is a small .mjs that loads the TypeScript worker through tsx. */
+export class WorkerPool<T, R> {
+  private workers: Worker[] = [];
+  private idle: Worker[] = [];
+  private queue: { msg: T; resolve: (r: R) => void; reject: (e: Error) => void }[] = [];
+  private pending = new Map<number, { resolve: (r: R) => void; reject: (e: Error) => void; worker: Worker }>();
+  private nextId = 1;
+  private closed = false;
+
+  constructor(entry: URL, size: number) {
+    for (let i = 0; i < size; i++) {
+      const w = new Worker(entry);
+      w.on('message', (m: { id: number; result?: R; error?: string }) => {
+        const p = this.pending.get(m.id);
+        if (!p) return;
+        this.pending.delete(m.id);
+        if (m.error) p.reject(new Error(m.error)); else p.resolve(m.result as R);
+        this.release(w);
+      });
+      w.on('error', (e) => this.fail(w, e));
+      w.on('exit', (code) => { if (!this.closed) this.fail(w, new Error(`worker exited with code ${code}`)); });
+      this.workers.push(w);
+      this.idle.push(w);
+    }
+  }
+
+  get size(): number {
+    return this.workers.length;
+  }
+
+  run(msg: T): Promise<R> {
+    return new Promise((resolve, reject) => {
+      this.queue.push({ msg, resolve, reject });
+      this.pump();
+    });
+  }
+
+  private pump(): void {
+    while (this.idle.length && this.queue.length) {
+      const w = this.idle.pop()!;
+      const job = this.queue.shift()!;
+      const id = this.nextId++;
+      this.pending.set(id, { resolve: job.resolve, reject: job.reject, worker: w });
+      w.postMessage({ id, task: job.msg });
+    }
+  }
+
+  private release(w: Worker): void {
+    this.idle.push(w);
+    this.pump();
+  }
+
+  private fail(w: Worker, e: Error): void {
+    for (const [id, p] of this.pending) {
+      if (p.worker === w) { this.pending.delete(id); p.reject(e); }
+    }
+    for (const j of this.queue.splice(0)) j.reject(e);
+  }
+
+  async close(): Promise<void> {
+    this.closed = true;
+    await Promise.all(this.workers.map((w) => w.terminate()));
+  }
+}

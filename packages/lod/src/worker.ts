@@ -1,0 +1,13 @@
+import { parentPort } from 'node:worker_threads';
+import { processChunk, type ChunkTask } from './chunk.ts';
+
+// One chunk at a time; payloads go back as transferables.
+parentPort!.on('message', (msg: { id: number; task: ChunkTask }) => {
+  try {
+    const r = processChunk(msg.task);
+    const transfer = [r.rootRecords.buffer as ArrayBuffer, ...r.nodes.map((n) => n.payload.buffer as ArrayBuffer)];
+    parentPort!.postMessage({ id: msg.id, result: r }, transfer);
+  } catch (e) {
+    parentPort!.postMessage({ id: msg.id, error: (e as Error).stack ?? String(e) });
+  }
+});

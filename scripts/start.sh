@@ -1,0 +1,19 @@
+#!/usr/bin/env bash
+# Starts Vantage on the embedded default: a generated demo scene ingested into a local store
+# (sqlite catalog + files under .vantage/). Installs what it lacks first.
+set -euo pipefail
+cd "$(dirname "$0")/.."
+bash scripts/setup.sh
+STORE="${VANTAGE_STORE:-.vantage/store}"
+POINTS="${VANTAGE_DEMO_POINTS:-2M}"
+DEMO=".vantage/demo-${POINTS}.laz"
+mkdir -p .vantage
+if [ ! -f "$DEMO" ]; then
+  npx vantage generate --points "$POINTS" --out "$DEMO"
+fi
+if ! npx vantage datasets "$STORE" --json 2>/dev/null | grep -q "\"id\": \"demo-${POINTS,,}\""; then
+  npx vantage ingest "$DEMO" --into "$STORE"
+fi
+npx vantage datasets "$STORE"
+# The tile service and browser viewer are the next milestone; until then the store is ready to inspect.
+echo "The demo store is ready at $STORE (inspect it with: npx vantage datasets $STORE). The browser viewer is not implemented yet." >&2
