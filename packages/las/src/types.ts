@@ -91,6 +91,10 @@ export interface CrsInfo {
   source: 'wkt' | 'geotiff' | 'none';
   /** Vertical EPSG code if present. */
   verticalEpsg?: number;
+  /** Set when the CRS looks wrong for the data (e.g. a geographic CRS with projected-looking coordinates). */
+  warning?: string;
+  /** Raw GeoTIFF keys when the file has a GeoKeyDirectory VLR (34735); values resolved from 34736/34737. */
+  geoKeys?: { id: number; value: number | number[] | string }[];
 }
 
 export interface Vlr {
@@ -99,4 +103,8 @@ export interface Vlr {
   description: string;
   data: Uint8Array;
   extended: boolean;
+  /** Byte offset of the record's payload in the file it was read from (reader only). */
+  dataOffset?: number;
+  /** Payload length in the file; `data` is left empty for EVLRs larger than 64 MiB (e.g. waveform data). */
+  dataLength?: number;
 }

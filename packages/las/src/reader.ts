@@ -1,0 +1,83 @@
+import { open, type FileHandle } from 'node:fs/promises';
+import type { PointChunk } from './types.ts';
+import { LasError } from './errors.ts';
+import { parseHeader, pointDataEnd, readExact, type LasHeader } from './header.ts';
+import { decodeRecords } from './codec.ts';
+import { LazChunkReader, checkLaszip, getLazPerf, readChunkTable, type LazChunk } from './laz.ts';
+
+export interface ReadOptions {
+  /** Largest batch in points (default 1 Mi for LAS; LAZ batches are at most one chunk). */
+  maxPoints?: number;
+}
+
+export interface PointFileReader {
+  header: LasHeader;
+  /** Raw uncompressed records (recordLength bytes each, standard LAS layout). Each batch is a fresh buffer. */
+  records(opts?: ReadOptions): AsyncIterable<{ count: number; data: Uint8Array }>;
+  /** Decoded struct-of-arrays batches. */
+  chunks(opts?: ReadOptions): AsyncIterable<PointChunk>;
+  /** For LAZ files: the chunk table (offset/bytes/points per chunk). */
+  lazChunks?: LazChunk[];
+  close(): Promise<void>;
+}
+
+export interface OpenOptions {
+  /** LAZ: reject chunks whose decoded points lie far outside the header bounds (corruption check). Default true. */
+  checkBounds?: boolean;
+}
+
+const DEFAULT_MAX = 1 << 20;
+
+/** Open a LAS or LAZ (incl. COPC, read as plain LAZ) file; validates the header (and the chunk table for LAZ). */
+export async function openPointFile(path: string, options: OpenOptions = {}): Promise<PointFileReader> {
+  const fh = await open(path, 'r');
+  try {
+    const st = await fh.stat();
+    const header = await parseHeader(fh, path, st.size);
+    if (header.compressed) {
+      checkLaszip(header);
+      const chunks = await readChunkTable(fh, header);
+      const m = await getLazPerf();
+      return makeReader(fh, header, (max) => new LazChunkReader(m, fh, header, options.checkBounds ?? true).records(chunks, max), chunks);
+    }
+    const end = pointDataEnd(header);
+    const avail = Math.floor(Math.max(0, end - header.offsetToPointData) / header.recordLength);
+    if (avail < header.pointCount) {
+      throw new LasError(path, 'pointCount', `header says ${header.pointCount} points but the file holds only ${avail} records of ${header.recordLength} bytes after offset ${header.offsetToPointData} (truncated points?)`);
+    }
+    return makeReader(fh, header, (max) => lasRecords(fh, header, max));
+  } catch (e) {
+    await fh.close();
+    throw e;
+  }
+}
+
+async function* lasRecords(fh: FileHandle, h: LasHeader, maxPoints: number): AsyncGenerator<{ count: number; data: Uint8Array }> {
+  const rl = h.recordLength;
+  const batch = Math.max(1, Math.min(maxPoints, Math.floor((256 * 1024 * 1024) / rl)));
+  let done = 0;
+  while (done < h.pointCount) {
+    const n = Math.min(batch, h.pointCount - done);
+    const data = await readExact(fh, h.offsetToPointData + done * rl, n * rl, h.path, 'points', 'truncated points: file ends inside the point records');
+    done += n;
+    yield { count: n, data };
+  }
+}
+
+function makeReader(fh: FileHandle, header: LasHeader, src: (max: number) => AsyncIterable<{ count: number; data: Uint8Array }>, lazChunks?: LazChunk[]): PointFileReader {
+  let closed = false;
+  const check = () => { if (closed) throw new LasError(header.path, 'reader', 'reader is closed'); };
+  return {
+    header,
+    lazChunks,
+    records(opts) { check(); return src(opts?.maxPoints ?? DEFAULT_MAX); },
+    chunks(opts) {
+      check();
+      const it = src(opts?.maxPoints ?? DEFAULT_MAX);
+      return (async function* () {
+        for await (const r of it) yield decodeRecords(header, r.data, r.count);
+      })();
+    },
+    async close() { if (!closed) { closed = true; await fh.close(); } },
+  };
+}
