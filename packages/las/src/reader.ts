@@ -8,6 +8,8 @@ import { LazChunkReader, checkLaszip, getLazPerf, readChunkTable, type LazChunk 
 export interface ReadOptions {
   /** Largest batch in points (default 1 Mi for LAS; LAZ batches are at most one chunk). */
   maxPoints?: number;
+  /** LAZ only: decode just the chunks [start, end) of `lazChunks`, so workers can split a file between them. */
+  lazChunkRange?: [number, number];
 }
 
 export interface PointFileReader {
@@ -38,14 +40,18 @@ export async function openPointFile(path: string, options: OpenOptions = {}): Pr
       checkLaszip(header);
       const chunks = await readChunkTable(fh, header);
       const m = await getLazPerf();
-      return makeReader(fh, header, (max) => new LazChunkReader(m, fh, header, options.checkBounds ?? true).records(chunks, max), chunks);
+      return makeReader(fh, header, (max, range) => new LazChunkReader(m, fh, header, options.checkBounds ?? true)
+        .records(range ? chunks.slice(range[0], range[1]) : chunks, max), chunks);
     }
     const end = pointDataEnd(header);
     const avail = Math.floor(Math.max(0, end - header.offsetToPointData) / header.recordLength);
     if (avail < header.pointCount) {
       throw new LasError(path, 'pointCount', `header says ${header.pointCount} points but the file holds only ${avail} records of ${header.recordLength} bytes after offset ${header.offsetToPointData} (truncated points?)`);
     }
-    return makeReader(fh, header, (max) => lasRecords(fh, header, max));
+    return makeReader(fh, header, (max, range) => {
+      if (range) throw new LasError(path, 'lazChunkRange', 'chunk ranges exist only for LAZ files');
+      return lasRecords(fh, header, max);
+    });
   } catch (e) {
     await fh.close();
     throw e;
@@ -64,16 +70,18 @@ async function* lasRecords(fh: FileHandle, h: LasHeader, maxPoints: number): Asy
   }
 }
 
-function makeReader(fh: FileHandle, header: LasHeader, src: (max: number) => AsyncIterable<{ count: number; data: Uint8Array }>, lazChunks?: LazChunk[]): PointFileReader {
+type Source = (max: number, range?: [number, number]) => AsyncIterable<{ count: number; data: Uint8Array }>;
+
+function makeReader(fh: FileHandle, header: LasHeader, src: Source, lazChunks?: LazChunk[]): PointFileReader {
   let closed = false;
   const check = () => { if (closed) throw new LasError(header.path, 'reader', 'reader is closed'); };
   return {
     header,
     lazChunks,
-    records(opts) { check(); return src(opts?.maxPoints ?? DEFAULT_MAX); },
+    records(opts) { check(); return src(opts?.maxPoints ?? DEFAULT_MAX, opts?.lazChunkRange); },
     chunks(opts) {
       check();
-      const it = src(opts?.maxPoints ?? DEFAULT_MAX);
+      const it = src(opts?.maxPoints ?? DEFAULT_MAX, opts?.lazChunkRange);
       return (async function* () {
         for await (const r of it) yield decodeRecords(header, r.data, r.count);
       })();

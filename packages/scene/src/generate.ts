@@ -3,7 +3,8 @@
  * jittered grid, up to 4 returns per pulse. Produces struct-of-arrays PointChunks block by
  * block (a block = a few scan lines of one strip), so memory is bounded for any size.
  */
-import type { PointChunk } from '../../las/src/types.ts';
+import { valueNoise } from './noise.ts';
+import type { PointChunk } from '@vantage/las';
 import {
   CELL, MAX_OBJECT_HEIGHT, ROAD_HALF, SceneModel, insideBuilding, roofHeight,
   type Building, type Cell, type Strip,
@@ -149,15 +150,17 @@ export class Simulator {
     st.Y[i] = Math.round(y * 1000);
     st.Z[i] = Math.round(z * 1000);
     const rr = rng.next();
-    const iv = inten * this.pAngleFactor * (0.8 + 0.4 * rr);
-    st.intensity[i] = iv > 65535 ? 65535 : iv;
+    // Sensors digitise intensity with 12 bits; LAS scales it to 16.
+    const iv = Math.floor(inten * this.pAngleFactor * (0.8 + 0.4 * rr)) & 0xfff0;
+    st.intensity[i] = iv > 65520 ? 65520 : iv;
     st.rn[i] = rn; st.nr[i] = nr;
     st.sdf[i] = this.pSdf; st.eof[i] = this.pEof; st.cls[i] = cls; st.ovl[i] = this.pOvl;
     st.angle[i] = this.pAngle; st.psid[i] = this.pPsid; st.gps[i] = this.pGps;
+    // Colour comes from an 8-bit orthophoto: a texture varying over ~2 m, a little pixel noise, scaled by 256.
     const rf = rr * 4096 - Math.floor(rr * 4096); // low bits of the same draw: independent enough
-    const f = (0.85 + 0.3 * rf) * 257;
-    let r = ((rgb >>> 16) & 255) * f, g = ((rgb >>> 8) & 255) * f, b = (rgb & 255) * f;
-    st.red[i] = r > 65535 ? 65535 : r; st.green[i] = g > 65535 ? 65535 : g; st.blue[i] = b > 65535 ? 65535 : b;
+    const f = 0.85 + 0.3 * (0.5 + 0.5 * valueNoise(x * 0.5, y * 0.5, 0x5eed)) + 0.03 * (rf - 0.5);
+    const r = ((rgb >>> 16) & 255) * f, g = ((rgb >>> 8) & 255) * f, b = (rgb & 255) * f;
+    st.red[i] = (r > 255 ? 255 : r) << 8; st.green[i] = (g > 255 ? 255 : g) << 8; st.blue[i] = (b > 255 ? 255 : b) << 8;
   }
 
   private vegClass(hag: number): number {

@@ -6,7 +6,7 @@
  * strips, scan lines, pulses on a jittered grid, 1–4 returns per pulse). Output is streamed
  * as struct-of-arrays PointChunks in acquisition order, so memory stays bounded at any size.
  */
-import type { PointChunk } from '../../las/src/types.ts';
+import type { PointChunk } from '@vantage/las';
 import { makePlan, streamChunks, CLASS, NOISE_FRACTION } from './generate.ts';
 import {
   CELL, MAX_OBJECT_HEIGHT, SceneModel, buildingPolygon, defaultExtent, insideBuilding, stockpilePolygons,

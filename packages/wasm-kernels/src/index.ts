@@ -1,0 +1,16 @@
+export { loadKernel, LodKernel, KnnKernel, type KernelMap, type LodExports, type KnnExports } from './kernels.ts';
+export {
+  compileKernel,
+  instantiateKernel,
+  defaultKernelUrl,
+  KernelNotBuiltError,
+  WasmExitError,
+  type KernelName,
+  type LoadKernelOptions,
+  type BaseExports,
+  type RawInstance,
+} from './loader.ts';
+export { WasmHeap, HeapArray, HeapScope, type TypedArray, type TypedArrayCtor } from './heap.ts';
+export type { Box3, Vec3Tuple } from './reference.ts';
+/** Plain TypeScript implementations (test oracle / fallback when wasm is unavailable). */
+export * as reference from './reference.ts';
