@@ -25,3 +25,4 @@ if [ ! -f node_modules/.package-lock.json ] || [ package-lock.json -nt node_modu
 fi
 
 bash wasm/build.sh
+node scripts/build-workers.mjs

@@ -74,13 +74,15 @@ async function info(file: string, o: { json?: boolean; counts?: boolean }): Prom
     ...(o.counts !== false ? { classCounts, returnCounts: Object.fromEntries([...returns].sort((a, b) => a[0] - b[0])) } : {}),
   };
   out(!!o.json, data, () => {
+    const dec = h.scale.map((sc) => Math.max(0, Math.min(12, Math.ceil(-Math.log10(sc) - 1e-9))));
+    const b = (a: number, v: number): string => v.toFixed(dec[a]);
     const lines = [
       `${data.file}`,
       `  LAS ${data.version}, point format ${h.pointFormat} (${h.recordLength} bytes)${h.compressed ? ', LAZ' : ''}${h.copc ? ' (COPC)' : ''}`,
       `  points       ${fmt(h.pointCount)}`,
-      `  bounds       x ${h.min[0]} … ${h.max[0]}`,
-      `               y ${h.min[1]} … ${h.max[1]}`,
-      `               z ${h.min[2]} … ${h.max[2]}`,
+      `  bounds       x ${b(0, h.min[0])} … ${b(0, h.max[0])}`,
+      `               y ${b(1, h.min[1])} … ${b(1, h.max[1])}`,
+      `               z ${b(2, h.min[2])} … ${b(2, h.max[2])}`,
       `  scale        ${h.scale.join(' ')}   offset ${h.offset.join(' ')}`,
       `  CRS          ${crsLine(h)}`,
       `  software     ${h.generatingSoftware || '-'} / ${h.systemIdentifier || '-'}`,
@@ -159,7 +161,10 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
   for (const f of files) if (!fs.existsSync(f)) throw new Error(`${f}: no such file`);
   // One dataset per file, unless --dataset joins them.
   const groups = o.dataset ? [{ id: o.dataset, files }] : files.map((f) => ({ id: datasetIdFrom(f), files: [f] }));
-  const results = [];
+  const results: {
+    id: string; points: number; nodes: number; depth: number; bytes: number; bytesPerPoint: number; seconds: number;
+    pointsPerSecond: number; peakRss: number; frame: string; quadKey: string; crsWarning?: string;
+  }[] = [];
   for (const g of groups) {
     let bar: Progress | undefined;
     let phase = '';

@@ -44,11 +44,17 @@ interface Work {
 }
 
 export function buildTree(input: TreeInput): BuiltNode[] {
-  const { x, y, z, count } = input;
+  const { count } = input;
+  // Coordinates travel with the permutation, so every pass reads memory in order.
+  const x = Int32Array.from(input.x.subarray(0, count));
+  const y = Int32Array.from(input.y.subarray(0, count));
+  const z = Int32Array.from(input.z.subarray(0, count));
   const perm = new Uint32Array(count);
   for (let i = 0; i < count; i++) perm[i] = i;
-  const tmp = new Uint32Array(count);
+  const tp = new Uint32Array(count);
+  const tx = new Int32Array(count), ty = new Int32Array(count), tz = new Int32Array(count);
   const counts = new Int32Array(8);
+  const oct = new Uint8Array(count);
 
   const root: Work = { key: input.rootKey, level: input.rootLevel, bits: input.sideBits, start: 0, end: count, children: [], childMask: 0 };
   const stack: Work[] = [root];
@@ -59,19 +65,22 @@ export function buildTree(input: TreeInput): BuiltNode[] {
     const b = w.bits - 1;
     counts.fill(0);
     for (let i = w.start; i < w.end; i++) {
-      const p = perm[i];
-      counts[(((x[p] >> b) & 1) << 2) | (((y[p] >> b) & 1) << 1) | ((z[p] >> b) & 1)]++;
+      const o = (((x[i] >> b) & 1) << 2) | (((y[i] >> b) & 1) << 1) | ((z[i] >> b) & 1);
+      oct[i] = o;
+      counts[o]++;
     }
     const offs = new Int32Array(8);
     let acc = w.start;
     for (let o = 0; o < 8; o++) { offs[o] = acc; acc += counts[o]; }
     const starts = offs.slice();
     for (let i = w.start; i < w.end; i++) {
-      const p = perm[i];
-      const o = (((x[p] >> b) & 1) << 2) | (((y[p] >> b) & 1) << 1) | ((z[p] >> b) & 1);
-      tmp[offs[o]++] = p;
+      const d = offs[oct[i]]++;
+      tp[d] = perm[i]; tx[d] = x[i]; ty[d] = y[i]; tz[d] = z[i];
     }
-    perm.set(tmp.subarray(w.start, w.end), w.start);
+    perm.set(tp.subarray(w.start, w.end), w.start);
+    x.set(tx.subarray(w.start, w.end), w.start);
+    y.set(ty.subarray(w.start, w.end), w.start);
+    z.set(tz.subarray(w.start, w.end), w.start);
     for (let o = 0; o < 8; o++) {
       if (!counts[o]) continue;
       const c: Work = { key: w.key + o, level: w.level + 1, bits: b, start: starts[o], end: starts[o] + counts[o], children: [], childMask: 0 };
@@ -81,8 +90,6 @@ export function buildTree(input: TreeInput): BuiltNode[] {
     }
   }
 
-  // owner[i] = level of the node that holds point perm-index i (leaves hold everything at first).
-  const owner = new Uint8Array(count);
   const post: Work[] = [];
   const order: Work[] = [root];
   while (order.length) {
@@ -91,8 +98,13 @@ export function buildTree(input: TreeInput): BuiltNode[] {
     for (const c of w.children) order.push(c);
   }
   post.reverse(); // children before parents
-  for (const w of post) if (!w.children.length) owner.fill(w.level, w.start, w.end);
 
+  // held: positions (into perm) each node holds. Leaves hold their whole range; an inner node takes its
+  // sample from what its children hold, so upper levels only look at the (small) samples below them.
+  const held = new Map<Work, Uint32Array>();
+  // taken[i] = serial of the node that took position i from its children (0: none yet).
+  const taken = new Uint32Array(count);
+  let serial = 0;
   const g = input.gridSize;
   const gBits = Math.log2(g);
   const cells = g * g * g;
@@ -101,41 +113,54 @@ export function buildTree(input: TreeInput): BuiltNode[] {
   const touched = new Int32Array(Math.min(cells, count));
 
   for (const w of post) {
-    if (!w.children.length) continue;
-    const childLevel = w.level + 1;
-    // Grid cell size in integer units: side / g (at least one unit).
+    if (!w.children.length) {
+      const h = new Uint32Array(w.end - w.start);
+      for (let i = 0; i < h.length; i++) h[i] = w.start + i;
+      held.set(w, h);
+      continue;
+    }
+    serial++;
     const cellBits = Math.max(0, w.bits - gBits);
-    const half = cellBits > 0 ? 2 ** (cellBits - 1) : 0.5;
+    const cs = 2 ** cellBits;
+    const centre = cellBits > 0 ? cs / 2 - 0.5 : 0;
     const mask = (2 ** w.bits) - 1;
     let nt = 0;
-    for (let i = w.start; i < w.end; i++) {
-      if (owner[i] !== childLevel) continue;
-      const p = perm[i];
-      const lx = x[p] & mask, ly = y[p] & mask, lz = z[p] & mask;
-      const cx = lx >> cellBits, cy = ly >> cellBits, cz = lz >> cellBits;
-      const cell = (((cx << gBits) | cy) << gBits) | cz;
-      const dx = lx - (cx * 2 ** cellBits + half - 0.5);
-      const dy = ly - (cy * 2 ** cellBits + half - 0.5);
-      const dz = lz - (cz * 2 ** cellBits + half - 0.5);
-      const d = dx * dx + dy * dy + dz * dz;
-      const cur = best[cell];
-      if (cur < 0) { best[cell] = i; bestD[cell] = d; touched[nt++] = cell; }
-      else if (d < bestD[cell]) { best[cell] = i; bestD[cell] = d; }
+    for (const c of w.children) {
+      const h = held.get(c)!;
+      for (let k = 0; k < h.length; k++) {
+        const i = h[k];
+        const lx = x[i] & mask, ly = y[i] & mask, lz = z[i] & mask;
+        const cx = lx >> cellBits, cy = ly >> cellBits, cz = lz >> cellBits;
+        const cell = (((cx << gBits) | cy) << gBits) | cz;
+        const dx = lx - (cx * cs + centre), dy = ly - (cy * cs + centre), dz = lz - (cz * cs + centre);
+        const d = dx * dx + dy * dy + dz * dz;
+        const cur = best[cell];
+        if (cur < 0) { best[cell] = i; bestD[cell] = d; touched[nt++] = cell; }
+        else if (d < bestD[cell]) { best[cell] = i; bestD[cell] = d; }
+      }
     }
+    const mine = new Uint32Array(nt);
     for (let t = 0; t < nt; t++) {
       const cell = touched[t];
-      owner[best[cell]] = w.level;
+      const i = best[cell];
+      mine[t] = i;
+      taken[i] = serial;
       best[cell] = -1;
+    }
+    held.set(w, mine);
+    for (const c of w.children) {
+      const h = held.get(c)!;
+      let k2 = 0;
+      for (let k = 0; k < h.length; k++) if (taken[h[k]] !== serial) h[k2++] = h[k];
+      held.set(c, h.subarray(0, k2));
     }
   }
 
   const out: BuiltNode[] = [];
   for (const w of post) {
-    let n = 0;
-    for (let i = w.start; i < w.end; i++) if (owner[i] === w.level) n++;
-    const pts = new Uint32Array(n);
-    let k = 0;
-    for (let i = w.start; i < w.end; i++) if (owner[i] === w.level) pts[k++] = perm[i];
+    const h = held.get(w)!;
+    const pts = new Uint32Array(h.length);
+    for (let k = 0; k < h.length; k++) pts[k] = perm[h[k]];
     pts.sort(); // input order: keeps acquisition order for the codec's deltas
     out.push({ key: w.key, level: w.level, sideBits: w.bits, points: pts, childMask: w.childMask, leaf: !w.children.length });
   }

@@ -45,9 +45,27 @@ function asBytes(a: TypedArray): Uint8Array {
   return new Uint8Array(a.buffer, a.byteOffset, a.byteLength);
 }
 
-/** Splits n elements of `size` bytes into byte planes. */
+/** Splits n elements of `size` bytes into byte planes (reading each element once through a wide view). */
 function shuffle(src: Uint8Array, size: number, n: number, dst: Uint8Array, at: number): void {
   if (size === 1) { dst.set(src.subarray(0, n), at); return; }
+  if (size === 2 && src.byteOffset % 2 === 0) {
+    const v = new Uint16Array(src.buffer, src.byteOffset, n);
+    const lo = at, hi = at + n;
+    for (let i = 0; i < n; i++) { const x = v[i]; dst[lo + i] = x; dst[hi + i] = x >>> 8; }
+    return;
+  }
+  if ((size === 4 || size === 8) && src.byteOffset % 4 === 0) {
+    const words = size >> 2;
+    const v = new Uint32Array(src.buffer, src.byteOffset, n * words);
+    for (let w = 0; w < words; w++) {
+      const p0 = at + 4 * w * n, p1 = p0 + n, p2 = p1 + n, p3 = p2 + n;
+      for (let i = 0, j = w; i < n; i++, j += words) {
+        const x = v[j];
+        dst[p0 + i] = x; dst[p1 + i] = x >>> 8; dst[p2 + i] = x >>> 16; dst[p3 + i] = x >>> 24;
+      }
+    }
+    return;
+  }
   for (let b = 0; b < size; b++) {
     const base = at + b * n;
     for (let i = 0, j = b; i < n; i++, j += size) dst[base + i] = src[j];
@@ -63,20 +81,45 @@ function unshuffle(src: Uint8Array, at: number, size: number, n: number, dst: Ui
 }
 
 /** Delta + zigzag of 8/16/32-bit integers into an unsigned array of the same width. */
-function deltaEncode(a: TypedArray, type: ScalarType): TypedArray {
-  const n = a.length;
-  const bits = SCALAR_SIZE[type] * 8;
-  const out = allocArray(type.replace('i', 'u') as ScalarType, n) as Uint8Array | Uint16Array | Uint32Array;
-  const src = a as Int32Array;
+function deltaEncode(a: TypedArray, type: ScalarType, n = a.length): TypedArray {
+  const out = allocArray(type.replace('i', 'u') as ScalarType, n);
+  // One specialised loop per width: a loop shared by all array types is megamorphic and slow.
+  switch (type) {
+    case 'u8': case 'i8': deltaZigzag8(a as Uint8Array, out as Uint8Array, n); break;
+    case 'u16': case 'i16': deltaZigzag16(new Int16Array(a.buffer, a.byteOffset, n), out as Uint16Array, n); break;
+    default: deltaZigzag32(new Int32Array(a.buffer, a.byteOffset, n), out as Uint32Array, n);
+  }
+  return out;
+}
+
+function deltaZigzag8(src: Uint8Array | Int8Array, out: Uint8Array, n: number): void {
   let prev = 0;
   for (let i = 0; i < n; i++) {
     const v = src[i];
-    let d = (v - prev) | 0;
-    if (bits < 32) d = (d << (32 - bits)) >> (32 - bits); // wrap into the type's range
-    out[i] = ((d << 1) ^ (d >> 31)) >>> 0;
+    const d = ((v - prev) << 24) >> 24;
+    out[i] = (d << 1) ^ (d >> 31);
     prev = v;
   }
-  return out;
+}
+
+function deltaZigzag16(src: Int16Array, out: Uint16Array, n: number): void {
+  let prev = 0;
+  for (let i = 0; i < n; i++) {
+    const v = src[i];
+    const d = ((v - prev) << 16) >> 16;
+    out[i] = (d << 1) ^ (d >> 31);
+    prev = v;
+  }
+}
+
+function deltaZigzag32(src: Int32Array, out: Uint32Array, n: number): void {
+  let prev = 0;
+  for (let i = 0; i < n; i++) {
+    const v = src[i];
+    const d = (v - prev) | 0;
+    out[i] = (d << 1) ^ (d >> 31);
+    prev = v;
+  }
 }
 
 function deltaDecode(enc: TypedArray, type: ScalarType): TypedArray {
@@ -152,12 +195,11 @@ function chooseTransform(name: string, a: TypedArray, type: ScalarType): { trans
   }
   if (type === 'f32' || type === 'f64' || a.length < 2) return { transform: RAW, encoded: a };
   const size = SCALAR_SIZE[type];
-  const d = deltaEncode(a, type);
   // A contiguous sample is enough to tell which coding wins.
-  const m = Math.min(a.length, 8192);
+  const m = Math.min(a.length, 2048);
   const rawBits = planeEntropy(asBytes(a), size, m);
-  const deltaBits = planeEntropy(asBytes(d), size, m);
-  return deltaBits < rawBits * 0.97 ? { transform: DELTA, encoded: d } : { transform: RAW, encoded: a };
+  const deltaBits = planeEntropy(asBytes(deltaEncode(a, type, m)), size, m);
+  return deltaBits < rawBits * 0.97 ? { transform: DELTA, encoded: deltaEncode(a, type) } : { transform: RAW, encoded: a };
 }
 
 /** Encodes columns into one uncompressed, compressor-friendly buffer. */

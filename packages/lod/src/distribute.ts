@@ -64,17 +64,34 @@ export class Distributor {
     const [ox, oy, oz] = this.origin;
     const s = this.shift;
     const lim = this.dim - 1;
+    const side = this.side;
+    // Consecutive records usually fall in the same cell (scan order): copy them as one run.
+    let run: Cell | undefined;
+    let runStart = 0;
     for (let i = 0, p = 0; i < count; i++, p += rl) {
       const rx = dv.getInt32(p, true) - ox, ry = dv.getInt32(p + 4, true) - oy, rz = dv.getInt32(p + 8, true) - oz;
-      const side = this.side;
       if (rx < 0 || ry < 0 || rz < 0 || rx >= side || ry >= side || rz >= side) {
-        throw new Error(`point ${i} of a batch lies outside the dataset cube (header bounds are wrong?); rerun with --scan-bounds`);
+        throw new Error(`point ${i} of a batch lies outside the dataset cube (header bounds are wrong?)`);
       }
       const c = this.cellFor(Math.min(lim, rx >> s), Math.min(lim, ry >> s), Math.min(lim, rz >> s));
+      if (c !== run) {
+        if (run) this.append(run, records, runStart, p);
+        run = c;
+        runStart = p;
+      }
+    }
+    if (run) this.append(run, records, runStart, count * rl);
+  }
+
+  private append(c: Cell, records: Uint8Array, from: number, to: number): void {
+    const rl = this.layout.recordLength;
+    while (from < to) {
       if (c.fill + rl > c.buf.length) this.grow(c, rl);
-      c.buf.set(records.subarray(p, p + rl), c.fill);
-      c.fill += rl;
-      c.count++;
+      const take = Math.min(to - from, Math.floor((c.buf.length - c.fill) / rl) * rl);
+      c.buf.set(records.subarray(from, from + take), c.fill);
+      c.fill += take;
+      c.count += take / rl;
+      from += take;
     }
   }
 

@@ -1,12 +1,13 @@
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
-import { openPointFile, type LasHeader } from '@vantage/las';
+import { Worker } from 'node:worker_threads';
+import { openPointFile, type LasHeader, type PointFileReader } from '@vantage/las';
 import { footprintOf, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
 import { buildTree } from './build.ts';
 import { encodeNodes, keyOrigin, relativeCoords, updateRanges, type ChunkResult, type ChunkTask, type DatasetLayout, type EncodedNode } from './chunk.ts';
 import { Distributor, splitCell, type Cell } from './distribute.ts';
-import { WorkerPool } from './pool.ts';
+import { WorkerPool, workerEntry } from './pool.ts';
 
 export interface IngestProgress {
   phase: 'scan' | 'distribute' | 'split' | 'build' | 'top' | 'publish';
@@ -81,7 +82,7 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
   const workers = Math.max(1, opts.workers ?? Math.min(os.availableParallelism(), 8));
   const gridSize = opts.gridSize ?? 128;
 
-  const readers = [];
+  const readers: PointFileReader[] = [];
   for (const f of files) readers.push(await openPointFile(f));
   const store = Store.open(storeDir);
   const id = opts.id ?? datasetIdFrom(files[0]);
@@ -108,10 +109,8 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     if (cubeBits > 31) throw new Error(`Dataset extent of ${extent} grid units is too large for 32-bit coordinates; check the header bounds and scale`);
 
     // Chunks must fit the budget with every worker busy, and be small enough to keep all workers busy.
-    const maxChunkPoints = Math.max(50_000, Math.min(
-      Math.floor((memory * 0.6) / workers / bytesPerChunkPoint(h0.recordLength)),
-      Math.ceil(totalPoints / (workers * 4)),
-    ));
+    const memChunk = Math.max(50_000, Math.floor((memory * 0.6) / workers / bytesPerChunkPoint(h0.recordLength)));
+    const maxChunkPoints = Math.min(memChunk, Math.max(1_000_000, Math.ceil(totalPoints / (workers * 3))));
     const layout: DatasetLayout = {
       pointFormat: h0.pointFormat, recordLength: h0.recordLength, dimensions: h0.dimensions,
       scale, offset, cubeMin: imin, cubeBits, gridSize,
@@ -121,22 +120,30 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     let level = 0;
     while (totalPoints / 4 ** level > maxChunkPoints / 2 && level < 10) level++;
     level = Math.min(level, cubeBits);
+    // Start the build workers now: loading their code overlaps with reading the input.
+    if (workers > 1 && totalPoints > maxChunkPoints) pool = new WorkerPool<ChunkTask, ChunkResult>(workerEntry('worker'), workers);
     const spillDir = path.join(work, 'spill');
     const maxBuffered = Math.max(16 << 20, Math.floor(memory * 0.25));
     const dist = new Distributor(layout, level, spillDir, maxBuffered);
     let done = 0;
     for (const r of readers) {
       const h = r.header;
-      for await (const batch of r.records({ maxPoints: 1 << 18 })) {
-        regrid(batch.data, batch.count, h.recordLength, h, layout);
+      const take = (data: Uint8Array, count: number): void => {
+        regrid(data, count, h.recordLength, h, layout);
         try {
-          dist.add(batch.data, batch.count);
+          dist.add(data, count);
         } catch (e) {
           throw new Error(`${h.path}: ${(e as Error).message}`);
         }
-        done += batch.count;
+        done += count;
         progress({ phase: 'distribute', done, total: totalPoints, unit: 'points' });
         sampleRss();
+      };
+      if (r.lazChunks && r.lazChunks.length > 1 && workers > 1) {
+        // LAZ decoding is the slow part of reading: split the chunk table between workers.
+        await decodeInParallel(h.path, r.lazChunks.length, Math.min(workers, r.lazChunks.length), take);
+      } else {
+        for await (const batch of r.records({ maxPoints: 1 << 18 })) take(batch.data, batch.count);
       }
       await r.close();
     }
@@ -177,7 +184,7 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     const useWorkers = workers > 1 && chunks.length > 1;
     const runChunk = async (task: ChunkTask): Promise<ChunkResult> => {
       if (useWorkers) {
-        pool ??= new WorkerPool<ChunkTask, ChunkResult>(new URL('./worker-entry.mjs', import.meta.url), Math.min(workers, chunks.length));
+        pool ??= new WorkerPool<ChunkTask, ChunkResult>(workerEntry('worker'), workers);
         return pool.run(task);
       }
       const { processChunk } = await import('./chunk.ts');
@@ -273,5 +280,34 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     for (const r of readers) await r.close().catch(() => {});
     fs.rmSync(work, { recursive: true, force: true });
     store.close();
+  }
+}
+
+/** Decodes a LAZ file's chunks in `n` workers, handing each batch of records to `take` as it arrives. */
+async function decodeInParallel(file: string, chunkCount: number, n: number, take: (data: Uint8Array, count: number) => void): Promise<void> {
+  const workers: Worker[] = [];
+  try {
+    await Promise.all(Array.from({ length: n }, (_, i) => new Promise<void>((resolve, reject) => {
+      const w = new Worker(workerEntry('decode-worker'));
+      workers.push(w);
+      // Contiguous ranges keep each worker's output in file order.
+      const range: [number, number] = [Math.floor((chunkCount * i) / n), Math.floor((chunkCount * (i + 1)) / n)];
+      w.on('message', (m: { type: 'batch'; count: number; data: Uint8Array } | { type: 'done' } | { type: 'error'; error: string }) => {
+        if (m.type === 'batch') {
+          try {
+            take(m.data, m.count);
+            w.postMessage({ type: 'ack' });
+          } catch (e) {
+            reject(e);
+          }
+        } else if (m.type === 'done') resolve();
+        else reject(new Error(m.error));
+      });
+      w.on('error', reject);
+      w.on('exit', (code) => { if (code) reject(new Error(`LAZ decode worker exited with code ${code}`)); });
+      w.postMessage({ type: 'decode', file, range, window: 4 });
+    })));
+  } finally {
+    await Promise.all(workers.map((w) => w.terminate()));
   }
 }

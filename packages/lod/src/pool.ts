@@ -1,4 +1,26 @@
+import fs from 'node:fs';
+import path from 'node:path';
+import { fileURLToPath } from 'node:url';
 import { Worker } from 'node:worker_threads';
+
+const here = path.dirname(fileURLToPath(import.meta.url));
+const SOURCE_DIRS = ['.', '../../las/src', '../../laz-encode/src'].map((d) => path.join(here, d));
+
+/**
+ * Entry file of a worker: the bundle from scripts/build-workers.mjs when it is newer than every
+ * source it contains, else a small .mjs that loads the TypeScript through tsx (slower to start).
+ */
+export function workerEntry(name: 'worker' | 'decode-worker'): URL {
+  const bundle = path.join(here, '../dist', `${name}.mjs`);
+  try {
+    const built = fs.statSync(bundle).mtimeMs;
+    const fresh = SOURCE_DIRS.every((d) => fs.readdirSync(d).every((f) => fs.statSync(path.join(d, f)).mtimeMs <= built));
+    if (fresh) return new URL(`../dist/${name}.mjs`, import.meta.url);
+  } catch {
+    // no bundle: fall through to the TypeScript entry
+  }
+  return new URL(name === 'worker' ? './worker-entry.mjs' : './decode-entry.mjs', import.meta.url);
+}
 
 /** A fixed pool of worker threads; the entry is a small .mjs that loads the TypeScript worker through tsx. */
 export class WorkerPool<T, R> {
