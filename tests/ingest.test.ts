@@ -72,13 +72,15 @@ function checkStore(store: Store, meta: DatasetMeta, header: LasHeader): string[
 describe('LOD ingest on real data', () => {
   const cases = [
     { file: 'pdal/autzen_trim.las', points: 110_000, maxLeafPoints: 4_000, gridSize: 32 },
-    { file: 'pdal/las_with_several_extra_byte_bloc.laz', points: 697_721, maxLeafPoints: 40_000, gridSize: 64 },
+    // A small budget forces many chunks, splitting of cells and merges of the upper levels.
+    { file: 'pdal/las_with_several_extra_byte_bloc.laz', points: 697_721, maxLeafPoints: 20_000, gridSize: 64, memory: 24 * 2 ** 20 },
     { file: 'laspy/simple1_4.las', points: 22_600, maxLeafPoints: 1_000, gridSize: 16 },
+    { file: 'pdal/lone-star.copc.laz', points: 518_862, maxLeafPoints: 30_000, gridSize: 128 },
   ];
   for (const c of cases) {
     it(`${c.file}: every point in exactly one node, inside its node, attributes intact`, async () => {
       const storeDir = path.join(tmp, `real-${path.basename(c.file)}`);
-      const res = await ingest(storeDir, [sharedData(c.file)], { maxLeafPoints: c.maxLeafPoints, gridSize: c.gridSize, workers: 2 });
+      const res = await ingest(storeDir, [sharedData(c.file)], { maxLeafPoints: c.maxLeafPoints, gridSize: c.gridSize, workers: 2, memory: c.memory });
       expect(res.dataset.pointCount).toBe(c.points);
       expect(res.dataset.depth).toBeGreaterThan(1);
       const src = await sourceRecords(sharedData(c.file));

@@ -161,11 +161,29 @@ export function encodeNodes(layout: DatasetLayout, records: Uint8Array, count: n
 }
 
 export interface ChunkTask {
+  kind: 'chunk';
   key: string;
   spillPath: string;
   count: number;
   layout: DatasetLayout;
 }
+
+/**
+ * One step of the upper levels: the points still held by sibling subtree roots, to be subsampled
+ * into their parent. Children at `key + digit`; with no children the node is the dataset root.
+ */
+export interface MergeTask {
+  kind: 'merge';
+  key: string;
+  records: Uint8Array;
+  count: number;
+  children: { key: string; childMask: number }[];
+  /** Child mask of `key` itself when it has no children in this task (the final root). */
+  childMask?: number;
+  layout: DatasetLayout;
+}
+
+export type BuildTask = ChunkTask | MergeTask;
 
 /** Builds the subtree of one chunk, all but its root's points encoded; the root's are handed back. */
 export function processChunk(task: ChunkTask): ChunkResult {
@@ -198,4 +216,42 @@ export function processChunk(task: ChunkTask): ChunkResult {
     rootRecords.set(records.subarray(p, p + rl), i * rl);
   }
   return { key, nodes, rootRecords, rootCount: root.points.length, rootChildMask: root.childMask, ranges };
+}
+
+/** Subsamples sibling roots into their parent; encodes the siblings and hands the parent's points back. */
+export function mergeRoots(task: MergeTask): ChunkResult {
+  const { layout, key, count, records } = task;
+  const rl = layout.recordLength;
+  const level = key.length - 1;
+  const { x, y, z } = relativeCoords(records, count, rl, keyOrigin(layout, key));
+  const masks = new Map(task.children.map((c) => [c.key, c.childMask]));
+  const built = buildTree({
+    x, y, z, count, rootKey: key, rootLevel: level, sideBits: layout.cubeBits - level, gridSize: layout.gridSize,
+    shouldSplit: (k) => k === key && masks.size > 0,
+  });
+  for (const b of built) {
+    // Siblings keep the structure below them; only the final root is encoded here.
+    const m = b.key === key ? (masks.size ? undefined : task.childMask) : masks.get(b.key);
+    if (m !== undefined) { b.childMask = m; b.leaf = m === 0; }
+  }
+  const finalRoot = masks.size === 0;
+  const { nodes, ranges } = encodeNodes(layout, records, count, built, finalRoot ? undefined : key);
+  const root = built.find((b) => b.key === key)!;
+  let rootRecords = new Uint8Array(0);
+  let rootCount = 0;
+  if (!finalRoot) {
+    rootRecords = new Uint8Array(root.points.length * rl);
+    for (let i = 0; i < root.points.length; i++) {
+      const p = root.points[i] * rl;
+      rootRecords.set(records.subarray(p, p + rl), i * rl);
+    }
+    rootCount = root.points.length;
+  }
+  let childMask = 0;
+  for (const c of task.children) childMask |= 1 << (c.key.charCodeAt(c.key.length - 1) - 48);
+  return { key, nodes, rootRecords, rootCount, rootChildMask: finalRoot ? (task.childMask ?? 0) : childMask, ranges };
+}
+
+export function runTask(task: BuildTask): ChunkResult {
+  return task.kind === 'chunk' ? processChunk(task) : mergeRoots(task);
 }

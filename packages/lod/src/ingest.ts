@@ -4,8 +4,7 @@ import path from 'node:path';
 import { Worker } from 'node:worker_threads';
 import { openPointFile, type LasHeader, type PointFileReader } from '@vantage/las';
 import { footprintOf, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
-import { buildTree } from './build.ts';
-import { encodeNodes, keyOrigin, relativeCoords, updateRanges, type ChunkResult, type ChunkTask, type DatasetLayout, type EncodedNode } from './chunk.ts';
+import { keyOrigin, runTask, updateRanges, type BuildTask, type ChunkResult, type DatasetLayout, type EncodedNode } from './chunk.ts';
 import { Distributor, splitCell, type Cell } from './distribute.ts';
 import { WorkerPool, workerEntry } from './pool.ts';
 
@@ -89,7 +88,7 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
   if (!/^[a-z0-9][a-z0-9-]{0,63}$/.test(id)) throw new Error(`Invalid dataset id "${id}": use lowercase letters, digits and '-'`);
   const jobId = store.beginJob(id, files.map((f) => path.resolve(f)));
   const work = store.makeWorkDir(`ingest-${id}`);
-  let pool: WorkerPool<ChunkTask, ChunkResult> | undefined;
+  let pool: WorkerPool<BuildTask, ChunkResult> | undefined;
   try {
     const h0 = readers[0].header;
     for (const r of readers.slice(1)) {
@@ -121,7 +120,7 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     while (totalPoints / 4 ** level > maxChunkPoints / 2 && level < 10) level++;
     level = Math.min(level, cubeBits);
     // Start the build workers now: loading their code overlaps with reading the input.
-    if (workers > 1 && totalPoints > maxChunkPoints) pool = new WorkerPool<ChunkTask, ChunkResult>(workerEntry('worker'), workers);
+    if (workers > 1 && totalPoints > maxChunkPoints) pool = new WorkerPool<BuildTask, ChunkResult>(workerEntry('worker'), workers);
     const spillDir = path.join(work, 'spill');
     const maxBuffered = Math.max(16 << 20, Math.floor(memory * 0.25));
     const dist = new Distributor(layout, level, spillDir, maxBuffered);
@@ -179,57 +178,64 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
       offsetBytes += n.payload.length;
     };
     const ranges: Record<string, [number, number]> = {};
-    const roots: ChunkResult[] = [];
-    let chunksDone = 0;
     const useWorkers = workers > 1 && chunks.length > 1;
-    const runChunk = async (task: ChunkTask): Promise<ChunkResult> => {
+    const run = async (task: BuildTask): Promise<ChunkResult> => {
       if (useWorkers) {
-        pool ??= new WorkerPool<ChunkTask, ChunkResult>(workerEntry('worker'), workers);
+        pool ??= new WorkerPool<BuildTask, ChunkResult>(workerEntry('worker'), workers);
         return pool.run(task);
       }
-      const { processChunk } = await import('./chunk.ts');
-      return processChunk(task);
+      return runTask(task);
     };
-    await Promise.all(chunks.map(async (c) => {
-      const r = await runChunk({ key: c.key, spillPath: c.spillPath, count: c.count, layout });
-      fs.rmSync(c.spillPath, { force: true });
+    const take = (r: ChunkResult): void => {
       for (const n of r.nodes) writeNode(n);
       for (const [k, v] of Object.entries(r.ranges)) updateRanges(ranges, { [k]: new Float64Array(v) });
+      sampleRss();
+    };
+    let roots: ChunkResult[] = [];
+    let chunksDone = 0;
+    await Promise.all(chunks.map(async (c) => {
+      const r = await run({ kind: 'chunk', key: c.key, spillPath: c.spillPath, count: c.count, layout });
+      fs.rmSync(c.spillPath, { force: true });
+      take(r);
       roots.push(r);
       chunksDone++;
       progress({ phase: 'build', done: chunksDone, total: chunks.length, unit: 'chunks' });
-      sampleRss();
     }));
+
+    // Upper levels, deepest first: siblings' remaining root points are subsampled into their parent,
+    // eight subtrees at a time, so memory stays bounded however many chunks there are.
+    progress({ phase: 'top', done: 0, total: 1, unit: 'chunks' });
+    const concat = (rs: ChunkResult[]): Uint8Array => {
+      const out = new Uint8Array(rs.reduce((s, r) => s + r.rootRecords.length, 0));
+      let at = 0;
+      for (const r of rs) { out.set(r.rootRecords, at); at += r.rootRecords.length; }
+      return out;
+    };
+    while (!(roots.length === 1 && roots[0].key === 'r')) {
+      const deepest = Math.max(...roots.map((r) => r.key.length));
+      const groups = new Map<string, ChunkResult[]>();
+      const next: ChunkResult[] = [];
+      for (const r of roots) {
+        if (r.key.length !== deepest) { next.push(r); continue; }
+        const parent = r.key.slice(0, -1);
+        groups.set(parent, [...(groups.get(parent) ?? []), r]);
+      }
+      const merged = await Promise.all([...groups].map(([parent, rs]) => run({
+        kind: 'merge', key: parent, records: concat(rs), count: rs.reduce((s, r) => s + r.rootCount, 0),
+        children: rs.map((r) => ({ key: r.key, childMask: r.rootChildMask })), layout,
+      })));
+      for (const m of merged) take(m);
+      roots = [...next, ...merged];
+    }
+    const root = roots[0];
+    take(await run({ kind: 'merge', key: 'r', records: root.rootRecords, count: root.rootCount, children: [], childMask: root.rootChildMask, layout }));
     await pool?.close();
     pool = undefined;
-
-    // Upper levels: subsample from the chunk roots' points, up to the dataset root.
-    progress({ phase: 'top', done: 0, total: 1, unit: 'chunks' });
-    const topCount = roots.reduce((s, r) => s + r.rootCount, 0);
-    const topRecords = new Uint8Array(topCount * layout.recordLength);
-    let at = 0;
-    for (const r of roots) { topRecords.set(r.rootRecords, at); at += r.rootRecords.length; }
-    const chunkKeys = new Set(roots.map((r) => r.key));
-    const prefixes = new Set<string>();
-    for (const k of chunkKeys) for (let i = 1; i < k.length; i++) prefixes.add(k.slice(0, i));
-    const rel = relativeCoords(topRecords, topCount, layout.recordLength, layout.cubeMin);
-    const top = buildTree({
-      ...rel, count: topCount, rootKey: 'r', rootLevel: 0, sideBits: cubeBits, gridSize,
-      shouldSplit: (k) => prefixes.has(k),
-    });
-    const enc = encodeNodes(layout, topRecords, topCount, top);
-    updateRanges(ranges, Object.fromEntries(Object.entries(enc.ranges).map(([k, v]) => [k, new Float64Array(v)])));
-    const rootMasks = new Map(roots.map((r) => [r.key, r.rootChildMask]));
-    for (const n of enc.nodes) {
-      const m = rootMasks.get(n.key);
-      if (m === undefined) writeNode(n);
-      else writeNode(n, m, m ? n.spacing : 0);
-    }
     fs.fsyncSync(fd);
     fs.closeSync(fd);
     fs.rmSync(spillDir, { recursive: true, force: true });
 
-    // Inner nodes above the chunks may have no points of their own; make sure every ancestor row exists.
+    // Inner nodes may have no points of their own (all taken by their parent); every ancestor row must exist.
     const have = new Set(records.map((r) => r.key));
     const masks = new Map<string, number>();
     for (const r of records) {
@@ -238,7 +244,11 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
         masks.set(parent, (masks.get(parent) ?? 0) | (1 << (r.key.charCodeAt(i - 1) - 48)));
       }
     }
-    for (const r of records) r.childMask |= masks.get(r.key) ?? 0;
+    // Masks come from the nodes that exist: a small leaf can lose all its points to its parent.
+    for (const r of records) {
+      r.childMask = masks.get(r.key) ?? 0;
+      if (!r.childMask) r.geometricError = 0;
+    }
     for (const [k, m] of masks) {
       if (have.has(k)) continue;
       const side = (2 ** (cubeBits - (k.length - 1))) * scale[0];

@@ -1,10 +1,10 @@
 import { parentPort } from 'node:worker_threads';
-import { processChunk, type ChunkTask } from './chunk.ts';
+import { runTask, type BuildTask } from './chunk.ts';
 
-// One chunk at a time; payloads go back as transferables.
-parentPort!.on('message', (msg: { id: number; task: ChunkTask }) => {
+// One task at a time; payloads go back as transferables.
+parentPort!.on('message', (msg: { id: number; task: BuildTask }) => {
   try {
-    const r = processChunk(msg.task);
+    const r = runTask(msg.task);
     const transfer = [r.rootRecords.buffer as ArrayBuffer, ...r.nodes.map((n) => n.payload.buffer as ArrayBuffer)];
     parentPort!.postMessage({ id: msg.id, result: r }, transfer);
   } catch (e) {
