@@ -1,7 +1,18 @@
 #!/usr/bin/env node
 // The CLI is TypeScript run through tsx, so the same sources serve the CLI, tests and workers.
+import { spawnSync } from 'node:child_process';
 import { register } from 'tsx/esm/api';
 
+// glibc serves big allocations with fresh mmap pages; faulting them in from several worker threads at
+// once serialises the threads on the kernel's mm lock (measured: 8x slower with two workers). Keeping
+// blocks up to 32 MiB on the heap lets freed memory be reused. The setting must exist at process start.
+if (!process.env.MALLOC_MMAP_THRESHOLD_ && process.platform === 'linux') {
+  const r = spawnSync(process.execPath, [...process.execArgv, ...process.argv.slice(1)], {
+    stdio: 'inherit',
+    env: { ...process.env, MALLOC_MMAP_THRESHOLD_: String(32 * 2 ** 20), MALLOC_TRIM_THRESHOLD_: String(256 * 2 ** 20) },
+  });
+  process.exit(r.status ?? (r.signal ? 128 : 1));
+}
 register();
 const { main } = await import('../src/main.ts');
 process.exitCode = await main(process.argv);

@@ -43,6 +43,17 @@ interface Work {
   childMask: number;
 }
 
+/**
+ * Per-thread scratch of the sampling grid (g³ cells: 24 MB for 128). Allocating it per call made
+ * worker threads fault in fresh pages concurrently, which serialises them on the kernel's mm lock.
+ * `best` is left all -1 after every node, so it can be reused as it is.
+ */
+let scratch: { g: number; best: Int32Array; bestD: Float64Array } | undefined;
+function gridScratch(g: number): { best: Int32Array; bestD: Float64Array } {
+  if (scratch?.g !== g) scratch = { g, best: new Int32Array(g * g * g).fill(-1), bestD: new Float64Array(g * g * g) };
+  return scratch;
+}
+
 export function buildTree(input: TreeInput): BuiltNode[] {
   const { count } = input;
   // Coordinates travel with the permutation, so every pass reads memory in order.
@@ -107,10 +118,8 @@ export function buildTree(input: TreeInput): BuiltNode[] {
   let serial = 0;
   const g = input.gridSize;
   const gBits = Math.log2(g);
-  const cells = g * g * g;
-  const best = new Int32Array(cells).fill(-1);
-  const bestD = new Float64Array(cells);
-  const touched = new Int32Array(Math.min(cells, count));
+  const { best, bestD } = gridScratch(g);
+  const touched = new Int32Array(Math.min(g * g * g, count));
 
   for (const w of post) {
     if (!w.children.length) {

@@ -33,8 +33,8 @@ export interface EncodedNode {
 export interface ChunkResult {
   key: string;
   nodes: EncodedNode[];
-  /** Records still held by the chunk's root, handed to the upper levels. */
-  rootRecords: Uint8Array;
+  /** File with the records still held by the subtree's root, handed to the upper levels. */
+  rootPath: string;
   rootCount: number;
   rootChildMask: number;
   ranges: Record<string, [number, number]>;
@@ -165,6 +165,8 @@ export interface ChunkTask {
   key: string;
   spillPath: string;
   count: number;
+  /** Where the root's remaining records go. */
+  rootPath: string;
   layout: DatasetLayout;
 }
 
@@ -175,8 +177,9 @@ export interface ChunkTask {
 export interface MergeTask {
   kind: 'merge';
   key: string;
-  records: Uint8Array;
-  count: number;
+  /** Root record files of the children (or of the final root itself). */
+  inputs: { path: string; count: number }[];
+  rootPath: string;
   children: { key: string; childMask: number }[];
   /** Child mask of `key` itself when it has no children in this task (the final root). */
   childMask?: number;
@@ -185,22 +188,44 @@ export interface MergeTask {
 
 export type BuildTask = ChunkTask | MergeTask;
 
+/** Reads record files one after the other into one buffer. */
+function readRecords(files: { path: string; count: number }[], rl: number): { records: Uint8Array; count: number } {
+  const count = files.reduce((s, f) => s + f.count, 0);
+  const records = new Uint8Array(count * rl);
+  let at = 0;
+  for (const f of files) {
+    const want = f.count * rl;
+    const fd = fs.openSync(f.path, 'r');
+    try {
+      let off = 0;
+      while (off < want) {
+        const n = fs.readSync(fd, records, at + off, Math.min(want - off, 1 << 26), off);
+        if (n <= 0) throw new Error(`${f.path} is shorter than its ${f.count} points`);
+        off += n;
+      }
+    } finally {
+      fs.closeSync(fd);
+    }
+    at += want;
+  }
+  return { records, count };
+}
+
+/** Writes the records a subtree root still holds, for the next level up. */
+function writeRootRecords(file: string, records: Uint8Array, points: Uint32Array, rl: number): void {
+  const out = new Uint8Array(points.length * rl);
+  for (let i = 0; i < points.length; i++) {
+    const p = points[i] * rl;
+    out.set(records.subarray(p, p + rl), i * rl);
+  }
+  fs.writeFileSync(file, out);
+}
+
 /** Builds the subtree of one chunk, all but its root's points encoded; the root's are handed back. */
 export function processChunk(task: ChunkTask): ChunkResult {
-  const { layout, key, count } = task;
+  const { layout, key } = task;
   const rl = layout.recordLength;
-  const records = new Uint8Array(count * rl);
-  const fd = fs.openSync(task.spillPath, 'r');
-  try {
-    let off = 0;
-    while (off < records.length) {
-      const n = fs.readSync(fd, records, off, Math.min(records.length - off, 1 << 26), off);
-      if (n <= 0) throw new Error(`Spill file ${task.spillPath} is shorter than its ${count} points`);
-      off += n;
-    }
-  } finally {
-    fs.closeSync(fd);
-  }
+  const { records, count } = readRecords([{ path: task.spillPath, count: task.count }], rl);
   const level = key.length - 1;
   const sideBits = layout.cubeBits - level;
   const { x, y, z } = relativeCoords(records, count, rl, keyOrigin(layout, key));
@@ -210,18 +235,15 @@ export function processChunk(task: ChunkTask): ChunkResult {
   });
   const { nodes, ranges } = encodeNodes(layout, records, count, built, key);
   const root = built.find((b) => b.key === key)!;
-  const rootRecords = new Uint8Array(root.points.length * rl);
-  for (let i = 0; i < root.points.length; i++) {
-    const p = root.points[i] * rl;
-    rootRecords.set(records.subarray(p, p + rl), i * rl);
-  }
-  return { key, nodes, rootRecords, rootCount: root.points.length, rootChildMask: root.childMask, ranges };
+  writeRootRecords(task.rootPath, records, root.points, rl);
+  return { key, nodes, rootPath: task.rootPath, rootCount: root.points.length, rootChildMask: root.childMask, ranges };
 }
 
 /** Subsamples sibling roots into their parent; encodes the siblings and hands the parent's points back. */
 export function mergeRoots(task: MergeTask): ChunkResult {
-  const { layout, key, count, records } = task;
+  const { layout, key } = task;
   const rl = layout.recordLength;
+  const { records, count } = readRecords(task.inputs, rl);
   const level = key.length - 1;
   const { x, y, z } = relativeCoords(records, count, rl, keyOrigin(layout, key));
   const masks = new Map(task.children.map((c) => [c.key, c.childMask]));
@@ -237,19 +259,15 @@ export function mergeRoots(task: MergeTask): ChunkResult {
   const finalRoot = masks.size === 0;
   const { nodes, ranges } = encodeNodes(layout, records, count, built, finalRoot ? undefined : key);
   const root = built.find((b) => b.key === key)!;
-  let rootRecords = new Uint8Array(0);
   let rootCount = 0;
   if (!finalRoot) {
-    rootRecords = new Uint8Array(root.points.length * rl);
-    for (let i = 0; i < root.points.length; i++) {
-      const p = root.points[i] * rl;
-      rootRecords.set(records.subarray(p, p + rl), i * rl);
-    }
+    writeRootRecords(task.rootPath, records, root.points, rl);
     rootCount = root.points.length;
   }
   let childMask = 0;
   for (const c of task.children) childMask |= 1 << (c.key.charCodeAt(c.key.length - 1) - 48);
-  return { key, nodes, rootRecords, rootCount, rootChildMask: finalRoot ? (task.childMask ?? 0) : childMask, ranges };
+  for (const f of task.inputs) fs.rmSync(f.path, { force: true });
+  return { key, nodes, rootPath: task.rootPath, rootCount, rootChildMask: finalRoot ? (task.childMask ?? 0) : childMask, ranges };
 }
 
 export function runTask(task: BuildTask): ChunkResult {

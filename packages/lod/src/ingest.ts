@@ -44,10 +44,16 @@ export function datasetIdFrom(file: string): string {
   return id || 'dataset';
 }
 
-/** Per-point memory of a chunk in a worker: records, columns, coordinates, indices, payloads. */
+/** Per-point memory of a chunk in a worker: records, coordinates, sort buffers, columns, gathered and encoded copies. */
 function bytesPerChunkPoint(recordLength: number): number {
-  return recordLength * 3 + 40;
+  return recordLength * 5 + 60;
 }
+
+/**
+ * Smallest chunk: a chunk's root keeps up to a grid layer (128² points on a surface) for the upper
+ * levels, so chunks must be much larger than that or the upper levels end up holding most points.
+ */
+const MIN_CHUNK_POINTS = 200_000;
 
 function sameLayout(a: LasHeader, b: LasHeader): boolean {
   return a.pointFormat === b.pointFormat && a.recordLength === b.recordLength &&
@@ -108,21 +114,24 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     if (cubeBits > 31) throw new Error(`Dataset extent of ${extent} grid units is too large for 32-bit coordinates; check the header bounds and scale`);
 
     // Chunks must fit the budget with every worker busy, and be small enough to keep all workers busy.
-    const memChunk = Math.max(50_000, Math.floor((memory * 0.6) / workers / bytesPerChunkPoint(h0.recordLength)));
+    const memChunk = Math.max(MIN_CHUNK_POINTS, Math.floor((memory * 0.6) / workers / bytesPerChunkPoint(h0.recordLength)));
     const maxChunkPoints = Math.min(memChunk, Math.max(1_000_000, Math.ceil(totalPoints / (workers * 3))));
+    const maxBuffered = Math.max(16 << 20, Math.floor(memory * 0.25));
     const layout: DatasetLayout = {
       pointFormat: h0.pointFormat, recordLength: h0.recordLength, dimensions: h0.dimensions,
       scale, offset, cubeMin: imin, cubeBits, gridSize,
       maxLeafPoints: opts.maxLeafPoints ?? 60_000, compressionLevel: opts.compressionLevel ?? 2,
     };
-    // First distribution level: assume a surface (airborne data is ~2D), about half a chunk per cell.
+    // First distribution level: assume a surface (airborne data is ~2D), at most a chunk per cell.
+    // The cube is a power of two and the data fills only part of its footprint.
+    const side = 2 ** cubeBits;
+    const occupancy = Math.min(1, Math.max(1 / 64, ((imax[0] - imin[0]) * (imax[1] - imin[1])) / (side * side)));
     let level = 0;
-    while (totalPoints / 4 ** level > maxChunkPoints / 2 && level < 10) level++;
+    while (totalPoints / (4 ** level * occupancy) > maxChunkPoints && level < 10) level++;
     level = Math.min(level, cubeBits);
     // Start the build workers now: loading their code overlaps with reading the input.
     if (workers > 1 && totalPoints > maxChunkPoints) pool = new WorkerPool<BuildTask, ChunkResult>(workerEntry('worker'), workers);
     const spillDir = path.join(work, 'spill');
-    const maxBuffered = Math.max(16 << 20, Math.floor(memory * 0.25));
     const dist = new Distributor(layout, level, spillDir, maxBuffered);
     let done = 0;
     for (const r of readers) {
@@ -163,6 +172,7 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
 
     // Build each chunk's subtree in the worker pool, largest first.
     chunks.sort((a, b) => b.count - a.count);
+    if (process.env.VANTAGE_DEBUG) console.error(`chunks ${chunks.length}, max ${chunks[0]?.count}, maxChunkPoints ${maxChunkPoints}`);
     const outDir = path.join(work, 'out');
     fs.mkdirSync(outDir, { recursive: true });
     const nodesPath = path.join(outDir, 'nodes.bin');
@@ -191,13 +201,17 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
       for (const [k, v] of Object.entries(r.ranges)) updateRanges(ranges, { [k]: new Float64Array(v) });
       sampleRss();
     };
+    // Subtree roots' remaining points wait on disk for the upper levels.
+    const rootsDir = path.join(work, 'roots');
+    fs.mkdirSync(rootsDir, { recursive: true });
     let roots: ChunkResult[] = [];
     let chunksDone = 0;
     await Promise.all(chunks.map(async (c) => {
-      const r = await run({ kind: 'chunk', key: c.key, spillPath: c.spillPath, count: c.count, layout });
+      const r = await run({ kind: 'chunk', key: c.key, spillPath: c.spillPath, count: c.count, rootPath: path.join(rootsDir, `${c.key}.bin`), layout });
       fs.rmSync(c.spillPath, { force: true });
       take(r);
-      roots.push(r);
+      // Keep only what the upper levels need: the node payloads are on disk already.
+      roots.push({ ...r, nodes: [] });
       chunksDone++;
       progress({ phase: 'build', done: chunksDone, total: chunks.length, unit: 'chunks' });
     }));
@@ -205,12 +219,6 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     // Upper levels, deepest first: siblings' remaining root points are subsampled into their parent,
     // eight subtrees at a time, so memory stays bounded however many chunks there are.
     progress({ phase: 'top', done: 0, total: 1, unit: 'chunks' });
-    const concat = (rs: ChunkResult[]): Uint8Array => {
-      const out = new Uint8Array(rs.reduce((s, r) => s + r.rootRecords.length, 0));
-      let at = 0;
-      for (const r of rs) { out.set(r.rootRecords, at); at += r.rootRecords.length; }
-      return out;
-    };
     while (!(roots.length === 1 && roots[0].key === 'r')) {
       const deepest = Math.max(...roots.map((r) => r.key.length));
       const groups = new Map<string, ChunkResult[]>();
@@ -221,14 +229,18 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
         groups.set(parent, [...(groups.get(parent) ?? []), r]);
       }
       const merged = await Promise.all([...groups].map(([parent, rs]) => run({
-        kind: 'merge', key: parent, records: concat(rs), count: rs.reduce((s, r) => s + r.rootCount, 0),
-        children: rs.map((r) => ({ key: r.key, childMask: r.rootChildMask })), layout,
+        kind: 'merge', key: parent, inputs: rs.map((r) => ({ path: r.rootPath, count: r.rootCount })),
+        rootPath: path.join(rootsDir, `${parent}.bin`), children: rs.map((r) => ({ key: r.key, childMask: r.rootChildMask })), layout,
       })));
       for (const m of merged) take(m);
-      roots = [...next, ...merged];
+      if (process.env.VANTAGE_DEBUG) console.error(`level ${deepest - 1}: ${merged.length} merges, root points ${merged.reduce((s, m) => s + m.rootCount, 0)}, rss ${(process.memoryUsage().rss / 2 ** 20).toFixed(0)}`);
+      roots = [...next, ...merged.map((m) => ({ ...m, nodes: [] }))];
     }
     const root = roots[0];
-    take(await run({ kind: 'merge', key: 'r', records: root.rootRecords, count: root.rootCount, children: [], childMask: root.rootChildMask, layout }));
+    take(await run({
+      kind: 'merge', key: 'r', inputs: [{ path: root.rootPath, count: root.rootCount }], rootPath: path.join(rootsDir, 'final.bin'),
+      children: [], childMask: root.rootChildMask, layout,
+    }));
     await pool?.close();
     pool = undefined;
     fs.fsyncSync(fd);
