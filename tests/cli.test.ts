@@ -1,4 +1,4 @@
-import { spawnSync } from 'node:child_process';
+import { spawn, spawnSync } from 'node:child_process';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
@@ -93,6 +93,33 @@ describe('vantage CLI', () => {
     // --dataset joins files into one dataset.
     const joined = json('ingest', ...g.files, '--into', store, '--dataset', 'both-epochs');
     expect(joined.datasets[0].points).toBe(2_000_000);
+  });
+
+  it('a killed ingest (SIGKILL) leaves the store consistent and can be rerun', async () => {
+    const file = path.join(tmp, 'kill.las');
+    json('generate', '--points', '2M', '--out', file);
+    const store = path.join(tmp, 'kill-store');
+    json('ingest', sharedData('pdal/mvk-thin.las'), '--into', store);
+    const child = spawn(process.execPath, [cli, 'ingest', file, '--into', store, '--json'], { stdio: 'ignore' });
+    // Kill it once it has started writing its work folder.
+    const t0 = Date.now();
+    while (Date.now() - t0 < 20_000) {
+      const work = fs.existsSync(path.join(store, 'tmp')) ? fs.readdirSync(path.join(store, 'tmp')) : [];
+      if (work.some((w) => fs.existsSync(path.join(store, 'tmp', w, 'spill')))) break;
+      await new Promise((r) => setTimeout(r, 20));
+    }
+    child.kill('SIGKILL');
+    await new Promise((r) => child.once('exit', r));
+    // The ingest process under the launcher notices within a second and ends too.
+    const pids = () => fs.readdirSync(path.join(store, 'tmp')).map((w) => Number(w.split('-')[0]));
+    const alive = (pid: number) => { try { process.kill(pid, 0); return true; } catch { return false; } };
+    for (let i = 0; i < 100 && pids().some(alive); i++) await new Promise((r) => setTimeout(r, 50));
+    const after = json('datasets', store);
+    expect(after.datasets.map((d: { id: string }) => d.id)).toEqual(['mvk-thin']);
+    expect(fs.readdirSync(path.join(store, 'tmp'))).toEqual([]); // leftovers of the dead process are gone
+    const again = json('ingest', file, '--into', store);
+    expect(again.datasets[0].points).toBe(2_000_000);
+    expect(json('datasets', store).datasets.map((d: { id: string }) => d.id).sort()).toEqual(['kill', 'mvk-thin']);
   });
 
   it('keeps memory bounded: a 4x larger input than the --memory budget needs about the same memory', () => {

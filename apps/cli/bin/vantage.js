@@ -9,9 +9,17 @@ import { register } from 'tsx/esm/api';
 if (!process.env.MALLOC_MMAP_THRESHOLD_ && process.platform === 'linux') {
   const r = spawnSync(process.execPath, [...process.execArgv, ...process.argv.slice(1)], {
     stdio: 'inherit',
-    env: { ...process.env, MALLOC_MMAP_THRESHOLD_: String(32 * 2 ** 20), MALLOC_TRIM_THRESHOLD_: String(256 * 2 ** 20) },
+    env: {
+      ...process.env, MALLOC_MMAP_THRESHOLD_: String(32 * 2 ** 20), MALLOC_TRIM_THRESHOLD_: String(256 * 2 ** 20),
+      VANTAGE_PARENT_PID: String(process.pid),
+    },
   });
   process.exit(r.status ?? (r.signal ? 128 : 1));
+}
+// If the launcher above is killed outright, do not live on as an orphan.
+if (process.env.VANTAGE_PARENT_PID) {
+  const parent = Number(process.env.VANTAGE_PARENT_PID);
+  setInterval(() => { if (process.ppid !== parent) process.exit(137); }, 250).unref();
 }
 register();
 const { main } = await import('../src/main.ts');

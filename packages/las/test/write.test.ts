@@ -103,7 +103,8 @@ describe('writer', () => {
     await expect(createPointWriter(path.join(dir, 'x.las'), { pointFormat: 6, version: '1.2', scale: [1, 1, 1], offset: [0, 0, 0] })).rejects.toThrow(/1\.2/);
   });
 
-  it.skipIf(!hasLazEncoder())('LAZ output (via @vantage/laz-encode) reads back identically', async () => {
+  it('LAZ output (via @vantage/laz-encode) reads back identically; LAS → LAZ → LAS is lossless', async () => {
+    expect(hasLazEncoder()).toBe(true);
     const dir = await tmpDir();
     for (const f of ['pdal/autzen_trim.las', 'pdal/las_with_several_extra_byte_bloc.laz', 'pdal/lone-star.copc.laz']) {
       const src = await openPointFile(sharedData(f));
@@ -117,6 +118,14 @@ describe('writer', () => {
       expect(oh.pointCount).toBe(h.pointCount);
       expect((await rawRecords(out)).equals(await rawRecords(sharedData(f)))).toBe(true);
       expect((await readHeader(out)).laszip).toBeDefined();
+      // And back to LAS: the records are the original bytes.
+      const back = out.replace(/\.laz$/, '.back.las');
+      const lz = await openPointFile(out);
+      const w2 = await createPointWriter(back, { pointFormat: h.pointFormat, scale: h.scale, offset: h.offset, extraBytes: h.extraBytes, crs: h.crs });
+      for await (const b of lz.records()) await w2.writeRecords(b.data, b.count);
+      await lz.close();
+      expect((await w2.close()).compressed).toBe(false);
+      expect((await rawRecords(back)).equals(await rawRecords(sharedData(f)))).toBe(true);
     }
   });
 });
