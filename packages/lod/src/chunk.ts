@@ -2,7 +2,7 @@ import fs from 'node:fs';
 import zlib from 'node:zlib';
 import { decodeRecords, type DimensionInfo, type TypedArray } from '@vantage/las';
 import { buildTree, type BuiltNode } from './build.ts';
-import { encodeNode } from './codec.ts';
+import { encodeNode } from '@vantage/codec';
 
 /** What the builder needs to know about the dataset's record layout and grid. */
 export interface DatasetLayout {

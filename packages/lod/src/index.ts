@@ -1,5 +1,5 @@
 export * from './build.ts';
 export * from './chunk.ts';
-export * from './codec.ts';
+export { decodeNode, encodeNode } from '@vantage/codec';
 export * from './ingest.ts';
 export { WorkerPool } from './pool.ts';

@@ -9,8 +9,8 @@
  * column is delta coded when that lowers its entropy, times always; every column is split into byte planes
  * so the compressor sees the slow-changing high bytes together.
  */
-import type { PointChunk, ScalarType, TypedArray } from '@vantage/las';
-import { allocArray, SCALAR_SIZE } from '@vantage/las';
+import type { PointChunk, ScalarType, TypedArray } from '@vantage/las/types';
+import { allocArray, SCALAR_SIZE } from '@vantage/las/types';
 
 const MAGIC = 0x31435056; // 'VPC1'
 const TYPES: ScalarType[] = ['u8', 'i8', 'u16', 'i16', 'u32', 'i32', 'u64', 'i64', 'f32', 'f64'];

@@ -1,0 +1,1 @@
+export { decodeNode, encodeNode, type NodeColumns } from './codec.ts';
