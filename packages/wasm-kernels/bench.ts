@@ -6,20 +6,11 @@
  * already in wasm memory.
  */
 import { loadKernel, reference } from './src/index.ts';
+import { rng } from '../../tests/random.ts';
 
 const repsArg = process.argv.indexOf('--reps');
 const REPS = repsArg > 0 ? Number(process.argv[repsArg + 1]) : 3;
 
-function rng(seed: number): () => number {
-  let a = seed >>> 0;
-  return () => {
-    a = (a + 0x6d2b79f5) >>> 0;
-    let t = a;
-    t = Math.imul(t ^ (t >>> 15), t | 1);
-    t ^= t + Math.imul(t ^ (t >>> 7), t | 61);
-    return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
-  };
-}
 
 /** Median wall time in ms over REPS runs (after one warm-up run). */
 function time<R>(fn: () => R): { ms: number; result: R } {

@@ -2,6 +2,8 @@
 import { readFileSync } from 'node:fs';
 import { createLazPerf } from 'laz-perf';
 import { LazEncoder } from '../src/index.js';
+import { rng } from '../../../tests/random.ts';
+export { rng } from '../../../tests/random.ts';
 
 type LazPerfModule = Awaited<ReturnType<typeof createLazPerf>>;
 let modP: Promise<LazPerfModule> | null = null;
@@ -142,17 +144,6 @@ export function buildLaz(enc: LazEncoder, records: Uint8Array, count: number, ch
   return out;
 }
 
-/** Small deterministic PRNG (mulberry32). */
-export function rng(seed: number): () => number {
-  let a = seed >>> 0;
-  return () => {
-    a = (a + 0x6d2b79f5) >>> 0;
-    let t = a;
-    t = Math.imul(t ^ (t >>> 15), t | 1);
-    t ^= t + Math.imul(t ^ (t >>> 7), t | 61);
-    return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
-  };
-}
 
 export interface SynthOptions {
   seed?: number;

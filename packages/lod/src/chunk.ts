@@ -3,6 +3,7 @@ import zlib from 'node:zlib';
 import { decodeRecords, type DimensionInfo, type TypedArray } from '@vantage/las';
 import { buildTree, type BuiltNode } from './build.ts';
 import { encodeNode } from '@vantage/codec';
+import type { NodeRecord } from '@vantage/store';
 
 /** What the builder needs to know about the dataset's record layout and grid. */
 export interface DatasetLayout {
@@ -18,17 +19,8 @@ export interface DatasetLayout {
   compressionLevel: number;
 }
 
-export interface EncodedNode {
-  key: string;
-  level: number;
-  numPoints: number;
-  min: [number, number, number];
-  max: [number, number, number];
-  spacing: number;
-  geometricError: number;
-  childMask: number;
-  payload: Uint8Array;
-}
+/** A node's metadata (without its place in nodes.bin, which the writer assigns) and its compressed payload. */
+export type EncodedNode = Omit<NodeRecord, 'byteOffset' | 'byteSize'> & { payload: Uint8Array };
 
 export interface ChunkResult {
   key: string;

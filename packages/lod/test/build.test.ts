@@ -1,16 +1,7 @@
 import { describe, expect, it } from 'vitest';
 import { buildTree } from '../src/build.ts';
+import { rng } from '../../../tests/random.ts';
 
-function rng(seed: number): () => number {
-  let s = seed >>> 0;
-  return () => {
-    s = (s + 0x6d2b79f5) >>> 0;
-    let t = s;
-    t = Math.imul(t ^ (t >>> 15), t | 1);
-    t ^= t + Math.imul(t ^ (t >>> 7), t | 61);
-    return ((t ^ (t >>> 14)) >>> 0) / 4294967296;
-  };
-}
 
 describe('octree builder', () => {
   it('puts every point in exactly one node, inside the node cube, with subsampled inner nodes', () => {
