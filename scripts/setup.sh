@@ -4,7 +4,7 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-APT_PACKAGES=(emscripten node-acorn libnanoflann-dev libeigen3-dev)
+APT_PACKAGES=(emscripten node-acorn libnanoflann-dev libeigen3-dev chromium)
 
 missing=()
 for p in "${APT_PACKAGES[@]}"; do
@@ -25,4 +25,4 @@ if [ ! -f node_modules/.package-lock.json ] || [ package-lock.json -nt node_modu
 fi
 
 bash wasm/build.sh
-node scripts/build-workers.mjs
+node scripts/build.mjs

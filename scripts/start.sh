@@ -1,6 +1,6 @@
 #!/usr/bin/env bash
 # Starts Vantage on the embedded default: a generated demo scene ingested into a local store
-# (sqlite catalog + files under .vantage/). Installs what it lacks first.
+# (sqlite catalog + files under .vantage/), served with the web viewer. Installs what it lacks first.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
@@ -15,5 +15,5 @@ if ! npx vantage datasets "$STORE" --json 2>/dev/null | grep -q "\"id\": \"demo-
   npx vantage ingest "$DEMO" --into "$STORE"
 fi
 npx vantage datasets "$STORE"
-# The tile service and browser viewer are the next milestone; until then the store is ready to inspect.
-echo "The demo store is ready at $STORE (inspect it with: npx vantage datasets $STORE). The browser viewer is not implemented yet." >&2
+# Serve the store and the viewer; open the printed URL in a browser.
+exec npx vantage serve --store "$STORE" --port "${VANTAGE_PORT:-8080}" --host "${VANTAGE_HOST:-127.0.0.1}"

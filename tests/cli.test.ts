@@ -22,14 +22,30 @@ function json(...args: string[]): any {
 }
 
 describe('vantage CLI', () => {
-  it('--help lists the commands and is honest about serve', () => {
+  it('--help lists the commands; serve starts the tile service on a store', async () => {
     const r = vantage('--help');
     expect(r.code).toBe(0);
     for (const c of ['info', 'generate', 'ingest', 'datasets', 'serve']) expect(r.stdout).toContain(c);
-    expect(r.stdout).toMatch(/serve.*NOT AVAILABLE YET/);
-    const s = vantage('serve');
-    expect(s.code).not.toBe(0);
-    expect(s.stderr).toMatch(/not implemented yet/);
+    const noStore = vantage('serve');
+    expect(noStore.code).not.toBe(0);
+    expect(noStore.stderr).toMatch(/--store/);
+    const store = path.join(tmp, 'serve-store');
+    json('ingest', sharedData('pdal/mvk-thin.las'), '--into', store);
+    const child = spawn(process.execPath, [cli, 'serve', '--store', store, '--port', '0', '--json'], { stdio: ['ignore', 'pipe', 'inherit'] });
+    try {
+      const url = await new Promise<string>((resolve, reject) => {
+        let buf = '';
+        child.stdout!.on('data', (d) => { buf += d; const m = /"url":\s*"([^"]+)"/.exec(buf); if (m) resolve(m[1]); });
+        child.once('exit', (code) => reject(new Error(`serve exited with ${code}`)));
+      });
+      const res = await fetch(`${url}/api/datasets`);
+      expect(res.status).toBe(200);
+      const body = await res.json() as { datasets: { id: string; pointCount: number }[] };
+      expect(body.datasets.map((d) => [d.id, d.pointCount])).toEqual([['mvk-thin', 6_280]]);
+    } finally {
+      child.kill('SIGTERM');
+      await new Promise((r) => child.once('exit', r));
+    }
   });
 
   it('info prints header facts, CRS and class counts, as text and JSON', () => {

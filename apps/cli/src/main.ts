@@ -1,6 +1,7 @@
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
+import { spawn } from 'node:child_process';
 import { Command, CommanderError, InvalidArgumentError } from 'commander';
 import { openPointFile, createPointWriter, type LasHeader } from '@vantage/las';
 import { DEFAULT_MEMORY, datasetIdFrom, ingest, type IngestProgress } from '@vantage/lod';
@@ -211,6 +212,45 @@ function datasetsCmd(storeDir: string, o: { json?: boolean }): void {
   }
 }
 
+async function serveCmd(o: { store: string; port: number; host: string; open?: boolean; json?: boolean }): Promise<void> {
+  if (o.port < 0 || o.port > 65535) throw new Error(`--port must be 0…65535, got ${o.port}`);
+  const { createServer } = await import('@vantage/server');
+  const server = createServer({ storeDir: o.store });
+  let running;
+  try {
+    running = await server.listen(o.port, o.host);
+  } catch (e) {
+    server.close();
+    const err = e as NodeJS.ErrnoException;
+    if (err.code === 'EADDRINUSE') throw new Error(`port ${o.port} on ${o.host} is already in use (try --port 0)`);
+    throw e;
+  }
+  const datasets = server.store.listDatasets().length;
+  out(!!o.json, { url: running.url }, () =>
+    `serving ${path.resolve(o.store)} (${datasets} dataset${datasets === 1 ? '' : 's'}) at ${running.url}\npress Ctrl+C to stop`);
+  if (o.open) {
+    const opener = process.platform === 'darwin' ? 'open' : process.platform === 'win32' ? 'explorer' : 'xdg-open';
+    const browse = running.url.replace('//0.0.0.0:', '//127.0.0.1:').replace('//[::]:', '//[::1]:');
+    try {
+      spawn(opener, [browse], { stdio: 'ignore', detached: true }).on('error', () => {
+        process.stderr.write(`vantage: could not open a browser (${opener}); open ${browse} yourself\n`);
+      }).unref();
+    } catch {
+      process.stderr.write(`vantage: could not open a browser; open ${browse} yourself\n`);
+    }
+  }
+  await new Promise<void>((resolve) => {
+    const stop = (): void => {
+      process.off('SIGINT', stop);
+      process.off('SIGTERM', stop);
+      resolve();
+    };
+    process.on('SIGINT', stop);
+    process.on('SIGTERM', stop);
+  });
+  await running.close();
+}
+
 export function program(): Command {
   const p = new Command('vantage')
     .description('Vantage: ingest, index and serve massive LiDAR point clouds')
@@ -246,11 +286,13 @@ export function program(): Command {
     .option('--json', 'machine-readable output')
     .action(datasetsCmd);
   p.command('serve')
-    .description('serve a store to browsers (NOT AVAILABLE YET: the tile service and viewer land with the next milestone)')
-    .option('--store <dir>', 'store folder')
-    .action(() => {
-      throw new Error('"vantage serve" is not implemented yet: the tile service and web viewer are the next milestone');
-    });
+    .description('serve a store over HTTP: the tile API (/api) and the web viewer (when apps/web is built)')
+    .requiredOption('--store <dir>', 'store folder (made by "vantage ingest")')
+    .option('--port <n>', 'TCP port (0: any free port)', parseIntOpt, 8080)
+    .option('--host <addr>', 'address to listen on (0.0.0.0 for every interface)', '127.0.0.1')
+    .option('--open', 'open the viewer in the default browser')
+    .option('--json', 'machine-readable output: prints {"url": …} once listening')
+    .action(serveCmd);
   return p;
 }
 

@@ -4,10 +4,10 @@ import { fileURLToPath } from 'node:url';
 import { Worker } from 'node:worker_threads';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
-const SOURCE_DIRS = ['.', '../../las/src', '../../laz-encode/src'].map((d) => path.join(here, d));
+const SOURCE_DIRS = ['.', '../../las/src', '../../laz-encode/src', '../../codec/src'].map((d) => path.join(here, d));
 
 /**
- * Entry file of a worker: the bundle from scripts/build-workers.mjs when it is newer than every
+ * Entry file of a worker: the bundle from scripts/build.mjs when it is newer than every
  * source it contains, else a small .mjs that loads the TypeScript through tsx (slower to start).
  */
 export function workerEntry(name: 'worker' | 'decode-worker'): URL {

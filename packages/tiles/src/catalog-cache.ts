@@ -1,0 +1,184 @@
+/**
+ * Per-dataset-version state of the tile service: metadata, node records and one open file descriptor
+ * of `nodes.bin` (payloads are read with one positioned read each, never open/close per request).
+ *
+ * The catalog can change under a running server (an ingest in another process publishes a new version):
+ * sqlite's `PRAGMA data_version` changes whenever another connection commits, so every request costs one
+ * cheap pragma call and metadata is re-read only after a commit. A replaced version is retired: its fd is
+ * closed once no read is in flight (the file may already be unlinked; the open fd keeps it readable).
+ */
+import fs from 'node:fs';
+import path from 'node:path';
+import type { DatasetMeta, NodeRecord, Store } from '@vantage/store';
+
+const MAX_CACHED_NODES = 500_000;
+
+/**
+ * Reusable read buffers in power-of-two size classes. Fresh large buffers are fresh mmap'ed pages: every
+ * request would fault them in (in the thread-pool thread doing the read) and unmap them after the write,
+ * both serialised on the kernel's mm lock; reusing them keeps the serving path free of page faults.
+ * Bounded: at most `maxBytes` are kept; a buffer is returned only once its response has been written.
+ */
+export class BufferPool {
+  private free = new Map<number, Buffer[]>();
+  private kept = 0;
+
+  constructor(private readonly maxBytes = 64 * 2 ** 20, private readonly maxBuffer = 8 * 2 ** 20) {}
+
+  private static classOf(n: number): number {
+    return Math.max(4096, 2 ** Math.ceil(Math.log2(Math.max(1, n))));
+  }
+
+  /** A buffer of at least n bytes (use `.subarray(0, n)`). */
+  take(n: number): Buffer {
+    const size = BufferPool.classOf(n);
+    const list = this.free.get(size);
+    const b = list?.pop();
+    if (b) {
+      this.kept -= size;
+      return b;
+    }
+    return Buffer.allocUnsafeSlow(size);
+  }
+
+  give(b: Buffer): void {
+    const size = b.length;
+    if (size > this.maxBuffer || this.kept + size > this.maxBytes || size !== BufferPool.classOf(size)) return;
+    let list = this.free.get(size);
+    if (!list) this.free.set(size, (list = []));
+    list.push(b);
+    this.kept += size;
+  }
+}
+
+export class VersionEntry {
+  readonly version: string;
+  checkedAt: number;
+  private fd: number | undefined;
+  private refs = 0;
+  private retired = false;
+  private nodes = new Map<string, NodeRecord>();
+
+  constructor(private readonly store: Store, public meta: DatasetMeta, dataVersion: number, private readonly pool: BufferPool) {
+    this.version = meta.dir.slice(meta.dir.indexOf('@') + 1);
+    this.checkedAt = dataVersion;
+  }
+
+  /** The node record, cached (a version's nodes never change). */
+  node(key: string): NodeRecord | undefined {
+    let n = this.nodes.get(key);
+    if (n) return n;
+    n = this.store.node(this.meta.id, key);
+    if (n) {
+      if (this.nodes.size >= MAX_CACHED_NODES) this.nodes.clear();
+      this.nodes.set(key, n);
+    }
+    return n;
+  }
+
+  /**
+   * One positioned read of a node's stored (brotli-compressed) payload into a pooled buffer; `done` hands
+   * the buffer back once the caller no longer needs it (after the response is written).
+   */
+  read(node: NodeRecord, cb: (err: Error | null, buf?: Buffer, done?: () => void) => void): void {
+    let fd: number;
+    try {
+      if (this.fd === undefined) {
+        // meta.dir matches /^[a-z0-9-]+@[a-z0-9-]+$/ (catalog schema): the path stays inside the store.
+        this.fd = fs.openSync(path.join(this.store.root, 'datasets', this.meta.dir, 'nodes.bin'), 'r');
+      }
+      fd = this.fd;
+    } catch (e) {
+      cb(e as Error);
+      return;
+    }
+    this.refs++;
+    const whole = this.pool.take(node.byteSize);
+    fs.read(fd, whole, 0, node.byteSize, node.byteOffset, (err, n) => {
+      this.release();
+      if (err || n !== node.byteSize) {
+        this.pool.give(whole);
+        cb(err ?? new Error(`node ${node.key} of ${this.meta.dir} is truncated on disk`));
+      } else {
+        cb(null, whole.subarray(0, n), () => this.pool.give(whole));
+      }
+    });
+  }
+
+  retire(): void {
+    this.retired = true;
+    this.nodes.clear();
+    this.maybeClose();
+  }
+
+  private release(): void {
+    this.refs--;
+    this.maybeClose();
+  }
+
+  private maybeClose(): void {
+    if (this.retired && this.refs === 0 && this.fd !== undefined) {
+      const fd = this.fd;
+      this.fd = undefined;
+      fs.close(fd, () => {});
+    }
+  }
+}
+
+export class CatalogCache {
+  private dataVersion = -1;
+  private entries = new Map<string, VersionEntry>();
+  private listCache: { at: number; body: Buffer } | undefined;
+  private readonly pool = new BufferPool();
+  private readonly dataVersionStmt;
+  /** Called with a version when it is retired (to drop derived caches). */
+  onRetire: (version: string) => void = () => {};
+
+  constructor(private readonly store: Store) {
+    this.dataVersionStmt = store.db.prepare('PRAGMA data_version').pluck();
+  }
+
+  /** Current sqlite data_version (changes after another connection commits). */
+  private refresh(): number {
+    const v = this.dataVersionStmt.get() as number;
+    if (v !== this.dataVersion) {
+      this.dataVersion = v;
+      this.listCache = undefined;
+    }
+    return v;
+  }
+
+  /** The current version of a dataset, or undefined when there is no such dataset. */
+  get(id: string): VersionEntry | undefined {
+    const dv = this.refresh();
+    const e = this.entries.get(id);
+    if (e && e.checkedAt === dv) return e;
+    const meta = this.store.getDataset(id);
+    if (e && meta && e.meta.dir === meta.dir) {
+      e.meta = meta;
+      e.checkedAt = dv;
+      return e;
+    }
+    if (e) {
+      e.retire();
+      this.entries.delete(id);
+      this.onRetire(e.version);
+    }
+    if (!meta) return undefined;
+    const fresh = new VersionEntry(this.store, meta, dv, this.pool);
+    this.entries.set(id, fresh);
+    return fresh;
+  }
+
+  /** A body built from the dataset list, rebuilt only after the catalog changed. */
+  list(build: (metas: DatasetMeta[]) => Buffer): Buffer {
+    const dv = this.refresh();
+    if (this.listCache?.at !== dv) this.listCache = { at: dv, body: build(this.store.listDatasets()) };
+    return this.listCache.body;
+  }
+
+  close(): void {
+    for (const e of this.entries.values()) e.retire();
+    this.entries.clear();
+  }
+}

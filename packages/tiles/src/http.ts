@@ -1,0 +1,117 @@
+/** Small HTTP helpers: JSON errors, content-coding negotiation, ETag matching, a byte-bounded LRU. */
+import type { Response } from 'express';
+
+export type ErrorCode =
+  | 'bad_request' | 'not_found' | 'dataset_not_found' | 'node_not_found' | 'stale_version' | 'method_not_allowed' | 'internal';
+
+export class ApiError extends Error {
+  constructor(readonly status: number, readonly code: ErrorCode, message: string, readonly extra: Record<string, unknown> = {}) {
+    super(message);
+  }
+}
+
+/** Writes `{ error: { code, message, ...extra } }`; errors are never cached. */
+export function sendError(res: Response, err: ApiError): void {
+  if (res.headersSent) {
+    res.destroy();
+    return;
+  }
+  const body = JSON.stringify({ error: { code: err.code, message: err.message, ...err.extra } });
+  res.statusCode = err.status;
+  res.setHeader('Content-Type', 'application/json; charset=utf-8');
+  res.setHeader('Cache-Control', 'no-store');
+  res.setHeader('Content-Length', Buffer.byteLength(body));
+  res.end(body);
+}
+
+/** JSON body with explicit cache headers (no express ETag: we set our own where it matters). */
+export function sendJson(res: Response, body: string | Buffer, headers: Record<string, string>): void {
+  res.statusCode = 200;
+  res.setHeader('Content-Type', 'application/json; charset=utf-8');
+  for (const [k, v] of Object.entries(headers)) res.setHeader(k, v);
+  res.setHeader('Content-Length', Buffer.byteLength(body));
+  res.end(body);
+}
+
+export type Coding = 'br' | 'gzip' | 'identity';
+
+/**
+ * Picks the payload coding from Accept-Encoding: br whenever the client accepts it (the stored bytes),
+ * else gzip, else identity. No header means identity (the safe reading for non-browser clients).
+ * q-values are honoured (`br;q=0` refuses br); `*` stands for codings not listed.
+ */
+export function chooseCoding(header: string | undefined): Coding {
+  if (!header) return 'identity';
+  const q = new Map<string, number>();
+  for (const part of header.split(',')) {
+    const [name, ...params] = part.trim().toLowerCase().split(';');
+    if (!name) continue;
+    let weight = 1;
+    for (const p of params) {
+      const m = /^\s*q\s*=\s*([0-9.]+)\s*$/.exec(p);
+      if (m) weight = Number(m[1]);
+    }
+    if (!Number.isFinite(weight)) weight = 0;
+    q.set(name.trim(), weight);
+  }
+  const accepts = (c: string): boolean => (q.get(c) ?? q.get('*') ?? 0) > 0;
+  if (accepts('br')) return 'br';
+  if (accepts('gzip') || accepts('x-gzip')) return 'gzip';
+  return 'identity';
+}
+
+/** If-None-Match against one strong ETag (weak comparison, as RFC 9110 asks for GET). */
+export function etagMatches(header: string | undefined, etag: string): boolean {
+  if (!header) return false;
+  if (header.trim() === '*') return true;
+  const bare = etag.replace(/^W\//, '');
+  return header.split(',').some((t) => t.trim().replace(/^W\//, '') === bare);
+}
+
+/** Least-recently-used cache bounded by total bytes (and by entry size: big entries are not kept). */
+export class ByteLru<V extends { length: number }> {
+  private map = new Map<string, V>();
+  private bytes = 0;
+
+  constructor(private readonly maxBytes: number, private readonly maxEntryBytes = maxBytes / 8) {}
+
+  get(key: string): V | undefined {
+    const v = this.map.get(key);
+    if (v !== undefined) {
+      this.map.delete(key);
+      this.map.set(key, v);
+    }
+    return v;
+  }
+
+  set(key: string, v: V): void {
+    if (v.length > this.maxEntryBytes) return;
+    const old = this.map.get(key);
+    if (old !== undefined) {
+      this.bytes -= old.length;
+      this.map.delete(key);
+    }
+    this.map.set(key, v);
+    this.bytes += v.length;
+    while (this.bytes > this.maxBytes) {
+      const first = this.map.keys().next();
+      if (first.done) break;
+      this.bytes -= this.map.get(first.value)!.length;
+      this.map.delete(first.value);
+    }
+  }
+
+  /** Drops every entry whose key starts with `prefix` (a retired dataset version). */
+  dropPrefix(prefix: string): void {
+    for (const [k, v] of this.map) {
+      if (k.startsWith(prefix)) {
+        this.bytes -= v.length;
+        this.map.delete(k);
+      }
+    }
+  }
+
+  get size(): number {
+    return this.bytes;
+  }
+}

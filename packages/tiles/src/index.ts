@@ -1,0 +1,7 @@
+export {
+  createTileRouter, apiErrorHandler, datasetDetail, datasetSummary, versionOf,
+  DATASET_ID_RE, NODE_KEY_RE, VERSION_RE, NODE_CONTENT_TYPE,
+  type ApiNode, type TileRouter, type TileRouterOptions,
+} from './router.ts';
+export { ApiError, chooseCoding, etagMatches, sendError, type Coding, type ErrorCode } from './http.ts';
+export { lonLatBoxToDataset } from './geo.ts';

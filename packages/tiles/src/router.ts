@@ -1,0 +1,315 @@
+/**
+ * The tile API over a store (see docs/api.md for the contract the web viewer codes against):
+ *
+ *   GET /api/datasets
+ *   GET /api/datasets/:id
+ *   GET /api/datasets/:id/hierarchy?root=r&depth=4
+ *   GET /api/datasets/:id/v/:version/nodes/:key
+ *   GET /api/query?frame=wgs84|local&bbox=minx,miny,maxx,maxy[&maxLevel=n][&minGeometricError=e]
+ *
+ * Every input is validated with zod; every error is JSON `{ error: { code, message } }` (400/404), never a
+ * stack trace. Ids and keys are checked against strict patterns and only ever used as catalog lookups, so no
+ * request can name a file: the one file read is `datasets/<meta.dir>/nodes.bin` of a catalog row.
+ */
+import express, { type NextFunction, type Request, type Response, type Router } from 'express';
+import type { IncomingMessage, ServerResponse } from 'node:http';
+import zlib from 'node:zlib';
+import { z } from 'zod';
+import type { DatasetMeta, NodeRecord, Rect, Store } from '@vantage/store';
+import { CatalogCache, type VersionEntry } from './catalog-cache.ts';
+import { lonLatBoxToDataset } from './geo.ts';
+import { ApiError, ByteLru, chooseCoding, etagMatches, sendError, sendJson } from './http.ts';
+
+export const DATASET_ID_RE = /^[a-z0-9][a-z0-9-]{0,63}$/;
+export const NODE_KEY_RE = /^r[0-7]{0,30}$/;
+export const VERSION_RE = /^[a-z0-9-]{1,128}$/;
+export const NODE_CONTENT_TYPE = 'application/vnd.vantage.vpc1';
+
+const IMMUTABLE = 'public, max-age=31536000, immutable';
+const HIERARCHY_CACHE = 'public, max-age=60';
+const REVALIDATE = 'no-cache';
+
+const Id = z.string().regex(DATASET_ID_RE, 'a dataset id is lowercase letters, digits and "-", at most 64 characters');
+const Key = z.string().regex(NODE_KEY_RE, 'a node key is "r" followed by at most 30 octant digits 0-7');
+const Version = z.string().regex(VERSION_RE, 'a version is lowercase letters, digits and "-"');
+const intIn = (lo: number, hi: number) =>
+  z.string().regex(/^\d{1,3}$/, 'must be an integer').transform(Number).pipe(z.number().int().min(lo).max(hi));
+const finite = z.string().trim().min(1, 'must be a number').transform(Number).pipe(z.number());
+
+const DatasetParams = z.object({ id: Id });
+const NodeParams = z.object({ id: Id, version: Version, key: Key });
+const HierarchyQuery = z.object({ root: Key.default('r'), depth: intIn(1, 8).default(4) });
+const Bbox = z.string().transform((s, ctx): Rect => {
+  const parts = s.split(',');
+  const v = parts.map((p) => (p.trim() === '' ? NaN : Number(p)));
+  if (parts.length !== 4 || v.some((x) => !Number.isFinite(x))) {
+    ctx.addIssue({ code: 'custom', message: 'bbox must be 4 finite numbers: minx,miny,maxx,maxy' });
+    return z.NEVER;
+  }
+  if (v[0] > v[2] || v[1] > v[3]) {
+    ctx.addIssue({ code: 'custom', message: 'bbox min must not exceed max (minx,miny,maxx,maxy)' });
+    return z.NEVER;
+  }
+  return v as Rect;
+});
+const QueryParams = z.object({
+  frame: z.enum(['wgs84', 'local']),
+  bbox: Bbox,
+  maxLevel: intIn(0, 30).optional(),
+  minGeometricError: finite.pipe(z.number().min(0)).optional(),
+}).refine((q) => q.frame !== 'wgs84' || (q.bbox[0] >= -180 && q.bbox[2] <= 180 && q.bbox[1] >= -90 && q.bbox[3] <= 90), {
+  message: 'a wgs84 bbox is lon,lat,lon,lat within [-180,180] × [-90,90]', path: ['bbox'],
+});
+
+function parse<T extends z.ZodType>(schema: T, value: unknown, what: string): z.infer<T> {
+  const r = schema.safeParse(value);
+  if (r.success) return r.data;
+  const msg = r.error.issues.map((i) => `${i.path.length ? i.path.join('.') : what}: ${i.message}`).join('; ');
+  throw new ApiError(400, 'bad_request', `invalid ${what}: ${msg}`);
+}
+
+/** Node metadata as the API shows it (hierarchy pages and queries). */
+export interface ApiNode {
+  key: string; numPoints: number; min: number[]; max: number[]; spacing: number; geometricError: number; childMask: number; byteSize: number;
+}
+const apiNode = (n: NodeRecord): ApiNode => ({
+  key: n.key, numPoints: n.numPoints, min: n.min, max: n.max, spacing: n.spacing,
+  geometricError: n.geometricError, childMask: n.childMask, byteSize: n.byteSize,
+});
+
+export const versionOf = (meta: DatasetMeta): string => meta.dir.slice(meta.dir.indexOf('@') + 1);
+
+export function datasetSummary(d: DatasetMeta) {
+  return {
+    id: d.id, name: d.name, pointCount: d.pointCount, nodeCount: d.nodeCount, depth: d.depth, bytes: d.bytes,
+    min: d.min, max: d.max, crs: d.crs, frame: d.frame, footprint: d.footprint, version: versionOf(d),
+  };
+}
+
+export function datasetDetail(d: DatasetMeta) {
+  const version = versionOf(d);
+  const side = 2 ** d.cubeBits;
+  return {
+    id: d.id, name: d.name, version, pointCount: d.pointCount, nodeCount: d.nodeCount, depth: d.depth,
+    min: d.min, max: d.max, scale: d.scale, offset: d.offset,
+    cube: { min: [0, 1, 2].map((a) => d.cubeMin[a] * d.scale[a] + d.offset[a]), size: [0, 1, 2].map((a) => side * d.scale[a]) },
+    gridSize: d.gridSize,
+    dimensions: d.dimensions.map((m) => ({
+      name: m.name, type: m.type, min: m.min ?? null, max: m.max ?? null,
+      ...(m.description ? { description: m.description } : {}), ...(m.extra ? { extra: true } : {}),
+      ...(m.scale !== undefined ? { scale: m.scale } : {}), ...(m.offset !== undefined ? { offset: m.offset } : {}),
+      ...(m.noData !== undefined ? { noData: m.noData } : {}),
+    })),
+    crs: d.crs, frame: d.frame, footprint: d.footprint, codec: 'vpc1+br' as const,
+    urls: {
+      hierarchy: `/api/datasets/${d.id}/hierarchy`,
+      node: `/api/datasets/${d.id}/v/${version}/nodes/{key}`,
+    },
+  };
+}
+
+export interface TileRouterOptions {
+  /** Bytes of gzip/identity re-encodings kept (LRU) for clients without brotli. Default 64 MiB. */
+  transcodeCacheBytes?: number;
+  /** Bytes of hierarchy pages kept (LRU). Default 16 MiB. */
+  hierarchyCacheBytes?: number;
+  /** gzip level for clients without brotli. Default 4. */
+  gzipLevel?: number;
+}
+
+export type TileRouter = Router & {
+  close(): void;
+  /**
+   * Answers GET/HEAD of a node payload URL straight from node:http, without express (about 40 % of the
+   * request cost on the hot path). Returns false for any other request, which then goes to the router.
+   */
+  fastNode(req: IncomingMessage, res: ServerResponse): boolean;
+};
+
+const NODE_PATH_RE = /^\/api\/datasets\/([^/?#]+)\/v\/([^/?#]+)\/nodes\/([^/?#]+)$/;
+
+export function createTileRouter(store: Store, opts: TileRouterOptions = {}): TileRouter {
+  const catalog = new CatalogCache(store);
+  const transcoded = new ByteLru<Buffer>(opts.transcodeCacheBytes ?? 64 * 2 ** 20);
+  const pages = new ByteLru<Buffer>(opts.hierarchyCacheBytes ?? 16 * 2 ** 20);
+  const gzipLevel = opts.gzipLevel ?? 4;
+  catalog.onRetire = (version) => {
+    transcoded.dropPrefix(`${version}/`);
+    pages.dropPrefix(`${version}/`);
+  };
+  const router = express.Router();
+
+  const dataset = (id: string): VersionEntry => {
+    const e = catalog.get(id);
+    if (!e) throw new ApiError(404, 'dataset_not_found', `no dataset "${id}"`);
+    return e;
+  };
+
+  router.get('/api/datasets', (_req, res) => {
+    const body = catalog.list((metas) => Buffer.from(JSON.stringify({ datasets: metas.map(datasetSummary) })));
+    sendJson(res, body, { 'Cache-Control': REVALIDATE });
+  });
+
+  router.get('/api/datasets/:id', (req, res) => {
+    const { id } = parse(DatasetParams, req.params, 'path');
+    const e = dataset(id);
+    const etag = `"${e.version}-meta"`;
+    if (etagMatches(req.headers['if-none-match'], etag)) return notModified(res, { ETag: etag, 'Cache-Control': REVALIDATE });
+    sendJson(res, JSON.stringify(datasetDetail(e.meta)), { ETag: etag, 'Cache-Control': REVALIDATE });
+  });
+
+  router.get('/api/datasets/:id/hierarchy', (req, res) => {
+    const { id } = parse(DatasetParams, req.params, 'path');
+    const q = parse(HierarchyQuery, req.query, 'query');
+    const e = dataset(id);
+    const etag = `"${e.version}-h${q.depth}-${q.root}"`;
+    const headers = { ETag: etag, 'Cache-Control': HIERARCHY_CACHE };
+    if (etagMatches(req.headers['if-none-match'], etag)) return notModified(res, headers);
+    const cacheKey = `${e.version}/h/${q.root}/${q.depth}`;
+    let body = pages.get(cacheKey);
+    if (!body) {
+      const top = q.root.length - 1;
+      const last = top + q.depth;
+      if (!e.node(q.root)) throw new ApiError(404, 'node_not_found', `dataset "${id}" has no node ${q.root}`);
+      const nodes = store.nodes(id, { prefix: q.root, maxLevel: last });
+      const more = nodes.filter((n) => n.level === last && n.childMask !== 0).map((n) => n.key);
+      body = Buffer.from(JSON.stringify({ root: q.root, depth: q.depth, version: e.version, nodes: nodes.map(apiNode), more }));
+      pages.set(cacheKey, body);
+    }
+    sendJson(res, body, headers);
+  });
+
+  /** Node payloads, framework-free so the server can answer them before express's routing (the hot path). */
+  const serveNode = (req: IncomingMessage, res: ServerResponse, params: unknown, next: (err?: unknown) => void): void => {
+    const p = parse(NodeParams, params, 'path');
+    const e = dataset(p.id);
+    if (p.version !== e.version) {
+      throw new ApiError(404, 'stale_version', `version ${p.version} of dataset "${p.id}" is not the current one; reload its metadata`, { current: e.version });
+    }
+    const node = e.node(p.key);
+    if (!node) throw new ApiError(404, 'node_not_found', `dataset "${p.id}" has no node ${p.key}`);
+    const etag = `"${e.version}-${p.key}"`;
+    res.setHeader('ETag', etag);
+    res.setHeader('Cache-Control', IMMUTABLE);
+    res.setHeader('Vary', 'Accept-Encoding');
+    if (etagMatches(req.headers['if-none-match'], etag)) {
+      res.statusCode = 304;
+      res.end();
+      return;
+    }
+    if (node.byteSize === 0) {
+      // An inner node whose points all went to its parent: nothing to send (documented: 204).
+      res.statusCode = 204;
+      res.end();
+      return;
+    }
+    const coding = chooseCoding(req.headers['accept-encoding']);
+    const send = (buf: Buffer, encoding?: string, done?: () => void): void => {
+      res.statusCode = 200;
+      res.setHeader('Content-Type', NODE_CONTENT_TYPE);
+      if (encoding) res.setHeader('Content-Encoding', encoding);
+      res.setHeader('Content-Length', buf.length);
+      if (!done) {
+        res.end(buf);
+        return;
+      }
+      // The pooled buffer goes back only once the response is fully handed to the kernel ('finish');
+      // if the connection dies first, it is simply left to the garbage collector.
+      res.end(buf, done);
+    };
+    if (coding === 'br') {
+      e.read(node, (err, buf, done) => (err ? next(err) : send(buf!, 'br', done)));
+      return;
+    }
+    const cacheKey = `${e.version}/${coding}/${p.key}`;
+    const hit = transcoded.get(cacheKey);
+    if (hit) return send(hit, coding === 'gzip' ? 'gzip' : undefined);
+    e.read(node, (err, stored, done) => {
+      if (err) return next(err);
+      zlib.brotliDecompress(stored!, (err2, raw) => {
+        done!();
+        if (err2) return next(err2);
+        if (coding === 'identity') {
+          transcoded.set(cacheKey, raw);
+          return send(raw);
+        }
+        zlib.gzip(raw, { level: gzipLevel }, (err3, gz) => {
+          if (err3) return next(err3);
+          transcoded.set(cacheKey, gz);
+          send(gz, 'gzip');
+        });
+      });
+    });
+  };
+
+  router.get('/api/datasets/:id/v/:version/nodes/:key', (req, res, next) => serveNode(req, res, req.params, next));
+
+  router.get('/api/query', (req, res) => {
+    const q = parse(QueryParams, req.query, 'query');
+    const out: { id: string; version: string; nodes: ApiNode[] }[] = [];
+    for (const meta of store.queryDatasets(q.frame, q.bbox)) {
+      const e = catalog.get(meta.id);
+      if (!e) continue;
+      const box = q.frame === 'local'
+        ? { min: [q.bbox[0], q.bbox[1]], max: [q.bbox[2], q.bbox[3]] }
+        : lonLatBoxToDataset(e.meta, q.bbox);
+      if (!box) continue;
+      const nodes = store.queryNodes(meta.id, box, { maxLevel: q.maxLevel, minGeometricError: q.minGeometricError });
+      if (nodes.length) out.push({ id: meta.id, version: e.version, nodes: nodes.map(apiNode) });
+    }
+    sendJson(res, JSON.stringify({ datasets: out }), { 'Cache-Control': REVALIDATE });
+  });
+
+  // Anything else under /api: a JSON 404 (other methods on known paths too: the API is read-only).
+  router.use('/api', (req, res) => {
+    sendError(res, new ApiError(404, 'not_found', `no API endpoint ${req.method} ${req.baseUrl}${req.path}`.slice(0, 300)));
+  });
+
+  router.use(apiErrorHandler);
+
+  const fastNode = (req: IncomingMessage, res: ServerResponse): boolean => {
+    if (req.method !== 'GET' && req.method !== 'HEAD') return false;
+    const url = req.url ?? '';
+    const q = url.indexOf('?');
+    const m = NODE_PATH_RE.exec(q < 0 ? url : url.slice(0, q));
+    if (!m) return false;
+    res.setHeader('X-Content-Type-Options', 'nosniff');
+    const fail = (err: unknown): void => {
+      if (err instanceof ApiError) return sendError(res as unknown as Response, err);
+      console.error('vantage tiles: internal error:', err);
+      sendError(res as unknown as Response, new ApiError(500, 'internal', 'internal error'));
+    };
+    try {
+      let params;
+      try {
+        params = { id: decodeURIComponent(m[1]), version: decodeURIComponent(m[2]), key: decodeURIComponent(m[3]) };
+      } catch {
+        throw new ApiError(400, 'bad_request', 'invalid path: bad percent-encoding');
+      }
+      serveNode(req, res, params, (err) => { if (err) fail(err); });
+    } catch (e) {
+      fail(e);
+    }
+    return true;
+  };
+
+  return Object.assign(router, { close: () => catalog.close(), fastNode });
+}
+
+function notModified(res: Response, headers: Record<string, string>): void {
+  for (const [k, v] of Object.entries(headers)) res.setHeader(k, v);
+  res.statusCode = 304;
+  res.end();
+}
+
+/** Turns any error into the JSON error shape; unexpected ones are logged here and answered with a bare 500. */
+export function apiErrorHandler(err: unknown, _req: Request, res: Response, _next: NextFunction): void {
+  if (err instanceof ApiError) return sendError(res, err);
+  const status = (err as { status?: number; statusCode?: number })?.status ?? (err as { statusCode?: number })?.statusCode;
+  if (err instanceof URIError || status === 400) {
+    return sendError(res, new ApiError(400, 'bad_request', 'malformed URL (bad percent-encoding)'));
+  }
+  if (status === 404) return sendError(res, new ApiError(404, 'not_found', 'not found'));
+  console.error('vantage tiles: internal error:', err);
+  sendError(res, new ApiError(500, 'internal', 'internal server error'));
+}
