@@ -1,0 +1,43 @@
+/** Entry point: open the dataset named in the URL (or the store's first), the panel, and the test hook. */
+import { buildPanel, buildStats } from './ui.ts';
+import { Viewer } from './viewer.ts';
+import type { ViewState } from './state.ts';
+import type { Vec3 } from './api.ts';
+
+const app = document.getElementById('app')!;
+const viewer = new Viewer(app);
+
+const hook = {
+  ready: viewer.ready,
+  viewer,
+  stats: () => viewer.stats(),
+  nodesLoaded: () => viewer.cloud?.loadedOrder.slice() ?? [],
+  nodesRequested: () => viewer.cloud?.requested.slice() ?? [],
+  nodesDrawn: () => viewer.cloud?.drawnKeys() ?? [],
+  idle: () => viewer.idle(),
+  setStyle: (p: Partial<ViewState>) => { viewer.update(p); refreshPanel?.(); },
+  setBudgets: (p: Pick<Partial<ViewState>, 'pointBudget' | 'memoryMB' | 'maxSSE' | 'preset'>) => { viewer.update(p); refreshPanel?.(); },
+  view: () => ({ ...viewer.view }),
+  url: () => { viewer.writeUrl(); return location.href; },
+  project: (p: Vec3) => viewer.project(p),
+  benchFrames: (n: number) => viewer.benchFrames(n),
+  camera: {
+    get: () => viewer.getCamera(),
+    set: (position: Vec3, target: Vec3) => viewer.setCamera(position, target),
+  },
+  origin: () => viewer.cloud?.origin,
+  error: null as string | null,
+};
+(window as unknown as { __vantage: typeof hook }).__vantage = hook;
+
+let refreshPanel: (() => void) | undefined;
+viewer.open().then(() => {
+  refreshPanel = buildPanel(viewer, app);
+  buildStats(viewer, app);
+}).catch((e: unknown) => {
+  hook.error = String((e as Error)?.message ?? e);
+  const m = document.createElement('div');
+  m.className = 'error'; m.textContent = `Could not open the point cloud: ${hook.error}`;
+  app.append(m);
+  console.error(e);
+});

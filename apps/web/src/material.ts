@@ -1,0 +1,159 @@
+/** The point ShaderMaterial: every style is a uniform switch over attributes already on the GPU. */
+import * as THREE from 'three';
+
+export const STYLES = ['rgb', 'elevation', 'intensity', 'classification', 'returns', 'attribute'] as const;
+export type StyleName = (typeof STYLES)[number];
+export const SIZE_MODES = ['fixed', 'attenuated', 'adaptive'] as const;
+export type SizeMode = (typeof SIZE_MODES)[number];
+export const RAMPS = ['viridis', 'turbo', 'spectral', 'gray'] as const;
+export type RampName = (typeof RAMPS)[number];
+
+/** ASPRS classification palette (LAS 1.4 R15 classes; Potree-like colours). */
+export const ASPRS: Record<number, { name: string; color: [number, number, number] }> = {
+  0: { name: 'Never classified', color: [128, 128, 128] },
+  1: { name: 'Unclassified', color: [170, 170, 170] },
+  2: { name: 'Ground', color: [161, 82, 46] },
+  3: { name: 'Low vegetation', color: [0, 255, 0] },
+  4: { name: 'Medium vegetation', color: [0, 204, 0] },
+  5: { name: 'High vegetation', color: [0, 153, 0] },
+  6: { name: 'Building', color: [255, 168, 0] },
+  7: { name: 'Low point (noise)', color: [255, 0, 255] },
+  8: { name: 'Key point', color: [255, 0, 0] },
+  9: { name: 'Water', color: [0, 0, 255] },
+  10: { name: 'Rail', color: [84, 84, 84] },
+  11: { name: 'Road surface', color: [60, 60, 60] },
+  12: { name: 'Overlap', color: [255, 255, 0] },
+  13: { name: 'Wire guard', color: [255, 255, 128] },
+  14: { name: 'Wire conductor', color: [255, 200, 80] },
+  15: { name: 'Transmission tower', color: [200, 60, 200] },
+  16: { name: 'Wire connector', color: [200, 200, 255] },
+  17: { name: 'Bridge deck', color: [128, 0, 0] },
+  18: { name: 'High noise', color: [255, 0, 128] },
+};
+
+const RAMP_STOPS: Record<RampName, [number, number, number][]> = {
+  viridis: [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]],
+  turbo: [[48, 18, 59], [70, 134, 251], [26, 228, 182], [164, 252, 60], [251, 185, 56], [228, 70, 10], [122, 4, 3]],
+  spectral: [[94, 79, 162], [50, 136, 189], [102, 194, 165], [230, 245, 152], [254, 224, 139], [244, 109, 67], [158, 1, 66]],
+  gray: [[0, 0, 0], [255, 255, 255]],
+};
+
+function rampTexture(name: RampName): THREE.DataTexture {
+  const stops = RAMP_STOPS[name];
+  const data = new Uint8Array(256 * 4);
+  for (let i = 0; i < 256; i++) {
+    const t = (i / 255) * (stops.length - 1);
+    const k = Math.min(stops.length - 2, Math.floor(t));
+    const f = t - k;
+    for (let c = 0; c < 3; c++) data[i * 4 + c] = Math.round(stops[k][c] * (1 - f) + stops[k + 1][c] * f);
+    data[i * 4 + 3] = 255;
+  }
+  const tex = new THREE.DataTexture(data, 256, 1, THREE.RGBAFormat);
+  tex.magFilter = THREE.LinearFilter; tex.minFilter = THREE.LinearFilter; tex.needsUpdate = true;
+  return tex;
+}
+
+const vertexShader = /* glsl */ `
+precision highp float;
+in vec3 rgb;
+in float intensity;
+in float classification;
+in float returnNumber;
+in float numberOfReturns;
+in float value;
+uniform int uStyle;
+uniform int uSizeMode;
+uniform float uSize;
+uniform float uProj;
+uniform float uAttScale;
+uniform float uOctSpacing[8];
+uniform float uOriginZ;
+uniform vec2 uElevRange;
+uniform vec2 uIntensityRange;
+uniform vec2 uValueRange;
+uniform sampler2D uRamp;
+uniform sampler2D uClasses;
+out vec3 vColor;
+
+vec3 ramp(float v, vec2 range) {
+  float t = clamp((v - range.x) / max(range.y - range.x, 1e-9), 0.0, 1.0);
+  return texture(uRamp, vec2(t * 0.996 + 0.002, 0.5)).rgb;
+}
+
+void main() {
+  vec4 mv = modelViewMatrix * vec4(position, 1.0);
+  vec4 cls = texture(uClasses, vec2((classification + 0.5) / 256.0, 0.5));
+  if (cls.a < 0.5) { gl_Position = vec4(2.0, 2.0, 2.0, 1.0); gl_PointSize = 0.0; return; }
+  gl_Position = projectionMatrix * mv;
+  float px;
+  if (uSizeMode == 0) px = uSize * 2.0;
+  else if (uSizeMode == 1) px = uSize * uAttScale * uProj / max(-mv.z, 1e-3);
+  else {
+    int oct = (position.x > 0.0 ? 4 : 0) + (position.y > 0.0 ? 2 : 0) + (position.z > 0.0 ? 1 : 0);
+    px = uSize * uOctSpacing[oct] * uProj / max(-mv.z, 1e-3);
+  }
+  gl_PointSize = clamp(px, 1.0, 48.0);
+  if (uStyle == 0) vColor = rgb;
+  else if (uStyle == 1) vColor = ramp((modelMatrix * vec4(position, 1.0)).z + uOriginZ, uElevRange);
+  else if (uStyle == 2) { float t = clamp((intensity - uIntensityRange.x) / max(uIntensityRange.y - uIntensityRange.x, 1e-9), 0.0, 1.0); vColor = vec3(t); }
+  else if (uStyle == 3) vColor = cls.rgb;
+  else if (uStyle == 4) {
+    if (numberOfReturns <= 1.0) vColor = vec3(1.0, 0.85, 0.1);
+    else if (returnNumber <= 1.0) vColor = vec3(0.9, 0.15, 0.1);
+    else if (returnNumber >= numberOfReturns) vColor = vec3(0.15, 0.35, 1.0);
+    else vColor = vec3(0.1, 0.8, 0.3);
+  }
+  else vColor = ramp(value, uValueRange);
+}
+`;
+
+const fragmentShader = /* glsl */ `
+precision highp float;
+in vec3 vColor;
+out vec4 outColor;
+uniform int uRound;
+void main() {
+  if (uRound == 1) { vec2 c = gl_PointCoord - 0.5; if (dot(c, c) > 0.25) discard; }
+  outColor = vec4(vColor, 1.0);
+}
+`;
+
+export class PointMaterial extends THREE.ShaderMaterial {
+  private ramps = new Map<RampName, THREE.DataTexture>();
+  readonly classData = new Uint8Array(256 * 4);
+  readonly classTex: THREE.DataTexture;
+
+  constructor() {
+    const classTex = new THREE.DataTexture(new Uint8Array(256 * 4), 256, 1, THREE.RGBAFormat);
+    super({
+      glslVersion: THREE.GLSL3,
+      vertexShader, fragmentShader,
+      uniforms: {
+        uStyle: { value: 0 }, uSizeMode: { value: 2 }, uSize: { value: 1 }, uProj: { value: 1000 }, uAttScale: { value: 0.1 },
+        uOctSpacing: { value: new Array(8).fill(1) }, uOriginZ: { value: 0 },
+        uElevRange: { value: new THREE.Vector2(0, 1) }, uIntensityRange: { value: new THREE.Vector2(0, 65535) },
+        uValueRange: { value: new THREE.Vector2(0, 1) }, uRamp: { value: null }, uClasses: { value: classTex }, uRound: { value: 1 },
+      },
+    });
+    this.classTex = classTex;
+    (classTex.image.data as Uint8Array).set(this.classData);
+    this.setHiddenClasses([]);
+    this.setRamp('viridis');
+  }
+
+  setRamp(name: RampName): void {
+    let t = this.ramps.get(name);
+    if (!t) { t = rampTexture(name); this.ramps.set(name, t); }
+    this.uniforms.uRamp.value = t;
+  }
+
+  setHiddenClasses(hidden: number[]): void {
+    const d = this.classTex.image.data as Uint8Array;
+    const hide = new Set(hidden);
+    for (let c = 0; c < 256; c++) {
+      const col = ASPRS[c]?.color ?? [200, 200, 200];
+      d.set([col[0], col[1], col[2], hide.has(c) ? 0 : 255], c * 4);
+    }
+    this.classTex.needsUpdate = true;
+  }
+}

@@ -1,0 +1,88 @@
+/** The view (dataset, camera, style, budgets, navigation) as URL hash parameters, so a copied link reopens it. */
+import { RAMPS, SIZE_MODES, STYLES, type RampName, type SizeMode, type StyleName } from './material.ts';
+import { NAV_MODES, type NavMode } from './controls.ts';
+
+export const PRESETS = {
+  phone: { pointBudget: 1_000_000, memoryMB: 256, maxSSE: 3 },
+  laptop: { pointBudget: 3_000_000, memoryMB: 1024, maxSSE: 1.5 },
+  workstation: { pointBudget: 10_000_000, memoryMB: 4096, maxSSE: 1 },
+} as const;
+export type PresetName = keyof typeof PRESETS | 'custom';
+
+export interface StyleState {
+  style: StyleName; ramp: RampName; attribute: string;
+  intensityRange: [number, number] | null; valueRange: [number, number] | null; elevRange: [number, number] | null;
+  hidden: number[]; size: number; sizeMode: SizeMode; round: boolean;
+  edl: boolean; edlStrength: number; edlRadius: number;
+}
+
+export interface ViewState extends StyleState {
+  ds: string | null;
+  /** Camera position and target, real (dataset) coordinates. */
+  cam: [number, number, number, number, number, number] | null;
+  preset: PresetName; pointBudget: number; memoryMB: number; maxSSE: number;
+  nav: NavMode;
+}
+
+export function defaultView(): ViewState {
+  return {
+    ds: null, cam: null, style: 'rgb', ramp: 'viridis', attribute: 'intensity', intensityRange: null, valueRange: null, elevRange: null,
+    hidden: [], size: 1.5, sizeMode: 'adaptive', round: true, edl: true, edlStrength: 1, edlRadius: 1.4,
+    preset: 'laptop', ...PRESETS.laptop, nav: 'orbit',
+  };
+}
+
+const nums = (s: string | null) => (s ? s.split(',').map(Number) : null);
+const pair = (s: string | null): [number, number] | null => { const v = nums(s); return v && v.length === 2 && v.every(Number.isFinite) ? [v[0], v[1]] : null; };
+const pick = <T extends string>(list: readonly T[], v: string | null, d: T): T => (v && (list as readonly string[]).includes(v) ? (v as T) : d);
+
+export function parseView(hash: string): ViewState {
+  const v = defaultView();
+  const p = new URLSearchParams(hash.replace(/^#/, ''));
+  v.ds = p.get('ds');
+  const cam = nums(p.get('cam'));
+  if (cam && cam.length === 6 && cam.every(Number.isFinite)) v.cam = cam as ViewState['cam'];
+  v.style = pick(STYLES, p.get('style'), v.style);
+  v.ramp = pick(RAMPS, p.get('ramp'), v.ramp);
+  v.attribute = p.get('attr') ?? v.attribute;
+  v.intensityRange = pair(p.get('irange'));
+  v.valueRange = pair(p.get('vrange'));
+  v.elevRange = pair(p.get('zrange'));
+  v.hidden = (nums(p.get('hide')) ?? []).filter(Number.isInteger);
+  if (p.has('size')) v.size = Number(p.get('size')) || v.size;
+  v.sizeMode = pick(SIZE_MODES, p.get('sizeMode'), v.sizeMode);
+  if (p.has('shape')) v.round = p.get('shape') !== 'square';
+  if (p.has('edl')) {
+    const e = nums(p.get('edl'))!;
+    v.edl = e[0] === 1; if (Number.isFinite(e[1])) v.edlStrength = e[1]; if (Number.isFinite(e[2])) v.edlRadius = e[2];
+  }
+  const preset = p.get('preset');
+  if (preset && preset in PRESETS) { v.preset = preset as PresetName; Object.assign(v, PRESETS[preset as keyof typeof PRESETS]); }
+  if (p.has('budget')) { v.pointBudget = Number(p.get('budget')) || v.pointBudget; v.preset = 'custom'; }
+  if (p.has('mem')) { v.memoryMB = Number(p.get('mem')) || v.memoryMB; v.preset = 'custom'; }
+  if (p.has('sse')) { v.maxSSE = Number(p.get('sse')) || v.maxSSE; v.preset = 'custom'; }
+  if (preset && preset in PRESETS && !p.has('budget') && !p.has('mem') && !p.has('sse')) v.preset = preset as PresetName;
+  v.nav = pick(NAV_MODES, p.get('nav'), v.nav);
+  return v;
+}
+
+export function formatView(v: ViewState): string {
+  const p = new URLSearchParams();
+  if (v.ds) p.set('ds', v.ds);
+  if (v.cam) p.set('cam', v.cam.map((x) => x.toFixed(3)).join(','));
+  p.set('style', v.style);
+  if (v.style === 'attribute') p.set('attr', v.attribute);
+  if (v.style === 'attribute' || v.style === 'elevation') p.set('ramp', v.ramp);
+  if (v.intensityRange) p.set('irange', v.intensityRange.join(','));
+  if (v.valueRange) p.set('vrange', v.valueRange.join(','));
+  if (v.elevRange) p.set('zrange', v.elevRange.join(','));
+  if (v.hidden.length) p.set('hide', v.hidden.join(','));
+  p.set('size', String(v.size));
+  p.set('sizeMode', v.sizeMode);
+  p.set('shape', v.round ? 'round' : 'square');
+  p.set('edl', [v.edl ? 1 : 0, v.edlStrength, v.edlRadius].join(','));
+  p.set('preset', v.preset);
+  if (v.preset === 'custom') { p.set('budget', String(v.pointBudget)); p.set('mem', String(v.memoryMB)); p.set('sse', String(v.maxSSE)); }
+  p.set('nav', v.nav);
+  return '#' + p.toString().replace(/%2C/g, ',');
+}

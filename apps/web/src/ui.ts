@@ -1,0 +1,122 @@
+/** Compact control panel and stats overlay (plain DOM). */
+import { ASPRS, RAMPS, SIZE_MODES, STYLES } from './material.ts';
+import { NAV_MODES } from './controls.ts';
+import { PRESETS } from './state.ts';
+import type { ViewState } from './state.ts';
+import type { Viewer } from './viewer.ts';
+
+function el<K extends keyof HTMLElementTagNameMap>(tag: K, props: Partial<HTMLElementTagNameMap[K]> & Record<string, unknown> = {}, ...kids: (Node | string)[]): HTMLElementTagNameMap[K] {
+  const e = document.createElement(tag);
+  Object.assign(e, props);
+  for (const k of kids) e.append(k);
+  return e;
+}
+
+const row = (label: string, ...kids: (Node | string)[]) => el('label', { className: 'row' }, el('span', {}, label), ...kids);
+
+function select(options: readonly string[], value: string, on: (v: string) => void, id: string): HTMLSelectElement {
+  const s = el('select', { id });
+  for (const o of options) s.append(el('option', { value: o, textContent: o }));
+  s.value = value;
+  s.onchange = () => on(s.value);
+  return s;
+}
+
+function num(value: number, on: (v: number) => void, id: string, step = 'any'): HTMLInputElement {
+  const i = el('input', { type: 'number', id, step, value: String(value) });
+  i.onchange = () => { const v = Number(i.value); if (Number.isFinite(v)) on(v); };
+  return i;
+}
+
+function range(min: number, max: number, step: number, value: number, on: (v: number) => void, id: string): HTMLInputElement {
+  const i = el('input', { type: 'range', id, min: String(min), max: String(max), step: String(step), value: String(value) });
+  i.oninput = () => on(Number(i.value));
+  return i;
+}
+
+export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
+  const v = () => viewer.view;
+  const set = (p: Partial<ViewState>) => { viewer.update(p); refresh(); };
+  const info = viewer.cloud!.info;
+  const numericDims = info.dimensions.filter((d) => d.min !== undefined && d.max !== undefined).map((d) => d.name);
+  const panel = el('div', { className: 'panel', id: 'panel' });
+  const body = el('div', { className: 'body' });
+  const toggle = el('button', { className: 'toggle', textContent: '☰ Vantage', title: 'Show / hide the panel' });
+  toggle.onclick = () => body.classList.toggle('hidden');
+  panel.append(toggle, body);
+  root.append(panel);
+
+  const refresh = () => {
+    body.replaceChildren();
+    const s = v();
+    body.append(el('div', { className: 'title', textContent: `${info.name} · ${info.pointCount.toLocaleString()} pts` }));
+    body.append(el('h4', { textContent: 'Level of detail' }));
+    body.append(row('Preset', select([...Object.keys(PRESETS), 'custom'], s.preset, (x) => set({ preset: x as ViewState['preset'] }), 'preset')));
+    body.append(row('Max SSE (px)', num(s.maxSSE, (x) => set({ maxSSE: Math.max(0.05, x) }), 'sse', '0.1')));
+    body.append(row('Point budget', num(s.pointBudget, (x) => set({ pointBudget: Math.max(1e4, Math.round(x)) }), 'budget', '100000')));
+    body.append(row('Memory (MB)', num(s.memoryMB, (x) => set({ memoryMB: Math.max(16, x) }), 'mem', '64')));
+    body.append(el('h4', { textContent: 'Style' }));
+    body.append(row('Colour', select(STYLES, s.style, (x) => set({ style: x as ViewState['style'] }), 'style')));
+    if (s.style === 'intensity') {
+      const d = info.dimensions.find((x) => x.name === 'intensity');
+      const r = s.intensityRange ?? [d?.min ?? 0, d?.max ?? 65535];
+      body.append(row('Range', num(r[0], (x) => set({ intensityRange: [x, r[1]] }), 'imin'), num(r[1], (x) => set({ intensityRange: [r[0], x] }), 'imax')));
+    }
+    if (s.style === 'attribute') {
+      body.append(row('Attribute', select(numericDims, s.attribute, (x) => set({ attribute: x, valueRange: null }), 'attr')));
+      const d = info.dimensions.find((x) => x.name === s.attribute);
+      const r = s.valueRange ?? [d?.min ?? 0, d?.max ?? 1];
+      body.append(row('Range', num(r[0], (x) => set({ valueRange: [x, r[1]] }), 'vmin'), num(r[1], (x) => set({ valueRange: [r[0], x] }), 'vmax')));
+    }
+    if (s.style === 'attribute' || s.style === 'elevation') body.append(row('Ramp', select(RAMPS, s.ramp, (x) => set({ ramp: x as ViewState['ramp'] }), 'ramp')));
+    if (s.style === 'elevation') {
+      const r = s.elevRange ?? [info.min[2], info.max[2]];
+      body.append(row('Z range', num(+r[0].toFixed(2), (x) => set({ elevRange: [x, r[1]] }), 'zmin'), num(+r[1].toFixed(2), (x) => set({ elevRange: [r[0], x] }), 'zmax')));
+    }
+    if (s.style === 'classification') {
+      const cls = info.dimensions.find((d) => d.name === 'classification');
+      const list = el('div', { className: 'classes' });
+      for (let c = cls?.min ?? 0; c <= (cls?.max ?? 18); c++) {
+        const meta = ASPRS[c] ?? { name: `Class ${c}`, color: [200, 200, 200] };
+        const cb = el('input', { type: 'checkbox', checked: !s.hidden.includes(c) });
+        cb.onchange = () => set({ hidden: cb.checked ? s.hidden.filter((h) => h !== c) : [...s.hidden, c] });
+        list.append(el('label', { className: 'cls' }, cb, el('i', { style: `background:rgb(${meta.color.join(',')})` } as Record<string, unknown>), `${c} ${meta.name}`));
+      }
+      body.append(list);
+    }
+    body.append(row('Size mode', select(SIZE_MODES, s.sizeMode, (x) => set({ sizeMode: x as ViewState['sizeMode'] }), 'sizeMode')));
+    body.append(row('Size', range(0.2, 4, 0.1, s.size, (x) => viewer.update({ size: x }), 'size')));
+    body.append(row('Shape', select(['round', 'square'], s.round ? 'round' : 'square', (x) => set({ round: x === 'round' }), 'shape')));
+    body.append(el('h4', { textContent: 'Eye-Dome Lighting' }));
+    const edl = el('input', { type: 'checkbox', id: 'edl', checked: s.edl });
+    edl.onchange = () => set({ edl: edl.checked });
+    body.append(row('Enabled', edl));
+    body.append(row('Strength', range(0, 3, 0.05, s.edlStrength, (x) => viewer.update({ edlStrength: x }), 'edlStrength')));
+    body.append(row('Radius', range(0.5, 4, 0.1, s.edlRadius, (x) => viewer.update({ edlRadius: x }), 'edlRadius')));
+    body.append(el('h4', { textContent: 'Navigation' }));
+    body.append(row('Mode', select(NAV_MODES, s.nav, (x) => set({ nav: x as ViewState['nav'] }), 'nav')));
+    const fit = el('button', { textContent: 'Zoom to extent', id: 'fit' });
+    fit.onclick = () => viewer.zoomToExtent();
+    const copy = el('button', { textContent: 'Copy link', id: 'copy' });
+    copy.onclick = async () => { viewer.writeUrl(); try { await navigator.clipboard.writeText(location.href); copy.textContent = 'Copied'; } catch { prompt('Link to this view', location.href); } };
+    body.append(el('div', { className: 'buttons' }, fit, copy));
+    body.append(el('div', { className: 'hint', textContent: 'orbit: drag / right-drag pan / wheel zooms to cursor · earth: drag pans · fly: drag looks · WASD/QE move (shift: faster)' }));
+  };
+  refresh();
+  return refresh;
+}
+
+export function buildStats(viewer: Viewer, root: HTMLElement): void {
+  const box = el('div', { className: 'stats', id: 'stats' });
+  root.append(box);
+  const mb = (b: number) => (b / 2 ** 20).toFixed(1);
+  setInterval(() => {
+    const s = viewer.stats();
+    box.textContent = [
+      `points ${s.pointsDrawn.toLocaleString()} / ${viewer.view.pointBudget.toLocaleString()}`,
+      `nodes ${s.nodesDrawn} drawn · ${s.nodesLoaded} loaded · ${s.inFlight} loading · depth ${s.maxLevelDrawn}`,
+      `memory ${mb(s.memoryBytes)} / ${viewer.view.memoryMB} MB · received ${mb(s.bytesReceived)} MB`,
+      `frame ${s.frameMs.toFixed(1)} ms · cpu ${s.renderMs.toFixed(1)} ms`,
+    ].join('\n');
+  }, 250);
+}

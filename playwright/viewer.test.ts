@@ -1,0 +1,149 @@
+/**
+ * Browser tests of the three.js viewer against the real server, in Debian's Chromium with SwiftShader WebGL2.
+ * Screenshots land in .tmp/playwright/.
+ */
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import { afterAll, beforeAll, describe, expect, it } from 'vitest';
+import type { Browser, Page } from 'playwright-core';
+import { countNonBackground, decodePng, launchChromium } from './support/launch.ts';
+import { REPO, buildWebIfStale, findBuilding, makeStore, startServer } from './support/fixture.ts';
+
+const BG: [number, number, number] = [0x16, 0x18, 0x1d];
+const BUILDING: [number, number, number] = [255, 168, 0]; // ASPRS class 6 in the viewer's palette
+const SHOTS = path.join(REPO, '.tmp/playwright');
+
+type Hook = {
+  ready: Promise<void>; idle(): Promise<void>; error: string | null;
+  stats(): { pointsDrawn: number; nodesDrawn: number; maxLevelDrawn: number; frames: number; requests: number };
+  nodesRequested(): string[]; nodesLoaded(): string[]; nodesDrawn(): string[];
+  setStyle(p: Record<string, unknown>): void; url(): string; project(p: number[]): [number, number];
+  camera: { get(): { position: number[]; target: number[] }; set(p: number[], t: number[]): void };
+};
+declare const window: { __vantage: Hook };
+
+let tmp: string, server: { url: string; close(): Promise<void> }, browser: Browser, page: Page;
+let building: ReturnType<typeof findBuilding>;
+
+async function openViewer(p: Page, url: string): Promise<void> {
+  await p.goto(url);
+  await p.waitForFunction(() => window.__vantage && (window.__vantage.error || window.__vantage.stats().frames > 0), null, { timeout: 60_000 });
+  expect(await p.evaluate(() => window.__vantage.error)).toBeNull();
+  await p.evaluate(() => window.__vantage.ready);
+  await settle(p);
+}
+
+/** Wait until nothing is loading or wanted, then one more drawn frame. */
+async function settle(p: Page): Promise<void> {
+  await p.evaluate(() => window.__vantage.idle());
+  await p.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+}
+
+async function shot(p: Page, name: string) {
+  const png = await p.screenshot({ path: path.join(SHOTS, name) });
+  return decodePng(png);
+}
+
+beforeAll(async () => {
+  fs.mkdirSync(SHOTS, { recursive: true });
+  buildWebIfStale();
+  tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-web-'));
+  makeStore({ points: '1500000', scene: path.join(tmp, 'scene.laz'), storeDir: path.join(tmp, 'store') });
+  building = findBuilding(path.join(tmp, 'store'));
+  server = await startServer(path.join(tmp, 'store'));
+  browser = await launchChromium();
+  page = await browser.newPage({ viewport: { width: 960, height: 640 } });
+  page.on('pageerror', (e) => console.error('[pageerror]', e.message));
+}, 300_000);
+
+afterAll(async () => {
+  await browser?.close();
+  await server?.close();
+  if (tmp) fs.rmSync(tmp, { recursive: true, force: true });
+});
+
+describe('viewer', () => {
+  let overviewMaxLevel = 0;
+
+  it('opens the demo and draws most of the screen', async () => {
+    // the phone preset (coarse max SSE) keeps the overview shallow, so flying closer must refine
+    await openViewer(page, `${server.url}/#preset=phone`);
+    const s = await page.evaluate(() => window.__vantage.stats());
+    expect(s.nodesDrawn).toBeGreaterThan(0);
+    expect(s.pointsDrawn).toBeGreaterThan(100_000);
+    overviewMaxLevel = s.maxLevelDrawn;
+    // hide the panel so it does not count as drawn pixels
+    await page.evaluate(() => { (document.querySelector('#panel') as HTMLElement).style.display = 'none'; (document.querySelector('#stats') as HTMLElement).style.display = 'none'; });
+    const img = await shot(page, 'overview.png');
+    const share = countNonBackground(img.data, BG) / (img.width * img.height);
+    expect(share).toBeGreaterThan(0.3);
+  });
+
+  it('flies towards a building: deeper nodes are requested and drawn', async () => {
+    const before = await page.evaluate(() => window.__vantage.nodesRequested().length);
+    const c = building.centre;
+    await page.evaluate(([p, t]) => window.__vantage.camera.set(p, t), [[c[0] + 5, c[1] - 35, c[2] + 40], [c[0], c[1], c[2] - 3]]);
+    await settle(page);
+    const requested = await page.evaluate(() => window.__vantage.nodesRequested());
+    const drawn = await page.evaluate(() => window.__vantage.nodesDrawn());
+    const s = await page.evaluate(() => window.__vantage.stats());
+    expect(requested.length).toBeGreaterThan(before);
+    const deepest = Math.max(...requested.slice(before).map((k) => k.length - 1));
+    expect(deepest).toBeGreaterThan(overviewMaxLevel);
+    expect(s.maxLevelDrawn).toBeGreaterThan(overviewMaxLevel);
+    expect(drawn.some((k) => k.length - 1 === s.maxLevelDrawn)).toBe(true);
+    await shot(page, 'building-rgb.png');
+  });
+
+  it('classification colouring paints the building in the ASPRS building colour, without refetching', async () => {
+    const requestsBefore = await page.evaluate(() => window.__vantage.nodesRequested().length);
+    await page.evaluate(() => window.__vantage.setStyle({ style: 'classification', edl: false }));
+    await settle(page);
+    expect(await page.evaluate(() => window.__vantage.nodesRequested().length)).toBe(requestsBefore);
+    const img = await shot(page, 'building-classification.png');
+    const roof = building.roof.filter((_, i) => i % Math.max(1, Math.floor(building.roof.length / 60)) === 0);
+    const px = await page.evaluate((pts) => pts.map((p) => window.__vantage.project(p)), roof);
+    let hits = 0, total = 0;
+    for (const [x, y] of px) {
+      const xi = Math.round(x), yi = Math.round(y);
+      if (xi < 0 || yi < 0 || xi >= img.width || yi >= img.height) continue;
+      total++;
+      const o = (yi * img.width + xi) * 4;
+      if (Math.abs(img.data[o] - BUILDING[0]) < 30 && Math.abs(img.data[o + 1] - BUILDING[1]) < 30 && Math.abs(img.data[o + 2] - BUILDING[2]) < 30) hits++;
+    }
+    expect(total).toBeGreaterThan(10);
+    expect(hits / total).toBeGreaterThan(0.6);
+    await page.evaluate(() => window.__vantage.setStyle({ edl: true }));
+    await settle(page);
+    await shot(page, 'building-classification-edl.png');
+  });
+
+  it('a copied link reopens the same view', async () => {
+    const url = await page.evaluate(() => window.__vantage.url());
+    const cam = await page.evaluate(() => window.__vantage.camera.get());
+    expect(url).toContain('style=classification');
+    expect(url).toContain('preset=phone');
+    const p2 = await browser.newPage({ viewport: { width: 960, height: 640 } });
+    try {
+      await openViewer(p2, url);
+      const cam2 = await p2.evaluate(() => window.__vantage.camera.get());
+      for (let i = 0; i < 3; i++) {
+        expect(cam2.position[i]).toBeCloseTo(cam.position[i], 2);
+        expect(cam2.target[i]).toBeCloseTo(cam.target[i], 2);
+      }
+      expect(await p2.evaluate(() => (window.__vantage as unknown as { view(): { style: string } }).view().style)).toBe('classification');
+    } finally { await p2.close(); }
+  });
+
+  it('switches to an attribute ramp (GPS time) and to elevation without refetching', async () => {
+    const before = await page.evaluate(() => window.__vantage.nodesRequested().length);
+    for (const style of [{ style: 'attribute', attribute: 'gpsTime', ramp: 'turbo' }, { style: 'elevation' }]) {
+      await page.evaluate((st) => window.__vantage.setStyle(st), style);
+      await settle(page);
+      const img = await shot(page, `building-${style.style}.png`);
+      expect(countNonBackground(img.data, BG) / (img.width * img.height)).toBeGreaterThan(0.5);
+    }
+    expect(await page.evaluate(() => window.__vantage.nodesRequested().length)).toBe(before);
+  });
+});
