@@ -209,7 +209,7 @@ http {
   nginx = spawn(NGINX, ['-c', conf, '-p', prefix, '-e', path.join(prefix, 'error.log')], { stdio: ['ignore', 'inherit', 'inherit'] });
   const nginxUrl = `http://127.0.0.1:${nginxPort}`;
 
-  vantage = spawn(process.execPath, [cli, 'serve', '--store', storeDir, '--port', '0', '--host', '127.0.0.1', '--json'], {
+  vantage = spawn(process.execPath, [cli, 'serve', '--store', storeDir, '--port', '0', '--host', '127.0.0.1', '--workers', '2', '--json'], {
     stdio: ['ignore', 'pipe', 'inherit'], detached: true,
   });
   const vantageUrl = await new Promise<string>((resolve, reject) => {
@@ -232,7 +232,7 @@ http {
   }
 
   console.error(`driving each server: ${connections} connections, ${seconds} s, ${urls.length} URLs in a fixed random order, Accept-Encoding: br`);
-  const rows = [await drive('nginx 1.22 (sendfile, 2 workers)', nginxUrl), await drive('vantage serve (node, 1 process)', vantageUrl)];
+  const rows = [await drive('nginx 1.22 (sendfile, 2 workers)', nginxUrl), await drive('vantage serve (node, 2 processes)', vantageUrl)];
   const ratio = rows[1].reqPerS / rows[0].reqPerS;
   const head = ['server', 'req/s', 'p50 ms', 'p99 ms', 'MB/s', 'errors', 'non-2xx'];
   const cells = rows.map((r) => [r.server, r.reqPerS.toFixed(0), r.p50.toFixed(1), r.p99.toFixed(1), r.mbPerS.toFixed(1), String(r.errors), String(r.non2xx)]);

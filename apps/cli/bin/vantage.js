@@ -17,8 +17,8 @@ if (!process.env.MALLOC_MMAP_THRESHOLD_ && process.platform === 'linux') {
   process.exit(r.status ?? (r.signal ? 128 : 1));
 }
 // If the launcher above is killed outright, do not live on as an orphan.
-if (process.env.VANTAGE_PARENT_PID) {
-  const parent = Number(process.env.VANTAGE_PARENT_PID);
+if (process.env.VANTAGE_PARENT_PID === String(process.ppid)) {
+  const parent = process.ppid;
   setInterval(() => { if (process.ppid !== parent) process.exit(137); }, 250).unref();
 }
 register();

@@ -212,8 +212,14 @@ function datasetsCmd(storeDir: string, o: { json?: boolean }): void {
   }
 }
 
-async function serveCmd(o: { store: string; port: number; host: string; open?: boolean; json?: boolean }): Promise<void> {
+async function serveCmd(o: { store: string; port: number; host: string; workers?: number; open?: boolean; json?: boolean }): Promise<void> {
   if (o.port < 0 || o.port > 65535) throw new Error(`--port must be 0…65535, got ${o.port}`);
+  const workers = o.workers ?? Math.min(os.availableParallelism(), 4);
+  if (!Number.isInteger(workers) || workers < 1 || workers > 64) throw new Error(`--workers must be 1…64, got ${o.workers}`);
+  // Check the store before forking, so a bad --store fails once, clearly.
+  Store.open(o.store, { create: false }).close();
+  const cluster = (await import('node:cluster')).default;
+  if (workers > 1 && cluster.isPrimary) return servePrimary(o, workers, cluster);
   const { createServer } = await import('@vantage/server');
   const server = createServer({ storeDir: o.store });
   let running;
@@ -225,21 +231,68 @@ async function serveCmd(o: { store: string; port: number; host: string; open?: b
     if (err.code === 'EADDRINUSE') throw new Error(`port ${o.port} on ${o.host} is already in use (try --port 0)`);
     throw e;
   }
-  const datasets = server.store.listDatasets().length;
-  out(!!o.json, { url: running.url }, () =>
-    `serving ${path.resolve(o.store)} (${datasets} dataset${datasets === 1 ? '' : 's'}) at ${running.url}\npress Ctrl+C to stop`);
-  if (o.open) {
-    const opener = process.platform === 'darwin' ? 'open' : process.platform === 'win32' ? 'explorer' : 'xdg-open';
-    const browse = running.url.replace('//0.0.0.0:', '//127.0.0.1:').replace('//[::]:', '//[::1]:');
-    try {
-      spawn(opener, [browse], { stdio: 'ignore', detached: true }).on('error', () => {
-        process.stderr.write(`vantage: could not open a browser (${opener}); open ${browse} yourself\n`);
-      }).unref();
-    } catch {
-      process.stderr.write(`vantage: could not open a browser; open ${browse} yourself\n`);
-    }
+  if (cluster.isWorker) {
+    // The primary reports the URL; a worker only serves until it is told to stop.
+    process.send?.({ type: 'listening', url: running.url });
+    process.once('disconnect', () => process.exit(0)); // the primary is gone
+    await new Promise<void>((resolve) => process.once('SIGTERM', () => resolve()));
+    await running.close();
+    return;
   }
-  await new Promise<void>((resolve) => {
+  announce(o, running.url, server.store.listDatasets().length);
+  await untilSignal();
+  await running.close();
+}
+
+/** Several server processes share one listening socket (node:cluster): the tile API is read-only. */
+async function servePrimary(o: { store: string; port: number; host: string; open?: boolean; json?: boolean }, workers: number, cluster: typeof import('node:cluster').default): Promise<void> {
+  let port = o.port;
+  if (port === 0) {
+    // Pick the port once, so every worker listens on the same one.
+    const net = await import('node:net');
+    port = await new Promise<number>((resolve, reject) => {
+      const probe = net.createServer().once('error', reject).listen(0, o.host, () => {
+        const p = (probe.address() as import('node:net').AddressInfo).port;
+        probe.close(() => resolve(p));
+      });
+    });
+  }
+  cluster.setupPrimary({ args: process.argv.slice(2).map((a, i, all) => (all[i - 1] === '--port' ? String(port) : a)) });
+  const forks = Array.from({ length: workers }, () => cluster.fork({ VANTAGE_SERVE_PORT: String(port) }));
+  let stopping = false;
+  const url = await new Promise<string>((resolve, reject) => {
+    let up = 0;
+    for (const w of forks) {
+      w.on('message', (m: { type?: string; url?: string }) => { if (m.type === 'listening' && ++up === workers) resolve(m.url!); });
+      w.once('exit', (code) => { if (!stopping) reject(new Error(`a server worker exited with code ${code} (is port ${port} free?)`)); });
+    }
+  });
+  const store = Store.open(o.store, { create: false });
+  const n = store.listDatasets().length;
+  store.close();
+  announce(o, url, n, workers);
+  await untilSignal();
+  stopping = true;
+  await Promise.all(forks.map((w) => new Promise((r) => { w.once('exit', r); w.process.kill('SIGTERM'); })));
+}
+
+function announce(o: { store: string; open?: boolean; json?: boolean }, url: string, datasets: number, workers = 1): void {
+  out(!!o.json, { url }, () =>
+    `serving ${path.resolve(o.store)} (${datasets} dataset${datasets === 1 ? '' : 's'}, ${workers} process${workers === 1 ? '' : 'es'}) at ${url}\npress Ctrl+C to stop`);
+  if (!o.open) return;
+  const opener = process.platform === 'darwin' ? 'open' : process.platform === 'win32' ? 'explorer' : 'xdg-open';
+  const browse = url.replace('//0.0.0.0:', '//127.0.0.1:').replace('//[::]:', '//[::1]:');
+  try {
+    spawn(opener, [browse], { stdio: 'ignore', detached: true }).on('error', () => {
+      process.stderr.write(`vantage: could not open a browser (${opener}); open ${browse} yourself\n`);
+    }).unref();
+  } catch {
+    process.stderr.write(`vantage: could not open a browser; open ${browse} yourself\n`);
+  }
+}
+
+function untilSignal(): Promise<void> {
+  return new Promise<void>((resolve) => {
     const stop = (): void => {
       process.off('SIGINT', stop);
       process.off('SIGTERM', stop);
@@ -248,7 +301,6 @@ async function serveCmd(o: { store: string; port: number; host: string; open?: b
     process.on('SIGINT', stop);
     process.on('SIGTERM', stop);
   });
-  await running.close();
 }
 
 export function program(): Command {
@@ -290,6 +342,7 @@ export function program(): Command {
     .requiredOption('--store <dir>', 'store folder (made by "vantage ingest")')
     .option('--port <n>', 'TCP port (0: any free port)', parseIntOpt, 8080)
     .option('--host <addr>', 'address to listen on (0.0.0.0 for every interface)', '127.0.0.1')
+    .option('--workers <n>', 'server processes sharing the port (default: cores, at most 4)', parseIntOpt)
     .option('--open', 'open the viewer in the default browser')
     .option('--json', 'machine-readable output: prints {"url": …} once listening')
     .action(serveCmd);
