@@ -57,9 +57,9 @@ function gridScratch(g: number): { best: Int32Array; bestD: Float64Array } {
 export function buildTree(input: TreeInput): BuiltNode[] {
   const { count } = input;
   // Coordinates travel with the permutation, so every pass reads memory in order.
-  const x = Int32Array.from(input.x.subarray(0, count));
-  const y = Int32Array.from(input.y.subarray(0, count));
-  const z = Int32Array.from(input.z.subarray(0, count));
+  const x = input.x.slice(0, count);
+  const y = input.y.slice(0, count);
+  const z = input.z.slice(0, count);
   const perm = new Uint32Array(count);
   for (let i = 0; i < count; i++) perm[i] = i;
   const tp = new Uint32Array(count);
