@@ -6,11 +6,12 @@ import path from 'node:path';
 import zlib from 'node:zlib';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { decodeNode } from '@vantage/codec';
-import { encodeRecords, openPointFile, type LasHeader } from '@vantage/las';
+import { encodeRecords } from '@vantage/las';
 import { ingest } from '@vantage/lod';
 import { createServer, type RunningServer } from '@vantage/server';
 import { Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
 import { REPO_ROOT, sharedData } from './data.ts';
+import { sourceRecords } from './records.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-api-'));
 const storeDir = path.join(tmp, 'store');
@@ -38,17 +39,6 @@ function get(p: string, headers: Record<string, string> = {}, method = 'GET'): P
 }
 const json = (r: Res): any => JSON.parse(r.body.toString('utf8'));
 
-/** Every record of a file as hex strings, sorted: a multiset of points with all their attributes. */
-async function sourceRecords(file: string): Promise<{ header: LasHeader; records: string[] }> {
-  const r = await openPointFile(file);
-  const out: string[] = [];
-  const rl = r.header.recordLength;
-  for await (const b of r.records()) {
-    for (let i = 0; i < b.count; i++) out.push(Buffer.from(b.data.subarray(i * rl, (i + 1) * rl)).toString('hex'));
-  }
-  await r.close();
-  return { header: r.header, records: out.sort() };
-}
 
 const meta = (id: string): DatasetMeta => store.getDataset(id)!;
 const version = (id: string): string => meta(id).dir.split('@')[1];

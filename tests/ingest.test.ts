@@ -3,25 +3,15 @@ import os from 'node:os';
 import path from 'node:path';
 import zlib from 'node:zlib';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
-import { encodeRecords, openPointFile, type LasHeader } from '@vantage/las';
+import { encodeRecords, type LasHeader } from '@vantage/las';
 import { decodeNode, ingest, keyOrigin } from '@vantage/lod';
 import { Store, type DatasetMeta } from '@vantage/store';
 import { sharedData } from './data.ts';
+import { sourceRecords } from './records.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-ingest-'));
 afterAll(() => fs.rmSync(tmp, { recursive: true, force: true }));
 
-/** All source records of a file as sorted hex strings (a multiset of points with every attribute). */
-async function sourceRecords(file: string): Promise<{ header: LasHeader; records: string[] }> {
-  const r = await openPointFile(file);
-  const out: string[] = [];
-  const rl = r.header.recordLength;
-  for await (const b of r.records()) {
-    for (let i = 0; i < b.count; i++) out.push(Buffer.from(b.data.subarray(i * rl, (i + 1) * rl)).toString('hex'));
-  }
-  await r.close();
-  return { header: r.header, records: out.sort() };
-}
 
 /** Checks the tree invariants and returns every stored point as a record. */
 function checkStore(store: Store, meta: DatasetMeta, header: LasHeader): string[] {

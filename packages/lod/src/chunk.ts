@@ -1,15 +1,12 @@
 import fs from 'node:fs';
 import zlib from 'node:zlib';
-import { decodeRecords, type DimensionInfo, type TypedArray } from '@vantage/las';
+import { decodeRecords, type RecordLayout, type TypedArray } from '@vantage/las';
 import { buildTree, type BuiltNode } from './build.ts';
 import { encodeNode } from '@vantage/codec';
 import type { NodeRecord } from '@vantage/store';
 
 /** What the builder needs to know about the dataset's record layout and grid. */
-export interface DatasetLayout {
-  pointFormat: number;
-  recordLength: number;
-  dimensions: DimensionInfo[];
+export interface DatasetLayout extends RecordLayout {
   scale: [number, number, number];
   offset: [number, number, number];
   cubeMin: [number, number, number];
