@@ -169,8 +169,14 @@ export function buildTree(input: TreeInput): BuiltNode[] {
   for (const w of post) {
     const h = held.get(w)!;
     const pts = new Uint32Array(h.length);
-    for (let k = 0; k < h.length; k++) pts[k] = perm[h[k]];
-    pts.sort(); // input order: keeps acquisition order for the codec's deltas
+    let ordered = true;
+    for (let k = 0; k < h.length; k++) {
+      pts[k] = perm[h[k]];
+      if (k && pts[k] < pts[k - 1]) ordered = false;
+    }
+    // Input order keeps acquisition order for the codec's deltas. Leaves already have it (the octant
+    // sort is stable); samples come in grid-cell order.
+    if (!ordered) pts.sort();
     out.push({ key: w.key, level: w.level, sideBits: w.bits, points: pts, childMask: w.childMask, leaf: !w.children.length });
   }
   return out;
