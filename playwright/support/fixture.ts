@@ -62,9 +62,17 @@ export function findBuilding(storeDir: string): { centre: [number, number, numbe
       for (let i = 0; i < p.count; i++) if (cls[i] === 6) pts.push([p.X[i] * sx + ox, p.Y[i] * sy + oy, p.Z[i] * sz + oz]);
     }
     if (!pts.length) throw new Error('no building points in the store');
-    // The building nearest the data centre: cluster of class-6 points within 6 m of the seed.
+    // A building where the tree is deepest (so flying close must refine beyond any overview), nearest
+    // the data centre among those: the cluster of class-6 points within 6 m of the seed.
+    const all = store.nodes(ds.id);
+    const localDepth = (q: [number, number, number]): number => Math.max(0, ...all
+      .filter((n) => n.numPoints > 0 && q[0] >= n.min[0] && q[0] <= n.max[0] && q[1] >= n.min[1] && q[1] <= n.max[1])
+      .map((n) => n.level));
+    const depths = pts.map(localDepth);
+    const deepest = Math.max(...depths);
     const cx = (ds.min[0] + ds.max[0]) / 2, cy = (ds.min[1] + ds.max[1]) / 2;
-    const seed = pts.reduce((a, b) => (Math.hypot(b[0] - cx, b[1] - cy) < Math.hypot(a[0] - cx, a[1] - cy) ? b : a));
+    const seed = pts.filter((_, i) => depths[i] === deepest)
+      .reduce((a, b) => (Math.hypot(b[0] - cx, b[1] - cy) < Math.hypot(a[0] - cx, a[1] - cy) ? b : a));
     const roof = pts.filter((q) => Math.hypot(q[0] - seed[0], q[1] - seed[1]) < 6);
     const centre: [number, number, number] = [0, 1, 2].map((k) => roof.reduce((s, q) => s + q[k], 0) / roof.length) as [number, number, number];
     centre[2] = Math.max(...roof.map((q) => q[2]));
