@@ -84,6 +84,8 @@ describe('viewer', () => {
     const before = await page.evaluate(() => window.__vantage.nodesRequested().length);
     const c = building.centre;
     await page.evaluate(([p, t]) => window.__vantage.camera.set(p, t), [[c[0] + 5, c[1] - 35, c[2] + 40], [c[0], c[1], c[2] - 3]]);
+    // Refinement arrives over several frames; on a loaded machine one idle pass can come too early.
+    await page.waitForFunction((lvl) => window.__vantage.stats().maxLevelDrawn > lvl, overviewMaxLevel, { timeout: 90_000 });
     await settle(page);
     const requested = await page.evaluate(() => window.__vantage.nodesRequested());
     const drawn = await page.evaluate(() => window.__vantage.nodesDrawn());
