@@ -9,6 +9,8 @@ import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import type { Browser, Page } from 'playwright-core';
 import { countNonBackground, decodePng, launchChromium } from './support/launch.ts';
 import { REPO, buildWebIfStale, findBuilding, makeStore, startServer } from './support/fixture.ts';
+import { Engine, builtinRegistry } from '@vantage/pipeline';
+import { Store } from '@vantage/store';
 
 const BG: [number, number, number] = [0x16, 0x18, 0x1d];
 const BUILDING: [number, number, number] = [255, 168, 0]; // ASPRS class 6 in the viewer's palette
@@ -147,5 +149,56 @@ describe('viewer', () => {
       expect(countNonBackground(img.data, BG) / (img.width * img.height)).toBeGreaterThan(0.5);
     }
     expect(await page.evaluate(() => window.__vantage.nodesRequested().length)).toBe(before);
+  });
+
+  it('colours and filters by a pipeline result layer (SOR outliers) without refetching the points', async () => {
+    // The pipeline writes a layer into the store the server is serving (another sqlite connection).
+    const storeDir = path.join(tmp, 'store');
+    const ds = (() => { const st = Store.open(storeDir, { create: false }); try { return st.listDatasets()[0].id; } finally { st.close(); } })();
+    const engine = new Engine({ registry: builtinRegistry() });
+    let outliers = 0;
+    try {
+      const summary = await engine.start({
+        nodes: [
+          { id: 'read', type: 'readers.dataset', options: { store: storeDir, dataset: ds } },
+          { id: 'sor', type: 'filters.outliers', options: { method: 'statistical', k: 8, multiplier: 2, action: 'flag', distances: true } },
+          { id: 'write', type: 'writers.attributes', options: { store: storeDir, layer: 'sor' } },
+        ],
+        connections: [{ from: 'read', to: 'sor' }, { from: 'sor', to: 'write' }],
+      }).done;
+      outliers = (summary.results.sor as { outliers: number }).outliers;
+    } finally { await engine.close(); }
+    expect(outliers).toBeGreaterThan(100);
+
+    const p2 = await browser.newPage({ viewport: { width: 960, height: 640 } });
+    try {
+      await openViewer(p2, `${server.url}/#preset=phone&style=attribute&attr=sor.meanDistance&ramp=turbo`);
+      await p2.evaluate(() => { (document.querySelector('#panel') as HTMLElement).style.display = 'none'; (document.querySelector('#stats') as HTMLElement).style.display = 'none'; });
+      const hook = () => p2.evaluate(() => {
+        const h = window.__vantage as unknown as { nodesRequested(): string[]; layerRequests(): string[] };
+        return { nodes: h.nodesRequested().length, layers: h.layerRequests() };
+      });
+      const coloured = await hook();
+      expect(coloured.layers.length).toBeGreaterThan(0);
+      expect(coloured.layers.every((k) => k.startsWith('sor/'))).toBe(true);
+      const all = countNonBackground((await shot(p2, 'layer-sor-distance.png')).data, BG);
+      expect(all / (960 * 640)).toBeGreaterThan(0.3);
+      // Only the outliers: the layer's flag, range [1, 1], "only in range".
+      await p2.evaluate(() => window.__vantage.setStyle({ attribute: 'sor.outlier', valueRange: [1, 1], clip: true, ramp: 'viridis', edl: false }));
+      await settle(p2);
+      const img = await shot(p2, 'layer-sor-outliers.png');
+      const only = countNonBackground(img.data, BG);
+      expect(only).toBeGreaterThan(0);
+      expect(only).toBeLessThan(all * 0.15);
+      // What is drawn is the flag's colour: the top of viridis (yellow), nothing else.
+      let yellow = 0;
+      for (let o = 0; o < img.data.length; o += 4) if (img.data[o] > 180 && img.data[o + 1] > 180 && img.data[o + 2] < 120) yellow++;
+      expect(yellow / only).toBeGreaterThan(0.5);
+      expect(await p2.evaluate(() => window.__vantage.url())).toContain('clip=1');
+      // Same layer, same nodes: colouring and filtering came without a single new request.
+      const after = await hook();
+      expect(after.nodes).toBe(coloured.nodes);
+      expect(after.layers.length).toBe(coloured.layers.length);
+    } finally { await p2.close(); }
   });
 });

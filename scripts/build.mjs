@@ -40,6 +40,21 @@ if (stale(workers.map((w) => `packages/lod/dist/${w}.mjs`), ['packages/lod/src',
   });
 }
 
+// The pipeline's kernel worker (packages/pipeline/src/pool.ts picks the bundle when it is fresh).
+if (stale(['packages/pipeline/dist/kernel-worker.mjs'], ['packages/pipeline/src', 'packages/wasm-kernels/src', 'packages/las/src'])) {
+  await build({
+    entryPoints: { 'kernel-worker': path.join(root, 'packages/pipeline/src/kernel-worker.ts') },
+    outdir: path.join(root, 'packages/pipeline/dist'),
+    outExtension: { '.js': '.mjs' },
+    bundle: true,
+    platform: 'node',
+    format: 'esm',
+    target: 'node20',
+    sourcemap: 'linked',
+    logLevel: 'warning',
+  });
+}
+
 if (!process.argv.includes('--workers-only') && fs.existsSync(path.join(root, 'apps/web/index.html')) &&
     stale(['apps/web/dist/index.html'], ['apps/web/src', 'apps/web/index.html', 'apps/web/vite.config.ts', 'packages/codec/src'])) {
   execFileSync(process.execPath, [path.join(root, 'node_modules/vite/bin/vite.js'), 'build', path.join(root, 'apps/web'), '--logLevel', 'warn'], { stdio: 'inherit' });

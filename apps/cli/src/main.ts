@@ -7,6 +7,7 @@ import { openPointFile, createPointWriter, type LasHeader } from '@vantage/las';
 import { DEFAULT_MEMORY, datasetIdFrom, ingest, type IngestProgress } from '@vantage/lod';
 import { Store } from '@vantage/store';
 import { Progress } from './progress.ts';
+import { nodesCmd, runCmd, validateCmd } from './run.ts';
 
 /** Parses sizes such as 512M, 2G, 1.5GiB or 25% (of RAM). */
 export function parseBytes(v: string): number {
@@ -346,6 +347,29 @@ export function program(): Command {
     .option('--open', 'open the viewer in the default browser')
     .option('--json', 'machine-readable output: prints {"url": …} once listening')
     .action(serveCmd);
+  const collect = (v: string, prev: string[]): string[] => [...prev, v];
+  p.command('run')
+    .description('run a pipeline plan (JSON) with a live progress view per node and a summary at the end')
+    .argument('<plan>', 'plan file, e.g. pipelines/outliers.json')
+    .option('--set <node.option=value>', 'set a node option (repeatable), e.g. --set read.path=in.laz', collect, [])
+    .option('--workers <n>', 'kernel worker threads (default: all cores)', parseIntOpt)
+    .option('--memory <size>', 'memory budget for packages and buffers (e.g. 2G, 25%)', parseBytes)
+    .option('--package-points <n>', 'largest package in points (default: from the memory budget)', parseCount)
+    .option('--store <dir>', 'record the run as a job in <dir>/jobs.sqlite (resumable, listed by the server)')
+    .option('--no-progress', 'no live progress view')
+    .option('--json', 'machine-readable summary')
+    .action(runCmd);
+  const pipeline = p.command('pipeline').description('pipeline node types and plans');
+  pipeline.command('nodes')
+    .description('list the node types with their options, defaults, ports and attributes')
+    .option('--json', 'machine-readable output (options as JSON Schema)')
+    .action(nodesCmd);
+  pipeline.command('validate')
+    .description('check a plan without running it')
+    .argument('<plan>', 'plan file')
+    .option('--set <node.option=value>', 'set a node option (repeatable)', collect, [])
+    .option('--json', 'machine-readable output')
+    .action(validateCmd);
   return p;
 }
 

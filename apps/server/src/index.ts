@@ -1,5 +1,6 @@
 /**
- * The Vantage HTTP server: the tile API (`@vantage/tiles`) plus the web viewer's static files.
+ * The Vantage HTTP server: the tile API (`@vantage/tiles`), OGC API - Processes (`@vantage/processes`: saved
+ * pipeline plans as processes, run as jobs kept in <storeDir>/jobs.sqlite) and the web viewer's static files.
  * No response compression middleware: node payloads are stored brotli-compressed and sent as they are.
  */
 import express, { type NextFunction, type Request, type Response } from 'express';
@@ -8,15 +9,39 @@ import type { AddressInfo } from 'node:net';
 import http from 'node:http';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
+import { Engine, JobManager, ProcessCatalog, builtinRegistry, type NodeRegistry } from '@vantage/pipeline';
+import { createProcessesRouter, type ProcessesRouter } from '@vantage/processes';
 import { Store } from '@vantage/store';
 import { ApiError, apiErrorHandler, createTileRouter, sendError } from '@vantage/tiles';
 
-export const DEFAULT_WEB_ROOT = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '../../web/dist');
+const here = path.dirname(fileURLToPath(import.meta.url));
+export const DEFAULT_WEB_ROOT = path.resolve(here, '../../web/dist');
+/** The repository's saved plans (processes). */
+export const DEFAULT_PIPELINE_DIR = path.resolve(here, '../../../pipelines');
 
 export interface ServerOptions {
   storeDir: string;
   /** Folder of the built web viewer; default apps/web/dist of this repository. */
   webRoot?: string;
+  /**
+   * Folders of saved plans served as processes (`<id>.json`; on an id in several, the first folder wins).
+   * Default: the repository's pipelines/ folder, then <storeDir>/pipelines (read at every request).
+   */
+  pipelineDirs?: string[];
+  /**
+   * Folders that file inputs ("*.path", e.g. read.path, write.path) of processes executed over HTTP must lie
+   * in; relative paths resolve against the first. Default: the store folder and <storeDir>/files. The store's
+   * own files (catalog, jobs database, datasets/, tmp/) and the plan folders are always refused.
+   */
+  dataRoots?: string[];
+  /** Node types of the pipeline engine (default: every built-in node). */
+  registry?: NodeRegistry;
+  /** Kernel worker threads of the pipeline engine (default: available CPUs). */
+  pipelineThreads?: number;
+  /** Executions reading more points than this (LAS headers) answer asynchronously. Default 2 000 000. */
+  syncLimitPoints?: number;
+  /** Synchronous executions still running after this long answer asynchronously (201). Default 30 s. */
+  syncTimeoutMs?: number;
 }
 
 export interface RunningServer {
@@ -28,9 +53,16 @@ export interface RunningServer {
 export interface VantageServer {
   app: express.Express;
   store: Store;
+  /** The pipeline engine, jobs and processes behind /processes and /jobs. */
+  engine: Engine;
+  jobs: JobManager;
+  catalog: ProcessCatalog;
   listen(port?: number, host?: string): Promise<RunningServer>;
-  /** Closes the store (listen's close() does this too). */
-  close(): void;
+  /**
+   * Closes the store, the job manager and the engine (listen's close() does this too). Jobs still running
+   * stay "running" in the jobs database; the next server on this store resumes them.
+   */
+  close(): Promise<void>;
 }
 
 /**
@@ -82,6 +114,33 @@ export function createServer(opts: ServerOptions): VantageServer {
   const store = Store.open(opts.storeDir, { create: false });
   const webRoot = path.resolve(opts.webRoot ?? DEFAULT_WEB_ROOT);
   const tiles = createTileRouter(store);
+  const storeDir = path.resolve(opts.storeDir);
+  const pipelineDirs = (opts.pipelineDirs ?? [DEFAULT_PIPELINE_DIR, path.join(storeDir, 'pipelines')]).map((d) => path.resolve(d));
+  let engine: Engine, jobs: JobManager, catalog: ProcessCatalog, processes: ProcessesRouter;
+  try {
+    const registry = opts.registry ?? builtinRegistry();
+    engine = new Engine({ registry, threads: opts.pipelineThreads });
+    jobs = new JobManager({ engine, dbPath: path.join(storeDir, 'jobs.sqlite') });
+    catalog = new ProcessCatalog(pipelineDirs, registry);
+    processes = createProcessesRouter({
+      catalog, jobs,
+      syncLimitPoints: opts.syncLimitPoints,
+      syncTimeoutMs: opts.syncTimeoutMs,
+      dataRoots: opts.dataRoots ?? [storeDir, path.join(storeDir, 'files')],
+      deniedPaths: [
+        ...['catalog.sqlite', 'jobs.sqlite'].flatMap((f) => ['', '-wal', '-shm', '-journal'].map((x) => path.join(storeDir, f + x))),
+        path.join(storeDir, 'datasets'), path.join(storeDir, 'tmp'), ...pipelineDirs,
+      ],
+    });
+    // Jobs a previous server on this store left running (it died or was stopped): rerun or give up.
+    const recovered = jobs.recover();
+    if (recovered.resumed.length) console.error(`vantage server: resumed ${recovered.resumed.length} interrupted job(s): ${recovered.resumed.join(', ')}`);
+    if (recovered.failed.length) console.error(`vantage server: marked ${recovered.failed.length} interrupted job(s) failed: ${recovered.failed.join(', ')}`);
+  } catch (e) {
+    tiles.close();
+    store.close();
+    throw e;
+  }
   const app = express();
   app.disable('x-powered-by');
   app.set('etag', false); // the API sets its own ETags; static files get theirs from express.static
@@ -90,6 +149,8 @@ export function createServer(opts: ServerOptions): VantageServer {
   // The tile router answers every /api path; this is a safety net should it ever fall through.
   app.use('/api', (_req, res) => sendError(res, new ApiError(404, 'not_found', 'no such API endpoint')));
   app.use('/api', apiErrorHandler);
+  // OGC API - Processes: /conformance, /processes…, /jobs… (before the static files and the SPA fallback).
+  app.use(processes);
 
   const hasIndex = (): boolean => fs.existsSync(path.join(webRoot, 'index.html'));
   app.use(express.static(webRoot, {
@@ -124,17 +185,27 @@ export function createServer(opts: ServerOptions): VantageServer {
     res.status(500).type('text/plain').send('Internal server error\n');
   });
 
-  let closed = false;
-  const close = (): void => {
-    if (closed) return;
-    closed = true;
-    tiles.close();
-    store.close();
+  let closing: Promise<void> | null = null;
+  const close = (): Promise<void> => {
+    closing ??= (async () => {
+      processes.close();
+      tiles.close();
+      try {
+        await jobs.close();
+        await engine.close();
+      } finally {
+        store.close();
+      }
+    })();
+    return closing;
   };
 
   return {
     app,
     store,
+    engine,
+    jobs,
+    catalog,
     close,
     listen(port = 8080, host = '127.0.0.1') {
       return new Promise((resolve, reject) => {
@@ -152,8 +223,10 @@ export function createServer(opts: ServerOptions): VantageServer {
             port: addr.port,
             close: () => new Promise<void>((done) => {
               server.close(() => {
-                close();
-                done();
+                void close().then(done, (e) => {
+                  console.error('vantage server: error while closing:', e);
+                  done();
+                });
               });
               server.closeAllConnections();
             }),

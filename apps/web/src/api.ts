@@ -6,13 +6,20 @@ export interface DatasetSummary {
   min: Vec3; max: Vec3; crs: { epsg?: number; wkt?: string }; frame: string; footprint: number[]; version: string;
 }
 
-export interface Dimension { name: string; type: string; min?: number; max?: number }
+export interface Dimension { name: string; type: string; min?: number | null; max?: number | null }
+
+/** An attribute of a layer: `noData` is the value of points without a result ("NaN" for floats). */
+export interface LayerAttribute { name: string; type: string; min: number | null; max: number | null; noData: number | 'NaN'; description?: string }
+
+/** A per-point attribute layer of the dataset (pipeline results); `url` has a `{key}` placeholder. */
+export interface LayerInfo { name: string; version: string; attributes: LayerAttribute[]; pointCount: number; nodeCount: number; url: string }
 
 export interface DatasetInfo {
   id: string; name: string; version: string; pointCount: number; depth: number;
   min: Vec3; max: Vec3; scale: Vec3; offset: Vec3;
   cube: { min: Vec3; size: Vec3 };
   gridSize: number; dimensions: Dimension[]; crs: { epsg?: number; wkt?: string };
+  layers?: LayerInfo[];
   urls: { hierarchy: string; node: string };
 }
 
@@ -33,3 +40,27 @@ export const getDataset = (id: string) => getJson<DatasetInfo>(`/api/datasets/${
 export const getHierarchy = (info: DatasetInfo, root: string, depth = 4) =>
   getJson<HierarchyPage>(`${info.urls.hierarchy}?root=${root}&depth=${depth}`);
 export const nodeUrl = (info: DatasetInfo, key: string) => new URL(info.urls.node.replace('{key}', key), location.href).href;
+export const layerNodeUrl = (layer: LayerInfo, key: string) => new URL(layer.url.replace('{key}', key), location.href).href;
+
+/**
+ * Attributes the viewer can colour by, with their value ranges (0..1 when none was recorded): the dataset's own
+ * and every layer attribute, named `<layer>.<attribute>` (layer names never contain a dot).
+ */
+export function selectableAttributes(info: DatasetInfo): { name: string; min: number; max: number; layer?: LayerInfo; attribute?: LayerAttribute }[] {
+  const out: { name: string; min: number; max: number; layer?: LayerInfo; attribute?: LayerAttribute }[] = [];
+  for (const d of info.dimensions) out.push({ name: d.name, min: d.min ?? 0, max: d.max ?? 1 });
+  for (const l of info.layers ?? []) {
+    for (const a of l.attributes) out.push({ name: `${l.name}.${a.name}`, min: a.min ?? 0, max: a.max ?? 1, layer: l, attribute: a });
+  }
+  return out;
+}
+
+/** The layer and attribute a `<layer>.<attribute>` style name refers to (dataset attributes win). */
+export function layerAttribute(info: DatasetInfo, name: string): { layer: LayerInfo; attribute: LayerAttribute } | undefined {
+  if (info.dimensions.some((d) => d.name === name)) return undefined;
+  const dot = name.indexOf('.');
+  if (dot < 0) return undefined;
+  const layer = info.layers?.find((l) => l.name === name.slice(0, dot));
+  const attribute = layer?.attributes.find((a) => a.name === name.slice(dot + 1));
+  return layer && attribute ? { layer, attribute } : undefined;
+}

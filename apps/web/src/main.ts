@@ -14,6 +14,8 @@ const hook = {
   nodesLoaded: () => viewer.cloud?.loadedOrder.slice() ?? [],
   nodesRequested: () => viewer.cloud?.requested.slice() ?? [],
   nodesDrawn: () => viewer.cloud?.drawnKeys() ?? [],
+  /** Layer column requests so far (`<layer>/<key>`). */
+  layerRequests: () => viewer.cloud?.layerRequested.slice() ?? [],
   idle: () => viewer.idle(),
   setStyle: (p: Partial<ViewState>) => { viewer.update(p); refreshPanel?.(); },
   setBudgets: (p: Pick<Partial<ViewState>, 'pointBudget' | 'memoryMB' | 'maxSSE' | 'preset'>) => { viewer.update(p); refreshPanel?.(); },

@@ -71,19 +71,24 @@ uniform float uOriginZ;
 uniform vec2 uElevRange;
 uniform vec2 uIntensityRange;
 uniform vec2 uValueRange;
+uniform int uClip;
 uniform sampler2D uRamp;
 uniform sampler2D uClasses;
 out vec3 vColor;
 
 vec3 ramp(float v, vec2 range) {
-  float t = clamp((v - range.x) / max(range.y - range.x, 1e-9), 0.0, 1.0);
+  // A collapsed range (e.g. [1, 1] to pick a flag) paints its value with the top of the ramp.
+  float w = range.y - range.x;
+  float t = w > 0.0 ? clamp((v - range.x) / w, 0.0, 1.0) : (v >= range.x ? 1.0 : 0.0);
   return texture(uRamp, vec2(t * 0.996 + 0.002, 0.5)).rgb;
 }
 
 void main() {
   vec4 mv = modelViewMatrix * vec4(position, 1.0);
   vec4 cls = texture(uClasses, vec2((classification + 0.5) / 256.0, 0.5));
-  if (cls.a < 0.5) { gl_Position = vec4(2.0, 2.0, 2.0, 1.0); gl_PointSize = 0.0; return; }
+  // Hidden: a class switched off, or (attribute style, "only in range") a value outside the range or none.
+  bool outside = uClip == 1 && (value < -1.0e37 || value < uValueRange.x || value > uValueRange.y);
+  if (cls.a < 0.5 || outside) { gl_Position = vec4(2.0, 2.0, 2.0, 1.0); gl_PointSize = 0.0; return; }
   gl_Position = projectionMatrix * mv;
   float px;
   if (uSizeMode == 0) px = uSize * 2.0;
@@ -103,6 +108,7 @@ void main() {
     else if (returnNumber >= numberOfReturns) vColor = vec3(0.15, 0.35, 1.0);
     else vColor = vec3(0.1, 0.8, 0.3);
   }
+  else if (value < -1.0e37) vColor = vec3(0.45); // no layer value (NO_DATA_VALUE in pointcloud.ts)
   else vColor = ramp(value, uValueRange);
 }
 `;
@@ -133,6 +139,7 @@ export class PointMaterial extends THREE.ShaderMaterial {
         uOctSpacing: { value: new Array(8).fill(1) }, uOriginZ: { value: 0 },
         uElevRange: { value: new THREE.Vector2(0, 1) }, uIntensityRange: { value: new THREE.Vector2(0, 65535) },
         uValueRange: { value: new THREE.Vector2(0, 1) }, uRamp: { value: null }, uClasses: { value: classTex }, uRound: { value: 1 },
+        uClip: { value: 0 },
       },
     });
     this.classTex = classTex;

@@ -3,7 +3,8 @@
  * budgets (Potree-style priority queue), loads through the worker pool, LRU eviction.
  */
 import * as THREE from 'three';
-import { getHierarchy, nodeUrl, type DatasetInfo, type HierarchyNode, type Vec3 } from './api.ts';
+import { getHierarchy, layerAttribute, layerNodeUrl, nodeUrl, type DatasetInfo, type HierarchyNode, type LayerInfo, type Vec3 } from './api.ts';
+import { decodeLayer } from './layer-codec.ts';
 import type { PointMaterial } from './material.ts';
 import type { WorkerPool } from './pool.ts';
 import type { LoadResult } from './worker.ts';
@@ -11,6 +12,10 @@ import type { LoadResult } from './worker.ts';
 export interface Budgets { pointBudget: number; memoryBytes: number; maxSSE: number }
 
 const enum S { None, Loading, Loaded, Failed }
+
+/** What the `value` shader input holds for points without a layer value (drawn grey by the shader). */
+export const NO_DATA_VALUE = -3.0e38;
+const LAYER_FETCHES = 6;
 
 export class OctreeNode {
   readonly children: (OctreeNode | undefined)[] = new Array(8);
@@ -23,6 +28,8 @@ export class OctreeNode {
   state = S.None;
   points?: THREE.Points;
   data?: LoadResult;
+  /** Columns of attribute layers, fetched on demand by layer name (null: the layer has no values here). */
+  readonly layers = new Map<string, Record<string, ArrayLike<number>> | null>();
   bytes = 0;
   lastVisible = -1;
   minDrawnSpacing = 0;
@@ -92,6 +99,11 @@ export class PointCloud {
   hierarchyInFlight = 0;
   readonly requested: string[] = [];
   readonly loadedOrder: string[] = [];
+  /** Layer column requests (`<layer>/<key>`), in order: geometry is never refetched for them. */
+  readonly layerRequested: string[] = [];
+  private layerQueue: { node: OctreeNode; layer: LayerInfo }[] = [];
+  private layerPending = new Set<string>();
+  layerInFlight = 0;
   valueAttribute: string | null = null;
   lastStats: FrameStats = { pointsDrawn: 0, nodesDrawn: 0, maxLevelDrawn: 0, wanted: 0 };
   /** Called when something arrived that should trigger a new traversal and render. */
@@ -208,7 +220,7 @@ export class PointCloud {
 
   private unload(n: OctreeNode): void {
     if (n.points) { this.group.remove(n.points); n.points.geometry.dispose(); }
-    n.points = undefined; n.data = undefined;
+    n.points = undefined; n.data = undefined; n.layers.clear();
     this.memoryBytes -= n.bytes; n.bytes = 0;
     n.state = S.None;
   }
@@ -267,25 +279,91 @@ export class PointCloud {
   /**
    * The generic `value` shader input: one Float32 GPU buffer per node, created the first time an attribute style
    * is used and refilled in place from the node's own arrays when the attribute changes (no refetch, no leak).
+   * A layer attribute (`<layer>.<attribute>`) comes from the layer's columns of the node, fetched once per node
+   * and layer (never the geometry again); until they arrive, and for points without a value, the buffer holds
+   * NO_DATA_VALUE.
    */
   private setValueAttribute(n: OctreeNode, g: THREE.BufferGeometry): void {
     const name = this.valueAttribute;
-    const src = name ? (n.data?.attrs[name] as unknown as ArrayLike<number> | undefined) : undefined;
+    const la = name ? layerAttribute(this.info, name) : undefined;
+    let src: ArrayLike<number> | undefined;
+    let noData: number | null = null;
+    if (la) {
+      const cols = n.layers.get(la.layer.name);
+      if (cols === undefined) this.requestLayer(n, la.layer);
+      src = cols?.[la.attribute.name];
+      noData = la.attribute.noData === 'NaN' ? NaN : la.attribute.noData;
+    } else src = name ? (n.data?.attrs[name] as unknown as ArrayLike<number> | undefined) : undefined;
     let attr = g.getAttribute('value') as THREE.BufferAttribute | undefined;
-    if (!src) { if (attr) { (attr.array as Float32Array).fill(0); attr.needsUpdate = true; } return; }
+    if (!src && !la) { if (attr) { (attr.array as Float32Array).fill(0); attr.needsUpdate = true; } return; }
     if (!attr) {
       attr = new THREE.BufferAttribute(new Float32Array(n.data!.count), 1);
       g.setAttribute('value', attr);
       n.bytes += attr.array.byteLength; this.memoryBytes += attr.array.byteLength;
     }
-    (attr.array as Float32Array).set(src);
+    const dst = attr.array as Float32Array;
+    if (!src) dst.fill(NO_DATA_VALUE);
+    else if (noData === null) dst.set(src);
+    else {
+      const isNaN = noData !== noData;
+      for (let i = 0; i < dst.length; i++) { const v = src[i]; dst[i] = v !== v || (!isNaN && v === noData) ? NO_DATA_VALUE : v; }
+    }
     attr.needsUpdate = true;
+  }
+
+  private requestLayer(n: OctreeNode, layer: LayerInfo): void {
+    const id = `${layer.name}/${n.key}`;
+    if (this.layerPending.has(id)) return;
+    this.layerPending.add(id);
+    this.layerQueue.push({ node: n, layer });
+    this.pumpLayers();
+  }
+
+  private pumpLayers(): void {
+    while (this.layerInFlight < LAYER_FETCHES && this.layerQueue.length) {
+      // Drawn nodes first.
+      let best = 0;
+      for (let i = 1; i < this.layerQueue.length && this.layerQueue[best].node.lastVisible !== this.frame; i++) if (this.layerQueue[i].node.lastVisible === this.frame) best = i;
+      const { node, layer } = this.layerQueue.splice(best, 1)[0];
+      const id = `${layer.name}/${node.key}`;
+      if (!node.data) { this.layerPending.delete(id); continue; } // evicted while queued
+      this.layerInFlight++;
+      this.layerRequested.push(id);
+      void this.fetchLayer(node, layer).finally(() => {
+        this.layerInFlight--;
+        this.layerPending.delete(id);
+        this.pumpLayers();
+        this.onChange();
+      });
+    }
+  }
+
+  private async fetchLayer(n: OctreeNode, layer: LayerInfo): Promise<void> {
+    let cols: Record<string, ArrayLike<number>> | null = null;
+    try {
+      const res = await fetch(layerNodeUrl(layer, n.key));
+      if (res.status !== 204) {
+        if (!res.ok) throw new Error(`HTTP ${res.status}`);
+        const buf = await res.arrayBuffer();
+        const d = decodeLayer(buf);
+        if (d.count !== n.info.numPoints) throw new Error(`${d.count} values for ${n.info.numPoints} points`);
+        cols = d.columns;
+        if (n.data) { n.bytes += buf.byteLength; this.memoryBytes += buf.byteLength; }
+      }
+    } catch (e) {
+      console.warn(`layer ${layer.name} node ${n.key}: ${(e as Error).message}`);
+    }
+    if (!n.data || !n.points) return; // evicted meanwhile
+    n.layers.set(layer.name, cols);
+    this.setValueAttribute(n, n.points.geometry);
   }
 
   /** Select which attribute feeds the generic `value` shader input. */
   setValue(name: string | null): void {
     if (name === this.valueAttribute) return;
     this.valueAttribute = name;
+    for (const q of this.layerQueue) this.layerPending.delete(`${q.layer.name}/${q.node.key}`);
+    this.layerQueue = [];
     for (const n of this.nodes.values()) if (n.points) this.setValueAttribute(n, n.points.geometry);
   }
 
@@ -295,7 +373,8 @@ export class PointCloud {
   get loadedCount(): number { let k = 0; for (const n of this.nodes.values()) if (n.loaded) k++; return k; }
   /** Nothing in flight and nothing wanted that the budgets allow. */
   get settled(): boolean {
-    return this.hierarchyInFlight === 0 && this.loading === 0 && (this.wantedCount === 0 || this.memoryBlocked);
+    return this.hierarchyInFlight === 0 && this.loading === 0 && this.layerInFlight === 0 && this.layerQueue.length === 0
+      && (this.wantedCount === 0 || this.memoryBlocked);
   }
   get wantedCount(): number { return this.wanted.filter((n) => n.state === S.None).length; }
   drawnKeys(): string[] { return this.visible.map((n) => n.key); }

@@ -12,6 +12,8 @@ export type PresetName = keyof typeof PRESETS | 'custom';
 export interface StyleState {
   style: StyleName; ramp: RampName; attribute: string;
   intensityRange: [number, number] | null; valueRange: [number, number] | null; elevRange: [number, number] | null;
+  /** Attribute style: show only the points whose value is inside the range (a filter, e.g. on a layer's outlier flag). */
+  clip: boolean;
   hidden: number[]; size: number; sizeMode: SizeMode; round: boolean;
   edl: boolean; edlStrength: number; edlRadius: number;
 }
@@ -26,7 +28,7 @@ export interface ViewState extends StyleState {
 
 export function defaultView(): ViewState {
   return {
-    ds: null, cam: null, style: 'rgb', ramp: 'viridis', attribute: 'intensity', intensityRange: null, valueRange: null, elevRange: null,
+    ds: null, cam: null, style: 'rgb', ramp: 'viridis', attribute: 'intensity', intensityRange: null, valueRange: null, elevRange: null, clip: false,
     hidden: [], size: 1.5, sizeMode: 'adaptive', round: true, edl: true, edlStrength: 1, edlRadius: 1.4,
     preset: 'laptop', ...PRESETS.laptop, nav: 'orbit',
   };
@@ -47,6 +49,7 @@ export function parseView(hash: string): ViewState {
   v.attribute = p.get('attr') ?? v.attribute;
   v.intensityRange = pair(p.get('irange'));
   v.valueRange = pair(p.get('vrange'));
+  v.clip = p.get('clip') === '1';
   v.elevRange = pair(p.get('zrange'));
   v.hidden = (nums(p.get('hide')) ?? []).filter(Number.isInteger);
   if (p.has('size')) v.size = Number(p.get('size')) || v.size;
@@ -75,6 +78,7 @@ export function formatView(v: ViewState): string {
   if (v.style === 'attribute' || v.style === 'elevation') p.set('ramp', v.ramp);
   if (v.intensityRange) p.set('irange', v.intensityRange.join(','));
   if (v.valueRange) p.set('vrange', v.valueRange.join(','));
+  if (v.style === 'attribute' && v.clip) p.set('clip', '1');
   if (v.elevRange) p.set('zrange', v.elevRange.join(','));
   if (v.hidden.length) p.set('hide', v.hidden.join(','));
   p.set('size', String(v.size));

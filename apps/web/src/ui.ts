@@ -1,4 +1,5 @@
 /** Compact control panel and stats overlay (plain DOM). */
+import { selectableAttributes } from './api.ts';
 import { ASPRS, RAMPS, SIZE_MODES, STYLES } from './material.ts';
 import { NAV_MODES } from './controls.ts';
 import { PRESETS } from './state.ts';
@@ -38,7 +39,9 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
   const v = () => viewer.view;
   const set = (p: Partial<ViewState>) => { viewer.update(p); refresh(); };
   const info = viewer.cloud!.info;
-  const numericDims = info.dimensions.filter((d) => d.min !== undefined && d.max !== undefined).map((d) => d.name);
+  // The dataset's attributes, then those of its layers (`<layer>.<attribute>`, fetched per node when chosen).
+  const attributes = selectableAttributes(info);
+  const numericDims = attributes.map((a) => a.name);
   const panel = el('div', { className: 'panel', id: 'panel' });
   const body = el('div', { className: 'body' });
   const toggle = el('button', { className: 'toggle', textContent: '☰ Vantage', title: 'Show / hide the panel' });
@@ -64,9 +67,12 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
     }
     if (s.style === 'attribute') {
       body.append(row('Attribute', select(numericDims, s.attribute, (x) => set({ attribute: x, valueRange: null }), 'attr')));
-      const d = info.dimensions.find((x) => x.name === s.attribute);
+      const d = attributes.find((x) => x.name === s.attribute);
       const r = s.valueRange ?? [d?.min ?? 0, d?.max ?? 1];
       body.append(row('Range', num(r[0], (x) => set({ valueRange: [x, r[1]] }), 'vmin'), num(r[1], (x) => set({ valueRange: [r[0], x] }), 'vmax')));
+      const clip = el('input', { type: 'checkbox', id: 'clip', checked: s.clip, title: 'hide points outside the range (and points without a value)' });
+      clip.onchange = () => set({ clip: clip.checked });
+      body.append(row('Only in range', clip));
     }
     if (s.style === 'attribute' || s.style === 'elevation') body.append(row('Ramp', select(RAMPS, s.ramp, (x) => set({ ramp: x as ViewState['ramp'] }), 'ramp')));
     if (s.style === 'elevation') {

@@ -1,6 +1,6 @@
 /** The viewer: renderer, camera, one point cloud, render-on-demand loop, EDL, view state. */
 import * as THREE from 'three';
-import { getDataset, listDatasets, type DatasetInfo, type Vec3 } from './api.ts';
+import { getDataset, listDatasets, selectableAttributes, type DatasetInfo, type Vec3 } from './api.ts';
 import { Navigation } from './controls.ts';
 import { EyeDomeLighting } from './edl.ts';
 import { PointMaterial, SIZE_MODES, STYLES } from './material.ts';
@@ -102,11 +102,12 @@ export class Viewer {
       const a = v.style === 'attribute' ? v.attribute : null;
       this.cloud.setValue(a);
       if (a) {
-        const d = dim(a);
+        const d = info ? selectableAttributes(info).find((x) => x.name === a) : undefined;
         const base = this.cloud.valueBase(a);
         const r = v.valueRange ?? [d?.min ?? 0, d?.max ?? 1];
         u.uValueRange.value.set(r[0] - base, r[1] - base);
       }
+      u.uClip.value = a && v.clip ? 1 : 0;
     }
     const e = this.edl.material.uniforms;
     e.uStrength.value = v.edlStrength; e.uRadius.value = v.edlRadius;

@@ -26,6 +26,15 @@ export interface WriterOptions {
   creationYear?: number;
   /** LAZ chunk size (points), passed to the encoder. Default 50,000. */
   lazChunkSize?: number;
+  /**
+   * Compress LAZ chunks elsewhere (e.g. on worker threads, with @vantage/laz-encode's LazEncoder built for
+   * the same point format, record length and chunk size): gets one chunk's records (owned by the callee)
+   * and resolves to the compressed chunk. Up to `lazInflight` chunks are compressed at once; they are
+   * written in order.
+   */
+  compressChunk?: (records: Uint8Array, count: number) => Promise<Uint8Array>;
+  /** Chunks compressed concurrently with `compressChunk`. Default 4. */
+  lazInflight?: number;
 }
 
 export interface PointWriter {
@@ -34,6 +43,8 @@ export interface PointWriter {
   writeChunk(c: PointChunk): Promise<void>;
   /** Raw records in this writer's layout (`layout.recordLength` bytes each). */
   writeRecords(data: Uint8Array, count: number): Promise<void>;
+  /** After the last write: compress and write everything still buffered, so that close() only finishes the file. */
+  drain(): Promise<void>;
   /** Finish: header, chunk table, EVLRs, atomic rename. Returns the header of the written file. */
   close(): Promise<LasHeader>;
   /** Drop the temporary file. */
@@ -159,16 +170,35 @@ export async function createPointWriter(path: string, opts: WriterOptions): Prom
   let pendingCount = 0;
   let state: 'open' | 'closed' | 'aborted' = 'open';
 
+  const inflight: { chunk: Promise<Uint8Array>; points: number }[] = [];
+  const maxInflight = Math.max(1, opts.lazInflight ?? 4);
+  const writeOldest = async () => {
+    const { chunk, points } = inflight.shift()!;
+    const c = await chunk;
+    await write(c);
+    lazChunks.push({ bytes: c.length, points });
+  };
   const flushChunk = async () => {
     if (!lazEnc || pendingCount === 0) return;
-    const c = lazEnc.compressChunk(pending!.subarray(0, pendingCount * recordLength), pendingCount);
-    await write(c);
-    lazChunks.push({ bytes: c.length, points: pendingCount });
+    const n = pendingCount;
     pendingCount = 0;
+    if (opts.compressChunk) {
+      const records = pending!.slice(0, n * recordLength);
+      const chunk = opts.compressChunk(records, n);
+      chunk.catch(() => undefined); // awaited in order by writeOldest; do not report it unhandled meanwhile
+      inflight.push({ chunk, points: n });
+      if (inflight.length >= maxInflight) await writeOldest();
+      return;
+    }
+    const c = lazEnc.compressChunk(pending!.subarray(0, n * recordLength), n);
+    await write(c);
+    lazChunks.push({ bytes: c.length, points: n });
   };
 
+  let drained = false;
   const writeRecords = async (data: Uint8Array, n: number) => {
     if (state !== 'open') throw new LasError(path, 'writer', `writer is ${state}`);
+    if (drained && n > 0) throw new LasError(path, 'writer', 'writer was drained: no more points can be written');
     if (data.length < n * recordLength) throw new LasError(path, 'writeRecords', `${data.length} bytes < ${n} records of ${recordLength}`);
     const dv = new DataView(data.buffer, data.byteOffset, n * recordLength);
     for (let i = 0, p = 0; i < n; i++, p += recordLength) {
@@ -240,12 +270,19 @@ export async function createPointWriter(path: string, opts: WriterOptions): Prom
     layout,
     writeChunk: async (c) => writeRecords(encodeRecords(layout, c), c.count),
     writeRecords,
+    async drain() {
+      if (state !== 'open') throw new LasError(path, 'writer', `writer is ${state}`);
+      drained = true; // a LAZ chunk other than the last may not be short
+      await flushChunk();
+      while (inflight.length) await writeOldest();
+    },
     async close() {
       if (state !== 'open') throw new LasError(path, 'writer', `writer is ${state}`);
       state = 'closed';
       try {
         if (lazEnc) {
           await flushChunk();
+          while (inflight.length) await writeOldest();
           const tableAt = pos;
           await write(lazEnc.chunkTable(lazChunks));
           const ptr = new Uint8Array(8);
@@ -275,6 +312,7 @@ export async function createPointWriter(path: string, opts: WriterOptions): Prom
     async abort() {
       if (state === 'aborted') return;
       state = 'aborted';
+      await Promise.allSettled(inflight.splice(0).map((c) => c.chunk));
       await cleanup();
     },
   };

@@ -129,3 +129,37 @@ describe('writer', () => {
     }
   });
 });
+
+describe('writer with an external LAZ chunk compressor', () => {
+  it.skipIf(!hasLazEncoder())('chunks compressed out of order by an async hook are written in order: the same file as in-line compression', async () => {
+    const { LazEncoder } = await import('@vantage/laz-encode');
+    const dir = await tmpDir();
+    const src = sharedData('pdal/autzen_trim_7.las');
+    const write = async (out: string, hook: boolean) => {
+      const r = await openPointFile(src);
+      const h = r.header;
+      const enc = new LazEncoder(h.pointFormat, h.recordLength, { chunkSize: 7_000 });
+      let calls = 0;
+      const w = await createPointWriter(out, {
+        pointFormat: h.pointFormat, scale: h.scale, offset: h.offset, crs: h.crs, lazChunkSize: 7_000, lazInflight: 3,
+        creationDay: 1, creationYear: 2026,
+        compressChunk: hook ? async (records, count) => {
+          const delay = [15, 1, 8][calls++ % 3];
+          await new Promise((res) => setTimeout(res, delay));
+          return enc.compressChunk(records, count);
+        } : undefined,
+      });
+      for await (const b of r.records({ maxPoints: 11_000 })) await w.writeRecords(b.data, b.count);
+      await w.drain();
+      await expect(w.writeRecords(new Uint8Array(h.recordLength), 1)).rejects.toThrow(/drained/);
+      await w.close();
+      await r.close();
+      return calls;
+    };
+    const a = path.join(dir, 'inline.laz'), b = path.join(dir, 'hook.laz');
+    await write(a, false);
+    expect(await write(b, true)).toBeGreaterThan(10);
+    expect(readFileSync(b).equals(readFileSync(a))).toBe(true);
+    expect((await rawRecords(b)).equals(await rawRecords(src))).toBe(true);
+  });
+});

@@ -1,7 +1,11 @@
 import Database from 'better-sqlite3';
 import fs from 'node:fs';
 import path from 'node:path';
+import zlib from 'node:zlib';
 import { z } from 'zod';
+import type { TypedArray } from '@vantage/las/types';
+import { allocLayerColumn, decodeLayerNode, LAYER_NAME_RE } from './layer-codec.ts';
+import { LAYER_MIGRATION, LayerMetaSchema, layerFolderName, type LayerMeta, type LayerNodeRecord } from './layers.ts';
 import { cellRect, intersects, type Frame, type Rect } from './quadtree.ts';
 
 /** Per-node metadata row of a dataset's LOD tree. */
@@ -106,6 +110,8 @@ const MIGRATIONS: string[] = [
      finished_at TEXT,
      error TEXT
    );`,
+  // 2: attribute layers (pipeline results stored against a dataset version's nodes).
+  LAYER_MIGRATION,
 ];
 
 /**
@@ -116,6 +122,8 @@ const MIGRATIONS: string[] = [
 export class Store {
   readonly root: string;
   readonly db: Database.Database;
+  /** Catalog writes made through this connection (sqlite's data_version only counts other connections'). */
+  localWrites = 0;
 
   private constructor(root: string, db: Database.Database) {
     this.root = root;
@@ -187,6 +195,18 @@ export class Store {
       const build = name.split('@')[1] ?? '';
       if (!referenced.has(name) && !live.has(build)) fs.rmSync(path.join(this.root, 'datasets', name), { recursive: true, force: true });
     }
+    // Layer folders no catalog row points at: a writer that died between moving its folder into place and
+    // committing, or a replaced layer whose folder was not removed yet. A live writer's folder is kept.
+    const layerDirs = new Set((this.db.prepare('SELECT dataset_dir, meta FROM layers').all() as { dataset_dir: string; meta: string }[])
+      .map((r) => { const m = JSON.parse(r.meta) as LayerMeta; return `${r.dataset_dir}/${layerFolderName(m.name, m.version)}`; }));
+    for (const dir of referenced) {
+      const ldir = path.join(this.root, 'datasets', dir, 'layers');
+      if (!fs.existsSync(ldir)) continue;
+      for (const name of fs.readdirSync(ldir)) {
+        const pid = Number(/@(\d+)-/.exec(name)?.[1]);
+        if (!layerDirs.has(`${dir}/${name}`) && !(pid && processAlive(pid))) fs.rmSync(path.join(ldir, name), { recursive: true, force: true });
+      }
+    }
   }
 
   hasDataset(id: string): boolean {
@@ -245,6 +265,7 @@ export class Store {
       }
     });
     tx();
+    this.localWrites++;
     // Only after the commit: the replaced version's files go.
     if (previous && previous.dir !== meta.dir) fs.rmSync(path.join(this.root, 'datasets', previous.dir), { recursive: true, force: true });
   }
@@ -320,7 +341,161 @@ export class Store {
   deleteDataset(id: string): void {
     const dir = this.datasetDir(id);
     this.db.prepare('DELETE FROM datasets WHERE id = ?').run(id);
+    this.localWrites++;
     fs.rmSync(dir, { recursive: true, force: true });
+  }
+
+  /**
+   * Node payloads of one dataset version, read through one file descriptor opened now: the reads stay on
+   * this version even if the dataset is re-ingested meanwhile (the unlinked file stays readable).
+   */
+  openNodeReader(meta: DatasetMeta): { read(node: NodeRecord): Buffer; close(): void } {
+    const fd = fs.openSync(path.join(this.root, 'datasets', meta.dir, 'nodes.bin'), 'r');
+    let open = true;
+    return {
+      read(node) {
+        const buf = Buffer.allocUnsafe(node.byteSize);
+        const n = fs.readSync(fd, buf, 0, node.byteSize, node.byteOffset);
+        if (n !== node.byteSize) throw new Error(`Node ${node.key} of dataset ${meta.id} is truncated on disk`);
+        return buf;
+      },
+      close() {
+        if (open) fs.closeSync(fd);
+        open = false;
+      },
+    };
+  }
+
+  // ---- attribute layers -------------------------------------------------------------------------------
+
+  /**
+   * A fresh build id and private work folder for a layer being written (under `tmp/`, on the store's file
+   * system, so publishing is a rename). The id starts with the pid: `cleanup` recognises dead writers.
+   */
+  beginLayer(name: string): { version: string; workDir: string } {
+    if (!LAYER_NAME_RE.test(name)) throw new Error(`Invalid layer name "${name}": a lowercase letter, then up to 63 lowercase letters, digits, "_" or "-"`);
+    const version = `${process.pid}-${Date.now().toString(36)}-${Math.random().toString(36).slice(2, 8)}`;
+    const workDir = path.join(this.root, 'tmp', `${version}-layer-${name}`);
+    fs.mkdirSync(workDir, { recursive: true });
+    return { version, workDir };
+  }
+
+  /**
+   * Publishes a layer built in `builtDir` (which holds `layer.bin`): the folder is renamed into the dataset
+   * version's `layers/`, then the layer and node rows commit in one transaction, replacing a layer of the
+   * same name; the replaced layer's folder is removed only after the commit. Fails (and leaves the store as
+   * it was) when the dataset is gone or was re-ingested since the layer was computed.
+   */
+  publishLayer(builtDir: string, meta: LayerMeta, nodes: LayerNodeRecord[]): void {
+    LayerMetaSchema.parse(meta);
+    const current = (): DatasetMeta => {
+      const ds = this.getDataset(meta.datasetId);
+      if (!ds) throw new Error(`No dataset "${meta.datasetId}" in store ${this.root} (deleted while the layer was computed?)`);
+      if (ds.dir !== meta.datasetDir) {
+        throw new Error(`Dataset "${meta.datasetId}" was re-ingested while layer "${meta.name}" was computed (version ${meta.datasetDir.split('@')[1]} is no longer current); the layer was not stored`);
+      }
+      return ds;
+    };
+    current();
+    const layersDir = path.join(this.root, 'datasets', meta.datasetDir, 'layers');
+    fs.mkdirSync(layersDir, { recursive: true });
+    const finalDir = path.join(layersDir, layerFolderName(meta.name, meta.version));
+    fs.renameSync(builtDir, finalDir);
+    let previous: LayerMeta | undefined;
+    try {
+      const insertNode = this.db.prepare('INSERT INTO layer_nodes (dataset_id, layer, key, num_points, byte_offset, byte_size) VALUES (?, ?, ?, ?, ?, ?)');
+      this.db.transaction(() => {
+        current(); // again, under the write lock: a re-ingest cannot slip in between
+        previous = this.getLayer(meta.datasetId, meta.name);
+        this.db.prepare('DELETE FROM layers WHERE dataset_id = ? AND name = ?').run(meta.datasetId, meta.name);
+        this.db.prepare('INSERT INTO layers (dataset_id, name, version, dataset_dir, meta, run_id, created_at) VALUES (?, ?, ?, ?, ?, ?, ?)')
+          .run(meta.datasetId, meta.name, meta.version, meta.datasetDir, JSON.stringify(meta), meta.runId, meta.createdAt);
+        for (const n of nodes) insertNode.run(meta.datasetId, meta.name, n.key, n.numPoints, n.byteOffset, n.byteSize);
+      }).immediate();
+      this.localWrites++;
+    } catch (e) {
+      fs.rmSync(finalDir, { recursive: true, force: true });
+      throw e;
+    }
+    if (previous && previous.version !== meta.version) {
+      fs.rmSync(path.join(layersDir, layerFolderName(previous.name, previous.version)), { recursive: true, force: true });
+    }
+  }
+
+  /** The layers of a dataset's current version, by name. */
+  listLayers(datasetId: string): LayerMeta[] {
+    const ds = this.getDataset(datasetId);
+    if (!ds) return [];
+    const rows = this.db.prepare('SELECT meta FROM layers WHERE dataset_id = ? AND dataset_dir = ? ORDER BY name').all(datasetId, ds.dir) as { meta: string }[];
+    return rows.map((r) => LayerMetaSchema.parse(JSON.parse(r.meta)));
+  }
+
+  getLayer(datasetId: string, name: string): LayerMeta | undefined {
+    const row = this.db.prepare('SELECT l.meta FROM layers l JOIN datasets d ON d.id = l.dataset_id WHERE l.dataset_id = ? AND l.name = ? AND l.dataset_dir = json_extract(d.meta, \'$.dir\')')
+      .get(datasetId, name) as { meta: string } | undefined;
+    return row ? LayerMetaSchema.parse(JSON.parse(row.meta)) : undefined;
+  }
+
+  /** Folder of a layer's files. */
+  layerDir(layer: LayerMeta): string {
+    return path.join(this.root, 'datasets', layer.datasetDir, 'layers', layerFolderName(layer.name, layer.version));
+  }
+
+  /** Byte range of a node's columns in `layer.bin`; undefined when the layer holds nothing for that node. */
+  layerNodeRecord(layer: LayerMeta, key: string): LayerNodeRecord | undefined {
+    const r = this.db.prepare('SELECT key, num_points, byte_offset, byte_size FROM layer_nodes WHERE dataset_id = ? AND layer = ? AND key = ?')
+      .get(layer.datasetId, layer.name, key) as { key: string; num_points: number; byte_offset: number; byte_size: number } | undefined;
+    return r ? { key: r.key, numPoints: r.num_points, byteOffset: r.byte_offset, byteSize: r.byte_size } : undefined;
+  }
+
+  layerNodeRecords(layer: LayerMeta): LayerNodeRecord[] {
+    const rows = this.db.prepare('SELECT key, num_points, byte_offset, byte_size FROM layer_nodes WHERE dataset_id = ? AND layer = ? ORDER BY length(key), key')
+      .all(layer.datasetId, layer.name) as { key: string; num_points: number; byte_offset: number; byte_size: number }[];
+    return rows.map((r) => ({ key: r.key, numPoints: r.num_points, byteOffset: r.byte_offset, byteSize: r.byte_size }));
+  }
+
+  /** A node's layer payload as stored (brotli-compressed vpl1). */
+  readLayerPayload(layer: LayerMeta, rec: LayerNodeRecord): Buffer {
+    const fd = fs.openSync(path.join(this.layerDir(layer), 'layer.bin'), 'r');
+    try {
+      const buf = Buffer.allocUnsafe(rec.byteSize);
+      const n = fs.readSync(fd, buf, 0, rec.byteSize, rec.byteOffset);
+      if (n !== rec.byteSize) throw new Error(`Layer ${layer.name} node ${rec.key} of dataset ${layer.datasetId} is truncated on disk`);
+      return buf;
+    } finally {
+      fs.closeSync(fd);
+    }
+  }
+
+  /**
+   * The layer's columns for one node, one typed array per attribute with one value per point of the node
+   * (in the node's stored order). A node the layer does not cover (outside its bbox, below its maxLevel)
+   * gets columns full of no-data values and `covered: false`. Undefined when the dataset has no such node;
+   * throws when it has no such layer.
+   */
+  layerNode(datasetId: string, layerName: string, key: string): { covered: boolean; count: number; attributes: Record<string, TypedArray> } | undefined {
+    const layer = this.getLayer(datasetId, layerName);
+    if (!layer) throw new Error(`No layer "${layerName}" on dataset "${datasetId}" in store ${this.root}`);
+    const node = this.node(datasetId, key);
+    if (!node) return undefined;
+    const rec = this.layerNodeRecord(layer, key);
+    if (rec) {
+      const d = decodeLayerNode(new Uint8Array(zlib.brotliDecompressSync(this.readLayerPayload(layer, rec))));
+      return { covered: true, count: d.count, attributes: d.attributes };
+    }
+    const attributes: Record<string, TypedArray> = {};
+    for (const a of layer.attributes) attributes[a.name] = allocLayerColumn(a.type, node.numPoints).fill(a.noData === 'NaN' ? NaN : a.noData);
+    return { covered: false, count: node.numPoints, attributes };
+  }
+
+  /** Removes a layer: its rows in one transaction, then its files. Returns false when there was none. */
+  deleteLayer(datasetId: string, name: string): boolean {
+    const layer = this.getLayer(datasetId, name);
+    if (!layer) return false;
+    this.db.prepare('DELETE FROM layers WHERE dataset_id = ? AND name = ?').run(datasetId, name);
+    this.localWrites++;
+    fs.rmSync(this.layerDir(layer), { recursive: true, force: true });
+    return true;
   }
 }
 
@@ -348,7 +523,8 @@ function migrate(db: Database.Database): void {
   }
 }
 
-function processAlive(pid: number): boolean {
+/** Whether a process with this pid exists (owners of scratch files and jobs; EPERM: exists, not ours). */
+export function processAlive(pid: number): boolean {
   if (pid === process.pid) return true;
   try {
     process.kill(pid, 0);

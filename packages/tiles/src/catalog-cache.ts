@@ -9,7 +9,7 @@
  */
 import fs from 'node:fs';
 import path from 'node:path';
-import type { DatasetMeta, NodeRecord, Store } from '@vantage/store';
+import type { DatasetMeta, LayerMeta, NodeRecord, Store } from '@vantage/store';
 
 const MAX_CACHED_NODES = 500_000;
 
@@ -58,6 +58,8 @@ export class VersionEntry {
   private refs = 0;
   private retired = false;
   private nodes = new Map<string, NodeRecord>();
+  /** The version's layers, re-read after every catalog commit (layers change without a new dataset version). */
+  private layerList: LayerMeta[] | undefined;
 
   constructor(private readonly store: Store, public meta: DatasetMeta, dataVersion: number, private readonly pool: BufferPool) {
     this.version = meta.dir.slice(meta.dir.indexOf('@') + 1);
@@ -74,6 +76,20 @@ export class VersionEntry {
       this.nodes.set(key, n);
     }
     return n;
+  }
+
+  layers(): LayerMeta[] {
+    this.layerList ??= this.store.listLayers(this.meta.id).filter((l) => l.datasetDir === this.meta.dir);
+    return this.layerList;
+  }
+
+  layer(name: string): LayerMeta | undefined {
+    return this.layers().find((l) => l.name === name);
+  }
+
+  /** Forget cached layers (the catalog changed). */
+  invalidateLayers(): void {
+    this.layerList = undefined;
   }
 
   /**
@@ -138,9 +154,9 @@ export class CatalogCache {
     this.dataVersionStmt = store.db.prepare('PRAGMA data_version').pluck();
   }
 
-  /** Current sqlite data_version (changes after another connection commits). */
+  /** Catalog revision: sqlite's data_version (other connections' commits) plus this connection's writes. */
   private refresh(): number {
-    const v = this.dataVersionStmt.get() as number;
+    const v = (this.dataVersionStmt.get() as number) * 2 ** 24 + (this.store.localWrites % 2 ** 24);
     if (v !== this.dataVersion) {
       this.dataVersion = v;
       this.listCache = undefined;
@@ -157,6 +173,7 @@ export class CatalogCache {
     if (e && meta && e.meta.dir === meta.dir) {
       e.meta = meta;
       e.checkedAt = dv;
+      e.invalidateLayers();
       return e;
     }
     if (e) {

@@ -2,7 +2,7 @@
 import type { Response } from 'express';
 
 export type ErrorCode =
-  | 'bad_request' | 'not_found' | 'dataset_not_found' | 'node_not_found' | 'stale_version' | 'method_not_allowed' | 'internal';
+  | 'bad_request' | 'not_found' | 'dataset_not_found' | 'node_not_found' | 'layer_not_found' | 'stale_version' | 'method_not_allowed' | 'internal';
 
 export class ApiError extends Error {
   constructor(readonly status: number, readonly code: ErrorCode, message: string, readonly extra: Record<string, unknown> = {}) {

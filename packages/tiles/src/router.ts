@@ -5,17 +5,22 @@
  *   GET /api/datasets/:id
  *   GET /api/datasets/:id/hierarchy?root=r&depth=4
  *   GET /api/datasets/:id/v/:version/nodes/:key
+ *   GET /api/datasets/:id/v/:layerVersion/layers/:layer/nodes/:key
  *   GET /api/query?frame=wgs84|local&bbox=minx,miny,maxx,maxy[&maxLevel=n][&minGeometricError=e]
  *
  * Every input is validated with zod; every error is JSON `{ error: { code, message } }` (400/404), never a
  * stack trace. Ids and keys are checked against strict patterns and only ever used as catalog lookups, so no
- * request can name a file: the one file read is `datasets/<meta.dir>/nodes.bin` of a catalog row.
+ * request can name a file: the files read are `datasets/<meta.dir>/nodes.bin` of a catalog row and the
+ * `layer.bin` of a layer row (`datasets/<datasetDir>/layers/<name>@<version>/`, names checked by the store).
  */
 import express, { type NextFunction, type Request, type Response, type Router } from 'express';
+import { createHash } from 'node:crypto';
+import fs from 'node:fs';
 import type { IncomingMessage, ServerResponse } from 'node:http';
+import path from 'node:path';
 import zlib from 'node:zlib';
 import { z } from 'zod';
-import type { DatasetMeta, NodeRecord, Rect, Store } from '@vantage/store';
+import type { DatasetMeta, LayerMeta, NodeRecord, Rect, Store } from '@vantage/store';
 import { CatalogCache, type VersionEntry } from './catalog-cache.ts';
 import { lonLatBoxToDataset } from './geo.ts';
 import { ApiError, ByteLru, chooseCoding, etagMatches, sendError, sendJson } from './http.ts';
@@ -24,6 +29,8 @@ export const DATASET_ID_RE = /^[a-z0-9][a-z0-9-]{0,63}$/;
 export const NODE_KEY_RE = /^r[0-7]{0,30}$/;
 export const VERSION_RE = /^[a-z0-9-]{1,128}$/;
 export const NODE_CONTENT_TYPE = 'application/vnd.vantage.vpc1';
+export const LAYER_NAME_RE = /^[a-z][a-z0-9_-]{0,63}$/;
+export const LAYER_CONTENT_TYPE = 'application/vnd.vantage.vpl1';
 
 const IMMUTABLE = 'public, max-age=31536000, immutable';
 const HIERARCHY_CACHE = 'public, max-age=60';
@@ -38,6 +45,8 @@ const finite = z.string().trim().min(1, 'must be a number').transform(Number).pi
 
 const DatasetParams = z.object({ id: Id });
 const NodeParams = z.object({ id: Id, version: Version, key: Key });
+const LayerName = z.string().regex(LAYER_NAME_RE, 'a layer name is a lowercase letter followed by up to 63 lowercase letters, digits, "_" or "-"');
+const LayerNodeParams = z.object({ id: Id, version: Version, layer: LayerName, key: Key });
 const HierarchyQuery = z.object({ root: Key.default('r'), depth: intIn(1, 8).default(4) });
 const Bbox = z.string().transform((s, ctx): Rect => {
   const parts = s.split(',');
@@ -86,7 +95,18 @@ export function datasetSummary(d: DatasetMeta) {
   };
 }
 
-export function datasetDetail(d: DatasetMeta) {
+/** A layer as `GET /api/datasets/:id` lists it. */
+export function layerSummary(l: LayerMeta) {
+  return {
+    name: l.name, version: l.version,
+    attributes: l.attributes.map((a) => ({ name: a.name, type: a.type, min: a.min, max: a.max, noData: a.noData, ...(a.description ? { description: a.description } : {}) })),
+    pointCount: l.pointCount, nodeCount: l.nodeCount, bytes: l.bytes, selection: l.selection, createdAt: l.createdAt,
+    ...(l.runId ? { runId: l.runId } : {}), ...(l.provenance ? { provenance: l.provenance } : {}),
+    url: `/api/datasets/${l.datasetId}/v/${l.version}/layers/${l.name}/nodes/{key}`,
+  };
+}
+
+export function datasetDetail(d: DatasetMeta, layers: LayerMeta[] = []) {
   const version = versionOf(d);
   const side = 2 ** d.cubeBits;
   return {
@@ -101,6 +121,7 @@ export function datasetDetail(d: DatasetMeta) {
       ...(m.noData !== undefined ? { noData: m.noData } : {}),
     })),
     crs: d.crs, frame: d.frame, footprint: d.footprint, codec: 'vpc1+br' as const,
+    layers: layers.map(layerSummary),
     urls: {
       hierarchy: `/api/datasets/${d.id}/hierarchy`,
       node: `/api/datasets/${d.id}/v/${version}/nodes/{key}`,
@@ -153,9 +174,12 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
   router.get('/api/datasets/:id', (req, res) => {
     const { id } = parse(DatasetParams, req.params, 'path');
     const e = dataset(id);
-    const etag = `"${e.version}-meta"`;
+    const layers = e.layers();
+    // Layers change without a new dataset version: they take part in the ETag.
+    const lrev = layers.length ? `-l${createHash('sha1').update(layers.map((l) => `${l.name}@${l.version}`).join(',')).digest('hex').slice(0, 12)}` : '';
+    const etag = `"${e.version}-meta${lrev}"`;
     if (etagMatches(req.headers['if-none-match'], etag)) return notModified(res, { ETag: etag, 'Cache-Control': REVALIDATE });
-    sendJson(res, JSON.stringify(datasetDetail(e.meta)), { ETag: etag, 'Cache-Control': REVALIDATE });
+    sendJson(res, JSON.stringify(datasetDetail(e.meta, layers)), { ETag: etag, 'Cache-Control': REVALIDATE });
   });
 
   router.get('/api/datasets/:id/hierarchy', (req, res) => {
@@ -188,15 +212,7 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
     }
     const node = e.node(p.key);
     if (!node) throw new ApiError(404, 'node_not_found', `dataset "${p.id}" has no node ${p.key}`);
-    const etag = `"${e.version}-${p.key}"`;
-    res.setHeader('ETag', etag);
-    res.setHeader('Cache-Control', IMMUTABLE);
-    res.setHeader('Vary', 'Accept-Encoding');
-    if (etagMatches(req.headers['if-none-match'], etag)) {
-      res.statusCode = 304;
-      res.end();
-      return;
-    }
+    if (cachedImmutable(req, res, `"${e.version}-${p.key}"`)) return;
     if (node.byteSize === 0) {
       // An inner node whose points all went to its parent: nothing to send (documented: 204).
       res.statusCode = 204;
@@ -243,6 +259,64 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
   };
 
   router.get('/api/datasets/:id/v/:version/nodes/:key', (req, res, next) => serveNode(req, res, req.params, next));
+
+  /** A node's columns of one layer (vpl1, stored brotli-compressed): negotiated and cached like node payloads. */
+  router.get('/api/datasets/:id/v/:version/layers/:layer/nodes/:key', (req, res, next) => {
+    const p = parse(LayerNodeParams, req.params, 'path');
+    const e = dataset(p.id);
+    const layer = e.layer(p.layer);
+    if (!layer) {
+      const names = e.layers().map((l) => l.name);
+      throw new ApiError(404, 'layer_not_found', `dataset "${p.id}" has no layer "${p.layer}"${names.length ? ` (layers: ${names.join(', ')})` : ''}`);
+    }
+    if (p.version !== layer.version) {
+      throw new ApiError(404, 'stale_version', `version ${p.version} of layer "${p.layer}" of dataset "${p.id}" is not the current one; reload the dataset metadata`, { current: layer.version });
+    }
+    const node = e.node(p.key);
+    if (!node) throw new ApiError(404, 'node_not_found', `dataset "${p.id}" has no node ${p.key}`);
+    if (cachedImmutable(req, res, `"${layer.version}-${layer.name}-${p.key}"`)) return;
+    const rec = store.layerNodeRecord(layer, p.key);
+    if (!rec || rec.byteSize === 0) {
+      // The layer holds no values for this node (outside its bbox / maxLevel, or a node without points).
+      res.statusCode = 204;
+      res.end();
+      return;
+    }
+    const coding = chooseCoding(req.headers['accept-encoding']);
+    const send = (buf: Buffer, encoding?: string): void => {
+      res.statusCode = 200;
+      res.setHeader('Content-Type', LAYER_CONTENT_TYPE);
+      if (encoding) res.setHeader('Content-Encoding', encoding);
+      res.setHeader('Content-Length', buf.length);
+      res.end(buf);
+    };
+    const cacheKey = `${e.version}/L/${layer.version}/${coding}/${p.key}`;
+    const hit = coding === 'br' ? undefined : transcoded.get(cacheKey);
+    if (hit) return send(hit, coding === 'gzip' ? 'gzip' : undefined);
+    readRange(path.join(store.layerDir(layer), 'layer.bin'), rec.byteOffset, rec.byteSize, (err, stored) => {
+      if (err) {
+        // Replaced (and its files removed) since the lookup: the client's version is stale now.
+        const now = store.getLayer(p.id, p.layer);
+        if ((err as NodeJS.ErrnoException).code === 'ENOENT' && now?.version !== layer.version) {
+          return next(new ApiError(404, now ? 'stale_version' : 'layer_not_found', `layer "${p.layer}" of dataset "${p.id}" was replaced; reload the dataset metadata`, now ? { current: now.version } : {}));
+        }
+        return next(err);
+      }
+      if (coding === 'br') return send(stored!, 'br');
+      zlib.brotliDecompress(stored!, (err2, raw) => {
+        if (err2) return next(err2);
+        if (coding === 'identity') {
+          transcoded.set(cacheKey, raw);
+          return send(raw);
+        }
+        zlib.gzip(raw, { level: gzipLevel }, (err3, gz) => {
+          if (err3) return next(err3);
+          transcoded.set(cacheKey, gz);
+          send(gz, 'gzip');
+        });
+      });
+    });
+  });
 
   router.get('/api/query', (req, res) => {
     const q = parse(QueryParams, req.query, 'query');
@@ -294,6 +368,30 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
   };
 
   return Object.assign(router, { close: () => catalog.close(), fastNode });
+}
+
+/** One positioned read of a byte range of a file (opened and closed per call). */
+function readRange(file: string, offset: number, size: number, cb: (err: Error | null, buf?: Buffer) => void): void {
+  fs.open(file, 'r', (err, fd) => {
+    if (err) return cb(err);
+    const buf = Buffer.allocUnsafe(size);
+    fs.read(fd, buf, 0, size, offset, (err2, n) => {
+      fs.close(fd, () => {});
+      if (err2 || n !== size) return cb(err2 ?? new Error(`${path.basename(file)} is truncated`));
+      cb(null, buf);
+    });
+  });
+}
+
+/** Headers of an immutable, encoding-negotiated payload; answers 304 (and returns true) when the client has it. */
+function cachedImmutable(req: IncomingMessage, res: ServerResponse, etag: string): boolean {
+  res.setHeader('ETag', etag);
+  res.setHeader('Cache-Control', IMMUTABLE);
+  res.setHeader('Vary', 'Accept-Encoding');
+  if (!etagMatches(req.headers['if-none-match'], etag)) return false;
+  res.statusCode = 304;
+  res.end();
+  return true;
 }
 
 function notModified(res: Response, headers: Record<string, string>): void {

@@ -1,4 +1,17 @@
-export { loadKernel, LodKernel, KnnKernel, type KernelMap, type LodExports, type KnnExports } from './kernels.ts';
+export {
+  loadKernel,
+  LodKernel,
+  KnnKernel,
+  SorStatistics,
+  KNN_MAX_K,
+  type KernelMap,
+  type LodExports,
+  type KnnExports,
+  type KnnMeanResult,
+  type KnnSearchResult,
+  type NormalsResult,
+  type VoxelGridResult,
+} from './kernels.ts';
 export {
   compileKernel,
   instantiateKernel,

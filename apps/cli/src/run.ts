@@ -1,0 +1,160 @@
+/** `vantage run <plan.json>` and `vantage pipeline nodes`: the pipeline engine from the command line. */
+import fs from 'node:fs';
+import path from 'node:path';
+import {
+  Engine, JobManager, PlanError, applySettings, builtinRegistry, type NodeDescription, type RunProgress, type RunSummary,
+} from '@vantage/pipeline';
+
+const fmt = (n: number): string => Math.round(n).toLocaleString('en-US');
+const secs = (ms: number): string => `${(ms / 1000).toFixed(2)} s`;
+
+export interface RunOptions {
+  set?: string[];
+  workers?: number;
+  memory?: number;
+  packagePoints?: number;
+  store?: string;
+  json?: boolean;
+  progress?: boolean;
+}
+
+function readPlan(file: string): unknown {
+  let text: string;
+  try {
+    text = fs.readFileSync(file, 'utf8');
+  } catch (e) {
+    throw new Error(`cannot read plan ${file}: ${(e as NodeJS.ErrnoException).code === 'ENOENT' ? 'no such file' : (e as Error).message}`);
+  }
+  try {
+    return JSON.parse(text);
+  } catch (e) {
+    throw new Error(`plan ${file} is not valid JSON: ${(e as Error).message}`);
+  }
+}
+
+function table(rows: string[][], right: Set<number>): string {
+  const w = rows[0].map((_, c) => Math.max(...rows.map((r) => r[c].length)));
+  return rows.map((r) => r.map((v, c) => (right.has(c) ? v.padStart(w[c]) : v.padEnd(w[c]))).join('  ')).join('\n');
+}
+
+/** One line per node: phase, packages, points/s, queue fill, workers. */
+export function progressTable(p: RunProgress): string {
+  const rows = [['node', 'type', 'phase', 'done', 'packages in/out', 'points in/out', 'points/s', 'queue', 'workers']];
+  for (const n of p.nodes) {
+    rows.push([
+      n.id, n.type, n.phase, `${(n.fraction * 100).toFixed(0)}%`, `${fmt(n.packagesIn)}/${fmt(n.packagesOut)}`,
+      `${fmt(n.pointsIn)}/${fmt(n.pointsOut)}`, fmt(n.pointsPerSecond), `${n.queue.size}/${n.queue.capacity}`, String(n.workers),
+    ]);
+  }
+  return `${p.state} ${secs(p.elapsedMs)} ${(p.fraction * 100).toFixed(0)}%\n${table(rows, new Set([3, 4, 5, 6, 7, 8]))}`;
+}
+
+function summaryText(s: RunSummary): string {
+  const rows = [['node', 'type', 'packages in/out', 'points in/out', 'busy', 'ms/package', 'points/s', 'max queue', 'blocked']];
+  for (const n of s.nodes) {
+    rows.push([n.id, n.type, `${fmt(n.packagesIn)}/${fmt(n.packagesOut)}`, `${fmt(n.pointsIn)}/${fmt(n.pointsOut)}`, secs(n.busyMs),
+      n.msPerPackage.toFixed(1), fmt(n.pointsPerSecond), `${n.queue.highWater}/${n.queue.capacity}`, secs(n.blockedMs)]);
+  }
+  const lines = [`${s.state} in ${secs(s.elapsedMs)}`, table(rows, new Set([2, 3, 4, 5, 6, 7, 8]))];
+  for (const [id, r] of Object.entries(s.results)) {
+    lines.push(`${id}: ${Object.entries(r).map(([k, v]) => `${k} ${typeof v === 'number' ? (Number.isInteger(v) ? fmt(v) : v.toPrecision(6)) : String(v)}`).join(', ')}`);
+  }
+  return lines.join('\n');
+}
+
+/** A live view on stderr: redrawn in place on a terminal, a line every few seconds otherwise. */
+class LiveView {
+  private lines = 0;
+  private last = 0;
+  constructor(private readonly tty: boolean) {}
+  draw(p: RunProgress): void {
+    if (this.tty) {
+      const text = progressTable(p);
+      if (this.lines) process.stderr.write(`\x1b[${this.lines}F\x1b[J`);
+      process.stderr.write(`${text}\n`);
+      this.lines = text.split('\n').length;
+    } else if (performance.now() - this.last > 2000) {
+      this.last = performance.now();
+      process.stderr.write(`${p.state} ${secs(p.elapsedMs)} ${p.nodes.map((n) => `${n.id} ${n.phase} ${(n.fraction * 100).toFixed(0)}% ${fmt(n.pointsPerSecond)} pts/s q${n.queue.size}/${n.queue.capacity}`).join(' | ')}\n`);
+    }
+  }
+  clear(): void {
+    if (this.tty && this.lines) process.stderr.write(`\x1b[${this.lines}F\x1b[J`);
+    this.lines = 0;
+  }
+}
+
+export async function runCmd(planFile: string, o: RunOptions): Promise<void> {
+  const raw = applySettings(readPlan(planFile), o.set ?? []);
+  if (o.packagePoints) (raw as { settings?: Record<string, unknown> }).settings = { ...(raw as { settings?: Record<string, unknown> }).settings, maxPackagePoints: o.packagePoints };
+  const engine = new Engine({ registry: builtinRegistry(), threads: o.workers, memoryBudget: o.memory });
+  const jobs = o.store ? new JobManager({ engine, dbPath: path.join(o.store, 'jobs.sqlite') }) : null;
+  const view = new LiveView(!!process.stderr.isTTY);
+  const showProgress = !o.json && o.progress !== false;
+  try {
+    const valid = engine.validate(raw, planFile);
+    let summary: RunSummary;
+    let jobId: string | undefined;
+    if (jobs) {
+      const job = jobs.submit(raw, { processId: path.basename(planFile, '.json'), inputs: Object.fromEntries((o.set ?? []).map((s) => s.split(/=(.*)/s).slice(0, 2))) });
+      jobId = job.id;
+      const timer = showProgress ? setInterval(() => { const d = jobs.get(job.id)?.detail; if (d) view.draw(d); }, 250) : null;
+      const done = await jobs.wait(job.id);
+      if (timer) clearInterval(timer);
+      view.clear();
+      if (done.state !== 'successful') throw new Error(done.message);
+      summary = { ...(done.detail as RunProgress), results: done.results ?? {} };
+    } else {
+      const run = engine.start(valid, { source: planFile });
+      const stop = () => run.stop();
+      process.once('SIGINT', stop);
+      const timer = showProgress ? setInterval(() => view.draw(run.progress()), 250) : null;
+      try {
+        summary = await run.done;
+      } finally {
+        if (timer) clearInterval(timer);
+        view.clear();
+        process.off('SIGINT', stop);
+      }
+    }
+    if (o.json) process.stdout.write(`${JSON.stringify({ ...(jobId ? { job: jobId } : {}), ...summary }, null, 2)}\n`);
+    else process.stdout.write(`${summaryText(summary)}\n`);
+  } catch (e) {
+    if (e instanceof PlanError) throw new Error(e.message);
+    throw e;
+  } finally {
+    await jobs?.close();
+    await engine.close();
+  }
+}
+
+function describeNode(d: NodeDescription): string {
+  const props = (d.options as { properties?: Record<string, { type?: string; default?: unknown; description?: string; enum?: unknown[] }>; required?: string[] }).properties ?? {};
+  const req = new Set((d.options as { required?: string[] }).required ?? []);
+  const ports = (p: Record<string, string>) => Object.entries(p).map(([k, v]) => `${k}: ${v}`).join(', ') || '-';
+  const lines = [`${d.type}  (${d.kind})`, `  ${d.description}`, `  inputs: ${ports(d.inputs)}; outputs: ${ports(d.outputs)}`];
+  if (d.requires.length) lines.push(`  requires: ${d.requires.join(', ')}`);
+  if (d.produces.length) lines.push(`  produces: ${d.produces.join(', ')}`);
+  for (const [k, v] of Object.entries(props)) {
+    const type = v.enum ? v.enum.map(String).join('|') : v.type ?? 'any';
+    const def = v.default !== undefined ? ` = ${JSON.stringify(v.default)}` : req.has(k) ? ' (required)' : '';
+    lines.push(`    ${k}: ${type}${def}${v.description ? `  - ${v.description}` : ''}`);
+  }
+  return lines.join('\n');
+}
+
+export function nodesCmd(o: { json?: boolean }): void {
+  const list = builtinRegistry().list();
+  process.stdout.write(o.json ? `${JSON.stringify(list, null, 2)}\n` : `${list.map(describeNode).join('\n\n')}\n`);
+}
+
+export function validateCmd(planFile: string, o: { set?: string[]; json?: boolean }): void {
+  const raw = applySettings(readPlan(planFile), o.set ?? []);
+  const v = new Engine({ registry: builtinRegistry(), threads: 1 });
+  try {
+    const p = v.validate(raw, planFile);
+    process.stdout.write(o.json ? `${JSON.stringify({ valid: true, order: p.order }, null, 2)}\n` : `${planFile}: valid (${p.order.join(' -> ')})\n`);
+  } finally {
+    void v.close();
+  }
+}

@@ -1,0 +1,11 @@
+export * from './types.ts';
+export { BoundedQueue } from './queue.ts';
+export { NodeRegistry, defineNode, optionsJsonSchema, type NodeDescription } from './registry.ts';
+export { PlanError, PlanSchema, applySettings, parseSetting, validatePlan, type Plan, type PlanInput, type PlanIssue, type ValidPlan } from './plan.ts';
+export { Engine, PipelineRun, RunStoppedError, clonePackage, type EngineOptions, type NodeProgress, type RunProgress, type RunState, type RunSummary } from './engine.ts';
+export { ResourceManager, type ResourceOptions } from './resources.ts';
+export { PackageSpool } from './spool.ts';
+export { TileGrid, runNeighbourhood, localXyz, defaultOrigin } from './spatial.ts';
+export { builtinRegistry } from './nodes/index.ts';
+export { JobManager, FINAL_STATES, type JobRecord, type JobState, type JobManagerOptions, type SubmitOptions } from './jobs.ts';
+export { ProcessCatalog, PROCESS_ID_RE, type ProcessDescription, type ProcessInput, type SavedProcess } from './processes.ts';

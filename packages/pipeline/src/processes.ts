@@ -1,0 +1,125 @@
+/**
+ * Saved plans as processes (OGC API - Processes): each `<id>.json` in the plan folders is a process whose
+ * inputs are the options of its nodes, named "node.option", described by the node types' schemas.
+ */
+import fs from 'node:fs';
+import path from 'node:path';
+import { z } from 'zod';
+import { PlanError, PlanSchema, applySettings, type PlanIssue } from './plan.ts';
+import { optionsJsonSchema, type NodeRegistry } from './registry.ts';
+
+export const PROCESS_ID_RE = /^[a-z0-9][a-z0-9_-]{0,63}$/;
+
+export interface ProcessInput {
+  title: string;
+  description: string;
+  schema: Record<string, unknown>;
+  minOccurs: number;
+  maxOccurs: number;
+}
+
+export interface ProcessDescription {
+  id: string;
+  title: string;
+  description: string;
+  version: string;
+  jobControlOptions: string[];
+  outputTransmission: string[];
+  inputs: Record<string, ProcessInput>;
+  outputs: Record<string, { title: string; description: string; schema: Record<string, unknown> }>;
+}
+
+export interface SavedProcess {
+  id: string;
+  file: string;
+  plan: z.output<typeof PlanSchema>;
+}
+
+export class ProcessCatalog {
+  constructor(private readonly dirs: string[], private readonly registry: NodeRegistry) {}
+
+  /** Every valid plan file; files that do not parse are skipped (and reported by `problems`). */
+  list(): SavedProcess[] {
+    const out = new Map<string, SavedProcess>();
+    for (const dir of this.dirs) {
+      if (!fs.existsSync(dir)) continue;
+      for (const f of fs.readdirSync(dir).sort()) {
+        if (!f.endsWith('.json')) continue;
+        const id = f.slice(0, -5);
+        if (!PROCESS_ID_RE.test(id) || out.has(id)) continue;
+        const p = this.load(path.join(dir, f));
+        if (p) out.set(id, { id, file: path.join(dir, f), plan: p });
+      }
+    }
+    return [...out.values()];
+  }
+
+  get(id: string): SavedProcess | undefined {
+    if (!PROCESS_ID_RE.test(id)) return undefined;
+    return this.list().find((p) => p.id === id);
+  }
+
+  private load(file: string): z.output<typeof PlanSchema> | null {
+    try {
+      const r = PlanSchema.safeParse(JSON.parse(fs.readFileSync(file, 'utf8')));
+      return r.success && r.data.nodes.every((n) => this.registry.get(n.type)) ? r.data : null;
+    } catch {
+      return null;
+    }
+  }
+
+  describe(p: SavedProcess): ProcessDescription {
+    const inputs: Record<string, ProcessInput> = {};
+    for (const n of p.plan.nodes) {
+      const def = this.registry.get(n.type)!;
+      const js = optionsJsonSchema(def.options) as { properties?: Record<string, Record<string, unknown>>; required?: string[] };
+      for (const [name, schema] of Object.entries(js.properties ?? {})) {
+        const preset = (n.options as Record<string, unknown>)[name];
+        const required = (js.required ?? []).includes(name) && preset === undefined;
+        const s = { ...schema };
+        if (preset !== undefined) s.default = preset;
+        inputs[`${n.id}.${name}`] = {
+          title: `${n.id} ${name}`,
+          description: `${String(schema.description ?? name)} (node "${n.id}", ${n.type})`,
+          schema: s,
+          minOccurs: required ? 1 : 0,
+          maxOccurs: 1,
+        };
+      }
+    }
+    const outputs: ProcessDescription['outputs'] = {};
+    for (const n of p.plan.nodes) {
+      const def = this.registry.get(n.type)!;
+      if (def.kind === 'writer' || Object.keys(def.outputs).length === 0) {
+        outputs[n.id] = { title: `${n.id} result`, description: `what ${n.type} wrote (paths, counts, layers)`, schema: { type: 'object' } };
+      }
+    }
+    outputs.summary = { title: 'run summary', description: 'per-node statistics: points, time, packages, results', schema: { type: 'object' } };
+    return {
+      id: p.id,
+      title: p.plan.name ?? p.id,
+      description: p.plan.description ?? '',
+      version: '1.0.0',
+      jobControlOptions: ['sync-execute', 'async-execute', 'dismiss'],
+      outputTransmission: ['value'],
+      inputs,
+      outputs,
+    };
+  }
+
+  /** The plan with execution inputs ("node.option": value) applied; unknown inputs are errors. */
+  planWith(p: SavedProcess, inputs: Record<string, unknown>): unknown {
+    const desc = this.describe(p);
+    const issues: PlanIssue[] = [];
+    const settings: string[] = [];
+    for (const [k, v] of Object.entries(inputs)) {
+      if (!desc.inputs[k]) {
+        issues.push({ path: `inputs.${k}`, message: `process ${p.id} has no input "${k}" (inputs: ${Object.keys(desc.inputs).join(', ')})` });
+        continue;
+      }
+      settings.push(`${k}=${JSON.stringify(v)}`);
+    }
+    if (issues.length) throw new PlanError(issues, p.id);
+    return applySettings(p.plan, settings);
+  }
+}
