@@ -104,6 +104,8 @@ export const MIGRATIONS: string[] = [
      created INTEGER NOT NULL
    );
    CREATE INDEX changes_ws ON changes(workspace_id, seq);`,
+  // 2: derived values of elements (measurement results computed by the server).
+  `ALTER TABLE elements ADD COLUMN result TEXT;`,
 ];
 
 export type AccessDb = Database.Database;

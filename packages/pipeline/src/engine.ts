@@ -259,6 +259,10 @@ export class PipelineRun extends EventEmitter {
       maxPackagePoints: this.maxPackagePoints,
       memoryBudget: budget,
       tmpDir: path.join(this.tmpDir, n.id),
+      run: {
+        id: this.id,
+        plan: { ...this.plan.plan, nodes: this.plan.nodes.map((x) => ({ id: x.id, type: x.type, options: x.options })) },
+      },
       signal: this.abort.signal,
       kernels: share,
       checkpoint: () => this.waitGate(),

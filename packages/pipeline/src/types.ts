@@ -69,6 +69,8 @@ export interface NodeIO {
   readonly memoryBudget: number;
   /** A private scratch folder for this node (removed after the run). */
   readonly tmpDir: string;
+  /** The run: its id and the plan as it runs (options after defaults and settings), for provenance records. */
+  readonly run: { id: string; plan: unknown };
   readonly signal: AbortSignal;
   /** Resolves at once, or when the run is resumed; throws when it is stopped. Call it in long loops. */
   checkpoint(): Promise<void>;

@@ -191,7 +191,7 @@ describe('readers.dataset → filter → writers.attributes', () => {
   let first: LayerMeta;
 
   it('stores a layer whose values per node match a recomputation from the node\'s own points', async () => {
-    const summary = await runToEnd(plan({ filters: [hcFilter(5)], write: { provenance: { plan: 'heights-5m' } } }));
+    const summary = await runToEnd(plan({ filters: [hcFilter(5)], write: { provenance: { process: 'heights-5m' } } }));
     expect(summary.state).toBe('succeeded');
     expect(summary.results.read).toMatchObject({ dataset: DS, points: meta.pointCount });
     expect(summary.results.write).toMatchObject({ layer: 'heights', points: meta.pointCount, attributes: ['heightClass', 'height'] });
@@ -200,7 +200,11 @@ describe('readers.dataset → filter → writers.attributes', () => {
     first = layers[0];
     expect(first.datasetDir).toBe(meta.dir);
     expect(first.pointCount).toBe(meta.pointCount);
-    expect(first.provenance).toEqual({ plan: 'heights-5m' });
+    // The plan as it ran (options with their defaults) plus what the caller added.
+    const prov = first.provenance as { process: string; plan: { nodes: { id: string; type: string; options: Record<string, unknown> }[] } };
+    expect(prov.process).toBe('heights-5m');
+    expect(prov.plan.nodes.map((n) => n.type)).toEqual(['readers.dataset', 'filters.heightclass', 'writers.attributes']);
+    expect(prov.plan.nodes[1].options).toMatchObject({ base: expect.any(Number), step: 5, delayMs: 0 });
     expect(first.runId).toMatch(/^run-/);
     expect(first.attributes.map((a) => [a.name, a.type, a.noData])).toEqual([['heightClass', 'u8', 255], ['height', 'f32', 'NaN']]);
     const hc = first.attributes[0], h = first.attributes[1];

@@ -266,12 +266,6 @@ export const datasetReader = defineNode({
 
 const INT64 = new Set(['u64', 'i64']);
 
-/** Run id from the engine's scratch folder name (`vantage-<run id>-XXXXXX/<node>`), when it has that shape. */
-function runIdFromTmp(tmpDir: string): string | null {
-  const m = /^vantage-(.+)-[A-Za-z0-9]{6}$/.exec(path.basename(path.dirname(tmpDir)));
-  return m ? m[1] : null;
-}
-
 interface ColumnSpec { name: string; type: LayerType; noData: number; description?: string }
 
 export const attributesWriter = defineNode({
@@ -438,8 +432,9 @@ export const attributesWriter = defineNode({
           datasetId: sel.meta.id, name: o.layer, version: work.version, datasetDir: sel.meta.dir, attributes,
           pointCount: sel.pointCount, nodeCount: records.length, bytes,
           selection: { ...(sel.bbox ? { bbox: sel.bbox } : {}), ...(sel.maxLevel !== undefined ? { maxLevel: sel.maxLevel } : {}) },
-          ...(o.provenance ? { provenance: o.provenance } : {}),
-          runId: o.runId ?? runIdFromTmp(io.tmpDir), createdAt: new Date().toISOString(),
+          // What made the layer: the plan as it ran (every node's options), plus what the caller adds.
+          provenance: { plan: io.run.plan, ...(o.provenance ?? {}) },
+          runId: o.runId ?? io.run.id, createdAt: new Date().toISOString(),
         };
         pending = { meta, nodes: records };
         io.result({ layer: o.layer, dataset: sel.meta.id, datasetVersion: sel.version, layerVersion: work.version, nodes: records.length, points: expected, attributes: cols.map((c) => c.name), bytes });

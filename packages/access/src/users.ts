@@ -1,0 +1,174 @@
+/** Users, login sessions, API tokens and the login rate limit. */
+import type { AccessDb } from './db.ts';
+import { HttpError } from './errors.ts';
+import type { UserInfo } from './principal.ts';
+import { dummyHash, hashPassword, newId, newSecret, sha256, verifyPassword } from './secrets.ts';
+
+export const USERNAME_RE = /^[A-Za-z0-9][A-Za-z0-9._-]{1,63}$/;
+const SESSION_MS = 7 * 24 * 3600 * 1000;
+const now = () => Date.now();
+const iso = () => new Date().toISOString();
+
+interface UserRow { id: string; username: string; display_name: string; password_hash: string; role: 'user' | 'admin'; disabled: number; created: string }
+const info = (r: UserRow): UserInfo => ({ id: r.id, username: r.username, displayName: r.display_name, role: r.role });
+
+export function checkPassword(password: string): void {
+  if (typeof password !== 'string' || password.length < 10) throw new HttpError(400, 'bad_request', 'a password has at least 10 characters');
+  if (password.length > 256) throw new HttpError(400, 'bad_request', 'a password has at most 256 characters');
+}
+
+export class Users {
+  constructor(private readonly db: AccessDb) {}
+
+  async create(o: { username: string; password: string; displayName?: string; role?: 'user' | 'admin' }): Promise<UserInfo> {
+    if (!USERNAME_RE.test(o.username)) throw new HttpError(400, 'bad_request', 'a username is 2-64 letters, digits, ".", "_" or "-", starting with a letter or digit');
+    checkPassword(o.password);
+    if (this.byName(o.username)) throw new HttpError(409, 'conflict', `user "${o.username}" exists`);
+    const hash = await hashPassword(o.password);
+    const id = newId('u');
+    try {
+      this.db.prepare('INSERT INTO users (id, username, display_name, password_hash, role, created, updated) VALUES (?, ?, ?, ?, ?, ?, ?)')
+        .run(id, o.username, (o.displayName ?? o.username).slice(0, 200), hash, o.role ?? 'user', iso(), iso());
+    } catch (e) {
+      if ((e as { code?: string }).code === 'SQLITE_CONSTRAINT_UNIQUE') throw new HttpError(409, 'conflict', `user "${o.username}" exists`);
+      throw e;
+    }
+    return this.get(id)!;
+  }
+
+  get(id: string): UserInfo | undefined {
+    const r = this.db.prepare('SELECT * FROM users WHERE id = ? AND disabled = 0').get(id) as UserRow | undefined;
+    return r && info(r);
+  }
+
+  byName(username: string): UserInfo | undefined {
+    const r = this.db.prepare('SELECT * FROM users WHERE username = ? AND disabled = 0').get(username) as UserRow | undefined;
+    return r && info(r);
+  }
+
+  list(): UserInfo[] {
+    return (this.db.prepare('SELECT * FROM users WHERE disabled = 0 ORDER BY username').all() as UserRow[]).map(info);
+  }
+
+  count(): number {
+    return (this.db.prepare('SELECT count(*) AS n FROM users').get() as { n: number }).n;
+  }
+
+  /** The user when the password is right (constant work whether or not the user exists). */
+  async authenticate(username: string, password: string): Promise<UserInfo | null> {
+    const r = typeof username === 'string' && USERNAME_RE.test(username)
+      ? this.db.prepare('SELECT * FROM users WHERE username = ? AND disabled = 0').get(username) as UserRow | undefined
+      : undefined;
+    const ok = await verifyPassword(String(password ?? ''), r?.password_hash ?? await dummyHash());
+    return r && ok ? info(r) : null;
+  }
+
+  async setPassword(id: string, password: string): Promise<void> {
+    checkPassword(password);
+    const hash = await hashPassword(password);
+    this.db.transaction(() => {
+      this.db.prepare('UPDATE users SET password_hash = ?, updated = ? WHERE id = ?').run(hash, iso(), id);
+      this.db.prepare('DELETE FROM sessions WHERE user_id = ?').run(id); // everywhere logged out
+    })();
+  }
+
+  setRole(id: string, role: 'user' | 'admin'): void {
+    this.db.prepare('UPDATE users SET role = ?, updated = ? WHERE id = ?').run(role, iso(), id);
+  }
+
+  /** Disabling keeps the user's data (ownership, elements) but ends every session and token. */
+  disable(id: string): void {
+    this.db.transaction(() => {
+      this.db.prepare('UPDATE users SET disabled = 1, updated = ? WHERE id = ?').run(iso(), id);
+      this.db.prepare('DELETE FROM sessions WHERE user_id = ?').run(id);
+      this.db.prepare('DELETE FROM api_tokens WHERE user_id = ?').run(id);
+    })();
+  }
+
+  // --- sessions
+
+  createSession(userId: string): { token: string; csrf: string; expires: number } {
+    const token = newSecret('vs'), csrf = newSecret('vc');
+    const t = now();
+    this.db.prepare('INSERT INTO sessions (id_hash, user_id, csrf_token, created, expires, last_seen) VALUES (?, ?, ?, ?, ?, ?)')
+      .run(sha256(token), userId, csrf, t, t + SESSION_MS, t);
+    this.db.prepare('DELETE FROM sessions WHERE expires < ?').run(t);
+    return { token, csrf, expires: t + SESSION_MS };
+  }
+
+  session(token: string): { user: UserInfo; csrf: string } | null {
+    if (!token.startsWith('vs_')) return null;
+    const r = this.db.prepare(`SELECT s.csrf_token, s.expires, u.* FROM sessions s JOIN users u ON u.id = s.user_id
+      WHERE s.id_hash = ? AND u.disabled = 0`).get(sha256(token)) as (UserRow & { csrf_token: string; expires: number }) | undefined;
+    if (!r || r.expires < now()) return null;
+    return { user: info(r), csrf: r.csrf_token };
+  }
+
+  endSession(token: string): void {
+    this.db.prepare('DELETE FROM sessions WHERE id_hash = ?').run(sha256(token));
+  }
+
+  // --- API tokens
+
+  createToken(userId: string, name: string, days?: number): { id: string; token: string; name: string; expires: number | null } {
+    const token = newSecret('vt'), id = newId('t');
+    const expires = days ? now() + days * 86400_000 : null;
+    this.db.prepare('INSERT INTO api_tokens (id, user_id, name, token_hash, created, expires) VALUES (?, ?, ?, ?, ?, ?)')
+      .run(id, userId, name.slice(0, 100), sha256(token), iso(), expires);
+    return { id, token, name, expires };
+  }
+
+  tokenUser(token: string): UserInfo | null {
+    if (!token.startsWith('vt_')) return null;
+    const r = this.db.prepare(`SELECT t.id AS token_id, t.expires, u.* FROM api_tokens t JOIN users u ON u.id = t.user_id
+      WHERE t.token_hash = ? AND u.disabled = 0`).get(sha256(token)) as (UserRow & { token_id: string; expires: number | null }) | undefined;
+    if (!r || (r.expires !== null && r.expires < now())) return null;
+    this.db.prepare('UPDATE api_tokens SET last_used = ? WHERE id = ?').run(now(), r.token_id);
+    return info(r);
+  }
+
+  tokens(userId: string): { id: string; name: string; created: string; expires: number | null; lastUsed: number | null }[] {
+    return (this.db.prepare('SELECT id, name, created, expires, last_used FROM api_tokens WHERE user_id = ? ORDER BY created').all(userId) as
+      { id: string; name: string; created: string; expires: number | null; last_used: number | null }[])
+      .map((t) => ({ id: t.id, name: t.name, created: t.created, expires: t.expires, lastUsed: t.last_used }));
+  }
+
+  revokeToken(userId: string, id: string): boolean {
+    return this.db.prepare('DELETE FROM api_tokens WHERE id = ? AND user_id = ?').run(id, userId).changes > 0;
+  }
+}
+
+/**
+ * Failed logins per key (username and client address separately): after `max` failures within `windowMs`
+ * further attempts are refused until the window has passed. In memory: a restart forgets, which only
+ * helps someone who can restart the server anyway.
+ */
+export class LoginLimiter {
+  private fails = new Map<string, number[]>();
+  constructor(private readonly max = 5, private readonly windowMs = 15 * 60_000) {}
+
+  /** Seconds until the next attempt is allowed for any of the keys (0: allowed). */
+  retryAfter(keys: string[]): number {
+    const t = now();
+    let wait = 0;
+    for (const k of keys) {
+      const list = (this.fails.get(k) ?? []).filter((x) => x > t - this.windowMs);
+      this.fails.set(k, list);
+      if (list.length >= this.max) wait = Math.max(wait, Math.ceil((list[0] + this.windowMs - t) / 1000));
+    }
+    return wait;
+  }
+
+  fail(keys: string[]): void {
+    for (const k of keys) {
+      const list = this.fails.get(k) ?? [];
+      list.push(now());
+      this.fails.set(k, list);
+    }
+    if (this.fails.size > 100_000) this.fails.clear();
+  }
+
+  succeed(keys: string[]): void {
+    for (const k of keys) this.fails.delete(k);
+  }
+}
