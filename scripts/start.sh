@@ -14,6 +14,8 @@ fi
 if ! npx vantage datasets "$STORE" --json 2>/dev/null | grep -q "\"id\": \"demo-${POINTS,,}\""; then
   npx vantage ingest "$DEMO" --into "$STORE"
 fi
+# Datasets are private by default; the demo is for everyone who opens the viewer.
+npx vantage access "demo-${POINTS,,}" --store "$STORE" --public >/dev/null
 npx vantage datasets "$STORE"
 # Serve the store and the viewer; open the printed URL in a browser.
 exec npx vantage serve --store "$STORE" --port "${VANTAGE_PORT:-8080}" --host "${VANTAGE_HOST:-127.0.0.1}"

@@ -51,7 +51,10 @@ beforeAll(async () => {
   await ingest(storeDir, [autzenFile], { id: 'autzen', maxLeafPoints: 4_000, gridSize: 32, workers: 2 });
   await ingest(storeDir, [sceneFile], { id: 'scene', maxLeafPoints: 10_000, gridSize: 32, workers: 2 });
   store = Store.open(storeDir, { create: false });
-  server = await createServer({ storeDir, webRoot: path.join(tmp, 'no-web-build') }).listen(0, '127.0.0.1');
+  const vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web-build') });
+  // The tile API of public datasets (rights are tested in access.test.ts).
+  for (const id of ['autzen', 'scene']) vs.access.datasets.set(id, { public: true });
+  server = await vs.listen(0, '127.0.0.1');
   port = Number(new URL(server.url).port);
 });
 

@@ -30,7 +30,15 @@ describe('vantage CLI', () => {
     expect(noStore.code).not.toBe(0);
     expect(noStore.stderr).toMatch(/--store/);
     const store = path.join(tmp, 'serve-store');
-    json('ingest', sharedData('pdal/mvk-thin.las'), '--into', store);
+    json('ingest', sharedData('pdal/mvk-thin.las'), '--into', store, '--public');
+    // Secure by default: a dataset ingested without --public is hidden until someone gets rights on it.
+    json('ingest', sharedData('pdal/autzen-thin.las'), '--into', store);
+    const add = spawnSync(process.execPath, [cli, 'user', 'add', 'ana', '--store', store, '--password-stdin', '--json'], { input: 'correct horse battery\n', encoding: 'utf8' });
+    expect(add.status, add.stderr).toBe(0);
+    expect(JSON.parse(add.stdout)).toMatchObject({ username: 'ana', role: 'user' });
+    expect(json('access', 'autzen-thin', '--store', store, '--grant', 'ana=view')).toMatchObject({ public: false, grants: [{ level: 'view' }] });
+    const token = json('token', 'create', 'ana', '--store', store).token as string;
+    expect(token).toMatch(/^vt_/);
     const child = spawn(process.execPath, [cli, 'serve', '--store', store, '--port', '0', '--json'], { stdio: ['ignore', 'pipe', 'inherit'] });
     try {
       const url = await new Promise<string>((resolve, reject) => {
@@ -42,6 +50,9 @@ describe('vantage CLI', () => {
       expect(res.status).toBe(200);
       const body = await res.json() as { datasets: { id: string; pointCount: number }[] };
       expect(body.datasets.map((d) => [d.id, d.pointCount])).toEqual([['mvk-thin', 6_280]]);
+      expect((await fetch(`${url}/api/datasets/autzen-thin`)).status).toBe(404);
+      const mine = await (await fetch(`${url}/api/datasets`, { headers: { authorization: `Bearer ${token}` } })).json() as { datasets: { id: string }[] };
+      expect(mine.datasets.map((d) => d.id).sort()).toEqual(['autzen-thin', 'mvk-thin']);
     } finally {
       child.kill('SIGTERM');
       await new Promise((r) => child.once('exit', r));

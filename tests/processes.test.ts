@@ -170,13 +170,21 @@ async function start(storeDir: string, extra: Partial<Parameters<typeof createSe
     pipelineThreads: 2, ...extra,
   });
   const running = await server.listen(0, '127.0.0.1');
+  // Executing processes needs a user: every request of these tests carries an API token of one.
+  const users = server.access.users;
+  const u = users.byName('tester') ?? await users.create({ username: 'tester', password: 'a long test password', role: 'user' });
+  tokens.set(running.port, users.createToken(u.id, 'processes test').token);
   return { server, running, port: running.port };
 }
+
+/** API token per server port (see start). */
+const tokens = new Map<number, string>();
 
 interface Res { status: number; headers: http.IncomingHttpHeaders; text: string; body: any }
 
 function request(port: number, method: string, p: string, opts: { json?: unknown; body?: string | Buffer; headers?: Record<string, string> } = {}): Promise<Res> {
   const headers: Record<string, string> = { ...opts.headers };
+  if (tokens.has(port) && !Object.keys(headers).some((h) => h.toLowerCase() === 'authorization')) headers.authorization = `Bearer ${tokens.get(port)}`;
   let payload: Buffer | undefined;
   if (opts.json !== undefined) { payload = Buffer.from(JSON.stringify(opts.json)); headers['content-type'] ??= 'application/json'; }
   if (opts.body !== undefined) payload = Buffer.from(opts.body);

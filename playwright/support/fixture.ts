@@ -37,10 +37,11 @@ export function makeStore(opts: { points: string; scene: string; storeDir: strin
   if (!fs.existsSync(opts.scene)) vantage(['generate', '--points', opts.points, '--out', opts.scene]);
   if (fs.existsSync(path.join(opts.storeDir, 'catalog.sqlite'))) {
     const s = Store.open(opts.storeDir, { create: false });
-    const n = s.listDatasets().length; s.close();
-    if (n) return;
+    const ids = s.listDatasets().map((d) => d.id); s.close();
+    for (const id of ids) vantage(['access', id, '--store', opts.storeDir, '--public']);
+    if (ids.length) return;
   }
-  vantage(['ingest', opts.scene, '--into', opts.storeDir]);
+  vantage(['ingest', opts.scene, '--into', opts.storeDir, '--public']);
 }
 
 export async function startServer(storeDir: string): Promise<{ url: string; close(): Promise<void> }> {

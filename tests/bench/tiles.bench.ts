@@ -109,6 +109,7 @@ const storeDir = path.join(dir, `store-tiles-${points}`);
     fs.rmSync(storeDir, { recursive: true, force: true });
     run(['ingest', sceneLas, '--into', storeDir, '--dataset', 'scene']);
   }
+  run(['access', 'scene', '--store', storeDir, '--public']);
 }
 
 // ---- export every payload as a file under the API's URL path ----

@@ -8,6 +8,7 @@ import { DEFAULT_MEMORY, datasetIdFrom, ingest, type IngestProgress } from '@van
 import { Store } from '@vantage/store';
 import { Progress } from './progress.ts';
 import { nodesCmd, runCmd, validateCmd } from './run.ts';
+import { accessCmd, checkUser, setIngestAccess, tokenCreate, userAdd, userList } from './access.ts';
 
 /** Parses sizes such as 512M, 2G, 1.5GiB or 25% (of RAM). */
 export function parseBytes(v: string): number {
@@ -159,8 +160,9 @@ async function generate(o: { points: number; seed: number; epochs: number; out: 
       `${fmt(o.points * o.epochs)} points in ${seconds.toFixed(1)} s`].join('\n'));
 }
 
-async function ingestCmd(files: string[], o: { into: string; memory?: number; workers?: number; dataset?: string; json?: boolean }): Promise<void> {
+async function ingestCmd(files: string[], o: { into: string; memory?: number; workers?: number; dataset?: string; public?: boolean; owner?: string; json?: boolean }): Promise<void> {
   for (const f of files) if (!fs.existsSync(f)) throw new Error(`${f}: no such file`);
+  if (o.owner) checkUser(o.into, o.owner);
   // One dataset per file, unless --dataset joins them.
   const groups = o.dataset ? [{ id: o.dataset, files }] : files.map((f) => ({ id: datasetIdFrom(f), files: [f] }));
   const results: {
@@ -180,6 +182,7 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
     };
     const r = await ingest(o.into, g.files, { id: g.id, memory: o.memory, workers: o.workers, onProgress });
     bar?.stop();
+    setIngestAccess(o.into, [r.dataset.id], { public: o.public, owner: o.owner });
     results.push({
       id: r.dataset.id, points: r.dataset.pointCount, nodes: r.dataset.nodeCount, depth: r.dataset.depth,
       bytes: r.dataset.bytes, bytesPerPoint: r.bytesPerPoint, seconds: r.seconds,
@@ -331,6 +334,8 @@ export function program(): Command {
     .option('--dataset <id>', 'put all files into one dataset with this id')
     .option('--memory <size>', `memory budget (e.g. 2G, 25%); default ${mib(DEFAULT_MEMORY)}`, parseBytes)
     .option('--workers <n>', 'worker threads (default: all cores)', parseIntOpt)
+    .option('--public', 'anyone may view the dataset (default: private, visible to administrators and whoever gets rights)')
+    .option('--owner <user>', 'the user who owns the dataset (and may grant rights on it)')
     .option('--json', 'machine-readable output')
     .action(ingestCmd);
   p.command('datasets')
@@ -359,6 +364,42 @@ export function program(): Command {
     .option('--no-progress', 'no live progress view')
     .option('--json', 'machine-readable summary')
     .action(runCmd);
+  const user = p.command('user').description("users of a store's server (<store>/access.sqlite)");
+  user.command('add')
+    .description('create a user; the password comes from standard input (--password-stdin) or VANTAGE_PASSWORD')
+    .argument('<username>', 'login name')
+    .requiredOption('--store <dir>', 'store folder')
+    .option('--admin', 'an administrator (sees and manages everything)')
+    .option('--display-name <name>', 'name shown to others')
+    .option('--password-stdin', 'read the password from standard input')
+    .option('--json', 'machine-readable output')
+    .action(userAdd);
+  user.command('list')
+    .description('list the users')
+    .requiredOption('--store <dir>', 'store folder')
+    .option('--json', 'machine-readable output')
+    .action(userList);
+  p.command('token')
+    .description('API tokens for scripts (Authorization: Bearer <token>)')
+    .command('create')
+    .description('create an API token for a user (printed once)')
+    .argument('<username>', 'the user')
+    .requiredOption('--store <dir>', 'store folder')
+    .option('--name <name>', 'what the token is for', 'cli')
+    .option('--days <n>', 'expire after n days', parseIntOpt)
+    .option('--json', 'machine-readable output')
+    .action(tokenCreate);
+  p.command('access')
+    .description("show or change a dataset's rights: public flag, owner, grants")
+    .argument('<dataset>', 'dataset id')
+    .requiredOption('--store <dir>', 'store folder')
+    .option('--public', 'anyone may view it')
+    .option('--private', 'only its owner, grantees and administrators')
+    .option('--owner <user>', 'set the owner')
+    .option('--grant <user=level>', 'give view, edit or admin rights (repeatable)', collect, [])
+    .option('--revoke <user>', "take a user's grant away (repeatable)", collect, [])
+    .option('--json', 'machine-readable output')
+    .action(accessCmd);
   const pipeline = p.command('pipeline').description('pipeline node types and plans');
   pipeline.command('nodes')
     .description('list the node types with their options, defaults, ports and attributes')

@@ -9,8 +9,10 @@ import type { AddressInfo } from 'node:net';
 import http from 'node:http';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
+import { AccessControl, HttpError, atLeast } from '@vantage/access';
+import { MeasureError, measure } from '@vantage/measure';
 import { Engine, JobManager, ProcessCatalog, builtinRegistry, type NodeRegistry } from '@vantage/pipeline';
-import { createProcessesRouter, type ProcessesRouter } from '@vantage/processes';
+import { OgcException, createProcessesRouter, type ProcessesRouter } from '@vantage/processes';
 import { Store } from '@vantage/store';
 import { ApiError, apiErrorHandler, createTileRouter, sendError } from '@vantage/tiles';
 
@@ -53,6 +55,8 @@ export interface RunningServer {
 export interface VantageServer {
   app: express.Express;
   store: Store;
+  /** Users, dataset rights, workspaces and share links (<storeDir>/access.sqlite). */
+  access: AccessControl;
   /** The pipeline engine, jobs and processes behind /processes and /jobs. */
   engine: Engine;
   jobs: JobManager;
@@ -92,8 +96,8 @@ function securityHeaders(_req: Request, res: Response, next: NextFunction): void
 const escapeHtml = (s: string): string =>
   s.replace(/[&<>"']/g, (c) => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' })[c]!);
 
-function notBuiltPage(store: Store): string {
-  const rows = store.listDatasets().map((d) =>
+function notBuiltPage(store: Store, visible: (id: string) => boolean): string {
+  const rows = store.listDatasets().filter((d) => visible(d.id)).map((d) =>
     `<tr><td><a href="/api/datasets/${escapeHtml(d.id)}">${escapeHtml(d.id)}</a></td><td>${escapeHtml(d.name)}</td>` +
     `<td style="text-align:right">${d.pointCount.toLocaleString('en-US')}</td><td style="text-align:right">${d.nodeCount.toLocaleString('en-US')}</td>` +
     `<td>${escapeHtml(d.crs.epsg ? `EPSG:${d.crs.epsg}` : d.crs.source)}</td></tr>`).join('\n');
@@ -110,11 +114,49 @@ ${rows ? `<table><tr><th>id</th><th>name</th><th>points</th><th>nodes</th><th>CR
 `;
 }
 
+/**
+ * Dataset rights on pipeline plans run over HTTP: readers.dataset and writers.attributes always use this
+ * server's store; reading a dataset needs view rights (else it does not exist for the caller), writing a
+ * layer into it needs edit rights.
+ */
+function authorizePlan(access: AccessControl, storeDir: string, req: Request, plan: unknown): void {
+  const nodes = (plan as { nodes?: { type?: string; options?: Record<string, unknown> }[] }).nodes ?? [];
+  const read: string[] = [];
+  for (const n of nodes) {
+    if (n.type !== 'readers.dataset' && n.type !== 'writers.attributes') continue;
+    n.options = { ...n.options, store: storeDir };
+    if (n.type === 'readers.dataset') {
+      const id = String(n.options.dataset ?? '');
+      if (!access.canView(req, id)) throw new OgcException(404, 'invalid-input', `no dataset "${id}"`);
+      read.push(id);
+    }
+  }
+  if (nodes.some((n) => n.type === 'writers.attributes')) {
+    for (const id of read) {
+      if (!atLeast(access.datasetLevel(req, id), 'edit')) throw new OgcException(403, 'forbidden', `storing a layer into dataset "${id}" needs edit rights on it`);
+    }
+  }
+}
+
 export function createServer(opts: ServerOptions): VantageServer {
   const store = Store.open(opts.storeDir, { create: false });
   const webRoot = path.resolve(opts.webRoot ?? DEFAULT_WEB_ROOT);
-  const tiles = createTileRouter(store);
   const storeDir = path.resolve(opts.storeDir);
+  const access = new AccessControl({
+    file: path.join(storeDir, 'access.sqlite'),
+    datasetExists: (id) => store.hasDataset(id),
+    measure: async (data, ctx) => {
+      try {
+        return measure(store, data, ctx);
+      } catch (e) {
+        if (e instanceof MeasureError) throw new HttpError(e.status, e.code, e.message);
+        throw e;
+      }
+    },
+  });
+  const tiles = createTileRouter(store, {
+    access: { canView: (req, id) => access.canView(req, id), isPublic: (id) => access.datasets.acl(id).public },
+  });
   const pipelineDirs = (opts.pipelineDirs ?? [DEFAULT_PIPELINE_DIR, path.join(storeDir, 'pipelines')]).map((d) => path.resolve(d));
   let engine: Engine, jobs: JobManager, catalog: ProcessCatalog, processes: ProcessesRouter;
   try {
@@ -124,11 +166,15 @@ export function createServer(opts: ServerOptions): VantageServer {
     catalog = new ProcessCatalog(pipelineDirs, registry);
     processes = createProcessesRouter({
       catalog, jobs,
+      access: {
+        user: (req) => { const u = access.principal(req).user; return u ? { id: u.id, admin: u.role === 'admin' } : null; },
+        authorizePlan: (req, plan) => authorizePlan(access, storeDir, req, plan),
+      },
       syncLimitPoints: opts.syncLimitPoints,
       syncTimeoutMs: opts.syncTimeoutMs,
       dataRoots: opts.dataRoots ?? [storeDir, path.join(storeDir, 'files')],
       deniedPaths: [
-        ...['catalog.sqlite', 'jobs.sqlite'].flatMap((f) => ['', '-wal', '-shm', '-journal'].map((x) => path.join(storeDir, f + x))),
+        ...['catalog.sqlite', 'jobs.sqlite', 'access.sqlite'].flatMap((f) => ['', '-wal', '-shm', '-journal'].map((x) => path.join(storeDir, f + x))),
         path.join(storeDir, 'datasets'), path.join(storeDir, 'tmp'), ...pipelineDirs,
       ],
     });
@@ -138,6 +184,7 @@ export function createServer(opts: ServerOptions): VantageServer {
     if (recovered.failed.length) console.error(`vantage server: marked ${recovered.failed.length} interrupted job(s) failed: ${recovered.failed.join(', ')}`);
   } catch (e) {
     tiles.close();
+    access.close();
     store.close();
     throw e;
   }
@@ -145,6 +192,9 @@ export function createServer(opts: ServerOptions): VantageServer {
   app.disable('x-powered-by');
   app.set('etag', false); // the API sets its own ETags; static files get theirs from express.static
   app.use(securityHeaders);
+  // Who is asking, CSRF and origin checks for every state-changing request; then the collaborative API.
+  app.use(access.guard());
+  app.use(access.router());
   app.use(tiles);
   // The tile router answers every /api path; this is a safety net should it ever fall through.
   app.use('/api', (_req, res) => sendError(res, new ApiError(404, 'not_found', 'no such API endpoint')));
@@ -172,7 +222,7 @@ export function createServer(opts: ServerOptions): VantageServer {
     }
     if (req.path !== '/' && req.path !== '/index.html') return next();
     res.setHeader('Cache-Control', 'no-store');
-    res.type('html').send(notBuiltPage(store));
+    res.type('html').send(notBuiltPage(store, (id) => access.canView(req, id)));
   });
   app.use((_req: Request, res: Response) => {
     res.status(404).type('text/plain').send('Not found\n');
@@ -194,6 +244,7 @@ export function createServer(opts: ServerOptions): VantageServer {
         await jobs.close();
         await engine.close();
       } finally {
+        access.close();
         store.close();
       }
     })();
@@ -203,6 +254,7 @@ export function createServer(opts: ServerOptions): VantageServer {
   return {
     app,
     store,
+    access,
     engine,
     jobs,
     catalog,

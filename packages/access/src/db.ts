@@ -106,6 +106,9 @@ export const MIGRATIONS: string[] = [
    CREATE INDEX changes_ws ON changes(workspace_id, seq);`,
   // 2: derived values of elements (measurement results computed by the server).
   `ALTER TABLE elements ADD COLUMN result TEXT;`,
+  // 3: failed logins, shared by every server process on the store (the rate limit).
+  `CREATE TABLE login_failures (key TEXT NOT NULL, at INTEGER NOT NULL);
+   CREATE INDEX login_failures_key ON login_failures(key, at);`,
 ];
 
 export type AccessDb = Database.Database;

@@ -55,7 +55,8 @@ export function sendHttpError(res: Response, e: HttpError): void {
 export class ApiRoutes {
   readonly routes: RouteDef[] = [];
 
-  add(...defs: RouteDef<never, never, never>[]): this {
+  // eslint-disable-next-line @typescript-eslint/no-explicit-any
+  add(...defs: RouteDef<any, any, any>[]): this {
     for (const d of defs) this.routes.push(d as unknown as RouteDef);
     return this;
   }

@@ -139,36 +139,32 @@ export class Users {
 }
 
 /**
- * Failed logins per key (username and client address separately): after `max` failures within `windowMs`
- * further attempts are refused until the window has passed. In memory: a restart forgets, which only
- * helps someone who can restart the server anyway.
+ * Failed logins per key (a user name, a client address): after `max` failures within `windowMs` further
+ * attempts are refused until the oldest failure leaves the window. Kept in the database, so every server
+ * process of the store (vantage serve runs several) counts the same failures.
  */
 export class LoginLimiter {
-  private fails = new Map<string, number[]>();
-  constructor(private readonly max = 5, private readonly windowMs = 15 * 60_000) {}
+  constructor(private readonly db: AccessDb, private readonly max = 5, private readonly windowMs = 15 * 60_000) {}
 
   /** Seconds until the next attempt is allowed for any of the keys (0: allowed). */
   retryAfter(keys: string[]): number {
     const t = now();
+    this.db.prepare('DELETE FROM login_failures WHERE at < ?').run(t - this.windowMs);
     let wait = 0;
     for (const k of keys) {
-      const list = (this.fails.get(k) ?? []).filter((x) => x > t - this.windowMs);
-      this.fails.set(k, list);
-      if (list.length >= this.max) wait = Math.max(wait, Math.ceil((list[0] + this.windowMs - t) / 1000));
+      const r = this.db.prepare('SELECT count(*) AS n, min(at) AS first FROM login_failures WHERE key = ? AND at >= ?').get(k, t - this.windowMs) as { n: number; first: number | null };
+      if (r.n >= this.max && r.first !== null) wait = Math.max(wait, Math.ceil((r.first + this.windowMs - t) / 1000));
     }
     return wait;
   }
 
   fail(keys: string[]): void {
-    for (const k of keys) {
-      const list = this.fails.get(k) ?? [];
-      list.push(now());
-      this.fails.set(k, list);
-    }
-    if (this.fails.size > 100_000) this.fails.clear();
+    const ins = this.db.prepare('INSERT INTO login_failures (key, at) VALUES (?, ?)');
+    this.db.transaction(() => { for (const k of keys) ins.run(k, now()); })();
   }
 
   succeed(keys: string[]): void {
-    for (const k of keys) this.fails.delete(k);
+    const del = this.db.prepare('DELETE FROM login_failures WHERE key = ?');
+    for (const k of keys) del.run(k);
   }
 }

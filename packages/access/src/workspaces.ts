@@ -133,6 +133,34 @@ export class Workspaces {
     }).immediate();
   }
 
+  // --- members
+
+  members(p: Principal, id: string): { user: string; level: 'view' | 'edit'; viaLink: string | null; created: string }[] {
+    this.require(p, id, 'view');
+    return (this.db.prepare('SELECT user_id, level, via_link, created FROM workspace_members WHERE workspace_id = ? ORDER BY created').all(id) as
+      { user_id: string; level: 'view' | 'edit'; via_link: string | null; created: string }[]).map((m) => ({ user: m.user_id, level: m.level, viaLink: m.via_link, created: m.created }));
+  }
+
+  setMember(p: Principal, id: string, userId: string, level: 'view' | 'edit'): void {
+    this.db.transaction(() => {
+      const { ws } = this.require(p, id, 'owner');
+      if (userId === ws.ownerId) throw new HttpError(400, 'bad_request', 'the owner is not a member of their own workspace');
+      if (!this.db.prepare('SELECT 1 FROM users WHERE id = ? AND disabled = 0').get(userId)) throw new HttpError(404, 'not_found', `no user ${userId}`);
+      this.db.prepare(`INSERT INTO workspace_members (workspace_id, user_id, level, via_link, created) VALUES (?, ?, ?, NULL, ?)
+        ON CONFLICT(workspace_id, user_id) DO UPDATE SET level = excluded.level`).run(id, userId, level, iso());
+      this.event(id, 'member.set', { user: userId, level }, p.user?.id ?? null);
+    }).immediate();
+  }
+
+  removeMember(p: Principal, id: string, userId: string): void {
+    this.db.transaction(() => {
+      // Owners remove anyone; a member may leave.
+      if (p.user?.id !== userId) this.require(p, id, 'owner'); else this.require(p, id, 'view');
+      if (!this.db.prepare('DELETE FROM workspace_members WHERE workspace_id = ? AND user_id = ?').run(id, userId).changes) throw new HttpError(404, 'not_found', `user ${userId} is not a member`);
+      this.event(id, 'member.removed', { user: userId }, p.user?.id ?? null);
+    }).immediate();
+  }
+
   // --- elements
 
   elements(p: Principal, id: string, kind?: ElementKind): ElementRecord[] {

@@ -25,9 +25,13 @@ export type ExceptionName =
   | 'job-failed'
   | 'job-dismissed'
   | 'unavailable'
+  | 'unauthorized'
+  | 'forbidden'
   | 'internal-error';
 
 const TITLES: Record<ExceptionName, string> = {
+  unauthorized: 'Not logged in',
+  forbidden: 'Not allowed',
   'no-such-process': 'No such process',
   'no-such-job': 'No such job',
   'result-not-ready': 'Result not ready',

@@ -65,6 +65,15 @@ export interface ProcessesRouterOptions {
   dismissWaitMs?: number;
   /** The user a job is recorded for (JobRecord.owner). Default: none. */
   owner?: (req: Request) => string | null;
+  /**
+   * Rights. With it, executing needs a user (401 otherwise), a plan is checked before it runs (throw an
+   * OgcException to refuse it: e.g. a dataset the user may not read), and jobs are seen only by their owner
+   * and administrators (others get 404, as for a job that does not exist).
+   */
+  access?: {
+    user(req: Request): { id: string; admin: boolean } | null;
+    authorizePlan(req: Request, plan: unknown): void;
+  };
 }
 
 export type ProcessesRouter = Router & {
@@ -275,10 +284,19 @@ export function createProcessesRouter(opts: ProcessesRouterOptions): ProcessesRo
     return p;
   }
 
+  /** Jobs the request may see: all without access control; its own (administrators: all) with it. */
+  function jobScope(req: Request): { owner?: string } {
+    if (!opts.access) return {};
+    const u = opts.access.user(req);
+    if (!u) return { owner: '\u0000nobody' };
+    return u.admin ? {} : { owner: u.id };
+  }
+
   function jobOf(req: Request): JobRecord {
     const id = String(req.params.jobId ?? '');
     const j = UUID_RE.test(id) ? jobs.get(id.toLowerCase()) : undefined;
-    if (!j) throw new OgcException(404, 'no-such-job', UUID_RE.test(id) ? `there is no job ${id}` : 'a job id is a UUID');
+    const scope = jobScope(req);
+    if (!j || (scope.owner !== undefined && j.owner !== scope.owner)) throw new OgcException(404, 'no-such-job', UUID_RE.test(id) ? `there is no job ${id}` : 'a job id is a UUID');
     return j;
   }
 
@@ -361,6 +379,7 @@ export function createProcessesRouter(opts: ProcessesRouterOptions): ProcessesRo
   router.route('/processes/:processId/execution')
     .post(requireJson, json, async (req, res) => {
       parse(FormatQuery, req.query, 'invalid-parameter-value');
+      if (opts.access && !opts.access.user(req)) throw new OgcException(401, 'unauthorized', 'log in (session cookie or Authorization: Bearer <API token>) to execute processes');
       const p = processOf(req);
       const body = parse(ExecuteBody, req.body ?? {}, 'invalid-body');
       const desc = catalog.describe(p);
@@ -383,7 +402,8 @@ export function createProcessesRouter(opts: ProcessesRouterOptions): ProcessesRo
       let job: JobRecord;
       try {
         plan = catalog.planWith(p, checked.inputs);
-        job = jobs.submit(plan, { processId: p.id, inputs: checked.inputs, owner: opts.owner?.(req) ?? null });
+        opts.access?.authorizePlan(req, plan);
+        job = jobs.submit(plan, { processId: p.id, inputs: checked.inputs, owner: opts.access?.user(req)?.id ?? opts.owner?.(req) ?? null });
       } catch (e) {
         if (e instanceof PlanError) {
           const list = planIssues(e, desc);
@@ -413,7 +433,7 @@ export function createProcessesRouter(opts: ProcessesRouterOptions): ProcessesRo
   router.route('/jobs')
     .get((req, res) => {
       const q = parse(JobListQuery, req.query, 'invalid-parameter-value');
-      const rows = jobs.list({ limit: q.limit + 1, offset: q.offset, processId: q.processID, states: q.status ? STATES_OF[q.status] : undefined });
+      const rows = jobs.list({ limit: q.limit + 1, offset: q.offset, processId: q.processID, states: q.status ? STATES_OF[q.status] : undefined, ...jobScope(req) });
       const page = rows.slice(0, q.limit);
       const b = base(req);
       const qs = (offset: number) => {

@@ -136,6 +136,12 @@ export interface TileRouterOptions {
   hierarchyCacheBytes?: number;
   /** gzip level for clients without brotli. Default 4. */
   gzipLevel?: number;
+  /**
+   * Dataset rights. A request that may not view a dataset gets the same 404 as for a dataset that does not
+   * exist (its metadata, nodes and layers stay hidden); answers about non-public datasets are cacheable by
+   * the browser only (Cache-Control: private). Default: every dataset is public.
+   */
+  access?: { canView(req: IncomingMessage, datasetId: string): boolean; isPublic(datasetId: string): boolean };
 }
 
 export type TileRouter = Router & {
@@ -160,34 +166,43 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
   };
   const router = express.Router();
 
-  const dataset = (id: string): VersionEntry => {
+  const access = opts.access;
+  const dataset = (id: string, req: IncomingMessage): VersionEntry => {
     const e = catalog.get(id);
-    if (!e) throw new ApiError(404, 'dataset_not_found', `no dataset "${id}"`);
+    if (!e || (access && !access.canView(req, id))) throw new ApiError(404, 'dataset_not_found', `no dataset "${id}"`);
     return e;
   };
+  /** Cache-Control for an answer about one dataset: shared caches only for public ones. */
+  const scoped = (id: string, policy: string): string => (!access || access.isPublic(id) ? policy : policy.replace(/^public\b/, 'private').replace(/^no-cache$/, 'private, no-cache'));
 
-  router.get('/api/datasets', (_req, res) => {
-    const body = catalog.list((metas) => Buffer.from(JSON.stringify({ datasets: metas.map(datasetSummary) })));
-    sendJson(res, body, { 'Cache-Control': REVALIDATE });
+  router.get('/api/datasets', (req, res) => {
+    if (!access) {
+      const body = catalog.list((metas) => Buffer.from(JSON.stringify({ datasets: metas.map(datasetSummary) })));
+      return sendJson(res, body, { 'Cache-Control': REVALIDATE });
+    }
+    // The list depends on who asks.
+    const metas = store.listDatasets().filter((d) => access.canView(req, d.id));
+    sendJson(res, JSON.stringify({ datasets: metas.map(datasetSummary) }), { 'Cache-Control': 'private, no-cache' });
   });
 
   router.get('/api/datasets/:id', (req, res) => {
     const { id } = parse(DatasetParams, req.params, 'path');
-    const e = dataset(id);
+    const e = dataset(id, req);
     const layers = e.layers();
     // Layers change without a new dataset version: they take part in the ETag.
     const lrev = layers.length ? `-l${createHash('sha1').update(layers.map((l) => `${l.name}@${l.version}`).join(',')).digest('hex').slice(0, 12)}` : '';
     const etag = `"${e.version}-meta${lrev}"`;
-    if (etagMatches(req.headers['if-none-match'], etag)) return notModified(res, { ETag: etag, 'Cache-Control': REVALIDATE });
-    sendJson(res, JSON.stringify(datasetDetail(e.meta, layers)), { ETag: etag, 'Cache-Control': REVALIDATE });
+    const cc = scoped(id, REVALIDATE);
+    if (etagMatches(req.headers['if-none-match'], etag)) return notModified(res, { ETag: etag, 'Cache-Control': cc });
+    sendJson(res, JSON.stringify(datasetDetail(e.meta, layers)), { ETag: etag, 'Cache-Control': cc });
   });
 
   router.get('/api/datasets/:id/hierarchy', (req, res) => {
     const { id } = parse(DatasetParams, req.params, 'path');
     const q = parse(HierarchyQuery, req.query, 'query');
-    const e = dataset(id);
+    const e = dataset(id, req);
     const etag = `"${e.version}-h${q.depth}-${q.root}"`;
-    const headers = { ETag: etag, 'Cache-Control': HIERARCHY_CACHE };
+    const headers = { ETag: etag, 'Cache-Control': scoped(id, HIERARCHY_CACHE) };
     if (etagMatches(req.headers['if-none-match'], etag)) return notModified(res, headers);
     const cacheKey = `${e.version}/h/${q.root}/${q.depth}`;
     let body = pages.get(cacheKey);
@@ -206,13 +221,13 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
   /** Node payloads, framework-free so the server can answer them before express's routing (the hot path). */
   const serveNode = (req: IncomingMessage, res: ServerResponse, params: unknown, next: (err?: unknown) => void): void => {
     const p = parse(NodeParams, params, 'path');
-    const e = dataset(p.id);
+    const e = dataset(p.id, req);
     if (p.version !== e.version) {
       throw new ApiError(404, 'stale_version', `version ${p.version} of dataset "${p.id}" is not the current one; reload its metadata`, { current: e.version });
     }
     const node = e.node(p.key);
     if (!node) throw new ApiError(404, 'node_not_found', `dataset "${p.id}" has no node ${p.key}`);
-    if (cachedImmutable(req, res, `"${e.version}-${p.key}"`)) return;
+    if (cachedImmutable(req, res, `"${e.version}-${p.key}"`, scoped(p.id, IMMUTABLE))) return;
     if (node.byteSize === 0) {
       // An inner node whose points all went to its parent: nothing to send (documented: 204).
       res.statusCode = 204;
@@ -263,7 +278,7 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
   /** A node's columns of one layer (vpl1, stored brotli-compressed): negotiated and cached like node payloads. */
   router.get('/api/datasets/:id/v/:version/layers/:layer/nodes/:key', (req, res, next) => {
     const p = parse(LayerNodeParams, req.params, 'path');
-    const e = dataset(p.id);
+    const e = dataset(p.id, req);
     const layer = e.layer(p.layer);
     if (!layer) {
       const names = e.layers().map((l) => l.name);
@@ -274,7 +289,7 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
     }
     const node = e.node(p.key);
     if (!node) throw new ApiError(404, 'node_not_found', `dataset "${p.id}" has no node ${p.key}`);
-    if (cachedImmutable(req, res, `"${layer.version}-${layer.name}-${p.key}"`)) return;
+    if (cachedImmutable(req, res, `"${layer.version}-${layer.name}-${p.key}"`, scoped(p.id, IMMUTABLE))) return;
     const rec = store.layerNodeRecord(layer, p.key);
     if (!rec || rec.byteSize === 0) {
       // The layer holds no values for this node (outside its bbox / maxLevel, or a node without points).
@@ -323,7 +338,7 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
     const out: { id: string; version: string; nodes: ApiNode[] }[] = [];
     for (const meta of store.queryDatasets(q.frame, q.bbox)) {
       const e = catalog.get(meta.id);
-      if (!e) continue;
+      if (!e || (access && !access.canView(req, meta.id))) continue;
       const box = q.frame === 'local'
         ? { min: [q.bbox[0], q.bbox[1]], max: [q.bbox[2], q.bbox[3]] }
         : lonLatBoxToDataset(e.meta, q.bbox);
@@ -331,7 +346,7 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
       const nodes = store.queryNodes(meta.id, box, { maxLevel: q.maxLevel, minGeometricError: q.minGeometricError });
       if (nodes.length) out.push({ id: meta.id, version: e.version, nodes: nodes.map(apiNode) });
     }
-    sendJson(res, JSON.stringify({ datasets: out }), { 'Cache-Control': REVALIDATE });
+    sendJson(res, JSON.stringify({ datasets: out }), { 'Cache-Control': access ? 'private, no-cache' : REVALIDATE });
   });
 
   // Anything else under /api: a JSON 404 (other methods on known paths too: the API is read-only).
@@ -384,9 +399,9 @@ function readRange(file: string, offset: number, size: number, cb: (err: Error |
 }
 
 /** Headers of an immutable, encoding-negotiated payload; answers 304 (and returns true) when the client has it. */
-function cachedImmutable(req: IncomingMessage, res: ServerResponse, etag: string): boolean {
+function cachedImmutable(req: IncomingMessage, res: ServerResponse, etag: string, cacheControl: string): boolean {
   res.setHeader('ETag', etag);
-  res.setHeader('Cache-Control', IMMUTABLE);
+  res.setHeader('Cache-Control', cacheControl);
   res.setHeader('Vary', 'Accept-Encoding');
   if (!etagMatches(req.headers['if-none-match'], etag)) return false;
   res.statusCode = 304;

@@ -1,0 +1,170 @@
+/**
+ * Access control for the whole server: who is asking (session cookie, API token, share link), CSRF and
+ * origin checks, dataset visibility for the tile / process / job endpoints, and the collaborative API
+ * under /api (users, tokens, dataset rights, workspaces, elements, share links, change streams, OpenAPI).
+ */
+import express, { type NextFunction, type Request, type Response, type Router } from 'express';
+import type { IncomingMessage, ServerResponse } from 'node:http';
+import { openAccessDb, type AccessDb } from './db.ts';
+import { DatasetRights } from './datasets.ts';
+import { HttpError } from './errors.ts';
+import { ChangeHub } from './hub.ts';
+import { ANONYMOUS, type Principal } from './principal.ts';
+import { atLeast, datasetLevel, type Level } from './rights.ts';
+import { ApiRoutes, sendHttpError } from './routes.ts';
+import { buildRoutes, type MeasureFn } from './api.ts';
+import { LoginLimiter, Users } from './users.ts';
+import { Workspaces } from './workspaces.ts';
+
+export const SESSION_COOKIE = 'vantage_session';
+export const SHARE_HEADER = 'x-vantage-share';
+export const CSRF_HEADER = 'x-csrf-token';
+const UNSAFE = new Set(['POST', 'PUT', 'PATCH', 'DELETE']);
+
+export interface AccessOptions {
+  /** The access database file (e.g. <store>/access.sqlite). */
+  file: string;
+  /** Datasets that exist (for listing rights of unknown ids as 404). */
+  datasetExists: (id: string) => boolean;
+  /** Computes measurement results that need point data (volume, profile). */
+  measure?: MeasureFn;
+  /** Largest JSON body of the /api routes, bytes. Default 256 KiB. */
+  bodyLimit?: number;
+  /** Mark the session cookie Secure (behind HTTPS). Default: when the request came over TLS. */
+  secureCookies?: boolean;
+}
+
+function cookie(req: IncomingMessage, name: string): string | undefined {
+  const h = req.headers.cookie;
+  if (!h) return undefined;
+  for (const part of h.split(';')) {
+    const i = part.indexOf('=');
+    if (i > 0 && part.slice(0, i).trim() === name) return decodeURIComponent(part.slice(i + 1).trim());
+  }
+  return undefined;
+}
+
+const CACHE = Symbol('vantage.principal');
+
+export class AccessControl {
+  readonly db: AccessDb;
+  readonly users: Users;
+  readonly datasets: DatasetRights;
+  readonly workspaces: Workspaces;
+  readonly hub: ChangeHub;
+  readonly loginByName: LoginLimiter;
+  readonly loginByAddress: LoginLimiter;
+  readonly api: ApiRoutes;
+
+  constructor(readonly opts: AccessOptions) {
+    this.db = openAccessDb(opts.file);
+    this.users = new Users(this.db);
+    this.datasets = new DatasetRights(this.db);
+    this.workspaces = new Workspaces(this.db);
+    this.hub = new ChangeHub(this.workspaces);
+    this.loginByName = new LoginLimiter(this.db, 5, 15 * 60_000);
+    this.loginByAddress = new LoginLimiter(this.db, 50, 15 * 60_000);
+    this.api = buildRoutes(this);
+  }
+
+  /** Who is asking; cached on the request. A bad credential counts as none (the routes then answer 401/404). */
+  principal(req: IncomingMessage): Principal {
+    const cached = (req as unknown as Record<symbol, Principal>)[CACHE];
+    if (cached) return cached;
+    let p: Principal = ANONYMOUS;
+    const auth = req.headers.authorization;
+    if (typeof auth === 'string' && /^Bearer\s+/i.test(auth)) {
+      const user = this.users.tokenUser(auth.replace(/^Bearer\s+/i, '').trim());
+      if (user) p = { user, link: null, via: 'token' };
+    } else {
+      const sid = cookie(req, SESSION_COOKIE);
+      const s = sid ? this.users.session(sid) : null;
+      if (s) p = { user: s.user, link: null, via: 'session', csrf: s.csrf };
+    }
+    const share = req.headers[SHARE_HEADER];
+    if (typeof share === 'string' && share) {
+      const l = this.workspaces.resolveLink(share);
+      if (l) p = { ...p, link: { id: l.id, workspaceId: l.workspaceId, scope: l.scope, createdBy: l.createdBy } };
+    }
+    (req as unknown as Record<symbol, Principal>)[CACHE] = p;
+    return p;
+  }
+
+  datasetLevel(req: IncomingMessage, datasetId: string): Level {
+    return datasetLevel(this.db, this.principal(req), datasetId);
+  }
+
+  canView(req: IncomingMessage, datasetId: string): boolean {
+    return atLeast(this.datasetLevel(req, datasetId), 'view');
+  }
+
+  /**
+   * Runs before every route: refuses state-changing requests from another origin, and those of a cookie
+   * session without its CSRF token (header X-CSRF-Token). Bearer tokens and share links are not sent by
+   * browsers on their own, so they need no CSRF token.
+   */
+  guard(): (req: Request, res: Response, next: NextFunction) => void {
+    return (req, res, next) => {
+      try {
+        if (UNSAFE.has(req.method)) {
+          const origin = req.headers.origin;
+          if (typeof origin === 'string' && origin !== 'null') {
+            let host: string | undefined;
+            try { host = new URL(origin).host; } catch { host = undefined; }
+            if (host !== req.headers.host) throw new HttpError(403, 'csrf', `cross-origin request from ${origin} refused`);
+          }
+          if (req.headers['sec-fetch-site'] === 'cross-site') throw new HttpError(403, 'csrf', 'cross-site request refused');
+          const p = this.principal(req);
+          if (p.via === 'session' && req.headers[CSRF_HEADER] !== p.csrf) {
+            throw new HttpError(403, 'csrf', 'missing or wrong X-CSRF-Token header (GET /api/auth/me gives it)');
+          }
+        }
+        next();
+      } catch (e) {
+        sendHttpError(res, e as HttpError);
+      }
+    };
+  }
+
+  /** The /api routes of this package (JSON bodies up to the limit), with JSON errors. */
+  router(): Router {
+    const r = express.Router();
+    const json = express.json({ limit: this.opts.bodyLimit ?? 256 * 1024, strict: true });
+    r.use('/api', (req, res, next) => {
+      if (!UNSAFE.has(req.method)) return next();
+      json(req, res, (err?: unknown) => {
+        if (!err) return next();
+        const e = err as { type?: string; status?: number };
+        if (e.type === 'entity.too.large') return sendHttpError(res, new HttpError(413, 'payload_too_large', `the body is larger than ${this.opts.bodyLimit ?? 256 * 1024} bytes`));
+        if (e.type === 'entity.parse.failed') return sendHttpError(res, new HttpError(400, 'bad_request', 'the body is not valid JSON'));
+        if (e.type === 'encoding.unsupported' || e.type === 'charset.unsupported') return sendHttpError(res, new HttpError(415, 'unsupported_media_type', 'send UTF-8 JSON'));
+        return sendHttpError(res, new HttpError(e.status && e.status < 500 ? e.status : 400, 'bad_request', 'the body could not be read'));
+      });
+    });
+    r.use(this.api.router((req) => this.principal(req)));
+    r.use('/api', (err: unknown, _req: Request, res: Response, next: NextFunction) => {
+      if (err instanceof HttpError) return sendHttpError(res, err);
+      next(err);
+    });
+    return r;
+  }
+
+  setSessionCookie(req: Request, res: Response, token: string | null, maxAgeS = 7 * 24 * 3600): void {
+    const secure = this.opts.secureCookies ?? (req.secure || req.headers['x-forwarded-proto'] === 'https');
+    const v = token === null ? '' : encodeURIComponent(token);
+    res.setHeader('Set-Cookie', `${SESSION_COOKIE}=${v}; Path=/; HttpOnly; SameSite=Strict; Max-Age=${token === null ? 0 : maxAgeS}${secure ? '; Secure' : ''}`);
+  }
+
+  /** Answer a raw (non-express) request with a JSON error (the tile fast path). */
+  static deny(res: ServerResponse, e: HttpError): void {
+    res.statusCode = e.status;
+    res.setHeader('Content-Type', 'application/json; charset=utf-8');
+    res.setHeader('Cache-Control', 'no-store');
+    res.end(JSON.stringify({ error: { code: e.code, message: e.message } }));
+  }
+
+  close(): void {
+    this.hub.close();
+    this.db.close();
+  }
+}

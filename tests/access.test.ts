@@ -1,0 +1,577 @@
+/**
+ * Users, rights, workspaces and share links on the real server: the authorization matrix over every route
+ * of the app (the route list comes from the express router, so a new route fails this test until it is
+ * classified), CSRF and sessions, the login rate limit, concurrent editing by ten users with convergence,
+ * change streams, bad input, measurements, and durability across a restart.
+ */
+import fs from 'node:fs';
+import http from 'node:http';
+import os from 'node:os';
+import path from 'node:path';
+import { afterAll, beforeAll, describe, expect, it } from 'vitest';
+import { ingest } from '@vantage/lod';
+import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
+import { REPO_ROOT, sharedData } from './data.ts';
+
+const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-access-'));
+const storeDir = path.join(tmp, 'store');
+const plansDir = path.join(tmp, 'plans');
+let vs: VantageServer, srv: RunningServer;
+
+interface Res { status: number; headers: http.IncomingHttpHeaders; text: string; body: any }
+
+function request(method: string, p: string, opts: { json?: unknown; raw?: string | Buffer; headers?: Record<string, string> } = {}): Promise<Res> {
+  const headers: Record<string, string> = { ...opts.headers };
+  let payload: Buffer | undefined;
+  if (opts.json !== undefined) { payload = Buffer.from(JSON.stringify(opts.json)); headers['content-type'] ??= 'application/json'; }
+  if (opts.raw !== undefined) payload = Buffer.from(opts.raw);
+  if (payload) headers['content-length'] = String(payload.length);
+  return new Promise((resolve, reject) => {
+    const req = http.request({ host: '127.0.0.1', port: srv.port, path: p, method, headers, agent: false }, (res) => {
+      // Event streams never end: take what the first chunk says and hang up.
+      if (String(res.headers['content-type']).startsWith('text/event-stream')) {
+        res.once('data', (d: Buffer) => { resolve({ status: res.statusCode!, headers: res.headers, text: d.toString(), body: null }); req.destroy(); });
+        return;
+      }
+      const chunks: Buffer[] = [];
+      res.on('data', (c: Buffer) => chunks.push(c));
+      res.on('end', () => {
+        const text = Buffer.concat(chunks).toString('utf8');
+        let body: any = null;
+        try { body = JSON.parse(text); } catch { /* not JSON */ }
+        resolve({ status: res.statusCode!, headers: res.headers, text, body });
+      });
+    });
+    req.on('error', reject);
+    req.end(payload);
+  });
+}
+
+// ------------------------------------------------------------------ the cast
+type Who = 'anonymous' | 'stranger' | 'viewer' | 'editor' | 'owner' | 'admin' | 'viewLink' | 'editLink' | 'expiredLink' | 'revokedLink';
+const WHO: Who[] = ['anonymous', 'stranger', 'viewer', 'editor', 'owner', 'admin', 'viewLink', 'editLink', 'expiredLink', 'revokedLink'];
+const users: Record<string, { id: string; token: string }> = {};
+const links: Record<string, string> = {};
+let W = '', DS = 'demo', PUB = 'pub';
+let demoVersion = '';
+
+function headersOf(who: Who): Record<string, string> {
+  if (who in users) return { authorization: `Bearer ${users[who].token}` };
+  if (who.endsWith('Link')) return { 'x-vantage-share': links[who] };
+  return {};
+}
+
+const as = (who: Who, method: string, p: string, opts: { json?: unknown; headers?: Record<string, string> } = {}) =>
+  request(method, p, { ...opts, headers: { ...headersOf(who), ...opts.headers } });
+
+beforeAll(async () => {
+  await ingest(storeDir, [sharedData('pdal/autzen_trim.las')], { id: DS, maxLeafPoints: 20_000, workers: 2 });
+  await ingest(storeDir, [sharedData('pdal/mvk-thin.las')], { id: PUB, workers: 1 });
+  fs.mkdirSync(plansDir, { recursive: true });
+  // A process that stores an outlier layer into a dataset: reading needs view, writing needs edit rights.
+  fs.writeFileSync(path.join(plansDir, 'sor-layer.json'), JSON.stringify({
+    name: 'SOR layer', description: 'flags statistical outliers of a stored dataset as a layer',
+    nodes: [
+      { id: 'read', type: 'readers.dataset', options: { store: '/nowhere', dataset: 'demo' } },
+      { id: 'sor', type: 'filters.outliers', options: { action: 'flag' } },
+      { id: 'write', type: 'writers.attributes', options: { store: '/nowhere', layer: 'sor' } },
+    ],
+    connections: [{ from: 'read', to: 'sor' }, { from: 'sor', to: 'write' }],
+  }));
+  vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), pipelineDirs: [plansDir], pipelineThreads: 2 });
+  srv = await vs.listen(0, '127.0.0.1');
+  const a = vs.access;
+  for (const [name, role] of [['owner', 'user'], ['viewer', 'user'], ['editor', 'user'], ['stranger', 'user'], ['admin', 'admin']] as const) {
+    const u = await a.users.create({ username: name, password: `${name} password 42`, role });
+    users[name] = { id: u.id, token: a.users.createToken(u.id, 'matrix').token };
+  }
+  a.datasets.set(DS, { owner: users.owner.id, public: false });
+  a.datasets.grant(DS, users.viewer.id, 'view', null);
+  a.datasets.grant(DS, users.editor.id, 'edit', null);
+  a.datasets.set(PUB, { public: true });
+  demoVersion = vs.store.getDataset(DS)!.dir.split('@')[1];
+  const r = await as('owner', 'POST', '/api/workspaces', { json: { name: 'Survey 2026', datasets: [DS] } });
+  expect(r.status).toBe(201);
+  W = r.body.id;
+  expect((await as('owner', 'PUT', `/api/workspaces/${W}/members/${users.viewer.id}`, { json: { level: 'view' } })).status).toBe(200);
+  expect((await as('owner', 'PUT', `/api/workspaces/${W}/members/${users.editor.id}`, { json: { level: 'edit' } })).status).toBe(200);
+  for (const [name, scope] of [['viewLink', 'view'], ['editLink', 'edit'], ['expiredLink', 'view'], ['revokedLink', 'edit']] as const) {
+    const l = await as('owner', 'POST', `/api/workspaces/${W}/links`, { json: { scope, expiresInDays: 30 } });
+    expect(l.status).toBe(201);
+    expect(l.body.token).toMatch(/^vl_[A-Za-z0-9_-]{43}$/); // 256 random bits
+    links[name] = l.body.token;
+    if (name === 'expiredLink') vs.access.db.prepare('UPDATE share_links SET expires = ? WHERE id = ?').run(Date.now() - 1000, l.body.id);
+    if (name === 'revokedLink') expect((await as('owner', 'DELETE', `/api/workspaces/${W}/links/${l.body.id}`)).status).toBe(200);
+  }
+}, 120_000);
+
+afterAll(async () => {
+  await srv?.close();
+  fs.rmSync(tmp, { recursive: true, force: true });
+});
+
+// ------------------------------------------------------------------ the matrix
+type Expect = number | number[];
+interface Case { url: (who: Who) => string | Promise<string>; body?: (who: Who) => unknown; headers?: Record<string, string>; expect: Record<Who, Expect> }
+
+const all = (s: Expect): Record<Who, Expect> => Object.fromEntries(WHO.map((w) => [w, s])) as Record<Who, Expect>;
+const by = (m: Partial<Record<Who, Expect>>, rest: Expect): Record<Who, Expect> => ({ ...all(rest), ...m });
+/** Workspace readers: members, owner, admin and valid links; the rest do not see it. */
+const wsRead = (ok: Expect) => by({ viewer: ok, editor: ok, owner: ok, admin: ok, viewLink: ok, editLink: ok }, 404);
+/** Element writers: editors (members and links), owner, admin; viewers are refused; others do not see it. */
+const wsWrite = (ok: Expect) => by({ viewer: 403, viewLink: 403, editor: ok, owner: ok, admin: ok, editLink: ok }, 404);
+/** Owner-only routes that need a login (links carry no user: 401). */
+const wsOwnerUser = (ok: Expect) => by({ owner: ok, admin: ok, viewer: 403, editor: 403, stranger: 404 }, 401);
+/** The private dataset: its owner, grantees, admins, and the workspace's valid links (view through the owner). */
+const dsRead = (ok: Expect) => by({ viewer: ok, editor: ok, owner: ok, admin: ok, viewLink: ok, editLink: ok }, 404);
+const userOnly = (ok: Expect) => by({ stranger: ok, viewer: ok, editor: ok, owner: ok, admin: ok }, 401);
+const dsAdmin = (ok: Expect) => by({ owner: ok, admin: ok, viewer: 403, editor: 403, stranger: 404 }, 401);
+
+let seq = 0;
+const freshWs = async () => (await as('owner', 'POST', '/api/workspaces', { json: { name: `fresh ${++seq}`, datasets: [DS] } })).body.id as string;
+const note = (title = 'note') => ({ kind: 'annotation', data: { title, text: 'looks wrong', target: { type: 'point', position: [637100, 849100, 420] } } });
+async function freshElement(): Promise<{ id: string; version: number }> {
+  const r = await as('owner', 'POST', `/api/workspaces/${W}/elements`, { json: note() });
+  return { id: r.body.id, version: r.body.version };
+}
+async function ownJob(): Promise<string> {
+  const r = await as('owner', 'POST', '/processes/sor-layer/execution', { json: { inputs: {} }, headers: { prefer: 'respond-async' } });
+  expect(r.status).toBe(201);
+  return r.body.jobID;
+}
+const tokenOf = async (who: Who) => (who in users ? (await as(who, 'POST', '/api/tokens', { json: { name: 'to revoke' } })).body.id : 'tnotoken1');
+
+const MATRIX: Record<string, Case> = {
+  'post /api/auth/login': { url: () => '/api/auth/login', body: () => ({ username: `nobody${++seq}`, password: 'wrong password' }), expect: all(401) },
+  'post /api/auth/logout': { url: () => '/api/auth/logout', expect: userOnly(200) },
+  'get /api/auth/me': { url: () => '/api/auth/me', expect: all(200) },
+  'get /api/users': { url: () => '/api/users', expect: by({ admin: 200, stranger: 403, viewer: 403, editor: 403, owner: 403 }, 401) },
+  'post /api/users': { url: () => '/api/users', body: () => ({ username: `made${++seq}`, password: 'made password 1' }), expect: by({ admin: 201, stranger: 403, viewer: 403, editor: 403, owner: 403 }, 401) },
+  'get /api/tokens': { url: () => '/api/tokens', expect: userOnly(200) },
+  'post /api/tokens': { url: () => '/api/tokens', body: () => ({ name: 'matrix' }), expect: userOnly(201) },
+  'delete /api/tokens/:token': { url: async (w) => `/api/tokens/${await tokenOf(w)}`, expect: userOnly(200) },
+  'get /api/datasets/:id/access': { url: () => `/api/datasets/${DS}/access`, expect: dsAdmin(200) },
+  'patch /api/datasets/:id/access': { url: () => `/api/datasets/${DS}/access`, body: () => ({ public: false }), expect: dsAdmin(200) },
+  'put /api/datasets/:id/grants/:user': { url: () => `/api/datasets/${DS}/grants/${users.viewer.id}`, body: () => ({ level: 'view' }), expect: dsAdmin(200) },
+  'delete /api/datasets/:id/grants/:user': { url: () => `/api/datasets/${DS}/grants/${users.stranger.id}`, expect: dsAdmin(200) },
+  'get /api/workspaces': { url: () => '/api/workspaces', expect: userOnly(200) },
+  'post /api/workspaces': { url: () => '/api/workspaces', body: () => ({ name: 'mine', datasets: [PUB] }), expect: userOnly(201) },
+  'get /api/workspaces/:id': { url: () => `/api/workspaces/${W}`, expect: wsRead(200) },
+  'patch /api/workspaces/:id': {
+    url: () => `/api/workspaces/${W}`,
+    body: () => ({ version: Number(vs.access.db.prepare('SELECT version FROM workspaces WHERE id = ?').pluck().get(W)), renderConfig: { style: 'classification' } }),
+    expect: wsWrite(200),
+  },
+  'delete /api/workspaces/:id': { url: async (w) => `/api/workspaces/${['owner', 'admin'].includes(w) ? await freshWs() : W}`, expect: by({ owner: 200, admin: 200, viewer: 403, editor: 403, stranger: 404 }, 401) },
+  'put /api/workspaces/:id/datasets/:dataset': { url: () => `/api/workspaces/${W}/datasets/${PUB}`, expect: wsOwnerUser(200) },
+  'delete /api/workspaces/:id/datasets/:dataset': { url: () => `/api/workspaces/${W}/datasets/${PUB}`, expect: wsOwnerUser(200) },
+  'get /api/workspaces/:id/members': { url: () => `/api/workspaces/${W}/members`, expect: wsRead(200) },
+  'put /api/workspaces/:id/members/:user': { url: () => `/api/workspaces/${W}/members/${users.editor.id}`, body: () => ({ level: 'edit' }), expect: wsOwnerUser(200) },
+  'delete /api/workspaces/:id/members/:user': {
+    url: async (w) => {
+      if (['owner', 'admin'].includes(w)) { const ws2 = await freshWs(); await as('owner', 'PUT', `/api/workspaces/${ws2}/members/${users.stranger.id}`, { json: { level: 'view' } }); return `/api/workspaces/${ws2}/members/${users.stranger.id}`; }
+      return `/api/workspaces/${W}/members/${users.owner.id}`;
+    },
+    expect: wsOwnerUser(200),
+  },
+  'get /api/workspaces/:id/elements': { url: () => `/api/workspaces/${W}/elements`, expect: wsRead(200) },
+  'post /api/workspaces/:id/elements': { url: () => `/api/workspaces/${W}/elements`, body: () => note('from the matrix'), expect: wsWrite(201) },
+  'get /api/workspaces/:id/elements/:element': { url: async () => `/api/workspaces/${W}/elements/${(await freshElement()).id}`, expect: wsRead(200) },
+  'put /api/workspaces/:id/elements/:element': {
+    url: async () => { const e = await freshElement(); cur = e; return `/api/workspaces/${W}/elements/${e.id}`; },
+    body: () => ({ version: cur.version, data: note('edited').data }),
+    expect: wsWrite(200),
+  },
+  'delete /api/workspaces/:id/elements/:element': { url: async () => { const e = await freshElement(); return `/api/workspaces/${W}/elements/${e.id}?version=${e.version}`; }, expect: wsWrite(200) },
+  'get /api/workspaces/:id/events': { url: () => `/api/workspaces/${W}/events`, expect: wsRead(200) },
+  'get /api/workspaces/:id/links': { url: () => `/api/workspaces/${W}/links`, expect: wsOwnerUser(200) },
+  'post /api/workspaces/:id/links': { url: () => `/api/workspaces/${W}/links`, body: () => ({ scope: 'view' }), expect: wsOwnerUser(201) },
+  'delete /api/workspaces/:id/links/:link': {
+    url: async (w) => {
+      const l = (await as('owner', 'POST', `/api/workspaces/${W}/links`, { json: { scope: 'view' } })).body;
+      return `/api/workspaces/${W}/links/${['owner', 'admin'].includes(w) || true ? l.id : ''}`;
+    },
+    expect: wsOwnerUser(200),
+  },
+  'post /api/share/open': { url: () => '/api/share/open', body: () => ({ token: links.viewLink }), expect: all(200) },
+  'get /api/openapi.json': { url: () => '/api/openapi.json', expect: all(200) },
+  'get /api/datasets': { url: () => '/api/datasets', expect: all(200) },
+  'get /api/datasets/:id': { url: () => `/api/datasets/${DS}`, expect: dsRead(200) },
+  'get /api/datasets/:id/hierarchy': { url: () => `/api/datasets/${DS}/hierarchy?root=r&depth=2`, expect: dsRead(200) },
+  'get /api/datasets/:id/v/:version/nodes/:key': { url: () => `/api/datasets/${DS}/v/${demoVersion}/nodes/r`, expect: dsRead(200) },
+  'get /api/datasets/:id/v/:version/layers/:layer/nodes/:key': { url: () => `/api/datasets/${DS}/v/${demoVersion}/layers/nolayer/nodes/r`, expect: by({ viewer: 404, editor: 404, owner: 404, admin: 404, viewLink: 404, editLink: 404 }, 404) },
+  'get /api/query': { url: () => '/api/query?frame=wgs84&bbox=-180,-90,180,90', expect: all(200) },
+  'get /conformance': { url: () => '/conformance', expect: all(200) },
+  'all /conformance': { url: () => '/conformance', expect: all(405) },
+  'get /processes': { url: () => '/processes', expect: all(200) },
+  'all /processes': { url: () => '/processes', expect: all(405) },
+  'get /processes/:processId': { url: () => '/processes/sor-layer', expect: all(200) },
+  'all /processes/:processId': { url: () => '/processes/sor-layer', expect: all(405) },
+  // Reading the private dataset needs view rights (else it does not exist), writing a layer edit rights.
+  'post /processes/:processId/execution': {
+    url: () => '/processes/sor-layer/execution', body: () => ({ inputs: {} }), headers: { prefer: 'respond-async' },
+    expect: by({ owner: 201, admin: 201, editor: 201, viewer: 403, stranger: 404 }, 401),
+  },
+  'all /processes/:processId/execution': { url: () => '/processes/sor-layer/execution', expect: all(405) },
+  'get /jobs': { url: () => '/jobs', expect: all(200) },
+  'all /jobs': { url: () => '/jobs', expect: all(405) },
+  'get /jobs/:jobId': { url: async () => `/jobs/${await ownJob()}`, expect: by({ owner: 200, admin: 200 }, 404) },
+  'delete /jobs/:jobId': { url: async () => `/jobs/${await ownJob()}`, expect: by({ owner: 200, admin: 200 }, 404) },
+  'all /jobs/:jobId': { url: async () => `/jobs/${await ownJob()}`, expect: all(405) },
+  'get /jobs/:jobId/results': { url: async () => `/jobs/${await ownJob()}`.concat('/results'), expect: by({ owner: [200, 404], admin: [200, 404] }, 404) },
+  'all /jobs/:jobId/results': { url: async () => `/jobs/${await ownJob()}/results`, expect: all(405) },
+  'post /jobs/:jobId/pause': { url: async () => `/jobs/${await ownJob()}/pause`, expect: by({ owner: [200, 409], admin: [200, 409] }, 404) },
+  'all /jobs/:jobId/pause': { url: async () => `/jobs/${await ownJob()}/pause`, expect: all(405) },
+  'post /jobs/:jobId/resume': { url: async () => `/jobs/${await ownJob()}/resume`, expect: by({ owner: [200, 409], admin: [200, 409] }, 404) },
+  'all /jobs/:jobId/resume': { url: async () => `/jobs/${await ownJob()}/resume`, expect: all(405) },
+  'all /processes/{*rest},/jobs/{*rest}': { url: () => '/processes/sor-layer/nothing/here', expect: all(404) },
+  'get /{*path}': { url: () => '/', expect: all(200) },
+};
+let cur = { id: '', version: 0 };
+
+/** Every route of the app, as "method path" (the `_all` fallbacks as "all path"). */
+function appRoutes(): string[] {
+  const out: string[] = [];
+  const walk = (stack: any[]) => {
+    for (const l of stack) {
+      if (l.route) {
+        for (const m of Object.keys(l.route.methods)) out.push(`${m === '_all' ? 'all' : m} ${[l.route.path].flat().join(',')}`);
+      } else if (l.handle?.stack) walk(l.handle.stack);
+    }
+  };
+  walk((vs.app as any).router.stack);
+  return out;
+}
+
+describe('authorization matrix', () => {
+  it('covers every route of the server', () => {
+    expect(appRoutes().sort()).toEqual(Object.keys(MATRIX).sort());
+  });
+
+  it('answers each principal exactly as it should, on every route', async () => {
+    const wrong: string[] = [];
+    for (const [key, c] of Object.entries(MATRIX)) {
+      const method = key.split(' ')[0];
+      for (const who of WHO) {
+        const url = await c.url(who);
+        const verb = method === 'all' ? 'PATCH' : method.toUpperCase();
+        const body = c.body?.(who);
+        const r = await as(who, verb, url, { ...(body !== undefined ? { json: body } : {}), headers: c.headers });
+        const want = [c.expect[who]].flat();
+        if (!want.includes(r.status)) wrong.push(`${key} as ${who}: ${r.status} (want ${want.join('/')}) ${r.text.slice(0, 160)}`);
+        if (r.status >= 400 && r.body && !r.text.startsWith('<')) {
+          // Errors are JSON with a stable code and no internals.
+          expect(r.text).not.toMatch(/\n\s+at |SQLITE|sqlite_|SELECT |\/tmp\//);
+        }
+      }
+    }
+    expect(wrong).toEqual([]);
+  }, 300_000);
+
+  it('lists show only what the principal may see', async () => {
+    const ids = async (who: Who) => (await as(who, 'GET', '/api/datasets')).body.datasets.map((d: { id: string }) => d.id).sort();
+    expect(await ids('anonymous')).toEqual([PUB]);
+    expect(await ids('stranger')).toEqual([PUB]);
+    expect(await ids('viewer')).toEqual([DS, PUB]);
+    expect(await ids('viewLink')).toEqual([DS, PUB]);
+    expect(await ids('revokedLink')).toEqual([PUB]);
+    const q = await as('anonymous', 'GET', '/api/query?frame=wgs84&bbox=-180,-90,180,90');
+    expect(q.body.datasets.map((d: { id: string }) => d.id)).not.toContain(DS);
+    expect((await as('stranger', 'GET', '/api/workspaces')).body.workspaces.map((w: { id: string }) => w.id)).not.toContain(W);
+    expect((await as('editor', 'GET', '/api/workspaces')).body.workspaces.map((w: { id: string }) => w.id)).toContain(W);
+    // A private dataset's node payloads are never marked for shared caches.
+    expect((await as('owner', 'GET', `/api/datasets/${DS}/v/${demoVersion}/nodes/r`)).headers['cache-control']).toMatch(/^private/);
+    expect((await as('anonymous', 'GET', `/api/datasets/${DS}`)).body).toEqual({ error: { code: 'dataset_not_found', message: `no dataset "${DS}"` } });
+  });
+
+  it('a link never grants more than its creator has: a link made by someone who lost the workspace stops working', async () => {
+    const ws2 = await freshWs();
+    const l = (await as('owner', 'POST', `/api/workspaces/${ws2}/links`, { json: { scope: 'view' } })).body.token;
+    expect((await request('GET', `/api/workspaces/${ws2}`, { headers: { 'x-vantage-share': l } })).status).toBe(200);
+    vs.access.db.prepare('UPDATE workspaces SET owner_id = ? WHERE id = ?').run(users.admin.id, ws2); // ownership moved on
+    expect((await request('GET', `/api/workspaces/${ws2}`, { headers: { 'x-vantage-share': l } })).status).toBe(404);
+    // And a link's dataset rights follow its creator's: the editor shares a workspace over the dataset, then
+    // loses the grant: the link no longer shows the dataset (the workspace itself stays visible).
+    const ews = (await as('editor', 'POST', '/api/workspaces', { json: { name: 'editor shares', datasets: [DS] } })).body.id;
+    const el = (await as('editor', 'POST', `/api/workspaces/${ews}/links`, { json: { scope: 'edit' } })).body.token;
+    const viaLink = (p: string) => request('GET', p, { headers: { 'x-vantage-share': el } });
+    expect((await viaLink(`/api/datasets/${DS}`)).status).toBe(200);
+    // Links give viewing of datasets only, even edit links: a layer cannot be written through one.
+    expect((await request('POST', '/processes/sor-layer/execution', { json: { inputs: {} }, headers: { 'x-vantage-share': el } })).status).toBe(401);
+    vs.access.datasets.revoke(DS, users.editor.id);
+    try {
+      expect((await viaLink(`/api/datasets/${DS}`)).status).toBe(404);
+      expect((await viaLink(`/api/workspaces/${ews}`)).status).toBe(200);
+    } finally {
+      vs.access.datasets.grant(DS, users.editor.id, 'edit', null);
+    }
+  });
+});
+
+describe('sessions, CSRF and login', () => {
+  async function login(username: string, password: string): Promise<{ cookie: string; csrf: string; status: number }> {
+    const r = await request('POST', '/api/auth/login', { json: { username, password } });
+    const setCookie = String(r.headers['set-cookie'] ?? '');
+    return { status: r.status, cookie: setCookie.split(';')[0], csrf: r.body?.csrfToken };
+  }
+
+  it('sets an HttpOnly SameSite session cookie; state changes need the CSRF header; other origins are refused', async () => {
+    const r = await request('POST', '/api/auth/login', { json: { username: 'owner', password: 'owner password 42' } });
+    expect(r.status).toBe(200);
+    expect(String(r.headers['set-cookie'])).toMatch(/^vantage_session=vs_[A-Za-z0-9_-]+; Path=\/; HttpOnly; SameSite=Strict; Max-Age=\d+/);
+    const cookie = String(r.headers['set-cookie']).split(';')[0];
+    const me = await request('GET', '/api/auth/me', { headers: { cookie } });
+    expect(me.body.user.username).toBe('owner');
+    expect(me.body.csrfToken).toBe(r.body.csrfToken);
+    const body = { json: { name: 'via cookie' } };
+    expect((await request('POST', '/api/workspaces', { ...body, headers: { cookie } })).body.error.code).toBe('csrf');
+    expect((await request('POST', '/api/workspaces', { ...body, headers: { cookie, 'x-csrf-token': 'vc_wrong' } })).status).toBe(403);
+    expect((await request('POST', '/api/workspaces', { ...body, headers: { cookie, 'x-csrf-token': r.body.csrfToken, origin: 'https://evil.example' } })).status).toBe(403);
+    expect((await request('POST', '/api/workspaces', { ...body, headers: { cookie, 'x-csrf-token': r.body.csrfToken } })).status).toBe(201);
+    expect((await request('POST', '/api/auth/logout', { headers: { cookie, 'x-csrf-token': r.body.csrfToken } })).status).toBe(200);
+    expect((await request('GET', '/api/auth/me', { headers: { cookie } })).body.user).toBeNull();
+  });
+
+  it('rate-limits failed logins per user name, with Retry-After', async () => {
+    await vs.access.users.create({ username: 'target', password: 'target password 1' });
+    for (let i = 0; i < 5; i++) expect((await login('target', `wrong ${i}`)).status).toBe(401);
+    const blocked = await request('POST', '/api/auth/login', { json: { username: 'target', password: 'target password 1' } });
+    expect(blocked.status).toBe(429);
+    expect(blocked.body.error.code).toBe('rate_limited');
+    expect(Number(blocked.headers['retry-after'])).toBeGreaterThan(0);
+    // Someone else can still log in.
+    expect((await login('viewer', 'viewer password 42')).status).toBe(200);
+  });
+
+  it('stores passwords as salted scrypt hashes and tokens only as hashes', () => {
+    const rows = vs.access.db.prepare('SELECT password_hash FROM users').pluck().all() as string[];
+    expect(rows.every((h) => /^scrypt\$32768\$8\$1\$[A-Za-z0-9_-]{22}\$[A-Za-z0-9_-]{43}$/.test(h))).toBe(true);
+    expect(new Set(rows.map((h) => h.split('$')[4])).size).toBe(rows.length);
+    const stored = vs.access.db.prepare('SELECT token_hash FROM api_tokens').pluck().all() as string[];
+    expect(stored.some((h) => h === users.owner.token)).toBe(false);
+    expect(stored.every((h) => /^[0-9a-f]{64}$/.test(h))).toBe(true);
+  });
+});
+
+describe('workspaces', () => {
+  it('refuses a stale version with 409 and the current element', async () => {
+    const e = await freshElement();
+    const url = `/api/workspaces/${W}/elements/${e.id}`;
+    const a = await as('owner', 'PUT', url, { json: { version: e.version, data: note('first').data } });
+    expect(a.status).toBe(200);
+    const b = await as('editor', 'PUT', url, { json: { version: e.version, data: note('second').data } });
+    expect(b.status).toBe(409);
+    expect(b.body.error.code).toBe('version_conflict');
+    expect(b.body.error.current).toMatchObject({ id: e.id, version: e.version + 1, data: { title: 'first' } });
+  });
+
+  it('ten users editing one workspace at once lose no update and converge on the same state', async () => {
+    const ws10 = await freshWs();
+    const ten = [];
+    for (let i = 0; i < 10; i++) {
+      const u = await vs.access.users.create({ username: `crowd${i}`, password: `crowd password ${i}` });
+      await as('owner', 'PUT', `/api/workspaces/${ws10}/members/${u.id}`, { json: { level: 'edit' } });
+      ten.push({ token: vs.access.users.createToken(u.id, 'crowd').token, i });
+    }
+    const shared = (await as('owner', 'POST', `/api/workspaces/${ws10}/elements`, { json: { kind: 'annotation', data: { title: 'count 0', target: { type: 'point', position: [0, 0, 0] } } } })).body.id;
+    // Each client subscribes to the change stream, then adds 5 own elements and increments a shared counter
+    // 5 times with compare-and-set (re-reading on 409), all concurrently.
+    const streams = ten.map((t) => openStream(`/api/workspaces/${ws10}/events?since=0`, { authorization: `Bearer ${t.token}` }));
+    await Promise.all(streams.map((s) => s.ready));
+    let conflicts = 0;
+    await Promise.all(ten.map(async (t) => {
+      const h = { authorization: `Bearer ${t.token}` };
+      for (let k = 0; k < 5; k++) {
+        const c = await request('POST', `/api/workspaces/${ws10}/elements`, { json: { kind: 'annotation', data: { title: `u${t.i} #${k}`, target: { type: 'point', position: [t.i, k, 0] } } }, headers: h });
+        expect(c.status).toBe(201);
+        for (;;) {
+          const cur = (await request('GET', `/api/workspaces/${ws10}/elements/${shared}`, { headers: h })).body;
+          const n = Number(cur.data.title.split(' ')[1]);
+          const u = await request('PUT', `/api/workspaces/${ws10}/elements/${shared}`, { json: { version: cur.version, data: { ...cur.data, title: `count ${n + 1}` } }, headers: h });
+          if (u.status === 200) break;
+          expect(u.status).toBe(409);
+          conflicts++;
+        }
+      }
+    }));
+    const final = (await as('owner', 'GET', `/api/workspaces/${ws10}`)).body;
+    expect(final.elements).toHaveLength(51);
+    const counter = final.elements.find((e: { id: string }) => e.id === shared);
+    expect(counter.data.title).toBe('count 50'); // no lost update
+    expect(counter.version).toBe(51);
+    expect(conflicts).toBeGreaterThan(0); // they really raced
+    // Every client's stream converges on the same state within a second.
+    const t0 = Date.now();
+    await Promise.all(streams.map((s) => s.until((st) => st.size === 51 && st.get(shared)?.version === 51, 5_000)));
+    expect(Date.now() - t0).toBeLessThan(2_000);
+    const views = streams.map((s) => JSON.stringify([...s.state.entries()].sort()));
+    expect(new Set(views).size).toBe(1);
+    for (const s of streams) s.close();
+  }, 120_000);
+
+  it('computes measurements: distance, area, volume against a base, height profile', async () => {
+    const post = (data: unknown) => as('owner', 'POST', `/api/workspaces/${W}/elements`, { json: { kind: 'measurement', data } });
+    const d = await post({ type: 'distance', points: [[637000, 849000, 400], [637003, 849004, 400], [637003, 849004, 412]] });
+    expect(d.status).toBe(201);
+    expect(d.body.result).toMatchObject({ length3d: 17, lengthXY: 5, segments: [5, 12], heightDifference: 12 });
+    const a = await post({ type: 'area', polygon: [[637000, 849000, 0], [637010, 849000, 0], [637010, 849020, 0], [637000, 849020, 0]] });
+    expect(a.body.result).toMatchObject({ areaXY: 200, perimeterXY: 60 });
+    // Volume above the lowest point, checked against the same computation done here from the store.
+    const poly = [[637000, 849000, 0], [637300, 849000, 0], [637300, 849300, 0], [637000, 849300, 0]];
+    const v = await post({ type: 'volume', dataset: DS, polygon: poly, base: { type: 'plane', z: 400 }, cellSize: 10 });
+    expect(v.status).toBe(201);
+    const { volume } = await import('@vantage/measure');
+    const ref = volume(vs.store, vs.store.getDataset(DS)!, poly as [number, number, number][], { type: 'plane', z: 400 }, 10);
+    expect(v.body.result.above).toBeCloseTo(ref.above, 6);
+    expect(v.body.result.cells).toBe(900);
+    expect(v.body.result.above).toBeGreaterThan(0);
+    const p = await post({ type: 'profile', dataset: DS, line: [[637000, 849000, 0], [637300, 849300, 0]], width: 4 });
+    expect(p.body.result.points).toBeGreaterThan(50);
+    expect(p.body.result.length).toBeCloseTo(Math.hypot(300, 300), 6);
+    const st = p.body.result.station as number[];
+    expect(st.every((x, i) => i === 0 || x >= st[i - 1])).toBe(true);
+    expect((p.body.result.offset as number[]).every((o) => Math.abs(o) <= 2)).toBe(true);
+    // A dataset outside the workspace (or unseen) cannot be measured.
+    expect((await post({ type: 'profile', dataset: PUB, line: [[0, 0, 0], [1, 1, 0]], width: 1 })).status).toBe(400);
+    expect((await as('editor', 'POST', `/api/workspaces/${W}/elements`, { json: { kind: 'measurement', data: { type: 'profile', dataset: 'nope', line: [[0, 0, 0], [1, 1, 0]], width: 1 } } })).status).toBe(404);
+  });
+
+  it('an edit link opened by a logged-in user joins the workspace; a view link shows it as the owner left it', async () => {
+    const ws2 = await freshWs();
+    await as('owner', 'PATCH', `/api/workspaces/${ws2}`, { json: { version: 1, renderConfig: { style: 'elevation', pointBudget: 2_000_000 } } });
+    const view = (await as('owner', 'POST', `/api/workspaces/${ws2}/links`, { json: { scope: 'view' } })).body.token;
+    const edit = (await as('owner', 'POST', `/api/workspaces/${ws2}/links`, { json: { scope: 'edit' } })).body.token;
+    const v = await request('POST', '/api/share/open', { json: { token: view } });
+    expect(v.body).toMatchObject({ scope: 'view', joined: false, workspace: { id: ws2, renderConfig: { style: 'elevation', pointBudget: 2_000_000 } } });
+    const j = await as('stranger', 'POST', '/api/share/open', { json: { token: edit } });
+    expect(j.body).toMatchObject({ scope: 'edit', joined: true });
+    expect((await as('stranger', 'POST', `/api/workspaces/${ws2}/elements`, { json: note('joined') })).status).toBe(201);
+    expect((await as('stranger', 'GET', '/api/workspaces')).body.workspaces.map((w: { id: string }) => w.id)).toContain(ws2);
+    expect((await request('POST', '/api/share/open', { json: { token: 'vl_' + 'A'.repeat(43) } })).status).toBe(404);
+  });
+});
+
+describe('bad input', () => {
+  it('oversized bodies, wrong types, injection strings and unicode: clear 4xx, nothing stored', async () => {
+    const count = () => vs.access.db.prepare('SELECT (SELECT count(*) FROM workspaces) + (SELECT count(*) FROM elements) + (SELECT count(*) FROM users)').pluck().get();
+    const before = count();
+    const big = await as('owner', 'POST', `/api/workspaces/${W}/elements`, { json: { kind: 'annotation', data: { title: 'x', text: 'y'.repeat(300_000), target: { type: 'point', position: [0, 0, 0] } } } });
+    expect(big.status).toBe(413);
+    expect(big.body.error.code).toBe('payload_too_large');
+    const cases: [string, string, unknown, number][] = [
+      ['POST', '/api/workspaces', { name: 42 }, 400],
+      ['POST', '/api/workspaces', { name: 'ok', datasets: ["demo'; DROP TABLE users; --"] }, 400],
+      ['POST', '/api/workspaces', { name: 'ok', extra: true }, 400],
+      ['POST', `/api/workspaces/${W}/elements`, { kind: 'annotation', data: { title: 'x', target: { type: 'point', position: [0, 'NaN', 0] } } }, 400],
+      ['POST', `/api/workspaces/${W}/elements`, { kind: 'measurement', data: { type: 'distance', points: [[0, 0, 0]] } }, 400],
+      ['POST', `/api/workspaces/${W}/elements`, { kind: 'bogus', data: {} }, 400],
+      ['PUT', `/api/workspaces/${W}/elements/${'e../../etc'}`, { version: 1, data: {} }, 404],
+      ['PUT', `/api/workspaces/${W}/elements/${encodeURIComponent('e../../etc')}`, { version: 1, data: {} }, 400],
+      ['GET', `/api/workspaces/${encodeURIComponent("w' OR '1'='1")}`, undefined, 400],
+      ['GET', '/api/datasets/..%2f..%2fcatalog.sqlite', undefined, 400],
+      ['POST', '/api/users', { username: 'bob\u0000', password: 'long enough password' }, 400],
+      ['POST', '/api/tokens', { name: 'x\u0007bell' }, 400],
+    ];
+    for (const [m, p, json, status] of cases) {
+      const r = await as('admin', m, p, json === undefined ? {} : { json });
+      expect(r.status, `${m} ${p}: ${r.text}`).toBe(status);
+      expect(r.body?.error?.code, r.text).toMatch(/^[a-z_]+$/);
+      expect(r.text).not.toMatch(/SQLITE|\n\s+at /);
+    }
+    const bad = await request('POST', `/api/workspaces/${W}/elements`, { raw: '{"kind": "annotation", ', headers: { ...headersOf('owner'), 'content-type': 'application/json' } });
+    expect(bad.status).toBe(400);
+    expect((await request('POST', `/api/workspaces/${W}/elements`, { raw: 'kind=annotation', headers: { ...headersOf('owner'), 'content-type': 'application/x-www-form-urlencoded' } })).status).toBe(415);
+    expect(count()).toBe(before);
+    // Unicode is data, kept as given.
+    const u = await as('owner', 'POST', '/api/workspaces', { json: { name: 'Messkampagne Zürich 測量 🚁', description: 'ÆØÅ – “quotes” – עברית' } });
+    expect(u.status).toBe(201);
+    expect((await as('owner', 'GET', `/api/workspaces/${u.body.id}`)).body.name).toBe('Messkampagne Zürich 測量 🚁');
+  });
+
+  it('sends security headers and no CORS grant', async () => {
+    const r = await request('GET', '/api/auth/me', { headers: { origin: 'https://evil.example' } });
+    expect(r.headers['x-content-type-options']).toBe('nosniff');
+    expect(r.headers['x-frame-options']).toBe('DENY');
+    expect(r.headers['content-security-policy']).toContain("default-src 'self'");
+    expect(r.headers['access-control-allow-origin']).toBeUndefined();
+  });
+
+  it('serves an OpenAPI 3.1 document generated from the same schemas', async () => {
+    const r = await request('GET', '/api/openapi.json');
+    expect(r.body.openapi).toBe('3.1.0');
+    const post = r.body.paths['/api/workspaces/{id}/elements'].post;
+    expect(post.requestBody.content['application/json'].schema.properties.kind.enum).toEqual(['annotation', 'measurement', 'selection', 'view']);
+    expect(r.body.paths['/api/workspaces/{id}'].get.parameters[0]).toMatchObject({ name: 'id', in: 'path', required: true });
+    for (const key of Object.keys(MATRIX).filter((k) => k.includes(' /api/') && !k.includes('/api/datasets') && !k.includes('/api/query'))) {
+      const [m, p] = key.split(' ');
+      expect(r.body.paths[p.replace(/:([a-z]+)/gi, '{$1}')]?.[m], key).toBeDefined();
+    }
+  });
+});
+
+describe('durability', () => {
+  it('a restart keeps users, rights, workspaces and elements; a killed writer loses nothing acknowledged', async () => {
+    const before = (await as('owner', 'GET', `/api/workspaces/${W}`)).body;
+    // A child process writes elements and prints each acknowledged id; it is SIGKILLed mid-stream.
+    const child = (await import('node:child_process')).spawn(process.execPath, ['--import', 'tsx', path.join(REPO_ROOT, 'tests/fixtures/access-writer.ts'), path.join(storeDir, 'access.sqlite'), W, users.owner.id], { stdio: ['ignore', 'pipe', 'inherit'], cwd: REPO_ROOT });
+    const acked: string[] = [];
+    await new Promise<void>((resolve) => {
+      child.stdout!.on('data', (d: Buffer) => {
+        for (const line of d.toString().split('\n').filter(Boolean)) acked.push(line.trim());
+        if (acked.length >= 30 && !child.killed) { child.kill('SIGKILL'); }
+      });
+      child.once('exit', () => resolve());
+    });
+    expect(acked.length).toBeGreaterThanOrEqual(30);
+    await srv.close();
+    vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), pipelineDirs: [plansDir], pipelineThreads: 2 });
+    srv = await vs.listen(0, '127.0.0.1');
+    const after = (await as('owner', 'GET', `/api/workspaces/${W}`)).body;
+    const ids = new Set(after.elements.map((e: { id: string }) => e.id));
+    for (const e of before.elements) expect(ids.has(e.id)).toBe(true);
+    for (const id of acked) expect(ids.has(id), `acknowledged ${id}`).toBe(true);
+    expect((await as('viewer', 'GET', `/api/datasets/${DS}`)).status).toBe(200);
+    expect((await as('stranger', 'GET', `/api/datasets/${DS}`)).status).toBe(404);
+    expect(vs.access.db.pragma('journal_mode', { simple: true })).toBe('wal');
+  }, 60_000);
+});
+
+/** A client of a workspace event stream that applies the events to its own copy of the elements. */
+function openStream(p: string, headers: Record<string, string>) {
+  const state = new Map<string, { version: number; data: unknown }>();
+  let buf = '', resolveReady!: () => void;
+  const ready = new Promise<void>((r) => { resolveReady = r; });
+  const waiters: (() => void)[] = [];
+  const req = http.request({ host: '127.0.0.1', port: srv.port, path: p, method: 'GET', headers, agent: false }, (res) => {
+    res.setEncoding('utf8');
+    res.on('data', (d: string) => {
+      resolveReady();
+      buf += d;
+      let i: number;
+      while ((i = buf.indexOf('\n\n')) >= 0) {
+        const block = buf.slice(0, i); buf = buf.slice(i + 2);
+        const data = block.split('\n').find((l) => l.startsWith('data: '));
+        if (!data) continue;
+        const ev = JSON.parse(data.slice(6));
+        if (ev.type === 'element.created' || ev.type === 'element.updated') {
+          const old = state.get(ev.element.id);
+          if (!old || old.version < ev.element.version) state.set(ev.element.id, { version: ev.element.version, data: ev.element.data });
+        } else if (ev.type === 'element.deleted') state.delete(ev.element.id);
+      }
+      for (const w of waiters.splice(0)) w();
+    });
+  });
+  req.on('error', () => {});
+  req.end();
+  return {
+    ready, state,
+    until(pred: (s: typeof state) => boolean, ms: number): Promise<void> {
+      return new Promise((resolve, reject) => {
+        const t = setTimeout(() => reject(new Error(`stream did not converge: ${state.size} elements`)), ms);
+        const check = () => { if (pred(state)) { clearTimeout(t); resolve(); } else waiters.push(check); };
+        check();
+      });
+    },
+    close: () => req.destroy(),
+  };
+}
