@@ -25,7 +25,7 @@ type Hook = {
 };
 declare const window: { __vantage: Hook };
 
-let tmp: string, server: { url: string; close(): Promise<void> }, browser: Browser, page: Page;
+let tmp: string, server: Awaited<ReturnType<typeof startServer>>, browser: Browser, page: Page;
 let building: ReturnType<typeof findBuilding>;
 
 async function openViewer(p: Page, url: string): Promise<void> {
@@ -200,5 +200,34 @@ describe('viewer', () => {
       expect(after.nodes).toBe(coloured.nodes);
       expect(after.layers.length).toBe(coloured.layers.length);
     } finally { await p2.close(); }
+  });
+
+  it('a share link opens a private dataset\'s workspace as its owner left it; without the link it stays hidden', async () => {
+    const a = server.access;
+    const ds = (() => { const st = Store.open(path.join(tmp, 'store'), { create: false }); try { return st.listDatasets()[0].id; } finally { st.close(); } })();
+    const owner = a.users.byName('surveyor') ?? await a.users.create({ username: 'surveyor', password: 'surveyor password 1' });
+    a.datasets.set(ds, { public: false, owner: owner.id });
+    const p3 = await browser.newPage({ viewport: { width: 960, height: 640 } });
+    try {
+      const me = { user: owner, link: null, via: 'token' as const };
+      const w = a.workspaces.create(me, { name: 'Roof survey', description: '', datasets: [ds], renderConfig: { style: 'classification', edl: false, pointBudget: 1_000_000, maxSSE: 3 } }, () => true);
+      const link = a.workspaces.createLink(me, w.id, 'view');
+      await openViewer(p3, `${server.url}/#share=${link.token}`);
+      const view = await p3.evaluate(() => (window.__vantage as unknown as { view(): { style: string; ds: string; pointBudget: number } }).view());
+      expect(view).toMatchObject({ style: 'classification', ds, pointBudget: 1_000_000 });
+      expect(await p3.evaluate(() => window.__vantage.stats().pointsDrawn)).toBeGreaterThan(50_000);
+      expect(await p3.textContent('#workspace')).toContain('Roof survey');
+      expect(await p3.evaluate(() => window.__vantage.url())).toContain(`share=${link.token}`);
+      // The same page without the link: the private dataset does not exist for an anonymous visitor.
+      const p4 = await browser.newPage({ viewport: { width: 480, height: 320 } });
+      try {
+        await p4.goto(`${server.url}/#ds=${ds}`);
+        await p4.waitForFunction(() => window.__vantage && window.__vantage.error !== null, null, { timeout: 30_000 });
+        expect(await p4.evaluate(() => window.__vantage.error)).toMatch(/404/);
+      } finally { await p4.close(); }
+    } finally {
+      a.datasets.set(ds, { public: true });
+      await p3.close();
+    }
   });
 });

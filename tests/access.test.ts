@@ -502,7 +502,8 @@ describe('bad input', () => {
     const post = r.body.paths['/api/workspaces/{id}/elements'].post;
     expect(post.requestBody.content['application/json'].schema.properties.kind.enum).toEqual(['annotation', 'measurement', 'selection', 'view']);
     expect(r.body.paths['/api/workspaces/{id}'].get.parameters[0]).toMatchObject({ name: 'id', in: 'path', required: true });
-    for (const key of Object.keys(MATRIX).filter((k) => k.includes(' /api/') && !k.includes('/api/datasets') && !k.includes('/api/query'))) {
+    expect(r.body.paths['/api/datasets/{id}/hierarchy'].get.parameters.map((p: { name: string }) => p.name)).toEqual(['id', 'root', 'depth']);
+    for (const key of Object.keys(MATRIX).filter((k) => k.includes(' /api/'))) {
       const [m, p] = key.split(' ');
       expect(r.body.paths[p.replace(/:([a-z]+)/gi, '{$1}')]?.[m], key).toBeDefined();
     }

@@ -44,9 +44,11 @@ export function makeStore(opts: { points: string; scene: string; storeDir: strin
   vantage(['ingest', opts.scene, '--into', opts.storeDir, '--public']);
 }
 
-export async function startServer(storeDir: string): Promise<{ url: string; close(): Promise<void> }> {
+export async function startServer(storeDir: string): Promise<{ url: string; close(): Promise<void>; access: import('@vantage/access').AccessControl }> {
   const { createServer } = await import('../../apps/server/src/index.ts');
-  return createServer({ storeDir, webRoot: DIST }).listen(0, '127.0.0.1');
+  const vs = createServer({ storeDir, webRoot: DIST });
+  const running = await vs.listen(0, '127.0.0.1');
+  return { url: running.url, close: running.close, access: vs.access };
 }
 
 /** A building of the dataset (class 6): roof points of one cluster, read straight from the store. */

@@ -14,7 +14,7 @@ import { MeasureError, measure } from '@vantage/measure';
 import { Engine, JobManager, ProcessCatalog, builtinRegistry, type NodeRegistry } from '@vantage/pipeline';
 import { OgcException, createProcessesRouter, type ProcessesRouter } from '@vantage/processes';
 import { Store } from '@vantage/store';
-import { ApiError, apiErrorHandler, createTileRouter, sendError } from '@vantage/tiles';
+import { ApiError, TILE_API_DOC, apiErrorHandler, createTileRouter, sendError } from '@vantage/tiles';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 export const DEFAULT_WEB_ROOT = path.resolve(here, '../../web/dist');
@@ -145,6 +145,7 @@ export function createServer(opts: ServerOptions): VantageServer {
   const access = new AccessControl({
     file: path.join(storeDir, 'access.sqlite'),
     datasetExists: (id) => store.hasDataset(id),
+    documentedRoutes: TILE_API_DOC,
     measure: async (data, ctx) => {
       try {
         return measure(store, data, ctx);

@@ -29,8 +29,12 @@ export interface HierarchyNode {
 
 export interface HierarchyPage { root: string; depth: number; nodes: HierarchyNode[]; more: string[] }
 
+/** Credentials beyond the session cookie (which fetch sends by itself): a share link opened in this tab. */
+export const auth = { share: null as string | null };
+export const authHeaders = (): Record<string, string> => (auth.share ? { 'X-Vantage-Share': auth.share } : {});
+
 async function getJson<T>(url: string): Promise<T> {
-  const res = await fetch(url);
+  const res = await fetch(url, { headers: authHeaders() });
   if (!res.ok) throw new Error(`GET ${url}: HTTP ${res.status}`);
   return (await res.json()) as T;
 }
@@ -63,4 +67,16 @@ export function layerAttribute(info: DatasetInfo, name: string): { layer: LayerI
   const layer = info.layers?.find((l) => l.name === name.slice(0, dot));
   const attribute = layer?.attributes.find((a) => a.name === name.slice(dot + 1));
   return layer && attribute ? { layer, attribute } : undefined;
+}
+
+/** A workspace as a share link shows it (POST /api/share/open). */
+export interface SharedWorkspace {
+  workspace: { id: string; name: string; datasets: string[]; renderConfig: Record<string, unknown> };
+  scope: 'view' | 'edit';
+}
+
+export async function openShare(token: string): Promise<SharedWorkspace> {
+  const res = await fetch('/api/share/open', { method: 'POST', headers: { 'Content-Type': 'application/json' }, body: JSON.stringify({ token }) });
+  if (!res.ok) throw new Error(res.status === 404 ? 'This share link is unknown, expired or revoked' : `HTTP ${res.status} opening the share link`);
+  return res.json() as Promise<SharedWorkspace>;
 }

@@ -3,7 +3,7 @@
  * budgets (Potree-style priority queue), loads through the worker pool, LRU eviction.
  */
 import * as THREE from 'three';
-import { getHierarchy, layerAttribute, layerNodeUrl, nodeUrl, type DatasetInfo, type HierarchyNode, type LayerInfo, type Vec3 } from './api.ts';
+import { authHeaders, getHierarchy, layerAttribute, layerNodeUrl, nodeUrl, type DatasetInfo, type HierarchyNode, type LayerInfo, type Vec3 } from './api.ts';
 import { decodeLayer } from './layer-codec.ts';
 import type { PointMaterial } from './material.ts';
 import type { WorkerPool } from './pool.ts';
@@ -236,7 +236,7 @@ export class PointCloud {
       if (n.state !== S.None) continue;
       n.state = S.Loading;
       this.requested.push(n.key);
-      void this.pool.load({ url: nodeUrl(this.info, n.key), centre: n.centre, scale: this.info.scale, offset: this.info.offset, rgbShift: this.rgbShift, base: this.base })
+      void this.pool.load({ url: nodeUrl(this.info, n.key), centre: n.centre, scale: this.info.scale, offset: this.info.offset, rgbShift: this.rgbShift, base: this.base, headers: authHeaders() })
         .then((r) => this.onLoaded(n, r));
     }
   }
@@ -341,7 +341,7 @@ export class PointCloud {
   private async fetchLayer(n: OctreeNode, layer: LayerInfo): Promise<void> {
     let cols: Record<string, ArrayLike<number>> | null = null;
     try {
-      const res = await fetch(layerNodeUrl(layer, n.key));
+      const res = await fetch(layerNodeUrl(layer, n.key), { headers: authHeaders() });
       if (res.status !== 204) {
         if (!res.ok) throw new Error(`HTTP ${res.status}`);
         const buf = await res.arrayBuffer();

@@ -20,6 +20,8 @@ export interface StyleState {
 
 export interface ViewState extends StyleState {
   ds: string | null;
+  /** A share link's token: the workspace it shows (its render configuration, datasets) and the rights to see it. */
+  share: string | null;
   /** Camera position and target, real (dataset) coordinates. */
   cam: [number, number, number, number, number, number] | null;
   preset: PresetName; pointBudget: number; memoryMB: number; maxSSE: number;
@@ -28,7 +30,7 @@ export interface ViewState extends StyleState {
 
 export function defaultView(): ViewState {
   return {
-    ds: null, cam: null, style: 'rgb', ramp: 'viridis', attribute: 'intensity', intensityRange: null, valueRange: null, elevRange: null, clip: false,
+    ds: null, share: null, cam: null, style: 'rgb', ramp: 'viridis', attribute: 'intensity', intensityRange: null, valueRange: null, elevRange: null, clip: false,
     hidden: [], size: 1.5, sizeMode: 'adaptive', round: true, edl: true, edlStrength: 1, edlRadius: 1.4,
     preset: 'laptop', ...PRESETS.laptop, nav: 'orbit',
   };
@@ -42,6 +44,7 @@ export function parseView(hash: string): ViewState {
   const v = defaultView();
   const p = new URLSearchParams(hash.replace(/^#/, ''));
   v.ds = p.get('ds');
+  v.share = p.get('share');
   const cam = nums(p.get('cam'));
   if (cam && cam.length === 6 && cam.every(Number.isFinite)) v.cam = cam as ViewState['cam'];
   v.style = pick(STYLES, p.get('style'), v.style);
@@ -71,6 +74,7 @@ export function parseView(hash: string): ViewState {
 
 export function formatView(v: ViewState): string {
   const p = new URLSearchParams();
+  if (v.share) p.set('share', v.share);
   if (v.ds) p.set('ds', v.ds);
   if (v.cam) p.set('cam', v.cam.map((x) => x.toFixed(3)).join(','));
   p.set('style', v.style);
@@ -89,4 +93,25 @@ export function formatView(v: ViewState): string {
   if (v.preset === 'custom') { p.set('budget', String(v.pointBudget)); p.set('mem', String(v.memoryMB)); p.set('sse', String(v.maxSSE)); }
   p.set('nav', v.nav);
   return '#' + p.toString().replace(/%2C/g, ',');
+}
+
+/** The view a workspace's render configuration asks for (unknown or invalid entries are left as they are). */
+export function viewFromRenderConfig(v: ViewState, c: Record<string, unknown>): ViewState {
+  const out = { ...v };
+  const str = (k: string) => (typeof c[k] === 'string' ? (c[k] as string) : undefined);
+  const n = (k: string) => (typeof c[k] === 'number' && Number.isFinite(c[k]) ? (c[k] as number) : undefined);
+  out.style = pick(STYLES, str('style') ?? null, v.style);
+  out.ramp = pick(RAMPS, str('ramp') ?? null, v.ramp);
+  out.sizeMode = pick(SIZE_MODES, str('sizeMode') ?? null, v.sizeMode);
+  out.attribute = str('attribute') ?? v.attribute;
+  if (Array.isArray(c.valueRange) && c.valueRange.length === 2 && c.valueRange.every(Number.isFinite)) out.valueRange = [c.valueRange[0], c.valueRange[1]];
+  if (typeof c.clip === 'boolean') out.clip = c.clip;
+  if (typeof c.edl === 'boolean') out.edl = c.edl;
+  if (Array.isArray(c.hiddenClasses)) out.hidden = c.hiddenClasses.filter(Number.isInteger) as number[];
+  out.size = n('pointSize') ?? v.size;
+  const budget = n('pointBudget'), mem = n('memoryMB'), sse = n('maxSSE');
+  if (budget !== undefined || mem !== undefined || sse !== undefined) {
+    out.pointBudget = budget ?? v.pointBudget; out.memoryMB = mem ?? v.memoryMB; out.maxSSE = sse ?? v.maxSSE; out.preset = 'custom';
+  }
+  return out;
 }

@@ -43,6 +43,7 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
   const attributes = selectableAttributes(info);
   const numericDims = attributes.map((a) => a.name);
   const panel = el('div', { className: 'panel', id: 'panel' });
+  const shared = viewer.workspace;
   const body = el('div', { className: 'body' });
   const toggle = el('button', { className: 'toggle', textContent: '☰ Vantage', title: 'Show / hide the panel' });
   toggle.onclick = () => body.classList.toggle('hidden');
@@ -52,6 +53,7 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
   const refresh = () => {
     body.replaceChildren();
     const s = v();
+    if (shared) body.append(el('div', { className: 'title', id: 'workspace', textContent: `Workspace “${shared.workspace.name}” (${shared.scope} link)` }));
     body.append(el('div', { className: 'title', textContent: `${info.name} · ${info.pointCount.toLocaleString()} pts` }));
     body.append(el('h4', { textContent: 'Level of detail' }));
     body.append(row('Preset', select([...Object.keys(PRESETS), 'custom'], s.preset, (x) => set({ preset: x as ViewState['preset'] }), 'preset')));

@@ -1,12 +1,12 @@
 /** The viewer: renderer, camera, one point cloud, render-on-demand loop, EDL, view state. */
 import * as THREE from 'three';
-import { getDataset, listDatasets, selectableAttributes, type DatasetInfo, type Vec3 } from './api.ts';
+import { auth, getDataset, listDatasets, openShare, selectableAttributes, type DatasetInfo, type SharedWorkspace, type Vec3 } from './api.ts';
 import { Navigation } from './controls.ts';
 import { EyeDomeLighting } from './edl.ts';
 import { PointMaterial, SIZE_MODES, STYLES } from './material.ts';
 import { PointCloud } from './pointcloud.ts';
 import { WorkerPool } from './pool.ts';
-import { PRESETS, formatView, parseView, type PresetName, type ViewState } from './state.ts';
+import { PRESETS, formatView, parseView, viewFromRenderConfig, type PresetName, type ViewState } from './state.ts';
 
 THREE.ColorManagement.enabled = false;
 
@@ -60,7 +60,18 @@ export class Viewer {
     requestAnimationFrame(this.tick);
   }
 
+  /** The workspace a share link in the URL shows, when there is one. */
+  workspace: SharedWorkspace | null = null;
+
   async open(): Promise<void> {
+    if (this.view.share) {
+      auth.share = this.view.share;
+      this.workspace = await openShare(this.view.share);
+      // As the owner left it: the workspace's render configuration, its first dataset.
+      this.view = viewFromRenderConfig(this.view, this.workspace.workspace.renderConfig);
+      this.view.ds ??= this.workspace.workspace.datasets[0] ?? null;
+      document.title = `${this.workspace.workspace.name} – Vantage`;
+    }
     let id = this.view.ds;
     if (!id) {
       const list = await listDatasets();

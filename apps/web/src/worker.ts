@@ -9,6 +9,8 @@ import { decodeNode } from '@vantage/codec';
 export interface LoadRequest {
   id: number; url: string; centre: [number, number, number]; scale: [number, number, number]; offset: [number, number, number];
   rgbShift: number; base: Record<string, number>;
+  /** Request headers (a share link's token). */
+  headers?: Record<string, string>;
 }
 export interface LoadResult {
   id: number; count: number; positions: Float32Array; rgb: Uint8Array; attrs: Record<string, ArrayBufferView>; bytes: number; error?: string;
@@ -20,7 +22,7 @@ const ctx = self as unknown as Ctx;
 ctx.onmessage = async (e) => {
   const q = e.data;
   try {
-    const res = await fetch(q.url);
+    const res = await fetch(q.url, { headers: q.headers });
     if (!res.ok) throw new Error(`HTTP ${res.status} for ${q.url}`);
     const buf = new Uint8Array(await res.arrayBuffer());
     const p = decodeNode(buf);

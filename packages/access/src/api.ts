@@ -398,7 +398,10 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
     route({
       method: 'get', path: '/api/openapi.json', summary: 'This document', tags: ['meta'], auth: 'public',
       responses: { 200: { description: 'OpenAPI 3.1' } },
-      handler: () => api.openapi({ title: 'Vantage collaborative API', version: '1', description: 'Users, dataset rights, workspaces, elements and share links. Errors: { error: { code, message } }.' }),
+      handler: () => api.openapi({
+        title: 'Vantage API', version: '1',
+        description: 'Tiles, users, dataset rights, workspaces, elements and share links. Errors: { error: { code, message } }. OGC API - Processes: /processes, /jobs.',
+      }, ac.opts.documentedRoutes),
     }),
   );
   return api;

@@ -11,7 +11,7 @@ import { HttpError } from './errors.ts';
 import { ChangeHub } from './hub.ts';
 import { ANONYMOUS, type Principal } from './principal.ts';
 import { atLeast, datasetLevel, type Level } from './rights.ts';
-import { ApiRoutes, sendHttpError } from './routes.ts';
+import { ApiRoutes, sendHttpError, type DocRoute } from './routes.ts';
 import { buildRoutes, type MeasureFn } from './api.ts';
 import { LoginLimiter, Users } from './users.ts';
 import { Workspaces } from './workspaces.ts';
@@ -30,6 +30,8 @@ export interface AccessOptions {
   measure?: MeasureFn;
   /** Largest JSON body of the /api routes, bytes. Default 256 KiB. */
   bodyLimit?: number;
+  /** Routes of other routers to list in /api/openapi.json (e.g. the tile API). */
+  documentedRoutes?: readonly DocRoute[];
   /** Mark the session cookie Secure (behind HTTPS). Default: when the request came over TLS. */
   secureCookies?: boolean;
 }

@@ -10,6 +10,9 @@ import type { Principal } from './principal.ts';
 
 export type Method = 'get' | 'post' | 'put' | 'patch' | 'delete';
 
+/** A route served by another router, documented in the OpenAPI document with its zod schemas. */
+export interface DocRoute { method: Method; path: string; summary: string; tags?: readonly string[]; params?: z.ZodType; query?: z.ZodType }
+
 export interface RouteContext<P, Q, B> {
   req: Request;
   res: Response;
@@ -95,15 +98,19 @@ export class ApiRoutes {
     return r;
   }
 
-  /** The OpenAPI 3.1 document of every route. */
-  openapi(info: { title: string; version: string; description?: string }): Record<string, unknown> {
+  /** The OpenAPI 3.1 document of every route, plus routes served elsewhere and documented here (`extra`). */
+  openapi(info: { title: string; version: string; description?: string }, extra: readonly DocRoute[] = []): Record<string, unknown> {
     const paths: Record<string, Record<string, unknown>> = {};
     const js = (s: z.ZodType, io: 'input' | 'output') => {
       const j = z.toJSONSchema(s, { io, unrepresentable: 'any', target: 'draft-2020-12' }) as Record<string, unknown>;
       delete j.$schema;
       return j;
     };
-    for (const d of this.routes) {
+    const documented: RouteDef[] = extra.map((e) => ({
+      ...e, tags: e.tags ? [...e.tags] : undefined, auth: 'public' as const, handler: () => undefined,
+      responses: { 200: { description: 'see docs/api.md' }, 400: { description: 'invalid parameter' }, 404: { description: 'not found, or not visible to the caller' } },
+    }));
+    for (const d of [...this.routes, ...documented]) {
       const p = d.path.replace(/:([A-Za-z_]+)/g, '{$1}');
       const parameters: unknown[] = [];
       for (const [where, s] of [['path', d.params], ['query', d.query]] as const) {

@@ -1,5 +1,5 @@
 export {
-  createTileRouter, apiErrorHandler, datasetDetail, datasetSummary, layerSummary, versionOf,
+  createTileRouter, apiErrorHandler, TILE_API_DOC, datasetDetail, datasetSummary, layerSummary, versionOf,
   DATASET_ID_RE, NODE_KEY_RE, VERSION_RE, NODE_CONTENT_TYPE, LAYER_NAME_RE, LAYER_CONTENT_TYPE,
   type ApiNode, type TileRouter, type TileRouterOptions,
 } from './router.ts';

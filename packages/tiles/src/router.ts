@@ -129,6 +129,16 @@ export function datasetDetail(d: DatasetMeta, layers: LayerMeta[] = []) {
   };
 }
 
+/** The tile API for the server's OpenAPI document: the same zod schemas the routes validate with. */
+export const TILE_API_DOC = [
+  { method: 'get', path: '/api/datasets', summary: 'Datasets the caller may view', tags: ['tiles'] },
+  { method: 'get', path: '/api/datasets/:id', summary: 'A dataset: bounds, CRS, attributes with ranges, layers, URL templates', tags: ['tiles'], params: DatasetParams },
+  { method: 'get', path: '/api/datasets/:id/hierarchy', summary: 'A page of the node hierarchy (bounds, counts, spacing, geometric error)', tags: ['tiles'], params: DatasetParams, query: HierarchyQuery },
+  { method: 'get', path: '/api/datasets/:id/v/:version/nodes/:key', summary: 'A node payload (vpc1, Content-Encoding br / gzip / identity); immutable', tags: ['tiles'], params: NodeParams },
+  { method: 'get', path: '/api/datasets/:id/v/:version/layers/:layer/nodes/:key', summary: 'A node\'s columns of an attribute layer (vpl1); immutable', tags: ['tiles'], params: LayerNodeParams },
+  { method: 'get', path: '/api/query', summary: 'Nodes of every visible dataset meeting a box (WGS 84 or local frame)', tags: ['tiles'], query: QueryParams },
+] as const;
+
 export interface TileRouterOptions {
   /** Bytes of gzip/identity re-encodings kept (LRU) for clients without brotli. Default 64 MiB. */
   transcodeCacheBytes?: number;
