@@ -156,7 +156,7 @@ export function createServer(opts: ServerOptions): VantageServer {
     },
   });
   const tiles = createTileRouter(store, {
-    access: { canView: (req, id) => access.canView(req, id), isPublic: (id) => access.datasets.acl(id).public },
+    access: { canView: (req, id) => access.canView(req, id), isPublic: (id) => access.datasets.isPublic(id) },
   });
   const pipelineDirs = (opts.pipelineDirs ?? [DEFAULT_PIPELINE_DIR, path.join(storeDir, 'pipelines')]).map((d) => path.resolve(d));
   let engine: Engine, jobs: JobManager, catalog: ProcessCatalog, processes: ProcessesRouter;

@@ -1,5 +1,5 @@
 /** Dataset rights: owner, public flag and per-user grants (view / edit / admin). */
-import type { AccessDb } from './db.ts';
+import { stmt, type AccessDb } from './db.ts';
 import { HttpError } from './errors.ts';
 
 export type GrantLevel = 'view' | 'edit' | 'admin';
@@ -13,6 +13,11 @@ export interface DatasetAcl {
 
 export class DatasetRights {
   constructor(private readonly db: AccessDb) {}
+
+  /** Whether anyone may view the dataset (one indexed lookup: asked on every tile request). */
+  isPublic(datasetId: string): boolean {
+    return !!(stmt(this.db, 'SELECT public FROM dataset_acl WHERE dataset_id = ?').pluck().get(datasetId) as number | undefined);
+  }
 
   acl(datasetId: string): DatasetAcl {
     const r = this.db.prepare('SELECT owner_id, public FROM dataset_acl WHERE dataset_id = ?').get(datasetId) as { owner_id: string | null; public: number } | undefined;

@@ -126,13 +126,27 @@ export function openAccessDb(file: string): AccessDb {
   return db;
 }
 
+/** Apply the missing migrations, each in its own write transaction (safe when several processes open the file at once). */
 export function migrate(db: AccessDb): void {
-  const current = db.pragma('user_version', { simple: true }) as number;
-  if (current > MIGRATIONS.length) throw new Error(`access database has schema version ${current}, newer than this Vantage (${MIGRATIONS.length})`);
-  for (let v = current; v < MIGRATIONS.length; v++) {
-    db.transaction(() => {
-      db.exec(MIGRATIONS[v]);
-      db.pragma(`user_version = ${v + 1}`);
-    })();
+  for (;;) {
+    const done = db.transaction(() => {
+      const current = db.pragma('user_version', { simple: true }) as number;
+      if (current > MIGRATIONS.length) throw new Error(`access database has schema version ${current}, newer than this Vantage (${MIGRATIONS.length})`);
+      if (current === MIGRATIONS.length) return true;
+      db.exec(MIGRATIONS[current]);
+      db.pragma(`user_version = ${current + 1}`);
+      return false;
+    }).immediate();
+    if (done) return;
   }
+}
+
+const statements = new WeakMap<AccessDb, Map<string, Database.Statement>>();
+/** A prepared statement, prepared once per database (the rights checks run on every tile request). */
+export function stmt(db: AccessDb, sql: string): Database.Statement {
+  let m = statements.get(db);
+  if (!m) statements.set(db, (m = new Map()));
+  let st = m.get(sql);
+  if (!st) m.set(sql, (st = db.prepare(sql)));
+  return st;
 }

@@ -3,7 +3,7 @@
  * link gives view (or edit) on its workspace's datasets, but never more than its creator has now.
  * A dataset without an ACL row (e.g. ingested from the CLI without --owner/--public) is visible to admins only.
  */
-import type { AccessDb } from './db.ts';
+import { stmt, type AccessDb } from './db.ts';
 import type { Principal } from './principal.ts';
 
 export type Level = 'none' | 'view' | 'edit' | 'admin';
@@ -15,12 +15,12 @@ const max = (a: Level, b: Level): Level => (RANK[a] >= RANK[b] ? a : b);
 /** A user's own level on a dataset (owner and admins: admin; grants; public: view). */
 export function userDatasetLevel(db: AccessDb, userId: string | null, role: 'user' | 'admin' | null, datasetId: string): Level {
   if (role === 'admin') return 'admin';
-  const acl = db.prepare('SELECT owner_id, public FROM dataset_acl WHERE dataset_id = ?').get(datasetId) as { owner_id: string | null; public: number } | undefined;
+  const acl = stmt(db, 'SELECT owner_id, public FROM dataset_acl WHERE dataset_id = ?').get(datasetId) as { owner_id: string | null; public: number } | undefined;
   if (!acl) return 'none';
   let level: Level = acl.public ? 'view' : 'none';
   if (!userId) return level;
   if (acl.owner_id === userId) return 'admin';
-  const g = db.prepare('SELECT level FROM dataset_grants WHERE dataset_id = ? AND user_id = ?').get(datasetId, userId) as { level: Level } | undefined;
+  const g = stmt(db, 'SELECT level FROM dataset_grants WHERE dataset_id = ? AND user_id = ?').get(datasetId, userId) as { level: Level } | undefined;
   if (g) level = max(level, g.level);
   return level;
 }
@@ -29,9 +29,9 @@ export function userDatasetLevel(db: AccessDb, userId: string | null, role: 'use
 export function datasetLevel(db: AccessDb, p: Principal, datasetId: string): Level {
   let level = userDatasetLevel(db, p.user?.id ?? null, p.user?.role ?? null, datasetId);
   if (p.link && level !== 'admin') {
-    const inWs = db.prepare('SELECT 1 FROM workspace_datasets WHERE workspace_id = ? AND dataset_id = ?').get(p.link.workspaceId, datasetId);
+    const inWs = stmt(db, 'SELECT 1 FROM workspace_datasets WHERE workspace_id = ? AND dataset_id = ?').get(p.link.workspaceId, datasetId);
     if (inWs) {
-      const creator = db.prepare('SELECT id, role, disabled FROM users WHERE id = ?').get(p.link.createdBy) as { id: string; role: 'user' | 'admin'; disabled: number } | undefined;
+      const creator = stmt(db, 'SELECT id, role, disabled FROM users WHERE id = ?').get(p.link.createdBy) as { id: string; role: 'user' | 'admin'; disabled: number } | undefined;
       if (creator && !creator.disabled) {
         // Links to datasets give viewing only (editing a workspace is not editing its datasets).
         level = max(level, min('view', userDatasetLevel(db, creator.id, creator.role, datasetId)));

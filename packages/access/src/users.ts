@@ -1,5 +1,5 @@
 /** Users, login sessions, API tokens and the login rate limit. */
-import type { AccessDb } from './db.ts';
+import { stmt, type AccessDb } from './db.ts';
 import { HttpError } from './errors.ts';
 import type { UserInfo } from './principal.ts';
 import { dummyHash, hashPassword, newId, newSecret, sha256, verifyPassword } from './secrets.ts';
@@ -98,7 +98,7 @@ export class Users {
 
   session(token: string): { user: UserInfo; csrf: string } | null {
     if (!token.startsWith('vs_')) return null;
-    const r = this.db.prepare(`SELECT s.csrf_token, s.expires, u.* FROM sessions s JOIN users u ON u.id = s.user_id
+    const r = stmt(this.db, `SELECT s.csrf_token, s.expires, u.* FROM sessions s JOIN users u ON u.id = s.user_id
       WHERE s.id_hash = ? AND u.disabled = 0`).get(sha256(token)) as (UserRow & { csrf_token: string; expires: number }) | undefined;
     if (!r || r.expires < now()) return null;
     return { user: info(r), csrf: r.csrf_token };
@@ -120,10 +120,11 @@ export class Users {
 
   tokenUser(token: string): UserInfo | null {
     if (!token.startsWith('vt_')) return null;
-    const r = this.db.prepare(`SELECT t.id AS token_id, t.expires, u.* FROM api_tokens t JOIN users u ON u.id = t.user_id
-      WHERE t.token_hash = ? AND u.disabled = 0`).get(sha256(token)) as (UserRow & { token_id: string; expires: number | null }) | undefined;
+    const r = stmt(this.db, `SELECT t.id AS token_id, t.expires, t.last_used, u.* FROM api_tokens t JOIN users u ON u.id = t.user_id
+      WHERE t.token_hash = ? AND u.disabled = 0`).get(sha256(token)) as (UserRow & { token_id: string; expires: number | null; last_used: number | null }) | undefined;
     if (!r || (r.expires !== null && r.expires < now())) return null;
-    this.db.prepare('UPDATE api_tokens SET last_used = ? WHERE id = ?').run(now(), r.token_id);
+    // At most one write a minute per token: a (synchronous, fsynced) write per request would cost more than the request.
+    if (r.last_used === null || r.last_used < now() - 60_000) stmt(this.db, 'UPDATE api_tokens SET last_used = ? WHERE id = ?').run(now(), r.token_id);
     return info(r);
   }
 

@@ -4,7 +4,7 @@
  * feed (pushed to clients by the change hub) never misses or invents a change. Elements and workspaces carry
  * a version: a write naming another version than the stored one is refused (409 with the current state).
  */
-import type { AccessDb } from './db.ts';
+import { stmt, type AccessDb } from './db.ts';
 import { HttpError } from './errors.ts';
 import type { Principal } from './principal.ts';
 import { newId, newSecret, sha256 } from './secrets.ts';
@@ -247,7 +247,7 @@ export class Workspaces {
   /** The link a token names, when it is valid now (not revoked, not expired, its creator still able to share). */
   resolveLink(token: string): LinkRecord | null {
     if (typeof token !== 'string' || !token.startsWith('vl_')) return null;
-    const r = this.db.prepare('SELECT id FROM share_links WHERE token_hash = ?').get(sha256(token)) as { id: string } | undefined;
+    const r = stmt(this.db, 'SELECT id FROM share_links WHERE token_hash = ?').get(sha256(token)) as { id: string } | undefined;
     const l = r && this.link(r.id);
     if (!l || l.revoked || (l.expires !== null && l.expires < Date.now())) return null;
     const ws = this.row(l.workspaceId);
