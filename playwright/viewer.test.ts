@@ -211,8 +211,28 @@ describe('viewer', () => {
     try {
       const me = { user: owner, link: null, via: 'token' as const };
       const w = a.workspaces.create(me, { name: 'Roof survey', description: '', datasets: [ds], renderConfig: { style: 'classification', edl: false, pointBudget: 1_000_000, maxSSE: 3 } }, () => true);
+      const c = building.centre;
+      const cam = { position: [c[0] + 30, c[1] - 30, c[2] + 25], target: [c[0], c[1], c[2]] };
+      a.workspaces.createElement(me, w.id, 'annotation', { title: 'Leaking roof <b>here</b>', text: 'seen on 2026-11-02', target: { type: 'point', position: c }, camera: cam });
+      a.workspaces.createElement(me, w.id, 'measurement', { type: 'distance', points: [c, [c[0] + 3, c[1] + 4, c[2]]] }, { length3d: 5, lengthXY: 5, segments: [5], heightDifference: 0 });
       const link = a.workspaces.createLink(me, w.id, 'view');
       await openViewer(p3, `${server.url}/#share=${link.token}`);
+      // The annotations are pinned over the cloud, as text (no markup), and listed in the panel.
+      const labels = await p3.$$eval('#annotations .annotation', (els) => els.map((e) => ({ text: e.textContent, html: e.innerHTML, box: e.getBoundingClientRect().toJSON(), shown: (e as HTMLElement).style.display !== 'none' })));
+      expect(labels).toHaveLength(2);
+      expect(labels[0].text).toContain('Leaking roof <b>here</b>');
+      expect(labels[0].html).not.toContain('<b>here');
+      expect(labels[1].text).toContain('5 m');
+      await p3.click('.panel .goto');
+      await p3.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+      const got = await p3.evaluate(() => window.__vantage.camera.get());
+      for (let i = 0; i < 3; i++) { expect(got.position[i]).toBeCloseTo(cam.position[i], 1); expect(got.target[i]).toBeCloseTo(cam.target[i], 1); }
+      const pinned = await p3.$eval('#annotations .annotation', (e) => ({ box: e.getBoundingClientRect().toJSON(), shown: (e as HTMLElement).style.display !== 'none' }));
+      expect(pinned.shown).toBe(true);
+      // Looking at the anchor: the label sits at the middle of the screen (offset by its margin).
+      expect(Math.abs(pinned.box.x - 8 - 480)).toBeLessThan(4);
+      expect(Math.abs(pinned.box.y + 10 - 320)).toBeLessThan(4);
+      await shot(p3, 'shared-workspace.png');
       const view = await p3.evaluate(() => (window.__vantage as unknown as { view(): { style: string; ds: string; pointBudget: number } }).view());
       expect(view).toMatchObject({ style: 'classification', ds, pointBudget: 1_000_000 });
       expect(await p3.evaluate(() => window.__vantage.stats().pointsDrawn)).toBeGreaterThan(50_000);

@@ -80,3 +80,9 @@ export async function openShare(token: string): Promise<SharedWorkspace> {
   if (!res.ok) throw new Error(res.status === 404 ? 'This share link is unknown, expired or revoked' : `HTTP ${res.status} opening the share link`);
   return res.json() as Promise<SharedWorkspace>;
 }
+
+/** An element of a workspace (annotation, measurement, selection, saved view). */
+export interface WorkspaceElement { id: string; kind: 'annotation' | 'measurement' | 'selection' | 'view'; data: unknown; result?: unknown; version: number }
+
+export const getWorkspace = (id: string) =>
+  getJson<SharedWorkspace['workspace'] & { elements: WorkspaceElement[]; level: string }>(`/api/workspaces/${encodeURIComponent(id)}`);

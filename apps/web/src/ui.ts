@@ -1,5 +1,6 @@
 /** Compact control panel and stats overlay (plain DOM). */
-import { selectableAttributes } from './api.ts';
+import { selectableAttributes, type Vec3 } from './api.ts';
+import { labelOf } from './annotations.ts';
 import { ASPRS, RAMPS, SIZE_MODES, STYLES } from './material.ts';
 import { NAV_MODES } from './controls.ts';
 import { PRESETS } from './state.ts';
@@ -53,7 +54,25 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
   const refresh = () => {
     body.replaceChildren();
     const s = v();
-    if (shared) body.append(el('div', { className: 'title', id: 'workspace', textContent: `Workspace “${shared.workspace.name}” (${shared.scope} link)` }));
+    if (shared) {
+      body.append(el('div', { className: 'title', id: 'workspace', textContent: `Workspace “${shared.workspace.name}” (${shared.scope} link)` }));
+      const items = viewer.annotations?.elements.filter((e) => e.kind === 'annotation' || e.kind === 'measurement') ?? [];
+      if (items.length) {
+        body.append(el('h4', { textContent: 'Annotations and measurements' }));
+        for (const e of items) {
+          const l = labelOf(e)!;
+          const b = el('button', { className: 'goto', textContent: l.title, title: l.detail });
+          b.dataset.id = e.id;
+          // Fly to the camera the annotation was saved with, else look at its anchor from above.
+          b.onclick = () => {
+            const cam = (e.data as { camera?: { position: Vec3; target: Vec3 } }).camera;
+            if (cam) viewer.setCamera(cam.position, cam.target);
+            else viewer.setCamera([l.at[0], l.at[1] - 40, l.at[2] + 40], l.at);
+          };
+          body.append(b);
+        }
+      }
+    }
     body.append(el('div', { className: 'title', textContent: `${info.name} · ${info.pointCount.toLocaleString()} pts` }));
     body.append(el('h4', { textContent: 'Level of detail' }));
     body.append(row('Preset', select([...Object.keys(PRESETS), 'custom'], s.preset, (x) => set({ preset: x as ViewState['preset'] }), 'preset')));

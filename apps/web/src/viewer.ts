@@ -1,6 +1,7 @@
 /** The viewer: renderer, camera, one point cloud, render-on-demand loop, EDL, view state. */
 import * as THREE from 'three';
-import { auth, getDataset, listDatasets, openShare, selectableAttributes, type DatasetInfo, type SharedWorkspace, type Vec3 } from './api.ts';
+import { AnnotationLayer } from './annotations.ts';
+import { auth, getDataset, getWorkspace, listDatasets, openShare, selectableAttributes, type DatasetInfo, type SharedWorkspace, type Vec3 } from './api.ts';
 import { Navigation } from './controls.ts';
 import { EyeDomeLighting } from './edl.ts';
 import { PointMaterial, SIZE_MODES, STYLES } from './material.ts';
@@ -60,8 +61,9 @@ export class Viewer {
     requestAnimationFrame(this.tick);
   }
 
-  /** The workspace a share link in the URL shows, when there is one. */
+  /** The workspace a share link in the URL shows, when there is one, and its annotations and measurements. */
   workspace: SharedWorkspace | null = null;
+  annotations: AnnotationLayer | null = null;
 
   async open(): Promise<void> {
     if (this.view.share) {
@@ -71,6 +73,10 @@ export class Viewer {
       this.view = viewFromRenderConfig(this.view, this.workspace.workspace.renderConfig);
       this.view.ds ??= this.workspace.workspace.datasets[0] ?? null;
       document.title = `${this.workspace.workspace.name} – Vantage`;
+      const full = await getWorkspace(this.workspace.workspace.id);
+      this.annotations = new AnnotationLayer(this.container, (p) => this.project(p));
+      this.annotations.set(full.elements);
+      this.onFrame = () => this.annotations?.update();
     }
     let id = this.view.ds;
     if (!id) {
@@ -262,10 +268,11 @@ export class Viewer {
   }
 
   /** Real coordinates → CSS pixels in the canvas. */
-  project(p: Vec3): [number, number] {
+  /** Screen position (CSS px) of a point in dataset coordinates, and its depth (NDC z: -1…1 in front of the camera). */
+  project(p: Vec3): [number, number, number] {
     const o = this.cloud?.origin ?? [0, 0, 0];
     const v = new THREE.Vector3(p[0] - o[0], p[1] - o[1], p[2] - o[2]).project(this.camera);
     const r = this.renderer.domElement.getBoundingClientRect();
-    return [r.left + ((v.x + 1) / 2) * r.width, r.top + ((1 - v.y) / 2) * r.height];
+    return [r.left + ((v.x + 1) / 2) * r.width, r.top + ((1 - v.y) / 2) * r.height, v.z];
   }
 }
