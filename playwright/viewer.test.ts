@@ -233,6 +233,12 @@ describe('viewer', () => {
       expect(Math.abs(pinned.box.x - 8 - 480)).toBeLessThan(4);
       expect(Math.abs(pinned.box.y + 10 - 320)).toBeLessThan(4);
       await shot(p3, 'shared-workspace.png');
+      // Someone adds an annotation: it is pushed to this viewer (SSE) and appears within a second or two.
+      const t0 = Date.now();
+      a.workspaces.createElement(me, w.id, 'annotation', { title: 'Second look', text: '', target: { type: 'point', position: [c[0] + 1, c[1], c[2]] } });
+      await p3.waitForFunction(() => document.querySelectorAll('#annotations .annotation').length === 3, null, { timeout: 10_000 });
+      expect(Date.now() - t0).toBeLessThan(3_000);
+      expect(await p3.$$eval('.panel .goto', (b) => b.map((x) => x.textContent))).toContain('Second look');
       const view = await p3.evaluate(() => (window.__vantage as unknown as { view(): { style: string; ds: string; pointBudget: number } }).view());
       expect(view).toMatchObject({ style: 'classification', ds, pointBudget: 1_000_000 });
       expect(await p3.evaluate(() => window.__vantage.stats().pointsDrawn)).toBeGreaterThan(50_000);

@@ -64,6 +64,18 @@ export class AnnotationLayer {
     }
   }
 
+  /** Apply one change of the workspace's stream (another user added, edited or deleted an element). */
+  apply(e: { type: string; element?: WorkspaceElement }): void {
+    if (!e.element) return;
+    const list = this.elements.filter((x) => x.id !== e.element!.id);
+    if (e.type === 'element.created' || e.type === 'element.updated') list.push(e.element);
+    else if (e.type !== 'element.deleted') return;
+    this.set(list);
+    this.onChange();
+  }
+
+  onChange: () => void = () => {};
+
   get elements(): WorkspaceElement[] {
     return this.pins.map((p) => p.element);
   }

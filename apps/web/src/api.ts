@@ -86,3 +86,42 @@ export interface WorkspaceElement { id: string; kind: 'annotation' | 'measuremen
 
 export const getWorkspace = (id: string) =>
   getJson<SharedWorkspace['workspace'] & { elements: WorkspaceElement[]; level: string }>(`/api/workspaces/${encodeURIComponent(id)}`);
+
+/**
+ * Follow a workspace's change stream (server-sent events over fetch, so that the share-link header goes
+ * along; EventSource cannot send headers). Reconnects after a drop, resuming after the last event seen.
+ */
+export function followWorkspace(id: string, onEvent: (e: { type: string; element?: WorkspaceElement }) => void): () => void {
+  let stopped = false, last = -1;
+  const ctrl = new AbortController();
+  const run = async (): Promise<void> => {
+    while (!stopped) {
+      try {
+        const res = await fetch(`/api/workspaces/${encodeURIComponent(id)}/events${last >= 0 ? `?since=${last}` : ''}`, { headers: authHeaders(), signal: ctrl.signal });
+        if (!res.ok || !res.body) throw new Error(`HTTP ${res.status}`);
+        const reader = res.body.pipeThrough(new TextDecoderStream()).getReader();
+        let buf = '';
+        for (;;) {
+          const { value, done } = await reader.read();
+          if (done) break;
+          buf += value;
+          let i: number;
+          while ((i = buf.indexOf('\n\n')) >= 0) {
+            const block = buf.slice(0, i); buf = buf.slice(i + 2);
+            let data = '';
+            for (const line of block.split('\n')) {
+              if (line.startsWith('id: ')) last = Number(line.slice(4));
+              else if (line.startsWith('data: ')) data += line.slice(6);
+            }
+            if (data) onEvent(JSON.parse(data));
+          }
+        }
+      } catch {
+        if (stopped) return;
+      }
+      await new Promise((r) => setTimeout(r, 1000));
+    }
+  };
+  void run();
+  return () => { stopped = true; ctrl.abort(); };
+}

@@ -35,6 +35,7 @@ const hook = {
 let refreshPanel: (() => void) | undefined;
 viewer.open().then(() => {
   refreshPanel = buildPanel(viewer, app);
+  if (viewer.annotations) viewer.annotations.onChange = () => refreshPanel?.();
   buildStats(viewer, app);
 }).catch((e: unknown) => {
   hook.error = String((e as Error)?.message ?? e);

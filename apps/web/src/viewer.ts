@@ -1,7 +1,7 @@
 /** The viewer: renderer, camera, one point cloud, render-on-demand loop, EDL, view state. */
 import * as THREE from 'three';
 import { AnnotationLayer } from './annotations.ts';
-import { auth, getDataset, getWorkspace, listDatasets, openShare, selectableAttributes, type DatasetInfo, type SharedWorkspace, type Vec3 } from './api.ts';
+import { auth, followWorkspace, getDataset, getWorkspace, listDatasets, openShare, selectableAttributes, type DatasetInfo, type SharedWorkspace, type Vec3 } from './api.ts';
 import { Navigation } from './controls.ts';
 import { EyeDomeLighting } from './edl.ts';
 import { PointMaterial, SIZE_MODES, STYLES } from './material.ts';
@@ -77,6 +77,8 @@ export class Viewer {
       this.annotations = new AnnotationLayer(this.container, (p) => this.project(p));
       this.annotations.set(full.elements);
       this.onFrame = () => this.annotations?.update();
+      // Live: what others change in the workspace shows up here within a second.
+      followWorkspace(full.id, (ev) => { this.annotations?.apply(ev); this.invalidate(); });
     }
     let id = this.view.ds;
     if (!id) {
