@@ -187,10 +187,7 @@ const MATRIX: Record<string, Case> = {
   'get /api/workspaces/:id/links': { url: () => `/api/workspaces/${W}/links`, expect: wsOwnerUser(200) },
   'post /api/workspaces/:id/links': { url: () => `/api/workspaces/${W}/links`, body: () => ({ scope: 'view' }), expect: wsOwnerUser(201) },
   'delete /api/workspaces/:id/links/:link': {
-    url: async (w) => {
-      const l = (await as('owner', 'POST', `/api/workspaces/${W}/links`, { json: { scope: 'view' } })).body;
-      return `/api/workspaces/${W}/links/${['owner', 'admin'].includes(w) || true ? l.id : ''}`;
-    },
+    url: async () => `/api/workspaces/${W}/links/${(await as('owner', 'POST', `/api/workspaces/${W}/links`, { json: { scope: 'view' } })).body.id}`,
     expect: wsOwnerUser(200),
   },
   'post /api/share/open': { url: () => '/api/share/open', body: () => ({ token: links.viewLink }), expect: all(200) },
@@ -482,6 +479,14 @@ describe('bad input', () => {
     expect(bad.status).toBe(400);
     expect((await request('POST', `/api/workspaces/${W}/elements`, { raw: 'kind=annotation', headers: { ...headersOf('owner'), 'content-type': 'application/x-www-form-urlencoded' } })).status).toBe(415);
     expect(count()).toBe(before);
+    // Malformed or forged credentials count as none.
+    const forged: Record<string, string>[] = [{ cookie: 'vantage_session=%E0%A4%A' }, { cookie: 'vantage_session=vs_forged' }, { authorization: 'Bearer vt_forged' }, { 'x-vantage-share': 'vl_forged' }];
+    for (const h of forged) {
+      const me = await request('GET', '/api/auth/me', { headers: h });
+      expect(me.status).toBe(200);
+      expect(me.body).toMatchObject({ user: null, link: null });
+      expect((await request('GET', `/api/datasets/${DS}/v/${demoVersion}/nodes/r`, { headers: h })).status).toBe(404);
+    }
     // Unicode is data, kept as given.
     const u = await as('owner', 'POST', '/api/workspaces', { json: { name: 'Messkampagne Zürich 測量 🚁', description: 'ÆØÅ – “quotes” – עברית' } });
     expect(u.status).toBe(201);

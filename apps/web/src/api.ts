@@ -85,14 +85,14 @@ export async function openShare(token: string): Promise<SharedWorkspace> {
 export interface WorkspaceElement { id: string; kind: 'annotation' | 'measurement' | 'selection' | 'view'; data: unknown; result?: unknown; version: number }
 
 export const getWorkspace = (id: string) =>
-  getJson<SharedWorkspace['workspace'] & { elements: WorkspaceElement[]; level: string }>(`/api/workspaces/${encodeURIComponent(id)}`);
+  getJson<SharedWorkspace['workspace'] & { elements: WorkspaceElement[]; level: string; changeSeq: number }>(`/api/workspaces/${encodeURIComponent(id)}`);
 
 /**
  * Follow a workspace's change stream (server-sent events over fetch, so that the share-link header goes
  * along; EventSource cannot send headers). Reconnects after a drop, resuming after the last event seen.
  */
-export function followWorkspace(id: string, onEvent: (e: { type: string; element?: WorkspaceElement }) => void): () => void {
-  let stopped = false, last = -1;
+export function followWorkspace(id: string, since: number, onEvent: (e: { type: string; element?: WorkspaceElement }) => void): () => void {
+  let stopped = false, last = since;
   const ctrl = new AbortController();
   const run = async (): Promise<void> => {
     while (!stopped) {

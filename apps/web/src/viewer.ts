@@ -78,7 +78,7 @@ export class Viewer {
       this.annotations.set(full.elements);
       this.onFrame = () => this.annotations?.update();
       // Live: what others change in the workspace shows up here within a second.
-      followWorkspace(full.id, (ev) => { this.annotations?.apply(ev); this.invalidate(); });
+      followWorkspace(full.id, full.changeSeq, (ev) => { this.annotations?.apply(ev); this.invalidate(); });
     }
     let id = this.view.ds;
     if (!id) {

@@ -1,6 +1,7 @@
 /** The collaborative REST API: one route table (handlers, zod validation, OpenAPI) over the access services. */
 import { z } from 'zod';
 import type { AccessControl } from './control.ts';
+import { SESSION_COOKIE, cookie } from './cookies.ts';
 import { HttpError } from './errors.ts';
 import type { Principal } from './principal.ts';
 import { atLeast, datasetLevel } from './rights.ts';
@@ -79,8 +80,8 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
       method: 'post', path: '/api/auth/logout', summary: 'End this session', tags: ['auth'], auth: 'user',
       responses: { 200: { description: 'logged out', schema: Ok } },
       handler({ req, res, principal }) {
-        const sid = (req.headers.cookie ?? '').split(';').map((x) => x.trim()).find((x) => x.startsWith('vantage_session='));
-        if (principal.via === 'session' && sid) users.endSession(decodeURIComponent(sid.slice('vantage_session='.length)));
+        const sid = cookie(req, SESSION_COOKIE);
+        if (principal.via === 'session' && sid) users.endSession(sid);
         ac.setSessionCookie(req, res, null);
         return { ok: true as const };
       },
@@ -202,10 +203,13 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
     route({
       method: 'get', path: '/api/workspaces/:id', summary: 'A workspace with its datasets and elements (owner, members, share links)', tags: ['workspaces'], auth: 'public',
       params: WsParams,
-      responses: { 200: { description: 'the workspace', schema: Workspace.extend({ elements: z.array(Element) }) }, 404: Err('no such workspace (or not visible)') },
+      responses: { 200: { description: 'the workspace; `changeSeq`: follow /events?since=changeSeq to miss nothing after this read', schema: Workspace.extend({ elements: z.array(Element), changeSeq: z.number() }) }, 404: Err('no such workspace (or not visible)') },
       handler({ principal, params }) {
-        const { ws: w, level } = ws.require(principal, params.id, 'view');
-        return { ...w, level, elements: ws.elements(principal, params.id) };
+        // One read transaction: the elements and the change sequence they correspond to.
+        return ac.db.transaction(() => {
+          const { ws: w, level } = ws.require(principal, params.id, 'view');
+          return { ...w, level, elements: ws.elements(principal, params.id), changeSeq: ws.lastSeq() };
+        })();
       },
     }),
     route({

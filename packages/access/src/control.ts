@@ -5,7 +5,10 @@
  */
 import express, { type NextFunction, type Request, type Response, type Router } from 'express';
 import type { IncomingMessage, ServerResponse } from 'node:http';
+import { SESSION_COOKIE, cookie } from './cookies.ts';
 import { openAccessDb, type AccessDb } from './db.ts';
+
+export { SESSION_COOKIE };
 import { DatasetRights } from './datasets.ts';
 import { HttpError } from './errors.ts';
 import { ChangeHub } from './hub.ts';
@@ -16,7 +19,6 @@ import { buildRoutes, type MeasureFn } from './api.ts';
 import { LoginLimiter, Users } from './users.ts';
 import { Workspaces } from './workspaces.ts';
 
-export const SESSION_COOKIE = 'vantage_session';
 export const SHARE_HEADER = 'x-vantage-share';
 export const CSRF_HEADER = 'x-csrf-token';
 const UNSAFE = new Set(['POST', 'PUT', 'PATCH', 'DELETE']);
@@ -34,16 +36,6 @@ export interface AccessOptions {
   documentedRoutes?: readonly DocRoute[];
   /** Mark the session cookie Secure (behind HTTPS). Default: when the request came over TLS. */
   secureCookies?: boolean;
-}
-
-function cookie(req: IncomingMessage, name: string): string | undefined {
-  const h = req.headers.cookie;
-  if (!h) return undefined;
-  for (const part of h.split(';')) {
-    const i = part.indexOf('=');
-    if (i > 0 && part.slice(0, i).trim() === name) return decodeURIComponent(part.slice(i + 1).trim());
-  }
-  return undefined;
 }
 
 const CACHE = Symbol('vantage.principal');
