@@ -160,8 +160,9 @@ async function generate(o: { points: number; seed: number; epochs: number; out: 
       `${fmt(o.points * o.epochs)} points in ${seconds.toFixed(1)} s`].join('\n'));
 }
 
-async function ingestCmd(files: string[], o: { into: string; memory?: number; workers?: number; dataset?: string; public?: boolean; owner?: string; json?: boolean }): Promise<void> {
+async function ingestCmd(files: string[], o: { into: string; memory?: number; workers?: number; dataset?: string; public?: boolean; owner?: string; compression?: number; json?: boolean }): Promise<void> {
   for (const f of files) if (!fs.existsSync(f)) throw new Error(`${f}: no such file`);
+  if (o.compression !== undefined && !(o.compression >= 0 && o.compression <= 11)) throw new Error(`--compression must be 0…11, got ${o.compression}`);
   if (o.owner) checkUser(o.into, o.owner);
   // One dataset per file, unless --dataset joins them.
   const groups = o.dataset ? [{ id: o.dataset, files }] : files.map((f) => ({ id: datasetIdFrom(f), files: [f] }));
@@ -180,7 +181,7 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
       }
       bar!.update(p.done);
     };
-    const r = await ingest(o.into, g.files, { id: g.id, memory: o.memory, workers: o.workers, onProgress });
+    const r = await ingest(o.into, g.files, { id: g.id, memory: o.memory, workers: o.workers, compressionLevel: o.compression, onProgress });
     bar?.stop();
     setIngestAccess(o.into, [r.dataset.id], { public: o.public, owner: o.owner });
     results.push({
@@ -334,6 +335,7 @@ export function program(): Command {
     .option('--dataset <id>', 'put all files into one dataset with this id')
     .option('--memory <size>', `memory budget (e.g. 2G, 25%); default ${mib(DEFAULT_MEMORY)}`, parseBytes)
     .option('--workers <n>', 'worker threads (default: all cores)', parseIntOpt)
+    .option('--compression <q>', 'brotli quality of node payloads, 0-11 (default 2; 4 is ~6 % smaller and ~10 % slower to ingest)', parseIntOpt)
     .option('--public', 'anyone may view the dataset (default: private, visible to administrators and whoever gets rights)')
     .option('--owner <user>', 'the user who owns the dataset (and may grant rights on it)')
     .option('--json', 'machine-readable output')
