@@ -147,6 +147,11 @@ const MATRIX: Record<string, Case> = {
   'get /api/auth/me': { url: () => '/api/auth/me', expect: all(200) },
   'get /api/users': { url: () => '/api/users', expect: by({ admin: 200, stranger: 403, viewer: 403, editor: 403, owner: 403 }, 401) },
   'post /api/users': { url: () => '/api/users', body: () => ({ username: `made${++seq}`, password: 'made password 1' }), expect: by({ admin: 201, stranger: 403, viewer: 403, editor: 403, owner: 403 }, 401) },
+  'delete /api/users/:user': {
+    url: async (w) => `/api/users/${w === 'admin' ? (await vs.access.users.create({ username: `gone${++seq}`, password: 'gone password 1' })).id : users.stranger.id}`,
+    expect: by({ admin: 200, stranger: 403, viewer: 403, editor: 403, owner: 403 }, 401),
+  },
+  'put /api/auth/password': { url: () => '/api/auth/password', body: () => ({ current: 'not it at all', password: 'a new password 1' }), expect: userOnly(401) },
   'get /api/tokens': { url: () => '/api/tokens', expect: userOnly(200) },
   'post /api/tokens': { url: () => '/api/tokens', body: () => ({ name: 'matrix' }), expect: userOnly(201) },
   'delete /api/tokens/:token': { url: async (w) => `/api/tokens/${await tokenOf(w)}`, expect: userOnly(200) },
@@ -327,6 +332,20 @@ describe('sessions, CSRF and login', () => {
     expect((await request('POST', '/api/workspaces', { ...body, headers: { cookie, 'x-csrf-token': r.body.csrfToken } })).status).toBe(201);
     expect((await request('POST', '/api/auth/logout', { headers: { cookie, 'x-csrf-token': r.body.csrfToken } })).status).toBe(200);
     expect((await request('GET', '/api/auth/me', { headers: { cookie } })).body.user).toBeNull();
+  });
+
+  it('changes a password: the old one stops working, sessions end; disabled users are locked out', async () => {
+    const u = await vs.access.users.create({ username: 'changer', password: 'first password 1' });
+    const first = await login('changer', 'first password 1');
+    const token = vs.access.users.createToken(u.id, 'x').token;
+    const r = await request('PUT', '/api/auth/password', { json: { current: 'first password 1', password: 'second password 2' }, headers: { cookie: first.cookie, 'x-csrf-token': first.csrf } });
+    expect(r.status).toBe(200);
+    expect((await request('GET', '/api/auth/me', { headers: { cookie: first.cookie } })).body.user).toBeNull();
+    expect((await login('changer', 'first password 1')).status).toBe(401);
+    expect((await login('changer', 'second password 2')).status).toBe(200);
+    expect((await as('admin', 'DELETE', `/api/users/${u.id}`)).status).toBe(200);
+    expect((await login('changer', 'second password 2')).status).toBe(401);
+    expect((await request('GET', '/api/auth/me', { headers: { authorization: `Bearer ${token}` } })).body.user).toBeNull();
   });
 
   it('rate-limits failed logins per user name, with Retry-After', async () => {

@@ -115,6 +115,28 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
       },
     }),
     route({
+      method: 'delete', path: '/api/users/:user', summary: 'Disable a user (admins): sessions and tokens end, what they made stays', tags: ['users'], auth: 'admin',
+      params: z.object({ user: Id }).strict(),
+      responses: { 200: { description: 'disabled', schema: Ok }, 404: Err('no such user') },
+      handler({ principal, params }) {
+        if (!users.get(params.user)) throw new HttpError(404, 'not_found', `no user ${params.user}`);
+        if (params.user === principal.user!.id) throw new HttpError(400, 'bad_request', 'you cannot disable yourself');
+        users.disable(params.user);
+        return { ok: true as const };
+      },
+    }),
+    route({
+      method: 'put', path: '/api/auth/password', summary: 'Change my password (every session of mine ends; log in again)', tags: ['auth'], auth: 'user',
+      body: z.object({ current: z.string().max(256), password: z.string().min(10).max(256) }).strict(),
+      responses: { 200: { description: 'changed', schema: Ok }, 401: Err('wrong current password') },
+      async handler({ req, res, principal, body }) {
+        if (!await users.authenticate(principal.user!.username, body.current)) throw new HttpError(401, 'unauthorized', 'the current password is wrong');
+        await users.setPassword(principal.user!.id, body.password);
+        if (principal.via === 'session') ac.setSessionCookie(req, res, null);
+        return { ok: true as const };
+      },
+    }),
+    route({
       method: 'get', path: '/api/tokens', summary: 'My API tokens (without their secrets)', tags: ['users'], auth: 'user',
       responses: { 200: { description: 'tokens', schema: z.object({ tokens: z.array(z.unknown()) }) } },
       handler: ({ principal }) => ({ tokens: users.tokens(principal.user!.id) }),
