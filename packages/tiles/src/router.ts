@@ -177,6 +177,22 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
   const router = express.Router();
 
   const access = opts.access;
+  /** A stored (brotli) payload for a client without brotli: decompressed, gzipped if it takes gzip, cached. */
+  const transcode = (stored: Buffer, coding: string, cacheKey: string, send: (b: Buffer, enc?: string) => void, next: (e: unknown) => void, done?: () => void): void => {
+    zlib.brotliDecompress(stored, (err2, raw) => {
+      done?.();
+      if (err2) return next(err2);
+      if (coding === 'identity') {
+        transcoded.set(cacheKey, raw);
+        return send(raw);
+      }
+      zlib.gzip(raw, { level: gzipLevel }, (err3, gz) => {
+        if (err3) return next(err3);
+        transcoded.set(cacheKey, gz);
+        send(gz, 'gzip');
+      });
+    });
+  };
   const dataset = (id: string, req: IncomingMessage): VersionEntry => {
     const e = catalog.get(id);
     if (!e || (access && !access.canView(req, id))) throw new ApiError(404, 'dataset_not_found', `no dataset "${id}"`);
@@ -267,19 +283,7 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
     if (hit) return send(hit, coding === 'gzip' ? 'gzip' : undefined);
     e.read(node, (err, stored, done) => {
       if (err) return next(err);
-      zlib.brotliDecompress(stored!, (err2, raw) => {
-        done!();
-        if (err2) return next(err2);
-        if (coding === 'identity') {
-          transcoded.set(cacheKey, raw);
-          return send(raw);
-        }
-        zlib.gzip(raw, { level: gzipLevel }, (err3, gz) => {
-          if (err3) return next(err3);
-          transcoded.set(cacheKey, gz);
-          send(gz, 'gzip');
-        });
-      });
+      transcode(stored!, coding, cacheKey, send, next, done);
     });
   };
 
@@ -328,18 +332,7 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
         return next(err);
       }
       if (coding === 'br') return send(stored!, 'br');
-      zlib.brotliDecompress(stored!, (err2, raw) => {
-        if (err2) return next(err2);
-        if (coding === 'identity') {
-          transcoded.set(cacheKey, raw);
-          return send(raw);
-        }
-        zlib.gzip(raw, { level: gzipLevel }, (err3, gz) => {
-          if (err3) return next(err3);
-          transcoded.set(cacheKey, gz);
-          send(gz, 'gzip');
-        });
-      });
+      transcode(stored!, coding, cacheKey, send, next);
     });
   });
 
