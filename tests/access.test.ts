@@ -437,7 +437,7 @@ describe('workspaces', () => {
     const v = await post({ type: 'volume', dataset: DS, polygon: poly, base: { type: 'plane', z: 400 }, cellSize: 10 });
     expect(v.status).toBe(201);
     const { volume } = await import('@vantage/measure');
-    const ref = volume(vs.store, vs.store.getDataset(DS)!, poly as [number, number, number][], { type: 'plane', z: 400 }, 10);
+    const ref = await volume(vs.store, vs.store.getDataset(DS)!, poly as [number, number, number][], { type: 'plane', z: 400 }, 10);
     expect(v.body.result.above).toBeCloseTo(ref.above, 6);
     expect(v.body.result.cells).toBe(900);
     expect(v.body.result.above).toBeGreaterThan(0);

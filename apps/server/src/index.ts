@@ -148,7 +148,7 @@ export function createServer(opts: ServerOptions): VantageServer {
     documentedRoutes: TILE_API_DOC,
     measure: async (data, ctx) => {
       try {
-        return measure(store, data, ctx);
+        return await measure(store, data, ctx);
       } catch (e) {
         if (e instanceof MeasureError) throw new HttpError(e.status, e.code, e.message);
         throw e;

@@ -4,7 +4,10 @@
  * is in exactly one node). Coordinates are the dataset's (CRS units); geometry is computed relative to the
  * first vertex so large projected coordinates keep their precision.
  */
+import { promisify } from 'node:util';
 import zlib from 'node:zlib';
+
+const brotliDecompress = promisify(zlib.brotliDecompress);
 import { decodeNode } from '@vantage/codec';
 import type { DatasetMeta, Store } from '@vantage/store';
 
@@ -53,9 +56,12 @@ export function inPolygon(x: number, y: number, poly: Float64Array): boolean {
   return inside;
 }
 
-/** Points of a dataset inside an XY box, as coordinates relative to `origin` (at most `maxPoints`). */
-export function readRegion(store: Store, meta: DatasetMeta, box: [number, number, number, number], origin: [number, number], maxPoints: number):
-{ x: Float64Array; y: Float64Array; z: Float64Array; count: number; spacing: number } {
+/**
+ * Points of a dataset inside an XY box, as coordinates relative to `origin` (at most `maxPoints`). Payloads
+ * are decompressed on libuv's thread pool, node by node, so the server keeps answering meanwhile.
+ */
+export async function readRegion(store: Store, meta: DatasetMeta, box: [number, number, number, number], origin: [number, number], maxPoints: number):
+Promise<{ x: Float64Array; y: Float64Array; z: Float64Array; count: number; spacing: number }> {
   const nodes = store.queryNodes(meta.id, { min: [box[0], box[1]], max: [box[2], box[3]] });
   const total = nodes.reduce((a, n) => a + n.numPoints, 0);
   if (total > maxPoints * 4) throw new MeasureError(413, 'payload_too_large', `the region holds about ${total.toLocaleString('en-US')} points; measure at most ${maxPoints.toLocaleString('en-US')} at a time (draw a smaller region)`);
@@ -65,7 +71,7 @@ export function readRegion(store: Store, meta: DatasetMeta, box: [number, number
   for (const n of nodes) {
     if (!n.numPoints || !n.byteSize) continue;
     spacing = Math.min(spacing, n.spacing);
-    const c = decodeNode(new Uint8Array(zlib.brotliDecompressSync(store.readNodePayload(meta.id, n))));
+    const c = decodeNode(new Uint8Array(await brotliDecompress(store.readNodePayload(meta.id, n))));
     for (let i = 0; i < c.count; i++) {
       const px = c.X[i] * sx + ox, py = c.Y[i] * sy + oy;
       if (px < box[0] || px > box[2] || py < box[1] || py > box[3]) continue;
@@ -95,11 +101,11 @@ export interface VolumeResult {
  * centre lies inside it; a cell's surface height is the highest point in it (the top of a stockpile,
  * roof or canopy); cells without points are reported through `coverage`.
  */
-export function volume(store: Store, meta: DatasetMeta, polygon: V3[], base: { type: 'plane'; z: number } | { type: 'lowest' }, cellSize?: number, maxPoints = 5_000_000): VolumeResult {
+export async function volume(store: Store, meta: DatasetMeta, polygon: V3[], base: { type: 'plane'; z: number } | { type: 'lowest' }, cellSize?: number, maxPoints = 5_000_000): Promise<VolumeResult> {
   const origin: [number, number] = [polygon[0][0], polygon[0][1]];
   const poly = Float64Array.from(polygon.flatMap((p) => [p[0] - origin[0], p[1] - origin[1]]));
   const bb = bboxOf(polygon);
-  const pts = readRegion(store, meta, bb, origin, maxPoints);
+  const pts = await readRegion(store, meta, bb, origin, maxPoints);
   const cs = cellSize ?? Math.max(pts.spacing * 2, 1e-3);
   const x0 = bb[0] - origin[0], y0 = bb[1] - origin[1];
   const nx = Math.max(1, Math.ceil((bb[2] - bb[0]) / cs)), ny = Math.max(1, Math.ceil((bb[3] - bb[1]) / cs));
@@ -139,10 +145,10 @@ export interface ProfileResult {
 }
 
 /** Height profile: the points within width / 2 of the line, by distance along it (at most `maxOut`, evenly thinned). */
-export function profile(store: Store, meta: DatasetMeta, line: V3[], width: number, maxPoints = 5_000_000, maxOut = 100_000): ProfileResult {
+export async function profile(store: Store, meta: DatasetMeta, line: V3[], width: number, maxPoints = 5_000_000, maxOut = 100_000): Promise<ProfileResult> {
   const origin: [number, number] = [line[0][0], line[0][1]];
   const half = width / 2;
-  const pts = readRegion(store, meta, bboxOf(line, half), origin, maxPoints);
+  const pts = await readRegion(store, meta, bboxOf(line, half), origin, maxPoints);
   const v = line.map((p) => [p[0] - origin[0], p[1] - origin[1]]);
   const cum = [0];
   for (let i = 1; i < v.length; i++) cum.push(cum[i - 1] + Math.hypot(v[i][0] - v[i - 1][0], v[i][1] - v[i - 1][1]));
@@ -181,13 +187,13 @@ type MeasurementInput =
   | { type: 'profile'; dataset: string; line: V3[]; width: number };
 
 /** A measurement's result: geometry alone for distance and area, the dataset's points for volume and profile. */
-export function measure(store: Store, data: unknown, ctx: { canView: (datasetId: string) => boolean; workspaceDatasets: string[] }): unknown {
+export async function measure(store: Store, data: unknown, ctx: { canView: (datasetId: string) => boolean; workspaceDatasets: string[] }): Promise<unknown> {
   const m = data as MeasurementInput;
   if (m.type === 'distance') return polylineLength(m.points);
   if (m.type === 'area') return polygonArea(m.polygon);
   const meta = ctx.canView(m.dataset) ? store.getDataset(m.dataset) : undefined;
   if (!meta) throw new MeasureError(404, 'not_found', `no dataset ${m.dataset}`);
   if (!ctx.workspaceDatasets.includes(m.dataset)) throw new MeasureError(400, 'bad_request', `dataset ${m.dataset} is not in this workspace`);
-  if (m.type === 'volume') return { ...volume(store, meta, m.polygon, m.base, m.cellSize), ...polygonArea(m.polygon), datasetVersion: meta.dir };
-  return { ...profile(store, meta, m.line, m.width), datasetVersion: meta.dir };
+  if (m.type === 'volume') return { ...(await volume(store, meta, m.polygon, m.base, m.cellSize)), ...polygonArea(m.polygon), datasetVersion: meta.dir };
+  return { ...(await profile(store, meta, m.line, m.width)), datasetVersion: meta.dir };
 }
