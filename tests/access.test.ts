@@ -425,6 +425,25 @@ describe('workspaces', () => {
     for (const s of streams) s.close();
   }, 120_000);
 
+  it('a reconnecting stream resumes after Last-Event-ID: nothing missed, nothing twice', async () => {
+    const ws3 = await freshWs();
+    expect((await as('editor', 'POST', `/api/workspaces/${ws3}/elements`, { json: note('one') })).status).toBe(404); // not a member of ws3
+    await as('owner', 'PUT', `/api/workspaces/${ws3}/members/${users.viewer.id}`, { json: { level: 'view' } });
+    const first = openStream(`/api/workspaces/${ws3}/events`, headersOf('viewer'));
+    await first.ready;
+    const a = (await as('owner', 'POST', `/api/workspaces/${ws3}/elements`, { json: note('a') })).body;
+    await first.until((st) => st.has(a.id), 3_000);
+    const lastId = first.lastId();
+    first.close();
+    // While disconnected: two more changes.
+    const b = (await as('owner', 'POST', `/api/workspaces/${ws3}/elements`, { json: note('b') })).body;
+    await as('owner', 'DELETE', `/api/workspaces/${ws3}/elements/${a.id}?version=${a.version}`);
+    const again = openStream(`/api/workspaces/${ws3}/events`, { ...headersOf('viewer'), 'last-event-id': String(lastId) });
+    await again.until((st) => st.has(b.id), 3_000);
+    expect(again.seen).toEqual(['element.created', 'element.deleted']);
+    again.close();
+  });
+
   it('computes measurements: distance, area, volume against a base, height profile', async () => {
     const post = (data: unknown) => as('owner', 'POST', `/api/workspaces/${W}/elements`, { json: { kind: 'measurement', data } });
     const d = await post({ type: 'distance', points: [[637000, 849000, 400], [637003, 849004, 400], [637003, 849004, 412]] });
@@ -564,7 +583,8 @@ describe('durability', () => {
 /** A client of a workspace event stream that applies the events to its own copy of the elements. */
 function openStream(p: string, headers: Record<string, string>) {
   const state = new Map<string, { version: number; data: unknown }>();
-  let buf = '', resolveReady!: () => void;
+  const seen: string[] = [];
+  let buf = '', resolveReady!: () => void, last = -1;
   const ready = new Promise<void>((r) => { resolveReady = r; });
   const waiters: (() => void)[] = [];
   const req = http.request({ host: '127.0.0.1', port: srv.port, path: p, method: 'GET', headers, agent: false }, (res) => {
@@ -575,9 +595,12 @@ function openStream(p: string, headers: Record<string, string>) {
       let i: number;
       while ((i = buf.indexOf('\n\n')) >= 0) {
         const block = buf.slice(0, i); buf = buf.slice(i + 2);
+        const idLine = block.split('\n').find((l) => l.startsWith('id: '));
+        if (idLine) last = Number(idLine.slice(4));
         const data = block.split('\n').find((l) => l.startsWith('data: '));
         if (!data) continue;
         const ev = JSON.parse(data.slice(6));
+        seen.push(ev.type);
         if (ev.type === 'element.created' || ev.type === 'element.updated') {
           const old = state.get(ev.element.id);
           if (!old || old.version < ev.element.version) state.set(ev.element.id, { version: ev.element.version, data: ev.element.data });
@@ -589,7 +612,8 @@ function openStream(p: string, headers: Record<string, string>) {
   req.on('error', () => {});
   req.end();
   return {
-    ready, state,
+    ready, state, seen,
+    lastId: () => last,
     until(pred: (s: typeof state) => boolean, ms: number): Promise<void> {
       return new Promise((resolve, reject) => {
         const t = setTimeout(() => reject(new Error(`stream did not converge: ${state.size} elements`)), ms);
