@@ -4,11 +4,9 @@
  * under /api (users, tokens, dataset rights, workspaces, elements, share links, change streams, OpenAPI).
  */
 import express, { type NextFunction, type Request, type Response, type Router } from 'express';
-import type { IncomingMessage, ServerResponse } from 'node:http';
+import type { IncomingMessage } from 'node:http';
 import { SESSION_COOKIE, cookie } from './cookies.ts';
 import { openAccessDb, type AccessDb } from './db.ts';
-
-export { SESSION_COOKIE };
 import { DatasetRights } from './datasets.ts';
 import { HttpError } from './errors.ts';
 import { ChangeHub } from './hub.ts';
@@ -19,6 +17,7 @@ import { buildRoutes, type MeasureFn } from './api.ts';
 import { LoginLimiter, Users } from './users.ts';
 import { Workspaces } from './workspaces.ts';
 
+export { SESSION_COOKIE };
 export const SHARE_HEADER = 'x-vantage-share';
 export const CSRF_HEADER = 'x-csrf-token';
 const UNSAFE = new Set(['POST', 'PUT', 'PATCH', 'DELETE']);
@@ -115,7 +114,8 @@ export class AccessControl {
         }
         next();
       } catch (e) {
-        sendHttpError(res, e as HttpError);
+        if (e instanceof HttpError) sendHttpError(res, e);
+        else next(e);
       }
     };
   }
@@ -147,14 +147,6 @@ export class AccessControl {
     const secure = this.opts.secureCookies ?? (req.secure || req.headers['x-forwarded-proto'] === 'https');
     const v = token === null ? '' : encodeURIComponent(token);
     res.setHeader('Set-Cookie', `${SESSION_COOKIE}=${v}; Path=/; HttpOnly; SameSite=Strict; Max-Age=${token === null ? 0 : maxAgeS}${secure ? '; Secure' : ''}`);
-  }
-
-  /** Answer a raw (non-express) request with a JSON error (the tile fast path). */
-  static deny(res: ServerResponse, e: HttpError): void {
-    res.statusCode = e.status;
-    res.setHeader('Content-Type', 'application/json; charset=utf-8');
-    res.setHeader('Cache-Control', 'no-store');
-    res.end(JSON.stringify({ error: { code: e.code, message: e.message } }));
   }
 
   close(): void {
