@@ -57,6 +57,7 @@ beforeAll(async () => {
   browser = await launchChromium();
   page = await browser.newPage({ viewport: { width: 960, height: 640 } });
   page.on('pageerror', (e) => console.error('[pageerror]', e.message));
+  page.on('console', (m) => { if (m.type() === 'warning' || m.type() === 'error') console.error(`[browser ${m.type()}]`, m.text()); });
 }, 300_000);
 
 afterAll(async () => {
@@ -75,6 +76,12 @@ describe('viewer', () => {
     expect(s.nodesDrawn).toBeGreaterThan(0);
     expect(s.pointsDrawn).toBeGreaterThan(100_000);
     overviewMaxLevel = s.maxLevelDrawn;
+    // the premise of the next test: the tree goes deeper under the building than this overview
+    expect(overviewMaxLevel).toBeLessThan(building.depth);
+    // render on demand: a settled viewer nobody touches draws nothing (no busy GPU, no drained battery)
+    const f0 = s.frames;
+    await page.waitForTimeout(1500);
+    expect((await page.evaluate(() => window.__vantage.stats())).frames - f0).toBeLessThanOrEqual(1);
     // hide the panel so it does not count as drawn pixels
     await page.evaluate(() => { (document.querySelector('#panel') as HTMLElement).style.display = 'none'; (document.querySelector('#stats') as HTMLElement).style.display = 'none'; });
     const img = await shot(page, 'overview.png');
@@ -87,7 +94,11 @@ describe('viewer', () => {
     const c = building.centre;
     await page.evaluate(([p, t]) => window.__vantage.camera.set(p, t), [[c[0] + 5, c[1] - 35, c[2] + 40], [c[0], c[1], c[2] - 3]]);
     // Refinement arrives over several frames; on a loaded machine one idle pass can come too early.
-    await page.waitForFunction((lvl) => window.__vantage.stats().maxLevelDrawn > lvl, overviewMaxLevel, { timeout: 90_000 });
+    await page.waitForFunction((lvl) => window.__vantage.stats().maxLevelDrawn > lvl, overviewMaxLevel, { timeout: 90_000 })
+      .catch(async (e) => {
+        console.error('viewer state at timeout:', overviewMaxLevel, JSON.stringify(await page.evaluate(() => window.__vantage.stats())));
+        throw e;
+      });
     await settle(page);
     const requested = await page.evaluate(() => window.__vantage.nodesRequested());
     const drawn = await page.evaluate(() => window.__vantage.nodesDrawn());
@@ -138,6 +149,57 @@ describe('viewer', () => {
       }
       expect(await p2.evaluate(() => (window.__vantage as unknown as { view(): { style: string } }).view().style)).toBe('classification');
     } finally { await p2.close(); }
+  });
+
+  it('a slow hierarchy keeps the camera of the link, or the fit to the extent', async () => {
+    // The URL is rewritten 250 ms after the camera moves; a hierarchy slower than that once made the viewer
+    // record its default pose and then open there (inside the cloud).
+    const cam = await page.evaluate(() => window.__vantage.camera.get());
+    const linked = await page.evaluate(() => window.__vantage.url());
+    for (const url of [`${server.url}/#preset=phone`, linked]) {
+      const p3 = await browser.newPage({ viewport: { width: 960, height: 640 } });
+      try {
+        await p3.route((u) => u.pathname.endsWith('/hierarchy'), async (r) => { await new Promise((f) => setTimeout(f, 1000)); await r.continue(); });
+        await openViewer(p3, url);
+        const got = await p3.evaluate(() => window.__vantage.camera.get());
+        if (url === linked) {
+          for (let i = 0; i < 3; i++) expect(got.position[i]).toBeCloseTo(cam.position[i], 2);
+        } else {
+          const d = Math.hypot(...got.position.map((v, i) => v - got.target[i]));
+          expect(d).toBeGreaterThan(200); // the 400 m scene seen from outside, not from its centre
+          expect(got.position[2]).toBeGreaterThan(building.centre[2] + 100);
+        }
+      } finally { await p3.close(); }
+    }
+  });
+
+  it('a node or hierarchy page that fails once is fetched again, leaving no hole', async () => {
+    const cam = await page.evaluate(() => window.__vantage.camera.get());
+    const want = (await page.evaluate(() => window.__vantage.nodesDrawn())).sort();
+    const p4 = await browser.newPage({ viewport: { width: 960, height: 640 } });
+    const failed: string[] = [];
+    const warnings: string[] = [];
+    p4.on('console', (m) => { if (m.type() === 'warning') warnings.push(m.text()); });
+    try {
+      let n = 0;
+      await p4.context().route((u) => /\/nodes\/r\d*$/.test(u.pathname) || u.pathname.endsWith('/hierarchy'), async (r) => {
+        const u = new URL(r.request().url());
+        // a shallow first page, so that deeper pages are fetched (and fail) too
+        if (u.searchParams.get('root') === 'r') { u.searchParams.set('depth', '2'); return r.continue({ url: u.href }); }
+        const id = u.pathname.endsWith('/hierarchy') ? `h:${u.searchParams.get('root')}` : u.pathname.split('/').pop()!;
+        if (!failed.includes(id) && (id.startsWith('h:') || n++ % 3 === 0)) { failed.push(id); await r.fulfill({ status: 503, body: '{"code":"unavailable","message":"try again"}', contentType: 'application/json' }); }
+        else await r.continue();
+      });
+      const url = await page.evaluate(() => window.__vantage.url());
+      await openViewer(p4, url);
+      const got = await p4.evaluate(() => window.__vantage.camera.get());
+      for (let i = 0; i < 3; i++) expect(got.position[i]).toBeCloseTo(cam.position[i], 2);
+      expect(failed.filter((k) => !k.startsWith('h:')).length).toBeGreaterThan(2);
+      expect(failed.filter((k) => k.startsWith('h:')).length).toBeGreaterThan(0);
+      expect(warnings.some((w) => w.includes('503'))).toBe(true);
+      // exactly what the undisturbed viewer drew from here, failed nodes included
+      expect((await p4.evaluate(() => window.__vantage.nodesDrawn())).sort()).toEqual(want);
+    } finally { await p4.close(); }
   });
 
   it('switches to an attribute ramp (GPS time) and to elevation without refetching', async () => {

@@ -52,7 +52,7 @@ export async function startServer(storeDir: string): Promise<{ url: string; clos
 }
 
 /** A building of the dataset (class 6): roof points of one cluster, read straight from the store. */
-export function findBuilding(storeDir: string): { centre: [number, number, number]; roof: [number, number, number][] } {
+export function findBuilding(storeDir: string): { centre: [number, number, number]; roof: [number, number, number][]; depth: number } {
   const store = Store.open(storeDir, { create: false });
   try {
     const ds = store.listDatasets()[0];
@@ -79,6 +79,6 @@ export function findBuilding(storeDir: string): { centre: [number, number, numbe
     const roof = pts.filter((q) => Math.hypot(q[0] - seed[0], q[1] - seed[1]) < 6);
     const centre: [number, number, number] = [0, 1, 2].map((k) => roof.reduce((s, q) => s + q[k], 0) / roof.length) as [number, number, number];
     centre[2] = Math.max(...roof.map((q) => q[2]));
-    return { centre, roof };
+    return { centre, roof, depth: deepest };
   } finally { store.close(); }
 }

@@ -16,6 +16,9 @@ const enum S { None, Loading, Loaded, Failed }
 /** What the `value` shader input holds for points without a layer value (drawn grey by the shader). */
 export const NO_DATA_VALUE = -3.0e38;
 const LAYER_FETCHES = 6;
+/** A node or hierarchy page that failed is tried again after 1, 2, 4 s, then given up (drawn as a leaf). */
+const RETRIES = 3;
+const retryDelayMs = (attempt: number) => 1000 * 2 ** (attempt - 1);
 
 export class OctreeNode {
   readonly children: (OctreeNode | undefined)[] = new Array(8);
@@ -25,6 +28,9 @@ export class OctreeNode {
   /** Children's hierarchy is on a page not fetched yet. */
   hierarchyPending = false;
   hierarchyLoading = false;
+  /** Failed loads so far, of the points and of the child hierarchy page. */
+  failures = 0;
+  hierarchyFailures = 0;
   state = S.None;
   points?: THREE.Points;
   data?: LoadResult;
@@ -126,10 +132,18 @@ export class PointCloud {
 
   async init(): Promise<void> { await this.loadHierarchy('r'); }
 
+  /** Retries waiting for their time: the cloud is not settled while one is due. */
+  private retriesDue = 0;
+  private later(ms: number, f: () => void): void {
+    this.retriesDue++;
+    setTimeout(() => { this.retriesDue--; f(); this.onChange(); }, ms);
+  }
+
   private async loadHierarchy(key: string): Promise<void> {
     this.hierarchyInFlight++;
     const owner = this.nodes.get(key);
     if (owner) owner.hierarchyLoading = true;
+    let retry = false;
     try {
       const page = await getHierarchy(this.info, key, 4);
       const sorted = [...page.nodes].sort((a, b) => a.key.length - b.key.length);
@@ -145,10 +159,14 @@ export class PointCloud {
       if (owner) owner.hierarchyPending = false;
     } catch (e) {
       console.warn(`hierarchy page ${key}: ${(e as Error).message}`);
-      if (owner) owner.hierarchyPending = false; // drawn as a leaf from now on
-      else throw e;
+      if (!owner) throw e;
+      if (++owner.hierarchyFailures <= RETRIES) {
+        // hierarchyLoading stays set until the retry is due, so the traversal does not ask again meanwhile
+        retry = true;
+        this.later(retryDelayMs(owner.hierarchyFailures), () => { owner.hierarchyLoading = false; });
+      } else owner.hierarchyPending = false; // drawn as a leaf from now on
     } finally {
-      if (owner) owner.hierarchyLoading = false;
+      if (owner && !retry) owner.hierarchyLoading = false;
       this.hierarchyInFlight--;
       this.onChange();
     }
@@ -242,7 +260,14 @@ export class PointCloud {
   }
 
   private onLoaded(n: OctreeNode, r: LoadResult): void {
-    if (r.error) { n.state = S.Failed; console.warn(`node ${n.key}: ${r.error}`); if (this.budgets) this.dispatch(this.budgets); this.onChange(); return; }
+    if (r.error) {
+      console.warn(`node ${n.key}: ${r.error}`);
+      n.state = S.Failed;
+      if (++n.failures <= RETRIES) this.later(retryDelayMs(n.failures), () => { if (n.state === S.Failed) n.state = S.None; });
+      if (this.budgets) this.dispatch(this.budgets);
+      this.onChange();
+      return;
+    }
     this.bytesReceived += r.bytes;
     const g = new THREE.BufferGeometry();
     g.setAttribute('position', new THREE.BufferAttribute(r.positions, 3));
@@ -373,7 +398,7 @@ export class PointCloud {
   get loadedCount(): number { let k = 0; for (const n of this.nodes.values()) if (n.loaded) k++; return k; }
   /** Nothing in flight and nothing wanted that the budgets allow. */
   get settled(): boolean {
-    return this.hierarchyInFlight === 0 && this.loading === 0 && this.layerInFlight === 0 && this.layerQueue.length === 0
+    return this.hierarchyInFlight === 0 && this.retriesDue === 0 && this.loading === 0 && this.layerInFlight === 0 && this.layerQueue.length === 0
       && (this.wantedCount === 0 || this.memoryBlocked);
   }
   get wantedCount(): number { return this.wanted.filter((n) => n.state === S.None).length; }

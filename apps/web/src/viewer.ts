@@ -40,6 +40,7 @@ export class Viewer {
   private resolveReady!: () => void;
   private idleWaiters: (() => void)[] = [];
   private urlTimer = 0;
+  private cameraPlaced = false;
   private lastRender = 0;
   private lastInteraction = 0;
   onFrame: () => void = () => {};
@@ -98,6 +99,7 @@ export class Viewer {
     await cloud.init();
     if (this.view.cam) this.setCamera(this.view.cam.slice(0, 3) as Vec3, this.view.cam.slice(3) as Vec3);
     else this.zoomToExtent();
+    this.cameraPlaced = true;
     this.applyView(this.view, false);
   }
 
@@ -189,7 +191,9 @@ export class Viewer {
   }
 
   writeUrl(): void {
-    if (this.cloud) {
+    // Before open() has placed the camera it still sits at the default pose: recording that would replace the
+    // link's camera (or the fit to the extent) once the hierarchy arrives.
+    if (this.cloud && this.cameraPlaced) {
       const c = this.getCamera();
       this.view.cam = [...c.position, ...c.target];
     }
@@ -230,7 +234,7 @@ export class Viewer {
     this.lastTime = now;
     let moved = this.nav.update(dt);
     this.camera.updateMatrixWorld();
-    if (!this.lastMatrix.equals(this.camera.matrixWorld)) { this.lastMatrix.copy(this.camera.matrixWorld); moved = true; this.scheduleUrl(); }
+    if (!samePose(this.lastMatrix, this.camera.matrixWorld)) { this.lastMatrix.copy(this.camera.matrixWorld); moved = true; this.scheduleUrl(); }
     if (moved) { this.dirty = true; this.lastInteraction = now; }
     // While only loads arrive (no interaction), redraw at most every few frame-times so slow GPUs keep up.
     const throttled = !moved && now - this.lastInteraction > 500 && (this.cloud?.loading ?? 0) > 0
@@ -277,4 +281,14 @@ export class Viewer {
     const r = this.renderer.domElement.getBoundingClientRect();
     return [r.left + ((v.x + 1) / 2) * r.width, r.top + ((1 - v.y) / 2) * r.height, v.z];
   }
+}
+
+/**
+ * OrbitControls recomputes the pose from spherical coordinates every tick, which moves it by a few ulps: an exact
+ * comparison would redraw forever while the user does nothing. A micrometre / microradian is no motion.
+ */
+function samePose(a: THREE.Matrix4, b: THREE.Matrix4): boolean {
+  const x = a.elements, y = b.elements;
+  for (let i = 0; i < 16; i++) if (Math.abs(x[i] - y[i]) > 1e-6) return false;
+  return true;
 }
