@@ -1,12 +1,12 @@
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
-import { Worker } from 'node:worker_threads';
+import type { Worker } from 'node:worker_threads';
 import { openPointFile, type LasHeader, type PointFileReader } from '@vantage/las';
 import { footprintOf, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
 import { keyOrigin, runTask, updateRanges, type BuildTask, type ChunkResult, type DatasetLayout, type EncodedNode } from './chunk.ts';
 import { Distributor, splitCell, type Cell } from './distribute.ts';
-import { WorkerPool, workerEntry } from './pool.ts';
+import { computeWorker, WorkerPool, workerEntry } from './pool.ts';
 
 export interface IngestProgress {
   phase: 'scan' | 'distribute' | 'split' | 'build' | 'top' | 'publish';
@@ -310,7 +310,7 @@ async function decodeInParallel(file: string, chunkCount: number, n: number, tak
   const workers: Worker[] = [];
   try {
     await Promise.all(Array.from({ length: n }, (_, i) => new Promise<void>((resolve, reject) => {
-      const w = new Worker(workerEntry('decode-worker'));
+      const w = computeWorker(workerEntry('decode-worker'));
       workers.push(w);
       // Contiguous ranges keep each worker's output in file order.
       const range: [number, number] = [Math.floor((chunkCount * i) / n), Math.floor((chunkCount * (i + 1)) / n)];

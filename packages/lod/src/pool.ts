@@ -1,7 +1,8 @@
 import fs from 'node:fs';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
-import { Worker } from 'node:worker_threads';
+import v8 from 'node:v8';
+import { Worker, type WorkerOptions } from 'node:worker_threads';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const SOURCE_DIRS = ['.', '../../las/src', '../../laz-encode/src', '../../codec/src'].map((d) => path.join(here, d));
@@ -22,6 +23,17 @@ export function workerEntry(name: 'worker' | 'decode-worker'): URL {
   return new URL(name === 'worker' ? './worker-entry.mjs' : './decode-entry.mjs', import.meta.url);
 }
 
+/**
+ * A worker thread for hot typed-array loops. With every core busy, V8's background optimising compiler
+ * gets no CPU, and the loops run unoptimised for most of an ingest: the same build took 7.9–8.8 s with
+ * it and 5.4–6.8 s without (2 cores, alternating runs). V8 reads the flag when an isolate is created,
+ * so it applies to the workers started from now on, not to the main thread.
+ */
+export function computeWorker(entry: URL, options?: WorkerOptions): Worker {
+  v8.setFlagsFromString('--no-concurrent-recompilation');
+  return new Worker(entry, options);
+}
+
 /** A fixed pool of worker threads; the entry is a small .mjs that loads the TypeScript worker through tsx. */
 export class WorkerPool<T, R> {
   private workers: Worker[] = [];
@@ -33,7 +45,7 @@ export class WorkerPool<T, R> {
 
   constructor(entry: URL, size: number) {
     for (let i = 0; i < size; i++) {
-      const w = new Worker(entry);
+      const w = computeWorker(entry);
       w.on('message', (m: { id: number; result?: R; error?: string }) => {
         const p = this.pending.get(m.id);
         if (!p) return;
