@@ -25,7 +25,7 @@ function stale(outputs, sources) {
   return outputs.some((o) => !fs.existsSync(path.join(root, o)) || fs.statSync(path.join(root, o)).mtimeMs < src);
 }
 
-const workers = ['worker', 'decode-worker'];
+const workers = ['worker'];
 if (stale(workers.map((w) => `packages/lod/dist/${w}.mjs`), ['packages/lod/src', 'packages/las/src', 'packages/laz-encode/src', 'packages/codec/src'])) {
   await build({
     entryPoints: Object.fromEntries(workers.map((e) => [e, path.join(root, `packages/lod/src/${e}.ts`)])),

@@ -1,3 +1,4 @@
+import { createHash } from 'node:crypto';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
@@ -84,6 +85,25 @@ describe('LOD ingest on real data', () => {
       }
     });
   }
+
+  it('gives the same nodes, byte for byte, with one worker or two (parts read in parallel, chunks finishing in any order)', async () => {
+    const file = sharedData('pdal/las_with_several_extra_byte_bloc.laz');
+    const opts = { maxLeafPoints: 20_000, gridSize: 64, memory: 24 * 2 ** 20 };
+    const runs = [];
+    for (const workers of [1, 2]) {
+      const storeDir = path.join(tmp, `determinism-${workers}`);
+      await ingest(storeDir, [file], { ...opts, workers });
+      const store = Store.open(storeDir, { create: false });
+      try {
+        const ds = store.listDatasets()[0];
+        runs.push(store.nodes(ds.id).map((n) => ({ key: n.key, points: n.numPoints, payload: n.numPoints ? createHash('sha256').update(store.readNodePayload(ds.id, n)).digest('hex') : null })));
+      } finally {
+        store.close();
+      }
+    }
+    expect(runs[0].length).toBeGreaterThan(20);
+    expect(runs[1]).toEqual(runs[0]);
+  });
 
   it('keeps extra-byte dimensions and their ranges in the dataset metadata', async () => {
     const storeDir = path.join(tmp, 'real-las_with_several_extra_byte_bloc.laz');

@@ -10,6 +10,8 @@ export interface ReadOptions {
   maxPoints?: number;
   /** LAZ only: decode just the chunks [start, end) of `lazChunks`, so workers can split a file between them. */
   lazChunkRange?: [number, number];
+  /** LAS only: just the records [first, end), for the same purpose. */
+  pointRange?: [number, number];
 }
 
 export interface PointFileReader {
@@ -40,17 +42,24 @@ export async function openPointFile(path: string, options: OpenOptions = {}): Pr
       checkLaszip(header);
       const chunks = await readChunkTable(fh, header);
       const m = await getLazPerf();
-      return makeReader(fh, header, (max, range) => new LazChunkReader(m, fh, header, options.checkBounds ?? true)
-        .records(range ? chunks.slice(range[0], range[1]) : chunks, max), chunks);
+      return makeReader(fh, header, (max, o) => {
+        if (o?.pointRange) throw new LasError(path, 'pointRange', 'point ranges exist only for uncompressed LAS files; use lazChunkRange');
+        const range = o?.lazChunkRange;
+        return new LazChunkReader(m, fh, header, options.checkBounds ?? true).records(range ? chunks.slice(range[0], range[1]) : chunks, max);
+      }, chunks);
     }
     const end = pointDataEnd(header);
     const avail = Math.floor(Math.max(0, end - header.offsetToPointData) / header.recordLength);
     if (avail < header.pointCount) {
       throw new LasError(path, 'pointCount', `header says ${header.pointCount} points but the file holds only ${avail} records of ${header.recordLength} bytes after offset ${header.offsetToPointData} (truncated points?)`);
     }
-    return makeReader(fh, header, (max, range) => {
-      if (range) throw new LasError(path, 'lazChunkRange', 'chunk ranges exist only for LAZ files');
-      return lasRecords(fh, header, max);
+    return makeReader(fh, header, (max, o) => {
+      if (o?.lazChunkRange) throw new LasError(path, 'lazChunkRange', 'chunk ranges exist only for LAZ files');
+      const [first, end] = o?.pointRange ?? [0, header.pointCount];
+      if (!(Number.isInteger(first) && Number.isInteger(end) && first >= 0 && first <= end && end <= header.pointCount)) {
+        throw new LasError(path, 'pointRange', `[${first}, ${end}) is not a range of the file's ${header.pointCount} points`);
+      }
+      return lasRecords(fh, header, max, first, end);
     });
   } catch (e) {
     await fh.close();
@@ -58,19 +67,19 @@ export async function openPointFile(path: string, options: OpenOptions = {}): Pr
   }
 }
 
-async function* lasRecords(fh: FileHandle, h: LasHeader, maxPoints: number): AsyncGenerator<{ count: number; data: Uint8Array }> {
+async function* lasRecords(fh: FileHandle, h: LasHeader, maxPoints: number, first: number, end: number): AsyncGenerator<{ count: number; data: Uint8Array }> {
   const rl = h.recordLength;
   const batch = Math.max(1, Math.min(maxPoints, Math.floor((256 * 1024 * 1024) / rl)));
-  let done = 0;
-  while (done < h.pointCount) {
-    const n = Math.min(batch, h.pointCount - done);
+  let done = first;
+  while (done < end) {
+    const n = Math.min(batch, end - done);
     const data = await readExact(fh, h.offsetToPointData + done * rl, n * rl, h.path, 'points', 'truncated points: file ends inside the point records');
     done += n;
     yield { count: n, data };
   }
 }
 
-type Source = (max: number, range?: [number, number]) => AsyncIterable<{ count: number; data: Uint8Array }>;
+type Source = (max: number, opts?: ReadOptions) => AsyncIterable<{ count: number; data: Uint8Array }>;
 
 function makeReader(fh: FileHandle, header: LasHeader, src: Source, lazChunks?: LazChunk[]): PointFileReader {
   let closed = false;
@@ -78,10 +87,10 @@ function makeReader(fh: FileHandle, header: LasHeader, src: Source, lazChunks?: 
   return {
     header,
     lazChunks,
-    records(opts) { check(); return src(opts?.maxPoints ?? DEFAULT_MAX, opts?.lazChunkRange); },
+    records(opts) { check(); return src(opts?.maxPoints ?? DEFAULT_MAX, opts); },
     chunks(opts) {
       check();
-      const it = src(opts?.maxPoints ?? DEFAULT_MAX, opts?.lazChunkRange);
+      const it = src(opts?.maxPoints ?? DEFAULT_MAX, opts);
       return (async function* () {
         for await (const r of it) yield decodeRecords(header, r.data, r.count);
       })();

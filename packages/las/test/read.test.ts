@@ -138,6 +138,30 @@ describe('same points in different encodings', () => {
   });
 });
 
+describe('ranges of a file, for parallel readers', () => {
+  it('pointRange parts of a LAS file concatenate to the whole; bad ranges are refused', async () => {
+    const r = await openPointFile(sharedData('pdal/autzen_trim.las'));
+    try {
+      const rl = r.header.recordLength;
+      const whole: Uint8Array[] = [];
+      for await (const b of r.records()) whole.push(b.data.subarray(0, b.count * rl));
+      const cuts = [0, 1, 33_333, 33_334, 99_999, 110_000];
+      const parts: Uint8Array[] = [];
+      for (let i = 0; i + 1 < cuts.length; i++) {
+        for await (const b of r.records({ pointRange: [cuts[i], cuts[i + 1]], maxPoints: 10_000 })) parts.push(b.data.subarray(0, b.count * rl));
+      }
+      expect(Buffer.concat(parts).equals(Buffer.concat(whole))).toBe(true);
+      expect(() => r.records({ pointRange: [5, 110_001] })).toThrow(/not a range of the file's 110000 points/);
+      expect(() => r.records({ pointRange: [7, 3] })).toThrow(/pointRange/);
+      expect(() => r.records({ lazChunkRange: [0, 1] })).toThrow(/only for LAZ/);
+    } finally { await r.close(); }
+    const z = await openPointFile(sharedData('pdal/autzen_trim.laz'));
+    try {
+      expect(() => z.records({ pointRange: [0, 10] })).toThrow(/only for uncompressed LAS/);
+    } finally { await z.close(); }
+  });
+});
+
 describe('CRS', () => {
   it('GeoTIFF EPSG codes', async () => {
     expect((await readHeader(sharedData('pdal/mvk-thin.las'))).crs).toMatchObject({ source: 'geotiff', epsg: 26995 });

@@ -2,6 +2,7 @@ import fs from 'node:fs';
 import zlib from 'node:zlib';
 import { decodeRecords, type RecordLayout, type TypedArray } from '@vantage/las';
 import { buildTree, type BuiltNode } from './build.ts';
+import { distributePart, type DistributeResult, type DistributeTask } from './distribute.ts';
 import { encodeNode } from '@vantage/codec';
 import type { NodeRecord } from '@vantage/store';
 
@@ -152,7 +153,8 @@ export function encodeNodes(layout: DatasetLayout, records: Uint8Array, count: n
 export interface ChunkTask {
   kind: 'chunk';
   key: string;
-  spillPath: string;
+  /** The chunk's records, in these files one after the other. */
+  files: { path: string; count: number }[];
   count: number;
   /** Where the root's remaining records go. */
   rootPath: string;
@@ -175,7 +177,8 @@ export interface MergeTask {
   layout: DatasetLayout;
 }
 
-export type BuildTask = ChunkTask | MergeTask;
+export type BuildTask = DistributeTask | ChunkTask | MergeTask;
+export type TaskResult<T extends BuildTask> = T extends DistributeTask ? DistributeResult : ChunkResult;
 
 /** Reads record files one after the other into one buffer. */
 function readRecords(files: { path: string; count: number }[], rl: number): { records: Uint8Array; count: number } {
@@ -214,7 +217,7 @@ function writeRootRecords(file: string, records: Uint8Array, points: Uint32Array
 export function processChunk(task: ChunkTask): ChunkResult {
   const { layout, key } = task;
   const rl = layout.recordLength;
-  const { records, count } = readRecords([{ path: task.spillPath, count: task.count }], rl);
+  const { records, count } = readRecords(task.files, rl);
   const level = key.length - 1;
   const sideBits = layout.cubeBits - level;
   const { x, y, z } = relativeCoords(records, count, rl, keyOrigin(layout, key));
@@ -259,6 +262,8 @@ export function mergeRoots(task: MergeTask): ChunkResult {
   return { key, nodes, rootPath: task.rootPath, rootCount, rootChildMask: finalRoot ? (task.childMask ?? 0) : childMask, ranges };
 }
 
-export function runTask(task: BuildTask): ChunkResult {
-  return task.kind === 'chunk' ? processChunk(task) : mergeRoots(task);
+export async function runTask<T extends BuildTask>(task: T): Promise<TaskResult<T>> {
+  const t: BuildTask = task;
+  const r = t.kind === 'distribute' ? await distributePart(t) : t.kind === 'chunk' ? processChunk(t) : mergeRoots(t);
+  return r as TaskResult<T>;
 }

@@ -1,5 +1,6 @@
 import fs from 'node:fs';
 import path from 'node:path';
+import { openPointFile, type LasHeader } from '@vantage/las';
 import type { DatasetLayout } from './chunk.ts';
 
 /**
@@ -13,6 +14,76 @@ export interface Cell {
   spillPath: string;
   buf: Uint8Array;
   fill: number;
+}
+
+/** A distributed cell: its records in spill files, to be read in this order (file order of the input). */
+export interface CellFiles {
+  key: string;
+  count: number;
+  files: { path: string; count: number }[];
+}
+
+/** Rewrites record X/Y/Z from one file's grid to the dataset's (exact when the scales agree). */
+export function regrid(records: Uint8Array, count: number, rl: number, from: Pick<LasHeader, 'scale' | 'offset'>, layout: DatasetLayout): void {
+  const dv = new DataView(records.buffer, records.byteOffset, records.byteLength);
+  for (let a = 0; a < 3; a++) {
+    const fs_ = from.scale[a], fo = from.offset[a], ts = layout.scale[a], to = layout.offset[a];
+    if (fs_ === ts && fo === to) continue;
+    for (let i = 0, p = a * 4; i < count; i++, p += rl) {
+      dv.setInt32(p, Math.round((dv.getInt32(p, true) * fs_ + fo - to) / ts), true);
+    }
+  }
+}
+
+/**
+ * One part of an input file (a range of LAS records or of LAZ chunks), read, put on the dataset's grid and
+ * distributed into its own spill files. Parts run in parallel workers; concatenating their cells in part
+ * order gives exactly what one sequential pass over the file gives.
+ */
+export interface DistributeTask {
+  kind: 'distribute';
+  file: string;
+  part: { points: [number, number] } | { lazChunks: [number, number] };
+  level: number;
+  dir: string;
+  maxBuffered: number;
+  layout: DatasetLayout;
+}
+
+export interface DistributeResult { cells: CellFiles[]; count: number }
+
+export async function distributePart(task: DistributeTask): Promise<DistributeResult> {
+  const r = await openPointFile(task.file);
+  try {
+    const h = r.header;
+    const d = new Distributor(task.layout, task.level, task.dir, task.maxBuffered);
+    let count = 0;
+    const opts = 'points' in task.part ? { pointRange: task.part.points } : { lazChunkRange: task.part.lazChunks };
+    for await (const b of r.records({ maxPoints: 1 << 18, ...opts })) {
+      regrid(b.data, b.count, h.recordLength, h, task.layout);
+      try {
+        d.add(b.data, b.count);
+      } catch (e) {
+        throw new Error(`${h.path}: ${(e as Error).message}`);
+      }
+      count += b.count;
+    }
+    return { cells: d.finish(), count };
+  } finally {
+    await r.close();
+  }
+}
+
+/** Cells of several parts joined by key, files in part order. */
+export function joinCells(parts: CellFiles[][]): CellFiles[] {
+  const byKey = new Map<string, CellFiles>();
+  for (const cells of parts) {
+    for (const c of cells) {
+      const j = byKey.get(c.key);
+      if (j) { j.count += c.count; j.files.push(...c.files); } else byKey.set(c.key, { key: c.key, count: c.count, files: [...c.files] });
+    }
+  }
+  return [...byKey.values()];
 }
 
 export class Distributor {
@@ -114,33 +185,35 @@ export class Distributor {
     c.fill = 0;
   }
 
-  finish(): Cell[] {
+  finish(): CellFiles[] {
     for (const c of this.cells.values()) {
       this.flushCell(c);
       c.buf = new Uint8Array(0);
     }
-    return [...this.cells.values()];
+    return [...this.cells.values()].map((c) => ({ key: c.key, count: c.count, files: [{ path: c.spillPath, count: c.count }] }));
   }
 }
 
 /** Splits an oversized cell into its children `levels` levels down, reading its spill file in blocks. */
-export function splitCell(layout: DatasetLayout, cell: Cell, levels: number, dir: string, maxBuffered: number, origin: [number, number, number]): Cell[] {
+export function splitCell(layout: DatasetLayout, cell: CellFiles, levels: number, dir: string, maxBuffered: number, origin: [number, number, number]): CellFiles[] {
   const level = cell.key.length - 1 + levels;
   const d = new Distributor(layout, level, dir, maxBuffered, cell.key, origin);
   const rl = layout.recordLength;
   const block = new Uint8Array(Math.max(1, Math.floor((16 << 20) / rl)) * rl);
-  const fd = fs.openSync(cell.spillPath, 'r');
-  try {
-    let pos = 0;
-    for (;;) {
-      const n = fs.readSync(fd, block, 0, block.length, pos);
-      if (n <= 0) break;
-      pos += n;
-      d.add(block, Math.floor(n / rl));
+  for (const f of cell.files) {
+    const fd = fs.openSync(f.path, 'r');
+    try {
+      let pos = 0;
+      for (;;) {
+        const n = fs.readSync(fd, block, 0, block.length, pos);
+        if (n <= 0) break;
+        pos += n;
+        d.add(block, Math.floor(n / rl));
+      }
+    } finally {
+      fs.closeSync(fd);
     }
-  } finally {
-    fs.closeSync(fd);
+    fs.rmSync(f.path);
   }
-  fs.rmSync(cell.spillPath);
   return d.finish();
 }

@@ -1,12 +1,11 @@
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
-import type { Worker } from 'node:worker_threads';
 import { openPointFile, type LasHeader, type PointFileReader } from '@vantage/las';
 import { footprintOf, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
-import { keyOrigin, runTask, updateRanges, type BuildTask, type ChunkResult, type DatasetLayout, type EncodedNode } from './chunk.ts';
-import { Distributor, splitCell, type Cell } from './distribute.ts';
-import { computeWorker, WorkerPool, workerEntry } from './pool.ts';
+import { keyOrigin, runTask, updateRanges, type BuildTask, type ChunkResult, type DatasetLayout, type EncodedNode, type TaskResult } from './chunk.ts';
+import { joinCells, splitCell, type CellFiles, type DistributeTask } from './distribute.ts';
+import { WorkerPool, workerEntry } from './pool.ts';
 
 export interface IngestProgress {
   phase: 'scan' | 'distribute' | 'split' | 'build' | 'top' | 'publish';
@@ -60,18 +59,6 @@ function sameLayout(a: LasHeader, b: LasHeader): boolean {
     JSON.stringify(a.dimensions.map((d) => [d.name, d.type])) === JSON.stringify(b.dimensions.map((d) => [d.name, d.type]));
 }
 
-/** Rewrites record X/Y/Z from one file's grid to the dataset's (exact when the scales agree). */
-function regrid(records: Uint8Array, count: number, rl: number, from: LasHeader, layout: DatasetLayout): void {
-  const dv = new DataView(records.buffer, records.byteOffset, records.byteLength);
-  for (let a = 0; a < 3; a++) {
-    const fs_ = from.scale[a], fo = from.offset[a], ts = layout.scale[a], to = layout.offset[a];
-    if (fs_ === ts && fo === to) continue;
-    for (let i = 0, p = a * 4; i < count; i++, p += rl) {
-      dv.setInt32(p, Math.round((dv.getInt32(p, true) * fs_ + fo - to) / ts), true);
-    }
-  }
-}
-
 /**
  * Builds the LOD index of one dataset from one or more LAS/LAZ files (all files become one dataset)
  * and publishes it into the store atomically.
@@ -94,7 +81,7 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
   if (!/^[a-z0-9][a-z0-9-]{0,63}$/.test(id)) throw new Error(`Invalid dataset id "${id}": use lowercase letters, digits and '-'`);
   const jobId = store.beginJob(id, files.map((f) => path.resolve(f)));
   const work = store.makeWorkDir(`ingest-${id}`);
-  let pool: WorkerPool<BuildTask, ChunkResult> | undefined;
+  let pool: WorkerPool<BuildTask, unknown> | undefined;
   try {
     const h0 = readers[0].header;
     for (const r of readers.slice(1)) {
@@ -129,37 +116,48 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     let level = 0;
     while (totalPoints / (4 ** level * occupancy) > maxChunkPoints && level < 10) level++;
     level = Math.min(level, cubeBits);
-    // Start the build workers now: loading their code overlaps with reading the input.
-    if (workers > 1 && totalPoints > maxChunkPoints) pool = new WorkerPool<BuildTask, ChunkResult>(workerEntry('worker'), workers);
+    if (workers > 1 && totalPoints > maxChunkPoints) pool = new WorkerPool<BuildTask, unknown>(workerEntry('worker'), workers);
+    const run = async <T extends BuildTask>(task: T): Promise<TaskResult<T>> => {
+      const p = (pool ??= new WorkerPool<BuildTask, unknown>(workerEntry('worker'), workers));
+      return p.run(task) as Promise<TaskResult<T>>;
+    };
+
+    // Distribution: every file in parts (ranges of records, or of LAZ chunks) that the workers read,
+    // decode and distribute into their own spill files at once; a part's size keeps the progress moving.
     const spillDir = path.join(work, 'spill');
-    const dist = new Distributor(layout, level, spillDir, maxBuffered);
-    let done = 0;
+    const parts: DistributeTask[] = [];
+    const partPoints = pool ? Math.max(1 << 18, Math.ceil(totalPoints / (workers * 4))) : Infinity;
     for (const r of readers) {
       const h = r.header;
-      const take = (data: Uint8Array, count: number): void => {
-        regrid(data, count, h.recordLength, h, layout);
-        try {
-          dist.add(data, count);
-        } catch (e) {
-          throw new Error(`${h.path}: ${(e as Error).message}`);
-        }
-        done += count;
-        progress({ phase: 'distribute', done, total: totalPoints, unit: 'points' });
-        sampleRss();
-      };
-      if (r.lazChunks && r.lazChunks.length > 1 && workers > 1) {
-        // LAZ decoding is the slow part of reading: split the chunk table between workers.
-        await decodeInParallel(h.path, r.lazChunks.length, Math.min(workers, r.lazChunks.length), take);
-      } else {
-        for await (const batch of r.records({ maxPoints: 1 << 18 })) take(batch.data, batch.count);
+      const units = r.lazChunks?.length ?? h.pointCount;
+      const n = Math.max(1, Math.min(units, Math.ceil(h.pointCount / partPoints)));
+      for (let i = 0; i < n; i++) {
+        const range: [number, number] = [Math.floor((units * i) / n), Math.floor((units * (i + 1)) / n)];
+        parts.push({
+          kind: 'distribute', file: h.path, part: r.lazChunks ? { lazChunks: range } : { points: range },
+          level, dir: path.join(spillDir, `part${parts.length}`), maxBuffered: Math.floor(maxBuffered / workers), layout,
+        });
       }
       await r.close();
     }
+    let done = 0;
+    const distributeOne = async (p: DistributeTask): Promise<CellFiles[]> => {
+      const r = await (pool ? run(p) : runTask(p));
+      done += r.count;
+      progress({ phase: 'distribute', done, total: totalPoints, unit: 'points' });
+      sampleRss();
+      return r.cells;
+    };
+    // The pool queues parts (one per worker at a time); without it they run one after the other, each
+    // holding its cell buffers, so the memory stays one part's whatever the number of files.
+    const distributed: CellFiles[][] = [];
+    if (pool) distributed.push(...await Promise.all(parts.map(distributeOne)));
+    else for (const p of parts) distributed.push(await distributeOne(p));
     if (done !== totalPoints) throw new Error(`Read ${done} points but the headers announce ${totalPoints}`);
 
     // Split cells too big for one worker.
-    let pending = dist.finish();
-    const chunks: Cell[] = [];
+    let pending = joinCells(distributed);
+    const chunks: CellFiles[] = [];
     while (pending.length) {
       const c = pending.pop()!;
       const bits = cubeBits - (c.key.length - 1);
@@ -188,14 +186,7 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
       offsetBytes += n.payload.length;
     };
     const ranges: Record<string, [number, number]> = {};
-    const useWorkers = workers > 1 && chunks.length > 1;
-    const run = async (task: BuildTask): Promise<ChunkResult> => {
-      if (useWorkers) {
-        pool ??= new WorkerPool<BuildTask, ChunkResult>(workerEntry('worker'), workers);
-        return pool.run(task);
-      }
-      return runTask(task);
-    };
+    const build = workers > 1 && chunks.length > 1 ? run : runTask;
     const take = (r: ChunkResult): void => {
       for (const n of r.nodes) writeNode(n);
       for (const [k, v] of Object.entries(r.ranges)) updateRanges(ranges, { [k]: new Float64Array(v) });
@@ -207,8 +198,8 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     let roots: ChunkResult[] = [];
     let chunksDone = 0;
     await Promise.all(chunks.map(async (c) => {
-      const r = await run({ kind: 'chunk', key: c.key, spillPath: c.spillPath, count: c.count, rootPath: path.join(rootsDir, `${c.key}.bin`), layout });
-      fs.rmSync(c.spillPath, { force: true });
+      const r = await build({ kind: 'chunk', key: c.key, files: c.files, count: c.count, rootPath: path.join(rootsDir, `${c.key}.bin`), layout });
+      for (const f of c.files) fs.rmSync(f.path, { force: true });
       take(r);
       // Keep only what the upper levels need: the node payloads are on disk already.
       roots.push({ ...r, nodes: [] });
@@ -228,7 +219,9 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
         const parent = r.key.slice(0, -1);
         groups.set(parent, [...(groups.get(parent) ?? []), r]);
       }
-      const merged = await Promise.all([...groups].map(([parent, rs]) => run({
+      // Chunks finish in any order; inputs sorted by key keep the output the same from run to run.
+      for (const rs of groups.values()) rs.sort((a, b) => (a.key < b.key ? -1 : 1));
+      const merged = await Promise.all([...groups].sort(([a], [b]) => (a < b ? -1 : 1)).map(([parent, rs]) => build({
         kind: 'merge', key: parent, inputs: rs.map((r) => ({ path: r.rootPath, count: r.rootCount })),
         rootPath: path.join(rootsDir, `${parent}.bin`), children: rs.map((r) => ({ key: r.key, childMask: r.rootChildMask })), layout,
       })));
@@ -237,7 +230,7 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
       roots = [...next, ...merged.map((m) => ({ ...m, nodes: [] }))];
     }
     const root = roots[0];
-    take(await run({
+    take(await build({
       kind: 'merge', key: 'r', inputs: [{ path: root.rootPath, count: root.rootCount }], rootPath: path.join(rootsDir, 'final.bin'),
       children: [], childMask: root.rootChildMask, layout,
     }));
@@ -305,31 +298,3 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
   }
 }
 
-/** Decodes a LAZ file's chunks in `n` workers, handing each batch of records to `take` as it arrives. */
-async function decodeInParallel(file: string, chunkCount: number, n: number, take: (data: Uint8Array, count: number) => void): Promise<void> {
-  const workers: Worker[] = [];
-  try {
-    await Promise.all(Array.from({ length: n }, (_, i) => new Promise<void>((resolve, reject) => {
-      const w = computeWorker(workerEntry('decode-worker'));
-      workers.push(w);
-      // Contiguous ranges keep each worker's output in file order.
-      const range: [number, number] = [Math.floor((chunkCount * i) / n), Math.floor((chunkCount * (i + 1)) / n)];
-      w.on('message', (m: { type: 'batch'; count: number; data: Uint8Array } | { type: 'done' } | { type: 'error'; error: string }) => {
-        if (m.type === 'batch') {
-          try {
-            take(m.data, m.count);
-            w.postMessage({ type: 'ack' });
-          } catch (e) {
-            reject(e);
-          }
-        } else if (m.type === 'done') resolve();
-        else reject(new Error(m.error));
-      });
-      w.on('error', reject);
-      w.on('exit', (code) => { if (code) reject(new Error(`LAZ decode worker exited with code ${code}`)); });
-      w.postMessage({ type: 'decode', file, range, window: 4 });
-    })));
-  } finally {
-    await Promise.all(workers.map((w) => w.terminate()));
-  }
-}

@@ -11,7 +11,7 @@ const SOURCE_DIRS = ['.', '../../las/src', '../../laz-encode/src', '../../codec/
  * Entry file of a worker: the bundle from scripts/build.mjs when it is newer than every
  * source it contains, else a small .mjs that loads the TypeScript through tsx (slower to start).
  */
-export function workerEntry(name: 'worker' | 'decode-worker'): URL {
+export function workerEntry(name: 'worker'): URL {
   const bundle = path.join(here, '../dist', `${name}.mjs`);
   try {
     const built = fs.statSync(bundle).mtimeMs;
@@ -20,7 +20,7 @@ export function workerEntry(name: 'worker' | 'decode-worker'): URL {
   } catch {
     // no bundle: fall through to the TypeScript entry
   }
-  return new URL(name === 'worker' ? './worker-entry.mjs' : './decode-entry.mjs', import.meta.url);
+  return new URL('./worker-entry.mjs', import.meta.url);
 }
 
 /**
@@ -29,9 +29,11 @@ export function workerEntry(name: 'worker' | 'decode-worker'): URL {
  * it and 5.4–6.8 s without (2 cores, alternating runs). V8 reads the flag when an isolate is created,
  * so it applies to the workers started from now on, not to the main thread.
  */
-export function computeWorker(entry: URL, options?: WorkerOptions): Worker {
+function computeWorker(entry: URL, options?: WorkerOptions): Worker {
   v8.setFlagsFromString('--no-concurrent-recompilation');
-  return new Worker(entry, options);
+  // Not the parent's `--import tsx` and the like: the entry brings its own loader if it needs one, and
+  // running the parent's loader hooks for a bundle cost 0.3 s per worker start.
+  return new Worker(entry, { execArgv: [], ...options });
 }
 
 /** A fixed pool of worker threads; the entry is a small .mjs that loads the TypeScript worker through tsx. */

@@ -9,10 +9,10 @@ v8.setFlagsFromString('--expose-gc');
 const gc = vm.runInNewContext('gc') as () => void;
 
 // One task at a time; payloads go back as transferables.
-parentPort!.on('message', (msg: { id: number; task: BuildTask }) => {
+parentPort!.on('message', async (msg: { id: number; task: BuildTask }) => {
   try {
-    const r = runTask(msg.task);
-    const transfer = r.nodes.map((n) => n.payload.buffer as ArrayBuffer);
+    const r = await runTask(msg.task);
+    const transfer = 'nodes' in r ? r.nodes.map((n) => n.payload.buffer as ArrayBuffer) : [];
     parentPort!.postMessage({ id: msg.id, result: r }, transfer);
   } catch (e) {
     parentPort!.postMessage({ id: msg.id, error: (e as Error).stack ?? String(e) });
