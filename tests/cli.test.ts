@@ -93,6 +93,21 @@ describe('vantage CLI', () => {
     expect(vantage('datasets', path.join(tmp, 'no-store')).stderr).toMatch(/No Vantage store/);
   });
 
+  it('a file whose points contradict its header fails the ingest clearly, also when the workers read it', () => {
+    // Max X at min X + 1 m: the decoded points lie outside the header bounds. A small --memory makes the
+    // ingest use its worker pool, so the error crosses a thread.
+    const bad = path.join(tmp, 'bad-bounds.laz');
+    const b = fs.readFileSync(sharedData('pdal/las_with_several_extra_byte_bloc.laz'));
+    b.writeDoubleLE(b.readDoubleLE(187) + 1, 179);
+    fs.writeFileSync(bad, b);
+    const store = path.join(tmp, 'bad-bounds-store');
+    const r = vantage('ingest', bad, '--into', store, '--memory', '24M');
+    expect(r.code).toBe(1);
+    expect(r.stderr).toMatch(/bad-bounds\.laz: laz chunk \d+: corrupt LAZ chunk: .* outside the header bounds/);
+    expect(r.stderr).not.toMatch(/\n\s+at /); // no stack trace
+    expect(JSON.parse(vantage('datasets', store, '--json').stdout).datasets).toEqual([]);
+  });
+
   it('generate → info → ingest → datasets, with two epochs and the change list', () => {
     const out = path.join(tmp, 'scene.laz');
     const g = json('generate', '--points', '1M', '--epochs', '2', '--seed', '7', '--out', out);

@@ -48,11 +48,15 @@ export class WorkerPool<T, R> {
   constructor(entry: URL, size: number) {
     for (let i = 0; i < size; i++) {
       const w = computeWorker(entry);
-      w.on('message', (m: { id: number; result?: R; error?: string }) => {
+      w.on('message', (m: { id: number; result?: R; error?: string; stack?: string }) => {
         const p = this.pending.get(m.id);
         if (!p) return;
         this.pending.delete(m.id);
-        if (m.error) p.reject(new Error(m.error)); else p.resolve(m.result as R);
+        if (m.error !== undefined) {
+          const e = new Error(m.error);
+          if (m.stack) e.stack = m.stack;
+          p.reject(e);
+        } else p.resolve(m.result as R);
         this.release(w);
       });
       w.on('error', (e) => this.fail(w, e));

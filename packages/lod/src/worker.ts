@@ -15,7 +15,8 @@ parentPort!.on('message', async (msg: { id: number; task: BuildTask }) => {
     const transfer = 'nodes' in r ? r.nodes.map((n) => n.payload.buffer as ArrayBuffer) : [];
     parentPort!.postMessage({ id: msg.id, result: r }, transfer);
   } catch (e) {
-    parentPort!.postMessage({ id: msg.id, error: (e as Error).stack ?? String(e) });
+    // The message is what users see (a bad file's name, field and problem); the stack only for debugging.
+    parentPort!.postMessage({ id: msg.id, error: (e as Error).message ?? String(e), stack: (e as Error).stack });
   }
   if (!process.env.VANTAGE_NO_GC) gc();
 });
