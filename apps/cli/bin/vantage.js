@@ -7,7 +7,7 @@ import { register } from 'tsx/esm/api';
 // once serialises the threads on the kernel's mm lock (measured: 8x slower with two workers). Keeping
 // blocks up to 32 MiB on the heap lets freed memory be reused. The setting must exist at process start.
 // V8's background optimising compiler starves when ingest keeps both cores busy (hot loops then run
-// unoptimised; measured 25-30 % slower): optimise on the thread that runs the code instead.
+// unoptimised; ingest measured 19-25 % slower): optimise on the thread that runs the code instead.
 if (!process.env.MALLOC_MMAP_THRESHOLD_ && process.platform === 'linux') {
   const r = spawnSync(process.execPath, [...process.execArgv, '--no-concurrent-recompilation', ...process.argv.slice(1)], {
     stdio: 'inherit',
