@@ -106,7 +106,7 @@ describe('datasets', () => {
     const m = meta('scene');
     expect(d.id).toBe('scene');
     expect(d.version).toBe(version('scene'));
-    expect(d.codec).toBe('vpc1+br');
+    expect(d.codec).toBe('vpc2+br');
     expect(d.gridSize).toBe(32);
     expect(d.scale).toEqual(m.scale);
     expect(d.offset).toEqual(m.offset);
@@ -205,7 +205,7 @@ describe('node payloads', () => {
         }
         expect(r.status).toBe(200);
         expect(r.headers['content-encoding']).toBe('br');
-        expect(r.headers['content-type']).toBe('application/vnd.vantage.vpc1');
+        expect(r.headers['content-type']).toBe('application/vnd.vantage.vpc2');
         expect(Number(r.headers['content-length'])).toBe(n.byteSize);
         const chunk = decodeNode(zlib.brotliDecompressSync(r.body));
         expect(chunk.count).toBe(n.numPoints);
@@ -240,7 +240,7 @@ describe('node payloads', () => {
         expect(r.headers.etag).toBe(`"${version('scene')}-${n.key}"`);
         expect(r.headers['cache-control']).toBe('public, max-age=31536000, immutable');
         expect(r.headers.vary).toBe('Accept-Encoding');
-        expect(r.headers['content-type']).toBe('application/vnd.vantage.vpc1');
+        expect(r.headers['content-type']).toBe('application/vnd.vantage.vpc2');
       }
       for (const inm of [br.headers.etag!, `W/${br.headers.etag}`, `"other", ${br.headers.etag}`, '*']) {
         const nm = await get(url, { 'accept-encoding': 'br', 'if-none-match': inm });

@@ -195,7 +195,7 @@ http {
   uwsgi_temp_path ${prefix}/tmp-uwsgi;
   scgi_temp_path ${prefix}/tmp-scgi;
   types { }
-  default_type application/vnd.vantage.vpc1;
+  default_type application/vnd.vantage.vpc2;
   server {
     listen 127.0.0.1:${nginxPort};
     root ${webroot};

@@ -1,18 +1,27 @@
 /**
- * Node payload codec ("vpc1"). Environment-neutral (Node and browsers): no compression here,
- * the caller compresses the bytes (brotli at ingest; served as Content-Encoding: br, which browsers decode natively).
+ * Node payload codec ("vpc2"; "vpc1" payloads of older stores still decode). Environment-neutral
+ * (Node and browsers): no compression here, the caller compresses the bytes (brotli at ingest; served as
+ * Content-Encoding: br, which browsers decode natively).
  *
  * Layout (little endian):
- *   magic 'VPC1' | u32 count | u32 columnCount | per column: u8 nameLen, name, u8 type, u8 transform, u32 byteLength | column bytes…
+ *   magic 'VPC2' | u32 count | u32 columnCount |
+ *   per column: u8 nameLen, name, u8 type, u8 transform, u8 ref, u8 constPlanes, u32 byteLength | column bytes…
+ * A column's bytes are its byte planes: one byte for each plane whose bytes are all equal (bit b of
+ * constPlanes), then `count` bytes for each other plane, in plane order. (vpc1: no ref, no constPlanes.)
  * Positions are the dataset's integer grid coordinates. Points are stored in acquisition order
  * (input order, which for LiDAR is GPS time), so neighbouring records are neighbouring pulses: each integer
- * column is delta coded when that lowers its entropy, times always; every column is split into byte planes
- * so the compressor sees the slow-changing high bytes together.
+ * column is delta coded when that lowers its entropy, times always; a byte plane with one value is stored once;
+ * red, blue and NIR are stored as differences from green when that is cheaper (colour channels move
+ * together); every column is split into byte planes so the compressor sees the slow-changing high bytes together.
  */
 import type { PointChunk, ScalarType, TypedArray } from '@vantage/las/types';
 import { allocArray, SCALAR_SIZE } from '@vantage/las/types';
 
-const MAGIC = 0x31435056; // 'VPC1'
+const MAGIC_V1 = 0x31435056; // 'VPC1'
+const MAGIC = 0x32435056; // 'VPC2'
+const NO_REF = 0xff;
+/** Columns coded as differences from `green` when that lowers their entropy. */
+const COLOUR_REF: Record<string, string> = { red: 'green', blue: 'green', nir: 'green' };
 const TYPES: ScalarType[] = ['u8', 'i8', 'u16', 'i16', 'u32', 'i32', 'u64', 'i64', 'f32', 'f64'];
 
 /** Column transforms. */
@@ -188,40 +197,139 @@ function planeEntropy(bytes: Uint8Array, size: number, n: number): number {
   return bits;
 }
 
-/** Chooses raw or delta coding for an integer column, whichever has the lower byte-plane entropy. */
-function chooseTransform(name: string, a: TypedArray, type: ScalarType): { transform: number; encoded: TypedArray } {
+/** Bit b set: byte b of every element equals byte b of the first (one pass through a wide view). */
+function constantPlanes(bytes: Uint8Array, size: number, n: number): number {
+  if (n === 0) return (1 << size) - 1;
+  let acc = 0, acc2 = 0;
+  if (size === 1) {
+    const c = bytes[0];
+    for (let i = 1; i < n; i++) acc |= bytes[i] ^ c;
+  } else if (size === 2 && bytes.byteOffset % 2 === 0) {
+    const v = new Uint16Array(bytes.buffer, bytes.byteOffset, n); const c = v[0];
+    for (let i = 1; i < n; i++) acc |= v[i] ^ c;
+  } else if ((size === 4 || size === 8) && bytes.byteOffset % 4 === 0) {
+    const w = size >> 2;
+    const v = new Uint32Array(bytes.buffer, bytes.byteOffset, n * w);
+    const c = v[0];
+    if (w === 1) for (let i = 1; i < n; i++) acc |= v[i] ^ c;
+    else { const c2 = v[1]; for (let i = 2; i < 2 * n; i += 2) { acc |= v[i] ^ c; acc2 |= v[i + 1] ^ c2; } }
+  } else {
+    let mask = 0;
+    for (let b = 0; b < size; b++) {
+      let same = true;
+      for (let i = size + b; i < n * size; i += size) if (bytes[i] !== bytes[b]) { same = false; break; }
+      if (same) mask |= 1 << b;
+    }
+    return mask;
+  }
+  let mask = 0;
+  for (let b = 0; b < size; b++) {
+    const byte = b < 4 ? (acc >>> (8 * b)) & 255 : (acc2 >>> (8 * (b - 4))) & 255;
+    if (byte === 0) mask |= 1 << b;
+  }
+  return mask;
+}
+
+const popcount = (m: number): number => { let c = 0; for (; m; m &= m - 1) c++; return c; };
+
+/** a − b, wrapping in the width of a (same-typed 8/16/32-bit integer columns). */
+function subtract(a: TypedArray, b: TypedArray, type: ScalarType): TypedArray {
+  const n = a.length;
+  const out = allocArray(type, n);
+  if (SCALAR_SIZE[type] === 2) {
+    const x = a as Uint16Array, y = b as Uint16Array, o = out as Uint16Array;
+    for (let i = 0; i < n; i++) o[i] = x[i] - y[i];
+  } else if (SCALAR_SIZE[type] === 1) {
+    const x = a as Uint8Array, y = b as Uint8Array, o = out as Uint8Array;
+    for (let i = 0; i < n; i++) o[i] = x[i] - y[i];
+  } else {
+    const x = a as Int32Array, y = b as Int32Array, o = out as Int32Array;
+    for (let i = 0; i < n; i++) o[i] = x[i] - y[i];
+  }
+  return out;
+}
+
+function add(a: TypedArray, b: TypedArray, type: ScalarType): TypedArray {
+  const n = a.length;
+  const out = allocArray(type, n);
+  if (SCALAR_SIZE[type] === 2) {
+    const x = a as Uint16Array, y = b as Uint16Array, o = out as Uint16Array;
+    for (let i = 0; i < n; i++) o[i] = x[i] + y[i];
+  } else if (SCALAR_SIZE[type] === 1) {
+    const x = a as Uint8Array, y = b as Uint8Array, o = out as Uint8Array;
+    for (let i = 0; i < n; i++) o[i] = x[i] + y[i];
+  } else {
+    const x = a as Int32Array, y = b as Int32Array, o = out as Int32Array;
+    for (let i = 0; i < n; i++) o[i] = x[i] + y[i];
+  }
+  return out;
+}
+
+const isSmallInt = (t: ScalarType): boolean => t !== 'f32' && t !== 'f64' && t !== 'u64' && t !== 'i64';
+
+interface Coded { transform: number; encoded: TypedArray; ref?: TypedArray }
+
+/**
+ * Chooses the coding of a column: raw for a single value; else raw or delta, of the values or (with a
+ * reference column) of their differences from it, whichever has the lowest byte-plane entropy.
+ */
+function chooseTransform(name: string, a: TypedArray, type: ScalarType, ref?: TypedArray): Coded {
+  const size = SCALAR_SIZE[type];
+  if (constantPlanes(asBytes(a), size, a.length) === (1 << size) - 1) return { transform: RAW, encoded: a };
   if (name === 'gpsTime' || type === 'u64' || type === 'i64') {
     return type === 'f64' || type === 'u64' || type === 'i64' ? { transform: DELTA64, encoded: delta64Encode(a) } : { transform: RAW, encoded: a };
   }
-  if (type === 'f32' || type === 'f64' || a.length < 2) return { transform: RAW, encoded: a };
-  const size = SCALAR_SIZE[type];
+  if (!isSmallInt(type) || a.length < 2) return { transform: RAW, encoded: a };
   // A contiguous sample is enough to tell which coding wins.
   const m = Math.min(a.length, 2048);
-  const rawBits = planeEntropy(asBytes(a), size, m);
-  const deltaBits = planeEntropy(asBytes(deltaEncode(a, type, m)), size, m);
-  return deltaBits < rawBits * 0.97 ? { transform: DELTA, encoded: deltaEncode(a, type) } : { transform: RAW, encoded: a };
+  const sample = a.subarray(0, m) as TypedArray;
+  const cands: { bits: number; transform: number; useRef: boolean }[] = [
+    { bits: planeEntropy(asBytes(sample), size, m) * 0.97, transform: RAW, useRef: false },
+    { bits: planeEntropy(asBytes(deltaEncode(sample, type, m)), size, m), transform: DELTA, useRef: false },
+  ];
+  let best = cands[0].bits <= cands[1].bits ? cands[0] : cands[1];
+  if (ref) {
+    // The reference has to earn its keep (3 %), so unrelated channels stay as they are.
+    const diff = subtract(sample, ref.subarray(0, m) as TypedArray, type);
+    const raw = planeEntropy(asBytes(diff), size, m) * 0.97;
+    const delta = planeEntropy(asBytes(deltaEncode(diff, type, m)), size, m);
+    const c = raw <= delta ? { bits: raw, transform: RAW, useRef: true } : { bits: delta, transform: DELTA, useRef: true };
+    if (c.bits < best.bits * 0.97) best = c;
+  }
+  const src = best.useRef ? subtract(a, ref!, type) : a;
+  return { transform: best.transform, encoded: best.transform === DELTA ? deltaEncode(src, type) : src, ref: best.useRef ? ref : undefined };
 }
 
 /** Encodes columns into one uncompressed, compressor-friendly buffer. */
 export function encodeNode(cols: NodeColumns): Uint8Array {
   const n = cols.count;
-  const entries: { name: string; type: ScalarType; transform: number; data: Uint8Array; size: number }[] = [];
-  const add = (name: string, arr: TypedArray): void => {
+  const entries: { name: string; type: ScalarType; transform: number; ref: number; data: Uint8Array; size: number; planes: number; length: number }[] = [];
+  const columns: [string, TypedArray][] = [['X', cols.X], ['Y', cols.Y], ['Z', cols.Z], ...Object.entries(cols.attributes)];
+  const index = new Map(columns.map(([name], i) => [name, i]));
+  for (const [name, arr] of columns) {
     if (arr.length < n) throw new Error(`Column ${name} has ${arr.length} values for ${n} points`);
-    const a = arr.length === n ? arr : (arr.subarray(0, n) as TypedArray);
+  }
+  const view = (arr: TypedArray): TypedArray => (arr.length === n ? arr : (arr.subarray(0, n) as TypedArray));
+  for (const [name, arr] of columns) {
+    const a = view(arr);
     const type = typeOf(a);
-    const { transform, encoded } = chooseTransform(name, a, type);
-    entries.push({ name, type, transform, data: asBytes(encoded), size: SCALAR_SIZE[type] });
-  };
-  add('X', cols.X); add('Y', cols.Y); add('Z', cols.Z);
-  for (const [name, arr] of Object.entries(cols.attributes)) add(name, arr);
+    const refName = COLOUR_REF[name];
+    const refIdx = refName === undefined ? undefined : index.get(refName);
+    // A reference is itself never coded against another column, so decoding needs one pass.
+    const refArr = refIdx !== undefined && typeOf(view(columns[refIdx][1])) === type && isSmallInt(type) ? view(columns[refIdx][1]) : undefined;
+    const { transform, encoded, ref } = chooseTransform(name, a, type, refArr);
+    const size = transform === DELTA64 ? 8 : SCALAR_SIZE[type]; // 64-bit deltas are u32 pairs: 8-byte elements
+    const data = asBytes(encoded);
+    const planes = constantPlanes(data, size, n);
+    entries.push({ name, type, transform, ref: ref ? refIdx! : NO_REF, data, size, planes, length: popcount(planes) + (size - popcount(planes)) * n });
+  }
 
   const enc = new TextEncoder();
   const names = entries.map((e) => enc.encode(e.name));
   let headerSize = 12;
-  for (const nm of names) headerSize += 1 + nm.length + 1 + 1 + 4;
+  for (const nm of names) headerSize += 1 + nm.length + 1 + 1 + 1 + 1 + 4;
   let total = headerSize;
-  for (const e of entries) total += e.data.length;
+  for (const e of entries) total += e.length;
   const out = new Uint8Array(total);
   const dv = new DataView(out.buffer);
   dv.setUint32(0, MAGIC, true);
@@ -230,40 +338,73 @@ export function encodeNode(cols: NodeColumns): Uint8Array {
   let p = 12;
   entries.forEach((e, i) => {
     out[p++] = names[i].length; out.set(names[i], p); p += names[i].length;
-    out[p++] = TYPES.indexOf(e.type); out[p++] = e.transform;
-    dv.setUint32(p, e.data.length, true); p += 4;
+    out[p++] = TYPES.indexOf(e.type); out[p++] = e.transform; out[p++] = e.ref; out[p++] = e.planes;
+    dv.setUint32(p, e.length, true); p += 4;
   });
+  let scratch = new Uint8Array(0);
   for (const e of entries) {
-    // 64-bit deltas are stored as u32 pairs: shuffle as 8-byte elements.
-    shuffle(e.data, e.transform === DELTA64 ? 8 : e.size, n, out, p);
-    p += e.data.length;
+    const full = (1 << e.size) - 1;
+    if (e.planes === 0) { shuffle(e.data, e.size, n, out, p); p += e.length; continue; }
+    for (let b = 0; b < e.size; b++) if (e.planes & (1 << b)) out[p++] = e.data[b];
+    if (e.planes === full) continue;
+    if (scratch.length < e.data.length) scratch = new Uint8Array(e.data.length);
+    shuffle(e.data, e.size, n, scratch, 0);
+    for (let b = 0; b < e.size; b++) {
+      if (e.planes & (1 << b)) continue;
+      out.set(scratch.subarray(b * n, (b + 1) * n), p); p += n;
+    }
   }
   return out;
 }
 
 export function decodeNode(buf: Uint8Array): PointChunk {
   const dv = new DataView(buf.buffer, buf.byteOffset, buf.byteLength);
-  if (buf.byteLength < 12 || dv.getUint32(0, true) !== MAGIC) throw new Error('Not a Vantage node payload (bad magic)');
+  const magic = buf.byteLength >= 12 ? dv.getUint32(0, true) : 0;
+  if (magic !== MAGIC && magic !== MAGIC_V1) throw new Error('Not a Vantage node payload (bad magic)');
+  const v2 = magic === MAGIC;
   const n = dv.getUint32(4, true);
   const m = dv.getUint32(8, true);
   const dec = new TextDecoder();
-  const heads: { name: string; type: ScalarType; transform: number; len: number }[] = [];
+  const heads: { name: string; type: ScalarType; transform: number; ref: number; planes: number; len: number }[] = [];
   let p = 12;
   for (let i = 0; i < m; i++) {
+    if (p + 1 > buf.byteLength) throw new Error('Corrupt node payload: header truncated');
     const l = buf[p++];
+    if (p + l + (v2 ? 8 : 6) > buf.byteLength) throw new Error('Corrupt node payload: header truncated');
     const name = dec.decode(buf.subarray(p, p + l)); p += l;
     const type = TYPES[buf[p++]];
     const transform = buf[p++];
+    const ref = v2 ? buf[p++] : NO_REF;
+    const planes = v2 ? buf[p++] : 0;
     const len = dv.getUint32(p, true); p += 4;
-    if (!type || len !== n * SCALAR_SIZE[type]) throw new Error(`Corrupt node payload: column ${name}`);
-    heads.push({ name, type, transform, len });
+    const size = type === undefined ? 0 : transform === DELTA64 ? 8 : SCALAR_SIZE[type];
+    const c = popcount(planes);
+    const want = type === undefined || planes >> size ? -1 : c + (size - c) * n;
+    if (len !== want || transform > DELTA64 || (ref !== NO_REF && ref >= m)) throw new Error(`Corrupt node payload: column ${name}`);
+    heads.push({ name, type, transform, ref, planes, len });
   }
-  const cols: Record<string, TypedArray> = {};
+  for (const h of heads) {
+    const r = heads[h.ref];
+    if (r && (r.ref !== NO_REF || r.type !== h.type || !isSmallInt(h.type))) throw new Error(`Corrupt node payload: column ${h.name} refers to ${r.name}`);
+  }
+  const decoded: TypedArray[] = [];
   for (const h of heads) {
     if (p + h.len > buf.byteLength) throw new Error(`Corrupt node payload: column ${h.name} truncated`);
-    const size = SCALAR_SIZE[h.type];
-    const raw = new Uint8Array(h.len);
-    unshuffle(buf, p, h.transform === DELTA64 ? 8 : size, n, raw);
+    const size = h.transform === DELTA64 ? 8 : SCALAR_SIZE[h.type];
+    const raw = new Uint8Array(n * SCALAR_SIZE[h.type]);
+    if (h.planes === 0) {
+      unshuffle(buf, p, size, n, raw);
+    } else {
+      // Expand to full planes (constant ones filled), then interleave as usual.
+      const planesBuf = new Uint8Array(size * n);
+      let q = p;
+      for (let b = 0; b < size; b++) if (h.planes & (1 << b)) planesBuf.fill(buf[q++], b * n, (b + 1) * n);
+      for (let b = 0; b < size; b++) {
+        if (h.planes & (1 << b)) continue;
+        planesBuf.set(buf.subarray(q, q + n), b * n); q += n;
+      }
+      unshuffle(planesBuf, 0, size, n, raw);
+    }
     p += h.len;
     let arr: TypedArray;
     if (h.transform === DELTA) {
@@ -276,8 +417,10 @@ export function decodeNode(buf: Uint8Array): PointChunk {
       arr = allocArray(h.type, n);
       asBytes(arr).set(raw);
     }
-    cols[h.name] = arr;
+    decoded.push(arr);
   }
+  const cols: Record<string, TypedArray> = {};
+  heads.forEach((h, i) => { cols[h.name] = h.ref === NO_REF ? decoded[i] : add(decoded[i], decoded[h.ref], h.type); });
   const { X, Y, Z, ...attributes } = cols;
   return { count: n, X: X as Int32Array, Y: Y as Int32Array, Z: Z as Int32Array, attributes };
 }

@@ -41,6 +41,43 @@ interface Work {
   end: number;
   children: Work[];
   childMask: number;
+  /** Which of the two array sets holds this node's range. */
+  buf: number;
+  /** Points per octant at bit `bits - 1` (valid while the node is unsplit). */
+  counts: Int32Array;
+}
+
+function octants(x: Int32Array, y: Int32Array, z: Int32Array, oct: Uint8Array, start: number, end: number, b: number, counts: Int32Array): void {
+  for (let i = start; i < end; i++) {
+    const o = (((x[i] >> b) & 1) << 2) | (((y[i] >> b) & 1) << 1) | ((z[i] >> b) & 1);
+    oct[i] = o;
+    counts[o]++;
+  }
+}
+
+/** Stable counting-sort scatter of [start, end) from set `from` into the other, counting octants at bit nb. */
+function scatter(
+  from: number, px: Int32Array[], py: Int32Array[], pz: Int32Array[], pp: Uint32Array[], po: Uint8Array[],
+  start: number, end: number, nb: number, offs: Int32Array, next: Int32Array,
+): void {
+  const sx = px[from], sy = py[from], sz = pz[from], sp = pp[from], so = po[from];
+  const dx = px[1 - from], dy = py[1 - from], dz = pz[1 - from], dp = pp[1 - from], dO = po[1 - from];
+  if (nb < 0) {
+    for (let i = start; i < end; i++) {
+      const d = offs[so[i]]++;
+      dx[d] = sx[i]; dy[d] = sy[i]; dz[d] = sz[i]; dp[d] = sp[i];
+    }
+    return;
+  }
+  for (let i = start; i < end; i++) {
+    const o = so[i];
+    const d = offs[o]++;
+    const xi = sx[i], yi = sy[i], zi = sz[i];
+    dx[d] = xi; dy[d] = yi; dz[d] = zi; dp[d] = sp[i];
+    const o2 = (((xi >> nb) & 1) << 2) | (((yi >> nb) & 1) << 1) | ((zi >> nb) & 1);
+    dO[d] = o2;
+    next[(o << 3) | o2]++;
+  }
 }
 
 /**
@@ -56,50 +93,52 @@ function gridScratch(g: number): { best: Int32Array; bestD: Float64Array } {
 
 export function buildTree(input: TreeInput): BuiltNode[] {
   const { count } = input;
-  // Coordinates travel with the permutation, so every pass reads memory in order.
-  const x = input.x.slice(0, count);
-  const y = input.y.slice(0, count);
-  const z = input.z.slice(0, count);
-  const perm = new Uint32Array(count);
-  for (let i = 0; i < count; i++) perm[i] = i;
-  const tp = new Uint32Array(count);
-  const tx = new Int32Array(count), ty = new Int32Array(count), tz = new Int32Array(count);
-  const counts = new Int32Array(8);
-  const oct = new Uint8Array(count);
+  // Coordinates travel with the permutation, so every pass reads memory in order. Two sets of arrays:
+  // a split scatters a node's range from the set holding it into the other one (no copy back), and
+  // counts the octants of the next level on the way, so each level costs one pass over its points.
+  const px = [input.x.slice(0, count), new Int32Array(count)];
+  const py = [input.y.slice(0, count), new Int32Array(count)];
+  const pz = [input.z.slice(0, count), new Int32Array(count)];
+  const pp = [new Uint32Array(count), new Uint32Array(count)];
+  const po = [new Uint8Array(count), new Uint8Array(count)]; // octant of each point at its node's split bit
+  for (let i = 0; i < count; i++) pp[0][i] = i;
 
-  const root: Work = { key: input.rootKey, level: input.rootLevel, bits: input.sideBits, start: 0, end: count, children: [], childMask: 0 };
+  const root: Work = { key: input.rootKey, level: input.rootLevel, bits: input.sideBits, start: 0, end: count, children: [], childMask: 0, buf: 0, counts: new Int32Array(8) };
+  if (root.bits > 0) octants(px[0], py[0], pz[0], po[0], 0, count, root.bits - 1, root.counts);
+  const leaves: Work[] = [];
   const stack: Work[] = [root];
   while (stack.length) {
     const w = stack.pop()!;
     const n = w.end - w.start;
-    if (w.bits <= 0 || !input.shouldSplit(w.key, n, w.bits)) continue;
+    if (w.bits <= 0 || !input.shouldSplit(w.key, n, w.bits)) { leaves.push(w); continue; }
     const b = w.bits - 1;
-    counts.fill(0);
-    for (let i = w.start; i < w.end; i++) {
-      const o = (((x[i] >> b) & 1) << 2) | (((y[i] >> b) & 1) << 1) | ((z[i] >> b) & 1);
-      oct[i] = o;
-      counts[o]++;
-    }
+    const counts = w.counts;
     const offs = new Int32Array(8);
     let acc = w.start;
     for (let o = 0; o < 8; o++) { offs[o] = acc; acc += counts[o]; }
     const starts = offs.slice();
-    for (let i = w.start; i < w.end; i++) {
-      const d = offs[oct[i]]++;
-      tp[d] = perm[i]; tx[d] = x[i]; ty[d] = y[i]; tz[d] = z[i];
-    }
-    perm.set(tp.subarray(w.start, w.end), w.start);
-    x.set(tx.subarray(w.start, w.end), w.start);
-    y.set(ty.subarray(w.start, w.end), w.start);
-    z.set(tz.subarray(w.start, w.end), w.start);
+    const next = new Int32Array(64); // [child octant * 8 + octant at bit b - 1]
+    scatter(w.buf, px, py, pz, pp, po, w.start, w.end, b - 1, offs, next);
     for (let o = 0; o < 8; o++) {
       if (!counts[o]) continue;
-      const c: Work = { key: w.key + o, level: w.level + 1, bits: b, start: starts[o], end: starts[o] + counts[o], children: [], childMask: 0 };
+      const c: Work = {
+        key: w.key + o, level: w.level + 1, bits: b, start: starts[o], end: starts[o] + counts[o], children: [], childMask: 0,
+        buf: 1 - w.buf, counts: next.subarray(o * 8, o * 8 + 8),
+      };
       w.children.push(c);
       w.childMask |= 1 << o;
       stack.push(c);
     }
   }
+  // Bring every leaf's range into the first set, where the sampling below reads positions.
+  for (const w of leaves) {
+    if (w.buf === 0) continue;
+    px[0].set(px[1].subarray(w.start, w.end), w.start);
+    py[0].set(py[1].subarray(w.start, w.end), w.start);
+    pz[0].set(pz[1].subarray(w.start, w.end), w.start);
+    pp[0].set(pp[1].subarray(w.start, w.end), w.start);
+  }
+  const x = px[0], y = py[0], z = pz[0], perm = pp[0];
 
   const post: Work[] = [];
   const order: Work[] = [root];

@@ -278,7 +278,7 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
       bytes: offsetBytes, min: min as [number, number, number], max: max as [number, number, number],
       scale, offset, cubeMin: imin, cubeBits, gridSize, dimensions: dims,
       crs: { ...h0.crs, ...(fp.note && h0.crs.source !== 'none' ? { warning: [h0.crs.warning, fp.note].filter(Boolean).join('; ') } : {}) },
-      pointFormat: h0.pointFormat, codec: 'vpc1+br',
+      pointFormat: h0.pointFormat, codec: 'vpc2+br',
       frame: fp.frame, footprint: fp.footprint, quadKey: quadKeyFor(fp.frame, fp.footprint),
       createdAt: new Date().toISOString(), dir: `${id}@${jobId}`,
     };

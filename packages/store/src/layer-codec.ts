@@ -6,7 +6,7 @@
  *   magic 'VPL1' | u32 count | u32 columnCount |
  *   per column: u8 nameLen, name (UTF-8), u8 type, u32 byteOffset, u32 byteLength |
  *   zero padding | column bytes…
- * `type` uses the codes of vpc1 (0 u8, 1 i8, 2 u16, 3 i16, 4 u32, 5 i32, 8 f32, 9 f64; 64-bit integers are
+ * `type` uses the type codes of the node codec (0 u8, 1 i8, 2 u16, 3 i16, 4 u32, 5 i32, 8 f32, 9 f64; 64-bit integers are
  * not allowed in layers). `byteOffset` counts from the start of the payload and is a multiple of 8, so a
  * decoder can view each column in place; `byteLength` = count × the type's size. Values are raw: point i of
  * the node (in the node's stored order, the order of `decodeNode`) is element i of every column. Points

@@ -1,6 +1,6 @@
 export {
   createTileRouter, apiErrorHandler, TILE_API_DOC, datasetDetail, datasetSummary, layerSummary, versionOf,
-  DATASET_ID_RE, NODE_KEY_RE, VERSION_RE, NODE_CONTENT_TYPE, LAYER_NAME_RE, LAYER_CONTENT_TYPE,
+  DATASET_ID_RE, NODE_KEY_RE, VERSION_RE, nodeContentType, LAYER_NAME_RE, LAYER_CONTENT_TYPE,
   type ApiNode, type TileRouter, type TileRouterOptions,
 } from './router.ts';
 export { ApiError, chooseCoding, etagMatches, sendError, type Coding, type ErrorCode } from './http.ts';

@@ -28,7 +28,8 @@ import { ApiError, ByteLru, chooseCoding, etagMatches, sendError, sendJson } fro
 export const DATASET_ID_RE = /^[a-z0-9][a-z0-9-]{0,63}$/;
 export const NODE_KEY_RE = /^r[0-7]{0,30}$/;
 export const VERSION_RE = /^[a-z0-9-]{1,128}$/;
-export const NODE_CONTENT_TYPE = 'application/vnd.vantage.vpc1';
+/** Content type of node payloads of a dataset whose codec is e.g. 'vpc2+br' (the payload format, then the compression). */
+export const nodeContentType = (codec: string): string => `application/vnd.vantage.${codec.split('+')[0]}`;
 export const LAYER_NAME_RE = /^[a-z][a-z0-9_-]{0,63}$/;
 export const LAYER_CONTENT_TYPE = 'application/vnd.vantage.vpl1';
 
@@ -120,7 +121,7 @@ export function datasetDetail(d: DatasetMeta, layers: LayerMeta[] = []) {
       ...(m.scale !== undefined ? { scale: m.scale } : {}), ...(m.offset !== undefined ? { offset: m.offset } : {}),
       ...(m.noData !== undefined ? { noData: m.noData } : {}),
     })),
-    crs: d.crs, frame: d.frame, footprint: d.footprint, codec: 'vpc1+br' as const,
+    crs: d.crs, frame: d.frame, footprint: d.footprint, codec: d.codec,
     layers: layers.map(layerSummary),
     urls: {
       hierarchy: `/api/datasets/${d.id}/hierarchy`,
@@ -134,7 +135,7 @@ export const TILE_API_DOC = [
   { method: 'get', path: '/api/datasets', summary: 'Datasets the caller may view', tags: ['tiles'] },
   { method: 'get', path: '/api/datasets/:id', summary: 'A dataset: bounds, CRS, attributes with ranges, layers, URL templates', tags: ['tiles'], params: DatasetParams },
   { method: 'get', path: '/api/datasets/:id/hierarchy', summary: 'A page of the node hierarchy (bounds, counts, spacing, geometric error)', tags: ['tiles'], params: DatasetParams, query: HierarchyQuery },
-  { method: 'get', path: '/api/datasets/:id/v/:version/nodes/:key', summary: 'A node payload (vpc1, Content-Encoding br / gzip / identity); immutable', tags: ['tiles'], params: NodeParams },
+  { method: 'get', path: '/api/datasets/:id/v/:version/nodes/:key', summary: 'A node payload (the dataset\'s codec, e.g. vpc2; Content-Encoding br / gzip / identity); immutable', tags: ['tiles'], params: NodeParams },
   { method: 'get', path: '/api/datasets/:id/v/:version/layers/:layer/nodes/:key', summary: 'A node\'s columns of an attribute layer (vpl1); immutable', tags: ['tiles'], params: LayerNodeParams },
   { method: 'get', path: '/api/query', summary: 'Nodes of every visible dataset meeting a box (WGS 84 or local frame)', tags: ['tiles'], query: QueryParams },
 ] as const;
@@ -263,7 +264,7 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
     const coding = chooseCoding(req.headers['accept-encoding']);
     const send = (buf: Buffer, encoding?: string, done?: () => void): void => {
       res.statusCode = 200;
-      res.setHeader('Content-Type', NODE_CONTENT_TYPE);
+      res.setHeader('Content-Type', nodeContentType(e.meta.codec));
       if (encoding) res.setHeader('Content-Encoding', encoding);
       res.setHeader('Content-Length', buf.length);
       if (!done) {
