@@ -1,12 +1,14 @@
 // Build outputs that are not committed, each rebuilt only when older than its sources:
 //  - packages/lod/dist: the worker-thread entries bundled into plain JS, so workers start without the
 //    TypeScript loader (tsx in every worker cost about a second of CPU per ingest);
+//  - apps/cli/dist: the CLI bundled into one plain JS file (loading the TypeScript sources through tsx took
+//    about a second before any command ran); bin/vantage.js falls back to tsx when a source is newer;
 //  - apps/web/dist: the web viewer (vite build).
 import { build } from 'esbuild';
 import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
 import path from 'node:path';
-import { fileURLToPath } from 'node:url';
+import { fileURLToPath, pathToFileURL } from 'node:url';
 
 const root = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..');
 
@@ -53,6 +55,41 @@ if (stale(['packages/pipeline/dist/kernel-worker.mjs'], ['packages/pipeline/src'
     sourcemap: 'linked',
     logLevel: 'warning',
   });
+}
+
+// The CLI: workspace packages are bundled, npm dependencies stay external (native modules, their own files).
+// Each source keeps its own import.meta.url, so paths relative to a source (wasm, worker bundles, the web
+// build, createRequire) resolve as they do under tsx.
+const cliSources = ['apps/cli/src', 'apps/cli/bin', 'apps/server/src', 'packages'];
+if (stale(['apps/cli/dist/main.mjs', 'apps/cli/dist/inputs.json'], cliSources)) {
+  fs.rmSync(path.join(root, 'apps/cli/dist'), { recursive: true, force: true }); // chunk names change between builds
+  const result = await build({
+    entryPoints: { main: path.join(root, 'apps/cli/src/main.ts') },
+    splitting: true, // the server and the scene generator load only for the commands that use them
+    outdir: path.join(root, 'apps/cli/dist'),
+    outExtension: { '.js': '.mjs' },
+    bundle: true,
+    platform: 'node',
+    format: 'esm',
+    target: 'node20',
+    sourcemap: 'linked',
+    metafile: true,
+    logLevel: 'warning',
+    plugins: [{
+      name: 'vantage-cli',
+      setup(b) {
+        b.onResolve({ filter: /^[^./]/ }, (args) => (args.path.startsWith('@vantage/') || path.isAbsolute(args.path) ? undefined : { path: args.path, external: true }));
+        b.onLoad({ filter: /\/(apps|packages)\/.*\.ts$/ }, async (args) => {
+          const text = await fs.promises.readFile(args.path, 'utf8');
+          const url = JSON.stringify(pathToFileURL(args.path).href);
+          return { contents: text.replaceAll('import.meta.url', url), loader: 'ts' };
+        });
+      },
+    }],
+  });
+  // The files the bundle was made from: bin/vantage.js uses it only while none of them is newer.
+  const inputs = Object.keys(result.metafile.inputs).map((f) => path.relative(root, path.resolve(root, f))).filter((f) => !f.startsWith('node_modules'));
+  fs.writeFileSync(path.join(root, 'apps/cli/dist/inputs.json'), JSON.stringify(inputs));
 }
 
 if (!process.argv.includes('--workers-only') && fs.existsSync(path.join(root, 'apps/web/index.html')) &&

@@ -1,7 +1,8 @@
 #!/usr/bin/env node
-// The CLI is TypeScript run through tsx, so the same sources serve the CLI, tests and workers.
+// The CLI runs from its bundle (apps/cli/dist, made by scripts/build.mjs) while no source it was made from
+// is newer; otherwise from the TypeScript sources through tsx, so edits take effect at once.
 import { spawnSync } from 'node:child_process';
-import { register } from 'tsx/esm/api';
+import fs from 'node:fs';
 
 // glibc serves big allocations with fresh mmap pages; faulting them in from several worker threads at
 // once serialises the threads on the kernel's mm lock (measured: 8x slower with two workers). Keeping
@@ -23,6 +24,19 @@ if (process.env.VANTAGE_PARENT_PID === String(process.ppid)) {
   const parent = process.ppid;
   setInterval(() => { if (process.ppid !== parent) process.exit(137); }, 250).unref();
 }
-register();
-const { main } = await import('../src/main.ts');
+function freshBundle() {
+  const root = new URL('../../../', import.meta.url);
+  const bundle = new URL('../dist/main.mjs', import.meta.url);
+  try {
+    const built = fs.statSync(bundle).mtimeMs;
+    const inputs = JSON.parse(fs.readFileSync(new URL('../dist/inputs.json', import.meta.url), 'utf8'));
+    for (const f of inputs) if (fs.statSync(new URL(f, root)).mtimeMs > built) return undefined;
+    return bundle;
+  } catch {
+    return undefined; // no bundle, or a source moved away
+  }
+}
+const bundle = process.env.VANTAGE_CLI_TSX ? undefined : freshBundle();
+if (!bundle) (await import('tsx/esm/api')).register();
+const { main } = await import(bundle ? bundle.href : '../src/main.ts');
 process.exitCode = await main(process.argv);

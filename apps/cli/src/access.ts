@@ -1,7 +1,7 @@
 /** `vantage user …`, `vantage token create`, `vantage access …`: users and dataset rights of a store (<store>/access.sqlite). */
 import fs from 'node:fs';
 import path from 'node:path';
-import { DatasetRights, Users, openAccessDb, type AccessDb, type GrantLevel } from '@vantage/access';
+import { DatasetRights, Users, openAccessDb, type AccessDb, type GrantLevel } from '@vantage/access/store';
 import { Store } from '@vantage/store';
 
 /** The store's access database (created with the folder when missing: users may come before the first ingest). */
