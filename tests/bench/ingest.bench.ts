@@ -49,16 +49,18 @@ async function readSeconds(file: string): Promise<number> {
   return (performance.now() - t0) / 1000;
 }
 
-interface Row { input: string; points: number; readS: number; ingestS: number; ptsPerS: number; peakRssMiB: number; bytesPerPoint: number; nodes: number; depth: number }
+interface Row { input: string; points: number; readS: number; ingestS: number; commandS: number; ptsPerS: number; peakRssMiB: number; bytesPerPoint: number; nodes: number; depth: number }
 
 async function bench(label: string, file: string): Promise<Row> {
   const readS = await readSeconds(file);
   const store = path.join(dir, `store-${label}`);
   fs.rmSync(store, { recursive: true, force: true });
+  const t0 = performance.now();
   const res = run(['ingest', file, '--into', store]) as { datasets: { points: number; seconds: number; peakRss: number; bytesPerPoint: number; nodes: number; depth: number }[] };
+  const commandS = (performance.now() - t0) / 1000; // the whole `vantage ingest` process, start-up included
   const d = res.datasets[0];
   fs.rmSync(store, { recursive: true, force: true });
-  return { input: label, points: d.points, readS, ingestS: d.seconds, ptsPerS: d.points / d.seconds, peakRssMiB: d.peakRss / 2 ** 20, bytesPerPoint: d.bytesPerPoint, nodes: d.nodes, depth: d.depth };
+  return { input: label, points: d.points, readS, ingestS: d.seconds, commandS, ptsPerS: d.points / d.seconds, peakRssMiB: d.peakRss / 2 ** 20, bytesPerPoint: d.bytesPerPoint, nodes: d.nodes, depth: d.depth };
 }
 
 const rows: Row[] = [];
@@ -85,15 +87,15 @@ if (only !== 'copies') {
 
 const cpu = os.cpus()[0]?.model ?? 'unknown CPU';
 console.log(`\nmachine: ${os.cpus().length} × ${cpu}, ${(os.totalmem() / 2 ** 30).toFixed(0)} GiB RAM, Node ${process.version}; load average ${os.loadavg().map((l) => l.toFixed(2)).join(' ')}`);
-console.log('input                       points      read s  ingest s  ingest/read  M pts/s  peak RSS MiB  B/pt   nodes  depth');
+console.log('input                       points      read s  ingest s  command s  ingest/read  M pts/s  peak RSS MiB  B/pt   nodes  depth');
 for (const r of rows) {
   console.log(
-    `${r.input.padEnd(26)} ${r.points.toLocaleString('en-US').padStart(11)} ${r.readS.toFixed(2).padStart(8)} ${r.ingestS.toFixed(2).padStart(9)} ` +
+    `${r.input.padEnd(26)} ${r.points.toLocaleString('en-US').padStart(11)} ${r.readS.toFixed(2).padStart(8)} ${r.ingestS.toFixed(2).padStart(9)} ${r.commandS.toFixed(2).padStart(10)} ` +
     `${(r.ingestS / r.readS).toFixed(2).padStart(12)} ${(r.ptsPerS / 1e6).toFixed(2).padStart(8)} ${r.peakRssMiB.toFixed(0).padStart(13)} ${r.bytesPerPoint.toFixed(2).padStart(5)} ${String(r.nodes).padStart(7)} ${String(r.depth).padStart(6)}`,
   );
 }
 console.log('\nreference (issue, PotreeConverter 2.1, 6.28 M points, same kind of machine): LAS 6.1 s (1.03 M pts/s), LAZ 10.1 s (0.62 M pts/s), 0.46 GiB peak RSS');
 for (const r of rows.filter((x) => x.input.startsWith('real-copies'))) {
   const ref = r.input.endsWith('.laz') ? 10.1 : 6.1;
-  console.log(`  ${r.input}: ${(ref / r.ingestS).toFixed(2)}× PotreeConverter's speed`);
+  console.log(`  ${r.input}: ${(ref / r.ingestS).toFixed(2)}× PotreeConverter's speed (whole command: ${(ref / r.commandS).toFixed(2)}×)`);
 }

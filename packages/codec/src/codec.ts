@@ -201,18 +201,37 @@ function planeEntropy(bytes: Uint8Array, size: number, n: number): number {
 function constantPlanes(bytes: Uint8Array, size: number, n: number): number {
   if (n === 0) return (1 << size) - 1;
   let acc = 0, acc2 = 0;
+  // In blocks, stopping once every plane has varied (most columns with varying low bytes stop at once).
+  const BLOCK = 1024;
   if (size === 1) {
     const c = bytes[0];
-    for (let i = 1; i < n; i++) acc |= bytes[i] ^ c;
+    for (let s = 1; s < n && !acc; s += BLOCK) {
+      const e = Math.min(n, s + BLOCK);
+      for (let i = s; i < e; i++) acc |= bytes[i] ^ c;
+    }
   } else if (size === 2 && bytes.byteOffset % 2 === 0) {
     const v = new Uint16Array(bytes.buffer, bytes.byteOffset, n); const c = v[0];
-    for (let i = 1; i < n; i++) acc |= v[i] ^ c;
+    for (let s = 1; s < n && !((acc & 0xff) && (acc & 0xff00)); s += BLOCK) {
+      const e = Math.min(n, s + BLOCK);
+      for (let i = s; i < e; i++) acc |= v[i] ^ c;
+    }
   } else if ((size === 4 || size === 8) && bytes.byteOffset % 4 === 0) {
     const w = size >> 2;
     const v = new Uint32Array(bytes.buffer, bytes.byteOffset, n * w);
     const c = v[0];
-    if (w === 1) for (let i = 1; i < n; i++) acc |= v[i] ^ c;
-    else { const c2 = v[1]; for (let i = 2; i < 2 * n; i += 2) { acc |= v[i] ^ c; acc2 |= v[i + 1] ^ c2; } }
+    const all = (a: number): boolean => (a & 0xff) !== 0 && (a & 0xff00) !== 0 && (a & 0xff0000) !== 0 && (a & 0xff000000) !== 0;
+    if (w === 1) {
+      for (let s = 1; s < n && !all(acc); s += BLOCK) {
+        const e = Math.min(n, s + BLOCK);
+        for (let i = s; i < e; i++) acc |= v[i] ^ c;
+      }
+    } else {
+      const c2 = v[1];
+      for (let s = 1; s < n && !(all(acc) && all(acc2)); s += BLOCK) {
+        const e = Math.min(n, s + BLOCK);
+        for (let i = 2 * s; i < 2 * e; i += 2) { acc |= v[i] ^ c; acc2 |= v[i + 1] ^ c2; }
+      }
+    }
   } else {
     let mask = 0;
     for (let b = 0; b < size; b++) {
