@@ -50,6 +50,22 @@ function typeOf(a: TypedArray): ScalarType {
   return 'f64';
 }
 
+/** The typed array of `type` over a fresh byte buffer (no copy). */
+function typedView(raw: Uint8Array, type: ScalarType, n: number): TypedArray {
+  switch (type) {
+    case 'u8': return raw;
+    case 'i8': return new Int8Array(raw.buffer, 0, n);
+    case 'u16': return new Uint16Array(raw.buffer, 0, n);
+    case 'i16': return new Int16Array(raw.buffer, 0, n);
+    case 'u32': return new Uint32Array(raw.buffer, 0, n);
+    case 'i32': return new Int32Array(raw.buffer, 0, n);
+    case 'u64': return new BigUint64Array(raw.buffer, 0, n);
+    case 'i64': return new BigInt64Array(raw.buffer, 0, n);
+    case 'f32': return new Float32Array(raw.buffer, 0, n);
+    default: return new Float64Array(raw.buffer, 0, n);
+  }
+}
+
 function asBytes(a: TypedArray): Uint8Array {
   return new Uint8Array(a.buffer, a.byteOffset, a.byteLength);
 }
@@ -81,8 +97,24 @@ function shuffle(src: Uint8Array, size: number, n: number, dst: Uint8Array, at: 
   }
 }
 
+/** Joins byte planes back into n elements of `size` bytes (written through a wide view when aligned). */
 function unshuffle(src: Uint8Array, at: number, size: number, n: number, dst: Uint8Array): void {
   if (size === 1) { dst.set(src.subarray(at, at + n)); return; }
+  if (size === 2 && dst.byteOffset % 2 === 0) {
+    const v = new Uint16Array(dst.buffer, dst.byteOffset, n);
+    const lo = at, hi = at + n;
+    for (let i = 0; i < n; i++) v[i] = src[lo + i] | (src[hi + i] << 8);
+    return;
+  }
+  if ((size === 4 || size === 8) && dst.byteOffset % 4 === 0) {
+    const words = size >> 2;
+    const v = new Uint32Array(dst.buffer, dst.byteOffset, n * words);
+    for (let w = 0; w < words; w++) {
+      const p0 = at + 4 * w * n, p1 = p0 + n, p2 = p1 + n, p3 = p2 + n;
+      for (let i = 0, j = w; i < n; i++, j += words) v[j] = src[p0 + i] | (src[p1 + i] << 8) | (src[p2 + i] << 16) | (src[p3 + i] << 24);
+    }
+    return;
+  }
   for (let b = 0; b < size; b++) {
     const base = at + b * n;
     for (let i = 0, j = b; i < n; i++, j += size) dst[j] = src[base + i];
@@ -131,16 +163,23 @@ function deltaZigzag32(src: Int32Array, out: Uint32Array, n: number): void {
   }
 }
 
-function deltaDecode(enc: TypedArray, type: ScalarType): TypedArray {
-  const n = enc.length;
-  const out = allocArray(type, n) as Int32Array;
-  const src = enc as Uint32Array;
-  let prev = 0;
-  for (let i = 0; i < n; i++) {
-    const z = src[i];
-    const d = (z >>> 1) ^ -(z & 1);
-    prev = (prev + d) | 0;
-    out[i] = prev; // typed array stores wrap to the column's width
+/** Undoes delta + zigzag: `bytes` holds the zigzag values (width of `type`); returns the column. */
+function deltaDecode(bytes: Uint8Array, type: ScalarType, n: number): TypedArray {
+  const out = allocArray(type, n);
+  // One loop per width, on unsigned views: stores wrap to the width, and each loop stays monomorphic.
+  const size = SCALAR_SIZE[type];
+  if (size === 1) {
+    const o = new Uint8Array(out.buffer, 0, n);
+    let prev = 0;
+    for (let i = 0; i < n; i++) { const z = bytes[i]; prev = (prev + ((z >>> 1) ^ -(z & 1))) | 0; o[i] = prev; }
+  } else if (size === 2) {
+    const src = new Uint16Array(bytes.buffer, bytes.byteOffset, n), o = new Uint16Array(out.buffer, 0, n);
+    let prev = 0;
+    for (let i = 0; i < n; i++) { const z = src[i]; prev = (prev + ((z >>> 1) ^ -(z & 1))) | 0; o[i] = prev; }
+  } else {
+    const src = new Uint32Array(bytes.buffer, bytes.byteOffset, n), o = new Int32Array(out.buffer, 0, n);
+    let prev = 0;
+    for (let i = 0; i < n; i++) { const z = src[i]; prev = (prev + ((z >>> 1) ^ -(z & 1))) | 0; o[i] = prev; }
   }
   return out;
 }
@@ -427,14 +466,11 @@ export function decodeNode(buf: Uint8Array): PointChunk {
     p += h.len;
     let arr: TypedArray;
     if (h.transform === DELTA) {
-      const u = allocArray(h.type.replace('i', 'u') as ScalarType, n);
-      asBytes(u).set(raw);
-      arr = deltaDecode(u, h.type);
+      arr = deltaDecode(raw, h.type, n);
     } else if (h.transform === DELTA64) {
       arr = delta64Decode(new Uint32Array(raw.buffer), h.type, n);
     } else {
-      arr = allocArray(h.type, n);
-      asBytes(arr).set(raw);
+      arr = typedView(raw, h.type, n);
     }
     decoded.push(arr);
   }
