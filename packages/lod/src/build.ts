@@ -101,7 +101,8 @@ export function buildTree(input: TreeInput): BuiltNode[] {
   const pz = [input.z.slice(0, count), new Int32Array(count)];
   const pp = [new Uint32Array(count), new Uint32Array(count)];
   const po = [new Uint8Array(count), new Uint8Array(count)]; // octant of each point at its node's split bit
-  for (let i = 0; i < count; i++) pp[0][i] = i;
+  const p0 = pp[0];
+  for (let i = 0; i < count; i++) p0[i] = i;
 
   const root: Work = { key: input.rootKey, level: input.rootLevel, bits: input.sideBits, start: 0, end: count, children: [], childMask: 0, buf: 0, counts: new Int32Array(8) };
   if (root.bits > 0) octants(px[0], py[0], pz[0], po[0], 0, count, root.bits - 1, root.counts);
@@ -163,7 +164,8 @@ export function buildTree(input: TreeInput): BuiltNode[] {
   for (const w of post) {
     if (!w.children.length) {
       const h = new Uint32Array(w.end - w.start);
-      for (let i = 0; i < h.length; i++) h[i] = w.start + i;
+      const s0 = w.start;
+      for (let i = 0; i < h.length; i++) h[i] = s0 + i;
       held.set(w, h);
       continue;
     }

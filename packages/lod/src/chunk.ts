@@ -84,6 +84,19 @@ function gather(src: TypedArray, idx: Uint32Array): TypedArray {
   return out;
 }
 
+/** Gathers integer coordinates and their range in one pass (a separate min/max pass cost as much as the gather). */
+function gatherCoord(src: Int32Array, idx: Uint32Array): { out: Int32Array; lo: number; hi: number } {
+  const n = idx.length;
+  const out = new Int32Array(n);
+  let lo = 2 ** 31, hi = -(2 ** 31);
+  for (let i = 0; i < n; i++) {
+    const v = src[idx[i]];
+    out[i] = v;
+    lo = Math.min(lo, v); hi = Math.max(hi, v);
+  }
+  return { out, lo, hi };
+}
+
 // Monomorphic per element type: one loop shared by every array type was a hot spot.
 function mm8(v: Uint8Array): [number, number] { let lo = 255, hi = 0; for (let i = 0; i < v.length; i++) { const t = v[i]; if (t < lo) lo = t; if (t > hi) hi = t; } return [lo, hi]; }
 function mmI8(v: Int8Array): [number, number] { let lo = 127, hi = -128; for (let i = 0; i < v.length; i++) { const t = v[i]; if (t < lo) lo = t; if (t > hi) hi = t; } return [lo, hi]; }
@@ -120,9 +133,8 @@ export function encodeNodes(layout: DatasetLayout, records: Uint8Array, count: n
   const rootSide = 2 ** layout.cubeBits;
   for (const b of built) {
     if (b.key === skipKey || b.points.length === 0) continue;
-    const X = gather(chunk.X, b.points) as Int32Array;
-    const Y = gather(chunk.Y, b.points) as Int32Array;
-    const Z = gather(chunk.Z, b.points) as Int32Array;
+    const bx = gatherCoord(chunk.X, b.points), by = gatherCoord(chunk.Y, b.points), bz = gatherCoord(chunk.Z, b.points);
+    const X = bx.out, Y = by.out, Z = bz.out;
     const attributes: Record<string, TypedArray> = {};
     for (const [name, a] of Object.entries(chunk.attributes)) attributes[name] = gather(a, b.points);
     const raw = encodeNode({ count: b.points.length, X, Y, Z, attributes });
@@ -134,16 +146,12 @@ export function encodeNodes(layout: DatasetLayout, records: Uint8Array, count: n
         [zlib.constants.BROTLI_PARAM_LGWIN]: 10,
       },
     });
-    const min: [number, number, number] = [Infinity, Infinity, Infinity];
-    const max: [number, number, number] = [-Infinity, -Infinity, -Infinity];
-    const axes = [X, Y, Z];
-    for (let a = 0; a < 3; a++) {
-      const v = axes[a];
-      let lo = 2 ** 31, hi = -(2 ** 31);
-      for (let i = 0; i < v.length; i++) { if (v[i] < lo) lo = v[i]; if (v[i] > hi) hi = v[i]; }
-      min[a] = lo * layout.scale[a] + layout.offset[a];
-      max[a] = hi * layout.scale[a] + layout.offset[a];
-    }
+    const min: [number, number, number] = [0, 0, 0];
+    const max: [number, number, number] = [0, 0, 0];
+    [bx, by, bz].forEach((c, a) => {
+      min[a] = c.lo * layout.scale[a] + layout.offset[a];
+      max[a] = c.hi * layout.scale[a] + layout.offset[a];
+    });
     // Spacing: the node's sampling grid cell, in real units (x scale; the grid is cubic in integer units).
     const side = (rootSide / 2 ** b.level) * layout.scale[0];
     const spacing = side / layout.gridSize;
