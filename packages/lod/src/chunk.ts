@@ -56,47 +56,6 @@ export function relativeCoords(records: Uint8Array, count: number, recordLength:
   return { x, y, z };
 }
 
-// One loop per element width keeps each call site monomorphic (a generic loop over TypedArray is 10x slower).
-function gather(src: TypedArray, idx: Uint32Array): TypedArray {
-  const n = idx.length;
-  if (src instanceof BigInt64Array || src instanceof BigUint64Array || src instanceof Float64Array) {
-    const out = new (src.constructor as new (n: number) => Float64Array)(n);
-    const s = new Float64Array(src.buffer, src.byteOffset, src.length);
-    const o = new Float64Array(out.buffer);
-    for (let i = 0; i < n; i++) o[i] = s[idx[i]];
-    return out;
-  }
-  const size = src.BYTES_PER_ELEMENT;
-  const out = new (src.constructor as new (n: number) => TypedArray)(n);
-  if (size === 4) {
-    const s = new Uint32Array(src.buffer, src.byteOffset, src.length);
-    const o = new Uint32Array(out.buffer);
-    for (let i = 0; i < n; i++) o[i] = s[idx[i]];
-  } else if (size === 2) {
-    const s = new Uint16Array(src.buffer, src.byteOffset, src.length);
-    const o = new Uint16Array(out.buffer);
-    for (let i = 0; i < n; i++) o[i] = s[idx[i]];
-  } else {
-    const s = new Uint8Array(src.buffer, src.byteOffset, src.length);
-    const o = new Uint8Array(out.buffer);
-    for (let i = 0; i < n; i++) o[i] = s[idx[i]];
-  }
-  return out;
-}
-
-/** Gathers integer coordinates and their range in one pass (a separate min/max pass cost as much as the gather). */
-function gatherCoord(src: Int32Array, idx: Uint32Array): { out: Int32Array; lo: number; hi: number } {
-  const n = idx.length;
-  const out = new Int32Array(n);
-  let lo = 2 ** 31, hi = -(2 ** 31);
-  for (let i = 0; i < n; i++) {
-    const v = src[idx[i]];
-    out[i] = v;
-    lo = Math.min(lo, v); hi = Math.max(hi, v);
-  }
-  return { out, lo, hi };
-}
-
 // Monomorphic per element type: one loop shared by every array type was a hot spot.
 function mm8(v: Uint8Array): [number, number] { let lo = 255, hi = 0; for (let i = 0; i < v.length; i++) { const t = v[i]; if (t < lo) lo = t; if (t > hi) hi = t; } return [lo, hi]; }
 function mmI8(v: Int8Array): [number, number] { let lo = 127, hi = -128; for (let i = 0; i < v.length; i++) { const t = v[i]; if (t < lo) lo = t; if (t > hi) hi = t; } return [lo, hi]; }
@@ -124,19 +83,62 @@ export function updateRanges(ranges: Record<string, [number, number]>, cols: Rec
   }
 }
 
-/** Encodes and compresses the points of built nodes. */
-export function encodeNodes(layout: DatasetLayout, records: Uint8Array, count: number, built: BuiltNode[], skipKey?: string): { nodes: EncodedNode[]; ranges: Record<string, [number, number]> } {
-  const chunk = decodeRecords(layout, records, count);
+/**
+ * The records of `points`, in that order, as one buffer. Copying whole records and decoding each node's
+ * block is cheaper than decoding the chunk once and gathering every column per node (a random read per
+ * value of each of 20-30 columns).
+ */
+export function pickRecords(records: Uint8Array, rl: number, points: Uint32Array): Uint8Array {
+  const n = points.length;
+  const out = new Uint8Array(n * rl);
+  // Leaves hold long runs of consecutive records (a scan line's points inside one octant): one native
+  // copy per run; isolated records (the samples of inner nodes) are copied element by element.
+  const wide = rl % 2 === 0 && records.byteOffset % 2 === 0;
+  const w = rl >> 1;
+  const src16 = wide ? new Uint16Array(records.buffer, records.byteOffset, records.byteLength >> 1) : undefined;
+  const dst16 = wide ? new Uint16Array(out.buffer) : undefined;
+  let i = 0;
+  while (i < n) {
+    const first = points[i];
+    let j = i + 1;
+    while (j < n && points[j] === points[j - 1] + 1) j++;
+    if (j - i >= 8) {
+      out.set(records.subarray(first * rl, (first + j - i) * rl), i * rl);
+    } else if (src16 && dst16) {
+      for (let k = i; k < j; k++) {
+        const p = points[k] * w, o = k * w;
+        for (let b = 0; b < w; b++) dst16[o + b] = src16[p + b];
+      }
+    } else {
+      for (let k = i; k < j; k++) {
+        const p = points[k] * rl, o = k * rl;
+        for (let b = 0; b < rl; b++) out[o + b] = records[p + b];
+      }
+    }
+    i = j;
+  }
+  return out;
+}
+
+function minMax(v: Int32Array): [number, number] {
+  let lo = 2 ** 31, hi = -(2 ** 31);
+  for (let i = 0; i < v.length; i++) { const q = v[i]; lo = Math.min(lo, q); hi = Math.max(hi, q); }
+  return [lo, hi];
+}
+
+/**
+ * Encodes and compresses the points of built nodes. The attribute ranges cover the encoded nodes only:
+ * every point is encoded by exactly one task, so the tasks' ranges together cover the dataset.
+ */
+export function encodeNodes(layout: DatasetLayout, records: Uint8Array, built: BuiltNode[], skipKey?: string): { nodes: EncodedNode[]; ranges: Record<string, [number, number]> } {
   const ranges: Record<string, [number, number]> = {};
-  updateRanges(ranges, chunk.attributes);
   const nodes: EncodedNode[] = [];
   const rootSide = 2 ** layout.cubeBits;
+  const rl = layout.recordLength;
   for (const b of built) {
     if (b.key === skipKey || b.points.length === 0) continue;
-    const bx = gatherCoord(chunk.X, b.points), by = gatherCoord(chunk.Y, b.points), bz = gatherCoord(chunk.Z, b.points);
-    const X = bx.out, Y = by.out, Z = bz.out;
-    const attributes: Record<string, TypedArray> = {};
-    for (const [name, a] of Object.entries(chunk.attributes)) attributes[name] = gather(a, b.points);
+    const { X, Y, Z, attributes } = decodeRecords(layout, pickRecords(records, rl, b.points), b.points.length);
+    updateRanges(ranges, attributes);
     const raw = encodeNode({ count: b.points.length, X, Y, Z, attributes });
     const payload = zlib.brotliCompressSync(raw, {
       params: {
@@ -148,9 +150,10 @@ export function encodeNodes(layout: DatasetLayout, records: Uint8Array, count: n
     });
     const min: [number, number, number] = [0, 0, 0];
     const max: [number, number, number] = [0, 0, 0];
-    [bx, by, bz].forEach((c, a) => {
-      min[a] = c.lo * layout.scale[a] + layout.offset[a];
-      max[a] = c.hi * layout.scale[a] + layout.offset[a];
+    [X, Y, Z].forEach((v, a) => {
+      const [lo, hi] = minMax(v);
+      min[a] = lo * layout.scale[a] + layout.offset[a];
+      max[a] = hi * layout.scale[a] + layout.offset[a];
     });
     // Spacing: the node's sampling grid cell, in real units (x scale; the grid is cubic in integer units).
     const side = (rootSide / 2 ** b.level) * layout.scale[0];
@@ -218,12 +221,7 @@ function readRecords(files: { path: string; count: number }[], rl: number): { re
 
 /** Writes the records a subtree root still holds, for the next level up. */
 function writeRootRecords(file: string, records: Uint8Array, points: Uint32Array, rl: number): void {
-  const out = new Uint8Array(points.length * rl);
-  for (let i = 0; i < points.length; i++) {
-    const p = points[i] * rl;
-    out.set(records.subarray(p, p + rl), i * rl);
-  }
-  fs.writeFileSync(file, out);
+  fs.writeFileSync(file, pickRecords(records, rl, points));
 }
 
 /** Builds the subtree of one chunk, all but its root's points encoded; the root's are handed back. */
@@ -238,7 +236,7 @@ export function processChunk(task: ChunkTask): ChunkResult {
     x, y, z, count, rootKey: key, rootLevel: level, sideBits, gridSize: layout.gridSize,
     shouldSplit: (_k, n) => n > layout.maxLeafPoints,
   });
-  const { nodes, ranges } = encodeNodes(layout, records, count, built, key);
+  const { nodes, ranges } = encodeNodes(layout, records, built, key);
   const root = built.find((b) => b.key === key)!;
   writeRootRecords(task.rootPath, records, root.points, rl);
   return { key, nodes, rootPath: task.rootPath, rootCount: root.points.length, rootChildMask: root.childMask, ranges };
@@ -262,7 +260,7 @@ export function mergeRoots(task: MergeTask): ChunkResult {
     if (m !== undefined) { b.childMask = m; b.leaf = m === 0; }
   }
   const finalRoot = masks.size === 0;
-  const { nodes, ranges } = encodeNodes(layout, records, count, built, finalRoot ? undefined : key);
+  const { nodes, ranges } = encodeNodes(layout, records, built, finalRoot ? undefined : key);
   const root = built.find((b) => b.key === key)!;
   let rootCount = 0;
   if (!finalRoot) {
