@@ -27,34 +27,23 @@ function stale(outputs, sources) {
   return outputs.some((o) => !fs.existsSync(path.join(root, o)) || fs.statSync(path.join(root, o)).mtimeMs < src);
 }
 
+/** esbuild for Node: one ESM bundle per entry point. */
+function bundle(entryPoints, outdir, extra = {}) {
+  return build({
+    entryPoints, outdir: path.join(root, outdir), outExtension: { '.js': '.mjs' },
+    bundle: true, platform: 'node', format: 'esm', target: 'node20', sourcemap: 'linked', logLevel: 'warning',
+    ...extra,
+  });
+}
+
 const workers = ['worker'];
 if (stale(workers.map((w) => `packages/lod/dist/${w}.mjs`), ['packages/lod/src', 'packages/las/src', 'packages/laz-encode/src', 'packages/codec/src'])) {
-  await build({
-    entryPoints: Object.fromEntries(workers.map((e) => [e, path.join(root, `packages/lod/src/${e}.ts`)])),
-    outdir: path.join(root, 'packages/lod/dist'),
-    outExtension: { '.js': '.mjs' },
-    bundle: true,
-    platform: 'node',
-    format: 'esm',
-    target: 'node20',
-    sourcemap: 'linked',
-    logLevel: 'warning',
-  });
+  await bundle(Object.fromEntries(workers.map((e) => [e, path.join(root, `packages/lod/src/${e}.ts`)])), 'packages/lod/dist');
 }
 
 // The pipeline's kernel worker (packages/pipeline/src/pool.ts picks the bundle when it is fresh).
 if (stale(['packages/pipeline/dist/kernel-worker.mjs'], ['packages/pipeline/src', 'packages/wasm-kernels/src', 'packages/las/src'])) {
-  await build({
-    entryPoints: { 'kernel-worker': path.join(root, 'packages/pipeline/src/kernel-worker.ts') },
-    outdir: path.join(root, 'packages/pipeline/dist'),
-    outExtension: { '.js': '.mjs' },
-    bundle: true,
-    platform: 'node',
-    format: 'esm',
-    target: 'node20',
-    sourcemap: 'linked',
-    logLevel: 'warning',
-  });
+  await bundle({ 'kernel-worker': path.join(root, 'packages/pipeline/src/kernel-worker.ts') }, 'packages/pipeline/dist');
 }
 
 // The CLI: workspace packages are bundled, npm dependencies stay external (native modules, their own files).
@@ -63,18 +52,9 @@ if (stale(['packages/pipeline/dist/kernel-worker.mjs'], ['packages/pipeline/src'
 const cliSources = ['apps/cli/src', 'apps/cli/bin', 'apps/server/src', 'packages'];
 if (stale(['apps/cli/dist/main.mjs', 'apps/cli/dist/inputs.json'], cliSources)) {
   fs.rmSync(path.join(root, 'apps/cli/dist'), { recursive: true, force: true }); // chunk names change between builds
-  const result = await build({
-    entryPoints: { main: path.join(root, 'apps/cli/src/main.ts') },
+  const result = await bundle({ main: path.join(root, 'apps/cli/src/main.ts') }, 'apps/cli/dist', {
     splitting: true, // the server and the scene generator load only for the commands that use them
-    outdir: path.join(root, 'apps/cli/dist'),
-    outExtension: { '.js': '.mjs' },
-    bundle: true,
-    platform: 'node',
-    format: 'esm',
-    target: 'node20',
-    sourcemap: 'linked',
     metafile: true,
-    logLevel: 'warning',
     plugins: [{
       name: 'vantage-cli',
       setup(b) {
