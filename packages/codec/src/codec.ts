@@ -360,6 +360,14 @@ function chooseTransform(name: string, a: TypedArray, type: ScalarType, ref?: Ty
 
 /** Encodes columns into one uncompressed, compressor-friendly buffer. */
 export function encodeNode(cols: NodeColumns): Uint8Array {
+  return encodeNodePlanes(cols).bytes;
+}
+
+/**
+ * encodeNode, plus the offset where each stored byte plane starts: a compressor that starts a new block
+ * there gives every plane entropy codes of its own instead of codes fitted to a mix of planes.
+ */
+export function encodeNodePlanes(cols: NodeColumns): { bytes: Uint8Array; planes: number[] } {
   const n = cols.count;
   const entries: { name: string; type: ScalarType; transform: number; ref: number; data: Uint8Array; size: number; planes: number; length: number }[] = [];
   const columns: [string, TypedArray][] = [['X', cols.X], ['Y', cols.Y], ['Z', cols.Z], ...Object.entries(cols.attributes)];
@@ -400,19 +408,25 @@ export function encodeNode(cols: NodeColumns): Uint8Array {
     dv.setUint32(p, e.length, true); p += 4;
   });
   let scratch = new Uint8Array(0);
+  const starts: number[] = [];
   for (const e of entries) {
     const full = (1 << e.size) - 1;
-    if (e.planes === 0) { shuffle(e.data, e.size, n, out, p); p += e.length; continue; }
+    if (e.planes === 0) {
+      for (let b = 0; b < e.size; b++) starts.push(p + b * n);
+      shuffle(e.data, e.size, n, out, p); p += e.length;
+      continue;
+    }
     for (let b = 0; b < e.size; b++) if (e.planes & (1 << b)) out[p++] = e.data[b];
     if (e.planes === full) continue;
     if (scratch.length < e.data.length) scratch = new Uint8Array(e.data.length);
     shuffle(e.data, e.size, n, scratch, 0);
     for (let b = 0; b < e.size; b++) {
       if (e.planes & (1 << b)) continue;
+      starts.push(p);
       out.set(scratch.subarray(b * n, (b + 1) * n), p); p += n;
     }
   }
-  return out;
+  return { bytes: out, planes: starts };
 }
 
 export function decodeNode(buf: Uint8Array): PointChunk {

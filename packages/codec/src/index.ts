@@ -1,1 +1,1 @@
-export { decodeNode, encodeNode, type NodeColumns } from './codec.ts';
+export { decodeNode, encodeNode, encodeNodePlanes, type NodeColumns } from './codec.ts';

@@ -1,9 +1,9 @@
 import fs from 'node:fs';
-import zlib from 'node:zlib';
 import { decodeRecords, type RecordLayout, type TypedArray } from '@vantage/las';
 import { buildTree, type BuiltNode } from './build.ts';
 import { distributePart, type DistributeResult, type DistributeTask } from './distribute.ts';
-import { encodeNode } from '@vantage/codec';
+import { encodeNodePlanes } from '@vantage/codec';
+import { compressPlanes } from './brotli.ts';
 import type { NodeRecord } from '@vantage/store';
 
 /** What the builder needs to know about the dataset's record layout and grid. */
@@ -139,15 +139,8 @@ export function encodeNodes(layout: DatasetLayout, records: Uint8Array, built: B
     if (b.key === skipKey || b.points.length === 0) continue;
     const { X, Y, Z, attributes } = decodeRecords(layout, pickRecords(records, rl, b.points), b.points.length);
     updateRanges(ranges, attributes);
-    const raw = encodeNode({ count: b.points.length, X, Y, Z, attributes });
-    const payload = zlib.brotliCompressSync(raw, {
-      params: {
-        [zlib.constants.BROTLI_PARAM_QUALITY]: layout.compressionLevel, [zlib.constants.BROTLI_PARAM_SIZE_HINT]: raw.length,
-        // The smallest window: byte planes of numbers have few long-range repeats, and short distances
-        // cost fewer bits (6.39 → 6.15 bytes/point at quality 2, no slower).
-        [zlib.constants.BROTLI_PARAM_LGWIN]: 10,
-      },
-    });
+    const { bytes, planes } = encodeNodePlanes({ count: b.points.length, X, Y, Z, attributes });
+    const payload = compressPlanes(bytes, planes, layout.compressionLevel);
     const min: [number, number, number] = [0, 0, 0];
     const max: [number, number, number] = [0, 0, 0];
     [X, Y, Z].forEach((v, a) => {
