@@ -32,6 +32,7 @@ function bundle(entryPoints, outdir, extra = {}) {
   return build({
     entryPoints, outdir: path.join(root, outdir), outExtension: { '.js': '.mjs' },
     bundle: true, platform: 'node', format: 'esm', target: 'node20', sourcemap: 'linked', logLevel: 'warning',
+    absWorkingDir: root, // metafile paths are relative to this
     ...extra,
   });
 }
