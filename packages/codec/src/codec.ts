@@ -452,7 +452,8 @@ export function decodeNode(buf: Uint8Array): PointChunk {
     const size = type === undefined ? 0 : transform === DELTA64 ? 8 : SCALAR_SIZE[type];
     const c = popcount(planes);
     const want = type === undefined || planes >> size ? -1 : c + (size - c) * n;
-    if (len !== want || transform > DELTA64 || (ref !== NO_REF && ref >= m)) throw new Error(`Corrupt node payload: column ${name}`);
+    const badTransform = transform > DELTA64 || (transform === DELTA && !isSmallInt(type)) || (transform === DELTA64 && SCALAR_SIZE[type] !== 8);
+    if (len !== want || badTransform || (ref !== NO_REF && ref >= m)) throw new Error(`Corrupt node payload: column ${name}`);
     heads.push({ name, type, transform, ref, planes, len });
   }
   for (const h of heads) {

@@ -107,6 +107,8 @@ describe('node codec', () => {
     expect(() => decodeNode(missing)).toThrow(/column red/);
     const planes = ok.slice(); planes[at.ref + 1] = 0xf0; // planes beyond a u16's two
     expect(() => decodeNode(planes)).toThrow(/column red/);
+    const transform = ok.slice(); transform[at.ref - 1] = 2; // 64-bit deltas on a u16
+    expect(() => decodeNode(transform)).toThrow(/column red/);
   });
 });
 
