@@ -27,6 +27,19 @@ function stale(outputs, sources) {
   return outputs.some((o) => !fs.existsSync(path.join(root, o)) || fs.statSync(path.join(root, o)).mtimeMs < src);
 }
 
+// Each bundled source keeps its own import.meta.url, so paths relative to a source (wasm, worker bundles,
+// the web build, createRequire) resolve as they do under tsx.
+const sourceUrls = {
+  name: 'vantage-source-urls',
+  setup(b) {
+    b.onLoad({ filter: /\/(apps|packages)\/.*\.ts$/ }, async (args) => {
+      const text = await fs.promises.readFile(args.path, 'utf8');
+      const url = JSON.stringify(pathToFileURL(args.path).href);
+      return { contents: text.replaceAll('import.meta.url', url), loader: 'ts' };
+    });
+  },
+};
+
 /** esbuild for Node: one ESM bundle per entry point. */
 function bundle(entryPoints, outdir, extra = {}) {
   return build({
@@ -34,11 +47,12 @@ function bundle(entryPoints, outdir, extra = {}) {
     bundle: true, platform: 'node', format: 'esm', target: 'node20', sourcemap: 'linked', logLevel: 'warning',
     absWorkingDir: root, // metafile paths are relative to this
     ...extra,
+    plugins: [...(extra.plugins ?? []), sourceUrls],
   });
 }
 
 const workers = ['worker'];
-if (stale(workers.map((w) => `packages/lod/dist/${w}.mjs`), ['packages/lod/src', 'packages/las/src', 'packages/laz-encode/src', 'packages/codec/src'])) {
+if (stale(workers.map((w) => `packages/lod/dist/${w}.mjs`), ['packages/lod/src', 'packages/las/src', 'packages/laz-encode/src', 'packages/codec/src', 'packages/wasm-kernels/src'])) {
   await bundle(Object.fromEntries(workers.map((e) => [e, path.join(root, `packages/lod/src/${e}.ts`)])), 'packages/lod/dist');
 }
 
@@ -48,8 +62,6 @@ if (stale(['packages/pipeline/dist/kernel-worker.mjs'], ['packages/pipeline/src'
 }
 
 // The CLI: workspace packages are bundled, npm dependencies stay external (native modules, their own files).
-// Each source keeps its own import.meta.url, so paths relative to a source (wasm, worker bundles, the web
-// build, createRequire) resolve as they do under tsx.
 const cliSources = ['apps/cli/src', 'apps/cli/bin', 'apps/server/src', 'packages'];
 if (stale(['apps/cli/dist/main.mjs', 'apps/cli/dist/inputs.json'], cliSources)) {
   fs.rmSync(path.join(root, 'apps/cli/dist'), { recursive: true, force: true }); // chunk names change between builds
@@ -60,11 +72,6 @@ if (stale(['apps/cli/dist/main.mjs', 'apps/cli/dist/inputs.json'], cliSources)) 
       name: 'vantage-cli',
       setup(b) {
         b.onResolve({ filter: /^[^./]/ }, (args) => (args.path.startsWith('@vantage/') || path.isAbsolute(args.path) ? undefined : { path: args.path, external: true }));
-        b.onLoad({ filter: /\/(apps|packages)\/.*\.ts$/ }, async (args) => {
-          const text = await fs.promises.readFile(args.path, 'utf8');
-          const url = JSON.stringify(pathToFileURL(args.path).href);
-          return { contents: text.replaceAll('import.meta.url', url), loader: 'ts' };
-        });
       },
     }],
   });

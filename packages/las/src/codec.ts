@@ -9,12 +9,14 @@ export interface RecordLayout {
   dimensions: DimensionInfo[];
 }
 
-type Field =
+/** How decodeRecords reads one attribute from a record (also the field table of the WASM gather in ingest). */
+export type RecordField =
   | { kind: 'scalar'; name: string; type: ScalarType; off: number }
   | { kind: 'i8as16'; name: string; off: number }
   | { kind: 'bits'; name: string; off: number; shift: number; mask: number }
   | { kind: 'zero'; name: string; type: ScalarType };
 
+type Field = RecordField;
 interface Compiled { fields: Field[]; dims: DimensionInfo[] }
 
 const cache = new WeakMap<DimensionInfo[], Map<string, Compiled>>();
@@ -147,6 +149,11 @@ function writeOne(dv: DataView, type: ScalarType, p: number, v: number): void {
     case 'f32': dv.setFloat32(p, v, true); break;
     case 'f64': dv.setFloat64(p, v, true); break;
   }
+}
+
+/** The attributes decodeRecords produces for a layout, in its order, and where each comes from. */
+export function recordFields(layout: RecordLayout): readonly RecordField[] {
+  return compile(layout).fields;
 }
 
 /** Decode `count` raw point records (standard LAS layout) into a struct-of-arrays chunk. */

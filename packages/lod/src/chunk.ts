@@ -4,6 +4,7 @@ import { buildTree, type BuiltNode } from './build.ts';
 import { distributePart, type DistributeResult, type DistributeTask } from './distribute.ts';
 import { encodeNodePlanes } from '@vantage/codec';
 import { compressPlanes } from './brotli.ts';
+import { WasmChunk, lodKernel } from './wasm-chunk.ts';
 import type { NodeRecord } from '@vantage/store';
 
 /** What the builder needs to know about the dataset's record layout and grid. */
@@ -130,21 +131,32 @@ function minMax(v: Int32Array): [number, number] {
  * Encodes and compresses the points of built nodes. The attribute ranges cover the encoded nodes only:
  * every point is encoded by exactly one task, so the tasks' ranges together cover the dataset.
  */
-export function encodeNodes(layout: DatasetLayout, records: Uint8Array, built: BuiltNode[], skipKey?: string): { nodes: EncodedNode[]; ranges: Record<string, [number, number]> } {
+export function encodeNodes(layout: DatasetLayout, records: Uint8Array, built: BuiltNode[], skipKey?: string, wasm?: WasmChunk): { nodes: EncodedNode[]; ranges: Record<string, [number, number]> } {
   const ranges: Record<string, [number, number]> = {};
   const nodes: EncodedNode[] = [];
   const rootSide = 2 ** layout.cubeBits;
   const rl = layout.recordLength;
-  for (const b of built) {
-    if (b.key === skipKey || b.points.length === 0) continue;
-    const { X, Y, Z, attributes } = decodeRecords(layout, pickRecords(records, rl, b.points), b.points.length);
-    updateRanges(ranges, attributes);
+  const todo = built.filter((b) => b.key !== skipKey && b.points.length > 0);
+  // All of the module's memory first: growing it later would detach the views in use.
+  wasm?.reserve(todo.reduce((m, b) => Math.max(m, b.points.length), 0));
+  for (const b of todo) {
+    let X: Int32Array, Y: Int32Array, Z: Int32Array, attributes: Record<string, TypedArray>;
+    const bounds: [number, number][] = [];
+    if (wasm) {
+      let r: Record<string, [number, number]>;
+      ({ X, Y, Z, attributes, ranges: r } = wasm.columns(b.points));
+      bounds.push(r.X, r.Y, r.Z);
+      mergeRanges(ranges, r, attributes);
+    } else {
+      ({ X, Y, Z, attributes } = decodeRecords(layout, pickRecords(records, rl, b.points), b.points.length));
+      updateRanges(ranges, attributes);
+      bounds.push(minMax(X), minMax(Y), minMax(Z));
+    }
     const { bytes, planes } = encodeNodePlanes({ count: b.points.length, X, Y, Z, attributes });
     const payload = compressPlanes(bytes, planes, layout.compressionLevel);
     const min: [number, number, number] = [0, 0, 0];
     const max: [number, number, number] = [0, 0, 0];
-    [X, Y, Z].forEach((v, a) => {
-      const [lo, hi] = minMax(v);
+    bounds.forEach(([lo, hi], a) => {
       min[a] = lo * layout.scale[a] + layout.offset[a];
       max[a] = hi * layout.scale[a] + layout.offset[a];
     });
@@ -157,6 +169,16 @@ export function encodeNodes(layout: DatasetLayout, records: Uint8Array, built: B
     });
   }
   return { nodes, ranges };
+}
+
+/** Merges a node's attribute ranges (not X/Y/Z) into the task's. */
+function mergeRanges(ranges: Record<string, [number, number]>, node: Record<string, [number, number]>, attributes: Record<string, TypedArray>): void {
+  for (const name of Object.keys(attributes)) {
+    const v = node[name];
+    if (!v) continue;
+    const r = ranges[name];
+    if (r) { r[0] = Math.min(r[0], v[0]); r[1] = Math.max(r[1], v[1]); } else ranges[name] = [v[0], v[1]];
+  }
 }
 
 export interface ChunkTask {
@@ -189,10 +211,10 @@ export interface MergeTask {
 export type BuildTask = DistributeTask | ChunkTask | MergeTask;
 export type TaskResult<T extends BuildTask> = T extends DistributeTask ? DistributeResult : ChunkResult;
 
-/** Reads record files one after the other into one buffer. */
-function readRecords(files: { path: string; count: number }[], rl: number): { records: Uint8Array; count: number } {
+/** Reads record files one after the other into one buffer (in lod.wasm's memory, given a WasmChunk). */
+function readRecords(files: { path: string; count: number }[], rl: number, wasm?: WasmChunk): { records: Uint8Array; count: number } {
   const count = files.reduce((s, f) => s + f.count, 0);
-  const records = new Uint8Array(count * rl);
+  const records = wasm ? wasm.records(count) : new Uint8Array(count * rl);
   let at = 0;
   for (const f of files) {
     const want = f.count * rl;
@@ -218,46 +240,51 @@ function writeRootRecords(file: string, records: Uint8Array, points: Uint32Array
 }
 
 /** Builds the subtree of one chunk, all but its root's points encoded; the root's are handed back. */
-export function processChunk(task: ChunkTask): ChunkResult {
+export function processChunk(task: ChunkTask, wasm?: WasmChunk): ChunkResult {
   const { layout, key } = task;
   const rl = layout.recordLength;
-  const { records, count } = readRecords(task.files, rl);
+  const { records, count } = readRecords(task.files, rl, wasm);
   const level = key.length - 1;
   const sideBits = layout.cubeBits - level;
-  const { x, y, z } = relativeCoords(records, count, rl, keyOrigin(layout, key));
-  const built = buildTree({
-    x, y, z, count, rootKey: key, rootLevel: level, sideBits, gridSize: layout.gridSize,
-    shouldSplit: (_k, n) => n > layout.maxLeafPoints,
-  });
-  const { nodes, ranges } = encodeNodes(layout, records, built, key);
+  const origin = keyOrigin(layout, key);
+  const built = wasm
+    ? wasm.buildTree(count, origin, { rootKey: key, rootLevel: level, sideBits, gridSize: layout.gridSize, maxLeaf: layout.maxLeafPoints, maxDepth: 2 ** 31 })
+    : buildTree({
+      ...relativeCoords(records, count, rl, origin), count, rootKey: key, rootLevel: level, sideBits, gridSize: layout.gridSize,
+      shouldSplit: (_k, n) => n > layout.maxLeafPoints,
+    });
+  const { nodes, ranges } = encodeNodes(layout, records, built, key, wasm);
   const root = built.find((b) => b.key === key)!;
-  writeRootRecords(task.rootPath, records, root.points, rl);
+  writeRootRecords(task.rootPath, wasm ? wasm.recordView(count) : records, root.points, rl);
   return { key, nodes, rootPath: task.rootPath, rootCount: root.points.length, rootChildMask: root.childMask, ranges };
 }
 
 /** Subsamples sibling roots into their parent; encodes the siblings and hands the parent's points back. */
-export function mergeRoots(task: MergeTask): ChunkResult {
+export function mergeRoots(task: MergeTask, wasm?: WasmChunk): ChunkResult {
   const { layout, key } = task;
   const rl = layout.recordLength;
-  const { records, count } = readRecords(task.inputs, rl);
+  const { records, count } = readRecords(task.inputs, rl, wasm);
   const level = key.length - 1;
-  const { x, y, z } = relativeCoords(records, count, rl, keyOrigin(layout, key));
+  const origin = keyOrigin(layout, key);
   const masks = new Map(task.children.map((c) => [c.key, c.childMask]));
-  const built = buildTree({
-    x, y, z, count, rootKey: key, rootLevel: level, sideBits: layout.cubeBits - level, gridSize: layout.gridSize,
-    shouldSplit: (k) => k === key && masks.size > 0,
-  });
+  const sideBits = layout.cubeBits - level;
+  const built = wasm
+    ? wasm.buildTree(count, origin, { rootKey: key, rootLevel: level, sideBits, gridSize: layout.gridSize, maxLeaf: -1, maxDepth: masks.size > 0 ? 1 : 0 })
+    : buildTree({
+      ...relativeCoords(records, count, rl, origin), count, rootKey: key, rootLevel: level, sideBits, gridSize: layout.gridSize,
+      shouldSplit: (k) => k === key && masks.size > 0,
+    });
   for (const b of built) {
     // Siblings keep the structure below them; only the final root is encoded here.
     const m = b.key === key ? (masks.size ? undefined : task.childMask) : masks.get(b.key);
     if (m !== undefined) { b.childMask = m; b.leaf = m === 0; }
   }
   const finalRoot = masks.size === 0;
-  const { nodes, ranges } = encodeNodes(layout, records, built, finalRoot ? undefined : key);
+  const { nodes, ranges } = encodeNodes(layout, records, built, finalRoot ? undefined : key, wasm);
   const root = built.find((b) => b.key === key)!;
   let rootCount = 0;
   if (!finalRoot) {
-    writeRootRecords(task.rootPath, records, root.points, rl);
+    writeRootRecords(task.rootPath, wasm ? wasm.recordView(count) : records, root.points, rl);
     rootCount = root.points.length;
   }
   let childMask = 0;
@@ -268,6 +295,12 @@ export function mergeRoots(task: MergeTask): ChunkResult {
 
 export async function runTask<T extends BuildTask>(task: T): Promise<TaskResult<T>> {
   const t: BuildTask = task;
-  const r = t.kind === 'distribute' ? await distributePart(t) : t.kind === 'chunk' ? processChunk(t) : mergeRoots(t);
-  return r as TaskResult<T>;
+  if (t.kind === 'distribute') return (await distributePart(t)) as TaskResult<T>;
+  // The octree and the node columns are built in lod.wasm (VANTAGE_JS_CHUNK=1: the TypeScript path, for comparisons).
+  const wasm = process.env.VANTAGE_JS_CHUNK ? undefined : new WasmChunk(await lodKernel(), t.layout);
+  try {
+    return (t.kind === 'chunk' ? processChunk(t, wasm) : mergeRoots(t, wasm)) as TaskResult<T>;
+  } finally {
+    wasm?.dispose();
+  }
 }

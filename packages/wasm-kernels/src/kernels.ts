@@ -20,6 +20,14 @@ export interface LodExports extends BaseExports {
     cellx: number, celly: number, cellz: number,
     cells: number, selected: number,
   ): number;
+  /**
+   * Decodes fields of the records rec[pts[i]] into columns and their min/max (spec: 4 u32 per field,
+   * see wasm/src/lod.cpp; ranges: 2 f64 per field).
+   */
+  gather_fields(rec: number, rl: number, pts: number, n: number, spec: number, nfields: number, out: number, ranges: number): void;
+  /** Octree of a chunk's records; writes a result block's address to *result. Returns 0, 1 (bad arguments), 2 (OOM). */
+  build_tree(rec: number, rl: number, n: number, ox: number, oy: number, oz: number, sideBits: number, gridSize: number, maxLeaf: number, maxDepth: number, result: number): number;
+  build_tree_free(result: number): void;
 }
 
 /** Raw exports of knn.wasm (see wasm/src/knn.cpp for the exact semantics). */
@@ -419,7 +427,7 @@ export async function loadKernel<N extends KernelName>(name: N, opts: LoadKernel
   const module = await compileKernel(name, opts);
   if (name === 'lod') {
     const { exports, heap } = await instantiateKernel<LodExports>(module, opts);
-    for (const f of ['morton_codes', 'sort_by_key_u64', 'grid_subsample'] as const)
+    for (const f of ['morton_codes', 'sort_by_key_u64', 'grid_subsample', 'gather_fields', 'build_tree', 'build_tree_free'] as const)
       if (typeof exports[f] !== 'function') throw new Error(`lod.wasm does not export ${f}() - rebuild with npm run build:wasm`);
     return new LodKernel(exports, heap) as KernelMap[N];
   }

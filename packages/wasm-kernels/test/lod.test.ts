@@ -144,6 +144,6 @@ describe('heap', () => {
     big.free();
     a.free();
     expect(() => a.array).toThrow(/after free/);
-    expect(lod.version).toBe(1);
+    expect(lod.version).toBe(2);
   });
 });

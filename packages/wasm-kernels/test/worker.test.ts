@@ -39,7 +39,7 @@ describe('kernels inside worker_threads', () => {
 
   it('loads the wasm from disk in a worker and matches the reference', async () => {
     const r = await runWorker({ x, y, z, xyz });
-    expect(r.version).toBe(1);
+    expect(r.version).toBe(2);
     expectArraysEqual(r.perm, reference.mortonOrder(x, y, z, [0, 0, 0], 0));
     expectArraysEqual(r.flags, reference.gridSubsample(x, y, z, n, { min: [0, 0, 0], max: [1 << 20, 1 << 20, 1 << 20] }, 32));
     const ref = reference.sorMeanDistancesBruteForce(xyz, 4);
