@@ -362,9 +362,9 @@ struct TWork {
   uint32_t outIndex;
 };
 
-struct Cell { double d; int32_t best; int32_t pad; };
-
-Cell* g_cells = nullptr;
+// Best point per grid cell (-1: none). Its distance is recomputed when compared: a 4-byte cell keeps
+// the 128^3 grid at 8 MB instead of 24-32 MB with the distance stored beside it.
+int32_t* g_cells = nullptr;
 uint64_t g_cellCount = 0;
 
 template <typename T>
@@ -522,10 +522,10 @@ KEXPORT uint32_t build_tree(const uint8_t* rec, uint32_t rl, uint32_t n, int32_t
   const uint64_t ncell = (uint64_t)gridSize * gridSize * gridSize;
   if (!status && g_cellCount != ncell) {
     free(g_cells);
-    g_cells = static_cast<Cell*>(malloc(ncell * sizeof(Cell)));
+    g_cells = static_cast<int32_t*>(malloc(ncell * sizeof(int32_t)));
     g_cellCount = g_cells ? ncell : 0;
     if (!g_cells) fail();
-    else for (uint64_t c = 0; c < ncell; ++c) g_cells[c].best = -1;
+    else memset(g_cells, 0xff, ncell * sizeof(int32_t));
   }
   // Held lists: leaves hold their whole range; inner nodes their sample.
   if (!status && !held.reserve(n + 8)) fail();
@@ -555,13 +555,14 @@ KEXPORT uint32_t build_tree(const uint8_t* rec, uint32_t rl, uint32_t n, int32_t
         const uint32_t lx = (uint32_t)x[i] & mask, ly = (uint32_t)y[i] & mask, lz = (uint32_t)z[i] & mask;
         const uint32_t cx = lx >> cellBits, cy = ly >> cellBits, cz = lz >> cellBits;
         const uint32_t cell = (((cx << gBits) | cy) << gBits) | cz;
-        const double ddx = (double)lx - ((double)cx * cs + centre);
-        const double ddy = (double)ly - ((double)cy * cs + centre);
-        const double ddz = (double)lz - ((double)cz * cs + centre);
+        const int32_t cur = g_cells[cell];
+        if (cur < 0) { g_cells[cell] = (int32_t)i; touched.p[touched.n++] = cell; continue; }
+        const double ox0 = (double)cx * cs + centre, oy0 = (double)cy * cs + centre, oz0 = (double)cz * cs + centre;
+        const double ddx = (double)lx - ox0, ddy = (double)ly - oy0, ddz = (double)lz - oz0;
         const double d = ddx * ddx + ddy * ddy + ddz * ddz;
-        Cell& e = g_cells[cell];
-        if (e.best < 0) { e.best = (int32_t)i; e.d = d; touched.p[touched.n++] = cell; }
-        else if (d < e.d) { e.best = (int32_t)i; e.d = d; }
+        const double bx = (double)((uint32_t)x[cur] & mask) - ox0, by = (double)((uint32_t)y[cur] & mask) - oy0,
+                     bz = (double)((uint32_t)z[cur] & mask) - oz0;
+        if (d < bx * bx + by * by + bz * bz) g_cells[cell] = (int32_t)i;
       }
     }
     if (status) break;
@@ -570,11 +571,11 @@ KEXPORT uint32_t build_tree(const uint8_t* rec, uint32_t rl, uint32_t n, int32_t
     w.heldAt = (uint32_t)held.n;
     w.heldLen = (uint32_t)touched.n;
     for (size_t t2 = 0; t2 < touched.n; ++t2) {
-      Cell& e = g_cells[touched.p[t2]];
-      const uint32_t i = (uint32_t)e.best;
+      int32_t& e = g_cells[touched.p[t2]];
+      const uint32_t i = (uint32_t)e;
       held.p[held.n++] = i;
       taken[i] = serial;
-      e.best = -1;
+      e = -1;
     }
     for (uint32_t c = 0; c < w.nchild; ++c) {
       TWork& cw = work.p[w.child[c]];

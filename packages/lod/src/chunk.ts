@@ -4,6 +4,7 @@ import { buildTree, type BuiltNode } from './build.ts';
 import { distributePart, type DistributeResult, type DistributeTask } from './distribute.ts';
 import { encodeNodePlanes } from '@vantage/codec';
 import { compressPlanes } from './brotli.ts';
+import { KernelNotBuiltError } from '@vantage/wasm-kernels';
 import { WasmChunk, lodKernel } from './wasm-chunk.ts';
 import type { NodeRecord } from '@vantage/store';
 
@@ -293,11 +294,21 @@ export function mergeRoots(task: MergeTask, wasm?: WasmChunk): ChunkResult {
   return { key, nodes, rootPath: task.rootPath, rootCount, rootChildMask: finalRoot ? (task.childMask ?? 0) : childMask, ranges };
 }
 
+let warned = false;
+/** Without a built lod.wasm the TypeScript path builds the same nodes, only slower. */
+function noKernel(e: unknown): undefined {
+  if (!(e instanceof KernelNotBuiltError)) throw e;
+  if (!warned) console.warn(`vantage: ${e.message.replace(/\.$/, "")}; building nodes in TypeScript meanwhile (slower).`);
+  warned = true;
+  return undefined;
+}
+
 export async function runTask<T extends BuildTask>(task: T): Promise<TaskResult<T>> {
   const t: BuildTask = task;
   if (t.kind === 'distribute') return (await distributePart(t)) as TaskResult<T>;
   // The octree and the node columns are built in lod.wasm (VANTAGE_JS_CHUNK=1: the TypeScript path, for comparisons).
-  const wasm = process.env.VANTAGE_JS_CHUNK ? undefined : new WasmChunk(await lodKernel(), t.layout);
+  const kernel = process.env.VANTAGE_JS_CHUNK ? undefined : await lodKernel().catch(noKernel);
+  const wasm = kernel ? new WasmChunk(kernel, t.layout) : undefined;
   try {
     return (t.kind === 'chunk' ? processChunk(t, wasm) : mergeRoots(t, wasm)) as TaskResult<T>;
   } finally {
