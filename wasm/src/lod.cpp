@@ -9,6 +9,7 @@
 #include <cstring>
 #include <cmath>
 #include <algorithm>
+#include <type_traits>
 
 #define KEXPORT extern "C" __attribute__((visibility("default")))
 
@@ -624,3 +625,72 @@ KEXPORT uint32_t build_tree(const uint8_t* rec, uint32_t rl, uint32_t n, int32_t
 }
 
 KEXPORT void build_tree_free(uint32_t result) { free(reinterpret_cast<void*>((uintptr_t)result)); }
+
+// ---------------------------------------------------------- encode_planes ---
+
+// One column of a node payload as the codec stores it (packages/codec: encodeNodePlanes, same bytes):
+// the values (elements of `size` bytes), minus `ref` when given (wrapping), coded by `transform`
+// (0 raw, 1 delta + zigzag, 2 64-bit delta + zigzag), split into byte planes. Written to dst: one
+// byte for each plane whose bytes are all equal, then the other planes in plane order. When every
+// plane of the values themselves is constant they are stored raw, without ref (bit 8 of the result).
+// Returns the constant-plane mask (| 256 for that case); tmp needs n * size bytes.
+
+template <typename T>
+static inline T zigzag_delta(T v, T prev) {
+  using S = typename std::make_signed<T>::type;
+  const S d = (S)(T)(v - prev);
+  return (T)(((T)d << 1) ^ (T)(d >> (sizeof(T) * 8 - 1)));
+}
+
+template <typename T>
+static uint32_t encode_planes_t(const uint8_t* src, const uint8_t* ref, uint32_t n, uint32_t transform, uint8_t* dst, uint8_t* tmp) {
+  constexpr uint32_t size = sizeof(T);
+  constexpr uint32_t full = (1u << size) - 1;
+  const T* a = reinterpret_cast<const T*>(src);
+  // Every plane of the raw values constant?
+  {
+    T acc = 0;
+    const T a0 = a[0];
+    for (uint32_t i = 1; i < n; ++i) acc |= a[i] ^ a0;
+    if (acc == 0) {
+      memcpy(dst, &a0, size);
+      return full | 256;
+    }
+  }
+  const T* e = a;
+  if (ref || transform != 0) {
+    T* o = reinterpret_cast<T*>(tmp);
+    const T* r = reinterpret_cast<const T*>(ref);
+    T prev = 0;
+    for (uint32_t i = 0; i < n; ++i) {
+      const T v = r ? (T)(a[i] - r[i]) : a[i];
+      o[i] = transform ? zigzag_delta<T>(v, prev) : v;
+      prev = v;
+    }
+    e = o;
+  }
+  T acc = 0;
+  const T e0 = e[0];
+  for (uint32_t i = 1; i < n; ++i) acc |= e[i] ^ e0;
+  uint32_t mask = 0;
+  for (uint32_t b = 0; b < size; ++b) if (!((acc >> (8 * b)) & 255)) mask |= 1u << b;
+  uint8_t* p = dst;
+  for (uint32_t b = 0; b < size; ++b) if (mask & (1u << b)) *p++ = (uint8_t)(e0 >> (8 * b));
+  for (uint32_t b = 0; b < size; ++b) {
+    if (mask & (1u << b)) continue;
+    for (uint32_t i = 0; i < n; ++i) p[i] = (uint8_t)(e[i] >> (8 * b));
+    p += n;
+  }
+  return mask;
+}
+
+KEXPORT uint32_t encode_planes(const uint8_t* src, const uint8_t* ref, uint32_t n, uint32_t size, uint32_t transform,
+                               uint8_t* dst, uint8_t* tmp) {
+  if (n == 0) { memset(dst, 0, size); return ((1u << size) - 1) | 256; }
+  switch (size) {
+    case 1: return encode_planes_t<uint8_t>(src, ref, n, transform, dst, tmp);
+    case 2: return encode_planes_t<uint16_t>(src, ref, n, transform, dst, tmp);
+    case 4: return encode_planes_t<uint32_t>(src, ref, n, transform, dst, tmp);
+    default: return encode_planes_t<uint64_t>(src, ref, n, transform, dst, tmp);
+  }
+}

@@ -325,19 +325,17 @@ function add(a: TypedArray, b: TypedArray, type: ScalarType): TypedArray {
 
 const isSmallInt = (t: ScalarType): boolean => t !== 'f32' && t !== 'f64' && t !== 'u64' && t !== 'i64';
 
-interface Coded { transform: number; encoded: TypedArray; ref?: TypedArray }
-
 /**
- * Chooses the coding of a column: raw for a single value; else raw or delta, of the values or (with a
- * reference column) of their differences from it, whichever has the lowest byte-plane entropy.
+ * Chooses the coding of a column from a sample: raw or delta, of the values or (with a reference column)
+ * of their differences from it, whichever has the lowest byte-plane entropy. (A column whose planes are
+ * all constant is stored raw whatever this says: see PlaneStore.)
  */
-function chooseTransform(name: string, a: TypedArray, type: ScalarType, ref?: TypedArray): Coded {
+function chooseCoding(name: string, a: TypedArray, type: ScalarType, ref?: TypedArray): { transform: number; useRef: boolean } {
   const size = SCALAR_SIZE[type];
-  if (constantPlanes(asBytes(a), size, a.length) === (1 << size) - 1) return { transform: RAW, encoded: a };
   if (name === 'gpsTime' || type === 'u64' || type === 'i64') {
-    return type === 'f64' || type === 'u64' || type === 'i64' ? { transform: DELTA64, encoded: delta64Encode(a) } : { transform: RAW, encoded: a };
+    return { transform: type === 'f64' || type === 'u64' || type === 'i64' ? DELTA64 : RAW, useRef: false };
   }
-  if (!isSmallInt(type) || a.length < 2) return { transform: RAW, encoded: a };
+  if (!isSmallInt(type) || a.length < 2) return { transform: RAW, useRef: false };
   // A contiguous sample is enough to tell which coding wins.
   const m = Math.min(a.length, 2048);
   const sample = a.subarray(0, m) as TypedArray;
@@ -354,9 +352,46 @@ function chooseTransform(name: string, a: TypedArray, type: ScalarType, ref?: Ty
     const c = raw <= delta ? { bits: raw, transform: RAW, useRef: true } : { bits: delta, transform: DELTA, useRef: true };
     if (c.bits < best.bits * 0.97) best = c;
   }
-  const src = best.useRef ? subtract(a, ref!, type) : a;
-  return { transform: best.transform, encoded: best.transform === DELTA ? deltaEncode(src, type) : src, ref: best.useRef ? ref : undefined };
+  return { transform: best.transform, useRef: best.useRef };
 }
+
+/**
+ * Codes a column and lays out its byte planes as the payload stores them: one byte for each plane whose
+ * bytes are all equal (bit b of `mask`), then the other planes in plane order. When every plane of the
+ * values themselves is constant, they are stored raw and without reference (`raw`). Ingest plugs in a
+ * WASM implementation; `bytes` may be a view that is only valid until the store's next call.
+ */
+export interface PlaneStore {
+  store(a: TypedArray, ref: TypedArray | undefined, size: number, transform: number): { mask: number; bytes: Uint8Array; raw: boolean };
+}
+
+/** The TypeScript PlaneStore. */
+export const jsPlaneStore: PlaneStore = {
+  store(a, ref, size, transform) {
+    const n = a.length;
+    const type = typeOf(a);
+    const full = (1 << SCALAR_SIZE[type]) - 1;
+    const raw = constantPlanes(asBytes(a), SCALAR_SIZE[type], n) === full;
+    let encoded = a;
+    if (raw) { size = SCALAR_SIZE[type]; } else {
+      const src = ref ? subtract(a, ref, type) : a;
+      encoded = transform === DELTA64 ? delta64Encode(src) : transform === DELTA ? deltaEncode(src, type) : src;
+    }
+    const data = asBytes(encoded);
+    const mask = raw ? full : constantPlanes(data, size, n);
+    const k = popcount(mask);
+    const bytes = new Uint8Array(k + (size - k) * n);
+    let p = 0;
+    for (let b = 0; b < size; b++) if (mask & (1 << b)) bytes[p++] = data[b] ?? 0;
+    if (k === 0) shuffle(data, size, n, bytes, 0);
+    else if (k < size) {
+      const planes = new Uint8Array(size * n);
+      shuffle(data, size, n, planes, 0);
+      for (let b = 0; b < size; b++) if (!(mask & (1 << b))) { bytes.set(planes.subarray(b * n, (b + 1) * n), p); p += n; }
+    }
+    return { mask, bytes, raw };
+  },
+};
 
 /** Encodes columns into one uncompressed, compressor-friendly buffer. */
 export function encodeNode(cols: NodeColumns): Uint8Array {
@@ -367,15 +402,17 @@ export function encodeNode(cols: NodeColumns): Uint8Array {
  * encodeNode, plus the offset where each stored byte plane starts: a compressor that starts a new block
  * there gives every plane entropy codes of its own instead of codes fitted to a mix of planes.
  */
-export function encodeNodePlanes(cols: NodeColumns): { bytes: Uint8Array; planes: number[] } {
+export function encodeNodePlanes(cols: NodeColumns, planeStore: PlaneStore = jsPlaneStore): { bytes: Uint8Array; planes: number[] } {
   const n = cols.count;
-  const entries: { name: string; type: ScalarType; transform: number; ref: number; data: Uint8Array; size: number; planes: number; length: number }[] = [];
+  const entries: { name: Uint8Array; type: ScalarType; transform: number; ref: number; size: number; mask: number; bytes: Uint8Array }[] = [];
   const columns: [string, TypedArray][] = [['X', cols.X], ['Y', cols.Y], ['Z', cols.Z], ...Object.entries(cols.attributes)];
   const index = new Map(columns.map(([name], i) => [name, i]));
   for (const [name, arr] of columns) {
     if (arr.length < n) throw new Error(`Column ${name} has ${arr.length} values for ${n} points`);
   }
   const view = (arr: TypedArray): TypedArray => (arr.length === n ? arr : (arr.subarray(0, n) as TypedArray));
+  const enc = new TextEncoder();
+  let total = 12;
   for (const [name, arr] of columns) {
     const a = view(arr);
     const type = typeOf(a);
@@ -383,48 +420,34 @@ export function encodeNodePlanes(cols: NodeColumns): { bytes: Uint8Array; planes
     const refIdx = refName === undefined ? undefined : index.get(refName);
     // A reference is itself never coded against another column, so decoding needs one pass.
     const refArr = refIdx !== undefined && typeOf(view(columns[refIdx][1])) === type && isSmallInt(type) ? view(columns[refIdx][1]) : undefined;
-    const { transform, encoded, ref } = chooseTransform(name, a, type, refArr);
-    const size = transform === DELTA64 ? 8 : SCALAR_SIZE[type]; // 64-bit deltas are u32 pairs: 8-byte elements
-    const data = asBytes(encoded);
-    const planes = constantPlanes(data, size, n);
-    entries.push({ name, type, transform, ref: ref ? refIdx! : NO_REF, data, size, planes, length: popcount(planes) + (size - popcount(planes)) * n });
+    const c = chooseCoding(name, a, type, refArr);
+    const size = c.transform === DELTA64 ? 8 : SCALAR_SIZE[type]; // 64-bit deltas are u32 pairs: 8-byte elements
+    const s = planeStore.store(a, c.useRef ? refArr : undefined, size, c.transform);
+    const nm = enc.encode(name);
+    entries.push({
+      name: nm, type, transform: s.raw ? RAW : c.transform, ref: !s.raw && c.useRef ? refIdx! : NO_REF,
+      size: s.raw ? SCALAR_SIZE[type] : size, mask: s.mask, bytes: s.bytes,
+    });
+    total += 1 + nm.length + 1 + 1 + 1 + 1 + 4 + s.bytes.length;
   }
 
-  const enc = new TextEncoder();
-  const names = entries.map((e) => enc.encode(e.name));
-  let headerSize = 12;
-  for (const nm of names) headerSize += 1 + nm.length + 1 + 1 + 1 + 1 + 4;
-  let total = headerSize;
-  for (const e of entries) total += e.length;
   const out = new Uint8Array(total);
   const dv = new DataView(out.buffer);
   dv.setUint32(0, MAGIC, true);
   dv.setUint32(4, n, true);
   dv.setUint32(8, entries.length, true);
   let p = 12;
-  entries.forEach((e, i) => {
-    out[p++] = names[i].length; out.set(names[i], p); p += names[i].length;
-    out[p++] = TYPES.indexOf(e.type); out[p++] = e.transform; out[p++] = e.ref; out[p++] = e.planes;
-    dv.setUint32(p, e.length, true); p += 4;
-  });
-  let scratch = new Uint8Array(0);
+  for (const e of entries) {
+    out[p++] = e.name.length; out.set(e.name, p); p += e.name.length;
+    out[p++] = TYPES.indexOf(e.type); out[p++] = e.transform; out[p++] = e.ref; out[p++] = e.mask;
+    dv.setUint32(p, e.bytes.length, true); p += 4;
+  }
   const starts: number[] = [];
   for (const e of entries) {
-    const full = (1 << e.size) - 1;
-    if (e.planes === 0) {
-      for (let b = 0; b < e.size; b++) starts.push(p + b * n);
-      shuffle(e.data, e.size, n, out, p); p += e.length;
-      continue;
-    }
-    for (let b = 0; b < e.size; b++) if (e.planes & (1 << b)) out[p++] = e.data[b];
-    if (e.planes === full) continue;
-    if (scratch.length < e.data.length) scratch = new Uint8Array(e.data.length);
-    shuffle(e.data, e.size, n, scratch, 0);
-    for (let b = 0; b < e.size; b++) {
-      if (e.planes & (1 << b)) continue;
-      starts.push(p);
-      out.set(scratch.subarray(b * n, (b + 1) * n), p); p += n;
-    }
+    out.set(e.bytes, p);
+    let q = p + popcount(e.mask);
+    for (let b = 0; b < e.size; b++) if (!(e.mask & (1 << b))) { starts.push(q); q += n; }
+    p += e.bytes.length;
   }
   return { bytes: out, planes: starts };
 }

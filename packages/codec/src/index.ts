@@ -1,1 +1,1 @@
-export { decodeNode, encodeNode, encodeNodePlanes, type NodeColumns } from './codec.ts';
+export { decodeNode, encodeNode, encodeNodePlanes, jsPlaneStore, type NodeColumns, type PlaneStore } from './codec.ts';

@@ -153,7 +153,7 @@ export function encodeNodes(layout: DatasetLayout, records: Uint8Array, built: B
       updateRanges(ranges, attributes);
       bounds.push(minMax(X), minMax(Y), minMax(Z));
     }
-    const { bytes, planes } = encodeNodePlanes({ count: b.points.length, X, Y, Z, attributes });
+    const { bytes, planes } = encodeNodePlanes({ count: b.points.length, X, Y, Z, attributes }, wasm?.planes);
     const payload = compressPlanes(bytes, planes, layout.compressionLevel);
     const min: [number, number, number] = [0, 0, 0];
     const max: [number, number, number] = [0, 0, 0];

@@ -1,13 +1,14 @@
 import { SCALAR_SIZE, allocArray, recordFields, type RecordLayout, type ScalarType, type TypedArray } from '@vantage/las';
 import { loadKernel, type LodKernel, type WasmHeap } from '@vantage/wasm-kernels';
+import { jsPlaneStore, type PlaneStore } from '@vantage/codec';
 import type { BuiltNode } from './build.ts';
 
 /**
- * A chunk's records in lod.wasm's memory, and the two hot steps of building its nodes there: the octree
+ * A chunk's records in lod.wasm's memory, and the hot steps of building its nodes there: the octree
  * (`build_tree`, the same nodes as build.ts) and each node's columns straight from the records
- * (`gather_fields`: one pass per field over the node's records, min/max on the way). In JS, copying a
- * node's records out of the chunk, decoding them and taking the ranges cost about 0.9 s of a worker's
- * 4.5 s on the bench copies.
+ * (`gather_fields`: one pass per field over the node's records, min/max on the way), and the codec's
+ * byte planes of those columns (`encode_planes`). In JS these took about 2.2 s of a worker's 4.5 s of CPU
+ * on the bench copies (octree 0.8, copying and decoding records with their ranges 0.9, planes 0.5).
  *
  * `columns` returns views into the module's memory, valid until the next call on this object.
  */
@@ -32,7 +33,8 @@ export class WasmChunk {
   private readonly cols: Column[] = [];
   private readonly nfields: number; // X, Y, Z, then the non-zero attributes
   private recPtr = 0; private recBytes = 0;
-  private ptsPtr = 0; private colPtr = 0; private cap = 0;
+  private ptsPtr = 0; private colPtr = 0; private planesPtr = 0; private tmpPtr = 0; private cap = 0;
+  private planesAt = 0; // next free byte of the node's stored planes
   private readonly specPtr: number;
   private readonly rangesPtr: number;
   private readonly spec: Uint32Array;
@@ -47,7 +49,7 @@ export class WasmChunk {
     };
     add('X', 'i32', 4, 0); add('Y', 'i32', 4, 4); add('Z', 'i32', 4, 8);
     for (const f of recordFields(layout)) {
-      if (f.kind === 'scalar') add(f.name, f.type, SCALAR_SIZE[f.type], f.off) // kind = bytes copied;
+      if (f.kind === 'scalar') add(f.name, f.type, SCALAR_SIZE[f.type], f.off); // kind: bytes copied
       else if (f.kind === 'bits') add(f.name, 'u8', KIND_BITS, f.off, f.shift | (f.mask << 8));
       else if (f.kind === 'i8as16') add(f.name, 'i16', KIND_I8_AS_I16, f.off);
       else this.cols.push({ name: f.name, type: f.type, out: -1, zero: true });
@@ -115,11 +117,13 @@ export class WasmChunk {
   /** Room for nodes of up to n points. */
   reserve(n: number): void {
     if (n <= this.cap) return;
-    if (this.ptsPtr) this.heap.free(this.ptsPtr);
-    if (this.colPtr) this.heap.free(this.colPtr);
-    this.ptsPtr = 0; this.colPtr = 0; this.cap = 0;
+    for (const p of [this.ptsPtr, this.colPtr, this.planesPtr, this.tmpPtr]) if (p) this.heap.free(p);
+    this.ptsPtr = this.colPtr = this.planesPtr = this.tmpPtr = this.cap = 0;
     this.ptsPtr = this.heap.malloc(4 * n);
-    this.colPtr = this.heap.malloc(this.colOffset(this.nfields, n) + 8);
+    const cols = this.colOffset(this.nfields, n);
+    this.colPtr = this.heap.malloc(cols + 8);
+    this.planesPtr = this.heap.malloc(cols + 8 * this.nfields); // a node's stored columns, side by side
+    this.tmpPtr = this.heap.malloc(8 * n);
     this.cap = n;
   }
 
@@ -143,6 +147,7 @@ export class WasmChunk {
     for (const c of this.cols) if (!c.zero) { spec[4 * c.out + 3] = o; o += align8(SCALAR_SIZE[c.type] * n); }
     new Uint32Array(buf, this.specPtr, spec.length).set(spec);
     this.k.raw.gather_fields(this.recPtr, this.layout.recordLength, this.ptsPtr, n, this.specPtr, this.nfields, this.colPtr, this.rangesPtr);
+    this.planesAt = 0;
     const r = new Float64Array(this.heap.buffer, this.rangesPtr, 2 * this.nfields);
     const attributes: Record<string, TypedArray> = {};
     const ranges: Record<string, [number, number]> = {};
@@ -162,10 +167,32 @@ export class WasmChunk {
     return { X: views[0] as Int32Array, Y: views[1] as Int32Array, Z: views[2] as Int32Array, attributes, ranges };
   }
 
+  /**
+   * The codec's plane store in WASM (`encode_planes`, the same bytes as the TypeScript one) for the
+   * columns last returned by `columns`; columns outside the module's memory go the TypeScript way.
+   */
+  readonly planes: PlaneStore = {
+    store: (a, ref, size, transform) => {
+      const buf = this.heap.buffer;
+      if (a.buffer !== buf || (ref && ref.buffer !== buf)) return jsPlaneStore.store(a, ref, size, transform);
+      const n = a.length;
+      const dst = this.planesPtr + this.planesAt;
+      const r = this.k.raw.encode_planes(a.byteOffset, ref ? ref.byteOffset : 0, n, size, transform, dst, this.tmpPtr);
+      const raw = (r & 256) !== 0;
+      const mask = r & 255;
+      const sz = raw ? a.BYTES_PER_ELEMENT : size;
+      let k = 0;
+      for (let m = mask; m; m &= m - 1) k++;
+      const len = k + (sz - k) * n;
+      this.planesAt += align8(len);
+      return { mask, bytes: new Uint8Array(buf, dst, len), raw };
+    },
+  };
+
   /** Gives the module's memory back for the next chunk (the instance lives on in the worker). */
   dispose(): void {
-    for (const p of [this.recPtr, this.ptsPtr, this.colPtr, this.specPtr, this.rangesPtr]) if (p) this.heap.free(p);
-    this.recPtr = this.ptsPtr = this.colPtr = 0;
+    for (const p of [this.recPtr, this.ptsPtr, this.colPtr, this.planesPtr, this.tmpPtr, this.specPtr, this.rangesPtr]) if (p) this.heap.free(p);
+    this.recPtr = this.ptsPtr = this.colPtr = this.planesPtr = this.tmpPtr = 0;
   }
 }
 

@@ -3,6 +3,7 @@ import { decodeRecords, standardDimensions, type DimensionInfo, type RecordLayou
 import { buildTree } from '../src/build.ts';
 import { pickRecords, relativeCoords, updateRanges } from '../src/chunk.ts';
 import { WasmChunk, lodKernel } from '../src/wasm-chunk.ts';
+import { encodeNodePlanes } from '@vantage/codec';
 import { rng } from '../../../tests/random.ts';
 
 // The WASM octree and column gather must reproduce the TypeScript path exactly: same nodes in the same
@@ -12,14 +13,15 @@ function layoutOf(pointFormat: number, base: number, extra: DimensionInfo[], ext
   return { pointFormat, recordLength: base + extraBytes, dimensions: [...standardDimensions(pointFormat), ...extra] };
 }
 
-/** Random records: a surface of points in scan-line order, every other byte random. */
+/** Records: a surface of points in scan-line order; attributes random, constant or slowly changing. */
 function records(layout: RecordLayout, n: number, bits: number, seed: number): Uint8Array {
   const r = rng(seed);
   const rl = layout.recordLength;
   const out = new Uint8Array(n * rl);
   const dv = new DataView(out.buffer);
   for (let i = 0; i < n; i++) {
-    for (let b = 12; b < rl; b++) out[i * rl + b] = Math.floor(r() * 256);
+    // Byte 12 + b: random for b % 3 = 0, constant for b % 3 = 1, a slow ramp otherwise (constant high planes).
+    for (let b = 12; b < rl; b++) out[i * rl + b] = b % 3 === 0 ? Math.floor(r() * 256) : b % 3 === 1 ? 0x5a : (i >> 10) & 3;
     const t = i / n;
     dv.setInt32(i * rl, 1000 + Math.floor((t * 37 % 1) * 2 ** bits), true); // scan lines
     dv.setInt32(i * rl + 4, -500 + Math.floor(t * 2 ** bits), true);
@@ -77,6 +79,12 @@ describe('lod.wasm chunk building', () => {
             expect(Buffer.from(g.buffer, g.byteOffset, g.byteLength).equals(Buffer.from(a.buffer, a.byteOffset, a.byteLength))).toBe(true);
             expect(got.ranges[k]).toEqual(ranges[k]);
           }
+          // The payload: byte planes from lod.wasm equal the TypeScript codec's, plane starts included.
+          const cols = { count: b.points.length, X: got.X, Y: got.Y, Z: got.Z, attributes: got.attributes };
+          const fast = encodeNodePlanes(cols, w.planes);
+          const slow = encodeNodePlanes({ ...want, count: b.points.length });
+          expect(Buffer.from(fast.bytes).equals(Buffer.from(slow.bytes))).toBe(true);
+          expect(fast.planes).toEqual(slow.planes);
         }
         // Records read after the columns' allocations still see the loaded data.
         expect(Buffer.from(w.recordView(n)).equals(Buffer.from(rec))).toBe(true);

@@ -28,6 +28,8 @@ export interface LodExports extends BaseExports {
   /** Octree of a chunk's records; writes a result block's address to *result. Returns 0, 1 (bad arguments), 2 (OOM). */
   build_tree(rec: number, rl: number, n: number, ox: number, oy: number, oz: number, sideBits: number, gridSize: number, maxLeaf: number, maxDepth: number, result: number): number;
   build_tree_free(result: number): void;
+  /** One node column as the codec stores it; returns the constant-plane mask (| 256: stored raw). */
+  encode_planes(src: number, ref: number, n: number, size: number, transform: number, dst: number, tmp: number): number;
 }
 
 /** Raw exports of knn.wasm (see wasm/src/knn.cpp for the exact semantics). */
@@ -427,7 +429,7 @@ export async function loadKernel<N extends KernelName>(name: N, opts: LoadKernel
   const module = await compileKernel(name, opts);
   if (name === 'lod') {
     const { exports, heap } = await instantiateKernel<LodExports>(module, opts);
-    for (const f of ['morton_codes', 'sort_by_key_u64', 'grid_subsample', 'gather_fields', 'build_tree', 'build_tree_free'] as const)
+    for (const f of ['morton_codes', 'sort_by_key_u64', 'grid_subsample', 'gather_fields', 'build_tree', 'build_tree_free', 'encode_planes'] as const)
       if (typeof exports[f] !== 'function') throw new Error(`lod.wasm does not export ${f}() - rebuild with npm run build:wasm`);
     return new LodKernel(exports, heap) as KernelMap[N];
   }
