@@ -180,9 +180,15 @@ describe('vantage CLI', () => {
     expect(big.size).toBeGreaterThan(1.5 * budget);
     // Baseline: the same command on a tiny file (runtime, modules, catalog).
     const base = json('ingest', sharedData('pdal/mvk-thin.las'), '--into', path.join(tmp, 'mem-base'), '--memory', '256M').datasets[0].peakRss;
-    // Four times the points, not four times the memory; and within the budget (plus worker runtimes) above the baseline.
+    // Four times the points, not four times the memory; and the whole process (runtime included) within the budget.
     expect(big.peakRss).toBeLessThan(small.peakRss * 1.35);
-    expect(big.peakRss - base).toBeLessThan(budget * 1.6);
+    expect(big.peakRss).toBeLessThan(budget);
     expect(big.peakRss - base).toBeLessThan(big.size);
+  });
+
+  it('warns when --memory is below what an ingest needs, and still ingests', () => {
+    const d = json('ingest', sharedData('pdal/mvk-thin.las'), '--into', path.join(tmp, 'mem-tiny'), '--memory', '64M').datasets[0];
+    expect(d.points).toBe(6280);
+    expect(d.warnings).toEqual([expect.stringMatching(/^--memory 64 MiB is below the \d+ MiB an ingest with \d+ workers? needs/)]);
   });
 });

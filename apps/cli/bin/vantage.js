@@ -6,14 +6,17 @@ import fs from 'node:fs';
 
 // glibc serves big allocations with fresh mmap pages; faulting them in from several worker threads at
 // once serialises the threads on the kernel's mm lock (measured: 8x slower with two workers). Keeping
-// blocks up to 32 MiB on the heap lets freed memory be reused. The setting must exist at process start.
+// blocks up to 32 MiB on the heap lets freed memory be reused. Two arenas instead of one per thread, and
+// free memory past 32 MiB at a heap's top given back: what one phase of an ingest freed serves the next,
+// instead of each thread's high-water mark adding up (peak RSS 270 -> 240 MiB with --memory 192M, same
+// speed). The settings must exist at process start.
 // V8's background optimising compiler starves when ingest keeps both cores busy (hot loops then run
 // unoptimised; ingest measured 19-25 % slower): optimise on the thread that runs the code instead.
 if (!process.env.MALLOC_MMAP_THRESHOLD_ && process.platform === 'linux') {
   const r = spawnSync(process.execPath, [...process.execArgv, '--no-concurrent-recompilation', ...process.argv.slice(1)], {
     stdio: 'inherit',
     env: {
-      ...process.env, MALLOC_MMAP_THRESHOLD_: String(32 * 2 ** 20), MALLOC_TRIM_THRESHOLD_: String(256 * 2 ** 20),
+      ...process.env, MALLOC_MMAP_THRESHOLD_: String(32 * 2 ** 20), MALLOC_TRIM_THRESHOLD_: String(32 * 2 ** 20), MALLOC_ARENA_MAX: '2',
       VANTAGE_PARENT_PID: String(process.pid),
     },
   });

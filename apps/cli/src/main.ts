@@ -168,7 +168,7 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
   const groups = o.dataset ? [{ id: o.dataset, files }] : files.map((f) => ({ id: datasetIdFrom(f), files: [f] }));
   const results: {
     id: string; points: number; nodes: number; depth: number; bytes: number; bytesPerPoint: number; seconds: number;
-    pointsPerSecond: number; peakRss: number; frame: string; quadKey: string; crsWarning?: string;
+    pointsPerSecond: number; peakRss: number; frame: string; quadKey: string; crsWarning?: string; warnings?: string[];
   }[] = [];
   for (const g of groups) {
     let bar: Progress | undefined;
@@ -181,7 +181,8 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
       }
       bar!.update(p.done);
     };
-    const r = await ingest(o.into, g.files, { id: g.id, memory: o.memory, workers: o.workers, compressionLevel: o.compression, onProgress });
+    const onWarning = (m: string): void => { bar?.stop(); process.stderr.write(`warning: ${m}\n`); };
+    const r = await ingest(o.into, g.files, { id: g.id, memory: o.memory, workers: o.workers, compressionLevel: o.compression, onProgress, onWarning });
     bar?.stop();
     setIngestAccess(o.into, [r.dataset.id], { public: o.public, owner: o.owner });
     results.push({
@@ -189,6 +190,7 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
       bytes: r.dataset.bytes, bytesPerPoint: r.bytesPerPoint, seconds: r.seconds,
       pointsPerSecond: r.dataset.pointCount / r.seconds, peakRss: r.peakRss, frame: r.dataset.frame, quadKey: r.dataset.quadKey,
       ...(r.dataset.crs.warning ? { crsWarning: r.dataset.crs.warning } : {}),
+      ...(r.warnings.length ? { warnings: r.warnings } : {}),
     });
   }
   out(!!o.json, { store: path.resolve(o.into), datasets: results }, () => results.map((r) =>

@@ -56,8 +56,8 @@ export interface LasHeader {
 export const HEADER_MIN_SIZE: Record<number, number> = { 0: 227, 1: 227, 2: 227, 3: 235, 4: 375 };
 const MAX_EVLR_DATA = 64 * 1024 * 1024;
 
-export async function readExact(fh: FileHandle, pos: number, len: number, file: string, field: string, what = 'file is truncated'): Promise<Uint8Array> {
-  const buf = new Uint8Array(len);
+export async function readExact(fh: FileHandle, pos: number, len: number, file: string, field: string, what = 'file is truncated', into?: Uint8Array): Promise<Uint8Array> {
+  const buf = into && into.length >= len ? into.subarray(0, len) : new Uint8Array(len);
   let got = 0;
   while (got < len) {
     const { bytesRead } = await fh.read(buf, got, len - got, pos + got);

@@ -128,13 +128,16 @@ export class LazChunkReader {
     }
   }
 
-  async *records(chunks: LazChunk[], maxPoints: number): AsyncGenerator<{ count: number; data: Uint8Array }> {
+  async *records(chunks: LazChunk[], maxPoints: number, reuse = false): AsyncGenerator<{ count: number; data: Uint8Array }> {
     const { m, h } = this;
     const rl = h.recordLength;
     const batch = Math.max(1, Math.min(maxPoints, Math.floor((256 * 1024 * 1024) / rl)));
+    // With `reuse`, one buffer for the compressed chunks and one for the decoded batches.
+    let compBuf: Uint8Array | undefined, outBuf: Uint8Array | undefined;
     try {
       for (const [ci, c] of chunks.entries()) {
-        const comp = await readExact(this.fh, c.offset, c.bytes, h.path, `laz chunk ${ci}`, 'file is truncated inside a LAZ chunk');
+        if (reuse && (!compBuf || compBuf.length < c.bytes)) compBuf = new Uint8Array(Math.max(c.bytes, 2 * (compBuf?.length ?? 0)));
+        const comp = await readExact(this.fh, c.offset, c.bytes, h.path, `laz chunk ${ci}`, 'file is truncated inside a LAZ chunk', compBuf);
         const pad = 64; // the arithmetic decoder may read a few bytes ahead
         if (this.inCap < c.bytes + pad) {
           if (this.inPtr) m._free(this.inPtr);
@@ -167,7 +170,12 @@ export class LazChunkReader {
               throw new LasError(h.path, `laz chunk ${ci}`, `corrupt LAZ chunk: ${(e as Error).message ?? e}`);
             }
             // HEAPU8 may have been replaced by a memory growth: read it after decoding
-            const data = m.HEAPU8.slice(this.outPtr, this.outPtr + n * rl);
+            let data: Uint8Array;
+            if (reuse) {
+              if (!outBuf || outBuf.length < n * rl) outBuf = new Uint8Array(n * rl);
+              data = outBuf.subarray(0, n * rl);
+              data.set(m.HEAPU8.subarray(this.outPtr, this.outPtr + n * rl));
+            } else data = m.HEAPU8.slice(this.outPtr, this.outPtr + n * rl);
             if (this.checkBounds) this.validate(data, n, ci);
             left -= n;
             yield { count: n, data };

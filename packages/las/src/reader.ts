@@ -12,11 +12,16 @@ export interface ReadOptions {
   lazChunkRange?: [number, number];
   /** LAS only: just the records [first, end), for the same purpose. */
   pointRange?: [number, number];
+  /**
+   * `records` only: batches share one buffer, each valid until the next is asked for. For callers that
+   * consume a batch at once: a worker reading a part otherwise leaves a batch of garbage per batch read.
+   */
+  reuse?: boolean;
 }
 
 export interface PointFileReader {
   header: LasHeader;
-  /** Raw uncompressed records (recordLength bytes each, standard LAS layout). Each batch is a fresh buffer. */
+  /** Raw uncompressed records (recordLength bytes each, standard LAS layout). Each batch is a fresh buffer unless `reuse`. */
   records(opts?: ReadOptions): AsyncIterable<{ count: number; data: Uint8Array }>;
   /** Decoded struct-of-arrays batches. */
   chunks(opts?: ReadOptions): AsyncIterable<PointChunk>;
@@ -45,7 +50,7 @@ export async function openPointFile(path: string, options: OpenOptions = {}): Pr
       return makeReader(fh, header, (max, o) => {
         if (o?.pointRange) throw new LasError(path, 'pointRange', 'point ranges exist only for uncompressed LAS files; use lazChunkRange');
         const range = o?.lazChunkRange;
-        return new LazChunkReader(m, fh, header, options.checkBounds ?? true).records(range ? chunks.slice(range[0], range[1]) : chunks, max);
+        return new LazChunkReader(m, fh, header, options.checkBounds ?? true).records(range ? chunks.slice(range[0], range[1]) : chunks, max, o?.reuse ?? false);
       }, chunks);
     }
     const end = pointDataEnd(header);
@@ -59,7 +64,7 @@ export async function openPointFile(path: string, options: OpenOptions = {}): Pr
       if (!(Number.isInteger(first) && Number.isInteger(end) && first >= 0 && first <= end && end <= header.pointCount)) {
         throw new LasError(path, 'pointRange', `[${first}, ${end}) is not a range of the file's ${header.pointCount} points`);
       }
-      return lasRecords(fh, header, max, first, end);
+      return lasRecords(fh, header, max, first, end, o?.reuse ?? false);
     });
   } catch (e) {
     await fh.close();
@@ -67,13 +72,15 @@ export async function openPointFile(path: string, options: OpenOptions = {}): Pr
   }
 }
 
-async function* lasRecords(fh: FileHandle, h: LasHeader, maxPoints: number, first: number, end: number): AsyncGenerator<{ count: number; data: Uint8Array }> {
+async function* lasRecords(fh: FileHandle, h: LasHeader, maxPoints: number, first: number, end: number, reuse: boolean): AsyncGenerator<{ count: number; data: Uint8Array }> {
   const rl = h.recordLength;
   const batch = Math.max(1, Math.min(maxPoints, Math.floor((256 * 1024 * 1024) / rl)));
   let done = first;
+  let shared: Uint8Array | undefined;
   while (done < end) {
     const n = Math.min(batch, end - done);
-    const data = await readExact(fh, h.offsetToPointData + done * rl, n * rl, h.path, 'points', 'truncated points: file ends inside the point records');
+    if (reuse) shared ??= new Uint8Array(Math.min(batch, end - first) * rl);
+    const data = await readExact(fh, h.offsetToPointData + done * rl, n * rl, h.path, 'points', 'truncated points: file ends inside the point records', shared);
     done += n;
     yield { count: n, data };
   }

@@ -162,6 +162,28 @@ describe('ranges of a file, for parallel readers', () => {
   });
 });
 
+describe('reused batch buffers', () => {
+  for (const file of ['pdal/autzen_trim.las', 'pdal/autzen_trim.laz']) {
+    it(`gives the same records through one shared buffer: ${file}`, async () => {
+      const r = await openPointFile(sharedData(file));
+      try {
+        const rl = r.header.recordLength;
+        const fresh: Buffer[] = [];
+        for await (const b of r.records({ maxPoints: 7_000 })) fresh.push(Buffer.from(b.data.subarray(0, b.count * rl)));
+        const copies: Buffer[] = [];
+        const buffers = new Set<ArrayBufferLike>();
+        for await (const b of r.records({ maxPoints: 7_000, reuse: true })) {
+          copies.push(Buffer.from(b.data.subarray(0, b.count * rl))); // valid until the next batch: copy now
+          buffers.add(b.data.buffer);
+        }
+        expect(Buffer.concat(copies).equals(Buffer.concat(fresh))).toBe(true);
+        expect(copies.length).toBeGreaterThan(5);
+        expect(buffers.size).toBeLessThanOrEqual(2); // LAZ: grows once if a later chunk is larger
+      } finally { await r.close(); }
+    });
+  }
+});
+
 describe('CRS', () => {
   it('GeoTIFF EPSG codes', async () => {
     expect((await readHeader(sharedData('pdal/mvk-thin.las'))).crs).toMatchObject({ source: 'geotiff', epsg: 26995 });

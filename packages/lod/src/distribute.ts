@@ -59,7 +59,7 @@ export async function distributePart(task: DistributeTask): Promise<DistributeRe
     const d = new Distributor(task.layout, task.level, task.dir, task.maxBuffered);
     let count = 0;
     const opts = 'points' in task.part ? { pointRange: task.part.points } : { lazChunkRange: task.part.lazChunks };
-    for await (const b of r.records({ maxPoints: 1 << 18, ...opts })) {
+    for await (const b of r.records({ maxPoints: 1 << 18, reuse: true, ...opts })) {
       regrid(b.data, b.count, h.recordLength, h, task.layout);
       try {
         d.add(b.data, b.count);
@@ -93,7 +93,7 @@ export class Distributor {
   private readonly side: number;
   private last: Cell | undefined;
   private lastId = -1;
-  /** Bytes held in cell buffers; past `maxBuffered` every cell is flushed and its buffer released. */
+  /** Bytes held in cell buffers; past `maxBuffered` full cells are written out instead of growing. */
   private allocated = 0;
 
   constructor(
@@ -169,10 +169,11 @@ export class Distributor {
   private grow(c: Cell, rl: number): void {
     const cap = Math.max(rl, Math.min(4 << 20, this.maxBuffered >> 4));
     if (c.buf.length + rl > cap) { this.flushCell(c); return; }
-    if (this.allocated + c.buf.length > this.maxBuffered) {
-      for (const o of this.cells.values()) { this.flushCell(o); this.allocated -= o.buf.length; o.buf = new Uint8Array(0); }
-    }
     const size = Math.min(cap, Math.max(rl * 256, c.buf.length * 2));
+    // Past the budget a cell writes out and keeps its buffer: releasing buffers to regrow them left up to
+    // twice the budget of garbage per part (a worker collects only between tasks). New cells still get a
+    // small buffer, so the budget may be exceeded by that much per cell.
+    if (c.buf.length && this.allocated + size - c.buf.length > this.maxBuffered) { this.flushCell(c); return; }
     const nb = new Uint8Array(size - (size % rl));
     nb.set(c.buf.subarray(0, c.fill));
     this.allocated += nb.length - c.buf.length;
@@ -194,12 +195,16 @@ export class Distributor {
   }
 }
 
+let splitBlock = new Uint8Array(0);
+
 /** Splits an oversized cell into its children `levels` levels down, reading its spill file in blocks. */
 export function splitCell(layout: DatasetLayout, cell: CellFiles, levels: number, dir: string, maxBuffered: number, origin: [number, number, number]): CellFiles[] {
   const level = cell.key.length - 1 + levels;
   const d = new Distributor(layout, level, dir, maxBuffered, cell.key, origin);
   const rl = layout.recordLength;
-  const block = new Uint8Array(Math.max(1, Math.floor((16 << 20) / rl)) * rl);
+  // One read block for every split of the ingest (a fresh 16 MB block per cell was garbage until the next GC).
+  if (splitBlock.length < rl) splitBlock = new Uint8Array(Math.max(1, Math.floor((4 << 20) / rl)) * rl);
+  const block = splitBlock.subarray(0, Math.floor(splitBlock.length / rl) * rl);
   for (const f of cell.files) {
     const fd = fs.openSync(f.path, 'r');
     try {

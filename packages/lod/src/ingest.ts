@@ -6,6 +6,8 @@ import { footprintOf, quadKeyFor, Store, type DatasetMeta, type NodeRecord } fro
 import { keyOrigin, runTask, updateRanges, type BuildTask, type ChunkResult, type DatasetLayout, type EncodedNode, type TaskResult } from './chunk.ts';
 import { joinCells, splitCell, type CellFiles, type DistributeTask } from './distribute.ts';
 import { WorkerPool, workerEntry } from './pool.ts';
+import { defaultKernelUrl } from '@vantage/wasm-kernels';
+import { fileURLToPath } from 'node:url';
 
 export interface IngestProgress {
   phase: 'scan' | 'distribute' | 'split' | 'build' | 'top' | 'publish';
@@ -26,6 +28,8 @@ export interface IngestOptions {
   /** Brotli quality of node payloads (0–11); 2 compresses like deflate -6 at seven times its speed. */
   compressionLevel?: number;
   onProgress?: (p: IngestProgress) => void;
+  /** Called with each warning as it arises (they are also in the result). */
+  onWarning?: (message: string) => void;
 }
 
 export interface IngestResult {
@@ -33,7 +37,11 @@ export interface IngestResult {
   seconds: number;
   peakRss: number;
   bytesPerPoint: number;
+  /** Things the user should know (a budget too small to keep). */
+  warnings: string[];
 }
+
+const mib = (b: number): string => `${Math.round(b / 2 ** 20)} MiB`;
 
 export const DEFAULT_MEMORY = Math.min(8 * 2 ** 30, Math.floor(os.totalmem() / 4));
 
@@ -43,16 +51,58 @@ export function datasetIdFrom(file: string): string {
   return id || 'dataset';
 }
 
-/** Per-point memory of a chunk in a worker: records, coordinates, sort buffers, columns, gathered and encoded copies. */
-function bytesPerChunkPoint(recordLength: number): number {
-  return recordLength * 5 + 60;
+/**
+ * Per-point memory of a chunk in a worker. In lod.wasm: the records, the octree's sort buffers and
+ * sample lists (about 50 bytes), the node columns; the TypeScript path also holds decoded copies.
+ */
+function bytesPerChunkPoint(recordLength: number, wasm: boolean): number {
+  return wasm ? recordLength * 2 + 64 : recordLength * 5 + 60;
 }
+
+/**
+ * The runtime itself: Node, the modules, the catalog, per worker its isolate and WASM instance, and the
+ * allocators' slack (measured: a 20 M-point ingest peaks at 230-245 MiB with budgets of 192-256 MiB).
+ */
+const runtimeBytes = (workers: number): number => (96 + 32 * workers) * 2 ** 20;
 
 /**
  * Smallest chunk: a chunk's root keeps up to a grid layer (128² points on a surface) for the upper
  * levels, so chunks must be much larger than that or the upper levels end up holding most points.
  */
 const MIN_CHUNK_POINTS = 200_000;
+
+export interface MemoryPlan {
+  /** Largest chunk a worker builds at once. */
+  chunkPoints: number;
+  /** Spill buffers of the distribution, all workers together. */
+  spillBytes: number;
+  /** The smallest budget this plan keeps to (below it the smallest chunks exceed the budget). */
+  minimum: number;
+}
+
+/**
+ * Splits a memory budget: the runtime first, then 60 % of the rest for the chunks being built (one per
+ * worker) and 25 % for spill buffers; the remainder covers payloads on their way to disk and the garbage
+ * collector's slack.
+ */
+export function memoryPlan(memory: number, workers: number, recordLength: number, wasm = lodWasmBuilt()): MemoryPlan {
+  const perPoint = bytesPerChunkPoint(recordLength, wasm);
+  const usable = Math.max(0, memory - runtimeBytes(workers));
+  const minimum = runtimeBytes(workers) + Math.ceil((workers * MIN_CHUNK_POINTS * perPoint) / 0.6);
+  return {
+    chunkPoints: Math.max(MIN_CHUNK_POINTS, Math.floor((usable * 0.6) / workers / perPoint)),
+    spillBytes: Math.max(16 << 20, Math.floor(usable * 0.25)),
+    minimum,
+  };
+}
+
+function lodWasmBuilt(): boolean {
+  try {
+    return fs.existsSync(fileURLToPath(defaultKernelUrl('lod')));
+  } catch {
+    return false;
+  }
+}
 
 function sameLayout(a: LasHeader, b: LasHeader): boolean {
   return a.pointFormat === b.pointFormat && a.recordLength === b.recordLength &&
@@ -73,6 +123,8 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
   const memory = opts.memory ?? DEFAULT_MEMORY;
   const workers = Math.max(1, opts.workers ?? Math.min(os.availableParallelism(), 8));
   const gridSize = opts.gridSize ?? 128;
+  const warnings: string[] = [];
+  const warn = (m: string): void => { warnings.push(m); opts.onWarning?.(m); };
 
   const readers: PointFileReader[] = [];
   for (const f of files) readers.push(await openPointFile(f));
@@ -101,9 +153,13 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     if (cubeBits > 31) throw new Error(`Dataset extent of ${extent} grid units is too large for 32-bit coordinates; check the header bounds and scale`);
 
     // Chunks must fit the budget with every worker busy, and be small enough to keep all workers busy.
-    const memChunk = Math.max(MIN_CHUNK_POINTS, Math.floor((memory * 0.6) / workers / bytesPerChunkPoint(h0.recordLength)));
-    const maxChunkPoints = Math.min(memChunk, Math.max(1_000_000, Math.ceil(totalPoints / (workers * 3))));
-    const maxBuffered = Math.max(16 << 20, Math.floor(memory * 0.25));
+    const plan = memoryPlan(memory, workers, h0.recordLength);
+    if (memory < plan.minimum) {
+      warn(`--memory ${mib(memory)} is below the ${mib(plan.minimum)} an ingest with ${workers} worker${workers > 1 ? 's' : ''} needs ` +
+        `(the runtime and a chunk of ${MIN_CHUNK_POINTS.toLocaleString('en-US')} points per worker): it will use about that much`);
+    }
+    const maxChunkPoints = Math.min(plan.chunkPoints, Math.max(1_000_000, Math.ceil(totalPoints / (workers * 3))));
+    const maxBuffered = plan.spillBytes;
     const layout: DatasetLayout = {
       pointFormat: h0.pointFormat, recordLength: h0.recordLength, dimensions: h0.dimensions,
       scale, offset, cubeMin: imin, cubeBits, gridSize,
@@ -285,7 +341,7 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     store.publishDataset(outDir, meta, records);
     store.finishJob(jobId);
     sampleRss();
-    return { dataset: meta, seconds: (performance.now() - t0) / 1000, peakRss, bytesPerPoint: offsetBytes / Math.max(1, totalPoints) };
+    return { dataset: meta, seconds: (performance.now() - t0) / 1000, peakRss, bytesPerPoint: offsetBytes / Math.max(1, totalPoints), warnings };
   } catch (e) {
     store.finishJob(jobId, (e as Error).message);
     throw e;
