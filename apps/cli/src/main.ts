@@ -335,7 +335,7 @@ export function program(): Command {
     .argument('<files...>', 'LAS/LAZ files')
     .requiredOption('--into <store>', 'store folder (created if missing)')
     .option('--dataset <id>', 'put all files into one dataset with this id')
-    .option('--memory <size>', `memory budget (e.g. 2G, 25%); default ${mib(DEFAULT_MEMORY)}`, parseBytes)
+    .option('--memory <size>', `memory budget of the whole process (e.g. 2G, 25%); default ${mib(DEFAULT_MEMORY)}`, parseBytes)
     .option('--workers <n>', 'worker threads (default: all cores)', parseIntOpt)
     .option('--compression <q>', 'brotli quality of node payloads, 0-11 (default 2; 4 is ~4 % smaller and 10-25 % slower to ingest)', parseIntOpt)
     .option('--public', 'anyone may view the dataset (default: private, visible to administrators and whoever gets rights)')
