@@ -6,23 +6,89 @@ import { decodeChunkTable } from './chunktable.ts';
 
 export interface LazChunk { offset: number; bytes: number; points: number }
 
+type Decoder = { open(pdrf: number, recordLength: number, ptr: number): void; getPoint(ptr: number): void; delete(): void };
+
 interface LazPerfModule {
   HEAPU8: Uint8Array;
   _malloc(n: number): number;
   _free(p: number): void;
-  ChunkDecoder: new () => { open(pdrf: number, recordLength: number, ptr: number): void; getPoint(ptr: number): void; delete(): void };
+  ChunkDecoder: new () => Decoder;
   LASZip: new () => { open(ptr: number, len: number): void; getPoint(ptr: number): void; getCount(): number; delete(): void };
+  /**
+   * ChunkDecoder.getPoint without embind's generic per-call glue (see getLazPerf), or undefined where the
+   * module's bindings could not be found: then `dec.getPoint` is the way.
+   */
+  rawGetPoint?: (dec: Decoder) => ((ptr: number) => void) | undefined;
 }
 
 let lazPerf: Promise<LazPerfModule> | undefined;
-/** The laz-perf wasm module, instantiated once per process. */
+/**
+ * The laz-perf wasm module, instantiated once per process.
+ *
+ * laz-perf decodes one point per embind call, and embind's generic invoker (argument arrays, `apply`, a
+ * closure per call) cost about as much as a third of the decoding itself: 1.1 µs vs 0.64–0.82 µs per point
+ * for a direct call (measured on the largest sample file). So the module is instantiated here, noting
+ * where embind registers ChunkDecoder.getPoint (its invoker in the function table and the member
+ * pointer), and decoding calls that invoker directly with the object's pointer: the same C++ function
+ * embind would call. If any of it is not found (another laz-perf build), the bound method is used.
+ */
 export function getLazPerf(): Promise<LazPerfModule> {
   if (!lazPerf) {
     const require = createRequire(import.meta.url);
-    const mod = require('laz-perf') as { createLazPerf: () => Promise<LazPerfModule> };
-    lazPerf = mod.createLazPerf();
+    const mod = require('laz-perf') as { createLazPerf: (opts?: object) => Promise<LazPerfModule> };
+    lazPerf = instantiateWithRawGetPoint(mod.createLazPerf, require).catch(() => mod.createLazPerf());
   }
   return lazPerf;
+}
+
+type EmbindImport = (...args: number[]) => unknown;
+
+async function instantiateWithRawGetPoint(create: (opts?: object) => Promise<LazPerfModule>, require: NodeJS.Require): Promise<LazPerfModule> {
+  const { readFileSync } = require('node:fs') as typeof import('node:fs');
+  const { dirname, join } = require('node:path') as typeof import('node:path');
+  const bytes = readFileSync(join(dirname(require.resolve('laz-perf')), 'laz-perf.wasm'));
+  let instance: WebAssembly.Instance | undefined;
+  const classNames = new Map<number, number>();
+  const getPoints: { cls: number; invoker: number; context: number }[] = [];
+  const m = await create({
+    instantiateWasm(info: { env: Record<string, EmbindImport> }, receive: (i: WebAssembly.Instance, m: WebAssembly.Module) => void) {
+      const env = info.env;
+      const regClass = env._embind_register_class, regMethod = env._embind_register_class_function;
+      if (typeof regClass !== 'function' || typeof regMethod !== 'function') throw new Error('laz-perf: embind imports not found');
+      // (rawType, …, name, …) and (rawClassType, methodName, argCount, argTypes, signature, invoker, context, …)
+      env._embind_register_class = (...a: number[]) => { classNames.set(a[0], a[10]); return regClass(...a); };
+      env._embind_register_class_function = (...a: number[]) => {
+        if (instance && cString(instance, a[1]) === 'getPoint' && cString(instance, a[4]) === 'viii') getPoints.push({ cls: a[0], invoker: a[5], context: a[6] });
+        return regMethod(...a);
+      };
+      // Synchronously, so that a failure reaches laz-perf's own error path (and the fallback below).
+      const module = new WebAssembly.Module(bytes);
+      instance = new WebAssembly.Instance(module, info as unknown as WebAssembly.Imports);
+      receive(instance, module);
+      return instance.exports;
+    },
+  });
+  const table = instance?.exports.__indirect_function_table;
+  const found = getPoints.find((g) => cString(instance!, classNames.get(g.cls) ?? 0) === 'ChunkDecoder');
+  if (table instanceof WebAssembly.Table && found) {
+    const invoke = table.get(found.invoker) as (context: number, self: number, ptr: number) => void;
+    m.rawGetPoint = (dec) => {
+      const self = (dec as unknown as { $$?: { ptr?: number } }).$$?.ptr;
+      if (typeof self !== 'number' || typeof invoke !== 'function') return undefined;
+      const ctx = found.context;
+      return (ptr) => invoke(ctx, self, ptr);
+    };
+  }
+  return m;
+}
+
+function cString(instance: WebAssembly.Instance, ptr: number): string {
+  const mem = instance.exports.memory;
+  if (!(mem instanceof WebAssembly.Memory) || !ptr) return '';
+  const u8 = new Uint8Array(mem.buffer);
+  let s = '';
+  for (let p = ptr; u8[p] && s.length < 64; p++) s += String.fromCharCode(u8[p]);
+  return s;
 }
 
 const SUPPORTED_ITEMS: Record<number, number> = { 0: 2, 6: 2, 7: 2, 8: 2, 10: 3, 11: 3, 12: 3, 14: 3 };
@@ -155,6 +221,7 @@ export class LazChunkReader {
         const dec = new m.ChunkDecoder();
         try {
           dec.open(h.pointFormat, rl, this.inPtr);
+          const getPoint = m.rawGetPoint?.(dec);
           let left = c.points;
           while (left > 0) {
             const n = Math.min(left, batch);
@@ -165,7 +232,8 @@ export class LazChunkReader {
               if (!this.outPtr) throw new LasError(h.path, `laz chunk ${ci}`, 'out of wasm memory');
             }
             try {
-              for (let i = 0, p = this.outPtr; i < n; i++, p += rl) dec.getPoint(p);
+              if (getPoint) for (let i = 0, p = this.outPtr; i < n; i++, p += rl) getPoint(p);
+              else for (let i = 0, p = this.outPtr; i < n; i++, p += rl) dec.getPoint(p);
             } catch (e) {
               throw new LasError(h.path, `laz chunk ${ci}`, `corrupt LAZ chunk: ${(e as Error).message ?? e}`);
             }

@@ -88,6 +88,9 @@ describe('same points in different encodings', () => {
 
   it('streaming LAZ reader equals laz-perf whole-file LASZip decode (autzen_trim.laz, las_with_several_extra_byte_bloc.laz)', async () => {
     const m = await getLazPerf();
+    // The reader calls ChunkDecoder.getPoint's invoker directly (LASZip below goes through embind): the
+    // fast path must be found in the installed laz-perf, or decoding silently falls back to the slower glue.
+    expect(typeof m.rawGetPoint).toBe('function');
     for (const f of ['pdal/autzen_trim.laz', 'pdal/las_with_several_extra_byte_bloc.laz']) {
       const file = readFileSync(sharedData(f));
       const ptr = m._malloc(file.length);
