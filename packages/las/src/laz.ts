@@ -26,8 +26,8 @@ let lazPerf: Promise<LazPerfModule> | undefined;
  * The laz-perf wasm module, instantiated once per process.
  *
  * laz-perf decodes one point per embind call, and embind's generic invoker (argument arrays, `apply`, a
- * closure per call) cost about as much as a third of the decoding itself: 1.1 µs vs 0.64–0.82 µs per point
- * for a direct call (measured on the largest sample file). So the module is instantiated here, noting
+ * closure per call) took a third of the time: 1.1 µs per point through it, 0.64–0.82 µs with a direct call
+ * (measured on the largest sample file). So the module is instantiated here, noting
  * where embind registers ChunkDecoder.getPoint (its invoker in the function table and the member
  * pointer), and decoding calls that invoker directly with the object's pointer: the same C++ function
  * embind would call. If any of it is not found (another laz-perf build), the bound method is used.
@@ -46,7 +46,7 @@ type EmbindImport = (...args: number[]) => unknown;
 async function instantiateWithRawGetPoint(create: (opts?: object) => Promise<LazPerfModule>, require: NodeJS.Require): Promise<LazPerfModule> {
   const { readFileSync } = require('node:fs') as typeof import('node:fs');
   const { dirname, join } = require('node:path') as typeof import('node:path');
-  const bytes = readFileSync(join(dirname(require.resolve('laz-perf')), 'laz-perf.wasm'));
+  const bytes = readFileSync(join(dirname(require.resolve('laz-perf')), 'laz-perf.wasm')); // not found: plain create()
   let instance: WebAssembly.Instance | undefined;
   const classNames = new Map<number, number>();
   const getPoints: { cls: number; invoker: number; context: number }[] = [];
@@ -54,13 +54,15 @@ async function instantiateWithRawGetPoint(create: (opts?: object) => Promise<Laz
     instantiateWasm(info: { env: Record<string, EmbindImport> }, receive: (i: WebAssembly.Instance, m: WebAssembly.Module) => void) {
       const env = info.env;
       const regClass = env._embind_register_class, regMethod = env._embind_register_class_function;
-      if (typeof regClass !== 'function' || typeof regMethod !== 'function') throw new Error('laz-perf: embind imports not found');
-      // (rawType, …, name, …) and (rawClassType, methodName, argCount, argTypes, signature, invoker, context, …)
-      env._embind_register_class = (...a: number[]) => { classNames.set(a[0], a[10]); return regClass(...a); };
-      env._embind_register_class_function = (...a: number[]) => {
-        if (instance && cString(instance, a[1]) === 'getPoint' && cString(instance, a[4]) === 'viii') getPoints.push({ cls: a[0], invoker: a[5], context: a[6] });
-        return regMethod(...a);
-      };
+      // Without these imports there is nothing to note: the module is instantiated as it would be anyway.
+      if (typeof regClass === 'function' && typeof regMethod === 'function') {
+        // (rawType, …, name, …) and (rawClassType, methodName, argCount, argTypes, signature, invoker, context, …)
+        env._embind_register_class = (...a: number[]) => { classNames.set(a[0], a[10]); return regClass(...a); };
+        env._embind_register_class_function = (...a: number[]) => {
+          if (instance && cString(instance, a[1]) === 'getPoint' && cString(instance, a[4]) === 'viii') getPoints.push({ cls: a[0], invoker: a[5], context: a[6] });
+          return regMethod(...a);
+        };
+      }
       // Synchronously, so that a failure reaches laz-perf's own error path (and the fallback below).
       const module = new WebAssembly.Module(bytes);
       instance = new WebAssembly.Instance(module, info as unknown as WebAssembly.Imports);
