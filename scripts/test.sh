@@ -1,10 +1,12 @@
 #!/usr/bin/env bash
-# Runs every test: type check, then the vitest suites (unit, real-data, CLI). Installs what it lacks first.
+# Runs every test: type check, manifests against imports, then the vitest suites (unit, real-data, CLI). Installs what it lacks first.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 echo "== type check" >&2
 npx tsc -p tsconfig.json --noEmit
+echo "== package manifests" >&2
+node scripts/check-deps.mjs
 echo "== tests" >&2
 mkdir -p .tmp
 set +e
