@@ -25,9 +25,9 @@ let store: Store;
 interface Res { status: number; headers: http.IncomingHttpHeaders; body: Buffer }
 
 /** Raw HTTP (no client-side decoding, no path normalisation: the path goes on the wire as written). */
-function get(p: string, headers: Record<string, string> = {}, method = 'GET'): Promise<Res> {
+function get(p: string, headers: Record<string, string> = {}, method = 'GET', atPort = port): Promise<Res> {
   return new Promise((resolve, reject) => {
-    const req = http.request({ host: '127.0.0.1', port, path: p, method, headers, agent }, (res) => {
+    const req = http.request({ host: '127.0.0.1', port: atPort, path: p, method, headers, agent }, (res) => {
       const chunks: Buffer[] = [];
       res.on('data', (c: Buffer) => chunks.push(c));
       res.on('end', () => resolve({ status: res.statusCode!, headers: res.headers, body: Buffer.concat(chunks) }));
@@ -399,6 +399,70 @@ describe('server', () => {
       const api = await fetch(`${s.url}/api/unknown`);
       expect(api.status).toBe(404);
       expect((await api.json()).error.code).toBe('not_found');
+    } finally {
+      await s.close();
+    }
+  });
+});
+
+describe('security headers', () => {
+  it('are on every kind of response: node payloads (fast path), JSON, errors, event streams, processes, static files', async () => {
+    const web = path.join(tmp, 'web-headers');
+    fs.mkdirSync(path.join(web, 'assets'), { recursive: true });
+    fs.writeFileSync(path.join(web, 'index.html'), '<!doctype html><title>viewer</title>');
+    fs.writeFileSync(path.join(web, 'assets', 'app-def456.js'), 'console.log(2)');
+    const s = await createServer({ storeDir, webRoot: web }).listen(0, '127.0.0.1');
+    try {
+      const v = version('scene');
+      const n = store.nodes('scene').find((x) => x.numPoints > 0)!;
+      const node = nodeUrl('scene', n.key);
+      // [server, method, path, request headers, expected status]: one of each class of response.
+      const cases: [number, string, string, Record<string, string>, number][] = [
+        [port, 'GET', node, { 'accept-encoding': 'br' }, 200],
+        [port, 'GET', node, { 'accept-encoding': 'gzip' }, 200],
+        [port, 'GET', node, {}, 200],
+        [port, 'GET', node, { 'if-none-match': `"${v}-${n.key}"` }, 304],
+        [port, 'HEAD', node, { 'accept-encoding': 'br' }, 200],
+        [port, 'GET', `/api/datasets/scene/v/${v}/nodes/r9`, {}, 400],
+        [port, 'GET', `/api/datasets/scene/v/${v}/nodes/%E0%A4%A`, {}, 400],
+        [port, 'GET', `/api/datasets/nope/v/${v}/nodes/r`, {}, 404],
+        [port, 'GET', '/api/datasets/scene/v/1-abc-def/nodes/r', {}, 404],
+        [port, 'GET', '/api/datasets', {}, 200],
+        [port, 'GET', '/api/datasets/scene', {}, 200],
+        [port, 'GET', '/api/datasets/scene/hierarchy?depth=1', {}, 200],
+        [port, 'GET', '/api/query?frame=wgs84&bbox=-180,-90,180,90', {}, 200],
+        [port, 'GET', '/api/datasets/nope', {}, 404],
+        [port, 'GET', '/api/nope', {}, 404],
+        [port, 'GET', '/api/auth/me', {}, 200],
+        [port, 'GET', '/api/tokens', {}, 401],
+        [port, 'POST', '/api/workspaces', {}, 401],
+        [port, 'GET', '/api/openapi.json', {}, 200],
+        [port, 'GET', '/api/workspaces/wnope/events', {}, 404],
+        [port, 'GET', '/processes', {}, 200],
+        [port, 'GET', '/conformance', {}, 200],
+        [port, 'GET', '/jobs/nope', {}, 404],
+        [port, 'PATCH', '/processes', {}, 405],
+        [port, 'GET', '/', { accept: 'text/html' }, 200],
+        [port, 'GET', '/missing.js', {}, 404],
+        [s.port, 'GET', '/', { accept: 'text/html' }, 200],
+        [s.port, 'GET', '/assets/app-def456.js', {}, 200],
+        [s.port, 'GET', '/some/client/route', { accept: 'text/html' }, 200],
+        [s.port, 'GET', '/nothing.png', {}, 404],
+      ];
+      const missing: string[] = [];
+      for (const [at, method, p, headers, status] of cases) {
+        const r = await get(p, headers, method, at);
+        expect(r.status, `${method} ${p}`).toBe(status);
+        const want: Record<string, string | RegExp> = {
+          'x-content-type-options': 'nosniff', 'x-frame-options': 'DENY', 'referrer-policy': 'no-referrer',
+          'content-security-policy': /^default-src 'self'; .*frame-ancestors 'none'$/,
+        };
+        for (const [h, w] of Object.entries(want)) {
+          const got = r.headers[h];
+          if (typeof got !== 'string' || (typeof w === 'string' ? got !== w : !w.test(got))) missing.push(`${method} ${p} (${r.status}): ${h} = ${got}`);
+        }
+      }
+      expect(missing).toEqual([]);
     } finally {
       await s.close();
     }

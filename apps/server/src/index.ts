@@ -14,7 +14,7 @@ import { MeasureError, measure } from '@vantage/measure';
 import { Engine, JobManager, ProcessCatalog, builtinRegistry, type NodeRegistry } from '@vantage/pipeline';
 import { OgcException, createProcessesRouter, type ProcessesRouter } from '@vantage/processes';
 import { Store } from '@vantage/store';
-import { ApiError, TILE_API_DOC, apiErrorHandler, createTileRouter, sendError } from '@vantage/tiles';
+import { ApiError, CSP, TILE_API_DOC, apiErrorHandler, createTileRouter, sendError, setSecurityHeaders } from '@vantage/tiles';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 export const DEFAULT_WEB_ROOT = path.resolve(here, '../../web/dist');
@@ -69,27 +69,10 @@ export interface VantageServer {
   close(): Promise<void>;
 }
 
-/**
- * CSP: scripts, styles, fetches only from this origin; workers may also come from blob: URLs; WebAssembly
- * compilation is allowed ('wasm-unsafe-eval', the kernels), images may be data:/blob: URLs.
- */
-export const CSP = [
-  "default-src 'self'",
-  "script-src 'self' 'wasm-unsafe-eval'",
-  "worker-src 'self' blob:",
-  "img-src 'self' data: blob:",
-  "style-src 'self' 'unsafe-inline'",
-  "connect-src 'self'",
-  "object-src 'none'",
-  "base-uri 'self'",
-  "frame-ancestors 'none'",
-].join('; ');
-
+// One home for the headers of every response (the node fast path sets them too).
+export { CSP };
 function securityHeaders(_req: Request, res: Response, next: NextFunction): void {
-  res.setHeader('X-Content-Type-Options', 'nosniff');
-  res.setHeader('X-Frame-Options', 'DENY');
-  res.setHeader('Content-Security-Policy', CSP);
-  res.setHeader('Referrer-Policy', 'no-referrer');
+  setSecurityHeaders(res);
   next();
 }
 

@@ -1,5 +1,34 @@
-/** Small HTTP helpers: JSON errors, content-coding negotiation, ETag matching, a byte-bounded LRU. */
+/** Small HTTP helpers: security headers, JSON errors, content-coding negotiation, ETag matching, a byte-bounded LRU. */
+import type { ServerResponse } from 'node:http';
 import type { Response } from 'express';
+
+/**
+ * CSP: scripts, styles, fetches only from this origin; workers may also come from blob: URLs; WebAssembly
+ * compilation is allowed ('wasm-unsafe-eval', the kernels), images may be data:/blob: URLs.
+ */
+export const CSP = [
+  "default-src 'self'",
+  "script-src 'self' 'wasm-unsafe-eval'",
+  "worker-src 'self' blob:",
+  "img-src 'self' data: blob:",
+  "style-src 'self' 'unsafe-inline'",
+  "connect-src 'self'",
+  "object-src 'none'",
+  "base-uri 'self'",
+  "frame-ancestors 'none'",
+].join('; ');
+
+/** The headers of every response of the server (set first, so error paths keep them too). */
+export const SECURITY_HEADERS: Readonly<Record<string, string>> = {
+  'X-Content-Type-Options': 'nosniff',
+  'X-Frame-Options': 'DENY',
+  'Content-Security-Policy': CSP,
+  'Referrer-Policy': 'no-referrer',
+};
+
+export function setSecurityHeaders(res: ServerResponse): void {
+  for (const [k, v] of Object.entries(SECURITY_HEADERS)) res.setHeader(k, v);
+}
 
 export type ErrorCode =
   | 'bad_request' | 'not_found' | 'dataset_not_found' | 'node_not_found' | 'layer_not_found' | 'stale_version' | 'method_not_allowed' | 'internal';

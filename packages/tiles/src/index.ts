@@ -3,5 +3,5 @@ export {
   DATASET_ID_RE, NODE_KEY_RE, VERSION_RE, nodeContentType, LAYER_NAME_RE, LAYER_CONTENT_TYPE,
   type ApiNode, type TileRouter, type TileRouterOptions,
 } from './router.ts';
-export { ApiError, chooseCoding, etagMatches, sendError, type Coding, type ErrorCode } from './http.ts';
+export { ApiError, CSP, SECURITY_HEADERS, chooseCoding, etagMatches, sendError, setSecurityHeaders, type Coding, type ErrorCode } from './http.ts';
 export { lonLatBoxToDataset } from './geo.ts';

@@ -23,7 +23,7 @@ import { z } from 'zod';
 import type { DatasetMeta, LayerMeta, NodeRecord, Rect, Store } from '@vantage/store';
 import { CatalogCache, type VersionEntry } from './catalog-cache.ts';
 import { lonLatBoxToDataset } from './geo.ts';
-import { ApiError, ByteLru, chooseCoding, etagMatches, sendError, sendJson } from './http.ts';
+import { ApiError, ByteLru, chooseCoding, etagMatches, sendError, sendJson, setSecurityHeaders } from './http.ts';
 
 export const DATASET_ID_RE = /^[a-z0-9][a-z0-9-]{0,63}$/;
 export const NODE_KEY_RE = /^r[0-7]{0,30}$/;
@@ -366,7 +366,8 @@ export function createTileRouter(store: Store, opts: TileRouterOptions = {}): Ti
     const q = url.indexOf('?');
     const m = NODE_PATH_RE.exec(q < 0 ? url : url.slice(0, q));
     if (!m) return false;
-    res.setHeader('X-Content-Type-Options', 'nosniff');
+    // The fast path skips express and its middleware: the headers every response carries are set here.
+    setSecurityHeaders(res);
     const fail = (err: unknown): void => {
       if (err instanceof ApiError) return sendError(res as unknown as Response, err);
       console.error('vantage tiles: internal error:', err);
