@@ -531,6 +531,44 @@ describe('bad input', () => {
     expect((await as('owner', 'GET', `/api/workspaces/${u.body.id}`)).body.name).toBe('Messkampagne Zürich 測量 🚁');
   });
 
+  it('accepts only UTF-8 JSON: other charsets and UTF-16/32 bodies get 415 unsupported_media_type', async () => {
+    const count = () => vs.access.db.prepare('SELECT count(*) FROM workspaces').pluck().get();
+    const before = count();
+    const text = JSON.stringify({ name: 'encoded' });
+    const le16 = Buffer.from(text, 'utf16le');
+    const be16 = Buffer.from(le16).swap16();
+    const le32 = Buffer.alloc(text.length * 4);
+    for (let i = 0; i < text.length; i++) le32.writeUInt32LE(text.charCodeAt(i), i * 4);
+    const bom = (...b: number[]) => Buffer.from(b);
+    const refused: [Buffer, string][] = [
+      [le16, 'application/json; charset=utf-16le'],
+      [be16, 'application/json; charset=UTF-16BE'],
+      [Buffer.concat([bom(0xfe, 0xff), be16]), 'application/json; charset=utf-16'],
+      [Buffer.concat([bom(0xff, 0xfe), le16]), 'application/json'],
+      [Buffer.concat([bom(0xfe, 0xff), be16]), 'application/json'],
+      [Buffer.concat([bom(0xff, 0xfe, 0, 0), le32]), 'application/json'],
+      [le16, 'application/json'], // UTF-16 without a BOM: NUL bytes never occur in UTF-8 JSON
+      [Buffer.from(text), 'application/json; charset=iso-8859-1'],
+    ];
+    for (const [raw, type] of refused) {
+      const r = await request('POST', '/api/workspaces', { raw, headers: { ...headersOf('owner'), 'content-type': type } });
+      expect(r.status, `${type} ${raw.subarray(0, 4).toString('hex')}: ${r.text}`).toBe(415);
+      expect(r.body.error.code).toBe('unsupported_media_type');
+      expect(r.body.error.message).toMatch(/UTF-8/);
+    }
+    // Bytes that are not UTF-8 at all are a bad request, not silently replaced characters.
+    const broken = Buffer.concat([Buffer.from('{"name": "bad '), bom(0xc3, 0x28), Buffer.from('"}')]);
+    const b = await request('POST', '/api/workspaces', { raw: broken, headers: { ...headersOf('owner'), 'content-type': 'application/json' } });
+    expect(b.status, b.text).toBe(400);
+    expect(b.body.error.code).toBe('bad_request');
+    expect(count()).toBe(before);
+    for (const type of ['application/json', 'application/json; charset=utf-8', 'application/json; charset="UTF-8"']) {
+      const ok = await request('POST', '/api/workspaces', { raw: Buffer.from(JSON.stringify({ name: 'Zürich 測量' })), headers: { ...headersOf('owner'), 'content-type': type } });
+      expect(ok.status, `${type}: ${ok.text}`).toBe(201);
+      expect(ok.body.name).toBe('Zürich 測量');
+    }
+  });
+
   it('sends security headers and no CORS grant', async () => {
     const r = await request('GET', '/api/auth/me', { headers: { origin: 'https://evil.example' } });
     expect(r.headers['x-content-type-options']).toBe('nosniff');

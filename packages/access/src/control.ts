@@ -4,6 +4,7 @@
  * under /api (users, tokens, dataset rights, workspaces, elements, share links, change streams, OpenAPI).
  */
 import express, { type NextFunction, type Request, type Response, type Router } from 'express';
+import { isUtf8 } from 'node:buffer';
 import type { IncomingMessage } from 'node:http';
 import { SESSION_COOKIE, cookie } from './cookies.ts';
 import { openAccessDb, type AccessDb } from './db.ts';
@@ -38,6 +39,22 @@ export interface AccessOptions {
 }
 
 const CACHE = Symbol('vantage.principal');
+
+const CHARSET_RE = /;\s*charset\s*=\s*"?([^";\s]*)"?/i;
+const NOT_UTF8 = 'vantage.json.not_utf8', BAD_UTF8 = 'vantage.json.bad_utf8';
+/**
+ * JSON under /api is UTF-8 only (RFC 8259 §8.1), whatever the body parser could decode: a UTF-16/32 byte order
+ * mark, or a NUL byte among the first four (UTF-16/32 without a mark: UTF-8 JSON never holds a raw NUL), is
+ * another encoding; other invalid bytes are a broken body rather than characters to replace silently.
+ */
+function checkUtf8(_req: unknown, _res: unknown, buf: Buffer): void {
+  const b = buf.subarray(0, 4);
+  const bom16 = (b[0] === 0xfe && b[1] === 0xff) || (b[0] === 0xff && b[1] === 0xfe);
+  const bom32 = b[0] === 0 && b[1] === 0 && b[2] === 0xfe && b[3] === 0xff;
+  if (bom16 || bom32) throw Object.assign(new Error('this body has a UTF-16/32 byte order mark'), { type: NOT_UTF8 });
+  if (b.includes(0)) throw Object.assign(new Error('this body looks like UTF-16/32: it holds NUL bytes'), { type: NOT_UTF8 });
+  if (!isUtf8(buf)) throw Object.assign(new Error('invalid UTF-8'), { type: BAD_UTF8 });
+}
 
 export class AccessControl {
   readonly db: AccessDb;
@@ -123,12 +140,18 @@ export class AccessControl {
   /** The /api routes of this package (JSON bodies up to the limit), with JSON errors. */
   router(): Router {
     const r = express.Router();
-    const json = express.json({ limit: this.opts.bodyLimit ?? 256 * 1024, strict: true });
+    const json = express.json({ limit: this.opts.bodyLimit ?? 256 * 1024, strict: true, verify: checkUtf8 });
     r.use('/api', (req, res, next) => {
       if (!UNSAFE.has(req.method)) return next();
+      const charset = CHARSET_RE.exec(String(req.headers['content-type'] ?? ''))?.[1].toLowerCase();
+      if (charset !== undefined && charset !== 'utf-8' && charset !== 'utf8') {
+        return sendHttpError(res, new HttpError(415, 'unsupported_media_type', `send the JSON body as UTF-8, not ${charset.slice(0, 40)}`));
+      }
       json(req, res, (err?: unknown) => {
         if (!err) return next();
-        const e = err as { type?: string; status?: number };
+        const e = err as { type?: string; status?: number; message?: string };
+        if (e.type === NOT_UTF8) return sendHttpError(res, new HttpError(415, 'unsupported_media_type', `send the JSON body as UTF-8 (${e.message})`));
+        if (e.type === BAD_UTF8) return sendHttpError(res, new HttpError(400, 'bad_request', 'the body is not valid UTF-8'));
         if (e.type === 'entity.too.large') return sendHttpError(res, new HttpError(413, 'payload_too_large', `the body is larger than ${this.opts.bodyLimit ?? 256 * 1024} bytes`));
         if (e.type === 'entity.parse.failed') return sendHttpError(res, new HttpError(400, 'bad_request', 'the body is not valid JSON'));
         if (e.type === 'encoding.unsupported' || e.type === 'charset.unsupported') return sendHttpError(res, new HttpError(415, 'unsupported_media_type', 'send UTF-8 JSON'));
