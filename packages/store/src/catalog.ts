@@ -4,8 +4,8 @@ import path from 'node:path';
 import zlib from 'node:zlib';
 import { z } from 'zod';
 import type { TypedArray } from '@vantage/las/types';
-import { allocLayerColumn, decodeLayerNode, LAYER_NAME_RE } from './layer-codec.ts';
-import { LAYER_MIGRATION, LayerMetaSchema, layerFolderName, type LayerMeta, type LayerNodeRecord } from './layers.ts';
+import { allocLayerColumn, decodeLayerNode } from '@vantage/codec';
+import { LAYER_MIGRATION, LAYER_NAME_RE, LayerMetaSchema, layerFolderName, type LayerMeta, type LayerNodeRecord } from './layers.ts';
 import { cellRect, intersects, type Frame, type Rect } from './quadtree.ts';
 
 /** Per-node metadata row of a dataset's LOD tree. */

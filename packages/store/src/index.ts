@@ -1,4 +1,7 @@
 export * from './catalog.ts';
 export * from './quadtree.ts';
 export * from './layers.ts';
-export * from './layer-codec.ts';
+// The layer payload format lives in @vantage/codec; re-exported for the store's users.
+export {
+  LAYER_MAGIC, LAYER_TYPES, allocLayerColumn, decodeLayerNode, encodeLayerNode, layerTypeOf, noDataFor, type LayerColumn, type LayerType,
+} from '@vantage/codec';

@@ -4,11 +4,13 @@
  * (`datasets/<id>@<build>/layers/<name>@<layerVersion>/layer.bin`) and its catalog rows cascade from the
  * dataset row, so a re-ingest (a new version) or a delete takes the layers with it.
  *
- * `layer.bin` is the concatenation of the brotli-compressed vpl1 payloads (layer-codec.ts) of the nodes the
+ * `layer.bin` is the concatenation of the brotli-compressed vpl1 payloads (`@vantage/codec`) of the nodes the
  * layer covers; `layer_nodes` rows give each node's byte range.
  */
 import { z } from 'zod';
-import { LAYER_NAME_RE } from './layer-codec.ts';
+
+/** A layer's name: also a path segment and the prefix of `<layer>.<attribute>` style names, so no dot. */
+export const LAYER_NAME_RE = /^[a-z][a-z0-9_-]{0,63}$/;
 
 export const LayerAttributeSchema = z.object({
   name: z.string().min(1).max(255),
