@@ -334,18 +334,34 @@ describe('sessions, CSRF and login', () => {
     expect((await request('GET', '/api/auth/me', { headers: { cookie } })).body.user).toBeNull();
   });
 
-  it('changes a password: the old one stops working, sessions end; disabled users are locked out', async () => {
+  it('changes a password: the old one stops working, other sessions and API tokens end; disabled users are locked out', async () => {
     const u = await vs.access.users.create({ username: 'changer', password: 'first password 1' });
     const first = await login('changer', 'first password 1');
+    const elsewhere = await login('changer', 'first password 1');
     const token = vs.access.users.createToken(u.id, 'x').token;
+    const me = async (h: Record<string, string>) => (await request('GET', '/api/auth/me', { headers: h })).body.user?.username ?? null;
+    expect(await me({ authorization: `Bearer ${token}` })).toBe('changer');
     const r = await request('PUT', '/api/auth/password', { json: { current: 'first password 1', password: 'second password 2' }, headers: { cookie: first.cookie, 'x-csrf-token': first.csrf } });
     expect(r.status).toBe(200);
-    expect((await request('GET', '/api/auth/me', { headers: { cookie: first.cookie } })).body.user).toBeNull();
+    // The session that made the change goes on; every other credential of the user ends.
+    expect(await me({ cookie: first.cookie })).toBe('changer');
+    expect(await me({ cookie: elsewhere.cookie })).toBeNull();
+    expect(await me({ authorization: `Bearer ${token}` })).toBeNull();
+    expect(vs.access.users.tokens(u.id)).toEqual([]);
+    // A change made with an API token keeps that token, and ends the sessions.
+    const t2 = vs.access.users.createToken(u.id, 'script');
+    const t3 = vs.access.users.createToken(u.id, 'other');
+    const viaToken = await request('PUT', '/api/auth/password', { json: { current: 'second password 2', password: 'third password 3' }, headers: { authorization: `Bearer ${t2.token}` } });
+    expect(viaToken.status).toBe(200);
+    expect(await me({ authorization: `Bearer ${t2.token}` })).toBe('changer');
+    expect(await me({ authorization: `Bearer ${t3.token}` })).toBeNull();
+    expect(await me({ cookie: first.cookie })).toBeNull();
     expect((await login('changer', 'first password 1')).status).toBe(401);
-    expect((await login('changer', 'second password 2')).status).toBe(200);
-    expect((await as('admin', 'DELETE', `/api/users/${u.id}`)).status).toBe(200);
     expect((await login('changer', 'second password 2')).status).toBe(401);
-    expect((await request('GET', '/api/auth/me', { headers: { authorization: `Bearer ${token}` } })).body.user).toBeNull();
+    expect((await login('changer', 'third password 3')).status).toBe(200);
+    expect((await as('admin', 'DELETE', `/api/users/${u.id}`)).status).toBe(200);
+    expect((await login('changer', 'third password 3')).status).toBe(401);
+    expect(await me({ authorization: `Bearer ${t2.token}` })).toBeNull();
   });
 
   it('rate-limits failed logins per user name, with Retry-After', async () => {
@@ -486,6 +502,77 @@ describe('workspaces', () => {
   });
 });
 
+describe('change streams end with the credential', () => {
+  /** A fresh user, a member (view) of a fresh workspace, with an API token. */
+  async function member(): Promise<{ id: string; name: string; token: string; tokenId: string; ws: string }> {
+    const name = `streamer${++seq}`;
+    const u = await vs.access.users.create({ username: name, password: `${name} password` });
+    const t = vs.access.users.createToken(u.id, 'stream');
+    const ws = await freshWs();
+    expect((await as('owner', 'PUT', `/api/workspaces/${ws}/members/${u.id}`, { json: { level: 'view' } })).status).toBe(200);
+    return { id: u.id, name, token: t.token, tokenId: t.id, ws };
+  }
+  /** The stream ends, telling why, and has carried nothing after the end. */
+  async function endsWith(s: ReturnType<typeof openStream>, code: string, ms = 1_000): Promise<void> {
+    await Promise.race([s.ended, new Promise((_, reject) => setTimeout(() => reject(new Error(`stream still open after ${ms} ms (want ${code})`)), ms))]);
+    expect(s.endedWith()?.code).toBe(code);
+    expect(s.seen.at(-1)).toBe('access.ended');
+  }
+
+  it('a revoked share link, a disabled user, a logout, a revoked token, a removed member: each stream ends at once, saying why', async () => {
+    // Share link.
+    const lws = await freshWs();
+    const link = (await as('owner', 'POST', `/api/workspaces/${lws}/links`, { json: { scope: 'view' } })).body;
+    const byLink = openStream(`/api/workspaces/${lws}/events`, { 'x-vantage-share': link.token });
+    // User disabled (streaming with a token).
+    const d = await member();
+    const byDisabled = openStream(`/api/workspaces/${d.ws}/events`, { authorization: `Bearer ${d.token}` });
+    // Logout (streaming with the session cookie).
+    const o = await member();
+    const li = await request('POST', '/api/auth/login', { json: { username: o.name, password: `${o.name} password` } });
+    const cookie = String(li.headers['set-cookie']).split(';')[0];
+    const bySession = openStream(`/api/workspaces/${o.ws}/events`, { cookie });
+    // Token revoked.
+    const t = await member();
+    const byToken = openStream(`/api/workspaces/${t.ws}/events`, { authorization: `Bearer ${t.token}` });
+    // Membership removed.
+    const m = await member();
+    const byMember = openStream(`/api/workspaces/${m.ws}/events`, { authorization: `Bearer ${m.token}` });
+    const all = [byLink, byDisabled, bySession, byToken, byMember];
+    await Promise.all(all.map((s) => s.ready));
+
+    expect((await as('owner', 'DELETE', `/api/workspaces/${lws}/links/${link.id}`)).status).toBe(200);
+    await endsWith(byLink, 'link_revoked');
+    expect((await as('admin', 'DELETE', `/api/users/${d.id}`)).status).toBe(200);
+    await endsWith(byDisabled, 'user_disabled');
+    expect((await request('POST', '/api/auth/logout', { headers: { cookie, 'x-csrf-token': li.body.csrfToken } })).status).toBe(200);
+    await endsWith(bySession, 'session_ended');
+    expect((await request('DELETE', `/api/tokens/${t.tokenId}`, { headers: { authorization: `Bearer ${t.token}` } })).status).toBe(200);
+    await endsWith(byToken, 'token_revoked');
+    expect((await as('owner', 'DELETE', `/api/workspaces/${m.ws}/members/${m.id}`)).status).toBe(200);
+    await endsWith(byMember, 'access_removed');
+    // What the owner writes afterwards reaches none of them.
+    for (const w of [lws, d.ws, o.ws, t.ws, m.ws]) expect((await as('owner', 'POST', `/api/workspaces/${w}/elements`, { json: note('after the end') })).status).toBe(201);
+    await new Promise((r) => setTimeout(r, 300));
+    for (const s of all) expect(s.seen).toEqual(['access.ended']);
+    expect(vs.access.streams.size).toBe(0);
+  });
+
+  it('a credential ended by another process (no event, no local call) ends the stream within the re-check interval', async () => {
+    const t = await member();
+    const byToken = openStream(`/api/workspaces/${t.ws}/events`, { authorization: `Bearer ${t.token}` });
+    const lws = await freshWs();
+    const link = (await as('owner', 'POST', `/api/workspaces/${lws}/links`, { json: { scope: 'view' } })).body;
+    const byLink = openStream(`/api/workspaces/${lws}/events`, { 'x-vantage-share': link.token });
+    await Promise.all([byToken.ready, byLink.ready]);
+    // Straight into the database, as another server process (or time passing: the link expires) would.
+    vs.access.db.prepare('DELETE FROM api_tokens WHERE id = ?').run(t.tokenId);
+    vs.access.db.prepare('UPDATE share_links SET expires = ? WHERE id = ?').run(Date.now() - 1, link.id);
+    const ms = vs.access.streams.checkMs * 2 + 500;
+    await Promise.all([endsWith(byToken, 'token_revoked', ms), endsWith(byLink, 'link_revoked', ms)]);
+  });
+});
+
 describe('bad input', () => {
   it('oversized bodies, wrong types, injection strings and unicode: clear 4xx, nothing stored', async () => {
     const count = () => vs.access.db.prepare('SELECT (SELECT count(*) FROM workspaces) + (SELECT count(*) FROM elements) + (SELECT count(*) FROM users)').pluck().get();
@@ -622,11 +709,16 @@ describe('durability', () => {
 function openStream(p: string, headers: Record<string, string>) {
   const state = new Map<string, { version: number; data: unknown }>();
   const seen: string[] = [];
-  let buf = '', resolveReady!: () => void, last = -1;
+  const seqs: number[] = [];
+  let buf = '', resolveReady!: () => void, resolveEnded!: () => void, last = -1;
+  let endedWith: { code: string; message: string } | null = null;
   const ready = new Promise<void>((r) => { resolveReady = r; });
+  /** Resolves when the server ends the response. */
+  const ended = new Promise<void>((r) => { resolveEnded = r; });
   const waiters: (() => void)[] = [];
   const req = http.request({ host: '127.0.0.1', port: srv.port, path: p, method: 'GET', headers, agent: false }, (res) => {
     res.setEncoding('utf8');
+    res.on('end', () => resolveEnded());
     res.on('data', (d: string) => {
       resolveReady();
       buf += d;
@@ -634,11 +726,12 @@ function openStream(p: string, headers: Record<string, string>) {
       while ((i = buf.indexOf('\n\n')) >= 0) {
         const block = buf.slice(0, i); buf = buf.slice(i + 2);
         const idLine = block.split('\n').find((l) => l.startsWith('id: '));
-        if (idLine) last = Number(idLine.slice(4));
+        if (idLine) { last = Number(idLine.slice(4)); seqs.push(last); }
         const data = block.split('\n').find((l) => l.startsWith('data: '));
         if (!data) continue;
         const ev = JSON.parse(data.slice(6));
         seen.push(ev.type);
+        if (ev.type === 'access.ended') endedWith = { code: ev.code, message: ev.message };
         if (ev.type === 'element.created' || ev.type === 'element.updated') {
           const old = state.get(ev.element.id);
           if (!old || old.version < ev.element.version) state.set(ev.element.id, { version: ev.element.version, data: ev.element.data });
@@ -650,7 +743,8 @@ function openStream(p: string, headers: Record<string, string>) {
   req.on('error', () => {});
   req.end();
   return {
-    ready, state, seen,
+    ready, state, seen, seqs, ended,
+    endedWith: () => endedWith,
     lastId: () => last,
     until(pred: (s: typeof state) => boolean, ms: number): Promise<void> {
       return new Promise((resolve, reject) => {

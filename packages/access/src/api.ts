@@ -50,6 +50,8 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
     return ac.opts.measure(data, { canView: canSee(p), workspaceDatasets: w.datasets });
   };
   const changed = () => ac.hub.poll(); // push local writes at once
+  // A credential or a right ended here: the open streams re-check at once (others within streams.checkMs).
+  const credentialsEnded = () => ac.streams.recheck();
 
   // ---------------------------------------------------------------- auth
   api.add(
@@ -82,6 +84,7 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
       handler({ req, res, principal }) {
         const sid = cookie(req, SESSION_COOKIE);
         if (principal.via === 'session' && sid) users.endSession(sid);
+        credentialsEnded();
         ac.setSessionCookie(req, res, null);
         return { ok: true as const };
       },
@@ -122,17 +125,18 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
         if (!users.get(params.user)) throw new HttpError(404, 'not_found', `no user ${params.user}`);
         if (params.user === principal.user!.id) throw new HttpError(400, 'bad_request', 'you cannot disable yourself');
         users.disable(params.user);
+        credentialsEnded();
         return { ok: true as const };
       },
     }),
     route({
-      method: 'put', path: '/api/auth/password', summary: 'Change my password (every session of mine ends; log in again)', tags: ['auth'], auth: 'user',
+      method: 'put', path: '/api/auth/password', summary: 'Change my password: my other sessions and my API tokens end (not the one making the change)', tags: ['auth'], auth: 'user',
       body: z.object({ current: z.string().max(256), password: z.string().min(10).max(256) }).strict(),
       responses: { 200: { description: 'changed', schema: Ok }, 401: Err('wrong current password') },
-      async handler({ req, res, principal, body }) {
+      async handler({ req, principal, body }) {
         if (!await users.authenticate(principal.user!.username, body.current)) throw new HttpError(401, 'unauthorized', 'the current password is wrong');
-        await users.setPassword(principal.user!.id, body.password);
-        if (principal.via === 'session') ac.setSessionCookie(req, res, null);
+        await users.setPassword(principal.user!.id, body.password, ac.credentials(req));
+        credentialsEnded();
         return { ok: true as const };
       },
     }),
@@ -156,6 +160,7 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
       responses: { 200: { description: 'revoked', schema: Ok }, 404: Err('no such token') },
       handler({ principal, params }) {
         if (!users.revokeToken(principal.user!.id, params.token)) throw new HttpError(404, 'not_found', `no token ${params.token}`);
+        credentialsEnded();
         return { ok: true as const };
       },
     }),
@@ -360,23 +365,8 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
       handler({ req, res, principal, params, query }) {
         ws.require(principal, params.id, 'view');
         const lastHeader = Number(req.headers['last-event-id']);
-        let last = Number.isInteger(lastHeader) && lastHeader >= 0 ? lastHeader : query.since ?? ac.workspaces.lastSeq();
-        res.writeHead(200, { 'Content-Type': 'text/event-stream; charset=utf-8', 'Cache-Control': 'no-store', Connection: 'keep-alive', 'X-Accel-Buffering': 'no' });
-        res.write(`retry: 1000\n: stream of workspace ${params.id} from change ${last}\n\n`);
-        let unsubscribe = () => {};
-        let beat: NodeJS.Timeout | undefined;
-        const stop = () => { clearInterval(beat); unsubscribe(); res.end(); };
-        const send = (c: { seq: number; event: Record<string, unknown> }) => {
-          if (c.seq <= last) return;
-          last = c.seq;
-          // The reader's rights are checked again: a revoked link or removed member stops receiving.
-          if (ws.level(principal, params.id) === 'none') { stop(); return; }
-          res.write(`id: ${c.seq}\nevent: ${String(c.event.type)}\ndata: ${JSON.stringify(c.event)}\n\n`);
-        };
-        for (const c of ws.changesSince(last, params.id)) send(c);
-        unsubscribe = ac.hub.subscribe(params.id, send);
-        beat = setInterval(() => res.write(': keep-alive\n\n'), 15_000);
-        req.on('close', () => { clearInterval(beat); unsubscribe(); });
+        const from = Number.isInteger(lastHeader) && lastHeader >= 0 ? lastHeader : query.since ?? ws.lastSeq();
+        ac.streams.serve(req, res, principal, params.id, from);
         return undefined;
       },
     }),
@@ -405,6 +395,8 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
       params: z.object({ id: Id, link: Id }).strict(), responses: { 200: { description: 'revoked', schema: Ok } },
       handler({ principal, params }) {
         ws.revokeLink(principal, params.id, params.link);
+        changed();
+        credentialsEnded();
         return { ok: true as const };
       },
     }),

@@ -11,6 +11,7 @@ import { openAccessDb, type AccessDb } from './db.ts';
 import { DatasetRights } from './datasets.ts';
 import { HttpError } from './errors.ts';
 import { ChangeHub } from './hub.ts';
+import { ChangeStreams } from './streams.ts';
 import { ANONYMOUS, type Principal } from './principal.ts';
 import { atLeast, datasetLevel, type Level } from './rights.ts';
 import { ApiRoutes, sendHttpError, type DocRoute } from './routes.ts';
@@ -62,6 +63,8 @@ export class AccessControl {
   readonly datasets: DatasetRights;
   readonly workspaces: Workspaces;
   readonly hub: ChangeHub;
+  /** The open change streams (SSE); `streams.closeAll()` ends them, telling the clients why. */
+  readonly streams: ChangeStreams;
   readonly loginByName: LoginLimiter;
   readonly loginByAddress: LoginLimiter;
   readonly api: ApiRoutes;
@@ -72,6 +75,7 @@ export class AccessControl {
     this.datasets = new DatasetRights(this.db);
     this.workspaces = new Workspaces(this.db);
     this.hub = new ChangeHub(this.workspaces);
+    this.streams = new ChangeStreams({ hub: this.hub, workspaces: this.workspaces, users: this.users, resolve: (req) => this.resolve(req) });
     this.loginByName = new LoginLimiter(this.db, 5, 15 * 60_000);
     this.loginByAddress = new LoginLimiter(this.db, 50, 15 * 60_000);
     this.api = buildRoutes(this);
@@ -81,22 +85,35 @@ export class AccessControl {
   principal(req: IncomingMessage): Principal {
     const cached = (req as unknown as Record<symbol, Principal>)[CACHE];
     if (cached) return cached;
-    let p: Principal = ANONYMOUS;
+    const p = this.resolve(req);
+    (req as unknown as Record<symbol, Principal>)[CACHE] = p;
+    return p;
+  }
+
+  /** The credentials the request presents, as sent: a bearer token, else the session cookie; a share link. */
+  credentials(req: IncomingMessage): { token?: string; session?: string; link?: string } {
     const auth = req.headers.authorization;
-    if (typeof auth === 'string' && /^Bearer\s+/i.test(auth)) {
-      const user = this.users.tokenUser(auth.replace(/^Bearer\s+/i, '').trim());
+    const share = req.headers[SHARE_HEADER];
+    const link = typeof share === 'string' && share ? share : undefined;
+    if (typeof auth === 'string' && /^Bearer\s+/i.test(auth)) return { token: auth.replace(/^Bearer\s+/i, '').trim(), link };
+    return { session: cookie(req, SESSION_COOKIE), link };
+  }
+
+  /** Who the request's credentials name now, without the cache (change streams re-check with it). */
+  resolve(req: IncomingMessage): Principal {
+    const c = this.credentials(req);
+    let p: Principal = ANONYMOUS;
+    if (c.token !== undefined) {
+      const user = this.users.tokenUser(c.token);
       if (user) p = { user, link: null, via: 'token' };
-    } else {
-      const sid = cookie(req, SESSION_COOKIE);
-      const s = sid ? this.users.session(sid) : null;
+    } else if (c.session) {
+      const s = this.users.session(c.session);
       if (s) p = { user: s.user, link: null, via: 'session', csrf: s.csrf };
     }
-    const share = req.headers[SHARE_HEADER];
-    if (typeof share === 'string' && share) {
-      const l = this.workspaces.resolveLink(share);
+    if (c.link) {
+      const l = this.workspaces.resolveLink(c.link);
       if (l) p = { ...p, link: { id: l.id, workspaceId: l.workspaceId, scope: l.scope, createdBy: l.createdBy } };
     }
-    (req as unknown as Record<symbol, Principal>)[CACHE] = p;
     return p;
   }
 
@@ -173,6 +190,7 @@ export class AccessControl {
   }
 
   close(): void {
+    this.streams.closeAll();
     this.hub.close();
     this.db.close();
   }

@@ -63,12 +63,18 @@ export class Users {
     return r && ok ? info(r) : null;
   }
 
-  async setPassword(id: string, password: string): Promise<void> {
+  /**
+   * A new password ends every session and API token of the user (a thief's copy of either must not outlive
+   * the change), except the one credential `keep` names: the session or token that made the change.
+   */
+  async setPassword(id: string, password: string, keep: { session?: string; token?: string } = {}): Promise<void> {
     checkPassword(password);
     const hash = await hashPassword(password);
+    const keepSession = keep.session ? sha256(keep.session) : '', keepToken = keep.token ? sha256(keep.token) : '';
     this.db.transaction(() => {
       this.db.prepare('UPDATE users SET password_hash = ?, updated = ? WHERE id = ?').run(hash, iso(), id);
-      this.db.prepare('DELETE FROM sessions WHERE user_id = ?').run(id); // everywhere logged out
+      this.db.prepare('DELETE FROM sessions WHERE user_id = ? AND id_hash <> ?').run(id, keepSession);
+      this.db.prepare('DELETE FROM api_tokens WHERE user_id = ? AND token_hash <> ?').run(id, keepToken);
     })();
   }
 
