@@ -258,6 +258,8 @@ export async function runNeighbourhood(io: NodeIO, grid: TileGrid, spec: Neighbo
   const lane = async () => {
     while (next < tiles.length) {
       await io.checkpoint();
+      // Another lane may have taken the last tile while this one waited at the checkpoint.
+      if (next >= tiles.length) break;
       const tile = tiles[next++];
       const m = margin;
       const g = grid.gather(tile, m);

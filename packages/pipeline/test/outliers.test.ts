@@ -6,7 +6,7 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
-import { openPointFile, type PointChunk } from '@vantage/las';
+import { createPointWriter, openPointFile, type PointChunk } from '@vantage/las';
 import { Engine, applySettings, builtinRegistry } from '../src/index.ts';
 import { REPO_ROOT, sharedData } from '../../../tests/data.ts';
 import { loadPcl, makeCloud, pclRor, pclSor, type PclModule } from '../../wasm-kernels/test/pcljs.ts';
@@ -95,6 +95,26 @@ describe('pipelines/outliers.json', () => {
     const rl = 34;
     const expected = Buffer.concat([...ref.kept].map((i) => src.records.subarray(i * rl, (i + 1) * rl)));
     expect(dst.records.equals(expected)).toBe(true);
+  }, 120_000);
+
+  it('runs on a cloud of fewer tiles than worker lanes (a small file: one tile)', async () => {
+    // A 40 × 40 grid, 1 m apart, and five points tens of metres away: lanes that found no tile left after
+    // waiting at their checkpoint once took an undefined tile ("reading 'rect'").
+    const far: [number, number, number][] = [[-60, 20, 0], [100, 20, 5], [20, -70, 0], [20, 110, -5], [20, 20, 80]];
+    const n = 1600 + far.length;
+    const X = new Int32Array(n), Y = new Int32Array(n), Z = new Int32Array(n);
+    for (let i = 0; i < 1600; i++) { X[i] = (i % 40) * 100; Y[i] = Math.floor(i / 40) * 100; }
+    far.forEach(([x, y, z], j) => { X[1600 + j] = x * 100; Y[1600 + j] = y * 100; Z[1600 + j] = z * 100; });
+    const file = path.join(tmp, 'small.las'), out = path.join(tmp, 'small-sor.las');
+    const w = await createPointWriter(file, { pointFormat: 0, version: '1.2', scale: [0.01, 0.01, 0.01], offset: [0, 0, 0] });
+    await w.writeChunk({ count: n, X, Y, Z, attributes: {} });
+    await w.close();
+    for (const threads of [1, 2, 3]) {
+      const s = await run([`read.path=${file}`, `write.path=${out}`], { threads });
+      expect(s.results.outliers).toMatchObject({ outliers: far.length, kept: 1600 });
+      const marked = [...(await readAll(out)).cls.entries()].filter(([, c]) => c === 7).map(([i]) => i);
+      expect(marked).toEqual(far.map((_, j) => 1600 + j));
+    }
   }, 120_000);
 
   it('LAZ in, LAZ out; a flag attribute becomes an extra-bytes dimension', async () => {
