@@ -78,7 +78,8 @@ beforeAll(async () => {
     ],
     connections: [{ from: 'read', to: 'sor' }, { from: 'sor', to: 'write' }],
   }));
-  vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), pipelineDirs: [plansDir], pipelineThreads: 2 });
+  // The matrix starts many jobs per user: above the default per-user job quota (tests/processes.test.ts tests it).
+  vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), pipelineDirs: [plansDir], pipelineThreads: 2, maxJobsPerUser: 1000 });
   srv = await vs.listen(0, '127.0.0.1');
   const a = vs.access;
   for (const [name, role] of [['owner', 'user'], ['viewer', 'user'], ['editor', 'user'], ['stranger', 'user'], ['admin', 'admin']] as const) {
@@ -203,6 +204,9 @@ const MATRIX: Record<string, Case> = {
   'get /api/datasets/:id/v/:version/nodes/:key': { url: () => `/api/datasets/${DS}/v/${demoVersion}/nodes/r`, expect: dsRead(200) },
   'get /api/datasets/:id/v/:version/layers/:layer/nodes/:key': { url: () => `/api/datasets/${DS}/v/${demoVersion}/layers/nolayer/nodes/r`, expect: by({ viewer: 404, editor: 404, owner: 404, admin: 404, viewLink: 404, editLink: 404 }, 404) },
   'get /api/query': { url: () => '/api/query?frame=wgs84&bbox=-180,-90,180,90', expect: all(200) },
+  'get /': { url: () => '/', expect: all(200) },
+  'get /openapi': { url: () => '/openapi', expect: all(200) },
+  'all /openapi': { url: () => '/openapi', expect: all(405) },
   'get /conformance': { url: () => '/conformance', expect: all(200) },
   'all /conformance': { url: () => '/conformance', expect: all(405) },
   'get /processes': { url: () => '/processes', expect: all(200) },
@@ -458,6 +462,32 @@ describe('workspaces', () => {
     await again.until((st) => st.has(b.id), 3_000);
     expect(again.seen).toEqual(['element.created', 'element.deleted']);
     again.close();
+  });
+
+  it('a replay of 2,500 missed changes sends them all, then goes live: changes made during the replay come once, in order', async () => {
+    const ws4 = await freshWs();
+    const owner = { user: { id: users.owner.id, username: 'owner', displayName: 'owner', role: 'user' as const }, link: null, via: 'token' as const };
+    // 2,500 changes before the client connects (one transaction, so that it is quick).
+    vs.access.db.transaction(() => {
+      for (let i = 0; i < 2_500; i++) vs.access.workspaces.createElement(owner, ws4, 'annotation', { title: `old ${i}`, target: { type: 'point', position: [i, 0, 0] } });
+    })();
+    vs.access.hub.poll(); // the hub moves past them (it does whenever anyone follows any workspace)
+    const s = openStream(`/api/workspaces/${ws4}/events?since=0`, headersOf('owner'));
+    await s.ready;
+    // While the replay runs: more changes, over HTTP and straight into the database (as another process).
+    const during = Promise.all(Array.from({ length: 10 }, (_, i) => as('owner', 'POST', `/api/workspaces/${ws4}/elements`, { json: note(`during ${i}`) })));
+    for (let i = 0; i < 10; i++) vs.access.workspaces.createElement(owner, ws4, 'annotation', { title: `other process ${i}`, target: { type: 'point', position: [i, 1, 0] } });
+    await during;
+    const want = vs.access.db.prepare('SELECT seq FROM changes WHERE workspace_id = ? ORDER BY seq').pluck().all(ws4) as number[];
+    expect(want.length).toBe(1 + 2_500 + 20);
+    await s.until(() => s.seqs.length >= want.length, 10_000).catch(() => {});
+    // And live afterwards.
+    const after = (await as('owner', 'POST', `/api/workspaces/${ws4}/elements`, { json: note('after') })).body;
+    await s.until((st) => st.has(after.id), 3_000);
+    s.close();
+    const all = [...want, vs.access.db.prepare('SELECT max(seq) FROM changes WHERE workspace_id = ?').pluck().get(ws4) as number];
+    expect(s.seqs).toEqual(all); // every change, once, in order
+    expect(s.state.size).toBe(2_521);
   });
 
   it('computes measurements: distance, area, volume against a base, height profile', async () => {
