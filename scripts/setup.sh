@@ -4,7 +4,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 
-APT_PACKAGES=(emscripten node-acorn libnanoflann-dev libeigen3-dev chromium)
+# python3-owslib: the real OGC API client tests/owslib.test.ts drives the processes API with.
+APT_PACKAGES=(emscripten node-acorn libnanoflann-dev libeigen3-dev chromium python3-owslib)
 
 missing=()
 for p in "${APT_PACKAGES[@]}"; do

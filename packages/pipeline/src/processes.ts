@@ -107,6 +107,32 @@ export class ProcessCatalog {
     };
   }
 
+  /**
+   * Points the plan's readers will read, as each reader node announces it when opened (a LAS header, the
+   * nodes a dataset selection covers, …), summed: what decides whether an execution is worth waiting for.
+   * Readers that do not open count 0 — the job itself reports why.
+   */
+  async inputPoints(plan: unknown): Promise<number> {
+    const nodes = (plan as { nodes?: { id?: unknown; type?: unknown; options?: unknown }[] } | null)?.nodes;
+    let total = 0;
+    for (const n of Array.isArray(nodes) ? nodes : []) {
+      const def = typeof n?.type === 'string' ? this.registry.get(n.type) : undefined;
+      if (!def || def.kind !== 'reader') continue;
+      const options = def.options.safeParse(n.options ?? {});
+      if (!options.success) continue;
+      let inst: ReturnType<typeof def.create> | undefined;
+      try {
+        inst = def.create(options.data as never, { nodeId: String(n.id) });
+        for (const s of Object.values(await inst.open({}))) total += Number.isFinite(s.pointCount) ? s.pointCount : 0;
+      } catch {
+        // counted as 0
+      } finally {
+        await inst?.abort?.().catch(() => undefined);
+      }
+    }
+    return total;
+  }
+
   /** The plan with execution inputs ("node.option": value) applied; unknown inputs are errors. */
   planWith(p: SavedProcess, inputs: Record<string, unknown>): unknown {
     const desc = this.describe(p);

@@ -18,6 +18,8 @@ export type ExceptionName =
   | 'invalid-input'
   | 'invalid-body'
   | 'payload-too-large'
+  | 'disk-quota-exceeded'
+  | 'too-many-jobs'
   | 'unsupported-media-type'
   | 'method-not-allowed'
   | 'not-found'
@@ -39,6 +41,8 @@ const TITLES: Record<ExceptionName, string> = {
   'invalid-input': 'Invalid execution inputs',
   'invalid-body': 'Invalid request body',
   'payload-too-large': 'Request body too large',
+  'disk-quota-exceeded': 'Disk quota exceeded',
+  'too-many-jobs': 'Too many jobs',
   'unsupported-media-type': 'Unsupported media type',
   'method-not-allowed': 'Method not allowed',
   'not-found': 'Not found',

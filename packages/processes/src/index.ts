@@ -1,7 +1,9 @@
 /** OGC API - Processes 1.0 for Vantage: saved pipeline plans as processes, pipeline jobs as OGC jobs. */
 export {
-  createProcessesRouter, ogcStatus, CONFORMANCE, DEFAULT_BODY_LIMIT, DEFAULT_SYNC_LIMIT_POINTS, DEFAULT_SYNC_TIMEOUT_MS,
-  INPUT_NAME_RE, UUID_RE, type ProcessesRouter, type ProcessesRouterOptions,
+  createProcessesRouter, ogcStatus, CONFORMANCE, DEFAULT_BODY_LIMIT, DEFAULT_MAX_JOBS_PER_USER, DEFAULT_QUOTA_BYTES,
+  DEFAULT_SYNC_LIMIT_POINTS, DEFAULT_SYNC_TIMEOUT_MS, type ProcessesRouter, type ProcessesRouterOptions,
 } from './router.ts';
+export { INPUT_NAME_RE, UUID_RE } from './schemas.ts';
+export { OPENAPI_MEDIA_TYPE, openapiDocument } from './openapi.ts';
 export { OgcException, EXCEPTION_BASE, sendException, type ExceptionIssue, type ExceptionName } from './errors.ts';
-export { checkPathInputs, isPathInput, type PathPolicy } from './paths.ts';
+export { checkPathInputs, folderBytes, isPathInput, type PathPolicy } from './paths.ts';

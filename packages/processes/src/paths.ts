@@ -1,9 +1,15 @@
 /**
  * File inputs of processes run over HTTP: every execution input whose name ends with ".path" names a file on
  * the server, so it must lie inside one of the allowed data roots. A value is resolved (relative values
- * against the first root), the real path of its parent folder is taken (symbolic links followed; the file
- * itself too when it exists and is a link) and the result must be inside the real path of a root and not
- * inside a denied path (store internals). Checked values are replaced by the absolute real path.
+ * against `base`, default the first root), the real path of its parent folder is taken (symbolic links
+ * followed; the file itself too when it exists and is a link) and the result must be inside the real path of
+ * a root, not inside a denied path, and not inside the store folder other than its files area (the store's
+ * own files — datasets, catalog, jobs and access databases — are the server's alone, whatever the roots).
+ * Checked values are replaced by the absolute real path.
+ *
+ * Per-user folders: a user's policy has their own folder as its only root and base, so another user's files
+ * are as unreachable as any file outside the roots — and refused before the file system is asked about
+ * them, so the answer does not tell whether they exist.
  */
 import fs from 'node:fs';
 import path from 'node:path';
@@ -12,8 +18,14 @@ import type { ExceptionIssue } from './errors.ts';
 export interface PathPolicy {
   /** Folders file inputs must lie in; missing folders are skipped (checked at every request). */
   roots: string[];
-  /** Files or folders file inputs may never name, nor lie inside (e.g. the store's databases). */
+  /** Folder relative values resolve against. Default: the first root. */
+  base?: string;
+  /** Files or folders file inputs may never name, nor lie inside (e.g. the plan folders). */
   denied?: string[];
+  /** The store folder: nothing inside it may be named except what lies in its `files` area (the users' folders). */
+  store?: { dir: string; files: string };
+  /** How the roots are named in messages, e.g. "your folder (files/alice)". Default "the server's data folders". */
+  rootsName?: string;
 }
 
 export const isPathInput = (key: string): boolean => key.endsWith('.path');
@@ -34,7 +46,7 @@ function realish(p: string): string {
   return real(abs) ?? (real(path.dirname(abs)) ? path.join(real(path.dirname(abs))!, path.basename(abs)) : abs);
 }
 
-const within = (root: string, p: string): boolean => {
+export const within = (root: string, p: string): boolean => {
   const rel = path.relative(root, p);
   return rel === '' || (!rel.startsWith(`..${path.sep}`) && rel !== '..' && !path.isAbsolute(rel));
 };
@@ -45,14 +57,25 @@ export function checkPathInputs(inputs: Record<string, unknown>, policy: PathPol
   const keys = Object.keys(inputs).filter(isPathInput);
   if (!keys.length) return { inputs: out, issues };
   const roots = policy.roots.map((r) => real(path.resolve(r))).filter((r): r is string => r !== null);
+  // As written and as real paths: a value is compared with both before the file system is asked about it.
+  const named = [...new Set([...policy.roots.map((r) => path.resolve(r)), ...roots])];
   const denied = (policy.denied ?? []).map(realish);
+  const both = (p: string) => [...new Set([path.resolve(p), realish(p)])];
+  const store = policy.store ? both(policy.store.dir) : [];
+  const open = policy.store ? both(policy.store.files) : [];
+  const rootsName = policy.rootsName ?? "the server's data folders";
+  const inStore = (p: string) => store.some((s) => within(s, p)) && !open.some((f) => within(f, p) && f !== p);
   for (const key of keys) {
     const v = inputs[key];
     const bad = (message: string) => issues.push({ path: `inputs.${key}`, input: key, message });
     if (typeof v !== 'string') { bad(`"${key}" must be a file path (a string)`); continue; }
     if (!v.length || v.length > MAX_PATH || v.includes('\0')) { bad(`"${key}" must be a file path of 1 to ${MAX_PATH} characters`); continue; }
     if (!roots.length) { bad(`"${key}": file inputs are not allowed on this server (it has no data folders)`); continue; }
-    const abs = path.resolve(roots[0], v);
+    const storeRefusal = `"${key}": ${JSON.stringify(v)} is inside the store folder, whose datasets, catalog and databases only the server itself writes; name a file in ${rootsName}`;
+    const outside = `"${key}": ${JSON.stringify(v)} is outside ${rootsName} (relative paths resolve in it; ".." may not leave it)`;
+    const abs = path.resolve(policy.base ?? roots[0], v);
+    if (inStore(abs)) { bad(storeRefusal); continue; }
+    if (!named.some((r) => within(r, abs))) { bad(outside); continue; }
     const parent = real(path.dirname(abs));
     if (!parent) { bad(`"${key}": the folder of ${JSON.stringify(v)} does not exist on the server`); continue; }
     let full = path.join(parent, path.basename(abs));
@@ -63,11 +86,31 @@ export function checkPathInputs(inputs: Record<string, unknown>, policy: PathPol
       if (!target) { bad(`"${key}": ${JSON.stringify(v)} is a dangling link`); continue; }
       full = target;
     }
-    const root = roots.find((r) => within(r, full));
-    if (!root) { bad(`"${key}": ${JSON.stringify(v)} is outside the server's data folders (relative paths are relative to the data folder; ".." may not leave it)`); continue; }
-    if (roots.includes(full)) { bad(`"${key}": ${JSON.stringify(v)} names a data folder, not a file`); continue; }
-    if (denied.some((d) => within(d, full))) { bad(`"${key}": ${JSON.stringify(v)} is reserved by the server (store catalog, job database, datasets or process definitions)`); continue; }
+    if (inStore(full)) { bad(storeRefusal); continue; }
+    if (!roots.some((r) => within(r, full))) { bad(outside); continue; }
+    if (roots.includes(full)) { bad(`"${key}": ${JSON.stringify(v)} is a folder, not a file`); continue; }
+    if (denied.some((d) => within(d, full))) { bad(`"${key}": ${JSON.stringify(v)} is reserved by the server (process definitions)`); continue; }
     out[key] = full;
   }
   return { inputs: out, issues };
+}
+
+/**
+ * Bytes of the files under a folder (their sizes; links are not followed): what a user's disk quota counts.
+ * Stops counting once `stopAt` is passed (enough to refuse).
+ */
+export function folderBytes(dir: string, stopAt = Infinity): number {
+  let total = 0;
+  const stack = [dir];
+  while (stack.length && total <= stopAt) {
+    const d = stack.pop()!;
+    let entries: fs.Dirent[];
+    try { entries = fs.readdirSync(d, { withFileTypes: true }); } catch { continue; }
+    for (const e of entries) {
+      const p = path.join(d, e.name);
+      if (e.isDirectory()) stack.push(p);
+      else if (e.isFile()) { try { total += fs.statSync(p).size; } catch { /* removed meanwhile */ } }
+    }
+  }
+  return total;
 }

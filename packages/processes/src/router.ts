@@ -1,38 +1,48 @@
 /**
- * OGC API - Processes 1.0 (Core, OGC process description, JSON, job list, dismiss) over the pipeline engine:
- * saved plans are processes (ProcessCatalog), executions are jobs (JobManager). Extra, not OGC:
- * POST /jobs/{id}/pause and /jobs/{id}/resume.
+ * OGC API - Processes 1.0 (Core, OGC process description, JSON, OpenAPI 3.0, job list, dismiss) over the
+ * pipeline engine, with the OGC API - Common landing page on `/` (by content negotiation: browsers keep the
+ * web viewer) and the API definition on `/openapi`: saved plans are processes (ProcessCatalog), executions
+ * are jobs (JobManager). Extra, not OGC: POST /jobs/{id}/pause and /jobs/{id}/resume.
  *
  * Execution is synchronous by default: the request waits for the job and answers 200 with its results.
  * It answers 201 (Location: /jobs/{id}, Preference-Applied: respond-async) with a status document instead
- * when the client sends `Prefer: respond-async`, when the readers.las inputs hold more than
- * `syncLimitPoints` points (LAS header), or when the job runs longer than `syncTimeoutMs`.
+ * when the client sends `Prefer: respond-async`, when the plan's readers announce more than
+ * `syncLimitPoints` points (LAS headers, dataset selections), or when the job runs longer than `syncTimeoutMs`.
+ *
+ * With users (`access`), each user's file inputs live in their own folder (`userFolders`), and per-user
+ * quotas bound the jobs they run at once (429) and the bytes their folder holds (413).
  */
 import express, { Router, type NextFunction, type Request, type Response } from 'express';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { z } from 'zod';
-import { readHeader } from '@vantage/las';
 import {
   FINAL_STATES, PROCESS_ID_RE, PlanError, type JobManager, type JobRecord, type JobState, type PlanIssue, type ProcessCatalog,
   type ProcessDescription, type SavedProcess,
 } from '@vantage/pipeline';
 import { OgcException, clientMessage, sendException, type ExceptionIssue } from './errors.ts';
-import { checkPathInputs } from './paths.ts';
-
-export const UUID_RE = /^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$/i;
-/** "node.option": a node id, a dot, an option name. */
-export const INPUT_NAME_RE = /^[A-Za-z_][A-Za-z0-9_-]{0,63}\.[A-Za-z_][A-Za-z0-9_]{0,63}$/;
+import { OPENAPI_MEDIA_TYPE, openapiDocument, openapiHtml } from './openapi.ts';
+import { checkPathInputs, folderBytes, type PathPolicy } from './paths.ts';
+import { ExecuteBody, FormatQuery, JobListQuery, LandingQuery, OGC_STATUSES, OpenApiQuery, UUID_RE } from './schemas.ts';
 
 export const DEFAULT_SYNC_LIMIT_POINTS = 2_000_000;
 export const DEFAULT_SYNC_TIMEOUT_MS = 30_000;
 export const DEFAULT_BODY_LIMIT = 1024 * 1024;
+/** Jobs a user may have accepted, running or paused at once. */
+export const DEFAULT_MAX_JOBS_PER_USER = 2;
+/** Bytes a user's folder may hold before their executions are refused: 10 GiB. */
+export const DEFAULT_QUOTA_BYTES = 10 * 2 ** 30;
 
 export const CONFORMANCE = [
+  'http://www.opengis.net/spec/ogcapi-common-1/1.0/conf/core',
+  'http://www.opengis.net/spec/ogcapi-common-1/1.0/conf/landing-page',
+  'http://www.opengis.net/spec/ogcapi-common-1/1.0/conf/json',
+  'http://www.opengis.net/spec/ogcapi-common-1/1.0/conf/oas30',
   'http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/core',
   'http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/ogc-process-description',
   'http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/json',
+  'http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/oas30',
   'http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/job-list',
   'http://www.opengis.net/spec/ogcapi-processes-1/1.0/conf/dismiss',
 ];
@@ -48,17 +58,33 @@ const REL = {
 export interface ProcessesRouterOptions {
   catalog: ProcessCatalog;
   jobs: JobManager;
-  /** Executions whose readers.las inputs hold more points than this run asynchronously. Default 2 000 000. */
+  /** Executions whose readers announce more points than this run asynchronously. Default 2 000 000. */
   syncLimitPoints?: number;
   /** A synchronous execution still running after this long turns asynchronous (201). Default 30 000 ms. */
   syncTimeoutMs?: number;
   /**
    * Folders that "*.path" inputs must lie in (relative values resolve against the first). Default none:
-   * every file input is refused.
+   * every file input is refused. With `userFolders`, only administrators may name files anywhere in them.
    */
   dataRoots?: string[];
-  /** Files or folders inside the data roots that file inputs may never name (store internals). */
+  /** Files or folders inside the data roots that file inputs may never name (e.g. the plan folders). */
   deniedPaths?: string[];
+  /**
+   * The store folder: file inputs inside it are refused, except in `userFolders` (its files area): its
+   * datasets, catalog and databases are written by the server alone.
+   */
+  storeDir?: string;
+  /**
+   * Per-user folders (needs `access`): a user's file inputs resolve in and must lie in `<userFolders>/<name>`
+   * (created on first use); administrators' resolve in theirs too but may name files in every data root.
+   */
+  userFolders?: string;
+  /** Jobs a user (not an administrator) may have accepted, running or paused at once; more: 429. Default 2. */
+  maxJobsPerUser?: number;
+  /** Bytes a user's folder (not an administrator's jobs) may hold; at or over it executions get 413. Default 10 GiB. */
+  quotaBytes?: number;
+  /** The landing page's title and description, and links to add to it (e.g. another API's definition). */
+  landing?: { title?: string; description?: string; links?: { href: string; rel: string; type: string; title?: string }[] };
   /** Largest execution request body in bytes (larger: 413). Default 1 MiB. */
   bodyLimit?: number;
   /** How long DELETE /jobs/{id} waits for a running job to stop before it answers. Default 5 000 ms. */
@@ -71,7 +97,7 @@ export interface ProcessesRouterOptions {
    * and administrators (others get 404, as for a job that does not exist).
    */
   access?: {
-    user(req: Request): { id: string; admin: boolean } | null;
+    user(req: Request): { id: string; name: string; admin: boolean } | null;
     authorizePlan(req: Request, plan: unknown): void;
   };
 }
@@ -82,7 +108,6 @@ export type ProcessesRouter = Router & {
 };
 
 type OgcStatus = 'accepted' | 'running' | 'successful' | 'failed' | 'dismissed';
-const OGC_STATUSES = ['accepted', 'running', 'successful', 'failed', 'dismissed'] as const;
 
 /** OGC status of a job state: paused jobs are "running" (message "paused", vantage:state "paused"). */
 export function ogcStatus(s: JobState): OgcStatus {
@@ -92,33 +117,6 @@ export function ogcStatus(s: JobState): OgcStatus {
 const STATES_OF: Record<OgcStatus, JobState[]> = {
   accepted: ['accepted'], running: ['running', 'paused'], successful: ['successful'], failed: ['failed'], dismissed: ['dismissed'],
 };
-
-const uint = (name: string, min: number, max: number) =>
-  z.string().regex(/^\d{1,10}$/, `${name} must be a whole number`).transform(Number)
-    .pipe(z.number().int().min(min, `${name} must be at least ${min}`).max(max, `${name} must be at most ${max}`));
-
-const JobListQuery = z.strictObject({
-  limit: uint('limit', 1, 1000).default(20),
-  offset: uint('offset', 0, 1_000_000_000).default(0),
-  processID: z.string().regex(PROCESS_ID_RE, 'processID must be a process id').optional(),
-  status: z.enum(OGC_STATUSES).optional(),
-  type: z.literal('process').optional(),
-  f: z.literal('json').optional(),
-});
-
-const FormatQuery = z.strictObject({ f: z.literal('json').optional() });
-
-const OutputRequest = z.strictObject({
-  transmissionMode: z.literal('value', 'only transmissionMode "value" is supported').optional(),
-  format: z.looseObject({ mediaType: z.literal('application/json', 'outputs are JSON (application/json)').optional() }).optional(),
-});
-
-const ExecuteBody = z.strictObject({
-  inputs: z.record(z.string().regex(INPUT_NAME_RE, 'an input name is "node.option", e.g. "read.path"'), z.unknown())
-    .refine((o) => Object.keys(o).length <= 256, 'at most 256 inputs').default({}),
-  outputs: z.record(z.string().min(1).max(200), OutputRequest).optional(),
-  response: z.literal('document', 'only response "document" is supported').optional(),
-});
 
 const QUALIFIED_KEYS = new Set(['value', 'mediaType', 'encoding', 'schema']);
 const REFERENCE_KEYS = new Set(['href', 'type', 'rel', 'title', 'hreflang']);
@@ -165,36 +163,28 @@ function prefersAsync(req: Request): boolean {
   return values.some((v) => v.split(',').some((p) => p.split(';')[0].trim().toLowerCase() === 'respond-async'));
 }
 
+/** JSON, unless the client ranks HTML higher (a browser); no Accept or Accept: *\/* is JSON. */
+function prefers(req: Request): 'json' | 'html' {
+  return req.accepts(['application/json', 'text/html']) === 'text/html' ? 'html' : 'json';
+}
+
 function hasBody(req: Request): boolean {
   const len = req.headers['content-length'];
   return req.headers['transfer-encoding'] !== undefined || (len !== undefined && len !== '0');
 }
 
-/** Points the plan's readers.las nodes will read (from the LAS headers); unreadable files count 0. */
-async function inputPoints(plan: unknown): Promise<number> {
-  const nodes = (plan as { nodes?: { type?: unknown; options?: { path?: unknown } }[] }).nodes ?? [];
-  let total = 0;
-  for (const n of nodes) {
-    if (n?.type !== 'readers.las' || typeof n.options?.path !== 'string') continue;
-    try {
-      total += (await readHeader(n.options.path)).pointCount;
-    } catch {
-      // the job itself reports a missing or broken file
-    }
-  }
-  return total;
-}
-
 /**
  * Job messages come from node errors and may name files: paths inside a data root are shown relative to
- * it (the first root holding them, as relative inputs resolve), the engine's scratch folders as <tmp>.
+ * it (the first root holding them, as relative inputs resolve: the caller's folder first), the store folder
+ * as <store>, the engine's scratch folders as <tmp>.
  */
-function scrubPaths(message: string, roots: string[]): string {
+function scrubPaths(message: string, roots: string[], store?: string): string {
   const real = (p: string) => { try { return fs.realpathSync(path.resolve(p)); } catch { return path.resolve(p); } };
-  const prefixes = [...new Set(roots.flatMap((r) => [real(r), path.resolve(r)]))];
+  const both = (p: string) => [...new Set([real(p), path.resolve(p)])];
   let m = message;
-  for (const p of prefixes) m = m.split(p + path.sep).join('');
-  for (const t of new Set([real(os.tmpdir()), path.resolve(os.tmpdir())])) m = m.split(t + path.sep).join('<tmp>/');
+  for (const p of [...new Set(roots.flatMap(both))]) m = m.split(p + path.sep).join('');
+  for (const s of store ? both(store) : []) m = m.split(s + path.sep).join('<store>/').split(s).join('<store>');
+  for (const t of both(os.tmpdir())) m = m.split(t + path.sep).join('<tmp>/');
   return m;
 }
 
@@ -208,7 +198,10 @@ export function createProcessesRouter(opts: ProcessesRouterOptions): ProcessesRo
   const syncLimitPoints = opts.syncLimitPoints ?? DEFAULT_SYNC_LIMIT_POINTS;
   const syncTimeoutMs = opts.syncTimeoutMs ?? DEFAULT_SYNC_TIMEOUT_MS;
   const dismissWaitMs = opts.dismissWaitMs ?? 5_000;
-  const policy = { roots: opts.dataRoots ?? [], denied: opts.deniedPaths ?? [] };
+  const dataRoots = opts.dataRoots ?? [];
+  const store = opts.storeDir && opts.userFolders ? { dir: opts.storeDir, files: opts.userFolders } : undefined;
+  const maxJobsPerUser = opts.maxJobsPerUser ?? DEFAULT_MAX_JOBS_PER_USER;
+  const quotaBytes = opts.quotaBytes ?? DEFAULT_QUOTA_BYTES;
   const waiting = new Set<() => void>();
   let closed = false;
 
@@ -232,7 +225,7 @@ export function createProcessesRouter(opts: ProcessesRouterOptions): ProcessesRo
       processID: j.processId,
       type: 'process',
       status: ogcStatus(j.state),
-      message: j.state === 'failed' ? failure(j) : j.message,
+      message: j.state === 'failed' ? failure(req, j) : j.message,
       progress: Math.max(0, Math.min(100, Math.round(j.progress))),
       created: j.created,
       started: j.started,
@@ -261,7 +254,58 @@ export function createProcessesRouter(opts: ProcessesRouterOptions): ProcessesRo
     };
   }
 
-  const failure = (j: JobRecord): string => clientMessage(scrubPaths(j.message, policy.roots));
+  const failure = (req: Request, j: JobRecord): string => {
+    const home = homeOf(req);
+    return clientMessage(scrubPaths(j.message, [...(home ? [home] : []), ...dataRoots, ...(opts.userFolders ? [opts.userFolders] : [])], opts.storeDir));
+  };
+
+  /** The caller's own folder (per-user folders), or null. */
+  function homeOf(req: Request): string | null {
+    const u = opts.access?.user(req);
+    return u && opts.userFolders ? path.join(opts.userFolders, u.name) : null;
+  }
+
+  /** Where the caller's file inputs may lie: their folder (administrators: every data root too). */
+  function policyFor(req: Request): PathPolicy {
+    const denied = opts.deniedPaths ?? [];
+    const u = opts.access?.user(req);
+    const home = homeOf(req);
+    if (!u || !home) return { roots: dataRoots, denied, store };
+    fs.mkdirSync(home, { recursive: true });
+    const name = `your folder (${path.basename(opts.userFolders!)}/${u.name})`;
+    if (!u.admin) return { roots: [home], base: home, denied, store, rootsName: name };
+    return { roots: [...dataRoots, opts.userFolders!], base: home, denied, store, rootsName: "the server's data folders" };
+  }
+
+  /**
+   * Quotas of a user (not an administrator): 413 while their folder holds `quotaBytes` or more, 429 while
+   * they have `maxJobsPerUser` jobs that have not finished. Checked in the same write transaction that
+   * records the job, so parallel requests — to this or another server process on the store — cannot both
+   * take the last place.
+   */
+  function submitWithinQuota(req: Request, plan: unknown, submit: () => JobRecord): JobRecord {
+    const u = opts.access?.user(req);
+    if (!u || u.admin) return submit();
+    const home = homeOf(req);
+    if (home && quotaBytes < Infinity) {
+      const used = folderBytes(home, quotaBytes);
+      if (used >= quotaBytes) {
+        throw new OgcException(413, 'disk-quota-exceeded',
+          `your folder holds ${used} bytes, at or over its quota of ${quotaBytes} bytes: delete files from it before running more jobs`,
+          { quotaBytes, usedBytes: used });
+      }
+    }
+    if (maxJobsPerUser === Infinity) return submit();
+    return jobs.db.transaction(() => {
+      const active = jobs.list({ owner: u.id, states: ['accepted', 'running', 'paused'], limit: maxJobsPerUser }).length;
+      if (active >= maxJobsPerUser) {
+        throw new OgcException(429, 'too-many-jobs',
+          `you already have ${active} jobs accepted, running or paused, the most a user may have (${maxJobsPerUser}): wait for one to finish, or dismiss one with DELETE /jobs/{jobId}`,
+          { limit: maxJobsPerUser, running: active });
+      }
+      return submit();
+    }).immediate();
+  }
 
   const send = (res: Response, status: number, body: unknown, headers: Record<string, string> = {}): void => {
     res.status(status);
@@ -321,12 +365,58 @@ export function createProcessesRouter(opts: ProcessesRouterOptions): ProcessesRo
     sendException(res, new OgcException(405, 'method-not-allowed', `use ${allow}`), { Allow: allow });
   };
 
-  router.use(['/conformance', '/processes', '/jobs'], (_req, res, next) => {
+  router.use(['/conformance', '/openapi', '/processes', '/jobs'], (_req, res, next) => {
     if (closed) return sendException(res, new OgcException(503, 'unavailable', 'the server is shutting down'));
     next();
   });
 
   // ---- discovery ----
+  const title = opts.landing?.title ?? 'Vantage';
+  const description = opts.landing?.description ??
+    'Massive LiDAR point clouds: pipeline plans (outlier removal, normals, voxel grids, …) run as OGC API - Processes jobs.';
+
+  /**
+   * `/` is the landing page for API clients and the web viewer for browsers: JSON unless the client prefers
+   * HTML (a browser's Accept: text/html…); `?f=json` / `?f=html` decide outright. OGC clients send
+   * application/json or Accept: *\/* (OWSLib), so JSON comes first.
+   */
+  router.get('/', (req, res, next) => {
+    res.vary('Accept');
+    const { f } = parse(LandingQuery, { f: req.query.f }, 'invalid-parameter-value');
+    if ((f ?? prefers(req)) === 'html') return next();
+    // Absolute links here: clients start from this document and some (OWSLib) fetch its hrefs as they are.
+    const b = `${req.protocol}://${req.get('host') ?? 'localhost'}${base(req)}`;
+    send(res, 200, {
+      title,
+      description,
+      links: [
+        link(`${b}/`, 'self', 'this document'),
+        link(`${b}/?f=html`, 'alternate', 'the web viewer', 'text/html'),
+        link(`${b}/openapi`, 'service-desc', 'the API definition (OpenAPI 3.0)', OPENAPI_MEDIA_TYPE),
+        link(`${b}/openapi?f=html`, 'service-doc', 'the API documentation', 'text/html'),
+        link(`${b}/conformance`, REL.conformance, 'conformance classes'),
+        link(`${b}/processes`, REL.processes, 'processes'),
+        link(`${b}/jobs`, REL.jobList, 'jobs'),
+        ...(opts.landing?.links ?? []).map((l) => ({ ...l, href: l.href.startsWith('/') ? `${b}${l.href}` : l.href })),
+      ],
+    });
+  });
+
+  const apiDoc = openapiDocument({ title, description });
+  router.route('/openapi')
+    .get((req, res) => {
+      const { f } = parse(OpenApiQuery, req.query, 'invalid-parameter-value');
+      res.vary('Accept');
+      if ((f ?? prefers(req)) === 'html') {
+        res.setHeader('Cache-Control', 'no-cache');
+        return res.type('html').send(openapiHtml(apiDoc));
+      }
+      res.setHeader('Cache-Control', 'no-cache');
+      res.setHeader('Content-Type', `${OPENAPI_MEDIA_TYPE}; charset=utf-8`);
+      res.end(JSON.stringify(apiDoc));
+    })
+    .all(notAllowed('GET'));
+
   router.route('/conformance')
     .get((req, res) => {
       parse(FormatQuery, req.query, 'invalid-parameter-value');
@@ -395,7 +485,7 @@ export function createProcessesRouter(opts: ProcessesRouterOptions): ProcessesRo
         if (!desc.outputs[k]) issues.push({ path: `outputs.${k}`, message: `process ${p.id} has no output "${k}" (outputs: ${Object.keys(desc.outputs).join(', ')})` });
       }
       const known = Object.fromEntries(Object.entries(given).filter(([k]) => desc.inputs[k]));
-      const checked = checkPathInputs(known, policy);
+      const checked = checkPathInputs(known, policyFor(req));
       issues.push(...checked.issues);
       if (issues.length) throw new OgcException(400, 'invalid-input', issueText(issues), { issues });
       let plan: unknown;
@@ -403,7 +493,8 @@ export function createProcessesRouter(opts: ProcessesRouterOptions): ProcessesRo
       try {
         plan = catalog.planWith(p, checked.inputs);
         opts.access?.authorizePlan(req, plan);
-        job = jobs.submit(plan, { processId: p.id, inputs: checked.inputs, owner: opts.access?.user(req)?.id ?? opts.owner?.(req) ?? null });
+        const owner = opts.access?.user(req)?.id ?? opts.owner?.(req) ?? null;
+        job = submitWithinQuota(req, plan, () => jobs.submit(plan, { processId: p.id, inputs: checked.inputs, owner }));
       } catch (e) {
         if (e instanceof PlanError) {
           const list = planIssues(e, desc);
@@ -420,12 +511,12 @@ export function createProcessesRouter(opts: ProcessesRouterOptions): ProcessesRo
         });
       };
       if (prefersAsync(req)) return accepted('requested');
-      if (syncLimitPoints < Infinity && (await inputPoints(plan)) > syncLimitPoints) return accepted('large-input');
+      if (syncLimitPoints < Infinity && (await catalog.inputPoints(plan)) > syncLimitPoints) return accepted('large-input');
       const done = await waitFor(job.id, syncTimeoutMs);
       if (!done) return accepted('timeout');
       if (done.state === 'successful') return send(res, 200, results(req, done), { 'Content-Location': `${base(req)}/jobs/${done.id}/results` });
       if (done.state === 'dismissed') throw new OgcException(500, 'job-dismissed', `job ${done.id} was dismissed before it finished`, { jobID: done.id });
-      throw new OgcException(500, 'job-failed', failure(done), { jobID: done.id });
+      throw new OgcException(500, 'job-failed', failure(req, done), { jobID: done.id });
     })
     .all(notAllowed('POST'));
 
@@ -473,7 +564,7 @@ export function createProcessesRouter(opts: ProcessesRouterOptions): ProcessesRo
       parse(FormatQuery, req.query, 'invalid-parameter-value');
       const j = jobOf(req);
       if (j.state === 'successful') return send(res, 200, results(req, j));
-      if (j.state === 'failed') throw new OgcException(500, 'job-failed', failure(j), { jobID: j.id });
+      if (j.state === 'failed') throw new OgcException(500, 'job-failed', failure(req, j), { jobID: j.id });
       if (j.state === 'dismissed') throw new OgcException(404, 'no-such-job', `job ${j.id} was dismissed; it has no results`, { jobID: j.id });
       throw new OgcException(404, 'result-not-ready', `job ${j.id} is ${j.state === 'paused' ? 'paused' : j.state} (${Math.round(j.progress)} %); its results are not ready`, { jobID: j.id });
     })
