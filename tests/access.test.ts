@@ -20,14 +20,14 @@ let vs: VantageServer, srv: RunningServer;
 
 interface Res { status: number; headers: http.IncomingHttpHeaders; text: string; body: any }
 
-function request(method: string, p: string, opts: { json?: unknown; raw?: string | Buffer; headers?: Record<string, string> } = {}): Promise<Res> {
+function request(method: string, p: string, opts: { json?: unknown; raw?: string | Buffer; headers?: Record<string, string>; port?: number } = {}): Promise<Res> {
   const headers: Record<string, string> = { ...opts.headers };
   let payload: Buffer | undefined;
   if (opts.json !== undefined) { payload = Buffer.from(JSON.stringify(opts.json)); headers['content-type'] ??= 'application/json'; }
   if (opts.raw !== undefined) payload = Buffer.from(opts.raw);
   if (payload) headers['content-length'] = String(payload.length);
   return new Promise((resolve, reject) => {
-    const req = http.request({ host: '127.0.0.1', port: srv.port, path: p, method, headers, agent: false }, (res) => {
+    const req = http.request({ host: '127.0.0.1', port: opts.port ?? srv.port, path: p, method, headers, agent: false }, (res) => {
       // Event streams never end: take what the first chunk says and hang up.
       if (String(res.headers['content-type']).startsWith('text/event-stream')) {
         res.once('data', (d: Buffer) => { resolve({ status: res.statusCode!, headers: res.headers, text: d.toString(), body: null }); req.destroy(); });
@@ -377,6 +377,30 @@ describe('sessions, CSRF and login', () => {
     expect(Number(blocked.headers['retry-after'])).toBeGreaterThan(0);
     // Someone else can still log in.
     expect((await login('viewer', 'viewer password 42')).status).toBe(200);
+  });
+
+  it('200 parallel wrong passwords for one name, over two server processes: at most 5 are checked, the rest get 429', async () => {
+    await vs.access.users.create({ username: 'racer', password: 'racer password 1' });
+    // A second server process on the same access database.
+    const child = (await import('node:child_process')).spawn(process.execPath, ['--import', 'tsx', path.join(REPO_ROOT, 'tests/fixtures/access-server.ts'), path.join(storeDir, 'access.sqlite')], { stdio: ['ignore', 'pipe', 'inherit'], cwd: REPO_ROOT });
+    try {
+      const other = await new Promise<number>((resolve, reject) => {
+        child.stdout!.once('data', (d: Buffer) => resolve(Number(d.toString().trim())));
+        child.once('exit', (code) => reject(new Error(`the second server exited (${code})`)));
+      });
+      const statuses = await Promise.all(Array.from({ length: 200 }, (_, i) =>
+        request('POST', '/api/auth/login', { json: { username: 'racer', password: `wrong ${i}` }, port: i % 2 ? other : srv.port }).then((r) => r.status)));
+      const n = (st: number) => statuses.filter((x) => x === st).length;
+      expect(n(401) + n(429)).toBe(200);
+      // A 401 is an attempt that reached the password hash: no more than the limit, whatever the timing.
+      expect(n(401)).toBeLessThanOrEqual(5);
+      expect(n(429)).toBeGreaterThanOrEqual(195);
+      expect(vs.access.db.prepare("SELECT count(*) FROM login_failures WHERE key = 'u:racer'").pluck().get()).toBe(n(401));
+      // The right password is refused too now (the name is locked), on both processes.
+      for (const port of [srv.port, other]) expect((await request('POST', '/api/auth/login', { json: { username: 'racer', password: 'racer password 1' }, port })).status).toBe(429);
+    } finally {
+      child.kill('SIGTERM');
+    }
   });
 
   it('stores passwords as salted scrypt hashes and tokens only as hashes', () => {

@@ -60,19 +60,15 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
       body: z.object({ username: z.string().max(64), password: z.string().max(256) }).strict(),
       responses: { 200: { description: 'logged in', schema: z.object({ user: User, csrfToken: z.string() }) }, 401: Err('wrong username or password'), 429: Err('too many failed attempts') },
       async handler({ req, res, body }) {
-        const keys = [`u:${body.username.toLowerCase()}`];
-        const addr = [`a:${req.socket.remoteAddress ?? '?'}`];
-        const wait = Math.max(ac.loginByName.retryAfter(keys), ac.loginByAddress.retryAfter(addr));
-        if (wait > 0) {
-          res.setHeader('Retry-After', String(wait));
-          throw new HttpError(429, 'rate_limited', `too many failed logins; try again in ${wait} s`);
+        // Reserved before the hash: an attempt counts from the start, so parallel ones cannot pass the limit.
+        const attempt = ac.logins.reserve(body.username, req.socket.remoteAddress ?? '?');
+        if (attempt.retryAfter > 0) {
+          res.setHeader('Retry-After', String(attempt.retryAfter));
+          throw new HttpError(429, 'rate_limited', `too many failed logins; try again in ${attempt.retryAfter} s`);
         }
         const user = await users.authenticate(body.username, body.password);
-        if (!user) {
-          ac.loginByName.fail(keys); ac.loginByAddress.fail(addr);
-          throw new HttpError(401, 'unauthorized', 'wrong username or password');
-        }
-        ac.loginByName.succeed(keys);
+        if (!user) throw new HttpError(401, 'unauthorized', 'wrong username or password');
+        attempt.succeeded();
         const s = users.createSession(user.id);
         ac.setSessionCookie(req, res, s.token);
         return { user, csrfToken: s.csrf };

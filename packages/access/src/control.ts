@@ -65,8 +65,8 @@ export class AccessControl {
   readonly hub: ChangeHub;
   /** The open change streams (SSE); `streams.closeAll()` ends them, telling the clients why. */
   readonly streams: ChangeStreams;
-  readonly loginByName: LoginLimiter;
-  readonly loginByAddress: LoginLimiter;
+  /** Failed logins: 5 per user name, 50 per client address in 15 minutes. */
+  readonly logins: LoginLimiter;
   readonly api: ApiRoutes;
 
   constructor(readonly opts: AccessOptions) {
@@ -76,8 +76,7 @@ export class AccessControl {
     this.workspaces = new Workspaces(this.db);
     this.hub = new ChangeHub(this.workspaces);
     this.streams = new ChangeStreams({ hub: this.hub, workspaces: this.workspaces, users: this.users, resolve: (req) => this.resolve(req) });
-    this.loginByName = new LoginLimiter(this.db, 5, 15 * 60_000);
-    this.loginByAddress = new LoginLimiter(this.db, 50, 15 * 60_000);
+    this.logins = new LoginLimiter(this.db, 5, 50, 15 * 60_000);
     this.api = buildRoutes(this);
   }
 

@@ -145,33 +145,45 @@ export class Users {
   }
 }
 
+/** A reserved login attempt: `retryAfter` > 0 when it was refused (nothing reserved). */
+export interface LoginAttempt {
+  retryAfter: number;
+  /** The password was right: the name's failures are forgotten and this attempt's reservations released. */
+  succeeded(): void;
+}
+
 /**
- * Failed logins per key (a user name, a client address): after `max` failures within `windowMs` further
- * attempts are refused until the oldest failure leaves the window. Kept in the database, so every server
- * process of the store (vantage serve runs several) counts the same failures.
+ * Login attempts per user name and per client address: after `perName` (`perAddress`) failures within
+ * `windowMs`, further attempts are refused until the oldest leaves the window. Kept in the database, so
+ * every server process of the store (vantage serve runs several) counts the same attempts. An attempt is
+ * reserved — counted and recorded in one write transaction — before the slow password hash: parallel
+ * attempts cannot all read the count before any failure is written. A row stays as a failure unless the
+ * login succeeds.
  */
 export class LoginLimiter {
-  constructor(private readonly db: AccessDb, private readonly max = 5, private readonly windowMs = 15 * 60_000) {}
+  constructor(private readonly db: AccessDb, private readonly perName = 5, private readonly perAddress = 50, private readonly windowMs = 15 * 60_000) {}
 
-  /** Seconds until the next attempt is allowed for any of the keys (0: allowed). */
-  retryAfter(keys: string[]): number {
-    const t = now();
-    this.db.prepare('DELETE FROM login_failures WHERE at < ?').run(t - this.windowMs);
-    let wait = 0;
-    for (const k of keys) {
-      const r = this.db.prepare('SELECT count(*) AS n, min(at) AS first FROM login_failures WHERE key = ? AND at >= ?').get(k, t - this.windowMs) as { n: number; first: number | null };
-      if (r.n >= this.max && r.first !== null) wait = Math.max(wait, Math.ceil((r.first + this.windowMs - t) / 1000));
-    }
-    return wait;
-  }
-
-  fail(keys: string[]): void {
-    const ins = this.db.prepare('INSERT INTO login_failures (key, at) VALUES (?, ?)');
-    this.db.transaction(() => { for (const k of keys) ins.run(k, now()); })();
-  }
-
-  succeed(keys: string[]): void {
-    const del = this.db.prepare('DELETE FROM login_failures WHERE key = ?');
-    for (const k of keys) del.run(k);
+  reserve(username: string, address: string): LoginAttempt {
+    const name = `u:${username.toLowerCase()}`, addr = `a:${address}`;
+    return this.db.transaction((): LoginAttempt => {
+      const t = now();
+      stmt(this.db, 'DELETE FROM login_failures WHERE at < ?').run(t - this.windowMs);
+      let wait = 0;
+      for (const [key, max] of [[name, this.perName], [addr, this.perAddress]] as const) {
+        const r = stmt(this.db, 'SELECT count(*) AS n, min(at) AS first FROM login_failures WHERE key = ?').get(key) as { n: number; first: number | null };
+        if (r.n >= max && r.first !== null) wait = Math.max(wait, 1, Math.ceil((r.first + this.windowMs - t) / 1000));
+      }
+      if (wait > 0) return { retryAfter: wait, succeeded: () => {} };
+      const ins = stmt(this.db, 'INSERT INTO login_failures (key, at) VALUES (?, ?)');
+      ins.run(name, t);
+      const addrRow = ins.run(addr, t).lastInsertRowid;
+      return {
+        retryAfter: 0,
+        succeeded: () => this.db.transaction(() => {
+          stmt(this.db, 'DELETE FROM login_failures WHERE key = ?').run(name);
+          stmt(this.db, 'DELETE FROM login_failures WHERE rowid = ?').run(addrRow);
+        })(),
+      };
+    }).immediate(); // the write lock from the start: the count and the insert are one step across processes
   }
 }
