@@ -1,4 +1,6 @@
 /** Types and fetch helpers for the tile service's HTTP API. */
+import type { TileSource } from './core/protocol.ts';
+
 export type Vec3 = [number, number, number];
 
 export interface DatasetSummary {
@@ -45,6 +47,16 @@ export const getHierarchy = (info: DatasetInfo, root: string, depth = 4) =>
   getJson<HierarchyPage>(`${info.urls.hierarchy}?root=${root}&depth=${depth}`);
 export const nodeUrl = (info: DatasetInfo, key: string) => new URL(info.urls.node.replace('{key}', key), location.href).href;
 export const layerNodeUrl = (layer: LayerInfo, key: string) => new URL(layer.url.replace('{key}', key), location.href).href;
+
+/** The tile service as the viewer core's source of one dataset's hierarchy and payloads. */
+export function httpSource(info: DatasetInfo): TileSource {
+  return {
+    hierarchy: (key) => getHierarchy(info, key, 4),
+    nodeUrl: (key) => nodeUrl(info, key),
+    layerUrl: (layer, key) => layerNodeUrl(layer, key),
+    headers: authHeaders,
+  };
+}
 
 /**
  * Attributes the viewer can colour by, with their value ranges (0..1 when none was recorded): the dataset's own

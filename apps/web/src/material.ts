@@ -108,7 +108,7 @@ void main() {
     else if (returnNumber >= numberOfReturns) vColor = vec3(0.15, 0.35, 1.0);
     else vColor = vec3(0.1, 0.8, 0.3);
   }
-  else if (value < -1.0e37) vColor = vec3(0.45); // no layer value (NO_DATA_VALUE in pointcloud.ts)
+  else if (value < -1.0e37) vColor = vec3(0.45); // no layer value (NO_DATA_VALUE in core/values.ts)
   else vColor = ramp(value, uValueRange);
 }
 `;

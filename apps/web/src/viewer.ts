@@ -5,9 +5,9 @@ import { auth, followWorkspace, getDataset, getWorkspace, listDatasets, openShar
 import { Navigation } from './controls.ts';
 import { EyeDomeLighting } from './edl.ts';
 import { PointMaterial, SIZE_MODES, STYLES } from './material.ts';
-import { PointCloud } from './pointcloud.ts';
-import { WorkerPool } from './pool.ts';
+import { WorkerPool } from './core/pool.ts';
 import { PRESETS, formatView, parseView, viewFromRenderConfig, type PresetName, type ViewState } from './state.ts';
+import { PointCloud } from './three/pointcloud.ts';
 
 THREE.ColorManagement.enabled = false;
 
@@ -219,7 +219,7 @@ export class Viewer {
     if (this.cloud) {
       const h = this.renderer.getDrawingBufferSize(new THREE.Vector2()).y;
       this.material.uniforms.uProj.value = h / (2 * Math.tan(THREE.MathUtils.degToRad(this.camera.fov) / 2));
-      this.cloud.update(this.camera, h, { pointBudget: this.view.pointBudget, memoryBytes: this.view.memoryMB * 2 ** 20, maxSSE: this.view.maxSSE });
+      this.cloud.updateView(this.camera, h, { pointBudget: this.view.pointBudget, memoryBytes: this.view.memoryMB * 2 ** 20, maxSSE: this.view.maxSSE });
     }
     if (this.view.edl) this.edl.render(this.renderer, this.scene, this.camera, BACKGROUND);
     else { this.renderer.setRenderTarget(null); this.renderer.setClearColor(BACKGROUND, 1); this.renderer.render(this.scene, this.camera); }

@@ -10,7 +10,6 @@ import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { ingest } from '@vantage/lod';
 import { Store, decodeLayerNode, encodeLayerNode, type DatasetMeta, type LayerMeta, type LayerNodeRecord } from '@vantage/store';
 import { createTileRouter } from '../src/index.ts';
-import { decodeLayer } from '../../../apps/web/src/layer-codec.ts';
 import { sharedData } from '../../../tests/data.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-tiles-layers-'));
@@ -126,11 +125,10 @@ describe('layers in the tile API', () => {
     const d = decodeLayerNode(raw);
     expect(d.count).toBe(node.numPoints);
     expect(Array.from(d.attributes.rank as Uint16Array)).toEqual(Array.from({ length: node.numPoints }, (_, i) => i));
-    // The viewer's decoder reads the same bytes (in place).
-    const ab = raw.buffer.slice(raw.byteOffset, raw.byteOffset + raw.byteLength) as ArrayBuffer;
-    const w = decodeLayer(ab);
-    expect(w.columns.half).toBeInstanceOf(Float32Array);
-    expect(Array.from(w.columns.half)).toEqual(Array.from(d.attributes.half as Float32Array));
+    // The viewer's workers read the same bytes in place (the same decoder, @vantage/codec).
+    const w = decodeLayerNode(new Uint8Array(raw.buffer.slice(raw.byteOffset, raw.byteOffset + raw.byteLength)), { view: true });
+    expect(w.attributes.half).toBeInstanceOf(Float32Array);
+    expect(Array.from(w.attributes.half)).toEqual(Array.from(d.attributes.half as Float32Array));
     const gz = await get(url(layer, node.key), { 'accept-encoding': 'gzip' });
     expect(gz.headers['content-encoding']).toBe('gzip');
     expect(zlib.gunzipSync(gz.body).equals(raw)).toBe(true);

@@ -1,9 +1,12 @@
-/** A small pool of loader workers; requests beyond the pool's capacity wait in the caller's priority queue. */
-import type { LoadRequest, LoadResult } from './worker.ts';
+/**
+ * A small pool of loader workers (core/worker.ts) for node and layer payloads alike; requests beyond the
+ * pool's capacity wait in the core's load queue (core/loader.ts).
+ */
+import type { LayerRequest, LayerResult, NodeRequest, NodeResult, PayloadLoader, WorkerRequest, WorkerResult } from './protocol.ts';
 
-export class WorkerPool {
+export class WorkerPool implements PayloadLoader {
   private workers: { w: Worker; busy: number }[] = [];
-  private pending = new Map<number, (r: LoadResult) => void>();
+  private pending = new Map<number, (r: WorkerResult) => void>();
   private nextId = 1;
   readonly perWorker = 2;
 
@@ -11,7 +14,7 @@ export class WorkerPool {
     for (let i = 0; i < size; i++) {
       const w = new Worker(new URL('./worker.ts', import.meta.url), { type: 'module', name: `vantage-loader-${i}` });
       const slot = { w, busy: 0 };
-      w.onmessage = (e: MessageEvent<LoadResult>) => {
+      w.onmessage = (e: MessageEvent<WorkerResult>) => {
         slot.busy--;
         const cb = this.pending.get(e.data.id);
         this.pending.delete(e.data.id);
@@ -25,13 +28,17 @@ export class WorkerPool {
   get inFlight(): number { return this.pending.size; }
   get hasRoom(): boolean { return this.inFlight < this.capacity; }
 
-  load(req: Omit<LoadRequest, 'id'>): Promise<LoadResult> {
+  loadNode(req: NodeRequest): Promise<NodeResult> { return this.send({ ...req, kind: 'node' }) as Promise<NodeResult>; }
+  loadLayer(req: LayerRequest): Promise<LayerResult> { return this.send({ ...req, kind: 'layer' }) as Promise<LayerResult>; }
+
+  private send(req: ({ kind: 'node' } & NodeRequest) | ({ kind: 'layer' } & LayerRequest)): Promise<WorkerResult> {
     const id = this.nextId++;
     const slot = this.workers.reduce((a, b) => (b.busy < a.busy ? b : a));
     slot.busy++;
     return new Promise((resolve) => {
       this.pending.set(id, resolve);
-      slot.w.postMessage({ ...req, id });
+      const msg: WorkerRequest = { ...req, id };
+      slot.w.postMessage(msg);
     });
   }
 

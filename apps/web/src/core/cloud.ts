@@ -1,0 +1,178 @@
+/**
+ * One dataset's octree on the client, without a renderer: paged hierarchy, SSE traversal under point and
+ * memory budgets, the load queue over a loader (the worker pool), LRU eviction, attribute layers. A renderer
+ * subclasses it and implements the four hooks (three/pointcloud.ts for three.js), as 3DTilesRendererJS's
+ * renderers do with its TilesRendererBase.
+ */
+import { layerAttribute, type DatasetInfo, type LayerInfo, type Vec3 } from '../api.ts';
+import type { LayerColumn } from '@vantage/codec';
+import { NodeCache } from './cache.ts';
+import { Frustum } from './frustum.ts';
+import { Hierarchy } from './hierarchy.ts';
+import { LoadQueue } from './loader.ts';
+import { NodeState, type OctreeNode } from './node.ts';
+import type { LayerRequest, NodeRequest, NodeResult, PayloadLoader, TileSource } from './protocol.ts';
+import { RetryTimer, type Timer } from './retry.ts';
+import { adaptSpacing, traverse, type Budgets, type ViewInput } from './traversal.ts';
+import type { ValueSource } from './values.ts';
+
+export interface FrameStats { pointsDrawn: number; nodesDrawn: number; maxLevelDrawn: number; wanted: number }
+
+export abstract class PointCloudCore<C> {
+  readonly origin: Vec3;
+  readonly cube: { min: Vec3; size: Vec3 };
+  readonly hierarchy: Hierarchy<C>;
+  readonly cache = new NodeCache();
+  readonly queue: LoadQueue<C>;
+  readonly retries: RetryTimer;
+  /** Frames traversed so far; a node drawn in frame f has lastVisible f. */
+  frame = 0;
+  bytesReceived = 0;
+  readonly loadedOrder: string[] = [];
+  /** The attribute that feeds the renderer's generic `value` input (null: none). */
+  valueAttribute: string | null = null;
+  lastStats: FrameStats = { pointsDrawn: 0, nodesDrawn: 0, maxLevelDrawn: 0, wanted: 0 };
+  /** Called when something arrived that should trigger a new traversal and render. */
+  onChange: () => void = () => {};
+  private visible: OctreeNode<C>[] = [];
+  private readonly frustum = new Frustum();
+  private readonly rgbShift: number;
+  private readonly base: Record<string, number> = {};
+
+  constructor(readonly info: DatasetInfo, private readonly source: TileSource, loader: PayloadLoader, timer?: Timer) {
+    this.cube = info.cube;
+    // Scene origin near the data: the centre of the data bounds, rounded to whole metres.
+    this.origin = [0, 1, 2].map((i) => Math.round((info.min[i] + info.max[i]) / 2)) as Vec3;
+    const dim = (n: string) => info.dimensions.find((d) => d.name === n);
+    this.rgbShift = (dim('red')?.max ?? 65535) > 255 ? 8 : 0;
+    for (const d of info.dimensions) if (/64/.test(d.type)) this.base[d.name] = d.min ?? 0;
+    this.retries = new RetryTimer(() => this.onChange(), timer);
+    this.hierarchy = new Hierarchy<C>(source, this, this.retries, () => this.onChange());
+    this.queue = new LoadQueue<C>(loader, this.retries, {
+      frame: () => this.frame,
+      memoryBytes: () => this.cache.bytes,
+      nodeRequest: (n) => this.nodeRequest(n),
+      layerRequest: (n, layer) => this.layerRequest(n, layer),
+      nodeLoaded: (n, r) => this.nodeLoaded(n, r),
+      layerLoaded: (n, layer, columns, bytes) => this.layerLoaded(n, layer, columns, bytes),
+      layerRetryDue: (n) => this.refreshValue(n),
+      onChange: () => this.onChange(),
+    });
+  }
+
+  // ---- the renderer's hooks ----
+
+  /** A node's points arrived: make what draws them, hidden until `draw` lists the node. */
+  protected abstract createContent(n: OctreeNode<C>, r: NodeResult): C;
+  /** The node is evicted: free what `createContent` made. */
+  protected abstract disposeContent(n: OctreeNode<C>, content: C): void;
+  /** Show exactly `visible` (every one has content); `previous` is what the last frame showed. */
+  protected abstract draw(visible: readonly OctreeNode<C>[], previous: readonly OctreeNode<C>[]): void;
+  /**
+   * Feed the node's value input from `source` (core/values.ts `fillValues`); null: no attribute selected, or one
+   * this node lacks. Called when the selection changes, when a node loads while one is selected, and when
+   * a layer's columns arrive. Memory the renderer allocates for it is counted through `cache.charge`.
+   */
+  protected abstract setValues(n: OctreeNode<C>, source: ValueSource | null): void;
+
+  // ---- driving it ----
+
+  async init(): Promise<void> { await this.hierarchy.load('r'); }
+
+  /** Traverse, choose what to draw and what to load; returns what is drawn this frame. */
+  update(view: ViewInput, b: Budgets): FrameStats {
+    this.frame++;
+    const root = this.hierarchy.root;
+    if (!root) return this.lastStats;
+    this.frustum.setFromMatrix(view.viewProjection);
+    const t = traverse(root, this.frustum, view, b, this.frame, (n) => void this.hierarchy.load(n.key));
+    adaptSpacing(t.visible, this.frame);
+    this.draw(t.visible, this.visible);
+    this.visible = t.visible;
+    this.cache.evict(this.hierarchy.nodes.values(), this.frame, b.memoryBytes, (n) => this.unload(n));
+    this.queue.plan(t.wanted, b); // already in priority order
+    this.lastStats = { pointsDrawn: t.visible.reduce((s, n) => s + n.info.numPoints, 0), nodesDrawn: t.visible.length, maxLevelDrawn: t.maxLevel, wanted: t.wanted.length };
+    return this.lastStats;
+  }
+
+  /** Select which attribute feeds the generic `value` input. */
+  setValue(name: string | null): void {
+    if (name === this.valueAttribute) return;
+    this.valueAttribute = name;
+    this.queue.dropQueuedLayers();
+    for (const n of this.hierarchy.nodes.values()) this.refreshValue(n);
+  }
+
+  valueBase(name: string): number { return this.base[name] ?? 0; }
+
+  // ---- state, for the viewer's stats and the test hook ----
+
+  get root(): OctreeNode<C> | undefined { return this.hierarchy.root; }
+  get nodes(): ReadonlyMap<string, OctreeNode<C>> { return this.hierarchy.nodes; }
+  get memoryBytes(): number { return this.cache.bytes; }
+  get requested(): readonly string[] { return this.queue.requested; }
+  get layerRequested(): readonly string[] { return this.queue.layerRequested; }
+  get loading(): number { return this.hierarchy.loading; }
+  get loadedCount(): number { return this.hierarchy.loadedCount; }
+  get wantedCount(): number { return this.queue.wantedCount; }
+  /** Nothing in flight and nothing wanted that the budgets allow. */
+  get settled(): boolean {
+    return this.hierarchy.inFlight === 0 && this.retries.due === 0 && this.loading === 0 && this.queue.layersIdle
+      && (this.wantedCount === 0 || this.queue.memoryBlocked);
+  }
+  drawnKeys(): string[] { return this.visible.map((n) => n.key); }
+
+  // ---- what the load queue calls ----
+
+  private nodeRequest(n: OctreeNode<C>): NodeRequest {
+    const i = this.info;
+    return { url: this.source.nodeUrl(n.key), centre: n.centre, scale: i.scale, offset: i.offset, rgbShift: this.rgbShift, base: this.base, headers: this.source.headers() };
+  }
+
+  private layerRequest(n: OctreeNode<C>, layer: LayerInfo): LayerRequest {
+    return { url: this.source.layerUrl(layer, n.key), count: n.info.numPoints, headers: this.source.headers() };
+  }
+
+  private nodeLoaded(n: OctreeNode<C>, r: NodeResult): void {
+    this.bytesReceived += r.bytes;
+    n.data = r;
+    n.content = this.createContent(n, r);
+    this.cache.charge(n, r.positions.byteLength + r.rgb.byteLength + Object.values(r.attrs).reduce((s, a) => s + a.byteLength, 0));
+    n.state = NodeState.Loaded;
+    this.loadedOrder.push(n.key);
+    if (this.valueAttribute) this.refreshValue(n);
+  }
+
+  private layerLoaded(n: OctreeNode<C>, layer: LayerInfo, columns: Record<string, LayerColumn> | null, bytes: number): void {
+    if (!n.data) return; // evicted meanwhile
+    this.cache.charge(n, bytes);
+    n.layers.set(layer.name, columns);
+    this.refreshValue(n);
+  }
+
+  private unload(n: OctreeNode<C>): void {
+    if (n.content !== undefined) this.disposeContent(n, n.content);
+    n.content = undefined; n.data = undefined;
+    n.layers.clear(); n.layerFailures.clear();
+    this.cache.release(n);
+    n.state = NodeState.None;
+  }
+
+  /** Hands a node with content its value source (asking for a layer's columns the node lacks). */
+  private refreshValue(n: OctreeNode<C>): void {
+    if (n.content === undefined) return;
+    this.setValues(n, this.valueSource(n));
+  }
+
+  private valueSource(n: OctreeNode<C>): ValueSource | null {
+    const name = this.valueAttribute;
+    const la = name ? layerAttribute(this.info, name) : undefined;
+    if (la) {
+      const cols = n.layers.get(la.layer.name);
+      if (cols === undefined) this.queue.requestLayer(n, la.layer);
+      return { layer: true, values: cols?.[la.attribute.name], noData: la.attribute.noData === 'NaN' ? NaN : la.attribute.noData };
+    }
+    const values = name ? (n.data?.attrs[name] as unknown as ArrayLike<number> | undefined) : undefined;
+    return values ? { layer: false, values, noData: null } : null;
+  }
+}

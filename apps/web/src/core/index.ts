@@ -1,0 +1,11 @@
+/** The viewer core: everything of a point-cloud client but the drawing (no three.js; see README.md). */
+export { PointCloudCore, type FrameStats } from './cloud.ts';
+export { NodeCache } from './cache.ts';
+export { Frustum, distanceToBox, type Box } from './frustum.ts';
+export { Hierarchy } from './hierarchy.ts';
+export { LoadQueue } from './loader.ts';
+export { NodeState, OctreeNode, type CloudFrame } from './node.ts';
+export type { LayerRequest, LayerResult, NodeRequest, NodeResult, PayloadLoader, TileSource } from './protocol.ts';
+export { RETRIES, RetryTimer, retryDelayMs, type Timer } from './retry.ts';
+export { adaptSpacing, traverse, type Budgets, type Traversal, type ViewInput } from './traversal.ts';
+export { NO_DATA_VALUE, fillValues, type ValueSource } from './values.ts';

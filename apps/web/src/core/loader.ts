@@ -1,0 +1,138 @@
+/**
+ * The load queue: keeps the loader (the worker pool) busy with what the traversal wants, in its priority
+ * order and within the memory budget, and with the layer columns drawn nodes need; retries what fails.
+ * Layer columns of nodes drawn this frame go first (they are on screen, and small next to the points),
+ * then nodes, then the other layer columns.
+ */
+import type { LayerInfo } from '../api.ts';
+import type { LayerColumn } from '@vantage/codec';
+import { NodeState, type OctreeNode } from './node.ts';
+import type { LayerRequest, LayerResult, NodeRequest, NodeResult, PayloadLoader } from './protocol.ts';
+import type { RetryTimer } from './retry.ts';
+import type { Budgets } from './traversal.ts';
+
+/** A node's estimated memory per point while it is not loaded yet (positions, colour, attributes, GPU copies). */
+const BYTES_PER_POINT_ESTIMATE = 40;
+
+/** What the queue needs of its cloud. */
+export interface LoadHost<C> {
+  frame(): number;
+  memoryBytes(): number;
+  nodeRequest(n: OctreeNode<C>): NodeRequest;
+  layerRequest(n: OctreeNode<C>, layer: LayerInfo): LayerRequest;
+  /** A node's points arrived (`r` has no error). */
+  nodeLoaded(n: OctreeNode<C>, r: NodeResult): void;
+  /** A layer's columns for a node arrived (null: none here, or the last try failed). */
+  layerLoaded(n: OctreeNode<C>, layer: LayerInfo, columns: Record<string, LayerColumn> | null, bytes: number): void;
+  /** A failed layer request may be made again (if the node still wants it). */
+  layerRetryDue(n: OctreeNode<C>): void;
+  onChange(): void;
+}
+
+export class LoadQueue<C> {
+  /** Node keys in the order they were requested (retries included). */
+  readonly requested: string[] = [];
+  /** Layer column requests (`<layer>/<key>`), in order: geometry is never refetched for them. */
+  readonly layerRequested: string[] = [];
+  /** The last dispatch stopped at the memory budget. */
+  memoryBlocked = false;
+  layerInFlight = 0;
+  private wanted: OctreeNode<C>[] = [];
+  private budgets: Budgets | null = null;
+  private layerQueue: { node: OctreeNode<C>; layer: LayerInfo }[] = [];
+  /** Layer requests queued, in flight or waiting for a retry (`<layer>/<key>`). */
+  private layerPending = new Set<string>();
+
+  constructor(private readonly loader: PayloadLoader, private readonly retries: RetryTimer, private readonly host: LoadHost<C>) {}
+
+  /** This frame's wanted nodes (highest priority first) and budgets; then fills the loader. */
+  plan(wanted: OctreeNode<C>[], b: Budgets): void {
+    this.wanted = wanted;
+    this.budgets = b;
+    this.pump();
+  }
+
+  get wantedCount(): number { return this.wanted.filter((n) => n.state === NodeState.None).length; }
+  /** No layer columns queued or in flight. */
+  get layersIdle(): boolean { return this.layerInFlight === 0 && this.layerQueue.length === 0; }
+
+  /** Asks for a layer's columns of a loaded node (once: again only after a failure's retry is due). */
+  requestLayer(node: OctreeNode<C>, layer: LayerInfo): void {
+    const id = `${layer.name}/${node.key}`;
+    if (this.layerPending.has(id)) return;
+    this.layerPending.add(id);
+    this.layerQueue.push({ node, layer });
+    this.pump();
+  }
+
+  /** Forgets the queued layer requests (the coloured attribute changed); those in flight still land. */
+  dropQueuedLayers(): void {
+    for (const q of this.layerQueue) this.layerPending.delete(`${q.layer.name}/${q.node.key}`);
+    this.layerQueue = [];
+  }
+
+  /** Fills the loader's free room. */
+  pump(): void {
+    this.pumpLayers(true);
+    this.dispatchNodes();
+    this.pumpLayers(false);
+  }
+
+  private dispatchNodes(): void {
+    const b = this.budgets;
+    if (!b) return;
+    this.memoryBlocked = false;
+    for (const n of this.wanted) {
+      if (!this.loader.hasRoom) break;
+      if (this.host.memoryBytes() + n.info.numPoints * BYTES_PER_POINT_ESTIMATE > b.memoryBytes) { this.memoryBlocked = true; break; }
+      if (n.state !== NodeState.None) continue;
+      n.state = NodeState.Loading;
+      this.requested.push(n.key);
+      void this.loader.loadNode(this.host.nodeRequest(n)).then((r) => this.nodeDone(n, r));
+    }
+  }
+
+  private nodeDone(n: OctreeNode<C>, r: NodeResult): void {
+    if (r.error) {
+      console.warn(`node ${n.key}: ${r.error}`);
+      n.state = NodeState.Failed;
+      this.retries.retry(++n.failures, () => { if (n.state === NodeState.Failed) n.state = NodeState.None; });
+    } else this.host.nodeLoaded(n, r);
+    // keep the workers busy without waiting for the next traversal (frames can be slow)
+    this.pump();
+    this.host.onChange();
+  }
+
+  /** Sends queued layer requests while the loader has room: with `drawnOnly`, only those of drawn nodes. */
+  private pumpLayers(drawnOnly: boolean): void {
+    while (this.loader.hasRoom && this.layerQueue.length) {
+      const frame = this.host.frame();
+      let i = this.layerQueue.findIndex((q) => q.node.lastVisible === frame);
+      if (i < 0) { if (drawnOnly) return; i = 0; }
+      const { node, layer } = this.layerQueue.splice(i, 1)[0];
+      const id = `${layer.name}/${node.key}`;
+      if (!node.data) { this.layerPending.delete(id); continue; } // evicted while queued
+      this.layerInFlight++;
+      this.layerRequested.push(id);
+      void this.loader.loadLayer(this.host.layerRequest(node, layer)).then((r) => this.layerDone(node, layer, r));
+    }
+  }
+
+  private layerDone(node: OctreeNode<C>, layer: LayerInfo, r: LayerResult): void {
+    const id = `${layer.name}/${node.key}`;
+    this.layerInFlight--;
+    if (r.error) {
+      console.warn(`layer ${layer.name} node ${node.key}: ${r.error}`);
+      const failures = (node.layerFailures.get(layer.name) ?? 0) + 1;
+      node.layerFailures.set(layer.name, failures);
+      // the request stays pending until the retry is due, so that it is not queued again meanwhile
+      const again = this.retries.retry(failures, () => { this.layerPending.delete(id); this.host.layerRetryDue(node); });
+      if (!again) { this.layerPending.delete(id); this.host.layerLoaded(node, layer, null, 0); } // drawn as no data
+    } else {
+      this.layerPending.delete(id);
+      this.host.layerLoaded(node, layer, r.columns, r.bytes);
+    }
+    this.pump();
+    this.host.onChange();
+  }
+}
