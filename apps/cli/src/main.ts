@@ -219,8 +219,9 @@ function datasetsCmd(storeDir: string, o: { json?: boolean }): void {
   }
 }
 
-async function serveCmd(o: { store: string; port: number; host: string; workers?: number; open?: boolean; json?: boolean }): Promise<void> {
+async function serveCmd(o: { store: string; port: number; host: string; workers?: number; open?: boolean; json?: boolean; maxJobsPerUser?: number; quotaBytes?: number }): Promise<void> {
   if (o.port < 0 || o.port > 65535) throw new Error(`--port must be 0…65535, got ${o.port}`);
+  if (o.maxJobsPerUser !== undefined && o.maxJobsPerUser < 1) throw new Error(`--max-jobs-per-user must be at least 1, got ${o.maxJobsPerUser}`);
   const workers = o.workers ?? Math.min(os.availableParallelism(), 4);
   if (!Number.isInteger(workers) || workers < 1 || workers > 64) throw new Error(`--workers must be 1…64, got ${o.workers}`);
   // Check the store before forking, so a bad --store fails once, clearly.
@@ -228,7 +229,7 @@ async function serveCmd(o: { store: string; port: number; host: string; workers?
   const cluster = (await import('node:cluster')).default;
   if (workers > 1 && cluster.isPrimary) return servePrimary(o, workers, cluster);
   const { createServer } = await import('@vantage/server');
-  const server = createServer({ storeDir: o.store });
+  const server = createServer({ storeDir: o.store, maxJobsPerUser: o.maxJobsPerUser, quotaBytes: o.quotaBytes });
   let running;
   try {
     running = await server.listen(o.port, o.host);
@@ -353,6 +354,8 @@ export function program(): Command {
     .option('--port <n>', 'TCP port (0: any free port)', parseIntOpt, 8080)
     .option('--host <addr>', 'address to listen on (0.0.0.0 for every interface)', '127.0.0.1')
     .option('--workers <n>', 'server processes sharing the port (default: cores, at most 4)', parseIntOpt)
+    .option('--max-jobs-per-user <n>', 'processing jobs a user (not an administrator) may run or queue at once; more get 429 (default 2)', parseIntOpt)
+    .option('--quota-bytes <size>', "bytes a user's folder <store>/files/<user> may hold before their jobs get 413 (e.g. 500G; default 10G)", parseBytes)
     .option('--open', 'open the viewer in the default browser')
     .option('--json', 'machine-readable output: prints {"url": …} once listening')
     .action(serveCmd);

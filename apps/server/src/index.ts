@@ -31,11 +31,16 @@ export interface ServerOptions {
    */
   pipelineDirs?: string[];
   /**
-   * Folders that file inputs ("*.path", e.g. read.path, write.path) of processes executed over HTTP must lie
-   * in; relative paths resolve against the first. Default: the store folder and <storeDir>/files. The store's
-   * own files (catalog, jobs database, datasets/, tmp/) and the plan folders are always refused.
+   * Folders that administrators' file inputs ("*.path", e.g. read.path, write.path) of processes executed
+   * over HTTP may lie in. Default: <storeDir>/files. Every user's relative paths resolve in their own folder
+   * <storeDir>/files/<username>, and other users' may name files only there. Inside the store folder only
+   * files/ is open (its datasets, catalog and databases never are), and the plan folders never are.
    */
   dataRoots?: string[];
+  /** Jobs a user (not an administrator) may run or queue at once (more: 429). Default 2. */
+  maxJobsPerUser?: number;
+  /** Bytes a user's folder files/<username> may hold before their executions are refused (413). Default 10 GiB. */
+  quotaBytes?: number;
   /** Node types of the pipeline engine (default: every built-in node). */
   registry?: NodeRegistry;
   /** Kernel worker threads of the pipeline engine (default: available CPUs). */
@@ -151,16 +156,17 @@ export function createServer(opts: ServerOptions): VantageServer {
     processes = createProcessesRouter({
       catalog, jobs,
       access: {
-        user: (req) => { const u = access.principal(req).user; return u ? { id: u.id, admin: u.role === 'admin' } : null; },
+        user: (req) => { const u = access.principal(req).user; return u ? { id: u.id, name: u.username, admin: u.role === 'admin' } : null; },
         authorizePlan: (req, plan) => authorizePlan(access, storeDir, req, plan),
       },
       syncLimitPoints: opts.syncLimitPoints,
       syncTimeoutMs: opts.syncTimeoutMs,
-      dataRoots: opts.dataRoots ?? [storeDir, path.join(storeDir, 'files')],
-      deniedPaths: [
-        ...['catalog.sqlite', 'jobs.sqlite', 'access.sqlite'].flatMap((f) => ['', '-wal', '-shm', '-journal'].map((x) => path.join(storeDir, f + x))),
-        path.join(storeDir, 'datasets'), path.join(storeDir, 'tmp'), ...pipelineDirs,
-      ],
+      dataRoots: opts.dataRoots ?? [path.join(storeDir, 'files')],
+      storeDir, userFolders: path.join(storeDir, 'files'),
+      deniedPaths: pipelineDirs,
+      maxJobsPerUser: opts.maxJobsPerUser,
+      quotaBytes: opts.quotaBytes,
+      landing: { links: [{ href: '/api/openapi.json', rel: 'service-desc', type: 'application/vnd.oai.openapi+json;version=3.1', title: 'the Vantage REST API: tiles, users, rights, workspaces (OpenAPI 3.1)' }] },
     });
     // Jobs a previous server on this store left running (it died or was stopped): rerun or give up.
     const recovered = jobs.recover();
@@ -183,7 +189,8 @@ export function createServer(opts: ServerOptions): VantageServer {
   // The tile router answers every /api path; this is a safety net should it ever fall through.
   app.use('/api', (_req, res) => sendError(res, new ApiError(404, 'not_found', 'no such API endpoint')));
   app.use('/api', apiErrorHandler);
-  // OGC API - Processes: /conformance, /processes…, /jobs… (before the static files and the SPA fallback).
+  // OGC API - Processes: /conformance, /processes…, /jobs…, and / for API clients (the landing page; browsers
+  // fall through to the viewer), before the static files and the SPA fallback.
   app.use(processes);
 
   const hasIndex = (): boolean => fs.existsSync(path.join(webRoot, 'index.html'));
