@@ -11,3 +11,11 @@ export class LasError extends Error {
     this.problem = problem;
   }
 }
+
+/**
+ * A problem that does not stop reading (stale bounds, counts that lie): the same "file: field: problem"
+ * form as LasError, so a warning always names the file and the field.
+ */
+export function lasWarning(file: string, field: string, problem: string): string {
+  return `${file}: ${field}: ${problem}`;
+}

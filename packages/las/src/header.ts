@@ -1,6 +1,6 @@
 import { open, type FileHandle } from 'node:fs/promises';
 import type { CrsInfo, DimensionInfo, Vlr } from './types.ts';
-import { LasError } from './errors.ts';
+import { LasError, lasWarning } from './errors.ts';
 import { dimensionsFor, extraByteSize, parseExtraBytes, pointFormatSize, readCString, type ExtraByteDescriptor } from './formats.ts';
 import { crsFromVlrs } from './crs.ts';
 
@@ -17,7 +17,13 @@ export interface LasHeader {
   /** 0..10, compression bits stripped. */
   pointFormat: number;
   recordLength: number;
+  /**
+   * The points the reader reads: the header's count, or what the file really holds when the two disagree
+   * (a cut-off last record, a header count with no points behind it); see `headerPointCount` and `warnings`.
+   */
   pointCount: number;
+  /** The point count as the header states it. */
+  headerPointCount: number;
   /** 15 entries. */
   pointsByReturn: number[];
   scale: [number, number, number];
@@ -51,6 +57,11 @@ export interface LasHeader {
   laszip?: LaszipInfo;
   /** File GUID as 32 hex digits. */
   guid: string;
+  /**
+   * What is wrong with the file but does not stop reading it (counts or VLR counts that lie, unusable bounds),
+   * each naming the file and the field. The reader adds what it finds while reading (points outside the bounds).
+   */
+  warnings: string[];
 }
 
 export const HEADER_MIN_SIZE: Record<number, number> = { 0: 227, 1: 227, 2: 227, 3: 235, 4: 375 };
@@ -116,9 +127,7 @@ export async function parseHeader(fh: FileHandle, path: string, fileSize: number
   const offset: [number, number, number] = [f64(155), f64(163), f64(171)];
   const max: [number, number, number] = [f64(179), f64(195), f64(211)];
   const min: [number, number, number] = [f64(187), f64(203), f64(219)];
-  for (const [k, s] of scale.entries()) {
-    if (!Number.isFinite(s) || s === 0) throw new LasError(path, 'scale', `scale factor ${'XYZ'[k]} is ${s}`);
-  }
+  checkGrid(path, scale, offset);
   let pointCount = legacyCount;
   let waveformStart = 0, evlrStart = 0, numberOfEvlrs = 0;
   if (versionMinor >= 3) waveformStart = Number(dv.getBigUint64(227, true));
@@ -140,10 +149,15 @@ export async function parseHeader(fh: FileHandle, path: string, fileSize: number
   const vlrBlock = vlrBytes > 0 ? await readExact(fh, headerSize, vlrBytes, path, 'vlrs') : new Uint8Array(0);
   const vdv = new DataView(vlrBlock.buffer);
   let p = 0;
+  const warnings: string[] = [];
   for (let k = 0; k < numberOfVlrs; k++) {
-    if (p + 54 > vlrBlock.length) throw new LasError(path, `vlr[${k}]`, `VLR header runs past the offset to point data (${numberOfVlrs} VLRs declared, ${vlrBytes} bytes of VLR space)`);
-    const len = vdv.getUint16(p + 20, true);
-    if (p + 54 + len > vlrBlock.length) throw new LasError(path, `vlr[${k}]`, `VLR of ${len} bytes runs past the offset to point data ${offsetToPointData}`);
+    // Other readers take the VLRs that fit and go on: so do we, and say what was left out.
+    const len = p + 54 <= vlrBlock.length ? vdv.getUint16(p + 20, true) : -1;
+    if (len < 0 || p + 54 + len > vlrBlock.length) {
+      const what = len < 0 ? 'VLR header' : `VLR of ${len} bytes`;
+      warnings.push(lasWarning(path, `vlr[${k}]`, `the header declares ${numberOfVlrs} VLRs, but the ${what} at ${headerSize + p} runs past the offset to point data ${offsetToPointData}: read the ${k} that fit, ignored the rest`));
+      break;
+    }
     vlrs.push({
       userId: readCString(vlrBlock, p + 2, 16), recordId: vdv.getUint16(p + 18, true), description: readCString(vlrBlock, p + 22, 32),
       data: vlrBlock.slice(p + 54, p + 54 + len), extended: false, dataOffset: headerSize + p + 54, dataLength: len,
@@ -191,13 +205,60 @@ export async function parseHeader(fh: FileHandle, path: string, fileSize: number
   const copc = vlrs.length > 0 && vlrs[0]!.userId === 'copc' && vlrs[0]!.recordId === 1;
   const crs = crsFromVlrs([...vlrs, ...evlrs], { min, max });
 
-  return {
-    path, versionMajor, versionMinor, pointFormat, recordLength, pointCount, pointsByReturn, scale, offset, min, max,
+  const h: LasHeader = {
+    path, versionMajor, versionMinor, pointFormat, recordLength, pointCount, headerPointCount: pointCount, pointsByReturn, scale, offset, min, max,
     compressed, copc, systemIdentifier: readCString(first, 26, 32).trim(), generatingSoftware: readCString(first, 58, 32).trim(),
     creationDay: dv.getUint16(90, true), creationYear: dv.getUint16(92, true), globalEncoding, fileSourceId: dv.getUint16(4, true),
     offsetToPointData, headerSize, vlrs, evlrs, crs, dimensions, extraBytes, fileSize, evlrStart: numberOfEvlrs > 0 ? evlrStart : 0,
-    waveformStart, laszip, guid,
+    waveformStart, laszip, guid, warnings,
   };
+  if (!compressed) reconcileRecordCount(h);
+  if (h.pointCount > 0 && !boundsUsable(h)) {
+    warnings.push(lasWarning(path, 'bounds', `the header bounds are unusable (min ${fmtTriple(min)}, max ${fmtTriple(max)}): the true bounds come from the points`));
+  }
+  return h;
+}
+
+const fmtTriple = (v: number[]): string => v.map((x) => String(x)).join(' ');
+
+/**
+ * Scale and offset must give every grid position its own real coordinate. A non-finite offset gives none;
+ * one so large that a double cannot hold a grid step beside it (1e308 with scale 0.01) gives them all the same.
+ */
+function checkGrid(path: string, scale: number[], offset: number[]): void {
+  for (let k = 0; k < 3; k++) {
+    const s = scale[k]!, o = offset[k]!, axis = 'XYZ'[k];
+    if (!Number.isFinite(s) || s === 0) throw new LasError(path, 'scale', `scale factor ${axis} is ${s}`);
+    if (!Number.isFinite(o)) throw new LasError(path, 'offset', `offset ${axis} is ${o}: no coordinate can be computed from it`);
+    if (Math.abs(o) * Number.EPSILON > Math.abs(s)) {
+      throw new LasError(path, 'offset', `offset ${axis} ${o} is too large for scale ${s}: X * scale + offset cannot tell neighbouring grid steps apart (a double holds about 16 digits)`);
+    }
+    if (!Number.isFinite(Math.abs(o) + 2 ** 31 * Math.abs(s))) throw new LasError(path, 'scale', `scale factor ${axis} ${s} makes coordinates overflow`);
+  }
+}
+
+/** Finite bounds with min ≤ max on every axis (an empty or careless writer leaves NaN, infinities or min > max). */
+export function boundsUsable(h: Pick<LasHeader, 'min' | 'max'>): boolean {
+  return [0, 1, 2].every((k) => Number.isFinite(h.min[k]) && Number.isFinite(h.max[k]) && h.min[k]! <= h.max[k]!);
+}
+
+/**
+ * An uncompressed file holds (end of point data − offset) / record length records, whatever its header says.
+ * Other readers read those: so does this one (`pointCount`), with a warning naming the discrepancy.
+ */
+function reconcileRecordCount(h: LasHeader): void {
+  const bytes = Math.max(0, pointDataEnd(h) - h.offsetToPointData);
+  const avail = Math.floor(bytes / h.recordLength);
+  const n = h.headerPointCount;
+  const where = `${h.recordLength}-byte records after offset ${h.offsetToPointData}`;
+  if (avail < n) {
+    const cut = bytes - avail * h.recordLength;
+    const why = avail === 0 ? 'it holds none' : `it holds only ${avail} ${where}${cut ? ` and ${cut} bytes of a cut-off record` : ''}`;
+    h.warnings.push(lasWarning(h.path, 'pointCount', `header says ${n} points but ${why} (truncated file?): reading the ${avail} that are there`));
+    h.pointCount = avail;
+  } else if (avail > n) {
+    h.warnings.push(lasWarning(h.path, 'pointCount', `header says ${n} points but the file holds ${avail} ${where}: the ${avail - n} extra records are ignored`));
+  }
 }
 
 /** End of the point data region of an uncompressed file (first of EVLRs / internal waveform data / EOF after the points). */

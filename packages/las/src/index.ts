@@ -1,12 +1,12 @@
 export * from './types.ts';
-export { LasError } from './errors.ts';
+export { LasError, lasWarning } from './errors.ts';
 export {
   PDRF_SIZE, pointFormatSize, standardDimensions, dimensionsFor, parseExtraBytes, serializeExtraBytes,
   extraByteSize, extraByteType, hasGpsTime, hasRgb, hasNir, hasWavePacket, type ExtraByteDescriptor,
 } from './formats.ts';
 export { decodeRecords, encodeRecords, recordFields, type RecordField, type RecordLayout } from './codec.ts';
-export { readHeader, type LasHeader, type LaszipInfo, type LaszipItem } from './header.ts';
+export { readHeader, boundsUsable, type LasHeader, type LaszipInfo, type LaszipItem } from './header.ts';
 export { crsFromVlrs, parseWkt, wktInfo, parseGeoKeys } from './crs.ts';
-export { openPointFile, type PointFileReader, type ReadOptions, type OpenOptions } from './reader.ts';
+export { openPointFile, boundsWarnings, type PointFileReader, type ReadOptions, type OpenOptions } from './reader.ts';
 export { createPointWriter, type PointWriter, type WriterOptions } from './writer.ts';
 export { getLazPerf, type LazChunk } from './laz.ts';

@@ -1,8 +1,9 @@
 import type { FileHandle } from 'node:fs/promises';
 import { createRequire } from 'node:module';
-import { LasError } from './errors.ts';
+import { LasError, lasWarning } from './errors.ts';
 import { readExact, type LasHeader } from './header.ts';
 import { decodeChunkTable } from './chunktable.ts';
+import { V1StreamDecoder, V1_ITEMS } from './lazv1.ts';
 
 export interface LazChunk { offset: number; bytes: number; points: number }
 
@@ -36,9 +37,32 @@ export function getLazPerf(): Promise<LazPerfModule> {
   if (!lazPerf) {
     const require = createRequire(import.meta.url);
     const mod = require('laz-perf') as { createLazPerf: (opts?: object) => Promise<LazPerfModule> };
-    lazPerf = instantiateWithRawGetPoint(mod.createLazPerf, require).catch(() => mod.createLazPerf());
+    lazPerf = withoutGlueHandlers(() => instantiateWithRawGetPoint(mod.createLazPerf, require))
+      .catch(() => withoutGlueHandlers(() => mod.createLazPerf()));
   }
   return lazPerf;
+}
+
+const GLUE_EVENTS = ['uncaughtException', 'unhandledRejection'] as const;
+
+/**
+ * laz-perf's emscripten glue, when it starts in Node, installs process handlers for uncaught exceptions
+ * and unhandled rejections that rethrow: from then on any error anywhere in the process makes Node print
+ * the whole minified glue and exit with 7. It installs them synchronously as the factory starts, so the
+ * listeners that appeared during that call are the glue's: they are removed at once (in every thread that
+ * loads laz-perf: the main thread, ingest and kernel workers).
+ */
+function withoutGlueHandlers<T>(create: () => Promise<T>): Promise<T> {
+  type Listener = (...args: unknown[]) => void;
+  const listeners = (e: string): Listener[] => process.listeners(e as 'uncaughtException') as Listener[];
+  const before = GLUE_EVENTS.map((e) => new Set(listeners(e)));
+  try {
+    return create();
+  } finally {
+    GLUE_EVENTS.forEach((e, i) => {
+      for (const l of listeners(e)) if (!before[i]!.has(l)) process.removeListener(e, l);
+    });
+  }
 }
 
 type EmbindImport = (...args: number[]) => unknown;
@@ -93,40 +117,100 @@ function cString(instance: WebAssembly.Instance, ptr: number): string {
   return s;
 }
 
-const SUPPORTED_ITEMS: Record<number, number> = { 0: 2, 6: 2, 7: 2, 8: 2, 10: 3, 11: 3, 12: 3, 14: 3 };
+/** Item versions laz-perf's ChunkDecoder decodes; LASzip 1.x's version 1 items are decoded by lazv1.ts. */
+const LAZPERF_ITEMS: Record<number, number> = { 0: 2, 6: 2, 7: 2, 8: 2, 10: 3, 11: 3, 12: 3, 14: 3 };
 const ITEM_NAMES: Record<number, string> = { 0: 'BYTE', 6: 'POINT10', 7: 'GPSTIME11', 8: 'RGB12', 9: 'WAVEPACKET13', 10: 'POINT14', 11: 'RGB14', 12: 'RGBNIR14', 13: 'WAVEPACKET14', 14: 'BYTE14' };
+const POINTWISE = 1, LAYERED = 3;
+const VARIABLE_CHUNKS = 0xffffffff;
 
-/** Checks the LASzip VLR against what laz-perf can decode. */
+/**
+ * No LAZ coder packs more points than this into a byte (1 M identical points take 330–570 points per byte):
+ * a chunk table or header that claims more is corrupt, and decoding it would take hours.
+ */
+const MAX_POINTS_PER_BYTE = 4096;
+
+/** Item version 1 (LASzip 1.x) or the versions laz-perf decodes. */
+function usesV1(h: LasHeader): boolean {
+  return h.laszip!.items.every((it) => it.version === 1);
+}
+
+/** Checks the LASzip VLR against what can be decoded. */
 export function checkLaszip(h: LasHeader): void {
   const lz = h.laszip!;
   const f = h.path;
-  if (lz.compressor !== 2 && lz.compressor !== 3) throw new LasError(f, 'laszip VLR', `compressor ${lz.compressor} is not supported (only chunked LAZ: 2 pointwise-chunked, 3 layered-chunked)`);
+  if (lz.compressor < POINTWISE || lz.compressor > LAYERED) {
+    throw new LasError(f, 'laszip VLR', `compressor ${lz.compressor} is not supported (1 pointwise, 2 pointwise-chunked, 3 layered-chunked)`);
+  }
   if (lz.coder !== 0) throw new LasError(f, 'laszip VLR', `coder ${lz.coder} is not supported`);
+  const v1 = usesV1(h) && lz.compressor !== LAYERED;
   let size = 0;
   for (const it of lz.items) {
-    if (SUPPORTED_ITEMS[it.type] !== it.version) throw new LasError(f, 'laszip VLR', `item ${ITEM_NAMES[it.type] ?? it.type} version ${it.version} is not supported by laz-perf`);
+    const ok = v1 ? V1_ITEMS.has(it.type) : LAZPERF_ITEMS[it.type] === it.version;
+    if (!ok) throw new LasError(f, 'laszip VLR', `item ${ITEM_NAMES[it.type] ?? it.type} version ${it.version} is not supported${v1 ? ' (LASzip 1.x item versions: POINT10, GPSTIME11, RGB12 and BYTE)' : ''}`);
+    if (it.size === 0) throw new LasError(f, 'laszip VLR', `item ${ITEM_NAMES[it.type] ?? it.type} has size 0`);
     size += it.size;
   }
   if (size !== h.recordLength) throw new LasError(f, 'laszip VLR', `items total ${size} bytes but the record length is ${h.recordLength}`);
-  if (lz.chunkSize === 0) throw new LasError(f, 'laszip VLR', 'chunk size is 0');
+  if (lz.chunkSize === 0 && lz.compressor !== POINTWISE) throw new LasError(f, 'laszip VLR', 'chunk size is 0');
 }
 
-/** Read and validate the chunk table. Reads only the table, never the point data. */
+/** Where the point data ends: at the first EVLR or the end of the file. */
+function lazDataEnd(h: LasHeader): number {
+  return h.evlrStart > h.offsetToPointData ? Math.min(h.evlrStart, h.fileSize) : h.fileSize;
+}
+
+function noPointData(h: LasHeader): LazChunk[] {
+  h.warnings.push(lasWarning(h.path, 'pointCount', `header says ${h.headerPointCount} points but the file holds no point data after offset ${h.offsetToPointData}: reading 0 points`));
+  h.pointCount = 0;
+  return [];
+}
+
+function checkDensity(h: LasHeader, points: number, bytes: number, what: string): void {
+  if (points > bytes * MAX_POINTS_PER_BYTE) {
+    throw new LasError(h.path, what === 'pointwise data' ? 'pointCount' : 'chunk table', `${what} claims ${points} points in ${bytes} bytes, more than LAZ can pack`);
+  }
+}
+
+/**
+ * The chunks of the point data, from the chunk table. Reads only the table, never the point data.
+ * Pointwise files (LASzip 1.x) have no table: their point data is one stream, read as one chunk; so is a
+ * chunked file whose table is missing or unreadable when it holds a single chunk (the chunk size is fixed
+ * and not below the point count), with a warning.
+ */
 export async function readChunkTable(fh: FileHandle, h: LasHeader): Promise<LazChunk[]> {
+  const lz = h.laszip!;
+  if (h.pointCount === 0) return [];
+  const end = lazDataEnd(h);
+  if (end <= h.offsetToPointData) return noPointData(h);
+  if (lz.compressor === POINTWISE) {
+    const bytes = end - h.offsetToPointData;
+    checkDensity(h, h.pointCount, bytes, 'pointwise data');
+    return [{ offset: h.offsetToPointData, bytes, points: h.pointCount }];
+  }
+  try {
+    return await chunkTable(fh, h, end);
+  } catch (e) {
+    const single = lz.chunkSize !== VARIABLE_CHUNKS && h.pointCount <= lz.chunkSize;
+    if (!(e instanceof LasError) || e.field !== 'chunk table' || !single || end < h.offsetToPointData + 8 + h.recordLength) throw e;
+    h.warnings.push(lasWarning(h.path, 'chunk table', `${e.problem}; the ${h.pointCount} points fit one chunk: decoding it sequentially`));
+    const offset = h.offsetToPointData + 8;
+    return [{ offset, bytes: end - offset, points: h.pointCount }];
+  }
+}
+
+async function chunkTable(fh: FileHandle, h: LasHeader, end: number): Promise<LazChunk[]> {
   const f = h.path;
   const lz = h.laszip!;
-  const variable = lz.chunkSize === 0xffffffff;
+  const variable = lz.chunkSize === VARIABLE_CHUNKS;
   const dataStart = h.offsetToPointData + 8;
-  if (h.pointCount === 0) return [];
-  if (dataStart > h.fileSize) throw new LasError(f, 'chunk table', 'file ends before the chunk table offset');
+  if (dataStart > end) throw new LasError(f, 'chunk table', 'bad chunk table: the point data ends before the chunk table offset');
   const ptr = new DataView((await readExact(fh, h.offsetToPointData, 8, f, 'chunk table offset')).buffer);
   let tableOffset = Number(ptr.getBigInt64(0, true));
-  if (tableOffset === -1) {
+  if (tableOffset === -1 || tableOffset === 0) {
     // the writer could not seek back: the offset is the last 8 bytes of the file
     const tail = new DataView((await readExact(fh, h.fileSize - 8, 8, f, 'chunk table offset')).buffer);
     tableOffset = Number(tail.getBigInt64(0, true));
   }
-  const end = h.evlrStart > dataStart ? Math.min(h.evlrStart, h.fileSize) : h.fileSize;
   if (!(tableOffset >= dataStart && tableOffset + 8 <= end)) {
     throw new LasError(f, 'chunk table', `bad chunk table: offset ${tableOffset} is outside the point data (${dataStart}..${end}); the file may be truncated or was written without a chunk table`);
   }
@@ -151,6 +235,7 @@ export async function readChunkTable(fh: FileHandle, h: LasHeader): Promise<LazC
     const points = variable ? t.points[i]! : Math.min(lz.chunkSize, h.pointCount - i * lz.chunkSize);
     if (bytes <= 0 || off + bytes > tableOffset) throw new LasError(f, 'chunk table', `bad chunk table: chunk ${i} (${bytes} bytes at ${off}) runs past the chunk table at ${tableOffset}`);
     if (points <= 0) throw new LasError(f, 'chunk table', `bad chunk table: chunk ${i} has ${points} points`);
+    checkDensity(h, points, bytes, `chunk ${i}`);
     chunks.push({ offset: off, bytes, points });
     off += bytes;
     total += points;
@@ -159,103 +244,120 @@ export async function readChunkTable(fh: FileHandle, h: LasHeader): Promise<LazC
   return chunks;
 }
 
+/** What a laz-perf failure says: a C++ exception arrives as a number, an abort as a RuntimeError. */
+function decoderMessage(e: unknown): string {
+  if (e instanceof LasError) return e.problem;
+  const m = e instanceof Error ? e.message : String(e);
+  return /Exception catching is disabled|^\d+$/.test(m) ? 'laz-perf could not decode it' : m.split('\n')[0]!.slice(0, 200);
+}
+
 /**
- * Streams one LAZ file: one chunk's compressed bytes in memory at a time, decoded by laz-perf's ChunkDecoder
- * into a reusable wasm output buffer of at most `maxPoints` records.
+ * Streams one LAZ file: one chunk's compressed bytes in memory at a time, decoded into a reusable output
+ * buffer of at most `maxPoints` records — by laz-perf's ChunkDecoder (item versions 2 and 3, in wasm
+ * memory), or by lazv1.ts for LASzip 1.x files.
+ *
+ * Corruption shows as what really signals it: chunk tables that disagree with the counts (readChunkTable),
+ * layered chunks whose own count disagrees, the decoder failing, a version-1 stream that ends before its
+ * points. Points outside the header bounds are no sign of it: real files carry stale bounds.
  */
 export class LazChunkReader {
   private inPtr = 0; private inCap = 0;
   private outPtr = 0; private outCap = 0;
-  private readonly lo: number[] = [];
-  private readonly hi: number[] = [];
-  private readonly checkBounds: boolean;
-  constructor(private readonly m: LazPerfModule, private readonly fh: FileHandle, private readonly h: LasHeader, checkBounds = true) {
-    // Integer-grid bounds from the header, widened by the extent on each side: decoded garbage lands far outside.
-    let ok = checkBounds;
-    for (let k = 0; k < 3; k++) {
-      const a = (h.min[k]! - h.offset[k]!) / h.scale[k]!, b = (h.max[k]! - h.offset[k]!) / h.scale[k]!;
-      const lo = Math.min(a, b), hi = Math.max(a, b);
-      if (!Number.isFinite(lo) || !Number.isFinite(hi) || h.min[k]! > h.max[k]!) ok = false;
-      const m = (hi - lo) + 1000;
-      this.lo[k] = lo - m; this.hi[k] = hi + m;
-    }
-    if (h.min.every((v, k) => v === 0 && h.max[k] === 0)) ok = false;
-    this.checkBounds = ok;
-  }
-
-  private validate(data: Uint8Array, n: number, ci: number): void {
-    const dv = new DataView(data.buffer, data.byteOffset, data.byteLength);
-    const rl = this.h.recordLength;
-    let bad = 0;
-    for (let i = 0, p = 0; i < n; i++, p += rl) {
-      const x = dv.getInt32(p, true), y = dv.getInt32(p + 4, true), z = dv.getInt32(p + 8, true);
-      if (x < this.lo[0]! || x > this.hi[0]! || y < this.lo[1]! || y > this.hi[1]! || z < this.lo[2]! || z > this.hi[2]!) bad++;
-    }
-    if (bad > 0) {
-      throw new LasError(this.h.path, `laz chunk ${ci}`, `corrupt LAZ chunk: ${bad} of ${n} decoded points lie far outside the header bounds (open with { checkBounds: false } if the header bounds are wrong)`);
-    }
-  }
+  constructor(private readonly m: LazPerfModule, private readonly fh: FileHandle, private readonly h: LasHeader) {}
 
   async *records(chunks: LazChunk[], maxPoints: number, reuse = false): AsyncGenerator<{ count: number; data: Uint8Array }> {
-    const { m, h } = this;
+    const { h } = this;
     const rl = h.recordLength;
     const batch = Math.max(1, Math.min(maxPoints, Math.floor((256 * 1024 * 1024) / rl)));
+    const v1 = usesV1(h);
     // With `reuse`, one buffer for the compressed chunks and one for the decoded batches.
-    let compBuf: Uint8Array | undefined, outBuf: Uint8Array | undefined;
+    let compBuf: Uint8Array | undefined;
+    const out = { buf: undefined as Uint8Array | undefined };
     try {
       for (const [ci, c] of chunks.entries()) {
         if (reuse && (!compBuf || compBuf.length < c.bytes)) compBuf = new Uint8Array(Math.max(c.bytes, 2 * (compBuf?.length ?? 0)));
         const comp = await readExact(this.fh, c.offset, c.bytes, h.path, `laz chunk ${ci}`, 'file is truncated inside a LAZ chunk', compBuf);
-        const pad = 64; // the arithmetic decoder may read a few bytes ahead
-        if (this.inCap < c.bytes + pad) {
-          if (this.inPtr) m._free(this.inPtr);
-          this.inCap = Math.max(c.bytes + pad, this.inCap * 2);
-          this.inPtr = m._malloc(this.inCap);
-          if (!this.inPtr) throw new LasError(h.path, `laz chunk ${ci}`, 'out of wasm memory');
-        }
-        if (h.laszip!.compressor === 3 && c.bytes >= rl + 4) {
-          // layered chunks: raw first point, then the U32 number of points in the chunk
-          const cnt = new DataView(comp.buffer, comp.byteOffset + rl, 4).getUint32(0, true);
-          if (cnt !== c.points) throw new LasError(h.path, `laz chunk ${ci}`, `corrupt LAZ chunk: it holds ${cnt} points, the chunk table says ${c.points}`);
-        }
-        m.HEAPU8.set(comp, this.inPtr);
-        m.HEAPU8.fill(0, this.inPtr + c.bytes, this.inPtr + c.bytes + pad);
-        const dec = new m.ChunkDecoder();
-        try {
-          dec.open(h.pointFormat, rl, this.inPtr);
-          const getPoint = m.rawGetPoint?.(dec);
-          let left = c.points;
-          while (left > 0) {
-            const n = Math.min(left, batch);
-            if (this.outCap < n * rl) {
-              if (this.outPtr) m._free(this.outPtr);
-              this.outCap = n * rl;
-              this.outPtr = m._malloc(this.outCap);
-              if (!this.outPtr) throw new LasError(h.path, `laz chunk ${ci}`, 'out of wasm memory');
-            }
-            try {
-              if (getPoint) for (let i = 0, p = this.outPtr; i < n; i++, p += rl) getPoint(p);
-              else for (let i = 0, p = this.outPtr; i < n; i++, p += rl) dec.getPoint(p);
-            } catch (e) {
-              throw new LasError(h.path, `laz chunk ${ci}`, `corrupt LAZ chunk: ${(e as Error).message ?? e}`);
-            }
-            // HEAPU8 may have been replaced by a memory growth: read it after decoding
-            let data: Uint8Array;
-            if (reuse) {
-              if (!outBuf || outBuf.length < n * rl) outBuf = new Uint8Array(n * rl);
-              data = outBuf.subarray(0, n * rl);
-              data.set(m.HEAPU8.subarray(this.outPtr, this.outPtr + n * rl));
-            } else data = m.HEAPU8.slice(this.outPtr, this.outPtr + n * rl);
-            if (this.checkBounds) this.validate(data, n, ci);
-            left -= n;
-            yield { count: n, data };
-          }
-        } finally {
-          dec.delete();
-        }
+        if (c.bytes < rl) throw new LasError(h.path, `laz chunk ${ci}`, `corrupt LAZ chunk: ${c.bytes} bytes cannot hold its first ${rl}-byte record`);
+        yield* v1 ? this.decodeV1(comp, c, ci, batch, reuse, out) : this.decodeLazPerf(comp, c, ci, batch, reuse, out);
       }
     } finally {
       this.free();
+    }
+  }
+
+  private batchBuffer(n: number, reuse: boolean, out: { buf?: Uint8Array }): Uint8Array {
+    const len = n * this.h.recordLength;
+    if (!reuse) return new Uint8Array(len);
+    if (!out.buf || out.buf.length < len) out.buf = new Uint8Array(len);
+    return out.buf.subarray(0, len);
+  }
+
+  private *decodeV1(comp: Uint8Array, c: LazChunk, ci: number, batch: number, reuse: boolean, out: { buf?: Uint8Array }): Generator<{ count: number; data: Uint8Array }> {
+    const { h } = this;
+    const rl = h.recordLength;
+    const dec = new V1StreamDecoder(comp, h.laszip!.items, rl);
+    let done = 0;
+    while (done < c.points) {
+      const n = Math.min(c.points - done, batch);
+      const data = this.batchBuffer(n, reuse, out);
+      for (let i = 0, p = 0; i < n; i++, p += rl) dec.next(data, p);
+      // the coder reads zeros past the end: a stream that needed them ended before its points
+      if (dec.position > comp.length) {
+        throw new LasError(h.path, `laz chunk ${ci}`, `corrupt LAZ data: the compressed stream of ${comp.length} bytes ends before its ${c.points} points (truncated file?)`);
+      }
+      done += n;
+      yield { count: n, data };
+    }
+  }
+
+  private *decodeLazPerf(comp: Uint8Array, c: LazChunk, ci: number, batch: number, reuse: boolean, out: { buf?: Uint8Array }): Generator<{ count: number; data: Uint8Array }> {
+    const { m, h } = this;
+    const rl = h.recordLength;
+    const pad = 64; // the arithmetic decoder may read a few bytes ahead
+    if (this.inCap < c.bytes + pad) {
+      if (this.inPtr) m._free(this.inPtr);
+      this.inCap = Math.max(c.bytes + pad, this.inCap * 2);
+      this.inPtr = m._malloc(this.inCap);
+      if (!this.inPtr) throw new LasError(h.path, `laz chunk ${ci}`, 'out of wasm memory');
+    }
+    if (h.laszip!.compressor === LAYERED && c.bytes >= rl + 4) {
+      // layered chunks: raw first point, then the U32 number of points in the chunk
+      const cnt = new DataView(comp.buffer, comp.byteOffset + rl, 4).getUint32(0, true);
+      if (cnt !== c.points) throw new LasError(h.path, `laz chunk ${ci}`, `corrupt LAZ chunk: it holds ${cnt} points, the chunk table says ${c.points}`);
+    }
+    m.HEAPU8.set(comp, this.inPtr);
+    m.HEAPU8.fill(0, this.inPtr + c.bytes, this.inPtr + c.bytes + pad);
+    const dec = new m.ChunkDecoder();
+    try {
+      try {
+        dec.open(h.pointFormat, rl, this.inPtr);
+      } catch (e) {
+        throw new LasError(h.path, `laz chunk ${ci}`, `corrupt LAZ chunk: ${decoderMessage(e)}`);
+      }
+      const getPoint = m.rawGetPoint?.(dec);
+      let left = c.points;
+      while (left > 0) {
+        const n = Math.min(left, batch);
+        if (this.outCap < n * rl) {
+          if (this.outPtr) m._free(this.outPtr);
+          this.outCap = n * rl;
+          this.outPtr = m._malloc(this.outCap);
+          if (!this.outPtr) throw new LasError(h.path, `laz chunk ${ci}`, 'out of wasm memory');
+        }
+        try {
+          if (getPoint) for (let i = 0, p = this.outPtr; i < n; i++, p += rl) getPoint(p);
+          else for (let i = 0, p = this.outPtr; i < n; i++, p += rl) dec.getPoint(p);
+        } catch (e) {
+          throw new LasError(h.path, `laz chunk ${ci}`, `corrupt LAZ chunk: ${decoderMessage(e)}`);
+        }
+        // HEAPU8 may have been replaced by a memory growth: read it after decoding
+        const data = this.batchBuffer(n, reuse, out);
+        data.set(m.HEAPU8.subarray(this.outPtr, this.outPtr + n * rl));
+        left -= n;
+        yield { count: n, data };
+      }
+    } finally {
+      dec.delete();
     }
   }
 

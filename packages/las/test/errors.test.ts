@@ -40,6 +40,7 @@ const COPC = 'pdal/lone-star.copc.laz';
 
 function lazChunkTableOffset(b: Buffer): number { return Number(b.readBigInt64LE(b.readUInt32LE(96))); }
 
+// Counts, VLR counts and bounds that lie are read with a warning (reallife.test.ts); these cannot be read.
 const CASES: [string, () => string, string | RegExp, RegExp][] = [
   ['empty file', () => craft(MVK, () => Buffer.alloc(0)), 'signature', /not a LAS/],
   ['wrong signature', () => craft(MVK, (b) => { b.write('LASX', 0, 'latin1'); }), 'signature', /LASF/],
@@ -51,12 +52,6 @@ const CASES: [string, () => string, string | RegExp, RegExp][] = [
   ['unknown PDRF', () => craft(MVK, (b) => { b[104] = 11; }), 'pointFormat', /unknown/],
   ['record length too small', () => craft(MVK, (b) => { b.writeUInt16LE(20, 105); }), 'recordLength', /smaller than 28/],
   ['offset to point data beyond end', () => craft(MVK, (b) => { b.writeUInt32LE(b.length + 100, 96); }), 'offsetToPointData', /beyond/],
-  ['point count larger than the file', () => craft(MVK, (b) => { b.writeUInt32LE(6281, 107); }), 'pointCount', /6281.*6280/],
-  ['lying huge point count', () => craft(MVK, (b) => { b.writeUInt32LE(0xffffffff, 107); }), 'pointCount', /4294967295/],
-  ['lying 64-bit point count (1.4)', () => craft(S14, (b) => { b.writeBigUInt64LE(2n ** 52n, 247); }), 'pointCount', /points/],
-  ['truncated points', () => craft(MVK, (b) => b.subarray(0, b.length - 1000)), 'pointCount', /truncated/],
-  ['VLR running past the header', () => craft(MVK, (b) => { b.writeUInt16LE(60000, b.readUInt16LE(94) + 20); }), 'vlr[0]', /runs past/],
-  ['too many VLRs declared', () => craft(MVK, (b) => { b.writeUInt32LE(1000, 100); }), /vlr\[\d+\]/, /runs past/],
   ['EVLR start beyond the file', () => craft(S14, (b) => { b.writeBigUInt64LE(BigInt(b.length + 10), 235); }), 'evlrStart', /outside/],
   ['EVLR length lying', () => craft(S14, (b) => { b.writeBigUInt64LE(2n ** 40n, Number(b.readBigUInt64LE(235)) + 20); }), 'evlr[0]', /runs past/],
   ['compression bit without laszip VLR', () => craft(MVK, (b) => { b[104] |= 0x80; }), 'laszip VLR', /no "laszip encoded"/],
@@ -66,7 +61,6 @@ const CASES: [string, () => string, string | RegExp, RegExp][] = [
   ['LAZ: chunk table bytes corrupt', () => craft(LAZ, (b) => { b.fill(0xa5, lazChunkTableOffset(b) + 8); }), /chunk table|pointCount/, /chunk/],
   ['LAZ: truncated file', () => craft(LAZ, (b) => b.subarray(0, b.length - 200_000)), 'chunk table', /bad chunk table/],
   ['LAZ: point count lying', () => craft(LAZ, (b) => { b.writeUInt32LE(10_000_000, 107); }), 'pointCount', /chunk/],
-  ['LAZ: corrupt chunk data', () => craft(LAZ, (b) => { const s = b.readUInt32LE(96) + 8 + 2000; for (let i = 0; i < 3000; i++) b[s + i] = (i * 73 + 11) & 0xff; }), /laz chunk 0/, /corrupt LAZ chunk/],
   ['COPC: corrupt layered chunk header', () => craft(COPC, (b) => { const s = b.readUInt32LE(96) + 8 + 30; b.writeUInt32LE(123, s); }), /laz chunk 0/, /corrupt LAZ chunk/],
   ['LAZ: unsupported item version', () => craft(LAZ, (b) => {
     // find the laszip VLR payload and set item 0's version to 1
