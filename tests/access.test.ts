@@ -627,6 +627,85 @@ describe('change streams end with the credential', () => {
   });
 });
 
+describe('memberships through share links', () => {
+  async function someone(): Promise<{ id: string; h: Record<string, string> }> {
+    const name = `joiner${++seq}`;
+    const u = await vs.access.users.create({ username: name, password: `${name} password` });
+    return { id: u.id, h: { authorization: `Bearer ${vs.access.users.createToken(u.id, 'join').token}` } };
+  }
+  const open = (token: string, u: { h: Record<string, string> }) => request('POST', '/api/share/open', { json: { token }, headers: u.h });
+  const write = (ws: string, u: { h: Record<string, string> }) => request('POST', `/api/workspaces/${ws}/elements`, { json: note('member'), headers: u.h });
+
+  it('revoking an edit link, or its expiry, ends the memberships made through it; direct grants stay', async () => {
+    const ws = await freshWs();
+    const members = async () => ((await as('owner', 'GET', `/api/workspaces/${ws}/members`)).body.members as { user: string; level: string; viaLink: string | null }[])
+      .map((m) => `${m.user} ${m.level} ${m.viaLink ?? 'direct'}`).sort();
+    const [a, b, c, d] = [await someone(), await someone(), await someone(), await someone()];
+    const link = (await as('owner', 'POST', `/api/workspaces/${ws}/links`, { json: { scope: 'edit' } })).body;
+    for (const u of [a, b]) expect((await open(link.token, u)).body.joined).toBe(true);
+    // b is then made an editor by the owner: that membership no longer hangs on the link. d was a direct
+    // viewer before opening the link: still a direct viewer.
+    expect((await as('owner', 'PUT', `/api/workspaces/${ws}/members/${b.id}`, { json: { level: 'edit' } })).status).toBe(200);
+    expect((await as('owner', 'PUT', `/api/workspaces/${ws}/members/${d.id}`, { json: { level: 'view' } })).status).toBe(200);
+    expect((await open(link.token, d)).body.joined).toBe(false);
+    expect(await members()).toEqual([`${a.id} edit ${link.id}`, `${b.id} edit direct`, `${d.id} view direct`].sort());
+    expect((await write(ws, a)).status).toBe(201);
+    const s = openStream(`/api/workspaces/${ws}/events`, a.h);
+    await s.ready;
+
+    expect((await as('owner', 'DELETE', `/api/workspaces/${ws}/links/${link.id}`)).status).toBe(200);
+    expect((await write(ws, a)).status).toBe(404);
+    expect((await request('GET', `/api/workspaces/${ws}`, { headers: a.h })).status).toBe(404);
+    expect((await request('GET', '/api/workspaces', { headers: a.h })).body.workspaces).toEqual([]);
+    expect((await write(ws, b)).status).toBe(201);
+    expect((await write(ws, d)).status).toBe(403);
+    expect(await members()).toEqual([`${b.id} edit direct`, `${d.id} view direct`].sort());
+    await s.ended;
+    expect(s.endedWith()?.code).toBe('access_removed');
+    const removed = vs.access.db.prepare("SELECT event FROM changes WHERE workspace_id = ? AND event LIKE '%member.removed%'").pluck().all(ws) as string[];
+    expect(removed.map((e) => JSON.parse(e))).toEqual([{ type: 'member.removed', by: users.owner.id, user: a.id, reason: 'link_revoked' }]);
+
+    // An expiring link: its members go when it expires (no one has to do anything), and can join again by a new link.
+    const soon = (await as('owner', 'POST', `/api/workspaces/${ws}/links`, { json: { scope: 'edit', expiresInDays: 1 } })).body;
+    expect((await open(soon.token, c)).body.joined).toBe(true);
+    expect((await write(ws, c)).status).toBe(201);
+    vs.access.db.prepare('UPDATE share_links SET expires = ? WHERE id = ?').run(Date.now() - 1, soon.id);
+    expect((await write(ws, c)).status).toBe(404);
+    expect((await request('GET', '/api/workspaces', { headers: c.h })).body.workspaces).toEqual([]);
+    expect(await members()).toEqual([`${b.id} edit direct`, `${d.id} view direct`].sort());
+    const again = (await as('owner', 'POST', `/api/workspaces/${ws}/links`, { json: { scope: 'edit' } })).body;
+    expect((await open(again.token, c)).body.joined).toBe(true);
+    expect((await write(ws, c)).status).toBe(201);
+  });
+
+  it('the migration to schema 4 tells direct members from link members in an older database', async () => {
+    const { MIGRATIONS, openAccessDb } = await import('@vantage/access');
+    const Database = (await import('better-sqlite3')).default;
+    const file = path.join(tmp, 'schema3.sqlite');
+    const old = new Database(file);
+    for (const m of MIGRATIONS.slice(0, 3)) old.exec(m);
+    old.pragma('user_version = 3');
+    const t = new Date().toISOString();
+    for (const u of ['uo', 'ux', 'uy', 'uz']) old.prepare("INSERT INTO users VALUES (?, ?, ?, 'x', 'user', 0, ?, ?)").run(u, u, u, t, t);
+    old.prepare("INSERT INTO workspaces (id, owner_id, name, created, updated) VALUES ('w1', 'uo', 'old', ?, ?)").run(t, t);
+    old.prepare("INSERT INTO share_links (id, workspace_id, token_hash, scope, created_by, created, revoked) VALUES ('l1', 'w1', 'h1', 'edit', 'uo', ?, 0), ('l2', 'w1', 'h2', 'edit', 'uo', ?, 1)").run(t, t);
+    const ev = old.prepare("INSERT INTO changes (workspace_id, event, created) VALUES ('w1', ?, 0)");
+    const mem = old.prepare("INSERT INTO workspace_members VALUES ('w1', ?, ?, ?, ?)");
+    // ux joined by l1; uy joined by l1 and was then set by the owner (direct); uz joined by l2, revoked since.
+    mem.run('ux', 'edit', 'l1', t); ev.run(JSON.stringify({ type: 'member.joined', by: 'ux', user: 'ux' }));
+    mem.run('uy', 'view', 'l1', t); ev.run(JSON.stringify({ type: 'member.joined', by: 'uy', user: 'uy' })); ev.run(JSON.stringify({ type: 'member.set', by: 'uo', user: 'uy', level: 'view' }));
+    mem.run('uz', 'edit', 'l2', t); ev.run(JSON.stringify({ type: 'member.joined', by: 'uz', user: 'uz' }));
+    old.close();
+    const db = openAccessDb(file);
+    try {
+      expect(db.pragma('user_version', { simple: true })).toBe(MIGRATIONS.length);
+      expect(db.prepare('SELECT user_id, via_link FROM workspace_members ORDER BY user_id').all()).toEqual([{ user_id: 'ux', via_link: 'l1' }, { user_id: 'uy', via_link: null }]);
+    } finally {
+      db.close();
+    }
+  });
+});
+
 describe('bad input', () => {
   it('oversized bodies, wrong types, injection strings and unicode: clear 4xx, nothing stored', async () => {
     const count = () => vs.access.db.prepare('SELECT (SELECT count(*) FROM workspaces) + (SELECT count(*) FROM elements) + (SELECT count(*) FROM users)').pluck().get();

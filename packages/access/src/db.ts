@@ -109,6 +109,16 @@ export const MIGRATIONS: string[] = [
   // 3: failed logins, shared by every server process on the store (the rate limit).
   `CREATE TABLE login_failures (key TEXT NOT NULL, at INTEGER NOT NULL);
    CREATE INDEX login_failures_key ON login_failures(key, at);`,
+  // 4: how each membership came about. workspace_members.via_link names the edit link a member joined by
+  // (NULL: granted directly), and such a membership now ends with its link. Before, a later direct grant left
+  // via_link set: a member.set event after the member's last member.joined makes it direct. Memberships
+  // through links revoked before this version end now, as revoking does from now on.
+  `UPDATE workspace_members SET via_link = NULL WHERE via_link IS NOT NULL AND EXISTS (
+     SELECT 1 FROM changes c WHERE c.workspace_id = workspace_members.workspace_id
+       AND json_extract(c.event, '$.type') = 'member.set' AND json_extract(c.event, '$.user') = workspace_members.user_id
+       AND c.seq > coalesce((SELECT max(j.seq) FROM changes j WHERE j.workspace_id = workspace_members.workspace_id
+         AND json_extract(j.event, '$.type') = 'member.joined' AND json_extract(j.event, '$.user') = workspace_members.user_id), 0));
+   DELETE FROM workspace_members WHERE via_link IN (SELECT id FROM share_links WHERE revoked = 1);`,
 ];
 
 export type AccessDb = Database.Database;

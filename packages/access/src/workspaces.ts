@@ -24,6 +24,20 @@ interface WsRow { id: string; owner_id: string; name: string; description: strin
 interface ElRow { id: string; workspace_id: string; kind: ElementKind; data: string; result: string | null; version: number; created_by: string | null; updated_by: string | null; created: string; updated: string }
 
 const iso = () => new Date().toISOString();
+
+/**
+ * When a share link `l` works (its workspace `lw`, its creator `lc` joined): not revoked, not expired, made
+ * by someone who may still share the workspace (its owner, or an administrator), not disabled. The one
+ * home of this rule: opening a link and the memberships made through one both test it.
+ */
+const NOW_MS = "CAST((julianday('now') - 2440587.5) * 86400000 AS INTEGER)";
+const LINK_WORKS = `(l.revoked = 0 AND (l.expires IS NULL OR l.expires >= ${NOW_MS}) AND lc.disabled = 0 AND (lc.id = lw.owner_id OR lc.role = 'admin'))`;
+/**
+ * Memberships `m` that hold: granted directly (via_link NULL), or made by opening an edit link that still
+ * works. A member who joined by a link loses the membership when the link is revoked or expires.
+ */
+const MEMBER_JOIN = 'LEFT JOIN share_links l ON l.id = m.via_link LEFT JOIN workspaces lw ON lw.id = l.workspace_id LEFT JOIN users lc ON lc.id = l.created_by';
+const MEMBER_HOLDS = `(m.via_link IS NULL OR ${LINK_WORKS})`;
 const el = (r: ElRow): ElementRecord => ({
   id: r.id, workspaceId: r.workspace_id, kind: r.kind, data: JSON.parse(r.data), ...(r.result ? { result: JSON.parse(r.result) } : {}),
   version: r.version, createdBy: r.created_by, updatedBy: r.updated_by, created: r.created, updated: r.updated,
@@ -52,7 +66,8 @@ export class Workspaces {
     let level: WorkspaceLevel = 'none';
     if (p.user) {
       if (p.user.role === 'admin' || r.owner_id === p.user.id) return 'owner';
-      const m = this.db.prepare('SELECT level FROM workspace_members WHERE workspace_id = ? AND user_id = ?').get(id, p.user.id) as { level: 'view' | 'edit' } | undefined;
+      const m = stmt(this.db, `SELECT m.level FROM workspace_members m ${MEMBER_JOIN} WHERE m.workspace_id = ? AND m.user_id = ? AND ${MEMBER_HOLDS}`)
+        .get(id, p.user.id) as { level: 'view' | 'edit' } | undefined;
       if (m) level = m.level;
     }
     if (p.link && p.link.workspaceId === id && RANK[p.link.scope] > RANK[level]) level = p.link.scope;
@@ -72,7 +87,8 @@ export class Workspaces {
     const rows = p.user.role === 'admin'
       ? this.db.prepare('SELECT * FROM workspaces ORDER BY updated DESC').all() as WsRow[]
       : this.db.prepare(`SELECT w.* FROM workspaces w WHERE w.owner_id = ?
-          UNION SELECT w.* FROM workspaces w JOIN workspace_members m ON m.workspace_id = w.id WHERE m.user_id = ? ORDER BY updated DESC`).all(p.user.id, p.user.id) as WsRow[];
+          UNION SELECT w.* FROM workspaces w JOIN workspace_members m ON m.workspace_id = w.id ${MEMBER_JOIN} WHERE m.user_id = ? AND ${MEMBER_HOLDS}
+          ORDER BY updated DESC`).all(p.user.id, p.user.id) as WsRow[];
     return rows.map((r) => ({ ...this.record(r), level: this.level(p, r.id) }));
   }
 
@@ -137,7 +153,8 @@ export class Workspaces {
 
   members(p: Principal, id: string): { user: string; level: 'view' | 'edit'; viaLink: string | null; created: string }[] {
     this.require(p, id, 'view');
-    return (this.db.prepare('SELECT user_id, level, via_link, created FROM workspace_members WHERE workspace_id = ? ORDER BY created').all(id) as
+    return (this.db.prepare(`SELECT m.user_id, m.level, m.via_link, m.created FROM workspace_members m ${MEMBER_JOIN}
+      WHERE m.workspace_id = ? AND ${MEMBER_HOLDS} ORDER BY m.created`).all(id) as
       { user_id: string; level: 'view' | 'edit'; via_link: string | null; created: string }[]).map((m) => ({ user: m.user_id, level: m.level, viaLink: m.via_link, created: m.created }));
   }
 
@@ -146,8 +163,9 @@ export class Workspaces {
       const { ws } = this.require(p, id, 'owner');
       if (userId === ws.ownerId) throw new HttpError(400, 'bad_request', 'the owner is not a member of their own workspace');
       if (!this.db.prepare('SELECT 1 FROM users WHERE id = ? AND disabled = 0').get(userId)) throw new HttpError(404, 'not_found', `no user ${userId}`);
+      // A direct grant: the membership no longer hangs on the link it may have been made through.
       this.db.prepare(`INSERT INTO workspace_members (workspace_id, user_id, level, via_link, created) VALUES (?, ?, ?, NULL, ?)
-        ON CONFLICT(workspace_id, user_id) DO UPDATE SET level = excluded.level`).run(id, userId, level, iso());
+        ON CONFLICT(workspace_id, user_id) DO UPDATE SET level = excluded.level, via_link = NULL`).run(id, userId, level, iso());
       this.event(id, 'member.set', { user: userId, level }, p.user?.id ?? null);
     }).immediate();
   }
@@ -239,28 +257,43 @@ export class Workspaces {
     return (this.db.prepare('SELECT id FROM share_links WHERE workspace_id = ? ORDER BY created').all(id) as { id: string }[]).map((r) => this.link(r.id)!);
   }
 
+  /** Revoke a link; the members who joined through it go with it (one transaction, with their events). */
   revokeLink(p: Principal, id: string, lid: string): void {
-    this.require(p, id, 'owner');
-    if (!this.db.prepare('UPDATE share_links SET revoked = 1 WHERE id = ? AND workspace_id = ?').run(lid, id).changes) throw new HttpError(404, 'not_found', `no link ${lid}`);
+    this.db.transaction(() => {
+      this.require(p, id, 'owner');
+      if (!this.db.prepare('UPDATE share_links SET revoked = 1 WHERE id = ? AND workspace_id = ?').run(lid, id).changes) throw new HttpError(404, 'not_found', `no link ${lid}`);
+      this.dropLinkMembers(id, p.user?.id ?? null);
+    }).immediate();
+  }
+
+  /**
+   * Delete the memberships of a workspace made through links that no longer work, with a member.removed event
+   * each. They already count for nothing (MEMBER_HOLDS); this tells the clients, and lets the user join again.
+   */
+  private dropLinkMembers(id: string, by: string | null): void {
+    const gone = this.db.prepare(`SELECT m.user_id, l.revoked FROM workspace_members m ${MEMBER_JOIN}
+      WHERE m.workspace_id = ? AND NOT ${MEMBER_HOLDS}`).all(id) as { user_id: string; revoked: number | null }[];
+    const del = this.db.prepare('DELETE FROM workspace_members WHERE workspace_id = ? AND user_id = ?');
+    for (const g of gone) {
+      del.run(id, g.user_id);
+      this.event(id, 'member.removed', { user: g.user_id, reason: g.revoked ? 'link_revoked' : 'link_ended' }, by);
+    }
   }
 
   /** The link a token names, when it is valid now (not revoked, not expired, its creator still able to share). */
   resolveLink(token: string): LinkRecord | null {
     if (typeof token !== 'string' || !token.startsWith('vl_')) return null;
-    const r = stmt(this.db, 'SELECT id FROM share_links WHERE token_hash = ?').get(sha256(token)) as { id: string } | undefined;
-    const l = r && this.link(r.id);
-    if (!l || l.revoked || (l.expires !== null && l.expires < Date.now())) return null;
-    const ws = this.row(l.workspaceId);
-    const creator = this.db.prepare('SELECT role, disabled FROM users WHERE id = ?').get(l.createdBy) as { role: string; disabled: number } | undefined;
-    // A link never grants more than its creator has: only the owner (or an admin) can share.
-    if (!ws || !creator || creator.disabled || (ws.owner_id !== l.createdBy && creator.role !== 'admin')) return null;
-    return l;
+    // A link never grants more than its creator has: only the owner (or an admin) can share (LINK_WORKS).
+    const r = stmt(this.db, `SELECT l.id FROM share_links l JOIN workspaces lw ON lw.id = l.workspace_id JOIN users lc ON lc.id = l.created_by
+      WHERE l.token_hash = ? AND ${LINK_WORKS}`).get(sha256(token)) as { id: string } | undefined;
+    return (r && this.link(r.id)) ?? null;
   }
 
-  /** An edit link opened by a logged-in user makes them an editor of the workspace. */
+  /** An edit link opened by a logged-in user makes them an editor of the workspace (while the link works). */
   join(userId: string, link: LinkRecord): boolean {
     if (link.scope !== 'edit') return false;
     return this.db.transaction(() => {
+      this.dropLinkMembers(link.workspaceId, null); // a membership through an expired link gives way to this one
       const added = this.db.prepare('INSERT OR IGNORE INTO workspace_members (workspace_id, user_id, level, via_link, created) VALUES (?, ?, ?, ?, ?)')
         .run(link.workspaceId, userId, 'edit', link.id, iso()).changes > 0;
       if (added) this.event(link.workspaceId, 'member.joined', { user: userId }, userId);
