@@ -57,7 +57,11 @@ export const lasReader = defineNode({
             const ahead: Promise<Record<string, unknown>>[] = [];
             let next = 0;
             const fill = () => {
-              while (next < groups.length && ahead.length < 2 * io.kernels.maxWorkers) ahead.push(io.kernels.run({ op: 'lazDecode', args: { file, range: groups[next++] } }));
+              while (next < groups.length && ahead.length < 2 * io.kernels.maxWorkers) {
+                const job = io.kernels.run<Record<string, unknown>>({ op: 'lazDecode', args: { file, range: groups[next++] } });
+                job.catch(() => undefined); // awaited in order below; when one fails, those behind it are abandoned
+                ahead.push(job);
+              }
             };
             fill();
             while (ahead.length) {
