@@ -51,10 +51,18 @@ export interface ServerOptions {
   syncTimeoutMs?: number;
 }
 
+/** How long a stopping server lets the requests in flight finish before it cuts their connections. */
+export const DEFAULT_CLOSE_GRACE_MS = 5000;
+
 export interface RunningServer {
   url: string;
   port: number;
-  close(): Promise<void>;
+  /**
+   * Stops accepting connections, ends the change streams (server-sent events) at once, lets the requests in
+   * flight finish for up to `graceMs` (default DEFAULT_CLOSE_GRACE_MS), cuts the connections still open
+   * then, and closes the server (store, jobs, engine). Idle keep-alive connections close at once.
+   */
+  close(opts?: { graceMs?: number }): Promise<void>;
 }
 
 export interface VantageServer {
@@ -253,9 +261,19 @@ export function createServer(opts: ServerOptions): VantageServer {
     listen(port = 8080, host = '127.0.0.1') {
       return new Promise((resolve, reject) => {
         // Node payloads (the bulk of the traffic) skip express; everything else goes through it.
+        const inflight = new Set<http.ServerResponse>();
+        let draining = false;
         const server = http.createServer({ keepAliveTimeout: 65_000 }, (req, res) => {
+          inflight.add(res);
+          res.once('close', () => {
+            inflight.delete(res);
+            // Closing: the connection this response leaves idle closes too (once Node has marked it idle).
+            if (draining) setImmediate(() => server.closeIdleConnections());
+          });
+          if (draining) res.setHeader('Connection', 'close');
           if (!tiles.fastNode(req, res)) app(req, res);
         });
+        let stopping: Promise<void> | undefined;
         server.once('error', reject);
         server.listen(port, host, () => {
           server.off('error', reject);
@@ -264,15 +282,28 @@ export function createServer(opts: ServerOptions): VantageServer {
           resolve({
             url: `http://${shown}:${addr.port}`,
             port: addr.port,
-            close: () => new Promise<void>((done) => {
+            close: (o = {}) => (stopping ??= new Promise<void>((done) => {
+              draining = true;
+              for (const res of inflight) {
+                if (String(res.getHeader('content-type') ?? '').startsWith('text/event-stream')) {
+                  // A change stream never ends by itself: end it now (the client reconnects elsewhere). A change
+                  // published before its request's 'close' event would write after the end: ignore that.
+                  res.on('error', () => {});
+                  res.end();
+                } else if (!res.headersSent) {
+                  res.setHeader('Connection', 'close');
+                }
+              }
+              const cut = setTimeout(() => server.closeAllConnections(), o.graceMs ?? DEFAULT_CLOSE_GRACE_MS);
               server.close(() => {
+                clearTimeout(cut);
                 void close().then(done, (e) => {
                   console.error('vantage server: error while closing:', e);
                   done();
                 });
               });
-              server.closeAllConnections();
-            }),
+              server.closeIdleConnections();
+            })),
           });
         });
       });
