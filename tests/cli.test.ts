@@ -1,5 +1,6 @@
-import { spawn, spawnSync } from 'node:child_process';
+import { spawn, spawnSync, type ChildProcess } from 'node:child_process';
 import fs from 'node:fs';
+import http from 'node:http';
 import os from 'node:os';
 import path from 'node:path';
 import { afterAll, describe, expect, it } from 'vitest';
@@ -10,8 +11,16 @@ const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-cli-'));
 afterAll(() => fs.rmSync(tmp, { recursive: true, force: true }));
 
 function vantage(...args: string[]): { code: number; stdout: string; stderr: string } {
-  const r = spawnSync(process.execPath, [cli, ...args], { encoding: 'utf8', cwd: REPO_ROOT, maxBuffer: 1 << 26 });
-  return { code: r.status ?? -1, stdout: r.stdout, stderr: r.stderr };
+  return vantageWith({}, ...args);
+}
+
+/** The CLI with extra environment variables and a time limit (a hang fails the test instead of stalling it). */
+function vantageWith(o: { env?: Record<string, string>; timeoutMs?: number }, ...args: string[]): { code: number; stdout: string; stderr: string; ms: number } {
+  const t0 = Date.now();
+  const r = spawnSync(process.execPath, [cli, ...args], {
+    encoding: 'utf8', cwd: REPO_ROOT, maxBuffer: 1 << 26, env: { ...process.env, ...o.env }, timeout: o.timeoutMs, killSignal: 'SIGKILL',
+  });
+  return { code: r.status ?? -1, stdout: r.stdout, stderr: r.stderr, ms: Date.now() - t0 };
 }
 
 function json(...args: string[]): any {
@@ -190,5 +199,279 @@ describe('vantage CLI', () => {
     const d = json('ingest', sharedData('pdal/mvk-thin.las'), '--into', path.join(tmp, 'mem-tiny'), '--memory', '64M').datasets[0];
     expect(d.points).toBe(6280);
     expect(d.warnings).toEqual([expect.stringMatching(/^--memory 64 MiB is below the \d+ MiB an ingest with \d+ workers? needs/)]);
+  });
+});
+
+/** A LAZ file whose first chunk holds fewer points than its chunk table says (generated, then patched). */
+function corruptLaz(name: string): string {
+  const file = path.join(tmp, name);
+  json('generate', '--points', '120k', '--out', file);
+  const b = fs.readFileSync(file);
+  // Layered LAZ (PDRF 7): each chunk starts with its first point raw, then its U32 point count.
+  const at = b.readUInt32LE(96) + 8 + b.readUInt16LE(105);
+  b.writeUInt32LE(b.readUInt32LE(at) - 1000, at);
+  fs.writeFileSync(file, b);
+  return file;
+}
+
+/**
+ * What a user must see when a command fails: a short message naming the file, never a stack or library
+ * source. The error is one line, the last; `vantage run` may print progress lines before it.
+ */
+function expectOneLineError(r: { code: number; stderr: string }, names: string, o: { progress?: boolean } = {}): void {
+  expect(r.code, r.stderr.slice(0, 2000)).not.toBe(0);
+  expect(r.code).toBeGreaterThan(0);
+  expect(r.stderr.length, r.stderr.slice(0, 2000)).toBeLessThan(500);
+  expect(r.stderr).not.toMatch(/^\s+at /m);
+  expect(r.stderr).not.toMatch(/function\s*\(/);
+  const lines = r.stderr.trim().split('\n');
+  if (!o.progress) expect(lines, r.stderr).toHaveLength(1);
+  expect(lines.filter((l) => l.startsWith('vantage: ')), r.stderr).toHaveLength(1);
+  expect(lines.at(-1)).toContain(names);
+}
+
+interface Exit { code: number | null; signal: NodeJS.Signals | null; ms: number }
+function exitOf(child: ChildProcess, limitMs: number, from = Date.now()): Promise<Exit> {
+  return new Promise((resolve, reject) => {
+    const t = setTimeout(() => { child.kill('SIGKILL'); reject(new Error(`still running ${limitMs} ms after the signal`)); }, limitMs);
+    child.once('exit', (code, signal) => { clearTimeout(t); resolve({ code, signal, ms: Date.now() - from }); });
+  });
+}
+
+/** `vantage serve … --json` on a free port; resolves once it printed its URL. */
+async function serve(...args: string[]): Promise<{ child: ChildProcess; url: string; out: { url: string; created?: boolean }; stderr: () => string }> {
+  const child = spawn(process.execPath, [cli, 'serve', '--port', '0', '--json', ...args], { stdio: ['ignore', 'pipe', 'pipe'] });
+  let err = '';
+  child.stderr!.on('data', (d) => { err += d; });
+  const out = await new Promise<{ url: string; created?: boolean }>((resolve, reject) => {
+    let buf = '';
+    child.stdout!.on('data', (d) => { buf += d; try { resolve(JSON.parse(buf)); } catch { /* not complete yet */ } });
+    child.once('exit', (code) => reject(new Error(`serve exited with ${code}: ${err}`)));
+  });
+  return { child, url: out.url, out, stderr: () => err };
+}
+
+/** Wait until `cond` holds (polling), at most `ms`. */
+async function until(cond: () => boolean, ms: number): Promise<void> {
+  const t0 = Date.now();
+  while (!cond()) {
+    if (Date.now() - t0 > ms) throw new Error('timed out waiting');
+    await new Promise((r) => setTimeout(r, 10));
+  }
+}
+
+describe('vantage CLI lifecycle: errors, signals, stores', () => {
+  it('a corrupt LAZ file fails run, info and ingest with one line naming the file (no stack, no library source)', () => {
+    const bad = corruptLaz('BAD.laz');
+    const run = vantageWith({ timeoutMs: 60_000 }, 'run', 'pipelines/outliers.json', '--workers', '2', '--set', `read.path=${bad}`, '--set', `write.path=${path.join(tmp, 'x.las')}`);
+    expectOneLineError(run, 'BAD.laz', { progress: true });
+    expect(fs.readdirSync(tmp).filter((f) => f.startsWith('x.las'))).toEqual([]); // no output, no temporary
+    expectOneLineError(vantageWith({ timeoutMs: 30_000 }, 'info', bad), 'BAD.laz');
+    const store = path.join(tmp, 'bad-laz-store');
+    expectOneLineError(vantageWith({ timeoutMs: 30_000 }, 'ingest', bad, '--into', store), 'BAD.laz');
+    expect(json('datasets', store).datasets).toEqual([]);
+    // VANTAGE_DEBUG=1 is for developers: the stack comes too.
+    const debug = vantageWith({ env: { VANTAGE_DEBUG: '1' }, timeoutMs: 30_000 }, 'info', bad);
+    expect(debug.code).toBe(1);
+    expect(debug.stderr).toMatch(/^\s+at /m);
+    // It also names rejections nobody handled: the decodes still in flight when one failed must not be any.
+    const debugRun = vantageWith({ env: { VANTAGE_DEBUG: '1' }, timeoutMs: 60_000 }, 'run', 'pipelines/outliers.json', '--workers', '2', '--no-progress', '--set', `read.path=${bad}`, '--set', `write.path=${path.join(tmp, 'x.las')}`);
+    expect(debugRun.code).toBe(1);
+    expect(debugRun.stderr).toMatch(/BAD\.laz: laz chunk 0: /);
+    expect(debugRun.stderr).not.toMatch(/unhandled rejection/);
+  });
+
+  it('an uncaught exception or unhandled rejection is one line, even with a library handler that rethrows', () => {
+    // What laz-perf's emscripten glue does: handlers that rethrow, which makes Node print source and exit 7.
+    const script = (fail: string) => `
+      import { installFatalHandlers } from './apps/cli/src/lifecycle.ts';
+      installFatalHandlers();
+      process.on('uncaughtException', (e) => { throw e; });
+      process.on('unhandledRejection', (r) => { throw r; });
+      setTimeout(() => { ${fail} }, 10);
+      setTimeout(() => {}, 5000);`;
+    for (const fail of ["throw new Error('boom in a timer')", "Promise.reject(new Error('boom in a promise'))"]) {
+      const r = spawnSync(process.execPath, ['--import', 'tsx', '--input-type=module', '-e', script(fail)], { cwd: REPO_ROOT, encoding: 'utf8', timeout: 20_000 });
+      expectOneLineError({ code: r.status ?? -1, stderr: r.stderr }, 'boom in a');
+      expect(r.stderr).toMatch(/^vantage: /);
+      expect(r.status).toBe(1);
+    }
+  });
+
+  it('every command given a bad argument exits non-zero within seconds with a one-line message', async () => {
+    const store = path.join(tmp, 'args-store');
+    json('ingest', sharedData('pdal/mvk-thin.las'), '--into', store);
+    const badJson = path.join(tmp, 'bad-plan.json');
+    fs.writeFileSync(badJson, '{ "nodes": [ ');
+    const truncated = path.join(tmp, 'truncated.las');
+    fs.writeFileSync(truncated, fs.readFileSync(sharedData('pdal/mvk-thin.las')).subarray(0, 150));
+    const notAFolder = path.join(tmp, 'plain-file');
+    fs.writeFileSync(notAFolder, 'x');
+    const missing = path.join(tmp, 'missing.laz');
+    const cases: [string[], string][] = [
+      [['info', missing], 'missing.laz'],
+      [['info', truncated], 'truncated.las'],
+      [['ingest', missing, '--into', store], 'missing.laz'],
+      [['ingest', truncated, '--into', store], 'truncated.las'],
+      [['ingest', sharedData('pdal/mvk-thin.las'), '--into', store, '--dataset', 'Not An Id!'], 'Not An Id!'],
+      [['ingest', sharedData('pdal/mvk-thin.las'), '--into', store, '--owner', 'nobody'], 'nobody'],
+      [['run', path.join(tmp, 'no-plan.json')], 'no-plan.json'],
+      [['run', badJson], 'bad-plan.json'],
+      [['run', 'pipelines/outliers.json', '--set', 'read.path'], 'read.path'],
+      [['run', 'pipelines/outliers.json', '--set', `read.path=${missing}`, '--set', `write.path=${path.join(tmp, 'o.las')}`], 'missing.laz'],
+      [['run', 'pipelines/outliers.json', '--set', 'nosuch.path=x'], 'nosuch'],
+      [['run', 'pipelines/outliers.json', '--set', `read.path=${truncated}`, '--set', `write.path=${path.join(tmp, 'o.las')}`, '--store', notAFolder], 'plain-file'],
+      [['pipeline', 'validate', badJson], 'bad-plan.json'],
+      [['datasets', path.join(tmp, 'no-store')], 'no-store'],
+      [['serve', '--store', notAFolder], 'plain-file'],
+      [['access', 'nosuch', '--store', store], 'nosuch'],
+      [['token', 'create', 'nobody', '--store', store], 'nobody'],
+      [['user', 'add', 'ana', '--store', notAFolder], 'plain-file'],
+      [['generate', '--points', '10', '--out', path.join(tmp, 'scene.txt')], 'scene.txt'],
+    ];
+    // Two at a time (two cores): each must end on its own, within seconds.
+    const results: { args: string[]; names: string; r: { code: number; stderr: string; ms: number } }[] = [];
+    const queue = [...cases];
+    await Promise.all([0, 1].map(async () => {
+      for (let c = queue.shift(); c; c = queue.shift()) {
+        const [args, names] = c;
+        const t0 = Date.now();
+        const child = spawn(process.execPath, [cli, ...args], { cwd: REPO_ROOT, stdio: ['ignore', 'ignore', 'pipe'] });
+        let stderr = '';
+        child.stderr!.on('data', (d) => { stderr += d; });
+        const e = await exitOf(child, 15_000, t0).catch((err: Error) => ({ code: -1, signal: null, ms: 15_000, err }));
+        results.push({ args, names, r: { code: e.code ?? -1, stderr, ms: e.ms } });
+      }
+    }));
+    for (const { args, names, r } of results) {
+      expect(r.ms, `vantage ${args.join(' ')}`).toBeLessThan(10_000);
+      expect(r.stderr, `vantage ${args.join(' ')}`).toMatch(/^vantage: /);
+      expectOneLineError(r, names);
+    }
+  });
+
+  for (const workers of [1, 2]) {
+    it(`serve --workers ${workers}: SIGTERM drains the in-flight request, ends change streams and exits 0 within seconds`, async () => {
+      const store = path.join(tmp, `term-store-${workers}`);
+      json('ingest', sharedData('pdal/mvk-thin.las'), '--into', store, '--public');
+      const add = spawnSync(process.execPath, [cli, 'user', 'add', 'ana', '--store', store, '--password-stdin'], { input: 'correct horse battery\n', encoding: 'utf8' });
+      expect(add.status, add.stderr).toBe(0);
+      const token = json('token', 'create', 'ana', '--store', store).token as string;
+      const auth = { authorization: `Bearer ${token}`, 'content-type': 'application/json' };
+      const { child, url } = await serve('--store', store, '--workers', String(workers));
+      try {
+        const ws = await (await fetch(`${url}/api/workspaces`, { method: 'POST', headers: auth, body: JSON.stringify({ name: 'before' }) })).json() as { id: string };
+        const events = await fetch(`${url}/api/workspaces/${ws.id}/events`, { headers: auth });
+        expect(events.status).toBe(200);
+        let streamEnded = -1;
+        const streamDone = (async () => { const r = events.body!.getReader(); try { while (!(await r.read()).done); } catch { /* reset */ } streamEnded = Date.now(); })();
+        // An in-flight request: half of its body is sent before the signal, the rest after.
+        const body = JSON.stringify({ name: 'in flight' });
+        const req = http.request(`${url}/api/workspaces`, { method: 'POST', headers: { ...auth, 'content-length': Buffer.byteLength(body) } });
+        const answer = new Promise<{ status: number; text: string }>((resolve, reject) => {
+          req.on('response', (res) => { let t = ''; res.on('data', (d) => { t += d; }); res.on('end', () => resolve({ status: res.statusCode!, text: t })); });
+          req.on('error', reject);
+        });
+        req.write(body.slice(0, 10));
+        await new Promise((r) => setTimeout(r, 300)); // the request reached the server
+        const t0 = Date.now();
+        child.kill('SIGTERM');
+        const exit = exitOf(child, 10_000, t0);
+        await new Promise((r) => setTimeout(r, 500));
+        req.end(body.slice(10));
+        const a = await answer;
+        expect(a.status, a.text).toBe(201);
+        await streamDone;
+        expect(streamEnded - t0).toBeLessThan(3000);
+        const e = await exit;
+        expect(e).toMatchObject({ code: 0, signal: null });
+        expect(e.ms).toBeLessThan(6000);
+        await expect(fetch(`${url}/api/datasets`)).rejects.toThrow(); // nothing listens any more
+      } finally {
+        child.kill('SIGKILL');
+      }
+    });
+  }
+
+  it('SIGTERM during an ingest: exits promptly (143), the store lists no partial dataset, a later ingest works', async () => {
+    const file = path.join(tmp, 'term-ingest.las');
+    json('generate', '--points', '300k', '--out', file);
+    const store = path.join(tmp, 'term-ingest-store');
+    json('ingest', sharedData('pdal/mvk-thin.las'), '--into', store);
+    // A small budget makes the ingest use its worker threads; brotli's slowest quality keeps it busy.
+    const child = spawn(process.execPath, [cli, 'ingest', file, '--into', store, '--memory', '24M', '--compression', '11', '--json'], { stdio: ['ignore', 'pipe', 'pipe'] });
+    let stderr = '';
+    child.stderr!.on('data', (d) => { stderr += d; });
+    const work = () => (fs.existsSync(path.join(store, 'tmp')) ? fs.readdirSync(path.join(store, 'tmp')) : []);
+    await until(() => work().some((w) => fs.existsSync(path.join(store, 'tmp', w, 'spill'))), 30_000);
+    const t0 = Date.now();
+    child.kill('SIGTERM');
+    const e = await exitOf(child, 10_000, t0);
+    expect(e.ms).toBeLessThan(5000);
+    expect(e).toMatchObject({ code: 143, signal: null });
+    // One line says so (besides the warning that the budget is small).
+    expect(stderr.trim().split('\n').filter((l) => !l.startsWith('warning: ')), stderr).toEqual([expect.stringMatching(/^vantage: ingest of term-ingest stopped by SIGTERM/)]);
+    expect(json('datasets', store).datasets.map((d: { id: string }) => d.id)).toEqual(['mvk-thin']);
+    expect(fs.readdirSync(path.join(store, 'tmp'))).toEqual([]);
+    expect(json('ingest', file, '--into', store).datasets[0].points).toBe(300_000);
+    expect(json('datasets', store).datasets.map((d: { id: string }) => d.id).sort()).toEqual(['mvk-thin', 'term-ingest']);
+  });
+
+  it('SIGTERM during a pipeline run: exits promptly (143) and writes no output', async () => {
+    const file = path.join(tmp, 'term-run.las');
+    json('generate', '--points', '300k', '--out', file);
+    const outDir = path.join(tmp, 'term-run-out');
+    fs.mkdirSync(outDir);
+    const child = spawn(process.execPath, [cli, 'run', 'pipelines/outliers.json', '--set', `read.path=${file}`, '--set', `write.path=${path.join(outDir, 'o.las')}`, '--json'], { cwd: REPO_ROOT, stdio: ['ignore', 'pipe', 'pipe'] });
+    let stderr = '';
+    child.stderr!.on('data', (d) => { stderr += d; });
+    await until(() => fs.readdirSync(outDir).length > 0, 30_000); // the writer's temporary file
+    const t0 = Date.now();
+    child.kill('SIGTERM');
+    const e = await exitOf(child, 10_000, t0);
+    expect(e.ms).toBeLessThan(5000);
+    expect(e).toMatchObject({ code: 143, signal: null });
+    expect(stderr).toMatch(/^vantage: .*SIGTERM/m);
+    expect(fs.readdirSync(outDir)).toEqual([]);
+  });
+
+  it('serve --store creates a store in a new or empty folder, and refuses a file or a folder of other things', async () => {
+    const fresh = path.join(tmp, 'new-store', 'nested');
+    const s = await serve('--store', fresh, '--workers', '1');
+    try {
+      expect(s.out.created).toBe(true);
+      expect(s.stderr()).toContain(`created an empty store at ${fresh}`);
+      const body = await (await fetch(`${s.url}/api/datasets`)).json() as { datasets: unknown[] };
+      expect(body.datasets).toEqual([]);
+    } finally {
+      s.child.kill('SIGTERM');
+      await exitOf(s.child, 10_000);
+    }
+    // It is a store now: serving it again creates nothing.
+    const again = await serve('--store', fresh, '--workers', '1');
+    expect(again.out.created).toBeUndefined();
+    again.child.kill('SIGTERM');
+    await exitOf(again.child, 10_000);
+    expect(json('datasets', fresh).datasets).toEqual([]);
+    // Users may come first (vantage user add): a folder holding only the store's own files becomes a store.
+    const usersFirst = path.join(tmp, 'users-first');
+    const add = spawnSync(process.execPath, [cli, 'user', 'add', 'ana', '--store', usersFirst, '--password-stdin'], { input: 'correct horse battery\n', encoding: 'utf8' });
+    expect(add.status, add.stderr).toBe(0);
+    const uf = await serve('--store', usersFirst, '--workers', '1');
+    expect(uf.out.created).toBe(true);
+    uf.child.kill('SIGTERM');
+    await exitOf(uf.child, 10_000);
+    const file = path.join(tmp, 'a-file');
+    fs.writeFileSync(file, 'x');
+    const f = vantageWith({ timeoutMs: 20_000 }, 'serve', '--store', file, '--port', '0');
+    expectOneLineError(f, 'a-file');
+    expect(f.stderr).toMatch(/not a folder/);
+    const other = path.join(tmp, 'other-things');
+    fs.mkdirSync(other);
+    fs.writeFileSync(path.join(other, 'notes.txt'), 'mine');
+    const o = vantageWith({ timeoutMs: 20_000 }, 'serve', '--store', other, '--port', '0');
+    expectOneLineError(o, 'other-things');
+    expect(o.stderr).toMatch(/not a Vantage store/);
+    expect(fs.readdirSync(other)).toEqual(['notes.txt']); // untouched
   });
 });

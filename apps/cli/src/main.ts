@@ -9,6 +9,10 @@ import { Store } from '@vantage/store';
 import { Progress } from './progress.ts';
 import { nodesCmd, runCmd, validateCmd } from './run.ts';
 import { accessCmd, checkUser, setIngestAccess, tokenCreate, userAdd, userList } from './access.ts';
+import {
+  StoppedError, commandEnded, commandStarted, exitWhenDone, installFatalHandlers, installSignalHandlers, onStop, reportError,
+  requestStop, signalExitCode, stopRequested, untilStop,
+} from './lifecycle.ts';
 
 /** Parses sizes such as 512M, 2G, 1.5GiB or 25% (of RAM). */
 export function parseBytes(v: string): number {
@@ -132,8 +136,11 @@ async function generate(o: { points: number; seed: number; epochs: number; out: 
     });
     const bar = new Progress(`epoch ${e}`, o.points, 'points', !o.json);
     let done = 0;
+    const keepRunning = onStop(() => {}); // the loop below stops at its next chunk
     try {
       for (const chunk of generateScene(opts)) {
+        const sig = stopRequested();
+        if (sig) throw new StoppedError(sig, 'generate', `${file} was not written`);
         await w.writeChunk(chunk);
         done += chunk.count;
         bar.update(done);
@@ -143,6 +150,7 @@ async function generate(o: { points: number; seed: number; epochs: number; out: 
       await w.abort();
       throw err;
     } finally {
+      keepRunning();
       bar.stop();
     }
     files.push(path.resolve(file));
@@ -160,6 +168,9 @@ async function generate(o: { points: number; seed: number; epochs: number; out: 
       `${fmt(o.points * o.epochs)} points in ${seconds.toFixed(1)} s`].join('\n'));
 }
 
+/** How long a stopped ingest may take to end on its own before the process ends. */
+const INGEST_STOP_MS = 2000;
+
 async function ingestCmd(files: string[], o: { into: string; memory?: number; workers?: number; dataset?: string; public?: boolean; owner?: string; compression?: number; json?: boolean }): Promise<void> {
   for (const f of files) if (!fs.existsSync(f)) throw new Error(`${f}: no such file`);
   if (o.compression !== undefined && !(o.compression >= 0 && o.compression <= 11)) throw new Error(`--compression must be 0…11, got ${o.compression}`);
@@ -171,9 +182,16 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
     pointsPerSecond: number; peakRss: number; frame: string; quadKey: string; crsWarning?: string; warnings?: string[];
   }[] = [];
   for (const g of groups) {
+    const what = `ingest of ${g.id}`;
+    const before = stopRequested();
+    if (before) throw new StoppedError(before, what);
     let bar: Progress | undefined;
     let phase = '';
     const onProgress = (p: IngestProgress): void => {
+      // A stop ends the ingest at its next progress report: an error thrown here fails it like any other
+      // (its job marked failed, its workers ended, its work folder removed; nothing published).
+      const sig = stopRequested();
+      if (sig) throw new StoppedError(sig, what);
       if (p.phase !== phase) {
         bar?.stop();
         phase = p.phase;
@@ -182,8 +200,20 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
       bar!.update(p.done);
     };
     const onWarning = (m: string): void => { bar?.stop(); process.stderr.write(`warning: ${m}\n`); };
-    const r = await ingest(o.into, g.files, { id: g.id, memory: o.memory, workers: o.workers, compressionLevel: o.compression, onProgress, onWarning });
-    bar?.stop();
+    // Reports can be seconds apart (one large chunk): should none come soon, end the process. The store stays
+    // consistent all the same (a dataset appears only when complete; the next open removes the work folder).
+    const stopSoon = onStop((sig) => setTimeout(() => {
+      bar?.stop();
+      reportError(new StoppedError(sig, what));
+      process.exit(signalExitCode(sig));
+    }, INGEST_STOP_MS).unref());
+    let r;
+    try {
+      r = await ingest(o.into, g.files, { id: g.id, memory: o.memory, workers: o.workers, compressionLevel: o.compression, onProgress, onWarning });
+    } finally {
+      stopSoon();
+      bar?.stop();
+    }
     setIngestAccess(o.into, [r.dataset.id], { public: o.public, owner: o.owner });
     results.push({
       id: r.dataset.id, points: r.dataset.pointCount, nodes: r.dataset.nodeCount, depth: r.dataset.depth,
@@ -219,41 +249,65 @@ function datasetsCmd(storeDir: string, o: { json?: boolean }): void {
   }
 }
 
+/** Names a folder may hold and still become a store: a store's own files, hidden files, a file system's lost+found. */
+const STORE_OWN = /^(catalog|access|jobs)\.sqlite(-wal|-shm|-journal)?$|^(datasets|tmp|files|pipelines|lost\+found)$|^\./;
+
+/**
+ * The store `serve` serves: an existing one, or a new empty one in a folder that does not exist yet or holds
+ * nothing else (users may come first: "vantage user add" makes access.sqlite), so that a user can start
+ * empty and upload through the web app. A file, or a folder of other things, is refused rather than
+ * littered with a store's files. Returns whether it created the store.
+ */
+function serveStore(dir: string): boolean {
+  if (fs.existsSync(path.join(dir, 'catalog.sqlite'))) return false;
+  if (fs.existsSync(dir)) {
+    if (!fs.statSync(dir).isDirectory()) throw new Error(`--store ${dir}: a file, not a folder`);
+    const other = fs.readdirSync(dir).filter((n) => !STORE_OWN.test(n));
+    if (other.length) {
+      throw new Error(`--store ${dir}: not a Vantage store (no catalog.sqlite) and not empty (${other.slice(0, 3).join(', ')}${other.length > 3 ? ', …' : ''}); give a store, an empty folder or a new one`);
+    }
+  }
+  Store.open(dir, { create: true }).close();
+  return true;
+}
+
 async function serveCmd(o: { store: string; port: number; host: string; workers?: number; open?: boolean; json?: boolean; maxJobsPerUser?: number; quotaBytes?: number }): Promise<void> {
   if (o.port < 0 || o.port > 65535) throw new Error(`--port must be 0…65535, got ${o.port}`);
   if (o.maxJobsPerUser !== undefined && o.maxJobsPerUser < 1) throw new Error(`--max-jobs-per-user must be at least 1, got ${o.maxJobsPerUser}`);
   const workers = o.workers ?? Math.min(os.availableParallelism(), 4);
   if (!Number.isInteger(workers) || workers < 1 || workers > 64) throw new Error(`--workers must be 1…64, got ${o.workers}`);
-  // Check the store before forking, so a bad --store fails once, clearly.
-  Store.open(o.store, { create: false }).close();
   const cluster = (await import('node:cluster')).default;
-  if (workers > 1 && cluster.isPrimary) return servePrimary(o, workers, cluster);
+  // Check (or create) the store before forking, so a bad --store fails once, clearly.
+  const created = cluster.isPrimary && serveStore(o.store);
+  if (created) process.stderr.write(`created an empty store at ${path.resolve(o.store)}\n`);
+  if (workers > 1 && cluster.isPrimary) return servePrimary(o, workers, cluster, created);
   const { createServer } = await import('@vantage/server');
   const server = createServer({ storeDir: o.store, maxJobsPerUser: o.maxJobsPerUser, quotaBytes: o.quotaBytes });
   let running;
   try {
     running = await server.listen(o.port, o.host);
   } catch (e) {
-    server.close();
+    await server.close();
     const err = e as NodeJS.ErrnoException;
     if (err.code === 'EADDRINUSE') throw new Error(`port ${o.port} on ${o.host} is already in use (try --port 0)`);
     throw e;
   }
   if (cluster.isWorker) {
-    // The primary reports the URL; a worker only serves until it is told to stop.
+    // The primary reports the URL; a worker serves until the primary tells it to stop (SIGTERM), or is gone.
+    process.once('disconnect', () => requestStop('SIGTERM'));
     process.send?.({ type: 'listening', url: running.url });
-    process.once('disconnect', () => process.exit(0)); // the primary is gone
-    await new Promise<void>((resolve) => process.once('SIGTERM', () => resolve()));
+    await untilStop();
     await running.close();
+    cluster.worker?.disconnect(); // the channel to the primary would keep this process alive
     return;
   }
-  announce(o, running.url, server.store.listDatasets().length);
-  await untilSignal();
+  announce(o, running.url, server.store.listDatasets().length, 1, created);
+  await untilStop();
   await running.close();
 }
 
 /** Several server processes share one listening socket (node:cluster): the tile API is read-only. */
-async function servePrimary(o: { store: string; port: number; host: string; open?: boolean; json?: boolean }, workers: number, cluster: typeof import('node:cluster').default): Promise<void> {
+async function servePrimary(o: { store: string; port: number; host: string; open?: boolean; json?: boolean }, workers: number, cluster: typeof import('node:cluster').default, created: boolean): Promise<void> {
   let port = o.port;
   if (port === 0) {
     // Pick the port once, so every worker listens on the same one.
@@ -274,18 +328,30 @@ async function servePrimary(o: { store: string; port: number; host: string; open
       w.on('message', (m: { type?: string; url?: string }) => { if (m.type === 'listening' && ++up === workers) resolve(m.url!); });
       w.once('exit', (code) => { if (!stopping) reject(new Error(`a server worker exited with code ${code} (is port ${port} free?)`)); });
     }
+  }).catch(async (e) => {
+    stopping = true;
+    for (const w of forks) if (!w.isDead()) w.process.kill('SIGKILL');
+    throw e;
   });
   const store = Store.open(o.store, { create: false });
   const n = store.listDatasets().length;
   store.close();
-  announce(o, url, n, workers);
-  await untilSignal();
+  announce(o, url, n, workers, created);
+  await untilStop();
   stopping = true;
-  await Promise.all(forks.map((w) => new Promise((r) => { w.once('exit', r); w.process.kill('SIGTERM'); })));
+  // Each worker drains its own connections within the server's grace period; one that has not ended a
+  // little after it is killed.
+  const { DEFAULT_CLOSE_GRACE_MS } = await import('@vantage/server');
+  await Promise.all(forks.map((w) => new Promise<void>((resolve) => {
+    if (w.isDead()) return resolve();
+    const kill = setTimeout(() => w.process.kill('SIGKILL'), DEFAULT_CLOSE_GRACE_MS + 2000);
+    w.once('exit', () => { clearTimeout(kill); resolve(); });
+    w.process.kill('SIGTERM');
+  })));
 }
 
-function announce(o: { store: string; open?: boolean; json?: boolean }, url: string, datasets: number, workers = 1): void {
-  out(!!o.json, { url }, () =>
+function announce(o: { store: string; open?: boolean; json?: boolean }, url: string, datasets: number, workers: number, created: boolean): void {
+  out(!!o.json, { url, ...(created ? { created: true } : {}) }, () =>
     `serving ${path.resolve(o.store)} (${datasets} dataset${datasets === 1 ? '' : 's'}, ${workers} process${workers === 1 ? '' : 'es'}) at ${url}\npress Ctrl+C to stop`);
   if (!o.open) return;
   const opener = process.platform === 'darwin' ? 'open' : process.platform === 'win32' ? 'explorer' : 'xdg-open';
@@ -297,18 +363,6 @@ function announce(o: { store: string; open?: boolean; json?: boolean }, url: str
   } catch {
     process.stderr.write(`vantage: could not open a browser; open ${browse} yourself\n`);
   }
-}
-
-function untilSignal(): Promise<void> {
-  return new Promise<void>((resolve) => {
-    const stop = (): void => {
-      process.off('SIGINT', stop);
-      process.off('SIGTERM', stop);
-      resolve();
-    };
-    process.on('SIGINT', stop);
-    process.on('SIGTERM', stop);
-  });
 }
 
 export function program(): Command {
@@ -350,7 +404,7 @@ export function program(): Command {
     .action(datasetsCmd);
   p.command('serve')
     .description('serve a store over HTTP: the tile API (/api) and the web viewer (when apps/web is built)')
-    .requiredOption('--store <dir>', 'store folder (made by "vantage ingest")')
+    .requiredOption('--store <dir>', 'store folder (a new or empty folder becomes an empty store)')
     .option('--port <n>', 'TCP port (0: any free port)', parseIntOpt, 8080)
     .option('--host <addr>', 'address to listen on (0.0.0.0 for every interface)', '127.0.0.1')
     .option('--workers <n>', 'server processes sharing the port (default: cores, at most 4)', parseIntOpt)
@@ -421,15 +475,27 @@ export function program(): Command {
   return p;
 }
 
+/** Runs one command; errors become one line on stderr and an exit code. Embeddable: touches no process-wide state. */
 export async function main(argv: string[]): Promise<number> {
+  commandStarted();
   try {
     await program().parseAsync(argv);
-    return 0;
-  } catch (e) {
-    if (e instanceof CommanderError) return e.exitCode;
-    const err = e as Error;
-    process.stderr.write(`vantage: ${err.message}\n`);
-    if (process.env.VANTAGE_DEBUG) process.stderr.write(`${err.stack}\n`);
+    // A rejection nobody handled while the command ran is a failure too, even if the command ended well.
+    const unhandled = commandEnded();
+    if (!unhandled) return 0;
+    reportError(unhandled.reason);
     return 1;
+  } catch (e) {
+    commandEnded();
+    if (e instanceof CommanderError) return e.exitCode;
+    reportError(e);
+    return e instanceof StoppedError ? e.exitCode : 1;
   }
+}
+
+/** The `vantage` process (bin/vantage.js): main plus the process-wide parts, fatal errors, stop signals and exit. */
+export async function cli(argv: string[]): Promise<void> {
+  installFatalHandlers();
+  installSignalHandlers();
+  exitWhenDone(await main(argv));
 }

@@ -4,6 +4,7 @@ import path from 'node:path';
 import {
   Engine, JobManager, PlanError, applySettings, builtinRegistry, type NodeDescription, type RunProgress, type RunSummary,
 } from '@vantage/pipeline';
+import { StoppedError, onStop } from './lifecycle.ts';
 
 const fmt = (n: number): string => Math.round(n).toLocaleString('en-US');
 const secs = (ms: number): string => `${(ms / 1000).toFixed(2)} s`;
@@ -87,34 +88,49 @@ class LiveView {
 export async function runCmd(planFile: string, o: RunOptions): Promise<void> {
   const raw = applySettings(readPlan(planFile), o.set ?? []);
   if (o.packagePoints) (raw as { settings?: Record<string, unknown> }).settings = { ...(raw as { settings?: Record<string, unknown> }).settings, maxPackagePoints: o.packagePoints };
-  const engine = new Engine({ registry: builtinRegistry(), threads: o.workers, memoryBudget: o.memory });
-  const jobs = o.store ? new JobManager({ engine, dbPath: path.join(o.store, 'jobs.sqlite') }) : null;
+  if (o.store && !(fs.existsSync(o.store) && fs.statSync(o.store).isDirectory())) throw new Error(`--store ${o.store}: no such folder`);
   const view = new LiveView(!!process.stderr.isTTY);
   const showProgress = !o.json && o.progress !== false;
+  // Everything made here is closed in `finally`, whatever fails first.
+  let engine: Engine | undefined, jobs: JobManager | null = null;
+  let offStop = () => {};
   try {
+    engine = new Engine({ registry: builtinRegistry(), threads: o.workers, memoryBudget: o.memory });
+    jobs = o.store ? new JobManager({ engine, dbPath: path.join(o.store, 'jobs.sqlite') }) : null;
     const valid = engine.validate(raw, planFile);
     let summary: RunSummary;
     let jobId: string | undefined;
     if (jobs) {
       const job = jobs.submit(raw, { processId: path.basename(planFile, '.json'), inputs: Object.fromEntries((o.set ?? []).map((s) => s.split(/=(.*)/s).slice(0, 2))) });
       jobId = job.id;
-      const timer = showProgress ? setInterval(() => { const d = jobs.get(job.id)?.detail; if (d) view.draw(d); }, 250) : null;
-      const done = await jobs.wait(job.id);
-      if (timer) clearInterval(timer);
-      view.clear();
-      if (done.state !== 'successful') throw new Error(done.message);
-      summary = { ...(done.detail as RunProgress), results: done.results ?? {} };
-    } else {
-      const run = engine.start(valid, { source: planFile });
-      const stop = () => run.stop();
-      process.once('SIGINT', stop);
-      const timer = showProgress ? setInterval(() => view.draw(run.progress()), 250) : null;
+      // Stopped, the job stays "running" in the jobs database, as when a server stops: the next server
+      // on the store resumes it.
+      const stopped = new Promise<never>((_, reject) => {
+        offStop = onStop((sig) => reject(new StoppedError(sig, `job ${job.id}`, `a server on ${o.store} resumes it`)));
+      });
+      const timer = showProgress ? setInterval(() => { const d = jobs!.get(job.id)?.detail; if (d) view.draw(d); }, 250) : null;
       try {
-        summary = await run.done;
+        const done = await Promise.race([jobs.wait(job.id), stopped]);
+        if (done.state !== 'successful') throw new Error(done.message);
+        summary = { ...(done.detail as RunProgress), results: done.results ?? {} };
       } finally {
         if (timer) clearInterval(timer);
         view.clear();
-        process.off('SIGINT', stop);
+      }
+    } else {
+      const run = engine.start(valid, { source: planFile });
+      let stopSignal: NodeJS.Signals | undefined;
+      offStop = onStop((sig) => { stopSignal = sig; run.stop(); });
+      const timer = showProgress ? setInterval(() => view.draw(run.progress()), 250) : null;
+      try {
+        summary = await run.done;
+      } catch (e) {
+        // Stopped, the writers discard what they wrote: outputs appear only when a whole run succeeds.
+        if (stopSignal && run.state === 'stopped') throw new StoppedError(stopSignal, `run of ${planFile}`, 'no output written');
+        throw e;
+      } finally {
+        if (timer) clearInterval(timer);
+        view.clear();
       }
     }
     if (o.json) process.stdout.write(`${JSON.stringify({ ...(jobId ? { job: jobId } : {}), ...summary }, null, 2)}\n`);
@@ -123,8 +139,9 @@ export async function runCmd(planFile: string, o: RunOptions): Promise<void> {
     if (e instanceof PlanError) throw new Error(e.message);
     throw e;
   } finally {
+    offStop();
     await jobs?.close();
-    await engine.close();
+    await engine?.close();
   }
 }
 
