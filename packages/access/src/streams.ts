@@ -136,6 +136,7 @@ export class ChangeStreams {
 
   /** Whether the stream's credentials still give access; ends it (and returns false) when not. */
   private check(s: Stream): boolean {
+    if (s.res.writableEnded || s.res.destroyed) this.drop(s); // ended by someone else (e.g. a stopping server)
     if (s.closed) return false;
     const why = this.reason(s);
     if (why) this.finish(s, why);
