@@ -795,6 +795,12 @@ describe('bad input', () => {
     expect(r.headers['x-frame-options']).toBe('DENY');
     expect(r.headers['content-security-policy']).toContain("default-src 'self'");
     expect(r.headers['access-control-allow-origin']).toBeUndefined();
+    // An open change stream too (the other classes of response: tests/api.test.ts).
+    const sse = await as('owner', 'GET', `/api/workspaces/${W}/events`);
+    expect(sse.headers['content-type']).toMatch(/^text\/event-stream/);
+    expect(sse.headers['x-frame-options']).toBe('DENY');
+    expect(sse.headers['referrer-policy']).toBe('no-referrer');
+    expect(sse.headers['content-security-policy']).toContain("frame-ancestors 'none'");
   });
 
   it('serves an OpenAPI 3.1 document generated from the same schemas', async () => {
