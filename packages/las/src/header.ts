@@ -237,8 +237,12 @@ function checkGrid(path: string, scale: number[], offset: number[]): void {
   }
 }
 
-/** Finite bounds with min ≤ max on every axis (an empty or careless writer leaves NaN, infinities or min > max). */
+/**
+ * Finite bounds with min ≤ max on every axis, not all zero: an empty or careless writer leaves NaN,
+ * infinities, min > max or nothing at all.
+ */
 export function boundsUsable(h: Pick<LasHeader, 'min' | 'max'>): boolean {
+  if ([...h.min, ...h.max].every((v) => v === 0)) return false;
   return [0, 1, 2].every((k) => Number.isFinite(h.min[k]) && Number.isFinite(h.max[k]) && h.min[k]! <= h.max[k]!);
 }
 

@@ -1,6 +1,6 @@
 import fs from 'node:fs';
 import path from 'node:path';
-import { openPointFile, type LasHeader } from '@vantage/las';
+import { openPointFile, type Bounds3, type LasHeader } from '@vantage/las';
 import type { DatasetLayout } from './chunk.ts';
 
 /**
@@ -50,7 +50,17 @@ export interface DistributeTask {
   layout: DatasetLayout;
 }
 
-export interface DistributeResult { cells: CellFiles[]; count: number }
+export interface DistributeResult {
+  cells: CellFiles[];
+  count: number;
+  /** Real bounds of the part's points as the file gives them (undefined for an empty part). */
+  seen?: Bounds3;
+  /** Records outside the dataset cube (the header bounds were stale), in the dataset grid; see growCube. */
+  outside?: OutsideFile;
+}
+
+/** Records that fell outside the cube, and their integer-grid bounds (x, y, z minima then maxima). */
+export interface OutsideFile { path: string; count: number; grid: number[] }
 
 export async function distributePart(task: DistributeTask): Promise<DistributeResult> {
   const r = await openPointFile(task.file);
@@ -68,7 +78,8 @@ export async function distributePart(task: DistributeTask): Promise<DistributeRe
       }
       count += b.count;
     }
-    return { cells: d.finish(), count };
+    const outside = d.outside();
+    return { cells: d.finish(), count, seen: r.seenBounds(), ...(outside ? { outside } : {}) };
   } finally {
     await r.close();
   }
@@ -95,6 +106,9 @@ export class Distributor {
   private lastId = -1;
   /** Bytes held in cell buffers; past `maxBuffered` full cells are written out instead of growing. */
   private allocated = 0;
+  /** Records outside the cube: kept aside, never dropped (the ingest grows the cube to take them). */
+  private out: Cell | undefined;
+  private readonly outGrid = [Infinity, Infinity, Infinity, -Infinity, -Infinity, -Infinity];
 
   constructor(
     private readonly layout: DatasetLayout,
@@ -141,10 +155,9 @@ export class Distributor {
     let runStart = 0;
     for (let i = 0, p = 0; i < count; i++, p += rl) {
       const rx = dv.getInt32(p, true) - ox, ry = dv.getInt32(p + 4, true) - oy, rz = dv.getInt32(p + 8, true) - oz;
-      if (rx < 0 || ry < 0 || rz < 0 || rx >= side || ry >= side || rz >= side) {
-        throw new Error(`point ${i} of a batch lies outside the dataset cube (header bounds are wrong?)`);
-      }
-      const c = this.cellFor(Math.min(lim, rx >> s), Math.min(lim, ry >> s), Math.min(lim, rz >> s));
+      const c = rx < 0 || ry < 0 || rz < 0 || rx >= side || ry >= side || rz >= side
+        ? this.outsideCell(rx + ox, ry + oy, rz + oz)
+        : this.cellFor(Math.min(lim, rx >> s), Math.min(lim, ry >> s), Math.min(lim, rz >> s));
       if (c !== run) {
         if (run) this.append(run, records, runStart, p);
         run = c;
@@ -152,6 +165,26 @@ export class Distributor {
       }
     }
     if (run) this.append(run, records, runStart, count * rl);
+  }
+
+  private outsideCell(x: number, y: number, z: number): Cell {
+    const g = this.outGrid;
+    if (x < g[0]!) g[0] = x; if (y < g[1]!) g[1] = y; if (z < g[2]!) g[2] = z;
+    if (x > g[3]!) g[3] = x; if (y > g[4]!) g[4] = y; if (z > g[5]!) g[5] = z;
+    if (!this.out) {
+      this.out = { key: 'outside', count: 0, spillPath: path.join(this.dir, 'outside.bin'), buf: new Uint8Array(0), fill: 0 };
+      fs.writeFileSync(this.out.spillPath, new Uint8Array(0));
+    }
+    // not the last-cell cache: the next record is most likely inside again
+    this.lastId = -1;
+    return this.out;
+  }
+
+  /** The records kept aside as outside the cube (call before finish). */
+  outside(): OutsideFile | undefined {
+    if (!this.out) return undefined;
+    this.flushCell(this.out);
+    return { path: this.out.spillPath, count: this.out.count, grid: [...this.outGrid] };
   }
 
   private append(c: Cell, records: Uint8Array, from: number, to: number): void {
@@ -221,4 +254,61 @@ export function splitCell(layout: DatasetLayout, cell: CellFiles, levels: number
     fs.rmSync(f.path);
   }
   return d.finish();
+}
+
+/**
+ * The smallest cube, grown from the dataset's by doubling, that also holds the grid box [lo, hi]: each
+ * doubling keeps the old cube as one octant of the new one, so every key 'r…' of the old cube becomes
+ * 'r' + prefix + '…' and nothing distributed so far moves. Null when no growth is needed.
+ */
+export function growCube(cubeMin: [number, number, number], cubeBits: number, lo: number[], hi: number[]): { cubeMin: [number, number, number]; cubeBits: number; prefix: string } | null {
+  const min: [number, number, number] = [...cubeMin];
+  let bits = cubeBits, prefix = '';
+  const covered = (): boolean => [0, 1, 2].every((a) => lo[a]! >= min[a] && hi[a]! < min[a] + 2 ** bits);
+  while (!covered()) {
+    const side = 2 ** bits;
+    let digit = 0;
+    for (let a = 0; a < 3; a++) {
+      // grow towards the points: below on an axis they are under, else above
+      if (lo[a]! < min[a]) { min[a] -= side; digit |= 4 >> a; }
+    }
+    prefix = String(digit) + prefix;
+    bits++;
+  }
+  return prefix ? { cubeMin: min, cubeBits: bits, prefix } : null;
+}
+
+/**
+ * Distributes the records kept outside the old cube into the grown one: each into the largest cell that
+ * does not hold the old cube, i.e. the octant where its path leaves the prefix. Cells too large for one
+ * worker are split later like any other.
+ */
+export function distributeOutside(layout: DatasetLayout, prefix: string, files: OutsideFile[], dir: string): CellFiles[] {
+  fs.mkdirSync(dir, { recursive: true });
+  const rl = layout.recordLength;
+  const [ox, oy, oz] = layout.cubeMin;
+  const cells = new Map<string, { path: string; count: number; parts: Uint8Array[] }>();
+  for (const f of files) {
+    const data = fs.readFileSync(f.path);
+    const dv = new DataView(data.buffer, data.byteOffset, data.byteLength);
+    for (let i = 0, p = 0; i < f.count; i++, p += rl) {
+      const rx = dv.getInt32(p, true) - ox, ry = dv.getInt32(p + 4, true) - oy, rz = dv.getInt32(p + 8, true) - oz;
+      let key = 'r';
+      for (let d = 0; d < prefix.length; d++) {
+        const b = layout.cubeBits - 1 - d;
+        const digit = String((((rx / 2 ** b) & 1) << 2) | (((ry / 2 ** b) & 1) << 1) | ((rz / 2 ** b) & 1));
+        key += digit;
+        if (digit !== prefix[d]) break;
+      }
+      let c = cells.get(key);
+      if (!c) cells.set(key, (c = { path: path.join(dir, `${key}.bin`), count: 0, parts: [] }));
+      c.parts.push(data.subarray(p, p + rl));
+      c.count++;
+    }
+    fs.rmSync(f.path, { force: true });
+  }
+  return [...cells.entries()].map(([key, c]) => {
+    fs.writeFileSync(c.path, Buffer.concat(c.parts));
+    return { key, count: c.count, files: [{ path: c.path, count: c.count }] };
+  });
 }

@@ -1,10 +1,10 @@
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
-import { openPointFile, type LasHeader, type PointFileReader } from '@vantage/las';
+import { boundsUsable, boundsWarnings, openPointFile, type Bounds3, type LasHeader, type PointFileReader } from '@vantage/las';
 import { footprintOf, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
 import { keyOrigin, runTask, updateRanges, type BuildTask, type ChunkResult, type DatasetLayout, type EncodedNode, type TaskResult } from './chunk.ts';
-import { joinCells, splitCell, type CellFiles, type DistributeTask } from './distribute.ts';
+import { distributeOutside, growCube, joinCells, splitCell, type CellFiles, type DistributeTask, type OutsideFile } from './distribute.ts';
 import { WorkerPool, workerEntry } from './pool.ts';
 import { defaultKernelUrl } from '@vantage/wasm-kernels';
 import { fileURLToPath } from 'node:url';
@@ -115,10 +115,12 @@ function sameLayout(a: LasHeader, b: LasHeader): boolean {
  */
 export async function ingest(storeDir: string, files: string[], opts: IngestOptions = {}): Promise<IngestResult> {
   if (!files.length) throw new Error('ingest needs at least one input file');
+  // Everything that can be refused without opening anything is refused first.
+  const id = opts.id ?? datasetIdFrom(files[0]);
+  if (!/^[a-z0-9][a-z0-9-]{0,63}$/.test(id)) throw new Error(`Invalid dataset id "${id}": use lowercase letters, digits and '-'`);
   const t0 = performance.now();
   let peakRss = process.memoryUsage().rss;
   const sampleRss = (): void => { peakRss = Math.max(peakRss, process.memoryUsage().rss); };
-  const rssTimer = setInterval(sampleRss, 100);
   const progress = opts.onProgress ?? (() => {});
   const memory = opts.memory ?? DEFAULT_MEMORY;
   const workers = Math.max(1, opts.workers ?? Math.min(os.availableParallelism(), 8));
@@ -126,15 +128,22 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
   const warnings: string[] = [];
   const warn = (m: string): void => { warnings.push(m); opts.onWarning?.(m); };
 
+  // Every resource is made inside the try, so that every error path (a bad header, a store that does not
+  // open) releases what was made: a timer or an open store left behind kept the process alive.
   const readers: PointFileReader[] = [];
-  for (const f of files) readers.push(await openPointFile(f));
-  const store = Store.open(storeDir);
-  const id = opts.id ?? datasetIdFrom(files[0]);
-  if (!/^[a-z0-9][a-z0-9-]{0,63}$/.test(id)) throw new Error(`Invalid dataset id "${id}": use lowercase letters, digits and '-'`);
-  const jobId = store.beginJob(id, files.map((f) => path.resolve(f)));
-  const work = store.makeWorkDir(`ingest-${id}`);
+  let rssTimer: NodeJS.Timeout | undefined;
+  let store: Store | undefined;
+  let jobId: string | undefined;
+  let work: string | undefined;
   let pool: WorkerPool<BuildTask, unknown> | undefined;
+  let nodesFd: number | undefined;
   try {
+    rssTimer = setInterval(sampleRss, 100);
+    rssTimer.unref();
+    for (const f of files) readers.push(await openPointFile(f, { onWarning: warn }));
+    store = Store.open(storeDir);
+    jobId = store.beginJob(id, files.map((f) => path.resolve(f)));
+    work = store.makeWorkDir(`ingest-${id}`);
     const h0 = readers[0].header;
     for (const r of readers.slice(1)) {
       if (!sameLayout(h0, r.header)) {
@@ -142,15 +151,18 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
       }
     }
     const totalPoints = readers.reduce((s, r) => s + r.header.pointCount, 0);
-    const min = [0, 1, 2].map((a) => Math.min(...readers.map((r) => r.header.min[a])));
-    const max = [0, 1, 2].map((a) => Math.max(...readers.map((r) => r.header.max[a])));
     const scale = h0.scale;
     const offset = h0.offset;
-    const imin = [0, 1, 2].map((a) => Math.floor((min[a] - offset[a]) / scale[a]) - 1) as [number, number, number];
-    const imax = [0, 1, 2].map((a) => Math.ceil((max[a] - offset[a]) / scale[a]) + 1);
-    const extent = Math.max(...[0, 1, 2].map((a) => imax[a] - imin[a] + 1));
-    const cubeBits = Math.max(1, Math.ceil(Math.log2(extent)));
-    if (cubeBits > 31) throw new Error(`Dataset extent of ${extent} grid units is too large for 32-bit coordinates; check the header bounds and scale`);
+    // The cube comes from the header bounds; a file whose bounds are unusable (NaN, zeros, min > max) is
+    // read once for its true bounds. Stale bounds are found while distributing, and the cube grows.
+    const planBounds: Bounds3[] = [];
+    for (const r of readers) {
+      if (!r.header.pointCount) continue;
+      if (boundsUsable(r.header)) { planBounds.push({ min: r.header.min, max: r.header.max }); continue; }
+      planBounds.push(await scanBounds(r, progress));
+    }
+    const plan0 = planBounds.length ? unionBounds(planBounds) : { min: [0, 0, 0] as [number, number, number], max: [0, 0, 0] as [number, number, number] };
+    let { cubeMin: imin, cubeBits } = cubeFor(plan0, scale, offset);
 
     // Chunks must fit the budget with every worker busy, and be small enough to keep all workers busy.
     const plan = memoryPlan(memory, workers, h0.recordLength);
@@ -160,59 +172,101 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     }
     const maxChunkPoints = Math.min(plan.chunkPoints, Math.max(1_000_000, Math.ceil(totalPoints / (workers * 3))));
     const maxBuffered = plan.spillBytes;
-    const layout: DatasetLayout = {
+    let layout: DatasetLayout = {
       pointFormat: h0.pointFormat, recordLength: h0.recordLength, dimensions: h0.dimensions,
       scale, offset, cubeMin: imin, cubeBits, gridSize,
       maxLeafPoints: opts.maxLeafPoints ?? 60_000, compressionLevel: opts.compressionLevel ?? 2,
     };
-    // First distribution level: assume a surface (airborne data is ~2D), at most a chunk per cell.
-    // The cube is a power of two and the data fills only part of its footprint.
-    const side = 2 ** cubeBits;
-    const occupancy = Math.min(1, Math.max(1 / 64, ((imax[0] - imin[0]) * (imax[1] - imin[1])) / (side * side)));
-    let level = 0;
-    while (totalPoints / (4 ** level * occupancy) > maxChunkPoints && level < 10) level++;
-    level = Math.min(level, cubeBits);
     if (workers > 1 && totalPoints > maxChunkPoints) pool = new WorkerPool<BuildTask, unknown>(workerEntry('worker'), workers);
     const run = async <T extends BuildTask>(task: T): Promise<TaskResult<T>> => {
       const p = (pool ??= new WorkerPool<BuildTask, unknown>(workerEntry('worker'), workers));
       return p.run(task) as Promise<TaskResult<T>>;
     };
-
-    // Distribution: every file in parts (ranges of records, or of LAZ chunks) that the workers read,
-    // decode and distribute into their own spill files at once; a part's size keeps the progress moving.
     const spillDir = path.join(work, 'spill');
-    const parts: DistributeTask[] = [];
-    const partPoints = pool ? Math.max(1 << 18, Math.ceil(totalPoints / (workers * 4))) : Infinity;
-    for (const r of readers) {
-      const h = r.header;
-      const units = r.lazChunks?.length ?? h.pointCount;
-      const n = Math.max(1, Math.min(units, Math.ceil(h.pointCount / partPoints)));
-      for (let i = 0; i < n; i++) {
-        const range: [number, number] = [Math.floor((units * i) / n), Math.floor((units * (i + 1)) / n)];
-        parts.push({
-          kind: 'distribute', file: h.path, part: r.lazChunks ? { lazChunks: range } : { points: range },
-          level, dir: path.join(spillDir, `part${parts.length}`), maxBuffered: Math.floor(maxBuffered / workers), layout,
-        });
+    for (const r of readers) await r.close();
+
+    /**
+     * Distribution: every file in parts (ranges of records, or of LAZ chunks) that the workers read, decode
+     * and distribute into their own spill files at once; a part's size keeps the progress moving. Records
+     * outside the cube are kept aside with their bounds, as is what each file really spans.
+     */
+    const distributeAll = async (): Promise<{ cells: CellFiles[]; outside: OutsideFile[]; seen: Map<string, Bounds3>; level: number }> => {
+      fs.rmSync(spillDir, { recursive: true, force: true });
+      // First distribution level: assume a surface (airborne data is ~2D), at most a chunk per cell.
+      // The cube is a power of two and the data fills only part of its footprint.
+      const side = 2 ** layout.cubeBits;
+      const [lo, hi] = [0, 1].map((e) => [0, 1, 2].map((a) => Math.round(((e ? plan0.max : plan0.min)[a] - offset[a]) / scale[a])));
+      const occupancy = Math.min(1, Math.max(1 / 64, ((hi[0] - lo[0]) * (hi[1] - lo[1])) / (side * side)));
+      let level = 0;
+      while (totalPoints / (4 ** level * occupancy) > maxChunkPoints && level < 10) level++;
+      level = Math.min(level, layout.cubeBits);
+      const parts: DistributeTask[] = [];
+      const partPoints = pool ? Math.max(1 << 18, Math.ceil(totalPoints / (workers * 4))) : Infinity;
+      for (const r of readers) {
+        const h = r.header;
+        if (!h.pointCount) continue;
+        const units = r.lazChunks?.length ?? h.pointCount;
+        const n = Math.max(1, Math.min(units, Math.ceil(h.pointCount / partPoints)));
+        for (let i = 0; i < n; i++) {
+          const range: [number, number] = [Math.floor((units * i) / n), Math.floor((units * (i + 1)) / n)];
+          parts.push({
+            kind: 'distribute', file: h.path, part: r.lazChunks ? { lazChunks: range } : { points: range },
+            level, dir: path.join(spillDir, `part${parts.length}`), maxBuffered: Math.floor(maxBuffered / workers), layout,
+          });
+        }
       }
-      await r.close();
-    }
-    let done = 0;
-    const distributeOne = async (p: DistributeTask): Promise<CellFiles[]> => {
-      const r = await (pool ? run(p) : runTask(p));
-      done += r.count;
-      progress({ phase: 'distribute', done, total: totalPoints, unit: 'points' });
-      sampleRss();
-      return r.cells;
+      let done = 0;
+      const seen = new Map<string, Bounds3>();
+      const outside: OutsideFile[] = [];
+      const distributeOne = async (p: DistributeTask): Promise<CellFiles[]> => {
+        const r = await (pool ? run(p) : runTask(p));
+        done += r.count;
+        if (r.seen) seen.set(p.file, seen.has(p.file) ? unionBounds([seen.get(p.file)!, r.seen]) : r.seen);
+        if (r.outside) outside.push(r.outside);
+        progress({ phase: 'distribute', done, total: totalPoints, unit: 'points' });
+        sampleRss();
+        return r.cells;
+      };
+      // The pool queues parts (one per worker at a time); without it they run one after the other, each
+      // holding its cell buffers, so the memory stays one part's whatever the number of files.
+      const distributed: CellFiles[][] = [];
+      if (pool) distributed.push(...await Promise.all(parts.map(distributeOne)));
+      else for (const p of parts) distributed.push(await distributeOne(p));
+      if (done !== totalPoints) throw new Error(`Read ${done} points but the headers announce ${totalPoints}`);
+      // parts finish in any order: outside records in part order keep the output the same from run to run
+      outside.sort((a, b) => partIndex(a.path) - partIndex(b.path));
+      return { cells: joinCells(distributed), outside, seen, level };
     };
-    // The pool queues parts (one per worker at a time); without it they run one after the other, each
-    // holding its cell buffers, so the memory stays one part's whatever the number of files.
-    const distributed: CellFiles[][] = [];
-    if (pool) distributed.push(...await Promise.all(parts.map(distributeOne)));
-    else for (const p of parts) distributed.push(await distributeOne(p));
-    if (done !== totalPoints) throw new Error(`Read ${done} points but the headers announce ${totalPoints}`);
+
+    let dist = await distributeAll();
+    for (const r of readers) {
+      const s = dist.seen.get(r.header.path);
+      if (s) for (const w of boundsWarnings(r.header, s)) warn(w);
+    }
+    const outsideCount = dist.outside.reduce((s, o) => s + o.count, 0);
+    if (outsideCount > Math.min(maxChunkPoints, totalPoints / 4)) {
+      // Bounds far off: distribute again in the cube of the true bounds rather than carry that many aside.
+      ({ cubeMin: imin, cubeBits } = cubeFor(unionBounds([...dist.seen.values()]), scale, offset));
+      layout = { ...layout, cubeMin: imin, cubeBits };
+      dist = await distributeAll();
+    }
+    let pending = dist.cells;
+    if (dist.outside.length) {
+      // Stale bounds: the cube grows around the old one, which keeps every cell made so far (re-keyed).
+      const lo = [0, 1, 2].map((a) => Math.min(...dist.outside.map((o) => o.grid[a])));
+      const hi = [0, 1, 2].map((a) => Math.max(...dist.outside.map((o) => o.grid[a + 3])));
+      const grown = growCube(imin, cubeBits, lo, hi)!;
+      checkCubeBits(grown.cubeBits, files);
+      ({ cubeMin: imin, cubeBits } = grown);
+      layout = { ...layout, cubeMin: imin, cubeBits };
+      pending = pending.map((c) => ({ ...c, key: `r${grown.prefix}${c.key.slice(1)}` }));
+      pending.push(...distributeOutside(layout, grown.prefix, dist.outside, path.join(spillDir, 'outside')));
+    }
+    // The dataset's bounds are the points' own.
+    const trueBounds = dist.seen.size ? unionBounds([...dist.seen.values()]) : plan0;
+    const min = trueBounds.min, max = trueBounds.max;
 
     // Split cells too big for one worker.
-    let pending = joinCells(distributed);
     const chunks: CellFiles[] = [];
     while (pending.length) {
       const c = pending.pop()!;
@@ -230,7 +284,7 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     const outDir = path.join(work, 'out');
     fs.mkdirSync(outDir, { recursive: true });
     const nodesPath = path.join(outDir, 'nodes.bin');
-    const fd = fs.openSync(nodesPath, 'w');
+    const fd = (nodesFd = fs.openSync(nodesPath, 'w'));
     let offsetBytes = 0;
     const records: NodeRecord[] = [];
     const writeNode = (n: EncodedNode, childMask = n.childMask, geometricError = n.geometricError): void => {
@@ -266,7 +320,8 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     // Upper levels, deepest first: siblings' remaining root points are subsampled into their parent,
     // eight subtrees at a time, so memory stays bounded however many chunks there are.
     progress({ phase: 'top', done: 0, total: 1, unit: 'chunks' });
-    while (!(roots.length === 1 && roots[0].key === 'r')) {
+    // Without points there are no chunks and nothing to merge: the dataset is its empty root.
+    while (roots.length && !(roots.length === 1 && roots[0].key === 'r')) {
       const deepest = Math.max(...roots.map((r) => r.key.length));
       const groups = new Map<string, ChunkResult[]>();
       const next: ChunkResult[] = [];
@@ -286,14 +341,20 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
       roots = [...next, ...merged.map((m) => ({ ...m, nodes: [] }))];
     }
     const root = roots[0];
-    take(await build({
-      kind: 'merge', key: 'r', inputs: [{ path: root.rootPath, count: root.rootCount }], rootPath: path.join(rootsDir, 'final.bin'),
-      children: [], childMask: root.rootChildMask, layout,
-    }));
+    if (root) {
+      take(await build({
+        kind: 'merge', key: 'r', inputs: [{ path: root.rootPath, count: root.rootCount }], rootPath: path.join(rootsDir, 'final.bin'),
+        children: [], childMask: root.rootChildMask, layout,
+      }));
+    } else {
+      const side = 2 ** cubeBits * scale[0];
+      records.push({ key: 'r', level: 0, numPoints: 0, byteOffset: 0, byteSize: 0, min, max, spacing: side / gridSize, geometricError: 0, childMask: 0 });
+    }
     await pool?.close();
     pool = undefined;
     fs.fsyncSync(fd);
     fs.closeSync(fd);
+    nodesFd = undefined;
     fs.rmSync(spillDir, { recursive: true, force: true });
 
     // Inner nodes may have no points of their own (all taken by their parent); every ancestor row must exist.
@@ -343,14 +404,52 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     sampleRss();
     return { dataset: meta, seconds: (performance.now() - t0) / 1000, peakRss, bytesPerPoint: offsetBytes / Math.max(1, totalPoints), warnings };
   } catch (e) {
-    store.finishJob(jobId, (e as Error).message);
+    if (store && jobId !== undefined) store.finishJob(jobId, (e as Error).message);
     throw e;
   } finally {
     clearInterval(rssTimer);
-    await pool?.close();
+    if (nodesFd !== undefined) fs.closeSync(nodesFd);
+    await pool?.close().catch(() => {});
     for (const r of readers) await r.close().catch(() => {});
-    fs.rmSync(work, { recursive: true, force: true });
-    store.close();
+    if (work) fs.rmSync(work, { recursive: true, force: true });
+    store?.close();
   }
+}
+
+/** Reads a file once for the true bounds of its points (its header's are unusable). */
+async function scanBounds(r: PointFileReader, progress: (p: IngestProgress) => void): Promise<Bounds3> {
+  let done = 0;
+  for await (const b of r.records({ maxPoints: 1 << 18, reuse: true })) {
+    done += b.count;
+    progress({ phase: 'scan', done, total: r.header.pointCount, unit: 'points' });
+  }
+  const seen = r.seenBounds();
+  if (!seen) throw new Error(`${r.header.path}: no points could be read`);
+  return seen;
+}
+
+function unionBounds(bs: Bounds3[]): Bounds3 {
+  const min = [0, 1, 2].map((a) => Math.min(...bs.map((b) => b.min[a]))) as [number, number, number];
+  const max = [0, 1, 2].map((a) => Math.max(...bs.map((b) => b.max[a]))) as [number, number, number];
+  return { min, max };
+}
+
+/** The octree cube (integer grid origin, side 2^bits) around real bounds, a grid step of margin each side. */
+function cubeFor(b: Bounds3, scale: number[], offset: number[]): { cubeMin: [number, number, number]; cubeBits: number } {
+  const imin = [0, 1, 2].map((a) => Math.floor((b.min[a] - offset[a]) / scale[a]) - 1) as [number, number, number];
+  const imax = [0, 1, 2].map((a) => Math.ceil((b.max[a] - offset[a]) / scale[a]) + 1);
+  const extent = Math.max(...[0, 1, 2].map((a) => imax[a] - imin[a] + 1));
+  const cubeBits = Math.max(1, Math.ceil(Math.log2(extent)));
+  if (cubeBits > 31) throw new Error(`Dataset extent of ${extent} grid units is too large for 32-bit coordinates; check the header bounds and scale`);
+  return { cubeMin: imin, cubeBits };
+}
+
+function checkCubeBits(bits: number, files: string[]): void {
+  if (bits > 31) throw new Error(`${files.join(', ')}: the points span more than 2^31 grid units, too much for 32-bit coordinates (corrupt coordinates?)`);
+}
+
+/** A distribution part's number, from its spill folder (…/part12/outside.bin). */
+function partIndex(p: string): number {
+  return Number(/part(\d+)/.exec(p)?.[1] ?? 0);
 }
 
