@@ -355,7 +355,7 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
       },
     }),
     route({
-      method: 'get', path: '/api/workspaces/:id/events', summary: 'Server-sent events of every change in the workspace (resume with Last-Event-ID)', tags: ['elements'], auth: 'public',
+      method: 'get', path: '/api/workspaces/:id/events', summary: 'Server-sent events of every change in the workspace (resume with Last-Event-ID); the last event is access.ended when the credentials end', tags: ['elements'], auth: 'public',
       params: WsParams, query: z.object({ since: z.coerce.number().int().min(0).optional() }).strict(),
       responses: { 200: { description: 'text/event-stream of change events' } },
       handler({ req, res, principal, params, query }) {
@@ -387,7 +387,7 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
       },
     }),
     route({
-      method: 'delete', path: '/api/workspaces/:id/links/:link', summary: 'Revoke a share link (owner)', tags: ['sharing'], auth: 'user',
+      method: 'delete', path: '/api/workspaces/:id/links/:link', summary: 'Revoke a share link (owner); members who joined through it lose the membership', tags: ['sharing'], auth: 'user',
       params: z.object({ id: Id, link: Id }).strict(), responses: { 200: { description: 'revoked', schema: Ok } },
       handler({ principal, params }) {
         ws.revokeLink(principal, params.id, params.link);
