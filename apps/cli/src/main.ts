@@ -68,6 +68,9 @@ async function info(file: string, o: { json?: boolean; counts?: boolean }): Prom
     bar.stop();
   }
   await reader.close();
+  // After a whole pass the reader knows the points' true bounds and what lied in the header (stale bounds, counts).
+  const seen = o.counts !== false ? reader.seenBounds() : undefined;
+  const warnings = reader.warnings;
   const classCounts = Object.fromEntries([...classes].sort((a, b) => a[0] - b[0]));
   const data = {
     file: path.resolve(file), version: `${h.versionMajor}.${h.versionMinor}`, pointFormat: h.pointFormat,
@@ -79,6 +82,9 @@ async function info(file: string, o: { json?: boolean; counts?: boolean }): Prom
     vlrs: h.vlrs.map((v) => ({ userId: v.userId, recordId: v.recordId, description: v.description, bytes: v.data.length })),
     evlrs: h.evlrs.map((v) => ({ userId: v.userId, recordId: v.recordId, description: v.description, bytes: v.data.length })),
     ...(o.counts !== false ? { classCounts, returnCounts: Object.fromEntries([...returns].sort((a, b) => a[0] - b[0])) } : {}),
+    ...(h.headerPointCount !== h.pointCount ? { headerPointCount: h.headerPointCount } : {}),
+    ...(seen ? { bounds: seen } : {}),
+    ...(warnings.length ? { warnings } : {}),
   };
   out(!!o.json, data, () => {
     const dec = h.scale.map((sc) => Math.max(0, Math.min(12, Math.ceil(-Math.log10(sc) - 1e-9))));
@@ -87,15 +93,17 @@ async function info(file: string, o: { json?: boolean; counts?: boolean }): Prom
       `${data.file}`,
       `  LAS ${data.version}, point format ${h.pointFormat} (${h.recordLength} bytes)${h.compressed ? ', LAZ' : ''}${h.copc ? ' (COPC)' : ''}`,
       `  points       ${fmt(h.pointCount)}`,
-      `  bounds       x ${b(0, h.min[0])} … ${b(0, h.max[0])}`,
-      `               y ${b(1, h.min[1])} … ${b(1, h.max[1])}`,
-      `               z ${b(2, h.min[2])} … ${b(2, h.max[2])}`,
+      // the points' own bounds when they were read, else the header's
+      `  bounds       x ${b(0, (seen ?? h).min[0])} … ${b(0, (seen ?? h).max[0])}${seen ? '   (of the points)' : ''}`,
+      `               y ${b(1, (seen ?? h).min[1])} … ${b(1, (seen ?? h).max[1])}`,
+      `               z ${b(2, (seen ?? h).min[2])} … ${b(2, (seen ?? h).max[2])}`,
       `  scale        ${h.scale.join(' ')}   offset ${h.offset.join(' ')}`,
       `  CRS          ${crsLine(h)}`,
       `  software     ${h.generatingSoftware || '-'} / ${h.systemIdentifier || '-'}`,
       `  dimensions   ${h.dimensions.map((d) => d.name + (d.extra ? '*' : '')).join(', ')}`,
     ];
     if (h.vlrs.length || h.evlrs.length) lines.push(`  VLRs         ${[...h.vlrs, ...h.evlrs].map((v) => `${v.userId}/${v.recordId}`).join(', ')}`);
+    for (const w of warnings) lines.push(`  warning      ${w}`);
     if (o.counts !== false) {
       lines.push('  classes');
       for (const [c, n] of Object.entries(classCounts)) lines.push(`    ${String(c).padStart(3)}  ${fmt(n).padStart(14)}  ${CLASS_NAMES[Number(c)] ?? ''}`);
