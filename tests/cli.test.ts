@@ -350,21 +350,33 @@ describe('vantage CLI lifecycle: errors, signals, stores', () => {
     }
   });
 
+  // One store with a user for both server tests.
+  let termStore: { store: string; token: string } | undefined;
+  const storeWithUser = (): { store: string; token: string } => {
+    if (termStore) return termStore;
+    const store = path.join(tmp, 'term-store');
+    json('ingest', sharedData('pdal/mvk-thin.las'), '--into', store, '--public');
+    const add = spawnSync(process.execPath, [cli, 'user', 'add', 'ana', '--store', store, '--password-stdin'], { input: 'correct horse battery\n', encoding: 'utf8' });
+    expect(add.status, add.stderr).toBe(0);
+    return (termStore = { store, token: json('token', 'create', 'ana', '--store', store).token as string });
+  };
   for (const workers of [1, 2]) {
     it(`serve --workers ${workers}: SIGTERM drains the in-flight request, ends change streams and exits 0 within seconds`, async () => {
-      const store = path.join(tmp, `term-store-${workers}`);
-      json('ingest', sharedData('pdal/mvk-thin.las'), '--into', store, '--public');
-      const add = spawnSync(process.execPath, [cli, 'user', 'add', 'ana', '--store', store, '--password-stdin'], { input: 'correct horse battery\n', encoding: 'utf8' });
-      expect(add.status, add.stderr).toBe(0);
-      const token = json('token', 'create', 'ana', '--store', store).token as string;
+      const { store, token } = storeWithUser();
       const auth = { authorization: `Bearer ${token}`, 'content-type': 'application/json' };
       const { child, url } = await serve('--store', store, '--workers', String(workers));
       try {
         const ws = await (await fetch(`${url}/api/workspaces`, { method: 'POST', headers: auth, body: JSON.stringify({ name: 'before' }) })).json() as { id: string };
         const events = await fetch(`${url}/api/workspaces/${ws.id}/events`, { headers: auth });
         expect(events.status).toBe(200);
-        let streamEnded = -1;
-        const streamDone = (async () => { const r = events.body!.getReader(); try { while (!(await r.read()).done); } catch { /* reset */ } streamEnded = Date.now(); })();
+        let streamEnded = -1, streamText = '';
+        const streamDone = (async () => {
+          const r = events.body!.getReader();
+          try {
+            for (let c = await r.read(); !c.done; c = await r.read()) streamText += Buffer.from(c.value).toString();
+          } catch { /* reset */ }
+          streamEnded = Date.now();
+        })();
         // An in-flight request: half of its body is sent before the signal, the rest after.
         const body = JSON.stringify({ name: 'in flight' });
         const req = http.request(`${url}/api/workspaces`, { method: 'POST', headers: { ...auth, 'content-length': Buffer.byteLength(body) } });
@@ -383,6 +395,7 @@ describe('vantage CLI lifecycle: errors, signals, stores', () => {
         expect(a.status, a.text).toBe(201);
         await streamDone;
         expect(streamEnded - t0).toBeLessThan(3000);
+        expect(streamText).toMatch(/event: access\.ended\ndata: .*"server_stopping"/); // the client learns why
         const e = await exit;
         expect(e).toMatchObject({ code: 0, signal: null });
         expect(e.ms).toBeLessThan(6000);

@@ -49,7 +49,7 @@ export function describeError(e: unknown): string {
   const lines = msg.split('\n').map((l) => l.trim()).filter((l) => l && !/^at /.test(l));
   let line = lines.join('; ') || 'unknown error';
   if (line.length > MAX_LINE) line = `${line.slice(0, MAX_LINE)}…`;
-  const internal = e instanceof TypeError || e instanceof RangeError || e instanceof ReferenceError || e instanceof SyntaxError;
+  const internal = e instanceof TypeError || e instanceof RangeError || e instanceof ReferenceError;
   if (internal && !DEBUG) line += ' (an internal error: VANTAGE_DEBUG=1 shows where)';
   return line;
 }

@@ -284,12 +284,13 @@ export function createServer(opts: ServerOptions): VantageServer {
             port: addr.port,
             close: (o = {}) => (stopping ??= new Promise<void>((done) => {
               draining = true;
+              // Change streams never end by themselves: end them now, telling the clients why (they reconnect
+              // later or elsewhere); any other event stream just ends. A write after the end is ignored.
+              access.streams.closeAll('server_stopping');
               for (const res of inflight) {
                 if (String(res.getHeader('content-type') ?? '').startsWith('text/event-stream')) {
-                  // A change stream never ends by itself: end it now (the client reconnects elsewhere). A change
-                  // published before its request's 'close' event would write after the end: ignore that.
                   res.on('error', () => {});
-                  res.end();
+                  if (!res.writableEnded) res.end();
                 } else if (!res.headersSent) {
                   res.setHeader('Connection', 'close');
                 }
