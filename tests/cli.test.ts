@@ -326,6 +326,8 @@ describe('vantage CLI lifecycle: errors, signals, stores', () => {
       [['serve', '--store', notAFolder], 'plain-file'],
       [['access', 'nosuch', '--store', store], 'nosuch'],
       [['token', 'create', 'nobody', '--store', store], 'nobody'],
+      [['token', 'create', 'nobody', '--store', path.join(tmp, 'no-users-1')], 'nobody'],
+      [['ingest', sharedData('pdal/mvk-thin.las'), '--into', path.join(tmp, 'no-users-2'), '--owner', 'nobody'], 'nobody'],
       [['user', 'add', 'ana', '--store', notAFolder], 'plain-file'],
       [['generate', '--points', '10', '--out', path.join(tmp, 'scene.txt')], 'scene.txt'],
     ];
@@ -348,6 +350,8 @@ describe('vantage CLI lifecycle: errors, signals, stores', () => {
       expect(r.stderr, `vantage ${args.join(' ')}`).toMatch(/^vantage: /);
       expectOneLineError(r, names);
     }
+    // A failed lookup leaves nothing behind (no access database in a folder that had none).
+    for (const d of ['no-users-1', 'no-users-2']) expect(fs.existsSync(path.join(tmp, d, 'access.sqlite')), d).toBe(false);
   });
 
   // One store with a user for both server tests.

@@ -4,15 +4,21 @@ import path from 'node:path';
 import { DatasetRights, Users, openAccessDb, type AccessDb, type GrantLevel } from '@vantage/access/store';
 import { Store } from '@vantage/store';
 
-/** The store's access database (created with the folder when missing: users may come before the first ingest). */
-function openDb(storeDir: string): AccessDb {
+/**
+ * The store's access database. `create`: made with the folder when missing (users may come before the first
+ * ingest); otherwise a store without one has no users, and a lookup must not leave a database behind.
+ */
+function openDb(storeDir: string, create = true): AccessDb | null {
   if (fs.existsSync(storeDir) && !fs.statSync(storeDir).isDirectory()) throw new Error(`${storeDir} is not a folder`);
-  return openAccessDb(path.join(storeDir, 'access.sqlite'));
+  const file = path.join(storeDir, 'access.sqlite');
+  if (!create && !fs.existsSync(file)) return null;
+  return openAccessDb(file);
 }
 
 /** Fails (before any work) when --owner names no user of the store. */
 export function checkUser(storeDir: string, who: string): void {
-  const db = openDb(storeDir);
+  const db = openDb(storeDir, false);
+  if (!db) throw new Error(`no user "${who}" (${storeDir} has no users yet)`);
   try {
     userId(new Users(db), who);
   } finally {
@@ -31,7 +37,7 @@ async function readPassword(o: { passwordStdin?: boolean }): Promise<string> {
 const print = (json: boolean | undefined, value: unknown, text: () => string) => process.stdout.write(`${json ? JSON.stringify(value, null, 2) : text()}\n`);
 
 export async function userAdd(username: string, o: { store: string; admin?: boolean; displayName?: string; passwordStdin?: boolean; json?: boolean }): Promise<void> {
-  const db = openDb(o.store);
+  const db = openDb(o.store)!;
   try {
     const password = await readPassword(o);
     const u = await new Users(db).create({ username, password, displayName: o.displayName, role: o.admin ? 'admin' : 'user' }).catch((e: Error) => { throw new Error(e.message); });
@@ -42,17 +48,18 @@ export async function userAdd(username: string, o: { store: string; admin?: bool
 }
 
 export function userList(o: { store: string; json?: boolean }): void {
-  const db = openDb(o.store);
+  const db = openDb(o.store, false);
   try {
-    const list = new Users(db).list();
+    const list = db ? new Users(db).list() : [];
     print(o.json, { users: list }, () => (list.length ? list.map((u) => `${u.username.padEnd(24)} ${u.role.padEnd(6)} ${u.id}`).join('\n') : 'no users'));
   } finally {
-    db.close();
+    db?.close();
   }
 }
 
 export function tokenCreate(username: string, o: { store: string; name?: string; days?: number; json?: boolean }): void {
-  const db = openDb(o.store);
+  const db = openDb(o.store, false);
+  if (!db) throw new Error(`no user "${username}" (${o.store} has no users yet)`);
   try {
     const users = new Users(db);
     const u = users.byName(username);
@@ -77,7 +84,7 @@ export function accessCmd(datasetId: string, o: { store: string; public?: boolea
   const known = store.hasDataset(datasetId);
   store.close();
   if (!known) throw new Error(`no dataset "${datasetId}" in ${o.store}`);
-  const db = openDb(o.store);
+  const db = openDb(o.store)!;
   try {
     const users = new Users(db), rights = new DatasetRights(db);
     applyAccess(users, rights, datasetId, o);
@@ -105,7 +112,7 @@ export function applyAccess(users: Users, rights: DatasetRights, datasetId: stri
 /** After an ingest: --public / --owner for the new datasets. */
 export function setIngestAccess(storeDir: string, ids: string[], o: { public?: boolean; owner?: string }): void {
   if (!o.public && !o.owner) return;
-  const db = openDb(storeDir);
+  const db = openDb(storeDir)!;
   try {
     const users = new Users(db), rights = new DatasetRights(db);
     for (const id of ids) applyAccess(users, rights, id, { public: o.public, owner: o.owner });
