@@ -58,15 +58,17 @@ function source(nodes: HierarchyNode[], pageDepth = 8, fail: (key: string) => bo
 /** Answers loads when `flush` is called: a node's points, or an error for the keys `failNode` names. */
 class FakeLoader implements PayloadLoader {
   private waiting: (() => void)[] = [];
+  private nodes = 0;
   failNode: (key: string) => boolean = () => false;
   failLayer: (key: string) => boolean = () => false;
   constructor(readonly capacity = 4) {}
-  get hasRoom(): boolean { return this.waiting.length < this.capacity; }
+  get hasRoom(): boolean { return this.nodes < this.capacity; }
   loadNode(req: NodeRequest): Promise<NodeResult> {
     const key = req.url.slice('node:'.length);
-    return this.later(() => this.failNode(key)
+    this.nodes++;
+    return this.later(() => { this.nodes--; return this.failNode(key)
       ? { count: 0, positions: new Float32Array(0), rgb: new Uint8Array(0), attrs: {}, bytes: 0, error: `HTTP 503 for ${req.url}` }
-      : { count: POINTS, positions: new Float32Array(POINTS * 3), rgb: new Uint8Array(POINTS * 3), attrs: { intensity: new Uint16Array(POINTS).fill(7) }, bytes: 1000 });
+      : { count: POINTS, positions: new Float32Array(POINTS * 3), rgb: new Uint8Array(POINTS * 3), attrs: { intensity: new Uint16Array(POINTS).fill(7) }, bytes: 1000 }; });
   }
   loadLayer(req: LayerRequest): Promise<LayerResult> {
     const key = req.url.slice(req.url.indexOf('/') + 1);
@@ -270,12 +272,15 @@ describe('viewer core: retries', () => {
   });
 
   it('layer columns come through the loader once per node; failures are retried, then drawn as no data', async () => {
-    const loader = new FakeLoader();
+    const loader = new FakeLoader(1);
     loader.failLayer = (k) => k === 'r';
     const { cloud, clock, run } = await open({ nodes: octree(1), loader });
     const eye: Vec3 = [-40, -20, -30], b = { pointBudget: 3 * POINTS, memoryBytes: 1e9, maxSSE: 1 };
     await run(eye, b);
     cloud.setValue('sor.outlier');
+    // All three at once, and node loads still have their room: layers do not hold back refinement.
+    expect(cloud.layerRequested).toEqual(['sor/r', 'sor/r0', 'sor/r2']);
+    expect(loader.hasRoom).toBe(true);
     await run(eye, b);
     for (const wait of [1000, 2000, 4000, 8000]) { clock.advance(wait); await run(eye, b); }
     expect(clock.delays).toEqual([1000, 2000, 4000]);

@@ -1,8 +1,8 @@
 /**
  * The load queue: keeps the loader (the worker pool) busy with what the traversal wants, in its priority
- * order and within the memory budget, and with the layer columns drawn nodes need; retries what fails.
- * Layer columns of nodes drawn this frame go first (they are on screen, and small next to the points),
- * then nodes, then the other layer columns.
+ * order and within the memory budget, and fetches the layer columns loaded nodes need (those drawn this
+ * frame first); retries what fails. Node loads take the loader's room; layer payloads (small, and cheap to
+ * decode) have an allowance of their own, so that colouring by a layer does not hold back refinement.
  */
 import type { LayerInfo } from '../api.ts';
 import type { LayerColumn } from '@vantage/codec';
@@ -13,6 +13,8 @@ import type { Budgets } from './traversal.ts';
 
 /** A node's estimated memory per point while it is not loaded yet (positions, colour, attributes, GPU copies). */
 const BYTES_PER_POINT_ESTIMATE = 40;
+/** Layer payload requests in flight at most. */
+const LAYER_FETCHES = 6;
 
 /** What the queue needs of its cloud. */
 export interface LoadHost<C> {
@@ -49,7 +51,7 @@ export class LoadQueue<C> {
   plan(wanted: OctreeNode<C>[], b: Budgets): void {
     this.wanted = wanted;
     this.budgets = b;
-    this.pump();
+    this.dispatchNodes();
   }
 
   get wantedCount(): number { return this.wanted.filter((n) => n.state === NodeState.None).length; }
@@ -62,7 +64,7 @@ export class LoadQueue<C> {
     if (this.layerPending.has(id)) return;
     this.layerPending.add(id);
     this.layerQueue.push({ node, layer });
-    this.pump();
+    this.pumpLayers();
   }
 
   /** Forgets the queued layer requests (the coloured attribute changed); those in flight still land. */
@@ -71,13 +73,7 @@ export class LoadQueue<C> {
     this.layerQueue = [];
   }
 
-  /** Fills the loader's free room. */
-  pump(): void {
-    this.pumpLayers(true);
-    this.dispatchNodes();
-    this.pumpLayers(false);
-  }
-
+  /** Sends the wanted nodes while the loader has room and the memory budget allows. */
   private dispatchNodes(): void {
     const b = this.budgets;
     if (!b) return;
@@ -99,16 +95,15 @@ export class LoadQueue<C> {
       this.retries.retry(++n.failures, () => { if (n.state === NodeState.Failed) n.state = NodeState.None; });
     } else this.host.nodeLoaded(n, r);
     // keep the workers busy without waiting for the next traversal (frames can be slow)
-    this.pump();
+    this.dispatchNodes();
     this.host.onChange();
   }
 
-  /** Sends queued layer requests while the loader has room: with `drawnOnly`, only those of drawn nodes. */
-  private pumpLayers(drawnOnly: boolean): void {
-    while (this.loader.hasRoom && this.layerQueue.length) {
+  /** Sends queued layer requests within the allowance, those of nodes drawn this frame first. */
+  private pumpLayers(): void {
+    while (this.layerInFlight < LAYER_FETCHES && this.layerQueue.length) {
       const frame = this.host.frame();
-      let i = this.layerQueue.findIndex((q) => q.node.lastVisible === frame);
-      if (i < 0) { if (drawnOnly) return; i = 0; }
+      const i = Math.max(0, this.layerQueue.findIndex((q) => q.node.lastVisible === frame));
       const { node, layer } = this.layerQueue.splice(i, 1)[0];
       const id = `${layer.name}/${node.key}`;
       if (!node.data) { this.layerPending.delete(id); continue; } // evicted while queued
@@ -132,7 +127,7 @@ export class LoadQueue<C> {
       this.layerPending.delete(id);
       this.host.layerLoaded(node, layer, r.columns, r.bytes);
     }
-    this.pump();
+    this.pumpLayers();
     this.host.onChange();
   }
 }

@@ -1,6 +1,6 @@
 /**
- * A small pool of loader workers (core/worker.ts) for node and layer payloads alike; requests beyond the
- * pool's capacity wait in the core's load queue (core/loader.ts).
+ * A small pool of loader workers (core/worker.ts) for node and layer payloads alike; node loads beyond the
+ * pool's capacity wait in the core's load queue (core/loader.ts), which also bounds the layer loads.
  */
 import type { LayerRequest, LayerResult, NodeRequest, NodeResult, PayloadLoader, WorkerRequest, WorkerResult } from './protocol.ts';
 
@@ -8,6 +8,7 @@ export class WorkerPool implements PayloadLoader {
   private workers: { w: Worker; busy: number }[] = [];
   private pending = new Map<number, (r: WorkerResult) => void>();
   private nextId = 1;
+  private nodesInFlight = 0;
   readonly perWorker = 2;
 
   constructor(size: number) {
@@ -25,10 +26,15 @@ export class WorkerPool implements PayloadLoader {
   }
 
   get capacity(): number { return this.workers.length * this.perWorker; }
-  get inFlight(): number { return this.pending.size; }
-  get hasRoom(): boolean { return this.inFlight < this.capacity; }
+  /** Node loads in flight (what the stats overlay shows as loading). */
+  get inFlight(): number { return this.nodesInFlight; }
+  get hasRoom(): boolean { return this.nodesInFlight < this.capacity; }
 
-  loadNode(req: NodeRequest): Promise<NodeResult> { return this.send({ ...req, kind: 'node' }) as Promise<NodeResult>; }
+  async loadNode(req: NodeRequest): Promise<NodeResult> {
+    this.nodesInFlight++;
+    try { return (await this.send({ ...req, kind: 'node' })) as NodeResult; } finally { this.nodesInFlight--; }
+  }
+
   loadLayer(req: LayerRequest): Promise<LayerResult> { return this.send({ ...req, kind: 'layer' }) as Promise<LayerResult>; }
 
   private send(req: ({ kind: 'node' } & NodeRequest) | ({ kind: 'layer' } & LayerRequest)): Promise<WorkerResult> {

@@ -38,8 +38,9 @@ export interface LayerResult {
   error?: string;
 }
 
-/** What the core needs of a loader: room for more requests, and the two loads. core/pool.ts is the browser's. */
+/** What the core needs of a loader: room for more node loads, and the two loads. core/pool.ts is the browser's. */
 export interface PayloadLoader {
+  /** Another node load would not wait (layer loads are bounded by the load queue). */
   readonly hasRoom: boolean;
   loadNode(req: NodeRequest): Promise<NodeResult>;
   loadLayer(req: LayerRequest): Promise<LayerResult>;
