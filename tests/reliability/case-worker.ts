@@ -26,6 +26,8 @@ export interface CaseReply {
   ms: number;
   /** This worker's isolate after the case: heap + external (incl. WASM memory), bytes. */
   memory: number;
+  /** How much that grew during the case (bytes; negative when it shrank). */
+  grew: number;
 }
 
 const dir: string = workerData.dir;
@@ -114,7 +116,7 @@ async function validateCli(text: string, settings: string[]): Promise<Verdict> {
   }
 }
 
-async function run(req: CaseRequest): Promise<Omit<CaseReply, 'id' | 'ms' | 'memory'>> {
+async function run(req: CaseRequest): Promise<Omit<CaseReply, 'id' | 'ms' | 'memory' | 'grew'>> {
   if (req.kind === 'plan') {
     const api = plan(req.plan, req.settings);
     const cli = await validateCli(req.plan, req.settings);
@@ -135,8 +137,10 @@ async function run(req: CaseRequest): Promise<Omit<CaseReply, 'id' | 'ms' | 'mem
 
 parentPort!.on('message', async (req: CaseRequest) => {
   const t0 = performance.now();
+  const m0 = process.memoryUsage();
   const r = await run(req);
   const m = process.memoryUsage();
-  parentPort!.postMessage({ id: req.id, ...r, ms: performance.now() - t0, memory: m.heapUsed + m.external } satisfies CaseReply);
+  const memory = m.heapUsed + m.external;
+  parentPort!.postMessage({ id: req.id, ...r, ms: performance.now() - t0, memory, grew: memory - m0.heapUsed - m0.external } satisfies CaseReply);
 });
 parentPort!.postMessage({ ready: true });

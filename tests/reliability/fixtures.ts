@@ -23,7 +23,10 @@ export type StoredFixture = Fixture & { name: string; found: { date: string; ver
 
 /** A failure's signature: its class and message with numbers and paths blanked, so one defect is saved once. */
 export function signature(kind: string, v: Verdict): string {
-  const d = v.detail.replace(/\/[^\s:'"]+/g, 'PATH').replace(/-?\d+(\.\d+)?(e[+-]?\d+)?/gi, 'N').slice(0, 160);
+  // The class of the failure, not its instance: what the user was shown (after "vantage:"), quoted values,
+  // paths and numbers are left out, and at most three ": "-separated levels kept.
+  const d = v.detail.split(/ ?vantage: /)[0]!.replace(/'[^']*'|"[^"]*"/g, 'Q').replace(/\/[^\s:'"]+/g, 'PATH')
+    .replace(/-?\d+(\.\d+)?(e[+-]?\d+)?/gi, 'N').split(': ').slice(0, 3).join(': ').slice(0, 160);
   return `${kind}:${v.outcome}:${d}`;
 }
 

@@ -22,10 +22,16 @@ export class Tally {
   slow = 0;
   /** signature → first example. */
   readonly failures = new Map<string, { count: number; what: string; verdict: Verdict; fixture?: string }>();
-  add(r: CaseResult): void {
+  /** The slowest cases and those during which a worker's memory grew most (what, ms, bytes). */
+  readonly slowest: { what: string; ms: number }[] = [];
+  readonly hungriest: { what: string; memory: number }[] = [];
+  add(r: CaseResult, what = ''): void {
     this.counts[r.verdict.outcome]++;
     this.times.push(r.ms);
     if (r.slow) this.slow++;
+    const keep = <T>(a: T[], x: T, by: (t: T) => number) => { a.push(x); a.sort((p, q) => by(q) - by(p)); a.length = Math.min(a.length, 3); };
+    if (what && (this.slowest.length < 3 || r.ms > this.slowest[2]!.ms)) keep(this.slowest, { what, ms: r.ms }, (t) => t.ms);
+    if (what && r.grew !== undefined && (this.hungriest.length < 3 || r.grew > this.hungriest[2]!.memory)) keep(this.hungriest, { what, memory: r.grew }, (t) => t.memory);
   }
   get total(): number { return this.times.length; }
   get failed(): number { return this.counts.crash + this.counts.hang; }
@@ -106,12 +112,14 @@ async function drive(n: number, inflight: number, one: (i: number) => Promise<vo
   }));
 }
 
-export async function runFileCampaign(pool: CasePool, seeds: Prepared[], o: CampaignOptions): Promise<Tally> {
+export async function runFileCampaign(pool: CasePool, seeds: Prepared[], o: CampaignOptions & { from?: number; dump?: string }): Promise<Tally> {
   const t = new Tally();
-  await drive(o.cases, 6, async (i) => {
+  await drive(o.cases, 6, async (j) => {
+    const i = j + (o.from ?? 0);
     const c = fileCase(seeds, o.seed, i);
+    if (o.dump) fs.writeFileSync(path.join(o.dump, `case-${i}${c.p.seed.ext}`), applyEdits(c.p.seed.bytes, c.edits));
     const r = await pool.run({ kind: 'file', ext: c.p.seed.ext, bytes: applyEdits(c.p.seed.bytes, c.edits) });
-    t.add(r);
+    t.add(r, `${c.p.seed.name}: ${c.what} (case ${i})`);
     if (r.verdict.outcome !== 'crash' && r.verdict.outcome !== 'hang') return;
     const sig = signature('file', r.verdict);
     const f = t.failures.get(sig);
@@ -136,7 +144,7 @@ export async function runPlanCampaign(pool: CasePool, o: CampaignOptions): Promi
     const settings = r0() < 0.2 ? [pickSetting(r0)] : [];
     const plan = m.text;
     const r = await pool.run({ kind: 'plan', plan, settings });
-    t.add(r);
+    t.add(r, `${m.what} (case ${i})`);
     if (r.verdict.outcome !== 'crash' && r.verdict.outcome !== 'hang') return;
     const sig = signature('plan', r.verdict);
     const f = t.failures.get(sig);

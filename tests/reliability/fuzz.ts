@@ -17,7 +17,7 @@ import { CasePool } from './pool.ts';
 
 const o = parseArgs(process.argv.slice(2), {
   cases: 100_000, seed: 1, plans: 20_000, api: 3_000, workers: 2, timeout: 5_000, 'max-rss-mb': 2_048,
-  real: true, save: true, fixtures: true, json: '',
+  real: true, save: true, fixtures: true, json: '', from: 0, dump: '',
 });
 
 const log = (s: string) => process.stderr.write(`${s}\n`);
@@ -34,7 +34,7 @@ const progress = (name: string, total: number) => (d: number) =>
   log(`  ${name} ${d}/${total} (${((performance.now() - t0) / 1000).toFixed(0)} s, RSS ${mib(process.memoryUsage.rss())})`);
 
 try {
-  if ((o.cases as number) > 0) parts.push(['files', await runFileCampaign(pool, seeds, { cases: o.cases as number, seed: o.seed as number, save: o.save as boolean, onProgress: progress('files', o.cases as number) })]);
+  if ((o.cases as number) > 0) parts.push(['files', await runFileCampaign(pool, seeds, { cases: o.cases as number, seed: o.seed as number, from: o.from as number, dump: o.dump as string, save: o.save as boolean, onProgress: progress('files', o.cases as number) })]);
   if ((o.plans as number) > 0) parts.push(['plans', await runPlanCampaign(pool, { cases: o.plans as number, seed: o.seed as number, save: o.save as boolean, onProgress: progress('plans', o.plans as number) })]);
   if ((o.api as number) > 0) parts.push(['api', await runApiCampaign({ cases: o.api as number, seed: o.seed as number, save: o.save as boolean, onProgress: progress('api', o.api as number) })]);
 } finally {
@@ -56,13 +56,17 @@ process.stdout.write(`peak RSS ${mib(pool.peakRss)} (campaign process with its $
 for (const [name, t] of parts) {
   for (const [sig, f] of t.failures) process.stdout.write(`FAIL ${name} ×${f.count}: ${f.verdict.outcome}: ${f.verdict.detail}\n    input: ${f.what}${f.fixture ? `\n    fixture: tests/fixtures/fuzz/${f.fixture}.json` : ''}\n    [${sig.slice(0, 80)}]\n`);
 }
+for (const [name, t] of parts) {
+  for (const x of t.slowest) process.stdout.write(`slowest ${name}: ${x.ms.toFixed(0)} ms: ${x.what}\n`);
+  for (const x of t.hungriest) process.stdout.write(`memory grew ${name}: ${mib(x.memory)} during: ${x.what}\n`);
+}
 for (const r of replayBad) process.stdout.write(`FAIL fixture ${r.fixture.name}: ${r.verdict.outcome}: ${r.verdict.detail}\n`);
 
 if (o.json) {
   fs.mkdirSync(path.dirname(path.resolve(o.json as string)), { recursive: true });
   fs.writeFileSync(o.json as string, `${JSON.stringify({
     started, seconds, options: o, cpus: os.cpus().length, load: os.loadavg(), peakRss: pool.peakRss, peakWorkerMemory: pool.peakWorkerMemory,
-    parts: Object.fromEntries(parts.map(([n, t]) => [n, { counts: t.counts, slow: t.slow, p50: t.quantile(0.5), p99: t.quantile(0.99), max: t.quantile(1), failures: [...t.failures.values()] }])),
+    parts: Object.fromEntries(parts.map(([n, t]) => [n, { counts: t.counts, slow: t.slow, p50: t.quantile(0.5), p99: t.quantile(0.99), max: t.quantile(1), failures: [...t.failures.values()], slowest: t.slowest, hungriest: t.hungriest }])),
     fixtures: replay.map((r) => ({ name: r.fixture.name, verdict: r.verdict })),
   }, null, 2)}\n`);
 }

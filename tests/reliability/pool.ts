@@ -2,7 +2,8 @@
  * The worker threads of the fuzz campaign: a fixed number of case workers, each running one case at a time
  * under a timeout. A case over its time is given a second chance in a fresh worker with a longer timeout (a
  * busy machine must not be reported as a hang); over that too, it is a hang. A worker that dies during a
- * case (uncaught exception, out of memory, process.exit) makes that case a crash; it is replaced.
+ * case (uncaught exception, out of memory, process.exit) makes that case a crash; it is replaced. A case that
+ * takes longer than the timeout in the fresh worker too is a hang (its time is measured up to the longer one).
  */
 import fs from 'node:fs';
 import os from 'node:os';
@@ -21,7 +22,13 @@ export interface PoolOptions {
   maxOldMb?: number;
 }
 
-export interface CaseResult { verdict: Verdict; parts: Record<string, Verdict>; ms: number; slow: boolean }
+export interface CaseResult {
+  verdict: Verdict; parts: Record<string, Verdict>; ms: number; slow: boolean;
+  /** The worker's heap + external after the case (bytes), when it answered. */
+  memory?: number;
+  /** How much that grew during the case. */
+  grew?: number;
+}
 
 type Req = CaseRequest extends infer R ? (R extends { id: number } ? Omit<R, 'id'> : never) : never;
 
@@ -75,7 +82,11 @@ export class CasePool {
       clearTimeout(job.timer);
       slot.job = undefined;
       this.peakWorkerMemory = Math.max(this.peakWorkerMemory, m.memory);
-      job.resolve({ verdict: m.verdict, parts: m.parts, ms: m.ms, slow: job.retry });
+      // Over the timeout a second time, alone in a fresh worker: slow for real, a hang by this campaign's rule.
+      const verdict = job.retry && m.ms > this.timeoutMs
+        ? { outcome: 'hang' as const, detail: `took ${m.ms.toFixed(0)} ms in a fresh worker (timeout ${this.timeoutMs} ms; first try timed out); it would have said: ${m.verdict.outcome} ${m.verdict.detail}`.slice(0, 400) }
+        : m.verdict;
+      job.resolve({ verdict, parts: m.parts, ms: m.ms, slow: job.retry, memory: m.memory, grew: m.grew });
       this.pump();
     });
     const died = (why: string) => {
