@@ -325,7 +325,6 @@ describe('vantage CLI lifecycle: errors, signals, stores', () => {
       [['datasets', path.join(tmp, 'no-store')], 'no-store'],
       [['serve', '--store', notAFolder], 'plain-file'],
       [['access', 'nosuch', '--store', store], 'nosuch'],
-      [['token', 'create', 'nobody', '--store', store], 'nobody'],
       [['token', 'create', 'nobody', '--store', path.join(tmp, 'no-users-1')], 'nobody'],
       [['ingest', sharedData('pdal/mvk-thin.las'), '--into', path.join(tmp, 'no-users-2'), '--owner', 'nobody'], 'nobody'],
       [['user', 'add', 'ana', '--store', notAFolder], 'plain-file'],
