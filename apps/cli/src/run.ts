@@ -86,7 +86,7 @@ class LiveView {
 }
 
 export async function runCmd(planFile: string, o: RunOptions): Promise<void> {
-  const raw = applySettings(readPlan(planFile), o.set ?? []);
+  const raw = applySettings(readPlan(planFile), o.set ?? [], planFile);
   if (o.packagePoints) (raw as { settings?: Record<string, unknown> }).settings = { ...(raw as { settings?: Record<string, unknown> }).settings, maxPackagePoints: o.packagePoints };
   if (o.store && !(fs.existsSync(o.store) && fs.statSync(o.store).isDirectory())) throw new Error(`--store ${o.store}: no such folder`);
   const view = new LiveView(!!process.stderr.isTTY);
@@ -166,7 +166,7 @@ export function nodesCmd(o: { json?: boolean }): void {
 }
 
 export function validateCmd(planFile: string, o: { set?: string[]; json?: boolean }): void {
-  const raw = applySettings(readPlan(planFile), o.set ?? []);
+  const raw = applySettings(readPlan(planFile), o.set ?? [], planFile);
   const v = new Engine({ registry: builtinRegistry(), threads: 1 });
   try {
     const p = v.validate(raw, planFile);

@@ -80,12 +80,13 @@ function issuesOf(e: z.ZodError, prefix: string): PlanIssue[] {
 
 /** Parse a `--set node.option=value` override: JSON when it parses as JSON, else the plain string. */
 export function parseSetting(s: string): { node: string; option: string[]; value: unknown } {
+  // Issues name the setting as written: a malformed one may have no node or option to name.
   const eq = s.indexOf('=');
-  if (eq < 0) throw new PlanError([{ path: s, message: 'a setting is node.option=value' }]);
+  if (eq < 0) throw new PlanError([{ path: `--set ${s}`, message: 'a setting is node.option=value' }]);
   const key = s.slice(0, eq).trim();
   const raw = s.slice(eq + 1);
   const parts = key.split('.');
-  if (parts.length < 2 || parts.some((p) => !p)) throw new PlanError([{ path: key, message: 'a setting names node.option (e.g. read.path=in.laz)' }]);
+  if (parts.length < 2 || parts.some((p) => !p)) throw new PlanError([{ path: `--set ${s}`, message: 'a setting names node.option (e.g. read.path=in.laz)' }]);
   let value: unknown = raw;
   const t = raw.trim();
   if (t !== '' && /^(-?\d|\[|\{|"|true$|false$|null$)/.test(t)) {
@@ -94,26 +95,51 @@ export function parseSetting(s: string): { node: string; option: string[]; value
   return { node: parts[0], option: parts.slice(1), value };
 }
 
-/** Apply `node.option=value` settings to a raw plan (a copy is returned). Unknown nodes are errors. */
-export function applySettings(raw: unknown, settings: string[]): unknown {
+const isObject = (v: unknown): v is Record<string, unknown> => typeof v === 'object' && v !== null && !Array.isArray(v);
+
+/**
+ * Apply `node.option=value` settings to a raw plan (a copy is returned). Runs before validation, so the plan
+ * may be anything a file holds: what the settings cannot be applied to is a PlanError (naming `source`),
+ * like unknown nodes.
+ */
+export function applySettings(raw: unknown, settings: string[], source?: string): unknown {
   if (!settings.length) return raw;
-  const plan = structuredClone(raw) as { nodes?: { id?: string; options?: Record<string, unknown> }[] };
+  const fail = (issues: PlanIssue[]): never => { throw new PlanError(issues, source); };
+  if (!isObject(raw) || !Array.isArray(raw.nodes)) fail([{ path: 'nodes', message: 'the plan has no "nodes" array for --set to change' }]);
+  let plan: { nodes: unknown[] };
+  try {
+    plan = structuredClone(raw) as { nodes: unknown[] };
+  } catch (e) {
+    return fail([{ path: '(plan)', message: `the plan cannot be copied (${(e as Error).message}): is it nested too deeply?` }]);
+  }
   const issues: PlanIssue[] = [];
   for (const s of settings) {
-    const { node, option, value } = parseSetting(s);
-    const n = Array.isArray(plan?.nodes) ? plan.nodes.find((x) => x?.id === node) : undefined;
-    if (!n) {
-      issues.push({ path: `nodes.${node}`, message: `no node "${node}" in this plan (nodes: ${(plan?.nodes ?? []).map((x) => x?.id).join(', ')})` });
+    let parsed: ReturnType<typeof parseSetting>;
+    try {
+      parsed = parseSetting(s);
+    } catch (e) {
+      issues.push(...(e as PlanError).issues);
       continue;
     }
-    let o = (n.options ??= {}) as Record<string, unknown>;
+    const { node, option, value } = parsed;
+    const n = plan.nodes.find((x) => isObject(x) && x.id === node) as Record<string, unknown> | undefined;
+    if (!n) {
+      issues.push({ path: `nodes.${node}`, message: `no node "${node}" in this plan (nodes: ${plan.nodes.map((x) => (isObject(x) ? String(x.id) : '?')).join(', ')})` });
+      continue;
+    }
+    n.options ??= {};
+    if (!isObject(n.options)) {
+      issues.push({ path: `nodes.${node}.options`, message: `is not an object (${JSON.stringify(n.options)?.slice(0, 40)}), so --set ${node}.${option.join('.')} cannot go into it` });
+      continue;
+    }
+    let o = n.options;
     for (const k of option.slice(0, -1)) {
-      if (typeof o[k] !== 'object' || o[k] === null) o[k] = {};
+      if (!isObject(o[k])) o[k] = {};
       o = o[k] as Record<string, unknown>;
     }
     o[option[option.length - 1]] = value;
   }
-  if (issues.length) throw new PlanError(issues);
+  if (issues.length) fail(issues);
   return plan;
 }
 
