@@ -52,22 +52,26 @@ async function info(file: string, o: { json?: boolean; counts?: boolean }): Prom
   const h = reader.header;
   const classes = new Map<number, number>();
   const returns = new Map<number, number>();
-  if (o.counts !== false) {
-    const bar = new Progress('reading', h.pointCount, 'points', !o.json);
-    let done = 0;
-    for await (const c of reader.chunks({ maxPoints: 1 << 18 })) {
-      const cls = c.attributes.classification as Uint8Array;
-      const rn = c.attributes.returnNumber as Uint8Array;
-      for (let i = 0; i < c.count; i++) {
-        classes.set(cls[i], (classes.get(cls[i]) ?? 0) + 1);
-        returns.set(rn[i], (returns.get(rn[i]) ?? 0) + 1);
+  // Closed on every path: a file that fails while its points are read left its handle open (found by npm run fuzz).
+  try {
+    if (o.counts !== false) {
+      const bar = new Progress('reading', h.pointCount, 'points', !o.json);
+      let done = 0;
+      for await (const c of reader.chunks({ maxPoints: 1 << 18 })) {
+        const cls = c.attributes.classification as Uint8Array;
+        const rn = c.attributes.returnNumber as Uint8Array;
+        for (let i = 0; i < c.count; i++) {
+          classes.set(cls[i], (classes.get(cls[i]) ?? 0) + 1);
+          returns.set(rn[i], (returns.get(rn[i]) ?? 0) + 1);
+        }
+        done += c.count;
+        bar.update(done);
       }
-      done += c.count;
-      bar.update(done);
+      bar.stop();
     }
-    bar.stop();
+  } finally {
+    await reader.close();
   }
-  await reader.close();
   // After a whole pass the reader knows the points' true bounds and what lied in the header (stale bounds, counts).
   const seen = o.counts !== false ? reader.seenBounds() : undefined;
   const warnings = reader.warnings;
