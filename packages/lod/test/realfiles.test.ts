@@ -8,6 +8,7 @@ import http from 'node:http';
 import os from 'node:os';
 import path from 'node:path';
 import zlib from 'node:zlib';
+import { fileURLToPath } from 'node:url';
 import express from 'express';
 import { afterAll, describe, expect, it } from 'vitest';
 import { createPointWriter, openPointFile } from '@vantage/las';
@@ -18,6 +19,7 @@ import { patchF64, staleBoundsFile } from '../../las/test/fixtures.ts';
 import { REPO_ROOT, sharedData } from '../../../tests/data.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-lod-real-'));
+const here = path.dirname(fileURLToPath(import.meta.url));
 afterAll(() => fs.rmSync(tmp, { recursive: true, force: true }));
 let seq = 0;
 const fresh = (name: string): string => path.join(tmp, `${name}-${seq++}`);
@@ -106,11 +108,12 @@ describe('ingest: empty input', () => {
   it('a LAS file of 0 points is a dataset of 0 points: one empty root node, served by the tile API', async () => {
     const file = await emptyLas(path.join(tmp, 'empty.las'));
     const storeDir = fresh('store');
-    const res = await Promise.race([
-      ingest(storeDir, [file], { id: 'empty', workers: 2 }),
-      new Promise<never>((_, reject) => setTimeout(() => reject(new Error('ingest of an empty file hangs')), 20_000).unref()),
-    ]);
-    expect(res.dataset).toMatchObject({ pointCount: 0, nodeCount: 1, depth: 0 });
+    // In a child process: the hang this guards against spun without yielding, so no timer in this one could end it.
+    const code = `const { ingest } = await import(${JSON.stringify(path.resolve(here, '../src/index.ts'))});` +
+      `const r = await ingest(${JSON.stringify(storeDir)}, [${JSON.stringify(file)}], { id: 'empty', workers: 2 }); console.log(JSON.stringify(r.dataset));`;
+    const r = spawnSync(process.execPath, ['--import', 'tsx', '--input-type=module', '-e', code], { encoding: 'utf8', timeout: 30_000, killSignal: 'SIGKILL' });
+    expect(r.status, `ingest of an empty file: ${r.signal ? 'still running after 30 s' : r.stderr}`).toBe(0);
+    expect(JSON.parse(r.stdout)).toMatchObject({ pointCount: 0, nodeCount: 1, depth: 0 });
     const store = Store.open(storeDir);
     const server = http.createServer(express().use(createTileRouter(store)));
     try {
