@@ -1,13 +1,18 @@
 /**
  * The commands on files as they are found in the wild (stale header bounds): `vantage info` reports the
- * true bounds and warns, `vantage run` reads every point. Ingest: packages/lod/test/realfiles.test.ts.
+ * true bounds and warns, `vantage run` reads every point; and empty files, a dataset of 0 points.
+ * Ingest itself: packages/lod/test/realfiles.test.ts.
  */
 import { spawnSync } from 'node:child_process';
 import fs from 'node:fs';
+import http from 'node:http';
 import os from 'node:os';
 import path from 'node:path';
+import express from 'express';
 import { afterAll, describe, expect, it } from 'vitest';
-import { openPointFile } from '@vantage/las';
+import { createPointWriter, openPointFile } from '@vantage/las';
+import { Store } from '@vantage/store';
+import { createTileRouter } from '@vantage/tiles';
 import { staleBoundsFile } from '../packages/las/test/fixtures.ts';
 import { REPO_ROOT } from './data.ts';
 
@@ -49,5 +54,33 @@ describe('stale header bounds (low noise below the header z minimum, LAS 1.2)', 
     await o.close();
     expect(n).toBe(f.points);
     expect(low).toBeCloseTo(58.8, 6);
+  });
+});
+
+describe('empty input', () => {
+  it('vantage ingest of a LAS file of 0 points exits with a dataset of 0 points, which the tile API serves', async () => {
+    const file = path.join(tmp, 'empty.las');
+    const w = await createPointWriter(file, { pointFormat: 1, version: '1.2', scale: [0.01, 0.01, 0.01], offset: [0, 0, 0] });
+    await w.close();
+    const storeDir = path.join(tmp, 'empty-store');
+    const r = vantage(30_000, 'ingest', file, '--into', storeDir, '--json');
+    expect(r.code, r.stderr || 'still running after 30 s').toBe(0);
+    expect(JSON.parse(r.stdout)).toMatchObject({ datasets: [{ id: 'empty', points: 0, nodes: 1 }] });
+    const store = Store.open(storeDir);
+    const server = http.createServer(express().use(createTileRouter(store)));
+    try {
+      await new Promise<void>((ok) => server.listen(0, '127.0.0.1', ok));
+      const base = `http://127.0.0.1:${(server.address() as { port: number }).port}/api/datasets`;
+      expect((await (await fetch(base)).json()).datasets).toMatchObject([{ id: 'empty' }]);
+      expect((await fetch(`${base}/empty`)).status).toBe(200);
+      const h = await fetch(`${base}/empty/hierarchy`);
+      expect(h.status).toBe(200);
+      const hier = await h.json();
+      expect(hier.nodes).toMatchObject([{ key: 'r' }]);
+      expect((await fetch(`${base}/empty/v/${hier.version}/nodes/r`)).status).toBe(204);
+    } finally {
+      await new Promise((ok) => server.close(ok));
+      store.close();
+    }
   });
 });

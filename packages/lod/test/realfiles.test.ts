@@ -4,16 +4,13 @@
  */
 import { spawnSync } from 'node:child_process';
 import fs from 'node:fs';
-import http from 'node:http';
 import os from 'node:os';
 import path from 'node:path';
 import zlib from 'node:zlib';
 import { fileURLToPath } from 'node:url';
-import express from 'express';
 import { afterAll, describe, expect, it } from 'vitest';
 import { createPointWriter, openPointFile } from '@vantage/las';
 import { Store, type DatasetMeta } from '@vantage/store';
-import { createTileRouter } from '@vantage/tiles';
 import { decodeNode, ingest, keyOrigin, type DatasetLayout } from '../src/index.ts';
 import { patchF64, staleBoundsFile } from '../../las/test/fixtures.ts';
 import { REPO_ROOT, sharedData } from '../../../tests/data.ts';
@@ -105,7 +102,7 @@ async function emptyLas(file: string): Promise<string> {
 }
 
 describe('ingest: empty input', () => {
-  it('a LAS file of 0 points is a dataset of 0 points: one empty root node, served by the tile API', async () => {
+  it('a LAS file of 0 points is a dataset of 0 points: one empty root node (tile API: tests/realfiles.test.ts)', async () => {
     const file = await emptyLas(path.join(tmp, 'empty.las'));
     const storeDir = fresh('store');
     // In a child process: the hang this guards against spun without yielding, so no timer in this one could end it.
@@ -115,22 +112,10 @@ describe('ingest: empty input', () => {
     expect(r.status, `ingest of an empty file: ${r.signal ? 'still running after 30 s' : r.stderr}`).toBe(0);
     expect(JSON.parse(r.stdout)).toMatchObject({ pointCount: 0, nodeCount: 1, depth: 0 });
     const store = Store.open(storeDir);
-    const server = http.createServer(express().use(createTileRouter(store)));
     try {
-      await new Promise<void>((r) => server.listen(0, '127.0.0.1', r));
-      const base = `http://127.0.0.1:${(server.address() as { port: number }).port}/api/datasets`;
-      const list = await (await fetch(base)).json();
-      expect(list.datasets.map((d: { id: string }) => d.id)).toEqual(['empty']);
-      const meta = await fetch(`${base}/empty`);
-      expect(meta.status).toBe(200);
-      const h = await fetch(`${base}/empty/hierarchy`);
-      expect(h.status).toBe(200);
-      const hier = await h.json();
-      expect(hier.nodes).toHaveLength(1);
-      const node = await fetch(`${base}/empty/v/${hier.version}/nodes/r`);
-      expect(node.status).toBe(204);
+      expect(store.listDatasets().map((d) => d.id)).toEqual(['empty']);
+      expect(store.nodes('empty')).toMatchObject([{ key: 'r', numPoints: 0, byteSize: 0, childMask: 0 }]);
     } finally {
-      await new Promise((r) => server.close(r));
       store.close();
     }
   });
@@ -144,7 +129,7 @@ function vantage(timeoutMs: number, ...args: string[]): { code: number; stdout: 
   return { code: r.status ?? -1, stdout: r.stdout, stderr: r.stderr, ms: Date.now() - t0 };
 }
 
-describe('vantage ingest: errors end the process, empty files do not hang it', () => {
+describe('vantage ingest: errors end the process', () => {
   it('a header-level error (unknown PDRF, truncated header) or a bad --dataset id: non-zero exit within seconds, one line', () => {
     const src = fs.readFileSync(sharedData('pdal/mvk-thin.las'));
     const pdrf = path.join(tmp, 'BADPDRF.las');
@@ -160,13 +145,5 @@ describe('vantage ingest: errors end the process, empty files do not hang it', (
       expect(lines, r.stderr).toHaveLength(1);
       expect(lines[0]).toContain(names);
     }
-  });
-
-  it('an empty LAS file is ingested as a dataset of 0 points and the process exits', async () => {
-    const file = await emptyLas(path.join(tmp, 'empty-cli.las'));
-    const store = fresh('store');
-    const r = vantage(30_000, 'ingest', file, '--into', store, '--json');
-    expect(r.code, r.stderr).toBe(0);
-    expect(JSON.parse(r.stdout)).toMatchObject({ datasets: [{ points: 0, nodes: 1 }] });
   });
 });
