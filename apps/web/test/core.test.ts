@@ -215,10 +215,12 @@ describe('viewer core: memory', () => {
     expect(cloud.memoryBytes).toBe(5 * withValues);
     await run(near, { pointBudget: 3 * POINTS, memoryBytes: 1e9, maxSSE: 1 }); // r1 and r3 drawn longer ago now
     expect(cloud.visibleContent()).toEqual(['r', 'r0', 'r2']);
-    // The other corner under a budget 1.5 nodes short: r1 and r3 go, then it fits.
+    // The other corner under a budget 1.5 nodes short: r1 and r3 go (drawn longest ago), then it fits; r0 and
+    // r2 go to make room for r7 (estimated at 4000 bytes); r5 does not fit beside r and r7, which are drawn.
     await run(far, { pointBudget: 5 * POINTS, memoryBytes: 3.5 * withValues, maxSSE: 1 });
-    expect(cloud.disposed).toEqual(['r1', 'r3']);
-    expect(cloud.memoryBytes).toBe(3 * withValues);
+    expect(cloud.disposed).toEqual(['r1', 'r3', 'r0', 'r2']);
+    expect(cloud.drawnKeys()).toEqual(['r', 'r7']);
+    expect(cloud.memoryBytes).toBe(2 * withValues);
     expect(cloud.nodes.get('r1')!.state).toBe(NodeState.None);
     // More memory: the far corner loads; going back, the evicted nodes are requested anew.
     await run(far, { pointBudget: 5 * POINTS, memoryBytes: 1e9, maxSSE: 1 });
@@ -228,14 +230,42 @@ describe('viewer core: memory', () => {
     expect(cloud.nodes.get('r1')!.content!.values![0]).toBe(7);
   });
 
-  it('stops requesting at the memory budget and counts as settled there', async () => {
+  it('stops requesting at the memory budget; flown elsewhere, drops what is out of sight for the new area', async () => {
     const { cloud, run } = await open({ nodes: octree(1), loader: new FakeLoader(1) });
-    // A node is estimated at 40 bytes a point before it loads (4000 here) and holds 1700 once loaded.
-    await run([-40, -20, -30], { pointBudget: 1e9, memoryBytes: 12000, maxSSE: 1 });
+    // A node is estimated at 40 bytes a point before it loads (4000 here) and holds 1700 once loaded: the sixth
+    // (r4) would not fit. Eviction past the budget alone never runs here (8500 < 12000).
+    const b = { pointBudget: 6 * POINTS, memoryBytes: 12000, maxSSE: 1 };
+    await run([-40, -20, -30], b);
     expect(cloud.requested).toEqual(['r', 'r0', 'r2', 'r1', 'r3']);
     expect(cloud.memoryBytes).toBe(8500);
     expect(cloud.queue.memoryBlocked).toBe(true);
     expect(cloud.settled).toBe(true);
+    // Fly to the other corner: r7, r5, r6 and r4 are wanted, r and r3 drawn. The near nodes out of sight go,
+    // one per new node, until nothing but what is drawn is left to evict.
+    await run([40, 20, 30], b);
+    expect(cloud.requested.slice(5)).toEqual(['r7', 'r5', 'r6']);
+    expect(cloud.disposed.slice().sort()).toEqual(['r0', 'r1', 'r2']); // drawn in the same frames: any order
+    expect(cloud.drawnKeys()).toEqual(['r', 'r7', 'r5', 'r6', 'r3']);
+    expect(cloud.memoryBytes).toBe(8500);
+    expect(cloud.queue.memoryBlocked).toBe(true); // r4: the budget is spent on what is drawn
+    expect(cloud.settled).toBe(true);
+  });
+
+  it('makes room for a wanted node from what is not drawn, deepest first, never what is drawn or just arrived', () => {
+    const cache = new NodeCache();
+    const frame = { cube: INFO.cube, origin: [32, 32, 32] as Vec3 };
+    const nodes = octree(2).filter((h) => h.key.length <= 2 || h.key.startsWith('r0')).map((h) => new OctreeNode<null>(h, undefined, frame));
+    const at = (k: string) => nodes.find((n) => n.key === k)!;
+    for (const n of nodes) { n.state = NodeState.Loaded; n.lastVisible = 4; cache.charge(n, 100); }
+    for (const k of ['r', 'r1', 'r2']) at(k).lastVisible = 5; // drawn this frame
+    at('r3').lastVisible = -1; at('r3').loadedFrame = 5; // arrived after this frame's traversal, not drawn yet
+    const unloaded: string[] = [];
+    const unload = (n: OctreeNode<null>) => { unloaded.push(n.key); n.state = NodeState.None; cache.release(n); };
+    expect(cache.evict(nodes, 5, 1800 - 400, unload)).toBe(true); // 400 more to fit in 1800
+    expect(unloaded).toEqual(['r00', 'r01', 'r02']); // r0's children before r0
+    expect(cache.evict(nodes, 5, 1800 - 1500, unload)).toBe(false); // only r, r1, r2 and r3 are left
+    expect(unloaded.slice(3)).toEqual(['r03', 'r04', 'r05', 'r06', 'r07', 'r0', 'r4', 'r5', 'r6', 'r7']);
+    expect(cache.bytes).toBe(400);
   });
 });
 

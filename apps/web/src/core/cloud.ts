@@ -50,7 +50,7 @@ export abstract class PointCloudCore<C> {
     this.hierarchy = new Hierarchy<C>(source, this, this.retries, () => this.onChange());
     this.queue = new LoadQueue<C>(loader, this.retries, {
       frame: () => this.frame,
-      memoryBytes: () => this.cache.bytes,
+      makeRoom: (bytes, budget) => this.evictTo(budget - bytes),
       nodeRequest: (n) => this.nodeRequest(n),
       layerRequest: (n, layer) => this.layerRequest(n, layer),
       nodeLoaded: (n, r) => this.nodeLoaded(n, r),
@@ -89,7 +89,7 @@ export abstract class PointCloudCore<C> {
     adaptSpacing(t.visible, this.frame);
     this.draw(t.visible, this.visible);
     this.visible = t.visible;
-    this.cache.evict(this.hierarchy.nodes.values(), this.frame, b.memoryBytes, (n) => this.unload(n));
+    this.evictTo(b.memoryBytes);
     this.queue.plan(t.wanted, b); // already in priority order
     this.lastStats = { pointsDrawn: t.visible.reduce((s, n) => s + n.info.numPoints, 0), nodesDrawn: t.visible.length, maxLevelDrawn: t.maxLevel, wanted: t.wanted.length };
     return this.lastStats;
@@ -139,6 +139,7 @@ export abstract class PointCloudCore<C> {
     n.content = this.createContent(n, r);
     this.cache.charge(n, r.positions.byteLength + r.rgb.byteLength + Object.values(r.attrs).reduce((s, a) => s + a.byteLength, 0));
     n.state = NodeState.Loaded;
+    n.loadedFrame = this.frame;
     this.loadedOrder.push(n.key);
     if (this.valueAttribute) this.refreshValue(n);
   }
@@ -148,6 +149,11 @@ export abstract class PointCloudCore<C> {
     this.cache.charge(n, bytes);
     n.layers.set(layer.name, columns);
     this.refreshValue(n);
+  }
+
+  /** Unloads the least recently drawn nodes not needed now until the memory held fits `limit`; whether it does. */
+  private evictTo(limit: number): boolean {
+    return this.cache.evict(this.hierarchy.nodes.values(), this.frame, limit, (n) => this.unload(n));
   }
 
   private unload(n: OctreeNode<C>): void {

@@ -1,8 +1,9 @@
 /**
  * The load queue: keeps the loader (the worker pool) busy with what the traversal wants, in its priority
- * order and within the memory budget, and fetches the layer columns loaded nodes need (those drawn this
- * frame first); retries what fails. Node loads take the loader's room; layer payloads (small, and cheap to
- * decode) have an allowance of their own, so that colouring by a layer does not hold back refinement.
+ * order and within the memory budget (evicting what is not needed now to make room), and fetches the layer
+ * columns loaded nodes need (those drawn this frame first); retries what fails. Node loads take the loader's
+ * room; layer payloads (small, and cheap to decode) have an allowance of their own, so that colouring by a
+ * layer does not hold back refinement.
  */
 import type { LayerInfo } from '../api.ts';
 import type { LayerColumn } from '@vantage/codec';
@@ -19,7 +20,8 @@ const LAYER_FETCHES = 6;
 /** What the queue needs of its cloud. */
 export interface LoadHost<C> {
   frame(): number;
-  memoryBytes(): number;
+  /** Evicts what is not needed now until `bytes` more fit in `budget`; whether they do. */
+  makeRoom(bytes: number, budget: number): boolean;
   nodeRequest(n: OctreeNode<C>): NodeRequest;
   layerRequest(n: OctreeNode<C>, layer: LayerInfo): LayerRequest;
   /** A node's points arrived (`r` has no error). */
@@ -39,6 +41,8 @@ export class LoadQueue<C> {
   /** The last dispatch stopped at the memory budget. */
   memoryBlocked = false;
   layerInFlight = 0;
+  /** The estimates of the nodes in flight: counted as held, so that a pool's worth of loads cannot overshoot the budget. */
+  private reserved = 0;
   private wanted: OctreeNode<C>[] = [];
   private budgets: Budgets | null = null;
   private layerQueue: { node: OctreeNode<C>; layer: LayerInfo }[] = [];
@@ -73,18 +77,23 @@ export class LoadQueue<C> {
     this.layerQueue = [];
   }
 
-  /** Sends the wanted nodes while the loader has room and the memory budget allows. */
+  /**
+   * Sends the wanted nodes while the loader has room and the memory budget allows, making room for each by
+   * evicting what is not needed now: memory held by areas left behind must not keep the new one from loading.
+   */
   private dispatchNodes(): void {
     const b = this.budgets;
     if (!b) return;
     this.memoryBlocked = false;
     for (const n of this.wanted) {
       if (!this.loader.hasRoom) break;
-      if (this.host.memoryBytes() + n.info.numPoints * BYTES_PER_POINT_ESTIMATE > b.memoryBytes) { this.memoryBlocked = true; break; }
       if (n.state !== NodeState.None) continue;
+      const estimate = n.info.numPoints * BYTES_PER_POINT_ESTIMATE;
+      if (!this.host.makeRoom(this.reserved + estimate, b.memoryBytes)) { this.memoryBlocked = true; break; }
       n.state = NodeState.Loading;
       this.requested.push(n.key);
-      void this.loader.loadNode(this.host.nodeRequest(n)).then((r) => this.nodeDone(n, r));
+      this.reserved += estimate;
+      void this.loader.loadNode(this.host.nodeRequest(n)).then((r) => { this.reserved -= estimate; this.nodeDone(n, r); });
     }
   }
 

@@ -32,6 +32,8 @@ export class OctreeNode<C = unknown> {
   readonly layerFailures = new Map<string, number>();
   bytes = 0;
   lastVisible = -1;
+  /** The frame during which the points arrived: until the next traversal the node is wanted, not yet drawn. */
+  loadedFrame = -1;
   /** Adaptive point size: the finest spacing drawn below this node, overall and per octant. */
   minDrawnSpacing = 0;
   readonly octSpacing = new Array<number>(8).fill(0);
