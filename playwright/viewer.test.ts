@@ -17,7 +17,7 @@ const BUILDING: [number, number, number] = [255, 168, 0]; // ASPRS class 6 in th
 const SHOTS = path.join(REPO, '.tmp/playwright');
 
 type Hook = {
-  ready: Promise<void>; idle(): Promise<void>; error: string | null;
+  ready: Promise<void>; idle(): Promise<void>; error: string | null; notice: string | null;
   stats(): { pointsDrawn: number; nodesDrawn: number; maxLevelDrawn: number; frames: number; requests: number };
   nodesRequested(): string[]; nodesLoaded(): string[]; nodesDrawn(): string[];
   setStyle(p: Record<string, unknown>): void; url(): string; project(p: number[]): [number, number];
@@ -278,6 +278,8 @@ describe('viewer', () => {
       a.workspaces.createElement(me, w.id, 'annotation', { title: 'Leaking roof <b>here</b>', text: 'seen on 2026-11-02', target: { type: 'point', position: c }, camera: cam });
       a.workspaces.createElement(me, w.id, 'measurement', { type: 'distance', points: [c, [c[0] + 3, c[1] + 4, c[2]]] }, { length3d: 5, lengthXY: 5, segments: [5], heightDifference: 0 });
       const link = a.workspaces.createLink(me, w.id, 'view');
+      const streams: string[] = [];
+      p3.on('request', (r) => { if (r.url().includes('/events')) streams.push(r.url()); });
       await openViewer(p3, `${server.url}/#share=${link.token}`);
       // The annotations are pinned over the cloud, as text (no markup), and listed in the panel.
       const labels = await p3.$$eval('#annotations .annotation', (els) => els.map((e) => ({ text: e.textContent, html: e.innerHTML, box: e.getBoundingClientRect().toJSON(), shown: (e as HTMLElement).style.display !== 'none' })));
@@ -306,6 +308,15 @@ describe('viewer', () => {
       expect(await p3.evaluate(() => window.__vantage.stats().pointsDrawn)).toBeGreaterThan(50_000);
       expect(await p3.textContent('#workspace')).toContain('Roof survey');
       expect(await p3.evaluate(() => window.__vantage.url())).toContain(`share=${link.token}`);
+      // The owner revokes the link: the viewer says so in one line and stops following (no reconnects).
+      expect(await p3.evaluate(() => window.__vantage.notice)).toBeNull();
+      a.workspaces.revokeLink(me, w.id, link.id);
+      await p3.waitForSelector('#notice', { timeout: 10_000 });
+      expect(await p3.textContent('#notice')).toBe('This share link was revoked or has expired');
+      const opened = streams.length;
+      await p3.waitForTimeout(2_500); // the old client reconnected every second
+      expect(streams.length).toBe(opened);
+      expect(opened).toBe(1);
       // The same page without the link: the private dataset does not exist for an anonymous visitor.
       const p4 = await browser.newPage({ viewport: { width: 480, height: 320 } });
       try {

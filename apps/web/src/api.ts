@@ -99,39 +99,83 @@ export interface WorkspaceElement { id: string; kind: 'annotation' | 'measuremen
 export const getWorkspace = (id: string) =>
   getJson<SharedWorkspace['workspace'] & { elements: WorkspaceElement[]; level: string; changeSeq: number }>(`/api/workspaces/${encodeURIComponent(id)}`);
 
+/** The server ended the stream's access (`event: access.ended`, docs/api.md), or a reconnect was refused (`no_access`). */
+export interface AccessEnded { code: string; message: string }
+
+/** The viewer's one line for the user, by code; the server's message where the code is new to us. */
+const ACCESS_ENDED: Record<string, string> = {
+  session_ended: 'Your session ended',
+  token_revoked: 'Your API token was revoked or has expired',
+  user_disabled: 'Your account was disabled',
+  link_revoked: 'This share link was revoked or has expired',
+  access_removed: 'Your access to this workspace was removed',
+  no_access: 'This workspace is no longer available to you',
+};
+export const accessEndedLine = (e: AccessEnded): string => ACCESS_ENDED[e.code] ?? e.message;
+
+/** Answers to a reconnect that say the credentials no longer reach the workspace: asking again cannot help. */
+const NO_ACCESS = new Set([401, 403, 404]);
+/** Waits before reconnecting: 1 s after a stream that was open, doubling while connecting fails, 30 s at most. */
+const RECONNECT_MS = 1000, RECONNECT_MAX_MS = 30_000;
+
+interface SseEvent { id?: number; event?: string; data: string }
+
+/** One `\n\n`-terminated block of a server-sent event stream (comments, e.g. keep-alives, give no data). */
+function parseSse(block: string): SseEvent {
+  const e: SseEvent = { data: '' };
+  for (const line of block.split('\n')) {
+    if (line.startsWith('id: ')) e.id = Number(line.slice(4));
+    else if (line.startsWith('event: ')) e.event = line.slice(7);
+    else if (line.startsWith('data: ')) e.data += line.slice(6);
+  }
+  return e;
+}
+
+/** Reads a stream's events until the server ends it. */
+async function readSse(body: NonNullable<Response['body']>, on: (e: SseEvent) => void): Promise<void> {
+  const reader = body.pipeThrough(new TextDecoderStream()).getReader();
+  let buf = '';
+  for (;;) {
+    const { value, done } = await reader.read();
+    if (done) return;
+    buf += value;
+    let i: number;
+    while ((i = buf.indexOf('\n\n')) >= 0) { on(parseSse(buf.slice(0, i))); buf = buf.slice(i + 2); }
+  }
+}
+
 /**
  * Follow a workspace's change stream (server-sent events over fetch, so that the share-link header goes
- * along; EventSource cannot send headers). Reconnects after a drop, resuming after the last event seen.
+ * along; EventSource cannot send headers). Reconnects after a drop, resuming after the last event seen, with
+ * backoff while the server is away (it says `server_stopping` when it closes). When the credentials end
+ * (`access.ended` with any other code, or a reconnect answered 401/403/404) it stops and calls `onEnded`:
+ * reconnecting could only be refused.
  */
-export function followWorkspace(id: string, since: number, onEvent: (e: { type: string; element?: WorkspaceElement }) => void): () => void {
-  let stopped = false, last = since;
+export function followWorkspace(
+  id: string, since: number, onEvent: (e: { type: string; element?: WorkspaceElement }) => void, onEnded: (e: AccessEnded) => void = () => {},
+): () => void {
+  let stopped = false, last = since, failures = 0;
   const ctrl = new AbortController();
+  /** One connection, until the server ends it; why access ended, if it did. */
+  const connect = async (): Promise<AccessEnded | null> => {
+    const res = await fetch(`/api/workspaces/${encodeURIComponent(id)}/events${last >= 0 ? `?since=${last}` : ''}`, { headers: authHeaders(), signal: ctrl.signal });
+    if (NO_ACCESS.has(res.status)) return { code: 'no_access', message: `HTTP ${res.status}` };
+    if (!res.ok || !res.body) throw new Error(`HTTP ${res.status}`);
+    failures = 0;
+    let ended: AccessEnded | null = null;
+    await readSse(res.body, (e) => {
+      if (e.id !== undefined) last = e.id;
+      if (e.event === 'access.ended') ended = JSON.parse(e.data) as AccessEnded;
+      else if (e.data) onEvent(JSON.parse(e.data));
+    });
+    return ended;
+  };
   const run = async (): Promise<void> => {
     while (!stopped) {
-      try {
-        const res = await fetch(`/api/workspaces/${encodeURIComponent(id)}/events${last >= 0 ? `?since=${last}` : ''}`, { headers: authHeaders(), signal: ctrl.signal });
-        if (!res.ok || !res.body) throw new Error(`HTTP ${res.status}`);
-        const reader = res.body.pipeThrough(new TextDecoderStream()).getReader();
-        let buf = '';
-        for (;;) {
-          const { value, done } = await reader.read();
-          if (done) break;
-          buf += value;
-          let i: number;
-          while ((i = buf.indexOf('\n\n')) >= 0) {
-            const block = buf.slice(0, i); buf = buf.slice(i + 2);
-            let data = '';
-            for (const line of block.split('\n')) {
-              if (line.startsWith('id: ')) last = Number(line.slice(4));
-              else if (line.startsWith('data: ')) data += line.slice(6);
-            }
-            if (data) onEvent(JSON.parse(data));
-          }
-        }
-      } catch {
-        if (stopped) return;
-      }
-      await new Promise((r) => setTimeout(r, 1000));
+      const ended = await connect().catch(() => null);
+      if (stopped) return;
+      if (ended && ended.code !== 'server_stopping') { stopped = true; onEnded(ended); return; }
+      await new Promise((r) => setTimeout(r, Math.min(RECONNECT_MAX_MS, RECONNECT_MS * 2 ** failures++)));
     }
   };
   void run();

@@ -1,5 +1,5 @@
 /** Entry point: open the dataset named in the URL (or the store's first), the panel, and the test hook. */
-import { buildPanel, buildStats } from './ui.ts';
+import { buildPanel, buildStats, showNotice } from './ui.ts';
 import { Viewer } from './viewer.ts';
 import type { ViewState } from './state.ts';
 import type { Vec3 } from './api.ts';
@@ -29,8 +29,12 @@ const hook = {
   },
   origin: () => viewer.cloud?.origin,
   error: null as string | null,
+  /** The notice line shown, if any (e.g. the share link was revoked). */
+  notice: null as string | null,
 };
 (window as unknown as { __vantage: typeof hook }).__vantage = hook;
+
+viewer.onNotice = (line, detail) => { hook.notice = line; showNotice(app, line, detail); };
 
 let refreshPanel: (() => void) | undefined;
 viewer.open().then(() => {

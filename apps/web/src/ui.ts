@@ -147,3 +147,9 @@ export function buildStats(viewer: Viewer, root: HTMLElement): void {
     ].join('\n');
   }, 250);
 }
+
+/** One line over the view for something the user must know (access ended); a later one replaces it. */
+export function showNotice(root: HTMLElement, line: string, detail: string): void {
+  root.querySelector('#notice')?.remove();
+  root.append(el('div', { className: 'notice', id: 'notice', textContent: line, title: detail }));
+}

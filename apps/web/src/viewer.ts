@@ -1,7 +1,7 @@
 /** The viewer: renderer, camera, one point cloud, render-on-demand loop, EDL, view state. */
 import * as THREE from 'three';
 import { AnnotationLayer } from './annotations.ts';
-import { auth, followWorkspace, getDataset, getWorkspace, listDatasets, openShare, selectableAttributes, type DatasetInfo, type SharedWorkspace, type Vec3 } from './api.ts';
+import { accessEndedLine, auth, followWorkspace, getDataset, getWorkspace, listDatasets, openShare, selectableAttributes, type DatasetInfo, type SharedWorkspace, type Vec3 } from './api.ts';
 import { Navigation } from './controls.ts';
 import { EyeDomeLighting } from './edl.ts';
 import { PointMaterial, SIZE_MODES, STYLES } from './material.ts';
@@ -44,6 +44,8 @@ export class Viewer {
   private lastRender = 0;
   private lastInteraction = 0;
   onFrame: () => void = () => {};
+  /** A line the user should read (the workspace's live updates stopped, and why); `detail` is the server's word. */
+  onNotice: (line: string, detail: string) => void = () => {};
 
   constructor(readonly container: HTMLElement) {
     this.view = parseView(location.hash);
@@ -78,8 +80,9 @@ export class Viewer {
       this.annotations = new AnnotationLayer(this.container, (p) => this.project(p));
       this.annotations.set(full.elements);
       this.onFrame = () => this.annotations?.update();
-      // Live: what others change in the workspace shows up here within a second.
-      followWorkspace(full.id, full.changeSeq, (ev) => { this.annotations?.apply(ev); this.invalidate(); });
+      // Live: what others change in the workspace shows up here within a second, until the link or session ends.
+      followWorkspace(full.id, full.changeSeq, (ev) => { this.annotations?.apply(ev); this.invalidate(); },
+        (end) => this.onNotice(accessEndedLine(end), end.message));
     }
     let id = this.view.ds;
     if (!id) {
