@@ -102,19 +102,18 @@ describe('vantage CLI', () => {
     expect(vantage('datasets', path.join(tmp, 'no-store')).stderr).toMatch(/No Vantage store/);
   });
 
-  it('a file whose points contradict its header fails the ingest clearly, also when the workers read it', () => {
-    // Max X at min X + 1 m: the decoded points lie outside the header bounds. A small --memory makes the
-    // ingest use its worker pool, so the error crosses a thread.
+  it('a file whose points lie outside its header bounds is ingested whole with a warning, also when the workers read it', () => {
+    // Max X at min X + 1 m: the decoded points lie outside the header bounds (stale bounds are read, not
+    // taken for corruption). A small --memory makes the ingest use its worker pool.
     const bad = path.join(tmp, 'bad-bounds.laz');
     const b = fs.readFileSync(sharedData('pdal/las_with_several_extra_byte_bloc.laz'));
     b.writeDoubleLE(b.readDoubleLE(187) + 1, 179);
     fs.writeFileSync(bad, b);
     const store = path.join(tmp, 'bad-bounds-store');
     const r = vantage('ingest', bad, '--into', store, '--memory', '24M');
-    expect(r.code).toBe(1);
-    expect(r.stderr).toMatch(/bad-bounds\.laz: laz chunk \d+: corrupt LAZ chunk: .* outside the header bounds/);
-    expect(r.stderr).not.toMatch(/\n\s+at /); // no stack trace
-    expect(JSON.parse(vantage('datasets', store, '--json').stdout).datasets).toEqual([]);
+    expect(r.code, r.stderr).toBe(0);
+    expect(r.stderr).toMatch(/warning: .*bad-bounds\.laz: bounds: x max in header \S+ is \S+ below the highest point/);
+    expect(JSON.parse(vantage('datasets', store, '--json').stdout).datasets).toMatchObject([{ points: 697721 }]);
   });
 
   it('generate → info → ingest → datasets, with two epochs and the change list', () => {
