@@ -1,7 +1,8 @@
 import type { FileHandle } from 'node:fs/promises';
 import { createRequire } from 'node:module';
 import { LasError, lasWarning } from './errors.ts';
-import { readExact, type LasHeader } from './header.ts';
+import { readExact, type LasHeader, type LaszipItem } from './header.ts';
+import { pointFormatSize } from './formats.ts';
 import { decodeChunkTable } from './chunktable.ts';
 import { V1StreamDecoder, V1_ITEMS } from './lazv1.ts';
 
@@ -129,6 +130,31 @@ const VARIABLE_CHUNKS = 0xffffffff;
  */
 const MAX_POINTS_PER_BYTE = 4096;
 
+/**
+ * The items LASzip writes for a point format, in order (laz-perf's ChunkDecoder derives them from the point
+ * format alone, so a LASzip VLR that says otherwise cannot be decoded by it: it would read garbage, or
+ * allocate gigabytes for layers that are not there).
+ */
+function itemsFor(pdrf: number, extra: number): number[] {
+  const it: number[] = pdrf <= 5 ? [6] : [10];
+  if (pdrf <= 5) {
+    if (pdrf === 1 || pdrf >= 3) it.push(7);
+    if (pdrf === 2 || pdrf === 3 || pdrf === 5) it.push(8);
+    if (pdrf >= 4) it.push(9);
+  } else {
+    if (pdrf === 7) it.push(11);
+    if (pdrf === 8 || pdrf === 10) it.push(12);
+    if (pdrf === 9 || pdrf === 10) it.push(13);
+  }
+  if (extra > 0) it.push(pdrf <= 5 ? 0 : 14);
+  return it;
+}
+
+/** Layers of a layered (v3) chunk per item: POINT14's nine streams, RGB, RGB + NIR, one per extra byte. */
+function layerCount(items: LaszipItem[]): number {
+  return items.reduce((n, it) => n + (it.type === 10 ? 9 : it.type === 12 ? 2 : it.type === 14 ? it.size : 1), 0);
+}
+
 /** Item version 1 (LASzip 1.x) or the versions laz-perf decodes. */
 function usesV1(h: LasHeader): boolean {
   return h.laszip!.items.every((it) => it.version === 1);
@@ -143,6 +169,16 @@ export function checkLaszip(h: LasHeader): void {
   }
   if (lz.coder !== 0) throw new LasError(f, 'laszip VLR', `coder ${lz.coder} is not supported`);
   const v1 = usesV1(h) && lz.compressor !== LAYERED;
+  const names = (types: number[]): string => types.map((t) => ITEM_NAMES[t] ?? t).join(' + ');
+  const extra = h.recordLength - pointFormatSize(h.pointFormat);
+  const want = itemsFor(h.pointFormat, extra);
+  if (lz.items.map((it) => it.type).join() !== want.join()) {
+    throw new LasError(f, 'laszip VLR', `items ${names(lz.items.map((it) => it.type))} do not match point format ${h.pointFormat} with ${h.recordLength}-byte records (${names(want)})`);
+  }
+  // PDRF 6-10 exist only layered (compressor 3), PDRF 0-5 only pointwise (1) or pointwise-chunked (2)
+  if ((h.pointFormat >= 6) !== (lz.compressor === LAYERED)) {
+    throw new LasError(f, 'laszip VLR', `compressor ${lz.compressor} cannot hold point format ${h.pointFormat} (${h.pointFormat >= 6 ? 'layered, 3' : 'pointwise, 1 or 2'})`);
+  }
   let size = 0;
   for (const it of lz.items) {
     const ok = v1 ? V1_ITEMS.has(it.type) : LAZPERF_ITEMS[it.type] === it.version;
@@ -244,6 +280,26 @@ async function chunkTable(fh: FileHandle, h: LasHeader, end: number): Promise<La
   return chunks;
 }
 
+/**
+ * A layered chunk is its first record raw, the U32 number of points, a U32 size per layer, then the layers:
+ * counts and sizes that disagree with the chunk are corruption (and would make laz-perf allocate whatever
+ * the garbage says).
+ */
+function checkLayers(h: LasHeader, comp: Uint8Array, c: LazChunk, ci: number): void {
+  const rl = h.recordLength;
+  const layers = layerCount(h.laszip!.items);
+  const head = rl + 4 + 4 * layers;
+  if (c.points > 1 && comp.length < head) throw new LasError(h.path, `laz chunk ${ci}`, `corrupt LAZ chunk: ${comp.length} bytes cannot hold the first record and ${layers} layer sizes`);
+  if (comp.length < rl + 4) return;
+  const dv = new DataView(comp.buffer, comp.byteOffset, comp.length);
+  const cnt = dv.getUint32(rl, true);
+  if (cnt !== c.points) throw new LasError(h.path, `laz chunk ${ci}`, `corrupt LAZ chunk: it holds ${cnt} points, the chunk table says ${c.points}`);
+  if (comp.length < head) return;
+  let sum = 0;
+  for (let k = 0; k < layers; k++) sum += dv.getUint32(rl + 4 + 4 * k, true);
+  if (head + sum > comp.length) throw new LasError(h.path, `laz chunk ${ci}`, `corrupt LAZ chunk: its layers claim ${sum} bytes, the chunk holds ${comp.length - head}`);
+}
+
 /** What a laz-perf failure says: a C++ exception arrives as a number, an abort as a RuntimeError. */
 function decoderMessage(e: unknown): string {
   if (e instanceof LasError) return e.problem;
@@ -320,11 +376,7 @@ export class LazChunkReader {
       this.inPtr = m._malloc(this.inCap);
       if (!this.inPtr) throw new LasError(h.path, `laz chunk ${ci}`, 'out of wasm memory');
     }
-    if (h.laszip!.compressor === LAYERED && c.bytes >= rl + 4) {
-      // layered chunks: raw first point, then the U32 number of points in the chunk
-      const cnt = new DataView(comp.buffer, comp.byteOffset + rl, 4).getUint32(0, true);
-      if (cnt !== c.points) throw new LasError(h.path, `laz chunk ${ci}`, `corrupt LAZ chunk: it holds ${cnt} points, the chunk table says ${c.points}`);
-    }
+    if (h.laszip!.compressor === LAYERED) checkLayers(h, comp, c, ci);
     m.HEAPU8.set(comp, this.inPtr);
     m.HEAPU8.fill(0, this.inPtr + c.bytes, this.inPtr + c.bytes + pad);
     const dec = new m.ChunkDecoder();

@@ -62,6 +62,9 @@ const CASES: [string, () => string, string | RegExp, RegExp][] = [
   ['LAZ: truncated file', () => craft(LAZ, (b) => b.subarray(0, b.length - 200_000)), 'chunk table', /bad chunk table/],
   ['LAZ: point count lying', () => craft(LAZ, (b) => { b.writeUInt32LE(10_000_000, 107); }), 'pointCount', /chunk/],
   ['COPC: corrupt layered chunk header', () => craft(COPC, (b) => { const s = b.readUInt32LE(96) + 8 + 30; b.writeUInt32LE(123, s); }), /laz chunk 0/, /corrupt LAZ chunk/],
+  ['LAZ: point format disagrees with the laszip items', () => craft('pdal/las_with_several_extra_byte_bloc.laz', (b) => { b[104] = 0x87; }), 'laszip VLR', /items POINT14 \+ RGBNIR14 \+ BYTE14 do not match point format 7/],
+  ['LAZ: pointwise compressor with layered items', () => craft(COPC, (b) => { b.writeUInt16LE(1, b.indexOf('laszip encoded', 0, 'latin1') - 2 + 54); }), 'laszip VLR', /compressor 1 cannot hold point format 6/],
+  ['COPC: layer sizes larger than the chunk', () => craft(COPC, (b) => { const s = b.readUInt32LE(96) + 8 + 30 + 4; b.writeUInt32LE(0x7fffffff, s); }), /laz chunk 0/, /layers claim \d+ bytes, the chunk holds \d+/],
   ['LAZ: unsupported item version', () => craft(LAZ, (b) => {
     // find the laszip VLR payload and set item 0's version to 1
     const i = b.indexOf('laszip encoded', 0, 'latin1');
