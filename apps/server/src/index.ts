@@ -11,8 +11,8 @@ import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { AccessControl, HttpError, atLeast } from '@vantage/access';
 import { MeasureError, measure } from '@vantage/measure';
-import { Engine, JobManager, ProcessCatalog, builtinRegistry, type NodeRegistry } from '@vantage/pipeline';
-import { OgcException, createProcessesRouter, type ProcessesRouter } from '@vantage/processes';
+import { Engine, JobManager, builtinRegistry, type NodeRegistry } from '@vantage/pipeline';
+import { OgcException, ProcessCatalog, createProcessesRouter, type ProcessesRouter } from '@vantage/processes';
 import { Store } from '@vantage/store';
 import { ApiError, CSP, TILE_API_DOC, apiErrorHandler, createTileRouter, sendError, setSecurityHeaders } from '@vantage/tiles';
 

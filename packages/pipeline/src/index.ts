@@ -8,4 +8,3 @@ export { PackageSpool } from './spool.ts';
 export { TileGrid, runNeighbourhood, localXyz, defaultOrigin } from './spatial.ts';
 export { builtinRegistry } from './nodes/index.ts';
 export { JobManager, FINAL_STATES, type JobRecord, type JobState, type JobManagerOptions, type SubmitOptions } from './jobs.ts';
-export { ProcessCatalog, PROCESS_ID_RE, type ProcessDescription, type ProcessInput, type SavedProcess } from './processes.ts';

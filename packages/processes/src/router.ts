@@ -17,10 +17,8 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { z } from 'zod';
-import {
-  FINAL_STATES, PROCESS_ID_RE, PlanError, type JobManager, type JobRecord, type JobState, type PlanIssue, type ProcessCatalog,
-  type ProcessDescription, type SavedProcess,
-} from '@vantage/pipeline';
+import { FINAL_STATES, PlanError, type JobManager, type JobRecord, type JobState, type PlanIssue } from '@vantage/pipeline';
+import { PROCESS_ID_RE, type ProcessCatalog, type ProcessDescription, type SavedProcess } from './catalog.ts';
 import { OgcException, clientMessage, sendException, type ExceptionIssue } from './errors.ts';
 import { OPENAPI_MEDIA_TYPE, openapiDocument, openapiHtml } from './openapi.ts';
 import { checkPathInputs, folderBytes, type PathPolicy } from './paths.ts';

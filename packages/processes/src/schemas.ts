@@ -3,7 +3,7 @@
  * (openapi.ts) is generated from them, so the two cannot drift apart.
  */
 import { z } from 'zod';
-import { PROCESS_ID_RE } from '@vantage/pipeline';
+import { PROCESS_ID_RE } from './catalog.ts';
 
 export const UUID_RE = /^[0-9a-f]{8}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{4}-[0-9a-f]{12}$/i;
 /** "node.option": a node id, a dot, an option name. */

@@ -5,8 +5,7 @@
 import fs from 'node:fs';
 import path from 'node:path';
 import { z } from 'zod';
-import { PlanError, PlanSchema, applySettings, type PlanIssue } from './plan.ts';
-import { optionsJsonSchema, type NodeRegistry } from './registry.ts';
+import { PlanError, PlanSchema, applySettings, optionsJsonSchema, type NodeRegistry, type PlanIssue } from '@vantage/pipeline';
 
 export const PROCESS_ID_RE = /^[a-z0-9][a-z0-9_-]{0,63}$/;
 
