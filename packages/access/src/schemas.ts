@@ -1,12 +1,13 @@
 /** zod schemas of everything a workspace holds: the API validates with them and the OpenAPI document shows them. */
 import { z } from 'zod';
+import { DATASET_ID_RE } from '@vantage/store/ids';
 
 const MAX_VERTICES = 10_000;
 const num = z.number().finite();
 export const Vec3 = z.tuple([num, num, num]);
 const text = (max: number) => z.string().max(max).refine((s) => !/[\u0000-\u0008\u000b\u000c\u000e-\u001f]/.test(s), 'control characters are not allowed');
 export const Name = text(200).trim().min(1, 'a name is needed');
-export const DatasetId = z.string().regex(/^[a-z0-9][a-z0-9-]{0,63}$/, 'a dataset id is lowercase letters, digits and "-"');
+export const DatasetId = z.string().regex(DATASET_ID_RE, 'a dataset id is lowercase letters, digits and "-"');
 export const Id = z.string().regex(/^[a-z][a-z0-9]{3,40}$/, 'not an id of this API');
 
 export const Camera = z.object({

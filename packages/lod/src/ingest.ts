@@ -2,7 +2,7 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { boundsUsable, boundsWarnings, openPointFile, type Bounds3, type LasHeader, type PointFileReader } from '@vantage/las';
-import { footprintOf, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
+import { DATASET_ID_RE, footprintOf, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
 import { keyOrigin, runTask, updateRanges, type BuildTask, type ChunkResult, type DatasetLayout, type EncodedNode, type TaskResult } from './chunk.ts';
 import { distributeOutside, growCube, joinCells, splitCell, type CellFiles, type DistributeTask, type OutsideFile } from './distribute.ts';
 import { WorkerPool, workerEntry } from './pool.ts';
@@ -117,7 +117,7 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
   if (!files.length) throw new Error('ingest needs at least one input file');
   // Everything that can be refused without opening anything is refused first.
   const id = opts.id ?? datasetIdFrom(files[0]);
-  if (!/^[a-z0-9][a-z0-9-]{0,63}$/.test(id)) throw new Error(`Invalid dataset id "${id}": use lowercase letters, digits and '-'`);
+  if (!DATASET_ID_RE.test(id)) throw new Error(`Invalid dataset id "${id}": use lowercase letters, digits and '-'`);
   const t0 = performance.now();
   let peakRss = process.memoryUsage().rss;
   const sampleRss = (): void => { peakRss = Math.max(peakRss, process.memoryUsage().rss); };

@@ -5,6 +5,7 @@ import zlib from 'node:zlib';
 import { z } from 'zod';
 import type { TypedArray } from '@vantage/las/types';
 import { allocLayerColumn, decodeLayerNode } from '@vantage/codec';
+import { DATASET_DIR_RE, DATASET_ID_RE } from './ids.ts';
 import { LAYER_MIGRATION, LAYER_NAME_RE, LayerMetaSchema, layerFolderName, type LayerMeta, type LayerNodeRecord } from './layers.ts';
 import { cellRect, intersects, type Frame, type Rect } from './quadtree.ts';
 
@@ -41,7 +42,7 @@ export const DimensionSchema = z.object({
 const Vec3 = z.tuple([z.number(), z.number(), z.number()]);
 
 export const DatasetMetaSchema = z.object({
-  id: z.string().regex(/^[a-z0-9][a-z0-9-]{0,63}$/),
+  id: z.string().regex(DATASET_ID_RE),
   name: z.string(),
   sources: z.array(z.string()),
   pointCount: z.number().int().nonnegative(),
@@ -69,7 +70,7 @@ export const DatasetMetaSchema = z.object({
   quadKey: z.string(),
   createdAt: z.string(),
   /** Folder under datasets/ holding this version's files; a new ingest of the same id gets a new folder. */
-  dir: z.string().regex(/^[a-z0-9-]+@[a-z0-9-]+$/),
+  dir: z.string().regex(DATASET_DIR_RE),
 });
 export type DatasetMeta = z.infer<typeof DatasetMetaSchema>;
 

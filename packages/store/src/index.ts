@@ -1,3 +1,4 @@
+export * from './ids.ts';
 export * from './catalog.ts';
 export * from './quadtree.ts';
 export * from './layers.ts';

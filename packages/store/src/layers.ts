@@ -8,6 +8,7 @@
  * layer covers; `layer_nodes` rows give each node's byte range.
  */
 import { z } from 'zod';
+import { DATASET_DIR_RE, DATASET_ID_RE, VERSION_RE } from './ids.ts';
 
 /** A layer's name: also a path segment and the prefix of `<layer>.<attribute>` style names, so no dot. */
 export const LAYER_NAME_RE = /^[a-z][a-z0-9_-]{0,63}$/;
@@ -25,12 +26,12 @@ export const LayerAttributeSchema = z.object({
 export type LayerAttribute = z.infer<typeof LayerAttributeSchema>;
 
 export const LayerMetaSchema = z.object({
-  datasetId: z.string().regex(/^[a-z0-9][a-z0-9-]{0,63}$/),
+  datasetId: z.string().regex(DATASET_ID_RE),
   name: z.string().regex(LAYER_NAME_RE),
   /** Build id of this publication of the layer (changes whenever the layer is rewritten). */
-  version: z.string().regex(/^[a-z0-9-]{1,128}$/),
+  version: z.string().regex(VERSION_RE),
   /** The dataset version folder (`DatasetMeta.dir`) the layer was computed on. */
-  datasetDir: z.string().regex(/^[a-z0-9-]+@[a-z0-9-]+$/),
+  datasetDir: z.string().regex(DATASET_DIR_RE),
   attributes: z.array(LayerAttributeSchema).min(1),
   /** Points holding a value (the subset read), of the dataset's pointCount. */
   pointCount: z.number().int().nonnegative(),

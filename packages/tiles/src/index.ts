@@ -1,6 +1,6 @@
 export {
   createTileRouter, apiErrorHandler, TILE_API_DOC, datasetDetail, datasetSummary, layerSummary, versionOf,
-  DATASET_ID_RE, NODE_KEY_RE, VERSION_RE, nodeContentType, LAYER_NAME_RE, LAYER_CONTENT_TYPE,
+  NODE_KEY_RE, nodeContentType, LAYER_CONTENT_TYPE,
   type ApiNode, type TileRouter, type TileRouterOptions,
 } from './router.ts';
 export { ApiError, CSP, SECURITY_HEADERS, chooseCoding, etagMatches, sendError, setSecurityHeaders, type Coding, type ErrorCode } from './http.ts';

@@ -20,17 +20,14 @@ import type { IncomingMessage, ServerResponse } from 'node:http';
 import path from 'node:path';
 import zlib from 'node:zlib';
 import { z } from 'zod';
-import type { DatasetMeta, LayerMeta, NodeRecord, Rect, Store } from '@vantage/store';
+import { DATASET_ID_RE, LAYER_NAME_RE, VERSION_RE, type DatasetMeta, type LayerMeta, type NodeRecord, type Rect, type Store } from '@vantage/store';
 import { CatalogCache, type VersionEntry } from './catalog-cache.ts';
 import { lonLatBoxToDataset } from './geo.ts';
 import { ApiError, ByteLru, chooseCoding, etagMatches, sendError, sendJson, setSecurityHeaders } from './http.ts';
 
-export const DATASET_ID_RE = /^[a-z0-9][a-z0-9-]{0,63}$/;
 export const NODE_KEY_RE = /^r[0-7]{0,30}$/;
-export const VERSION_RE = /^[a-z0-9-]{1,128}$/;
 /** Content type of node payloads of a dataset whose codec is e.g. 'vpc2+br' (the payload format, then the compression). */
 export const nodeContentType = (codec: string): string => `application/vnd.vantage.${codec.split('+')[0]}`;
-export const LAYER_NAME_RE = /^[a-z][a-z0-9_-]{0,63}$/;
 export const LAYER_CONTENT_TYPE = 'application/vnd.vantage.vpl1';
 
 const IMMUTABLE = 'public, max-age=31536000, immutable';

@@ -20,13 +20,11 @@ import { z } from 'zod';
 import { decodeNode } from '@vantage/codec';
 import type { CrsInfo, DimensionInfo, PointChunk, TypedArray } from '@vantage/las';
 import {
-  LAYER_NAME_RE, Store, allocLayerColumn, encodeLayerNode, noDataFor,
+  DATASET_ID_RE, LAYER_NAME_RE, Store, allocLayerColumn, encodeLayerNode, noDataFor,
   type DatasetMeta, type LayerAttribute, type LayerMeta, type LayerNodeRecord, type LayerType, type NodeRecord,
 } from '@vantage/store';
 import { defineNode } from '../registry.ts';
 import type { NodeIO, PointPackage, StreamInfo, Vec3 } from '../types.ts';
-
-const DATASET_ID_RE = /^[a-z0-9][a-z0-9-]{0,63}$/;
 
 /** One node of a dataset read, in stream order. */
 export interface SelectedNode {
