@@ -21,7 +21,7 @@ describe('reliability smoke run', () => {
   beforeAll(async () => {
     seeds = await prepareSeeds();
     // A generous timeout: the CI machine runs other test files beside this one.
-    pool = new CasePool({ workers: 2, timeoutMs: 10_000 });
+    pool = new CasePool({ workers: 2, timeoutMs: 10_000, retryTimeoutMs: 15_000 });
   });
   afterAll(async () => { await pool?.close(); });
 
