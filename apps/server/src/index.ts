@@ -9,12 +9,12 @@ import type { AddressInfo } from 'node:net';
 import http from 'node:http';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
-import { AccessControl, HttpError, atLeast } from '@vantage/access';
+import { AccessControl, HttpError, atLeast, sendHttpError } from '@vantage/access';
 import { MeasureError, measure } from '@vantage/measure';
 import { Engine, JobManager, builtinRegistry, type NodeRegistry } from '@vantage/pipeline';
 import { OgcException, ProcessCatalog, createProcessesRouter, type ProcessesRouter } from '@vantage/processes';
 import { Store } from '@vantage/store';
-import { ApiError, CSP, TILE_API_DOC, apiErrorHandler, createTileRouter, sendError, setSecurityHeaders } from '@vantage/tiles';
+import { CSP, apiErrorHandler, createTileRouter, setSecurityHeaders } from '@vantage/tiles';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 export const DEFAULT_WEB_ROOT = path.resolve(here, '../../web/dist');
@@ -141,7 +141,7 @@ export function createServer(opts: ServerOptions): VantageServer {
   const access = new AccessControl({
     file: path.join(storeDir, 'access.sqlite'),
     datasetExists: (id) => store.hasDataset(id),
-    documentedRoutes: TILE_API_DOC,
+    documentedRoutes: () => tiles.routes,
     measure: async (data, ctx) => {
       try {
         return await measure(store, data, ctx);
@@ -195,7 +195,7 @@ export function createServer(opts: ServerOptions): VantageServer {
   app.use(access.router());
   app.use(tiles);
   // The tile router answers every /api path; this is a safety net should it ever fall through.
-  app.use('/api', (_req, res) => sendError(res, new ApiError(404, 'not_found', 'no such API endpoint')));
+  app.use('/api', (_req, res) => sendHttpError(res, new HttpError(404, 'not_found', 'no such API endpoint')));
   app.use('/api', apiErrorHandler);
   // OGC API - Processes: /conformance, /processes…, /jobs…, and / for API clients (the landing page; browsers
   // fall through to the viewer), before the static files and the SPA fallback.

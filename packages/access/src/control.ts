@@ -9,12 +9,12 @@ import type { IncomingMessage } from 'node:http';
 import { SESSION_COOKIE, cookie } from './cookies.ts';
 import { openAccessDb, type AccessDb } from './db.ts';
 import { DatasetRights } from './datasets.ts';
-import { HttpError } from './errors.ts';
+import { HttpError, sendHttpError } from './errors.ts';
 import { ChangeHub } from './hub.ts';
 import { ChangeStreams } from './streams.ts';
 import { ANONYMOUS, type Principal } from './principal.ts';
 import { atLeast, datasetLevel, type Level } from './rights.ts';
-import { ApiRoutes, sendHttpError, type DocRoute } from './routes.ts';
+import type { ApiRoutes, RouteDef } from './routes.ts';
 import { buildRoutes, type MeasureFn } from './api.ts';
 import { LoginLimiter, Users } from './users.ts';
 import { Workspaces } from './workspaces.ts';
@@ -33,8 +33,11 @@ export interface AccessOptions {
   measure?: MeasureFn;
   /** Largest JSON body of the /api routes, bytes. Default 256 KiB. */
   bodyLimit?: number;
-  /** Routes of other routers to list in /api/openapi.json (e.g. the tile API). */
-  documentedRoutes?: readonly DocRoute[];
+  /**
+   * Routes of other routers to list in /api/openapi.json (e.g. the tile API's table), asked for when the
+   * document is: the other router may be made after this.
+   */
+  documentedRoutes?: () => readonly RouteDef[];
   /** Mark the session cookie Secure (behind HTTPS). Default: when the request came over TLS. */
   secureCookies?: boolean;
 }

@@ -1,7 +1,7 @@
 export { MIGRATIONS, migrate, openAccessDb, type AccessDb } from './db.ts';
-export { HttpError, type AccessErrorCode } from './errors.ts';
+export { HttpError, sendHttpError, type AccessErrorCode, type HttpErrorCode } from './errors.ts';
 export { ANONYMOUS, type Principal, type ShareLinkInfo, type UserInfo } from './principal.ts';
-export { ApiRoutes, route, sendHttpError, type DocRoute, type Method, type RouteContext, type RouteDef } from './routes.ts';
+export { ApiRoutes, route, type AnyRoute, type ApiRoutesOptions, type InputPart, type Method, type RouteContext, type RouteDef } from './routes.ts';
 export { atLeast, canViewDataset, datasetLevel, userDatasetLevel, type Level } from './rights.ts';
 export { AccessControl, SESSION_COOKIE, SHARE_HEADER, CSRF_HEADER, type AccessOptions } from './control.ts';
 export { type MeasureFn } from './api.ts';

@@ -1,6 +1,8 @@
-/** Small HTTP helpers: security headers, JSON errors, content-coding negotiation, ETag matching, a byte-bounded LRU. */
-import type { ServerResponse } from 'node:http';
-import type { Response } from 'express';
+/**
+ * Small HTTP helpers: security headers, JSON bodies, content-coding negotiation, ETag matching and 304s, a
+ * byte-bounded LRU. (JSON errors: HttpError and sendHttpError of @vantage/access, shared by every JSON API.)
+ */
+import type { IncomingMessage, ServerResponse } from 'node:http';
 
 /**
  * CSP: scripts, styles, fetches only from this origin; workers may also come from blob: URLs; WebAssembly
@@ -30,31 +32,8 @@ export function setSecurityHeaders(res: ServerResponse): void {
   for (const [k, v] of Object.entries(SECURITY_HEADERS)) res.setHeader(k, v);
 }
 
-export type ErrorCode =
-  | 'bad_request' | 'not_found' | 'dataset_not_found' | 'node_not_found' | 'layer_not_found' | 'stale_version' | 'method_not_allowed' | 'internal';
-
-export class ApiError extends Error {
-  constructor(readonly status: number, readonly code: ErrorCode, message: string, readonly extra: Record<string, unknown> = {}) {
-    super(message);
-  }
-}
-
-/** Writes `{ error: { code, message, ...extra } }`; errors are never cached. */
-export function sendError(res: Response, err: ApiError): void {
-  if (res.headersSent) {
-    res.destroy();
-    return;
-  }
-  const body = JSON.stringify({ error: { code: err.code, message: err.message, ...err.extra } });
-  res.statusCode = err.status;
-  res.setHeader('Content-Type', 'application/json; charset=utf-8');
-  res.setHeader('Cache-Control', 'no-store');
-  res.setHeader('Content-Length', Buffer.byteLength(body));
-  res.end(body);
-}
-
 /** JSON body with explicit cache headers (no express ETag: we set our own where it matters). */
-export function sendJson(res: Response, body: string | Buffer, headers: Record<string, string>): void {
+export function sendJson(res: ServerResponse, body: string | Buffer, headers: Record<string, string>): void {
   res.statusCode = 200;
   res.setHeader('Content-Type', 'application/json; charset=utf-8');
   for (const [k, v] of Object.entries(headers)) res.setHeader(k, v);
@@ -95,6 +74,23 @@ export function etagMatches(header: string | undefined, etag: string): boolean {
   if (header.trim() === '*') return true;
   const bare = etag.replace(/^W\//, '');
   return header.split(',').some((t) => t.trim().replace(/^W\//, '') === bare);
+}
+
+/** Headers of an immutable, encoding-negotiated payload; answers 304 (and returns true) when the client has it. */
+export function cachedImmutable(req: IncomingMessage, res: ServerResponse, etag: string, cacheControl: string): boolean {
+  res.setHeader('ETag', etag);
+  res.setHeader('Cache-Control', cacheControl);
+  res.setHeader('Vary', 'Accept-Encoding');
+  if (!etagMatches(req.headers['if-none-match'], etag)) return false;
+  res.statusCode = 304;
+  res.end();
+  return true;
+}
+
+export function notModified(res: ServerResponse, headers: Record<string, string>): void {
+  for (const [k, v] of Object.entries(headers)) res.setHeader(k, v);
+  res.statusCode = 304;
+  res.end();
 }
 
 /** Least-recently-used cache bounded by total bytes (and by entry size: big entries are not kept). */

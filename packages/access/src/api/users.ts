@@ -1,0 +1,53 @@
+/** Users (administrators list, create and disable them) and changing one's own password. */
+import { z } from 'zod';
+import { HttpError } from '../errors.ts';
+import { route, type AnyRoute } from '../routes.ts';
+import { Id, Name } from '../schemas.ts';
+import { USERNAME_RE } from '../users.ts';
+import { Err, Ok, User, type ApiDeps } from './shared.ts';
+
+export function userRoutes(d: ApiDeps): AnyRoute[] {
+  const { ac, users, credentialsEnded } = d;
+  return [
+    route({
+      method: 'get', path: '/api/users', summary: 'All users (admins)', tags: ['users'], auth: 'admin',
+      responses: { 200: { description: 'users', schema: z.object({ users: z.array(User) }) } },
+      handler: () => ({ users: users.list() }),
+    }),
+    route({
+      method: 'post', path: '/api/users', summary: 'Create a user (admins)', tags: ['users'], auth: 'admin',
+      body: z.object({
+        username: z.string().regex(USERNAME_RE, 'a username is 2-64 letters, digits, ".", "_" or "-"'),
+        password: z.string().min(10).max(256), displayName: Name.optional(), role: z.enum(['user', 'admin']).default('user'),
+      }).strict(),
+      responses: { 201: { description: 'created', schema: User }, 409: Err('the username is taken') },
+      async handler({ body, status }) {
+        status(201);
+        return users.create(body);
+      },
+    }),
+    route({
+      method: 'delete', path: '/api/users/:user', summary: 'Disable a user (admins): sessions and tokens end, what they made stays', tags: ['users'], auth: 'admin',
+      params: z.object({ user: Id }).strict(),
+      responses: { 200: { description: 'disabled', schema: Ok }, 404: Err('no such user') },
+      handler({ principal, params }) {
+        if (!users.get(params.user)) throw new HttpError(404, 'not_found', `no user ${params.user}`);
+        if (params.user === principal.user!.id) throw new HttpError(400, 'bad_request', 'you cannot disable yourself');
+        users.disable(params.user);
+        credentialsEnded();
+        return { ok: true as const };
+      },
+    }),
+    route({
+      method: 'put', path: '/api/auth/password', summary: 'Change my password: my other sessions and my API tokens end (not the one making the change)', tags: ['auth'], auth: 'user',
+      body: z.object({ current: z.string().max(256), password: z.string().min(10).max(256) }).strict(),
+      responses: { 200: { description: 'changed', schema: Ok }, 401: Err('wrong current password') },
+      async handler({ req, principal, body }) {
+        if (!await users.authenticate(principal.user!.username, body.current)) throw new HttpError(401, 'unauthorized', 'the current password is wrong');
+        await users.setPassword(principal.user!.id, body.password, ac.credentials(req));
+        credentialsEnded();
+        return { ok: true as const };
+      },
+    }),
+  ];
+}

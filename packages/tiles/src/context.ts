@@ -1,0 +1,83 @@
+/**
+ * What every tile route shares: the store, the catalog cache, the byte caches, the rights hook, and the rules
+ * built on them (a dataset the caller may not view is a 404; answers about non-public datasets are cacheable
+ * by the browser only; brotli payloads re-encoded for clients without brotli).
+ */
+import type { IncomingMessage } from 'node:http';
+import zlib from 'node:zlib';
+import { HttpError } from '@vantage/access/http';
+import type { Store } from '@vantage/store';
+import { CatalogCache, type VersionEntry } from './catalog-cache.ts';
+import { ByteLru } from './http.ts';
+
+export const IMMUTABLE = 'public, max-age=31536000, immutable';
+export const HIERARCHY_CACHE = 'public, max-age=60';
+export const REVALIDATE = 'no-cache';
+
+/** Dataset rights, as the server's access control answers them (see TileRouterOptions.access). */
+export interface TileAccess {
+  canView(req: IncomingMessage, datasetId: string): boolean;
+  isPublic(datasetId: string): boolean;
+}
+
+export interface TileContextOptions {
+  transcodeCacheBytes?: number;
+  hierarchyCacheBytes?: number;
+  gzipLevel?: number;
+  access?: TileAccess;
+}
+
+export class TileContext {
+  readonly catalog: CatalogCache;
+  /** gzip/identity re-encodings of stored payloads, by `<version>/…` keys. */
+  readonly transcoded: ByteLru<Buffer>;
+  /** Hierarchy pages, by `<version>/h/…` keys. */
+  readonly pages: ByteLru<Buffer>;
+  readonly access?: TileAccess;
+  private readonly gzipLevel: number;
+
+  constructor(readonly store: Store, opts: TileContextOptions = {}) {
+    this.catalog = new CatalogCache(store);
+    this.transcoded = new ByteLru<Buffer>(opts.transcodeCacheBytes ?? 64 * 2 ** 20);
+    this.pages = new ByteLru<Buffer>(opts.hierarchyCacheBytes ?? 16 * 2 ** 20);
+    this.gzipLevel = opts.gzipLevel ?? 4;
+    this.access = opts.access;
+    this.catalog.onRetire = (version) => {
+      this.transcoded.dropPrefix(`${version}/`);
+      this.pages.dropPrefix(`${version}/`);
+    };
+  }
+
+  /** The current version of a dataset the caller may view; otherwise the same 404 as for no dataset at all. */
+  dataset(id: string, req: IncomingMessage): VersionEntry {
+    const e = this.catalog.get(id);
+    if (!e || (this.access && !this.access.canView(req, id))) throw new HttpError(404, 'dataset_not_found', `no dataset "${id}"`);
+    return e;
+  }
+
+  /** Cache-Control for an answer about one dataset: shared caches only for public ones. */
+  scoped(id: string, policy: string): string {
+    return !this.access || this.access.isPublic(id) ? policy : policy.replace(/^public\b/, 'private').replace(/^no-cache$/, 'private, no-cache');
+  }
+
+  /** A stored (brotli) payload for a client without brotli: decompressed, gzipped if it takes gzip, cached. */
+  transcode(stored: Buffer, coding: string, cacheKey: string, send: (b: Buffer, enc?: string) => void, next: (e: unknown) => void, done?: () => void): void {
+    zlib.brotliDecompress(stored, (err2, raw) => {
+      done?.();
+      if (err2) return next(err2);
+      if (coding === 'identity') {
+        this.transcoded.set(cacheKey, raw);
+        return send(raw);
+      }
+      zlib.gzip(raw, { level: this.gzipLevel }, (err3, gz) => {
+        if (err3) return next(err3);
+        this.transcoded.set(cacheKey, gz);
+        send(gz, 'gzip');
+      });
+    });
+  }
+
+  close(): void {
+    this.catalog.close();
+  }
+}

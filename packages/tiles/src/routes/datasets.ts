@@ -1,0 +1,68 @@
+/** Datasets: the list the caller may view, one dataset's metadata, pages of its node hierarchy. */
+import { createHash } from 'node:crypto';
+import { HttpError, route, type AnyRoute } from '@vantage/access/http';
+import { HIERARCHY_CACHE, REVALIDATE, type TileContext } from '../context.ts';
+import { apiNode, datasetDetail, datasetSummary } from '../documents.ts';
+import { etagMatches, notModified, sendJson } from '../http.ts';
+import { DatasetParams, HierarchyQuery, described } from '../schemas.ts';
+
+
+export function datasetRoutes(t: TileContext): AnyRoute[] {
+  const { store, catalog, access, pages } = t;
+  return [
+    route({
+      method: 'get', path: '/api/datasets', summary: 'Datasets the caller may view', tags: ['tiles'], auth: 'public',
+      responses: { 200: described('`{ datasets }`: id, name, counts, bounds, CRS, frame, footprint and version of each') },
+      handler({ req, res }) {
+        if (!access) {
+          const body = catalog.list((metas) => Buffer.from(JSON.stringify({ datasets: metas.map(datasetSummary) })));
+          return sendJson(res, body, { 'Cache-Control': REVALIDATE });
+        }
+        // The list depends on who asks.
+        const metas = store.listDatasets().filter((d) => access.canView(req, d.id));
+        sendJson(res, JSON.stringify({ datasets: metas.map(datasetSummary) }), { 'Cache-Control': 'private, no-cache' });
+      },
+    }),
+    route({
+      method: 'get', path: '/api/datasets/:id', summary: 'A dataset: bounds, CRS, attributes with ranges, layers, URL templates', tags: ['tiles'], auth: 'public',
+      params: DatasetParams,
+      responses: { 200: described('the dataset (ETag: its version and layers)'), 304: described('not modified'), 400: described('invalid id'), 404: described('no such dataset, or not visible to the caller') },
+      handler({ req, res, params: { id } }) {
+        const e = t.dataset(id, req);
+        const layers = e.layers();
+        // Layers change without a new dataset version: they take part in the ETag.
+        const lrev = layers.length ? `-l${createHash('sha1').update(layers.map((l) => `${l.name}@${l.version}`).join(',')).digest('hex').slice(0, 12)}` : '';
+        const etag = `"${e.version}-meta${lrev}"`;
+        const cc = t.scoped(id, REVALIDATE);
+        if (etagMatches(req.headers['if-none-match'], etag)) return notModified(res, { ETag: etag, 'Cache-Control': cc });
+        sendJson(res, JSON.stringify(datasetDetail(e.meta, layers)), { ETag: etag, 'Cache-Control': cc });
+      },
+    }),
+    route({
+      method: 'get', path: '/api/datasets/:id/hierarchy', summary: 'A page of the node hierarchy (bounds, counts, spacing, geometric error)', tags: ['tiles'], auth: 'public',
+      params: DatasetParams, query: HierarchyQuery,
+      responses: {
+        200: described('`{ root, depth, version, nodes, more }`: the nodes down to depth levels below root; `more`: keys whose children need the next page'),
+        304: described('not modified'), 400: described('invalid parameter'), 404: described('no such dataset or node, or not visible to the caller'),
+      },
+      handler({ req, res, params: { id }, query: q }) {
+        const e = t.dataset(id, req);
+        const etag = `"${e.version}-h${q.depth}-${q.root}"`;
+        const headers = { ETag: etag, 'Cache-Control': t.scoped(id, HIERARCHY_CACHE) };
+        if (etagMatches(req.headers['if-none-match'], etag)) return notModified(res, headers);
+        const cacheKey = `${e.version}/h/${q.root}/${q.depth}`;
+        let body = pages.get(cacheKey);
+        if (!body) {
+          const top = q.root.length - 1;
+          const last = top + q.depth;
+          if (!e.node(q.root)) throw new HttpError(404, 'node_not_found', `dataset "${id}" has no node ${q.root}`);
+          const nodes = store.nodes(id, { prefix: q.root, maxLevel: last });
+          const more = nodes.filter((n) => n.level === last && n.childMask !== 0).map((n) => n.key);
+          body = Buffer.from(JSON.stringify({ root: q.root, depth: q.depth, version: e.version, nodes: nodes.map(apiNode), more }));
+          pages.set(cacheKey, body);
+        }
+        sendJson(res, body, headers);
+      },
+    }),
+  ];
+}
