@@ -14,7 +14,8 @@ import { afterAll, beforeAll, describe, expect, it, vi } from 'vitest';
 import { z } from 'zod';
 import { readHeader } from '@vantage/las';
 import { ingest } from '@vantage/lod';
-import { builtinRegistry, defineNode, type NodeRegistry, type PointPackage } from '@vantage/pipeline';
+import { builtinRegistry, defineNode, fileOption, type NodeRegistry, type PointPackage } from '@vantage/pipeline';
+import { ProcessCatalog } from '@vantage/processes';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { Store } from '@vantage/store';
 import { REPO_ROOT, sharedData } from './data.ts';
@@ -100,7 +101,7 @@ const failFilter = defineNode({
 
 const jsonWriter = defineNode({
   type: 'writers.json', kind: 'writer', description: 'test: writes {points, sumX} to a JSON file when the run succeeded',
-  options: z.object({ path: z.string().min(1).describe('output JSON file') }).strict(),
+  options: z.object({ path: fileOption('output', z.string().min(1).describe('output JSON file')) }).strict(),
   inputs: { in: 'points' }, outputs: {}, requires: [], produces: [],
   create(o) {
     let points = 0, sumX = 0;
@@ -801,6 +802,15 @@ describe('restart', () => {
     } finally {
       await b.running.close();
     }
+  });
+});
+
+describe('the process catalog asks the node types', () => {
+  it('file inputs are the options the node types mark as files, whatever they are called', () => {
+    const catalog = new ProcessCatalog([plansDir], testRegistry());
+    expect(catalog.fileInputs(catalog.get('copy')!)).toEqual({ 'read.path': 'input', 'write.path': 'output' });
+    expect(catalog.fileInputs(catalog.get('gen')!)).toEqual({ 'write.path': 'output' });
+    expect(catalog.fileInputs(catalog.get('dataset-points')!)).toEqual({ 'write.path': 'output' });
   });
 });
 

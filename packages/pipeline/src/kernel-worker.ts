@@ -1,11 +1,12 @@
 /**
- * Kernel worker thread: one WASM instance of each kernel, one task at a time. Operations take
- * interleaved float32 xyz (core points first, then halo points) and return typed arrays as transferables.
+ * Kernel worker thread: one WASM instance of each kernel, one task at a time, implementing the operations
+ * of kernel-ops.ts (their arguments and results are typed there, for this side and the callers').
  */
 import { parentPort } from 'node:worker_threads';
-import { encodeRecords, getLazPerf, openPointFile, type PointChunk, type PointFileReader, type RecordLayout } from '@vantage/las';
+import { encodeRecords, getLazPerf, openPointFile, type PointChunk, type PointFileReader } from '@vantage/las';
 import { LazEncoder } from '@vantage/laz-encode';
 import { loadKernel, type KnnKernel } from '@vantage/wasm-kernels';
+import { transferablesOf, type KernelArgs, type KernelOp, type KernelOpTable, type KernelReply, type KernelRequest, type KernelResult } from './kernel-ops.ts';
 
 // Readers stay open between tasks on the same file (header and chunk table parsed once).
 const readers = new Map<string, Promise<PointFileReader>>();
@@ -33,61 +34,50 @@ const getKnn = () => (knn ??= loadKernel('knn'));
 getKnn().catch(() => undefined);
 getLazPerf().catch(() => undefined);
 
-type Args = Record<string, unknown>;
-type Out = Record<string, ArrayBufferView | number | string>;
-
-const ops: Record<string, (a: Args) => Promise<Out> | Out> = {
+const ops: KernelOpTable = {
   async knnMean(a) {
     const k = await getKnn();
-    const r = k.knnMeanDistances(a.xyz as Float32Array, a.nCore as number, a.k as number);
+    const r = k.knnMeanDistances(a.xyz, a.nCore, a.k);
     return { mean: r.mean, kth: r.kth };
   },
   async radiusCount(a) {
     const k = await getKnn();
-    return { counts: k.radiusCounts(a.xyz as Float32Array, a.nCore as number, a.radius as number, (a.cap as number | undefined) ?? 0xffffffff) };
+    return { counts: k.radiusCounts(a.xyz, a.nCore, a.radius, a.cap ?? 0xffffffff) };
   },
   async normals(a) {
     const k = await getKnn();
-    const r = k.normals(a.xyz as Float32Array, a.nCore as number, a.k as number, (a.viewpoint as [number, number, number] | undefined) ?? [0, 0, 0]);
+    const r = k.normals(a.xyz, a.nCore, a.k, a.viewpoint ?? [0, 0, 0]);
     return { normals: r.normals, curvature: r.curvature, eigenvalues: r.eigenvalues, kth: r.kth };
   },
   async voxel(a) {
     const k = await getKnn();
-    const r = k.voxelGrid(a.xyz as Float32Array, a.leaf as number | [number, number, number]);
+    const r = k.voxelGrid(a.xyz, a.leaf);
     return { keys: r.keys, sums: r.sums, counts: r.counts };
   },
-  /** Decode LAZ chunks [from, to) of a file into columns. */
   async lazDecode(a) {
-    const r = await reader(a.file as string);
-    const range = a.range as [number, number];
+    const r = await reader(a.file);
     const parts = [];
-    for await (const c of r.chunks({ lazChunkRange: range })) parts.push(c);
-    const c = parts.length === 1 ? parts[0] : concatChunks(parts);
-    const out: Out = { count: c.count, X: c.X, Y: c.Y, Z: c.Z };
-    for (const [k, v] of Object.entries(c.attributes)) out[`a:${k}`] = v;
-    return out;
+    for await (const c of r.chunks({ lazChunkRange: a.range })) parts.push(c);
+    return parts.length === 1 ? parts[0] : concatChunks(parts);
   },
-  /** LAS point records of a chunk of columns in a writer's record layout. */
   lasEncode(a) {
-    return { records: encodeRecords(a.layout as RecordLayout, a.chunk as PointChunk) };
+    return { records: encodeRecords(a.layout, a.chunk) };
   },
-  /** Compress one LAZ chunk of LAS records (the writer's layout; see WriterOptions.compressChunk). */
   lazCompress(a) {
     const key = `${a.pointFormat}/${a.recordLength}/${a.chunkSize}`;
     let e = encoders.get(key);
-    if (!e) encoders.set(key, (e = new LazEncoder(a.pointFormat as number, a.recordLength as number, { chunkSize: a.chunkSize as number })));
-    return { chunk: e.compressChunk(a.records as Uint8Array, a.count as number) };
+    if (!e) encoders.set(key, (e = new LazEncoder(a.pointFormat, a.recordLength, { chunkSize: a.chunkSize })));
+    return { chunk: e.compressChunk(a.records, a.count) };
   },
-  /** For tests of the scheduler: keep the thread busy for `ms`. */
   burn(a) {
-    const end = performance.now() + (a.ms as number);
+    const end = performance.now() + a.ms;
     let x = 0;
     while (performance.now() < end) x++;
     return { spins: x };
   },
 };
 
-function concatChunks(parts: import('@vantage/las').PointChunk[]): import('@vantage/las').PointChunk {
+function concatChunks(parts: PointChunk[]): PointChunk {
   const count = parts.reduce((a, p) => a + p.count, 0);
   const cat = <T extends ArrayBufferView & { length: number; set(a: ArrayLike<number | bigint>, o: number): void }>(arrays: T[]): T => {
     const out = new (arrays[0].constructor as new (n: number) => T)(count);
@@ -100,16 +90,16 @@ function concatChunks(parts: import('@vantage/las').PointChunk[]): import('@vant
   return { count, X: cat(parts.map((p) => p.X)), Y: cat(parts.map((p) => p.Y)), Z: cat(parts.map((p) => p.Z)), attributes };
 }
 
-parentPort!.on('message', async (m: { id: number; op: string; args: Args }) => {
+parentPort!.on('message', async (m: KernelRequest) => {
   try {
-    const f = ops[m.op];
-    if (!f) throw new Error(`unknown kernel operation "${m.op}"`);
+    if (!Object.hasOwn(ops, m.op)) throw new Error(`unknown kernel operation "${m.op}"`);
+    // The caller's KernelRunner.run tied m.args to m.op; the message type does not carry that tie.
+    const f = ops[m.op] as (a: KernelArgs<KernelOp>) => Promise<KernelResult<KernelOp>> | KernelResult<KernelOp>;
     const t0 = performance.now();
-    const out = await f(m.args);
+    const result = await f(m.args);
     if (TRACE) process.stderr.write(`[kernel worker] ${m.op} ${(performance.now() - t0).toFixed(1)} ms, started at ${(performance.timeOrigin + t0).toFixed(0)}\n`);
-    const transfer = Object.values(out).filter((v): v is ArrayBufferView => ArrayBuffer.isView(v)).map((v) => v.buffer as ArrayBuffer);
-    parentPort!.postMessage({ id: m.id, result: out }, [...new Set(transfer)]);
+    parentPort!.postMessage({ id: m.id, result } satisfies KernelReply, transferablesOf(result));
   } catch (e) {
-    parentPort!.postMessage({ id: m.id, error: (e as Error).message ?? String(e) });
+    parentPort!.postMessage({ id: m.id, error: (e as Error).message ?? String(e) } satisfies KernelReply);
   }
 });

@@ -2,7 +2,7 @@ import fs from 'node:fs';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { Worker } from 'node:worker_threads';
-import type { KernelTask } from './types.ts';
+import type { KernelOp, KernelReply, KernelRequest, KernelResult, KernelTask } from './kernel-ops.ts';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 const SOURCES = [here, path.join(here, '../../wasm-kernels/src'), path.join(here, '../../las/src')];
@@ -39,7 +39,7 @@ export class KernelPool {
   private spawn(entry: URL): void {
     const w = new Worker(entry, { env: process.env });
     w.unref();
-    w.on('message', (m: { id: number; result?: unknown; error?: string }) => {
+    w.on('message', (m: KernelReply) => {
       const p = this.pending.get(m.id);
       if (!p) return;
       this.pending.delete(m.id);
@@ -61,9 +61,9 @@ export class KernelPool {
     this.idle.push(w);
   }
 
-  run<R>(task: KernelTask): Promise<R> {
+  run<O extends KernelOp>(task: KernelTask<O>): Promise<KernelResult<O>> {
     if (this.closed) return Promise.reject(new Error('kernel pool is closed'));
-    return new Promise<R>((resolve, reject) => {
+    return new Promise<KernelResult<O>>((resolve, reject) => {
       this.queue.push({ task, resolve: resolve as (r: unknown) => void, reject });
       this.pump();
     });
@@ -75,7 +75,8 @@ export class KernelPool {
       const job = this.queue.shift()!;
       const id = this.nextId++;
       this.pending.set(id, { ...job, worker: w });
-      w.postMessage({ id, op: job.task.op, args: job.task.args }, job.task.transfer ?? []);
+      const { transfer, ...message } = job.task;
+      w.postMessage({ id, ...message } satisfies KernelRequest, transfer ?? []);
     }
   }
 

@@ -1,5 +1,6 @@
 import { z } from 'zod';
-import type { NodeDefinition } from './types.ts';
+import { fileOptionsOf, type FileRole } from './options.ts';
+import type { NodeDefinition, NodeInstance } from './types.ts';
 
 /** What `vantage pipeline nodes`, the plan validator and OGC process descriptions know about a node type. */
 export interface NodeDescription {
@@ -49,6 +50,44 @@ export class NodeRegistry {
 
   list(): NodeDescription[] {
     return this.types().map((t) => this.describe(t));
+  }
+
+  /** The options of a node type that name files (see `fileOption`), by option name. */
+  fileOptions(type: string): Record<string, FileRole> {
+    const d = this.defs.get(type);
+    return d ? fileOptionsOf(d.options) : {};
+  }
+
+  /**
+   * Points a reader node of this type will read with these options (raw, as in a plan): its own
+   * `estimatePoints`, else what its output streams announce when it is opened. Anything that cannot be
+   * answered (not a reader, options that do not parse, a node that does not open) counts 0: the run itself
+   * reports why.
+   */
+  async estimatePoints(type: string, options: unknown, nodeId = type): Promise<number> {
+    const def = this.defs.get(type);
+    if (!def || def.kind !== 'reader') return 0;
+    const parsed = def.options.safeParse(options ?? {});
+    if (!parsed.success) return 0;
+    const finite = (n: number): number => (Number.isFinite(n) ? n : 0);
+    if (def.estimatePoints) {
+      try {
+        return finite(await def.estimatePoints(parsed.data as never));
+      } catch {
+        return 0;
+      }
+    }
+    let inst: NodeInstance | undefined;
+    let total = 0;
+    try {
+      inst = def.create(parsed.data as never, { nodeId });
+      for (const s of Object.values(await inst.open({}))) total += finite(s.pointCount);
+    } catch {
+      // counted as 0
+    } finally {
+      await inst?.abort?.().catch(() => undefined);
+    }
+    return total;
   }
 }
 

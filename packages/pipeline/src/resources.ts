@@ -6,7 +6,8 @@
  */
 import os from 'node:os';
 import { KernelPool } from './pool.ts';
-import type { KernelRunner, KernelTask } from './types.ts';
+import type { KernelOp, KernelResult, KernelTask } from './kernel-ops.ts';
+import type { KernelRunner } from './types.ts';
 
 export interface ResourceOptions {
   /** Worker threads (default: available CPUs). */
@@ -38,9 +39,9 @@ export class NodeShare implements KernelRunner {
     return this.cap;
   }
 
-  run<R>(task: KernelTask): Promise<R> {
+  run<O extends KernelOp>(task: KernelTask<O>): Promise<KernelResult<O>> {
     if (this.closed) return Promise.reject(new Error(`kernel share ${this.name} is closed`));
-    return new Promise<R>((resolve, reject) => {
+    return new Promise<KernelResult<O>>((resolve, reject) => {
       this.queue.push({ task, resolve: resolve as (r: unknown) => void, reject, gate: this.gate });
       this.rm.pump();
     });

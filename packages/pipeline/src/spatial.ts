@@ -6,6 +6,7 @@
  * the border of the data). Unsure points are recomputed once with a halo as wide as their k-th distance,
  * which bounds the true one. So results never depend on tiles, package sizes or thread counts.
  */
+import type { KernelArgs, KernelResult, KernelTask } from './kernel-ops.ts';
 import type { NodeIO, PointPackage, StreamInfo, Vec3 } from './types.ts';
 
 export interface Tile {
@@ -233,28 +234,39 @@ export function guessKnnRadius(info: StreamInfo, k: number): number {
   return Math.sqrt((k * area) / (Math.PI * Math.max(1, info.pointCount)));
 }
 
-export interface NeighbourhoodSpec {
-  /** Kernel operation (see kernel-worker.ts) and its arguments besides xyz/nCore. */
-  op: 'knnMean' | 'normals' | 'radiusCount';
-  args: Record<string, unknown>;
+/** Kernel operations over a neighbourhood: core points plus a halo (see kernel-ops.ts). */
+export type NeighbourhoodOp = 'knnMean' | 'normals' | 'radiusCount';
+
+export interface NeighbourhoodSpec<O extends NeighbourhoodOp = NeighbourhoodOp> {
+  /** Kernel operation and its arguments besides xyz/nCore. */
+  op: O;
+  args: Omit<KernelArgs<O>, 'xyz' | 'nCore'>;
   /** Fixed-radius operations: the exact halo; k-NN operations: undefined (checked with `kth`). */
   fixedMargin?: number;
   /** First halo guess for k-NN operations. */
   margin?: number;
   /** Receives the results for the core points (`coreIdx` = stream indices). */
-  onResult(coreIdx: Uint32Array, result: Record<string, ArrayBufferView>): void;
+  onResult(coreIdx: Uint32Array, result: KernelResult<O>): void;
 }
 
+/** One call of a neighbourhood operation on xyz whose first nCore points are the core. */
+function neighbourhoodTask<O extends NeighbourhoodOp>(spec: NeighbourhoodSpec<O>, xyz: Float32Array, nCore: number): KernelTask<O> {
+  // TypeScript does not see that Omit<args, 'xyz' | 'nCore'> plus xyz and nCore is the operation's args.
+  return { op: spec.op, args: { ...spec.args, xyz, nCore } as KernelArgs<O>, transfer: [xyz.buffer as ArrayBuffer] };
+}
+
+/** k-th neighbour distances of a k-NN result (what tells whether the halo was wide enough). */
+const kthOf = (r: KernelResult<NeighbourhoodOp>): Float32Array => (r as { kth?: Float32Array }).kth ?? new Float32Array(0);
+
 /** Run a neighbourhood kernel over every tile on the node's kernel workers; returns statistics. */
-export async function runNeighbourhood(io: NodeIO, grid: TileGrid, spec: NeighbourhoodSpec): Promise<{ tiles: number; retried: number }> {
+export async function runNeighbourhood<O extends NeighbourhoodOp>(io: NodeIO, grid: TileGrid, spec: NeighbourhoodSpec<O>): Promise<{ tiles: number; retried: number }> {
   // Largest first: the last tasks are small, so the workers finish together.
   const tiles = [...grid.finish()].sort((a, b) => b.idx.length - a.idx.length);
   const total = tiles.reduce((a, t) => a + t.idx.length, 0);
   let margin = spec.fixedMargin ?? spec.margin ?? 0;
   if (spec.fixedMargin === undefined && tiles.length > 1) margin = Math.max(margin, await pilotMargin(io, grid, tiles, spec));
   let done = 0, retried = 0, next = 0;
-  const call = async (xyz: Float32Array, nCore: number) =>
-    io.kernels.run<Record<string, ArrayBufferView>>({ op: spec.op, args: { ...spec.args, xyz, nCore }, transfer: [xyz.buffer as ArrayBuffer] });
+  const call = (xyz: Float32Array, nCore: number) => io.kernels.run(neighbourhoodTask(spec, xyz, nCore));
   const lane = async () => {
     while (next < tiles.length) {
       await io.checkpoint();
@@ -265,7 +277,7 @@ export async function runNeighbourhood(io: NodeIO, grid: TileGrid, spec: Neighbo
       const g = grid.gather(tile, m);
       const r = await call(g.xyz, g.nCore);
       if (spec.fixedMargin === undefined) {
-        const kth = r.kth as Float32Array;
+        const kth = kthOf(r);
         const bad = grid.unsure(tile, m, g.coreLocal, kth);
         // Good points are final; report them, then redo the unsure ones with a wide enough halo.
         if (bad.length < g.nCore) spec.onResult(g.coreIdx, r);
@@ -297,7 +309,7 @@ export async function runNeighbourhood(io: NodeIO, grid: TileGrid, spec: Neighbo
  * distances of the square's inner half. A halo that is too small costs a second pass over the unsure points;
  * one too large only costs halo points. XY-density guesses fail on volumetric data (terrestrial scans, forests).
  */
-async function pilotMargin(io: NodeIO, grid: TileGrid, tiles: Tile[], spec: NeighbourhoodSpec): Promise<number> {
+async function pilotMargin<O extends NeighbourhoodOp>(io: NodeIO, grid: TileGrid, tiles: Tile[], spec: NeighbourhoodSpec<O>): Promise<number> {
   const tile = tiles.reduce((a, t) => (t.idx.length > a.idx.length ? t : a));
   const n = tile.idx.length;
   const [x0, y0, x1, y1] = tile.rect;
@@ -313,8 +325,8 @@ async function pilotMargin(io: NodeIO, grid: TileGrid, tiles: Tile[], spec: Neig
   const xyz = new Float32Array(3 * (inner.length + outer.length));
   let o = 0;
   for (const list of [inner, outer]) for (const i of list) { xyz[o++] = p[3 * i]; xyz[o++] = p[3 * i + 1]; xyz[o++] = p[3 * i + 2]; }
-  const r = await io.kernels.run<Record<string, ArrayBufferView>>({ op: spec.op, args: { ...spec.args, xyz, nCore: inner.length }, transfer: [xyz.buffer as ArrayBuffer] });
-  const q = percentile(r.kth as Float32Array, 0.99);
+  const r = await io.kernels.run(neighbourhoodTask(spec, xyz, inner.length));
+  const q = percentile(kthOf(r), 0.99);
   return Number.isFinite(q) ? 1.25 * q : 0;
 }
 

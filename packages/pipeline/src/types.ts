@@ -1,6 +1,9 @@
 /** Core types of the pipeline engine: packages, stream descriptions, node definitions. */
 import type { z } from 'zod';
 import type { CrsInfo, DimensionInfo, LasHeader, PointChunk } from '@vantage/las';
+import type { KernelOp, KernelResult, KernelTask } from './kernel-ops.ts';
+
+export type { KernelOp, KernelResult, KernelTask } from './kernel-ops.ts';
 
 export type Vec3 = [number, number, number];
 
@@ -37,17 +40,9 @@ export interface StreamInfo {
 /** Data types a connection can carry; an output may only feed an input of the same type. */
 export type PortType = 'points';
 
-/** A kernel task for the worker pool (see worker.ts for the operations). */
-export interface KernelTask {
-  op: string;
-  args: Record<string, unknown>;
-  /** ArrayBuffers in args to move (not copy) to the worker. */
-  transfer?: ArrayBuffer[];
-}
-
 export interface KernelRunner {
-  /** Runs a task on a worker thread of the pool, within this node's share of workers. */
-  run<R = Record<string, unknown>>(task: KernelTask): Promise<R>;
+  /** Runs a task (an operation of kernel-ops.ts) on a worker thread of the pool, within this node's share of workers. */
+  run<O extends KernelOp>(task: KernelTask<O>): Promise<KernelResult<O>>;
   /** Workers currently assigned to this node. */
   readonly workers: number;
   /** Most workers this node can ever get (size tasks in flight by it). */
@@ -106,6 +101,12 @@ export interface NodeDefinition<S extends z.ZodType = z.ZodType> {
   requires: string[];
   /** Attributes the node adds to (or rewrites in) its output. */
   produces: string[];
+  /**
+   * Readers: the points a node with these options will read, known without running it (a LAS header, the
+   * nodes a dataset selection covers): what a server weighs to answer an execution at once or as a job.
+   * Without it, `NodeRegistry.estimatePoints` opens the node and sums its output streams' counts.
+   */
+  estimatePoints?(options: z.output<S>): Promise<number> | number;
   /** Outputs that a reader or plan can describe to OGC clients (e.g. a written file path). */
   create(options: z.output<S>, ctx: { nodeId: string }): NodeInstance;
 }

@@ -5,7 +5,7 @@
 import fs from 'node:fs';
 import path from 'node:path';
 import { z } from 'zod';
-import { PlanError, PlanSchema, applySettings, optionsJsonSchema, type NodeRegistry, type PlanIssue } from '@vantage/pipeline';
+import { PlanError, PlanSchema, applySettings, optionsJsonSchema, type FileRole, type NodeRegistry, type PlanIssue } from '@vantage/pipeline';
 
 export const PROCESS_ID_RE = /^[a-z0-9][a-z0-9_-]{0,63}$/;
 
@@ -107,29 +107,26 @@ export class ProcessCatalog {
   }
 
   /**
-   * Points the plan's readers will read, as each reader node announces it when opened (a LAS header, the
-   * nodes a dataset selection covers, …), summed: what decides whether an execution is worth waiting for.
-   * Readers that do not open count 0 — the job itself reports why.
+   * Points the plan's readers will read, as each reader node estimates it (a LAS header, the nodes a dataset
+   * selection covers, …; see NodeRegistry.estimatePoints), summed: what decides whether an execution is
+   * worth waiting for. Readers that cannot tell count 0 — the job itself reports why.
    */
   async inputPoints(plan: unknown): Promise<number> {
     const nodes = (plan as { nodes?: { id?: unknown; type?: unknown; options?: unknown }[] } | null)?.nodes;
     let total = 0;
     for (const n of Array.isArray(nodes) ? nodes : []) {
-      const def = typeof n?.type === 'string' ? this.registry.get(n.type) : undefined;
-      if (!def || def.kind !== 'reader') continue;
-      const options = def.options.safeParse(n.options ?? {});
-      if (!options.success) continue;
-      let inst: ReturnType<typeof def.create> | undefined;
-      try {
-        inst = def.create(options.data as never, { nodeId: String(n.id) });
-        for (const s of Object.values(await inst.open({}))) total += Number.isFinite(s.pointCount) ? s.pointCount : 0;
-      } catch {
-        // counted as 0
-      } finally {
-        await inst?.abort?.().catch(() => undefined);
-      }
+      if (typeof n?.type === 'string') total += await this.registry.estimatePoints(n.type, n.options, String(n.id));
     }
     return total;
+  }
+
+  /** The process's inputs that name files ("node.option": the option's role), as its node types mark them. */
+  fileInputs(p: SavedProcess): Record<string, FileRole> {
+    const out: Record<string, FileRole> = {};
+    for (const n of p.plan.nodes) {
+      for (const [option, role] of Object.entries(this.registry.fileOptions(n.type))) out[`${n.id}.${option}`] = role;
+    }
+    return out;
   }
 
   /** The plan with execution inputs ("node.option": value) applied; unknown inputs are errors. */

@@ -7,4 +7,4 @@ export {
 export { INPUT_NAME_RE, UUID_RE } from './schemas.ts';
 export { OPENAPI_MEDIA_TYPE, openapiDocument } from './openapi.ts';
 export { OgcException, EXCEPTION_BASE, sendException, type ExceptionIssue, type ExceptionName } from './errors.ts';
-export { checkPathInputs, folderBytes, isPathInput, type PathPolicy } from './paths.ts';
+export { checkPathInputs, folderBytes, type PathPolicy } from './paths.ts';

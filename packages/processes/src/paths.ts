@@ -1,6 +1,7 @@
 /**
- * File inputs of processes run over HTTP: every execution input whose name ends with ".path" names a file on
- * the server, so it must lie inside one of the allowed data roots. A value is resolved (relative values
+ * File inputs of processes run over HTTP: every execution input whose node option is marked as a file
+ * (`fileOption` of @vantage/pipeline) names a file on the server, so it must lie inside one of the allowed
+ * data roots. A value is resolved (relative values
  * against `base`, default the first root), the real path of its parent folder is taken (symbolic links
  * followed; the file itself too when it exists and is a link) and the result must be inside the real path of
  * a root, not inside a denied path, and not inside the store folder other than its files area (the store's
@@ -28,8 +29,6 @@ export interface PathPolicy {
   rootsName?: string;
 }
 
-export const isPathInput = (key: string): boolean => key.endsWith('.path');
-
 const MAX_PATH = 4096;
 
 function real(p: string): string | null {
@@ -51,10 +50,13 @@ export const within = (root: string, p: string): boolean => {
   return rel === '' || (!rel.startsWith(`..${path.sep}`) && rel !== '..' && !path.isAbsolute(rel));
 };
 
-export function checkPathInputs(inputs: Record<string, unknown>, policy: PathPolicy): { inputs: Record<string, unknown>; issues: ExceptionIssue[] } {
+/** Checks the inputs named in `files` (the process's file inputs, e.g. ProcessCatalog.fileInputs) against the policy. */
+export function checkPathInputs(
+  inputs: Record<string, unknown>, files: Record<string, unknown>, policy: PathPolicy,
+): { inputs: Record<string, unknown>; issues: ExceptionIssue[] } {
   const out: Record<string, unknown> = { ...inputs };
   const issues: ExceptionIssue[] = [];
-  const keys = Object.keys(inputs).filter(isPathInput);
+  const keys = Object.keys(inputs).filter((k) => Object.hasOwn(files, k));
   if (!keys.length) return { inputs: out, issues };
   const roots = policy.roots.map((r) => real(path.resolve(r))).filter((r): r is string => r !== null);
   // As written and as real paths: a value is compared with both before the file system is asked about it.

@@ -61,8 +61,9 @@ export interface ProcessesRouterOptions {
   /** A synchronous execution still running after this long turns asynchronous (201). Default 30 000 ms. */
   syncTimeoutMs?: number;
   /**
-   * Folders that "*.path" inputs must lie in (relative values resolve against the first). Default none:
-   * every file input is refused. With `userFolders`, only administrators may name files anywhere in them.
+   * Folders that file inputs (node options marked with `fileOption`) must lie in (relative values resolve
+   * against the first). Default none: every file input is refused. With `userFolders`, only administrators
+   * may name files anywhere in them.
    */
   dataRoots?: string[];
   /** Files or folders inside the data roots that file inputs may never name (e.g. the plan folders). */
@@ -483,7 +484,7 @@ export function createProcessesRouter(opts: ProcessesRouterOptions): ProcessesRo
         if (!desc.outputs[k]) issues.push({ path: `outputs.${k}`, message: `process ${p.id} has no output "${k}" (outputs: ${Object.keys(desc.outputs).join(', ')})` });
       }
       const known = Object.fromEntries(Object.entries(given).filter(([k]) => desc.inputs[k]));
-      const checked = checkPathInputs(known, policyFor(req));
+      const checked = checkPathInputs(known, catalog.fileInputs(p), policyFor(req));
       issues.push(...checked.issues);
       if (issues.length) throw new OgcException(400, 'invalid-input', issueText(issues), { issues });
       let plan: unknown;

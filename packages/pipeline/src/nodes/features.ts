@@ -38,7 +38,7 @@ export const normalsFilter = defineNode({
       async run(io) {
         const origin: Vec3 = o.origin ?? defaultOrigin(info);
         const vpReal = o.viewpoint ?? [(info.min[0] + info.max[0]) / 2, (info.min[1] + info.max[1]) / 2, info.max[2] + 10_000];
-        const viewpoint = [vpReal[0] - origin[0], vpReal[1] - origin[1], vpReal[2] - origin[2]];
+        const viewpoint: Vec3 = [vpReal[0] - origin[0], vpReal[1] - origin[1], vpReal[2] - origin[2]];
         const spool = new PackageSpool(io.tmpDir, Math.floor(io.memoryBudget * 0.5));
         const n = info.pointCount;
         const grid = new TileGrid(info, origin, Math.max(20_000, Math.min(250_000, Math.ceil(n / 16))));
@@ -55,7 +55,7 @@ export const normalsFilter = defineNode({
           const stats = await runNeighbourhood(io, grid, {
             op: 'normals', args: { k: o.k, viewpoint }, margin: 3 * guessKnnRadius(info, o.k),
             onResult: (idx, r) => {
-              const a = r.normals as Float32Array, c = r.curvature as Float32Array, e = r.eigenvalues as Float32Array;
+              const a = r.normals, c = r.curvature, e = r.eigenvalues;
               for (let i = 0; i < idx.length; i++) {
                 const j = idx[i];
                 nrm[3 * j] = a[3 * i]; nrm[3 * j + 1] = a[3 * i + 1]; nrm[3 * j + 2] = a[3 * i + 2];
@@ -124,7 +124,7 @@ export const voxelFilter = defineNode({
         let keys = new Int32Array(3 * 65536), sums = new Float64Array(3 * 65536), counts = new Uint32Array(65536);
         let m = 0;
         for await (const pkg of io.input()) {
-          const r = await io.kernels.run<{ keys: Int32Array; sums: Float64Array; counts: Uint32Array }>({ op: 'voxel', args: { xyz: localXyz(pkg, info, origin), leaf } });
+          const r = await io.kernels.run({ op: 'voxel', args: { xyz: localXyz(pkg, info, origin), leaf } });
           for (let v = 0; v < r.counts.length; v++) {
             const ix = r.keys[3 * v], iy = r.keys[3 * v + 1], iz = r.keys[3 * v + 2];
             const key = ((iz - lo[2]) * span[1] + (iy - lo[1])) * span[0] + (ix - lo[0]);

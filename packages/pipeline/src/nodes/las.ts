@@ -3,6 +3,7 @@ import fs from 'node:fs';
 import path from 'node:path';
 import { z } from 'zod';
 import { createPointWriter, openPointFile, type DimensionInfo, type ExtraByteDescriptor, type PointChunk, type PointWriter } from '@vantage/las';
+import { fileOption } from '../options.ts';
 import { defineNode } from '../registry.ts';
 import type { StreamInfo, Vec3 } from '../types.ts';
 import { processAlive } from '@vantage/store';
@@ -12,24 +13,20 @@ export const lasReader = defineNode({
   kind: 'reader',
   description: 'Reads a LAS or LAZ file (1.0-1.4, point formats 0-10, COPC as LAZ), streaming, in packages of at most the run\'s package size.',
   options: z.object({
-    path: z.string({ error: 'path is required: the LAS/LAZ file to read (e.g. --set read.path=in.laz)' }).min(1, 'path must name a LAS/LAZ file').describe('LAS or LAZ file to read'),
+    path: fileOption('input', z.string({ error: 'path is required: the LAS/LAZ file to read (e.g. --set read.path=in.laz)' }).min(1, 'path must name a LAS/LAZ file').describe('LAS or LAZ file to read')),
   }).strict(),
   inputs: {},
   outputs: { out: 'points' },
   requires: [],
   produces: ['X', 'Y', 'Z'],
+  async estimatePoints(o) {
+    return (await fileStream(path.resolve(o.path))).pointCount;
+  },
   create(o) {
     const file = path.resolve(o.path);
     return {
       async open() {
-        const r = await openPointFile(file);
-        const h = r.header;
-        await r.close();
-        const info: StreamInfo = {
-          pointCount: h.pointCount, scale: h.scale, offset: h.offset, min: h.min, max: h.max,
-          dimensions: h.dimensions, pointFormat: h.pointFormat, crs: h.crs, header: h, source: { kind: 'file', path: file },
-        };
-        return { out: info };
+        return { out: await fileStream(file) };
       },
       async run(io) {
         const r = await openPointFile(file);
@@ -54,22 +51,20 @@ export const lasReader = defineNode({
               groups.push([a, b]);
               a = b;
             }
-            const ahead: Promise<Record<string, unknown>>[] = [];
+            const ahead: Promise<PointChunk>[] = [];
             let next = 0;
             const fill = () => {
               while (next < groups.length && ahead.length < 2 * io.kernels.maxWorkers) {
-                const job = io.kernels.run<Record<string, unknown>>({ op: 'lazDecode', args: { file, range: groups[next++] } });
+                const job = io.kernels.run({ op: 'lazDecode', args: { file, range: groups[next++] } });
                 job.catch(() => undefined); // awaited in order below; when one fails, those behind it are abandoned
                 ahead.push(job);
               }
             };
             fill();
             while (ahead.length) {
-              const res = await ahead.shift()!;
+              const c = await ahead.shift()!;
               fill();
-              const attributes: PointChunk['attributes'] = {};
-              for (const [k, v] of Object.entries(res)) if (k.startsWith('a:')) attributes[k.slice(2)] = v as never;
-              await emit({ count: res.count as number, X: res.X as Int32Array, Y: res.Y as Int32Array, Z: res.Z as Int32Array, attributes });
+              await emit(c);
             }
           } else {
             for await (const c of r.chunks({ maxPoints: io.maxPackagePoints })) await emit(c);
@@ -84,6 +79,17 @@ export const lasReader = defineNode({
   },
 });
 
+/** The stream a LAS/LAZ file makes, from its header. */
+async function fileStream(file: string): Promise<StreamInfo> {
+  const r = await openPointFile(file);
+  const h = r.header;
+  await r.close();
+  return {
+    pointCount: h.pointCount, scale: h.scale, offset: h.offset, min: h.min, max: h.max,
+    dimensions: h.dimensions, pointFormat: h.pointFormat, crs: h.crs, header: h, source: { kind: 'file', path: file },
+  };
+}
+
 const STANDARD = new Set(['intensity', 'returnNumber', 'numberOfReturns', 'scanDirectionFlag', 'edgeOfFlightLine', 'classification', 'synthetic', 'keyPoint', 'withheld', 'overlap', 'scannerChannel', 'scanAngle', 'userData', 'pointSourceId', 'gpsTime', 'red', 'green', 'blue', 'nir', 'wavePacketIndex', 'waveformOffset', 'waveformSize', 'returnPointLocation', 'xt', 'yt', 'zt']);
 const EB_TYPE: Record<DimensionInfo['type'], number> = { u8: 1, i8: 2, u16: 3, i16: 4, u32: 5, i32: 6, u64: 7, i64: 8, f32: 9, f64: 10 };
 
@@ -94,7 +100,7 @@ export const lasWriter = defineNode({
   kind: 'writer',
   description: 'Writes the points to a LAS or LAZ file (by extension), keeping the input\'s point format, scale, offset, CRS and VLRs; attributes added by the plan become extra bytes. The file appears atomically when the whole run succeeded.',
   options: z.object({
-    path: z.string({ error: 'path is required: the LAS/LAZ file to write (e.g. --set write.path=out.las)' }).min(1, 'path must name the output file').describe('output file; .laz compresses'),
+    path: fileOption('output', z.string({ error: 'path is required: the LAS/LAZ file to write (e.g. --set write.path=out.las)' }).min(1, 'path must name the output file').describe('output file; .laz compresses')),
     compress: z.boolean().optional().describe('force LAZ (true) or LAS (false) regardless of the extension'),
     pointFormat: z.number().int().min(0).max(10).optional().describe('point data record format (default: the input\'s)'),
     extraDims: z.union([z.literal('all'), z.literal('none'), z.array(z.string())]).default('all').describe('attributes beyond the point format to store as extra bytes'),
@@ -140,7 +146,7 @@ export const lasWriter = defineNode({
           lazChunkSize: LAZ_CHUNK_POINTS,
           lazInflight: 2 * io.kernels.maxWorkers,
           compressChunk: async (records, count) => {
-            const r = await io.kernels.run<{ chunk: Uint8Array }>({
+            const r = await io.kernels.run({
               op: 'lazCompress', transfer: [records.buffer as ArrayBuffer],
               args: { pointFormat: pf, recordLength: writer!.layout.recordLength, chunkSize: LAZ_CHUNK_POINTS, records, count },
             });
@@ -161,7 +167,7 @@ export const lasWriter = defineNode({
           const views = [chunk.X, chunk.Y, chunk.Z, ...Object.values(chunk.attributes)] as ArrayBufferView[];
           // Only whole buffers move (a view of a larger buffer is copied by the structured clone).
           const transfer = [...new Set(views.filter((v) => v.byteOffset === 0 && v.byteLength === v.buffer.byteLength).map((v) => v.buffer as ArrayBuffer))];
-          const job = io.kernels.run<{ records: Uint8Array }>({ op: 'lasEncode', args: { layout: writer.layout, chunk }, transfer })
+          const job = io.kernels.run({ op: 'lasEncode', args: { layout: writer.layout, chunk }, transfer })
             .then((r) => ({ records: r.records, count: pkg.count }));
           job.catch(() => undefined); // awaited in order by writeOldest
           inflight.push(job);

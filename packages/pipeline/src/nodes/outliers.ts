@@ -67,11 +67,11 @@ export const outliersFilter = defineNode({
           const info2 = o.method === 'statistical'
             ? await runNeighbourhood(io, grid, {
               op: 'knnMean', args: { k: o.k }, margin: 3 * guessKnnRadius(info, o.k),
-              onResult: (idx, r) => { const m = r.mean as Float32Array; for (let i = 0; i < idx.length; i++) stat[idx[i]] = m[i]; },
+              onResult: (idx, r) => { const m = r.mean; for (let i = 0; i < idx.length; i++) stat[idx[i]] = m[i]; },
             })
             : await runNeighbourhood(io, grid, {
               op: 'radiusCount', args: { radius: o.radius, cap: o.distances ? 0xffffffff : o.minNeighbors }, fixedMargin: o.radius,
-              onResult: (idx, r) => { const c = r.counts as Uint32Array; for (let i = 0; i < idx.length; i++) stat[idx[i]] = c[i]; },
+              onResult: (idx, r) => { const c = r.counts; for (let i = 0; i < idx.length; i++) stat[idx[i]] = c[i]; },
             });
           const computeMs = performance.now() - t0;
           let isOutlier: (v: number) => boolean;
