@@ -1,4 +1,5 @@
 /** Core point-cloud types shared by every package: struct of arrays, never one object per point. */
+import type { Vlr as WrittenVlr } from '@vantage/laz-encode';
 
 export type ScalarType = 'u8' | 'i8' | 'u16' | 'i16' | 'u32' | 'i32' | 'u64' | 'i64' | 'f32' | 'f64';
 
@@ -97,12 +98,8 @@ export interface CrsInfo {
   geoKeys?: { id: number; value: number | number[] | string }[];
 }
 
-export interface Vlr {
-  userId: string;
-  recordId: number;
-  description: string;
-  data: Uint8Array;
-  extended: boolean;
+/** A VLR or EVLR: the fields of @vantage/laz-encode's record, and where a read one lay in its file. */
+export interface Vlr extends WrittenVlr {
   /** Byte offset of the record's payload in the file it was read from (reader only). */
   dataOffset?: number;
   /** Payload length in the file; `data` is left empty for EVLRs larger than 64 MiB (e.g. waveform data). */

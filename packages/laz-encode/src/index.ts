@@ -11,7 +11,10 @@ import { compressChunkV3, v3Layout, type V3Layout } from './v3.js';
 
 export { ArithmeticEncoder, IntegerCompressor, SymbolModel, BitModel } from './arith.js';
 
-/** Same shape as packages/las/src/types.ts Vlr (kept local to avoid a package cycle). */
+/**
+ * A variable length record as written: the one home of its fields (this package is the lowest that handles
+ * VLRs; @vantage/las's `Vlr` adds where a read record lay in its file).
+ */
 export interface Vlr {
   userId: string;
   recordId: number;
