@@ -1,14 +1,18 @@
-// Build outputs that are not committed, each rebuilt only when older than its sources:
-//  - packages/lod/dist: the worker-thread entries bundled into plain JS, so workers start without the
+// Build outputs that are not committed, each rebuilt only when stale:
+//  - packages/*/dist: the worker-thread entries bundled into plain JS, so workers start without the
 //    TypeScript loader (tsx in every worker cost about a second of CPU per ingest);
 //  - apps/cli/dist: the CLI bundled into one plain JS file (loading the TypeScript sources through tsx took
-//    about a second before any command ran); bin/vantage.js falls back to tsx when a source is newer;
+//    about a second before any command ran);
 //  - apps/web/dist: the web viewer (vite build).
-import { build } from 'esbuild';
+// Whether an esbuild bundle is stale is decided by the files its last build's metafile lists
+// (packages/workers/src/fresh.mjs), the same check that decides at run time whether the bundle or the
+// sources run: no list of source folders to keep in step with the imports.
 import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
 import path from 'node:path';
-import { fileURLToPath, pathToFileURL } from 'node:url';
+import { fileURLToPath } from 'node:url';
+import { bundleForNode } from '../packages/workers/src/build.mjs';
+import { bundleIsFresh, bundleOf } from '../packages/workers/src/fresh.mjs';
 
 const root = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..');
 
@@ -27,47 +31,22 @@ function stale(outputs, sources) {
   return outputs.some((o) => !fs.existsSync(path.join(root, o)) || fs.statSync(path.join(root, o)).mtimeMs < src);
 }
 
-// Each bundled source keeps its own import.meta.url, so paths relative to a source (wasm, worker bundles,
-// the web build, createRequire) resolve as they do under tsx.
-const sourceUrls = {
-  name: 'vantage-source-urls',
-  setup(b) {
-    b.onLoad({ filter: /\/(apps|packages)\/.*\.ts$/ }, async (args) => {
-      const text = await fs.promises.readFile(args.path, 'utf8');
-      const url = JSON.stringify(pathToFileURL(args.path).href);
-      return { contents: text.replaceAll('import.meta.url', url), loader: 'ts' };
-    });
-  },
-};
-
-/** esbuild for Node: one ESM bundle per entry point. */
-function bundle(entryPoints, outdir, extra = {}) {
-  return build({
-    entryPoints, outdir: path.join(root, outdir), outExtension: { '.js': '.mjs' },
-    bundle: true, platform: 'node', format: 'esm', target: 'node20', sourcemap: 'linked', logLevel: 'warning',
-    absWorkingDir: root, // metafile paths are relative to this
-    ...extra,
-    plugins: [...(extra.plugins ?? []), sourceUrls],
-  });
-}
-
-const workers = ['worker'];
-if (stale(workers.map((w) => `packages/lod/dist/${w}.mjs`), ['packages/lod/src', 'packages/las/src', 'packages/laz-encode/src', 'packages/codec/src', 'packages/wasm-kernels/src'])) {
-  await bundle(Object.fromEntries(workers.map((e) => [e, path.join(root, `packages/lod/src/${e}.ts`)])), 'packages/lod/dist');
-}
-
-// The pipeline's kernel worker (packages/pipeline/src/pool.ts picks the bundle when it is fresh).
-if (stale(['packages/pipeline/dist/kernel-worker.mjs'], ['packages/pipeline/src', 'packages/wasm-kernels/src', 'packages/las/src'])) {
-  await bundle({ 'kernel-worker': path.join(root, 'packages/pipeline/src/kernel-worker.ts') }, 'packages/pipeline/dist');
+// Worker threads started by a WorkerPool (@vantage/workers), which runs `dist/<name>.mjs` beside the source's
+// `src/` while it is fresh.
+const workerSources = ['packages/lod/src/worker.ts', 'packages/pipeline/src/kernel-worker.ts'];
+for (const src of workerSources) {
+  const out = bundleOf(path.join(root, src));
+  if (bundleIsFresh(out)) continue;
+  await bundleForNode(root, { [path.basename(out, '.mjs')]: path.join(root, src) }, path.relative(root, path.dirname(out)));
 }
 
 // The CLI: workspace packages are bundled, npm dependencies stay external (native modules, their own files).
-const cliSources = ['apps/cli/src', 'apps/cli/bin', 'apps/server/src', 'packages'];
-if (stale(['apps/cli/dist/main.mjs', 'apps/cli/dist/inputs.json'], cliSources)) {
+// bin/vantage.js runs the bundle while it is fresh.
+const cliSource = 'apps/cli/src/main.ts';
+if (!bundleIsFresh(bundleOf(path.join(root, cliSource)))) {
   fs.rmSync(path.join(root, 'apps/cli/dist'), { recursive: true, force: true }); // chunk names change between builds
-  const result = await bundle({ main: path.join(root, 'apps/cli/src/main.ts') }, 'apps/cli/dist', {
+  await bundleForNode(root, { main: path.join(root, cliSource) }, 'apps/cli/dist', {
     splitting: true, // the server and the scene generator load only for the commands that use them
-    metafile: true,
     plugins: [{
       name: 'vantage-cli',
       setup(b) {
@@ -75,9 +54,6 @@ if (stale(['apps/cli/dist/main.mjs', 'apps/cli/dist/inputs.json'], cliSources)) 
       },
     }],
   });
-  // The files the bundle was made from: bin/vantage.js uses it only while none of them is newer.
-  const inputs = Object.keys(result.metafile.inputs).map((f) => path.relative(root, path.resolve(root, f))).filter((f) => !f.startsWith('node_modules'));
-  fs.writeFileSync(path.join(root, 'apps/cli/dist/inputs.json'), JSON.stringify(inputs));
 }
 
 if (!process.argv.includes('--workers-only') && fs.existsSync(path.join(root, 'apps/web/index.html')) &&

@@ -1,8 +1,8 @@
 #!/usr/bin/env node
-// The CLI runs from its bundle (apps/cli/dist, made by scripts/build.mjs) while no source it was made from
-// is newer; otherwise from the TypeScript sources through tsx, so edits take effect at once.
+// The CLI runs from its bundle (apps/cli/dist, made by scripts/build.mjs) while no file it was made from
+// changed since (the repository's one freshness check, @vantage/workers/fresh); otherwise from the
+// TypeScript sources through tsx, so edits take effect at once.
 import { spawn } from 'node:child_process';
-import fs from 'node:fs';
 import os from 'node:os';
 
 /** A command still running this long after a stop signal is killed (it has a shorter deadline of its own). */
@@ -53,19 +53,9 @@ async function command() {
     const parent = process.ppid;
     setInterval(() => { if (process.ppid !== parent) process.exit(137); }, 250).unref();
   }
-  function freshBundle() {
-    const root = new URL('../../../', import.meta.url);
-    const bundle = new URL('../dist/main.mjs', import.meta.url);
-    try {
-      const built = fs.statSync(bundle).mtimeMs;
-      const inputs = JSON.parse(fs.readFileSync(new URL('../dist/inputs.json', import.meta.url), 'utf8'));
-      for (const f of inputs) if (fs.statSync(new URL(f, root)).mtimeMs > built) return undefined;
-      return bundle;
-    } catch {
-      return undefined; // no bundle, or a source moved away
-    }
-  }
-  const bundle = process.env.VANTAGE_CLI_TSX ? undefined : freshBundle();
+  const { bundleIsFresh } = await import('@vantage/workers/fresh');
+  const main = new URL('../dist/main.mjs', import.meta.url);
+  const bundle = !process.env.VANTAGE_CLI_TSX && bundleIsFresh(main) ? main : undefined;
   if (!bundle) (await import('tsx/esm/api')).register();
   const { cli } = await import(bundle ? bundle.href : '../src/main.ts');
   await cli(process.argv);

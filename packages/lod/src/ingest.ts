@@ -5,7 +5,7 @@ import { boundsUsable, boundsWarnings, openPointFile, type Bounds3, type LasHead
 import { DATASET_ID_RE, footprintOf, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
 import { keyOrigin, runTask, updateRanges, type BuildTask, type ChunkResult, type DatasetLayout, type EncodedNode, type TaskResult } from './chunk.ts';
 import { distributeOutside, growCube, joinCells, splitCell, type CellFiles, type DistributeTask, type OutsideFile } from './distribute.ts';
-import { WorkerPool, workerEntry } from './pool.ts';
+import { WorkerPool } from '@vantage/workers';
 import { defaultKernelUrl } from '@vantage/wasm-kernels';
 import { fileURLToPath } from 'node:url';
 
@@ -104,6 +104,19 @@ function lodWasmBuilt(): boolean {
   }
 }
 
+/**
+ * The ingest's worker threads (worker.ts). With every core busy, V8's background optimising compiler gets
+ * no CPU, and the loops run unoptimised for most of an ingest: the same build took 7.9–8.8 s with it and
+ * 5.4–6.8 s without (2 cores, alternating runs), so the workers start with it off. Not the parent's
+ * `--import tsx` and the like: the entry brings its own loader if it needs one, and running the parent's
+ * loader hooks for a bundle cost 0.3 s per worker start.
+ */
+function startWorkers(size: number): WorkerPool<BuildTask, unknown> {
+  return new WorkerPool<BuildTask, unknown>({
+    source: new URL('./worker.ts', import.meta.url), size, v8Flags: ['--no-concurrent-recompilation'], worker: { execArgv: [] },
+  });
+}
+
 function sameLayout(a: LasHeader, b: LasHeader): boolean {
   return a.pointFormat === b.pointFormat && a.recordLength === b.recordLength &&
     JSON.stringify(a.dimensions.map((d) => [d.name, d.type])) === JSON.stringify(b.dimensions.map((d) => [d.name, d.type]));
@@ -177,9 +190,9 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
       scale, offset, cubeMin: imin, cubeBits, gridSize,
       maxLeafPoints: opts.maxLeafPoints ?? 60_000, compressionLevel: opts.compressionLevel ?? 2,
     };
-    if (workers > 1 && totalPoints > maxChunkPoints) pool = new WorkerPool<BuildTask, unknown>(workerEntry('worker'), workers);
+    if (workers > 1 && totalPoints > maxChunkPoints) pool = startWorkers(workers);
     const run = async <T extends BuildTask>(task: T): Promise<TaskResult<T>> => {
-      const p = (pool ??= new WorkerPool<BuildTask, unknown>(workerEntry('worker'), workers));
+      const p = (pool ??= startWorkers(workers));
       return p.run(task) as Promise<TaskResult<T>>;
     };
     const spillDir = path.join(work, 'spill');
