@@ -1,5 +1,5 @@
 /** Core point-cloud types shared by every package: struct of arrays, never one object per point. */
-import type { Vlr as WrittenVlr } from '@vantage/laz-encode';
+import type { Vlr as WrittenVlr } from '@vantage/laz-encode/vlr';
 
 export type ScalarType = 'u8' | 'i8' | 'u16' | 'i16' | 'u32' | 'i32' | 'u64' | 'i64' | 'f32' | 'f64';
 

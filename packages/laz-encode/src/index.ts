@@ -6,22 +6,13 @@
  * Waveform formats (4, 5, 9, 10) are not supported.
  */
 import { ArithmeticEncoder, IntegerCompressor } from './arith.js';
+import type { Vlr } from './vlr.js';
 import { compressChunkV2, v2Layout, type V2Layout } from './v2.js';
 import { compressChunkV3, v3Layout, type V3Layout } from './v3.js';
 
 export { ArithmeticEncoder, IntegerCompressor, SymbolModel, BitModel } from './arith.js';
 
-/**
- * A variable length record as written: the one home of its fields (this package is the lowest that handles
- * VLRs; @vantage/las's `Vlr` adds where a read record lay in its file).
- */
-export interface Vlr {
-  userId: string;
-  recordId: number;
-  description: string;
-  data: Uint8Array;
-  extended: boolean;
-}
+export type { Vlr } from './vlr.js';
 
 /** Item type ids of the LASzip VLR. */
 export const LASZIP_ITEM = {
