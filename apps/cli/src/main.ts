@@ -3,7 +3,7 @@ import os from 'node:os';
 import path from 'node:path';
 import { spawn } from 'node:child_process';
 import { Command, CommanderError, InvalidArgumentError } from 'commander';
-import { openPointFile, createPointWriter, type LasHeader } from '@vantage/las';
+import { ASPRS_CLASS_NAMES, openPointFile, createPointWriter, type LasHeader } from '@vantage/las';
 import { DEFAULT_MEMORY, datasetIdFrom, ingest, type IngestProgress } from '@vantage/lod';
 import { Store } from '@vantage/store';
 import { Progress } from './progress.ts';
@@ -110,18 +110,11 @@ async function info(file: string, o: { json?: boolean; counts?: boolean }): Prom
     for (const w of warnings) lines.push(`  warning      ${w}`);
     if (o.counts !== false) {
       lines.push('  classes');
-      for (const [c, n] of Object.entries(classCounts)) lines.push(`    ${String(c).padStart(3)}  ${fmt(n).padStart(14)}  ${CLASS_NAMES[Number(c)] ?? ''}`);
+      for (const [c, n] of Object.entries(classCounts)) lines.push(`    ${String(c).padStart(3)}  ${fmt(n).padStart(14)}  ${ASPRS_CLASS_NAMES[Number(c)]?.toLowerCase() ?? ''}`);
     }
     return lines.join('\n');
   });
 }
-
-const CLASS_NAMES: Record<number, string> = {
-  0: 'never classified', 1: 'unclassified', 2: 'ground', 3: 'low vegetation', 4: 'medium vegetation',
-  5: 'high vegetation', 6: 'building', 7: 'low noise', 8: 'model key point', 9: 'water', 10: 'rail', 11: 'road surface',
-  12: 'overlap', 13: 'wire guard', 14: 'wire conductor', 15: 'transmission tower', 16: 'wire connector',
-  17: 'bridge deck', 18: 'high noise',
-};
 
 function crsLine(h: LasHeader): string {
   const c = h.crs;

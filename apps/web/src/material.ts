@@ -1,5 +1,6 @@
 /** The point ShaderMaterial: every style is a uniform switch over attributes already on the GPU. */
 import * as THREE from 'three';
+import { ASPRS_CLASS_NAMES } from '@vantage/las/classes';
 
 export const STYLES = ['rgb', 'elevation', 'intensity', 'classification', 'returns', 'attribute'] as const;
 export type StyleName = (typeof STYLES)[number];
@@ -8,28 +9,31 @@ export type SizeMode = (typeof SIZE_MODES)[number];
 export const RAMPS = ['viridis', 'turbo', 'spectral', 'gray'] as const;
 export type RampName = (typeof RAMPS)[number];
 
-/** ASPRS classification palette (LAS 1.4 R15 classes; Potree-like colours). */
-export const ASPRS: Record<number, { name: string; color: [number, number, number] }> = {
-  0: { name: 'Never classified', color: [128, 128, 128] },
-  1: { name: 'Unclassified', color: [170, 170, 170] },
-  2: { name: 'Ground', color: [161, 82, 46] },
-  3: { name: 'Low vegetation', color: [0, 255, 0] },
-  4: { name: 'Medium vegetation', color: [0, 204, 0] },
-  5: { name: 'High vegetation', color: [0, 153, 0] },
-  6: { name: 'Building', color: [255, 168, 0] },
-  7: { name: 'Low point (noise)', color: [255, 0, 255] },
-  8: { name: 'Key point', color: [255, 0, 0] },
-  9: { name: 'Water', color: [0, 0, 255] },
-  10: { name: 'Rail', color: [84, 84, 84] },
-  11: { name: 'Road surface', color: [60, 60, 60] },
-  12: { name: 'Overlap', color: [255, 255, 0] },
-  13: { name: 'Wire guard', color: [255, 255, 128] },
-  14: { name: 'Wire conductor', color: [255, 200, 80] },
-  15: { name: 'Transmission tower', color: [200, 60, 200] },
-  16: { name: 'Wire connector', color: [200, 200, 255] },
-  17: { name: 'Bridge deck', color: [128, 0, 0] },
-  18: { name: 'High noise', color: [255, 0, 128] },
+/** ASPRS classification palette: the class names of @vantage/las, Potree-like colours. */
+const ASPRS_COLORS: Record<number, [number, number, number]> = {
+  0: [128, 128, 128],
+  1: [170, 170, 170],
+  2: [161, 82, 46],
+  3: [0, 255, 0],
+  4: [0, 204, 0],
+  5: [0, 153, 0],
+  6: [255, 168, 0],
+  7: [255, 0, 255],
+  8: [255, 0, 0],
+  9: [0, 0, 255],
+  10: [84, 84, 84],
+  11: [60, 60, 60],
+  12: [255, 255, 0],
+  13: [255, 255, 128],
+  14: [255, 200, 80],
+  15: [200, 60, 200],
+  16: [200, 200, 255],
+  17: [128, 0, 0],
+  18: [255, 0, 128],
 };
+export const ASPRS: Record<number, { name: string; color: [number, number, number] }> = Object.fromEntries(
+  Object.entries(ASPRS_COLORS).map(([c, color]) => [c, { name: ASPRS_CLASS_NAMES[Number(c)], color }]),
+);
 
 const RAMP_STOPS: Record<RampName, [number, number, number][]> = {
   viridis: [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]],

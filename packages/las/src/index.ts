@@ -1,5 +1,6 @@
 export * from './types.ts';
 export { LasError, lasWarning } from './errors.ts';
+export { ASPRS_CLASS_NAMES } from './classes.ts';
 export {
   PDRF_SIZE, pointFormatSize, standardDimensions, dimensionsFor, parseExtraBytes, serializeExtraBytes,
   extraByteSize, extraByteType, hasGpsTime, hasRgb, hasNir, hasWavePacket, type ExtraByteDescriptor,
