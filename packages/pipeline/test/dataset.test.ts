@@ -13,7 +13,7 @@ import { decodeNode } from '@vantage/codec';
 import { ingest } from '@vantage/lod';
 import { Store, type DatasetMeta, type LayerMeta } from '@vantage/store';
 import { Engine, PlanError, RunStoppedError, builtinRegistry, defineNode, type PointPackage, type RunSummary } from '../src/index.ts';
-import { planDatasetRead } from '../src/nodes/dataset.ts';
+import { planDatasetRead } from '../src/nodes/dataset-selection.ts';
 import { sharedData } from '../../../tests/data.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-dataset-'));
@@ -276,6 +276,9 @@ describe('readers.dataset → filter → writers.attributes', () => {
     });
     expect(planned.pointCount).toBe(withValue);
     expect(withStore((s) => s.layerNodeRecords(layer).map((n) => n.key).sort())).toEqual(planned.nodes.map((n) => n.record.key).sort());
+    // The reader's estimate (what a server weighs before running the plan) is that exact count.
+    expect(await builtinRegistry().estimatePoints('readers.dataset', { store: storeDir, dataset: DS, bbox })).toBe(withValue);
+    expect(await builtinRegistry().estimatePoints('readers.dataset', { store: storeDir, dataset: DS })).toBe(meta.pointCount);
   });
 
   it('maxLevel reads only the upper levels', async () => {

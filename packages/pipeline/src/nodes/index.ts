@@ -1,8 +1,12 @@
+/** The built-in node types, one file each, named as in plans (PDAL-style: kind.name). */
 import { NodeRegistry } from '../registry.ts';
-import { lasReader, lasWriter } from './las.ts';
-import { outliersFilter } from './outliers.ts';
-import { normalsFilter, voxelFilter } from './features.ts';
-import { attributesWriter, datasetReader } from './dataset.ts';
+import { datasetReader } from './readers.dataset.ts';
+import { lasReader } from './readers.las.ts';
+import { normalsFilter } from './filters.normals.ts';
+import { outliersFilter } from './filters.outliers.ts';
+import { voxelFilter } from './filters.voxel.ts';
+import { attributesWriter } from './writers.attributes.ts';
+import { lasWriter } from './writers.las.ts';
 
 /** A registry with every built-in node type. */
 export function builtinRegistry(): NodeRegistry {
@@ -12,5 +16,5 @@ export function builtinRegistry(): NodeRegistry {
   return r;
 }
 
-export { lasReader, lasWriter, outliersFilter, normalsFilter, voxelFilter };
-export { datasetReader, attributesWriter, datasetSelectionOf, planDatasetRead, type DatasetSelection, type SelectedNode } from './dataset.ts';
+export { lasReader, lasWriter, outliersFilter, normalsFilter, voxelFilter, datasetReader, attributesWriter };
+export { datasetSelectionOf, planDatasetRead, type DatasetSelection, type SelectedNode } from './dataset-selection.ts';

@@ -1,12 +1,11 @@
 /** filters.outliers: PCL's statistical and radius outlier removal, exact, on kernel workers. */
 import { z } from 'zod';
 import { SorStatistics } from '@vantage/wasm-kernels';
+import { Vec3Schema } from '../options.ts';
 import { defineNode } from '../registry.ts';
 import { PackageSpool } from '../spool.ts';
 import { TileGrid, defaultOrigin, guessKnnRadius, localXyz, runNeighbourhood } from '../spatial.ts';
 import type { PointPackage, StreamInfo, Vec3 } from '../types.ts';
-
-const Vec3Schema = z.tuple([z.number(), z.number(), z.number()]);
 
 export const outliersFilter = defineNode({
   type: 'filters.outliers',
