@@ -352,10 +352,20 @@ async function cli(): Promise<void> {
   log(`crash-loop: ${o.kills} kills over ${only.join(', ')}, seed ${o.seed}, in ${dir}; ${os.cpus().length} CPUs, load ${os.loadavg().map((l) => l.toFixed(2)).join(' ')}`);
   const each = Math.ceil((o.kills as number) / only.length);
   const results: Scenario[] = [];
+  // A scenario that cannot go on (its setup failed, a server would not start) is a violation; the others still run.
+  const scenario = async (name: string, run: () => Promise<Scenario>) => {
+    if (!only.includes(name)) return;
+    try {
+      results.push(await run());
+    } catch (e) {
+      results.push({ name, kills: 0, completed: 0, violations: [`aborted: ${(e as Error).message.slice(0, 2000)}`], checks: 0, seconds: 0, notes: {} });
+    }
+    log(`${name}: done`);
+  };
   try {
-    if (only.includes('ingest')) results.push(await ingestKills({ kills: each, seed: o.seed as number, points: o.points as number, dir, log }));
-    if (only.includes('jobs')) results.push(await jobKills({ kills: each, seed: o.seed as number, dir, log }));
-    if (only.includes('edit')) results.push(await editKills({ kills: each, seed: o.seed as number, dir, log }));
+    await scenario('ingest', () => ingestKills({ kills: each, seed: o.seed as number, points: o.points as number, dir, log }));
+    await scenario('jobs', () => jobKills({ kills: each, seed: o.seed as number, dir, log }));
+    await scenario('edit', () => editKills({ kills: each, seed: o.seed as number, dir, log }));
   } finally {
     if (!o.keep) fs.rmSync(dir, { recursive: true, force: true });
   }
