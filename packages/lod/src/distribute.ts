@@ -1,7 +1,7 @@
 import fs from 'node:fs';
 import path from 'node:path';
 import { openPointFile, type Bounds3, type LasHeader } from '@vantage/las';
-import type { DatasetLayout } from './chunk.ts';
+import type { DatasetLayout } from './layout.ts';
 
 /**
  * Out-of-core distribution of raw point records into cells of one octree level ("chunks").

@@ -1,4 +1,6 @@
 export * from './build.ts';
+export * from './layout.ts';
+export type * from './tasks.ts';
 export * from './chunk.ts';
 export { decodeNode, encodeNode } from '@vantage/codec';
 export * from './ingest.ts';

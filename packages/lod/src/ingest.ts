@@ -3,9 +3,12 @@ import os from 'node:os';
 import path from 'node:path';
 import { boundsUsable, boundsWarnings, openPointFile, type Bounds3, type LasHeader, type PointFileReader } from '@vantage/las';
 import { DATASET_ID_RE, footprintOf, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
-import { keyOrigin, runTask, updateRanges, type BuildTask, type ChunkResult, type DatasetLayout, type EncodedNode, type TaskResult } from './chunk.ts';
+import { runTask, startWorkers } from './dispatch.ts';
+import { keyOrigin, type DatasetLayout } from './layout.ts';
+import { updateRanges } from './ranges.ts';
+import type { BuildTask, ChunkResult, EncodedNode, TaskResult } from './tasks.ts';
 import { distributeOutside, growCube, joinCells, splitCell, type CellFiles, type DistributeTask, type OutsideFile } from './distribute.ts';
-import { WorkerPool } from '@vantage/workers';
+import type { WorkerPool } from '@vantage/workers';
 import { defaultKernelUrl } from '@vantage/wasm-kernels';
 import { fileURLToPath } from 'node:url';
 
@@ -102,19 +105,6 @@ function lodWasmBuilt(): boolean {
   } catch {
     return false;
   }
-}
-
-/**
- * The ingest's worker threads (worker.ts). With every core busy, V8's background optimising compiler gets
- * no CPU, and the loops run unoptimised for most of an ingest: the same build took 7.9–8.8 s with it and
- * 5.4–6.8 s without (2 cores, alternating runs), so the workers start with it off. Not the parent's
- * `--import tsx` and the like: the entry brings its own loader if it needs one, and running the parent's
- * loader hooks for a bundle cost 0.3 s per worker start.
- */
-function startWorkers(size: number): WorkerPool<BuildTask, unknown> {
-  return new WorkerPool<BuildTask, unknown>({
-    source: new URL('./worker.ts', import.meta.url), size, v8Flags: ['--no-concurrent-recompilation'], worker: { execArgv: [] },
-  });
 }
 
 function sameLayout(a: LasHeader, b: LasHeader): boolean {

@@ -2,9 +2,11 @@ import { SCALAR_SIZE, allocArray, recordFields, type RecordLayout, type ScalarTy
 import { loadKernel, type LodKernel, type WasmHeap } from '@vantage/wasm-kernels';
 import { jsPlaneStore, type PlaneStore } from '@vantage/codec';
 import type { BuiltNode } from './build.ts';
+import type { ChunkBuilder, NodeColumns, TreeOptions } from './chunk.ts';
 
 /**
- * A chunk's records in lod.wasm's memory, and the hot steps of building its nodes there: the octree
+ * The chunk builder in lod.wasm (the TypeScript one, ts-chunk.ts, is the reference it reproduces): a
+ * chunk's records in the module's memory, and the hot steps of building its nodes there: the octree
  * (`build_tree`, the same nodes as build.ts) and each node's columns straight from the records
  * (`gather_fields`: one pass per field over the node's records, min/max on the way), and the codec's
  * byte planes of those columns (`encode_planes`). In JS these took about 2.2 s of a worker's 4.5 s of CPU
@@ -28,7 +30,7 @@ export function lodKernel(): Promise<LodKernel> {
 
 const align8 = (v: number): number => (v + 7) & ~7;
 
-export class WasmChunk {
+export class WasmChunk implements ChunkBuilder {
   private readonly heap: WasmHeap;
   private readonly cols: Column[] = [];
   private readonly nfields: number; // X, Y, Z, then the non-zero attributes
@@ -82,7 +84,7 @@ export class WasmChunk {
    * coordinates relative to `origin`, split while depth < maxDepth and a node holds more than maxLeaf
    * points (maxLeaf < 0: always).
    */
-  buildTree(count: number, origin: number[], o: { rootKey: string; rootLevel: number; sideBits: number; gridSize: number; maxLeaf: number; maxDepth: number }): BuiltNode[] {
+  buildTree(count: number, origin: number[], o: TreeOptions): BuiltNode[] {
     const res = this.heap.malloc(4);
     try {
       const st = this.k.raw.build_tree(this.recPtr, this.layout.recordLength, count, origin[0], origin[1], origin[2], o.sideBits, o.gridSize, o.maxLeaf, o.maxDepth, res);
@@ -137,7 +139,7 @@ export class WasmChunk {
    * Columns of the records at `points` (indices into the chunk's records, as loaded by `records`) and
    * each column's [min, max] (u64/i64 columns have none).
    */
-  columns(points: Uint32Array): { X: Int32Array; Y: Int32Array; Z: Int32Array; attributes: Record<string, TypedArray>; ranges: Record<string, [number, number]> } {
+  columns(points: Uint32Array): NodeColumns {
     const n = points.length;
     this.reserve(n);
     const buf = this.heap.buffer;

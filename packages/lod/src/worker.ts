@@ -1,7 +1,8 @@
 import v8 from 'node:v8';
 import vm from 'node:vm';
 import { serveTasks } from '@vantage/workers';
-import { runTask, type BuildTask } from './chunk.ts';
+import { runTask } from './dispatch.ts';
+import type { BuildTask } from './tasks.ts';
 
 // A task leaves tens of MB of typed-array garbage that V8 collects late; collecting after each
 // task keeps the worker's memory at one task's worth (the ingest's --memory budget counts on it).

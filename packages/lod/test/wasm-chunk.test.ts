@@ -1,7 +1,15 @@
 import { describe, expect, it } from 'vitest';
 import { decodeRecords, standardDimensions, type DimensionInfo, type RecordLayout } from '@vantage/las';
 import { buildTree } from '../src/build.ts';
-import { pickRecords, relativeCoords, updateRanges } from '../src/chunk.ts';
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import { mergeRoots, processChunk, type ChunkBuilder } from '../src/chunk.ts';
+import type { DatasetLayout } from '../src/layout.ts';
+import { updateRanges } from '../src/ranges.ts';
+import { pickRecords } from '../src/records.ts';
+import type { ChunkResult } from '../src/tasks.ts';
+import { TsChunk, relativeCoords } from '../src/ts-chunk.ts';
 import { WasmChunk, lodKernel } from '../src/wasm-chunk.ts';
 import { encodeNodePlanes } from '@vantage/codec';
 import { rng } from '../../../tests/random.ts';
@@ -90,6 +98,66 @@ describe('lod.wasm chunk building', () => {
         expect(Buffer.from(w.recordView(n)).equals(Buffer.from(rec))).toBe(true);
       } finally {
         w.dispose();
+      }
+    });
+  }
+
+  for (const [name, layout] of layouts) {
+    it(`builds the same chunk and merges, byte for byte, with the TypeScript and the WASM builder: ${name}`, async () => {
+      const bits = 15, n = 120_000;
+      const dl: DatasetLayout = {
+        ...layout, scale: [0.01, 0.01, 0.01], offset: [500, 1000, 0], cubeMin: [1000, -500, 7], cubeBits: bits + 1,
+        gridSize: 64, maxLeafPoints: 8_000, compressionLevel: 2,
+      };
+      const kernel = await lodKernel();
+      const builders: [string, () => ChunkBuilder][] = [['ts', () => new TsChunk(dl)], ['wasm', () => new WasmChunk(kernel, dl)]];
+      const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-chunk-'));
+      try {
+        // Two sibling chunks (octants 0 and 4 of the root: x below and above the middle), in two files each.
+        const rl = layout.recordLength;
+        const sib = records(layout, n, bits, 5);
+        const dv = new DataView(sib.buffer);
+        for (let i = n / 2; i < n; i++) dv.setInt32(i * rl, dv.getInt32(i * rl, true) + 2 ** bits, true);
+        const file = (name: string, from: number, to: number): { path: string; count: number } => {
+          const p = path.join(dir, name);
+          fs.writeFileSync(p, sib.subarray(from * rl, to * rl));
+          return { path: p, count: to - from };
+        };
+        const chunks = [
+          { key: 'r0', files: [file('r0a', 0, n / 4), file('r0b', n / 4, n / 2)] },
+          { key: 'r4', files: [file('r4a', n / 2, (3 * n) / 4), file('r4b', (3 * n) / 4, n)] },
+        ];
+        const out: Record<string, { results: ChunkResult[]; roots: Buffer[] }> = {};
+        for (const [b, make] of builders) {
+          const results: ChunkResult[] = [];
+          const roots: Buffer[] = [];
+          const run = <T>(f: (builder: ChunkBuilder) => T): T => {
+            const builder = make();
+            try { return f(builder); } finally { builder.dispose(); }
+          };
+          for (const c of chunks) {
+            const r = run((builder) => processChunk({ kind: 'chunk', key: c.key, files: c.files, count: n / 2, rootPath: path.join(dir, `${b}-${c.key}.bin`), layout: dl }, builder));
+            results.push(r);
+            roots.push(fs.readFileSync(r.rootPath));
+          }
+          const merged = run((builder) => mergeRoots({
+            kind: 'merge', key: 'r', inputs: results.map((r) => ({ path: r.rootPath, count: r.rootCount })), rootPath: path.join(dir, `${b}-r.bin`),
+            children: results.map((r) => ({ key: r.key, childMask: r.rootChildMask })), layout: dl,
+          }, builder));
+          results.push(merged);
+          roots.push(fs.readFileSync(merged.rootPath));
+          results.push(run((builder) => mergeRoots({
+            kind: 'merge', key: 'r', inputs: [{ path: merged.rootPath, count: merged.rootCount }], rootPath: path.join(dir, `${b}-final.bin`),
+            children: [], childMask: merged.rootChildMask, layout: dl,
+          }, builder)));
+          out[b] = { results, roots };
+        }
+        const plain = (rs: ChunkResult[]) => rs.map((r) => ({ ...r, rootPath: undefined, nodes: r.nodes.map((nd) => ({ ...nd, payload: Buffer.from(nd.payload).toString('base64') })) }));
+        expect(out.ts.results.flatMap((r) => r.nodes).length).toBeGreaterThan(10);
+        expect(plain(out.wasm.results)).toEqual(plain(out.ts.results));
+        for (let i = 0; i < out.ts.roots.length; i++) expect(out.wasm.roots[i].equals(out.ts.roots[i])).toBe(true);
+      } finally {
+        fs.rmSync(dir, { recursive: true, force: true });
       }
     });
   }
