@@ -113,6 +113,121 @@ function sameLayout(a: LasHeader, b: LasHeader): boolean {
 }
 
 /**
+ * One ingest: its settings, the resources it holds (each made inside the ingest's try, all released by
+ * `release`, whatever happened: a timer or an open store left behind kept the process alive), and what
+ * its phases share.
+ */
+class IngestRun {
+  readonly t0 = performance.now();
+  peakRss = process.memoryUsage().rss;
+  readonly warnings: string[] = [];
+  readonly progress: (p: IngestProgress) => void;
+  readonly memory: number;
+  readonly workers: number;
+  readonly gridSize: number;
+  readers: PointFileReader[] = [];
+  store: Store | undefined;
+  jobId: string | undefined;
+  /** The ingest's folder in the store's work area (spill files, roots, the new dataset folder). */
+  work: string | undefined;
+  pool: WorkerPool<BuildTask, unknown> | undefined;
+  nodes: NodeFile | undefined;
+  private rssTimer: NodeJS.Timeout | undefined;
+
+  constructor(readonly id: string, readonly files: string[], readonly opts: IngestOptions) {
+    this.progress = opts.onProgress ?? (() => {});
+    this.memory = opts.memory ?? DEFAULT_MEMORY;
+    this.workers = Math.max(1, opts.workers ?? Math.min(os.availableParallelism(), 8));
+    this.gridSize = opts.gridSize ?? 128;
+  }
+
+  readonly sampleRss = (): void => { this.peakRss = Math.max(this.peakRss, process.memoryUsage().rss); };
+
+  readonly warn = (m: string): void => { this.warnings.push(m); this.opts.onWarning?.(m); };
+
+  startSampling(): void {
+    this.rssTimer = setInterval(this.sampleRss, 100);
+    this.rssTimer.unref();
+  }
+
+  /** Runs a task in the worker pool, started on first use. */
+  inPool<T extends BuildTask>(task: T): Promise<TaskResult<T>> {
+    const p = (this.pool ??= startWorkers(this.workers));
+    return p.run(task) as Promise<TaskResult<T>>;
+  }
+
+  /** A chunk's or merge's nodes into nodes.bin. */
+  take(r: ChunkResult): void {
+    this.nodes!.take(r);
+    this.sampleRss();
+  }
+
+  /** The job row records the failure. */
+  fail(e: Error): void {
+    if (this.store && this.jobId !== undefined) this.store.finishJob(this.jobId, e.message);
+  }
+
+  async release(): Promise<void> {
+    clearInterval(this.rssTimer);
+    this.nodes?.abort();
+    await this.pool?.close().catch(() => {});
+    for (const r of this.readers) await r.close().catch(() => {});
+    if (this.work) fs.rmSync(this.work, { recursive: true, force: true });
+    this.store?.close();
+  }
+}
+
+/** What the headers decided: the dataset's grid and cube (grown while distributing), chunk and buffer sizes. */
+interface IngestPlan {
+  h0: LasHeader;
+  totalPoints: number;
+  /** Bounds the cube was first planned around (header bounds, or scanned ones where those are unusable). */
+  planned: Bounds3;
+  maxChunkPoints: number;
+  maxBuffered: number;
+  layout: DatasetLayout;
+  spillDir: string;
+}
+
+/** nodes.bin of the dataset being built, the rows of the nodes it holds, and their attribute ranges. */
+class NodeFile {
+  readonly records: NodeRecord[] = [];
+  readonly ranges: Record<string, [number, number]> = {};
+  bytes = 0;
+  private fd: number | undefined;
+
+  constructor(readonly dir: string) {
+    fs.mkdirSync(dir, { recursive: true });
+    this.fd = fs.openSync(path.join(dir, 'nodes.bin'), 'w');
+  }
+
+  take(r: ChunkResult): void {
+    for (const n of r.nodes) this.write(n);
+    for (const [k, v] of Object.entries(r.ranges)) updateRanges(this.ranges, { [k]: new Float64Array(v) });
+  }
+
+  private write(n: EncodedNode): void {
+    fs.writeSync(this.fd!, n.payload, 0, n.payload.length, this.bytes);
+    this.records.push({
+      key: n.key, level: n.level, numPoints: n.numPoints, byteOffset: this.bytes, byteSize: n.payload.length,
+      min: n.min, max: n.max, spacing: n.spacing, geometricError: n.geometricError, childMask: n.childMask,
+    });
+    this.bytes += n.payload.length;
+  }
+
+  finish(): void {
+    fs.fsyncSync(this.fd!);
+    fs.closeSync(this.fd!);
+    this.fd = undefined;
+  }
+
+  abort(): void {
+    if (this.fd !== undefined) fs.closeSync(this.fd);
+    this.fd = undefined;
+  }
+}
+
+/**
  * Builds the LOD index of one dataset from one or more LAS/LAZ files (all files become one dataset)
  * and publishes it into the store atomically.
  */
@@ -121,302 +236,313 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
   // Everything that can be refused without opening anything is refused first.
   const id = opts.id ?? datasetIdFrom(files[0]);
   if (!DATASET_ID_RE.test(id)) throw new Error(`Invalid dataset id "${id}": use lowercase letters, digits and '-'`);
-  const t0 = performance.now();
-  let peakRss = process.memoryUsage().rss;
-  const sampleRss = (): void => { peakRss = Math.max(peakRss, process.memoryUsage().rss); };
-  const progress = opts.onProgress ?? (() => {});
-  const memory = opts.memory ?? DEFAULT_MEMORY;
-  const workers = Math.max(1, opts.workers ?? Math.min(os.availableParallelism(), 8));
-  const gridSize = opts.gridSize ?? 128;
-  const warnings: string[] = [];
-  const warn = (m: string): void => { warnings.push(m); opts.onWarning?.(m); };
-
-  // Every resource is made inside the try, so that every error path (a bad header, a store that does not
-  // open) releases what was made: a timer or an open store left behind kept the process alive.
-  const readers: PointFileReader[] = [];
-  let rssTimer: NodeJS.Timeout | undefined;
-  let store: Store | undefined;
-  let jobId: string | undefined;
-  let work: string | undefined;
-  let pool: WorkerPool<BuildTask, unknown> | undefined;
-  let nodesFd: number | undefined;
+  const run = new IngestRun(id, files, opts);
   try {
-    rssTimer = setInterval(sampleRss, 100);
-    rssTimer.unref();
-    for (const f of files) readers.push(await openPointFile(f, { onWarning: warn }));
-    store = Store.open(storeDir);
-    jobId = store.beginJob(id, files.map((f) => path.resolve(f)));
-    work = store.makeWorkDir(`ingest-${id}`);
-    const h0 = readers[0].header;
-    for (const r of readers.slice(1)) {
-      if (!sameLayout(h0, r.header)) {
-        throw new Error(`${r.header.path}: point format ${r.header.pointFormat}/${r.header.recordLength} bytes differs from ${h0.path} (${h0.pointFormat}/${h0.recordLength}); files of one dataset must share their point layout`);
-      }
-    }
-    const totalPoints = readers.reduce((s, r) => s + r.header.pointCount, 0);
-    const scale = h0.scale;
-    const offset = h0.offset;
-    // The cube comes from the header bounds; a file whose bounds are unusable (NaN, zeros, min > max) is
-    // read once for its true bounds. Stale bounds are found while distributing, and the cube grows.
-    const planBounds: Bounds3[] = [];
-    for (const r of readers) {
-      if (!r.header.pointCount) continue;
-      if (boundsUsable(r.header)) { planBounds.push({ min: r.header.min, max: r.header.max }); continue; }
-      planBounds.push(await scanBounds(r, progress));
-    }
-    const plan0 = planBounds.length ? unionBounds(planBounds) : { min: [0, 0, 0] as [number, number, number], max: [0, 0, 0] as [number, number, number] };
-    let { cubeMin: imin, cubeBits } = cubeFor(plan0, scale, offset);
-
-    // Chunks must fit the budget with every worker busy, and be small enough to keep all workers busy.
-    const plan = memoryPlan(memory, workers, h0.recordLength);
-    if (memory < plan.minimum) {
-      warn(`--memory ${mib(memory)} is below the ${mib(plan.minimum)} an ingest with ${workers} worker${workers > 1 ? 's' : ''} needs ` +
-        `(the runtime and a chunk of ${MIN_CHUNK_POINTS.toLocaleString('en-US')} points per worker): it will use about that much`);
-    }
-    const maxChunkPoints = Math.min(plan.chunkPoints, Math.max(1_000_000, Math.ceil(totalPoints / (workers * 3))));
-    const maxBuffered = plan.spillBytes;
-    let layout: DatasetLayout = {
-      pointFormat: h0.pointFormat, recordLength: h0.recordLength, dimensions: h0.dimensions,
-      scale, offset, cubeMin: imin, cubeBits, gridSize,
-      maxLeafPoints: opts.maxLeafPoints ?? 60_000, compressionLevel: opts.compressionLevel ?? 2,
-    };
-    if (workers > 1 && totalPoints > maxChunkPoints) pool = startWorkers(workers);
-    const run = async <T extends BuildTask>(task: T): Promise<TaskResult<T>> => {
-      const p = (pool ??= startWorkers(workers));
-      return p.run(task) as Promise<TaskResult<T>>;
-    };
-    const spillDir = path.join(work, 'spill');
-    for (const r of readers) await r.close();
-
-    /**
-     * Distribution: every file in parts (ranges of records, or of LAZ chunks) that the workers read, decode
-     * and distribute into their own spill files at once; a part's size keeps the progress moving. Records
-     * outside the cube are kept aside with their bounds, as is what each file really spans.
-     */
-    const distributeAll = async (): Promise<{ cells: CellFiles[]; outside: OutsideFile[]; seen: Map<string, Bounds3>; level: number }> => {
-      fs.rmSync(spillDir, { recursive: true, force: true });
-      // First distribution level: assume a surface (airborne data is ~2D), at most a chunk per cell.
-      // The cube is a power of two and the data fills only part of its footprint.
-      const side = 2 ** layout.cubeBits;
-      const [lo, hi] = [0, 1].map((e) => [0, 1, 2].map((a) => Math.round(((e ? plan0.max : plan0.min)[a] - offset[a]) / scale[a])));
-      const occupancy = Math.min(1, Math.max(1 / 64, ((hi[0] - lo[0]) * (hi[1] - lo[1])) / (side * side)));
-      let level = 0;
-      while (totalPoints / (4 ** level * occupancy) > maxChunkPoints && level < 10) level++;
-      level = Math.min(level, layout.cubeBits);
-      const parts: DistributeTask[] = [];
-      const partPoints = pool ? Math.max(1 << 18, Math.ceil(totalPoints / (workers * 4))) : Infinity;
-      for (const r of readers) {
-        const h = r.header;
-        if (!h.pointCount) continue;
-        const units = r.lazChunks?.length ?? h.pointCount;
-        const n = Math.max(1, Math.min(units, Math.ceil(h.pointCount / partPoints)));
-        for (let i = 0; i < n; i++) {
-          const range: [number, number] = [Math.floor((units * i) / n), Math.floor((units * (i + 1)) / n)];
-          parts.push({
-            kind: 'distribute', file: h.path, part: r.lazChunks ? { lazChunks: range } : { points: range },
-            level, dir: path.join(spillDir, `part${parts.length}`), maxBuffered: Math.floor(maxBuffered / workers), layout,
-          });
-        }
-      }
-      let done = 0;
-      const seen = new Map<string, Bounds3>();
-      const outside: OutsideFile[] = [];
-      const distributeOne = async (p: DistributeTask): Promise<CellFiles[]> => {
-        const r = await (pool ? run(p) : runTask(p));
-        done += r.count;
-        if (r.seen) seen.set(p.file, seen.has(p.file) ? unionBounds([seen.get(p.file)!, r.seen]) : r.seen);
-        if (r.outside) outside.push(r.outside);
-        progress({ phase: 'distribute', done, total: totalPoints, unit: 'points' });
-        sampleRss();
-        return r.cells;
-      };
-      // The pool queues parts (one per worker at a time); without it they run one after the other, each
-      // holding its cell buffers, so the memory stays one part's whatever the number of files.
-      const distributed: CellFiles[][] = [];
-      if (pool) distributed.push(...await Promise.all(parts.map(distributeOne)));
-      else for (const p of parts) distributed.push(await distributeOne(p));
-      if (done !== totalPoints) throw new Error(`Read ${done} points but the headers announce ${totalPoints}`);
-      // parts finish in any order: outside records in part order keep the output the same from run to run
-      outside.sort((a, b) => partIndex(a.path) - partIndex(b.path));
-      return { cells: joinCells(distributed), outside, seen, level };
-    };
-
-    let dist = await distributeAll();
-    for (const r of readers) {
-      const s = dist.seen.get(r.header.path);
-      if (s) for (const w of boundsWarnings(r.header, s)) warn(w);
-    }
-    const outsideCount = dist.outside.reduce((s, o) => s + o.count, 0);
-    if (outsideCount > Math.min(maxChunkPoints, totalPoints / 4)) {
-      // Bounds far off: distribute again in the cube of the true bounds rather than carry that many aside.
-      ({ cubeMin: imin, cubeBits } = cubeFor(unionBounds([...dist.seen.values()]), scale, offset));
-      layout = { ...layout, cubeMin: imin, cubeBits };
-      dist = await distributeAll();
-    }
-    let pending = dist.cells;
-    if (dist.outside.length) {
-      // Stale bounds: the cube grows around the old one, which keeps every cell made so far (re-keyed).
-      const lo = [0, 1, 2].map((a) => Math.min(...dist.outside.map((o) => o.grid[a])));
-      const hi = [0, 1, 2].map((a) => Math.max(...dist.outside.map((o) => o.grid[a + 3])));
-      const grown = growCube(imin, cubeBits, lo, hi)!;
-      checkCubeBits(grown.cubeBits, files);
-      ({ cubeMin: imin, cubeBits } = grown);
-      layout = { ...layout, cubeMin: imin, cubeBits };
-      pending = pending.map((c) => ({ ...c, key: `r${grown.prefix}${c.key.slice(1)}` }));
-      pending.push(...distributeOutside(layout, grown.prefix, dist.outside, path.join(spillDir, 'outside')));
-    }
-    // The dataset's bounds are the points' own.
-    const trueBounds = dist.seen.size ? unionBounds([...dist.seen.values()]) : plan0;
-    const min = trueBounds.min, max = trueBounds.max;
-
-    // Split cells too big for one worker.
-    const chunks: CellFiles[] = [];
-    while (pending.length) {
-      const c = pending.pop()!;
-      const bits = cubeBits - (c.key.length - 1);
-      if (c.count <= maxChunkPoints || bits <= 1) { chunks.push(c); continue; }
-      progress({ phase: 'split', done: 0, total: c.count, unit: 'points' });
-      const levels = Math.min(bits - 1, Math.max(1, Math.ceil(Math.log(c.count / (maxChunkPoints / 2)) / Math.log(4))));
-      const origin = keyOrigin(layout, c.key);
-      pending.push(...splitCell(layout, c, levels, path.join(spillDir, c.key), maxBuffered, origin));
-    }
-
-    // Build each chunk's subtree in the worker pool, largest first.
-    chunks.sort((a, b) => b.count - a.count);
-    if (process.env.VANTAGE_DEBUG) console.error(`chunks ${chunks.length}, max ${chunks[0]?.count}, maxChunkPoints ${maxChunkPoints}`);
-    const outDir = path.join(work, 'out');
-    fs.mkdirSync(outDir, { recursive: true });
-    const nodesPath = path.join(outDir, 'nodes.bin');
-    const fd = (nodesFd = fs.openSync(nodesPath, 'w'));
-    let offsetBytes = 0;
-    const records: NodeRecord[] = [];
-    const writeNode = (n: EncodedNode, childMask = n.childMask, geometricError = n.geometricError): void => {
-      fs.writeSync(fd, n.payload, 0, n.payload.length, offsetBytes);
-      records.push({
-        key: n.key, level: n.level, numPoints: n.numPoints, byteOffset: offsetBytes, byteSize: n.payload.length,
-        min: n.min, max: n.max, spacing: n.spacing, geometricError, childMask,
-      });
-      offsetBytes += n.payload.length;
-    };
-    const ranges: Record<string, [number, number]> = {};
-    const build = workers > 1 && chunks.length > 1 ? run : runTask;
-    const take = (r: ChunkResult): void => {
-      for (const n of r.nodes) writeNode(n);
-      for (const [k, v] of Object.entries(r.ranges)) updateRanges(ranges, { [k]: new Float64Array(v) });
-      sampleRss();
-    };
-    // Subtree roots' remaining points wait on disk for the upper levels.
-    const rootsDir = path.join(work, 'roots');
-    fs.mkdirSync(rootsDir, { recursive: true });
-    let roots: ChunkResult[] = [];
-    let chunksDone = 0;
-    await Promise.all(chunks.map(async (c) => {
-      const r = await build({ kind: 'chunk', key: c.key, files: c.files, count: c.count, rootPath: path.join(rootsDir, `${c.key}.bin`), layout });
-      for (const f of c.files) fs.rmSync(f.path, { force: true });
-      take(r);
-      // Keep only what the upper levels need: the node payloads are on disk already.
-      roots.push({ ...r, nodes: [] });
-      chunksDone++;
-      progress({ phase: 'build', done: chunksDone, total: chunks.length, unit: 'chunks' });
-    }));
-
-    // Upper levels, deepest first: siblings' remaining root points are subsampled into their parent,
-    // eight subtrees at a time, so memory stays bounded however many chunks there are.
-    progress({ phase: 'top', done: 0, total: 1, unit: 'chunks' });
-    // Without points there are no chunks and nothing to merge: the dataset is its empty root.
-    while (roots.length && !(roots.length === 1 && roots[0].key === 'r')) {
-      const deepest = Math.max(...roots.map((r) => r.key.length));
-      const groups = new Map<string, ChunkResult[]>();
-      const next: ChunkResult[] = [];
-      for (const r of roots) {
-        if (r.key.length !== deepest) { next.push(r); continue; }
-        const parent = r.key.slice(0, -1);
-        groups.set(parent, [...(groups.get(parent) ?? []), r]);
-      }
-      // Chunks finish in any order; inputs sorted by key keep the output the same from run to run.
-      for (const rs of groups.values()) rs.sort((a, b) => (a.key < b.key ? -1 : 1));
-      const merged = await Promise.all([...groups].sort(([a], [b]) => (a < b ? -1 : 1)).map(([parent, rs]) => build({
-        kind: 'merge', key: parent, inputs: rs.map((r) => ({ path: r.rootPath, count: r.rootCount })),
-        rootPath: path.join(rootsDir, `${parent}.bin`), children: rs.map((r) => ({ key: r.key, childMask: r.rootChildMask })), layout,
-      })));
-      for (const m of merged) take(m);
-      if (process.env.VANTAGE_DEBUG) console.error(`level ${deepest - 1}: ${merged.length} merges, root points ${merged.reduce((s, m) => s + m.rootCount, 0)}, rss ${(process.memoryUsage().rss / 2 ** 20).toFixed(0)}`);
-      roots = [...next, ...merged.map((m) => ({ ...m, nodes: [] }))];
-    }
-    const root = roots[0];
-    if (root) {
-      take(await build({
-        kind: 'merge', key: 'r', inputs: [{ path: root.rootPath, count: root.rootCount }], rootPath: path.join(rootsDir, 'final.bin'),
-        children: [], childMask: root.rootChildMask, layout,
-      }));
-    } else {
-      const side = 2 ** cubeBits * scale[0];
-      records.push({ key: 'r', level: 0, numPoints: 0, byteOffset: 0, byteSize: 0, min, max, spacing: side / gridSize, geometricError: 0, childMask: 0 });
-    }
-    await pool?.close();
-    pool = undefined;
-    fs.fsyncSync(fd);
-    fs.closeSync(fd);
-    nodesFd = undefined;
-    fs.rmSync(spillDir, { recursive: true, force: true });
-
-    // Inner nodes may have no points of their own (all taken by their parent); every ancestor row must exist.
-    const have = new Set(records.map((r) => r.key));
-    const masks = new Map<string, number>();
-    for (const r of records) {
-      for (let i = 2; i <= r.key.length; i++) {
-        const parent = r.key.slice(0, i - 1);
-        masks.set(parent, (masks.get(parent) ?? 0) | (1 << (r.key.charCodeAt(i - 1) - 48)));
-      }
-    }
-    // Masks come from the nodes that exist: a small leaf can lose all its points to its parent.
-    for (const r of records) {
-      r.childMask = masks.get(r.key) ?? 0;
-      if (!r.childMask) r.geometricError = 0;
-    }
-    for (const [k, m] of masks) {
-      if (have.has(k)) continue;
-      const side = (2 ** (cubeBits - (k.length - 1))) * scale[0];
-      const o = keyOrigin(layout, k);
-      const mn = [0, 1, 2].map((a) => o[a] * scale[a] + offset[a]) as [number, number, number];
-      records.push({ key: k, level: k.length - 1, numPoints: 0, byteOffset: offsetBytes, byteSize: 0, min: mn, max: mn, spacing: side / gridSize, geometricError: side / gridSize, childMask: m });
-      have.add(k);
-    }
-    records.sort((a, b) => a.level - b.level || (a.key < b.key ? -1 : 1));
-    const stored = records.reduce((s, r) => s + r.numPoints, 0);
-    if (stored !== totalPoints) throw new Error(`internal: ${stored} points stored in nodes for ${totalPoints} read`);
-
-    progress({ phase: 'publish', done: 0, total: 1, unit: 'chunks' });
-    const fp = footprintOf(h0.crs, min, max);
-    const dims = h0.dimensions.map((d) => {
-      const r = ranges[d.name];
-      return { ...d, ...(r ? { min: r[0], max: r[1] } : {}) };
-    });
-    const meta: DatasetMeta = {
-      id, name: opts.name ?? path.basename(files[0]), sources: files.map((f) => path.resolve(f)),
-      pointCount: totalPoints, nodeCount: records.length, depth: Math.max(...records.map((r) => r.level)),
-      bytes: offsetBytes, min: min as [number, number, number], max: max as [number, number, number],
-      scale, offset, cubeMin: imin, cubeBits, gridSize, dimensions: dims,
-      crs: { ...h0.crs, ...(fp.note && h0.crs.source !== 'none' ? { warning: [h0.crs.warning, fp.note].filter(Boolean).join('; ') } : {}) },
-      pointFormat: h0.pointFormat, codec: 'vpc2+br',
-      frame: fp.frame, footprint: fp.footprint, quadKey: quadKeyFor(fp.frame, fp.footprint),
-      createdAt: new Date().toISOString(), dir: `${id}@${jobId}`,
-    };
-    store.publishDataset(outDir, meta, records);
-    store.finishJob(jobId);
-    sampleRss();
-    return { dataset: meta, seconds: (performance.now() - t0) / 1000, peakRss, bytesPerPoint: offsetBytes / Math.max(1, totalPoints), warnings };
+    run.startSampling();
+    await openInputs(run, storeDir);
+    const plan = await planDataset(run);
+    const { cells, bounds } = await distributePoints(run, plan);
+    const chunks = splitCells(run, plan, cells);
+    run.nodes = new NodeFile(path.join(run.work!, 'out'));
+    const roots = await buildChunks(run, plan, chunks);
+    await buildUpperLevels(run, plan, roots, bounds);
+    await run.pool?.close();
+    run.pool = undefined;
+    run.nodes.finish();
+    fs.rmSync(plan.spillDir, { recursive: true, force: true });
+    completeHierarchy(run.nodes, plan.layout);
+    const stored = run.nodes.records.reduce((s, r) => s + r.numPoints, 0);
+    if (stored !== plan.totalPoints) throw new Error(`internal: ${stored} points stored in nodes for ${plan.totalPoints} read`);
+    return publish(run, plan, bounds);
   } catch (e) {
-    if (store && jobId !== undefined) store.finishJob(jobId, (e as Error).message);
+    run.fail(e as Error);
     throw e;
   } finally {
-    clearInterval(rssTimer);
-    if (nodesFd !== undefined) fs.closeSync(nodesFd);
-    await pool?.close().catch(() => {});
-    for (const r of readers) await r.close().catch(() => {});
-    if (work) fs.rmSync(work, { recursive: true, force: true });
-    store?.close();
+    await run.release();
   }
+}
+
+/** The input files opened (headers read), the store's job and work folder; files of one dataset must share their layout. */
+async function openInputs(run: IngestRun, storeDir: string): Promise<void> {
+  for (const f of run.files) run.readers.push(await openPointFile(f, { onWarning: run.warn }));
+  run.store = Store.open(storeDir);
+  run.jobId = run.store.beginJob(run.id, run.files.map((f) => path.resolve(f)));
+  run.work = run.store.makeWorkDir(`ingest-${run.id}`);
+  const h0 = run.readers[0].header;
+  for (const r of run.readers.slice(1)) {
+    if (!sameLayout(h0, r.header)) {
+      throw new Error(`${r.header.path}: point format ${r.header.pointFormat}/${r.header.recordLength} bytes differs from ${h0.path} (${h0.pointFormat}/${h0.recordLength}); files of one dataset must share their point layout`);
+    }
+  }
+}
+
+/** The dataset's grid, first cube and chunk sizes, from the headers and the memory budget. */
+async function planDataset(run: IngestRun): Promise<IngestPlan> {
+  const { readers, workers } = run;
+  const h0 = readers[0].header;
+  const totalPoints = readers.reduce((s, r) => s + r.header.pointCount, 0);
+  const { scale, offset } = h0;
+  // The cube comes from the header bounds; a file whose bounds are unusable (NaN, zeros, min > max) is
+  // read once for its true bounds. Stale bounds are found while distributing, and the cube grows.
+  const planBounds: Bounds3[] = [];
+  for (const r of readers) {
+    if (!r.header.pointCount) continue;
+    if (boundsUsable(r.header)) { planBounds.push({ min: r.header.min, max: r.header.max }); continue; }
+    planBounds.push(await scanBounds(r, run.progress));
+  }
+  const planned = planBounds.length ? unionBounds(planBounds) : { min: [0, 0, 0] as [number, number, number], max: [0, 0, 0] as [number, number, number] };
+  const { cubeMin, cubeBits } = cubeFor(planned, scale, offset);
+
+  // Chunks must fit the budget with every worker busy, and be small enough to keep all workers busy.
+  const mem = memoryPlan(run.memory, workers, h0.recordLength);
+  if (run.memory < mem.minimum) {
+    run.warn(`--memory ${mib(run.memory)} is below the ${mib(mem.minimum)} an ingest with ${workers} worker${workers > 1 ? 's' : ''} needs ` +
+      `(the runtime and a chunk of ${MIN_CHUNK_POINTS.toLocaleString('en-US')} points per worker): it will use about that much`);
+  }
+  const maxChunkPoints = Math.min(mem.chunkPoints, Math.max(1_000_000, Math.ceil(totalPoints / (workers * 3))));
+  const layout: DatasetLayout = {
+    pointFormat: h0.pointFormat, recordLength: h0.recordLength, dimensions: h0.dimensions,
+    scale, offset, cubeMin, cubeBits, gridSize: run.gridSize,
+    maxLeafPoints: run.opts.maxLeafPoints ?? 60_000, compressionLevel: run.opts.compressionLevel ?? 2,
+  };
+  if (workers > 1 && totalPoints > maxChunkPoints) run.pool = startWorkers(workers);
+  for (const r of readers) await r.close();
+  return { h0, totalPoints, planned, maxChunkPoints, maxBuffered: mem.spillBytes, layout, spillDir: path.join(run.work!, 'spill') };
+}
+
+/**
+ * Distribution: every file in parts (ranges of records, or of LAZ chunks) that the workers read, decode
+ * and distribute into their own spill files at once; a part's size keeps the progress moving. Records
+ * outside the cube are kept aside with their bounds, as is what each file really spans.
+ */
+async function distributeOnce(run: IngestRun, plan: IngestPlan): Promise<{ cells: CellFiles[]; outside: OutsideFile[]; seen: Map<string, Bounds3> }> {
+  const { layout, totalPoints, planned } = plan;
+  const { pool, workers } = run;
+  fs.rmSync(plan.spillDir, { recursive: true, force: true });
+  // First distribution level: assume a surface (airborne data is ~2D), at most a chunk per cell.
+  // The cube is a power of two and the data fills only part of its footprint.
+  const side = 2 ** layout.cubeBits;
+  const [lo, hi] = [0, 1].map((e) => [0, 1, 2].map((a) => Math.round(((e ? planned.max : planned.min)[a] - layout.offset[a]) / layout.scale[a])));
+  const occupancy = Math.min(1, Math.max(1 / 64, ((hi[0] - lo[0]) * (hi[1] - lo[1])) / (side * side)));
+  let level = 0;
+  while (totalPoints / (4 ** level * occupancy) > plan.maxChunkPoints && level < 10) level++;
+  level = Math.min(level, layout.cubeBits);
+  const parts: DistributeTask[] = [];
+  const partPoints = pool ? Math.max(1 << 18, Math.ceil(totalPoints / (workers * 4))) : Infinity;
+  for (const r of run.readers) {
+    const h = r.header;
+    if (!h.pointCount) continue;
+    const units = r.lazChunks?.length ?? h.pointCount;
+    const n = Math.max(1, Math.min(units, Math.ceil(h.pointCount / partPoints)));
+    for (let i = 0; i < n; i++) {
+      const range: [number, number] = [Math.floor((units * i) / n), Math.floor((units * (i + 1)) / n)];
+      parts.push({
+        kind: 'distribute', file: h.path, part: r.lazChunks ? { lazChunks: range } : { points: range },
+        level, dir: path.join(plan.spillDir, `part${parts.length}`), maxBuffered: Math.floor(plan.maxBuffered / workers), layout,
+      });
+    }
+  }
+  let done = 0;
+  const seen = new Map<string, Bounds3>();
+  const outside: OutsideFile[] = [];
+  const distributeOne = async (p: DistributeTask): Promise<CellFiles[]> => {
+    const r = await (pool ? run.inPool(p) : runTask(p));
+    done += r.count;
+    if (r.seen) seen.set(p.file, seen.has(p.file) ? unionBounds([seen.get(p.file)!, r.seen]) : r.seen);
+    if (r.outside) outside.push(r.outside);
+    run.progress({ phase: 'distribute', done, total: totalPoints, unit: 'points' });
+    run.sampleRss();
+    return r.cells;
+  };
+  // The pool queues parts (one per worker at a time); without it they run one after the other, each
+  // holding its cell buffers, so the memory stays one part's whatever the number of files.
+  const distributed: CellFiles[][] = [];
+  if (pool) distributed.push(...await Promise.all(parts.map(distributeOne)));
+  else for (const p of parts) distributed.push(await distributeOne(p));
+  if (done !== totalPoints) throw new Error(`Read ${done} points but the headers announce ${totalPoints}`);
+  // parts finish in any order: outside records in part order keep the output the same from run to run
+  outside.sort((a, b) => partIndex(a.path) - partIndex(b.path));
+  return { cells: joinCells(distributed), outside, seen };
+}
+
+/**
+ * Every point into a cell of the cube. Stale header bounds are warned about; when many points fell
+ * outside the cube the distribution is done again in the cube of the true bounds, else the cube grows
+ * around the old one (plan.layout changes either way). Gives the cells and the points' true bounds.
+ */
+async function distributePoints(run: IngestRun, plan: IngestPlan): Promise<{ cells: CellFiles[]; bounds: Bounds3 }> {
+  const { scale, offset } = plan.layout;
+  let dist = await distributeOnce(run, plan);
+  for (const r of run.readers) {
+    const s = dist.seen.get(r.header.path);
+    if (s) for (const w of boundsWarnings(r.header, s)) run.warn(w);
+  }
+  const outsideCount = dist.outside.reduce((s, o) => s + o.count, 0);
+  if (outsideCount > Math.min(plan.maxChunkPoints, plan.totalPoints / 4)) {
+    // Bounds far off: distribute again in the cube of the true bounds rather than carry that many aside.
+    plan.layout = { ...plan.layout, ...cubeFor(unionBounds([...dist.seen.values()]), scale, offset) };
+    dist = await distributeOnce(run, plan);
+  }
+  let cells = dist.cells;
+  if (dist.outside.length) {
+    // Stale bounds: the cube grows around the old one, which keeps every cell made so far (re-keyed).
+    const outside = dist.outside;
+    const lo = [0, 1, 2].map((a) => Math.min(...outside.map((o) => o.grid[a])));
+    const hi = [0, 1, 2].map((a) => Math.max(...outside.map((o) => o.grid[a + 3])));
+    const grown = growCube(plan.layout.cubeMin, plan.layout.cubeBits, lo, hi)!;
+    checkCubeBits(grown.cubeBits, run.files);
+    plan.layout = { ...plan.layout, cubeMin: grown.cubeMin, cubeBits: grown.cubeBits };
+    cells = cells.map((c) => ({ ...c, key: `r${grown.prefix}${c.key.slice(1)}` }));
+    cells.push(...distributeOutside(plan.layout, grown.prefix, outside, path.join(plan.spillDir, 'outside')));
+  }
+  // The dataset's bounds are the points' own.
+  return { cells, bounds: dist.seen.size ? unionBounds([...dist.seen.values()]) : plan.planned };
+}
+
+/** Cells too big for one worker split again from their spill files, until each is a chunk. */
+function splitCells(run: IngestRun, plan: IngestPlan, cells: CellFiles[]): CellFiles[] {
+  const { layout, maxChunkPoints } = plan;
+  const pending = [...cells];
+  const chunks: CellFiles[] = [];
+  while (pending.length) {
+    const c = pending.pop()!;
+    const bits = layout.cubeBits - (c.key.length - 1);
+    if (c.count <= maxChunkPoints || bits <= 1) { chunks.push(c); continue; }
+    run.progress({ phase: 'split', done: 0, total: c.count, unit: 'points' });
+    const levels = Math.min(bits - 1, Math.max(1, Math.ceil(Math.log(c.count / (maxChunkPoints / 2)) / Math.log(4))));
+    pending.push(...splitCell(layout, c, levels, path.join(plan.spillDir, c.key), plan.maxBuffered, keyOrigin(layout, c.key)));
+  }
+  return chunks;
+}
+
+/** The worker pool when there is more than one chunk to share between workers, else this thread. */
+function builder(run: IngestRun, chunks: number): <T extends BuildTask>(task: T) => Promise<TaskResult<T>> {
+  return run.workers > 1 && chunks > 1 ? (t) => run.inPool(t) : runTask;
+}
+
+/**
+ * Each chunk's subtree built in the worker pool, largest first; its nodes go to nodes.bin, its root's
+ * remaining points wait on disk for the upper levels (the roots given back).
+ */
+async function buildChunks(run: IngestRun, plan: IngestPlan, cells: CellFiles[]): Promise<ChunkResult[]> {
+  const chunks = [...cells].sort((a, b) => b.count - a.count);
+  if (process.env.VANTAGE_DEBUG) console.error(`chunks ${chunks.length}, max ${chunks[0]?.count}, maxChunkPoints ${plan.maxChunkPoints}`);
+  const build = builder(run, chunks.length);
+  const rootsDir = path.join(run.work!, 'roots');
+  fs.mkdirSync(rootsDir, { recursive: true });
+  const roots: ChunkResult[] = [];
+  let chunksDone = 0;
+  await Promise.all(chunks.map(async (c) => {
+    const r = await build({ kind: 'chunk', key: c.key, files: c.files, count: c.count, rootPath: path.join(rootsDir, `${c.key}.bin`), layout: plan.layout });
+    for (const f of c.files) fs.rmSync(f.path, { force: true });
+    run.take(r);
+    // Keep only what the upper levels need: the node payloads are on disk already.
+    roots.push({ ...r, nodes: [] });
+    chunksDone++;
+    run.progress({ phase: 'build', done: chunksDone, total: chunks.length, unit: 'chunks' });
+  }));
+  return roots;
+}
+
+/**
+ * Upper levels, deepest first: siblings' remaining root points are subsampled into their parent, eight
+ * subtrees at a time, so memory stays bounded however many chunks there are; then the dataset root.
+ */
+async function buildUpperLevels(run: IngestRun, plan: IngestPlan, chunkRoots: ChunkResult[], bounds: Bounds3): Promise<void> {
+  const { layout } = plan;
+  const build = builder(run, chunkRoots.length);
+  const rootsDir = path.join(run.work!, 'roots');
+  let roots = chunkRoots;
+  run.progress({ phase: 'top', done: 0, total: 1, unit: 'chunks' });
+  // Without points there are no chunks and nothing to merge: the dataset is its empty root.
+  while (roots.length && !(roots.length === 1 && roots[0].key === 'r')) {
+    const deepest = Math.max(...roots.map((r) => r.key.length));
+    const groups = new Map<string, ChunkResult[]>();
+    const next: ChunkResult[] = [];
+    for (const r of roots) {
+      if (r.key.length !== deepest) { next.push(r); continue; }
+      const parent = r.key.slice(0, -1);
+      groups.set(parent, [...(groups.get(parent) ?? []), r]);
+    }
+    // Chunks finish in any order; inputs sorted by key keep the output the same from run to run.
+    for (const rs of groups.values()) rs.sort((a, b) => (a.key < b.key ? -1 : 1));
+    const merged = await Promise.all([...groups].sort(([a], [b]) => (a < b ? -1 : 1)).map(([parent, rs]) => build({
+      kind: 'merge', key: parent, inputs: rs.map((r) => ({ path: r.rootPath, count: r.rootCount })),
+      rootPath: path.join(rootsDir, `${parent}.bin`), children: rs.map((r) => ({ key: r.key, childMask: r.rootChildMask })), layout,
+    })));
+    for (const m of merged) run.take(m);
+    if (process.env.VANTAGE_DEBUG) console.error(`level ${deepest - 1}: ${merged.length} merges, root points ${merged.reduce((s, m) => s + m.rootCount, 0)}, rss ${(process.memoryUsage().rss / 2 ** 20).toFixed(0)}`);
+    roots = [...next, ...merged.map((m) => ({ ...m, nodes: [] }))];
+  }
+  const root = roots[0];
+  if (root) {
+    run.take(await build({
+      kind: 'merge', key: 'r', inputs: [{ path: root.rootPath, count: root.rootCount }], rootPath: path.join(rootsDir, 'final.bin'),
+      children: [], childMask: root.rootChildMask, layout,
+    }));
+  } else {
+    const side = 2 ** layout.cubeBits * layout.scale[0];
+    run.nodes!.records.push({ key: 'r', level: 0, numPoints: 0, byteOffset: 0, byteSize: 0, min: bounds.min, max: bounds.max, spacing: side / layout.gridSize, geometricError: 0, childMask: 0 });
+  }
+}
+
+/**
+ * Inner nodes may have no points of their own (all taken by their parent): every ancestor row must exist.
+ * Masks come from the nodes that exist (a small leaf can lose all its points to its parent). Rows end up
+ * sorted by level, then key.
+ */
+function completeHierarchy(nodes: NodeFile, layout: DatasetLayout): void {
+  const { records } = nodes;
+  const { scale, offset } = layout;
+  const have = new Set(records.map((r) => r.key));
+  const masks = new Map<string, number>();
+  for (const r of records) {
+    for (let i = 2; i <= r.key.length; i++) {
+      const parent = r.key.slice(0, i - 1);
+      masks.set(parent, (masks.get(parent) ?? 0) | (1 << (r.key.charCodeAt(i - 1) - 48)));
+    }
+  }
+  for (const r of records) {
+    r.childMask = masks.get(r.key) ?? 0;
+    if (!r.childMask) r.geometricError = 0;
+  }
+  for (const [k, m] of masks) {
+    if (have.has(k)) continue;
+    const side = (2 ** (layout.cubeBits - (k.length - 1))) * scale[0];
+    const o = keyOrigin(layout, k);
+    const mn = [0, 1, 2].map((a) => o[a] * scale[a] + offset[a]) as [number, number, number];
+    records.push({ key: k, level: k.length - 1, numPoints: 0, byteOffset: nodes.bytes, byteSize: 0, min: mn, max: mn, spacing: side / layout.gridSize, geometricError: side / layout.gridSize, childMask: m });
+    have.add(k);
+  }
+  records.sort((a, b) => a.level - b.level || (a.key < b.key ? -1 : 1));
+}
+
+/** The dataset's metadata, and the dataset published into the store with its node rows. */
+function publish(run: IngestRun, plan: IngestPlan, bounds: Bounds3): IngestResult {
+  const { h0, layout, totalPoints } = plan;
+  const nodes = run.nodes!;
+  const { records } = nodes;
+  const { min, max } = bounds;
+  run.progress({ phase: 'publish', done: 0, total: 1, unit: 'chunks' });
+  const fp = footprintOf(h0.crs, min, max);
+  const dims = h0.dimensions.map((d) => {
+    const r = nodes.ranges[d.name];
+    return { ...d, ...(r ? { min: r[0], max: r[1] } : {}) };
+  });
+  const meta: DatasetMeta = {
+    id: run.id, name: run.opts.name ?? path.basename(run.files[0]), sources: run.files.map((f) => path.resolve(f)),
+    pointCount: totalPoints, nodeCount: records.length, depth: Math.max(...records.map((r) => r.level)),
+    bytes: nodes.bytes, min: min as [number, number, number], max: max as [number, number, number],
+    scale: layout.scale, offset: layout.offset, cubeMin: layout.cubeMin, cubeBits: layout.cubeBits, gridSize: layout.gridSize, dimensions: dims,
+    crs: { ...h0.crs, ...(fp.note && h0.crs.source !== 'none' ? { warning: [h0.crs.warning, fp.note].filter(Boolean).join('; ') } : {}) },
+    pointFormat: h0.pointFormat, codec: 'vpc2+br',
+    frame: fp.frame, footprint: fp.footprint, quadKey: quadKeyFor(fp.frame, fp.footprint),
+    createdAt: new Date().toISOString(), dir: `${run.id}@${run.jobId}`,
+  };
+  run.store!.publishDataset(nodes.dir, meta, records);
+  run.store!.finishJob(run.jobId!);
+  run.sampleRss();
+  return { dataset: meta, seconds: (performance.now() - run.t0) / 1000, peakRss: run.peakRss, bytesPerPoint: nodes.bytes / Math.max(1, totalPoints), warnings: run.warnings };
 }
 
 /** Reads a file once for the true bounds of its points (its header's are unusable). */
