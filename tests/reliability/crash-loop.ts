@@ -245,7 +245,8 @@ async function serve(store: string): Promise<{ p: ChildProcess; url: string; log
   return { p, url, log: () => err };
 }
 
-interface Acked { version: number; title: string; deleted?: boolean }
+/** What the editors were told; `deleting`: a delete was sent, so the element may be gone even unacknowledged. */
+interface Acked { version: number; title: string; deleted?: boolean; deleting?: boolean }
 
 async function api(url: string, method: string, p: string, o: { body?: unknown; cookie?: string; csrf?: string; token?: string } = {}): Promise<{ status: number; json: any; headers: Headers }> {
   const headers: Record<string, string> = {};
@@ -310,8 +311,10 @@ export async function editKills(o: { kills: number; seed: number; dir: string; e
             } else {
               const k = Math.floor(r() * mine.length);
               const id = mine[k]!;
+              acked.set(id, { ...acked.get(id)!, deleting: true });
               const d = await api(srv.url, 'DELETE', `/api/workspaces/${wsId}/elements/${id}?version=${acked.get(id)!.version}`, sess);
               if (d.status === 200) { acked.set(id, { ...acked.get(id)!, deleted: true }); mine.splice(k, 1); }
+              else acked.set(id, { ...acked.get(id)!, deleting: false }); // answered, and refused: it must stay
             }
           } catch {
             return; // the server is gone: this request was not acknowledged
@@ -332,7 +335,7 @@ export async function editKills(o: { kills: number; seed: number; dir: string; e
       for (const [id, a] of acked) {
         const h = have.get(id);
         if (a.deleted) { if (h) s.violations.push(`after kill ${s.kills}: element ${id} was deleted (acknowledged) but is back`); continue; }
-        if (!h) s.violations.push(`after kill ${s.kills}: acknowledged element ${id} (version ${a.version}) is lost`);
+        if (!h) { if (!a.deleting) s.violations.push(`after kill ${s.kills}: acknowledged element ${id} (version ${a.version}) is lost`); }
         else if (h.version < a.version) s.violations.push(`after kill ${s.kills}: element ${id} is at version ${h.version}, version ${a.version} was acknowledged`);
         else if (h.version === a.version && h.data.title !== a.title) s.violations.push(`after kill ${s.kills}: element ${id} version ${a.version} holds "${h.data.title}", "${a.title}" was acknowledged`);
       }
