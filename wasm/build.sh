@@ -41,10 +41,10 @@ fi
 inc_flags=(-I"$out_dir/include")
 [[ -d /usr/include/eigen3 ]] && inc_flags+=(-isystem /usr/include/eigen3)
 
-# No -msimd128: measured no gain for these kernels (morton was even slower with
-# clang 14's i64x2 autovectorisation; a 4-wide intrinsics scan of the kNN
-# columns was 15-20 % slower than the scalar one) and it would exclude browsers
-# without wasm SIMD.
+# No -msimd128: measured no gain for these kernels (a Morton code kernel, since
+# removed, was even slower with clang 14's i64x2 autovectorisation; a 4-wide
+# intrinsics scan of the kNN columns was 15-20 % slower than the scalar one) and
+# it would exclude browsers without wasm SIMD.
 common=(
   -std=c++17 -O3 -Wall -Wextra -Wno-unused-parameter
   --no-entry -sSTANDALONE_WASM

@@ -5,7 +5,8 @@
  * and results out of wasm memory); "wasm raw" is the kernel call alone on data
  * already in wasm memory.
  */
-import { loadKernel, reference } from './src/index.ts';
+import { loadKernel } from './src/index.ts';
+import * as reference from './test/reference.ts';
 import { rng } from '../../tests/random.ts';
 
 const repsArg = process.argv.indexOf('--reps');
@@ -30,50 +31,8 @@ function row(name: string, wasm: number, raw: number | undefined, ts: number, sa
   console.log(`${name.padEnd(40)} wasm ${f(wasm)}  wasm raw ${raw === undefined ? '        -   ' : f(raw)}  ts ${f(ts)}  ts/wasm ${(ts / wasm).toFixed(1).padStart(5)}x  ${same ? 'identical' : 'MISMATCH'}`);
 }
 
-const lod = await loadKernel('lod');
 const knn = await loadKernel('knn');
 const rand = rng(42);
-
-// ---- morton + sort and grid subsample: 2M uniform points, LAS-like int32 coordinates
-{
-  const N = 2_000_000;
-  const SPAN = 1 << 24; // e.g. 167 km at 1 cm scale
-  const x = new Int32Array(N), y = new Int32Array(N), z = new Int32Array(N);
-  for (let i = 0; i < N; i++) {
-    x[i] = Math.floor(rand() * SPAN) - (SPAN >> 1);
-    y[i] = Math.floor(rand() * SPAN) - (SPAN >> 1);
-    z[i] = Math.floor(rand() * SPAN) - (SPAN >> 1);
-  }
-  const min = [-(SPAN >> 1), -(SPAN >> 1), -(SPAN >> 1)] as const;
-  const shift = 3; // 24-bit span -> 21 bits per axis
-
-  const w = time(() => lod.mortonOrder(x, y, z, min, shift));
-  const t = time(() => reference.mortonOrder(x, y, z, min, shift));
-  // raw: data already in wasm memory
-  const raw = lod.heap.scoped((s) => {
-    const hx = s.allocFrom(x), hy = s.allocFrom(y), hz = s.allocFrom(z);
-    const codes = s.alloc(BigUint64Array, N), perm = s.alloc(Uint32Array, N);
-    return time(() => {
-      lod.raw.morton_codes(hx.ptr, hy.ptr, hz.ptr, N, min[0], min[1], min[2], shift, codes.ptr);
-      lod.raw.sort_by_key_u64(codes.ptr, perm.ptr, N);
-    }).ms;
-  });
-  row(`morton+sort, ${N / 1e6} M points`, w.ms, raw, t.ms, w.result.every((v, i) => v === t.result[i]));
-
-  const box = { min, max: [SPAN >> 1, SPAN >> 1, SPAN >> 1] as const };
-  for (const cells of [128, 512]) {
-    const gw = time(() => lod.gridSubsample(x, y, z, N, box, cells));
-    const gt = time(() => reference.gridSubsample(x, y, z, N, box, cells));
-    const graw = lod.heap.scoped((s) => {
-      const hx = s.allocFrom(x), hy = s.allocFrom(y), hz = s.allocFrom(z);
-      const flags = s.alloc(Uint8Array, N);
-      const cs = reference.gridCellSizes(box, cells);
-      return time(() => lod.raw.grid_subsample(hx.ptr, hy.ptr, hz.ptr, N, min[0], min[1], min[2], cs[0], cs[1], cs[2], cells, flags.ptr)).ms;
-    });
-    const sel = gw.result.reduce((s, v) => s + v, 0);
-    row(`grid_subsample ${cells}^3, ${N / 1e6} M (${(sel / 1e3).toFixed(0)}k sel)`, gw.ms, graw, gt.ms, gw.result.every((v, i) => v === gt.result[i]));
-  }
-}
 
 // ---- sor mean distances: 1M uniform points in a unit cube, k = 8
 {

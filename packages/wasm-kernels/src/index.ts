@@ -11,6 +11,7 @@ export {
   type KnnSearchResult,
   type NormalsResult,
   type VoxelGridResult,
+  type Vec3Tuple,
 } from './kernels.ts';
 export {
   compileKernel,
@@ -24,6 +25,3 @@ export {
   type RawInstance,
 } from './loader.ts';
 export { WasmHeap, HeapArray, HeapScope, type TypedArray, type TypedArrayCtor } from './heap.ts';
-export type { Box3, Vec3Tuple } from './reference.ts';
-/** Plain TypeScript implementations (test oracle / fallback when wasm is unavailable). */
-export * as reference from './reference.ts';

@@ -6,20 +6,12 @@ import {
   type KernelName,
   type LoadKernelOptions,
 } from './loader.ts';
-import { checkGridArgs, gridCellSizes, type Box3, type Vec3Tuple } from './reference.ts';
+
+/** An x, y, z triple (a viewpoint, a voxel edge per axis). */
+export type Vec3Tuple = readonly [number, number, number];
 
 /** Raw exports of lod.wasm (pointers are byte addresses in `memory`). */
 export interface LodExports extends BaseExports {
-  morton_codes(x: number, y: number, z: number, n: number, minx: number, miny: number, minz: number, shift: number, out: number): void;
-  /** Returns 0, or 1 when its scratch buffer could not be allocated. */
-  sort_by_key_u64(keys: number, perm: number, n: number): number;
-  /** Returns the number selected, or 0xffffffff (as -1) on bad args / OOM. */
-  grid_subsample(
-    x: number, y: number, z: number, n: number,
-    minx: number, miny: number, minz: number,
-    cellx: number, celly: number, cellz: number,
-    cells: number, selected: number,
-  ): number;
   /**
    * Decodes fields of the records rec[pts[i]] into columns and their min/max (spec: 4 u32 per field,
    * see wasm/src/lod.cpp; ranges: 2 f64 per field).
@@ -66,89 +58,11 @@ abstract class KernelBase<E extends BaseExports> {
   }
 }
 
-function checkInt32(name: string, min: Vec3Tuple): [number, number, number] {
-  for (const v of min) if (!Number.isInteger(v) || v < -(2 ** 31) || v >= 2 ** 31) throw new RangeError(`${name} must be int32, got ${v}`);
-  return [min[0], min[1], min[2]];
-}
-
-function checkShift(shift: number): number {
-  if (!Number.isInteger(shift) || shift < 0 || shift > 63) throw new RangeError(`shift must be an integer in [0, 63], got ${shift}`);
-  return shift;
-}
-
-function checkSameLength(x: ArrayLike<number>, y: ArrayLike<number>, z: ArrayLike<number>): number {
-  if (x.length !== y.length || x.length !== z.length) throw new RangeError(`x/y/z lengths differ (${x.length}/${y.length}/${z.length})`);
-  return x.length;
-}
-
-export class LodKernel extends KernelBase<LodExports> {
-  /** 63-bit Morton codes of ((v - min) >> shift) (each axis clamped to 21 bits). */
-  mortonCodes(x: Int32Array, y: Int32Array, z: Int32Array, min: Vec3Tuple, shift: number): BigUint64Array<ArrayBuffer> {
-    const n = checkSameLength(x, y, z);
-    const [mx, my, mz] = checkInt32('min', min);
-    return this.heap.scoped((s) => {
-      const hx = s.allocFrom(x), hy = s.allocFrom(y), hz = s.allocFrom(z);
-      const out = s.alloc(BigUint64Array, n);
-      this.raw.morton_codes(hx.ptr, hy.ptr, hz.ptr, n, mx, my, mz, checkShift(shift), out.ptr);
-      return out.copyOut();
-    });
-  }
-
-  /** Stable radix sort: sorted copy of `keys` and perm (perm[i] = original index). */
-  sortByKeyU64(keys: BigUint64Array): { keys: BigUint64Array<ArrayBuffer>; perm: Uint32Array<ArrayBuffer> } {
-    const n = keys.length;
-    return this.heap.scoped((s) => {
-      const hk = s.allocFrom(keys);
-      const hp = s.alloc(Uint32Array, n);
-      if (this.raw.sort_by_key_u64(hk.ptr, hp.ptr, n) !== 0) throw new RangeError('sort_by_key_u64: out of wasm memory');
-      return { keys: hk.copyOut(), perm: hp.copyOut() };
-    });
-  }
-
-  /** Morton codes + stable sort in one go: perm and the sorted codes. */
-  mortonSort(x: Int32Array, y: Int32Array, z: Int32Array, min: Vec3Tuple, shift: number): { perm: Uint32Array<ArrayBuffer>; codes: BigUint64Array<ArrayBuffer> } {
-    return this.#mortonSort(x, y, z, min, shift, true) as { perm: Uint32Array<ArrayBuffer>; codes: BigUint64Array<ArrayBuffer> };
-  }
-
-  /** Permutation ordering the points by Morton code (stable): perm[i] = original index. */
-  mortonOrder(x: Int32Array, y: Int32Array, z: Int32Array, min: Vec3Tuple, shift: number): Uint32Array<ArrayBuffer> {
-    return this.#mortonSort(x, y, z, min, shift, false).perm;
-  }
-
-  #mortonSort(x: Int32Array, y: Int32Array, z: Int32Array, min: Vec3Tuple, shift: number, withCodes: boolean): { perm: Uint32Array<ArrayBuffer>; codes?: BigUint64Array<ArrayBuffer> } {
-    const n = checkSameLength(x, y, z);
-    const [mx, my, mz] = checkInt32('min', min);
-    return this.heap.scoped((s) => {
-      const codes = s.alloc(BigUint64Array, n);
-      {
-        const hx = s.allocFrom(x), hy = s.allocFrom(y), hz = s.allocFrom(z);
-        this.raw.morton_codes(hx.ptr, hy.ptr, hz.ptr, n, mx, my, mz, checkShift(shift), codes.ptr);
-        // free the coordinates before the sort's scratch allocation
-        hx.free(); hy.free(); hz.free();
-      }
-      const perm = s.alloc(Uint32Array, n);
-      if (this.raw.sort_by_key_u64(codes.ptr, perm.ptr, n) !== 0) throw new RangeError('sort_by_key_u64: out of wasm memory');
-      return { perm: perm.copyOut(), codes: withCodes ? codes.copyOut() : undefined };
-    });
-  }
-
-  /**
-   * Potree-style grid subsampling of the first n points: a cells^3 grid over
-   * `box`, one point per occupied cell (closest to the cell centre). Returns
-   * 1/0 flags (length n).
-   */
-  gridSubsample(x: Int32Array, y: Int32Array, z: Int32Array, n: number, box: Box3, cells: number): Uint8Array<ArrayBuffer> {
-    checkGridArgs(n, Math.min(x.length, y.length, z.length), cells);
-    const [cx, cy, cz] = gridCellSizes(box, cells);
-    return this.heap.scoped((s) => {
-      const hx = s.allocFrom(x, n), hy = s.allocFrom(y, n), hz = s.allocFrom(z, n);
-      const flags = s.alloc(Uint8Array, n);
-      const count = this.raw.grid_subsample(hx.ptr, hy.ptr, hz.ptr, n, box.min[0], box.min[1], box.min[2], cx, cy, cz, cells, flags.ptr) >>> 0;
-      if (count === 0xffffffff) throw new RangeError('grid_subsample: bad arguments or out of wasm memory');
-      return flags.copyOut();
-    });
-  }
-}
+/**
+ * lod.wasm: the ingest's octree, record gather and byte planes. No typed wrappers: its one caller
+ * (packages/lod/src/wasm-chunk.ts) keeps its buffers in the module's memory across calls and uses `raw`.
+ */
+export class LodKernel extends KernelBase<LodExports> {}
 
 /** Largest k of the kNN kernels. */
 export const KNN_MAX_K = 1024;
@@ -429,7 +343,7 @@ export async function loadKernel<N extends KernelName>(name: N, opts: LoadKernel
   const module = await compileKernel(name, opts);
   if (name === 'lod') {
     const { exports, heap } = await instantiateKernel<LodExports>(module, opts);
-    for (const f of ['morton_codes', 'sort_by_key_u64', 'grid_subsample', 'gather_fields', 'build_tree', 'build_tree_free', 'encode_planes'] as const)
+    for (const f of ['gather_fields', 'build_tree', 'build_tree_free', 'encode_planes'] as const)
       if (typeof exports[f] !== 'function') throw new Error(`lod.wasm does not export ${f}() - rebuild with npm run build:wasm`);
     return new LodKernel(exports, heap) as KernelMap[N];
   }

@@ -1,5 +1,6 @@
 import { beforeAll, describe, expect, it } from 'vitest';
-import { loadKernel, reference, type KnnKernel } from '../src/index.ts';
+import { loadKernel, type KnnKernel } from '../src/index.ts';
+import * as reference from './reference.ts';
 import { ensureWasmBuilt, rng } from './helpers.ts';
 
 let knn: KnnKernel;

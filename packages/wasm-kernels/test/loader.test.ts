@@ -43,7 +43,7 @@ describe('loadKernel', () => {
 
   it('rejects a module that is not the named kernel and unknown names', async () => {
     const bytes = readFileSync(path.join(REPO_ROOT, 'wasm/build/knn.wasm'));
-    await expect(loadKernel('lod', { wasmBytes: bytes })).rejects.toThrow(/does not export morton_codes/);
+    await expect(loadKernel('lod', { wasmBytes: bytes })).rejects.toThrow(/does not export gather_fields/);
     await expect(loadKernel('nope' as 'lod')).rejects.toThrow();
   });
 

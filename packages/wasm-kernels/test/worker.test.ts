@@ -1,7 +1,8 @@
 import { Worker } from 'node:worker_threads';
 import { beforeAll, describe, expect, it } from 'vitest';
-import { compileKernel, reference } from '../src/index.ts';
-import { ensureWasmBuilt, expectArraysEqual, randomInts, rng } from './helpers.ts';
+import { compileKernel } from '../src/index.ts';
+import { ensureWasmBuilt, rng } from './helpers.ts';
+import * as reference from './reference.ts';
 
 beforeAll(() => ensureWasmBuilt());
 
@@ -12,7 +13,7 @@ beforeAll(() => ensureWasmBuilt());
 const [major, minor, patch] = process.versions.node.split('.').map(Number) as [number, number, number];
 const tsxRegistersInWorkers = major > 24 || (major === 24 && minor >= 11) || (major === 22 && (minor > 22 || (minor === 22 && patch >= 3)));
 
-type WorkerReply = { version: number; perm: Uint32Array; flags: Uint8Array; sor: Float32Array };
+type WorkerReply = { lodVersion: number; sor: Float32Array };
 
 function runWorker(data: Record<string, unknown>, entry: 'mjs' | 'ts' = 'mjs'): Promise<WorkerReply> {
   const worker =
@@ -31,29 +32,25 @@ function runWorker(data: Record<string, unknown>, entry: 'mjs' | 'ts' = 'mjs'): 
 
 describe('kernels inside worker_threads', () => {
   const rand = rng(7);
-  const n = 20_000;
-  const x = randomInts(n, 0, 1 << 20, rand);
-  const y = randomInts(n, 0, 1 << 20, rand);
-  const z = randomInts(n, 0, 1 << 20, rand);
   const xyz = new Float32Array(3 * 2000).map(() => rand());
+  const want = reference.sorMeanDistancesBruteForce(xyz, 4);
+  function expectSor(got: Float32Array): void {
+    expect(got).toHaveLength(want.length);
+    for (let i = 0; i < want.length; i++) expect(Math.abs(got[i] - want[i])).toBeLessThanOrEqual(1e-5 * want[i]);
+  }
 
   it('loads the wasm from disk in a worker and matches the reference', async () => {
-    const r = await runWorker({ x, y, z, xyz });
-    expect(r.version).toBe(2);
-    expectArraysEqual(r.perm, reference.mortonOrder(x, y, z, [0, 0, 0], 0));
-    expectArraysEqual(r.flags, reference.gridSubsample(x, y, z, n, { min: [0, 0, 0], max: [1 << 20, 1 << 20, 1 << 20] }, 32));
-    const ref = reference.sorMeanDistancesBruteForce(xyz, 4);
-    for (let i = 0; i < ref.length; i++) expect(Math.abs(r.sor[i] - ref[i])).toBeLessThanOrEqual(1e-5 * ref[i]);
+    const r = await runWorker({ xyz });
+    expect(r.lodVersion).toBe(2);
+    expectSor(r.sor);
   });
 
   it('accepts a WebAssembly.Module compiled on the main thread', async () => {
-    const module = await compileKernel('lod');
-    const r = await runWorker({ x, y, z, xyz, module });
-    expectArraysEqual(r.perm, reference.mortonOrder(x, y, z, [0, 0, 0], 0));
+    const module = await compileKernel('knn');
+    expectSor((await runWorker({ xyz, module })).sor);
   });
 
   it.skipIf(!tsxRegistersInWorkers)('also runs as a .ts worker with execArgv --import tsx (newer Node only)', async () => {
-    const r = await runWorker({ x, y, z, xyz }, 'ts');
-    expectArraysEqual(r.perm, reference.mortonOrder(x, y, z, [0, 0, 0], 0));
+    expectSor((await runWorker({ xyz }, 'ts')).sor);
   });
 });
