@@ -111,26 +111,14 @@ ${rows ? `<table><tr><th>id</th><th>name</th><th>points</th><th>nodes</th><th>CR
 }
 
 /**
- * Dataset rights on pipeline plans run over HTTP: readers.dataset and writers.attributes always use this
- * server's store; reading a dataset needs view rights (else it does not exist for the caller), writing a
- * layer into it needs edit rights.
+ * Dataset rights on pipeline plans run over HTTP: every node that uses a store (its definition says which
+ * option and which right, `NodeDefinition.store`) uses this server's store; reading a dataset needs view
+ * rights (else it does not exist for the caller), writing into it (a layer) needs edit rights.
  */
-function authorizePlan(access: AccessControl, storeDir: string, req: Request, plan: unknown): void {
-  const nodes = (plan as { nodes?: { type?: string; options?: Record<string, unknown> }[] }).nodes ?? [];
-  const read: string[] = [];
-  for (const n of nodes) {
-    if (n.type !== 'readers.dataset' && n.type !== 'writers.attributes') continue;
-    n.options = { ...n.options, store: storeDir };
-    if (n.type === 'readers.dataset') {
-      const id = String(n.options.dataset ?? '');
-      if (!access.canView(req, id)) throw new OgcException(404, 'invalid-input', `no dataset "${id}"`);
-      read.push(id);
-    }
-  }
-  if (nodes.some((n) => n.type === 'writers.attributes')) {
-    for (const id of read) {
-      if (!atLeast(access.datasetLevel(req, id), 'edit')) throw new OgcException(403, 'forbidden', `storing a layer into dataset "${id}" needs edit rights on it`);
-    }
+function authorizePlan(access: AccessControl, registry: NodeRegistry, storeDir: string, req: Request, plan: unknown): void {
+  for (const { dataset: id, level } of registry.bindStore(plan, storeDir)) {
+    if (level === 'view' && !access.canView(req, id)) throw new OgcException(404, 'invalid-input', `no dataset "${id}"`);
+    if (level === 'edit' && !atLeast(access.datasetLevel(req, id), 'edit')) throw new OgcException(403, 'forbidden', `storing a layer into dataset "${id}" needs edit rights on it`);
   }
 }
 
@@ -165,7 +153,7 @@ export function createServer(opts: ServerOptions): VantageServer {
       catalog, jobs,
       access: {
         user: (req) => { const u = access.principal(req).user; return u ? { id: u.id, name: u.username, admin: u.role === 'admin' } : null; },
-        authorizePlan: (req, plan) => authorizePlan(access, storeDir, req, plan),
+        authorizePlan: (req, plan) => authorizePlan(access, registry, storeDir, req, plan),
       },
       syncLimitPoints: opts.syncLimitPoints,
       syncTimeoutMs: opts.syncTimeoutMs,

@@ -1,6 +1,6 @@
 export * from './types.ts';
 export { BoundedQueue } from './queue.ts';
-export { NodeRegistry, defineNode, optionsJsonSchema, type NodeDescription } from './registry.ts';
+export { NodeRegistry, defineNode, optionsJsonSchema, type DatasetRight, type NodeDescription } from './registry.ts';
 export { Vec3Schema, fileOption, fileOptionsOf, type FileRole } from './options.ts';
 export { PlanError, PlanSchema, applySettings, parseSetting, validatePlan, type Plan, type PlanInput, type PlanIssue, type ValidPlan } from './plan.ts';
 export { Engine, PipelineRun, RunStoppedError, clonePackage, type EngineOptions, type NodeProgress, type RunProgress, type RunState, type RunSummary } from './engine.ts';

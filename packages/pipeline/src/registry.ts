@@ -2,6 +2,12 @@ import { z } from 'zod';
 import { fileOptionsOf, type FileRole } from './options.ts';
 import type { NodeDefinition, NodeInstance } from './types.ts';
 
+/** A right a plan needs on a dataset of the store it is bound to. */
+export interface DatasetRight {
+  dataset: string;
+  level: 'view' | 'edit';
+}
+
 /** What `vantage pipeline nodes`, the plan validator and OGC process descriptions know about a node type. */
 export interface NodeDescription {
   type: string;
@@ -56,6 +62,29 @@ export class NodeRegistry {
   fileOptions(type: string): Record<string, FileRole> {
     const d = this.defs.get(type);
     return d ? fileOptionsOf(d.options) : {};
+  }
+
+  /**
+   * Binds a plan (raw, as a client sent it) to one store: every node that uses a store (`NodeDefinition.store`)
+   * gets `storeDir` as its store option, whatever the plan said. Returns the rights the plan needs, the `view`s
+   * in node order first, then the `edit`s (an edit node without a dataset option edits every dataset viewed).
+   */
+  bindStore(plan: unknown, storeDir: string): DatasetRight[] {
+    const nodes = (plan as { nodes?: { type?: string; options?: Record<string, unknown> }[] }).nodes ?? [];
+    const views: DatasetRight[] = [], edits: DatasetRight[] = [];
+    let editsViewed = false;
+    for (const n of nodes) {
+      const use = n.type === undefined ? undefined : this.defs.get(n.type)?.store;
+      if (!use) continue;
+      n.options = { ...n.options, [use.option]: storeDir };
+      if (use.datasetOption !== undefined) {
+        (use.access === 'view' ? views : edits).push({ dataset: String(n.options[use.datasetOption] ?? ''), level: use.access });
+      } else if (use.access === 'edit') {
+        editsViewed = true;
+      }
+    }
+    if (editsViewed) edits.unshift(...views.map((v) => ({ dataset: v.dataset, level: 'edit' as const })));
+    return [...views, ...edits];
   }
 
   /**

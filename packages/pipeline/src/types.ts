@@ -88,6 +88,13 @@ export interface NodeInstance {
 export type NodeKind = 'reader' | 'filter' | 'writer';
 
 /** A self-describing node type (PDAL-stage style); registering it makes it usable from JSON, CLI and HTTP. */
+/** How a node uses a store (`NodeDefinition.store`). */
+export interface StoreUse<K extends string = string> {
+  option: K;
+  access: 'view' | 'edit';
+  datasetOption?: K;
+}
+
 export interface NodeDefinition<S extends z.ZodType = z.ZodType> {
   /** Type name used in plans, e.g. "filters.outliers". */
   type: string;
@@ -107,6 +114,13 @@ export interface NodeDefinition<S extends z.ZodType = z.ZodType> {
    * Without it, `NodeRegistry.estimatePoints` opens the node and sums its output streams' counts.
    */
   estimatePoints?(options: z.output<S>): Promise<number> | number;
+  /**
+   * Nodes that read or write datasets of a store. `option` names the store folder: a server sets it to its
+   * own store, so a plan cannot reach another. `access` is the right the node needs: on the dataset its
+   * `datasetOption` names, or, for an `edit` node without one, on every dataset the plan reads (a layer
+   * writer stores into the dataset its input was read from). See `NodeRegistry.bindStore`.
+   */
+  store?: StoreUse<keyof z.output<S> & string>;
   /** Outputs that a reader or plan can describe to OGC clients (e.g. a written file path). */
   create(options: z.output<S>, ctx: { nodeId: string }): NodeInstance;
 }

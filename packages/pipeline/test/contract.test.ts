@@ -1,6 +1,7 @@
 /**
  * What the node contract tells a server without running a plan: which options name files (marked in the
- * options schema), and how many points a reader will read (its estimate, or its stream when opened).
+ * options schema), how many points a reader will read (its estimate, or its stream when opened), and which
+ * nodes use a store and what rights on its datasets they need.
  */
 import fs from 'node:fs';
 import os from 'node:os';
@@ -36,6 +37,41 @@ describe('file options', () => {
       source: z.string().describe('a file'), target: z.string().optional(), log: z.string().default('run.log'),
       path: z.string().describe('not a file: a name is not a mark'),
     }).strict())));
+  });
+});
+
+describe('store use', () => {
+  it('bindStore sets every store option to the given store and lists the rights: views in node order, then edits of what is viewed', () => {
+    const r = builtinRegistry();
+    const plan = {
+      nodes: [
+        { id: 'a', type: 'readers.dataset', options: { store: '/elsewhere', dataset: 'one' } },
+        { id: 'b', type: 'readers.dataset', options: { dataset: 'two' } },
+        { id: 'c', type: 'filters.outliers' },
+        { id: 'w', type: 'writers.attributes', options: { store: '/elsewhere', layer: 'x' } },
+        { id: 'u', type: 'no.such', options: { store: '/elsewhere' } },
+      ],
+    };
+    expect(r.bindStore(plan, '/mine')).toEqual([
+      { dataset: 'one', level: 'view' }, { dataset: 'two', level: 'view' },
+      { dataset: 'one', level: 'edit' }, { dataset: 'two', level: 'edit' },
+    ]);
+    expect(plan.nodes.map((n) => (n as { options?: { store?: string } }).options?.store)).toEqual(['/mine', '/mine', undefined, '/mine', '/elsewhere']);
+    // Reading alone needs view rights only; a plan without nodes needs nothing.
+    expect(r.bindStore({ nodes: [plan.nodes[0]] }, '/mine')).toEqual([{ dataset: 'one', level: 'view' }]);
+    expect(r.bindStore({}, '/mine')).toEqual([]);
+  });
+
+  it('a node type declares its store option and the option naming its dataset', () => {
+    const r = new NodeRegistry().register(defineNode({
+      type: 'writers.mark', kind: 'writer', description: 'test', options: z.object({ root: z.string().optional(), target: z.string() }),
+      inputs: { in: 'points' }, outputs: {}, requires: [], produces: [],
+      store: { option: 'root', access: 'edit', datasetOption: 'target' },
+      create: () => ({ open: () => ({}), run: async () => {} }),
+    }));
+    const plan = { nodes: [{ type: 'writers.mark', options: { target: 'three' } }] };
+    expect(r.bindStore(plan, '/mine')).toEqual([{ dataset: 'three', level: 'edit' }]);
+    expect(plan.nodes[0].options).toEqual({ target: 'three', root: '/mine' });
   });
 });
 

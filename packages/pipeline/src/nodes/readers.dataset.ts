@@ -100,6 +100,7 @@ export const datasetReader = defineNode({
   outputs: { out: 'points' },
   requires: [],
   produces: ['X', 'Y', 'Z'],
+  store: { option: 'store', access: 'view', datasetOption: 'dataset' },
   estimatePoints(o) {
     const { sel, reader } = openSelection(o);
     reader.close();

@@ -300,5 +300,6 @@ export const attributesWriter = defineNode({
   outputs: {},
   requires: [],
   produces: [],
+  store: { option: 'store', access: 'edit' },
   create: (o) => new AttributesWriter(o),
 });
