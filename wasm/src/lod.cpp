@@ -1,4 +1,5 @@
-// Vantage LOD ingest kernels (standalone wasm, C ABI).
+// Vantage LOD ingest kernels (standalone wasm, C ABI): the octree of a build
+// chunk, the gather of its records into columns, and their byte planes.
 //
 // All buffers are allocated by the JS side inside this module's memory with
 // the exported malloc/free. Kernels that need scratch memory malloc exactly one
@@ -21,7 +22,7 @@ KEXPORT uint32_t kernel_version() { return KERNEL_VERSION; }
 
 // Decodes the fields of the point records rec[pts[i]] (record length rl) into
 // columns, and each column's min/max, in one pass per field. Replaces copying
-// a node's records out of its chunk and decoding them field by field in JS.
+// a node's records out of its build chunk and decoding them field by field in JS.
 //
 // spec: 4 u32 per field: [kind | range << 8, byte offset in the record,
 // shift | mask << 8 (bit fields), byte offset of the column in out].
@@ -127,7 +128,7 @@ KEXPORT void gather_fields(const uint8_t* rec, uint32_t rl, const uint32_t* pts,
 
 // ------------------------------------------------------------ build_tree ---
 
-// The octree of one chunk (packages/lod/src/build.ts buildTree, same nodes,
+// The octree of one build chunk (packages/lod/src/build.ts buildTree, same nodes,
 // same order): a stable counting sort by octant per level, then bottom-up
 // grid sampling into the inner nodes (Potree-style additive refinement).
 //
@@ -408,7 +409,7 @@ KEXPORT uint32_t build_tree(const uint8_t* rec, uint32_t rl, uint32_t n, int32_t
           pts[at + k] = perm[h[k]];
           if (k && pts[at + k] < pts[at + k - 1]) ordered = false;
         }
-        // Input order keeps acquisition order for the codec's deltas (samples come in cell order).
+        // Input order keeps acquisition order for the payload format's deltas (samples come in cell order).
         if (!ordered) std::sort(pts + at, pts + at + w.heldLen);
         at += w.heldLen;
       }
@@ -424,7 +425,7 @@ KEXPORT void build_tree_free(uint32_t result) { free(reinterpret_cast<void*>((ui
 
 // ---------------------------------------------------------- encode_planes ---
 
-// One column of a node payload as the codec stores it (packages/codec: encodeNodePlanes, same bytes):
+// One column of a node payload as the vpc2 payload format stores it (packages/codec: encodeNodePlanes, same bytes):
 // the values (elements of `size` bytes), minus `ref` when given (wrapping), coded by `transform`
 // (0 raw, 1 delta + zigzag, 2 64-bit delta + zigzag), split into byte planes. Written to dst: one
 // byte for each plane whose bytes are all equal, then the other planes in plane order. When every

@@ -17,10 +17,10 @@ export interface LodExports extends BaseExports {
    * see wasm/src/lod.cpp; ranges: 2 f64 per field).
    */
   gather_fields(rec: number, rl: number, pts: number, n: number, spec: number, nfields: number, out: number, ranges: number): void;
-  /** Octree of a chunk's records; writes a result block's address to *result. Returns 0, 1 (bad arguments), 2 (OOM). */
+  /** Octree of a build chunk's records; writes a result block's address to *result. Returns 0, 1 (bad arguments), 2 (OOM). */
   build_tree(rec: number, rl: number, n: number, ox: number, oy: number, oz: number, sideBits: number, gridSize: number, maxLeaf: number, maxDepth: number, result: number): number;
   build_tree_free(result: number): void;
-  /** One node column as the codec stores it; returns the constant-plane mask (| 256: stored raw). */
+  /** One node column as the vpc2 payload format stores it; returns the constant-plane mask (| 256: stored raw). */
   encode_planes(src: number, ref: number, n: number, size: number, transform: number, dst: number, tmp: number): number;
 }
 
