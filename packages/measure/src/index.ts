@@ -4,11 +4,6 @@
  * is in exactly one node). Coordinates are the dataset's (CRS units); geometry is computed relative to the
  * first vertex so large projected coordinates keep their precision.
  */
-import { promisify } from 'node:util';
-import zlib from 'node:zlib';
-
-const brotliDecompress = promisify(zlib.brotliDecompress);
-import { decodeNode } from '@vantage/codec';
 import type { DatasetMeta, Store } from '@vantage/store';
 
 export type V3 = [number, number, number];
@@ -71,7 +66,7 @@ Promise<{ x: Float64Array; y: Float64Array; z: Float64Array; count: number; spac
   for (const n of nodes) {
     if (!n.numPoints || !n.byteSize) continue;
     spacing = Math.min(spacing, n.spacing);
-    const c = decodeNode(new Uint8Array(await brotliDecompress(store.readNodePayload(meta.id, n))));
+    const c = await store.readNodePointsAsync(meta.id, n);
     for (let i = 0; i < c.count; i++) {
       const px = c.X[i] * sx + ox, py = c.Y[i] * sy + oy;
       if (px < box[0] || px > box[2] || py < box[1] || py > box[3]) continue;

@@ -272,7 +272,7 @@ describe('readers.dataset → filter → writers.attributes', () => {
     // The mapping is reconstructible from options + catalog alone.
     const planned = withStore((s) => {
       const r = s.openNodeReader(meta);
-      try { return planDatasetRead(meta, s.nodes(DS), { bbox: bbox as [number, number, number, number] }, (n) => r.read(n)); } finally { r.close(); }
+      try { return planDatasetRead(meta, s.nodes(DS), { bbox: bbox as [number, number, number, number] }, (n) => r.points(n)); } finally { r.close(); }
     });
     expect(planned.pointCount).toBe(withValue);
     expect(withStore((s) => s.layerNodeRecords(layer).map((n) => n.key).sort())).toEqual(planned.nodes.map((n) => n.record.key).sort());

@@ -1,19 +1,13 @@
 /**
  * The units of writers.attributes on their own: a node's columns filled from packages (bbox-cut nodes keep
- * no-data where points were not read) and checked against the reader's X/Y hash; the layer file's records.
+ * no-data where points were not read) and checked against the reader's X/Y hash (the layer file's writer is
+ * @vantage/store's LayerFileWriter, tested there).
  */
-import fs from 'node:fs';
-import os from 'node:os';
-import path from 'node:path';
-import zlib from 'node:zlib';
-import { afterAll, describe, expect, it } from 'vitest';
-import { decodeLayerNode, type NodeRecord } from '@vantage/store';
+import { describe, expect, it } from 'vitest';
+import type { NodeRecord } from '@vantage/store';
 import { HASH_SEED, hashXY, type SelectedNode } from '../src/nodes/dataset-selection.ts';
-import { LayerFile, NodeFill } from '../src/nodes/writers.attributes.ts';
+import { NodeFill } from '../src/nodes/writers.attributes.ts';
 import type { PointPackage } from '../src/index.ts';
-
-const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-attributes-'));
-afterAll(() => fs.rmSync(tmp, { recursive: true, force: true }));
 
 const record = (numPoints: number): NodeRecord => ({ key: 'r0', level: 1, numPoints, byteOffset: 0, byteSize: 0, min: [0, 0, 0], max: [1, 1, 1], spacing: 1, geometricError: 1 } as NodeRecord);
 const pkg = (xs: number[], values: number[]): PointPackage => ({
@@ -43,21 +37,5 @@ describe('NodeFill', () => {
     const p = pkg([2, 1], [0, 0]);
     fill.take(p, [p.attributes.h], 0, 2);
     expect(() => fill.finish()).toThrow(/node r0 arrive in another order/);
-  });
-});
-
-describe('LayerFile', () => {
-  it('writes node payloads one after the other; each record says where its payload lies', () => {
-    const f = new LayerFile(path.join(tmp, 'layer.bin'));
-    f.append({ ...record(2), key: 'r' }, { h: Float32Array.of(1, 2) });
-    f.append({ ...record(3), key: 'r1' }, { h: Float32Array.of(3, 4, 5) });
-    f.finish();
-    const bytes = fs.readFileSync(path.join(tmp, 'layer.bin'));
-    expect(f.bytes).toBe(bytes.length);
-    expect(f.records.map((r) => [r.key, r.numPoints, r.byteOffset])).toEqual([['r', 2, 0], ['r1', 3, f.records[0].byteSize]]);
-    const second = f.records[1];
-    const decoded = decodeLayerNode(new Uint8Array(zlib.brotliDecompressSync(bytes.subarray(second.byteOffset, second.byteOffset + second.byteSize))));
-    expect(decoded.count).toBe(3);
-    expect([...(decoded.attributes.h as Float32Array)]).toEqual([3, 4, 5]);
   });
 });

@@ -1,10 +1,11 @@
 import Database from 'better-sqlite3';
 import fs from 'node:fs';
 import path from 'node:path';
-import zlib from 'node:zlib';
 import { z } from 'zod';
 import type { TypedArray } from '@vantage/las/types';
-import { allocLayerColumn, decodeLayerNode } from '@vantage/codec';
+import { allocLayerColumn } from '@vantage/codec';
+import type { PointChunk } from '@vantage/las/types';
+import { StoreLayout, decodeStoredLayer, decodeStoredNode, decodeStoredNodeAsync, layerFileIn, nodesFileIn } from './files.ts';
 import { DATASET_DIR_RE, DATASET_ID_RE } from './ids.ts';
 import { LAYER_MIGRATION, LAYER_NAME_RE, LayerMetaSchema, layerFolderName, type LayerMeta, type LayerNodeRecord } from './layers.ts';
 import { cellRect, intersects, type Frame, type Rect } from './quadtree.ts';
@@ -116,29 +117,32 @@ const MIGRATIONS: string[] = [
 ];
 
 /**
- * A store is a folder: `catalog.sqlite` plus `datasets/<id>@<build>/nodes.bin`.
+ * A store is a folder: `catalog.sqlite` plus `datasets/<id>@<build>/nodes.bin` (the layout: files.ts).
  * A dataset becomes visible only when its folder is in place *and* its catalog rows commit,
  * so a killed ingest leaves at most an orphan folder that `open` cleans up.
  */
 export class Store {
   readonly root: string;
+  readonly layout: StoreLayout;
   readonly db: Database.Database;
   /** Catalog writes made through this connection (sqlite's data_version only counts other connections'). */
   localWrites = 0;
 
   private constructor(root: string, db: Database.Database) {
     this.root = root;
+    this.layout = new StoreLayout(root);
     this.db = db;
   }
 
   static open(root: string, opts: { create?: boolean } = {}): Store {
     const create = opts.create ?? true;
-    const dbPath = path.join(root, 'catalog.sqlite');
+    const layout = new StoreLayout(root);
+    const dbPath = layout.catalog;
     if (!create && !fs.existsSync(dbPath)) {
       throw new Error(`No Vantage store at ${root} (missing catalog.sqlite); create one with "vantage ingest … --into ${root}"`);
     }
-    fs.mkdirSync(path.join(root, 'datasets'), { recursive: true });
-    fs.mkdirSync(path.join(root, 'tmp'), { recursive: true });
+    fs.mkdirSync(layout.datasets, { recursive: true });
+    fs.mkdirSync(layout.tmp, { recursive: true });
     const db = new Database(dbPath);
     db.pragma('journal_mode = WAL');
     db.pragma('synchronous = NORMAL');
@@ -158,16 +162,17 @@ export class Store {
   datasetDir(id: string): string {
     const meta = this.getDataset(id);
     if (!meta) throw new Error(`No dataset "${id}" in store ${this.root}`);
-    return path.join(this.root, 'datasets', meta.dir);
+    return this.layout.dataset(meta.dir);
   }
 
+  /** `nodes.bin` of the published version of a dataset. */
   nodesFile(id: string): string {
-    return path.join(this.datasetDir(id), 'nodes.bin');
+    return nodesFileIn(this.datasetDir(id));
   }
 
   /** A fresh private work folder for an ingest; removed by `cleanup` if the process dies. */
   makeWorkDir(label: string): string {
-    const dir = path.join(this.root, 'tmp', `${process.pid}-${Date.now().toString(36)}-${label}`);
+    const dir = this.layout.ingestWork(label);
     fs.mkdirSync(dir, { recursive: true });
     return dir;
   }
@@ -186,22 +191,22 @@ export class Store {
           .run(new Date().toISOString(), j.id);
       }
     }
-    const tmp = path.join(this.root, 'tmp');
+    const tmp = this.layout.tmp;
     for (const name of fs.readdirSync(tmp)) {
       const pid = Number(/^(\d+)-/.exec(name)?.[1]);
       if (!pid || !processAlive(pid)) fs.rmSync(path.join(tmp, name), { recursive: true, force: true });
     }
     const referenced = new Set(this.listDatasets().map((d) => d.dir));
-    for (const name of fs.readdirSync(path.join(this.root, 'datasets'))) {
+    for (const name of fs.readdirSync(this.layout.datasets)) {
       const build = name.split('@')[1] ?? '';
-      if (!referenced.has(name) && !live.has(build)) fs.rmSync(path.join(this.root, 'datasets', name), { recursive: true, force: true });
+      if (!referenced.has(name) && !live.has(build)) fs.rmSync(this.layout.dataset(name), { recursive: true, force: true });
     }
     // Layer folders no catalog row points at: a writer that died between moving its folder into place and
     // committing, or a replaced layer whose folder was not removed yet. A live writer's folder is kept.
     const layerDirs = new Set((this.db.prepare('SELECT dataset_dir, meta FROM layers').all() as { dataset_dir: string; meta: string }[])
       .map((r) => { const m = JSON.parse(r.meta) as LayerMeta; return `${r.dataset_dir}/${layerFolderName(m.name, m.version)}`; }));
     for (const dir of referenced) {
-      const ldir = path.join(this.root, 'datasets', dir, 'layers');
+      const ldir = this.layout.layers(dir);
       if (!fs.existsSync(ldir)) continue;
       for (const name of fs.readdirSync(ldir)) {
         const pid = Number(/@(\d+)-/.exec(name)?.[1]);
@@ -243,7 +248,7 @@ export class Store {
    */
   publishDataset(builtDir: string, meta: DatasetMeta, nodes: NodeRecord[]): void {
     DatasetMetaSchema.parse(meta);
-    const finalDir = path.join(this.root, 'datasets', meta.dir);
+    const finalDir = this.layout.dataset(meta.dir);
     const previous = this.getDataset(meta.id);
     fs.renameSync(builtDir, finalDir);
     const insertNode = this.db.prepare(
@@ -268,7 +273,7 @@ export class Store {
     tx();
     this.localWrites++;
     // Only after the commit: the replaced version's files go.
-    if (previous && previous.dir !== meta.dir) fs.rmSync(path.join(this.root, 'datasets', previous.dir), { recursive: true, force: true });
+    if (previous && previous.dir !== meta.dir) fs.rmSync(this.layout.dataset(previous.dir), { recursive: true, force: true });
   }
 
   nodes(datasetId: string, opts: { prefix?: string; maxLevel?: number } = {}): NodeRecord[] {
@@ -297,6 +302,16 @@ export class Store {
     } finally {
       fs.closeSync(fd);
     }
+  }
+
+  /** One node's points: its payload read, decompressed and decoded. */
+  readNodePoints(datasetId: string, node: NodeRecord): PointChunk {
+    return decodeStoredNode(this.readNodePayload(datasetId, node));
+  }
+
+  /** The same, decompressed on libuv's thread pool (a server keeps answering meanwhile). */
+  readNodePointsAsync(datasetId: string, node: NodeRecord): Promise<PointChunk> {
+    return decodeStoredNodeAsync(this.readNodePayload(datasetId, node));
   }
 
   /**
@@ -350,16 +365,18 @@ export class Store {
    * Node payloads of one dataset version, read through one file descriptor opened now: the reads stay on
    * this version even if the dataset is re-ingested meanwhile (the unlinked file stays readable).
    */
-  openNodeReader(meta: DatasetMeta): { read(node: NodeRecord): Buffer; close(): void } {
-    const fd = fs.openSync(path.join(this.root, 'datasets', meta.dir, 'nodes.bin'), 'r');
+  openNodeReader(meta: DatasetMeta): { read(node: NodeRecord): Buffer; points(node: NodeRecord): PointChunk; close(): void } {
+    const fd = fs.openSync(this.layout.nodesFile(meta.dir), 'r');
     let open = true;
+    const read = (node: NodeRecord): Buffer => {
+      const buf = Buffer.allocUnsafe(node.byteSize);
+      const n = fs.readSync(fd, buf, 0, node.byteSize, node.byteOffset);
+      if (n !== node.byteSize) throw new Error(`Node ${node.key} of dataset ${meta.id} is truncated on disk`);
+      return buf;
+    };
     return {
-      read(node) {
-        const buf = Buffer.allocUnsafe(node.byteSize);
-        const n = fs.readSync(fd, buf, 0, node.byteSize, node.byteOffset);
-        if (n !== node.byteSize) throw new Error(`Node ${node.key} of dataset ${meta.id} is truncated on disk`);
-        return buf;
-      },
+      read,
+      points: (node) => decodeStoredNode(read(node)),
       close() {
         if (open) fs.closeSync(fd);
         open = false;
@@ -376,7 +393,7 @@ export class Store {
   beginLayer(name: string): { version: string; workDir: string } {
     if (!LAYER_NAME_RE.test(name)) throw new Error(`Invalid layer name "${name}": a lowercase letter, then up to 63 lowercase letters, digits, "_" or "-"`);
     const version = `${process.pid}-${Date.now().toString(36)}-${Math.random().toString(36).slice(2, 8)}`;
-    const workDir = path.join(this.root, 'tmp', `${version}-layer-${name}`);
+    const workDir = this.layout.layerWork(version, name);
     fs.mkdirSync(workDir, { recursive: true });
     return { version, workDir };
   }
@@ -398,9 +415,8 @@ export class Store {
       return ds;
     };
     current();
-    const layersDir = path.join(this.root, 'datasets', meta.datasetDir, 'layers');
-    fs.mkdirSync(layersDir, { recursive: true });
-    const finalDir = path.join(layersDir, layerFolderName(meta.name, meta.version));
+    fs.mkdirSync(this.layout.layers(meta.datasetDir), { recursive: true });
+    const finalDir = this.layout.layer(meta.datasetDir, meta.name, meta.version);
     fs.renameSync(builtDir, finalDir);
     let previous: LayerMeta | undefined;
     try {
@@ -419,7 +435,7 @@ export class Store {
       throw e;
     }
     if (previous && previous.version !== meta.version) {
-      fs.rmSync(path.join(layersDir, layerFolderName(previous.name, previous.version)), { recursive: true, force: true });
+      fs.rmSync(this.layout.layer(meta.datasetDir, previous.name, previous.version), { recursive: true, force: true });
     }
   }
 
@@ -439,7 +455,12 @@ export class Store {
 
   /** Folder of a layer's files. */
   layerDir(layer: LayerMeta): string {
-    return path.join(this.root, 'datasets', layer.datasetDir, 'layers', layerFolderName(layer.name, layer.version));
+    return this.layout.layer(layer.datasetDir, layer.name, layer.version);
+  }
+
+  /** A layer's `layer.bin`. */
+  layerFile(layer: LayerMeta): string {
+    return layerFileIn(this.layerDir(layer));
   }
 
   /** Byte range of a node's columns in `layer.bin`; undefined when the layer holds nothing for that node. */
@@ -457,7 +478,7 @@ export class Store {
 
   /** A node's layer payload as stored (brotli-compressed vpl1). */
   readLayerPayload(layer: LayerMeta, rec: LayerNodeRecord): Buffer {
-    const fd = fs.openSync(path.join(this.layerDir(layer), 'layer.bin'), 'r');
+    const fd = fs.openSync(this.layerFile(layer), 'r');
     try {
       const buf = Buffer.allocUnsafe(rec.byteSize);
       const n = fs.readSync(fd, buf, 0, rec.byteSize, rec.byteOffset);
@@ -481,7 +502,7 @@ export class Store {
     if (!node) return undefined;
     const rec = this.layerNodeRecord(layer, key);
     if (rec) {
-      const d = decodeLayerNode(new Uint8Array(zlib.brotliDecompressSync(this.readLayerPayload(layer, rec))));
+      const d = decodeStoredLayer(this.readLayerPayload(layer, rec));
       return { covered: true, count: d.count, attributes: d.attributes };
     }
     const attributes: Record<string, TypedArray> = {};

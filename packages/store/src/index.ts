@@ -1,5 +1,6 @@
 export * from './ids.ts';
 export * from './catalog.ts';
+export * from './files.ts';
 export * from './quadtree.ts';
 export * from './layers.ts';
 // The layer payload format lives in @vantage/codec; re-exported for the store's users.

@@ -8,7 +8,6 @@
  * closed once no read is in flight (the file may already be unlinked; the open fd keeps it readable).
  */
 import fs from 'node:fs';
-import path from 'node:path';
 import type { DatasetMeta, LayerMeta, NodeRecord, Store } from '@vantage/store';
 
 const MAX_CACHED_NODES = 500_000;
@@ -101,7 +100,7 @@ export class VersionEntry {
     try {
       if (this.fd === undefined) {
         // meta.dir matches /^[a-z0-9-]+@[a-z0-9-]+$/ (catalog schema): the path stays inside the store.
-        this.fd = fs.openSync(path.join(this.store.root, 'datasets', this.meta.dir, 'nodes.bin'), 'r');
+        this.fd = fs.openSync(this.store.layout.nodesFile(this.meta.dir), 'r');
       }
       fd = this.fd;
     } catch (e) {

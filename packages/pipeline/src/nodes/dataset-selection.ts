@@ -14,8 +14,6 @@
  * starts are contiguous, the count is the one read, and an order-sensitive hash of X/Y per node matches the
  * reader's (filters may rewrite Z or any attribute, not move, drop, add or reorder points).
  */
-import zlib from 'node:zlib';
-import { decodeNode } from '@vantage/codec';
 import type { PointChunk } from '@vantage/las';
 import type { DatasetMeta, NodeRecord } from '@vantage/store';
 import type { StreamInfo } from '../types.ts';
@@ -68,11 +66,6 @@ export function hashXY(h: number, X: Int32Array, Y: Int32Array, from: number, to
 }
 export const HASH_SEED = 0x811c9dc5;
 
-/** A stored node payload (brotli of the node codec) as columns. */
-export function decodeStored(buf: Buffer): PointChunk {
-  return decodeNode(new Uint8Array(zlib.brotliDecompressSync(buf)));
-}
-
 /** Points of a decoded node inside the bbox (inclusive edges), as a 0/1 mask. */
 function bboxMask(c: PointChunk, meta: DatasetMeta, bbox: [number, number, number, number]): Uint8Array {
   const [sx, sy] = meta.scale, [ox, oy] = meta.offset;
@@ -87,11 +80,11 @@ function bboxMask(c: PointChunk, meta: DatasetMeta, bbox: [number, number, numbe
 /**
  * The nodes (in stream order) and points a read of `meta` with these options covers. Exact: nodes whose
  * tight bounds the bbox cuts are decoded to count their points inside it (nodes clearly inside or outside
- * are not decoded). `read` reads a node's stored payload.
+ * are not decoded). `read` reads a node's points (`Store.openNodeReader`'s `points`).
  */
 export function planDatasetRead(
   meta: DatasetMeta, nodes: NodeRecord[], opts: { bbox?: [number, number, number, number]; maxLevel?: number },
-  read: (n: NodeRecord) => Buffer,
+  read: (n: NodeRecord) => PointChunk,
 ): { nodes: SelectedNode[]; pointCount: number } {
   const out: SelectedNode[] = [];
   let total = 0;
@@ -111,7 +104,7 @@ export function planDatasetRead(
       total += n.numPoints;
       continue;
     }
-    const c = decodeStored(read(n));
+    const c = read(n);
     const mask = bboxMask(c, meta, b);
     let k = 0;
     for (let i = 0; i < mask.length; i++) k += mask[i];

@@ -9,7 +9,7 @@ import type { CrsInfo, DimensionInfo, PointChunk, TypedArray } from '@vantage/la
 import { DATASET_ID_RE, Store } from '@vantage/store';
 import { defineNode } from '../registry.ts';
 import type { PointPackage, StreamInfo, Vec3 } from '../types.ts';
-import { HASH_SEED, decodeStored, hashXY, planDatasetRead, recordSelection, versionOf, type DatasetSelection } from './dataset-selection.ts';
+import { HASH_SEED, hashXY, planDatasetRead, recordSelection, versionOf, type DatasetSelection } from './dataset-selection.ts';
 
 /** Copies of points [from, to) of a chunk (typed-array copies: packages never share buffers). */
 function sliceChunk(c: PointChunk, from: number, to: number): PointChunk {
@@ -66,7 +66,7 @@ function openSelection(o: { store: string; dataset: string; bbox?: [number, numb
       throw new Error(`readers.dataset: no dataset "${o.dataset}" in store ${root} (${ids.length ? `datasets: ${ids.join(', ')}` : 'the store is empty'})`);
     }
     const r = (reader = store.openNodeReader(meta));
-    const planned = planDatasetRead(meta, store.nodes(meta.id), { bbox: o.bbox, maxLevel: o.maxLevel }, (n) => r.read(n));
+    const planned = planDatasetRead(meta, store.nodes(meta.id), { bbox: o.bbox, maxLevel: o.maxLevel }, (n) => r.points(n));
     if (!planned.pointCount) {
       const what = o.bbox ? `bbox [${o.bbox.join(', ')}]` : `maxLevel ${o.maxLevel}`;
       throw new Error(`readers.dataset: ${what} selects no points of dataset "${meta.id}" (its bounds are x ${meta.min[0]}..${meta.max[0]}, y ${meta.min[1]}..${meta.max[1]})`);
@@ -143,7 +143,7 @@ export const datasetReader = defineNode({
           };
           for (const node of sel.nodes) {
             await io.checkpoint();
-            let c = decodeStored(reader!.read(node.record));
+            let c = reader!.points(node.record);
             if (c.count !== node.record.numPoints) throw new Error(`node ${node.record.key} of dataset "${sel.meta.id}" holds ${c.count} points, the catalog says ${node.record.numPoints}`);
             if (node.mask) c = selectMask(c, node.mask, node.count);
             node.check = hashXY(HASH_SEED, c.X, c.Y, 0, c.count);

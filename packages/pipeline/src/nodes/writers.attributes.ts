@@ -4,16 +4,16 @@
  *
  * The parts, each a unit of its own: `inputSelection` and `layerColumns` check the plan when it opens;
  * `NodeFill` puts one node's values in place as the packages arrive and checks that its points came as they
- * were read; `LayerFile` writes the node payloads; `AttributesWriter` is the node instance around them.
+ * were read; the store's `LayerFileWriter` writes the node payloads; `AttributesWriter` is the node instance
+ * around them.
  */
 import fs from 'node:fs';
 import path from 'node:path';
-import zlib from 'node:zlib';
 import { z } from 'zod';
 import type { TypedArray } from '@vantage/las';
 import {
-  LAYER_NAME_RE, Store, allocLayerColumn, encodeLayerNode, noDataFor,
-  type LayerAttribute, type LayerMeta, type LayerNodeRecord, type LayerType, type NodeRecord,
+  LAYER_NAME_RE, LayerFileWriter, Store, allocLayerColumn, noDataFor,
+  type LayerAttribute, type LayerMeta, type LayerNodeRecord, type LayerType,
 } from '@vantage/store';
 import { defineNode } from '../registry.ts';
 import type { NodeInstance, NodeIO, PointPackage, StreamInfo } from '../types.ts';
@@ -159,43 +159,13 @@ class ColumnRanges {
   }
 }
 
-/** A layer's `layer.bin`: the node payloads (layer codec, then brotli) one after the other, and where each lies. */
-export class LayerFile {
-  readonly records: LayerNodeRecord[] = [];
-  bytes = 0;
-  private fd: number | null;
-
-  constructor(file: string) {
-    this.fd = fs.openSync(file, 'w');
-  }
-
-  append(node: NodeRecord, columns: Record<string, TypedArray>): void {
-    const raw = encodeLayerNode(node.numPoints, columns);
-    const br = zlib.brotliCompressSync(raw, { params: { [zlib.constants.BROTLI_PARAM_QUALITY]: 4, [zlib.constants.BROTLI_PARAM_SIZE_HINT]: raw.length } });
-    fs.writeSync(this.fd!, br, 0, br.length, this.bytes);
-    this.records.push({ key: node.key, numPoints: node.numPoints, byteOffset: this.bytes, byteSize: br.length });
-    this.bytes += br.length;
-  }
-
-  /** Flush to disk and close. */
-  finish(): void {
-    fs.fsyncSync(this.fd!);
-    this.close();
-  }
-
-  close(): void {
-    if (this.fd !== null) fs.closeSync(this.fd);
-    this.fd = null;
-  }
-}
-
 /** A writers.attributes node: opens against the reader's selection, fills the layer, publishes it on commit. */
 class AttributesWriter implements NodeInstance {
   private sel!: DatasetSelection;
   private cols: ColumnSpec[] = [];
   private store: Store | null = null;
   private work: { version: string; workDir: string } | null = null;
-  private file: LayerFile | null = null;
+  private file: LayerFileWriter | null = null;
   private pending: { meta: LayerMeta; nodes: LayerNodeRecord[] } | null = null;
 
   constructor(private readonly o: AttributesOptions) {}
@@ -216,7 +186,7 @@ class AttributesWriter implements NodeInstance {
   async run(io: NodeIO): Promise<void> {
     const { sel, cols, o } = this;
     const work = (this.work = this.store!.beginLayer(o.layer));
-    const file = (this.file = new LayerFile(path.join(work.workDir, 'layer.bin')));
+    const file = (this.file = new LayerFileWriter(work.workDir));
     const ranges = new ColumnRanges(cols);
     let ni = -1, node: NodeFill | null = null;
     let expected = 0;

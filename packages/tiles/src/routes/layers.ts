@@ -49,7 +49,7 @@ export function layerRoutes(t: TileContext): AnyRoute[] {
         const cacheKey = `${e.version}/L/${layer.version}/${coding}/${p.key}`;
         const hit = coding === 'br' ? undefined : t.transcoded.get(cacheKey);
         if (hit) return send(hit, coding === 'gzip' ? 'gzip' : undefined);
-        readRange(path.join(store.layerDir(layer), 'layer.bin'), rec.byteOffset, rec.byteSize, (err, stored) => {
+        readRange(store.layerFile(layer), rec.byteOffset, rec.byteSize, (err, stored) => {
           if (err) {
             // Replaced (and its files removed) since the lookup: the client's version is stale now.
             const now = store.getLayer(p.id, p.layer);

@@ -1,0 +1,152 @@
+/**
+ * The store's files: the one place their layout is spelled, the two writers of payload files, and the
+ * decoding of a stored payload.
+ *
+ *   catalog.sqlite                                           the catalog (datasets, nodes, layers, jobs)
+ *   datasets/<id>@<build>/nodes.bin                          node payloads (vpc2, brotli), one after the other
+ *   datasets/<id>@<build>/layers/<name>@<version>/layer.bin  layer payloads (vpl1, brotli), one after the other
+ *   tmp/<pid>-…                                              work folders of ingests and layer writers
+ *
+ * A payload's byte range in its file is in the catalog (`NodeRecord`, `LayerNodeRecord`). Dataset and layer
+ * folder names are checked by the catalog schema (ids.ts, layers.ts), so these paths stay inside the store.
+ */
+import fs from 'node:fs';
+import path from 'node:path';
+import { promisify } from 'node:util';
+import zlib from 'node:zlib';
+import { decodeLayerNode, decodeNode, encodeLayerNode } from '@vantage/codec';
+import type { PointChunk, TypedArray } from '@vantage/las/types';
+import { layerFolderName, type LayerNodeRecord } from './layers.ts';
+
+const NODES_FILE = 'nodes.bin';
+const LAYER_FILE = 'layer.bin';
+/** Brotli quality of layer payloads (part of the format as written: a change changes every layer file's bytes). */
+const LAYER_BROTLI_QUALITY = 4;
+
+/** `nodes.bin` of a dataset folder (a published one, or one being built). */
+export const nodesFileIn = (datasetFolder: string): string => path.join(datasetFolder, NODES_FILE);
+
+/** `layer.bin` of a layer folder (a published one, or a writer's work folder). */
+export const layerFileIn = (layerFolder: string): string => path.join(layerFolder, LAYER_FILE);
+
+/** Paths of one store folder. */
+export class StoreLayout {
+  constructor(readonly root: string) {}
+
+  get catalog(): string {
+    return path.join(this.root, 'catalog.sqlite');
+  }
+
+  /** Folder of all dataset version folders. */
+  get datasets(): string {
+    return path.join(this.root, 'datasets');
+  }
+
+  /** Folder of the work folders. */
+  get tmp(): string {
+    return path.join(this.root, 'tmp');
+  }
+
+  /** A dataset version's folder (`DatasetMeta.dir`). */
+  dataset(dir: string): string {
+    return path.join(this.datasets, dir);
+  }
+
+  nodesFile(dir: string): string {
+    return nodesFileIn(this.dataset(dir));
+  }
+
+  /** Folder of the layers of a dataset version. */
+  layers(datasetDir: string): string {
+    return path.join(this.dataset(datasetDir), 'layers');
+  }
+
+  /** Folder of one publication of a layer. */
+  layer(datasetDir: string, name: string, version: string): string {
+    return path.join(this.layers(datasetDir), layerFolderName(name, version));
+  }
+
+  /** Work folder of an ingest (named by `label`). */
+  ingestWork(label: string): string {
+    return path.join(this.tmp, `${process.pid}-${Date.now().toString(36)}-${label}`);
+  }
+
+  /** Work folder of a layer writer (`version` starts with its pid). */
+  layerWork(version: string, name: string): string {
+    return path.join(this.tmp, `${version}-layer-${name}`);
+  }
+}
+
+/** A payload file written front to back: each payload appended where the last ended. */
+class PayloadFile {
+  bytes = 0;
+  private fd: number | null;
+
+  constructor(file: string) {
+    this.fd = fs.openSync(file, 'w');
+  }
+
+  /** Appends one payload; returns its byte range. */
+  protected put(payload: Uint8Array): { byteOffset: number; byteSize: number } {
+    fs.writeSync(this.fd!, payload, 0, payload.length, this.bytes);
+    const at = this.bytes;
+    this.bytes += payload.length;
+    return { byteOffset: at, byteSize: payload.length };
+  }
+
+  /** Flush to disk and close. */
+  finish(): void {
+    fs.fsyncSync(this.fd!);
+    this.close();
+  }
+
+  close(): void {
+    if (this.fd !== null) fs.closeSync(this.fd);
+    this.fd = null;
+  }
+}
+
+/** `nodes.bin` of a dataset being built: payloads (vpc2, brotli, as the builder compressed them) in the order given. */
+export class NodeFileWriter extends PayloadFile {
+  constructor(datasetFolder: string) {
+    fs.mkdirSync(datasetFolder, { recursive: true });
+    super(nodesFileIn(datasetFolder));
+  }
+
+  append(payload: Uint8Array): { byteOffset: number; byteSize: number } {
+    return this.put(payload);
+  }
+}
+
+/** A layer's `layer.bin` in the writer's work folder: per node its columns (vpl1, then brotli), and where each lies. */
+export class LayerFileWriter extends PayloadFile {
+  readonly records: LayerNodeRecord[] = [];
+
+  constructor(workDir: string) {
+    super(layerFileIn(workDir));
+  }
+
+  /** One node's columns, one value per point of the node (`numPoints`), in the node's stored order. */
+  append(node: { key: string; numPoints: number }, columns: Record<string, TypedArray>): void {
+    const raw = encodeLayerNode(node.numPoints, columns);
+    const br = zlib.brotliCompressSync(raw, { params: { [zlib.constants.BROTLI_PARAM_QUALITY]: LAYER_BROTLI_QUALITY, [zlib.constants.BROTLI_PARAM_SIZE_HINT]: raw.length } });
+    this.records.push({ key: node.key, numPoints: node.numPoints, ...this.put(br) });
+  }
+}
+
+const brotliDecompress = promisify(zlib.brotliDecompress);
+
+/** A stored node payload (brotli of vpc2) as columns. */
+export function decodeStoredNode(stored: Uint8Array): PointChunk {
+  return decodeNode(new Uint8Array(zlib.brotliDecompressSync(stored)));
+}
+
+/** The same, decompressed on libuv's thread pool (a server keeps answering meanwhile). */
+export async function decodeStoredNodeAsync(stored: Uint8Array): Promise<PointChunk> {
+  return decodeNode(new Uint8Array(await brotliDecompress(stored)));
+}
+
+/** A stored layer payload (brotli of vpl1) as columns. */
+export function decodeStoredLayer(stored: Uint8Array): ReturnType<typeof decodeLayerNode> {
+  return decodeLayerNode(new Uint8Array(zlib.brotliDecompressSync(stored)));
+}
