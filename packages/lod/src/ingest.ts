@@ -2,7 +2,7 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { boundsUsable, boundsWarnings, openPointFile, type Bounds3, type LasHeader, type PointFileReader } from '@vantage/las';
-import { DATASET_ID_RE, footprintOf, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
+import { DATASET_ID_RE, footprintOf, nodesFileIn, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
 import { runTask, startWorkers } from './dispatch.ts';
 import { keyOrigin, type DatasetLayout } from './layout.ts';
 import { updateRanges } from './ranges.ts';
@@ -198,7 +198,7 @@ class NodeFile {
 
   constructor(readonly dir: string) {
     fs.mkdirSync(dir, { recursive: true });
-    this.fd = fs.openSync(path.join(dir, 'nodes.bin'), 'w');
+    this.fd = fs.openSync(nodesFileIn(dir), 'w');
   }
 
   take(r: ChunkResult): void {
