@@ -2,11 +2,11 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { boundsUsable, boundsWarnings, openPointFile, type Bounds3, type LasHeader, type PointFileReader } from '@vantage/las';
-import { DATASET_ID_RE, footprintOf, nodesFileIn, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
+import { DATASET_ID_RE, footprintOf, NodeFileWriter, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
 import { runTask, startWorkers } from './dispatch.ts';
 import { keyOrigin, type DatasetLayout } from './layout.ts';
 import { updateRanges } from './ranges.ts';
-import type { BuildTask, ChunkResult, EncodedNode, TaskResult } from './tasks.ts';
+import type { BuildTask, ChunkResult, TaskResult } from './tasks.ts';
 import { distributeOutside, growCube, joinCells, splitCell, type CellFiles, type DistributeTask, type OutsideFile } from './distribute.ts';
 import type { WorkerPool } from '@vantage/workers';
 import { defaultKernelUrl } from '@vantage/wasm-kernels';
@@ -189,41 +189,38 @@ interface IngestPlan {
   spillDir: string;
 }
 
-/** nodes.bin of the dataset being built, the rows of the nodes it holds, and their attribute ranges. */
+/** The dataset's nodes as they are built: their payloads (the store's nodes.bin writer), rows and attribute ranges. */
 class NodeFile {
   readonly records: NodeRecord[] = [];
   readonly ranges: Record<string, [number, number]> = {};
-  bytes = 0;
-  private fd: number | undefined;
+  private readonly file: NodeFileWriter;
 
   constructor(readonly dir: string) {
-    fs.mkdirSync(dir, { recursive: true });
-    this.fd = fs.openSync(nodesFileIn(dir), 'w');
+    this.file = new NodeFileWriter(dir);
+  }
+
+  /** Bytes in nodes.bin so far. */
+  get bytes(): number {
+    return this.file.bytes;
   }
 
   take(r: ChunkResult): void {
-    for (const n of r.nodes) this.write(n);
+    for (const n of r.nodes) {
+      const { byteOffset, byteSize } = this.file.append(n.payload);
+      this.records.push({
+        key: n.key, level: n.level, numPoints: n.numPoints, byteOffset, byteSize,
+        min: n.min, max: n.max, spacing: n.spacing, geometricError: n.geometricError, childMask: n.childMask,
+      });
+    }
     for (const [k, v] of Object.entries(r.ranges)) updateRanges(this.ranges, { [k]: new Float64Array(v) });
   }
 
-  private write(n: EncodedNode): void {
-    fs.writeSync(this.fd!, n.payload, 0, n.payload.length, this.bytes);
-    this.records.push({
-      key: n.key, level: n.level, numPoints: n.numPoints, byteOffset: this.bytes, byteSize: n.payload.length,
-      min: n.min, max: n.max, spacing: n.spacing, geometricError: n.geometricError, childMask: n.childMask,
-    });
-    this.bytes += n.payload.length;
-  }
-
   finish(): void {
-    fs.fsyncSync(this.fd!);
-    fs.closeSync(this.fd!);
-    this.fd = undefined;
+    this.file.finish();
   }
 
   abort(): void {
-    if (this.fd !== undefined) fs.closeSync(this.fd);
-    this.fd = undefined;
+    this.file.close();
   }
 }
 
