@@ -1,84 +1,15 @@
 /**
- * LASzip's arithmetic decoder, its adaptive bit and symbol models and the IntegerCompressor's decompressor,
- * after LASzip's arithmeticdecoder.cpp, arithmeticmodel.cpp and integercompressor.cpp (the encoder side is
- * @vantage/laz-encode). laz-perf decodes the point data of chunked files; this decodes what it does not:
- * chunk tables and LASzip 1.x (item version 1) point data.
+ * LASzip's arithmetic decoder and the IntegerCompressor's decompressor, after LASzip's arithmeticdecoder.cpp
+ * and integercompressor.cpp. The adaptive bit and symbol models (arithmeticmodel.cpp) are @vantage/laz-encode's,
+ * shared with its encoder; decoding models are made with compress = false, which builds the decoder table.
+ * laz-perf decodes the point data of chunked files; this decodes what it does not: chunk tables and
+ * LASzip 1.x (item version 1) point data.
  * All arithmetic is on unsigned 32-bit values kept in JS numbers (products stay below 2^53).
  */
+// The models' own module, not the package index: reading must not load the encoder (writer.ts loads it lazily).
+import { BitModel, BM_LENGTH_SHIFT, DM_LENGTH_SHIFT, SymbolModel } from '@vantage/laz-encode/models';
 
 const AC_MIN_LENGTH = 0x01000000;
-const BM_LENGTH_SHIFT = 13, BM_MAX_COUNT = 1 << BM_LENGTH_SHIFT;
-const DM_LENGTH_SHIFT = 15, DM_MAX_COUNT = 1 << DM_LENGTH_SHIFT;
-
-export class BitModel {
-  bit0Count = 1; bitCount = 2; bit0Prob = 1 << (BM_LENGTH_SHIFT - 1); updateCycle = 4; bitsUntilUpdate = 4;
-  update(): void {
-    if ((this.bitCount += this.updateCycle) > BM_MAX_COUNT) {
-      this.bitCount = (this.bitCount + 1) >>> 1;
-      this.bit0Count = (this.bit0Count + 1) >>> 1;
-      if (this.bit0Count === this.bitCount) ++this.bitCount;
-    }
-    const scale = Math.floor(0x80000000 / this.bitCount);
-    this.bit0Prob = Math.floor((this.bit0Count * scale) / 2 ** (31 - BM_LENGTH_SHIFT));
-    this.updateCycle = (5 * this.updateCycle) >>> 2;
-    if (this.updateCycle > 64) this.updateCycle = 64;
-    this.bitsUntilUpdate = this.updateCycle;
-  }
-}
-
-export class SymbolModel {
-  readonly symbols: number;
-  readonly distribution: Uint32Array;
-  readonly symbolCount: Uint32Array;
-  readonly decoderTable?: Uint32Array;
-  readonly tableSize: number = 0;
-  readonly tableShift: number = 0;
-  readonly lastSymbol: number;
-  totalCount = 0; updateCycle: number; symbolsUntilUpdate: number;
-  constructor(symbols: number) {
-    this.symbols = symbols;
-    this.lastSymbol = symbols - 1;
-    if (symbols > 16) {
-      let tableBits = 3;
-      while (symbols > 1 << (tableBits + 2)) ++tableBits;
-      this.tableSize = 1 << tableBits;
-      this.tableShift = DM_LENGTH_SHIFT - tableBits;
-      this.decoderTable = new Uint32Array(this.tableSize + 2);
-    }
-    this.distribution = new Uint32Array(symbols);
-    this.symbolCount = new Uint32Array(symbols).fill(1);
-    this.updateCycle = symbols;
-    this.symbolsUntilUpdate = 0;
-    this.update();
-    this.symbolsUntilUpdate = this.updateCycle = (symbols + 6) >>> 1;
-  }
-  update(): void {
-    if ((this.totalCount += this.updateCycle) > DM_MAX_COUNT) {
-      this.totalCount = 0;
-      for (let n = 0; n < this.symbols; n++) this.totalCount += this.symbolCount[n] = (this.symbolCount[n]! + 1) >>> 1;
-    }
-    let sum = 0, s = 0;
-    const scale = Math.floor(0x80000000 / this.totalCount);
-    const div = 2 ** (31 - DM_LENGTH_SHIFT);
-    if (!this.decoderTable) {
-      for (let k = 0; k < this.symbols; k++) { this.distribution[k] = Math.floor((scale * sum) / div); sum += this.symbolCount[k]!; }
-    } else {
-      const t = this.decoderTable;
-      for (let k = 0; k < this.symbols; k++) {
-        this.distribution[k] = Math.floor((scale * sum) / div);
-        sum += this.symbolCount[k]!;
-        const w = this.distribution[k]! >>> this.tableShift;
-        while (s < w) t[++s] = k - 1;
-      }
-      t[0] = 0;
-      while (s <= this.tableSize) t[++s] = this.symbols - 1;
-    }
-    this.updateCycle = (5 * this.updateCycle) >>> 2;
-    const maxCycle = (this.symbols + 6) << 3;
-    if (this.updateCycle > maxCycle) this.updateCycle = maxCycle;
-    this.symbolsUntilUpdate = this.updateCycle;
-  }
-}
 
 export class ArithmeticDecoder {
   private pos: number;
@@ -178,8 +109,8 @@ export class IntegerDecompressor {
   constructor(private readonly dec: ArithmeticDecoder, bits = 16, contexts = 1) {
     this.corrBits = bits > 0 && bits < 32 ? bits : 32;
     this.corrRange = this.corrBits < 32 ? 2 ** bits : 0;
-    this.mBits = Array.from({ length: contexts }, () => new SymbolModel(this.corrBits + 1));
-    for (let i = 1; i <= this.corrBits; i++) this.corr[i] = new SymbolModel(i <= this.bitsHigh ? 1 << i : 1 << this.bitsHigh);
+    this.mBits = Array.from({ length: contexts }, () => new SymbolModel(this.corrBits + 1, false));
+    for (let i = 1; i <= this.corrBits; i++) this.corr[i] = new SymbolModel(i <= this.bitsHigh ? 1 << i : 1 << this.bitsHigh, false);
   }
   decompress(pred: number, context = 0): number {
     const real = (pred + this.readCorrector(this.mBits[context]!)) | 0;

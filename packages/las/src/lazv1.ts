@@ -1,12 +1,14 @@
 /**
  * Decoders for LASzip item version 1, what LASzip 1.x wrote (usually with the pointwise compressor, no
  * chunks): POINT10, GPSTIME11, RGB12 and BYTE. laz-perf decodes only versions 2 and 3. Written after the
- * algorithm of LASzip's lasreaditemcompressed_v1.cpp; the arithmetic coder is arithdec.ts.
+ * algorithm of LASzip's lasreaditemcompressed_v1.cpp; the arithmetic coder is arithdec.ts, its models
+ * @vantage/laz-encode's.
  *
  * A stream is the first record raw, then every further record arithmetic coded, each item predicted from
  * the same item of the record before.
  */
-import { ArithmeticDecoder, IntegerDecompressor, SymbolModel } from './arithdec.ts';
+import { SymbolModel } from '@vantage/laz-encode/models';
+import { ArithmeticDecoder, IntegerDecompressor } from './arithdec.ts';
 import type { LaszipItem } from './header.ts';
 
 interface ItemDecoder {
@@ -30,7 +32,7 @@ class Point10V1 implements ItemDecoder {
   private readonly icIntensity: IntegerDecompressor;
   private readonly icScanAngle: IntegerDecompressor;
   private readonly icSource: IntegerDecompressor;
-  private readonly mChanged = new SymbolModel(64);
+  private readonly mChanged = new SymbolModel(64, false);
   // One model per previous value of the byte, made when first needed.
   private readonly mBits: (SymbolModel | undefined)[] = new Array(256);
   private readonly mClass: (SymbolModel | undefined)[] = new Array(256);
@@ -45,7 +47,7 @@ class Point10V1 implements ItemDecoder {
   }
   init(first: Uint8Array): void { this.last.set(first.subarray(0, 20)); }
   private byteModel(models: (SymbolModel | undefined)[], prev: number): SymbolModel {
-    return (models[prev] ??= new SymbolModel(256));
+    return (models[prev] ??= new SymbolModel(256, false));
   }
   read(out: Uint8Array, at: number): void {
     const { dec, last, lv } = this;
@@ -79,8 +81,8 @@ class GpsTime11V1 implements ItemDecoder {
   private last = 0n;
   private lastDiff = 0;
   private extreme = 0;
-  private readonly mMulti = new SymbolModel(GPS_MULTIMAX);
-  private readonly m0diff = new SymbolModel(3);
+  private readonly mMulti = new SymbolModel(GPS_MULTIMAX, false);
+  private readonly m0diff = new SymbolModel(3, false);
   private readonly ic: IntegerDecompressor;
   private readonly buf = new DataView(new ArrayBuffer(8));
   constructor(private readonly dec: ArithmeticDecoder) { this.ic = new IntegerDecompressor(dec, 32, 6); }
@@ -119,7 +121,7 @@ class GpsTime11V1 implements ItemDecoder {
 
 class Rgb12V1 implements ItemDecoder {
   private readonly last = new Uint16Array(3);
-  private readonly mUsed = new SymbolModel(64);
+  private readonly mUsed = new SymbolModel(64, false);
   private readonly ic: IntegerDecompressor;
   constructor(private readonly dec: ArithmeticDecoder) { this.ic = new IntegerDecompressor(dec, 8, 6); }
   init(first: Uint8Array): void {

@@ -1,100 +1,13 @@
 /**
- * LASzip-compatible arithmetic coder (after Amir Said's FastAC as adapted by LASzip),
- * adaptive symbol / bit models and the IntegerCompressor. Encoder side only; the
- * decoder is laz-perf / LASzip. All arithmetic is unsigned 32-bit, done in doubles
- * (every product stays below 2^32, so it is exact) and folded with `>>> 0`.
+ * LASzip-compatible arithmetic coder (after Amir Said's FastAC as adapted by LASzip) and the
+ * IntegerCompressor. Encoder side only; the decoder is laz-perf / LASzip (and @vantage/las's
+ * arithdec.ts, which shares the models of models.ts). All arithmetic is unsigned 32-bit, done in
+ * doubles (every product stays below 2^32, so it is exact) and folded with `>>> 0`.
  */
+import { BitModel, BM_LENGTH_SHIFT, DM_LENGTH_SHIFT, SymbolModel } from './models.js';
 
 const AC_MIN_LENGTH = 0x01000000;
 const AC_MAX_LENGTH = 0xffffffff;
-const BM_LENGTH_SHIFT = 13;
-const BM_MAX_COUNT = 1 << BM_LENGTH_SHIFT;
-const DM_LENGTH_SHIFT = 15;
-const DM_MAX_COUNT = 1 << DM_LENGTH_SHIFT;
-
-/** Adaptive multi-symbol model (LASzip ArithmeticModel, encoder flavour: no decoder table). */
-export class SymbolModel {
-  readonly symbols: number;
-  readonly lastSymbol: number;
-  readonly distribution: Uint32Array;
-  readonly symbolCount: Uint32Array;
-  totalCount = 0;
-  updateCycle = 0;
-  symbolsUntilUpdate = 0;
-
-  constructor(symbols: number) {
-    if (symbols < 2 || symbols > 1 << 11) throw new Error(`invalid number of symbols ${symbols}`);
-    this.symbols = symbols;
-    this.lastSymbol = symbols - 1;
-    this.distribution = new Uint32Array(symbols);
-    this.symbolCount = new Uint32Array(symbols);
-    this.init();
-  }
-
-  init(): void {
-    this.totalCount = 0;
-    this.updateCycle = this.symbols;
-    this.symbolCount.fill(1);
-    this.update();
-    this.symbolsUntilUpdate = this.updateCycle = (this.symbols + 6) >>> 1;
-  }
-
-  update(): void {
-    const n = this.symbols;
-    const count = this.symbolCount;
-    if ((this.totalCount += this.updateCycle) > DM_MAX_COUNT) {
-      let total = 0;
-      for (let i = 0; i < n; i++) {
-        const c = (count[i] + 1) >>> 1;
-        count[i] = c;
-        total += c;
-      }
-      this.totalCount = total;
-    }
-    const scale = Math.floor(0x80000000 / this.totalCount);
-    const dist = this.distribution;
-    let sum = 0;
-    for (let k = 0; k < n; k++) {
-      dist[k] = (scale * sum) >>> (31 - DM_LENGTH_SHIFT);
-      sum += count[k];
-    }
-    let cycle = (5 * this.updateCycle) >>> 2;
-    const maxCycle = (n + 6) << 3;
-    if (cycle > maxCycle) cycle = maxCycle;
-    this.updateCycle = cycle;
-    this.symbolsUntilUpdate = cycle;
-  }
-}
-
-/** Adaptive binary model (LASzip ArithmeticBitModel). */
-export class BitModel {
-  bit0Count = 1;
-  bitCount = 2;
-  bit0Prob = 1 << (BM_LENGTH_SHIFT - 1);
-  updateCycle = 4;
-  bitsUntilUpdate = 4;
-
-  init(): void {
-    this.bit0Count = 1;
-    this.bitCount = 2;
-    this.bit0Prob = 1 << (BM_LENGTH_SHIFT - 1);
-    this.updateCycle = this.bitsUntilUpdate = 4;
-  }
-
-  update(): void {
-    if ((this.bitCount += this.updateCycle) > BM_MAX_COUNT) {
-      this.bitCount = (this.bitCount + 1) >>> 1;
-      this.bit0Count = (this.bit0Count + 1) >>> 1;
-      if (this.bit0Count === this.bitCount) ++this.bitCount;
-    }
-    const scale = Math.floor(0x80000000 / this.bitCount);
-    this.bit0Prob = (this.bit0Count * scale) >>> (31 - BM_LENGTH_SHIFT);
-    let cycle = (5 * this.updateCycle) >>> 2;
-    if (cycle > 64) cycle = 64;
-    this.updateCycle = cycle;
-    this.bitsUntilUpdate = cycle;
-  }
-}
 
 /** Arithmetic encoder writing into a growable byte buffer. */
 export class ArithmeticEncoder {
@@ -284,11 +197,11 @@ export class IntegerCompressor {
     this.corrMin = corrMin;
     this.corrMax = corrMax;
     this.mBits = [];
-    for (let i = 0; i < contexts; i++) this.mBits.push(new SymbolModel(corrBits + 1));
+    for (let i = 0; i < contexts; i++) this.mBits.push(new SymbolModel(corrBits + 1, true));
     this.mCorrector0 = new BitModel();
     this.mCorrector = [this.mBits[0]]; // index 0 unused (placeholder)
     for (let i = 1; i <= corrBits; i++) {
-      this.mCorrector.push(new SymbolModel(i <= bitsHigh ? 1 << i : 1 << bitsHigh));
+      this.mCorrector.push(new SymbolModel(i <= bitsHigh ? 1 << i : 1 << bitsHigh, true));
     }
   }
 

@@ -1,5 +1,6 @@
 /** Shared LASzip helpers: streaming median, return-number context tables, GPS time coder. */
-import { ArithmeticEncoder, IntegerCompressor, SymbolModel } from './arith.js';
+import { ArithmeticEncoder, IntegerCompressor } from './arith.js';
+import { SymbolModel } from './models.js';
 
 /** LASzip StreamingMedian5, packed: 5 values + "high" flag per slot, many slots in one array. */
 export class Median5Set {
@@ -145,8 +146,8 @@ export class GpsTimeCoder {
   constructor(v3: boolean, lo: number, hi: number) {
     this.v3 = v3;
     this.codeFull = v3 ? GPS_MULTI - GPS_MULTI_MINUS + 1 : GPS_MULTI - GPS_MULTI_MINUS + 2;
-    this.mMulti = new SymbolModel(v3 ? GPS_MULTI - GPS_MULTI_MINUS + 5 : GPS_MULTI - GPS_MULTI_MINUS + 6);
-    this.m0diff = new SymbolModel(v3 ? 5 : 6);
+    this.mMulti = new SymbolModel(v3 ? GPS_MULTI - GPS_MULTI_MINUS + 5 : GPS_MULTI - GPS_MULTI_MINUS + 6, true);
+    this.m0diff = new SymbolModel(v3 ? 5 : 6, true);
     this.lastLo[0] = lo;
     this.lastHi[0] = hi;
   }

@@ -10,7 +10,8 @@ import type { Vlr } from './vlr.js';
 import { compressChunkV2, v2Layout, type V2Layout } from './v2.js';
 import { compressChunkV3, v3Layout, type V3Layout } from './v3.js';
 
-export { ArithmeticEncoder, IntegerCompressor, SymbolModel, BitModel } from './arith.js';
+export { ArithmeticEncoder, IntegerCompressor } from './arith.js';
+export { SymbolModel, BitModel } from './models.js';
 
 export type { Vlr } from './vlr.js';
 

@@ -3,7 +3,8 @@
  * POINT10 v2, GPSTIME11 v2, RGB12 v2, BYTE v2 (PDRF 0-3 + extra bytes).
  * One chunk = first record raw, then all following records through one arithmetic coder.
  */
-import { ArithmeticEncoder, IntegerCompressor, SymbolModel, u8Clamp } from './arith.js';
+import { ArithmeticEncoder, IntegerCompressor, u8Clamp } from './arith.js';
+import { SymbolModel } from './models.js';
 import { GpsTimeCoder, Median5Set, NUMBER_RETURN_LEVEL, NUMBER_RETURN_MAP } from './common.js';
 
 const i32 = (b: Uint8Array, o: number): number => b[o] | (b[o + 1] << 8) | (b[o + 2] << 16) | (b[o + 3] << 24);
@@ -28,9 +29,9 @@ export function compressChunkV2(layout: V2Layout, recordLength: number, rec: Uin
   const { hasGps, rgbOffset, extraOffset, extraCount } = layout;
 
   // ---- POINT10 state
-  const mChanged = new SymbolModel(64);
+  const mChanged = new SymbolModel(64, true);
   const icIntensity = new IntegerCompressor(16, 4);
-  const mScanAngle = [new SymbolModel(256), new SymbolModel(256)];
+  const mScanAngle = [new SymbolModel(256, true), new SymbolModel(256, true)];
   const icPsid = new IntegerCompressor(16);
   const mBitByte: (SymbolModel | undefined)[] = new Array(256);
   const mClass: (SymbolModel | undefined)[] = new Array(256);
@@ -62,8 +63,8 @@ export function compressChunkV2(layout: V2Layout, recordLength: number, rec: Uin
   let mRgb: SymbolModel[] = [];
   let lr = 0, lg = 0, lb = 0;
   if (rgbOffset >= 0) {
-    mRgbUsed = new SymbolModel(128);
-    mRgb = [0, 1, 2, 3, 4, 5].map(() => new SymbolModel(256));
+    mRgbUsed = new SymbolModel(128, true);
+    mRgb = [0, 1, 2, 3, 4, 5].map(() => new SymbolModel(256, true));
     lr = u16(rec, rgbOffset);
     lg = u16(rec, rgbOffset + 2);
     lb = u16(rec, rgbOffset + 4);
@@ -73,7 +74,7 @@ export function compressChunkV2(layout: V2Layout, recordLength: number, rec: Uin
   const mByte: SymbolModel[] = [];
   const lastBytes = new Uint8Array(extraCount);
   for (let i = 0; i < extraCount; i++) {
-    mByte.push(new SymbolModel(256));
+    mByte.push(new SymbolModel(256, true));
     lastBytes[i] = rec[extraOffset + i];
   }
 
@@ -100,7 +101,7 @@ export function compressChunkV2(layout: V2Layout, recordLength: number, rec: Uin
     enc.encodeSymbol(mChanged, changed);
     if (changed & 32) {
       let mm = mBitByte[lBit];
-      if (!mm) mm = mBitByte[lBit] = new SymbolModel(256);
+      if (!mm) mm = mBitByte[lBit] = new SymbolModel(256, true);
       enc.encodeSymbol(mm, bit);
     }
     if (changed & 16) {
@@ -109,7 +110,7 @@ export function compressChunkV2(layout: V2Layout, recordLength: number, rec: Uin
     }
     if (changed & 8) {
       let mm = mClass[lClass];
-      if (!mm) mm = mClass[lClass] = new SymbolModel(256);
+      if (!mm) mm = mClass[lClass] = new SymbolModel(256, true);
       enc.encodeSymbol(mm, cls);
     }
     if (changed & 4) {
@@ -117,7 +118,7 @@ export function compressChunkV2(layout: V2Layout, recordLength: number, rec: Uin
     }
     if (changed & 2) {
       let mm = mUser[lUser];
-      if (!mm) mm = mUser[lUser] = new SymbolModel(256);
+      if (!mm) mm = mUser[lUser] = new SymbolModel(256, true);
       enc.encodeSymbol(mm, user);
     }
     if (changed & 1) {

@@ -3,7 +3,8 @@
  * POINT14 v3, RGB14 v3, RGBNIR14 v3, BYTE14 v3, with all four scanner-channel contexts.
  * Chunk = first record raw, u32 point count, u32 size of every layer, then the layers.
  */
-import { ArithmeticEncoder, IntegerCompressor, SymbolModel } from './arith.js';
+import { ArithmeticEncoder, IntegerCompressor } from './arith.js';
+import { SymbolModel } from './models.js';
 import { GpsTimeCoder, Median5Set, NUMBER_RETURN_LEVEL_8CTX, NUMBER_RETURN_MAP_6CTX } from './common.js';
 import { encodeRgb } from './v2.js';
 
@@ -37,11 +38,11 @@ class Last14 {
 }
 
 class Ctx14 {
-  readonly mChanged = Array.from({ length: 8 }, () => new SymbolModel(128));
-  readonly mScannerChannel = new SymbolModel(3);
+  readonly mChanged = Array.from({ length: 8 }, () => new SymbolModel(128, true));
+  readonly mScannerChannel = new SymbolModel(3, true);
   readonly mNumberOfReturns: (SymbolModel | undefined)[] = new Array(16);
   readonly mReturnNumber: (SymbolModel | undefined)[] = new Array(16);
-  readonly mReturnNumberGpsSame = new SymbolModel(13);
+  readonly mReturnNumberGpsSame = new SymbolModel(13, true);
   readonly icDX = new IntegerCompressor(32, 2);
   readonly icDY = new IntegerCompressor(32, 22);
   readonly icZ = new IntegerCompressor(32, 20);
@@ -67,10 +68,10 @@ class Ctx14 {
 }
 
 class RgbCtx {
-  readonly mUsed = new SymbolModel(128);
-  readonly m = Array.from({ length: 6 }, () => new SymbolModel(256));
-  readonly mNirUsed = new SymbolModel(4);
-  readonly mNir = [new SymbolModel(256), new SymbolModel(256)];
+  readonly mUsed = new SymbolModel(128, true);
+  readonly m = Array.from({ length: 6 }, () => new SymbolModel(256, true));
+  readonly mNirUsed = new SymbolModel(4, true);
+  readonly mNir = [new SymbolModel(256, true), new SymbolModel(256, true)];
   r = 0; g = 0; b = 0; nir = 0;
 }
 
@@ -78,7 +79,7 @@ class BytesCtx {
   readonly m: SymbolModel[];
   readonly last: Uint8Array;
   constructor(n: number, from: Uint8Array) {
-    this.m = Array.from({ length: n }, () => new SymbolModel(256));
+    this.m = Array.from({ length: n }, () => new SymbolModel(256, true));
     this.last = Uint8Array.from(from);
   }
 }
@@ -173,13 +174,13 @@ export function compressChunkV3(layout: V3Layout, recordLength: number, rec: Uin
     const c = cur;
     if (changed & 4) {
       let m = c.mNumberOfReturns[lastN];
-      if (!m) m = c.mNumberOfReturns[lastN] = new SymbolModel(16);
+      if (!m) m = c.mNumberOfReturns[lastN] = new SymbolModel(16, true);
       encXY.encodeSymbol(m, n);
     }
     if ((changed & 3) === 3) {
       if (gpsChange) {
         let m = c.mReturnNumber[lastR];
-        if (!m) m = c.mReturnNumber[lastR] = new SymbolModel(16);
+        if (!m) m = c.mReturnNumber[lastR] = new SymbolModel(16, true);
         encXY.encodeSymbol(m, r);
       } else {
         const diff = r - lastR;
@@ -206,14 +207,14 @@ export function compressChunkV3(layout: V3Layout, recordLength: number, rec: Uin
     if (pt.cls !== last.cls) chClass = true;
     const ccc = ((last.cls & 0x1f) << 1) + (cpr === 3 ? 1 : 0);
     let mc = c.mClass[ccc];
-    if (!mc) mc = c.mClass[ccc] = new SymbolModel(256);
+    if (!mc) mc = c.mClass[ccc] = new SymbolModel(256, true);
     encClass.encodeSymbol(mc, pt.cls);
     // flags layer
     const lastFlags = (last.eof << 5) | (last.sdf << 4) | last.classFlags;
     const flags = (pt.eof << 5) | (pt.sdf << 4) | pt.classFlags;
     if (flags !== lastFlags) chFlags = true;
     let mf = c.mFlags[lastFlags];
-    if (!mf) mf = c.mFlags[lastFlags] = new SymbolModel(64);
+    if (!mf) mf = c.mFlags[lastFlags] = new SymbolModel(64, true);
     encFlags.encodeSymbol(mf, flags);
     // intensity layer
     if (pt.intensity !== last.intensity) chIntensity = true;
@@ -229,7 +230,7 @@ export function compressChunkV3(layout: V3Layout, recordLength: number, rec: Uin
     if (pt.user !== last.user) chUser = true;
     const ui = last.user >> 2;
     let mu = c.mUser[ui];
-    if (!mu) mu = c.mUser[ui] = new SymbolModel(256);
+    if (!mu) mu = c.mUser[ui] = new SymbolModel(256, true);
     encUser.encodeSymbol(mu, pt.user);
     // point source layer
     if (psChange) {
