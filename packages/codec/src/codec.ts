@@ -37,7 +37,11 @@ export interface NodeColumns {
   attributes: Record<string, TypedArray>;
 }
 
-function typeOf(a: TypedArray): ScalarType {
+/**
+ * The scalar type of a column's typed array (the one home of this mapping; layers use it too). Anything
+ * else, e.g. a Uint8ClampedArray, is refused naming the column (`name`), not coded as if it were f64.
+ */
+export function scalarTypeOf(a: TypedArray, name?: string): ScalarType {
   if (a instanceof Uint8Array) return 'u8';
   if (a instanceof Int8Array) return 'i8';
   if (a instanceof Uint16Array) return 'u16';
@@ -47,7 +51,9 @@ function typeOf(a: TypedArray): ScalarType {
   if (a instanceof BigUint64Array) return 'u64';
   if (a instanceof BigInt64Array) return 'i64';
   if (a instanceof Float32Array) return 'f32';
-  return 'f64';
+  if (a instanceof Float64Array) return 'f64';
+  const kind = (a as unknown as { constructor?: { name?: string } } | null)?.constructor?.name ?? typeof a;
+  throw new TypeError(`${name === undefined ? 'a column' : `column ${name}`} is a ${kind}, not a typed array of a point column type (${TYPES.join(', ')})`);
 }
 
 /** The typed array of `type` over a fresh byte buffer (no copy). */
@@ -369,7 +375,7 @@ export interface PlaneStore {
 export const jsPlaneStore: PlaneStore = {
   store(a, ref, size, transform) {
     const n = a.length;
-    const type = typeOf(a);
+    const type = scalarTypeOf(a);
     const full = (1 << SCALAR_SIZE[type]) - 1;
     const raw = constantPlanes(asBytes(a), SCALAR_SIZE[type], n) === full;
     let encoded = a;
@@ -415,11 +421,11 @@ export function encodeNodePlanes(cols: NodeColumns, planeStore: PlaneStore = jsP
   let total = 12;
   for (const [name, arr] of columns) {
     const a = view(arr);
-    const type = typeOf(a);
+    const type = scalarTypeOf(a, name);
     const refName = COLOUR_REF[name];
     const refIdx = refName === undefined ? undefined : index.get(refName);
     // A reference is itself never coded against another column, so decoding needs one pass.
-    const refArr = refIdx !== undefined && typeOf(view(columns[refIdx][1])) === type && isSmallInt(type) ? view(columns[refIdx][1]) : undefined;
+    const refArr = refIdx !== undefined && scalarTypeOf(view(columns[refIdx][1]), refName) === type && isSmallInt(type) ? view(columns[refIdx][1]) : undefined;
     const c = chooseCoding(name, a, type, refArr);
     const size = c.transform === DELTA64 ? 8 : SCALAR_SIZE[type]; // 64-bit deltas are u32 pairs: 8-byte elements
     const s = planeStore.store(a, c.useRef ? refArr : undefined, size, c.transform);

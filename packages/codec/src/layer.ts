@@ -15,6 +15,7 @@
  */
 import type { ScalarType, TypedArray } from '@vantage/las/types';
 import { allocArray, SCALAR_SIZE } from '@vantage/las/types';
+import { scalarTypeOf } from './codec.ts';
 
 export const LAYER_MAGIC = 0x314c5056; // 'VPL1'
 const TYPES: ScalarType[] = ['u8', 'i8', 'u16', 'i16', 'u32', 'i32', 'u64', 'i64', 'f32', 'f64'];
@@ -40,16 +41,10 @@ export function noDataFor(type: LayerType): number {
   }
 }
 
-export function layerTypeOf(a: TypedArray): LayerType {
-  if (a instanceof Uint8Array) return 'u8';
-  if (a instanceof Int8Array) return 'i8';
-  if (a instanceof Uint16Array) return 'u16';
-  if (a instanceof Int16Array) return 'i16';
-  if (a instanceof Uint32Array) return 'u32';
-  if (a instanceof Int32Array) return 'i32';
-  if (a instanceof Float32Array) return 'f32';
-  if (a instanceof Float64Array) return 'f64';
-  throw new Error('64-bit integer columns cannot be stored in a layer');
+export function layerTypeOf(a: TypedArray, name?: string): LayerType {
+  const type = scalarTypeOf(a, name === undefined ? undefined : `layer column ${name}`);
+  if (type === 'u64' || type === 'i64') throw new Error('64-bit integer columns cannot be stored in a layer');
+  return type;
 }
 
 export function allocLayerColumn(type: LayerType, n: number): LayerColumn {
@@ -64,7 +59,7 @@ export function encodeLayerNode(count: number, columns: Record<string, TypedArra
     const nm = enc.encode(name);
     if (!nm.length || nm.length > 255) throw new Error(`layer column name "${name}" must be 1-255 bytes`);
     if (a.length !== count) throw new Error(`layer column ${name} has ${a.length} values for ${count} points`);
-    return { nm, type: layerTypeOf(a), a };
+    return { nm, type: layerTypeOf(a, name), a };
   });
   let header = HEADER;
   for (const c of cols) header += ENTRY + c.nm.length;

@@ -28,6 +28,12 @@ describe('node codec', () => {
     }
   });
 
+  it('refuses a column whose array is not one of the point column types, naming it (not stored as f64 garbage)', () => {
+    const n = 4, X = new Int32Array(n), Y = new Int32Array(n), Z = new Int32Array(n);
+    const odd = new Uint8ClampedArray(n) as unknown as Uint8Array; // e.g. canvas pixels: no scalar type of its own
+    expect(() => encodeNode({ count: n, X, Y, Z, attributes: { shade: odd } })).toThrow(/column shade .*Uint8ClampedArray/);
+  });
+
   it('rejects corrupt payloads with a clear error', () => {
     expect(() => decodeNode(new Uint8Array([1, 2, 3]))).toThrow(/bad magic/);
     const ok = encodeNode({ count: 10, X: new Int32Array(10), Y: new Int32Array(10), Z: new Int32Array(10), attributes: {} });

@@ -59,6 +59,8 @@ describe('vpl1 layer payloads', () => {
 
   it('the encoder refuses what the format cannot hold', () => {
     expect(() => encodeLayerNode(2, { x: new BigInt64Array(2) })).toThrow(/64-bit/);
+    expect(() => encodeLayerNode(2, { x: new BigUint64Array(2) })).toThrow(/64-bit/);
+    expect(() => encodeLayerNode(2, { x: new Uint8ClampedArray(2) as unknown as Uint8Array })).toThrow(/column x .*Uint8ClampedArray/);
     expect(() => encodeLayerNode(3, { x: new Float32Array(2) })).toThrow(/layer column x has 2 values for 3 points/);
     expect(() => encodeLayerNode(1, { '': new Uint8Array(1) })).toThrow(/1-255 bytes/);
     expect(() => encodeLayerNode(1, { ['x'.repeat(256)]: new Uint8Array(1) })).toThrow(/1-255 bytes/);
