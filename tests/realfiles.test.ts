@@ -54,6 +54,12 @@ describe('stale header bounds (low noise below the header z minimum, LAS 1.2)', 
     await o.close();
     expect(n).toBe(f.points);
     expect(low).toBeCloseTo(58.8, 6);
+    // The run says what it read past: the warning names the file, the axis and by how much.
+    const warning = `${f.path}: bounds: z min in header 100 is 41.2 above the lowest point (58.8): stale header bounds, the points are read all the same`;
+    expect(JSON.parse(r.stdout).results.read.warnings).toEqual([warning]);
+    const text = vantage(120_000, 'run', 'pipelines/outliers.json', '--workers', '1', '--set', `read.path=${f.path}`, '--set', `write.path=${out}`);
+    expect(text.code, text.stderr).toBe(0);
+    expect(text.stdout).toContain(`read: warning: ${warning}`);
   });
 });
 

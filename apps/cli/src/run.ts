@@ -58,7 +58,9 @@ function summaryText(s: RunSummary): string {
   }
   const lines = [`${s.state} in ${secs(s.elapsedMs)}`, table(rows, new Set([2, 3, 4, 5, 6, 7, 8]))];
   for (const [id, r] of Object.entries(s.results)) {
-    lines.push(`${id}: ${Object.entries(r).map(([k, v]) => `${k} ${typeof v === 'number' ? (Number.isInteger(v) ? fmt(v) : v.toPrecision(6)) : String(v)}`).join(', ')}`);
+    const { warnings, ...values } = r as Record<string, unknown>;
+    for (const w of Array.isArray(warnings) ? warnings : []) lines.push(`${id}: warning: ${String(w)}`);
+    lines.push(`${id}: ${Object.entries(values).map(([k, v]) => `${k} ${typeof v === 'number' ? (Number.isInteger(v) ? fmt(v) : v.toPrecision(6)) : String(v)}`).join(', ')}`);
   }
   return lines.join('\n');
 }

@@ -1,7 +1,7 @@
 /** readers.las: LAS/LAZ (and COPC, read as LAZ) files in, streaming; LAZ chunks decoded on the kernel workers. */
 import path from 'node:path';
 import { z } from 'zod';
-import { openPointFile, type PointChunk } from '@vantage/las';
+import { boundsWarnings, openPointFile, type PointChunk } from '@vantage/las';
 import { fileOption } from '../options.ts';
 import { defineNode } from '../registry.ts';
 import type { StreamInfo } from '../types.ts';
@@ -30,7 +30,9 @@ export const lasReader = defineNode({
         const r = await openPointFile(file);
         try {
           let seq = 0, start = 0;
+          const seen = new SeenBounds();
           const emit = async (c: PointChunk) => {
+            seen.add(c);
             for (let s = 0; s < c.count; s += io.maxPackagePoints) {
               const part = c.count <= io.maxPackagePoints ? c : sliceChunk(c, s, Math.min(c.count, s + io.maxPackagePoints));
               await io.emit({ ...part, seq: seq++, start });
@@ -68,7 +70,10 @@ export const lasReader = defineNode({
             for await (const c of r.chunks({ maxPoints: io.maxPackagePoints })) await emit(c);
           }
           if (start !== r.header.pointCount) throw new Error(`${file}: read ${start} points, the header says ${r.header.pointCount}`);
-          io.result({ points: start });
+          // Stale header bounds, counts that lie, …: the file is read all the same, and the run says so.
+          // A sequential read has noted the bounds already (the same message): a Set keeps one of each.
+          const warnings = [...new Set([...r.warnings, ...(start ? boundsWarnings(r.header, seen.real(r.header)) : [])])];
+          io.result({ points: start, ...(warnings.length ? { warnings } : {}) });
         } finally {
           await r.close();
         }
@@ -92,4 +97,26 @@ function sliceChunk(c: PointChunk, a: number, b: number): PointChunk {
   const attributes: PointChunk['attributes'] = {};
   for (const [k, v] of Object.entries(c.attributes)) attributes[k] = v.subarray(a, b) as never;
   return { count: b - a, X: c.X.subarray(a, b), Y: c.Y.subarray(a, b), Z: c.Z.subarray(a, b), attributes };
+}
+
+/** Integer-grid bounds of the points read (the workers decode LAZ, so the reader's own tracking sees none). */
+class SeenBounds {
+  private readonly min = [Infinity, Infinity, Infinity];
+  private readonly max = [-Infinity, -Infinity, -Infinity];
+  add(c: PointChunk): void {
+    const cols = [c.X, c.Y, c.Z];
+    for (let k = 0; k < 3; k++) {
+      const a = cols[k]!;
+      let lo = this.min[k]!, hi = this.max[k]!;
+      for (let i = 0; i < c.count; i++) { const v = a[i]!; if (v < lo) lo = v; if (v > hi) hi = v; }
+      this.min[k] = lo; this.max[k] = hi;
+    }
+  }
+  real(h: { scale: [number, number, number]; offset: [number, number, number] }): { min: [number, number, number]; max: [number, number, number] } {
+    const at = (v: number[], k: number) => v[k]! * h.scale[k]! + h.offset[k]!;
+    const a: [number, number, number] = [at(this.min, 0), at(this.min, 1), at(this.min, 2)];
+    const b: [number, number, number] = [at(this.max, 0), at(this.max, 1), at(this.max, 2)];
+    // A negative scale flips an axis: min and max are the smaller and larger of the two ends.
+    return { min: [Math.min(a[0], b[0]), Math.min(a[1], b[1]), Math.min(a[2], b[2])], max: [Math.max(a[0], b[0]), Math.max(a[1], b[1]), Math.max(a[2], b[2])] };
+  }
 }
