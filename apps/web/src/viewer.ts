@@ -5,7 +5,7 @@ import { accessEndedLine, auth, followWorkspace, getDataset, getWorkspace, listD
 import { Navigation } from './controls.ts';
 import { EyeDomeLighting } from './edl.ts';
 import { PointMaterial, SIZE_MODES, STYLES } from './material.ts';
-import { WorkerPool } from './core/pool.ts';
+import { DecoderPool } from './core/decoder-pool.ts';
 import { PRESETS, formatView, parseView, viewFromRenderConfig, type PresetName, type ViewState } from './state.ts';
 import { PointCloud } from './three/pointcloud.ts';
 
@@ -25,7 +25,7 @@ export class Viewer {
   readonly nav: Navigation;
   readonly material = new PointMaterial();
   readonly edl = new EyeDomeLighting();
-  readonly pool = new WorkerPool(Math.max(2, Math.min(4, (navigator.hardwareConcurrency || 4) - 1)));
+  readonly pool = new DecoderPool(Math.max(2, Math.min(4, (navigator.hardwareConcurrency || 4) - 1)));
   cloud?: PointCloud;
   view: ViewState;
   private dirty = true;

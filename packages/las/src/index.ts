@@ -5,7 +5,7 @@ export {
   PDRF_SIZE, pointFormatSize, standardDimensions, dimensionsFor, parseExtraBytes, serializeExtraBytes,
   extraByteSize, extraByteType, hasGpsTime, hasRgb, hasNir, hasWavePacket, type ExtraByteDescriptor,
 } from './formats.ts';
-export { decodeRecords, encodeRecords, recordFields, type RecordField, type RecordLayout } from './codec.ts';
+export { decodeRecords, encodeRecords, recordFields, type RecordField, type RecordLayout } from './records.ts';
 export { readHeader, boundsUsable, type LasHeader, type LaszipInfo, type LaszipItem } from './header.ts';
 export { crsFromVlrs, parseWkt, wktInfo, parseGeoKeys } from './crs.ts';
 export { openPointFile, boundsWarnings, type PointFileReader, type ReadOptions, type OpenOptions } from './reader.ts';

@@ -2,7 +2,7 @@ import { open, type FileHandle } from 'node:fs/promises';
 import type { Bounds3, PointChunk } from './types.ts';
 import { LasError, lasWarning } from './errors.ts';
 import { boundsUsable, parseHeader, readExact, type LasHeader } from './header.ts';
-import { decodeRecords } from './codec.ts';
+import { decodeRecords } from './records.ts';
 import { LazChunkReader, checkLaszip, getLazPerf, readChunkTable, type LazChunk } from './laz.ts';
 
 export interface ReadOptions {

@@ -2,7 +2,7 @@ import { open, rename, unlink, type FileHandle } from 'node:fs/promises';
 import type { CrsInfo, PointChunk, Vlr } from './types.ts';
 import { LasError } from './errors.ts';
 import { dimensionsFor, extraByteSize, pointFormatSize, serializeExtraBytes, writeCString, type ExtraByteDescriptor } from './formats.ts';
-import { encodeRecords, type RecordLayout } from './codec.ts';
+import { encodeRecords, type RecordLayout } from './records.ts';
 import { readHeader, type LasHeader } from './header.ts';
 
 export interface WriterOptions {

@@ -38,7 +38,7 @@ export interface LayerResult {
   error?: string;
 }
 
-/** What the core needs of a loader: room for more node loads, and the two loads. core/pool.ts is the browser's. */
+/** What the core needs of a loader: room for more node loads, and the two loads. core/decoder-pool.ts is the browser's. */
 export interface PayloadLoader {
   /** Another node load would not wait (layer loads are bounded by the load queue). */
   readonly hasRoom: boolean;

@@ -4,7 +4,7 @@
  */
 import type { LayerRequest, LayerResult, NodeRequest, NodeResult, PayloadLoader, WorkerRequest, WorkerResult } from './protocol.ts';
 
-export class WorkerPool implements PayloadLoader {
+export class DecoderPool implements PayloadLoader {
   private workers: { w: Worker; busy: number }[] = [];
   private pending = new Map<number, (r: WorkerResult) => void>();
   private nextId = 1;
