@@ -1,0 +1,1 @@
+/** Surface categories on typed arrays: ground filter, height above ground, building / vegetation. */
