@@ -1,4 +1,4 @@
-import { buildGrid, forEachInBox } from './grid.ts';
+import { buildGrid, lowerBound, type PointGrid } from './grid.ts';
 import { normalsAt } from './normals.ts';
 
 export interface M3C2Options {
@@ -19,11 +19,19 @@ export interface M3C2Options {
    * is not significant (the distance is still given). Default 5, CloudCompare's "min points for statistics".
    */
   minPointsForStats?: number;
+  /**
+   * 'mean' (default): mean positions along the normal and their population standard deviation, as Lague et
+   * al. and CloudCompare. 'median': median positions, and IQR / 1.349 (the standard deviation a normal
+   * distribution with that interquartile range has) as the spread, robust to a few stray points.
+   */
+  statistic?: 'mean' | 'median';
+  /** Grids already built over the epochs with cell = cylinderRadius (to share between calls). */
+  grids?: [PointGrid, PointGrid];
 }
 
 /** Per core point, columns of equal length (interleaved xyz for `normals`). NaN distance where a cylinder is empty. */
 export interface M3C2Result {
-  /** Mean position of epoch 2 minus mean position of epoch 1, along the normal. */
+  /** Position of epoch 2 minus position of epoch 1 along the normal (mean or median). */
   distance: Float64Array;
   /** 1.96·(√(σ1²/n1 + σ2²/n2) + registration error); NaN where n1 or n2 < minPointsForStats. */
   lod95: Float64Array;
@@ -31,10 +39,74 @@ export interface M3C2Result {
   significant: Uint8Array;
   n1: Uint32Array;
   n2: Uint32Array;
-  /** Population standard deviation of each epoch's positions along the normal. */
+  /** Spread of each epoch's positions along the normal (population standard deviation, or IQR / 1.349). */
   std1: Float64Array;
   std2: Float64Array;
   normals: Float64Array;
+}
+
+/** IQR of a standard normal distribution: IQR / 1.349 estimates σ. */
+const IQR_PER_SIGMA = 1.3489795003921634;
+
+/**
+ * The points of a grid inside a cylinder: centre c, unit axis n, radius R, half-length H. Only the columns
+ * near the XY shadow of the axis are read (a tilted cylinder's bounding box would hold many times more),
+ * each by binary search on its z range. Positions along the axis (t) go to `ts` when given.
+ */
+class CylinderQuery {
+  /** Positions along the axis of the last query's points (median mode). */
+  ts = new Float64Array(256);
+
+  /** Count, sum and sum of squares of t; fills `ts[0..count)` when `keep`. */
+  run(g: PointGrid, c: [number, number, number], n: [number, number, number], R: number, H: number, keep: boolean, out: Float64Array): void {
+    const [cx, cy, cz] = c, [nx, ny, nz] = n;
+    const { sx, sy, sz, start, cell, min } = g;
+    const [gx, gy] = g.dims;
+    // XY segment of the axis, and the z range of the whole cylinder.
+    const ax = cx - H * nx, ay = cy - H * ny, bx = cx + H * nx, by = cy + H * ny;
+    const rz = Math.abs(H * nz) + R * Math.sqrt(Math.max(0, 1 - nz * nz));
+    const zl = cz - rz, zh = cz + rz;
+    const i0 = clampCell(Math.floor((Math.min(ax, bx) - R - min[0]) / cell), gx), i1 = clampCell(Math.floor((Math.max(ax, bx) + R - min[0]) / cell), gx);
+    const j0 = clampCell(Math.floor((Math.min(ay, by) - R - min[1]) / cell), gy), j1 = clampCell(Math.floor((Math.max(ay, by) + R - min[1]) / cell), gy);
+    const dx = bx - ax, dy = by - ay, len2 = dx * dx + dy * dy;
+    // A cell whose centre is farther than this from the segment holds no point within R of it.
+    const reach = R + cell * Math.SQRT1_2, reach2 = reach * reach;
+    const R2 = R * R;
+    let k = 0, s1 = 0, s2 = 0;
+    const tall = (j1 - j0 + 1) * (i1 - i0 + 1) > 9;
+    for (let j = j0; j <= j1; j++) {
+      const ccy = min[1] + (j + 0.5) * cell;
+      for (let i = i0; i <= i1; i++) {
+        if (tall) {
+          const ccx = min[0] + (i + 0.5) * cell;
+          const u = len2 > 0 ? Math.max(0, Math.min(1, ((ccx - ax) * dx + (ccy - ay) * dy) / len2)) : 0;
+          const ex = ccx - (ax + u * dx), ey = ccy - (ay + u * dy);
+          if (ex * ex + ey * ey > reach2) continue;
+        }
+        const cc = i + gx * j;
+        const end = start[cc + 1];
+        for (let s = lowerBound(sz, start[cc], end, zl); s < end && sz[s] <= zh; s++) {
+          const px = sx[s] - cx, py = sy[s] - cy, pz = sz[s] - cz;
+          const t = px * nx + py * ny + pz * nz;
+          if (t > H || t < -H || px * px + py * py + pz * pz - t * t > R2) continue;
+          if (keep) {
+            if (k === this.ts.length) { const b = new Float64Array(2 * k); b.set(this.ts); this.ts = b; }
+            this.ts[k] = t;
+          }
+          k++; s1 += t; s2 += t * t;
+        }
+      }
+    }
+    out[0] = k; out[1] = s1; out[2] = s2;
+  }
+}
+
+const clampCell = (i: number, n: number): number => (i < 0 ? 0 : i >= n ? n - 1 : i);
+
+/** Quantile q of the sorted a[0..n) by linear interpolation (numpy's default). */
+function quantile(a: Float64Array, n: number, q: number): number {
+  const h = (n - 1) * q, lo = Math.floor(h), hi = Math.min(n - 1, lo + 1);
+  return a[lo] + (h - lo) * (a[hi] - a[lo]);
 }
 
 /**
@@ -46,6 +118,7 @@ export function m3c2(epoch1: Float64Array, epoch2: Float64Array, cores: Float64A
   if (!(R > 0) || !(H > 0)) throw new RangeError(`cylinder radius and half-length must be positive (got ${R}, ${H})`);
   const reg = opts.registrationError ?? 0;
   const minStats = opts.minPointsForStats ?? 5;
+  const median = opts.statistic === 'median';
   const n = Math.floor(cores.length / 3);
   let normals = opts.normals;
   if (normals) {
@@ -54,41 +127,43 @@ export function m3c2(epoch1: Float64Array, epoch2: Float64Array, cores: Float64A
     if (!(opts.normalRadius! > 0)) throw new RangeError('m3c2 needs either normals or a positive normalRadius');
     normals = normalsAt(epoch1, cores, { radius: opts.normalRadius!, orientation: opts.orientation });
   }
-  const g1 = buildGrid(epoch1, R), g2 = buildGrid(epoch2, R);
+  const [g1, g2] = opts.grids ?? [buildGrid(epoch1, R), buildGrid(epoch2, R)];
   const res: M3C2Result = {
     distance: new Float64Array(n), lod95: new Float64Array(n), significant: new Uint8Array(n),
     n1: new Uint32Array(n), n2: new Uint32Array(n), std1: new Float64Array(n), std2: new Float64Array(n), normals,
   };
-  const lo = new Float64Array(3), hi = new Float64Array(3);
-  const R2 = R * R;
-  for (let c = 0; c < n; c++) {
-    const cx = cores[3 * c], cy = cores[3 * c + 1], cz = cores[3 * c + 2];
-    const nx = normals[3 * c], ny = normals[3 * c + 1], nz = normals[3 * c + 2];
-    // Axis-aligned box of the cylinder: the axis ends ±H·n, widened by the disc's reach R·√(1−n_a²).
-    const axis = [nx, ny, nz], centre = [cx, cy, cz];
-    for (let a = 0; a < 3; a++) {
-      const reach = Math.abs(H * axis[a]) + R * Math.sqrt(Math.max(0, 1 - axis[a] * axis[a]));
-      lo[a] = centre[a] - reach; hi[a] = centre[a] + reach;
+  const q = new CylinderQuery();
+  const acc = new Float64Array(3);
+  const c: [number, number, number] = [0, 0, 0], nv: [number, number, number] = [0, 0, 0];
+  /** [count, position, variance] of one epoch's points in the cylinder. */
+  const stats = (g: PointGrid): [number, number, number] => {
+    q.run(g, c, nv, R, H, median, acc);
+    const k = acc[0];
+    if (!k) return [0, NaN, NaN];
+    if (!median) {
+      const mean = acc[1] / k;
+      return [k, mean, Math.max(0, acc[2] / k - mean * mean)];
     }
-    const stats = (cloud: Float64Array, grid: typeof g1): [number, number, number] => {
-      let k = 0, s = 0, ss = 0;
-      forEachInBox(grid, lo, hi, (i) => {
-        const dx = cloud[3 * i] - cx, dy = cloud[3 * i + 1] - cy, dz = cloud[3 * i + 2] - cz;
-        const t = dx * nx + dy * ny + dz * nz;
-        if (Math.abs(t) > H || dx * dx + dy * dy + dz * dz - t * t > R2) return;
-        k++; s += t; ss += t * t;
-      });
-      const mean = k ? s / k : NaN;
-      return [k, mean, k ? Math.max(0, ss / k - mean * mean) : NaN];
-    };
-    const [k1, m1, v1] = stats(epoch1, g1);
-    const [k2, m2, v2] = stats(epoch2, g2);
+    const ts = q.ts.subarray(0, k).sort();
+    const sigma = (quantile(ts, k, 0.75) - quantile(ts, k, 0.25)) / IQR_PER_SIGMA;
+    return [k, quantile(ts, k, 0.5), sigma * sigma];
+  };
+  for (let i = 0; i < n; i++) {
+    c[0] = cores[3 * i]; c[1] = cores[3 * i + 1]; c[2] = cores[3 * i + 2];
+    nv[0] = normals[3 * i]; nv[1] = normals[3 * i + 1]; nv[2] = normals[3 * i + 2];
+    if (!(Number.isFinite(nv[0]) && Number.isFinite(nv[1]) && Number.isFinite(nv[2]))) {
+      // No normal (too few neighbours): no cylinder, no distance.
+      res.distance[i] = res.lod95[i] = res.std1[i] = res.std2[i] = NaN;
+      continue;
+    }
+    const [k1, m1, v1] = stats(g1);
+    const [k2, m2, v2] = stats(g2);
     const d = m2 - m1;
     const lod = k1 < minStats || k2 < minStats ? NaN : 1.96 * (Math.sqrt(v1 / k1 + v2 / k2) + reg);
-    res.n1[c] = k1; res.n2[c] = k2;
-    res.std1[c] = Math.sqrt(v1); res.std2[c] = Math.sqrt(v2);
-    res.distance[c] = d; res.lod95[c] = lod;
-    res.significant[c] = Math.abs(d) > lod ? 1 : 0;
+    res.n1[i] = k1; res.n2[i] = k2;
+    res.std1[i] = Math.sqrt(v1); res.std2[i] = Math.sqrt(v2);
+    res.distance[i] = d; res.lod95[i] = lod;
+    res.significant[i] = Math.abs(d) > lod ? 1 : 0;
   }
   return res;
 }

@@ -58,6 +58,7 @@ export function normalsAt(cloud: Float64Array, cores: Float64Array, opts: Normal
   if (!(radius > 0)) throw new RangeError(`normal radius must be positive (got ${radius})`);
   const [ox, oy, oz] = opts.orientation ?? [0, 0, 1];
   const grid = opts.grid ?? buildGrid(cloud, radius);
+  const { sx: gx, sy: gy, sz: gz } = grid;
   const n = Math.floor(cores.length / 3);
   const out = new Float64Array(3 * n);
   const r2 = radius * radius;
@@ -68,8 +69,8 @@ export function normalsAt(cloud: Float64Array, cores: Float64Array, opts: Normal
     hi[0] = cx + radius; hi[1] = cy + radius; hi[2] = cz + radius;
     // Sums relative to the core: state-plane coordinates are ~1e5–1e6, their squares would lose digits.
     let k = 0, sx = 0, sy = 0, sz = 0, sxx = 0, sxy = 0, sxz = 0, syy = 0, syz = 0, szz = 0;
-    forEachInBox(grid, lo, hi, (i) => {
-      const dx = cloud[3 * i] - cx, dy = cloud[3 * i + 1] - cy, dz = cloud[3 * i + 2] - cz;
+    forEachInBox(grid, lo, hi, (s) => {
+      const dx = gx[s] - cx, dy = gy[s] - cy, dz = gz[s] - cz;
       if (dx * dx + dy * dy + dz * dz > r2) return;
       k++; sx += dx; sy += dy; sz += dz;
       sxx += dx * dx; sxy += dx * dy; sxz += dx * dz; syy += dy * dy; syz += dy * dz; szz += dz * dz;

@@ -7,3 +7,4 @@ export * from './layers.ts';
 export {
   LAYER_MAGIC, LAYER_TYPES, allocLayerColumn, decodeLayerNode, encodeLayerNode, layerTypeOf, noDataFor, type LayerColumn, type LayerType,
 } from '@vantage/codec';
+export * from './units.ts';
