@@ -358,8 +358,10 @@ describe('OGC API - Processes', () => {
     expect(r.status).toBe(200);
     const d = r.body;
     expect(d.id).toBe('outliers');
-    expect(d.inputs['read.path']).toMatchObject({ minOccurs: 1, maxOccurs: 1, schema: { type: 'string' } });
-    expect(d.inputs['write.path']).toMatchObject({ minOccurs: 1, schema: { type: 'string' } });
+    // read and write have twins (a stored dataset, a layer: tests/classify-pipeline.test.ts): a file path is
+    // one of two ways to run, so not required as such; leaving both out is refused when the plan is checked.
+    expect(d.inputs['read.path']).toMatchObject({ minOccurs: 0, maxOccurs: 1, schema: { type: 'string' } });
+    expect(d.inputs['write.path']).toMatchObject({ minOccurs: 0, schema: { type: 'string' } });
     expect(d.inputs['outliers.k']).toMatchObject({ minOccurs: 0, schema: { type: 'integer', default: 8 } });
     expect(d.inputs['outliers.method'].schema.enum).toEqual(['statistical', 'radius']);
     expect(Object.keys(d.outputs)).toEqual(expect.arrayContaining(['write', 'summary']));
@@ -810,7 +812,8 @@ describe('the process catalog asks the node types', () => {
     const catalog = new ProcessCatalog([plansDir], testRegistry());
     expect(catalog.fileInputs(catalog.get('copy')!)).toEqual({ 'read.path': 'input', 'write.path': 'output' });
     expect(catalog.fileInputs(catalog.get('gen')!)).toEqual({ 'write.path': 'output' });
-    expect(catalog.fileInputs(catalog.get('dataset-points')!)).toEqual({ 'write.path': 'output' });
+    // readers.dataset's twin readers.las reads a file: a read.path input switches the node to it, so it is checked too.
+    expect(catalog.fileInputs(catalog.get('dataset-points')!)).toEqual({ 'read.path': 'input', 'write.path': 'output' });
   });
 });
 

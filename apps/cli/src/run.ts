@@ -88,7 +88,7 @@ class LiveView {
 }
 
 export async function runCmd(planFile: string, o: RunOptions): Promise<void> {
-  const raw = applySettings(readPlan(planFile), o.set ?? [], planFile);
+  const raw = applySettings(readPlan(planFile), o.set ?? [], planFile, builtinRegistry());
   if (o.packagePoints) (raw as { settings?: Record<string, unknown> }).settings = { ...(raw as { settings?: Record<string, unknown> }).settings, maxPackagePoints: o.packagePoints };
   if (o.store && !(fs.existsSync(o.store) && fs.statSync(o.store).isDirectory())) throw new Error(`--store ${o.store}: no such folder`);
   const view = new LiveView(!!process.stderr.isTTY);
@@ -154,6 +154,7 @@ function describeNode(d: NodeDescription): string {
   const lines = [`${d.type}  (${d.kind})`, `  ${d.description}`, `  inputs: ${ports(d.inputs)}; outputs: ${ports(d.outputs)}`];
   if (d.requires.length) lines.push(`  requires: ${d.requires.join(', ')}`);
   if (d.produces.length) lines.push(`  produces: ${d.produces.join(', ')}`);
+  if (d.twin) lines.push(`  twin: ${d.twin} (setting one of its options switches a node to it)`);
   for (const [k, v] of Object.entries(props)) {
     const type = v.enum ? v.enum.map(String).join('|') : v.type ?? 'any';
     const def = v.default !== undefined ? ` = ${JSON.stringify(v.default)}` : req.has(k) ? ' (required)' : '';
@@ -168,7 +169,7 @@ export function nodesCmd(o: { json?: boolean }): void {
 }
 
 export function validateCmd(planFile: string, o: { set?: string[]; json?: boolean }): void {
-  const raw = applySettings(readPlan(planFile), o.set ?? [], planFile);
+  const raw = applySettings(readPlan(planFile), o.set ?? [], planFile, builtinRegistry());
   const v = new Engine({ registry: builtinRegistry(), threads: 1 });
   try {
     const p = v.validate(raw, planFile);

@@ -324,6 +324,7 @@ export class PipelineRun extends EventEmitter {
         n.outputs = await n.inst.open(n.inputs);
         for (const port of Object.keys(n.def.outputs)) {
           if (!n.outputs[port]) throw new Error(`node ${id} (${n.def.type}) did not describe its output "${port}"`);
+          if (n.def.kind === 'filter' && n.outputs[port].rewritten === undefined) n.outputs[port] = { ...n.outputs[port], rewritten: rewrittenBy(n.def, n.inputs) };
         }
       }
       const tasks = this.plan.order.map(async (id) => {
@@ -392,6 +393,16 @@ function checkRequired(n: NodeState): void {
     const missing = n.def.requires.filter((a) => !have.has(a));
     if (missing.length) throw new Error(`node ${n.id} (${n.def.type}) needs attribute${missing.length > 1 ? 's' : ''} ${missing.join(', ')} on input "${port}", which carries ${[...have].join(', ')}`);
   }
+}
+
+/** A filter's `StreamInfo.rewritten` by default: its inputs' list, plus what it produces that an input already carried. */
+function rewrittenBy(def: NodeDefinition, inputs: Record<string, StreamInfo>): string[] {
+  const out = new Set<string>();
+  for (const info of Object.values(inputs)) {
+    for (const a of info.rewritten ?? []) out.add(a);
+    for (const a of def.produces) if (info.dimensions.some((d) => d.name === a)) out.add(a);
+  }
+  return [...out];
 }
 
 export function clonePackage(p: PointPackage): PointPackage {

@@ -101,8 +101,13 @@ const isObject = (v: unknown): v is Record<string, unknown> => typeof v === 'obj
  * Apply `node.option=value` settings to a raw plan (a copy is returned). Runs before validation, so the plan
  * may be anything a file holds: what the settings cannot be applied to is a PlanError (naming `source`),
  * like unknown nodes.
+ *
+ * With a registry, a node whose settings name options that only its type's twin has (`NodeDefinition.twin`)
+ * becomes a node of the twin type: `--set read.dataset=ID --set read.store=DIR` turns a `readers.las` into a
+ * `readers.dataset`, so one plan runs on files and on stored datasets. The plan's own options for the old
+ * type that the twin does not know are dropped; settings for both types at once are an error.
  */
-export function applySettings(raw: unknown, settings: string[], source?: string): unknown {
+export function applySettings(raw: unknown, settings: string[], source?: string, registry?: NodeRegistry): unknown {
   if (!settings.length) return raw;
   const fail = (issues: PlanIssue[]): never => { throw new PlanError(issues, source); };
   if (!isObject(raw) || !Array.isArray(raw.nodes)) fail([{ path: 'nodes', message: 'the plan has no "nodes" array for --set to change' }]);
@@ -113,6 +118,8 @@ export function applySettings(raw: unknown, settings: string[], source?: string)
     return fail([{ path: '(plan)', message: `the plan cannot be copied (${(e as Error).message}): is it nested too deeply?` }]);
   }
   const issues: PlanIssue[] = [];
+  // The top-level options each node's settings name, for the twin switch.
+  const named = new Map<Record<string, unknown>, Set<string>>();
   for (const s of settings) {
     let parsed: ReturnType<typeof parseSetting>;
     try {
@@ -138,9 +145,41 @@ export function applySettings(raw: unknown, settings: string[], source?: string)
       o = o[k] as Record<string, unknown>;
     }
     o[option[option.length - 1]] = value;
+    if (!named.has(n)) named.set(n, new Set());
+    named.get(n)!.add(option[0]);
   }
+  if (registry) for (const [n, keys] of named) switchTwin(n, [...keys], registry, issues);
   if (issues.length) fail(issues);
   return plan;
+}
+
+/** Option names of a node type (its options schema is an object), for the twin switch. */
+function optionNames(registry: NodeRegistry, type: string): Set<string> {
+  const s = registry.get(type)?.options;
+  return new Set(s instanceof z.ZodObject ? Object.keys(s.shape as object) : []);
+}
+
+/** Turns node `n` into its type's twin when `keys` (the options its settings name) are the twin's alone. */
+function switchTwin(n: Record<string, unknown>, keys: string[], registry: NodeRegistry, issues: PlanIssue[]): void {
+  const type = typeof n.type === 'string' ? n.type : '';
+  const twin = registry.get(type)?.twin;
+  if (!twin || !registry.get(twin)) return;
+  const own = optionNames(registry, type), theirs = optionNames(registry, twin);
+  const twinOnly = keys.filter((k) => theirs.has(k) && !own.has(k));
+  if (!twinOnly.length) return;
+  const ownOnly = keys.filter((k) => own.has(k) && !theirs.has(k));
+  const id = String(n.id);
+  const list = (ks: string[]) => ks.map((k) => `${id}.${k}`).join(', ');
+  if (ownOnly.length) {
+    issues.push({
+      path: `nodes.${id}.options`,
+      message: `${list(ownOnly)} (${type}) and ${list(twinOnly)} (${twin}) are options of two different node types: set the one or the other`,
+    });
+    return;
+  }
+  n.type = twin;
+  // The plan's options were written for the old type: those the twin has no use for do not apply.
+  n.options = Object.fromEntries(Object.entries(n.options as Record<string, unknown>).filter(([k]) => theirs.has(k)));
 }
 
 function splitEnd(s: string): { node: string; port?: string } {

@@ -19,6 +19,8 @@ export interface NodeDescription {
   produces: string[];
   /** JSON Schema of the options (defaults included), generated from the zod schema. */
   options: Record<string, unknown>;
+  /** The type a node of this type becomes when its settings name the twin's options (`NodeDefinition.twin`). */
+  twin?: string;
 }
 
 export class NodeRegistry {
@@ -51,6 +53,7 @@ export class NodeRegistry {
       requires: [...d.requires],
       produces: [...d.produces],
       options: optionsJsonSchema(d.options),
+      ...(d.twin ? { twin: d.twin } : {}),
     };
   }
 

@@ -35,6 +35,13 @@ export interface StreamInfo {
   header?: LasHeader;
   /** Where the points come from; a dataset source lets writers.attributes store layers against it. */
   source: { kind: 'file'; path: string } | { kind: 'dataset'; id: string; version: string } | { kind: 'derived'; from: string };
+  /**
+   * Attributes the source already had whose values a node of the plan computed anew (a classifier rewrites
+   * `classification`): writers.attributes stores them with the new ones, since they are results too. The
+   * engine fills it after a filter opens (its input's, plus the filter's `produces` that its input carried)
+   * unless the filter set it itself (one that produces an attribute only for some options).
+   */
+  rewritten?: string[];
 }
 
 /** Data types a connection can carry; an output may only feed an input of the same type. */
@@ -121,6 +128,12 @@ export interface NodeDefinition<S extends z.ZodType = z.ZodType> {
    * writer stores into the dataset its input was read from). See `NodeRegistry.bindStore`.
    */
   store?: StoreUse<keyof z.output<S> & string>;
+  /**
+   * The node type a node of this type becomes when a plan's settings name options that only that type has:
+   * a plan written for files runs on stored datasets (`readers.las` ↔ `readers.dataset`, `writers.las` ↔
+   * `writers.attributes`). See `applySettings`.
+   */
+  twin?: string;
   /** Outputs that a reader or plan can describe to OGC clients (e.g. a written file path). */
   create(options: z.output<S>, ctx: { nodeId: string }): NodeInstance;
 }

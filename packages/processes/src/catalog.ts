@@ -70,20 +70,26 @@ export class ProcessCatalog {
   describe(p: SavedProcess): ProcessDescription {
     const inputs: Record<string, ProcessInput> = {};
     for (const n of p.plan.nodes) {
-      const def = this.registry.get(n.type)!;
-      const js = optionsJsonSchema(def.options) as { properties?: Record<string, Record<string, unknown>>; required?: string[] };
-      for (const [name, schema] of Object.entries(js.properties ?? {})) {
-        const preset = (n.options as Record<string, unknown>)[name];
-        const required = (js.required ?? []).includes(name) && preset === undefined;
-        const s = { ...schema };
-        if (preset !== undefined) s.default = preset;
-        inputs[`${n.id}.${name}`] = {
-          title: `${n.id} ${name}`,
-          description: `${String(schema.description ?? name)} (node "${n.id}", ${n.type})`,
-          schema: s,
-          minOccurs: required ? 1 : 0,
-          maxOccurs: 1,
-        };
+      // A node with a twin type (readers.las / readers.dataset, …) takes the twin's options too: the process
+      // runs on a file or on a stored dataset, so neither type's required options are required of it.
+      const twin = this.twinOf(n.type);
+      for (const type of twin ? [n.type, twin] : [n.type]) {
+        const js = optionsJsonSchema(this.registry.get(type)!.options) as { properties?: Record<string, Record<string, unknown>>; required?: string[] };
+        for (const [name, schema] of Object.entries(js.properties ?? {})) {
+          if (inputs[`${n.id}.${name}`]) continue;
+          const preset = type === n.type ? (n.options as Record<string, unknown>)[name] : undefined;
+          const required = !twin && (js.required ?? []).includes(name) && preset === undefined;
+          const s = { ...schema };
+          if (preset !== undefined) s.default = preset;
+          const alt = twin ? (type === n.type ? `; an option of ${twin} makes it one` : ` instead of ${n.type}`) : '';
+          inputs[`${n.id}.${name}`] = {
+            title: `${n.id} ${name}`,
+            description: `${String(schema.description ?? name)} (node "${n.id}", ${type}${alt})`,
+            schema: s,
+            minOccurs: required ? 1 : 0,
+            maxOccurs: 1,
+          };
+        }
       }
     }
     const outputs: ProcessDescription['outputs'] = {};
@@ -106,6 +112,12 @@ export class ProcessCatalog {
     };
   }
 
+  /** The registered twin type of a node type (`NodeDefinition.twin`), if any. */
+  private twinOf(type: string): string | undefined {
+    const twin = this.registry.get(type)?.twin;
+    return twin && this.registry.get(twin) ? twin : undefined;
+  }
+
   /**
    * Points the plan's readers will read, as each reader node estimates it (a LAS header, the nodes a dataset
    * selection covers, …; see NodeRegistry.estimatePoints), summed: what decides whether an execution is
@@ -124,7 +136,11 @@ export class ProcessCatalog {
   fileInputs(p: SavedProcess): Record<string, FileRole> {
     const out: Record<string, FileRole> = {};
     for (const n of p.plan.nodes) {
-      for (const [option, role] of Object.entries(this.registry.fileOptions(n.type))) out[`${n.id}.${option}`] = role;
+      // The twin's too: an input may switch the node to it (a dataset plan given a file path reads that file).
+      const twin = this.twinOf(n.type);
+      for (const type of twin ? [n.type, twin] : [n.type]) {
+        for (const [option, role] of Object.entries(this.registry.fileOptions(type))) out[`${n.id}.${option}`] = role;
+      }
     }
     return out;
   }
@@ -142,6 +158,6 @@ export class ProcessCatalog {
       settings.push(`${k}=${JSON.stringify(v)}`);
     }
     if (issues.length) throw new PlanError(issues, p.id);
-    return applySettings(p.plan, settings);
+    return applySettings(p.plan, settings, p.id, this.registry);
   }
 }

@@ -41,7 +41,9 @@ export const outliersFilter = defineNode({
         const dims = [...info.dimensions];
         if (o.action === 'flag' && !dims.some((d) => d.name === 'outlier')) dims.push({ name: 'outlier', type: 'u8', description: 'outlier flag' });
         if (o.distances && !dims.some((d) => d.name === statName)) dims.push({ name: statName, type: o.method === 'statistical' ? 'f32' : 'u32', description: o.method === 'statistical' ? 'SOR mean kNN distance' : 'neighbours within radius' });
-        out = { ...info, dimensions: dims, pointCount: info.pointCount };
+        // Only the classify action rewrites classification (the engine would count it for every action).
+        const rewritten = [...new Set([...(info.rewritten ?? []), ...(o.action === 'classify' ? ['classification'] : [])])];
+        out = { ...info, dimensions: dims, pointCount: info.pointCount, rewritten };
         return { out };
       },
       async run(io) {

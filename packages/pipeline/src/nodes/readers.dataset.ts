@@ -83,6 +83,8 @@ function openSelection(o: { store: string; dataset: string; bbox?: [number, numb
 
 export const datasetReader = defineNode({
   type: 'readers.dataset',
+  // A plan written for datasets runs on files: settings of readers.las's options switch the node (applySettings).
+  twin: 'readers.las',
   kind: 'reader',
   description:
     'Reads the points of a stored dataset node by node (catalog order: level, then key; points in stored order), optionally ' +

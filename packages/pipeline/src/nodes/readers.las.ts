@@ -8,6 +8,8 @@ import type { StreamInfo } from '../types.ts';
 
 export const lasReader = defineNode({
   type: 'readers.las',
+  // A plan written for files runs on stored datasets: settings of readers.dataset's options switch the node (applySettings).
+  twin: 'readers.dataset',
   kind: 'reader',
   description: 'Reads a LAS or LAZ file (1.0-1.4, point formats 0-10, COPC as LAZ), streaming, in packages of at most the run\'s package size.',
   options: z.object({

@@ -30,7 +30,7 @@ const AttributesOptions = z.object({
   layer: z.string({ error: 'layer is required: the name of the layer to write' })
     .regex(LAYER_NAME_RE, 'a layer name is a lowercase letter followed by up to 63 lowercase letters, digits, "_" or "-"').describe('layer name'),
   attributes: z.array(z.string().min(1)).min(1, 'attributes needs at least one name (or leave it out)').optional()
-    .describe('attributes to store (default: every attribute of the input that the dataset does not have)'),
+    .describe('attributes to store (default: every attribute of the input that the dataset does not have, and those the plan rewrote, e.g. a new classification)'),
   provenance: z.record(z.string(), z.unknown()).optional().describe('what made the layer (plan, process, inputs), stored with it'),
   runId: z.string().min(1).max(200).optional().describe('job / run id stored with the layer (default: the engine run id)'),
 }).strict();
@@ -56,7 +56,9 @@ export function inputSelection(info: StreamInfo, storeOption: string): DatasetSe
 /** The layer's columns: the named attributes, or every attribute of the input that the dataset does not have. */
 export function layerColumns(info: StreamInfo, sel: DatasetSelection, attributes: string[] | undefined): ColumnSpec[] {
   const own = new Set(['X', 'Y', 'Z', ...sel.meta.dimensions.map((d) => d.name)]);
-  const names = attributes ?? info.dimensions.map((d) => d.name).filter((n) => !own.has(n));
+  // New attributes, and the dataset's own that the plan computed anew (a classifier's classification).
+  const rewritten = new Set(info.rewritten ?? []);
+  const names = attributes ?? info.dimensions.map((d) => d.name).filter((n) => !own.has(n) || rewritten.has(n));
   if (!names.length) {
     throw new Error(`writers.attributes: nothing to store: the input carries only the dataset's own attributes (${info.dimensions.map((d) => d.name).join(', ')}); add a filter that computes attributes, or name the ones to store in "attributes"`);
   }
@@ -259,6 +261,8 @@ class AttributesWriter implements NodeInstance {
 
 export const attributesWriter = defineNode({
   type: 'writers.attributes',
+  // A plan written for datasets runs on files: settings of writers.las's options switch the node (applySettings).
+  twin: 'writers.las',
   kind: 'writer',
   description:
     'Stores attributes of the points as a layer of the dataset they were read from (readers.dataset, through filters that ' +

@@ -15,6 +15,8 @@ const LAZ_CHUNK_POINTS = 50_000;
 
 export const lasWriter = defineNode({
   type: 'writers.las',
+  // A plan written for files runs on stored datasets: settings of writers.attributes's options switch the node (applySettings).
+  twin: 'writers.attributes',
   kind: 'writer',
   description: 'Writes the points to a LAS or LAZ file (by extension), keeping the input\'s point format, scale, offset, CRS and VLRs; attributes added by the plan become extra bytes. The file appears atomically when the whole run succeeded.',
   options: z.object({
