@@ -5,6 +5,7 @@ import { lasReader } from './readers.las.ts';
 import { normalsFilter } from './filters.normals.ts';
 import { outliersFilter } from './filters.outliers.ts';
 import { voxelFilter } from './filters.voxel.ts';
+import { objectsFilter } from './filters.objects.ts';
 import { attributesWriter } from './writers.attributes.ts';
 import { lasWriter } from './writers.las.ts';
 
@@ -13,6 +14,7 @@ export function builtinRegistry(): NodeRegistry {
   const r = new NodeRegistry();
   for (const d of [lasReader, lasWriter, outliersFilter, normalsFilter, voxelFilter]) r.register(d as never);
   for (const d of [datasetReader, attributesWriter]) r.register(d as never);
+  r.register(objectsFilter as never);
   return r;
 }
 

@@ -1,0 +1,142 @@
+/**
+ * filters.objects: building / vegetation classes of the points above the ground (packages/classify,
+ * objects.ts), with the eigen-features of the candidates computed exactly on the kernel workers.
+ */
+import { z } from 'zod';
+import { FEATURE_SCALES, classifyObjects, selectScales, type ScaleResult } from '@vantage/classify';
+import { crsUnits } from '@vantage/store';
+import { defineNode } from '../registry.ts';
+import { PackageSpool } from '../spool.ts';
+import { TileGrid, defaultOrigin, guessKnnRadius, runNeighbourhood } from '../spatial.ts';
+import type { StreamInfo, Vec3 } from '../types.ts';
+
+/** Classes the node leaves as they are: ground, noise and water (see objectCandidates). */
+const isKept = (c: number): boolean => c === 2 || c === 7 || c === 9 || c === 18;
+
+export const objectsFilter = defineNode({
+  type: 'filters.objects',
+  kind: 'filter',
+  description:
+    'Classifies the points above the ground (every class but 2 ground, 7/18 noise and 9 water, which stay): ' +
+    '6 building (large planar roof segments ≥ 2 m above ground that pulses do not pass through, their ridges, ' +
+    'edges and façades), 1 other (low flat objects such as cars), 3/4/5 low/medium/high vegetation (below 2 m, ' +
+    '2-5 m, above 5 m). Eigen-features at the k (10, 20, 40 nearest) of least eigen-entropy, return numbers ' +
+    'where present, region growing of planar segments. Needs HeightAboveGround (filters.hag) and ' +
+    'classification (filters.ground); one automatic configuration, lengths in metres converted by the CRS units.',
+  options: z.object({}).strict(),
+  inputs: { in: 'points' },
+  outputs: { out: 'points' },
+  requires: ['HeightAboveGround', 'classification'],
+  produces: ['classification'],
+  create() {
+    let info: StreamInfo;
+    return {
+      open(inputs) {
+        info = inputs.in;
+        return { out: { ...info } };
+      },
+      async run(io) {
+        const units = crsUnits(info.crs);
+        const hm = units.horizontal.metres;
+        // Heights in the horizontal unit, so that 3-D neighbourhoods are not squashed (feet over metres).
+        const zf = units.vertical.metres / hm;
+        const origin: Vec3 = defaultOrigin(info);
+        const [sx, sy, sz] = info.scale, [ox, oy, oz] = info.offset, [gx, gy, gz] = origin;
+        const spool = new PackageSpool(io.tmpDir, Math.floor(io.memoryBudget * 0.4));
+        const idx = new Grow(Uint32Array), pos = new Grow(Float32Array), hag = new Grow(Float32Array);
+        const rnG = new Grow(Uint8Array), nrG = new Grow(Uint8Array);
+        let total = 0, hasReturns = true;
+        try {
+          io.report('collecting');
+          for await (const pkg of io.input()) {
+            if (pkg.start !== total) throw new Error(`packages out of order: expected a package starting at point ${total}, got ${pkg.start}`);
+            const a = pkg.attributes;
+            const cls = a.classification, h = a.HeightAboveGround;
+            if (!cls || !h) throw new Error(`the input has no ${cls ? 'HeightAboveGround' : 'classification'} attribute (run filters.ground and filters.hag first)`);
+            const rn = a.returnNumber, nr = a.numberOfReturns;
+            if (!rn || !nr) hasReturns = false;
+            for (let i = 0; i < pkg.count; i++) {
+              if (isKept(cls[i] as number)) continue;
+              idx.push(pkg.start + i);
+              // World coordinate first, then minus the origin (as localXyz), heights scaled to the XY unit.
+              pos.push(pkg.X[i] * sx + ox - gx); pos.push(pkg.Y[i] * sy + oy - gy); pos.push((pkg.Z[i] * sz + oz - gz) * zf);
+              hag.push((h[i] as number) * zf);
+              rnG.push(rn ? (rn[i] as number) : 1); nrG.push(nr ? (nr[i] as number) : 1);
+            }
+            spool.put(pkg);
+            total += pkg.count;
+          }
+          if (total !== info.pointCount) throw new Error(`the input announced ${info.pointCount} points but carried ${total}`);
+          const cand = idx.take(), xyz = pos.take();
+          const m = cand.length;
+          let classes: Uint8Array = new Uint8Array(0);
+          let stats: Record<string, number> = { candidates: 0 };
+          if (m > 0) {
+            // The grid's tiles depend only on the candidates (not on packages or workers): exact, repeatable kNN.
+            const cinfo: StreamInfo = { ...info, pointCount: m };
+            const grid = new TileGrid(cinfo, origin, Math.max(20_000, Math.min(250_000, Math.ceil(m / 16))));
+            grid.add(xyz, 0);
+            const perScale: ScaleResult[] = [];
+            for (const k of FEATURE_SCALES) {
+              const r: ScaleResult = { eigenvalues: new Float32Array(3 * m), normals: new Float32Array(3 * m), kth: new Float32Array(m) };
+              io.report(`features k=${k}`);
+              await runNeighbourhood(io, grid, {
+                op: 'normals', args: { k }, margin: 3 * guessKnnRadius(cinfo, k),
+                onResult: (ix, res) => {
+                  const e = res.eigenvalues, nv = res.normals, kth = res.kth;
+                  for (let t = 0; t < ix.length; t++) {
+                    const j = ix[t];
+                    for (let c = 0; c < 3; c++) { r.eigenvalues[3 * j + c] = e[3 * t + c]; r.normals[3 * j + c] = nv[3 * t + c]; }
+                    r.kth[j] = kth[t];
+                  }
+                },
+              });
+              perScale.push(r);
+            }
+            io.report('segmenting');
+            const res = classifyObjects({
+              xyz, hag: hag.take(), features: selectScales(perScale), metresPerUnit: hm,
+              ...(hasReturns ? { returnNumber: rnG.take(), numberOfReturns: nrG.take() } : {}),
+            });
+            classes = res.classes;
+            stats = res.stats;
+          }
+          io.report('emitting');
+          let j = 0;
+          for (const pkg of spool.replay()) {
+            await io.checkpoint();
+            const cls = pkg.attributes.classification!;
+            const end = pkg.start + pkg.count;
+            for (; j < m && cand[j] < end; j++) cls[cand[j] - pkg.start] = classes[j];
+            await io.emit(pkg);
+          }
+          io.result({ points: total, ...stats, metresPerUnit: hm, unitsKnown: units.horizontal.known, returns: hasReturns, spilledBytes: spool.spilledBytes });
+        } finally {
+          spool.close();
+        }
+      },
+    };
+  },
+});
+
+type Arr = Uint32Array | Float32Array | Uint8Array;
+
+/** An append-only typed array (doubling chunks), for per-candidate columns of unknown length. */
+class Grow<T extends Arr> {
+  private buf: T;
+  private n = 0;
+  constructor(private readonly make: new (n: number) => T) {
+    this.buf = new make(1024);
+  }
+  push(v: number): void {
+    if (this.n === this.buf.length) {
+      const b = new this.make(this.buf.length * 2);
+      b.set(this.buf as never);
+      this.buf = b;
+    }
+    this.buf[this.n++] = v;
+  }
+  take(): T {
+    return this.buf.slice(0, this.n) as T;
+  }
+}
