@@ -180,3 +180,61 @@ function boundsWarning(kind: CrsKind, b: { min: number[]; max: number[] }, epsg?
   }
   return undefined;
 }
+
+/** Metres per unit of the EPSG linear units GeoTIFF keys name (ProjLinearUnitsGeoKey, VerticalUnitsGeoKey). */
+const EPSG_LINEAR_UNITS: Record<number, number> = { 9001: 1, 9002: 0.3048, 9003: 1200 / 3937, 9005: 0.3047972654, 9036: 1000 };
+
+export interface CrsUnits {
+  /** Metres per horizontal coordinate unit; undefined when the CRS does not say (or is geographic). */
+  horizontal?: number;
+  /** Metres per vertical unit (a VERT_CS / VerticalUnitsGeoKey); undefined when not given. */
+  vertical?: number;
+  /** The CRS is geographic: x/y are degrees, not lengths. */
+  geographic: boolean;
+}
+
+/**
+ * Linear units of a CRS, for algorithms whose parameters are lengths (cells, thresholds in metres): the
+ * UNIT / LENGTHUNIT of the projected and vertical parts of the WKT, else the GeoTIFF keys 3076/3077
+ * (projected) and 4099 (vertical). What the CRS does not state stays undefined: the caller decides
+ * (and says) what it assumes.
+ */
+export function crsUnits(crs: CrsInfo): CrsUnits {
+  const out: CrsUnits = { geographic: false };
+  const root = crs.wkt ? parseWkt(crs.wkt) : undefined;
+  if (root) {
+    const parts = /^(COMPD_CS|COMPOUNDCRS)$/.test(root.kw) ? root.args.filter((a): a is WktNode => typeof a === 'object') : [root];
+    for (const p of parts) {
+      if (/^(PROJCS|PROJCRS|PROJECTEDCRS)$/.test(p.kw)) out.horizontal ??= lengthUnit(p);
+      else if (VERT_KW.test(p.kw)) out.vertical ??= lengthUnit(p);
+      else if (kindOfKw(p.kw, p) === 'geographic') out.geographic = true;
+    }
+  }
+  const key = (id: number) => crs.geoKeys?.find((k) => k.id === id)?.value;
+  if (!root && (key(1024) === 2 || (key(1024) !== 1 && key(3072) === undefined && key(2048) !== undefined))) out.geographic = true;
+  const size = key(3077);
+  const hu = key(3076), vu = key(4099);
+  if (out.horizontal === undefined && !out.geographic) {
+    if (typeof size === 'number' && size > 0) out.horizontal = size;
+    else if (typeof hu === 'number' && EPSG_LINEAR_UNITS[hu]) out.horizontal = EPSG_LINEAR_UNITS[hu];
+  }
+  if (out.vertical === undefined && typeof vu === 'number' && EPSG_LINEAR_UNITS[vu]) out.vertical = EPSG_LINEAR_UNITS[vu];
+  return out;
+}
+
+/** The length unit (metres per unit) a WKT CRS node states directly, or in its CS axes (WKT2). */
+function lengthUnit(n: WktNode): number | undefined {
+  for (const a of n.args) {
+    if (typeof a === 'object' && (a.kw === 'UNIT' || a.kw === 'LENGTHUNIT')) {
+      const v = Number(a.args[1]);
+      if (v > 0 && Number.isFinite(v)) return v;
+    }
+  }
+  for (const a of n.args) {
+    if (typeof a === 'object' && a.kw === 'AXIS') {
+      const u = lengthUnit(a);
+      if (u !== undefined) return u;
+    }
+  }
+  return undefined;
+}
