@@ -7,7 +7,7 @@ export {
 } from './formats.ts';
 export { decodeRecords, encodeRecords, recordFields, type RecordField, type RecordLayout } from './records.ts';
 export { readHeader, boundsUsable, type LasHeader, type LaszipInfo, type LaszipItem } from './header.ts';
-export { crsFromVlrs, crsUnits, parseWkt, wktInfo, parseGeoKeys, type CrsUnits } from './crs.ts';
+export { crsFromVlrs, parseWkt, wktInfo, parseGeoKeys } from './crs.ts';
 export { openPointFile, boundsWarnings, type PointFileReader, type ReadOptions, type OpenOptions } from './reader.ts';
 export { createPointWriter, type PointWriter, type WriterOptions } from './writer.ts';
 export { getLazPerf, type LazChunk } from './laz.ts';
