@@ -1,0 +1,145 @@
+// Building / vegetation classification (issue 13, filters.objects): accuracy floors on generated scenes and
+// on the labelled real tiles (above the issue's oracle baseline), cars / free-standing walls / shrubs never
+// buildings, US-feet data, identical classes for any package size and worker count, and the error for a
+// missing attribute.
+import { afterAll, describe, expect, it } from 'vitest';
+import { Engine } from '@vantage/pipeline';
+import {
+  accuracy, benchRegistry, referenceHag, runObjects, sceneCloud, scatteringBaseline, tileCloud, type LabelledCloud,
+} from './bench/accuracy-objects.ts';
+
+const engine = new Engine({ registry: benchRegistry(), threads: 2 });
+afterAll(() => engine.close());
+
+describe('filters.objects on a generated scene (true ground and HAG)', () => {
+  const cloud = sceneCloud(200_000, 3);
+  it('reaches overall accuracy 0.97 and F1 0.95 for ground, building and high vegetation; no car becomes a building', async () => {
+    const r = await runObjects(cloud, { ground: 'truth', hag: cloud.trueHag, engine });
+    const a = accuracy(cloud.truth, r.classes);
+    expect(a.exact).toBeGreaterThanOrEqual(0.97);
+    expect(a.classF1[2]).toBeGreaterThanOrEqual(0.95);
+    expect(a.classF1[6]).toBeGreaterThanOrEqual(0.95);
+    expect(a.classF1[5]).toBeGreaterThanOrEqual(0.95);
+    let cars = 0, carsAsBuilding = 0;
+    for (let i = 0; i < cloud.n; i++) if (cloud.truth[i] === 1) { cars++; if (r.classes[i] === 6) carsAsBuilding++; }
+    expect(cars).toBeGreaterThan(0);
+    expect(carsAsBuilding).toBe(0);
+    // Noise and water keep their classes.
+    for (let i = 0; i < cloud.n; i++) if ([7, 9, 18].includes(cloud.truth[i])) expect(r.classes[i]).toBe(cloud.truth[i]);
+  });
+
+  it('gives the same classes for any package size and worker count', async () => {
+    const small = sceneCloud(60_000, 5);
+    const runs = [];
+    for (const [maxPackagePoints, workers] of [[4096, 1], [25_000, 2], [60_000, 2]]) {
+      runs.push((await runObjects(small, { ground: 'truth', hag: small.trueHag, maxPackagePoints, workers })).classes);
+    }
+    expect(runs[0].some((c) => c === 6)).toBe(true);
+    expect(Buffer.from(runs[1]).equals(Buffer.from(runs[0]))).toBe(true);
+    expect(Buffer.from(runs[2]).equals(Buffer.from(runs[0]))).toBe(true);
+  });
+
+  it('classifies the same scene in US survey feet like the metric one', async () => {
+    const small = sceneCloud(60_000, 5);
+    const ft = 1200 / 3937;
+    const feet: LabelledCloud = {
+      ...small, name: 'feet', xyz: small.xyz.map((v) => v / ft), trueHag: small.trueHag!.map((v) => v / ft), offset: [small.offset[0] / ft, small.offset[1] / ft, 0],
+      crs: { source: 'wkt', wkt: 'PROJCS["test (ftUS)",GEOGCS["NAD83",DATUM["North_American_Datum_1983",SPHEROID["GRS 1980",6378137,298.257222101]],PRIMEM["Greenwich",0],UNIT["degree",0.0174532925199433]],PROJECTION["Transverse_Mercator"],UNIT["US survey foot",0.304800609601219]]' },
+    };
+    const m = await runObjects(small, { ground: 'truth', hag: small.trueHag, engine });
+    const f = await runObjects(feet, { ground: 'truth', hag: feet.trueHag, engine });
+    let same = 0;
+    for (let i = 0; i < small.n; i++) if (m.classes[i] === f.classes[i]) same++;
+    expect(same / small.n).toBeGreaterThan(0.999);
+  });
+});
+
+/** A crafted site on flat ground (z = 0): a house, a free-standing wall, a car, a shrub, a tree. */
+function craftedSite(): { cloud: LabelledCloud; part: Uint8Array } {
+  const xyz: number[] = [], truth: number[] = [], part: number[] = [], rn: number[] = [], nr: number[] = [];
+  let seed = 7;
+  const rand = () => ((seed = (seed * 1103515245 + 12345) >>> 0) / 2 ** 32);
+  const add = (x: number, y: number, z: number, c: number, p: number, r = 1, n = 1) => { xyz.push(x, y, z); truth.push(c); part.push(p); rn.push(r); nr.push(n); };
+  const noise = () => (rand() - 0.5) * 0.03;
+  for (let x = 0; x < 60; x += 0.35) {
+    for (let y = 0; y < 40; y += 0.35) {
+      const jx = x + rand() * 0.2, jy = y + rand() * 0.2;
+      if (jx > 5 && jx < 15 && jy > 5 && jy < 17) add(jx, jy, 6 + 0.6 * Math.min(jy - 5, 17 - jy) + noise(), 6, 1); // gable roof
+      else if (jx > 40 && jx < 44.5 && jy > 30 && jy < 31.8) add(jx, jy, 1.45 + noise() / 3, 1, 3); // car top
+      else {
+        const d = Math.hypot(jx - 30, jy - 30);
+        if (d < 4) { // tree: porous crown, two returns
+          add(jx, jy, 8 + 2 * Math.sqrt(1 - (d / 4) ** 2) - rand() * 0.6, 5, 5, 1, 2);
+          add(jx, jy, 4 + rand() * 3, 5, 5, 2, 2);
+        } else if (Math.hypot(jx - 50, jy - 10) < 1.5) {
+          add(jx, jy, 1.2 * Math.sqrt(1 - (Math.hypot(jx - 50, jy - 10) / 1.5) ** 2) - rand() * 0.1 + 0.1, 3, 4); // shrub
+        } else add(jx, jy, noise(), 2, 0);
+      }
+    }
+  }
+  // A free-standing garden wall, 2.2 m high, 20 m long, and the house's façades (vertical strips).
+  for (let y = 20; y < 40; y += 0.3) for (let z = 0.1; z < 2.2; z += 0.3) add(25 + rand() * 0.05, y + rand() * 0.1, z, 1, 2);
+  for (let x = 5; x < 15; x += 0.4) for (let z = 0.2; z < 6; z += 0.5) { add(x, 5 + rand() * 0.02, z, 6, 1); add(x, 17 - rand() * 0.02, z, 6, 1); }
+  const n = truth.length;
+  return {
+    cloud: {
+      name: 'crafted', n, xyz: Float64Array.from(xyz), truth: Uint8Array.from(truth), returnNumber: Uint8Array.from(rn), numberOfReturns: Uint8Array.from(nr),
+      crs: { source: 'none' }, scale: [0.001, 0.001, 0.001], offset: [0, 0, 0], trueHag: Float32Array.from({ length: n }, (_, i) => xyz[3 * i + 2]),
+    },
+    part: Uint8Array.from(part),
+  };
+}
+
+describe('filters.objects on a crafted site', () => {
+  it('makes the roof and façades building, never the free-standing wall, the car, the shrub or the tree', async () => {
+    const { cloud, part } = craftedSite();
+    const r = await runObjects(cloud, { ground: 'truth', hag: cloud.trueHag, engine });
+    const share = (p: number, c: number) => {
+      let k = 0, t = 0;
+      for (let i = 0; i < cloud.n; i++) if (part[i] === p) { t++; if (r.classes[i] === c) k++; }
+      return k / t;
+    };
+    expect(share(1, 6)).toBeGreaterThan(0.95); // house
+    expect(share(2, 6)).toBe(0); // wall
+    expect(share(3, 6)).toBe(0); // car
+    expect(share(3, 1)).toBeGreaterThan(0.9); // the car is "other"
+    expect(share(4, 6)).toBe(0); // shrub
+    expect(share(5, 6)).toBe(0); // tree
+    expect(share(5, 5) + share(5, 4)).toBeGreaterThan(0.95);
+  });
+});
+
+describe('filters.objects on labelled real tiles (reference ground), above the tuned scattering baseline', () => {
+  // Floors: the oracle baseline tuned on the tile itself, and 0.95 building-vs-vegetation accuracy.
+  for (const rel of ['lastools/house.laz', 'lastools/fusa.laz', 'pdal/las_with_several_extra_byte_bloc.laz']) {
+    it(`${rel}: building vs vegetation`, async () => {
+      const cloud = await tileCloud(rel);
+      const hag = referenceHag(cloud);
+      const r = await runObjects(cloud, { ground: 'truth', hag, engine });
+      const a = accuracy(cloud.truth, r.classes);
+      const base = await scatteringBaseline(cloud, hag);
+      expect(a.buildingVsVegetation).toBeGreaterThan(base.accuracy);
+      expect(a.buildingVsVegetation).toBeGreaterThanOrEqual(0.95);
+      expect(a.f1.building).toBeGreaterThanOrEqual(0.85);
+    });
+  }
+  it('lastools/lake.laz (no buildings): vegetation stays vegetation, water stays water', async () => {
+    const cloud = await tileCloud('lastools/lake.laz');
+    const r = await runObjects(cloud, { ground: 'truth', hag: referenceHag(cloud), engine });
+    const a = accuracy(cloud.truth, r.classes);
+    let buildings = 0;
+    for (let i = 0; i < cloud.n; i++) {
+      if (r.classes[i] === 6) buildings++;
+      if (cloud.truth[i] === 9) expect(r.classes[i]).toBe(9);
+    }
+    expect(buildings / cloud.n).toBeLessThan(0.005);
+    expect(a.buildingVsVegetation).toBeGreaterThanOrEqual(0.95);
+  });
+});
+
+describe('filters.objects input checks', () => {
+  it('names the node and the missing HeightAboveGround', async () => {
+    const cloud = sceneCloud(5_000, 1);
+    await expect(runObjects(cloud, { ground: 'truth', omitHag: true, engine })).rejects.toThrow(/node objects \(filters\.objects\) needs attribute HeightAboveGround on input "in"/);
+  });
+});
