@@ -3,4 +3,5 @@ export { FEATURE_SCALES, selectScales, eigenEntropy, smallestEigenvalue, type Po
 export { UnionFind, NeighbourGrid } from './segments.ts';
 export { classifyObjects, objectCandidates, vegetationClass, OBJECT_CLASS, OBJECT_PARAMETERS, KEPT_CLASSES, type ObjectsInput, type ObjectsResult } from './objects.ts';
 export { groundFilter, rescueTerrain, GROUND_DEFAULTS, type Coordinates, type CoordArray, type GroundOptions, type GroundResult } from './ground.ts';
+export { heightAboveGround, HAG_CELL, type HagOptions } from './hag.ts';
 export { inpaint, open, openings, octagon, slopeOf, bilinear, type GridSpec } from './raster.ts';

@@ -6,6 +6,8 @@ import { normalsFilter } from './filters.normals.ts';
 import { outliersFilter } from './filters.outliers.ts';
 import { voxelFilter } from './filters.voxel.ts';
 import { objectsFilter } from './filters.objects.ts';
+import { groundFilterNode } from './filters.ground.ts';
+import { hagFilter } from './filters.hag.ts';
 import { attributesWriter } from './writers.attributes.ts';
 import { lasWriter } from './writers.las.ts';
 
@@ -15,6 +17,7 @@ export function builtinRegistry(): NodeRegistry {
   for (const d of [lasReader, lasWriter, outliersFilter, normalsFilter, voxelFilter]) r.register(d as never);
   for (const d of [datasetReader, attributesWriter]) r.register(d as never);
   r.register(objectsFilter as never);
+  for (const d of [groundFilterNode, hagFilter]) r.register(d as never);
   return r;
 }
 
