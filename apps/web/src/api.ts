@@ -48,6 +48,10 @@ export const getHierarchy = (info: DatasetInfo, root: string, depth = 4) =>
 export const nodeUrl = (info: DatasetInfo, key: string) => new URL(info.urls.node.replace('{key}', key), location.href).href;
 export const layerNodeUrl = (layer: LayerInfo, key: string) => new URL(layer.url.replace('{key}', key), location.href).href;
 
+/** A layer's change regions (GeoJSON FeatureCollection), next to its node columns: `…/layers/{layer}/regions`. */
+export const regionsUrl = (layer: LayerInfo) => new URL(layer.url.replace(/\/nodes\/\{key\}$/, '/regions'), location.href).href;
+export const getRegions = (layer: LayerInfo) => getJson<import('./core/regions.ts').RegionCollection>(regionsUrl(layer));
+
 /** The tile service as the viewer core's source of one dataset's hierarchy and payloads. */
 export function httpSource(info: DatasetInfo): TileSource {
   return {

@@ -28,6 +28,8 @@ const hook = {
     set: (position: Vec3, target: Vec3) => viewer.setCamera(position, target),
   },
   origin: () => viewer.cloud?.origin,
+  /** The change-region outlines drawn: layer@version, regions, line vertices, the fetch error if any. */
+  regions: () => viewer.regionStats(),
   error: null as string | null,
   /** The notice line shown, if any (e.g. the share link was revoked). */
   notice: null as string | null,

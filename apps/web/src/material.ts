@@ -6,7 +6,7 @@ export const STYLES = ['rgb', 'elevation', 'intensity', 'classification', 'retur
 export type StyleName = (typeof STYLES)[number];
 export const SIZE_MODES = ['fixed', 'attenuated', 'adaptive'] as const;
 export type SizeMode = (typeof SIZE_MODES)[number];
-export const RAMPS = ['viridis', 'turbo', 'spectral', 'gray'] as const;
+export const RAMPS = ['viridis', 'turbo', 'spectral', 'gray', 'diverging'] as const;
 export type RampName = (typeof RAMPS)[number];
 
 /** ASPRS classification palette: the class names of @vantage/las, Potree-like colours. */
@@ -40,16 +40,24 @@ const RAMP_STOPS: Record<RampName, [number, number, number][]> = {
   turbo: [[48, 18, 59], [70, 134, 251], [26, 228, 182], [164, 252, 60], [251, 185, 56], [228, 70, 10], [122, 4, 3]],
   spectral: [[94, 79, 162], [50, 136, 189], [102, 194, 165], [230, 245, 152], [254, 224, 139], [244, 109, 67], [158, 1, 66]],
   gray: [[0, 0, 0], [255, 255, 255]],
+  // Signed values (change_distance): blue lowered, white unchanged, red raised (ColorBrewer RdBu, reversed);
+  // its default range is symmetric about 0 (state.ts defaultValueRange), so white is no change.
+  diverging: [[33, 102, 172], [103, 169, 207], [209, 229, 240], [247, 247, 247], [253, 219, 199], [239, 138, 98], [178, 24, 43]],
 };
 
-function rampTexture(name: RampName): THREE.DataTexture {
+/** The colour a ramp gives at t in 0..1 (what its texture holds; for legends and tests). */
+export function rampColor(name: RampName, t: number): [number, number, number] {
   const stops = RAMP_STOPS[name];
+  const x = Math.min(1, Math.max(0, t)) * (stops.length - 1);
+  const k = Math.min(stops.length - 2, Math.floor(x));
+  const f = x - k;
+  return [0, 1, 2].map((c) => Math.round(stops[k][c] * (1 - f) + stops[k + 1][c] * f)) as [number, number, number];
+}
+
+function rampTexture(name: RampName): THREE.DataTexture {
   const data = new Uint8Array(256 * 4);
   for (let i = 0; i < 256; i++) {
-    const t = (i / 255) * (stops.length - 1);
-    const k = Math.min(stops.length - 2, Math.floor(t));
-    const f = t - k;
-    for (let c = 0; c < 3; c++) data[i * 4 + c] = Math.round(stops[k][c] * (1 - f) + stops[k + 1][c] * f);
+    data.set(rampColor(name, i / 255), i * 4);
     data[i * 4 + 3] = 255;
   }
   const tex = new THREE.DataTexture(data, 256, 1, THREE.RGBAFormat);
@@ -65,7 +73,10 @@ in float classification;
 in float returnNumber;
 in float numberOfReturns;
 in float value;
+in float mask;
 uniform int uStyle;
+uniform int uMask;
+uniform int uClassFromValue;
 uniform int uSizeMode;
 uniform float uSize;
 uniform float uProj;
@@ -89,10 +100,15 @@ vec3 ramp(float v, vec2 range) {
 
 void main() {
   vec4 mv = modelViewMatrix * vec4(position, 1.0);
-  vec4 cls = texture(uClasses, vec2((classification + 0.5) / 256.0, 0.5));
-  // Hidden: a class switched off, or (attribute style, "only in range") a value outside the range or none.
+  // The class: the dataset's own, or (classification style over a layer, e.g. classes.classification) the value.
+  bool noClass = uClassFromValue == 1 && value < -1.0e37;
+  float klass = uClassFromValue == 1 ? value : classification;
+  vec4 cls = noClass ? vec4(0.45, 0.45, 0.45, 1.0) : texture(uClasses, vec2((klass + 0.5) / 256.0, 0.5));
+  // Hidden: a class switched off, (attribute style, "only in range") a value outside the range or none, or
+  // (a mask, e.g. "significant only") a mask value other than 1.
   bool outside = uClip == 1 && (value < -1.0e37 || value < uValueRange.x || value > uValueRange.y);
-  if (cls.a < 0.5 || outside) { gl_Position = vec4(2.0, 2.0, 2.0, 1.0); gl_PointSize = 0.0; return; }
+  bool masked = uMask == 1 && !(mask > 0.5 && mask < 1.5);
+  if (cls.a < 0.5 || outside || masked) { gl_Position = vec4(2.0, 2.0, 2.0, 1.0); gl_PointSize = 0.0; return; }
   gl_Position = projectionMatrix * mv;
   float px;
   if (uSizeMode == 0) px = uSize * 2.0;
@@ -143,7 +159,7 @@ export class PointMaterial extends THREE.ShaderMaterial {
         uOctSpacing: { value: new Array(8).fill(1) }, uOriginZ: { value: 0 },
         uElevRange: { value: new THREE.Vector2(0, 1) }, uIntensityRange: { value: new THREE.Vector2(0, 65535) },
         uValueRange: { value: new THREE.Vector2(0, 1) }, uRamp: { value: null }, uClasses: { value: classTex }, uRound: { value: 1 },
-        uClip: { value: 0 },
+        uClip: { value: 0 }, uMask: { value: 0 }, uClassFromValue: { value: 0 },
       },
     });
     this.classTex = classTex;

@@ -14,6 +14,12 @@ export interface StyleState {
   intensityRange: [number, number] | null; valueRange: [number, number] | null; elevRange: [number, number] | null;
   /** Attribute style: show only the points whose value is inside the range (a filter, e.g. on a layer's outlier flag). */
   clip: boolean;
+  /** Classification style: the attribute holding the classes, the dataset's own or a layer's (`classes.classification`). */
+  classAttr: string;
+  /** Show only the points whose value of this attribute is 1 (e.g. `change.change_significant`); null: all. */
+  mask: string | null;
+  /** The layer whose change regions are outlined (`GET …/layers/{layer}/regions`); null: none. */
+  regions: string | null;
   hidden: number[]; size: number; sizeMode: SizeMode; round: boolean;
   edl: boolean; edlStrength: number; edlRadius: number;
 }
@@ -31,7 +37,7 @@ export interface ViewState extends StyleState {
 export function defaultView(): ViewState {
   return {
     ds: null, share: null, cam: null, style: 'rgb', ramp: 'viridis', attribute: 'intensity', intensityRange: null, valueRange: null, elevRange: null, clip: false,
-    hidden: [], size: 1.5, sizeMode: 'adaptive', round: true, edl: true, edlStrength: 1, edlRadius: 1.4,
+    classAttr: 'classification', mask: null, regions: null, hidden: [], size: 1.5, sizeMode: 'adaptive', round: true, edl: true, edlStrength: 1, edlRadius: 1.4,
     preset: 'laptop', ...PRESETS.laptop, nav: 'orbit',
   };
 }
@@ -53,6 +59,9 @@ export function parseView(hash: string): ViewState {
   v.intensityRange = pair(p.get('irange'));
   v.valueRange = pair(p.get('vrange'));
   v.clip = p.get('clip') === '1';
+  v.classAttr = p.get('cls') ?? v.classAttr;
+  v.mask = p.get('mask');
+  v.regions = p.get('regions');
   v.elevRange = pair(p.get('zrange'));
   v.hidden = (nums(p.get('hide')) ?? []).filter(Number.isInteger);
   if (p.has('size')) v.size = Number(p.get('size')) || v.size;
@@ -83,6 +92,9 @@ export function formatView(v: ViewState): string {
   if (v.intensityRange) p.set('irange', v.intensityRange.join(','));
   if (v.valueRange) p.set('vrange', v.valueRange.join(','));
   if (v.style === 'attribute' && v.clip) p.set('clip', '1');
+  if (v.style === 'classification' && v.classAttr !== 'classification') p.set('cls', v.classAttr);
+  if (v.mask) p.set('mask', v.mask);
+  if (v.regions) p.set('regions', v.regions);
   if (v.elevRange) p.set('zrange', v.elevRange.join(','));
   if (v.hidden.length) p.set('hide', v.hidden.join(','));
   p.set('size', String(v.size));
@@ -106,6 +118,9 @@ export function viewFromRenderConfig(v: ViewState, c: Record<string, unknown>): 
   out.attribute = str('attribute') ?? v.attribute;
   if (Array.isArray(c.valueRange) && c.valueRange.length === 2 && c.valueRange.every(Number.isFinite)) out.valueRange = [c.valueRange[0], c.valueRange[1]];
   if (typeof c.clip === 'boolean') out.clip = c.clip;
+  out.classAttr = str('classAttribute') ?? v.classAttr;
+  if (typeof c.mask === 'string' || c.mask === null) out.mask = c.mask;
+  if (typeof c.regions === 'string' || c.regions === null) out.regions = c.regions;
   if (typeof c.edl === 'boolean') out.edl = c.edl;
   if (Array.isArray(c.hiddenClasses)) out.hidden = c.hiddenClasses.filter(Number.isInteger) as number[];
   out.size = n('pointSize') ?? v.size;
@@ -114,4 +129,20 @@ export function viewFromRenderConfig(v: ViewState, c: Record<string, unknown>): 
     out.pointBudget = budget ?? v.pointBudget; out.memoryMB = mem ?? v.memoryMB; out.maxSSE = sse ?? v.maxSSE; out.preset = 'custom';
   }
   return out;
+}
+
+/**
+ * The range an attribute is coloured over unless the view sets one: its recorded min..max, or, for the diverging
+ * ramp, symmetric about 0 (-m..m, m the larger magnitude) so that white is "no change" and equal rises and
+ * drops get equally strong colours.
+ */
+export function defaultValueRange(min: number, max: number, ramp: RampName): [number, number] {
+  if (ramp !== 'diverging') return [min, max];
+  const m = Math.max(Math.abs(min), Math.abs(max)) || 1;
+  return [-m, m];
+}
+
+/** The ramp an attribute gets when it is chosen: diverging for signed values (e.g. change_distance), else the current one. */
+export function rampFor(min: number, max: number, current: RampName): RampName {
+  return min < 0 && max > 0 ? 'diverging' : current === 'diverging' ? 'viridis' : current;
 }

@@ -3,7 +3,7 @@ import { selectableAttributes, type Vec3 } from './api.ts';
 import { labelOf } from './annotations.ts';
 import { ASPRS, RAMPS, SIZE_MODES, STYLES } from './material.ts';
 import { NAV_MODES } from './controls.ts';
-import { PRESETS } from './state.ts';
+import { PRESETS, defaultValueRange, rampFor } from './state.ts';
 import type { ViewState } from './state.ts';
 import type { Viewer } from './viewer.ts';
 
@@ -43,6 +43,10 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
   // The dataset's attributes, then those of its layers (`<layer>.<attribute>`, fetched per node when chosen).
   const attributes = selectableAttributes(info);
   const numericDims = attributes.map((a) => a.name);
+  // Where classes can come from: the dataset's own classification, and layers' (a classify plan's `classes`).
+  const classSources = attributes.filter((a) => a.name === 'classification' || (a.layer && /classification$/i.test(a.attribute!.name)));
+  // Layers with change-detection results: their significance flag filters, their regions outline.
+  const changeLayers = (info.layers ?? []).filter((l) => l.attributes.some((a) => a.name === 'change_distance' || a.name === 'change_significant'));
   const panel = el('div', { className: 'panel', id: 'panel' });
   const shared = viewer.workspace;
   const body = el('div', { className: 'body' });
@@ -87,9 +91,12 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
       body.append(row('Range', num(r[0], (x) => set({ intensityRange: [x, r[1]] }), 'imin'), num(r[1], (x) => set({ intensityRange: [r[0], x] }), 'imax')));
     }
     if (s.style === 'attribute') {
-      body.append(row('Attribute', select(numericDims, s.attribute, (x) => set({ attribute: x, valueRange: null }), 'attr')));
+      body.append(row('Attribute', select(numericDims, s.attribute, (x) => {
+        const a = attributes.find((y) => y.name === x);
+        set({ attribute: x, valueRange: null, ramp: a ? rampFor(a.min, a.max, s.ramp) : s.ramp });
+      }, 'attr')));
       const d = attributes.find((x) => x.name === s.attribute);
-      const r = s.valueRange ?? [d?.min ?? 0, d?.max ?? 1];
+      const r = s.valueRange ?? defaultValueRange(d?.min ?? 0, d?.max ?? 1, s.ramp);
       body.append(row('Range', num(r[0], (x) => set({ valueRange: [x, r[1]] }), 'vmin'), num(r[1], (x) => set({ valueRange: [r[0], x] }), 'vmax')));
       const clip = el('input', { type: 'checkbox', id: 'clip', checked: s.clip, title: 'hide points outside the range (and points without a value)' });
       clip.onchange = () => set({ clip: clip.checked });
@@ -101,7 +108,8 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
       body.append(row('Z range', num(+r[0].toFixed(2), (x) => set({ elevRange: [x, r[1]] }), 'zmin'), num(+r[1].toFixed(2), (x) => set({ elevRange: [r[0], x] }), 'zmax')));
     }
     if (s.style === 'classification') {
-      const cls = info.dimensions.find((d) => d.name === 'classification');
+      if (classSources.length > 1) body.append(row('Class attribute', select(classSources.map((a) => a.name), s.classAttr, (x) => set({ classAttr: x }), 'classAttr')));
+      const cls = classSources.find((a) => a.name === s.classAttr) ?? classSources.find((a) => a.name === 'classification');
       const list = el('div', { className: 'classes' });
       for (let c = cls?.min ?? 0; c <= (cls?.max ?? 18); c++) {
         const meta = ASPRS[c] ?? { name: `Class ${c}`, color: [200, 200, 200] };
@@ -110,6 +118,20 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
         list.append(el('label', { className: 'cls' }, cb, el('i', { style: `background:rgb(${meta.color.join(',')})` } as Record<string, unknown>), `${c} ${meta.name}`));
       }
       body.append(list);
+    }
+    if (changeLayers.length) {
+      body.append(el('h4', { textContent: 'Changes' }));
+      // The layer of the attribute shown, else the first with changes.
+      const shown = changeLayers.find((l) => s.attribute.startsWith(`${l.name}.`)) ?? changeLayers[0];
+      const flag = shown.attributes.some((a) => a.name === 'change_significant') ? `${shown.name}.change_significant` : null;
+      if (flag) {
+        const sig = el('input', { type: 'checkbox', id: 'significant', checked: s.mask === flag, title: `only points with ${flag} = 1` });
+        sig.onchange = () => set({ mask: sig.checked ? flag : null });
+        body.append(row('Significant only', sig));
+      }
+      const reg = el('input', { type: 'checkbox', id: 'regions', checked: s.regions === shown.name, title: `outline the change regions of layer ${shown.name}` });
+      reg.onchange = () => set({ regions: reg.checked ? shown.name : null });
+      body.append(row('Change regions', reg));
     }
     body.append(row('Size mode', select(SIZE_MODES, s.sizeMode, (x) => set({ sizeMode: x as ViewState['sizeMode'] }), 'sizeMode')));
     body.append(row('Size', range(0.2, 4, 0.1, s.size, (x) => viewer.update({ size: x }), 'size')));

@@ -1,13 +1,15 @@
 /** The viewer: renderer, camera, one point cloud, render-on-demand loop, EDL, view state. */
 import * as THREE from 'three';
 import { AnnotationLayer } from './annotations.ts';
-import { accessEndedLine, auth, followWorkspace, getDataset, getWorkspace, listDatasets, openShare, selectableAttributes, type DatasetInfo, type SharedWorkspace, type Vec3 } from './api.ts';
+import { accessEndedLine, auth, followWorkspace, getDataset, getRegions, getWorkspace, listDatasets, openShare, selectableAttributes, type DatasetInfo, type SharedWorkspace, type Vec3 } from './api.ts';
+import { HeightGrid, regionOutlines, type RegionOutline } from './core/regions.ts';
 import { Navigation } from './controls.ts';
 import { EyeDomeLighting } from './edl.ts';
 import { PointMaterial, SIZE_MODES, STYLES } from './material.ts';
 import { DecoderPool } from './core/decoder-pool.ts';
-import { PRESETS, formatView, parseView, viewFromRenderConfig, type PresetName, type ViewState } from './state.ts';
+import { PRESETS, defaultValueRange, formatView, parseView, viewFromRenderConfig, type PresetName, type ViewState } from './state.ts';
 import { PointCloud } from './three/pointcloud.ts';
+import { RegionOutlines } from './three/regions.ts';
 
 THREE.ColorManagement.enabled = false;
 
@@ -21,6 +23,14 @@ export interface Stats {
 export class Viewer {
   readonly renderer: THREE.WebGLRenderer;
   readonly scene = new THREE.Scene();
+  /** Drawn after the points (and EDL), without depth test: the change-region outlines. */
+  readonly overlay = new THREE.Scene();
+  readonly regions = new RegionOutlines();
+  /** The regions shown (layer@version), their outlines, and the loaded-node count they were draped over. */
+  private regionsKey: string | null = null;
+  private regionList: RegionOutline[] = [];
+  private drapedAt = -1;
+  regionsError: string | null = null;
   readonly camera = new THREE.PerspectiveCamera(60, 1, 0.1, 10000);
   readonly nav: Navigation;
   readonly material = new PointMaterial();
@@ -55,6 +65,8 @@ export class Viewer {
     this.renderer.autoClear = true;
     container.appendChild(this.renderer.domElement);
     this.camera.up.set(0, 0, 1);
+    this.overlay.matrixAutoUpdate = false;
+    this.overlay.add(this.regions.group);
     this.nav = new Navigation(this.camera, this.renderer.domElement);
     this.nav.orbit.addEventListener('change', () => this.invalidate());
     this.scene.matrixAutoUpdate = false;
@@ -123,15 +135,21 @@ export class Viewer {
     const zr = v.elevRange ?? (info ? [info.min[2], info.max[2]] : [0, 1]);
     u.uElevRange.value.set(zr[0], zr[1]);
     if (this.cloud) {
-      const a = v.style === 'attribute' ? v.attribute : null;
+      // Classes from another attribute than the dataset's own (a layer's new classification) come as values.
+      const classFrom = v.style === 'classification' && v.classAttr !== 'classification' ? v.classAttr : null;
+      const a = v.style === 'attribute' ? v.attribute : classFrom;
       this.cloud.setValue(a);
-      if (a) {
+      u.uClassFromValue.value = classFrom ? 1 : 0;
+      if (a && !classFrom) {
         const d = info ? selectableAttributes(info).find((x) => x.name === a) : undefined;
         const base = this.cloud.valueBase(a);
-        const r = v.valueRange ?? [d?.min ?? 0, d?.max ?? 1];
+        const r = v.valueRange ?? defaultValueRange(d?.min ?? 0, d?.max ?? 1, v.ramp);
         u.uValueRange.value.set(r[0] - base, r[1] - base);
       }
-      u.uClip.value = a && v.clip ? 1 : 0;
+      u.uClip.value = a && !classFrom && v.clip ? 1 : 0;
+      this.cloud.setChannel('mask', v.mask);
+      u.uMask.value = v.mask ? 1 : 0;
+      this.showRegions(v.regions);
     }
     const e = this.edl.material.uniforms;
     e.uStrength.value = v.edlStrength; e.uRadius.value = v.edlRadius;
@@ -176,6 +194,53 @@ export class Viewer {
   }
 
   invalidate(): void { this.dirty = true; }
+
+  /** Outline the change regions of a layer (null: none); fetched once per layer version. */
+  private showRegions(name: string | null): void {
+    const layer = name ? this.cloud?.info.layers?.find((l) => l.name === name) : undefined;
+    const key = layer ? `${layer.name}@${layer.version}` : null;
+    if (key === this.regionsKey) return;
+    this.regionsKey = key;
+    this.regionList = [];
+    this.regions.clear();
+    this.regionsError = name && !layer ? `no layer "${name}"` : null;
+    this.invalidate();
+    if (!layer) return;
+    getRegions(layer).then((fc) => {
+      if (this.regionsKey !== key) return;
+      this.regionList = regionOutlines(fc);
+      this.drapedAt = -1;
+      this.drapeRegions();
+    }).catch((e: unknown) => {
+      if (this.regionsKey === key) this.regionsError = String((e as Error)?.message ?? e);
+    });
+  }
+
+  /** (Re)draw the outlines at the height of the points loaded now (vertices without z). */
+  private drapeRegions(): void {
+    const c = this.cloud;
+    if (!c || !this.regionList.length) return;
+    this.drapedAt = c.loadedCount;
+    const i = c.info;
+    const grid = new HeightGrid([i.min[0], i.min[1]], [i.max[0], i.max[1]]);
+    for (const n of c.nodes.values()) {
+      const d = n.data;
+      if (!d) continue;
+      const cls = d.attrs.classification as unknown as ArrayLike<number> | undefined;
+      for (let k = 0; k < d.count; k++) {
+        if (cls && (cls[k] === 7 || cls[k] === 18)) continue; // noise would lift an outline into the air
+        grid.add(d.positions[3 * k] + n.centre[0], d.positions[3 * k + 1] + n.centre[1], d.positions[3 * k + 2] + n.centre[2]);
+      }
+    }
+    const mid = (i.min[2] + i.max[2]) / 2;
+    this.regions.set(this.regionList, c.origin, (x, y) => grid.at(x, y, mid));
+    this.invalidate();
+  }
+
+  /** What the region outlines show (for the panel and the test hook). */
+  regionStats(): { layer: string | null; regions: number; vertices: number; error: string | null } {
+    return { layer: this.regionsKey, regions: this.regionList.length, vertices: this.regions.vertices, error: this.regionsError };
+  }
 
   private resize(): void {
     const w = Math.max(1, this.container.clientWidth), h = Math.max(1, this.container.clientHeight);
@@ -226,6 +291,11 @@ export class Viewer {
     }
     if (this.view.edl) this.edl.render(this.renderer, this.scene, this.camera, BACKGROUND);
     else { this.renderer.setRenderTarget(null); this.renderer.setClearColor(BACKGROUND, 1); this.renderer.render(this.scene, this.camera); }
+    if (this.regions.group.children.length) {
+      this.renderer.autoClear = false;
+      this.renderer.render(this.overlay, this.camera);
+      this.renderer.autoClear = true;
+    }
     this.renderMs = performance.now() - t0;
     this.frames++;
     if (this.cloud?.root?.loaded && this.cloud.lastStats.nodesDrawn > 0 && !this.firstFrameMs) { this.firstFrameMs = performance.now(); this.resolveReady(); }
@@ -248,6 +318,8 @@ export class Viewer {
       this.renderNow();
       this.frameMs = this.frameMs ? this.frameMs * 0.8 + Math.min(dt * 1000, 1000) * 0.2 : dt * 1000;
     }
+    // Outlines without z follow the surface as more of it loads: redraped once loading settles.
+    if (this.regionList.length && this.cloud?.settled && this.cloud.loadedCount !== this.drapedAt) this.drapeRegions();
     if (this.cloud?.settled && !this.dirty && this.idleWaiters.length && this.frames > 0) {
       const w = this.idleWaiters; this.idleWaiters = []; w.forEach((f) => f());
     }

@@ -18,6 +18,13 @@ import type { ValueSource } from './values.ts';
 
 export interface FrameStats { pointsDrawn: number; nodesDrawn: number; maxLevelDrawn: number; wanted: number }
 
+/**
+ * The renderer's per-point inputs fed from a chosen attribute: `value` (what attribute styles colour by) and
+ * `mask` (a filter: only points whose mask value is 1 are drawn, e.g. a layer's significance flag).
+ */
+export const CHANNELS = ['value', 'mask'] as const;
+export type Channel = (typeof CHANNELS)[number];
+
 export abstract class PointCloudCore<C> {
   readonly origin: Vec3;
   readonly cube: { min: Vec3; size: Vec3 };
@@ -29,8 +36,8 @@ export abstract class PointCloudCore<C> {
   frame = 0;
   bytesReceived = 0;
   readonly loadedOrder: string[] = [];
-  /** The attribute that feeds the renderer's generic `value` input (null: none). */
-  valueAttribute: string | null = null;
+  /** The attribute that feeds each of the renderer's channels (null: none). */
+  readonly channels: Record<Channel, string | null> = { value: null, mask: null };
   lastStats: FrameStats = { pointsDrawn: 0, nodesDrawn: 0, maxLevelDrawn: 0, wanted: 0 };
   /** Called when something arrived that should trigger a new traversal and render. */
   onChange: () => void = () => {};
@@ -69,11 +76,11 @@ export abstract class PointCloudCore<C> {
   /** Show exactly `visible` (every one has content); `previous` is what the last frame showed. */
   protected abstract draw(visible: readonly OctreeNode<C>[], previous: readonly OctreeNode<C>[]): void;
   /**
-   * Feed the node's value input from `source` (core/values.ts `fillValues`); null: no attribute selected, or one
-   * this node lacks. Called when the selection changes, when a node loads while one is selected, and when
+   * Feed the node's `channel` input from `source` (core/values.ts `fillValues`); null: no attribute selected, or
+   * one this node lacks. Called when the selection changes, when a node loads while one is selected, and when
    * a layer's columns arrive. Memory the renderer allocates for it is counted through `cache.charge`.
    */
-  protected abstract setValues(n: OctreeNode<C>, source: ValueSource | null): void;
+  protected abstract setValues(n: OctreeNode<C>, source: ValueSource | null, channel: Channel): void;
 
   // ---- driving it ----
 
@@ -95,12 +102,18 @@ export abstract class PointCloudCore<C> {
     return this.lastStats;
   }
 
+  /** The attribute that feeds the generic `value` input. */
+  get valueAttribute(): string | null { return this.channels.value; }
+
   /** Select which attribute feeds the generic `value` input. */
-  setValue(name: string | null): void {
-    if (name === this.valueAttribute) return;
-    this.valueAttribute = name;
+  setValue(name: string | null): void { this.setChannel('value', name); }
+
+  /** Select which attribute feeds a channel (`mask`: only points where it is 1 are drawn). */
+  setChannel(channel: Channel, name: string | null): void {
+    if (name === this.channels[channel]) return;
+    this.channels[channel] = name;
     this.queue.dropQueuedLayers();
-    for (const n of this.hierarchy.nodes.values()) this.refreshValue(n);
+    for (const n of this.hierarchy.nodes.values()) this.refreshValue(n, channel);
   }
 
   valueBase(name: string): number { return this.base[name] ?? 0; }
@@ -141,7 +154,7 @@ export abstract class PointCloudCore<C> {
     n.state = NodeState.Loaded;
     n.loadedFrame = this.frame;
     this.loadedOrder.push(n.key);
-    if (this.valueAttribute) this.refreshValue(n);
+    if (CHANNELS.some((c) => this.channels[c])) this.refreshValue(n);
   }
 
   private layerLoaded(n: OctreeNode<C>, layer: LayerInfo, columns: Record<string, LayerColumn> | null, bytes: number): void {
@@ -164,14 +177,16 @@ export abstract class PointCloudCore<C> {
     n.state = NodeState.None;
   }
 
-  /** Hands a node with content its value source (asking for a layer's columns the node lacks). */
-  private refreshValue(n: OctreeNode<C>): void {
+  /** Hands a node with content its channels' sources (asking for a layer's columns the node lacks). */
+  private refreshValue(n: OctreeNode<C>, only?: Channel): void {
     if (n.content === undefined) return;
-    this.setValues(n, this.valueSource(n));
+    for (const c of only ? [only] : CHANNELS) {
+      // A channel never used for this node stays without a buffer (the renderer makes one on first use).
+      if (this.channels[c] || c === 'value' || only) this.setValues(n, this.valueSource(n, this.channels[c]), c);
+    }
   }
 
-  private valueSource(n: OctreeNode<C>): ValueSource | null {
-    const name = this.valueAttribute;
+  private valueSource(n: OctreeNode<C>, name: string | null): ValueSource | null {
     const la = name ? layerAttribute(this.info, name) : undefined;
     if (la) {
       const cols = n.layers.get(la.layer.name);

@@ -1,5 +1,5 @@
 /** The viewer core: everything of a point-cloud client but the drawing (no three.js; see README.md). */
-export { PointCloudCore, type FrameStats } from './cloud.ts';
+export { CHANNELS, PointCloudCore, type Channel, type FrameStats } from './cloud.ts';
 export { NodeCache } from './cache.ts';
 export { Frustum, distanceToBox, type Box } from './frustum.ts';
 export { Hierarchy } from './hierarchy.ts';
@@ -9,3 +9,4 @@ export type { LayerRequest, LayerResult, NodeRequest, NodeResult, PayloadLoader,
 export { RETRIES, RetryTimer, retryDelayMs, type Timer } from './retry.ts';
 export { adaptSpacing, traverse, type Budgets, type Traversal, type ViewInput } from './traversal.ts';
 export { NO_DATA_VALUE, fillValues, type ValueSource } from './values.ts';
+export { HeightGrid, regionOutlines, regionSign, type RegionCollection, type RegionOutline } from './regions.ts';

@@ -4,7 +4,7 @@
  */
 import * as THREE from 'three';
 import { httpSource, type DatasetInfo } from '../api.ts';
-import { PointCloudCore, fillValues, type Budgets, type FrameStats, type NodeResult, type OctreeNode, type PayloadLoader, type ValueSource } from '../core/index.ts';
+import { PointCloudCore, fillValues, type Budgets, type Channel, type FrameStats, type NodeResult, type OctreeNode, type PayloadLoader, type ValueSource } from '../core/index.ts';
 import type { PointMaterial } from '../material.ts';
 
 /** Per-point attributes the shader reads besides position and colour (a zero buffer when the dataset lacks one). */
@@ -63,16 +63,17 @@ export class PointCloud extends PointCloudCore<THREE.Points> {
   }
 
   /**
-   * The generic `value` shader input: one Float32 GPU buffer per node, created the first time an attribute style
-   * is used and refilled in place from the node's own arrays when the attribute changes (no refetch, no leak).
+   * The channel shader inputs (`value`, `mask`): one Float32 GPU buffer per node and channel, created the first
+   * time the channel is used and refilled in place from the node's own arrays when its attribute changes (no
+   * refetch, no leak).
    */
-  protected setValues(n: OctreeNode<THREE.Points>, source: ValueSource | null): void {
+  protected setValues(n: OctreeNode<THREE.Points>, source: ValueSource | null, channel: Channel): void {
     const g = n.content!.geometry;
-    let attr = g.getAttribute('value') as THREE.BufferAttribute | undefined;
+    let attr = g.getAttribute(channel) as THREE.BufferAttribute | undefined;
     if (!source) { if (attr) { (attr.array as Float32Array).fill(0); attr.needsUpdate = true; } return; }
     if (!attr) {
       attr = new THREE.BufferAttribute(new Float32Array(n.data!.count), 1);
-      g.setAttribute('value', attr);
+      g.setAttribute(channel, attr);
       this.cache.charge(n, attr.array.byteLength);
     }
     fillValues(attr.array as Float32Array, source);
