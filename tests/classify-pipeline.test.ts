@@ -8,7 +8,9 @@ import fs from 'node:fs';
 import http from 'node:http';
 import os from 'node:os';
 import path from 'node:path';
+import zlib from 'node:zlib';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
+import { decodeNode } from '@vantage/codec';
 import { createPointWriter, openPointFile } from '@vantage/las';
 import { ingest } from '@vantage/lod';
 import { builtinRegistry } from '@vantage/pipeline';
@@ -148,5 +150,20 @@ describe.skipIf(!classifyReady)('pipelines/classify.json', () => {
     expect(cls.max).toBeGreaterThanOrEqual(6);
     const viewer = await request('POST', '/processes/classify/execution', 'viewer', { inputs: { 'read.dataset': 'site', 'write.layer': 'classes2' } });
     expect(viewer.status).toBe(403);
+    // The same classes as the file run, point for point (the dataset streams its points in node order, the file
+    // in file order: the analyses must not depend on it).
+    const byPos = new Map<string, number>();
+    const f = await openPointFile(path.join(tmp, 'classified.las'));
+    for await (const c of f.chunks({ maxPoints: 100_000 })) for (let i = 0; i < c.count; i++) byPos.set(`${c.X[i]},${c.Y[i]},${c.Z[i]}`, Number(c.attributes.classification[i]));
+    await f.close();
+    let same = 0, compared = 0;
+    for (const n of vs.store.nodes('site')) {
+      if (!n.numPoints) continue;
+      const pts = decodeNode(new Uint8Array(zlib.brotliDecompressSync(vs.store.readNodePayload('site', n))));
+      const cls = vs.store.layerNode('site', 'classes', n.key)!.attributes.classification!;
+      for (let i = 0; i < pts.count; i++, compared++) if (cls[i] === byPos.get(`${pts.X[i]},${pts.Y[i]},${pts.Z[i]}`)) same++;
+    }
+    expect(compared).toBe(POINTS);
+    expect(same).toBe(POINTS);
   }, 300_000);
 });
