@@ -198,8 +198,9 @@ export function toMetres(c: Coordinates, ux: number, uz: number, exclude?: Uint8
   const X = new Float64Array(n), Y = new Float64Array(n), Z = new Float64Array(n);
   let xmin = Infinity, ymin = Infinity, xmax = -Infinity, ymax = -Infinity, used = 0;
   for (let i = 0; i < n; i++) {
-    const x = (c.x[i] * sx + ox) * ux, y = (c.y[i] * sy + oy) * ux;
-    X[i] = x; Y[i] = y; Z[i] = (c.z[i] * sz + oz) * uz;
+    // Rounded to the micrometre, so that a tile in feet lands on exactly the cells of the same tile in metres.
+    const x = Math.round((c.x[i] * sx + ox) * ux * 1e6) / 1e6, y = Math.round((c.y[i] * sy + oy) * ux * 1e6) / 1e6;
+    X[i] = x; Y[i] = y; Z[i] = Math.round((c.z[i] * sz + oz) * uz * 1e6) / 1e6;
     if (exclude && exclude[i]) continue;
     if (!(Number.isFinite(x) && Number.isFinite(y) && Number.isFinite(Z[i]))) throw new RangeError(`point ${i} has a non-finite coordinate`);
     used++;
