@@ -397,14 +397,15 @@ export async function objectsAccuracy(opts: { scenePoints?: number; seeds?: numb
   }
 }
 
-/** filters.objects alone (exact HAG given) on a generated scene: points per second. */
+/** filters.objects alone (exact HAG given) on a generated scene: points per second of the node's own work. */
 export async function objectsSpeed(points = 1_000_000, log = (s: string) => console.log(s)): Promise<number> {
   const cloud = sceneCloud(points, 1);
   const r = await runObjects(cloud, { ground: 'truth', hag: cloud.trueHag, workers: 2 });
-  const nodes = (r.summary as { nodes?: { id: string; ms?: number }[] }).nodes;
-  void nodes;
-  log(`filters.objects on a ${points}-point generated scene (2 workers): ${r.seconds.toFixed(2)} s for the plan, ${(points / r.seconds / 1e6).toFixed(3)} M points/s`);
-  return points / r.seconds;
+  const o = (r.summary as { results: Record<string, Record<string, number>> }).results.objects;
+  const s = (o.featuresMs + o.classifyMs) / 1000;
+  log(`filters.objects, ${points} generated points (${o.candidates} above ground), 2 workers: features ${(o.featuresMs / 1000).toFixed(2)} s, ` +
+    `segmentation/classes ${(o.classifyMs / 1000).toFixed(2)} s; ${(points / s / 1e6).toFixed(2)} M points/s (${(points / s * 3600 / 1e9).toFixed(2)} B points/hour); whole plan with source and sink ${r.seconds.toFixed(2)} s`);
+  return points / s;
 }
 
 if (import.meta.url === `file://${process.argv[1]}`) {

@@ -14,9 +14,10 @@
  *    least 2 m above the ground (a person's height: cars, hedges and walls-tops below it are not roofs), it
  *    is not steeper than 60°, and at most 30 % of its points are non-last returns (a pulse that went on
  *    past the point means the surface is porous: foliage, not a roof).
- * 4. Roofs are completed: non-porous points whose neighbours are mostly roof points (ridges, edges,
- *    chimneys, dormers) join the roof; points right below a roof (within a point spacing in XY and at least
- *    30 cm lower: façades, balconies) are building too.
+ * 4. Roofs are completed: smaller segments that would be roofs but for their size and touch a roof join it
+ *    (dormers, facets of complex roofs); non-porous points whose neighbours are mostly building (ridges,
+ *    edges, chimneys) join, round by round; points right below a roof (within a point spacing in XY and at
+ *    least 30 cm lower: façades, balconies) are building too.
  * 5. Low planar segments that are not roofs (mostly below 2 m, at least 2 m², lying ≥ 0.5 m above the
  *    ground, not porous: cars, containers, low walls' tops) are class 1, other.
  * 6. Every other candidate is vegetation, split by height above ground: 3 low (< 2 m), 4 medium (2-5 m),
@@ -101,6 +102,10 @@ export function vegetationClass(hagMetres: number): number {
   return hagMetres < a ? OBJECT_CLASS.lowVegetation : hagMetres < b ? OBJECT_CLASS.mediumVegetation : OBJECT_CLASS.highVegetation;
 }
 
+/** Rounds of roof completion: a ridge or edge band is a few points wide, so it ends well before. */
+const MAX_ROUNDS = 8;
+/** A point k's reach may exceed j's: neighbours of j that count j are within the larger of the two reaches. */
+const FRONTIER_REACH = 3;
 export function classifyObjects(inp: ObjectsInput): ObjectsResult {
   const P = OBJECT_PARAMETERS;
   const { xyz, features: f, metresPerUnit } = inp;
@@ -186,13 +191,18 @@ export function classifyObjects(inp: ObjectsInput): ObjectsResult {
     return Math.sqrt(Math.max(0, l)) * metresPerUnit;
   };
   const cosSlope = Math.cos((P.roofSlope * Math.PI) / 180);
+  // Everything a roof is but large.
+  const roofLike = (r: number): boolean => {
+    const c = segCount[r];
+    return segHigh[r] * 2 >= c && segNz[r] / c >= cosSlope && segPorous[r] <= P.roofPorosity * c;
+  };
   const roof = new Uint8Array(m);
   let segments = 0, roofSegments = 0;
   for (let r = 0; r < m; r++) {
     const c = segCount[r];
     if (!c) continue;
     segments++;
-    if (segArea[r] >= P.roofArea && segHigh[r] * 2 >= c && segNz[r] / c >= cosSlope && segPorous[r] <= P.roofPorosity * c) {
+    if (segArea[r] >= P.roofArea && roofLike(r)) {
       roof[r] = 1;
       roofSegments++;
     }
@@ -200,17 +210,38 @@ export function classifyObjects(inp: ObjectsInput): ObjectsResult {
   const building = new Uint8Array(m);
   for (let j = 0; j < m; j++) if (smooth[j] && roof[root[j]]) building[j] = 1;
 
-  // --- 4. completing roofs: mostly-roof neighbourhoods (two synchronous rounds: order-independent)
-  for (let round = 0; round < 2; round++) {
-    const add: number[] = [];
+  // --- 4. completing roofs. Roof-like segments too small to stand alone (dormers, facets of complex
+  // roofs) that touch a roof join it; then non-porous points whose neighbours are mostly building (ridges,
+  // edges, chimneys) join, round by round until nothing changes. Each round reads the previous round's
+  // labels only, so the result does not depend on the order points are visited in.
+  {
+    const touches = new Uint8Array(m);
     for (let j = 0; j < m; j++) {
-      if (building[j] || porous[j]) continue;
+      if (!smooth[j] || building[j]) continue;
+      const r = root[j];
+      if (touches[r] || !roofLike(r)) continue;
+      grid.forEachWithin(j, reach[j], (k) => { if (building[k]) touches[r] = 1; });
+    }
+    for (let j = 0; j < m; j++) if (smooth[j] && touches[root[j]]) building[j] = 1;
+  }
+  let frontier: Uint32Array | null = null; // points to look at this round (null: all)
+  for (let round = 0; round < MAX_ROUNDS; round++) {
+    const add: number[] = [];
+    const visit = (j: number) => {
+      if (building[j] || porous[j]) return;
       let b = 0, t = 0;
       grid.forEachWithin(j, reach[j], (k) => { t++; b += building[k]; });
       if (t > 0 && 2 * b > t) add.push(j);
-    }
-    for (const j of add) building[j] = 1;
+    };
+    if (frontier) for (const j of frontier) visit(j);
+    else for (let j = 0; j < m; j++) visit(j);
     if (!add.length) break;
+    for (const j of add) building[j] = 1;
+    // Only neighbours of what changed can change next (each at most once in the list: marks).
+    const mark = new Uint8Array(m), next: number[] = [];
+    for (const j of add) grid.forEachWithin(j, FRONTIER_REACH * reach[j], (k) => { if (!mark[k] && !building[k]) { mark[k] = 1; next.push(k); } });
+    next.sort((x, y) => x - y);
+    frontier = Uint32Array.from(next);
   }
   // façades: right below a roof point
   const under = P.underRoof * u;

@@ -71,6 +71,8 @@ export const objectsFilter = defineNode({
           const m = cand.length;
           let classes: Uint8Array = new Uint8Array(0);
           let stats: Record<string, number> = { candidates: 0 };
+          const t0 = performance.now();
+          let t1 = t0;
           if (m > 0) {
             // The grid's tiles depend only on the candidates (not on packages or workers): exact, repeatable kNN.
             const cinfo: StreamInfo = { ...info, pointCount: m };
@@ -94,6 +96,7 @@ export const objectsFilter = defineNode({
               perScale.push(r);
             }
             io.report('segmenting');
+            t1 = performance.now();
             const res = classifyObjects({
               xyz, hag: hag.take(), features: selectScales(perScale), metresPerUnit: hm,
               ...(hasReturns ? { returnNumber: rnG.take(), numberOfReturns: nrG.take() } : {}),
@@ -101,6 +104,7 @@ export const objectsFilter = defineNode({
             classes = res.classes;
             stats = res.stats;
           }
+          const timing = { featuresMs: Math.round(t1 - t0), classifyMs: Math.round(performance.now() - t1) };
           io.report('emitting');
           let j = 0;
           for (const pkg of spool.replay()) {
@@ -110,7 +114,7 @@ export const objectsFilter = defineNode({
             for (; j < m && cand[j] < end; j++) cls[cand[j] - pkg.start] = classes[j];
             await io.emit(pkg);
           }
-          io.result({ points: total, ...stats, metresPerUnit: hm, unitsKnown: units.horizontal.known, returns: hasReturns, spilledBytes: spool.spilledBytes });
+          io.result({ points: total, ...stats, ...timing, metresPerUnit: hm, unitsKnown: units.horizontal.known, returns: hasReturns, spilledBytes: spool.spilledBytes });
         } finally {
           spool.close();
         }
