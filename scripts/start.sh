@@ -1,21 +1,63 @@
 #!/usr/bin/env bash
-# Starts Vantage on the embedded default: a generated demo scene ingested into a local store
-# (sqlite catalog + files under .vantage/), served with the web viewer. Installs what it lacks first.
+# Starts Vantage on the embedded default: a generated two-epoch demo site ingested into a local store
+# (sqlite catalog + files under .vantage/), classified (layer "classes" on epoch 2) and compared (layer
+# "change" on epoch 1: M3C2 epoch 1 -> epoch 2, with change regions), served with the web viewer.
+# Installs what it lacks first; every step already done is skipped, so running it again just serves.
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
 STORE="${VANTAGE_STORE:-.vantage/store}"
 POINTS="${VANTAGE_DEMO_POINTS:-2M}"
 DEMO=".vantage/demo-${POINTS}.laz"
+E1="demo-${POINTS,,}-epoch1"
+E2="demo-${POINTS,,}-epoch2"
+PORT="${VANTAGE_PORT:-8080}"
+HOST="${VANTAGE_HOST:-127.0.0.1}"
 mkdir -p .vantage
-if [ ! -f "$DEMO" ]; then
-  npx vantage generate --points "$POINTS" --out "$DEMO"
+
+# generate --epochs 2 writes demo-2M-epoch1.laz, demo-2M-epoch2.laz (and demo-2M-changes.json, the truth).
+F1=".vantage/demo-${POINTS}-epoch1.laz"
+F2=".vantage/demo-${POINTS}-epoch2.laz"
+if [ ! -f "$F1" ] || [ ! -f "$F2" ]; then
+  npx vantage generate --points "$POINTS" --epochs 2 --out "$DEMO"
 fi
-if ! npx vantage datasets "$STORE" --json 2>/dev/null | grep -q "\"id\": \"demo-${POINTS,,}\""; then
-  npx vantage ingest "$DEMO" --into "$STORE"
+
+# Datasets and their layers as the store has them now (one line each: "id layer layer …").
+inventory() {
+  npx vantage datasets "$STORE" --json 2>/dev/null | node -e '
+    let s = ""; process.stdin.on("data", (d) => (s += d)).on("end", () => {
+      for (const d of JSON.parse(s || "{\"datasets\":[]}").datasets) console.log([d.id, ...(d.layers ?? [])].join(" "));
+    });' || true
+}
+# has ID [LAYER]: the dataset is in the store (and has that layer).
+has() { inventory | grep -qE "^$1( .*)?${2:+ $2}( |\$)"; }
+
+has "$E1" || npx vantage ingest "$F1" --into "$STORE"
+has "$E2" || npx vantage ingest "$F2" --into "$STORE"
+
+# The plans of pipelines/ on the stored datasets: their file reader and writer become readers.dataset and
+# writers.attributes (the twin switch), so the results are layers the viewer colours by.
+if ! has "$E2" classes; then
+  echo "classifying $E2 (pipelines/classify.json -> layer classes)" >&2
+  npx vantage run pipelines/classify.json --set read.dataset="$E2" --set read.store="$STORE" \
+    --set write.layer=classes --set write.store="$STORE"
 fi
+if ! has "$E1" change; then
+  echo "comparing $E1 with $E2 (pipelines/change-detection.json -> layer change)" >&2
+  npx vantage run pipelines/change-detection.json --set before.dataset="$E1" --set before.store="$STORE" \
+    --set after.dataset="$E2" --set after.store="$STORE" --set write.layer=change --set write.store="$STORE"
+fi
+
 # Datasets are private by default; the demo is for everyone who opens the viewer.
-npx vantage access "demo-${POINTS,,}" --store "$STORE" --public >/dev/null
+for id in "$E1" "$E2"; do npx vantage access "$id" --store "$STORE" --public >/dev/null; done
 npx vantage datasets "$STORE"
-# Serve the store and the viewer; open the printed URL in a browser.
-exec npx vantage serve --store "$STORE" --port "${VANTAGE_PORT:-8080}" --host "${VANTAGE_HOST:-127.0.0.1}"
+BASE="http://${HOST}:${PORT}/"
+cat >&2 <<EOF
+
+Open the viewer:
+  classes of epoch 2:  ${BASE}#ds=${E2}&style=classification&cls=classes.classification
+  changes epoch 1->2:  ${BASE}#ds=${E1}&style=attribute&attr=change.change_distance&ramp=diverging&mask=change.change_significant&regions=change
+
+EOF
+# Serve the store and the viewer; open one of the URLs above in a browser.
+exec npx vantage serve --store "$STORE" --port "$PORT" --host "$HOST"

@@ -241,13 +241,14 @@ function datasetsCmd(storeDir: string, o: { json?: boolean }): void {
       id: d.id, name: d.name, points: d.pointCount, nodes: d.nodeCount, depth: d.depth, bytes: d.bytes,
       bytesPerPoint: d.bytes / Math.max(1, d.pointCount), crs: d.crs.epsg ? `EPSG:${d.crs.epsg}` : d.crs.source,
       frame: d.frame, quadKey: d.quadKey, min: d.min, max: d.max, createdAt: d.createdAt,
+      layers: store.listLayers(d.id).map((l) => l.name),
     }));
     out(!!o.json, { store: path.resolve(storeDir), datasets: list }, () => {
       if (!list.length) return 'no datasets';
-      const head = ['id', 'points', 'nodes', 'depth', 'bytes', 'B/pt', 'crs'];
-      const rows = list.map((d) => [d.id, fmt(d.points), fmt(d.nodes), String(d.depth), mib(d.bytes), d.bytesPerPoint.toFixed(2), d.crs]);
+      const head = ['id', 'points', 'nodes', 'depth', 'bytes', 'B/pt', 'crs', 'layers'];
+      const rows = list.map((d) => [d.id, fmt(d.points), fmt(d.nodes), String(d.depth), mib(d.bytes), d.bytesPerPoint.toFixed(2), d.crs, d.layers.join(', ') || '-']);
       const w = head.map((h, i) => Math.max(h.length, ...rows.map((r) => r[i].length)));
-      return [head, ...rows].map((r) => r.map((c, i) => (i === 0 || i === 6 ? c.padEnd(w[i]) : c.padStart(w[i]))).join('  ')).join('\n');
+      return [head, ...rows].map((r) => r.map((c, i) => (i === 0 || i >= 6 ? c.padEnd(w[i]) : c.padStart(w[i]))).join('  ').trimEnd()).join('\n');
     });
   } finally {
     store.close();
