@@ -28,11 +28,20 @@ describe('filters.objects on a generated scene (true ground and HAG)', () => {
     for (let i = 0; i < cloud.n; i++) if ([7, 9, 18].includes(cloud.truth[i])) expect(r.classes[i]).toBe(cloud.truth[i]);
   });
 
+  it('through filters.ground and filters.hag (the whole chain) still reaches OA 0.97 and F1 0.95', async () => {
+    const r = await runObjects(cloud, { ground: 'vantage', engine });
+    const a = accuracy(cloud.truth, r.classes);
+    expect(a.exact).toBeGreaterThanOrEqual(0.97);
+    for (const c of [2, 5, 6]) expect(a.classF1[c]).toBeGreaterThanOrEqual(0.95);
+    for (let i = 0; i < cloud.n; i++) if (cloud.truth[i] === 1) expect(r.classes[i]).not.toBe(6);
+  });
+
   it('gives the same classes for any package size and worker count', async () => {
     const small = sceneCloud(60_000, 5);
     const runs = [];
     for (const [maxPackagePoints, workers] of [[4096, 1], [25_000, 2], [60_000, 2]]) {
-      runs.push((await runObjects(small, { ground: 'truth', hag: small.trueHag, maxPackagePoints, workers })).classes);
+      // The whole chain (ground → hag → objects): each node's result is independent of the tiling.
+      runs.push((await runObjects(small, { ground: 'vantage', maxPackagePoints, workers })).classes);
     }
     expect(runs[0].some((c) => c === 6)).toBe(true);
     expect(Buffer.from(runs[1]).equals(Buffer.from(runs[0]))).toBe(true);
@@ -109,31 +118,36 @@ describe('filters.objects on a crafted site', () => {
   });
 });
 
-describe('filters.objects on labelled real tiles (reference ground), above the tuned scattering baseline', () => {
-  // Floors: the oracle baseline tuned on the tile itself, and 0.95 building-vs-vegetation accuracy.
-  for (const rel of ['lastools/house.laz', 'lastools/fusa.laz', 'pdal/las_with_several_extra_byte_bloc.laz']) {
-    it(`${rel}: building vs vegetation`, async () => {
+describe('filters.objects on labelled real tiles, above the tuned scattering baseline', () => {
+  // Floors: the oracle baseline (threshold tuned on the tile itself, HAG from the reference ground), and
+  // building-vs-vegetation accuracy 0.95 with the reference ground (0.9 through filters.ground, whose
+  // misses on large flat roofs and low vegetation count against it).
+  for (const [rel, chainFloor] of [['lastools/house.laz', 0.95], ['lastools/fusa.laz', 0.93], ['pdal/las_with_several_extra_byte_bloc.laz', 0.9]] as const) {
+    it(`${rel}: building vs vegetation, reference ground and whole chain`, async () => {
       const cloud = await tileCloud(rel);
-      const hag = referenceHag(cloud);
-      const r = await runObjects(cloud, { ground: 'truth', hag, engine });
-      const a = accuracy(cloud.truth, r.classes);
-      const base = await scatteringBaseline(cloud, hag);
-      expect(a.buildingVsVegetation).toBeGreaterThan(base.accuracy);
-      expect(a.buildingVsVegetation).toBeGreaterThanOrEqual(0.95);
-      expect(a.f1.building).toBeGreaterThanOrEqual(0.85);
+      const base = await scatteringBaseline(cloud, referenceHag(cloud));
+      const ref = accuracy(cloud.truth, (await runObjects(cloud, { ground: 'truth', engine })).classes);
+      expect(ref.buildingVsVegetation).toBeGreaterThan(base.accuracy);
+      expect(ref.buildingVsVegetation).toBeGreaterThanOrEqual(0.95);
+      expect(ref.f1.building).toBeGreaterThanOrEqual(0.85);
+      const chain = accuracy(cloud.truth, (await runObjects(cloud, { ground: 'vantage', engine })).classes);
+      expect(chain.buildingVsVegetation).toBeGreaterThan(base.accuracy);
+      expect(chain.buildingVsVegetation).toBeGreaterThanOrEqual(chainFloor);
     });
   }
   it('lastools/lake.laz (no buildings): vegetation stays vegetation, water stays water', async () => {
     const cloud = await tileCloud('lastools/lake.laz');
-    const r = await runObjects(cloud, { ground: 'truth', hag: referenceHag(cloud), engine });
-    const a = accuracy(cloud.truth, r.classes);
-    let buildings = 0;
-    for (let i = 0; i < cloud.n; i++) {
-      if (r.classes[i] === 6) buildings++;
-      if (cloud.truth[i] === 9) expect(r.classes[i]).toBe(9);
+    for (const ground of ['truth', 'vantage'] as const) {
+      const r = await runObjects(cloud, { ground, engine });
+      const a = accuracy(cloud.truth, r.classes);
+      let buildings = 0;
+      for (let i = 0; i < cloud.n; i++) {
+        if (r.classes[i] === 6) buildings++;
+        if (cloud.truth[i] === 9) expect(r.classes[i]).toBe(9);
+      }
+      expect(buildings / cloud.n).toBeLessThan(0.005);
+      expect(a.buildingVsVegetation).toBeGreaterThanOrEqual(0.95);
     }
-    expect(buildings / cloud.n).toBeLessThan(0.005);
-    expect(a.buildingVsVegetation).toBeGreaterThanOrEqual(0.95);
   });
 });
 

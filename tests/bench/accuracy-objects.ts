@@ -191,7 +191,7 @@ export const benchRegistry = () => {
 };
 
 export interface ChainOptions {
-  /** 'truth': the reference ground as filters.ground's output; 'vantage': filters.ground on the points. */
+  /** 'truth': the reference ground as filters.ground's output; 'vantage': filters.ground on the file's classes. */
   ground: 'truth' | 'vantage';
   /** Feed this HAG instead of running filters.hag (e.g. the generated scene's exact one). */
   hag?: Float32Array;
@@ -207,7 +207,8 @@ export interface ChainOptions {
 export async function runObjects(cloud: LabelledCloud, o: ChainOptions): Promise<{ classes: Uint8Array; hag: Float32Array; seconds: number; summary: unknown }> {
   const registry = o.engine?.registry ?? benchRegistry();
   const key = `c${nextKey++}`;
-  const classes = o.ground === 'truth' ? trueGroundClasses(cloud.truth) : Uint8Array.from(cloud.truth, (c) => (c === 7 || c === 18 ? c : 1));
+  // 'vantage': the file's own classes go in, as in pipelines/classify.json (filters.ground keeps 7, 9, 18).
+  const classes = o.ground === 'truth' ? trueGroundClasses(cloud.truth) : cloud.truth;
   clouds.set(key, { cloud, classes, hag: o.hag });
   const nodes: { id: string; type: string; options?: Record<string, unknown> }[] = [{ id: 'read', type: 'bench.cloud', options: { key } }];
   if (o.ground === 'vantage') nodes.push({ id: 'ground', type: 'filters.ground' });
@@ -374,22 +375,23 @@ export async function objectsAccuracy(opts: { scenePoints?: number; seeds?: numb
       const cloud = sceneCloud(opts.scenePoints ?? 400_000, seed);
       const base = await scatteringBaseline(cloud, cloud.trueHag!);
       const t = await runObjects(cloud, { ground: 'truth', hag: cloud.trueHag, engine });
-      row(cloud.name, 'truth', accuracy(cloud.truth, t.classes), base, t.seconds);
+      row(cloud.name, 'truth, exact HAG', accuracy(cloud.truth, t.classes), base, t.seconds);
       if (haveChain) {
         const v = await runObjects(cloud, { ground: 'vantage', engine });
-        row(cloud.name, 'filters.ground', accuracy(cloud.truth, v.classes), base, v.seconds);
+        row(cloud.name, 'filters.ground → filters.hag', accuracy(cloud.truth, v.classes), base, v.seconds);
       }
     }
     for (const rel of opts.tiles ?? REAL_TILES) {
       const cloud = await tileCloud(rel);
       const ref = referenceHag(cloud);
-      // The chain's own HAG (filters.hag on the reference ground) where it exists.
-      const t = await runObjects(cloud, { ground: 'truth', engine, ...(registry.get('filters.hag') ? {} : { hag: ref }) });
       const base = await scatteringBaseline(cloud, ref);
-      row(rel, 'truth', accuracy(cloud.truth, t.classes), base, t.seconds);
+      // The chain's own HAG (filters.hag on the reference ground) where it exists.
+      const hasHag = !!registry.get('filters.hag');
+      const t = await runObjects(cloud, { ground: 'truth', engine, ...(hasHag ? {} : { hag: ref }) });
+      row(rel, hasHag ? 'reference → filters.hag' : 'reference, bench HAG', accuracy(cloud.truth, t.classes), base, t.seconds);
       if (haveChain) {
         const v = await runObjects(cloud, { ground: 'vantage', engine });
-        row(rel, 'filters.ground', accuracy(cloud.truth, v.classes), base, v.seconds);
+        row(rel, 'filters.ground → filters.hag', accuracy(cloud.truth, v.classes), base, v.seconds);
       }
     }
   } finally {
