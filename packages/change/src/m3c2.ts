@@ -70,22 +70,45 @@ class CylinderQuery {
     const j0 = clampCell(Math.floor((Math.min(ay, by) - R - min[1]) / cell), gy), j1 = clampCell(Math.floor((Math.max(ay, by) + R - min[1]) / cell), gy);
     const dx = bx - ax, dy = by - ay, len2 = dx * dx + dy * dy;
     // A cell whose centre is farther than this from the segment holds no point within R of it.
-    const reach = R + cell * Math.SQRT1_2, reach2 = reach * reach;
+    const hd = cell * Math.SQRT1_2, reach = R + hd, reach2 = reach * reach;
     const R2 = R * R;
+    const nxy = Math.sqrt(nx * nx + ny * ny);
     let k = 0, s1 = 0, s2 = 0;
-    const tall = (j1 - j0 + 1) * (i1 - i0 + 1) > 9;
+    // Tilted axes cross many columns, each only over a short stretch of the axis: there, a point's
+    // position along the XY direction of the axis is t·|nxy| ± R·|nz|, so the stretch (and its z range,
+    // z = cz + t·nz ± R·|nxy|) follows from the column's position.
+    const tall = (j1 - j0 + 1) * (i1 - i0 + 1) > 9 && nxy > 1e-6;
+    let zlo = zl, zhi = zh;
     for (let j = j0; j <= j1; j++) {
       const ccy = min[1] + (j + 0.5) * cell;
-      for (let i = i0; i <= i1; i++) {
+      let ia = i0, ib = i1;
+      if (tall) {
+        // The stretch of the segment within reach of this row, and the columns within reach of that.
+        const ya = ccy - 0.5 * cell - R, yb = ccy + 0.5 * cell + R;
+        let u0 = 0, u1 = 1;
+        if (Math.abs(dy) > 1e-12) {
+          const p = (ya - ay) / dy, q = (yb - ay) / dy;
+          u0 = Math.max(0, Math.min(p, q)); u1 = Math.min(1, Math.max(p, q));
+          if (u0 > u1) continue;
+        }
+        const xa = ax + Math.min(u0 * dx, u1 * dx), xb = ax + Math.max(u0 * dx, u1 * dx);
+        ia = clampCell(Math.floor((xa - R - min[0]) / cell), gx); ib = clampCell(Math.floor((xb + R - min[0]) / cell), gx);
+      }
+      for (let i = ia; i <= ib; i++) {
         if (tall) {
           const ccx = min[0] + (i + 0.5) * cell;
-          const u = len2 > 0 ? Math.max(0, Math.min(1, ((ccx - ax) * dx + (ccy - ay) * dy) / len2)) : 0;
+          const u = Math.max(0, Math.min(1, ((ccx - ax) * dx + (ccy - ay) * dy) / len2));
           const ex = ccx - (ax + u * dx), ey = ccy - (ay + u * dy);
           if (ex * ex + ey * ey > reach2) continue;
+          const along = ((ccx - cx) * nx + (ccy - cy) * ny) / nxy;
+          const t0 = Math.max(-H, (along - hd - R) / nxy), t1 = Math.min(H, (along + hd + R) / nxy);
+          if (t0 > t1) continue;
+          const za = cz + t0 * nz, zb = cz + t1 * nz, rr = R * nxy;
+          zlo = Math.max(zl, Math.min(za, zb) - rr); zhi = Math.min(zh, Math.max(za, zb) + rr);
         }
         const cc = i + gx * j;
         const end = start[cc + 1];
-        for (let s = lowerBound(sz, start[cc], end, zl); s < end && sz[s] <= zh; s++) {
+        for (let s = lowerBound(sz, start[cc], end, zlo); s < end && sz[s] <= zhi; s++) {
           const px = sx[s] - cx, py = sy[s] - cy, pz = sz[s] - cz;
           const t = px * nx + py * ny + pz * nz;
           if (t > H || t < -H || px * px + py * py + pz * pz - t * t > R2) continue;
@@ -125,9 +148,10 @@ export function m3c2(epoch1: Float64Array, epoch2: Float64Array, cores: Float64A
     if (normals.length !== 3 * n) throw new RangeError(`normals hold ${normals.length / 3} vectors for ${n} cores`);
   } else {
     if (!(opts.normalRadius! > 0)) throw new RangeError('m3c2 needs either normals or a positive normalRadius');
-    normals = normalsAt(epoch1, cores, { radius: opts.normalRadius!, orientation: opts.orientation });
   }
   const [g1, g2] = opts.grids ?? [buildGrid(epoch1, R), buildGrid(epoch2, R)];
+  // The normals' sphere query reads the same columns (a few more of them): one grid serves both.
+  normals ??= normalsAt(epoch1, cores, { radius: opts.normalRadius!, orientation: opts.orientation, grid: g1 });
   const res: M3C2Result = {
     distance: new Float64Array(n), lod95: new Float64Array(n), significant: new Uint8Array(n),
     n1: new Uint32Array(n), n2: new Uint32Array(n), std1: new Float64Array(n), std2: new Float64Array(n), normals,

@@ -8,6 +8,7 @@
  */
 import type { PointChunk, RecordLayout } from '@vantage/las';
 import type { KnnMeanResult, NormalsResult, VoxelGridResult } from '@vantage/wasm-kernels';
+import type { TileResult, TileTask } from '@vantage/change';
 
 type Xyz = { xyz: Float32Array; nCore: number };
 type Vec3 = [number, number, number];
@@ -27,6 +28,8 @@ export interface KernelOps {
   lasEncode: { args: { layout: RecordLayout; chunk: PointChunk }; result: { records: Uint8Array } };
   /** Compress one LAZ chunk of LAS records (the writer's layout; see WriterOptions.compressChunk). */
   lazCompress: { args: { pointFormat: number; recordLength: number; chunkSize: number; records: Uint8Array; count: number }; result: { chunk: Uint8Array } };
+  /** M3C2 of one tile's core points (@vantage/change m3c2Tile): epochs and cores as interleaved float64 xyz. */
+  m3c2: { args: TileTask; result: TileResult };
   /** For tests of the scheduler: keep the thread busy for `ms`. */
   burn: { args: { ms: number }; result: { spins: number } };
 }

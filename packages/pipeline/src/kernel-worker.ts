@@ -5,6 +5,7 @@
 import { parentPort } from 'node:worker_threads';
 import { encodeRecords, getLazPerf, openPointFile, type PointChunk, type PointFileReader } from '@vantage/las';
 import { LazEncoder } from '@vantage/laz-encode';
+import { m3c2Tile } from '@vantage/change';
 import { loadKernel, type KnnKernel } from '@vantage/wasm-kernels';
 import { transferablesOf, type KernelArgs, type KernelOp, type KernelOpTable, type KernelReply, type KernelRequest, type KernelResult } from './kernel-ops.ts';
 
@@ -68,6 +69,9 @@ const ops: KernelOpTable = {
     let e = encoders.get(key);
     if (!e) encoders.set(key, (e = new LazEncoder(a.pointFormat, a.recordLength, { chunkSize: a.chunkSize })));
     return { chunk: e.compressChunk(a.records, a.count) };
+  },
+  m3c2(a) {
+    return m3c2Tile(a);
   },
   burn(a) {
     const end = performance.now() + a.ms;

@@ -33,6 +33,11 @@ export interface StreamInfo {
   crs: CrsInfo;
   /** The source file's header, when the stream comes from one file (writers copy its VLRs, dates, …). */
   header?: LasHeader;
+  /**
+   * Results of the stream besides its points (e.g. change regions as GeoJSON, see products.ts): filters that
+   * spread their input's info pass them on, writers store them beside the points.
+   */
+  products?: SideProduct[];
   /** Where the points come from; a dataset source lets writers.attributes store layers against it. */
   source: { kind: 'file'; path: string } | { kind: 'dataset'; id: string; version: string } | { kind: 'derived'; from: string };
   /**
@@ -42,6 +47,17 @@ export interface StreamInfo {
    * unless the filter set it itself (one that produces an attribute only for some options).
    */
   rewritten?: string[];
+}
+
+/** A result a filter makes besides the points of its output stream (see StreamInfo.products). */
+export interface SideProduct {
+  /** Name in a layer folder, without extension (e.g. "regions"). */
+  name: string;
+  /** File extension with its dot (e.g. ".geojson"). */
+  extension: string;
+  mediaType: string;
+  /** Resolves before the producer emits its last package; rejects when the producer fails. */
+  content: Promise<string | Uint8Array>;
 }
 
 /** Data types a connection can carry; an output may only feed an input of the same type. */

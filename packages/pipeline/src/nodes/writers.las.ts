@@ -5,6 +5,7 @@ import { z } from 'zod';
 import { createPointWriter, type DimensionInfo, type ExtraByteDescriptor, type PointWriter } from '@vantage/las';
 import { processAlive } from '@vantage/store';
 import { fileOption } from '../options.ts';
+import { productPaths } from '../products.ts';
 import { defineNode } from '../registry.ts';
 import type { StreamInfo, Vec3 } from '../types.ts';
 
@@ -18,7 +19,7 @@ export const lasWriter = defineNode({
   // A plan written for files runs on stored datasets: settings of writers.attributes's options switch the node (applySettings).
   twin: 'writers.attributes',
   kind: 'writer',
-  description: 'Writes the points to a LAS or LAZ file (by extension), keeping the input\'s point format, scale, offset, CRS and VLRs; attributes added by the plan become extra bytes. The file appears atomically when the whole run succeeded.',
+  description: 'Writes the points to a LAS or LAZ file (by extension), keeping the input\'s point format, scale, offset, CRS and VLRs; attributes added by the plan become extra bytes. Side products of the stream (e.g. change regions) go beside it as <file without .las/.laz><extension> (e.g. out.geojson). The files appear atomically when the whole run succeeded.',
   options: z.object({
     path: fileOption('output', z.string({ error: 'path is required: the LAS/LAZ file to write (e.g. --set write.path=out.las)' }).min(1, 'path must name the output file').describe('output file; .laz compresses')),
     compress: z.boolean().optional().describe('force LAZ (true) or LAS (false) regardless of the extension'),
@@ -33,12 +34,15 @@ export const lasWriter = defineNode({
     const file = path.resolve(o.path);
     let writer: PointWriter | null = null;
     let info: StreamInfo;
+    /** Side products written beside the file, renamed into place on commit. */
+    const besides: { tmp: string; target: string }[] = [];
     return {
       open(inputs) {
         info = inputs.in;
         const dir = path.dirname(file);
         if (!fs.existsSync(dir)) throw new Error(`the folder of ${file} does not exist`);
         removeDeadTemporaries(file);
+        for (const p of productPaths(info.products ?? [], file.replace(/\.la[sz]$/i, ''))) removeDeadTemporaries(p);
         return {};
       },
       async run(io) {
@@ -95,15 +99,25 @@ export const lasWriter = defineNode({
         }
         while (inflight.length) await writeOldest();
         await writer.drain(); // while this node still holds its kernel workers
-        io.result({ path: file, points });
+        // Side products of the stream (e.g. change regions) beside the file, published with it.
+        const products = info.products ?? [];
+        const paths = productPaths(products, file.replace(/\.la[sz]$/i, ''));
+        for (let k = 0; k < products.length; k++) {
+          const tmp = `${paths[k]}.tmp-${process.pid}`;
+          fs.writeFileSync(tmp, await products[k].content);
+          besides.push({ tmp, target: paths[k] });
+        }
+        io.result({ path: file, points, ...(paths.length ? { products: Object.fromEntries(products.map((p, k) => [p.name, paths[k]])) } : {}) });
       },
       async commit() {
         await writer?.close();
         writer = null;
+        for (const b of besides.splice(0)) fs.renameSync(b.tmp, b.target);
       },
       async abort() {
         await writer?.abort();
         writer = null;
+        for (const b of besides.splice(0)) fs.rmSync(b.tmp, { force: true });
       },
     };
   },

@@ -1,0 +1,106 @@
+/**
+ * One automatic configuration of M3C2 for any input, from the data alone (its point spacing and the
+ * height of what stands on it), so that no plan needs per-file parameters and the units of the CRS do not
+ * matter (every scale is measured in the data's own units).
+ *
+ * - spacing d: √(occupied XY area / points) of the sparser epoch (gaps such as water do not count);
+ * - cylinder radius R = d·√(30/π): about 30 points of each epoch per cylinder, the sample Lague et al.
+ *   ask for a reliable level of detection;
+ * - normal radius 2R (the normal scale above the projection scale, as in Lague et al.);
+ * - half-length H: the tallest object (the highest 2–98 % height range of a 4R column, both epochs) plus
+ *   R, at least 4R, so that a new or demolished building is measured over its whole height;
+ * - core spacing R: one core per voxel of that side, whose result every point of the voxel takes
+ *   (a cylinder of radius R averages over that scale anyway);
+ * - registration error: estimated after the first pass as the robust spread (1.4826 × MAD) of the
+ *   distances over all cores, assuming most of the area is stable (`registrationFromDistances`).
+ */
+import { buildGrid } from './grid.ts';
+
+export interface M3C2Scales {
+  spacing: number;
+  cylinderRadius: number;
+  normalRadius: number;
+  halfLength: number;
+  coreSpacing: number;
+}
+
+/** Points per cylinder the radius aims at. */
+export const POINTS_PER_CYLINDER = 30;
+
+/** Mean XY point spacing over the occupied area (cells of 4× the bbox spacing that hold a point). */
+export function pointSpacing(xyz: Float64Array): number {
+  const n = Math.floor(xyz.length / 3);
+  if (n < 2) return NaN;
+  let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
+  for (let i = 0; i < n; i++) {
+    const x = xyz[3 * i], y = xyz[3 * i + 1];
+    if (x < x0) x0 = x;
+    if (x > x1) x1 = x;
+    if (y < y0) y0 = y;
+    if (y > y1) y1 = y;
+  }
+  const w = Math.max(x1 - x0, 1e-9), h = Math.max(y1 - y0, 1e-9);
+  let c = 4 * Math.sqrt((w * h) / n);
+  // Points on a line (or one spot) have no area: their spacing is along the line.
+  if (!(c > 0) || Math.min(x1 - x0, y1 - y0) < 1e-9) return Math.max(w, h) / (n - 1);
+  while (Math.ceil(w / c + 1) * Math.ceil(h / c + 1) > 1 << 24) c *= 2;
+  const nx = Math.floor(w / c) + 1, ny = Math.floor(h / c) + 1;
+  const seen = new Uint8Array(nx * ny);
+  let occupied = 0;
+  for (let i = 0; i < n; i++) {
+    const k = Math.floor((xyz[3 * i] - x0) / c) + nx * Math.floor((xyz[3 * i + 1] - y0) / c);
+    if (!seen[k]) { seen[k] = 1; occupied++; }
+  }
+  return Math.sqrt((occupied * c * c) / n);
+}
+
+/**
+ * Height of the tallest object: over columns of `cell`, the range of z without the 2 % (at least 2
+ * points) at either end (noise returns far above or below do not count), the largest over both epochs. Large inputs are sampled (every k-th point,
+ * at most ~500 k per epoch: columns keep enough points for their percentiles).
+ */
+export function objectHeight(epochs: Float64Array[], cell: number): number {
+  let best = 0;
+  for (const e of epochs) {
+    const n = Math.floor(e.length / 3);
+    const step = Math.max(1, Math.floor(n / 500_000));
+    const m = Math.floor(n / step);
+    const sample = new Float64Array(3 * m);
+    for (let i = 0; i < m; i++) sample.set(e.subarray(3 * i * step, 3 * i * step + 3), 3 * i);
+    const g = buildGrid(sample, cell);
+    const minPoints = 10;
+    for (let c = 0; c + 1 < g.start.length; c++) {
+      const a = g.start[c], b = g.start[c + 1], k = b - a;
+      if (k < minPoints) continue;
+      const trim = Math.max(2, Math.floor(0.02 * k));
+      const lo = g.sz[a + trim], hi = g.sz[b - 1 - trim];
+      if (hi - lo > best) best = hi - lo;
+    }
+  }
+  return best;
+}
+
+/** The automatic scales of two epochs (interleaved xyz). */
+export function autoScales(epoch1: Float64Array, epoch2: Float64Array): M3C2Scales {
+  const d = Math.max(pointSpacing(epoch1), pointSpacing(epoch2));
+  if (!(d > 0)) throw new RangeError('the epochs have too few points (or all at one spot) to derive a point spacing');
+  const R = d * Math.sqrt(POINTS_PER_CYLINDER / Math.PI);
+  const h = objectHeight([epoch1, epoch2], 4 * R);
+  return { spacing: d, cylinderRadius: R, normalRadius: 2 * R, halfLength: Math.max(4 * R, h + R), coreSpacing: R };
+}
+
+/**
+ * Registration error from the distances of all cores (NaN ones left out): 1.4826 × the median absolute
+ * deviation from their median, the standard deviation of a normal distribution with that MAD. It holds
+ * the misregistration and the noise of stable surfaces; changed areas are outliers and barely move it.
+ */
+export function registrationFromDistances(distance: ArrayLike<number>): number {
+  const v: number[] = [];
+  for (let i = 0; i < distance.length; i++) if (Number.isFinite(distance[i])) v.push(distance[i]);
+  if (v.length < 2) return 0;
+  const f = Float64Array.from(v).sort();
+  const med = f[f.length >> 1];
+  for (let i = 0; i < f.length; i++) f[i] = Math.abs(f[i] - med);
+  f.sort();
+  return 1.4826 * f[f.length >> 1];
+}

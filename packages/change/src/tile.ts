@@ -1,0 +1,162 @@
+/**
+ * Change detection over XY tiles, so that it runs on several threads with results that do not depend on
+ * their number: the tile layout follows from the data alone, each core point is computed in exactly one
+ * tile, and a tile holds every point of both epochs its cores can reach (the halo), in a fixed order.
+ */
+import { buildGrid } from './grid.ts';
+import { m3c2 } from './m3c2.ts';
+
+/** Interleaved xyz binned into XY tiles (stable: stream order within a tile). */
+export class TiledCloud {
+  /** Point indices tile by tile; tile t holds order[start[t]..start[t+1]). */
+  readonly order: Int32Array;
+  readonly start: Int32Array;
+
+  constructor(readonly xyz: Float64Array, readonly layout: TileLayout) {
+    const n = Math.floor(xyz.length / 3);
+    const tiles = layout.nx * layout.ny;
+    const key = new Int32Array(n);
+    this.start = new Int32Array(tiles + 1);
+    for (let i = 0; i < n; i++) {
+      const k = layout.tileOf(xyz[3 * i], xyz[3 * i + 1]);
+      key[i] = k;
+      this.start[k + 1]++;
+    }
+    for (let k = 0; k < tiles; k++) this.start[k + 1] += this.start[k];
+    const fill = this.start.slice(0, tiles);
+    this.order = new Int32Array(n);
+    for (let i = 0; i < n; i++) this.order[fill[key[i]]++] = i;
+  }
+
+  /** Indices of tile t's own points. */
+  own(t: number): Int32Array {
+    return this.order.subarray(this.start[t], this.start[t + 1]);
+  }
+
+  /**
+   * Tile t's points, then every other point within `halo` (XY, box) of its rectangle, tile by tile:
+   * interleaved xyz and their indices.
+   */
+  gather(t: number, halo: number): { xyz: Float64Array; idx: Int32Array; own: number } {
+    const L = this.layout, xyz = this.xyz;
+    const [x0, y0, x1, y1] = L.rect(t);
+    const ex0 = x0 - halo, ey0 = y0 - halo, ex1 = x1 + halo, ey1 = y1 + halo;
+    const ti = t % L.nx, tj = (t - ti) / L.nx;
+    const di = Math.ceil(halo / L.w), dj = Math.ceil(halo / L.h);
+    const pick: number[] = [];
+    for (let j = Math.max(0, tj - dj); j <= Math.min(L.ny - 1, tj + dj); j++) {
+      for (let i = Math.max(0, ti - di); i <= Math.min(L.nx - 1, ti + di); i++) {
+        const u = i + L.nx * j;
+        if (u === t) continue;
+        for (let s = this.start[u], e = this.start[u + 1]; s < e; s++) {
+          const p = this.order[s];
+          const x = xyz[3 * p], y = xyz[3 * p + 1];
+          if (x >= ex0 && x <= ex1 && y >= ey0 && y <= ey1) pick.push(p);
+        }
+      }
+    }
+    const own = this.own(t);
+    const idx = new Int32Array(own.length + pick.length);
+    idx.set(own);
+    idx.set(pick, own.length);
+    const out = new Float64Array(3 * idx.length);
+    for (let k = 0; k < idx.length; k++) {
+      const p = idx[k];
+      out[3 * k] = xyz[3 * p]; out[3 * k + 1] = xyz[3 * p + 1]; out[3 * k + 2] = xyz[3 * p + 2];
+    }
+    return { xyz: out, idx, own: own.length };
+  }
+}
+
+/** A grid of equal XY tiles over a rectangle; points outside go to the border tiles. */
+export class TileLayout {
+  readonly nx: number;
+  readonly ny: number;
+  readonly w: number;
+  readonly h: number;
+
+  /** Tiles of at least `minSide` and about `perTile` of `points` each, over [x0, x1] × [y0, y1]. */
+  constructor(readonly x0: number, readonly y0: number, x1: number, y1: number, points: number, perTile: number, minSide: number) {
+    const W = Math.max(x1 - x0, 1e-9), H = Math.max(y1 - y0, 1e-9);
+    const side = Math.max(minSide, Math.sqrt((W * H * perTile) / Math.max(1, points)));
+    this.nx = Math.max(1, Math.min(1024, Math.round(W / side)));
+    this.ny = Math.max(1, Math.min(1024, Math.round(H / side)));
+    this.w = W / this.nx;
+    this.h = H / this.ny;
+  }
+
+  tileOf(x: number, y: number): number {
+    const i = Math.min(this.nx - 1, Math.max(0, Math.floor((x - this.x0) / this.w)));
+    const j = Math.min(this.ny - 1, Math.max(0, Math.floor((y - this.y0) / this.h)));
+    return i + this.nx * j;
+  }
+
+  rect(t: number): [number, number, number, number] {
+    const i = t % this.nx, j = (t - i) / this.nx;
+    return [this.x0 + i * this.w, this.y0 + j * this.h, this.x0 + (i + 1) * this.w, this.y0 + (j + 1) * this.h];
+  }
+}
+
+/**
+ * One core per occupied voxel of side `spacing` (its point of lowest index), and for every point the core
+ * of its voxel: what carries the cores' results to all points (a point is at most a voxel diagonal from
+ * its core; the results average over a cylinder wider than that anyway). Voxels are the z-slices of the
+ * columns of a grid of that cell (coarser only where 2^26 columns would not do).
+ */
+export function voxelCores(xyz: Float64Array, spacing: number): { cores: Int32Array; coreOf: Int32Array } {
+  const g = buildGrid(xyz, spacing);
+  const { start, order, sz } = g;
+  let z0 = Infinity;
+  for (let s = 0; s < sz.length; s++) if (sz[s] < z0) z0 = sz[s];
+  const voxelOf = new Int32Array(order.length);
+  const firsts: number[] = [];
+  for (let c = 0; c + 1 < start.length; c++) {
+    let vox = NaN, best = -1;
+    for (let s = start[c], e = start[c + 1]; s < e; s++) {
+      const v = Math.floor((sz[s] - z0) / spacing);
+      if (v !== vox) { if (best >= 0) firsts.push(best); vox = v; best = order[s]; } else if (order[s] < best) best = order[s];
+      voxelOf[order[s]] = firsts.length; // this voxel's number: the count of voxels closed before it
+    }
+    if (best >= 0) firsts.push(best);
+  }
+  // Cores in index order; voxel numbers → core numbers.
+  const rank = Int32Array.from(firsts.keys()).sort((a, b) => firsts[a] - firsts[b]);
+  const coreOfVoxel = new Int32Array(firsts.length);
+  rank.forEach((v, k) => { coreOfVoxel[v] = k; });
+  const cores = Int32Array.from(rank, (v) => firsts[v]);
+  for (let i = 0; i < voxelOf.length; i++) voxelOf[i] = coreOfVoxel[voxelOf[i]];
+  return { cores, coreOf: voxelOf };
+}
+
+export interface TileOptions {
+  cylinderRadius: number;
+  halfLength: number;
+  normalRadius: number;
+  statistic: 'mean' | 'median';
+  minPointsForStats: number;
+}
+
+export interface TileTask {
+  /** Epoch-1 points of the tile and its halo (interleaved xyz). */
+  epoch1: Float64Array;
+  epoch2: Float64Array;
+  /** Core points (interleaved xyz). Absent: the first `nCore` points of epoch1 (every point is a core). */
+  cores?: Float64Array;
+  nCore: number;
+  options: TileOptions;
+}
+
+export interface TileResult {
+  distance: Float64Array;
+  /** LoD95 without registration error (1.96·√(σ1²/n1 + σ2²/n2)); NaN with too few points. */
+  lod95: Float64Array;
+  n1: Uint32Array;
+  n2: Uint32Array;
+}
+
+/** M3C2 of one tile's cores, without registration error (added once every tile is done). */
+export function m3c2Tile(t: TileTask): TileResult {
+  const cores = t.cores ?? t.epoch1;
+  const r = m3c2(t.epoch1, t.epoch2, cores.subarray(0, 3 * t.nCore), { ...t.options, registrationError: 0 });
+  return { distance: r.distance, lod95: r.lod95, n1: r.n1, n2: r.n2 };
+}
