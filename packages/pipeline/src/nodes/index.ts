@@ -10,6 +10,9 @@ import { groundFilterNode } from './filters.ground.ts';
 import { hagFilter } from './filters.hag.ts';
 import { attributesWriter } from './writers.attributes.ts';
 import { lasWriter } from './writers.las.ts';
+import { m3c2Filter } from './filters.m3c2.ts';
+import { c2cFilter } from './filters.c2c.ts';
+import { changeRegionsFilter } from './filters.changeregions.ts';
 
 /** A registry with every built-in node type. */
 export function builtinRegistry(): NodeRegistry {
@@ -18,6 +21,7 @@ export function builtinRegistry(): NodeRegistry {
   for (const d of [datasetReader, attributesWriter]) r.register(d as never);
   r.register(objectsFilter as never);
   for (const d of [groundFilterNode, hagFilter]) r.register(d as never);
+  for (const d of [m3c2Filter, c2cFilter, changeRegionsFilter]) r.register(d as never);
   return r;
 }
 
