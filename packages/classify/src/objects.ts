@@ -160,12 +160,19 @@ export function classifyObjects(inp: ObjectsInput): ObjectsResult {
 
   // --- 3. segment statistics and roofs
   const root = uf.roots();
-  const segCount = new Uint32Array(m), segHigh = new Uint32Array(m), segLow = new Uint32Array(m), segPorous = new Uint32Array(m);
-  const segArea = new Float64Array(m), segNz = new Float64Array(m);
+  // Dense segment numbers in order of their roots (a root is its segment's smallest position, so it comes
+  // first): per-segment tables then cost the segments, not the points.
+  const seg = new Int32Array(m).fill(-1);
+  let nSeg = 0;
+  for (let j = 0; j < m; j++) if (smooth[j]) seg[j] = root[j] === j ? nSeg++ : seg[root[j]];
+  const segRoot = new Uint32Array(nSeg);
+  for (let j = 0; j < m; j++) if (smooth[j] && root[j] === j) segRoot[seg[j]] = j;
+  const segCount = new Uint32Array(nSeg), segHigh = new Uint32Array(nSeg), segLow = new Uint32Array(nSeg), segPorous = new Uint32Array(nSeg);
+  const segArea = new Float64Array(nSeg), segNz = new Float64Array(nSeg);
   const k0 = FEATURE_SCALES[0];
   for (let j = 0; j < m; j++) {
     if (!smooth[j]) continue;
-    const r = root[j];
+    const r = seg[j];
     segCount[r]++;
     if (hag[j] >= P.roofHeight) segHigh[r]++;
     if (hag[j] >= P.lowObjectHeight) segLow[r]++;
@@ -176,11 +183,11 @@ export function classifyObjects(inp: ObjectsInput): ObjectsResult {
     segArea[r] += (Math.PI * rho * rho) / k0;
   }
   // Plane fit of each segment (moments about its root point, in double): a low object is one flat face.
-  const mom = new Float64Array(9 * m);
+  const mom = new Float64Array(9 * nSeg);
   for (let j = 0; j < m; j++) {
     if (!smooth[j]) continue;
-    const r = root[j], o = 9 * r;
-    const dx = xyz[3 * j] - xyz[3 * r], dy = xyz[3 * j + 1] - xyz[3 * r + 1], dz = xyz[3 * j + 2] - xyz[3 * r + 2];
+    const r = seg[j], o = 9 * r, q = segRoot[r];
+    const dx = xyz[3 * j] - xyz[3 * q], dy = xyz[3 * j + 1] - xyz[3 * q + 1], dz = xyz[3 * j + 2] - xyz[3 * q + 2];
     mom[o] += dx; mom[o + 1] += dy; mom[o + 2] += dz;
     mom[o + 3] += dx * dx; mom[o + 4] += dx * dy; mom[o + 5] += dx * dz; mom[o + 6] += dy * dy; mom[o + 7] += dy * dz; mom[o + 8] += dz * dz;
   }
@@ -196,11 +203,10 @@ export function classifyObjects(inp: ObjectsInput): ObjectsResult {
     const c = segCount[r];
     return segHigh[r] * 2 >= c && segNz[r] / c >= cosSlope && segPorous[r] <= P.roofPorosity * c;
   };
-  const roof = new Uint8Array(m);
+  const roof = new Uint8Array(nSeg);
   let segments = 0, roofSegments = 0;
-  for (let r = 0; r < m; r++) {
+  for (let r = 0; r < nSeg; r++) {
     const c = segCount[r];
-    if (!c) continue;
     segments++;
     if (segArea[r] >= P.roofArea && roofLike(r)) {
       roof[r] = 1;
@@ -208,21 +214,21 @@ export function classifyObjects(inp: ObjectsInput): ObjectsResult {
     }
   }
   const building = new Uint8Array(m);
-  for (let j = 0; j < m; j++) if (smooth[j] && roof[root[j]]) building[j] = 1;
+  for (let j = 0; j < m; j++) if (smooth[j] && roof[seg[j]]) building[j] = 1;
 
   // --- 4. completing roofs. Roof-like segments too small to stand alone (dormers, facets of complex
   // roofs) that touch a roof join it; then non-porous points whose neighbours are mostly building (ridges,
   // edges, chimneys) join, round by round until nothing changes. Each round reads the previous round's
   // labels only, so the result does not depend on the order points are visited in.
   {
-    const touches = new Uint8Array(m);
+    const touches = new Uint8Array(nSeg);
     for (let j = 0; j < m; j++) {
       if (!smooth[j] || building[j]) continue;
-      const r = root[j];
+      const r = seg[j];
       if (touches[r] || !roofLike(r)) continue;
       grid.forEachWithin(j, reach[j], (k) => { if (building[k]) touches[r] = 1; });
     }
-    for (let j = 0; j < m; j++) if (smooth[j] && touches[root[j]]) building[j] = 1;
+    for (let j = 0; j < m; j++) if (smooth[j] && touches[seg[j]]) building[j] = 1;
   }
   let frontier: Uint32Array | null = null; // points to look at this round (null: all)
   for (let round = 0; round < MAX_ROUNDS; round++) {
@@ -259,7 +265,7 @@ export function classifyObjects(inp: ObjectsInput): ObjectsResult {
   let nB = 0, nV = 0, nO = 0;
   for (let j = 0; j < m; j++) {
     if (building[j]) { out[j] = OBJECT_CLASS.building; nB++; continue; }
-    const r = root[j];
+    const r = seg[j];
     if (smooth[j] && !roof[r] && segArea[r] >= P.lowObjectArea && segHigh[r] * 2 < segCount[r] && segLow[r] * 2 >= segCount[r] && segPorous[r] <= P.roofPorosity * segCount[r] && segSigma(r) <= P.planeSigma) {
       out[j] = OBJECT_CLASS.other; nO++;
       continue;
