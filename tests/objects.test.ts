@@ -4,6 +4,8 @@
 // missing attribute.
 import { afterAll, describe, expect, it } from 'vitest';
 import { Engine } from '@vantage/pipeline';
+import { loadKernel } from '@vantage/wasm-kernels';
+import { FEATURE_SCALES } from '@vantage/classify';
 import {
   accuracy, benchRegistry, referenceHag, runObjects, sceneCloud, scatteringBaseline, tileCloud, type LabelledCloud,
 } from './bench/accuracy-objects.ts';
@@ -148,6 +150,28 @@ describe('filters.objects on labelled real tiles, above the tuned scattering bas
       expect(buildings / cloud.n).toBeLessThan(0.005);
       expect(a.buildingVsVegetation).toBeGreaterThanOrEqual(0.95);
     }
+  });
+});
+
+describe('eigenScales kernel', () => {
+  it('gives, from one search, the PCA of normals at each k (same k-th distances, eigenvalues to float precision)', async () => {
+    const knn = await loadKernel('knn');
+    const cloud = sceneCloud(20_000, 2);
+    const xyz = Float32Array.from(cloud.xyz, (v, i) => v - cloud.xyz[i % 3]);
+    const S = FEATURE_SCALES.length;
+    const r = knn.eigenScales(xyz, 5000, [...FEATURE_SCALES]);
+    FEATURE_SCALES.forEach((k, s) => {
+      const q = knn.normals(xyz, 5000, k);
+      for (let i = 0; i < 5000; i++) {
+        expect(r.kthAll[i * S + s]).toBe(q.kth[i]);
+        const scale = Math.abs(q.eigenvalues[3 * i + 2]) + 1e-9;
+        for (let a = 0; a < 3; a++) expect(Math.abs(r.eigenvalues[3 * (i * S + s) + a] - q.eigenvalues[3 * i + a]) / scale).toBeLessThan(1e-3);
+        // The same plane: normals parallel.
+        const dot = Math.abs(r.normals[3 * (i * S + s)] * q.normals[3 * i] + r.normals[3 * (i * S + s) + 1] * q.normals[3 * i + 1] + r.normals[3 * (i * S + s) + 2] * q.normals[3 * i + 2]);
+        if (q.eigenvalues[3 * i + 1] > 2 * q.eigenvalues[3 * i] + 1e-6) expect(dot).toBeGreaterThan(0.99);
+      }
+      if (s === S - 1) for (let i = 0; i < 5000; i++) expect(r.kth[i]).toBe(q.kth[i]);
+    });
   });
 });
 

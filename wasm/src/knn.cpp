@@ -875,6 +875,63 @@ KEXPORT uint32_t normals(const float* xyz, uint32_t n, uint32_t nCore, uint32_t 
   });
 }
 
+// Multi-scale PCA (eigen-features at several neighbourhood sizes) for the
+// first nCore points: ONE search of the K = ks[nScales - 1] nearest (ks
+// ascending, 3 <= ks[s] <= 1024, the query point included), then for each
+// scale s the covariance of the ks[s] nearest (a prefix of the same ascending
+// list), accumulated in double about the query point and solved by eigen33 as
+// in normals (float). Per core point i and scale s, at o = i * nScales + s:
+// evals[3o..3o+2] ascending eigenvalues, nrm[3o..3o+2] the unit eigenvector of
+// the smallest (sign as eigen33 gives it), kthAll[o] = sqrtf of the ks[s]-th
+// squared distance (+inf when fewer points exist: then the PCA uses those
+// there are, NaN below 3). kth[i] = kthAll at the largest scale, what a
+// caller checks halos with. Non-finite queries: NaN.
+// Returns 0, 1 (bad ks / nCore), 2 (out of memory).
+KEXPORT uint32_t eigen_scales(const float* xyz, uint32_t n, uint32_t nCore, const uint32_t* ks, uint32_t nScales,
+                              float* evals, float* nrm, float* kthAll, float* kth) {
+  if (nScales == 0 || nScales > 16 || nCore > n) return ERR_ARGS;
+  for (uint32_t s = 0; s < nScales; ++s)
+    if (ks[s] < 3 || ks[s] > MAX_K || (s > 0 && ks[s] <= ks[s - 1])) return ERR_ARGS;
+  Cloud c;
+  c.scan(xyz, n, nCore);
+  for (size_t o = 0; o < (size_t)nCore * nScales; ++o) {
+    evals[3 * o] = evals[3 * o + 1] = evals[3 * o + 2] = FNAN;
+    nrm[3 * o] = nrm[3 * o + 1] = nrm[3 * o + 2] = FNAN;
+    kthAll[o] = FNAN;
+  }
+  for (uint32_t i = 0; i < nCore; ++i) kth[i] = FNAN;
+  if (c.nFinite == 0) return OK;
+  const uint32_t K = std::min(ks[nScales - 1], c.nFinite);
+  return forEachKnn(c, K, [&](uint32_t i, const KBest& b, const float* P, const uint32_t*) {
+    const float* q = P + 3 * (size_t)b.i[0];
+    double sx = 0, sy = 0, sz = 0, sxx = 0, sxy = 0, sxz = 0, syy = 0, syz = 0, szz = 0;
+    uint32_t u = 0;
+    for (uint32_t s = 0; s < nScales; ++s) {
+      const uint32_t want = std::min(ks[s], b.cnt);
+      for (; u < want; ++u) {
+        const float* p = P + 3 * (size_t)b.i[u];
+        const double x = (double)p[0] - q[0], y = (double)p[1] - q[1], z = (double)p[2] - q[2];
+        sx += x; sy += y; sz += z;
+        sxx += x * x; sxy += x * y; sxz += x * z; syy += y * y; syz += y * z; szz += z * z;
+      }
+      const size_t o = (size_t)i * nScales + s;
+      kthAll[o] = b.cnt >= ks[s] ? std::sqrt(b.d[ks[s] - 1]) : FINF;
+      if (u < 3) continue;
+      const double inv = 1.0 / u, mx = sx * inv, my = sy * inv, mz = sz * inv;
+      float cov[9];
+      cov[0] = (float)(sxx * inv - mx * mx);
+      cov[1] = cov[3] = (float)(sxy * inv - mx * my);
+      cov[2] = cov[6] = (float)(sxz * inv - mx * mz);
+      cov[4] = (float)(syy * inv - my * my);
+      cov[5] = cov[7] = (float)(syz * inv - my * mz);
+      cov[8] = (float)(szz * inv - mz * mz);
+      float ev;
+      eigen33(cov, ev, nrm + 3 * o, evals + 3 * o);
+    }
+    kth[i] = kthAll[(size_t)i * nScales + nScales - 1];
+  });
+}
+
 namespace {
 
 // Result set counting points with d <= thr (nanoflann adds iff d < worstDist).

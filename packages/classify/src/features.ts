@@ -7,7 +7,7 @@
  * small one, and crowns whichever k shows their volume most clearly.
  */
 
-/** The neighbourhood sizes tried (points, the query included): one kNN pass each. */
+/** The neighbourhood sizes tried (points, the query included); one kNN search of the largest serves all. */
 export const FEATURE_SCALES: readonly number[] = [10, 20, 40];
 
 /**
@@ -28,13 +28,6 @@ export interface PointFeatures {
   spacing: Float32Array;
 }
 
-/** Per-scale kernel output for n points: what `normals` of the kernels returns for one k. */
-export interface ScaleResult {
-  eigenvalues: Float32Array;
-  normals: Float32Array;
-  kth: Float32Array;
-}
-
 /** Shannon entropy of the normalised eigenvalues (ln 3 for a sphere, ln 2 for a plane, 0 for a line). */
 export function eigenEntropy(l0: number, l1: number, l2: number): number {
   const s = Math.max(0, l0) + Math.max(0, l1) + Math.max(0, l2);
@@ -48,31 +41,43 @@ export function eigenEntropy(l0: number, l1: number, l2: number): number {
 }
 
 /**
- * Selects each point's scale from the kernel results of every FEATURE_SCALES entry (same point order).
- * Points whose eigenvalues are not finite at a scale (too few neighbours) never select it; a point with no
- * usable scale gets NaN features (the classifier treats it as unknown shape).
+ * The kernels' multi-scale PCA of n points (`eigenScales` with ks = FEATURE_SCALES): for point i and scale
+ * s, eigenvalues and normal at 3·(i·S + s), the distance of the ks[s]-th nearest point at i·S + s.
  */
-export function selectScales(perScale: readonly ScaleResult[]): PointFeatures {
-  if (perScale.length !== FEATURE_SCALES.length) throw new Error(`expected ${FEATURE_SCALES.length} scales, got ${perScale.length}`);
-  const n = perScale[0].kth.length;
+export interface ScaleResults {
+  eigenvalues: Float32Array;
+  normals: Float32Array;
+  kthAll: Float32Array;
+}
+
+/**
+ * Selects each point's scale from the kernels' results at every FEATURE_SCALES entry. Points whose
+ * eigenvalues are not finite at a scale (too few neighbours) never select it; a point with no usable scale
+ * gets NaN features (the classifier then treats it as of unknown shape).
+ */
+export function selectScales(r: ScaleResults): PointFeatures {
+  const S = FEATURE_SCALES.length;
+  const n = Math.floor(r.kthAll.length / S);
+  if (r.eigenvalues.length !== 3 * n * S || r.normals.length !== 3 * n * S) throw new Error(`expected ${S} scales of ${n} points`);
   const lambda = new Float32Array(3 * n).fill(NaN), normal = new Float32Array(3 * n).fill(NaN);
   const scale = new Uint8Array(n), spacing = new Float32Array(n);
+  const ev = r.eigenvalues, nv = r.normals;
   for (let i = 0; i < n; i++) {
     let best = -1, bestE = Infinity;
-    for (let s = 0; s < perScale.length; s++) {
-      const ev = perScale[s].eigenvalues;
-      const l0 = ev[3 * i], l1 = ev[3 * i + 1], l2 = ev[3 * i + 2];
+    for (let s = 0; s < S; s++) {
+      const o = 3 * (i * S + s);
+      const l0 = ev[o], l1 = ev[o + 1], l2 = ev[o + 2];
       if (!(Number.isFinite(l0) && Number.isFinite(l1) && Number.isFinite(l2))) continue;
       // Strictly smaller: ties keep the smaller k (the more local answer).
       const e = eigenEntropy(l0, l1, l2);
       if (e < bestE) { bestE = e; best = s; }
     }
-    const k0 = perScale[0].kth[i];
+    const k0 = r.kthAll[i * S];
     spacing[i] = Number.isFinite(k0) ? k0 : Infinity;
     if (best < 0) continue;
     scale[i] = best;
-    const r = perScale[best];
-    for (let a = 0; a < 3; a++) { lambda[3 * i + a] = r.eigenvalues[3 * i + a]; normal[3 * i + a] = r.normals[3 * i + a]; }
+    const o = 3 * (i * S + best);
+    for (let a = 0; a < 3; a++) { lambda[3 * i + a] = ev[o + a]; normal[3 * i + a] = nv[o + a]; }
   }
   return { lambda, normal, scale, spacing };
 }

@@ -7,7 +7,7 @@
  * results are per core point. Typed arrays in results travel as transferables (see `transferablesOf`).
  */
 import type { PointChunk, RecordLayout } from '@vantage/las';
-import type { KnnMeanResult, NormalsResult, VoxelGridResult } from '@vantage/wasm-kernels';
+import type { EigenScalesResult, KnnMeanResult, NormalsResult, VoxelGridResult } from '@vantage/wasm-kernels';
 import type { TileResult, TileTask } from '@vantage/change';
 
 type Xyz = { xyz: Float32Array; nCore: number };
@@ -20,6 +20,8 @@ export interface KernelOps {
   radiusCount: { args: Xyz & { radius: number; cap?: number }; result: { counts: Uint32Array } };
   /** PCA normals, curvature and eigenvalues of the k nearest points, oriented towards viewpoint. */
   normals: { args: Xyz & { k: number; viewpoint?: Vec3 }; result: NormalsResult };
+  /** PCA of the ks[0] < ks[1] < … nearest points from one search (eigen-features at several scales). */
+  eigenScales: { args: Xyz & { ks: number[] }; result: EigenScalesResult };
   /** PCL VoxelGrid of one package: occupied voxels, their coordinate sums and point counts. */
   voxel: { args: { xyz: Float32Array; leaf: number | Vec3 }; result: Pick<VoxelGridResult, 'keys' | 'sums' | 'counts'> };
   /** Decode LAZ chunks [from, to) of a file into columns. */

@@ -50,6 +50,10 @@ const ops: KernelOpTable = {
     const r = k.normals(a.xyz, a.nCore, a.k, a.viewpoint ?? [0, 0, 0]);
     return { normals: r.normals, curvature: r.curvature, eigenvalues: r.eigenvalues, kth: r.kth };
   },
+  async eigenScales(a) {
+    const k = await getKnn();
+    return k.eigenScales(a.xyz, a.nCore, a.ks);
+  },
   async voxel(a) {
     const k = await getKnn();
     const r = k.voxelGrid(a.xyz, a.leaf);

@@ -235,7 +235,7 @@ export function guessKnnRadius(info: StreamInfo, k: number): number {
 }
 
 /** Kernel operations over a neighbourhood: core points plus a halo (see kernel-ops.ts). */
-export type NeighbourhoodOp = 'knnMean' | 'normals' | 'radiusCount';
+export type NeighbourhoodOp = 'knnMean' | 'normals' | 'eigenScales' | 'radiusCount';
 
 export interface NeighbourhoodSpec<O extends NeighbourhoodOp = NeighbourhoodOp> {
   /** Kernel operation and its arguments besides xyz/nCore. */

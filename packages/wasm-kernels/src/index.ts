@@ -10,6 +10,7 @@ export {
   type KnnMeanResult,
   type KnnSearchResult,
   type NormalsResult,
+  type EigenScalesResult,
   type VoxelGridResult,
   type Vec3Tuple,
 } from './kernels.ts';

@@ -33,6 +33,7 @@ export interface KnnExports extends BaseExports {
   knn_search(xyz: number, n: number, nCore: number, k: number, indices: number, dist2: number): number;
   radius_counts(xyz: number, n: number, nCore: number, radius: number, cap: number, out: number): number;
   normals(xyz: number, n: number, nCore: number, k: number, vx: number, vy: number, vz: number, normals: number, curvature: number, eigenvalues: number, kth: number): number;
+  eigen_scales(xyz: number, n: number, nCore: number, ks: number, nScales: number, eigenvalues: number, normals: number, kthAll: number, kth: number): number;
   /** Writes the address of a result block to *result. Returns 0, 1 (bad leaf), 2 (OOM), 3 (index beyond int32). */
   voxel_grid(xyz: number, n: number, lx: number, ly: number, lz: number, result: number): number;
   voxel_grid_free(result: number): void;
@@ -114,6 +115,17 @@ export interface NormalsResult {
   /** 3*nCore covariance eigenvalues, ascending. */
   eigenvalues: Float32Array<ArrayBuffer>;
   /** nCore: distance of the farthest of the k points used (+Infinity when fewer than k exist). */
+  kth: Float32Array<ArrayBuffer>;
+}
+
+export interface EigenScalesResult {
+  /** 3*nCore*S eigenvalues, ascending, of point i at scale s from 3*(i*S + s). */
+  eigenvalues: Float32Array<ArrayBuffer>;
+  /** 3*nCore*S unit eigenvectors of the smallest eigenvalue (sign unspecified), same layout. */
+  normals: Float32Array<ArrayBuffer>;
+  /** nCore*S distances of the ks[s]-th nearest point (+Infinity when fewer exist). */
+  kthAll: Float32Array<ArrayBuffer>;
+  /** nCore: the distance at the largest scale (what bounds the neighbourhood a halo must cover). */
   kth: Float32Array<ArrayBuffer>;
 }
 
@@ -216,6 +228,27 @@ export class KnnKernel extends KernelBase<KnnExports> {
       const ev = s.alloc(Float32Array, 3 * nCore), kth = s.alloc(Float32Array, nCore);
       knnStatus('normals', this.raw.normals(hxyz.ptr, n, nCore, k, viewpoint[0], viewpoint[1], viewpoint[2], nrm.ptr, curv.ptr, ev.ptr, kth.ptr));
       return { normals: nrm.copyOut(), curvature: curv.copyOut(), eigenvalues: ev.copyOut(), kth: kth.copyOut() };
+    });
+  }
+
+  /**
+   * PCA of the ks[0] < ks[1] < … nearest points (the query included) of each core point, from one search
+   * of the largest k: the covariance of each prefix (in double about the query point), its eigenvalues and
+   * the eigenvector of the smallest (as `normals` solves them). For eigen-features at several scales.
+   */
+  eigenScales(xyz: Float32Array, nCore: number, ks: readonly number[]): EigenScalesResult {
+    const n = checkXyz(xyz);
+    checkCore(nCore, n);
+    if (!Array.isArray(ks) || ks.length < 1 || ks.length > 16 || !ks.every((k, i) => Number.isInteger(k) && k >= 3 && k <= KNN_MAX_K && (i === 0 || k > ks[i - 1])))
+      throw new RangeError(`ks must be 1-16 ascending integers in [3, ${KNN_MAX_K}], got ${String(ks)}`);
+    const S = ks.length;
+    return this.heap.scoped((s) => {
+      const hxyz = s.allocFrom(xyz);
+      const hks = s.allocFrom(Uint32Array.from(ks));
+      const ev = s.alloc(Float32Array, 3 * nCore * S), nrm = s.alloc(Float32Array, 3 * nCore * S);
+      const kAll = s.alloc(Float32Array, nCore * S), kth = s.alloc(Float32Array, nCore);
+      knnStatus('eigenScales', this.raw.eigen_scales(hxyz.ptr, n, nCore, hks.ptr, S, ev.ptr, nrm.ptr, kAll.ptr, kth.ptr));
+      return { eigenvalues: ev.copyOut(), normals: nrm.copyOut(), kthAll: kAll.copyOut(), kth: kth.copyOut() };
     });
   }
 
@@ -349,7 +382,7 @@ export async function loadKernel<N extends KernelName>(name: N, opts: LoadKernel
   }
   if (name === 'knn') {
     const { exports, heap } = await instantiateKernel<KnnExports>(module, opts);
-    for (const f of ['knn_mean_distances', 'sor_mean_distances', 'knn_search', 'radius_counts', 'normals', 'voxel_grid', 'voxel_grid_free'] as const)
+    for (const f of ['knn_mean_distances', 'sor_mean_distances', 'knn_search', 'radius_counts', 'normals', 'eigen_scales', 'voxel_grid', 'voxel_grid_free'] as const)
       if (typeof exports[f] !== 'function') throw new Error(`knn.wasm does not export ${f}() - rebuild with npm run build:wasm`);
     return new KnnKernel(exports, heap) as KernelMap[N];
   }

@@ -3,7 +3,7 @@
  * objects.ts), with the eigen-features of the candidates computed exactly on the kernel workers.
  */
 import { z } from 'zod';
-import { FEATURE_SCALES, classifyObjects, selectScales, type ScaleResult } from '@vantage/classify';
+import { FEATURE_SCALES, classifyObjects, selectScales, type ScaleResults } from '@vantage/classify';
 import { crsUnits } from '@vantage/store';
 import { defineNode } from '../registry.ts';
 import { PackageSpool } from '../spool.ts';
@@ -78,27 +78,25 @@ export const objectsFilter = defineNode({
             const cinfo: StreamInfo = { ...info, pointCount: m };
             const grid = new TileGrid(cinfo, origin, Math.max(20_000, Math.min(250_000, Math.ceil(m / 16))));
             grid.add(xyz, 0);
-            const perScale: ScaleResult[] = [];
-            for (const k of FEATURE_SCALES) {
-              const r: ScaleResult = { eigenvalues: new Float32Array(3 * m), normals: new Float32Array(3 * m), kth: new Float32Array(m) };
-              io.report(`features k=${k}`);
-              await runNeighbourhood(io, grid, {
-                op: 'normals', args: { k }, margin: 3 * guessKnnRadius(cinfo, k),
-                onResult: (ix, res) => {
-                  const e = res.eigenvalues, nv = res.normals, kth = res.kth;
-                  for (let t = 0; t < ix.length; t++) {
-                    const j = ix[t];
-                    for (let c = 0; c < 3; c++) { r.eigenvalues[3 * j + c] = e[3 * t + c]; r.normals[3 * j + c] = nv[3 * t + c]; }
-                    r.kth[j] = kth[t];
-                  }
-                },
-              });
-              perScale.push(r);
-            }
+            const S = FEATURE_SCALES.length, kMax = FEATURE_SCALES[S - 1];
+            const r: ScaleResults = { eigenvalues: new Float32Array(3 * m * S), normals: new Float32Array(3 * m * S), kthAll: new Float32Array(m * S) };
+            io.report('features');
+            await runNeighbourhood(io, grid, {
+              op: 'eigenScales', args: { ks: [...FEATURE_SCALES] }, margin: 3 * guessKnnRadius(cinfo, kMax),
+              onResult: (ix, res) => {
+                const e = res.eigenvalues, nv = res.normals, ka = res.kthAll;
+                for (let t = 0; t < ix.length; t++) {
+                  const j = ix[t];
+                  r.eigenvalues.set(e.subarray(3 * S * t, 3 * S * (t + 1)), 3 * S * j);
+                  r.normals.set(nv.subarray(3 * S * t, 3 * S * (t + 1)), 3 * S * j);
+                  r.kthAll.set(ka.subarray(S * t, S * (t + 1)), S * j);
+                }
+              },
+            });
             io.report('segmenting');
             t1 = performance.now();
             const res = classifyObjects({
-              xyz, hag: hag.take(), features: selectScales(perScale), metresPerUnit: hm,
+              xyz, hag: hag.take(), features: selectScales(r), metresPerUnit: hm,
               ...(hasReturns ? { returnNumber: rnG.take(), numberOfReturns: nrG.take() } : {}),
             });
             classes = res.classes;
