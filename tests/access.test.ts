@@ -203,6 +203,7 @@ const MATRIX: Record<string, Case> = {
   'get /api/datasets/:id/hierarchy': { url: () => `/api/datasets/${DS}/hierarchy?root=r&depth=2`, expect: dsRead(200) },
   'get /api/datasets/:id/v/:version/nodes/:key': { url: () => `/api/datasets/${DS}/v/${demoVersion}/nodes/r`, expect: dsRead(200) },
   'get /api/datasets/:id/v/:version/layers/:layer/nodes/:key': { url: () => `/api/datasets/${DS}/v/${demoVersion}/layers/nolayer/nodes/r`, expect: by({ viewer: 404, editor: 404, owner: 404, admin: 404, viewLink: 404, editLink: 404 }, 404) },
+  'get /api/datasets/:id/v/:version/layers/:layer/regions': { url: () => `/api/datasets/${DS}/v/${demoVersion}/layers/nolayer/regions`, expect: by({ viewer: 404, editor: 404, owner: 404, admin: 404, viewLink: 404, editLink: 404 }, 404) },
   'get /api/query': { url: () => '/api/query?frame=wgs84&bbox=-180,-90,180,90', expect: all(200) },
   'get /': { url: () => '/', expect: all(200) },
   'get /openapi': { url: () => '/openapi', expect: all(200) },

@@ -7,14 +7,13 @@
  * - cylinder radius R = d·√(30/π): about 30 points of each epoch per cylinder, the sample Lague et al.
  *   ask for a reliable level of detection;
  * - normal radius 2R (the normal scale above the projection scale, as in Lague et al.);
- * - half-length H: the tallest object (the highest 2–98 % height range of a 4R column, both epochs) plus
- *   R, at least 4R, so that a new or demolished building is measured over its whole height;
+ * - half-length H: the tallest object (the largest height range of a 4R column without its 3 lowest and
+ *   3 highest points, both epochs) plus R, at least 4R, so that a new or demolished building is measured over its whole height;
  * - core spacing R: one core per voxel of that side, whose result every point of the voxel takes
  *   (a cylinder of radius R averages over that scale anyway);
  * - registration error: estimated after the first pass as the robust spread (1.4826 × MAD) of the
  *   distances over all cores, assuming most of the area is stable (`registrationFromDistances`).
  */
-import { buildGrid } from './grid.ts';
 
 export interface M3C2Scales {
   spacing: number;
@@ -54,28 +53,41 @@ export function pointSpacing(xyz: Float64Array): number {
   return Math.sqrt((occupied * c * c) / n);
 }
 
+/** Points trimmed from each end of a column, plus one. */
+const K = 4;
+
 /**
- * Height of the tallest object: over columns of `cell`, the range of z without the 2 % (at least 2
- * points) at either end (noise returns far above or below do not count), the largest over both epochs. Large inputs are sampled (every k-th point,
- * at most ~500 k per epoch: columns keep enough points for their percentiles).
+ * Height of the tallest object: over XY columns of `cell`, the range of z without the K − 1 = 3 lowest and
+ * highest points (stray noise returns far above or below do not count), the largest over both epochs and
+ * columns of at least 10 points. One pass, keeping the K lowest and K highest z of each column.
  */
 export function objectHeight(epochs: Float64Array[], cell: number): number {
   let best = 0;
   for (const e of epochs) {
     const n = Math.floor(e.length / 3);
-    const step = Math.max(1, Math.floor(n / 500_000));
-    const m = Math.floor(n / step);
-    const sample = new Float64Array(3 * m);
-    for (let i = 0; i < m; i++) sample.set(e.subarray(3 * i * step, 3 * i * step + 3), 3 * i);
-    const g = buildGrid(sample, cell);
-    const minPoints = 10;
-    for (let c = 0; c + 1 < g.start.length; c++) {
-      const a = g.start[c], b = g.start[c + 1], k = b - a;
-      if (k < minPoints) continue;
-      const trim = Math.max(2, Math.floor(0.02 * k));
-      const lo = g.sz[a + trim], hi = g.sz[b - 1 - trim];
-      if (hi - lo > best) best = hi - lo;
+    if (!n) continue;
+    let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
+    for (let i = 0; i < n; i++) {
+      const x = e[3 * i], y = e[3 * i + 1];
+      if (x < x0) x0 = x;
+      if (x > x1) x1 = x;
+      if (y < y0) y0 = y;
+      if (y > y1) y1 = y;
     }
+    let c = cell;
+    while ((Math.floor((x1 - x0) / c) + 1) * (Math.floor((y1 - y0) / c) + 1) > 1 << 24) c *= 2;
+    const nx = Math.floor((x1 - x0) / c) + 1, cells = nx * (Math.floor((y1 - y0) / c) + 1);
+    const count = new Uint32Array(cells);
+    // The K lowest (ascending) and K highest (descending) z of each column.
+    const lo = new Float64Array(K * cells).fill(Infinity), hi = new Float64Array(K * cells).fill(-Infinity);
+    for (let i = 0; i < n; i++) {
+      const k = Math.floor((e[3 * i] - x0) / c) + nx * Math.floor((e[3 * i + 1] - y0) / c);
+      const z = e[3 * i + 2], b = K * k;
+      count[k]++;
+      if (z < lo[b + K - 1]) { let j = b + K - 1; while (j > b && lo[j - 1] > z) { lo[j] = lo[j - 1]; j--; } lo[j] = z; }
+      if (z > hi[b + K - 1]) { let j = b + K - 1; while (j > b && hi[j - 1] < z) { hi[j] = hi[j - 1]; j--; } hi[j] = z; }
+    }
+    for (let k = 0; k < cells; k++) if (count[k] >= 10 && hi[K * k + K - 1] - lo[K * k + K - 1] > best) best = hi[K * k + K - 1] - lo[K * k + K - 1];
   }
   return best;
 }

@@ -5,7 +5,7 @@ import { z } from 'zod';
 import type { TypedArray } from '@vantage/las/types';
 import { allocLayerColumn } from '@vantage/codec';
 import type { PointChunk } from '@vantage/las/types';
-import { StoreLayout, decodeStoredLayer, decodeStoredNode, decodeStoredNodeAsync, layerFileIn, nodesFileIn } from './files.ts';
+import { StoreLayout, decodeStoredLayer, decodeStoredNode, decodeStoredNodeAsync, layerFileIn, layerProductIn, nodesFileIn } from './files.ts';
 import { DATASET_DIR_RE, DATASET_ID_RE } from './ids.ts';
 import { LAYER_MIGRATION, LAYER_NAME_RE, LayerMetaSchema, layerFolderName, type LayerMeta, type LayerNodeRecord } from './layers.ts';
 import { cellRect, intersects, type Frame, type Rect } from './quadtree.ts';
@@ -456,6 +456,12 @@ export class Store {
   /** Folder of a layer's files. */
   layerDir(layer: LayerMeta): string {
     return this.layout.layer(layer.datasetDir, layer.name, layer.version);
+  }
+
+  /** A side-product file of a layer (e.g. its change regions), by product name; undefined when it has none. */
+  layerProductFile(layer: LayerMeta, name: string): { file: string; mediaType: string } | undefined {
+    const p = layer.products?.find((x) => x.name === name);
+    return p && { file: layerProductIn(this.layerDir(layer), p.file), mediaType: p.mediaType };
   }
 
   /** A layer's `layer.bin`. */

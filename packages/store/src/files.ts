@@ -5,6 +5,7 @@
  *   catalog.sqlite                                           the catalog (datasets, nodes, layers, jobs)
  *   datasets/<id>@<build>/nodes.bin                          node payloads (vpc2, brotli), one after the other
  *   datasets/<id>@<build>/layers/<name>@<version>/layer.bin  layer payloads (vpl1, brotli), one after the other
+ *   datasets/<id>@<build>/layers/<name>@<version>/<product>  side products of the layer's plan (regions.geojson, …)
  *   tmp/<pid>-…                                              work folders of ingests and layer writers
  *
  * A payload's byte range in its file is in the catalog (`NodeRecord`, `LayerNodeRecord`). Dataset and layer
@@ -28,6 +29,9 @@ export const nodesFileIn = (datasetFolder: string): string => path.join(datasetF
 
 /** `layer.bin` of a layer folder (a published one, or a writer's work folder). */
 export const layerFileIn = (layerFolder: string): string => path.join(layerFolder, LAYER_FILE);
+
+/** A side-product file (`LayerProduct.file`, checked by its pattern) of a layer folder. */
+export const layerProductIn = (layerFolder: string, file: string): string => path.join(layerFolder, file);
 
 /** Paths of one store folder. */
 export class StoreLayout {

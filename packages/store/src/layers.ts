@@ -25,6 +25,15 @@ export const LayerAttributeSchema = z.object({
 });
 export type LayerAttribute = z.infer<typeof LayerAttributeSchema>;
 
+/** A side-product file of a layer: `<name><extension>` in the layer folder (e.g. regions.geojson); the pattern keeps it there. */
+export const LAYER_PRODUCT_FILE_RE = /^[a-z][a-z0-9_-]{0,63}\.[a-z0-9]{1,16}$/;
+export const LayerProductSchema = z.object({
+  name: z.string().regex(LAYER_NAME_RE),
+  file: z.string().regex(LAYER_PRODUCT_FILE_RE),
+  mediaType: z.string().min(1).max(200),
+});
+export type LayerProduct = z.infer<typeof LayerProductSchema>;
+
 export const LayerMetaSchema = z.object({
   datasetId: z.string().regex(DATASET_ID_RE),
   name: z.string().regex(LAYER_NAME_RE),
@@ -44,6 +53,8 @@ export const LayerMetaSchema = z.object({
   provenance: z.record(z.string(), z.unknown()).optional(),
   runId: z.string().nullable(),
   createdAt: z.string(),
+  /** Files stored with the layer besides its columns (a plan's side products, e.g. change regions), in its folder. */
+  products: z.array(LayerProductSchema).optional(),
 });
 export type LayerMeta = z.infer<typeof LayerMetaSchema>;
 

@@ -31,6 +31,7 @@ export function layerSummary(l: LayerMeta) {
     pointCount: l.pointCount, nodeCount: l.nodeCount, bytes: l.bytes, selection: l.selection, createdAt: l.createdAt,
     ...(l.runId ? { runId: l.runId } : {}), ...(l.provenance ? { provenance: l.provenance } : {}),
     url: `/api/datasets/${l.datasetId}/v/${l.version}/layers/${l.name}/nodes/{key}`,
+    ...(l.products?.some((p) => p.name === 'regions') ? { regions: `/api/datasets/${l.datasetId}/v/${l.version}/layers/${l.name}/regions` } : {}),
   };
 }
 

@@ -6,6 +6,7 @@
  *   GET /api/datasets/:id/hierarchy?root=r&depth=4
  *   GET /api/datasets/:id/v/:version/nodes/:key
  *   GET /api/datasets/:id/v/:layerVersion/layers/:layer/nodes/:key
+ *   GET /api/datasets/:id/v/:layerVersion/layers/:layer/regions
  *   GET /api/query?frame=wgs84|local&bbox=minx,miny,maxx,maxy[&maxLevel=n][&minGeometricError=e]
  *
  * One route table (`@vantage/access`'s form: handlers, zod validation, OpenAPI entries), a module per resource

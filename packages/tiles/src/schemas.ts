@@ -20,6 +20,7 @@ const LayerName = z.string().regex(LAYER_NAME_RE, 'a layer name is a lowercase l
 export const DatasetParams = z.object({ id: Id });
 export const NodeParams = z.object({ id: Id, version: Version, key: Key });
 export const LayerNodeParams = z.object({ id: Id, version: Version, layer: LayerName, key: Key });
+export const LayerParams = z.object({ id: Id, version: Version, layer: LayerName });
 export const HierarchyQuery = z.object({ root: Key.default('r'), depth: intIn(1, 8).default(4) });
 
 const Bbox = z.string().transform((s, ctx): Rect => {

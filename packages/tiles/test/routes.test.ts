@@ -35,7 +35,7 @@ describe('tile route table', () => {
       expect(served((router as any).stack)).toEqual(table);
       expect(table).toEqual([
         'get /api/datasets', 'get /api/datasets/:id', 'get /api/datasets/:id/hierarchy', 'get /api/datasets/:id/v/:version/nodes/:key',
-        'get /api/datasets/:id/v/:version/layers/:layer/nodes/:key', 'get /api/query',
+        'get /api/datasets/:id/v/:version/layers/:layer/nodes/:key', 'get /api/datasets/:id/v/:version/layers/:layer/regions', 'get /api/query',
       ]);
       const t = new TileContext(store);
       expect(tileRoutes(t).map((r) => `${r.method} ${r.path}`)).toEqual(table);

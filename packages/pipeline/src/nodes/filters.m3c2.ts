@@ -63,14 +63,19 @@ export const m3c2Filter = defineNode({
           const t0 = performance.now();
           const [e1, e2] = await collectEpochs(io, origin, spool);
           const n = e1.length / 3;
+          const ms: Record<string, number> = { collect: performance.now() - t0 };
+          let tp = performance.now();
+          const lap = (k: string) => { const now = performance.now(); ms[k] = Math.round(now - tp); tp = now; };
           io.report('scales');
           const auto = autoScales(e1, e2);
+          lap('scales');
           const pick = (v: number | 'auto', a: number) => (v === 'auto' ? a : v);
           const R = pick(o.cylinderRadius, auto.cylinderRadius), H = pick(o.halfLength, auto.halfLength), D = pick(o.normalRadius, auto.normalRadius);
           // Cores: every point, or one per voxel (its lowest-index point); coreOf maps points to cores.
           const sub = o.cores === 'all' ? null : voxelCores(e1, o.cores === 'auto' ? R : o.cores);
           const coreXyz = sub ? gatherXyz(e1, sub.cores) : e1;
           const nCores = coreXyz.length / 3;
+          lap('cores');
           // Tiles over the cores; each gets every point of both epochs a cylinder or a normal sphere can reach.
           const halo = Math.max(D, H + R);
           // Over the points' own bounds (a header's may be stale).
@@ -78,6 +83,7 @@ export const m3c2Filter = defineNode({
           const layout = new TileLayout(bx0, by0, bx1, by1, n, POINTS_PER_TILE, 2 * halo);
           const t1 = new TiledCloud(e1, layout), t2 = new TiledCloud(e2, layout);
           const tc = sub ? new TiledCloud(coreXyz, layout) : t1;
+          lap('tiles');
           const opts: TileOptions = { cylinderRadius: R, halfLength: H, normalRadius: D, statistic: o.statistic, minPointsForStats: o.minPointsForStats };
           const dist = new Float64Array(nCores), lod0 = new Float64Array(nCores);
           const tiles = Array.from({ length: layout.nx * layout.ny }, (_, t) => t).filter((t) => tc.own(t).length > 0)
@@ -101,7 +107,7 @@ export const m3c2Filter = defineNode({
             }
           };
           await Promise.all(Array.from({ length: io.kernels.maxWorkers + 1 }, lane));
-          const computeMs = performance.now() - t0;
+          lap('compute');
           const reg = o.registrationError === 'auto' ? registrationFromDistances(dist) : o.registrationError;
           // Per point, from its core: distance, LoD95 with the registration error, significance.
           const coreOf = sub?.coreOf;
@@ -122,7 +128,7 @@ export const m3c2Filter = defineNode({
             await io.emit(pkg);
           }
           io.result({
-            points: n, afterPoints: e2.length / 3, cores: nCores, tiles: tiles.length, computeMs: Math.round(computeMs),
+            points: n, afterPoints: e2.length / 3, cores: nCores, tiles: tiles.length, ms: { ...ms, collect: Math.round(ms.collect) },
             parameters: { spacing: auto.spacing, normalRadius: D, cylinderRadius: R, halfLength: H, registrationError: reg, coreSpacing: o.cores === 'all' ? 0 : o.cores === 'auto' ? R : o.cores, statistic: o.statistic },
             units: { horizontal: checked.units.horizontal.name, vertical: checked.units.vertical.name },
             significant, rose, fell, noDistance: undefinedCount, spilledBytes: spool.spilledBytes,

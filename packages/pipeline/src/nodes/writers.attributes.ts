@@ -12,11 +12,11 @@ import path from 'node:path';
 import { z } from 'zod';
 import type { TypedArray } from '@vantage/las';
 import {
-  LAYER_NAME_RE, LayerFileWriter, Store, allocLayerColumn, noDataFor,
-  type LayerAttribute, type LayerMeta, type LayerNodeRecord, type LayerType,
+  LAYER_NAME_RE, LayerFileWriter, Store, allocLayerColumn, layerProductIn, noDataFor,
+  type LayerAttribute, type LayerMeta, type LayerNodeRecord, type LayerProduct, type LayerType,
 } from '@vantage/store';
 import { defineNode } from '../registry.ts';
-import type { NodeInstance, NodeIO, PointPackage, StreamInfo } from '../types.ts';
+import type { NodeInstance, NodeIO, PointPackage, SideProduct, StreamInfo } from '../types.ts';
 import { HASH_SEED, datasetSelectionOf, hashXY, type DatasetSelection, type SelectedNode } from './dataset-selection.ts';
 
 const INT64 = new Set(['u64', 'i64']);
@@ -169,6 +169,7 @@ class AttributesWriter implements NodeInstance {
   private work: { version: string; workDir: string } | null = null;
   private file: LayerFileWriter | null = null;
   private pending: { meta: LayerMeta; nodes: LayerNodeRecord[] } | null = null;
+  private products: SideProduct[] = [];
 
   constructor(private readonly o: AttributesOptions) {}
 
@@ -176,6 +177,7 @@ class AttributesWriter implements NodeInstance {
     const info = inputs.in;
     this.sel = inputSelection(info, this.o.store);
     this.cols = layerColumns(info, this.sel, this.o.attributes);
+    this.products = info.products ?? [];
     const store = (this.store = Store.open(path.resolve(this.o.store), { create: false }));
     const now = store.getDataset(this.sel.meta.id);
     if (!now || now.dir !== this.sel.meta.dir) {
@@ -223,6 +225,13 @@ class AttributesWriter implements NodeInstance {
       throw new Error(`the input carried ${expected} points but readers.dataset read ${sel.pointCount}: a filter between them drops or adds points (flag or classify instead of dropping)`);
     }
     file.finish();
+    // Side products of the stream (e.g. change regions) go into the layer folder, published with it.
+    const products: LayerProduct[] = [];
+    for (const p of this.products) {
+      const product = { name: p.name, file: `${p.name}${p.extension}`, mediaType: p.mediaType };
+      fs.writeFileSync(layerProductIn(work.workDir, product.file), await p.content);
+      products.push(product);
+    }
     const meta: LayerMeta = {
       datasetId: sel.meta.id, name: o.layer, version: work.version, datasetDir: sel.meta.dir, attributes: ranges.attributes(),
       pointCount: sel.pointCount, nodeCount: file.records.length, bytes: file.bytes,
@@ -230,6 +239,7 @@ class AttributesWriter implements NodeInstance {
       // What made the layer: the plan as it ran (every node's options), plus what the caller adds.
       provenance: { plan: io.run.plan, ...(o.provenance ?? {}) },
       runId: o.runId ?? io.run.id, createdAt: new Date().toISOString(),
+      ...(products.length ? { products } : {}),
     };
     this.pending = { meta, nodes: file.records };
     io.result({ layer: o.layer, dataset: sel.meta.id, datasetVersion: sel.version, layerVersion: work.version, nodes: file.records.length, points: expected, attributes: cols.map((c) => c.name), bytes: file.bytes });
@@ -267,7 +277,8 @@ export const attributesWriter = defineNode({
   description:
     'Stores attributes of the points as a layer of the dataset they were read from (readers.dataset, through filters that ' +
     'keep point order and count): per node one column per attribute, values at the points\' places in the node, no-data ' +
-    'for points that were not read. The layer appears atomically when the run succeeded and replaces a layer of the same ' +
+    'for points that were not read. Side products of the stream (e.g. change regions) are stored in the layer folder as ' +
+    '<name><extension> (regions.geojson). The layer appears atomically when the run succeeded and replaces a layer of the same ' +
     'name; a failed or stopped run leaves nothing.',
   options: AttributesOptions,
   inputs: { in: 'points' },

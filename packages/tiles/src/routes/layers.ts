@@ -1,15 +1,31 @@
-/** A node's columns of an attribute layer (vpl1, stored brotli-compressed): negotiated and cached like node payloads. */
+/**
+ * Attribute layers: a node's columns (vpl1, stored brotli-compressed), negotiated and cached like node payloads,
+ * and the change regions a plan stored with the layer (regions.geojson in its folder).
+ */
 import fs from 'node:fs';
 import path from 'node:path';
 import { HttpError, route, type AnyRoute } from '@vantage/access/http';
 import { IMMUTABLE, type TileContext } from '../context.ts';
 import { LAYER_CONTENT_TYPE } from '../documents.ts';
 import { cachedImmutable, chooseCoding } from '../http.ts';
-import { LayerNodeParams, described } from '../schemas.ts';
+import { LayerNodeParams, LayerParams, described } from '../schemas.ts';
 
 
 export function layerRoutes(t: TileContext): AnyRoute[] {
   const { store } = t;
+  /** The layer of a dataset the caller may see, at the version asked for (404s name what is missing). */
+  const layerAt = (req: Parameters<TileContext['dataset']>[1], p: { id: string; version: string; layer: string }) => {
+    const e = t.dataset(p.id, req);
+    const layer = e.layer(p.layer);
+    if (!layer) {
+      const names = e.layers().map((l) => l.name);
+      throw new HttpError(404, 'layer_not_found', `dataset "${p.id}" has no layer "${p.layer}"${names.length ? ` (layers: ${names.join(', ')})` : ''}`);
+    }
+    if (p.version !== layer.version) {
+      throw new HttpError(404, 'stale_version', `version ${p.version} of layer "${p.layer}" of dataset "${p.id}" is not the current one; reload the dataset metadata`, { current: layer.version });
+    }
+    return { e, layer };
+  };
   return [
     route({
       method: 'get', path: '/api/datasets/:id/v/:version/layers/:layer/nodes/:key', summary: 'A node\'s columns of an attribute layer (vpl1); immutable', tags: ['tiles'], auth: 'public',
@@ -19,15 +35,7 @@ export function layerRoutes(t: TileContext): AnyRoute[] {
         404: described('no such dataset, layer or node, or not visible to the caller; stale_version: not the layer\'s current version (error.current)'),
       },
       handler({ req, res, params: p, next }) {
-        const e = t.dataset(p.id, req);
-        const layer = e.layer(p.layer);
-        if (!layer) {
-          const names = e.layers().map((l) => l.name);
-          throw new HttpError(404, 'layer_not_found', `dataset "${p.id}" has no layer "${p.layer}"${names.length ? ` (layers: ${names.join(', ')})` : ''}`);
-        }
-        if (p.version !== layer.version) {
-          throw new HttpError(404, 'stale_version', `version ${p.version} of layer "${p.layer}" of dataset "${p.id}" is not the current one; reload the dataset metadata`, { current: layer.version });
-        }
+        const { e, layer } = layerAt(req, p);
         const node = e.node(p.key);
         if (!node) throw new HttpError(404, 'node_not_found', `dataset "${p.id}" has no node ${p.key}`);
         if (cachedImmutable(req, res, `"${layer.version}-${layer.name}-${p.key}"`, t.scoped(p.id, IMMUTABLE))) return;
@@ -60,6 +68,33 @@ export function layerRoutes(t: TileContext): AnyRoute[] {
           }
           if (coding === 'br') return send(stored!, 'br');
           t.transcode(stored!, coding, cacheKey, send, next);
+        });
+      },
+    }),
+    route({
+      method: 'get', path: '/api/datasets/:id/v/:version/layers/:layer/regions', summary: 'The change regions stored with a layer (GeoJSON FeatureCollection in the dataset\'s CRS); immutable', tags: ['tiles'], auth: 'public',
+      params: LayerParams,
+      responses: {
+        200: described('the regions (application/geo+json)'), 304: described('not modified'), 400: described('invalid parameter'),
+        404: described('no such dataset or layer, not visible to the caller, or a layer without regions (regions_not_found); stale_version: not the layer\'s current version (error.current)'),
+      },
+      handler({ req, res, params: p, next }) {
+        const { layer } = layerAt(req, p);
+        const product = store.layerProductFile(layer, 'regions');
+        if (!product) throw new HttpError(404, 'regions_not_found', `layer "${p.layer}" of dataset "${p.id}" has no change regions (its plan had no filters.changeregions)`);
+        if (cachedImmutable(req, res, `"${layer.version}-${layer.name}-regions"`, t.scoped(p.id, IMMUTABLE))) return;
+        fs.readFile(product.file, (err, buf) => {
+          if (err) {
+            const now = store.getLayer(p.id, p.layer);
+            if (err.code === 'ENOENT' && now?.version !== layer.version) {
+              return next(new HttpError(404, now ? 'stale_version' : 'layer_not_found', `layer "${p.layer}" of dataset "${p.id}" was replaced; reload the dataset metadata`, now ? { current: now.version } : {}));
+            }
+            return next(err);
+          }
+          res.statusCode = 200;
+          res.setHeader('Content-Type', product.mediaType);
+          res.setHeader('Content-Length', buf.length);
+          res.end(buf);
         });
       },
     }),
