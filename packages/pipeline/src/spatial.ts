@@ -3,7 +3,7 @@
  * tiles over the stream bounds; each tile goes to a kernel worker with a halo of the points around it.
  * For k-nearest-neighbour operations the halo width is a guess, so every result is checked: a point is
  * exact when its k-th neighbour is closer than the edge of the region the worker saw (ignoring edges on
- * the border of the data). Unsure points are recomputed once with a halo as wide as their k-th distance,
+ * the border of the data). Unsure points are recomputed once with every point within their k-th distance,
  * which bounds the true one. So results never depend on tiles, package sizes or thread counts.
  */
 import type { KernelArgs, KernelResult, KernelTask } from './kernel-ops.ts';
@@ -19,6 +19,8 @@ export interface Tile {
    * points [cellStart[c], cellStart[c + 1]). Halo gathering then reads only the sub-cells near an edge.
    */
   cellStart: Uint32Array;
+  /** Per sub-cell z min and max (2 per cell; +Inf/-Inf when empty), made on first use by `gatherBalls`. */
+  zRange?: Float32Array;
 }
 
 const SUB = 16;
@@ -201,6 +203,57 @@ export class TileGrid {
   }
 
   /**
+   * Kernel input to recompute `core` (indices into tile.xyz) exactly when each core point's k nearest
+   * neighbours are known to lie within `radius` of it (3-D; its k-th distance in a first pass over fewer
+   * points): the core points first, then every other point, of any tile, within the radius of one of them.
+   * A far outlier (noise high above the ground) has a large radius, but its ball reaches few points, and
+   * sub-cells whose box (their z range included) lies outside it are skipped unread; a halo of the whole
+   * radius around the tile would read and index the points of a large part of the cloud instead.
+   */
+  gatherBalls(tile: Tile, core: Uint32Array, radius: Float32Array): { xyz: Float32Array; nCore: number; coreIdx: Uint32Array } {
+    const tiles = this.finish();
+    const taken = new Map<Tile, Uint8Array>();
+    const takenOf = (t: Tile) => { let m = taken.get(t); if (!m) { m = new Uint8Array(t.idx.length); taken.set(t, m); } return m; };
+    const own = takenOf(tile);
+    for (const i of core) own[i] = 1;
+    const halo: number[] = [];
+    const src = tile.xyz;
+    for (let k = 0; k < core.length; k++) {
+      const x = src[3 * core[k]], y = src[3 * core[k] + 1], z = src[3 * core[k] + 2];
+      // Float32 distances of the kernel against float64 ones here: a hair wider, never narrower.
+      const r = radius[k] * 1.0001 + 1e-6, r2 = r * r;
+      for (const t of tiles) {
+        const [a, b, c, d] = t.rect;
+        if (a > x + r || c < x - r || b > y + r || d < y - r) continue;
+        const zr = zRangeOf(t), p = t.xyz, mark = takenOf(t);
+        const sw = (c - a) / SUB, sh = (d - b) / SUB;
+        const cx0 = Math.max(0, Math.floor((x - r - a) / sw)), cx1 = Math.min(SUB - 1, Math.floor((x + r - a) / sw));
+        const cy0 = Math.max(0, Math.floor((y - r - b) / sh)), cy1 = Math.min(SUB - 1, Math.floor((y + r - b) / sh));
+        for (let cy = cy0; cy <= cy1; cy++) {
+          for (let cx = cx0; cx <= cx1; cx++) {
+            const cell = cy * SUB + cx;
+            if (t.cellStart[cell] === t.cellStart[cell + 1]) continue;
+            const gx = Math.max(0, a + cx * sw - x, x - (a + (cx + 1) * sw));
+            const gy = Math.max(0, b + cy * sh - y, y - (b + (cy + 1) * sh));
+            const gz = Math.max(0, zr[2 * cell] - z, z - zr[2 * cell + 1]);
+            if (gx * gx + gy * gy + gz * gz > r2) continue;
+            for (let i = t.cellStart[cell], e = t.cellStart[cell + 1]; i < e; i++) {
+              if (mark[i]) continue;
+              const dx = p[3 * i] - x, dy = p[3 * i + 1] - y, dz = p[3 * i + 2] - z;
+              if (dx * dx + dy * dy + dz * dz <= r2) { mark[i] = 1; halo.push(p[3 * i], p[3 * i + 1], p[3 * i + 2]); }
+            }
+          }
+        }
+      }
+    }
+    const xyz = new Float32Array(3 * core.length + halo.length);
+    for (let k = 0; k < core.length; k++) xyz.set(src.subarray(3 * core[k], 3 * core[k] + 3), 3 * k);
+    xyz.set(halo, 3 * core.length);
+    const coreIdx = Uint32Array.from(core, (i) => tile.idx[i]);
+    return { xyz, nCore: core.length, coreIdx };
+  }
+
+  /**
    * Indices (into `coreLocal`) of the core points whose k-th neighbour distance is not safely inside the
    * region gathered with `margin`.
    */
@@ -220,6 +273,18 @@ export class TileGrid {
     }
     return Uint32Array.from(out);
   }
+}
+
+/** A tile's per-sub-cell z ranges (made once). */
+function zRangeOf(t: Tile): Float32Array {
+  if (t.zRange) return t.zRange;
+  const zr = new Float32Array(2 * SUB * SUB);
+  for (let c = 0; c < SUB * SUB; c++) {
+    let lo = Infinity, hi = -Infinity;
+    for (let i = t.cellStart[c], e = t.cellStart[c + 1]; i < e; i++) { const z = t.xyz[3 * i + 2]; if (z < lo) lo = z; if (z > hi) hi = z; }
+    zr[2 * c] = lo; zr[2 * c + 1] = hi;
+  }
+  return (t.zRange = zr);
 }
 
 function identity(n: number): Uint32Array {
@@ -285,11 +350,14 @@ export async function runNeighbourhood<O extends NeighbourhoodOp>(io: NodeIO, gr
           retried += bad.length;
           let wide = 0;
           for (const i of bad) wide = Math.max(wide, kth[i]);
-          if (!Number.isFinite(wide)) wide = Math.max(grid.w * grid.nx, grid.h * grid.ny) * 2;
           // Later tiles start with a halo that would have made most of these points sure.
           if (bad.length > 0.02 * g.nCore) margin = Math.max(margin, percentile(kth, 0.99));
           const coreLocal = Uint32Array.from(bad, (i) => g.coreLocal[i]);
-          const g2 = grid.gather(tile, wide * 1.0001, coreLocal);
+          // Each unsure point's k-th distance bounds the true one: the points within it of each suffice.
+          // Without one (fewer than k points seen), a halo wider than the data.
+          const g2 = Number.isFinite(wide)
+            ? grid.gatherBalls(tile, coreLocal, Float32Array.from(bad, (i) => kth[i]))
+            : grid.gather(tile, Math.max(grid.w * grid.nx, grid.h * grid.ny) * 2, coreLocal);
           spec.onResult(g2.coreIdx, await call(g2.xyz, g2.nCore));
         }
       } else {
