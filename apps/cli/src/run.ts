@@ -60,7 +60,8 @@ function summaryText(s: RunSummary): string {
   for (const [id, r] of Object.entries(s.results)) {
     const { warnings, ...values } = r as Record<string, unknown>;
     for (const w of Array.isArray(warnings) ? warnings : []) lines.push(`${id}: warning: ${String(w)}`);
-    lines.push(`${id}: ${Object.entries(values).map(([k, v]) => `${k} ${typeof v === 'number' ? (Number.isInteger(v) ? fmt(v) : v.toPrecision(6)) : String(v)}`).join(', ')}`);
+    const show = (v: unknown): string => (typeof v === 'number' ? (Number.isInteger(v) ? fmt(v) : v.toPrecision(6)) : v !== null && typeof v === 'object' && !Array.isArray(v) ? JSON.stringify(v) : String(v));
+    lines.push(`${id}: ${Object.entries(values).map(([k, v]) => `${k} ${show(v)}`).join(', ')}`);
   }
   return lines.join('\n');
 }

@@ -26,6 +26,7 @@ describe('region outlines', () => {
   });
 
   it('a region rose or dropped by its net volume, else by its mean distance', () => {
+    expect(regionSign({ sign: 1, volumeGained: 2, volumeLost: 3 })).toBe(1);
     expect(regionSign({ volumeGained: 2, volumeLost: 3 })).toBe(-1);
     expect(regionSign({ volumeLost: 3 })).toBe(-1);
     expect(regionSign({ meanDistance: 0.4 })).toBe(1);

@@ -40,8 +40,9 @@ function ringsOf(g: RegionFeature['geometry']): Position[][] {
 
 const num = (v: unknown): number | undefined => (typeof v === 'number' && Number.isFinite(v) ? v : undefined);
 
-/** Raised or lowered, from what the region says: its net volume (gained - lost), else its mean distance. */
+/** Raised or lowered, from what the region says: its sign (filters.changeregions), else its net volume, else its mean distance. */
 export function regionSign(p: Record<string, unknown>): number {
+  if (num(p.sign) !== undefined) return Math.sign(num(p.sign)!);
   const gained = num(p.volumeGained), lost = num(p.volumeLost);
   const v = gained !== undefined || lost !== undefined ? (gained ?? 0) - (lost ?? 0) : num(p.meanDistance) ?? 0;
   return Math.sign(v);
