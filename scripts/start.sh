@@ -29,11 +29,13 @@ inventory() {
       for (const d of JSON.parse(s || "{\"datasets\":[]}").datasets) console.log([d.id, ...(d.layers ?? [])].join(" "));
     });' || true
 }
-# has ID [LAYER]: the dataset is in the store (and has that layer).
-has() { inventory | grep -qE "^$1( .*)?${2:+ $2}( |\$)"; }
+# has ID [LAYER]: the dataset is in the store (and has that layer), as of the last inventory.
+INV="$(inventory)"
+has() { grep -qE "^$1( .*)?${2:+ $2}( |\$)" <<<"$INV"; }
 
 has "$E1" || npx vantage ingest "$F1" --into "$STORE"
 has "$E2" || npx vantage ingest "$F2" --into "$STORE"
+INV="$(inventory)"
 
 # The plans of pipelines/ on the stored datasets: their file reader and writer become readers.dataset and
 # writers.attributes (the twin switch), so the results are layers the viewer colours by.
@@ -56,8 +58,9 @@ cat >&2 <<EOF
 
 Open the viewer:
   classes of epoch 2:  ${BASE}#ds=${E2}&style=classification&cls=classes.classification
-  changes epoch 1->2:  ${BASE}#ds=${E1}&style=attribute&attr=change.change_distance&ramp=diverging&mask=change.change_significant&regions=change
+  changes epoch 1->2:  ${BASE}#ds=${E1}&style=attribute&attr=change.change_distance&ramp=diverging&regions=change
 
 EOF
-# Serve the store and the viewer; open one of the URLs above in a browser.
+# Serve the store and the viewer; open one of the URLs above in a browser (the panel's "Significant only"
+# then hides the points without a significant change).
 exec npx vantage serve --store "$STORE" --port "$PORT" --host "$HOST"

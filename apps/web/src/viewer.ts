@@ -136,7 +136,9 @@ export class Viewer {
     u.uElevRange.value.set(zr[0], zr[1]);
     if (this.cloud) {
       // Classes from another attribute than the dataset's own (a layer's new classification) come as values.
-      const classFrom = v.style === 'classification' && v.classAttr !== 'classification' ? v.classAttr : null;
+      // A class attribute this dataset lacks (a link made for another dataset) falls back to its own classes.
+      const known = info ? selectableAttributes(info).some((x) => x.name === v.classAttr) : false;
+      const classFrom = v.style === 'classification' && v.classAttr !== 'classification' && known ? v.classAttr : null;
       const a = v.style === 'attribute' ? v.attribute : classFrom;
       this.cloud.setValue(a);
       u.uClassFromValue.value = classFrom ? 1 : 0;
