@@ -10,9 +10,9 @@ import { afterAll, describe, expect, it } from 'vitest';
 import { z } from 'zod';
 import { createPointWriter, openPointFile } from '@vantage/las';
 import { filterMetrics } from '@vantage/change';
-import { groundFilter, heightAboveGround } from '@vantage/classify';
+import { GroundRaster, groundFilter, heightAboveGround } from '@vantage/classify';
 import { GROUND_CLASSES, describeScene, generateScene, sceneTruth } from '@vantage/scene';
-import { Engine, builtinRegistry, defineNode, type PointPackage } from '@vantage/pipeline';
+import { Engine, builtinRegistry, defineNode, type PointPackage, type StreamInfo } from '@vantage/pipeline';
 import { sharedData } from './data.ts';
 import { readCloud } from './ground-data.ts';
 
@@ -223,5 +223,82 @@ describe('filters.ground and filters.hag in a pipeline', () => {
     const { cls } = await readColumns(out);
     expect(cls[465]).toBe(1); // 5 m above a flat square: an object
     expect(cls.filter((k) => k === 2).length).toBe(n - 1);
+  });
+});
+
+describe('streaming (raster while collecting, classes on replay)', () => {
+  const s = scene(60_000, 5);
+  const n = s.cls.length;
+
+  it('GroundRaster gives the same surface and classes for any batches and batch order', () => {
+    const whole = groundFilter(s.coords, { exclude: s.exclude });
+    const r = new GroundRaster();
+    const cuts = [0, 7, 4_000, 4_001, 31_000, n];
+    const batch = (b: number) => {
+      const [a, e] = [cuts[b], cuts[b + 1]];
+      return { c: { ...s.coords, x: s.coords.x.subarray(a, e), y: s.coords.y.subarray(a, e), z: s.coords.z.subarray(a, e) }, ex: s.exclude.subarray(a, e), a };
+    };
+    for (const b of [3, 0, 4, 2, 1]) { const { c, ex } = batch(b); r.add(c, ex); }
+    const surf = r.surface();
+    expect(surf.dem).toEqual(whole.surface);
+    for (let b = 0; b < cuts.length - 1; b++) {
+      const { c, ex, a } = batch(b);
+      expect(surf.classify(c, ex)).toEqual(whole.ground.subarray(a, a + c.x.length));
+    }
+    expect(surf.stats).toEqual(whole.stats);
+  });
+
+  it('the nodes equal groundFilter and heightAboveGround on the arrays, though the stream understates its bounds and point count', async () => {
+    // A reader whose "header" covers only the middle of the scene and announces half its points (real files
+    // do lie): every point outside must still land in its own cell, none clamped to the announced bounds.
+    const [sx, sy, sz] = s.info.scale, [ox, oy, oz] = s.info.offset;
+    let lo = [Infinity, Infinity], hi = [-Infinity, -Infinity];
+    for (let i = 0; i < n; i++) {
+      const x = s.coords.x[i] * sx + ox, y = s.coords.y[i] * sy + oy;
+      lo = [Math.min(lo[0], x), Math.min(lo[1], y)]; hi = [Math.max(hi[0], x), Math.max(hi[1], y)];
+    }
+    const q = (a: number, b: number) => a + (b - a) / 4;
+    const got = { cls: new Uint8Array(n), orig: new Uint8Array(n), hag: new Float32Array(n) };
+    const registry = builtinRegistry();
+    registry.register(defineNode({
+      type: 'test.scene', kind: 'reader', description: 'the generated scene with lying bounds', inputs: {}, outputs: { out: 'points' }, requires: [], produces: [],
+      options: z.object({}).strict(),
+      create: () => ({
+        open: (): Record<string, StreamInfo> => ({ out: {
+          pointCount: n >> 1, scale: s.info.scale, offset: s.info.offset, min: [q(lo[0], hi[0]), q(lo[1], hi[1]), oz], max: [q(hi[0], lo[0]), q(hi[1], lo[1]), oz + 1],
+          dimensions: [{ name: 'classification', type: 'u8' }], pointFormat: 0, crs: { source: 'none' }, source: { kind: 'derived', from: 'test' },
+        } }),
+        async run(io) {
+          for (let a = 0, seq = 0; a < n; a += io.maxPackagePoints, seq++) {
+            const e = Math.min(n, a + io.maxPackagePoints);
+            await io.emit({ seq, start: a, count: e - a, X: s.coords.x.slice(a, e), Y: s.coords.y.slice(a, e), Z: s.coords.z.slice(a, e), attributes: { classification: s.cls.slice(a, e) } });
+          }
+        },
+      }),
+    }) as never);
+    registry.register(defineNode({
+      type: 'test.capture', kind: 'writer', description: 'keeps the columns', inputs: { in: 'points' }, outputs: {}, requires: [], produces: [],
+      options: z.object({}).strict(),
+      create: () => ({
+        open: () => ({}),
+        async run(io) {
+          for await (const p of io.input()) {
+            got.cls.set(p.attributes.classification as Uint8Array, p.start);
+            got.orig.set(p.attributes.originalClassification as Uint8Array, p.start);
+            got.hag.set(p.attributes.HeightAboveGround as Float32Array, p.start);
+          }
+        },
+      }),
+    }) as never);
+    const nodes = [{ id: 'src', type: 'test.scene' }, { id: 'ground', type: 'filters.ground' }, { id: 'hag', type: 'filters.hag' }, { id: 'sink', type: 'test.capture' }];
+    const st = await runPlan(nodes, { registry, maxPackagePoints: 2_500, memoryBudget: 1 << 20 });
+    const want = groundFilter(s.coords, { exclude: s.exclude });
+    expect(st.results.ground.ground).toBe(want.stats.ground);
+    expect(st.results.ground.cells).toBe(want.stats.cells);
+    expect(st.results.ground.spilledBytes as number).toBeGreaterThan(0);
+    const cls = s.cls.map((k, i) => (s.exclude[i] ? k : want.ground[i] ? 2 : 1));
+    expect(got.cls).toEqual(cls);
+    expect(got.orig).toEqual(s.cls);
+    expect(got.hag).toEqual(heightAboveGround(s.coords, cls.map((k) => (k === 2 ? 1 : 0))).hag);
   });
 });

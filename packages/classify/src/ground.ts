@@ -17,10 +17,13 @@
  *     above a cell's own minimum (an object cannot lie below the ground: that cell was mis-flagged).
  *  6. Points: ground when |z − DEM| ≤ threshold + scalar · slope(DEM) (SMRF's 0.5 m and 1.25).
  *
+ * Only step 1 sees every point, and step 6 needs a point's own coordinates and the DEM and tolerance
+ * rasters: GroundRaster / GroundSurface run it as a stream (memory = the raster), groundFilter on arrays.
+ *
  * Everything is computed in metres (the caller gives metres per coordinate unit, horizontal and vertical
  * separately), so a tile in US feet gets the same 1 m cells and thresholds as a metric one.
  */
-import { type GridSpec, bilinear, inpaint, openings, slopeOf } from './raster.ts';
+import { type GridSpec, SparseCells, bilinear, cellAt, inpaint, openings, slopeOf } from './raster.ts';
 
 export type CoordArray = Float64Array | Float32Array | Int32Array;
 
@@ -59,12 +62,23 @@ export interface GroundOptions {
   scalar?: number;
 }
 
+type GroundParameters = { -readonly [K in keyof typeof GROUND_DEFAULTS]: number };
+
 export const GROUND_DEFAULTS = {
   cell: 1, window: 18, slope: 0.15, hardSlope: 0.4, hardFraction: 0.2, rescueRadius: 2, threshold: 0.5, scalar: 1.25,
 } as const;
 
+/**
+ * Peak bytes per raster cell of GroundRaster + GroundSurface: during the openings the cell minima, the
+ * opened grid and its three scratch grids, the 2 m opening (Float64 each) and three flag bytes. The
+ * replay then holds the DEM and the tolerance (16 B per cell).
+ */
+export const GROUND_BYTES_PER_CELL = 6 * 8 + 3;
+
 /** SMRF's low-outlier test: a cell more than 5 m below its 3 × 3 neighbourhood (slope 5 at radius 1, 1 m cells). */
 const LOW_SLOPE = 5;
+
+export interface GroundStats { points: number; ground: number; cells: number; lowCells: number; objectCells: number; rescuedCells: number }
 
 export interface GroundResult {
   /** 1 = ground, 0 = not (excluded points are 0). */
@@ -73,36 +87,107 @@ export interface GroundResult {
   grid: GridSpec;
   /** The bare-earth DEM the points were tested against (metres). */
   surface: Float64Array;
-  stats: { points: number; ground: number; cells: number; lowCells: number; objectCells: number; rescuedCells: number };
+  stats: GroundStats;
 }
 
 /** Classifies ground points. Deterministic and independent of point order. */
 export function groundFilter(c: Coordinates, opts: GroundOptions = {}): GroundResult {
-  const o = { ...GROUND_DEFAULTS, ...definedOnly(opts) };
-  const n = c.x.length;
-  if (c.y.length !== n || c.z.length !== n) throw new RangeError(`x, y and z differ in length (${n}, ${c.y.length}, ${c.z.length})`);
-  if (opts.exclude && opts.exclude.length !== n) throw new RangeError(`exclude has ${opts.exclude.length} entries for ${n} points`);
-  if (!(o.cell > 0) || !(o.window >= o.cell)) throw new RangeError(`cell (${o.cell}) must be positive and window (${o.window}) at least one cell`);
-  const ux = opts.unitXY ?? 1, uz = opts.unitZ ?? ux;
-  if (!(ux > 0) || !(uz > 0)) throw new RangeError(`unit sizes must be positive (unitXY ${ux}, unitZ ${uz})`);
-  const m = toMetres(c, ux, uz, opts.exclude);
-  const ground = new Uint8Array(n);
-  const cell = o.cell;
-  if (m.used === 0) {
-    return { ground, grid: { x0: 0, y0: 0, cell, nx: 0, ny: 0 }, surface: new Float64Array(0), stats: { points: n, ground: 0, cells: 0, lowCells: 0, objectCells: 0, rescuedCells: 0 } };
+  const raster = new GroundRaster(opts);
+  raster.add(c, opts.exclude);
+  const s = raster.surface();
+  const ground = s.classify(c, opts.exclude);
+  return { ground, grid: s.grid, surface: s.dem, stats: s.stats };
+}
+
+/**
+ * The streaming form of groundFilter (which is built from it, so both give the same result): `add` the
+ * points in any batches and order — only each cell's lowest point is kept, in a sparse raster that grows
+ * where points land — then `surface()` runs SMRF on the raster, and the surface's `classify` tests any
+ * batch of the same points. Memory is the raster's, whatever the number of points.
+ */
+export class GroundRaster {
+  private readonly o: GroundParameters;
+  readonly unitXY: number;
+  readonly unitZ: number;
+  private readonly cells: SparseCells;
+  private points = 0;
+
+  constructor(opts: GroundOptions = {}) {
+    this.o = { ...GROUND_DEFAULTS, ...definedOnly(opts) };
+    const { cell, window } = this.o;
+    if (!(cell > 0) || !(window >= cell)) throw new RangeError(`cell (${cell}) must be positive and window (${window}) at least one cell`);
+    this.unitXY = opts.unitXY ?? 1;
+    this.unitZ = opts.unitZ ?? this.unitXY;
+    if (!(this.unitXY > 0) || !(this.unitZ > 0)) throw new RangeError(`unit sizes must be positive (unitXY ${this.unitXY}, unitZ ${this.unitZ})`);
+    this.cells = new SparseCells(cell, 1, [NaN]);
   }
-  const g = gridOver(m.xmin, m.ymin, m.xmax, m.ymax, cell);
-  const { nx, ny } = g;
+
+  /** Adds a batch of points; those with a non-zero `exclude` (noise, water) stay out of the surface. */
+  add(c: Coordinates, exclude?: Uint8Array): void {
+    const n = checkBatch(c, exclude);
+    const mx = metric(c, 0, this.unitXY), my = metric(c, 1, this.unitXY), mz = metric(c, 2, this.unitZ);
+    const cells = this.cells;
+    this.points += n;
+    for (let i = 0; i < n; i++) {
+      if (exclude && exclude[i]) continue;
+      const x = mx(c.x[i]), y = my(c.y[i]), z = mz(c.z[i]);
+      if (!(Number.isFinite(x) && Number.isFinite(y) && Number.isFinite(z))) throw new RangeError(`point ${i} has a non-finite coordinate`);
+      const k = cells.slot(x, y);
+      const b = cells.block;
+      if (!(b[k] <= z)) b[k] = z;
+    }
+  }
+
+  /** Bytes the raster holds now (before `surface`). */
+  get bytes(): number {
+    return this.cells.bytes;
+  }
+
+  /** SMRF on the collected cell minima (the raster is released). */
+  surface(): GroundSurface {
+    const { grid, layers: [zmin] } = this.cells.dense();
+    const r = smrf(zmin, grid, this.o);
+    return new GroundSurface(grid, r.dem, r.tolerance, { points: this.points, ground: 0, cells: grid.nx * grid.ny, ...r.counts }, this.unitXY, this.unitZ);
+  }
+}
+
+/** A bare-earth DEM and the tolerance of each cell: what a point needs to be called ground. */
+export class GroundSurface {
+  constructor(
+    readonly grid: GridSpec,
+    /** DEM (metres), gap-free. */
+    readonly dem: Float64Array,
+    /** Largest |z − DEM| of a ground point per cell: threshold + scalar · slope (metres). */
+    readonly tolerance: Float64Array,
+    /** Counts of the run; `ground` grows with each `classify`. */
+    readonly stats: GroundStats,
+    private readonly unitXY: number,
+    private readonly unitZ: number,
+  ) {}
+
+  /** 1 for the ground points of the batch, 0 for the others and for excluded points. */
+  classify(c: Coordinates, exclude?: Uint8Array): Uint8Array {
+    const n = checkBatch(c, exclude);
+    const out = new Uint8Array(n);
+    if (this.grid.nx === 0) return out;
+    const mx = metric(c, 0, this.unitXY), my = metric(c, 1, this.unitXY), mz = metric(c, 2, this.unitZ);
+    const g = this.grid, dem = this.dem, tol = this.tolerance;
+    let ng = 0;
+    for (let i = 0; i < n; i++) {
+      if (exclude && exclude[i]) continue;
+      const x = mx(c.x[i]), y = my(c.y[i]);
+      if (Math.abs(mz(c.z[i]) - bilinear(g, dem, x, y)) <= tol[cellAt(g, x, y)]) { out[i] = 1; ng++; }
+    }
+    this.stats.ground += ng;
+    return out;
+  }
+}
+
+/** Steps 2–5 of the header on a grid of cell minima (consumed): the DEM and the per-cell tolerance. */
+function smrf(zmin: Float64Array, g: GridSpec, o: GroundParameters) {
+  const { nx, ny, cell } = g;
   const N = nx * ny;
-  const cellOf = new Int32Array(n);
-  const zmin = new Float64Array(N).fill(NaN);
-  for (let i = 0; i < n; i++) {
-    if (opts.exclude && opts.exclude[i]) { cellOf[i] = -1; continue; }
-    const k = cellIndex(g, m.X[i], m.Y[i]);
-    cellOf[i] = k;
-    const v = zmin[k];
-    if (!(v <= m.Z[i])) zmin[k] = m.Z[i];
-  }
+  if (N === 0) return { dem: zmin, tolerance: new Float64Array(0), counts: { lowCells: 0, objectCells: 0, rescuedCells: 0 } };
 
   // 2. Low outliers: the progressive test on the negated (filled) surface, radius 1.
   const neg = inpaint(Float64Array.from(zmin), nx, ny);
@@ -111,7 +196,7 @@ export function groundFilter(c: Coordinates, opts: GroundOptions = {}): GroundRe
   openings(neg, nx, ny, 1, (r, prev, cur) => {
     const th = LOW_SLOPE * r * cell;
     for (let k = 0; k < N; k++) if (prev[k] - cur[k] > th) low[k] = 1;
-  });
+  }, true);
 
   // 3. Progressive opening of the surface without low cells; soft and hard tests from the same openings.
   const z1 = Float64Array.from(zmin);
@@ -128,7 +213,7 @@ export function groundFilter(c: Coordinates, opts: GroundOptions = {}): GroundRe
       if (d > ts) { soft[k] = 1; if (d > th) hard[k] = 1; }
     }
     if (r === rr) small = Float64Array.from(cur);
-  });
+  }, true);
 
   // 4. Terrain rescue.
   const obj = Uint8Array.from(soft);
@@ -144,16 +229,12 @@ export function groundFilter(c: Coordinates, opts: GroundOptions = {}): GroundRe
     if (obj[k] && !low[k] && zmin[k] < dem[k]) dem[k] = zmin[k];
   }
 
-  // 6. Points against the DEM.
-  const gs = slopeOf(dem, nx, ny, cell);
-  let ng = 0, nobj = 0, nlow = 0;
+  // 6. The tolerance of the point test: SMRF's threshold plus the scalar times the DEM slope.
+  const tolerance = slopeOf(dem, nx, ny, cell);
+  for (let k = 0; k < N; k++) tolerance[k] = o.threshold + o.scalar * tolerance[k];
+  let nobj = 0, nlow = 0;
   for (let k = 0; k < N; k++) { nobj += obj[k]; nlow += low[k]; }
-  for (let i = 0; i < n; i++) {
-    const k = cellOf[i];
-    if (k < 0) continue;
-    if (Math.abs(m.Z[i] - bilinear(g, dem, m.X[i], m.Y[i])) <= o.threshold + o.scalar * gs[k]) { ground[i] = 1; ng++; }
-  }
-  return { ground, grid: g, surface: dem, stats: { points: n, ground: ng, cells: N, lowCells: nlow, objectCells: nobj, rescuedCells: rescued } };
+  return { dem, tolerance, counts: { lowCells: nlow, objectCells: nobj, rescuedCells: rescued } };
 }
 
 /**
@@ -190,40 +271,21 @@ export function rescueTerrain(obj: Uint8Array, hard: Uint8Array, nx: number, ny:
   return cleared;
 }
 
-/** Coordinates in metres and the bounds of the points that take part. */
-export function toMetres(c: Coordinates, ux: number, uz: number, exclude?: Uint8Array) {
+/**
+ * Axis `a` of a batch's coordinates in metres: (value · scale + offset) · unit, rounded to the micrometre
+ * so that a tile in feet lands on exactly the cells of the same tile in metres.
+ */
+export function metric(c: Coordinates, a: 0 | 1 | 2, unit: number): (v: number) => number {
+  const s = c.scale?.[a] ?? 1, o = c.offset?.[a] ?? 0;
+  return (v) => Math.round((v * s + o) * unit * 1e6) / 1e6;
+}
+
+/** The batch's length, after checking that its arrays agree. */
+export function checkBatch(c: Coordinates, flags?: Uint8Array, name = 'exclude'): number {
   const n = c.x.length;
-  const [sx, sy, sz] = c.scale ?? [1, 1, 1];
-  const [ox, oy, oz] = c.offset ?? [0, 0, 0];
-  const X = new Float64Array(n), Y = new Float64Array(n), Z = new Float64Array(n);
-  let xmin = Infinity, ymin = Infinity, xmax = -Infinity, ymax = -Infinity, used = 0;
-  for (let i = 0; i < n; i++) {
-    // Rounded to the micrometre, so that a tile in feet lands on exactly the cells of the same tile in metres.
-    const x = Math.round((c.x[i] * sx + ox) * ux * 1e6) / 1e6, y = Math.round((c.y[i] * sy + oy) * ux * 1e6) / 1e6;
-    X[i] = x; Y[i] = y; Z[i] = Math.round((c.z[i] * sz + oz) * uz * 1e6) / 1e6;
-    if (exclude && exclude[i]) continue;
-    if (!(Number.isFinite(x) && Number.isFinite(y) && Number.isFinite(Z[i]))) throw new RangeError(`point ${i} has a non-finite coordinate`);
-    used++;
-    if (x < xmin) xmin = x;
-    if (x > xmax) xmax = x;
-    if (y < ymin) ymin = y;
-    if (y > ymax) ymax = y;
-  }
-  return { X, Y, Z, xmin, ymin, xmax, ymax, used };
-}
-
-/** The grid of square cells that covers the bounds, anchored at multiples of the cell size (so it does not depend on point order). */
-export function gridOver(xmin: number, ymin: number, xmax: number, ymax: number, cell: number): GridSpec {
-  const x0 = Math.floor(xmin / cell) * cell, y0 = Math.floor(ymin / cell) * cell;
-  const nx = Math.floor((xmax - x0) / cell) + 1, ny = Math.floor((ymax - y0) / cell) + 1;
-  if (nx * ny > 2 ** 31 - 1) throw new RangeError(`the data spans ${nx} × ${ny} cells of ${cell} m: too large for one raster (are the units right?)`);
-  return { x0, y0, cell, nx, ny };
-}
-
-export function cellIndex(g: GridSpec, x: number, y: number): number {
-  const i = Math.min(g.nx - 1, Math.max(0, Math.floor((x - g.x0) / g.cell)));
-  const j = Math.min(g.ny - 1, Math.max(0, Math.floor((y - g.y0) / g.cell)));
-  return j * g.nx + i;
+  if (c.y.length !== n || c.z.length !== n) throw new RangeError(`x, y and z differ in length (${n}, ${c.y.length}, ${c.z.length})`);
+  if (flags && flags.length !== n) throw new RangeError(`${name} has ${flags.length} entries for ${n} points`);
+  return n;
 }
 
 function definedOnly<T extends object>(o: T): Partial<T> {

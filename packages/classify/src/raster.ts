@@ -98,10 +98,11 @@ export function open(src: Float64Array, nx: number, ny: number, r: number, out =
 
 /**
  * SMRF's progressive openings: for r = 1 … maxRadius, cur = opening of prev by radius r (prev starts as
- * src), handed to `visit(r, prev, cur)` before the next step. Three grids in all, whatever maxRadius.
+ * src), handed to `visit(r, prev, cur)` before the next step. Four grids in all (three when `consume`), whatever maxRadius.
  */
-export function openings(src: Float64Array, nx: number, ny: number, maxRadius: number, visit: (r: number, prev: Float64Array, cur: Float64Array) => void): void {
-  let prev = Float64Array.from(src), cur = new Float64Array(src.length);
+export function openings(src: Float64Array, nx: number, ny: number, maxRadius: number, visit: (r: number, prev: Float64Array, cur: Float64Array) => void, consume = false): void {
+  // consume: src is the caller's scratch copy and may be overwritten (one grid less at the peak).
+  let prev: Float64Array = consume ? src : Float64Array.from(src), cur: Float64Array = new Float64Array(src.length);
   const tmp = new Float64Array(src.length), ero = new Float64Array(src.length);
   for (let r = 1; r <= maxRadius; r++) {
     octagonFilter(prev, nx, ny, r, true, ero, tmp);
@@ -202,4 +203,96 @@ export function bilinear(g: GridSpec, z: Float64Array, x: number, y: number): nu
   const tx = fx - i0, ty = fy - j0;
   const a = z[j0 * nx + i0], b = z[j0 * nx + i1], c = z[j1 * nx + i0], d = z[j1 * nx + i1];
   return (a * (1 - tx) + b * tx) * (1 - ty) + (c * (1 - tx) + d * tx) * ty;
+}
+
+/** Cells per side of a SparseCells block: 64 × 64 cells, 32 KiB per layer, small against a tile's raster. */
+const BLOCK = 64;
+/** Blocks either side of 0 on each axis (2^30 cells): the keys stay exact integers below 2^51. */
+const BLOCK_RANGE = 2 ** 24;
+
+/**
+ * Per-cell accumulators (`layers` Float64 values per cell) on an unbounded grid of `cell` metres anchored at
+ * 0, stored as fixed-size blocks created when a point first lands in them and keyed by block coordinates.
+ * A stream's announced bounds are not needed — real files often carry header bounds their points exceed —
+ * and only blocks that received points take memory. `dense()` then lays the touched cells out as one grid.
+ */
+export class SparseCells {
+  private readonly blocks = new Map<number, Float64Array>();
+  private lastKey = NaN;
+  /** The block of the cell of the last `slot` call. */
+  block: Float64Array = new Float64Array(0);
+  /** Integer cell bounds of the cells touched so far (cell i covers [i·cell, (i+1)·cell)). */
+  imin = Infinity; jmin = Infinity; imax = -Infinity; jmax = -Infinity;
+
+  constructor(readonly cell: number, readonly layers: number, private readonly init: readonly number[]) {
+    if (init.length !== layers) throw new RangeError(`${layers} layers need ${layers} initial values`);
+  }
+
+  /** Index in `this.block` of the first value of the cell holding (x, y) metres; the block is created on first use. */
+  slot(x: number, y: number): number {
+    const i = Math.floor(x / this.cell), j = Math.floor(y / this.cell);
+    const bi = Math.floor(i / BLOCK), bj = Math.floor(j / BLOCK);
+    const key = (bi + BLOCK_RANGE) * (2 * BLOCK_RANGE) + (bj + BLOCK_RANGE);
+    if (key !== this.lastKey) {
+      if (!(Math.abs(bi) < BLOCK_RANGE && Math.abs(bj) < BLOCK_RANGE)) {
+        throw new RangeError(`a point at (${x}, ${y}) m lies too far from the origin for a raster of ${this.cell} m cells (are the units right?)`);
+      }
+      let b = this.blocks.get(key);
+      if (!b) {
+        b = new Float64Array(BLOCK * BLOCK * this.layers);
+        for (let l = 0; l < this.layers; l++) if (this.init[l] !== 0) for (let k = l; k < b.length; k += this.layers) b[k] = this.init[l];
+        this.blocks.set(key, b);
+      }
+      this.block = b;
+      this.lastKey = key;
+    }
+    if (i < this.imin) this.imin = i;
+    if (i > this.imax) this.imax = i;
+    if (j < this.jmin) this.jmin = j;
+    if (j > this.jmax) this.jmax = j;
+    return ((j - bj * BLOCK) * BLOCK + (i - bi * BLOCK)) * this.layers;
+  }
+
+  /** Bytes held by the blocks. */
+  get bytes(): number {
+    return this.blocks.size * BLOCK * BLOCK * this.layers * 8;
+  }
+
+  /**
+   * The touched cells as one row-major grid per layer (cells never touched hold the initial value); the
+   * blocks are released. No cell touched: a 0 × 0 grid.
+   */
+  dense(): { grid: GridSpec; layers: Float64Array[] } {
+    const cell = this.cell;
+    if (this.imin > this.imax) return { grid: { x0: 0, y0: 0, cell, nx: 0, ny: 0 }, layers: this.init.map(() => new Float64Array(0)) };
+    const nx = this.imax - this.imin + 1, ny = this.jmax - this.jmin + 1;
+    if (nx * ny > 2 ** 31 - 1) throw new RangeError(`the data spans ${nx} × ${ny} cells of ${cell} m: too large for one raster (are the units right?)`);
+    const grid: GridSpec = { x0: this.imin * cell, y0: this.jmin * cell, cell, nx, ny };
+    const layers = this.init.map((v) => new Float64Array(nx * ny).fill(v));
+    const L = this.layers;
+    for (const [key, b] of this.blocks) {
+      const bi = Math.floor(key / (2 * BLOCK_RANGE)) - BLOCK_RANGE, bj = (key % (2 * BLOCK_RANGE)) - BLOCK_RANGE;
+      for (let r = 0; r < BLOCK; r++) {
+        const j = bj * BLOCK + r - this.jmin;
+        if (j < 0 || j >= ny) continue;
+        for (let c = 0; c < BLOCK; c++) {
+          const i = bi * BLOCK + c - this.imin;
+          if (i < 0 || i >= nx) continue;
+          const s = (r * BLOCK + c) * L, k = j * nx + i;
+          for (let l = 0; l < L; l++) layers[l][k] = b[s + l];
+        }
+      }
+    }
+    this.blocks.clear();
+    this.lastKey = NaN;
+    this.block = new Float64Array(0);
+    return { grid, layers };
+  }
+}
+
+/** The cell of `g` holding (x, y) metres, on the same integer cells as SparseCells (clamped to the grid). */
+export function cellAt(g: GridSpec, x: number, y: number): number {
+  const i = Math.min(g.nx - 1, Math.max(0, Math.floor(x / g.cell) - Math.round(g.x0 / g.cell)));
+  const j = Math.min(g.ny - 1, Math.max(0, Math.floor(y / g.cell) - Math.round(g.y0 / g.cell)));
+  return j * g.nx + i;
 }

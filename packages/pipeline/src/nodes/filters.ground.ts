@@ -1,10 +1,10 @@
 /** filters.ground: the ground filter of @vantage/classify (SMRF with terrain rescue) as a pipeline stage. */
 import { z } from 'zod';
-import { GROUND_DEFAULTS, groundFilter } from '@vantage/classify';
+import { GROUND_BYTES_PER_CELL, GROUND_DEFAULTS, GroundRaster, type Coordinates } from '@vantage/classify';
 import { crsUnits } from '@vantage/store';
 import { defineNode } from '../registry.ts';
 import { PackageSpool } from '../spool.ts';
-import type { StreamInfo } from '../types.ts';
+import type { PointPackage, StreamInfo } from '../types.ts';
 
 const D = GROUND_DEFAULTS;
 
@@ -48,46 +48,53 @@ export const groundFilterNode = defineNode({
       },
       async run(io) {
         const units = unitsOf(info);
-        const cap = info.pointCount;
-        const X = new Int32Array(cap), Y = new Int32Array(cap), Z = new Int32Array(cap), keep = new Uint8Array(cap);
         const kept = new Uint8Array(256);
         for (const c of o.keep) kept[c] = 1;
+        // Kept classes stay out of the surface and keep their class: flags per package, from its own classes.
+        const keepOf = (pkg: PointPackage) => {
+          const f = new Uint8Array(pkg.count), cls = pkg.attributes.classification;
+          if (cls) for (let i = 0; i < pkg.count; i++) f[i] = kept[cls[i] as number];
+          return f;
+        };
+        // Streams: the raster of cell minima grows while the packages are spooled (to disk beyond half the
+        // budget); each point is then classified on replay against the finished surface.
+        const raster = new GroundRaster({ ...o, unitXY: units.xy, unitZ: units.z });
         const spool = new PackageSpool(io.tmpDir, Math.floor(io.memoryBudget * 0.5));
-        let total = 0;
+        let total = 0, nkept = 0;
         try {
           io.report('collecting');
           for await (const pkg of io.input()) {
             if (pkg.start !== total) throw new Error(`packages out of order: expected a package starting at point ${total}, got ${pkg.start}`);
-            if (total + pkg.count > cap) throw new Error(`the input announced ${cap} points but carried more`);
-            X.set(pkg.X, total); Y.set(pkg.Y, total); Z.set(pkg.Z, total);
-            const cls = pkg.attributes.classification;
-            if (cls) for (let i = 0; i < pkg.count; i++) keep[total + i] = kept[cls[i] as number];
+            const keep = keepOf(pkg);
+            for (let i = 0; i < pkg.count; i++) nkept += keep[i];
+            raster.add(coordsOf(pkg, info), keep);
             spool.put(pkg);
             total += pkg.count;
           }
           io.report('filtering');
           const t0 = performance.now();
-          const r = groundFilter(
-            { x: X.subarray(0, total), y: Y.subarray(0, total), z: Z.subarray(0, total), scale: info.scale, offset: info.offset },
-            { ...o, unitXY: units.xy, unitZ: units.z, exclude: keep.subarray(0, total) },
-          );
+          const surface = raster.surface();
           const ms = performance.now() - t0;
           io.report('emitting');
           for (const pkg of spool.replay()) {
             await io.checkpoint();
-            const m = pkg.count, s = pkg.start;
+            const keep = keepOf(pkg);
+            const ground = surface.classify(coordsOf(pkg, info), keep);
             const old = pkg.attributes.classification as Uint8Array | undefined;
             if (copyOriginal && old) pkg.attributes.originalClassification = Uint8Array.from(old);
-            const cls = old ?? new Uint8Array(m);
-            for (let i = 0; i < m; i++) if (!keep[s + i]) cls[i] = r.ground[s + i] ? 2 : 1;
+            const cls = old ?? new Uint8Array(pkg.count);
+            for (let i = 0; i < pkg.count; i++) if (!keep[i]) cls[i] = ground[i] ? 2 : 1;
             pkg.attributes.classification = cls;
             await io.emit(pkg);
           }
+          const st = surface.stats;
+          const rasterBytes = st.cells * GROUND_BYTES_PER_CELL;
+          const warnings = [units.warning, rasterWarning(rasterBytes, io.memoryBudget)].filter((w) => w !== undefined);
           io.result({
-            points: total, ground: r.stats.ground, kept: r.stats.points - countZero(keep, total), cell: o.cell, cells: r.stats.cells,
-            objectCells: r.stats.objectCells, rescuedCells: r.stats.rescuedCells, lowCells: r.stats.lowCells,
+            points: total, ground: st.ground, kept: nkept, cell: o.cell, cells: st.cells,
+            objectCells: st.objectCells, rescuedCells: st.rescuedCells, lowCells: st.lowCells, rasterBytes,
             metresPerUnit: units.xy, verticalMetresPerUnit: units.z, computeMs: Math.round(ms), spilledBytes: spool.spilledBytes,
-            ...(units.warning ? { warnings: [units.warning] } : {}),
+            ...(warnings.length ? { warnings } : {}),
           });
         } finally {
           spool.close();
@@ -97,10 +104,18 @@ export const groundFilterNode = defineNode({
   },
 });
 
-function countZero(a: Uint8Array, n: number): number {
-  let z = 0;
-  for (let i = 0; i < n; i++) if (!a[i]) z++;
-  return z;
+/** The package's coordinates on the stream's integer grid, for @vantage/classify. */
+export function coordsOf(pkg: PointPackage, info: StreamInfo): Coordinates {
+  return { x: pkg.X, y: pkg.Y, z: pkg.Z, scale: info.scale, offset: info.offset };
+}
+
+/**
+ * The raster is the one part of these nodes that the budget cannot spill (SMRF needs the whole surface at
+ * once): say so when it took more than the node's share of the memory budget.
+ */
+export function rasterWarning(bytes: number, budget: number): string | undefined {
+  const mib = (b: number) => `${Math.ceil(b / 2 ** 20)} MiB`;
+  return bytes > budget ? `the raster took about ${mib(bytes)}, more than this node's share of the memory budget (${mib(budget)})` : undefined;
 }
 
 /** Metres per horizontal and vertical unit of the stream, and a warning when the CRS did not say. */

@@ -1,10 +1,10 @@
 /** filters.hag: height above the ground points (class 2) of the input, from @vantage/classify. */
 import { z } from 'zod';
-import { HAG_CELL, heightAboveGround } from '@vantage/classify';
+import { HAG_BYTES_PER_CELL, HAG_CELL, HagRaster } from '@vantage/classify';
 import { defineNode } from '../registry.ts';
 import { PackageSpool } from '../spool.ts';
 import type { StreamInfo } from '../types.ts';
-import { unitsOf } from './filters.ground.ts';
+import { coordsOf, rasterWarning, unitsOf } from './filters.ground.ts';
 
 const GROUND = 2;
 
@@ -33,37 +33,41 @@ export const hagFilter = defineNode({
       },
       async run(io) {
         const units = unitsOf(info);
-        const cap = info.pointCount;
-        const X = new Int32Array(cap), Y = new Int32Array(cap), Z = new Int32Array(cap), ground = new Uint8Array(cap);
+        // Streams like filters.ground: the ground points sum into the raster while the packages are spooled,
+        // then every point is measured on replay.
+        const raster = new HagRaster({ unitXY: units.xy, unitZ: units.z, cell: o.cell });
         const spool = new PackageSpool(io.tmpDir, Math.floor(io.memoryBudget * 0.5));
-        let total = 0, ng = 0;
+        let total = 0;
         try {
           io.report('collecting');
           for await (const pkg of io.input()) {
             if (pkg.start !== total) throw new Error(`packages out of order: expected a package starting at point ${total}, got ${pkg.start}`);
-            if (total + pkg.count > cap) throw new Error(`the input announced ${cap} points but carried more`);
             const cls = pkg.attributes.classification;
             if (!cls) throw new Error('the input has no classification attribute (run filters.ground first)');
-            X.set(pkg.X, total); Y.set(pkg.Y, total); Z.set(pkg.Z, total);
-            for (let i = 0; i < pkg.count; i++) if (cls[i] === GROUND) { ground[total + i] = 1; ng++; }
+            const ground = new Uint8Array(pkg.count);
+            for (let i = 0; i < pkg.count; i++) ground[i] = cls[i] === GROUND ? 1 : 0;
+            raster.add(coordsOf(pkg, info), ground);
             spool.put(pkg);
             total += pkg.count;
           }
+          const ng = raster.groundPoints;
           if (total > 0 && ng === 0) throw new Error(`field classification has no ground points (class 2) among the ${total} input points: run filters.ground first`);
           io.report('measuring');
           const t0 = performance.now();
-          const hag = total ? heightAboveGround(
-            { x: X.subarray(0, total), y: Y.subarray(0, total), z: Z.subarray(0, total), scale: info.scale, offset: info.offset },
-            ground.subarray(0, total), { unitXY: units.xy, unitZ: units.z, cell: o.cell },
-          ).hag : new Float32Array(0);
+          const surface = total ? raster.surface() : null;
           const ms = performance.now() - t0;
           io.report('emitting');
           for (const pkg of spool.replay()) {
             await io.checkpoint();
-            pkg.attributes.HeightAboveGround = hag.slice(pkg.start, pkg.start + pkg.count);
+            pkg.attributes.HeightAboveGround = surface!.heights(coordsOf(pkg, info));
             await io.emit(pkg);
           }
-          io.result({ points: total, groundPoints: ng, cell: o.cell, metresPerUnit: units.xy, verticalMetresPerUnit: units.z, computeMs: Math.round(ms), spilledBytes: spool.spilledBytes, ...(units.warning ? { warnings: [units.warning] } : {}) });
+          const rasterBytes = surface ? surface.grid.nx * surface.grid.ny * HAG_BYTES_PER_CELL : 0;
+          const warnings = [units.warning, rasterWarning(rasterBytes, io.memoryBudget)].filter((w) => w !== undefined);
+          io.result({
+            points: total, groundPoints: ng, cell: o.cell, rasterBytes, metresPerUnit: units.xy, verticalMetresPerUnit: units.z,
+            computeMs: Math.round(ms), spilledBytes: spool.spilledBytes, ...(warnings.length ? { warnings } : {}),
+          });
         } finally {
           spool.close();
         }
