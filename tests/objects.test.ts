@@ -7,7 +7,7 @@ import { Engine } from '@vantage/pipeline';
 import { loadKernel } from '@vantage/wasm-kernels';
 import { FEATURE_SCALES } from '@vantage/classify';
 import {
-  accuracy, benchRegistry, referenceHag, runObjects, sceneCloud, scatteringBaseline, tileCloud, type LabelledCloud,
+  accuracy, benchRegistry, referenceHag, runObjects, sceneCloud, scatteringBaseline, thinned, tileCloud, type LabelledCloud,
 } from './bench/accuracy-objects.ts';
 
 const engine = new Engine({ registry: benchRegistry(), threads: 2 });
@@ -137,6 +137,14 @@ describe('filters.objects on labelled real tiles, above the tuned scattering bas
       expect(chain.buildingVsVegetation).toBeGreaterThanOrEqual(chainFloor);
     });
   }
+  it('a sparser survey (every 4th point of fusa.laz, ~1 point/m²) still separates buildings from vegetation', async () => {
+    const cloud = thinned(await tileCloud('lastools/fusa.laz'), 4);
+    const hag = referenceHag(cloud);
+    const base = await scatteringBaseline(cloud, hag);
+    const a = accuracy(cloud.truth, (await runObjects(cloud, { ground: 'truth', engine })).classes);
+    expect(a.buildingVsVegetation).toBeGreaterThan(base.accuracy);
+    expect(a.buildingVsVegetation).toBeGreaterThanOrEqual(0.95);
+  });
   it('lastools/lake.laz (no buildings): vegetation stays vegetation, water stays water', async () => {
     const cloud = await tileCloud('lastools/lake.laz');
     for (const ground of ['truth', 'vantage'] as const) {

@@ -75,6 +75,19 @@ export async function tileCloud(rel: string): Promise<LabelledCloud> {
   };
 }
 
+/** Every `step`-th point of a cloud (a sparser survey of the same site). */
+export function thinned(c: LabelledCloud, step: number): LabelledCloud {
+  const keep: number[] = [];
+  for (let i = 0; i < c.n; i += step) keep.push(i);
+  const pick = (a?: Uint8Array) => a && Uint8Array.from(keep, (i) => a[i]);
+  const xyz = new Float64Array(3 * keep.length);
+  keep.forEach((i, j) => { xyz[3 * j] = c.xyz[3 * i]; xyz[3 * j + 1] = c.xyz[3 * i + 1]; xyz[3 * j + 2] = c.xyz[3 * i + 2]; });
+  return {
+    ...c, name: `${c.name} (1/${step})`, n: keep.length, xyz, truth: pick(c.truth)!, returnNumber: pick(c.returnNumber), numberOfReturns: pick(c.numberOfReturns),
+    trueHag: c.trueHag && Float32Array.from(keep, (i) => c.trueHag![i]),
+  };
+}
+
 /** What filters.ground should give when it knows the truth: 2 for bare earth (2, road 11), 7/9/18 kept, 1 else. */
 export function trueGroundClasses(truth: Uint8Array): Uint8Array {
   return Uint8Array.from(truth, (c) => (c === 2 || c === 11 ? 2 : c === 7 || c === 9 || c === 18 ? c : 1));
@@ -381,8 +394,12 @@ export async function objectsAccuracy(opts: { scenePoints?: number; seeds?: numb
         row(cloud.name, 'filters.ground → filters.hag', accuracy(cloud.truth, v.classes), base, v.seconds);
       }
     }
-    for (const rel of opts.tiles ?? REAL_TILES) {
-      const cloud = await tileCloud(rel);
+    const tiles: (() => Promise<LabelledCloud>)[] = (opts.tiles ?? REAL_TILES).map((rel) => () => tileCloud(rel));
+    // Sparser surveys of the urban tiles (every 4th point: ~1 point/m² for fusa): the same method must hold.
+    for (const rel of ['lastools/fusa.laz', 'lastools/house.laz']) if (!opts.tiles || opts.tiles.includes(rel)) tiles.push(async () => thinned(await tileCloud(rel), 4));
+    for (const load of tiles) {
+      const cloud = await load();
+      const rel = cloud.name;
       const ref = referenceHag(cloud);
       const base = await scatteringBaseline(cloud, ref);
       // The chain's own HAG (filters.hag on the reference ground) where it exists.

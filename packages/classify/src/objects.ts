@@ -9,7 +9,10 @@
  * 2. Smooth points (plane residual σ = √λ0 ≤ 10 cm and surface variation λ0/Σλ ≤ 3 %: roofing and sensor
  *    noise stay below that, leaves and branches do not) are grown into planar segments: two smooth points
  *    closer than their local point spacing join when their normals agree within 15° and each lies within
- *    10 cm of the other's plane. Union-find over these symmetric pairs: segments do not depend on order.
+ *    10 cm of the other's plane. In sparse data a neighbourhood spans metres and takes in ridges, eaves and
+ *    the normals' own error, so both tolerances grow to a tenth of the point spacing (σ) and of the pair's
+ *    distance (plane: a chord within ~6° of the tangent plane) where that is more than 10 cm. Union-find
+ *    over these symmetric pairs: segments do not depend on the order they are found in.
  * 3. A segment is a roof when it is large (≥ 10 m²: a garden shed; a car is ~8 m²), most of it stands at
  *    least 2 m above the ground (a person's height: cars, hedges and walls-tops below it are not roofs), it
  *    is not steeper than 60°, and at most 30 % of its points are non-last returns (a pulse that went on
@@ -34,14 +37,16 @@ export const KEPT_CLASSES: readonly number[] = [2, 7, 9, 18];
 
 /** The physical constants of the method, metres (see the module comment for why each is what it is). */
 export const OBJECT_PARAMETERS = {
-  /** Largest plane residual of a smooth point. */
+  /** Largest plane residual of a smooth point: this, or this share of its point spacing if more. */
   planeSigma: 0.1,
+  planeSigmaRelative: 0.1,
   /** Largest λ0 / (λ0 + λ1 + λ2) of a smooth point. */
   surfaceVariation: 0.03,
   /** Largest angle between the normals of two joined smooth points (degrees). */
   normalAngle: 15,
-  /** Largest distance of a point to its neighbour's plane when joining them. */
+  /** Largest distance of a point to its neighbour's plane when joining them: this, or this share of their distance if more. */
   planeDistance: 0.1,
+  planeDistanceRelative: 0.1,
   /** Neighbour reach of region growing is the local point spacing, at most this. */
   maxReach: 3,
   /** Smallest roof segment (m²). */
@@ -133,8 +138,9 @@ export function classifyObjects(inp: ObjectsInput): ObjectsResult {
   for (let j = 0; j < m; j++) {
     const l0 = Math.max(0, lam[3 * j]), l1 = lam[3 * j + 1], l2 = lam[3 * j + 2];
     const s = l0 + l1 + l2;
-    if (s > 0 && l0 <= sigmaMax2 && l0 <= P.surfaceVariation * s) { smooth[j] = 1; nSmooth++; }
     reach[j] = Math.min(Number.isFinite(f.spacing[j]) ? f.spacing[j] : Infinity, P.maxReach * u);
+    const relS = P.planeSigmaRelative * reach[j];
+    if (s > 0 && l0 <= Math.max(sigmaMax2, relS * relS) && l0 <= P.surfaceVariation * s) { smooth[j] = 1; nSmooth++; }
     if (j % 64 === 0 && Number.isFinite(f.spacing[j])) spacings.push(f.spacing[j]);
   }
   spacings.sort((a, b) => a - b);
@@ -153,7 +159,8 @@ export function classifyObjects(inp: ObjectsInput): ObjectsResult {
       const mx = nrm[3 * k], my = nrm[3 * k + 1], mz = nrm[3 * k + 2];
       if (Math.abs(nx * mx + ny * my + nz * mz) < cosMax) return;
       const dx = xyz[3 * k] - x, dy = xyz[3 * k + 1] - y, dz = xyz[3 * k + 2] - z;
-      if (Math.abs(nx * dx + ny * dy + nz * dz) > dPlane || Math.abs(mx * dx + my * dy + mz * dz) > dPlane) return;
+      const dp = Math.max(dPlane, P.planeDistanceRelative * Math.sqrt(dx * dx + dy * dy + dz * dz));
+      if (Math.abs(nx * dx + ny * dy + nz * dz) > dp || Math.abs(mx * dx + my * dy + mz * dz) > dp) return;
       uf.union(j, k);
     });
   }
