@@ -194,6 +194,20 @@ describe('change-detection.json on a generated two-epoch scene', () => {
     }
   });
 
+  it('filters.c2c over several tiles equals exact nearest neighbours', async () => {
+    const out = path.join(tmp, 'site-c2c.las');
+    const s = await run(c2cPlan(epochs[0], epochs[1], out));
+    expect(s.results.c2c.tiles).toBeGreaterThan(1);
+    const ref = c2c(await loadXyz(epochs[1]), await loadXyz(epochs[0])).distance;
+    const got = await c2cOf(out);
+    expect(got.length).toBe(ref.length);
+    // The node's coordinates are relative to an origin: the last float64 digits differ, nothing more
+    // (a neighbour missed at a tile edge would be centimetres off).
+    let worst = 0;
+    for (let i = 0; i < ref.length; i++) worst = Math.max(worst, Math.abs(got[i] - ref[i]) - Math.abs(Math.fround(ref[i]) - ref[i]));
+    expect(worst).toBeLessThan(1e-6);
+  }, 120_000);
+
   it('runs from the CLI with the documented --set lines, with the same results', () => {
     const cliOut = path.join(tmp, 'cli-change.las');
     const r = spawnSync(process.execPath, [cli, 'run', 'pipelines/change-detection.json', '--set', `before.path=${epochs[0]}`, '--set', `after.path=${epochs[1]}`, '--set', `write.path=${cliOut}`, '--json'],
@@ -269,6 +283,24 @@ async function loadXyz(file: string): Promise<Float64Array> {
   return out;
 }
 
+/** readers → filters.c2c → writers.las. */
+const c2cPlan = (before: string, after: string, out: string) => ({
+  nodes: [
+    { id: 'before', type: 'readers.las', options: { path: before } }, { id: 'after', type: 'readers.las', options: { path: after } },
+    { id: 'c2c', type: 'filters.c2c' }, { id: 'write', type: 'writers.las', options: { path: out } },
+  ],
+  connections: [{ from: 'before', to: 'c2c.before' }, { from: 'after', to: 'c2c.after' }, { from: 'c2c', to: 'write' }],
+});
+
+async function c2cOf(file: string): Promise<Float32Array> {
+  const f = await openPointFile(file);
+  const got = new Float32Array(f.header.pointCount);
+  let k = 0;
+  for await (const c of f.chunks()) { got.set(c.attributes.c2c_distance as Float32Array, k); k += c.count; }
+  await f.close();
+  return got;
+}
+
 describe('the real Autzen epochs (shared/data/change)', () => {
   const e1f = sharedData('change/autzen-bmx-2010.las'), e2f = sharedData('change/autzen-bmx-2023.las');
 
@@ -296,18 +328,8 @@ describe('the real Autzen epochs (shared/data/change)', () => {
   });
 
   it('filters.c2c equals exact nearest neighbours', async () => {
-    const p = {
-      nodes: [
-        { id: 'before', type: 'readers.las', options: { path: e1f } }, { id: 'after', type: 'readers.las', options: { path: e2f } },
-        { id: 'c2c', type: 'filters.c2c' }, { id: 'write', type: 'writers.las', options: { path: path.join(tmp, 'c2c.las') } },
-      ],
-      connections: [{ from: 'before', to: 'c2c.before' }, { from: 'after', to: 'c2c.after' }, { from: 'c2c', to: 'write' }],
-    };
-    await run(p);
-    const f = await openPointFile(path.join(tmp, 'c2c.las'));
-    const got: number[] = [];
-    for await (const c of f.chunks()) got.push(...(c.attributes.c2c_distance as Float32Array));
-    await f.close();
+    await run(c2cPlan(e1f, e2f, path.join(tmp, 'c2c.las')));
+    const got = await c2cOf(path.join(tmp, 'c2c.las'));
     const ref = c2c(await loadXyz(e2f), await loadXyz(e1f)).distance;
     expect(got.length).toBe(ref.length);
     ref.forEach((d, i) => expect(got[i]).toBe(Math.fround(d)));

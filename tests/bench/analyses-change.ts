@@ -5,15 +5,16 @@
  *    (`vantage generate --epochs 2`, cached) and on the real Autzen pair (shared/data/change), next to the seed's
  *    change detection (1.42 B points/hour on 8 cores);
  *  - the M3C2 node's core points per second of its compute phase, next to py4dgeo's 50–60 k core points/s;
- *  - filters.c2c (exact nearest neighbour) in a plan of its own, and CloudCompare's C2C on the same two files
- *    when CloudCompare is installed (`CloudCompare -SILENT -O a -O b -C2C_DIST`, timed here), next to the
- *    issue's 0.73 M points/s.
+ *  - filters.c2c (exact nearest neighbour) in a plan of its own, and CloudCompare's C2C on the same two epochs
+ *    when CloudCompare is installed (apt `cloudcompare`; `CloudCompare -SILENT -O a -O b -C2C_DIST` on ASCII
+ *    copies, since Debian's build reads no LAS), in the same run, next to the issue's 0.73 M points/s.
  *
  * Only this part: `BENCH_ONLY=change npm run bench:analyses` (BENCH_POINTS, BENCH_MEMORY as for the whole bench).
  */
 import { execFileSync, spawnSync } from 'node:child_process';
 import fs from 'node:fs';
 import path from 'node:path';
+import { openPointFile } from '@vantage/las';
 import { REPO_ROOT, sharedData } from '../data.ts';
 import type { BenchRow, REFERENCES, RunResult } from './analyses.bench.ts';
 
@@ -52,19 +53,44 @@ function sceneEpochs(cacheDir: string, points: string): [string, string] {
   return files;
 }
 
-/** CloudCompare's C2C on the two files, timed (undefined when it is not installed or fails). */
-function cloudCompareC2C(a: string, b: string, workDir: string): number | undefined {
-  const which = spawnSync('which', ['CloudCompare'], { encoding: 'utf8' });
-  if (which.status !== 0) return undefined;
-  // CloudCompare writes its result beside the compared cloud: work on copies in the bench folder.
-  const ca = path.join(workDir, 'cc-a.las'), cb = path.join(workDir, 'cc-b.las');
-  fs.copyFileSync(a, ca);
-  fs.copyFileSync(b, cb);
+/** A LAS file as an ASCII "x y z" cloud (relative to `origin`): Debian's CloudCompare reads no LAS. */
+async function asciiCopy(file: string, out: string, origin: [number, number]): Promise<void> {
+  const r = await openPointFile(file);
+  const h = r.header;
+  const fd = fs.openSync(out, 'w');
+  try {
+    for await (const c of r.chunks({ maxPoints: 200_000 })) {
+      let text = '';
+      for (let i = 0; i < c.count; i++) {
+        text += `${(c.X[i] * h.scale[0] + h.offset[0] - origin[0]).toFixed(3)} ${(c.Y[i] * h.scale[1] + h.offset[1] - origin[1]).toFixed(3)} ${(c.Z[i] * h.scale[2] + h.offset[2]).toFixed(3)}\n`;
+      }
+      fs.writeSync(fd, text);
+    }
+  } finally {
+    fs.closeSync(fd);
+    await r.close();
+  }
+}
+
+/**
+ * CloudCompare's C2C of `b` to `a`, in this run (so under the same load): total seconds and the seconds
+ * of its distance computation as it reports them; undefined when CloudCompare is not installed or fails.
+ */
+async function cloudCompareC2C(a: string, b: string, workDir: string): Promise<{ total: number; compute: number } | undefined> {
+  if (spawnSync('which', ['CloudCompare'], { encoding: 'utf8' }).status !== 0) return undefined;
+  const first = await openPointFile(a);
+  const origin: [number, number] = [Math.floor(first.header.min[0]), Math.floor(first.header.min[1])];
+  await first.close();
+  const ca = path.join(workDir, 'cc-a.asc'), cb = path.join(workDir, 'cc-b.asc');
+  await asciiCopy(a, ca, origin);
+  await asciiCopy(b, cb, origin);
   const t0 = performance.now();
+  // -O a -O b -C2C_DIST: distances of the first cloud's points to the second (the reference), as filters.c2c.
   const r = spawnSync('CloudCompare', ['-SILENT', '-AUTO_SAVE', 'OFF', '-O', ca, '-O', cb, '-C2C_DIST'], { encoding: 'utf8', timeout: 1_800_000, env: { ...process.env, QT_QPA_PLATFORM: 'offscreen' } });
-  const s = (performance.now() - t0) / 1000;
+  const total = (performance.now() - t0) / 1000;
   for (const f of [ca, cb]) fs.rmSync(f, { force: true });
-  return r.status === 0 ? s : undefined;
+  const times = [...(r.stdout ?? '').matchAll(/\[(computeApproxDistances|ComputeDistances)\] Time: ([\d.]+) s/g)].map((m) => Number(m[2]));
+  return r.status === 0 && times.length ? { total, compute: times.reduce((x, y) => x + y, 0) } : undefined;
 }
 
 export async function changeRows(ctx: ChangeContext): Promise<BenchRow[]> {
@@ -94,8 +120,13 @@ export async function changeRows(ctx: ChangeContext): Promise<BenchRow[]> {
       case: 'C2C (filters.c2c plan, exact nearest neighbour)', input: name, points: cr.points, seconds: c.seconds, peakRssMiB: c.peakRssMiB,
       refs: [CC_C2C], note: `compute phase ${(cr.computeMs / 1000).toFixed(2)} s = ${Math.round(cr.points / Math.max(1e-3, cr.computeMs / 1000)).toLocaleString('en-US')} points/s`,
     });
-    const cc = cloudCompareC2C(e1, e2, ctx.workDir);
-    if (cc !== undefined) rows.push({ case: 'CloudCompare C2C, timed here (load + compute)', input: name, points: cr.points, seconds: cc, peakRssMiB: NaN, refs: [CC_C2C] });
+    const cc = await cloudCompareC2C(e1, e2, ctx.workDir);
+    if (cc) {
+      rows.push({
+        case: 'CloudCompare C2C, this run (its distance computation)', input: name, points: cr.points, seconds: cc.compute, peakRssMiB: NaN, refs: [CC_C2C],
+        note: `ASCII load + compute ${cc.total.toFixed(2)} s; filters.c2c compute / CloudCompare compute = ${(cr.computeMs / 1000 / Math.max(1e-3, cc.compute)).toFixed(2)}`,
+      });
+    }
   }
   return rows;
 }

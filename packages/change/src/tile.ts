@@ -3,7 +3,7 @@
  * their number: the tile layout follows from the data alone, each core point is computed in exactly one
  * tile, and a tile holds every point of both epochs its cores can reach (the halo), in a fixed order.
  */
-import { buildGrid } from './grid.ts';
+import { buildGrid, nearest } from './grid.ts';
 import { m3c2 } from './m3c2.ts';
 
 /** Interleaved xyz binned into XY tiles (stable: stream order within a tile). */
@@ -159,4 +159,16 @@ export function m3c2Tile(t: TileTask): TileResult {
   const cores = t.cores ?? t.epoch1;
   const r = m3c2(t.epoch1, t.epoch2, cores.subarray(0, 3 * t.nCore), { ...t.options, registrationError: 0 });
   return { distance: r.distance, lod95: r.lod95, n1: r.n1, n2: r.n2 };
+}
+
+/** Nearest `reference` point of each `query` point (both interleaved xyz): local index and squared distance. */
+export function c2cTile(t: { reference: Float64Array; query: Float64Array }): { nearest: Int32Array; distance2: Float64Array } {
+  const g = buildGrid(t.reference);
+  const m = Math.floor(t.query.length / 3);
+  const near = new Int32Array(m), dist2 = new Float64Array(m), d2 = new Float64Array(1);
+  for (let i = 0; i < m; i++) {
+    near[i] = nearest(g, t.query[3 * i], t.query[3 * i + 1], t.query[3 * i + 2], d2);
+    dist2[i] = d2[0];
+  }
+  return { nearest: near, distance2: dist2 };
 }

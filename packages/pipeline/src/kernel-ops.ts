@@ -32,6 +32,8 @@ export interface KernelOps {
   lazCompress: { args: { pointFormat: number; recordLength: number; chunkSize: number; records: Uint8Array; count: number }; result: { chunk: Uint8Array } };
   /** M3C2 of one tile's core points (@vantage/change m3c2Tile): epochs and cores as interleaved float64 xyz. */
   m3c2: { args: TileTask; result: TileResult };
+  /** Nearest reference point of each query point (@vantage/change c2cTile): local indices, squared distances. */
+  c2c: { args: { reference: Float64Array; query: Float64Array }; result: { nearest: Int32Array; distance2: Float64Array } };
   /** For tests of the scheduler: keep the thread busy for `ms`. */
   burn: { args: { ms: number }; result: { spins: number } };
 }

@@ -5,7 +5,7 @@
 import { parentPort } from 'node:worker_threads';
 import { encodeRecords, getLazPerf, openPointFile, type PointChunk, type PointFileReader } from '@vantage/las';
 import { LazEncoder } from '@vantage/laz-encode';
-import { m3c2Tile } from '@vantage/change';
+import { c2cTile, m3c2Tile } from '@vantage/change';
 import { loadKernel, type KnnKernel } from '@vantage/wasm-kernels';
 import { transferablesOf, type KernelArgs, type KernelOp, type KernelOpTable, type KernelReply, type KernelRequest, type KernelResult } from './kernel-ops.ts';
 
@@ -76,6 +76,9 @@ const ops: KernelOpTable = {
   },
   m3c2(a) {
     return m3c2Tile(a);
+  },
+  c2c(a) {
+    return c2cTile(a);
   },
   burn(a) {
     const end = performance.now() + a.ms;

@@ -1,11 +1,11 @@
 /** filters.c2c: cloud-to-cloud distance from each point of `before` to epoch `after` (exact nearest neighbour). */
 import { z } from 'zod';
-import { buildGrid, nearest, normalsAt, pointSpacing, POINTS_PER_CYLINDER } from '@vantage/change';
+import { TileLayout, TiledCloud, buildGrid, nearest, normalsAt, pointSpacing, POINTS_PER_CYLINDER, type PointGrid } from '@vantage/change';
 import { defineNode } from '../registry.ts';
 import { PackageSpool } from '../spool.ts';
 import { defaultOrigin } from '../spatial.ts';
 import type { StreamInfo, Vec3 } from '../types.ts';
-import { checkEpochs, collectEpochs } from './change-epochs.ts';
+import { checkEpochs, collectEpochs, xyBounds } from './change-epochs.ts';
 
 export const c2cFilter = defineNode({
   type: 'filters.c2c',
@@ -42,15 +42,51 @@ export const c2cFilter = defineNode({
           const [e1, e2] = await collectEpochs(io, origin, spool);
           const t0 = performance.now();
           const n = e1.length / 3;
-          const grid = buildGrid(e2);
+          // Tiles of the before points on the kernel workers, each against the after points within a halo
+          // of a few spacings; a point whose nearest neighbour is farther than the halo's edge could have a
+          // nearer one outside it, and is searched again over all of "after".
+          const spacing = pointSpacing(e2);
+          const halo = 4 * (spacing > 0 ? spacing : 1);
+          const [bx0, by0, bx1, by1] = xyBounds(e1);
+          const layout = new TileLayout(bx0, by0, bx1, by1, n, 100_000, 4 * halo);
+          const t1 = new TiledCloud(e1, layout), t2 = new TiledCloud(e2, layout);
           const out = new Float64Array(n);
-          const d2 = new Float64Array(1);
           const near = new Int32Array(n);
-          io.report('computing');
-          for (let i = 0; i < n; i++) {
-            if ((i & 0xffff) === 0) { await io.checkpoint(); io.report('computing', i / n); }
-            near[i] = nearest(grid, e1[3 * i], e1[3 * i + 1], e1[3 * i + 2], d2);
-            out[i] = Math.sqrt(d2[0]);
+          const unsure: number[] = [];
+          const tiles = Array.from({ length: layout.nx * layout.ny }, (_, t) => t).filter((t) => t1.own(t).length > 0);
+          let next = 0, done = 0;
+          io.report('computing', 0);
+          const lane = async () => {
+            while (next < tiles.length) {
+              await io.checkpoint();
+              if (next >= tiles.length) break;
+              const t = tiles[next++];
+              const own = t1.own(t), ref = t2.gather(t, halo);
+              const query = new Float64Array(3 * own.length);
+              for (let k = 0; k < own.length; k++) query.set(e1.subarray(3 * own[k], 3 * own[k] + 3), 3 * k);
+              const refIdx = ref.idx;
+              const r = await io.kernels.run({ op: 'c2c', args: { reference: ref.xyz, query }, transfer: [ref.xyz.buffer as ArrayBuffer, query.buffer as ArrayBuffer] });
+              const [x0, y0, x1, y1] = layout.rect(t);
+              for (let k = 0; k < own.length; k++) {
+                const p = own[k], qx = e1[3 * p], qy = e1[3 * p + 1];
+                // Distance to the edge of what was gathered: nothing outside it is nearer.
+                const edge = Math.min(qx - (x0 - halo), x1 + halo - qx, qy - (y0 - halo), y1 + halo - qy);
+                const d2 = r.distance2[k];
+                if (r.nearest[k] < 0 || !(d2 <= edge * edge)) { unsure.push(p); continue; }
+                near[p] = refIdx[r.nearest[k]];
+                out[p] = Math.sqrt(d2);
+              }
+              done += own.length;
+              io.report('computing', done / n);
+            }
+          };
+          await Promise.all(Array.from({ length: io.kernels.maxWorkers + 1 }, lane));
+          let grid: PointGrid | undefined;
+          const global = () => (grid ??= buildGrid(e2));
+          const d2 = new Float64Array(1);
+          for (const p of unsure) {
+            near[p] = nearest(global(), e1[3 * p], e1[3 * p + 1], e1[3 * p + 2], d2);
+            out[p] = Math.sqrt(d2[0]);
           }
           let radius = 0;
           if (o.model === 'plane') {
@@ -58,7 +94,7 @@ export const c2cFilter = defineNode({
             // The plane of the nearest point's neighbourhood: its normal and centroid, then the signed offset.
             const at = new Float64Array(3 * n);
             for (let i = 0; i < n; i++) at.set(e2.subarray(3 * near[i], 3 * near[i] + 3), 3 * i);
-            const nrm = normalsAt(e2, at, { radius, grid });
+            const nrm = normalsAt(e2, at, { radius, grid: global() });
             for (let i = 0; i < n; i++) {
               const j = near[i];
               const nx = nrm[3 * i], ny = nrm[3 * i + 1], nz = nrm[3 * i + 2];
@@ -75,7 +111,7 @@ export const c2cFilter = defineNode({
             await io.emit(pkg);
           }
           io.result({
-            points: n, afterPoints: e2.length / 3, model: o.model, ...(o.model === 'plane' ? { radius } : {}), computeMs: Math.round(computeMs),
+            points: n, afterPoints: e2.length / 3, model: o.model, tiles: tiles.length, researched: unsure.length, ...(o.model === 'plane' ? { radius } : {}), computeMs: Math.round(computeMs),
             ...(checked.warnings.length ? { warnings: checked.warnings } : {}),
           });
         } finally {

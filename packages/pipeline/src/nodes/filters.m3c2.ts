@@ -5,7 +5,7 @@ import { defineNode } from '../registry.ts';
 import { PackageSpool } from '../spool.ts';
 import { defaultOrigin } from '../spatial.ts';
 import type { StreamInfo, Vec3 } from '../types.ts';
-import { checkEpochs, collectEpochs } from './change-epochs.ts';
+import { checkEpochs, collectEpochs, xyBounds } from './change-epochs.ts';
 
 const Auto = (what: string, min = 0) =>
   z.union([z.literal('auto'), min > 0 ? z.number().min(min) : z.number().positive()]).default('auto').describe(`${what}; "auto" (default) derives it from the data`);
@@ -152,15 +152,3 @@ function gatherXyz(xyz: Float64Array, idx: ArrayLike<number>): Float64Array {
   return out;
 }
 
-/** [minx, miny, maxx, maxy] of interleaved xyz. */
-export function xyBounds(xyz: Float64Array): [number, number, number, number] {
-  let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
-  for (let i = 0; i < xyz.length; i += 3) {
-    const x = xyz[i], y = xyz[i + 1];
-    if (x < x0) x0 = x;
-    if (x > x1) x1 = x;
-    if (y < y0) y0 = y;
-    if (y > y1) y1 = y;
-  }
-  return [x0, y0, x1, y1];
-}
