@@ -2,7 +2,7 @@
  * Change detection as pipeline nodes (issue 13): pipelines/change-detection.json on a generated two-epoch
  * scene against its known changes (packages/scene sceneChanges), through the engine and the CLI; results
  * identical for any package size, worker count and memory budget; named errors for epochs that do not
- * overlap, different CRSs and missing attributes; filters.m3c2 on the real Autzen pair equal to
+ * overlap, different CRSs and missing attributes; the same site in US feet; filters.m3c2 on the real Autzen pair equal to
  * packages/change's m3c2; filters.c2c equal to exact nearest neighbours; the plan as an OGC process on
  * stored datasets, its regions served with the layer.
  */
@@ -244,6 +244,50 @@ describe('determinism', () => {
       expect(s.regions).toBe(seen[0].regions);
     }
   }, 240_000);
+});
+
+describe('units from the CRS', () => {
+  it('the same site in US survey feet gives the same change, in feet, with the same regions in m²', async () => {
+    const [m1, m2] = await writeEpochs(SMALL, 'metres');
+    const FT = 1200 / 3937;
+    const wkt = JSON.parse(fs.readFileSync(path.join(REPO_ROOT, 'node_modules/epsg-index/s/2903.json'), 'utf8')).wkt as string;
+    // The epochs' coordinates in US survey feet (a feet CRS tag; the site itself is the metric one).
+    const feet: string[] = [];
+    for (const f of [m1, m2]) {
+      const r = await openPointFile(f);
+      const h = r.header;
+      const out = f.replace('.las', '-ft.las');
+      const off: [number, number, number] = [Math.round(h.offset[0] / FT), Math.round(h.offset[1] / FT), 0];
+      const w = await createPointWriter(out, { pointFormat: h.pointFormat, version: '1.4', scale: [0.001, 0.001, 0.001], offset: off, crs: { source: 'wkt', wkt, epsg: 2903 } });
+      for await (const c of r.chunks()) {
+        const conv = (a: Int32Array, k: number) => Int32Array.from(a, (v) => Math.round(((v * h.scale[k] + h.offset[k]) / FT - off[k]) / 0.001));
+        await w.writeChunk({ ...c, X: conv(c.X, 0), Y: conv(c.Y, 1), Z: conv(c.Z, 2) });
+      }
+      await w.close();
+      await r.close();
+      feet.push(out);
+    }
+    const sm = await run(filePlan(m1, m2, path.join(tmp, 'metres-change.las')));
+    const sf = await run(filePlan(feet[0], feet[1], path.join(tmp, 'feet-change.las')));
+    const pm = sm.results.m3c2.parameters as Record<string, number>, pf = sf.results.m3c2.parameters as Record<string, number>;
+    expect(sf.results.m3c2.units).toEqual({ horizontal: 'US survey foot', vertical: 'US survey foot' });
+    for (const k of ['cylinderRadius', 'normalRadius', 'halfLength']) expect(pf[k] * FT, k).toBeCloseTo(pm[k], 2);
+    const rm = JSON.parse(fs.readFileSync(path.join(tmp, 'metres-change.geojson'), 'utf8')).features;
+    const rf = JSON.parse(fs.readFileSync(path.join(tmp, 'feet-change.geojson'), 'utf8')).features;
+    const big = (fs: any[]) => fs.filter((f) => f.properties.area_m2 > 20);
+    expect(big(rf).length).toBe(big(rm).length);
+    expect(big(rm).length).toBeGreaterThan(0);
+    big(rm).forEach((f: any, i: number) => {
+      const g = big(rf)[i];
+      expect(g.properties.sign).toBe(f.properties.sign);
+      expect(g.properties.area_m2 / f.properties.area_m2).toBeGreaterThan(0.9);
+      expect(g.properties.area_m2 / f.properties.area_m2).toBeLessThan(1.1);
+      expect(g.properties.meanDistance * FT).toBeCloseTo(f.properties.meanDistance, 0);
+      const vol = (x: any) => x.properties.volumeGained_m3 + x.properties.volumeLost_m3;
+      expect(vol(g) / vol(f)).toBeGreaterThan(0.85);
+      expect(vol(g) / vol(f)).toBeLessThan(1.15);
+    });
+  }, 120_000);
 });
 
 describe('errors name the node and the field', () => {
