@@ -83,19 +83,23 @@ export function selectScales(r: ScaleResults): PointFeatures {
 }
 
 /**
- * Smallest eigenvalue of a symmetric 3×3 matrix [a00 a01 a02 a11 a12 a22] (closed form, trigonometric:
+ * Eigenvalues, ascending, of a symmetric 3×3 matrix [a00 a01 a02 a11 a12 a22] (closed form, trigonometric:
  * Smith 1961), for plane fits of whole segments.
  */
-export function smallestEigenvalue(a00: number, a01: number, a02: number, a11: number, a12: number, a22: number): number {
+export function eigenvalues3(a00: number, a01: number, a02: number, a11: number, a12: number, a22: number): [number, number, number] {
   const p1 = a01 * a01 + a02 * a02 + a12 * a12;
   const q = (a00 + a11 + a22) / 3;
-  if (p1 <= 1e-30 * (q * q + 1e-300)) return Math.min(a00, a11, a22);
+  if (p1 <= 1e-30 * (q * q + 1e-300)) {
+    const d = [a00, a11, a22].sort((x, y) => x - y);
+    return [d[0], d[1], d[2]];
+  }
   const b00 = a00 - q, b11 = a11 - q, b22 = a22 - q;
   const p2 = b00 * b00 + b11 * b11 + b22 * b22 + 2 * p1;
   const p = Math.sqrt(p2 / 6);
   const det = b00 * (b11 * b22 - a12 * a12) - a01 * (a01 * b22 - a12 * a02) + a02 * (a01 * a12 - b11 * a02);
   const r = Math.max(-1, Math.min(1, det / (2 * p * p * p)));
   const phi = Math.acos(r) / 3;
-  // Eigenvalues q + 2p cos(phi + 2πk/3); k = 1 gives the smallest.
-  return q + 2 * p * Math.cos(phi + (2 * Math.PI) / 3);
+  // q + 2p cos(phi + 2πk/3): k = 0 the largest, k = 1 the smallest, the middle one from the trace.
+  const hi = q + 2 * p * Math.cos(phi), lo = q + 2 * p * Math.cos(phi + (2 * Math.PI) / 3);
+  return [lo, 3 * q - hi - lo, hi];
 }

@@ -26,7 +26,7 @@
  * 6. Every other candidate is vegetation, split by height above ground: 3 low (< 2 m), 4 medium (2-5 m),
  *    5 high (≥ 5 m).
  */
-import { FEATURE_SCALES, smallestEigenvalue, type PointFeatures } from './features.ts';
+import { FEATURE_SCALES, eigenvalues3, type PointFeatures } from './features.ts';
 import { NeighbourGrid, UnionFind } from './segments.ts';
 
 /** ASPRS classes this module writes or keeps. */
@@ -198,12 +198,14 @@ export function classifyObjects(inp: ObjectsInput): ObjectsResult {
     mom[o] += dx; mom[o + 1] += dy; mom[o + 2] += dz;
     mom[o + 3] += dx * dx; mom[o + 4] += dx * dy; mom[o + 5] += dx * dz; mom[o + 6] += dy * dy; mom[o + 7] += dy * dz; mom[o + 8] += dz * dz;
   }
-  const segSigma = (r: number): number => {
+  // Plane fit of each segment: its residual σ (metres).
+  const segSigma = new Float64Array(nSeg);
+  for (let r = 0; r < nSeg; r++) {
     const c = segCount[r], o = 9 * r;
     const mx = mom[o] / c, my = mom[o + 1] / c, mz = mom[o + 2] / c;
-    const l = smallestEigenvalue(mom[o + 3] / c - mx * mx, mom[o + 4] / c - mx * my, mom[o + 5] / c - mx * mz, mom[o + 6] / c - my * my, mom[o + 7] / c - my * mz, mom[o + 8] / c - mz * mz);
-    return Math.sqrt(Math.max(0, l)) * metresPerUnit;
-  };
+    const [l0] = eigenvalues3(mom[o + 3] / c - mx * mx, mom[o + 4] / c - mx * my, mom[o + 5] / c - mx * mz, mom[o + 6] / c - my * my, mom[o + 7] / c - my * mz, mom[o + 8] / c - mz * mz);
+    segSigma[r] = Math.sqrt(Math.max(0, l0)) * metresPerUnit;
+  }
   const cosSlope = Math.cos((P.roofSlope * Math.PI) / 180);
   // Everything a roof is but large.
   const roofLike = (r: number): boolean => {
@@ -273,7 +275,7 @@ export function classifyObjects(inp: ObjectsInput): ObjectsResult {
   for (let j = 0; j < m; j++) {
     if (building[j]) { out[j] = OBJECT_CLASS.building; nB++; continue; }
     const r = seg[j];
-    if (smooth[j] && !roof[r] && segArea[r] >= P.lowObjectArea && segHigh[r] * 2 < segCount[r] && segLow[r] * 2 >= segCount[r] && segPorous[r] <= P.roofPorosity * segCount[r] && segSigma(r) <= P.planeSigma) {
+    if (smooth[j] && !roof[r] && segArea[r] >= P.lowObjectArea && segHigh[r] * 2 < segCount[r] && segLow[r] * 2 >= segCount[r] && segPorous[r] <= P.roofPorosity * segCount[r] && segSigma[r] <= P.planeSigma) {
       out[j] = OBJECT_CLASS.other; nO++;
       continue;
     }
