@@ -37,6 +37,29 @@ describe('ground filter on the ISPRS reference samples (one configuration)', () 
   }
 });
 
+describe('ground under cover and points below solid ground', () => {
+  it('finds the ground of a forest plot seen through canopy gaps (lidR Megaplot: ≥ 97 % of its labelled ground)', async () => {
+    // Each ground hit is a pit more than 5 m below the canopy cells around it: SMRF's low-noise step alone
+    // dropped them as outliers (73.7 % found), and the canopy became the surface.
+    const c = await readCloud(sharedData('lidr/Megaplot.laz'));
+    const r = groundFilter(c);
+    let lab = 0, hit = 0;
+    for (let i = 0; i < c.cls.length; i++) if (c.cls[i] === 2) { lab++; hit += r.ground[i]; }
+    expect(hit / lab).toBeGreaterThan(0.97);
+    expect(r.stats.coveredCells).toBeGreaterThan(0);
+  }, 30_000);
+
+  it('still drops a scattered cluster of points far below solid ground (multipath), which cannot vouch for each other', () => {
+    const side = 60, xs: number[] = [], ys: number[] = [], zs: number[] = [];
+    for (let j = 0; j < side; j++) for (let i = 0; i < side; i++) { xs.push(i + 0.5); ys.push(j + 0.5); zs.push(0.02 * i); }
+    const deep: number[] = [];
+    for (let t = 0; t < 12; t++) { deep.push(xs.length); xs.push(25.3 + ((t * 7) % 9)); ys.push(27.7 + ((t * 5) % 8)); zs.push(-25 + 0.3 * (t % 4)); }
+    const r = groundFilter({ x: Float64Array.from(xs), y: Float64Array.from(ys), z: Float64Array.from(zs) });
+    for (const i of deep) expect(r.ground[i]).toBe(0);
+    expect(r.stats.ground).toBe(side * side);
+  });
+});
+
 /** A generated scene as typed arrays, its truth classes and the noise / water points the node keeps out. */
 function scene(points: number, seed: number) {
   const info = describeScene({ points, seed });

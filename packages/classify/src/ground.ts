@@ -3,7 +3,9 @@
  * that let one configuration serve steep, rural and urban sites alike (design and figures: ../README.md).
  *
  *  1. Minimum surface: the lowest point of each cell (order-independent), empty cells inpainted.
- *  2. Low outliers: cells more than 5 m (slope 5 at radius 1) below their neighbourhood (SMRF / PDAL).
+ *  2. Low outliers: cells more than 5 m (slope 5 at radius 1) below their neighbourhood (SMRF / PDAL) —
+ *     unless vegetation or slope fills the height between (new, releaseUnderCover): then the cell is
+ *     ground seen through a gap in the canopy, not a point below a solid surface.
  *  3. Progressive opening, octagon radius 1 … window/cell: a cell whose surface drops by more than
  *     slope·r·cell when the window grows to r is an object. The openings are computed once and tested
  *     against two slopes: SOFT (0.15, SMRF's default: catches buildings, cars, shrubs — and also the tops
@@ -77,8 +79,18 @@ export const GROUND_BYTES_PER_CELL = 6 * 8 + 3;
 
 /** SMRF's low-outlier test: a cell more than 5 m below its 3 × 3 neighbourhood (slope 5 at radius 1, 1 m cells). */
 const LOW_SLOPE = 5;
+/**
+ * Cover test of low candidates (releaseUnderCover): within 2 m (the 5 × 5 cells around the 3 × 3 test), at
+ * least 4 of the 24 neighbours (one in six: a few stems or shrubs, not one stray wall point) with their
+ * lowest point more than 1 m (twice the ground threshold) clear of both the candidate and the level above.
+ */
+const COVER_RADIUS = 2, COVER_CELLS = 4, COVER_MARGIN = 1;
 
-export interface GroundStats { points: number; ground: number; cells: number; lowCells: number; objectCells: number; rescuedCells: number }
+export interface GroundStats {
+  points: number; ground: number; cells: number; lowCells: number; objectCells: number; rescuedCells: number;
+  /** Low candidates kept in the surface because vegetation or slope lies between them and the level above. */
+  coveredCells: number;
+}
 
 export interface GroundResult {
   /** 1 = ground, 0 = not (excluded points are 0). */
@@ -187,16 +199,19 @@ export class GroundSurface {
 function smrf(zmin: Float64Array, g: GridSpec, o: GroundParameters) {
   const { nx, ny, cell } = g;
   const N = nx * ny;
-  if (N === 0) return { dem: zmin, tolerance: new Float64Array(0), counts: { lowCells: 0, objectCells: 0, rescuedCells: 0 } };
+  if (N === 0) return { dem: zmin, tolerance: new Float64Array(0), counts: { lowCells: 0, objectCells: 0, rescuedCells: 0, coveredCells: 0 } };
 
-  // 2. Low outliers: the progressive test on the negated (filled) surface, radius 1.
+  // 2. Low outliers: the progressive test on the negated (filled) surface, radius 1; then the cover test.
   const neg = inpaint(Float64Array.from(zmin), nx, ny);
   for (let k = 0; k < N; k++) neg[k] = -neg[k];
   const low = new Uint8Array(N);
+  let closing: Float64Array | null = null; // the negated 3 × 3 closing: the level each cell was compared with
   openings(neg, nx, ny, 1, (r, prev, cur) => {
     const th = LOW_SLOPE * r * cell;
     for (let k = 0; k < N; k++) if (prev[k] - cur[k] > th) low[k] = 1;
+    closing = cur;
   }, true);
+  const released = releaseUnderCover(low, zmin, closing as Float64Array | null, nx, ny, cell);
 
   // 3. Progressive opening of the surface without low cells; soft and hard tests from the same openings.
   const z1 = Float64Array.from(zmin);
@@ -234,7 +249,40 @@ function smrf(zmin: Float64Array, g: GridSpec, o: GroundParameters) {
   for (let k = 0; k < N; k++) tolerance[k] = o.threshold + o.scalar * tolerance[k];
   let nobj = 0, nlow = 0;
   for (let k = 0; k < N; k++) { nobj += obj[k]; nlow += low[k]; }
-  return { dem, tolerance, counts: { lowCells: nlow, objectCells: nobj, rescuedCells: rescued } };
+  return { dem, tolerance, counts: { lowCells: nlow, objectCells: nobj, rescuedCells: rescued, coveredCells: released } };
+}
+
+/**
+ * A deep cell is a low outlier only when nothing stands between it and the level it was compared with:
+ * below a solid surface (ground, roof) no point can lie, but under vegetation stems, understorey and lower
+ * branches do, and so does the ground of a steep slope. A low candidate is released (stays in the surface)
+ * when at least COVER_CELLS of the cells within COVER_RADIUS m have their lowest point in that open band,
+ * more than COVER_MARGIN m above the candidate and below the compared level, and are not low candidates
+ * themselves: deep points (multipath clusters, mirror images below glass) cannot vouch for each other, and
+ * a lower terrace next to a deep point is no cover either. What is released is ground seen through a
+ * gap in a canopy, which SMRF's low-noise step (PDAL's too) would otherwise drop — and with it the ground
+ * under a whole forest, where every ground hit is a pit among canopy cells. Returns the cells released.
+ */
+export function releaseUnderCover(low: Uint8Array, zmin: Float64Array, negClosing: Float64Array | null, nx: number, ny: number, cell: number): number {
+  if (!negClosing) return 0;
+  const R = Math.max(1, Math.round(COVER_RADIUS / cell));
+  const release: number[] = [];
+  for (let k = 0; k < nx * ny; k++) {
+    if (!low[k] || zmin[k] !== zmin[k]) continue;
+    const i = k % nx, j = (k - i) / nx;
+    const lo = zmin[k] + COVER_MARGIN, hi = -negClosing[k] - COVER_MARGIN;
+    let between = 0;
+    for (let jj = Math.max(0, j - R); jj <= Math.min(ny - 1, j + R); jj++) {
+      for (let ii = Math.max(0, i - R); ii <= Math.min(nx - 1, i + R); ii++) {
+        const l = jj * nx + ii, v = zmin[l];
+        if (!low[l] && v > lo && v < hi) between++;
+      }
+    }
+    if (between >= COVER_CELLS) release.push(k);
+  }
+  // Decided on the flags as found, then applied: the result does not depend on the scan order.
+  for (const k of release) low[k] = 0;
+  return release.length;
 }
 
 /**

@@ -92,7 +92,7 @@ export const groundFilterNode = defineNode({
           const warnings = [units.warning, rasterWarning(rasterBytes, io.memoryBudget)].filter((w) => w !== undefined);
           io.result({
             points: total, ground: st.ground, kept: nkept, cell: o.cell, cells: st.cells,
-            objectCells: st.objectCells, rescuedCells: st.rescuedCells, lowCells: st.lowCells, rasterBytes,
+            objectCells: st.objectCells, rescuedCells: st.rescuedCells, lowCells: st.lowCells, coveredCells: st.coveredCells, rasterBytes,
             metresPerUnit: units.xy, verticalMetresPerUnit: units.z, computeMs: Math.round(ms), spilledBytes: spool.spilledBytes,
             ...(warnings.length ? { warnings } : {}),
           });
