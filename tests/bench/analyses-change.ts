@@ -86,7 +86,7 @@ async function cloudCompareC2C(a: string, b: string, workDir: string): Promise<{
   await asciiCopy(b, cb, origin);
   const t0 = performance.now();
   // -O a -O b -C2C_DIST: distances of the first cloud's points to the second (the reference), as filters.c2c.
-  const r = spawnSync('CloudCompare', ['-SILENT', '-AUTO_SAVE', 'OFF', '-O', ca, '-O', cb, '-C2C_DIST'], { encoding: 'utf8', timeout: 1_800_000, env: { ...process.env, QT_QPA_PLATFORM: 'offscreen' } });
+  const r = spawnSync('CloudCompare', ['-SILENT', '-AUTO_SAVE', 'OFF', '-O', ca, '-O', cb, '-C2C_DIST'], { encoding: 'utf8', maxBuffer: 1 << 28, timeout: 1_800_000, env: { ...process.env, QT_QPA_PLATFORM: 'offscreen' } });
   const total = (performance.now() - t0) / 1000;
   for (const f of [ca, cb]) fs.rmSync(f, { force: true });
   const times = [...(r.stdout ?? '').matchAll(/\[(computeApproxDistances|ComputeDistances)\] Time: ([\d.]+) s/g)].map((m) => Number(m[2]));

@@ -9,8 +9,9 @@
  * - normal radius 2R (the normal scale above the projection scale, as in Lague et al.);
  * - half-length H: the tallest object (the largest height range of a 4R column without its 3 lowest and
  *   3 highest points, both epochs) plus R, at least 4R, so that a new or demolished building is measured over its whole height;
- * - core spacing R: one core per voxel of that side, whose result every point of the voxel takes
- *   (a cylinder of radius R averages over that scale anyway);
+ * - core spacing 2R: one core per voxel of that side, whose result every point of the voxel takes (the
+ *   cylinders of neighbouring cores then lie side by side, each an independent measurement; a third of the
+ *   cores of spacing R, with the generated scene's changes found as well);
  * - registration error: estimated after the first pass as the robust spread (1.4826 × MAD) of the
  *   distances over all cores, assuming most of the area is stable (`registrationFromDistances`).
  */
@@ -98,7 +99,7 @@ export function autoScales(epoch1: Float64Array, epoch2: Float64Array): M3C2Scal
   if (!(d > 0)) throw new RangeError('the epochs have too few points (or all at one spot) to derive a point spacing');
   const R = d * Math.sqrt(POINTS_PER_CYLINDER / Math.PI);
   const h = objectHeight([epoch1, epoch2], 4 * R);
-  return { spacing: d, cylinderRadius: R, normalRadius: 2 * R, halfLength: Math.max(4 * R, h + R), coreSpacing: R };
+  return { spacing: d, cylinderRadius: R, normalRadius: 2 * R, halfLength: Math.max(4 * R, h + R), coreSpacing: 2 * R };
 }
 
 /**

@@ -100,32 +100,50 @@ export class TileLayout {
 /**
  * One core per occupied voxel of side `spacing` (its point of lowest index), and for every point the core
  * of its voxel: what carries the cores' results to all points (a point is at most a voxel diagonal from
- * its core; the results average over a cylinder wider than that anyway). Voxels are the z-slices of the
- * columns of a grid of that cell (coarser only where 2^26 columns would not do).
+ * its core). Points are binned into XY columns by a stable counting sort, then each column into z slices
+ * through a scratch table (no sorting). Cores come column by column, bottom slice first.
  */
 export function voxelCores(xyz: Float64Array, spacing: number): { cores: Int32Array; coreOf: Int32Array } {
-  const g = buildGrid(xyz, spacing);
-  const { start, order, sz } = g;
-  let z0 = Infinity;
-  for (let s = 0; s < sz.length; s++) if (sz[s] < z0) z0 = sz[s];
-  const voxelOf = new Int32Array(order.length);
-  const firsts: number[] = [];
-  for (let c = 0; c + 1 < start.length; c++) {
-    let vox = NaN, best = -1;
-    for (let s = start[c], e = start[c + 1]; s < e; s++) {
-      const v = Math.floor((sz[s] - z0) / spacing);
-      if (v !== vox) { if (best >= 0) firsts.push(best); vox = v; best = order[s]; } else if (order[s] < best) best = order[s];
-      voxelOf[order[s]] = firsts.length; // this voxel's number: the count of voxels closed before it
-    }
-    if (best >= 0) firsts.push(best);
+  const n = Math.floor(xyz.length / 3);
+  let x0 = Infinity, y0 = Infinity, z0 = Infinity, x1 = -Infinity, y1 = -Infinity;
+  for (let i = 0; i < n; i++) {
+    const x = xyz[3 * i], y = xyz[3 * i + 1], z = xyz[3 * i + 2];
+    if (x < x0) x0 = x;
+    if (x > x1) x1 = x;
+    if (y < y0) y0 = y;
+    if (y > y1) y1 = y;
+    if (z < z0) z0 = z;
   }
-  // Cores in index order; voxel numbers → core numbers.
-  const rank = Int32Array.from(firsts.keys()).sort((a, b) => firsts[a] - firsts[b]);
-  const coreOfVoxel = new Int32Array(firsts.length);
-  rank.forEach((v, k) => { coreOfVoxel[v] = k; });
-  const cores = Int32Array.from(rank, (v) => firsts[v]);
-  for (let i = 0; i < voxelOf.length; i++) voxelOf[i] = coreOfVoxel[voxelOf[i]];
-  return { cores, coreOf: voxelOf };
+  let c = spacing;
+  // Columns coarser than the voxels only where 2^26 columns would not do (slices stay `spacing` thick).
+  while ((Math.floor((x1 - x0) / c) + 1) * (Math.floor((y1 - y0) / c) + 1) > 1 << 26) c *= 2;
+  const nx = Math.floor((x1 - x0) / c) + 1, cells = nx * (Math.floor((y1 - y0) / c) + 1);
+  const start = new Int32Array(cells + 1), key = new Int32Array(n);
+  for (let i = 0; i < n; i++) {
+    const k = Math.floor((xyz[3 * i] - x0) / c) + nx * Math.floor((xyz[3 * i + 1] - y0) / c);
+    key[i] = k;
+    start[k + 1]++;
+  }
+  for (let k = 0; k < cells; k++) start[k + 1] += start[k];
+  const fill = start.slice(0, cells), order = new Int32Array(n);
+  for (let i = 0; i < n; i++) order[fill[key[i]]++] = i;
+  const coreOf = new Int32Array(n), cores: number[] = [];
+  let slot = new Int32Array(64);
+  for (let k = 0; k < cells; k++) {
+    const a = start[k], b = start[k + 1];
+    if (a === b) continue;
+    let lo = Infinity, hi = -Infinity;
+    for (let s = a; s < b; s++) { const v = Math.floor((xyz[3 * order[s] + 2] - z0) / spacing); if (v < lo) lo = v; if (v > hi) hi = v; }
+    if (hi - lo + 1 > slot.length) slot = new Int32Array(hi - lo + 1);
+    slot.fill(-1, 0, hi - lo + 1);
+    // Stable order: the first point of a slice met is its lowest index.
+    for (let s = a; s < b; s++) {
+      const p = order[s], v = Math.floor((xyz[3 * p + 2] - z0) / spacing) - lo;
+      if (slot[v] < 0) { slot[v] = cores.length; cores.push(p); }
+      coreOf[p] = slot[v];
+    }
+  }
+  return { cores: Int32Array.from(cores), coreOf };
 }
 
 export interface TileOptions {

@@ -23,11 +23,11 @@ export const m3c2Filter = defineNode({
     'LoD95 = 1.96·(√(σ1²/n1 + σ2²/n2) + registration error); significant where |distance| > LoD95. ' +
     'Outputs every point of "before" with change_distance, change_lod95 (f32, NaN where undefined) and change_significant (0/1). ' +
     'Every scale defaults to "auto": spacing d of the sparser epoch, cylinder radius d·√(30/π) (~30 points), normal radius ' +
-    'twice that, half-length the tallest object plus the radius, cores one per voxel of the radius (each point takes its ' +
-    'voxel\'s core\'s result), registration error the robust spread (1.4826·MAD) of the distances over all cores.',
+    'twice that, half-length the tallest object plus the radius, cores one per voxel of twice the radius (cylinders side by ' +
+    'side; each point takes its voxel\'s core\'s result), registration error the robust spread (1.4826·MAD) of the distances over all cores.',
   options: z.object({
     cores: z.union([z.literal('auto'), z.literal('all'), z.number().positive()]).default('auto')
-      .describe('"all": every point is a core; a number: one core per voxel of that side, whose result its points take; "auto" (default): voxels of the cylinder radius'),
+      .describe('"all": every point is a core; a number: one core per voxel of that side, whose result its points take; "auto" (default): voxels of twice the cylinder radius'),
     normalRadius: Auto('radius of the PCA normals (coordinate units)'),
     cylinderRadius: Auto('radius of the projection cylinder'),
     halfLength: Auto('half-length of the cylinder along the normal'),
@@ -72,7 +72,9 @@ export const m3c2Filter = defineNode({
           const pick = (v: number | 'auto', a: number) => (v === 'auto' ? a : v);
           const R = pick(o.cylinderRadius, auto.cylinderRadius), H = pick(o.halfLength, auto.halfLength), D = pick(o.normalRadius, auto.normalRadius);
           // Cores: every point, or one per voxel (its lowest-index point); coreOf maps points to cores.
-          const sub = o.cores === 'all' ? null : voxelCores(e1, o.cores === 'auto' ? R : o.cores);
+          // The automatic core spacing keeps its ratio to the cylinder radius when the radius is given.
+          const coreSpacing = o.cores === 'all' ? 0 : o.cores === 'auto' ? (auto.coreSpacing / auto.cylinderRadius) * R : o.cores;
+          const sub = coreSpacing ? voxelCores(e1, coreSpacing) : null;
           const coreXyz = sub ? gatherXyz(e1, sub.cores) : e1;
           const nCores = coreXyz.length / 3;
           lap('cores');
@@ -129,7 +131,7 @@ export const m3c2Filter = defineNode({
           }
           io.result({
             points: n, afterPoints: e2.length / 3, cores: nCores, tiles: tiles.length, ms: { ...ms, collect: Math.round(ms.collect) },
-            parameters: { spacing: auto.spacing, normalRadius: D, cylinderRadius: R, halfLength: H, registrationError: reg, coreSpacing: o.cores === 'all' ? 0 : o.cores === 'auto' ? R : o.cores, statistic: o.statistic },
+            parameters: { spacing: auto.spacing, normalRadius: D, cylinderRadius: R, halfLength: H, registrationError: reg, coreSpacing, statistic: o.statistic },
             units: { horizontal: checked.units.horizontal.name, vertical: checked.units.vertical.name },
             significant, rose, fell, noDistance: undefinedCount, spilledBytes: spool.spilledBytes,
             ...(checked.warnings.length ? { warnings: checked.warnings } : {}),
