@@ -12,7 +12,8 @@ export const groundFilterNode = defineNode({
   type: 'filters.ground',
   kind: 'filter',
   description:
-    'Classifies ground (2) and other points (1): SMRF (Pingel et al. 2013) on one raster over the whole input, ' +
+    'Classifies ground (2) and other points (1): SMRF (Pingel et al. 2013) on one raster over the whole input ' +
+    '(streamed: memory is the raster\'s, not the points\'), low points under vegetation kept as ground, ' +
     'with regions that rise without walls (ridges, embankments) given back to the ground. Lengths are metres, ' +
     'converted to the data by the CRS linear units (metres assumed without a CRS). Points of the kept classes ' +
     '(noise 7 and 18, water 9) keep their class and stay out of the ground surface; the input classification is ' +
