@@ -14,7 +14,7 @@
 export interface RegionOptions {
   /** Raster cell size (coordinate units). */
   cell: number;
-  /** Fewest cells of a region (default 4). */
+  /** Fewest cells of a region (default 9). */
   minCells?: number;
   /** Added to the output coordinates (points are relative to it). */
   origin?: [number, number, number];
@@ -56,7 +56,7 @@ const MAX_CELLS = 1 << 26;
  */
 export function changeRegions(xyz: Float64Array, distance: ArrayLike<number>, significant: ArrayLike<number>, opts: RegionOptions): RegionsResult {
   const n = Math.floor(xyz.length / 3);
-  const minCells = opts.minCells ?? 4;
+  const minCells = opts.minCells ?? 9;
   const [ox, oy] = opts.origin ?? [0, 0, 0];
   let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
   for (let i = 0; i < n; i++) {

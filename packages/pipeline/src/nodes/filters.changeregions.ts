@@ -28,7 +28,7 @@ export const changeRegionsFilter = defineNode({
   options: z.object({
     cell: z.union([z.literal('auto'), z.number().positive()]).default('auto')
       .describe('raster cell (coordinate units); "auto" (default): d·√(30/π) for the point spacing d, the M3C2 cylinder radius'),
-    minCells: z.number().int().min(1).default(4).describe('fewest cells of a region'),
+    minCells: z.number().int().min(1).default(9).describe('fewest cells of a region (default 9, 3×3 cells: the voxel of one lone M3C2 core, 2×2 cells at the automatic scales, is speckle)'),
   }).strict(),
   inputs: { in: 'points' },
   outputs: { out: 'points' },
