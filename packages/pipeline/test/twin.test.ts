@@ -11,10 +11,10 @@ import zlib from 'node:zlib';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { openPointFile, createPointWriter } from '@vantage/las';
 import { ingest } from '@vantage/lod';
-import { describeScene, generateScene } from '@vantage/scene';
 import { Store } from '@vantage/store';
 import { decodeNode } from '@vantage/codec';
 import { Engine, PlanError, applySettings, builtinRegistry, validatePlan } from '../src/index.ts';
+import { rng } from '../../../tests/random.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-twin-'));
 const registry = builtinRegistry();
@@ -87,10 +87,15 @@ describe('outliers.json on a file and, switched, on the stored dataset of that f
   afterAll(async () => { await engine.close(); fs.rmSync(tmp, { recursive: true, force: true }); });
 
   beforeAll(async () => {
-    const opts = { points: 40_000, seed: 3 };
-    const sc = describeScene(opts);
-    const w = await createPointWriter(file, { pointFormat: sc.pointFormat, version: '1.4', scale: sc.scale, offset: sc.offset, crs: { ...sc.crs, source: 'wkt' } });
-    for (const c of generateScene(opts)) await w.writeChunk(c);
+    // 40,000 points: a rough ground of 200 × 200 points (cm grid, class 2) and a few isolated points far above it.
+    const r = rng(3), n = 40_000;
+    const X = new Int32Array(n), Y = new Int32Array(n), Z = new Int32Array(n), classification = new Uint8Array(n).fill(2);
+    for (let i = 0; i < n; i++) {
+      X[i] = (i % 200) * 50 + Math.floor(r() * 20); Y[i] = Math.floor(i / 200) * 50 + Math.floor(r() * 20); Z[i] = Math.floor(r() * 30);
+      if (i % 997 === 0) Z[i] += 3_000 + Math.floor(r() * 2_000);
+    }
+    const w = await createPointWriter(file, { pointFormat: 6, version: '1.4', scale: [0.01, 0.01, 0.01], offset: [500_000, 5_400_000, 0] });
+    await w.writeChunk({ count: n, X, Y, Z, attributes: { classification } });
     await w.close();
     await ingest(storeDir, [file], { id: 'scene', maxLeafPoints: 5_000, workers: 1 });
   }, 120_000);
