@@ -1,9 +1,11 @@
 // Change detection (issue 13): C2C and M3C2 of packages/change against the real references in
-// shared/data/change (CloudCompare's and PDAL's M3C2 on two Autzen epochs), and the ISPRS filter metrics.
+// shared/data/change (CloudCompare's and PDAL's M3C2 on two Autzen epochs), change.wasm (the M3C2 tile
+// kernel the pipeline runs) against that TypeScript, and the ISPRS filter metrics.
 import { readFileSync } from 'node:fs';
 import { describe, expect, it } from 'vitest';
 import { openPointFile } from '@vantage/las';
-import { buildGrid, c2c, filterConfusion, filterMetrics, m3c2, nearest, normalsAt } from '@vantage/change';
+import { buildGrid, c2c, filterConfusion, filterMetrics, loadChangeKernel, m3c2, m3c2Tile, nearest, normalsAt, voxelCores, type TileTask } from '@vantage/change';
+import { describeScene, generateScene } from '@vantage/scene';
 import { sharedData } from './data.ts';
 import { rng } from './random.ts';
 
@@ -184,5 +186,44 @@ describe('ISPRS filter metrics', () => {
     // po = 0.8, pe = (4·4 + 6·6)/100 = 0.52, kappa = 0.28/0.48.
     expect(m.kappa).toBeCloseTo(0.28 / 0.48, 12);
     expect(() => filterMetrics(ref, pred.subarray(1))).toThrow(/10 points, prediction 9/);
+  });
+});
+
+/** An epoch of a generated site (buildings, trees, a stockpile: walls and slopes tilt the normals) as local xyz. */
+function sceneXyz(epoch: 1 | 2): Float64Array {
+  const o = { points: 60_000, extent: 120, seed: 3, epoch } as const;
+  const { scale: s, offset: f } = describeScene(o);
+  const parts: number[] = [];
+  for (const c of generateScene(o)) for (let i = 0; i < c.count; i++) parts.push(c.X[i] * s[0] + f[0] - 500_000, c.Y[i] * s[1] + f[1] - 5_000_000, c.Z[i] * s[2] + f[2]);
+  return Float64Array.from(parts);
+}
+
+describe('change.wasm, the M3C2 tile kernel of filters.m3c2', () => {
+  it('equals the TypeScript m3c2Tile bit for bit: mean and median, voxel cores and every point', async () => {
+    const kernel = await loadChangeKernel();
+    const e1 = sceneXyz(1), e2 = sceneXyz(2);
+    const sub = voxelCores(e1, 3);
+    const cores = new Float64Array(3 * sub.cores.length);
+    sub.cores.forEach((p, k) => cores.set(e1.subarray(3 * p, 3 * p + 3), 3 * k));
+    const cases: TileTask[] = [];
+    for (const statistic of ['mean', 'median'] as const) {
+      // A long cylinder (half-length 20): tilted axes cross many columns (the "tall" path of the query).
+      const options = { cylinderRadius: 1.5, halfLength: 20, normalRadius: 3, statistic, minPointsForStats: 5 };
+      cases.push({ epoch1: e1, epoch2: e2, cores, nCore: cores.length / 3, options });
+      cases.push({ epoch1: e1, epoch2: e2, nCore: 20_000, options: { ...options, halfLength: 2 } });
+    }
+    let tilted = 0;
+    for (const t of cases) {
+      const ref = m3c2Tile(t), got = kernel.m3c2Tile(t);
+      expect(got.distance.length).toBe(t.nCore);
+      for (const k of ['distance', 'lod95', 'n1', 'n2'] as const) {
+        expect(Buffer.from(got[k].buffer).equals(Buffer.from(ref[k].buffer)), `${t.options.statistic} ${k}`).toBe(true);
+      }
+      expect(ref.distance.filter(Number.isFinite).length).toBeGreaterThan(0.9 * t.nCore);
+      tilted += m3c2(t.epoch1, t.epoch2, (t.cores ?? t.epoch1).subarray(0, 3 * t.nCore), { ...t.options, registrationError: 0 }).normals.filter((v, i) => i % 3 === 2 && v < 0.7).length;
+    }
+    expect(tilted, 'cores on walls and slopes').toBeGreaterThan(100);
+    // Bad input is refused with a reason, not a trap.
+    expect(() => kernel.m3c2Tile({ ...cases[0], epoch1: Float64Array.of(0, 0, NaN) })).toThrow(/non-finite coordinate/);
   });
 });

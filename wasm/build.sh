@@ -8,6 +8,7 @@
 # Exports are taken from the sources: every function declared with the
 # KEXPORT macro, plus malloc/free. A source may carry per-file directives:
 #   // wasm-build: exceptions=ignore   (drop -fno-exceptions, e.g. for nanoflann)
+#   // wasm-build: env-imports         (undefined functions become env imports the loader provides)
 # Only tested with Debian's emscripten 3.1.6.
 set -euo pipefail
 
@@ -78,6 +79,7 @@ for src in "${sources[@]}"; do
   fi
   flags=(-fno-exceptions)
   if grep -qE '^// wasm-build:.*exceptions=ignore' "$src"; then flags=(); fi
+  if grep -qE '^// wasm-build:.*env-imports' "$src"; then flags+=(-sERROR_ON_UNDEFINED_SYMBOLS=0); fi
   echo "wasm/build.sh: building $name.wasm (exports: $exports)"
   # Build to a temp file and rename, so an interrupted build never leaves a
   # fresh-looking but broken output behind.

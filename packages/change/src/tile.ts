@@ -6,26 +6,51 @@
 import { buildGrid, nearest } from './grid.ts';
 import { m3c2 } from './m3c2.ts';
 
-/** Interleaved xyz binned into XY tiles (stable: stream order within a tile). */
+/**
+ * Interleaved xyz binned into XY tiles, and each tile into blocks (stable: stream order within a block).
+ * Blocks make a halo cheap: gathering one reads only the neighbours' blocks near the tile, and tests single
+ * points only in blocks the halo's edge cuts (a tile-only binning tested every point of 8 tiles per gather,
+ * as long as the M3C2 computation of the tile itself).
+ */
 export class TiledCloud {
-  /** Point indices tile by tile; tile t holds order[start[t]..start[t+1]). */
+  /** Point indices block by block, tile by tile; tile t holds order[start[t]..start[t+1]). */
   readonly order: Int32Array;
   readonly start: Int32Array;
+  /** Blocks per tile along x and y; block b of tile t holds order[blockStart[t·kx·ky + b]..]. */
+  readonly kx: number;
+  readonly ky: number;
+  readonly blockStart: Int32Array;
 
-  constructor(readonly xyz: Float64Array, readonly layout: TileLayout) {
+  /** `blockSide`: about the side of a block (default: one block per tile); a fraction of the halo suits. */
+  constructor(readonly xyz: Float64Array, readonly layout: TileLayout, blockSide = Infinity) {
     const n = Math.floor(xyz.length / 3);
     const tiles = layout.nx * layout.ny;
+    this.kx = Math.max(1, Math.min(64, Math.floor(layout.w / blockSide)));
+    this.ky = Math.max(1, Math.min(64, Math.floor(layout.h / blockSide)));
+    const kb = this.kx * this.ky, blocks = tiles * kb;
     const key = new Int32Array(n);
-    this.start = new Int32Array(tiles + 1);
+    const bs = new Int32Array(blocks + 1);
     for (let i = 0; i < n; i++) {
-      const k = layout.tileOf(xyz[3 * i], xyz[3 * i + 1]);
+      const k = this.blockOf(xyz[3 * i], xyz[3 * i + 1]);
       key[i] = k;
-      this.start[k + 1]++;
+      bs[k + 1]++;
     }
-    for (let k = 0; k < tiles; k++) this.start[k + 1] += this.start[k];
-    const fill = this.start.slice(0, tiles);
+    for (let k = 0; k < blocks; k++) bs[k + 1] += bs[k];
+    const fill = bs.slice(0, blocks);
     this.order = new Int32Array(n);
     for (let i = 0; i < n; i++) this.order[fill[key[i]]++] = i;
+    this.blockStart = bs;
+    this.start = new Int32Array(tiles + 1);
+    for (let t = 0; t <= tiles; t++) this.start[t] = bs[t * kb];
+  }
+
+  /** Block key of a point: its tile's blocks, then the block within the tile (points outside go to the border). */
+  private blockOf(x: number, y: number): number {
+    const L = this.layout;
+    const fx = Math.min(L.nx * this.kx - 1, Math.max(0, Math.floor(((x - L.x0) / L.w) * this.kx)));
+    const fy = Math.min(L.ny * this.ky - 1, Math.max(0, Math.floor(((y - L.y0) / L.h) * this.ky)));
+    const ti = Math.floor(fx / this.kx), tj = Math.floor(fy / this.ky);
+    return (ti + L.nx * tj) * this.kx * this.ky + (fx - ti * this.kx) + this.kx * (fy - tj * this.ky);
   }
 
   /** Indices of tile t's own points. */
@@ -34,37 +59,56 @@ export class TiledCloud {
   }
 
   /**
-   * Tile t's points, then every other point within `halo` (XY, box) of its rectangle, tile by tile:
+   * Tile t's points, then every other point within `halo` (XY, box) of its rectangle, block by block:
    * interleaved xyz and their indices.
    */
   gather(t: number, halo: number): { xyz: Float64Array; idx: Int32Array; own: number } {
-    const L = this.layout, xyz = this.xyz;
+    const L = this.layout, xyz = this.xyz, order = this.order, bs = this.blockStart, kx = this.kx, ky = this.ky;
     const [x0, y0, x1, y1] = L.rect(t);
     const ex0 = x0 - halo, ey0 = y0 - halo, ex1 = x1 + halo, ey1 = y1 + halo;
     const ti = t % L.nx, tj = (t - ti) / L.nx;
     const di = Math.ceil(halo / L.w), dj = Math.ceil(halo / L.h);
-    const pick: number[] = [];
-    for (let j = Math.max(0, tj - dj); j <= Math.min(L.ny - 1, tj + dj); j++) {
-      for (let i = Math.max(0, ti - di); i <= Math.min(L.nx - 1, ti + di); i++) {
-        const u = i + L.nx * j;
-        if (u === t) continue;
-        for (let s = this.start[u], e = this.start[u + 1]; s < e; s++) {
-          const p = this.order[s];
-          const x = xyz[3 * p], y = xyz[3 * p + 1];
-          if (x >= ex0 && x <= ex1 && y >= ey0 && y <= ey1) pick.push(p);
+    const bw = L.w / kx, bh = L.h / ky, fnx = L.nx * kx, fny = L.ny * ky;
+    // Blocks (in units of the whole layout) the halo box touches.
+    const fx0 = Math.max(0, Math.floor((ex0 - L.x0) / bw)), fx1 = Math.min(fnx - 1, Math.floor((ex1 - L.x0) / bw));
+    const fy0 = Math.max(0, Math.floor((ey0 - L.y0) / bh)), fy1 = Math.min(fny - 1, Math.floor((ey1 - L.y0) / bh));
+    const own = this.own(t);
+    // Capacity: the own points and every point of the touched blocks of other tiles.
+    const visit = (f: (b: number, inside: boolean) => void) => {
+      for (let j = Math.max(0, tj - dj); j <= Math.min(L.ny - 1, tj + dj); j++) {
+        for (let i = Math.max(0, ti - di); i <= Math.min(L.nx - 1, ti + di); i++) {
+          const u = i + L.nx * j;
+          if (u === t) continue;
+          for (let fy = Math.max(fy0, j * ky); fy <= Math.min(fy1, j * ky + ky - 1); fy++) {
+            // A block on the layout's edge also holds the points beyond it: never wholly inside.
+            const by0 = fy === 0 ? -Infinity : L.y0 + fy * bh, by1 = fy === fny - 1 ? Infinity : L.y0 + (fy + 1) * bh;
+            for (let fx = Math.max(fx0, i * kx); fx <= Math.min(fx1, i * kx + kx - 1); fx++) {
+              const bx0 = fx === 0 ? -Infinity : L.x0 + fx * bw, bx1 = fx === fnx - 1 ? Infinity : L.x0 + (fx + 1) * bw;
+              f(u * kx * ky + (fx - i * kx) + kx * (fy - j * ky), bx0 >= ex0 && bx1 <= ex1 && by0 >= ey0 && by1 <= ey1);
+            }
+          }
         }
       }
-    }
-    const own = this.own(t);
-    const idx = new Int32Array(own.length + pick.length);
+    };
+    let cap = own.length;
+    visit((b) => { cap += bs[b + 1] - bs[b]; });
+    const idx = new Int32Array(cap);
     idx.set(own);
-    idx.set(pick, own.length);
-    const out = new Float64Array(3 * idx.length);
-    for (let k = 0; k < idx.length; k++) {
+    let m = own.length;
+    visit((b, inside) => {
+      for (let s = bs[b], e = bs[b + 1]; s < e; s++) {
+        const p = order[s];
+        if (inside) { idx[m++] = p; continue; }
+        const x = xyz[3 * p], y = xyz[3 * p + 1];
+        if (x >= ex0 && x <= ex1 && y >= ey0 && y <= ey1) idx[m++] = p;
+      }
+    });
+    const out = new Float64Array(3 * m);
+    for (let k = 0; k < m; k++) {
       const p = idx[k];
       out[3 * k] = xyz[3 * p]; out[3 * k + 1] = xyz[3 * p + 1]; out[3 * k + 2] = xyz[3 * p + 2];
     }
-    return { xyz: out, idx, own: own.length };
+    return { xyz: out, idx: idx.slice(0, m), own: own.length };
   }
 }
 

@@ -5,7 +5,7 @@
 import { parentPort } from 'node:worker_threads';
 import { encodeRecords, getLazPerf, openPointFile, type PointChunk, type PointFileReader } from '@vantage/las';
 import { LazEncoder } from '@vantage/laz-encode';
-import { c2cTile, m3c2Tile } from '@vantage/change';
+import { c2cTile, loadChangeKernel, type ChangeKernel } from '@vantage/change';
 import { loadKernel, type KnnKernel } from '@vantage/wasm-kernels';
 import { transferablesOf, type KernelArgs, type KernelOp, type KernelOpTable, type KernelReply, type KernelRequest, type KernelResult } from './kernel-ops.ts';
 
@@ -34,6 +34,8 @@ const getKnn = () => (knn ??= loadKernel('knn'));
 // Compile the kernels at boot, before the first task needs them (a failure surfaces in that task).
 getKnn().catch(() => undefined);
 getLazPerf().catch(() => undefined);
+let change: Promise<ChangeKernel> | null = null;
+const getChange = () => (change ??= loadChangeKernel());
 
 const ops: KernelOpTable = {
   async knnMean(a) {
@@ -74,8 +76,9 @@ const ops: KernelOpTable = {
     if (!e) encoders.set(key, (e = new LazEncoder(a.pointFormat, a.recordLength, { chunkSize: a.chunkSize })));
     return { chunk: e.compressChunk(a.records, a.count) };
   },
-  m3c2(a) {
-    return m3c2Tile(a);
+  async m3c2(a) {
+    // change.wasm: bit-identical to @vantage/change's m3c2Tile (the reference), about twice as fast.
+    return (await getChange()).m3c2Tile(a);
   },
   c2c(a) {
     return c2cTile(a);

@@ -372,7 +372,7 @@ export interface KernelMap {
  * is cached per location. Node: reads wasm/build/<name>.wasm (or `opts.url`);
  * browser: fetches `opts.url` (default resolved from import.meta.url).
  */
-export async function loadKernel<N extends KernelName>(name: N, opts: LoadKernelOptions = {}): Promise<KernelMap[N]> {
+export async function loadKernel<N extends keyof KernelMap>(name: N, opts: LoadKernelOptions = {}): Promise<KernelMap[N]> {
   const module = await compileKernel(name, opts);
   if (name === 'lod') {
     const { exports, heap } = await instantiateKernel<LodExports>(module, opts);

@@ -5,7 +5,7 @@
  */
 import { WasmHeap } from './heap.ts';
 
-export type KernelName = 'lod' | 'knn';
+export type KernelName = 'lod' | 'knn' | 'change';
 
 export interface LoadKernelOptions {
   /** The module bytes (skips any file or network access). */
@@ -177,6 +177,8 @@ function buildImports(module: WebAssembly.Module, env: Env): WebAssembly.Imports
   const wasi = wasiImports(env);
   const envFns: Record<string, (...a: number[]) => unknown> = {
     emscripten_notify_memory_growth: () => env.onGrowth(),
+    // change.wasm: this engine's cos, so that it computes exactly what the TypeScript it ports computes.
+    js_cos: Math.cos,
   };
   const imports: Record<string, Record<string, WebAssembly.ImportValue>> = {};
   for (const imp of WebAssembly.Module.imports(module)) {
