@@ -380,6 +380,22 @@ describe('the real Autzen epochs (shared/data/change)', () => {
   });
 });
 
+/** One HTTP request with a JSON body (or none), the reply's body parsed as JSON when it is. */
+function httpJson(port: number, method: string, p: string, token?: string, body?: unknown) {
+  return new Promise<{ status: number; body: any; type?: string }>((resolve, reject) => {
+    const payload = body === undefined ? undefined : Buffer.from(JSON.stringify(body));
+    const headers: Record<string, string> = token ? { authorization: `Bearer ${token}` } : {};
+    if (payload) Object.assign(headers, { 'content-type': 'application/json', 'content-length': String(payload.length) });
+    const r = http.request({ host: '127.0.0.1', port, path: p, method, headers, agent: false }, (res) => {
+      const chunks: Buffer[] = [];
+      res.on('data', (c: Buffer) => chunks.push(c));
+      res.on('end', () => { const t = Buffer.concat(chunks).toString(); let b: any = t; try { b = JSON.parse(t); } catch { /* text */ } resolve({ status: res.statusCode!, body: b, type: res.headers['content-type'] }); });
+    });
+    r.on('error', reject);
+    r.end(payload);
+  });
+}
+
 describe('change-detection.json as an OGC process on stored datasets', () => {
   it('stores layer "change" on epoch 1 with its regions, served with the layer\'s rights', async () => {
     const [e1, e2] = await writeEpochs(SMALL, 'ogc');
@@ -392,18 +408,7 @@ describe('change-detection.json as an OGC process on stored datasets', () => {
       const owner = await vs.access.users.create({ username: 'owner', password: 'owner password 42', role: 'user' });
       const token = vs.access.users.createToken(owner.id, 'test').token;
       for (const id of ['epoch1', 'epoch2']) vs.access.datasets.set(id, { owner: owner.id, public: false });
-      const req = (method: string, p: string, body?: unknown, auth = true) => new Promise<{ status: number; body: any; type?: string }>((resolve, reject) => {
-        const payload = body === undefined ? undefined : Buffer.from(JSON.stringify(body));
-        const headers: Record<string, string> = auth ? { authorization: `Bearer ${token}` } : {};
-        if (payload) Object.assign(headers, { 'content-type': 'application/json', 'content-length': String(payload.length) });
-        const r = http.request({ host: '127.0.0.1', port: srv.port, path: p, method, headers, agent: false }, (res) => {
-          const chunks: Buffer[] = [];
-          res.on('data', (c: Buffer) => chunks.push(c));
-          res.on('end', () => { const t = Buffer.concat(chunks).toString(); let b: any = t; try { b = JSON.parse(t); } catch { /* text */ } resolve({ status: res.statusCode!, body: b, type: res.headers['content-type'] }); });
-        });
-        r.on('error', reject);
-        r.end(payload);
-      });
+      const req = (method: string, p: string, body?: unknown, auth = true) => httpJson(srv.port, method, p, auth ? token : undefined, body);
       const exec = await req('POST', '/processes/change-detection/execution', {
         inputs: { 'before.dataset': 'epoch1', 'after.dataset': 'epoch2', 'write.layer': 'change' },
       });
@@ -425,6 +430,39 @@ describe('change-detection.json as an OGC process on stored datasets', () => {
         expect((await req('GET', listed.regions, undefined, false)).status).toBe(404);
         expect((await req('GET', `/api/datasets/epoch2/v/${layer.version}/layers/change/regions`)).body.error.code).toBe('layer_not_found');
       }
+    } finally {
+      await srv.close();
+    }
+  }, 240_000);
+
+  it('needs view on epoch 2 and edit on epoch 1 only (the layer goes to the dataset "before" was read from)', async () => {
+    const [e1, e2] = await writeEpochs(SMALL, 'rights');
+    const storeDir = path.join(tmp, 'store-rights');
+    await ingest(storeDir, [e1], { id: 'epoch1', maxLeafPoints: 20_000, workers: 1 });
+    await ingest(storeDir, [e2], { id: 'epoch2', maxLeafPoints: 20_000, workers: 1 });
+    const vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), pipelineDirs: [path.join(REPO_ROOT, 'pipelines')], pipelineThreads: 2 });
+    const srv = await vs.listen(0, '127.0.0.1');
+    try {
+      const a = vs.access;
+      const owner = await a.users.create({ username: 'owner', password: 'owner password 42', role: 'user' });
+      const analyst = await a.users.create({ username: 'analyst', password: 'analyst password 42', role: 'user' });
+      const viewer = await a.users.create({ username: 'viewer', password: 'viewer password 42', role: 'user' });
+      for (const id of ['epoch1', 'epoch2']) a.datasets.set(id, { owner: owner.id, public: false });
+      a.datasets.grant('epoch1', analyst.id, 'edit', owner.id);
+      a.datasets.grant('epoch2', analyst.id, 'view', owner.id);
+      for (const id of ['epoch1', 'epoch2']) a.datasets.grant(id, viewer.id, 'view', owner.id);
+      const exec = (user: { id: string }, layer: string) => httpJson(srv.port, 'POST', '/processes/change-detection/execution', a.users.createToken(user.id, 'test').token, {
+        inputs: { 'before.dataset': 'epoch1', 'after.dataset': 'epoch2', 'write.layer': layer },
+      });
+      const ok = await exec(analyst, 'change');
+      expect(ok.status, JSON.stringify(ok.body)).toBe(200);
+      expect(vs.store.getLayer('epoch1', 'change')).toBeTruthy();
+      expect(vs.store.getLayer('epoch2', 'change')).toBeFalsy();
+      // View on epoch 1 is not enough to store a layer into it.
+      const refused = await exec(viewer, 'change2');
+      expect(refused.status).toBe(403);
+      expect(refused.body.detail).toMatch(/dataset "epoch1" needs edit rights/);
+      expect(vs.store.getLayer('epoch1', 'change2')).toBeFalsy();
     } finally {
       await srv.close();
     }

@@ -2,6 +2,9 @@ import { z } from 'zod';
 import { fileOptionsOf, type FileRole } from './options.ts';
 import type { NodeDefinition, NodeInstance } from './types.ts';
 
+/** A plan's node as a client sent it (unvalidated). */
+type RawNode = { id?: unknown; type?: string; options?: Record<string, unknown> };
+
 /** A right a plan needs on a dataset of the store it is bound to. */
 export interface DatasetRight {
   dataset: string;
@@ -29,6 +32,7 @@ export class NodeRegistry {
   register(def: NodeDefinition): this {
     if (!/^[a-z]+\.[a-z][a-z0-9_]*$/.test(def.type)) throw new Error(`node type "${def.type}" must look like "filters.name"`);
     if (this.defs.has(def.type)) throw new Error(`node type "${def.type}" is already registered`);
+    if (def.derivesFrom !== undefined && !(def.derivesFrom in def.inputs)) throw new Error(`node type "${def.type}": derivesFrom "${def.derivesFrom}" is not one of its inputs`);
     this.defs.set(def.type, def);
     return this;
   }
@@ -70,11 +74,16 @@ export class NodeRegistry {
   /**
    * Binds a plan (raw, as a client sent it) to one store: every node that uses a store (`NodeDefinition.store`)
    * gets `storeDir` as its store option, whatever the plan said. Returns the rights the plan needs, the `view`s
-   * in node order first, then the `edit`s (an edit node without a dataset option edits every dataset viewed).
+   * in node order first, then the `edit`s. An edit node without a dataset option (a layer writer) edits the
+   * dataset its input derives from, traced back through the connections and each node's `derivesFrom`; where
+   * the plan does not tell (no connection to follow, a node of several inputs that names none), every
+   * dataset viewed.
    */
   bindStore(plan: unknown, storeDir: string): DatasetRight[] {
-    const nodes = (plan as { nodes?: { type?: string; options?: Record<string, unknown> }[] }).nodes ?? [];
+    const raw = plan as { nodes?: RawNode[]; connections?: { from?: unknown; to?: unknown }[] };
+    const nodes = raw.nodes ?? [];
     const views: DatasetRight[] = [], edits: DatasetRight[] = [];
+    const traced: string[] = [];
     let editsViewed = false;
     for (const n of nodes) {
       const use = n.type === undefined ? undefined : this.defs.get(n.type)?.store;
@@ -83,11 +92,52 @@ export class NodeRegistry {
       if (use.datasetOption !== undefined) {
         (use.access === 'view' ? views : edits).push({ dataset: String(n.options[use.datasetOption] ?? ''), level: use.access });
       } else if (use.access === 'edit') {
-        editsViewed = true;
+        const source = this.sourceDataset(nodes, raw.connections ?? [], n);
+        if (source === undefined) editsViewed = true;
+        else if (!traced.includes(source)) traced.push(source);
       }
     }
-    if (editsViewed) edits.unshift(...views.map((v) => ({ dataset: v.dataset, level: 'edit' as const })));
+    const before = editsViewed ? views.map((v) => v.dataset) : traced;
+    edits.unshift(...[...new Set(before)].map((dataset) => ({ dataset, level: 'edit' as const })));
     return [...views, ...edits];
+  }
+
+  /**
+   * The dataset whose points reach node `n`: back through the input each node derives from to a store reader
+   * with a dataset option. Undefined where that input is not connected, a node has several inputs and no
+   * `derivesFrom`, a type is unknown, or the connections loop.
+   */
+  private sourceDataset(nodes: RawNode[], connections: { from?: unknown; to?: unknown }[], n: RawNode): string | undefined {
+    const byId = new Map(nodes.filter((x) => typeof x.id === 'string').map((x) => [x.id as string, x]));
+    // "node" or "node.port" (as the plan validator reads them); a bare node id means its one input.
+    const end = (s: unknown): { node: string; port?: string } | undefined => {
+      if (typeof s !== 'string') return undefined;
+      if (byId.has(s)) return { node: s };
+      const dot = s.lastIndexOf('.');
+      return dot > 0 ? { node: s.slice(0, dot), port: s.slice(dot + 1) } : undefined;
+    };
+    const inputOf = (def: NodeDefinition): string | undefined => {
+      const ins = Object.keys(def.inputs);
+      return def.derivesFrom ?? (ins.length === 1 ? ins[0] : undefined);
+    };
+    const seen = new Set<RawNode>();
+    for (let cur: RawNode | undefined = n; cur && !seen.has(cur);) {
+      seen.add(cur);
+      const node: RawNode = cur;
+      const def: NodeDefinition | undefined = node.type === undefined ? undefined : this.defs.get(node.type);
+      if (!def) return undefined;
+      if (node !== n && def.store?.datasetOption !== undefined) return def.store.access === 'view' ? String(node.options?.[def.store.datasetOption] ?? '') : undefined;
+      const port = inputOf(def);
+      if (port === undefined) return undefined;
+      const ins = Object.keys(def.inputs);
+      const c = connections.find((k) => {
+        const to = end(k.to);
+        return !!to && to.node === node.id && (to.port ?? (ins.length === 1 ? ins[0] : undefined)) === port;
+      });
+      const from = c ? end(c.from) : undefined;
+      cur = from ? byId.get(from.node) : undefined;
+    }
+    return undefined;
   }
 
   /**

@@ -140,10 +140,17 @@ export interface NodeDefinition<S extends z.ZodType = z.ZodType> {
   /**
    * Nodes that read or write datasets of a store. `option` names the store folder: a server sets it to its
    * own store, so a plan cannot reach another. `access` is the right the node needs: on the dataset its
-   * `datasetOption` names, or, for an `edit` node without one, on every dataset the plan reads (a layer
-   * writer stores into the dataset its input was read from). See `NodeRegistry.bindStore`.
+   * `datasetOption` names, or, for an `edit` node without one, on the dataset its input derives from (a
+   * layer writer stores into the dataset its input was read from: traced back through `derivesFrom`), or
+   * on every dataset the plan reads where the plan does not tell. See `NodeRegistry.bindStore`.
    */
   store?: StoreUse<keyof z.output<S> & string>;
+  /**
+   * The input whose points (and so whose source dataset) a node's outputs carry on, for a node of several
+   * inputs (filters.m3c2: "before", the points it measures; "after" is only compared with). A node of one
+   * input derives from it. What `NodeRegistry.bindStore` follows back from a layer writer to its dataset.
+   */
+  derivesFrom?: string;
   /**
    * The node type a node of this type becomes when a plan's settings name options that only that type has:
    * a plan written for files runs on stored datasets (`readers.las` ↔ `readers.dataset`, `writers.las` ↔

@@ -62,6 +62,27 @@ describe('store use', () => {
     expect(r.bindStore({}, '/mine')).toEqual([]);
   });
 
+  it('a layer writer edits the dataset its input derives from: traced back through the connections and derivesFrom', () => {
+    const r = builtinRegistry();
+    const plan = {
+      nodes: [
+        { id: 'before', type: 'readers.dataset', options: { dataset: 'one' } }, { id: 'after', type: 'readers.dataset', options: { dataset: 'two' } },
+        { id: 'm3c2', type: 'filters.m3c2' }, { id: 'regions', type: 'filters.changeregions' }, { id: 'write', type: 'writers.attributes', options: { layer: 'change' } },
+      ],
+      connections: [{ from: 'before', to: 'm3c2.before' }, { from: 'after', to: 'm3c2.after' }, { from: 'm3c2', to: 'regions' }, { from: 'regions.out', to: 'write.in' }],
+    };
+    expect(r.bindStore(plan, '/mine')).toEqual([{ dataset: 'one', level: 'view' }, { dataset: 'two', level: 'view' }, { dataset: 'one', level: 'edit' }]);
+    // Epochs swapped: the layer goes to the other dataset.
+    const swapped = { ...plan, connections: [{ from: 'after', to: 'm3c2.before' }, { from: 'before', to: 'm3c2.after' }, ...plan.connections.slice(2)] };
+    expect(r.bindStore(swapped, '/mine').filter((x) => x.level === 'edit')).toEqual([{ dataset: 'two', level: 'edit' }]);
+    // A writer whose input is not connected: every dataset read, as before.
+    expect(r.bindStore({ ...plan, connections: plan.connections.slice(0, 3) }, '/mine').filter((x) => x.level === 'edit').map((x) => x.dataset)).toEqual(['one', 'two']);
+    expect(() => new NodeRegistry().register(defineNode({
+      type: 'filters.bad', kind: 'filter', description: 'test', options: z.object({}), inputs: { a: 'points', b: 'points' }, outputs: { out: 'points' },
+      derivesFrom: 'c', requires: [], produces: [], create: () => ({ open: () => ({}), run: async () => {} }),
+    }))).toThrow(/derivesFrom "c" is not one of its inputs/);
+  });
+
   it('a node type declares its store option and the option naming its dataset', () => {
     const r = new NodeRegistry().register(defineNode({
       type: 'writers.mark', kind: 'writer', description: 'test', options: z.object({ root: z.string().optional(), target: z.string() }),

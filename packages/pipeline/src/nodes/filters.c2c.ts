@@ -21,6 +21,8 @@ export const c2cFilter = defineNode({
   }).strict(),
   inputs: { before: 'points', after: 'points' },
   outputs: { out: 'points' },
+  // The output is the points of "before" (see filters.m3c2).
+  derivesFrom: 'before',
   requires: [],
   produces: ['c2c_distance'],
   create(o, ctx) {

@@ -37,6 +37,8 @@ export const m3c2Filter = defineNode({
   }).strict(),
   inputs: { before: 'points', after: 'points' },
   outputs: { out: 'points' },
+  // The output is the points of "before": a layer of it is stored into the dataset "before" was read from.
+  derivesFrom: 'before',
   requires: [],
   produces: ['change_distance', 'change_lod95', 'change_significant'],
   create(o, ctx) {
@@ -83,7 +85,8 @@ export const m3c2Filter = defineNode({
           // Over the points' own bounds (a header's may be stale).
           const [bx0, by0, bx1, by1] = xyBounds(e1);
           const layout = new TileLayout(bx0, by0, bx1, by1, n, POINTS_PER_TILE, 2 * halo);
-          const t1 = new TiledCloud(e1, layout), t2 = new TiledCloud(e2, layout);
+          // Blocks of half the halo: a gather reads the neighbours' blocks within reach, not all their points.
+          const t1 = new TiledCloud(e1, layout, halo / 2), t2 = new TiledCloud(e2, layout, halo / 2);
           const tc = sub ? new TiledCloud(coreXyz, layout) : t1;
           lap('tiles');
           const opts: TileOptions = { cylinderRadius: R, halfLength: H, normalRadius: D, statistic: o.statistic, minPointsForStats: o.minPointsForStats };
