@@ -14,7 +14,7 @@ import { GroundRaster, groundFilter, heightAboveGround } from '@vantage/classify
 import { GROUND_CLASSES, describeScene, generateScene, sceneTruth } from '@vantage/scene';
 import { Engine, builtinRegistry, defineNode, type PointPackage, type StreamInfo } from '@vantage/pipeline';
 import { sharedData } from './data.ts';
-import { readCloud } from './ground-data.ts';
+import { corridor, readCloud } from './ground-data.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-ground-'));
 afterAll(() => fs.rmSync(tmp, { recursive: true, force: true }));
@@ -29,7 +29,11 @@ describe('ground filter on the ISPRS reference samples (one configuration)', () 
   for (const [sample, pdal] of Object.entries(PDAL_SMRF_DEFAULT)) {
     it(`${sample}: total error below PDAL SMRF defaults (${pdal} %)`, async () => {
       const c = await readCloud(sharedData(`isprs/${sample}-utm.laz`));
-      const m = filterMetrics(c.cls, asClasses(groundFilter(c).ground));
+      const r = groundFilter(c);
+      const m = filterMetrics(c.cls, asClasses(r.ground));
+      // The ISPRS densities (1.4–3 m spacing) keep 1 m cells, one piece and every cell of the box: the plain
+      // global computation, whatever the sparse-data paths do.
+      expect([r.stats.cell, r.stats.pieces, r.stats.cells]).toEqual([1, 1, r.grid.nx * r.grid.ny]);
       expect(m.n).toBe(c.x.length);
       expect(100 * m.total).toBeLessThan(pdal);
       expect(m.kappa).toBeGreaterThan(0.75);
@@ -324,4 +328,76 @@ describe('streaming (raster while collecting, classes on replay)', () => {
     expect(got.orig).toEqual(s.cls);
     expect(got.hag).toEqual(heightAboveGround(s.coords, cls.map((k) => (k === 2 ? 1 : 0))).hag);
   });
+});
+
+describe('very sparse data, voids and long strips: cost follows the points, not the bounding box', () => {
+  it('mvk-thin (6,280 points over 5 × 5 km in US feet) runs through filters.ground and filters.hag in seconds and finds its labelled ground', async () => {
+    // One point per ~370 m²: with 1 m cells the ground raster alone had 2.3 M cells and took 10 s.
+    const file = sharedData('pdal/mvk-thin.las');
+    const out = path.join(tmp, 'mvk.las');
+    const t0 = performance.now();
+    const st = await runPlan(groundPlan(file, out));
+    const ms = performance.now() - t0;
+    expect(st.results.ground.cell).toBe(4); // 20 m point spacing: 4 m cells, 16 × fewer
+    expect(st.results.ground.cells as number).toBeLessThan(200_000);
+    expect(ms).toBeLessThan(8_000);
+    const { cls, orig, hag } = await readColumns(out);
+    let lab = 0, hit = 0;
+    for (let i = 0; i < cls.length; i++) if (orig[i] === 2) { lab++; if (cls[i] === 2) hit++; }
+    expect(hit / lab).toBeGreaterThan(0.85);
+    expect(hag.every((h) => Number.isFinite(h))).toBe(true);
+  }, 60_000);
+
+  it('a 20 km diagonal corridor is computed in tiles over its band, not its 200 km² box', () => {
+    // Before: one raster over the box, 14.1 × 14.1 km = 200 M cells (~10 GB at SMRF's peak).
+    const c = corridor({ length: 20_000, width: 20, density: 0.25 });
+    const n = c.x.length;
+    const t0 = performance.now();
+    const r = groundFilter(c);
+    const ms = performance.now() - t0;
+    expect(r.stats.pieces).toBeGreaterThan(20);
+    // The band within the opening's reach of the points: ~20 km × 150 m.
+    expect(r.stats.cells).toBeLessThan(20_000 * 200);
+    expect(r.stats.rasterBytes).toBeLessThan(300 * 2 ** 20);
+    expect(ms).toBeLessThan(90_000);
+    let tp = 0, fp = 0, fn = 0;
+    for (let i = 0; i < n; i++) { const t = c.cls[i] === 2, p = r.ground[i] === 1; if (t && p) tp++; else if (p) fp++; else if (t) fn++; }
+    expect((2 * tp) / (2 * tp + fp + fn)).toBeGreaterThan(0.99);
+    const { hag } = heightAboveGround(c, r.ground);
+    let bad = 0;
+    for (let i = 0; i < n; i++) if (!(Math.abs(hag[i] - (c.cls[i] === 6 ? 6 : 0)) < 0.3)) bad++;
+    expect(bad).toBeLessThan(n * 0.005);
+  }, 180_000);
+
+  it('tiles do not depend on the order of the batches (4 km corridor: an 8 M-cell box, computed in tiles)', () => {
+    const c = corridor({ length: 4_000, width: 20, density: 0.25, seed: 2 });
+    const n = c.x.length, cut = Math.floor(n / 3);
+    const r = groundFilter(c);
+    expect(r.stats.pieces).toBeGreaterThan(1);
+    const part = (a: number, e: number) => ({ ...c, x: c.x.subarray(a, e), y: c.y.subarray(a, e), z: c.z.subarray(a, e) });
+    const g = new GroundRaster();
+    g.add(part(cut, n)); g.add(part(0, cut));
+    const s = g.surface();
+    const again = new Uint8Array(n);
+    again.set(s.classify(part(cut, n)), cut); again.set(s.classify(part(0, cut)), 0);
+    expect(again).toEqual(r.ground);
+    expect(s.stats).toEqual(r.stats);
+  }, 60_000);
+
+  it('a large void (a lake without returns) is left out of the computation, and the ground around it is found', () => {
+    // 640 × 640 m at 0.3 pts/m² with a 400 × 400 m hole in the middle.
+    const xs: number[] = [], ys: number[] = [], zs: number[] = [];
+    let s = 7;
+    const rnd = () => ((s = (Math.imul(s, 1664525) + 1013904223) >>> 0) / 2 ** 32);
+    for (let t = 0; t < 640 * 640 * 0.3; t++) {
+      const x = rnd() * 640, y = rnd() * 640;
+      if (x > 120 && x < 520 && y > 120 && y < 520) continue;
+      xs.push(x); ys.push(y); zs.push(50 + 0.01 * x + 2 * Math.sin(y / 60));
+    }
+    const r = groundFilter({ x: Float64Array.from(xs), y: Float64Array.from(ys), z: Float64Array.from(zs) });
+    expect(r.stats.cell).toBe(1);
+    // The void's interior beyond the opening's reach (36 m, in 16-cell units) is not computed.
+    expect(r.stats.cells).toBeLessThan(r.grid.nx * r.grid.ny - 250 * 250);
+    expect(r.stats.ground).toBe(xs.length);
+  }, 60_000);
 });

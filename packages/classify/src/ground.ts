@@ -25,7 +25,7 @@
  * Everything is computed in metres (the caller gives metres per coordinate unit, horizontal and vertical
  * separately), so a tile in US feet gets the same 1 m cells and thresholds as a metric one.
  */
-import { type GridSpec, SparseCells, bilinear, cellAt, inpaint, openings, slopeOf } from './raster.ts';
+import { type GridSpec, MASK_UNIT, PiecedSurface, SparseCells, activeCells, maskRuns, coarseningFactor, inpaint, openings, planPieces, slopeOf, within } from './raster.ts';
 
 export type CoordArray = Float64Array | Float32Array | Int32Array;
 
@@ -46,7 +46,10 @@ export interface GroundOptions {
   unitZ?: number;
   /** Points (non-zero) left out of the surface and never ground: noise, water. */
   exclude?: Uint8Array;
-  /** Cell size (m). 1 m, SMRF's choice: finer than building walls are apart, coarse enough for ~1 pt/m². */
+  /**
+   * Finest cell size (m). 1 m, SMRF's choice: finer than building walls are apart, coarse enough for ~1 pt/m².
+   * Much sparser data (point spacing over 8 cells) get a power-of-two multiple of it (`coarseningFactor`).
+   */
   cell?: number;
   /** Largest window radius (m): half the width of the largest building the filter must remove. */
   window?: number;
@@ -87,7 +90,14 @@ const LOW_SLOPE = 5;
 const COVER_RADIUS = 2, COVER_CELLS = 4, COVER_MARGIN = 1;
 
 export interface GroundStats {
-  points: number; ground: number; cells: number; lowCells: number; objectCells: number; rescuedCells: number;
+  points: number; ground: number;
+  /** The cell size used (m): the finest cell, or a multiple of it for sparse data. */
+  cell: number;
+  /** Raster cells computed (bounding box, less the cells far from every point) and the pieces they were computed in. */
+  cells: number; pieces: number;
+  /** Peak bytes of the rasters (cell minima, SMRF's grids of the largest piece, the finished surface). */
+  rasterBytes: number;
+  lowCells: number; objectCells: number; rescuedCells: number;
   /** Low candidates kept in the surface because vegetation or slope lies between them and the level above. */
   coveredCells: number;
 }
@@ -95,9 +105,9 @@ export interface GroundStats {
 export interface GroundResult {
   /** 1 = ground, 0 = not (excluded points are 0). */
   ground: Uint8Array;
-  /** The raster, in metres (x0, y0 are real coordinates × unitXY). */
+  /** The raster, in metres (x0, y0 are real coordinates × unitXY); 0 × 0 when it was computed in tiles (`stats.pieces` > 1). */
   grid: GridSpec;
-  /** The bare-earth DEM the points were tested against (metres). */
+  /** The bare-earth DEM the points were tested against (metres), on `grid`. */
   surface: Float64Array;
   stats: GroundStats;
 }
@@ -155,54 +165,109 @@ export class GroundRaster {
     return this.cells.bytes;
   }
 
-  /** SMRF on the collected cell minima (the raster is released). */
+  /**
+   * SMRF on the collected cell minima (the raster is released). Sparse data is first coarsened (the factor
+   * comes from the set of occupied cells, so from the points, not their order); cells far from every point
+   * (voids, the empty corners of a strip's box) are left out; an extent of more than ONE_PIECE_CELLS cells
+   * is computed tile by tile.
+   */
   surface(): GroundSurface {
-    const { grid, layers: [zmin] } = this.cells.dense();
-    const r = smrf(zmin, grid, this.o);
-    return new GroundSurface(grid, r.dem, r.tolerance, { points: this.points, ground: 0, cells: grid.nx * grid.ny, ...r.counts }, this.unitXY, this.unitZ);
+    const o = this.o;
+    const factor = coarseningFactor(this.cells.medianSetCells(0));
+    const cells = factor > 1 ? this.cells.coarsen(factor, ['min']) : this.cells;
+    if (cells !== this.cells) this.cells.release();
+    const cell = cells.cell;
+    // Cells within the opening's reach (erosion + dilation: twice the window) of a point stay in.
+    const margin = Math.max(1, Math.ceil((2 * o.window) / (cell * MASK_UNIT)));
+    const { pieces, tiled } = planPieces(cells, Math.ceil((2 * o.window) / cell) + (margin + 1) * MASK_UNIT);
+    const out = new PiecedSurface(cell, tiled);
+    const counts = { cells: 0, lowCells: 0, objectCells: 0, rescuedCells: 0, coveredCells: 0 };
+    let peak = 0;
+    const blockBytes = tiled ? cells.bytes : 0;
+    for (const p of pieces) {
+      const { grid, layers: [zmin] } = cells.window(p.window);
+      if (!tiled) cells.release();
+      const act = activeCells(grid, (k) => zmin[k] === zmin[k], margin);
+      const r = smrf(zmin, grid, o, act);
+      // Counts over the core only: a tile's halo is another tile's core.
+      const c = within(grid, p.core);
+      for (let j = c.j0; j <= c.j1; j++) {
+        for (let i = c.i0; i <= c.i1; i++) {
+          const k = j * grid.nx + i;
+          if (act && !act[k]) continue;
+          const f = r.flags[k];
+          counts.cells++;
+          counts.lowCells += f & LOW;
+          counts.objectCells += (f & OBJECT) >> 1;
+          counts.rescuedCells += (f & RESCUED) >> 2;
+          counts.coveredCells += (f & COVERED) >> 3;
+        }
+      }
+      out.add(p, grid, [r.dem, r.tolerance], act);
+      peak = Math.max(peak, blockBytes + grid.nx * grid.ny * GROUND_BYTES_PER_CELL + (tiled ? out.bytes : 0));
+    }
+    cells.release();
+    const stats: GroundStats = { points: this.points, ground: 0, cell, pieces: pieces.length, rasterBytes: peak, ...counts };
+    return new GroundSurface(out, stats, this.unitXY, this.unitZ);
   }
 }
 
 /** A bare-earth DEM and the tolerance of each cell: what a point needs to be called ground. */
 export class GroundSurface {
+  /** The grid of the raster (a 0 × 0 grid when it was computed in tiles: see `pieces`). */
+  readonly grid: GridSpec;
+  /** DEM (metres) on `grid`, gap-free near the points. */
+  readonly dem: Float64Array;
+  /** Largest |z − DEM| of a ground point per cell of `grid`: threshold + scalar · slope (metres). */
+  readonly tolerance: Float64Array;
+
   constructor(
-    readonly grid: GridSpec,
-    /** DEM (metres), gap-free. */
-    readonly dem: Float64Array,
-    /** Largest |z − DEM| of a ground point per cell: threshold + scalar · slope (metres). */
-    readonly tolerance: Float64Array,
+    /** The DEM and tolerance layers, piece by piece. */
+    readonly pieces: PiecedSurface,
     /** Counts of the run; `ground` grows with each `classify`. */
     readonly stats: GroundStats,
     private readonly unitXY: number,
     private readonly unitZ: number,
-  ) {}
+  ) {
+    const one = pieces.single;
+    this.grid = one?.grid ?? { x0: 0, y0: 0, cell: pieces.cell, nx: 0, ny: 0 };
+    [this.dem, this.tolerance] = one?.layers ?? [new Float64Array(0), new Float64Array(0)];
+  }
 
   /** 1 for the ground points of the batch, 0 for the others and for excluded points. */
   classify(c: Coordinates, exclude?: Uint8Array): Uint8Array {
     const n = checkBatch(c, exclude);
     const out = new Uint8Array(n);
-    if (this.grid.nx === 0) return out;
+    if (this.pieces.pieces === 0) return out;
     const mx = metric(c, 0, this.unitXY), my = metric(c, 1, this.unitXY), mz = metric(c, 2, this.unitZ);
-    const g = this.grid, dem = this.dem, tol = this.tolerance;
+    const s = this.pieces;
     let ng = 0;
     for (let i = 0; i < n; i++) {
       if (exclude && exclude[i]) continue;
       const x = mx(c.x[i]), y = my(c.y[i]);
-      if (Math.abs(mz(c.z[i]) - bilinear(g, dem, x, y)) <= tol[cellAt(g, x, y)]) { out[i] = 1; ng++; }
+      // (NaN, outside every piece: not ground.)
+      if (Math.abs(mz(c.z[i]) - s.bilinear(0, x, y)) <= s.cellValue(1, x, y)) { out[i] = 1; ng++; }
     }
     this.stats.ground += ng;
     return out;
   }
 }
 
-/** Steps 2–5 of the header on a grid of cell minima (consumed): the DEM and the per-cell tolerance. */
-function smrf(zmin: Float64Array, g: GridSpec, o: GroundParameters) {
+/** Bits of smrf's per-cell flags. */
+const LOW = 1, OBJECT = 2, RESCUED = 4, COVERED = 8;
+
+/**
+ * Steps 2–5 of the header on a grid of cell minima (consumed): the DEM, the per-cell tolerance and flags
+ * (LOW, OBJECT, RESCUED, COVERED). With a mask only the active cells are computed (the others are NaN).
+ */
+function smrf(zmin: Float64Array, g: GridSpec, o: GroundParameters, act: Uint8Array | null) {
   const { nx, ny, cell } = g;
   const N = nx * ny;
-  if (N === 0) return { dem: zmin, tolerance: new Float64Array(0), counts: { lowCells: 0, objectCells: 0, rescuedCells: 0, coveredCells: 0 } };
+  if (N === 0) return { dem: zmin, tolerance: new Float64Array(0), flags: new Uint8Array(0) };
 
   // 2. Low outliers: the progressive test on the negated (filled) surface, radius 1; then the cover test.
-  const neg = inpaint(Float64Array.from(zmin), nx, ny);
+  const mask = act ? maskRuns(act, nx, ny) : null;
+  const neg = inpaint(Float64Array.from(zmin), nx, ny, undefined, act);
   for (let k = 0; k < N; k++) neg[k] = -neg[k];
   const low = new Uint8Array(N);
   let closing: Float64Array | null = null; // the negated 3 × 3 closing: the level each cell was compared with
@@ -210,13 +275,13 @@ function smrf(zmin: Float64Array, g: GridSpec, o: GroundParameters) {
     const th = LOW_SLOPE * r * cell;
     for (let k = 0; k < N; k++) if (prev[k] - cur[k] > th) low[k] = 1;
     closing = cur;
-  }, true);
+  }, true, mask);
   const released = releaseUnderCover(low, zmin, closing as Float64Array | null, nx, ny, cell);
 
   // 3. Progressive opening of the surface without low cells; soft and hard tests from the same openings.
   const z1 = Float64Array.from(zmin);
   for (let k = 0; k < N; k++) if (low[k]) z1[k] = NaN;
-  inpaint(z1, nx, ny);
+  inpaint(z1, nx, ny, undefined, act);
   const soft = new Uint8Array(N), hard = new Uint8Array(N);
   const rescue = o.hardSlope > o.slope;
   const rr = Math.max(1, Math.round(o.rescueRadius / cell));
@@ -228,16 +293,16 @@ function smrf(zmin: Float64Array, g: GridSpec, o: GroundParameters) {
       if (d > ts) { soft[k] = 1; if (d > th) hard[k] = 1; }
     }
     if (r === rr) small = Float64Array.from(cur);
-  }, true);
+  }, true, mask);
 
   // 4. Terrain rescue.
   const obj = Uint8Array.from(soft);
-  const rescued = rescue ? rescueTerrain(obj, hard, nx, ny, o.hardFraction) : 0;
+  if (rescue) rescueTerrain(obj, hard, nx, ny, o.hardFraction);
 
   // 5. Provisional DEM.
   const dem = Float64Array.from(zmin);
   for (let k = 0; k < N; k++) if (low[k] || obj[k]) dem[k] = NaN;
-  inpaint(dem, nx, ny);
+  inpaint(dem, nx, ny, undefined, act);
   const open2 = small as Float64Array | null;
   for (let k = 0; k < N; k++) {
     if (open2 && soft[k] && !obj[k] && open2[k] < dem[k]) dem[k] = open2[k];
@@ -247,9 +312,10 @@ function smrf(zmin: Float64Array, g: GridSpec, o: GroundParameters) {
   // 6. The tolerance of the point test: SMRF's threshold plus the scalar times the DEM slope.
   const tolerance = slopeOf(dem, nx, ny, cell);
   for (let k = 0; k < N; k++) tolerance[k] = o.threshold + o.scalar * tolerance[k];
-  let nobj = 0, nlow = 0;
-  for (let k = 0; k < N; k++) { nobj += obj[k]; nlow += low[k]; }
-  return { dem, tolerance, counts: { lowCells: nlow, objectCells: nobj, rescuedCells: rescued, coveredCells: released } };
+  const flags = new Uint8Array(N);
+  for (let k = 0; k < N; k++) flags[k] = low[k] * LOW + obj[k] * OBJECT + (soft[k] & (obj[k] ^ 1)) * RESCUED;
+  for (const k of released) flags[k] |= COVERED;
+  return { dem, tolerance, flags };
 }
 
 /**
@@ -263,8 +329,8 @@ function smrf(zmin: Float64Array, g: GridSpec, o: GroundParameters) {
  * gap in a canopy, which SMRF's low-noise step (PDAL's too) would otherwise drop — and with it the ground
  * under a whole forest, where every ground hit is a pit among canopy cells. Returns the cells released.
  */
-export function releaseUnderCover(low: Uint8Array, zmin: Float64Array, negClosing: Float64Array | null, nx: number, ny: number, cell: number): number {
-  if (!negClosing) return 0;
+export function releaseUnderCover(low: Uint8Array, zmin: Float64Array, negClosing: Float64Array | null, nx: number, ny: number, cell: number): number[] {
+  if (!negClosing) return [];
   const R = Math.max(1, Math.round(COVER_RADIUS / cell));
   const release: number[] = [];
   for (let k = 0; k < nx * ny; k++) {
@@ -282,7 +348,7 @@ export function releaseUnderCover(low: Uint8Array, zmin: Float64Array, negClosin
   }
   // Decided on the flags as found, then applied: the result does not depend on the scan order.
   for (const k of release) low[k] = 0;
-  return release.length;
+  return release;
 }
 
 /**

@@ -1,6 +1,6 @@
 /** filters.ground: the ground filter of @vantage/classify (SMRF with terrain rescue) as a pipeline stage. */
 import { z } from 'zod';
-import { GROUND_BYTES_PER_CELL, GROUND_DEFAULTS, GroundRaster, type Coordinates } from '@vantage/classify';
+import { GROUND_DEFAULTS, GroundRaster, type Coordinates } from '@vantage/classify';
 import { crsUnits } from '@vantage/store';
 import { defineNode } from '../registry.ts';
 import { PackageSpool } from '../spool.ts';
@@ -20,7 +20,7 @@ export const groundFilterNode = defineNode({
     'copied to originalClassification when that attribute is not there yet. Results do not depend on package ' +
     'size, worker count or point order.',
   options: z.object({
-    cell: z.number().positive().default(D.cell).describe('raster cell (m)'),
+    cell: z.number().positive().default(D.cell).describe('finest raster cell (m); much sparser data (point spacing over 8 cells) get a power-of-two multiple'),
     window: z.number().positive().default(D.window).describe('largest opening radius (m): half the width of the largest building'),
     slope: z.number().positive().default(D.slope).describe('slope of the progressive test (rise over run): finds objects and convex terrain'),
     hardSlope: z.number().min(0).default(D.hardSlope).describe('steeper slope: regions without enough cells this steep are terrain (0 turns the rescue off)'),
@@ -89,10 +89,10 @@ export const groundFilterNode = defineNode({
             await io.emit(pkg);
           }
           const st = surface.stats;
-          const rasterBytes = st.cells * GROUND_BYTES_PER_CELL;
+          const rasterBytes = st.rasterBytes;
           const warnings = [units.warning, rasterWarning(rasterBytes, io.memoryBudget)].filter((w) => w !== undefined);
           io.result({
-            points: total, ground: st.ground, kept: nkept, cell: o.cell, cells: st.cells,
+            points: total, ground: st.ground, kept: nkept, cell: st.cell, cells: st.cells, pieces: st.pieces,
             objectCells: st.objectCells, rescuedCells: st.rescuedCells, lowCells: st.lowCells, coveredCells: st.coveredCells, rasterBytes,
             metresPerUnit: units.xy, verticalMetresPerUnit: units.z, computeMs: Math.round(ms), spilledBytes: spool.spilledBytes,
             ...(warnings.length ? { warnings } : {}),

@@ -1,6 +1,6 @@
 /** filters.hag: height above the ground points (class 2) of the input, from @vantage/classify. */
 import { z } from 'zod';
-import { HAG_BYTES_PER_CELL, HAG_CELL, HagRaster } from '@vantage/classify';
+import { HAG_CELL, HagRaster } from '@vantage/classify';
 import { defineNode } from '../registry.ts';
 import { PackageSpool } from '../spool.ts';
 import type { StreamInfo } from '../types.ts';
@@ -16,7 +16,7 @@ export const hagFilter = defineNode({
     'made from the class-2 points of the input (mean height per cell, empty cells filled harmonically, bilinear ' +
     'between cells). Run filters.ground (or give ground classes) first. Independent of package size, worker count and point order.',
   options: z.object({
-    cell: z.number().positive().default(HAG_CELL).describe('cell of the ground surface (m)'),
+    cell: z.number().positive().default(HAG_CELL).describe('finest cell of the ground surface (m); sparse ground gets a power-of-two multiple'),
   }).strict(),
   inputs: { in: 'points' },
   outputs: { out: 'points' },
@@ -62,10 +62,10 @@ export const hagFilter = defineNode({
             pkg.attributes.HeightAboveGround = surface!.heights(coordsOf(pkg, info));
             await io.emit(pkg);
           }
-          const rasterBytes = surface ? surface.grid.nx * surface.grid.ny * HAG_BYTES_PER_CELL : 0;
+          const rasterBytes = surface ? surface.rasterBytes : 0;
           const warnings = [units.warning, rasterWarning(rasterBytes, io.memoryBudget)].filter((w) => w !== undefined);
           io.result({
-            points: total, groundPoints: ng, cell: o.cell, rasterBytes, metresPerUnit: units.xy, verticalMetresPerUnit: units.z,
+            points: total, groundPoints: ng, cell: surface ? surface.pieces.cell : o.cell, pieces: surface ? surface.pieces.pieces : 0, rasterBytes, metresPerUnit: units.xy, verticalMetresPerUnit: units.z,
             computeMs: Math.round(ms), spilledBytes: spool.spilledBytes, ...(warnings.length ? { warnings } : {}),
           });
         } finally {
