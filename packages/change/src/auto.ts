@@ -96,9 +96,21 @@ export function objectHeight(epochs: Float64Array[], cell: number): number {
 /** The automatic scales of two epochs (interleaved xyz). */
 export function autoScales(epoch1: Float64Array, epoch2: Float64Array): M3C2Scales {
   const d = Math.max(pointSpacing(epoch1), pointSpacing(epoch2));
+  return scalesOf(d, objectHeight([epoch1, epoch2], 4 * cylinderRadiusOf(d)));
+}
+
+/** The cylinder radius for the spacing d of the sparser epoch (its object heights are measured in 4R columns). */
+export function cylinderRadiusOf(d: number): number {
   if (!(d > 0)) throw new RangeError('the epochs have too few points (or all at one spot) to derive a point spacing');
-  const R = d * Math.sqrt(POINTS_PER_CYLINDER / Math.PI);
-  const h = objectHeight([epoch1, epoch2], 4 * R);
+  return d * Math.sqrt(POINTS_PER_CYLINDER / Math.PI);
+}
+
+/**
+ * The scales from the spacing d of the sparser epoch and the tallest object h (`objectHeight` at 4R columns):
+ * what `autoScales` computes, for callers that measure the epochs apart (on two threads).
+ */
+export function scalesOf(d: number, h: number): M3C2Scales {
+  const R = cylinderRadiusOf(d);
   return { spacing: d, cylinderRadius: R, normalRadius: 2 * R, halfLength: Math.max(4 * R, h + R), coreSpacing: 2 * R };
 }
 

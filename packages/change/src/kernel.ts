@@ -5,8 +5,8 @@
  * workers. The wrapper lives beside the code it ports, not in @vantage/wasm-kernels, so that one change of
  * the method touches one package.
  */
-import { compileKernel, instantiateKernel, type BaseExports, type LoadKernelOptions, type WasmHeap } from '@vantage/wasm-kernels';
-import type { TileResult, TileTask } from './tile.ts';
+import { compileKernel, instantiateKernel, type BaseExports, type HeapArray, type HeapScope, type LoadKernelOptions, type WasmHeap } from '@vantage/wasm-kernels';
+import { TiledCloud, type SharedTileTask, type TileOptions, type TileResult, type TileTask } from './tile.ts';
 
 interface ChangeExports extends BaseExports {
   /** Returns 0, 1 (bad arguments), 2 (out of memory), 3 (a non-finite coordinate). */
@@ -19,20 +19,37 @@ export class ChangeKernel {
 
   /** `m3c2Tile` (tile.ts) of one tile: same arguments, same results, bit for bit. */
   m3c2Tile(t: TileTask): TileResult {
-    const o = t.options;
-    const n1 = t.epoch1.length / 3, n2 = t.epoch2.length / 3;
+    const n1 = t.epoch1.length / 3;
     if (!t.cores && t.nCore > n1) throw new RangeError(`m3c2Tile: ${t.nCore} cores but epoch 1 holds ${n1} points`);
-    const nCore = t.cores ? t.cores.length / 3 : t.nCore;
+    return this.heap.scoped((s) => this.run(s, s.allocFrom(t.epoch1), n1, s.allocFrom(t.epoch2), t.epoch2.length / 3, t.cores ? s.allocFrom(t.cores) : null, t.cores ? t.cores.length / 3 : t.nCore, t.options));
+  }
+
+  /**
+   * `m3c2Tile` of tile `t.tile` of two shared clouds, gathered here straight into the kernel's memory (the
+   * same points in the same order as `TiledCloud.gather`, so the same results): the posting thread only
+   * names the tile.
+   */
+  m3c2Tiles(t: SharedTileTask): TileResult {
+    const c1 = TiledCloud.fromShared(t.epoch1), c2 = TiledCloud.fromShared(t.epoch2);
     return this.heap.scoped((s) => {
-      const e1 = s.allocFrom(t.epoch1), e2 = s.allocFrom(t.epoch2), cores = t.cores ? s.allocFrom(t.cores) : null;
-      const dist = s.alloc(Float64Array, nCore), lod = s.alloc(Float64Array, nCore), c1 = s.alloc(Uint32Array, nCore), c2 = s.alloc(Uint32Array, nCore);
-      const rc = this.raw.m3c2_tile(e1.ptr, n1, e2.ptr, n2, cores ? cores.ptr : 0, nCore, o.cylinderRadius, o.halfLength, o.normalRadius,
-        o.statistic === 'median' ? 1 : 0, o.minPointsForStats, 0, 0, 1, dist.ptr, lod.ptr, c1.ptr, c2.ptr);
-      if (rc === 2) throw new RangeError('m3c2Tile: out of wasm memory');
-      if (rc === 3) throw new RangeError('m3c2Tile: a point has a non-finite coordinate');
-      if (rc !== 0) throw new RangeError(`m3c2Tile: invalid arguments (R ${o.cylinderRadius}, H ${o.halfLength}, normal radius ${o.normalRadius})`);
-      return { distance: dist.copyOut(), lod95: lod.copyOut(), n1: c1.copyOut(), n2: c2.copyOut() };
+      // One allocation filled before the next: an allocation may grow the memory (and detach earlier views).
+      const g1 = s.alloc(Float64Array, 3 * c1.haloCapacity(t.tile, t.halo));
+      const n1 = c1.gatherInto(t.tile, t.halo, g1.array);
+      const g2 = s.alloc(Float64Array, 3 * c2.haloCapacity(t.tile, t.halo));
+      const n2 = c2.gatherInto(t.tile, t.halo, g2.array);
+      const cores = t.cores ? s.allocFrom(t.cores) : null;
+      return this.run(s, g1, n1, g2, n2, cores, cores ? cores.length / 3 : c1.own(t.tile).length, t.options);
     });
+  }
+
+  private run(s: HeapScope, e1: HeapArray<Float64Array>, n1: number, e2: HeapArray<Float64Array>, n2: number, cores: HeapArray<Float64Array> | null, nCore: number, o: TileOptions): TileResult {
+    const dist = s.alloc(Float64Array, nCore), lod = s.alloc(Float64Array, nCore), c1 = s.alloc(Uint32Array, nCore), c2 = s.alloc(Uint32Array, nCore);
+    const rc = this.raw.m3c2_tile(e1.ptr, n1, e2.ptr, n2, cores ? cores.ptr : 0, nCore, o.cylinderRadius, o.halfLength, o.normalRadius,
+      o.statistic === 'median' ? 1 : 0, o.minPointsForStats, 0, 0, 1, dist.ptr, lod.ptr, c1.ptr, c2.ptr);
+    if (rc === 2) throw new RangeError('m3c2Tile: out of wasm memory');
+    if (rc === 3) throw new RangeError('m3c2Tile: a point has a non-finite coordinate');
+    if (rc !== 0) throw new RangeError(`m3c2Tile: invalid arguments (R ${o.cylinderRadius}, H ${o.halfLength}, normal radius ${o.normalRadius})`);
+    return { distance: dist.copyOut(), lod95: lod.copyOut(), n1: c1.copyOut(), n2: c2.copyOut() };
   }
 }
 

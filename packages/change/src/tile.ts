@@ -21,15 +21,22 @@ export class TiledCloud {
   readonly ky: number;
   readonly blockStart: Int32Array;
 
-  /** `blockSide`: about the side of a block (default: one block per tile); a fraction of the halo suits. */
-  constructor(readonly xyz: Float64Array, readonly layout: TileLayout, blockSide = Infinity) {
+  /**
+   * `blockSide`: about the side of a block (default: one block per tile); a fraction of the halo suits.
+   * The index arrays live in shared memory, so that kernel workers gather tiles themselves (`share`).
+   */
+  constructor(readonly xyz: Float64Array, readonly layout: TileLayout, blockSide = Infinity, from?: SharedTiles) {
+    if (from) {
+      ({ kx: this.kx, ky: this.ky, order: this.order, blockStart: this.blockStart, start: this.start } = from);
+      return;
+    }
     const n = Math.floor(xyz.length / 3);
     const tiles = layout.nx * layout.ny;
     this.kx = Math.max(1, Math.min(64, Math.floor(layout.w / blockSide)));
     this.ky = Math.max(1, Math.min(64, Math.floor(layout.h / blockSide)));
     const kb = this.kx * this.ky, blocks = tiles * kb;
     const key = new Int32Array(n);
-    const bs = new Int32Array(blocks + 1);
+    const bs = sharedInt32(blocks + 1);
     for (let i = 0; i < n; i++) {
       const k = this.blockOf(xyz[3 * i], xyz[3 * i + 1]);
       key[i] = k;
@@ -37,11 +44,30 @@ export class TiledCloud {
     }
     for (let k = 0; k < blocks; k++) bs[k + 1] += bs[k];
     const fill = bs.slice(0, blocks);
-    this.order = new Int32Array(n);
+    this.order = sharedInt32(n);
     for (let i = 0; i < n; i++) this.order[fill[key[i]]++] = i;
     this.blockStart = bs;
-    this.start = new Int32Array(tiles + 1);
+    this.start = sharedInt32(tiles + 1);
     for (let t = 0; t <= tiles; t++) this.start[t] = bs[t * kb];
+  }
+
+  /**
+   * What a worker needs to gather this cloud's tiles (posted, nothing is copied when `xyz` is in shared
+   * memory too, as the change nodes collect it).
+   */
+  share(): SharedTiles {
+    const { x0, y0, nx, ny, w, h } = this.layout;
+    return { xyz: this.xyz, layout: { x0, y0, nx, ny, w, h }, kx: this.kx, ky: this.ky, order: this.order, blockStart: this.blockStart, start: this.start };
+  }
+
+  /** The index of `xyz` over `layout` (built on a worker: `share()` of the result goes back without a copy). */
+  static index(xyz: Float64Array, layout: SharedTiles['layout'], blockSide: number): SharedTiles {
+    return new TiledCloud(xyz, TileLayout.of(layout), blockSide).share();
+  }
+
+  /** The cloud `share` described, on the other side. */
+  static fromShared(s: SharedTiles): TiledCloud {
+    return new TiledCloud(s.xyz, TileLayout.of(s.layout), Infinity, s);
   }
 
   /** Block key of a point: its tile's blocks, then the block within the tile (points outside go to the border). */
@@ -59,11 +85,11 @@ export class TiledCloud {
   }
 
   /**
-   * Tile t's points, then every other point within `halo` (XY, box) of its rectangle, block by block:
-   * interleaved xyz and their indices.
+   * Calls f(block, inside) for every block of the tiles around t that the halo box of t (its rectangle grown
+   * by `halo`) touches, in a fixed order; `inside`: the block lies wholly in the box. Returns the box.
    */
-  gather(t: number, halo: number): { xyz: Float64Array; idx: Int32Array; own: number } {
-    const L = this.layout, xyz = this.xyz, order = this.order, bs = this.blockStart, kx = this.kx, ky = this.ky;
+  private haloBlocks(t: number, halo: number, f: (b: number, inside: boolean) => void): [number, number, number, number] {
+    const L = this.layout, kx = this.kx, ky = this.ky;
     const [x0, y0, x1, y1] = L.rect(t);
     const ex0 = x0 - halo, ey0 = y0 - halo, ex1 = x1 + halo, ey1 = y1 + halo;
     const ti = t % L.nx, tj = (t - ti) / L.nx;
@@ -72,44 +98,89 @@ export class TiledCloud {
     // Blocks (in units of the whole layout) the halo box touches.
     const fx0 = Math.max(0, Math.floor((ex0 - L.x0) / bw)), fx1 = Math.min(fnx - 1, Math.floor((ex1 - L.x0) / bw));
     const fy0 = Math.max(0, Math.floor((ey0 - L.y0) / bh)), fy1 = Math.min(fny - 1, Math.floor((ey1 - L.y0) / bh));
-    const own = this.own(t);
-    // Capacity: the own points and every point of the touched blocks of other tiles.
-    const visit = (f: (b: number, inside: boolean) => void) => {
-      for (let j = Math.max(0, tj - dj); j <= Math.min(L.ny - 1, tj + dj); j++) {
-        for (let i = Math.max(0, ti - di); i <= Math.min(L.nx - 1, ti + di); i++) {
-          const u = i + L.nx * j;
-          if (u === t) continue;
-          for (let fy = Math.max(fy0, j * ky); fy <= Math.min(fy1, j * ky + ky - 1); fy++) {
-            // A block on the layout's edge also holds the points beyond it: never wholly inside.
-            const by0 = fy === 0 ? -Infinity : L.y0 + fy * bh, by1 = fy === fny - 1 ? Infinity : L.y0 + (fy + 1) * bh;
-            for (let fx = Math.max(fx0, i * kx); fx <= Math.min(fx1, i * kx + kx - 1); fx++) {
-              const bx0 = fx === 0 ? -Infinity : L.x0 + fx * bw, bx1 = fx === fnx - 1 ? Infinity : L.x0 + (fx + 1) * bw;
-              f(u * kx * ky + (fx - i * kx) + kx * (fy - j * ky), bx0 >= ex0 && bx1 <= ex1 && by0 >= ey0 && by1 <= ey1);
-            }
+    for (let j = Math.max(0, tj - dj); j <= Math.min(L.ny - 1, tj + dj); j++) {
+      for (let i = Math.max(0, ti - di); i <= Math.min(L.nx - 1, ti + di); i++) {
+        const u = i + L.nx * j;
+        if (u === t) continue;
+        for (let fy = Math.max(fy0, j * ky); fy <= Math.min(fy1, j * ky + ky - 1); fy++) {
+          // A block on the layout's edge also holds the points beyond it: never wholly inside.
+          const by0 = fy === 0 ? -Infinity : L.y0 + fy * bh, by1 = fy === fny - 1 ? Infinity : L.y0 + (fy + 1) * bh;
+          for (let fx = Math.max(fx0, i * kx); fx <= Math.min(fx1, i * kx + kx - 1); fx++) {
+            const bx0 = fx === 0 ? -Infinity : L.x0 + fx * bw, bx1 = fx === fnx - 1 ? Infinity : L.x0 + (fx + 1) * bw;
+            f(u * kx * ky + (fx - i * kx) + kx * (fy - j * ky), bx0 >= ex0 && bx1 <= ex1 && by0 >= ey0 && by1 <= ey1);
           }
         }
       }
-    };
-    let cap = own.length;
-    visit((b) => { cap += bs[b + 1] - bs[b]; });
-    const idx = new Int32Array(cap);
-    idx.set(own);
-    let m = own.length;
-    visit((b, inside) => {
+    }
+    return [ex0, ey0, ex1, ey1];
+  }
+
+  /** Indices of tile t's points, then of every other point within `halo` (XY, box) of its rectangle. */
+  private haloIndices(t: number, halo: number, visit: (p: number) => void): void {
+    const own = this.own(t), order = this.order, bs = this.blockStart, xyz = this.xyz;
+    for (let k = 0; k < own.length; k++) visit(own[k]);
+    const pending: number[] = [];
+    const [ex0, ey0, ex1, ey1] = this.haloBlocks(t, halo, (b, inside) => { pending.push(b, inside ? 1 : 0); });
+    for (let q = 0; q < pending.length; q += 2) {
+      const b = pending[q], inside = pending[q + 1] === 1;
       for (let s = bs[b], e = bs[b + 1]; s < e; s++) {
         const p = order[s];
-        if (inside) { idx[m++] = p; continue; }
+        if (inside) { visit(p); continue; }
         const x = xyz[3 * p], y = xyz[3 * p + 1];
-        if (x >= ex0 && x <= ex1 && y >= ey0 && y <= ey1) idx[m++] = p;
+        if (x >= ex0 && x <= ex1 && y >= ey0 && y <= ey1) visit(p);
       }
-    });
-    const out = new Float64Array(3 * m);
+    }
+  }
+
+  /** An upper bound of the points `gatherInto(t, halo)` writes: tile t's and those of every block it reads. */
+  haloCapacity(t: number, halo: number): number {
+    let cap = this.start[t + 1] - this.start[t];
+    this.haloBlocks(t, halo, (b) => { cap += this.blockStart[b + 1] - this.blockStart[b]; });
+    return cap;
+  }
+
+  /**
+   * `gather(t, halo).xyz` written straight into `out` (of at least 3 × `haloCapacity` values, e.g. a kernel's
+   * memory: no array in between); returns the number of points.
+   */
+  gatherInto(t: number, halo: number, out: Float64Array): number {
+    const xyz = this.xyz;
+    let m = 0;
+    this.haloIndices(t, halo, (p) => { out[3 * m] = xyz[3 * p]; out[3 * m + 1] = xyz[3 * p + 1]; out[3 * m + 2] = xyz[3 * p + 2]; m++; });
+    return m;
+  }
+
+  /**
+   * Tile t's points, then every other point within `halo` (XY, box) of its rectangle, block by block:
+   * interleaved xyz and their indices.
+   */
+  gather(t: number, halo: number): { xyz: Float64Array; idx: Int32Array; own: number } {
+    const idx = new Int32Array(this.haloCapacity(t, halo));
+    let m = 0;
+    this.haloIndices(t, halo, (p) => { idx[m++] = p; });
+    const out = new Float64Array(3 * m), xyz = this.xyz;
     for (let k = 0; k < m; k++) {
       const p = idx[k];
       out[3 * k] = xyz[3 * p]; out[3 * k + 1] = xyz[3 * p + 1]; out[3 * k + 2] = xyz[3 * p + 2];
     }
-    return { xyz: out, idx: idx.slice(0, m), own: own.length };
+    return { xyz: out, idx: idx.slice(0, m), own: this.start[t + 1] - this.start[t] };
   }
+}
+
+/** An Int32Array in shared memory (workers read it without a copy). */
+function sharedInt32(n: number): Int32Array {
+  return new Int32Array(new SharedArrayBuffer(4 * Math.max(1, n)), 0, n);
+}
+
+/** A TiledCloud as posted to a worker (`TiledCloud.share`). */
+export interface SharedTiles {
+  xyz: Float64Array;
+  layout: Pick<TileLayout, 'x0' | 'y0' | 'nx' | 'ny' | 'w' | 'h'>;
+  kx: number;
+  ky: number;
+  order: Int32Array;
+  blockStart: Int32Array;
+  start: Int32Array;
 }
 
 /** A grid of equal XY tiles over a rectangle; points outside go to the border tiles. */
@@ -127,6 +198,11 @@ export class TileLayout {
     this.ny = Math.max(1, Math.min(1024, Math.round(H / side)));
     this.w = W / this.nx;
     this.h = H / this.ny;
+  }
+
+  /** A layout from its fields (as posted to a worker). */
+  static of(f: Pick<TileLayout, 'x0' | 'y0' | 'nx' | 'ny' | 'w' | 'h'>): TileLayout {
+    return Object.assign(Object.create(TileLayout.prototype) as TileLayout, f);
   }
 
   tileOf(x: number, y: number): number {
@@ -205,6 +281,17 @@ export interface TileTask {
   /** Core points (interleaved xyz). Absent: the first `nCore` points of epoch1 (every point is a core). */
   cores?: Float64Array;
   nCore: number;
+  options: TileOptions;
+}
+
+/** A tile of two shared clouds (`TiledCloud.share`), gathered by the worker that computes it. */
+export interface SharedTileTask {
+  epoch1: SharedTiles;
+  epoch2: SharedTiles;
+  tile: number;
+  halo: number;
+  /** Core points (interleaved xyz). Absent: the points of the tile in epoch 1 (every point is a core). */
+  cores?: Float64Array;
   options: TileOptions;
 }
 

@@ -8,7 +8,7 @@
  */
 import type { PointChunk, RecordLayout } from '@vantage/las';
 import type { EigenScalesResult, KnnMeanResult, NormalsResult, VoxelGridResult } from '@vantage/wasm-kernels';
-import type { TileResult, TileTask } from '@vantage/change';
+import type { SharedTileTask, SharedTiles, TileResult } from '@vantage/change';
 
 type Xyz = { xyz: Float32Array; nCore: number };
 type Vec3 = [number, number, number];
@@ -30,8 +30,13 @@ export interface KernelOps {
   lasEncode: { args: { layout: RecordLayout; chunk: PointChunk }; result: { records: Uint8Array } };
   /** Compress one LAZ chunk of LAS records (the writer's layout; see WriterOptions.compressChunk). */
   lazCompress: { args: { pointFormat: number; recordLength: number; chunkSize: number; records: Uint8Array; count: number }; result: { chunk: Uint8Array } };
-  /** M3C2 of one tile's core points (@vantage/change m3c2Tile): epochs and cores as interleaved float64 xyz. */
-  m3c2: { args: TileTask; result: TileResult };
+  /** M3C2 of one tile's core points (@vantage/change m3c2Tile): the worker gathers the tile from the shared epochs. */
+  m3c2: { args: SharedTileTask; result: TileResult };
+  /**
+   * One epoch's part of the automatic M3C2 scales (@vantage/change pointSpacing, or objectHeight with `cell`),
+   * or its tile index (TiledCloud over `tiles`): both epochs on two workers at once. xyz in shared memory.
+   */
+  changeEpoch: { args: { xyz: Float64Array; spacing?: true; heightCell?: number; tiles?: { layout: SharedTiles['layout']; blockSide: number } }; result: { spacing?: number; height?: number; tiles?: SharedTiles } };
   /** Nearest reference point of each query point (@vantage/change c2cTile): local indices, squared distances. */
   c2c: { args: { reference: Float64Array; query: Float64Array }; result: { nearest: Int32Array; distance2: Float64Array } };
   /** For tests of the scheduler: keep the thread busy for `ms`. */

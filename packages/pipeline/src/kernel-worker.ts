@@ -5,7 +5,7 @@
 import { parentPort } from 'node:worker_threads';
 import { encodeRecords, getLazPerf, openPointFile, type PointChunk, type PointFileReader } from '@vantage/las';
 import { LazEncoder } from '@vantage/laz-encode';
-import { c2cTile, loadChangeKernel, type ChangeKernel } from '@vantage/change';
+import { TiledCloud, c2cTile, loadChangeKernel, objectHeight, pointSpacing, type ChangeKernel } from '@vantage/change';
 import { loadKernel, type KnnKernel } from '@vantage/wasm-kernels';
 import { transferablesOf, type KernelArgs, type KernelOp, type KernelOpTable, type KernelReply, type KernelRequest, type KernelResult } from './kernel-ops.ts';
 
@@ -78,7 +78,14 @@ const ops: KernelOpTable = {
   },
   async m3c2(a) {
     // change.wasm: bit-identical to @vantage/change's m3c2Tile (the reference), about twice as fast.
-    return (await getChange()).m3c2Tile(a);
+    return (await getChange()).m3c2Tiles(a);
+  },
+  changeEpoch(a) {
+    return {
+      ...(a.spacing ? { spacing: pointSpacing(a.xyz) } : {}),
+      ...(a.heightCell ? { height: objectHeight([a.xyz], a.heightCell) } : {}),
+      ...(a.tiles ? { tiles: TiledCloud.index(a.xyz, a.tiles.layout, a.tiles.blockSide) } : {}),
+    };
   },
   c2c(a) {
     return c2cTile(a);

@@ -44,16 +44,19 @@ export function checkEpochs(node: string, before: StreamInfo, after: StreamInfo)
   return { units, warnings };
 }
 
+/** Float64Array in shared memory: kernel workers read the epochs without a copy. */
+const sharedF64 = (n: number) => new Float64Array(new SharedArrayBuffer(8 * n));
+
 /** Growing float64 xyz (interleaved), sized by the announced count. */
 class XyzBuffer {
   xyz: Float64Array;
   n = 0;
   constructor(expected: number) {
-    this.xyz = new Float64Array(3 * Math.max(16, expected));
+    this.xyz = sharedF64(3 * Math.max(16, expected));
   }
   reserve(m: number): void {
     if (3 * (this.n + m) <= this.xyz.length) return;
-    const b = new Float64Array(Math.max(2 * this.xyz.length, 3 * (this.n + m)));
+    const b = sharedF64(Math.max(2 * this.xyz.length, 3 * (this.n + m)));
     b.set(this.xyz.subarray(0, 3 * this.n));
     this.xyz = b;
   }

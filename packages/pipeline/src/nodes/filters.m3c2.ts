@@ -1,6 +1,7 @@
 /** filters.m3c2: M3C2 change between two epochs (Lague et al. 2013), per point of `before`, on the kernel workers. */
 import { z } from 'zod';
-import { TileLayout, TiledCloud, autoScales, registrationFromDistances, voxelCores, type TileOptions } from '@vantage/change';
+import { TileLayout, TiledCloud, cylinderRadiusOf, registrationFromDistances, scalesOf, voxelCores, type TileOptions } from '@vantage/change';
+import type { KernelArgs } from '../kernel-ops.ts';
 import { defineNode } from '../registry.ts';
 import { PackageSpool } from '../spool.ts';
 import { defaultOrigin } from '../spatial.ts';
@@ -69,16 +70,25 @@ export const m3c2Filter = defineNode({
           let tp = performance.now();
           const lap = (k: string) => { const now = performance.now(); ms[k] = Math.round(now - tp); tp = now; };
           io.report('scales');
-          const auto = autoScales(e1, e2);
+          // The epochs' measures and tile indexes on the kernel workers, one epoch each (the arrays are shared:
+          // nothing is copied), while this thread makes the cores.
+          const epoch = (xyz: Float64Array, args: Omit<KernelArgs<'changeEpoch'>, 'xyz'>) => io.kernels.run({ op: 'changeEpoch', args: { xyz, ...args } });
+          const [p1, p2] = await Promise.all([epoch(e1, { spacing: true }), epoch(e2, { spacing: true })]);
+          const d = Math.max(p1.spacing!, p2.spacing!), autoR = cylinderRadiusOf(d);
+          const heights = Promise.all([epoch(e1, { heightCell: 4 * autoR }), epoch(e2, { heightCell: 4 * autoR })]);
           lap('scales');
           const pick = (v: number | 'auto', a: number) => (v === 'auto' ? a : v);
-          const R = pick(o.cylinderRadius, auto.cylinderRadius), H = pick(o.halfLength, auto.halfLength), D = pick(o.normalRadius, auto.normalRadius);
+          const R = pick(o.cylinderRadius, autoR);
           // Cores: every point, or one per voxel (its lowest-index point); coreOf maps points to cores.
           // The automatic core spacing keeps its ratio to the cylinder radius when the radius is given.
-          const coreSpacing = o.cores === 'all' ? 0 : o.cores === 'auto' ? (auto.coreSpacing / auto.cylinderRadius) * R : o.cores;
+          const ratio = scalesOf(d, 0).coreSpacing / autoR;
+          const coreSpacing = o.cores === 'all' ? 0 : o.cores === 'auto' ? ratio * R : o.cores;
           const sub = coreSpacing ? voxelCores(e1, coreSpacing) : null;
           const coreXyz = sub ? gatherXyz(e1, sub.cores) : e1;
           const nCores = coreXyz.length / 3;
+          const [h1, h2] = await heights;
+          const auto = scalesOf(d, Math.max(h1.height!, h2.height!));
+          const H = pick(o.halfLength, auto.halfLength), D = pick(o.normalRadius, auto.normalRadius);
           lap('cores');
           // Tiles over the cores; each gets every point of both epochs a cylinder or a normal sphere can reach.
           const halo = Math.max(D, H + R);
@@ -86,8 +96,12 @@ export const m3c2Filter = defineNode({
           const [bx0, by0, bx1, by1] = xyBounds(e1);
           const layout = new TileLayout(bx0, by0, bx1, by1, n, POINTS_PER_TILE, 2 * halo);
           // Blocks of half the halo: a gather reads the neighbours' blocks within reach, not all their points.
-          const t1 = new TiledCloud(e1, layout, halo / 2), t2 = new TiledCloud(e2, layout, halo / 2);
-          const tc = sub ? new TiledCloud(coreXyz, layout) : t1;
+          const fields = { x0: layout.x0, y0: layout.y0, nx: layout.nx, ny: layout.ny, w: layout.w, h: layout.h };
+          const indexes = Promise.all([epoch(e1, { tiles: { layout: fields, blockSide: halo / 2 } }), epoch(e2, { tiles: { layout: fields, blockSide: halo / 2 } })]);
+          const tcores = sub ? new TiledCloud(coreXyz, layout) : null;
+          const [i1, i2] = await indexes;
+          const s1 = i1.tiles!, s2 = i2.tiles!;
+          const tc = tcores ?? TiledCloud.fromShared(s1);
           lap('tiles');
           const opts: TileOptions = { cylinderRadius: R, halfLength: H, normalRadius: D, statistic: o.statistic, minPointsForStats: o.minPointsForStats };
           const dist = new Float64Array(nCores), lod0 = new Float64Array(nCores);
@@ -100,12 +114,11 @@ export const m3c2Filter = defineNode({
               await io.checkpoint();
               if (next >= tiles.length) break;
               const t = tiles[next++];
-              const g1 = t1.gather(t, halo), g2 = t2.gather(t, halo);
               const own = tc.own(t);
               const cores = sub ? gatherXyz(coreXyz, own) : undefined;
-              const transfer = [g1.xyz.buffer, g2.xyz.buffer, ...(cores ? [cores.buffer] : [])] as ArrayBuffer[];
-              // Without cores, a tile's cores are its own points: the first `own` points of its epoch-1 gather.
-              const r = await io.kernels.run({ op: 'm3c2', args: { epoch1: g1.xyz, epoch2: g2.xyz, cores, nCore: own.length, options: opts }, transfer });
+              // The worker gathers the tile and its halo from the shared epochs (this thread would be the
+              // bottleneck of two workers). Without cores, a tile's cores are its own points of epoch 1.
+              const r = await io.kernels.run({ op: 'm3c2', args: { epoch1: s1, epoch2: s2, tile: t, halo, cores, options: opts }, transfer: cores ? [cores.buffer as ArrayBuffer] : [] });
               for (let k = 0; k < own.length; k++) { dist[own[k]] = r.distance[k]; lod0[own[k]] = r.lod95[k]; }
               done += own.length;
               io.report('computing', done / nCores);
