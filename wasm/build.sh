@@ -39,7 +39,7 @@ fi
 if [[ -f /usr/include/nanoflann.hpp && ! -e "$out_dir/include/nanoflann.hpp" ]]; then
   ln -sf /usr/include/nanoflann.hpp "$out_dir/include/nanoflann.hpp"
 fi
-inc_flags=(-I"$out_dir/include")
+inc_flags=(-I"$out_dir/include" -I"$src_dir")
 [[ -d /usr/include/eigen3 ]] && inc_flags+=(-isystem /usr/include/eigen3)
 
 # No -msimd128: measured no gain for these kernels (a Morton code kernel, since
@@ -57,6 +57,8 @@ self="${BASH_SOURCE[0]}"
 
 shopt -s nullglob
 sources=("$src_dir"/*.cpp)
+# Headers in wasm/src are shared by the modules: each is an input of every module.
+headers=("$src_dir"/*.h)
 if (( ${#sources[@]} == 0 )); then
   echo "wasm/build.sh: no sources in $src_dir" >&2
   exit 1
@@ -68,7 +70,10 @@ built=0
 for src in "${sources[@]}"; do
   name="$(basename "$src" .cpp)"
   out="$out_dir/$name.wasm"
-  if (( ! force )) && [[ -f "$out" && "$out" -nt "$src" && "$out" -nt "$self" ]]; then
+  fresh=$(( ! force ))
+  [[ -f "$out" && "$out" -nt "$src" && "$out" -nt "$self" ]] || fresh=0
+  for h in "${headers[@]}"; do [[ "$out" -nt "$h" ]] || fresh=0; done
+  if (( fresh )); then
     continue
   fi
   exports="$(grep -oE '^KEXPORT[^(]*\b([A-Za-z_][A-Za-z0-9_]*)[[:space:]]*\(' "$src" \

@@ -20,6 +20,7 @@
 #include <cstdlib>
 #include <cstring>
 #include <limits>
+#include "buf.h"
 
 #define KEXPORT extern "C" __attribute__((visibility("default")))
 
@@ -39,26 +40,6 @@ constexpr double SQRT1_2 = 0.7071067811865476;
 // the last bit), and the results are to be bit-identical to the TypeScript's. acos agrees (both fdlibm).
 extern "C" double js_cos(double) __attribute__((import_module("env"), import_name("js_cos")));
 
-template <class T>
-struct Buf {
-  T* p = nullptr;
-  Buf() = default;
-  Buf(const Buf&) = delete;
-  Buf& operator=(const Buf&) = delete;
-  ~Buf() { std::free(p); }
-  bool alloc(size_t count) {
-    std::free(p);
-    p = static_cast<T*>(std::malloc(count ? count * sizeof(T) : 1));
-    return p != nullptr;
-  }
-  bool calloc(size_t count) {
-    std::free(p);
-    p = static_cast<T*>(std::calloc(count ? count : 1, sizeof(T)));
-    return p != nullptr;
-  }
-  T& operator[](size_t i) { return p[i]; }
-  const T& operator[](size_t i) const { return p[i]; }
-};
 
 inline int32_t clampCell(double i, int32_t n) { return i < 0 ? 0 : i >= n ? n - 1 : int32_t(i); }
 // In double: before coarsening, a tiny cell over a wide extent overflows int32.

@@ -36,6 +36,7 @@
 #include <cstring>
 #include <limits>
 #include <nanoflann.hpp>
+#include "buf.h"
 
 #define KEXPORT extern "C" __attribute__((visibility("default")))
 
@@ -59,26 +60,6 @@ namespace {
 uint32_t g_last_used_tree = 0;
 double g_last_h = 0;
 
-template <class T>
-struct Buf {
-  T* p = nullptr;
-  Buf() = default;
-  Buf(const Buf&) = delete;
-  Buf& operator=(const Buf&) = delete;
-  ~Buf() { std::free(p); }
-  bool alloc(size_t count) {
-    std::free(p);
-    p = static_cast<T*>(std::malloc(count ? count * sizeof(T) : 1));
-    return p != nullptr;
-  }
-  bool calloc(size_t count) {
-    std::free(p);
-    p = static_cast<T*>(std::calloc(count ? count : 1, sizeof(T)));
-    return p != nullptr;
-  }
-  T& operator[](size_t i) { return p[i]; }
-  const T& operator[](size_t i) const { return p[i]; }
-};
 
 inline bool finite3(const float* p) { return std::isfinite(p[0]) && std::isfinite(p[1]) && std::isfinite(p[2]); }
 
