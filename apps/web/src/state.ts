@@ -136,10 +136,32 @@ export function viewFromRenderConfig(v: ViewState, c: Record<string, unknown>): 
  * ramp, symmetric about 0 (-m..m, m the larger magnitude) so that white is "no change" and equal rises and
  * drops get equally strong colours.
  */
-export function defaultValueRange(min: number, max: number, ramp: RampName): [number, number] {
+export function defaultValueRange(min: number, max: number, ramp: RampName, sample?: RangeSample | null): [number, number] {
   if (ramp !== 'diverging') return [min, max];
-  const m = Math.max(Math.abs(min), Math.abs(max)) || 1;
-  return [-m, m];
+  const extreme = Math.max(Math.abs(min), Math.abs(max)) || 1;
+  const m = sample ? robustMagnitude(sample) : null;
+  return m !== null && m < extreme ? [-m, m] : [-extreme, extreme];
+}
+
+/** Values of an attribute at some points (the root node's: a uniform subsample of the dataset). */
+export interface RangeSample { values: ArrayLike<number>; noData: number | null }
+
+/**
+ * The 99th percentile of |value| over a sample, or null below 50 values. A change layer's extremes are a few
+ * isolated points (noise returns in the air, whose cylinders hold one or two points, reach ± the cylinder's
+ * half-length: ±30 m on the demo while its buildings change by 5-10 m), so min..max would paint every real
+ * change near-white.
+ */
+export function robustMagnitude(s: RangeSample): number | null {
+  const a: number[] = [];
+  for (let i = 0; i < s.values.length; i++) {
+    const v = s.values[i];
+    if (Number.isFinite(v) && v !== s.noData) a.push(Math.abs(v));
+  }
+  if (a.length < 50) return null;
+  a.sort((x, y) => x - y);
+  const m = a[Math.min(a.length - 1, Math.floor(0.99 * a.length))];
+  return m > 0 ? m : null;
 }
 
 /** The ramp an attribute gets when it is chosen: diverging for signed values (e.g. change_distance), else the current one. */

@@ -3,7 +3,7 @@ import { selectableAttributes, type Vec3 } from './api.ts';
 import { labelOf } from './annotations.ts';
 import { ASPRS, RAMPS, SIZE_MODES, STYLES } from './material.ts';
 import { NAV_MODES } from './controls.ts';
-import { PRESETS, defaultValueRange, rampFor } from './state.ts';
+import { PRESETS, rampFor } from './state.ts';
 import type { ViewState } from './state.ts';
 import type { Viewer } from './viewer.ts';
 
@@ -95,8 +95,7 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
         const a = attributes.find((y) => y.name === x);
         set({ attribute: x, valueRange: null, ramp: a ? rampFor(a.min, a.max, s.ramp) : s.ramp });
       }, 'attr')));
-      const d = attributes.find((x) => x.name === s.attribute);
-      const r = s.valueRange ?? defaultValueRange(d?.min ?? 0, d?.max ?? 1, s.ramp);
+      const r = viewer.valueRangeOf(s.attribute);
       body.append(row('Range', num(r[0], (x) => set({ valueRange: [x, r[1]] }), 'vmin'), num(r[1], (x) => set({ valueRange: [r[0], x] }), 'vmax')));
       const clip = el('input', { type: 'checkbox', id: 'clip', checked: s.clip, title: 'hide points outside the range (and points without a value)' });
       clip.onchange = () => set({ clip: clip.checked });
@@ -152,6 +151,8 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
     body.append(el('div', { className: 'hint', textContent: 'orbit: drag / right-drag pan / wheel zooms to cursor · earth: drag pans · fly: drag looks · WASD/QE move (shift: faster)' }));
   };
   refresh();
+  // The automatic range of a diverging ramp settles when the root node's values arrive: show it then.
+  viewer.onRangeChange = refresh;
   return refresh;
 }
 

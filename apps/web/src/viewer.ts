@@ -105,7 +105,7 @@ export class Viewer {
     }
     const info: DatasetInfo = await getDataset(id);
     const cloud = new PointCloud(info, this.pool, this.material);
-    cloud.onChange = () => this.invalidate();
+    cloud.onChange = () => { this.refreshValueRange(); this.invalidate(); };
     this.cloud = cloud;
     this.scene.add(cloud.group);
     this.material.uniforms.uOriginZ.value = cloud.origin[2];
@@ -143,9 +143,8 @@ export class Viewer {
       this.cloud.setValue(a);
       u.uClassFromValue.value = classFrom ? 1 : 0;
       if (a && !classFrom) {
-        const d = info ? selectableAttributes(info).find((x) => x.name === a) : undefined;
         const base = this.cloud.valueBase(a);
-        const r = v.valueRange ?? defaultValueRange(d?.min ?? 0, d?.max ?? 1, v.ramp);
+        const r = this.valueRangeOf(a);
         u.uValueRange.value.set(r[0] - base, r[1] - base);
       }
       u.uClip.value = a && !classFrom && v.clip ? 1 : 0;
@@ -196,6 +195,30 @@ export class Viewer {
   }
 
   invalidate(): void { this.dirty = true; }
+
+  /**
+   * The range the attribute style colours `name` over: the view's, else its recorded min..max — for the
+   * diverging ramp symmetric about 0 and, once the root node's values are in, robust to a few extremes.
+   */
+  valueRangeOf(name: string): [number, number] {
+    const v = this.view;
+    if (v.valueRange) return v.valueRange;
+    const info = this.cloud?.info;
+    const d = info ? selectableAttributes(info).find((x) => x.name === name) : undefined;
+    return defaultValueRange(d?.min ?? 0, d?.max ?? 1, v.ramp, v.ramp === 'diverging' ? this.cloud?.rootSample(name) : null);
+  }
+
+  /** A range that waited for the root's values (a layer arrives after the node) is set when they come. */
+  private refreshValueRange(): void {
+    const v = this.view, cloud = this.cloud;
+    if (!cloud || v.style !== 'attribute' || v.valueRange || v.ramp !== 'diverging') return;
+    const r = this.valueRangeOf(v.attribute), base = cloud.valueBase(v.attribute);
+    const u = this.material.uniforms.uValueRange.value;
+    if (u.x !== r[0] - base || u.y !== r[1] - base) { u.set(r[0] - base, r[1] - base); this.onRangeChange?.(); }
+  }
+
+  /** Called when the automatic value range changed (the panel shows it). */
+  onRangeChange: (() => void) | null = null;
 
   /** Outline the change regions of a layer (null: none); fetched once per layer version. */
   private showRegions(name: string | null): void {

@@ -118,6 +118,14 @@ export abstract class PointCloudCore<C> {
 
   valueBase(name: string): number { return this.base[name] ?? 0; }
 
+  /** The root node's values of an attribute (a uniform subsample of the dataset), once they are loaded. */
+  rootSample(name: string): { values: ArrayLike<number>; noData: number | null } | null {
+    const r = this.hierarchy.root;
+    if (!r || r.content === undefined) return null;
+    const s = this.valueSource(r, name);
+    return s?.values ? { values: s.values, noData: s.noData } : null;
+  }
+
   // ---- state, for the viewer's stats and the test hook ----
 
   get root(): OctreeNode<C> | undefined { return this.hierarchy.root; }
