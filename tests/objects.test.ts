@@ -38,6 +38,25 @@ describe('filters.objects on a generated scene (true ground and HAG)', () => {
     for (let i = 0; i < cloud.n; i++) if (cloud.truth[i] === 1) expect(r.classes[i]).not.toBe(6);
   });
 
+  it('through the whole classify chain from unclassified points: noise above the ground is 18, below it 7', async () => {
+    // pipelines/classify.json's chain (outliers → ground → hag → objects) on the scene with every class
+    // reset to 1: the scene's low noise lies 0.5-15.5 m below the ground, its high noise 30-120 m above.
+    const input: LabelledCloud = { ...cloud, truth: new Uint8Array(cloud.n).fill(1) };
+    const r = await runObjects(input, { ground: 'vantage', outliers: true, engine });
+    const count = (t: number, p: number) => { let k = 0; for (let i = 0; i < cloud.n; i++) if (cloud.truth[i] === t && r.classes[i] === p) k++; return k; };
+    const total = (t: number) => cloud.truth.reduce((a, c) => a + (c === t ? 1 : 0), 0);
+    const predicted = (p: number) => r.classes.reduce((a, c) => a + (c === p ? 1 : 0), 0);
+    expect(total(18)).toBeGreaterThan(10);
+    expect(total(7)).toBeGreaterThan(10);
+    expect(count(18, 18) / total(18)).toBeGreaterThanOrEqual(0.95);
+    expect(count(7, 7) / total(7)).toBeGreaterThanOrEqual(0.8);
+    expect(count(7, 18)).toBe(0);
+    expect(count(18, 7)).toBe(0);
+    // What else comes out 18 are points filters.outliers took for noise (roof / façade corners it isolates):
+    // fewer than the scene's noise returns (NOISE_FRACTION, 0.05 % of the pulses).
+    expect(predicted(18) - count(18, 18)).toBeLessThan(0.0005 * cloud.n);
+  });
+
   it('gives the same classes for any package size and worker count', async () => {
     const small = sceneCloud(60_000, 5);
     const runs = [];

@@ -6,13 +6,15 @@
  *
  * `objectsAccuracy()` prints the tables (npm run bench:accuracy calls it); the tests import the helpers.
  */
+import fs from 'node:fs';
+import path from 'node:path';
 import { z } from 'zod';
 import { openPointFile, type CrsInfo } from '@vantage/las';
 import { generateScene, describeScene, sceneTruth } from '@vantage/scene';
 import { loadKernel } from '@vantage/wasm-kernels';
 import { Engine, builtinRegistry, defineNode, type PointPackage, type StreamInfo } from '@vantage/pipeline';
 import { crsUnits } from '@vantage/store';
-import { sharedData } from '../data.ts';
+import { REPO_ROOT, sharedData } from '../data.ts';
 
 /** A point cloud with its reference classes, in real coordinates. */
 export interface LabelledCloud {
@@ -214,9 +216,17 @@ export interface ChainOptions {
   engine?: Engine;
   /** Neither filters.hag nor a given HAG (to see filters.objects refuse its input). */
   omitHag?: boolean;
+  /** Start with pipelines/classify.json's outlier node (filters.outliers classifying isolated points 7). */
+  outliers?: boolean;
 }
 
-/** Runs [ground →] [hag →] objects on a cloud through the engine; returns the final classes and HAG. */
+/** A node of pipelines/classify.json, as shipped (one home for its options). */
+function classifyPlanNode(id: string): { id: string; type: string; options?: Record<string, unknown> } {
+  const plan = JSON.parse(fs.readFileSync(path.join(REPO_ROOT, 'pipelines/classify.json'), 'utf8')) as { nodes: { id: string; type: string; options?: Record<string, unknown> }[] };
+  return plan.nodes.find((nd) => nd.id === id)!;
+}
+
+/** Runs [outliers →] [ground →] [hag →] objects on a cloud through the engine; returns the final classes and HAG. */
 export async function runObjects(cloud: LabelledCloud, o: ChainOptions): Promise<{ classes: Uint8Array; hag: Float32Array; seconds: number; summary: unknown }> {
   const registry = o.engine?.registry ?? benchRegistry();
   const key = `c${nextKey++}`;
@@ -224,6 +234,7 @@ export async function runObjects(cloud: LabelledCloud, o: ChainOptions): Promise
   const classes = o.ground === 'truth' ? trueGroundClasses(cloud.truth) : cloud.truth;
   clouds.set(key, { cloud, classes, hag: o.hag });
   const nodes: { id: string; type: string; options?: Record<string, unknown> }[] = [{ id: 'read', type: 'bench.cloud', options: { key } }];
+  if (o.outliers) nodes.push(classifyPlanNode('outliers'));
   if (o.ground === 'vantage') nodes.push({ id: 'ground', type: 'filters.ground' });
   if (!o.hag && !o.omitHag) {
     if (!registry.get('filters.hag')) throw new Error('filters.hag is not registered yet: pass hag');

@@ -25,6 +25,11 @@
  *    ground, not porous: cars, containers, low walls' tops) are class 1, other.
  * 6. Every other candidate is vegetation, split by height above ground: 3 low (< 2 m), 4 medium (2-5 m),
  *    5 high (≥ 5 m).
+ * 7. Noise (class 7, e.g. from an outlier filter) more than 2 m above the ground is high noise, 18
+ *    (`noiseClass`): a return from the air (birds, haze, atmospheric scatter). Multipath, the other source of
+ *    isolated returns, comes from a longer path and so always lies *below* the surface it hit: 7, low noise.
+ *    2 m (a person's height, as roofHeight) is well beyond HAG's error and the ground filter's tolerance
+ *    (0.5 m + slope), so a rejected ground-level return is never called high.
  */
 import { FEATURE_SCALES, eigenvalues3, type PointFeatures } from './features.ts';
 import { NeighbourGrid, UnionFind } from './segments.ts';
@@ -64,6 +69,8 @@ export const OBJECT_PARAMETERS = {
   lowObjectHeight: 0.5,
   /** Vegetation classes by height above ground: low below the first, medium below the second, high above. */
   vegetationBounds: [2, 5] as readonly [number, number],
+  /** Noise higher than this above the ground is high noise (18), the rest low noise (7). */
+  highNoise: 2,
 } as const;
 
 /** The candidates of a cloud (see `objectCandidates`), each array in candidate order. */
@@ -105,6 +112,14 @@ const isKept = (c: number): boolean => c === 2 || c === 7 || c === 9 || c === 18
 export function vegetationClass(hagMetres: number): number {
   const [a, b] = OBJECT_PARAMETERS.vegetationBounds;
   return hagMetres < a ? OBJECT_CLASS.lowVegetation : hagMetres < b ? OBJECT_CLASS.mediumVegetation : OBJECT_CLASS.highVegetation;
+}
+
+/**
+ * Class of a noise point (class 7 or 18 on input) from its height above ground in metres: 18 above
+ * OBJECT_PARAMETERS.highNoise, else as it came (a point already called high noise stays so).
+ */
+export function noiseClass(inputClass: number, hagMetres: number): number {
+  return inputClass === 7 && hagMetres > OBJECT_PARAMETERS.highNoise ? 18 : inputClass;
 }
 
 /** Rounds of roof completion: a ridge or edge band is a few points wide, so it ends well before. */

@@ -3,7 +3,7 @@
  * objects.ts), with the eigen-features of the candidates computed exactly on the kernel workers.
  */
 import { z } from 'zod';
-import { FEATURE_SCALES, classifyObjects, selectScales, type ScaleResults } from '@vantage/classify';
+import { FEATURE_SCALES, classifyObjects, noiseClass, selectScales, type ScaleResults } from '@vantage/classify';
 import { crsUnits } from '@vantage/store';
 import { defineNode } from '../registry.ts';
 import { PackageSpool } from '../spool.ts';
@@ -17,10 +17,11 @@ export const objectsFilter = defineNode({
   type: 'filters.objects',
   kind: 'filter',
   description:
-    'Classifies the points above the ground (every class but 2 ground, 7/18 noise and 9 water, which stay): ' +
+    'Classifies the points above the ground (every class but 2 ground, 7/18 noise and 9 water): ' +
     '6 building (large planar roof segments ≥ 2 m above ground that pulses do not pass through, their ridges, ' +
     'edges and façades), 1 other (low flat objects such as cars), 3/4/5 low/medium/high vegetation (below 2 m, ' +
-    '2-5 m, above 5 m). Eigen-features at the k (10, 20, 40 nearest) of least eigen-entropy, return numbers ' +
+    '2-5 m, above 5 m). Noise (7) more than 2 m above the ground becomes high noise (18); below stays low noise ' +
+    '(7: multipath lies under the surface). Eigen-features at the k (10, 20, 40 nearest) of least eigen-entropy, return numbers ' +
     'where present, region growing of planar segments. Needs HeightAboveGround (filters.hag) and ' +
     'classification (filters.ground); one automatic configuration, lengths in metres converted by the CRS units.',
   options: z.object({}).strict(),
@@ -104,15 +105,20 @@ export const objectsFilter = defineNode({
           }
           const timing = { featuresMs: Math.round(t1 - t0), classifyMs: Math.round(performance.now() - t1) };
           io.report('emitting');
-          let j = 0;
+          let j = 0, highNoise = 0;
           for (const pkg of spool.replay()) {
             await io.checkpoint();
-            const cls = pkg.attributes.classification!;
+            const cls = pkg.attributes.classification!, h = pkg.attributes.HeightAboveGround!;
             const end = pkg.start + pkg.count;
             for (; j < m && cand[j] < end; j++) cls[cand[j] - pkg.start] = classes[j];
+            // Noise: above the ground high (18), below it low (7): a per-point rule, so any package size gives the same.
+            for (let i = 0; i < pkg.count; i++) {
+              const c = cls[i] as number;
+              if (c === 7) { const nc = noiseClass(c, (h[i] as number) * units.vertical.metres); if (nc !== c) { cls[i] = nc; highNoise++; } }
+            }
             await io.emit(pkg);
           }
-          io.result({ points: total, ...stats, ...timing, metresPerUnit: hm, unitsKnown: units.horizontal.known, returns: hasReturns, spilledBytes: spool.spilledBytes });
+          io.result({ points: total, ...stats, highNoise, ...timing, metresPerUnit: hm, unitsKnown: units.horizontal.known, returns: hasReturns, spilledBytes: spool.spilledBytes });
         } finally {
           spool.close();
         }
