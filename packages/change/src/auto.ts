@@ -16,6 +16,8 @@
  *   distances over all cores, assuming most of the area is stable (`registrationFromDistances`).
  */
 
+import { xyBounds } from './bounds.ts';
+
 export interface M3C2Scales {
   spacing: number;
   cylinderRadius: number;
@@ -31,14 +33,7 @@ export const POINTS_PER_CYLINDER = 30;
 export function pointSpacing(xyz: Float64Array): number {
   const n = Math.floor(xyz.length / 3);
   if (n < 2) return NaN;
-  let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
-  for (let i = 0; i < n; i++) {
-    const x = xyz[3 * i], y = xyz[3 * i + 1];
-    if (x < x0) x0 = x;
-    if (x > x1) x1 = x;
-    if (y < y0) y0 = y;
-    if (y > y1) y1 = y;
-  }
+  const [x0, y0, x1, y1] = xyBounds(xyz);
   const w = Math.max(x1 - x0, 1e-9), h = Math.max(y1 - y0, 1e-9);
   let c = 4 * Math.sqrt((w * h) / n);
   // Points on a line (or one spot) have no area: their spacing is along the line.
@@ -67,14 +62,7 @@ export function objectHeight(epochs: Float64Array[], cell: number): number {
   for (const e of epochs) {
     const n = Math.floor(e.length / 3);
     if (!n) continue;
-    let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
-    for (let i = 0; i < n; i++) {
-      const x = e[3 * i], y = e[3 * i + 1];
-      if (x < x0) x0 = x;
-      if (x > x1) x1 = x;
-      if (y < y0) y0 = y;
-      if (y > y1) y1 = y;
-    }
+    const [x0, y0, x1, y1] = xyBounds(e);
     let c = cell;
     while ((Math.floor((x1 - x0) / c) + 1) * (Math.floor((y1 - y0) / c) + 1) > 1 << 24) c *= 2;
     const nx = Math.floor((x1 - x0) / c) + 1, cells = nx * (Math.floor((y1 - y0) / c) + 1);

@@ -1,5 +1,6 @@
 export { buildGrid, nearest, forEachInBox, lowerBound, type PointGrid } from './grid.ts';
 export { c2c, type C2CResult } from './c2c.ts';
+export { xyBounds } from './bounds.ts';
 export { normalsAt, smallestEigenvector, type NormalOptions } from './normals.ts';
 export { m3c2, type M3C2Options, type M3C2Result } from './m3c2.ts';
 export { autoScales, cylinderRadiusOf, scalesOf, objectHeight, pointSpacing, registrationFromDistances, POINTS_PER_CYLINDER, type M3C2Scales } from './auto.ts';

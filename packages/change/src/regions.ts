@@ -11,6 +11,8 @@
  * (Σ distance × cell area over its cells; a distance along a tilted normal counts as it is).
  */
 
+import { xyBounds } from './bounds.ts';
+
 export interface RegionOptions {
   /** Raster cell size (coordinate units). */
   cell: number;
@@ -58,14 +60,7 @@ export function changeRegions(xyz: Float64Array, distance: ArrayLike<number>, si
   const n = Math.floor(xyz.length / 3);
   const minCells = opts.minCells ?? 9;
   const [ox, oy] = opts.origin ?? [0, 0, 0];
-  let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
-  for (let i = 0; i < n; i++) {
-    const x = xyz[3 * i], y = xyz[3 * i + 1];
-    if (x < x0) x0 = x;
-    if (x > x1) x1 = x;
-    if (y < y0) y0 = y;
-    if (y > y1) y1 = y;
-  }
+  let [x0, y0, x1, y1] = xyBounds(xyz);
   if (!n) x0 = y0 = x1 = y1 = 0;
   let cell = opts.cell;
   if (!(cell > 0)) throw new RangeError(`region cell size must be positive (got ${cell})`);

@@ -90,16 +90,3 @@ export async function collectEpochs(io: NodeIO, origin: Vec3, spool: PackageSpoo
   };
   return Promise.all([read('before'), read('after')]);
 }
-
-/** [minx, miny, maxx, maxy] of interleaved xyz. */
-export function xyBounds(xyz: Float64Array): [number, number, number, number] {
-  let x0 = Infinity, y0 = Infinity, x1 = -Infinity, y1 = -Infinity;
-  for (let i = 0; i < xyz.length; i += 3) {
-    const x = xyz[i], y = xyz[i + 1];
-    if (x < x0) x0 = x;
-    if (x > x1) x1 = x;
-    if (y < y0) y0 = y;
-    if (y > y1) y1 = y;
-  }
-  return [x0, y0, x1, y1];
-}

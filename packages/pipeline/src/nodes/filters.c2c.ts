@@ -1,11 +1,11 @@
 /** filters.c2c: cloud-to-cloud distance from each point of `before` to epoch `after` (exact nearest neighbour). */
 import { z } from 'zod';
-import { TileLayout, TiledCloud, buildGrid, nearest, normalsAt, pointSpacing, POINTS_PER_CYLINDER, type PointGrid } from '@vantage/change';
+import { TileLayout, TiledCloud, xyBounds, buildGrid, nearest, normalsAt, pointSpacing, POINTS_PER_CYLINDER, type PointGrid } from '@vantage/change';
 import { defineNode } from '../registry.ts';
 import { PackageSpool } from '../spool.ts';
 import { defaultOrigin } from '../spatial.ts';
 import type { StreamInfo, Vec3 } from '../types.ts';
-import { checkEpochs, collectEpochs, xyBounds } from './change-epochs.ts';
+import { checkEpochs, collectEpochs } from './change-epochs.ts';
 
 export const c2cFilter = defineNode({
   type: 'filters.c2c',

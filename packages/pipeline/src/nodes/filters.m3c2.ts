@@ -1,12 +1,12 @@
 /** filters.m3c2: M3C2 change between two epochs (Lague et al. 2013), per point of `before`, on the kernel workers. */
 import { z } from 'zod';
-import { TileLayout, TiledCloud, cylinderRadiusOf, registrationFromDistances, scalesOf, voxelCores, type TileOptions } from '@vantage/change';
+import { TileLayout, TiledCloud, xyBounds, cylinderRadiusOf, registrationFromDistances, scalesOf, voxelCores, type TileOptions } from '@vantage/change';
 import type { KernelArgs } from '../kernel-ops.ts';
 import { defineNode } from '../registry.ts';
 import { PackageSpool } from '../spool.ts';
 import { defaultOrigin } from '../spatial.ts';
 import type { StreamInfo, Vec3 } from '../types.ts';
-import { checkEpochs, collectEpochs, xyBounds } from './change-epochs.ts';
+import { checkEpochs, collectEpochs } from './change-epochs.ts';
 
 const Auto = (what: string, min = 0) =>
   z.union([z.literal('auto'), min > 0 ? z.number().min(min) : z.number().positive()]).default('auto').describe(`${what}; "auto" (default) derives it from the data`);
