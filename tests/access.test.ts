@@ -190,6 +190,10 @@ const MATRIX: Record<string, Case> = {
   },
   'delete /api/workspaces/:id/elements/:element': { url: async () => { const e = await freshElement(); return `/api/workspaces/${W}/elements/${e.id}?version=${e.version}`; }, expect: wsWrite(200) },
   'get /api/workspaces/:id/events': { url: () => `/api/workspaces/${W}/events`, expect: wsRead(200) },
+  'put /api/workspaces/:id/presence': { url: () => `/api/workspaces/${W}/presence`, body: () => ({ camera: { position: [637000, 849000, 600], target: [637100, 849100, 420] } }), expect: wsRead(200) },
+  'get /api/workspaces/:id/presence': { url: () => `/api/workspaces/${W}/presence`, expect: wsRead(200) },
+  'delete /api/workspaces/:id/presence': { url: () => `/api/workspaces/${W}/presence`, expect: wsRead(200) },
+  'get /api/workspaces/:id/elements.geojson': { url: () => `/api/workspaces/${W}/elements.geojson`, expect: wsRead(200) },
   'get /api/workspaces/:id/links': { url: () => `/api/workspaces/${W}/links`, expect: wsOwnerUser(200) },
   'post /api/workspaces/:id/links': { url: () => `/api/workspaces/${W}/links`, body: () => ({ scope: 'view' }), expect: wsOwnerUser(201) },
   'delete /api/workspaces/:id/links/:link': {

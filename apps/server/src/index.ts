@@ -129,6 +129,7 @@ export function createServer(opts: ServerOptions): VantageServer {
   const access = new AccessControl({
     file: path.join(storeDir, 'access.sqlite'),
     datasetExists: (id) => store.hasDataset(id),
+    datasetCrs: (id) => store.getDataset(id)?.crs ?? null,
     documentedRoutes: () => tiles.routes,
     measure: async (data, ctx) => {
       try {

@@ -7,9 +7,11 @@ import { ApiRoutes } from './routes.ts';
 import { datasetRightsRoutes } from './api/dataset-rights.ts';
 import { elementRoutes } from './api/elements.ts';
 import { eventRoutes } from './api/events.ts';
+import { geojsonRoutes } from './api/geojson.ts';
 import { linkRoutes } from './api/links.ts';
 import { memberRoutes } from './api/members.ts';
 import { metaRoutes } from './api/meta.ts';
+import { presenceRoutes } from './api/presence.ts';
 import { sessionRoutes } from './api/sessions.ts';
 import { apiDeps } from './api/shared.ts';
 import { tokenRoutes } from './api/tokens.ts';
@@ -33,8 +35,10 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
     ...datasetRightsRoutes(d),
     ...workspaceRoutes(d),
     ...memberRoutes(d),
+    ...geojsonRoutes(d),
     ...elementRoutes(d),
     ...eventRoutes(d),
+    ...presenceRoutes(d),
     ...linkRoutes(d),
     ...metaRoutes(api, () => ac.opts.documentedRoutes?.()),
   );

@@ -11,6 +11,7 @@ import { openAccessDb, type AccessDb } from './db.ts';
 import { DatasetRights } from './datasets.ts';
 import { HttpError, sendHttpError } from './errors.ts';
 import { ChangeHub } from './hub.ts';
+import { Presence } from './presence.ts';
 import { ChangeStreams } from './streams.ts';
 import { ANONYMOUS, type Principal } from './principal.ts';
 import { atLeast, datasetLevel, type Level } from './rights.ts';
@@ -38,6 +39,10 @@ export interface AccessOptions {
    * document is: the other router may be made after this.
    */
   documentedRoutes?: () => readonly RouteDef[];
+  /** A dataset's CRS (the workspace GeoJSON export names it); null when unknown. */
+  datasetCrs?: (id: string) => { epsg?: number; wkt?: string } | null;
+  /** How long a presence entry lives without a heartbeat, ms. Default 15 000. */
+  presenceTtlMs?: number;
   /** Mark the session cookie Secure (behind HTTPS). Default: when the request came over TLS. */
   secureCookies?: boolean;
 }
@@ -68,6 +73,8 @@ export class AccessControl {
   readonly hub: ChangeHub;
   /** The open change streams (SSE); `streams.closeAll()` ends them, telling the clients why. */
   readonly streams: ChangeStreams;
+  /** Who is in which workspace now (heartbeats in memory; events through the hub). */
+  readonly presence: Presence;
   /** Failed logins: 5 per user name, 50 per client address in 15 minutes. */
   readonly logins: LoginLimiter;
   readonly api: ApiRoutes;
@@ -78,6 +85,7 @@ export class AccessControl {
     this.datasets = new DatasetRights(this.db);
     this.workspaces = new Workspaces(this.db);
     this.hub = new ChangeHub(this.workspaces);
+    this.presence = new Presence(this.hub, opts.presenceTtlMs ?? 15_000);
     this.streams = new ChangeStreams({ hub: this.hub, workspaces: this.workspaces, users: this.users, resolve: (req) => this.resolve(req) });
     this.logins = new LoginLimiter(this.db, 5, 50, 15 * 60_000);
     this.api = buildRoutes(this);
@@ -192,6 +200,7 @@ export class AccessControl {
   }
 
   close(): void {
+    this.presence.close();
     this.streams.closeAll();
     this.hub.close();
     this.db.close();

@@ -4,7 +4,11 @@
  */
 import type { Workspaces } from './workspaces.ts';
 
-export interface Change { seq: number; workspaceId: string; event: Record<string, unknown> }
+/**
+ * A change of a workspace. `ephemeral` ones (presence) are not stored: they carry seq 0, reach only the
+ * streams open now, and are sent without an SSE id (they are not replayed on a resume).
+ */
+export interface Change { seq: number; workspaceId: string; event: Record<string, unknown>; ephemeral?: boolean }
 type Listener = (c: Change) => void;
 
 export class ChangeHub {
@@ -40,6 +44,14 @@ export class ChangeHub {
         }
       }
       if (batch.length < 1000) return;
+    }
+  }
+
+  /** Tell the workspace's subscribers of an event that is not stored (presence), at once. */
+  broadcast(workspaceId: string, event: Record<string, unknown>): void {
+    const c: Change = { seq: 0, workspaceId, event, ephemeral: true };
+    for (const fn of this.subs.get(workspaceId) ?? []) {
+      try { fn(c); } catch { /* a broken stream must not stop the others */ }
     }
   }
 

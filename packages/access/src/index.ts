@@ -9,4 +9,6 @@ export { Users, LoginLimiter, USERNAME_RE } from './users.ts';
 export { DatasetRights, type DatasetAcl, type GrantLevel } from './datasets.ts';
 export { Workspaces, type WorkspaceRecord, type WorkspaceLevel, type LinkRecord } from './workspaces.ts';
 export { ChangeHub } from './hub.ts';
+export { Presence, colorOf, type PresenceEntry, type PresenceAction } from './presence.ts';
+export { elementsGeoJson } from './geojson.ts';
 export * from './schemas.ts';

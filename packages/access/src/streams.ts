@@ -77,7 +77,9 @@ export class ChangeStreams {
     const s: Stream = { req, res, opened, workspaceId, last: from, held: [], lastWrite: Date.now(), closed: false, unsubscribe: () => {} };
     this.streams.add(s);
     s.unsubscribe = this.deps.hub.subscribe(workspaceId, (c) => {
-      if (s.held) s.held.push(c);
+      // Presence is about now: it does not wait for the replay (and has no place in the sequence).
+      if (c.ephemeral) this.deliverEphemeral(s, c.event);
+      else if (s.held) s.held.push(c);
       else this.deliver(s, [c]);
     });
     if (!this.timer) {
@@ -132,6 +134,13 @@ export class ChangeStreams {
     s.lastWrite = Date.now();
     s.res.write(out);
     return true;
+  }
+
+  /** An event that is not stored (presence): no SSE id, so a resume's position is not moved by it. */
+  private deliverEphemeral(s: Stream, event: Record<string, unknown>): void {
+    if (s.closed || !this.check(s)) return;
+    s.res.write(`event: ${String(event.type)}\ndata: ${JSON.stringify(event)}\n\n`);
+    s.lastWrite = Date.now();
   }
 
   /** Whether the stream's credentials still give access; ends it (and returns false) when not. */
