@@ -4,3 +4,4 @@ export type * from './tasks.ts';
 export * from './chunk.ts';
 export { decodeNode, encodeNode } from '@vantage/codec';
 export * from './ingest.ts';
+export * from './thumbnail.ts';

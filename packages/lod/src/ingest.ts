@@ -2,7 +2,8 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { boundsUsable, boundsWarnings, openPointFile, type Bounds3, type LasHeader, type PointFileReader } from '@vantage/las';
-import { DATASET_ID_RE, footprintOf, NodeFileWriter, quadKeyFor, Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
+import { DATASET_ID_RE, footprintOf, NodeFileWriter, quadKeyFor, resolveCrsOverride, Store, type CrsOverride, type DatasetMeta, type NodeRecord } from '@vantage/store';
+import { writeFolderThumbnail, type ThumbnailOptions } from './thumbnail.ts';
 import { runTask, startWorkers } from './dispatch.ts';
 import { keyOrigin, type DatasetLayout } from './layout.ts';
 import { updateRanges } from './ranges.ts';
@@ -13,7 +14,7 @@ import { defaultKernelUrl } from '@vantage/wasm-kernels';
 import { fileURLToPath } from 'node:url';
 
 export interface IngestProgress {
-  phase: 'scan' | 'distribute' | 'split' | 'build' | 'top' | 'publish';
+  phase: 'scan' | 'distribute' | 'split' | 'build' | 'top' | 'thumbnail' | 'publish';
   done: number;
   total: number;
   unit: 'points' | 'chunks';
@@ -31,6 +32,15 @@ export interface IngestOptions {
   /** Brotli quality of node payloads (0–11); 2 compresses like deflate -6 at seven times its speed. */
   compressionLevel?: number;
   onProgress?: (p: IngestProgress) => void;
+  /**
+   * The dataset's CRS instead of the files' own: `EPSG:<code>` or a WKT (see resolveCrsOverride of
+   * @vantage/store). It decides the footprint too. Checked before any file is opened.
+   */
+  crs?: string;
+  /** The top-down thumbnail stored in the dataset folder (thumbnail.ts): on by default; false skips it. */
+  thumbnail?: boolean | ThumbnailOptions;
+  /** Aborting stops the ingest at its next progress step; nothing is published, the work folder goes. */
+  signal?: AbortSignal;
   /** Called with each warning as it arises (they are also in the result). */
   onWarning?: (message: string) => void;
 }
@@ -134,8 +144,12 @@ class IngestRun {
   nodes: NodeFile | undefined;
   private rssTimer: NodeJS.Timeout | undefined;
 
-  constructor(readonly id: string, readonly files: string[], readonly opts: IngestOptions) {
-    this.progress = opts.onProgress ?? (() => {});
+  constructor(readonly id: string, readonly files: string[], readonly opts: IngestOptions, readonly crs?: CrsOverride) {
+    // Every phase reports progress often: the one place where a cancelled ingest notices it.
+    this.progress = (p) => {
+      opts.signal?.throwIfAborted();
+      opts.onProgress?.(p);
+    };
     this.memory = opts.memory ?? DEFAULT_MEMORY;
     this.workers = Math.max(1, opts.workers ?? Math.min(os.availableParallelism(), 8));
     this.gridSize = opts.gridSize ?? 128;
@@ -233,7 +247,16 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
   // Everything that can be refused without opening anything is refused first.
   const id = opts.id ?? datasetIdFrom(files[0]);
   if (!DATASET_ID_RE.test(id)) throw new Error(`Invalid dataset id "${id}": use lowercase letters, digits and '-'`);
-  const run = new IngestRun(id, files, opts);
+  let crs: CrsOverride | undefined;
+  if (opts.crs !== undefined) {
+    try {
+      crs = resolveCrsOverride(opts.crs);
+    } catch (e) {
+      throw new Error(`Invalid CRS override: ${(e as Error).message}`);
+    }
+  }
+  opts.signal?.throwIfAborted();
+  const run = new IngestRun(id, files, opts, crs);
   try {
     run.startSampling();
     await openInputs(run, storeDir);
@@ -250,7 +273,8 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     completeHierarchy(run.nodes, plan.layout);
     const stored = run.nodes.records.reduce((s, r) => s + r.numPoints, 0);
     if (stored !== plan.totalPoints) throw new Error(`internal: ${stored} points stored in nodes for ${plan.totalPoints} read`);
-    return publish(run, plan, bounds);
+    const thumbnail = await thumbnailOf(run, plan, bounds);
+    return publish(run, plan, bounds, thumbnail);
   } catch (e) {
     run.fail(e as Error);
     throw e;
@@ -514,14 +538,30 @@ function completeHierarchy(nodes: NodeFile, layout: DatasetLayout): void {
   records.sort((a, b) => a.level - b.level || (a.key < b.key ? -1 : 1));
 }
 
+/** The thumbnail written into the dataset folder; a failure to render one is a warning, not a failed ingest. */
+async function thumbnailOf(run: IngestRun, plan: IngestPlan, bounds: Bounds3): Promise<DatasetMeta['thumbnail']> {
+  if (run.opts.thumbnail === false || !plan.totalPoints) return undefined;
+  run.progress({ phase: 'thumbnail', done: 0, total: 1, unit: 'chunks' });
+  const { scale, offset, dimensions } = plan.layout;
+  const dims = dimensions.map((d) => ({ name: d.name, max: run.nodes!.ranges[d.name]?.[1] }));
+  try {
+    return await writeFolderThumbnail(run.nodes!.dir, run.nodes!.records, { scale, offset, ...bounds }, dims, typeof run.opts.thumbnail === 'object' ? run.opts.thumbnail : {});
+  } catch (e) {
+    run.warn(`no thumbnail: ${(e as Error).message}`);
+    return undefined;
+  }
+}
+
 /** The dataset's metadata, and the dataset published into the store with its node rows. */
-function publish(run: IngestRun, plan: IngestPlan, bounds: Bounds3): IngestResult {
+function publish(run: IngestRun, plan: IngestPlan, bounds: Bounds3, thumbnail: DatasetMeta['thumbnail']): IngestResult {
   const { h0, layout, totalPoints } = plan;
   const nodes = run.nodes!;
   const { records } = nodes;
   const { min, max } = bounds;
   run.progress({ phase: 'publish', done: 0, total: 1, unit: 'chunks' });
-  const fp = footprintOf(h0.crs, min, max);
+  // An override replaces the files' CRS whole (their WKT, EPSG code and any warning about them).
+  const crs: DatasetMeta['crs'] = run.crs ?? h0.crs;
+  const fp = footprintOf(crs, min, max);
   const dims = h0.dimensions.map((d) => {
     const r = nodes.ranges[d.name];
     return { ...d, ...(r ? { min: r[0], max: r[1] } : {}) };
@@ -531,10 +571,11 @@ function publish(run: IngestRun, plan: IngestPlan, bounds: Bounds3): IngestResul
     pointCount: totalPoints, nodeCount: records.length, depth: Math.max(...records.map((r) => r.level)),
     bytes: nodes.bytes, min: min as [number, number, number], max: max as [number, number, number],
     scale: layout.scale, offset: layout.offset, cubeMin: layout.cubeMin, cubeBits: layout.cubeBits, gridSize: layout.gridSize, dimensions: dims,
-    crs: { ...h0.crs, ...(fp.note && h0.crs.source !== 'none' ? { warning: [h0.crs.warning, fp.note].filter(Boolean).join('; ') } : {}) },
+    crs: { ...crs, ...(fp.note && crs.source !== 'none' ? { warning: [crs.warning, fp.note].filter(Boolean).join('; ') } : {}) },
     pointFormat: h0.pointFormat, codec: 'vpc2+br',
     frame: fp.frame, footprint: fp.footprint, quadKey: quadKeyFor(fp.frame, fp.footprint),
     createdAt: new Date().toISOString(), dir: `${run.id}@${run.jobId}`,
+    ...(thumbnail ? { thumbnail } : {}),
   };
   run.store!.publishDataset(nodes.dir, meta, records);
   run.store!.finishJob(run.jobId!);

@@ -72,6 +72,11 @@ export const DatasetMetaSchema = z.object({
   createdAt: z.string(),
   /** Folder under datasets/ holding this version's files; a new ingest of the same id gets a new folder. */
   dir: z.string().regex(DATASET_DIR_RE),
+  /**
+   * The top-down thumbnail rendered at ingest (`thumbnail.webp` in the dataset folder, files.ts): part of the
+   * published version, so it can never show another version's points. Absent for datasets ingested before.
+   */
+  thumbnail: z.object({ width: z.number().int().positive(), height: z.number().int().positive(), bytes: z.number().int().positive() }).optional(),
 });
 export type DatasetMeta = z.infer<typeof DatasetMetaSchema>;
 

@@ -4,6 +4,7 @@
  *
  *   catalog.sqlite                                           the catalog (datasets, nodes, layers, jobs)
  *   datasets/<id>@<build>/nodes.bin                          node payloads (vpc2, brotli), one after the other
+ *   datasets/<id>@<build>/thumbnail.webp                     top-down thumbnail rendered at ingest (DatasetMeta.thumbnail)
  *   datasets/<id>@<build>/layers/<name>@<version>/layer.bin  layer payloads (vpl1, brotli), one after the other
  *   datasets/<id>@<build>/layers/<name>@<version>/<product>  side products of the layer's plan (regions.geojson, …)
  *   tmp/<pid>-…                                              work folders of ingests and layer writers
@@ -21,11 +22,15 @@ import { layerFolderName, type LayerNodeRecord } from './layers.ts';
 
 const NODES_FILE = 'nodes.bin';
 const LAYER_FILE = 'layer.bin';
+const THUMBNAIL_FILE = 'thumbnail.webp';
 /** Brotli quality of layer payloads (part of the format as written: a change changes every layer file's bytes). */
 const LAYER_BROTLI_QUALITY = 4;
 
 /** `nodes.bin` of a dataset folder (a published one, or one being built). */
 export const nodesFileIn = (datasetFolder: string): string => path.join(datasetFolder, NODES_FILE);
+
+/** `thumbnail.webp` of a dataset folder (a published one, or one being built). */
+export const thumbnailFileIn = (datasetFolder: string): string => path.join(datasetFolder, THUMBNAIL_FILE);
 
 /** `layer.bin` of a layer folder (a published one, or a writer's work folder). */
 export const layerFileIn = (layerFolder: string): string => path.join(layerFolder, LAYER_FILE);
@@ -58,6 +63,10 @@ export class StoreLayout {
 
   nodesFile(dir: string): string {
     return nodesFileIn(this.dataset(dir));
+  }
+
+  thumbnailFile(dir: string): string {
+    return thumbnailFileIn(this.dataset(dir));
   }
 
   /** Folder of the layers of a dataset version. */

@@ -8,3 +8,4 @@ export {
   LAYER_MAGIC, LAYER_TYPES, allocLayerColumn, decodeLayerNode, encodeLayerNode, layerTypeOf, noDataFor, type LayerColumn, type LayerType,
 } from '@vantage/codec';
 export * from './units.ts';
+export * from './crs-override.ts';
