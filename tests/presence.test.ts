@@ -224,3 +224,23 @@ describe('workspace GeoJSON export', () => {
     expect((await request('GET', `/api/workspaces/${W}/elements.geojson`, 'eve')).status).toBe(404);
   });
 });
+
+describe('the measurement types of the web tools (point, height, angle)', () => {
+  it('are stored with their result computed by the server', async () => {
+    const post = (data: unknown) => request('POST', `/api/workspaces/${W}/elements`, 'ann', { kind: 'measurement', data });
+    const a: [number, number, number] = [1000.5, 2000.25, 10], b: [number, number, number] = [1003.5, 2004.25, 10], c: [number, number, number] = [1003.5, 2004.25, 15];
+    const p = await post({ type: 'point', position: a, dataset: DS, attributes: { intensity: 12, classification: 2, 'sor.outlier': 0 } });
+    expect(p.status, p.text).toBe(201);
+    expect(p.body.result).toEqual({ position: a });
+    const h = await post({ type: 'height', points: [a, c] });
+    expect(h.body.result).toEqual({ heightDifference: 5, lengthXY: 5, length3d: Math.hypot(5, 5), slopePercent: 100 });
+    // a→b is horizontal (3, 4, 0), b→c vertical: a right angle at b.
+    const g = await post({ type: 'angle', points: [a, b, c] });
+    expect(g.body.result.angleDeg).toBeCloseTo(90, 12);
+    const straight = await post({ type: 'angle', points: [a, b, [1006.5, 2008.25, 10]] });
+    expect(straight.body.result.angleDeg).toBeCloseTo(180, 12);
+    const bad = await post({ type: 'angle', points: [a, b] });
+    expect(bad.status).toBe(400);
+    expect(bad.body.error.message).toMatch(/body\.data\.points/);
+  });
+});

@@ -32,6 +32,14 @@ export const AnnotationData = z.object({
 }).strict();
 
 export const MeasurementData = z.discriminatedUnion('type', [
+  /** A picked point: its position and every attribute it had (`<layer>.<attr>` for layer attributes). */
+  z.object({
+    type: z.literal('point'), name: Name.optional(), position: Vec3, dataset: DatasetId.optional(),
+    attributes: z.record(z.string().max(200), num).refine((r) => Object.keys(r).length <= 200, 'at most 200 attributes').optional(),
+  }).strict(),
+  z.object({ type: z.literal('height'), name: Name.optional(), points: z.tuple([Vec3, Vec3]) }).strict(),
+  /** The angle at the middle of three points. */
+  z.object({ type: z.literal('angle'), name: Name.optional(), points: z.tuple([Vec3, Vec3, Vec3]) }).strict(),
   z.object({ type: z.literal('distance'), name: Name.optional(), points: Polyline }).strict(),
   z.object({ type: z.literal('area'), name: Name.optional(), polygon: Polygon }).strict(),
   z.object({

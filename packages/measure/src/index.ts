@@ -27,6 +27,20 @@ export function polylineLength(points: V3[]): { length3d: number; lengthXY: numb
   return { length3d, lengthXY, segments, heightDifference: points[points.length - 1][2] - points[0][2] };
 }
 
+/** The angle at the middle vertex b between the rays to a and c, degrees (0…180), in 3D. */
+export function angleAt(a: V3, b: V3, c: V3): { angleDeg: number } {
+  const u = [a[0] - b[0], a[1] - b[1], a[2] - b[2]], v = [c[0] - b[0], c[1] - b[1], c[2] - b[2]];
+  const cross = Math.hypot(u[1] * v[2] - u[2] * v[1], u[2] * v[0] - u[0] * v[2], u[0] * v[1] - u[1] * v[0]);
+  // atan2 of |u×v| and u·v: exact near 0° and 180°, where acos of the normalised dot loses digits.
+  return { angleDeg: (Math.atan2(cross, u[0] * v[0] + u[1] * v[1] + u[2] * v[2]) * 180) / Math.PI };
+}
+
+/** Height difference from a to b, with the distances between them and the slope (percent; null when vertical). */
+export function heightDifference(a: V3, b: V3): { heightDifference: number; lengthXY: number; length3d: number; slopePercent: number | null } {
+  const lengthXY = Math.hypot(b[0] - a[0], b[1] - a[1]), dz = b[2] - a[2];
+  return { heightDifference: dz, lengthXY, length3d: Math.hypot(lengthXY, dz), slopePercent: lengthXY > 0 ? (dz / lengthXY) * 100 : null };
+}
+
 /** Area of the polygon projected on XY (shoelace), its perimeter in XY and 3D. */
 export function polygonArea(polygon: V3[]): { areaXY: number; perimeterXY: number; perimeter3d: number } {
   const [ox, oy] = polygon[0];
@@ -176,6 +190,9 @@ export async function profile(store: Store, meta: DatasetMeta, line: V3[], width
 }
 
 type MeasurementInput =
+  | { type: 'point'; position: V3 }
+  | { type: 'height'; points: [V3, V3] }
+  | { type: 'angle'; points: [V3, V3, V3] }
   | { type: 'distance'; points: V3[] }
   | { type: 'area'; polygon: V3[] }
   | { type: 'volume'; dataset: string; polygon: V3[]; base: { type: 'plane'; z: number } | { type: 'lowest' }; cellSize?: number }
@@ -184,6 +201,9 @@ type MeasurementInput =
 /** A measurement's result: geometry alone for distance and area, the dataset's points for volume and profile. */
 export async function measure(store: Store, data: unknown, ctx: { canView: (datasetId: string) => boolean; workspaceDatasets: string[] }): Promise<unknown> {
   const m = data as MeasurementInput;
+  if (m.type === 'point') return { position: m.position };
+  if (m.type === 'height') return heightDifference(m.points[0], m.points[1]);
+  if (m.type === 'angle') return angleAt(m.points[0], m.points[1], m.points[2]);
   if (m.type === 'distance') return polylineLength(m.points);
   if (m.type === 'area') return polygonArea(m.polygon);
   const meta = ctx.canView(m.dataset) ? store.getDataset(m.dataset) : undefined;
