@@ -32,7 +32,7 @@ export interface HierarchyNode {
 export interface HierarchyPage { root: string; depth: number; nodes: HierarchyNode[]; more: string[] }
 
 /** Credentials beyond the session cookie (which fetch sends by itself): a share link opened in this tab. */
-export const auth = { share: null as string | null };
+export const auth = { share: null as string | null, csrf: null as string | null };
 export const authHeaders = (): Record<string, string> => (auth.share ? { 'X-Vantage-Share': auth.share } : {});
 
 async function getJson<T>(url: string): Promise<T> {
@@ -92,7 +92,9 @@ export interface SharedWorkspace {
 }
 
 export async function openShare(token: string): Promise<SharedWorkspace> {
-  const res = await fetch('/api/share/open', { method: 'POST', headers: { 'Content-Type': 'application/json' }, body: JSON.stringify({ token }) });
+  // Signed in, the session cookie goes along (an edit link then joins the workspace): a POST with it needs the CSRF token.
+  const csrf: Record<string, string> = auth.csrf ? { 'X-CSRF-Token': auth.csrf } : {};
+  const res = await fetch('/api/share/open', { method: 'POST', headers: { 'Content-Type': 'application/json', ...csrf }, body: JSON.stringify({ token }) });
   if (!res.ok) throw new Error(res.status === 404 ? 'This share link is unknown, expired or revoked' : `HTTP ${res.status} opening the share link`);
   return res.json() as Promise<SharedWorkspace>;
 }

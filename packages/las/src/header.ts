@@ -1,4 +1,6 @@
-import { open, type FileHandle } from 'node:fs/promises';
+// Only a type from node:fs: parseHeader reads through any `read(buf, offset, length, position)` (the web app
+// passes a File), so the browser bundle can import this module; readHeader loads node:fs when called.
+import type { FileHandle } from 'node:fs/promises';
 import type { CrsInfo, DimensionInfo, Vlr } from './types.ts';
 import { LasError, lasWarning } from './errors.ts';
 import { dimensionsFor, extraByteSize, parseExtraBytes, pointFormatSize, readCString, type ExtraByteDescriptor } from './formats.ts';
@@ -275,6 +277,7 @@ export function pointDataEnd(h: LasHeader): number {
 
 /** Header + VLRs (+ EVLRs) only; fast. */
 export async function readHeader(path: string): Promise<LasHeader> {
+  const { open } = await import('node:fs/promises');
   const fh = await open(path, 'r');
   try {
     const st = await fh.stat();
