@@ -207,6 +207,7 @@ const MATRIX: Record<string, Case> = {
   'get /api/datasets/:id/hierarchy': { url: () => `/api/datasets/${DS}/hierarchy?root=r&depth=2`, expect: dsRead(200) },
   'get /api/datasets/:id/v/:version/nodes/:key': { url: () => `/api/datasets/${DS}/v/${demoVersion}/nodes/r`, expect: dsRead(200) },
   'get /api/datasets/:id/v/:version/layers/:layer/nodes/:key': { url: () => `/api/datasets/${DS}/v/${demoVersion}/layers/nolayer/nodes/r`, expect: by({ viewer: 404, editor: 404, owner: 404, admin: 404, viewLink: 404, editLink: 404 }, 404) },
+  'get /api/datasets/:id/export': { url: () => `/api/datasets/${DS}/export?format=las&bbox=637000,849000,0,637050,849050,10000&classes=2`, expect: dsRead(200) },
   'get /api/datasets/:id/v/:version/layers/:layer/regions': { url: () => `/api/datasets/${DS}/v/${demoVersion}/layers/nolayer/regions`, expect: by({ viewer: 404, editor: 404, owner: 404, admin: 404, viewLink: 404, editLink: 404 }, 404) },
   'get /api/query': { url: () => '/api/query?frame=wgs84&bbox=-180,-90,180,90', expect: all(200) },
   'get /': { url: () => '/', expect: all(200) },

@@ -15,6 +15,7 @@ import { Engine, JobManager, builtinRegistry, type NodeRegistry } from '@vantage
 import { OgcException, ProcessCatalog, createProcessesRouter, type ProcessesRouter } from '@vantage/processes';
 import { Store } from '@vantage/store';
 import { CSP, apiErrorHandler, createTileRouter, setSecurityHeaders } from '@vantage/tiles';
+import { createUploads, type UploadsService } from '@vantage/uploads';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 export const DEFAULT_WEB_ROOT = path.resolve(here, '../../web/dist');
@@ -39,8 +40,15 @@ export interface ServerOptions {
   dataRoots?: string[];
   /** Jobs a user (not an administrator) may run or queue at once (more: 429). Default 2. */
   maxJobsPerUser?: number;
-  /** Bytes a user's folder files/<username> may hold before their executions are refused (413). Default 10 GiB. */
+  /**
+   * Bytes a user's folder files/<username> may hold before their executions are refused (413). Default 10 GiB.
+   * Uploads (/api/uploads) count the folder and the user's unfinished uploads together against the same quota.
+   */
   quotaBytes?: number;
+  /** Largest single upload (tus Upload-Length) in bytes. Default 100 GiB. */
+  maxUploadBytes?: number;
+  /** Worker threads of each upload's ingest (one ingest at a time; default: the ingest's own). */
+  ingestWorkers?: number;
   /** Node types of the pipeline engine (default: every built-in node). */
   registry?: NodeRegistry;
   /** Kernel worker threads of the pipeline engine (default: available CPUs). */
@@ -74,6 +82,8 @@ export interface VantageServer {
   engine: Engine;
   jobs: JobManager;
   catalog: ProcessCatalog;
+  /** Resumable uploads at /api/uploads and the ingests they start (<storeDir>/uploads.sqlite). */
+  uploads: UploadsService;
   listen(port?: number, host?: string): Promise<RunningServer>;
   /**
    * Closes the store, the job manager and the engine (listen's close() does this too). Jobs still running
@@ -130,7 +140,7 @@ export function createServer(opts: ServerOptions): VantageServer {
     file: path.join(storeDir, 'access.sqlite'),
     datasetExists: (id) => store.hasDataset(id),
     datasetCrs: (id) => store.getDataset(id)?.crs ?? null,
-    documentedRoutes: () => tiles.routes,
+    documentedRoutes: () => [...tiles.routes, ...uploads.routes],
     measure: async (data, ctx) => {
       try {
         return await measure(store, data, ctx);
@@ -141,10 +151,14 @@ export function createServer(opts: ServerOptions): VantageServer {
     },
   });
   const tiles = createTileRouter(store, {
-    access: { canView: (req, id) => access.canView(req, id), isPublic: (id) => access.datasets.isPublic(id) },
+    access: {
+      canView: (req, id) => access.canView(req, id), isPublic: (id) => access.datasets.isPublic(id),
+      owner: (id) => { const o = access.datasets.acl(id).owner; const u = o ? access.users.get(o) : undefined; return u ? { id: u.id, name: u.displayName } : null; },
+      canViewWithLink: (req, id, token) => access.canViewWithLink(req, id, token),
+    },
   });
   const pipelineDirs = (opts.pipelineDirs ?? [DEFAULT_PIPELINE_DIR, path.join(storeDir, 'pipelines')]).map((d) => path.resolve(d));
-  let engine: Engine, jobs: JobManager, catalog: ProcessCatalog, processes: ProcessesRouter;
+  let engine: Engine, jobs: JobManager, catalog: ProcessCatalog, processes: ProcessesRouter, uploads: UploadsService;
   try {
     const registry = opts.registry ?? builtinRegistry();
     engine = new Engine({ registry, threads: opts.pipelineThreads });
@@ -169,6 +183,10 @@ export function createServer(opts: ServerOptions): VantageServer {
     const recovered = jobs.recover();
     if (recovered.resumed.length) console.error(`vantage server: resumed ${recovered.resumed.length} interrupted job(s): ${recovered.resumed.join(', ')}`);
     if (recovered.failed.length) console.error(`vantage server: marked ${recovered.failed.length} interrupted job(s) failed: ${recovered.failed.join(', ')}`);
+    uploads = createUploads({ store, storeDir, access, quotaBytes: opts.quotaBytes, maxUploadBytes: opts.maxUploadBytes, ingestWorkers: opts.ingestWorkers });
+    // Uploads whose verification or ingest a previous server left unfinished start again.
+    const up = uploads.recover();
+    if (up.resumed.length) console.error(`vantage server: restarted the ingest of ${up.resumed.length} upload(s): ${up.resumed.join(', ')}`);
   } catch (e) {
     tiles.close();
     access.close();
@@ -182,6 +200,8 @@ export function createServer(opts: ServerOptions): VantageServer {
   // Who is asking, CSRF and origin checks for every state-changing request; then the collaborative API.
   app.use(access.guard());
   app.use(access.router());
+  // tus at /api/uploads and the upload status API, before the tile router's /api 404.
+  app.use(uploads.router);
   app.use(tiles);
   // The tile router answers every /api path; this is a safety net should it ever fall through.
   app.use('/api', (_req, res) => sendHttpError(res, new HttpError(404, 'not_found', 'no such API endpoint')));
@@ -229,6 +249,7 @@ export function createServer(opts: ServerOptions): VantageServer {
       processes.close();
       tiles.close();
       try {
+        await uploads.close();
         await jobs.close();
         await engine.close();
       } finally {
@@ -246,6 +267,7 @@ export function createServer(opts: ServerOptions): VantageServer {
     engine,
     jobs,
     catalog,
+    uploads,
     close,
     listen(port = 8080, host = '127.0.0.1') {
       return new Promise((resolve, reject) => {

@@ -136,6 +136,18 @@ export class AccessControl {
   }
 
   /**
+   * Whether the request may view a dataset with a share link token it presents outside the header (the
+   * `share` query parameter of a download URL: a link in a page cannot send headers). The token is resolved
+   * exactly as the header's would be: a revoked or expired link gives nothing.
+   */
+  canViewWithLink(req: IncomingMessage, datasetId: string, token: string): boolean {
+    const l = this.workspaces.resolveLink(token);
+    if (!l) return false;
+    const p: Principal = { ...this.principal(req), link: { id: l.id, workspaceId: l.workspaceId, scope: l.scope, createdBy: l.createdBy } };
+    return atLeast(datasetLevel(this.db, p, datasetId), 'view');
+  }
+
+  /**
    * Runs before every route: refuses state-changing requests from another origin, and those of a cookie
    * session without its CSRF token (header X-CSRF-Token). Bearer tokens and share links are not sent by
    * browsers on their own, so they need no CSRF token.

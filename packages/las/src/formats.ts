@@ -34,6 +34,11 @@ export interface ExtraByteDescriptor {
 
 const EB_TYPES: (ScalarType | undefined)[] = [undefined, 'u8', 'i8', 'u16', 'i16', 'u32', 'i32', 'u64', 'i64', 'f32', 'f64'];
 
+/** The extra-bytes data type (1..10) that stores one value of a scalar type: what writers put in the descriptor. */
+export function extraBytesDataType(type: ScalarType): number {
+  return EB_TYPES.indexOf(type);
+}
+
 /** Scalar type and element count of an extra-bytes data type. */
 export function extraByteType(d: ExtraByteDescriptor): { type: ScalarType; n: number } {
   const t = d.dataType;

@@ -3,11 +3,12 @@ export { LasError, lasWarning } from './errors.ts';
 export { ASPRS_CLASS_NAMES } from './classes.ts';
 export {
   PDRF_SIZE, pointFormatSize, standardDimensions, dimensionsFor, parseExtraBytes, serializeExtraBytes,
-  extraByteSize, extraByteType, hasGpsTime, hasRgb, hasNir, hasWavePacket, type ExtraByteDescriptor,
+  extraByteSize, extraByteType, extraBytesDataType, hasGpsTime, hasRgb, hasNir, hasWavePacket, type ExtraByteDescriptor,
 } from './formats.ts';
 export { decodeRecords, encodeRecords, recordFields, type RecordField, type RecordLayout } from './records.ts';
 export { readHeader, boundsUsable, type LasHeader, type LaszipInfo, type LaszipItem } from './header.ts';
 export { crsFromVlrs, parseWkt, wktInfo, parseGeoKeys } from './crs.ts';
 export { openPointFile, boundsWarnings, type PointFileReader, type ReadOptions, type OpenOptions } from './reader.ts';
-export { createPointWriter, type PointWriter, type WriterOptions } from './writer.ts';
+export { createPointWriter, RecordStats, type PointWriter, type WriterOptions } from './writer.ts';
+export { createPointStream, type PointStream } from './stream.ts';
 export { getLazPerf, type LazChunk } from './laz.ts';

@@ -51,13 +51,13 @@ export interface PointWriter {
   abort(): Promise<void>;
 }
 
-interface LazEncoderLike {
+export interface LazEncoderLike {
   laszipVlr(): Vlr;
   compressChunk(records: Uint8Array, count: number): Uint8Array;
   chunkTable(chunks: { bytes: number; points: number }[]): Uint8Array;
 }
 
-async function loadLazEncoder(path: string, pf: number, rl: number, chunkSize: number): Promise<LazEncoderLike> {
+export async function loadLazEncoder(path: string, pf: number, rl: number, chunkSize: number): Promise<LazEncoderLike> {
   let mod: { LazEncoder?: new (pf: number, rl: number, o?: { chunkSize?: number }) => LazEncoderLike };
   try {
     mod = (await import('@vantage/laz-encode')) as typeof mod;
@@ -85,14 +85,14 @@ function geoKeyVlr(epsg: number, vertical?: number): Vlr {
 }
 
 /** Header size of the LAS versions written: 1.2 and 1.4. */
-const HEADER_SIZE = { 2: 227, 4: 375 } as const;
+export const HEADER_SIZE = { 2: 227, 4: 375 } as const;
 
 /**
  * The VLRs and EVLRs of the file: the caller's, less those the writer makes itself (laszip, extra bytes,
  * COPC; the CRS ones when `crs` is given), then the CRS (WKT, GeoTIFF keys) and extra-bytes VLRs. The
  * laszip VLR is added by the writer when it compresses.
  */
-function fileVlrs(opts: WriterOptions, minor: 2 | 4, extraBytes: ExtraByteDescriptor[]): { vlrs: Vlr[]; evlrs: Vlr[]; globalEncoding: number } {
+export function fileVlrs(opts: WriterOptions, minor: 2 | 4, extraBytes: ExtraByteDescriptor[]): { vlrs: Vlr[]; evlrs: Vlr[]; globalEncoding: number } {
   const crs = opts.crs;
   const dropCrs = !!crs;
   const keep = (opts.vlrs ?? []).filter((v) => !(
@@ -117,8 +117,12 @@ function fileVlrs(opts: WriterOptions, minor: 2 | 4, extraBytes: ExtraByteDescri
   return { vlrs, evlrs, globalEncoding };
 }
 
-/** What the header counts over the records written: points, points by return, integer bounds. */
-class RecordStats {
+/**
+ * What the header counts over the records written: points, points by return, integer bounds. Filled from
+ * encoded records (`add`) or, for a counting pass that does not encode, from the columns (`addColumns`):
+ * both count the same, since the return number is masked to the bits the record keeps.
+ */
+export class RecordStats {
   count = 0;
   readonly byReturn = new Array<number>(15).fill(0);
   minX = Infinity; minY = Infinity; minZ = Infinity;
@@ -141,6 +145,27 @@ class RecordStats {
       if (r >= 1 && r <= 15) this.byReturn[r - 1]++;
     }
     this.count += n;
+  }
+
+  /** The points `idx` of the columns (all `n` when `idx` is null), as `add` would count their records. */
+  addColumns(X: Int32Array, Y: Int32Array, Z: Int32Array, returnNumber: ArrayLike<number> | undefined, idx: Uint32Array | null, n: number): void {
+    const m = this.retMask;
+    for (let j = 0; j < n; j++) {
+      const i = idx ? idx[j]! : j;
+      const x = X[i]!, y = Y[i]!, z = Z[i]!;
+      if (x < this.minX) this.minX = x; if (x > this.maxX) this.maxX = x;
+      if (y < this.minY) this.minY = y; if (y > this.maxY) this.maxY = y;
+      if (z < this.minZ) this.minZ = z; if (z > this.maxZ) this.maxZ = z;
+      const r = returnNumber ? returnNumber[i]! & m : 0;
+      if (r >= 1 && r <= 15) this.byReturn[r - 1]++;
+    }
+    this.count += n;
+  }
+
+  /** Whether two counts agree on everything the header holds. */
+  sameAs(o: RecordStats): boolean {
+    if (this.count !== o.count || this.byReturn.some((v, k) => v !== o.byReturn[k])) return false;
+    return this.count === 0 || (this.minX === o.minX && this.minY === o.minY && this.minZ === o.minZ && this.maxX === o.maxX && this.maxY === o.maxY && this.maxZ === o.maxZ);
   }
 }
 
@@ -247,7 +272,7 @@ class LazChunks {
 }
 
 /** How the file is laid out, fixed when it is created. */
-interface FileLayout {
+export interface FileLayout {
   minor: 2 | 4;
   headerSize: number;
   offsetToPointData: number;
@@ -258,7 +283,7 @@ interface FileLayout {
 }
 
 /** The public header block of the finished file. */
-function buildHeader(opts: WriterOptions, f: FileLayout, layout: RecordLayout, st: RecordStats, evlrStart: number): Uint8Array {
+export function buildHeader(opts: WriterOptions, f: FileLayout, layout: RecordLayout, st: RecordStats, evlrStart: number): Uint8Array {
   const { minor, headerSize } = f;
   const count = st.count;
   const h = new Uint8Array(headerSize);
@@ -300,7 +325,7 @@ function buildHeader(opts: WriterOptions, f: FileLayout, layout: RecordLayout, s
 }
 
 /** A VLR (54-byte header) or an EVLR (60-byte header) with its data. */
-function vlrBytes(v: Vlr, extended: boolean): Uint8Array[] {
+export function vlrBytes(v: Vlr, extended: boolean): Uint8Array[] {
   const h = new Uint8Array(extended ? 60 : 54);
   const dv = new DataView(h.buffer);
   writeCString(h, 2, 16, v.userId);
@@ -387,7 +412,17 @@ class LasFileWriter implements PointWriter {
   }
 }
 
-export async function createPointWriter(path: string, opts: WriterOptions): Promise<PointWriter> {
+/** What a LAS/LAZ output looks like before its first byte: record layout, VLRs, LAZ encoder; `path` names it in errors. */
+export interface PreparedFile {
+  layout: RecordLayout;
+  file: FileLayout;
+  encoder?: LazEncoderLike;
+  /** Points per LAZ chunk (the encoder's; unused for LAS). */
+  chunkSize: number;
+}
+
+/** Checks the options and lays the output out (shared by the file writer and the streaming writer, stream.ts). */
+export async function prepareFile(path: string, opts: WriterOptions): Promise<PreparedFile> {
   const pf = opts.pointFormat;
   if (!Number.isInteger(pf) || pf < 0 || pf > 10) throw new LasError(path, 'pointFormat', `unknown point data record format ${pf}`);
   const version = opts.version ?? '1.4';
@@ -415,11 +450,16 @@ export async function createPointWriter(path: string, opts: WriterOptions): Prom
     }
   }
   const offsetToPointData = headerSize + vlrs.reduce((s, v) => s + 54 + v.data.length, 0);
-  const f: FileLayout = { minor, headerSize, offsetToPointData, vlrs, evlrs, globalEncoding, compressed: !!encoder };
+  const file: FileLayout = { minor, headerSize, offsetToPointData, vlrs, evlrs, globalEncoding, compressed: !!encoder };
+  return { layout, file, encoder, chunkSize };
+}
 
+export async function createPointWriter(path: string, opts: WriterOptions): Promise<PointWriter> {
+  const { layout, file: f, encoder, chunkSize } = await prepareFile(path, opts);
+  const { recordLength } = layout;
   const file = await TempFile.create(path);
-  await file.write(new Uint8Array(headerSize)); // placeholder, written on close
-  for (const v of vlrs) for (const b of vlrBytes(v, false)) await file.write(b);
+  await file.write(new Uint8Array(f.headerSize)); // placeholder, written on close
+  for (const v of f.vlrs) for (const b of vlrBytes(v, false)) await file.write(b);
   if (encoder) await file.write(new Uint8Array(8)); // chunk table offset, patched on close
   const laz = encoder
     ? { encoder, chunks: new LazChunks(encoder, file, recordLength, chunkSize, opts.compressChunk, Math.max(1, opts.lazInflight ?? 4)) }

@@ -18,6 +18,11 @@ export const REVALIDATE = 'no-cache';
 export interface TileAccess {
   canView(req: IncomingMessage, datasetId: string): boolean;
   isPublic(datasetId: string): boolean;
+  /**
+   * Whether a share link token the request presents outside the X-Vantage-Share header (the `share` query
+   * parameter of a download URL: a link in a page cannot send headers) gives view on the dataset.
+   */
+  canViewWithLink?(req: IncomingMessage, datasetId: string, token: string): boolean;
 }
 
 export interface TileContextOptions {
@@ -52,6 +57,14 @@ export class TileContext {
   dataset(id: string, req: IncomingMessage): VersionEntry {
     const e = this.catalog.get(id);
     if (!e || (this.access && !this.access.canView(req, id))) throw new HttpError(404, 'dataset_not_found', `no dataset "${id}"`);
+    return e;
+  }
+
+  /** The same, the caller's rights or a share link token (`TileAccess.canViewWithLink`) letting it view the dataset. */
+  datasetWithLink(id: string, req: IncomingMessage, token: string): VersionEntry {
+    const e = this.catalog.get(id);
+    const a = this.access;
+    if (!e || (a && !a.canView(req, id) && !a.canViewWithLink?.(req, id, token))) throw new HttpError(404, 'dataset_not_found', `no dataset "${id}"`);
     return e;
   }
 

@@ -7,6 +7,7 @@
  *   GET /api/datasets/:id/v/:version/nodes/:key
  *   GET /api/datasets/:id/v/:layerVersion/layers/:layer/nodes/:key
  *   GET /api/datasets/:id/v/:layerVersion/layers/:layer/regions
+ *   GET /api/datasets/:id/export?format=las|laz[&bbox=minx,miny,minz,maxx,maxy,maxz][&polygon=x1,y1,…][&classes=2,6]
  *   GET /api/query?frame=wgs84|local&bbox=minx,miny,maxx,maxy[&maxLevel=n][&minGeometricError=e]
  *
  * One route table (`@vantage/access`'s form: handlers, zod validation, OpenAPI entries), a module per resource
@@ -21,6 +22,7 @@ import { ApiRoutes, HttpError, sendHttpError, type AnyRoute, type RouteDef } fro
 import type { Store } from '@vantage/store';
 import { TileContext, type TileAccess } from './context.ts';
 import { datasetRoutes } from './routes/datasets.ts';
+import { exportRoutes } from './routes/export.ts';
 import { layerRoutes } from './routes/layers.ts';
 import { fastNodeHandler, nodeRoutes } from './routes/nodes.ts';
 import { queryRoutes } from './routes/query.ts';
@@ -54,7 +56,7 @@ export type TileRouter = Router & {
 
 /** Every route of the tile API, in the order they are matched and documented. */
 export function tileRoutes(t: TileContext): AnyRoute[] {
-  return [...datasetRoutes(t), ...nodeRoutes(t), ...layerRoutes(t), ...queryRoutes(t)];
+  return [...datasetRoutes(t), ...nodeRoutes(t), ...layerRoutes(t), ...exportRoutes(t), ...queryRoutes(t)];
 }
 
 export function createTileRouter(store: Store, opts: TileRouterOptions = {}): TileRouter {

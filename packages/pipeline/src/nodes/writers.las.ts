@@ -2,15 +2,14 @@
 import fs from 'node:fs';
 import path from 'node:path';
 import { z } from 'zod';
-import { createPointWriter, type DimensionInfo, type ExtraByteDescriptor, type PointWriter } from '@vantage/las';
+import { STANDARD_DIMENSIONS, createPointWriter, extraBytesDataType, type ExtraByteDescriptor, type PointWriter } from '@vantage/las';
 import { processAlive } from '@vantage/store';
 import { fileOption } from '../options.ts';
 import { productPaths } from '../products.ts';
 import { defineNode } from '../registry.ts';
 import type { StreamInfo, Vec3 } from '../types.ts';
 
-const STANDARD = new Set(['intensity', 'returnNumber', 'numberOfReturns', 'scanDirectionFlag', 'edgeOfFlightLine', 'classification', 'synthetic', 'keyPoint', 'withheld', 'overlap', 'scannerChannel', 'scanAngle', 'userData', 'pointSourceId', 'gpsTime', 'red', 'green', 'blue', 'nir', 'wavePacketIndex', 'waveformOffset', 'waveformSize', 'returnPointLocation', 'xt', 'yt', 'zt']);
-const EB_TYPE: Record<DimensionInfo['type'], number> = { u8: 1, i8: 2, u16: 3, i16: 4, u32: 5, i32: 6, u64: 7, i64: 8, f32: 9, f64: 10 };
+const STANDARD = new Set<string>(STANDARD_DIMENSIONS);
 
 const LAZ_CHUNK_POINTS = 50_000;
 
@@ -53,7 +52,7 @@ export const lasWriter = defineNode({
           .filter((d) => o.extraDims === 'all' || (Array.isArray(o.extraDims) && o.extraDims.includes(d.name)));
         const extraBytes = o.extraDims === 'none' ? [] : [
           ...srcExtra,
-          ...added.map((d): ExtraByteDescriptor => ({ name: d.name.slice(0, 32), dataType: EB_TYPE[d.type], description: (d.description ?? '').slice(0, 32), scale: d.scale, offset: d.offset })),
+          ...added.map((d): ExtraByteDescriptor => ({ name: d.name.slice(0, 32), dataType: extraBytesDataType(d.type), description: (d.description ?? '').slice(0, 32), scale: d.scale, offset: d.offset })),
         ];
         const h = info.header;
         writer = await createPointWriter(file, {

@@ -1,0 +1,180 @@
+/**
+ * A stored dataset (or a subset) out as LAS 1.4 / LAZ. Every point lives in exactly one LOD node, so the
+ * whole tree is walked once, nodes whose bounds miss the filter are skipped, and each remaining node's points
+ * are filtered, joined with the layers' columns and encoded with the dataset's scale and offset: the
+ * integers written are the stored ones, coordinates are bit-exact.
+ *
+ * Two ways out:
+ * - `writeFile`: one pass through @vantage/las's file writer, which writes the header last.
+ * - `stream`: to a sink that cannot seek (an HTTP response). The header comes first, so `count` makes a
+ *   first pass (positions, return numbers and classes only, nothing encoded) and `stream` a second one;
+ *   the stream checks that both agree. Memory holds one node's columns and, for LAZ, one chunk of records.
+ */
+import { RecordStats, createPointStream, createPointWriter, encodeRecords, type LasHeader, type RecordLayout, type WriterOptions } from '@vantage/las';
+import type { PointChunk, TypedArray } from '@vantage/las/types';
+import type { DatasetMeta, LayerMeta, NodeRecord, Store } from '@vantage/store';
+import { PointSelector, type ExportFilter } from './filter.ts';
+import { exportSchema, type ExportFormat, type ExportSchema } from './schema.ts';
+import { DatasetSource } from './source.ts';
+
+export interface ExportOptions {
+  format: ExportFormat;
+  filter?: ExportFilter;
+  /** The dataset version to export (default: the current one). */
+  meta?: DatasetMeta;
+  /** Its layers to include (default: all of that version). */
+  layers?: LayerMeta[];
+  /** Stops the export between nodes and in the sink (a client that hung up). */
+  signal?: AbortSignal;
+  /** LAZ chunk size in points. Default 50,000. */
+  lazChunkSize?: number;
+}
+
+export interface ExportResult { points: number; bytes: number }
+
+/** Suggested file name of an export: the dataset id (lowercase letters, digits, "-") and the format. */
+export const exportFileName = (datasetId: string, format: ExportFormat): string => `${datasetId}.${format}`;
+
+/** Media type of an export. */
+export const exportMediaType = (format: ExportFormat): string => (format === 'laz' ? 'application/vnd.laszip' : 'application/vnd.las');
+
+export class DatasetExport {
+  readonly schema: ExportSchema;
+  private readonly selector: PointSelector;
+  /** Nodes that may hold selected points; after `count`, only those that do. */
+  private candidates: NodeRecord[];
+  private counted: RecordStats | undefined;
+
+  private constructor(readonly meta: DatasetMeta, readonly layers: LayerMeta[], private readonly source: DatasetSource, private readonly opts: ExportOptions) {
+    this.schema = exportSchema(meta, layers, opts.format);
+    this.selector = new PointSelector(meta, opts.filter ?? {});
+    this.candidates = source.nodes.filter((n) => this.selector.mayMeet(n));
+  }
+
+  /** Opens the dataset's files; `close` (in a finally) releases them. Throws when there is no such dataset. */
+  static async open(store: Store, datasetId: string, opts: ExportOptions): Promise<DatasetExport> {
+    const meta = opts.meta ?? store.getDataset(datasetId);
+    if (!meta) throw new Error(`no dataset "${datasetId}" in store ${store.root}`);
+    const layers = opts.layers ?? store.listLayers(meta.id).filter((l) => l.datasetDir === meta.dir);
+    const source = await DatasetSource.open(store, meta, layers);
+    return new DatasetExport(meta, layers, source, opts);
+  }
+
+  /** Nodes the export reads (all nodes whose bounds meet the filter). */
+  get nodeCount(): number {
+    return this.candidates.length;
+  }
+
+  private writerOptions(): WriterOptions {
+    const s = this.schema;
+    return {
+      pointFormat: s.pointFormat, version: '1.4', scale: this.meta.scale, offset: this.meta.offset,
+      extraBytes: s.extraBytes, crs: s.crs, compress: this.opts.format === 'laz',
+      systemIdentifier: 'EXTRACTION', generatingSoftware: 'Vantage export', lazChunkSize: this.opts.lazChunkSize,
+    };
+  }
+
+  /** The first pass: what the header will say (count, points by return, integer bounds). Drops nodes without selected points. */
+  async count(): Promise<RecordStats> {
+    if (this.counted) return this.counted;
+    const st = new RecordStats(this.schema.pointFormat, 0);
+    const keep: NodeRecord[] = [];
+    for (const node of this.candidates) {
+      this.opts.signal?.throwIfAborted();
+      const c = await this.source.points(node);
+      const idx = this.selector.select(c);
+      const n = idx ? idx.length : c.count;
+      if (!n) continue;
+      keep.push(node);
+      st.addColumns(c.X, c.Y, c.Z, c.attributes.returnNumber as Uint8Array | undefined, idx, n);
+    }
+    this.candidates = keep;
+    this.counted = st;
+    return st;
+  }
+
+  /**
+   * The selected points of each node, as records of `layout` (for a writer); nodes without selected points
+   * are skipped.
+   */
+  private async *records(layout: RecordLayout): AsyncGenerator<{ data: Uint8Array; count: number }> {
+    const s = this.schema;
+    // The layout names extra-bytes dimensions its own way (sanitised): map them by position.
+    const extraDims = layout.dimensions.slice(layout.dimensions.length - s.extraBytes.length).map((d) => d.name);
+    for (const node of this.candidates) {
+      this.opts.signal?.throwIfAborted();
+      const c = await this.source.points(node);
+      const idx = this.selector.select(c);
+      const n = idx ? idx.length : c.count;
+      if (!n) continue;
+      const attributes: Record<string, TypedArray> = {};
+      for (const name of s.standard) {
+        const a = c.attributes[name];
+        if (a) attributes[name] = gather(a, idx, n);
+      }
+      const layerCols = new Map<string, Record<string, TypedArray>>();
+      for (let k = 0; k < s.sources.length; k++) {
+        const src = s.sources[k]!;
+        let a: TypedArray | undefined;
+        if (src.from === 'dataset') a = c.attributes[src.name];
+        else {
+          let cols = layerCols.get(src.layer);
+          if (!cols) layerCols.set(src.layer, (cols = await this.source.layerColumns(src.layer, node)));
+          a = cols[src.attribute];
+        }
+        if (a) attributes[extraDims[k]!] = gather(a, idx, n);
+      }
+      const chunk: PointChunk = { count: n, X: gather(c.X, idx, n) as Int32Array, Y: gather(c.Y, idx, n) as Int32Array, Z: gather(c.Z, idx, n) as Int32Array, attributes };
+      yield { data: encodeRecords(layout, chunk), count: n };
+    }
+  }
+
+  /**
+   * Streams the output into `sink` (resolving when it can take more). Counts first unless `count` ran, then
+   * calls `onStart` with the number of points and, for LAS, of bytes (a Content-Length) before the first byte.
+   * On failure or abort the output is incomplete: the caller must drop it (an HTTP response is destroyed).
+   */
+  async stream(sink: (bytes: Uint8Array) => Promise<void>, onStart?: (o: { points: number; bytes: number | undefined }) => void): Promise<ExportResult> {
+    const expected = await this.count();
+    let bytes = 0;
+    const out = await createPointStream(exportFileName(this.meta.id, this.opts.format), this.writerOptions(), expected, async (b) => {
+      this.opts.signal?.throwIfAborted();
+      bytes += b.length;
+      await sink(b);
+    });
+    onStart?.({ points: expected.count, bytes: out.totalBytes });
+    for await (const r of this.records(out.layout)) await out.writeRecords(r.data, r.count);
+    await out.finish();
+    return { points: expected.count, bytes };
+  }
+
+  /** Writes a file in one pass (the header is written last); appears atomically at `path`. */
+  async writeFile(path: string): Promise<LasHeader> {
+    const w = await createPointWriter(path, this.writerOptions());
+    try {
+      for await (const r of this.records(w.layout)) await w.writeRecords(r.data, r.count);
+      return await w.close();
+    } catch (e) {
+      await w.abort();
+      throw e;
+    }
+  }
+
+  close(): Promise<void> {
+    return this.source.close();
+  }
+}
+
+/** The values at `idx` (all of `a` when idx is null), as a fresh array of the same type. */
+function gather(a: TypedArray, idx: Uint32Array | null, n: number): TypedArray {
+  if (!idx) return a;
+  const out = new (a.constructor as new (n: number) => TypedArray)(n);
+  if (a instanceof BigInt64Array || a instanceof BigUint64Array) {
+    const o = out as BigInt64Array;
+    for (let j = 0; j < n; j++) o[j] = (a as BigInt64Array)[idx[j]!]!;
+  } else {
+    const o = out as Float64Array, s = a as Float64Array;
+    for (let j = 0; j < n; j++) o[j] = s[idx[j]!]!;
+  }
+  return out;
+}

@@ -1,0 +1,86 @@
+/**
+ * The stored points of one dataset version and its layers, read through file descriptors opened once at the
+ * start: a re-ingest or a layer replaced during a long export does not change what it reads (the unlinked
+ * files stay readable), and `close` releases everything however the export ended. Payloads are read and
+ * brotli-decompressed off the main thread (libuv's pool), so a server keeps answering meanwhile.
+ */
+import fs from 'node:fs/promises';
+import type { FileHandle } from 'node:fs/promises';
+import { promisify } from 'node:util';
+import zlib from 'node:zlib';
+import { allocLayerColumn, decodeLayerNode, decodeNode } from '@vantage/codec';
+import type { PointChunk, TypedArray } from '@vantage/las/types';
+import type { DatasetMeta, LayerMeta, LayerNodeRecord, NodeRecord, Store } from '@vantage/store';
+
+const brotliDecompress = promisify(zlib.brotliDecompress);
+
+interface OpenLayer { meta: LayerMeta; fh: FileHandle; records: Map<string, LayerNodeRecord> }
+
+async function readRange(fh: FileHandle, offset: number, size: number, what: string): Promise<Buffer> {
+  const buf = Buffer.allocUnsafe(size);
+  let done = 0;
+  while (done < size) {
+    const { bytesRead } = await fh.read(buf, done, size - done, offset + done);
+    if (bytesRead === 0) throw new Error(`${what} is truncated on disk`);
+    done += bytesRead;
+  }
+  return buf;
+}
+
+export class DatasetSource {
+  private closed = false;
+
+  private constructor(readonly meta: DatasetMeta, readonly nodes: NodeRecord[], private readonly fh: FileHandle, private readonly layers: OpenLayer[]) {}
+
+  /**
+   * Opens `meta`'s version and the given layers of it. Fails when the dataset was re-ingested since `meta`
+   * was read (its node rows are another version's), naming the dataset.
+   */
+  static async open(store: Store, meta: DatasetMeta, layers: LayerMeta[]): Promise<DatasetSource> {
+    const handles: FileHandle[] = [];
+    try {
+      const fh = await fs.open(store.layout.nodesFile(meta.dir), 'r');
+      handles.push(fh);
+      const nodes = store.nodes(meta.id);
+      if (store.getDataset(meta.id)?.dir !== meta.dir) throw new Error(`dataset "${meta.id}" was re-ingested while the export started; try again`);
+      const open: OpenLayer[] = [];
+      for (const l of layers) {
+        const lfh = await fs.open(store.layerFile(l), 'r');
+        handles.push(lfh);
+        open.push({ meta: l, fh: lfh, records: new Map(store.layerNodeRecords(l).map((r) => [r.key, r])) });
+      }
+      return new DatasetSource(meta, nodes, fh, open);
+    } catch (e) {
+      await Promise.allSettled(handles.map((h) => h.close()));
+      throw e;
+    }
+  }
+
+  /** One node's points, decoded (fresh arrays). */
+  async points(node: NodeRecord): Promise<PointChunk> {
+    const stored = await readRange(this.fh, node.byteOffset, node.byteSize, `node ${node.key} of dataset ${this.meta.id}`);
+    return decodeNode(new Uint8Array(await brotliDecompress(stored)));
+  }
+
+  /** A node's columns of one layer, one value per point of the node; no-data values where the layer holds none. */
+  async layerColumns(layer: string, node: NodeRecord): Promise<Record<string, TypedArray>> {
+    const l = this.layers.find((x) => x.meta.name === layer);
+    if (!l) throw new Error(`layer "${layer}" was not opened`);
+    const rec = l.records.get(node.key);
+    if (rec && rec.byteSize > 0) {
+      const stored = await readRange(l.fh, rec.byteOffset, rec.byteSize, `layer ${layer} node ${node.key} of dataset ${this.meta.id}`);
+      const d = decodeLayerNode(new Uint8Array(await brotliDecompress(stored)));
+      if (d.count !== node.numPoints) throw new Error(`layer ${layer} holds ${d.count} values for node ${node.key} of ${node.numPoints} points`);
+      return d.attributes;
+    }
+    const out: Record<string, TypedArray> = {};
+    for (const a of l.meta.attributes) out[a.name] = allocLayerColumn(a.type, node.numPoints).fill(a.noData === 'NaN' ? NaN : a.noData);
+    return out;
+  }
+
+  async close(): Promise<void> {
+    if (this.closed) return;
+    this.closed = true;
+    await Promise.allSettled([this.fh.close(), ...this.layers.map((l) => l.fh.close())]);
+  }
+}
