@@ -3,6 +3,7 @@ import { buildPanel, buildStats, showNotice } from './ui.ts';
 import { Viewer } from './viewer.ts';
 import type { ViewState } from './state.ts';
 import type { Vec3 } from './api.ts';
+import { startApp, type OpenViewer } from './app/index.ts';
 
 const app = document.getElementById('app')!;
 const viewer = new Viewer(app);
@@ -39,14 +40,21 @@ const hook = {
 viewer.onNotice = (line, detail) => { hook.notice = line; showNotice(app, line, detail); };
 
 let refreshPanel: (() => void) | undefined;
-viewer.open().then(() => {
-  refreshPanel = buildPanel(viewer, app);
-  if (viewer.annotations) viewer.annotations.onChange = () => refreshPanel?.();
-  buildStats(viewer, app);
-}).catch((e: unknown) => {
-  hook.error = String((e as Error)?.message ?? e);
-  const m = document.createElement('div');
-  m.className = 'error'; m.textContent = `Could not open the point cloud: ${hook.error}`;
-  app.append(m);
-  console.error(e);
-});
+/** Called by the app shell (app/index.ts) when the URL names a dataset, a share link or a workspace (`ws`). */
+const openViewer: OpenViewer = (ws) => {
+  const o = ws && typeof (viewer as { openWorkspace?: unknown }).openWorkspace === 'function'
+    ? (viewer as unknown as { openWorkspace(w: typeof ws): Promise<void> }).openWorkspace(ws) : viewer.open();
+  return o.then(() => {
+    refreshPanel = buildPanel(viewer, app);
+    if (viewer.annotations) viewer.annotations.onChange = () => refreshPanel?.();
+    buildStats(viewer, app);
+  }).catch((e: unknown) => {
+    hook.error = String((e as Error)?.message ?? e);
+    const m = document.createElement('div');
+    m.className = 'error'; m.textContent = `Could not open the point cloud: ${hook.error}`;
+    app.append(m);
+    console.error(e);
+  });
+};
+// The top bar, sign-in, the library and the dialogs; it decides whether the viewer opens now.
+startApp(viewer, app, openViewer);

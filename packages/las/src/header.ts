@@ -277,7 +277,9 @@ export function pointDataEnd(h: LasHeader): number {
 
 /** Header + VLRs (+ EVLRs) only; fast. */
 export async function readHeader(path: string): Promise<LasHeader> {
-  const { open } = await import('node:fs/promises');
+  // A variable specifier: the browser bundle (which never calls this) leaves node:fs out without a warning.
+  const fsp = 'node:fs/promises';
+  const { open } = (await import(/* @vite-ignore */ fsp)) as typeof import('node:fs/promises');
   const fh = await open(path, 'r');
   try {
     const st = await fh.stat();

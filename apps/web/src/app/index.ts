@@ -1,0 +1,128 @@
+/**
+ * The app shell around the viewer: the top bar, the library page and the routes between them and the viewer.
+ *
+ * Routes (URL hash): `#ds=…` and `#share=…` open the viewer as before (the viewer reads its own parameters);
+ * `#ws=<id>` opens a workspace; `#library`, or no dataset or workspace while signed in, shows the library.
+ * Signed out with nothing named, the viewer opens the first dataset it may show, as it always did.
+ */
+import '../app.css';
+import type { Viewer } from '../viewer.ts';
+import { parseView, viewFromRenderConfig, type ViewState } from '../state.ts';
+import { toast } from './dialog.ts';
+import { LibraryPage } from './library.ts';
+import { api, refreshSession, session } from './session.ts';
+import { buildTopBar } from './topbar.ts';
+import type { AppContext, Workspace } from './types.ts';
+import { uploadJobs, uploadSettings } from './uploader.ts';
+
+/** Opens the viewer (main.ts: the panel and stats come with it); with a workspace, all of its datasets. */
+export type OpenViewer = (ws?: Workspace) => Promise<void>;
+
+const hashParams = () => new URLSearchParams(location.hash.replace(/^#/, ''));
+
+export function startApp(viewer: Viewer, root: HTMLElement, openViewer: OpenViewer): AppContext {
+  let opened = false;
+  let renderBar = () => {};
+  const open = async (ws?: Workspace) => {
+    opened = true;
+    library.hide();
+    await openViewer(ws);
+    if (viewer.workspace) { ctx.workspace = viewer.workspace.workspace as Workspace; ctx.shareScope = viewer.workspace.scope; }
+    renderBar();
+  };
+  /** The viewer shows one scene per page: another dataset or workspace after the first is a fresh page. */
+  const navigate = (hash: string) => {
+    if (opened) { location.hash = hash; location.reload(); return false; }
+    history.pushState(null, '', hash);
+    return true;
+  };
+  /** The view as the library found it, restored when the user comes back to the same dataset. */
+  let saved: ViewState | null = null;
+  const ctx: AppContext = {
+    viewer, root, workspace: null, shareScope: null,
+    dataset: () => (library.shown || !opened ? null : viewer.view.ds ?? null),
+    openDataset(id, extra) {
+      if (opened && viewer.view.ds === id && !extra && !ctx.workspace) {
+        library.hide();
+        if (saved) viewer.applyView(saved, false);
+        viewer.writeUrl();
+        renderBar();
+        return;
+      }
+      if (!navigate(`#ds=${encodeURIComponent(id)}${extra ? `&${extra}` : ''}`)) return;
+      viewer.view = parseView(location.hash);
+      void open();
+    },
+    openWorkspace(id) {
+      if (!navigate(`#ws=${encodeURIComponent(id)}`)) return;
+      void openWorkspace(id);
+    },
+    showLibrary() {
+      if (opened && !library.shown) saved = { ...viewer.view };
+      // pushState, not location.hash: a hashchange would make the viewer apply "#library" as its view.
+      if (location.hash !== '#library') history.pushState(null, '', '#library');
+      library.show();
+      renderBar();
+    },
+    refresh() {
+      renderBar();
+      if (library.shown) void library.load();
+    },
+  };
+  const library = new LibraryPage(ctx);
+  renderBar = buildTopBar(ctx);
+  // The viewer writes its view into the URL (camera moves, style changes): not while the library is shown,
+  // nor before it shows anything, where it would replace #library with an empty view.
+  const writeUrl = viewer.writeUrl.bind(viewer);
+  viewer.writeUrl = () => { if (opened && !library.shown) writeUrl(); };
+
+  async function openWorkspace(id: string): Promise<void> {
+    try {
+      const ws = await api<Workspace>(`/api/workspaces/${encodeURIComponent(id)}`);
+      ctx.workspace = ws;
+      document.title = `${ws.name} – Vantage`;
+      if (!ws.datasets.length) { toast(`The workspace ${ws.name} has no datasets yet`, 'error'); ctx.showLibrary(); return; }
+      if (typeof (viewer as { openWorkspace?: unknown }).openWorkspace !== 'function') {
+        // Until the viewer shows several datasets at once: the workspace's first, drawn as the workspace says.
+        viewer.view = viewFromRenderConfig({ ...viewer.view, ds: ws.datasets[0] }, ws.renderConfig);
+      }
+      await open(ws);
+    } catch (e) {
+      toast(`Could not open the workspace: ${(e as Error).message}`, 'error');
+      ctx.showLibrary();
+    }
+  }
+
+  window.addEventListener('hashchange', () => {
+    const p = hashParams();
+    if (p.has('library')) { library.show(); renderBar(); return; }
+    if (!library.shown && opened) return; // the viewer's own parameters (camera, style): its business
+    const ds = p.get('ds'), ws = p.get('ws');
+    if (ws) ctx.openWorkspace(ws);
+    else if (ds && opened && viewer.view.ds === ds) { library.hide(); renderBar(); }
+    else if (ds || p.has('share')) { if (opened) location.reload(); else { viewer.view = parseView(location.hash); void open(); } }
+  });
+
+  // Test and debugging hook beside the viewer's.
+  const hook = (window as unknown as { __vantage?: Record<string, unknown> }).__vantage;
+  if (hook) hook.app = { ctx, session, uploads: () => uploadJobs().map((j) => ({ file: j.file.name, phase: j.phase, sent: j.sent, id: j.id, error: j.error, state: j.state, resumedAt: j.resumedAt })), uploadSettings };
+
+  void (async () => {
+    const p = hashParams();
+    if (p.has('ds') && !p.has('share')) {
+      // A dataset link opens at once (as before); who is signed in arrives meanwhile.
+      void open();
+      await refreshSession();
+      renderBar();
+      return;
+    }
+    // A share link needs the session first: opening an edit link signed in joins the workspace (a POST with the CSRF token).
+    await refreshSession();
+    if (p.has('share')) return void open();
+    const ws = p.get('ws');
+    if (ws) return void openWorkspace(ws);
+    if (p.has('library') || session.user) return ctx.showLibrary();
+    void open();
+  })();
+  return ctx;
+}

@@ -1,0 +1,72 @@
+/**
+ * The top bar: Vantage (on phones it folds the bar away), Library, the workspace shown, Upload, Processes,
+ * Share, and the user menu (sign in / change password / users / sign out).
+ */
+import { changePasswordDialog, signInDialog } from './account.ts';
+import { toast } from './dialog.ts';
+import { button, h } from './dom.ts';
+import { processesDialog } from './processes.ts';
+import { isAdmin, onSessionChange, session, signOut } from './session.ts';
+import { shareDialog } from './share.ts';
+import type { AppContext } from './types.ts';
+import { uploadDialog } from './upload.ts';
+import { usersDialog } from './users.ts';
+
+export function buildTopBar(ctx: AppContext): () => void {
+  const bar = h('header', { className: 'vt-topbar', id: 'topbar' });
+  const brand = button('Vantage', () => bar.classList.toggle('open'), { className: 'vt-brand', id: 'brand', title: 'Show / hide the menu' });
+  brand.setAttribute('aria-expanded', 'false');
+  const items = h('nav', { className: 'vt-items' });
+  items.setAttribute('aria-label', 'Main');
+  bar.append(brand, items);
+  ctx.root.append(bar);
+
+  const menu = h('div', { className: 'vt-menu', id: 'user-menu', hidden: true });
+  menu.setAttribute('role', 'menu');
+  const closeMenu = () => { menu.hidden = true; userBtn.setAttribute('aria-expanded', 'false'); };
+  const userBtn = button('', () => {
+    if (!session.user) return signInDialog();
+    menu.hidden = !menu.hidden;
+    userBtn.setAttribute('aria-expanded', String(!menu.hidden));
+    if (!menu.hidden) menu.querySelector('button')?.focus();
+  }, { id: 'user-button' });
+  menu.addEventListener('keydown', (e) => { if (e.key === 'Escape') { closeMenu(); userBtn.focus(); } });
+  document.addEventListener('mousedown', (e) => { if (!menu.hidden && !menu.contains(e.target as Node) && e.target !== userBtn) closeMenu(); });
+
+  const item = (text: string, id: string, run: () => void) => {
+    const b = button(text, () => { closeMenu(); run(); }, { id, className: 'vt-menu-item' });
+    b.setAttribute('role', 'menuitem');
+    return b;
+  };
+
+  const libraryLink = h('a', { href: '#library', textContent: 'Library', id: 'nav-library' });
+  libraryLink.onclick = (e) => { e.preventDefault(); bar.classList.remove('open'); ctx.showLibrary(); };
+
+  const render = () => {
+    const u = session.user;
+    brand.setAttribute('aria-expanded', String(bar.classList.contains('open')));
+    const ws = ctx.workspace;
+    const ds = ctx.dataset();
+    const owner = !!u && !!ws && (ws.ownerId === u.id || isAdmin());
+    items.replaceChildren(...[
+      libraryLink,
+      ws ? h('span', { className: 'vt-ws', id: 'nav-workspace', textContent: ws.name, title: 'the workspace shown' }) : null,
+      u ? button('Upload', () => uploadDialog(ctx), { id: 'nav-upload' }) : null,
+      u && ds ? button('Process', () => processesDialog(ctx, ds), { id: 'nav-process', title: 'run a pipeline on this dataset' }) : null,
+      owner ? button('Share', () => shareDialog(ctx, ws!), { id: 'nav-share' }) : null,
+      h('span', { className: 'vt-user' }, userBtn, menu),
+    ].filter((x): x is HTMLElement => !!x));
+    userBtn.textContent = u ? `${u.displayName || u.username} ▾` : 'Sign in';
+    userBtn.setAttribute('aria-haspopup', u ? 'menu' : 'dialog');
+    menu.replaceChildren(...(u ? [
+      item('Change password', 'menu-password', changePasswordDialog),
+      isAdmin() ? item('Users', 'menu-users', usersDialog) : null,
+      item('Sign out', 'menu-signout', () => {
+        void signOut().then(() => toast('Signed out'), (e: Error) => toast(e.message, 'error'));
+      }),
+    ].filter((x): x is HTMLButtonElement => !!x) : []));
+  };
+  onSessionChange(() => { render(); ctx.refresh(); });
+  render();
+  return render;
+}

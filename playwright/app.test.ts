@@ -1,0 +1,201 @@
+/**
+ * The web app shell in Debian's Chromium against the real server: sign in (a wrong password shows the error),
+ * the library (cards, thumbnails when the server makes them, search), a workspace with a dataset, a share
+ * link opened in a second browser context, an upload of a real LAZ file cut off mid-way, resumed after a
+ * reload, ingested with visible progress and then in the library; sign out.
+ */
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import { afterAll, beforeAll, describe, expect, it } from 'vitest';
+import type { Browser, BrowserContext, Page, Route } from 'playwright-core';
+import { launchChromium } from './support/launch.ts';
+import { REPO, buildWebIfStale, startServer, vantage } from './support/fixture.ts';
+
+const SHARED = process.env.VANTAGE_SHARED_DATA ?? path.resolve(REPO, '../shared/data');
+const LAZ = path.join(SHARED, 'pdal/autzen_trim.laz'); // 110,000 points, 600 kB, WKT CRS (MANIFEST.md)
+const PASSWORD = 'correct horse battery';
+
+type UploadInfo = { file: string; phase: string; sent: number; id: string | null; error: string | null; resumedAt: number | null; state: { status: string; dataset?: string } | null };
+type Hook = {
+  error: string | null; stats(): { frames: number };
+  app: { uploads(): UploadInfo[]; uploadSettings: { chunkSize: number; retryDelays: number[] } };
+};
+declare const window: { __vantage: Hook };
+
+let tmp: string, server: Awaited<ReturnType<typeof startServer>>, browser: Browser, ctx: BrowserContext, page: Page;
+let alice: { id: string };
+
+beforeAll(async () => {
+  buildWebIfStale();
+  tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-app-'));
+  const store = path.join(tmp, 'store');
+  for (const name of ['harbour', 'quarry']) {
+    const scene = path.join(tmp, `${name}.laz`);
+    vantage(['generate', '--points', '60000', '--seed', name === 'harbour' ? '1' : '2', '--out', scene]);
+    vantage(['ingest', scene, '--into', store, '--dataset', name, '--workers', '1']);
+  }
+  server = await startServer(store);
+  alice = await server.access.users.create({ username: 'alice', password: PASSWORD, displayName: 'Alice' });
+  // harbour: Alice's and private; quarry: public (what a visitor sees before signing in).
+  server.access.datasets.set('harbour', { owner: alice.id, public: false });
+  server.access.datasets.set('quarry', { public: true });
+  browser = await launchChromium();
+  ctx = await browser.newContext({ viewport: { width: 1100, height: 760 } });
+  page = await ctx.newPage();
+  page.on('pageerror', (e) => console.error('[pageerror]', e.message));
+}, 180_000);
+
+afterAll(async () => {
+  await browser?.close();
+  await server?.close();
+  if (tmp) fs.rmSync(tmp, { recursive: true, force: true });
+});
+
+const cardIds = (p: Page) => p.$$eval('#dataset-cards .vt-card', (cs) => cs.map((c) => (c as HTMLElement).dataset.id));
+
+describe('web app', () => {
+  it('signs in: a wrong password shows the error, the right one the user menu and her datasets', async () => {
+    await page.goto(`${server.url}/#library`);
+    await page.waitForSelector('#library:not([hidden]) .vt-card');
+    expect(await cardIds(page)).toEqual(['quarry']);
+    await page.click('#user-button');
+    await page.fill('#signin-user', 'alice');
+    await page.fill('#signin-password', 'wrong password!');
+    await page.click('#signin-submit');
+    await page.waitForFunction(() => document.querySelector('#signin-dialog .vt-dialog-msg')?.textContent === 'Wrong username or password.');
+    expect(await page.inputValue('#signin-password')).toBe('');
+    await page.fill('#signin-password', PASSWORD);
+    await page.keyboard.press('Enter');
+    await page.waitForSelector('#signin-dialog', { state: 'detached' });
+    expect(await page.textContent('#user-button')).toContain('Alice');
+    await page.waitForFunction(() => document.querySelectorAll('#dataset-cards .vt-card').length === 2);
+    expect((await cardIds(page)).sort()).toEqual(['harbour', 'quarry']);
+    await page.click('#user-button');
+    expect(await page.isVisible('#menu-signout')).toBe(true);
+    expect(await page.isVisible('#menu-users')).toBe(false); // not an administrator
+    await page.keyboard.press('Escape');
+  });
+
+  it('library cards show the dataset facts, thumbnails where the server has them, and the search filters', async () => {
+    const card = await page.$eval('.vt-card[data-id="harbour"]', (c) => c.textContent);
+    expect(card).toContain('harbour');
+    expect(card).toMatch(/Points\s*60 k/);
+    const list = await (await page.request.get(`${server.url}/api/datasets`)).json() as { datasets: { id: string; thumbnail?: string | null }[] };
+    if (list.datasets.some((d) => d.thumbnail)) {
+      // A thumbnail rendered at ingest: the image loads (decoded, with a size).
+      await page.waitForFunction(() => { const i = document.querySelector<HTMLImageElement>('.vt-card[data-id="harbour"] img.vt-thumb'); return !!i && i.complete && i.naturalWidth > 0; });
+    }
+    await page.fill('#lib-search', 'quar');
+    expect(await cardIds(page)).toEqual(['quarry']);
+    await page.fill('#lib-search', 'nothing like it');
+    expect(await cardIds(page)).toEqual([]);
+    expect(await page.textContent('#lib-status')).toContain('No dataset matches');
+    await page.fill('#lib-search', '');
+    await page.selectOption('#lib-sort', 'name');
+    expect(await cardIds(page)).toEqual(['harbour', 'quarry']);
+  });
+
+  let shareUrl = '';
+  it('creates a workspace, adds a dataset, and makes a view link', async () => {
+    await page.fill('#ws-new-name', 'Survey 2026');
+    await page.click('#ws-create');
+    await page.waitForSelector('.vt-ws-item:has-text("Survey 2026")');
+    await page.click('.vt-card[data-id="harbour"] .vt-add-ws');
+    await page.click('#add-ws-submit');
+    await page.waitForSelector('.vt-ws-item:has-text("Survey 2026") li[data-dataset="harbour"]');
+    const ws = (await (await page.request.get(`${server.url}/api/workspaces`)).json()).workspaces as { name: string; datasets: string[] }[];
+    expect(ws.map((w) => [w.name, w.datasets])).toEqual([['Survey 2026', ['harbour']]]);
+    await page.click('.vt-ws-item:has-text("Survey 2026") .vt-ws-share');
+    await page.fill('#share-days', '7');
+    await page.click('#share-create');
+    shareUrl = await (await page.waitForSelector('#share-url')).inputValue();
+    expect(shareUrl).toMatch(new RegExp(`^${server.url}/#share=vl_`));
+    expect(await page.$$eval('#share-links li[data-id]', (l) => l.length)).toBe(1);
+    await page.keyboard.press('Escape');
+    await page.waitForSelector('#share-dialog', { state: 'detached' });
+  });
+
+  it('the share link opens the private dataset\'s workspace in another browser context', async () => {
+    const other = await browser.newContext({ viewport: { width: 800, height: 600 } });
+    try {
+      const p = await other.newPage();
+      await p.goto(shareUrl);
+      await p.waitForFunction(() => window.__vantage && (window.__vantage.error || window.__vantage.stats().frames > 0), null, { timeout: 60_000 });
+      expect(await p.evaluate(() => window.__vantage.error)).toBeNull();
+      expect(await p.textContent('#nav-workspace')).toBe('Survey 2026');
+      expect(await p.textContent('#user-button')).toBe('Sign in');
+      // Without the link the dataset stays private.
+      expect((await p.request.get(`${server.url}/api/datasets/harbour`)).status()).toBe(404);
+    } finally { await other.close(); }
+  });
+
+  it.skipIf(!fs.existsSync(LAZ))('uploads a LAZ file cut off mid-way, resumes it after a reload, shows the ingest and the new dataset', async () => {
+    const chunk = 64 * 1024;
+    const setSmallChunks = () => page.evaluate((c) => { const s = window.__vantage.app.uploadSettings; s.chunkSize = c; s.retryDelays = [200]; }, chunk);
+    await setSmallChunks();
+    // The network goes away after three chunks: every later PATCH fails as a lost connection would.
+    let patches = 0, cut = 0;
+    const cutter = (route: Route) => {
+      if (route.request().method() !== 'PATCH') return route.continue();
+      if (++patches <= 3) return route.continue();
+      cut++;
+      return route.abort('internetdisconnected');
+    };
+    await page.route('**/api/uploads/*', cutter);
+    await page.click('#lib-upload');
+    await page.setInputFiles('#upload-input', LAZ);
+    await page.waitForSelector('#upload-pending .vt-up-found');
+    expect(await page.textContent('#upload-pending .vt-up-found')).toContain('CRS in the file');
+    await page.click('#upload-start');
+    await page.waitForFunction(() => window.__vantage.app.uploads().some((u) => u.phase === 'offline'), null, { timeout: 20_000 });
+    expect(cut).toBeGreaterThan(0);
+    const before = await page.evaluate(() => window.__vantage.app.uploads()[0]);
+    expect(before.sent).toBe(3 * chunk);
+    expect(await page.textContent('#upload-list .vt-up-status')).toContain('Connection lost');
+    await page.unroute('**/api/uploads/*', cutter);
+
+    // A reload: the upload is listed as unfinished; picking the file again resumes it at the server's offset.
+    await page.reload();
+    await page.waitForSelector('#library:not([hidden])');
+    await setSmallChunks();
+    await page.click('#lib-upload');
+    await page.waitForSelector('#upload-resumable li[data-file="autzen_trim.laz"]');
+    await page.setInputFiles('#upload-input', LAZ);
+    await page.waitForSelector('#upload-pending .vt-up-found');
+    await page.click('#upload-start');
+    await page.waitForFunction(() => window.__vantage.app.uploads().some((u) => u.phase !== 'waiting' && u.phase !== 'uploading'), null, { timeout: 30_000 });
+    const resumed = await page.evaluate(() => window.__vantage.app.uploads()[0]);
+    expect(resumed.error).toBeNull();
+    expect(resumed.resumedAt).toBe(3 * chunk); // nothing sent twice
+    // Ingest progress shows (stage / points), then the dataset is published and appears in the library.
+    const seen = new Set<string>();
+    const deadline = Date.now() + 40_000;
+    for (;;) {
+      const u = await page.evaluate(() => window.__vantage.app.uploads()[0]);
+      const line = await page.textContent('#upload-list .vt-up-status');
+      if (line) seen.add(line);
+      if (u.phase === 'published' || u.phase === 'failed' || Date.now() > deadline) break;
+      await page.waitForTimeout(100);
+    }
+    const done = await page.evaluate(() => window.__vantage.app.uploads()[0]);
+    expect(done.error).toBeNull();
+    expect(done.phase).toBe('published');
+    expect([...seen].some((l) => l !== 'Published' && !l.startsWith('Uploading'))).toBe(true);
+    const id = done.state!.dataset!;
+    await page.keyboard.press('Escape');
+    await page.waitForSelector(`.vt-card[data-id="${id}"]`);
+    expect(await page.$eval(`.vt-card[data-id="${id}"]`, (c) => c.textContent)).toMatch(/Points\s*110 k/);
+    await page.waitForSelector('.vt-toast:has-text("published")');
+  }, 90_000);
+
+  it('signs out', async () => {
+    await page.click('#user-button');
+    await page.click('#menu-signout');
+    await page.waitForFunction(() => document.querySelector('#user-button')?.textContent === 'Sign in');
+    await page.waitForFunction(() => document.querySelectorAll('#dataset-cards .vt-card').length === 1);
+    expect(await cardIds(page)).toEqual(['quarry']);
+    expect(await page.isHidden('#workspaces')).toBe(true);
+    expect((await (await page.request.get(`${server.url}/api/auth/me`)).json()).user).toBeNull();
+  });
+});
