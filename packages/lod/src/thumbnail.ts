@@ -94,7 +94,8 @@ export async function renderThumbnail(src: ThumbnailSource, opts: ThumbnailOptio
   const [sx, sy, sz] = src.scale, [ox, oy, oz] = src.offset;
   for (const node of thumbnailNodes(src.nodes, opts.maxPoints ?? 400_000)) {
     const c = src.read(node);
-    const r = c.attributes.red, g = c.attributes.green, b = c.attributes.blue;
+    // red/green/blue are u16 columns (formats.ts): numbers, never bigints.
+    const r = c.attributes.red as Uint16Array | undefined, g = c.attributes.green as Uint16Array | undefined, b = c.attributes.blue as Uint16Array | undefined;
     for (let i = 0; i < c.count; i++) {
       const x = c.X[i] * sx + ox, y = c.Y[i] * sy + oy, z = c.Z[i] * sz + oz;
       const col = Math.min(width - 1, Math.max(0, Math.floor((x - src.min[0]) * px)));

@@ -18,6 +18,8 @@ export const REVALIDATE = 'no-cache';
 export interface TileAccess {
   canView(req: IncomingMessage, datasetId: string): boolean;
   isPublic(datasetId: string): boolean;
+  /** The dataset's owner (the library's `owner`), or null when it has none. */
+  owner?(datasetId: string): { id: string; name: string } | null;
   /**
    * Whether a share link token the request presents outside the X-Vantage-Share header (the `share` query
    * parameter of a download URL: a link in a page cannot send headers) gives view on the dataset.

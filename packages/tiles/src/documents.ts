@@ -1,5 +1,5 @@
 /** The JSON documents of the tile API (see docs/api.md): what the routes answer, built from catalog rows. */
-import type { DatasetMeta, LayerMeta, NodeRecord } from '@vantage/store';
+import { crsShortName, crsUnits, type DatasetMeta, type LayerMeta, type NodeRecord } from '@vantage/store';
 
 /** Content type of node payloads of a dataset whose codec is e.g. 'vpc2+br' (the payload format, then the compression). */
 export const nodeContentType = (codec: string): string => `application/vnd.vantage.${codec.split('+')[0]}`;
@@ -16,10 +16,32 @@ export const apiNode = (n: NodeRecord): ApiNode => ({
 
 export const versionOf = (meta: DatasetMeta): string => meta.dir.slice(meta.dir.indexOf('@') + 1);
 
-export function datasetSummary(d: DatasetMeta) {
+/** The XY extent's area in m², or null without a CRS whose horizontal unit is known to be linear (metres, feet). */
+const areas = new Map<string, number | null>();
+export function areaM2(d: DatasetMeta): number | null {
+  let a = areas.get(d.dir);
+  if (a === undefined) {
+    const u = crsUnits(d.crs as Parameters<typeof crsUnits>[0]).horizontal;
+    const known = (!!d.crs.wkt || !!d.crs.epsg) && u.known;
+    a = known ? (d.max[0] - d.min[0]) * (d.max[1] - d.min[1]) * u.metres * u.metres : null;
+    areas.set(d.dir, a);
+  }
+  return a;
+}
+
+/** URL of a dataset version's thumbnail (the version in the query: a new ingest is a new URL), or null without one. */
+export const thumbnailUrl = (d: DatasetMeta): string | null => (d.thumbnail ? `/api/datasets/${d.id}/thumbnail?v=${versionOf(d)}` : null);
+
+/**
+ * A dataset in `GET /api/datasets`: the tile fields, and the library's (owner, CRS short name in crs.name,
+ * area, points, thumbnail, createdAt). `owner` comes from the server's rights (null without access control).
+ */
+export function datasetSummary(d: DatasetMeta, owner: { id: string; name: string } | null = null) {
   return {
     id: d.id, name: d.name, pointCount: d.pointCount, nodeCount: d.nodeCount, depth: d.depth, bytes: d.bytes,
-    min: d.min, max: d.max, crs: d.crs, frame: d.frame, footprint: d.footprint, version: versionOf(d),
+    min: d.min, max: d.max, crs: { ...d.crs, name: crsShortName(d.crs) }, frame: d.frame, footprint: d.footprint, version: versionOf(d),
+    owner: owner?.id ?? null, ownerName: owner?.name ?? null, points: d.pointCount, areaM2: areaM2(d),
+    thumbnail: thumbnailUrl(d), createdAt: d.createdAt,
   };
 }
 

@@ -1,2 +1,37 @@
-/** Resumable uploads (tus) into the store's files/ and the ingest jobs they start. */
-export {};
+/**
+ * Resumable uploads (tus at /api/uploads) into the store's files/, and the ingest jobs they start:
+ * verified (checksum, LAS/LAZ header), ingested one at a time, published as the uploader's private dataset.
+ */
+import type { Router } from 'express';
+import type { RouteDef } from '@vantage/access';
+import { uploadRoutes, uploadsRouter } from './routes.ts';
+import { Uploads, type UploadsOptions } from './service.ts';
+
+export { Uploads, DEFAULT_MAX_UPLOAD_BYTES, DEFAULT_UPLOAD_QUOTA_BYTES, UPLOADS_FOLDER, type UploadsOptions } from './service.ts';
+export { UploadsDb, UPLOAD_STATUSES, type UploadRow, type UploadStatus } from './db.ts';
+export { UploadError, verifyPointFile, sha256Of, type UploadErrorCode } from './verify.ts';
+export { uploadView, UploadOut, type UploadView } from './routes.ts';
+
+export interface UploadsService {
+  uploads: Uploads;
+  /** Mount before the tile router (which answers every other /api path with 404). */
+  router: Router;
+  /** The route table (for the OpenAPI document). */
+  routes: readonly RouteDef[];
+  /** Resumes the verifications and ingests a previous server left unfinished. */
+  recover(): { resumed: string[]; completed: string[] };
+  /** Aborts the ingest in flight (resumed by the next server) and closes the database. */
+  close(): Promise<void>;
+}
+
+export function createUploads(opts: UploadsOptions): UploadsService {
+  const uploads = new Uploads(opts);
+  const routes = uploadRoutes(uploads);
+  return {
+    uploads,
+    router: uploadsRouter(uploads, opts.access, routes),
+    routes,
+    recover: () => uploads.recover(),
+    close: () => uploads.close(),
+  };
+}

@@ -1,5 +1,6 @@
-/** Datasets: the list the caller may view, one dataset's metadata, pages of its node hierarchy. */
+/** Datasets: the list the caller may view, one dataset's metadata, its thumbnail, pages of its node hierarchy. */
 import { createHash } from 'node:crypto';
+import fs from 'node:fs';
 import { HttpError, route, type AnyRoute } from '@vantage/access/http';
 import { HIERARCHY_CACHE, REVALIDATE, type TileContext } from '../context.ts';
 import { apiNode, datasetDetail, datasetSummary } from '../documents.ts';
@@ -12,15 +13,15 @@ export function datasetRoutes(t: TileContext): AnyRoute[] {
   return [
     route({
       method: 'get', path: '/api/datasets', summary: 'Datasets the caller may view', tags: ['tiles'], auth: 'public',
-      responses: { 200: described('`{ datasets }`: id, name, counts, bounds, CRS, frame, footprint and version of each') },
+      responses: { 200: described('`{ datasets }`: id, name, counts, bounds, CRS (with its short name), frame, footprint, version, owner, area, thumbnail URL and creation time of each') },
       handler({ req, res }) {
         if (!access) {
-          const body = catalog.list((metas) => Buffer.from(JSON.stringify({ datasets: metas.map(datasetSummary) })));
+          const body = catalog.list((metas) => Buffer.from(JSON.stringify({ datasets: metas.map((d) => datasetSummary(d)) })));
           return sendJson(res, body, { 'Cache-Control': REVALIDATE });
         }
         // The list depends on who asks.
         const metas = store.listDatasets().filter((d) => access.canView(req, d.id));
-        sendJson(res, JSON.stringify({ datasets: metas.map(datasetSummary) }), { 'Cache-Control': 'private, no-cache' });
+        sendJson(res, JSON.stringify({ datasets: metas.map((d) => datasetSummary(d, access.owner?.(d.id) ?? null)) }), { 'Cache-Control': 'private, no-cache' });
       },
     }),
     route({
@@ -36,6 +37,34 @@ export function datasetRoutes(t: TileContext): AnyRoute[] {
         const cc = t.scoped(id, REVALIDATE);
         if (etagMatches(req.headers['if-none-match'], etag)) return notModified(res, { ETag: etag, 'Cache-Control': cc });
         sendJson(res, JSON.stringify(datasetDetail(e.meta, layers)), { ETag: etag, 'Cache-Control': cc });
+      },
+    }),
+    route({
+      method: 'get', path: '/api/datasets/:id/thumbnail', summary: 'A top-down thumbnail of the dataset (image/webp, rendered from its LOD index at ingest)', tags: ['tiles'], auth: 'public',
+      params: DatasetParams,
+      responses: {
+        200: described('the WebP image (ETag: the dataset version)'), 304: described('not modified'),
+        404: described('no such dataset, not visible to the caller, or ingested before thumbnails existed (ingest it again)'),
+      },
+      handler({ req, res, params: { id } }) {
+        const e = t.dataset(id, req);
+        const th = e.meta.thumbnail;
+        if (!th) throw new HttpError(404, 'not_found', `dataset "${id}" has no thumbnail: it was ingested before thumbnails were rendered at ingest; ingest it again to get one`);
+        // The thumbnail is part of the dataset version (its folder): the version is its ETag.
+        const etag = `"${e.version}-thumb"`;
+        const headers = { ETag: etag, 'Cache-Control': t.scoped(id, REVALIDATE) };
+        if (etagMatches(req.headers['if-none-match'], etag)) return notModified(res, headers);
+        let body: Buffer;
+        try {
+          body = fs.readFileSync(store.layout.thumbnailFile(e.meta.dir));
+        } catch {
+          throw new HttpError(404, 'not_found', `the thumbnail of dataset "${id}" is gone (re-ingested meanwhile?); reload the dataset list`);
+        }
+        res.statusCode = 200;
+        res.setHeader('Content-Type', 'image/webp');
+        for (const [k, v] of Object.entries(headers)) res.setHeader(k, v);
+        res.setHeader('Content-Length', body.length);
+        res.end(body);
       },
     }),
     route({

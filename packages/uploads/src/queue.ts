@@ -1,0 +1,213 @@
+/**
+ * What happens to a finished upload, one upload at a time per server (an ingest takes the machine's
+ * workers and memory budget; the others wait as 'queued'): verify → ingest → publish. The ingest is the
+ * store's own (`ingest` of @vantage/lod, its worker pool, its atomic publication), so a failure at any step
+ * publishes nothing. The uploaded file is kept while the upload can still go on (so a restart resumes it)
+ * and removed when it ends: published, failed or cancelled.
+ */
+import fs from 'node:fs';
+import path from 'node:path';
+import type { AccessControl, Principal } from '@vantage/access';
+import { datasetIdFrom, ingest, type IngestProgress } from '@vantage/lod';
+import { DATASET_ID_RE, type Store } from '@vantage/store';
+import type { UploadRow, UploadsDb, UploadStatus } from './db.ts';
+import { UploadError, asUserFile, sha256Of, verifyPointFile } from './verify.ts';
+
+export interface QueueOptions {
+  db: UploadsDb;
+  store: Store;
+  storeDir: string;
+  access: AccessControl;
+  /** Path of an upload's bytes. */
+  fileOf(id: string): string;
+  /** Removes an upload's bytes and its tus info file. */
+  removeFile(id: string): Promise<void>;
+  /** Worker threads of each ingest (default: the ingest's own default). */
+  workers?: number;
+  /** Memory budget of each ingest in bytes (default: the ingest's own default). */
+  memory?: number;
+}
+
+/** Shares of the whole ingest each phase stands for, for one pointsDone figure across phases. */
+const PHASE_SPAN: Record<IngestProgress['phase'], [number, number]> = {
+  scan: [0, 0.05], distribute: [0.05, 0.55], split: [0.55, 0.6], build: [0.6, 0.95], top: [0.95, 0.97], thumbnail: [0.97, 0.99], publish: [0.99, 1],
+};
+
+export class IngestQueue {
+  private readonly waiting: string[] = [];
+  private running: { id: string; abort: AbortController; done: Promise<void> } | null = null;
+  private closed = false;
+  /** Cancelled while verifying (the checksum loop asks). */
+  private readonly cancelled = new Set<string>();
+
+  constructor(private readonly o: QueueOptions) {}
+
+  /** Queues a finished upload (its row is 'verifying'). */
+  push(id: string): void {
+    if (this.closed || this.waiting.includes(id) || this.running?.id === id) return;
+    this.waiting.push(id);
+    this.next();
+  }
+
+  /**
+   * Cancels an upload that has not ended: a waiting one leaves the queue, a running one is aborted (its
+   * ingest stops at its next progress step and publishes nothing). False when it had ended already.
+   */
+  cancel(id: string): boolean {
+    const ok = this.o.db.update(id, { status: 'cancelled', stage: null, errorCode: 'cancelled', errorMessage: 'cancelled by the user' }, ['uploading', 'verifying', 'queued', 'ingesting']);
+    if (!ok) return false;
+    const i = this.waiting.indexOf(id);
+    if (i >= 0) this.waiting.splice(i, 1);
+    if (this.running?.id === id) {
+      this.cancelled.add(id);
+      this.running.abort.abort(new UploadError('cancelled', 'cancelled by the user'));
+    } else {
+      void this.o.removeFile(id).catch(() => {});
+    }
+    return true;
+  }
+
+  private next(): void {
+    if (this.running || this.closed) return;
+    const id = this.waiting.shift();
+    if (!id) return;
+    const abort = new AbortController();
+    const done = this.process(id, abort.signal).finally(() => {
+      this.running = null;
+      this.cancelled.delete(id);
+      this.next();
+    });
+    this.running = { id, abort, done };
+  }
+
+  private set(id: string, fields: Partial<UploadRow>, from?: readonly UploadStatus[]): boolean {
+    return this.o.db.update(id, fields, from);
+  }
+
+  private async process(id: string, signal: AbortSignal): Promise<void> {
+    const row = this.o.db.get(id);
+    if (!row || !['verifying', 'queued', 'ingesting'].includes(row.status)) return;
+    const file = this.o.fileOf(id);
+    try {
+      if (!fs.existsSync(file)) throw new UploadError('interrupted', `${row.filename}: the uploaded file is gone (removed while the server was stopped?); upload it again`);
+      this.set(id, { status: 'verifying', stage: 'verify' });
+      if (row.sha256) {
+        this.set(id, { stage: 'checksum' });
+        const got = await sha256Of(file, () => this.cancelled.has(id) || this.closed);
+        if (got !== row.sha256) throw new UploadError('checksum_mismatch', `${row.filename}: sha256: the file received hashes to ${got}, not ${row.sha256} as announced (Upload-Metadata sha256): it was damaged on the way; upload it again`);
+      }
+      const v = await verifyPointFile(file, row.filename);
+      signal.throwIfAborted();
+      const dataset = row.dataset ?? this.datasetIdFor(row.filename);
+      if (!this.set(id, { status: 'queued', stage: 'queued', dataset, pointsTotal: v.pointCount, pointsDone: 0, warnings: v.warnings }, ['verifying'])) {
+        throw new UploadError('cancelled', 'cancelled');
+      }
+      await this.ingest(row, dataset, file, signal);
+    } catch (e) {
+      if (this.closed && !this.cancelled.has(id)) return; // the server is stopping: the next one resumes this upload
+      if (this.cancelled.has(id) || (e instanceof UploadError && e.code === 'cancelled')) {
+        await this.o.removeFile(id).catch(() => {});
+        return;
+      }
+      const err = e instanceof UploadError ? e : new UploadError('ingest_failed', `${row.filename}: ${asUserFile((e as Error).message, file, row.filename)}`);
+      this.set(id, { status: 'failed', stage: null, errorCode: err.code, errorMessage: err.message, pointsPerSecond: null, etaSeconds: null }, ['verifying', 'queued', 'ingesting']);
+      await this.o.removeFile(id).catch(() => {});
+    }
+  }
+
+  /** A dataset id from the file name, unique in the store and among the uploads still on their way. */
+  private datasetIdFor(filename: string): string {
+    const base = datasetIdFrom(filename).slice(0, 56).replace(/-+$/, '') || 'dataset';
+    const taken = (x: string) => this.o.store.hasDataset(x) || this.o.db.reservedDatasets().has(x);
+    if (!taken(base)) return base;
+    for (let k = 2; ; k++) {
+      const id = `${base}-${k}`;
+      if (DATASET_ID_RE.test(id) && !taken(id)) return id;
+    }
+  }
+
+  private async ingest(row: UploadRow, dataset: string, file: string, signal: AbortSignal): Promise<void> {
+    const t0 = performance.now();
+    const total = this.o.db.get(row.id)?.pointsTotal ?? 0;
+    let lastWrite = 0;
+    this.set(row.id, { status: 'ingesting', stage: 'scan' }, ['queued']);
+    const onProgress = (p: IngestProgress): void => {
+      const [a, b] = PHASE_SPAN[p.phase];
+      const f = a + (b - a) * (p.total > 0 ? Math.min(1, p.done / p.total) : 0);
+      const done = Math.round(f * total);
+      const now = performance.now();
+      // Progress is written at most twice a second (and at every change of phase): the status API reads it.
+      const cur = this.o.db.get(row.id);
+      if (cur?.stage === p.phase && now - lastWrite < 500) return;
+      lastWrite = now;
+      const secs = (now - t0) / 1000;
+      const pps = secs > 0.2 ? done / secs : null;
+      this.set(row.id, {
+        stage: p.phase, pointsDone: done, pointsTotal: total,
+        pointsPerSecond: pps === null ? null : Math.round(pps), etaSeconds: pps ? Math.round(((total - done) / pps) * 10) / 10 : null,
+      }, ['ingesting']);
+    };
+    const r = await ingest(this.o.storeDir, [file], {
+      id: dataset, name: row.name ?? row.filename, ...(row.crs ? { crs: row.crs } : {}),
+      workers: this.o.workers, memory: this.o.memory, onProgress, signal,
+    });
+    this.published(row, dataset, r.warnings.map((w) => asUserFile(w, file, row.filename)), (performance.now() - t0) / 1000);
+    await this.o.removeFile(row.id).catch(() => {});
+  }
+
+  /** The published dataset becomes the uploader's (private), joins the workspace asked for, and the upload ends. */
+  published(row: UploadRow, dataset: string, warnings: string[], seconds?: number): void {
+    const { access } = this.o;
+    access.datasets.set(dataset, { owner: row.userId, public: false });
+    const extra: string[] = [];
+    if (row.workspace) {
+      const user = access.users.get(row.userId);
+      const p: Principal = { user: user ?? null, link: null, via: 'token' };
+      try {
+        access.workspaces.addDataset(p, row.workspace, dataset, () => true);
+        access.hub.poll();
+      } catch (e) {
+        extra.push(`workspace ${row.workspace}: the dataset was not added (${(e as Error).message})`);
+      }
+    }
+    const total = this.o.db.get(row.id)?.pointsTotal ?? null;
+    this.set(row.id, {
+      status: 'published', stage: null, dataset, pointsDone: total, etaSeconds: 0,
+      ...(seconds && total ? { pointsPerSecond: Math.round(total / seconds) } : {}),
+      warnings: [...(this.o.db.get(row.id)?.warnings ?? []), ...warnings, ...extra],
+    });
+  }
+
+  /**
+   * After a restart: uploads whose verification or ingest a previous server left unfinished. One whose
+   * dataset was published before the server died (its sources name the upload's file) is completed; the
+   * others are verified and ingested again from the start (the store published nothing of them).
+   */
+  recover(): { resumed: string[]; completed: string[] } {
+    const resumed: string[] = [], completed: string[] = [];
+    for (const row of this.o.db.withStatus(['verifying', 'queued', 'ingesting'])) {
+      const meta = row.dataset ? this.o.store.getDataset(row.dataset) : undefined;
+      if (meta && meta.sources.includes(path.resolve(this.o.fileOf(row.id)))) {
+        this.published(row, row.dataset!, []);
+        void this.o.removeFile(row.id).catch(() => {});
+        completed.push(row.id);
+        continue;
+      }
+      this.set(row.id, { status: 'verifying', stage: 'verify', pointsDone: 0, pointsPerSecond: null, etaSeconds: null });
+      resumed.push(row.id);
+      this.push(row.id);
+    }
+    return { resumed, completed };
+  }
+
+  /** Stops taking work and aborts the ingest in flight (its upload stays where it was: the next server resumes it). */
+  async close(): Promise<void> {
+    this.closed = true;
+    this.waiting.length = 0;
+    const r = this.running;
+    if (r) {
+      r.abort.abort(new Error('server stopping'));
+      await r.done.catch(() => {});
+    }
+  }
+}

@@ -1,0 +1,218 @@
+/**
+ * The tus side of uploads: the @tus/server instance over a @tus/file-store in `<store>/files/.uploads`
+ * (its persistent per-upload `<id>.json`, so HEAD gives the offset after a restart), and the checks every
+ * tus request passes first, in this package's code so that their answers are the API's JSON errors: who
+ * asks (the server's principal: session cookie + X-CSRF-Token, or a Bearer token), the metadata, the
+ * size limit and the user's quota.
+ *
+ * `files/.uploads` is no user's folder (user names cannot start with "."), so no user's process inputs can
+ * name it; the store's static routes serve nothing under files/.
+ */
+import fs from 'node:fs';
+import type { IncomingMessage, ServerResponse } from 'node:http';
+import path from 'node:path';
+import { FileStore } from '@tus/file-store';
+import { Metadata, Server, type Upload } from '@tus/server';
+import { HttpError, type AccessControl, type Principal } from '@vantage/access';
+import { folderBytes } from '@vantage/processes';
+import { CrsOverrideError, resolveCrsOverride, type Store } from '@vantage/store';
+import { UploadsDb, type UploadRow } from './db.ts';
+import { IngestQueue } from './queue.ts';
+
+export const DEFAULT_MAX_UPLOAD_BYTES = 100 * 2 ** 30;
+export const DEFAULT_UPLOAD_QUOTA_BYTES = 10 * 2 ** 30;
+/** The folder of the uploads' bytes inside the store's files/. */
+export const UPLOADS_FOLDER = '.uploads';
+
+export interface UploadsOptions {
+  store: Store;
+  storeDir: string;
+  access: AccessControl;
+  /**
+   * Bytes a user (not an administrator) may hold in their folder files/<username> and their unfinished
+   * uploads together (each counted at its Upload-Length from its creation). Default 10 GiB.
+   */
+  quotaBytes?: number;
+  /** Largest single upload (Upload-Length), bytes. Default 100 GiB. */
+  maxUploadBytes?: number;
+  /** Worker threads and memory budget of each ingest (default: the ingest's own). */
+  ingestWorkers?: number;
+  ingestMemory?: number;
+}
+
+/** What the client said at creation, checked, waiting for tus to name the upload. */
+interface Pending {
+  user: NonNullable<Principal['user']>;
+  size: number;
+  filename: string;
+  name: string | null;
+  crs: string | null;
+  sha256: string | null;
+  workspace: string | null;
+}
+
+const FILENAME_RE = /\.(las|laz)$/i;
+export const UPLOAD_ID_RE = /^[0-9a-f]{32}$/;
+
+/** The Node request behind a tus (web) Request: srvx keeps it as runtime.node.req. */
+function nodeRequest(req: unknown): IncomingMessage | undefined {
+  const r = req as { runtime?: { node?: { req?: IncomingMessage } }; node?: { req?: IncomingMessage } };
+  return r.runtime?.node?.req ?? r.node?.req;
+}
+
+const meta = (field: string, problem: string) => new HttpError(400, 'bad_request', `Upload-Metadata ${field}: ${problem}`);
+
+export class Uploads {
+  readonly db: UploadsDb;
+  readonly queue: IngestQueue;
+  readonly tus: Server;
+  readonly directory: string;
+  readonly quotaBytes: number;
+  readonly maxUploadBytes: number;
+  private readonly pending = new WeakMap<IncomingMessage, Pending>();
+
+  constructor(readonly o: UploadsOptions) {
+    this.directory = path.join(o.storeDir, 'files', UPLOADS_FOLDER);
+    fs.mkdirSync(this.directory, { recursive: true });
+    this.quotaBytes = o.quotaBytes ?? DEFAULT_UPLOAD_QUOTA_BYTES;
+    this.maxUploadBytes = o.maxUploadBytes ?? DEFAULT_MAX_UPLOAD_BYTES;
+    this.db = new UploadsDb(path.join(o.storeDir, 'uploads.sqlite'));
+    this.queue = new IngestQueue({
+      db: this.db, store: o.store, storeDir: o.storeDir, access: o.access,
+      fileOf: (id) => this.fileOf(id), removeFile: async (id) => this.removeFile(id),
+      workers: o.ingestWorkers, memory: o.ingestMemory,
+    });
+    this.tus = new Server({
+      path: '/api/uploads',
+      datastore: new FileStore({ directory: this.directory }),
+      relativeLocation: true,
+      // Same origin only: no CORS headers (the server's guard refuses cross-origin writes anyway).
+      allowedOrigins: [],
+      maxSize: this.maxUploadBytes,
+      disableTerminationForFinishedUploads: true,
+      onUploadCreate: async (req, upload) => {
+        const node = nodeRequest(req);
+        const p = node && this.pending.get(node);
+        if (!p) throw { status_code: 500, body: 'upload created outside the API\n' };
+        this.db.insert({ id: upload.id, userId: p.user.id, username: p.user.username, filename: p.filename, size: p.size, name: p.name, crs: p.crs, sha256: p.sha256, workspace: p.workspace });
+        return { metadata: upload.metadata };
+      },
+      onUploadFinish: async (_req, upload: Upload) => {
+        if (this.db.update(upload.id, { status: 'verifying', stage: 'verify' }, ['uploading'])) this.queue.push(upload.id);
+        return {};
+      },
+    });
+  }
+
+  fileOf(id: string): string {
+    return path.join(this.directory, id);
+  }
+
+  /** Bytes received so far (the file's size: what tus reports as the offset). */
+  offsetOf(row: UploadRow): number {
+    if (row.status !== 'uploading') return row.size;
+    try {
+      return fs.statSync(this.fileOf(row.id)).size;
+    } catch {
+      return 0;
+    }
+  }
+
+  removeFile(id: string): void {
+    if (!UPLOAD_ID_RE.test(id)) return;
+    fs.rmSync(this.fileOf(id), { force: true });
+    fs.rmSync(`${this.fileOf(id)}.json`, { force: true });
+  }
+
+  /** Bytes that count against the user's quota: their folder and their unfinished uploads. */
+  usedBytes(user: Pending['user']): number {
+    return folderBytes(path.join(this.o.storeDir, 'files', user.username), this.quotaBytes) + this.db.activeBytes(user.id);
+  }
+
+  /** The upload as its uploader (or an administrator) may see it; otherwise the same 404 as for none. */
+  visible(p: Principal, id: string): UploadRow {
+    const row = UPLOAD_ID_RE.test(id) ? this.db.get(id) : undefined;
+    if (!row || !p.user || (row.userId !== p.user.id && p.user.role !== 'admin')) throw new HttpError(404, 'not_found', `no upload ${id}`);
+    return row;
+  }
+
+  /** POST /api/uploads (tus creation): checks the request, then lets tus create the upload. */
+  async create(req: IncomingMessage, res: ServerResponse, p: Principal): Promise<void> {
+    const user = p.user!;
+    if (req.headers['upload-defer-length'] !== undefined) throw new HttpError(400, 'bad_request', 'Upload-Defer-Length: uploads must announce their size (Upload-Length), which the quota is checked against');
+    const lengthHeader = req.headers['upload-length'];
+    const size = typeof lengthHeader === 'string' && /^\d{1,16}$/.test(lengthHeader) ? Number(lengthHeader) : NaN;
+    if (!Number.isSafeInteger(size)) throw new HttpError(400, 'bad_request', 'Upload-Length: the size of the file in bytes is required (a non-negative integer)');
+    if (size > this.maxUploadBytes) throw new HttpError(413, 'payload_too_large', `Upload-Length: ${size} bytes is more than the largest upload this server takes (${this.maxUploadBytes} bytes)`, { maxUploadBytes: this.maxUploadBytes });
+    let md: Record<string, string | null>;
+    try {
+      const h = req.headers['upload-metadata'];
+      md = typeof h === 'string' && h.trim() ? Metadata.parse(h) : {};
+    } catch {
+      throw new HttpError(400, 'bad_request', 'Upload-Metadata: not valid tus metadata (comma-separated "key base64value" pairs)');
+    }
+    const text = (k: string): string | null => (typeof md[k] === 'string' && md[k]!.trim() ? md[k]!.trim() : null);
+    const filename = text('filename')?.split(/[\\/]/).pop() ?? '';
+    if (!filename) throw meta('filename', 'the name of the file is required (e.g. survey.laz)');
+    if (filename.length > 255) throw meta('filename', 'longer than 255 characters');
+    if (!FILENAME_RE.test(filename)) throw meta('filename', `"${filename}" is not a .las or .laz file`);
+    const name = text('name');
+    if (name && name.length > 200) throw meta('name', 'longer than 200 characters');
+    const crs = text('crs');
+    if (crs) {
+      try {
+        resolveCrsOverride(crs, 'Upload-Metadata crs');
+      } catch (e) {
+        if (e instanceof CrsOverrideError) throw new HttpError(400, 'bad_request', e.message);
+        throw e;
+      }
+    }
+    const sha256 = text('sha256')?.toLowerCase() ?? null;
+    if (sha256 && !/^[0-9a-f]{64}$/.test(sha256)) throw meta('sha256', 'must be the 64 hexadecimal digits of the file\'s SHA-256');
+    const workspace = text('workspace');
+    if (workspace) {
+      try {
+        this.o.access.workspaces.require(p, workspace, 'owner');
+      } catch (e) {
+        if (e instanceof HttpError) throw new HttpError(e.status, e.code, `Upload-Metadata workspace: ${e.message} (adding datasets to a workspace needs its owner)`);
+        throw e;
+      }
+    }
+    this.checkQuota(user, size);
+    this.pending.set(req, { user, size, filename, name, crs, sha256, workspace });
+    await this.tus.handle(req, res);
+  }
+
+  /** 413 when `extra` more bytes would take a user (not an administrator) over the quota. */
+  checkQuota(user: Pending['user'], extra: number): void {
+    if (user.role === 'admin' || this.quotaBytes === Infinity) return;
+    const used = this.usedBytes(user);
+    if (used + extra > this.quotaBytes) {
+      const what = extra ? `uploading ${extra} bytes would take you over your quota of ${this.quotaBytes} bytes: your files and unfinished uploads hold ${used}`
+        : `your files and unfinished uploads hold ${used} bytes, over your quota of ${this.quotaBytes}`;
+      throw new HttpError(413, 'payload_too_large', `${what}; delete files or cancel uploads first`, { quotaBytes: this.quotaBytes, usedBytes: used });
+    }
+  }
+
+  /** PATCH and HEAD /api/uploads/:id: the uploader's own upload only, still receiving bytes (PATCH), within the quota. */
+  async transfer(req: IncomingMessage, res: ServerResponse, p: Principal, id: string): Promise<void> {
+    const row = this.visible(p, id);
+    if (row.userId !== p.user!.id) throw new HttpError(404, 'not_found', `no upload ${id}`);
+    if (req.method === 'PATCH') {
+      if (row.status !== 'uploading') throw new HttpError(409, 'conflict', `upload ${id} (${row.filename}) is ${row.status}: it takes no more bytes`);
+      // Reserved at creation; checked again in case the user's folder grew meanwhile.
+      this.checkQuota(p.user!, 0);
+    }
+    await this.tus.handle(req, res);
+  }
+
+  /** Uploads a previous server left unfinished: verified and ingested again (see IngestQueue.recover). */
+  recover(): { resumed: string[]; completed: string[] } {
+    return this.queue.recover();
+  }
+
+  async close(): Promise<void> {
+    await this.queue.close();
+    this.db.close();
+  }
+}
