@@ -142,6 +142,8 @@ async function ownJob(): Promise<string> {
 }
 const tokenOf = async (who: Who) => (who in users ? (await as(who, 'POST', '/api/tokens', { json: { name: 'to revoke' } })).body.id : 'tnotoken1');
 
+/** tus creation of a 100-byte upload (never sent: it stays 'uploading'). */
+const TUS_CREATE = { 'tus-resumable': '1.0.0', 'upload-length': '100', 'upload-metadata': `filename ${Buffer.from('matrix.las').toString('base64')}` };
 const MATRIX: Record<string, Case> = {
   'post /api/auth/login': { url: () => '/api/auth/login', body: () => ({ username: `nobody${++seq}`, password: 'wrong password' }), expect: all(401) },
   'post /api/auth/logout': { url: () => '/api/auth/logout', expect: userOnly(200) },
@@ -210,6 +212,14 @@ const MATRIX: Record<string, Case> = {
   'get /api/datasets/:id/export': { url: () => `/api/datasets/${DS}/export?format=las&bbox=637000,849000,0,637050,849050,10000&classes=2`, expect: dsRead(200) },
   'get /api/datasets/:id/v/:version/layers/:layer/regions': { url: () => `/api/datasets/${DS}/v/${demoVersion}/layers/nolayer/regions`, expect: by({ viewer: 404, editor: 404, owner: 404, admin: 404, viewLink: 404, editLink: 404 }, 404) },
   'get /api/query': { url: () => '/api/query?frame=wgs84&bbox=-180,-90,180,90', expect: all(200) },
+  'get /api/datasets/:id/thumbnail': { url: () => `/api/datasets/${DS}/thumbnail`, expect: dsRead(200) },
+  // Uploads: a user's own (tus transfers: the uploader only; status and cancel: administrators too).
+  'post /api/uploads': { url: () => '/api/uploads', headers: TUS_CREATE, expect: userOnly(201) },
+  'patch /api/uploads/:id': { url: ownUpload, headers: { 'tus-resumable': '1.0.0', 'upload-offset': '0', 'content-type': 'application/offset+octet-stream' }, expect: by({ owner: 204, admin: 404, stranger: 404, viewer: 404, editor: 404 }, 401) },
+  'head /api/uploads/:id': { url: ownUpload, headers: { 'tus-resumable': '1.0.0' }, expect: by({ owner: 200, admin: 404, stranger: 404, viewer: 404, editor: 404 }, 401) },
+  'get /api/uploads': { url: () => '/api/uploads', expect: userOnly(200) },
+  'get /api/uploads/:id': { url: ownUpload, expect: by({ owner: 200, admin: 200, stranger: 404, viewer: 404, editor: 404 }, 401) },
+  'delete /api/uploads/:id': { url: ownUpload, expect: by({ owner: 200, admin: 200, stranger: 404, viewer: 404, editor: 404 }, 401) },
   'get /': { url: () => '/', expect: all(200) },
   'get /openapi': { url: () => '/openapi', expect: all(200) },
   'all /openapi': { url: () => '/openapi', expect: all(405) },
@@ -240,6 +250,11 @@ const MATRIX: Record<string, Case> = {
   'get /{*path}': { url: () => '/', expect: all(200) },
 };
 let cur = { id: '', version: 0 };
+async function ownUpload(): Promise<string> {
+  const r = await as('owner', 'POST', '/api/uploads', { headers: TUS_CREATE });
+  expect(r.status).toBe(201);
+  return String(r.headers.location);
+}
 
 /** Every route of the app, as "method path" (the `_all` fallbacks as "all path"). */
 function appRoutes(): string[] {
