@@ -34,8 +34,8 @@ describe('tile route table', () => {
       const table = router.routes.map((r) => `${r.method} ${r.path}`);
       expect(served((router as any).stack)).toEqual(table);
       expect(table).toEqual([
-        'get /api/datasets', 'get /api/datasets/:id', 'get /api/datasets/:id/hierarchy', 'get /api/datasets/:id/v/:version/nodes/:key',
-        'get /api/datasets/:id/v/:version/layers/:layer/nodes/:key', 'get /api/datasets/:id/v/:version/layers/:layer/regions', 'get /api/query',
+        'get /api/datasets', 'get /api/datasets/:id', 'get /api/datasets/:id/thumbnail', 'get /api/datasets/:id/hierarchy', 'get /api/datasets/:id/v/:version/nodes/:key',
+        'get /api/datasets/:id/v/:version/layers/:layer/nodes/:key', 'get /api/datasets/:id/v/:version/layers/:layer/regions', 'get /api/datasets/:id/export', 'get /api/query',
       ]);
       const t = new TileContext(store);
       expect(tileRoutes(t).map((r) => `${r.method} ${r.path}`)).toEqual(table);
@@ -57,6 +57,9 @@ describe('tile route table', () => {
       expect(Object.keys(node.responses)).toEqual(['200', '204', '304', '400', '404']);
       expect(node.parameters.find((p: any) => p.name === 'key').schema.pattern).toBe('^r[0-7]{0,30}$');
       expect(doc.paths['/api/query'].get.parameters.map((p: any) => p.name)).toEqual(['frame', 'bbox', 'maxLevel', 'minGeometricError']);
+      const exp = doc.paths['/api/datasets/{id}/export'].get;
+      expect(exp.parameters.map((p: any) => `${p.in} ${p.name}${p.required ? '!' : ''}`)).toEqual(['path id!', 'query format!', 'query bbox', 'query polygon', 'query classes', 'query share']);
+      expect(exp.parameters.find((p: any) => p.name === 'format').schema.enum).toEqual(['las', 'laz']);
     } finally {
       router.close();
     }
