@@ -31,6 +31,8 @@ export interface UploadRow {
   errorCode: string | null;
   errorMessage: string | null;
   warnings: string[];
+  /** Pid of the server process verifying / ingesting it (`vantage serve` runs several on one store). */
+  worker: number | null;
   created: string;
   updated: string;
 }
@@ -47,6 +49,7 @@ const SCHEMA = `CREATE TABLE IF NOT EXISTS uploads (
   dataset TEXT,
   error_code TEXT, error_message TEXT,
   warnings TEXT NOT NULL DEFAULT '[]',
+  worker INTEGER,
   created TEXT NOT NULL,
   updated TEXT NOT NULL
 );
@@ -57,7 +60,7 @@ const COLUMNS: Record<keyof Omit<UploadRow, 'warnings'>, string> = {
   id: 'id', userId: 'user_id', username: 'username', filename: 'filename', size: 'size', name: 'name', crs: 'crs', sha256: 'sha256',
   workspace: 'workspace', status: 'status', stage: 'stage', pointsDone: 'points_done', pointsTotal: 'points_total',
   pointsPerSecond: 'points_per_second', etaSeconds: 'eta_seconds', dataset: 'dataset', errorCode: 'error_code',
-  errorMessage: 'error_message', created: 'created', updated: 'updated',
+  errorMessage: 'error_message', worker: 'worker', created: 'created', updated: 'updated',
 };
 
 function fromRow(r: Record<string, unknown>): UploadRow {
@@ -109,13 +112,27 @@ export class UploadsDb {
     return Number(this.db.prepare(`SELECT COALESCE(SUM(size), 0) FROM uploads WHERE user_id = ? AND status IN (${ACTIVE.map(() => '?').join(',')})`).pluck().get(userId, ...ACTIVE));
   }
 
-  /** Dataset ids that uploads not ended or published hold (reserved while their ingest has not published yet). */
-  reservedDatasets(): Set<string> {
-    return new Set((this.db.prepare(`SELECT dataset FROM uploads WHERE dataset IS NOT NULL AND status IN ('verifying','queued','ingesting')`).pluck().all() as string[]));
+  /**
+   * Gives the upload the first dataset id of `candidates` that `taken` does not refuse and no other upload on
+   * its way holds, in one immediate transaction: two server processes cannot reserve the same id.
+   */
+  reserveDataset(id: string, candidates: Iterable<string>, taken: (dataset: string) => boolean): string {
+    return this.db.transaction(() => {
+      const held = new Set(this.db.prepare(`SELECT dataset FROM uploads WHERE id != ? AND dataset IS NOT NULL AND status IN ('verifying','queued','ingesting')`).pluck().all(id) as string[]);
+      for (const c of candidates) {
+        if (held.has(c) || taken(c)) continue;
+        this.db.prepare('UPDATE uploads SET dataset = ? WHERE id = ?').run(c, id);
+        return c;
+      }
+      throw new Error('no dataset id left');
+    }).immediate();
   }
 
-  /** Sets fields; `status` changes only from one of `from` when given (false when it was not). */
-  update(id: string, fields: Partial<Omit<UploadRow, 'id' | 'created'>>, from?: readonly UploadStatus[]): boolean {
+  /**
+   * Sets fields; only while the status is one of `from` when given, and only while `worker` is that pid
+   * (or null) when given: false when the row did not match.
+   */
+  update(id: string, fields: Partial<Omit<UploadRow, 'id' | 'created'>>, from?: readonly UploadStatus[], worker?: number | null): boolean {
     const sets: string[] = [];
     const vals: unknown[] = [];
     for (const [k, v] of Object.entries(fields)) {
@@ -127,8 +144,9 @@ export class UploadsDb {
     }
     sets.push('updated = ?');
     vals.push(new Date().toISOString());
-    const where = from ? ` AND status IN (${from.map(() => '?').join(',')})` : '';
-    return this.db.prepare(`UPDATE uploads SET ${sets.join(', ')} WHERE id = ?${where}`).run(...vals, id, ...(from ?? [])).changes > 0;
+    let where = from ? ` AND status IN (${from.map(() => '?').join(',')})` : '';
+    if (worker !== undefined) where += ' AND worker IS ?';
+    return this.db.prepare(`UPDATE uploads SET ${sets.join(', ')} WHERE id = ?${where}`).run(...vals, id, ...(from ?? []), ...(worker !== undefined ? [worker] : [])).changes > 0;
   }
 
   close(): void {

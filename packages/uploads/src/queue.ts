@@ -9,7 +9,7 @@ import fs from 'node:fs';
 import path from 'node:path';
 import type { AccessControl, Principal } from '@vantage/access';
 import { datasetIdFrom, ingest, type IngestProgress } from '@vantage/lod';
-import { DATASET_ID_RE, type Store } from '@vantage/store';
+import { DATASET_ID_RE, processAlive, type Store } from '@vantage/store';
 import type { UploadRow, UploadsDb, UploadStatus } from './db.ts';
 import { UploadError, asUserFile, sha256Of, verifyPointFile } from './verify.ts';
 
@@ -80,26 +80,27 @@ export class IngestQueue {
     this.running = { id, abort, done };
   }
 
-  private set(id: string, fields: Partial<UploadRow>, from?: readonly UploadStatus[]): boolean {
-    return this.o.db.update(id, fields, from);
+  private set(id: string, fields: Partial<UploadRow>, from?: readonly UploadStatus[], worker?: number | null): boolean {
+    return this.o.db.update(id, fields, from, worker);
   }
 
   private async process(id: string, signal: AbortSignal): Promise<void> {
     const row = this.o.db.get(id);
-    if (!row || !['verifying', 'queued', 'ingesting'].includes(row.status)) return;
+    // Another server process on the store took it (see recover): it is theirs.
+    if (!row || !['verifying', 'queued', 'ingesting'].includes(row.status) || row.worker !== process.pid) return;
     const file = this.o.fileOf(id);
     try {
       if (!fs.existsSync(file)) throw new UploadError('interrupted', `${row.filename}: the uploaded file is gone (removed while the server was stopped?); upload it again`);
       this.set(id, { status: 'verifying', stage: 'verify' });
       if (row.sha256) {
         this.set(id, { stage: 'checksum' });
-        const got = await sha256Of(file, () => this.cancelled.has(id) || this.closed);
+        const got = await sha256Of(file, () => this.cancelled.has(id) || this.closed || this.o.db.get(id)?.status === 'cancelled');
         if (got !== row.sha256) throw new UploadError('checksum_mismatch', `${row.filename}: sha256: the file received hashes to ${got}, not ${row.sha256} as announced (Upload-Metadata sha256): it was damaged on the way; upload it again`);
       }
       const v = await verifyPointFile(file, row.filename);
       signal.throwIfAborted();
-      const dataset = row.dataset ?? this.datasetIdFor(row.filename);
-      if (!this.set(id, { status: 'queued', stage: 'queued', dataset, pointsTotal: v.pointCount, pointsDone: 0, warnings: v.warnings }, ['verifying'])) {
+      const dataset = row.dataset ?? this.reserveDatasetId(id, row.filename);
+      if (!this.set(id, { status: 'queued', stage: 'queued', pointsTotal: v.pointCount, pointsDone: 0, warnings: v.warnings }, ['verifying'])) {
         throw new UploadError('cancelled', 'cancelled');
       }
       await this.ingest(row, dataset, file, signal);
@@ -115,15 +116,14 @@ export class IngestQueue {
     }
   }
 
-  /** A dataset id from the file name, unique in the store and among the uploads still on their way. */
-  private datasetIdFor(filename: string): string {
+  /** A dataset id from the file name (base, base-2, base-3…), unique in the store and among the uploads on their way. */
+  private reserveDatasetId(uploadId: string, filename: string): string {
     const base = datasetIdFrom(filename).slice(0, 56).replace(/-+$/, '') || 'dataset';
-    const taken = (x: string) => this.o.store.hasDataset(x) || this.o.db.reservedDatasets().has(x);
-    if (!taken(base)) return base;
-    for (let k = 2; ; k++) {
-      const id = `${base}-${k}`;
-      if (DATASET_ID_RE.test(id) && !taken(id)) return id;
+    function* candidates(): Generator<string> {
+      yield base;
+      for (let k = 2; ; k++) if (DATASET_ID_RE.test(`${base}-${k}`)) yield `${base}-${k}`;
     }
+    return this.o.db.reserveDataset(uploadId, candidates(), (x) => this.o.store.hasDataset(x));
   }
 
   private async ingest(row: UploadRow, dataset: string, file: string, signal: AbortSignal): Promise<void> {
@@ -138,6 +138,8 @@ export class IngestQueue {
       const now = performance.now();
       // Progress is written at most twice a second (and at every change of phase): the status API reads it.
       const cur = this.o.db.get(row.id);
+      // Cancelled through another server process: stop here (this process holds no abort handle for it).
+      if (cur?.status === 'cancelled') throw new UploadError('cancelled', 'cancelled by the user');
       if (cur?.stage === p.phase && now - lastWrite < 500) return;
       lastWrite = now;
       const secs = (now - t0) / 1000;
@@ -151,13 +153,20 @@ export class IngestQueue {
       id: dataset, name: row.name ?? row.filename, ...(row.crs ? { crs: row.crs } : {}),
       workers: this.o.workers, memory: this.o.memory, onProgress, signal,
     });
-    this.published(row, dataset, r.warnings.map((w) => asUserFile(w, file, row.filename)), (performance.now() - t0) / 1000);
+    if (!this.published(row, dataset, r.warnings.map((w) => asUserFile(w, file, row.filename)), (performance.now() - t0) / 1000)) {
+      // Cancelled between the ingest's last progress step and its publication: take the dataset back.
+      this.o.store.deleteDataset(dataset);
+    }
     await this.o.removeFile(row.id).catch(() => {});
   }
 
-  /** The published dataset becomes the uploader's (private), joins the workspace asked for, and the upload ends. */
-  published(row: UploadRow, dataset: string, warnings: string[], seconds?: number): void {
+  /**
+   * The published dataset becomes the uploader's (private), joins the workspace asked for, and the upload
+   * ends. False when the upload was cancelled meanwhile (nothing is changed then).
+   */
+  published(row: UploadRow, dataset: string, warnings: string[], seconds?: number): boolean {
     const { access } = this.o;
+    if (this.o.db.get(row.id)?.status === 'cancelled') return false;
     access.datasets.set(dataset, { owner: row.userId, public: false });
     const extra: string[] = [];
     if (row.workspace) {
@@ -176,6 +185,7 @@ export class IngestQueue {
       ...(seconds && total ? { pointsPerSecond: Math.round(total / seconds) } : {}),
       warnings: [...(this.o.db.get(row.id)?.warnings ?? []), ...warnings, ...extra],
     });
+    return true;
   }
 
   /**
@@ -186,6 +196,10 @@ export class IngestQueue {
   recover(): { resumed: string[]; completed: string[] } {
     const resumed: string[] = [], completed: string[] = [];
     for (const row of this.o.db.withStatus(['verifying', 'queued', 'ingesting'])) {
+      // Uploads of a live server process (another of this cluster) are theirs; a dead one's are claimed
+      // by one process only (the update matches the old pid).
+      if (row.worker !== null && row.worker !== process.pid && processAlive(row.worker)) continue;
+      if (!this.set(row.id, { worker: process.pid }, ['verifying', 'queued', 'ingesting'], row.worker)) continue;
       const meta = row.dataset ? this.o.store.getDataset(row.dataset) : undefined;
       if (meta && meta.sources.includes(path.resolve(this.o.fileOf(row.id)))) {
         this.published(row, row.dataset!, []);

@@ -98,7 +98,7 @@ export class Uploads {
         return { metadata: upload.metadata };
       },
       onUploadFinish: async (_req, upload: Upload) => {
-        if (this.db.update(upload.id, { status: 'verifying', stage: 'verify' }, ['uploading'])) this.queue.push(upload.id);
+        if (this.db.update(upload.id, { status: 'verifying', stage: 'verify', worker: process.pid }, ['uploading'])) this.queue.push(upload.id);
         return {};
       },
     });
