@@ -1,4 +1,4 @@
-/** Navigation: orbit, earth-like (pan on the ground plane, zoom to cursor) and fly (WASD + drag to look). */
+/** Navigation: orbit, earth-like (pan on the ground plane, zoom to cursor) and fly (WASD + drag to look); mouse and touch. */
 import * as THREE from 'three';
 import { OrbitControls } from 'three/examples/jsm/controls/OrbitControls.js';
 
@@ -34,11 +34,15 @@ export class Navigation {
     this.mode = m;
     const o = this.orbit;
     o.enabled = m !== 'fly';
+    // Touch, as the hints say: orbit — one finger orbits, two fingers pinch to zoom and move to pan (both at
+    // once, OrbitControls' DOLLY_PAN); earth — one finger pans, two pinch and turn. Fly looks by dragging.
     if (m === 'earth') {
       o.mouseButtons = { LEFT: THREE.MOUSE.PAN, MIDDLE: THREE.MOUSE.DOLLY, RIGHT: THREE.MOUSE.ROTATE };
+      o.touches = { ONE: THREE.TOUCH.PAN, TWO: THREE.TOUCH.DOLLY_ROTATE };
       o.screenSpacePanning = false;
     } else {
       o.mouseButtons = { LEFT: THREE.MOUSE.ROTATE, MIDDLE: THREE.MOUSE.DOLLY, RIGHT: THREE.MOUSE.PAN };
+      o.touches = { ONE: THREE.TOUCH.ROTATE, TWO: THREE.TOUCH.DOLLY_PAN };
       o.screenSpacePanning = true;
     }
   }

@@ -56,13 +56,23 @@ uniform vec2 uTexel; uniform float uStrength; uniform float uRadius; uniform flo
   }
 
   render(renderer: THREE.WebGLRenderer, scene: THREE.Scene, camera: THREE.PerspectiveCamera, bg: THREE.Color): void {
-    const u = this.material.uniforms;
-    u.uNear.value = camera.near; u.uFar.value = camera.far; u.uBg.value.copy(bg);
+    this.renderScene(renderer, scene, camera, bg);
+    this.composite(renderer, camera, bg, null);
+  }
+
+  /** The points into the offscreen colour + depth target (which SSAO reads too). */
+  renderScene(renderer: THREE.WebGLRenderer, scene: THREE.Scene, camera: THREE.PerspectiveCamera, bg: THREE.Color): void {
     renderer.setRenderTarget(this.target);
     renderer.setClearColor(bg, 1);
     renderer.clear();
     renderer.render(scene, camera);
-    renderer.setRenderTarget(null);
+  }
+
+  /** The shaded image of the target into `out` (null: the canvas). */
+  composite(renderer: THREE.WebGLRenderer, camera: THREE.PerspectiveCamera, bg: THREE.Color, out: THREE.WebGLRenderTarget | null): void {
+    const u = this.material.uniforms;
+    u.uNear.value = camera.near; u.uFar.value = camera.far; u.uBg.value.copy(bg);
+    renderer.setRenderTarget(out);
     renderer.render(this.scene, this.cam);
   }
 }

@@ -23,6 +23,8 @@ const hook = {
   view: () => ({ ...viewer.view }),
   url: () => { viewer.writeUrl(); return location.href; },
   project: (p: Vec3) => viewer.project(p),
+  /** The stored point under client pixel (x, y) (id-buffer picking), or null. */
+  pick: (x: number, y: number) => viewer.pick(x, y),
   benchFrames: (n: number) => viewer.benchFrames(n),
   camera: {
     get: () => viewer.getCamera(),

@@ -90,6 +90,9 @@ uniform int uClip;
 uniform sampler2D uRamp;
 uniform sampler2D uClasses;
 out vec3 vColor;
+#ifdef PICK
+flat out uint vIndex;
+#endif
 
 vec3 ramp(float v, vec2 range) {
   // A collapsed range (e.g. [1, 1] to pick a flag) paints its value with the top of the ramp.
@@ -110,6 +113,9 @@ void main() {
   bool masked = uMask == 1 && !(mask > 0.5 && mask < 1.5);
   if (cls.a < 0.5 || outside || masked) { gl_Position = vec4(2.0, 2.0, 2.0, 1.0); gl_PointSize = 0.0; return; }
   gl_Position = projectionMatrix * mv;
+#ifdef PICK
+  vIndex = uint(gl_VertexID); // the point's index in the node: draws are non-indexed, from vertex 0
+#endif
   float px;
   if (uSizeMode == 0) px = uSize * 2.0;
   else if (uSizeMode == 1) px = uSize * uAttScale * uProj / max(-mv.z, 1e-3);
@@ -144,6 +150,20 @@ void main() {
 }
 `;
 
+/** The id pass (core/pick.ts): the drawn node's slot + 1, the point's index and its depth, as integers. */
+const pickFragmentShader = /* glsl */ `
+precision highp float;
+precision highp int;
+flat in uint vIndex;
+uniform int uRound;
+uniform uint uSlot;
+layout(location = 0) out uvec4 outId;
+void main() {
+  if (uRound == 1) { vec2 c = gl_PointCoord - 0.5; if (dot(c, c) > 0.25) discard; }
+  outId = uvec4(uSlot + 1u, vIndex, floatBitsToUint(gl_FragCoord.z), 0u);
+}
+`;
+
 export class PointMaterial extends THREE.ShaderMaterial {
   private ramps = new Map<RampName, THREE.DataTexture>();
   readonly classData = new Uint8Array(256 * 4);
@@ -166,6 +186,23 @@ export class PointMaterial extends THREE.ShaderMaterial {
     (classTex.image.data as Uint8Array).set(this.classData);
     this.setHiddenClasses([]);
     this.setRamp('viridis');
+  }
+
+  private pick?: THREE.ShaderMaterial;
+
+  /**
+   * The id-pass twin of this material: the same vertex shader and the same uniform objects (size, shape,
+   * hidden classes, mask, range clip), so that exactly what is seen can be picked, at the same size.
+   */
+  get pickMaterial(): THREE.ShaderMaterial {
+    if (!this.pick) {
+      this.uniforms.uSlot = { value: 0 };
+      this.pick = new THREE.ShaderMaterial({
+        glslVersion: THREE.GLSL3, vertexShader, fragmentShader: pickFragmentShader, uniforms: this.uniforms,
+        defines: { PICK: '' }, blending: THREE.NoBlending,
+      });
+    }
+    return this.pick;
   }
 
   setRamp(name: RampName): void {

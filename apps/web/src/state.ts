@@ -22,10 +22,14 @@ export interface StyleState {
   regions: string | null;
   hidden: number[]; size: number; sizeMode: SizeMode; round: boolean;
   edl: boolean; edlStrength: number; edlRadius: number;
+  /** Screen-space ambient occlusion from the points' depth (ssao.ts): on, strength, radius (m). */
+  ssao: boolean; ssaoStrength: number; ssaoRadius: number;
 }
 
 export interface ViewState extends StyleState {
   ds: string | null;
+  /** A workspace: every dataset of it in one scene (`#ws=<id>`). */
+  ws: string | null;
   /** A share link's token: the workspace it shows (its render configuration, datasets) and the rights to see it. */
   share: string | null;
   /** Camera position and target, real (dataset) coordinates. */
@@ -36,8 +40,9 @@ export interface ViewState extends StyleState {
 
 export function defaultView(): ViewState {
   return {
-    ds: null, share: null, cam: null, style: 'rgb', ramp: 'viridis', attribute: 'intensity', intensityRange: null, valueRange: null, elevRange: null, clip: false,
+    ds: null, ws: null, share: null, cam: null, style: 'rgb', ramp: 'viridis', attribute: 'intensity', intensityRange: null, valueRange: null, elevRange: null, clip: false,
     classAttr: 'classification', mask: null, regions: null, hidden: [], size: 1.5, sizeMode: 'adaptive', round: true, edl: true, edlStrength: 1, edlRadius: 1.4,
+    ssao: false, ssaoStrength: 1, ssaoRadius: 1.5,
     preset: 'laptop', ...PRESETS.laptop, nav: 'orbit',
   };
 }
@@ -50,6 +55,7 @@ export function parseView(hash: string): ViewState {
   const v = defaultView();
   const p = new URLSearchParams(hash.replace(/^#/, ''));
   v.ds = p.get('ds');
+  v.ws = p.get('ws');
   v.share = p.get('share');
   const cam = nums(p.get('cam'));
   if (cam && cam.length === 6 && cam.every(Number.isFinite)) v.cam = cam as ViewState['cam'];
@@ -71,6 +77,9 @@ export function parseView(hash: string): ViewState {
     const e = nums(p.get('edl'))!;
     v.edl = e[0] === 1; if (Number.isFinite(e[1])) v.edlStrength = e[1]; if (Number.isFinite(e[2])) v.edlRadius = e[2];
   }
+  v.ssao = p.get('ssao') === '1';
+  const f = (k: string, d: number) => { const x = Number(p.get(k)); return p.has(k) && Number.isFinite(x) && x >= 0 ? x : d; };
+  v.ssaoStrength = f('ssaoStrength', v.ssaoStrength); v.ssaoRadius = f('ssaoRadius', v.ssaoRadius) || v.ssaoRadius;
   const preset = p.get('preset');
   if (preset && preset in PRESETS) { v.preset = preset as PresetName; Object.assign(v, PRESETS[preset as keyof typeof PRESETS]); }
   if (p.has('budget')) { v.pointBudget = Number(p.get('budget')) || v.pointBudget; v.preset = 'custom'; }
@@ -84,7 +93,8 @@ export function parseView(hash: string): ViewState {
 export function formatView(v: ViewState): string {
   const p = new URLSearchParams();
   if (v.share) p.set('share', v.share);
-  if (v.ds) p.set('ds', v.ds);
+  if (v.ws && !v.share) p.set('ws', v.ws);
+  if (v.ds && !(v.ws && !v.share)) p.set('ds', v.ds);
   if (v.cam) p.set('cam', v.cam.map((x) => x.toFixed(3)).join(','));
   p.set('style', v.style);
   if (v.style === 'attribute') p.set('attr', v.attribute);
@@ -101,6 +111,7 @@ export function formatView(v: ViewState): string {
   p.set('sizeMode', v.sizeMode);
   p.set('shape', v.round ? 'round' : 'square');
   p.set('edl', [v.edl ? 1 : 0, v.edlStrength, v.edlRadius].join(','));
+  if (v.ssao) { p.set('ssao', '1'); p.set('ssaoStrength', String(v.ssaoStrength)); p.set('ssaoRadius', String(v.ssaoRadius)); }
   p.set('preset', v.preset);
   if (v.preset === 'custom') { p.set('budget', String(v.pointBudget)); p.set('mem', String(v.memoryMB)); p.set('sse', String(v.maxSSE)); }
   p.set('nav', v.nav);
@@ -122,6 +133,7 @@ export function viewFromRenderConfig(v: ViewState, c: Record<string, unknown>): 
   if (typeof c.mask === 'string' || c.mask === null) out.mask = c.mask;
   if (typeof c.regions === 'string' || c.regions === null) out.regions = c.regions;
   if (typeof c.edl === 'boolean') out.edl = c.edl;
+  if (typeof c.ssao === 'boolean') out.ssao = c.ssao;
   if (Array.isArray(c.hiddenClasses)) out.hidden = c.hiddenClasses.filter(Number.isInteger) as number[];
   out.size = n('pointSize') ?? v.size;
   const budget = n('pointBudget'), mem = n('memoryMB'), sse = n('maxSSE');

@@ -50,14 +50,33 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
   const panel = el('div', { className: 'panel', id: 'panel' });
   const shared = viewer.workspace;
   const body = el('div', { className: 'body' });
-  const toggle = el('button', { className: 'toggle', textContent: '☰ Vantage', title: 'Show / hide the panel' });
-  toggle.onclick = () => body.classList.toggle('hidden');
+  const toggle = el('button', { className: 'toggle', id: 'panel-toggle', textContent: '☰ Vantage', title: 'Show / hide the panel' });
+  // Phones: the panel starts folded (it would cover most of the view); the button opens it.
+  const small = window.matchMedia('(max-width: 600px)').matches;
+  const setOpen = (open: boolean) => {
+    body.classList.toggle('hidden', !open);
+    panel.classList.toggle('collapsed', !open);
+    toggle.setAttribute('aria-expanded', String(open));
+  };
+  setOpen(!small);
+  toggle.onclick = () => setOpen(body.classList.contains('hidden'));
   panel.append(toggle, body);
   root.append(panel);
+  // What zoom to extent must keep the data out from under: the panel as it is now, in canvas pixels.
+  viewer.coveredBy = () => {
+    if (!panel.isConnected || getComputedStyle(panel).display === 'none' || getComputedStyle(panel).visibility === 'hidden') return null;
+    const c = viewer.renderer.domElement.getBoundingClientRect(), r = panel.getBoundingClientRect();
+    return { x0: r.left - c.left, y0: r.top - c.top, x1: r.right - c.left, y1: r.bottom - c.top };
+  };
+  const touch = window.matchMedia('(pointer: coarse)').matches || navigator.maxTouchPoints > 0;
 
   const refresh = () => {
     body.replaceChildren();
     const s = v();
+    // Datasets placed where they may not belong (no CRS, one proj4 cannot use) are said so over the view.
+    root.querySelector('#scene-notice')?.remove();
+    const odd = viewer.datasets.length > 1 ? viewer.datasets.filter((d) => d.placement.note) : [];
+    if (odd.length) root.append(el('div', { className: 'scene-notice', id: 'scene-notice', textContent: odd.map((d) => `${d.info.name}: ${d.placement.note}`).join(' · ') }));
     if (shared) {
       body.append(el('div', { className: 'title', id: 'workspace', textContent: `Workspace “${shared.workspace.name}” (${shared.scope} link)` }));
       const items = viewer.annotations?.elements.filter((e) => e.kind === 'annotation' || e.kind === 'measurement') ?? [];
@@ -77,7 +96,8 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
         }
       }
     }
-    body.append(el('div', { className: 'title', textContent: `${info.name} · ${info.pointCount.toLocaleString()} pts` }));
+    if (viewer.datasets.length > 1 || viewer.failed.length) body.append(datasetList(viewer));
+    else body.append(el('div', { className: 'title', textContent: `${info.name} · ${info.pointCount.toLocaleString()} pts` }));
     body.append(el('h4', { textContent: 'Level of detail' }));
     body.append(row('Preset', select([...Object.keys(PRESETS), 'custom'], s.preset, (x) => set({ preset: x as ViewState['preset'] }), 'preset')));
     body.append(row('Max SSE (px)', num(s.maxSSE, (x) => set({ maxSSE: Math.max(0.05, x) }), 'sse', '0.1')));
@@ -141,6 +161,12 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
     body.append(row('Enabled', edl));
     body.append(row('Strength', range(0, 3, 0.05, s.edlStrength, (x) => viewer.update({ edlStrength: x }), 'edlStrength')));
     body.append(row('Radius', range(0.5, 4, 0.1, s.edlRadius, (x) => viewer.update({ edlRadius: x }), 'edlRadius')));
+    body.append(el('h4', { textContent: 'Ambient occlusion (SSAO)' }));
+    const ssao = el('input', { type: 'checkbox', id: 'ssao', checked: s.ssao });
+    ssao.onchange = () => set({ ssao: ssao.checked });
+    body.append(row('Enabled', ssao));
+    body.append(row('Strength', range(0, 3, 0.05, s.ssaoStrength, (x) => viewer.update({ ssaoStrength: x }), 'ssaoStrength')));
+    body.append(row('Radius (m)', range(0.2, 10, 0.1, s.ssaoRadius, (x) => viewer.update({ ssaoRadius: x }), 'ssaoRadius')));
     body.append(el('h4', { textContent: 'Navigation' }));
     body.append(row('Mode', select(NAV_MODES, s.nav, (x) => set({ nav: x as ViewState['nav'] }), 'nav')));
     const fit = el('button', { textContent: 'Zoom to extent', id: 'fit' });
@@ -148,12 +174,36 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
     const copy = el('button', { textContent: 'Copy link', id: 'copy' });
     copy.onclick = async () => { viewer.writeUrl(); try { await navigator.clipboard.writeText(location.href); copy.textContent = 'Copied'; } catch { prompt('Link to this view', location.href); } };
     body.append(el('div', { className: 'buttons' }, fit, copy));
-    body.append(el('div', { className: 'hint', textContent: 'orbit: drag / right-drag pan / wheel zooms to cursor · earth: drag pans · fly: drag looks · WASD/QE move (shift: faster)' }));
+    body.append(el('div', { className: 'hint', id: 'hint', textContent: touch
+      ? 'orbit: one finger orbits · pinch zooms · two fingers pan · earth: one finger pans · fly: drag looks'
+      : 'orbit: drag / right-drag pan / wheel zooms to cursor · earth: drag pans · fly: drag looks · WASD/QE move (shift: faster)' }));
   };
   refresh();
+  viewer.onScene = refresh;
   // The automatic range of a diverging ramp settles when the root node's values arrive: show it then.
   viewer.onRangeChange = refresh;
   return refresh;
+}
+
+/** The scene's datasets: show / hide, zoom to, and where the placement may be off (no CRS, reprojected). */
+function datasetList(viewer: Viewer): HTMLElement {
+  const box = el('div', { className: 'datasets', id: 'datasets' });
+  box.append(el('h4', { textContent: 'Datasets' }));
+  for (const d of viewer.datasets) {
+    const cb = el('input', { type: 'checkbox', checked: d.member.visible, title: 'show / hide' });
+    cb.dataset.id = d.id;
+    cb.onchange = () => viewer.datasetVisible(d.id, cb.checked);
+    const zoom = el('button', { className: 'zoom', textContent: 'Zoom to', title: `frame ${d.info.name}` });
+    zoom.onclick = () => viewer.zoomToExtent(d.id);
+    const item = el('div', { className: 'ds' }, el('label', { className: 'ds-name' }, cb, `${d.info.name} · ${d.info.pointCount.toLocaleString()} pts`), zoom);
+    item.dataset.id = d.id;
+    box.append(item);
+    const p = d.placement;
+    const note = p.note ?? (p.reprojected ? `reprojected into the workspace frame (within ${p.errorM < 0.001 ? '1 mm' : `${p.errorM.toFixed(3)} m`})` : null);
+    if (note) box.append(el('div', { className: p.note ? 'ds-note warn' : 'ds-note', textContent: note }));
+  }
+  for (const f of viewer.failed) box.append(el('div', { className: 'ds-note warn', textContent: `${f.id}: ${f.message}` }));
+  return box;
 }
 
 export function buildStats(viewer: Viewer, root: HTMLElement): void {

@@ -1,14 +1,26 @@
-/** The viewer: renderer, camera, one point cloud, render-on-demand loop, EDL, view state. */
+/**
+ * The viewer: renderer, camera, the scene of one or several datasets (a workspace), render-on-demand loop,
+ * EDL and SSAO, picking, view state. Coordinates it exchanges are real ones in the workspace frame (the
+ * first dataset's CRS unless the workspace names one); the scene's floats are offsets from `origin`.
+ */
 import * as THREE from 'three';
 import { AnnotationLayer } from './annotations.ts';
-import { accessEndedLine, auth, followWorkspace, getDataset, getRegions, getWorkspace, listDatasets, openShare, selectableAttributes, type DatasetInfo, type SharedWorkspace, type Vec3 } from './api.ts';
+import {
+  accessEndedLine, auth, authHeaders, followWorkspace, getDataset, getRegions, getWorkspace, layerNodeUrl, listDatasets, nodeUrl, openShare,
+  selectableAttributes, type DatasetInfo, type SharedWorkspace, type Vec3,
+} from './api.ts';
 import { HeightGrid, regionOutlines, type RegionOutline } from './core/regions.ts';
+import { crsFromConfig, type PickResult } from './core/index.ts';
 import { Navigation } from './controls.ts';
 import { EyeDomeLighting } from './edl.ts';
-import { PointMaterial, SIZE_MODES, STYLES } from './material.ts';
+import { AmbientOcclusion } from './ssao.ts';
+import { SIZE_MODES, STYLES } from './material.ts';
 import { DecoderPool } from './core/decoder-pool.ts';
-import { PRESETS, defaultValueRange, formatView, parseView, viewFromRenderConfig, type PresetName, type ViewState } from './state.ts';
-import { PointCloud } from './three/pointcloud.ts';
+import { PRESETS, defaultValueRange, formatView, parseView, viewFromRenderConfig, type PresetName, type StyleState, type ViewState } from './state.ts';
+import type { PointCloud } from './three/pointcloud.ts';
+import { PointScene, type SceneDataset } from './three/scene.ts';
+import { PickPass } from './three/pick.ts';
+import { frameBox, type Rect } from './three/fit.ts';
 import { RegionOutlines } from './three/regions.ts';
 
 THREE.ColorManagement.enabled = false;
@@ -20,10 +32,16 @@ export interface Stats {
   frameMs: number; renderMs: number; requests: number; inFlight: number; bytesReceived: number; frames: number; settled: boolean; firstFrameMs: number;
 }
 
+/** What `openWorkspace` shows: a workspace's datasets and, optionally, its render configuration. */
+export interface WorkspaceScene { id: string; datasets: string[]; renderConfig?: unknown }
+
+/** Camera changes are reported at most this often (presence heartbeats need no more). */
+const CAMERA_THROTTLE_MS = 200;
+
 export class Viewer {
   readonly renderer: THREE.WebGLRenderer;
   readonly scene = new THREE.Scene();
-  /** Drawn after the points (and EDL), without depth test: the change-region outlines. */
+  /** Drawn after the points (and EDL / SSAO), without depth test: change-region outlines, tool graphics. */
   readonly overlay = new THREE.Scene();
   readonly regions = new RegionOutlines();
   /** The regions shown (layer@version), their outlines, and the loaded-node count they were draped over. */
@@ -33,10 +51,15 @@ export class Viewer {
   regionsError: string | null = null;
   readonly camera = new THREE.PerspectiveCamera(60, 1, 0.1, 10000);
   readonly nav: Navigation;
-  readonly material = new PointMaterial();
   readonly edl = new EyeDomeLighting();
+  readonly ssao = new AmbientOcclusion();
+  private readonly pickPass = new PickPass();
   readonly pool = new DecoderPool(Math.max(2, Math.min(4, (navigator.hardwareConcurrency || 4) - 1)));
-  cloud?: PointCloud;
+  points: PointScene;
+  /** Per-dataset style overrides over the view's style (`datasetStyle`). */
+  readonly styles = new Map<string, Partial<StyleState>>();
+  /** Datasets of the workspace that could not be opened, and why. */
+  readonly failed: { id: string; message: string }[] = [];
   view: ViewState;
   private dirty = true;
   private lastMatrix = new THREE.Matrix4();
@@ -53,9 +76,17 @@ export class Viewer {
   private cameraPlaced = false;
   private lastRender = 0;
   private lastInteraction = 0;
+  private flight: { from: [THREE.Vector3, THREE.Vector3]; to: [THREE.Vector3, THREE.Vector3]; t0: number; ms: number } | null = null;
+  private cameraListeners = new Set<(c: { position: Vec3; target: Vec3 }) => void>();
+  private cameraTimer = 0;
+  private cameraSent = 0;
   onFrame: () => void = () => {};
   /** A line the user should read (the workspace's live updates stopped, and why); `detail` is the server's word. */
   onNotice: (line: string, detail: string) => void = () => {};
+  /** The datasets of the scene changed (opened, shown, hidden): the panel lists them. */
+  onScene: () => void = () => {};
+  /** The part of the canvas a panel covers (CSS px, canvas-relative), if any: zoom to extent frames the rest. */
+  coveredBy: () => Rect | null = () => null;
 
   constructor(readonly container: HTMLElement) {
     this.view = parseView(location.hash);
@@ -67,6 +98,7 @@ export class Viewer {
     this.camera.up.set(0, 0, 1);
     this.overlay.matrixAutoUpdate = false;
     this.overlay.add(this.regions.group);
+    this.points = this.newScene();
     this.nav = new Navigation(this.camera, this.renderer.domElement);
     this.nav.orbit.addEventListener('change', () => this.invalidate());
     this.scene.matrixAutoUpdate = false;
@@ -76,25 +108,39 @@ export class Viewer {
     requestAnimationFrame(this.tick);
   }
 
+  private newScene(): PointScene {
+    const s = new PointScene(this.pool);
+    s.onChange = () => { this.refreshValueRange(); this.invalidate(); };
+    this.scene.add(s.group);
+    return s;
+  }
+
+  /** The first dataset's cloud (a single-dataset view's only one). */
+  get cloud(): PointCloud | undefined { return this.points.datasets[0]?.cloud; }
+  get datasets(): readonly SceneDataset[] { return this.points.datasets; }
+  /** Real coordinates (workspace frame) of the scene's (0, 0, 0). */
+  get origin(): Vec3 { return this.points.origin; }
+
   /** The workspace a share link in the URL shows, when there is one, and its annotations and measurements. */
   workspace: SharedWorkspace | null = null;
   annotations: AnnotationLayer | null = null;
 
+  /** Opens what the URL names: a share link's workspace, a workspace (`#ws=`), a dataset (`#ds=`), else the store's first. */
   async open(): Promise<void> {
     if (this.view.share) {
       auth.share = this.view.share;
       this.workspace = await openShare(this.view.share);
-      // As the owner left it: the workspace's render configuration, its first dataset.
-      this.view = viewFromRenderConfig(this.view, this.workspace.workspace.renderConfig);
-      this.view.ds ??= this.workspace.workspace.datasets[0] ?? null;
-      document.title = `${this.workspace.workspace.name} – Vantage`;
-      const full = await getWorkspace(this.workspace.workspace.id);
-      this.annotations = new AnnotationLayer(this.container, (p) => this.project(p));
-      this.annotations.set(full.elements);
-      this.onFrame = () => this.annotations?.update();
-      // Live: what others change in the workspace shows up here within a second, until the link or session ends.
-      followWorkspace(full.id, full.changeSeq, (ev) => { this.annotations?.apply(ev); this.invalidate(); },
-        (end) => this.onNotice(accessEndedLine(end), end.message));
+      const w = this.workspace.workspace;
+      document.title = `${w.name} – Vantage`;
+      await this.followElements(w.id);
+      return this.openWorkspace(w);
+    }
+    if (this.view.ws) {
+      const full = await getWorkspace(this.view.ws);
+      this.workspace = { workspace: full, scope: full.level === 'edit' || full.level === 'owner' ? 'edit' : 'view' };
+      document.title = `${full.name} – Vantage`;
+      await this.followElements(full.id, full);
+      return this.openWorkspace(full);
     }
     let id = this.view.ds;
     if (!id) {
@@ -103,61 +149,125 @@ export class Viewer {
       id = list[0].id;
       this.view.ds = id;
     }
-    const info: DatasetInfo = await getDataset(id);
-    const cloud = new PointCloud(info, this.pool, this.material);
-    cloud.onChange = () => { this.refreshValueRange(); this.invalidate(); };
-    this.cloud = cloud;
-    this.scene.add(cloud.group);
-    this.material.uniforms.uOriginZ.value = cloud.origin[2];
-    this.material.uniforms.uAttScale.value = Math.max(...info.cube.size) / info.gridSize / 8;
-    this.nav.speed = Math.max(...info.cube.size) / 10;
-    await cloud.init();
+    await this.openDatasets([id]);
+  }
+
+  /** The workspace's annotations and measurements, pinned over the cloud and followed live. */
+  private async followElements(id: string, got?: Awaited<ReturnType<typeof getWorkspace>>): Promise<void> {
+    const full = got ?? await getWorkspace(id);
+    this.annotations = new AnnotationLayer(this.container, (p) => this.project(p));
+    this.annotations.set(full.elements);
+    this.onFrame = () => this.annotations?.update();
+    // Live: what others change in the workspace shows up here within a second, until the link or session ends.
+    followWorkspace(full.id, full.changeSeq, (ev) => { this.annotations?.apply(ev); this.invalidate(); },
+      (end) => this.onNotice(accessEndedLine(end), end.message));
+  }
+
+  /**
+   * Shows every dataset of a workspace together in one scene (replacing what is shown): one traversal and
+   * one point / memory budget across them, each placed in the workspace frame (its render configuration's
+   * `crs`, else the first dataset's CRS). The render configuration sets the style, as the owner left it.
+   */
+  async openWorkspace(ws: WorkspaceScene): Promise<void> {
+    const rc = ws.renderConfig && typeof ws.renderConfig === 'object' ? ws.renderConfig as Record<string, unknown> : null;
+    if (rc) this.view = viewFromRenderConfig(this.view, rc);
+    if (!this.view.share) this.view.ws = ws.id;
+    this.view.ds = ws.datasets[0] ?? null;
+    await this.openDatasets(ws.datasets, crsFromConfig(rc?.crs));
+  }
+
+  private async openDatasets(ids: string[], frameCrs?: ReturnType<typeof crsFromConfig>): Promise<void> {
+    if (!ids.length) throw new Error('The workspace has no datasets');
+    if (this.points.datasets.length) this.clearScene();
+    this.failed.length = 0;
+    const got = await Promise.allSettled(ids.map((id) => getDataset(id)));
+    const infos: DatasetInfo[] = [];
+    got.forEach((g, i) => { if (g.status === 'fulfilled') infos.push(g.value); else this.failed.push({ id: ids[i], message: String((g.reason as Error)?.message ?? g.reason) }); });
+    if (!infos.length) throw new Error(this.failed[0].message);
+    const added = this.points.add(infos, frameCrs);
+    const inits = await Promise.allSettled(added.map((d) => d.cloud.init()));
+    inits.forEach((r, i) => {
+      if (r.status === 'rejected') { this.failed.push({ id: added[i].id, message: String((r.reason as Error)?.message ?? r.reason) }); this.points.setVisible(added[i].id, false); }
+    });
+    if (inits.every((r) => r.status === 'rejected')) throw new Error(this.failed[0].message);
+    const b = this.points.bounds();
+    this.nav.speed = b ? Math.max(b.max[0] - b.min[0], b.max[1] - b.min[1], b.max[2] - b.min[2]) / 10 : 20;
     if (this.view.cam) this.setCamera(this.view.cam.slice(0, 3) as Vec3, this.view.cam.slice(3) as Vec3);
-    else this.zoomToExtent();
+    else this.zoomToExtent(); // before the panel exists: the whole view (as links made earlier expect)
     this.cameraPlaced = true;
+    this.applyView(this.view, false);
+    this.onScene();
+  }
+
+  /** Frees every dataset of the scene (another workspace is opened). */
+  private clearScene(): void {
+    for (const d of this.points.datasets) for (const n of d.cloud.nodes.values()) if (n.loaded) d.cloud.unload(n);
+    this.scene.remove(this.points.group);
+    this.points = this.newScene();
+    this.regionsKey = null; this.regionList = []; this.regions.clear();
+  }
+
+  /** Shows or hides one dataset of the scene (hidden ones are neither drawn nor loaded). */
+  datasetVisible(id: string, on: boolean): void {
+    this.points.setVisible(id, on);
+    this.invalidate();
+    this.onScene();
+  }
+
+  /** Style overrides for one dataset (over the view's style; `{}` clears them). */
+  datasetStyle(id: string, patch: Partial<StyleState>): void {
+    this.styles.set(id, Object.keys(patch).length ? { ...this.styles.get(id), ...patch } : {});
     this.applyView(this.view, false);
   }
 
+  /** The style a dataset is drawn with: the view's, with its overrides. */
+  styleOf(id: string): StyleState { return { ...this.view, ...this.styles.get(id) }; }
+
   /** Apply style / budgets / nav from a view state (camera too when `withCamera`). */
   applyView(v: ViewState, withCamera: boolean): void {
-    this.view = { ...v, ds: this.view.ds ?? v.ds };
-    const u = this.material.uniforms;
-    const info = this.cloud?.info;
-    u.uStyle.value = STYLES.indexOf(v.style);
-    u.uSizeMode.value = SIZE_MODES.indexOf(v.sizeMode);
-    u.uSize.value = v.size;
-    u.uRound.value = v.round ? 1 : 0;
-    this.material.setRamp(v.ramp);
-    this.material.setHiddenClasses(v.hidden);
-    const dim = (n: string) => info?.dimensions.find((d) => d.name === n);
-    const ir = v.intensityRange ?? [dim('intensity')?.min ?? 0, dim('intensity')?.max ?? 65535];
-    u.uIntensityRange.value.set(ir[0], ir[1]);
-    const zr = v.elevRange ?? (info ? [info.min[2], info.max[2]] : [0, 1]);
-    u.uElevRange.value.set(zr[0], zr[1]);
-    if (this.cloud) {
-      // Classes from another attribute than the dataset's own (a layer's new classification) come as values.
-      // A class attribute this dataset lacks (a link made for another dataset) falls back to its own classes.
-      const known = info ? selectableAttributes(info).some((x) => x.name === v.classAttr) : false;
-      const classFrom = v.style === 'classification' && v.classAttr !== 'classification' && known ? v.classAttr : null;
-      const a = v.style === 'attribute' ? v.attribute : classFrom;
-      this.cloud.setValue(a);
-      u.uClassFromValue.value = classFrom ? 1 : 0;
-      if (a && !classFrom) {
-        const base = this.cloud.valueBase(a);
-        const r = this.valueRangeOf(a);
-        u.uValueRange.value.set(r[0] - base, r[1] - base);
-      }
-      u.uClip.value = a && !classFrom && v.clip ? 1 : 0;
-      this.cloud.setChannel('mask', v.mask);
-      u.uMask.value = v.mask ? 1 : 0;
-      this.showRegions(v.regions);
-    }
+    this.view = { ...v, ds: this.view.ds ?? v.ds, ws: this.view.ws ?? v.ws };
+    for (const d of this.points.datasets) this.applyStyle(d, this.styleOf(d.id));
+    if (this.cloud) this.showRegions(v.regions);
     const e = this.edl.material.uniforms;
     e.uStrength.value = v.edlStrength; e.uRadius.value = v.edlRadius;
+    const a = this.ssao.material.uniforms;
+    a.uStrength.value = v.ssaoStrength; a.uRadius.value = v.ssaoRadius;
     this.nav.setMode(v.nav);
     if (withCamera && v.cam) this.setCamera(v.cam.slice(0, 3) as Vec3, v.cam.slice(3) as Vec3);
     this.invalidate();
     this.scheduleUrl();
+  }
+
+  private applyStyle(d: SceneDataset, s: StyleState): void {
+    const u = d.material.uniforms, info = d.info, cloud = d.cloud;
+    u.uStyle.value = STYLES.indexOf(s.style);
+    u.uSizeMode.value = SIZE_MODES.indexOf(s.sizeMode);
+    u.uSize.value = s.size;
+    u.uRound.value = s.round ? 1 : 0;
+    d.material.setRamp(s.ramp);
+    d.material.setHiddenClasses(s.hidden);
+    const dim = (n: string) => info.dimensions.find((x) => x.name === n);
+    const ir = s.intensityRange ?? [dim('intensity')?.min ?? 0, dim('intensity')?.max ?? 65535];
+    u.uIntensityRange.value.set(ir[0], ir[1]);
+    // one elevation scale over the whole scene, so equal heights get equal colours in every dataset
+    const b = this.points.bounds();
+    const zr = s.elevRange ?? (b ? [b.min[2], b.max[2]] : [info.min[2], info.max[2]]);
+    u.uElevRange.value.set(zr[0], zr[1]);
+    // Classes from another attribute than the dataset's own (a layer's new classification) come as values.
+    // A class attribute this dataset lacks (a link made for another dataset) falls back to its own classes.
+    const known = selectableAttributes(info).some((x) => x.name === s.classAttr);
+    const classFrom = s.style === 'classification' && s.classAttr !== 'classification' && known ? s.classAttr : null;
+    const a = s.style === 'attribute' ? s.attribute : classFrom;
+    cloud.setValue(a);
+    u.uClassFromValue.value = classFrom ? 1 : 0;
+    if (a && !classFrom) {
+      const base = cloud.valueBase(a);
+      const r = this.valueRangeOf(a, d);
+      u.uValueRange.value.set(r[0] - base, r[1] - base);
+    }
+    u.uClip.value = a && !classFrom && s.clip ? 1 : 0;
+    cloud.setChannel('mask', s.mask);
+    u.uMask.value = s.mask ? 1 : 0;
   }
 
   update(patch: Partial<ViewState>): void {
@@ -167,31 +277,68 @@ export class Viewer {
     this.applyView(v, !!patch.cam);
   }
 
-  /** Camera from real coordinates. */
+  /** Workspace-frame real coordinates → the scene's floats. */
+  toScene(p: Vec3): THREE.Vector3 { const o = this.origin; return new THREE.Vector3(p[0] - o[0], p[1] - o[1], p[2] - o[2]); }
+  /** The scene's floats → workspace-frame real coordinates. */
+  fromScene(v: { x: number; y: number; z: number }): Vec3 { const o = this.origin; return [v.x + o[0], v.y + o[1], v.z + o[2]]; }
+
+  /** Camera from real coordinates (workspace frame). */
   setCamera(pos: Vec3, target: Vec3): void {
-    const o = this.cloud?.origin ?? [0, 0, 0];
-    this.camera.position.set(pos[0] - o[0], pos[1] - o[1], pos[2] - o[2]);
-    this.nav.orbit.target.set(target[0] - o[0], target[1] - o[1], target[2] - o[2]);
+    this.flight = null;
+    this.camera.position.copy(this.toScene(pos));
+    this.nav.orbit.target.copy(this.toScene(target));
     this.camera.lookAt(this.nav.orbit.target);
     this.nav.orbit.update();
     this.invalidate();
   }
 
-  getCamera(): { position: Vec3; target: Vec3 } {
-    const o = this.cloud?.origin ?? [0, 0, 0];
-    const p = this.camera.position, t = this.nav.orbit.target;
-    return { position: [p.x + o[0], p.y + o[1], p.z + o[2]], target: [t.x + o[0], t.y + o[1], t.z + o[2]] };
+  /** Moves the camera there smoothly (0.6 s); real coordinates, workspace frame. */
+  flyTo(position: Vec3, target: Vec3): void {
+    this.flight = {
+      from: [this.camera.position.clone(), this.nav.orbit.target.clone()], to: [this.toScene(position), this.toScene(target)],
+      t0: performance.now(), ms: 600,
+    };
+    this.invalidate();
   }
 
-  zoomToExtent(): void {
-    const c = this.cloud; if (!c) return;
-    const i = c.info;
-    const centre: Vec3 = [(i.min[0] + i.max[0]) / 2, (i.min[1] + i.max[1]) / 2, (i.min[2] + i.max[2]) / 2];
-    // frame the footprint (not the bounding sphere): the data fills most of the view
-    const r = Math.max(i.max[0] - i.min[0], i.max[1] - i.min[1], (i.max[2] - i.min[2]) * 2) / 2;
-    const d = (r / Math.tan(THREE.MathUtils.degToRad(this.camera.fov) / 2)) * Math.max(1, 1.1 / Math.min(1, this.camera.aspect));
-    const dir = new THREE.Vector3(0, -0.75, 0.66).normalize().multiplyScalar(d);
-    this.setCamera([centre[0] + dir.x, centre[1] + dir.y, centre[2] + dir.z], centre);
+  getCamera(): { position: Vec3; target: Vec3 } {
+    return { position: this.fromScene(this.camera.position), target: this.fromScene(this.nav.orbit.target) };
+  }
+
+  /** Calls `cb` with the camera (real coordinates) when it moves, at most every 200 ms and once after it stops; returns the unsubscribe. */
+  onCamera(cb: (c: { position: Vec3; target: Vec3 }) => void): () => void {
+    this.cameraListeners.add(cb);
+    return () => this.cameraListeners.delete(cb);
+  }
+
+  private cameraMoved(now: number): void {
+    if (!this.cameraListeners.size) return;
+    const send = () => { this.cameraSent = performance.now(); this.cameraTimer = 0; const c = this.getCamera(); for (const f of this.cameraListeners) f(c); };
+    if (now - this.cameraSent >= CAMERA_THROTTLE_MS) send();
+    else if (!this.cameraTimer) this.cameraTimer = window.setTimeout(send, CAMERA_THROTTLE_MS - (now - this.cameraSent));
+  }
+
+  /** Frames every visible dataset (or one) in the part of the view no panel covers. */
+  zoomToExtent(only?: string): void {
+    const b = this.points.bounds(only);
+    if (!b) return;
+    const r = this.renderer.domElement.getBoundingClientRect();
+    const w = r.width || this.container.clientWidth || 1, h = r.height || this.container.clientHeight || 1;
+    const f = frameBox(this.camera, this.toScene(b.min), this.toScene(b.max), this.freeRect(w, h), w, h);
+    this.setCamera(this.fromScene(f.position), this.fromScene(f.target));
+  }
+
+  /** The largest rectangle of the view beside (or above) what the panel covers. */
+  freeRect(w: number, h: number): Rect {
+    const c = this.coveredBy();
+    const all = { x0: 0, y0: 0, x1: w, y1: h };
+    if (!c || c.x1 <= c.x0 || c.y1 <= c.y0) return all;
+    const options: Rect[] = [
+      { x0: 0, y0: 0, x1: Math.max(1, c.x0), y1: h }, { x0: Math.min(w - 1, c.x1), y0: 0, x1: w, y1: h },
+      { x0: 0, y0: 0, x1: w, y1: Math.max(1, c.y0) }, { x0: 0, y0: Math.min(h - 1, c.y1), x1: w, y1: h },
+    ];
+    // the one in which a square fits largest (the data's footprint is roughly square)
+    return options.reduce((a, o) => (Math.min(o.x1 - o.x0, o.y1 - o.y0) > Math.min(a.x1 - a.x0, a.y1 - a.y0) ? o : a));
   }
 
   invalidate(): void { this.dirty = true; }
@@ -200,27 +347,30 @@ export class Viewer {
    * The range the attribute style colours `name` over: the view's, else its recorded min..max — for the
    * diverging ramp symmetric about 0 and, once the root node's values are in, robust to a few extremes.
    */
-  valueRangeOf(name: string): [number, number] {
-    const v = this.view;
+  valueRangeOf(name: string, d: SceneDataset | undefined = this.points.datasets[0]): [number, number] {
+    const v = d ? this.styleOf(d.id) : this.view;
     if (v.valueRange) return v.valueRange;
-    const info = this.cloud?.info;
-    const d = info ? selectableAttributes(info).find((x) => x.name === name) : undefined;
-    return defaultValueRange(d?.min ?? 0, d?.max ?? 1, v.ramp, v.ramp === 'diverging' ? this.cloud?.rootSample(name) : null);
+    const a = d ? selectableAttributes(d.info).find((x) => x.name === name) : undefined;
+    return defaultValueRange(a?.min ?? 0, a?.max ?? 1, v.ramp, v.ramp === 'diverging' ? d?.cloud.rootSample(name) : null);
   }
 
   /** A range that waited for the root's values (a layer arrives after the node) is set when they come. */
   private refreshValueRange(): void {
-    const v = this.view, cloud = this.cloud;
-    if (!cloud || v.style !== 'attribute' || v.valueRange || v.ramp !== 'diverging') return;
-    const r = this.valueRangeOf(v.attribute), base = cloud.valueBase(v.attribute);
-    const u = this.material.uniforms.uValueRange.value;
-    if (u.x !== r[0] - base || u.y !== r[1] - base) { u.set(r[0] - base, r[1] - base); this.onRangeChange?.(); }
+    let changed = false;
+    for (const d of this.points.datasets) {
+      const v = this.styleOf(d.id);
+      if (v.style !== 'attribute' || v.valueRange || v.ramp !== 'diverging') continue;
+      const r = this.valueRangeOf(v.attribute, d), base = d.cloud.valueBase(v.attribute);
+      const u = d.material.uniforms.uValueRange.value;
+      if (u.x !== r[0] - base || u.y !== r[1] - base) { u.set(r[0] - base, r[1] - base); changed = true; }
+    }
+    if (changed) this.onRangeChange?.();
   }
 
   /** Called when the automatic value range changed (the panel shows it). */
   onRangeChange: (() => void) | null = null;
 
-  /** Outline the change regions of a layer (null: none); fetched once per layer version. */
+  /** Outline the change regions of a layer of the first dataset (null: none); fetched once per layer version. */
   private showRegions(name: string | null): void {
     const layer = name ? this.cloud?.info.layers?.find((l) => l.name === name) : undefined;
     const key = layer ? `${layer.name}@${layer.version}` : null;
@@ -258,7 +408,7 @@ export class Viewer {
       }
     }
     const mid = (i.min[2] + i.max[2]) / 2;
-    this.regions.set(this.regionList, c.origin, (x, y) => grid.at(x, y, mid));
+    this.regions.set(this.regionList, this.origin, (x, y) => grid.at(x, y, mid));
     this.invalidate();
   }
 
@@ -275,6 +425,7 @@ export class Viewer {
     this.camera.updateProjectionMatrix();
     const b = this.renderer.getDrawingBufferSize(new THREE.Vector2());
     this.edl.setSize(b.x, b.y);
+    this.ssao.setSize(b.x, b.y);
     this.invalidate();
   }
 
@@ -295,35 +446,72 @@ export class Viewer {
   }
 
   private updateClipping(): void {
-    const c = this.cloud; if (!c) return;
-    const i = c.info, o = c.origin;
-    const centre = new THREE.Vector3((i.min[0] + i.max[0]) / 2 - o[0], (i.min[1] + i.max[1]) / 2 - o[1], (i.min[2] + i.max[2]) / 2 - o[2]);
-    const r = Math.hypot(i.max[0] - i.min[0], i.max[1] - i.min[1], i.max[2] - i.min[2]) / 2;
+    const b = this.points.bounds(); if (!b) return;
+    const lo = this.toScene(b.min), hi = this.toScene(b.max);
+    const centre = lo.clone().add(hi).multiplyScalar(0.5);
+    const r = lo.distanceTo(hi) / 2;
     const d = this.camera.position.distanceTo(centre);
     const far = d + r * 1.1;
     const near = Math.max(far / 20000, (d - r) * 0.9, 0.05);
     if (near !== this.camera.near || far !== this.camera.far) { this.camera.near = Math.min(near, far / 2); this.camera.far = far; this.camera.updateProjectionMatrix(); }
   }
 
+  /** Pixels per metre at 1 m of the drawing buffer (the point sizes' and SSAO radius' scale). */
+  private pixelsPerUnit(): number {
+    const h = this.renderer.getDrawingBufferSize(new THREE.Vector2()).y;
+    return h / (2 * Math.tan(THREE.MathUtils.degToRad(this.camera.fov) / 2));
+  }
+
   /** Traverse and draw one frame now. */
   renderNow(): void {
     const t0 = performance.now();
     this.updateClipping();
-    if (this.cloud) {
+    const ppu = this.pixelsPerUnit();
+    if (this.points.datasets.length) {
+      for (const d of this.points.datasets) d.material.uniforms.uProj.value = ppu;
       const h = this.renderer.getDrawingBufferSize(new THREE.Vector2()).y;
-      this.material.uniforms.uProj.value = h / (2 * Math.tan(THREE.MathUtils.degToRad(this.camera.fov) / 2));
-      this.cloud.updateView(this.camera, h, { pointBudget: this.view.pointBudget, memoryBytes: this.view.memoryMB * 2 ** 20, maxSSE: this.view.maxSSE });
+      this.points.updateView(this.camera, h, { pointBudget: this.view.pointBudget, memoryBytes: this.view.memoryMB * 2 ** 20, maxSSE: this.view.maxSSE });
     }
-    if (this.view.edl) this.edl.render(this.renderer, this.scene, this.camera, BACKGROUND);
-    else { this.renderer.setRenderTarget(null); this.renderer.setClearColor(BACKGROUND, 1); this.renderer.render(this.scene, this.camera); }
-    if (this.regions.group.children.length) {
+    const v = this.view;
+    if (v.edl || v.ssao) {
+      this.edl.renderScene(this.renderer, this.scene, this.camera, BACKGROUND);
+      if (v.ssao) {
+        let color: THREE.Texture = this.edl.target.texture;
+        if (v.edl) { this.edl.composite(this.renderer, this.camera, BACKGROUND, this.ssao.intermediate); color = this.ssao.intermediate.texture; }
+        this.ssao.render(this.renderer, this.camera, color, this.edl.target.depthTexture!, ppu, BACKGROUND);
+      } else this.edl.composite(this.renderer, this.camera, BACKGROUND, null);
+    } else { this.renderer.setRenderTarget(null); this.renderer.setClearColor(BACKGROUND, 1); this.renderer.render(this.scene, this.camera); }
+    if (this.overlay.children.some((c) => c.visible && (c !== this.regions.group || c.children.length > 0))) {
       this.renderer.autoClear = false;
       this.renderer.render(this.overlay, this.camera);
       this.renderer.autoClear = true;
     }
     this.renderMs = performance.now() - t0;
     this.frames++;
-    if (this.cloud?.root?.loaded && this.cloud.lastStats.nodesDrawn > 0 && !this.firstFrameMs) { this.firstFrameMs = performance.now(); this.resolveReady(); }
+    if (this.points.datasets.some((d) => d.cloud.root?.loaded) && this.points.core.lastStats.nodesDrawn > 0 && !this.firstFrameMs) { this.firstFrameMs = performance.now(); this.resolveReady(); }
+  }
+
+  /**
+   * The stored point drawn under the cursor (client px), or null: the id pass is drawn now (not every frame),
+   * with what the last frame drew, and the point read back from its node's payload (every attribute, the
+   * position in float64). Works under EDL and SSAO (they are not in the id pass) and at any LOD depth.
+   */
+  async pick(clientX: number, clientY: number): Promise<PickResult | null> {
+    const r = this.renderer.domElement.getBoundingClientRect();
+    if (clientX < r.left || clientY < r.top || clientX >= r.right || clientY >= r.bottom) return null;
+    const buf = this.renderer.getDrawingBufferSize(new THREE.Vector2());
+    const x = ((clientX - r.left) / r.width) * buf.x, y = ((clientY - r.top) / r.height) * buf.y;
+    const clouds = this.points.datasets.map((d) => d.cloud);
+    const got = this.pickPass.pick(this.renderer, this.scene, this.camera, clouds, x, y);
+    if (!got) return null;
+    const d = this.points.datasets.find((x) => x.cloud === got.cloud)!;
+    const info = d.info, key = got.node.key;
+    const p = await this.pool.loadPoint({
+      url: nodeUrl(info, key), index: got.hit.index, scale: info.scale, offset: info.offset,
+      layers: (info.layers ?? []).map((l) => ({ name: l.name, url: layerNodeUrl(l, key) })), headers: authHeaders(),
+    });
+    if (p.error) throw new Error(`picking in ${info.id}/${key}: ${p.error}`);
+    return { dataset: info.id, node: key, index: got.hit.index, position: p.position, scene: d.placement.toFrame(p.position), attributes: p.attributes };
   }
 
   private tick = (now: number): void => {
@@ -331,11 +519,19 @@ export class Viewer {
     const dt = (now - this.lastTime) / 1000;
     this.lastTime = now;
     let moved = this.nav.update(dt);
+    if (this.flight) {
+      const f = this.flight, t = Math.min(1, (performance.now() - f.t0) / f.ms), e = t * t * (3 - 2 * t);
+      this.camera.position.lerpVectors(f.from[0], f.to[0], e);
+      this.nav.orbit.target.lerpVectors(f.from[1], f.to[1], e);
+      this.camera.lookAt(this.nav.orbit.target);
+      this.nav.orbit.update();
+      if (t >= 1) this.flight = null;
+    }
     this.camera.updateMatrixWorld();
-    if (!samePose(this.lastMatrix, this.camera.matrixWorld)) { this.lastMatrix.copy(this.camera.matrixWorld); moved = true; this.scheduleUrl(); }
+    if (!samePose(this.lastMatrix, this.camera.matrixWorld)) { this.lastMatrix.copy(this.camera.matrixWorld); moved = true; this.scheduleUrl(); this.cameraMoved(now); }
     if (moved) { this.dirty = true; this.lastInteraction = now; }
     // While only loads arrive (no interaction), redraw at most every few frame-times so slow GPUs keep up.
-    const throttled = !moved && now - this.lastInteraction > 500 && (this.cloud?.loading ?? 0) > 0
+    const throttled = !moved && now - this.lastInteraction > 500 && this.points.core.loading > 0
       && now - this.lastRender < Math.max(150, this.renderMs * 4);
     if (this.dirty && !throttled) {
       this.lastRender = now;
@@ -345,7 +541,7 @@ export class Viewer {
     }
     // Outlines without z follow the surface as more of it loads: redraped once loading settles.
     if (this.regionList.length && this.cloud?.settled && this.cloud.loadedCount !== this.drapedAt) this.drapeRegions();
-    if (this.cloud?.settled && !this.dirty && this.idleWaiters.length && this.frames > 0) {
+    if (this.points.core.settled && !this.dirty && this.idleWaiters.length && this.frames > 0) {
       const w = this.idleWaiters; this.idleWaiters = []; w.forEach((f) => f());
     }
     this.onFrame();
@@ -365,19 +561,18 @@ export class Viewer {
   }
 
   stats(): Stats {
-    const c = this.cloud;
+    const s = this.points.core, ds = this.points.datasets;
     return {
-      pointsDrawn: c?.lastStats.pointsDrawn ?? 0, nodesDrawn: c?.lastStats.nodesDrawn ?? 0, nodesLoaded: c?.loadedCount ?? 0,
-      maxLevelDrawn: c?.lastStats.maxLevelDrawn ?? 0, memoryBytes: c?.memoryBytes ?? 0, frameMs: this.frameMs, renderMs: this.renderMs,
-      requests: c?.requested.length ?? 0, inFlight: this.pool.inFlight, bytesReceived: c?.bytesReceived ?? 0, frames: this.frames, settled: c?.settled ?? false, firstFrameMs: this.firstFrameMs,
+      pointsDrawn: s.lastStats.pointsDrawn, nodesDrawn: s.lastStats.nodesDrawn, nodesLoaded: s.loadedCount,
+      maxLevelDrawn: s.lastStats.maxLevelDrawn, memoryBytes: s.memoryBytes, frameMs: this.frameMs, renderMs: this.renderMs,
+      requests: s.queue.requested.length, inFlight: this.pool.inFlight, bytesReceived: ds.reduce((a, d) => a + d.cloud.bytesReceived, 0),
+      frames: this.frames, settled: ds.length > 0 && s.settled, firstFrameMs: this.firstFrameMs,
     };
   }
 
-  /** Real coordinates → CSS pixels in the canvas. */
-  /** Screen position (CSS px) of a point in dataset coordinates, and its depth (NDC z: -1…1 in front of the camera). */
+  /** Screen position (CSS px) of a point in real coordinates (workspace frame), and its depth (NDC z: -1…1 in front of the camera). */
   project(p: Vec3): [number, number, number] {
-    const o = this.cloud?.origin ?? [0, 0, 0];
-    const v = new THREE.Vector3(p[0] - o[0], p[1] - o[1], p[2] - o[2]).project(this.camera);
+    const v = this.toScene(p).project(this.camera);
     const r = this.renderer.domElement.getBoundingClientRect();
     return [r.left + ((v.x + 1) / 2) * r.width, r.top + ((1 - v.y) / 2) * r.height, v.z];
   }

@@ -68,7 +68,9 @@ describe('viewer imports', () => {
     expect(files.has(path.join(REPO, 'packages/codec/src/codec.ts'))).toBe(true);
     const node = [...bare].filter(([spec]) => BUILTINS.has(spec));
     expect(node.map(([spec, by]) => `${by} imports ${spec}`)).toEqual([]);
-    // the only npm package the bundle needs
-    expect([...bare.keys()].filter((spec) => spec !== 'three' && !spec.startsWith('three/'))).toEqual([]);
+    // only npm packages the web app declares (three, proj4 for placing datasets, the app shell's clients)
+    const declared = Object.keys(JSON.parse(fs.readFileSync(path.join(WEB, 'package.json'), 'utf8')).dependencies);
+    const root = (spec: string) => (spec.startsWith('@') ? spec.split('/').slice(0, 2).join('/') : spec.split('/')[0]);
+    expect([...bare.keys()].filter((spec) => !declared.includes(root(spec)))).toEqual([]);
   });
 });

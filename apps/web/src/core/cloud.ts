@@ -14,6 +14,7 @@ import { NodeState, type OctreeNode } from './node.ts';
 import type { LayerRequest, NodeRequest, NodeResult, PayloadLoader, TileSource } from './protocol.ts';
 import { RetryTimer, type Timer } from './retry.ts';
 import { adaptSpacing, traverse, type Budgets, type ViewInput } from './traversal.ts';
+import type { LoadHost } from './loader.ts';
 import type { ValueSource } from './values.ts';
 
 export interface FrameStats { pointsDrawn: number; nodesDrawn: number; maxLevelDrawn: number; wanted: number }
@@ -25,13 +26,21 @@ export interface FrameStats { pointsDrawn: number; nodesDrawn: number; maxLevelD
 export const CHANNELS = ['value', 'mask'] as const;
 export type Channel = (typeof CHANNELS)[number];
 
+/**
+ * What a cloud shares with the others of a scene (core/scene.ts): one memory account, one load queue (one
+ * priority order over every dataset's nodes); the frame counter is the scene's (applyFrame).
+ */
+export interface SharedLoading<C> { cache: NodeCache; queue: LoadQueue<C> }
+
 export abstract class PointCloudCore<C> {
   readonly origin: Vec3;
   readonly cube: { min: Vec3; size: Vec3 };
   readonly hierarchy: Hierarchy<C>;
-  readonly cache = new NodeCache();
+  readonly cache: NodeCache;
   readonly queue: LoadQueue<C>;
   readonly retries: RetryTimer;
+  /** What the load queue calls back for this cloud's nodes (the scene's queue routes by `node.owner`). */
+  readonly loadHost: LoadHost<C>;
   /** Frames traversed so far; a node drawn in frame f has lastVisible f. */
   frame = 0;
   bytesReceived = 0;
@@ -46,7 +55,7 @@ export abstract class PointCloudCore<C> {
   private readonly rgbShift: number;
   private readonly base: Record<string, number> = {};
 
-  constructor(readonly info: DatasetInfo, private readonly source: TileSource, loader: PayloadLoader, timer?: Timer) {
+  constructor(readonly info: DatasetInfo, private readonly source: TileSource, loader: PayloadLoader, timer?: Timer, shared?: SharedLoading<C>) {
     this.cube = info.cube;
     // Scene origin near the data: the centre of the data bounds, rounded to whole metres.
     this.origin = [0, 1, 2].map((i) => Math.round((info.min[i] + info.max[i]) / 2)) as Vec3;
@@ -55,7 +64,7 @@ export abstract class PointCloudCore<C> {
     for (const d of info.dimensions) if (/64/.test(d.type)) this.base[d.name] = d.min ?? 0;
     this.retries = new RetryTimer(() => this.onChange(), timer);
     this.hierarchy = new Hierarchy<C>(source, this, this.retries, () => this.onChange());
-    this.queue = new LoadQueue<C>(loader, this.retries, {
+    this.loadHost = {
       frame: () => this.frame,
       makeRoom: (bytes, budget) => this.evictTo(budget - bytes),
       nodeRequest: (n) => this.nodeRequest(n),
@@ -64,7 +73,9 @@ export abstract class PointCloudCore<C> {
       layerLoaded: (n, layer, columns, bytes) => this.layerLoaded(n, layer, columns, bytes),
       layerRetryDue: (n) => this.refreshValue(n),
       onChange: () => this.onChange(),
-    });
+    };
+    this.cache = shared?.cache ?? new NodeCache();
+    this.queue = shared?.queue ?? new LoadQueue<C>(loader, this.retries, this.loadHost);
   }
 
   // ---- the renderer's hooks ----
@@ -101,6 +112,22 @@ export abstract class PointCloudCore<C> {
     this.lastStats = { pointsDrawn: t.visible.reduce((s, n) => s + n.info.numPoints, 0), nodesDrawn: t.visible.length, maxLevelDrawn: t.maxLevel, wanted: t.wanted.length };
     return this.lastStats;
   }
+
+  /**
+   * A scene's traversal chose `visible` for this cloud (core/scene.ts): draw exactly these. `frame` is the
+   * scene's frame counter, shared so that the LRU order compares across its clouds.
+   */
+  applyFrame(visible: OctreeNode<C>[], frame: number, maxLevel: number): FrameStats {
+    this.frame = frame;
+    adaptSpacing(visible, frame);
+    this.draw(visible, this.visible);
+    this.visible = visible;
+    this.lastStats = { pointsDrawn: visible.reduce((s, n) => s + n.info.numPoints, 0), nodesDrawn: visible.length, maxLevelDrawn: maxLevel, wanted: 0 };
+    return this.lastStats;
+  }
+
+  /** What this cloud draws now. */
+  get drawn(): readonly OctreeNode<C>[] { return this.visible; }
 
   /** The attribute that feeds the generic `value` input. */
   get valueAttribute(): string | null { return this.channels.value; }
@@ -177,7 +204,8 @@ export abstract class PointCloudCore<C> {
     return this.cache.evict(this.hierarchy.nodes.values(), this.frame, limit, (n) => this.unload(n));
   }
 
-  private unload(n: OctreeNode<C>): void {
+  /** Frees a loaded node (the scene's eviction calls it for the node's owner). */
+  unload(n: OctreeNode<C>): void {
     if (n.content !== undefined) this.disposeContent(n, n.content);
     n.content = undefined; n.data = undefined;
     n.layers.clear(); n.layerFailures.clear();

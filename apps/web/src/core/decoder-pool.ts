@@ -2,7 +2,7 @@
  * A small pool of loader workers (core/worker.ts) for node and layer payloads alike; node loads beyond the
  * pool's capacity wait in the core's load queue (core/loader.ts), which also bounds the layer loads.
  */
-import type { LayerRequest, LayerResult, NodeRequest, NodeResult, PayloadLoader, WorkerRequest, WorkerResult } from './protocol.ts';
+import type { LayerRequest, LayerResult, NodeRequest, NodeResult, PayloadLoader, PointRequest, PointResult, WorkerRequest, WorkerResult } from './protocol.ts';
 
 export class DecoderPool implements PayloadLoader {
   private workers: { w: Worker; busy: number }[] = [];
@@ -37,7 +37,10 @@ export class DecoderPool implements PayloadLoader {
 
   loadLayer(req: LayerRequest): Promise<LayerResult> { return this.send({ ...req, kind: 'layer' }) as Promise<LayerResult>; }
 
-  private send(req: ({ kind: 'node' } & NodeRequest) | ({ kind: 'layer' } & LayerRequest)): Promise<WorkerResult> {
+  /** One stored point (picking); not counted as a node load. */
+  loadPoint(req: PointRequest): Promise<PointResult> { return this.send({ ...req, kind: 'point' }) as Promise<PointResult>; }
+
+  private send(req: ({ kind: 'node' } & NodeRequest) | ({ kind: 'layer' } & LayerRequest) | ({ kind: 'point' } & PointRequest)): Promise<WorkerResult> {
     const id = this.nextId++;
     const slot = this.workers.reduce((a, b) => (b.busy < a.busy ? b : a));
     slot.busy++;

@@ -38,7 +38,9 @@ export class OctreeNode<C = unknown> {
   minDrawnSpacing = 0;
   readonly octSpacing = new Array<number>(8).fill(0);
 
-  constructor(readonly info: HierarchyNode, readonly parent: OctreeNode<C> | undefined, cloud: CloudFrame) {
+  /** `owner`: the cloud the node belongs to (a scene of several routes loads and evictions by it). */
+  constructor(readonly info: HierarchyNode, readonly parent: OctreeNode<C> | undefined, readonly owner: CloudFrame) {
+    const cloud = owner;
     const key = info.key;
     this.level = key.length - 1;
     const min: Vec3 = [...cloud.cube.min];

@@ -38,6 +38,21 @@ export interface LayerResult {
   error?: string;
 }
 
+/** One stored point, for picking: the node payload and the layer payloads at the node, read again at `index`. */
+export interface PointRequest {
+  url: string; index: number; scale: Vec3; offset: Vec3;
+  layers: { name: string; url: string }[];
+  headers?: Record<string, string>;
+}
+
+export interface PointResult {
+  /** The stored coordinates: the payload's integers × scale + offset, in float64. */
+  position: Vec3;
+  /** Every attribute of the point at its stored value, layer attributes as `<layer>.<attribute>`. */
+  attributes: Record<string, number>;
+  error?: string;
+}
+
 /** What the core needs of a loader: room for more node loads, and the two loads. core/decoder-pool.ts is the browser's. */
 export interface PayloadLoader {
   /** Another node load would not wait (layer loads are bounded by the load queue). */
@@ -56,5 +71,5 @@ export interface TileSource {
 }
 
 /** Messages to the worker: a request of either kind with the pool's id. */
-export type WorkerRequest = { id: number } & (({ kind: 'node' } & NodeRequest) | ({ kind: 'layer' } & LayerRequest));
-export type WorkerResult = { id: number } & (NodeResult | LayerResult);
+export type WorkerRequest = { id: number } & (({ kind: 'node' } & NodeRequest) | ({ kind: 'layer' } & LayerRequest) | ({ kind: 'point' } & PointRequest));
+export type WorkerResult = { id: number } & (NodeResult | LayerResult | PointResult);

@@ -36,23 +36,42 @@ export interface Traversal<C> {
 export function traverse<C>(
   root: OctreeNode<C>, frustum: Frustum, view: ViewInput, b: Budgets, frame: number, needHierarchy: (n: OctreeNode<C>) => void,
 ): Traversal<C> {
-  const sse = (n: OctreeNode<C>, err: number) => (err * view.pixelsPerUnit) / Math.max(distanceToBox(n.box, view.eye), view.near);
-  const heap = new Heap<OctreeNode<C>>();
-  const visible: OctreeNode<C>[] = [];
+  const t = traverseMany([{ root, frustum, view }], b, frame, needHierarchy);
+  return { visible: t.visible[0], wanted: t.wanted, maxLevel: t.maxLevel };
+}
+
+/** One cloud of a scene: its root, and the camera in the cloud's own local frame. */
+export interface TraversalEntry<C> { root: OctreeNode<C>; frustum: Frustum; view: ViewInput }
+
+/**
+ * The traversal over several clouds at once (a workspace scene): one priority queue over every cloud's nodes,
+ * so the one point budget goes to the largest errors on screen whichever dataset they belong to. Each cloud's
+ * errors are measured with the camera in its own frame. `visible[i]` is what cloud i draws; `wanted` is merged,
+ * highest priority first.
+ */
+export function traverseMany<C>(
+  entries: readonly TraversalEntry<C>[], b: Budgets, frame: number, needHierarchy: (n: OctreeNode<C>) => void,
+): { visible: OctreeNode<C>[][]; wanted: OctreeNode<C>[]; maxLevel: number } {
+  const sse = (e: TraversalEntry<C>, n: OctreeNode<C>, err: number) =>
+    (err * e.view.pixelsPerUnit) / Math.max(distanceToBox(n.box, e.view.eye), e.view.near);
+  const heap = new Heap<[number, OctreeNode<C>]>();
+  const visible: OctreeNode<C>[][] = entries.map(() => []);
   const wanted: OctreeNode<C>[] = [];
-  let points = 0, maxLevel = 0;
-  if (frustum.intersectsBox(root.box)) heap.push(root, Infinity);
-  for (let n = heap.pop(); n; n = heap.pop()) {
-    if (points + n.info.numPoints > b.pointBudget && visible.length > 0) break;
+  let points = 0, maxLevel = 0, drawn = 0;
+  entries.forEach((e, i) => { if (e.frustum.intersectsBox(e.root.box)) heap.push([i, e.root], Infinity); });
+  for (let item = heap.pop(); item; item = heap.pop()) {
+    const [i, n] = item, e = entries[i];
+    if (points + n.info.numPoints > b.pointBudget && drawn > 0) break;
     points += n.info.numPoints;
     if (!n.loaded) { if (n.state === NodeState.None) wanted.push(n); continue; }
-    visible.push(n);
+    visible[i].push(n);
+    drawn++;
     n.lastVisible = frame;
     maxLevel = Math.max(maxLevel, n.level);
-    if (!n.info.childMask || sse(n, n.info.geometricError) <= b.maxSSE) continue;
+    if (!n.info.childMask || sse(e, n, n.info.geometricError) <= b.maxSSE) continue;
     if (n.hierarchyPending) { if (!n.hierarchyLoading) needHierarchy(n); continue; }
     for (const c of n.children) {
-      if (c && frustum.intersectsBox(c.box)) heap.push(c, sse(c, c.info.spacing));
+      if (c && e.frustum.intersectsBox(c.box)) heap.push([i, c], sse(e, c, c.info.spacing));
     }
   }
   return { visible, wanted, maxLevel };

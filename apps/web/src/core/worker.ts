@@ -6,7 +6,7 @@
  * the payload's one buffer, which is transferred.
  */
 import { decodeLayerNode, decodeNode } from '@vantage/codec';
-import type { LayerRequest, LayerResult, NodeRequest, NodeResult, WorkerRequest } from './protocol.ts';
+import type { LayerRequest, LayerResult, NodeRequest, NodeResult, PointRequest, PointResult, WorkerRequest } from './protocol.ts';
 
 type Ctx = { onmessage: ((e: MessageEvent<WorkerRequest>) => void) | null; postMessage(m: unknown, transfer?: Transferable[]): void };
 const ctx = self as unknown as Ctx;
@@ -14,7 +14,7 @@ const ctx = self as unknown as Ctx;
 ctx.onmessage = async (e) => {
   const q = e.data;
   try {
-    const [result, transfer] = q.kind === 'node' ? await loadNode(q) : await loadLayer(q);
+    const [result, transfer] = q.kind === 'node' ? await loadNode(q) : q.kind === 'layer' ? await loadLayer(q) : [await loadPoint(q), []];
     ctx.postMessage({ ...result, id: q.id }, transfer);
   } catch (err) {
     ctx.postMessage({ id: q.id, error: String((err as Error)?.message ?? err) });
@@ -82,4 +82,25 @@ async function loadLayer(q: LayerRequest): Promise<[LayerResult, Transferable[]]
   if (d.count !== q.count) throw new Error(`${d.count} values for ${q.count} points`);
   const buffers = new Set(Object.values(d.attributes).map((c) => c.buffer as ArrayBuffer));
   return [{ columns: d.attributes, bytes: buf.byteLength }, [...buffers]];
+}
+
+/**
+ * One point as stored, for picking: the node's payload decoded again (the browser's cache answers, or a 304)
+ * rather than the Float32 GPU copy, so the position is the stored integers × scale + offset in float64 and
+ * 64-bit attributes (GPS time) and 16-bit colours keep every digit; the layers' columns at the same index.
+ */
+async function loadPoint(q: PointRequest): Promise<PointResult> {
+  const [buf, ...layers] = await Promise.all([fetchBytes(q.url, q.headers), ...q.layers.map((l) => fetchBytes(l.url, q.headers))]);
+  const p = decodeNode(buf ?? new Uint8Array(0));
+  const i = q.index;
+  if (!(i >= 0 && i < p.count)) throw new Error(`point ${i} is not in the node (${p.count} points)`);
+  const position: [number, number, number] = [p.X[i] * q.scale[0] + q.offset[0], p.Y[i] * q.scale[1] + q.offset[1], p.Z[i] * q.scale[2] + q.offset[2]];
+  const attributes: Record<string, number> = {};
+  for (const [name, arr] of Object.entries(p.attributes as Record<string, ArrayLike<number | bigint>>)) attributes[name] = Number(arr[i]);
+  layers.forEach((b, k) => {
+    if (!b) return; // the layer does not cover this node
+    const d = decodeLayerNode(b, { view: true });
+    for (const [name, col] of Object.entries(d.attributes)) attributes[`${q.layers[k].name}.${name}`] = Number((col as ArrayLike<number | bigint>)[i]);
+  });
+  return { position, attributes };
 }

@@ -1,33 +1,45 @@
 /**
  * The three.js renderer of the viewer core: a node's content is one THREE.Points in the cloud's group, at
- * (node centre − scene origin), with the shared PointMaterial; the camera becomes the core's plain view input.
+ * (node centre − cloud origin), with the cloud's PointMaterial; the group carries the dataset's placement in
+ * the scene (core/placement.ts); the camera becomes the core's plain view input.
  */
 import * as THREE from 'three';
 import { httpSource, type DatasetInfo } from '../api.ts';
-import { PointCloudCore, fillValues, type Budgets, type Channel, type FrameStats, type NodeResult, type OctreeNode, type PayloadLoader, type ValueSource } from '../core/index.ts';
+import { PointCloudCore, fillValues, type Budgets, type Channel, type FrameStats, type NodeResult, type OctreeNode, type PayloadLoader, type SharedLoading, type ValueSource, type ViewInput } from '../core/index.ts';
 import type { PointMaterial } from '../material.ts';
 
 /** Per-point attributes the shader reads besides position and colour (a zero buffer when the dataset lacks one). */
 const SHADER_ATTRIBUTES = ['intensity', 'classification', 'returnNumber', 'numberOfReturns'];
 
+/** The camera as the core's view input (in the frame the camera lives in). */
+export function viewInput(camera: THREE.PerspectiveCamera, viewportHeight: number, m4 = new THREE.Matrix4()): ViewInput {
+  camera.updateMatrixWorld();
+  m4.multiplyMatrices(camera.projectionMatrix, camera.matrixWorldInverse);
+  const p = camera.position;
+  return {
+    viewProjection: m4.elements, eye: [p.x, p.y, p.z], near: camera.near,
+    pixelsPerUnit: viewportHeight / (2 * Math.tan(THREE.MathUtils.degToRad(camera.fov) / 2)),
+  };
+}
+
 export class PointCloud extends PointCloudCore<THREE.Points> {
   readonly group = new THREE.Group();
   private m4 = new THREE.Matrix4();
 
-  constructor(info: DatasetInfo, loader: PayloadLoader, readonly material: PointMaterial) {
-    super(info, httpSource(info), loader);
+  constructor(info: DatasetInfo, loader: PayloadLoader, readonly material: PointMaterial, shared?: SharedLoading<THREE.Points>) {
+    super(info, httpSource(info), loader, undefined, shared);
     this.group.matrixAutoUpdate = false;
+  }
+
+  /** Where the dataset sits in the scene: its local frame → the scene's (4×4 column-major). */
+  place(matrix: number[]): void {
+    this.group.matrix.fromArray(matrix);
+    this.group.matrixWorldNeedsUpdate = true;
   }
 
   /** Traverse for this camera (in the cloud's local frame) and viewport height in pixels. */
   updateView(camera: THREE.PerspectiveCamera, viewportHeight: number, b: Budgets): FrameStats {
-    camera.updateMatrixWorld();
-    this.m4.multiplyMatrices(camera.projectionMatrix, camera.matrixWorldInverse);
-    const p = camera.position;
-    return this.update({
-      viewProjection: this.m4.elements, eye: [p.x, p.y, p.z], near: camera.near,
-      pixelsPerUnit: viewportHeight / (2 * Math.tan(THREE.MathUtils.degToRad(camera.fov) / 2)),
-    }, b);
+    return this.update(viewInput(camera, viewportHeight, this.m4), b);
   }
 
   protected createContent(n: OctreeNode<THREE.Points>, r: NodeResult): THREE.Points {
@@ -44,9 +56,12 @@ export class PointCloud extends PointCloudCore<THREE.Points> {
     pts.position.set(n.centre[0] - this.origin[0], n.centre[1] - this.origin[1], n.centre[2] - this.origin[2]);
     pts.updateMatrix();
     pts.visible = false;
-    pts.onBeforeRender = () => {
-      this.material.uniforms.uOctSpacing.value = n.octSpacing;
-      this.material.uniformsNeedUpdate = true;
+    // The material drawing it now (the display one, or its id-pass twin during a pick) gets the node's uniforms.
+    pts.onBeforeRender = (_r, _s, _c, _g, material) => {
+      const u = (material as THREE.ShaderMaterial).uniforms;
+      u.uOctSpacing.value = n.octSpacing;
+      if (u.uSlot) u.uSlot.value = (pts.userData.slot as number | undefined) ?? 0;
+      (material as THREE.ShaderMaterial).uniformsNeedUpdate = true;
     };
     this.group.add(pts);
     return pts;

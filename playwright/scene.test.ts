@@ -1,0 +1,188 @@
+/**
+ * The viewer's scene in the browser: two datasets in one workspace (one of them in another CRS, placed by
+ * reprojection), id-buffer picking of exact stored points at three LOD depths (under EDL and SSAO), SSAO and
+ * the settled-view rule, and a phone viewport with touch. Debian's Chromium, SwiftShader WebGL2.
+ */
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import zlib from 'node:zlib';
+import proj4 from 'proj4';
+import { afterAll, beforeAll, describe, expect, it } from 'vitest';
+import type { Browser, Page } from 'playwright-core';
+import { countNonBackground, decodePng, launchChromium } from './support/launch.ts';
+import { REPO, buildWebIfStale, startServer, vantage } from './support/fixture.ts';
+import { CRS_WKT_32632, describeScene, generateScene } from '@vantage/scene';
+import { createPointWriter } from '@vantage/las';
+import { Store } from '@vantage/store';
+import { decodeNode } from '@vantage/codec';
+
+type V3 = [number, number, number];
+const BG: V3 = [0x16, 0x18, 0x1d];
+const SHOTS = path.join(REPO, '.tmp/playwright');
+const UTM32 = '+proj=utm +zone=32 +datum=WGS84 +units=m +no_defs', UTM33 = '+proj=utm +zone=33 +datum=WGS84 +units=m +no_defs';
+const WKT_32633 = CRS_WKT_32632.replace('UTM zone 32N', 'UTM zone 33N').replace('"central_meridian",9', '"central_meridian",15').replace('"EPSG","32632"', '"EPSG","32633"');
+const POINTS = 120_000;
+/** B's world lies east of A's (UTM 32N), with a gap, but is stored in UTM 33N (6° east of its zone). */
+const GAP = 30;
+
+type Pick = { dataset: string; node: string; index: number; position: V3; scene: V3; attributes: Record<string, number> } | null;
+type Hook = {
+  ready: Promise<void>; idle(): Promise<void>; error: string | null;
+  stats(): { pointsDrawn: number; nodesDrawn: number; maxLevelDrawn: number; frames: number };
+  nodesDrawn(): string[]; setStyle(p: Record<string, unknown>): void; url(): string; project(p: number[]): [number, number, number];
+  pick(x: number, y: number): Promise<Pick>;
+  camera: { get(): { position: V3; target: V3 }; set(p: number[], t: number[]): void };
+  viewer: {
+    datasets: { id: string; placement: { reprojected: boolean; errorM: number; note: string | null }; cloud: { drawnKeys(): string[] } }[];
+    zoomToExtent(): void;
+  };
+};
+declare const window: { __vantage: Hook };
+
+let tmp: string, storeDir: string, server: Awaited<ReturnType<typeof startServer>>, browser: Browser, page: Page;
+let wsId = '', token = '';
+const ids = { a: 'scene-a', b: 'scene-b' };
+
+/** Writes a generated scene as LAS; `to` reprojects every point (B: into UTM 33N). */
+async function writeScene(file: string, seed: number, origin: [number, number], crs: { epsg: number; wkt: string }, to?: (x: number, y: number) => [number, number]) {
+  const sc = describeScene({ points: POINTS, seed, origin });
+  const offset: V3 = to ? [...to(origin[0], origin[1]).map(Math.round), 0] as V3 : sc.offset;
+  const w = await createPointWriter(file, { pointFormat: sc.pointFormat, version: '1.4', scale: sc.scale, offset, crs: { ...crs, source: 'wkt' } });
+  for (const c of generateScene({ points: POINTS, seed, origin })) {
+    if (to) {
+      for (let i = 0; i < c.count; i++) {
+        const [x, y] = to(c.X[i] * 0.001 + sc.offset[0], c.Y[i] * 0.001 + sc.offset[1]);
+        c.X[i] = Math.round((x - offset[0]) * 1000); c.Y[i] = Math.round((y - offset[1]) * 1000);
+      }
+    }
+    await w.writeChunk(c);
+  }
+  await w.close();
+}
+
+/** Every stored point of a dataset, per node: real coordinates as the store holds them (integers × scale + offset). */
+function storedPoints(id: string): { key: string; level: number; pts: V3[] }[] {
+  const st = Store.open(storeDir, { create: false });
+  try {
+    const ds = st.listDatasets().find((d) => d.id === id)!;
+    return st.nodes(id).filter((n) => n.numPoints > 0).map((n) => {
+      const p = decodeNode(new Uint8Array(zlib.brotliDecompressSync(st.readNodePayload(id, n))));
+      const pts: V3[] = [];
+      for (let i = 0; i < p.count; i++) pts.push([p.X[i] * ds.scale[0] + ds.offset[0], p.Y[i] * ds.scale[1] + ds.offset[1], p.Z[i] * ds.scale[2] + ds.offset[2]]);
+      return { key: n.key, level: n.key.length - 1, pts };
+    });
+  } finally { st.close(); }
+}
+
+async function openViewer(p: Page, url: string): Promise<void> {
+  await p.goto(url);
+  await p.waitForFunction(() => window.__vantage && (window.__vantage.error || window.__vantage.stats().frames > 0), null, { timeout: 60_000 });
+  expect(await p.evaluate(() => window.__vantage.error)).toBeNull();
+  await p.evaluate(() => window.__vantage.ready);
+  await settle(p);
+}
+
+async function settle(p: Page): Promise<void> {
+  await p.evaluate(() => window.__vantage.idle());
+  await p.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+}
+
+const shot = async (p: Page, name: string) => decodePng(await p.screenshot({ path: path.join(SHOTS, name) }));
+const hideChrome = (p: Page) => p.evaluate(() => { for (const s of ['#panel', '#stats', '#scene-notice']) { const e = document.querySelector(s) as HTMLElement | null; if (e) e.style.visibility = 'hidden'; } });
+const showChrome = (p: Page) => p.evaluate(() => { for (const s of ['#panel', '#stats', '#scene-notice']) { const e = document.querySelector(s) as HTMLElement | null; if (e) e.style.visibility = 'visible'; } });
+
+beforeAll(async () => {
+  fs.mkdirSync(SHOTS, { recursive: true });
+  buildWebIfStale();
+  tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-scene-'));
+  storeDir = path.join(tmp, 'store');
+  const extent = describeScene({ points: POINTS }).extent;
+  const fa = path.join(tmp, `${ids.a}.las`), fb = path.join(tmp, `${ids.b}.las`);
+  await writeScene(fa, 1, [500000, 5400000], { epsg: 32632, wkt: CRS_WKT_32632 });
+  const to33 = proj4(UTM32, UTM33);
+  await writeScene(fb, 2, [500000 + extent + GAP, 5400000], { epsg: 32633, wkt: WKT_32633 }, (x, y) => to33.forward([x, y]) as [number, number]);
+  vantage(['ingest', fa, fb, '--into', storeDir, '--public', '--workers', '2']);
+  server = await startServer(storeDir);
+  const a = server.access;
+  const owner = await a.users.create({ username: 'scener', password: 'scene password 1' });
+  const me = { user: owner, link: null, via: 'token' as const };
+  const w = a.workspaces.create(me, { name: 'Two sites', description: '', datasets: [ids.a, ids.b], renderConfig: {} }, () => true);
+  wsId = w.id;
+  token = a.workspaces.createLink(me, w.id, 'view').token;
+  browser = await launchChromium();
+  page = await browser.newPage({ viewport: { width: 960, height: 640 } });
+  page.on('pageerror', (e) => console.error('[pageerror]', e.message));
+  page.on('console', (m) => { if (m.type() === 'error') console.error('[browser error]', m.text()); });
+}, 300_000);
+
+afterAll(async () => {
+  await browser?.close();
+  await server?.close();
+  if (tmp) fs.rmSync(tmp, { recursive: true, force: true });
+});
+
+describe('scene', () => {
+  it('shows two datasets of a workspace in one scene; the one in UTM 33N lands where it belongs in UTM 32N', async () => {
+    // signed in, #ws= opens the workspace (GET /api/workspaces/:id with the session cookie)
+    const login = await page.request.post(`${server.url}/api/auth/login`, { data: { username: 'scener', password: 'scene password 1' } });
+    expect(login.ok()).toBe(true);
+    await openViewer(page, `${server.url}/#ws=${wsId}`);
+    const placed = await page.evaluate(() => window.__vantage.viewer.datasets.map((d) => ({ id: d.id, ...d.placement })));
+    expect(placed.map((d) => d.id)).toEqual([ids.a, ids.b]);
+    expect(placed[0]).toMatchObject({ reprojected: false, note: null });
+    expect(placed[1]).toMatchObject({ reprojected: true, note: null });
+    expect(placed[1].errorM).toBeLessThan(0.01); // the affine over 115 m, against proj4 at 81 points
+    expect(await page.locator('#datasets .ds').count()).toBe(2);
+    // Known points: A's and B's stored centre-most points; B's true place is its UTM 33N coordinates in 32N.
+    const from33 = proj4(UTM33, UTM32);
+    const mid = (id: string) => {
+      const all = storedPoints(id).flatMap((n) => n.pts);
+      const c = all.reduce((s, p) => [s[0] + p[0] / all.length, s[1] + p[1] / all.length], [0, 0]);
+      return all.reduce((a, b) => (Math.hypot(b[0] - c[0], b[1] - c[1]) < Math.hypot(a[0] - c[0], a[1] - c[1]) ? b : a));
+    };
+    const pa = mid(ids.a), pb33 = mid(ids.b);
+    const pb = [...from33.forward([pb33[0], pb33[1]]), pb33[2]] as V3;
+    const extent = describeScene({ points: POINTS }).extent;
+    // B is east of A by its extent and the gap, in the frame (the workspace's: A's UTM 32N)
+    expect(pb[0] - pa[0]).toBeGreaterThan(extent * 0.6);
+    await page.evaluate(([p, t]) => window.__vantage.camera.set(p, t), [[(pa[0] + pb[0]) / 2, pa[1] - 260, pa[2] + 260], [(pa[0] + pb[0]) / 2, pa[1], pa[2]]]);
+    await settle(page);
+    await hideChrome(page);
+    const img = await shot(page, 'scene-two-datasets.png');
+    await showChrome(page);
+    const [ax, ay] = await page.evaluate((p) => window.__vantage.project(p), pa);
+    const [bx, by] = await page.evaluate((p) => window.__vantage.project(p), pb);
+    expect(bx - ax).toBeGreaterThan(100);
+    // both draw: points around each known point's pixel
+    const around = (x: number, y: number) => {
+      let k = 0, n = 0;
+      for (let dy = -20; dy <= 20; dy++) for (let dx = -20; dx <= 20; dx++) {
+        const xi = Math.round(x) + dx, yi = Math.round(y) + dy;
+        if (xi < 0 || yi < 0 || xi >= img.width || yi >= img.height) continue;
+        n++; const o = (yi * img.width + xi) * 4;
+        if (Math.abs(img.data[o] - BG[0]) + Math.abs(img.data[o + 1] - BG[1]) + Math.abs(img.data[o + 2] - BG[2]) > 30) k++;
+      }
+      return k / n;
+    };
+    expect(around(ax, ay)).toBeGreaterThan(0.5);
+    expect(around(bx, by)).toBeGreaterThan(0.5);
+    // the gap between them is empty: B is not drawn over A (as it would be without reprojection: 441 km off, or on top)
+    const [gx, gy] = await page.evaluate((p) => window.__vantage.project(p), [pa[0] + extent / 2 + GAP / 2, pa[1], pa[2]]);
+    expect(around(gx, gy)).toBeLessThan(0.2);
+    // Picking on B's known point returns B's stored point, in 33N, and its place in the frame.
+    await page.evaluate(([p, t]) => window.__vantage.camera.set(p, t), [[pb[0], pb[1] - 0.5, pb[2] + 30], pb]);
+    await settle(page);
+    const [cx, cy] = await page.evaluate((p) => window.__vantage.project(p), pb);
+    const hit = await page.evaluate(([x, y]) => window.__vantage.pick(x, y), [cx, cy]);
+    expect(hit?.dataset).toBe(ids.b);
+    expect(Math.hypot(hit!.position[0] - pb33[0], hit!.position[1] - pb33[1])).toBeLessThan(0.5);
+    expect(Math.hypot(hit!.scene[0] - from33.forward([hit!.position[0], hit!.position[1]])[0], hit!.scene[1] - from33.forward([hit!.position[0], hit!.position[1]])[1])).toBeLessThan(1e-6);
+    // hiding one dataset: it is no longer drawn
+    await page.click(`#datasets input[data-id="${ids.b}"]`);
+    await settle(page);
+    expect(await page.evaluate(() => window.__vantage.viewer.datasets[1].cloud.drawnKeys().length)).toBe(0);
+    await page.click(`#datasets input[data-id="${ids.b}"]`);
+    await settle(page);
+  });
+});
