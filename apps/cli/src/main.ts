@@ -5,7 +5,7 @@ import { spawn } from 'node:child_process';
 import { Command, CommanderError, InvalidArgumentError } from 'commander';
 import { ASPRS_CLASS_NAMES, openPointFile, createPointWriter, type LasHeader } from '@vantage/las';
 import { DEFAULT_MEMORY, datasetIdFrom, ingest, type IngestProgress } from '@vantage/lod';
-import { Store } from '@vantage/store';
+import { Store, resolveCrsOverride } from '@vantage/store';
 import { Progress } from './progress.ts';
 import { nodesCmd, runCmd, validateCmd } from './run.ts';
 import { accessCmd, checkUser, setIngestAccess, tokenCreate, userAdd, userList } from './access.ts';
@@ -176,8 +176,11 @@ async function generate(o: { points: number; seed: number; epochs: number; out: 
 /** How long a stopped ingest may take to end on its own before the process ends. */
 const INGEST_STOP_MS = 2000;
 
-async function ingestCmd(files: string[], o: { into: string; memory?: number; workers?: number; dataset?: string; public?: boolean; owner?: string; compression?: number; json?: boolean }): Promise<void> {
+async function ingestCmd(files: string[], o: { into: string; memory?: number; workers?: number; dataset?: string; public?: boolean; owner?: string; compression?: number; crs?: string; json?: boolean }): Promise<void> {
   for (const f of files) if (!fs.existsSync(f)) throw new Error(`${f}: no such file`);
+  if (o.crs !== undefined) {
+    try { resolveCrsOverride(o.crs, '--crs'); } catch (e) { throw new Error((e as Error).message); }
+  }
   if (o.compression !== undefined && !(o.compression >= 0 && o.compression <= 11)) throw new Error(`--compression must be 0…11, got ${o.compression}`);
   if (o.owner) checkUser(o.into, o.owner);
   // One dataset per file, unless --dataset joins them.
@@ -214,7 +217,7 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
     }, INGEST_STOP_MS).unref());
     let r;
     try {
-      r = await ingest(o.into, g.files, { id: g.id, memory: o.memory, workers: o.workers, compressionLevel: o.compression, onProgress, onWarning });
+      r = await ingest(o.into, g.files, { id: g.id, memory: o.memory, workers: o.workers, compressionLevel: o.compression, crs: o.crs, onProgress, onWarning });
     } finally {
       stopSoon();
       bar?.stop();
@@ -277,7 +280,7 @@ function serveStore(dir: string): boolean {
   return true;
 }
 
-async function serveCmd(o: { store: string; port: number; host: string; workers?: number; open?: boolean; json?: boolean; maxJobsPerUser?: number; quotaBytes?: number }): Promise<void> {
+async function serveCmd(o: { store: string; port: number; host: string; workers?: number; open?: boolean; json?: boolean; maxJobsPerUser?: number; quotaBytes?: number; maxUploadBytes?: number }): Promise<void> {
   if (o.port < 0 || o.port > 65535) throw new Error(`--port must be 0…65535, got ${o.port}`);
   if (o.maxJobsPerUser !== undefined && o.maxJobsPerUser < 1) throw new Error(`--max-jobs-per-user must be at least 1, got ${o.maxJobsPerUser}`);
   const workers = o.workers ?? Math.min(os.availableParallelism(), 4);
@@ -288,7 +291,7 @@ async function serveCmd(o: { store: string; port: number; host: string; workers?
   if (created) process.stderr.write(`created an empty store at ${path.resolve(o.store)}\n`);
   if (workers > 1 && cluster.isPrimary) return servePrimary(o, workers, cluster, created);
   const { createServer } = await import('@vantage/server');
-  const server = createServer({ storeDir: o.store, maxJobsPerUser: o.maxJobsPerUser, quotaBytes: o.quotaBytes });
+  const server = createServer({ storeDir: o.store, maxJobsPerUser: o.maxJobsPerUser, quotaBytes: o.quotaBytes, maxUploadBytes: o.maxUploadBytes });
   let running;
   try {
     running = await server.listen(o.port, o.host);
@@ -401,6 +404,7 @@ export function program(): Command {
     .option('--compression <q>', 'brotli quality of node payloads, 0-11 (default 2; 4 is ~4 % smaller and 10-25 % slower to ingest)', parseIntOpt)
     .option('--public', 'anyone may view the dataset (default: private, visible to administrators and whoever gets rights)')
     .option('--owner <user>', 'the user who owns the dataset (and may grant rights on it)')
+    .option('--crs <crs>', "the dataset's CRS instead of the files' own: EPSG:<code> (e.g. EPSG:25832) or a WKT")
     .option('--json', 'machine-readable output')
     .action(ingestCmd);
   p.command('datasets')
@@ -415,7 +419,8 @@ export function program(): Command {
     .option('--host <addr>', 'address to listen on (0.0.0.0 for every interface)', '127.0.0.1')
     .option('--workers <n>', 'server processes sharing the port (default: cores, at most 4)', parseIntOpt)
     .option('--max-jobs-per-user <n>', 'processing jobs a user (not an administrator) may run or queue at once; more get 429 (default 2)', parseIntOpt)
-    .option('--quota-bytes <size>', "bytes a user's folder <store>/files/<user> may hold before their jobs get 413 (e.g. 500G; default 10G)", parseBytes)
+    .option('--quota-bytes <size>', "bytes a user's folder <store>/files/<user> (and, for uploads, their unfinished uploads) may hold before their jobs and uploads get 413 (e.g. 500G; default 10G)", parseBytes)
+    .option('--max-upload-bytes <size>', 'largest single upload to /api/uploads (e.g. 200G; default 100G)', parseBytes)
     .option('--open', 'open the viewer in the default browser')
     .option('--json', 'machine-readable output: prints {"url": …} once listening')
     .action(serveCmd);
