@@ -14,6 +14,7 @@ import sharp from 'sharp';
 import * as tus from 'tus-js-client';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { createPointWriter, readHeader } from '@vantage/las';
+import { ingest } from '@vantage/lod';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { Store } from '@vantage/store';
 import { sharedData } from './data.ts';
@@ -141,7 +142,8 @@ describe('uploads', () => {
     expect(second.id).toBe(first.id);
     expect(second.firstOffset).toBeGreaterThanOrEqual(offset); // not from 0
     const done = await settled(first.id);
-    expect(done).toMatchObject({ status: 'published', dataset: 'autzen-trim', pointsTotal: 110_000, pointsDone: 110_000 });
+    expect(done).toMatchObject({ status: 'published', dataset: 'autzen-trim', pointsTotal: 110_000, pointsDone: 110_000, etaSeconds: 0 });
+    expect(done.pointsPerSecond).toBeGreaterThan(0);
     expect(done.error).toBeUndefined();
     const id = done.dataset;
     expect(vs.access.datasets.acl(id)).toMatchObject({ owner: users.alice.id, public: false });
@@ -280,5 +282,23 @@ describe('uploads', () => {
     expect(done).toMatchObject({ status: 'published', dataset: 'restart' });
     expect(vs.store.getDataset('restart')!.pointCount).toBe(30_000);
     expect(vs.access.datasets.acl('restart').owner).toBe(users.alice.id);
+  });
+});
+
+describe('ingest options behind uploads', () => {
+  it('refuses a CRS override it cannot use before reading anything; thumbnail: false stores none (the route says why)', async () => {
+    await expect(ingest(storeDir, [generated], { id: 'bad-crs', crs: 'EPSG:999999' })).rejects.toThrow('Invalid CRS override: crs: EPSG:999999 is not a known EPSG code');
+    await expect(ingest(storeDir, [generated], { id: 'bad-crs', crs: 'EPSG:5703' })).rejects.toThrow(/NAVD88 height.*not a projected or geographic CRS/);
+    expect(vs.store.hasDataset('bad-crs')).toBe(false);
+    const r = await ingest(storeDir, [generated], { id: 'no-thumb', thumbnail: false, workers: 1 });
+    expect(r.dataset.thumbnail).toBeUndefined();
+    expect(fs.existsSync(path.join(storeDir, 'datasets', r.dataset.dir, 'thumbnail.webp'))).toBe(false);
+    vs.access.datasets.set('no-thumb', { public: true });
+    const item = (await request('GET', '/api/datasets')).body.datasets.find((d: any) => d.id === 'no-thumb');
+    expect(item).toMatchObject({ thumbnail: null, owner: null, crs: { name: null } });
+    expect(item.areaM2).toBeNull(); // no CRS: no unit to measure it in
+    const th = await request('GET', '/api/datasets/no-thumb/thumbnail');
+    expect(th.status).toBe(404);
+    expect(th.body.error.message).toMatch(/has no thumbnail: it was ingested before thumbnails/);
   });
 });
