@@ -18,6 +18,7 @@ import type { PointChunk } from '@vantage/las/types';
 import { ingest } from '@vantage/lod';
 import { describeScene, generateScene } from '@vantage/scene';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
+import { DatasetExport } from '@vantage/export';
 import { encodeLayerNode, type DatasetMeta, type LayerMeta, type LayerNodeRecord, type Store } from '@vantage/store';
 import { sharedData } from './data.ts';
 
@@ -261,6 +262,43 @@ describe('export of a stored dataset', () => {
       }, 60_000);
     }
   }
+
+  it('writeFile (one pass, header written last) makes the file the download streams: LAS byte for byte; LAZ but for where the chunk table offset is', async () => {
+    for (const format of ['las', 'laz'] as const) {
+      const { file } = await download(`format=${format}&polygon=${POLY.join(',')}`);
+      const streamed = fs.readFileSync(file);
+      const out = path.join(tmp, `written.${format}`);
+      const ex = await DatasetExport.open(store, 'site', { format, filter: { polygon: POLY } });
+      let h: LasHeader;
+      try { h = await ex.writeFile(out); } finally { await ex.close(); }
+      const written = fs.readFileSync(out);
+      if (format === 'las') {
+        expect(written.equals(streamed)).toBe(true);
+        continue;
+      }
+      // The file has the offset in place; the stream has -1 there and the offset as its last 8 bytes.
+      const at = h.offsetToPointData;
+      const patched = Buffer.from(written);
+      patched.writeBigInt64LE(-1n, at);
+      expect(Buffer.concat([patched, written.subarray(at, at + 8)]).equals(streamed)).toBe(true);
+    }
+  });
+
+  it('HEAD answers the headers (count included) without a body', async () => {
+    const r = await new Promise<http.IncomingMessage & { bytes: number }>((resolve, reject) => {
+      const req = http.request({ host: '127.0.0.1', port: srv.port, method: 'HEAD', path: '/api/datasets/site/export?format=laz&classes=6', headers: { authorization: `Bearer ${tokens.owner}` }, agent: false }, (res) => {
+        let bytes = 0;
+        res.on('data', (c: Buffer) => { bytes += c.length; });
+        res.on('end', () => resolve(Object.assign(res, { bytes })));
+      });
+      req.on('error', reject);
+      req.end();
+    });
+    expect(r.statusCode).toBe(200);
+    expect(r.bytes).toBe(0);
+    expect(Number(r.headers['x-vantage-points'])).toBe(expectedRows('site', { classes: [6] }).rows.length);
+    expect(r.headers['content-disposition']).toBe('attachment; filename="site.laz"');
+  });
 
   it('an empty selection is a valid file of 0 points', async () => {
     const { file } = await download('format=laz&bbox=0,0,0,1,1,1');

@@ -10,7 +10,7 @@
  *   first pass (positions, return numbers and classes only, nothing encoded) and `stream` a second one;
  *   the stream checks that both agree. Memory holds one node's columns and, for LAZ, one chunk of records.
  */
-import { RecordStats, createPointStream, createPointWriter, encodeRecords, type LasHeader, type RecordLayout, type WriterOptions } from '@vantage/las';
+import { RecordStats, createPointStream, createPointWriter, encodeRecords, extraByteSize, pointFormatSize, type LasHeader, type RecordLayout, type WriterOptions } from '@vantage/las';
 import type { PointChunk, TypedArray } from '@vantage/las/types';
 import type { DatasetMeta, LayerMeta, NodeRecord, Store } from '@vantage/store';
 import { PointSelector, type ExportFilter } from './filter.ts';
@@ -28,6 +28,12 @@ export interface ExportOptions {
   signal?: AbortSignal;
   /** LAZ chunk size in points. Default 50,000. */
   lazChunkSize?: number;
+  /**
+   * Compresses LAZ chunks elsewhere (worker threads: @vantage/laz-encode's LazEncoder for the same point format,
+   * record length and chunk size), as @vantage/las's WriterOptions.compressChunk. Without it, chunks are
+   * compressed on the calling thread, one at a time between the node reads.
+   */
+  compressChunk?: WriterOptions['compressChunk'];
 }
 
 export interface ExportResult { points: number; bytes: number }
@@ -60,6 +66,11 @@ export class DatasetExport {
     return new DatasetExport(meta, layers, source, opts);
   }
 
+  /** Bytes per point record of the output (for a `compressChunk` that builds its own LazEncoder). */
+  get recordLength(): number {
+    return pointFormatSize(this.schema.pointFormat) + this.schema.extraBytes.reduce((s, d) => s + extraByteSize(d), 0);
+  }
+
   /** Nodes the export reads (all nodes whose bounds meet the filter). */
   get nodeCount(): number {
     return this.candidates.length;
@@ -71,6 +82,7 @@ export class DatasetExport {
       pointFormat: s.pointFormat, version: '1.4', scale: this.meta.scale, offset: this.meta.offset,
       extraBytes: s.extraBytes, crs: s.crs, compress: this.opts.format === 'laz',
       systemIdentifier: 'EXTRACTION', generatingSoftware: 'Vantage export', lazChunkSize: this.opts.lazChunkSize,
+      compressChunk: this.opts.compressChunk,
     };
   }
 
