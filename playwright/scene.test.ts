@@ -185,4 +185,71 @@ describe('scene', () => {
     await page.click(`#datasets input[data-id="${ids.b}"]`);
     await settle(page);
   });
+
+  it('a pick returns the exact stored point at the root, a middle and the deepest level, under EDL and under SSAO', async () => {
+    const nodes = storedPoints(ids.a);
+    const maxLevel = Math.max(...nodes.map((n) => n.level));
+    expect(maxLevel).toBeGreaterThanOrEqual(2);
+    const all = nodes.flatMap((n) => n.pts);
+    const cx = all.reduce((s, p) => s + p[0], 0) / all.length, cy = all.reduce((s, p) => s + p[1], 0) / all.length;
+    // Small fixed sprites (2 px): a point is what the pick must return when it is the highest within a few pixels.
+    await page.evaluate(() => window.__vantage.setStyle({ sizeMode: 'fixed', size: 1, edl: true, ssao: false }));
+    const H = 640, tan30 = Math.tan(Math.PI / 6);
+    /** A stored point of a node at `level` that tops everything within 4 px (seen from `d` m), nearest the centre. */
+    const choose = (level: number, d: number) => {
+      const R = (4 * 2 * d * tan30) / H, margin = Math.max(0.05, R / 4);
+      const grid = new Map<string, V3[]>();
+      const cell = (x: number, y: number) => `${Math.floor(x / R)},${Math.floor(y / R)}`;
+      for (const p of all) { const k = cell(p[0], p[1]); (grid.get(k) ?? grid.set(k, []).get(k)!).push(p); }
+      const cands = nodes.filter((n) => n.level === level).flatMap((n) => n.pts.map((p, index) => ({ key: n.key, index, p })))
+        .sort((a, b) => Math.hypot(a.p[0] - cx, a.p[1] - cy) - Math.hypot(b.p[0] - cx, b.p[1] - cy));
+      for (const c of cands) {
+        const [gx, gy] = [Math.floor(c.p[0] / R), Math.floor(c.p[1] / R)];
+        let top = true;
+        for (let i = -1; i <= 1 && top; i++) for (let j = -1; j <= 1 && top; j++) {
+          for (const q of grid.get(`${gx + i},${gy + j}`) ?? []) {
+            if (q !== c.p && Math.hypot(q[0] - c.p[0], q[1] - c.p[1]) <= R && q[2] > c.p[2] - margin) { top = false; break; }
+          }
+        }
+        if (top) return c;
+      }
+      throw new Error(`no pickable point at level ${level}`);
+    };
+    const levels = [{ level: 0, d: 200 }, { level: Math.max(1, Math.floor(maxLevel / 2)), d: 40 }, { level: maxLevel, d: 8 }];
+    const targets = levels.map((l) => ({ ...l, ...choose(l.level, l.d) }));
+    const latencies: number[] = [];
+    for (const effects of [{ edl: true, ssao: false }, { edl: false, ssao: true }, { edl: true, ssao: true }]) {
+      await page.evaluate((e) => window.__vantage.setStyle(e), effects);
+      for (const t of targets) {
+        await page.evaluate(([p, q]) => window.__vantage.camera.set(p, q), [[t.p[0], t.p[1] - 0.01 * t.d, t.p[2] + t.d], t.p]);
+        await settle(page);
+        // the point's node is drawn at this zoom (the LOD reached it)
+        expect(await page.evaluate(() => window.__vantage.viewer.datasets[0].cloud.drawnKeys())).toContain(t.key);
+        const [x, y] = await page.evaluate((p) => window.__vantage.project(p), t.p);
+        const hit = await page.evaluate(([a, b]) => window.__vantage.pick(a, b), [x, y]);
+        const what = `level ${t.level} ${JSON.stringify(effects)}`;
+        expect(hit, what).not.toBeNull();
+        expect({ dataset: hit!.dataset, node: hit!.node, index: hit!.index }, what).toEqual({ dataset: ids.a, node: t.key, index: t.index });
+        for (let k = 0; k < 3; k++) expect(Math.abs(hit!.position[k] - t.p[k]), what).toBeLessThan(1e-9);
+        expect(hit!.scene).toEqual(hit!.position); // A is the frame's dataset
+        expect(Object.keys(hit!.attributes)).toEqual(expect.arrayContaining(['intensity', 'classification', 'gpsTime', 'red']));
+      }
+    }
+    // Latency: from the pick call to its result (id pass + the point read back from its node), median of 20.
+    const [x, y] = await page.evaluate((p) => window.__vantage.project(p), targets[2].p);
+    latencies.push(...await page.evaluate(async ([a, b]) => {
+      const out: number[] = [];
+      for (let i = 0; i < 20; i++) { const t0 = performance.now(); await window.__vantage.pick(a, b); out.push(performance.now() - t0); }
+      return out;
+    }, [x, y]));
+    latencies.sort((a, b) => a - b);
+    console.log(`pick latency: median ${latencies[10].toFixed(1)} ms, min ${latencies[0].toFixed(1)}, max ${latencies[19].toFixed(1)} (20 picks, SwiftShader)`);
+    expect(latencies[10]).toBeLessThan(1000);
+    // nothing under the cursor (looking down into the gap between the two sites): null
+    const extent = describeScene({ points: POINTS }).extent, g: V3 = [500000 + extent + GAP / 2, cy, targets[0].p[2]];
+    await page.evaluate(([p, q]) => window.__vantage.camera.set(p, q), [[g[0], g[1] - 0.1, g[2] + 10], g]);
+    await settle(page);
+    expect(await page.evaluate(() => window.__vantage.pick(480, 320))).toBeNull();
+    await page.evaluate(() => window.__vantage.setStyle({ sizeMode: 'adaptive', size: 1.5, edl: true, ssao: false }));
+  });
 });

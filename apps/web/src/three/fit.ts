@@ -1,7 +1,7 @@
 /**
  * Framing a box in the part of the view no panel covers: the camera looks down at the box from the south
- * (the fixed overview direction), and distance and sideways shift are refined until the box's eight corners
- * project inside the free rectangle (90 % of it), centred there. Perspective makes the first guess inexact;
+ * (the fixed overview direction), and distance and sideways shift are refined until the corners of its
+ * footprint (at mid height) project inside the free rectangle (90 % of it), centred there. Perspective makes the first guess inexact;
  * a few rounds settle it.
  */
 import * as THREE from 'three';
@@ -21,7 +21,8 @@ export function frameBox(camera: THREE.PerspectiveCamera, min: THREE.Vector3, ma
   let d = 1.1 * (r / tan) * Math.max(height / fh, height / fw);
   const dir = new THREE.Vector3(0, -0.75, 0.66).normalize();
   const target = centre.clone();
-  const corners = [0, 1, 2, 3, 4, 5, 6, 7].map((k) => new THREE.Vector3(k & 1 ? max.x : min.x, k & 2 ? max.y : min.y, k & 4 ? max.z : min.z));
+  // the footprint at mid height: noise far above or below must not shrink the data on screen
+  const corners = [0, 1, 2, 3].map((k) => new THREE.Vector3(k & 1 ? max.x : min.x, k & 2 ? max.y : min.y, centre.z));
   const p = new THREE.Vector3(), right = new THREE.Vector3(), up = new THREE.Vector3();
   for (let round = 0; round < 8; round++) {
     cam.position.copy(target).addScaledVector(dir, d);
