@@ -24,6 +24,9 @@ export function labelOf(e: WorkspaceElement): { at: Vec3; title: string; detail:
     return { at, title: String(d.title ?? ''), detail: String(d.text ?? '') };
   }
   if (e.kind !== 'measurement') return null;
+  if (d.type === 'point') return { at: d.position, title: d.name ?? 'Point', detail: d.position.map((v: number) => v.toFixed(3)).join(', ') };
+  if (d.type === 'height') return { at: d.points[1], title: d.name ?? 'Height difference', detail: r.heightDifference !== undefined ? fmt(r.heightDifference, 'm', 3) : '' };
+  if (d.type === 'angle') return { at: d.points[1], title: d.name ?? 'Angle', detail: r.angleDeg !== undefined ? fmt(r.angleDeg, '°', 2) : '' };
   if (d.type === 'distance') return { at: d.points[d.points.length - 1], title: d.name ?? 'Distance', detail: r.length3d !== undefined ? fmt(r.length3d, 'm') : '' };
   if (d.type === 'area') return { at: centroid(d.polygon), title: d.name ?? 'Area', detail: r.areaXY !== undefined ? fmt(r.areaXY, 'm²') : '' };
   if (d.type === 'volume') return { at: centroid(d.polygon), title: d.name ?? 'Volume', detail: r.net !== undefined ? `${fmt(r.net, 'm³', 1)} (cut ${fmt(r.below, 'm³', 1)}, fill ${fmt(r.above, 'm³', 1)})` : '' };
@@ -42,7 +45,11 @@ export class AnnotationLayer {
     container.append(this.root);
   }
 
+  /** Every element, labelled or not (selections and saved views have no label). */
+  private all: WorkspaceElement[] = [];
+
   set(elements: WorkspaceElement[]): void {
+    this.all = elements.slice();
     this.root.replaceChildren();
     this.pins = [];
     for (const e of elements) {
@@ -64,20 +71,41 @@ export class AnnotationLayer {
     }
   }
 
-  /** Apply one change of the workspace's stream (another user added, edited or deleted an element). */
+  /**
+   * Apply one event of the workspace's stream (another user added, edited or deleted an element) or of this
+   * tab's own writes (the stream brings the same again: applied once). An element never goes back to an older
+   * version. Every event, presence included, goes to the `onEvent` listeners.
+   */
   apply(e: { type: string; element?: WorkspaceElement }): void {
+    for (const l of this.eventListeners) l(e);
     if (!e.element) return;
+    const had = this.elements.find((x) => x.id === e.element!.id);
+    if (e.type === 'element.created' || e.type === 'element.updated') {
+      if (had && had.version >= e.element.version) return;
+    } else if (e.type !== 'element.deleted' || !had) return;
     const list = this.elements.filter((x) => x.id !== e.element!.id);
-    if (e.type === 'element.created' || e.type === 'element.updated') list.push(e.element);
-    else if (e.type !== 'element.deleted') return;
+    if (e.type !== 'element.deleted') list.push(e.element);
     this.set(list);
     this.onChange();
+    for (const l of this.changeListeners) l();
   }
 
   onChange: () => void = () => {};
+  private readonly changeListeners = new Set<() => void>();
+  private readonly eventListeners = new Set<(e: { type: string; element?: WorkspaceElement }) => void>();
+
+  /** Called after every change of the elements (the tools redraw their graphics and lists). */
+  onElements(cb: () => void): () => void { this.changeListeners.add(cb); return () => this.changeListeners.delete(cb); }
+
+  /** Called with every stream event (presence, …) before it is applied. */
+  onEvent(cb: (e: { type: string; element?: WorkspaceElement } & Record<string, unknown>) => void): () => void {
+    const f = cb as (e: { type: string; element?: WorkspaceElement }) => void;
+    this.eventListeners.add(f);
+    return () => this.eventListeners.delete(f);
+  }
 
   get elements(): WorkspaceElement[] {
-    return this.pins.map((p) => p.element);
+    return this.all.slice();
   }
 
   /** Every frame: follow the camera. */

@@ -3,6 +3,7 @@ import { buildPanel, buildStats, showNotice } from './ui.ts';
 import { Viewer } from './viewer.ts';
 import type { ViewState } from './state.ts';
 import type { Vec3 } from './api.ts';
+import { mountTools, type Tools } from './tools/index.ts';
 import { startApp, type OpenViewer } from './app/index.ts';
 
 const app = document.getElementById('app')!;
@@ -36,20 +37,22 @@ const hook = {
   error: null as string | null,
   /** The notice line shown, if any (e.g. the share link was revoked). */
   notice: null as string | null,
+  /** Measuring, annotating, selecting, presence (apps/web/src/tools), once mounted. */
+  tools: null as Tools | null,
+  toolsReady: null as Promise<Tools> | null,
 };
 (window as unknown as { __vantage: typeof hook }).__vantage = hook;
 
 viewer.onNotice = (line, detail) => { hook.notice = line; showNotice(app, line, detail); };
 
 let refreshPanel: (() => void) | undefined;
-/** Called by the app shell (app/index.ts) when the URL names a dataset, a share link or a workspace (`ws`). */
-const openViewer: OpenViewer = (ws) => {
-  const o = ws && typeof (viewer as { openWorkspace?: unknown }).openWorkspace === 'function'
-    ? (viewer as unknown as { openWorkspace(w: typeof ws): Promise<void> }).openWorkspace(ws) : viewer.open();
-  return o.then(() => {
+/** Called by the app shell (app/index.ts) once the viewer is to show what its view names (ds, ws, share). */
+const openViewer: OpenViewer = () => {
+  return viewer.open().then(() => {
     refreshPanel = buildPanel(viewer, app);
     if (viewer.annotations) viewer.annotations.onChange = () => refreshPanel?.();
     buildStats(viewer, app);
+    hook.toolsReady ??= mountTools(viewer, app).then((t) => (hook.tools = t));
   }).catch((e: unknown) => {
     hook.error = String((e as Error)?.message ?? e);
     const m = document.createElement('div');
