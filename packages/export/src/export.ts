@@ -15,7 +15,11 @@ import type { PointChunk, TypedArray } from '@vantage/las/types';
 import type { DatasetMeta, LayerMeta, NodeRecord, Store } from '@vantage/store';
 import { PointSelector, type ExportFilter } from './filter.ts';
 import { exportSchema, type ExportFormat, type ExportSchema } from './schema.ts';
+import type { LazCompressPool } from './laz-pool.ts';
 import { DatasetSource } from './source.ts';
+
+/** Points per LAZ chunk (LASzip's default). */
+const LAZ_CHUNK_POINTS = 50_000;
 
 export interface ExportOptions {
   format: ExportFormat;
@@ -34,6 +38,8 @@ export interface ExportOptions {
    * compressed on the calling thread, one at a time between the node reads.
    */
   compressChunk?: WriterOptions['compressChunk'];
+  /** Worker threads that compress the LAZ chunks (unless `compressChunk` is given). */
+  lazPool?: LazCompressPool;
 }
 
 export interface ExportResult { points: number; bytes: number }
@@ -81,8 +87,8 @@ export class DatasetExport {
     return {
       pointFormat: s.pointFormat, version: '1.4', scale: this.meta.scale, offset: this.meta.offset,
       extraBytes: s.extraBytes, crs: s.crs, compress: this.opts.format === 'laz',
-      systemIdentifier: 'EXTRACTION', generatingSoftware: 'Vantage export', lazChunkSize: this.opts.lazChunkSize,
-      compressChunk: this.opts.compressChunk,
+      systemIdentifier: 'EXTRACTION', generatingSoftware: 'Vantage export', lazChunkSize: this.opts.lazChunkSize ?? LAZ_CHUNK_POINTS,
+      compressChunk: this.opts.compressChunk ?? this.opts.lazPool?.compressor(s.pointFormat, this.recordLength, this.opts.lazChunkSize ?? LAZ_CHUNK_POINTS),
     };
   }
 

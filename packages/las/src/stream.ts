@@ -61,13 +61,29 @@ export async function createPointStream(label: string, opts: WriterOptions, expe
   let pendingCount = 0;
   let finished = false;
 
+  // With `compressChunk` (worker threads), up to `lazInflight` chunks are compressed while the caller
+  // prepares the next records; they are sent in order.
+  const inflight: { chunk: Promise<Uint8Array>; points: number }[] = [];
+  const maxInflight = Math.max(1, opts.lazInflight ?? 2);
+  const sendOldest = async (): Promise<void> => {
+    const { chunk, points } = inflight.shift()!;
+    const c = await chunk;
+    sizes.push({ bytes: c.length, points });
+    await put(c);
+  };
   const compressPending = async (): Promise<void> => {
     if (!pendingCount) return;
     const n = pendingCount;
     pendingCount = 0;
-    const c = opts.compressChunk ? await opts.compressChunk(pending!.slice(0, n * rl), n) : encoder!.compressChunk(pending!.subarray(0, n * rl), n);
-    sizes.push({ bytes: c.length, points: n });
-    await put(c);
+    if (!opts.compressChunk) {
+      const c = encoder!.compressChunk(pending!.subarray(0, n * rl), n);
+      sizes.push({ bytes: c.length, points: n });
+      return put(c);
+    }
+    const chunk = opts.compressChunk(pending!.slice(0, n * rl), n);
+    chunk.catch(() => undefined); // awaited in order by sendOldest; not unhandled meanwhile
+    inflight.push({ chunk, points: n });
+    if (inflight.length >= maxInflight) await sendOldest();
   };
 
   return {
@@ -99,6 +115,7 @@ export async function createPointStream(label: string, opts: WriterOptions, expe
       }
       if (encoder) {
         await compressPending();
+        while (inflight.length) await sendOldest();
         const tableAt = pos;
         await put(encoder.chunkTable(sizes));
         const tail = new Uint8Array(8);

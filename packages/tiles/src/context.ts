@@ -6,6 +6,7 @@
 import type { IncomingMessage } from 'node:http';
 import zlib from 'node:zlib';
 import { HttpError } from '@vantage/access/http';
+import { LazCompressPool } from '@vantage/export';
 import type { Store } from '@vantage/store';
 import { CatalogCache, type VersionEntry } from './catalog-cache.ts';
 import { ByteLru } from './http.ts';
@@ -41,6 +42,8 @@ export class TileContext {
   /** Hierarchy pages, by `<version>/h/…` keys. */
   readonly pages: ByteLru<Buffer>;
   readonly access?: TileAccess;
+  /** Worker threads compressing the LAZ chunks of exports (started on the first LAZ export). */
+  readonly lazPool = new LazCompressPool();
   private readonly gzipLevel: number;
 
   constructor(readonly store: Store, opts: TileContextOptions = {}) {
@@ -94,5 +97,6 @@ export class TileContext {
 
   close(): void {
     this.catalog.close();
+    void this.lazPool.close();
   }
 }

@@ -71,7 +71,7 @@ export function exportRoutes(t: TileContext): AnyRoute[] {
         res.on('close', onClose);
         let ex: DatasetExport | undefined;
         try {
-          ex = await DatasetExport.open(t.store, id, { format: q.format, filter, meta: e.meta, layers: e.layers(), signal: ac.signal });
+          ex = await DatasetExport.open(t.store, id, { format: q.format, filter, meta: e.meta, layers: e.layers(), signal: ac.signal, lazPool: t.lazPool });
           const start = (o: { points: number; bytes: number | undefined }) => {
             res.statusCode = 200;
             res.setHeader('Content-Type', exportMediaType(q.format));
