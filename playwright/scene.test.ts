@@ -252,4 +252,123 @@ describe('scene', () => {
     expect(await page.evaluate(() => window.__vantage.pick(480, 320))).toBeNull();
     await page.evaluate(() => window.__vantage.setStyle({ sizeMode: 'adaptive', size: 1.5, edl: true, ssao: false }));
   });
+
+  it('zoom to extent keeps the data beside the open panel; SSAO shades the view, and a settled view draws no more frames', async () => {
+    const corners = [ids.a, ids.b].flatMap((id) => {
+      const st = Store.open(storeDir, { create: false });
+      try { const d = st.listDatasets().find((x) => x.id === id)!; return [d.min, d.max]; } finally { st.close(); }
+    });
+    await page.click('#fit');
+    await settle(page);
+    const panel = await page.$eval('#panel', (e) => e.getBoundingClientRect().toJSON());
+    // every dataset's footprint corner (mid height) left of the panel, inside the view; B's in UTM 33N, placed
+    const from33 = proj4(UTM33, UTM32);
+    const foot: V3[] = [];
+    for (let k = 0; k < 2; k++) {
+      const [lo, hi] = [corners[2 * k], corners[2 * k + 1]];
+      for (const x of [lo[0], hi[0]]) for (const y of [lo[1], hi[1]]) {
+        const p = k === 1 ? from33.forward([x, y]) : [x, y];
+        foot.push([p[0], p[1], (lo[2] + hi[2]) / 2]);
+      }
+    }
+    const px = await page.evaluate((ps) => ps.map((p) => window.__vantage.project(p)), foot);
+    for (const [x, y] of px) { expect(x).toBeGreaterThan(0); expect(x).toBeLessThan(panel.x); expect(y).toBeGreaterThan(0); expect(y).toBeLessThan(640); }
+    // SSAO: off / on, EDL off so that only SSAO differs
+    await page.evaluate(() => window.__vantage.setStyle({ edl: false, ssao: false }));
+    await settle(page);
+    await hideChrome(page);
+    const off = await shot(page, 'ssao-off.png');
+    await page.evaluate(() => window.__vantage.setStyle({ ssao: true, ssaoStrength: 1.5, ssaoRadius: 2 }));
+    await settle(page);
+    const on = await shot(page, 'ssao-on.png');
+    let changed = 0, darker = 0;
+    for (let o = 0; o < on.data.length; o += 4) {
+      const a = off.data[o] + off.data[o + 1] + off.data[o + 2], b = on.data[o] + on.data[o + 1] + on.data[o + 2];
+      if (Math.abs(a - b) > 6) changed++;
+      if (b < a - 6) darker++;
+    }
+    const drawn = countNonBackground(off.data, BG);
+    expect(changed / drawn).toBeGreaterThan(0.05);
+    expect(darker / changed).toBeGreaterThan(0.9); // occlusion only darkens
+    // with EDL too, both combine (differs from EDL alone)
+    await page.evaluate(() => window.__vantage.setStyle({ edl: true, ssao: false }));
+    await settle(page);
+    const edl = await shot(page, 'edl-only.png');
+    await page.evaluate(() => window.__vantage.setStyle({ ssao: true }));
+    await settle(page);
+    const both = await shot(page, 'edl-ssao.png');
+    let diff = 0;
+    for (let o = 0; o < both.data.length; o += 4) if (Math.abs(both.data[o] - edl.data[o]) + Math.abs(both.data[o + 1] - edl.data[o + 1]) > 6) diff++;
+    expect(diff / drawn).toBeGreaterThan(0.05);
+    await showChrome(page);
+    // settled: nobody touches it, nothing is drawn
+    const f0 = await page.evaluate(() => window.__vantage.stats().frames);
+    await page.waitForTimeout(1500);
+    expect((await page.evaluate(() => window.__vantage.stats().frames)) - f0).toBeLessThanOrEqual(1);
+    const url = await page.evaluate(() => window.__vantage.url());
+    expect(url).toContain('ssao=1');
+    expect(url).toContain('ssaoStrength=1.5');
+    expect(url).toContain('ssaoRadius=2');
+    expect(url).toContain(`ws=${wsId}`);
+    expect(await page.isChecked('#ssao')).toBe(true);
+    await page.evaluate(() => window.__vantage.setStyle({ ssao: false }));
+  });
+
+  it('on a phone: the panel starts folded, touch hints, thumb-sized controls, one finger orbits, pinch zooms; zoom to extent frames the data below the open panel', async () => {
+    const ctx = await browser.newContext({ viewport: { width: 390, height: 844 }, hasTouch: true, isMobile: true, deviceScaleFactor: 1 });
+    const p = await ctx.newPage();
+    try {
+      await openViewer(p, `${server.url}/#ds=${ids.a}&preset=phone`);
+      await p.screenshot({ path: path.join(SHOTS, 'phone-open.png') });
+      expect(await p.isHidden('#panel .body')).toBe(true);
+      const toggle = (await p.$eval('#panel-toggle', (e) => e.getBoundingClientRect().toJSON()));
+      expect(toggle.height).toBeGreaterThanOrEqual(44);
+      expect(toggle.width).toBeLessThan(200); // folded: the button alone, not a panel over the view
+      const cdp = await ctx.newCDPSession(p);
+      const touch = async (type: string, points: [number, number][]) =>
+        cdp.send('Input.dispatchTouchEvent', { type, touchPoints: points.map(([x, y], id) => ({ x, y, id })) });
+      const dist = (c: { position: V3; target: V3 }) => Math.hypot(...c.position.map((v, i) => v - c.target[i]));
+      // one finger orbits: the camera moves around the same target at the same distance
+      const c0 = await p.evaluate(() => window.__vantage.camera.get());
+      await touch('touchStart', [[195, 600]]);
+      for (let i = 1; i <= 8; i++) await touch('touchMove', [[195 + i * 10, 600]]);
+      await touch('touchEnd', []);
+      await settle(p);
+      const c1 = await p.evaluate(() => window.__vantage.camera.get());
+      expect(Math.hypot(...c1.position.map((v, i) => v - c0.position[i]))).toBeGreaterThan(1);
+      expect(c1.target).toEqual(c0.target);
+      expect(Math.abs(dist(c1) - dist(c0))).toBeLessThan(0.01 * dist(c0));
+      // pinch (fingers apart) zooms in
+      await touch('touchStart', [[150, 500], [240, 500]]);
+      for (let i = 1; i <= 8; i++) await touch('touchMove', [[150 - i * 8, 500], [240 + i * 8, 500]]);
+      await touch('touchEnd', []);
+      await settle(p);
+      const c2 = await p.evaluate(() => window.__vantage.camera.get());
+      expect(dist(c2)).toBeLessThan(dist(c1) * 0.9);
+      // two fingers moving together pan: the target moves
+      await touch('touchStart', [[150, 500], [240, 500]]);
+      for (let i = 1; i <= 8; i++) await touch('touchMove', [[150, 500 - i * 10], [240, 500 - i * 10]]);
+      await touch('touchEnd', []);
+      await settle(p);
+      const c3 = await p.evaluate(() => window.__vantage.camera.get());
+      expect(Math.hypot(...c3.target.map((v, i) => v - c2.target[i]))).toBeGreaterThan(0.5);
+      // the panel opens by its button; its hint speaks of fingers, its controls are thumb-sized
+      await p.tap('#panel-toggle');
+      expect(await p.isVisible('#panel .body')).toBe(true);
+      expect(await p.textContent('#hint')).toMatch(/one finger orbits.*pinch zooms.*two fingers pan/);
+      for (const sel of ['#fit', '#copy', '#panel-toggle']) expect((await p.$eval(sel, (e) => e.getBoundingClientRect().height))).toBeGreaterThanOrEqual(44);
+      expect(await p.$eval('#ssao', (e) => (e.closest('.row') as HTMLElement).getBoundingClientRect().height)).toBeGreaterThanOrEqual(44);
+      await p.tap('#fit');
+      await settle(p);
+      const panel = await p.$eval('#panel', (e) => e.getBoundingClientRect().toJSON());
+      expect(panel.height).toBeLessThan(844 * 0.6);
+      const st = Store.open(storeDir, { create: false });
+      const d = (() => { try { return st.listDatasets().find((x) => x.id === ids.a)!; } finally { st.close(); } })();
+      const zm = (d.min[2] + d.max[2]) / 2;
+      const foot: V3[] = [[d.min[0], d.min[1], zm], [d.max[0], d.min[1], zm], [d.min[0], d.max[1], zm], [d.max[0], d.max[1], zm]];
+      const px = await p.evaluate((ps) => ps.map((q) => window.__vantage.project(q)), foot);
+      for (const [x, y] of px) { expect(y).toBeGreaterThan(panel.bottom); expect(y).toBeLessThan(844); expect(x).toBeGreaterThan(0); expect(x).toBeLessThan(390); }
+      await p.screenshot({ path: path.join(SHOTS, 'phone-fit.png') });
+    } finally { await ctx.close(); }
+  });
 });
