@@ -73,7 +73,7 @@ function fromRow(r: Record<string, unknown>): UploadRow {
 export class UploadsDb {
   readonly db: Database.Database;
 
-  constructor(file: string) {
+  constructor(readonly file: string) {
     this.db = new Database(file);
     this.db.pragma('journal_mode = WAL');
     this.db.pragma('synchronous = NORMAL');

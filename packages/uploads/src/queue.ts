@@ -8,9 +8,11 @@
 import fs from 'node:fs';
 import path from 'node:path';
 import type { AccessControl, Principal } from '@vantage/access';
-import { datasetIdFrom, ingest, type IngestProgress } from '@vantage/lod';
+import { datasetIdFrom } from '@vantage/lod';
 import { DATASET_ID_RE, processAlive, type Store } from '@vantage/store';
+import { WorkerPool } from '@vantage/workers';
 import type { UploadRow, UploadsDb, UploadStatus } from './db.ts';
+import type { IngestReply, IngestTask } from './ingest-worker.ts';
 import { UploadError, asUserFile, sha256Of, verifyPointFile } from './verify.ts';
 
 export interface QueueOptions {
@@ -28,14 +30,13 @@ export interface QueueOptions {
   memory?: number;
 }
 
-/** Shares of the whole ingest each phase stands for, for one pointsDone figure across phases. */
-const PHASE_SPAN: Record<IngestProgress['phase'], [number, number]> = {
-  scan: [0, 0.05], distribute: [0.05, 0.55], split: [0.55, 0.6], build: [0.6, 0.95], top: [0.95, 0.97], thumbnail: [0.97, 0.99], publish: [0.99, 1],
-};
-
 export class IngestQueue {
   private readonly waiting: string[] = [];
   private running: { id: string; abort: AbortController; done: Promise<void> } | null = null;
+  /** The ingest thread (ingest-worker.ts), started with the first ingest. */
+  private pool: WorkerPool<IngestTask, IngestReply> | undefined;
+  /** Set to stop the ingest in flight (the thread reads it at each progress step). */
+  private readonly stop = new Int32Array(new SharedArrayBuffer(4));
   private closed = false;
   /** Cancelled while verifying (the checksum loop asks). */
   private readonly cancelled = new Set<string>();
@@ -126,34 +127,29 @@ export class IngestQueue {
     return this.o.db.reserveDataset(uploadId, candidates(), (x) => this.o.store.hasDataset(x));
   }
 
+  /** The ingest, in the ingest thread; a cancel (this process's or another's) or a stop ends it unpublished. */
   private async ingest(row: UploadRow, dataset: string, file: string, signal: AbortSignal): Promise<void> {
-    const t0 = performance.now();
     const total = this.o.db.get(row.id)?.pointsTotal ?? 0;
-    let lastWrite = 0;
     this.set(row.id, { status: 'ingesting', stage: 'scan' }, ['queued']);
-    const onProgress = (p: IngestProgress): void => {
-      const [a, b] = PHASE_SPAN[p.phase];
-      const f = a + (b - a) * (p.total > 0 ? Math.min(1, p.done / p.total) : 0);
-      const done = Math.round(f * total);
-      const now = performance.now();
-      // Progress is written at most twice a second (and at every change of phase): the status API reads it.
-      const cur = this.o.db.get(row.id);
-      // Cancelled through another server process: stop here (this process holds no abort handle for it).
-      if (cur?.status === 'cancelled') throw new UploadError('cancelled', 'cancelled by the user');
-      if (cur?.stage === p.phase && now - lastWrite < 500) return;
-      lastWrite = now;
-      const secs = (now - t0) / 1000;
-      const pps = secs > 0.2 ? done / secs : null;
-      this.set(row.id, {
-        stage: p.phase, pointsDone: done, pointsTotal: total,
-        pointsPerSecond: pps === null ? null : Math.round(pps), etaSeconds: pps ? Math.round(((total - done) / pps) * 10) / 10 : null,
-      }, ['ingesting']);
-    };
-    const r = await ingest(this.o.storeDir, [file], {
-      id: dataset, name: row.name ?? row.filename, ...(row.crs ? { crs: row.crs } : {}),
-      workers: this.o.workers, memory: this.o.memory, onProgress, signal,
-    });
-    if (!this.published(row, dataset, r.warnings.map((w) => asUserFile(w, file, row.filename)), (performance.now() - t0) / 1000)) {
+    Atomics.store(this.stop, 0, 0);
+    const onAbort = (): void => { Atomics.store(this.stop, 0, 1); };
+    signal.addEventListener('abort', onAbort, { once: true });
+    this.pool ??= new WorkerPool<IngestTask, IngestReply>({ source: new URL('./ingest-worker.ts', import.meta.url), size: 1, name: 'ingest', unref: true });
+    let r: IngestReply;
+    try {
+      r = await this.pool.run({
+        storeDir: this.o.storeDir, dbFile: this.o.db.file, uploadId: row.id, file, dataset, name: row.name ?? row.filename,
+        ...(row.crs ? { crs: row.crs } : {}), workers: this.o.workers, memory: this.o.memory, total, stop: this.stop.buffer as SharedArrayBuffer,
+      });
+    } catch (e) {
+      // A cancel made through another server process shows in the database only.
+      if (this.o.db.get(row.id)?.status === 'cancelled') throw new UploadError('cancelled', 'cancelled by the user');
+      signal.throwIfAborted();
+      throw e;
+    } finally {
+      signal.removeEventListener('abort', onAbort);
+    }
+    if (!this.published(row, dataset, r.warnings.map((w) => asUserFile(w, file, row.filename)), r.seconds)) {
       // Cancelled between the ingest's last progress step and its publication: take the dataset back.
       this.o.store.deleteDataset(dataset);
     }
@@ -223,5 +219,6 @@ export class IngestQueue {
       r.abort.abort(new Error('server stopping'));
       await r.done.catch(() => {});
     }
+    await this.pool?.close();
   }
 }

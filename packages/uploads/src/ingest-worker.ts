@@ -1,0 +1,49 @@
+/**
+ * The thread an upload's ingest runs in (a WorkerPool of one, see queue.ts): the HTTP thread only waits for
+ * its answer, however much of the ingest runs outside the ingest's own worker pool (a small file's is built
+ * in the thread that calls `ingest`). Progress goes straight to the uploads database; the `stop` flag (set
+ * when the server stops) ends the ingest at its next progress step, as a cancel in the database does.
+ */
+import { serveTasks } from '@vantage/workers';
+import { ingest } from '@vantage/lod';
+import { UploadsDb } from './db.ts';
+import { progressWriter } from './progress.ts';
+
+export interface IngestTask {
+  storeDir: string;
+  dbFile: string;
+  uploadId: string;
+  file: string;
+  dataset: string;
+  name: string;
+  crs?: string;
+  workers?: number;
+  memory?: number;
+  /** The points the verification counted (the progress figures' total). */
+  total: number;
+  /** Int32 flag: non-zero asks the ingest to stop. */
+  stop: SharedArrayBuffer;
+}
+
+export interface IngestReply {
+  warnings: string[];
+  seconds: number;
+}
+
+serveTasks(async (t: IngestTask): Promise<IngestReply> => {
+  const db = new UploadsDb(t.dbFile);
+  try {
+    const stop = new Int32Array(t.stop);
+    const report = progressWriter(db, t.uploadId, t.total);
+    const r = await ingest(t.storeDir, [t.file], {
+      id: t.dataset, name: t.name, ...(t.crs ? { crs: t.crs } : {}), workers: t.workers, memory: t.memory,
+      onProgress: (p) => {
+        if (Atomics.load(stop, 0)) throw new Error('server stopping');
+        report(p);
+      },
+    });
+    return { warnings: r.warnings, seconds: r.seconds };
+  } finally {
+    db.close();
+  }
+});
