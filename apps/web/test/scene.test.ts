@@ -149,7 +149,7 @@ describe('viewer core: a scene of several datasets', () => {
     expect(decodePickWindow(px, w, h)).toBeNull();
     put(0, 0, 3, 77, 0.1); // a corner, nearest the camera
     expect(decodePickWindow(px, w, h)).toMatchObject({ slot: 3, index: 77 });
-    put(2, 3, 1, 5, 0.9); // one pixel above the centre (GL rows bottom-up)
+    put(2, 3, 1, 5, 0.9); // one pixel above the centre (GL rows run bottom-up)
     put(1, 2, 2, 6, 0.5); // one pixel left of it: as near, nearer the camera
     expect(decodePickWindow(px, w, h)).toMatchObject({ slot: 2, index: 6, dx: -1, dy: 0 });
     put(2, 2, 0, 4_000_000_000, 0.99); // the centre wins whatever its depth; indices use all 32 bits

@@ -22,6 +22,7 @@ export interface PickResult {
 }
 
 /** The id under the cursor: which drawn node (slot) and which of its points. */
+/** `dx`, `dy`: the hit's pixel offset from the cursor (screen axes, y down); `depth`: window depth 0…1. */
 export interface PickHit { slot: number; index: number; depth: number; dx: number; dy: number }
 
 /**
@@ -34,10 +35,10 @@ export function decodePickWindow(px: Uint32Array, w: number, h: number): PickHit
   for (let y = 0; y < h; y++) for (let x = 0; x < w; x++) {
     const o = (y * w + x) * 4;
     if (px[o] === 0) continue;
-    const dx = x - cx, dy = cy - y; // y up in GL rows: dy > 0 is above the centre
+    const dx = x - cx + 0, dy = cy - y + 0; // screen offsets, y down (GL rows run bottom-up); + 0: no -0
     const d = dx * dx + dy * dy;
     const depth = uintBitsToFloat(px[o + 2]);
-    if (d < bestD || (d === bestD && best && depth < best.depth)) { bestD = d; best = { slot: px[o] - 1, index: px[o + 1], depth, dx, dy: -dy }; }
+    if (d < bestD || (d === bestD && best && depth < best.depth)) { bestD = d; best = { slot: px[o] - 1, index: px[o + 1], depth, dx, dy }; }
   }
   return best;
 }
