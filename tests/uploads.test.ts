@@ -17,6 +17,7 @@ import { createPointWriter, readHeader } from '@vantage/las';
 import { ingest } from '@vantage/lod';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { Store } from '@vantage/store';
+import { UploadsDb, progressWriter } from '@vantage/uploads';
 import { sharedData } from './data.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-uploads-'));
@@ -300,5 +301,28 @@ describe('ingest options behind uploads', () => {
     const th = await request('GET', '/api/datasets/no-thumb/thumbnail');
     expect(th.status).toBe(404);
     expect(th.body.error.message).toMatch(/has no thumbnail: it was ingested before thumbnails/);
+  });
+});
+
+describe('ingest progress', () => {
+  it('is one pointsDone figure over the phases with points/s and ETA, and a cancel in the database stops the next step', async () => {
+    const db = new UploadsDb(path.join(tmp, 'progress.sqlite'));
+    db.insert({ id: 'p1', userId: 'u', username: 'u', filename: 'a.las', size: 1, name: null, crs: null, sha256: null, workspace: null });
+    db.update('p1', { status: 'ingesting' });
+    const report = progressWriter(db, 'p1', 1000);
+    report({ phase: 'distribute', done: 500, total: 1000, unit: 'points' });
+    // Half of the distribution (5 % to 55 % of the whole): 30 %; too early for a rate.
+    expect(db.get('p1')).toMatchObject({ stage: 'distribute', pointsDone: 300, pointsTotal: 1000, pointsPerSecond: null, etaSeconds: null });
+    report({ phase: 'distribute', done: 600, total: 1000, unit: 'points' }); // within half a second: not written
+    expect(db.get('p1')!.pointsDone).toBe(300);
+    await new Promise((r) => setTimeout(r, 300));
+    report({ phase: 'build', done: 1, total: 2, unit: 'chunks' }); // half the build (60 % to 95 %)
+    const row = db.get('p1')!;
+    expect(row).toMatchObject({ stage: 'build', pointsDone: 775 });
+    expect(row.pointsPerSecond).toBeGreaterThan(0);
+    expect(row.etaSeconds).toBeCloseTo(225 / row.pointsPerSecond!, 0);
+    db.update('p1', { status: 'cancelled' });
+    expect(() => report({ phase: 'top', done: 0, total: 1, unit: 'chunks' })).toThrow('cancelled by the user');
+    db.close();
   });
 });

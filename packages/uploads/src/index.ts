@@ -11,6 +11,7 @@ export { Uploads, DEFAULT_MAX_UPLOAD_BYTES, DEFAULT_UPLOAD_QUOTA_BYTES, UPLOADS_
 export { UploadsDb, UPLOAD_STATUSES, type UploadRow, type UploadStatus } from './db.ts';
 export { UploadError, verifyPointFile, sha256Of, type UploadErrorCode } from './verify.ts';
 export { uploadView, UploadOut, type UploadView } from './routes.ts';
+export { progressWriter } from './progress.ts';
 
 export interface UploadsService {
   uploads: Uploads;
