@@ -336,12 +336,17 @@ describe('export of a stored dataset', () => {
     };
     const src = await openPointFile(sharedData(REAL));
     const names = src.header.dimensions.map((d) => d.name);
+    const described = (h: LasHeader) => h.dimensions.filter((d) => d.extra).map((d) => [d.name, d.type, d.scale, d.offset, d.noData, d.description]);
+    const srcDims = described(src.header);
+    expect(srcDims.length).toBeGreaterThan(1);
     await src.close();
     const want = await hashes(sharedData(REAL), names);
     const { file } = await download('format=laz', 'owner', 'real');
     const out = await openPointFile(file);
     expect(out.header.pointCount).toBe(want.length);
     expect(out.header.dimensions.map((d) => d.name)).toEqual(names);
+    // Extra bytes keep type, scale, offset, no-data and description.
+    expect(described(out.header)).toEqual(srcDims);
     await out.close();
     const got = await hashes(file, names);
     expect(got.length).toBe(want.length);
