@@ -171,8 +171,10 @@ describe('uploads', () => {
     expect([info.width, info.height]).toEqual(aspect >= 1 ? [256, Math.round(256 / aspect)] : [Math.round(256 * aspect), 256]);
     expect((await request('GET', item.thumbnail, { headers: { ...bearer('alice'), 'if-none-match': String(th.headers.etag) } })).status).toBe(304);
     expect((await request('GET', item.thumbnail, { headers: bearer('bob') })).status).toBe(404);
-    // The uploaded bytes are gone once published.
+    // The uploaded bytes are gone once published; a client resuming it learns it is complete.
     expect(uploadsLeft().filter((f) => f.startsWith(first.id))).toEqual([]);
+    const after = await request('HEAD', `/api/uploads/${first.id}`, { headers: { ...headers, 'tus-resumable': '1.0.0' } });
+    expect([after.status, after.headers['upload-offset'], after.headers['upload-length']]).toEqual([200, String(data.length), String(data.length)]);
   });
 
   it('a generated LAS over a Bearer token: CRS override, name, checksum and workspace applied', async () => {
@@ -259,9 +261,25 @@ describe('uploads', () => {
     expect(del.body).toMatchObject({ status: 'cancelled', error: { code: 'cancelled' } });
     expect(uploadsLeft().filter((f) => f.startsWith(id))).toEqual([]);
     expect((await request('DELETE', `/api/uploads/${id}`, { headers: bearer('bob') })).status).toBe(409);
+    expect((await request('HEAD', `/api/uploads/${id}`, { headers: { ...bearer('bob'), 'tus-resumable': '1.0.0' } })).status).toBe(404);
     expect((await request('PATCH', `/api/uploads/${id}`, { headers: { ...bearer('bob'), 'tus-resumable': '1.0.0', 'upload-offset': '1000', 'content-type': 'application/offset+octet-stream' }, raw: Buffer.alloc(10) })).status).toBe(409);
     // The quota it held is free again.
-    expect((await create(bearer('bob'), 3 * 2 ** 20, { filename: 'part3.laz' })).status).toBe(201);
+    const part3 = await create(bearer('bob'), 3 * 2 ** 20, { filename: 'part3.laz' });
+    expect(part3.status).toBe(201);
+    // Abandoned uploads are given up after a week without bytes, and free their quota.
+    const id3 = String(part3.headers.location).split('/').pop()!;
+    expect(vs.uploads.uploads.expire(Date.now() + 6 * 86_400_000)).toEqual([]);
+    expect(vs.uploads.uploads.expire(Date.now() + 8 * 86_400_000)).toContain(id3);
+    const gone = (await request('GET', `/api/uploads/${id3}`, { headers: bearer('bob') })).body;
+    expect(gone).toMatchObject({ status: 'cancelled', error: { code: 'expired', message: 'part3.laz: no bytes arrived for 7 days: the upload was given up; start it again' } });
+    expect((await create(bearer('bob'), 3 * 2 ** 20, { filename: 'part4.laz' })).status).toBe(201);
+  });
+
+  it('is in the OpenAPI document', async () => {
+    const doc = (await request('GET', '/api/openapi.json')).body;
+    expect(Object.keys(doc.paths)).toEqual(expect.arrayContaining(['/api/uploads', '/api/uploads/{id}', '/api/datasets/{id}/thumbnail']));
+    expect(Object.keys(doc.paths['/api/uploads/{id}']).sort()).toEqual(['delete', 'get', 'patch']);
+    expect(doc.paths['/api/uploads'].post.summary).toMatch(/tus/);
   });
 
   it('survives a restart: a half-sent upload resumes at its offset, an interrupted ingest is done again', async () => {

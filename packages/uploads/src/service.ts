@@ -21,6 +21,7 @@ import { IngestQueue } from './queue.ts';
 
 export const DEFAULT_MAX_UPLOAD_BYTES = 100 * 2 ** 30;
 export const DEFAULT_UPLOAD_QUOTA_BYTES = 10 * 2 ** 30;
+export const DEFAULT_EXPIRE_AFTER_MS = 7 * 24 * 3600_000;
 /** The folder of the uploads' bytes inside the store's files/. */
 export const UPLOADS_FOLDER = '.uploads';
 
@@ -38,6 +39,11 @@ export interface UploadsOptions {
   /** Worker threads and memory budget of each ingest (default: the ingest's own). */
   ingestWorkers?: number;
   ingestMemory?: number;
+  /**
+   * An upload that received no bytes for this long is given up (status cancelled, error `expired`): its
+   * bytes are removed and its quota freed. Checked at start and every hour. Default 7 days.
+   */
+  expireAfterMs?: number;
 }
 
 /** What the client said at creation, checked, waiting for tus to name the upload. */
@@ -70,6 +76,7 @@ export class Uploads {
   readonly quotaBytes: number;
   readonly maxUploadBytes: number;
   private readonly pending = new WeakMap<IncomingMessage, Pending>();
+  private expiryTimer: NodeJS.Timeout | undefined;
 
   constructor(readonly o: UploadsOptions) {
     this.directory = path.join(o.storeDir, 'files', UPLOADS_FOLDER);
@@ -198,6 +205,16 @@ export class Uploads {
   async transfer(req: IncomingMessage, res: ServerResponse, p: Principal, id: string): Promise<void> {
     const row = this.visible(p, id);
     if (row.userId !== p.user!.id) throw new HttpError(404, 'not_found', `no upload ${id}`);
+    if (req.method === 'HEAD' && row.status !== 'uploading' && !fs.existsSync(this.fileOf(id))) {
+      // Its bytes are gone with its end. Published: every byte had arrived (a client resuming it is done,
+      // and must not start it again); failed or cancelled: gone (a tus client then starts a new upload).
+      res.statusCode = row.status === 'published' ? 200 : 404;
+      res.setHeader('Tus-Resumable', '1.0.0');
+      res.setHeader('Cache-Control', 'no-store');
+      if (row.status === 'published') { res.setHeader('Upload-Offset', String(row.size)); res.setHeader('Upload-Length', String(row.size)); }
+      res.end();
+      return;
+    }
     if (req.method === 'PATCH') {
       if (row.status !== 'uploading') throw new HttpError(409, 'conflict', `upload ${id} (${row.filename}) is ${row.status}: it takes no more bytes`);
       // Reserved at creation; checked again in case the user's folder grew meanwhile.
@@ -208,10 +225,29 @@ export class Uploads {
 
   /** Uploads a previous server left unfinished: verified and ingested again (see IngestQueue.recover). */
   recover(): { resumed: string[]; completed: string[] } {
+    this.expire();
+    this.expiryTimer ??= setInterval(() => this.expire(), 3600_000).unref();
     return this.queue.recover();
   }
 
+  /** Gives up uploads that received no bytes for `expireAfterMs` (their file's last write); returns their ids. */
+  expire(now = Date.now()): string[] {
+    const after = this.o.expireAfterMs ?? DEFAULT_EXPIRE_AFTER_MS;
+    const out: string[] = [];
+    for (const row of this.db.withStatus(['uploading'])) {
+      let last: number;
+      try { last = fs.statSync(this.fileOf(row.id)).mtimeMs; } catch { last = Date.parse(row.created); }
+      if (now - last <= after) continue;
+      const days = Math.round((after / 86_400_000) * 10) / 10;
+      if (!this.db.update(row.id, { status: 'cancelled', errorCode: 'expired', errorMessage: `${row.filename}: no bytes arrived for ${days} days: the upload was given up; start it again` }, ['uploading'])) continue;
+      this.removeFile(row.id);
+      out.push(row.id);
+    }
+    return out;
+  }
+
   async close(): Promise<void> {
+    clearInterval(this.expiryTimer);
     await this.queue.close();
     this.db.close();
   }

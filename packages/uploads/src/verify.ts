@@ -8,7 +8,7 @@ import fs from 'node:fs';
 import { LasError, openPointFile } from '@vantage/las';
 
 export type UploadErrorCode =
-  | 'not_las' | 'truncated' | 'header_mismatch' | 'invalid_file' | 'checksum_mismatch' | 'ingest_failed' | 'interrupted' | 'cancelled';
+  | 'not_las' | 'truncated' | 'header_mismatch' | 'invalid_file' | 'checksum_mismatch' | 'ingest_failed' | 'interrupted' | 'cancelled' | 'expired';
 
 export class UploadError extends Error {
   constructor(readonly code: UploadErrorCode, message: string) {
