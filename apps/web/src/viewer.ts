@@ -324,8 +324,16 @@ export class Viewer {
     if (!b) return;
     const r = this.renderer.domElement.getBoundingClientRect();
     const w = r.width || this.container.clientWidth || 1, h = r.height || this.container.clientHeight || 1;
-    const f = frameBox(this.camera, this.toScene(b.min), this.toScene(b.max), this.freeRect(w, h), w, h);
-    this.setCamera(this.fromScene(f.position), this.fromScene(f.target));
+    if (this.coveredBy()) {
+      const f = frameBox(this.camera, this.toScene(b.min), this.toScene(b.max), this.freeRect(w, h), w, h);
+      return this.setCamera(this.fromScene(f.position), this.fromScene(f.target));
+    }
+    // Nothing covers the view (the panel is not up yet): the overview links made so far open with.
+    const centre: Vec3 = [(b.min[0] + b.max[0]) / 2, (b.min[1] + b.max[1]) / 2, (b.min[2] + b.max[2]) / 2];
+    const rad = Math.max(b.max[0] - b.min[0], b.max[1] - b.min[1], (b.max[2] - b.min[2]) * 2) / 2;
+    const d = (rad / Math.tan(THREE.MathUtils.degToRad(this.camera.fov) / 2)) * Math.max(1, 1.1 / Math.min(1, this.camera.aspect));
+    const dir = new THREE.Vector3(0, -0.75, 0.66).normalize().multiplyScalar(d);
+    this.setCamera([centre[0] + dir.x, centre[1] + dir.y, centre[2] + dir.z], centre);
   }
 
   /** The largest rectangle of the view beside (or above) what the panel covers. */
