@@ -75,7 +75,7 @@ async function targets(n: number): Promise<{ at: V3; sx: number; sy: number }[]>
   // Where the canvas itself is under the cursor (no panel over it), in front of the camera.
   const proj: [number, number, number, boolean][] = await page.evaluate((pts) => pts.map((p: V3) => {
     const [x, y, z] = window.__vantage.project(p);
-    return [x, y, z, (document as any).elementFromPoint(x, y)?.tagName === 'CANVAS'];
+    return [x, y, z, (document as any).elementFromPoint(x, y) === window.__vantage.viewer.renderer.domElement];
   }), rootPts);
   const ok = rootPts.map((at, i) => ({ at, sx: proj[i][0], sy: proj[i][1], z: proj[i][2], free: proj[i][3] }))
     .filter((t) => t.free && t.z > -1 && t.z < 1 && t.sx > 300 && t.sx < 700 && t.sy > 160 && t.sy < 600);
