@@ -338,6 +338,8 @@ describe('export of a stored dataset', () => {
     const names = src.header.dimensions.map((d) => d.name);
     const described = (h: LasHeader) => h.dimensions.filter((d) => d.extra).map((d) => [d.name, d.type, d.scale, d.offset, d.noData, d.description]);
     const srcDims = described(src.header);
+    const gpsTimeType = src.header.globalEncoding & 1;
+    expect(gpsTimeType).toBe(1); // adjusted standard GPS time
     expect(srcDims.length).toBeGreaterThan(1);
     await src.close();
     const want = await hashes(sharedData(REAL), names);
@@ -347,6 +349,8 @@ describe('export of a stored dataset', () => {
     expect(out.header.dimensions.map((d) => d.name)).toEqual(names);
     // Extra bytes keep type, scale, offset, no-data and description.
     expect(described(out.header)).toEqual(srcDims);
+    // The GPS time type (the store keeps the times, not the flag: inferred from their range).
+    expect(out.header.globalEncoding & 1).toBe(gpsTimeType);
     await out.close();
     const got = await hashes(file, names);
     expect(got.length).toBe(want.length);

@@ -86,7 +86,7 @@ export class DatasetExport {
     const s = this.schema;
     return {
       pointFormat: s.pointFormat, version: '1.4', scale: this.meta.scale, offset: this.meta.offset,
-      extraBytes: s.extraBytes, crs: s.crs, compress: this.opts.format === 'laz',
+      extraBytes: s.extraBytes, crs: s.crs, compress: this.opts.format === 'laz', globalEncoding: s.globalEncoding,
       systemIdentifier: 'EXTRACTION', generatingSoftware: 'Vantage export', lazChunkSize: this.opts.lazChunkSize ?? LAZ_CHUNK_POINTS,
       compressChunk: this.opts.compressChunk ?? this.opts.lazPool?.compressor(s.pointFormat, this.recordLength, this.opts.lazChunkSize ?? LAZ_CHUNK_POINTS),
     };

@@ -26,6 +26,21 @@ export interface ExportSchema {
   /** Per extra-bytes descriptor, in order: its values' source. */
   sources: ColumnSource[];
   crs: CrsInfo | undefined;
+  /** Global encoding bits: 1 when the GPS times are adjusted standard GPS time. */
+  globalEncoding: number;
+}
+
+/** Seconds in a GPS week: GPS week time never reaches it. */
+const GPS_WEEK_SECONDS = 604_800;
+
+/**
+ * Whether the dataset's GPS times are adjusted standard GPS time (global encoding bit 0). The store keeps
+ * the times but not the source header's flag, so it is told from their range: week time lies in
+ * [0, 604800), adjusted standard time of any survey after September 2011 is above it or negative.
+ */
+export function adjustedGpsTime(meta: DatasetMeta): boolean {
+  const g = meta.dimensions.find((d) => d.name === 'gpsTime');
+  return !!g && ((g.max ?? 0) >= GPS_WEEK_SECONDS || (g.min ?? 0) < 0);
 }
 
 /**
@@ -83,5 +98,5 @@ export function exportSchema(meta: DatasetMeta, layers: LayerMeta[], format: Exp
   }
   const c = meta.crs;
   const crs: CrsInfo | undefined = c.wkt || c.epsg ? { wkt: c.wkt, epsg: c.epsg, source: c.wkt ? 'wkt' : 'geotiff' } : undefined;
-  return { pointFormat, standard, extraBytes, sources, crs };
+  return { pointFormat, standard, extraBytes, sources, crs, globalEncoding: adjustedGpsTime(meta) ? 1 : 0 };
 }
