@@ -301,6 +301,15 @@ describe('uploads', () => {
     expect(done).toMatchObject({ status: 'published', dataset: 'restart' });
     expect(vs.store.getDataset('restart')!.pointCount).toBe(30_000);
     expect(vs.access.datasets.acl('restart').owner).toBe(users.alice.id);
+    // One that a dead server process (pid 2^22 + 1 is never alive on Linux) left ingesting for the third time
+    // is given up, not run into the ground at every start.
+    const b = await request('POST', '/api/uploads', { headers: { ...bearer('alice'), 'tus-resumable': '1.0.0', 'upload-length': String(data.length), 'upload-metadata': metadataHeader({ filename: 'crashes.las' }) } });
+    const crash = String(b.headers.location).split('/').pop()!;
+    vs.uploads.uploads.db.update(crash, { status: 'ingesting', worker: 2 ** 22 + 1, attempts: 2 });
+    await srv.close();
+    await start();
+    expect(await settled(crash)).toMatchObject({ status: 'failed', error: { code: 'interrupted', message: expect.stringMatching(/^crashes\.las: the server stopped during its verification or ingest 3 times/) } });
+    expect(uploadsLeft().filter((f) => f.startsWith(crash))).toEqual([]);
   });
 });
 

@@ -33,6 +33,8 @@ export interface UploadRow {
   warnings: string[];
   /** Pid of the server process verifying / ingesting it (`vantage serve` runs several on one store). */
   worker: number | null;
+  /** Times a server started its verification and ingest over after a stop (at most MAX_ATTEMPTS). */
+  attempts: number;
   created: string;
   updated: string;
 }
@@ -50,6 +52,7 @@ const SCHEMA = `CREATE TABLE IF NOT EXISTS uploads (
   error_code TEXT, error_message TEXT,
   warnings TEXT NOT NULL DEFAULT '[]',
   worker INTEGER,
+  attempts INTEGER NOT NULL DEFAULT 0,
   created TEXT NOT NULL,
   updated TEXT NOT NULL
 );
@@ -60,7 +63,7 @@ const COLUMNS: Record<keyof Omit<UploadRow, 'warnings'>, string> = {
   id: 'id', userId: 'user_id', username: 'username', filename: 'filename', size: 'size', name: 'name', crs: 'crs', sha256: 'sha256',
   workspace: 'workspace', status: 'status', stage: 'stage', pointsDone: 'points_done', pointsTotal: 'points_total',
   pointsPerSecond: 'points_per_second', etaSeconds: 'eta_seconds', dataset: 'dataset', errorCode: 'error_code',
-  errorMessage: 'error_message', worker: 'worker', created: 'created', updated: 'updated',
+  errorMessage: 'error_message', worker: 'worker', attempts: 'attempts', created: 'created', updated: 'updated',
 };
 
 function fromRow(r: Record<string, unknown>): UploadRow {

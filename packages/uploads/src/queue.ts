@@ -30,6 +30,9 @@ export interface QueueOptions {
   memory?: number;
 }
 
+/** Runs of an upload's verification and ingest in all, counting the first: then a restart gives it up. */
+export const MAX_ATTEMPTS = 3;
+
 export class IngestQueue {
   private readonly waiting: string[] = [];
   private running: { id: string; abort: AbortController; done: Promise<void> } | null = null;
@@ -203,7 +206,13 @@ export class IngestQueue {
         completed.push(row.id);
         continue;
       }
-      this.set(row.id, { status: 'verifying', stage: 'verify', pointsDone: 0, pointsPerSecond: null, etaSeconds: null });
+      if (row.attempts + 1 >= MAX_ATTEMPTS) {
+        // A file whose ingest takes the server down with it must not do so at every start.
+        this.set(row.id, { status: 'failed', stage: null, errorCode: 'interrupted', errorMessage: `${row.filename}: the server stopped during its verification or ingest ${MAX_ATTEMPTS} times; it was given up (upload it again, or ask an administrator to look at the server's log)` });
+        void this.o.removeFile(row.id).catch(() => {});
+        continue;
+      }
+      this.set(row.id, { status: 'verifying', stage: 'verify', pointsDone: 0, pointsPerSecond: null, etaSeconds: null, attempts: row.attempts + 1 });
       resumed.push(row.id);
       this.push(row.id);
     }
