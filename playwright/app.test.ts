@@ -130,6 +130,31 @@ describe('web app', () => {
     } finally { await other.close(); }
   });
 
+  it('runs a process on a dataset from its description and opens the result layer in the viewer', async () => {
+    await page.click('.vt-card[data-id="harbour"] .vt-process');
+    await page.waitForSelector('#proc-select option[value="outliers"]', { state: 'attached' });
+    await page.selectOption('#proc-select', 'outliers');
+    // The twin inputs: the dataset preselected, the layer named; the file paths and the store are not asked.
+    expect(await page.inputValue('#proc-read-dataset')).toBe('harbour');
+    expect(await page.inputValue('#proc-write-layer')).toBe('outliers');
+    expect(await page.$('#proc-read-path')).toBeNull();
+    expect(await page.$('#proc-write-store')).toBeNull();
+    expect(await page.inputValue('#proc-outliers-k')).toBe('8'); // the plan's default
+    await page.fill('#proc-write-layer', 'sor');
+    await page.click('#proc-run');
+    await page.waitForSelector('#job-dialog[data-status="successful"]', { timeout: 60_000 }).catch(async (e) => { console.log('JOB', await page.textContent('#job-dialog').catch(() => null), await page.textContent('#process-dialog').catch(() => null)); throw e; });
+    expect(await page.getAttribute('#job-progress', 'value')).toBe('100');
+    await page.click('#job-open');
+    await page.waitForFunction(() => window.__vantage.error || window.__vantage.stats().frames > 0, null, { timeout: 30_000 });
+    expect(await page.evaluate(() => window.__vantage.error)).toBeNull();
+    const view = await page.evaluate(() => (window.__vantage as unknown as { view(): { ds: string; style: string; classAttr: string; attribute: string } }).view());
+    expect(view.ds).toBe('harbour');
+    expect(view.style === 'classification' ? view.classAttr : view.attribute).toMatch(/^sor\./);
+    expect(await page.isHidden('#library')).toBe(true);
+    await page.click('#nav-library');
+    await page.waitForSelector('#library:not([hidden]) .vt-card');
+  });
+
   it.skipIf(!fs.existsSync(LAZ))('uploads a LAZ file cut off mid-way, resumes it after a reload, shows the ingest and the new dataset', async () => {
     const chunk = 64 * 1024;
     const setSmallChunks = () => page.evaluate((c) => { const s = window.__vantage.app.uploadSettings; s.chunkSize = c; s.retryDelays = [200]; }, chunk);

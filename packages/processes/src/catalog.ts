@@ -15,6 +15,9 @@ export interface ProcessInput {
   schema: Record<string, unknown>;
   minOccurs: number;
   maxOccurs: number;
+  /** The plan node the input is an option of, and the node type whose option it is (the node's or its twin's). */
+  'vantage:node': string;
+  'vantage:nodeType': string;
 }
 
 export interface ProcessDescription {
@@ -88,6 +91,8 @@ export class ProcessCatalog {
             schema: s,
             minOccurs: required ? 1 : 0,
             maxOccurs: 1,
+            'vantage:node': n.id,
+            'vantage:nodeType': type,
           };
         }
       }

@@ -15,19 +15,22 @@ import { buildTopBar } from './topbar.ts';
 import type { AppContext, Workspace } from './types.ts';
 import { uploadJobs, uploadSettings } from './uploader.ts';
 
-/** Opens the viewer (main.ts: the panel and stats come with it); with a workspace, all of its datasets. */
-export type OpenViewer = (ws?: Workspace) => Promise<void>;
+/** Opens the viewer on what its view names (a dataset, a workspace, a share link); main.ts adds the panel. */
+export type OpenViewer = () => Promise<void>;
 
 const hashParams = () => new URLSearchParams(location.hash.replace(/^#/, ''));
 
 export function startApp(viewer: Viewer, root: HTMLElement, openViewer: OpenViewer): AppContext {
   let opened = false;
   let renderBar = () => {};
-  const open = async (ws?: Workspace) => {
+  const open = async () => {
     opened = true;
     library.hide();
-    await openViewer(ws);
-    if (viewer.workspace) { ctx.workspace = viewer.workspace.workspace as Workspace; ctx.shareScope = viewer.workspace.scope; }
+    await openViewer();
+    // What the viewer opened: a share link's workspace (and its scope), or the one the library fetched.
+    const w = viewer.workspace?.workspace as Workspace | undefined;
+    if (w && ctx.workspace?.id !== w.id) ctx.workspace = w;
+    if (viewer.view.share && viewer.workspace) ctx.shareScope = viewer.workspace.scope;
     renderBar();
   };
   /** The viewer shows one scene per page: another dataset or workspace after the first is a fresh page. */
@@ -76,17 +79,16 @@ export function startApp(viewer: Viewer, root: HTMLElement, openViewer: OpenView
   const writeUrl = viewer.writeUrl.bind(viewer);
   viewer.writeUrl = () => { if (opened && !library.shown) writeUrl(); };
 
+  /** A workspace: the viewer shows all its datasets (it reads `ws` from its view and follows the elements). */
   async function openWorkspace(id: string): Promise<void> {
     try {
       const ws = await api<Workspace>(`/api/workspaces/${encodeURIComponent(id)}`);
       ctx.workspace = ws;
-      document.title = `${ws.name} – Vantage`;
       if (!ws.datasets.length) { toast(`The workspace ${ws.name} has no datasets yet`, 'error'); ctx.showLibrary(); return; }
-      if (typeof (viewer as { openWorkspace?: unknown }).openWorkspace !== 'function') {
-        // Until the viewer shows several datasets at once: the workspace's first, drawn as the workspace says.
-        viewer.view = viewFromRenderConfig({ ...viewer.view, ds: ws.datasets[0] }, ws.renderConfig);
-      }
-      await open(ws);
+      const v = parseView(`#ws=${encodeURIComponent(id)}`) as ViewState & { ws?: string | null };
+      // A viewer without workspace scenes shows the first dataset, drawn as the workspace says.
+      viewer.view = v.ws === id ? v : viewFromRenderConfig({ ...v, ds: ws.datasets[0] }, ws.renderConfig);
+      await open();
     } catch (e) {
       toast(`Could not open the workspace: ${(e as Error).message}`, 'error');
       ctx.showLibrary();

@@ -5,12 +5,17 @@
  *
  * A stored dataset instead of files: a node with a twin type takes the twin's options (docs/api.md,
  * Processes), so `read.dataset` makes a LAS reader read a stored dataset and `write.layer` makes a LAS writer
- * store a layer into it. Those nodes' file options (`read.path`, `write.path`) are left out, and so are the
- * `store` options: the server puts its own store there.
+ * store a layer into it. Those nodes show only the options of the store type (`vantage:nodeType` of each
+ * input): the file type's (`read.path`, `write.compress`, …) would be refused beside them. The `store` options
+ * are left out too: the server puts its own store there.
  */
 import { field, h } from './dom.ts';
 
-export interface ProcessInput { title?: string; description?: string; schema: Record<string, unknown>; minOccurs?: number }
+export interface ProcessInput {
+  title?: string; description?: string; schema: Record<string, unknown>; minOccurs?: number;
+  /** The node type the input is an option of (the node's own or its twin's). */
+  'vantage:nodeType'?: string;
+}
 export interface ProcessDescription { id: string; title: string; description: string; inputs: Record<string, ProcessInput> }
 
 export interface ProcessForm {
@@ -28,7 +33,16 @@ export function processForm(desc: ProcessDescription, datasets: { id: string; na
   const keys = Object.keys(desc.inputs);
   const datasetNodes = new Set(keys.filter((k) => optOf(k) === 'dataset').map(nodeOf));
   const layerNodes = new Set(keys.filter((k) => optOf(k) === 'layer').map(nodeOf));
-  const hidden = (k: string) => optOf(k) === 'store' || (optOf(k) === 'path' && (datasetNodes.has(nodeOf(k)) || layerNodes.has(nodeOf(k))));
+  // Per twin node, the type that reads or writes the store: the type of its `dataset` / `layer` option.
+  const typeOf = (k: string) => desc.inputs[k]['vantage:nodeType'] ?? /\(node "[^"]*", ([\w.]+)/.exec(desc.inputs[k].description ?? '')?.[1];
+  const storeType = new Map<string, string | undefined>();
+  for (const k of keys) if ((optOf(k) === 'dataset' || optOf(k) === 'layer') && !storeType.has(nodeOf(k))) storeType.set(nodeOf(k), typeOf(k));
+  const hidden = (k: string) => {
+    if (optOf(k) === 'store') return true;
+    if (!storeType.has(nodeOf(k))) return false;
+    const t = storeType.get(nodeOf(k));
+    return t ? typeOf(k) !== t : optOf(k) === 'path';
+  };
   const controls = new Map<string, { get(): unknown; input: ProcessInput }>();
   const groups = new Map<string, HTMLFieldSetElement>();
   for (const k of keys.filter((x) => !hidden(x))) {
@@ -54,7 +68,8 @@ export function processForm(desc: ProcessDescription, datasets: { id: string; na
       ctl = sel; get = () => (sel.value === '' ? undefined : JSON.parse(sel.value));
     } else if (s.type === 'boolean') {
       const c = h('input', { id, type: 'checkbox', checked: def === true });
-      ctl = c; get = () => c.checked;
+      // Unticked without a default is "not set" (the node's own default), not false.
+      ctl = c; get = () => (c.checked ? true : def === undefined ? undefined : false);
     } else if (s.type === 'number' || s.type === 'integer') {
       const n = h('input', { id, type: 'number', step: s.type === 'integer' ? '1' : 'any', value: def === undefined ? '' : String(def) });
       if (typeof s.minimum === 'number') n.min = String(s.minimum);
