@@ -90,7 +90,8 @@ async function targets(n: number): Promise<{ at: V3; sx: number; sy: number }[]>
 
 /** Use a tool: click the targets, finish (Enter) unless it finishes itself, and return the saved element. */
 async function measure(tool: string, n: number, finish: boolean): Promise<El> {
-  const before = await page.evaluate(() => window.__vantage.tools.panel.shown?.element.id ?? null);
+  // The last result's panel closed: it covers part of the view.
+  const before = await page.evaluate(() => { const id = window.__vantage.tools.panel.shown?.element.id ?? null; window.__vantage.tools.panel.hide(); return id; });
   await page.click(`#tool-${tool}`);
   for (const t of await targets(n)) await page.mouse.click(t.sx, t.sy);
   if (finish) await page.keyboard.press('Enter');
@@ -111,7 +112,7 @@ beforeAll(async () => {
   buildWebIfStale();
   tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-tools-'));
   const storeDir = path.join(tmp, 'store');
-  makeStore({ points: '200000', scene: path.join(tmp, 'scene.laz'), storeDir });
+  makeStore({ points: '120000', scene: path.join(tmp, 'scene.laz'), storeDir });
   readStore(storeDir);
   server = await startServer(storeDir);
   const a = server.access;
@@ -211,6 +212,7 @@ describe('annotations', () => {
   const titleOf = async (id: string) => (await apiAs('bob', 'GET', `/api/workspaces/${W}/elements/${id}`)).body;
 
   it('create on a point (text, not HTML, with the camera), edit, and a conflict: keep mine, then discard mine', async () => {
+    await page.evaluate(() => window.__vantage.tools.panel.hide());
     await page.click('#tool-annotate');
     const [t] = await targets(1);
     await page.mouse.click(t.sx, t.sy);
@@ -255,6 +257,23 @@ describe('annotations', () => {
     await page.waitForFunction((id) => window.__vantage.tools.elements.get(id)?.data.text === 'bob again', el.id);
     expect((await titleOf(el.id)).data.text).toBe('bob again');
     expect((await titleOf(el.id)).version).toBe(5);
+
+    // Move: pick its place again.
+    await row.locator('.vt-move').click();
+    const [t2] = (await targets(2)).filter((x) => key(x.at) !== key(el.data.target.position));
+    await page.mouse.click(t2.sx, t2.sy);
+    await expect.poll(async () => (await titleOf(el.id)).version).toBe(6);
+    const moved = await titleOf(el.id);
+    expect(moved.data.target.position).not.toEqual(el.data.target.position);
+    expectStored([moved.data.target.position]);
+
+    // Fly to: the camera the annotation keeps.
+    await page.evaluate(() => window.__vantage.camera.set([0, 0, 5000], [1, 1, 0]));
+    await row.locator('.vt-go').click();
+    await expect.poll(async () => {
+      const c = await page.evaluate(() => window.__vantage.camera.get());
+      return Math.hypot(...c.position.map((v: number, i: number) => v - moved.data.camera.position[i]));
+    }, { timeout: 5000 }).toBeLessThan(0.01);
   }, 60_000);
 });
 

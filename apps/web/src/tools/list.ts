@@ -50,7 +50,7 @@ export class ElementList {
     const rows = items.map((e) => {
       const l = labelOf(e);
       const title = l?.title || (e.data as { title?: string }).title || e.kind;
-      const row = h('li', { className: `vt-item ${e.kind}`, dataset: { id: e.id } },
+      const row = h('li', { className: `vt-item vt-kind-${e.kind}`, dataset: { id: e.id } },
         h('span', { className: 'vt-item-title', textContent: title }),
         l?.detail ? h('small', { textContent: l.detail }) : null);
       const acts = h('span', { className: 'vt-item-acts' });

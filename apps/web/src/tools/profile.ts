@@ -29,7 +29,8 @@ export const profile: MeasureSpec = {
   render(into, _d, r) {
     const box = h('div', { className: 'vt-chart', id: 'profile-chart' });
     into.append(box);
-    const width = Math.max(240, Math.min(560, window.innerWidth - 40));
+    // The panel sits between the list (left) and the settings (right) on a desktop, full width on a phone.
+    const width = Math.max(240, Math.min(560, window.innerWidth - (window.innerWidth > 700 ? 580 : 40)));
     // Points only (no line): a scatter over the stations, which the server sorts by distance along the line.
     const chart = new uPlot({
       width, height: 220,
