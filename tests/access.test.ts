@@ -216,7 +216,6 @@ const MATRIX: Record<string, Case> = {
   // Uploads: a user's own (tus transfers: the uploader only; status and cancel: administrators too).
   'post /api/uploads': { url: () => '/api/uploads', headers: TUS_CREATE, expect: userOnly(201) },
   'patch /api/uploads/:id': { url: ownUpload, headers: { 'tus-resumable': '1.0.0', 'upload-offset': '0', 'content-type': 'application/offset+octet-stream' }, expect: by({ owner: 204, admin: 404, stranger: 404, viewer: 404, editor: 404 }, 401) },
-  'head /api/uploads/:id': { url: ownUpload, headers: { 'tus-resumable': '1.0.0' }, expect: by({ owner: 200, admin: 404, stranger: 404, viewer: 404, editor: 404 }, 401) },
   'get /api/uploads': { url: () => '/api/uploads', expect: userOnly(200) },
   'get /api/uploads/:id': { url: ownUpload, expect: by({ owner: 200, admin: 200, stranger: 404, viewer: 404, editor: 404 }, 401) },
   'delete /api/uploads/:id': { url: ownUpload, expect: by({ owner: 200, admin: 200, stranger: 404, viewer: 404, editor: 404 }, 401) },

@@ -138,6 +138,7 @@ describe('uploads', () => {
     // Another user neither sees nor resumes it.
     expect((await request('GET', `/api/uploads/${first.id}`, { headers: bearer('bob') })).status).toBe(404);
     expect((await request('HEAD', `/api/uploads/${first.id}`, { headers: { ...bearer('bob'), 'tus-resumable': '1.0.0' } })).status).toBe(404);
+    expect((await request('HEAD', `/api/uploads/${first.id}`, { headers: { 'tus-resumable': '1.0.0' } })).status).toBe(401);
     // A new client resumes from the server's offset.
     const second = await tusUpload(data, { filename: 'autzen_trim.laz' }, headers, { uploadUrl: first.url, chunkSize: 64 * 1024 });
     expect(second.id).toBe(first.id);

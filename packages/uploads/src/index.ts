@@ -30,7 +30,7 @@ export function createUploads(opts: UploadsOptions): UploadsService {
   const routes = uploadRoutes(uploads);
   return {
     uploads,
-    router: uploadsRouter(uploads, opts.access, routes),
+    router: uploadsRouter(opts.access, routes),
     routes,
     recover: () => uploads.recover(),
     close: () => uploads.close(),

@@ -1,7 +1,7 @@
 /**
  * The routes of /api/uploads, in the server's route table form (so they are in the OpenAPI document and
- * the authorization matrix): tus creation (POST) and transfer (PATCH, and HEAD beside the table: express
- * answers HEAD with the GET route otherwise) handed to @tus/server after the checks, and the status API.
+ * the authorization matrix): tus creation (POST) and transfer (PATCH; HEAD, which express routes to the GET
+ * route of the same path) handed to @tus/server after the checks, and the status API.
  */
 import express, { type NextFunction, type Request, type Response, type Router } from 'express';
 import { z } from 'zod';
@@ -82,9 +82,15 @@ export function uploadRoutes(u: Uploads): RouteDef[] {
       handler: ({ principal }) => ({ uploads: u.db.list(principal.user!.id).map((r) => uploadView(u, r)) }),
     }),
     route({
-      method: 'get', path: '/api/uploads/:id', summary: 'One upload: bytes received, status, ingest stage and progress (points/s, ETA), the dataset once published, the error', tags: ['uploads'], auth: 'user',
+      method: 'get', path: '/api/uploads/:id', summary: 'One upload: bytes received, status, ingest stage and progress (points/s, ETA), the dataset once published, the error. HEAD (tus): Upload-Offset and Upload-Length, to resume from', tags: ['uploads'], auth: 'user',
       params: Params, responses: { 200: { description: 'the upload', schema: UploadOut }, 404: Err('no such upload of the caller') },
-      handler: ({ principal, params }) => uploadView(u, u.visible(principal, params.id)),
+      async handler({ req, res, principal, params }) {
+        if (req.method === 'HEAD') {
+          await u.transfer(req, res, principal, params.id);
+          return undefined;
+        }
+        return uploadView(u, u.visible(principal, params.id));
+      },
     }),
     route({
       method: 'delete', path: '/api/uploads/:id', summary: 'Cancel an upload that has not ended (uploading, verifying, queued or ingesting): its bytes are removed, nothing is published (tus termination)', tags: ['uploads'], auth: 'user',
@@ -105,15 +111,9 @@ export function uploadRoutes(u: Uploads): RouteDef[] {
   return table.routes;
 }
 
-/** The express router of /api/uploads: HEAD (tus offset), then the route table. */
-export function uploadsRouter(u: Uploads, access: AccessControl, routes: RouteDef[]): Router {
+/** The express router of /api/uploads: the route table, its errors as JSON. */
+export function uploadsRouter(access: AccessControl, routes: RouteDef[]): Router {
   const r = express.Router();
-  r.head('/api/uploads/:id', (req: Request, res: Response, next: NextFunction) => {
-    const p = access.principal(req);
-    const id = String(req.params.id);
-    if (!p.user) return sendHttpError(res, new HttpError(401, 'unauthorized', 'log in first (session cookie or Authorization: Bearer <token>)'));
-    u.transfer(req, res, p, id).catch((e) => (e instanceof HttpError ? sendHttpError(res, e) : next(e)));
-  });
   new ApiRoutes().add(...routes).router((req) => access.principal(req), r);
   r.use('/api/uploads', (err: unknown, _req: Request, res: Response, next: NextFunction) => {
     if (err instanceof HttpError) return sendHttpError(res, err);
