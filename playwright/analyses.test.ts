@@ -81,7 +81,10 @@ async function openViewer(p: Page, hash: string): Promise<void> {
   expect(await p.evaluate(() => window.__vantage.error)).toBeNull();
   await p.evaluate(() => window.__vantage.ready);
   await settle(p);
-  await p.evaluate(() => { for (const id of ['#panel', '#stats']) (document.querySelector(id) as HTMLElement).style.visibility = 'hidden'; });
+  // the tools' bars mount after the viewer opens: wait for them, so that hiding what covers the canvas finds them
+  await p.evaluate(() => (window.__vantage as unknown as { toolsReady?: Promise<unknown> | null }).toolsReady ?? null);
+  // everything over the canvas (the panel, the stats, the app shell's and the tools' bars)
+  await p.evaluate(() => { const c = document.querySelector('canvas'); for (let n: Element | null = c; n && n.parentElement && n !== document.body; n = n.parentElement) for (const s of Array.from(n.parentElement.children)) if (s !== n && s.tagName !== 'SCRIPT') (s as HTMLElement).style.visibility = 'hidden'; });
 }
 
 async function settle(p: Page): Promise<void> {

@@ -34,6 +34,8 @@ async function openViewer(p: Page, url: string): Promise<void> {
   expect(await p.evaluate(() => window.__vantage.error)).toBeNull();
   await p.evaluate(() => window.__vantage.ready);
   await settle(p);
+  // the tools' bars mount after the viewer opens: wait for them, so that hiding what covers the canvas finds them
+  await p.evaluate(() => (window.__vantage as unknown as { toolsReady?: Promise<unknown> | null }).toolsReady ?? null);
 }
 
 /** Wait until nothing is loading or wanted, then one more drawn frame. */
@@ -83,7 +85,8 @@ describe('viewer', () => {
     await page.waitForTimeout(1500);
     expect((await page.evaluate(() => window.__vantage.stats())).frames - f0).toBeLessThanOrEqual(1);
     // hide the panel so it does not count as drawn pixels
-    await page.evaluate(() => { (document.querySelector('#panel') as HTMLElement).style.display = 'none'; (document.querySelector('#stats') as HTMLElement).style.display = 'none'; });
+    // everything over the canvas (the panel, the stats, the app shell's and the tools' bars)
+    await page.evaluate(() => { const c = document.querySelector('canvas'); for (let n: Element | null = c; n && n.parentElement && n !== document.body; n = n.parentElement) for (const s of Array.from(n.parentElement.children)) if (s !== n && s.tagName !== 'SCRIPT') (s as HTMLElement).style.visibility = 'hidden'; });
     const img = await shot(page, 'overview.png');
     const share = countNonBackground(img.data, BG) / (img.width * img.height);
     expect(share).toBeGreaterThan(0.3);
@@ -235,7 +238,7 @@ describe('viewer', () => {
     const p2 = await browser.newPage({ viewport: { width: 960, height: 640 } });
     try {
       await openViewer(p2, `${server.url}/#preset=phone&style=attribute&attr=sor.meanDistance&ramp=turbo`);
-      await p2.evaluate(() => { (document.querySelector('#panel') as HTMLElement).style.display = 'none'; (document.querySelector('#stats') as HTMLElement).style.display = 'none'; });
+      await p2.evaluate(() => { const c = document.querySelector('canvas'); for (let n: Element | null = c; n && n.parentElement && n !== document.body; n = n.parentElement) for (const s of Array.from(n.parentElement.children)) if (s !== n && s.tagName !== 'SCRIPT') (s as HTMLElement).style.visibility = 'hidden'; });
       const hook = () => p2.evaluate(() => {
         const h = window.__vantage as unknown as { nodesRequested(): string[]; layerRequests(): string[] };
         return { nodes: h.nodesRequested().length, layers: h.layerRequests() };

@@ -12,6 +12,8 @@ import { PointCloud, viewInput } from './pointcloud.ts';
 
 export interface SceneDataset {
   id: string; info: DatasetInfo; cloud: PointCloud; material: PointMaterial; member: SceneMember<THREE.Points>; placement: Placement;
+  /** The dataset's box in the workspace frame (its corners exactly reprojected), computed once. */
+  box: { min: Vec3; max: Vec3 };
 }
 
 export class PointScene {
@@ -53,7 +55,8 @@ export class PointScene {
       material.uniforms.uAttScale.value = Math.max(...info.cube.size) / info.gridSize / 8;
       const member = this.core.add(info.id, cloud, placement);
       this.group.add(cloud.group);
-      const d = { id: info.id, info, cloud, material, member, placement };
+      const d: SceneDataset = { id: info.id, info, cloud, material, member, placement, box: { min: [0, 0, 0], max: [0, 0, 0] } };
+      d.box = boxOf(this.corners(d));
       this.datasets.push(d);
       added.push(d);
     }
@@ -83,11 +86,13 @@ export class PointScene {
 
   /** The box (workspace frame) of the visible datasets, or of one. */
   bounds(only?: string): { min: Vec3; max: Vec3 } | null {
-    const min: Vec3 = [Infinity, Infinity, Infinity], max: Vec3 = [-Infinity, -Infinity, -Infinity];
-    for (const d of this.datasets) {
-      if (only ? d.id !== only : !d.member.visible) continue;
-      for (const c of this.corners(d)) for (let k = 0; k < 3; k++) { min[k] = Math.min(min[k], c[k]); max[k] = Math.max(max[k], c[k]); }
-    }
-    return Number.isFinite(min[0]) ? { min, max } : null;
+    const list = this.datasets.filter((d) => (only ? d.id === only : d.member.visible));
+    return list.length ? boxOf(list.flatMap((d) => [d.box.min, d.box.max])) : null;
   }
+}
+
+function boxOf(points: Vec3[]): { min: Vec3; max: Vec3 } {
+  const min: Vec3 = [Infinity, Infinity, Infinity], max: Vec3 = [-Infinity, -Infinity, -Infinity];
+  for (const c of points) for (let k = 0; k < 3; k++) { min[k] = Math.min(min[k], c[k]); max[k] = Math.max(max[k], c[k]); }
+  return { min, max };
 }
