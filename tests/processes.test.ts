@@ -364,6 +364,10 @@ describe('OGC API - Processes', () => {
     expect(d.inputs['write.path']).toMatchObject({ minOccurs: 0, schema: { type: 'string' } });
     expect(d.inputs['outliers.k']).toMatchObject({ minOccurs: 0, schema: { type: 'integer', default: 8 } });
     expect(d.inputs['outliers.method'].schema.enum).toEqual(['statistical', 'radius']);
+    // Each input names its node and the node type it is an option of: a form shows one twin's options, not both.
+    expect(d.inputs['read.path']).toMatchObject({ 'vantage:node': 'read', 'vantage:nodeType': 'readers.las' });
+    expect(d.inputs['read.dataset']).toMatchObject({ 'vantage:node': 'read', 'vantage:nodeType': 'readers.dataset' });
+    expect(d.inputs['write.layer']).toMatchObject({ 'vantage:node': 'write', 'vantage:nodeType': 'writers.attributes' });
     expect(Object.keys(d.outputs)).toEqual(expect.arrayContaining(['write', 'summary']));
     expect(d.links).toEqual(expect.arrayContaining([expect.objectContaining({ rel: 'http://www.opengis.net/def/rel/ogc/1.0/execute' })]));
 
