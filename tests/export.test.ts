@@ -82,7 +82,7 @@ function layerCols(ds: string, layers: LayerMeta[], key: string): ArrayLike<numb
   return out;
 }
 
-interface Filter { bbox?: number[]; polygon?: number[]; classes?: number[] }
+interface Filter { bbox?: number[]; polygon?: number[]; classes?: number[]; ranges?: [string, number, number][] }
 
 /** pnpoly, written here again: the test's own selection, not the package's. */
 function inPolygon(x: number, y: number, p: number[]): boolean {
@@ -107,7 +107,15 @@ function expectedRows(ds: string, f: Filter): { rows: string[]; min: number[]; m
     if (!node.numPoints) continue;
     const c = store.readNodePoints(ds, node);
     const cols = [...[...std, ...extra].map((n) => c.attributes[n] as ArrayLike<number>), ...layerCols(ds, layers, node.key)];
+    // Range columns: stored attributes by name, layer ones as <layer>.<attribute>, with their no-data value.
+    const ranges = (f.ranges ?? []).map(([name, lo, hi]) => {
+      const [l, a] = name.split('.');
+      if (!a) return { v: c.attributes[name] as ArrayLike<number>, lo, hi, none: undefined as number | undefined };
+      const lm = layers.find((x) => x.name === l)!.attributes.find((x) => x.name === a)!;
+      return { v: store.layerNode(ds, l!, node.key)!.attributes[a] as ArrayLike<number>, lo, hi, none: lm.noData === 'NaN' ? undefined : lm.noData };
+    });
     const keep = (i: number) => {
+      if (ranges.some((r) => !(r.v[i]! >= r.lo && r.v[i]! <= r.hi) || r.v[i] === r.none)) return false;
       const x = c.X[i]! * m.scale[0] + m.offset[0], y = c.Y[i]! * m.scale[1] + m.offset[1], z = c.Z[i]! * m.scale[2] + m.offset[2];
       const b = f.bbox;
       if (b && (x < b[0]! || y < b[1]! || z < b[2]! || x > b[3]! || y > b[4]! || z > b[5]!)) return false;
@@ -228,6 +236,7 @@ const CASES: { name: string; query: string; filter: Filter }[] = [
   { name: 'bbox', query: `&bbox=${BBOX.join(',')}`, filter: { bbox: BBOX } },
   { name: 'polygon', query: `&polygon=${POLY.join(',')}`, filter: { polygon: POLY } },
   { name: 'classes', query: '&classes=6,2', filter: { classes: [2, 6] } },
+  { name: 'attribute and layer ranges', query: '&range=intensity:20000:26000;marks.half:0:2000', filter: { ranges: [['intensity', 20000, 26000], ['marks.half', 0, 2000]] } },
   { name: 'bbox + polygon + classes', query: `&bbox=${BBOX.join(',')}&polygon=${POLY.join(',')}&classes=2`, filter: { bbox: BBOX, polygon: POLY, classes: [2] } },
 ];
 
@@ -400,6 +409,9 @@ describe('export rights and parameters', () => {
       ['format=las&polygon=1,2,3,4', /polygon: needs at least 3 vertices x1,y1,x2,y2,x3,y3, got 2/],
       ['format=las&polygon=1,2,3,4,5', /polygon: needs x,y pairs/],
       ['format=las&classes=2,300', /classes: "300" is not a class value/],
+      ['format=las&range=intensity', /range: "intensity" is not attribute:min:max/],
+      ['format=las&range=intensity:5:1', /range: the min 5 of intensity exceeds its max 1/],
+      ['format=las&range=nope:1:2', /^invalid query: range: dataset "site" has no attribute "nope" \(attributes: intensity, .*marks\.rank/],
     ];
     for (const [q, msg] of cases) {
       const r = await get(`/api/datasets/site/export?${q}`, 'owner');

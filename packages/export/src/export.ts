@@ -13,7 +13,7 @@
 import { RecordStats, createPointStream, createPointWriter, encodeRecords, extraByteSize, pointFormatSize, type LasHeader, type RecordLayout, type WriterOptions } from '@vantage/las';
 import type { PointChunk, TypedArray } from '@vantage/las/types';
 import type { DatasetMeta, LayerMeta, NodeRecord, Store } from '@vantage/store';
-import { PointSelector, type ExportFilter } from './filter.ts';
+import { FilterError, PointSelector, type ExportFilter, type RangeColumn } from './filter.ts';
 import { exportSchema, type ExportFormat, type ExportSchema } from './schema.ts';
 import type { LazCompressPool } from './laz-pool.ts';
 import { DatasetSource } from './source.ts';
@@ -61,6 +61,22 @@ export class DatasetExport {
     this.schema = exportSchema(meta, layers, opts.format);
     this.selector = new PointSelector(meta, opts.filter ?? {});
     this.candidates = source.nodes.filter((n) => this.selector.mayMeet(n));
+    this.rangeSources = (opts.filter?.ranges ?? []).map((r) => rangeSource(meta, layers, r.attribute));
+  }
+
+  /** Where each range's values come from: a stored attribute, or a layer's. */
+  private readonly rangeSources: RangeSource[];
+
+  /** The columns of the filter's ranges for one node (layer columns read once per node, kept in `layers`). */
+  private async rangeColumns(node: NodeRecord, c: PointChunk, layers: Map<string, Record<string, TypedArray>>): Promise<RangeColumn[]> {
+    const out: RangeColumn[] = [];
+    for (const r of this.rangeSources) {
+      if (r.from === 'dataset') { out.push({ values: c.attributes[r.name]!, noData: r.noData }); continue; }
+      let cols = layers.get(r.layer);
+      if (!cols) layers.set(r.layer, (cols = await this.source.layerColumns(r.layer, node)));
+      out.push({ values: cols[r.attribute]!, noData: r.noData });
+    }
+    return out;
   }
 
   /** Opens the dataset's files; `close` (in a finally) releases them. Throws when there is no such dataset. */
@@ -100,7 +116,7 @@ export class DatasetExport {
     for (const node of this.candidates) {
       this.opts.signal?.throwIfAborted();
       const c = await this.source.points(node);
-      const idx = this.selector.select(c);
+      const idx = this.selector.select(c, await this.rangeColumns(node, c, new Map()));
       const n = idx ? idx.length : c.count;
       if (!n) continue;
       keep.push(node);
@@ -122,7 +138,8 @@ export class DatasetExport {
     for (const node of this.candidates) {
       this.opts.signal?.throwIfAborted();
       const c = await this.source.points(node);
-      const idx = this.selector.select(c);
+      const layerCols = new Map<string, Record<string, TypedArray>>();
+      const idx = this.selector.select(c, await this.rangeColumns(node, c, layerCols));
       const n = idx ? idx.length : c.count;
       if (!n) continue;
       const attributes: Record<string, TypedArray> = {};
@@ -130,7 +147,6 @@ export class DatasetExport {
         const a = c.attributes[name];
         if (a) attributes[name] = gather(a, idx, n);
       }
-      const layerCols = new Map<string, Record<string, TypedArray>>();
       for (let k = 0; k < s.sources.length; k++) {
         const src = s.sources[k]!;
         let a: TypedArray | undefined;
@@ -195,4 +211,18 @@ function gather(a: TypedArray, idx: Uint32Array | null, n: number): TypedArray {
     for (let j = 0; j < n; j++) o[j] = s[idx[j]!]!;
   }
   return out;
+}
+
+/** A range's attribute: a stored one by name, else `<layer>.<attribute>`; unknown names are a FilterError listing the known ones. */
+type RangeSource = { from: 'dataset'; name: string; noData?: number } | { from: 'layer'; layer: string; attribute: string; noData: number };
+
+function rangeSource(meta: DatasetMeta, layers: LayerMeta[], name: string): RangeSource {
+  const d = meta.dimensions.find((x) => x.name === name);
+  if (d) return { from: 'dataset', name, noData: d.noData };
+  const dot = name.indexOf('.');
+  const l = dot > 0 ? layers.find((x) => x.name === name.slice(0, dot)) : undefined;
+  const a = l?.attributes.find((x) => x.name === name.slice(dot + 1));
+  if (l && a) return { from: 'layer', layer: l.name, attribute: a.name, noData: a.noData === 'NaN' ? NaN : a.noData };
+  const known = [...meta.dimensions.map((d) => d.name), ...layers.flatMap((x) => x.attributes.map((y) => `${x.name}.${y.name}`))];
+  throw new FilterError('range', `dataset "${meta.id}" has no attribute "${name}" (attributes: ${known.join(', ').slice(0, 600)})`);
 }

@@ -1,6 +1,7 @@
 /**
  * Which points an export takes: a box (minx,miny,minz,maxx,maxy,maxz, bounds included), an XY polygon
- * extruded over all heights (crossing-number rule), a class list; all that are given must hold. The parsers
+ * extruded over all heights (crossing-number rule), a class list, value ranges of attributes (layer
+ * attributes as `<layer>.<attribute>`; points without a value never match); all that are given must hold. The parsers
  * are the one home of the text forms (`1,2,3,…`) the HTTP route and the CLI accept; their messages name the
  * field and the problem.
  *
@@ -19,7 +20,14 @@ export interface ExportFilter {
   polygon?: number[];
   /** ASPRS class values (the dataset's `classification`). */
   classes?: number[];
+  /** min ≤ value ≤ max of an attribute: a stored one (`intensity`) or a layer's (`<layer>.<attribute>`). */
+  ranges?: AttributeRange[];
 }
+
+export interface AttributeRange { attribute: string; min: number; max: number }
+
+/** The most ranges one export accepts. */
+export const MAX_RANGES = 16;
 
 /** The most polygon vertices accepted (a lasso drawn in the viewer has tens to hundreds). */
 export const MAX_POLYGON_VERTICES = 10_000;
@@ -68,6 +76,23 @@ export function parseClasses(s: string, field = 'classes'): number[] {
   return [...out].sort((a, b) => a - b);
 }
 
+/** `name:min:max[;name:min:max…]` (names: letters, digits, "_", "-", "."). */
+export function parseRanges(s: string, field = 'range'): AttributeRange[] {
+  const parts = s.split(';');
+  if (parts.length > MAX_RANGES) throw new FilterError(field, `has ${parts.length} ranges, at most ${MAX_RANGES} are accepted`);
+  return parts.map((p) => {
+    const m = /^([A-Za-z0-9_.-]{1,300}):([^:]*):([^:]*)$/.exec(p.trim());
+    if (!m) throw new FilterError(field, `"${p.trim().slice(0, 60)}" is not attribute:min:max (e.g. intensity:100:2000)`);
+    const [min, max] = [m[2]!, m[3]!].map((v) => (v.trim() === '' ? NaN : Number(v)));
+    if (!Number.isFinite(min) || !Number.isFinite(max)) throw new FilterError(field, `the bounds of ${m[1]} ("${m[2]}", "${m[3]}") must be finite numbers`);
+    if (min! > max!) throw new FilterError(field, `the min ${min} of ${m[1]} exceeds its max ${max}`);
+    return { attribute: m[1]!, min: min!, max: max! };
+  });
+}
+
+/** A range's column in one node, and the value that means "no value" there (never matched). */
+export interface RangeColumn { values: ArrayLike<number | bigint>; noData?: number }
+
 /** The filter compiled against a dataset's grid: node pruning and per-point selection. */
 export class PointSelector {
   private readonly scale: number[];
@@ -97,7 +122,7 @@ export class PointSelector {
 
   /** Whether every point passes (no filter at all). */
   get everything(): boolean {
-    return !this.filter.bbox && !this.px && !this.classSet;
+    return !this.filter.bbox && !this.px && !this.classSet && !this.filter.ranges?.length;
   }
 
   /**
@@ -120,9 +145,11 @@ export class PointSelector {
     return true;
   }
 
-  /** Indices of the chunk's points that pass, in stored order; null when all do. */
-  select(c: PointChunk): Uint32Array | null {
+  /** Indices of the chunk's points that pass, in stored order; null when all do. `ranges`: the columns of `filter.ranges`, in order. */
+  select(c: PointChunk, ranges: RangeColumn[] = []): Uint32Array | null {
     if (this.everything) return null;
+    const rs = this.filter.ranges ?? [];
+    if (ranges.length !== rs.length) throw new Error(`select: ${ranges.length} range columns for ${rs.length} ranges`);
     const n = c.count;
     const keep = new Uint32Array(n);
     let m = 0;
@@ -139,6 +166,13 @@ export class PointSelector {
         if (x < b[0] || x > b[3] || y < b[1] || y > b[4] || z < b[2] || z > b[5]) continue;
       }
       if (this.px && !this.inPolygon(x, y)) continue;
+      let inRanges = true;
+      for (let k = 0; k < rs.length && inRanges; k++) {
+        const v = Number(ranges[k]!.values[i]!);
+        // NaN fails both comparisons: float no-data never matches; integer no-data is excluded by value.
+        inRanges = v >= rs[k]!.min && v <= rs[k]!.max && v !== ranges[k]!.noData;
+      }
+      if (!inRanges) continue;
       keep[m++] = i;
     }
     return m === n ? null : keep.subarray(0, m);

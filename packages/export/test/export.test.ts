@@ -11,7 +11,7 @@ import { afterAll, describe, expect, it } from 'vitest';
 import { createPointWriter, openPointFile, standardDimensions } from '@vantage/las';
 import { ingest } from '@vantage/lod';
 import { Store, type DatasetMeta, type LayerMeta } from '@vantage/store';
-import { DatasetExport, exportSchema, parseBbox, parseClasses, parsePolygon } from '../src/index.ts';
+import { DatasetExport, exportSchema, parseBbox, parseClasses, parsePolygon, parseRanges } from '../src/index.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-export-unit-'));
 afterAll(() => fs.rmSync(tmp, { recursive: true, force: true }));
@@ -133,6 +133,9 @@ describe('parsers', () => {
     expect(parseBbox(' -1.5 ,2e3,0,4,5e3,6 ')).toEqual([-1.5, 2000, 0, 4, 5000, 6]);
     expect(parsePolygon('0,0,1,0,0,1')).toEqual([0, 0, 1, 0, 0, 1]);
     expect(parseClasses('6,2,2')).toEqual([2, 6]);
+    expect(parseRanges('intensity:100:2000;change-detection.distance:-0.5:1e3')).toEqual([
+      { attribute: 'intensity', min: 100, max: 2000 }, { attribute: 'change-detection.distance', min: -0.5, max: 1000 },
+    ]);
   });
 
   it('refuse the rest, naming the field and the problem', () => {
@@ -145,5 +148,9 @@ describe('parsers', () => {
     expect(() => parseClasses('2,,6')).toThrow('classes: "" is not a class value (an integer 0-255)');
     expect(() => parseClasses('256')).toThrow('classes: "256" is not a class value');
     expect(() => parseClasses('-1')).toThrow('classes: "-1" is not a class value');
+    expect(() => parseRanges('intensity:1')).toThrow('range: "intensity:1" is not attribute:min:max (e.g. intensity:100:2000)');
+    expect(() => parseRanges('intensity::5')).toThrow('range: the bounds of intensity ("", "5") must be finite numbers');
+    expect(() => parseRanges('a b:1:2')).toThrow('is not attribute:min:max');
+    expect(() => parseRanges(Array(17).fill('x:1:2').join(';'))).toThrow('range: has 17 ranges, at most 16 are accepted');
   });
 });

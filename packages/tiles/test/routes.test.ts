@@ -58,7 +58,7 @@ describe('tile route table', () => {
       expect(node.parameters.find((p: any) => p.name === 'key').schema.pattern).toBe('^r[0-7]{0,30}$');
       expect(doc.paths['/api/query'].get.parameters.map((p: any) => p.name)).toEqual(['frame', 'bbox', 'maxLevel', 'minGeometricError']);
       const exp = doc.paths['/api/datasets/{id}/export'].get;
-      expect(exp.parameters.map((p: any) => `${p.in} ${p.name}${p.required ? '!' : ''}`)).toEqual(['path id!', 'query format!', 'query bbox', 'query polygon', 'query classes', 'query share']);
+      expect(exp.parameters.map((p: any) => `${p.in} ${p.name}${p.required ? '!' : ''}`)).toEqual(['path id!', 'query format!', 'query bbox', 'query polygon', 'query classes', 'query range', 'query share']);
       expect(exp.parameters.find((p: any) => p.name === 'format').schema.enum).toEqual(['las', 'laz']);
     } finally {
       router.close();

@@ -9,7 +9,7 @@
  * connection, so a download is never a file that looks complete but is not.
  */
 import { HttpError, route, type AnyRoute } from '@vantage/access/http';
-import { DatasetExport, FilterError, exportFileName, exportMediaType, parseBbox, parseClasses, parsePolygon, type ExportFilter } from '@vantage/export';
+import { DatasetExport, FilterError, exportFileName, exportMediaType, parseBbox, parseClasses, parsePolygon, parseRanges, type ExportFilter } from '@vantage/export';
 import type { Response } from 'express';
 import { z } from 'zod';
 import type { TileContext } from '../context.ts';
@@ -31,6 +31,7 @@ export const ExportQuery = z.object({
   bbox: parsed(parseBbox).optional().describe('minx,miny,minz,maxx,maxy,maxz in the dataset\'s CRS, bounds included'),
   polygon: parsed(parsePolygon).optional().describe('x1,y1,x2,y2,… (at least 3 vertices): an XY polygon extruded over all heights'),
   classes: parsed(parseClasses).optional().describe('class values, e.g. 2,6'),
+  range: parsed(parseRanges).optional().describe('attribute:min:max[;attribute:min:max…], bounds included; layer attributes as <layer>.<attribute>; points without a value never match'),
   share: z.string().max(200).optional().describe('a share link token, for download links that cannot send the X-Vantage-Share header'),
 });
 
@@ -60,12 +61,12 @@ export function exportRoutes(t: TileContext): AnyRoute[] {
       params: DatasetParams, query: ExportQuery,
       responses: {
         200: described('the file (Content-Disposition: attachment; X-Vantage-Points: the number of points)'),
-        400: described('invalid parameter (format, bbox, polygon, classes)'),
+        400: described('invalid parameter (format, bbox, polygon, classes, range; an attribute the dataset does not have)'),
         404: described('no such dataset, or not visible to the caller'),
       },
       async handler({ req, res, params: { id }, query: q }) {
         const e = q.share ? t.datasetWithLink(id, req, q.share) : t.dataset(id, req);
-        const filter: ExportFilter = { bbox: q.bbox, polygon: q.polygon, classes: q.classes };
+        const filter: ExportFilter = { bbox: q.bbox, polygon: q.polygon, classes: q.classes, ranges: q.range };
         const ac = new AbortController();
         const onClose = () => { if (!res.writableFinished) ac.abort(new Error('the client closed the connection')); };
         res.on('close', onClose);
@@ -90,7 +91,7 @@ export function exportRoutes(t: TileContext): AnyRoute[] {
           res.end();
         } catch (err) {
           if (ac.signal.aborted) return; // the client is gone: nobody to answer
-          if (!res.headersSent) throw err instanceof FilterError ? new HttpError(400, 'bad_request', err.message) : err;
+          if (!res.headersSent) throw err instanceof FilterError ? new HttpError(400, 'bad_request', `invalid query: ${err.message}`) : err;
           console.error(`vantage tiles: export of dataset "${id}" failed after the first byte:`, err);
           res.destroy(err as Error);
         } finally {
