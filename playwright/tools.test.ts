@@ -28,7 +28,7 @@ let tmp: string, server: Awaited<ReturnType<typeof startServer>>, browser: Brows
 let store: Store, DS = '', W = '';
 const users: Record<string, { id: string; token: string }> = {};
 /** Every stored point (all levels: each point is in exactly one node), and a lookup by position. */
-let points: { x: Float64Array; y: Float64Array; z: Float64Array; n: number };
+let points: { x: Float64Array; y: Float64Array; z: Float64Array; cls: Uint8Array; n: number };
 const key = (p: readonly number[]) => p.map((v) => v.toFixed(4)).join(',');
 let stored: Set<string>;
 /** Points of the root node (always drawn): click targets. */
@@ -56,16 +56,16 @@ function readStore(dir: string): void {
   const ds = store.listDatasets()[0];
   DS = ds.id;
   const [sx, sy, sz] = ds.scale, [ox, oy, oz] = ds.offset;
-  const x: number[] = [], y: number[] = [], z: number[] = [];
+  const x: number[] = [], y: number[] = [], z: number[] = [], cls: number[] = [];
   for (const node of store.nodes(ds.id)) {
     if (!node.numPoints) continue;
     const p = decodeNode(new Uint8Array(zlib.brotliDecompressSync(store.readNodePayload(ds.id, node))));
     for (let i = 0; i < p.count; i++) {
-      x.push(p.X[i] * sx + ox); y.push(p.Y[i] * sy + oy); z.push(p.Z[i] * sz + oz);
+      x.push(p.X[i] * sx + ox); y.push(p.Y[i] * sy + oy); z.push(p.Z[i] * sz + oz); cls.push((p.attributes.classification as Uint8Array)[i]);
       if (node.level === 0 && i % 97 === 0) rootPts.push([x[x.length - 1], y[y.length - 1], z[z.length - 1]]);
     }
   }
-  points = { x: Float64Array.from(x), y: Float64Array.from(y), z: Float64Array.from(z), n: x.length };
+  points = { x: Float64Array.from(x), y: Float64Array.from(y), z: Float64Array.from(z), cls: Uint8Array.from(cls), n: x.length };
   stored = new Set();
   for (let i = 0; i < points.n; i++) stored.add(key([points.x[i], points.y[i], points.z[i]]));
 }
@@ -307,6 +307,26 @@ describe('presence and live edits', () => {
   }, 30_000);
 });
 
+/** Fetch an export link in the page (its session cookie), read the LAS back with @vantage/las: point keys. */
+async function exported(href: string, name: string): Promise<string[]> {
+  const b64: string = await page.evaluate(async (u) => {
+    const r = await fetch(u);
+    if (!r.ok) throw new Error(`export: HTTP ${r.status} ${await r.text()}`);
+    const buf = new Uint8Array(await r.arrayBuffer());
+    let s = '';
+    for (let i = 0; i < buf.length; i += 0x8000) s += String.fromCharCode(...buf.subarray(i, i + 0x8000));
+    return btoa(s);
+  }, href);
+  const file = path.join(tmp, name);
+  fs.writeFileSync(file, Buffer.from(b64, 'base64'));
+  const rd = await openPointFile(file);
+  const got: string[] = [];
+  const [sx, sy, sz] = rd.header.scale, [ox, oy, oz] = rd.header.offset;
+  for await (const c of rd.chunks()) for (let i = 0; i < c.count; i++) got.push(key([c.X[i] * sx + ox, c.Y[i] * sy + oy, c.Z[i] * sz + oz]));
+  await rd.close();
+  return got.sort();
+}
+
 describe('selection export', () => {
   it('a box selection exported as LAS holds exactly the stored points in the box', async () => {
     await page.click('#tool-select');
@@ -314,21 +334,7 @@ describe('selection export', () => {
     expect(sel.box).toBeTruthy();
     const href = await page.getAttribute('#export-las', 'href');
     expect(href).toContain(`/api/datasets/${DS}/export?format=las&bbox=`);
-    const b64: string = await page.evaluate(async (u) => {
-      const r = await fetch(u);
-      if (!r.ok) throw new Error(`export: HTTP ${r.status} ${await r.text()}`);
-      const buf = new Uint8Array(await r.arrayBuffer());
-      let s = '';
-      for (let i = 0; i < buf.length; i += 0x8000) s += String.fromCharCode(...buf.subarray(i, i + 0x8000));
-      return btoa(s);
-    }, href!);
-    const file = path.join(tmp, 'selection.las');
-    fs.writeFileSync(file, Buffer.from(b64, 'base64'));
-    const rd = await openPointFile(file);
-    const got: string[] = [];
-    const [sx, sy, sz] = rd.header.scale, [ox, oy, oz] = rd.header.offset;
-    for await (const c of rd.chunks()) for (let i = 0; i < c.count; i++) got.push(key([c.X[i] * sx + ox, c.Y[i] * sy + oy, c.Z[i] * sz + oz]));
-    await rd.close();
+    const got = await exported(href!, 'box.las');
     const { min, max } = sel.box as { min: V3; max: V3 };
     const want: string[] = [];
     for (let i = 0; i < points.n; i++) {
@@ -336,7 +342,22 @@ describe('selection export', () => {
       if (x >= min[0] && x <= max[0] && y >= min[1] && y <= max[1] && z >= min[2] && z <= max[2]) want.push(key([x, y, z]));
     }
     expect(want.length).toBeGreaterThan(100);
-    expect(got.sort()).toEqual(want.sort());
+    expect(got).toEqual(want.sort());
+  }, 30_000);
+
+  it('a class selection (buildings) exported as LAS holds exactly the stored points of that class', async () => {
+    await page.fill('#select-classes', '6');
+    await page.click('#select-by-classes');
+    const href = await page.getAttribute('#export-las', 'href');
+    expect(href).toBe(`/api/datasets/${DS}/export?format=las&classes=6`);
+    // The highlight: every other class hidden in the view.
+    expect((await page.evaluate(() => window.__vantage.view().hidden)).length).toBe(255);
+    const want: string[] = [];
+    for (let i = 0; i < points.n; i++) if (points.cls[i] === 6) want.push(key([points.x[i], points.y[i], points.z[i]]));
+    expect(want.length).toBeGreaterThan(100);
+    expect(await exported(href!, 'classes.las')).toEqual(want.sort());
+    await page.click('#selection-clear');
+    expect(await page.evaluate(() => window.__vantage.view().hidden)).toEqual([]);
     await page.click('#tool-select');
   }, 30_000);
 });

@@ -59,11 +59,13 @@ export class ElementList {
         const spec = this.specs.get((e.data as { type: string }).type);
         if (spec) acts.append(button('Show', () => this.panel.show(spec, this.elements.get(e.id) ?? e, !this.elements.shared), { className: 'vt-show' }));
       }
-      if (canEdit && e.kind === 'annotation') {
+      // This tab's own (a view-only user's, or without a workspace) are always theirs to change.
+      const editable = canEdit || e.id.startsWith('local');
+      if (editable && e.kind === 'annotation') {
         acts.append(button('Edit', () => this.run(() => editAnnotation(this.elements, this.elements.get(e.id) ?? e)), { className: 'vt-edit' }));
         acts.append(button('Move', () => this.run(() => moveAnnotation(this.host, this.elements, this.elements.get(e.id) ?? e, this.hintFn)), { className: 'vt-move' }));
       }
-      if (canEdit) acts.append(button('Delete', () => this.run(() => this.elements.remove(this.elements.get(e.id) ?? e)), { className: 'vt-delete' }));
+      if (editable) acts.append(button('Delete', () => this.run(() => this.elements.remove(this.elements.get(e.id) ?? e)), { className: 'vt-delete' }));
       row.append(acts);
       return row;
     });
