@@ -214,6 +214,72 @@ describe('web app', () => {
     await page.waitForSelector('.vt-toast:has-text("published")');
   }, 90_000);
 
+  it.skipIf(!fs.existsSync(LAZ))('refuses a file that is not LAS/LAZ and a bad EPSG code at once, and shows a failed ingest per file', async () => {
+    await page.click('#lib-upload');
+    await page.setInputFiles('#upload-input', [
+      { name: 'notes.laz', mimeType: 'application/octet-stream', buffer: Buffer.from('these are my notes, not a point cloud') },
+      // A LAZ file cut after its header: the browser reads a sound header, the server's check finds the points missing.
+      { name: 'cut.laz', mimeType: 'application/octet-stream', buffer: fs.readFileSync(LAZ).subarray(0, 200_000) },
+    ]);
+    await page.waitForSelector('#upload-pending li[data-file="notes.laz"] .vt-up-error');
+    expect(await page.textContent('#upload-pending li[data-file="notes.laz"] .vt-up-error')).toMatch(/^Not a LAS\/LAZ file: notes\.laz: signature: expected "LASF"/);
+    await page.waitForSelector('#upload-pending li[data-file="cut.laz"] .vt-up-found');
+    await page.fill('#upload-pending li[data-file="cut.laz"] .vt-up-crs', 'Lambert');
+    await page.click('#upload-start');
+    expect(await page.textContent('#upload-dialog .vt-dialog-msg')).toBe('cut.laz: “Lambert” is not an EPSG code (a number such as 25832).');
+    await page.fill('#upload-pending li[data-file="cut.laz"] .vt-up-crs', '');
+    await page.click('#upload-start');
+    await page.waitForFunction(() => window.__vantage.app.uploads().some((u) => u.file === 'cut.laz' && (u.phase === 'failed' || u.phase === 'published')), null, { timeout: 30_000 });
+    const u = await page.evaluate(() => window.__vantage.app.uploads().find((x) => x.file === 'cut.laz')!);
+    expect(u.phase).toBe('failed');
+    expect(await page.textContent('#upload-list li[data-file="cut.laz"] .vt-up-error')).toBe(u.error);
+    expect(u.error!.length).toBeGreaterThan(10);
+    expect(await page.$('#upload-list li[data-file="notes.laz"]')).toBeNull(); // never sent
+    await page.keyboard.press('Escape');
+  }, 40_000);
+
+  it('changes the password (the wrong current one is refused)', async () => {
+    await page.click('#user-button');
+    await page.click('#menu-password');
+    await page.fill('#pw-current', 'not my password');
+    await page.fill('#pw-new', 'a much longer secret');
+    await page.fill('#pw-again', 'a much longer secret');
+    await page.click('#pw-submit');
+    await page.waitForFunction(() => document.querySelector('#password-dialog .vt-dialog-msg')?.textContent === 'The current password is wrong.');
+    await page.fill('#pw-current', PASSWORD);
+    await page.click('#pw-submit');
+    await page.waitForSelector('#password-dialog', { state: 'detached' });
+    expect(await server.access.users.authenticate('alice', 'a much longer secret')).toBeTruthy();
+  });
+
+  it('an administrator creates and disables a user', async () => {
+    await server.access.users.create({ username: 'root', password: PASSWORD, role: 'admin' });
+    const admin = await browser.newContext({ viewport: { width: 1000, height: 700 } });
+    try {
+      const p = await admin.newPage();
+      await p.goto(`${server.url}/#library`);
+      await p.click('#user-button');
+      await p.fill('#signin-user', 'root');
+      await p.fill('#signin-password', PASSWORD);
+      await p.click('#signin-submit');
+      await p.waitForSelector('#signin-dialog', { state: 'detached' });
+      await p.click('#user-button');
+      await p.click('#menu-users');
+      await p.waitForSelector('#users-table tr[data-user="alice"]');
+      await p.fill('#nu-name', 'bob');
+      await p.fill('#nu-password', 'short');
+      await p.click('#nu-create');
+      await p.waitForFunction(() => /password/.test(document.querySelector('#users-dialog .vt-dialog-msg')?.textContent ?? ''));
+      await p.fill('#nu-password', 'bobs long password');
+      await p.click('#nu-create');
+      await p.waitForSelector('#users-table tr[data-user="bob"]');
+      p.once('dialog', (d) => void d.accept());
+      await p.click('#users-table tr[data-user="bob"] button');
+      await p.waitForSelector('#users-table tr[data-user="bob"]', { state: 'detached' }); // the list holds active users
+      expect(await server.access.users.authenticate('bob', 'bobs long password')).toBeFalsy();
+    } finally { await admin.close(); }
+  });
+
   it('signs out', async () => {
     await page.click('#user-button');
     await page.click('#menu-signout');
