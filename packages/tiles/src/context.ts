@@ -33,6 +33,7 @@ export interface TileContextOptions {
   hierarchyCacheBytes?: number;
   gzipLevel?: number;
   access?: TileAccess;
+  exports?: { concurrent?: number; queued?: number };
 }
 
 export class TileContext {
@@ -44,6 +45,8 @@ export class TileContext {
   readonly access?: TileAccess;
   /** Worker threads compressing the LAZ chunks of exports (started on the first LAZ export). */
   readonly lazPool = new LazCompressPool();
+  /** Exports running at once, and waiting for a slot. */
+  readonly exportSlots: Slots;
   private readonly gzipLevel: number;
 
   constructor(readonly store: Store, opts: TileContextOptions = {}) {
@@ -52,6 +55,7 @@ export class TileContext {
     this.pages = new ByteLru<Buffer>(opts.hierarchyCacheBytes ?? 16 * 2 ** 20);
     this.gzipLevel = opts.gzipLevel ?? 4;
     this.access = opts.access;
+    this.exportSlots = new Slots(opts.exports?.concurrent ?? 2, opts.exports?.queued ?? 8);
     this.catalog.onRetire = (version) => {
       this.transcoded.dropPrefix(`${version}/`);
       this.pages.dropPrefix(`${version}/`);
@@ -98,5 +102,54 @@ export class TileContext {
   close(): void {
     this.catalog.close();
     void this.lazPool.close();
+  }
+}
+
+/**
+ * A counting semaphore with a bounded FIFO queue: `take` resolves with a release function once a slot is
+ * free, fails at once when the queue is full (`null`), and leaves the queue when its signal aborts (a client
+ * that gave up waiting). A released slot passes straight to the first in the queue.
+ */
+export class Slots {
+  private running = 0;
+  private waiting: (() => void)[] = [];
+
+  constructor(readonly max: number, readonly maxQueued: number) {}
+
+  get busy(): { running: number; waiting: number } {
+    return { running: this.running, waiting: this.waiting.length };
+  }
+
+  async take(signal: AbortSignal): Promise<(() => void) | null> {
+    signal.throwIfAborted();
+    if (this.running < this.max) {
+      this.running++;
+      return this.releaser();
+    }
+    if (this.waiting.length >= this.maxQueued) return null;
+    await new Promise<void>((resolve, reject) => {
+      const go = (): void => {
+        signal.removeEventListener('abort', gaveUp);
+        resolve();
+      };
+      const gaveUp = (): void => {
+        this.waiting = this.waiting.filter((w) => w !== go);
+        reject(signal.reason);
+      };
+      this.waiting.push(go);
+      signal.addEventListener('abort', gaveUp, { once: true });
+    });
+    return this.releaser();
+  }
+
+  private releaser(): () => void {
+    let done = false;
+    return () => {
+      if (done) return;
+      done = true;
+      const next = this.waiting.shift();
+      if (next) next(); // the slot passes on: `running` stays
+      else this.running--;
+    };
   }
 }

@@ -41,6 +41,8 @@ export interface TileRouterOptions {
    * the browser only (Cache-Control: private). Default: every dataset is public.
    */
   access?: TileAccess;
+  /** Exports running at once (each reads its dataset twice), default 2; and waiting for a slot, default 8 (more: 503). */
+  exports?: { concurrent?: number; queued?: number };
 }
 
 export type TileRouter = Router & {

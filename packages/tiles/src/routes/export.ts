@@ -63,6 +63,7 @@ export function exportRoutes(t: TileContext): AnyRoute[] {
         200: described('the file (Content-Disposition: attachment; X-Vantage-Points: the number of points)'),
         400: described('invalid parameter (format, bbox, polygon, classes, range; an attribute the dataset does not have)'),
         404: described('no such dataset, or not visible to the caller'),
+        503: described('busy: as many exports running and waiting as the server takes (Retry-After)'),
       },
       async handler({ req, res, params: { id }, query: q }) {
         const e = q.share ? t.datasetWithLink(id, req, q.share) : t.dataset(id, req);
@@ -71,7 +72,15 @@ export function exportRoutes(t: TileContext): AnyRoute[] {
         const onClose = () => { if (!res.writableFinished) ac.abort(new Error('the client closed the connection')); };
         res.on('close', onClose);
         let ex: DatasetExport | undefined;
+        let release: (() => void) | null = null;
         try {
+          // Each export reads its dataset twice: a few at a time, the others wait their turn (or get a 503).
+          release = await t.exportSlots.take(ac.signal);
+          if (!release) {
+            const b = t.exportSlots.busy;
+            res.setHeader('Retry-After', '30');
+            throw new HttpError(503, 'busy', `${b.running} exports are running and ${b.waiting} waiting on this server; try again in a minute`);
+          }
           ex = await DatasetExport.open(t.store, id, { format: q.format, filter, meta: e.meta, layers: e.layers(), signal: ac.signal, lazPool: t.lazPool });
           const start = (o: { points: number; bytes: number | undefined }) => {
             res.statusCode = 200;
@@ -97,6 +106,7 @@ export function exportRoutes(t: TileContext): AnyRoute[] {
         } finally {
           res.off('close', onClose);
           await ex?.close();
+          release?.();
         }
       },
     }),
