@@ -180,6 +180,25 @@ describe('measurement tools on picked points', () => {
     const deg = (Math.acos((u[0] * v[0] + u[1] * v[1] + u[2] * v[2]) / (Math.hypot(...u) * Math.hypot(...v))) * 180) / Math.PI;
     expect(an.result.angleDeg).toBeCloseTo(deg, 6);
 
+    // Backspace takes the last vertex back, Esc drops the whole line: one 2-vertex line is all that is saved.
+    const before = (await apiAs('bob', 'GET', `/api/workspaces/${W}/elements?kind=measurement`)).body.elements.length;
+    await page.evaluate(() => window.__vantage.tools.panel.hide());
+    await page.click('#tool-distance');
+    const tt = await targets(3);
+    for (const t of tt) await page.mouse.click(t.sx, t.sy);
+    await page.waitForFunction(() => window.__vantage.tools.measures.get('distance').picker.vertices.length === 3);
+    await page.keyboard.press('Backspace');
+    expect(await page.evaluate(() => window.__vantage.tools.measures.get('distance').picker.vertices.length)).toBe(2);
+    await page.keyboard.press('Enter');
+    await page.waitForFunction(() => window.__vantage.tools.panel.shown?.element.data.points.length === 2);
+    await page.mouse.click(tt[0].sx, tt[0].sy); // the tool stays on for the next line
+    await page.waitForFunction(() => window.__vantage.tools.measures.get('distance').picker.vertices.length === 1);
+    await page.keyboard.press('Escape');
+    expect(await page.evaluate(() => window.__vantage.tools.bar.active)).toBeNull();
+    const after = (await apiAs('bob', 'GET', `/api/workspaces/${W}/elements?kind=measurement`)).body.elements;
+    expect(after.length).toBe(before + 1);
+    expect((await apiAs('bob', 'DELETE', `/api/workspaces/${W}/elements/${after[after.length - 1].id}?version=1`)).status).toBe(200);
+
     // Everyone in the workspace has them: the server stored five measurements.
     const list = await apiAs('bob', 'GET', `/api/workspaces/${W}/elements?kind=measurement`);
     expect(list.body.elements.map((e: El) => e.data.type).sort()).toEqual(['angle', 'area', 'distance', 'height', 'point']);
@@ -267,6 +286,18 @@ describe('annotations', () => {
     expect(moved.data.target.position).not.toEqual(el.data.target.position);
     expectStored([moved.data.target.position]);
 
+    // An area annotation: the polygon of picked points, drawn for everyone.
+    await page.click('#tool-annotate-area');
+    for (const t of await targets(3)) await page.mouse.click(t.sx, t.sy);
+    await page.keyboard.press('Enter');
+    await page.fill('#annotation-title', 'Pit');
+    await page.click('#annotation-save');
+    await page.click('#tool-annotate-area');
+    const areaEl = await page.waitForFunction(() => window.__vantage.tools.elements.list('annotation').find((e: El) => e.data.title === 'Pit') ?? null).then((h) => h.jsonValue()) as El;
+    expect(areaEl.data.target.type).toBe('area');
+    expect(areaEl.data.target.polygon).toHaveLength(3);
+    expectStored(areaEl.data.target.polygon);
+
     // Fly to: the camera the annotation keeps.
     await page.evaluate(() => window.__vantage.camera.set([0, 0, 5000], [1, 1, 0]));
     await row.locator('.vt-go').click();
@@ -304,6 +335,13 @@ describe('presence and live edits', () => {
     expect((await apiAs('bob', 'DELETE', `/api/workspaces/${W}/presence`)).status).toBe(200);
     await chip.waitFor({ state: 'detached' });
     expect(await page.evaluate(() => window.__vantage.tools.presence.drawn())).toEqual([]);
+
+    // The workspace's annotations and measurements as a GeoJSON file, in the dataset's frame.
+    const [dl] = await Promise.all([page.waitForEvent('download'), page.click('#export-geojson')]);
+    const fc = JSON.parse(fs.readFileSync((await dl.path())!, 'utf8'));
+    expect(fc.type).toBe('FeatureCollection');
+    const kinds = fc.features.map((x: { properties: { kind: string; type: string } }) => `${x.properties.kind}:${x.properties.type}`);
+    expect(kinds).toEqual(expect.arrayContaining(['measurement:distance', 'measurement:volume', 'measurement:profile', 'annotation:point', 'annotation:area']));
   }, 30_000);
 });
 

@@ -239,6 +239,12 @@ describe('the measurement types of the web tools (point, height, angle)', () => 
     expect(g.body.result.angleDeg).toBeCloseTo(90, 12);
     const straight = await post({ type: 'angle', points: [a, b, [1006.5, 2008.25, 10]] });
     expect(straight.body.result.angleDeg).toBeCloseTo(180, 12);
+    // They export as GeoJSON features too: a Point (with its attributes) and two LineStrings.
+    const fc = (await request('GET', `/api/workspaces/${W}/elements.geojson`, 'ann')).body;
+    const f = (id: string) => fc.features.find((x: { id: string }) => x.id === id);
+    expect(f(p.body.id)).toMatchObject({ geometry: { type: 'Point', coordinates: a }, properties: { type: 'point', dataset: DS, attributes: { intensity: 12, classification: 2, 'sor.outlier': 0 } } });
+    expect(f(h.body.id).geometry).toEqual({ type: 'LineString', coordinates: [a, c] });
+    expect(f(g.body.id)).toMatchObject({ geometry: { type: 'LineString', coordinates: [a, b, c] }, properties: { type: 'angle', result: { angleDeg: g.body.result.angleDeg } } });
     const bad = await post({ type: 'angle', points: [a, b] });
     expect(bad.status).toBe(400);
     expect(bad.body.error.message).toMatch(/body\.data\.points/);

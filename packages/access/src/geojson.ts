@@ -29,10 +29,12 @@ function feature(e: ElementRecord): Feature | null {
     return { type: 'Feature', id: e.id, geometry, properties: { ...base, type: t.type, title: d.title, text: d.text, ...(d.camera ? { camera: d.camera } : {}), ...(d.color ? { color: d.color } : {}) } };
   }
   if (e.kind !== 'measurement') return null;
-  const geometry = d.type === 'distance' ? { type: 'LineString', coordinates: d.points }
-    : d.type === 'profile' ? { type: 'LineString', coordinates: d.line }
-      : { type: 'Polygon', coordinates: [ring(d.polygon)] };
-  const extra = d.type === 'volume' ? { dataset: d.dataset, base: d.base, ...(d.cellSize ? { cellSize: d.cellSize } : {}) }
+  const geometry = d.type === 'point' ? { type: 'Point', coordinates: d.position }
+    : d.type === 'distance' || d.type === 'height' || d.type === 'angle' ? { type: 'LineString', coordinates: d.points }
+      : d.type === 'profile' ? { type: 'LineString', coordinates: d.line }
+        : { type: 'Polygon', coordinates: [ring(d.polygon)] };
+  const extra = d.type === 'point' ? { ...(d.dataset ? { dataset: d.dataset } : {}), ...(d.attributes ? { attributes: d.attributes } : {}) }
+    : d.type === 'volume' ? { dataset: d.dataset, base: d.base, ...(d.cellSize ? { cellSize: d.cellSize } : {}) }
     : d.type === 'profile' ? { dataset: d.dataset, width: d.width } : {};
   return { type: 'Feature', id: e.id, geometry, properties: { ...base, type: d.type, ...(d.name ? { name: d.name } : {}), ...extra, result: summary(e.result) } };
 }
