@@ -14,6 +14,7 @@ import { REPO, buildWebIfStale, startServer, vantage } from './support/fixture.t
 
 const SHARED = process.env.VANTAGE_SHARED_DATA ?? path.resolve(REPO, '../shared/data');
 const LAZ = path.join(SHARED, 'pdal/autzen_trim.laz'); // 110,000 points, 600 kB, WKT CRS (MANIFEST.md)
+const LAKE = path.join(SHARED, 'lastools/lake.laz'); // no CRS
 const PASSWORD = 'correct horse battery';
 
 type UploadInfo = { file: string; phase: string; sent: number; id: string | null; error: string | null; resumedAt: number | null; state: { status: string; dataset?: string } | null };
@@ -52,6 +53,8 @@ afterAll(async () => {
   if (tmp) fs.rmSync(tmp, { recursive: true, force: true });
 });
 
+const csrf = async (p: Page) => (await (await p.request.get(`${server.url}/api/auth/me`)).json()).csrfToken as string;
+const wsId = async () => ((await (await page.request.get(`${server.url}/api/workspaces`)).json()).workspaces as { id: string }[])[0].id;
 const cardIds = (p: Page) => p.$$eval('#dataset-cards .vt-card', (cs) => cs.map((c) => (c as HTMLElement).dataset.id));
 
 describe('web app', () => {
@@ -128,6 +131,43 @@ describe('web app', () => {
       // Without the link the dataset stays private.
       expect((await p.request.get(`${server.url}/api/datasets/harbour`)).status()).toBe(404);
     } finally { await other.close(); }
+  });
+
+  it('an edit link opened by a signed-in user joins the workspace', async () => {
+    await server.access.users.create({ username: 'carol', password: PASSWORD });
+    const r = await page.request.post(`${server.url}/api/workspaces/${await wsId()}/links`, {
+      headers: { 'X-CSRF-Token': await csrf(page) }, data: { scope: 'edit' },
+    });
+    expect(r.status()).toBe(201);
+    const { token } = await r.json() as { token: string };
+    const other = await browser.newContext({ viewport: { width: 800, height: 600 } });
+    try {
+      expect((await other.request.post(`${server.url}/api/auth/login`, { data: { username: 'carol', password: PASSWORD } })).status()).toBe(200);
+      const p = await other.newPage();
+      await p.goto(`${server.url}/#share=${token}`);
+      await p.waitForFunction(() => window.__vantage && (window.__vantage.error || window.__vantage.stats().frames > 0), null, { timeout: 60_000 });
+      expect(await p.evaluate(() => window.__vantage.error)).toBeNull();
+      expect(await p.textContent('#user-button')).toContain('carol');
+      await p.click('#nav-library');
+      await p.waitForSelector('.vt-ws-item:has-text("Survey 2026")');
+      expect(await p.textContent('.vt-ws-item:has-text("Survey 2026")')).toContain('(edit)');
+    } finally { await other.close(); }
+  });
+
+  it('the rights dialog makes a dataset public and private again', async () => {
+    await page.click('.vt-card[data-id="harbour"] .vt-rights');
+    await page.waitForFunction(() => /Owner: /.test(document.querySelector('#rights-dialog')?.textContent ?? ''));
+    expect(await page.isChecked('#rights-public')).toBe(false);
+    const anonymous = async () => (await fetch(`${server.url}/api/datasets/harbour`)).status;
+    expect(await anonymous()).toBe(404);
+    await page.check('#rights-public');
+    await page.waitForSelector('.vt-toast:has-text("harbour.laz is public")');
+    expect(await anonymous()).toBe(200);
+    await page.uncheck('#rights-public');
+    await page.waitForSelector('.vt-toast:has-text("harbour.laz is private")');
+    expect(await anonymous()).toBe(404);
+    await page.keyboard.press('Escape');
+    await page.waitForSelector('#rights-dialog', { state: 'detached' });
   });
 
   it('runs a process on a dataset from its description and opens the result layer in the viewer', async () => {
@@ -224,6 +264,13 @@ describe('web app', () => {
     await page.waitForSelector('#upload-pending li[data-file="notes.laz"] .vt-up-error');
     expect(await page.textContent('#upload-pending li[data-file="notes.laz"] .vt-up-error')).toMatch(/^Not a LAS\/LAZ file: notes\.laz: signature: expected "LASF"/);
     await page.waitForSelector('#upload-pending li[data-file="cut.laz"] .vt-up-found');
+    if (fs.existsSync(LAKE)) {
+      // A file without a CRS: said so, with the EPSG field to give one (then taken out of this batch).
+      await page.setInputFiles('#upload-input', LAKE);
+      await page.waitForSelector('#upload-pending li[data-file="lake.laz"] .vt-up-missing');
+      expect(await page.getAttribute('#upload-pending li[data-file="lake.laz"] .vt-up-crs', 'placeholder')).toMatch(/^EPSG code/);
+      await page.click('#upload-pending li[data-file="lake.laz"] button:has-text("Remove")');
+    }
     await page.fill('#upload-pending li[data-file="cut.laz"] .vt-up-crs', 'Lambert');
     await page.click('#upload-start');
     expect(await page.textContent('#upload-dialog .vt-dialog-msg')).toBe('cut.laz: “Lambert” is not an EPSG code (a number such as 25832).');
