@@ -5,7 +5,7 @@
  * read it and write through here. A write that finds the element changed by someone else (409) opens the
  * conflict dialog: keep mine (write again over the current version) or take theirs.
  */
-import { angleAt, heightDifference, polygonArea, polylineLength, type V3 } from '@vantage/measure';
+import { angleAt, heightDifference, polygonArea, polylineLength, type V3 } from '@vantage/measure/geometry';
 import type { AnnotationLayer } from '../annotations.ts';
 import type { WorkspaceElement } from '../api.ts';
 import { ApiError, api } from '../app/session.ts';
