@@ -6,7 +6,6 @@
  * of the dataset, and the rendering costs the same for 1 M or 10 G points.
  */
 import fs from 'node:fs';
-import sharp from 'sharp';
 import { decodeStoredNode, nodesFileIn, thumbnailFileIn, type NodeRecord } from '@vantage/store';
 import type { PointChunk } from '@vantage/las/types';
 
@@ -111,6 +110,9 @@ export async function renderThumbnail(src: ThumbnailSource, opts: ThumbnailOptio
   if (!rgb) colourByElevation(top, rgba);
   for (let p = 0; p < n; p++) if (top[p] > -Infinity) rgba[p * 4 + 3] = 255;
   fillGaps(rgba, width, height, 2);
+  // sharp (libvips) is loaded here, not with the module: an ingest's memory budget counts the whole process,
+  // and by now its build has given its memory back.
+  const sharp = (await import('sharp')).default;
   const webp = await sharp(Buffer.from(rgba.buffer), { raw: { width, height, channels: 4 } }).webp({ quality: opts.quality ?? 80 }).toBuffer();
   return { webp, width, height };
 }
