@@ -180,13 +180,18 @@ function writeLayer(ds: string, name: string, attrs: { name: string; type: 'u16'
   }, recs);
 }
 
-/** Open file descriptors of this process inside the store's dataset folders. */
-function storeFds(): number {
+/** Open file descriptors of this process on files of one dataset (its nodes.bin, its layers). */
+function datasetFds(ds: string): number {
+  const dir = store.layout.dataset(store.getDataset(ds)!.dir);
   let n = 0;
   for (const fd of fs.readdirSync('/proc/self/fd')) {
-    try { if (fs.readlinkSync(`/proc/self/fd/${fd}`).startsWith(path.join(storeDir, 'datasets'))) n++; } catch { /* closed meanwhile */ }
+    try { if (fs.readlinkSync(`/proc/self/fd/${fd}`).startsWith(dir)) n++; } catch { /* closed meanwhile */ }
   }
   return n;
+}
+async function until(cond: () => boolean, ms = 5_000): Promise<void> {
+  const t0 = Date.now();
+  while (!cond() && Date.now() - t0 < ms) await new Promise((r) => setTimeout(r, 20));
 }
 
 beforeAll(async () => {
@@ -424,7 +429,9 @@ describe('export rights and parameters', () => {
   });
 
   it('a client hanging up mid-download, or reading slowly, stops the export and frees its files', async () => {
-    const before = storeFds();
+    // Nothing else reads "real" now (earlier downloads close their files just after their last byte).
+    await until(() => datasetFds('real') === 0);
+    expect(datasetFds('real')).toBe(0);
     // A LAS of the real dataset (~40 MB): far more than the socket buffers hold.
     const req = http.request({ host: '127.0.0.1', port: srv.port, path: '/api/datasets/real/export?format=las', headers: { authorization: `Bearer ${tokens.owner}` }, agent: false });
     const res = await new Promise<http.IncomingMessage>((resolve, reject) => { req.on('response', resolve); req.on('error', reject); req.end(); });
@@ -434,12 +441,11 @@ describe('export rights and parameters', () => {
     res.pause();
     // Backpressure: with the reader paused the server waits for the socket (its export still open), it does not buffer the rest.
     await new Promise((r) => setTimeout(r, 300));
-    expect(storeFds()).toBeGreaterThan(before);
+    expect(datasetFds('real')).toBeGreaterThan(0);
     expect(res.readableLength).toBeLessThan(total / 2);
     req.destroy();
-    const t0 = Date.now();
-    while (storeFds() > before && Date.now() - t0 < 5_000) await new Promise((r) => setTimeout(r, 20));
-    expect(storeFds()).toBe(before);
+    await until(() => datasetFds('real') === 0);
+    expect(datasetFds('real')).toBe(0);
     // The server is fine afterwards.
     expect((await get('/api/datasets/site/export?format=las&classes=6', 'owner')).status).toBe(200);
   });
