@@ -41,14 +41,14 @@ type Hook = {
 declare const window: { __vantage: Hook };
 
 let tmp: string, storeDir: string, server: Awaited<ReturnType<typeof startServer>>, browser: Browser, page: Page;
-let wsId = '', token = '';
-const ids = { a: 'scene-a', b: 'scene-b' };
+let wsId = '', token = '', token2 = '';
+const ids = { a: 'scene-a', b: 'scene-b', c: 'scene-c' };
 
 /** Writes a generated scene as LAS; `to` reprojects every point (B: into UTM 33N). */
-async function writeScene(file: string, seed: number, origin: [number, number], crs: { epsg: number; wkt: string }, to?: (x: number, y: number) => [number, number]) {
+async function writeScene(file: string, seed: number, origin: [number, number], crs: { epsg: number; wkt: string } | null, to?: (x: number, y: number) => [number, number]) {
   const sc = describeScene({ points: POINTS, seed, origin });
   const offset: V3 = to ? [...to(origin[0], origin[1]).map(Math.round), 0] as V3 : sc.offset;
-  const w = await createPointWriter(file, { pointFormat: sc.pointFormat, version: '1.4', scale: sc.scale, offset, crs: { ...crs, source: 'wkt' } });
+  const w = await createPointWriter(file, { pointFormat: sc.pointFormat, version: '1.4', scale: sc.scale, offset, ...(crs ? { crs: { ...crs, source: 'wkt' as const } } : {}) });
   for (const c of generateScene({ points: POINTS, seed, origin })) {
     if (to) {
       for (let i = 0; i < c.count; i++) {
@@ -102,7 +102,10 @@ beforeAll(async () => {
   await writeScene(fa, 1, [500000, 5400000], { epsg: 32632, wkt: CRS_WKT_32632 });
   const to33 = proj4(UTM32, UTM33);
   await writeScene(fb, 2, [500000 + extent + GAP, 5400000], { epsg: 32633, wkt: WKT_32633 }, (x, y) => to33.forward([x, y]) as [number, number]);
-  vantage(['ingest', fa, fb, '--into', storeDir, '--public', '--workers', '2']);
+  // C: no CRS at all (local coordinates), for the notice
+  const fc = path.join(tmp, `${ids.c}.las`);
+  await writeScene(fc, 3, [1000, 2000], null);
+  vantage(['ingest', fa, fb, fc, '--into', storeDir, '--public', '--workers', '2']);
   server = await startServer(storeDir);
   const a = server.access;
   const owner = await a.users.create({ username: 'scener', password: 'scene password 1' });
@@ -110,6 +113,9 @@ beforeAll(async () => {
   const w = a.workspaces.create(me, { name: 'Two sites', description: '', datasets: [ids.a, ids.b], renderConfig: {} }, () => true);
   wsId = w.id;
   token = a.workspaces.createLink(me, w.id, 'view').token;
+  // the same two sites in B's frame (the render configuration names it), and the dataset without a CRS
+  const w2 = a.workspaces.create(me, { name: 'In 33N', description: '', datasets: [ids.a, ids.b, ids.c], renderConfig: { crs: 'EPSG:32633' } }, () => true);
+  token2 = a.workspaces.createLink(me, w2.id, 'view').token;
   browser = await launchChromium();
   page = await browser.newPage({ viewport: { width: 960, height: 640 } });
   page.on('pageerror', (e) => console.error('[pageerror]', e.message));
@@ -184,9 +190,66 @@ describe('scene', () => {
     expect(await page.evaluate(() => window.__vantage.viewer.datasets[1].cloud.drawnKeys().length)).toBe(0);
     await page.click(`#datasets input[data-id="${ids.b}"]`);
     await settle(page);
+    // a style of B's own: B's pixels change, A's do not
+    await page.evaluate(([p, t]) => window.__vantage.camera.set(p, t), [[(pa[0] + pb[0]) / 2, pa[1] - 260, pa[2] + 260], [(pa[0] + pb[0]) / 2, pa[1], pa[2]]]);
+    await settle(page);
+    await hideChrome(page);
+    const before = await shot(page, 'scene-style-before.png');
+    await page.evaluate((id) => (window.__vantage.viewer as unknown as { datasetStyle(id: string, s: object): void }).datasetStyle(id, { style: 'elevation', edl: false }), ids.b);
+    await settle(page);
+    const after = await shot(page, 'scene-style-b.png');
+    await showChrome(page);
+    const changedAround = (x: number, y: number) => {
+      let k = 0;
+      for (let dy = -15; dy <= 15; dy++) for (let dx = -15; dx <= 15; dx++) {
+        const o = ((Math.round(y) + dy) * before.width + Math.round(x) + dx) * 4;
+        if (Math.abs(before.data[o] - after.data[o]) + Math.abs(before.data[o + 1] - after.data[o + 1]) + Math.abs(before.data[o + 2] - after.data[o + 2]) > 30) k++;
+      }
+      return k / 961;
+    };
+    const [ax2, ay2] = await page.evaluate((p) => window.__vantage.project(p), pa);
+    const [bx2, by2] = await page.evaluate((p) => window.__vantage.project(p), pb);
+    expect(changedAround(bx2, by2)).toBeGreaterThan(0.3);
+    expect(changedAround(ax2, ay2)).toBeLessThan(0.02);
+    await page.evaluate((id) => (window.__vantage.viewer as unknown as { datasetStyle(id: string, s: object): void }).datasetStyle(id, {}), ids.b);
+    // flyTo arrives where asked; onCamera reports along the way, throttled
+    const flown = await page.evaluate(async ([p, t]) => {
+      const v = window.__vantage.viewer as unknown as { flyTo(p: number[], t: number[]): void; onCamera(cb: () => void): () => void };
+      let calls = 0;
+      const off = v.onCamera(() => { calls++; });
+      const t0 = performance.now();
+      v.flyTo(p, t);
+      await new Promise((r) => setTimeout(r, 1200));
+      off();
+      return { calls, ms: performance.now() - t0, cam: window.__vantage.camera.get() };
+    }, [[pa[0], pa[1] - 50, pa[2] + 60], pa]);
+    for (let k = 0; k < 3; k++) expect(flown.cam.position[k]).toBeCloseTo([pa[0], pa[1] - 50, pa[2] + 60][k], 3);
+    expect(flown.calls).toBeGreaterThanOrEqual(2);
+    expect(flown.calls).toBeLessThanOrEqual(Math.ceil(flown.ms / 200) + 1);
+  });
+
+  it('a workspace whose render configuration names a CRS is shown in it; a dataset without a CRS is placed as-is and said so', async () => {
+    const p = await browser.newPage({ viewport: { width: 960, height: 640 } });
+    try {
+      await openViewer(p, `${server.url}/#share=${token2}`);
+      const placed = await p.evaluate(() => window.__vantage.viewer.datasets.map((d) => ({ id: d.id, ...d.placement })));
+      expect(placed.map((d) => [d.id, d.reprojected])).toEqual([[ids.a, true], [ids.b, false], [ids.c, false]]);
+      expect(placed[2].note).toMatch(/no CRS/);
+      expect(await p.textContent('#scene-notice')).toContain('no CRS');
+      // coordinates are B's CRS now: a pick on B's stored point gives the same position and scene coordinates
+      const b = storedPoints(ids.b).find((n) => n.key === 'r')!.pts[0];
+      await p.evaluate(([q, t]) => window.__vantage.camera.set(q, t), [[b[0], b[1] - 0.5, b[2] + 60], b]);
+      await settle(p);
+      const [x, y] = await p.evaluate((q) => window.__vantage.project(q), b);
+      const hit = await p.evaluate(([u, v]) => window.__vantage.pick(u, v), [x, y]);
+      expect(hit?.dataset).toBe(ids.b);
+      expect(hit!.scene).toEqual(hit!.position);
+    } finally { await p.close(); }
   });
 
   it('a pick returns the exact stored point at the root, a middle and the deepest level, under EDL and under SSAO', async () => {
+    // (on its own, -t: the workspace through its share link)
+    if (!(await page.evaluate(() => typeof window.__vantage === 'object'))) await openViewer(page, `${server.url}/#share=${token}`);
     const nodes = storedPoints(ids.a);
     const maxLevel = Math.max(...nodes.map((n) => n.level));
     expect(maxLevel).toBeGreaterThanOrEqual(2);
@@ -239,11 +302,15 @@ describe('scene', () => {
     const [x, y] = await page.evaluate((p) => window.__vantage.project(p), targets[2].p);
     latencies.push(...await page.evaluate(async ([a, b]) => {
       const out: number[] = [];
-      for (let i = 0; i < 20; i++) { const t0 = performance.now(); await window.__vantage.pick(a, b); out.push(performance.now() - t0); }
-      return out;
+      const v = window.__vantage.viewer as unknown as { lastPickMs: { idPass: number; read: number } };
+      const parts: number[][] = [];
+      for (let i = 0; i < 20; i++) { const t0 = performance.now(); await window.__vantage.pick(a, b); out.push(performance.now() - t0); parts.push([v.lastPickMs.idPass, v.lastPickMs.read]); }
+      const med = (k: number) => parts.map((q) => q[k]).sort((m, n) => m - n)[10];
+      return [...out, med(0), med(1)];
     }, [x, y]));
+    const [idPass, read] = latencies.splice(20, 2);
     latencies.sort((a, b) => a - b);
-    console.log(`pick latency: median ${latencies[10].toFixed(1)} ms, min ${latencies[0].toFixed(1)}, max ${latencies[19].toFixed(1)} (20 picks, SwiftShader)`);
+    console.log(`pick latency: median ${latencies[10].toFixed(1)} ms (id pass ${idPass.toFixed(1)}, point read ${read.toFixed(1)}), min ${latencies[0].toFixed(1)}, max ${latencies[19].toFixed(1)} (20 picks, SwiftShader)`);
     expect(latencies[10]).toBeLessThan(1000);
     // nothing under the cursor (looking down into the gap between the two sites): null
     const extent = describeScene({ points: POINTS }).extent, g: V3 = [500000 + extent + GAP / 2, cy, targets[0].p[2]];
@@ -325,7 +392,7 @@ describe('scene', () => {
       expect(toggle.height).toBeGreaterThanOrEqual(44);
       expect(toggle.width).toBeLessThan(200); // folded: the button alone, not a panel over the view
       const cdp = await ctx.newCDPSession(p);
-      const touch = async (type: string, points: [number, number][]) =>
+      const touch = async (type: 'touchStart' | 'touchMove' | 'touchEnd', points: [number, number][]) =>
         cdp.send('Input.dispatchTouchEvent', { type, touchPoints: points.map(([x, y], id) => ({ x, y, id })) });
       const dist = (c: { position: V3; target: V3 }) => Math.hypot(...c.position.map((v, i) => v - c.target[i]));
       // one finger orbits: the camera moves around the same target at the same distance

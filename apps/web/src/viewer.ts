@@ -318,9 +318,9 @@ export class Viewer {
     else if (!this.cameraTimer) this.cameraTimer = window.setTimeout(send, CAMERA_THROTTLE_MS - (now - this.cameraSent));
   }
 
-  /** Frames every visible dataset (or one) in the part of the view no panel covers. */
+  /** Frames every visible dataset (or one) in the part of the view no panel covers (datasets without a CRS only when alone). */
   zoomToExtent(only?: string): void {
-    const b = this.points.bounds(only);
+    const b = this.points.bounds(only, true);
     if (!b) return;
     const r = this.renderer.domElement.getBoundingClientRect();
     const w = r.width || this.container.clientWidth || 1, h = r.height || this.container.clientHeight || 1;
@@ -459,8 +459,25 @@ export class Viewer {
     const centre = lo.clone().add(hi).multiplyScalar(0.5);
     const r = lo.distanceTo(hi) / 2;
     const d = this.camera.position.distanceTo(centre);
-    const far = d + r * 1.1;
-    const near = Math.max(far / 20000, (d - r) * 0.9, 0.05);
+    let far = d + r * 1.1;
+    let near = Math.max(far / 20000, (d - r) * 0.9, 0.05);
+    if (this.points.datasets.length > 1) {
+      // A dataset far from the others (another site, or one placed at its own coordinates) must not push the
+      // near plane past the data in front: near from the closest dataset, far at most a million times that.
+      const eye = this.fromScene(this.camera.position);
+      let closest = Infinity, closestFar = 0;
+      for (const ds of this.points.datasets) {
+        if (!ds.member.visible) continue;
+        const { min, max } = ds.box;
+        const dmin = Math.hypot(...[0, 1, 2].map((k) => Math.max(min[k] - eye[k], 0, eye[k] - max[k])));
+        const dmax = Math.hypot(...[0, 1, 2].map((k) => Math.max(Math.abs(eye[k] - min[k]), Math.abs(eye[k] - max[k]))));
+        if (dmin < closest || (dmin === closest && dmax > closestFar)) { closest = dmin; closestFar = dmax; }
+      }
+      if (Number.isFinite(closest)) {
+        near = Math.max(0.05, Math.min(near, closest > 0 ? closest * 0.9 : closestFar / 20000));
+        far = Math.min(far, near * 1e6);
+      }
+    }
     if (near !== this.camera.near || far !== this.camera.far) { this.camera.near = Math.min(near, far / 2); this.camera.far = far; this.camera.updateProjectionMatrix(); }
   }
 
@@ -504,13 +521,18 @@ export class Viewer {
    * with what the last frame drew, and the point read back from its node's payload (every attribute, the
    * position in float64). Works under EDL and SSAO (they are not in the id pass) and at any LOD depth.
    */
+  /** The last pick's time (ms): the id pass (draw + read back), and reading the point from its payload. */
+  lastPickMs = { idPass: 0, read: 0 };
+
   async pick(clientX: number, clientY: number): Promise<PickResult | null> {
     const r = this.renderer.domElement.getBoundingClientRect();
     if (clientX < r.left || clientY < r.top || clientX >= r.right || clientY >= r.bottom) return null;
     const buf = this.renderer.getDrawingBufferSize(new THREE.Vector2());
     const x = ((clientX - r.left) / r.width) * buf.x, y = ((clientY - r.top) / r.height) * buf.y;
     const clouds = this.points.datasets.map((d) => d.cloud);
+    const t0 = performance.now();
     const got = this.pickPass.pick(this.renderer, this.scene, this.camera, clouds, x, y);
+    this.lastPickMs = { idPass: performance.now() - t0, read: 0 };
     if (!got) return null;
     const d = this.points.datasets.find((x) => x.cloud === got.cloud)!;
     const info = d.info, key = got.node.key;
@@ -518,6 +540,7 @@ export class Viewer {
       url: nodeUrl(info, key), index: got.hit.index, scale: info.scale, offset: info.offset,
       layers: (info.layers ?? []).map((l) => ({ name: l.name, url: layerNodeUrl(l, key) })), headers: authHeaders(),
     });
+    this.lastPickMs.read = performance.now() - t0 - this.lastPickMs.idPass;
     if (p.error) throw new Error(`picking in ${info.id}/${key}: ${p.error}`);
     return { dataset: info.id, node: key, index: got.hit.index, position: p.position, scene: d.placement.toFrame(p.position), attributes: p.attributes };
   }

@@ -84,9 +84,13 @@ export class PointScene {
     return out;
   }
 
-  /** The box (workspace frame) of the visible datasets, or of one. */
-  bounds(only?: string): { min: Vec3; max: Vec3 } | null {
-    const list = this.datasets.filter((d) => (only ? d.id === only : d.member.visible));
+  /**
+   * The box (workspace frame) of the visible datasets, or of one. `placedOnly`: without those placed at their
+   * own coordinates (no usable CRS: they may lie anywhere, e.g. millions of metres off) while others are placed.
+   */
+  bounds(only?: string, placedOnly = false): { min: Vec3; max: Vec3 } | null {
+    let list = this.datasets.filter((d) => (only ? d.id === only : d.member.visible));
+    if (placedOnly && list.some((d) => !d.placement.note)) list = list.filter((d) => !d.placement.note);
     return list.length ? boxOf(list.flatMap((d) => [d.box.min, d.box.max])) : null;
   }
 }
