@@ -11,8 +11,7 @@
 import fs from 'node:fs';
 import type { IncomingMessage, ServerResponse } from 'node:http';
 import path from 'node:path';
-import { FileStore } from '@tus/file-store';
-import { Metadata, Server, type Upload } from '@tus/server';
+import type { Server, Upload } from '@tus/server';
 import { HttpError, type AccessControl, type Principal } from '@vantage/access';
 import { folderBytes } from '@vantage/processes';
 import { CrsOverrideError, resolveCrsOverride, type Store } from '@vantage/store';
@@ -71,7 +70,8 @@ const meta = (field: string, problem: string) => new HttpError(400, 'bad_request
 export class Uploads {
   readonly db: UploadsDb;
   readonly queue: IngestQueue;
-  readonly tus: Server;
+  /** The tus server, made at the first upload request (its modules cost a server start 0.3 s otherwise). */
+  private tusServer: Promise<Server> | undefined;
   readonly directory: string;
   readonly quotaBytes: number;
   readonly maxUploadBytes: number;
@@ -89,26 +89,34 @@ export class Uploads {
       fileOf: (id) => this.fileOf(id), removeFile: async (id) => this.removeFile(id),
       workers: o.ingestWorkers, memory: o.ingestMemory,
     });
-    this.tus = new Server({
-      path: '/api/uploads',
-      datastore: new FileStore({ directory: this.directory }),
-      relativeLocation: true,
-      // Same origin only: no CORS headers (the server's guard refuses cross-origin writes anyway).
-      allowedOrigins: [],
-      maxSize: this.maxUploadBytes,
-      disableTerminationForFinishedUploads: true,
-      onUploadCreate: async (req, upload) => {
-        const node = nodeRequest(req);
-        const p = node && this.pending.get(node);
-        if (!p) throw { status_code: 500, body: 'upload created outside the API\n' };
-        this.db.insert({ id: upload.id, userId: p.user.id, username: p.user.username, filename: p.filename, size: p.size, name: p.name, crs: p.crs, sha256: p.sha256, workspace: p.workspace });
-        return { metadata: upload.metadata };
-      },
-      onUploadFinish: async (_req, upload: Upload) => {
-        if (this.db.update(upload.id, { status: 'verifying', stage: 'verify', worker: process.pid }, ['uploading'])) this.queue.push(upload.id);
-        return {};
-      },
-    });
+  }
+
+  /** The @tus/server instance over the file store in files/.uploads (made once, on first use). */
+  private tus(): Promise<Server> {
+    this.tusServer ??= (async () => {
+      const [{ Server }, { FileStore }] = await Promise.all([import('@tus/server'), import('@tus/file-store')]);
+      return new Server({
+        path: '/api/uploads',
+        datastore: new FileStore({ directory: this.directory }),
+        relativeLocation: true,
+        // Same origin only: no CORS headers (the server's guard refuses cross-origin writes anyway).
+        allowedOrigins: [],
+        maxSize: this.maxUploadBytes,
+        disableTerminationForFinishedUploads: true,
+        onUploadCreate: async (req, upload) => {
+          const node = nodeRequest(req);
+          const p = node && this.pending.get(node);
+          if (!p) throw { status_code: 500, body: 'upload created outside the API\n' };
+          this.db.insert({ id: upload.id, userId: p.user.id, username: p.user.username, filename: p.filename, size: p.size, name: p.name, crs: p.crs, sha256: p.sha256, workspace: p.workspace });
+          return { metadata: upload.metadata };
+        },
+        onUploadFinish: async (_req, upload: Upload) => {
+          if (this.db.update(upload.id, { status: 'verifying', stage: 'verify', worker: process.pid }, ['uploading'])) this.queue.push(upload.id);
+          return {};
+        },
+      });
+    })();
+    return this.tusServer;
   }
 
   fileOf(id: string): string {
@@ -152,6 +160,7 @@ export class Uploads {
     if (!Number.isSafeInteger(size)) throw new HttpError(400, 'bad_request', 'Upload-Length: the size of the file in bytes is required (a non-negative integer)');
     if (size > this.maxUploadBytes) throw new HttpError(413, 'payload_too_large', `Upload-Length: ${size} bytes is more than the largest upload this server takes (${this.maxUploadBytes} bytes)`, { maxUploadBytes: this.maxUploadBytes });
     let md: Record<string, string | null>;
+    const { Metadata } = await import('@tus/server');
     try {
       const h = req.headers['upload-metadata'];
       md = typeof h === 'string' && h.trim() ? Metadata.parse(h) : {};
@@ -187,7 +196,7 @@ export class Uploads {
     }
     this.checkQuota(user, size);
     this.pending.set(req, { user, size, filename, name, crs, sha256, workspace });
-    await this.tus.handle(req, res);
+    await (await this.tus()).handle(req, res);
   }
 
   /** 413 when `extra` more bytes would take a user (not an administrator) over the quota. */
@@ -220,7 +229,7 @@ export class Uploads {
       // Reserved at creation; checked again in case the user's folder grew meanwhile.
       this.checkQuota(p.user!, 0);
     }
-    await this.tus.handle(req, res);
+    await (await this.tus()).handle(req, res);
   }
 
   /** Uploads a previous server left unfinished: verified and ingested again (see IngestQueue.recover). */
