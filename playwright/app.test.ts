@@ -84,11 +84,11 @@ describe('web app', () => {
     const card = await page.$eval('.vt-card[data-id="harbour"]', (c) => c.textContent);
     expect(card).toContain('harbour');
     expect(card).toMatch(/Points\s*60 k/);
-    const list = await (await page.request.get(`${server.url}/api/datasets`)).json() as { datasets: { id: string; thumbnail?: string | null }[] };
-    if (list.datasets.some((d) => d.thumbnail)) {
-      // A thumbnail rendered at ingest: the image loads (decoded, with a size).
-      await page.waitForFunction(() => { const i = document.querySelector<HTMLImageElement>('.vt-card[data-id="harbour"] img.vt-thumb'); return !!i && i.complete && i.naturalWidth > 0; });
-    }
+    expect(card).toMatch(/Owner\s*Alice/);
+    // The thumbnail rendered at ingest: the image loads (decoded, with a size).
+    await page.waitForFunction(() => { const i = document.querySelector<HTMLImageElement>('.vt-card[data-id="harbour"] img.vt-thumb'); return !!i && i.complete && i.naturalWidth > 0; });
+    await page.fill('#lib-search', 'alice');
+    expect(await cardIds(page)).toEqual(['harbour']); // the owner is searched too
     await page.fill('#lib-search', 'quar');
     expect(await cardIds(page)).toEqual(['quarry']);
     await page.fill('#lib-search', 'nothing like it');
@@ -250,7 +250,10 @@ describe('web app', () => {
     const id = done.state!.dataset!;
     await page.keyboard.press('Escape');
     await page.waitForSelector(`.vt-card[data-id="${id}"]`);
-    expect(await page.$eval(`.vt-card[data-id="${id}"]`, (c) => c.textContent)).toMatch(/Points\s*110 k/);
+    const card = await page.$eval(`.vt-card[data-id="${id}"]`, (c) => c.textContent);
+    expect(card).toMatch(/Points\s*110 k/);
+    expect(card).toMatch(/Area\s*[\d,.]+ (m²|km²)/); // its CRS (WKT, US feet) gives the area
+    expect(card).not.toContain('no CRS');
     await page.waitForSelector('.vt-toast:has-text("published")');
   }, 90_000);
 

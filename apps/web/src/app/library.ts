@@ -92,7 +92,7 @@ export class LibraryPage {
   private render(): void {
     const q = this.search.value.trim().toLowerCase();
     const list = sorted(this.datasets, this.sort.value as SortKey)
-      .filter((d) => !q || d.name.toLowerCase().includes(q) || d.id.includes(q) || crsLabel(d.crs).toLowerCase().includes(q) || String(d.owner ?? '').toLowerCase().includes(q));
+      .filter((d) => !q || d.name.toLowerCase().includes(q) || d.id.includes(q) || crsLabel(d.crs).toLowerCase().includes(q) || String(d.ownerName ?? '').toLowerCase().includes(q));
     this.cards.replaceChildren(...list.map((d) => this.card(d)));
     if (!this.datasets.length && !this.status.textContent) {
       this.status.textContent = session.user ? 'No datasets yet: upload a LAS or LAZ file.' : 'No public datasets. Sign in to see yours.';
@@ -105,12 +105,12 @@ export class LibraryPage {
       ? h('img', { className: 'vt-thumb', src: d.thumbnail, alt: `Top view of ${d.name}`, loading: 'lazy' })
       : h('div', { className: 'vt-thumb none', textContent: 'no preview' });
     const facts: [string, string][] = [['Points', count(pointsOf(d))], ['Area', area(areaOf(d))], ['CRS', crsLabel(d.crs)], ['Size', bytes(d.bytes)]];
-    if (d.owner !== undefined) facts.push(['Owner', d.owner ?? '–']);
+    if (d.owner !== undefined) facts.push(['Owner', d.ownerName ?? d.owner ?? '–']);
     if (d.createdAt) facts.push(['Added', new Date(d.createdAt).toLocaleDateString()]);
     const dl = h('dl');
     for (const [k, v] of facts) dl.append(h('dt', { textContent: k }), h('dd', { textContent: v }));
     const u = session.user;
-    const mine = !!u && (isAdmin() || d.owner === u.id || d.owner === u.username);
+    const mine = !!u && (isAdmin() || d.owner === u.id);
     const open = button('Open', () => this.ctx.openDataset(d.id), { className: 'primary vt-open' });
     const link = h('a', { href: `#ds=${encodeURIComponent(d.id)}`, className: 'vt-thumb-link', title: `Open ${d.name}` }, thumb);
     link.onclick = (e) => { e.preventDefault(); this.ctx.openDataset(d.id); };

@@ -13,7 +13,8 @@ export interface Workspace {
 export interface DatasetItem {
   id: string; name: string; pointCount: number; bytes: number; min: number[]; max: number[];
   crs: { epsg?: number; wkt?: string; name?: string; source?: string } | string | null;
-  owner?: string | null; areaM2?: number | null; points?: number; thumbnail?: string | null; createdAt?: string | null;
+  /** The owner's user id, and their username to show. */
+  owner?: string | null; ownerName?: string | null; areaM2?: number | null; points?: number; thumbnail?: string | null; createdAt?: string | null;
   footprint?: number[]; frame?: string;
 }
 
