@@ -458,7 +458,12 @@ export function encodeNodePlanes(cols: NodeColumns, planeStore: PlaneStore = jsP
   return { bytes: out, planes: starts };
 }
 
-export function decodeNode(buf: Uint8Array): PointChunk {
+/**
+ * Decodes a node payload. With `only`, just X/Y/Z and the named attributes are decoded (and the columns
+ * they are coded against): a pass that needs positions and a class, such as an export's counting pass,
+ * skips the unshuffling of the rest. The payload is checked as a whole either way.
+ */
+export function decodeNode(buf: Uint8Array, only?: ReadonlySet<string>): PointChunk {
   const dv = new DataView(buf.buffer, buf.byteOffset, buf.byteLength);
   const magic = buf.byteLength >= 12 ? dv.getUint32(0, true) : 0;
   if (magic !== MAGIC && magic !== MAGIC_V1) throw new Error('Not a Vantage node payload (bad magic)');
@@ -489,9 +494,18 @@ export function decodeNode(buf: Uint8Array): PointChunk {
     const r = heads[h.ref];
     if (r && (r.ref !== NO_REF || r.type !== h.type || !isSmallInt(h.type))) throw new Error(`Corrupt node payload: column ${h.name} refers to ${r.name}`);
   }
-  const decoded: TypedArray[] = [];
-  for (const h of heads) {
+  // The columns to decode: all, or those asked for and what they are coded against.
+  const wanted = (name: string): boolean => !only || name === 'X' || name === 'Y' || name === 'Z' || only.has(name);
+  const need = heads.map((h) => wanted(h.name));
+  heads.forEach((h, i) => { if (need[i] && h.ref !== NO_REF) need[h.ref] = true; });
+  const decoded: (TypedArray | undefined)[] = [];
+  for (const [i, h] of heads.entries()) {
     if (p + h.len > buf.byteLength) throw new Error(`Corrupt node payload: column ${h.name} truncated`);
+    if (!need[i]) {
+      p += h.len;
+      decoded.push(undefined);
+      continue;
+    }
     const size = h.transform === DELTA64 ? 8 : SCALAR_SIZE[h.type];
     const raw = new Uint8Array(n * SCALAR_SIZE[h.type]);
     if (h.planes === 0) {
@@ -519,7 +533,10 @@ export function decodeNode(buf: Uint8Array): PointChunk {
     decoded.push(arr);
   }
   const cols: Record<string, TypedArray> = {};
-  heads.forEach((h, i) => { cols[h.name] = h.ref === NO_REF ? decoded[i] : add(decoded[i], decoded[h.ref], h.type); });
+  heads.forEach((h, i) => {
+    const d = decoded[i];
+    if (d && wanted(h.name)) cols[h.name] = h.ref === NO_REF ? d : add(d, decoded[h.ref]!, h.type);
+  });
   const { X, Y, Z, ...attributes } = cols;
   return { count: n, X: X as Int32Array, Y: Y as Int32Array, Z: Z as Int32Array, attributes };
 }

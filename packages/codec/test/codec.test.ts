@@ -81,6 +81,14 @@ describe('node codec', () => {
     expect(refs.green).toBeUndefined();
     const dec = decodeNode(payload);
     for (const [k, v] of Object.entries(attributes)) expect(dec.attributes[k]).toEqual(v);
+    // Only some columns: positions always, a referring column with the one it refers to decoded (not returned).
+    const some = decodeNode(payload, new Set(['red', 'nir']));
+    expect(Object.keys(some.attributes).sort()).toEqual(['nir', 'red']);
+    expect(some.attributes.red).toEqual(red);
+    expect(some.attributes.nir).toEqual(nir);
+    expect(some.X).toEqual(new Int32Array(n));
+    expect(Object.keys(decodeNode(payload, new Set()).attributes)).toEqual([]);
+    expect(() => decodeNode(payload.subarray(0, payload.length - 3), new Set(['green']))).toThrow(/truncated/);
   });
 
   it('still decodes vpc1 payloads of older stores', () => {

@@ -113,9 +113,11 @@ export class DatasetExport {
     if (this.counted) return this.counted;
     const st = new RecordStats(this.schema.pointFormat, 0);
     const keep: NodeRecord[] = [];
+    // What the header counts and the filter reads: positions, return numbers, classes, the ranges' attributes.
+    const only = new Set(['returnNumber', 'classification', ...this.rangeSources.flatMap((r) => (r.from === 'dataset' ? [r.name] : []))]);
     for (const node of this.candidates) {
       this.opts.signal?.throwIfAborted();
-      const c = await this.source.points(node);
+      const c = await this.source.points(node, only);
       const idx = this.selector.select(c, await this.rangeColumns(node, c, new Map()));
       const n = idx ? idx.length : c.count;
       if (!n) continue;

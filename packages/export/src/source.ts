@@ -56,10 +56,10 @@ export class DatasetSource {
     }
   }
 
-  /** One node's points, decoded (fresh arrays). */
-  async points(node: NodeRecord): Promise<PointChunk> {
+  /** One node's points, decoded (fresh arrays); with `only`, positions and those attributes only. */
+  async points(node: NodeRecord, only?: ReadonlySet<string>): Promise<PointChunk> {
     const stored = await readRange(this.fh, node.byteOffset, node.byteSize, `node ${node.key} of dataset ${this.meta.id}`);
-    return decodeNode(new Uint8Array(await brotliDecompress(stored)));
+    return decodeNode(new Uint8Array(await brotliDecompress(stored)), only);
   }
 
   /** A node's columns of one layer, one value per point of the node; no-data values where the layer holds none. */
