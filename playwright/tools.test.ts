@@ -187,6 +187,7 @@ describe('measurement tools on picked points', () => {
     const tt = await targets(3);
     for (const t of tt) await page.mouse.click(t.sx, t.sy);
     await page.waitForFunction(() => window.__vantage.tools.measures.get('distance').picker.vertices.length === 3);
+    expect(await page.textContent('.vt-labels')).toMatch(/Length 3D: [\d,.]+ m/); // the length so far, at the last vertex
     await page.keyboard.press('Backspace');
     expect(await page.evaluate(() => window.__vantage.tools.measures.get('distance').picker.vertices.length)).toBe(2);
     await page.keyboard.press('Enter');
@@ -381,6 +382,12 @@ describe('selection export', () => {
     }
     expect(want.length).toBeGreaterThan(100);
     expect(got).toEqual(want.sort());
+    // Saved as a selection element of the workspace.
+    await page.fill('#selection-name', 'Yard');
+    await page.click('#selection-save');
+    await expect.poll(async () => (await apiAs('bob', 'GET', `/api/workspaces/${W}/elements?kind=selection`)).body.elements.map((e: El) => e.data.name)).toEqual(['Yard']);
+    const saved = (await apiAs('bob', 'GET', `/api/workspaces/${W}/elements?kind=selection`)).body.elements[0];
+    expect(saved.data).toEqual({ name: 'Yard', dataset: DS, box: sel.box });
   }, 30_000);
 
   it('a class selection (buildings) exported as LAS holds exactly the stored points of that class', async () => {

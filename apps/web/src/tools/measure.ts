@@ -1,5 +1,5 @@
 /** A measurement tool: pick vertices (the shared picker), draw them, save the measurement, show its result. */
-import type { Elements } from './elements.ts';
+import { localResult, type Elements } from './elements.ts';
 import { Sketch } from './graphics.ts';
 import type { ToolHost } from './host.ts';
 import type { ResultPanel } from './panel.ts';
@@ -24,7 +24,7 @@ export class MeasureTool implements Tool {
     this.options = o?.el; this.read = o?.read;
     this.picker = new VertexPicker(host, {
       min: spec.min, max: spec.max,
-      onChange: (v) => this.draw().set(v.map((p) => p.scene)),
+      onChange: (v) => this.preview(v),
       onFinish: (v) => { this.last = this.finish(v); },
       onCancel: () => { this.clear(); this.onDone(); },
       onMiss: () => this.panel.error('No point there: click on the point cloud.'),
@@ -41,6 +41,21 @@ export class MeasureTool implements Tool {
   }
 
   private clear(): void { this.sketch?.dispose(); this.sketch = null; }
+
+  /** The vertices so far, and (where this tab can compute it) the value so far at the last one. */
+  private preview(v: import('./host.ts').PickResult[]): void {
+    const s = this.draw();
+    s.set(v.map((p) => p.scene));
+    let text: string | null = null;
+    if (v.length >= this.spec.min && this.spec.id !== 'volume' && this.spec.id !== 'profile') {
+      try {
+        const d = this.spec.data(v, this.read?.() ?? {}, { dataset: v[0].dataset });
+        const row = this.spec.rows(d, localResult(d) as Record<string, unknown>)[0];
+        if (row) text = `${row[0]}: ${row[1]}`;
+      } catch { /* not measurable yet */ }
+    }
+    s.label(text ? [{ at: v[v.length - 1].scene, text }] : []);
+  }
 
   private async finish(v: import('./host.ts').PickResult[]): Promise<void> {
     try {
