@@ -323,11 +323,27 @@ describe('web app', () => {
       await p.fill('#nu-password', 'bobs long password');
       await p.click('#nu-create');
       await p.waitForSelector('#users-table tr[data-user="bob"]');
-      p.once('dialog', (d) => void d.accept());
       await p.click('#users-table tr[data-user="bob"] button');
+      await p.click('#confirm-yes');
       await p.waitForSelector('#users-table tr[data-user="bob"]', { state: 'detached' }); // the list holds active users
       expect(await server.access.users.authenticate('bob', 'bobs long password')).toBeFalsy();
     } finally { await admin.close(); }
+  });
+
+  it('renames a workspace, removes its dataset and deletes it', async () => {
+    const item = '.vt-ws-item:has-text("Survey 2026")';
+    await page.click(`${item} .vt-ws-rename`);
+    await page.fill('#ws-rename-input', 'Survey final');
+    await page.click('#ws-rename-submit');
+    await page.waitForSelector('.vt-ws-item:has-text("Survey final")');
+    const final = '.vt-ws-item:has-text("Survey final")';
+    await page.click(`${final} li[data-dataset="harbour"] button`);
+    await page.waitForSelector(`${final} li[data-dataset="harbour"]`, { state: 'detached' });
+    expect(await page.isDisabled(`${final} .vt-ws-open`)).toBe(true); // nothing to show
+    await page.click(`${final} .vt-ws-delete`);
+    await page.click('#confirm-yes');
+    await page.waitForSelector(final, { state: 'detached' });
+    expect((await (await page.request.get(`${server.url}/api/workspaces`)).json()).workspaces).toEqual([]);
   });
 
   it('signs out', async () => {

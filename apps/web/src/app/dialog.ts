@@ -121,3 +121,17 @@ export function toast(text: string, kind: 'info' | 'error' = 'info'): void {
   toasts.append(t);
   setTimeout(() => t.remove(), kind === 'error' ? 8000 : 5000);
 }
+
+/** Ask before something that cannot be undone: resolves true when the user confirms. */
+export function confirmDialog(title: string, text: string, confirm = 'Delete'): Promise<boolean> {
+  return new Promise((resolve) => {
+    let yes = false;
+    const d = openDialog({
+      title, id: 'confirm-dialog',
+      body: h('p', { textContent: text }),
+      actions: [{ label: 'Cancel' }, { label: confirm, primary: true, id: 'confirm-yes', run: () => { yes = true; } }],
+      onClose: () => resolve(yes),
+    });
+    void d;
+  });
+}

@@ -2,7 +2,7 @@
  * Administrators' user list: create users (with a role), disable them. The API has no route to change the
  * role of an existing user, so the role is chosen at creation and shown in the list.
  */
-import { openDialog, toast } from './dialog.ts';
+import { confirmDialog, openDialog, toast } from './dialog.ts';
 import { button, field, h } from './dom.ts';
 import { api, session, type User } from './session.ts';
 
@@ -40,7 +40,7 @@ export function usersDialog(): void {
       list.replaceChildren(...users.map((u) => {
         const self = u.id === session.user?.id;
         const disable = button('Disable', async () => {
-          if (!confirm(`Disable ${u.username}? Their sessions and tokens end; what they made stays.`)) return;
+          if (!await confirmDialog('Disable user', `Disable ${u.username}? Their sessions and tokens end; what they made stays.`, 'Disable')) return;
           try { await api(`/api/users/${encodeURIComponent(u.id)}`, { method: 'DELETE' }); toast(`${u.username} disabled`); await load(); } catch (e) { d.message((e as Error).message); }
         }, { disabled: self || !!u.disabled, title: self ? 'you cannot disable yourself' : '' });
         return h('tr', { dataset: { user: u.username } }, h('td', { textContent: u.username }), h('td', { textContent: u.displayName }),

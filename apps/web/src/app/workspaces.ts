@@ -1,5 +1,5 @@
 /** The library's workspace column: create, open, rename, delete, share; the datasets of each (add in the cards, remove here). */
-import { openDialog, toast } from './dialog.ts';
+import { confirmDialog, openDialog, toast } from './dialog.ts';
 import { button, field, h } from './dom.ts';
 import { api, isAdmin, session } from './session.ts';
 import { shareDialog } from './share.ts';
@@ -92,7 +92,7 @@ export class WorkspaceList {
   }
 
   private async remove(w: Workspace): Promise<void> {
-    if (!confirm(`Delete the workspace “${w.name}” with its annotations, measurements and share links? The datasets stay.`)) return;
+    if (!await confirmDialog('Delete workspace', `Delete the workspace “${w.name}” with its annotations, measurements and share links? The datasets stay.`)) return;
     try {
       await api(`/api/workspaces/${w.id}`, { method: 'DELETE' });
       toast(`Workspace ${w.name} deleted`);
