@@ -197,6 +197,12 @@ describe('uploads', () => {
     // No RGB: an elevation ramp, 256 × 128 for the 2:1 extent.
     const info = await sharp((await request('GET', item.thumbnail, { headers: bearer('alice') })).body as Buffer).metadata();
     expect([info.format, info.width, info.height]).toEqual(['webp', 256, 128]);
+    // Someone holding a share link of the workspace sees it too, also from an <img> (the token in the query).
+    const link = (await request('POST', `/api/workspaces/${ws.body.id}/links`, { headers: bearer('alice'), json: { scope: 'view' } })).body.token;
+    expect((await request('GET', item.thumbnail)).status).toBe(404);
+    expect((await request('GET', `${item.thumbnail}&share=${link}`)).status).toBe(200);
+    expect((await request('GET', item.thumbnail, { headers: { 'x-vantage-share': link } })).status).toBe(200);
+    expect((await request('GET', `${item.thumbnail}&share=vl_nonsense`)).status).toBe(404);
     // The same file again gets a new id: nothing is replaced.
     const again = await settled((await tusUpload(data, { filename: 'generated-site.las' }, bearer('alice'))).id);
     expect(again.dataset).toBe('generated-site-2');

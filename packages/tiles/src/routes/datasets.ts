@@ -5,7 +5,13 @@ import { HttpError, route, type AnyRoute } from '@vantage/access/http';
 import { HIERARCHY_CACHE, REVALIDATE, type TileContext } from '../context.ts';
 import { apiNode, datasetDetail, datasetSummary } from '../documents.ts';
 import { etagMatches, notModified, sendJson } from '../http.ts';
+import { z } from 'zod';
 import { DatasetParams, HierarchyQuery, described } from '../schemas.ts';
+
+const ThumbnailQuery = z.object({
+  v: z.string().max(128).optional().describe('the dataset version the list gave (a new version is a new URL); not checked'),
+  share: z.string().max(200).optional().describe('a share link token, for <img> elements that cannot send the X-Vantage-Share header'),
+});
 
 
 export function datasetRoutes(t: TileContext): AnyRoute[] {
@@ -41,13 +47,13 @@ export function datasetRoutes(t: TileContext): AnyRoute[] {
     }),
     route({
       method: 'get', path: '/api/datasets/:id/thumbnail', summary: 'A top-down thumbnail of the dataset (image/webp, rendered from its LOD index at ingest)', tags: ['tiles'], auth: 'public',
-      params: DatasetParams,
+      params: DatasetParams, query: ThumbnailQuery,
       responses: {
         200: described('the WebP image (ETag: the dataset version)'), 304: described('not modified'),
         404: described('no such dataset, not visible to the caller, or ingested before thumbnails existed (ingest it again)'),
       },
-      handler({ req, res, params: { id } }) {
-        const e = t.dataset(id, req);
+      handler({ req, res, params: { id }, query: q }) {
+        const e = q.share ? t.datasetWithLink(id, req, q.share) : t.dataset(id, req);
         const th = e.meta.thumbnail;
         if (!th) throw new HttpError(404, 'not_found', `dataset "${id}" has no thumbnail: it was ingested before thumbnails were rendered at ingest; ingest it again to get one`);
         // The thumbnail is part of the dataset version (its folder): the version is its ETag.
