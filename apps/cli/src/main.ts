@@ -259,7 +259,7 @@ function datasetsCmd(storeDir: string, o: { json?: boolean }): void {
 }
 
 /** Names a folder may hold and still become a store: a store's own files, hidden files, a file system's lost+found. */
-const STORE_OWN = /^(catalog|access|jobs)\.sqlite(-wal|-shm|-journal)?$|^(datasets|tmp|files|pipelines|lost\+found)$|^\./;
+const STORE_OWN = /^(catalog|access|jobs|uploads)\.sqlite(-wal|-shm|-journal)?$|^(datasets|tmp|files|pipelines|lost\+found)$|^\./;
 
 /**
  * The store `serve` serves: an existing one, or a new empty one in a folder that does not exist yet or holds
