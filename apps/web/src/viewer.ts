@@ -6,22 +6,22 @@
 import * as THREE from 'three';
 import { AnnotationLayer } from './annotations.ts';
 import {
-  accessEndedLine, auth, authHeaders, followWorkspace, getDataset, getRegions, getWorkspace, layerNodeUrl, listDatasets, nodeUrl, openShare,
+  accessEndedLine, auth, authHeaders, followWorkspace, getDataset, getWorkspace, layerNodeUrl, listDatasets, nodeUrl, openShare,
   selectableAttributes, type DatasetInfo, type SharedWorkspace, type Vec3,
 } from './api.ts';
-import { HeightGrid, regionOutlines, type RegionOutline } from './core/regions.ts';
 import { crsFromConfig, type PickResult } from './core/index.ts';
 import { Navigation } from './controls.ts';
 import { EyeDomeLighting } from './edl.ts';
 import { AmbientOcclusion } from './ssao.ts';
-import { SIZE_MODES, STYLES } from './material.ts';
 import { DecoderPool } from './core/decoder-pool.ts';
 import { PRESETS, defaultValueRange, formatView, parseView, viewFromRenderConfig, type PresetName, type StyleState, type ViewState } from './state.ts';
 import type { PointCloud } from './three/pointcloud.ts';
 import { PointScene, type SceneDataset } from './three/scene.ts';
 import { PickPass } from './three/pick.ts';
-import { frameBox, type Rect } from './three/fit.ts';
-import { RegionOutlines } from './three/regions.ts';
+import { clipPlanes, frameBox, freeRect, type Rect } from './three/fit.ts';
+import { CameraMotion } from './three/motion.ts';
+import { RegionsView } from './three/regions-view.ts';
+import { applyStyle } from './three/style.ts';
 
 THREE.ColorManagement.enabled = false;
 
@@ -43,12 +43,9 @@ export class Viewer {
   readonly scene = new THREE.Scene();
   /** Drawn after the points (and EDL / SSAO), without depth test: change-region outlines, tool graphics. */
   readonly overlay = new THREE.Scene();
-  readonly regions = new RegionOutlines();
-  /** The regions shown (layer@version), their outlines, and the loaded-node count they were draped over. */
-  private regionsKey: string | null = null;
-  private regionList: RegionOutline[] = [];
-  private drapedAt = -1;
-  regionsError: string | null = null;
+  /** The change regions outlined (of a layer of the first dataset). */
+  readonly regionsView = new RegionsView(() => this.invalidate());
+  get regions() { return this.regionsView.outlines; }
   readonly camera = new THREE.PerspectiveCamera(60, 1, 0.1, 10000);
   readonly nav: Navigation;
   readonly edl = new EyeDomeLighting();
@@ -76,10 +73,7 @@ export class Viewer {
   private cameraPlaced = false;
   private lastRender = 0;
   private lastInteraction = 0;
-  private flight: { from: [THREE.Vector3, THREE.Vector3]; to: [THREE.Vector3, THREE.Vector3]; t0: number; ms: number } | null = null;
-  private cameraListeners = new Set<(c: { position: Vec3; target: Vec3 }) => void>();
-  private cameraTimer = 0;
-  private cameraSent = 0;
+  private motion = new CameraMotion<{ position: Vec3; target: Vec3 }>(CAMERA_THROTTLE_MS);
   onFrame: () => void = () => {};
   /** A line the user should read (the workspace's live updates stopped, and why); `detail` is the server's word. */
   onNotice: (line: string, detail: string) => void = () => {};
@@ -204,7 +198,7 @@ export class Viewer {
     for (const d of this.points.datasets) for (const n of d.cloud.nodes.values()) if (n.loaded) d.cloud.unload(n);
     this.scene.remove(this.points.group);
     this.points = this.newScene();
-    this.regionsKey = null; this.regionList = []; this.regions.clear();
+    this.regionsView.clear();
   }
 
   /** Shows or hides one dataset of the scene (hidden ones are neither drawn nor loaded). */
@@ -226,8 +220,11 @@ export class Viewer {
   /** Apply style / budgets / nav from a view state (camera too when `withCamera`). */
   applyView(v: ViewState, withCamera: boolean): void {
     this.view = { ...v, ds: this.view.ds ?? v.ds, ws: this.view.ws ?? v.ws };
-    for (const d of this.points.datasets) this.applyStyle(d, this.styleOf(d.id));
-    if (this.cloud) this.showRegions(v.regions);
+    const b = this.points.bounds();
+    for (const d of this.points.datasets) {
+      applyStyle(d, this.styleOf(d.id), b ? [b.min[2], b.max[2]] : [d.info.min[2], d.info.max[2]], (name) => this.valueRangeOf(name, d));
+    }
+    if (this.cloud) this.regionsView.show(v.regions, this.cloud, () => this.origin);
     const e = this.edl.material.uniforms;
     e.uStrength.value = v.edlStrength; e.uRadius.value = v.edlRadius;
     const a = this.ssao.material.uniforms;
@@ -236,38 +233,6 @@ export class Viewer {
     if (withCamera && v.cam) this.setCamera(v.cam.slice(0, 3) as Vec3, v.cam.slice(3) as Vec3);
     this.invalidate();
     this.scheduleUrl();
-  }
-
-  private applyStyle(d: SceneDataset, s: StyleState): void {
-    const u = d.material.uniforms, info = d.info, cloud = d.cloud;
-    u.uStyle.value = STYLES.indexOf(s.style);
-    u.uSizeMode.value = SIZE_MODES.indexOf(s.sizeMode);
-    u.uSize.value = s.size;
-    u.uRound.value = s.round ? 1 : 0;
-    d.material.setRamp(s.ramp);
-    d.material.setHiddenClasses(s.hidden);
-    const dim = (n: string) => info.dimensions.find((x) => x.name === n);
-    const ir = s.intensityRange ?? [dim('intensity')?.min ?? 0, dim('intensity')?.max ?? 65535];
-    u.uIntensityRange.value.set(ir[0], ir[1]);
-    // one elevation scale over the whole scene, so equal heights get equal colours in every dataset
-    const b = this.points.bounds();
-    const zr = s.elevRange ?? (b ? [b.min[2], b.max[2]] : [info.min[2], info.max[2]]);
-    u.uElevRange.value.set(zr[0], zr[1]);
-    // Classes from another attribute than the dataset's own (a layer's new classification) come as values.
-    // A class attribute this dataset lacks (a link made for another dataset) falls back to its own classes.
-    const known = selectableAttributes(info).some((x) => x.name === s.classAttr);
-    const classFrom = s.style === 'classification' && s.classAttr !== 'classification' && known ? s.classAttr : null;
-    const a = s.style === 'attribute' ? s.attribute : classFrom;
-    cloud.setValue(a);
-    u.uClassFromValue.value = classFrom ? 1 : 0;
-    if (a && !classFrom) {
-      const base = cloud.valueBase(a);
-      const r = this.valueRangeOf(a, d);
-      u.uValueRange.value.set(r[0] - base, r[1] - base);
-    }
-    u.uClip.value = a && !classFrom && s.clip ? 1 : 0;
-    cloud.setChannel('mask', s.mask);
-    u.uMask.value = s.mask ? 1 : 0;
   }
 
   update(patch: Partial<ViewState>): void {
@@ -284,7 +249,7 @@ export class Viewer {
 
   /** Camera from real coordinates (workspace frame). */
   setCamera(pos: Vec3, target: Vec3): void {
-    this.flight = null;
+    this.motion.stop();
     this.camera.position.copy(this.toScene(pos));
     this.nav.orbit.target.copy(this.toScene(target));
     this.camera.lookAt(this.nav.orbit.target);
@@ -294,10 +259,7 @@ export class Viewer {
 
   /** Moves the camera there smoothly (0.6 s); real coordinates, workspace frame. */
   flyTo(position: Vec3, target: Vec3): void {
-    this.flight = {
-      from: [this.camera.position.clone(), this.nav.orbit.target.clone()], to: [this.toScene(position), this.toScene(target)],
-      t0: performance.now(), ms: 600,
-    };
+    this.motion.fly([this.camera.position, this.nav.orbit.target], [this.toScene(position), this.toScene(target)]);
     this.invalidate();
   }
 
@@ -306,17 +268,7 @@ export class Viewer {
   }
 
   /** Calls `cb` with the camera (real coordinates) when it moves, at most every 200 ms and once after it stops; returns the unsubscribe. */
-  onCamera(cb: (c: { position: Vec3; target: Vec3 }) => void): () => void {
-    this.cameraListeners.add(cb);
-    return () => this.cameraListeners.delete(cb);
-  }
-
-  private cameraMoved(now: number): void {
-    if (!this.cameraListeners.size) return;
-    const send = () => { this.cameraSent = performance.now(); this.cameraTimer = 0; const c = this.getCamera(); for (const f of this.cameraListeners) f(c); };
-    if (now - this.cameraSent >= CAMERA_THROTTLE_MS) send();
-    else if (!this.cameraTimer) this.cameraTimer = window.setTimeout(send, CAMERA_THROTTLE_MS - (now - this.cameraSent));
-  }
+  onCamera(cb: (c: { position: Vec3; target: Vec3 }) => void): () => void { return this.motion.listen(cb); }
 
   /** Frames every visible dataset (or one) in the part of the view no panel covers (datasets without a CRS only when alone). */
   zoomToExtent(only?: string): void {
@@ -337,17 +289,7 @@ export class Viewer {
   }
 
   /** The largest rectangle of the view beside (or above) what the panel covers. */
-  freeRect(w: number, h: number): Rect {
-    const c = this.coveredBy();
-    const all = { x0: 0, y0: 0, x1: w, y1: h };
-    if (!c || c.x1 <= c.x0 || c.y1 <= c.y0) return all;
-    const options: Rect[] = [
-      { x0: 0, y0: 0, x1: Math.max(1, c.x0), y1: h }, { x0: Math.min(w - 1, c.x1), y0: 0, x1: w, y1: h },
-      { x0: 0, y0: 0, x1: w, y1: Math.max(1, c.y0) }, { x0: 0, y0: Math.min(h - 1, c.y1), x1: w, y1: h },
-    ];
-    // the one in which a square fits largest (the data's footprint is roughly square)
-    return options.reduce((a, o) => (Math.min(o.x1 - o.x0, o.y1 - o.y0) > Math.min(a.x1 - a.x0, a.y1 - a.y0) ? o : a));
-  }
+  freeRect(w: number, h: number): Rect { return freeRect(this.coveredBy(), w, h); }
 
   invalidate(): void { this.dirty = true; }
 
@@ -378,52 +320,8 @@ export class Viewer {
   /** Called when the automatic value range changed (the panel shows it). */
   onRangeChange: (() => void) | null = null;
 
-  /** Outline the change regions of a layer of the first dataset (null: none); fetched once per layer version. */
-  private showRegions(name: string | null): void {
-    const layer = name ? this.cloud?.info.layers?.find((l) => l.name === name) : undefined;
-    const key = layer ? `${layer.name}@${layer.version}` : null;
-    if (key === this.regionsKey) return;
-    this.regionsKey = key;
-    this.regionList = [];
-    this.regions.clear();
-    this.regionsError = name && !layer ? `no layer "${name}"` : null;
-    this.invalidate();
-    if (!layer) return;
-    getRegions(layer).then((fc) => {
-      if (this.regionsKey !== key) return;
-      this.regionList = regionOutlines(fc);
-      this.drapedAt = -1;
-      this.drapeRegions();
-    }).catch((e: unknown) => {
-      if (this.regionsKey === key) this.regionsError = String((e as Error)?.message ?? e);
-    });
-  }
-
-  /** (Re)draw the outlines at the height of the points loaded now (vertices without z). */
-  private drapeRegions(): void {
-    const c = this.cloud;
-    if (!c || !this.regionList.length) return;
-    this.drapedAt = c.loadedCount;
-    const i = c.info;
-    const grid = new HeightGrid([i.min[0], i.min[1]], [i.max[0], i.max[1]]);
-    for (const n of c.nodes.values()) {
-      const d = n.data;
-      if (!d) continue;
-      const cls = d.attrs.classification as unknown as ArrayLike<number> | undefined;
-      for (let k = 0; k < d.count; k++) {
-        if (cls && (cls[k] === 7 || cls[k] === 18)) continue; // noise would lift an outline into the air
-        grid.add(d.positions[3 * k] + n.centre[0], d.positions[3 * k + 1] + n.centre[1], d.positions[3 * k + 2] + n.centre[2]);
-      }
-    }
-    const mid = (i.min[2] + i.max[2]) / 2;
-    this.regions.set(this.regionList, this.origin, (x, y) => grid.at(x, y, mid));
-    this.invalidate();
-  }
-
   /** What the region outlines show (for the panel and the test hook). */
-  regionStats(): { layer: string | null; regions: number; vertices: number; error: string | null } {
-    return { layer: this.regionsKey, regions: this.regionList.length, vertices: this.regions.vertices, error: this.regionsError };
-  }
+  regionStats(): { layer: string | null; regions: number; vertices: number; error: string | null } { return this.regionsView.stats(); }
 
   private resize(): void {
     const w = Math.max(1, this.container.clientWidth), h = Math.max(1, this.container.clientHeight);
@@ -455,30 +353,9 @@ export class Viewer {
 
   private updateClipping(): void {
     const b = this.points.bounds(); if (!b) return;
-    const lo = this.toScene(b.min), hi = this.toScene(b.max);
-    const centre = lo.clone().add(hi).multiplyScalar(0.5);
-    const r = lo.distanceTo(hi) / 2;
-    const d = this.camera.position.distanceTo(centre);
-    let far = d + r * 1.1;
-    let near = Math.max(far / 20000, (d - r) * 0.9, 0.05);
-    if (this.points.datasets.length > 1) {
-      // A dataset far from the others (another site, or one placed at its own coordinates) must not push the
-      // near plane past the data in front: near from the closest dataset, far at most a million times that.
-      const eye = this.fromScene(this.camera.position);
-      let closest = Infinity, closestFar = 0;
-      for (const ds of this.points.datasets) {
-        if (!ds.member.visible) continue;
-        const { min, max } = ds.box;
-        const dmin = Math.hypot(...[0, 1, 2].map((k) => Math.max(min[k] - eye[k], 0, eye[k] - max[k])));
-        const dmax = Math.hypot(...[0, 1, 2].map((k) => Math.max(Math.abs(eye[k] - min[k]), Math.abs(eye[k] - max[k]))));
-        if (dmin < closest || (dmin === closest && dmax > closestFar)) { closest = dmin; closestFar = dmax; }
-      }
-      if (Number.isFinite(closest)) {
-        near = Math.max(0.05, Math.min(near, closest > 0 ? closest * 0.9 : closestFar / 20000));
-        far = Math.min(far, near * 1e6);
-      }
-    }
-    if (near !== this.camera.near || far !== this.camera.far) { this.camera.near = Math.min(near, far / 2); this.camera.far = far; this.camera.updateProjectionMatrix(); }
+    const boxes = this.points.datasets.filter((d) => d.member.visible).map((d) => d.box);
+    const [near, far] = clipPlanes(this.camera.position, this.toScene(b.min), this.toScene(b.max), this.fromScene(this.camera.position), boxes);
+    if (near !== this.camera.near || far !== this.camera.far) { this.camera.near = near; this.camera.far = far; this.camera.updateProjectionMatrix(); }
   }
 
   /** Pixels per metre at 1 m of the drawing buffer (the point sizes' and SSAO radius' scale). */
@@ -550,16 +427,9 @@ export class Viewer {
     const dt = (now - this.lastTime) / 1000;
     this.lastTime = now;
     let moved = this.nav.update(dt);
-    if (this.flight) {
-      const f = this.flight, t = Math.min(1, (performance.now() - f.t0) / f.ms), e = t * t * (3 - 2 * t);
-      this.camera.position.lerpVectors(f.from[0], f.to[0], e);
-      this.nav.orbit.target.lerpVectors(f.from[1], f.to[1], e);
-      this.camera.lookAt(this.nav.orbit.target);
-      this.nav.orbit.update();
-      if (t >= 1) this.flight = null;
-    }
+    if (this.motion.step(this.camera, this.nav.orbit.target)) this.nav.orbit.update();
     this.camera.updateMatrixWorld();
-    if (!samePose(this.lastMatrix, this.camera.matrixWorld)) { this.lastMatrix.copy(this.camera.matrixWorld); moved = true; this.scheduleUrl(); this.cameraMoved(now); }
+    if (!samePose(this.lastMatrix, this.camera.matrixWorld)) { this.lastMatrix.copy(this.camera.matrixWorld); moved = true; this.scheduleUrl(); this.motion.moved(() => this.getCamera()); }
     if (moved) { this.dirty = true; this.lastInteraction = now; }
     // While only loads arrive (no interaction), redraw at most every few frame-times so slow GPUs keep up.
     const throttled = !moved && now - this.lastInteraction > 500 && this.points.core.loading > 0
@@ -570,8 +440,7 @@ export class Viewer {
       this.renderNow();
       this.frameMs = this.frameMs ? this.frameMs * 0.8 + Math.min(dt * 1000, 1000) * 0.2 : dt * 1000;
     }
-    // Outlines without z follow the surface as more of it loads: redraped once loading settles.
-    if (this.regionList.length && this.cloud?.settled && this.cloud.loadedCount !== this.drapedAt) this.drapeRegions();
+    this.regionsView.follow(this.cloud, this.origin);
     if (this.points.core.settled && !this.dirty && this.idleWaiters.length && this.frames > 0) {
       const w = this.idleWaiters; this.idleWaiters = []; w.forEach((f) => f());
     }

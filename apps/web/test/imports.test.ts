@@ -38,7 +38,11 @@ function importGraph(entries: string[]): { files: Set<string>; bare: Map<string,
     const text = fs.readFileSync(f, 'utf8').replace(/\/\*[\s\S]*?\*\//g, '').replace(/(^|[^:'"`\\])\/\/[^\n]*/g, '$1');
     for (const m of text.matchAll(SPEC)) {
       const spec = m[1] ?? m[2] ?? m[3] ?? m[4];
-      if (spec.startsWith('.')) todo.push(path.resolve(path.dirname(f), spec));
+      if (spec.startsWith('.')) {
+        // TypeScript sources may import './x.js' for './x.ts' (NodeNext style)
+        const target = path.resolve(path.dirname(f), spec);
+        todo.push(!fs.existsSync(target) && target.endsWith('.js') ? target.replace(/\.js$/, '.ts') : target);
+      }
       else if (spec.startsWith('@vantage/')) {
         const target = resolveWorkspace(spec);
         if (target) todo.push(target); else bare.set(spec, path.relative(REPO, f));

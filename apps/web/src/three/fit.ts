@@ -49,3 +49,41 @@ export function frameBox(camera: THREE.PerspectiveCamera, min: THREE.Vector3, ma
   }
   return { position: target.clone().addScaledVector(dir, d), target };
 }
+
+/**
+ * Near and far planes for the data: around the union box (centre and radius, scene frame); with several
+ * datasets (`boxes`, real coordinates, and the eye in them), near from the closest one and far at most a
+ * million times that, so that a dataset far from the others (another site, or one placed at its own
+ * coordinates) does not push the near plane past the data in front.
+ */
+export function clipPlanes(eyeScene: THREE.Vector3, lo: THREE.Vector3, hi: THREE.Vector3, eye: number[], boxes: { min: number[]; max: number[] }[]): [number, number] {
+  const centre = lo.clone().add(hi).multiplyScalar(0.5);
+  const r = lo.distanceTo(hi) / 2;
+  const d = eyeScene.distanceTo(centre);
+  let far = d + r * 1.1;
+  let near = Math.max(far / 20000, (d - r) * 0.9, 0.05);
+  if (boxes.length > 1) {
+    let closest = Infinity, closestFar = 0;
+    for (const { min, max } of boxes) {
+      const dmin = Math.hypot(...[0, 1, 2].map((k) => Math.max(min[k] - eye[k], 0, eye[k] - max[k])));
+      const dmax = Math.hypot(...[0, 1, 2].map((k) => Math.max(Math.abs(eye[k] - min[k]), Math.abs(eye[k] - max[k]))));
+      if (dmin < closest || (dmin === closest && dmax > closestFar)) { closest = dmin; closestFar = dmax; }
+    }
+    near = Math.max(0.05, Math.min(near, closest > 0 ? closest * 0.9 : closestFar / 20000));
+    far = Math.min(far, near * 1e6);
+  }
+  return [Math.min(near, far / 2), far];
+}
+
+/** The largest rectangle of a `w`×`h` view beside (or above, or below) `covered` (what a panel covers), in which a square fits largest. */
+export function freeRect(covered: Rect | null, w: number, h: number): Rect {
+  const all = { x0: 0, y0: 0, x1: w, y1: h };
+  const c = covered;
+  if (!c || c.x1 <= c.x0 || c.y1 <= c.y0) return all;
+  const options: Rect[] = [
+    { x0: 0, y0: 0, x1: Math.max(1, c.x0), y1: h }, { x0: Math.min(w - 1, c.x1), y0: 0, x1: w, y1: h },
+    { x0: 0, y0: 0, x1: w, y1: Math.max(1, c.y0) }, { x0: 0, y0: Math.min(h - 1, c.y1), x1: w, y1: h },
+  ];
+  // the data's footprint is roughly square
+  return options.reduce((a, o) => (Math.min(o.x1 - o.x0, o.y1 - o.y0) > Math.min(a.x1 - a.x0, a.y1 - a.y0) ? o : a));
+}
