@@ -311,8 +311,20 @@ describe('annotations', () => {
 
 describe('presence and live edits', () => {
   it('a second user\'s chip and frustum appear with their heartbeat and go when they leave; their edits show live', async () => {
-    // My heartbeats reach the server.
+    // My heartbeats reach the server: at most one a second while the camera moves, one per 5 s while it rests.
     await expect.poll(async () => (await apiAs('bob', 'GET', `/api/workspaces/${W}/presence`)).body.users.map((u: { user: string }) => u.user)).toContain(users.ann.id);
+    const sent0 = await page.evaluate(() => window.__vantage.tools.presence.sent);
+    await page.waitForTimeout(2500);
+    const sent1 = await page.evaluate(() => window.__vantage.tools.presence.sent);
+    expect(sent1 - sent0).toBeLessThanOrEqual(1);
+    const c0 = await page.evaluate(() => window.__vantage.camera.get());
+    for (let i = 1; i <= 10; i++) {
+      await page.evaluate(([p, t]) => window.__vantage.camera.set(p, t), [[c0.position[0] + i, c0.position[1], c0.position[2]], c0.target]);
+      await page.waitForTimeout(100);
+    }
+    await expect.poll(async () => (await apiAs('bob', 'GET', `/api/workspaces/${W}/presence`)).body.users.find((u: { user: string }) => u.user === users.ann.id)?.camera.position[0], { timeout: 5000 }).toBeCloseTo(c0.position[0] + 10, 3);
+    expect(await page.evaluate(() => window.__vantage.tools.presence.sent) - sent1).toBeLessThanOrEqual(3);
+    await page.evaluate(([p, t]) => window.__vantage.camera.set(p, t), [c0.position, c0.target]);
     const cam = await page.evaluate(() => window.__vantage.camera.get());
     const eye: V3 = [cam.target[0] + 20, cam.target[1] - 20, cam.target[2] + 30];
     expect((await apiAs('bob', 'PUT', `/api/workspaces/${W}/presence`, { camera: { position: eye, target: cam.target, fov: 50 } })).status).toBe(200);
