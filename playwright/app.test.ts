@@ -193,6 +193,16 @@ describe('web app', () => {
     expect(await page.isHidden('#library')).toBe(true);
     await page.click('#nav-library');
     await page.waitForSelector('#library:not([hidden]) .vt-card');
+    // Back to the same dataset: the viewer as it was (no new page, the layer's colouring kept).
+    await page.evaluate(() => { (window as unknown as { marker: number }).marker = 1; });
+    await page.click('.vt-card[data-id="harbour"] .vt-open');
+    await page.waitForSelector('#library', { state: 'hidden' });
+    const again = await page.evaluate(() => (window.__vantage as unknown as { view(): { style: string; classAttr: string; attribute: string } }).view());
+    expect(again.style === 'classification' ? again.classAttr : again.attribute).toMatch(/^sor\./);
+    expect(await page.evaluate(() => (window as unknown as { marker?: number }).marker)).toBe(1);
+    expect(page.url()).toContain('ds=harbour');
+    await page.click('#nav-library');
+    await page.waitForSelector('#library:not([hidden]) .vt-card');
   });
 
   it.skipIf(!fs.existsSync(LAZ))('uploads a LAZ file cut off mid-way, resumes it after a reload, shows the ingest and the new dataset', async () => {

@@ -28,7 +28,7 @@ const open: DialogHandle[] = [];
 export function openDialog(opts: { title: string; body: HTMLElement; actions?: DialogAction[]; id?: string; wide?: boolean; onClose?: () => void }): DialogHandle {
   const titleId = `vt-dialog-title-${++seq}`;
   const before = document.activeElement as HTMLElement | null;
-  const alert = h('p', { className: 'vt-dialog-msg', role: 'alert' } as never);
+  const alert = h('p', { className: 'vt-dialog-msg', attrs: { role: 'alert' } });
   const bar = h('div', { className: 'vt-dialog-actions' });
   const close = h('button', { type: 'button', className: 'vt-dialog-x', textContent: '×', title: 'Close' });
   close.setAttribute('aria-label', 'Close');

@@ -1,12 +1,14 @@
 /** Small DOM helpers of the app shell: elements built from properties (text always as textContent) and number formats. */
 
-type Props<K extends keyof HTMLElementTagNameMap> = Partial<Omit<HTMLElementTagNameMap[K], 'style' | 'dataset'>> & { dataset?: Record<string, string>; style?: string };
+/** Element properties, plus `dataset`, `style` (CSS text) and `attrs` (attributes such as role or aria-*, set as attributes). */
+type Props<K extends keyof HTMLElementTagNameMap> = Partial<Omit<HTMLElementTagNameMap[K], 'style' | 'dataset'>> & { dataset?: Record<string, string>; style?: string; attrs?: Record<string, string> };
 
 export function h<K extends keyof HTMLElementTagNameMap>(tag: K, props: Props<K> = {}, ...kids: (Node | string | null | undefined | false)[]): HTMLElementTagNameMap[K] {
   const e = document.createElement(tag);
-  const { dataset, style, ...rest } = props;
+  const { dataset, style, attrs, ...rest } = props;
   Object.assign(e, rest);
   if (style) e.setAttribute('style', style);
+  for (const [k, v] of Object.entries(attrs ?? {})) e.setAttribute(k, v);
   if (dataset) Object.assign(e.dataset, dataset);
   for (const k of kids) if (k !== null && k !== undefined && k !== false) e.append(k);
   return e;

@@ -76,8 +76,10 @@ export function startApp(viewer: Viewer, root: HTMLElement, openViewer: OpenView
   renderBar = buildTopBar(ctx);
   // The viewer writes its view into the URL (camera moves, style changes): not while the library is shown,
   // nor before it shows anything, where it would replace #library with an empty view.
+  // What it wrote last is the view to come back to from the library (a Back to #library makes the viewer
+  // apply "#library" as its view first).
   const writeUrl = viewer.writeUrl.bind(viewer);
-  viewer.writeUrl = () => { if (opened && !library.shown) writeUrl(); };
+  viewer.writeUrl = () => { if (opened && !library.shown) { writeUrl(); saved = { ...viewer.view }; } };
 
   /** A workspace: the viewer shows all its datasets (it reads `ws` from its view and follows the elements). */
   async function openWorkspace(id: string): Promise<void> {
@@ -101,7 +103,7 @@ export function startApp(viewer: Viewer, root: HTMLElement, openViewer: OpenView
     if (!library.shown && opened) return; // the viewer's own parameters (camera, style): its business
     const ds = p.get('ds'), ws = p.get('ws');
     if (ws) ctx.openWorkspace(ws);
-    else if (ds && opened && viewer.view.ds === ds) { library.hide(); renderBar(); }
+    else if (ds && opened && viewer.view.ds === ds) ctx.openDataset(ds);
     else if (ds || p.has('share')) { if (opened) location.reload(); else { viewer.view = parseView(location.hash); void open(); } }
   });
 

@@ -68,7 +68,7 @@ export function uploadDialog(ctx: AppContext): void {
   function renderPicked(p: Picked): void {
     const remove = button('Remove', () => { picked.splice(picked.indexOf(p), 1); p.row.remove(); }, { className: 'vt-small' });
     if (p.error || !p.info) {
-      p.row.replaceChildren(h('b', { textContent: p.file.name }), ' ', remove, h('p', { className: 'vt-up-error', role: 'alert', textContent: p.error ?? '' } as never));
+      p.row.replaceChildren(h('b', { textContent: p.file.name }), ' ', remove, h('p', { className: 'vt-up-error', attrs: { role: 'alert' }, textContent: p.error ?? '' }));
       return;
     }
     const i = p.info;
@@ -127,7 +127,7 @@ export function uploadDialog(ctx: AppContext): void {
         j.phase === 'published' && s?.dataset ? button('Open', () => ctx.openDataset(s.dataset!), { className: 'vt-small primary vt-up-open' }) : null,
         busy ? button('Cancel', () => void cancelUpload(j), { className: 'vt-small' }) : null),
       bar, h('div', { className: 'vt-up-status', textContent: line }),
-      j.error ? h('p', { className: j.phase === 'failed' ? 'vt-up-error' : 'vt-up-warn', role: 'alert', textContent: j.error } as never) : null);
+      j.error ? h('p', { className: j.phase === 'failed' ? 'vt-up-error' : 'vt-up-warn', attrs: { role: 'alert' }, textContent: j.error }) : null);
   }
 
   function renderJobs(): void {
