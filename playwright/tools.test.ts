@@ -402,6 +402,36 @@ describe('selection export', () => {
     expect(saved.data).toEqual({ name: 'Yard', dataset: DS, box: sel.box });
   }, 30_000);
 
+  it('a lasso (picked outline, extruded over the data\'s heights) exported as LAS holds exactly the stored points inside', async () => {
+    await page.selectOption('#select-mode', 'lasso');
+    for (const t of await targets(4)) await page.mouse.click(t.sx, t.sy);
+    await page.keyboard.press('Enter');
+    await page.waitForFunction(() => window.__vantage.tools.select.current?.polygon);
+    const sel = await page.evaluate(() => window.__vantage.tools.select.current);
+    const poly: V3[] = sel.polygon;
+    expect(poly).toHaveLength(4);
+    const href = await page.getAttribute('#export-las', 'href');
+    expect(href).toContain('&polygon=');
+    const [x0, y0] = poly[0];
+    const rel = poly.map((p) => [p[0] - x0, p[1] - y0]);
+    const inside = (x: number, y: number) => {
+      let c = false;
+      for (let i = 0, j = rel.length - 1; i < rel.length; j = i++) {
+        const [xi, yi] = rel[i], [xj, yj] = rel[j];
+        if ((yi > y) !== (yj > y) && x < ((xj - xi) * (y - yi)) / (yj - yi) + xi) c = !c;
+      }
+      return c;
+    };
+    const want: string[] = [];
+    for (let i = 0; i < points.n; i++) {
+      if (points.z[i] < sel.box.min[2] || points.z[i] > sel.box.max[2]) continue;
+      if (inside(points.x[i] - x0, points.y[i] - y0)) want.push(key([points.x[i], points.y[i], points.z[i]]));
+    }
+    expect(want.length).toBeGreaterThan(100);
+    expect(await exported(href!, 'lasso.las')).toEqual(want.sort());
+    await page.selectOption('#select-mode', 'box');
+  }, 30_000);
+
   it('a class selection (buildings) exported as LAS holds exactly the stored points of that class', async () => {
     await page.fill('#select-classes', '6');
     await page.click('#select-by-classes');
