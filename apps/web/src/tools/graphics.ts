@@ -16,12 +16,13 @@ export class Sketch {
   private readonly labelRoot: HTMLElement;
   private points: Vec3[] = [];
   private cursor: Vec3 | null = null;
+  private readonly unfollow: () => void;
 
   constructor(private readonly host: ToolHost, private style: SketchStyle = {}) {
     this.group.renderOrder = 10;
     host.overlay.add(this.group);
     this.labelRoot = labelLayer(host);
-    host.onFrame(() => this.place());
+    this.unfollow = host.onFrame(() => this.place());
   }
 
   /** The vertices, and optionally a rubber-band vertex under the cursor. */
@@ -47,6 +48,7 @@ export class Sketch {
   }
 
   dispose(): void {
+    this.unfollow();
     this.clearGroup();
     this.group.removeFromParent();
     for (const l of this.labels) l.el.remove();

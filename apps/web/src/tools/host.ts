@@ -23,8 +23,8 @@ export interface ToolHost {
   flyTo(position: Vec3, target: Vec3): void;
   getCamera(): { position: Vec3; target: Vec3; fov: number };
   onCamera(cb: () => void): void;
-  /** Every animation frame (labels follow the camera). */
-  onFrame(cb: () => void): void;
+  /** Every animation frame (labels follow the camera); returns the unsubscribe. */
+  onFrame(cb: () => void): () => void;
   /** The datasets shown (the first is the workspace's frame). */
   datasets(): string[];
   /** The data's extent in the workspace frame. */
@@ -32,7 +32,7 @@ export interface ToolHost {
 }
 
 export function toolHost(viewer: Viewer): ToolHost {
-  const frameCbs: (() => void)[] = [];
+  const frameCbs = new Set<() => void>();
   const before = viewer.onFrame;
   viewer.onFrame = () => { before(); for (const f of frameCbs) f(); };
   return {
@@ -48,7 +48,7 @@ export function toolHost(viewer: Viewer): ToolHost {
     flyTo: (position, target) => viewer.flyTo(position, target),
     getCamera: () => ({ ...viewer.getCamera(), fov: viewer.camera.fov }),
     onCamera: (cb) => { viewer.onCamera(cb); },
-    onFrame: (cb) => { frameCbs.push(cb); },
+    onFrame: (cb) => { frameCbs.add(cb); return () => frameCbs.delete(cb); },
     datasets: () => viewer.datasets.map((d) => d.id),
     bounds() {
       // The union of the datasets' boxes (each in its CRS: the workspace frame when they share one).
