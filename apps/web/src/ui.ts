@@ -39,16 +39,7 @@ function range(min: number, max: number, step: number, value: number, on: (v: nu
 export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
   const v = () => viewer.view;
   const set = (p: Partial<ViewState>) => { viewer.update(p); refresh(); };
-  const info = viewer.cloud!.info;
-  // The dataset's attributes, then those of its layers (`<layer>.<attribute>`, fetched per node when chosen).
-  const attributes = selectableAttributes(info);
-  const numericDims = attributes.map((a) => a.name);
-  // Where classes can come from: the dataset's own classification, and layers' (a classify plan's `classes`).
-  const classSources = attributes.filter((a) => a.name === 'classification' || (a.layer && /classification$/i.test(a.attribute!.name)));
-  // Layers with change-detection results: their significance flag filters, their regions outline.
-  const changeLayers = (info.layers ?? []).filter((l) => l.attributes.some((a) => a.name === 'change_distance' || a.name === 'change_significant'));
   const panel = el('div', { className: 'panel', id: 'panel' });
-  const shared = viewer.workspace;
   const body = el('div', { className: 'body' });
   const toggle = el('button', { className: 'toggle', id: 'panel-toggle', textContent: '☰ Vantage', title: 'Show / hide the panel' });
   // Phones: the panel starts folded (it would cover most of the view); the button opens it.
@@ -72,13 +63,23 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
 
   const refresh = () => {
     body.replaceChildren();
+    if (!viewer.cloud) return;
+    // The first dataset's (another workspace may have been opened since the panel was built).
+    const info = viewer.cloud.info, shared = viewer.workspace;
+    // The dataset's attributes, then those of its layers (`<layer>.<attribute>`, fetched per node when chosen).
+    const attributes = selectableAttributes(info);
+    const numericDims = attributes.map((a) => a.name);
+    // Where classes can come from: the dataset's own classification, and layers' (a classify plan's `classes`).
+    const classSources = attributes.filter((a) => a.name === 'classification' || (a.layer && /classification$/i.test(a.attribute!.name)));
+    // Layers with change-detection results: their significance flag filters, their regions outline.
+    const changeLayers = (info.layers ?? []).filter((l) => l.attributes.some((a) => a.name === 'change_distance' || a.name === 'change_significant'));
     const s = v();
     // Datasets placed where they may not belong (no CRS, one proj4 cannot use) are said so over the view.
     root.querySelector('#scene-notice')?.remove();
     const odd = viewer.datasets.length > 1 ? viewer.datasets.filter((d) => d.placement.note) : [];
     if (odd.length) root.append(el('div', { className: 'scene-notice', id: 'scene-notice', textContent: odd.map((d) => `${d.info.name}: ${d.placement.note}`).join(' · ') }));
     if (shared) {
-      body.append(el('div', { className: 'title', id: 'workspace', textContent: `Workspace “${shared.workspace.name}” (${shared.scope} link)` }));
+      body.append(el('div', { className: 'title', id: 'workspace', textContent: `Workspace “${shared.workspace.name}”${viewer.view.share ? ` (${shared.scope} link)` : ''}` }));
       const items = viewer.annotations?.elements.filter((e) => e.kind === 'annotation' || e.kind === 'measurement') ?? [];
       if (items.length) {
         body.append(el('h4', { textContent: 'Annotations and measurements' }));
