@@ -166,6 +166,20 @@ describe('web app', () => {
     await page.uncheck('#rights-public');
     await page.waitForSelector('.vt-toast:has-text("harbour.laz is private")');
     expect(await anonymous()).toBe(404);
+    expect(await page.textContent('#rights-owner')).toBe('Owner: alice');
+    // A grant by username: a name nobody has is said so; carol's grant lists her and can be taken away.
+    await page.fill('#grant-user', 'nobody-here');
+    await page.click('#grant-add');
+    await page.waitForFunction(() => document.querySelector('#rights-dialog .vt-dialog-msg')?.textContent === 'There is no user named “nobody-here”.');
+    await page.fill('#grant-user', 'carol');
+    await page.selectOption('#grant-level', 'view');
+    await page.click('#grant-add');
+    await page.waitForSelector('#rights-grants li[data-user="carol"]');
+    const carol = server.access.users.byName('carol')!.id;
+    expect(server.access.datasets.acl('harbour').grants).toEqual([{ user: carol, username: 'carol', level: 'view' }]);
+    await page.click('#rights-grants li[data-user="carol"] button');
+    await page.waitForSelector('#rights-grants li[data-user="carol"]', { state: 'detached' });
+    expect(server.access.datasets.acl('harbour').grants).toEqual([]);
     await page.keyboard.press('Escape');
     await page.waitForSelector('#rights-dialog', { state: 'detached' });
   });

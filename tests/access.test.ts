@@ -154,6 +154,7 @@ const MATRIX: Record<string, Case> = {
     url: async (w) => `/api/users/${w === 'admin' ? (await vs.access.users.create({ username: `gone${++seq}`, password: 'gone password 1' })).id : users.stranger.id}`,
     expect: by({ admin: 200, stranger: 403, viewer: 403, editor: 403, owner: 403 }, 401),
   },
+  'get /api/users/by-name/:username': { url: () => '/api/users/by-name/viewer', expect: userOnly(200) },
   'put /api/auth/password': { url: () => '/api/auth/password', body: () => ({ current: 'not it at all', password: 'a new password 1' }), expect: userOnly(401) },
   'get /api/tokens': { url: () => '/api/tokens', expect: userOnly(200) },
   'post /api/tokens': { url: () => '/api/tokens', body: () => ({ name: 'matrix' }), expect: userOnly(201) },
@@ -430,6 +431,19 @@ describe('sessions, CSRF and login', () => {
     const stored = vs.access.db.prepare('SELECT token_hash FROM api_tokens').pluck().all() as string[];
     expect(stored.some((h) => h === users.owner.token)).toBe(false);
     expect(stored.every((h) => /^[0-9a-f]{64}$/.test(h))).toBe(true);
+  });
+});
+
+describe('finding users to share with', () => {
+  it('any user finds another by username (id and names, not the role); the rights of a dataset name their users', async () => {
+    const r = await as('stranger', 'GET', '/api/users/by-name/editor');
+    expect(r.status).toBe(200);
+    expect(r.body).toEqual({ id: users.editor.id, username: 'editor', displayName: 'editor' });
+    expect((await as('stranger', 'GET', '/api/users/by-name/nobody-here')).body.error.code).toBe('not_found');
+    expect((await as('stranger', 'GET', '/api/users/by-name/%20bad')).status).toBe(400);
+    const acl = await as('owner', 'GET', `/api/datasets/${DS}/access`);
+    expect(acl.body.ownerName).toBe('owner');
+    expect(acl.body.grants).toEqual(expect.arrayContaining([{ user: users.viewer.id, username: 'viewer', level: 'view' }]));
   });
 });
 

@@ -7,8 +7,10 @@ export type GrantLevel = 'view' | 'edit' | 'admin';
 export interface DatasetAcl {
   dataset: string;
   owner: string | null;
+  /** The owner's and the grantees' usernames, for people who manage the rights (ids mean nothing to them). */
+  ownerName: string | null;
   public: boolean;
-  grants: { user: string; level: GrantLevel }[];
+  grants: { user: string; username: string | null; level: GrantLevel }[];
 }
 
 export class DatasetRights {
@@ -20,10 +22,12 @@ export class DatasetRights {
   }
 
   acl(datasetId: string): DatasetAcl {
-    const r = this.db.prepare('SELECT owner_id, public FROM dataset_acl WHERE dataset_id = ?').get(datasetId) as { owner_id: string | null; public: number } | undefined;
-    const grants = (this.db.prepare('SELECT user_id, level FROM dataset_grants WHERE dataset_id = ? ORDER BY user_id').all(datasetId) as { user_id: string; level: GrantLevel }[])
-      .map((g) => ({ user: g.user_id, level: g.level }));
-    return { dataset: datasetId, owner: r?.owner_id ?? null, public: !!r?.public, grants };
+    const r = this.db.prepare('SELECT a.owner_id, a.public, u.username FROM dataset_acl a LEFT JOIN users u ON u.id = a.owner_id WHERE a.dataset_id = ?')
+      .get(datasetId) as { owner_id: string | null; public: number; username: string | null } | undefined;
+    const grants = (this.db.prepare(`SELECT g.user_id, g.level, u.username FROM dataset_grants g LEFT JOIN users u ON u.id = g.user_id
+      WHERE g.dataset_id = ? ORDER BY g.user_id`).all(datasetId) as { user_id: string; level: GrantLevel; username: string | null }[])
+      .map((g) => ({ user: g.user_id, username: g.username, level: g.level }));
+    return { dataset: datasetId, owner: r?.owner_id ?? null, ownerName: r?.username ?? null, public: !!r?.public, grants };
   }
 
   /** Set the owner and/or the public flag (creating the ACL row). */

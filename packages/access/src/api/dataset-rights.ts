@@ -5,7 +5,10 @@ import { route, type AnyRoute } from '../routes.ts';
 import { DatasetId, Id } from '../schemas.ts';
 import { Err, type ApiDeps } from './shared.ts';
 
-const AclOut = z.object({ dataset: z.string(), owner: z.string().nullable(), public: z.boolean(), grants: z.array(z.object({ user: z.string(), level: z.string() })) });
+const AclOut = z.object({
+  dataset: z.string(), owner: z.string().nullable(), ownerName: z.string().nullable(), public: z.boolean(),
+  grants: z.array(z.object({ user: z.string(), username: z.string().nullable(), level: z.string() })),
+});
 const DsParams = z.object({ id: DatasetId }).strict();
 
 export function datasetRightsRoutes(d: ApiDeps): AnyRoute[] {

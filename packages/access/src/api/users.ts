@@ -6,6 +6,9 @@ import { Id, Name } from '../schemas.ts';
 import { USERNAME_RE } from '../users.ts';
 import { Err, Ok, User, type ApiDeps } from './shared.ts';
 
+/** What any user may learn of another: no role, nothing else. */
+const UserRef = z.object({ id: z.string(), username: z.string(), displayName: z.string() });
+
 export function userRoutes(d: ApiDeps): AnyRoute[] {
   const { ac, users, credentialsEnded } = d;
   return [
@@ -13,6 +16,16 @@ export function userRoutes(d: ApiDeps): AnyRoute[] {
       method: 'get', path: '/api/users', summary: 'All users (admins)', tags: ['users'], auth: 'admin',
       responses: { 200: { description: 'users', schema: z.object({ users: z.array(User) }) } },
       handler: () => ({ users: users.list() }),
+    }),
+    route({
+      method: 'get', path: '/api/users/by-name/:username', summary: 'Find an active user by username (to grant rights or add a member): id, username, display name', tags: ['users'], auth: 'user',
+      params: z.object({ username: z.string().regex(USERNAME_RE, 'a username is 2-64 letters, digits, ".", "_" or "-"') }).strict(),
+      responses: { 200: { description: 'the user', schema: UserRef }, 404: Err('no active user of that name') },
+      handler({ params }) {
+        const u = users.byName(params.username);
+        if (!u) throw new HttpError(404, 'not_found', `no user named ${params.username}`);
+        return { id: u.id, username: u.username, displayName: u.displayName };
+      },
     }),
     route({
       method: 'post', path: '/api/users', summary: 'Create a user (admins)', tags: ['users'], auth: 'admin',
