@@ -222,6 +222,17 @@ describe('workspace GeoJSON export', () => {
     expect(prof.properties.result.points).toBeGreaterThan(0);
     expect(prof.properties.result.station).toBeUndefined(); // per-point arrays stay in the API
     expect((await request('GET', `/api/workspaces/${W}/elements.geojson`, 'eve')).status).toBe(404);
+    // A workspace frame named by the render configuration is the one named (the viewer places datasets in it).
+    const rc = vs.access.db.prepare('SELECT render_config FROM workspaces WHERE id = ?').pluck().get(W) as string;
+    vs.access.db.prepare('UPDATE workspaces SET render_config = ? WHERE id = ?').run(JSON.stringify({ crs: 'EPSG:32632' }), W);
+    try {
+      const named = (await request('GET', `/api/workspaces/${W}/elements.geojson`, 'bob')).body;
+      expect(named.crs).toEqual({ type: 'name', properties: { name: 'urn:ogc:def:crs:EPSG::32632' } });
+      expect(named.crsDataset).toBeNull();
+    } finally {
+      vs.access.db.prepare('UPDATE workspaces SET render_config = ? WHERE id = ?').run(rc, W);
+    }
+    expect((await request('GET', `/api/workspaces/${W}/elements.geojson`, 'bob')).body.crsDataset).toBe(DS);
   });
 });
 

@@ -1,6 +1,8 @@
 /**
- * A workspace's annotations and measurements as a GeoJSON FeatureCollection: coordinates as stored (the
- * workspace's CRS: that of its first dataset, which the viewer places the others into), x, y, z. The CRS is
+ * A workspace's annotations and measurements as a GeoJSON FeatureCollection: coordinates as stored, x, y, z
+ * (the workspace frame: its render configuration's `crs`, else its first dataset's CRS, which the viewer
+ * places the others into; point, volume and profile measurements are in the CRS of the dataset they name,
+ * the same one unless the workspace mixes CRSs). The CRS is
  * named in the 2008 GeoJSON `crs` member (RFC 7946 dropped it, but GIS software still reads it and the data
  * is rarely WGS 84): `urn:ogc:def:crs:EPSG::<code>`, or the WKT when the dataset has no EPSG code.
  */

@@ -69,7 +69,7 @@ export class AnnotateTool implements Tool {
     try {
       const text = await askText('New annotation', { title: '', text: '' });
       if (!text) return;
-      const target: Target = this.area ? { type: 'area', polygon: v.map((p) => p.position) } : { type: 'point', position: v[0].position };
+      const target: Target = this.area ? { type: 'area', polygon: v.map((p) => p.scene) } : { type: 'point', position: v[0].scene };
       await this.elements.create('annotation', { ...text, target, camera: cameraNow(this.host) });
     } finally { this.clear(); }
   }
@@ -95,7 +95,7 @@ export function moveAnnotation(host: ToolHost, elements: Elements, el: Workspace
       onCancel: () => { done(); resolve(); },
       onFinish: (v) => {
         done();
-        const target: Target = area ? { type: 'area', polygon: v.map((p) => p.position) } : { type: 'point', position: v[0].position };
+        const target: Target = area ? { type: 'area', polygon: v.map((p) => p.scene) } : { type: 'point', position: v[0].scene };
         elements.update(el, { ...d, target, camera: cameraNow(host) }).then(() => resolve(), reject);
       },
     });

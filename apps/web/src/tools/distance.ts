@@ -5,7 +5,7 @@ import { vertexRows, type MeasureSpec } from './spec.ts';
 
 export const distance: MeasureSpec = {
   id: 'distance', label: 'Distance', hint: 'Click the vertices of a line; double-click or Enter to finish.', min: 2,
-  data: (v) => ({ type: 'distance', points: v.map((p) => p.position) }),
+  data: (v) => ({ type: 'distance', points: v.map((p) => p.scene) }),
   vertices: (d) => d.points as Vec3[],
   rows: (_d, r) => [
     ['Length 3D', fmt(r.length3d, 'm')], ['Length XY', fmt(r.lengthXY, 'm')], ['Height difference', fmt(r.heightDifference, 'm')],

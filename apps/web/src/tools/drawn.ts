@@ -5,6 +5,7 @@
  */
 import type { Vec3, WorkspaceElement } from '../api.ts';
 import type { Elements } from './elements.ts';
+import { frameVertices } from './frame.ts';
 import { Sketch, type SketchStyle } from './graphics.ts';
 import type { ToolHost } from './host.ts';
 import type { MeasureSpec } from './spec.ts';
@@ -42,7 +43,7 @@ export class DrawnElements {
     const d = e.data as Record<string, any>; // eslint-disable-line @typescript-eslint/no-explicit-any
     if (e.kind === 'measurement') {
       const spec = this.specs.get(d.type);
-      return spec ? [[spec.vertices(d), { color: '#4ad0ff', closed: spec.closed, fill: spec.fill }]] : [];
+      return spec ? [[frameVertices(this.host, e, this.specs), { color: '#4ad0ff', closed: spec.closed, fill: spec.fill }]] : [];
     }
     if (e.kind === 'annotation' && d.target?.type === 'area') return [[d.target.polygon, { color: '#ffd24a', closed: true, fill: true }]];
     if (e.kind === 'selection') {

@@ -25,6 +25,8 @@ export interface ToolHost {
   onCamera(cb: () => void): void;
   /** Every animation frame (labels follow the camera); returns the unsubscribe. */
   onFrame(cb: () => void): () => void;
+  /** A dataset's coordinates (its CRS) in the workspace frame (reprojected when its CRS is another). */
+  toFrame(dataset: string | undefined, p: Vec3): Vec3;
   /** The datasets shown (the first is the workspace's frame). */
   datasets(): string[];
   /** The data's extent in the workspace frame. */
@@ -49,6 +51,7 @@ export function toolHost(viewer: Viewer): ToolHost {
     getCamera: () => ({ ...viewer.getCamera(), fov: viewer.camera.fov }),
     onCamera: (cb) => { viewer.onCamera(cb); },
     onFrame: (cb) => { frameCbs.add(cb); return () => frameCbs.delete(cb); },
+    toFrame: (dataset, p) => viewer.datasets.find((d) => d.id === dataset)?.placement.toFrame(p) ?? p,
     datasets: () => viewer.datasets.map((d) => d.id),
     bounds() {
       // The union of the datasets' boxes (each in its CRS: the workspace frame when they share one).

@@ -8,25 +8,17 @@ import { toast } from '../app/dialog.ts';
 import { button, h } from '../app/dom.ts';
 import { editAnnotation, moveAnnotation, type AnnotationData } from './annotate.ts';
 import type { Elements } from './elements.ts';
+import { frameVertices } from './frame.ts';
 import { centroid } from './graphics.ts';
 import type { ToolHost } from './host.ts';
 import type { ResultPanel } from './panel.ts';
 import type { MeasureSpec } from './spec.ts';
 
-/** The vertices an element is drawn through. */
-export function verticesOf(e: WorkspaceElement, specs: Map<string, MeasureSpec>): Vec3[] {
-  const d = e.data as Record<string, any>; // eslint-disable-line @typescript-eslint/no-explicit-any
-  if (e.kind === 'annotation') return d.target.type === 'point' ? [d.target.position] : d.target.polygon;
-  if (e.kind === 'measurement') return specs.get(d.type)?.vertices(d) ?? [];
-  if (e.kind === 'selection') return d.polygon ?? (d.box ? [d.box.min, d.box.max] : []);
-  return [];
-}
-
 /** A camera for an element: its own (annotations keep the one they were made from), else one framing it. */
-export function cameraFor(e: WorkspaceElement, specs: Map<string, MeasureSpec>): { position: Vec3; target: Vec3 } | null {
+export function cameraFor(host: ToolHost, e: WorkspaceElement, specs: Map<string, MeasureSpec>): { position: Vec3; target: Vec3 } | null {
   const cam = (e.data as AnnotationData).camera;
   if (e.kind === 'annotation' && cam) return { position: cam.position, target: cam.target };
-  const pts = verticesOf(e, specs);
+  const pts = frameVertices(host, e, specs);
   if (!pts.length) return null;
   const c = centroid(pts);
   const r = Math.max(10, ...pts.map((p) => Math.hypot(p[0] - c[0], p[1] - c[1], p[2] - c[2])));
@@ -74,7 +66,7 @@ export class ElementList {
   }
 
   flyTo(e: WorkspaceElement): void {
-    const c = cameraFor(e, this.specs);
+    const c = cameraFor(this.host, e, this.specs);
     if (c) this.host.flyTo(c.position, c.target);
   }
 

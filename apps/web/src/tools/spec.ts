@@ -23,9 +23,13 @@ export interface MeasureSpec {
   fill?: boolean;
   /** Extra inputs (volume's base, profile's width): built once, read at finish. */
   options?(): { el: HTMLElement; read(): Record<string, unknown> };
-  /** The measurement element's data from the vertices (dataset CRS coordinates). */
+  /**
+   * The measurement element's data from the vertices. Coordinates: the workspace frame (`scene`), except where
+   * the data names its dataset (point, volume, profile): that dataset's CRS (`position`), which the server
+   * reads the dataset's points in.
+   */
   data(v: PickResult[], opts: Record<string, unknown>, ctx: ToolContext): Data;
-  /** The vertices of stored data (for drawing). */
+  /** The vertices of stored data, as stored (for drawing: in the frame of `d.dataset` when it names one). */
   vertices(d: Data): Vec3[];
   /** Label lines shown in the results panel. */
   rows(d: Data, r: Result): [string, string][];

@@ -13,8 +13,12 @@ export function geojsonRoutes(d: ApiDeps): AnyRoute[] {
       responses: { 200: { description: 'application/geo+json FeatureCollection', schema: z.object({ type: z.literal('FeatureCollection'), features: z.array(z.unknown()) }).passthrough() } },
       handler({ res, principal, params }) {
         const { ws: w } = ws.require(principal, params.id, 'view');
-        const first = w.datasets[0] ?? null;
-        const crs = first ? ac.opts.datasetCrs?.(first) ?? null : null;
+        // The workspace frame, as the viewer places datasets in it: the render configuration's `crs`
+        // ("EPSG:<code>" or a WKT) when it names one, else the first dataset's CRS.
+        const named = w.renderConfig.crs;
+        const first = typeof named === 'string' ? null : w.datasets[0] ?? null;
+        const epsg = typeof named === 'string' ? /^EPSG:(\d+)$/i.exec(named.trim()) : null;
+        const crs = typeof named === 'string' ? (epsg ? { epsg: Number(epsg[1]) } : { wkt: named }) : first ? ac.opts.datasetCrs?.(first) ?? null : null;
         res.type('application/geo+json');
         res.setHeader('Content-Disposition', `attachment; filename="${w.id}.geojson"`);
         return elementsGeoJson(w, ws.elements(principal, params.id), crs, first);
