@@ -217,6 +217,11 @@ describe('web app', () => {
     expect(page.url()).toContain('ds=harbour');
     await page.click('#nav-library');
     await page.waitForSelector('#library:not([hidden]) .vt-card');
+    // The job stays listed under the user's recent jobs.
+    await page.click('.vt-card[data-id="harbour"] .vt-process');
+    await page.waitForSelector('#proc-jobs li[data-job]', { state: 'attached' });
+    expect(await page.textContent('#proc-jobs li[data-job]')).toMatch(/^outliers: successful/);
+    await page.keyboard.press('Escape');
   });
 
   it.skipIf(!fs.existsSync(LAZ))('uploads a LAZ file cut off mid-way, resumes it after a reload, shows the ingest and the new dataset', async () => {
@@ -242,6 +247,7 @@ describe('web app', () => {
     const before = await page.evaluate(() => window.__vantage.app.uploads()[0]);
     expect(before.sent).toBe(3 * chunk);
     expect(await page.textContent('#upload-list .vt-up-status')).toContain('Connection lost');
+    expect(await page.textContent('#nav-upload')).toMatch(/^Upload \d+ %$/); // seen with the dialog closed too
     await page.unroute('**/api/uploads/*', cutter);
 
     // A reload: the upload is listed as unfinished; picking the file again resumes it at the server's offset.

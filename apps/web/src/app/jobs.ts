@@ -25,7 +25,8 @@ export async function resultView(dataset: string, layers: string[]): Promise<str
   return `style=attribute&attr=${encodeURIComponent(`${layer.name}.${layer.attributes[0].name}`)}`;
 }
 
-export function watchJob(ctx: AppContext, id: string, title: string, result: { dataset: string; layers: string[] }): void {
+/** `result`: where the job stores its layer (null when not known, e.g. a job from the list: no "Open result"). */
+export function watchJob(ctx: AppContext, id: string, title: string, result: { dataset: string; layers: string[] } | null): void {
   const bar = h('progress', { id: 'job-progress', max: 100, value: 0 });
   const line = h('p', { id: 'job-status', className: 'vt-up-status' });
   line.setAttribute('aria-live', 'polite');
@@ -50,7 +51,7 @@ export function watchJob(ctx: AppContext, id: string, title: string, result: { d
     pause.hidden = !live || paused;
     resume.hidden = !live || !paused;
     cancel.hidden = !live;
-    open.hidden = s.status !== 'successful';
+    open.hidden = s.status !== 'successful' || !result;
     if (s.status === 'failed') dlg.message(s.message ?? 'The job failed');
     dlg.root.dataset.status = paused ? 'paused' : s.status;
   };
@@ -75,6 +76,7 @@ export function watchJob(ctx: AppContext, id: string, title: string, result: { d
   }
   async function openResult(): Promise<void> {
     try {
+      if (!result) return;
       const extra = await resultView(result.dataset, result.layers);
       dlg.close();
       ctx.openDataset(result.dataset, extra);

@@ -4,7 +4,7 @@
  * (jobs.ts) with pause / resume / cancel and "Open result" once it succeeded.
  */
 import { openDialog } from './dialog.ts';
-import { field, h } from './dom.ts';
+import { button, field, h } from './dom.ts';
 import { watchJob } from './jobs.ts';
 import { processForm, type ProcessDescription, type ProcessForm } from './procform.ts';
 import { api } from './session.ts';
@@ -19,9 +19,10 @@ export function processesDialog(ctx: AppContext, dataset: string): void {
   let form: ProcessForm | null = null;
   let current: ProcessDescription | null = null;
   let datasets: DatasetItem[] = [];
+  const recent = h('ul', { className: 'vt-jobs', id: 'proc-jobs' });
   const dlg = openDialog({
     title: 'Run a process', id: 'process-dialog', wide: true,
-    body: h('div', {}, field('Process', pick), about, holder),
+    body: h('div', {}, field('Process', pick), about, holder, h('details', {}, h('summary', { textContent: 'My recent jobs' }), recent)),
     actions: [{ label: 'Cancel' }, {
       label: 'Run', primary: true, id: 'proc-run',
       async run() {
@@ -45,6 +46,13 @@ export function processesDialog(ctx: AppContext, dataset: string): void {
     } catch (e) { dlg.message((e as Error).message); }
   };
   pick.onchange = () => void load(pick.value);
+  // Jobs go on when their dialog is closed: the recent ones, to watch again (GET /jobs lists the caller's).
+  void api<{ jobs: { jobID: string; processID: string; status: string; progress?: number; created?: string }[] }>('/jobs?limit=10').then((r) => {
+    recent.replaceChildren(...r.jobs.map((j) => h('li', { dataset: { job: j.jobID } },
+      `${j.processID}: ${j.status}${j.status === 'running' && j.progress !== undefined ? ` ${j.progress} %` : ''}${j.created ? `, ${new Date(j.created).toLocaleString()}` : ''} `,
+      button('Watch', () => { dlg.close(); watchJob(ctx, j.jobID, j.processID, null); }, { className: 'vt-small' }))));
+    if (!r.jobs.length) recent.append(h('li', { className: 'vt-note', textContent: 'None yet.' }));
+  }, () => {});
   void (async () => {
     try {
       const [p, d] = await Promise.all([api<{ processes: ProcessSummary[] }>('/processes'), api<{ datasets: DatasetItem[] }>('/api/datasets')]);

@@ -10,6 +10,7 @@ import { isAdmin, onSessionChange, session, signOut } from './session.ts';
 import { shareDialog } from './share.ts';
 import type { AppContext } from './types.ts';
 import { uploadDialog } from './upload.ts';
+import { onUploadsChange, uploadJobs } from './uploader.ts';
 import { usersDialog } from './users.ts';
 
 export function buildTopBar(ctx: AppContext): () => void {
@@ -39,6 +40,14 @@ export function buildTopBar(ctx: AppContext): () => void {
     return b;
   };
 
+  // The upload button says how far the uploads are while its dialog is closed (they go on meanwhile).
+  const uploadBtn = button('Upload', () => uploadDialog(ctx), { id: 'nav-upload' });
+  onUploadsChange(() => {
+    const busy = uploadJobs().filter((j) => ['waiting', 'uploading', 'offline', 'processing'].includes(j.phase));
+    const bytes = busy.reduce((s, j) => s + (j.phase === 'processing' ? 0 : j.file.size), 0);
+    const sent = busy.reduce((s, j) => s + (j.phase === 'processing' ? 0 : j.sent), 0);
+    uploadBtn.textContent = !busy.length ? 'Upload' : bytes > sent ? `Upload ${Math.floor((100 * sent) / bytes)} %` : 'Upload (ingesting)';
+  });
   const libraryLink = h('a', { href: '#library', textContent: 'Library', id: 'nav-library' });
   libraryLink.onclick = (e) => { e.preventDefault(); bar.classList.remove('open'); ctx.showLibrary(); };
 
@@ -51,7 +60,7 @@ export function buildTopBar(ctx: AppContext): () => void {
     items.replaceChildren(...[
       libraryLink,
       ws ? h('span', { className: 'vt-ws', id: 'nav-workspace', textContent: ws.name, title: 'the workspace shown' }) : null,
-      u ? button('Upload', () => uploadDialog(ctx), { id: 'nav-upload' }) : null,
+      u ? uploadBtn : null,
       u && ds ? button('Process', () => processesDialog(ctx, ds), { id: 'nav-process', title: 'run a pipeline on this dataset' }) : null,
       owner ? button('Share', () => shareDialog(ctx, ws!), { id: 'nav-share' }) : null,
       h('span', { className: 'vt-user' }, userBtn, menu),
