@@ -94,6 +94,8 @@ export async function mountTools(viewer: Viewer, container: HTMLElement): Promis
   list.onHint((t) => bar.hint(t));
   const presence = ws ? new PresenceView(host, ws.id, layer) : null;
   side.append(...(presence ? [presence.root] : []), list.root);
+  // On a phone the list starts folded (the List button opens it): the view is small enough.
+  if (window.matchMedia('(max-width: 700px)').matches) side.hidden = true;
   container.append(side);
   const drawn = new DrawnElements(host, elements, specs);
   if (!ws) bar.hint('Measurements and notes stay in this tab: open a workspace to save and share them.');
