@@ -231,7 +231,7 @@ describe('measurement tools on picked points', () => {
 describe('annotations', () => {
   const titleOf = async (id: string) => (await apiAs('bob', 'GET', `/api/workspaces/${W}/elements/${id}`)).body;
 
-  it('create on a point (text, not HTML, with the camera), edit, and a conflict: keep mine, then discard mine', async () => {
+  it('create on a point (text, not HTML, with the camera), edit, a conflict (keep mine, discard mine), an area, delete over a change, move, fly to', async () => {
     await page.evaluate(() => window.__vantage.tools.panel.hide());
     await page.click('#tool-annotate');
     const [t] = await targets(1);
@@ -299,6 +299,16 @@ describe('annotations', () => {
     expect(areaEl.data.target.polygon).toHaveLength(3);
     expectStored(areaEl.data.target.polygon);
 
+    // Deleting what someone else changed meanwhile asks too: "Delete anyway" deletes their version.
+    const stale = await page.evaluate((id) => window.__vantage.tools.elements.get(id), areaEl.id) as El;
+    expect((await apiAs('bob', 'PUT', `/api/workspaces/${W}/elements/${areaEl.id}`, { version: stale.version, data: { ...stale.data, text: 'bob keeps this' } })).status).toBe(200);
+    const removing = page.evaluate((e) => window.__vantage.tools.elements.remove(e), stale);
+    await page.waitForSelector('#conflict-dialog');
+    expect(await page.textContent('#conflict-theirs')).toContain('bob keeps this');
+    await page.click('#conflict-keep');
+    expect(await removing).toBe(true);
+    expect((await apiAs('bob', 'GET', `/api/workspaces/${W}/elements/${areaEl.id}`)).status).toBe(404);
+
     // Fly to: the camera the annotation keeps.
     await page.evaluate(() => window.__vantage.camera.set([0, 0, 5000], [1, 1, 0]));
     await row.locator('.vt-go').click();
@@ -354,7 +364,7 @@ describe('presence and live edits', () => {
     const fc = JSON.parse(fs.readFileSync((await dl.path())!, 'utf8'));
     expect(fc.type).toBe('FeatureCollection');
     const kinds = fc.features.map((x: { properties: { kind: string; type: string } }) => `${x.properties.kind}:${x.properties.type}`);
-    expect(kinds).toEqual(expect.arrayContaining(['measurement:distance', 'measurement:volume', 'measurement:profile', 'annotation:point', 'annotation:area']));
+    expect(kinds).toEqual(expect.arrayContaining(['measurement:point', 'measurement:distance', 'measurement:area', 'measurement:height', 'measurement:angle', 'measurement:volume', 'measurement:profile', 'annotation:point']));
   }, 30_000);
 });
 
