@@ -353,6 +353,10 @@ describe('web app', () => {
       await p.fill('#nu-password', 'bobs long password');
       await p.click('#nu-create');
       await p.waitForSelector('#users-table tr[data-user="bob"]');
+      expect(await p.isDisabled('#users-table tr[data-user="root"] select.vt-role')).toBe(true); // not one's own
+      await p.selectOption('#users-table tr[data-user="carol"] select.vt-role', 'admin');
+      await p.waitForSelector('.vt-toast:has-text("carol is now an administrator")');
+      expect(server.access.users.byName('carol')!.role).toBe('admin');
       await p.click('#users-table tr[data-user="bob"] button');
       await p.click('#confirm-yes');
       await p.waitForSelector('#users-table tr[data-user="bob"]', { state: 'detached' }); // the list holds active users

@@ -154,6 +154,7 @@ const MATRIX: Record<string, Case> = {
     url: async (w) => `/api/users/${w === 'admin' ? (await vs.access.users.create({ username: `gone${++seq}`, password: 'gone password 1' })).id : users.stranger.id}`,
     expect: by({ admin: 200, stranger: 403, viewer: 403, editor: 403, owner: 403 }, 401),
   },
+  'put /api/users/:user/role': { url: () => `/api/users/${users.stranger.id}/role`, body: () => ({ role: 'user' }), expect: by({ admin: 200, stranger: 403, viewer: 403, editor: 403, owner: 403 }, 401) },
   'get /api/users/by-name/:username': { url: () => '/api/users/by-name/viewer', expect: userOnly(200) },
   'put /api/auth/password': { url: () => '/api/auth/password', body: () => ({ current: 'not it at all', password: 'a new password 1' }), expect: userOnly(401) },
   'get /api/tokens': { url: () => '/api/tokens', expect: userOnly(200) },
@@ -444,6 +445,19 @@ describe('finding users to share with', () => {
     const acl = await as('owner', 'GET', `/api/datasets/${DS}/access`);
     expect(acl.body.ownerName).toBe('owner');
     expect(acl.body.grants).toEqual(expect.arrayContaining([{ user: users.viewer.id, username: 'viewer', level: 'view' }]));
+  });
+
+  it('an administrator changes another user\'s role, not their own', async () => {
+    const u = await vs.access.users.create({ username: `promoted${++seq}`, password: 'promoted password 1' });
+    const r = await as('admin', 'PUT', `/api/users/${u.id}/role`, { json: { role: 'admin' } });
+    expect(r.status).toBe(200);
+    expect(r.body).toMatchObject({ id: u.id, role: 'admin' });
+    expect(vs.access.users.get(u.id)!.role).toBe('admin');
+    expect((await as('admin', 'PUT', `/api/users/${u.id}/role`, { json: { role: 'root' } })).status).toBe(400);
+    const self = await as('admin', 'PUT', `/api/users/${users.admin.id}/role`, { json: { role: 'user' } });
+    expect(self.status).toBe(400);
+    expect(self.body.error.message).toBe('you cannot change your own role');
+    expect((await as('admin', 'PUT', '/api/users/unobody1/role', { json: { role: 'user' } })).status).toBe(404);
   });
 });
 

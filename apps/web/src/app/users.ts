@@ -1,7 +1,4 @@
-/**
- * Administrators' user list: create users (with a role), disable them. The API has no route to change the
- * role of an existing user, so the role is chosen at creation and shown in the list.
- */
+/** Administrators' user list: create users (with a role), change another user's role, disable them. */
 import { confirmDialog, openDialog, toast } from './dialog.ts';
 import { button, field, h } from './dom.ts';
 import { api, session, type User } from './session.ts';
@@ -43,8 +40,18 @@ export function usersDialog(): void {
           if (!await confirmDialog('Disable user', `Disable ${u.username}? Their sessions and tokens end; what they made stays.`, 'Disable')) return;
           try { await api(`/api/users/${encodeURIComponent(u.id)}`, { method: 'DELETE' }); toast(`${u.username} disabled`); await load(); } catch (e) { d.message((e as Error).message); }
         }, { disabled: self || !!u.disabled, title: self ? 'you cannot disable yourself' : '' });
+        const roleSel = h('select', { className: 'vt-role', disabled: self, title: self ? 'you cannot change your own role' : '' },
+          h('option', { value: 'user', textContent: 'user' }), h('option', { value: 'admin', textContent: 'administrator' }));
+        roleSel.value = u.role;
+        roleSel.setAttribute('aria-label', `Role of ${u.username}`);
+        roleSel.onchange = async () => {
+          try {
+            await api(`/api/users/${encodeURIComponent(u.id)}/role`, { method: 'PUT', body: { role: roleSel.value } });
+            toast(`${u.username} is now ${roleSel.value === 'admin' ? 'an administrator' : 'a user'}`);
+          } catch (e) { roleSel.value = u.role; d.message((e as Error).message); }
+        };
         return h('tr', { dataset: { user: u.username } }, h('td', { textContent: u.username }), h('td', { textContent: u.displayName }),
-          h('td', { textContent: u.disabled ? `${u.role} (disabled)` : u.role }), h('td', {}, disable));
+          h('td', {}, roleSel), h('td', {}, disable));
       }));
     } catch (e) { d.message((e as Error).message); }
   }

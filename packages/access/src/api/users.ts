@@ -52,6 +52,20 @@ export function userRoutes(d: ApiDeps): AnyRoute[] {
       },
     }),
     route({
+      method: 'put', path: '/api/users/:user/role', summary: 'Make a user an administrator or a plain user (admins; not oneself)', tags: ['users'], auth: 'admin',
+      params: z.object({ user: Id }).strict(), body: z.object({ role: z.enum(['user', 'admin']) }).strict(),
+      responses: { 200: { description: 'the user', schema: User }, 400: Err('one\'s own role'), 404: Err('no such user') },
+      handler({ principal, params, body }) {
+        if (!users.get(params.user)) throw new HttpError(404, 'not_found', `no user ${params.user}`);
+        // Oneself: an administrator who demotes themself by mistake could leave the server without one.
+        if (params.user === principal.user!.id) throw new HttpError(400, 'bad_request', 'you cannot change your own role');
+        users.setRole(params.user, body.role);
+        // A former administrator's open change streams re-check what they may still see.
+        credentialsEnded();
+        return users.get(params.user)!;
+      },
+    }),
+    route({
       method: 'put', path: '/api/auth/password', summary: 'Change my password: my other sessions and my API tokens end (not the one making the change)', tags: ['auth'], auth: 'user',
       body: z.object({ current: z.string().max(256), password: z.string().min(10).max(256) }).strict(),
       responses: { 200: { description: 'changed', schema: Ok }, 401: Err('wrong current password') },
