@@ -89,12 +89,14 @@ async function targets(n: number): Promise<{ at: V3; sx: number; sy: number }[]>
 }
 
 /** Use a tool: click the targets, finish (Enter) unless it finishes itself, and return the saved element. */
-async function measure(tool: string, n: number, finish: boolean): Promise<El> {
+async function measure(tool: string, n: number, finish: boolean | 'dblclick'): Promise<El> {
   // The last result's panel closed: it covers part of the view.
   const before = await page.evaluate(() => { const id = window.__vantage.tools.panel.shown?.element.id ?? null; window.__vantage.tools.panel.hide(); return id; });
   await page.click(`#tool-${tool}`);
-  for (const t of await targets(n)) await page.mouse.click(t.sx, t.sy);
-  if (finish) await page.keyboard.press('Enter');
+  const ts = await targets(n);
+  // A double-click on the last vertex finishes too (its two clicks make one vertex).
+  for (const [i, t] of ts.entries()) await (finish === 'dblclick' && i === ts.length - 1 ? page.mouse.dblclick(t.sx, t.sy) : page.mouse.click(t.sx, t.sy));
+  if (finish === true) await page.keyboard.press('Enter');
   // The result panel shows the new measurement (or an error line).
   await page.waitForFunction((b) => { const s = window.__vantage.tools.panel.shown; return (s && s.element.id !== b) || document.querySelector('#measure-result .vt-error'); }, before, { timeout: 20_000 });
   const el = await page.evaluate(() => window.__vantage.tools.panel.shown?.element ?? null);
@@ -160,8 +162,9 @@ describe('measurement tools on picked points', () => {
     expect(d.result.lengthXY).toBeCloseTo(Math.hypot(P[1][0] - P[0][0], P[1][1] - P[0][1]) + Math.hypot(P[2][0] - P[1][0], P[2][1] - P[1][1]), 9);
     expect(await page.textContent('#measure-result')).toContain(`${d.result.length3d.toLocaleString('en-US', { maximumFractionDigits: 3 })} m`);
 
-    const ar = await measure('area', 4, true);
+    const ar = await measure('area', 4, 'dblclick');
     const Q: V3[] = ar.data.polygon;
+    expect(Q).toHaveLength(4);
     expectStored(Q);
     let s = 0;
     // Shoelace relative to the first vertex (projected coordinates are large: products of them lose digits).
