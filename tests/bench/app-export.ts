@@ -14,7 +14,7 @@ import { pathToFileURL } from 'node:url';
 import { REPO_ROOT } from '../data.ts';
 
 export const BENCH_DIR = path.join(REPO_ROOT, '.tmp', 'bench-app');
-const cli = path.join(REPO_ROOT, 'apps/cli/bin/vantage.js');
+export const cli = path.join(REPO_ROOT, 'apps/cli/bin/vantage.js');
 
 export function vantage(args: string[]): any {
   const out = execFileSync(process.execPath, [cli, ...args, '--json'], { encoding: 'utf8', maxBuffer: 1 << 26, stdio: ['ignore', 'pipe', 'inherit'] });
