@@ -380,6 +380,22 @@ describe('web app', () => {
     expect((await (await page.request.get(`${server.url}/api/workspaces`)).json()).workspaces).toEqual([]);
   });
 
+  it('on a phone the top bar folds to its Vantage button', async () => {
+    const phone = await browser.newContext({ viewport: { width: 390, height: 844 }, isMobile: true, hasTouch: true });
+    try {
+      const p = await phone.newPage();
+      await p.goto(`${server.url}/#library`);
+      await p.waitForSelector('#library:not([hidden]) .vt-card');
+      expect(await p.isHidden('#topbar-items')).toBe(true);
+      expect(await p.getAttribute('#brand', 'aria-expanded')).toBe('false');
+      await p.tap('#brand');
+      expect(await p.isVisible('#nav-library')).toBe(true);
+      expect(await p.getAttribute('#brand', 'aria-expanded')).toBe('true');
+      const box = (await p.$('#user-button'))!.boundingBox();
+      expect((await box)!.height).toBeGreaterThanOrEqual(36); // thumb-sized
+    } finally { await phone.close(); }
+  });
+
   it('signs out', async () => {
     await page.click('#user-button');
     await page.click('#menu-signout');

@@ -15,9 +15,10 @@ import { usersDialog } from './users.ts';
 
 export function buildTopBar(ctx: AppContext): () => void {
   const bar = h('header', { className: 'vt-topbar', id: 'topbar' });
-  const brand = button('Vantage', () => bar.classList.toggle('open'), { className: 'vt-brand', id: 'brand', title: 'Show / hide the menu' });
+  const brand = button('Vantage', () => brand.setAttribute('aria-expanded', String(bar.classList.toggle('open'))), { className: 'vt-brand', id: 'brand', title: 'Show / hide the menu' });
+  brand.setAttribute('aria-controls', 'topbar-items');
   brand.setAttribute('aria-expanded', 'false');
-  const items = h('nav', { className: 'vt-items' });
+  const items = h('nav', { className: 'vt-items', id: 'topbar-items' });
   items.setAttribute('aria-label', 'Main');
   bar.append(brand, items);
   ctx.root.append(bar);
