@@ -251,7 +251,11 @@ describe('web app', () => {
     await page.unroute('**/api/uploads/*', cutter);
 
     // A reload: the upload is listed as unfinished; picking the file again resumes it at the server's offset.
+    // Leaving with an upload unfinished asks first (beforeunload): leave.
+    let asked = '';
+    page.once('dialog', (d) => { asked = d.type(); void d.accept(); });
     await page.reload();
+    expect(asked).toBe('beforeunload');
     await page.waitForSelector('#library:not([hidden])');
     await setSmallChunks();
     await page.click('#lib-upload');

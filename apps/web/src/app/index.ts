@@ -107,6 +107,11 @@ export function startApp(viewer: Viewer, root: HTMLElement, openViewer: OpenView
     else if (ds || p.has('share')) { if (opened) location.reload(); else { viewer.view = parseView(location.hash); void open(); } }
   });
 
+  // Leaving the page stops the uploads of this tab (they resume when the file is picked again): ask first.
+  window.addEventListener('beforeunload', (e) => {
+    if (uploadJobs().some((j) => ['waiting', 'uploading', 'offline'].includes(j.phase))) e.preventDefault();
+  });
+
   // Test and debugging hook beside the viewer's.
   const hook = (window as unknown as { __vantage?: Record<string, unknown> }).__vantage;
   if (hook) hook.app = { ctx, session, uploads: () => uploadJobs().map((j) => ({ file: j.file.name, phase: j.phase, sent: j.sent, id: j.id, error: j.error, state: j.state, resumedAt: j.resumedAt })), uploadSettings };
