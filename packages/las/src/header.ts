@@ -1,6 +1,11 @@
-// Only a type from node:fs: parseHeader reads through any `read(buf, offset, length, position)` (the web app
-// passes a File), so the browser bundle can import this module; readHeader loads node:fs when called.
-import type { FileHandle } from 'node:fs/promises';
+// No import of node:fs, not even of a type: parseHeader reads through any `read(buf, offset, length, position)`
+// (a Node FileHandle, or the web app's File adapter), so the browser bundle can import this module and its import
+// graph stays free of Node built-ins (apps/web/test/imports.test.ts); readHeader (read-header.ts) opens files in Node.
+
+/** What parseHeader needs of a file: positioned reads (a Node `FileHandle` is one). */
+export interface ReadAt {
+  read(buffer: Uint8Array, offset: number, length: number, position: number): Promise<{ bytesRead: number }>;
+}
 import type { CrsInfo, DimensionInfo, Vlr } from './types.ts';
 import { LasError, lasWarning } from './errors.ts';
 import { dimensionsFor, extraByteSize, parseExtraBytes, pointFormatSize, readCString, type ExtraByteDescriptor } from './formats.ts';
@@ -69,7 +74,7 @@ export interface LasHeader {
 export const HEADER_MIN_SIZE: Record<number, number> = { 0: 227, 1: 227, 2: 227, 3: 235, 4: 375 };
 const MAX_EVLR_DATA = 64 * 1024 * 1024;
 
-export async function readExact(fh: FileHandle, pos: number, len: number, file: string, field: string, what = 'file is truncated', into?: Uint8Array): Promise<Uint8Array> {
+export async function readExact(fh: ReadAt, pos: number, len: number, file: string, field: string, what = 'file is truncated', into?: Uint8Array): Promise<Uint8Array> {
   const buf = into && into.length >= len ? into.subarray(0, len) : new Uint8Array(len);
   let got = 0;
   while (got < len) {
@@ -95,7 +100,7 @@ function parseLaszip(file: string, data: Uint8Array): LaszipInfo {
 }
 
 /** Parse and validate a header + VLRs (+ EVLRs for 1.4) from an open file. */
-export async function parseHeader(fh: FileHandle, path: string, fileSize: number): Promise<LasHeader> {
+export async function parseHeader(fh: ReadAt, path: string, fileSize: number): Promise<LasHeader> {
   if (fileSize < 4) throw new LasError(path, 'signature', `file is ${fileSize} bytes, not a LAS file`);
   const first = await readExact(fh, 0, Math.min(fileSize, 375), path, 'header');
   const sig = String.fromCharCode(first[0]!, first[1]!, first[2]!, first[3]!);
@@ -273,18 +278,4 @@ export function pointDataEnd(h: LasHeader): number {
   if (h.evlrStart > h.offsetToPointData && h.evlrStart < end) end = h.evlrStart;
   if (h.waveformStart > h.offsetToPointData && h.waveformStart < end && (h.globalEncoding & 2)) end = h.waveformStart;
   return end;
-}
-
-/** Header + VLRs (+ EVLRs) only; fast. */
-export async function readHeader(path: string): Promise<LasHeader> {
-  // A variable specifier: the browser bundle (which never calls this) leaves node:fs out without a warning.
-  const fsp = 'node:fs/promises';
-  const { open } = (await import(/* @vite-ignore */ fsp)) as typeof import('node:fs/promises');
-  const fh = await open(path, 'r');
-  try {
-    const st = await fh.stat();
-    return await parseHeader(fh, path, st.size);
-  } finally {
-    await fh.close();
-  }
 }

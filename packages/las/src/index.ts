@@ -6,7 +6,8 @@ export {
   extraByteSize, extraByteType, extraBytesDataType, hasGpsTime, hasRgb, hasNir, hasWavePacket, type ExtraByteDescriptor,
 } from './formats.ts';
 export { decodeRecords, encodeRecords, recordFields, type RecordField, type RecordLayout } from './records.ts';
-export { readHeader, boundsUsable, type LasHeader, type LaszipInfo, type LaszipItem } from './header.ts';
+export { readHeader } from './read-header.ts';
+export { boundsUsable, type LasHeader, type LaszipInfo, type LaszipItem } from './header.ts';
 export { crsFromVlrs, parseWkt, wktInfo, parseGeoKeys } from './crs.ts';
 export { openPointFile, boundsWarnings, type PointFileReader, type ReadOptions, type OpenOptions } from './reader.ts';
 export { createPointWriter, RecordStats, type PointWriter, type WriterOptions } from './writer.ts';

@@ -3,7 +3,8 @@ import type { CrsInfo, PointChunk, Vlr } from './types.ts';
 import { LasError } from './errors.ts';
 import { dimensionsFor, extraByteSize, pointFormatSize, serializeExtraBytes, writeCString, type ExtraByteDescriptor } from './formats.ts';
 import { encodeRecords, type RecordLayout } from './records.ts';
-import { readHeader, type LasHeader } from './header.ts';
+import type { LasHeader } from './header.ts';
+import { readHeader } from './read-header.ts';
 
 export interface WriterOptions {
   pointFormat: number;
