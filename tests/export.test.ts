@@ -404,7 +404,9 @@ describe('export rights and parameters', () => {
     expect((await get(`/api/datasets/real/export?format=las&share=${viewLink}`)).status).toBe(404);
   });
 
-  it('answers bad parameters with a 400 naming the field and the problem', async () => {
+  it('answers bad parameters with a 400 naming the field and the problem (and keeps no file open)', async () => {
+    await new Promise((r) => setTimeout(r, 300)); // earlier downloads close their files just after their last byte
+    const fdsBefore = datasetFds('site');
     const cases: [string, RegExp][] = [
       ['format=zip', /format: format must be "las" or "laz"/],
       ['', /format/],
@@ -426,6 +428,7 @@ describe('export rights and parameters', () => {
       expect(e.message, q).toMatch(msg);
       expect(e.message).not.toMatch(/\n\s+at /);
     }
+    expect(datasetFds('site')).toBe(fdsBefore);
   });
 
   it('a client hanging up mid-download, or reading slowly, stops the export and frees its files', async () => {

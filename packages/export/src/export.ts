@@ -85,7 +85,12 @@ export class DatasetExport {
     if (!meta) throw new Error(`no dataset "${datasetId}" in store ${store.root}`);
     const layers = opts.layers ?? store.listLayers(meta.id).filter((l) => l.datasetDir === meta.dir);
     const source = await DatasetSource.open(store, meta, layers);
-    return new DatasetExport(meta, layers, source, opts);
+    try {
+      return new DatasetExport(meta, layers, source, opts);
+    } catch (e) {
+      await source.close(); // e.g. a range over an attribute the dataset does not have
+      throw e;
+    }
   }
 
   /** Bytes per point record of the output (for a `compressChunk` that builds its own LazEncoder). */
