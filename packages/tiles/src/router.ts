@@ -7,7 +7,7 @@
  *   GET /api/datasets/:id/v/:version/nodes/:key
  *   GET /api/datasets/:id/v/:layerVersion/layers/:layer/nodes/:key
  *   GET /api/datasets/:id/v/:layerVersion/layers/:layer/regions
- *   GET /api/datasets/:id/export?format=las|laz[&bbox=minx,miny,minz,maxx,maxy,maxz][&polygon=x1,y1,…][&classes=2,6]
+ *   GET /api/datasets/:id/export?format=las|laz[&bbox=minx,miny,minz,maxx,maxy,maxz][&polygon=x1,y1,…][&classes=2,6][&range=attr:min:max][&share=vl_…]
  *   GET /api/query?frame=wgs84|local&bbox=minx,miny,maxx,maxy[&maxLevel=n][&minGeometricError=e]
  *
  * One route table (`@vantage/access`'s form: handlers, zod validation, OpenAPI entries), a module per resource
