@@ -2,8 +2,8 @@
  * The tools in the browser against the real server: every measurement tool on clicked (picked) points against
  * a direct computation from the stored coordinates (volume and profile against @vantage/measure run on the
  * store here), annotations (create, edit, a conflict with a second user: keep mine / discard mine), a second
- * user's presence (chip and frustum, gone when they leave) and live edits, and a box selection exported as LAS,
- * read back with @vantage/las and compared point by point with the store's points in the box.
+ * user's presence (chip and frustum, gone when they leave) and live edits, and box, lasso, class and attribute
+ * range selections exported as LAS, read back with @vantage/las and compared point by point with the store's points.
  */
 import fs from 'node:fs';
 import os from 'node:os';
@@ -28,7 +28,7 @@ let tmp: string, server: Awaited<ReturnType<typeof startServer>>, browser: Brows
 let store: Store, DS = '', W = '';
 const users: Record<string, { id: string; token: string }> = {};
 /** Every stored point (all levels: each point is in exactly one node), and a lookup by position. */
-let points: { x: Float64Array; y: Float64Array; z: Float64Array; cls: Uint8Array; n: number };
+let points: { x: Float64Array; y: Float64Array; z: Float64Array; cls: Uint8Array; intensity: Float64Array; n: number };
 const key = (p: readonly number[]) => p.map((v) => v.toFixed(4)).join(',');
 let stored: Set<string>;
 /** Points of the root node (always drawn): click targets. */
@@ -56,16 +56,17 @@ function readStore(dir: string): void {
   const ds = store.listDatasets()[0];
   DS = ds.id;
   const [sx, sy, sz] = ds.scale, [ox, oy, oz] = ds.offset;
-  const x: number[] = [], y: number[] = [], z: number[] = [], cls: number[] = [];
+  const x: number[] = [], y: number[] = [], z: number[] = [], cls: number[] = [], intensity: number[] = [];
   for (const node of store.nodes(ds.id)) {
     if (!node.numPoints) continue;
     const p = decodeNode(new Uint8Array(zlib.brotliDecompressSync(store.readNodePayload(ds.id, node))));
     for (let i = 0; i < p.count; i++) {
       x.push(p.X[i] * sx + ox); y.push(p.Y[i] * sy + oy); z.push(p.Z[i] * sz + oz); cls.push((p.attributes.classification as Uint8Array)[i]);
+      intensity.push(Number((p.attributes.intensity as ArrayLike<number>)[i]));
       if (node.level === 0 && i % 97 === 0) rootPts.push([x[x.length - 1], y[y.length - 1], z[z.length - 1]]);
     }
   }
-  points = { x: Float64Array.from(x), y: Float64Array.from(y), z: Float64Array.from(z), cls: Uint8Array.from(cls), n: x.length };
+  points = { x: Float64Array.from(x), y: Float64Array.from(y), z: Float64Array.from(z), cls: Uint8Array.from(cls), intensity: Float64Array.from(intensity), n: x.length };
   stored = new Set();
   for (let i = 0; i < points.n; i++) stored.add(key([points.x[i], points.y[i], points.z[i]]));
 }
@@ -458,6 +459,28 @@ describe('selection export', () => {
     expect(await exported(href!, 'classes.las')).toEqual(want.sort());
     await page.click('#selection-clear');
     expect(await page.evaluate(() => window.__vantage.view().hidden)).toEqual([]);
+    await page.click('#tool-select');
+  }, 30_000);
+
+  it('an attribute range (intensity) exported as LAS holds exactly the stored points in that range', async () => {
+    await page.click('#tool-select');
+    // The middle third of the stored intensities: neither none nor all.
+    const sorted = Float64Array.from(points.intensity).sort();
+    const lo = sorted[Math.floor(points.n / 3)], hi = sorted[Math.floor((2 * points.n) / 3)];
+    await page.fill('#select-attr', 'intensity');
+    await page.fill('#select-min', String(lo));
+    await page.fill('#select-max', String(hi));
+    await page.click('#select-by-range');
+    const href = await page.getAttribute('#export-las', 'href');
+    expect(href).toBe(`/api/datasets/${DS}/export?format=las&range=intensity:${lo}:${hi}`);
+    // The highlight: the view clips to the range.
+    expect(await page.evaluate(() => { const v = window.__vantage.view(); return [v.style, v.attribute, v.clip]; })).toEqual(['attribute', 'intensity', true]);
+    const want: string[] = [];
+    for (let i = 0; i < points.n; i++) if (points.intensity[i] >= lo && points.intensity[i] <= hi) want.push(key([points.x[i], points.y[i], points.z[i]]));
+    expect(want.length).toBeGreaterThan(100);
+    expect(want.length).toBeLessThan(points.n);
+    expect(await exported(href!, 'range.las')).toEqual(want.sort());
+    await page.click('#selection-clear');
     await page.click('#tool-select');
   }, 30_000);
 });

@@ -16,7 +16,7 @@ function centroid(pts: Vec3[]): Vec3 {
 }
 
 /** Where a label goes and what it says. */
-export function labelOf(e: WorkspaceElement): { at: Vec3; title: string; detail: string } | null {
+export function labelOf(e: WorkspaceElement): { at: Vec3; title: string; detail: string; dataset?: string } | null {
   const d = e.data as Record<string, any>; // eslint-disable-line @typescript-eslint/no-explicit-any
   const r = (e.result ?? {}) as Record<string, number>;
   if (e.kind === 'annotation') {
@@ -24,13 +24,15 @@ export function labelOf(e: WorkspaceElement): { at: Vec3; title: string; detail:
     return { at, title: String(d.title ?? ''), detail: String(d.text ?? '') };
   }
   if (e.kind !== 'measurement') return null;
-  if (d.type === 'point') return { at: d.position, title: d.name ?? 'Point', detail: d.position.map((v: number) => v.toFixed(3)).join(', ') };
+  // Point, volume and profile name their dataset: their vertices (and the point's text) are in its CRS.
+  const dataset = typeof d.dataset === 'string' ? d.dataset : undefined;
+  if (d.type === 'point') return { at: d.position, title: d.name ?? 'Point', detail: d.position.map((v: number) => v.toFixed(3)).join(', '), dataset };
   if (d.type === 'height') return { at: d.points[1], title: d.name ?? 'Height difference', detail: r.heightDifference !== undefined ? fmt(r.heightDifference, 'm', 3) : '' };
   if (d.type === 'angle') return { at: d.points[1], title: d.name ?? 'Angle', detail: r.angleDeg !== undefined ? fmt(r.angleDeg, '°', 2) : '' };
   if (d.type === 'distance') return { at: d.points[d.points.length - 1], title: d.name ?? 'Distance', detail: r.length3d !== undefined ? fmt(r.length3d, 'm') : '' };
   if (d.type === 'area') return { at: centroid(d.polygon), title: d.name ?? 'Area', detail: r.areaXY !== undefined ? fmt(r.areaXY, 'm²') : '' };
-  if (d.type === 'volume') return { at: centroid(d.polygon), title: d.name ?? 'Volume', detail: r.net !== undefined ? `${fmt(r.net, 'm³', 1)} (cut ${fmt(r.below, 'm³', 1)}, fill ${fmt(r.above, 'm³', 1)})` : '' };
-  if (d.type === 'profile') return { at: d.line[Math.floor(d.line.length / 2)], title: d.name ?? 'Profile', detail: r.length !== undefined ? `${fmt(r.length, 'm')}, ${r.points} points` : '' };
+  if (d.type === 'volume') return { at: centroid(d.polygon), title: d.name ?? 'Volume', detail: r.net !== undefined ? `${fmt(r.net, 'm³', 1)} (cut ${fmt(r.below, 'm³', 1)}, fill ${fmt(r.above, 'm³', 1)})` : '', dataset };
+  if (d.type === 'profile') return { at: d.line[Math.floor(d.line.length / 2)], title: d.name ?? 'Profile', detail: r.length !== undefined ? `${fmt(r.length, 'm')}, ${r.points} points` : '', dataset };
   return null;
 }
 
@@ -44,6 +46,12 @@ export class AnnotationLayer {
     this.root.className = 'annotations';
     container.append(this.root);
   }
+
+  /**
+   * A dataset's coordinates in the workspace frame, where labels are pinned (the tools set the viewer's
+   * placement; the same numbers until then, right for a single CRS).
+   */
+  toFrame: (dataset: string, p: Vec3) => Vec3 = (_d, p) => p;
 
   /** Every element, labelled or not (selections and saved views have no label). */
   private all: WorkspaceElement[] = [];
@@ -67,7 +75,7 @@ export class AnnotationLayer {
         el.append(s);
       }
       this.root.append(el);
-      this.pins.push({ el, at: l.at as Vec3, element: e });
+      this.pins.push({ el, at: l.dataset ? this.toFrame(l.dataset, l.at as Vec3) : (l.at as Vec3), element: e });
     }
   }
 

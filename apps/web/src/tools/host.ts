@@ -54,11 +54,11 @@ export function toolHost(viewer: Viewer): ToolHost {
     toFrame: (dataset, p) => viewer.datasets.find((d) => d.id === dataset)?.placement.toFrame(p) ?? p,
     datasets: () => viewer.datasets.map((d) => d.id),
     bounds() {
-      // The union of the datasets' boxes (each in its CRS: the workspace frame when they share one).
+      // The union of the datasets' boxes in the workspace frame (reprojected where a dataset's CRS is another).
       const ds = viewer.datasets;
       if (!ds.length) return null;
-      const min = [0, 1, 2].map((k) => Math.min(...ds.map((d) => d.info.min[k]))) as Vec3;
-      const max = [0, 1, 2].map((k) => Math.max(...ds.map((d) => d.info.max[k]))) as Vec3;
+      const min = [0, 1, 2].map((k) => Math.min(...ds.map((d) => d.box.min[k]))) as Vec3;
+      const max = [0, 1, 2].map((k) => Math.max(...ds.map((d) => d.box.max[k]))) as Vec3;
       return { min, max };
     },
   };

@@ -68,6 +68,9 @@ export async function mountTools(viewer: Viewer, container: HTMLElement): Promis
       followWorkspace(ws.id, ws.changeSeq ?? -1, (e) => { layer!.apply(e); viewer.invalidate(); }, (end) => viewer.onNotice(end.message, end.message));
     }
   }
+  // Labels of measurements that name their dataset are pinned through its placement (mixed-CRS workspaces).
+  layer.toFrame = (d, p) => host.toFrame(d, p);
+  layer.set(layer.elements);
   const elements = new Elements(layer, ws ? { id: ws.id, canEdit: ws.canEdit } : null);
   const specs = new Map(SPECS.map((s) => [s.id, s]));
   const side = h('div', { className: 'vt-side', id: 'tools-side' });

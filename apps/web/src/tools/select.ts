@@ -4,48 +4,23 @@
  * class list or an attribute range. Box and lasso are drawn in the overlay; classes and ranges highlight by
  * the viewer's own filters (hidden classes, the attribute range clip). The selection exports as LAS / LAZ
  * through GET /api/datasets/:id/export, a plain download link: the session cookie goes along by itself, and on
- * a share link the token rides in `share=` (a link cannot send the X-Vantage-Share header).
+ * a share link the token rides in `share=` (a link cannot send the X-Vantage-Share header). Box and lasso are
+ * kept in the workspace frame; the link names them in the exported dataset's CRS (crs.ts), where the server
+ * reads its points.
  */
 import * as THREE from 'three';
 import { ASPRS_CLASS_NAMES } from '@vantage/las/classes';
-import { auth, type Vec3 } from '../api.ts';
+import type { Vec3 } from '../api.ts';
 import { button, field, h } from '../app/dom.ts';
 import type { Elements } from './elements.ts';
+import { inverseOf, SAME_CRS, type Inverse } from './crs.ts';
+import { exportUrl, type Selection } from './export-url.ts';
 import { Sketch } from './graphics.ts';
 import type { ToolHost } from './host.ts';
 import { VertexPicker } from './picker.ts';
 import type { Tool } from './tool.ts';
 
-export interface Selection {
-  name: string;
-  dataset: string;
-  box?: { min: Vec3; max: Vec3 };
-  polygon?: Vec3[];
-  classes?: number[];
-  /** An attribute range (highlighted; exported only for z, as the box's heights). */
-  range?: { attribute: string; min: number; max: number };
-}
-
-/** The export URL of a selection (LAS or LAZ). */
-export function exportUrl(s: Selection, format: 'las' | 'laz'): string | null {
-  const q = new URLSearchParams({ format });
-  let box = s.box;
-  if (s.polygon) {
-    const xs = s.polygon.map((p) => p[0]), ys = s.polygon.map((p) => p[1]);
-    const zs = box ? [box.min[2], box.max[2]] : s.polygon.map((p) => p[2]);
-    box = { min: [Math.min(...xs), Math.min(...ys), Math.min(...zs)], max: [Math.max(...xs), Math.max(...ys), Math.max(...zs)] };
-    q.set('polygon', s.polygon.flatMap((p) => [p[0], p[1]]).join(','));
-  }
-  if (s.range) {
-    if (s.range.attribute !== 'z') return null;
-    const b = box ?? { min: [-1e15, -1e15, s.range.min], max: [1e15, 1e15, s.range.max] };
-    box = { min: [b.min[0], b.min[1], Math.max(b.min[2], s.range.min)], max: [b.max[0], b.max[1], Math.min(b.max[2], s.range.max)] };
-  }
-  if (box) q.set('bbox', [...box.min, ...box.max].join(','));
-  if (s.classes?.length) q.set('classes', s.classes.join(','));
-  if (auth.share) q.set('share', auth.share);
-  return `/api/datasets/${encodeURIComponent(s.dataset)}/export?${q.toString().replace(/%2C/g, ',')}`;
-}
+export { exportUrl, type Selection };
 
 export class SelectTool implements Tool {
   readonly id = 'select';
@@ -77,7 +52,7 @@ export class SelectTool implements Tool {
     this.lasso = new VertexPicker(host, {
       min: 3,
       onChange: (v) => this.sketch(0).set(v.map((p) => p.scene)),
-      onFinish: (v) => { const [z0, z1] = this.zExtent(); this.set({ polygon: v.map((p) => [p.position[0], p.position[1], z0] as Vec3), box: { min: [0, 0, z0], max: [0, 0, z1] } }, v[0].dataset); },
+      onFinish: (v) => { const [z0, z1] = this.zExtent(); this.set({ polygon: v.map((p) => [p.scene[0], p.scene[1], z0] as Vec3), box: { min: [0, 0, z0], max: [0, 0, z1] } }, v[0].dataset); },
       onCancel: () => this.clear(),
     });
   }
@@ -172,9 +147,9 @@ export class SelectTool implements Tool {
   private renderOut(): void {
     const s = this.current;
     if (!s) { this.out.replaceChildren(); return; }
+    const inv = this.inverse(s.dataset);
     const link = (f: 'las' | 'laz') => {
-      const url = exportUrl(s, f);
-      if (!url) return h('span', { className: 'vt-muted', textContent: `${f.toUpperCase()}: export by ${s.range?.attribute} is not offered (only z)` });
+      const url = exportUrl(s, f, inv);
       return h('a', { href: url, download: `${s.dataset}-selection.${f}`, id: `export-${f}`, className: 'vt-link', textContent: `Export ${f.toUpperCase()}` });
     };
     const what = s.polygon ? `lasso of ${s.polygon.length} vertices` : s.box ? 'box' : s.classes ? `classes ${s.classes.join(', ')}` : `${s.range!.attribute} ${s.range!.min}…${s.range!.max}`;
@@ -182,6 +157,14 @@ export class SelectTool implements Tool {
     const save = h('div', { className: 'vt-row' }, name, button('Save', () => { void this.save(name.value.trim() || 'Selection').catch((e: Error) => this.fail(e.message)); }, { id: 'selection-save' }));
     this.out.replaceChildren(h('p', { textContent: `Selected: ${what} in ${s.dataset}` }), link('las'), ' ', link('laz'),
       ...(this.elements.shared ? [save] : []), button('Clear', () => this.clear(), { id: 'selection-clear' }));
+  }
+
+  /** The way from the workspace frame to a dataset's CRS (export areas are read in it). */
+  private inverse(dataset: string): Inverse {
+    const d = this.host.viewer.datasets.find((x) => x.id === dataset);
+    if (!d) return SAME_CRS;
+    const c = [0, 1, 2].map((k) => (d.info.min[k] + d.info.max[k]) / 2) as Vec3;
+    return inverseOf(d.placement, c);
   }
 
   private fail(text: string): null {
