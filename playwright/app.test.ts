@@ -2,13 +2,17 @@
  * The web app shell in Debian's Chromium against the real server: sign in (a wrong password shows the error),
  * the library (cards, thumbnails when the server makes them, search), a workspace with a dataset, a share
  * link opened in a second browser context, an upload of a real LAZ file cut off mid-way, resumed after a
- * reload, ingested with visible progress and then in the library; sign out.
+ * reload, ingested with visible progress and then in the library; a job (a test-only slow node) paused,
+ * resumed and cancelled from its dialog; an upload over the user's quota refused with the quota message; sign out.
  */
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import type { Browser, BrowserContext, Page, Route } from 'playwright-core';
+import { z } from 'zod';
+import { builtinRegistry, defineNode } from '@vantage/pipeline';
+import { Store } from '@vantage/store';
 import { launchChromium } from './support/launch.ts';
 import { REPO, buildWebIfStale, startServer, vantage } from './support/fixture.ts';
 
@@ -27,6 +31,53 @@ declare const window: { __vantage: Hook };
 let tmp: string, server: Awaited<ReturnType<typeof startServer>>, browser: Browser, ctx: BrowserContext, page: Page;
 let alice: { id: string };
 
+/**
+ * Test only (registered in this file's server, never in the product): passes every point on, marked, after
+ * waiting `waitMs` per package in 50 ms steps, each a checkpoint of the engine's contract (a paused run
+ * waits there, a stopped one throws there): a job that runs long enough to be paused, resumed and cancelled.
+ */
+const slowFilter = defineNode({
+  type: 'filters.slowtest',
+  kind: 'filter',
+  description: 'Test only: every point passed on with waited = 1, after a wait per package',
+  options: z.object({ waitMs: z.number().int().min(0).max(600_000).default(60_000).describe('wait per package (ms)') }).strict(),
+  inputs: { in: 'points' },
+  outputs: { out: 'points' },
+  requires: [],
+  produces: ['waited'],
+  create(o) {
+    return {
+      open(inputs) {
+        const dims = inputs.in.dimensions.filter((d) => d.name !== 'waited');
+        dims.push({ name: 'waited', type: 'u8', description: '1: passed the test filter' });
+        return { out: { ...inputs.in, dimensions: dims } };
+      },
+      async run(io) {
+        for await (const pkg of io.input()) {
+          for (let t = 0; t < o.waitMs; t += 50) {
+            io.report('waiting', t / o.waitMs);
+            await new Promise((r) => setTimeout(r, 50));
+            await io.checkpoint();
+          }
+          pkg.attributes.waited = new Uint8Array(pkg.count).fill(1);
+          await io.emit(pkg);
+        }
+      },
+    };
+  },
+});
+
+/** The plan the slow node runs in (a process of the test's own pipelines folder). */
+const SLOW_PLAN = {
+  name: 'Slow test', description: 'Reads a dataset, waits, stores a layer (test only).',
+  nodes: [
+    { id: 'read', type: 'readers.las', options: {} },
+    { id: 'slow', type: 'filters.slowtest', options: { waitMs: 60_000 } },
+    { id: 'write', type: 'writers.las', options: {} },
+  ],
+  connections: [{ from: 'read', to: 'slow' }, { from: 'slow', to: 'write' }],
+};
+
 beforeAll(async () => {
   buildWebIfStale();
   tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-app-'));
@@ -36,7 +87,10 @@ beforeAll(async () => {
     vantage(['generate', '--points', '60000', '--seed', name === 'harbour' ? '1' : '2', '--out', scene]);
     vantage(['ingest', scene, '--into', store, '--dataset', name, '--workers', '1']);
   }
-  server = await startServer(store);
+  const procDir = path.join(tmp, 'pipelines');
+  fs.mkdirSync(procDir);
+  fs.writeFileSync(path.join(procDir, 'slow.json'), JSON.stringify(SLOW_PLAN));
+  server = await startServer(store, { registry: builtinRegistry().register(slowFilter as never), pipelineDirs: [path.join(REPO, 'pipelines'), procDir] });
   alice = await server.access.users.create({ username: 'alice', password: PASSWORD, displayName: 'Alice' });
   // harbour: Alice's and private; quarry: public (what a visitor sees before signing in).
   server.access.datasets.set('harbour', { owner: alice.id, public: false });
@@ -223,6 +277,74 @@ describe('web app', () => {
     expect(await page.textContent('#proc-jobs li[data-job]')).toMatch(/^outliers: successful/);
     await page.keyboard.press('Escape');
   });
+
+  it('pauses, resumes and cancels a job from its dialog', async () => {
+    await page.click('.vt-card[data-id="harbour"] .vt-process');
+    await page.waitForSelector('#proc-select option[value="slow"]', { state: 'attached' });
+    await page.selectOption('#proc-select', 'slow');
+    await page.waitForSelector('#proc-write-layer');
+    expect(await page.inputValue('#proc-read-dataset')).toBe('harbour');
+    await page.fill('#proc-write-layer', 'slowtest');
+    await page.click('#proc-run');
+    await page.waitForSelector('#job-dialog[data-status="running"]', { timeout: 30_000 });
+    const job = async () => {
+      const jobs = (await (await page.request.get(`${server.url}/jobs?limit=10`)).json()).jobs as { jobID: string; processID: string }[];
+      const id = jobs.find((j) => j.processID === 'slow')!.jobID;
+      return (await (await page.request.get(`${server.url}/jobs/${id}`)).json()) as { status: string; 'vantage:state'?: string };
+    };
+    await page.click('#job-pause');
+    await page.waitForSelector('#job-dialog[data-status="paused"]');
+    expect(await page.textContent('#job-status')).toMatch(/^paused/);
+    expect((await job())['vantage:state']).toBe('paused');
+    expect(await page.isVisible('#job-resume')).toBe(true);
+    expect(await page.isHidden('#job-pause')).toBe(true);
+    await page.click('#job-resume');
+    await page.waitForSelector('#job-dialog[data-status="running"]');
+    expect((await job())['vantage:state']).not.toBe('paused');
+    await page.click('#job-cancel');
+    await page.waitForSelector('#job-dialog[data-status="dismissed"]', { timeout: 20_000 });
+    expect(await page.textContent('#job-status')).toMatch(/^dismissed/);
+    expect((await job()).status).toBe('dismissed');
+    expect(await page.isHidden('#job-cancel')).toBe(true);
+    expect(await page.isHidden('#job-open')).toBe(true);
+    // Nothing stored: the cancelled job's layer was never committed.
+    const info = await (await page.request.get(`${server.url}/api/datasets/harbour`)).json() as { layers?: { name: string }[] };
+    expect((info.layers ?? []).map((l) => l.name)).not.toContain('slowtest');
+    await page.keyboard.press('Escape');
+  }, 60_000);
+
+  it.skipIf(!fs.existsSync(LAZ))('an upload over the quota ends with the quota message in the dialog and nothing in the library', async () => {
+    // A server of its own with a 100 kB quota over an empty store (the file is 600 kB).
+    const dir = path.join(tmp, 'quota-store');
+    Store.open(dir, { create: true }).close();
+    const small = await startServer(dir, { quotaBytes: 100_000 });
+    const c = await browser.newContext({ viewport: { width: 1100, height: 760 } });
+    try {
+      await small.access.users.create({ username: 'carol', password: PASSWORD, displayName: 'Carol' });
+      expect((await c.request.post(`${small.url}/api/auth/login`, { data: { username: 'carol', password: PASSWORD } })).status()).toBe(200);
+      const p = await c.newPage();
+      await p.goto(`${small.url}/#library`);
+      await p.waitForSelector('#library:not([hidden])');
+      await p.click('#lib-upload');
+      await p.setInputFiles('#upload-input', LAZ);
+      await p.waitForSelector('#upload-pending .vt-up-found');
+      await p.click('#upload-start');
+      await p.waitForFunction(() => window.__vantage.app.uploads().some((u) => u.phase === 'failed' || u.phase === 'published'), null, { timeout: 20_000 });
+      const u = await p.evaluate(() => window.__vantage.app.uploads()[0]);
+      expect(u.phase).toBe('failed');
+      const line = await p.textContent('#upload-list li[data-file="autzen_trim.laz"] .vt-up-error');
+      expect(line).toBe(u.error);
+      expect(line).toMatch(new RegExp(`^Over your storage quota: uploading ${fs.statSync(LAZ).size} bytes would take you over your quota of 100000 bytes`));
+      await p.keyboard.press('Escape');
+      // Nothing published, nothing kept.
+      expect(await p.$$('#dataset-cards .vt-card')).toHaveLength(0);
+      expect((await (await c.request.get(`${small.url}/api/datasets`)).json()).datasets).toEqual([]);
+      expect(fs.existsSync(path.join(dir, 'files', 'carol')) ? fs.readdirSync(path.join(dir, 'files', 'carol')) : []).toEqual([]);
+    } finally {
+      await c.close();
+      await small.close();
+    }
+  }, 40_000);
 
   it.skipIf(!fs.existsSync(LAZ))('uploads a LAZ file cut off mid-way, resumes it after a reload, shows the ingest and the new dataset', async () => {
     const chunk = 64 * 1024;

@@ -44,9 +44,15 @@ export function makeStore(opts: { points: string; scene: string; storeDir: strin
   vantage(['ingest', opts.scene, '--into', opts.storeDir, '--public']);
 }
 
-export async function startServer(storeDir: string): Promise<{ url: string; close(): Promise<void>; access: import('@vantage/access').AccessControl }> {
+type ServerOptions = import('../../apps/server/src/index.ts').ServerOptions;
+
+/**
+ * The real server over `storeDir`, serving the built viewer. `opts`: what a test sets up besides (a node
+ * registry with a test-only node type, the pipeline folders its plans are in, a small upload quota).
+ */
+export async function startServer(storeDir: string, opts: Pick<ServerOptions, 'registry' | 'pipelineDirs' | 'quotaBytes'> = {}): Promise<{ url: string; close(): Promise<void>; access: import('@vantage/access').AccessControl }> {
   const { createServer } = await import('../../apps/server/src/index.ts');
-  const vs = createServer({ storeDir, webRoot: DIST });
+  const vs = createServer({ storeDir, webRoot: DIST, ...opts });
   const running = await vs.listen(0, '127.0.0.1');
   return { url: running.url, close: running.close, access: vs.access };
 }
