@@ -9,7 +9,7 @@ export type { LayerRequest, LayerResult, NodeRequest, NodeResult, PayloadLoader,
 export { RETRIES, RetryTimer, retryDelayMs, type Timer } from './retry.ts';
 export { adaptSpacing, traverse, traverseMany, type Budgets, type Traversal, type TraversalEntry, type ViewInput } from './traversal.ts';
 export { NO_DATA_VALUE, fillValues, type ValueSource } from './values.ts';
-export { HeightGrid, regionOutlines, regionSign, type RegionCollection, type RegionOutline } from './regions.ts';
+export { HeightGrid, outlineSegments, regionOutlines, regionSign, type RegionCollection, type RegionOutline } from './regions.ts';
 export { SceneCore, type SceneMember } from './scene.ts';
 export { crsDefinition, crsFromConfig, invertAffine, multiply, placeDataset, transformPoint, type CrsInfo, type Placement } from './placement.ts';
 export { decodePickWindow, type PickHit, type PickResult } from './pick.ts';

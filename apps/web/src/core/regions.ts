@@ -97,3 +97,24 @@ export class HeightGrid {
     return fallback;
   }
 }
+
+/**
+ * The outlines as line segments (two vertices each, x y z), by sign, in the scene: `height` gives the z of a
+ * vertex without one (real dataset coordinates, like the GeoJSON's), `place` carries a real dataset point into
+ * the scene (its placement: shifted, or reprojected into the workspace frame), so an outline lies on the
+ * points it encloses whichever CRS its dataset is in.
+ */
+export function outlineSegments(outlines: RegionOutline[], height: (x: number, y: number) => number, place: (p: [number, number, number]) => [number, number, number]): Map<number, Float32Array> {
+  const bySign = new Map<number, number[]>();
+  for (const o of outlines) {
+    const pos = bySign.get(o.sign) ?? [];
+    bySign.set(o.sign, pos);
+    for (const ring of o.rings) {
+      const placed = ring.map((p) => place([p[0], p[1], p.length > 2 ? p[2] : height(p[0], p[1])]));
+      for (let i = 0; i < placed.length; i++) pos.push(...placed[i], ...placed[(i + 1) % placed.length]);
+    }
+  }
+  const out = new Map<number, Float32Array>();
+  for (const [sign, pos] of bySign) if (pos.length) out.set(sign, new Float32Array(pos));
+  return out;
+}

@@ -1,10 +1,10 @@
 /**
  * Change-region outlines in three.js: one LineSegments per sign (raised red, lowered blue, other yellow), in
- * the scene's local frame (real coordinates − origin). Drawn in an overlay pass after the points (viewer.ts),
+ * the scene's local frame (each vertex placed as its dataset is). Drawn in an overlay pass after the points (viewer.ts),
  * without depth test, so an outline is never hidden by the points it encloses.
  */
 import * as THREE from 'three';
-import type { RegionOutline } from '../core/regions.ts';
+import { outlineSegments, type RegionOutline } from '../core/regions.ts';
 import type { Vec3 } from '../api.ts';
 
 export const REGION_COLORS = { raised: 0xff2a2a, lowered: 0x2a7fff, other: 0xffd400 } as const;
@@ -30,25 +30,15 @@ export class RegionOutlines {
 
   constructor() { this.group.matrixAutoUpdate = false; }
 
-  /** Replace the outlines; `height` gives the z of a vertex without one (real coordinates). */
-  set(outlines: RegionOutline[], origin: Vec3, height: (x: number, y: number) => number): void {
+  /**
+   * Replace the outlines; `height` gives the z of a vertex without one (real dataset coordinates), `place`
+   * carries a real dataset point into the scene's floats (the dataset's placement).
+   */
+  set(outlines: RegionOutline[], place: (p: Vec3) => Vec3, height: (x: number, y: number) => number): void {
     this.clear();
-    const bySign = new Map<number, number[]>();
-    for (const o of outlines) {
-      const pos = bySign.get(o.sign) ?? [];
-      bySign.set(o.sign, pos);
-      for (const ring of o.rings) {
-        const z = ring.map((p) => (p.length > 2 ? p[2] : height(p[0], p[1])));
-        for (let i = 0; i < ring.length; i++) {
-          const j = (i + 1) % ring.length;
-          pos.push(ring[i][0] - origin[0], ring[i][1] - origin[1], z[i] - origin[2], ring[j][0] - origin[0], ring[j][1] - origin[1], z[j] - origin[2]);
-        }
-      }
-    }
-    for (const [sign, pos] of bySign) {
-      if (!pos.length) continue;
+    for (const [sign, pos] of outlineSegments(outlines, height, place)) {
       const g = new THREE.BufferGeometry();
-      g.setAttribute('position', new THREE.Float32BufferAttribute(pos, 3));
+      g.setAttribute('position', new THREE.BufferAttribute(pos, 3));
       const color = sign > 0 ? REGION_COLORS.raised : sign < 0 ? REGION_COLORS.lowered : REGION_COLORS.other;
       const lines = new THREE.LineSegments(g, lineMaterial(color));
       lines.frustumCulled = false;
