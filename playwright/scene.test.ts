@@ -190,15 +190,24 @@ describe('scene', () => {
     expect(await page.evaluate(() => window.__vantage.viewer.datasets[1].cloud.drawnKeys().length)).toBe(0);
     await page.click(`#datasets input[data-id="${ids.b}"]`);
     await settle(page);
-    // a style of B's own: B's pixels change, A's do not
+    // a style of B's own, chosen in the panel's dataset list: B's pixels change, A's do not; the link keeps it
     await page.evaluate(([p, t]) => window.__vantage.camera.set(p, t), [[(pa[0] + pb[0]) / 2, pa[1] - 260, pa[2] + 260], [(pa[0] + pb[0]) / 2, pa[1], pa[2]]]);
     await settle(page);
     await hideChrome(page);
     const before = await shot(page, 'scene-style-before.png');
-    await page.evaluate((id) => (window.__vantage.viewer as unknown as { datasetStyle(id: string, s: object): void }).datasetStyle(id, { style: 'elevation', edl: false }), ids.b);
+    await showChrome(page);
+    expect(await page.$$eval('#datasets select.ds-style', (s) => s.map((x) => (x as HTMLSelectElement).value))).toEqual(['inherit', 'inherit']);
+    await page.selectOption(`#datasets select.ds-style[data-id="${ids.b}"]`, 'elevation');
+    await page.fill(`#datasets input.ds-size[data-id="${ids.b}"]`, '3');
+    await page.locator(`#datasets input.ds-size[data-id="${ids.b}"]`).blur();
     await settle(page);
+    await page.screenshot({ path: path.join(SHOTS, 'scene-style-panel.png') });
+    await hideChrome(page);
     const after = await shot(page, 'scene-style-b.png');
     await showChrome(page);
+    expect(await page.evaluate(() => window.__vantage.url())).toContain(`dstyle=${ids.b}:elevation:3`);
+    expect(await page.$eval(`#datasets select.ds-style[data-id="${ids.b}"]`, (x) => (x as HTMLSelectElement).value)).toBe('elevation');
+    expect(await page.evaluate(() => (window.__vantage.viewer as unknown as { datasets: { material: { uniforms: { uSize: { value: number } } } }[] }).datasets.map((d) => d.material.uniforms.uSize.value))).toEqual([1.5, 3]);
     const changedAround = (x: number, y: number) => {
       let k = 0;
       for (let dy = -15; dy <= 15; dy++) for (let dx = -15; dx <= 15; dx++) {
@@ -211,7 +220,11 @@ describe('scene', () => {
     const [bx2, by2] = await page.evaluate((p) => window.__vantage.project(p), pb);
     expect(changedAround(bx2, by2)).toBeGreaterThan(0.3);
     expect(changedAround(ax2, ay2)).toBeLessThan(0.02);
-    await page.evaluate((id) => (window.__vantage.viewer as unknown as { datasetStyle(id: string, s: object): void }).datasetStyle(id, {}), ids.b);
+    // back to the scene's style from the panel: the override leaves the link
+    await page.selectOption(`#datasets select.ds-style[data-id="${ids.b}"]`, 'inherit');
+    await page.fill(`#datasets input.ds-size[data-id="${ids.b}"]`, '');
+    await page.locator(`#datasets input.ds-size[data-id="${ids.b}"]`).blur();
+    await page.waitForFunction(() => !window.__vantage.url().includes('dstyle='), null, { timeout: 5_000 });
     // flyTo arrives where asked; onCamera reports along the way, throttled
     const flown = await page.evaluate(async ([p, t]) => {
       const v = window.__vantage.viewer as unknown as { flyTo(p: number[], t: number[]): void; onCamera(cb: () => void): () => void };
@@ -242,7 +255,9 @@ describe('scene', () => {
       const placed = await p.evaluate(() => window.__vantage.viewer.datasets.map((d) => ({ id: d.id, ...d.placement })));
       expect(placed.map((d) => [d.id, d.reprojected])).toEqual([[ids.a, true], [ids.b, false], [ids.c, false]]);
       expect(placed[2].note).toMatch(/no CRS/);
-      expect(await p.textContent('#scene-notice')).toContain('no CRS');
+      // said in the panel (not over the view, under the app's bars), and on its button
+      expect(await p.textContent('#panel #scene-notice')).toContain('no CRS');
+      expect(await p.textContent('#panel-toggle')).toBe('☰ View ⚠');
       // coordinates are B's CRS now: a pick on B's stored point gives the same position and scene coordinates
       const b = storedPoints(ids.b).find((n) => n.key === 'r')!.pts[0];
       await p.evaluate(([q, t]) => window.__vantage.camera.set(q, t), [[b[0], b[1] - 0.5, b[2] + 60], b]);
@@ -395,6 +410,9 @@ describe('scene', () => {
       await openViewer(p, `${server.url}/#ds=${ids.a}&preset=phone`);
       await p.screenshot({ path: path.join(SHOTS, 'phone-open.png') });
       expect(await p.isHidden('#panel .body')).toBe(true);
+      expect(await p.textContent('#panel-toggle')).toBe('☰ View');
+      // the stats overlay waits for the panel's Stats box on a phone (it would cover the bottom of the view)
+      expect(await p.isHidden('#stats')).toBe(true);
       const toggle = (await p.$eval('#panel-toggle', (e) => e.getBoundingClientRect().toJSON()));
       expect(toggle.height).toBeGreaterThanOrEqual(44);
       expect(toggle.width).toBeLessThan(200); // folded: the button alone, not a panel over the view
@@ -432,6 +450,11 @@ describe('scene', () => {
       expect(await p.textContent('#hint')).toMatch(/one finger orbits.*pinch zooms.*two fingers pan/);
       for (const sel of ['#fit', '#copy', '#panel-toggle']) expect((await p.$eval(sel, (e) => e.getBoundingClientRect().height))).toBeGreaterThanOrEqual(44);
       expect(await p.$eval('#ssao', (e) => (e.closest('.row') as HTMLElement).getBoundingClientRect().height)).toBeGreaterThanOrEqual(44);
+      expect(await p.isChecked('#show-stats')).toBe(false);
+      await p.tap('#show-stats');
+      expect(await p.isVisible('#stats')).toBe(true);
+      await p.tap('#show-stats');
+      expect(await p.isHidden('#stats')).toBe(true);
       await p.tap('#fit');
       await settle(p);
       const panel = await p.$eval('#panel', (e) => e.getBoundingClientRect().toJSON());

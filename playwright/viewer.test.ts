@@ -290,7 +290,12 @@ describe('viewer', () => {
       expect(labels[0].text).toContain('Leaking roof <b>here</b>');
       expect(labels[0].html).not.toContain('<b>here');
       expect(labels[1].text).toContain('5 m');
-      await p3.click('.panel .goto');
+      // Listed once, in the tools' list (the panel has no list of its own): Go flies to the annotation's camera.
+      expect(await p3.locator('#panel .goto').count()).toBe(0);
+      expect(await p3.$$eval('#element-list .vt-item-title', (t) => t.map((x) => x.textContent))).toEqual(['Leaking roof <b>here</b>', 'Distance']);
+      await p3.click('#element-list .vt-item >> nth=0 >> .vt-go');
+      // the flight takes 0.6 s of wall time (frames are slow on a loaded machine)
+      await p3.waitForFunction((want) => { const g = window.__vantage.camera.get().position; return Math.hypot(g[0] - want[0], g[1] - want[1], g[2] - want[2]) < 1e-3; }, cam.position, { timeout: 10_000 });
       await p3.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
       const got = await p3.evaluate(() => window.__vantage.camera.get());
       for (let i = 0; i < 3; i++) { expect(got.position[i]).toBeCloseTo(cam.position[i], 1); expect(got.target[i]).toBeCloseTo(cam.target[i], 1); }
@@ -305,7 +310,7 @@ describe('viewer', () => {
       a.workspaces.createElement(me, w.id, 'annotation', { title: 'Second look', text: '', target: { type: 'point', position: [c[0] + 1, c[1], c[2]] } });
       await p3.waitForFunction(() => document.querySelectorAll('#annotations .annotation').length === 3, null, { timeout: 10_000 });
       expect(Date.now() - t0).toBeLessThan(3_000);
-      expect(await p3.$$eval('.panel .goto', (b) => b.map((x) => x.textContent))).toContain('Second look');
+      await p3.waitForFunction(() => Array.from(document.querySelectorAll('#element-list .vt-item-title')).some((x) => x.textContent === 'Second look'), null, { timeout: 5_000 });
       const view = await p3.evaluate(() => (window.__vantage as unknown as { view(): { style: string; ds: string; pointBudget: number } }).view());
       expect(view).toMatchObject({ style: 'classification', ds, pointBudget: 1_000_000 });
       expect(await p3.evaluate(() => window.__vantage.stats().pointsDrawn)).toBeGreaterThan(50_000);

@@ -26,7 +26,13 @@ export interface StyleState {
   ssao: boolean; ssaoStrength: number; ssaoRadius: number;
 }
 
+/** One dataset's own style in a scene (`viewer.datasetStyle`), the part a link keeps: colour style, point size, attribute. */
+export type DatasetStyle = Partial<Pick<StyleState, 'style' | 'size' | 'attribute'>>;
+export const DATASET_STYLE_KEYS = ['style', 'size', 'attribute'] as const;
+
 export interface ViewState extends StyleState {
+  /** Per-dataset overrides of the scene's style, by dataset id (`dstyle=<id>:<style|->:<size|->[:<attribute>],…`). */
+  dsStyles: Record<string, DatasetStyle>;
   ds: string | null;
   /** A workspace: every dataset of it in one scene (`#ws=<id>`). */
   ws: string | null;
@@ -40,7 +46,7 @@ export interface ViewState extends StyleState {
 
 export function defaultView(): ViewState {
   return {
-    ds: null, ws: null, share: null, cam: null, style: 'rgb', ramp: 'viridis', attribute: 'intensity', intensityRange: null, valueRange: null, elevRange: null, clip: false,
+    ds: null, ws: null, share: null, cam: null, dsStyles: {}, style: 'rgb', ramp: 'viridis', attribute: 'intensity', intensityRange: null, valueRange: null, elevRange: null, clip: false,
     classAttr: 'classification', mask: null, regions: null, hidden: [], size: 1.5, sizeMode: 'adaptive', round: true, edl: true, edlStrength: 1, edlRadius: 1.4,
     ssao: false, ssaoStrength: 1, ssaoRadius: 1.5,
     preset: 'laptop', ...PRESETS.laptop, nav: 'orbit',
@@ -87,7 +93,29 @@ export function parseView(hash: string): ViewState {
   if (p.has('sse')) { v.maxSSE = Number(p.get('sse')) || v.maxSSE; v.preset = 'custom'; }
   if (preset && preset in PRESETS && !p.has('budget') && !p.has('mem') && !p.has('sse')) v.preset = preset as PresetName;
   v.nav = pick(NAV_MODES, p.get('nav'), v.nav);
+  v.dsStyles = parseDatasetStyles(p.get('dstyle'));
   return v;
+}
+
+/** `dstyle=` entries: `<id>:<style|->:<size|->[:<attribute>]`; unknown styles and bad sizes are left out. */
+function parseDatasetStyles(text: string | null): Record<string, DatasetStyle> {
+  const out: Record<string, DatasetStyle> = {};
+  for (const entry of text ? text.split(',') : []) {
+    const [id, style, size, ...attr] = entry.split(':');
+    if (!id) continue;
+    const d: DatasetStyle = {};
+    if (style && (STYLES as readonly string[]).includes(style)) d.style = style as StyleName;
+    const n = Number(size);
+    if (size && size !== '-' && Number.isFinite(n) && n > 0) d.size = n;
+    if (attr.length && attr.join(':')) d.attribute = attr.join(':');
+    if (Object.keys(d).length) out[id] = d;
+  }
+  return out;
+}
+
+function formatDatasetStyles(all: Record<string, DatasetStyle>): string {
+  return Object.entries(all).filter(([, d]) => Object.keys(d).length)
+    .map(([id, d]) => [id, d.style ?? '-', d.size ?? '-', ...(d.attribute ? [d.attribute] : [])].join(':')).join(',');
 }
 
 export function formatView(v: ViewState): string {
@@ -115,7 +143,9 @@ export function formatView(v: ViewState): string {
   p.set('preset', v.preset);
   if (v.preset === 'custom') { p.set('budget', String(v.pointBudget)); p.set('mem', String(v.memoryMB)); p.set('sse', String(v.maxSSE)); }
   p.set('nav', v.nav);
-  return '#' + p.toString().replace(/%2C/g, ',');
+  const ds = formatDatasetStyles(v.dsStyles ?? {});
+  if (ds) p.set('dstyle', ds);
+  return '#' + p.toString().replace(/%2C/g, ',').replace(/%3A/g, ':');
 }
 
 /** The view a workspace's render configuration asks for (unknown or invalid entries are left as they are). */
@@ -136,6 +166,19 @@ export function viewFromRenderConfig(v: ViewState, c: Record<string, unknown>): 
   if (typeof c.ssao === 'boolean') out.ssao = c.ssao;
   if (Array.isArray(c.hiddenClasses)) out.hidden = c.hiddenClasses.filter(Number.isInteger) as number[];
   out.size = n('pointSize') ?? v.size;
+  // `datasets: { <id>: { style, pointSize, attribute } }`: each dataset's own style, as the owner left it.
+  if (c.datasets && typeof c.datasets === 'object' && !Array.isArray(c.datasets)) {
+    const ds: Record<string, DatasetStyle> = {};
+    for (const [id, raw] of Object.entries(c.datasets as Record<string, unknown>)) {
+      if (!raw || typeof raw !== 'object') continue;
+      const r = raw as Record<string, unknown>, d: DatasetStyle = {};
+      if (typeof r.style === 'string' && (STYLES as readonly string[]).includes(r.style)) d.style = r.style as StyleName;
+      if (typeof r.pointSize === 'number' && Number.isFinite(r.pointSize) && r.pointSize > 0) d.size = r.pointSize;
+      if (typeof r.attribute === 'string') d.attribute = r.attribute;
+      if (Object.keys(d).length) ds[id] = d;
+    }
+    out.dsStyles = { ...v.dsStyles, ...ds };
+  }
   const budget = n('pointBudget'), mem = n('memoryMB'), sse = n('maxSSE');
   if (budget !== undefined || mem !== undefined || sse !== undefined) {
     out.pointBudget = budget ?? v.pointBudget; out.memoryMB = mem ?? v.memoryMB; out.maxSSE = sse ?? v.maxSSE; out.preset = 'custom';

@@ -1,6 +1,5 @@
 /** Compact control panel and stats overlay (plain DOM). */
-import { selectableAttributes, type Vec3 } from './api.ts';
-import { labelOf } from './annotations.ts';
+import { selectableAttributes } from './api.ts';
 import { ASPRS, RAMPS, SIZE_MODES, STYLES } from './material.ts';
 import { NAV_MODES } from './controls.ts';
 import { PRESETS, rampFor } from './state.ts';
@@ -41,7 +40,7 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
   const set = (p: Partial<ViewState>) => { viewer.update(p); refresh(); };
   const panel = el('div', { className: 'panel', id: 'panel' });
   const body = el('div', { className: 'body' });
-  const toggle = el('button', { className: 'toggle', id: 'panel-toggle', textContent: '☰ Vantage', title: 'Show / hide the panel' });
+  const toggle = el('button', { className: 'toggle', id: 'panel-toggle', textContent: '☰ View', title: 'Show / hide the view settings' });
   // Phones: the panel starts folded (it would cover most of the view); the button opens it.
   const small = window.matchMedia('(max-width: 600px)').matches;
   const setOpen = (open: boolean) => {
@@ -71,31 +70,21 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
     const numericDims = attributes.map((a) => a.name);
     // Where classes can come from: the dataset's own classification, and layers' (a classify plan's `classes`).
     const classSources = attributes.filter((a) => a.name === 'classification' || (a.layer && /classification$/i.test(a.attribute!.name)));
-    // Layers with change-detection results: their significance flag filters, their regions outline.
-    const changeLayers = (info.layers ?? []).filter((l) => l.attributes.some((a) => a.name === 'change_distance' || a.name === 'change_significant'));
+    // Layers with change-detection results, of any dataset of the scene (by name: the outlines are drawn for
+    // every dataset with a layer of that name): their significance flag filters, their regions outline.
+    const changeLayers = [...new Map(viewer.datasets.flatMap((d) => d.info.layers ?? [])
+      .filter((l) => l.attributes.some((a) => a.name === 'change_distance' || a.name === 'change_significant')).map((l) => [l.name, l])).values()];
     const s = v();
-    // Datasets placed where they may not belong (no CRS, one proj4 cannot use) are said so over the view.
-    root.querySelector('#scene-notice')?.remove();
+    // Datasets placed where they may not belong (no CRS, one proj4 cannot use) are said so at the top of the
+    // panel (not over the view, where the app's bars are); a folded panel's button carries a mark.
     const odd = viewer.datasets.length > 1 ? viewer.datasets.filter((d) => d.placement.note) : [];
-    if (odd.length) root.append(el('div', { className: 'scene-notice', id: 'scene-notice', textContent: odd.map((d) => `${d.info.name}: ${d.placement.note}`).join(' · ') }));
+    const warning = odd.map((d) => `${d.info.name}: ${d.placement.note}`).join(' · ');
+    toggle.textContent = odd.length ? '☰ View ⚠' : '☰ View';
+    toggle.title = odd.length ? `Show / hide the view settings (${warning})` : 'Show / hide the view settings';
+    if (odd.length) body.append(el('div', { className: 'scene-notice', id: 'scene-notice', textContent: warning }));
     if (shared) {
       body.append(el('div', { className: 'title', id: 'workspace', textContent: `Workspace “${shared.workspace.name}”${viewer.view.share ? ` (${shared.scope} link)` : ''}` }));
-      const items = viewer.annotations?.elements.filter((e) => e.kind === 'annotation' || e.kind === 'measurement') ?? [];
-      if (items.length) {
-        body.append(el('h4', { textContent: 'Annotations and measurements' }));
-        for (const e of items) {
-          const l = labelOf(e)!;
-          const b = el('button', { className: 'goto', textContent: l.title, title: l.detail });
-          b.dataset.id = e.id;
-          // Fly to the camera the annotation was saved with, else look at its anchor from above.
-          b.onclick = () => {
-            const cam = (e.data as { camera?: { position: Vec3; target: Vec3 } }).camera;
-            if (cam) viewer.setCamera(cam.position, cam.target);
-            else viewer.setCamera([l.at[0], l.at[1] - 40, l.at[2] + 40], l.at);
-          };
-          body.append(b);
-        }
-      }
+      // Its annotations and measurements are listed by the tools (tools/list.ts: fly to, show, edit, delete): one list.
     }
     if (viewer.datasets.length > 1 || viewer.failed.length) body.append(datasetList(viewer));
     else body.append(el('div', { className: 'title', textContent: `${info.name} · ${info.pointCount.toLocaleString()} pts` }));
@@ -170,6 +159,9 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
     body.append(row('Radius (m)', range(0.2, 10, 0.1, s.ssaoRadius, (x) => viewer.update({ ssaoRadius: x }), 'ssaoRadius')));
     body.append(el('h4', { textContent: 'Navigation' }));
     body.append(row('Mode', select(NAV_MODES, s.nav, (x) => set({ nav: x as ViewState['nav'] }), 'nav')));
+    const stats = el('input', { type: 'checkbox', id: 'show-stats', checked: statsShown, title: 'points, nodes, memory and frame time over the view' });
+    stats.onchange = () => showStats(root, stats.checked);
+    body.append(row('Stats', stats));
     const fit = el('button', { textContent: 'Zoom to extent', id: 'fit' });
     fit.onclick = () => viewer.zoomToExtent();
     const copy = el('button', { textContent: 'Copy link', id: 'copy' });
@@ -198,7 +190,7 @@ function datasetList(viewer: Viewer): HTMLElement {
     zoom.onclick = () => viewer.zoomToExtent(d.id);
     const item = el('div', { className: 'ds' }, el('label', { className: 'ds-name' }, cb, `${d.info.name} · ${d.info.pointCount.toLocaleString()} pts`), zoom);
     item.dataset.id = d.id;
-    box.append(item);
+    box.append(item, datasetStyleRow(viewer, d));
     const p = d.placement;
     const note = p.note ?? (p.reprojected ? `reprojected into the workspace frame (within ${p.errorM < 0.001 ? '1 mm' : `${p.errorM.toFixed(3)} m`})` : null);
     if (note) box.append(el('div', { className: p.note ? 'ds-note warn' : 'ds-note', textContent: note }));
@@ -207,11 +199,55 @@ function datasetList(viewer: Viewer): HTMLElement {
   return box;
 }
 
+/**
+ * Whether the stats overlay shows: not at first on phones (≤ 600 px), where it would cover the bottom of a
+ * small view under the tools; the panel's Stats box shows it. Per page, not in the link.
+ */
+let statsShown = !window.matchMedia('(max-width: 600px)').matches;
+
+function showStats(root: HTMLElement, on: boolean): void {
+  statsShown = on;
+  const box = root.querySelector<HTMLElement>('#stats');
+  if (box) box.hidden = !on;
+}
+
+/**
+ * One dataset's own style (`viewer.datasetStyle`): colour style (or the scene's), point size (blank: the
+ * scene's) and, for the attribute style, which of its attributes. Kept in the link (`dstyle=`).
+ */
+function datasetStyleRow(viewer: Viewer, d: Viewer['datasets'][number]): HTMLElement {
+  const own = viewer.view.dsStyles[d.id] ?? {};
+  const style = select(['inherit', ...STYLES], own.style ?? 'inherit', (x) => {
+    if (x === 'inherit') return viewer.datasetStyle(d.id, { style: undefined, attribute: undefined });
+    const names = selectableAttributes(d.info).map((a) => a.name);
+    // The attribute style needs an attribute this dataset has: the scene's when it has it, else its first.
+    const attribute = x === 'attribute' && !names.includes(viewer.styleOf(d.id).attribute) ? names[0] : undefined;
+    viewer.datasetStyle(d.id, { style: x as ViewState['style'], ...(attribute ? { attribute } : {}) });
+  }, `ds-style-${d.id}`);
+  style.className = 'ds-style'; style.dataset.id = d.id; style.title = `colour of ${d.info.name}`;
+  const size = el('input', { type: 'number', id: `ds-size-${d.id}`, className: 'ds-size', step: '0.1', min: '0.1', value: own.size !== undefined ? String(own.size) : '', placeholder: String(viewer.view.size), title: `point size of ${d.info.name} (blank: the scene's)` });
+  size.dataset.id = d.id;
+  size.onchange = () => {
+    const v = Number(size.value);
+    viewer.datasetStyle(d.id, { size: size.value.trim() && Number.isFinite(v) && v > 0 ? v : undefined });
+  };
+  const line = el('div', { className: 'ds-style-row' }, style, size);
+  line.dataset.id = d.id;
+  if (viewer.styleOf(d.id).style === 'attribute' && own.style === 'attribute') {
+    const names = selectableAttributes(d.info).map((a) => a.name);
+    const attr = select(names, viewer.styleOf(d.id).attribute, (x) => viewer.datasetStyle(d.id, { attribute: x }), `ds-attr-${d.id}`);
+    attr.className = 'ds-attr'; attr.dataset.id = d.id;
+    line.append(attr);
+  }
+  return line;
+}
+
 export function buildStats(viewer: Viewer, root: HTMLElement): void {
-  const box = el('div', { className: 'stats', id: 'stats' });
+  const box = el('div', { className: 'stats', id: 'stats', hidden: !statsShown });
   root.append(box);
   const mb = (b: number) => (b / 2 ** 20).toFixed(1);
   setInterval(() => {
+    if (box.hidden) return;
     const s = viewer.stats();
     box.textContent = [
       `points ${s.pointsDrawn.toLocaleString()} / ${viewer.view.pointBudget.toLocaleString()}`,

@@ -14,7 +14,9 @@ import { Navigation } from './controls.ts';
 import { EyeDomeLighting } from './edl.ts';
 import { AmbientOcclusion } from './ssao.ts';
 import { DecoderPool } from './core/decoder-pool.ts';
-import { PRESETS, defaultValueRange, formatView, parseView, viewFromRenderConfig, type PresetName, type StyleState, type ViewState } from './state.ts';
+import {
+  DATASET_STYLE_KEYS, PRESETS, defaultValueRange, formatView, parseView, viewFromRenderConfig, type DatasetStyle, type PresetName, type StyleState, type ViewState,
+} from './state.ts';
 import type { PointCloud } from './three/pointcloud.ts';
 import { PointScene, type SceneDataset } from './three/scene.ts';
 import { PickPass } from './three/pick.ts';
@@ -43,9 +45,8 @@ export class Viewer {
   readonly scene = new THREE.Scene();
   /** Drawn after the points (and EDL / SSAO), without depth test: change-region outlines, tool graphics. */
   readonly overlay = new THREE.Scene();
-  /** The change regions outlined (of a layer of the first dataset). */
+  /** The change regions outlined: a layer's, of every dataset of the scene that has it. */
   readonly regionsView = new RegionsView(() => this.invalidate());
-  get regions() { return this.regionsView.outlines; }
   readonly camera = new THREE.PerspectiveCamera(60, 1, 0.1, 10000);
   readonly nav: Navigation;
   readonly edl = new EyeDomeLighting();
@@ -91,7 +92,7 @@ export class Viewer {
     container.appendChild(this.renderer.domElement);
     this.camera.up.set(0, 0, 1);
     this.overlay.matrixAutoUpdate = false;
-    this.overlay.add(this.regions.group);
+    this.overlay.add(this.regionsView.group);
     this.points = this.newScene();
     this.nav = new Navigation(this.camera, this.renderer.domElement);
     this.nav.orbit.addEventListener('change', () => this.invalidate());
@@ -208,14 +209,30 @@ export class Viewer {
     this.onScene();
   }
 
-  /** Style overrides for one dataset (over the view's style; `{}` clears them). */
+  /**
+   * Style overrides for one dataset (over the view's style; `{}` clears them, a key set to undefined clears
+   * that one). Colour style, point size and attribute go into the view (the link: `dstyle=`); the rest is kept
+   * for this page only.
+   */
   datasetStyle(id: string, patch: Partial<StyleState>): void {
-    this.styles.set(id, Object.keys(patch).length ? { ...this.styles.get(id), ...patch } : {});
+    const linked: DatasetStyle = { ...this.view.dsStyles[id] }, own: Partial<StyleState> = { ...this.styles.get(id) };
+    if (!Object.keys(patch).length) { for (const k of Object.keys(linked)) delete linked[k as keyof DatasetStyle]; for (const k of Object.keys(own)) delete own[k as keyof StyleState]; }
+    for (const [k, val] of Object.entries(patch) as [keyof StyleState, unknown][]) {
+      const inLink = (DATASET_STYLE_KEYS as readonly string[]).includes(k);
+      delete linked[k as keyof DatasetStyle]; delete own[k];
+      if (val === undefined) continue;
+      if (inLink) (linked as Record<string, unknown>)[k] = val; else (own as Record<string, unknown>)[k] = val;
+    }
+    const all = { ...this.view.dsStyles };
+    if (Object.keys(linked).length) all[id] = linked; else delete all[id];
+    this.view = { ...this.view, dsStyles: all };
+    if (Object.keys(own).length) this.styles.set(id, own); else this.styles.delete(id);
     this.applyView(this.view, false);
+    this.onScene();
   }
 
-  /** The style a dataset is drawn with: the view's, with its overrides. */
-  styleOf(id: string): StyleState { return { ...this.view, ...this.styles.get(id) }; }
+  /** The style a dataset is drawn with: the view's, with its overrides (the link's, then this page's). */
+  styleOf(id: string): StyleState { return { ...this.view, ...this.view.dsStyles[id], ...this.styles.get(id) }; }
 
   /** Apply style / budgets / nav from a view state (camera too when `withCamera`). */
   applyView(v: ViewState, withCamera: boolean): void {
@@ -224,7 +241,7 @@ export class Viewer {
     for (const d of this.points.datasets) {
       applyStyle(d, this.styleOf(d.id), b ? [b.min[2], b.max[2]] : [d.info.min[2], d.info.max[2]], (name) => this.valueRangeOf(name, d));
     }
-    if (this.cloud) this.regionsView.show(v.regions, this.cloud, () => this.origin);
+    this.regionsView.show(v.regions, this.points.datasets);
     const e = this.edl.material.uniforms;
     e.uStrength.value = v.edlStrength; e.uRadius.value = v.edlRadius;
     const a = this.ssao.material.uniforms;
@@ -321,7 +338,7 @@ export class Viewer {
   onRangeChange: (() => void) | null = null;
 
   /** What the region outlines show (for the panel and the test hook). */
-  regionStats(): { layer: string | null; regions: number; vertices: number; error: string | null } { return this.regionsView.stats(); }
+  regionStats(): ReturnType<RegionsView['stats']> { return this.regionsView.stats(); }
 
   private resize(): void {
     const w = Math.max(1, this.container.clientWidth), h = Math.max(1, this.container.clientHeight);
@@ -383,7 +400,7 @@ export class Viewer {
         this.ssao.render(this.renderer, this.camera, color, this.edl.target.depthTexture!, ppu, BACKGROUND);
       } else this.edl.composite(this.renderer, this.camera, BACKGROUND, null);
     } else { this.renderer.setRenderTarget(null); this.renderer.setClearColor(BACKGROUND, 1); this.renderer.render(this.scene, this.camera); }
-    if (this.overlay.children.some((c) => c.visible && (c !== this.regions.group || c.children.length > 0))) {
+    if (this.overlay.children.some((c) => c.visible && (c !== this.regionsView.group || this.regionsView.vertices > 0))) {
       this.renderer.autoClear = false;
       this.renderer.render(this.overlay, this.camera);
       this.renderer.autoClear = true;
@@ -440,7 +457,7 @@ export class Viewer {
       this.renderNow();
       this.frameMs = this.frameMs ? this.frameMs * 0.8 + Math.min(dt * 1000, 1000) * 0.2 : dt * 1000;
     }
-    this.regionsView.follow(this.cloud, this.origin);
+    this.regionsView.follow();
     if (this.points.core.settled && !this.dirty && this.idleWaiters.length && this.frames > 0) {
       const w = this.idleWaiters; this.idleWaiters = []; w.forEach((f) => f());
     }

@@ -5,6 +5,7 @@
  */
 import proj4 from 'proj4';
 import { describe, expect, it } from 'vitest';
+import { formatView, parseView, viewFromRenderConfig } from '../src/state.ts';
 import type { DatasetInfo, HierarchyNode, HierarchyPage, Vec3 } from '../src/api.ts';
 import {
   PointCloudCore, SceneCore, decodePickWindow, invertAffine, multiply, placeDataset, crsDefinition, transformPoint,
@@ -154,5 +155,19 @@ describe('viewer core: a scene of several datasets', () => {
     expect(decodePickWindow(px, w, h)).toMatchObject({ slot: 2, index: 6, dx: -1, dy: 0 });
     put(2, 2, 0, 4_000_000_000, 0.99); // the centre wins whatever its depth; indices use all 32 bits
     expect(decodePickWindow(px, w, h)).toMatchObject({ slot: 0, index: 4_000_000_000, dx: 0, dy: 0 });
+  });
+});
+
+describe('per-dataset styles in the link', () => {
+  it('dstyle= keeps each dataset\'s colour style, point size and attribute; the render configuration\'s datasets set them', () => {
+    const v = { ...parseView('#ws=w1'), dsStyles: { 'scene-b': { style: 'elevation' as const, size: 3 }, 'scene-c': { size: 0.5 }, d9: { style: 'attribute' as const, attribute: 'change.change_distance' } } };
+    const hash = formatView(v);
+    expect(hash).toContain('dstyle=scene-b:elevation:3,scene-c:-:0.5,d9:attribute:-:change.change_distance');
+    expect(parseView(hash).dsStyles).toEqual(v.dsStyles);
+    // unknown styles and bad sizes are left out, not guessed
+    expect(parseView('#dstyle=a:plaid:-1,b:intensity:x,c').dsStyles).toEqual({ b: { style: 'intensity' } });
+    expect(parseView('#style=rgb').dsStyles).toEqual({});
+    const rc = viewFromRenderConfig(parseView(''), { datasets: { 'scene-b': { style: 'classification', pointSize: 2 }, bad: 3 } });
+    expect(rc.dsStyles).toEqual({ 'scene-b': { style: 'classification', size: 2 } });
   });
 });
