@@ -519,6 +519,26 @@ describe('web app', () => {
       expect(await p.getAttribute('#brand', 'aria-expanded')).toBe('true');
       const box = (await p.$('#user-button'))!.boundingBox();
       expect((await box)!.height).toBeGreaterThanOrEqual(36); // thumb-sized
+      // The viewer's tools fold behind one thumb-sized Tools button; the list is a bottom sheet that closes.
+      await p.goto(`${server.url}/#ds=quarry`);
+      await p.waitForFunction(() => (window.__vantage as unknown as { tools: unknown }).tools, null, { timeout: 30_000 });
+      expect(await p.isHidden('#tool-point')).toBe(true);
+      const toggle = (await (await p.$('#tools-toggle'))!.boundingBox())!;
+      expect(Math.min(toggle.height, toggle.width)).toBeGreaterThanOrEqual(44);
+      expect(await p.getAttribute('#tools-toggle', 'aria-expanded')).toBe('false');
+      await p.tap('#tools-toggle');
+      expect(await p.isVisible('#tool-point')).toBe(true);
+      expect(await p.getAttribute('#tools-toggle', 'aria-expanded')).toBe('true');
+      await p.tap('#tool-list');
+      const sheet = (await (await p.$('#tools-side'))!.boundingBox())!;
+      expect(sheet.y + sheet.height).toBeGreaterThan(844 - 2); // at the bottom, full width
+      expect(sheet.width).toBeGreaterThan(380);
+      expect(sheet.height).toBeLessThanOrEqual(844 * 0.45 + 1);
+      await p.screenshot({ path: path.join(REPO, '.tmp/playwright/phone-tools-sheet.png') });
+      expect(await p.getAttribute('#tools-toggle', 'aria-expanded')).toBe('false'); // the bar folded under the sheet
+      await p.tap('#tools-side-close');
+      expect(await p.isHidden('#tools-side')).toBe(true);
+      await p.screenshot({ path: path.join(REPO, '.tmp/playwright/phone-tools.png') });
     } finally { await phone.close(); }
   });
 

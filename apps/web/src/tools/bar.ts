@@ -1,4 +1,8 @@
-/** The tools bar: a button per tool (one active at a time, Esc or a second click stops it), its options and a hint line. */
+/**
+ * The tools bar: a button per tool (one active at a time, Esc or a second click stops it), its options and a
+ * hint line. On a phone (≤ 600 px, tools.css) it folds behind one thumb-sized "Tools" button, folded at first:
+ * eleven buttons would take the bottom of a small view.
+ */
 import { button, h } from '../app/dom.ts';
 import type { Tool } from './tool.ts';
 
@@ -7,6 +11,8 @@ export class ToolBar {
   private readonly opts = h('div', { className: 'vt-tool-opts' });
   private readonly hintEl = h('p', { className: 'vt-hint', id: 'tool-hint' });
   private readonly buttons = new Map<string, HTMLButtonElement>();
+  /** Unfolds the bar on a phone (hidden by tools.css on wider screens); says the active tool while folded. */
+  readonly toggleButton = button('Tools', () => this.fold(this.root.dataset.folded !== 'true'), { id: 'tools-toggle', className: 'vt-tools-toggle' });
   active: Tool | null = null;
 
   constructor(container: HTMLElement, readonly tools: Tool[], extra: HTMLElement[] = []) {
@@ -19,8 +25,22 @@ export class ToolBar {
       row.append(b);
     }
     row.append(...extra);
-    this.root.append(row, this.opts, this.hintEl);
+    this.toggleButton.setAttribute('aria-controls', 'toolbar');
+    this.root.append(this.toggleButton, row, this.opts, this.hintEl);
+    this.fold(true);
     container.append(this.root);
+  }
+
+  /** Folded: only the Tools button shows (on a phone; wider screens always show the bar). */
+  fold(folded: boolean): void {
+    this.root.dataset.folded = String(folded);
+    this.toggleButton.setAttribute('aria-expanded', String(!folded));
+    this.label();
+  }
+
+  private label(): void {
+    const a = this.active;
+    this.toggleButton.textContent = a && this.root.dataset.folded === 'true' ? `Tools · ${a.label}` : 'Tools';
   }
 
   toggle(t: Tool): void {
@@ -37,6 +57,7 @@ export class ToolBar {
     this.opts.replaceChildren(...(t.options ? [t.options] : []));
     this.hint(t.hint);
     t.start();
+    this.label();
     return t;
   }
 
@@ -48,6 +69,7 @@ export class ToolBar {
     this.buttons.get(t.id)?.setAttribute('aria-pressed', 'false');
     this.opts.replaceChildren();
     this.hint(null);
+    this.label();
   }
 
   hint(text: string | null): void { this.hintEl.textContent = text ?? ''; this.hintEl.hidden = !text; }

@@ -83,7 +83,12 @@ export async function mountTools(viewer: Viewer, container: HTMLElement): Promis
   const annotateArea = new AnnotateTool(host, elements, true, (t) => panel.error(t), done);
   const select = new SelectTool(host, elements);
   const list = new ElementList(host, elements, specs, panel);
-  const listToggle = button('List', () => { side.hidden = !side.hidden; }, { id: 'tool-list', title: 'Annotations, measurements and who is here' });
+  const phone = () => window.matchMedia('(max-width: 600px)').matches;
+  const listToggle = button('List', () => {
+    side.hidden = !side.hidden;
+    // On a phone the list's sheet takes the bottom where the bar is: the bar folds under it.
+    if (!side.hidden && phone()) bar.fold(true);
+  }, { id: 'tool-list', title: 'Annotations, measurements and who is here' });
   const extra = [listToggle];
   if (ws) {
     extra.push(button('GeoJSON', () => {
@@ -96,7 +101,10 @@ export async function mountTools(viewer: Viewer, container: HTMLElement): Promis
   bar = new ToolBar(container, [...measures.values(), annotate, annotateArea, select], extra);
   list.onHint((t) => bar.hint(t));
   const presence = ws ? new PresenceView(host, ws.id, layer) : null;
-  side.append(...(presence ? [presence.root] : []), list.root);
+  // On a phone the list is a bottom sheet: it says how to close it (tools.css shows this row there only).
+  const close = button('×', () => { side.hidden = true; }, { id: 'tools-side-close', title: 'Close the list' });
+  close.setAttribute('aria-label', 'Close the list');
+  side.append(h('div', { className: 'vt-side-head' }, close), ...(presence ? [presence.root] : []), list.root);
   // On a phone the list starts folded (the List button opens it): the view is small enough.
   if (window.matchMedia('(max-width: 700px)').matches) side.hidden = true;
   container.append(side);
