@@ -55,10 +55,14 @@ export function watchJob(ctx: AppContext, id: string, title: string, result: { d
     if (s.status === 'failed') dlg.message(s.message ?? 'The job failed');
     dlg.root.dataset.status = paused ? 'paused' : s.status;
   };
+  // A poll answer older than a pause / resume / cancel answer is dropped: it would show the state before the click.
+  let acted = 0;
   const poll = async () => {
     while (!stopped) {
       try {
+        const before = acted;
         const s = await api<JobStatus>(`/jobs/${id}`);
+        if (before !== acted) continue;
         show(s);
         if (!['accepted', 'running'].includes(s.status)) {
           if (s.status === 'successful') toast(`${title}: done`);
@@ -70,7 +74,9 @@ export function watchJob(ctx: AppContext, id: string, title: string, result: { d
   };
   async function control(what: 'pause' | 'resume' | 'cancel'): Promise<void> {
     try {
+      acted++;
       const s = await api<JobStatus>(what === 'cancel' ? `/jobs/${id}` : `/jobs/${id}/${what}`, { method: what === 'cancel' ? 'DELETE' : 'POST' });
+      acted++;
       show(s);
     } catch (e) { dlg.message((e as Error).message); }
   }
