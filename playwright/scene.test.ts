@@ -413,6 +413,14 @@ describe('scene', () => {
       expect(await p.textContent('#panel-toggle')).toBe('☰ View');
       // the stats overlay waits for the panel's Stats box on a phone (it would cover the bottom of the view)
       expect(await p.isHidden('#stats')).toBe(true);
+      // a notice line (e.g. access ended) is readable: not under the app's top bar or the panel's button
+      await p.evaluate(() => (window.__vantage.viewer as unknown as { onNotice(l: string, d: string): void }).onNotice('This share link was revoked or has expired', 'test'));
+      const covered = await p.$eval('#notice', (e) => {
+        const r = e.getBoundingClientRect();
+        return [0.05, 0.5, 0.95].filter((f) => { const at = document.elementFromPoint(r.left + r.width * f, r.top + r.height / 2); return !at || !e.contains(at); }).length;
+      });
+      expect(covered).toBe(0);
+      await p.evaluate(() => document.querySelector('#notice')?.remove());
       const toggle = (await p.$eval('#panel-toggle', (e) => e.getBoundingClientRect().toJSON()));
       expect(toggle.height).toBeGreaterThanOrEqual(44);
       expect(toggle.width).toBeLessThan(200); // folded: the button alone, not a panel over the view
@@ -457,6 +465,11 @@ describe('scene', () => {
       expect(await p.isHidden('#stats')).toBe(true);
       await p.tap('#fit');
       await settle(p);
+      // the open panel starts below the app's top bar, and its button stays in reach when its content scrolls
+      const bar = await p.$eval('#brand', (e) => e.getBoundingClientRect().bottom).catch(() => 52);
+      expect(await p.$eval('#panel', (e) => e.getBoundingClientRect().top)).toBeGreaterThanOrEqual(bar);
+      expect(await p.$eval('#panel', (e) => e.scrollTop)).toBeGreaterThan(0); // #fit was scrolled to
+      expect(await p.$eval('#panel-toggle', (e) => { const r = e.getBoundingClientRect(); return document.elementFromPoint(r.left + r.width / 2, r.top + r.height / 2) === e; })).toBe(true);
       const panel = await p.$eval('#panel', (e) => e.getBoundingClientRect().toJSON());
       expect(panel.height).toBeLessThan(844 * 0.6);
       const st = Store.open(storeDir, { create: false });

@@ -321,6 +321,12 @@ describe('viewer', () => {
       a.workspaces.revokeLink(me, w.id, link.id);
       await p3.waitForSelector('#notice', { timeout: 10_000 });
       expect(await p3.textContent('#notice')).toBe('This share link was revoked or has expired');
+      // readable: nothing of the app (its top bar, the tools) lies over the line
+      const covered = await p3.$eval('#notice', (e) => {
+        const r = e.getBoundingClientRect();
+        return [0.1, 0.5, 0.9].filter((f) => { const at = document.elementFromPoint(r.left + r.width * f, r.top + r.height / 2); return !at || !e.contains(at); }).length;
+      });
+      expect(covered).toBe(0);
       const opened = streams.length;
       await p3.waitForTimeout(2_500); // the old client reconnected every second
       expect(streams.length).toBe(opened);
