@@ -94,11 +94,9 @@ export class AnnotationLayer {
     const list = this.elements.filter((x) => x.id !== e.element!.id);
     if (e.type !== 'element.deleted') list.push(e.element);
     this.set(list);
-    this.onChange();
     for (const l of this.changeListeners) l();
   }
 
-  onChange: () => void = () => {};
   private readonly changeListeners = new Set<() => void>();
   private readonly eventListeners = new Set<(e: { type: string; element?: WorkspaceElement }) => void>();
 

@@ -50,7 +50,6 @@ let refreshPanel: (() => void) | undefined;
 const openViewer: OpenViewer = () => {
   return viewer.open().then(() => {
     refreshPanel = buildPanel(viewer, app);
-    if (viewer.annotations) viewer.annotations.onChange = () => refreshPanel?.();
     buildStats(viewer, app);
     hook.toolsReady ??= mountTools(viewer, app).then((t) => (hook.tools = t));
   }).catch((e: unknown) => {
