@@ -53,12 +53,24 @@ fi
 # Datasets are private by default; the demo is for everyone who opens the viewer.
 for id in "$E1" "$E2"; do npx vantage access "$id" --store "$STORE" --public >/dev/null; done
 npx vantage datasets "$STORE"
+
+# A store without users gets one administrator, so the web app can be signed in to at once (upload, workspaces,
+# measurements, share links). Its first password is random, written once to a file only this user can read, never
+# into the store; the app's "Change password" replaces it (then delete the file).
+PWFILE=".vantage/admin-password"
+if [ "$(npx vantage user list --store "$STORE" --json | node -e 'let s="";process.stdin.on("data",(d)=>(s+=d)).on("end",()=>console.log(JSON.parse(s).users.length))')" = 0 ]; then
+  (umask 077; node -e 'process.stdout.write(require("node:crypto").randomBytes(15).toString("base64url"))' > "$PWFILE")
+  npx vantage user add admin --store "$STORE" --admin --display-name Administrator --password-stdin < "$PWFILE" >/dev/null
+fi
+SIGNIN='sign in with the top bar'
+[ -f "$PWFILE" ] && SIGNIN="$SIGNIN as admin, password in $PWFILE (change it in the app, then delete the file)"
 BASE="http://${HOST}:${PORT}/"
 cat >&2 <<EOF
 
 Open the viewer:
   classes of epoch 2:  ${BASE}#ds=${E2}&style=classification&cls=classes.classification
   changes epoch 1->2:  ${BASE}#ds=${E1}&style=attribute&attr=change.change_distance&ramp=diverging&regions=change
+The web app (library, upload, workspaces, measuring, sharing): ${BASE}#library, ${SIGNIN}.
 
 EOF
 # Serve the store and the viewer; open one of the URLs above in a browser (the panel's "Significant only"
