@@ -65,7 +65,7 @@ export function uploadRoutes(u: Uploads): RouteDef[] {
       },
     }),
     route({
-      method: 'patch', path: '/api/uploads/:id', summary: 'Send bytes of an upload at Upload-Offset (tus 1.0.0; application/offset+octet-stream); HEAD gives the offset to resume from', tags: ['uploads'], auth: 'user',
+      method: 'patch', path: '/api/uploads/:id', summary: 'Send bytes of an upload at Upload-Offset (tus 1.0.0; application/offset+octet-stream); HEAD gives the offset to resume at', tags: ['uploads'], auth: 'user',
       params: Params,
       responses: {
         204: { description: 'received: Upload-Offset is the new offset' }, 404: Err('no such upload of the caller'), 409: Err('wrong offset, or the upload takes no more bytes'),
@@ -82,7 +82,7 @@ export function uploadRoutes(u: Uploads): RouteDef[] {
       handler: ({ principal }) => ({ uploads: u.db.list(principal.user!.id).map((r) => uploadView(u, r)) }),
     }),
     route({
-      method: 'get', path: '/api/uploads/:id', summary: 'One upload: bytes received, status, ingest stage and progress (points/s, ETA), the dataset once published, the error. HEAD (tus): Upload-Offset and Upload-Length, to resume from', tags: ['uploads'], auth: 'user',
+      method: 'get', path: '/api/uploads/:id', summary: 'One upload: bytes received, status, ingest stage and progress (points/s, ETA), the dataset once published, the error. HEAD (tus): Upload-Offset and Upload-Length, where to resume', tags: ['uploads'], auth: 'user',
       params: Params, responses: { 200: { description: 'the upload', schema: UploadOut }, 404: Err('no such upload of the caller') },
       async handler({ req, res, principal, params }) {
         if (req.method === 'HEAD') {
