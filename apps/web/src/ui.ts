@@ -1,5 +1,6 @@
 /** Compact control panel and stats overlay (plain DOM). */
 import { selectableAttributes } from './api.ts';
+import { classesShown, classSources } from './classlist.ts';
 import { ASPRS, RAMPS, SIZE_MODES, STYLES } from './material.ts';
 import { NAV_MODES } from './controls.ts';
 import { PRESETS, rampFor } from './state.ts';
@@ -69,7 +70,9 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
     const attributes = selectableAttributes(info);
     const numericDims = attributes.map((a) => a.name);
     // Where classes can come from: the dataset's own classification, and layers' (a classify plan's `classes`).
-    const classSources = attributes.filter((a) => a.name === 'classification' || (a.layer && /classification$/i.test(a.attribute!.name)));
+    // Of every dataset of the scene: the style colours each by its own layer of that name.
+    const scene = viewer.datasets.map((d) => d.info);
+    const sources = classSources(scene);
     // Layers with change-detection results, of any dataset of the scene (by name: the outlines are drawn for
     // every dataset with a layer of that name): their significance flag filters, their regions outline.
     const changeLayers = [...new Map(viewer.datasets.flatMap((d) => d.info.layers ?? [])
@@ -117,10 +120,9 @@ export function buildPanel(viewer: Viewer, root: HTMLElement): () => void {
       body.append(row('Z range', num(+r[0].toFixed(2), (x) => set({ elevRange: [x, r[1]] }), 'zmin'), num(+r[1].toFixed(2), (x) => set({ elevRange: [r[0], x] }), 'zmax')));
     }
     if (s.style === 'classification') {
-      if (classSources.length > 1) body.append(row('Class attribute', select(classSources.map((a) => a.name), s.classAttr, (x) => set({ classAttr: x }), 'classAttr')));
-      const cls = classSources.find((a) => a.name === s.classAttr) ?? classSources.find((a) => a.name === 'classification');
+      if (sources.length > 1) body.append(row('Class attribute', select(sources, s.classAttr, (x) => set({ classAttr: x }), 'classAttr')));
       const list = el('div', { className: 'classes' });
-      for (let c = cls?.min ?? 0; c <= (cls?.max ?? 18); c++) {
+      for (const c of classesShown(scene, s.classAttr)) {
         const meta = ASPRS[c] ?? { name: `Class ${c}`, color: [200, 200, 200] };
         const cb = el('input', { type: 'checkbox', checked: !s.hidden.includes(c) });
         cb.onchange = () => set({ hidden: cb.checked ? s.hidden.filter((h) => h !== c) : [...s.hidden, c] });
