@@ -484,3 +484,23 @@ describe('selection export', () => {
     await page.click('#tool-select');
   }, 30_000);
 });
+
+describe('the list panel', () => {
+  it('starts folded in a viewer without a workspace while empty (List opens it), open in a workspace', async () => {
+    // The workspace page: who is here and its elements are listed from the start.
+    expect(await page.isVisible('#tools-side')).toBe(true);
+    const p = await ctx.newPage();
+    try {
+      await p.goto(`${server.url}/#ds=${DS}`);
+      await p.waitForFunction(() => window.__vantage?.tools || window.__vantage?.error, null, { timeout: 60_000 });
+      expect(await p.evaluate(() => window.__vantage.error)).toBeNull();
+      // Nothing to list: no "None yet." panel over the left of the view.
+      expect(await p.isHidden('#tools-side')).toBe(true);
+      await p.click('#tool-list');
+      expect(await p.isVisible('#tools-side')).toBe(true);
+      expect(await p.textContent('#element-list')).toContain('None yet.');
+      await p.click('#tool-list');
+      expect(await p.isHidden('#tools-side')).toBe(true);
+    } finally { await p.close(); }
+  }, 60_000);
+});

@@ -84,7 +84,9 @@ export async function mountTools(viewer: Viewer, container: HTMLElement): Promis
   const select = new SelectTool(host, elements);
   const list = new ElementList(host, elements, specs, panel);
   const phone = () => window.matchMedia('(max-width: 600px)').matches;
+  let listChosen = false; // the user opened or closed the list: it is theirs from then on
   const listToggle = button('List', () => {
+    listChosen = true;
     side.hidden = !side.hidden;
     // On a phone the list's sheet takes the bottom where the bar is: the bar folds under it.
     if (!side.hidden && phone()) bar.fold(true);
@@ -102,11 +104,20 @@ export async function mountTools(viewer: Viewer, container: HTMLElement): Promis
   list.onHint((t) => bar.hint(t));
   const presence = ws ? new PresenceView(host, ws.id, layer) : null;
   // On a phone the list is a bottom sheet: it says how to close it (tools.css shows this row there only).
-  const close = button('×', () => { side.hidden = true; }, { id: 'tools-side-close', title: 'Close the list' });
+  const close = button('×', () => { listChosen = true; side.hidden = true; }, { id: 'tools-side-close', title: 'Close the list' });
   close.setAttribute('aria-label', 'Close the list');
   side.append(h('div', { className: 'vt-side-head' }, close), ...(presence ? [presence.root] : []), list.root);
-  // On a phone the list starts folded (the List button opens it): the view is small enough.
-  if (window.matchMedia('(max-width: 700px)').matches) side.hidden = true;
+  // The list starts folded where it would only cover the view (the List button opens it): on a phone (the
+  // view is small enough), and without a workspace while it is empty (nobody else is here, nothing listed:
+  // "None yet." over the left of the view). The first elements to arrive open it, unless the user chose.
+  const small = window.matchMedia('(max-width: 700px)').matches;
+  side.hidden = small || (!presence && !list.size);
+  if (side.hidden && !small) {
+    const off = layer.onElements(() => {
+      if (!listChosen && list.size) side.hidden = false;
+      if (listChosen || list.size) off?.();
+    });
+  }
   container.append(side);
   const drawn = new DrawnElements(host, elements, specs);
   if (!ws) bar.hint('Measurements and notes stay in this tab: open a workspace to save and share them.');

@@ -28,6 +28,8 @@ export function cameraFor(host: ToolHost, e: WorkspaceElement, specs: Map<string
 export class ElementList {
   readonly root = h('section', { className: 'vt-list', id: 'element-list' });
   private hintFn: (t: string | null) => void = () => {};
+  /** How many annotations and measurements it lists now (an empty list starts folded: tools/index.ts). */
+  size = 0;
 
   constructor(private readonly host: ToolHost, private readonly elements: Elements, private readonly specs: Map<string, MeasureSpec>, private readonly panel: ResultPanel) {
     elements.layer.onElements(() => this.render());
@@ -38,6 +40,7 @@ export class ElementList {
 
   render(): void {
     const items = this.elements.list().filter((e) => e.kind === 'annotation' || e.kind === 'measurement');
+    this.size = items.length;
     const canEdit = this.elements.shared || !this.elements.workspace;
     const rows = items.map((e) => {
       const l = labelOf(e);
