@@ -139,6 +139,12 @@ describe('web app', () => {
     expect(card).toContain('harbour');
     expect(card).toMatch(/Points\s*60 k/);
     expect(card).toMatch(/Owner\s*Alice/);
+    // Every card says who may see it; a public dataset nobody owns shows no empty owner.
+    const badge = (id: string) => page.$eval(`.vt-card[data-id="${id}"] .vt-badge`, (b) => b.textContent);
+    expect(await badge('harbour')).toBe('Private');
+    expect(await badge('quarry')).toBe('Public');
+    const quarry = await page.$eval('.vt-card[data-id="quarry"]', (c) => c.textContent);
+    expect(quarry).not.toContain('Owner');
     // The thumbnail rendered at ingest: the image loads (decoded, with a size).
     await page.waitForFunction(() => { const i = document.querySelector<HTMLImageElement>('.vt-card[data-id="harbour"] img.vt-thumb'); return !!i && i.complete && i.naturalWidth > 0; });
     await page.fill('#lib-search', 'alice');

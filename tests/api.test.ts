@@ -92,8 +92,8 @@ describe('datasets', () => {
       expect(d).toEqual({
         id: m.id, name: m.name, pointCount: m.pointCount, nodeCount: m.nodeCount, depth: m.depth, bytes: m.bytes,
         min: m.min, max: m.max, crs: { ...m.crs, name: m.crs.epsg ? `EPSG:${m.crs.epsg}` : expect.any(String) }, frame: m.frame, footprint: m.footprint, version: version(m.id),
-        // The library's fields: no owner (nobody uploaded these), the extent's area, the ingest's thumbnail.
-        owner: null, ownerName: null, points: m.pointCount, areaM2: expect.any(Number), createdAt: m.createdAt,
+        // The library's fields: no owner (nobody uploaded these), public (no access control), the extent's area, the ingest's thumbnail.
+        owner: null, ownerName: null, public: true, points: m.pointCount, areaM2: expect.any(Number), createdAt: m.createdAt,
         thumbnail: `/api/datasets/${m.id}/thumbnail?v=${version(m.id)}`,
       });
       expect(d.frame).toBe('wgs84');

@@ -34,13 +34,14 @@ export const thumbnailUrl = (d: DatasetMeta): string | null => (d.thumbnail ? `/
 
 /**
  * A dataset in `GET /api/datasets`: the tile fields, and the library's (owner, CRS short name in crs.name,
- * area, points, thumbnail, createdAt). `owner` comes from the server's rights (null without access control).
+ * area, points, thumbnail, createdAt). `owner` and `public` come from the server's rights; without access
+ * control every dataset is visible to anyone, so it is public and has no owner.
  */
-export function datasetSummary(d: DatasetMeta, owner: { id: string; name: string } | null = null) {
+export function datasetSummary(d: DatasetMeta, owner: { id: string; name: string } | null = null, isPublic = true) {
   return {
     id: d.id, name: d.name, pointCount: d.pointCount, nodeCount: d.nodeCount, depth: d.depth, bytes: d.bytes,
     min: d.min, max: d.max, crs: { ...d.crs, name: crsShortName(d.crs) }, frame: d.frame, footprint: d.footprint, version: versionOf(d),
-    owner: owner?.id ?? null, ownerName: owner?.name ?? null, points: d.pointCount, areaM2: areaM2(d),
+    owner: owner?.id ?? null, ownerName: owner?.name ?? null, public: isPublic, points: d.pointCount, areaM2: areaM2(d),
     thumbnail: thumbnailUrl(d), createdAt: d.createdAt,
   };
 }

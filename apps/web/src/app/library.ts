@@ -105,7 +105,8 @@ export class LibraryPage {
       ? h('img', { className: 'vt-thumb', src: d.thumbnail, alt: `Top view of ${d.name}`, loading: 'lazy' })
       : h('div', { className: 'vt-thumb none', textContent: 'no preview' });
     const facts: [string, string][] = [['Points', count(pointsOf(d))], ['Area', area(areaOf(d))], ['CRS', crsLabel(d.crs)], ['Size', bytes(d.bytes)]];
-    if (d.owner !== undefined) facts.push(['Owner', d.ownerName ?? d.owner ?? '–']);
+    // A dataset nobody owns (ingested from the CLI) has no owner to show: its badge says who may see it.
+    if (d.owner) facts.push(['Owner', d.ownerName ?? d.owner]);
     if (d.createdAt) facts.push(['Added', new Date(d.createdAt).toLocaleDateString()]);
     const dl = h('dl');
     for (const [k, v] of facts) dl.append(h('dt', { textContent: k }), h('dd', { textContent: v }));
@@ -116,7 +117,7 @@ export class LibraryPage {
     link.onclick = (e) => { e.preventDefault(); this.ctx.openDataset(d.id); };
     return h('article', { className: 'vt-card', dataset: { id: d.id } },
       link,
-      h('h3', { textContent: d.name, title: d.id }), dl,
+      h('h3', { textContent: d.name, title: d.id }), visibilityBadge(d), dl,
       h('div', { className: 'vt-card-actions' }, open,
         u ? button('Add to workspace', () => this.addToWorkspace(d), { className: 'vt-add-ws' }) : null,
         u ? button('Process', () => processesDialog(this.ctx, d.id), { className: 'vt-process' }) : null,
@@ -146,4 +147,13 @@ export class LibraryPage {
       }],
     });
   }
+}
+
+/** "Public" (anyone may view it, signed in or not) or "Private" (owner, grants, admins); none from an older server. */
+function visibilityBadge(d: DatasetItem): HTMLElement | null {
+  if (d.public === undefined) return null;
+  return h('span', {
+    className: `vt-badge ${d.public ? 'public' : 'private'}`, textContent: d.public ? 'Public' : 'Private',
+    title: d.public ? 'Anyone may view this dataset, signed in or not' : 'Only its owner, the people given rights and administrators see it',
+  });
 }

@@ -14,7 +14,10 @@ export interface DatasetItem {
   id: string; name: string; pointCount: number; bytes: number; min: number[]; max: number[];
   crs: { epsg?: number; wkt?: string; name?: string; source?: string } | string | null;
   /** The owner's user id, and their username to show. */
-  owner?: string | null; ownerName?: string | null; areaM2?: number | null; points?: number; thumbnail?: string | null; createdAt?: string | null;
+  owner?: string | null; ownerName?: string | null;
+  /** Whether anyone may view it (the rights' public flag); the card's Public / Private badge. */
+  public?: boolean;
+  areaM2?: number | null; points?: number; thumbnail?: string | null; createdAt?: string | null;
   footprint?: number[]; frame?: string;
 }
 

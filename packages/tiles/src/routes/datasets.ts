@@ -19,7 +19,7 @@ export function datasetRoutes(t: TileContext): AnyRoute[] {
   return [
     route({
       method: 'get', path: '/api/datasets', summary: 'Datasets the caller may view', tags: ['tiles'], auth: 'public',
-      responses: { 200: described('`{ datasets }`: id, name, counts, bounds, CRS (with its short name), frame, footprint, version, owner, area, thumbnail URL and creation time of each') },
+      responses: { 200: described('`{ datasets }`: id, name, counts, bounds, CRS (with its short name), frame, footprint, version, owner, public flag, area, thumbnail URL and creation time of each') },
       handler({ req, res }) {
         if (!access) {
           const body = catalog.list((metas) => Buffer.from(JSON.stringify({ datasets: metas.map((d) => datasetSummary(d)) })));
@@ -27,7 +27,7 @@ export function datasetRoutes(t: TileContext): AnyRoute[] {
         }
         // The list depends on who asks.
         const metas = store.listDatasets().filter((d) => access.canView(req, d.id));
-        sendJson(res, JSON.stringify({ datasets: metas.map((d) => datasetSummary(d, access.owner?.(d.id) ?? null)) }), { 'Cache-Control': 'private, no-cache' });
+        sendJson(res, JSON.stringify({ datasets: metas.map((d) => datasetSummary(d, access.owner?.(d.id) ?? null, access.isPublic(d.id))) }), { 'Cache-Control': 'private, no-cache' });
       },
     }),
     route({
