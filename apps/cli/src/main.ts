@@ -8,6 +8,7 @@ import { DEFAULT_MEMORY, datasetIdFrom, ingest, type IngestProgress } from '@van
 import { Store, resolveCrsOverride } from '@vantage/store';
 import { Progress } from './progress.ts';
 import { nodesCmd, runCmd, validateCmd } from './run.ts';
+import { exportCmd } from './export.ts';
 import { accessCmd, checkUser, setIngestAccess, tokenCreate, userAdd, userList } from './access.ts';
 import {
   StoppedError, commandEnded, commandStarted, exitWhenDone, installFatalHandlers, installSignalHandlers, onStop, reportError,
@@ -412,6 +413,16 @@ export function program(): Command {
     .argument('<store>', 'store folder')
     .option('--json', 'machine-readable output')
     .action(datasetsCmd);
+  p.command('export')
+    .description('write a stored dataset, or a box / class subset of it, as COPC, LAZ or LAS (every attribute and layer; layers as extra bytes)')
+    .argument('<dataset>', 'dataset id')
+    .requiredOption('--store <dir>', 'store folder')
+    .requiredOption('--format <format>', 'copc, laz or las')
+    .requiredOption('--out <file>', 'output file (e.g. site.copc.laz)')
+    .option('--bbox <box>', 'only points in minx,miny,minz,maxx,maxy,maxz (dataset CRS, bounds included)')
+    .option('--classes <list>', 'only points of these ASPRS classes, e.g. 2,6')
+    .option('--json', 'machine-readable output')
+    .action(exportCmd);
   p.command('serve')
     .description('serve a store over HTTP: the tile API (/api) and the web viewer (when apps/web is built)')
     .requiredOption('--store <dir>', 'store folder (a new or empty folder becomes an empty store)')

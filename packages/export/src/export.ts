@@ -17,6 +17,7 @@ import { FilterError, PointSelector, type ExportFilter, type RangeColumn } from 
 import { exportSchema, type ExportFormat, type ExportSchema } from './schema.ts';
 import type { LazCompressPool } from './laz-pool.ts';
 import { DatasetSource } from './source.ts';
+import { writeCopc, type NodeRecords } from './copc.ts';
 
 /** Points per LAZ chunk (LASzip's default). */
 const LAZ_CHUNK_POINTS = 50_000;
@@ -40,6 +41,8 @@ export interface ExportOptions {
   compressChunk?: WriterOptions['compressChunk'];
   /** Worker threads that compress the LAZ chunks (unless `compressChunk` is given). */
   lazPool?: LazCompressPool;
+  /** After each node read by the writing pass: the stored points read so far (of `pointsToRead`). */
+  onProgress?: (pointsRead: number) => void;
 }
 
 export interface ExportResult { points: number; bytes: number }
@@ -48,7 +51,7 @@ export interface ExportResult { points: number; bytes: number }
 export const exportFileName = (datasetId: string, format: ExportFormat): string => `${datasetId}.${format}`;
 
 /** Media type of an export. */
-export const exportMediaType = (format: ExportFormat): string => (format === 'laz' ? 'application/vnd.laszip' : 'application/vnd.las');
+export const exportMediaType = (format: ExportFormat): string => (format === 'las' ? 'application/vnd.las' : format === 'laz' ? 'application/vnd.laszip' : 'application/vnd.laszip+copc');
 
 export class DatasetExport {
   readonly schema: ExportSchema;
@@ -98,6 +101,11 @@ export class DatasetExport {
     return pointFormatSize(this.schema.pointFormat) + this.schema.extraBytes.reduce((s, d) => s + extraByteSize(d), 0);
   }
 
+  /** Stored points of the nodes the export reads (a progress total: a filter selects some of them). */
+  get pointsToRead(): number {
+    return this.candidates.reduce((s, n) => s + n.numPoints, 0);
+  }
+
   /** Nodes the export reads (all nodes whose bounds meet the filter). */
   get nodeCount(): number {
     return this.candidates.length;
@@ -107,7 +115,7 @@ export class DatasetExport {
     const s = this.schema;
     return {
       pointFormat: s.pointFormat, version: '1.4', scale: this.meta.scale, offset: this.meta.offset,
-      extraBytes: s.extraBytes, crs: s.crs, compress: this.opts.format === 'laz', globalEncoding: s.globalEncoding,
+      extraBytes: s.extraBytes, crs: s.crs, compress: this.opts.format !== 'las', globalEncoding: s.globalEncoding,
       systemIdentifier: 'EXTRACTION', generatingSoftware: 'Vantage export', lazChunkSize: this.opts.lazChunkSize ?? LAZ_CHUNK_POINTS,
       compressChunk: this.opts.compressChunk ?? this.opts.lazPool?.compressor(s.pointFormat, this.recordLength, this.opts.lazChunkSize ?? LAZ_CHUNK_POINTS),
     };
@@ -138,12 +146,15 @@ export class DatasetExport {
    * The selected points of each node, as records of `layout` (for a writer); nodes without selected points
    * are skipped.
    */
-  private async *records(layout: RecordLayout): AsyncGenerator<{ data: Uint8Array; count: number }> {
+  private async *records(layout: RecordLayout): AsyncGenerator<NodeRecords> {
     const s = this.schema;
     // The layout names extra-bytes dimensions its own way (sanitised): map them by position.
     const extraDims = layout.dimensions.slice(layout.dimensions.length - s.extraBytes.length).map((d) => d.name);
+    let read = 0;
     for (const node of this.candidates) {
       this.opts.signal?.throwIfAborted();
+      if (read) this.opts.onProgress?.(read);
+      read += node.numPoints;
       const c = await this.source.points(node);
       const layerCols = new Map<string, Record<string, TypedArray>>();
       const idx = this.selector.select(c, await this.rangeColumns(node, c, layerCols));
@@ -166,7 +177,7 @@ export class DatasetExport {
         if (a) attributes[extraDims[k]!] = gather(a, idx, n);
       }
       const chunk: PointChunk = { count: n, X: gather(c.X, idx, n) as Int32Array, Y: gather(c.Y, idx, n) as Int32Array, Z: gather(c.Z, idx, n) as Int32Array, attributes };
-      yield { data: encodeRecords(layout, chunk), count: n };
+      yield { node, data: encodeRecords(layout, chunk), count: n };
     }
   }
 
@@ -176,6 +187,7 @@ export class DatasetExport {
    * On failure or abort the output is incomplete: the caller must drop it (an HTTP response is destroyed).
    */
   async stream(sink: (bytes: Uint8Array) => Promise<void>, onStart?: (o: { points: number; bytes: number | undefined }) => void): Promise<ExportResult> {
+    if (this.opts.format === 'copc') throw new Error('COPC is written to a file (writeFile): its hierarchy points back into the file');
     const expected = await this.count();
     let bytes = 0;
     const out = await createPointStream(exportFileName(this.meta.id, this.opts.format), this.writerOptions(), expected, async (b) => {
@@ -191,6 +203,7 @@ export class DatasetExport {
 
   /** Writes a file in one pass (the header is written last); appears atomically at `path`. */
   async writeFile(path: string): Promise<LasHeader> {
+    if (this.opts.format === 'copc') return this.writeCopc(path);
     const w = await createPointWriter(path, this.writerOptions());
     try {
       for await (const r of this.records(w.layout)) await w.writeRecords(r.data, r.count);
@@ -199,6 +212,15 @@ export class DatasetExport {
       await w.abort();
       throw e;
     }
+  }
+
+  /** COPC: one LAZ chunk per stored node (copc.ts). */
+  private writeCopc(path: string): Promise<LasHeader> {
+    const root = this.source.nodes.find((n) => n.key === 'r');
+    const spacing = root?.spacing || (2 ** this.meta.cubeBits * this.meta.scale[0]) / this.meta.gridSize;
+    const { compressChunk: _fixed, ...writer } = this.writerOptions();
+    const compressChunk = this.opts.compressChunk ?? this.opts.lazPool?.compressor(this.schema.pointFormat, this.recordLength, 0xffffffff);
+    return writeCopc(path, { meta: this.meta, writer, spacing, records: (layout) => this.records(layout), ...(compressChunk ? { compressChunk } : {}) });
   }
 
   close(): Promise<void> {

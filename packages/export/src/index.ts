@@ -2,3 +2,4 @@ export { DatasetExport, exportFileName, exportMediaType, type ExportOptions, typ
 export { FilterError, MAX_POLYGON_VERTICES, MAX_RANGES, PointSelector, parseBbox, parseClasses, parsePolygon, parseRanges, type AttributeRange, type Box3, type ExportFilter, type RangeColumn } from './filter.ts';
 export { exportSchema, outputPointFormat, type ColumnSource, type ExportFormat, type ExportSchema } from './schema.ts';
 export { LazCompressPool } from './laz-pool.ts';
+export { CopcError, copcCube, copcKey, writeCopc, type CopcKey } from './copc.ts';

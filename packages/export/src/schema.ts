@@ -11,7 +11,7 @@ import { extraBytesDataType, standardDimensions, type ExtraByteDescriptor } from
 import type { CrsInfo } from '@vantage/las/types';
 import type { DatasetMeta, LayerMeta, LayerType } from '@vantage/store';
 
-export type ExportFormat = 'las' | 'laz';
+export type ExportFormat = 'las' | 'laz' | 'copc';
 
 /** Where the values of one extra-bytes column come from. */
 export type ColumnSource =
@@ -46,9 +46,12 @@ export function adjustedGpsTime(meta: DatasetMeta): boolean {
 /**
  * The point format written. LAZ has no compressor for the waveform formats (4, 5, 9, 10): they are written
  * as their formats without the wave packet (1, 3, 6, 8), the wave packet fields becoming extra bytes.
+ * COPC allows PDRF 6, 7 and 8 only: the legacy formats become the 1.4 format with the same colour fields
+ * (0, 1 → 6; 2, 3 → 7), each stored value written as it is (a legacy scan angle keeps its whole degrees).
  */
 export function outputPointFormat(pdrf: number, format: ExportFormat): number {
   if (format === 'las') return pdrf;
+  if (format === 'copc') return ({ 0: 6, 1: 6, 2: 7, 3: 7, 4: 6, 5: 7, 9: 6, 10: 8 } as Record<number, number>)[pdrf] ?? pdrf;
   return ({ 4: 1, 5: 3, 9: 6, 10: 8 } as Record<number, number>)[pdrf] ?? pdrf;
 }
 

@@ -11,5 +11,7 @@ export { boundsUsable, type LasHeader, type LaszipInfo, type LaszipItem } from '
 export { crsFromVlrs, parseWkt, wktInfo, parseGeoKeys } from './crs.ts';
 export { openPointFile, boundsWarnings, type PointFileReader, type ReadOptions, type OpenOptions } from './reader.ts';
 export { createPointWriter, RecordStats, type PointWriter, type WriterOptions } from './writer.ts';
+// For writers of other layouts on the same header and VLR rules (@vantage/export's COPC writer).
+export { buildHeader, prepareFile, vlrBytes, type FileLayout, type PreparedFile } from './writer.ts';
 export { createPointStream, type PointStream } from './stream.ts';
 export { getLazPerf, type LazChunk } from './laz.ts';

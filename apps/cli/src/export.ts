@@ -1,0 +1,79 @@
+/**
+ * `vantage export <dataset> --store <dir> --format copc|laz|las [--bbox …] [--classes …] --out FILE`: a thin
+ * command over @vantage/export's one-pass file writer. Everything that can be checked before the first
+ * point is read (the format, the filter's text, the output folder) is checked first, so a typo costs no
+ * minutes of export.
+ */
+import fs from 'node:fs';
+import path from 'node:path';
+import { DatasetExport, LazCompressPool, parseBbox, parseClasses, type ExportFilter, type ExportFormat } from '@vantage/export';
+import { Store } from '@vantage/store';
+import { Progress } from './progress.ts';
+
+const FORMATS: readonly ExportFormat[] = ['copc', 'laz', 'las'];
+
+/** File name endings each format is expected under (a mismatch is written anyway, with a warning). */
+const ENDINGS: Record<ExportFormat, RegExp> = { copc: /\.copc\.laz$/i, laz: /\.laz$/i, las: /\.las$/i };
+const ENDING_TEXT: Record<ExportFormat, string> = { copc: '.copc.laz', laz: '.laz', las: '.las' };
+
+export interface ExportCmdOptions { store: string; format: string; out: string; bbox?: string; classes?: string; json?: boolean }
+
+/** The checked options, or an error naming the option and the problem. */
+export function exportPlan(o: ExportCmdOptions): { format: ExportFormat; filter: ExportFilter; out: string; warnings: string[] } {
+  const format = o.format.toLowerCase() as ExportFormat;
+  if (!FORMATS.includes(format)) throw new Error(`--format: "${o.format}" is not one of ${FORMATS.join(', ')}`);
+  const filter: ExportFilter = {};
+  if (o.bbox !== undefined) filter.bbox = parseBbox(o.bbox, '--bbox');
+  if (o.classes !== undefined) filter.classes = parseClasses(o.classes, '--classes');
+  const out = path.resolve(o.out);
+  const dir = path.dirname(out);
+  if (!fs.existsSync(dir)) throw new Error(`--out: cannot write ${o.out}: the folder ${dir} does not exist`);
+  if (fs.existsSync(out) && fs.statSync(out).isDirectory()) throw new Error(`--out: ${o.out} is a folder, not a file`);
+  try {
+    fs.accessSync(dir, fs.constants.W_OK);
+  } catch {
+    throw new Error(`--out: cannot write ${o.out}: the folder ${dir} is not writable`);
+  }
+  const warnings: string[] = [];
+  const ending = FORMATS.find((f) => ENDINGS[f].test(out));
+  // .copc.laz also ends in .laz: a LAZ export there is mislabelled, a COPC one in plain .laz is still LAZ.
+  const mismatch = format === 'laz' ? ending === 'copc' || !ENDINGS.laz.test(out) : !ENDINGS[format].test(out);
+  if (mismatch) warnings.push(`--out ${path.basename(out)} does not end in ${ENDING_TEXT[format]}, the usual name ending of --format ${format}`);
+  return { format, filter, out, warnings };
+}
+
+export async function exportCmd(dataset: string, o: ExportCmdOptions): Promise<void> {
+  const plan = exportPlan(o);
+  for (const w of plan.warnings) process.stderr.write(`vantage: warning: ${w}\n`);
+  const store = Store.open(o.store, { create: false });
+  const pool = plan.format === 'las' ? undefined : new LazCompressPool();
+  let bar: Progress | undefined;
+  try {
+    const t0 = performance.now();
+    const ex = await DatasetExport.open(store, dataset, { format: plan.format, filter: plan.filter, lazPool: pool, onProgress: (n) => bar?.update(n) });
+    try {
+      bar = new Progress(`exporting ${plan.format}`, ex.pointsToRead, 'points', !o.json);
+      const h = await ex.writeFile(plan.out);
+      bar.update(ex.pointsToRead);
+      bar.stop();
+      const seconds = (performance.now() - t0) / 1000;
+      const bytes = fs.statSync(plan.out).size;
+      const r = {
+        dataset, format: plan.format, out: plan.out, points: h.pointCount, bytes, bytesPerPoint: bytes / Math.max(1, h.pointCount),
+        seconds, pointsPerSecond: h.pointCount / Math.max(seconds, 1e-9), pointFormat: h.pointFormat,
+        ...(plan.filter.bbox ? { bbox: plan.filter.bbox } : {}), ...(plan.filter.classes ? { classes: plan.filter.classes } : {}),
+        ...(plan.warnings.length ? { warnings: plan.warnings } : {}),
+      };
+      const fmt = (n: number): string => Math.round(n).toLocaleString('en-US');
+      process.stdout.write(o.json ? `${JSON.stringify(r, null, 2)}\n`
+        : `${dataset} → ${plan.out}: ${fmt(r.points)} points as ${plan.format.toUpperCase()} (PDRF ${h.pointFormat}), ` +
+          `${(bytes / 2 ** 20).toFixed(1)} MiB (${r.bytesPerPoint.toFixed(2)} B/pt) in ${seconds.toFixed(1)} s (${fmt(r.pointsPerSecond)} pts/s)\n`);
+    } finally {
+      bar?.stop();
+      await ex.close();
+    }
+  } finally {
+    await pool?.close();
+    store.close();
+  }
+}
