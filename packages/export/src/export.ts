@@ -36,7 +36,8 @@ export interface ExportOptions {
   /**
    * Compresses LAZ chunks elsewhere (worker threads: @vantage/laz-encode's LazEncoder for the same point format,
    * record length and chunk size), as @vantage/las's WriterOptions.compressChunk. Without it, chunks are
-   * compressed on the calling thread, one at a time between the node reads.
+   * compressed on the calling thread, one at a time between the node reads. COPC writes one chunk per node:
+   * its encoder must be built for variable chunks (chunk size 0xffffffff).
    */
   compressChunk?: WriterOptions['compressChunk'];
   /** Worker threads that compress the LAZ chunks (unless `compressChunk` is given). */
