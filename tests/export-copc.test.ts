@@ -48,6 +48,11 @@ describe('vantage export --format copc', () => {
     expect(header.copc).toBe(true);
     expect(header.vlrs[0]).toMatchObject({ userId: 'copc', recordId: 1 });
     expect(header.vlrs[0]!.data.byteLength).toBe(160);
+    // What the specification's reader notes check in the first 549 bytes.
+    const head = fs.readFileSync(whole).subarray(0, 549);
+    expect(head.toString('latin1', 0, 4)).toBe('LASF');
+    expect(head.toString('latin1', 377, 381)).toBe('copc');
+    expect([head[393], head[394], head[104]! & 0x3f, head.readUInt16LE(105)]).toEqual([1, 0, 7, header.recordLength]);
     expect([header.versionMajor, header.versionMinor, header.pointFormat]).toEqual([1, 4, 7]);
     expect(header.laszip?.chunkSize).toBe(0xffffffff);
     expect(header.extraBytes.map((e) => e.name)).toEqual(['marks.rank', 'marks.half']);
