@@ -55,4 +55,16 @@ describe('vantage export', () => {
     expect(r.stderr).toMatch(/warning: --out odd\.las does not end in \.laz/);
     expect(fs.readFileSync(odd).subarray(0, 4).toString()).toBe('LASF');
   }, 120_000);
+
+  it('a filter no point matches: a valid empty COPC file and a warning', async () => {
+    const out = path.join(tmp, 'none.copc.laz');
+    const r = vantage('export', 'site', '--store', storeDir, '--format', 'copc', '--classes', '99', '--out', out, '--json');
+    expect(r.code, r.stderr).toBe(0);
+    expect(r.stderr).toMatch(/warning: no point of site matched the filter/);
+    expect(JSON.parse(r.stdout)).toMatchObject({ points: 0, bytesPerPoint: 0 });
+    const { rows, header } = await fileRows(out);
+    expect(rows).toEqual([]);
+    expect(header.copc).toBe(true);
+    expect(header.evlrs.find((e) => e.userId === 'copc' && e.recordId === 1000)?.data.byteLength).toBe(32); // the root, 0 points
+  }, 60_000);
 });

@@ -59,11 +59,12 @@ export async function exportCmd(dataset: string, o: ExportCmdOptions): Promise<v
       const seconds = (performance.now() - t0) / 1000;
       const bytes = fs.statSync(plan.out).size;
       const r = {
-        dataset, format: plan.format, out: plan.out, points: h.pointCount, bytes, bytesPerPoint: bytes / Math.max(1, h.pointCount),
+        dataset, format: plan.format, out: plan.out, points: h.pointCount, bytes, bytesPerPoint: h.pointCount ? bytes / h.pointCount : 0,
         seconds, pointsPerSecond: h.pointCount / Math.max(seconds, 1e-9), pointFormat: h.pointFormat,
         ...(plan.filter.bbox ? { bbox: plan.filter.bbox } : {}), ...(plan.filter.classes ? { classes: plan.filter.classes } : {}),
         ...(plan.warnings.length ? { warnings: plan.warnings } : {}),
       };
+      if (!h.pointCount) process.stderr.write(`vantage: warning: no point of ${dataset} matched the filter; ${plan.out} holds none\n`);
       const fmt = (n: number): string => Math.round(n).toLocaleString('en-US');
       process.stdout.write(o.json ? `${JSON.stringify(r, null, 2)}\n`
         : `${dataset} → ${plan.out}: ${fmt(r.points)} points as ${plan.format.toUpperCase()} (PDRF ${h.pointFormat}), ` +
