@@ -6,7 +6,7 @@
  */
 import fs from 'node:fs';
 import path from 'node:path';
-import { DatasetExport, LazCompressPool, parseBbox, parseClasses, type ExportFilter, type ExportFormat } from '@vantage/export';
+import { DatasetExport, LazCompressPool, Tiles3dExport, parseBbox, parseClasses, type ExportFilter, type ExportFormat } from '@vantage/export';
 import { Store } from '@vantage/store';
 import { Progress } from './progress.ts';
 
@@ -21,7 +21,7 @@ export interface ExportCmdOptions { store: string; format: string; out: string; 
 /** The checked options, or an error naming the option and the problem. */
 export function exportPlan(o: ExportCmdOptions): { format: ExportFormat; filter: ExportFilter; out: string; warnings: string[] } {
   const format = o.format.toLowerCase() as ExportFormat;
-  if (!FORMATS.includes(format)) throw new Error(`--format: "${o.format}" is not one of ${FORMATS.join(', ')}`);
+  if (!FORMATS.includes(format)) throw new Error(`--format: "${o.format}" is not one of ${FORMATS.join(', ')}, 3dtiles`);
   const filter: ExportFilter = {};
   if (o.bbox !== undefined) filter.bbox = parseBbox(o.bbox, '--bbox');
   if (o.classes !== undefined) filter.classes = parseClasses(o.classes, '--classes');
@@ -42,7 +42,42 @@ export function exportPlan(o: ExportCmdOptions): { format: ExportFormat; filter:
   return { format, filter, out, warnings };
 }
 
+/**
+ * --format 3dtiles: tileset.json and tiles/<key>.glb written into the folder --out (created; its parent must
+ * exist). No --bbox / --classes: a tileset is the whole LOD tree.
+ */
+async function export3dTiles(dataset: string, o: ExportCmdOptions): Promise<void> {
+  if (o.bbox !== undefined || o.classes !== undefined) throw new Error('--format 3dtiles: --bbox and --classes are not supported (a tileset holds the whole dataset)');
+  const out = path.resolve(o.out);
+  if (!fs.existsSync(path.dirname(out))) throw new Error(`--out: cannot write ${o.out}: the folder ${path.dirname(out)} does not exist`);
+  if (fs.existsSync(out) && !fs.statSync(out).isDirectory()) throw new Error(`--out: ${o.out} is a file; --format 3dtiles writes a folder`);
+  const store = Store.open(o.store, { create: false });
+  try {
+    const t0 = performance.now();
+    const ex = await Tiles3dExport.open(store, dataset);
+    try {
+      const bar = new Progress('exporting 3dtiles', ex.contentKeys().length, 'tiles', !o.json);
+      const w = await ex.writeDir(out, (n) => bar.update(n));
+      bar.stop();
+      const seconds = (performance.now() - t0) / 1000;
+      const r = {
+        dataset, format: '3dtiles', out, frame: ex.frame.kind, tiles: w.tiles, points: w.points, bytes: w.bytes,
+        bytesPerPoint: w.points ? w.bytes / w.points : 0, seconds, pointsPerSecond: w.points / Math.max(seconds, 1e-9),
+        msPerTile: w.tiles ? w.tileMs.reduce((a, b) => a + b, 0) / w.tiles : 0,
+      };
+      if (ex.frame.note) process.stderr.write(`vantage: warning: ${ex.frame.note}\n`);
+      process.stdout.write(o.json ? `${JSON.stringify(r, null, 2)}\n`
+        : `${dataset} → ${out}: ${w.points.toLocaleString('en-US')} points in ${w.tiles} tiles, ${(w.bytes / 2 ** 20).toFixed(1)} MiB (${r.bytesPerPoint.toFixed(2)} B/pt) in ${seconds.toFixed(1)} s\n`);
+    } finally {
+      await ex.close();
+    }
+  } finally {
+    store.close();
+  }
+}
+
 export async function exportCmd(dataset: string, o: ExportCmdOptions): Promise<void> {
+  if (o.format.toLowerCase() === '3dtiles') return export3dTiles(dataset, o);
   const plan = exportPlan(o);
   for (const w of plan.warnings) process.stderr.write(`vantage: warning: ${w}\n`);
   const store = Store.open(o.store, { create: false });

@@ -417,7 +417,7 @@ export function program(): Command {
     .description('write a stored dataset, or a box / class subset of it, as COPC, LAZ or LAS (every attribute and layer; layers as extra bytes)')
     .argument('<dataset>', 'dataset id')
     .requiredOption('--store <dir>', 'store folder')
-    .requiredOption('--format <format>', 'copc, laz or las')
+    .requiredOption('--format <format>', 'copc, laz, las or 3dtiles (a folder: tileset.json + tiles/*.glb)')
     .requiredOption('--out <file>', 'output file (e.g. site.copc.laz)')
     .option('--bbox <box>', 'only points in minx,miny,minz,maxx,maxy,maxz (dataset CRS, bounds included)')
     .option('--classes <list>', 'only points of these ASPRS classes, e.g. 2,6')

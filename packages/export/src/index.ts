@@ -3,3 +3,6 @@ export { FilterError, MAX_POLYGON_VERTICES, MAX_RANGES, PointSelector, parseBbox
 export { exportSchema, outputPointFormat, type ColumnSource, type ExportFormat, type ExportSchema } from './schema.ts';
 export { LazCompressPool } from './laz-pool.ts';
 export { CopcError, copcCube, copcKey, writeCopc, type CopcKey } from './copc.ts';
+export { Tiles3dExport, type TileJson, type TilesetJson } from './tiles3d/tileset.ts';
+export { tileFrame, geodeticToEcef, type TileFrame } from './tiles3d/frame.ts';
+export { checkTileset, TilesetSchema } from './tiles3d/schema.ts';

@@ -1,0 +1,178 @@
+/**
+ * A stored dataset as 3D Tiles 1.1: an explicit tileset.json mirroring the LOD octree (refine ADD: the LOD
+ * stores each point once, children add points) and one GLB per node with points. Bounding boxes are in the
+ * root's frame (frame.ts), built from a 3×3×3 sample of each node's tight bounds (a projected box is
+ * slightly curved in ENU) and padded, then grown to hold the children's.
+ */
+import fs from 'node:fs/promises';
+import path from 'node:path';
+import type { DatasetMeta, NodeRecord, Store } from '@vantage/store';
+import { DatasetSource } from '../source.ts';
+import { encodeGlb, metadataId, type GlbAttribute } from './glb.ts';
+import { tileFrame, type TileFrame } from './frame.ts';
+
+export interface TilesetJson {
+  asset: { version: '1.1'; generator?: string; extras?: Record<string, unknown> };
+  geometricError: number;
+  root: TileJson;
+}
+export interface TileJson {
+  boundingVolume: { box: number[] };
+  geometricError: number;
+  refine?: 'ADD' | 'REPLACE';
+  transform?: number[];
+  content?: { uri: string };
+  children?: TileJson[];
+}
+
+interface Box { min: number[]; max: number[] }
+
+export class Tiles3dExport {
+  readonly frame: TileFrame;
+  private readonly boxes = new Map<string, Box>();
+  private readonly byKey: Map<string, NodeRecord>;
+
+  private constructor(readonly meta: DatasetMeta, private readonly src: DatasetSource, private readonly layerNames: string[], private readonly layerAttrs: { layer: string; name: string; type: string; noData: number }[]) {
+    this.frame = tileFrame(meta);
+    this.byKey = new Map(src.nodes.map((n) => [n.key, n]));
+    // Deepest first, so each parent's box can take its children's.
+    const nodes = [...src.nodes].sort((a, b) => b.level - a.level);
+    for (const n of nodes) {
+      const own = n.numPoints > 0 ? this.ownBox(n) : undefined;
+      const box = own ?? { min: [Infinity, Infinity, Infinity], max: [-Infinity, -Infinity, -Infinity] };
+      for (let i = 0; i < 8; i++) {
+        const c = (n.childMask >> i) & 1 ? this.boxes.get(n.key + i) : undefined;
+        if (c) for (let k = 0; k < 3; k++) { box.min[k] = Math.min(box.min[k]!, c.min[k]!); box.max[k] = Math.max(box.max[k]!, c.max[k]!); }
+      }
+      if (Number.isFinite(box.min[0])) this.boxes.set(n.key, box);
+    }
+  }
+
+  static async open(store: Store, id: string): Promise<Tiles3dExport> {
+    const meta = store.getDataset(id);
+    if (!meta) throw new Error(`no dataset "${id}"`);
+    const layers = store.listLayers(id);
+    const src = await DatasetSource.open(store, meta, layers);
+    const attrs = layers.flatMap((l) => l.attributes.map((a) => ({ layer: l.name, name: a.name, type: a.type, noData: a.noData === 'NaN' ? NaN : Number(a.noData) })));
+    return new Tiles3dExport(meta, src, layers.map((l) => l.name), attrs);
+  }
+
+  private ownBox(n: NodeRecord): Box {
+    const s = new Float64Array(27 * 3);
+    let j = 0;
+    for (let a = 0; a < 3; a++) for (let b = 0; b < 3; b++) for (let c = 0; c < 3; c++) {
+      s[j++] = n.min[0] + ((n.max[0] - n.min[0]) * a) / 2;
+      s[j++] = n.min[1] + ((n.max[1] - n.min[1]) * b) / 2;
+      s[j++] = n.min[2] + ((n.max[2] - n.min[2]) * c) / 2;
+    }
+    this.frame.toFrame(s);
+    const min = [Infinity, Infinity, Infinity], max = [-Infinity, -Infinity, -Infinity];
+    for (let i = 0; i < s.length; i += 3) for (let k = 0; k < 3; k++) { min[k] = Math.min(min[k]!, s[i + k]!); max[k] = Math.max(max[k]!, s[i + k]!); }
+    // Padding: the sample misses a little of the curved outline (well under 1e-3 of the extent at LiDAR sizes).
+    const pad = 0.01 + 1e-3 * Math.max(max[0]! - min[0]!, max[1]! - min[1]!, max[2]! - min[2]!);
+    return { min: min.map((v) => v - pad), max: max.map((v) => v + pad) };
+  }
+
+  /** The tile centre (frame coordinates) a node's positions are relative to: its box's centre. */
+  centre(key: string): [number, number, number] {
+    const b = this.boxes.get(key)!;
+    return [0, 1, 2].map((k) => (b.min[k]! + b.max[k]!) / 2) as [number, number, number];
+  }
+
+  /** Nodes that get a content GLB. */
+  contentKeys(): string[] {
+    return this.src.nodes.filter((n) => n.numPoints > 0).map((n) => n.key);
+  }
+
+  hasContent(key: string): boolean {
+    return (this.byKey.get(key)?.numPoints ?? 0) > 0;
+  }
+
+  /** tileset.json; `uri(key)` names each node's GLB (relative `tiles/<key>.glb` for files). */
+  tileset(uri: (key: string) => string = (k) => `tiles/${k}.glb`): TilesetJson {
+    const tile = (n: NodeRecord): TileJson => {
+      const b = this.boxes.get(n.key)!;
+      const c = [0, 1, 2].map((k) => (b.min[k]! + b.max[k]!) / 2);
+      const h = [0, 1, 2].map((k) => Math.max((b.max[k]! - b.min[k]!) / 2, 1e-3));
+      const kids: TileJson[] = [];
+      for (let i = 0; i < 8; i++) {
+        const ch = (n.childMask >> i) & 1 ? this.byKey.get(n.key + i) : undefined;
+        if (ch && this.boxes.has(ch.key)) kids.push(tile(ch));
+      }
+      return {
+        boundingVolume: { box: [c[0]!, c[1]!, c[2]!, h[0]!, 0, 0, 0, h[1]!, 0, 0, 0, h[2]!] },
+        geometricError: n.geometricError,
+        ...(n.numPoints > 0 ? { content: { uri: uri(n.key) } } : {}),
+        ...(kids.length ? { children: kids } : {}),
+      };
+    };
+    const root = this.byKey.get('r');
+    if (!root || !this.boxes.has('r')) throw new Error(`dataset "${this.meta.id}" has no points to tile`);
+    const t = tile(root);
+    return {
+      asset: {
+        version: '1.1', generator: 'Vantage',
+        extras: { dataset: this.meta.id, frame: this.frame.kind, ...(this.frame.note ? { note: this.frame.note } : {}), heights: 'the dataset\'s z as ellipsoidal height (no geoid)' },
+      },
+      geometricError: root.geometricError,
+      root: { ...t, refine: 'ADD', transform: this.frame.transform },
+    };
+  }
+
+  /** One node's GLB (positions relative to `centre(key)`). */
+  async glb(key: string): Promise<Buffer> {
+    const n = this.byKey.get(key);
+    if (!n || n.numPoints === 0) throw new Error(`dataset "${this.meta.id}" has no tile ${key}`);
+    const c = await this.src.points(n);
+    const m = this.meta;
+    const xyz = new Float64Array(c.count * 3);
+    for (let i = 0; i < c.count; i++) {
+      xyz[i * 3] = c.X[i]! * m.scale[0] + m.offset[0];
+      xyz[i * 3 + 1] = c.Y[i]! * m.scale[1] + m.offset[1];
+      xyz[i * 3 + 2] = c.Z[i]! * m.scale[2] + m.offset[2];
+    }
+    this.frame.toFrame(xyz);
+    const centre = this.centre(key);
+    const positions = new Float32Array(xyz.length);
+    for (let i = 0; i < xyz.length; i++) positions[i] = xyz[i]! - centre[i % 3]!;
+    const a = c.attributes;
+    let rgb: Uint16Array | undefined;
+    if (a.red && a.green && a.blue) {
+      rgb = new Uint16Array(c.count * 3);
+      for (let i = 0; i < c.count; i++) { rgb[i * 3] = Number(a.red[i]); rgb[i * 3 + 1] = Number(a.green[i]); rgb[i * 3 + 2] = Number(a.blue[i]); }
+    }
+    const attributes: GlbAttribute[] = [];
+    if (a.classification) attributes.push({ id: 'classification', values: a.classification as ArrayLike<number>, type: 'u8', description: 'ASPRS class' });
+    if (a.intensity) attributes.push({ id: 'intensity', values: a.intensity as ArrayLike<number>, type: 'u16' });
+    for (const l of this.layerNames) {
+      const cols = await this.src.layerColumns(l, n);
+      for (const at of this.layerAttrs.filter((x) => x.layer === l)) {
+        attributes.push({ id: metadataId(`${l}_${at.name}`), values: cols[at.name] as ArrayLike<number>, type: at.type, noData: at.noData, description: `layer ${l}, attribute ${at.name}` });
+      }
+    }
+    return encodeGlb({ count: c.count, positions, centre, rgb, attributes });
+  }
+
+  /** tileset.json and tiles/<key>.glb under `dir`; returns counts and timings. */
+  async writeDir(dir: string, onTile?: (done: number) => void): Promise<{ tiles: number; points: number; bytes: number; tileMs: number[] }> {
+    await fs.mkdir(path.join(dir, 'tiles'), { recursive: true });
+    const ts = Buffer.from(JSON.stringify(this.tileset()));
+    await fs.writeFile(path.join(dir, 'tileset.json'), ts);
+    let bytes = ts.length, points = 0;
+    const tileMs: number[] = [];
+    for (const k of this.contentKeys()) {
+      const t0 = performance.now();
+      const g = await this.glb(k);
+      tileMs.push(performance.now() - t0);
+      await fs.writeFile(path.join(dir, 'tiles', `${k}.glb`), g);
+      bytes += g.length;
+      points += this.byKey.get(k)!.numPoints;
+      onTile?.(tileMs.length);
+    }
+    return { tiles: tileMs.length, points, bytes, tileMs };
+  }
+
+  close(): Promise<void> {
+    return this.src.close();
+  }
+}

@@ -1,0 +1,119 @@
+/**
+ * `vantage export --format 3dtiles`: the shared scene (export-fixture.ts) as a 3D Tiles 1.1 tileset. Every
+ * GLB passes Khronos' gltf-validator with no error, tileset.json passes the project's schema check, the
+ * tiles hold every stored point once (refine ADD), and a tile's positions, through the tile centre and the
+ * root transform, give back the stored coordinates in ECEF within 1 mm; colours, classification, intensity
+ * and the layer columns match.
+ */
+import fs from 'node:fs';
+import path from 'node:path';
+import proj4 from 'proj4';
+import { afterAll, beforeAll, describe, expect, it } from 'vitest';
+// @ts-expect-error: gltf-validator ships no types
+import validator from 'gltf-validator';
+import { checkTileset, geodeticToEcef, type TileJson, type TilesetJson } from '@vantage/export';
+import { projDefinition } from '@vantage/store';
+import { dropScene, meta, prepareScene, store, tmp, vantage, storeDir } from './export-fixture.ts';
+
+beforeAll(() => prepareScene('vantage-export-3dtiles-'), 240_000);
+afterAll(dropScene);
+
+interface Glb { json: any; bin: Buffer }
+function readGlb(b: Buffer): Glb {
+  expect(b.readUInt32LE(0)).toBe(0x46546c67);
+  expect(b.readUInt32LE(8)).toBe(b.length);
+  const jl = b.readUInt32LE(12);
+  const json = JSON.parse(b.subarray(20, 20 + jl).toString());
+  const bl = b.readUInt32LE(20 + jl);
+  return { json, bin: b.subarray(28 + jl, 28 + jl + bl) };
+}
+/** An accessor's values as numbers (honouring byteStride). */
+function accessor(g: Glb, semantic: string): { values: number[][]; acc: any } {
+  const prim = g.json.meshes[0].primitives[0];
+  const acc = g.json.accessors[prim.attributes[semantic]];
+  const bv = g.json.bufferViews[acc.bufferView];
+  const comps = { SCALAR: 1, VEC3: 3, VEC4: 4 }[acc.type as string]!;
+  const size = { 5120: 1, 5121: 1, 5122: 2, 5123: 2, 5126: 4 }[acc.componentType as number]!;
+  const stride = bv.byteStride ?? comps * size;
+  const dv = new DataView(g.bin.buffer, g.bin.byteOffset + bv.byteOffset + (acc.byteOffset ?? 0));
+  const rd = (o: number): number => ({ 5120: () => dv.getInt8(o), 5121: () => dv.getUint8(o), 5122: () => dv.getInt16(o, true), 5123: () => dv.getUint16(o, true), 5126: () => dv.getFloat32(o, true) } as Record<number, () => number>)[acc.componentType]!();
+  const values: number[][] = [];
+  for (let i = 0; i < acc.count; i++) values.push(Array.from({ length: comps }, (_, k) => rd(i * stride + k * size)));
+  return { values, acc };
+}
+function tiles(t: TileJson, out: TileJson[] = []): TileJson[] {
+  out.push(t);
+  for (const c of t.children ?? []) tiles(c, out);
+  return out;
+}
+
+describe('vantage export --format 3dtiles', () => {
+  it('writes a valid tileset whose tiles give back the stored points', async () => {
+    const out = path.join(tmp, '3dtiles');
+    const r = vantage('export', 'site', '--store', storeDir, '--format', '3dtiles', '--out', out, '--json');
+    expect(r.stderr, r.stderr).toBe('');
+    expect(r.code).toBe(0);
+    const rep = JSON.parse(r.stdout);
+    const ts = JSON.parse(fs.readFileSync(path.join(out, 'tileset.json'), 'utf8')) as TilesetJson;
+    expect(checkTileset(ts)).toEqual([]);
+    expect(ts.asset.version).toBe('1.1');
+    expect(ts.root.refine).toBe('ADD');
+    // The schema check itself refuses what the spec refuses.
+    expect(checkTileset({ ...ts, root: { ...ts.root, boundingVolume: { box: [1, 2] } } }).join()).toMatch(/root\.boundingVolume\.box/);
+    expect(checkTileset({ ...ts, geometricError: -1 }).join()).toMatch(/geometricError/);
+    expect(checkTileset({ asset: { version: '1.1' }, geometricError: 1, root: { ...ts.root, transform: [1] } }).join()).toMatch(/root\.transform/);
+
+    const M = ts.root.transform!;
+    const def = projDefinition(meta.crs)!;
+    expect(def).toBeTruthy();
+    const conv = proj4(def, 'EPSG:4326');
+    const all = tiles(ts.root).filter((t) => t.content);
+    const nodes = new Map(store.nodes('site').map((n) => [n.key, n]));
+    let points = 0, warnings = 0, maxErr = 0, bytes = 0;
+    for (const t of all) {
+      const key = /^tiles\/(r[0-7]*)\.glb$/.exec(t.content!.uri)![1]!;
+      const buf = fs.readFileSync(path.join(out, t.content!.uri));
+      bytes += buf.length;
+      const rep2 = await validator.validateBytes(new Uint8Array(buf));
+      expect(rep2.issues.numErrors, JSON.stringify(rep2.issues.messages.slice(0, 5))).toBe(0);
+      warnings += rep2.issues.numWarnings;
+      const g = readGlb(buf);
+      expect(g.json.meshes[0].primitives[0].mode).toBe(0);
+      const pos = accessor(g, 'POSITION').values;
+      points += pos.length;
+      const node = nodes.get(key)!;
+      expect(pos.length).toBe(node.numPoints);
+      const c = store.readNodePoints('site', node);
+      const tr = g.json.nodes[0].translation as number[];
+      const rgb = accessor(g, 'COLOR_0');
+      const cls = accessor(g, '_CLASSIFICATION').values, inten = accessor(g, '_INTENSITY').values;
+      const rank = accessor(g, '_MARKS_RANK').values;
+      const rankMeta = store.listLayers('site')[0]!;
+      const layer = store.layerNode('site', rankMeta.name, key)!;
+      for (let i = 0; i < pos.length; i += 7) {
+        // glTF y-up → tile z-up: (x, y, z) → (x, -z, y), then the root transform to ECEF.
+        const e = pos[i]![0]! + tr[0]!, u = pos[i]![1]! + tr[1]!, n = -(pos[i]![2]! + tr[2]!);
+        const ecef = [0, 1, 2].map((k) => M[k]! * e + M[4 + k]! * n + M[8 + k]! * u + M[12 + k]!);
+        const x = c.X[i]! * meta.scale[0] + meta.offset[0], y = c.Y[i]! * meta.scale[1] + meta.offset[1], z = c.Z[i]! * meta.scale[2] + meta.offset[2];
+        const [lon, lat] = conv.forward([x, y]);
+        const want = geodeticToEcef(lon!, lat!, z);
+        maxErr = Math.max(maxErr, Math.hypot(ecef[0]! - want[0], ecef[1]! - want[1], ecef[2]! - want[2]));
+        const red = (c.attributes.red as Uint16Array)[i]!, green = (c.attributes.green as Uint16Array)[i]!, blue = (c.attributes.blue as Uint16Array)[i]!;
+        const scale = rgb.acc.componentType === 5121 ? 257 : 1;
+        expect(rgb.values[i]!.slice(0, 3).map((v) => v * scale)).toEqual([red, green, blue]);
+        expect(cls[i]![0]).toBe((c.attributes.classification as Uint8Array)[i]);
+        expect(inten[i]![0]).toBe((c.attributes.intensity as Uint16Array)[i]);
+        expect(rank[i]![0]).toBe(Number((layer.attributes.rank as ArrayLike<number>)[i]));
+      }
+      // The metadata schema describes each custom attribute.
+      const sm = g.json.extensions.EXT_structural_metadata;
+      expect(sm.schema.classes.point.properties.classification).toMatchObject({ type: 'SCALAR', componentType: 'UINT8' });
+      expect(sm.propertyAttributes[0].properties.marks_half).toEqual({ attribute: '_MARKS_HALF' });
+    }
+    expect(points).toBe(meta.pointCount);
+    expect(rep.points).toBe(meta.pointCount);
+    expect(maxErr).toBeLessThan(0.001);
+    console.log(`3dtiles: ${all.length} tiles, ${points} points, ${(bytes / points).toFixed(2)} B/pt, ${rep.msPerTile.toFixed(1)} ms/tile, ` +
+      `${Math.round(rep.pointsPerSecond)} pts/s, validator warnings ${warnings}, max ECEF error ${(maxErr * 1000).toFixed(3)} mm`);
+  }, 180_000);
+});
