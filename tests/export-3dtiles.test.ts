@@ -12,11 +12,24 @@ import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 // @ts-expect-error: gltf-validator ships no types
 import validator from 'gltf-validator';
 import { checkTileset, geodeticToEcef, type TileJson, type TilesetJson } from '@vantage/export';
+import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { projDefinition } from '@vantage/store';
 import { dropScene, meta, prepareScene, store, tmp, vantage, storeDir } from './export-fixture.ts';
 
-beforeAll(() => prepareScene('vantage-export-3dtiles-'), 240_000);
-afterAll(dropScene);
+let vs: VantageServer, srv: RunningServer, token = '';
+beforeAll(async () => {
+  await prepareScene('vantage-export-3dtiles-');
+  vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), pipelineDirs: [], pipelineThreads: 1 });
+  srv = await vs.listen(0, '127.0.0.1');
+  const u = await vs.access.users.create({ username: 'owner', password: 'owner password 42', role: 'user' });
+  token = vs.access.users.createToken(u.id, 'test').token;
+  vs.access.datasets.set('site', { owner: u.id, public: false });
+}, 240_000);
+afterAll(async () => {
+  await srv?.close();
+  dropScene();
+});
+const get = (p: string, headers: Record<string, string> = {}) => fetch(`${srv.url}${p}`, { headers: { authorization: `Bearer ${token}`, ...headers } });
 
 interface Glb { json: any; bin: Buffer }
 function readGlb(b: Buffer): Glb {
@@ -67,6 +80,7 @@ describe('vantage export --format 3dtiles', () => {
     const def = projDefinition(meta.crs)!;
     expect(def).toBeTruthy();
     const conv = proj4(def, 'EPSG:4326');
+    const zm = (proj4.Proj(def) as unknown as { to_meter?: number }).to_meter ?? 1;
     const all = tiles(ts.root).filter((t) => t.content);
     const nodes = new Map(store.nodes('site').map((n) => [n.key, n]));
     let points = 0, warnings = 0, maxErr = 0, bytes = 0;
@@ -96,7 +110,7 @@ describe('vantage export --format 3dtiles', () => {
         const ecef = [0, 1, 2].map((k) => M[k]! * e + M[4 + k]! * n + M[8 + k]! * u + M[12 + k]!);
         const x = c.X[i]! * meta.scale[0] + meta.offset[0], y = c.Y[i]! * meta.scale[1] + meta.offset[1], z = c.Z[i]! * meta.scale[2] + meta.offset[2];
         const [lon, lat] = conv.forward([x, y]);
-        const want = geodeticToEcef(lon!, lat!, z);
+        const want = geodeticToEcef(lon!, lat!, z * zm);
         maxErr = Math.max(maxErr, Math.hypot(ecef[0]! - want[0], ecef[1]! - want[1], ecef[2]! - want[2]));
         const red = (c.attributes.red as Uint16Array)[i]!, green = (c.attributes.green as Uint16Array)[i]!, blue = (c.attributes.blue as Uint16Array)[i]!;
         const scale = rgb.acc.componentType === 5121 ? 257 : 1;
@@ -116,4 +130,45 @@ describe('vantage export --format 3dtiles', () => {
     console.log(`3dtiles: ${all.length} tiles, ${points} points, ${(bytes / points).toFixed(2)} B/pt, ${rep.msPerTile.toFixed(1)} ms/tile, ` +
       `${Math.round(rep.pointsPerSecond)} pts/s, validator warnings ${warnings}, max ECEF error ${(maxErr * 1000).toFixed(3)} mm`);
   }, 180_000);
+
+  it('the HTTP routes answer the CLI\'s tileset and GLB bytes, with ETag / 304, under the dataset\'s rights', async () => {
+    const out = path.join(tmp, '3dtiles');
+    if (!fs.existsSync(path.join(out, 'tileset.json'))) expect(vantage('export', 'site', '--store', storeDir, '--format', '3dtiles', '--out', out).code).toBe(0);
+    const r = await get('/api/datasets/site/3dtiles/tileset.json');
+    expect(r.status).toBe(200);
+    expect(r.headers.get('cache-control')).toMatch(/^private, no-cache/);
+    const etag = r.headers.get('etag')!;
+    const ts = await r.json() as TilesetJson;
+    expect(checkTileset(ts)).toEqual([]);
+    const uris = tiles(ts.root).filter((t) => t.content).map((t) => t.content!.uri);
+    const m = /^\.\.\/v\/([a-z0-9-]+)\/3dtiles\/tiles\/r[0-7]*\.glb$/.exec(uris[0]!)!;
+    expect(m).toBeTruthy();
+    const ver = m[1]!;
+    // The same tree as the CLI's, the URIs apart.
+    const file = fs.readFileSync(path.join(out, 'tileset.json'), 'utf8');
+    expect(JSON.stringify(ts).replaceAll(`../v/${ver}/3dtiles/`, '')).toBe(file);
+    expect((await get('/api/datasets/site/3dtiles/tileset.json', { 'if-none-match': etag })).status).toBe(304);
+    for (const u of uris) {
+      const url = new URL(u, `${srv.url}/api/datasets/site/3dtiles/tileset.json`).pathname;
+      const g = await get(url);
+      expect(g.status, url).toBe(200);
+      expect(g.headers.get('content-type')).toBe('model/gltf-binary');
+      expect(g.headers.get('cache-control')).toBe('private, max-age=31536000, immutable');
+      const key = /(r[0-7]*)\.glb$/.exec(u)![1]!;
+      expect(Buffer.from(await g.arrayBuffer()).equals(fs.readFileSync(path.join(out, 'tiles', `${key}.glb`))), key).toBe(true);
+      expect((await get(url, { 'if-none-match': g.headers.get('etag')! })).status).toBe(304);
+    }
+    // Rights: the private dataset does not exist for anonymous callers.
+    const anon = (p: string) => fetch(`${srv.url}${p}`);
+    expect((await anon('/api/datasets/site/3dtiles/tileset.json')).status).toBe(404);
+    const first = new URL(uris[0]!, `${srv.url}/api/datasets/site/3dtiles/tileset.json`).pathname;
+    const a = await anon(first);
+    expect(a.status).toBe(404);
+    expect(await a.json()).toEqual({ error: { code: 'dataset_not_found', message: 'no dataset "site"' } });
+    // A stale version and a key the tree does not have: clear 404s.
+    const stale = await get(first.replace(`/v/${ver}/`, '/v/old-version/'));
+    expect(stale.status).toBe(404);
+    expect((await stale.json()).error).toMatchObject({ code: 'stale_version', current: ver });
+    expect((await get(`/api/datasets/site/v/${ver}/3dtiles/tiles/r77777777.glb`)).status).toBe(404);
+  }, 120_000);
 });

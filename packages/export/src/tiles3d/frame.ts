@@ -21,6 +21,8 @@ export function geodeticToEcef(lonDeg: number, latDeg: number, h: number): [numb
 export interface TileFrame {
   /** 'enu': ECEF-placed; 'local': the dataset's own coordinates (no CRS). */
   kind: 'enu' | 'local';
+  /** Metres per unit of the dataset's z (1 but for CRSs in feet). */
+  heightUnit?: number;
   /** Column-major 4×4 of the root tile: frame → ECEF (or → dataset coordinates for 'local'). */
   transform: number[];
   /** Dataset coordinates to the frame, in place on a flat xyz array (float64). */
@@ -51,8 +53,11 @@ export function tileFrame(meta: DatasetMeta): TileFrame {
     };
   }
   const f = conv;
+  // proj4 scales x/y of a CRS in feet but not z; heights are taken in the same unit as x/y (what LAS
+  // files in US-feet CRSs do), so metres = z · to_meter.
+  const zm = (proj4.Proj(def!) as unknown as { to_meter?: number }).to_meter ?? 1;
   const [lon0, lat0] = f.forward([c[0], c[1]]) as [number, number];
-  const o = geodeticToEcef(lon0, lat0, c[2]);
+  const o = geodeticToEcef(lon0, lat0, c[2] * zm);
   const lo = (lon0 * Math.PI) / 180, la = (lat0 * Math.PI) / 180;
   // ENU unit axes in ECEF.
   const e = [-Math.sin(lo), Math.cos(lo), 0];
@@ -60,6 +65,7 @@ export function tileFrame(meta: DatasetMeta): TileFrame {
   const u = [Math.cos(la) * Math.cos(lo), Math.cos(la) * Math.sin(lo), Math.sin(la)];
   return {
     kind: 'enu',
+    heightUnit: zm,
     transform: [...e, 0, ...n, 0, ...u, 0, ...o, 1],
     toFrame(xyz) {
       const p = [0, 0];
@@ -67,7 +73,7 @@ export function tileFrame(meta: DatasetMeta): TileFrame {
         p[0] = xyz[i]!; p[1] = xyz[i + 1]!;
         const [lon, lat] = f.forward(p) as [number, number];
         // The dataset's z is taken as the ellipsoidal height (no geoid model here).
-        const q = geodeticToEcef(lon, lat, xyz[i + 2]!);
+        const q = geodeticToEcef(lon, lat, xyz[i + 2]! * zm);
         const dx = q[0] - o[0], dy = q[1] - o[1], dz = q[2] - o[2];
         xyz[i] = e[0]! * dx + e[1]! * dy + e[2]! * dz;
         xyz[i + 1] = n[0]! * dx + n[1]! * dy + n[2]! * dz;

@@ -6,7 +6,7 @@
  */
 import fs from 'node:fs/promises';
 import path from 'node:path';
-import type { DatasetMeta, NodeRecord, Store } from '@vantage/store';
+import type { DatasetMeta, LayerMeta, NodeRecord, Store } from '@vantage/store';
 import { DatasetSource } from '../source.ts';
 import { encodeGlb, metadataId, type GlbAttribute } from './glb.ts';
 import { tileFrame, type TileFrame } from './frame.ts';
@@ -48,10 +48,11 @@ export class Tiles3dExport {
     }
   }
 
-  static async open(store: Store, id: string): Promise<Tiles3dExport> {
-    const meta = store.getDataset(id);
+  /** Opens the current version of `id` (or the given version `meta` and its `layers`, as a server caches them). */
+  static async open(store: Store, id: string, at?: { meta: DatasetMeta; layers: LayerMeta[] }): Promise<Tiles3dExport> {
+    const meta = at?.meta ?? store.getDataset(id);
     if (!meta) throw new Error(`no dataset "${id}"`);
-    const layers = store.listLayers(id);
+    const layers = at?.layers ?? store.listLayers(id).filter((l) => l.datasetDir === meta.dir);
     const src = await DatasetSource.open(store, meta, layers);
     const attrs = layers.flatMap((l) => l.attributes.map((a) => ({ layer: l.name, name: a.name, type: a.type, noData: a.noData === 'NaN' ? NaN : Number(a.noData) })));
     return new Tiles3dExport(meta, src, layers.map((l) => l.name), attrs);
@@ -112,7 +113,7 @@ export class Tiles3dExport {
     return {
       asset: {
         version: '1.1', generator: 'Vantage',
-        extras: { dataset: this.meta.id, frame: this.frame.kind, ...(this.frame.note ? { note: this.frame.note } : {}), heights: 'the dataset\'s z as ellipsoidal height (no geoid)' },
+        extras: { dataset: this.meta.id, frame: this.frame.kind, ...(this.frame.note ? { note: this.frame.note } : {}), heights: 'the dataset\'s z as ellipsoidal height, in the unit of x/y (no geoid model)' },
       },
       geometricError: root.geometricError,
       root: { ...t, refine: 'ADD', transform: this.frame.transform },

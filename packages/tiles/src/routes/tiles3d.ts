@@ -1,0 +1,99 @@
+/**
+ * 3D Tiles 1.1 of a dataset (@vantage/export's Tiles3dExport): `tileset.json` (revalidated: it names the
+ * current version) and one GLB per LOD node under a versioned URL, immutable like node payloads, with the
+ * same rights (a dataset the caller may not view is a 404; non-public ones are private to the browser cache).
+ *
+ * The URL's version is the dataset version plus a fingerprint of its layers (`<version>-l<hex>`): layers
+ * change without a new dataset version and their columns are in the tiles, so a layer added or replaced
+ * gives new URLs instead of changing an immutable answer.
+ *
+ * Generated GLBs are cached in memory, LRU by a byte budget (TileRouterOptions.tiles3dCacheBytes, default
+ * 64 MiB): generating one is decoding a node payload plus a few ms of encoding, so a disk cache is not worth
+ * its clean-up. The open exports (file handles, the tree's boxes) are kept per dataset for their version.
+ */
+import { createHash } from 'node:crypto';
+import type { IncomingMessage } from 'node:http';
+import { HttpError, route, type AnyRoute } from '@vantage/access/http';
+import { Tiles3dExport } from '@vantage/export';
+import { IMMUTABLE, REVALIDATE, type TileContext } from '../context.ts';
+import type { VersionEntry } from '../catalog-cache.ts';
+import { ByteLru, cachedImmutable } from '../http.ts';
+import { DatasetParams, NodeParams, described } from '../schemas.ts';
+
+interface Open { token: string; ex: Promise<Tiles3dExport> }
+
+/** The version token of a dataset's tiles: its version, plus its layers' names and versions when it has any. */
+function tokenOf(e: VersionEntry): string {
+  const layers = e.layers();
+  if (!layers.length) return e.version;
+  const h = createHash('sha256').update(JSON.stringify(layers.map((l) => [l.name, l.version]))).digest('hex').slice(0, 12);
+  return `${e.version}-l${h}`;
+}
+
+export function tiles3dRoutes(t: TileContext, cacheBytes = 64 * 2 ** 20): AnyRoute[] {
+  const glbs = new ByteLru<Buffer>(cacheBytes);
+  const open = new Map<string, Open>();
+
+  const exportOf = (id: string, e: VersionEntry): Open => {
+    const token = tokenOf(e);
+    const o = open.get(id);
+    if (o?.token === token) return o;
+    if (o) {
+      // An older version: requests still generating from it finish first (its files stay readable).
+      setTimeout(() => void o.ex.then((x) => x.close(), () => undefined), 60_000).unref();
+      glbs.dropPrefix(`${o.token}/`);
+    }
+    const n: Open = { token, ex: Tiles3dExport.open(t.store, id, { meta: e.meta, layers: e.layers() }) };
+    n.ex.catch(() => open.delete(id));
+    open.set(id, n);
+    return n;
+  };
+  const entry = (id: string, req: IncomingMessage): VersionEntry => t.dataset(id, req);
+
+  return [
+    route({
+      method: 'get', path: '/api/datasets/:id/3dtiles/tileset.json',
+      summary: 'The dataset as a 3D Tiles 1.1 tileset (explicit tree, refine ADD, ENU frame at the dataset centre placed in ECEF; a local frame without CRS); tiles under versioned URLs',
+      tags: ['tiles'], auth: 'public', params: DatasetParams,
+      responses: { 200: described('tileset.json'), 304: described('not modified'), 404: described('no such dataset, or not visible to the caller') },
+      async handler({ req, res, params: { id } }) {
+        const e = entry(id, req);
+        const o = exportOf(id, e);
+        if (cachedImmutable(req, res, `"3dt-${o.token}"`, t.scoped(id, REVALIDATE))) return;
+        const ex = await o.ex;
+        // Relative to this URL: ../v/<token>/3dtiles/tiles/<key>.glb (works behind any path prefix).
+        const body = JSON.stringify(ex.tileset((k) => `../v/${o.token}/3dtiles/tiles/${k}.glb`));
+        res.statusCode = 200;
+        res.setHeader('Content-Type', 'application/json');
+        res.end(body);
+      },
+    }),
+    route({
+      method: 'get', path: '/api/datasets/:id/v/:version/3dtiles/tiles/:key.glb',
+      summary: 'One LOD node as a glTF 2.0 point tile (POSITION relative to the tile centre, COLOR_0, EXT_structural_metadata properties); immutable',
+      tags: ['tiles'], auth: 'public', params: NodeParams,
+      responses: {
+        200: described('the GLB (model/gltf-binary)'), 304: described('not modified'),
+        404: described('no such dataset or tile, or not visible to the caller; stale_version: not the current version (error.current)'),
+      },
+      async handler({ req, res, params: p }) {
+        const e = entry(p.id, req);
+        const o = exportOf(p.id, e);
+        if (p.version !== o.token) throw new HttpError(404, 'stale_version', `version ${p.version} of dataset "${p.id}"'s 3D tiles is not the current one; reload tileset.json`, { current: o.token });
+        const ex = await o.ex;
+        if (!ex.hasContent(p.key)) throw new HttpError(404, 'node_not_found', `dataset "${p.id}" has no tile ${p.key}`);
+        if (cachedImmutable(req, res, `"${o.token}-${p.key}"`, t.scoped(p.id, IMMUTABLE))) return;
+        const ck = `${o.token}/${p.key}`;
+        let g = glbs.get(ck);
+        if (!g) {
+          g = await ex.glb(p.key);
+          glbs.set(ck, g);
+        }
+        res.statusCode = 200;
+        res.setHeader('Content-Type', 'model/gltf-binary');
+        res.setHeader('Content-Length', g.length);
+        res.end(g);
+      },
+    }),
+  ];
+}
