@@ -11,7 +11,7 @@ import proj4 from 'proj4';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 // @ts-expect-error: gltf-validator ships no types
 import validator from 'gltf-validator';
-import { checkTileset, geodeticToEcef, type TileJson, type TilesetJson } from '@vantage/export';
+import { checkStructuralMetadata, checkTileset, geodeticToEcef, type TileJson, type TilesetJson } from '@vantage/export';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { projDefinition } from '@vantage/store';
 import { dropScene, meta, prepareScene, store, tmp, vantage, storeDir } from './export-fixture.ts';
@@ -120,6 +120,7 @@ describe('vantage export --format 3dtiles', () => {
         expect(rank[i]![0]).toBe(Number((layer.attributes.rank as ArrayLike<number>)[i]));
       }
       // The metadata schema describes each custom attribute.
+      expect(checkStructuralMetadata(g.json)).toEqual([]);
       const sm = g.json.extensions.EXT_structural_metadata;
       expect(sm.schema.classes.point.properties.classification).toMatchObject({ type: 'SCALAR', componentType: 'UINT8' });
       expect(sm.propertyAttributes[0].properties.marks_half).toEqual({ attribute: '_MARKS_HALF' });

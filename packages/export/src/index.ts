@@ -5,4 +5,4 @@ export { LazCompressPool } from './laz-pool.ts';
 export { CopcError, copcCube, copcKey, writeCopc, type CopcKey } from './copc.ts';
 export { Tiles3dExport, type TileJson, type TilesetJson } from './tiles3d/tileset.ts';
 export { tileFrame, geodeticToEcef, type TileFrame } from './tiles3d/frame.ts';
-export { checkTileset, TilesetSchema } from './tiles3d/schema.ts';
+export { checkStructuralMetadata, checkTileset, TilesetSchema } from './tiles3d/schema.ts';

@@ -38,3 +38,50 @@ export function checkTileset(json: unknown): string[] {
   const r = TilesetSchema.safeParse(json);
   return r.success ? [] : r.error.issues.map((i) => `${i.path.join('.') || '(tileset)'}: ${i.message}`);
 }
+
+/**
+ * EXT_structural_metadata of a point tile, as the extension's schema requires it (gltf-validator 2.0.0-dev.3.10
+ * does not know the extension and skips it): identifiers, property types, property attributes naming a class
+ * of the schema, its properties, and attributes the primitives have; primitives naming property attributes
+ * that exist. Returns "path: message" lines.
+ */
+const ID = z.string().regex(/^[a-zA-Z_][a-zA-Z0-9_]*$/);
+const ClassProperty = z.object({
+  type: z.enum(['SCALAR', 'VEC2', 'VEC3', 'VEC4', 'MAT2', 'MAT3', 'MAT4', 'STRING', 'BOOLEAN', 'ENUM']),
+  componentType: z.enum(['INT8', 'UINT8', 'INT16', 'UINT16', 'INT32', 'UINT32', 'INT64', 'UINT64', 'FLOAT32', 'FLOAT64']).optional(),
+  noData: z.union([z.number(), z.array(z.number())]).optional(),
+  description: z.string().optional(),
+}).passthrough();
+const StructuralMetadata = z.object({
+  schema: z.object({ id: ID, classes: z.record(ID, z.object({ properties: z.record(ID, ClassProperty) })) }),
+  propertyAttributes: z.array(z.object({ class: ID, properties: z.record(ID, z.object({ attribute: z.string().regex(/^_/) })) })).min(1),
+});
+
+// Property attributes hold numeric types glTF accessors can (the extension's "Property Attributes" section).
+const ATTRIBUTE_COMPONENTS = new Set(['INT8', 'UINT8', 'INT16', 'UINT16', 'FLOAT32']);
+
+export function checkStructuralMetadata(gltf: { extensionsUsed?: string[]; extensions?: Record<string, unknown>; meshes?: { primitives: { attributes: Record<string, number>; extensions?: Record<string, { propertyAttributes?: number[] }> }[] }[] }): string[] {
+  const ext = gltf.extensions?.EXT_structural_metadata;
+  if (ext === undefined) return [];
+  const out: string[] = [];
+  if (!gltf.extensionsUsed?.includes('EXT_structural_metadata')) out.push('extensionsUsed: lacks EXT_structural_metadata');
+  const r = StructuralMetadata.safeParse(ext);
+  if (!r.success) return [...out, ...r.error.issues.map((i) => `EXT_structural_metadata.${i.path.join('.')}: ${i.message}`)];
+  const m = r.data;
+  const prims = (gltf.meshes ?? []).flatMap((mesh) => mesh.primitives);
+  m.propertyAttributes.forEach((pa, i) => {
+    const cls = m.schema.classes[pa.class];
+    if (!cls) { out.push(`propertyAttributes.${i}.class: no class "${pa.class}" in the schema`); return; }
+    for (const [id, p] of Object.entries(pa.properties)) {
+      const cp = cls.properties[id];
+      if (!cp) out.push(`propertyAttributes.${i}.properties.${id}: not a property of class ${pa.class}`);
+      else if (!ATTRIBUTE_COMPONENTS.has(cp.componentType ?? '')) out.push(`schema.classes.${pa.class}.properties.${id}: componentType ${cp.componentType} cannot be a property attribute`);
+      const users = prims.filter((pr) => pr.extensions?.EXT_structural_metadata?.propertyAttributes?.includes(i));
+      for (const pr of users) if (!(p.attribute in pr.attributes)) out.push(`propertyAttributes.${i}.properties.${id}: no primitive attribute ${p.attribute}`);
+    }
+  });
+  prims.forEach((pr, j) => {
+    for (const k of pr.extensions?.EXT_structural_metadata?.propertyAttributes ?? []) if (!m.propertyAttributes[k]) out.push(`primitive ${j}: no property attribute ${k}`);
+  });
+  return out;
+}
