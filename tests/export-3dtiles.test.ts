@@ -14,6 +14,9 @@ import validator from 'gltf-validator';
 import { checkStructuralMetadata, checkTileset, geodeticToEcef, type TileJson, type TilesetJson } from '@vantage/export';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { projDefinition } from '@vantage/store';
+import { createPointWriter } from '@vantage/las';
+import { ingest } from '@vantage/lod';
+import { describeScene, generateScene } from '@vantage/scene';
 import { dropScene, meta, prepareScene, store, tmp, vantage, storeDir } from './export-fixture.ts';
 
 let vs: VantageServer, srv: RunningServer, token = '';
@@ -121,6 +124,19 @@ describe('vantage export --format 3dtiles', () => {
       }
       // The metadata schema describes each custom attribute.
       expect(checkStructuralMetadata(g.json)).toEqual([]);
+      if (t === all[0]) {
+        // The check refuses what the extension refuses: a property attribute without its class property, a
+        // 32-bit integer property attribute, a semantic the primitive lacks.
+        const bad = structuredClone(g.json);
+        delete bad.extensions.EXT_structural_metadata.schema.classes.point.properties.intensity;
+        bad.extensions.EXT_structural_metadata.schema.classes.point.properties.classification.componentType = 'UINT32';
+        delete bad.meshes[0].primitives[0].attributes._MARKS_RANK;
+        expect(checkStructuralMetadata(bad)).toEqual([
+          'schema.classes.point.properties.classification: componentType UINT32 cannot be a property attribute',
+          'propertyAttributes.0.properties.intensity: not a property of class point',
+          'propertyAttributes.0.properties.marks_rank: no primitive attribute _MARKS_RANK',
+        ]);
+      }
       const sm = g.json.extensions.EXT_structural_metadata;
       expect(sm.schema.classes.point.properties.classification).toMatchObject({ type: 'SCALAR', componentType: 'UINT8' });
       expect(sm.propertyAttributes[0].properties.marks_half).toEqual({ attribute: '_MARKS_HALF' });
@@ -171,5 +187,40 @@ describe('vantage export --format 3dtiles', () => {
     expect(stale.status).toBe(404);
     expect((await stale.json()).error).toMatchObject({ code: 'stale_version', current: ver });
     expect((await get(`/api/datasets/site/v/${ver}/3dtiles/tiles/r77777777.glb`)).status).toBe(404);
+  }, 120_000);
+
+  it('a dataset without CRS: a local frame, said in the tileset and on stderr, that gives back its coordinates', async () => {
+    const opts = { points: 5_000, seed: 5 };
+    const sc = describeScene(opts);
+    const las = path.join(tmp, 'plain.las');
+    const w = await createPointWriter(las, { pointFormat: sc.pointFormat, version: '1.4', scale: sc.scale, offset: sc.offset });
+    for (const c of generateScene(opts)) await w.writeChunk(c);
+    await w.close();
+    await ingest(storeDir, [las], { id: 'plain', workers: 1 });
+    const out = path.join(tmp, 'plain-3dtiles');
+    const r = vantage('export', 'plain', '--store', storeDir, '--format', '3dtiles', '--out', out);
+    expect(r.code, r.stderr).toBe(0);
+    expect(r.stderr).toMatch(/warning: dataset "plain" has no usable CRS: tiles are in its own coordinates/);
+    const ts = JSON.parse(fs.readFileSync(path.join(out, 'tileset.json'), 'utf8')) as TilesetJson;
+    expect(checkTileset(ts)).toEqual([]);
+    expect(ts.asset.extras).toMatchObject({ frame: 'local', note: expect.stringMatching(/no usable CRS/) });
+    const M = ts.root.transform!;
+    expect(M.slice(0, 12)).toEqual([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0]);
+    const pm = store.getDataset('plain')!;
+    let points = 0, maxErr = 0;
+    for (const t of tiles(ts.root).filter((x) => x.content)) {
+      const buf = fs.readFileSync(path.join(out, t.content!.uri));
+      expect((await validator.validateBytes(new Uint8Array(buf))).issues.numErrors).toBe(0);
+      const g = readGlb(buf);
+      const pos = accessor(g, 'POSITION').values, tr = g.json.nodes[0].translation as number[];
+      const c = store.readNodePoints('plain', store.node('plain', /(r[0-7]*)\.glb$/.exec(t.content!.uri)![1]!)!);
+      points += pos.length;
+      for (let i = 0; i < pos.length; i++) {
+        const x = pos[i]![0]! + tr[0]! + M[12]!, y = -(pos[i]![2]! + tr[2]!) + M[13]!, z = pos[i]![1]! + tr[1]! + M[14]!;
+        maxErr = Math.max(maxErr, Math.hypot(x - (c.X[i]! * pm.scale[0] + pm.offset[0]), y - (c.Y[i]! * pm.scale[1] + pm.offset[1]), z - (c.Z[i]! * pm.scale[2] + pm.offset[2])));
+      }
+    }
+    expect(points).toBe(pm.pointCount);
+    expect(maxErr).toBeLessThan(0.001);
   }, 120_000);
 });
