@@ -223,4 +223,22 @@ describe('vantage export --format 3dtiles', () => {
     expect(points).toBe(pm.pointCount);
     expect(maxErr).toBeLessThan(0.001);
   }, 120_000);
+
+  it('bad input: one clear line, exit 1, nothing written', () => {
+    const bad = (args: string[], re: RegExp, out: string) => {
+      const r = vantage('export', ...args, '--format', '3dtiles', '--out', out);
+      expect(r.code, r.stderr).toBe(1);
+      expect(r.stderr).toMatch(re);
+      expect(r.stderr.trim().split('\n')).toHaveLength(1);
+      expect(r.stderr).not.toMatch(/\n\s+at |node_modules/);
+    };
+    const out = path.join(tmp, 'bad-3dtiles');
+    bad(['site', '--store', storeDir, '--bbox', '0,0,0,1,1,1'], /--format 3dtiles: --bbox and --classes are not supported/, out);
+    bad(['nope', '--store', storeDir], /no dataset "nope"/, out);
+    bad(['site', '--store', storeDir], /--out: cannot write .*does not exist/, path.join(tmp, 'no-such-folder', 'x'));
+    const file = path.join(tmp, 'a-file');
+    fs.writeFileSync(file, 'x');
+    bad(['site', '--store', storeDir], /--out: .*a-file is a file; --format 3dtiles writes a folder/, file);
+    expect(fs.existsSync(out)).toBe(false);
+  }, 60_000);
 });
