@@ -61,6 +61,7 @@ export function tiles3dRoutes(t: TileContext, cacheBytes = 64 * 2 ** 20): AnyRou
         const o = exportOf(id, e);
         if (cachedImmutable(req, res, `"3dt-${o.token}"`, t.scoped(id, REVALIDATE))) return;
         const ex = await o.ex;
+        if (!ex.contentKeys().length) throw new HttpError(404, 'node_not_found', `dataset "${id}" has no points to tile`);
         // Relative to this URL: ../v/<token>/3dtiles/tiles/<key>.glb (works behind any path prefix).
         const body = JSON.stringify(ex.tileset((k) => `../v/${o.token}/3dtiles/tiles/${k}.glb`));
         res.statusCode = 200;
