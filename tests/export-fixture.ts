@@ -1,6 +1,6 @@
 /**
  * The scene the `vantage export` tests share (export-copc.test.ts, export-cli.test.ts): a generated scene with
- * a layer, ingested; the CLI run as a process; the store's points and a file's points as comparable rows.
+ * a layer, ingested (layers written by hand: `writeLayer`, also export.test.ts's); the CLI run as a process; the store's points and a file's points as comparable rows.
  */
 import { spawnSync } from 'node:child_process';
 import fs from 'node:fs';
@@ -42,8 +42,8 @@ export function laspyPython(): string | null {
   return null;
 }
 
-/** A layer with the given columns for the nodes down to `maxLevel` (deeper nodes: no values). */
-function writeLayer(ds: string, name: string, attrs: { name: string; type: 'u16' | 'f32'; value: (i: number) => number }[], maxLevel: number): void {
+/** A layer written by hand into `store` (the export tests' layers): the given columns for the nodes down to `maxLevel` (deeper nodes: no values). */
+export function writeLayer(store: Store, ds: string, name: string, attrs: { name: string; type: 'u16' | 'f32' | 'i32'; value: (i: number, key: string) => number }[], maxLevel: number): void {
   const m = store.getDataset(ds)!;
   const { version, workDir } = store.beginLayer(name);
   const fd = fs.openSync(path.join(workDir, 'layer.bin'), 'w');
@@ -51,8 +51,8 @@ function writeLayer(ds: string, name: string, attrs: { name: string; type: 'u16'
   let at = 0, points = 0;
   for (const n of store.nodes(ds, { maxLevel }).filter((x) => x.numPoints > 0)) {
     const cols = Object.fromEntries(attrs.map((a) => {
-      const arr = a.type === 'u16' ? new Uint16Array(n.numPoints) : new Float32Array(n.numPoints);
-      for (let i = 0; i < n.numPoints; i++) arr[i] = a.value(i);
+      const arr = a.type === 'u16' ? new Uint16Array(n.numPoints) : a.type === 'i32' ? new Int32Array(n.numPoints) : new Float32Array(n.numPoints);
+      for (let i = 0; i < n.numPoints; i++) arr[i] = a.value(i, n.key);
       return [a.name, arr];
     }));
     const br = zlib.brotliCompressSync(encodeLayerNode(n.numPoints, cols));
@@ -63,7 +63,7 @@ function writeLayer(ds: string, name: string, attrs: { name: string; type: 'u16'
   fs.closeSync(fd);
   store.publishLayer(workDir, {
     datasetId: ds, name, version, datasetDir: m.dir,
-    attributes: attrs.map((a) => ({ name: a.name, type: a.type, noData: a.type === 'u16' ? 65535 : 'NaN', min: 0, max: 1e6 })),
+    attributes: attrs.map((a) => ({ name: a.name, type: a.type, noData: a.type === 'u16' ? 65535 : a.type === 'i32' ? -0x80000000 : 'NaN', min: 0, max: 1e6 })),
     pointCount: points, nodeCount: recs.length, bytes: at, selection: { maxLevel }, runId: null, createdAt: new Date().toISOString(),
   }, recs);
 }
@@ -137,7 +137,7 @@ export async function prepareScene(prefix: string): Promise<void> {
   await ingest(storeDir, [scene], { id: 'site', maxLeafPoints: 8_000, workers: 1 });
   store = Store.open(storeDir, { create: false });
   // A layer covering the top two levels (deeper points: no-data, NaN in the float column).
-  writeLayer('site', 'marks', [{ name: 'rank', type: 'u16', value: (i) => i }, { name: 'half', type: 'f32', value: (i) => i / 2 }], 1);
+  writeLayer(store, 'site', 'marks', [{ name: 'rank', type: 'u16', value: (i) => i }, { name: 'half', type: 'f32', value: (i) => i / 2 }], 1);
   meta = store.getDataset('site')!;
 }
 

@@ -11,7 +11,6 @@ import fs from 'node:fs';
 import http from 'node:http';
 import os from 'node:os';
 import path from 'node:path';
-import zlib from 'node:zlib';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { createPointWriter, openPointFile, standardDimensions, type LasHeader } from '@vantage/las';
 import type { PointChunk } from '@vantage/las/types';
@@ -19,8 +18,9 @@ import { ingest } from '@vantage/lod';
 import { describeScene, generateScene } from '@vantage/scene';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { DatasetExport } from '@vantage/export';
-import { encodeLayerNode, type DatasetMeta, type LayerMeta, type LayerNodeRecord, type Store } from '@vantage/store';
+import type { DatasetMeta, LayerMeta, Store } from '@vantage/store';
 import { sharedData } from './data.ts';
+import { writeLayer } from './export-fixture.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-export-'));
 const storeDir = path.join(tmp, 'store');
@@ -154,31 +154,6 @@ async function download(query: string, who = 'owner', ds = 'site'): Promise<{ fi
 }
 
 // ------------------------------------------------------------------ layers by hand
-/** A layer with the given columns for the nodes down to `maxLevel` (deeper nodes: no values). */
-function writeLayer(ds: string, name: string, attrs: { name: string; type: 'u16' | 'f32' | 'i32'; value: (i: number, key: string) => number }[], maxLevel: number): void {
-  const m = store.getDataset(ds)!;
-  const { version, workDir } = store.beginLayer(name);
-  const fd = fs.openSync(path.join(workDir, 'layer.bin'), 'w');
-  const recs: LayerNodeRecord[] = [];
-  let at = 0, points = 0;
-  for (const n of store.nodes(ds, { maxLevel }).filter((x) => x.numPoints > 0)) {
-    const cols = Object.fromEntries(attrs.map((a) => {
-      const arr = a.type === 'u16' ? new Uint16Array(n.numPoints) : a.type === 'i32' ? new Int32Array(n.numPoints) : new Float32Array(n.numPoints);
-      for (let i = 0; i < n.numPoints; i++) arr[i] = a.value(i, n.key);
-      return [a.name, arr];
-    }));
-    const br = zlib.brotliCompressSync(encodeLayerNode(n.numPoints, cols));
-    fs.writeSync(fd, br, 0, br.length, at);
-    recs.push({ key: n.key, numPoints: n.numPoints, byteOffset: at, byteSize: br.length });
-    at += br.length; points += n.numPoints;
-  }
-  fs.closeSync(fd);
-  store.publishLayer(workDir, {
-    datasetId: ds, name, version, datasetDir: m.dir,
-    attributes: attrs.map((a) => ({ name: a.name, type: a.type, noData: a.type === 'u16' ? 65535 : a.type === 'i32' ? -0x80000000 : 'NaN', min: 0, max: 1e6 })),
-    pointCount: points, nodeCount: recs.length, bytes: at, selection: { maxLevel }, runId: null, createdAt: new Date().toISOString(),
-  }, recs);
-}
 
 /** Open file descriptors of this process on files of one dataset (its nodes.bin, its layers). */
 function datasetFds(ds: string): number {
@@ -209,8 +184,8 @@ beforeAll(async () => {
   meta = store.getDataset('site')!;
   // Two layers: one covering the top levels only (the rest no-data), one with names longer than 32 bytes
   // whose first 32 bytes are equal (the second gets "~2").
-  writeLayer('site', 'marks', [{ name: 'rank', type: 'u16', value: (i) => i }, { name: 'half', type: 'f32', value: (i) => i / 2 }], 1);
-  writeLayer('site', 'change-detection', [
+  writeLayer(store, 'site', 'marks', [{ name: 'rank', type: 'u16', value: (i) => i }, { name: 'half', type: 'f32', value: (i) => i / 2 }], 1);
+  writeLayer(store, 'site', 'change-detection', [
     { name: 'distance_to_reference_a', type: 'f32', value: (i, k) => k.length + i / 8 },
     { name: 'distance_to_reference_b', type: 'i32', value: (i) => -i },
   ], 30);
