@@ -32,9 +32,12 @@ export function exportJson(...args: string[]): { points: number; bytes: number; 
   return JSON.parse(r.stdout);
 }
 
-/** A Python with laspy (CopcReader) and lazrs: $VANTAGE_LASPY_PYTHON, else the venv scripts use on this machine. */
+/** The venv scripts/setup.sh makes (laspy, lazrs, numpy; py3dtiles added by npm run bench:export). */
+export const VENV_PYTHON = path.join(REPO_ROOT, '.vantage/py/bin/python');
+
+/** A Python with laspy (CopcReader) and lazrs: $VANTAGE_LASPY_PYTHON, else setup's venv, else python3 on the PATH. */
 export function laspyPython(): string | null {
-  for (const p of [process.env.VANTAGE_LASPY_PYTHON, '/tmp/venv/bin/python', 'python3']) {
+  for (const p of [process.env.VANTAGE_LASPY_PYTHON, VENV_PYTHON, 'python3']) {
     if (!p) continue;
     const r = spawnSync(p, ['-c', 'import laspy, lazrs; laspy.CopcReader'], { encoding: 'utf8' });
     if (r.status === 0) return p;
