@@ -4,6 +4,7 @@
  */
 import type { AccessControl } from './control.ts';
 import { ApiRoutes } from './routes.ts';
+import { contextFileRoutes } from './api/context-files.ts';
 import { datasetRightsRoutes } from './api/dataset-rights.ts';
 import { elementRoutes } from './api/elements.ts';
 import { eventRoutes } from './api/events.ts';
@@ -36,6 +37,7 @@ export function buildRoutes(ac: AccessControl): ApiRoutes {
     ...workspaceRoutes(d),
     ...memberRoutes(d),
     ...geojsonRoutes(d),
+    ...contextFileRoutes(d),
     ...elementRoutes(d),
     ...eventRoutes(d),
     ...presenceRoutes(d),

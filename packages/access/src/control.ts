@@ -17,6 +17,7 @@ import { ANONYMOUS, type Principal } from './principal.ts';
 import { atLeast, datasetLevel, type Level } from './rights.ts';
 import type { ApiRoutes, RouteDef } from './routes.ts';
 import { buildRoutes, type MeasureFn } from './api.ts';
+import { ContextFiles, DEFAULT_CONTEXT_LIMITS, type ContextFileLimits } from './context/files.ts';
 import { LoginLimiter, Users } from './users.ts';
 import { Workspaces } from './workspaces.ts';
 
@@ -45,6 +46,8 @@ export interface AccessOptions {
   presenceTtlMs?: number;
   /** Mark the session cookie Secure (behind HTTPS). Default: when the request came over TLS. */
   secureCookies?: boolean;
+  /** Limits of the GeoJSON / KML files uploaded to workspaces (default 20 MiB a file, 200 MiB a workspace). */
+  contextFileLimits?: Partial<ContextFileLimits>;
 }
 
 const CACHE = Symbol('vantage.principal');
@@ -70,6 +73,8 @@ export class AccessControl {
   readonly users: Users;
   readonly datasets: DatasetRights;
   readonly workspaces: Workspaces;
+  /** GeoJSON / KML files uploaded to workspaces as context layers. */
+  readonly contextFiles: ContextFiles;
   readonly hub: ChangeHub;
   /** The open change streams (SSE); `streams.closeAll()` ends them, telling the clients why. */
   readonly streams: ChangeStreams;
@@ -84,6 +89,7 @@ export class AccessControl {
     this.users = new Users(this.db);
     this.datasets = new DatasetRights(this.db);
     this.workspaces = new Workspaces(this.db);
+    this.contextFiles = new ContextFiles(this.db, this.workspaces, { ...DEFAULT_CONTEXT_LIMITS, ...opts.contextFileLimits });
     this.hub = new ChangeHub(this.workspaces);
     this.presence = new Presence(this.hub, opts.presenceTtlMs ?? 15_000);
     this.streams = new ChangeStreams({ hub: this.hub, workspaces: this.workspaces, users: this.users, resolve: (req) => this.resolve(req) });
@@ -180,6 +186,9 @@ export class AccessControl {
   router(): Router {
     const r = express.Router();
     const json = express.json({ limit: this.opts.bodyLimit ?? 256 * 1024, strict: true, verify: checkUtf8 });
+    const principal = (req: Request) => this.principal(req);
+    // Routes whose body is a file (an uploaded GeoJSON may well be application/json) come before the JSON parser.
+    r.use(this.api.router(principal, express.Router(), (d) => d.raw !== undefined));
     r.use('/api', (req, res, next) => {
       if (!UNSAFE.has(req.method)) return next();
       const charset = CHARSET_RE.exec(String(req.headers['content-type'] ?? ''))?.[1].toLowerCase();
@@ -197,7 +206,7 @@ export class AccessControl {
         return sendHttpError(res, new HttpError(e.status && e.status < 500 ? e.status : 400, 'bad_request', 'the body could not be read'));
       });
     });
-    r.use(this.api.router((req) => this.principal(req)));
+    r.use(this.api.router(principal, express.Router(), (d) => d.raw === undefined));
     r.use('/api', (err: unknown, _req: Request, res: Response, next: NextFunction) => {
       if (err instanceof HttpError) return sendHttpError(res, err);
       next(err);

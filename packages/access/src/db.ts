@@ -119,6 +119,21 @@ export const MIGRATIONS: string[] = [
        AND c.seq > coalesce((SELECT max(j.seq) FROM changes j WHERE j.workspace_id = workspace_members.workspace_id
          AND json_extract(j.event, '$.type') = 'member.joined' AND json_extract(j.event, '$.user') = workspace_members.user_id), 0));
    DELETE FROM workspace_members WHERE via_link IN (SELECT id FROM share_links WHERE revoked = 1);`,
+  // 5: GeoJSON / KML files users upload as context layers of a workspace. The bytes live in this database
+  // (at most 20 MB each): written in the same transaction as their row, gone with their workspace, and
+  // backed up with the rest of the workspace.
+  `CREATE TABLE context_files (
+     id TEXT PRIMARY KEY,
+     workspace_id TEXT NOT NULL REFERENCES workspaces(id) ON DELETE CASCADE,
+     name TEXT NOT NULL,
+     kind TEXT NOT NULL CHECK (kind IN ('geojson','kml')),
+     bytes INTEGER NOT NULL,
+     features INTEGER NOT NULL,
+     data BLOB NOT NULL,
+     created_by TEXT,
+     created TEXT NOT NULL
+   );
+   CREATE INDEX context_files_ws ON context_files(workspace_id, created);`,
 ];
 
 export type AccessDb = Database.Database;

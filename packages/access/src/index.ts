@@ -1,7 +1,7 @@
 export { MIGRATIONS, migrate, openAccessDb, type AccessDb } from './db.ts';
 export { HttpError, sendHttpError, type AccessErrorCode, type HttpErrorCode } from './errors.ts';
 export { ANONYMOUS, type Principal, type ShareLinkInfo, type UserInfo } from './principal.ts';
-export { ApiRoutes, route, type AnyRoute, type ApiRoutesOptions, type InputPart, type Method, type RouteContext, type RouteDef } from './routes.ts';
+export { ApiRoutes, route, type AnyRoute, type RawBody, type ApiRoutesOptions, type InputPart, type Method, type RouteContext, type RouteDef } from './routes.ts';
 export { atLeast, canViewDataset, datasetLevel, userDatasetLevel, type Level } from './rights.ts';
 export { AccessControl, SESSION_COOKIE, SHARE_HEADER, CSRF_HEADER, type AccessOptions } from './control.ts';
 export { type MeasureFn } from './api.ts';
@@ -11,4 +11,5 @@ export { Workspaces, type WorkspaceRecord, type WorkspaceLevel, type LinkRecord 
 export { ChangeHub } from './hub.ts';
 export { Presence, colorOf, type PresenceEntry, type PresenceAction } from './presence.ts';
 export { elementsGeoJson } from './geojson.ts';
+export { ContextFiles, CONTEXT_FILE_TYPES, DEFAULT_CONTEXT_LIMITS, type ContextFileInfo, type ContextFileKind, type ContextFileLimits } from './context/files.ts';
 export * from './schemas.ts';

@@ -22,7 +22,15 @@ export interface RouteContext<P, Q, B> {
   status(code: number): void;
   /** For a handler that answers itself and fails later (in a callback): hands the error on, as a throw would. */
   next(err?: unknown): void;
+  /**
+   * Reads the request body as sent, for a route with `raw` (415 / 413 as the route says); a handler checks
+   * the caller's rights first, so a refused upload is not read.
+   */
+  raw(): Promise<Buffer>;
 }
+
+/** A route whose body is a file rather than JSON: the media types it takes and its largest size. */
+export interface RawBody { types: string[]; limit: number; description: string }
 
 export interface RouteDef<P extends z.ZodType = z.ZodType, Q extends z.ZodType = z.ZodType, B extends z.ZodType = z.ZodType> {
   method: Method;
@@ -35,6 +43,8 @@ export interface RouteDef<P extends z.ZodType = z.ZodType, Q extends z.ZodType =
   params?: P;
   query?: Q;
   body?: B;
+  /** The body is read as bytes (one of these media types, at most `limit` bytes) instead of JSON. */
+  raw?: RawBody;
   responses: Record<number, { description: string; schema?: z.ZodType }>;
   /** Returns the JSON body (undefined: the handler answered itself, e.g. SSE). */
   handler(ctx: RouteContext<z.output<P>, z.output<Q>, z.output<B>>): unknown | Promise<unknown>;
@@ -57,6 +67,38 @@ function invalidInput(e: z.ZodError, where: InputPart): HttpError {
   return new HttpError(400, 'bad_request', e.issues.slice(0, 10).map((i) => `${where}${i.path.length ? `.${i.path.join('.')}` : ''}: ${i.message}`).join('; '));
 }
 
+/**
+ * The body of a `raw` route: 415 unless it is one of the route's media types, 413 past its limit (at once
+ * when Content-Length says so, else when the bytes pass it; node drains the rest after the answer).
+ */
+function readRaw(req: Request, spec: RawBody): Promise<Buffer> {
+  const type = String(req.headers['content-type'] ?? '').split(';')[0].trim().toLowerCase();
+  if (!spec.types.includes(type)) {
+    return Promise.reject(new HttpError(415, 'unsupported_media_type', `send the file as ${spec.types.join(', ')}${type ? `, not ${type.slice(0, 80)}` : ' (no Content-Type was given)'}`));
+  }
+  const tooLarge = () => new HttpError(413, 'payload_too_large', `the file is larger than ${spec.limit} bytes (${Math.round(spec.limit / 1048576)} MiB), the most this accepts`);
+  const declared = Number(req.headers['content-length']);
+  if (Number.isFinite(declared) && declared > spec.limit) return Promise.reject(tooLarge());
+  return new Promise((resolve, reject) => {
+    const chunks: Buffer[] = [];
+    let n = 0, done = false;
+    const finish = (e: Error | null) => {
+      if (done) return;
+      done = true;
+      req.off('data', onData);
+      if (e) { req.resume(); reject(e); } else resolve(Buffer.concat(chunks, n));
+    };
+    const onData = (c: Buffer) => {
+      n += c.length;
+      if (n > spec.limit) finish(tooLarge());
+      else chunks.push(c);
+    };
+    req.on('data', onData);
+    req.once('end', () => finish(null));
+    req.once('error', () => finish(new HttpError(400, 'bad_request', 'the upload was cut off')));
+  });
+}
+
 export interface ApiRoutesOptions {
   /** The error of an input that fails its schema (default: the collaborative API's wording). */
   invalid?: (e: z.ZodError, where: InputPart) => HttpError;
@@ -77,10 +119,10 @@ export class ApiRoutes {
    * next error handler. Without `getPrincipal` every request is anonymous (a router of public routes);
    * with `into`, the routes are added to that router.
    */
-  router(getPrincipal: (req: Request) => Principal = () => ANONYMOUS, into: Router = express.Router()): Router {
+  router(getPrincipal: (req: Request) => Principal = () => ANONYMOUS, into: Router = express.Router(), only: (d: RouteDef) => boolean = () => true): Router {
     const r = into;
     const invalid = this.opts.invalid ?? invalidInput;
-    for (const d of this.routes) {
+    for (const d of this.routes.filter(only)) {
       r[d.method](d.path, async (req: Request, res: Response, next: NextFunction) => {
         try {
           const principal = getPrincipal(req);
@@ -98,8 +140,9 @@ export class ApiRoutes {
             throw new HttpError(415, 'unsupported_media_type', 'send the body as application/json');
           }
           const body = parse(d.body, req.body ?? {}, 'body');
+          const raw = () => (d.raw ? readRaw(req, d.raw) : Promise.resolve(Buffer.alloc(0)));
           let status = 200;
-          const out = await d.handler({ req, res, principal, params, query, body, status: (c: number) => { status = c; }, next } as never);
+          const out = await d.handler({ req, res, principal, params, query, body, raw, status: (c: number) => { status = c; }, next } as never);
           if (out === undefined || res.headersSent) return;
           res.status(status).setHeader('Cache-Control', 'no-store');
           res.json(out);
@@ -136,6 +179,7 @@ export class ApiRoutes {
         security: d.auth === 'public' ? [{}, { session: [] }, { token: [] }] : [{ session: [] }, { token: [] }],
         ...(parameters.length ? { parameters } : {}),
         ...(d.body ? { requestBody: { required: true, content: { 'application/json': { schema: js(d.body, 'input') } } } } : {}),
+        ...(d.raw ? { requestBody: { required: true, description: d.raw.description, content: Object.fromEntries(d.raw.types.map((t) => [t, { schema: { type: 'string', format: 'binary', maxLength: d.raw!.limit } }])) } } : {}),
         responses: Object.fromEntries(Object.entries(d.responses).map(([code, r]) => [code, {
           description: r.description,
           ...(r.schema ? { content: { 'application/json': { schema: js(r.schema, 'output') } } } : {}),

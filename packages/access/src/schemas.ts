@@ -75,6 +75,76 @@ export const ElementSchemas: Record<ElementKind, z.ZodType> = {
   annotation: AnnotationData, measurement: MeasurementData, selection: SelectionData, view: ViewData,
 };
 
+export const CONTEXT_LAYER_KINDS = ['wms', 'wmts', 'xyz', 'geojson', 'kml', '3dtiles'] as const;
+export type ContextLayerKind = (typeof CONTEXT_LAYER_KINDS)[number];
+/** 50 layers: far more than a globe stays readable with, and a bound on what each viewer fetches on open. */
+export const MAX_CONTEXT_LAYERS = 50;
+
+/**
+ * Where a context layer's data comes from: an absolute http(s) URL (another server: the browser fetches it,
+ * so it must allow CORS), or a path of this server under /api/ (an uploaded file, a raster of a dataset).
+ * Nothing else: no javascript:, data: or file: URLs, no protocol-relative "//host", no credentials in the URL.
+ */
+function layerUrlProblem(s: string): string | null {
+  if (/[\u0000-\u0020\u007f\\]/.test(s)) return 'a URL holds no spaces, control characters or backslashes';
+  if (s.startsWith('/')) return s.startsWith('/api/') ? null : 'a path of this server starts with /api/';
+  let u: URL;
+  try { u = new URL(s); } catch { return 'not a URL: give an absolute http(s):// URL or a path starting with /api/'; }
+  if (u.protocol !== 'http:' && u.protocol !== 'https:') return `${u.protocol} URLs are not allowed: http(s) only`;
+  if (u.username || u.password) return 'no user name or password in the URL';
+  return null;
+}
+const LayerUrl = z.string().max(4000).superRefine((s, ctx) => {
+  const p = layerUrlProblem(s);
+  if (p) ctx.addIssue({ code: 'custom', message: p });
+});
+const opt = (max: number) => text(max).trim().min(1).optional();
+
+/** Which fields belong to which kind: a WMS field on an XYZ layer is a mistake worth naming. */
+const KIND_FIELDS: Record<string, readonly ContextLayerKind[]> = {
+  layers: ['wms'], layer: ['wmts'], style: ['wmts'], tileMatrixSetID: ['wmts'], format: ['wms', 'wmts'], file: ['geojson', 'kml'],
+};
+
+/** A map layer, overlay or tileset a user adds to a workspace (drawn by the globe view). */
+export const ContextLayer = z.object({
+  id: z.string().regex(/^[A-Za-z0-9_-]{1,64}$/, 'a layer id is 1 to 64 letters, digits, "-" or "_"'),
+  name: Name,
+  kind: z.enum(CONTEXT_LAYER_KINDS),
+  url: LayerUrl,
+  visible: z.boolean().optional(),
+  opacity: z.number().min(0).max(1).optional(),
+  /** WMS: the server's layer names, comma-separated. */
+  layers: opt(1000),
+  /** WMTS: the layer, its style and tile matrix set. */
+  layer: opt(200),
+  style: opt(200),
+  tileMatrixSetID: opt(200),
+  /** WMS / WMTS image type, e.g. image/png. */
+  format: z.string().regex(/^image\/[a-z0-9.+-]{1,40}$/, 'a format is an image type such as image/png').optional(),
+  /** The id of an uploaded file of the workspace (its url is then that file's). */
+  file: Id.optional(),
+}).strict().superRefine((l, ctx) => {
+  const need = (field: string, message: string) => ctx.addIssue({ code: 'custom', path: [field], message });
+  if (l.kind === 'xyz' && !(l.url.includes('{z}') && l.url.includes('{x}') && (l.url.includes('{y}') || l.url.includes('{reverseY}')))) {
+    need('url', 'an XYZ URL needs {z}, {x} and {y} (or {reverseY}), e.g. https://tiles.example.org/{z}/{x}/{y}.png');
+  }
+  if (l.kind === 'wms' && !l.layers) need('layers', 'a WMS layer needs `layers`: the names of the server\'s layers, comma-separated');
+  if (l.kind === 'wmts' && !l.layer) need('layer', 'a WMTS layer needs `layer`');
+  if (l.kind === 'wmts' && !l.tileMatrixSetID) need('tileMatrixSetID', 'a WMTS layer needs `tileMatrixSetID`');
+  for (const [field, kinds] of Object.entries(KIND_FIELDS)) {
+    if ((l as Record<string, unknown>)[field] !== undefined && !kinds.includes(l.kind)) need(field, `\`${field}\` belongs to ${kinds.join(' / ')} layers, not ${l.kind}`);
+  }
+});
+export type ContextLayer = z.infer<typeof ContextLayer>;
+
+const ContextLayers = z.array(ContextLayer).max(MAX_CONTEXT_LAYERS, `at most ${MAX_CONTEXT_LAYERS} context layers`).superRefine((ls, ctx) => {
+  const seen = new Set<string>();
+  ls.forEach((l, i) => {
+    if (seen.has(l.id)) ctx.addIssue({ code: 'custom', path: [i, 'id'], message: `layer id ${l.id} is used twice` });
+    seen.add(l.id);
+  });
+});
+
 /** How the workspace is drawn: the viewer's style, budgets and filters. */
 export const RenderConfig = z.object({
   style: z.enum(['rgb', 'elevation', 'intensity', 'classification', 'returns', 'attribute']).optional(),
@@ -89,6 +159,8 @@ export const RenderConfig = z.object({
   pointBudget: z.number().int().min(10_000).max(100_000_000).optional(),
   memoryMB: z.number().int().min(16).max(65_536).optional(),
   maxSSE: z.number().min(0.1).max(100).optional(),
+  /** Map layers, overlays and tilesets of the globe view, drawn in this order (the first at the bottom). */
+  contextLayers: ContextLayers.optional(),
 }).strict();
 
 export const WorkspaceCreate = z.object({

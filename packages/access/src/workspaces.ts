@@ -55,7 +55,8 @@ export class Workspaces {
     return { id: r.id, ownerId: r.owner_id, name: r.name, description: r.description, renderConfig: JSON.parse(r.render_config), version: r.version, created: r.created, updated: r.updated, datasets };
   }
 
-  private event(workspaceId: string, type: string, payload: Record<string, unknown>, by: string | null): void {
+  /** Append a change to the feed; call inside the write's transaction (context files use it too). */
+  event(workspaceId: string, type: string, payload: Record<string, unknown>, by: string | null): void {
     this.db.prepare('INSERT INTO changes (workspace_id, event, created) VALUES (?, ?, ?)').run(workspaceId, JSON.stringify({ type, by, ...payload }), Date.now());
   }
 

@@ -1,5 +1,6 @@
 /** Workspaces: list, create, read, change, delete; the datasets they show. */
 import { z } from 'zod';
+import { HttpError } from '../errors.ts';
 import { route, type AnyRoute } from '../routes.ts';
 import { DatasetId, Element, Id, WorkspaceCreate, WorkspacePatch } from '../schemas.ts';
 import { Err, Ok, Workspace, WsParams, type ApiDeps } from './shared.ts';
@@ -40,6 +41,14 @@ export function workspaceRoutes(d: ApiDeps): AnyRoute[] {
       params: WsParams, body: WorkspacePatch,
       responses: { 200: { description: 'updated', schema: Workspace }, 409: Err('stale version: the current workspace is in error.current') },
       handler({ principal, params, body }) {
+        // A layer drawing an uploaded file names a file of this workspace (deleting the file drops the layer).
+        const layers = body.renderConfig?.contextLayers ?? [];
+        if (layers.some((l) => l.file)) {
+          ws.require(principal, params.id, 'edit');
+          const missing = new Set(ac.contextFiles.missing(params.id, layers.flatMap((l) => (l.file ? [l.file] : []))));
+          const i = layers.findIndex((l) => l.file && missing.has(l.file));
+          if (i >= 0) throw new HttpError(400, 'bad_request', `body.renderConfig.contextLayers.${i}.file: no uploaded file ${layers[i].file} in workspace ${params.id}`);
+        }
         const out = ws.update(principal, params.id, body);
         changed();
         return out;
