@@ -28,13 +28,14 @@ fi
 
 # A Python venv with laspy's COPC reader (lazrs): tests/export-copc.test.ts and tests/export-3dtiles-real.test.ts
 # read Vantage's COPC back with it (tests/export-fixture.ts laspyPython finds it); npm run bench:export adds
-# py3dtiles to it on demand. Pinned; skipped while the import works; --clear rebuilds a broken one.
+# py3dtiles to it on demand. Pinned (numpy 2.3: what py3dtiles' numba accepts, so adding it changes nothing here);
+# skipped while the import works; --clear rebuilds a broken one.
 PY_VENV=.vantage/py
 if ! "$PY_VENV/bin/python" -c "import laspy, lazrs" >/dev/null 2>&1; then
   echo "setup: Python venv $PY_VENV (laspy, lazrs, numpy)" >&2
   mkdir -p .vantage
   python3 -m venv --clear "$PY_VENV"
-  "$PY_VENV/bin/python" -m pip install -q --disable-pip-version-check 'laspy[lazrs]==2.7.0' 'lazrs==0.8.2' 'numpy==2.4.6'
+  "$PY_VENV/bin/python" -m pip install -q --disable-pip-version-check 'laspy[lazrs]==2.7.0' 'lazrs==0.8.2' 'numpy==2.3.5'
 fi
 
 bash wasm/build.sh

@@ -32,18 +32,8 @@ export function exportJson(...args: string[]): { points: number; bytes: number; 
   return JSON.parse(r.stdout);
 }
 
-/** The venv scripts/setup.sh makes (laspy, lazrs, numpy; py3dtiles added by npm run bench:export). */
-export const VENV_PYTHON = path.join(REPO_ROOT, '.vantage/py/bin/python');
-
-/** A Python with laspy (CopcReader) and lazrs: $VANTAGE_LASPY_PYTHON, else setup's venv, else python3 on the PATH. */
-export function laspyPython(): string | null {
-  for (const p of [process.env.VANTAGE_LASPY_PYTHON, VENV_PYTHON, 'python3']) {
-    if (!p) continue;
-    const r = spawnSync(p, ['-c', 'import laspy, lazrs; laspy.CopcReader'], { encoding: 'utf8' });
-    if (r.status === 0) return p;
-  }
-  return null;
-}
+/** A Python with laspy (tests/python.ts), re-exported for the COPC tests. */
+export { laspyPython } from './python.ts';
 
 /** A layer written by hand into `store` (the export tests' layers): the given columns for the nodes down to `maxLevel` (deeper nodes: no values). */
 export function writeLayer(store: Store, ds: string, name: string, attrs: { name: string; type: 'u16' | 'f32' | 'i32'; value: (i: number, key: string) => number }[], maxLevel: number): void {
