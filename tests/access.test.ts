@@ -198,6 +198,11 @@ const MATRIX: Record<string, Case> = {
   'get /api/workspaces/:id/presence': { url: () => `/api/workspaces/${W}/presence`, expect: wsRead(200) },
   'delete /api/workspaces/:id/presence': { url: () => `/api/workspaces/${W}/presence`, expect: wsRead(200) },
   'get /api/workspaces/:id/elements.geojson': { url: () => `/api/workspaces/${W}/elements.geojson`, expect: wsRead(200) },
+  // Context files: the body is the file itself (a GeoJSON FeatureCollection sent as application/json).
+  'get /api/workspaces/:id/context-files': { url: () => `/api/workspaces/${W}/context-files`, expect: wsRead(200) },
+  'post /api/workspaces/:id/context-files': { url: () => `/api/workspaces/${W}/context-files?name=matrix`, body: () => CONTEXT_FILE, expect: wsWrite(201) },
+  'get /api/workspaces/:id/context-files/:file': { url: freshContextFile, expect: wsRead(200) },
+  'delete /api/workspaces/:id/context-files/:file': { url: freshContextFile, expect: wsWrite(200) },
   'get /api/workspaces/:id/links': { url: () => `/api/workspaces/${W}/links`, expect: wsOwnerUser(200) },
   'post /api/workspaces/:id/links': { url: () => `/api/workspaces/${W}/links`, body: () => ({ scope: 'view' }), expect: wsOwnerUser(201) },
   'delete /api/workspaces/:id/links/:link': {
@@ -257,6 +262,12 @@ const MATRIX: Record<string, Case> = {
   'get /{*path}': { url: () => '/', expect: all(200) },
 };
 let cur = { id: '', version: 0 };
+const CONTEXT_FILE = { type: 'FeatureCollection', features: [{ type: 'Feature', properties: {}, geometry: { type: 'Point', coordinates: [-123.07, 44.05] } }] };
+async function freshContextFile(): Promise<string> {
+  const r = await as('owner', 'POST', `/api/workspaces/${W}/context-files?name=matrix`, { json: CONTEXT_FILE });
+  expect(r.status).toBe(201);
+  return r.body.url;
+}
 async function ownUpload(): Promise<string> {
   const r = await as('owner', 'POST', '/api/uploads', { headers: TUS_CREATE });
   expect(r.status).toBe(201);
