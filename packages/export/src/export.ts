@@ -61,8 +61,12 @@ export class DatasetExport {
   private candidates: NodeRecord[];
   private counted: RecordStats | undefined;
 
+  /** PDRF 0-5 stored, PDRF 6+ written (COPC): the scan angle goes from whole degrees to 0.006° units. */
+  private readonly angleToUnits: boolean;
+
   private constructor(readonly meta: DatasetMeta, readonly layers: LayerMeta[], private readonly source: DatasetSource, private readonly opts: ExportOptions) {
     this.schema = exportSchema(meta, layers, opts.format);
+    this.angleToUnits = meta.pointFormat < 6 && this.schema.pointFormat >= 6;
     this.selector = new PointSelector(meta, opts.filter ?? {});
     this.candidates = source.nodes.filter((n) => this.selector.mayMeet(n));
     this.rangeSources = (opts.filter?.ranges ?? []).map((r) => rangeSource(meta, layers, r.attribute));
@@ -164,7 +168,7 @@ export class DatasetExport {
       const attributes: Record<string, TypedArray> = {};
       for (const name of s.standard) {
         const a = c.attributes[name];
-        if (a) attributes[name] = gather(a, idx, n);
+        if (a) attributes[name] = name === 'scanAngle' && this.angleToUnits ? scanAngleUnits(a, idx, n) : gather(a, idx, n);
       }
       for (let k = 0; k < s.sources.length; k++) {
         const src = s.sources[k]!;
@@ -230,6 +234,16 @@ export class DatasetExport {
 }
 
 /** The values at `idx` (all of `a` when idx is null), as a fresh array of the same type. */
+/**
+ * A PDRF 0-5 scan angle rank (signed whole degrees) as PDRF 6+'s scan angle (0.006° units, i16): ±90° is
+ * ±15,000. Copied as it was, laspy read Autzen's -17° as -0.102°.
+ */
+function scanAngleUnits(a: TypedArray, idx: Uint32Array | null, n: number): Int16Array {
+  const out = new Int16Array(n), s = a as Int16Array;
+  for (let j = 0; j < n; j++) out[j] = Math.round(s[idx ? idx[j]! : j]! / 0.006);
+  return out;
+}
+
 function gather(a: TypedArray, idx: Uint32Array | null, n: number): TypedArray {
   if (!idx) return a;
   const out = new (a.constructor as new (n: number) => TypedArray)(n);
