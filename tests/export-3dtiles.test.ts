@@ -1,14 +1,17 @@
 /**
  * `vantage export --format 3dtiles`: the shared scene (export-fixture.ts) as a 3D Tiles 1.1 tileset. Every
  * GLB passes Khronos' gltf-validator with no error, tileset.json passes the project's schema check, the
- * tiles hold every stored point once (refine ADD), and a tile's positions, through the tile centre and the
- * root transform, give back the stored coordinates in ECEF within 1 mm; colours, classification, intensity
- * and the layer columns match.
+ * tiles hold every stored point once (refine ADD), and a tile decoded here (meshoptimizer's decoder, then
+ * KHR_mesh_quantization's node scale and translation, then the root transform) gives back the stored
+ * coordinates within half the tile's quantization step on each frame axis (the step read from the tile
+ * itself, and stated in the tileset); colours, classification, intensity and the layer columns exactly.
+ * The workspace tileset lists the datasets the caller may view, by links that resolve.
  */
 import fs from 'node:fs';
 import path from 'node:path';
 import proj4 from 'proj4';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
+import { MeshoptDecoder } from 'meshoptimizer';
 // @ts-expect-error: gltf-validator ships no types
 import validator from 'gltf-validator';
 import { checkStructuralMetadata, checkTileset, geodeticToEcef, type TileJson, type TilesetJson } from '@vantage/export';
@@ -21,6 +24,7 @@ import { dropScene, meta, prepareScene, store, tmp, vantage, storeDir } from './
 
 let vs: VantageServer, srv: RunningServer, token = '';
 beforeAll(async () => {
+  await MeshoptDecoder.ready;
   await prepareScene('vantage-export-3dtiles-');
   vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), pipelineDirs: [], pipelineThreads: 1 });
   srv = await vs.listen(0, '127.0.0.1');
@@ -43,6 +47,21 @@ function readGlb(b: Buffer): Glb {
   const bl = b.readUInt32LE(20 + jl);
   return { json, bin: b.subarray(28 + jl, 28 + jl + bl) };
 }
+/**
+ * A buffer view's bytes: EXT_meshopt_compression'd ones decoded from the binary chunk (the fallback buffer
+ * they name has no data), others as they are.
+ */
+function viewBytes(g: Glb, index: number): Uint8Array {
+  const bv = g.json.bufferViews[index];
+  const m = bv.extensions?.EXT_meshopt_compression;
+  if (!m) return new Uint8Array(g.bin.buffer, g.bin.byteOffset + (bv.byteOffset ?? 0), bv.byteLength);
+  expect(m.buffer).toBe(0);
+  expect(g.json.buffers[bv.buffer].extensions.EXT_meshopt_compression.fallback).toBe(true);
+  expect(m.count * m.byteStride).toBe(bv.byteLength);
+  const out = new Uint8Array(m.count * m.byteStride);
+  MeshoptDecoder.decodeGltfBuffer(out, m.count, m.byteStride, new Uint8Array(g.bin.buffer, g.bin.byteOffset + (m.byteOffset ?? 0), m.byteLength), m.mode, m.filter);
+  return out;
+}
 /** An accessor's values as numbers (honouring byteStride). */
 function accessor(g: Glb, semantic: string): { values: number[][]; acc: any } {
   const prim = g.json.meshes[0].primitives[0];
@@ -51,11 +70,24 @@ function accessor(g: Glb, semantic: string): { values: number[][]; acc: any } {
   const comps = { SCALAR: 1, VEC3: 3, VEC4: 4 }[acc.type as string]!;
   const size = { 5120: 1, 5121: 1, 5122: 2, 5123: 2, 5126: 4 }[acc.componentType as number]!;
   const stride = bv.byteStride ?? comps * size;
-  const dv = new DataView(g.bin.buffer, g.bin.byteOffset + bv.byteOffset + (acc.byteOffset ?? 0));
+  const bytes = viewBytes(g, acc.bufferView);
+  const dv = new DataView(bytes.buffer, bytes.byteOffset + (acc.byteOffset ?? 0));
   const rd = (o: number): number => ({ 5120: () => dv.getInt8(o), 5121: () => dv.getUint8(o), 5122: () => dv.getInt16(o, true), 5123: () => dv.getUint16(o, true), 5126: () => dv.getFloat32(o, true) } as Record<number, () => number>)[acc.componentType]!();
   const values: number[][] = [];
   for (let i = 0; i < acc.count; i++) values.push(Array.from({ length: comps }, (_, k) => rd(i * stride + k * size)));
   return { values, acc };
+}
+/**
+ * A tile's positions in the frame (east, north, up): the 16-bit integers through the node's scale and
+ * translation (KHR_mesh_quantization), glTF y-up (x, y, z) → frame (x, -z, y); and the step per frame axis.
+ */
+function framePositions(g: Glb): { enu: number[][]; step: number[] } {
+  const acc = accessor(g, 'POSITION');
+  expect(acc.acc.componentType).toBe(5123);
+  expect(g.json.extensionsRequired).toEqual(expect.arrayContaining(['KHR_mesh_quantization', 'EXT_meshopt_compression']));
+  const { translation: t, scale: s } = g.json.nodes[0] as { translation: number[]; scale: number[] };
+  const enu = acc.values.map((q) => [t[0]! + s[0]! * q[0]!, -(t[2]! + s[2]! * q[2]!), t[1]! + s[1]! * q[1]!]);
+  return { enu, step: [s[0]!, s[2]!, s[1]!] };
 }
 function tiles(t: TileJson, out: TileJson[] = []): TileJson[] {
   out.push(t);
@@ -86,7 +118,8 @@ describe('vantage export --format 3dtiles', () => {
     const zm = (proj4.Proj(def) as unknown as { to_meter?: number }).to_meter ?? 1;
     const all = tiles(ts.root).filter((t) => t.content);
     const nodes = new Map(store.nodes('site').map((n) => [n.key, n]));
-    let points = 0, warnings = 0, maxErr = 0, bytes = 0;
+    // The worst error per frame axis, as a fraction of the tile's step; mismatched attribute values.
+    let points = 0, warnings = 0, worst = 0, maxErr = 0, bytes = 0, wrong = 0;
     for (const t of all) {
       const key = /^tiles\/(r[0-7]*)\.glb$/.exec(t.content!.uri)![1]!;
       const buf = fs.readFileSync(path.join(out, t.content!.uri));
@@ -96,31 +129,39 @@ describe('vantage export --format 3dtiles', () => {
       warnings += rep2.issues.numWarnings;
       const g = readGlb(buf);
       expect(g.json.meshes[0].primitives[0].mode).toBe(0);
-      const pos = accessor(g, 'POSITION').values;
-      points += pos.length;
+      const { enu, step } = framePositions(g);
+      // The step the tileset states is the tile's own.
+      for (let k = 0; k < 3; k++) expect(Math.abs(t.extras!.quantizationStep[k]! / step[k]! - 1)).toBeLessThan(1e-5);
+      points += enu.length;
       const node = nodes.get(key)!;
-      expect(pos.length).toBe(node.numPoints);
+      expect(enu.length).toBe(node.numPoints);
       const c = store.readNodePoints('site', node);
-      const tr = g.json.nodes[0].translation as number[];
       const rgb = accessor(g, 'COLOR_0');
       const cls = accessor(g, '_CLASSIFICATION').values, inten = accessor(g, '_INTENSITY').values;
-      const rank = accessor(g, '_MARKS_RANK').values;
+      const rank = accessor(g, '_MARKS_RANK').values, half = accessor(g, '_MARKS_HALF').values;
       const rankMeta = store.listLayers('site')[0]!;
       const layer = store.layerNode('site', rankMeta.name, key)!;
-      for (let i = 0; i < pos.length; i += 7) {
-        // glTF y-up → tile z-up: (x, y, z) → (x, -z, y), then the root transform to ECEF.
-        const e = pos[i]![0]! + tr[0]!, u = pos[i]![1]! + tr[1]!, n = -(pos[i]![2]! + tr[2]!);
-        const ecef = [0, 1, 2].map((k) => M[k]! * e + M[4 + k]! * n + M[8 + k]! * u + M[12 + k]!);
+      const lasScale = rgb.acc.extras.lasScale as number;
+      expect([256, 257, 1]).toContain(lasScale);
+      // EXT_mesh_features: the implicit feature ID is the vertex index, the point's index in the stored node.
+      expect(g.json.meshes[0].primitives[0].extensions.EXT_mesh_features.featureIds).toEqual([{ featureCount: node.numPoints, label: 'point' }]);
+      for (let i = 0; i < enu.length; i++) {
         const x = c.X[i]! * meta.scale[0] + meta.offset[0], y = c.Y[i]! * meta.scale[1] + meta.offset[1], z = c.Z[i]! * meta.scale[2] + meta.offset[2];
         const [lon, lat] = conv.forward([x, y]);
         const want = geodeticToEcef(lon!, lat!, z * zm);
-        maxErr = Math.max(maxErr, Math.hypot(ecef[0]! - want[0], ecef[1]! - want[1], ecef[2]! - want[2]));
+        // The stored point in the frame: ECEF minus the root's origin, on the root's (orthonormal) axes.
+        const d = [0, 1, 2].map((k) => want[k]! - M[12 + k]!);
+        const f = [0, 1, 2].map((a) => M[a * 4]! * d[0]! + M[a * 4 + 1]! * d[1]! + M[a * 4 + 2]! * d[2]!);
+        for (let k = 0; k < 3; k++) worst = Math.max(worst, Math.abs(enu[i]![k]! - f[k]!) / step[k]!);
+        maxErr = Math.max(maxErr, Math.hypot(enu[i]![0]! - f[0]!, enu[i]![1]! - f[1]!, enu[i]![2]! - f[2]!));
         const red = (c.attributes.red as Uint16Array)[i]!, green = (c.attributes.green as Uint16Array)[i]!, blue = (c.attributes.blue as Uint16Array)[i]!;
-        const scale = rgb.acc.componentType === 5121 ? 257 : 1;
-        expect(rgb.values[i]!.slice(0, 3).map((v) => v * scale)).toEqual([red, green, blue]);
-        expect(cls[i]![0]).toBe((c.attributes.classification as Uint8Array)[i]);
-        expect(inten[i]![0]).toBe((c.attributes.intensity as Uint16Array)[i]);
-        expect(rank[i]![0]).toBe(Number((layer.attributes.rank as ArrayLike<number>)[i]));
+        const col = rgb.values[i]!;
+        if (col[0]! * lasScale !== red || col[1]! * lasScale !== green || col[2]! * lasScale !== blue) wrong++;
+        if (cls[i]![0] !== (c.attributes.classification as Uint8Array)[i]) wrong++;
+        if (inten[i]![0] !== (c.attributes.intensity as Uint16Array)[i]) wrong++;
+        if (rank[i]![0] !== Number((layer.attributes.rank as ArrayLike<number>)[i])) wrong++;
+        const h = (layer.attributes.half as Float32Array)[i]!;
+        if (half[i]![0] !== (Number.isNaN(h) ? -3.4028234663852886e38 : h)) wrong++;
       }
       // The metadata schema describes each custom attribute.
       expect(checkStructuralMetadata(g.json)).toEqual([]);
@@ -143,9 +184,12 @@ describe('vantage export --format 3dtiles', () => {
     }
     expect(points).toBe(meta.pointCount);
     expect(rep.points).toBe(meta.pointCount);
-    expect(maxErr).toBeLessThan(0.001);
+    expect(wrong).toBe(0);
+    // Within half a step (rounding), plus the float64 arithmetic of the frame (1e-9 m on 1e-4 m steps).
+    expect(worst).toBeLessThan(0.5 + 1e-4);
+    expect(worst).toBeGreaterThan(0.3); // the bound is the real one: quantization does round
     console.log(`3dtiles: ${all.length} tiles, ${points} points, ${(bytes / points).toFixed(2)} B/pt, ${rep.msPerTile.toFixed(1)} ms/tile, ` +
-      `${Math.round(rep.pointsPerSecond)} pts/s, validator warnings ${warnings}, max ECEF error ${(maxErr * 1000).toFixed(3)} mm`);
+      `${Math.round(rep.pointsPerSecond)} pts/s, validator warnings ${warnings}, max error ${(maxErr * 1000).toFixed(3)} mm, worst ${worst.toFixed(4)} step`);
   }, 180_000);
 
   it('the HTTP routes answer the CLI\'s tileset and GLB bytes, with ETag / 304, under the dataset\'s rights', async () => {
@@ -207,21 +251,21 @@ describe('vantage export --format 3dtiles', () => {
     const M = ts.root.transform!;
     expect(M.slice(0, 12)).toEqual([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0]);
     const pm = store.getDataset('plain')!;
-    let points = 0, maxErr = 0;
+    let points = 0, worst = 0;
     for (const t of tiles(ts.root).filter((x) => x.content)) {
       const buf = fs.readFileSync(path.join(out, t.content!.uri));
       expect((await validator.validateBytes(new Uint8Array(buf))).issues.numErrors).toBe(0);
       const g = readGlb(buf);
-      const pos = accessor(g, 'POSITION').values, tr = g.json.nodes[0].translation as number[];
+      const { enu, step } = framePositions(g);
       const c = store.readNodePoints('plain', store.node('plain', /(r[0-7]*)\.glb$/.exec(t.content!.uri)![1]!)!);
-      points += pos.length;
-      for (let i = 0; i < pos.length; i++) {
-        const x = pos[i]![0]! + tr[0]! + M[12]!, y = -(pos[i]![2]! + tr[2]!) + M[13]!, z = pos[i]![1]! + tr[1]! + M[14]!;
-        maxErr = Math.max(maxErr, Math.hypot(x - (c.X[i]! * pm.scale[0] + pm.offset[0]), y - (c.Y[i]! * pm.scale[1] + pm.offset[1]), z - (c.Z[i]! * pm.scale[2] + pm.offset[2])));
+      points += enu.length;
+      for (let i = 0; i < enu.length; i++) {
+        const want = [c.X[i]! * pm.scale[0] + pm.offset[0], c.Y[i]! * pm.scale[1] + pm.offset[1], c.Z[i]! * pm.scale[2] + pm.offset[2]];
+        for (let k = 0; k < 3; k++) worst = Math.max(worst, Math.abs(enu[i]![k]! + M[12 + k]! - want[k]!) / step[k]!);
       }
     }
     expect(points).toBe(pm.pointCount);
-    expect(maxErr).toBeLessThan(0.001);
+    expect(worst).toBeLessThan(0.5 + 1e-4);
   }, 120_000);
 
   it('bad input: one clear line, exit 1, nothing written', () => {

@@ -155,6 +155,7 @@ export function createServer(opts: ServerOptions): VantageServer {
       canView: (req, id) => access.canView(req, id), isPublic: (id) => access.datasets.isPublic(id),
       owner: (id) => { const o = access.datasets.acl(id).owner; const u = o ? access.users.get(o) : undefined; return u ? { id: u.id, name: u.displayName } : null; },
       canViewWithLink: (req, id, token) => access.canViewWithLink(req, id, token),
+      workspaceDatasets: (req, id) => access.workspaces.require(access.principal(req), id, 'view').ws.datasets,
     },
   });
   const pipelineDirs = (opts.pipelineDirs ?? [DEFAULT_PIPELINE_DIR, path.join(storeDir, 'pipelines')]).map((d) => path.resolve(d));

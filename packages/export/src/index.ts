@@ -6,3 +6,5 @@ export { CopcError, copcCube, copcKey, writeCopc, type CopcKey } from './copc.ts
 export { Tiles3dExport, type TileJson, type TilesetJson } from './tiles3d/tileset.ts';
 export { tileFrame, geodeticToEcef, type TileFrame } from './tiles3d/frame.ts';
 export { checkStructuralMetadata, checkTileset, TilesetSchema } from './tiles3d/schema.ts';
+export { workspaceTileset, type WorkspaceItem, type WorkspaceTilesetJson } from './tiles3d/workspace.ts';
+export { quantizationStep } from './tiles3d/glb.ts';

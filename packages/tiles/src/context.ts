@@ -26,6 +26,12 @@ export interface TileAccess {
    * parameter of a download URL: a link in a page cannot send headers) gives view on the dataset.
    */
   canViewWithLink?(req: IncomingMessage, datasetId: string, token: string): boolean;
+  /**
+   * The datasets of a workspace the request may view (the workspace's own view right); throws the access
+   * package's 404 HttpError when the workspace does not exist for the caller. Without it, the workspace
+   * routes of the tile API answer 404.
+   */
+  workspaceDatasets?(req: IncomingMessage, workspaceId: string): string[];
 }
 
 export interface TileContextOptions {

@@ -8,7 +8,7 @@ import fs from 'node:fs/promises';
 import path from 'node:path';
 import type { DatasetMeta, LayerMeta, NodeRecord, Store } from '@vantage/store';
 import { DatasetSource } from '../source.ts';
-import { encodeGlb, metadataId, type GlbAttribute } from './glb.ts';
+import { encodeGlb, meshoptReady, metadataId, quantizationStep, type GlbAttribute } from './glb.ts';
 import { tileFrame, type TileFrame } from './frame.ts';
 
 export interface TilesetJson {
@@ -23,6 +23,8 @@ export interface TileJson {
   transform?: number[];
   content?: { uri: string };
   children?: TileJson[];
+  /** quantizationStep: the tile's POSITION step per frame axis (east, north, up), its box extent / 65535. */
+  extras?: { quantizationStep: number[] };
 }
 
 interface Box { min: number[]; max: number[] }
@@ -30,6 +32,8 @@ interface Box { min: number[]; max: number[] }
 export class Tiles3dExport {
   readonly frame: TileFrame;
   private readonly boxes = new Map<string, Box>();
+  /** Each node's own box (its points only): what its positions are quantized over. */
+  private readonly own = new Map<string, Box>();
   private readonly byKey: Map<string, NodeRecord>;
 
   private constructor(readonly meta: DatasetMeta, private readonly src: DatasetSource, private readonly layerNames: string[], private readonly layerAttrs: { layer: string; name: string; type: string; noData: number }[]) {
@@ -39,7 +43,8 @@ export class Tiles3dExport {
     const nodes = [...src.nodes].sort((a, b) => b.level - a.level);
     for (const n of nodes) {
       const own = n.numPoints > 0 ? this.ownBox(n) : undefined;
-      const box = own ?? { min: [Infinity, Infinity, Infinity], max: [-Infinity, -Infinity, -Infinity] };
+      if (own) this.own.set(n.key, own);
+      const box = own ? { min: [...own.min], max: [...own.max] } : { min: [Infinity, Infinity, Infinity], max: [-Infinity, -Infinity, -Infinity] };
       for (let i = 0; i < 8; i++) {
         const c = (n.childMask >> i) & 1 ? this.boxes.get(n.key + i) : undefined;
         if (c) for (let k = 0; k < 3; k++) { box.min[k] = Math.min(box.min[k]!, c.min[k]!); box.max[k] = Math.max(box.max[k]!, c.max[k]!); }
@@ -74,7 +79,7 @@ export class Tiles3dExport {
     return { min: min.map((v) => v - pad), max: max.map((v) => v + pad) };
   }
 
-  /** The tile centre (frame coordinates) a node's positions are relative to: its box's centre. */
+  /** The centre (frame coordinates) of a node's tile box (children included). */
   centre(key: string): [number, number, number] {
     const b = this.boxes.get(key)!;
     return [0, 1, 2].map((k) => (b.min[k]! + b.max[k]!) / 2) as [number, number, number];
@@ -105,6 +110,7 @@ export class Tiles3dExport {
         geometricError: n.geometricError,
         ...(n.numPoints > 0 ? { content: { uri: uri(n.key) } } : {}),
         ...(kids.length ? { children: kids } : {}),
+        ...(n.numPoints > 0 ? { extras: { quantizationStep: quantizationStep(this.own.get(n.key)!).map((v) => Number(v.toPrecision(6))) } } : {}),
       };
     };
     const root = this.byKey.get('r');
@@ -113,14 +119,15 @@ export class Tiles3dExport {
     return {
       asset: {
         version: '1.1', generator: 'Vantage',
-        extras: { dataset: this.meta.id, frame: this.frame.kind, ...(this.frame.note ? { note: this.frame.note } : {}), heights: 'the dataset\'s z as ellipsoidal height, in the unit of x/y (no geoid model)' },
+        extras: { dataset: this.meta.id, frame: this.frame.kind, ...(this.frame.note ? { note: this.frame.note } : {}), heights: 'the dataset\'s z as ellipsoidal height, in the unit of x/y (no geoid model)',
+          positions: 'KHR_mesh_quantization: 16-bit per axis over the node\'s own box (its glTF node\'s translation and scale); step = box extent / 65535 per axis (tile extras.quantizationStep, east/north/up), a point is within half a step of the stored one' },
       },
       geometricError: root.geometricError,
       root: { ...t, refine: 'ADD', transform: this.frame.transform },
     };
   }
 
-  /** One node's GLB (positions relative to `centre(key)`). */
+  /** One node's GLB (positions quantized over its own box, in the stored point order). */
   async glb(key: string): Promise<Buffer> {
     const n = this.byKey.get(key);
     if (!n || n.numPoints === 0) throw new Error(`dataset "${this.meta.id}" has no tile ${key}`);
@@ -133,9 +140,6 @@ export class Tiles3dExport {
       xyz[i * 3 + 2] = c.Z[i]! * m.scale[2] + m.offset[2];
     }
     this.frame.toFrame(xyz);
-    const centre = this.centre(key);
-    const positions = new Float32Array(xyz.length);
-    for (let i = 0; i < xyz.length; i++) positions[i] = xyz[i]! - centre[i % 3]!;
     const a = c.attributes;
     let rgb: Uint16Array | undefined;
     if (a.red && a.green && a.blue) {
@@ -151,7 +155,8 @@ export class Tiles3dExport {
         attributes.push({ id: metadataId(`${l}_${at.name}`), values: cols[at.name] as ArrayLike<number>, type: at.type, noData: at.noData, description: `layer ${l}, attribute ${at.name}` });
       }
     }
-    return encodeGlb({ count: c.count, positions, centre, rgb, attributes });
+    await meshoptReady();
+    return encodeGlb({ count: c.count, xyz, box: this.own.get(key)!, rgb, attributes });
   }
 
   /** tileset.json and tiles/<key>.glb under `dir`; returns counts and timings. */

@@ -10,17 +10,36 @@
  * Generated GLBs are cached in memory, LRU by a byte budget (TileRouterOptions.tiles3dCacheBytes, default
  * 64 MiB): generating one is decoding a node payload plus a few ms of encoding, so a disk cache is not worth
  * its clean-up. The open exports (file handles, the tree's boxes) are kept per dataset for their version.
+ *
+ * GLBs go out brotli- (quality 5) or gzip-encoded (level 6) when the client takes it, cached in that form:
+ * meshopt's output is made to be compressed further (measured: 8.5 → 7.5 B/pt on the demo scene, 7.9 → 5.7
+ * on las_with_several_extra_byte_bloc.laz; both codings within 1 %; brotli 5 costs ~0.3 ms per 1000 points,
+ * quality 9 another 1 % for 10× the time).
+ *
+ * A workspace's tileset (`/api/workspaces/:id/3dtiles/tileset.json`, the workspace's view right) has the
+ * datasets of the workspace the caller may view as external tilesets, by relative URLs.
  */
 import { createHash } from 'node:crypto';
 import type { IncomingMessage } from 'node:http';
-import { HttpError, route, type AnyRoute } from '@vantage/access/http';
-import { Tiles3dExport } from '@vantage/export';
+import { promisify } from 'node:util';
+import zlib from 'node:zlib';
+import { z } from 'zod';
+import { HttpError, ResourceId, route, type AnyRoute } from '@vantage/access/http';
+import { Tiles3dExport, workspaceTileset, type WorkspaceItem } from '@vantage/export';
 import { IMMUTABLE, REVALIDATE, type TileContext } from '../context.ts';
 import type { VersionEntry } from '../catalog-cache.ts';
-import { ByteLru, cachedImmutable } from '../http.ts';
+import { ByteLru, cachedImmutable, chooseCoding, type Coding } from '../http.ts';
 import { DatasetParams, NodeParams, described } from '../schemas.ts';
 
 interface Open { token: string; ex: Promise<Tiles3dExport> }
+
+const brotli = promisify(zlib.brotliCompress), gzip = promisify(zlib.gzip);
+async function encode(g: Buffer, coding: Coding): Promise<Buffer> {
+  if (coding === 'br') return brotli(g, { params: { [zlib.constants.BROTLI_PARAM_QUALITY]: 5, [zlib.constants.BROTLI_PARAM_SIZE_HINT]: g.length } });
+  if (coding === 'gzip') return gzip(g, { level: 6 });
+  return g;
+}
+const WorkspaceParams = z.object({ id: ResourceId });
 
 /** The version token of a dataset's tiles: its version, plus its layers' names and versions when it has any. */
 function tokenOf(e: VersionEntry): string {
@@ -71,7 +90,7 @@ export function tiles3dRoutes(t: TileContext, cacheBytes = 64 * 2 ** 20): AnyRou
     }),
     route({
       method: 'get', path: '/api/datasets/:id/v/:version/3dtiles/tiles/:key.glb',
-      summary: 'One LOD node as a glTF 2.0 point tile (POSITION relative to the tile centre, COLOR_0, EXT_structural_metadata properties); immutable',
+      summary: 'One LOD node as a glTF 2.0 point tile (16-bit POSITION, KHR_mesh_quantization + EXT_meshopt_compression; COLOR_0; EXT_structural_metadata properties; EXT_mesh_features point IDs); immutable, brotli/gzip when accepted',
       tags: ['tiles'], auth: 'public', params: NodeParams,
       responses: {
         200: described('the GLB (model/gltf-binary)'), 304: described('not modified'),
@@ -84,16 +103,44 @@ export function tiles3dRoutes(t: TileContext, cacheBytes = 64 * 2 ** 20): AnyRou
         const ex = await o.ex;
         if (!ex.hasContent(p.key)) throw new HttpError(404, 'node_not_found', `dataset "${p.id}" has no tile ${p.key}`);
         if (cachedImmutable(req, res, `"${o.token}-${p.key}"`, t.scoped(p.id, IMMUTABLE))) return;
-        const ck = `${o.token}/${p.key}`;
+        const coding = chooseCoding(req.headers['accept-encoding']);
+        const ck = `${o.token}/${p.key}/${coding}`;
         let g = glbs.get(ck);
         if (!g) {
-          g = await ex.glb(p.key);
+          g = await encode(await ex.glb(p.key), coding);
           glbs.set(ck, g);
         }
         res.statusCode = 200;
         res.setHeader('Content-Type', 'model/gltf-binary');
+        if (coding !== 'identity') res.setHeader('Content-Encoding', coding);
         res.setHeader('Content-Length', g.length);
         res.end(g);
+      },
+    }),
+    route({
+      method: 'get', path: '/api/workspaces/:id/3dtiles/tileset.json',
+      summary: 'A workspace as a 3D Tiles 1.1 tileset: each dataset of the workspace the caller may view is a child tile whose content is the dataset\'s tileset.json (relative URL); the workspace\'s view right',
+      tags: ['tiles'], auth: 'public', params: WorkspaceParams,
+      responses: { 200: described('tileset.json'), 304: described('not modified'), 404: described('no such workspace, or not visible to the caller') },
+      async handler({ req, res, params: { id } }) {
+        if (!t.access?.workspaceDatasets) throw new HttpError(404, 'not_found', `no workspace ${id}`);
+        const items: WorkspaceItem[] = [];
+        for (const ds of t.access.workspaceDatasets(req, id)) {
+          // Datasets the caller may not view (or no longer in the store, or without points) are left out.
+          const e = t.catalog.get(ds);
+          if (!e || !t.access.canView(req, ds)) continue;
+          const ex = await exportOf(ds, e).ex;
+          if (!ex.contentKeys().length) continue;
+          // Relative to /api/workspaces/<id>/3dtiles/tileset.json.
+          items.push({ id: ds, tileset: ex.tileset(), uri: `../../../datasets/${encodeURIComponent(ds)}/3dtiles/tileset.json` });
+        }
+        const body = JSON.stringify(workspaceTileset(id, items));
+        // What the caller sees depends on its rights: private, revalidated, by a hash of the answer.
+        const etag = `"3dtw-${createHash('sha256').update(body).digest('hex').slice(0, 20)}"`;
+        if (cachedImmutable(req, res, etag, 'private, no-cache')) return;
+        res.statusCode = 200;
+        res.setHeader('Content-Type', 'application/json');
+        res.end(body);
       },
     }),
   ];
