@@ -222,6 +222,8 @@ const MATRIX: Record<string, Case> = {
     url: async () => new URL((await as('owner', 'GET', `/api/datasets/${DS}/3dtiles/tileset.json`)).body.root.content.uri, `http://x/api/datasets/${DS}/3dtiles/tileset.json`).pathname,
     expect: dsRead(200),
   },
+  // The workspace's view right (its datasets the caller may not view are left out of the answer).
+  'get /api/workspaces/:id/3dtiles/tileset.json': { url: () => `/api/workspaces/${W}/3dtiles/tileset.json`, expect: wsRead(200) },
   'get /api/datasets/:id/export': { url: () => `/api/datasets/${DS}/export?format=las&bbox=637000,849000,0,637050,849050,10000&classes=2`, expect: dsRead(200) },
   'get /api/datasets/:id/v/:version/layers/:layer/regions': { url: () => `/api/datasets/${DS}/v/${demoVersion}/layers/nolayer/regions`, expect: by({ viewer: 404, editor: 404, owner: 404, admin: 404, viewLink: 404, editLink: 404 }, 404) },
   'get /api/query': { url: () => '/api/query?frame=wgs84&bbox=-180,-90,180,90', expect: all(200) },

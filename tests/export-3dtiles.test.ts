@@ -8,7 +8,9 @@
  * The workspace tileset lists the datasets the caller may view, by links that resolve.
  */
 import fs from 'node:fs';
+import http from 'node:http';
 import path from 'node:path';
+import zlib from 'node:zlib';
 import proj4 from 'proj4';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { MeshoptDecoder } from 'meshoptimizer';
@@ -36,6 +38,16 @@ afterAll(async () => {
   await srv?.close();
   dropScene();
 });
+/** A GET as the bytes sent (node:http: no automatic decompression). */
+function rawGet(p: string, headers: Record<string, string>): Promise<{ status: number; headers: http.IncomingHttpHeaders; body: Buffer }> {
+  return new Promise((resolve, reject) => {
+    http.get(`${srv.url}${p}`, { headers }, (res) => {
+      const parts: Buffer[] = [];
+      res.on('data', (d: Buffer) => parts.push(d));
+      res.on('end', () => resolve({ status: res.statusCode!, headers: res.headers, body: Buffer.concat(parts) }));
+    }).on('error', reject);
+  });
+}
 const get = (p: string, headers: Record<string, string> = {}) => fetch(`${srv.url}${p}`, { headers: { authorization: `Bearer ${token}`, ...headers } });
 
 interface Glb { json: any; bin: Buffer }
@@ -266,6 +278,72 @@ describe('vantage export --format 3dtiles', () => {
     }
     expect(points).toBe(pm.pointCount);
     expect(worst).toBeLessThan(0.5 + 1e-4);
+  }, 120_000);
+
+  it('a workspace tileset: the datasets the caller may view, as external tilesets by relative links that resolve', async () => {
+    // 'site' is private to its owner; 'plain' (ingested by the test above) is public.
+    vs.access.datasets.set('plain', { public: true });
+    const owner = { authorization: `Bearer ${token}`, 'content-type': 'application/json' };
+    const ws = await (await fetch(`${srv.url}/api/workspaces`, { method: 'POST', headers: owner, body: JSON.stringify({ name: 'globe', datasets: ['site', 'plain'] }) })).json() as { id: string };
+    const other = await vs.access.users.create({ username: 'member', password: 'member password 42', role: 'user' });
+    const otherToken = vs.access.users.createToken(other.id, 'test').token;
+    expect((await fetch(`${srv.url}/api/workspaces/${ws.id}/members/${other.id}`, { method: 'PUT', headers: owner, body: JSON.stringify({ level: 'view' }) })).status).toBe(200);
+    const wsUrl = `${srv.url}/api/workspaces/${ws.id}/3dtiles/tileset.json`;
+    const read = async (auth: Record<string, string>) => {
+      const r = await fetch(wsUrl, { headers: auth });
+      return { status: r.status, etag: r.headers.get('etag'), cache: r.headers.get('cache-control'), body: await r.json() as any };
+    };
+    const mine = await read({ authorization: `Bearer ${token}` });
+    expect(mine.status).toBe(200);
+    expect(mine.cache).toBe('private, no-cache');
+    expect(checkTileset(mine.body)).toEqual([]);
+    expect(mine.body.asset.extras).toMatchObject({ workspace: ws.id, frame: 'mixed', datasets: [{ id: 'plain', frame: 'local' }, { id: 'site', frame: 'enu' }] });
+    const kids = mine.body.root.children as { boundingVolume: { box: number[] }; geometricError: number; content: { uri: string } }[];
+    // In the workspace's order (dataset ids).
+    expect(kids.map((k) => k.content.uri)).toEqual(['../../../datasets/plain/3dtiles/tileset.json', '../../../datasets/site/3dtiles/tileset.json']);
+    for (const k of kids) {
+      // The link resolves to the dataset's tileset (whose own links resolve, as the test above checks).
+      const url = new URL(k.content.uri, wsUrl).href;
+      const ts = await (await fetch(url, { headers: { authorization: `Bearer ${token}` } })).json() as TilesetJson;
+      expect(k.geometricError).toBe(ts.geometricError);
+      // The child's box is the dataset root's box in ECEF: its centre is the root box centre through the transform.
+      const M = ts.root.transform!, b = ts.root.boundingVolume.box;
+      const c = [0, 1, 2].map((r) => M[r]! * b[0]! + M[4 + r]! * b[1]! + M[8 + r]! * b[2]! + M[12 + r]!);
+      expect(Math.hypot(...c.map((v, r) => v - k.boundingVolume.box[r]!))).toBeLessThan(1e-6);
+      // The root's sphere holds the child's box corners.
+      const [sx, sy, sz, rad] = mine.body.root.boundingVolume.sphere as number[];
+      const kb = k.boundingVolume.box;
+      for (const sg of [[1, 1, 1], [-1, 1, 1], [1, -1, 1], [1, 1, -1], [-1, -1, -1]]) {
+        const corner = [0, 1, 2].map((r) => kb[r]! + sg[0]! * kb[3 + r]! + sg[1]! * kb[6 + r]! + sg[2]! * kb[9 + r]!);
+        expect(Math.hypot(corner[0]! - sx!, corner[1]! - sy!, corner[2]! - sz!)).toBeLessThanOrEqual(rad!);
+      }
+    }
+    expect((await fetch(wsUrl, { headers: { authorization: `Bearer ${token}`, 'if-none-match': mine.etag! } })).status).toBe(304);
+    // A member who may not view the private dataset gets the workspace without it (and another ETag).
+    const theirs = await read({ authorization: `Bearer ${otherToken}` });
+    expect(theirs.status).toBe(200);
+    expect(theirs.body.root.children.map((k: { content: { uri: string } }) => k.content.uri)).toEqual(['../../../datasets/plain/3dtiles/tileset.json']);
+    expect(JSON.stringify(theirs.body)).not.toMatch(/site/);
+    expect(theirs.etag).not.toBe(mine.etag);
+    // Not a member: the workspace does not exist for them; an unknown id, and a malformed one: clear answers.
+    const anon = await fetch(wsUrl);
+    expect(anon.status).toBe(404);
+    expect((await anon.json()).error.code).toBe('not_found');
+    expect((await fetch(`${srv.url}/api/workspaces/wnosuchthing/3dtiles/tileset.json`, { headers: { authorization: `Bearer ${token}` } })).status).toBe(404);
+    const bad = await fetch(`${srv.url}/api/workspaces/NOT..AN..ID/3dtiles/tileset.json`, { headers: { authorization: `Bearer ${token}` } });
+    expect(bad.status).toBe(400);
+    // The tiles the links lead to are served compressed to a client that takes it, and identical decoded.
+    const siteTs = await (await fetch(new URL(kids[1]!.content.uri, wsUrl), { headers: { authorization: `Bearer ${token}` } })).json() as TilesetJson;
+    const glbUrl = new URL(siteTs.root.content!.uri, new URL(kids[1]!.content.uri, wsUrl)).pathname;
+    const raw = await rawGet(glbUrl, { authorization: `Bearer ${token}`, 'accept-encoding': 'br' });
+    expect(raw.headers['content-encoding']).toBe('br');
+    const plainGlb = await rawGet(glbUrl, { authorization: `Bearer ${token}` });
+    expect(plainGlb.headers['content-encoding']).toBeUndefined();
+    expect(zlib.brotliDecompressSync(raw.body).equals(plainGlb.body)).toBe(true);
+    expect(raw.body.length).toBeLessThan(plainGlb.body.length);
+    const gz = await rawGet(glbUrl, { authorization: `Bearer ${token}`, 'accept-encoding': 'gzip' });
+    expect(gz.headers['content-encoding']).toBe('gzip');
+    expect(zlib.gunzipSync(gz.body).equals(plainGlb.body)).toBe(true);
   }, 120_000);
 
   it('bad input: one clear line, exit 1, nothing written', () => {
