@@ -9,6 +9,8 @@ export type HttpErrorCode =
   | 'payload_too_large' | 'unsupported_media_type' | 'rate_limited' | 'csrf' | 'internal'
   // the tile API's: what was not found, and a client holding an older version than the current one
   | 'dataset_not_found' | 'node_not_found' | 'layer_not_found' | 'regions_not_found' | 'stale_version' | 'method_not_allowed'
+  // context rasters: a product not built, a terrain tile that does not meet the DTM
+  | 'raster_not_found' | 'no_data'
   // a server at its limit of concurrent exports (503, Retry-After)
   | 'busy';
 /** The codes the collaborative API answers with (the name it had before the tile API shared this class). */

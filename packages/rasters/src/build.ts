@@ -80,11 +80,14 @@ export interface WriteRastersOptions {
   log?: (line: string) => void;
 }
 
+/** Products encoded in a work folder, not yet visible (`publishRasters` makes them so; removing the folder drops them). */
+export interface PreparedRasters { workDir: string; entries: RasterEntry[] }
+
 /**
- * The products of an accumulator encoded as GeoTIFFs in a work folder and published; every product is
- * built before any is published, so an error (no ground points) leaves the stored rasters as they were.
+ * The products of an accumulator encoded as GeoTIFFs in a work folder under the store's tmp/. Every product
+ * is built before any is published, so an error (no ground points) leaves the stored rasters as they were.
  */
-export function writeRasters(acc: RasterAccumulator, o: WriteRastersOptions): { index: RasterIndex; entries: RasterEntry[] } {
+export function prepareRasters(acc: RasterAccumulator, o: WriteRastersOptions): PreparedRasters {
   const { store, meta } = o;
   const crs = rasterCrs(meta);
   const g = acc.grid;
@@ -121,11 +124,17 @@ export function writeRasters(acc: RasterAccumulator, o: WriteRastersOptions): { 
       o.log?.(`${name}: ${g.nx} × ${g.ny} cells of ${g.cell} units, ${(tif.length / 2 ** 20).toFixed(1)} MiB, built in ${(entry.buildMs / 1000).toFixed(2)} s (+ ${(o.readMs / 1000).toFixed(2)} s reading, shared)`);
       entries.push(entry);
     }
-    return { index: publishRasters(store, meta, work.workDir, entries), entries };
+    return { workDir: work.workDir, entries };
   } catch (e) {
     fs.rmSync(work.workDir, { recursive: true, force: true });
     throw e;
   }
+}
+
+/** prepareRasters, then published at once. */
+export function writeRasters(acc: RasterAccumulator, o: WriteRastersOptions): { index: RasterIndex; entries: RasterEntry[] } {
+  const p = prepareRasters(acc, o);
+  return { index: publishRasters(o.store, o.meta, p.workDir, p.entries), entries: p.entries };
 }
 
 function range(z: Float32Array): [number, number] {

@@ -186,13 +186,13 @@ export class NoGroundError extends Error {
   constructor() { super('no ground points'); }
 }
 
-/** Binary dilation (grow) or erosion by a (2r+1)² square, separable; for erosion the outside counts as set. */
+/** Binary dilation (grow) or erosion by a (2r+1)² square, separable; cells outside the grid count as unset. */
 function squareFilter(src: Uint8Array, nx: number, ny: number, r: number, grow: boolean): Uint8Array {
   const tmp = new Uint8Array(src.length), out = new Uint8Array(src.length);
   const line = (get: (q: number) => number, set: (q: number, v: number) => void, len: number): void => {
-    // Sliding count of set cells in [q − r, q + r]; outside the grid: 0 when growing, 1 when eroding.
+    // Sliding count of set cells in [q − r, q + r].
     let count = 0;
-    const at = (q: number): number => (q < 0 || q >= len ? (grow ? 0 : 1) : get(q));
+    const at = (q: number): number => (q < 0 || q >= len ? 0 : get(q));
     for (let q = -r; q <= r; q++) count += at(q);
     for (let q = 0; q < len; q++) {
       set(q, grow ? (count > 0 ? 1 : 0) : (count === 2 * r + 1 ? 1 : 0));
@@ -204,7 +204,16 @@ function squareFilter(src: Uint8Array, nx: number, ny: number, r: number, grow: 
   return out;
 }
 
-/** Morphological closing (dilate, then erode) by a square of radius r: gaps up to 2r cells are filled, the outline does not grow. */
+/**
+ * Morphological closing (dilate, then erode) by a square of radius r: gaps up to 2r cells are filled, the
+ * outline does not grow. Computed on the grid padded by r cells each side, so that the grid's own border
+ * neither erodes data lying along it nor grows the outline there.
+ */
 export function closing(occ: Uint8Array, nx: number, ny: number, r: number): Uint8Array {
-  return squareFilter(squareFilter(occ, nx, ny, r, true), nx, ny, r, false);
+  const px = nx + 2 * r, py = ny + 2 * r, pad = new Uint8Array(px * py);
+  for (let j = 0; j < ny; j++) pad.set(occ.subarray(j * nx, (j + 1) * nx), (j + r) * px + r);
+  const c = squareFilter(squareFilter(pad, px, py, r, true), px, py, r, false);
+  const out = new Uint8Array(nx * ny);
+  for (let j = 0; j < ny; j++) out.set(c.subarray((j + r) * px + r, (j + r) * px + r + nx), j * nx);
+  return out;
 }

@@ -27,6 +27,7 @@ import { layerRoutes } from './routes/layers.ts';
 import { fastNodeHandler, nodeRoutes } from './routes/nodes.ts';
 import { queryRoutes } from './routes/query.ts';
 import { tiles3dRoutes } from './routes/tiles3d.ts';
+import { rasterRoutes } from './routes/rasters.ts';
 import { invalidInput } from './schemas.ts';
 
 export interface TileRouterOptions {
@@ -59,7 +60,7 @@ export type TileRouter = Router & {
 
 /** Every route of the tile API, in the order they are matched and documented. */
 export function tileRoutes(t: TileContext): AnyRoute[] {
-  return [...datasetRoutes(t), ...nodeRoutes(t), ...layerRoutes(t), ...exportRoutes(t), ...tiles3dRoutes(t), ...queryRoutes(t)];
+  return [...datasetRoutes(t), ...nodeRoutes(t), ...layerRoutes(t), ...exportRoutes(t), ...tiles3dRoutes(t), ...rasterRoutes(t), ...queryRoutes(t)];
 }
 
 export function createTileRouter(store: Store, opts: TileRouterOptions = {}): TileRouter {

@@ -13,6 +13,7 @@ import { lasWriter } from './writers.las.ts';
 import { m3c2Filter } from './filters.m3c2.ts';
 import { c2cFilter } from './filters.c2c.ts';
 import { changeRegionsFilter } from './filters.changeregions.ts';
+import { rastersWriter } from './writers.rasters.ts';
 
 /** A registry with every built-in node type. */
 export function builtinRegistry(): NodeRegistry {
@@ -22,6 +23,7 @@ export function builtinRegistry(): NodeRegistry {
   r.register(objectsFilter as never);
   for (const d of [groundFilterNode, hagFilter]) r.register(d as never);
   for (const d of [m3c2Filter, c2cFilter, changeRegionsFilter]) r.register(d as never);
+  r.register(rastersWriter as never);
   return r;
 }
 
