@@ -93,6 +93,23 @@ export function tilesetProblems(dir: string): { problems: string[]; uris: string
  * POSITION accessor counts of a .glb's JSON chunk.
  */
 export function tilePoints(file: string): number {
+  const { magic, json: j } = tileJson(file);
+  if (magic === 'pnts') return j.POINTS_LENGTH as number;
+  let n = 0;
+  for (const m of j.meshes ?? []) for (const p of m.primitives) n += j.accessors[p.attributes.POSITION].count as number;
+  return n;
+}
+
+/** What a tile carries per point: a .glb's vertex attributes (and its extensions), a .pnts' feature and batch table properties. */
+export function tileAttributes(file: string): string[] {
+  const { magic, json: j, batch } = tileJson(file);
+  if (magic === 'pnts') return [...Object.keys(j).filter((k) => !/^(POINTS_LENGTH|RTC_CENTER|QUANTIZED_VOLUME_\w+|extensions|extras)$/.test(k)), ...Object.keys(batch ?? {})];
+  const attrs = Object.keys(j.meshes?.[0]?.primitives?.[0]?.attributes ?? {});
+  return [...attrs, ...(j.extensionsUsed ?? [])];
+}
+
+/** A tile's JSON: a .pnts feature table (with its batch table's), or a .glb's JSON chunk. */
+function tileJson(file: string): { magic: string; json: any; batch?: any } {
   const fd = fs.openSync(file, 'r');
   try {
     const head = Buffer.alloc(28);
@@ -100,13 +117,15 @@ export function tilePoints(file: string): number {
     const magic = head.toString('latin1', 0, 4);
     const [at, len] = magic === 'pnts' ? [28, head.readUInt32LE(12)] : magic === 'glTF' ? [20, head.readUInt32LE(12)] : [0, 0];
     if (!len) throw new Error(`${file}: neither a .pnts nor a GLB (magic "${magic}")`);
-    const json = Buffer.alloc(len);
-    fs.readSync(fd, json, 0, len, at);
-    const j = JSON.parse(json.toString('utf8').replace(/[\0 ]+$/, ''));
-    if (magic === 'pnts') return j.POINTS_LENGTH as number;
-    let n = 0;
-    for (const m of j.meshes ?? []) for (const p of m.primitives) n += j.accessors[p.attributes.POSITION].count as number;
-    return n;
+    const read = (pos: number, n: number): any => {
+      const b = Buffer.alloc(n);
+      fs.readSync(fd, b, 0, n, pos);
+      return JSON.parse(b.toString('utf8').replace(/[\0 ]+$/, ''));
+    };
+    if (magic !== 'pnts') return { magic, json: read(at, len) };
+    // .pnts header: feature table JSON / binary, batch table JSON / binary lengths at 12, 16, 20, 24.
+    const btLen = head.readUInt32LE(20);
+    return { magic, json: read(at, len), batch: btLen ? read(at + len + head.readUInt32LE(16), btLen) : undefined };
   } finally {
     fs.closeSync(fd);
   }

@@ -34,10 +34,13 @@ export function ensurePy3dtiles(): string {
 
 export interface Py3dtilesRun extends Timed { spec: '1.0' | '1.1'; out: string; bytes: number; tiles: number; tileFiles: string[] }
 
-/** `py3dtiles convert las --out out --spec-version spec` (out replaced). */
-export function py3dtiles(las: string, out: string, spec: '1.0' | '1.1'): Py3dtilesRun {
+/**
+ * `py3dtiles convert las --out out --spec-version spec` (out replaced), with `extra` as --extra-fields (laspy's
+ * field names; by default py3dtiles writes positions and RGB only).
+ */
+export function py3dtiles(las: string, out: string, spec: '1.0' | '1.1', extra: string[] = []): Py3dtilesRun {
   fs.rmSync(out, { recursive: true, force: true });
-  const t = timed(BIN, ['convert', las, '--out', out, '--overwrite', '--srs_out', '4978', '--jobs', '2', '--spec-version', spec]);
+  const t = timed(BIN, ['convert', las, '--out', out, '--overwrite', '--srs_out', '4978', '--jobs', '2', '--spec-version', spec, ...extra.flatMap((f) => ['--extra-fields', f])]);
   const ext = spec === '1.0' ? '.pnts' : '.glb';
   const tileFiles = filesUnder(out, ext).map((f) => path.join(out, f));
   if (!tileFiles.length) throw new Error(`py3dtiles wrote no ${ext} tile into ${out}:\n${t.stderr.slice(-2000)}`);

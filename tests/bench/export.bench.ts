@@ -21,8 +21,9 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { openPointFile } from '@vantage/las';
+import { bundleIsFresh } from '@vantage/workers/fresh';
 import { REPO_ROOT, sharedData } from '../data.ts';
-import { filesUnder, folderBytes, spread, tilePoints, tilesetProblems, validateGlbs, type GlbCheck } from '../tiles3d-check.ts';
+import { filesUnder, folderBytes, spread, tileAttributes, tilePoints, tilesetProblems, validateGlbs, type GlbCheck } from '../tiles3d-check.ts';
 import { writeShiftedCopies } from './copies.ts';
 import { PY3DTILES_VERSION, ensurePy3dtiles, py3dtiles } from './export-py3dtiles.ts';
 import { rasterRow, rasterTable, type RasterRow } from './export-rasters.ts';
@@ -37,7 +38,7 @@ fs.mkdirSync(DIR, { recursive: true });
 
 const vantage = (args: string[]) => timed(process.execPath, [cli, ...args, '--json']);
 
-interface Row { input: string; tool: string; points: number; tilePoints?: number; wallS: number; cpuS: number; bytes: number; tiles?: number; check?: GlbCheck; schema?: string; load1: number }
+interface Row { input: string; tool: string; points: number; tilePoints?: number; attributes?: string; wallS: number; cpuS: number; bytes: number; tiles?: number; check?: GlbCheck; schema?: string; load1: number }
 
 function machine(): string {
   const mem = fs.readFileSync('/proc/meminfo', 'utf8');
@@ -47,7 +48,13 @@ function machine(): string {
   return `nproc ${execFileSync('nproc', { encoding: 'utf8' }).trim()} (${os.cpus()[0]?.model ?? '?'}), load average ${loadText()} (1/5/15 min), ` +
     `memory available ${(kib('MemAvailable') / 2 ** 20).toFixed(1)} of ${(kib('MemTotal') / 2 ** 20).toFixed(1)} GiB, ` +
     `commit ${git('rev-parse', '--short', 'HEAD')} (${git('log', '-1', '--format=%cI')})${dirty ? `, ${dirty} tracked files under packages/ apps/ modified, not committed` : ''}, ` +
-    `Node ${process.version}, py3dtiles ${PY3DTILES_VERSION}`;
+    `Node ${process.version}, py3dtiles ${PY3DTILES_VERSION}; ${bundles()}`;
+}
+
+/** Whether the CLI and the export's / ingest's workers run from their bundles (a stale one runs its sources through tsx: slower start-up). */
+function bundles(): string {
+  const stale = ['apps/cli/dist/main.mjs', 'packages/export/dist/laz-worker.mjs', 'packages/lod/dist/worker.mjs'].filter((b) => !bundleIsFresh(path.join(REPO_ROOT, b)));
+  return stale.length ? `stale bundles (their TypeScript sources ran through tsx): ${stale.join(', ')}` : 'CLI and workers from their fresh bundles';
 }
 
 async function pointCount(file: string): Promise<number> {
@@ -60,6 +67,8 @@ async function pointCount(file: string): Promise<number> {
 /** The gltf-validator result of an evenly spread sample of a folder's .glb tiles. */
 const validateSample = (dir: string): Promise<GlbCheck> => validateGlbs(spread(filesUnder(dir, '.glb'), sample).map((f) => path.join(dir, f)));
 const sumTilePoints = (dir: string, ext: string): number => filesUnder(dir, ext).reduce((s, f) => s + tilePoints(path.join(dir, f)), 0);
+/** What the first tile (in name order) carries per point. */
+const attributesOf = (dir: string, ext: string): string => tileAttributes(path.join(dir, filesUnder(dir, ext)[0]!)).join(', ');
 
 const rasters: RasterRow[] = [];
 
@@ -79,16 +88,19 @@ async function benchInput(label: string, las: string): Promise<Row[]> {
   if (rep3.points !== points) throw new Error(`vantage 3dtiles wrote ${rep3.points} of ${points} points`);
   const schema = tilesetProblems(out3d).problems;
   rows.push({
-    input: label, tool: 'Vantage `--format 3dtiles` (glTF, 1.1)', points, tilePoints: sumTilePoints(out3d, '.glb'), wallS: t3.wallS, cpuS: t3.cpuS,
+    input: label, tool: 'Vantage `--format 3dtiles` (glTF, 1.1)', points, tilePoints: sumTilePoints(out3d, '.glb'), attributes: attributesOf(out3d, '.glb'), wallS: t3.wallS, cpuS: t3.cpuS,
     bytes: folderBytes(out3d), tiles: rep3.tiles, check: await validateSample(out3d), schema: schema.length ? `${schema.length} problems: ${schema.slice(0, 3).join('; ')}` : 'clean', load1: t3.load1,
   });
   fs.rmSync(out3d, { recursive: true, force: true });
 
-  for (const spec of ['1.0', '1.1'] as const) {
-    console.error(`${label}: py3dtiles convert --spec-version ${spec} …`);
-    const p = py3dtiles(las, path.join(DIR, `py3dtiles-${spec}`), spec);
+  // Its defaults (positions and RGB), then 1.1 with the two attributes every viewer styles by as well.
+  const runs = [{ spec: '1.0', extra: [] }, { spec: '1.1', extra: [] }, { spec: '1.1', extra: ['intensity', 'classification'] }] as const;
+  for (const { spec, extra } of runs) {
+    console.error(`${label}: py3dtiles convert --spec-version ${spec} ${extra.map((f) => `--extra-fields ${f}`).join(' ')} …`);
+    const p = py3dtiles(las, path.join(DIR, `py3dtiles-${spec}`), spec, [...extra]);
+    const what = `${spec === '1.0' ? '.pnts, 1.0' : 'glTF, 1.1'}, ${extra.length ? `RGB + ${extra.join(' + ')}` : 'RGB'}`;
     rows.push({
-      input: label, tool: `py3dtiles ${PY3DTILES_VERSION} (${spec === '1.0' ? '.pnts, 1.0' : 'glTF, 1.1'})`, points, tilePoints: sumTilePoints(p.out, spec === '1.0' ? '.pnts' : '.glb'),
+      input: label, tool: `py3dtiles ${PY3DTILES_VERSION} (${what})`, points, tilePoints: sumTilePoints(p.out, spec === '1.0' ? '.pnts' : '.glb'), attributes: attributesOf(p.out, spec === '1.0' ? '.pnts' : '.glb'),
       wallS: p.wallS, cpuS: p.cpuS, bytes: p.bytes, tiles: p.tiles, check: spec === '1.1' ? await validateSample(p.out) : undefined, load1: p.load1,
     });
     fs.rmSync(p.out, { recursive: true, force: true });
@@ -123,6 +135,8 @@ function table(rows: Row[]): string {
     out.push(`| ${r.input} | ${r.tool} | ${r.points.toLocaleString('en')} | ${r.tilePoints?.toLocaleString('en') ?? ''} | ${r.wallS.toFixed(2)} | ${r.cpuS.toFixed(2)} | ` +
       `${(r.points / r.wallS / 1e6).toFixed(2)} | ${(r.bytes / 1e6).toFixed(1)} | ${(r.bytes / r.points).toFixed(2)} | ${r.tiles ?? ''} | ${r.tool.includes('copc') ? '' : validText(r.check)} | ${r.schema ?? ''} | ${r.load1.toFixed(2)} |`);
   }
+  out.push('', 'Per point, in the first tile of each output:');
+  for (const r of rows) if (r.attributes) out.push(`- ${r.input}, ${r.tool}: ${r.attributes}`);
   return out.join('\n');
 }
 
