@@ -18,12 +18,12 @@ import { ingest } from '@vantage/lod';
 import { sharedData } from './data.ts';
 import { vantage } from './export-fixture.ts';
 import { laspyPython } from './python.ts';
-import { filesUnder, tilePoints, tilesetProblems, validateGlbs } from './tiles3d-check.ts';
+import { filesUnder, tileAttributes, tilePoints, tilesetProblems, validateGlbs } from './tiles3d-check.ts';
 
 const FILES = [
   // Where the data is: the tileset's root frame must land there (degrees, tolerance in degrees).
-  { id: 'autzen', rel: 'pdal/autzen_trim.las', points: 110_000, place: (lon: number, lat: number) => Math.abs(lon + 123.07) < 0.05 && Math.abs(lat - 44.06) < 0.05 },
-  { id: 'fusa', rel: 'lastools/fusa.laz', points: 277_573, place: (lon: number, lat: number) => lon > 138 && lon < 144 && lat < 0 && lat > -80 },
+  { id: 'autzen', rel: 'pdal/autzen_trim.las', points: 110_000, rgb: true, place: (lon: number, lat: number) => Math.abs(lon + 123.07) < 0.05 && Math.abs(lat - 44.06) < 0.05 },
+  { id: 'fusa', rel: 'lastools/fusa.laz', points: 277_573, rgb: false, place: (lon: number, lat: number) => lon > 138 && lon < 144 && lat < 0 && lat > -80 },
 ];
 const present = FILES.filter((f) => fs.existsSync(sharedData(f.rel)));
 const PY = laspyPython();
@@ -60,6 +60,8 @@ describe.skipIf(!present.length)('3D Tiles of real files', () => {
     const check = await validateGlbs(glbs.map((g) => path.join(out, g)));
     expect(check.errors, check.first.join('\n')).toBe(0);
     expect(glbs.reduce((s, g) => s + tilePoints(path.join(out, g)), 0)).toBe(f.points);
+    // RGB as COLOR_0 exactly where the file has colours (autzen: PDRF 3; fusa: PDRF 1).
+    for (const g of glbs) expect(tileAttributes(path.join(out, g)).includes('COLOR_0'), g).toBe(f.rgb);
 
     const ts = JSON.parse(fs.readFileSync(path.join(out, 'tileset.json'), 'utf8'));
     expect(ts.asset.extras).toMatchObject({ frame: 'enu', dataset: f.id });
