@@ -10,6 +10,7 @@ import os from 'node:os';
 import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { ingest } from '@vantage/lod';
+import { buildRasters } from '@vantage/rasters';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { REPO_ROOT, sharedData } from './data.ts';
 
@@ -61,6 +62,11 @@ function headersOf(who: Who): Record<string, string> {
   return {};
 }
 
+/** DS's DTM and ortho, built once (the raster rows of the matrix): their listing entries by name. */
+let dsRasters: Promise<Record<string, { geotiff: string; tiles: string; terrain: string }>> | null = null;
+const rastersOfDs = () => (dsRasters ??= buildRasters({ store: vs.store, dataset: DS, products: ['dtm', 'ortho'] })
+  .then(() => as('owner', 'GET', `/api/datasets/${DS}/rasters`))
+  .then((r) => Object.fromEntries(r.body.rasters.map((x: { name: string }) => [x.name, x]))));
 const as = (who: Who, method: string, p: string, opts: { json?: unknown; headers?: Record<string, string> } = {}) =>
   request(method, p, { ...opts, headers: { ...headersOf(who), ...opts.headers } });
 
@@ -224,6 +230,11 @@ const MATRIX: Record<string, Case> = {
   },
   // The workspace's view right (its datasets the caller may not view are left out of the answer).
   'get /api/workspaces/:id/3dtiles/tileset.json': { url: () => `/api/workspaces/${W}/3dtiles/tileset.json`, expect: wsRead(200) },
+  // Context rasters (built once for DS on first use, as pipelines/context.json does): the dataset's rights.
+  'get /api/datasets/:id/rasters': { url: () => `/api/datasets/${DS}/rasters`, expect: dsRead(200) },
+  'get /api/datasets/:id/rasters/:name.tif': { url: async () => (await rastersOfDs()).dtm.geotiff, expect: dsRead(200) },
+  'get /api/datasets/:id/v/:version/rasters/:name/tiles/:z/:x/:y.png': { url: async () => (await rastersOfDs()).ortho.tiles.replace('{z}/{x}/{y}', '0/0/0'), expect: dsRead(200) },
+  'get /api/datasets/:id/v/:version/rasters/dtm/terrain/:z/:x/:y.f32': { url: async () => (await rastersOfDs()).dtm.terrain.replace('{z}/{x}/{y}', '0/0/0'), expect: dsRead(200) },
   'get /api/datasets/:id/export': { url: () => `/api/datasets/${DS}/export?format=las&bbox=637000,849000,0,637050,849050,10000&classes=2`, expect: dsRead(200) },
   'get /api/datasets/:id/v/:version/layers/:layer/regions': { url: () => `/api/datasets/${DS}/v/${demoVersion}/layers/nolayer/regions`, expect: by({ viewer: 404, editor: 404, owner: 404, admin: 404, viewLink: 404, editLink: 404 }, 404) },
   'get /api/query': { url: () => '/api/query?frame=wgs84&bbox=-180,-90,180,90', expect: all(200) },

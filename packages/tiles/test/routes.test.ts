@@ -36,7 +36,9 @@ describe('tile route table', () => {
       expect(table).toEqual([
         'get /api/datasets', 'get /api/datasets/:id', 'get /api/datasets/:id/thumbnail', 'get /api/datasets/:id/hierarchy', 'get /api/datasets/:id/v/:version/nodes/:key',
         'get /api/datasets/:id/v/:version/layers/:layer/nodes/:key', 'get /api/datasets/:id/v/:version/layers/:layer/regions', 'get /api/datasets/:id/export',
-        'get /api/datasets/:id/3dtiles/tileset.json', 'get /api/datasets/:id/v/:version/3dtiles/tiles/:key.glb', 'get /api/workspaces/:id/3dtiles/tileset.json', 'get /api/query',
+        'get /api/datasets/:id/3dtiles/tileset.json', 'get /api/datasets/:id/v/:version/3dtiles/tiles/:key.glb', 'get /api/workspaces/:id/3dtiles/tileset.json',
+        'get /api/datasets/:id/rasters', 'get /api/datasets/:id/rasters/:name.tif', 'get /api/datasets/:id/v/:version/rasters/:name/tiles/:z/:x/:y.png',
+        'get /api/datasets/:id/v/:version/rasters/dtm/terrain/:z/:x/:y.f32', 'get /api/query',
       ]);
       const t = new TileContext(store);
       expect(tileRoutes(t).map((r) => `${r.method} ${r.path}`)).toEqual(table);
