@@ -18,11 +18,12 @@ import { MeshoptDecoder } from 'meshoptimizer';
 import validator from 'gltf-validator';
 import { checkStructuralMetadata, checkTileset, geodeticToEcef, type TileJson, type TilesetJson } from '@vantage/export';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
-import { projDefinition } from '@vantage/store';
+import { projDefinition, type Store } from '@vantage/store';
 import { createPointWriter } from '@vantage/las';
 import { ingest } from '@vantage/lod';
 import { describeScene, generateScene } from '@vantage/scene';
 import { dropScene, meta, prepareScene, store, tmp, vantage, storeDir } from './export-fixture.ts';
+import { sharedData } from './data.ts';
 
 let vs: VantageServer, srv: RunningServer, token = '';
 beforeAll(async () => {
@@ -107,6 +108,83 @@ function tiles(t: TileJson, out: TileJson[] = []): TileJson[] {
   return out;
 }
 
+interface DecodeStats { points: number; worst: number; maxErr: number; wrong: number; compared: number; bytes: number; wire: number; bin: number; raw: number; warnings: number }
+/**
+ * Every tile of a written tileset against the store: validator-clean, its points decoded (meshopt, then the
+ * quantization) within half the tile's step of the stored ones on each frame axis (`worst`, in steps), the
+ * step the tileset states the tile's own, RGB, classification, intensity and every layer column exactly
+ * (`wrong` counts mismatches), the point feature IDs. Also the bytes: as files, brotli'd as the server
+ * sends them (`wire`), the binary chunks and their uncompressed layout (`raw`).
+ */
+async function decodeCheck(st: Store, id: string, out: string, ts: TilesetJson, onTile?: (g: Glb, t: TileJson) => void): Promise<DecodeStats> {
+  const dm = st.getDataset(id)!;
+  const M = ts.root.transform!;
+  const def = projDefinition(dm.crs)!;
+  expect(def).toBeTruthy();
+  const conv = proj4(def, 'EPSG:4326');
+  const zm = (proj4.Proj(def) as unknown as { to_meter?: number }).to_meter ?? 1;
+  const nodes = new Map(st.nodes(id).map((n) => [n.key, n]));
+  const layers = st.listLayers(id);
+  const r: DecodeStats = { points: 0, worst: 0, maxErr: 0, wrong: 0, compared: 0, bytes: 0, wire: 0, bin: 0, raw: 0, warnings: 0 };
+  for (const t of tiles(ts.root).filter((x) => x.content)) {
+    const key = /^tiles\/(r[0-7]*)\.glb$/.exec(t.content!.uri)![1]!;
+    const buf = fs.readFileSync(path.join(out, t.content!.uri));
+    r.bytes += buf.length;
+    r.wire += zlib.brotliCompressSync(buf, { params: { [zlib.constants.BROTLI_PARAM_QUALITY]: 5 } }).length;
+    const rep = await validator.validateBytes(new Uint8Array(buf));
+    expect(rep.issues.numErrors, JSON.stringify(rep.issues.messages.slice(0, 5))).toBe(0);
+    r.warnings += rep.issues.numWarnings;
+    const g = readGlb(buf);
+    r.bin += g.bin.length;
+    r.raw += g.json.buffers[1].byteLength;
+    expect(g.json.meshes[0].primitives[0].mode).toBe(0);
+    const { enu, step } = framePositions(g);
+    // The step the tileset states is the tile's own.
+    for (let k = 0; k < 3; k++) expect(Math.abs(t.extras!.quantizationStep[k]! / step[k]! - 1)).toBeLessThan(1e-5);
+    const node = nodes.get(key)!;
+    expect(enu.length).toBe(node.numPoints);
+    r.points += enu.length;
+    // EXT_mesh_features: the implicit feature ID is the vertex index, the point's index in the stored node.
+    expect(g.json.meshes[0].primitives[0].extensions.EXT_mesh_features.featureIds).toEqual([{ featureCount: node.numPoints, label: 'point' }]);
+    const c = st.readNodePoints(id, node);
+    // Pairs of (decoded, stored) columns compared exactly.
+    const pairs: [ArrayLike<number>[] | number[][], ArrayLike<number>, number][] = [];
+    const col = (sem: string) => accessor(g, sem).values;
+    if (c.attributes.red) {
+      const rgb = accessor(g, 'COLOR_0');
+      const s = rgb.acc.extras.lasScale as number;
+      expect([256, 257, 1]).toContain(s);
+      for (const [k, n] of (['red', 'green', 'blue'] as const).entries()) pairs.push([rgb.values.map((v) => [v[k]! * s]), c.attributes[n] as Uint16Array, 0]);
+    }
+    pairs.push([col('_CLASSIFICATION'), c.attributes.classification as Uint8Array, 0]);
+    pairs.push([col('_INTENSITY'), c.attributes.intensity as Uint16Array, 0]);
+    for (const l of layers) {
+      const cols = st.layerNode(id, l.name, key)!;
+      for (const a of l.attributes) {
+        const v = Array.from(cols.attributes[a.name] as ArrayLike<number>, (x) => (Number.isNaN(x) ? -3.4028234663852886e38 : Math.fround(Number(x))));
+        // The property id is the metadata id of `<layer>_<attribute>`; its semantic `_` + upper case.
+        pairs.push([col(`_${`${l.name}_${a.name}`.replace(/[^A-Za-z0-9_]/g, '_').toUpperCase()}`), v, 0]);
+      }
+    }
+    for (let i = 0; i < enu.length; i++) {
+      const x = c.X[i]! * dm.scale[0] + dm.offset[0], y = c.Y[i]! * dm.scale[1] + dm.offset[1], z = c.Z[i]! * dm.scale[2] + dm.offset[2];
+      const [lon, lat] = conv.forward([x, y]);
+      const want = geodeticToEcef(lon!, lat!, z * zm);
+      // The stored point in the frame: ECEF minus the root's origin, on the root's (orthonormal) axes.
+      const d = [0, 1, 2].map((k) => want[k]! - M[12 + k]!);
+      const f = [0, 1, 2].map((a) => M[a * 4]! * d[0]! + M[a * 4 + 1]! * d[1]! + M[a * 4 + 2]! * d[2]!);
+      for (let k = 0; k < 3; k++) r.worst = Math.max(r.worst, Math.abs(enu[i]![k]! - f[k]!) / step[k]!);
+      r.maxErr = Math.max(r.maxErr, Math.hypot(enu[i]![0]! - f[0]!, enu[i]![1]! - f[1]!, enu[i]![2]! - f[2]!));
+      for (const [dec, stored] of pairs) {
+        r.compared++;
+        if ((dec[i] as number[])[0] !== Number(stored[i])) r.wrong++;
+      }
+    }
+    onTile?.(g, t);
+  }
+  return r;
+}
+
 describe('vantage export --format 3dtiles', () => {
   it('writes a valid tileset whose tiles give back the stored points', async () => {
     const out = path.join(tmp, '3dtiles');
@@ -123,58 +201,8 @@ describe('vantage export --format 3dtiles', () => {
     expect(checkTileset({ ...ts, geometricError: -1 }).join()).toMatch(/geometricError/);
     expect(checkTileset({ asset: { version: '1.1' }, geometricError: 1, root: { ...ts.root, transform: [1] } }).join()).toMatch(/root\.transform/);
 
-    const M = ts.root.transform!;
-    const def = projDefinition(meta.crs)!;
-    expect(def).toBeTruthy();
-    const conv = proj4(def, 'EPSG:4326');
-    const zm = (proj4.Proj(def) as unknown as { to_meter?: number }).to_meter ?? 1;
     const all = tiles(ts.root).filter((t) => t.content);
-    const nodes = new Map(store.nodes('site').map((n) => [n.key, n]));
-    // The worst error per frame axis, as a fraction of the tile's step; mismatched attribute values.
-    let points = 0, warnings = 0, worst = 0, maxErr = 0, bytes = 0, wrong = 0;
-    for (const t of all) {
-      const key = /^tiles\/(r[0-7]*)\.glb$/.exec(t.content!.uri)![1]!;
-      const buf = fs.readFileSync(path.join(out, t.content!.uri));
-      bytes += buf.length;
-      const rep2 = await validator.validateBytes(new Uint8Array(buf));
-      expect(rep2.issues.numErrors, JSON.stringify(rep2.issues.messages.slice(0, 5))).toBe(0);
-      warnings += rep2.issues.numWarnings;
-      const g = readGlb(buf);
-      expect(g.json.meshes[0].primitives[0].mode).toBe(0);
-      const { enu, step } = framePositions(g);
-      // The step the tileset states is the tile's own.
-      for (let k = 0; k < 3; k++) expect(Math.abs(t.extras!.quantizationStep[k]! / step[k]! - 1)).toBeLessThan(1e-5);
-      points += enu.length;
-      const node = nodes.get(key)!;
-      expect(enu.length).toBe(node.numPoints);
-      const c = store.readNodePoints('site', node);
-      const rgb = accessor(g, 'COLOR_0');
-      const cls = accessor(g, '_CLASSIFICATION').values, inten = accessor(g, '_INTENSITY').values;
-      const rank = accessor(g, '_MARKS_RANK').values, half = accessor(g, '_MARKS_HALF').values;
-      const rankMeta = store.listLayers('site')[0]!;
-      const layer = store.layerNode('site', rankMeta.name, key)!;
-      const lasScale = rgb.acc.extras.lasScale as number;
-      expect([256, 257, 1]).toContain(lasScale);
-      // EXT_mesh_features: the implicit feature ID is the vertex index, the point's index in the stored node.
-      expect(g.json.meshes[0].primitives[0].extensions.EXT_mesh_features.featureIds).toEqual([{ featureCount: node.numPoints, label: 'point' }]);
-      for (let i = 0; i < enu.length; i++) {
-        const x = c.X[i]! * meta.scale[0] + meta.offset[0], y = c.Y[i]! * meta.scale[1] + meta.offset[1], z = c.Z[i]! * meta.scale[2] + meta.offset[2];
-        const [lon, lat] = conv.forward([x, y]);
-        const want = geodeticToEcef(lon!, lat!, z * zm);
-        // The stored point in the frame: ECEF minus the root's origin, on the root's (orthonormal) axes.
-        const d = [0, 1, 2].map((k) => want[k]! - M[12 + k]!);
-        const f = [0, 1, 2].map((a) => M[a * 4]! * d[0]! + M[a * 4 + 1]! * d[1]! + M[a * 4 + 2]! * d[2]!);
-        for (let k = 0; k < 3; k++) worst = Math.max(worst, Math.abs(enu[i]![k]! - f[k]!) / step[k]!);
-        maxErr = Math.max(maxErr, Math.hypot(enu[i]![0]! - f[0]!, enu[i]![1]! - f[1]!, enu[i]![2]! - f[2]!));
-        const red = (c.attributes.red as Uint16Array)[i]!, green = (c.attributes.green as Uint16Array)[i]!, blue = (c.attributes.blue as Uint16Array)[i]!;
-        const col = rgb.values[i]!;
-        if (col[0]! * lasScale !== red || col[1]! * lasScale !== green || col[2]! * lasScale !== blue) wrong++;
-        if (cls[i]![0] !== (c.attributes.classification as Uint8Array)[i]) wrong++;
-        if (inten[i]![0] !== (c.attributes.intensity as Uint16Array)[i]) wrong++;
-        if (rank[i]![0] !== Number((layer.attributes.rank as ArrayLike<number>)[i])) wrong++;
-        const h = (layer.attributes.half as Float32Array)[i]!;
-        if (half[i]![0] !== (Number.isNaN(h) ? -3.4028234663852886e38 : h)) wrong++;
-      }
+    const r3 = await decodeCheck(store, 'site', out, ts, (g, t) => {
       // The metadata schema describes each custom attribute.
       expect(checkStructuralMetadata(g.json)).toEqual([]);
       if (t === all[0]) {
@@ -193,15 +221,44 @@ describe('vantage export --format 3dtiles', () => {
       const sm = g.json.extensions.EXT_structural_metadata;
       expect(sm.schema.classes.point.properties.classification).toMatchObject({ type: 'SCALAR', componentType: 'UINT8' });
       expect(sm.propertyAttributes[0].properties.marks_half).toEqual({ attribute: '_MARKS_HALF' });
-    }
+    });
+    const { points, worst, maxErr, wrong, bytes, warnings } = r3;
+    // Every attribute compared: red, green, blue, class, intensity, the layer's two columns.
+    expect(r3.compared).toBe(7 * meta.pointCount);
     expect(points).toBe(meta.pointCount);
     expect(rep.points).toBe(meta.pointCount);
     expect(wrong).toBe(0);
     // Within half a step (rounding), plus the float64 arithmetic of the frame (1e-9 m on 1e-4 m steps).
     expect(worst).toBeLessThan(0.5 + 1e-4);
     expect(worst).toBeGreaterThan(0.3); // the bound is the real one: quantization does round
-    console.log(`3dtiles: ${all.length} tiles, ${points} points, ${(bytes / points).toFixed(2)} B/pt, ${rep.msPerTile.toFixed(1)} ms/tile, ` +
+    // meshopt does its work: the binary chunks are well under their uncompressed layout (16-bit positions in
+    // 8-byte slots, scalars in 4-byte ones; 28 B/pt here), itself under the float32 layout tiles had before.
+    expect(r3.bin / r3.raw).toBeLessThan(0.45);
+    console.log(`3dtiles: ${all.length} tiles, ${points} points, ${(bytes / points).toFixed(2)} B/pt (brotli'd as served ${(r3.wire / points).toFixed(2)}; ` +
+      `binary ${(r3.bin / points).toFixed(2)} of ${(r3.raw / points).toFixed(2)} uncompressed), ${rep.msPerTile.toFixed(1)} ms/tile, ` +
       `${Math.round(rep.pointsPerSecond)} pts/s, validator warnings ${warnings}, max error ${(maxErr * 1000).toFixed(3)} mm, worst ${worst.toFixed(4)} step`);
+  }, 180_000);
+
+  // A real file with RGB, stored in centimetres (so the step is the stored 1 cm where extent / 65535 is finer).
+  const REAL = sharedData('pdal/las_with_several_extra_byte_bloc.laz');
+  it.skipIf(!fs.existsSync(REAL))('a real file (las_with_several_extra_byte_bloc.laz, 698 k points): validator-clean tiles that decode back, at most 6.9 B/pt as served', async () => {
+    await ingest(storeDir, [REAL], { id: 'real', workers: 1 });
+    const out = path.join(tmp, 'real-3dtiles');
+    const r = vantage('export', 'real', '--store', storeDir, '--format', '3dtiles', '--out', out, '--json');
+    expect(r.stderr, r.stderr).toBe('');
+    expect(r.code).toBe(0);
+    const rep = JSON.parse(r.stdout);
+    const ts = JSON.parse(fs.readFileSync(path.join(out, 'tileset.json'), 'utf8')) as TilesetJson;
+    expect(checkTileset(ts)).toEqual([]);
+    const d = await decodeCheck(store, 'real', out, ts);
+    expect(d.points).toBe(697_721);
+    expect(d.compared).toBe(5 * d.points); // red, green, blue, class, intensity
+    expect(d.wrong).toBe(0);
+    expect(d.worst).toBeLessThan(0.5 + 1e-4);
+    // Every attribute, brotli'd as the tile route sends it (the files: about 6.9; see docs/api.md).
+    expect(d.wire / d.points).toBeLessThanOrEqual(6.9);
+    console.log(`3dtiles (${path.basename(REAL)}): ${rep.tiles} tiles, ${(d.bytes / d.points).toFixed(2)} B/pt as files, ${(d.wire / d.points).toFixed(2)} as served, ` +
+      `${rep.msPerTile.toFixed(1)} ms/tile, max error ${(d.maxErr * 1000).toFixed(2)} mm, worst ${d.worst.toFixed(4)} step`);
   }, 180_000);
 
   it('the HTTP routes answer the CLI\'s tileset and GLB bytes, with ETag / 304, under the dataset\'s rights', async () => {

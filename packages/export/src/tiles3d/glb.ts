@@ -2,8 +2,8 @@
  * One LOD node as a glTF 2.0 binary (GLB) point tile: a POINTS primitive with
  * - POSITION as 16-bit unsigned integers per axis over the node's own box (KHR_mesh_quantization): the
  *   glTF node's translation is the box's low corner and its scale the quantization step, box extent / 65535
- *   per axis, so a decoded point is within half a step of the stored one (the step is also in the
- *   tileset's tile extras, `quantizationStep`);
+ *   per axis (never finer than the stored coordinates' scale: `quantizationStep`), so a decoded point is
+ *   within half a step of the stored one (the step is also in the tileset's tile extras, `quantizationStep`);
  * - COLOR_0 when the dataset has RGB (8-bit when the 16-bit values are 8-bit ones scaled, else 16-bit);
  * - classification, intensity and every layer attribute as EXT_structural_metadata property attributes
  *   (custom `_NAME` attribute semantics described by a `point` class), which Cesium styles point clouds by;
@@ -52,6 +52,8 @@ export interface GlbInput {
   xyz: Float64Array;
   /** The box (frame coordinates) the points lie in, which positions are quantized over. */
   box: { min: number[]; max: number[] };
+  /** The quantization step per frame axis: `quantizationStep(box, …)`. */
+  step: readonly number[];
   /** RGB per point, 16-bit (LAS) values, interleaved. */
   rgb?: Uint16Array;
   attributes: GlbAttribute[];
@@ -79,9 +81,14 @@ export function metadataId(name: string): string {
   return /^[A-Za-z_]/.test(s) ? s : `_${s}`;
 }
 
-/** The quantization step per frame axis (east, north, up) of a box: extent / 65535 (a flat box: 1 µm / 65535). */
-export function quantizationStep(box: { min: number[]; max: number[] }): [number, number, number] {
-  return [0, 1, 2].map((k) => Math.max(box.max[k]! - box.min[k]!, 1e-6) / Q) as [number, number, number];
+/**
+ * The quantization step per frame axis (east, north, up) over a box: extent / 65535, but never finer than
+ * `resolution`, the stored coordinates' own (their scale): a finer step only codes the frame conversion's
+ * rounding of the stored grid, and costs (measured: 7.96 → 6.92 B/pt on las_with_several_extra_byte_bloc.laz,
+ * stored in cm; 8.65 → 8.54 on the demo scene, stored in mm).
+ */
+export function quantizationStep(box: { min: number[]; max: number[] }, resolution: readonly number[] = [0, 0, 0]): [number, number, number] {
+  return [0, 1, 2].map((k) => Math.max(Math.max(box.max[k]! - box.min[k]!, 1e-6) / Q, resolution[k]!)) as [number, number, number];
 }
 
 /**
@@ -127,7 +134,8 @@ function slots(values: ArrayLike<number>, c: (typeof COMPONENT)[string], n: numb
 /** The box in glTF axes (e, u, -n) and the positions as 16-bit integers over it, in 8-byte slots. */
 function quantize(input: GlbInput): { origin: number[]; step: number[]; q: Uint16Array; min: number[]; max: number[] } {
   const { box, xyz, count: n } = input;
-  const [se, sn, su] = quantizationStep(box);
+  // Points are inside the box; the clamp only guards the last rounding at its faces.
+  const [se, sn, su] = input.step as [number, number, number];
   const origin = [box.min[0]!, box.min[2]!, -box.max[1]!];
   const step = [se, su, sn];
   const q = new Uint16Array(n * 4);

@@ -85,6 +85,17 @@ export class Tiles3dExport {
     return [0, 1, 2].map((k) => (b.min[k]! + b.max[k]!) / 2) as [number, number, number];
   }
 
+  /**
+   * A node's POSITION quantization step per frame axis: its own box's extent / 65535, not finer than the
+   * stored coordinates' scale (in metres for an ENU frame: x/y/z in the CRS's unit).
+   */
+  step(key: string): [number, number, number] {
+    const s = this.meta.scale, u = this.frame.heightUnit ?? 1;
+    // The frame's east/north axes are the CRS's x/y turned by the meridian convergence: the coarser of the two.
+    const h = Math.max(s[0], s[1]) * u;
+    return quantizationStep(this.own.get(key)!, [h, h, s[2] * u]);
+  }
+
   /** Nodes that get a content GLB. */
   contentKeys(): string[] {
     return this.src.nodes.filter((n) => n.numPoints > 0).map((n) => n.key);
@@ -110,7 +121,7 @@ export class Tiles3dExport {
         geometricError: n.geometricError,
         ...(n.numPoints > 0 ? { content: { uri: uri(n.key) } } : {}),
         ...(kids.length ? { children: kids } : {}),
-        ...(n.numPoints > 0 ? { extras: { quantizationStep: quantizationStep(this.own.get(n.key)!).map((v) => Number(v.toPrecision(6))) } } : {}),
+        ...(n.numPoints > 0 ? { extras: { quantizationStep: this.step(n.key).map((v) => Number(v.toPrecision(6))) } } : {}),
       };
     };
     const root = this.byKey.get('r');
@@ -120,7 +131,7 @@ export class Tiles3dExport {
       asset: {
         version: '1.1', generator: 'Vantage',
         extras: { dataset: this.meta.id, frame: this.frame.kind, ...(this.frame.note ? { note: this.frame.note } : {}), heights: 'the dataset\'s z as ellipsoidal height, in the unit of x/y (no geoid model)',
-          positions: 'KHR_mesh_quantization: 16-bit per axis over the node\'s own box (its glTF node\'s translation and scale); step = box extent / 65535 per axis (tile extras.quantizationStep, east/north/up), a point is within half a step of the stored one' },
+          positions: 'KHR_mesh_quantization: 16-bit per axis over the node\'s own box (its glTF node\'s translation and scale); step = box extent / 65535 per axis, never finer than the stored coordinates\' scale (tile extras.quantizationStep, east/north/up); a point is within half a step of the stored one' },
       },
       geometricError: root.geometricError,
       root: { ...t, refine: 'ADD', transform: this.frame.transform },
@@ -156,7 +167,7 @@ export class Tiles3dExport {
       }
     }
     await meshoptReady();
-    return encodeGlb({ count: c.count, xyz, box: this.own.get(key)!, rgb, attributes });
+    return encodeGlb({ count: c.count, xyz, box: this.own.get(key)!, step: this.step(key), rgb, attributes });
   }
 
   /** tileset.json and tiles/<key>.glb under `dir`; returns counts and timings. */
