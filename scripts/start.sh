@@ -50,6 +50,15 @@ if ! has "$E1" change; then
     --set after.dataset="$E2" --set after.store="$STORE" --set write.layer=change --set write.store="$STORE"
 fi
 
+# Context rasters (pipelines/context.json: DTM, DSM, orthophoto beside each dataset; the globe's terrain and
+# imagery), after the classification so that epoch 2's DTM stands on the classifier's ground.
+for id in "$E1" "$E2"; do
+  if ! compgen -G "$STORE/datasets/$id@*/rasters/index.json" >/dev/null; then
+    echo "building the context rasters of $id (pipelines/context.json)" >&2
+    npx vantage run pipelines/context.json --set read.dataset="$id" --set read.store="$STORE" --set write.store="$STORE"
+  fi
+done
+
 # Datasets are private by default; the demo is for everyone who opens the viewer.
 for id in "$E1" "$E2"; do npx vantage access "$id" --store "$STORE" --public >/dev/null; done
 npx vantage datasets "$STORE"
