@@ -14,7 +14,8 @@
  * Then the ratios of the same run, the figures of other tools the issue quotes (not measured here), and the
  * DTM/DSM/ortho build time per km² (export-rasters.ts).
  *
- * Options: BENCH_EXPORT_SCENE (default 6M), BENCH_ONLY=copies|scene, BENCH_VALIDATE (default 40).
+ * Options: BENCH_EXPORT_SCENE (default 6M), BENCH_ONLY=copies|scene, BENCH_VALIDATE (default 40), BENCH_REPEAT
+ * (rounds of the tool runs per input, default 1).
  */
 import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
@@ -34,6 +35,7 @@ const cli = path.join(REPO_ROOT, 'apps/cli/bin/vantage.js');
 const scenePoints = process.env.BENCH_EXPORT_SCENE ?? '6M';
 const only = process.env.BENCH_ONLY;
 const sample = Number(process.env.BENCH_VALIDATE ?? 40);
+const repeat = Number(process.env.BENCH_REPEAT ?? 1);
 fs.mkdirSync(DIR, { recursive: true });
 
 const vantage = (args: string[]) => timed(process.execPath, [cli, ...args, '--json']);
@@ -80,39 +82,43 @@ async function benchInput(label: string, las: string): Promise<Row[]> {
   vantage(['ingest', las, '--into', store, '--dataset', 'bench']);
   const rows: Row[] = [];
 
-  console.error(`${label}: vantage export --format 3dtiles …`);
-  const out3d = path.join(DIR, 'vantage-3dtiles');
-  fs.rmSync(out3d, { recursive: true, force: true });
-  const t3 = vantage(['export', 'bench', '--store', store, '--format', '3dtiles', '--out', out3d]);
-  const rep3 = JSON.parse(t3.stdout) as { points: number; tiles: number };
-  if (rep3.points !== points) throw new Error(`vantage 3dtiles wrote ${rep3.points} of ${points} points`);
-  const schema = tilesetProblems(out3d).problems;
-  rows.push({
-    input: label, tool: 'Vantage `--format 3dtiles` (glTF, 1.1)', points, tilePoints: sumTilePoints(out3d, '.glb'), attributes: attributesOf(out3d, '.glb'), wallS: t3.wallS, cpuS: t3.cpuS,
-    bytes: folderBytes(out3d), tiles: rep3.tiles, check: await validateSample(out3d), schema: schema.length ? `${schema.length} problems: ${schema.slice(0, 3).join('; ')}` : 'clean', load1: t3.load1,
-  });
-  fs.rmSync(out3d, { recursive: true, force: true });
-
-  // Its defaults (positions and RGB), then 1.1 with the two attributes every viewer styles by as well.
-  const runs = [{ spec: '1.0', extra: [] }, { spec: '1.1', extra: [] }, { spec: '1.1', extra: ['intensity', 'classification'] }] as const;
-  for (const { spec, extra } of runs) {
-    console.error(`${label}: py3dtiles convert --spec-version ${spec} ${extra.map((f) => `--extra-fields ${f}`).join(' ')} …`);
-    const p = py3dtiles(las, path.join(DIR, `py3dtiles-${spec}`), spec, [...extra]);
-    const what = `${spec === '1.0' ? '.pnts, 1.0' : 'glTF, 1.1'}, ${extra.length ? `RGB + ${extra.join(' + ')}` : 'RGB'}`;
+  // The tools one after the other, BENCH_REPEAT rounds: ratios are taken within a round.
+  for (let k = 1; k <= repeat; k++) {
+    const lab = repeat > 1 ? `${label}, round ${k}` : label;
+    console.error(`${lab}: vantage export --format 3dtiles …`);
+    const out3d = path.join(DIR, 'vantage-3dtiles');
+    fs.rmSync(out3d, { recursive: true, force: true });
+    const t3 = vantage(['export', 'bench', '--store', store, '--format', '3dtiles', '--out', out3d]);
+    const rep3 = JSON.parse(t3.stdout) as { points: number; tiles: number };
+    if (rep3.points !== points) throw new Error(`vantage 3dtiles wrote ${rep3.points} of ${points} points`);
+    const schema = tilesetProblems(out3d).problems;
     rows.push({
-      input: label, tool: `py3dtiles ${PY3DTILES_VERSION} (${what})`, points, tilePoints: sumTilePoints(p.out, spec === '1.0' ? '.pnts' : '.glb'), attributes: attributesOf(p.out, spec === '1.0' ? '.pnts' : '.glb'),
-      wallS: p.wallS, cpuS: p.cpuS, bytes: p.bytes, tiles: p.tiles, check: spec === '1.1' ? await validateSample(p.out) : undefined, load1: p.load1,
+      input: lab, tool: 'Vantage `--format 3dtiles` (glTF, 1.1)', points, tilePoints: sumTilePoints(out3d, '.glb'), attributes: attributesOf(out3d, '.glb'), wallS: t3.wallS, cpuS: t3.cpuS,
+      bytes: folderBytes(out3d), tiles: rep3.tiles, check: await validateSample(out3d), schema: schema.length ? `${schema.length} problems: ${schema.slice(0, 3).join('; ')}` : 'clean', load1: t3.load1,
     });
-    fs.rmSync(p.out, { recursive: true, force: true });
-  }
+    fs.rmSync(out3d, { recursive: true, force: true });
 
-  console.error(`${label}: vantage export --format copc …`);
-  const copc = path.join(DIR, 'bench.copc.laz');
-  const tc = vantage(['export', 'bench', '--store', store, '--format', 'copc', '--out', copc]);
-  const repc = JSON.parse(tc.stdout) as { points: number; bytes: number };
-  if (repc.points !== points) throw new Error(`vantage copc wrote ${repc.points} of ${points} points`);
-  rows.push({ input: label, tool: 'Vantage `--format copc`', points, wallS: tc.wallS, cpuS: tc.cpuS, bytes: repc.bytes, load1: tc.load1 });
-  fs.rmSync(copc, { force: true });
+    // Its defaults (positions and RGB), then 1.1 with the two attributes every viewer styles by as well.
+    const runs = [{ spec: '1.0', extra: [] }, { spec: '1.1', extra: [] }, { spec: '1.1', extra: ['intensity', 'classification'] }] as const;
+    for (const { spec, extra } of runs) {
+      console.error(`${lab}: py3dtiles convert --spec-version ${spec} ${extra.map((f) => `--extra-fields ${f}`).join(' ')} …`);
+      const p = py3dtiles(las, path.join(DIR, `py3dtiles-${spec}`), spec, [...extra]);
+      const what = `${spec === '1.0' ? '.pnts, 1.0' : 'glTF, 1.1'}, ${extra.length ? `RGB + ${extra.join(' + ')}` : 'RGB'}`;
+      rows.push({
+        input: lab, tool: `py3dtiles ${PY3DTILES_VERSION} (${what})`, points, tilePoints: sumTilePoints(p.out, spec === '1.0' ? '.pnts' : '.glb'), attributes: attributesOf(p.out, spec === '1.0' ? '.pnts' : '.glb'),
+        wallS: p.wallS, cpuS: p.cpuS, bytes: p.bytes, tiles: p.tiles, check: spec === '1.1' ? await validateSample(p.out) : undefined, load1: p.load1,
+      });
+      fs.rmSync(p.out, { recursive: true, force: true });
+    }
+
+    console.error(`${lab}: vantage export --format copc …`);
+    const copc = path.join(DIR, 'bench.copc.laz');
+    const tc = vantage(['export', 'bench', '--store', store, '--format', 'copc', '--out', copc]);
+    const repc = JSON.parse(tc.stdout) as { points: number; bytes: number };
+    if (repc.points !== points) throw new Error(`vantage copc wrote ${repc.points} of ${points} points`);
+    rows.push({ input: lab, tool: 'Vantage `--format copc`', points, wallS: tc.wallS, cpuS: tc.cpuS, bytes: repc.bytes, load1: tc.load1 });
+    fs.rmSync(copc, { force: true });
+  }
 
   console.error(`${label}: buildRasters (DTM, DSM, ortho) …`);
   rasters.push(await rasterRow(label, store, 'bench'));
@@ -136,7 +142,7 @@ function table(rows: Row[]): string {
       `${(r.points / r.wallS / 1e6).toFixed(2)} | ${(r.bytes / 1e6).toFixed(1)} | ${(r.bytes / r.points).toFixed(2)} | ${r.tiles ?? ''} | ${r.tool.includes('copc') ? '' : validText(r.check)} | ${r.schema ?? ''} | ${r.load1.toFixed(2)} |`);
   }
   out.push('', 'Per point, in the first tile of each output:');
-  for (const r of rows) if (r.attributes) out.push(`- ${r.input}, ${r.tool}: ${r.attributes}`);
+  for (const r of rows) if (r.attributes && !/, round (?!1$)\d+$/.test(r.input)) out.push(`- ${r.input.replace(/, round 1$/, '')}, ${r.tool}: ${r.attributes}`);
   return out.join('\n');
 }
 
