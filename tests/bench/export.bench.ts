@@ -191,7 +191,9 @@ console.log(`\nMachine at the start: ${machineStart}`);
 console.log(`Load average at the end: ${loadEnd}\n`);
 console.log(table(rows));
 console.log(`\nSame-run ratios (py3dtiles time / Vantage time; Vantage size / py3dtiles size):\n${ratios(rows)}`);
-console.log('\nQuoted from issue 15, not measured in this run (PDAL and untwine are not installed here; gotiler on another machine):' +
+console.log('\nQuoted from issue 15, not measured in this run (another machine or another day; PDAL, untwine and glTF-Transform are not installed here):' +
   '\n- PDAL writers.copc 0.59 M points/s, untwine 0.31 M points/s, COPC 4.75–5.7 bytes per point;' +
+  '\n- py3dtiles 12.1 on the 6.28 M-point file: 0.42 M points/s (1.0), 0.30 M points/s (1.1 glTF), about 15 B/point, its glTF' +
+  '\n  tiles failing the validator; re-encoded with glTF-Transform (16-bit quantization + meshopt): 6.9 B/point and valid;' +
   '\n- gotiler (Go) 3.3 M points/s published, on an 8-vCPU server.');
 console.log(`\nDTM / DSM / orthophoto (@vantage/rasters buildRasters, default resolution and ground):\n${rasterTable(rasters)}`);
