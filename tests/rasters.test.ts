@@ -133,6 +133,12 @@ describe('pipelines/context.json on a stored dataset', () => {
       // Products not rebuilt are kept as they were (and still stale).
       expect(byName.dsm.version).toBe(before[0]);
       expect(byName.dsm.stale).toBe(true);
+      // The pipeline node reads the same layer through the reader's stream order: the same DTM, value for value.
+      const lib = (await readTif(storedTif('site', 'dtm'))).data;
+      const r2 = context('site', 'write.ground=layer:classes', 'write.products=["dtm"]');
+      expect(r2.code, r2.stderr).toBe(0);
+      expect(readRasterIndex(store, meta).products.find((p) => p.name === 'dtm')!.ground).toEqual({ ground: 'layer:classes', layerVersion: store.getLayer('site', 'classes')!.version });
+      expect(Buffer.from((await readTif(storedTif('site', 'dtm'))).data.buffer).equals(Buffer.from(lib.buffer))).toBe(true);
     } finally {
       await srv.close();
     }
@@ -158,6 +164,13 @@ describe('pipelines/context.json on a stored dataset', () => {
     expect(context('site', 'write.ground=layer:nolayer').stderr).toMatch(/ground: dataset "site" has no layer "nolayer" \(layers: classes, flat\)/);
     expect(context('site', 'write.ground=dirt').stderr).toMatch(/ground is "auto", "class2" or "layer:<name>"/);
   }, 120_000);
+
+  it('a file instead of a stored dataset: refused at open with one line', () => {
+    const r = vantage('run', 'pipelines/context.json', '--set', `read.path=${path.join(tmp, 'grey.las')}`, '--set', `write.store=${storeDir}`);
+    expect(r.code).not.toBe(0);
+    expect(r.stderr).toMatch(/writers.rasters stores rasters beside a stored dataset: its input must come from readers.dataset, but it comes from the file .*grey.las/);
+    expect(r.stderr).not.toMatch(/\n\s+at /);
+  }, 60_000);
 
   it('no RGB: an orthophoto is refused before anything is read; "auto" builds DTM and DSM only', () => {
     const r = context('grey', 'write.products=["ortho"]');
