@@ -9,7 +9,9 @@
  */
 import fs from 'node:fs';
 import http from 'node:http';
+import { createRequire } from 'node:module';
 import path from 'node:path';
+import { pathToFileURL } from 'node:url';
 import zlib from 'node:zlib';
 import proj4 from 'proj4';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
@@ -260,6 +262,48 @@ describe('vantage export --format 3dtiles', () => {
     console.log(`3dtiles (${path.basename(REAL)}): ${rep.tiles} tiles, ${(d.bytes / d.points).toFixed(2)} B/pt as files, ${(d.wire / d.points).toFixed(2)} as served, ` +
       `${rep.msPerTile.toFixed(1)} ms/tile, max error ${(d.maxErr * 1000).toFixed(2)} mm, worst ${d.worst.toFixed(4)} step`);
   }, 180_000);
+
+  it('CesiumJS 1.145\'s own glTF loader reads the tiles: meshopt views, 16-bit positions, feature IDs, property attributes, the same values', async () => {
+    const out = path.join(tmp, '3dtiles');
+    if (!fs.existsSync(path.join(out, 'tileset.json'))) expect(vantage('export', 'site', '--store', storeDir, '--format', '3dtiles', '--out', out).code).toBe(0);
+    // Cesium probes WebP support through an Image while it loads a glTF; Node has none (no textures here).
+    (globalThis as any).Image ??= class { set src(_: string) { setTimeout(() => (this as any).onerror?.(new Error('no images in Node'))); } };
+    // The engine the web app's `cesium` (1.145) runs on.
+    expect(createRequire(import.meta.url)('cesium/package.json').version).toMatch(/^1\.145\./);
+    const C = await import('@cesium/engine') as any;
+    // Cesium's meshopt decoder (its own copy of meshoptimizer) starts asynchronously, as in a browser.
+    const engineRequire = createRequire(createRequire(import.meta.url).resolve('@cesium/engine'));
+    await (await import(pathToFileURL(engineRequire.resolve('meshoptimizer')).href)).MeshoptDecoder.ready;
+    const ts = JSON.parse(fs.readFileSync(path.join(out, 'tileset.json'), 'utf8')) as TilesetJson;
+    const uris = tiles(ts.root).filter((t) => t.content).map((t) => t.content!.uri);
+    for (const uri of [uris[0]!, uris[uris.length - 1]!]) {
+      const buf = fs.readFileSync(path.join(out, uri));
+      const loader = new C.GltfLoader({
+        typedArray: new Uint8Array(buf), gltfResource: new C.Resource({ url: `http://localhost/${uri}` }), baseResource: new C.Resource({ url: 'http://localhost/' }),
+        loadAttributesAsTypedArray: true, asynchronous: false,
+      });
+      await loader.load();
+      const frameState = { context: { webgl2: true }, mode: C.SceneMode.SCENE3D, afterRender: [] };
+      let ready = false;
+      for (let i = 0; i < 500 && !ready; i++) {
+        ready = loader.process(frameState);
+        if (!ready) await new Promise((r) => setTimeout(r, 5));
+      }
+      expect(ready, uri).toBe(true);
+      const prim = loader.components.nodes[0].primitives[0];
+      const byName = new Map<string, any>(prim.attributes.map((a: any) => [a.name, a]));
+      const g = readGlb(buf);
+      const mine = accessor(g, 'POSITION').values;
+      expect(Array.from(byName.get('POSITION').typedArray as Uint16Array)).toEqual(mine.flat());
+      expect(Array.from(byName.get('_CLASSIFICATION').typedArray as Uint8Array)).toEqual(accessor(g, '_CLASSIFICATION').values.flat());
+      expect(Array.from(byName.get('_MARKS_RANK').typedArray as Uint16Array)).toEqual(accessor(g, '_MARKS_RANK').values.flat());
+      const sc = loader.components.nodes[0].scale;
+      expect([sc.x, sc.y, sc.z]).toEqual(g.json.nodes[0].scale);
+      expect(prim.featureIds.map((f: any) => [f.constructor.name, f.featureCount, f.label, f.offset, f.repeat])).toEqual([['FeatureIdImplicitRange', mine.length, 'point', 0, 1]]);
+      expect(Object.keys(loader.components.structuralMetadata.propertyAttributes[0].properties)).toEqual(['classification', 'intensity', 'marks_rank', 'marks_half']);
+      loader.destroy();
+    }
+  }, 60_000);
 
   it('the HTTP routes answer the CLI\'s tileset and GLB bytes, with ETag / 304, under the dataset\'s rights', async () => {
     const out = path.join(tmp, '3dtiles');
