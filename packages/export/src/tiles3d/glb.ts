@@ -19,7 +19,8 @@
  * - meshopt over 16-bit positions, 8-bit RGB, class, intensity: 8.5 / 7.9 (positions 4.3 / 4.4, RGB 1.95,
  *   class 0.2 / 0.1, intensity 2.05 / 1.4); the vertex codec codes byte-wise deltas, so a coordinate costs
  *   about log2(point spacing / step) bits, and the demo's 12-bit intensity is noise;
- * - Morton-sorting the points in the tile: positions +5 % / +2 %, the rest -1 to -5 %: no gain, and the
+ * - a step never finer than the stored coordinates' scale: 8.5 / 6.9 (the real file is stored in cm);
+ * - Morton-sorting the points in the tile: -0.3 % / +2.7 % in all (positions +5 % / +2 %): no gain, and the
  *   stored order keeps the feature ID = stored index;
  * - vertex codec v1 (KHR_meshopt_compression): -10 % / -4 %, but EXT_meshopt_compression (the agreed
  *   interface, what more readers decode) is specified for v0;
