@@ -85,7 +85,9 @@ export class RasterService {
       const d = decodeGeoTiff(buf, `${e.name} of dataset "${meta.id}"`);
       const grid = { x0: e.x0, y1: e.y1, cell: e.resolution, nx: e.width, ny: e.height };
       const l: LoadedRaster = { name: e.name, grid, crs: rasterCrs(meta), wgs84: e.wgs84, data: d.data, ...(e.heightRange ? { heightRange: e.heightRange } : {}) };
-      if (d.kind === 'float32') l.shade = hillshade(d.data, grid);
+      // A geographic CRS has its cells in degrees and heights in metres: the shading needs one unit.
+      const lat = l.wgs84 ? ((l.wgs84[1] + l.wgs84[3]) / 2) * (Math.PI / 180) : 0;
+      if (d.kind === 'float32') l.shade = hillshade(d.data, grid, l.crs.geographic ? 111_320 * Math.cos(lat) : 1);
       if (e.name === 'dtm' && d.kind === 'float32') l.filled = nearestFill(d.data, grid);
       const slot = this.loaded.get(key);
       if (slot) { slot.bytes = loadedBytes(l); this.bytes += slot.bytes; this.evict(); }

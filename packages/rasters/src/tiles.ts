@@ -2,10 +2,10 @@
  * Tiles drawn from a stored raster:
  *
  *  - XYZ image tiles (web mercator, 256 × 256 RGBA, PNG through sharp): for each output pixel, web mercator
- *    → WGS84 → the dataset's CRS (proj4) → raster cell. proj4 runs on a 17 × 17 lattice over the tile and the
- *    pixels interpolate it bilinearly: within a 256-pixel tile the map from mercator to a projected CRS is
- *    smooth to far below a pixel (UTM's scale varies by 1e-4 over a 10 km tile), and it is 250 × fewer proj4
- *    calls. DTM / DSM: bilinear heights in a hypsometric tint, times a hillshade (sun from the north-west,
+ *    → WGS84 → the dataset's CRS (proj4) → raster cell. From zoom 12 on (tiles under ~10 km) proj4 runs on a
+ *    17 × 17 lattice over the tile and the pixels interpolate it bilinearly: there the map from mercator to a
+ *    projected CRS is smooth to far below a pixel (UTM's scale varies by 1e-4 over a 10 km tile), and it is
+ *    250 × fewer proj4 calls; coarser tiles project their pixels inside the raster's box one by one. DTM / DSM: bilinear heights in a hypsometric tint, times a hillshade (sun from the north-west,
  *    45° up); ortho: the nearest cell's colour. Outside the data: transparent.
  *  - Terrain heightmaps (Cesium's GeographicTilingScheme: 2 × 1 tiles at level 0, y from the north):
  *    65 × 65 little-endian float32 heights from the north-west corner, in metres (the dataset's z as the
@@ -57,9 +57,13 @@ export function tileMeetsRaster(r: LoadedRaster, box: readonly number[]): boolea
   return !!r.wgs84 && meets(r.wgs84, box);
 }
 
-/** Hillshade (Horn's gradient, sun azimuth 315°, altitude 45°), 0–255 per cell; no-data neighbours take the centre's height. */
-export function hillshade(z: Float32Array, g: RasterGrid): Uint8Array {
-  const { nx, ny, cell } = g;
+/**
+ * Hillshade (Horn's gradient, sun azimuth 315°, altitude 45°), 0–255 per cell; no-data neighbours take the
+ * centre's height. `xyPerZ`: horizontal units per unit of z (1 when both are metres or both feet; metres per
+ * degree for a geographic CRS).
+ */
+export function hillshade(z: Float32Array, g: RasterGrid, xyPerZ = 1): Uint8Array {
+  const { nx, ny } = g, cell = g.cell * xyPerZ;
   const out = new Uint8Array(nx * ny);
   const zen = Math.PI / 4, az = (315 * Math.PI) / 180;
   // Sun direction in x (east), y (north), up.
@@ -114,14 +118,38 @@ function tint(t: number, out: number[]): void {
   for (let c = 0; c < 3; c++) out[c] = a[c + 1] + (b[c + 1] - a[c + 1]) * u;
 }
 
-/** Fractional cell coordinates (column, row, from cell centres) of each pixel centre of XYZ tile (z, x, y). */
+/** Below this zoom a tile spans more than ~10 km: its pixels are projected one by one (see pixelCells). */
+const LATTICE_FROM_ZOOM = 12;
+
+/**
+ * Fractional cell coordinates (column, row, from cell centres) of each pixel centre of XYZ tile (z, x, y);
+ * NaN for pixels outside the raster's lon/lat box. From LATTICE_FROM_ZOOM on, proj4 runs on the lattice
+ * only; on coarser tiles (hundreds of km, where a projection's inverse far from its area can be finite
+ * nonsense) every pixel inside the raster's box is projected exactly, and the others are left out first.
+ */
 function pixelCells(r: LoadedRaster, z: number, x: number, y: number): { fx: Float64Array; fy: Float64Array } | null {
   const from = r.crs.fromWgs84;
-  if (!from) return null;
-  const n = 2 ** z, L = LATTICE, g = r.grid;
+  if (!from || !r.wgs84) return null;
+  const n = 2 ** z, L = LATTICE, g = r.grid, S = TILE_SIZE;
+  const fx = new Float64Array(S * S), fy = new Float64Array(S * S);
+  const latOf = (ty: number): number => (Math.atan(Math.sinh(Math.PI * (1 - 2 * ty))) * 180) / Math.PI;
+  if (z < LATTICE_FROM_ZOOM) {
+    const [w, s, e, nn] = r.wgs84;
+    for (let py = 0; py < S; py++) {
+      const lat = latOf((y + (py + 0.5) / S) / n);
+      for (let px = 0; px < S; px++) {
+        const lon = ((x + (px + 0.5) / S) / n) * 360 - 180, k = py * S + px;
+        if (lon < w || lon > e || lat < s || lat > nn) { fx[k] = NaN; fy[k] = NaN; continue; }
+        const [qx, qy] = from(lon, lat);
+        fx[k] = (qx - g.x0) / g.cell - 0.5;
+        fy[k] = (g.y1 - qy) / g.cell - 0.5;
+      }
+    }
+    return { fx, fy };
+  }
   const lx = new Float64Array((L + 1) * (L + 1)), ly = new Float64Array((L + 1) * (L + 1));
   for (let b = 0; b <= L; b++) {
-    const ty = (y + b / L) / n, lat = (Math.atan(Math.sinh(Math.PI * (1 - 2 * ty))) * 180) / Math.PI;
+    const lat = latOf((y + b / L) / n);
     for (let a = 0; a <= L; a++) {
       const lon = ((x + a / L) / n) * 360 - 180;
       const [px, py] = from(lon, lat);
@@ -129,7 +157,6 @@ function pixelCells(r: LoadedRaster, z: number, x: number, y: number): { fx: Flo
       ly[b * (L + 1) + a] = (g.y1 - py) / g.cell - 0.5;
     }
   }
-  const S = TILE_SIZE, fx = new Float64Array(S * S), fy = new Float64Array(S * S);
   for (let py = 0; py < S; py++) {
     const v = ((py + 0.5) / S) * L, b = Math.min(L - 1, Math.floor(v)), tv = v - b;
     for (let px = 0; px < S; px++) {

@@ -249,6 +249,25 @@ describe('tiles', () => {
     expect(rgbaAt('dtm', 2, 20, 19)).not.toEqual(rgbaAt('dtm', 38, 20, 19));
   });
 
+  it('coarse tiles (pixels of 50 m to 5 km, projected one by one): a pixel is opaque exactly where its centre falls on a DTM cell', () => {
+    for (const z of [5, 11]) {
+      const p = pixel(20, 20, z), rgba = renderTile(loaded('dtm'), z, p.x, p.y), n = 2 ** z;
+      let opaque = 0, wrong = 0;
+      for (let py = 0; py < 256; py++) {
+        for (let px = 0; px < 256; px++) {
+          const lon = ((p.x + (px + 0.5) / 256) / n) * 360 - 180, lat = (Math.atan(Math.sinh(Math.PI * (1 - (2 * (p.y + (py + 0.5) / 256)) / n))) * 180) / Math.PI;
+          const [ux, uy] = utm.inverse([lon, lat]);
+          const i = Math.round((ux - grid.x0) / grid.cell - 0.5), j = Math.round((grid.y1 - uy) / grid.cell - 0.5);
+          const onData = (ux - grid.x0) / grid.cell >= 0 && (grid.y1 - uy) / grid.cell >= 0 && i < grid.nx && j < grid.ny && out.dtm![j * grid.nx + i] === out.dtm![j * grid.nx + i];
+          if (rgba[(py * 256 + px) * 4 + 3] !== (onData ? 255 : 0)) wrong++;
+          if (onData) opaque++;
+        }
+      }
+      expect(wrong).toBe(0);
+      expect(opaque).toBeLessThanOrEqual(z === 5 ? 0 : 4);
+    }
+  });
+
   it('a terrain tile: 65 × 65 heights from the north-west corner equal to the DTM inside it, the nearest DTM value outside; none far away', () => {
     const r = loaded('dtm');
     const [lon, lat] = utm.forward([OX + 20, OY + 20]);

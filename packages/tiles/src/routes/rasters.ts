@@ -9,6 +9,7 @@
  * rasters they are drawn from are kept by the RasterService (256 MiB).
  */
 import fs from 'node:fs';
+import os from 'node:os';
 import { z } from 'zod';
 import { HttpError, route, type AnyRoute } from '@vantage/access/http';
 import { RasterService, renderTile, terrainTile, tilePng, TILE_SIZE, type RasterEntry } from '@vantage/rasters';
@@ -121,6 +122,7 @@ export function rasterRoutes(t: TileContext, pngCacheBytes = 32 * 2 ** 20): AnyR
           const h = terrainTile(await rasters.load(meta, e), p.z, p.x, p.y);
           if (!h) throw new HttpError(404, 'no_data', `terrain tile ${p.z}/${p.x}/${p.y} does not meet the DTM of dataset "${p.id}"`);
           buf = Buffer.from(h.buffer, h.byteOffset, h.byteLength);
+          if (os.endianness() === 'BE') buf.swap32(); // the format is little-endian whatever the server's CPU
           terrain.set(key, buf);
         }
         if (cachedImmutable(req, res, `"${e.version}-terrain-${p.z}-${p.x}-${p.y}"`, t.scoped(p.id, IMMUTABLE))) return;
