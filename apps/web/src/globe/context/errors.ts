@@ -13,7 +13,8 @@ export function describeError(e: unknown): string {
     return 'the server does not answer, or refuses this site (CORS)';
   }
   if (e instanceof SyntaxError) return `not valid JSON: ${clip(e.message, 120)}`;
-  if (e instanceof Error || e instanceof Cesium.RuntimeError || e instanceof Cesium.DeveloperError) {
+  // Cesium's RuntimeError and DeveloperError are Errors.
+  if (e instanceof Error) {
     const m = (e as { message?: string }).message ?? String(e);
     // Cesium's GeoJSON reader names what it did not understand ("Unsupported GeoJSON object type: Foo").
     return clip(m.split('\n')[0] || 'unknown error');

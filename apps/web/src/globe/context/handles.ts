@@ -5,9 +5,11 @@
  * break the scene around it.
  */
 import * as Cesium from 'cesium';
+// Colours and time are @cesium/core's (the engine only re-exports them as deprecated proxies).
+import { Color, JulianDate } from '@cesium/core';
 import { authHeaders } from '../../api.ts';
 import { describeError, tileErrorText } from './errors.ts';
-import type { ContextLayer } from './types.ts';
+import type { ContextLayer, GlobeViewer } from './types.ts';
 
 export interface LayerHandle {
   /** Settles when the layer is loaded or has failed (never rejects). */
@@ -57,7 +59,7 @@ function imageryProvider(l: ContextLayer): Cesium.ImageryProvider {
  * not there); the layer is reported broken while no tile has loaded, and well again once one does, so a
  * server that answers 404 outside its coverage is not called broken for the tiles it lacks.
  */
-function imagery(viewer: Cesium.Viewer, l: ContextLayer, fail: Report, ok: () => void): LayerHandle {
+function imagery(viewer: GlobeViewer, l: ContextLayer, fail: Report, ok: () => void): LayerHandle {
   const provider = imageryProvider(l);
   let loaded = 0, failed = 0;
   const request = provider.requestImage.bind(provider);
@@ -88,12 +90,12 @@ function imagery(viewer: Cesium.Viewer, l: ContextLayer, fail: Report, ok: () =>
  * from the colours they were loaded with, so fading is reversible.
  */
 function fader(ds: Cesium.DataSource): (opacity: number) => void {
-  const now = Cesium.JulianDate.now();
-  type Slot = { set: (c: Cesium.Color) => void; base: Cesium.Color };
+  const now = JulianDate.now();
+  type Slot = { set: (c: Color) => void; base: Color };
   const slots: Slot[] = [];
-  const colour = (p: Cesium.Property | undefined): Cesium.Color | undefined => {
+  const colour = (p: Cesium.Property | undefined): Color | undefined => {
     const v = p?.getValue(now);
-    return v instanceof Cesium.Color ? v.clone() : undefined;
+    return v instanceof Color ? v.clone() : undefined;
   };
   const material = (g: { material?: Cesium.MaterialProperty } | undefined) => {
     const m = g?.material;
@@ -105,9 +107,9 @@ function fader(ds: Cesium.DataSource): (opacity: number) => void {
   for (const e of ds.entities.values) {
     material(e.polygon); material(e.polyline); material(e.ellipse); material(e.rectangle); material(e.wall);
     if (e.polygon?.outlineColor) { const g = e.polygon, base = colour(g.outlineColor); if (base) slots.push({ base, set: (c) => { g.outlineColor = new Cesium.ConstantProperty(c); } }); }
-    if (e.point) { const g = e.point, base = colour(g.color) ?? Cesium.Color.WHITE.clone(); slots.push({ base, set: (c) => { g.color = new Cesium.ConstantProperty(c); } }); }
-    if (e.billboard) { const g = e.billboard, base = colour(g.color) ?? Cesium.Color.WHITE.clone(); slots.push({ base, set: (c) => { g.color = new Cesium.ConstantProperty(c); } }); }
-    if (e.label) { const g = e.label, base = colour(g.fillColor) ?? Cesium.Color.WHITE.clone(); slots.push({ base, set: (c) => { g.fillColor = new Cesium.ConstantProperty(c); } }); }
+    if (e.point) { const g = e.point, base = colour(g.color) ?? Color.WHITE.clone(); slots.push({ base, set: (c) => { g.color = new Cesium.ConstantProperty(c); } }); }
+    if (e.billboard) { const g = e.billboard, base = colour(g.color) ?? Color.WHITE.clone(); slots.push({ base, set: (c) => { g.color = new Cesium.ConstantProperty(c); } }); }
+    if (e.label) { const g = e.label, base = colour(g.fillColor) ?? Color.WHITE.clone(); slots.push({ base, set: (c) => { g.fillColor = new Cesium.ConstantProperty(c); } }); }
   }
   let last = 1;
   return (opacity) => {
@@ -118,7 +120,7 @@ function fader(ds: Cesium.DataSource): (opacity: number) => void {
 }
 
 /** GeoJSON or KML: fetched and parsed by Cesium, added as a data source when (and if) it loads. */
-function dataSource(viewer: Cesium.Viewer, l: ContextLayer, fail: Report): LayerHandle {
+function dataSource(viewer: GlobeViewer, l: ContextLayer, fail: Report): LayerHandle {
   let ds: Cesium.DataSource | null = null, fade: ((o: number) => void) | null = null, gone = false, current = l;
   const what = l.kind === 'kml' ? 'KML' : 'GeoJSON';
   const load = l.kind === 'kml'
@@ -151,7 +153,7 @@ function dataSource(viewer: Cesium.Viewer, l: ContextLayer, fail: Report): Layer
 }
 
 /** A 3D Tiles tileset (a city model): faded through its style (HIGHLIGHT blending multiplies the tile colours). */
-function tileset(viewer: Cesium.Viewer, l: ContextLayer, fail: Report): LayerHandle {
+function tileset(viewer: GlobeViewer, l: ContextLayer, fail: Report): LayerHandle {
   let ts: Cesium.Cesium3DTileset | null = null, gone = false, current = l, fadedTo = 1;
   const ready = Cesium.Cesium3DTileset.fromUrl(resourceOf(l.url)).then((t) => {
     if (gone || viewer.isDestroyed()) { t.destroy(); return; }
@@ -188,7 +190,7 @@ function tileset(viewer: Cesium.Viewer, l: ContextLayer, fail: Report): LayerHan
 }
 
 /** The Cesium side of a layer; a constructor that throws (bad options) is reported like a failed load. */
-export function createHandle(viewer: Cesium.Viewer, l: ContextLayer, fail: Report, ok: () => void): LayerHandle {
+export function createHandle(viewer: GlobeViewer, l: ContextLayer, fail: Report, ok: () => void): LayerHandle {
   try {
     if (l.kind === 'geojson' || l.kind === 'kml') return dataSource(viewer, l, fail);
     if (l.kind === '3dtiles') return tileset(viewer, l, fail);

@@ -6,4 +6,4 @@
  */
 export { ContextLayers } from './layers.ts';
 export { mountContextPanel, type ContextPanelContext } from './panel.ts';
-export type { ContextLayer, ContextLayerKind, LayerStatus } from './types.ts';
+export type { ContextLayer, ContextLayerKind, GlobeViewer, LayerStatus } from './types.ts';

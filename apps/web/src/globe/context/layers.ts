@@ -4,9 +4,8 @@
  * shown. Every failure becomes a per-layer status and one message (`notify("Layer <name>: …")`), and the
  * rest of the scene goes on.
  */
-import type * as Cesium from 'cesium';
 import { createHandle, sourceKey, type LayerHandle } from './handles.ts';
-import type { ContextLayer, LayerStatus } from './types.ts';
+import type { ContextLayer, GlobeViewer, LayerStatus } from './types.ts';
 
 interface Entry {
   layer: ContextLayer;
@@ -30,7 +29,7 @@ export class ContextLayers {
   private order: string[] = [];
   private destroyed = false;
 
-  constructor(private readonly viewer: Cesium.Viewer, private readonly notify: (message: string) => void) {}
+  constructor(private readonly viewer: GlobeViewer, private readonly notify: (message: string) => void) {}
 
   /** Make the viewer show exactly these layers, in this order; resolves when they have loaded or failed. */
   async set(layers: ContextLayer[]): Promise<void> {
@@ -121,6 +120,8 @@ export class ContextLayers {
   }
 
   private changed(): void {
+    // The globe draws on demand (requestRenderMode): a layer shown, faded or arrived needs a frame.
+    if (!this.viewer.isDestroyed()) this.viewer.scene.requestRender();
     for (const l of this.listeners) {
       try { l(); } catch { /* a listener's failure is its own */ }
     }

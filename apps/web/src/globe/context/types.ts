@@ -2,6 +2,14 @@
  * A context layer as the workspace's render configuration stores it (`renderConfig.contextLayers`; the
  * server's zod schema, packages/access/src/schemas.ts, is the rule: this mirrors it for the client).
  */
+import type * as Cesium from 'cesium';
+
+/**
+ * What the layers use of the viewer: a Cesium Viewer, or the CesiumWidget the globe is (@cesium/engine: the
+ * same scene, imageryLayers, dataSources).
+ */
+export type GlobeViewer = Pick<Cesium.Viewer, 'scene' | 'imageryLayers' | 'dataSources' | 'isDestroyed'>;
+
 export type ContextLayerKind = 'wms' | 'wmts' | 'xyz' | 'geojson' | 'kml' | '3dtiles';
 
 export interface ContextLayer {
