@@ -22,8 +22,9 @@ export const PRODUCTS: readonly ProductName[] = ['dtm', 'dsm', 'ortho'];
 /** A north-up grid: column i covers x ∈ [x0 + i·cell, x0 + (i+1)·cell), row j covers y ∈ (y1 − (j+1)·cell, y1 − j·cell]. */
 export interface RasterGrid { x0: number; y1: number; cell: number; nx: number; ny: number }
 
-/** ASPRS noise classes (7 low point, 18 high noise): never part of a surface. */
-const NOISE = new Set([7, 18]);
+/** ASPRS noise classes (7 low point, 18 high noise): never part of a surface (a lookup table by class). */
+const NOISE = new Uint8Array(256);
+NOISE[7] = 1; NOISE[18] = 1;
 /** ASPRS ground. */
 export const GROUND_CLASS = 2;
 
@@ -96,7 +97,7 @@ export class RasterAccumulator {
     if (rgb && !(b.red && b.green && b.blue)) throw new Error('the points carry no RGB colours: an orthophoto needs red, green and blue');
     for (let p = 0; p < b.count; p++) {
       const c = b.classes[p];
-      if (NOISE.has(c)) { this.stats.noisePoints++; continue; }
+      if (NOISE[c & 255]) { this.stats.noisePoints++; continue; }
       const x = b.X[p] * sx + ox, y = b.Y[p] * sy + oy, z = b.Z[p] * sz + oz;
       const i = Math.floor((x - x0) / cell), j = Math.floor((y1 - y) / cell);
       if (i < 0 || i >= nx || j < 0 || j >= ny) continue;

@@ -203,6 +203,15 @@ describe('GeoTIFF', () => {
     }
   });
 
+  it('a geographic CRS: GTModelType 2 and GeographicTypeGeoKey', async () => {
+    const buf = encodeGeoTiff({ kind: 'float32', width: 2, height: 1, data: Float32Array.of(1, NaN) }, { x0: 9, y1: 48, cell: 1e-5, epsg: 4326, geographic: true });
+    const img = await (await fromArrayBuffer(buf.buffer.slice(buf.byteOffset, buf.byteOffset + buf.length) as ArrayBuffer)).getImage();
+    expect(img.getGeoKeys()).toMatchObject({ GTModelTypeGeoKey: 2, GeographicTypeGeoKey: 4326 });
+    expect(img.getResolution().slice(0, 2)).toEqual([1e-5, -1e-5]);
+    expect(Array.from((await img.readRasters())[0] as Float32Array)).toEqual([1, NO_DATA]);
+    expect(rasterCrs({ crs: { epsg: 4326, source: 'test' } }).geographic).toBe(true);
+  });
+
   it('refuses files of other layouts with a clear error', () => {
     expect(() => decodeGeoTiff(Buffer.from('MM\0*garbage'))).toThrow(/not a little-endian TIFF/);
   });
