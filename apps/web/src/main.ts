@@ -5,6 +5,8 @@ import type { ViewState } from './state.ts';
 import type { Vec3 } from './api.ts';
 import { mountTools, type Tools } from './tools/index.ts';
 import { startApp, type OpenViewer } from './app/index.ts';
+import { mountGlobeSwitch, type GlobeHook } from './globe/load.ts';
+import type { AppContext } from './app/types.ts';
 
 const app = document.getElementById('app')!;
 const viewer = new Viewer(app);
@@ -40,18 +42,29 @@ const hook = {
   /** Measuring, annotating, selecting, presence (apps/web/src/tools), once mounted. */
   tools: null as Tools | null,
   toolsReady: null as Promise<Tools> | null,
+  /** The globe view (globe/load.ts), once the viewer is open. */
+  globe: null as GlobeHook | null,
 };
 (window as unknown as { __vantage: typeof hook }).__vantage = hook;
 
 viewer.onNotice = (line, detail) => { hook.notice = line; showNotice(app, line, detail); };
 
 let refreshPanel: (() => void) | undefined;
+// A link to the globe view (`view=globe`) opens it once the datasets are known (the app shell may rewrite the hash before).
+const startGlobe = new URLSearchParams(location.hash.replace(/^#/, '')).get('view') === 'globe';
+let ctx: AppContext | undefined;
 /** Called by the app shell (app/index.ts) once the viewer is to show what its view names (ds, ws, share). */
 const openViewer: OpenViewer = () => {
   return viewer.open().then(() => {
     refreshPanel = buildPanel(viewer, app);
     buildStats(viewer, app);
     hook.toolsReady ??= mountTools(viewer, app).then((t) => (hook.tools = t));
+    hook.globe ??= mountGlobeSwitch(viewer, app, {
+      workspace: () => (ctx?.workspace ? { id: ctx.workspace.id, version: ctx.workspace.version, renderConfig: ctx.workspace.renderConfig ?? {} } : null),
+      canEdit: () => viewer.workspace?.scope === 'edit',
+      onSaved: (ws) => { if (ctx?.workspace?.id === ws.id) ctx.workspace = { ...ctx.workspace, version: ws.version, renderConfig: ws.renderConfig }; },
+    }, (line) => { hook.notice = line; showNotice(app, line, ''); });
+    if (startGlobe) void hook.globe.show(true);
   }).catch((e: unknown) => {
     hook.error = String((e as Error)?.message ?? e);
     const m = document.createElement('div');
@@ -61,4 +74,4 @@ const openViewer: OpenViewer = () => {
   });
 };
 // The top bar, sign-in, the library and the dialogs; it decides whether the viewer opens now.
-startApp(viewer, app, openViewer);
+ctx = startApp(viewer, app, openViewer);

@@ -38,6 +38,8 @@ export interface ViewState extends StyleState {
   ws: string | null;
   /** A share link's token: the workspace it shows (its render configuration, datasets) and the rights to see it. */
   share: string | null;
+  /** The globe view (CesiumJS, `view=globe`) instead of the three.js view; the camera and style are the same. */
+  globe: boolean;
   /** Camera position and target, real (dataset) coordinates. */
   cam: [number, number, number, number, number, number] | null;
   preset: PresetName; pointBudget: number; memoryMB: number; maxSSE: number;
@@ -46,7 +48,7 @@ export interface ViewState extends StyleState {
 
 export function defaultView(): ViewState {
   return {
-    ds: null, ws: null, share: null, cam: null, dsStyles: {}, style: 'rgb', ramp: 'viridis', attribute: 'intensity', intensityRange: null, valueRange: null, elevRange: null, clip: false,
+    ds: null, ws: null, share: null, globe: false, cam: null, dsStyles: {}, style: 'rgb', ramp: 'viridis', attribute: 'intensity', intensityRange: null, valueRange: null, elevRange: null, clip: false,
     classAttr: 'classification', mask: null, regions: null, hidden: [], size: 1.5, sizeMode: 'adaptive', round: true, edl: true, edlStrength: 1, edlRadius: 1.4,
     ssao: false, ssaoStrength: 1, ssaoRadius: 1.5,
     preset: 'laptop', ...PRESETS.laptop, nav: 'orbit',
@@ -63,6 +65,7 @@ export function parseView(hash: string): ViewState {
   v.ds = p.get('ds');
   v.ws = p.get('ws');
   v.share = p.get('share');
+  v.globe = p.get('view') === 'globe';
   const cam = nums(p.get('cam'));
   if (cam && cam.length === 6 && cam.every(Number.isFinite)) v.cam = cam as ViewState['cam'];
   v.style = pick(STYLES, p.get('style'), v.style);
@@ -123,6 +126,7 @@ export function formatView(v: ViewState): string {
   if (v.share) p.set('share', v.share);
   if (v.ws && !v.share) p.set('ws', v.ws);
   if (v.ds && !(v.ws && !v.share)) p.set('ds', v.ds);
+  if (v.globe) p.set('view', 'globe');
   if (v.cam) p.set('cam', v.cam.map((x) => x.toFixed(3)).join(','));
   p.set('style', v.style);
   if (v.style === 'attribute') p.set('attr', v.attribute);

@@ -334,6 +334,12 @@ export class Viewer {
     if (changed) this.onRangeChange?.();
   }
 
+  /**
+   * The globe view is shown instead (globe/): no traversal, loading nor drawing here meanwhile; the camera, the
+   * view state and the URL still follow (the globe moves this camera so that switching back lands there).
+   */
+  suspended = false;
+
   /** Called when the automatic value range changed (the panel shows it). */
   onRangeChange: (() => void) | null = null;
 
@@ -451,7 +457,7 @@ export class Viewer {
     // While only loads arrive (no interaction), redraw at most every few frame-times so slow GPUs keep up.
     const throttled = !moved && now - this.lastInteraction > 500 && this.points.core.loading > 0
       && now - this.lastRender < Math.max(150, this.renderMs * 4);
-    if (this.dirty && !throttled) {
+    if (this.dirty && !throttled && !this.suspended) {
       this.lastRender = now;
       this.dirty = false;
       this.renderNow();
