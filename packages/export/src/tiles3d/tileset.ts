@@ -23,7 +23,7 @@ export interface TileJson {
   transform?: number[];
   content?: { uri: string };
   children?: TileJson[];
-  /** quantizationStep: the tile's POSITION step per frame axis (east, north, up), its box extent / 65535. */
+  /** quantizationStep: the tile's POSITION step per frame axis (east, north, up): `Tiles3dExport.step`. */
   extras?: { quantizationStep: number[] };
 }
 
