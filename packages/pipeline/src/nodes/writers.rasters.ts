@@ -129,12 +129,13 @@ class RastersWriter implements NodeInstance {
     }
     const readMs = performance.now() - t0;
     io.report('filling and encoding', 1);
-    const lines: string[] = [];
-    this.prepared = prepareRasters(acc, { store, meta: sel.meta, products: this.products, ground: this.ground, readMs, log: (l) => lines.push(l) });
+    this.prepared = prepareRasters(acc, { store, meta: sel.meta, products: this.products, ground: this.ground, readMs });
+    const entries = this.prepared.entries;
+    // Flat values: the CLI's summary prints them as they are (per-product build time: gap filling and encoding).
     io.result({
-      dataset: sel.meta.id, ground: this.ground.ground, resolution: grid.cell, width: grid.nx, height: grid.ny, points: acc.stats.points,
-      readMs: Math.round(readMs), products: this.prepared.entries.map((e) => ({ name: e.name, version: e.version, bytes: e.bytes, buildMs: e.buildMs })),
-      log: lines,
+      dataset: sel.meta.id, ground: this.ground.ground, cells: `${grid.nx} × ${grid.ny} of ${grid.cell}`, points: acc.stats.points,
+      products: entries.map((e) => e.name).join(', '), version: entries[0]?.version ?? '', readMs: Math.round(readMs),
+      buildMs: entries.map((e) => `${e.name} ${e.buildMs}`).join(', '), bytes: entries.reduce((n, e) => n + e.bytes, 0),
     });
   }
 
