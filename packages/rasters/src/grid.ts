@@ -35,8 +35,11 @@ export const GROUND_CLASS = 2;
 export const DTM_REACH = 8;
 /** Closing radius (cells) of the DSM and ortho: only gaps of a few cells (scan-line gaps, dark roofs) are filled. */
 export const SURFACE_REACH = 2;
-/** Largest grid (cells): ~24 B per cell while accumulating plus the inpainting's Float64 copy, ~2 GB at the limit. */
-export const MAX_CELLS = 64 * 2 ** 20;
+/**
+ * Largest grid (cells): 27 B per cell while accumulating (ground sum and count, top, colour, occupancy), then a
+ * Float64 grid per product being filled and its masks: ~1.3 GB at the limit, a 5.8 km square at 1 m cells.
+ */
+export const MAX_CELLS = 32 * 2 ** 20;
 
 /** A batch of points: real = int · scale + offset; `classes` is the classification ground and noise come from. */
 export interface PointBatch {
