@@ -42,6 +42,12 @@ export function rasterRoutes(t: TileContext, pngCacheBytes = 32 * 2 ** 20): AnyR
     return e;
   };
 
+  /** The decoded raster; one replaced between the index read and the file read is a 404 (the next request finds the new one). */
+  const load = (meta: DatasetMeta, e: RasterEntry) => rasters.load(meta, e).catch((err: NodeJS.ErrnoException) => {
+    if (err.code === 'ENOENT') throw new HttpError(404, 'stale_version', `the ${e.name} raster of dataset "${meta.id}" was just replaced; reload the rasters list`, { current: rasters.entry(meta, e.name)?.version ?? null });
+    throw err;
+  });
+
   return [
     route({
       method: 'get', path: '/api/datasets/:id/rasters',
@@ -94,7 +100,7 @@ export function rasterRoutes(t: TileContext, pngCacheBytes = 32 * 2 ** 20): AnyR
         const key = `${meta.id}/${e.name}/${e.version}/${p.z}/${p.x}/${p.y}`;
         let png = pngs.get(key);
         if (!png) {
-          const rgba = renderTile(await rasters.load(meta, e), p.z, p.x, p.y);
+          const rgba = renderTile(await load(meta, e), p.z, p.x, p.y);
           png = rgba.some((v, i) => (i & 3) === 3 && v !== 0) ? await tilePng(rgba) : await (transparent ??= tilePng(new Uint8Array(TILE_SIZE * TILE_SIZE * 4)));
           pngs.set(key, png);
         }
@@ -119,7 +125,7 @@ export function rasterRoutes(t: TileContext, pngCacheBytes = 32 * 2 ** 20): AnyR
         const key = `${meta.id}/${e.version}/${p.z}/${p.x}/${p.y}`;
         let buf = terrain.get(key);
         if (!buf) {
-          const h = terrainTile(await rasters.load(meta, e), p.z, p.x, p.y);
+          const h = terrainTile(await load(meta, e), p.z, p.x, p.y);
           if (!h) throw new HttpError(404, 'no_data', `terrain tile ${p.z}/${p.x}/${p.y} does not meet the DTM of dataset "${p.id}"`);
           buf = Buffer.from(h.buffer, h.byteOffset, h.byteLength);
           if (os.endianness() === 'BE') buf.swap32(); // the format is little-endian whatever the server's CPU
