@@ -5,8 +5,8 @@
  * wooded scenes) still land in most cells of the DTM, the rest being interpolated.
  *
  * The density is points per unit² of the area the data covers, not of its bounding box (a diagonal strip
- * covers a fraction of its box): the leaf nodes' tight x/y boxes are marked on a 256 × 256 grid over the
- * extent, and the marked cells are the area.
+ * covers a fraction of its box): the tight x/y boxes of the leaf nodes (of the nodes read) are marked on a
+ * 256 × 256 grid over the extent, and the marked cells are the area.
  */
 import type { NodeRecord } from '@vantage/store';
 import { MAX_CELLS } from './grid.ts';
@@ -14,8 +14,14 @@ import { MAX_CELLS } from './grid.ts';
 const FOOTPRINT = 256;
 
 /** Points per unit² over the footprint of the leaf nodes. */
-export function pointDensity(nodes: readonly Pick<NodeRecord, 'min' | 'max' | 'childMask' | 'numPoints'>[], pointCount: number, bbox?: readonly number[]): number {
-  const leaves = nodes.filter((n) => n.childMask === 0 && n.numPoints > 0);
+export function pointDensity(nodes: readonly Pick<NodeRecord, 'key' | 'min' | 'max' | 'childMask' | 'numPoints'>[], pointCount: number, bbox?: readonly number[]): number {
+  // The leaves of what was read: a read down to a maxLevel stops above the tree's leaves.
+  const keys = new Set(nodes.map((n) => n.key));
+  const isLeaf = (n: Pick<NodeRecord, 'key' | 'childMask'>): boolean => {
+    for (let o = 0; o < 8; o++) if (n.childMask & (1 << o) && keys.has(n.key + o)) return false;
+    return true;
+  };
+  const leaves = nodes.filter((n) => n.numPoints > 0 && isLeaf(n));
   if (!leaves.length || pointCount <= 0) return NaN;
   let minx = Infinity, miny = Infinity, maxx = -Infinity, maxy = -Infinity;
   const boxes = leaves.map((n) => {

@@ -12,7 +12,7 @@ import proj4 from 'proj4';
 import { describe, expect, it } from 'vitest';
 import {
   RasterAccumulator, autoResolution, closing, decodeGeoTiff, encodeGeoTiff, geographicTileBounds, gridFor, hillshade,
-  nearestFill, niceStep, rasterCrs, renderTile, terrainTile, wgs84Bounds, NO_DATA, TERRAIN_SIZE, type LoadedRaster, type RasterGrid,
+  nearestFill, niceStep, pointDensity, rasterCrs, renderTile, terrainTile, wgs84Bounds, NO_DATA, TERRAIN_SIZE, type LoadedRaster, type RasterGrid,
 } from '../src/index.ts';
 
 const OX = 500000, OY = 5400000;
@@ -139,6 +139,17 @@ describe('default resolution', () => {
     expect(autoResolution(0.25, [0, 0], [500, 500])).toBe(5); // spacing 2 → 4 → 5
     expect(autoResolution(100, [0, 0], [1e5, 1e5])).toBeGreaterThanOrEqual(20); // 10^10 cells at 0.2 → capped
     expect(() => autoResolution(0, [0, 0], [1, 1])).toThrow(/no point density/);
+  });
+
+  it('the density counts the area the leaves cover, not the bounding box; a read down to a level stops at its own leaves', () => {
+    const node = (key: string, min: number, max: number, numPoints: number, childMask = 0) => ({ key, min: [min, min, 0] as [number, number, number], max: [max, max, 1] as [number, number, number], numPoints, childMask });
+    const nodes = [node('r', 0, 100, 100, 0b11), node('r0', 0, 10, 900), node('r1', 90, 100, 1000)];
+    // Two 10 m squares in opposite corners of a 100 m box: ~2000 points on ~200 m², not on 10,000.
+    const d = pointDensity(nodes, 2000);
+    expect(d).toBeGreaterThan(8);
+    expect(d).toBeLessThan(10.5);
+    // Only the root read (maxLevel 0): its box is the footprint.
+    expect(pointDensity([nodes[0]!], 100)).toBeCloseTo(0.01, 4);
   });
 });
 
