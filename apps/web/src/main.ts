@@ -52,6 +52,8 @@ viewer.onNotice = (line, detail) => { hook.notice = line; showNotice(app, line, 
 let refreshPanel: (() => void) | undefined;
 // A link to the globe view (`view=globe`) opens it once the datasets are known (the app shell may rewrite the hash before).
 const startGlobe = new URLSearchParams(location.hash.replace(/^#/, '')).get('view') === 'globe';
+// …and the three.js view then neither loads nor draws points it does not show (its camera still places the globe's).
+viewer.suspended = startGlobe;
 let ctx: AppContext | undefined;
 /** Called by the app shell (app/index.ts) once the viewer is to show what its view names (ds, ws, share). */
 const openViewer: OpenViewer = () => {

@@ -66,6 +66,9 @@ export function mountGlobeSwitch(viewer: Viewer, root: HTMLElement, app: GlobeAp
       try { g = await open(); } catch (e) {
         container.hidden = true;
         opening = null;
+        // The three.js view stays (it may have been held back for a globe link).
+        viewer.suspended = false;
+        viewer.invalidate();
         console.error(e);
         onError(`The globe view could not be opened: ${(e as Error).message}`);
         return;
