@@ -1,11 +1,12 @@
 /**
  * The globe view (CesiumJS, apps/web/src/globe) in Debian's Chromium, offline, against the real server: a
- * generated 120 k-point scene (UTM 32N) opened with `view=globe` is drawn where it belongs (the data centre,
- * projected by Cesium, lies where the three.js camera looked, and the pixels there change when the cloud is
- * hidden), the camera is the three.js one carried to WGS84 (checked against proj4 here), classification
- * colours are the ASPRS palette and a hidden class goes away, no request leaves the server, no page error;
- * a camera move on the globe is kept when switching back to the three.js view; a workspace's annotation is
- * an entity at its place; a dataset without a CRS is shown in a local frame with the notice.
+ * workspace holding a generated 120 k-point scene (UTM 32N) opened with `view=globe` is drawn where it
+ * belongs (the data centre, projected by Cesium, lies where the three.js camera looked, and the pixels there
+ * change when the cloud is hidden), the camera is the three.js one carried to WGS84 (checked against proj4
+ * here), classification colours are the ASPRS palette and a hidden class goes away, the workspace's
+ * annotation is an entity at its place, no request leaves the server, no page error; a camera move on the
+ * globe is kept when switching back to the three.js view; a dataset without a CRS is shown in a local frame
+ * with the notice.
  */
 import fs from 'node:fs';
 import os from 'node:os';
@@ -28,7 +29,8 @@ declare const window: { __vantage: any };
 const SHOTS = path.join(REPO, '.tmp/playwright');
 const UTM32 = '+proj=utm +zone=32 +datum=WGS84 +units=m +no_defs';
 let tmp: string, server: Awaited<ReturnType<typeof startServer>>, browser: Browser, ctx: BrowserContext, page: Page;
-let DS = '', centre: V3 = [0, 0, 0], token = '';
+let DS = '', W = '', EL = '', centre: V3 = [0, 0, 0], token = '';
+const MARK: V3 = [0, 0, 0];
 const foreign: string[] = [], pageErrors: string[] = [];
 
 function api(method: string, p: string, json?: unknown): Promise<{ status: number; body: any }> {
@@ -111,7 +113,8 @@ beforeAll(async () => {
   const storeDir = path.join(tmp, 'store');
   makeStore({ points: '120000', scene: path.join(tmp, 'scene.laz'), storeDir });
   // A dataset without a CRS: the same kind of scene written without one.
-  const opts = { points: 20_000, seed: 5 };
+  // (Enough points for a root with children: a one-node tileset has geometric error 0, which Cesium never draws.)
+  const opts = { points: 120_000, seed: 5 };
   const sc = describeScene(opts);
   const las = path.join(tmp, 'plain.las');
   const w = await createPointWriter(las, { pointFormat: sc.pointFormat, version: '1.4', scale: sc.scale, offset: sc.offset });
@@ -127,8 +130,15 @@ beforeAll(async () => {
   server = await startServer(storeDir);
   const u = await server.access.users.create({ username: 'gil', password: 'gil password 42', displayName: 'Gil' });
   token = server.access.users.createToken(u.id, 'test').token;
+  W = (await api('POST', '/api/workspaces', { name: 'Globe site', datasets: [DS] })).body.id as string;
+  MARK.splice(0, 3, centre[0] + 10, centre[1] - 5, centre[2]);
+  const el = await api('POST', `/api/workspaces/${W}/elements`, { kind: 'annotation', data: { title: 'Mast <b>', text: 'check', target: { type: 'point', position: MARK } } });
+  expect(el.status).toBe(201);
+  EL = el.body.id;
   browser = await launchChromium();
-  ctx = await browser.newContext({ viewport: { width: 1000, height: 700 } });
+  // A small viewport: SwiftShader draws every pixel on the CPU.
+  ctx = await browser.newContext({ viewport: { width: 800, height: 520 } });
+  expect((await ctx.request.post(`${server.url}/api/auth/login`, { data: { username: 'gil', password: 'gil password 42' } })).status()).toBe(200);
   page = await newPage();
 }, 120_000);
 
@@ -141,8 +151,8 @@ afterAll(async () => {
 describe('globe view', () => {
   let firstTilesMs = 0;
 
-  it('opens a dataset with view=globe: the cloud at its place on the globe, the camera carried over', async () => {
-    firstTilesMs = await openGlobe(page, `ds=${DS}&view=globe`);
+  it('opens a workspace with view=globe: the cloud at its place on the globe, the camera carried over', async () => {
+    firstTilesMs = await openGlobe(page, `ws=${W}&view=globe`);
     console.log(`globe: first tiles drawn ${firstTilesMs} ms after opening the page`);
     const g = await page.evaluate(() => ({ ts: window.__vantage.globe.tilesets(), local: window.__vantage.globe.localFrame, notice: window.__vantage.globe.notice, cam: window.__vantage.globe.camera(), three: window.__vantage.camera.get(), terrain: window.__vantage.globe.terrain }));
     expect(g.ts).toEqual([expect.objectContaining({ dataset: DS, loaded: true })]);
@@ -174,7 +184,7 @@ describe('globe view', () => {
     expect(changed).toBeGreaterThan(0.5 * (2 * r + 1) ** 2);
     // A point well outside the data (2 km east of it) is the same globe either way.
     const away = await page.evaluate((c) => window.__vantage.globe.project(c), [centre[0] + 2000, centre[1] + 2000, centre[2]] as V3);
-    if (away && away[0] > 20 && away[0] < 980 && away[1] > 20 && away[1] < 680) expect(differing(drawn, empty, away[0], away[1], 5)).toBe(0);
+    if (away && away[0] > 20 && away[0] < 780 && away[1] > 20 && away[1] < 500) expect(differing(drawn, empty, away[0], away[1], 5)).toBe(0);
   }, 120_000);
 
   it('styles by classification through Cesium3DTileStyle: ASPRS colours, a hidden class goes', async () => {
@@ -225,26 +235,18 @@ describe('globe view', () => {
     expect(Math.abs(again.height - cam.height)).toBeLessThan(0.01);
   }, 120_000);
 
-  it('shows a workspace with its annotation as an entity at its place', async () => {
-    const W = (await api('POST', '/api/workspaces', { name: 'Globe site', datasets: [DS] })).body.id as string;
-    const at: V3 = [centre[0] + 10, centre[1] - 5, centre[2]];
-    const el = await api('POST', `/api/workspaces/${W}/elements`, { kind: 'annotation', data: { title: 'Mast <b>', text: 'check', target: { type: 'point', position: at } } });
-    expect(el.status).toBe(201);
-    expect((await ctx.request.post(`${server.url}/api/auth/login`, { data: { username: 'gil', password: 'gil password 42' } })).status()).toBe(200);
-    const p = await newPage();
-    await openGlobe(p, `ws=${W}&view=globe`);
-    const e = await p.evaluate((id) => {
+  it('draws the workspace\'s annotation as an entity at its place, its text as text', async () => {
+    const e = await page.evaluate((id) => {
       const ent = window.__vantage.globe.viewer.entities.getById(`element-${id}`);
       const q = ent.position.getValue();
       return { n: window.__vantage.globe.entities, pos: [q.x, q.y, q.z], label: ent.label.text.getValue() };
-    }, el.body.id);
+    }, EL);
     expect(e.n).toBe(1);
     expect(e.label).toBe('Mast <b>\ncheck');
-    const [lon, lat] = proj4(UTM32, 'EPSG:4326', [at[0], at[1]]);
-    const want = geodeticToEcef(lon, lat, at[2]);
+    const [lon, lat] = proj4(UTM32, 'EPSG:4326', [MARK[0], MARK[1]]);
+    const want = geodeticToEcef(lon, lat, MARK[2]);
     expect(Math.hypot(e.pos[0] - want[0], e.pos[1] - want[1], e.pos[2] - want[2])).toBeLessThan(0.001);
-    await p.close();
-  }, 120_000);
+  });
 
   it('shows a dataset without a CRS in a local frame, without the globe, and says so', async () => {
     const p = await newPage();
