@@ -5,16 +5,19 @@
 import type { IncomingMessage, ServerResponse } from 'node:http';
 
 /**
- * CSP: scripts, styles, fetches only from this origin; workers may also come from blob: URLs; WebAssembly
- * compilation is allowed ('wasm-unsafe-eval', the kernels), images may be data:/blob: URLs.
+ * CSP: scripts and styles only from this origin; workers may also come from blob: URLs; WebAssembly
+ * compilation is allowed ('wasm-unsafe-eval', the kernels). Images and fetches may also go to other http(s)
+ * servers: the context layers users add to a workspace (WMS / WMTS / XYZ imagery, GeoJSON / KML, 3D Tiles
+ * by URL, issue 15) are read by the browser from their own servers. Scripts stay 'self' only, so what such a
+ * server answers is only ever data.
  */
 export const CSP = [
   "default-src 'self'",
   "script-src 'self' 'wasm-unsafe-eval'",
   "worker-src 'self' blob:",
-  "img-src 'self' data: blob:",
+  "img-src 'self' data: blob: https: http:",
   "style-src 'self' 'unsafe-inline'",
-  "connect-src 'self'",
+  "connect-src 'self' https: http:",
   "object-src 'none'",
   "base-uri 'self'",
   "frame-ancestors 'none'",

@@ -119,6 +119,28 @@ function fader(ds: Cesium.DataSource): (opacity: number) => void {
   };
 }
 
+/**
+ * Until Cesium has built the data sources' geometry (in its workers) and drawn it. The globe draws on demand
+ * (requestRenderMode), and geometry that arrives later asks for no frame by itself: without this an uploaded
+ * file appeared only at the next camera move. Bounded (10 s), so a huge file does not hold anything up.
+ */
+function drawn(viewer: GlobeViewer): Promise<void> {
+  const t0 = performance.now();
+  let readyTicks = 0;
+  return new Promise((resolve) => {
+    const tick = () => {
+      if (viewer.isDestroyed()) return resolve();
+      viewer.scene.requestRender();
+      // `ready` comes a frame before the primitives draw (seen in Chromium: the file appeared one frame
+      // later): a few more frames once it holds.
+      readyTicks = viewer.dataSourceDisplay.ready ? readyTicks + 1 : 0;
+      if (readyTicks >= 5 || performance.now() - t0 > 10_000) return resolve();
+      setTimeout(tick, 100);
+    };
+    tick();
+  });
+}
+
 /** GeoJSON or KML: fetched and parsed by Cesium, added as a data source when (and if) it loads. */
 function dataSource(viewer: GlobeViewer, l: ContextLayer, fail: Report): LayerHandle {
   let ds: Cesium.DataSource | null = null, fade: ((o: number) => void) | null = null, gone = false, current = l;
@@ -132,6 +154,7 @@ function dataSource(viewer: GlobeViewer, l: ContextLayer, fail: Report): LayerHa
     fade = fader(d);
     await viewer.dataSources.add(d);
     apply(current);
+    await drawn(viewer);
   }, (e: unknown) => {
     if (!gone) fail(`the ${what} could not be loaded (${describeError(e)})`, true);
   });

@@ -43,7 +43,8 @@ export function mountContextPanel(host: HTMLElement, ctx: ContextPanelContext): 
 
   const list = h('ul', { className: 'vt-context-list', id: 'context-layers' });
   const msg = h('p', { className: 'vt-context-msg', id: 'context-message', attrs: { role: 'alert' } });
-  const say = (text: string | null, kind: 'error' | 'info' = 'error') => { msg.textContent = text ?? ''; msg.className = `vt-context-msg ${text ? kind : ''}`; };
+  // Classes of its own (vt-context-error, not .error: style.css positions that one over the view).
+  const say = (text: string | null, kind: 'error' | 'info' = 'error') => { msg.textContent = text ?? ''; msg.className = `vt-context-msg${text ? ` vt-context-${kind}` : ''}`; };
 
   // --- the add form
   const kind = h('select', { id: 'context-kind' }, ...KINDS.map((k) => h('option', { value: k, textContent: KIND_LABELS[k] })));
@@ -107,7 +108,7 @@ export function mountContextPanel(host: HTMLElement, ctx: ContextPanelContext): 
       if (!r) continue;
       const s = status.get(l.id);
       r.status.textContent = s?.error ?? (s?.loading ? 'loading…' : '');
-      r.status.className = `vt-context-status${s?.error ? ' error' : ''}`;
+      r.status.className = `vt-context-status${s?.error ? ' vt-context-error' : ''}`;
       if (document.activeElement !== r.show) r.show.checked = l.visible !== false;
       if (document.activeElement !== r.opacity) r.opacity.value = String(Math.round((l.opacity ?? 1) * 100));
     }
@@ -118,16 +119,18 @@ export function mountContextPanel(host: HTMLElement, ctx: ContextPanelContext): 
     show.setAttribute('aria-label', `Show ${l.name}`);
     const opacity = h('input', { type: 'range', className: 'vt-context-opacity', min: '0', max: '100', step: '5', value: String(Math.round((l.opacity ?? 1) * 100)) });
     opacity.setAttribute('aria-label', `Opacity of ${l.name}`);
-    const status = h('span', { className: 'vt-context-status' });
+    const status = h('p', { className: 'vt-context-status' });
     show.onchange = () => void change(l.id, { visible: show.checked });
     opacity.oninput = () => preview(l.id, { opacity: Number(opacity.value) / 100 });
     opacity.onchange = () => void change(l.id, { opacity: Number(opacity.value) / 100 });
     rows.set(l.id, { status, show, opacity });
     return h('li', { className: 'vt-context-item', dataset: { id: l.id, kind: l.kind } },
-      h('label', { className: 'vt-context-name' }, show, h('span', { textContent: l.name })),
-      h('span', { className: 'vt-note', textContent: KIND_LABELS[l.kind] ?? l.kind }),
-      opacity,
-      edit ? button('Remove', () => void remove(l), { className: 'vt-small danger vt-context-remove', title: `Remove ${l.name}` }) : null,
+      h('div', { className: 'vt-context-line' },
+        h('label', { className: 'vt-context-name' }, show, h('span', { textContent: l.name })),
+        h('span', { className: 'vt-note', textContent: KIND_LABELS[l.kind] ?? l.kind })),
+      h('div', { className: 'vt-context-line' },
+        opacity,
+        edit ? button('Remove', () => void remove(l), { className: 'vt-small danger vt-context-remove', title: `Remove ${l.name}` }) : null),
       status);
   }
 

@@ -6,9 +6,9 @@ import type * as Cesium from 'cesium';
 
 /**
  * What the layers use of the viewer: a Cesium Viewer, or the CesiumWidget the globe is (@cesium/engine: the
- * same scene, imageryLayers, dataSources).
+ * same scene, imageryLayers, dataSources, dataSourceDisplay).
  */
-export type GlobeViewer = Pick<Cesium.Viewer, 'scene' | 'imageryLayers' | 'dataSources' | 'isDestroyed'>;
+export type GlobeViewer = Pick<Cesium.Viewer, 'scene' | 'imageryLayers' | 'dataSources' | 'dataSourceDisplay' | 'isDestroyed'>;
 
 export type ContextLayerKind = 'wms' | 'wmts' | 'xyz' | 'geojson' | 'kml' | '3dtiles';
 

@@ -1,0 +1,253 @@
+/**
+ * Context layers on the globe, through the real app in Debian's Chromium, offline: signed in, a workspace
+ * opened with `view=globe`; a GeoJSON file uploaded in the panel is stored by the server and drawn (a data
+ * source with its entity, its fill colour where it lies); an XYZ layer added in the panel is drawn (its tiles
+ * come from a small tile server the test runs on another port, with CORS, a solid colour that NaturalEarthII
+ * does not have) and hidden again; a layer whose server is not there and a GeoJSON URL that answers 404 each
+ * give a visible message and their status, and the scene still draws; after a reload the layers are still
+ * there (the workspace's render configuration).
+ */
+import fs from 'node:fs';
+import http from 'node:http';
+import net from 'node:net';
+import os from 'node:os';
+import path from 'node:path';
+import proj4 from 'proj4';
+import sharp from 'sharp';
+import { afterAll, beforeAll, describe, expect, it } from 'vitest';
+import type { Browser, BrowserContext, Page } from 'playwright-core';
+import { Store } from '@vantage/store';
+import { decodePng, launchChromium } from './support/launch.ts';
+import { REPO, buildWebIfStale, makeStore, startServer } from './support/fixture.ts';
+
+type V3 = [number, number, number];
+declare const window: { __vantage: any };
+
+const SHOTS = path.join(REPO, '.tmp/playwright');
+const UTM32 = '+proj=utm +zone=32 +datum=WGS84 +units=m +no_defs';
+const MAGENTA = [255, 0, 255], CYAN = [0, 255, 255];
+let tmp: string, server: Awaited<ReturnType<typeof startServer>>, browser: Browser, ctx: BrowserContext, page: Page;
+let tiles: http.Server, tileUrl = '', deadPort = 0, tileRequests = 0;
+let W = '', token = '', min: V3 = [0, 0, 0], max: V3 = [0, 0, 0];
+const pageErrors: string[] = [];
+
+function api(method: string, p: string, json?: unknown): Promise<{ status: number; body: any }> {
+  const payload = json === undefined ? undefined : Buffer.from(JSON.stringify(json));
+  const u = new URL(server.url);
+  return new Promise((resolve, reject) => {
+    const req = http.request({ host: u.hostname, port: u.port, path: p, method, agent: false, headers: {
+      authorization: `Bearer ${token}`, ...(payload ? { 'content-type': 'application/json', 'content-length': String(payload.length) } : {}),
+    } }, (res) => {
+      const c: Buffer[] = [];
+      res.on('data', (d: Buffer) => c.push(d));
+      res.on('end', () => { const t = Buffer.concat(c).toString(); let body: any = null; try { body = JSON.parse(t); } catch { body = t; } resolve({ status: res.statusCode!, body }); });
+    });
+    req.on('error', reject);
+    req.end(payload);
+  });
+}
+
+/** A port nothing listens on (taken, then let go). */
+function freePort(): Promise<number> {
+  return new Promise((resolve) => {
+    const s = net.createServer().listen(0, '127.0.0.1', () => { const p = (s.address() as net.AddressInfo).port; s.close(() => resolve(p)); });
+  });
+}
+
+async function openGlobe(p: Page): Promise<void> {
+  const t0 = Date.now();
+  await p.goto(`${server.url}/#ws=${W}&view=globe`);
+  await p.waitForFunction(() => window.__vantage?.globe || window.__vantage?.error, null, { timeout: 60_000 });
+  expect(await p.evaluate(() => window.__vantage.error)).toBeNull();
+  // The panel is there as soon as the globe has the workspace (its `ready` also waits for every tileset's first tiles).
+  await p.waitForSelector('#context-panel', { timeout: 60_000 });
+  await settle(p);
+  console.log(`context: the globe opened in ${Date.now() - t0} ms`);
+}
+
+/** The globe drew a frame after everything asked for arrived. */
+async function settle(p: Page): Promise<void> {
+  await p.waitForFunction(() => {
+    const g = window.__vantage.globe;
+    g.viewer.scene.requestRender();
+    return g.tilesLoaded() && g.viewer.scene.globe.tilesLoaded && g.viewer.dataSourceDisplay.ready;
+  }, null, { timeout: 60_000, polling: 200 });
+  // Two more frames: a data source's primitives draw a frame after the display says it is ready.
+  for (let k = 0; k < 2; k++) {
+    await p.evaluate(() => new Promise<void>((r) => {
+      const v = window.__vantage.globe.viewer;
+      v.scene.requestRender();
+      const off = v.scene.postRender.addEventListener(() => { off(); setTimeout(r, 50); });
+    }));
+  }
+}
+
+async function shot(p: Page, name: string) {
+  return decodePng(await p.screenshot({ path: path.join(SHOTS, `context-${name}.png`) }));
+}
+
+/** Pixels within `tol` of colour `c`, in the (2r+1)² window around (x, y), or in the whole image without one. */
+function near(a: { width: number; height: number; data: Uint8Array }, c: readonly number[], tol = 60, at?: [number, number], r = 0): number {
+  let n = 0;
+  const [x0, x1, y0, y1] = at ? [at[0] - r, at[0] + r, at[1] - r, at[1] + r].map(Math.round) : [0, a.width - 1, 0, a.height - 1];
+  for (let j = Math.max(0, y0); j <= Math.min(a.height - 1, y1); j++) for (let i = Math.max(0, x0); i <= Math.min(a.width - 1, x1); i++) {
+    const o = (j * a.width + i) * 4;
+    if (Math.abs(a.data[o] - c[0]) + Math.abs(a.data[o + 1] - c[1]) + Math.abs(a.data[o + 2] - c[2]) < tol) n++;
+  }
+  return n;
+}
+
+/** The status line of each layer in the panel, by name. */
+const statuses = (p: Page) => p.evaluate(() => Object.fromEntries(Array.from(document.querySelectorAll('#context-layers .vt-context-item')).map((li) => [
+  li.querySelector('.vt-context-name span')!.textContent, li.querySelector('.vt-context-status')!.textContent,
+])));
+
+/**
+ * A 40 m square over the data centre, halfway between the cloud's centre and the camera's height (nothing
+ * of the cloud hides it; it lies where the camera looks, the panels cover the sides of the view), in WGS 84.
+ */
+function square(camera: { position: V3; target: V3 }): { geojson: string; centre: V3 } {
+  const cx = (min[0] + max[0]) / 2, cy = (min[1] + max[1]) / 2, z = (camera.position[2] + camera.target[2]) / 2;
+  const ring = [[-20, -20], [20, -20], [20, 20], [-20, 20], [-20, -20]].map(([x, y]) => [...proj4(UTM32, 'EPSG:4326', [cx + x, cy + y]), z]);
+  const geojson = JSON.stringify({ type: 'FeatureCollection', features: [{
+    type: 'Feature', properties: { name: 'Parcel 7', fill: '#00ffff', 'fill-opacity': 1, stroke: '#00ffff' },
+    geometry: { type: 'Polygon', coordinates: [ring] },
+  }] });
+  return { geojson, centre: [cx, cy, z] };
+}
+
+beforeAll(async () => {
+  fs.mkdirSync(SHOTS, { recursive: true });
+  buildWebIfStale();
+  tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-context-'));
+  const storeDir = path.join(tmp, 'store');
+  makeStore({ points: '30000', scene: path.join(tmp, 'scene.laz'), storeDir });
+  const s = Store.open(storeDir, { create: false });
+  const ds = s.listDatasets()[0];
+  [min, max] = [ds.min as V3, ds.max as V3];
+  s.close();
+  server = await startServer(storeDir);
+  const u = await server.access.users.create({ username: 'cora', password: 'cora password 42', displayName: 'Cora' });
+  token = server.access.users.createToken(u.id, 'test').token;
+  W = (await api('POST', '/api/workspaces', { name: 'Context site', datasets: [ds.id] })).body.id;
+  // The XYZ layer's tiles: one magenta 256 × 256 PNG for every tile, from another origin (CORS allowed).
+  const png = await sharp({ create: { width: 256, height: 256, channels: 4, background: { r: 255, g: 0, b: 255, alpha: 1 } } }).png().toBuffer();
+  tiles = http.createServer((req, res) => {
+    tileRequests++;
+    if (!/^\/tiles\/\d+\/\d+\/\d+\.png$/.test(req.url ?? '')) { res.writeHead(404, { 'access-control-allow-origin': '*' }).end(); return; }
+    res.writeHead(200, { 'content-type': 'image/png', 'access-control-allow-origin': '*', 'content-length': png.length }).end(png);
+  });
+  await new Promise<void>((r) => tiles.listen(0, '127.0.0.1', () => r()));
+  tileUrl = `http://127.0.0.1:${(tiles.address() as net.AddressInfo).port}/tiles/{z}/{x}/{y}.png`;
+  deadPort = await freePort();
+  browser = await launchChromium();
+  ctx = await browser.newContext({ viewport: { width: 1000, height: 700 } });
+  expect((await ctx.request.post(`${server.url}/api/auth/login`, { data: { username: 'cora', password: 'cora password 42' } })).status()).toBe(200);
+  page = await ctx.newPage();
+  page.on('pageerror', (e) => { pageErrors.push(e.message); console.error('[pageerror]', e.message); });
+}, 180_000);
+
+afterAll(async () => {
+  await browser?.close();
+  await server?.close();
+  await new Promise((r) => (tiles ? tiles.close(r) : r(null)));
+  if (tmp) fs.rmSync(tmp, { recursive: true, force: true });
+});
+
+describe('context layers on the globe', () => {
+  let sq: { geojson: string; centre: V3 };
+
+  it('uploads a GeoJSON file in the panel: stored, saved in the workspace, drawn where it lies', async () => {
+    await openGlobe(page);
+    expect(await page.isVisible('#context-add-form')).toBe(true);
+    sq = square(await page.evaluate(() => window.__vantage.camera.get()));
+    const { geojson, centre } = sq;
+    await page.setInputFiles('#context-file', { name: 'parcels.geojson', mimeType: 'application/geo+json', buffer: Buffer.from(geojson) });
+    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 1, null, { timeout: 30_000 });
+    expect(await page.textContent('#context-message')).toBe('parcels.geojson: 1 feature added.');
+    const files = (await api('GET', `/api/workspaces/${W}/context-files`)).body.files;
+    expect(files).toEqual([expect.objectContaining({ name: 'parcels', kind: 'geojson', features: 1 })]);
+    const ws = (await api('GET', `/api/workspaces/${W}`)).body;
+    expect(ws.renderConfig.contextLayers).toEqual([expect.objectContaining({ name: 'parcels', kind: 'geojson', url: files[0].url, file: files[0].id })]);
+    await page.waitForFunction(() => {
+      const d = window.__vantage.globe.viewer.dataSources;
+      return d.length === 1 && d.get(0).entities.values.length === 1;
+    }, null, { timeout: 30_000 });
+    await settle(page);
+    const at = await page.evaluate((c) => window.__vantage.globe.project(c), centre);
+    expect(at).not.toBeNull();
+    const img = await shot(page, 'geojson');
+    const cyan = near(img, CYAN, 60, at!, 6);
+    console.log(`context: ${cyan} of 169 pixels at the square's centre are its fill colour`);
+    expect(cyan).toBeGreaterThan(150);
+  }, 120_000);
+
+  it('adds an XYZ layer: its tiles are drawn over the base map, and hidden again', async () => {
+    const before = await shot(page, 'before-xyz');
+    expect(near(before, MAGENTA, 40)).toBeLessThan(100);
+    await page.selectOption('#context-kind', 'xyz');
+    await page.fill('#context-name', 'Magenta tiles');
+    await page.fill('#context-url', tileUrl);
+    await page.click('#context-add');
+    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 2, null, { timeout: 30_000 });
+    await settle(page);
+    const img = await shot(page, 'xyz');
+    const magenta = near(img, MAGENTA, 40);
+    console.log(`context: ${magenta} magenta pixels with the XYZ layer (${tileRequests} tile requests)`);
+    expect(tileRequests).toBeGreaterThan(0);
+    expect(magenta).toBeGreaterThan(0.2 * img.width * img.height);
+    // The uploaded square is drawn above the imagery; the cloud too.
+    expect(await page.evaluate(() => window.__vantage.globe.tilesets()[0].loaded)).toBe(true);
+    // Hidden: the base map is back.
+    await page.uncheck('#context-layers .vt-context-item:nth-child(2) .vt-context-visible');
+    await page.waitForFunction(() => window.__vantage.globe.viewer.imageryLayers.get(window.__vantage.globe.viewer.imageryLayers.length - 1).show === false);
+    await settle(page);
+    expect(near(await shot(page, 'xyz-hidden'), MAGENTA, 40)).toBeLessThan(100);
+    expect((await api('GET', `/api/workspaces/${W}`)).body.renderConfig.contextLayers[1]).toMatchObject({ name: 'Magenta tiles', kind: 'xyz', url: tileUrl, visible: false });
+    expect(await statuses(page)).toEqual({ parcels: '', 'Magenta tiles': '' });
+  }, 120_000);
+
+  it('says which layer fails and why (no server, 404), and the scene goes on drawing', async () => {
+    await page.selectOption('#context-kind', 'xyz');
+    await page.fill('#context-name', 'Nowhere tiles');
+    await page.fill('#context-url', `http://127.0.0.1:${deadPort}/{z}/{x}/{y}.png`);
+    await page.click('#context-add');
+    await page.waitForFunction(() => (document.getElementById('globe-notice')?.textContent ?? '').includes('Layer Nowhere tiles:'), null, { timeout: 30_000 });
+    await page.selectOption('#context-kind', 'geojson');
+    await page.fill('#context-name', 'Missing file');
+    await page.fill('#context-url', `/api/workspaces/${W}/context-files/fmissing1`);
+    await page.click('#context-add');
+    await page.waitForFunction(() => (document.getElementById('globe-notice')?.textContent ?? '').includes('Layer Missing file:'), null, { timeout: 30_000 });
+    const notice = await page.textContent('#globe-notice');
+    console.log(`context: notice "${notice}"`);
+    expect(notice).toContain('Layer Nowhere tiles: its map tiles do not load (no image for tile');
+    expect(notice).toContain('Layer Missing file: the GeoJSON could not be loaded (HTTP 404: not found)');
+    const st = await statuses(page);
+    expect(st['Nowhere tiles']).toMatch(/^its map tiles do not load/);
+    expect(st['Missing file']).toBe('the GeoJSON could not be loaded (HTTP 404: not found)');
+    expect(st.parcels).toBe('');
+    // The scene still draws: the square and the cloud after a camera move.
+    await page.evaluate(() => { const v = window.__vantage.globe.viewer; v.camera.moveBackward(20); v.scene.requestRender(); });
+    await settle(page);
+    const at = await page.evaluate((c) => window.__vantage.globe.project(c), sq.centre);
+    expect(near(await shot(page, 'errors'), CYAN, 60, at!, 6)).toBeGreaterThan(150);
+    expect(await page.evaluate(() => window.__vantage.globe.tilesets()[0].loaded)).toBe(true);
+    expect(pageErrors).toEqual([]);
+  }, 120_000);
+
+  it('keeps the layers after a reload (the workspace render configuration)', async () => {
+    await page.reload();
+    await openGlobe(page);
+    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 4, null, { timeout: 30_000 });
+    const names = await page.$$eval('#context-layers .vt-context-name span', (e) => e.map((x) => x.textContent));
+    expect(names).toEqual(['parcels', 'Magenta tiles', 'Nowhere tiles', 'Missing file']);
+    expect(await page.isChecked('#context-layers .vt-context-item:nth-child(2) .vt-context-visible')).toBe(false);
+    await page.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 1 && window.__vantage.globe.viewer.dataSources.get(0).entities.values.length === 1, null, { timeout: 30_000 });
+    // Removing the uploaded layer deletes its file on the server.
+    await page.click('#context-layers .vt-context-item:nth-child(1) .vt-context-remove');
+    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 3, null, { timeout: 30_000 });
+    await page.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 0, null, { timeout: 30_000 });
+    await expect.poll(async () => (await api('GET', `/api/workspaces/${W}/context-files`)).body.files, { timeout: 10_000 }).toEqual([]);
+    expect(pageErrors).toEqual([]);
+  }, 120_000);
+});
