@@ -1,9 +1,10 @@
 /**
  * The globe view (CesiumJS, apps/web/src/globe) in Debian's Chromium, offline, against the real server: a
- * workspace holding a generated 120 k-point scene (UTM 32N) opened with `view=globe` is drawn where it
- * belongs (the data centre, projected by Cesium, lies where the three.js camera looked, and the pixels there
- * change when the cloud is hidden), the camera is the three.js one carried to WGS84 (checked against proj4
- * here), classification colours are the ASPRS palette and a hidden class goes away, the workspace's
+ * workspace holding a generated 120 k-point scene (UTM 32N) with its derived rasters (pipelines/context.json)
+ * opened with `view=globe` is drawn where it belongs, over the DTM as terrain (the data centre, projected by
+ * Cesium, lies where the three.js camera looked; the globe's height there is the ground's; the pixels there
+ * are the cloud's classes and go when the classes are hidden), the camera is the three.js one carried to
+ * WGS84 (checked against proj4 here), a hidden class goes away, the workspace's
  * annotation is an entity at its place, no request leaves the server, no page error; a camera move on the
  * globe is kept when switching back to the three.js view; a dataset without a CRS is shown in a local frame
  * with the notice.
@@ -12,6 +13,7 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import http from 'node:http';
+import zlib from 'node:zlib';
 import proj4 from 'proj4';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import type { Browser, BrowserContext, Page } from 'playwright-core';
@@ -19,6 +21,7 @@ import { createPointWriter } from '@vantage/las';
 import { ingest } from '@vantage/lod';
 import { describeScene, generateScene } from '@vantage/scene';
 import { Store } from '@vantage/store';
+import { decodeNode } from '@vantage/codec';
 import { geodeticToEcef } from '@vantage/export';
 import { decodePng, launchChromium } from './support/launch.ts';
 import { REPO, buildWebIfStale, makeStore, startServer, vantage } from './support/fixture.ts';
@@ -31,6 +34,28 @@ const UTM32 = '+proj=utm +zone=32 +datum=WGS84 +units=m +no_defs';
 let tmp: string, server: Awaited<ReturnType<typeof startServer>>, browser: Browser, ctx: BrowserContext, page: Page;
 let DS = '', W = '', EL = '', centre: V3 = [0, 0, 0], token = '';
 const MARK: V3 = [0, 0, 0];
+let groundZ = 0;
+
+/** The median height of the stored ground points (class 2) within `r` m of `at` (x, y). */
+function groundNear(storeDir: string, id: string, at: V3, r: number): number {
+  const store = Store.open(storeDir, { create: false });
+  try {
+    const ds = store.getDataset(id)!;
+    const zs: number[] = [];
+    for (const node of store.nodes(id)) {
+      if (!node.numPoints) continue;
+      const p = decodeNode(new Uint8Array(zlib.brotliDecompressSync(store.readNodePayload(id, node))));
+      const cls = p.attributes.classification as Uint8Array;
+      for (let i = 0; i < p.count; i++) {
+        const x = p.X[i] * ds.scale[0] + ds.offset[0], y = p.Y[i] * ds.scale[1] + ds.offset[1];
+        if (cls[i] === 2 && Math.hypot(x - at[0], y - at[1]) < r) zs.push(p.Z[i] * ds.scale[2] + ds.offset[2]);
+      }
+    }
+    if (zs.length < 5) throw new Error(`only ${zs.length} ground points near the centre`);
+    zs.sort((a, b) => a - b);
+    return zs[zs.length >> 1];
+  } finally { store.close(); }
+}
 const foreign: string[] = [], pageErrors: string[] = [];
 
 function api(method: string, p: string, json?: unknown): Promise<{ status: number; body: any }> {
@@ -73,6 +98,7 @@ async function openGlobe(p: Page, hash: string): Promise<number> {
 
 /** Every tile wanted is loaded and drawn (Cesium renders on demand: one more frame after the last arrival). */
 async function settle(p: Page): Promise<void> {
+  // (tilesLoaded: the datasets' tiles, and the globe's terrain and imagery tiles.)
   await p.waitForFunction(() => window.__vantage.globe.tilesLoaded(), null, { timeout: 60_000, polling: 200 });
   await p.evaluate(() => new Promise<void>((r) => {
     const v = window.__vantage.globe.viewer;
@@ -127,6 +153,9 @@ beforeAll(async () => {
   DS = ds.id;
   centre = [0, 1, 2].map((k) => (ds.min[k] + ds.max[k]) / 2) as V3;
   s.close();
+  // The derived DTM (terrain), DSM and orthophoto beside the scene.
+  vantage(['run', 'pipelines/context.json', '--set', `read.dataset=${DS}`, '--set', `read.store=${storeDir}`, '--set', `write.store=${storeDir}`]);
+  groundZ = groundNear(storeDir, DS, centre, 3);
   server = await startServer(storeDir);
   const u = await server.access.users.create({ username: 'gil', password: 'gil password 42', displayName: 'Gil' });
   token = server.access.users.createToken(u.id, 'test').token;
@@ -174,34 +203,47 @@ describe('globe view', () => {
     expect(px).not.toBeNull();
     expect(Math.abs(px![0] - (box!.x + box!.width / 2))).toBeLessThan(3);
     expect(Math.abs(px![1] - (box!.y + box!.height / 2))).toBeLessThan(3);
-    const drawn = await shot(page, 'rgb');
-    // Every class hidden: the globe without the cloud, at the same camera. The cloud's pixels are gone.
+    // The derived terrain is under it: the globe's surface at the centre is the ground's height.
+    expect(g.terrain).toBe('dtm');
+    const surface = await page.evaluate((c) => window.__vantage.globe.groundHeight(c), centre);
+    console.log(`globe: terrain ${surface?.toFixed(2)} m at the centre, stored ground ${groundZ.toFixed(2)} m`);
+    expect(Math.abs(surface! - groundZ)).toBeLessThan(0.5);
+    await shot(page, 'rgb');
+    // In classification colours (the orthophoto under the cloud has the cloud's RGB), without EDL (it only darkens edges).
+    await page.evaluate(() => window.__vantage.setStyle({ style: 'classification', hidden: [], edl: false }));
+    await settle(page);
+    const drawn = await shot(page, 'classes');
+    // Every class hidden: the globe (terrain and orthophoto) without the cloud, at the same camera.
     await page.evaluate(() => window.__vantage.setStyle({ hidden: Array.from({ length: 32 }, (_, i) => i) }));
     await settle(page);
     const empty = await shot(page, 'empty');
     const r = 40, changed = differing(drawn, empty, px![0], px![1], r);
     console.log(`globe: ${changed} of ${(2 * r + 1) ** 2} pixels around the data centre change when the cloud is hidden`);
     expect(changed).toBeGreaterThan(0.5 * (2 * r + 1) ** 2);
-    // A point well outside the data (2 km east of it) is the same globe either way.
+    const ground = near(drawn, [161, 82, 46], px![0], px![1], r);
+    expect(ground).toBeGreaterThan(0.2 * (2 * r + 1) ** 2);
+    expect(near(empty, [161, 82, 46], px![0], px![1], r)).toBeLessThan(ground / 20);
+    // A point well outside the data (2 km away) is the same globe either way.
     const away = await page.evaluate((c) => window.__vantage.globe.project(c), [centre[0] + 2000, centre[1] + 2000, centre[2]] as V3);
     if (away && away[0] > 20 && away[0] < 780 && away[1] > 20 && away[1] < 500) expect(differing(drawn, empty, away[0], away[1], 5)).toBe(0);
   }, 120_000);
 
-  it('styles by classification through Cesium3DTileStyle: ASPRS colours, a hidden class goes', async () => {
-    // Without EDL the colours are the palette's (EDL only darkens edges).
-    await page.evaluate(() => window.__vantage.setStyle({ style: 'classification', hidden: [], edl: false }));
-    await settle(page);
+  it('styles by classification through Cesium3DTileStyle: a hidden class goes, the others stay', async () => {
     const px = await page.evaluate((c) => window.__vantage.globe.project(c), centre);
+    await page.evaluate(() => window.__vantage.setStyle({ hidden: [] }));
+    await settle(page);
     const cls = await shot(page, 'classes');
-    const ground = near(cls, [161, 82, 46], px![0], px![1], 60), building = near(cls, [255, 168, 0], px![0], px![1], 60);
-    console.log(`globe: ${ground} ground, ${building} building pixels around the centre`);
-    expect(ground).toBeGreaterThan(200);
-    const style = await page.evaluate(() => window.__vantage.globe.tilesets()[0].style);
-    expect(style).toContain('${classification} === 2.0');
+    const greens = (img: typeof cls) => [[0, 255, 0], [0, 204, 0], [0, 153, 0]].reduce((n, c) => n + near(img, c, px![0], px![1], 120), 0);
+    const ground = near(cls, [161, 82, 46], px![0], px![1], 120), veg = greens(cls);
+    console.log(`globe: ${ground} ground, ${veg} vegetation pixels around the centre`);
+    expect(ground).toBeGreaterThan(1000);
+    expect(veg).toBeGreaterThan(100);
+    expect(await page.evaluate(() => window.__vantage.globe.tilesets()[0].style)).toContain('${classification} === 2.0');
     await page.evaluate(() => window.__vantage.setStyle({ hidden: [2] }));
     await settle(page);
     const noGround = await shot(page, 'no-ground');
-    expect(near(noGround, [161, 82, 46], px![0], px![1], 60)).toBeLessThan(ground / 20);
+    expect(near(noGround, [161, 82, 46], px![0], px![1], 120)).toBeLessThan(ground / 20);
+    expect(greens(noGround)).toBeGreaterThan(veg * 0.8);
     expect(JSON.parse(await page.evaluate(() => window.__vantage.globe.tilesets()[0].style)).show).toContain('${classification} !== 2.0');
     await page.evaluate(() => window.__vantage.setStyle({ style: 'rgb', hidden: [], edl: true }));
     await settle(page);

@@ -9,7 +9,7 @@
  * dataset has a DTM. A workspace frame without a CRS gets a globe-less viewer: the tilesets in their own
  * coordinates, with a notice.
  */
-import { Cartesian3, Cartesian4, Matrix4, Math as CMath } from '@cesium/core';
+import { Cartesian3, Cartesian4, Cartographic, Matrix4, Math as CMath } from '@cesium/core';
 import {
   Cesium3DTileset, Cesium3DTileStyle, EllipsoidTerrainProvider, ImageryLayer, Ion, PointCloudShading, Resource, CesiumWidget, SceneTransforms, TileMapServiceImageryProvider, buildModuleUrl,
 } from '@cesium/engine';
@@ -59,6 +59,9 @@ export class Globe {
       globe: local ? false : undefined, skyAtmosphere: local ? false : undefined, skyBox: local ? false : undefined,
       // Draw only when something changed (camera, tiles arriving): the machine's CPU stays free for the rest.
       requestRenderMode: true, maximumRenderTimeChange: Number.POSITIVE_INFINITY,
+      // Points gain nothing from MSAA (EDL works on the resolved depth) nor from order-independent translucency;
+      // both are full-screen passes: under SwiftShader a frame took ~1.5 s with them (800 × 520).
+      msaaSamples: 1, orderIndependentTranslucency: false,
     });
     if (local) this.notices.push(LOCAL_NOTICE);
     this.cesium.camera.moveEnd.addEventListener(() => this.syncBack());
@@ -188,7 +191,19 @@ export class Globe {
     return [r.left + w.x, r.top + w.y];
   }
 
-  tilesLoaded(): boolean { return this.shown.length > 0 && this.shown.every((s) => s.tileset.tilesLoaded); }
+  /** The globe's surface height (frame z) under a frame point, from the terrain tiles loaded; null without. */
+  groundHeight(p: Vec3): number | null {
+    const globe = this.cesium.scene.globe;
+    if (!globe) return null;
+    const [lon, lat] = this.frame.toWgs84(p);
+    const h = globe.getHeight(Cartographic.fromDegrees(lon, lat));
+    return h === undefined ? null : h / this.frame.zUnit;
+  }
+
+  tilesLoaded(): boolean {
+    const globe = this.cesium.scene.globe;
+    return this.shown.length > 0 && this.shown.every((s) => s.tileset.tilesLoaded) && (!globe || (globe.tilesLoaded && this.terrain !== null));
+  }
 
   camera(): { lon: number; lat: number; height: number; heading: number; pitch: number } {
     const c = this.cesium.camera, g = c.positionCartographic;

@@ -24,6 +24,8 @@ export interface GlobeHook {
   readonly terrain: 'dtm' | 'ellipsoid' | null;
   /** Page pixel (CSS px) of a workspace-frame point on the globe (Cesium's SceneTransforms), null behind the camera. */
   project(p: [number, number, number]): [number, number] | null;
+  /** The globe's surface height (frame z) under a workspace-frame point (the derived terrain when used), null without. */
+  groundHeight(p: [number, number, number]): number | null;
   /** Switch views from a test (what the button does). */
   show(on: boolean): Promise<void>;
 }
@@ -103,6 +105,7 @@ export function mountGlobeSwitch(viewer: Viewer, root: HTMLElement, app: GlobeAp
     tilesets: () => globe?.shown.map((s) => ({ dataset: s.id, loaded: s.tileset.tilesLoaded, style: s.style })) ?? [],
     camera: () => globe?.camera() ?? null,
     project: (p) => globe?.project(p) ?? null,
+    groundHeight: (p) => globe?.groundHeight(p) ?? null,
     get localFrame() { return !!globe?.frame.local; },
     get notice() { return globe?.notice ?? null; },
     get entities() { return globe?.elements?.count ?? 0; },

@@ -55,7 +55,7 @@ export interface GlobeStyle {
   /** Cesium3DTileStyle JSON: color, show, pointSize. */
   json: { color: { conditions: [string, string][] }; show?: string; pointSize?: string };
   /** Cesium PointCloudShading options. */
-  shading: { attenuation: true; geometricErrorScale: number; maximumAttenuation: number; eyeDomeLighting: boolean; eyeDomeLightingStrength: number; eyeDomeLightingRadius: number };
+  shading: { attenuation: true; geometricErrorScale: number; maximumAttenuation: number; baseResolution?: number; eyeDomeLighting: boolean; eyeDomeLightingStrength: number; eyeDomeLightingRadius: number };
   /** Why the style differs from the three.js view's (an attribute the tiles lack), or null. */
   note: string | null;
 }
@@ -106,6 +106,13 @@ function heightExpr(h: HeightFrame): string {
 function noDataTest(p: string, noData: number | 'NaN' | undefined): string | null {
   if (noData === undefined) return null;
   return noData === 'NaN' ? `isNaN(${v(p)})` : `${v(p)} === ${f(noData)}`;
+}
+
+/** The LOD grid spacing of the deepest level: the root cell (cube side / grid size) halved per level. */
+function leafSpacing(info: DatasetInfo): number | null {
+  const side = info.cube?.size?.[0], g = info.gridSize;
+  const s = side && g ? side / g / 2 ** Math.max(0, info.depth ?? 0) : NaN;
+  return Number.isFinite(s) && s > 0 ? s : null;
 }
 
 export function globeStyle(input: StyleInput): GlobeStyle {
@@ -159,6 +166,10 @@ export function globeStyle(input: StyleInput): GlobeStyle {
       // metre) with the tile's geometric error (= the node's spacing, packages/lod) as the spacing; its EDL
       // only runs with attenuation on, so it stays on (a fixed size is the style's pointSize over it).
       attenuation: true, geometricErrorScale: s.size, maximumAttenuation: 48,
+      // Leaf tiles have geometric error 0; Cesium then guesses their spacing as ∛(box volume / points), which for
+      // a flat LiDAR tile is several times the real one (points 3-4× too wide, and SwiftShader frames of 1.3 s
+      // at 800 × 520 on the 120 k-point test scene). The leaves' LOD grid spacing is what the three.js view uses.
+      ...(leafSpacing(info) ? { baseResolution: leafSpacing(info)! } : {}),
       eyeDomeLighting: s.edl, eyeDomeLightingStrength: s.edlStrength, eyeDomeLightingRadius: s.edlRadius,
     },
     note,
