@@ -97,6 +97,9 @@ export function mountGlobeSwitch(viewer: Viewer, root: HTMLElement, app: GlobeAp
   // The globe follows the style state: every change the panel (or a link) makes to the view.
   const apply = viewer.applyView.bind(viewer);
   viewer.applyView = (v, withCamera) => { apply({ ...v, globe: on }, withCamera); globe?.restyle(); };
+  // …and the datasets shown or hidden (the panel's list; it set onScene before this).
+  const scene = viewer.onScene;
+  viewer.onScene = () => { scene(); globe?.restyle(); };
 
   return {
     ready,
