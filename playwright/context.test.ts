@@ -185,11 +185,19 @@ describe('context layers on the globe', () => {
   it('adds an XYZ layer: its tiles are drawn over the base map, and hidden again', async () => {
     const before = await shot(page, 'before-xyz');
     expect(near(before, MAGENTA, 40)).toBeLessThan(100);
+    // Someone else saves the workspace meanwhile: the panel's save meets a version conflict, makes its change
+    // again on the current workspace, and keeps theirs.
+    const other = (await api('GET', `/api/workspaces/${W}`)).body;
+    expect((await api('PATCH', `/api/workspaces/${W}`, { version: other.version, renderConfig: { ...other.renderConfig, pointSize: 2 } })).status).toBe(200);
     await page.selectOption('#context-kind', 'xyz');
     await page.fill('#context-name', 'Magenta tiles');
     await page.fill('#context-url', tileUrl);
     await page.click('#context-add');
     await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 2, null, { timeout: 30_000 });
+    const saved = (await api('GET', `/api/workspaces/${W}`)).body;
+    expect(saved.version).toBe(other.version + 2);
+    expect(saved.renderConfig.pointSize).toBe(2);
+    expect(saved.renderConfig.contextLayers.map((l: { name: string }) => l.name)).toEqual(['parcels', 'Magenta tiles']);
     await settle(page);
     const img = await shot(page, 'xyz');
     const magenta = near(img, MAGENTA, 40);
@@ -208,6 +216,16 @@ describe('context layers on the globe', () => {
   }, 120_000);
 
   it('says which layer fails and why (no server, 404), and the scene goes on drawing', async () => {
+    // Refused by the server: its reason, in the panel; nothing is added (nor fetched).
+    const imagery = await page.evaluate(() => window.__vantage.globe.viewer.imageryLayers.length);
+    await page.selectOption('#context-kind', 'xyz');
+    await page.fill('#context-name', 'No y');
+    await page.fill('#context-url', 'https://tiles.example.org/{z}/{x}.png');
+    await page.click('#context-add');
+    await page.waitForFunction(() => (document.getElementById('context-message')?.textContent ?? '').startsWith('Not saved'), null, { timeout: 30_000 });
+    expect(await page.textContent('#context-message')).toBe('Not saved: url: an XYZ URL needs {z}, {x} and {y} (or {reverseY}), e.g. https://tiles.example.org/{z}/{x}/{y}.png');
+    expect(await page.$$eval('#context-layers .vt-context-item', (e) => e.length)).toBe(2);
+    expect(await page.evaluate(() => window.__vantage.globe.viewer.imageryLayers.length)).toBe(imagery);
     await page.selectOption('#context-kind', 'xyz');
     await page.fill('#context-name', 'Nowhere tiles');
     await page.fill('#context-url', `http://127.0.0.1:${deadPort}/{z}/{x}/{y}.png`);
@@ -222,6 +240,7 @@ describe('context layers on the globe', () => {
     console.log(`context: notice "${notice}"`);
     expect(notice).toContain('Layer Nowhere tiles: its map tiles do not load (no image for tile');
     expect(notice).toContain('Layer Missing file: the GeoJSON could not be loaded (HTTP 404: not found)');
+    expect(notice).not.toContain('No y');
     const st = await statuses(page);
     expect(st['Nowhere tiles']).toMatch(/^its map tiles do not load/);
     expect(st['Missing file']).toBe('the GeoJSON could not be loaded (HTTP 404: not found)');

@@ -215,14 +215,14 @@ export function mountContextPanel(host: HTMLElement, ctx: ContextPanelContext): 
       for (let attempt = 0; ; attempt++) {
         const next = edit(layersOf(ws));
         if (!next) return false;
-        // Shown at once; put back below if the save fails.
-        void ctx.layers.set(effective(next));
         try {
           const out = await api<WorkspaceLike>(`/api/workspaces/${encodeURIComponent(ws.id)}`, {
             method: 'PATCH', body: { version: ws.version, renderConfig: { ...ws.renderConfig, contextLayers: next } },
           });
           saved = out;
           ctx.onSaved?.(out);
+          // Drawn once saved: a layer the server refuses is never fetched (nor reported broken).
+          void ctx.layers.set(effective(layersOf(out)));
           say(null);
           return true;
         } catch (e) {
@@ -233,7 +233,6 @@ export function mountContextPanel(host: HTMLElement, ctx: ContextPanelContext): 
             ctx.onSaved?.(ws);
             continue;
           }
-          void ctx.layers.set(effective(layersOf(current())));
           if (e instanceof ApiError && e.status === 409) say('The workspace was changed meanwhile and your change was not saved: try again.');
           else if (e instanceof ApiError && e.status === 400) say(`Not saved: ${plain(e.message)}`);
           else say(`Not saved: ${(e as Error).message}`);
