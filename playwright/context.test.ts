@@ -5,7 +5,7 @@
  * come from a small tile server the test runs on another port, with CORS, a solid colour that NaturalEarthII
  * does not have) and hidden again; a layer whose server is not there and a GeoJSON URL that answers 404 each
  * give a visible message and their status, and the scene still draws; after a reload the layers are still
- * there (the workspace's render configuration).
+ * there (the workspace's render configuration), and a view link's guest sees them read-only.
  */
 import fs from 'node:fs';
 import http from 'node:http';
@@ -254,7 +254,7 @@ describe('context layers on the globe', () => {
     expect(pageErrors).toEqual([]);
   }, 120_000);
 
-  it('keeps the layers after a reload (the workspace render configuration)', async () => {
+  it('keeps the layers after a reload (the workspace render configuration); a view link shows them read-only', async () => {
     await page.reload();
     await openGlobe(page);
     await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 4, null, { timeout: 30_000 });
@@ -262,6 +262,24 @@ describe('context layers on the globe', () => {
     expect(names).toEqual(['parcels', 'Magenta tiles', 'Nowhere tiles', 'Missing file']);
     expect(await page.isChecked('#context-layers .vt-context-item:nth-child(2) .vt-context-visible')).toBe(false);
     await page.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 1 && window.__vantage.globe.viewer.dataSources.get(0).entities.values.length === 1, null, { timeout: 30_000 });
+    // A view link's guest (no login: the share-link header is the only credential) sees the layers, the
+    // uploaded file included, and may hide one for themselves; nothing is saved.
+    const link = (await api('POST', `/api/workspaces/${W}/links`, { scope: 'view' })).body.token;
+    const guestCtx = await browser.newContext({ viewport: { width: 1000, height: 700 } });
+    const guest = await guestCtx.newPage();
+    guest.on('pageerror', (e) => pageErrors.push(e.message));
+    await guest.goto(`${server.url}/#share=${link}&view=globe`);
+    await guest.waitForSelector('#context-layers .vt-context-item', { timeout: 60_000 });
+    await guest.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 1 && window.__vantage.globe.viewer.dataSources.get(0).entities.values.length === 1, null, { timeout: 30_000 });
+    expect(await guest.isVisible('#context-add-form')).toBe(false);
+    expect(await guest.isVisible('#context-readonly')).toBe(true);
+    expect(await guest.$$eval('.vt-context-remove', (e) => e.length)).toBe(0);
+    const version = (await api('GET', `/api/workspaces/${W}`)).body.version;
+    await guest.uncheck('#context-layers .vt-context-item:nth-child(1) .vt-context-visible');
+    await guest.waitForFunction(() => window.__vantage.globe.viewer.dataSources.get(0).show === false);
+    expect((await api('GET', `/api/workspaces/${W}`)).body.version).toBe(version);
+    await guestCtx.close();
+
     // Removing the uploaded layer deletes its file on the server.
     await page.click('#context-layers .vt-context-item:nth-child(1) .vt-context-remove');
     await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 3, null, { timeout: 30_000 });
