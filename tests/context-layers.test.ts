@@ -9,7 +9,7 @@ import http from 'node:http';
 import os from 'node:os';
 import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
-import { RenderConfig } from '@vantage/access';
+import { ContextFiles, HttpError, RenderConfig } from '@vantage/access';
 import { Store } from '@vantage/store';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
 
@@ -288,6 +288,21 @@ describe('context files', () => {
     expect(fileCount()).toBe(before);
     // The server still answers normally after the refused upload.
     expect((await upload('editor', 'after', collection([point(0, 0)]))).status).toBe(201);
+  });
+
+  it('keeps a workspace within its total: the file past it is refused (413) and nothing is stored', () => {
+    const owner = { user: { id: users.owner.id, username: 'owner', displayName: 'owner', role: 'user' as const }, link: null, via: 'token' as const };
+    const small = new ContextFiles(vs.access.db, vs.access.workspaces, { fileBytes: 10_000, workspaceBytes: 600 });
+    const ws = vs.access.workspaces.create(owner, { name: 'small', description: '', datasets: [], renderConfig: {} }, () => true).id;
+    const data = Buffer.from(collection([point(1, 1), point(2, 2), point(3, 3), point(4, 4)]));
+    expect(data.length).toBeGreaterThan(300);
+    expect(small.add(owner, ws, { name: 'first', kind: 'geojson', data }).features).toBe(4);
+    let err: unknown;
+    try { small.add(owner, ws, { name: 'second', kind: 'geojson', data }); } catch (e) { err = e; }
+    expect(err).toBeInstanceOf(HttpError);
+    expect((err as HttpError).status).toBe(413);
+    expect((err as HttpError).message).toBe(`the workspace's context files would take ${2 * data.length} bytes, more than the 600 allowed: delete some first`);
+    expect(small.list(owner, ws).map((f) => f.name)).toEqual(['first']);
   });
 
   it('documents the routes in the OpenAPI document', async () => {
