@@ -165,8 +165,8 @@ beforeAll(async () => {
   expect(el.status).toBe(201);
   EL = el.body.id;
   browser = await launchChromium();
-  // A small viewport: SwiftShader draws every pixel on the CPU.
-  ctx = await browser.newContext({ viewport: { width: 640, height: 420 } });
+  // A small viewport (SwiftShader draws every pixel on the CPU), wider than the phone layout (≤ 640 px folds the top bar).
+  ctx = await browser.newContext({ viewport: { width: 720, height: 440 } });
   expect((await ctx.request.post(`${server.url}/api/auth/login`, { data: { username: 'gil', password: 'gil password 42' } })).status()).toBe(200);
   page = await newPage();
 }, 120_000);
@@ -225,7 +225,7 @@ describe('globe view', () => {
     expect(near(empty, [161, 82, 46], px![0], px![1], r)).toBeLessThan(ground / 20);
     // A point well outside the data (2 km away) is the same globe either way.
     const away = await page.evaluate((c) => window.__vantage.globe.project(c), [centre[0] + 2000, centre[1] + 2000, centre[2]] as V3);
-    if (away && away[0] > 20 && away[0] < 620 && away[1] > 20 && away[1] < 400) expect(differing(drawn, empty, away[0], away[1], 5)).toBe(0);
+    if (away && away[0] > 20 && away[0] < 700 && away[1] > 20 && away[1] < 420) expect(differing(drawn, empty, away[0], away[1], 5)).toBe(0);
   }, 120_000);
 
   it('styles by classification through Cesium3DTileStyle: a hidden class goes, the others stay', async () => {

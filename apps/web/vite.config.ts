@@ -10,9 +10,9 @@ import { fileURLToPath } from 'node:url';
  * import in globe/load.ts). They are copied into dist/cesium at build time and served by the dev server from
  * node_modules, without a copy plugin from npm.
  *
- * The globe uses @cesium/engine (the `cesium` package's engine: CesiumWidget, no Viewer widgets): the
- * widgets bundle knockout, whose `(0, eval)("this")` at load is refused by the server's CSP (script-src
- * without 'unsafe-eval'). The static files are the engine's own build, so its workers match its code.
+ * `cesium` is aliased to its engine (src/globe/cesium.ts: CesiumWidget, no Viewer widgets): the widgets
+ * bundle knockout, whose `(0, eval)("this")` at load is refused by the server's CSP (script-src without
+ * 'unsafe-eval'). The static files are the engine's own build, so its workers match its code.
  */
 const CESIUM_BUILD = path.join(path.dirname(createRequire(import.meta.url).resolve('@cesium/engine/package.json')), 'Build');
 const CESIUM_DIRS = ['Workers', 'Assets', 'ThirdParty', 'Widgets'];

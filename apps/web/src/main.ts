@@ -61,12 +61,16 @@ const openViewer: OpenViewer = () => {
     refreshPanel = buildPanel(viewer, app);
     buildStats(viewer, app);
     hook.toolsReady ??= mountTools(viewer, app).then((t) => (hook.tools = t));
-    hook.globe ??= mountGlobeSwitch(viewer, app, {
-      workspace: () => (ctx?.workspace ? { id: ctx.workspace.id, version: ctx.workspace.version, renderConfig: ctx.workspace.renderConfig ?? {} } : null),
-      canEdit: () => viewer.workspace?.scope === 'edit',
-      onSaved: (ws) => { if (ctx?.workspace?.id === ws.id) ctx.workspace = { ...ctx.workspace, version: ws.version, renderConfig: ws.renderConfig }; },
-    }, (line) => { hook.notice = line; showNotice(app, line, ''); });
-    if (startGlobe) void hook.globe.show(true);
+    if (!hook.globe) {
+      const g = mountGlobeSwitch(viewer, app, {
+        workspace: () => (ctx?.workspace ? { id: ctx.workspace.id, version: ctx.workspace.version, renderConfig: ctx.workspace.renderConfig ?? {} } : null),
+        canEdit: () => viewer.workspace?.scope === 'edit',
+        onSaved: (ws) => { if (ctx?.workspace?.id === ws.id) ctx.workspace = { ...ctx.workspace, version: ws.version, renderConfig: ws.renderConfig }; },
+      }, (line) => { hook.notice = line; showNotice(app, line, ''); });
+      hook.globe = g.hook;
+      if (ctx) { ctx.viewSwitch = g.button; ctx.refresh(); }
+      if (startGlobe) void g.hook.show(true);
+    }
   }).catch((e: unknown) => {
     hook.error = String((e as Error)?.message ?? e);
     const m = document.createElement('div');

@@ -7,8 +7,7 @@
  */
 import { describe, expect, it } from 'vitest';
 import proj4 from 'proj4';
-import { Cartesian3 } from '@cesium/core';
-import { Cesium3DTileStyle } from '@cesium/engine';
+import { Cartesian3, Cesium3DTileStyle } from 'cesium';
 import { geodeticToEcef } from '@vantage/export';
 import { metadataId } from '../../../packages/export/src/tiles3d/glb.ts';
 import { globeStyle, propertyId, type HeightFrame, type StyleInput } from '../src/globe/style.ts';

@@ -64,6 +64,7 @@ export function buildTopBar(ctx: AppContext): () => void {
       u ? uploadBtn : null,
       u && ds ? button('Process', () => processesDialog(ctx, ds), { id: 'nav-process', title: 'run a pipeline on this dataset' }) : null,
       owner ? button('Share', () => shareDialog(ctx, ws!), { id: 'nav-share' }) : null,
+      ds && ctx.viewSwitch ? ctx.viewSwitch : null,
       h('span', { className: 'vt-user' }, userBtn, menu),
     ].filter((x): x is HTMLElement => !!x));
     userBtn.textContent = u ? `${u.displayName || u.username} ▾` : 'Sign in';

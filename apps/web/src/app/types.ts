@@ -36,4 +36,6 @@ export interface AppContext {
   dataset(): string | null;
   /** Tell the top bar and the library that something changed (a dataset published, a workspace renamed). */
   refresh(): void;
+  /** The Globe / 3D switch (globe/load.ts), shown in the top bar while the viewer is. */
+  viewSwitch?: HTMLElement;
 }

@@ -5,10 +5,9 @@
  * Going back, the target is the point of the view ray nearest the data's centre: the three.js view orbits
  * around it, and a globe camera has no target of its own.
  */
-import { Cartesian3, Ellipsoid } from '@cesium/core';
 import {
-  type Camera,
-} from '@cesium/engine';
+  Cartesian3, Ellipsoid, type Camera,
+} from 'cesium';
 import type { Vec3 } from '../api.ts';
 import type { GlobeFrame } from './frame.ts';
 

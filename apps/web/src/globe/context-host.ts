@@ -4,9 +4,11 @@
  * module) on this globe: created when the globe opens on a workspace, set from its render configuration, and
  * their panel mounted in the globe's side panel. The module is found by Vite's glob import so that the globe
  * builds and runs (without context layers) where it is absent. The globe is a CesiumWidget (scene, camera,
- * imageryLayers, dataSources, entities: what a Viewer offers the layers) from @cesium/engine.
+ * imageryLayers, dataSources, entities: what a Viewer offers the layers; globe/cesium.ts).
  */
-import type { CesiumWidget } from '@cesium/engine';
+import {
+  type CesiumWidget,
+} from 'cesium';
 
 interface WorkspaceLike { id: string; version: number; renderConfig: Record<string, unknown> }
 

@@ -5,10 +5,9 @@
  * vertices are carried into the workspace frame as the tools draw them (tools/frame.ts), then onto the globe
  * (frame.ts). Labels are drawn text (Cesium's canvas labels), never HTML.
  */
-import { ArcType, Cartesian2, Color, PolygonHierarchy } from '@cesium/core';
 import {
-  ConstantPositionProperty, Entity, HeightReference, LabelStyle, VerticalOrigin, type EntityCollection,
-} from '@cesium/engine';
+  ArcType, Cartesian2, Color, PolygonHierarchy, ConstantPositionProperty, Entity, HeightReference, LabelStyle, VerticalOrigin, type EntityCollection,
+} from 'cesium';
 import type { Vec3, WorkspaceElement } from '../api.ts';
 import { labelOf, type AnnotationLayer } from '../annotations.ts';
 import { storedVertices } from '../tools/frame.ts';

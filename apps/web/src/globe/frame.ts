@@ -5,10 +5,9 @@
  * is put in an east-north-up frame at longitude 0, latitude 0 (the globe is not drawn then), so that Cesium's
  * camera controls, which assume an Earth below, behave; the local tilesets get the same model matrix.
  */
-import { Cartesian3, Cartographic, Ellipsoid, Matrix4, Math as CMath } from '@cesium/core';
 import {
-  Transforms,
-} from '@cesium/engine';
+  Cartesian3, Cartographic, Ellipsoid, Matrix4, Math as CMath, Transforms,
+} from 'cesium';
 import proj4 from 'proj4';
 import type { Vec3 } from '../api.ts';
 

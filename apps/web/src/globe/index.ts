@@ -9,10 +9,9 @@
  * dataset has a DTM. A workspace frame without a CRS gets a globe-less viewer: the tilesets in their own
  * coordinates, with a notice.
  */
-import { Cartesian3, Cartesian4, Cartographic, Matrix4, Math as CMath } from '@cesium/core';
 import {
-  Cesium3DTileset, Cesium3DTileStyle, EllipsoidTerrainProvider, ImageryLayer, Ion, PointCloudShading, Resource, CesiumWidget, SceneTransforms, TileMapServiceImageryProvider, buildModuleUrl,
-} from '@cesium/engine';
+  Cartesian3, Cartesian4, Cartographic, Matrix4, Math as CMath, Cesium3DTileset, Cesium3DTileStyle, EllipsoidTerrainProvider, ImageryLayer, Ion, PointCloudShading, Resource, CesiumWidget, SceneTransforms, TileMapServiceImageryProvider, buildModuleUrl,
+} from 'cesium';
 import { authHeaders, type Vec3 } from '../api.ts';
 import type { Viewer } from '../viewer.ts';
 import { cesiumToPose, setCesiumCamera, type Pose } from './camera.ts';

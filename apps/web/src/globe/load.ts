@@ -13,7 +13,7 @@ import type { Globe, GlobeHost } from './index.ts';
 export interface GlobeHook {
   ready: Promise<void>;
   /** The globe's Cesium widget (a CesiumWidget: scene, camera, entities, imageryLayers, dataSources). */
-  readonly viewer: import('@cesium/engine').CesiumWidget | null;
+  readonly viewer: import('cesium').CesiumWidget | null;
   tilesLoaded(): boolean;
   tilesets(): { dataset: string; loaded: boolean; style: string }[];
   camera(): { lon: number; lat: number; height: number; heading: number; pitch: number } | null;
@@ -36,13 +36,14 @@ export interface GlobeApp {
   onSaved?: GlobeHost['onSaved'];
 }
 
-export function mountGlobeSwitch(viewer: Viewer, root: HTMLElement, app: GlobeApp, onError: (message: string) => void): GlobeHook {
+/** Mounts the globe's container and side panel; `button` is the switch, for the top bar. */
+export function mountGlobeSwitch(viewer: Viewer, root: HTMLElement, app: GlobeApp, onError: (message: string) => void): { hook: GlobeHook; button: HTMLButtonElement } {
   const container = Object.assign(document.createElement('div'), { id: 'globe', className: 'vt-globe', hidden: true });
   const side = Object.assign(document.createElement('aside'), { id: 'globe-side', className: 'vt-globe-side', hidden: true });
   const noticeEl = Object.assign(document.createElement('div'), { id: 'globe-notice', className: 'vt-globe-notice' });
   side.append(noticeEl);
   const button = Object.assign(document.createElement('button'), { id: 'view-switch', className: 'vt-view-switch', textContent: 'Globe', title: 'Show the datasets on the globe (CesiumJS)' });
-  root.append(container, side, button);
+  root.append(container, side);
   let globe: Globe | null = null, opening: Promise<Globe> | null = null, on = false;
   let resolveReady!: () => void;
   const ready = new Promise<void>((r) => (resolveReady = r));
@@ -101,7 +102,7 @@ export function mountGlobeSwitch(viewer: Viewer, root: HTMLElement, app: GlobeAp
   const scene = viewer.onScene;
   viewer.onScene = () => { scene(); globe?.restyle(); };
 
-  return {
+  const hook: GlobeHook = {
     ready,
     get viewer() { return globe?.cesium ?? null; },
     tilesLoaded: () => !!globe?.tilesLoaded(),
@@ -115,4 +116,5 @@ export function mountGlobeSwitch(viewer: Viewer, root: HTMLElement, app: GlobeAp
     get terrain() { return globe?.terrain ?? null; },
     show,
   };
+  return { hook, button };
 }

@@ -4,10 +4,9 @@
  * the page's credentials (the session cookie, a share link's header). Without a DTM the globe keeps the
  * ellipsoid.
  */
-import { Rectangle, Math as CMath } from '@cesium/core';
 import {
-  GeographicTilingScheme, CustomHeightmapTerrainProvider, ImageryLayer, Resource, UrlTemplateImageryProvider, type TerrainProvider,
-} from '@cesium/engine';
+  Rectangle, Math as CMath, GeographicTilingScheme, CustomHeightmapTerrainProvider, ImageryLayer, Resource, UrlTemplateImageryProvider, type TerrainProvider,
+} from 'cesium';
 import { authHeaders } from '../api.ts';
 
 /** One raster of a dataset, as the rasters route lists it (the agreed interface of issue 15). */
