@@ -4,8 +4,9 @@
  * source with its entity, its fill colour where it lies); an XYZ layer added in the panel is drawn (its tiles
  * come from a small tile server the test runs on another port, with CORS, a solid colour that NaturalEarthII
  * does not have) and hidden again; a layer whose server is not there and a GeoJSON URL that answers 404 each
- * give a visible message and their status, and the scene still draws; after a reload the layers are still
- * there (the workspace's render configuration), and a view link's guest sees them read-only.
+ * give a visible message and their status, as do a GeoJSON Cesium cannot read and a 3D tileset that is not
+ * there, and the scene still draws; after a reload the layers are still there (the workspace's render
+ * configuration), and a view link's guest sees them read-only.
  */
 import fs from 'node:fs';
 import http from 'node:http';
@@ -134,6 +135,8 @@ beforeAll(async () => {
   const png = await sharp({ create: { width: 256, height: 256, channels: 4, background: { r: 255, g: 0, b: 255, alpha: 1 } } }).png().toBuffer();
   tiles = http.createServer((req, res) => {
     tileRequests++;
+    // Parses as JSON, but is no GeoJSON Cesium can read.
+    if (req.url === '/bad.geojson') { res.writeHead(200, { 'content-type': 'application/geo+json', 'access-control-allow-origin': '*' }).end('{"type":"Polyhedron","faces":[]}'); return; }
     if (!/^\/tiles\/\d+\/\d+\/\d+\.png$/.test(req.url ?? '')) { res.writeHead(404, { 'access-control-allow-origin': '*' }).end(); return; }
     res.writeHead(200, { 'content-type': 'image/png', 'access-control-allow-origin': '*', 'content-length': png.length }).end(png);
   });
@@ -236,11 +239,22 @@ describe('context layers on the globe', () => {
     await page.fill('#context-url', `/api/workspaces/${W}/context-files/fmissing1`);
     await page.click('#context-add');
     await page.waitForFunction(() => (document.getElementById('globe-notice')?.textContent ?? '').includes('Layer Missing file:'), null, { timeout: 30_000 });
+    // A GeoJSON that Cesium cannot read, and a tileset that is not there.
+    await page.fill('#context-name', 'Not GeoJSON');
+    await page.fill('#context-url', tileUrl.replace('/tiles/{z}/{x}/{y}.png', '/bad.geojson'));
+    await page.click('#context-add');
+    await page.selectOption('#context-kind', '3dtiles');
+    await page.fill('#context-name', 'No city');
+    await page.fill('#context-url', '/api/datasets/nocity/3dtiles/tileset.json');
+    await page.click('#context-add');
+    await page.waitForFunction(() => ['Layer Not GeoJSON:', 'Layer No city:'].every((t) => (document.getElementById('globe-notice')?.textContent ?? '').includes(t)), null, { timeout: 30_000 });
     const notice = await page.textContent('#globe-notice');
     console.log(`context: notice "${notice}"`);
     expect(notice).toContain('Layer Nowhere tiles: its map tiles do not load (no image for tile');
     expect(notice).toContain('Layer Missing file: the GeoJSON could not be loaded (HTTP 404: not found)');
     expect(notice).not.toContain('No y');
+    expect(notice).toContain('Layer Not GeoJSON: the GeoJSON could not be loaded (Unsupported GeoJSON object type: Polyhedron)');
+    expect(notice).toContain('Layer No city: the tileset could not be loaded (HTTP 404: not found)');
     const st = await statuses(page);
     expect(st['Nowhere tiles']).toMatch(/^its map tiles do not load/);
     expect(st['Missing file']).toBe('the GeoJSON could not be loaded (HTTP 404: not found)');
@@ -257,9 +271,9 @@ describe('context layers on the globe', () => {
   it('keeps the layers after a reload (the workspace render configuration); a view link shows them read-only', async () => {
     await page.reload();
     await openGlobe(page);
-    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 4, null, { timeout: 30_000 });
+    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 6, null, { timeout: 30_000 });
     const names = await page.$$eval('#context-layers .vt-context-name span', (e) => e.map((x) => x.textContent));
-    expect(names).toEqual(['parcels', 'Magenta tiles', 'Nowhere tiles', 'Missing file']);
+    expect(names).toEqual(['parcels', 'Magenta tiles', 'Nowhere tiles', 'Missing file', 'Not GeoJSON', 'No city']);
     expect(await page.isChecked('#context-layers .vt-context-item:nth-child(2) .vt-context-visible')).toBe(false);
     await page.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 1 && window.__vantage.globe.viewer.dataSources.get(0).entities.values.length === 1, null, { timeout: 30_000 });
     // A view link's guest (no login: the share-link header is the only credential) sees the layers, the
@@ -282,7 +296,7 @@ describe('context layers on the globe', () => {
 
     // Removing the uploaded layer deletes its file on the server.
     await page.click('#context-layers .vt-context-item:nth-child(1) .vt-context-remove');
-    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 3, null, { timeout: 30_000 });
+    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 5, null, { timeout: 30_000 });
     await page.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 0, null, { timeout: 30_000 });
     await expect.poll(async () => (await api('GET', `/api/workspaces/${W}/context-files`)).body.files, { timeout: 10_000 }).toEqual([]);
     expect(pageErrors).toEqual([]);
