@@ -24,6 +24,7 @@ import { Store } from '@vantage/store';
 import { decodeNode } from '@vantage/codec';
 import { geodeticToEcef } from '@vantage/export';
 import { decodePng, launchChromium } from './support/launch.ts';
+import { rampColor } from '../apps/web/src/material.ts';
 import { REPO, buildWebIfStale, makeStore, startServer, vantage } from './support/fixture.ts';
 
 type V3 = [number, number, number];
@@ -34,7 +35,7 @@ const UTM32 = '+proj=utm +zone=32 +datum=WGS84 +units=m +no_defs';
 let tmp: string, server: Awaited<ReturnType<typeof startServer>>, browser: Browser, ctx: BrowserContext, page: Page;
 let DS = '', W = '', EL = '', centre: V3 = [0, 0, 0], token = '';
 const MARK: V3 = [0, 0, 0];
-let groundZ = 0;
+let groundZ = 0, zRange: [number, number] = [0, 1];
 
 /** The median height of the stored ground points (class 2) within `r` m of `at` (x, y). */
 function groundNear(storeDir: string, id: string, at: V3, r: number): number {
@@ -105,6 +106,8 @@ async function settle(p: Page): Promise<void> {
     v.scene.requestRender();
     const off = v.scene.postRender.addEventListener(() => { off(); setTimeout(r, 50); });
   }));
+  // Cesium stops drawing and shows its error panel when a frame throws (e.g. a style that does not compile).
+  expect(await p.evaluate(() => document.querySelector('.cesium-widget-errorPanel')?.textContent ?? null)).toBeNull();
 }
 
 async function shot(p: Page, name: string): Promise<{ width: number; height: number; data: Uint8Array }> {
@@ -152,6 +155,7 @@ beforeAll(async () => {
   const ds = s.listDatasets().find((d) => d.id !== 'plain')!;
   DS = ds.id;
   centre = [0, 1, 2].map((k) => (ds.min[k] + ds.max[k]) / 2) as V3;
+  zRange = [ds.min[2], ds.max[2]];
   s.close();
   // The derived DTM (terrain), DSM and orthophoto beside the scene.
   vantage(['run', 'pipelines/context.json', '--set', `read.dataset=${DS}`, '--set', `read.store=${storeDir}`, '--set', `write.store=${storeDir}`]);
@@ -228,7 +232,7 @@ describe('globe view', () => {
     if (away && away[0] > 20 && away[0] < 700 && away[1] > 20 && away[1] < 420) expect(differing(drawn, empty, away[0], away[1], 5)).toBe(0);
   }, 120_000);
 
-  it('styles by classification through Cesium3DTileStyle: a hidden class goes, the others stay', async () => {
+  it('styles through Cesium3DTileStyle: a hidden class goes, the others stay; elevation from the ECEF positions', async () => {
     const px = await page.evaluate((c) => window.__vantage.globe.project(c), centre);
     await page.evaluate(() => window.__vantage.setStyle({ hidden: [] }));
     await settle(page);
@@ -245,6 +249,14 @@ describe('globe view', () => {
     expect(near(noGround, [161, 82, 46], px![0], px![1], 120)).toBeLessThan(ground / 20);
     expect(greens(noGround)).toBeGreaterThan(veg * 0.8);
     expect(JSON.parse(await page.evaluate(() => window.__vantage.globe.tilesets()[0].style)).show).toContain('${classification} !== 2.0');
+    // Elevation: the ground in the ramp's colour at its height (from the points' ECEF positions on the GPU).
+    await page.evaluate(() => window.__vantage.setStyle({ style: 'elevation', ramp: 'viridis', hidden: [] }));
+    await settle(page);
+    const elev = await shot(page, 'elevation');
+    const low = rampColor('viridis', (groundZ - zRange[0]) / (zRange[1] - zRange[0]));
+    const lowPx = near(elev, low, px![0], px![1], 60);
+    console.log(`globe: ${lowPx} pixels in the ground's elevation colour ${low}`);
+    expect(lowPx).toBeGreaterThan(0.2 * 121 * 121);
     await page.evaluate(() => window.__vantage.setStyle({ style: 'rgb', hidden: [], edl: true }));
     await settle(page);
   }, 120_000);

@@ -221,7 +221,8 @@ export class Globe {
  * height) and up axis, in ECEF. `curved`: on the globe (the local frame is flat).
  */
 function heightFrame(tileset: Cesium3DTileset, info: { min: Vec3; max: Vec3 }, curved: boolean, unit: number): HeightFrame {
-  const m = tileset.root.computedTransform;
+  // The tileset's model matrix (the local frame's) times the root's transform (ENU → ECEF, or the shift back).
+  const m = Matrix4.multiply(tileset.modelMatrix, tileset.root.transform, new Matrix4());
   const origin = Matrix4.getTranslation(m, new Cartesian3());
   const c = Matrix4.getColumn(m, 2, new Cartesian4());
   const up = Cartesian3.normalize(new Cartesian3(c.x, c.y, c.z), new Cartesian3());
