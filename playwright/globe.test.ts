@@ -20,7 +20,7 @@ import type { Browser, BrowserContext, Page } from 'playwright-core';
 import { createPointWriter } from '@vantage/las';
 import { ingest } from '@vantage/lod';
 import { describeScene, generateScene } from '@vantage/scene';
-import { Store } from '@vantage/store';
+import { Store, projDefinition } from '@vantage/store';
 import { decodeNode } from '@vantage/codec';
 import { geodeticToEcef } from '@vantage/export';
 import { decodePng, launchChromium } from './support/launch.ts';
@@ -87,13 +87,13 @@ async function newPage(): Promise<Page> {
 }
 
 /** Opens the globe view and waits for its first tiles; the time it took (ms). */
-async function openGlobe(p: Page, hash: string): Promise<number> {
+async function openGlobe(p: Page, hash: string, wait: 'settled' | 'ready' = 'settled'): Promise<number> {
   const t0 = Date.now();
   await p.goto(`${server.url}/#${hash}`);
   await p.waitForFunction(() => window.__vantage?.globe || window.__vantage?.error, null, { timeout: 60_000 });
   expect(await p.evaluate(() => window.__vantage.error)).toBeNull();
   await p.evaluate(() => window.__vantage.globe.ready);
-  await settle(p);
+  if (wait === 'settled') await settle(p);
   return Date.now() - t0;
 }
 
@@ -151,6 +151,14 @@ beforeAll(async () => {
   await w.close();
   await ingest(storeDir, [las], { id: 'plain', workers: 1 });
   vantage(['access', 'plain', '--store', storeDir, '--public']);
+  // The scene again with only a GeoTIFF EPSG key (26995, NAD83 / Mississippi West): the server places it (its EPSG
+  // table), the browser cannot (no EPSG database there).
+  const gk = path.join(tmp, 'geokeys.las');
+  const w2 = await createPointWriter(gk, { pointFormat: sc.pointFormat, version: '1.4', scale: sc.scale, offset: sc.offset, crs: { epsg: 26995 } } as Parameters<typeof createPointWriter>[1]);
+  for (const c of generateScene(opts)) await w2.writeChunk(c);
+  await w2.close();
+  await ingest(storeDir, [gk], { id: 'feet', workers: 1 });
+  vantage(['access', 'feet', '--store', storeDir, '--public']);
   const s = Store.open(storeDir, { create: false });
   const ds = s.listDatasets().find((d) => d.id !== 'plain')!;
   DS = ds.id;
@@ -315,6 +323,27 @@ describe('globe view', () => {
     const img = await shot(p, 'local');
     // The background is black without globe and sky: the cloud is what is drawn around its centre.
     expect(near(img, [0, 0, 0], px![0], px![1], 30, 12)).toBeLessThan(0.5 * 61 * 61);
+    await p.close();
+  }, 120_000);
+
+  it('shows a dataset whose CRS only the server knows where the server places it, and says so', async () => {
+    const p = await newPage();
+    // (Its first tiles only: refining the globe from the whole Earth down to the data takes a minute under SwiftShader.)
+    await openGlobe(p, 'ds=feet&view=globe', 'ready');
+    const g = await p.evaluate(() => ({ local: window.__vantage.globe.localFrame, notice: window.__vantage.globe.notice, globe: !!window.__vantage.globe.viewer.scene.globe, cam: window.__vantage.globe.camera() }));
+    expect(g.local).toBe(false);
+    expect(g.globe).toBe(true);
+    expect(g.notice).toMatch(/not known to the browser: shown where the server places it/);
+    // The camera was put over the tiles, where the server's proj4 definition of the CRS places the data.
+    const s = Store.open(path.join(tmp, 'store'), { create: false });
+    const m = s.getDataset('feet')!;
+    s.close();
+    expect(m.crs).toMatchObject({ epsg: 26995 });
+    expect(m.crs.wkt).toBeFalsy();
+    const def = projDefinition(m.crs)!;
+    const [lon, lat] = proj4(def, 'EPSG:4326', [(m.min[0] + m.max[0]) / 2, (m.min[1] + m.max[1]) / 2]);
+    expect(Math.hypot((g.cam.lon - lon) * Math.cos((lat * Math.PI) / 180), g.cam.lat - lat) * 111_000).toBeLessThan(3000);
+    expect(await p.evaluate(() => window.__vantage.globe.tilesets())).toEqual([expect.objectContaining({ dataset: 'feet' })]);
     await p.close();
   }, 120_000);
 

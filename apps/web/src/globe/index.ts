@@ -44,10 +44,18 @@ export class Globe {
   private closeContext: (() => void) | null = null;
   private syncing = false;
 
-  private constructor(private readonly host: GlobeHost) {
+  /**
+   * The frame's CRS is one the server places (its tiles are on the globe) but proj4 here cannot use (the browser
+   * has no EPSG table, core/placement.ts): the tilesets are shown where the server put them, the camera is
+   * not carried between the views and the elements are not drawn.
+   */
+  readonly unplaced: boolean;
+
+  private constructor(private readonly host: GlobeHost, unplaced: boolean) {
     const v = host.viewer;
+    this.unplaced = unplaced;
     this.frame = globeFrame(v.points.frameDef, v.origin);
-    const local = this.frame.local;
+    const local = this.frame.local && !unplaced;
     // No ion: its default token would otherwise go along to any ion asset asked for by a default.
     Ion.defaultAccessToken = '';
     // CesiumWidget, not the widgets' Viewer: no geocoder, layer picker nor any other ion default, and no
@@ -63,38 +71,54 @@ export class Globe {
       msaaSamples: 1, orderIndependentTranslucency: false,
     });
     if (local) this.notices.push(LOCAL_NOTICE);
+    if (unplaced) this.notices.push(`The coordinate system of ${v.datasets[0].info.name} is not known to the browser: shown where the server places it; the camera does not follow the 3D view and annotations are not drawn`);
     this.cesium.camera.moveEnd.addEventListener(() => this.syncBack());
     this.ready = this.load();
   }
 
-  static open(host: GlobeHost): Globe { return new Globe(host); }
+  /** Opens the globe on the three.js view's scene (asks the first tileset whether it is on the globe when the frame has no CRS here). */
+  static async open(host: GlobeHost): Promise<Globe> {
+    const v = host.viewer;
+    let unplaced = false;
+    if (!v.points.frameDef && v.datasets.length) {
+      const res = await fetch(tilesetUrl(v.datasets[0].id), { headers: authHeaders() }).catch(() => null);
+      const json = res?.ok ? await res.json().catch(() => null) as { asset?: { extras?: { frame?: string } } } | null : null;
+      unplaced = json?.asset?.extras?.frame === 'enu';
+    }
+    return new Globe(host, unplaced);
+  }
+
+  /** Whether tilesets are drawn in the local frame (no globe). */
+  private get local(): boolean { return this.frame.local && !this.unplaced; }
 
   private async load(): Promise<void> {
     const v = this.host.viewer;
     const loads = v.datasets.map(async (d) => {
-      const url = new URL(`/api/datasets/${encodeURIComponent(d.id)}/3dtiles/tileset.json`, location.href).href;
+      const url = tilesetUrl(d.id);
       try {
         const tileset = await Cesium3DTileset.fromUrl(new Resource({ url, headers: authHeaders() }), {
           maximumScreenSpaceError: Math.max(1, v.view.maxSSE), cacheBytes: v.view.memoryMB * 2 ** 20,
-          ...(this.frame.local ? { modelMatrix: this.frame.modelMatrix } : {}),
+          ...(this.local ? { modelMatrix: this.frame.modelMatrix } : {}),
         });
         const kind = (tileset.asset as { extras?: { frame?: string } }).extras?.frame;
-        if ((kind === 'local') !== this.frame.local) {
+        if ((kind === 'local') !== this.local) {
           tileset.destroy();
-          this.notices.push(this.frame.local ? `${d.info.name} has a coordinate system: not shown in the local frame` : `${d.info.name} has no coordinate system: not shown on the globe`);
+          this.notices.push(this.local ? `${d.info.name} has a coordinate system: not shown in the local frame` : `${d.info.name} has no coordinate system: not shown on the globe`);
           return;
         }
         this.cesium.scene.primitives.add(tileset);
-        this.shown.push({ id: d.id, tileset, style: '', heights: heightFrame(tileset, d.info, !this.frame.local, this.frame.zUnit) });
+        this.shown.push({ id: d.id, tileset, style: '', heights: heightFrame(tileset, d.info, !this.local, this.frame.zUnit) });
+        // Unplaced: the camera starts over the first tileset instead of at the three.js view's pose.
+        if (this.unplaced && this.shown.length === 1) { this.cesium.camera.viewBoundingSphere(tileset.boundingSphere); this.cesium.camera.lookAtTransform(Matrix4.IDENTITY); }
         await new Promise<void>((r) => { tileset.initialTilesLoaded.addEventListener(() => r()); setTimeout(r, 60_000); });
       } catch (e) {
         this.notices.push(`${d.info.name}: its 3D tiles could not be loaded (${(e as Error).message})`);
       }
     });
     this.restyle();
-    if (!this.frame.local) void this.loadRasters();
+    if (!this.local) void this.loadRasters();
     const layer = v.annotations;
-    if (layer) this.elements = new GlobeElements(this.cesium.entities, this.frame, layer, (ds, p) => v.datasets.find((x) => x.id === ds)?.placement.toFrame(p) ?? p);
+    if (layer && !this.unplaced) this.elements = new GlobeElements(this.cesium.entities, this.frame, layer, (ds, p) => v.datasets.find((x) => x.id === ds)?.placement.toFrame(p) ?? p);
     this.closeContext = await mountContext(this.cesium, this.host, (m) => this.notify(m));
     await Promise.all(loads);
     this.restyle();
@@ -156,7 +180,7 @@ export class Globe {
   /** Shows the globe from the three.js view's camera. */
   show(pose: Pose): void {
     this.syncing = true;
-    setCesiumCamera(this.cesium.camera, this.frame, pose);
+    if (!this.unplaced) setCesiumCamera(this.cesium.camera, this.frame, pose);
     this.syncing = false;
     this.cesium.useDefaultRenderLoop = true;
     this.cesium.resize();
@@ -177,7 +201,7 @@ export class Globe {
 
   /** The globe camera moved: the three.js camera follows (so the link and a switch back keep the view). */
   private syncBack(): void {
-    if (this.syncing || !this.cesium.useDefaultRenderLoop) return;
+    if (this.syncing || this.unplaced || !this.cesium.useDefaultRenderLoop) return;
     const p = this.pose();
     this.host.viewer.setCamera(p.position, p.target);
   }
@@ -220,6 +244,8 @@ export class Globe {
  * Where a tileset's heights are measured from: its root's origin (the dataset's box centre, at the centre's
  * height) and up axis, in ECEF. `curved`: on the globe (the local frame is flat).
  */
+const tilesetUrl = (id: string) => new URL(`/api/datasets/${encodeURIComponent(id)}/3dtiles/tileset.json`, location.href).href;
+
 function heightFrame(tileset: Cesium3DTileset, info: { min: Vec3; max: Vec3 }, curved: boolean, unit: number): HeightFrame {
   // The tileset's model matrix (the local frame's) times the root's transform (ENU → ECEF, or the shift back).
   const m = Matrix4.multiply(tileset.modelMatrix, tileset.root.transform, new Matrix4());

@@ -53,7 +53,7 @@ export function mountGlobeSwitch(viewer: Viewer, root: HTMLElement, app: GlobeAp
     const css = Object.assign(document.createElement('link'), { rel: 'stylesheet', href: './cesium/Widgets/CesiumWidget/CesiumWidget.css' });
     document.head.append(css);
     const m = await import('./index.ts');
-    const g = m.Globe.open({ viewer, container, side, workspace: app.workspace, canEdit: app.canEdit, onSaved: app.onSaved });
+    const g = await m.Globe.open({ viewer, container, side, workspace: app.workspace, canEdit: app.canEdit, onSaved: app.onSaved });
     g.onChange = () => { noticeEl.textContent = g.notice ?? ''; noticeEl.hidden = !g.notice; };
     g.onChange();
     globe = g;
@@ -82,7 +82,7 @@ export function mountGlobeSwitch(viewer: Viewer, root: HTMLElement, app: GlobeAp
     } else {
       on = false;
       const pose = globe!.hide();
-      viewer.setCamera(pose.position, pose.target);
+      if (!globe!.unplaced) viewer.setCamera(pose.position, pose.target);
       viewer.suspended = false;
       viewer.invalidate();
     }
@@ -110,7 +110,7 @@ export function mountGlobeSwitch(viewer: Viewer, root: HTMLElement, app: GlobeAp
     camera: () => globe?.camera() ?? null,
     project: (p) => globe?.project(p) ?? null,
     groundHeight: (p) => globe?.groundHeight(p) ?? null,
-    get localFrame() { return !!globe?.frame.local; },
+    get localFrame() { return !!globe && globe.frame.local && !globe.unplaced; },
     get notice() { return globe?.notice ?? null; },
     get entities() { return globe?.elements?.count ?? 0; },
     get terrain() { return globe?.terrain ?? null; },
