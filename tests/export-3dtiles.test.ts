@@ -361,6 +361,12 @@ describe('vantage export --format 3dtiles', () => {
     const ts = JSON.parse(fs.readFileSync(path.join(out, 'tileset.json'), 'utf8')) as TilesetJson;
     expect(checkTileset(ts)).toEqual([]);
     expect(ts.asset.extras).toMatchObject({ frame: 'local', note: expect.stringMatching(/no usable CRS/) });
+    // A one-node dataset: its root is a leaf (error 0), but the tileset's own error is the box's size, else
+    // CesiumJS never draws it (its traversal stops when the tileset's error is under the SSE limit).
+    expect(ts.root.children ?? []).toEqual([]);
+    expect(ts.root.geometricError).toBe(0);
+    const h = ts.root.boundingVolume.box.slice(3);
+    expect(ts.geometricError).toBeCloseTo(2 * Math.hypot(...h), 6);
     const M = ts.root.transform!;
     expect(M.slice(0, 12)).toEqual([1, 0, 0, 0, 0, 1, 0, 0, 0, 0, 1, 0]);
     const pm = store.getDataset('plain')!;

@@ -133,7 +133,10 @@ export class Tiles3dExport {
         extras: { dataset: this.meta.id, frame: this.frame.kind, ...(this.frame.note ? { note: this.frame.note } : {}), heights: 'the dataset\'s z as ellipsoidal height, in the unit of x/y (no geoid model)',
           positions: 'KHR_mesh_quantization: 16-bit per axis over the node\'s own box (its glTF node\'s translation and scale); step = box extent / 65535 per axis, never finer than the stored coordinates\' scale (tile extras.quantizationStep, east/north/up); a point is within half a step of the stored one' },
       },
-      geometricError: root.geometricError,
+      // The error if the tileset is not drawn at all (3D Tiles 1.1 §geometricError): the whole box, never less
+      // than the root's own. The root node's alone is 0 for a one-node dataset, and a viewer (CesiumJS) then
+      // never draws it, nor a big dataset once its root's spacing is under the SSE limit from afar.
+      geometricError: Math.max(root.geometricError, 2 * Math.hypot(...t.boundingVolume.box.slice(3))),
       root: { ...t, refine: 'ADD', transform: this.frame.transform },
     };
   }
