@@ -63,15 +63,21 @@ function readGlb(b: Buffer): Glb {
   return { json, bin: b.subarray(28 + jl, 28 + jl + bl) };
 }
 /**
- * A buffer view's bytes: EXT_meshopt_compression'd ones decoded from the binary chunk (the fallback buffer
- * they name has no data), others as they are.
+ * A buffer view's bytes: KHR_meshopt_compression'd ones (vertex codec v1) decoded from the binary chunk,
+ * others as they are. The extension's fallback rules: the view names a fallback buffer, which has no data
+ * (no uri), so the extension must be required.
  */
 function viewBytes(g: Glb, index: number): Uint8Array {
   const bv = g.json.bufferViews[index];
-  const m = bv.extensions?.EXT_meshopt_compression;
+  expect(bv.extensions?.EXT_meshopt_compression).toBeUndefined();
+  const m = bv.extensions?.KHR_meshopt_compression;
   if (!m) return new Uint8Array(g.bin.buffer, g.bin.byteOffset + (bv.byteOffset ?? 0), bv.byteLength);
   expect(m.buffer).toBe(0);
-  expect(g.json.buffers[bv.buffer].extensions.EXT_meshopt_compression.fallback).toBe(true);
+  expect(g.json.buffers[bv.buffer].extensions.KHR_meshopt_compression.fallback).toBe(true);
+  expect(g.json.buffers[bv.buffer].uri).toBeUndefined();
+  expect(g.json.extensionsRequired).toContain('KHR_meshopt_compression');
+  // Version 1 of the vertex codec: its header byte 0xa1 (v0: 0xa0).
+  expect(g.bin[m.byteOffset ?? 0]).toBe(0xa1);
   expect(m.count * m.byteStride).toBe(bv.byteLength);
   const out = new Uint8Array(m.count * m.byteStride);
   MeshoptDecoder.decodeGltfBuffer(out, m.count, m.byteStride, new Uint8Array(g.bin.buffer, g.bin.byteOffset + (m.byteOffset ?? 0), m.byteLength), m.mode, m.filter);
@@ -99,7 +105,7 @@ function accessor(g: Glb, semantic: string): { values: number[][]; acc: any } {
 function framePositions(g: Glb): { enu: number[][]; step: number[] } {
   const acc = accessor(g, 'POSITION');
   expect(acc.acc.componentType).toBe(5123);
-  expect(g.json.extensionsRequired).toEqual(expect.arrayContaining(['KHR_mesh_quantization', 'EXT_meshopt_compression']));
+  expect(g.json.extensionsRequired).toEqual(expect.arrayContaining(['KHR_mesh_quantization', 'KHR_meshopt_compression']));
   const { translation: t, scale: s } = g.json.nodes[0] as { translation: number[]; scale: number[] };
   const enu = acc.values.map((q) => [t[0]! + s[0]! * q[0]!, -(t[2]! + s[2]! * q[2]!), t[1]! + s[1]! * q[1]!]);
   return { enu, step: [s[0]!, s[2]!, s[1]!] };
@@ -263,7 +269,7 @@ describe('vantage export --format 3dtiles', () => {
       `${rep.msPerTile.toFixed(1)} ms/tile, max error ${(d.maxErr * 1000).toFixed(2)} mm, worst ${d.worst.toFixed(4)} step`);
   }, 180_000);
 
-  it('CesiumJS 1.145\'s own glTF loader reads the tiles: meshopt views, 16-bit positions, feature IDs, property attributes, the same values', async () => {
+  it('CesiumJS 1.145\'s own glTF loader reads the tiles: KHR_meshopt_compression views, 16-bit positions, feature IDs, property attributes, the same values', async () => {
     const out = path.join(tmp, '3dtiles');
     if (!fs.existsSync(path.join(out, 'tileset.json'))) expect(vantage('export', 'site', '--store', storeDir, '--format', '3dtiles', '--out', out).code).toBe(0);
     // Cesium probes WebP support through an Image while it loads a glTF; Node has none (no textures here).

@@ -11,7 +11,7 @@
  *   index, which is its index in the stored LOD node (the tile keeps the node's point order), so a pick
  *   names the stored point. No property table: with one, Cesium styles glTF content per feature on the CPU
  *   instead of by the property attributes.
- * Every vertex buffer view is EXT_meshopt_compression'd (vertex codec, mode ATTRIBUTES, no filter).
+ * Every vertex buffer view is KHR_meshopt_compression'd (vertex codec version 1, mode ATTRIBUTES, no filter).
  *
  * Why these choices (measured on the 2 M-point demo scene / the 698 k-point real file
  * las_with_several_extra_byte_bloc.laz, bytes per point of all tiles):
@@ -22,8 +22,10 @@
  * - a step never finer than the stored coordinates' scale: 8.5 / 6.9 (the real file is stored in cm);
  * - Morton-sorting the points in the tile: -0.3 % / +2.7 % in all (positions +5 % / +2 %): no gain, and the
  *   stored order keeps the feature ID = stored index;
- * - vertex codec v1 (KHR_meshopt_compression): -10 % / -4 %, but EXT_meshopt_compression (the agreed
- *   interface, what more readers decode) is specified for v0;
+ * - vertex codec v1 (KHR_meshopt_compression, Khronos' ratified successor of EXT_meshopt_compression, which
+ *   is specified for v0 only): -10 % / -4 %; on the 6.28 M-point bench file (9 copies of the real file) the
+ *   vertex data 6.77 -> 6.13 B/pt, all tiles 6.95 -> 6.32, for ~1.5x the (small) encoding time. CesiumJS reads
+ *   both names (findMeshoptExtension; its meshoptimizer 1.3 decodes v1). Encoder level 3: no gain over 2;
  * - brotli (5) or gzip (6) on top of meshopt: -12 % / -28 %; the tile route sends it as Content-Encoding.
  *
  * glTF is y-up and 3D Tiles rotates glTF content into its z-up frame (x, -z, y), so frame (e, n, u) is
@@ -92,10 +94,15 @@ export function quantizationStep(box: { min: number[]; max: number[] }, resoluti
   return [0, 1, 2].map((k) => Math.max(Math.max(box.max[k]! - box.min[k]!, 1e-6) / Q, resolution[k]!)) as [number, number, number];
 }
 
+/** The meshopt extension the tiles use, and its vertex codec version. */
+export const MESHOPT = 'KHR_meshopt_compression';
+const MESHOPT_VERSION = 1;
+
 /**
  * Buffer views of vertex data, each meshopt-compressed into the GLB's binary chunk (buffer 0); their
- * uncompressed layout is in buffer 1, the extension's fallback buffer, which has no data: the extension is
- * required, so a reader without it must refuse the file (EXT_meshopt_compression, "fallback").
+ * uncompressed layout is in buffer 1, the extension's fallback buffer, which has no data (no uri): the
+ * extension is then required, so a reader without it must refuse the file (KHR_meshopt_compression,
+ * "fallback buffers").
  */
 class MeshoptBin {
   parts: Uint8Array[] = [];
@@ -105,10 +112,10 @@ class MeshoptBin {
 
   /** A view of `count` elements of `stride` bytes (a multiple of 4), returning its index. */
   add(bytes: Uint8Array, count: number, stride: number): number {
-    const enc = MeshoptEncoder.encodeGltfBuffer(bytes, count, stride, 'ATTRIBUTES');
+    const enc = MeshoptEncoder.encodeGltfBuffer(bytes, count, stride, 'ATTRIBUTES', MESHOPT_VERSION);
     this.views.push({
       buffer: 1, byteOffset: this.rawLength, byteLength: bytes.byteLength, byteStride: stride, target: GL.ARRAY_BUFFER,
-      extensions: { EXT_meshopt_compression: { buffer: 0, byteOffset: this.length, byteLength: enc.byteLength, byteStride: stride, count, mode: 'ATTRIBUTES' } },
+      extensions: { [MESHOPT]: { buffer: 0, byteOffset: this.length, byteLength: enc.byteLength, byteStride: stride, count, mode: 'ATTRIBUTES' } },
     });
     this.rawLength += bytes.byteLength; // strides are multiples of 4: views stay aligned
     this.parts.push(enc);
@@ -201,7 +208,7 @@ export function encodeGlb(input: GlbInput): Buffer {
     propAttr[a.id] = { attribute: sem };
   }
   const meta = input.attributes.length > 0;
-  const required = ['KHR_mesh_quantization', 'EXT_meshopt_compression'];
+  const required = ['KHR_mesh_quantization', MESHOPT];
   const json = {
     asset: { version: '2.0', generator: 'Vantage 3D Tiles export' },
     extensionsUsed: [...required, 'EXT_mesh_features', ...(meta ? ['EXT_structural_metadata'] : [])],
@@ -222,7 +229,7 @@ export function encodeGlb(input: GlbInput): Buffer {
     }],
     accessors,
     bufferViews: bin.views,
-    buffers: [{ byteLength: bin.length }, { byteLength: bin.rawLength, extensions: { EXT_meshopt_compression: { fallback: true } } }],
+    buffers: [{ byteLength: bin.length }, { byteLength: bin.rawLength, extensions: { [MESHOPT]: { fallback: true } } }],
   };
   return glbContainer(json, bin.parts, bin.length);
 }
