@@ -18,7 +18,7 @@ import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { MeshoptDecoder } from 'meshoptimizer';
 // @ts-expect-error: gltf-validator ships no types
 import validator from 'gltf-validator';
-import { checkStructuralMetadata, checkTileset, geodeticToEcef, type TileJson, type TilesetJson } from '@vantage/export';
+import { Tiles3dExport, checkStructuralMetadata, checkTileset, geodeticToEcef, type TileJson, type TilesetJson } from '@vantage/export';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { projDefinition, type Store } from '@vantage/store';
 import { createPointWriter } from '@vantage/las';
@@ -249,7 +249,7 @@ describe('vantage export --format 3dtiles', () => {
 
   // A real file with RGB, stored in centimetres (so the step is the stored 1 cm where extent / 65535 is finer).
   const REAL = sharedData('pdal/las_with_several_extra_byte_bloc.laz');
-  it.skipIf(!fs.existsSync(REAL))('a real file (las_with_several_extra_byte_bloc.laz, 698 k points): validator-clean tiles that decode back, at most 6.9 B/pt as served', async () => {
+  it.skipIf(!fs.existsSync(REAL))('a real file (las_with_several_extra_byte_bloc.laz, 698 k points): validator-clean tiles that decode back, at most 6.9 B/pt', async () => {
     await ingest(storeDir, [REAL], { id: 'real', workers: 1 });
     const out = path.join(tmp, 'real-3dtiles');
     const r = vantage('export', 'real', '--store', storeDir, '--format', '3dtiles', '--out', out, '--json');
@@ -263,7 +263,8 @@ describe('vantage export --format 3dtiles', () => {
     expect(d.compared).toBe(5 * d.points); // red, green, blue, class, intensity
     expect(d.wrong).toBe(0);
     expect(d.worst).toBeLessThan(0.5 + 1e-4);
-    // Every attribute, brotli'd as the tile route sends it (the files: about 6.9; see docs/api.md).
+    // Every attribute, as files (the issue's bound) and brotli'd as the tile route sends it; see docs/api.md.
+    expect(d.bytes / d.points).toBeLessThanOrEqual(6.9);
     expect(d.wire / d.points).toBeLessThanOrEqual(6.9);
     console.log(`3dtiles (${path.basename(REAL)}): ${rep.tiles} tiles, ${(d.bytes / d.points).toFixed(2)} B/pt as files, ${(d.wire / d.points).toFixed(2)} as served, ` +
       `${rep.msPerTile.toFixed(1)} ms/tile, max error ${(d.maxErr * 1000).toFixed(2)} mm, worst ${d.worst.toFixed(4)} step`);
@@ -310,6 +311,32 @@ describe('vantage export --format 3dtiles', () => {
       loader.destroy();
     }
   }, 60_000);
+
+  it('tiles made in worker threads are the same bytes as on one thread; a worker that cannot open the files fails the export, naming the dataset', async () => {
+    const ex = await Tiles3dExport.open(store, 'site');
+    try {
+      const one = path.join(tmp, '3dtiles-one'), three = path.join(tmp, '3dtiles-three');
+      const a = await ex.writeDir(one, undefined, { workers: 1 });
+      const b = await ex.writeDir(three, undefined, { workers: 3 });
+      expect(b).toMatchObject({ tiles: a.tiles, points: meta.pointCount, bytes: a.bytes });
+      const names = fs.readdirSync(path.join(one, 'tiles')).sort();
+      expect(names.length).toBe(a.tiles);
+      expect(fs.readdirSync(path.join(three, 'tiles')).sort()).toEqual(names);
+      for (const f of ['tileset.json', ...names.map((n) => `tiles/${n}`)]) expect(fs.readFileSync(path.join(three, f)).equals(fs.readFileSync(path.join(one, f))), f).toBe(true);
+      // Workers open the files by name; the calling thread reads through the descriptors it opened first. With
+      // the nodes file gone (a re-ingest removed the version), one thread still exports, workers cannot.
+      const file = ex.files.nodesFile;
+      fs.renameSync(file, `${file}.away`);
+      try {
+        await expect(ex.writeDir(path.join(tmp, '3dtiles-gone'), undefined, { workers: 2 })).rejects.toThrow('dataset "site" was re-ingested or its layers replaced during the export; try again');
+        expect((await ex.writeDir(path.join(tmp, '3dtiles-gone-1'), undefined, { workers: 1 })).bytes).toBe(a.bytes);
+      } finally {
+        fs.renameSync(`${file}.away`, file);
+      }
+    } finally {
+      await ex.close();
+    }
+  }, 120_000);
 
   it('the HTTP routes answer the CLI\'s tileset and GLB bytes, with ETag / 304, under the dataset\'s rights', async () => {
     const out = path.join(tmp, '3dtiles');

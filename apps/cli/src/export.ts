@@ -16,7 +16,13 @@ const FORMATS: readonly ExportFormat[] = ['copc', 'laz', 'las'];
 const ENDINGS: Record<ExportFormat, RegExp> = { copc: /\.copc\.laz$/i, laz: /\.laz$/i, las: /\.las$/i };
 const ENDING_TEXT: Record<ExportFormat, string> = { copc: '.copc.laz', laz: '.laz', las: '.las' };
 
-export interface ExportCmdOptions { store: string; format: string; out: string; bbox?: string; classes?: string; json?: boolean }
+export interface ExportCmdOptions { store: string; format: string; out: string; bbox?: string; classes?: string; workers?: number; json?: boolean }
+
+/** --workers, checked: 1…64 threads, or undefined for each format's default. */
+function workersOpt(o: ExportCmdOptions): number | undefined {
+  if (o.workers !== undefined && (!Number.isInteger(o.workers) || o.workers < 1 || o.workers > 64)) throw new Error(`--workers must be 1…64, got ${o.workers}`);
+  return o.workers;
+}
 
 /** The checked options, or an error naming the option and the problem. */
 export function exportPlan(o: ExportCmdOptions): { format: ExportFormat; filter: ExportFilter; out: string; warnings: string[] } {
@@ -44,20 +50,22 @@ export function exportPlan(o: ExportCmdOptions): { format: ExportFormat; filter:
 
 /**
  * --format 3dtiles: tileset.json and tiles/<key>.glb written into the folder --out (created; its parent must
- * exist). No --bbox / --classes: a tileset is the whole LOD tree.
+ * exist). No --bbox / --classes: a tileset is the whole LOD tree. The tiles are made on --workers threads
+ * (default: all cores; tiles3d/parallel.ts).
  */
 async function export3dTiles(dataset: string, o: ExportCmdOptions): Promise<void> {
   if (o.bbox !== undefined || o.classes !== undefined) throw new Error('--format 3dtiles: --bbox and --classes are not supported (a tileset holds the whole dataset)');
   const out = path.resolve(o.out);
   if (!fs.existsSync(path.dirname(out))) throw new Error(`--out: cannot write ${o.out}: the folder ${path.dirname(out)} does not exist`);
   if (fs.existsSync(out) && !fs.statSync(out).isDirectory()) throw new Error(`--out: ${o.out} is a file; --format 3dtiles writes a folder`);
+  const workers = workersOpt(o);
   const store = Store.open(o.store, { create: false });
   try {
     const t0 = performance.now();
     const ex = await Tiles3dExport.open(store, dataset);
     try {
       const bar = new Progress('exporting 3dtiles', ex.contentKeys().length, 'tiles', !o.json);
-      const w = await ex.writeDir(out, (n) => bar.update(n));
+      const w = await ex.writeDir(out, (n) => bar.update(n), { workers });
       bar.stop();
       const seconds = (performance.now() - t0) / 1000;
       const r = {
@@ -79,9 +87,10 @@ async function export3dTiles(dataset: string, o: ExportCmdOptions): Promise<void
 export async function exportCmd(dataset: string, o: ExportCmdOptions): Promise<void> {
   if (o.format.toLowerCase() === '3dtiles') return export3dTiles(dataset, o);
   const plan = exportPlan(o);
+  const workers = workersOpt(o);
   for (const w of plan.warnings) process.stderr.write(`vantage: warning: ${w}\n`);
   const store = Store.open(o.store, { create: false });
-  const pool = plan.format === 'las' ? undefined : new LazCompressPool();
+  const pool = plan.format === 'las' ? undefined : new LazCompressPool(workers);
   let bar: Progress | undefined;
   try {
     const t0 = performance.now();

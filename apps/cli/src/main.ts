@@ -421,6 +421,7 @@ export function program(): Command {
     .requiredOption('--out <file>', 'output file (e.g. site.copc.laz)')
     .option('--bbox <box>', 'only points in minx,miny,minz,maxx,maxy,maxz (dataset CRS, bounds included)')
     .option('--classes <list>', 'only points of these ASPRS classes, e.g. 2,6')
+    .option('--workers <n>', 'worker threads: 3dtiles making tiles (default: all cores), copc/laz compressing (default: cores - 1, 1 to 2)', parseIntOpt)
     .option('--json', 'machine-readable output')
     .action(exportCmd);
   p.command('serve')

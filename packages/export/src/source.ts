@@ -16,6 +16,17 @@ const brotliDecompress = promisify(zlib.brotliDecompress);
 
 interface OpenLayer { meta: LayerMeta; fh: FileHandle; records: Map<string, LayerNodeRecord> }
 
+/**
+ * Where one dataset version's points are, as plain data (structured-cloneable): what a worker thread needs to
+ * open the same version itself (DatasetSource.openFiles), without the store's database.
+ */
+export interface DatasetFiles {
+  meta: DatasetMeta;
+  nodes: NodeRecord[];
+  nodesFile: string;
+  layers: { meta: LayerMeta; file: string; records: LayerNodeRecord[] }[];
+}
+
 async function readRange(fh: FileHandle, offset: number, size: number, what: string): Promise<Buffer> {
   const buf = Buffer.allocUnsafe(size);
   let done = 0;
@@ -29,8 +40,13 @@ async function readRange(fh: FileHandle, offset: number, size: number, what: str
 
 export class DatasetSource {
   private closed = false;
+  readonly meta: DatasetMeta;
+  readonly nodes: NodeRecord[];
 
-  private constructor(readonly meta: DatasetMeta, readonly nodes: NodeRecord[], private readonly fh: FileHandle, private readonly layers: OpenLayer[]) {}
+  private constructor(readonly files: DatasetFiles, private readonly fh: FileHandle, private readonly layers: OpenLayer[]) {
+    this.meta = files.meta;
+    this.nodes = files.nodes;
+  }
 
   /**
    * Opens `meta`'s version and the given layers of it. Fails when the dataset was re-ingested since `meta`
@@ -39,19 +55,47 @@ export class DatasetSource {
   static async open(store: Store, meta: DatasetMeta, layers: LayerMeta[]): Promise<DatasetSource> {
     const handles: FileHandle[] = [];
     try {
-      const fh = await fs.open(store.layout.nodesFile(meta.dir), 'r');
+      const nodesFile = store.layout.nodesFile(meta.dir);
+      const fh = await fs.open(nodesFile, 'r');
       handles.push(fh);
       const nodes = store.nodes(meta.id);
       if (store.getDataset(meta.id)?.dir !== meta.dir) throw new Error(`dataset "${meta.id}" was re-ingested while the export started; try again`);
       const open: OpenLayer[] = [];
+      const files: DatasetFiles = { meta, nodes, nodesFile, layers: [] };
       for (const l of layers) {
-        const lfh = await fs.open(store.layerFile(l), 'r');
+        const file = store.layerFile(l);
+        const lfh = await fs.open(file, 'r');
         handles.push(lfh);
-        open.push({ meta: l, fh: lfh, records: new Map(store.layerNodeRecords(l).map((r) => [r.key, r])) });
+        const records = store.layerNodeRecords(l);
+        files.layers.push({ meta: l, file, records });
+        open.push({ meta: l, fh: lfh, records: new Map(records.map((r) => [r.key, r])) });
       }
-      return new DatasetSource(meta, nodes, fh, open);
+      return new DatasetSource(files, fh, open);
     } catch (e) {
       await Promise.allSettled(handles.map((h) => h.close()));
+      throw e;
+    }
+  }
+
+  /**
+   * Opens the files `files` names (another DatasetSource's `files`, in a worker thread). A file gone since
+   * (the dataset re-ingested, a layer replaced, and the old version removed) is an error naming the dataset.
+   */
+  static async openFiles(files: DatasetFiles): Promise<DatasetSource> {
+    const handles: FileHandle[] = [];
+    try {
+      const fh = await fs.open(files.nodesFile, 'r');
+      handles.push(fh);
+      const open: OpenLayer[] = [];
+      for (const l of files.layers) {
+        const lfh = await fs.open(l.file, 'r');
+        handles.push(lfh);
+        open.push({ meta: l.meta, fh: lfh, records: new Map(l.records.map((r) => [r.key, r])) });
+      }
+      return new DatasetSource(files, fh, open);
+    } catch (e) {
+      await Promise.allSettled(handles.map((h) => h.close()));
+      if ((e as NodeJS.ErrnoException).code === 'ENOENT') throw new Error(`dataset "${files.meta.id}" was re-ingested or its layers replaced during the export; try again`);
       throw e;
     }
   }

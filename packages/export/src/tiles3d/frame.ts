@@ -5,7 +5,10 @@
  * since there is no way to place it on the globe.
  */
 import proj4 from 'proj4';
-import { projDefinition, type DatasetMeta } from '@vantage/store';
+// The CRS helpers alone (not the package's index): the tile worker's bundle must not take in the store's
+// database driver (tiles3d-worker.ts).
+import { projDefinition } from '@vantage/store/quadtree';
+import type { DatasetMeta } from '@vantage/store';
 
 // WGS84 ellipsoid.
 const A = 6378137, F = 1 / 298.257223563, E2 = F * (2 - F);

@@ -5,11 +5,13 @@
  * slightly curved in ENU) and padded, then grown to hold the children's.
  */
 import fs from 'node:fs/promises';
+import os from 'node:os';
 import path from 'node:path';
 import type { DatasetMeta, LayerMeta, NodeRecord, Store } from '@vantage/store';
-import { DatasetSource } from '../source.ts';
+import { DatasetSource, type DatasetFiles } from '../source.ts';
 import { encodeGlb, meshoptReady, metadataId, quantizationStep, type GlbAttribute } from './glb.ts';
 import { tileFrame, type TileFrame } from './frame.ts';
+import { glbsInWorkers, tileBatches } from './parallel.ts';
 
 export interface TilesetJson {
   asset: { version: '1.1'; generator?: string; extras?: Record<string, unknown> };
@@ -29,28 +31,32 @@ export interface TileJson {
 
 interface Box { min: number[]; max: number[] }
 
+export interface WriteDirOptions {
+  /**
+   * Worker threads generating the GLBs (the calling thread writes the files); default
+   * `os.availableParallelism()`, never more than there are batches of tiles. 1: every tile on the calling
+   * thread. The files are the same bytes either way.
+   */
+  workers?: number;
+}
+
 export class Tiles3dExport {
   readonly frame: TileFrame;
-  private readonly boxes = new Map<string, Box>();
-  /** Each node's own box (its points only): what its positions are quantized over. */
+  readonly meta: DatasetMeta;
+  private tileBoxes: Map<string, Box> | undefined;
+  /** Each node's own box (its points only): what its positions are quantized over; computed on first use. */
   private readonly own = new Map<string, Box>();
   private readonly byKey: Map<string, NodeRecord>;
+  private readonly layerNames: string[];
+  private readonly layerAttrs: { layer: string; name: string; type: string; noData: number }[];
 
-  private constructor(readonly meta: DatasetMeta, private readonly src: DatasetSource, private readonly layerNames: string[], private readonly layerAttrs: { layer: string; name: string; type: string; noData: number }[]) {
-    this.frame = tileFrame(meta);
+  private constructor(private readonly src: DatasetSource) {
+    this.meta = src.meta;
+    this.frame = tileFrame(this.meta);
     this.byKey = new Map(src.nodes.map((n) => [n.key, n]));
-    // Deepest first, so each parent's box can take its children's.
-    const nodes = [...src.nodes].sort((a, b) => b.level - a.level);
-    for (const n of nodes) {
-      const own = n.numPoints > 0 ? this.ownBox(n) : undefined;
-      if (own) this.own.set(n.key, own);
-      const box = own ? { min: [...own.min], max: [...own.max] } : { min: [Infinity, Infinity, Infinity], max: [-Infinity, -Infinity, -Infinity] };
-      for (let i = 0; i < 8; i++) {
-        const c = (n.childMask >> i) & 1 ? this.boxes.get(n.key + i) : undefined;
-        if (c) for (let k = 0; k < 3; k++) { box.min[k] = Math.min(box.min[k]!, c.min[k]!); box.max[k] = Math.max(box.max[k]!, c.max[k]!); }
-      }
-      if (Number.isFinite(box.min[0])) this.boxes.set(n.key, box);
-    }
+    const layers = src.files.layers.map((l) => l.meta);
+    this.layerNames = layers.map((l) => l.name);
+    this.layerAttrs = layers.flatMap((l) => l.attributes.map((a) => ({ layer: l.name, name: a.name, type: a.type, noData: a.noData === 'NaN' ? NaN : Number(a.noData) })));
   }
 
   /** Opens the current version of `id` (or the given version `meta` and its `layers`, as a server caches them). */
@@ -58,9 +64,41 @@ export class Tiles3dExport {
     const meta = at?.meta ?? store.getDataset(id);
     if (!meta) throw new Error(`no dataset "${id}"`);
     const layers = at?.layers ?? store.listLayers(id).filter((l) => l.datasetDir === meta.dir);
-    const src = await DatasetSource.open(store, meta, layers);
-    const attrs = layers.flatMap((l) => l.attributes.map((a) => ({ layer: l.name, name: a.name, type: a.type, noData: a.noData === 'NaN' ? NaN : Number(a.noData) })));
-    return new Tiles3dExport(meta, src, layers.map((l) => l.name), attrs);
+    return new Tiles3dExport(await DatasetSource.open(store, meta, layers));
+  }
+
+  /** The same export opened from another's `files` (a worker thread: no store database). */
+  static async openFiles(files: DatasetFiles): Promise<Tiles3dExport> {
+    return new Tiles3dExport(await DatasetSource.openFiles(files));
+  }
+
+  /** Where this export's points are, for a worker thread to open them itself (`openFiles`). */
+  get files(): DatasetFiles {
+    return this.src.files;
+  }
+
+  /** Every node's tile box (its own box grown to hold its children's), in the frame. */
+  private get boxes(): Map<string, Box> {
+    if (this.tileBoxes) return this.tileBoxes;
+    const boxes = new Map<string, Box>();
+    // Deepest first, so each parent's box can take its children's.
+    const nodes = [...this.src.nodes].sort((a, b) => b.level - a.level);
+    for (const n of nodes) {
+      const own = n.numPoints > 0 ? this.ownBoxOf(n.key) : undefined;
+      const box = own ? { min: [...own.min], max: [...own.max] } : { min: [Infinity, Infinity, Infinity], max: [-Infinity, -Infinity, -Infinity] };
+      for (let i = 0; i < 8; i++) {
+        const c = (n.childMask >> i) & 1 ? boxes.get(n.key + i) : undefined;
+        if (c) for (let k = 0; k < 3; k++) { box.min[k] = Math.min(box.min[k]!, c.min[k]!); box.max[k] = Math.max(box.max[k]!, c.max[k]!); }
+      }
+      if (Number.isFinite(box.min[0])) boxes.set(n.key, box);
+    }
+    return (this.tileBoxes = boxes);
+  }
+
+  private ownBoxOf(key: string): Box {
+    let b = this.own.get(key);
+    if (!b) this.own.set(key, (b = this.ownBox(this.byKey.get(key)!)));
+    return b;
   }
 
   private ownBox(n: NodeRecord): Box {
@@ -93,7 +131,7 @@ export class Tiles3dExport {
     const s = this.meta.scale, u = this.frame.heightUnit ?? 1;
     // The frame's east/north axes are the CRS's x/y turned by the meridian convergence: the coarser of the two.
     const h = Math.max(s[0], s[1]) * u;
-    return quantizationStep(this.own.get(key)!, [h, h, s[2] * u]);
+    return quantizationStep(this.ownBoxOf(key), [h, h, s[2] * u]);
   }
 
   /** Nodes that get a content GLB. */
@@ -170,24 +208,37 @@ export class Tiles3dExport {
       }
     }
     await meshoptReady();
-    return encodeGlb({ count: c.count, xyz, box: this.own.get(key)!, step: this.step(key), rgb, attributes });
+    return encodeGlb({ count: c.count, xyz, box: this.ownBoxOf(key), step: this.step(key), rgb, attributes });
   }
 
-  /** tileset.json and tiles/<key>.glb under `dir`; returns counts and timings. */
-  async writeDir(dir: string, onTile?: (done: number) => void): Promise<{ tiles: number; points: number; bytes: number; tileMs: number[] }> {
+  /**
+   * tileset.json and tiles/<key>.glb under `dir`; returns counts and timings (`tileMs`: each tile's
+   * generation, in whichever thread made it). The GLBs are made in worker threads (`opts.workers`).
+   */
+  async writeDir(dir: string, onTile?: (done: number) => void, opts: WriteDirOptions = {}): Promise<{ tiles: number; points: number; bytes: number; tileMs: number[] }> {
     await fs.mkdir(path.join(dir, 'tiles'), { recursive: true });
     const ts = Buffer.from(JSON.stringify(this.tileset()));
     await fs.writeFile(path.join(dir, 'tileset.json'), ts);
     let bytes = ts.length, points = 0;
     const tileMs: number[] = [];
-    for (const k of this.contentKeys()) {
-      const t0 = performance.now();
-      const g = await this.glb(k);
-      tileMs.push(performance.now() - t0);
-      await fs.writeFile(path.join(dir, 'tiles', `${k}.glb`), g);
-      bytes += g.length;
-      points += this.byKey.get(k)!.numPoints;
+    const write = async (key: string, glb: Uint8Array, ms: number): Promise<void> => {
+      await fs.writeFile(path.join(dir, 'tiles', `${key}.glb`), glb);
+      tileMs.push(ms);
+      bytes += glb.byteLength;
+      points += this.byKey.get(key)!.numPoints;
       onTile?.(tileMs.length);
+    };
+    const keys = this.contentKeys();
+    const batches = tileBatches(keys.map((k) => [k, this.byKey.get(k)!.numPoints]), opts.workers ?? os.availableParallelism());
+    const workers = Math.min(opts.workers ?? os.availableParallelism(), batches.length);
+    if (workers > 1) {
+      await glbsInWorkers(this.files, batches, workers, write);
+    } else {
+      for (const k of keys) {
+        const t0 = performance.now();
+        const g = await this.glb(k);
+        await write(k, g, performance.now() - t0);
+      }
     }
     return { tiles: tileMs.length, points, bytes, tileMs };
   }
