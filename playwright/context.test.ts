@@ -71,9 +71,11 @@ async function settle(p: Page): Promise<void> {
   await p.waitForFunction(() => {
     const g = window.__vantage.globe;
     g.viewer.scene.requestRender();
-    return g.tilesLoaded() && g.viewer.scene.globe.tilesLoaded && g.viewer.dataSourceDisplay.ready;
+    // The panel says "loading…" until a layer is loaded (GeoJSON / KML: and given frames to build its geometry).
+    const loading = Array.from(document.querySelectorAll('#context-layers .vt-context-status')).some((e) => e.textContent === 'loading…');
+    return g.tilesLoaded() && g.viewer.scene.globe.tilesLoaded && !loading;
   }, null, { timeout: 60_000, polling: 200 });
-  // Two more frames: a data source's primitives draw a frame after the display says it is ready.
+  // Two more frames, for what arrived with the last one.
   for (let k = 0; k < 2; k++) {
     await p.evaluate(() => new Promise<void>((r) => {
       const v = window.__vantage.globe.viewer;
@@ -264,6 +266,16 @@ describe('context layers on the globe', () => {
     await settle(page);
     const at = await page.evaluate((c) => window.__vantage.globe.project(c), sq.centre);
     expect(near(await shot(page, 'errors'), CYAN, 60, at!, 6)).toBeGreaterThan(150);
+    // Faded to nothing (saved, like every change of an editor): the square's colour is gone; and back.
+    const fade = async (v: string) => {
+      await page.locator('#context-layers .vt-context-item:nth-child(1) .vt-context-opacity').fill(v);
+      await expect.poll(async () => (await api('GET', `/api/workspaces/${W}`)).body.renderConfig.contextLayers[0].opacity, { timeout: 10_000 }).toBe(Number(v) / 100);
+      await settle(page);
+    };
+    await fade('0');
+    expect(near(await shot(page, 'faded'), CYAN, 60, at!, 6)).toBe(0);
+    await fade('100');
+    expect(near(await shot(page, 'unfaded'), CYAN, 60, at!, 6)).toBeGreaterThan(150);
     expect(await page.evaluate(() => window.__vantage.globe.tilesets()[0].loaded)).toBe(true);
     expect(pageErrors).toEqual([]);
   }, 120_000);
@@ -300,5 +312,5 @@ describe('context layers on the globe', () => {
     await page.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 0, null, { timeout: 30_000 });
     await expect.poll(async () => (await api('GET', `/api/workspaces/${W}/context-files`)).body.files, { timeout: 10_000 }).toEqual([]);
     expect(pageErrors).toEqual([]);
-  }, 120_000);
+  }, 180_000); // two fresh globe pages (owner, guest): ~45 s on an idle machine, much more while others run tests
 });

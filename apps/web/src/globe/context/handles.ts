@@ -120,21 +120,20 @@ function fader(ds: Cesium.DataSource): (opacity: number) => void {
 }
 
 /**
- * Until Cesium has built the data sources' geometry (in its workers) and drawn it. The globe draws on demand
- * (requestRenderMode), and geometry that arrives later asks for no frame by itself: without this an uploaded
- * file appeared only at the next camera move. Bounded (10 s), so a huge file does not hold anything up.
+ * Frames for a data source just added, while Cesium builds its geometry (in its workers). The globe draws on
+ * demand (requestRenderMode) and geometry that arrives later asks for no frame by itself: without this an
+ * uploaded file appeared only at the next camera move. Nothing public tells when an entity's primitive is
+ * built: `dataSourceDisplay.ready` stays true once any source was ready, and the display's per-entity
+ * bounding-sphere state (private) throws in this build. So: a frame every 100 ms for 3 s (in Chromium with
+ * SwiftShader a one-feature file was drawn within 0.3 s of being added).
  */
 function drawn(viewer: GlobeViewer): Promise<void> {
   const t0 = performance.now();
-  let readyTicks = 0;
   return new Promise((resolve) => {
     const tick = () => {
       if (viewer.isDestroyed()) return resolve();
       viewer.scene.requestRender();
-      // `ready` comes a frame before the primitives draw (seen in Chromium: the file appeared one frame
-      // later): a few more frames once it holds.
-      readyTicks = viewer.dataSourceDisplay.ready ? readyTicks + 1 : 0;
-      if (readyTicks >= 5 || performance.now() - t0 > 10_000) return resolve();
+      if (performance.now() - t0 > 3000) return resolve();
       setTimeout(tick, 100);
     };
     tick();
@@ -158,11 +157,15 @@ function dataSource(viewer: GlobeViewer, l: ContextLayer, fail: Report): LayerHa
   }, (e: unknown) => {
     if (!gone) fail(`the ${what} could not be loaded (${describeError(e)})`, true);
   });
+  let faded = 1;
   function apply(x: ContextLayer): void {
     current = x;
     if (!ds) return;
     ds.show = visibleOf(x);
-    fade?.(opacityOf(x));
+    const o = opacityOf(x);
+    fade?.(o);
+    // A colour going from opaque to translucent (or back) moves the geometry to another batch, built anew.
+    if (o !== faded) { faded = o; void drawn(viewer); }
   }
   return {
     ready,
