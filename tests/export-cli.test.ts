@@ -46,6 +46,7 @@ describe('vantage export', () => {
     bad(['site', '--store', storeDir, '--format', 'las', '--bbox', '5,0,0,1,1,1'], /--bbox: minx 5 exceeds maxx 1/);
     bad(['site', '--store', storeDir, '--format', 'las', '--classes', '2,x'], /--classes: "x" is not a class value/);
     bad(['site', '--store', storeDir, '--format', 'e57'], /--format: "e57" is not one of copc, laz, las/);
+    bad(['site', '--store', storeDir, '--format', 'laz', '--workers', '0'], /--workers must be 1…64, got 0/, path.join(tmp, 'bad.laz'));
     bad(['site', '--store', storeDir, '--format', 'las'], /--out: cannot write .*does not exist/, path.join(tmp, 'no-such-folder', 'x.las'));
     bad(['site', '--store', path.join(tmp, 'no-store'), '--format', 'las'], /No Vantage store/);
     // A name that does not fit the format: written, with a warning.

@@ -24,8 +24,9 @@
  *   stored order keeps the feature ID = stored index;
  * - vertex codec v1 (KHR_meshopt_compression, Khronos' ratified successor of EXT_meshopt_compression, which
  *   is specified for v0 only): -10 % / -4 %; on the 6.28 M-point bench file (9 copies of the real file) the
- *   vertex data 6.77 -> 6.13 B/pt, all tiles 6.95 -> 6.32, for ~1.5x the (small) encoding time. CesiumJS reads
- *   both names (findMeshoptExtension; its meshoptimizer 1.3 decodes v1). Encoder level 3: no gain over 2;
+ *   vertex data 6.85 -> 6.22 B/pt, all tiles 6.95 -> 6.32, for ~1.6x the (small) encoding time; the 2 M-point
+ *   demo scene 8.38 -> 7.96. CesiumJS reads both names (findMeshoptExtension; its meshoptimizer 1.3 decodes
+ *   v1). The encoder at level 3 (MESHOPT_LEVEL) then takes the demo to 7.44;
  * - brotli (5) or gzip (6) on top of meshopt: -12 % / -28 %; the tile route sends it as Content-Encoding.
  *
  * glTF is y-up and 3D Tiles rotates glTF content into its z-up frame (x, -z, y), so frame (e, n, u) is
@@ -97,6 +98,12 @@ export function quantizationStep(box: { min: number[]; max: number[] }, resoluti
 /** The meshopt extension the tiles use, and its vertex codec version. */
 export const MESHOPT = 'KHR_meshopt_compression';
 const MESHOPT_VERSION = 1;
+/**
+ * The encoder's effort, 0-3 (the format is the same). Level 3 against encodeGltfBuffer's 2, vertex data of
+ * all tiles: the 2 M-point demo scene 7.96 -> 7.44 B/pt, the 6.28 M-point bench file 6.22 -> 6.22; encoding
+ * time 0.32 -> 0.47 s and 0.96 -> 1.32 s, 3-5 % of an export's CPU.
+ */
+const MESHOPT_LEVEL = 3;
 
 /**
  * Buffer views of vertex data, each meshopt-compressed into the GLB's binary chunk (buffer 0); their
@@ -112,7 +119,8 @@ class MeshoptBin {
 
   /** A view of `count` elements of `stride` bytes (a multiple of 4), returning its index. */
   add(bytes: Uint8Array, count: number, stride: number): number {
-    const enc = MeshoptEncoder.encodeGltfBuffer(bytes, count, stride, 'ATTRIBUTES', MESHOPT_VERSION);
+    // encodeGltfBuffer's ATTRIBUTES mode, at the encoder's top level (MESHOPT_LEVEL).
+    const enc = MeshoptEncoder.encodeVertexBufferLevel(bytes, count, stride, MESHOPT_LEVEL, MESHOPT_VERSION);
     this.views.push({
       buffer: 1, byteOffset: this.rawLength, byteLength: bytes.byteLength, byteStride: stride, target: GL.ARRAY_BUFFER,
       extensions: { [MESHOPT]: { buffer: 0, byteOffset: this.length, byteLength: enc.byteLength, byteStride: stride, count, mode: 'ATTRIBUTES' } },
