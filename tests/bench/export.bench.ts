@@ -55,7 +55,7 @@ function machine(): string {
 
 /** Whether the CLI and the export's / ingest's workers run from their bundles (a stale one runs its sources through tsx: slower start-up). */
 function bundles(): string {
-  const stale = ['apps/cli/dist/main.mjs', 'packages/export/dist/laz-worker.mjs', 'packages/lod/dist/worker.mjs'].filter((b) => !bundleIsFresh(path.join(REPO_ROOT, b)));
+  const stale = ['apps/cli/dist/main.mjs', 'packages/export/dist/laz-worker.mjs', 'packages/export/dist/tiles3d-worker.mjs', 'packages/lod/dist/worker.mjs'].filter((b) => !bundleIsFresh(path.join(REPO_ROOT, b)));
   return stale.length ? `stale bundles (their TypeScript sources ran through tsx): ${stale.join(', ')}` : 'CLI and workers from their fresh bundles';
 }
 

@@ -3,8 +3,9 @@
  * (DatasetSource.openFiles: no store database in the thread) and makes the GLBs of the batch of node keys it
  * is given (read, brotli-decode, project to the frame, quantize, meshopt-encode); the calling thread writes
  * the files as batches come back. A tile's bytes do not depend on the thread that made it (the test compares
- * them). One thread made about 0.4 M points/s on the 6.28 M-point bench file, of which writing the files is
- * a few per cent: generation is what parallelises.
+ * them). Measured on this 2-core machine under other sessions' load (load average about 3), the 6.28 M-point
+ * bench file, `vantage export --format 3dtiles` (export seconds, CPU): --workers 1 11.5-12.1 s (12.3-12.5 s
+ * CPU), 2 workers 6.9-8.4 s (11.4-11.6 s): the main thread only writes files.
  */
 import { WorkerPool } from '@vantage/workers';
 import type { DatasetFiles } from '../source.ts';

@@ -90,7 +90,7 @@ export function tiles3dRoutes(t: TileContext, cacheBytes = 64 * 2 ** 20): AnyRou
     }),
     route({
       method: 'get', path: '/api/datasets/:id/v/:version/3dtiles/tiles/:key.glb',
-      summary: 'One LOD node as a glTF 2.0 point tile (16-bit POSITION, KHR_mesh_quantization + EXT_meshopt_compression; COLOR_0; EXT_structural_metadata properties; EXT_mesh_features point IDs); immutable, brotli/gzip when accepted',
+      summary: 'One LOD node as a glTF 2.0 point tile (16-bit POSITION, KHR_mesh_quantization + KHR_meshopt_compression; COLOR_0; EXT_structural_metadata properties; EXT_mesh_features point IDs); immutable, brotli/gzip when accepted',
       tags: ['tiles'], auth: 'public', params: NodeParams,
       responses: {
         200: described('the GLB (model/gltf-binary)'), 304: described('not modified'),
