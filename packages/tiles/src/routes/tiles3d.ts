@@ -12,8 +12,9 @@
  * its clean-up. The open exports (file handles, the tree's boxes) are kept per dataset for their version.
  *
  * GLBs go out brotli- (quality 5) or gzip-encoded (level 6) when the client takes it, cached in that form:
- * meshopt's output is made to be compressed further (measured: 8.5 → 7.5 B/pt on the demo scene, 7.9 → 5.7
- * on las_with_several_extra_byte_bloc.laz; both codings within 1 %; brotli 5 costs ~0.3 ms per 1000 points,
+ * meshopt's output is made to be compressed further (measured with meshopt codec v1: 7.6 → 7.0 B/pt on the 2 M
+ * demo scene, 6.3 → 4.6 on las_with_several_extra_byte_bloc.laz; with codec v0 8.5 → 7.5 and 7.9 → 5.7; both codings
+ * within 1 %; brotli 5 costs ~0.3 ms per 1000 points,
  * quality 9 another 1 % for 10× the time).
  *
  * A workspace's tileset (`/api/workspaces/:id/3dtiles/tileset.json`, the workspace's view right) has the
