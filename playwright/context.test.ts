@@ -57,7 +57,8 @@ function freePort(): Promise<number> {
 
 async function openGlobe(p: Page): Promise<void> {
   const t0 = Date.now();
-  await p.goto(`${server.url}/#ws=${W}&view=globe`);
+  // 'domcontentloaded': the load event waits for the globe's first requests too (tens of seconds under load).
+  await p.goto(`${server.url}/#ws=${W}&view=globe`, { waitUntil: 'domcontentloaded', timeout: 60_000 });
   await p.waitForFunction(() => window.__vantage?.globe || window.__vantage?.error, null, { timeout: 60_000 });
   expect(await p.evaluate(() => window.__vantage.error)).toBeNull();
   // The panel is there as soon as the globe has the workspace (its `ready` also waits for every tileset's first tiles).
@@ -272,16 +273,22 @@ describe('context layers on the globe', () => {
       await expect.poll(async () => (await api('GET', `/api/workspaces/${W}`)).body.renderConfig.contextLayers[0].opacity, { timeout: 10_000 }).toBe(Number(v) / 100);
       await settle(page);
     };
+    // Cesium rebuilds a fill that turns translucent (or opaque again) in its workers and asks for no frame when
+    // it is done: the pixels are polled, a frame requested before each look (a busy 2-core machine takes seconds).
+    const cyan = (name: string) => expect.poll(async () => {
+      await page.evaluate(() => window.__vantage.globe.viewer.scene.requestRender());
+      return near(await shot(page, name), CYAN, 60, at!, 6);
+    }, { timeout: 30_000, intervals: [500] });
     await fade('0');
-    expect(near(await shot(page, 'faded'), CYAN, 60, at!, 6)).toBe(0);
+    await cyan('faded').toBe(0);
     await fade('100');
-    expect(near(await shot(page, 'unfaded'), CYAN, 60, at!, 6)).toBeGreaterThan(150);
+    await cyan('unfaded').toBeGreaterThan(150);
     expect(await page.evaluate(() => window.__vantage.globe.tilesets()[0].loaded)).toBe(true);
     expect(pageErrors).toEqual([]);
   }, 120_000);
 
   it('keeps the layers after a reload (the workspace render configuration); a view link shows them read-only', async () => {
-    await page.reload();
+    await page.reload({ waitUntil: 'domcontentloaded', timeout: 60_000 });
     await openGlobe(page);
     await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 6, null, { timeout: 30_000 });
     const names = await page.$$eval('#context-layers .vt-context-name span', (e) => e.map((x) => x.textContent));
@@ -294,7 +301,7 @@ describe('context layers on the globe', () => {
     const guestCtx = await browser.newContext({ viewport: { width: 1000, height: 700 } });
     const guest = await guestCtx.newPage();
     guest.on('pageerror', (e) => pageErrors.push(e.message));
-    await guest.goto(`${server.url}/#share=${link}&view=globe`);
+    await guest.goto(`${server.url}/#share=${link}&view=globe`, { waitUntil: 'domcontentloaded', timeout: 60_000 });
     await guest.waitForSelector('#context-layers .vt-context-item', { timeout: 60_000 });
     await guest.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 1 && window.__vantage.globe.viewer.dataSources.get(0).entities.values.length === 1, null, { timeout: 30_000 });
     expect(await guest.isVisible('#context-add-form')).toBe(false);
@@ -312,5 +319,5 @@ describe('context layers on the globe', () => {
     await page.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 0, null, { timeout: 30_000 });
     await expect.poll(async () => (await api('GET', `/api/workspaces/${W}/context-files`)).body.files, { timeout: 10_000 }).toEqual([]);
     expect(pageErrors).toEqual([]);
-  }, 180_000); // two fresh globe pages (owner, guest): ~45 s on an idle machine, much more while others run tests
+  }, 300_000); // two fresh globe pages (owner, guest): ~45 s on an idle machine, much more while others run tests
 });

@@ -89,7 +89,7 @@ async function newPage(): Promise<Page> {
 /** Opens the globe view and waits for its first tiles; the time it took (ms). */
 async function openGlobe(p: Page, hash: string, wait: 'settled' | 'ready' = 'settled'): Promise<number> {
   const t0 = Date.now();
-  await p.goto(`${server.url}/#${hash}`);
+  await p.goto(`${server.url}/#${hash}`, { waitUntil: 'domcontentloaded', timeout: 60_000 });
   await p.waitForFunction(() => window.__vantage?.globe || window.__vantage?.error, null, { timeout: 60_000 });
   expect(await p.evaluate(() => window.__vantage.error)).toBeNull();
   await p.evaluate(() => window.__vantage.globe.ready);
