@@ -278,7 +278,7 @@ describe('context layers on the globe', () => {
     const cyan = (name: string) => expect.poll(async () => {
       await page.evaluate(() => window.__vantage.globe.viewer.scene.requestRender());
       return near(await shot(page, name), CYAN, 60, at!, 6);
-    }, { timeout: 30_000, intervals: [500] });
+    }, { timeout: 30_000, interval: 500 });
     await fade('0');
     await cyan('faded').toBe(0);
     await fade('100');
