@@ -19,7 +19,7 @@ import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import type { Browser, BrowserContext, Page } from 'playwright-core';
 import { Store } from '@vantage/store';
 import { decodePng, launchChromium } from './support/launch.ts';
-import { REPO, buildWebIfStale, makeStore, startServer } from './support/fixture.ts';
+import { REPO, apiRequest, buildWebIfStale, makeStore, startServer } from './support/fixture.ts';
 
 type V3 = [number, number, number];
 declare const window: { __vantage: any };
@@ -32,21 +32,7 @@ let tiles: http.Server, tileUrl = '', deadPort = 0, tileRequests = 0;
 let W = '', token = '', min: V3 = [0, 0, 0], max: V3 = [0, 0, 0];
 const pageErrors: string[] = [];
 
-function api(method: string, p: string, json?: unknown): Promise<{ status: number; body: any }> {
-  const payload = json === undefined ? undefined : Buffer.from(JSON.stringify(json));
-  const u = new URL(server.url);
-  return new Promise((resolve, reject) => {
-    const req = http.request({ host: u.hostname, port: u.port, path: p, method, agent: false, headers: {
-      authorization: `Bearer ${token}`, ...(payload ? { 'content-type': 'application/json', 'content-length': String(payload.length) } : {}),
-    } }, (res) => {
-      const c: Buffer[] = [];
-      res.on('data', (d: Buffer) => c.push(d));
-      res.on('end', () => { const t = Buffer.concat(c).toString(); let body: any = null; try { body = JSON.parse(t); } catch { body = t; } resolve({ status: res.statusCode!, body }); });
-    });
-    req.on('error', reject);
-    req.end(payload);
-  });
-}
+const api = (method: string, p: string, json?: unknown) => apiRequest(server.url, token, method, p, json);
 
 /** A port nothing listens on (taken, then let go). */
 function freePort(): Promise<number> {

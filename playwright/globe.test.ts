@@ -12,7 +12,6 @@
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
-import http from 'node:http';
 import zlib from 'node:zlib';
 import proj4 from 'proj4';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
@@ -25,7 +24,7 @@ import { decodeNode } from '@vantage/codec';
 import { geodeticToEcef } from '@vantage/export';
 import { decodePng, launchChromium } from './support/launch.ts';
 import { rampColor } from '../apps/web/src/material.ts';
-import { REPO, buildWebIfStale, makeStore, startServer, vantage } from './support/fixture.ts';
+import { REPO, apiRequest, buildWebIfStale, makeStore, startServer, vantage } from './support/fixture.ts';
 
 type V3 = [number, number, number];
 declare const window: { __vantage: any };
@@ -59,21 +58,7 @@ function groundNear(storeDir: string, id: string, at: V3, r: number): number {
 }
 const foreign: string[] = [], pageErrors: string[] = [];
 
-function api(method: string, p: string, json?: unknown): Promise<{ status: number; body: any }> {
-  const payload = json === undefined ? undefined : Buffer.from(JSON.stringify(json));
-  const u = new URL(server.url);
-  return new Promise((resolve, reject) => {
-    const req = http.request({ host: u.hostname, port: u.port, path: p, method, agent: false, headers: {
-      authorization: `Bearer ${token}`, ...(payload ? { 'content-type': 'application/json', 'content-length': String(payload.length) } : {}),
-    } }, (res) => {
-      const c: Buffer[] = [];
-      res.on('data', (d: Buffer) => c.push(d));
-      res.on('end', () => { const t = Buffer.concat(c).toString(); let body: any = null; try { body = JSON.parse(t); } catch { body = t; } resolve({ status: res.statusCode!, body }); });
-    });
-    req.on('error', reject);
-    req.end(payload);
-  });
-}
+const api = (method: string, p: string, json?: unknown) => apiRequest(server.url, token, method, p, json);
 
 async function newPage(): Promise<Page> {
   const p = await ctx.newPage();

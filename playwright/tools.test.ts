@@ -9,7 +9,6 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import zlib from 'node:zlib';
-import http from 'node:http';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import type { Browser, BrowserContext, Page } from 'playwright-core';
 import { decodeNode } from '@vantage/codec';
@@ -17,7 +16,7 @@ import { openPointFile } from '@vantage/las';
 import { profile, volume } from '@vantage/measure';
 import { Store } from '@vantage/store';
 import { launchChromium } from './support/launch.ts';
-import { REPO, buildWebIfStale, makeStore, startServer } from './support/fixture.ts';
+import { REPO, apiRequest, buildWebIfStale, makeStore, startServer } from './support/fixture.ts';
 
 type V3 = [number, number, number];
 type El = { id: string; kind: string; version: number; data: any; result?: any };
@@ -35,21 +34,7 @@ let stored: Set<string>;
 let rootPts: V3[] = [];
 
 /** The API as another user (Bearer token), from the test process. */
-function apiAs(who: string, method: string, p: string, json?: unknown): Promise<{ status: number; body: any }> {
-  const payload = json === undefined ? undefined : Buffer.from(JSON.stringify(json));
-  const u = new URL(server.url);
-  return new Promise((resolve, reject) => {
-    const req = http.request({ host: u.hostname, port: u.port, path: p, method, agent: false, headers: {
-      authorization: `Bearer ${users[who].token}`, ...(payload ? { 'content-type': 'application/json', 'content-length': String(payload.length) } : {}),
-    } }, (res) => {
-      const c: Buffer[] = [];
-      res.on('data', (d: Buffer) => c.push(d));
-      res.on('end', () => { const t = Buffer.concat(c).toString(); let body: any = null; try { body = JSON.parse(t); } catch { body = t; } resolve({ status: res.statusCode!, body }); });
-    });
-    req.on('error', reject);
-    req.end(payload);
-  });
-}
+const apiAs = (who: string, method: string, p: string, json?: unknown) => apiRequest(server.url, users[who].token, method, p, json);
 
 function readStore(dir: string): void {
   store = Store.open(dir, { create: false });

@@ -1,6 +1,7 @@
 /** Test / bench fixture: build the viewer when stale, make a store from a generated scene, start the real server. */
 import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
+import http from 'node:http';
 import path from 'node:path';
 import zlib from 'node:zlib';
 import { fileURLToPath } from 'node:url';
@@ -87,4 +88,24 @@ export function findBuilding(storeDir: string): { centre: [number, number, numbe
     centre[2] = Math.max(...roof.map((q) => q[2]));
     return { centre, roof, depth: deepest };
   } finally { store.close(); }
+}
+
+/**
+ * A JSON request to the test server as a token's user (node:http, no keep-alive: the server closes between
+ * tests). The body is parsed as JSON when it is JSON, else kept as text.
+ */
+export function apiRequest(baseUrl: string, bearer: string, method: string, p: string, json?: unknown): Promise<{ status: number; body: any }> {
+  const payload = json === undefined ? undefined : Buffer.from(JSON.stringify(json));
+  const u = new URL(baseUrl);
+  return new Promise((resolve, reject) => {
+    const req = http.request({ host: u.hostname, port: u.port, path: p, method, agent: false, headers: {
+      authorization: `Bearer ${bearer}`, ...(payload ? { 'content-type': 'application/json', 'content-length': String(payload.length) } : {}),
+    } }, (res) => {
+      const c: Buffer[] = [];
+      res.on('data', (d: Buffer) => c.push(d));
+      res.on('end', () => { const t = Buffer.concat(c).toString(); let body: any = null; try { body = JSON.parse(t); } catch { body = t; } resolve({ status: res.statusCode!, body }); });
+    });
+    req.on('error', reject);
+    req.end(payload);
+  });
 }
