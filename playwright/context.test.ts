@@ -41,15 +41,17 @@ function freePort(): Promise<number> {
   });
 }
 
-async function openGlobe(p: Page): Promise<void> {
+/** Opens the workspace on the globe (`reload`: the page is there already, load it again) and, unless told not to, waits until it settled. */
+async function openGlobe(p: Page, o: { reload?: boolean; settle?: boolean } = {}): Promise<void> {
   const t0 = Date.now();
   // 'domcontentloaded': the load event waits for the globe's first requests too (tens of seconds under load).
-  await p.goto(`${server.url}/#ws=${W}&view=globe`, { waitUntil: 'domcontentloaded', timeout: 60_000 });
-  await p.waitForFunction(() => window.__vantage?.globe || window.__vantage?.error, null, { timeout: 60_000 });
+  if (o.reload) await p.reload({ waitUntil: 'domcontentloaded', timeout: 60_000 });
+  else await p.goto(`${server.url}/#ws=${W}&view=globe`, { waitUntil: 'domcontentloaded', timeout: 60_000 });
+  await p.waitForFunction(() => window.__vantage?.globe || window.__vantage?.error, null, { timeout: 120_000 });
   expect(await p.evaluate(() => window.__vantage.error)).toBeNull();
   // The panel is there as soon as the globe has the workspace (its `ready` also waits for every tileset's first tiles).
-  await p.waitForSelector('#context-panel', { timeout: 60_000 });
-  await settle(p);
+  await p.waitForSelector('#context-panel', { timeout: 120_000 });
+  if (o.settle !== false) await settle(p);
   console.log(`context: the globe opened in ${Date.now() - t0} ms`);
 }
 
@@ -61,7 +63,7 @@ async function settle(p: Page): Promise<void> {
     // The panel says "loading…" until a layer is loaded (GeoJSON / KML: and given frames to build its geometry).
     const loading = Array.from(document.querySelectorAll('#context-layers .vt-context-status')).some((e) => e.textContent === 'loading…');
     return g.tilesLoaded() && g.viewer.scene.globe.tilesLoaded && !loading;
-  }, null, { timeout: 60_000, polling: 200 });
+  }, null, { timeout: 120_000, polling: 200 });
   // Two more frames, for what arrived with the last one.
   for (let k = 0; k < 2; k++) {
     await p.evaluate(() => new Promise<void>((r) => {
@@ -137,7 +139,7 @@ beforeAll(async () => {
   expect((await ctx.request.post(`${server.url}/api/auth/login`, { data: { username: 'cora', password: 'cora password 42' } })).status()).toBe(200);
   page = await ctx.newPage();
   page.on('pageerror', (e) => { pageErrors.push(e.message); console.error('[pageerror]', e.message); });
-}, 180_000);
+}, 300_000);
 
 afterAll(async () => {
   await browser?.close();
@@ -172,7 +174,7 @@ describe('context layers on the globe', () => {
     const cyan = near(img, CYAN, 60, at!, 6);
     console.log(`context: ${cyan} of 169 pixels at the square's centre are its fill colour`);
     expect(cyan).toBeGreaterThan(150);
-  }, 120_000);
+  }, 180_000);
 
   it('adds an XYZ layer: its tiles are drawn over the base map, and hidden again', async () => {
     const before = await shot(page, 'before-xyz');
@@ -205,7 +207,7 @@ describe('context layers on the globe', () => {
     expect(near(await shot(page, 'xyz-hidden'), MAGENTA, 40)).toBeLessThan(100);
     expect((await api('GET', `/api/workspaces/${W}`)).body.renderConfig.contextLayers[1]).toMatchObject({ name: 'Magenta tiles', kind: 'xyz', url: tileUrl, visible: false });
     expect(await statuses(page)).toEqual({ parcels: '', 'Magenta tiles': '' });
-  }, 120_000);
+  }, 180_000);
 
   it('says which layer fails and why (no server, 404), and the scene goes on drawing', async () => {
     // Refused by the server: its reason, in the panel; nothing is added (nor fetched).
@@ -271,11 +273,12 @@ describe('context layers on the globe', () => {
     await cyan('unfaded').toBeGreaterThan(150);
     expect(await page.evaluate(() => window.__vantage.globe.tilesets()[0].loaded)).toBe(true);
     expect(pageErrors).toEqual([]);
-  }, 120_000);
+  }, 180_000);
 
   it('keeps the layers after a reload (the workspace render configuration); a view link shows them read-only', async () => {
-    await page.reload({ waitUntil: 'domcontentloaded', timeout: 60_000 });
-    await openGlobe(page);
+    // Not settled: what this test looks at is waited for one by one (a full settle of six layers, three of
+    // them failing, took over 60 s in CI with another browser test beside it).
+    await openGlobe(page, { reload: true, settle: false });
     await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 6, null, { timeout: 30_000 });
     const names = await page.$$eval('#context-layers .vt-context-name span', (e) => e.map((x) => x.textContent));
     expect(names).toEqual(['parcels', 'Magenta tiles', 'Nowhere tiles', 'Missing file', 'Not GeoJSON', 'No city']);
