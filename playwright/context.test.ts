@@ -157,7 +157,7 @@ describe('context layers on the globe', () => {
     sq = square(await page.evaluate(() => window.__vantage.camera.get()));
     const { geojson, centre } = sq;
     await page.setInputFiles('#context-file', { name: 'parcels.geojson', mimeType: 'application/geo+json', buffer: Buffer.from(geojson) });
-    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 1, null, { timeout: 30_000 });
+    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 1, null, { timeout: 90_000 });
     expect(await page.textContent('#context-message')).toBe('parcels.geojson: 1 feature added.');
     const files = (await api('GET', `/api/workspaces/${W}/context-files`)).body.files;
     expect(files).toEqual([expect.objectContaining({ name: 'parcels', kind: 'geojson', features: 1 })]);
@@ -166,7 +166,7 @@ describe('context layers on the globe', () => {
     await page.waitForFunction(() => {
       const d = window.__vantage.globe.viewer.dataSources;
       return d.length === 1 && d.get(0).entities.values.length === 1;
-    }, null, { timeout: 30_000 });
+    }, null, { timeout: 90_000 });
     await settle(page);
     const at = await page.evaluate((c) => window.__vantage.globe.project(c), centre);
     expect(at).not.toBeNull();
@@ -174,7 +174,7 @@ describe('context layers on the globe', () => {
     const cyan = near(img, CYAN, 60, at!, 6);
     console.log(`context: ${cyan} of 169 pixels at the square's centre are its fill colour`);
     expect(cyan).toBeGreaterThan(150);
-  }, 180_000);
+  }, 300_000);
 
   it('adds an XYZ layer: its tiles are drawn over the base map, and hidden again', async () => {
     const before = await shot(page, 'before-xyz');
@@ -187,7 +187,7 @@ describe('context layers on the globe', () => {
     await page.fill('#context-name', 'Magenta tiles');
     await page.fill('#context-url', tileUrl);
     await page.click('#context-add');
-    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 2, null, { timeout: 30_000 });
+    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 2, null, { timeout: 90_000 });
     const saved = (await api('GET', `/api/workspaces/${W}`)).body;
     expect(saved.version).toBe(other.version + 2);
     expect(saved.renderConfig.pointSize).toBe(2);
@@ -207,7 +207,7 @@ describe('context layers on the globe', () => {
     expect(near(await shot(page, 'xyz-hidden'), MAGENTA, 40)).toBeLessThan(100);
     expect((await api('GET', `/api/workspaces/${W}`)).body.renderConfig.contextLayers[1]).toMatchObject({ name: 'Magenta tiles', kind: 'xyz', url: tileUrl, visible: false });
     expect(await statuses(page)).toEqual({ parcels: '', 'Magenta tiles': '' });
-  }, 180_000);
+  }, 300_000);
 
   it('says which layer fails and why (no server, 404), and the scene goes on drawing', async () => {
     // Refused by the server: its reason, in the panel; nothing is added (nor fetched).
@@ -216,7 +216,7 @@ describe('context layers on the globe', () => {
     await page.fill('#context-name', 'No y');
     await page.fill('#context-url', 'https://tiles.example.org/{z}/{x}.png');
     await page.click('#context-add');
-    await page.waitForFunction(() => (document.getElementById('context-message')?.textContent ?? '').startsWith('Not saved'), null, { timeout: 30_000 });
+    await page.waitForFunction(() => (document.getElementById('context-message')?.textContent ?? '').startsWith('Not saved'), null, { timeout: 90_000 });
     expect(await page.textContent('#context-message')).toBe('Not saved: url: an XYZ URL needs {z}, {x} and {y} (or {reverseY}), e.g. https://tiles.example.org/{z}/{x}/{y}.png');
     expect(await page.$$eval('#context-layers .vt-context-item', (e) => e.length)).toBe(2);
     expect(await page.evaluate(() => window.__vantage.globe.viewer.imageryLayers.length)).toBe(imagery);
@@ -224,12 +224,12 @@ describe('context layers on the globe', () => {
     await page.fill('#context-name', 'Nowhere tiles');
     await page.fill('#context-url', `http://127.0.0.1:${deadPort}/{z}/{x}/{y}.png`);
     await page.click('#context-add');
-    await page.waitForFunction(() => (document.getElementById('globe-notice')?.textContent ?? '').includes('Layer Nowhere tiles:'), null, { timeout: 30_000 });
+    await page.waitForFunction(() => (document.getElementById('globe-notice')?.textContent ?? '').includes('Layer Nowhere tiles:'), null, { timeout: 90_000 });
     await page.selectOption('#context-kind', 'geojson');
     await page.fill('#context-name', 'Missing file');
     await page.fill('#context-url', `/api/workspaces/${W}/context-files/fmissing1`);
     await page.click('#context-add');
-    await page.waitForFunction(() => (document.getElementById('globe-notice')?.textContent ?? '').includes('Layer Missing file:'), null, { timeout: 30_000 });
+    await page.waitForFunction(() => (document.getElementById('globe-notice')?.textContent ?? '').includes('Layer Missing file:'), null, { timeout: 90_000 });
     // A GeoJSON that Cesium cannot read, and a tileset that is not there.
     await page.fill('#context-name', 'Not GeoJSON');
     await page.fill('#context-url', tileUrl.replace('/tiles/{z}/{x}/{y}.png', '/bad.geojson'));
@@ -238,7 +238,7 @@ describe('context layers on the globe', () => {
     await page.fill('#context-name', 'No city');
     await page.fill('#context-url', '/api/datasets/nocity/3dtiles/tileset.json');
     await page.click('#context-add');
-    await page.waitForFunction(() => ['Layer Not GeoJSON:', 'Layer No city:'].every((t) => (document.getElementById('globe-notice')?.textContent ?? '').includes(t)), null, { timeout: 30_000 });
+    await page.waitForFunction(() => ['Layer Not GeoJSON:', 'Layer No city:'].every((t) => (document.getElementById('globe-notice')?.textContent ?? '').includes(t)), null, { timeout: 90_000 });
     const notice = await page.textContent('#globe-notice');
     console.log(`context: notice "${notice}"`);
     expect(notice).toContain('Layer Nowhere tiles: its map tiles do not load (no image for tile');
@@ -258,7 +258,7 @@ describe('context layers on the globe', () => {
     // Faded to nothing (saved, like every change of an editor): the square's colour is gone; and back.
     const fade = async (v: string) => {
       await page.locator('#context-layers .vt-context-item:nth-child(1) .vt-context-opacity').fill(v);
-      await expect.poll(async () => (await api('GET', `/api/workspaces/${W}`)).body.renderConfig.contextLayers[0].opacity, { timeout: 10_000 }).toBe(Number(v) / 100);
+      await expect.poll(async () => (await api('GET', `/api/workspaces/${W}`)).body.renderConfig.contextLayers[0].opacity, { timeout: 30_000 }).toBe(Number(v) / 100);
       await settle(page);
     };
     // Cesium rebuilds a fill that turns translucent (or opaque again) in its workers and asks for no frame when
@@ -266,24 +266,24 @@ describe('context layers on the globe', () => {
     const cyan = (name: string) => expect.poll(async () => {
       await page.evaluate(() => window.__vantage.globe.viewer.scene.requestRender());
       return near(await shot(page, name), CYAN, 60, at!, 6);
-    }, { timeout: 30_000, interval: 500 });
+    }, { timeout: 90_000, interval: 500 });
     await fade('0');
     await cyan('faded').toBe(0);
     await fade('100');
     await cyan('unfaded').toBeGreaterThan(150);
     expect(await page.evaluate(() => window.__vantage.globe.tilesets()[0].loaded)).toBe(true);
     expect(pageErrors).toEqual([]);
-  }, 180_000);
+  }, 300_000);
 
   it('keeps the layers after a reload (the workspace render configuration); a view link shows them read-only', async () => {
     // Not settled: what this test looks at is waited for one by one (a full settle of six layers, three of
     // them failing, took over 60 s in CI with another browser test beside it).
     await openGlobe(page, { reload: true, settle: false });
-    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 6, null, { timeout: 30_000 });
+    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 6, null, { timeout: 90_000 });
     const names = await page.$$eval('#context-layers .vt-context-name span', (e) => e.map((x) => x.textContent));
     expect(names).toEqual(['parcels', 'Magenta tiles', 'Nowhere tiles', 'Missing file', 'Not GeoJSON', 'No city']);
     expect(await page.isChecked('#context-layers .vt-context-item:nth-child(2) .vt-context-visible')).toBe(false);
-    await page.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 1 && window.__vantage.globe.viewer.dataSources.get(0).entities.values.length === 1, null, { timeout: 30_000 });
+    await page.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 1 && window.__vantage.globe.viewer.dataSources.get(0).entities.values.length === 1, null, { timeout: 90_000 });
     // A view link's guest (no login: the share-link header is the only credential) sees the layers, the
     // uploaded file included, and may hide one for themselves; nothing is saved.
     const link = (await api('POST', `/api/workspaces/${W}/links`, { scope: 'view' })).body.token;
@@ -292,7 +292,7 @@ describe('context layers on the globe', () => {
     guest.on('pageerror', (e) => pageErrors.push(e.message));
     await guest.goto(`${server.url}/#share=${link}&view=globe`, { waitUntil: 'domcontentloaded', timeout: 60_000 });
     await guest.waitForSelector('#context-layers .vt-context-item', { timeout: 60_000 });
-    await guest.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 1 && window.__vantage.globe.viewer.dataSources.get(0).entities.values.length === 1, null, { timeout: 30_000 });
+    await guest.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 1 && window.__vantage.globe.viewer.dataSources.get(0).entities.values.length === 1, null, { timeout: 90_000 });
     expect(await guest.isVisible('#context-add-form')).toBe(false);
     expect(await guest.isVisible('#context-readonly')).toBe(true);
     expect(await guest.$$eval('.vt-context-remove', (e) => e.length)).toBe(0);
@@ -304,9 +304,9 @@ describe('context layers on the globe', () => {
 
     // Removing the uploaded layer deletes its file on the server.
     await page.click('#context-layers .vt-context-item:nth-child(1) .vt-context-remove');
-    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 5, null, { timeout: 30_000 });
-    await page.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 0, null, { timeout: 30_000 });
-    await expect.poll(async () => (await api('GET', `/api/workspaces/${W}/context-files`)).body.files, { timeout: 10_000 }).toEqual([]);
+    await page.waitForFunction(() => document.querySelectorAll('#context-layers .vt-context-item').length === 5, null, { timeout: 90_000 });
+    await page.waitForFunction(() => window.__vantage.globe.viewer.dataSources.length === 0, null, { timeout: 90_000 });
+    await expect.poll(async () => (await api('GET', `/api/workspaces/${W}/context-files`)).body.files, { timeout: 30_000 }).toEqual([]);
     expect(pageErrors).toEqual([]);
   }, 300_000); // two fresh globe pages (owner, guest): ~45 s on an idle machine, much more while others run tests
 });
