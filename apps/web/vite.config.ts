@@ -42,13 +42,21 @@ function cesiumStatic(): Plugin {
   };
 }
 
+/**
+ * The app's pages: the viewer (index.html), the phone viewer of server-rendered panoramas (thin.html, served
+ * at /thin) and the WebXR headset viewer (xr.html, at /xr). The thin pages never load three.js's point
+ * pipeline or Cesium; each page is its own entry, so they share only the chunks they import.
+ */
+const root = fileURLToPath(new URL('.', import.meta.url));
+const pages = Object.fromEntries(['index', 'thin', 'xr'].filter((p) => fs.existsSync(path.join(root, `${p}.html`))).map((p) => [p, path.join(root, `${p}.html`)]));
+
 export default defineConfig({
-  root: fileURLToPath(new URL('.', import.meta.url)),
+  root,
   base: './',
   // `cesium` → the engine (globe/cesium.ts says why).
   resolve: { alias: [{ find: /^cesium$/, replacement: fileURLToPath(new URL('./src/globe/cesium.ts', import.meta.url)) }] },
   plugins: [cesiumStatic()],
   server: { proxy: { '/api': 'http://127.0.0.1:8080' } },
   worker: { format: 'es' },
-  build: { outDir: 'dist', emptyOutDir: true, target: 'es2022', chunkSizeWarningLimit: 6000 },
+  build: { outDir: 'dist', emptyOutDir: true, target: 'es2022', chunkSizeWarningLimit: 6000, rollupOptions: { input: pages } },
 });

@@ -21,10 +21,11 @@ function newestMtime(p: string): number {
   return m;
 }
 
-/** `vite build apps/web` unless dist/index.html is newer than every source of the viewer (and the codec). */
+/** `vite build apps/web` unless dist/index.html is newer than every source of the viewer (and the packages it bundles). */
 export function buildWebIfStale(): void {
   const index = path.join(DIST, 'index.html');
-  const src = Math.max(newestMtime(WEB), newestMtime(path.join(REPO, 'packages/codec/src')));
+  // The web app's own sources and the framework-free packages its pages import (payload format, styles, projections).
+  const src = Math.max(newestMtime(WEB), ...['codec', 'styles', 'panorama'].map((p) => newestMtime(path.join(REPO, 'packages', p, 'src'))));
   if (fs.existsSync(index) && fs.statSync(index).mtimeMs >= src) return;
   execFileSync(path.join(REPO, 'node_modules/.bin/vite'), ['build', WEB, '--logLevel', 'warn'], { cwd: REPO, stdio: 'inherit' });
 }

@@ -211,6 +211,7 @@ export function createServer(opts: ServerOptions): VantageServer {
   // fall through to the viewer), before the static files and the SPA fallback.
   app.use(processes);
 
+  const THIN_PAGES: Record<string, string> = { '/thin': 'thin.html', '/xr': 'xr.html' };
   const hasIndex = (): boolean => fs.existsSync(path.join(webRoot, 'index.html'));
   app.use(express.static(webRoot, {
     index: 'index.html',
@@ -224,9 +225,12 @@ export function createServer(opts: ServerOptions): VantageServer {
   }));
   app.get('/{*path}', (req, res, next) => {
     if (hasIndex()) {
-      // Client-side routes (no file extension) get the viewer's index.html.
+      // Client-side routes (no file extension) get the viewer's index.html; /thin and /xr their own pages (the
+      // phone viewer and the WebXR viewer of server-rendered panoramas).
       if (path.extname(req.path) || !req.accepts('html')) return next();
       res.setHeader('Cache-Control', 'no-cache');
+      const page = THIN_PAGES[req.path.replace(/\/+$/, '')];
+      if (page && fs.existsSync(path.join(webRoot, page))) return res.sendFile(path.join(webRoot, page));
       return res.sendFile(path.join(webRoot, 'index.html'));
     }
     if (req.path !== '/' && req.path !== '/index.html') return next();

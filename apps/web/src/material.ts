@@ -1,65 +1,12 @@
 /** The point ShaderMaterial: every style is a uniform switch over attributes already on the GPU. */
 import * as THREE from 'three';
-import { ASPRS_CLASS_NAMES } from '@vantage/las/classes';
+import { classTable, rampTable, type RampName } from '@vantage/styles';
 
-export const STYLES = ['rgb', 'elevation', 'intensity', 'classification', 'returns', 'attribute'] as const;
-export type StyleName = (typeof STYLES)[number];
-export const SIZE_MODES = ['fixed', 'attenuated', 'adaptive'] as const;
-export type SizeMode = (typeof SIZE_MODES)[number];
-export const RAMPS = ['viridis', 'turbo', 'spectral', 'gray', 'diverging'] as const;
-export type RampName = (typeof RAMPS)[number];
-
-/** ASPRS classification palette: the class names of @vantage/las, Potree-like colours. */
-const ASPRS_COLORS: Record<number, [number, number, number]> = {
-  0: [128, 128, 128],
-  1: [170, 170, 170],
-  2: [161, 82, 46],
-  3: [0, 255, 0],
-  4: [0, 204, 0],
-  5: [0, 153, 0],
-  6: [255, 168, 0],
-  7: [255, 0, 255],
-  8: [255, 0, 0],
-  9: [0, 0, 255],
-  10: [84, 84, 84],
-  11: [60, 60, 60],
-  12: [255, 255, 0],
-  13: [255, 255, 128],
-  14: [255, 200, 80],
-  15: [200, 60, 200],
-  16: [200, 200, 255],
-  17: [128, 0, 0],
-  18: [255, 0, 128],
-};
-export const ASPRS: Record<number, { name: string; color: [number, number, number] }> = Object.fromEntries(
-  Object.entries(ASPRS_COLORS).map(([c, color]) => [c, { name: ASPRS_CLASS_NAMES[Number(c)], color }]),
-);
-
-const RAMP_STOPS: Record<RampName, [number, number, number][]> = {
-  viridis: [[68, 1, 84], [59, 82, 139], [33, 145, 140], [94, 201, 98], [253, 231, 37]],
-  turbo: [[48, 18, 59], [70, 134, 251], [26, 228, 182], [164, 252, 60], [251, 185, 56], [228, 70, 10], [122, 4, 3]],
-  spectral: [[94, 79, 162], [50, 136, 189], [102, 194, 165], [230, 245, 152], [254, 224, 139], [244, 109, 67], [158, 1, 66]],
-  gray: [[0, 0, 0], [255, 255, 255]],
-  // Signed values (change_distance): blue lowered, white unchanged, red raised (ColorBrewer RdBu, reversed);
-  // its default range is symmetric about 0 (state.ts defaultValueRange), so white is no change.
-  diverging: [[33, 102, 172], [103, 169, 207], [209, 229, 240], [247, 247, 247], [253, 219, 199], [239, 138, 98], [178, 24, 43]],
-};
-
-/** The colour a ramp gives at t in 0..1 (what its texture holds; for legends and tests). */
-export function rampColor(name: RampName, t: number): [number, number, number] {
-  const stops = RAMP_STOPS[name];
-  const x = Math.min(1, Math.max(0, t)) * (stops.length - 1);
-  const k = Math.min(stops.length - 2, Math.floor(x));
-  const f = x - k;
-  return [0, 1, 2].map((c) => Math.round(stops[k][c] * (1 - f) + stops[k + 1][c] * f)) as [number, number, number];
-}
+// The style names, ramps and class palette have one home, shared with the server's panorama renderer.
+export { ASPRS, RAMPS, SIZE_MODES, STYLES, rampColor, type RampName, type SizeMode, type StyleName } from '@vantage/styles';
 
 function rampTexture(name: RampName): THREE.DataTexture {
-  const data = new Uint8Array(256 * 4);
-  for (let i = 0; i < 256; i++) {
-    data.set(rampColor(name, i / 255), i * 4);
-    data[i * 4 + 3] = 255;
-  }
+  const data = rampTable(name);
   const tex = new THREE.DataTexture(data, 256, 1, THREE.RGBAFormat);
   tex.magFilter = THREE.LinearFilter; tex.minFilter = THREE.LinearFilter; tex.needsUpdate = true;
   return tex;
@@ -128,7 +75,7 @@ void main() {
   else if (uStyle == 1) vColor = ramp((modelMatrix * vec4(position, 1.0)).z + uOriginZ, uElevRange);
   else if (uStyle == 2) { float t = clamp((intensity - uIntensityRange.x) / max(uIntensityRange.y - uIntensityRange.x, 1e-9), 0.0, 1.0); vColor = vec3(t); }
   else if (uStyle == 3) vColor = cls.rgb;
-  else if (uStyle == 4) {
+  else if (uStyle == 4) { // @vantage/styles RETURN_COLORS, as floats
     if (numberOfReturns <= 1.0) vColor = vec3(1.0, 0.85, 0.1);
     else if (returnNumber <= 1.0) vColor = vec3(0.9, 0.15, 0.1);
     else if (returnNumber >= numberOfReturns) vColor = vec3(0.15, 0.35, 1.0);
@@ -212,12 +159,7 @@ export class PointMaterial extends THREE.ShaderMaterial {
   }
 
   setHiddenClasses(hidden: number[]): void {
-    const d = this.classTex.image.data as Uint8Array;
-    const hide = new Set(hidden);
-    for (let c = 0; c < 256; c++) {
-      const col = ASPRS[c]?.color ?? [200, 200, 200];
-      d.set([col[0], col[1], col[2], hide.has(c) ? 0 : 255], c * 4);
-    }
+    (this.classTex.image.data as Uint8Array).set(classTable(hidden));
     this.classTex.needsUpdate = true;
   }
 }
