@@ -1,0 +1,58 @@
+/**
+ * Encoding of a rendered panorama for HTTP: the colour image through sharp (JPEG / WebP / PNG), the g-buffers
+ * (depth float32 metres, id uint32) as gzip of their little-endian bytes through pako.
+ *
+ * gzip level 6 (pako's default), measured on a 2048 × 1024 depth buffer of the generated test scene (see
+ * tests/panorama-api.test.ts's "g-buffer gzip levels" figure, printed by that test): level 1 and level 6 are
+ * reported there; 6 is kept because g-buffers are written once per render and cached on disk, where the
+ * smaller file is read by every later client.
+ */
+import os from 'node:os';
+import pako from 'pako';
+import sharp from 'sharp';
+import type { ImageFormat } from './params.ts';
+
+export const GZIP_LEVEL = 6;
+/** Quality default of JPEG / WebP (params.ts PANORAMA_DEFAULTS.quality is the same). */
+export const DEFAULT_QUALITY = 85;
+
+export const MEDIA_TYPES: Readonly<Record<ImageFormat, string>> = { jpeg: 'image/jpeg', webp: 'image/webp', png: 'image/png' };
+
+/** RGB8 pixels (W·H·3) as an image file. mozjpeg off: libjpeg-turbo's plain encoder is several times faster. */
+export async function encodeColor(rgb: Uint8Array, width: number, height: number, format: ImageFormat, quality = DEFAULT_QUALITY): Promise<Buffer> {
+  if (rgb.length !== width * height * 3) throw new Error(`encodeColor: ${rgb.length} bytes is not ${width}×${height} RGB`);
+  const img = sharp(Buffer.from(rgb.buffer, rgb.byteOffset, rgb.byteLength), { raw: { width, height, channels: 3 } });
+  if (format === 'jpeg') return img.jpeg({ quality, mozjpeg: false, chromaSubsampling: '4:2:0' }).toBuffer();
+  if (format === 'webp') return img.webp({ quality }).toBuffer();
+  return img.png({ compressionLevel: 6 }).toBuffer();
+}
+
+/** The little-endian bytes of a float32 / uint32 buffer (a copy only on a big-endian CPU). */
+function littleEndian(a: Float32Array | Uint32Array): Uint8Array {
+  const bytes = new Uint8Array(a.buffer, a.byteOffset, a.byteLength);
+  if (os.endianness() === 'LE') return bytes;
+  const b = Buffer.from(bytes);
+  b.swap32();
+  return b;
+}
+
+/** A g-buffer as gzip (RFC 1952) of its little-endian bytes. */
+export function encodeGBuffer(a: Float32Array | Uint32Array, level: 1 | 2 | 3 | 4 | 5 | 6 | 7 | 8 | 9 = GZIP_LEVEL): Uint8Array {
+  return pako.gzip(littleEndian(a), { level });
+}
+
+/** The inverse of encodeGBuffer: `count` float32 (depth) or uint32 (id) values. */
+export function decodeGBuffer(gz: Uint8Array, kind: 'depth' | 'id', count: number): Float32Array | Uint32Array {
+  const raw = pako.ungzip(gz);
+  if (raw.byteLength !== count * 4) throw new Error(`decodeGBuffer: ${raw.byteLength} bytes is not ${count} values`);
+  const b = Buffer.from(raw.buffer, raw.byteOffset, raw.byteLength);
+  if (os.endianness() !== 'LE') b.swap32();
+  const copy = new ArrayBuffer(count * 4);
+  new Uint8Array(copy).set(b);
+  return kind === 'depth' ? new Float32Array(copy) : new Uint32Array(copy);
+}
+
+/** The raw little-endian bytes inside a g-buffer file (for a client that does not take gzip). */
+export function gunzip(gz: Uint8Array): Uint8Array {
+  return pako.ungzip(gz);
+}
