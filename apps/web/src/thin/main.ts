@@ -1,0 +1,164 @@
+/**
+ * The phone viewer (/thin): server-rendered panoramas of a dataset or a workspace, looked around by drag,
+ * pinch, wheel or the device's orientation; tap picks a point; the map and "Walk" move to other viewpoints;
+ * the workspace's annotations follow the view. Never downloads point payloads.
+ */
+import './thin.css';
+import { AnnotationLayer } from '../annotations.ts';
+import { accessEndedLine, auth, followWorkspace, getWorkspace, openShare, type WorkspaceElement } from '../api.ts';
+import type { V3 } from './camera.ts';
+import { PanoramaDisplay } from './display.ts';
+import { parseHash } from './hash.ts';
+import { attachInput, DeviceLook } from './input.ts';
+import { MiniMap } from './minimap.ts';
+import { PointSheet } from './sheet.ts';
+import { ThinViewer } from './viewer.ts';
+
+const root = document.getElementById('thin')!;
+const el = <K extends keyof HTMLElementTagNameMap>(tag: K, props: Partial<HTMLElementTagNameMap[K]> = {}): HTMLElementTagNameMap[K] =>
+  Object.assign(document.createElement(tag), props);
+
+const canvas = el('canvas', { id: 'thin-canvas' });
+const message = el('div', { id: 'thin-message', hidden: true });
+message.setAttribute('role', 'alert');
+const status = el('div', { id: 'thin-status', hidden: true, textContent: 'Loading…' });
+const buttons = el('div', { id: 'thin-buttons' });
+const walk = el('button', { id: 'thin-walk', type: 'button', textContent: 'Walk', title: 'Walk forward (or double-tap)' });
+const motion = el('button', { id: 'thin-motion', type: 'button', textContent: 'Motion', title: 'Look around by moving the phone' });
+motion.setAttribute('aria-pressed', 'false');
+buttons.append(walk);
+if (DeviceLook.available()) buttons.append(motion);
+root.append(canvas, status, buttons, message);
+
+let errorText: string | null = null;
+const showError = (text: string | null) => {
+  errorText = text;
+  message.hidden = !text;
+  message.textContent = text ?? '';
+};
+const errorOf = (e: unknown) => String((e as Error)?.message ?? e);
+
+const { state, problems } = parseHash(location.hash);
+let viewer: ThinViewer | null = null;
+let display: PanoramaDisplay | null = null;
+try {
+  display = new PanoramaDisplay(canvas, () => viewer!.look());
+  viewer = new ThinViewer(state, display);
+} catch (e) { showError(errorOf(e)); }
+
+const annotations = new AnnotationLayer(root, (p) => viewer?.project(p) ?? [0, 0, 2]);
+root.insertBefore(annotations.root, status);
+const sheet = new PointSheet(root);
+const map = new MiniMap(root, (p) => move(p));
+
+/** Point payload requests seen by this page (must stay 0: the server draws the points). */
+let payloadRequests = 0;
+new PerformanceObserver((list) => {
+  for (const e of list.getEntries()) if (new URL(e.name, location.href).pathname.includes('/nodes/')) payloadRequests++;
+}).observe({ type: 'resource', buffered: true });
+performance.setResourceTimingBufferSize?.(10_000);
+
+/** Runs a move and shows what went wrong; a move superseded by a later one is no error. */
+const move = (p: V3): Promise<void> => {
+  if (!viewer) return Promise.resolve();
+  sheet.hide();
+  return viewer.goTo(p).then(() => showError(null), (e: Error) => { if (e.name !== 'AbortError') showError(e.message); throw e; });
+};
+
+if (viewer) {
+  const v = viewer;
+  v.onChange = () => { annotations.update(); map.update(v.state.pos, v.look()); };
+  display!.onFrame = () => annotations.update();
+  v.onError = (m) => showError(m);
+  v.onBusy = (b) => { status.hidden = !b; };
+  new ResizeObserver(() => v.scheduleUpgrade()).observe(canvas);
+  const input = attachInput(canvas, {
+    look: () => v.look(),
+    setLook: (l) => v.setLook(l),
+    tap: (x, y) => { v.pickAt(x, y).then((p) => sheet.show(p), (e: Error) => showError(e.message)); },
+    doubleTap: () => walk.click(),
+  });
+  walk.addEventListener('click', () => {
+    walk.disabled = true;
+    v.walkForward().then(() => showError(null), (e: Error) => { if (e.name !== 'AbortError') showError(e.message); })
+      .finally(() => { walk.disabled = false; });
+  });
+  motion.addEventListener('click', () => {
+    input.orientation.toggle().then((on) => motion.setAttribute('aria-pressed', String(on)), (e: Error) => showError(e.message));
+  });
+}
+
+/** The datasets the hash names: a share link's or a workspace's (and its elements), else `ds=`. */
+async function datasets(): Promise<{ ids: string[]; workspace?: { id: string; elements: WorkspaceElement[]; changeSeq: number; renderConfig: Record<string, unknown> } }> {
+  if (state.share) {
+    auth.share = state.share;
+    const s = await openShare(state.share);
+    const full = await getWorkspace(s.workspace.id);
+    return { ids: s.workspace.datasets, workspace: full };
+  }
+  if (state.ws) {
+    const full = await getWorkspace(state.ws);
+    return { ids: full.datasets, workspace: full };
+  }
+  if (!state.ds.length) throw new Error('Name a dataset (#ds=<id>) or a workspace (#ws=<id>) in the address');
+  return { ids: state.ds };
+}
+
+async function open(): Promise<void> {
+  if (!viewer) return;
+  if (problems.length) showError(`Left out of the address: ${problems.join('; ')}`);
+  const got = await datasets();
+  if (!got.ids.length) throw new Error('The workspace has no datasets');
+  viewer.datasets = got.ids;
+  if (got.workspace) {
+    const w = got.workspace;
+    // The workspace's style where the link sets none (its render configuration, as the owner left it).
+    const rc = w.renderConfig ?? {};
+    if (!state.style.style && typeof rc.style === 'string') state.style.style = rc.style;
+    if (!state.style.hide && Array.isArray(rc.hiddenClasses) && rc.hiddenClasses.length) state.style.hide = rc.hiddenClasses.join(',');
+    annotations.set(w.elements);
+    followWorkspace(w.id, w.changeSeq, (ev) => { annotations.apply(ev); annotations.update(); }, (end) => showError(accessEndedLine(end)));
+  }
+  // The first image needs a position: the link's, else the first viewpoint (the grid is the map's too).
+  const places = state.pos ? null : await viewer.loadViewpoints();
+  if (places) map.set(places);
+  const start = state.pos ?? places?.viewpoints[0]?.position;
+  if (!start) throw new Error('No viewpoint: the datasets hold no points to stand on');
+  await move(start);
+  if (!places) viewer.loadViewpoints().then((p) => { map.set(p); map.update(viewer!.state.pos, viewer!.look()); }, (e: Error) => showError(e.message));
+}
+
+const ready = open().catch((e: unknown) => { if ((e as Error)?.name !== 'AbortError') showError(errorOf(e)); });
+
+const hook = {
+  ready,
+  view: () => ({ position: viewer?.state.pos ?? null, heading: state.heading, pitch: state.pitch, fov: state.fov }),
+  /** The /api/panoramas request of the image on screen (absolute URL), and the content-addressed one it led to. */
+  panoramaUrl: () => viewer?.shown?.request ?? null,
+  imageUrl: () => viewer?.shown?.url ?? null,
+  shownSize: () => (viewer?.shown ? [viewer.shown.width, viewer.shown.height] : null),
+  lastPick: () => viewer?.lastPick,
+  loadedImages: () => viewer?.loadedImages ?? 0,
+  pointPayloadRequests: () => payloadRequests,
+  /** performance.now() (ms since navigation) when the first image was on screen. */
+  firstImageMs: () => viewer?.firstImageAt ?? null,
+  error: () => errorText,
+  datasets: () => viewer?.datasets.slice() ?? [],
+  viewpoints: () => viewer?.places ?? null,
+  /** Map CSS pixel of a world position, relative to the map canvas. */
+  mapPixel: (p: V3) => map.mapPixel(p),
+  /** The panorama pixel under a CSS pixel of the canvas (what a tap sends to the pick API). */
+  pixelAt: (x: number, y: number) => viewer?.pixelAt(x, y) ?? null,
+  /** Screen position of a world point on the panorama on screen ([x, y, 0]; z = 2 where not shown). */
+  project: (p: V3) => viewer?.project(p) ?? [0, 0, 2],
+  setLook: (l: { heading?: number; pitch?: number; fov?: number }) => viewer?.setLook(l),
+  /** Moves there (and turns to `heading`); resolves when the full panorama is on screen, `ms` from the call. */
+  goTo: async (position: V3, heading?: number): Promise<{ ms: number }> => {
+    const t0 = performance.now();
+    if (heading !== undefined) viewer?.setLook({ heading });
+    await move(position);
+    await new Promise((r) => requestAnimationFrame(r));
+    return { ms: performance.now() - t0 };
+  },
+};
+(window as unknown as { __vantage: { thin: typeof hook } }).__vantage = { thin: hook };
