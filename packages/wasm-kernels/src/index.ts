@@ -26,3 +26,11 @@ export {
   type RawInstance,
 } from './loader.ts';
 export { WasmHeap, HeapArray, HeapScope, type TypedArray, type TypedArrayCtor } from './heap.ts';
+export {
+  PointRasterizer,
+  type RasterView,
+  type RasterFrame,
+  type RasterBatch,
+  type RasterResult,
+  type RasterExports,
+} from './raster.ts';

@@ -5,7 +5,7 @@
  */
 import { WasmHeap } from './heap.ts';
 
-export type KernelName = 'lod' | 'knn' | 'change';
+export type KernelName = 'lod' | 'knn' | 'change' | 'raster';
 
 export interface LoadKernelOptions {
   /** The module bytes (skips any file or network access). */

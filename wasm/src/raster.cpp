@@ -1,0 +1,547 @@
+// Vantage panorama point rasterizer (standalone wasm, C ABI), the hot loop of @vantage/panorama.
+//
+// The projection rules are those of packages/panorama/src/projection.ts (one home: read its header for
+// the frame, the three projections and the ODS tangent rule); this file computes the same numbers per
+// point, analytically, in float: equirect, cube (3×2 faces) and ODS (two equirect eyes, top = left).
+//
+// Protocol (one frame at a time per instance; a worker owns an instance):
+//   raster_begin(...)          the view, the rows to render, style of the splats, EDL
+//   raster_scratch(n)          a reusable growing area for n points: xyz float32 ×3n, then RGBA8 ×n
+//   raster_draw(...)           splats the n points of the scratch area (depth test: nearest, then lower id)
+//   raster_finish()            EDL and the region's outputs; raster_out(0|1|2) = colour RGB8, depth f32, id u32
+//   raster_project(...)        (tests) the kernel's own fractional pixel coordinates of points
+//
+// Depth test: a pixel keeps the smallest 64-bit key (float32 depth bits << 32 | id). Positive float bit
+// patterns order like the floats, so one integer compare is "nearer wins, equal depth: lower id wins",
+// and the result does not depend on the draw order (which is what makes region splits bit-identical).
+#include <cmath>
+#include <cstdint>
+#include <cstdlib>
+#include <cstring>
+
+#define KEXPORT extern "C" __attribute__((visibility("default")))
+
+KEXPORT uint32_t kernel_version() { return 1; }
+
+namespace {
+
+constexpr uint32_t OK = 0, ERR_ARGS = 1, ERR_OOM = 2;
+constexpr float PI_F = 3.14159265358979f;
+constexpr float HALF_PI_F = 1.57079632679490f;
+constexpr float QUARTER_PI_F = 0.785398163397448f;
+constexpr float INV_PI_F = 0.318309886183791f;
+constexpr float INV_2PI_F = 0.159154943091895f;
+constexpr uint64_t EMPTY = ~uint64_t(0);
+
+// atan2 in float with Cephes atanf's polynomial (|t| <= tan(pi/8) after the octant reduction
+// atan(a) = pi/4 + atan((a-1)/(a+1)) for a > tan(pi/8)); one division. Measured against double atan2 over
+// 10^8 random directions (g++ -O2 on the host, the same float operations): max error 2.4e-7 rad, i.e.
+// 3.1e-4 px at 8192 px width (2*pi/8192 = 7.7e-4 rad per px). musl's atan2f costs about 4x as much.
+inline float fast_atan2(float y, float x) {
+  const float ax = std::fabs(x), ay = std::fabs(y);
+  const float mx = ax > ay ? ax : ay, mn = ax > ay ? ay : ax;
+  if (mx == 0.0f) return 0.0f;
+  const bool red = mn > 0.414213562373095f * mx;
+  const float t = (red ? mn - mx : mn) / (red ? mn + mx : mx);
+  const float z = t * t;
+  float r = ((((8.05374449538e-2f * z - 1.38776856032e-1f) * z + 1.99777106478e-1f) * z - 3.33329491539e-1f) * z) * t + t;
+  r += red ? QUARTER_PI_F : 0.0f;
+  if (ay > ax) r = HALF_PI_F - r;
+  if (x < 0.0f) r = PI_F - r;
+  return y < 0.0f ? -r : r;
+}
+
+// log2 for EDL: exponent bits + 2·atanh series of the mantissa in [sqrt(1/2), sqrt(2)), max error
+// 2e-7 (relative to log2 of the depth, far below what EDL's ×300/8 gain turns into a colour step:
+// 1e-4 in log depth is 0.4 % of shade). About 3x faster than musl log2f here.
+inline float fast_log2(float v) {
+  uint32_t b;
+  std::memcpy(&b, &v, 4);
+  int e = int((b >> 23) & 0xff) - 127;
+  b = (b & 0x007fffffu) | 0x3f800000u;
+  float m;
+  std::memcpy(&m, &b, 4);
+  if (m > 1.41421356f) { m *= 0.5f; e += 1; }
+  const float s = (m - 1.0f) / (m + 1.0f), s2 = s * s;
+  const float ln = 2.0f * s * (1.0f + s2 * (0.333333333f + s2 * (0.2f + s2 * (0.142857143f + s2 * 0.111111111f))));
+  return float(e) + ln * 1.44269504088896f;
+}
+
+template <class T>
+struct Grow {
+  T* p = nullptr;
+  size_t cap = 0;
+  bool ensure(size_t n) {
+    if (n <= cap) return true;
+    std::free(p);
+    p = static_cast<T*>(std::malloc(n * sizeof(T)));
+    cap = p ? n : 0;
+    return p != nullptr;
+  }
+};
+
+enum Proj { EQUIRECT = 0, CUBE = 1, ODS = 2 };
+
+struct Frame {
+  int proj = EQUIRECT, W = 0, H = 0;
+  double px = 0, py = 0, pz = 0;  // the position (real coordinates)
+  float u0 = 0;                   // x/W of maths angle 0: frac(0.25 - heading/360 + 0.5)
+  float fx = 0, fy = 1, rx = 1, ry = 0;  // heading axes (cube)
+  float r = 0;                    // eye radius (ods)
+  int y0 = 0, y1 = 0, ry0 = 0, ry1 = 0;  // region rows; rendered rows (region + the margin EDL reads)
+  int eyeH = 0, F = 0;
+  float pixelAngle = 1;
+  bool round = true;
+  float size = 1, maxSplat = 32;
+  bool edl = false;
+  float strength = 1, radius = 1.4f;
+  uint8_t bg[3] = {0, 0, 0};
+  bool begun = false;
+};
+
+Frame fr;
+Grow<uint64_t> keys;  // per rendered pixel
+Grow<uint32_t> cols;  // RGBA8 of the winning point
+Grow<float> logd;     // EDL: log depth of the rendered rows
+Grow<uint8_t> scratch, outColor;
+Grow<float> outDepth;
+Grow<uint32_t> outId;
+
+inline float depthOf(uint64_t key) {
+  const uint32_t b = uint32_t(key >> 32);
+  float d;
+  std::memcpy(&d, &b, 4);
+  return d;
+}
+
+inline uint64_t keyOf(float depth, uint32_t id) {
+  uint32_t b;
+  std::memcpy(&b, &depth, 4);
+  return (uint64_t(b) << 32) | id;
+}
+
+inline void plot(int i, int j, uint64_t key, uint32_t col) {
+  const size_t k = size_t(j - fr.ry0) * size_t(fr.W) + size_t(i);
+  if (key < keys.p[k]) {
+    keys.p[k] = key;
+    cols.p[k] = col;
+  }
+}
+
+// One splat centred at (x, y) (fractional pixels of the whole image), half extents hwx, hwy (>= 0.5),
+// clipped to rows [rowLo, rowHi) and, without wrap, to columns [colLo, colHi); with wrap, columns are
+// taken modulo W. A pixel is covered when its centre is inside the splat (round: the ellipse), and the
+// pixel containing the point always is (so a 1-px splat is exactly that pixel).
+inline void splat(float x, float y, float hwx, float hwy, uint64_t key, uint32_t col, int rowLo, int rowHi, int colLo, int colHi, bool wrap) {
+  int j0 = int(std::floor(y - hwy + 0.5f)), j1 = int(std::floor(y + hwy - 0.5f));
+  int i0 = int(std::floor(x - hwx + 0.5f)), i1 = int(std::floor(x + hwx - 0.5f));
+  if (i0 == i1 && j0 == j1) {  // the common case: one pixel (the one containing the point)
+    if (j0 < rowLo || j0 >= rowHi) return;
+    if (wrap) i0 = i0 < 0 ? i0 + fr.W : i0 >= fr.W ? i0 - fr.W : i0;
+    else if (i0 < colLo || i0 >= colHi) return;
+    plot(i0, j0, key, col);
+    return;
+  }
+  if (j0 < rowLo) j0 = rowLo;
+  if (j1 >= rowHi) j1 = rowHi - 1;
+  if (j0 > j1) return;
+  const int W = fr.W;
+  if (!wrap) {
+    if (i0 < colLo) i0 = colLo;
+    if (i1 >= colHi) i1 = colHi - 1;
+    if (i0 > i1) return;
+  }
+  const int cx = int(std::floor(x)), cy = int(std::floor(y));
+  const float ihy2 = 1.0f / (hwy * hwy);
+  for (int j = j0; j <= j1; j++) {
+    int a = i0, b = i1;
+    if (fr.round) {
+      const float dy = float(j) + 0.5f - y;
+      const float rem = 1.0f - dy * dy * ihy2;
+      if (rem < 0.0f) {
+        a = 1, b = 0;
+      } else {
+        const float ext = hwx * std::sqrt(rem);
+        const int ra = int(std::ceil(x - ext - 0.5f)), rb = int(std::floor(x + ext - 0.5f));
+        if (ra > a) a = ra;
+        if (rb < b) b = rb;
+      }
+      if (j == cy && (cx < a || cx > b)) {  // the containing pixel, when the ellipse test missed its centre
+        int c = cx;
+        if (wrap) c = c < 0 ? c + W : c >= W ? c - W : c;
+        if (wrap || (c >= colLo && c < colHi)) plot(c, j, key, col);
+      }
+    }
+    if (a > b) continue;
+    if (wrap && b - a + 1 >= W) a = 0, b = W - 1;  // a row around the whole image (near the poles)
+    if (!wrap) {
+      for (int i = a; i <= b; i++) plot(i, j, key, col);
+    } else if (a >= 0 && b < W) {
+      for (int i = a; i <= b; i++) plot(i, j, key, col);
+    } else {
+      for (int i = a; i <= b; i++) plot(i < 0 ? i + W : i >= W ? i - W : i, j, key, col);
+    }
+  }
+}
+
+inline float clampSplat(float d) { return d < 1.0f ? 1.0f : d > fr.maxSplat ? fr.maxSplat : d; }
+
+// Pixel column of a maths angle (radians).
+inline float columnOf(float alpha) {
+  float u = fr.u0 - alpha * INV_2PI_F;
+  u -= std::floor(u);
+  float x = u * float(fr.W);
+  return x >= float(fr.W) ? x - float(fr.W) : x;
+}
+
+// Row of an elevation in an eye of rows [top, top + eyeH).
+inline float rowOf(float el, int top) {
+  float y = (0.5f - el * INV_PI_F) * float(fr.eyeH);
+  if (y >= float(fr.eyeH)) y = float(fr.eyeH) - 1e-3f;
+  if (y < 0.0f) y = 0.0f;
+  return y + float(top);
+}
+
+struct Batch {
+  const float* pos;
+  const uint32_t* col;
+  uint32_t n;
+  float ox, oy, oz;  // the batch origin relative to the view position
+  float K;           // splat diameter (px) · depth
+  uint32_t idBase;
+};
+
+// Projected point (for raster_project and the draw loops).
+struct Hit {
+  float x, y, depth, sdepth;  // sdepth: the depth splat sizes are measured against
+  float widen;                // 1/cos(el) (equirect, ods), 1 (cube)
+  int face;                   // cube face index (0..5), else -1
+};
+
+void drawEquirect(const Batch& b) {
+  const float W2 = 0.5f * float(fr.W);
+  const int rowLo = fr.ry0, rowHi = fr.ry1;
+  for (uint32_t i = 0; i < b.n; i++) {
+    const uint32_t c = b.col[i];
+    if ((c >> 24) == 0) continue;
+    const float x = b.pos[3 * i] + b.ox, y = b.pos[3 * i + 1] + b.oy, z = b.pos[3 * i + 2] + b.oz;
+    const float d2 = x * x + y * y;
+    const float dep = std::sqrt(d2 + z * z);
+    if (!(dep > 0.0f)) continue;
+    const float h = std::sqrt(d2);
+    const float hw = 0.5f * clampSplat(b.K / dep);
+    const float row = rowOf(fast_atan2(z, h), 0);
+    if (row + hw + 0.5f < float(rowLo) || row - hw - 0.5f > float(rowHi)) continue;
+    float hwx = h > 0.0f ? hw * dep / h : W2;
+    if (hwx > W2) hwx = W2;
+    splat(columnOf(fast_atan2(y, x)), row, hwx, hw, keyOf(dep, b.idBase + i + 1), c, rowLo, rowHi, 0, fr.W, true);
+  }
+}
+
+void drawOds(const Batch& b) {
+  const float W2 = 0.5f * float(fr.W), r = fr.r, r2 = r * r;
+  const int eh = fr.eyeH;
+  // Rows of each eye this call renders.
+  const int lLo = fr.ry0, lHi = fr.ry1 < eh ? fr.ry1 : eh;
+  const int rLo = fr.ry0 > eh ? fr.ry0 : eh, rHi = fr.ry1;
+  const bool left = lLo < lHi, right = rLo < rHi;
+  for (uint32_t i = 0; i < b.n; i++) {
+    const uint32_t c = b.col[i];
+    if ((c >> 24) == 0) continue;
+    const float x = b.pos[3 * i] + b.ox, y = b.pos[3 * i + 1] + b.oy, z = b.pos[3 * i + 2] + b.oz;
+    const float d2 = x * x + y * y;
+    if (!(d2 > r2)) continue;
+    const float t2 = d2 - r2, t = std::sqrt(t2);
+    const float dep = std::sqrt(t2 + z * z);
+    const float hw = 0.5f * clampSplat(b.K / dep);
+    const float row = rowOf(fast_atan2(z, t), 0);  // row within an eye
+    float hwx = hw * dep / t;
+    if (hwx > W2) hwx = W2;
+    const uint64_t key = keyOf(dep, b.idBase + i + 1);
+    // The tangent rays: P.xy turned by ∓γ (cos γ = t/d, sin γ = r/d; atan2 ignores the common 1/d).
+    if (left && row + hw + 0.5f >= float(lLo) && row - hw - 0.5f <= float(lHi))
+      splat(columnOf(fast_atan2(y * t - x * r, x * t + y * r)), row, hwx, hw, key, c, lLo, lHi, 0, fr.W, true);
+    if (right && row + float(eh) + hw + 0.5f >= float(rLo) && row + float(eh) - hw - 0.5f <= float(rHi))
+      splat(columnOf(fast_atan2(y * t + x * r, x * t - y * r)), row + float(eh), hwx, hw, key, c, rLo, rHi, 0, fr.W, true);
+  }
+}
+
+// Cube face of a direction: (X, Y, Z) in the face's (right, up, look) axes, the face index
+// (front, right, back, left, up, down; ties: the first).
+inline int cubeFace(float x, float y, float z, float& X, float& Y, float& Z) {
+  const float Lf = x * fr.fx + y * fr.fy, Lr = x * fr.rx + y * fr.ry, Lu = z;
+  int f = 0;
+  float best = Lf;
+  if (Lr > best) best = Lr, f = 1;
+  if (-Lf > best) best = -Lf, f = 2;
+  if (-Lr > best) best = -Lr, f = 3;
+  if (Lu > best) best = Lu, f = 4;
+  if (-Lu > best) best = -Lu, f = 5;
+  switch (f) {
+    case 0: X = Lr, Y = Lu; break;
+    case 1: X = -Lf, Y = Lu; break;
+    case 2: X = -Lr, Y = Lu; break;
+    case 3: X = Lf, Y = Lu; break;
+    case 4: X = Lr, Y = -Lf; break;
+    default: X = Lr, Y = Lf; break;
+  }
+  Z = best;
+  return f;
+}
+
+constexpr int FACE_COL[6] = {0, 1, 2, 0, 1, 2}, FACE_ROW[6] = {0, 0, 0, 1, 1, 1};
+
+inline bool cubeHit(float x, float y, float z, float& fx, float& fy, float& Z, int& f) {
+  float X, Y;
+  f = cubeFace(x, y, z, X, Y, Z);
+  if (!(Z > 0.0f)) return false;
+  const float F = float(fr.F), iz = 1.0f / Z;
+  fx = (X * iz + 1.0f) * 0.5f * F;
+  fy = (1.0f - Y * iz) * 0.5f * F;
+  const float lim = F - 1e-3f;
+  fx = fx < 0.0f ? 0.0f : fx > lim ? lim : fx;
+  fy = fy < 0.0f ? 0.0f : fy > lim ? lim : fy;
+  fx += float(FACE_COL[f] * fr.F);
+  fy += float(FACE_ROW[f] * fr.F);
+  return true;
+}
+
+void drawCube(const Batch& b) {
+  const int F = fr.F;
+  for (uint32_t i = 0; i < b.n; i++) {
+    const uint32_t c = b.col[i];
+    if ((c >> 24) == 0) continue;
+    const float x = b.pos[3 * i] + b.ox, y = b.pos[3 * i + 1] + b.oy, z = b.pos[3 * i + 2] + b.oz;
+    float px, py, Z;
+    int f;
+    if (!cubeHit(x, y, z, px, py, Z, f)) continue;
+    const int top = FACE_ROW[f] * F;
+    const int rowLo = fr.ry0 > top ? fr.ry0 : top, rowHi = fr.ry1 < top + F ? fr.ry1 : top + F;
+    if (rowLo >= rowHi) continue;
+    // Perspective face: a splat covers the same world size at any place of the face when measured
+    // against the depth along the face's look axis (what GL point sizes do).
+    const float hw = 0.5f * clampSplat(b.K / Z);
+    if (py + hw + 0.5f < float(rowLo) || py - hw - 0.5f > float(rowHi)) continue;
+    const float dep = std::sqrt(x * x + y * y + z * z);
+    const int left = FACE_COL[f] * F;
+    splat(px, py, hw, hw, keyOf(dep, b.idBase + i + 1), c, rowLo, rowHi, left, left + F, false);
+  }
+}
+
+// EDL neighbour offsets: the shader samples at the pixel centre + (cos a, sin a)·radius·texel for
+// a = i·0.785398, nearest filtering: pixel x + floor(0.5 + cos a · radius). (GL's v axis points up,
+// ours down; the 8 directions are symmetric, so the set is the same.)
+int edlDx[8], edlDy[8], edlMargin = 0;
+
+void edlOffsets() {
+  edlMargin = 0;
+  for (int i = 0; i < 8; i++) {
+    const double a = double(i) * 0.785398;
+    edlDx[i] = int(std::floor(0.5 + std::cos(a) * double(fr.radius)));
+    edlDy[i] = int(std::floor(0.5 + std::sin(a) * double(fr.radius)));
+    const int m = std::abs(edlDy[i]);
+    if (m > edlMargin) edlMargin = m;
+  }
+}
+
+}  // namespace
+
+// projection: 0 equirect, 1 cube, 2 ods. heading: degrees clockwise from +y. y0..y1: region rows.
+// shape: 0 square, 1 round. edl: 0 off, 1 on. Returns 0, 1 (bad arguments), 2 (out of memory).
+KEXPORT uint32_t raster_begin(uint32_t projection, uint32_t W, uint32_t H, double px, double py, double pz, double heading, double ipd,
+                              uint32_t y0, uint32_t y1, uint32_t bgRgb, uint32_t shape, double size, double maxSplat, uint32_t edl,
+                              double strength, double radius) {
+  fr.begun = false;
+  if (projection > 2 || W == 0 || H == 0 || W > 65536 || H > 65536 || y0 >= y1 || y1 > H) return ERR_ARGS;
+  if (projection == ODS && (H % 2) != 0) return ERR_ARGS;
+  if (projection == CUBE && (W % 3 != 0 || W / 3 * 2 != H)) return ERR_ARGS;
+  if (!(size > 0) || !(maxSplat >= 1) || !std::isfinite(heading) || !(ipd >= 0)) return ERR_ARGS;
+  if (edl && (!(strength >= 0) || !(radius >= 0) || radius > 64)) return ERR_ARGS;
+  fr.proj = int(projection);
+  fr.W = int(W), fr.H = int(H);
+  fr.px = px, fr.py = py, fr.pz = pz;
+  const double PI = 3.141592653589793;
+  const double h = heading * PI / 180.0;
+  double u0 = 0.75 - heading / 360.0;  // maths angle 0 (east) is compass 90°: (90 − heading)/360 + 0.5
+  u0 -= std::floor(u0);
+  fr.u0 = float(u0);
+  fr.fx = float(std::sin(h)), fr.fy = float(std::cos(h));
+  fr.rx = float(std::cos(h)), fr.ry = float(-std::sin(h));
+  fr.r = projection == ODS ? float(ipd / 2) : 0.0f;
+  fr.eyeH = projection == ODS ? int(H / 2) : int(H);
+  fr.F = projection == CUBE ? int(W / 3) : 0;
+  fr.pixelAngle = projection == CUBE ? float(2.0 / double(fr.F))
+                                     : float(std::fmin(2 * PI / double(W), PI / double(fr.eyeH)));
+  fr.round = shape != 0;
+  fr.size = float(size), fr.maxSplat = float(maxSplat);
+  fr.edl = edl != 0;
+  fr.strength = float(strength), fr.radius = float(radius);
+  fr.bg[0] = uint8_t(bgRgb >> 16), fr.bg[1] = uint8_t(bgRgb >> 8), fr.bg[2] = uint8_t(bgRgb);
+  fr.y0 = int(y0), fr.y1 = int(y1);
+  edlMargin = 0;
+  if (fr.edl) edlOffsets();
+  fr.ry0 = fr.y0 - edlMargin < 0 ? 0 : fr.y0 - edlMargin;
+  fr.ry1 = fr.y1 + edlMargin > fr.H ? fr.H : fr.y1 + edlMargin;
+  const size_t n = size_t(fr.W) * size_t(fr.ry1 - fr.ry0);
+  if (!keys.ensure(n) || !cols.ensure(n)) return ERR_OOM;
+  for (size_t k = 0; k < n; k++) keys.p[k] = EMPTY;
+  fr.begun = true;
+  return OK;
+}
+
+// A scratch area for n points: 3n float32 positions, then n uint32 RGBA8 colours. Grows, never shrinks
+// (no malloc churn per batch). Returns its address (0: out of memory).
+KEXPORT uint8_t* raster_scratch(uint32_t n) {
+  if (!scratch.ensure(size_t(n) * 16 + 16)) return nullptr;
+  return scratch.p;
+}
+
+// Splats n points: xyz float32 (relative to the origin ox, oy, oz, real coordinates), RGBA8 colours
+// (alpha 0: not drawn), ids idBase + i + 1. spacing: the node's point spacing (metres).
+KEXPORT uint32_t raster_draw(const float* pos, const uint32_t* colors, uint32_t n, double ox, double oy, double oz, double spacing, uint32_t idBase) {
+  if (!fr.begun) return ERR_ARGS;
+  if (!(spacing >= 0)) return ERR_ARGS;
+  Batch b{pos, colors, n, float(ox - fr.px), float(oy - fr.py), float(oz - fr.pz), float(double(fr.size) * spacing / double(fr.pixelAngle)), idBase};
+  switch (fr.proj) {
+    case EQUIRECT: drawEquirect(b); break;
+    case ODS: drawOds(b); break;
+    default: drawCube(b); break;
+  }
+  return OK;
+}
+
+// Tests: the kernel's own projection of n points (same maths as raster_draw), 8 floats per point:
+// x, y, depth of the first entry (mono or left eye), then x, y, depth of the right eye (ods),
+// then the splat half-width in x and y (px); NaN where a point is not drawable.
+KEXPORT uint32_t raster_project(const float* pos, uint32_t n, double ox, double oy, double oz, double spacing, float* out) {
+  if (!fr.begun) return ERR_ARGS;
+  const float bx = float(ox - fr.px), by = float(oy - fr.py), bz = float(oz - fr.pz);
+  const float K = float(double(fr.size) * spacing / double(fr.pixelAngle)), W2 = 0.5f * float(fr.W);
+  for (uint32_t i = 0; i < n; i++) {
+    float* o = out + 8 * size_t(i);
+    for (int k = 0; k < 8; k++) o[k] = NAN;
+    const float x = pos[3 * i] + bx, y = pos[3 * i + 1] + by, z = pos[3 * i + 2] + bz;
+    const float d2 = x * x + y * y;
+    if (fr.proj == EQUIRECT) {
+      const float dep = std::sqrt(d2 + z * z), h = std::sqrt(d2);
+      if (!(dep > 0.0f)) continue;
+      const float hw = 0.5f * clampSplat(K / dep);
+      float hwx = h > 0.0f ? hw * dep / h : W2;
+      o[0] = columnOf(fast_atan2(y, x)), o[1] = rowOf(fast_atan2(z, h), 0), o[2] = dep;
+      o[6] = hwx > W2 ? W2 : hwx, o[7] = hw;
+    } else if (fr.proj == ODS) {
+      const float r = fr.r;
+      if (!(d2 > r * r)) continue;
+      const float t2 = d2 - r * r, t = std::sqrt(t2), dep = std::sqrt(t2 + z * z);
+      const float row = rowOf(fast_atan2(z, t), 0), hw = 0.5f * clampSplat(K / dep);
+      const float hwx = hw * dep / t;
+      o[0] = columnOf(fast_atan2(y * t - x * r, x * t + y * r)), o[1] = row, o[2] = dep;
+      o[3] = columnOf(fast_atan2(y * t + x * r, x * t - y * r)), o[4] = row + float(fr.eyeH), o[5] = dep;
+      o[6] = hwx > W2 ? W2 : hwx, o[7] = hw;
+    } else {
+      float px, py, Z;
+      int f;
+      if (!cubeHit(x, y, z, px, py, Z, f)) continue;
+      o[0] = px, o[1] = py, o[2] = std::sqrt(d2 + z * z);
+      o[6] = o[7] = 0.5f * clampSplat(K / Z);
+    }
+  }
+  return OK;
+}
+
+// EDL (when asked) and the region's outputs. Returns 0, 1 (no frame), 2 (out of memory).
+KEXPORT uint32_t raster_finish() {
+  if (!fr.begun) return ERR_ARGS;
+  const int W = fr.W, rows = fr.y1 - fr.y0;
+  const size_t n = size_t(W) * size_t(rows);
+  if (!outColor.ensure(n * 3) || !outDepth.ensure(n) || !outId.ensure(n)) return ERR_OOM;
+  const size_t base = size_t(fr.y0 - fr.ry0) * size_t(W);
+  const uint8_t* bg = fr.bg;
+  if (!fr.edl) {
+    for (size_t k = 0; k < n; k++) {
+      const uint64_t key = keys.p[base + k];
+      uint8_t* c = outColor.p + 3 * k;
+      if (key == EMPTY) {
+        c[0] = bg[0], c[1] = bg[1], c[2] = bg[2];
+        outDepth.p[k] = 0.0f, outId.p[k] = 0;
+      } else {
+        const uint32_t col = cols.p[base + k];
+        c[0] = uint8_t(col), c[1] = uint8_t(col >> 8), c[2] = uint8_t(col >> 16);
+        outDepth.p[k] = depthOf(key), outId.p[k] = uint32_t(key);
+      }
+    }
+    fr.begun = false;
+    return OK;
+  }
+  // Log depth of every rendered row (the shader's logDepth: 0 = empty, else max(log2(depth), 1e-4)).
+  const size_t all = size_t(W) * size_t(fr.ry1 - fr.ry0);
+  if (!logd.ensure(all)) return ERR_OOM;
+  for (size_t k = 0; k < all; k++) {
+    const uint64_t key = keys.p[k];
+    if (key == EMPTY) {
+      logd.p[k] = 0.0f;
+    } else {
+      const float l = fast_log2(depthOf(key));
+      logd.p[k] = l > 1e-4f ? l : 1e-4f;
+    }
+  }
+  // Neighbour columns per offset: wrap (equirect, ods) or clamp inside the cube face.
+  static Grow<int32_t> ncol;
+  if (!ncol.ensure(size_t(W) * 8)) return ERR_OOM;
+  for (int i = 0; i < 8; i++) {
+    int32_t* nc = ncol.p + size_t(i) * W;
+    for (int x = 0; x < W; x++) {
+      int v = x + edlDx[i];
+      if (fr.proj == CUBE) {
+        const int lo = x / fr.F * fr.F, hi = lo + fr.F - 1;
+        v = v < lo ? lo : v > hi ? hi : v;
+      } else {
+        v = ((v % W) + W) % W;
+      }
+      nc[x] = v;
+    }
+  }
+  // Rows clamp inside the image (equirect), the eye (ods) or the face row (cube): never across.
+  const int band = fr.proj == ODS ? fr.eyeH : fr.proj == CUBE ? fr.F : fr.H;
+  const float gain = 300.0f * fr.strength / 8.0f;
+  for (int y = fr.y0; y < fr.y1; y++) {
+    const int lo = y / band * band, hi = lo + band - 1;
+    const float* nrow[8];
+    for (int i = 0; i < 8; i++) {
+      int v = y + edlDy[i];
+      v = v < lo ? lo : v > hi ? hi : v;
+      nrow[i] = logd.p + size_t(v - fr.ry0) * W;
+    }
+    const float* crow = logd.p + size_t(y - fr.ry0) * W;
+    const size_t ob = size_t(y - fr.y0) * W;
+    const size_t kb = size_t(y - fr.ry0) * W;
+    for (int x = 0; x < W; x++) {
+      const float c = crow[x];
+      float sum = 0.0f;
+      for (int i = 0; i < 8; i++) {
+        const float v = nrow[i][ncol.p[size_t(i) * W + x]];
+        if (v != 0.0f) sum += c == 0.0f ? 100.0f : (c - v > 0.0f ? c - v : 0.0f);
+      }
+      const float shade = sum == 0.0f ? 1.0f : std::exp(-sum * gain);
+      uint8_t* o = outColor.p + 3 * (ob + x);
+      const uint64_t key = keys.p[kb + x];
+      if (key == EMPTY) {
+        o[0] = uint8_t(float(bg[0]) * shade + 0.5f), o[1] = uint8_t(float(bg[1]) * shade + 0.5f), o[2] = uint8_t(float(bg[2]) * shade + 0.5f);
+        outDepth.p[ob + x] = 0.0f, outId.p[ob + x] = 0;
+      } else {
+        const uint32_t col = cols.p[kb + x];
+        o[0] = uint8_t(float(col & 0xff) * shade + 0.5f);
+        o[1] = uint8_t(float((col >> 8) & 0xff) * shade + 0.5f);
+        o[2] = uint8_t(float((col >> 16) & 0xff) * shade + 0.5f);
+        outDepth.p[ob + x] = depthOf(key), outId.p[ob + x] = uint32_t(key);
+      }
+    }
+  }
+  fr.begun = false;
+  return OK;
+}
+
+// The last finish's outputs: 0 colour RGB8, 1 depth float32, 2 id uint32 (W × region rows each).
+KEXPORT void* raster_out(uint32_t which) {
+  return which == 0 ? static_cast<void*>(outColor.p) : which == 1 ? static_cast<void*>(outDepth.p) : static_cast<void*>(outId.p);
+}
