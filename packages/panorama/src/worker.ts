@@ -1,0 +1,24 @@
+/**
+ * A raster worker thread: one PointRasterizer (its own WASM instance), made on the first task and kept.
+ * A task is one region of rows of a frame and every batch drawn; positions and colours are views of
+ * SharedArrayBuffers (the renderer's node cache), read in place.
+ */
+import { serveTasks } from '@vantage/workers';
+import { PointRasterizer } from '@vantage/wasm-kernels';
+import type { RasterResult, RasterTask } from './workers.ts';
+
+let rasterizer: Promise<PointRasterizer> | undefined;
+
+serveTasks<RasterTask, RasterResult>(async (t) => {
+  const r = await (rasterizer ??= PointRasterizer.create());
+  const t0 = performance.now();
+  r.begin(t.frame);
+  const n = t.positions.length;
+  for (let i = 0; i < n; i++) {
+    r.draw({ positions: t.positions[i], colors: t.colors[i], origin: [t.origins[i * 3], t.origins[i * 3 + 1], t.origins[i * 3 + 2]], spacing: t.spacings[i], idBase: t.idBases[i] });
+  }
+  const t1 = performance.now();
+  const out = r.finish();
+  const t2 = performance.now();
+  return { ...out, seconds: { raster: (t1 - t0) / 1000, edl: (t2 - t1) / 1000 } };
+}, { transfer: (x) => [x.color.buffer, x.depth.buffer, x.id.buffer] as ArrayBuffer[] });

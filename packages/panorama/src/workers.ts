@@ -1,0 +1,65 @@
+/**
+ * The raster threads: `size` workers (worker.ts), each with its own PointRasterizer, each rendering one band
+ * of rows of the frame from every batch. With two workers an ODS panorama splits into its eyes (rows
+ * [0, H/2) and [H/2, H)): each thread projects every point once, into its own eye; equirect and cube split
+ * into row halves (for cube: the face rows). The batches go as views of SharedArrayBuffers, so the message
+ * holds references, not points; the main thread only copies the returned bands into the image.
+ */
+import type { RasterFrame } from '@vantage/wasm-kernels';
+import { WorkerPool } from '@vantage/workers';
+
+export interface RasterBatch { positions: Float32Array; colors: Uint32Array; origin: [number, number, number]; spacing: number; idBase: number }
+
+export interface RasterTask {
+  frame: RasterFrame;
+  positions: Float32Array[];
+  colors: Uint32Array[];
+  /** xyz per batch (float64). */
+  origins: Float64Array;
+  spacings: Float64Array;
+  idBases: Float64Array;
+}
+
+export interface RasterResult {
+  y0: number; y1: number; color: Uint8Array; depth: Float32Array; id: Uint32Array;
+  seconds: { raster: number; edl: number };
+}
+
+export interface Raster { color: Uint8Array; depth: Float32Array; id: Uint32Array; seconds: { raster: number; edl: number } }
+
+/** Row bands of a height for `n` workers (ODS with 2: one eye each). */
+export function bands(height: number, n: number): { y0: number; y1: number }[] {
+  const k = Math.max(1, Math.min(n, height));
+  return Array.from({ length: k }, (_, i) => ({ y0: Math.round((height * i) / k), y1: Math.round((height * (i + 1)) / k) }));
+}
+
+export class RasterPool {
+  private readonly pool: WorkerPool<RasterTask, RasterResult>;
+
+  constructor(readonly size: number) {
+    this.pool = new WorkerPool<RasterTask, RasterResult>({ source: new URL('./worker.ts', import.meta.url), size, name: 'panorama raster', unref: true });
+  }
+
+  /** Renders `frame` (its region ignored: the bands are the pool's) from `batches` into whole-image buffers. */
+  async render(frame: Omit<RasterFrame, 'region'>, batches: readonly RasterBatch[]): Promise<Raster> {
+    const n = batches.length;
+    const origins = new Float64Array(n * 3), spacings = new Float64Array(n), idBases = new Float64Array(n);
+    batches.forEach((b, i) => { origins.set(b.origin, i * 3); spacings[i] = b.spacing; idBases[i] = b.idBase; });
+    const positions = batches.map((b) => b.positions), colors = batches.map((b) => b.colors);
+    const { width: W, height: H } = frame.view;
+    const parts = await Promise.all(bands(H, this.size).map((region) => this.pool.run({ frame: { ...frame, region }, positions, colors, origins, spacings, idBases })));
+    const color = new Uint8Array(W * H * 3), depth = new Float32Array(W * H), id = new Uint32Array(W * H);
+    const seconds = { raster: 0, edl: 0 };
+    for (const p of parts) {
+      color.set(p.color, p.y0 * W * 3);
+      depth.set(p.depth, p.y0 * W);
+      id.set(p.id, p.y0 * W);
+      // The stages run side by side in the threads: the slowest one's time is the stage's.
+      seconds.raster = Math.max(seconds.raster, p.seconds.raster);
+      seconds.edl = Math.max(seconds.edl, p.seconds.edl);
+    }
+    return { color, depth, id, seconds };
+  }
+
+  close(): Promise<void> { return this.pool.close(); }
+}
