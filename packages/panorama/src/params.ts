@@ -250,10 +250,11 @@ export interface PanoramaParams {
   quality: number;
 }
 
-type RawView = { [K in keyof typeof viewFields]: z.output<(typeof viewFields)[K]> };
+const ViewObject = z.object(viewFields);
+type RawView = z.output<typeof ViewObject>;
 
 /** Fills the defaults, checks what involves more than one field; issues are named by the field at fault. */
-function finish(v: RawView, ctx: z.RefinementCtx): PanoramaParams {
+function finish(v: RawView, ctx: { addIssue: z.RefinementCtx['addIssue'] }): PanoramaParams {
   const projection = v.projection ?? PANORAMA_DEFAULTS.projection;
   let { width, height } = v;
   if (width === undefined && height === undefined) [width, height] = DEFAULT_SIZES[projection];
@@ -297,7 +298,7 @@ function finish(v: RawView, ctx: z.RefinementCtx): PanoramaParams {
 }
 
 /** `GET /api/panoramas`: the view, normalised. */
-export const PanoramaQuery = z.object(viewFields).transform(finish);
+export const PanoramaQuery = ViewObject.transform(finish);
 
 /** `GET /api/panoramas/pick`: the same view, and the pixel (column u, row v of the whole image). */
 export const PickQuery = z.object({

@@ -7,6 +7,7 @@ import type { IncomingMessage } from 'node:http';
 import zlib from 'node:zlib';
 import { HttpError } from '@vantage/access/http';
 import { LazCompressPool } from '@vantage/export';
+import { PanoramaRenderer } from '@vantage/panorama';
 import type { Store } from '@vantage/store';
 import { CatalogCache, type VersionEntry } from './catalog-cache.ts';
 import { ByteLru } from './http.ts';
@@ -40,6 +41,12 @@ export interface TileContextOptions {
   gzipLevel?: number;
   access?: TileAccess;
   exports?: { concurrent?: number; queued?: number };
+  /**
+   * Server-rendered panoramas (routes/panoramas.ts): decoded nodes kept in memory (default 1 GiB), render
+   * workers (default 2), the disk cache's bound (`<store>/cache/panoramas/`, default 2 GiB), renders at once
+   * (default 1) and waiting (default 8; more: 503).
+   */
+  panoramas?: { cacheBytes?: number; workers?: number; diskBytes?: number; concurrent?: number; queued?: number };
 }
 
 export class TileContext {
@@ -53,6 +60,10 @@ export class TileContext {
   readonly lazPool = new LazCompressPool();
   /** Exports running at once, and waiting for a slot. */
   readonly exportSlots: Slots;
+  /** Panorama renders running at once, and waiting for a slot. */
+  readonly renderSlots: Slots;
+  readonly panoramaOptions: NonNullable<TileContextOptions['panoramas']>;
+  private panoramaRenderer: PanoramaRenderer | undefined;
   private readonly gzipLevel: number;
 
   constructor(readonly store: Store, opts: TileContextOptions = {}) {
@@ -62,6 +73,8 @@ export class TileContext {
     this.gzipLevel = opts.gzipLevel ?? 4;
     this.access = opts.access;
     this.exportSlots = new Slots(opts.exports?.concurrent ?? 2, opts.exports?.queued ?? 8);
+    this.panoramaOptions = opts.panoramas ?? {};
+    this.renderSlots = new Slots(this.panoramaOptions.concurrent ?? 1, this.panoramaOptions.queued ?? 8);
     this.catalog.onRetire = (version) => {
       this.transcoded.dropPrefix(`${version}/`);
       this.pages.dropPrefix(`${version}/`);
@@ -105,9 +118,16 @@ export class TileContext {
     });
   }
 
+  /** The panorama engine (its workers and node cache), started by the first panorama request. */
+  get panoramas(): PanoramaRenderer {
+    const o = this.panoramaOptions;
+    return (this.panoramaRenderer ??= new PanoramaRenderer(this.store, { cacheBytes: o.cacheBytes, workers: o.workers }));
+  }
+
   close(): void {
     this.catalog.close();
     void this.lazPool.close();
+    void this.panoramaRenderer?.close();
   }
 }
 

@@ -7,7 +7,7 @@ import { createHash } from 'node:crypto';
 import type { IncomingMessage, ServerResponse } from 'node:http';
 import path from 'node:path';
 import { HttpError } from '@vantage/access/http';
-import { PanoramaInputError, type PanoramaDataset, type PanoramaStyle, type Rendered, type RenderRequest } from '@vantage/panorama';
+import { DEFAULT_BUDGET, PanoramaInputError, type PanoramaDataset, type PanoramaStyle, type Rendered, type RenderRequest } from '@vantage/panorama';
 import { PanoramaDiskCache, type PanoramaSidecar } from '@vantage/panorama/disk-cache';
 import { decodeGBuffer, encodeColor, encodeGBuffer } from '@vantage/panorama/encode';
 import { PANORAMA_EXTS, canonicalJson, grownBox, insideBox, type PanoramaParams } from '@vantage/panorama/params';
@@ -122,7 +122,7 @@ export class PanoramaService {
     };
     return {
       ...this.view(p), datasets: r.datasets, style, shape: p.shape, size: p.size, edl: p.edl, background: p.background,
-      budget: p.budget ?? defaultBudgetFor(this.view(p)),
+      budget: p.budget ?? DEFAULT_BUDGET,
     };
   }
 

@@ -9,6 +9,7 @@
  *   GET /api/datasets/:id/v/:layerVersion/layers/:layer/regions
  *   GET /api/datasets/:id/export?format=las|laz[&bbox=minx,miny,minz,maxx,maxy,maxz][&polygon=x1,y1,…][&classes=2,6][&range=attr:min:max][&share=vl_…]
  *   GET /api/query?frame=wgs84|local&bbox=minx,miny,maxx,maxy[&maxLevel=n][&minGeometricError=e]
+ *   GET /api/panoramas?datasets=a,b&position=x,y,z&…  (303 to GET /api/panoramas/v/:key.:ext), /pick, /viewpoints
  *
  * One route table (`@vantage/access`'s form: handlers, zod validation, OpenAPI entries), a module per resource
  * (routes/), run by this router; the server's OpenAPI document lists `router.routes`. Every error is JSON
@@ -20,7 +21,7 @@ import express, { type NextFunction, type Request, type Response, type Router } 
 import type { IncomingMessage, ServerResponse } from 'node:http';
 import { ApiRoutes, HttpError, sendHttpError, type AnyRoute, type RouteDef } from '@vantage/access/http';
 import type { Store } from '@vantage/store';
-import { TileContext, type TileAccess } from './context.ts';
+import { TileContext, type TileAccess, type TileContextOptions } from './context.ts';
 import { datasetRoutes } from './routes/datasets.ts';
 import { exportRoutes } from './routes/export.ts';
 import { layerRoutes } from './routes/layers.ts';
@@ -28,6 +29,7 @@ import { fastNodeHandler, nodeRoutes } from './routes/nodes.ts';
 import { queryRoutes } from './routes/query.ts';
 import { tiles3dRoutes } from './routes/tiles3d.ts';
 import { rasterRoutes } from './routes/rasters.ts';
+import { panoramaRoutes } from './routes/panoramas.ts';
 import { invalidInput } from './schemas.ts';
 
 export interface TileRouterOptions {
@@ -45,6 +47,8 @@ export interface TileRouterOptions {
   access?: TileAccess;
   /** Exports running at once (each reads its dataset twice), default 2; and waiting for a slot, default 8 (more: 503). */
   exports?: { concurrent?: number; queued?: number };
+  /** Server-rendered panoramas: node cache, workers, disk cache bound, render slots (TileContextOptions.panoramas). */
+  panoramas?: TileContextOptions['panoramas'];
 }
 
 export type TileRouter = Router & {
@@ -60,7 +64,7 @@ export type TileRouter = Router & {
 
 /** Every route of the tile API, in the order they are matched and documented. */
 export function tileRoutes(t: TileContext): AnyRoute[] {
-  return [...datasetRoutes(t), ...nodeRoutes(t), ...layerRoutes(t), ...exportRoutes(t), ...tiles3dRoutes(t), ...rasterRoutes(t), ...queryRoutes(t)];
+  return [...datasetRoutes(t), ...nodeRoutes(t), ...layerRoutes(t), ...exportRoutes(t), ...tiles3dRoutes(t), ...rasterRoutes(t), ...queryRoutes(t), ...panoramaRoutes(t)];
 }
 
 export function createTileRouter(store: Store, opts: TileRouterOptions = {}): TileRouter {

@@ -39,6 +39,7 @@ describe('tile route table', () => {
         'get /api/datasets/:id/3dtiles/tileset.json', 'get /api/datasets/:id/v/:version/3dtiles/tiles/:key.glb', 'get /api/workspaces/:id/3dtiles/tileset.json',
         'get /api/datasets/:id/rasters', 'get /api/datasets/:id/rasters/:name.tif', 'get /api/datasets/:id/v/:version/rasters/:name/tiles/:z/:x/:y.png',
         'get /api/datasets/:id/v/:version/rasters/dtm/terrain/:z/:x/:y.f32', 'get /api/query',
+        'get /api/panoramas', 'get /api/panoramas/v/:key.:ext', 'get /api/panoramas/pick', 'get /api/panoramas/viewpoints',
       ]);
       const t = new TileContext(store);
       expect(tileRoutes(t).map((r) => `${r.method} ${r.path}`)).toEqual(table);
@@ -63,6 +64,11 @@ describe('tile route table', () => {
       const exp = doc.paths['/api/datasets/{id}/export'].get;
       expect(exp.parameters.map((p: any) => `${p.in} ${p.name}${p.required ? '!' : ''}`)).toEqual(['path id!', 'query format!', 'query bbox', 'query polygon', 'query classes', 'query range', 'query share']);
       expect(exp.parameters.find((p: any) => p.name === 'format').schema.enum).toEqual(['las', 'laz']);
+      const pano = doc.paths['/api/panoramas'].get;
+      expect(pano.parameters.filter((p: any) => p.required).map((p: any) => p.name)).toEqual(['datasets', 'position']);
+      expect(pano.parameters.find((p: any) => p.name === 'projection').schema.enum).toEqual(['equirect', 'cube', 'ods']);
+      expect(Object.keys(pano.responses)).toEqual(['303', '400', '404', '503']);
+      expect(doc.paths['/api/panoramas/pick'].get.parameters.map((p: any) => p.name).slice(-2)).toEqual(['u', 'v']);
     } finally {
       router.close();
     }
