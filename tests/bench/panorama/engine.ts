@@ -9,7 +9,7 @@
  * mostly cached, which is what a viewer turning and walking does.
  */
 import sharp from 'sharp';
-import { PanoramaRenderer, type PanoramaDataset, type RenderRequest, type Rendered } from '@vantage/panorama';
+import { DEFAULT_BUDGET, PanoramaRenderer, type PanoramaDataset, type RenderRequest, type Rendered } from '@vantage/panorama';
 import { PANORAMA_DEFAULTS } from '../../../packages/panorama/src/params.ts';
 import type { Store } from '@vantage/store';
 
@@ -30,13 +30,10 @@ export function benchRequest(ds: PanoramaDataset, view: { projection: 'ods' | 'e
     ...view, ipd: PANORAMA_DEFAULTS.ipd, datasets: [ds],
     style: { style: 'rgb', ramp: PANORAMA_DEFAULTS.ramp, hidden: [] },
     shape: PANORAMA_DEFAULTS.shape, size: PANORAMA_DEFAULTS.size, edl: { ...PANORAMA_DEFAULTS.edl },
+    // The engine's own default budget unless given (what the API uses when the query names none).
     budget: budget ?? DEFAULT_BUDGET, background: hex(PANORAMA_DEFAULTS.bg),
   };
 }
-
-/** The engine's own default (what the API uses when the query names no budget). */
-let DEFAULT_BUDGET = 0;
-export function setDefaultBudget(b: number): void { DEFAULT_BUDGET = b; }
 
 export async function encodeJpeg(r: Rendered): Promise<Buffer> {
   return sharp(Buffer.from(r.color.buffer, r.color.byteOffset, r.color.byteLength), { raw: { width: r.view.width, height: r.view.height, channels: 3 } })

@@ -27,7 +27,7 @@ function vantage(args: string[], json: boolean): string {
 
 function datasets(): { id: string; points: number }[] {
   if (!fs.existsSync(BENCH_STORE)) return [];
-  return (JSON.parse(vantage(['datasets', BENCH_STORE], true)) as { datasets: { id: string }[] }).datasets;
+  return (JSON.parse(vantage(['datasets', BENCH_STORE], true)) as { datasets: { id: string; points: number }[] }).datasets;
 }
 
 export function ensureBenchStore(log: (s: string) => void = (s) => console.error(s)): BenchStore {
