@@ -20,6 +20,8 @@ export interface XrHook {
   path(): 'layer' | 'spheres' | null; panoramaUrl(): string | null; loadedPanoramas(): number; error(): string | null;
   /** Added: the panorama's heading (degrees) and a world direction in the XR frame (to aim a controller). */
   heading(): number; xrDirection(world: [number, number, number]): [number, number, number] | null;
+  /** Added: the lines of the text panel in the scene when it is shown, else null. */
+  panel(): string[] | null;
 }
 
 const $ = <T extends HTMLElement>(id: string) => document.getElementById(id) as T;
@@ -102,6 +104,7 @@ const hook: XrHook = {
   error: () => error ?? viewer?.error ?? null,
   heading: () => viewer?.heading ?? 0,
   xrDirection: (w) => viewer?.xrDirection(w) ?? null,
+  panel: () => viewer?.panelLines() ?? null,
 };
 const w = window as unknown as { __vantage?: Record<string, unknown> };
 w.__vantage = { ...(w.__vantage ?? {}), xr: hook };

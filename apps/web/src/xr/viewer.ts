@@ -224,6 +224,9 @@ export class XrViewer {
     await this.goTo(next.position);
   }
 
+  /** For the test hook: what the panel in the scene says (null when hidden). */
+  panelLines(): string[] | null { return this.panel.mesh.visible ? [...this.panel.lines] : null; }
+
   /** For the test hook: a world direction in the XR frame (where to point a controller). */
   xrDirection(world: Vec3): Vec3 { return worldToXr(world, this.heading); }
 }
