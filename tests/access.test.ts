@@ -67,6 +67,11 @@ let dsRasters: Promise<Record<string, { geotiff: string; tiles: string; terrain:
 const rastersOfDs = () => (dsRasters ??= buildRasters({ store: vs.store, dataset: DS, products: ['dtm', 'ortho'] })
   .then(() => as('owner', 'GET', `/api/datasets/${DS}/rasters`))
   .then((r) => Object.fromEntries(r.body.rasters.map((x: { name: string }) => [x.name, x]))));
+/** A small panorama of DS from the centre of its box (the panorama rows of the matrix). */
+const panoramaQuery = () => {
+  const m = vs.store.getDataset(DS)!;
+  return `datasets=${DS}&position=${[0, 1, 2].map((i) => ((m.min[i] + m.max[i]) / 2).toFixed(3)).join(',')}&width=128&height=64`;
+};
 const as = (who: Who, method: string, p: string, opts: { json?: unknown; headers?: Record<string, string> } = {}) =>
   request(method, p, { ...opts, headers: { ...headersOf(who), ...opts.headers } });
 
@@ -239,6 +244,11 @@ const MATRIX: Record<string, Case> = {
   'get /api/datasets/:id/v/:version/layers/:layer/regions': { url: () => `/api/datasets/${DS}/v/${demoVersion}/layers/nolayer/regions`, expect: by({ viewer: 404, editor: 404, owner: 404, admin: 404, viewLink: 404, editLink: 404 }, 404) },
   'get /api/query': { url: () => '/api/query?frame=wgs84&bbox=-180,-90,180,90', expect: all(200) },
   'get /api/datasets/:id/thumbnail': { url: () => `/api/datasets/${DS}/thumbnail`, expect: dsRead(200) },
+  // Panoramas: every dataset drawn needs the caller's view right; the content URL checks it again.
+  'get /api/panoramas': { url: () => `/api/panoramas?${panoramaQuery()}`, expect: dsRead(303) },
+  'get /api/panoramas/v/:key.:ext': { url: async () => String((await as('owner', 'GET', `/api/panoramas?${panoramaQuery()}`)).headers.location), expect: dsRead(200) },
+  'get /api/panoramas/pick': { url: () => `/api/panoramas/pick?${panoramaQuery()}&u=64&v=40`, expect: dsRead(200) },
+  'get /api/panoramas/viewpoints': { url: () => `/api/panoramas/viewpoints?datasets=${DS}`, expect: dsRead(200) },
   // Uploads: a user's own (tus transfers: the uploader only; status and cancel: administrators too).
   'post /api/uploads': { url: () => '/api/uploads', headers: TUS_CREATE, expect: userOnly(201) },
   'patch /api/uploads/:id': { url: ownUpload, headers: { 'tus-resumable': '1.0.0', 'upload-offset': '0', 'content-type': 'application/offset+octet-stream' }, expect: by({ owner: 204, admin: 404, stranger: 404, viewer: 404, editor: 404 }, 401) },

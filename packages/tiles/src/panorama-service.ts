@@ -151,16 +151,21 @@ export class PanoramaService {
       f = { waiters: 0, ac, done };
       this.flights.set(r.key, f);
       const key = r.key;
+      const flight = f;
       done.then((out) => this.recent.set(key, { length: out.color.length + out.depth.byteLength + out.id.byteLength, r: out }), () => {})
-        .finally(() => this.flights.delete(key));
+        .finally(() => { if (this.flights.get(key) === flight) this.flights.delete(key); });
     }
     const flight = f;
     flight.waiters++;
     try {
       return await untilAborted(flight.done, signal);
     } finally {
-      // The last client waiting gave up: the render (or its place in the queue) is dropped.
-      if (--flight.waiters === 0) flight.ac.abort(new Error('every client waiting for this panorama left'));
+      if (--flight.waiters === 0) {
+        // The last client waiting gave up (or has its answer): a later request starts afresh rather than
+        // join a flight being dropped; the render (or its place in the queue) is aborted.
+        if (this.flights.get(r.key) === flight) this.flights.delete(r.key);
+        flight.ac.abort(new Error('every client waiting for this panorama left'));
+      }
     }
   }
 
