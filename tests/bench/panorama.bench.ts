@@ -23,7 +23,7 @@ import { projectPoint } from '@vantage/panorama/projection';
 import { Store } from '@vantage/store';
 import { checkBare, compileBare, runBare, type BareResult } from './panorama/bare.ts';
 import { endToEnd } from './panorama/client.ts';
-import { STAGES, series, type Row } from './panorama/engine.ts';
+import { STAGES, selectionWant, series, type Row } from './panorama/engine.ts';
 import { ensureFlatPoints } from './panorama/points.ts';
 import { BENCH_DIR, ensureBenchStore } from './panorama/store.ts';
 
@@ -74,6 +74,10 @@ fs.rmSync(bare.dir, { recursive: true, force: true });
 const rate = (b: BareResult) => b.points / b.median;
 
 // ------------------------------------------------------------------ the engine
+const want = {
+  ods: selectionWant(store, meta.id, { projection: 'ods', width: 2360, height: 3200, position: A }),
+  mono: selectionWant(store, meta.id, { projection: 'equirect', width: 4096, height: 2048, position: A }),
+};
 log('engine: ods 2360×3200 …');
 const ods = await series(store, ds, { projection: 'ods', width: 2360, height: 3200, positions: [A, ...near], budget });
 log('engine: equirect 4096×2048 …');
@@ -98,6 +102,12 @@ console.log(`\n### Reference: bare C loop (${bare.compiler}, -O2), ODS 2360×320
 console.log('| threads | median s | best s | points/s | covered pixels |\n|---|---|---|---|---|');
 for (const b of [bare2, bare1]) console.log(`| ${b.threads} | ${f(b.median)} | ${f(b.best)} | ${int(rate(b))} | ${int(b.covered)} |`);
 
+console.log('\n### LOD selection at A: what the angular criterion asks for (budget 30 M) and what the default budget keeps');
+console.log('| view | points wanted | nodes | default budget | points at the default | cut by it |\n|---|---|---|---|---|---|');
+for (const [name, w] of [['ODS 2360×3200', want.ods], ['equirect 4096×2048', want.mono]] as const) {
+  console.log(`| ${name} | ${int(w.wanted)}${w.truncated ? ' (30 M reached)' : ''} | ${w.nodes} | ${int(w.budget)} | ${int(w.atDefault)} | ${w.truncatedAtDefault ? 'yes' : 'no'} |`);
+}
+
 const table = (title: string, rows: Row[]) => {
   console.log(`\n### ${title}`);
   console.log(`| run | points drawn | nodes (loaded) | ${STAGES.map((s) => `${s} s`).join(' | ')} | JPEG bytes |`);
@@ -120,7 +130,7 @@ console.log(`- ODS 2360×3200: warm ${f(so.warm)} s median (worst ${f(so.worstWa
 console.log(`- equirect 4096×2048: warm ${f(sm.warm)} s median (worst ${f(sm.worstWarm)} s), cold ${f(sm.cold)} s median`);
 console.log(`- bare C loop: ${int(rate(bare2))} points/s on 2 threads (${int(rate(bare1))} on 1); the same ${int(so.points)} points would take it ${f(bareSame)} s`);
 console.log(`- Vantage warm ODS / bare loop for the same point count: ${f(so.warm / bareSame, 2)}× (Vantage adds LOD selection, colouring, splat sizes, EDL, JPEG)`);
-console.log(`- seed (GTX 1070, ${SEED_SECONDS[0]}–${SEED_SECONDS[1]} s) / Vantage warm ODS: ${f(SEED_SECONDS[0] / so.warm, 1)}–${f(SEED_SECONDS[1] / so.warm, 1)}× faster; / Vantage cold: ${f(SEED_SECONDS[0] / so.cold, 1)}–${f(SEED_SECONDS[1] / so.cold, 1)}×`);
+console.log(`- the seed's time (GTX 1070, ${SEED_SECONDS[0]}–${SEED_SECONDS[1]} s) / Vantage warm ODS: ${f(SEED_SECONDS[0] / so.warm, 1)}–${f(SEED_SECONDS[1] / so.warm, 1)} (above 1: Vantage faster); / Vantage cold: ${f(SEED_SECONDS[0] / so.cold, 1)}–${f(SEED_SECONDS[1] / so.cold, 1)}`);
 
 if (e2e) {
   console.log('\n### End to end on loopback: GET /api/panoramas (303 followed, to the last byte)');

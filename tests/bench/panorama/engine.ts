@@ -9,8 +9,9 @@
  * mostly cached, which is what a viewer turning and walking does.
  */
 import sharp from 'sharp';
-import { DEFAULT_BUDGET, PanoramaRenderer, type PanoramaDataset, type RenderRequest, type Rendered } from '@vantage/panorama';
-import { PANORAMA_DEFAULTS } from '../../../packages/panorama/src/params.ts';
+import { DEFAULT_BUDGET, PanoramaRenderer, selectNodes, type PanoramaDataset, type RenderRequest, type Rendered } from '@vantage/panorama';
+import { pixelAngle } from '@vantage/panorama/projection';
+import { PANORAMA_DEFAULTS, PANORAMA_LIMITS } from '../../../packages/panorama/src/params.ts';
 import type { Store } from '@vantage/store';
 
 export type Stage = 'select' | 'load' | 'colour' | 'raster' | 'edl' | 'encode' | 'total';
@@ -81,4 +82,16 @@ export async function series(store: Store, ds: PanoramaDataset, opts: {
     await again.close();
   }
   return rows;
+}
+
+/**
+ * What the LOD selection asks for at a viewpoint with no budget to speak of (the API's most, 30 M) against
+ * the default budget: the figure behind the engine's DEFAULT_BUDGET (how much of the want it cuts).
+ */
+export function selectionWant(store: Store, datasetId: string, view: { projection: 'ods' | 'equirect'; width: number; height: number; position: [number, number, number] }): { wanted: number; nodes: number; truncated: boolean; budget: number; atDefault: number; truncatedAtDefault: boolean } {
+  const nodes = new Map(store.nodes(datasetId).map((n) => [n.key, n]));
+  const pa = pixelAngle({ ...view, heading: 0, ipd: PANORAMA_DEFAULTS.ipd });
+  const all = selectNodes([{ nodes }], { position: view.position, pixelAngle: pa, budget: PANORAMA_LIMITS.maxBudget });
+  const def = selectNodes([{ nodes }], { position: view.position, pixelAngle: pa, budget: DEFAULT_BUDGET });
+  return { wanted: all.points, nodes: all.nodes.length, truncated: all.truncated, budget: DEFAULT_BUDGET, atDefault: def.points, truncatedAtDefault: def.truncated };
 }

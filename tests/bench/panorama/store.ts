@@ -14,7 +14,8 @@ const REPO_ROOT = path.resolve(path.dirname(fileURLToPath(import.meta.url)), '..
 export const BENCH_DIR = path.join(REPO_ROOT, '.vantage/bench/panorama');
 export const BENCH_POINTS = process.env.BENCH_PANORAMA_POINTS ?? '20M';
 export const BENCH_LAZ = path.join(BENCH_DIR, `demo-${BENCH_POINTS}.laz`);
-export const BENCH_STORE = path.join(BENCH_DIR, 'store');
+// The agreed path for the 20 M store (common16.md); another size (a quick try) gets its own.
+export const BENCH_STORE = path.join(BENCH_DIR, BENCH_POINTS === '20M' ? 'store' : `store-${BENCH_POINTS}`);
 const CLI = path.join(REPO_ROOT, 'apps/cli/bin/vantage.js');
 
 export interface BenchStore { store: string; laz: string; dataset: string; points: number; seconds: { generate: number | null; ingest: number | null } }
