@@ -13,18 +13,17 @@
  * returns), decoded with the positions on first use; other dimensions and layer columns are added when a
  * style asks for them. Colours are cached per (node, style key), counted in the same budget.
  *
- * Reads and brotli decompression run on libuv's thread pool (DatasetSource), off the main thread; loads of
- * the same node (or column) at the same time share one promise.
+ * Reads, brotli decompression and decoding run in the worker threads (decode.ts, through `NodeLoader`); loads
+ * of the same node (or column) at the same time share one promise.
  */
 import type { DatasetSource } from '@vantage/export/source';
-import type { TypedArray } from '@vantage/las/types';
-import type { DatasetMeta, NodeRecord } from '@vantage/store';
+import type { DatasetMeta, LayerMeta, LayerNodeRecord, NodeRecord } from '@vantage/store';
+import type { Column, LayerLoadResult, LayerLoadTask, NodeLoadResult, NodeLoadTask } from './decode.ts';
+
+export type { Column };
 
 /** Dimensions every node is decoded with (what the rgb, elevation, intensity, classification and returns styles read). */
-export const BASE_DIMENSIONS = ['red', 'green', 'blue', 'intensity', 'classification', 'returnNumber', 'numberOfReturns'] as const;
-
-/** A column as the cache keeps it: small integers in their own type; 64-bit ones as Float64 (GPS time keeps its digits). */
-export type Column = Exclude<TypedArray, BigInt64Array | BigUint64Array>;
+export const BASE_DIMENSIONS = ['rgb', 'intensity', 'classification', 'returnNumber', 'numberOfReturns'] as const;
 
 export interface NodeData {
   /** Cache key: dataset version folder + node key. */
@@ -43,27 +42,24 @@ export interface NodeData {
   bytes: number;
 }
 
-/** A typed array of the same type and values in a SharedArrayBuffer. */
-export function shared<T extends Column>(src: T): T {
-  const Ctor = src.constructor as { new (b: SharedArrayBuffer): T };
-  const out = new Ctor(new SharedArrayBuffer(src.byteLength));
-  (out as unknown as { set(a: ArrayLike<number>): void }).set(src as ArrayLike<number>);
-  return out;
+/** What reads and decodes payloads (the raster workers: workers.ts). */
+export interface NodeLoader {
+  node(t: NodeLoadTask): Promise<NodeLoadResult>;
+  layer(t: LayerLoadTask): Promise<LayerLoadResult>;
 }
 
-export function sharedOf<T extends Column>(Ctor: { new (b: SharedArrayBuffer): T; BYTES_PER_ELEMENT: number }, n: number): T {
-  return new Ctor(new SharedArrayBuffer(Math.max(1, n) * Ctor.BYTES_PER_ELEMENT));
-}
-
-/** One dataset version opened for reading (renderer-owned): its source and how its colours are stored. */
+/** One dataset version opened for reading (renderer-owned). */
 export interface DatasetHandle {
   meta: DatasetMeta;
+  /** Open for point() (version-stable reads on the main thread); its `files` name what the workers read. */
   source: DatasetSource;
   nodes: Map<string, NodeRecord>;
   /** 16-bit colours are shifted to 8 (the viewer's rule: when the dimension's max is over 255). */
   rgbShift: number;
   /** Layer versions by name (of the layers opened with the source). */
   layerVersions: Map<string, string>;
+  /** The layers' files and node records, by name. */
+  layerFiles: Map<string, { meta: LayerMeta; file: string; records: Map<string, LayerNodeRecord> }>;
 }
 
 /** The key a column is kept under (see NodeData.columns), or undefined when the dataset has no such column. */
@@ -91,7 +87,7 @@ export class NodeCache {
   /** Nodes read from disk so far (for stats and tests). */
   loads = 0;
 
-  constructor(readonly maxBytes: number) {}
+  constructor(readonly maxBytes: number, private readonly loader: NodeLoader) {}
 
   get size(): number { return this.entries.size; }
   has(h: DatasetHandle, rec: NodeRecord): boolean { return this.entries.has(`${h.meta.dir}/${rec.key}`); }
@@ -170,63 +166,44 @@ export class NodeCache {
     return p;
   }
 
+  private nodeTask(h: DatasetHandle, rec: NodeRecord, dimensions: string[], positions: boolean): NodeLoadTask {
+    return {
+      kind: 'node', file: h.source.files.nodesFile, byteOffset: rec.byteOffset, byteSize: rec.byteSize, numPoints: rec.numPoints,
+      scale: h.meta.scale, offset: h.meta.offset, centre: [0, 1, 2].map((k) => (rec.min[k] + rec.max[k]) / 2) as [number, number, number],
+      dimensions, rgbShift: h.rgbShift, positions, what: `node ${rec.key} of dataset ${h.meta.id}`,
+    };
+  }
+
   private async decode(h: DatasetHandle, rec: NodeRecord, key: string): Promise<NodeData> {
-    const m = h.meta;
-    const has = new Set(m.dimensions.map((d) => d.name));
-    const p = await h.source.points(rec, new Set(BASE_DIMENSIONS.filter((d) => has.has(d))));
-    if (p.count !== rec.numPoints) throw new Error(`node ${rec.key} of dataset ${m.id} holds ${p.count} points, the catalog says ${rec.numPoints}`);
-    const n = p.count;
-    const centre: [number, number, number] = [0, 1, 2].map((k) => (rec.min[k] + rec.max[k]) / 2) as [number, number, number];
-    const positions = sharedOf(Float32Array, n * 3);
-    const [sx, sy, sz] = m.scale;
-    const ox = m.offset[0] - centre[0], oy = m.offset[1] - centre[1], oz = m.offset[2] - centre[2];
-    const X = p.X, Y = p.Y, Z = p.Z;
-    for (let i = 0, j = 0; i < n; i++, j += 3) {
-      positions[j] = X[i] * sx + ox; // float64 first, then rounded once to float32
-      positions[j + 1] = Y[i] * sy + oy;
-      positions[j + 2] = Z[i] * sz + oz;
-    }
-    const columns = new Map<string, Column>();
-    const a = p.attributes;
-    if (a.red && a.green && a.blue) {
-      const rgb = sharedOf(Uint8Array, n * 3), r = a.red, g = a.green, b = a.blue, s = h.rgbShift;
-      for (let i = 0, j = 0; i < n; i++, j += 3) { rgb[j] = Number(r[i]) >> s; rgb[j + 1] = Number(g[i]) >> s; rgb[j + 2] = Number(b[i]) >> s; }
-      columns.set('rgb', rgb);
-    }
-    for (const d of BASE_DIMENSIONS) if (d !== 'red' && d !== 'green' && d !== 'blue' && a[d]) columns.set(d, toColumn(a[d]));
-    const d: NodeData = { key, count: n, centre, positions, columns, colours: new Map(), bytes: 0 };
-    d.bytes = positions.byteLength + columnBytes(columns);
+    const has = new Set(h.meta.dimensions.map((d) => d.name));
+    const dims = BASE_DIMENSIONS.filter((d) => has.has(d === 'rgb' ? 'red' : d));
+    const t = this.nodeTask(h, rec, dims, true);
+    const r = await this.loader.node(t);
+    const columns = new Map(Object.entries(r.columns));
+    const d: NodeData = { key, count: r.count, centre: t.centre, positions: r.positions!, columns, colours: new Map(), bytes: 0 };
+    d.bytes = d.positions.byteLength + columnBytes(columns);
     return d;
   }
 
   private async addColumn(h: DatasetHandle, rec: NodeRecord, data: NodeData, id: string): Promise<void> {
     if (data.columns.has(id)) return;
     const at = id.indexOf('@');
-    let col: Column;
-    if (at < 0) {
-      const p = await h.source.points(rec, new Set([id]));
-      const v = p.attributes[id];
-      if (!v) throw new Error(`node ${rec.key} of dataset ${h.meta.id} has no ${id} column`);
-      col = toColumn(v);
-    } else {
+    let col: Column | undefined;
+    if (at < 0) col = (await this.loader.node(this.nodeTask(h, rec, [id], false))).columns[id];
+    else {
       const name = id.slice(0, at), dot = name.indexOf('.');
-      const cols = await h.source.layerColumns(name.slice(0, dot), rec);
-      const v = cols[name.slice(dot + 1)];
-      if (!v) throw new Error(`layer ${name.slice(0, dot)} of dataset ${h.meta.id} has no attribute ${name.slice(dot + 1)}`);
-      col = toColumn(v);
+      const layer = h.layerFiles.get(name.slice(0, dot));
+      const a = layer?.meta.attributes.find((x) => x.name === name.slice(dot + 1));
+      if (!layer || !a) throw new Error(`dataset ${h.meta.id} has no layer attribute ${name}`);
+      const r = layer.records.get(rec.key);
+      col = (await this.loader.layer({
+        kind: 'layer', file: layer.file, byteOffset: r?.byteOffset ?? 0, byteSize: r?.byteSize ?? 0, numPoints: rec.numPoints,
+        attribute: a.name, type: a.type, noData: a.noData, what: `layer ${layer.meta.name} node ${rec.key} of dataset ${h.meta.id}`,
+      })).column;
     }
+    if (!col) throw new Error(`node ${rec.key} of dataset ${h.meta.id} has no ${id} column`);
     if (data.columns.has(id)) return;
     data.columns.set(id, col);
     this.grow(data, col.byteLength);
   }
-}
-
-/** A decoded column in shared memory; 64-bit integers and floats as Float64. */
-function toColumn(v: TypedArray): Column {
-  if (v instanceof BigInt64Array || v instanceof BigUint64Array) {
-    const out = sharedOf(Float64Array, v.length);
-    for (let i = 0; i < v.length; i++) out[i] = Number(v[i]);
-    return out;
-  }
-  return shared(v);
 }

@@ -43,7 +43,8 @@ export class DatasetHandles {
       const source = await DatasetSource.open(this.store, d.meta, d.layers);
       const nodes = new Map<string, NodeRecord>(source.nodes.map((n: NodeRecord) => [n.key, n]));
       const red = d.meta.dimensions.find((x) => x.name === 'red');
-      return { meta: d.meta, source, nodes, rgbShift: (red?.max ?? 65535) > 255 ? 8 : 0, layerVersions: new Map(d.layers.map((l) => [l.name, l.version])) };
+      const layerFiles = new Map(source.files.layers.map((l) => [l.meta.name, { meta: l.meta, file: l.file, records: new Map(l.records.map((r) => [r.key, r])) }]));
+      return { meta: d.meta, source, nodes, rgbShift: (red?.max ?? 65535) > 255 ? 8 : 0, layerVersions: new Map(d.layers.map((l) => [l.name, l.version])), layerFiles };
     })();
     handle.catch(() => { if (this.open.get(d.meta.id)?.handle === handle) this.open.delete(d.meta.id); });
     this.open.set(d.meta.id, { handle, version });

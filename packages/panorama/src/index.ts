@@ -63,9 +63,9 @@ export class PanoramaRenderer {
   private closed = false;
 
   constructor(private readonly store: Store, opts: { cacheBytes?: number; workers?: number } = {}) {
-    this.cache = new NodeCache(opts.cacheBytes ?? DEFAULT_CACHE_BYTES);
-    this.handles = new DatasetHandles(store);
     this.pool = new RasterPool(Math.max(1, Math.floor(opts.workers ?? 2)));
+    this.cache = new NodeCache(opts.cacheBytes ?? DEFAULT_CACHE_BYTES, this.pool);
+    this.handles = new DatasetHandles(store);
   }
 
   async render(req: RenderRequest, signal?: AbortSignal): Promise<Rendered> {
@@ -157,7 +157,7 @@ export class PanoramaRenderer {
   }
 }
 
-const sharedWords = (n: number): Uint32Array => new Uint32Array(new SharedArrayBuffer(Math.max(1, n) * 4));
+const sharedWords = (n: number): Uint32Array => new Uint32Array(new SharedArrayBuffer(n * 4));
 
 function layerAttribute(d: PanoramaDataset, name: string): { min: number | null; max: number | null; noData: number | 'NaN' } | undefined {
   const dot = name.indexOf('.');

@@ -5,11 +5,12 @@
  */
 import { serveTasks } from '@vantage/workers';
 import { PointRasterizer } from '@vantage/wasm-kernels';
-import type { RasterResult, RasterTask } from './workers.ts';
+import { loadLayer, loadNode } from './decode.ts';
+import type { RasterResult, RasterTask, Task, TaskResult } from './workers.ts';
 
 let rasterizer: Promise<PointRasterizer> | undefined;
 
-serveTasks<RasterTask, RasterResult>(async (t) => {
+async function raster(t: RasterTask): Promise<RasterResult> {
   const r = await (rasterizer ??= PointRasterizer.create());
   const t0 = performance.now();
   r.begin(t.frame);
@@ -21,4 +22,9 @@ serveTasks<RasterTask, RasterResult>(async (t) => {
   const out = r.finish();
   const t2 = performance.now();
   return { ...out, seconds: { raster: (t1 - t0) / 1000, edl: (t2 - t1) / 1000 } };
-}, { transfer: (x) => [x.color.buffer, x.depth.buffer, x.id.buffer] as ArrayBuffer[] });
+}
+
+serveTasks<Task, TaskResult>((t) => (t.kind === 'raster' ? raster(t) : t.kind === 'node' ? loadNode(t) : loadLayer(t)), {
+  // Raster results are fresh buffers: moved, not copied. Loads answer SharedArrayBuffers (shared anyway).
+  transfer: (x) => ('color' in x ? [x.color.buffer, x.depth.buffer, x.id.buffer] as ArrayBuffer[] : []),
+});

@@ -7,10 +7,13 @@
  */
 import type { RasterFrame } from '@vantage/wasm-kernels';
 import { WorkerPool } from '@vantage/workers';
+import type { NodeLoader } from './cache.ts';
+import type { LayerLoadResult, LayerLoadTask, NodeLoadResult, NodeLoadTask } from './decode.ts';
 
 export interface RasterBatch { positions: Float32Array; colors: Uint32Array; origin: [number, number, number]; spacing: number; idBase: number }
 
 export interface RasterTask {
+  kind: 'raster';
   frame: RasterFrame;
   positions: Float32Array[];
   colors: Uint32Array[];
@@ -33,11 +36,15 @@ export function bands(height: number, n: number): { y0: number; y1: number }[] {
   return Array.from({ length: k }, (_, i) => ({ y0: Math.round((height * i) / k), y1: Math.round((height * (i + 1)) / k) }));
 }
 
-export class RasterPool {
-  private readonly pool: WorkerPool<RasterTask, RasterResult>;
+export type Task = RasterTask | NodeLoadTask | LayerLoadTask;
+export type TaskResult = RasterResult | NodeLoadResult | LayerLoadResult;
+
+/** The threads rasterize, and (cold renders) read and decode nodes: NodeLoader for the node cache. */
+export class RasterPool implements NodeLoader {
+  private readonly pool: WorkerPool<Task, TaskResult>;
 
   constructor(readonly size: number) {
-    this.pool = new WorkerPool<RasterTask, RasterResult>({ source: new URL('./worker.ts', import.meta.url), size, name: 'panorama raster', unref: true });
+    this.pool = new WorkerPool<Task, TaskResult>({ source: new URL('./worker.ts', import.meta.url), size, name: 'panorama raster', unref: true });
   }
 
   /** Renders `frame` (its region ignored: the bands are the pool's) from `batches` into whole-image buffers. */
@@ -47,7 +54,8 @@ export class RasterPool {
     batches.forEach((b, i) => { origins.set(b.origin, i * 3); spacings[i] = b.spacing; idBases[i] = b.idBase; });
     const positions = batches.map((b) => b.positions), colors = batches.map((b) => b.colors);
     const { width: W, height: H } = frame.view;
-    const parts = await Promise.all(bands(H, this.size).map((region) => this.pool.run({ frame: { ...frame, region }, positions, colors, origins, spacings, idBases })));
+    const parts = await Promise.all(bands(H, this.size).map((region) => this.pool.run({ kind: 'raster', frame: { ...frame, region }, positions, colors, origins, spacings, idBases }) as Promise<RasterResult>));
+    if (parts.length === 1) return parts[0]; // the whole image from one thread: no copy
     const color = new Uint8Array(W * H * 3), depth = new Float32Array(W * H), id = new Uint32Array(W * H);
     const seconds = { raster: 0, edl: 0 };
     for (const p of parts) {
@@ -60,6 +68,9 @@ export class RasterPool {
     }
     return { color, depth, id, seconds };
   }
+
+  node(t: NodeLoadTask): Promise<NodeLoadResult> { return this.pool.run(t) as Promise<NodeLoadResult>; }
+  layer(t: LayerLoadTask): Promise<LayerLoadResult> { return this.pool.run(t) as Promise<LayerLoadResult>; }
 
   close(): Promise<void> { return this.pool.close(); }
 }
