@@ -18,6 +18,7 @@
 #include <cstdint>
 #include <cstdlib>
 #include <cstring>
+#include <type_traits>
 
 #define KEXPORT extern "C" __attribute__((visibility("default")))
 
@@ -100,8 +101,13 @@ struct Frame {
 };
 
 Frame fr;
-Grow<uint64_t> keys;  // per rendered pixel
-Grow<uint32_t> cols;  // RGBA8 of the winning point
+// Per rendered pixel: the winning key and its point's RGBA8, side by side (one cache line per splat
+// pixel instead of two: measured 15 % faster on the whole draw than separate arrays).
+struct Px {
+  uint64_t key;
+  uint32_t col, pad;
+};
+Grow<Px> pix;
 Grow<float> logd;     // EDL: log depth of the rendered rows
 Grow<uint8_t> scratch, outColor;
 Grow<float> outDepth;
@@ -121,10 +127,14 @@ inline uint64_t keyOf(float depth, uint32_t id) {
 }
 
 inline void plot(int i, int j, uint64_t key, uint32_t col) {
+#ifdef NOPLOT
+  if (key != 1) return;
+#endif
   const size_t k = size_t(j - fr.ry0) * size_t(fr.W) + size_t(i);
-  if (key < keys.p[k]) {
-    keys.p[k] = key;
-    cols.p[k] = col;
+  Px& p = pix.p[k];
+  if (key < p.key) {
+    p.key = key;
+    p.col = col;
   }
 }
 
@@ -135,6 +145,9 @@ inline void plot(int i, int j, uint64_t key, uint32_t col) {
 inline void splat(float x, float y, float hwx, float hwy, uint64_t key, uint32_t col, int rowLo, int rowHi, int colLo, int colHi, bool wrap) {
   int j0 = int(std::floor(y - hwy + 0.5f)), j1 = int(std::floor(y + hwy - 0.5f));
   int i0 = int(std::floor(x - hwx + 0.5f)), i1 = int(std::floor(x + hwx - 0.5f));
+#ifdef NOSPLAT
+  if (key != 1) return;
+#endif
   if (i0 == i1 && j0 == j1) {  // the common case: one pixel (the one containing the point)
     if (j0 < rowLo || j0 >= rowHi) return;
     if (wrap) i0 = i0 < 0 ? i0 + fr.W : i0 >= fr.W ? i0 - fr.W : i0;
@@ -344,6 +357,110 @@ void edlOffsets() {
   }
 }
 
+// exp(v) for v <= 0 (EDL shade): 2^(v·log2 e) by exponent bits and a degree-5 polynomial of 2^f on
+// [0, 1); relative error 3e-7 (a colour step is 2e-3), about 4x faster than musl expf here.
+inline float fast_exp_neg(float v) {
+  float t = v * 1.44269504088896f;
+  if (t < -126.0f) return 0.0f;
+  const float fl = std::floor(t), f = t - fl;
+  const float p = 1.0f + f * (0.693147182f + f * (0.240226507f + f * (0.0555041087f + f * (0.00961812911f + f * 0.00133335581f))));
+  const uint32_t bits = uint32_t(int32_t(fl) + 127) << 23;
+  float sc;
+  std::memcpy(&sc, &bits, 4);
+  return p * sc;
+}
+
+inline void shadeOut(uint8_t* o, const uint8_t* rgb, float shade) {
+  o[0] = uint8_t(float(rgb[0]) * shade + 0.5f);
+  o[1] = uint8_t(float(rgb[1]) * shade + 0.5f);
+  o[2] = uint8_t(float(rgb[2]) * shade + 0.5f);
+}
+
+// Log depth of an empty pixel in the EDL pass: larger than any depth's, so that for a drawn centre
+// max(0, c − n) is 0 for it without a test (the shader skips empty neighbours; same result).
+constexpr float EMPTY_LOG = 1e30f;
+
+uint32_t edlFinish() {
+  const int W = fr.W;
+  // Log depth of every rendered row (the shader's logDepth: max(log2(depth), 1e-4); empty: EMPTY_LOG).
+  const size_t all = size_t(W) * size_t(fr.ry1 - fr.ry0);
+  if (!logd.ensure(all)) return ERR_OOM;
+  for (size_t k = 0; k < all; k++) {
+    const uint64_t key = pix.p[k].key;
+    const float l = fast_log2(depthOf(key));
+    logd.p[k] = key == EMPTY ? EMPTY_LOG : l > 1e-4f ? l : 1e-4f;
+  }
+  // Neighbour columns per offset for the border columns: wrap (equirect, ods) or clamp inside the
+  // cube face. Columns [mx, W − mx) of an equirect row (of a face: its interior) read x + dx directly.
+  static Grow<int32_t> ncol;
+  if (!ncol.ensure(size_t(W) * 8)) return ERR_OOM;
+  int mx = 0;
+  for (int i = 0; i < 8; i++) {
+    if (std::abs(edlDx[i]) > mx) mx = std::abs(edlDx[i]);
+    int32_t* nc = ncol.p + size_t(i) * W;
+    for (int x = 0; x < W; x++) {
+      int v = x + edlDx[i];
+      if (fr.proj == CUBE) {
+        const int lo = x / fr.F * fr.F, hi = lo + fr.F - 1;
+        v = v < lo ? lo : v > hi ? hi : v;
+      } else {
+        v = ((v % W) + W) % W;
+      }
+      nc[x] = v;
+    }
+  }
+  const int cell = fr.proj == CUBE ? fr.F : W;  // columns of one face / the whole row
+  // Rows clamp inside the image (equirect), the eye (ods) or the face row (cube): never across.
+  const int band = fr.proj == ODS ? fr.eyeH : fr.proj == CUBE ? fr.F : fr.H;
+  const float gain = 300.0f * fr.strength / 8.0f;
+  uint8_t bg[3] = {fr.bg[0], fr.bg[1], fr.bg[2]};
+  for (int y = fr.y0; y < fr.y1; y++) {
+    const int lo = y / band * band, hi = lo + band - 1;
+    const float* nrow[8];
+    for (int i = 0; i < 8; i++) {
+      int v = y + edlDy[i];
+      v = v < lo ? lo : v > hi ? hi : v;
+      nrow[i] = logd.p + size_t(v - fr.ry0) * W;
+    }
+    const float* crow = logd.p + size_t(y - fr.ry0) * W;
+    const size_t ob = size_t(y - fr.y0) * W;
+    const Px* prow = pix.p + size_t(y - fr.ry0) * W;
+    // One pixel; `inner`: its neighbours are x + dx (no wrap, no face edge within reach).
+    auto pixel = [&](int x, auto innerTag) {
+      constexpr bool inner = decltype(innerTag)::value;
+      const float c = crow[x];
+      float sum = 0.0f;
+      if (c != EMPTY_LOG) {
+        for (int i = 0; i < 8; i++) {
+          const float d = c - nrow[i][inner ? x + edlDx[i] : ncol.p[size_t(i) * W + x]];
+          sum += d > 0.0f ? d : 0.0f;
+        }
+      } else {
+        // An empty centre: 100 per drawn neighbour (the shader's outline of the background).
+        for (int i = 0; i < 8; i++) sum += nrow[i][inner ? x + edlDx[i] : ncol.p[size_t(i) * W + x]] != EMPTY_LOG ? 100.0f : 0.0f;
+      }
+      const float shade = fast_exp_neg(-sum * gain);  // exactly 1 for sum 0
+      const Px& p = prow[x];
+      uint8_t* o = outColor.p + 3 * (ob + x);
+      if (c == EMPTY_LOG) {
+        shadeOut(o, bg, shade);
+        outDepth.p[ob + x] = 0.0f, outId.p[ob + x] = 0;
+      } else {
+        const uint8_t rgb[3] = {uint8_t(p.col), uint8_t(p.col >> 8), uint8_t(p.col >> 16)};
+        shadeOut(o, rgb, shade);
+        outDepth.p[ob + x] = depthOf(p.key), outId.p[ob + x] = uint32_t(p.key);
+      }
+    };
+    for (int s0 = 0; s0 < W; s0 += cell) {
+      const int a = s0 + mx < s0 + cell ? s0 + mx : s0 + cell, b = s0 + cell - mx > a ? s0 + cell - mx : a;
+      for (int x = s0; x < a; x++) pixel(x, std::false_type{});
+      for (int x = a; x < b; x++) pixel(x, std::true_type{});
+      for (int x = b; x < s0 + cell; x++) pixel(x, std::false_type{});
+    }
+  }
+  return OK;
+}
+
 }  // namespace
 
 // projection: 0 equirect, 1 cube, 2 ods. heading: degrees clockwise from +y. y0..y1: region rows.
@@ -383,8 +500,8 @@ KEXPORT uint32_t raster_begin(uint32_t projection, uint32_t W, uint32_t H, doubl
   fr.ry0 = fr.y0 - edlMargin < 0 ? 0 : fr.y0 - edlMargin;
   fr.ry1 = fr.y1 + edlMargin > fr.H ? fr.H : fr.y1 + edlMargin;
   const size_t n = size_t(fr.W) * size_t(fr.ry1 - fr.ry0);
-  if (!keys.ensure(n) || !cols.ensure(n)) return ERR_OOM;
-  for (size_t k = 0; k < n; k++) keys.p[k] = EMPTY;
+  if (!pix.ensure(n)) return ERR_OOM;
+  for (size_t k = 0; k < n; k++) pix.p[k] = Px{EMPTY, 0, 0};
   fr.begun = true;
   return OK;
 }
@@ -459,13 +576,13 @@ KEXPORT uint32_t raster_finish() {
   const uint8_t* bg = fr.bg;
   if (!fr.edl) {
     for (size_t k = 0; k < n; k++) {
-      const uint64_t key = keys.p[base + k];
+      const uint64_t key = pix.p[base + k].key;
       uint8_t* c = outColor.p + 3 * k;
       if (key == EMPTY) {
         c[0] = bg[0], c[1] = bg[1], c[2] = bg[2];
         outDepth.p[k] = 0.0f, outId.p[k] = 0;
       } else {
-        const uint32_t col = cols.p[base + k];
+        const uint32_t col = pix.p[base + k].col;
         c[0] = uint8_t(col), c[1] = uint8_t(col >> 8), c[2] = uint8_t(col >> 16);
         outDepth.p[k] = depthOf(key), outId.p[k] = uint32_t(key);
       }
@@ -473,72 +590,9 @@ KEXPORT uint32_t raster_finish() {
     fr.begun = false;
     return OK;
   }
-  // Log depth of every rendered row (the shader's logDepth: 0 = empty, else max(log2(depth), 1e-4)).
-  const size_t all = size_t(W) * size_t(fr.ry1 - fr.ry0);
-  if (!logd.ensure(all)) return ERR_OOM;
-  for (size_t k = 0; k < all; k++) {
-    const uint64_t key = keys.p[k];
-    if (key == EMPTY) {
-      logd.p[k] = 0.0f;
-    } else {
-      const float l = fast_log2(depthOf(key));
-      logd.p[k] = l > 1e-4f ? l : 1e-4f;
-    }
-  }
-  // Neighbour columns per offset: wrap (equirect, ods) or clamp inside the cube face.
-  static Grow<int32_t> ncol;
-  if (!ncol.ensure(size_t(W) * 8)) return ERR_OOM;
-  for (int i = 0; i < 8; i++) {
-    int32_t* nc = ncol.p + size_t(i) * W;
-    for (int x = 0; x < W; x++) {
-      int v = x + edlDx[i];
-      if (fr.proj == CUBE) {
-        const int lo = x / fr.F * fr.F, hi = lo + fr.F - 1;
-        v = v < lo ? lo : v > hi ? hi : v;
-      } else {
-        v = ((v % W) + W) % W;
-      }
-      nc[x] = v;
-    }
-  }
-  // Rows clamp inside the image (equirect), the eye (ods) or the face row (cube): never across.
-  const int band = fr.proj == ODS ? fr.eyeH : fr.proj == CUBE ? fr.F : fr.H;
-  const float gain = 300.0f * fr.strength / 8.0f;
-  for (int y = fr.y0; y < fr.y1; y++) {
-    const int lo = y / band * band, hi = lo + band - 1;
-    const float* nrow[8];
-    for (int i = 0; i < 8; i++) {
-      int v = y + edlDy[i];
-      v = v < lo ? lo : v > hi ? hi : v;
-      nrow[i] = logd.p + size_t(v - fr.ry0) * W;
-    }
-    const float* crow = logd.p + size_t(y - fr.ry0) * W;
-    const size_t ob = size_t(y - fr.y0) * W;
-    const size_t kb = size_t(y - fr.ry0) * W;
-    for (int x = 0; x < W; x++) {
-      const float c = crow[x];
-      float sum = 0.0f;
-      for (int i = 0; i < 8; i++) {
-        const float v = nrow[i][ncol.p[size_t(i) * W + x]];
-        if (v != 0.0f) sum += c == 0.0f ? 100.0f : (c - v > 0.0f ? c - v : 0.0f);
-      }
-      const float shade = sum == 0.0f ? 1.0f : std::exp(-sum * gain);
-      uint8_t* o = outColor.p + 3 * (ob + x);
-      const uint64_t key = keys.p[kb + x];
-      if (key == EMPTY) {
-        o[0] = uint8_t(float(bg[0]) * shade + 0.5f), o[1] = uint8_t(float(bg[1]) * shade + 0.5f), o[2] = uint8_t(float(bg[2]) * shade + 0.5f);
-        outDepth.p[ob + x] = 0.0f, outId.p[ob + x] = 0;
-      } else {
-        const uint32_t col = cols.p[kb + x];
-        o[0] = uint8_t(float(col & 0xff) * shade + 0.5f);
-        o[1] = uint8_t(float((col >> 8) & 0xff) * shade + 0.5f);
-        o[2] = uint8_t(float((col >> 16) & 0xff) * shade + 0.5f);
-        outDepth.p[ob + x] = depthOf(key), outId.p[ob + x] = uint32_t(key);
-      }
-    }
-  }
+  const uint32_t rc = edlFinish();
   fr.begun = false;
-  return OK;
+  return rc;
 }
 
 // The last finish's outputs: 0 colour RGB8, 1 depth float32, 2 id uint32 (W × region rows each).

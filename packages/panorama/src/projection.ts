@@ -149,7 +149,8 @@ export function cubeFaceSize(view: PanoramaView): number {
 /** Equirect pixel of a direction given by its maths angle α (radians) and elevation (radians) in rows [y0, y0+h). */
 function equirectPixel(view: PanoramaView, alpha: number, el: number, y0: number, h: number): { x: number; y: number } {
   const a = wrapDegrees(compassAzimuth(alpha) - view.heading);
-  return { x: (a / 360 + 0.5) * view.width, y: y0 + (0.5 - el / Math.PI) * h };
+  const x = (a / 360 + 0.5) * view.width;
+  return { x: x >= view.width ? x - view.width : x, y: y0 + (0.5 - el / Math.PI) * h };
 }
 
 /**
