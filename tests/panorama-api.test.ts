@@ -20,6 +20,8 @@ import { PANORAMA_LIMITS, panoramaSearch } from '@vantage/panorama/params';
 import { projectPoint, type PanoramaView } from '@vantage/panorama/projection';
 import { describeScene, generateScene } from '@vantage/scene';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
+import { createTileRouter } from '@vantage/tiles';
+import express from 'express';
 import { Store, type DatasetMeta } from '@vantage/store';
 import { REPO_ROOT } from './data.ts';
 import { writeLayer } from './export-fixture.ts';
@@ -32,9 +34,9 @@ let vs: VantageServer, srv: RunningServer, store: Store;
 let ownerToken = '';
 
 interface Res { status: number; headers: http.IncomingHttpHeaders; body: Buffer }
-function get(p: string, headers: Record<string, string> = {}): Promise<Res> {
+function get(p: string, headers: Record<string, string> = {}, port = srv.port): Promise<Res> {
   return new Promise((resolve, reject) => {
-    const req = http.request({ host: '127.0.0.1', port: srv.port, path: p, method: 'GET', headers, agent: false }, (res) => {
+    const req = http.request({ host: '127.0.0.1', port, path: p, method: 'GET', headers, agent: false }, (res) => {
       const chunks: Buffer[] = [];
       res.on('data', (c: Buffer) => chunks.push(c));
       res.on('end', () => resolve({ status: res.statusCode!, headers: res.headers, body: Buffer.concat(chunks) }));
@@ -306,6 +308,42 @@ describe('viewpoints', () => {
     const dense = await get('/api/panoramas/viewpoints?datasets=site&spacing=0.01');
     expect(json(dense).error.message).toMatch(/^invalid query: spacing: /);
   }, 60_000);
+});
+
+describe('render slots', () => {
+  it('one render at a time and one waiting, then 503 busy; a client that hangs up leaves the queue, and its render never happens', async () => {
+    const router = createTileRouter(store, { panoramas: { concurrent: 1, queued: 1 } });
+    const server = http.createServer(express().use(router));
+    await new Promise<void>((r) => server.listen(0, '127.0.0.1', r));
+    const port = (server.address() as { port: number }).port;
+    try {
+      // Views nobody asked for before (new headings): each a render of its own.
+      const url = (heading: number) => `/api/panoramas?${panoramaSearch({ datasets: ['site'], position: centre('site'), heading, budget: PANORAMA_LIMITS.maxBudget })}`;
+      const before = new Set(cacheFiles());
+      const first = get(url(11), {}, port);
+      await new Promise((r) => setTimeout(r, 30));
+      // The second waits in the queue; its client hangs up.
+      const gone = http.get({ host: '127.0.0.1', port, path: url(12), agent: false });
+      gone.on('error', () => {});
+      await new Promise((r) => setTimeout(r, 30));
+      gone.destroy();
+      await new Promise((r) => setTimeout(r, 30));
+      const third = get(url(13), {}, port); // takes the place the second left
+      await new Promise((r) => setTimeout(r, 30));
+      const busy = await get(url(14), {}, port);
+      expect(busy.status).toBe(503);
+      expect(json(busy).error.code).toBe('busy');
+      expect(busy.headers['retry-after']).toBe('5');
+      expect((await first).status).toBe(303);
+      expect((await third).status).toBe(303);
+      const added = cacheFiles().filter((f) => !before.has(f));
+      expect(added.length).toBe(4); // two keys: sidecar + jpg each; the abandoned view left nothing
+      expect(added.some((f) => f.includes('.tmp-'))).toBe(false);
+    } finally {
+      await new Promise((r) => server.close(r));
+      router.close();
+    }
+  }, 120_000);
 });
 
 describe('disk cache', () => {

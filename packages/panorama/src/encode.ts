@@ -8,8 +8,11 @@
  * smaller file is read by every later client.
  */
 import os from 'node:os';
+import { promisify } from 'node:util';
+import zlib from 'node:zlib';
 import pako from 'pako';
 import sharp from 'sharp';
+import { WorkerPool } from '@vantage/workers';
 import type { ImageFormat } from './params.ts';
 
 export const GZIP_LEVEL = 6;
@@ -37,13 +40,41 @@ function littleEndian(a: Float32Array | Uint32Array): Uint8Array {
 }
 
 /** A g-buffer as gzip (RFC 1952) of its little-endian bytes. */
-export function encodeGBuffer(a: Float32Array | Uint32Array, level: 1 | 2 | 3 | 4 | 5 | 6 | 7 | 8 | 9 = GZIP_LEVEL): Uint8Array {
+export function encodeGBuffer(a: Float32Array | Uint32Array, level: Level = GZIP_LEVEL): Uint8Array {
   return pako.gzip(littleEndian(a), { level });
+}
+
+type Level = 1 | 2 | 3 | 4 | 5 | 6 | 7 | 8 | 9;
+let gzipPool: WorkerPool<{ bytes: Uint8Array; level: number }, Uint8Array> | undefined;
+
+/**
+ * encodeGBuffer on a worker thread (one per process, started on first use, not keeping the process alive):
+ * the server's event loop goes on answering meanwhile. The values are copied to the thread (the caller's
+ * buffer stays usable).
+ */
+export function encodeGBufferAsync(a: Float32Array | Uint32Array, level: Level = GZIP_LEVEL): Promise<Uint8Array> {
+  gzipPool ??= new WorkerPool({ source: new URL('./gzip-worker.ts', import.meta.url), size: 1, name: 'panorama gzip', unref: true });
+  return gzipPool.run({ bytes: littleEndian(a), level });
 }
 
 /** The inverse of encodeGBuffer: `count` float32 (depth) or uint32 (id) values. */
 export function decodeGBuffer(gz: Uint8Array, kind: 'depth' | 'id', count: number): Float32Array | Uint32Array {
-  const raw = pako.ungzip(gz);
+  return valuesOf(pako.ungzip(gz), kind, count);
+}
+
+const gunzipCb = promisify(zlib.gunzip);
+
+/** The same, decompressed on libuv's thread pool (node's zlib reads any gzip stream pako writes). */
+export async function decodeGBufferAsync(gz: Uint8Array, kind: 'depth' | 'id', count: number): Promise<Float32Array | Uint32Array> {
+  return valuesOf(await gunzipCb(gz), kind, count);
+}
+
+/** The raw little-endian bytes of a g-buffer file, decompressed off the event loop (a client without gzip). */
+export function gunzipAsync(gz: Uint8Array): Promise<Buffer> {
+  return gunzipCb(gz);
+}
+
+function valuesOf(raw: Uint8Array, kind: 'depth' | 'id', count: number): Float32Array | Uint32Array {
   if (raw.byteLength !== count * 4) throw new Error(`decodeGBuffer: ${raw.byteLength} bytes is not ${count} values`);
   const b = Buffer.from(raw.buffer, raw.byteOffset, raw.byteLength);
   if (os.endianness() !== 'LE') b.swap32();
@@ -52,7 +83,3 @@ export function decodeGBuffer(gz: Uint8Array, kind: 'depth' | 'id', count: numbe
   return kind === 'depth' ? new Float32Array(copy) : new Uint32Array(copy);
 }
 
-/** The raw little-endian bytes inside a g-buffer file (for a client that does not take gzip). */
-export function gunzip(gz: Uint8Array): Uint8Array {
-  return pako.ungzip(gz);
-}

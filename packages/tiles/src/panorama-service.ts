@@ -9,7 +9,7 @@ import path from 'node:path';
 import { HttpError } from '@vantage/access/http';
 import { DEFAULT_BUDGET, PanoramaInputError, type PanoramaDataset, type PanoramaStyle, type Rendered, type RenderRequest } from '@vantage/panorama';
 import { PanoramaDiskCache, type PanoramaSidecar } from '@vantage/panorama/disk-cache';
-import { decodeGBuffer, encodeColor, encodeGBuffer } from '@vantage/panorama/encode';
+import { decodeGBufferAsync, encodeColor, encodeGBufferAsync } from '@vantage/panorama/encode';
 import { PANORAMA_EXTS, canonicalJson, grownBox, insideBox, type PanoramaParams } from '@vantage/panorama/params';
 import type { PanoramaView } from '@vantage/panorama/projection';
 import type { StyleName } from '@vantage/styles';
@@ -192,9 +192,9 @@ export class PanoramaService {
     if (hit) return hit.r;
     const gz = await this.cache.read(r.key, 'id.gz');
     const side = gz && (await this.cache.sidecar(r.key));
-    if (gz && side) return { id: decodeGBuffer(gz, 'id', r.p.width * r.p.height) as Uint32Array, batches: side.batches };
+    if (gz && side) return { id: (await decodeGBufferAsync(gz, 'id', r.p.width * r.p.height)) as Uint32Array, batches: side.batches };
     const out = await this.rendered(r, signal);
-    await this.cache.put(r.key, 'id.gz', encodeGBuffer(out.id), this.sidecarOf(r, out));
+    await this.cache.put(r.key, 'id.gz', await encodeGBufferAsync(out.id), this.sidecarOf(r, out));
     return out;
   }
 }
@@ -203,8 +203,8 @@ export class PanoramaService {
 async function encodeLayer(out: Rendered, ext: string, p: PanoramaParams): Promise<Uint8Array> {
   const what = PANORAMA_EXTS[ext];
   if (!what) throw new Error(`no panorama layer .${ext}`);
-  if (what.layer === 'depth') return encodeGBuffer(out.depth);
-  if (what.layer === 'id') return encodeGBuffer(out.id);
+  if (what.layer === 'depth') return encodeGBufferAsync(out.depth);
+  if (what.layer === 'id') return encodeGBufferAsync(out.id);
   return encodeColor(out.color, p.width, p.height, what.format!, p.quality);
 }
 

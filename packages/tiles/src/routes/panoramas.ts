@@ -15,7 +15,7 @@ import type { Response } from 'express';
 import { z } from 'zod';
 import { HttpError, route, type AnyRoute } from '@vantage/access/http';
 import { idLookup } from '@vantage/panorama';
-import { MEDIA_TYPES, gunzip } from '@vantage/panorama/encode';
+import { MEDIA_TYPES, gunzipAsync } from '@vantage/panorama/encode';
 import { PANORAMA_EXTS, PANORAMA_KEY_RE, PANORAMA_LIMITS, PanoramaQuery, PickQuery, ViewpointsQuery, grownBox, panoramaExt } from '@vantage/panorama/params';
 import { eyeOfRow, projectPoint } from '@vantage/panorama/projection';
 import { crsShortName } from '@vantage/store';
@@ -115,7 +115,7 @@ export function panoramaRoutes(t: TileContext): AnyRoute[] {
         } else {
           res.setHeader('Content-Type', 'application/octet-stream');
           // The file is gzip; a client that does not take it gets the raw little-endian values.
-          if (chooseCoding(req.headers['accept-encoding']) === 'identity') body = Buffer.from(gunzip(body));
+          if (chooseCoding(req.headers['accept-encoding']) === 'identity') body = await gunzipAsync(body);
           else res.setHeader('Content-Encoding', 'gzip');
         }
         res.setHeader('Content-Length', body.length);
