@@ -212,6 +212,13 @@ describe('pick', () => {
     expect(point.distance).toBeCloseTo(Math.hypot(2, 0, 1), 3);
     for (const k of ['intensity', 'classification']) if (k in best.attrs) expect(point.attributes[k]).toBe(best.attrs[k]);
     expect(point.attributes['marks.rank'] === null || typeof point.attributes['marks.rank'] === 'number').toBe(true);
+    // ODS: the same point in the right eye (bottom half), its distance from that eye's point on the circle.
+    const ods = { ...q, projection: 'ods' as const, width: 1024, height: 1024, ipd: 0.064 };
+    const right = projectPoint({ ...view, ...ods }, best.pos).find((x) => x.eye === 'right')!;
+    expect(right.y).toBeGreaterThanOrEqual(512);
+    const ro = json(await get(`/api/panoramas/pick?${panoramaSearch({ ...ods, u: Math.floor(right.x), v: Math.floor(right.y) })}`));
+    expect(ro.point.position.map((x: number) => Math.round(x * 1000))).toEqual(best.pos.map((x) => Math.round(x * 1000)));
+    expect(ro.point.distance).toBeCloseTo(right.depth, 6);
     // A pixel without a point (from the id buffer of the same view, now cached): no point.
     const ids = await panorama({ ...q, layer: 'id' });
     const idv = new Uint32Array(ids.res.body.buffer.slice(ids.res.body.byteOffset, ids.res.body.byteOffset + ids.res.body.length));

@@ -2,10 +2,11 @@
  * Encoding of a rendered panorama for HTTP: the colour image through sharp (JPEG / WebP / PNG), the g-buffers
  * (depth float32 metres, id uint32) as gzip of their little-endian bytes through pako.
  *
- * gzip level 6 (pako's default), measured on a 2048 × 1024 depth buffer of the generated test scene (see
- * tests/panorama-api.test.ts's "g-buffer gzip levels" figure, printed by that test): level 1 and level 6 are
- * reported there; 6 is kept because g-buffers are written once per render and cached on disk, where the
- * smaller file is read by every later client.
+ * gzip level 6 (pako's default), measured on a 2048 × 1024 depth buffer of the generated test scene
+ * (tests/panorama-api.test.ts "g-buffer gzip levels" prints it): 8 388 608 B raw, level 1 378 807 B, level 6
+ * 283 168 B (a quarter smaller) for 1.2–1.5× the time (469 vs 705 ms on 2 shared cores). 6 is kept: a
+ * g-buffer is written once per key and cached on disk, where every later client reads the smaller file.
+ * The gzip runs on a worker thread (encodeGBufferAsync): pako in the server's thread would stop it answering.
  */
 import os from 'node:os';
 import { promisify } from 'node:util';

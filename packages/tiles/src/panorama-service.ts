@@ -29,6 +29,8 @@ export interface Resolved {
   entries: VersionEntry[];
   datasets: PanoramaDataset[];
   key: string;
+  /** The same without the encoding's quality: what renders (in memory, in flight) are shared by, so a pick finds the picture whatever quality it was encoded at. */
+  renderKey: string;
   /** Cache-Control of the content: private when a dataset drawn is not public. */
   immutable: string;
   /** Cache-Control of answers that change with the catalog (the redirect). */
@@ -83,11 +85,13 @@ export class PanoramaService {
     const drawn = entries.map((e) => ({ id: e.meta.id, version: e.version, layers: e.layers().map((l) => `${l.name}@${l.version}`) }));
     // The key: every parameter that changes the picture or its encoding, and the versions of what is drawn.
     // The layer and format are not in it: they are the content URL's extension, so one render serves all.
-    const { layer: _l, format: _f, datasets: _d, ...view } = p;
-    const key = createHash('sha256').update(canonicalJson({ rev: RENDER_REVISION, datasets: drawn, view })).digest('hex').slice(0, 32);
+    const { layer: _l, format: _f, datasets: _d, quality, ...view } = p;
+    const hash = (v: unknown) => createHash('sha256').update(canonicalJson(v)).digest('hex').slice(0, 32);
+    const renderKey = hash({ rev: RENDER_REVISION, datasets: drawn, view });
+    const key = hash({ rev: RENDER_REVISION, datasets: drawn, view, quality });
     const anyPrivate = entries.some((e) => t.scoped(e.meta.id, IMMUTABLE) !== IMMUTABLE);
     return {
-      p, entries, key,
+      p, entries, key, renderKey,
       datasets: entries.map((e) => ({ meta: e.meta, layers: e.layers() })),
       immutable: anyPrivate ? IMMUTABLE.replace(/^public/, 'private') : IMMUTABLE,
       revalidate: anyPrivate ? 'private, no-cache' : 'no-cache',
@@ -128,9 +132,9 @@ export class PanoramaService {
 
   /** The render of a key: from memory, from the flight already under way, or a new one in a render slot. */
   async rendered(r: Resolved, signal: AbortSignal): Promise<Rendered> {
-    const hit = this.recent.get(r.key);
+    const hit = this.recent.get(r.renderKey);
     if (hit) return hit.r;
-    let f = this.flights.get(r.key);
+    let f = this.flights.get(r.renderKey);
     if (!f) {
       const ac = new AbortController();
       const done = (async () => {
@@ -149,8 +153,8 @@ export class PanoramaService {
         }
       })();
       f = { waiters: 0, ac, done };
-      this.flights.set(r.key, f);
-      const key = r.key;
+      this.flights.set(r.renderKey, f);
+      const key = r.renderKey;
       const flight = f;
       done.then((out) => this.recent.set(key, { length: out.color.length + out.depth.byteLength + out.id.byteLength, r: out }), () => {})
         .finally(() => { if (this.flights.get(key) === flight) this.flights.delete(key); });
@@ -163,7 +167,7 @@ export class PanoramaService {
       if (--flight.waiters === 0) {
         // The last client waiting gave up (or has its answer): a later request starts afresh rather than
         // join a flight being dropped; the render (or its place in the queue) is aborted.
-        if (this.flights.get(r.key) === flight) this.flights.delete(r.key);
+        if (this.flights.get(r.renderKey) === flight) this.flights.delete(r.renderKey);
         flight.ac.abort(new Error('every client waiting for this panorama left'));
       }
     }
@@ -188,7 +192,7 @@ export class PanoramaService {
 
   /** The id buffer and batches of a key: memory, then the disk cache, else a render (whose id buffer is then cached). */
   async ids(r: Resolved, signal: AbortSignal): Promise<{ id: Uint32Array; batches: Rendered['batches'] }> {
-    const hit = this.recent.get(r.key);
+    const hit = this.recent.get(r.renderKey);
     if (hit) return hit.r;
     const gz = await this.cache.read(r.key, 'id.gz');
     const side = gz && (await this.cache.sidecar(r.key));
