@@ -4,7 +4,7 @@
  * IPD 0 has identical eyes, hidden classes are not drawn.
  */
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
-import { PanoramaRenderer, idLookup, type RenderRequest, type Rendered } from '../src/index.ts';
+import { PanoramaInputError, PanoramaRenderer, idLookup, type RenderRequest, type Rendered } from '../src/index.ts';
 import { projectPoint } from '../src/projection.ts';
 import { ORIGIN, makeStore, type Fixture } from './fixture.ts';
 
@@ -140,4 +140,36 @@ describe('PanoramaRenderer', () => {
     expect(seen.has(6)).toBe(false);
     expect(seen.has(2)).toBe(true);
   }, 60_000);
+
+  it('viewpoints: a grid over both datasets where there are points, at ground + eye height; `at` gives the one there', async () => {
+    const vps = await renderer.viewpoints(fx.datasets, { spacing: 20 });
+    // Ground squares of 60 m at x 0 and 70 m (walls 10 m high stand on them): 20 m cells over 130 × 60 m.
+    expect(vps.length).toBeGreaterThanOrEqual(12);
+    for (const v of vps) {
+      expect(v.ground).toBeCloseTo(ORIGIN[2], 1);
+      expect(v.position[2]).toBeCloseTo(v.ground + 1.7, 6);
+    }
+    const [one, ...rest] = await renderer.viewpoints(fx.datasets, { at: [ORIGIN[0] + 72, ORIGIN[1] - 5], eyeHeight: 1.2 });
+    expect(rest).toEqual([]);
+    expect(one.position.slice(0, 2)).toEqual([ORIGIN[0] + 72, ORIGIN[1] - 5]);
+    expect(one.position[2]).toBeCloseTo(ORIGIN[2] + 1.2, 1);
+    expect(await renderer.viewpoints(fx.datasets, { at: [ORIGIN[0] + 5000, ORIGIN[1]] })).toEqual([]);
+  }, 60_000);
+
+  it('an aborted render rejects with the abort reason and leaves nothing pinned', async () => {
+    const ac = new AbortController();
+    ac.abort(new Error('client went away'));
+    await expect(renderer.render(request(), ac.signal)).rejects.toThrow('client went away');
+    const r = await renderer.render(request({ heading: 10 }));
+    expect(r.stats.nodes).toBeGreaterThan(0);
+  }, 60_000);
+
+  it('a dataset in another CRS than the first is refused, naming both CRSs', async () => {
+    const other = { ...fx.datasets[1], meta: { ...fx.datasets[1].meta, crs: { epsg: 25832, source: 'geotiff' } } };
+    const e = await renderer.render(request({ datasets: [fx.datasets[0], other] })).catch((x) => x);
+    expect(e).toBeInstanceOf(PanoramaInputError);
+    expect(e.param).toBe('datasets');
+    expect(e.message).toContain('EPSG:25832');
+    expect(e.message).toContain('EPSG:32632');
+  });
 });
