@@ -19,6 +19,9 @@
 #include <cstdlib>
 #include <cstring>
 #include <type_traits>
+#ifdef __wasm__
+#include <wasm_simd128.h>
+#endif
 
 #define KEXPORT extern "C" __attribute__((visibility("default")))
 
@@ -127,9 +130,6 @@ inline uint64_t keyOf(float depth, uint32_t id) {
 }
 
 inline void plot(int i, int j, uint64_t key, uint32_t col) {
-#ifdef NOPLOT
-  if (key != 1) return;
-#endif
   const size_t k = size_t(j - fr.ry0) * size_t(fr.W) + size_t(i);
   Px& p = pix.p[k];
   if (key < p.key) {
@@ -145,9 +145,6 @@ inline void plot(int i, int j, uint64_t key, uint32_t col) {
 inline void splat(float x, float y, float hwx, float hwy, uint64_t key, uint32_t col, int rowLo, int rowHi, int colLo, int colHi, bool wrap) {
   int j0 = int(std::floor(y - hwy + 0.5f)), j1 = int(std::floor(y + hwy - 0.5f));
   int i0 = int(std::floor(x - hwx + 0.5f)), i1 = int(std::floor(x + hwx - 0.5f));
-#ifdef NOSPLAT
-  if (key != 1) return;
-#endif
   if (i0 == i1 && j0 == j1) {  // the common case: one pixel (the one containing the point)
     if (j0 < rowLo || j0 >= rowHi) return;
     if (wrap) i0 = i0 < 0 ? i0 + fr.W : i0 >= fr.W ? i0 - fr.W : i0;
@@ -380,12 +377,125 @@ inline void shadeOut(uint8_t* o, const uint8_t* rgb, float shade) {
 // max(0, c − n) is 0 for it without a test (the shader skips empty neighbours; same result).
 constexpr float EMPTY_LOG = 1e30f;
 
+
+#ifdef __wasm__
+// 4 pixels at a time with wasm SIMD (raster.wasm runs on the server's Node only, which has it; the
+// other kernels stay scalar for browsers without it). The lanes compute exactly the scalar code's
+// float operations in the same order, so a pixel's result does not depend on which path took it.
+// Measured: EDL over 3.8 MP in V8 went from ~4x native scalar to below it.
+#define SIMD_FN __attribute__((target("simd128"))) inline
+
+SIMD_FN v128_t vlog2(v128_t v) {
+  const v128_t b = v;
+  v128_t e = wasm_i32x4_sub(wasm_v128_and(wasm_u32x4_shr(b, 23), wasm_i32x4_splat(0xff)), wasm_i32x4_splat(127));
+  v128_t m = wasm_v128_or(wasm_v128_and(b, wasm_i32x4_splat(0x007fffff)), wasm_i32x4_splat(0x3f800000));
+  const v128_t adj = wasm_f32x4_gt(m, wasm_f32x4_splat(1.41421356f));
+  m = wasm_v128_bitselect(wasm_f32x4_mul(m, wasm_f32x4_splat(0.5f)), m, adj);
+  e = wasm_i32x4_sub(e, adj);  // adj lanes are −1
+  const v128_t one = wasm_f32x4_splat(1.0f);
+  const v128_t s = wasm_f32x4_div(wasm_f32x4_sub(m, one), wasm_f32x4_add(m, one)), s2 = wasm_f32x4_mul(s, s);
+  v128_t p = wasm_f32x4_add(wasm_f32x4_splat(0.142857143f), wasm_f32x4_mul(s2, wasm_f32x4_splat(0.111111111f)));
+  p = wasm_f32x4_add(wasm_f32x4_splat(0.2f), wasm_f32x4_mul(s2, p));
+  p = wasm_f32x4_add(wasm_f32x4_splat(0.333333333f), wasm_f32x4_mul(s2, p));
+  p = wasm_f32x4_add(one, wasm_f32x4_mul(s2, p));
+  const v128_t ln = wasm_f32x4_mul(wasm_f32x4_mul(wasm_f32x4_splat(2.0f), s), p);
+  return wasm_f32x4_add(wasm_f32x4_convert_i32x4(e), wasm_f32x4_mul(ln, wasm_f32x4_splat(1.44269504088896f)));
+}
+
+SIMD_FN v128_t vexp_neg(v128_t v) {
+  const v128_t t0 = wasm_f32x4_mul(v, wasm_f32x4_splat(1.44269504088896f));
+  const v128_t under = wasm_f32x4_lt(t0, wasm_f32x4_splat(-126.0f));
+  const v128_t t = wasm_f32x4_pmax(t0, wasm_f32x4_splat(-126.0f));
+  const v128_t fl = wasm_f32x4_floor(t), f = wasm_f32x4_sub(t, fl);
+  v128_t p = wasm_f32x4_add(wasm_f32x4_splat(0.00961812911f), wasm_f32x4_mul(f, wasm_f32x4_splat(0.00133335581f)));
+  p = wasm_f32x4_add(wasm_f32x4_splat(0.0555041087f), wasm_f32x4_mul(f, p));
+  p = wasm_f32x4_add(wasm_f32x4_splat(0.240226507f), wasm_f32x4_mul(f, p));
+  p = wasm_f32x4_add(wasm_f32x4_splat(0.693147182f), wasm_f32x4_mul(f, p));
+  p = wasm_f32x4_add(wasm_f32x4_splat(1.0f), wasm_f32x4_mul(f, p));
+  const v128_t sc = wasm_i32x4_shl(wasm_i32x4_add(wasm_i32x4_trunc_sat_f32x4(fl), wasm_i32x4_splat(127)), 23);
+  return wasm_v128_andnot(wasm_f32x4_mul(p, sc), under);
+}
+
+// Lanes of 4 consecutive pixels: key high words (depth bits), key low words (ids), colours.
+SIMD_FN void gather4(const Px* p, v128_t& hi, v128_t& lo, v128_t& col) {
+  const v128_t a = wasm_v128_load(p), b = wasm_v128_load(p + 1), c = wasm_v128_load(p + 2), d = wasm_v128_load(p + 3);
+  const v128_t ab0 = wasm_i32x4_shuffle(a, b, 0, 4, 1, 5), cd0 = wasm_i32x4_shuffle(c, d, 0, 4, 1, 5);
+  const v128_t ab1 = wasm_i32x4_shuffle(a, b, 2, 6, 3, 7), cd1 = wasm_i32x4_shuffle(c, d, 2, 6, 3, 7);
+  lo = wasm_i32x4_shuffle(ab0, cd0, 0, 1, 4, 5);
+  hi = wasm_i32x4_shuffle(ab0, cd0, 2, 3, 6, 7);
+  col = wasm_i32x4_shuffle(ab1, cd1, 0, 1, 4, 5);
+}
+
+__attribute__((target("simd128"))) size_t logPass4(size_t all) {
+  size_t k = 0;
+  const v128_t emptyHi = wasm_i32x4_splat(-1), floor4 = wasm_f32x4_splat(1e-4f), emptyLog = wasm_f32x4_splat(EMPTY_LOG);
+  for (; k + 4 <= all; k += 4) {
+    v128_t hi, lo, col;
+    gather4(pix.p + k, hi, lo, col);
+    const v128_t l = wasm_f32x4_pmax(vlog2(hi), floor4);  // = l < 1e-4 ? 1e-4 : l
+    wasm_v128_store(logd.p + k, wasm_v128_bitselect(emptyLog, l, wasm_i32x4_eq(hi, emptyHi)));
+  }
+  return k;
+}
+
+struct EdlRow {
+  const float* crow;
+  const float* const* nrow;
+  const Px* prow;
+  uint8_t* color;
+  float* depth;
+  uint32_t* id;
+  float gain;
+  const uint8_t* bg;
+};
+
+// Inner pixels [a, b) of a row, 4 at a time; returns where the scalar loop goes on.
+__attribute__((target("simd128"))) int edlRun4(const EdlRow& r, int a, int b) {
+  const v128_t zero = wasm_f32x4_splat(0.0f), hundred = wasm_f32x4_splat(100.0f), emptyLog = wasm_f32x4_splat(EMPTY_LOG);
+  const v128_t gain = wasm_f32x4_splat(r.gain), half = wasm_f32x4_splat(0.5f), ff = wasm_i32x4_splat(0xff);
+  const v128_t bg = wasm_i32x4_splat(int32_t(uint32_t(r.bg[0]) | uint32_t(r.bg[1]) << 8 | uint32_t(r.bg[2]) << 16));
+  const float* n[8];
+  for (int i = 0; i < 8; i++) n[i] = r.nrow[i] + edlDx[i];
+  int x = a;
+  for (; x + 4 <= b; x += 4) {
+    const v128_t c = wasm_v128_load(r.crow + x);
+    v128_t sumA = zero, sumB = zero;
+    for (int i = 0; i < 8; i++) {
+      const v128_t v = wasm_v128_load(n[i] + x);
+      sumA = wasm_f32x4_add(sumA, wasm_v128_and(wasm_f32x4_sub(c, v), wasm_f32x4_gt(wasm_f32x4_sub(c, v), zero)));
+      sumB = wasm_f32x4_add(sumB, wasm_v128_and(hundred, wasm_f32x4_ne(v, emptyLog)));
+    }
+    const v128_t empty = wasm_f32x4_eq(c, emptyLog);
+    const v128_t sum = wasm_v128_bitselect(sumB, sumA, empty);
+    const v128_t shade = vexp_neg(wasm_f32x4_mul(wasm_f32x4_neg(sum), gain));
+    v128_t hi, lo, col;
+    gather4(r.prow + x, hi, lo, col);
+    const v128_t rgb = wasm_v128_bitselect(bg, col, empty);
+    const v128_t cr = wasm_i32x4_trunc_sat_f32x4(wasm_f32x4_add(wasm_f32x4_mul(wasm_f32x4_convert_i32x4(wasm_v128_and(rgb, ff)), shade), half));
+    const v128_t cg = wasm_i32x4_trunc_sat_f32x4(wasm_f32x4_add(wasm_f32x4_mul(wasm_f32x4_convert_i32x4(wasm_v128_and(wasm_u32x4_shr(rgb, 8), ff)), shade), half));
+    const v128_t cb = wasm_i32x4_trunc_sat_f32x4(wasm_f32x4_add(wasm_f32x4_mul(wasm_f32x4_convert_i32x4(wasm_v128_and(wasm_u32x4_shr(rgb, 16), ff)), shade), half));
+    const v128_t packed = wasm_v128_or(cr, wasm_v128_or(wasm_i32x4_shl(cg, 8), wasm_i32x4_shl(cb, 16)));
+    const v128_t bytes = wasm_i8x16_shuffle(packed, packed, 0, 1, 2, 4, 5, 6, 8, 9, 10, 12, 13, 14, 0, 0, 0, 0);
+    uint8_t* o = r.color + 3 * x;
+    wasm_v128_store64_lane(o, bytes, 0);
+    wasm_v128_store32_lane(o + 8, bytes, 2);
+    wasm_v128_store(r.depth + x, wasm_v128_andnot(hi, empty));
+    wasm_v128_store(r.id + x, wasm_v128_andnot(lo, empty));
+  }
+  return x;
+}
+#endif
+
 uint32_t edlFinish() {
   const int W = fr.W;
   // Log depth of every rendered row (the shader's logDepth: max(log2(depth), 1e-4); empty: EMPTY_LOG).
   const size_t all = size_t(W) * size_t(fr.ry1 - fr.ry0);
   if (!logd.ensure(all)) return ERR_OOM;
-  for (size_t k = 0; k < all; k++) {
+  size_t k0 = 0;
+#ifdef __wasm__
+  k0 = logPass4(all);
+#endif
+  for (size_t k = k0; k < all; k++) {
     const uint64_t key = pix.p[k].key;
     const float l = fast_log2(depthOf(key));
     logd.p[k] = key == EMPTY ? EMPTY_LOG : l > 1e-4f ? l : 1e-4f;
@@ -454,7 +564,12 @@ uint32_t edlFinish() {
     for (int s0 = 0; s0 < W; s0 += cell) {
       const int a = s0 + mx < s0 + cell ? s0 + mx : s0 + cell, b = s0 + cell - mx > a ? s0 + cell - mx : a;
       for (int x = s0; x < a; x++) pixel(x, std::false_type{});
-      for (int x = a; x < b; x++) pixel(x, std::true_type{});
+      int x = a;
+#ifdef __wasm__
+      const EdlRow row{crow, nrow, prow, outColor.p + 3 * ob, outDepth.p + ob, outId.p + ob, gain, bg};
+      x = edlRun4(row, a, b);
+#endif
+      for (; x < b; x++) pixel(x, std::true_type{});
       for (int x = b; x < s0 + cell; x++) pixel(x, std::false_type{});
     }
   }
