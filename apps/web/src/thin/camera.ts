@@ -15,7 +15,7 @@ const RAD = Math.PI / 180;
 export const clampFov = (f: number): number => Math.min(FOV_MAX, Math.max(FOV_MIN, f));
 export const clampPitch = (p: number): number => Math.min(PITCH_MAX, Math.max(-PITCH_MAX, p));
 /** Degrees into [0, 360). */
-export const wrap360 = (d: number): number => ((d % 360) + 360) % 360;
+export const wrap360 = (d: number): number => (d >= 0 && d < 360 ? d : ((d % 360) + 360) % 360);
 
 /** The camera's look, right and up vectors in the world frame (x east, y north, z up). */
 export function basis(l: Look): { f: V3; r: V3; u: V3 } {

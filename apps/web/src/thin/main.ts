@@ -58,12 +58,14 @@ new PerformanceObserver((list) => {
 }).observe({ type: 'resource', buffered: true });
 performance.setResourceTimingBufferSize?.(10_000);
 
-/** Runs a move and shows what went wrong; a move superseded by a later one is no error. */
-const move = (p: V3): Promise<void> => {
+/** Runs a move and shows what went wrong (a move superseded by a later one is no error); rejects as the move did. */
+const moveOrThrow = (p: V3): Promise<void> => {
   if (!viewer) return Promise.resolve();
   sheet.hide();
   return viewer.goTo(p).then(() => showError(null), (e: Error) => { if (e.name !== 'AbortError') showError(e.message); throw e; });
 };
+/** The same for the page's own buttons and taps: what went wrong is on screen already. */
+const move = (p: V3): Promise<void> => moveOrThrow(p).catch(() => {});
 
 if (viewer) {
   const v = viewer;
@@ -124,9 +126,12 @@ async function open(): Promise<void> {
   if (places) map.set(places);
   const start = state.pos ?? places?.viewpoints[0]?.position;
   if (!start) throw new Error('No viewpoint: the datasets hold no points to stand on');
-  await move(start);
+  await moveOrThrow(start);
   if (!places) viewer.loadViewpoints().then((p) => { map.set(p); map.update(viewer!.state.pos, viewer!.look()); }, (e: Error) => showError(e.message));
 }
+
+// A link pasted into this tab (the hash changed by hand, not by our replaceState): open it afresh.
+window.addEventListener('hashchange', () => location.reload());
 
 const ready = open().catch((e: unknown) => { if ((e as Error)?.name !== 'AbortError') showError(errorOf(e)); });
 
@@ -156,7 +161,7 @@ const hook = {
   goTo: async (position: V3, heading?: number): Promise<{ ms: number }> => {
     const t0 = performance.now();
     if (heading !== undefined) viewer?.setLook({ heading });
-    await move(position);
+    await moveOrThrow(position);
     await new Promise((r) => requestAnimationFrame(r));
     return { ms: performance.now() - t0 };
   },
