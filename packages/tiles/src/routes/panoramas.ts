@@ -97,8 +97,9 @@ export function panoramaRoutes(t: TileContext): AnyRoute[] {
         try {
           const { stats } = await svc.ensure(r, ext, gone.signal);
           const file = svc.cache.path(key, ext);
-          body = file ? await fs.promises.readFile(file) : Buffer.alloc(0);
-          if (!file) throw new HttpError(404, 'not_found', `panorama ${key} was just dropped from the cache; ask GET /api/panoramas again`);
+          const dropped = () => new HttpError(404, 'not_found', `panorama ${key} was just dropped from the cache; ask GET /api/panoramas again`);
+          if (!file) throw dropped();
+          body = await fs.promises.readFile(file).catch((e: NodeJS.ErrnoException) => { throw e.code === 'ENOENT' ? dropped() : e; });
           res.setHeader(STATS_HEADER, JSON.stringify({ key, ...(stats as object) }));
         } catch (e) {
           if (gone.signal.aborted) return;
