@@ -13,7 +13,8 @@
  * are figures; the issue's targets are printed beside them).
  *
  * BENCH_PANORAMA_BUDGET: points drawn (default: the engine's own default for the view);
- * BENCH_PANORAMA_SKIP=client: leave out the HTTP / browser part.
+ * BENCH_PANORAMA_SKIP=bare,engine,client (any of them): leave out the bare loop, the engine series, the HTTP /
+ * browser part (to rerun one part; the ratios need bare and engine).
  */
 import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
@@ -67,9 +68,12 @@ await probe.close();
 const bare = compileBare();
 checkBare(bare.exe, bare.dir, projectPoint);
 const odsView = { width: 2360, height: 3200, position: A.map((v, i) => v - flat.origin[i]) as V3, heading: 0, ipd: 0.064 };
-log('bare loop: 2 threads …');
-const bare2 = runBare(bare.exe, flat.file, odsView, { threads: 2, repeats: 5 });
-const bare1 = runBare(bare.exe, flat.file, odsView, { threads: 1, repeats: 3 });
+let bare2: BareResult | null = null, bare1: BareResult | null = null;
+if (!skip.has('bare')) {
+  log('bare loop: 2 threads …');
+  bare2 = runBare(bare.exe, flat.file, odsView, { threads: 2, repeats: 5 });
+  bare1 = runBare(bare.exe, flat.file, odsView, { threads: 1, repeats: 3 });
+}
 fs.rmSync(bare.dir, { recursive: true, force: true });
 const rate = (b: BareResult) => b.points / b.median;
 
@@ -78,10 +82,13 @@ const want = {
   ods: selectionWant(store, meta.id, { projection: 'ods', width: 2360, height: 3200, position: A }),
   mono: selectionWant(store, meta.id, { projection: 'equirect', width: 4096, height: 2048, position: A }),
 };
-log('engine: ods 2360×3200 …');
-const ods = await series(store, ds, { projection: 'ods', width: 2360, height: 3200, positions: [A, ...near], budget });
-log('engine: equirect 4096×2048 …');
-const mono = await series(store, ds, { projection: 'equirect', width: 4096, height: 2048, positions: [A, ...near], budget });
+let ods: Row[] = [], mono: Row[] = [];
+if (!skip.has('engine')) {
+  log('engine: ods 2360×3200 …');
+  ods = await series(store, ds, { projection: 'ods', width: 2360, height: 3200, positions: [A, ...near], budget });
+  log('engine: equirect 4096×2048 …');
+  mono = await series(store, ds, { projection: 'equirect', width: 4096, height: 2048, positions: [A, ...near], budget });
+}
 store.close();
 
 // ------------------------------------------------------------------ end to end
@@ -98,9 +105,11 @@ console.log(`store: ${built.store} · ${built.dataset}: ${int(meta.pointCount)} 
   (built.seconds.generate !== null ? ` · generated in ${f(built.seconds.generate, 1)} s` : '') + (built.seconds.ingest !== null ? ` · ingested in ${f(built.seconds.ingest, 1)} s` : ''));
 console.log(`viewpoint A: ${A.map((v) => f(v, 2)).join(', ')} (scene centre, ground + 1.7 m); positions nearby: ${near.map((p) => `${f(p[0] - A[0], 0)},${f(p[1] - A[1], 0)} m`).join('; ')}`);
 
-console.log(`\n### Reference: bare C loop (${bare.compiler}, -O2), ODS 2360×3200 at A, ${int(bare2.points)} points, 1 px splats, depth test, no LOD / splat size / EDL`);
-console.log('| threads | median s | best s | points/s | covered pixels |\n|---|---|---|---|---|');
-for (const b of [bare2, bare1]) console.log(`| ${b.threads} | ${f(b.median)} | ${f(b.best)} | ${int(rate(b))} | ${int(b.covered)} |`);
+if (bare2 && bare1) {
+  console.log(`\n### Reference: bare C loop (${bare.compiler}, -O2), ODS 2360×3200 at A, ${int(bare2.points)} points, 1 px splats, depth test, no LOD / splat size / EDL`);
+  console.log('| threads | median s | best s | points/s | covered pixels |\n|---|---|---|---|---|');
+  for (const b of [bare2, bare1]) console.log(`| ${b.threads} | ${f(b.median)} | ${f(b.best)} | ${int(rate(b))} | ${int(b.covered)} |`);
+}
 
 console.log('\n### LOD selection at A: what the angular criterion asks for (budget 30 M) and what the default budget keeps');
 console.log('| view | points wanted | nodes | default budget | points at the default | cut by it |\n|---|---|---|---|---|---|');
@@ -116,21 +125,23 @@ const table = (title: string, rows: Row[]) => {
     console.log(`| ${r.what} (heading ${r.heading}°) | ${int(r.points)} | ${r.nodes} (${r.loadedNodes}) | ${STAGES.map((s) => f(r.seconds[s])).join(' | ')} | ${int(r.bytes)} |`);
   }
 };
-table('Engine: ODS 2360×3200 (both eyes), PanoramaRenderer, rgb, round splats size 1, EDL 1/1.4', ods);
-table('Engine: mono equirect 4096×2048', mono);
+if (ods.length) table('Engine: ODS 2360×3200 (both eyes), PanoramaRenderer, rgb, round splats size 1, EDL 1/1.4', ods);
+if (mono.length) table('Engine: mono equirect 4096×2048', mono);
 
 const summary = (rows: Row[]) => {
   const cold = rows.filter((r) => r.what === 'cold'), warm = rows.filter((r) => r.what.startsWith('warm'));
   return { cold: median(cold.map((r) => r.seconds.total)), warm: median(warm.map((r) => r.seconds.total)), points: median(warm.map((r) => r.points)), worstWarm: Math.max(...warm.map((r) => r.seconds.total)) };
 };
-const so = summary(ods), sm = summary(mono);
-const bareSame = so.points / rate(bare2);
-console.log('\n### Summary and ratios');
-console.log(`- ODS 2360×3200: warm ${f(so.warm)} s median (worst ${f(so.worstWarm)} s; target < ${TARGET.warm} s), cold ${f(so.cold)} s median (target < ${TARGET.cold} s), ${int(so.points)} points drawn (median warm)`);
-console.log(`- equirect 4096×2048: warm ${f(sm.warm)} s median (worst ${f(sm.worstWarm)} s), cold ${f(sm.cold)} s median`);
-console.log(`- bare C loop: ${int(rate(bare2))} points/s on 2 threads (${int(rate(bare1))} on 1); the same ${int(so.points)} points would take it ${f(bareSame)} s`);
-console.log(`- Vantage warm ODS / bare loop for the same point count: ${f(so.warm / bareSame, 2)}× (Vantage adds LOD selection, colouring, splat sizes, EDL, JPEG)`);
-console.log(`- the seed's time (GTX 1070, ${SEED_SECONDS[0]}–${SEED_SECONDS[1]} s) / Vantage warm ODS: ${f(SEED_SECONDS[0] / so.warm, 1)}–${f(SEED_SECONDS[1] / so.warm, 1)} (above 1: Vantage faster); / Vantage cold: ${f(SEED_SECONDS[0] / so.cold, 1)}–${f(SEED_SECONDS[1] / so.cold, 1)}`);
+if (ods.length && mono.length && bare2 && bare1) {
+  const so = summary(ods), sm = summary(mono);
+  const bareSame = so.points / rate(bare2);
+  console.log('\n### Summary and ratios');
+  console.log(`- ODS 2360×3200: warm ${f(so.warm)} s median (worst ${f(so.worstWarm)} s; target < ${TARGET.warm} s), cold ${f(so.cold)} s median (target < ${TARGET.cold} s), ${int(so.points)} points drawn (median warm)`);
+  console.log(`- equirect 4096×2048: warm ${f(sm.warm)} s median (worst ${f(sm.worstWarm)} s), cold ${f(sm.cold)} s median`);
+  console.log(`- bare C loop: ${int(rate(bare2))} points/s on 2 threads (${int(rate(bare1))} on 1); the same ${int(so.points)} points would take it ${f(bareSame)} s`);
+  console.log(`- Vantage warm ODS / bare loop for the same point count: ${f(so.warm / bareSame, 2)}× (Vantage adds LOD selection, colouring, splat sizes, EDL, JPEG)`);
+  console.log(`- the seed's time (GTX 1070, ${SEED_SECONDS[0]}–${SEED_SECONDS[1]} s) / Vantage warm ODS: ${f(SEED_SECONDS[0] / so.warm, 1)}–${f(SEED_SECONDS[1] / so.warm, 1)} (above 1: Vantage faster); / Vantage cold: ${f(SEED_SECONDS[0] / so.cold, 1)}–${f(SEED_SECONDS[1] / so.cold, 1)}`);
+}
 
 if (e2e) {
   console.log('\n### End to end on loopback: GET /api/panoramas (303 followed, to the last byte)');
@@ -138,7 +149,7 @@ if (e2e) {
   for (const r of e2e.http) console.log(`| ${r.projection} ${r.what} | ${r.width}×${r.height} | ${f(r.seconds)} | ${int(r.bytes)} |`);
   console.log('\n### Phone viewer (/thin, Chromium 390×844 @2x, SwiftShader): viewpoint change, goTo → full panorama on screen');
   console.log(`first image after navigation: ${e2e.firstImageMs === null ? 'n/a' : `${int(e2e.firstImageMs)} ms`}`);
-  console.log('| step | ms | images loaded so far | point payload requests |\n|---|---|---|---|');
-  for (const r of e2e.thin) console.log(`| ${r.what} | ${int(r.ms)} | ${r.images} | ${r.payloadRequests} |`);
+  console.log('| step | ms | image asked for | images loaded so far | point payload requests |\n|---|---|---|---|---|');
+  for (const r of e2e.thin) console.log(`| ${r.what} | ${int(r.ms)} | ${r.image} | ${r.images} | ${r.payloadRequests} |`);
   console.log(`median viewpoint change: ${int(median(e2e.thin.map((r) => r.ms)))} ms`);
 }

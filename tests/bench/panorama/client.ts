@@ -17,11 +17,11 @@ import { panoramaSearch } from '../../../packages/panorama/src/params.ts';
 
 type V3 = [number, number, number];
 export interface HttpRow { what: string; projection: string; width: number; height: number; status: number; seconds: number; bytes: number; stats: string | null }
-export interface ThinRow { what: string; ms: number; images: number; payloadRequests: number }
+export interface ThinRow { what: string; ms: number; images: number; payloadRequests: number; /** What the viewer asked for last: projection and size. */ image: string }
 
 type ThinHook = {
   ready: Promise<void>; goTo(p: V3, heading?: number): Promise<{ ms: number }>; loadedImages(): number;
-  pointPayloadRequests(): number; firstImageMs?(): number | null; error?(): string | null;
+  pointPayloadRequests(): number; panoramaUrl(): string | null; firstImageMs?(): number | null; error?(): string | null;
 };
 type W = { __vantage: { thin: ThinHook } };
 
@@ -81,7 +81,10 @@ export async function endToEnd(storeDir: string, dataset: string, at: { http: [V
         const r = await page.evaluate(([p, h]) => (globalThis as unknown as W).__vantage.thin.goTo(p as V3, h as number), [p, heading] as const);
         const images = await page.evaluate(() => (globalThis as unknown as W).__vantage.thin.loadedImages());
         const payloadRequests = await page.evaluate(() => (globalThis as unknown as W).__vantage.thin.pointPayloadRequests());
-        thin.push({ what: `goTo viewpoint ${i + 1} (new position, heading ${heading}°)`, ms: r.ms, images, payloadRequests });
+        const last = await page.evaluate(() => (globalThis as unknown as W).__vantage.thin.panoramaUrl());
+        const q = new URL(last ?? '/', server.url).searchParams;
+        const image = last ? `${q.get('projection') ?? 'equirect'} ${q.get('width') ?? '?'}×${q.get('height') ?? '?'}` : 'none';
+        thin.push({ what: `goTo viewpoint ${i + 1} (new position, heading ${heading}°)`, ms: r.ms, images, payloadRequests, image });
         log(`thin goTo ${i + 1}: ${r.ms.toFixed(0)} ms`);
       }
       if (errors.length) throw new Error(`the phone viewer had page errors: ${errors.join('; ')}`);
