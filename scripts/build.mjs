@@ -33,7 +33,7 @@ function stale(outputs, sources) {
 
 // Worker threads started by a WorkerPool (@vantage/workers), which runs `dist/<name>.mjs` beside the source's
 // `src/` while it is fresh.
-const workerSources = ['packages/lod/src/worker.ts', 'packages/pipeline/src/kernel-worker.ts', 'packages/export/src/laz-worker.ts', 'packages/export/src/tiles3d-worker.ts', 'packages/panorama/src/worker.ts'];
+const workerSources = ['packages/lod/src/worker.ts', 'packages/pipeline/src/kernel-worker.ts', 'packages/export/src/laz-worker.ts', 'packages/export/src/tiles3d-worker.ts', 'packages/panorama/src/worker.ts', 'packages/panorama/src/gzip-worker.ts'];
 for (const src of workerSources) {
   const out = bundleOf(path.join(root, src));
   if (bundleIsFresh(out)) continue;
