@@ -20,7 +20,12 @@
 #include <cstring>
 #include <type_traits>
 #ifdef __wasm__
+// wasm SIMD, in the functions marked SIMD_FN only (build.sh builds every kernel without -msimd128 for
+// browsers without it; raster.wasm runs on the server's Node, which has it). The SIMD lanes compute
+// exactly the scalar code's float operations in the same order, so a point's pixel and a pixel's
+// shade do not depend on which path took them (the scalar path does the tails and the native build).
 #include <wasm_simd128.h>
+#define SIMD_FN __attribute__((target("simd128"))) inline
 #endif
 
 #define KEXPORT extern "C" __attribute__((visibility("default")))
@@ -142,9 +147,13 @@ inline void plot(int i, int j, uint64_t key, uint32_t col) {
 // clipped to rows [rowLo, rowHi) and, without wrap, to columns [colLo, colHi); with wrap, columns are
 // taken modulo W. A pixel is covered when its centre is inside the splat (round: the ellipse), and the
 // pixel containing the point always is (so a 1-px splat is exactly that pixel).
+__attribute__((noinline)) void splatBox(float x, float y, float hwx, float hwy, uint64_t key, uint32_t col, int rowLo, int rowHi, int colLo, int colHi, bool wrap,
+                                        int i0, int i1, int j0, int j1);
+
 inline void splat(float x, float y, float hwx, float hwy, uint64_t key, uint32_t col, int rowLo, int rowHi, int colLo, int colHi, bool wrap) {
-  int j0 = int(std::floor(y - hwy + 0.5f)), j1 = int(std::floor(y + hwy - 0.5f));
-  int i0 = int(std::floor(x - hwx + 0.5f)), i1 = int(std::floor(x + hwx - 0.5f));
+  const int j0 = int(std::floor(y - hwy + 0.5f)), j1 = int(std::floor(y + hwy - 0.5f));
+  int i0 = int(std::floor(x - hwx + 0.5f));
+  const int i1 = int(std::floor(x + hwx - 0.5f));
   if (i0 == i1 && j0 == j1) {  // the common case: one pixel (the one containing the point)
     if (j0 < rowLo || j0 >= rowHi) return;
     if (wrap) i0 = i0 < 0 ? i0 + fr.W : i0 >= fr.W ? i0 - fr.W : i0;
@@ -152,6 +161,11 @@ inline void splat(float x, float y, float hwx, float hwy, uint64_t key, uint32_t
     plot(i0, j0, key, col);
     return;
   }
+  splatBox(x, y, hwx, hwy, key, col, rowLo, rowHi, colLo, colHi, wrap, i0, i1, j0, j1);
+}
+
+void splatBox(float x, float y, float hwx, float hwy, uint64_t key, uint32_t col, int rowLo, int rowHi, int colLo, int colHi, bool wrap,
+              int i0, int i1, int j0, int j1) {
   if (j0 < rowLo) j0 = rowLo;
   if (j1 >= rowHi) j1 = rowHi - 1;
   if (j0 > j1) return;
@@ -221,17 +235,141 @@ struct Batch {
   uint32_t idBase;
 };
 
-// Projected point (for raster_project and the draw loops).
-struct Hit {
-  float x, y, depth, sdepth;  // sdepth: the depth splat sizes are measured against
-  float widen;                // 1/cos(el) (equirect, ods), 1 (cube)
-  int face;                   // cube face index (0..5), else -1
-};
+
+#ifdef __wasm__
+// fast_atan2, 4 lanes (the same operations).
+SIMD_FN v128_t vatan2(v128_t y, v128_t x) {
+  const v128_t ax = wasm_f32x4_abs(x), ay = wasm_f32x4_abs(y), zero = wasm_f32x4_splat(0.0f);
+  const v128_t xg = wasm_f32x4_gt(ax, ay);
+  const v128_t mx = wasm_v128_bitselect(ax, ay, xg), mn = wasm_v128_bitselect(ay, ax, xg);
+  const v128_t red = wasm_f32x4_gt(mn, wasm_f32x4_mul(wasm_f32x4_splat(0.414213562373095f), mx));
+  const v128_t t = wasm_f32x4_div(wasm_v128_bitselect(wasm_f32x4_sub(mn, mx), mn, red), wasm_v128_bitselect(wasm_f32x4_add(mn, mx), mx, red));
+  const v128_t z = wasm_f32x4_mul(t, t);
+  v128_t r = wasm_f32x4_sub(wasm_f32x4_mul(wasm_f32x4_splat(8.05374449538e-2f), z), wasm_f32x4_splat(1.38776856032e-1f));
+  r = wasm_f32x4_add(wasm_f32x4_mul(r, z), wasm_f32x4_splat(1.99777106478e-1f));
+  r = wasm_f32x4_sub(wasm_f32x4_mul(r, z), wasm_f32x4_splat(3.33329491539e-1f));
+  r = wasm_f32x4_add(wasm_f32x4_mul(wasm_f32x4_mul(r, z), t), t);
+  r = wasm_f32x4_add(r, wasm_v128_and(red, wasm_f32x4_splat(QUARTER_PI_F)));
+  r = wasm_v128_bitselect(wasm_f32x4_sub(wasm_f32x4_splat(HALF_PI_F), r), r, wasm_f32x4_gt(ay, ax));
+  r = wasm_v128_bitselect(wasm_f32x4_sub(wasm_f32x4_splat(PI_F), r), r, wasm_f32x4_lt(x, zero));
+  r = wasm_v128_bitselect(wasm_f32x4_neg(r), r, wasm_f32x4_lt(y, zero));
+  return wasm_v128_andnot(r, wasm_f32x4_eq(mx, zero));
+}
+
+SIMD_FN v128_t vcolumnOf(v128_t alpha) {
+  const v128_t Wf = wasm_f32x4_splat(float(fr.W));
+  v128_t u = wasm_f32x4_sub(wasm_f32x4_splat(fr.u0), wasm_f32x4_mul(alpha, wasm_f32x4_splat(INV_2PI_F)));
+  u = wasm_f32x4_sub(u, wasm_f32x4_floor(u));
+  const v128_t x = wasm_f32x4_mul(u, Wf);
+  return wasm_v128_bitselect(wasm_f32x4_sub(x, Wf), x, wasm_f32x4_ge(x, Wf));
+}
+
+SIMD_FN v128_t vrowOf(v128_t el) {
+  const v128_t eh = wasm_f32x4_splat(float(fr.eyeH));
+  v128_t y = wasm_f32x4_mul(wasm_f32x4_sub(wasm_f32x4_splat(0.5f), wasm_f32x4_mul(el, wasm_f32x4_splat(INV_PI_F))), eh);
+  y = wasm_v128_bitselect(wasm_f32x4_splat(float(fr.eyeH) - 1e-3f), y, wasm_f32x4_ge(y, eh));
+  return wasm_v128_andnot(y, wasm_f32x4_lt(y, wasm_f32x4_splat(0.0f)));  // y < 0 → 0
+}
+
+SIMD_FN v128_t vclampSplat(v128_t d) {
+  const v128_t one = wasm_f32x4_splat(1.0f), mx = wasm_f32x4_splat(fr.maxSplat);
+  return wasm_v128_bitselect(one, wasm_v128_bitselect(mx, d, wasm_f32x4_gt(d, mx)), wasm_f32x4_lt(d, one));
+}
+
+// x, y, z of points i..i+3 (interleaved) as three vectors, plus the batch offset.
+SIMD_FN void load3(const Batch& b, uint32_t i, v128_t& X, v128_t& Y, v128_t& Z) {
+  const v128_t a = wasm_v128_load(b.pos + 3 * i), c = wasm_v128_load(b.pos + 3 * i + 4), d = wasm_v128_load(b.pos + 3 * i + 8);
+  X = wasm_i32x4_shuffle(wasm_i32x4_shuffle(a, c, 0, 3, 6, 5), d, 0, 1, 2, 5);
+  Y = wasm_i32x4_shuffle(wasm_i32x4_shuffle(a, c, 1, 4, 7, 0), d, 0, 1, 2, 6);
+  Z = wasm_i32x4_shuffle(wasm_i32x4_shuffle(a, c, 2, 5, 0, 0), d, 0, 1, 4, 7);
+  X = wasm_f32x4_add(X, wasm_f32x4_splat(b.ox));
+  Y = wasm_f32x4_add(Y, wasm_f32x4_splat(b.oy));
+  Z = wasm_f32x4_add(Z, wasm_f32x4_splat(b.oz));
+}
+
+// The projection of 4 points at a time, the splats per lane; returns where the scalar loop goes on.
+// Measured (3 M points, one ODS eye): the projection was 60 % of the draw before.
+__attribute__((target("simd128"))) uint32_t drawOds4(const Batch& b, bool left, bool right, int lLo, int lHi, int rLo, int rHi) {
+  const float r = fr.r;
+  const int eh = fr.eyeH;
+  const v128_t R = wasm_f32x4_splat(r), R2 = wasm_f32x4_splat(r * r), K = wasm_f32x4_splat(b.K), half = wasm_f32x4_splat(0.5f);
+  const v128_t W2 = wasm_f32x4_splat(0.5f * float(fr.W));
+  alignas(16) float xl[4], xr[4], yy[4], dd[4], hh[4], hx[4];
+  alignas(16) uint32_t ok[4];
+  uint32_t i = 0;
+  for (; i + 4 <= b.n; i += 4) {
+    const v128_t cols = wasm_v128_load(b.col + i);
+    const v128_t visible = wasm_i32x4_ne(wasm_u32x4_shr(cols, 24), wasm_i32x4_splat(0));
+    if (!wasm_v128_any_true(visible)) continue;
+    v128_t X, Y, Z;
+    load3(b, i, X, Y, Z);
+    const v128_t d2 = wasm_f32x4_add(wasm_f32x4_mul(X, X), wasm_f32x4_mul(Y, Y));
+    const v128_t valid = wasm_v128_and(visible, wasm_f32x4_gt(d2, R2));
+    if (!wasm_v128_any_true(valid)) continue;
+    const v128_t t2 = wasm_f32x4_sub(d2, R2), t = wasm_f32x4_sqrt(t2);
+    const v128_t dep = wasm_f32x4_sqrt(wasm_f32x4_add(t2, wasm_f32x4_mul(Z, Z)));
+    const v128_t hw = wasm_f32x4_mul(half, vclampSplat(wasm_f32x4_div(K, dep)));
+    const v128_t row = vrowOf(vatan2(Z, t));
+    const v128_t hwx = wasm_f32x4_pmin(wasm_f32x4_div(wasm_f32x4_mul(hw, dep), t), W2);
+    if (left) wasm_v128_store(xl, vcolumnOf(vatan2(wasm_f32x4_sub(wasm_f32x4_mul(Y, t), wasm_f32x4_mul(X, R)), wasm_f32x4_add(wasm_f32x4_mul(X, t), wasm_f32x4_mul(Y, R)))));
+    if (right) wasm_v128_store(xr, vcolumnOf(vatan2(wasm_f32x4_add(wasm_f32x4_mul(Y, t), wasm_f32x4_mul(X, R)), wasm_f32x4_sub(wasm_f32x4_mul(X, t), wasm_f32x4_mul(Y, R)))));
+    wasm_v128_store(yy, row), wasm_v128_store(dd, dep), wasm_v128_store(hh, hw), wasm_v128_store(hx, hwx), wasm_v128_store(ok, valid);
+    for (int k = 0; k < 4; k++) {
+      if (!ok[k]) continue;
+      const float rw = yy[k], w = hh[k];
+      const uint64_t key = keyOf(dd[k], b.idBase + i + k + 1);
+      const uint32_t c = b.col[i + k];
+      if (left && rw + w + 0.5f >= float(lLo) && rw - w - 0.5f <= float(lHi)) splat(xl[k], rw, hx[k], w, key, c, lLo, lHi, 0, fr.W, true);
+      if (right && rw + float(eh) + w + 0.5f >= float(rLo) && rw + float(eh) - w - 0.5f <= float(rHi))
+        splat(xr[k], rw + float(eh), hx[k], w, key, c, rLo, rHi, 0, fr.W, true);
+    }
+  }
+  return i;
+}
+
+__attribute__((target("simd128"))) uint32_t drawEquirect4(const Batch& b) {
+  const int rowLo = fr.ry0, rowHi = fr.ry1;
+  const v128_t K = wasm_f32x4_splat(b.K), half = wasm_f32x4_splat(0.5f), zero = wasm_f32x4_splat(0.0f);
+  const v128_t W2 = wasm_f32x4_splat(0.5f * float(fr.W));
+  alignas(16) float xx[4], yy[4], dd[4], hh[4], hx[4];
+  alignas(16) uint32_t ok[4];
+  uint32_t i = 0;
+  for (; i + 4 <= b.n; i += 4) {
+    const v128_t cols = wasm_v128_load(b.col + i);
+    const v128_t visible = wasm_i32x4_ne(wasm_u32x4_shr(cols, 24), wasm_i32x4_splat(0));
+    if (!wasm_v128_any_true(visible)) continue;
+    v128_t X, Y, Z;
+    load3(b, i, X, Y, Z);
+    const v128_t d2 = wasm_f32x4_add(wasm_f32x4_mul(X, X), wasm_f32x4_mul(Y, Y));
+    const v128_t dep = wasm_f32x4_sqrt(wasm_f32x4_add(d2, wasm_f32x4_mul(Z, Z)));
+    const v128_t valid = wasm_v128_and(visible, wasm_f32x4_gt(dep, zero));
+    if (!wasm_v128_any_true(valid)) continue;
+    const v128_t h = wasm_f32x4_sqrt(d2);
+    const v128_t hw = wasm_f32x4_mul(half, vclampSplat(wasm_f32x4_div(K, dep)));
+    const v128_t row = vrowOf(vatan2(Z, h));
+    v128_t hwx = wasm_v128_bitselect(wasm_f32x4_div(wasm_f32x4_mul(hw, dep), h), W2, wasm_f32x4_gt(h, zero));
+    hwx = wasm_f32x4_pmin(hwx, W2);
+    wasm_v128_store(xx, vcolumnOf(vatan2(Y, X)));
+    wasm_v128_store(yy, row), wasm_v128_store(dd, dep), wasm_v128_store(hh, hw), wasm_v128_store(hx, hwx), wasm_v128_store(ok, valid);
+    for (int k = 0; k < 4; k++) {
+      if (!ok[k]) continue;
+      const float rw = yy[k], w = hh[k];
+      if (rw + w + 0.5f < float(rowLo) || rw - w - 0.5f > float(rowHi)) continue;
+      splat(xx[k], rw, hx[k], w, keyOf(dd[k], b.idBase + i + k + 1), b.col[i + k], rowLo, rowHi, 0, fr.W, true);
+    }
+  }
+  return i;
+}
+#endif
 
 void drawEquirect(const Batch& b) {
   const float W2 = 0.5f * float(fr.W);
   const int rowLo = fr.ry0, rowHi = fr.ry1;
-  for (uint32_t i = 0; i < b.n; i++) {
+  uint32_t i0 = 0;
+#ifdef __wasm__
+  i0 = drawEquirect4(b);
+#endif
+  for (uint32_t i = i0; i < b.n; i++) {
     const uint32_t c = b.col[i];
     if ((c >> 24) == 0) continue;
     const float x = b.pos[3 * i] + b.ox, y = b.pos[3 * i + 1] + b.oy, z = b.pos[3 * i + 2] + b.oz;
@@ -255,7 +393,11 @@ void drawOds(const Batch& b) {
   const int lLo = fr.ry0, lHi = fr.ry1 < eh ? fr.ry1 : eh;
   const int rLo = fr.ry0 > eh ? fr.ry0 : eh, rHi = fr.ry1;
   const bool left = lLo < lHi, right = rLo < rHi;
-  for (uint32_t i = 0; i < b.n; i++) {
+  uint32_t i0 = 0;
+#ifdef __wasm__
+  i0 = drawOds4(b, left, right, lLo, lHi, rLo, rHi);
+#endif
+  for (uint32_t i = i0; i < b.n; i++) {
     const uint32_t c = b.col[i];
     if ((c >> 24) == 0) continue;
     const float x = b.pos[3 * i] + b.ox, y = b.pos[3 * i + 1] + b.oy, z = b.pos[3 * i + 2] + b.oz;
@@ -379,11 +521,7 @@ constexpr float EMPTY_LOG = 1e30f;
 
 
 #ifdef __wasm__
-// 4 pixels at a time with wasm SIMD (raster.wasm runs on the server's Node only, which has it; the
-// other kernels stay scalar for browsers without it). The lanes compute exactly the scalar code's
-// float operations in the same order, so a pixel's result does not depend on which path took it.
-// Measured: EDL over 3.8 MP in V8 went from ~4x native scalar to below it.
-#define SIMD_FN __attribute__((target("simd128"))) inline
+// EDL 4 pixels at a time (see SIMD_FN).
 
 SIMD_FN v128_t vlog2(v128_t v) {
   const v128_t b = v;
