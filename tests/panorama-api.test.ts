@@ -16,7 +16,7 @@ import { createPointWriter } from '@vantage/las';
 import { ingest } from '@vantage/lod';
 import { PanoramaDiskCache, type PanoramaSidecar } from '@vantage/panorama/disk-cache';
 import { encodeGBuffer } from '@vantage/panorama/encode';
-import { PANORAMA_LIMITS, panoramaSearch } from '@vantage/panorama/params';
+import { PANORAMA_LIMITS, PanoramaQuery, canonicalJson, panoramaSearch } from '@vantage/panorama/params';
 import { projectPoint, type PanoramaView } from '@vantage/panorama/projection';
 import { describeScene, generateScene } from '@vantage/scene';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
@@ -351,6 +351,29 @@ describe('render slots', () => {
       router.close();
     }
   }, 120_000);
+});
+
+describe('view parameters', () => {
+  const parse = (q: Record<string, string>) => PanoramaQuery.parse({ datasets: 'a', position: '1,2,3', ...q });
+  it('normalise to one canonical form: defaults per projection, wrapped heading, rounded numbers, the viewer\'s edl form', () => {
+    expect([parse({}).width, parse({}).height]).toEqual([2048, 1024]);
+    expect([parse({ projection: 'cube' }).width, parse({ projection: 'cube' }).height]).toEqual([1536, 1024]);
+    expect([parse({ projection: 'ods' }).width, parse({ projection: 'ods' }).height]).toEqual([2360, 3200]);
+    expect(parse({ projection: 'cube', width: '768' }).height).toBe(512); // one side: the other follows
+    expect(parse({ heading: '-90' }).heading).toBe(270);
+    expect(parse({ heading: '359.99995' }).heading).toBe(0);
+    expect(parse({ position: '1.00049,2,3' }).position).toEqual([1, 2, 3]);
+    expect(parse({ edl: '1,2,3' }).edl).toEqual({ strength: 2, radius: 3 }); // apps/web state.ts writes on,strength,radius
+    expect(parse({ edl: '2,3' }).edl).toEqual({ strength: 2, radius: 3 });
+    expect(parse({ edl: '0' }).edl).toBeNull();
+    expect(parse({ hide: '7,2,7' }).hide).toEqual([2, 7]);
+    expect(parse({ bg: 'FFFFFF' }).background).toEqual([255, 255, 255]);
+    expect(parse({ ipd: '0.1' }).ipd).toBe(0); // ipd only shapes ods
+    expect(parse({ projection: 'ods', ipd: '0.1' }).ipd).toBe(0.1);
+    expect(parse({ datasets: 'b,a,b' }).datasets).toEqual(['b', 'a']); // the order is the frame's: kept
+    expect(canonicalJson(parse({ heading: '360' }))).toBe(canonicalJson(parse({})));
+    expect(canonicalJson(parse({ edl: '1,1,1.4' }))).toBe(canonicalJson(parse({})));
+  });
 });
 
 describe('disk cache', () => {
