@@ -19,10 +19,15 @@ export { selectNodes, REFINE_FACTOR, MIN_DISTANCE } from './select.ts';
 export type { Viewpoint, ViewpointOptions } from './viewpoints.ts';
 
 /**
- * Default point budget. An ODS panorama of 2360 × 3200 is 7.5 M pixels (both eyes); the angular criterion
- * (refine while the gap between points is over a pixel) asks for about that many points where the scene
- * fills the view. Measured on the 20 M-point demo scene at eye height (docs/benchmarks.md "Panoramas"), the
- * selection wants far fewer: the ground is seen at grazing angles, so most of it is far and coarse.
+ * Default point budget: 4 M points. Measured on the 20 M-point demo scene (H6's bench store) at eye height over
+ * its centre, ODS 2360 × 3200 (pixel angle 1.96 mrad): the angular criterion with points at most one pixel apart
+ * (REFINE_FACTOR 1) wants 11.6 M points, at most two pixels apart 4.2 M (a splat sized from the spacing then
+ * covers the gaps); mono equirect 4096 × 2048 wants 15.6 M / 6.1 M. One eye's raster (size 1, round, EDL) took,
+ * in CPU seconds on this machine (single thread, cached nodes): 0.45–0.69 s at 1 M points, 0.52 s at 2 M,
+ * 0.62 s at 4 M, 1.0 s at 8 M — about 0.4 s of it is the splat fill and EDL whatever the budget, the points
+ * themselves cost 0.09 µs each. 4 M keeps the two-pixel criterion within 5 % for a tenth of a second more
+ * than 2 M; the selection spends it nearest first (largest angular error first), so what a budget cuts is
+ * the far field's finest levels.
  */
 export const DEFAULT_BUDGET = 4_000_000;
 /** Decoded nodes kept in memory. */
