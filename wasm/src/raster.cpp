@@ -11,6 +11,14 @@
 //   raster_finish()            EDL and the region's outputs; raster_out(0|1|2) = colour RGB8, depth f32, id u32
 //   raster_project(...)        (tests) the kernel's own fractional pixel coordinates of points
 //
+// Speed (node --import tsx on a scratch script, one thread, min of 8 runs, on this 2-core machine while
+// six other sessions loaded it to 8-10): 3 M points into the left eye (2360×1600) of a 2360×3200 ODS
+// panorama, size 1, round splats, 300 batches of 10 k: LOD-like nodes (100×100 points on a patch,
+// spacing ≈ one pixel at its distance, patches anywhere in a 1 km box) 189 ms begin + copy in + draw;
+// points uniform in the 1 km box batched by distance (spacing = the batch's distance · pixelAngle: no
+// locality, the cache's worst case) 221 ms. EDL over that eye (3.8 MP): 30 ms (finish with EDL minus
+// finish without; the copies out are the rest of finish, 25 ms). Before SIMD: draw 250-300 ms, EDL 140 ms.
+//
 // Depth test: a pixel keeps the smallest 64-bit key (float32 depth bits << 32 | id). Positive float bit
 // patterns order like the floats, so one integer compare is "nearer wins, equal depth: lower id wins",
 // and the result does not depend on the draw order (which is what makes region splits bit-identical).
@@ -43,9 +51,11 @@ constexpr float INV_2PI_F = 0.159154943091895f;
 constexpr uint64_t EMPTY = ~uint64_t(0);
 
 // atan2 in float with Cephes atanf's polynomial (|t| <= tan(pi/8) after the octant reduction
-// atan(a) = pi/4 + atan((a-1)/(a+1)) for a > tan(pi/8)); one division. Measured against double atan2 over
-// 10^8 random directions (g++ -O2 on the host, the same float operations): max error 2.4e-7 rad, i.e.
-// 3.1e-4 px at 8192 px width (2*pi/8192 = 7.7e-4 rad per px). musl's atan2f costs about 4x as much.
+// atan(a) = pi/4 + atan((a-1)/(a+1)) for a > tan(pi/8)); one division, no table, no branch that SIMD
+// lanes could not take (vatan2 below is the same operations). Measured against double atan2 over 10^8
+// random directions of lengths e^±6 (this file compiled natively with g++ -O2, x86-64 baseline: no
+// FMA contraction, like wasm): max error 2.7e-7 rad = 3.5e-4 px at 8192 px width (7.7e-4 rad per px),
+// i.e. float rounding of the result; the other error sources are the float32 inputs themselves.
 inline float fast_atan2(float y, float x) {
   const float ax = std::fabs(x), ay = std::fabs(y);
   const float mx = ax > ay ? ax : ay, mn = ax > ay ? ay : ax;
@@ -60,9 +70,9 @@ inline float fast_atan2(float y, float x) {
   return y < 0.0f ? -r : r;
 }
 
-// log2 for EDL: exponent bits + 2·atanh series of the mantissa in [sqrt(1/2), sqrt(2)), max error
-// 2e-7 (relative to log2 of the depth, far below what EDL's ×300/8 gain turns into a colour step:
-// 1e-4 in log depth is 0.4 % of shade). About 3x faster than musl log2f here.
+// log2 for EDL: exponent bits + 2·atanh series of the mantissa in [sqrt(1/2), sqrt(2)). Measured (as
+// above, 10^7 depths e^±30): max absolute error 2.0e-6, the float rounding of log2 values up to 43;
+// EDL's gain (×300/8) turns 1e-4 of log depth into 0.4 % of shade, so this is far below a colour step.
 inline float fast_log2(float v) {
   uint32_t b;
   std::memcpy(&b, &v, 4);
@@ -496,8 +506,8 @@ void edlOffsets() {
   }
 }
 
-// exp(v) for v <= 0 (EDL shade): 2^(v·log2 e) by exponent bits and a degree-5 polynomial of 2^f on
-// [0, 1); relative error 3e-7 (a colour step is 2e-3), about 4x faster than musl expf here.
+// exp(v) for v <= 0 (EDL shade): 2^(v·log2 e) by exponent bits and the degree-5 Taylor polynomial of
+// 2^f on [0, 1). Measured (as above): max relative error 8.7e-5, 0.02 of a colour step at 255.
 inline float fast_exp_neg(float v) {
   float t = v * 1.44269504088896f;
   if (t < -126.0f) return 0.0f;

@@ -111,6 +111,37 @@ describe.skipIf(!!unavailable)('PointRasterizer', () => {
     });
   });
 
+  it.each(VIEWS.slice(0, 2))('draws each splat exactly on the box of its own projection (SIMD draw = scalar project, %s)', (_name, v) => {
+    const f = frame(v, { shape: 'square' });
+    const { width: W, height: H, projection } = f.view;
+    const b = batch(randomPoints(300, 17, 200), RED, 0.05);
+    raster.begin(f);
+    const own = raster.project(b.positions, ORIGIN, b.spacing);
+    raster.draw(b);
+    const out = raster.finish();
+    const fr = Math.fround, eh = projection === 'ods' ? H / 2 : H;
+    const where = new Map<number, number[]>();
+    out.id.forEach((id, k) => id && (where.get(id) ?? where.set(id, []).get(id)!).push(k));
+    let exact = 0;
+    for (let i = 0; i < 300; i++) {
+      const box = new Set<number>();
+      for (let e = 0; e < (projection === 'ods' ? 2 : 1); e++) {
+        const x = own[8 * i + 3 * e]!, y = own[8 * i + 3 * e + 1]!, hwx = own[8 * i + 6]!, hwy = own[8 * i + 7]!;
+        if (Number.isNaN(x)) continue;
+        const top = e * eh;
+        const j0 = Math.max(top, Math.floor(fr(fr(y - hwy) + 0.5))), j1 = Math.min(top + eh - 1, Math.floor(fr(fr(y + hwy) - 0.5)));
+        let i0 = Math.floor(fr(fr(x - hwx) + 0.5)), i1 = Math.floor(fr(fr(x + hwx) - 0.5));
+        if (i1 - i0 + 1 >= W) (i0 = 0), (i1 = W - 1);
+        for (let j = j0; j <= j1; j++) for (let c = i0; c <= i1; c++) box.add(j * W + ((c % W) + W) % W);
+      }
+      const got = where.get(i + 1) ?? [];
+      for (const k of got) expect(box.has(k), `point ${i}: pixel ${k} outside its box`).toBe(true);
+      for (const k of box) if (out.id[k] !== i + 1) expect(out.depth[k]!, `point ${i}: pixel ${k} held by a farther point`).toBeLessThanOrEqual(own[8 * i + 2]!);
+      if (got.length === box.size) exact++;
+    }
+    expect(exact).toBeGreaterThan(250);
+  });
+
   it('splat diameter follows size · spacing / (depth · pixelAngle), clamped to [1, maxSplat]', () => {
     const v = { projection: 'equirect' as const, width: 2048, height: 1024, heading: 0 };
     const pa = pixelAngle({ ...v, position: POS, ipd: 0 });
