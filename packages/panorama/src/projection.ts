@@ -62,14 +62,14 @@ export function compassAzimuth(mathsAngle: number): number {
 
 /** A view's size and projection are consistent (throws an Error naming the field otherwise). */
 export function checkView(view: PanoramaView): void {
+  if (view.projection !== 'equirect' && view.projection !== 'cube' && view.projection !== 'ods')
+    throw new RangeError(`projection must be equirect, cube or ods, got ${String(view.projection)}`);
   const { width: w, height: h } = view;
   if (!Number.isInteger(w) || w < 1) throw new RangeError(`width must be a positive integer, got ${w}`);
   if (!Number.isInteger(h) || h < 1) throw new RangeError(`height must be a positive integer, got ${h}`);
   if (view.projection === 'ods' && h % 2 !== 0) throw new RangeError(`height of an ods panorama must be even (two eyes), got ${h}`);
   if (view.projection === 'cube' && (w % 3 !== 0 || w / 3 !== h / 2))
     throw new RangeError(`a cube panorama needs width/3 = height/2 (square faces in a 3×2 grid), got ${w}×${h}`);
-  if (view.projection !== 'equirect' && view.projection !== 'cube' && view.projection !== 'ods')
-    throw new RangeError(`projection must be equirect, cube or ods, got ${String(view.projection)}`);
   if (!view.position.every(Number.isFinite)) throw new RangeError('position must be three finite numbers');
   if (!Number.isFinite(view.heading)) throw new RangeError('heading must be a finite number');
 }
@@ -188,8 +188,9 @@ export function projectPoint(view: PanoramaView, p: readonly [number, number, nu
 
 /**
  * The pixel a ray direction (unit or not) appears at, seen from `eye` (ods: a ray leaving the viewing
- * circle tangentially in that direction; mono: from the position). For placing annotations or a
- * controller ray in a panorama.
+ * circle tangentially in that direction, in that eye's rows; 'mono' of an ods view: the left eye's
+ * rows; otherwise from the position). For placing annotations or a controller ray in a panorama: for a
+ * point at a finite distance use projectPoint, which knows where each eye sits.
  */
 export function directionToPixel(view: PanoramaView, dir: readonly [number, number, number], eye: Eye = 'mono'): { x: number; y: number } {
   const [dx, dy, dz] = dir;

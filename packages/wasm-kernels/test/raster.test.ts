@@ -277,6 +277,19 @@ describe.skipIf(!!unavailable)('PointRasterizer', () => {
     });
   });
 
+  it('ods with IPD 0 renders both eyes identically (EDL included)', () => {
+    const f = frame({ projection: 'ods', width: 800, height: 800, heading: 12, ipd: 0 }, { edl: { strength: 1, radius: 1.4 } });
+    const out = render(f, [batch(randomPoints(5000, 31, 40), RED, 0.05)]);
+    const half = 800 * 400;
+    expect(Buffer.from(out.id.subarray(0, half)).equals(Buffer.from(out.id.subarray(half)))).toBe(true);
+    expect(Buffer.from(out.depth.subarray(0, half)).equals(Buffer.from(out.depth.subarray(half)))).toBe(true);
+    expect(Buffer.from(out.color.subarray(0, 3 * half)).equals(Buffer.from(out.color.subarray(3 * half)))).toBe(true);
+    expect(out.id.subarray(0, half).some((i) => i)).toBe(true);
+    // …and each eye is the mono equirect of its half.
+    const mono = render(frame({ projection: 'equirect', width: 800, height: 400, heading: 12 }, { edl: { strength: 1, radius: 1.4 } }), [batch(randomPoints(5000, 31, 40), RED, 0.05)]);
+    expect(Buffer.from(mono.id).equals(Buffer.from(out.id.subarray(0, half)))).toBe(true);
+  });
+
   it('never lets one ods eye bleed into the other (splats and EDL)', () => {
     const v = { projection: 'ods' as const, width: 720, height: 720, heading: 0, ipd: 0.064 };
     // Big splats just above the nadir: the bottom rows of the left eye; the top rows of the right eye
