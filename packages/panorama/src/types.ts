@@ -38,6 +38,7 @@ export interface RenderRequest extends PanoramaView {
 
 export type Stage = 'select' | 'load' | 'colour' | 'raster' | 'edl' | 'total';
 
+/** The buffers are views of SharedArrayBuffers (written in place by the raster threads). */
 export interface Rendered {
   view: PanoramaView;
   /** RGB8, W·H·3. */

@@ -3,7 +3,8 @@
  * of rows of the frame from every batch. With two workers an ODS panorama splits into its eyes (rows
  * [0, H/2) and [H/2, H)): each thread projects every point once, into its own eye; equirect and cube split
  * into row halves (for cube: the face rows). The batches go as views of SharedArrayBuffers, so the message
- * holds references, not points; the main thread only copies the returned bands into the image.
+ * holds references, not points; each thread writes its band into the image's shared buffers (assembling the
+ * bands on the main thread cost 95 ms of CPU for an ODS 2360 × 3200, most of it faulting in fresh pages).
  */
 import type { RasterFrame } from '@vantage/wasm-kernels';
 import { WorkerPool } from '@vantage/workers';
@@ -21,12 +22,11 @@ export interface RasterTask {
   origins: Float64Array;
   spacings: Float64Array;
   idBases: Float64Array;
+  /** The whole image's buffers (SharedArrayBuffers): the thread writes its band's rows in place. */
+  out: { color: Uint8Array; depth: Float32Array; id: Uint32Array };
 }
 
-export interface RasterResult {
-  y0: number; y1: number; color: Uint8Array; depth: Float32Array; id: Uint32Array;
-  seconds: { raster: number; edl: number };
-}
+export interface RasterResult { y0: number; y1: number; seconds: { raster: number; edl: number } }
 
 export interface Raster { color: Uint8Array; depth: Float32Array; id: Uint32Array; seconds: { raster: number; edl: number } }
 
@@ -54,19 +54,14 @@ export class RasterPool implements NodeLoader {
     batches.forEach((b, i) => { origins.set(b.origin, i * 3); spacings[i] = b.spacing; idBases[i] = b.idBase; });
     const positions = batches.map((b) => b.positions), colors = batches.map((b) => b.colors);
     const { width: W, height: H } = frame.view;
-    const parts = await Promise.all(bands(H, this.size).map((region) => this.pool.run({ kind: 'raster', frame: { ...frame, region }, positions, colors, origins, spacings, idBases }) as Promise<RasterResult>));
-    if (parts.length === 1) return parts[0]; // the whole image from one thread: no copy
-    const color = new Uint8Array(W * H * 3), depth = new Float32Array(W * H), id = new Uint32Array(W * H);
-    const seconds = { raster: 0, edl: 0 };
-    for (const p of parts) {
-      color.set(p.color, p.y0 * W * 3);
-      depth.set(p.depth, p.y0 * W);
-      id.set(p.id, p.y0 * W);
-      // The stages run side by side in the threads: the slowest one's time is the stage's.
-      seconds.raster = Math.max(seconds.raster, p.seconds.raster);
-      seconds.edl = Math.max(seconds.edl, p.seconds.edl);
-    }
-    return { color, depth, id, seconds };
+    const out = {
+      color: new Uint8Array(new SharedArrayBuffer(W * H * 3)), depth: new Float32Array(new SharedArrayBuffer(W * H * 4)), id: new Uint32Array(new SharedArrayBuffer(W * H * 4)),
+    };
+    const parts = await Promise.all(bands(H, this.size).map((region) =>
+      this.pool.run({ kind: 'raster', frame: { ...frame, region }, positions, colors, origins, spacings, idBases, out }) as Promise<RasterResult>));
+    // The stages run side by side in the threads: the slowest one's time is the stage's.
+    const seconds = { raster: Math.max(...parts.map((p) => p.seconds.raster)), edl: Math.max(...parts.map((p) => p.seconds.edl)) };
+    return { ...out, seconds };
   }
 
   node(t: NodeLoadTask): Promise<NodeLoadResult> { return this.pool.run(t) as Promise<NodeLoadResult>; }

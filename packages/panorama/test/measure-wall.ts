@@ -27,9 +27,11 @@ for (const [what, over] of [
   ['equirect 4096x2048', { projection: 'equirect' as const, width: 4096, height: 2048 }],
   ['equirect 4096x2048 warm', { projection: 'equirect' as const, width: 4096, height: 2048, heading: 45 }],
 ] as [string, Partial<RenderRequest>][]) {
-  const t = performance.now();
+  const t = performance.now(), c = process.cpuUsage();
   const x = await r.render(req(over));
+  const u = process.cpuUsage(c);
   show(what, x, (performance.now() - t) / 1000);
+  console.log(''.padEnd(28), `CPU of the process (all threads) ${((u.user + u.system) / 1e6).toFixed(3)} s`);
 }
 console.log('cache MiB', (r.cache.bytes / 2 ** 20).toFixed(1), 'nodes', r.cache.size);
 await r.close();
