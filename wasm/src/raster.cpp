@@ -49,6 +49,10 @@ constexpr float QUARTER_PI_F = 0.785398163397448f;
 constexpr float INV_PI_F = 0.318309886183791f;
 constexpr float INV_2PI_F = 0.159154943091895f;
 constexpr uint64_t EMPTY = ~uint64_t(0);
+constexpr float INF_F = __builtin_inff();
+// Largest splat diameter a frame may ask for (px): bounds the work per point (and keeps every pixel
+// coordinate far inside int32).
+constexpr double MAX_SPLAT = 256;
 
 // atan2 in float with Cephes atanf's polynomial (|t| <= tan(pi/8) after the octant reduction
 // atan(a) = pi/4 + atan((a-1)/(a+1)) for a > tan(pi/8)); one division, no table, no branch that SIMD
@@ -318,12 +322,13 @@ __attribute__((target("simd128"))) uint32_t drawOds4(const Batch& b, bool left, 
     if (!wasm_v128_any_true(valid)) continue;
     const v128_t t2 = wasm_f32x4_sub(d2, R2), t = wasm_f32x4_sqrt(t2);
     const v128_t dep = wasm_f32x4_sqrt(wasm_f32x4_add(t2, wasm_f32x4_mul(Z, Z)));
+    const v128_t ok4 = wasm_v128_and(valid, wasm_f32x4_lt(dep, wasm_f32x4_splat(INF_F)));
     const v128_t hw = wasm_f32x4_mul(half, vclampSplat(wasm_f32x4_div(K, dep)));
     const v128_t row = vrowOf(vatan2(Z, t));
     const v128_t hwx = wasm_f32x4_pmin(wasm_f32x4_div(wasm_f32x4_mul(hw, dep), t), W2);
     if (left) wasm_v128_store(xl, vcolumnOf(vatan2(wasm_f32x4_sub(wasm_f32x4_mul(Y, t), wasm_f32x4_mul(X, R)), wasm_f32x4_add(wasm_f32x4_mul(X, t), wasm_f32x4_mul(Y, R)))));
     if (right) wasm_v128_store(xr, vcolumnOf(vatan2(wasm_f32x4_add(wasm_f32x4_mul(Y, t), wasm_f32x4_mul(X, R)), wasm_f32x4_sub(wasm_f32x4_mul(X, t), wasm_f32x4_mul(Y, R)))));
-    wasm_v128_store(yy, row), wasm_v128_store(dd, dep), wasm_v128_store(hh, hw), wasm_v128_store(hx, hwx), wasm_v128_store(ok, valid);
+    wasm_v128_store(yy, row), wasm_v128_store(dd, dep), wasm_v128_store(hh, hw), wasm_v128_store(hx, hwx), wasm_v128_store(ok, ok4);
     for (int k = 0; k < 4; k++) {
       if (!ok[k]) continue;
       const float rw = yy[k], w = hh[k];
@@ -352,7 +357,7 @@ __attribute__((target("simd128"))) uint32_t drawEquirect4(const Batch& b) {
     load3(b, i, X, Y, Z);
     const v128_t d2 = wasm_f32x4_add(wasm_f32x4_mul(X, X), wasm_f32x4_mul(Y, Y));
     const v128_t dep = wasm_f32x4_sqrt(wasm_f32x4_add(d2, wasm_f32x4_mul(Z, Z)));
-    const v128_t valid = wasm_v128_and(visible, wasm_f32x4_gt(dep, zero));
+    const v128_t valid = wasm_v128_and(visible, wasm_v128_and(wasm_f32x4_gt(dep, zero), wasm_f32x4_lt(dep, wasm_f32x4_splat(INF_F))));
     if (!wasm_v128_any_true(valid)) continue;
     const v128_t h = wasm_f32x4_sqrt(d2);
     const v128_t hw = wasm_f32x4_mul(half, vclampSplat(wasm_f32x4_div(K, dep)));
@@ -385,7 +390,7 @@ void drawEquirect(const Batch& b) {
     const float x = b.pos[3 * i] + b.ox, y = b.pos[3 * i + 1] + b.oy, z = b.pos[3 * i + 2] + b.oz;
     const float d2 = x * x + y * y;
     const float dep = std::sqrt(d2 + z * z);
-    if (!(dep > 0.0f)) continue;
+    if (!(dep > 0.0f && dep < INF_F)) continue;  // at the position, or not finite (would trap in int conversions)
     const float h = std::sqrt(d2);
     const float hw = 0.5f * clampSplat(b.K / dep);
     const float row = rowOf(fast_atan2(z, h), 0);
@@ -415,6 +420,7 @@ void drawOds(const Batch& b) {
     if (!(d2 > r2)) continue;
     const float t2 = d2 - r2, t = std::sqrt(t2);
     const float dep = std::sqrt(t2 + z * z);
+    if (!(dep < INF_F)) continue;
     const float hw = 0.5f * clampSplat(b.K / dep);
     const float row = rowOf(fast_atan2(z, t), 0);  // row within an eye
     float hwx = hw * dep / t;
@@ -474,6 +480,8 @@ void drawCube(const Batch& b) {
     const uint32_t c = b.col[i];
     if ((c >> 24) == 0) continue;
     const float x = b.pos[3 * i] + b.ox, y = b.pos[3 * i + 1] + b.oy, z = b.pos[3 * i + 2] + b.oz;
+    const float dep = std::sqrt(x * x + y * y + z * z);
+    if (!(dep < INF_F)) continue;  // not finite
     float px, py, Z;
     int f;
     if (!cubeHit(x, y, z, px, py, Z, f)) continue;
@@ -484,7 +492,6 @@ void drawCube(const Batch& b) {
     // against the depth along the face's look axis (what GL point sizes do).
     const float hw = 0.5f * clampSplat(b.K / Z);
     if (py + hw + 0.5f < float(rowLo) || py - hw - 0.5f > float(rowHi)) continue;
-    const float dep = std::sqrt(x * x + y * y + z * z);
     const int left = FACE_COL[f] * F;
     splat(px, py, hw, hw, keyOf(dep, b.idBase + i + 1), c, rowLo, rowHi, left, left + F, false);
   }
@@ -735,7 +742,7 @@ KEXPORT uint32_t raster_begin(uint32_t projection, uint32_t W, uint32_t H, doubl
   if (projection > 2 || W == 0 || H == 0 || W > 65536 || H > 65536 || y0 >= y1 || y1 > H) return ERR_ARGS;
   if (projection == ODS && (H % 2) != 0) return ERR_ARGS;
   if (projection == CUBE && (W % 3 != 0 || W / 3 * 2 != H)) return ERR_ARGS;
-  if (!(size > 0) || !(maxSplat >= 1) || !std::isfinite(heading) || !(ipd >= 0)) return ERR_ARGS;
+  if (!(size > 0) || !(maxSplat >= 1 && maxSplat <= MAX_SPLAT) || !std::isfinite(heading) || !(ipd >= 0)) return ERR_ARGS;
   if (edl && (!(strength >= 0) || !(radius >= 0) || radius > 64)) return ERR_ARGS;
   fr.proj = int(projection);
   fr.W = int(W), fr.H = int(H);

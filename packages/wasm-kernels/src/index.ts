@@ -28,6 +28,7 @@ export {
 export { WasmHeap, HeapArray, HeapScope, type TypedArray, type TypedArrayCtor } from './heap.ts';
 export {
   PointRasterizer,
+  MAX_SPLAT,
   type RasterView,
   type RasterFrame,
   type RasterBatch,

@@ -28,14 +28,14 @@ export interface RasterFrame {
   shape: 'round' | 'square';
   /** Splat diameter = size · spacing / (depth · pixelAngle) pixels, at least 1, at most maxSplat. */
   size: number;
-  /** Default 32 px. */
+  /** Default 32 px, at most MAX_SPLAT (256). */
   maxSplat?: number;
   /** The thick client's EDL (apps/web/src/edl.ts); never across an eye or a cube face edge; wraps horizontally in equirect/ods. */
   edl: { strength: number; radius: number } | null;
 }
 
 export interface RasterBatch {
-  /** xyz float32 relative to `origin`. */
+  /** xyz float32 relative to `origin` (non-finite points are not drawn). */
   positions: Float32Array;
   /** RGBA8 per point (little-endian: r | g << 8 | b << 16 | a << 24); alpha 0 = not drawn. */
   colors: Uint32Array;
@@ -73,6 +73,8 @@ export interface RasterExports extends BaseExports {
 
 const PROJECTIONS = { equirect: 0, cube: 1, ods: 2 } as const;
 const MAX_SIDE = 65536;
+/** Largest splat diameter (px) a frame may ask for: bounds the work per point (raster.cpp MAX_SPLAT). */
+export const MAX_SPLAT = 256;
 
 function fail(field: string, problem: string): never {
   throw new RangeError(`raster: ${field} ${problem}`);
@@ -102,7 +104,8 @@ function checkFrame(frame: RasterFrame): { y0: number; y1: number } {
     fail('background', 'must be [r, g, b] integers in 0..255');
   if (frame.shape !== 'round' && frame.shape !== 'square') fail('shape', `must be round or square, got ${String(frame.shape)}`);
   if (!(finite(frame.size, 'size') > 0)) fail('size', `must be > 0, got ${frame.size}`);
-  if (frame.maxSplat !== undefined && !(finite(frame.maxSplat, 'maxSplat') >= 1)) fail('maxSplat', `must be >= 1, got ${frame.maxSplat}`);
+  if (frame.maxSplat !== undefined && !(finite(frame.maxSplat, 'maxSplat') >= 1 && frame.maxSplat <= MAX_SPLAT))
+    fail('maxSplat', `must be in [1, ${MAX_SPLAT}] px, got ${frame.maxSplat}`);
   if (frame.edl) {
     if (!(finite(frame.edl.strength, 'edl.strength') >= 0)) fail('edl.strength', `must be >= 0, got ${frame.edl.strength}`);
     const r = finite(frame.edl.radius, 'edl.radius');

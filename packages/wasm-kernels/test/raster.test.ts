@@ -344,11 +344,25 @@ describe.skipIf(!!unavailable)('PointRasterizer', () => {
     expect(empty.depth[k]).toBe(0), expect(empty.id[k]).toBe(0), expect([...empty.color.subarray(0, 3)]).toEqual([10, 20, 30]);
   });
 
+  it.each(VIEWS)('does not draw non-finite positions (%s)', (_name, v) => {
+    const pts = randomPoints(64, 41);
+    const b = batch(pts, RED);
+    // NaN, +∞ and −∞ in each of x, y, z (before the fix, infinite points were drawn with depth ∞).
+    for (let i = 0; i < 64; i += 3) b.positions[3 * i + ((i / 3) % 3)] = [Number.NaN, Infinity, -Infinity][Math.floor(i / 9) % 3]!;
+    b.positions[3 * 63 + 2] = Number.NaN; // a scalar-tail point too
+    const out = render(frame(v, { edl: { strength: 1, radius: 1.4 } }), [b]);
+    const ids = new Set(out.id);
+    for (let i = 0; i < 64; i += 3) expect(ids.has(i + 1)).toBe(false);
+    expect(ids.has(64)).toBe(false);
+    expect(ids.size).toBeGreaterThan(20);
+  });
+
   it('refuses bad frames and batches with the field named', () => {
     expect(() => raster.begin(frame({ projection: 'ods', height: 513 }))).toThrow(/view.height/);
     expect(() => raster.begin(frame({ projection: 'cube', width: 1000, height: 600 }))).toThrow(/cube/);
     expect(() => raster.begin(frame({}, { region: { y0: 10, y1: 10 } }))).toThrow(/region/);
     expect(() => raster.begin(frame({}, { size: 0 }))).toThrow(/size/);
+    expect(() => raster.begin(frame({}, { maxSplat: 257 }))).toThrow(/maxSplat/);
     expect(() => raster.begin(frame({}, { edl: { strength: 1, radius: 1000 } }))).toThrow(/edl.radius/);
     expect(() => raster.begin(frame({ heading: Number.NaN }))).toThrow(/view.heading/);
     raster.begin(frame({}));
