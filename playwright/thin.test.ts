@@ -43,6 +43,7 @@ const hook = <T>(p: Page, f: (t: Thin) => T | Promise<T>) => p.evaluate(`(${f.to
 async function newPhone(): Promise<BrowserContext> {
   const ctx = await browser.newContext({ viewport: VIEWPORT, hasTouch: true, isMobile: true, deviceScaleFactor: 1 });
   ctx.on('request', (r) => requested.push(r.url()));
+  ctx.on('response', (r) => { if (r.status() >= 400) console.error(`[thin] HTTP ${r.status()} ${r.url()}`); });
   return ctx;
 }
 
@@ -132,6 +133,8 @@ describe('phone viewer (/thin)', () => {
   it('opens on the first viewpoint and shows a panorama, then one sized to the screen', async () => {
     const ms = await openThin(page, '#ds=site');
     console.log(`[thin] first image on screen ${ms.toFixed(0)} ms after navigation (390 × 844, loopback, machine under load)`);
+    console.log('[thin] requests (start, duration ms):', (await page.evaluate(() => performance.getEntriesByType('resource')
+      .map((e) => `${new URL(e.name).pathname.replace(/^\/api\/panoramas\/v\/.*\./, '/api/panoramas/v/….')}${new URL(e.name).searchParams.get('width') ?? ''} ${e.startTime.toFixed(0)}+${e.duration.toFixed(0)}`))).join('; '));
     const v = await hook(page, (t) => t.view());
     expect(v.position).toEqual(vps.viewpoints[0].position);
     const url = new URL((await hook(page, (t) => t.panoramaUrl()))!);
@@ -149,6 +152,11 @@ describe('phone viewer (/thin)', () => {
     expect(await hook(page, (t) => t.imageUrl())).toMatch(/\/api\/panoramas\/v\/[0-9a-f]+\.jpg$/);
     const img = await shot(page, 'thin-open.png');
     expect(countNonBackground(img.data, BG)).toBeGreaterThan(0.2 * img.width * img.height);
+    // once more in a fresh page, browser and server warm (the panoramas are cached on both sides)
+    const again = await phone.newPage();
+    try {
+      console.log(`[thin] reopened warm: first image ${(await openThin(again, '#ds=site')).toFixed(0)} ms after navigation`);
+    } finally { await again.close(); }
     // the address says where the user stands
     await page.waitForFunction(() => location.hash.includes('pos='));
     expect(new URLSearchParams(new URL(page.url()).hash.slice(1)).get('pos')).toBe(vps.viewpoints[0].position.map((x) => x.toFixed(2)).join(','));
@@ -173,6 +181,39 @@ describe('phone viewer (/thin)', () => {
     expect(meanDiff(a.data, b.data)).toBeGreaterThan(3);
     // the image was turned on the client: the same panorama, no new request
     expect(await hook(page, (t) => t.loadedImages())).toBe(2);
+  });
+
+  it('pinch and wheel zoom within 20–100°; the device\'s orientation steers once Motion is on', async () => {
+    await openThin(page, `#ds=site&pos=${centre.join(',')}&heading=40&pitch=0&fov=70`);
+    const cdp = await phone.newCDPSession(page);
+    const touch = (type: string, pts: [number, number][]) => cdp.send('Input.dispatchTouchEvent', { type: type as 'touchStart', touchPoints: pts.map(([x, y], id) => ({ x, y, id })) });
+    // fingers apart: 90 px → 250 px narrows the field of view by that ratio
+    await touch('touchStart', [[150, 400], [240, 400]]);
+    for (let i = 1; i <= 8; i++) await touch('touchMove', [[150 - i * 10, 400], [240 + i * 10, 400]]);
+    await touch('touchEnd', []);
+    await cdp.detach();
+    const f1 = (await hook(page, (t) => t.view())).fov;
+    expect(f1).toBeCloseTo(70 * (90 / 250), 0);
+    expect(f1).toBeGreaterThanOrEqual(20);
+    expect((await hook(page, (t) => t.view())).heading).toBe(40); // a pinch does not turn
+    await page.mouse.move(195, 400);
+    for (let i = 0; i < 10; i++) await page.mouse.wheel(0, 400);
+    await page.waitForFunction(() => window.__vantage.thin.view().fov === 100);
+    // Motion: the phone's orientation from now on, relative to the heading the user had
+    await page.tap('#thin-motion');
+    await page.waitForFunction(() => document.querySelector('#thin-motion')!.getAttribute('aria-pressed') === 'true');
+    const orient = (alpha: number, beta: number, gamma: number) => page.evaluate(([a, b, g]) => self.dispatchEvent(new DeviceOrientationEvent('deviceorientation', { alpha: a, beta: b, gamma: g })), [alpha, beta, gamma]);
+    await orient(0, 90, 0); // upright, facing the reference
+    let v = await hook(page, (t) => t.view());
+    expect(v.heading).toBeCloseTo(40, 6);
+    expect(v.pitch).toBeCloseTo(0, 6);
+    await orient(330, 100, 0); // turned 30° clockwise (alpha counts the other way), tilted back 10°: looks 10° up
+    v = await hook(page, (t) => t.view());
+    expect(v.heading).toBeCloseTo(70, 6);
+    expect(v.pitch).toBeCloseTo(10, 6);
+    await page.tap('#thin-motion');
+    await orient(0, 90, 0);
+    expect((await hook(page, (t) => t.view())).heading).toBeCloseTo(70, 6); // off: ignored
   });
 
   it('a tap picks the point under the finger and shows its attributes', async () => {
@@ -284,6 +325,26 @@ describe('phone viewer (/thin)', () => {
       // turned away, it goes
       await hook(p, (t) => t.setLook({ heading: 180 }));
       await p.waitForFunction(() => (document.querySelector('.annotation') as HTMLElement).style.display === 'none');
+    } finally { await ctx.close(); }
+  });
+
+  it('a share link opens its workspace without signing in: the private dataset\'s panorama and the annotations, the link kept in the address', async () => {
+    const W2 = (await apiRequest(server.url, token, 'POST', '/api/workspaces', { name: 'Secret walk', datasets: ['secret'] })).body.id;
+    const sv = (await apiRequest(server.url, token, 'GET', '/api/panoramas/viewpoints?datasets=secret')).body.viewpoints[0].position as V3;
+    const at: V3 = [sv[0] + 10, sv[1], sv[2]];
+    expect((await apiRequest(server.url, token, 'POST', `/api/workspaces/${W2}/elements`, { kind: 'annotation', data: { title: 'Shared note', text: '', target: { type: 'point', position: at } } })).status).toBe(201);
+    const link = (await apiRequest(server.url, token, 'POST', `/api/workspaces/${W2}/links`, { scope: 'view' })).body.token as string;
+    const ctx = await newPhone();
+    try {
+      const p = await ctx.newPage();
+      await openThin(p, `#share=${link}&heading=90&pitch=0`);
+      expect(await hook(p, (t) => t.datasets())).toEqual(['secret']);
+      await p.waitForSelector('.annotation:has-text("Shared note")', { timeout: 30_000 });
+      const img = await shot(p, 'thin-share.png');
+      expect(countNonBackground(img.data, BG)).toBeGreaterThan(0.1 * img.width * img.height);
+      await p.waitForFunction(() => location.hash.includes('pos='));
+      expect(p.url()).toContain(`share=${link}`);
+      expect(p.url()).not.toContain('ws=');
     } finally { await ctx.close(); }
   });
 

@@ -7,6 +7,7 @@ import './thin.css';
 import { AnnotationLayer } from '../annotations.ts';
 import { accessEndedLine, auth, followWorkspace, getWorkspace, openShare, type WorkspaceElement } from '../api.ts';
 import type { V3 } from './camera.ts';
+import { viewpoints } from './client.ts';
 import { PanoramaDisplay } from './display.ts';
 import { parseHash } from './hash.ts';
 import { attachInput, DeviceLook } from './input.ts';
@@ -39,6 +40,10 @@ const showError = (text: string | null) => {
 const errorOf = (e: unknown) => String((e as Error)?.message ?? e);
 
 const { state, problems } = parseHash(location.hash);
+// What to show, asked for before the WebGL context is made (that takes a few hundred ms on a slow GPU):
+// the datasets and, without a position in the link, the viewpoints the first image needs.
+const early = datasets().then(async (got) => ({ got, places: state.pos || !got.ids.length ? null : await viewpoints(got.ids) }));
+early.catch(() => {}); // open() reports it
 let viewer: ThinViewer | null = null;
 let display: PanoramaDisplay | null = null;
 try {
@@ -109,7 +114,7 @@ async function datasets(): Promise<{ ids: string[]; workspace?: { id: string; el
 async function open(): Promise<void> {
   if (!viewer) return;
   if (problems.length) showError(`Left out of the address: ${problems.join('; ')}`);
-  const got = await datasets();
+  const { got, places } = await early;
   if (!got.ids.length) throw new Error('The workspace has no datasets');
   viewer.datasets = got.ids;
   if (got.workspace) {
@@ -122,8 +127,7 @@ async function open(): Promise<void> {
     followWorkspace(w.id, w.changeSeq, (ev) => { annotations.apply(ev); annotations.update(); }, (end) => showError(accessEndedLine(end)));
   }
   // The first image needs a position: the link's, else the first viewpoint (the grid is the map's too).
-  const places = state.pos ? null : await viewer.loadViewpoints();
-  if (places) map.set(places);
+  if (places) { viewer.places = places; map.set(places); }
   const start = state.pos ?? places?.viewpoints[0]?.position;
   if (!start) throw new Error('No viewpoint: the datasets hold no points to stand on');
   await moveOrThrow(start);
