@@ -93,62 +93,87 @@ function neighbourhoods(p: Page, url: string, pts: [number, number][]): Promise<
   }, { url, pts });
 }
 
+/**
+ * Each eye shows its own half of the ODS image at `s.panorama`: every sample is compared with the 3 × 3 pixels
+ * where projection.ts (not the page) puts its direction in the eye's own half, and in the other eye's half.
+ */
+async function expectEyeHalves(page: Page, s: Samples, v: PanoramaView): Promise<void> {
+  const url = s.panorama!;
+  // where each sample should be in either half, by projection.ts's rules (not the page's)
+  const at = (dirs: [number, number][], eye: 'left' | 'right') => dirs.map(([az, el]) => {
+    const q = directionToPixel(v, directionOf(az, el), eye);
+    return [q.x, q.y] as [number, number];
+  });
+  const [lTop, lBottom, rBottom, rTop] = await Promise.all([
+    neighbourhoods(page, url, at(s.leftDirs, 'left')), neighbourhoods(page, url, at(s.leftDirs, 'right')),
+    neighbourhoods(page, url, at(s.rightDirs, 'right')), neighbourhoods(page, url, at(s.rightDirs, 'left')),
+  ]);
+  const own = { left: s.left.map((c, i) => bestDiff(c, lTop[i])), right: s.right.map((c, i) => bestDiff(c, rBottom[i])) };
+  const cross = { left: s.left.map((c, i) => bestDiff(c, lBottom[i])), right: s.right.map((c, i) => bestDiff(c, rTop[i])) };
+  const sum = (a: number[]) => a.reduce((x, y) => x + y, 0);
+  console.log(`[xr] per-sample max channel difference, own half: left ${own.left.join(' ')} | right ${own.right.join(' ')}`);
+  console.log(`[xr] against the other eye's half: left ${cross.left.join(' ')} | right ${cross.right.join(' ')}`);
+  // the scene is in view: some samples see points, some the sky (not one flat colour)
+  expect(new Set(s.left.map((c) => c.join(','))).size).toBeGreaterThan(3);
+  // Each eye shows its own half: bilinear filtering between texels can make a colour that is in none of the
+  // nine pixels at an edge, so most (not all) samples match to 8 levels...
+  for (const eye of ['left', 'right'] as const) expect(own[eye].filter((d) => d <= 8).length).toBeGreaterThanOrEqual(20);
+  // ...and each eye is closer to its own half than to the other eye's (a swapped pair fails this)
+  expect(sum(own.left)).toBeLessThan(sum(cross.left));
+  expect(sum(own.right)).toBeLessThan(sum(cross.right));
+}
+
+const view = (): PanoramaView => ({ projection: 'ods', ...SIZE, position: centre, heading: HEADING, ipd: IPD });
+const HASH = () => `#ds=site&pos=${centre.join(',')}&heading=${HEADING}&width=${SIZE.width}&height=${SIZE.height}&ipd=${IPD}&format=png`;
+
+/**
+ * iwer's UMD build (defines IWER) and a stereo Quest 3 installed before any of the page's scripts run, over
+ * Chromium's own navigator.xr (which has no device). With `layers`, iwer's WebXR layers polyfill too: it
+ * composites the layers into the page's canvas. (iwer 2.5 installs the polyfill's XRWebGLBinding and then its
+ * own over it; the property kept here holds the first one that can make equirect layers.)
+ */
+function iwerScript(layers: boolean): string {
+  const keep = `(() => { let kept; Object.defineProperty(window, 'XRWebGLBinding', { configurable: true, get: () => kept,
+    set: (v) => { if (!(kept && 'createEquirectLayer' in kept.prototype)) kept = v; } }); })();`;
+  return `${fs.readFileSync(IWER, 'utf8')}\n;${layers ? keep : ''}(() => { const d = new IWER.XRDevice(IWER.metaQuest3, { stereoEnabled: true });
+    d.installRuntime({ forceInstall: true, polyfillLayers: ${layers} }); window.__iwer = d; })();`;
+}
+
+/** Opens /xr with the emulated headset, enters VR and waits for eye samples of the panorama. */
+async function enterVr(page: Page): Promise<{ url: string; samples: Samples }> {
+  await page.goto(`${server.url}/xr${HASH()}`);
+  await page.waitForFunction(() => window.__vantage?.xr, null, { timeout: 30_000 });
+  await hook(page, (t) => t.ready);
+  expect(await hook(page, (t) => t.error())).toBeNull();
+  expect(await hook(page, (t) => t.supported())).toBe(true);
+  expect(await hook(page, (t) => t.loadedPanoramas())).toBe(1);
+  const url = (await hook(page, (t) => t.panoramaUrl()))!;
+  expect(url).toMatch(/\/api\/panoramas\/v\/[0-9a-f]+\.png$/);
+  await page.click('#xr-enter');
+  await page.waitForFunction(() => window.__vantage.xr.session(), null, { timeout: 30_000 });
+  await page.waitForFunction(() => window.__vantage.xr.eyeSamples()?.panorama != null, null, { timeout: 60_000, polling: 200 });
+  const samples = (await hook(page, (t) => t.eyeSamples()))!;
+  expect(samples.panorama).toBe(url);
+  expect(samples.left.length).toBe(25);
+  return { url, samples };
+}
+
 describe('headset viewer (/xr)', () => {
   let ctx: BrowserContext, page: Page;
-  const view = (): PanoramaView => ({ projection: 'ods', ...SIZE, position: centre, heading: HEADING, ipd: IPD });
 
   beforeAll(async () => {
     ctx = await browser.newContext({ viewport: { width: 960, height: 640 }, deviceScaleFactor: 1 });
-    // iwer's UMD build defines IWER; the device is installed before any of the page's scripts run, over Chromium's own navigator.xr (which has no device)
-    await ctx.addInitScript({ content: `${fs.readFileSync(IWER, 'utf8')}\n;(() => { const d = new IWER.XRDevice(IWER.metaQuest3, { stereoEnabled: true }); d.installRuntime({ forceInstall: true }); window.__iwer = d; })();` });
+    await ctx.addInitScript({ content: iwerScript(false) });
     page = await ctx.newPage();
     watch(page);
   });
   afterAll(async () => { await ctx?.close(); });
 
   it('enters VR and draws the top half of the ODS image for the left eye, the bottom half for the right', async () => {
-    const hash = `#ds=site&pos=${centre.join(',')}&heading=${HEADING}&width=${SIZE.width}&height=${SIZE.height}&ipd=${IPD}&format=png`;
-    await page.goto(`${server.url}/xr${hash}`);
-    await page.waitForFunction(() => window.__vantage?.xr, null, { timeout: 30_000 });
-    await hook(page, (t) => t.ready);
-    expect(await hook(page, (t) => t.error())).toBeNull();
-    expect(await hook(page, (t) => t.supported())).toBe(true);
-    expect(await hook(page, (t) => t.loadedPanoramas())).toBe(1);
-    const url = (await hook(page, (t) => t.panoramaUrl()))!;
-    expect(url).toMatch(/\/api\/panoramas\/v\/[0-9a-f]+\.png$/);
-
-    await page.click('#xr-enter');
-    await page.waitForFunction(() => window.__vantage.xr.session(), null, { timeout: 30_000 });
+    const { samples } = await enterVr(page);
     // iwer has no WebXR layers (XRWebGLBinding without createEquirectLayer): the sphere fallback
     expect(await hook(page, (t) => t.path())).toBe('spheres');
-    await page.waitForFunction(() => window.__vantage.xr.eyeSamples()?.panorama != null, null, { timeout: 60_000, polling: 200 });
-    const s = (await hook(page, (t) => t.eyeSamples()))!;
-    expect(s.panorama).toBe(url);
-    expect(s.left.length).toBe(25);
-
-    // where each sample should be in either half, by projection.ts's rules (not the page's)
-    const v = view();
-    const at = (dirs: [number, number][], eye: 'left' | 'right') => dirs.map(([az, el]) => {
-      const q = directionToPixel(v, directionOf(az, el), eye);
-      return [q.x, q.y] as [number, number];
-    });
-    const [lTop, lBottom, rBottom, rTop] = await Promise.all([
-      neighbourhoods(page, url, at(s.leftDirs, 'left')), neighbourhoods(page, url, at(s.leftDirs, 'right')),
-      neighbourhoods(page, url, at(s.rightDirs, 'right')), neighbourhoods(page, url, at(s.rightDirs, 'left')),
-    ]);
-    const own = { left: s.left.map((c, i) => bestDiff(c, lTop[i])), right: s.right.map((c, i) => bestDiff(c, rBottom[i])) };
-    const cross = { left: s.left.map((c, i) => bestDiff(c, lBottom[i])), right: s.right.map((c, i) => bestDiff(c, rTop[i])) };
-    const sum = (a: number[]) => a.reduce((x, y) => x + y, 0);
-    console.log(`[xr] per-sample max channel difference, own half: left ${own.left.join(' ')} | right ${own.right.join(' ')}`);
-    console.log(`[xr] against the other eye's half: left ${cross.left.join(' ')} | right ${cross.right.join(' ')}`);
-    // the scene is in view: some samples see points, some the sky (not one flat colour)
-    expect(new Set(s.left.map((c) => c.join(','))).size).toBeGreaterThan(3);
-    // Each eye shows its own half: bilinear filtering between texels can make a colour that is in none of the
-    // nine pixels at an edge, so most (not all) samples match to 8 levels...
-    for (const eye of ['left', 'right'] as const) expect(own[eye].filter((d) => d <= 8).length).toBeGreaterThanOrEqual(20);
-    // ...and each eye is closer to its own half than to the other eye's (a swapped pair fails this)
-    expect(sum(own.left)).toBeLessThan(sum(cross.left));
-    expect(sum(own.right)).toBeLessThan(sum(cross.right));
+    await expectEyeHalves(page, samples, view());
   }, 120_000);
 
   it('picks the point under the controller ray (select) and shows it on the panel', async () => {
@@ -216,6 +241,19 @@ describe('headset viewer (/xr)', () => {
     // the eyes now show the new panorama
     await page.waitForFunction((u) => window.__vantage.xr.eyeSamples()?.panorama === u, url, { timeout: 60_000, polling: 200 });
     expect(await hook(page, (t) => t.error())).toBeNull();
+  }, 90_000);
+});
+
+describe('headset viewer with WebXR layers (iwer\'s layers polyfill)', () => {
+  it('shows the panorama as a stereo-top-bottom equirect layer, each eye its own half', async () => {
+    const ctx = await browser.newContext({ viewport: { width: 960, height: 640 }, deviceScaleFactor: 1 });
+    await ctx.addInitScript({ content: iwerScript(true) });
+    const page = await ctx.newPage();
+    watch(page);
+    const { samples } = await enterVr(page);
+    expect(await hook(page, (t) => t.path())).toBe('layer');
+    await expectEyeHalves(page, samples, view());
+    await ctx.close();
   }, 90_000);
 });
 

@@ -123,54 +123,88 @@ export const layersAvailable = (): boolean =>
 /**
  * The layers path: one static `stereo-top-bottom` equirect layer per panorama (a static layer is written once,
  * when the compositor says it needs it; a new panorama gets a new layer, swapped in when it is written, so the
- * old one stays on screen until then). Each eye's half is cut from the encoded image and uploaded into its
- * sub-image's viewport, flipped: an ImageBitmap ignores UNPACK_FLIP_Y, and the layer's texture is bottom-up.
+ * old one stays on screen until then). The image is decoded flipped (an ImageBitmap ignores UNPACK_FLIP_Y and a
+ * layer's texture is bottom-up), so the left eye, on top in the image, lands in the texture's upper half.
  */
 export class EquirectLayerView {
   layer: XREquirectLayer | null = null;
-  private pending: { p: Panorama; layer: XREquirectLayer; eyes: Promise<ImageBitmap[]>; ready: ImageBitmap[] | null } | null = null;
+  /** The URL of the panorama the current layer holds. */
+  shown: string | null = null;
+  /** The current layer's image (flipped), kept to write it again. */
+  private image: ImageBitmap | null = null;
+  private pending: { p: Panorama; layer: XREquirectLayer | null; ready: ImageBitmap | null } | null = null;
 
   constructor(private binding: XRWebGLBinding, private space: XRReferenceSpace,
               private gl: WebGL2RenderingContext, private onSwap: (layers: XRLayer[]) => void) {}
 
   show(p: Panorama): void {
-    const h = p.height / 2;
-    const layer = this.binding.createEquirectLayer({
-      space: this.space, viewPixelWidth: p.width, viewPixelHeight: h, layout: 'stereo-top-bottom', isStatic: true,
-      // radius 0: at infinity (the panorama has no depth to show); the whole sphere, centred on −z (the heading)
-      radius: 0, centralHorizontalAngle: 2 * Math.PI, upperVerticalAngle: Math.PI / 2, lowerVerticalAngle: -Math.PI / 2,
-    });
-    const eyes = Promise.all([0, h].map((y0) => createImageBitmap(p.blob, 0, y0, p.width, h, { imageOrientation: 'flipY' })));
-    this.pending?.layer.destroy();
-    const pending = { p, layer, eyes, ready: null as ImageBitmap[] | null };
+    const flipped = createImageBitmap(p.blob, { imageOrientation: 'flipY' });
+    this.pending?.layer?.destroy();
+    this.pending?.ready?.close();
+    const pending = { p, layer: null as XREquirectLayer | null, ready: null as ImageBitmap | null };
     this.pending = pending;
-    void eyes.then((b) => { pending.ready = b; });
+    void flipped.then((b) => { if (this.pending === pending) pending.ready = b; else b.close(); });
   }
 
-  /** In the XR frame: write a pending layer when its halves are decoded, and the current one when it was lost. */
+  /**
+   * The layer is made in a frame, around where the head is then: radius 0 puts the image at infinity, where
+   * that position does not matter, but a compositor that cannot draw infinity (iwer's polyfill draws a 25 m
+   * sphere about the layer's origin) would otherwise show it 1.6 m low, from the floor.
+   */
+  private makeLayer(p: Panorama, frame: XRFrame): XREquirectLayer {
+    const head = frame.getViewerPose(this.space)?.transform.position ?? { x: 0, y: 0, z: 0 };
+    return this.binding.createEquirectLayer({
+      space: this.space, viewPixelWidth: p.width, viewPixelHeight: p.height / 2, layout: 'stereo-top-bottom', isStatic: true,
+      transform: new XRRigidTransform({ x: head.x, y: head.y, z: head.z }),
+      // the whole sphere at infinity, centred on −z (the heading)
+      radius: 0, centralHorizontalAngle: 2 * Math.PI, upperVerticalAngle: Math.PI / 2, lowerVerticalAngle: -Math.PI / 2,
+    });
+  }
+
+  /** In the XR frame: write a pending layer once its image is decoded, and the current one again when the compositor lost it. */
   frame(frame: XRFrame): boolean {
-    let swapped = false;
-    if (this.pending?.ready && this.pending.layer.needsRedraw) {
-      this.write(this.pending.layer, this.pending.ready, frame);
-      for (const b of this.pending.ready) b.close();
+    const pending = this.pending;
+    if (pending?.ready && !pending.layer) pending.layer = this.makeLayer(pending.p, frame);
+    // `!== false`: a new layer needs its content (iwer's polyfill leaves needsRedraw unset until its first composite)
+    if (pending?.ready && pending.layer && pending.layer.needsRedraw !== false) {
+      this.write(pending.layer, pending.ready, frame);
       const old = this.layer;
-      this.layer = this.pending.layer;
+      this.image?.close();
+      this.layer = pending.layer;
+      this.image = pending.ready;
+      this.shown = pending.p.url;
       this.pending = null;
       this.onSwap([this.layer]);
       old?.destroy();
-      swapped = true;
+      return true;
     }
-    return swapped;
+    if (this.layer && this.image && this.layer.needsRedraw === true) this.write(this.layer, this.image, frame);
+    return false;
   }
 
-  private write(layer: XREquirectLayer, halves: ImageBitmap[], frame: XRFrame): void {
-    const gl = this.gl;
-    (['left', 'right'] as const).forEach((eye, i) => {
-      const sub = this.binding.getSubImage(layer, frame, eye);
-      const vp = sub.viewport;
-      gl.bindTexture(gl.TEXTURE_2D, sub.colorTexture);
-      gl.texSubImage2D(gl.TEXTURE_2D, 0, vp.x, vp.y, vp.width, vp.height, gl.RGBA, gl.UNSIGNED_BYTE, halves[i]);
-    });
+  /**
+   * Both eyes in one texture (what stereo-top-bottom is): the whole image at once. An eye per texture: each
+   * eye's rows of the flipped image (WebGL 2 applies UNPACK_SKIP_ROWS to image sources) into its viewport.
+   * (iwer's layers polyfill gives both eyes of a top-bottom layer the lower viewport, so trusting per-eye
+   * viewports of a shared texture would write the right eye over the left.)
+   */
+  private write(layer: XREquirectLayer, image: ImageBitmap, frame: XRFrame): void {
+    const gl = this.gl, h = image.height / 2;
+    const l = this.binding.getSubImage(layer, frame, 'left'), r = this.binding.getSubImage(layer, frame, 'right');
+    if (l.colorTexture === r.colorTexture) {
+      gl.bindTexture(gl.TEXTURE_2D, l.colorTexture);
+      gl.texSubImage2D(gl.TEXTURE_2D, 0, 0, 0, image.width, image.height, gl.RGBA, gl.UNSIGNED_BYTE, image);
+      gl.generateMipmap(gl.TEXTURE_2D);
+    } else {
+      for (const [sub, skip] of [[l, h], [r, 0]] as const) {
+        const vp = sub.viewport;
+        gl.bindTexture(gl.TEXTURE_2D, sub.colorTexture);
+        gl.pixelStorei(gl.UNPACK_SKIP_ROWS, skip);
+        gl.texSubImage2D(gl.TEXTURE_2D, 0, vp.x, vp.y, image.width, h, gl.RGBA, gl.UNSIGNED_BYTE, image);
+        gl.generateMipmap(gl.TEXTURE_2D);
+      }
+      gl.pixelStorei(gl.UNPACK_SKIP_ROWS, 0);
+    }
     gl.bindTexture(gl.TEXTURE_2D, null);
   }
 }

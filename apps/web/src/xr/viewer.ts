@@ -133,18 +133,31 @@ export class XrViewer {
     await this.renderer.xr.setSession(session);
     this.session = session;
     session.addEventListener('end', () => { this.session = null; this.path = null; this.layerView = null; this.spheres.group.visible = true; });
-    const granted = (session as XRSession & { enabledFeatures?: string[] }).enabledFeatures;
-    // an equirect layer goes under three.js's projection layer (which it makes when the browser has layers)
+    this.path = this.tryLayer(session) ? 'layer' : 'spheres';
+    this.spheres.group.visible = this.path === 'spheres';
+  }
+
+  /**
+   * The equirect layer under three.js's projection layer (three.js makes one when the browser has layers).
+   * A browser that has the API but did not grant 'layers' refuses to make the layer (in the first frame):
+   * then the spheres (`layerFailed`).
+   */
+  private tryLayer(session: XRSession): boolean {
     const base = this.renderer.xr.getBaseLayer() as object | null;
-    const layers = layersAvailable() && !!granted?.includes('layers') && !!base && 'textureWidth' in base;
-    if (layers) {
-      const gl = this.renderer.getContext() as WebGL2RenderingContext;
-      this.layerView = new EquirectLayerView(this.renderer.xr.getBinding(), this.renderer.xr.getReferenceSpace()!, gl,
-        (l) => { session.updateRenderState({ layers: [...l, this.renderer.xr.getBaseLayer() as XRLayer] } as XRRenderStateInit); this.renderer.resetState(); });
-      if (this.panorama) this.layerView.show(this.panorama);
-      this.spheres.group.visible = false;
-      this.path = 'layer';
-    } else this.path = 'spheres';
+    if (!layersAvailable() || !base || !('textureWidth' in base)) return false;
+    const gl = this.renderer.getContext() as WebGL2RenderingContext;
+    this.layerView = new EquirectLayerView(this.renderer.xr.getBinding(), this.renderer.xr.getReferenceSpace()!, gl,
+      (l) => { session.updateRenderState({ layers: [...l, this.renderer.xr.getBaseLayer() as XRLayer] } as XRRenderStateInit); this.renderer.resetState(); });
+    if (this.panorama) this.layerView.show(this.panorama);
+    return true;
+  }
+
+  private layerFailed(e: unknown): void {
+    console.warn(`WebXR layers: no equirect layer (${(e as Error).message}); showing the panorama on spheres`);
+    this.layerView = null;
+    this.path = 'spheres';
+    this.spheres.group.visible = true;
+    this.renderer.resetState();
   }
 
   /** Test hook: the samples of the last frame drawn after this was last asked (null until then). */
@@ -157,13 +170,21 @@ export class XrViewer {
     if (!this.renderer.xr.isPresenting) return;
     // the panorama is at infinity: the spheres go where the head is
     this.spheres.group.position.copy(this.renderer.xr.getCamera().position);
-    if (frame && this.layerView) this.layerView.frame(frame);
+    if (frame && this.layerView) {
+      try { this.layerView.frame(frame); } catch (e) { this.layerFailed(e); }
+    }
     this.renderer.render(this.scene, this.camera);
-    if (this.samplesWanted && this.path === 'spheres' && this.panorama) {
+    if (this.samplesWanted && this.panorama && (this.path === 'spheres' || this.layerView?.layer)) {
       this.samplesWanted = false;
-      const base = this.session?.renderState.baseLayer;
-      this.samples = readEyeSamples(this.renderer.getContext() as WebGL2RenderingContext, base?.framebuffer ?? null,
-        this.renderer.xr.getCamera().cameras as THREE.PerspectiveCamera[], this.heading, this.panorama.url);
+      const gl = this.renderer.getContext() as WebGL2RenderingContext;
+      // (a microtask runs before the next frame moves these cameras)
+      const cams = this.renderer.xr.getCamera().cameras as THREE.PerspectiveCamera[];
+      const url = this.path === 'layer' ? this.layerView!.shown : this.panorama.url;
+      const read = (fb: WebGLFramebuffer | null) => { this.samples = readEyeSamples(gl, fb, cams, this.heading, url); };
+      // Spheres: the eyes are in the frame's framebuffer now. A layer is composited after this callback: an
+      // emulator that composites into the page's canvas (iwer's layers polyfill) has done so by the next microtask.
+      if (this.path === 'spheres') read(this.session?.renderState.baseLayer?.framebuffer ?? null);
+      else queueMicrotask(() => read(null));
     }
   }
 
