@@ -242,6 +242,25 @@ describe('headset viewer (/xr)', () => {
     await page.waitForFunction((u) => window.__vantage.xr.eyeSamples()?.panorama === u, url, { timeout: 60_000, polling: 200 });
     expect(await hook(page, (t) => t.error())).toBeNull();
   }, 90_000);
+
+  it('says what is wrong with a bad parameter, and stays usable', async () => {
+    const p = await ctx.newPage();
+    watch(p);
+    await p.goto(`${server.url}/xr#ds=site&pos=${centre.join(',')}&style=sparkle`);
+    await p.waitForFunction(() => window.__vantage?.xr, null, { timeout: 30_000 });
+    await hook(p, (t) => t.ready);
+    const err = (await hook(p, (t) => t.error()))!;
+    expect(err).toMatch(/style/);
+    expect(err).not.toMatch(/at .*\.ts|node_modules/);
+    expect(await p.locator('#xr-status').textContent()).toBe(err);
+    expect(await p.locator('#xr-thin').isVisible()).toBe(true);
+    await p.goto('about:blank'); // (a new hash alone would not load the page again)
+    await p.goto(`${server.url}/xr#ds=site&pos=1,2`);
+    await p.waitForFunction(() => window.__vantage?.xr, null, { timeout: 30_000 });
+    await hook(p, (t) => t.ready);
+    expect(await p.locator('#xr-status').textContent()).toMatch(/pos: expected three numbers/);
+    await p.close();
+  }, 60_000);
 });
 
 describe('headset viewer with WebXR layers (iwer\'s layers polyfill)', () => {

@@ -132,7 +132,10 @@ export class XrViewer {
     const session = await navigator.xr.requestSession('immersive-vr', { optionalFeatures: ['local-floor', 'layers'] });
     await this.renderer.xr.setSession(session);
     this.session = session;
-    session.addEventListener('end', () => { this.session = null; this.path = null; this.layerView = null; this.spheres.group.visible = true; });
+    session.addEventListener('end', () => {
+      this.session = null; this.path = null; this.layerView = null; this.spheres.group.visible = true;
+      this.renderer.render(this.scene, this.camera);
+    });
     this.path = this.tryLayer(session) ? 'layer' : 'spheres';
     this.spheres.group.visible = this.path === 'spheres';
   }
