@@ -581,14 +581,14 @@ SIMD_FN void gather4(const Px* p, v128_t& hi, v128_t& lo, v128_t& col) {
   col = wasm_i32x4_shuffle(ab1, cd1, 0, 1, 4, 5);
 }
 
-__attribute__((target("simd128"))) size_t logPass4(size_t all) {
+__attribute__((target("simd128"))) size_t logRun4(const Px* src, float* dst, size_t n) {
   size_t k = 0;
   const v128_t emptyHi = wasm_i32x4_splat(-1), floor4 = wasm_f32x4_splat(1e-4f), emptyLog = wasm_f32x4_splat(EMPTY_LOG);
-  for (; k + 4 <= all; k += 4) {
+  for (; k + 4 <= n; k += 4) {
     v128_t hi, lo, col;
-    gather4(pix.p + k, hi, lo, col);
+    gather4(src + k, hi, lo, col);
     const v128_t l = wasm_f32x4_pmax(vlog2(hi), floor4);  // = l < 1e-4 ? 1e-4 : l
-    wasm_v128_store(logd.p + k, wasm_v128_bitselect(emptyLog, l, wasm_i32x4_eq(hi, emptyHi)));
+    wasm_v128_store(dst + k, wasm_v128_bitselect(emptyLog, l, wasm_i32x4_eq(hi, emptyHi)));
   }
   return k;
 }
@@ -643,18 +643,29 @@ __attribute__((target("simd128"))) int edlRun4(const EdlRow& r, int a, int b) {
 
 uint32_t edlFinish() {
   const int W = fr.W;
-  // Log depth of every rendered row (the shader's logDepth: max(log2(depth), 1e-4); empty: EMPTY_LOG).
-  const size_t all = size_t(W) * size_t(fr.ry1 - fr.ry0);
-  if (!logd.ensure(all)) return ERR_OOM;
-  size_t k0 = 0;
+  // Log depth (the shader's logDepth: max(log2(depth), 1e-4); empty: EMPTY_LOG) of the rows in reach,
+  // in a ring of 2·margin + 1 rows filled just ahead of the row being shaded: the rows it reads stay in
+  // the cache, and the pixels are read from memory once (3.8 MP, loaded machine: finish with EDL
+  // 38 ms against 39-52 ms with a full-size log buffer, and 15 MB less).
+  const int R = 2 * edlMargin + 1;
+  if (!logd.ensure(size_t(W) * size_t(R))) return ERR_OOM;
+  auto ringRow = [&](int yy) { return logd.p + size_t((yy - fr.ry0) % R) * W; };
+  int next = fr.ry0;  // the next rendered row without its log depth
+  auto fillTo = [&](int last) {
+    for (; next <= last; next++) {
+      const Px* src = pix.p + size_t(next - fr.ry0) * W;
+      float* dst = ringRow(next);
+      size_t k = 0;
 #ifdef __wasm__
-  k0 = logPass4(all);
+      k = logRun4(src, dst, size_t(W));
 #endif
-  for (size_t k = k0; k < all; k++) {
-    const uint64_t key = pix.p[k].key;
-    const float l = fast_log2(depthOf(key));
-    logd.p[k] = key == EMPTY ? EMPTY_LOG : l > 1e-4f ? l : 1e-4f;
-  }
+      for (; k < size_t(W); k++) {
+        const uint64_t key = src[k].key;
+        const float l = fast_log2(depthOf(key));
+        dst[k] = key == EMPTY ? EMPTY_LOG : l > 1e-4f ? l : 1e-4f;
+      }
+    }
+  };
   // Neighbour columns per offset for the border columns: wrap (equirect, ods) or clamp inside the
   // cube face. Columns [mx, W − mx) of an equirect row (of a face: its interior) read x + dx directly.
   static Grow<int32_t> ncol;
@@ -680,14 +691,16 @@ uint32_t edlFinish() {
   const float gain = 300.0f * fr.strength / 8.0f;
   uint8_t bg[3] = {fr.bg[0], fr.bg[1], fr.bg[2]};
   for (int y = fr.y0; y < fr.y1; y++) {
+    // Rows in reach of y are within [y − margin, y + margin] ∩ rendered rows: the ring holds them.
+    fillTo(y + edlMargin < fr.ry1 - 1 ? y + edlMargin : fr.ry1 - 1);
     const int lo = y / band * band, hi = lo + band - 1;
     const float* nrow[8];
     for (int i = 0; i < 8; i++) {
       int v = y + edlDy[i];
       v = v < lo ? lo : v > hi ? hi : v;
-      nrow[i] = logd.p + size_t(v - fr.ry0) * W;
+      nrow[i] = ringRow(v);
     }
-    const float* crow = logd.p + size_t(y - fr.ry0) * W;
+    const float* crow = ringRow(y);
     const size_t ob = size_t(y - fr.y0) * W;
     const Px* prow = pix.p + size_t(y - fr.ry0) * W;
     // One pixel; `inner`: its neighbours are x + dx (no wrap, no face edge within reach).

@@ -196,8 +196,8 @@ describe.skipIf(!!unavailable)('PointRasterizer', () => {
     it('renders each region bit-identically to the full render, EDL included', () => {
       const rand = rng(11);
       const bs = [0, 1, 2, 3].map((k) => batch(randomPoints(3000, 20 + k, 40), Array.from({ length: 3000 }, () => 0xff000000 | Math.floor(rand() * 0xffffff)), 0.02 + 0.05 * k, k * 3000));
-      for (const shape of ['round', 'square'] as const) {
-        const f = frame(v, { shape, edl: { strength: 1, radius: 1.4 } });
+      for (const [shape, radius] of [['round', 1.4], ['square', 2.6]] as const) {
+        const f = frame(v, { shape, edl: { strength: 1, radius } });
         const H = f.view.height;
         const full = render(f, bs);
         const cuts = [0, 1, Math.floor(H / 3) + 1, H / 2, H / 2 + 1, H - 2, H];
@@ -214,6 +214,47 @@ describe.skipIf(!!unavailable)('PointRasterizer', () => {
         expect(full.id.filter((i) => i).length).toBeGreaterThan(1000);
         parts.forEach((p, i) => expect([p.y0, p.y1]).toEqual([cuts[i], cuts[i + 1]]));
       }
+    });
+  });
+
+  describe.each(VIEWS)('EDL against the shader formula (%s)', (_name, v) => {
+    it.each([1.4, 2.6])('matches apps/web/src/edl.ts applied to the unshaded render (radius %s)', (radius) => {
+      const rand = rng(5);
+      const pts = randomPoints(20000, 50, 30);
+      const bs = [batch(pts, Array.from(pts, () => (0xff000000 | Math.floor(rand() * 0xffffff)) >>> 0), 0.08)];
+      const f = frame(v, { background: [40, 50, 60] });
+      const { width: W, height: H, projection } = f.view;
+      const plain = render(f, bs);
+      const strength = 0.7;
+      const shaded = render({ ...f, edl: { strength, radius } }, bs);
+      expect(Buffer.from(shaded.depth.buffer).equals(Buffer.from(plain.depth.buffer))).toBe(true);
+      const logDepth = (k: number) => (plain.depth[k] ? Math.max(Math.log2(plain.depth[k]!), 1e-4) : 0);
+      const offs = Array.from({ length: 8 }, (_, i) => [Math.floor(0.5 + Math.cos(i * 0.785398) * radius), Math.floor(0.5 + Math.sin(i * 0.785398) * radius)] as const);
+      const F = W / 3, band = projection === 'ods' ? H / 2 : projection === 'cube' ? F : H;
+      let worst = 0, darkened = 0;
+      for (let y = 0; y < H; y++)
+        for (let x = 0; x < W; x++) {
+          const c = logDepth(y * W + x);
+          let sum = 0;
+          for (const [dx, dy] of offs) {
+            const lo = Math.floor(y / band) * band, ny = Math.min(lo + band - 1, Math.max(lo, y + dy));
+            let nx = x + dx;
+            if (projection === 'cube') {
+              const fl = Math.floor(x / F) * F;
+              nx = Math.min(fl + F - 1, Math.max(fl, nx));
+            } else nx = ((nx % W) + W) % W;
+            const n = logDepth(ny * W + nx);
+            if (n !== 0) sum += c === 0 ? 100 : Math.max(0, c - n);
+          }
+          const shade = Math.exp(-(sum / 8) * 300 * strength);
+          if (shade < 0.99) darkened++;
+          for (let ch = 0; ch < 3; ch++) {
+            const want = plain.color[3 * (y * W + x) + ch]! * shade;
+            worst = Math.max(worst, Math.abs(shaded.color[3 * (y * W + x) + ch]! - want));
+          }
+        }
+      expect(worst).toBeLessThanOrEqual(0.55); // rounding to a byte (0.5) plus the fast log2/exp
+      expect(darkened).toBeGreaterThan(1000);
     });
   });
 
