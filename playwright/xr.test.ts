@@ -12,7 +12,7 @@ import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import type { Browser, BrowserContext, Page } from 'playwright-core';
 import { launchChromium } from './support/launch.ts';
-import { REPO, buildWebIfStale, startServer, vantage } from './support/fixture.ts';
+import { REPO, apiRequest, buildWebIfStale, startServer, vantage } from './support/fixture.ts';
 import { directionOf, directionToPixel, projectPoint, wrapDegrees, type PanoramaView } from '@vantage/panorama/projection';
 
 type V3 = [number, number, number];
@@ -260,6 +260,33 @@ describe('headset viewer (/xr)', () => {
     await hook(p, (t) => t.ready);
     expect(await p.locator('#xr-status').textContent()).toMatch(/pos: expected three numbers/);
     await p.close();
+  }, 60_000);
+
+  it('opens a share link of a private dataset (its header goes along with the panorama requests); anonymous is refused', async () => {
+    const u = await server.access.users.create({ username: 'vera', password: 'vera password 42', displayName: 'Vera' });
+    const token = server.access.users.createToken(u.id, 'test').token;
+    server.access.datasets.set('site', { owner: u.id, public: false });
+    try {
+      const ws = (await apiRequest(server.url, token, 'POST', '/api/workspaces', { name: 'Headset', datasets: ['site'] })).body.id;
+      const link = await apiRequest(server.url, token, 'POST', `/api/workspaces/${ws}/links`, { scope: 'view' });
+      expect(link.status).toBe(201);
+      const p = await ctx.newPage();
+      watch(p);
+      await p.goto(`${server.url}/xr#share=${link.body.token}&pos=${centre.join(',')}&width=512&height=512`);
+      await p.waitForFunction(() => window.__vantage?.xr, null, { timeout: 30_000 });
+      await hook(p, (t) => t.ready);
+      expect(await hook(p, (t) => t.error())).toBeNull();
+      expect(await hook(p, (t) => t.loadedPanoramas())).toBe(1);
+      await p.goto('about:blank');
+      await p.goto(`${server.url}/xr#ds=site&pos=${centre.join(',')}&width=512&height=512`);
+      await p.waitForFunction(() => window.__vantage?.xr, null, { timeout: 30_000 });
+      await hook(p, (t) => t.ready);
+      expect(await hook(p, (t) => t.loadedPanoramas())).toBe(0);
+      expect(await p.locator('#xr-status').textContent()).toMatch(/^panorama: .*(not found|no dataset)/i);
+      await p.close();
+    } finally {
+      server.access.datasets.set('site', { public: true });
+    }
   }, 60_000);
 });
 
