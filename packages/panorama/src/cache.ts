@@ -39,6 +39,8 @@ export interface NodeData {
    */
   readonly columns: Map<string, Column>;
   readonly colours: Map<string, Uint32Array>;
+  /** Positions placed in another CRS's frame (frame.ts), by placement key. */
+  readonly placed: Map<string, { centre: [number, number, number]; positions: Float32Array }>;
   bytes: number;
 }
 
@@ -129,6 +131,17 @@ export class NodeCache {
     return c;
   }
 
+  /** The node's positions in another frame (a dataset drawn in another CRS), made by `make` on first use. */
+  placedPositions(data: NodeData, key: string, make: () => { centre: [number, number, number]; positions: Float32Array }): { centre: [number, number, number]; positions: Float32Array } {
+    let c = data.placed.get(key);
+    if (!c) {
+      c = make();
+      data.placed.set(key, c);
+      this.grow(data, c.positions.byteLength);
+    }
+    return c;
+  }
+
   /** Nodes a render in progress uses are not evicted until unpinned. */
   pin(keys: Iterable<string>): void { for (const k of keys) this.pins.set(k, (this.pins.get(k) ?? 0) + 1); }
   unpin(keys: Iterable<string>): void {
@@ -180,7 +193,7 @@ export class NodeCache {
     const t = this.nodeTask(h, rec, dims, true);
     const r = await this.loader.node(t);
     const columns = new Map(Object.entries(r.columns));
-    const d: NodeData = { key, count: r.count, centre: t.centre, positions: r.positions!, columns, colours: new Map(), bytes: 0 };
+    const d: NodeData = { key, count: r.count, centre: t.centre, positions: r.positions!, columns, colours: new Map(), placed: new Map(), bytes: 0 };
     d.bytes = d.positions.byteLength + columnBytes(columns);
     return d;
   }

@@ -1,30 +1,12 @@
 /**
  * The datasets of a render, opened: one DatasetSource per dataset version and set of layer versions (kept
  * open between renders; a new version replaces the old, whose files are closed), the node tree by key, and
- * the check that they share the first dataset's frame.
+ * (frame.ts places them in the first one's CRS).
  */
 import { DatasetSource } from '@vantage/export/source';
 import type { NodeRecord, Store } from '@vantage/store';
 import type { DatasetHandle } from './cache.ts';
-import { PanoramaInputError, type PanoramaDataset } from './types.ts';
-
-const crsName = (c: { epsg?: number; wkt?: string }): string => (c.epsg ? `EPSG:${c.epsg}` : c.wkt ? `the WKT CRS "${c.wkt.slice(0, 40)}…"` : 'no CRS');
-const sameCrs = (a: { epsg?: number; wkt?: string }, b: { epsg?: number; wkt?: string }): boolean =>
-  a.epsg || b.epsg ? a.epsg === b.epsg : (a.wkt ?? '') === (b.wkt ?? '');
-
-/**
- * The frame of a render is the first dataset's CRS. A dataset in another CRS is refused: placing it would take
- * proj4 and the affine fit of apps/web/src/core/placement.ts, which has no framework-free home yet.
- */
-export function checkFrame(datasets: readonly PanoramaDataset[]): void {
-  if (!datasets.length) throw new PanoramaInputError('datasets', 'no dataset to draw');
-  const first = datasets[0].meta;
-  for (const d of datasets.slice(1)) {
-    if (!sameCrs(first.crs, d.meta.crs)) {
-      throw new PanoramaInputError('datasets', `dataset "${d.meta.id}" is in ${crsName(d.meta.crs)}, the panorama's frame (dataset "${first.id}") in ${crsName(first.crs)}: datasets in different CRSs cannot be drawn together yet`);
-    }
-  }
-}
+import type { PanoramaDataset } from './types.ts';
 
 interface Open { handle: Promise<DatasetHandle>; version: string }
 

@@ -7,7 +7,8 @@
 import type { Store } from '@vantage/store';
 import { NodeCache, type DatasetHandle, type NodeData } from './cache.ts';
 import { colourNode, resolveStyles } from './colour.ts';
-import { DatasetHandles, checkFrame } from './datasets.ts';
+import { DatasetHandles } from './datasets.ts';
+import { boxToFrame, framePlacements, placePositions, type FrameAffine } from './frame.ts';
 import { pixelAngle } from './projection.ts';
 import { selectNodes } from './select.ts';
 import { PanoramaInputError, type PanoramaDataset, type RenderRequest, type Rendered, type Stage } from './types.ts';
@@ -79,12 +80,16 @@ export class PanoramaRenderer {
     const t0 = performance.now();
     let t = t0;
     const lap = (s: Stage): void => { const now = performance.now(); seconds[s] += (now - t) / 1000; t = now; if (signal?.aborted) throw abortError(signal); };
-    checkFrame(req.datasets);
+    const placements = framePlacements(req.datasets);
     const view = { projection: req.projection, width: req.width, height: req.height, position: req.position, heading: req.heading, ipd: req.ipd };
     const handles = await Promise.all(req.datasets.map((d) => this.handles.get(d)));
     const z: [number, number] = [Math.min(...handles.map((h) => h.meta.min[2])), Math.max(...handles.map((h) => h.meta.max[2]))];
     const styles = resolveStyles(req.style, handles, (h, name) => layerAttribute(req.datasets[handles.indexOf(h)], name), z);
-    const sel = selectNodes(handles.map((h) => ({ nodes: h.nodes })), { position: req.position, pixelAngle: pixelAngle(view), budget: req.budget });
+    const trees = handles.map((h, i) => {
+      const a = placements[i];
+      return { nodes: h.nodes, boxToFrame: a ? (min: readonly number[], max: readonly number[]) => boxToFrame(a, min, max) : undefined };
+    });
+    const sel = selectNodes(trees, { position: req.position, pixelAngle: pixelAngle(view), budget: req.budget });
     lap('select');
 
     const keys = sel.nodes.map((s) => `${handles[s.tree].meta.dir}/${s.node.key}`);
@@ -107,8 +112,10 @@ export class PanoramaRenderer {
       sel.nodes.forEach((s, i) => {
         const d = data[i], st = styles[s.tree];
         const colors = this.cache.colours(d, st.key, () => colourNode(st, d, sharedWords(d.count)));
+        const a = placements[s.tree];
+        const at = a ? this.cache.placedPositions(d, a.key, () => placePositions(a, d.centre, d.positions)) : d;
         batches.push({ dataset: handles[s.tree].meta.id, node: s.node.key, idBase, count: d.count });
-        raster.push({ positions: d.positions, colors, origin: d.centre, spacing: s.node.spacing, idBase });
+        raster.push({ positions: at.positions, colors, origin: at.centre, spacing: s.node.spacing, idBase });
         idBase += d.count;
       });
       lap('colour');
@@ -126,7 +133,11 @@ export class PanoramaRenderer {
     }
   }
 
-  /** The point an id names: its real position (its dataset's CRS) and every attribute (layer ones as '<layer>.<attr>'; no-data → null). */
+  /**
+   * The point an id names: its real position in its dataset's own CRS (for a dataset drawn in another CRS's
+   * frame, `frame.ts` framePlacements(...)[i].exact maps it) and every attribute (layer ones as '<layer>.<attr>';
+   * no-data → null).
+   */
   async point(ds: PanoramaDataset, node: string, index: number): Promise<{ position: [number, number, number]; attributes: Record<string, number | null> }> {
     const h = await this.handles.get(ds);
     const rec = h.nodes.get(node);
@@ -148,9 +159,10 @@ export class PanoramaRenderer {
     return { position, attributes };
   }
 
+  /** Viewpoints in the frame of the first dataset (the others placed in it, as render does). */
   viewpoints(datasets: PanoramaDataset[], opts: ViewpointOptions = {}): Promise<Viewpoint[]> {
-    checkFrame(datasets);
-    return findViewpoints(datasets, opts, (d) => this.handles.get(d), (h: DatasetHandle, rec) => this.cache.node(h, rec).then((r) => r.data));
+    const placements = framePlacements(datasets);
+    return findViewpoints(datasets, placements, opts, (d) => this.handles.get(d), (h: DatasetHandle, rec) => this.cache.node(h, rec).then((r) => r.data));
   }
 
   async close(): Promise<void> {

@@ -6,6 +6,7 @@
  */
 import type { NodeRecord } from '@vantage/store';
 import type { DatasetHandle, NodeData } from './cache.ts';
+import { boxToFrame, toFrame, type FrameAffine } from './frame.ts';
 import { PanoramaInputError, type PanoramaDataset } from './types.ts';
 
 export interface ViewpointOptions { spacing?: number; at?: [number, number]; eyeHeight?: number }
@@ -28,14 +29,15 @@ const percentile = (a: number[], q: number): number => {
 };
 
 export async function findViewpoints(
-  datasets: PanoramaDataset[], opts: ViewpointOptions,
+  datasets: PanoramaDataset[], placements: (FrameAffine | null)[], opts: ViewpointOptions,
   handleOf: (d: PanoramaDataset) => Promise<DatasetHandle>, nodeOf: (h: DatasetHandle, rec: NodeRecord) => Promise<NodeData>,
 ): Promise<Viewpoint[]> {
   const eye = opts.eyeHeight ?? 1.7;
   if (!Number.isFinite(eye)) throw new PanoramaInputError('eyeHeight', 'the eye height must be a number');
   const handles = await Promise.all(datasets.map(handleOf));
-  const min = [Math.min(...handles.map((h) => h.meta.min[0])), Math.min(...handles.map((h) => h.meta.min[1]))];
-  const max = [Math.max(...handles.map((h) => h.meta.max[0])), Math.max(...handles.map((h) => h.meta.max[1]))];
+  const boxes = handles.map((h, i) => (placements[i] ? boxToFrame(placements[i]!, h.meta.min, h.meta.max) : h.meta));
+  const min = [Math.min(...boxes.map((b) => b.min[0])), Math.min(...boxes.map((b) => b.min[1]))];
+  const max = [Math.max(...boxes.map((b) => b.max[0])), Math.max(...boxes.map((b) => b.max[1]))];
   const side = Math.max(max[0] - min[0], max[1] - min[1]);
   const spacing = opts.spacing ?? Math.max(MIN_SPACING, side / DEFAULT_CELLS);
   if (!(spacing > 0) || !Number.isFinite(spacing)) throw new PanoramaInputError('spacing', 'the spacing must be a positive number of metres');
@@ -48,11 +50,16 @@ export async function findViewpoints(
   const deepest = Math.max(...handles.map((h) => Math.max(...[...h.nodes.values()].map((n) => n.level))));
   while (level < deepest && upTo(level + 1) <= SAMPLE_POINTS) level++;
   const xs: number[] = [], ys: number[] = [], zs: number[] = [];
-  for (const h of handles) {
+  for (const [k, h] of handles.entries()) {
     const recs = [...h.nodes.values()].filter((n) => n.level <= level && n.numPoints > 0);
+    const a = placements[k];
     for (const d of await Promise.all(recs.map((r) => nodeOf(h, r)))) {
       const p = d.positions, [cx, cy, cz] = d.centre;
-      for (let i = 0; i < d.count; i++) { xs.push(p[i * 3] + cx); ys.push(p[i * 3 + 1] + cy); zs.push(p[i * 3 + 2] + cz); }
+      for (let i = 0; i < d.count; i++) {
+        const x = p[i * 3] + cx, y = p[i * 3 + 1] + cy, z = p[i * 3 + 2] + cz;
+        const f = a ? toFrame(a, x, y, z) : [x, y, z];
+        xs.push(f[0]); ys.push(f[1]); zs.push(f[2]);
+      }
     }
   }
 

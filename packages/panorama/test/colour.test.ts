@@ -37,7 +37,7 @@ function node(): NodeData {
     ['rgb', rgb], ['intensity', intensity], ['classification', cls], ['returnNumber', rn], ['numberOfReturns', nr], ['gpsTime', gps],
     ['classes.classification@v1', layerCls], ['change.distance@v2', dist],
   ]);
-  return { key: 'a@1/r', count: N, centre: [5, 5, 120], positions, columns, colours: new Map(), bytes: 0 };
+  return { key: 'a@1/r', count: N, centre: [5, 5, 120], positions, columns, colours: new Map(), placed: new Map(), bytes: 0 };
 }
 
 const rgba = (w: number) => [w & 255, (w >>> 8) & 255, (w >>> 16) & 255, w >>> 24];

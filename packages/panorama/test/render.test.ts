@@ -164,12 +164,12 @@ describe('PanoramaRenderer', () => {
     expect(r.stats.nodes).toBeGreaterThan(0);
   }, 60_000);
 
-  it('a dataset in another CRS than the first is refused, naming both CRSs', async () => {
-    const other = { ...fx.datasets[1], meta: { ...fx.datasets[1].meta, crs: { epsg: 25832, source: 'geotiff' } } };
+  it('a dataset in a CRS that cannot be reprojected here is refused, naming both CRSs', async () => {
+    const other = { ...fx.datasets[1], meta: { ...fx.datasets[1].meta, crs: { epsg: 2056, source: 'geotiff' } } };
     const e = await renderer.render(request({ datasets: [fx.datasets[0], other] })).catch((x) => x);
     expect(e).toBeInstanceOf(PanoramaInputError);
     expect(e.param).toBe('datasets');
-    expect(e.message).toContain('EPSG:25832');
+    expect(e.message).toContain('EPSG:2056');
     expect(e.message).toContain('EPSG:32632');
   });
 });
