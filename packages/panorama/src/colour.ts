@@ -13,7 +13,7 @@
  *   symmetric about 0 for the diverging ramp), NO_VALUE_COLOR without a value; `clip` hides values outside.
  * A hidden class is not drawn in any style (the shader tests the class in every style).
  */
-import { NO_VALUE_COLOR, RETURN_COLORS, classTable, rampColor, rampPosition, type RampName } from '@vantage/styles';
+import { NO_VALUE_COLOR, RAMPS, RETURN_COLORS, STYLES, classTable, rampColor, rampPosition, type RampName } from '@vantage/styles';
 import { columnId, type Column, type DatasetHandle, type NodeData } from './cache.ts';
 import { PanoramaInputError, type PanoramaStyle } from './types.ts';
 
@@ -79,6 +79,8 @@ export function resolveStyles(
     const l = layerAttr(h, name);
     return l ? { min: l.min ?? 0, max: l.max ?? 1, noData: l.noData === 'NaN' ? NaN : l.noData } : undefined;
   };
+  if (!STYLES.includes(s.style)) throw new PanoramaInputError('style', `unknown style "${String(s.style)}" (one of ${STYLES.join(', ')})`);
+  if (!RAMPS.includes(s.ramp)) throw new PanoramaInputError('ramp', `unknown ramp "${String(s.ramp)}" (one of ${RAMPS.join(', ')})`);
   const hidden = same(s.hidden);
   if (s.style === 'attribute') {
     const name = s.attribute ?? 'intensity';

@@ -121,10 +121,9 @@ export class PanoramaRenderer {
       lap('colour');
 
       const out = await this.pool.render({ view, background: req.background, shape: req.shape, size: req.size, edl: req.edl }, raster);
-      const tr = performance.now();
+      // The threads' own times (the slower thread's); what the messages and buffers cost besides is in total.
       seconds.raster = out.seconds.raster;
       seconds.edl = out.seconds.edl;
-      t = tr;
       if (signal?.aborted) throw abortError(signal);
       seconds.total = (performance.now() - t0) / 1000;
       return { view, color: out.color, depth: out.depth, id: out.id, batches, stats: { points: idBase, nodes: batches.length, loadedNodes, seconds } };

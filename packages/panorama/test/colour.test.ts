@@ -106,5 +106,7 @@ describe('colours', () => {
     expect(a.param).toBe('attr');
     expect(a.message).toContain('"nope"');
     expect((err({ ...base, style: 'classification', classAttr: 'classes.nope' }) as PanoramaInputError).param).toBe('cls');
+    expect((err({ ...base, style: 'shiny' as 'rgb' }) as PanoramaInputError).param).toBe('style');
+    expect((err({ ...base, style: 'rgb', ramp: 'rainbow' as 'gray' }) as PanoramaInputError).param).toBe('ramp');
   });
 });
