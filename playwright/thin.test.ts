@@ -132,7 +132,7 @@ afterAll(async () => {
 describe('phone viewer (/thin)', () => {
   it('opens on the first viewpoint and shows a panorama, then one sized to the screen', async () => {
     const ms = await openThin(page, '#ds=site');
-    console.log(`[thin] first image on screen ${ms.toFixed(0)} ms after navigation (390 × 844, loopback, machine under load)`);
+    console.log(`[thin] first image on screen ${ms.toFixed(0)} ms after navigation (390 × 844, loopback, machine under load); the page's script began at ${(await page.evaluate('window.__vantage.thin.scriptStartMs()') as number).toFixed(0)} ms`);
     console.log('[thin] requests (start, duration ms):', (await page.evaluate(() => performance.getEntriesByType('resource')
       .map((e) => `${new URL(e.name).pathname.replace(/^\/api\/panoramas\/v\/.*\./, '/api/panoramas/v/….')}${new URL(e.name).searchParams.get('width') ?? ''} ${e.startTime.toFixed(0)}+${e.duration.toFixed(0)}`))).join('; '));
     const v = await hook(page, (t) => t.view());
@@ -268,6 +268,24 @@ describe('phone viewer (/thin)', () => {
     expect(r.ms).toBeGreaterThan(0);
     expect((await hook(page, (t) => t.shownSize()))![0]).toBeGreaterThan(1024);
     expect(await hook(page, (t) => t.view().heading)).toBe(180);
+  });
+
+  it('walking out of the data says so; the view and the buttons stay', async () => {
+    // the first viewpoint is at the grid's corner: walk away from the data's middle
+    const [x0, y0, x1, y1] = vps.bounds, start = vps.viewpoints[0].position;
+    const away = (Math.atan2(start[0] - (x0 + x1) / 2, start[1] - (y0 + y1) / 2) * 180) / Math.PI;
+    await openThin(page, `#ds=site&pos=${start.join(',')}&heading=${((away + 360) % 360).toFixed(1)}&pitch=0&fov=70`);
+    for (let i = 0; i < 40 && !(await hook(page, (t) => t.error())); i++) {
+      await page.tap('#thin-walk');
+      await page.waitForFunction(() => !(document.querySelector('#thin-walk') as HTMLButtonElement).disabled, null, { timeout: 60_000 });
+    }
+    expect(await page.textContent('#thin-message')).toMatch(/^No data ahead to walk to/);
+    expect(await hook(page, (t) => t.loadedImages())).toBeGreaterThan(0);
+    expect(await page.isEnabled('#thin-walk')).toBe(true);
+    // the user stays where the last step took them, with its panorama on screen
+    const v = await hook(page, (t) => t.view());
+    expect(new URL((await hook(page, (t) => t.panoramaUrl()))!).searchParams.get('position')).toBe(v.position!.map((q) => String(Math.round(q * 1000) / 1000)).join(','));
+    await shot(page, 'thin-walk-out.png');
   });
 
   it('a copied link reopens the same view', async () => {

@@ -72,6 +72,10 @@ export class PanoramaDisplay {
     const u = (n: string) => gl.getUniformLocation(p, n);
     this.loc = { tex: u('uTex'), f: u('uF'), r: u('uR'), u: u('uU'), centre: u('uCentre'), focal: u('uFocal'), heading: u('uHeading') };
     gl.bindVertexArray(gl.createVertexArray());
+    // Phones drop the GL context of a page left in the background: the page comes back from its link (the
+    // hash holds the view), which makes the program, the texture and the image again.
+    canvas.addEventListener('webglcontextlost', (e) => e.preventDefault());
+    canvas.addEventListener('webglcontextrestored', () => location.reload());
     new ResizeObserver(() => this.resize()).observe(canvas);
     this.resize();
   }

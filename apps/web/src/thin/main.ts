@@ -15,6 +15,8 @@ import { MiniMap } from './minimap.ts';
 import { PointSheet } from './sheet.ts';
 import { ThinViewer } from './viewer.ts';
 
+/** When this script began to run (ms since navigation): what the page's own code adds to the first image is after it. */
+const scriptStart = performance.now();
 const root = document.getElementById('thin')!;
 const el = <K extends keyof HTMLElementTagNameMap>(tag: K, props: Partial<HTMLElementTagNameMap[K]> = {}): HTMLElementTagNameMap[K] =>
   Object.assign(document.createElement(tag), props);
@@ -151,6 +153,7 @@ const hook = {
   pointPayloadRequests: () => payloadRequests,
   /** performance.now() (ms since navigation) when the first image was on screen. */
   firstImageMs: () => viewer?.firstImageAt ?? null,
+  scriptStartMs: () => scriptStart,
   error: () => errorText,
   datasets: () => viewer?.datasets.slice() ?? [],
   viewpoints: () => viewer?.places ?? null,

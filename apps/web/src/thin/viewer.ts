@@ -178,8 +178,11 @@ export class ThinViewer {
     if (!from) return;
     const h = (this.state.heading * Math.PI) / 180, s = this.stepLength();
     const x = from[0] + Math.sin(h) * s, y = from[1] + Math.cos(h) * s;
-    const got = await viewpoints(this.datasets, [x, y]);
-    if (!got.viewpoints.length) throw new ApiError(400, 'no_ground', 'No points ahead to stand on');
+    // Beyond the data the server answers 400 (the position must lie near some dataset): the user reads that as "no further".
+    const got = await viewpoints(this.datasets, [x, y]).catch((e: unknown) => {
+      throw e instanceof ApiError && e.status === 400 ? new ApiError(400, e.code, `No data ahead to walk to (${e.message})`) : e;
+    });
+    if (!got.viewpoints.length) throw new ApiError(400, 'no_ground', 'No data ahead to walk to: no points to stand on there');
     await this.goTo(got.viewpoints[0].position);
   }
 
