@@ -73,21 +73,22 @@ export class XrViewer {
     return { projection: 'ods', width: p.width, height: p.height, position: this.position!, heading: this.heading, ipd };
   }
 
-  private query() { return viewQuery(this.datasets, this.position!, this.heading, this.hash.style); }
+  /** The view parameters at a position (default: the shown panorama's, what picks must be asked with). */
+  private query(at: Vec3 = this.position!) { return viewQuery(this.datasets, at, this.heading, this.hash.style); }
 
   /** Datasets and the first viewpoint, then its panorama (shown in the flat preview until a session starts). */
   async open(datasets: string[]): Promise<void> {
     this.datasets = datasets;
-    if (this.hash.pos) this.position = this.hash.pos;
-    else {
+    let at = this.hash.pos;
+    if (!at) {
       const vps = await this.loadViewpoints();
       const b = this.viewpointBounds!;
       const cx = (b[0] + b[2]) / 2, cy = (b[1] + b[3]) / 2;
       const near = vps.reduce<Viewpoint | null>((a, v) => (!a || Math.hypot(v.position[0] - cx, v.position[1] - cy) < Math.hypot(a.position[0] - cx, a.position[1] - cy) ? v : a), null);
       if (!near) throw new Error('viewpoints: the server found no place to stand in these datasets');
-      this.position = near.position;
+      at = near.position;
     }
-    await this.goTo(this.position);
+    await this.goTo(at);
   }
 
   private viewpointBounds: [number, number, number, number] | null = null;
@@ -99,19 +100,19 @@ export class XrViewer {
     return r.viewpoints;
   }
 
-  /** Load the panorama at `position`; the one on screen stays until the new one is decoded. */
+  /**
+   * Load the panorama at `position`; the one on screen stays until the new one is decoded, and `position`
+   * (what picks are asked with) stays the shown one's until then.
+   */
   async goTo(position: Vec3): Promise<void> {
     this.loading?.abort();
     const ctrl = new AbortController();
     this.loading = ctrl;
-    const prev = this.position;
-    this.position = position;
     let p: Panorama;
     try {
-      p = await loadPanorama(panoramaUrl(this.query()), this.headers(), ctrl.signal);
+      p = await loadPanorama(panoramaUrl(this.query(position)), this.headers(), ctrl.signal);
     } catch (e) {
       if (ctrl.signal.aborted) return;
-      this.position = prev ?? position;
       throw e;
     } finally {
       if (this.loading === ctrl) this.loading = null;
@@ -119,6 +120,7 @@ export class XrViewer {
     if (ctrl.signal.aborted) { p.bitmap.close(); return; }
     const old = this.panorama;
     this.panorama = p;
+    this.position = position;
     this.spheres.show(p);
     this.layerView?.show(p);
     old?.bitmap.close();
