@@ -11,13 +11,14 @@
 //   raster_finish()            EDL and the region's outputs; raster_out(0|1|2) = colour RGB8, depth f32, id u32
 //   raster_project(...)        (tests) the kernel's own fractional pixel coordinates of points
 //
-// Speed (node --import tsx on a scratch script, one thread, min of 8 runs, on this 2-core machine while
-// six other sessions loaded it to 8-10): 3 M points into the left eye (2360×1600) of a 2360×3200 ODS
-// panorama, size 1, round splats, 300 batches of 10 k: LOD-like nodes (100×100 points on a patch,
-// spacing ≈ one pixel at its distance, patches anywhere in a 1 km box) 189 ms begin + copy in + draw;
-// points uniform in the 1 km box batched by distance (spacing = the batch's distance · pixelAngle: no
-// locality, the cache's worst case) 221 ms. EDL over that eye (3.8 MP): 30 ms (finish with EDL minus
-// finish without; the copies out are the rest of finish, 25 ms). Before SIMD: draw 250-300 ms, EDL 140 ms.
+// Speed (node --import tsx on scratch scripts, one thread, min of 8-10 runs, on this 2-core machine
+// while other sessions loaded it to 8-10, so the spread between runs of the same build was up to 2x):
+// 3 M points into the left eye (2360×1600) of a 2360×3200 ODS panorama, size 1, round splats, 300
+// batches of 10 k, begin + copy in + draw: LOD-like nodes (100×100 points on a patch, spacing ≈ one
+// pixel at its distance, patches anywhere in a 1 km box) 160-250 ms; points uniform in the 1 km box
+// batched by distance (spacing = the batch's distance · pixelAngle: no locality inside a batch, the
+// cache's worst case) 220-380 ms. EDL over that eye (3.8 MP; raster_finish with EDL minus without,
+// which writes the same outputs): 19-33 ms, typically 21. Before the SIMD paths: draw 250-300 ms, EDL 140 ms.
 //
 // Depth test: a pixel keeps the smallest 64-bit key (float32 depth bits << 32 | id). Positive float bit
 // patterns order like the floats, so one integer compare is "nearer wins, equal depth: lower id wins",
@@ -308,6 +309,9 @@ __attribute__((target("simd128"))) uint32_t drawOds4(const Batch& b, bool left, 
   const int eh = fr.eyeH;
   const v128_t R = wasm_f32x4_splat(r), R2 = wasm_f32x4_splat(r * r), K = wasm_f32x4_splat(b.K), half = wasm_f32x4_splat(0.5f);
   const v128_t W2 = wasm_f32x4_splat(0.5f * float(fr.W));
+  // Row bands of each eye in eye-row coordinates (the scalar tests below, as vectors).
+  const v128_t lLo4 = wasm_f32x4_splat(float(lLo)), lHi4 = wasm_f32x4_splat(float(lHi));
+  const v128_t rLo4 = wasm_f32x4_splat(float(rLo - eh)), rHi4 = wasm_f32x4_splat(float(rHi - eh));
   alignas(16) float xl[4], xr[4], yy[4], dd[4], hh[4], hx[4];
   alignas(16) uint32_t ok[4];
   uint32_t i = 0;
@@ -325,17 +329,22 @@ __attribute__((target("simd128"))) uint32_t drawOds4(const Batch& b, bool left, 
     const v128_t ok4 = wasm_v128_and(valid, wasm_f32x4_lt(dep, wasm_f32x4_splat(INF_F)));
     const v128_t hw = wasm_f32x4_mul(half, vclampSplat(wasm_f32x4_div(K, dep)));
     const v128_t row = vrowOf(vatan2(Z, t));
+    // A band of rows (a worker's share): no azimuth for 4 points whose splats all miss it.
+    const v128_t top = wasm_f32x4_add(wasm_f32x4_add(row, hw), half), bottom = wasm_f32x4_sub(wasm_f32x4_sub(row, hw), half);
+    const bool inL = left && wasm_v128_any_true(wasm_v128_and(ok4, wasm_v128_and(wasm_f32x4_ge(top, lLo4), wasm_f32x4_le(bottom, lHi4))));
+    const bool inR = right && wasm_v128_any_true(wasm_v128_and(ok4, wasm_v128_and(wasm_f32x4_ge(top, rLo4), wasm_f32x4_le(bottom, rHi4))));
+    if (!inL && !inR) continue;
     const v128_t hwx = wasm_f32x4_pmin(wasm_f32x4_div(wasm_f32x4_mul(hw, dep), t), W2);
-    if (left) wasm_v128_store(xl, vcolumnOf(vatan2(wasm_f32x4_sub(wasm_f32x4_mul(Y, t), wasm_f32x4_mul(X, R)), wasm_f32x4_add(wasm_f32x4_mul(X, t), wasm_f32x4_mul(Y, R)))));
-    if (right) wasm_v128_store(xr, vcolumnOf(vatan2(wasm_f32x4_add(wasm_f32x4_mul(Y, t), wasm_f32x4_mul(X, R)), wasm_f32x4_sub(wasm_f32x4_mul(X, t), wasm_f32x4_mul(Y, R)))));
+    if (inL) wasm_v128_store(xl, vcolumnOf(vatan2(wasm_f32x4_sub(wasm_f32x4_mul(Y, t), wasm_f32x4_mul(X, R)), wasm_f32x4_add(wasm_f32x4_mul(X, t), wasm_f32x4_mul(Y, R)))));
+    if (inR) wasm_v128_store(xr, vcolumnOf(vatan2(wasm_f32x4_add(wasm_f32x4_mul(Y, t), wasm_f32x4_mul(X, R)), wasm_f32x4_sub(wasm_f32x4_mul(X, t), wasm_f32x4_mul(Y, R)))));
     wasm_v128_store(yy, row), wasm_v128_store(dd, dep), wasm_v128_store(hh, hw), wasm_v128_store(hx, hwx), wasm_v128_store(ok, ok4);
     for (int k = 0; k < 4; k++) {
       if (!ok[k]) continue;
       const float rw = yy[k], w = hh[k];
       const uint64_t key = keyOf(dd[k], b.idBase + i + k + 1);
       const uint32_t c = b.col[i + k];
-      if (left && rw + w + 0.5f >= float(lLo) && rw - w - 0.5f <= float(lHi)) splat(xl[k], rw, hx[k], w, key, c, lLo, lHi, 0, fr.W, true);
-      if (right && rw + float(eh) + w + 0.5f >= float(rLo) && rw + float(eh) - w - 0.5f <= float(rHi))
+      if (inL && rw + w + 0.5f >= float(lLo) && rw - w - 0.5f <= float(lHi)) splat(xl[k], rw, hx[k], w, key, c, lLo, lHi, 0, fr.W, true);
+      if (inR && rw + float(eh) + w + 0.5f >= float(rLo) && rw + float(eh) - w - 0.5f <= float(rHi))
         splat(xr[k], rw + float(eh), hx[k], w, key, c, rLo, rHi, 0, fr.W, true);
     }
   }
@@ -346,6 +355,7 @@ __attribute__((target("simd128"))) uint32_t drawEquirect4(const Batch& b) {
   const int rowLo = fr.ry0, rowHi = fr.ry1;
   const v128_t K = wasm_f32x4_splat(b.K), half = wasm_f32x4_splat(0.5f), zero = wasm_f32x4_splat(0.0f);
   const v128_t W2 = wasm_f32x4_splat(0.5f * float(fr.W));
+  const v128_t lo4 = wasm_f32x4_splat(float(rowLo)), hi4 = wasm_f32x4_splat(float(rowHi));
   alignas(16) float xx[4], yy[4], dd[4], hh[4], hx[4];
   alignas(16) uint32_t ok[4];
   uint32_t i = 0;
@@ -362,6 +372,8 @@ __attribute__((target("simd128"))) uint32_t drawEquirect4(const Batch& b) {
     const v128_t h = wasm_f32x4_sqrt(d2);
     const v128_t hw = wasm_f32x4_mul(half, vclampSplat(wasm_f32x4_div(K, dep)));
     const v128_t row = vrowOf(vatan2(Z, h));
+    const v128_t top = wasm_f32x4_add(wasm_f32x4_add(row, hw), half), bottom = wasm_f32x4_sub(wasm_f32x4_sub(row, hw), half);
+    if (!wasm_v128_any_true(wasm_v128_and(valid, wasm_v128_and(wasm_f32x4_ge(top, lo4), wasm_f32x4_le(bottom, hi4))))) continue;
     v128_t hwx = wasm_v128_bitselect(wasm_f32x4_div(wasm_f32x4_mul(hw, dep), h), W2, wasm_f32x4_gt(h, zero));
     hwx = wasm_f32x4_pmin(hwx, W2);
     wasm_v128_store(xx, vcolumnOf(vatan2(Y, X)));
