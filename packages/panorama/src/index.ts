@@ -17,6 +17,7 @@ import { findViewpoints, type Viewpoint, type ViewpointOptions } from './viewpoi
 
 export * from './types.ts';
 export { selectNodes, REFINE_FACTOR, MIN_DISTANCE } from './select.ts';
+export { framePlacements, type FrameAffine } from './frame.ts';
 export type { Viewpoint, ViewpointOptions } from './viewpoints.ts';
 
 /**
