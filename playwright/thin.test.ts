@@ -20,7 +20,7 @@ type Thin = {
   loadedImages(): number; pointPayloadRequests(): number; firstImageMs(): number | null; error(): string | null;
   viewpoints(): { bounds: number[]; viewpoints: { position: V3 }[] } | null; mapPixel(p: V3): [number, number] | null;
   project(p: V3): [number, number, number]; goTo(p: V3, heading?: number): Promise<{ ms: number }>;
-  datasets(): string[]; setLook(l: { heading?: number; pitch?: number; fov?: number }): void;
+  datasets(): string[]; pixelAt(x: number, y: number): { u: number; v: number; x: number; y: number } | null; setLook(l: { heading?: number; pitch?: number; fov?: number }): void;
 };
 declare const window: { __vantage: { thin: Thin } };
 
@@ -181,6 +181,42 @@ describe('phone viewer (/thin)', () => {
     expect(meanDiff(a.data, b.data)).toBeGreaterThan(3);
     // the image was turned on the client: the same panorama, no new request
     expect(await hook(page, (t) => t.loadedImages())).toBe(2);
+  });
+
+  it('the picture on screen is the panorama where projection.ts puts each pixel\'s ray', async () => {
+    await openThin(page, `#ds=site&pos=${centre.join(',')}&heading=57&pitch=-15&fov=70`);
+    await full(page);
+    await page.evaluate(() => new Promise((r) => requestAnimationFrame(() => requestAnimationFrame(r))));
+    const img = await shot(page, 'thin-rule.png');
+    const pts: [number, number][] = [];
+    for (let y = 90; y <= 660; y += 30) for (let x = 15; x <= 375; x += 30) pts.push([x, y]);
+    // the panorama's own pixels at the panorama pixel each screen pixel's ray falls on (the hook's pixelAt:
+    // camera.ts's ray, projection.ts's projectPoint), and at a heading 5° off for comparison
+    const got = await page.evaluate(async (q) => {
+      const t = window.__vantage.thin;
+      const bmp = await createImageBitmap(await (await fetch(t.imageUrl()!)).blob());
+      const c = new OffscreenCanvas(bmp.width, bmp.height), g = c.getContext('2d')!;
+      g.drawImage(bmp, 0, 0);
+      const px = g.getImageData(0, 0, bmp.width, bmp.height).data;
+      const texel = (u: number, v: number, c: number) => px[(Math.min(bmp.height - 1, Math.max(0, v)) * bmp.width + (((u % bmp.width) + bmp.width) % bmp.width)) * 4 + c];
+      // bilinear between texel centres, as the GPU samples (at the screen pixel's centre)
+      const at = (fx: number, fy: number) => {
+        const x0 = Math.floor(fx - 0.5), y0 = Math.floor(fy - 0.5), ax = fx - 0.5 - x0, ay = fy - 0.5 - y0;
+        return [0, 1, 2].map((c) => (texel(x0, y0, c) * (1 - ax) + texel(x0 + 1, y0, c) * ax) * (1 - ay) + (texel(x0, y0 + 1, c) * (1 - ax) + texel(x0 + 1, y0 + 1, c) * ax) * ay);
+      };
+      const off = (5 / 360) * bmp.width;
+      return q.map(([x, y]) => { const p = t.pixelAt(x + 0.5, y + 0.5)!; return { right: at(p.x, p.y), wrong: at(p.x + off, p.y) }; });
+    }, pts);
+    // mean |Δ| over the samples where points are drawn (the sky is the same colour whatever the rule)
+    const drawn = pts.map(([x, y], i) => ({ o: (y * img.width + x) * 4, i })).filter(({ o }) => [0, 1, 2].some((c) => Math.abs(img.data[o + c] - BG[c]) > 12));
+    expect(drawn.length).toBeGreaterThan(pts.length / 4);
+    const diff = (k: 'right' | 'wrong') => drawn.reduce((s, { o, i }) => s + [0, 1, 2].reduce((t, c) => t + Math.abs(img.data[o + c] - got[i][k][c]), 0) / 3, 0) / drawn.length;
+    const right = diff('right'), wrong = diff('wrong');
+    console.log(`[thin] screen vs panorama pixel by the rule: mean |Δ| ${right.toFixed(1)} (5° off: ${wrong.toFixed(1)}) over ${drawn.length} drawn of ${pts.length} sampled pixels`);
+    // the same decoded JPEG sampled the GPU's way: 0.4 levels measured (float precision of the shader, mip
+    // blending); a rule 5° off lands on other splats (36 levels)
+    expect(right).toBeLessThan(3);
+    expect(wrong).toBeGreaterThan(15);
   });
 
   it('pinch and wheel zoom within 20–100°; the device\'s orientation steers once Motion is on', async () => {

@@ -53,7 +53,7 @@ export async function fetchPanorama(url: string, signal: AbortSignal): Promise<{
   const res = await fetch(url, { headers: authHeaders(), signal });
   if (!res.ok) throw await failure(res, 'Panorama');
   const blob = await res.blob();
-  const image = await createImageBitmap(blob, { imageOrientation: 'none', premultiplyAlpha: 'none', colorSpaceConversion: 'none' });
+  const image = await createImageBitmap(blob, { premultiplyAlpha: 'none', colorSpaceConversion: 'none' });
   return { image, url: res.url };
 }
 

@@ -123,7 +123,11 @@ async function open(): Promise<void> {
     const w = got.workspace;
     // The workspace's style where the link sets none (its render configuration, as the owner left it).
     const rc = w.renderConfig ?? {};
-    if (!state.style.style && typeof rc.style === 'string') state.style.style = rc.style;
+    if (!state.style.style && typeof rc.style === 'string') {
+      state.style.style = rc.style;
+      if (typeof rc.attribute === 'string' && rc.style === 'attribute') state.style.attr ??= rc.attribute;
+      if (typeof rc.ramp === 'string') state.style.ramp ??= rc.ramp;
+    }
     if (!state.style.hide && Array.isArray(rc.hiddenClasses) && rc.hiddenClasses.length) state.style.hide = rc.hiddenClasses.join(',');
     annotations.set(w.elements);
     followWorkspace(w.id, w.changeSeq, (ev) => { annotations.apply(ev); annotations.update(); }, (end) => showError(accessEndedLine(end)));

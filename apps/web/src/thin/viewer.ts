@@ -122,8 +122,8 @@ export class ThinViewer {
     }, 350);
   }
 
-  /** The panorama pixel (column, row) under CSS pixel (x, y) of the canvas, by the projection rules. */
-  pixelAt(x: number, y: number): { u: number; v: number } | null {
+  /** The panorama pixel (column u, row v; x, y its fractional position) under CSS pixel (x, y) of the canvas, by the projection rules. */
+  pixelAt(x: number, y: number): { u: number; v: number; x: number; y: number } | null {
     const view = this.shownView();
     if (!view) return null;
     const c = this.display.canvas;
@@ -131,7 +131,7 @@ export class ThinViewer {
     const p = view.position;
     const hit = projectPoint(view, [p[0] + d[0], p[1] + d[1], p[2] + d[2]])[0];
     if (!hit) return null;
-    return { u: Math.min(view.width - 1, Math.max(0, Math.floor(hit.x))) , v: Math.min(view.height - 1, Math.max(0, Math.floor(hit.y))) };
+    return { u: Math.min(view.width - 1, Math.max(0, Math.floor(hit.x))), v: Math.min(view.height - 1, Math.max(0, Math.floor(hit.y))), x: hit.x, y: hit.y };
   }
 
   /** Picks the point under CSS pixel (x, y): the pick API on the panorama on screen. */
