@@ -36,6 +36,8 @@ let vps: { bounds: number[]; viewpoints: { position: V3 }[] }, centre: V3;
 const ANN = 'Mast <b>1</b>';
 let annAt: V3;
 const requested: string[] = [];
+/** Uncaught errors of every page (a superseded move, a refused walk: none may escape). */
+const pageErrors: string[] = [];
 
 /** Calls `f` on the page's test hook (its source is sent: it may use nothing from here). */
 const hook = <T>(p: Page, f: (t: Thin) => T | Promise<T>) => p.evaluate(`(${f.toString()})(window.__vantage.thin)`) as Promise<T>;
@@ -43,6 +45,7 @@ const hook = <T>(p: Page, f: (t: Thin) => T | Promise<T>) => p.evaluate(`(${f.to
 async function newPhone(): Promise<BrowserContext> {
   const ctx = await browser.newContext({ viewport: VIEWPORT, hasTouch: true, isMobile: true, deviceScaleFactor: 1 });
   ctx.on('request', (r) => requested.push(r.url()));
+  ctx.on('page', (p) => p.on('pageerror', (e) => pageErrors.push(e.message)));
   ctx.on('response', (r) => { if (r.status() >= 400) console.error(`[thin] HTTP ${r.status()} ${r.url()}`); });
   return ctx;
 }
@@ -119,7 +122,6 @@ beforeAll(async () => {
   browser = await launchChromium();
   phone = await newPhone();
   page = await phone.newPage();
-  page.on('pageerror', (e) => console.error('[pageerror]', e.message));
   page.on('console', (m) => { if (m.type() === 'error') console.error('[browser error]', m.text()); });
 }, 180_000);
 
@@ -339,6 +341,11 @@ describe('phone viewer (/thin)', () => {
       const after = await hook(p, (t) => t.view());
       expect(after.position!.map((x) => x.toFixed(2))).toEqual(before.position!.map((x) => x.toFixed(2)));
       expect([after.heading, after.pitch, after.fov]).toEqual([before.heading, before.pitch, before.fov].map((x) => Number(x.toFixed(1))));
+      // another link pasted into the same tab (only the hash changes) opens that view
+      const other = vps.viewpoints[1].position;
+      await p.evaluate((h) => { location.hash = h; }, `#ds=site&pos=${other.join(',')}&heading=5`);
+      await p.waitForFunction((q) => JSON.stringify(window.__vantage?.thin?.view().position) === JSON.stringify(q) && window.__vantage.thin.loadedImages() > 0, other, { timeout: 60_000 });
+      expect((await hook(p, (t) => t.view())).heading).toBe(5);
     } finally { await p.close(); }
   });
 
@@ -402,7 +409,8 @@ describe('phone viewer (/thin)', () => {
     } finally { await ctx.close(); }
   });
 
-  it('never asks for a point payload', async () => {
+  it('never asks for a point payload; no page error escaped', async () => {
+    expect(pageErrors).toEqual([]);
     expect(await hook(page, (t) => t.pointPayloadRequests())).toBe(0);
     expect(requested.length).toBeGreaterThan(10);
     expect(requested.filter((u) => new URL(u).pathname.includes('/nodes/'))).toEqual([]);
