@@ -349,6 +349,25 @@ describe('phone viewer (/thin)', () => {
     } finally { await p.close(); }
   });
 
+  it('bad link parameters are named on the page, which goes on', async () => {
+    // a position of two numbers: left out (the first viewpoint instead), and said so
+    await page.goto('about:blank');
+    await page.goto(`${server.url}/thin#ds=site&pos=1,2&heading=abc`);
+    await page.waitForFunction(() => window.__vantage?.thin?.error(), null, { timeout: 60_000 });
+    expect(await page.textContent('#thin-message')).toBe('Left out of the address: pos: three numbers x,y,z are needed; heading: not a number');
+    expect(await hook(page, (t) => t.view().position)).toEqual(vps.viewpoints[0].position);
+    expect(await hook(page, (t) => t.loadedImages())).toBeGreaterThan(0);
+    await page.tap('#thin-message');
+    expect(await page.isHidden('#thin-message')).toBe(true);
+    // a style the server does not know: its 400 message, nothing drawn, the buttons there
+    await page.goto('about:blank');
+    await page.goto(`${server.url}/thin#ds=site&style=sparkle`);
+    await page.waitForFunction(() => window.__vantage?.thin?.error(), null, { timeout: 60_000 });
+    expect(await page.textContent('#thin-message')).toMatch(/^Panorama: .*style/);
+    expect(await page.textContent('#thin-message')).not.toMatch(/ at .*\.ts/); // no stack
+    expect(await page.isVisible('#thin-walk')).toBe(true);
+  });
+
   it('a private dataset\'s panorama is refused to an anonymous caller: the page says so and stays usable; the API answers 404', async () => {
     const p = await phone.newPage();
     try {

@@ -24,6 +24,8 @@ const el = <K extends keyof HTMLElementTagNameMap>(tag: K, props: Partial<HTMLEl
 const canvas = el('canvas', { id: 'thin-canvas' });
 const message = el('div', { id: 'thin-message', hidden: true });
 message.setAttribute('role', 'alert');
+message.title = 'Tap to close';
+message.addEventListener('click', () => showError(null));
 const status = el('div', { id: 'thin-status', hidden: true, textContent: 'Loading…' });
 const buttons = el('div', { id: 'thin-buttons' });
 const walk = el('button', { id: 'thin-walk', type: 'button', textContent: 'Walk', title: 'Walk forward (or double-tap)' });
@@ -115,7 +117,6 @@ async function datasets(): Promise<{ ids: string[]; workspace?: { id: string; el
 
 async function open(): Promise<void> {
   if (!viewer) return;
-  if (problems.length) showError(`Left out of the address: ${problems.join('; ')}`);
   const { got, places } = await early;
   if (!got.ids.length) throw new Error('The workspace has no datasets');
   viewer.datasets = got.ids;
@@ -137,6 +138,8 @@ async function open(): Promise<void> {
   const start = state.pos ?? places?.viewpoints[0]?.position;
   if (!start) throw new Error('No viewpoint: the datasets hold no points to stand on');
   await moveOrThrow(start);
+  // after the first image (a move that worked clears the message line)
+  if (problems.length) showError(`Left out of the address: ${problems.join('; ')}`);
   if (!places) viewer.loadViewpoints().then((p) => { map.set(p); map.update(viewer!.state.pos, viewer!.look()); }, (e: Error) => showError(e.message));
 }
 
