@@ -46,7 +46,11 @@ const errorOf = (e: unknown) => String((e as Error)?.message ?? e);
 const { state, problems } = parseHash(location.hash);
 // What to show, asked for before the WebGL context is made (that takes a few hundred ms on a slow GPU):
 // the datasets and, without a position in the link, the viewpoints the first image needs.
-const early = datasets().then(async (got) => ({ got, places: state.pos || !got.ids.length ? null : await viewpoints(got.ids) }));
+// The requests start here, synchronously: a `.then` would wait for the GL set-up below (measured 0.5 s before
+// the viewpoints request went out on SwiftShader).
+const early = !state.share && !state.ws && state.ds.length
+  ? (state.pos ? Promise.resolve(null) : viewpoints(state.ds)).then((places) => ({ got: { ids: state.ds } as Awaited<ReturnType<typeof datasets>>, places }))
+  : datasets().then(async (got) => ({ got, places: state.pos || !got.ids.length ? null : await viewpoints(got.ids) }));
 early.catch(() => {}); // open() reports it
 let viewer: ThinViewer | null = null;
 let display: PanoramaDisplay | null = null;
