@@ -252,6 +252,11 @@ describe('phone viewer (/thin)', () => {
     await page.tap('#thin-motion');
     await orient(0, 90, 0);
     expect((await hook(page, (t) => t.view())).heading).toBeCloseTo(70, 6); // off: ignored
+    // keys (a desktop browser): arrows turn by 5°
+    await page.keyboard.press('ArrowRight');
+    await page.keyboard.press('ArrowUp');
+    v = await hook(page, (t) => t.view());
+    expect([v.heading, v.pitch]).toEqual([expect.closeTo(75, 6), expect.closeTo(15, 6)]);
   });
 
   it('a tap picks the point under the finger and shows its attributes', async () => {

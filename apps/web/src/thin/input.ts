@@ -1,7 +1,8 @@
 /**
  * Looking around the phone viewer: drag (any pointer) turns, two fingers pinch the field of view, the wheel
  * zooms, a tap (a press that hardly moved) picks, a double tap walks forward; the device's orientation can
- * drive heading and pitch instead (after the iOS permission prompt, which must come from a button press).
+ * drive heading and pitch instead (after the iOS permission prompt, which must come from a button press); on a
+ * desktop, arrow keys, + / − and W do the same.
  */
 import { clampFov, clampPitch, focalPx, orientationLook, wrap360, type Look } from './camera.ts';
 
@@ -67,6 +68,21 @@ export function attachInput(el: HTMLElement, h: InputHandlers): { orientation: D
   };
   el.addEventListener('pointerup', up);
   el.addEventListener('pointercancel', up);
+  // Keys, for a desktop browser: arrows turn by 5°, + / − zoom, W walks (the same as a double tap).
+  window.addEventListener('keydown', (e) => {
+    if (e.altKey || e.ctrlKey || e.metaKey || (e.target as HTMLElement | null)?.closest?.('input, textarea, select')) return;
+    const l = h.look();
+    // [degrees turned, degrees up, zoom factor]
+    const keys: Record<string, [number, number, number]> = {
+      ArrowLeft: [-5, 0, 1], ArrowRight: [5, 0, 1], ArrowUp: [0, 5, 1], ArrowDown: [0, -5, 1], '+': [0, 0, 1 / 1.2], '=': [0, 0, 1 / 1.2], '-': [0, 0, 1.2],
+    };
+    const k = keys[e.key];
+    if (k) {
+      e.preventDefault();
+      orientation.turned(k[0]);
+      h.setLook({ heading: wrap360(l.heading + k[0]), pitch: clampPitch(l.pitch + k[1]), fov: clampFov(l.fov * k[2]) });
+    } else if (e.key === 'w' || e.key === 'W') h.doubleTap(el.clientWidth / 2, el.clientHeight / 2);
+  });
   el.addEventListener('wheel', (e) => {
     e.preventDefault();
     h.setLook({ fov: clampFov(h.look().fov * Math.exp(e.deltaY * 0.001)) });
