@@ -19,11 +19,7 @@ async function raster(t: RasterTask): Promise<RasterResult> {
     r.draw({ positions: t.positions[i], colors: t.colors[i], origin: [t.origins[i * 3], t.origins[i * 3 + 1], t.origins[i * 3 + 2]], spacing: t.spacings[i], idBase: t.idBases[i] });
   }
   const t1 = performance.now();
-  const band = r.finish();
-  const W = t.frame.view.width;
-  t.out.color.set(band.color, band.y0 * W * 3);
-  t.out.depth.set(band.depth, band.y0 * W);
-  t.out.id.set(band.id, band.y0 * W);
+  const band = r.finish(t.out);
   const t2 = performance.now();
   return { y0: band.y0, y1: band.y1, seconds: { raster: (t1 - t0) / 1000, edl: (t2 - t1) / 1000 } };
 }

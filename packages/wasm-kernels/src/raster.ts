@@ -117,6 +117,7 @@ function checkFrame(frame: RasterFrame): { y0: number; y1: number } {
 export class PointRasterizer {
   #region: { y0: number; y1: number } | null = null;
   #width = 0;
+  #height = 0;
 
   private constructor(
     /** Raw wasm exports. */
@@ -145,6 +146,7 @@ export class PointRasterizer {
     if (rc !== 0) throw new RangeError(`raster: the kernel refused the frame (code ${rc})`);
     this.#region = { y0, y1 };
     this.#width = v.width;
+    this.#height = v.height;
   }
 
   /** Copies the batch into the kernel's scratch area and splats it. */
@@ -157,23 +159,37 @@ export class PointRasterizer {
     if (rc !== 0) throw new RangeError(`raster: the kernel refused the batch (code ${rc})`);
   }
 
-  /** EDL (when asked) and the region's buffers, copied out of the wasm heap. Ends the frame. */
-  finish(): RasterResult {
+  /**
+   * EDL (when asked) and the region's buffers, copied out of the wasm heap. Ends the frame. With `into`
+   * (whole-image views, W × H: e.g. the image's SharedArrayBuffers) the region's rows are written straight
+   * from the heap at row y0 and the result's arrays are views of `into` (one copy instead of two: for an
+   * ODS eye, 2360 × 1600, the `.slice()` copies into fresh memory and the copy into the image after them
+   * cost 45-80 ms of the 0.12 s finish on this machine).
+   */
+  finish(into?: { color: Uint8Array; depth: Float32Array; id: Uint32Array }): RasterResult {
     const region = this.#region;
     if (!region) throw new Error('raster: finish() before begin()');
+    const W = this.#width, n = W * (region.y1 - region.y0);
+    if (into) {
+      const whole = W * this.#height;
+      if (!(into.color instanceof Uint8Array) || into.color.length !== whole * 3) fail('into.color', `must be a Uint8Array of ${whole * 3} bytes (RGB8 of the whole image)`);
+      if (!(into.depth instanceof Float32Array) || into.depth.length !== whole) fail('into.depth', `must be a Float32Array of ${whole} values (the whole image)`);
+      if (!(into.id instanceof Uint32Array) || into.id.length !== whole) fail('into.id', `must be a Uint32Array of ${whole} values (the whole image)`);
+    }
     this.#region = null;
     const rc = this.raw.raster_finish();
     if (rc === 2) throw new RangeError('raster: out of wasm memory for the outputs');
     if (rc !== 0) throw new RangeError(`raster: finish failed (code ${rc})`);
-    const n = this.#width * (region.y1 - region.y0);
     const buf = this.heap.buffer;
-    return {
-      y0: region.y0,
-      y1: region.y1,
-      color: new Uint8Array(buf, this.raw.raster_out(0) >>> 0, n * 3).slice(),
-      depth: new Float32Array(buf, this.raw.raster_out(1) >>> 0, n).slice(),
-      id: new Uint32Array(buf, this.raw.raster_out(2) >>> 0, n).slice(),
-    };
+    const color = new Uint8Array(buf, this.raw.raster_out(0) >>> 0, n * 3);
+    const depth = new Float32Array(buf, this.raw.raster_out(1) >>> 0, n);
+    const id = new Uint32Array(buf, this.raw.raster_out(2) >>> 0, n);
+    if (!into) return { y0: region.y0, y1: region.y1, color: color.slice(), depth: depth.slice(), id: id.slice() };
+    const at = region.y0 * W;
+    into.color.set(color, at * 3);
+    into.depth.set(depth, at);
+    into.id.set(id, at);
+    return { y0: region.y0, y1: region.y1, color: into.color.subarray(at * 3, (at + n) * 3), depth: into.depth.subarray(at, at + n), id: into.id.subarray(at, at + n) };
   }
 
   /**

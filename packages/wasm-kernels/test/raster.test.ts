@@ -213,6 +213,19 @@ describe.skipIf(!!unavailable)('PointRasterizer', () => {
         expect(Buffer.from(cat(parts.map((p) => p.id), Uint32Array).buffer).equals(Buffer.from(full.id.buffer))).toBe(true);
         expect(full.id.filter((i) => i).length).toBeGreaterThan(1000);
         parts.forEach((p, i) => expect([p.y0, p.y1]).toEqual([cuts[i], cuts[i + 1]]));
+        // finish(into): each region written straight into whole-image buffers gives the full render too.
+        const W = f.view.width;
+        const into = { color: new Uint8Array(W * H * 3).fill(7), depth: new Float32Array(W * H).fill(-1), id: new Uint32Array(W * H).fill(9) };
+        cuts.slice(1).forEach((y1, i) => {
+          raster.begin({ ...f, region: { y0: cuts[i]!, y1 } });
+          for (const b of bs) raster.draw(b);
+          const r = raster.finish(into);
+          expect(r.id.length).toBe(W * (y1 - cuts[i]!));
+          expect(r.id.buffer).toBe(into.id.buffer);
+        });
+        expect(Buffer.from(into.color).equals(Buffer.from(full.color))).toBe(true);
+        expect(Buffer.from(into.depth.buffer).equals(Buffer.from(full.depth.buffer))).toBe(true);
+        expect(Buffer.from(into.id.buffer).equals(Buffer.from(full.id.buffer))).toBe(true);
       }
     });
   });
@@ -410,6 +423,7 @@ describe.skipIf(!!unavailable)('PointRasterizer', () => {
     expect(() => raster.draw({ ...batch([POS], RED), colors: new Uint32Array(2) })).toThrow(/colors/);
     expect(() => raster.draw({ ...batch([POS], RED), spacing: -1 })).toThrow(/spacing/);
     expect(() => raster.draw({ ...batch([POS], RED), idBase: 0xffffffff })).toThrow(/idBase/);
+    expect(() => raster.finish({ color: new Uint8Array(3), depth: new Float32Array(1), id: new Uint32Array(1) })).toThrow(/into.color/);
     raster.finish();
     expect(() => raster.finish()).toThrow(/before begin/);
   });
