@@ -1,8 +1,8 @@
 /**
- * The view parameters of the panorama API (`GET /api/panoramas`, `/pick`, `/viewpoints`): one home for their
- * names, defaults, limits and validation. The tile routes validate requests with these zod schemas; the thin
- * and WebXR clients import the plain constants and `panoramaSearch` (no Node API here, so a browser bundle
- * can take it).
+ * The view parameters of the panorama API (`GET /api/panoramas`, `/pick`, `/viewpoints`): their validation.
+ * The tile routes validate requests with these zod schemas. The names, defaults and limits the schemas are
+ * built over live in names.ts (`@vantage/panorama/names`: no zod, what the thin and WebXR pages import) and
+ * are re-exported here, so a server module needs one import.
  *
  * Parsing also normalises: numbers are rounded to what changes an image (positions to 1 mm, angles to
  * 0.001°), a heading is wrapped to [0, 360), defaults are filled in, so two requests for the same picture
@@ -10,64 +10,14 @@
  * the normalised values, so the picture behind a key is exactly what the key says.
  */
 import { z } from 'zod';
-import { RAMPS, STYLES, type RampName, type StyleName } from '@vantage/styles';
+import { RAMPS, STYLES } from '@vantage/styles';
+import {
+  IMAGE_FORMATS, PANORAMA_DEFAULTS, PANORAMA_LAYERS, PANORAMA_LIMITS, DEFAULT_SIZES, PROJECTIONS, SHAPES,
+  type ImageFormat, type PanoramaLayer, type PanoramaParams, type StyleParam, type ViewParam,
+} from './names.ts';
 
-export const PROJECTIONS = ['equirect', 'cube', 'ods'] as const;
-export type Projection = (typeof PROJECTIONS)[number];
-export const PANORAMA_LAYERS = ['color', 'depth', 'id'] as const;
-export type PanoramaLayer = (typeof PANORAMA_LAYERS)[number];
-export const IMAGE_FORMATS = ['jpeg', 'webp', 'png'] as const;
-export type ImageFormat = (typeof IMAGE_FORMATS)[number];
-export const SHAPES = ['round', 'square'] as const;
-
-/** The most a request may ask for: every render is bounded by these (memory ~ 11 bytes per pixel, time ~ budget). */
-export const PANORAMA_LIMITS = {
-  /** Width and height, each. */
-  maxSide: 8192,
-  /** width · height: 2^24 (4096², or a 2360 × 3200 ODS pair). */
-  maxPixels: 2 ** 24,
-  /** Points drawn. */
-  maxBudget: 30_000_000,
-  /** Datasets drawn together. */
-  maxDatasets: 16,
-  /** Splat size factor (`size`). */
-  maxSize: 16,
-  /** Eye distance of ODS, metres. */
-  maxIpd: 1,
-  maxEdlStrength: 10,
-  maxEdlRadius: 8,
-  /** The position must lie in some drawn dataset's box grown by max(marginMetres, marginFraction · its largest side). */
-  marginMetres: 10,
-  marginFraction: 0.1,
-  /** Viewpoints answered by /viewpoints (its `spacing` must keep the grid under this). */
-  maxViewpoints: 10_000,
-} as const;
-
-/** Default width × height per projection (ODS: both eyes, left on top, at the seed's 2360 × 3200). */
-export const DEFAULT_SIZES: Readonly<Record<Projection, readonly [number, number]>> = {
-  equirect: [2048, 1024],
-  cube: [1536, 1024],
-  ods: [2360, 3200],
-};
-
-export const PANORAMA_DEFAULTS = {
-  heading: 0,
-  projection: 'equirect' as Projection,
-  layer: 'color' as PanoramaLayer,
-  format: 'jpeg' as ImageFormat,
-  /** When the query names none: rgb if every dataset drawn has RGB, else elevation (`defaultStyle`). */
-  style: null,
-  ramp: 'viridis' as RampName,
-  attr: 'intensity',
-  cls: 'classification',
-  shape: 'round' as const,
-  size: 1,
-  edl: { strength: 1, radius: 1.4 },
-  ipd: 0.064,
-  quality: 85,
-  /** The thick viewer's background (apps/web/src/viewer.ts BACKGROUND). */
-  bg: '16181d',
-} as const;
+// The names, limits and defaults live in names.ts (zod-free, for the browser pages); the routes import them from here too.
+export * from './names.ts';
 
 /** The file extension of a layer on the content URL `/api/panoramas/v/<key>.<ext>`. */
 export function panoramaExt(layer: PanoramaLayer, format: ImageFormat): string {
@@ -193,7 +143,10 @@ const Background = z.string().transform((s, ctx) => {
 });
 
 const L = PANORAMA_LIMITS;
-/** The fields of the view, as the query string spells them (all strings; transforms parse and normalise). */
+/**
+ * The fields of the view, as the query string spells them (all strings; transforms parse and normalise).
+ * `satisfies`: exactly names.ts's VIEW_PARAMS and STYLE_PARAMS, no field more or less (the compiler checks).
+ */
 const viewFields = {
   datasets: DatasetList.describe(`dataset ids, comma-separated (at most ${L.maxDatasets}); drawn together, in the first one's CRS`),
   position: Position.describe('x,y,z of the eye (ODS: the centre of the eye circle), in the first dataset\'s CRS'),
@@ -219,36 +172,7 @@ const viewFields = {
   budget: int('budget', 1, L.maxBudget).optional().describe(`most points drawn (at most ${L.maxBudget}); default from the angular resolution`),
   bg: Background.optional().describe('background colour rrggbb; default 16181d'),
   quality: int('quality', 1, 100).optional().describe('jpeg / webp quality; default 85'),
-};
-
-export interface PanoramaParams {
-  datasets: string[];
-  position: [number, number, number];
-  heading: number;
-  projection: Projection;
-  width: number;
-  height: number;
-  layer: PanoramaLayer;
-  /** null: the default for the datasets (`defaultStyle`), resolved by the route. */
-  style: StyleName | null;
-  format: ImageFormat;
-  ramp: RampName;
-  attr: string;
-  cls: string;
-  hide: number[];
-  vrange: [number, number] | null;
-  irange: [number, number] | null;
-  zrange: [number, number] | null;
-  clip: boolean;
-  shape: 'round' | 'square';
-  size: number;
-  edl: { strength: number; radius: number } | null;
-  ipd: number;
-  /** null: the renderer's default for the view. */
-  budget: number | null;
-  background: [number, number, number];
-  quality: number;
-}
+} satisfies Record<ViewParam | StyleParam, z.ZodType>;
 
 const ViewObject = z.object(viewFields);
 type RawView = z.output<typeof ViewObject>;
@@ -347,20 +271,4 @@ export function canonicalJson(v: unknown): string {
       .map((k) => `${JSON.stringify(k)}:${canonicalJson((v as Record<string, unknown>)[k])}`).join(',')}}`;
   }
   return JSON.stringify(v);
-}
-
-/** What the clients send: a view as the query string of /api/panoramas (and /pick with u, v); unset fields are left out. */
-export function panoramaSearch(p: Partial<Omit<PanoramaParams, 'background' | 'edl' | 'clip'>> & { datasets: string[]; position: readonly number[]; bg?: string; edl?: { strength: number; radius: number } | null; clip?: boolean; u?: number; v?: number }): string {
-  const q = new URLSearchParams();
-  for (const [k, v] of Object.entries(p)) {
-    if (v === undefined || v === null) {
-      if (k === 'edl' && v === null) q.set('edl', '0');
-      continue;
-    }
-    if (k === 'edl') q.set('edl', `${(v as { strength: number }).strength},${(v as { radius: number }).radius}`);
-    else if (k === 'clip') { if (v) q.set('clip', '1'); }
-    else if (Array.isArray(v)) q.set(k, v.join(','));
-    else q.set(k, String(v));
-  }
-  return q.toString().replace(/%2C/g, ',');
 }

@@ -1,7 +1,12 @@
 /**
  * The top bar: Vantage (on phones it folds the bar away), Library, the workspace shown, Upload, Processes,
- * Share, and the user menu (sign in / change password / users / sign out).
+ * Share, the Globe / 3D switch and Panorama (the phone viewer at this camera), and the user menu (sign in /
+ * change password / users / sign out).
  */
+import { VIEWER_STYLE_PARAMS } from '@vantage/panorama/names';
+import { formatLink, thinUrl, wrap360 } from '../panorama/link.ts';
+import { formatView } from '../state.ts';
+import type { Viewer } from '../viewer.ts';
 import { changePasswordDialog, signInDialog } from './account.ts';
 import { toast } from './dialog.ts';
 import { button, h } from './dom.ts';
@@ -12,6 +17,24 @@ import type { AppContext } from './types.ts';
 import { uploadDialog } from './upload.ts';
 import { onUploadsChange, uploadJobs } from './uploader.ts';
 import { usersDialog } from './users.ts';
+
+const DEG = 180 / Math.PI;
+
+/**
+ * The phone viewer (/thin) where the viewer's camera is: its position (real coordinates), the compass heading
+ * (clockwise from +y) and pitch it looks along, its vertical field of view, and the style parameters the
+ * panorama API shares with the viewer's hash (VIEWER_STYLE_PARAMS, as `formatView` writes them).
+ */
+export function panoramaHref(viewer: Viewer): string {
+  const v = viewer.view, { position: p, target: t } = viewer.getCamera();
+  const d = [t[0] - p[0], t[1] - p[1], t[2] - p[2]], flat = Math.hypot(d[0], d[1]);
+  const hash = new URLSearchParams(formatView(v).slice(1)), style: Record<string, string> = {};
+  for (const k of VIEWER_STYLE_PARAMS) { const s = hash.get(k); if (s !== null) style[k] = s; }
+  return thinUrl(formatLink(
+    { ds: v.ds ? v.ds.split(',') : [], ws: v.ws, share: v.share, pos: p, heading: flat > 1e-9 ? wrap360(Math.atan2(d[0], d[1]) * DEG) : 0, style },
+    { pitch: Math.atan2(d[2], flat) * DEG, fov: viewer.camera.fov },
+  ));
+}
 
 export function buildTopBar(ctx: AppContext): () => void {
   const bar = h('header', { className: 'vt-topbar', id: 'topbar' });
@@ -50,6 +73,12 @@ export function buildTopBar(ctx: AppContext): () => void {
     uploadBtn.textContent = !busy.length ? 'Upload' : bytes > sent ? `Upload ${Math.floor((100 * sent) / bytes)} %` : 'Upload (ingesting)';
   });
   const libraryLink = h('a', { href: '#library', textContent: 'Library', id: 'nav-library' });
+  // The href follows the view: when the camera moves or the hash changes, and before a click or a copy.
+  const panoramaLink = h('a', { textContent: 'Panorama', id: 'nav-panorama', title: 'Open this view in the phone viewer (server-rendered panoramas)' });
+  const followView = () => { if (ctx.dataset()) panoramaLink.href = panoramaHref(ctx.viewer); };
+  ctx.viewer.onCamera(followView);
+  addEventListener('hashchange', followView);
+  for (const e of ['pointerenter', 'pointerdown', 'focus', 'contextmenu']) panoramaLink.addEventListener(e, followView);
   libraryLink.onclick = (e) => { e.preventDefault(); bar.classList.remove('open'); ctx.showLibrary(); };
 
   const render = () => {
@@ -65,8 +94,10 @@ export function buildTopBar(ctx: AppContext): () => void {
       u && ds ? button('Process', () => processesDialog(ctx, ds), { id: 'nav-process', title: 'run a pipeline on this dataset' }) : null,
       owner ? button('Share', () => shareDialog(ctx, ws!), { id: 'nav-share' }) : null,
       ds && ctx.viewSwitch ? ctx.viewSwitch : null,
+      ds ? panoramaLink : null,
       h('span', { className: 'vt-user' }, userBtn, menu),
     ].filter((x): x is HTMLElement => !!x));
+    followView();
     userBtn.textContent = u ? `${u.displayName || u.username} ▾` : 'Sign in';
     userBtn.setAttribute('aria-haspopup', u ? 'menu' : 'dialog');
     menu.replaceChildren(...(u ? [

@@ -4,7 +4,10 @@
  * vertical field of view in degrees. Screen pixels ↔ world directions; the panorama's own pixel rules stay in
  * projection.ts (the shader in display.ts is their GPU form for the equirect image).
  */
-export type V3 = [number, number, number];
+import type { Vec3 } from '../api.ts';
+import { wrap360 } from '../panorama/link.ts';
+
+export type V3 = Vec3;
 
 export interface Look { heading: number; pitch: number; fov: number }
 
@@ -14,8 +17,6 @@ const RAD = Math.PI / 180;
 
 export const clampFov = (f: number): number => Math.min(FOV_MAX, Math.max(FOV_MIN, f));
 export const clampPitch = (p: number): number => Math.min(PITCH_MAX, Math.max(-PITCH_MAX, p));
-/** Degrees into [0, 360). */
-export const wrap360 = (d: number): number => (d >= 0 && d < 360 ? d : ((d % 360) + 360) % 360);
 
 /** The camera's look, right and up vectors in the world frame (x east, y north, z up). */
 export function basis(l: Look): { f: V3; r: V3; u: V3 } {

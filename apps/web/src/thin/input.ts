@@ -4,7 +4,8 @@
  * drive heading and pitch instead (after the iOS permission prompt, which must come from a button press); on a
  * desktop, arrow keys, + / − and W do the same.
  */
-import { clampFov, clampPitch, focalPx, orientationLook, wrap360, type Look } from './camera.ts';
+import { wrap360 } from '../panorama/link.ts';
+import { clampFov, clampPitch, focalPx, orientationLook, type Look } from './camera.ts';
 
 /** A press moving less than this (CSS px) is a tap, not a drag. */
 const TAP_SLOP = 8;

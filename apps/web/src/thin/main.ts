@@ -5,9 +5,9 @@
  */
 import './thin.css';
 import { AnnotationLayer } from '../annotations.ts';
-import { accessEndedLine, auth, followWorkspace, getWorkspace, openShare, type WorkspaceElement } from '../api.ts';
+import { accessEndedLine, followWorkspace } from '../api.ts';
+import { fetchViewpoints, linkDatasets, workspaceStyle } from '../panorama/requests.ts';
 import type { V3 } from './camera.ts';
-import { viewpoints } from './client.ts';
 import { PanoramaDisplay } from './display.ts';
 import { parseHash } from './hash.ts';
 import { attachInput, DeviceLook } from './input.ts';
@@ -49,8 +49,8 @@ const { state, problems } = parseHash(location.hash);
 // The requests start here, synchronously: a `.then` would wait for the GL set-up below (measured 0.5 s before
 // the viewpoints request went out on SwiftShader).
 const early = !state.share && !state.ws && state.ds.length
-  ? (state.pos ? Promise.resolve(null) : viewpoints(state.ds)).then((places) => ({ got: { ids: state.ds } as Awaited<ReturnType<typeof datasets>>, places }))
-  : datasets().then(async (got) => ({ got, places: state.pos || !got.ids.length ? null : await viewpoints(got.ids) }));
+  ? (state.pos ? Promise.resolve(null) : fetchViewpoints(state.ds)).then((places) => ({ got: { ids: state.ds } as Awaited<ReturnType<typeof datasets>>, places }))
+  : datasets().then(async (got) => ({ got, places: state.pos || !got.ids.length ? null : await fetchViewpoints(got.ids) }));
 early.catch(() => {}); // open() reports it
 let viewer: ThinViewer | null = null;
 let display: PanoramaDisplay | null = null;
@@ -104,19 +104,10 @@ if (viewer) {
 }
 
 /** The datasets the hash names: a share link's or a workspace's (and its elements), else `ds=`. */
-async function datasets(): Promise<{ ids: string[]; workspace?: { id: string; elements: WorkspaceElement[]; changeSeq: number; renderConfig: Record<string, unknown> } }> {
-  if (state.share) {
-    auth.share = state.share;
-    const s = await openShare(state.share);
-    const full = await getWorkspace(s.workspace.id);
-    return { ids: s.workspace.datasets, workspace: full };
-  }
-  if (state.ws) {
-    const full = await getWorkspace(state.ws);
-    return { ids: full.datasets, workspace: full };
-  }
-  if (!state.ds.length) throw new Error('Name a dataset (#ds=<id>) or a workspace (#ws=<id>) in the address');
-  return { ids: state.ds };
+async function datasets() {
+  const got = await linkDatasets(state);
+  if (!got) throw new Error('Name a dataset (#ds=<id>) or a workspace (#ws=<id>) in the address');
+  return got;
 }
 
 async function open(): Promise<void> {
@@ -126,14 +117,7 @@ async function open(): Promise<void> {
   viewer.datasets = got.ids;
   if (got.workspace) {
     const w = got.workspace;
-    // The workspace's style where the link sets none (its render configuration, as the owner left it).
-    const rc = w.renderConfig ?? {};
-    if (!state.style.style && typeof rc.style === 'string') {
-      state.style.style = rc.style;
-      if (typeof rc.attribute === 'string' && rc.style === 'attribute') state.style.attr ??= rc.attribute;
-      if (typeof rc.ramp === 'string') state.style.ramp ??= rc.ramp;
-    }
-    if (!state.style.hide && Array.isArray(rc.hiddenClasses) && rc.hiddenClasses.length) state.style.hide = rc.hiddenClasses.join(',');
+    workspaceStyle(state.style, w.renderConfig);
     annotations.set(w.elements);
     followWorkspace(w.id, w.changeSeq, (ev) => { annotations.apply(ev); annotations.update(); }, (end) => showError(accessEndedLine(end)));
   }

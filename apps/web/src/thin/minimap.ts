@@ -3,7 +3,7 @@
  * user stands and which way they look. A tap near a dot jumps there.
  */
 import type { Look, V3 } from './camera.ts';
-import type { Viewpoints } from './client.ts';
+import type { Viewpoints } from '../panorama/requests.ts';
 
 const SIZE = 132, PAD = 8, HIT_PX = 18;
 

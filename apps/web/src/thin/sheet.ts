@@ -1,7 +1,5 @@
 /** The small sheet of a picked point: its dataset, position, distance and every attribute, as text. */
-import type { PickedPoint } from './client.ts';
-
-const num = (v: number | null, digits = 3) => (v === null ? '–' : Number.isInteger(v) ? String(v) : v.toFixed(digits));
+import { pickRows, type PickedPoint } from '../panorama/requests.ts';
 
 export class PointSheet {
   readonly root: HTMLDivElement;
@@ -36,13 +34,7 @@ export class PointSheet {
     this.root.hidden = false;
     if (!p) { this.title.textContent = 'No point there'; return; }
     this.title.textContent = 'Point';
-    const rows: [string, string][] = [
-      ['dataset', p.dataset],
-      ['x, y, z', p.position.map((v) => v.toFixed(3)).join(', ')],
-      ['distance', `${p.distance.toFixed(2)} m`],
-      ...Object.entries(p.attributes).map(([k, v]): [string, string] => [k, num(v)]),
-    ];
-    for (const [k, v] of rows) {
+    for (const [k, v] of pickRows(p)) {
       const row = document.createElement('div');
       const a = document.createElement('span'), b = document.createElement('span');
       a.textContent = k; b.textContent = v;

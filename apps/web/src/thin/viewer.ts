@@ -4,8 +4,9 @@
  * sized to the screen), picks, walking, and the hash.
  */
 import { pixelRay, projectPoint, type PanoramaView } from '@vantage/panorama/projection';
-import { directionToScreen, panoramaWidth, screenRay, wrap360, type Look, type V3 } from './camera.ts';
-import { ApiError, fetchPanorama, panoramaParams, panoramaUrl, pick, viewpoints, type PickedPoint, type Viewpoints } from './client.ts';
+import { panoramaUrl, viewSearch, wrap360 } from '../panorama/link.ts';
+import { ApiError, fetchPanorama, fetchPick, fetchViewpoints, type PickedPoint, type Viewpoints } from '../panorama/requests.ts';
+import { directionToScreen, panoramaWidth, screenRay, type Look, type V3 } from './camera.ts';
 import type { PanoramaDisplay } from './display.ts';
 import { formatHash, type ThinState } from './hash.ts';
 
@@ -14,8 +15,8 @@ const SMALL_WIDTH = 1024;
 /** Largest panorama asked for (16 M pixels ÷ 2 of the API's limit; the texture most phones take). */
 const MAX_WIDTH = 4096;
 
-/** A panorama on screen: the query it answered and its size. */
-interface Shown { position: V3; width: number; height: number; params: URLSearchParams; request: string; url: string }
+/** A panorama on screen: the query it answered (`search`, what its picks are asked with) and its size. */
+interface Shown { position: V3; width: number; height: number; search: string; request: string; url: string }
 
 export class ThinViewer {
   datasets: string[] = [];
@@ -74,17 +75,16 @@ export class ThinViewer {
     this.writeHashSoon();
     this.onChange();
     this.onBusy(true);
-    const q = { datasets: this.datasets, position, style: this.state.style };
     const full = this.wantedWidth();
     const sizes = full > SMALL_WIDTH ? [SMALL_WIDTH, full] : [full];
     let rank = -1;
     try {
       await Promise.all(sizes.map(async (w, i) => {
-        const request = panoramaUrl(q, w, w / 2);
+        const search = this.search(position, w), request = panoramaUrl(search);
         const got = await fetchPanorama(request, ctrl.signal);
         if (ctrl.signal.aborted || i < rank) { got.image.close(); return; }
         rank = i;
-        this.put(got.image, { position, width: w, height: w / 2, params: panoramaParams(q, w, w / 2), request, url: got.url });
+        this.put(got.image, { position, width: w, height: w / 2, search, request, url: got.url });
       }));
     } catch (e) {
       if (ctrl.signal.aborted) throw e;
@@ -93,6 +93,11 @@ export class ThinViewer {
     } finally {
       if (this.loading?.ctrl === ctrl) { this.loading = null; this.onBusy(false); }
     }
+  }
+
+  /** A mono equirect panorama `width` wide at `position`, heading 0 (the client turns the image). */
+  private search(position: V3, width: number): string {
+    return viewSearch({ datasets: this.datasets, position, heading: 0, projection: 'equirect', width, height: width / 2, style: this.state.style });
   }
 
   private put(image: ImageBitmap, s: Shown): void {
@@ -113,11 +118,10 @@ export class ThinViewer {
       this.upgrading?.abort();
       const ctrl = new AbortController();
       this.upgrading = ctrl;
-      const q = { datasets: this.datasets, position: s.position, style: this.state.style };
-      const request = panoramaUrl(q, w, w / 2);
+      const search = this.search(s.position, w), request = panoramaUrl(search);
       fetchPanorama(request, ctrl.signal).then((got) => {
         if (ctrl.signal.aborted || this.shown?.position !== s.position) { got.image.close(); return; }
-        this.put(got.image, { position: s.position, width: w, height: w / 2, params: panoramaParams(q, w, w / 2), request, url: got.url });
+        this.put(got.image, { position: s.position, width: w, height: w / 2, search, request, url: got.url });
       }).catch((e: Error) => { if (!ctrl.signal.aborted) this.onError(e.message); });
     }, 350);
   }
@@ -138,7 +142,7 @@ export class ThinViewer {
   async pickAt(x: number, y: number): Promise<PickedPoint | null> {
     const px = this.pixelAt(x, y);
     if (!px || !this.shown) return null;
-    const p = await pick(this.shown.params, px.u, px.v);
+    const p = await fetchPick(this.shown.search, px.u, px.v);
     this.lastPick = p;
     return p;
   }
@@ -156,7 +160,7 @@ export class ThinViewer {
 
   /** The viewpoint grid of the datasets (bounds, positions). */
   async loadViewpoints(): Promise<Viewpoints> {
-    this.places = await viewpoints(this.datasets);
+    this.places = await fetchViewpoints(this.datasets);
     return this.places;
   }
 
@@ -179,7 +183,7 @@ export class ThinViewer {
     const h = (this.state.heading * Math.PI) / 180, s = this.stepLength();
     const x = from[0] + Math.sin(h) * s, y = from[1] + Math.cos(h) * s;
     // Beyond the data the server answers 400 (the position must lie near some dataset): the user reads that as "no further".
-    const got = await viewpoints(this.datasets, [x, y]).catch((e: unknown) => {
+    const got = await fetchViewpoints(this.datasets, [x, y]).catch((e: unknown) => {
       throw e instanceof ApiError && e.status === 400 ? new ApiError(400, e.code, `No data ahead to walk to (${e.message})`) : e;
     });
     if (!got.viewpoints.length) throw new ApiError(400, 'no_ground', 'No data ahead to walk to: no points to stand on there');

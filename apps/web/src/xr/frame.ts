@@ -6,7 +6,7 @@
  * right that turned 90° clockwise.
  */
 import { directionToPixel, type PanoramaView } from '@vantage/panorama/projection';
-import type { Vec3 } from './params.ts';
+import type { Vec3 } from '../api.ts';
 
 const RAD = Math.PI / 180;
 

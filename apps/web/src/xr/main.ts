@@ -2,8 +2,10 @@
  * /xr: the WebXR headset viewer of server-rendered ODS panoramas. Without an immersive-vr device it says so
  * and sends the browser to the phone viewer (/thin) with the same hash.
  */
-import { auth, authHeaders, getWorkspace, listDatasets, openShare } from '../api.ts';
-import { HashError, parseHash, thinUrl, type XrHash } from './params.ts';
+import { STYLE_PARAMS } from '@vantage/panorama/names';
+import { listDatasets } from '../api.ts';
+import { parseLink, thinUrl, type PanoramaLink } from '../panorama/link.ts';
+import { linkDatasets, workspaceStyle } from '../panorama/requests.ts';
 import { XrViewer } from './viewer.ts';
 import type { EyeSamples } from './samples.ts';
 
@@ -39,10 +41,13 @@ async function xrSupported(): Promise<boolean> {
   return Promise.race([navigator.xr.isSessionSupported('immersive-vr').catch(() => false), timeout]);
 }
 
-async function datasetsOf(h: XrHash): Promise<string[]> {
-  if (h.ds.length) return h.ds;
-  if (h.share) { auth.share = h.share; return (await openShare(h.share)).workspace.datasets; }
-  if (h.ws) return (await getWorkspace(h.ws)).datasets;
+/** The hash's parameters this page passes to the API: the style names, and the image's size. */
+const XR_PARAMS = [...STYLE_PARAMS, 'width', 'height'] as const;
+
+/** The link's datasets (a workspace's style where the link sets none), else the store's first. */
+async function datasetsOf(h: PanoramaLink): Promise<string[]> {
+  const got = await linkDatasets(h);
+  if (got) { if (got.workspace) workspaceStyle(h.style, got.workspace.renderConfig); return got.ids; }
   const all = await listDatasets();
   if (!all.length) throw new Error('This server has no dataset you can see');
   return [all[0].id];
@@ -53,13 +58,10 @@ let viewer: XrViewer | null = null;
 let error: string | null = null;
 
 async function start(): Promise<void> {
-  let hash: XrHash;
-  const raw = location.hash.replace(/^#/, '');
+  const raw = location.hash;
   link.href = thinUrl(raw);
-  try { hash = parseHash(location.hash); } catch (e) {
-    if (!(e instanceof HashError)) throw e;
-    error = `This link is not valid: ${e.message}`; say(error, true); link.hidden = false; return;
-  }
+  const { link: hash, problems } = parseLink(raw, XR_PARAMS);
+  if (problems.length) { error = `This link is not valid: ${problems.join('; ')}`; say(error, true); link.hidden = false; return; }
   supported = await xrSupported();
   if (!supported) {
     say(navigator.xr ? 'No VR headset found. Opening the phone viewer…' : 'This browser has no WebXR (no VR headset). Opening the phone viewer…');
@@ -67,7 +69,7 @@ async function start(): Promise<void> {
     setTimeout(() => location.assign(thinUrl(raw)), FALLBACK_MS);
     return;
   }
-  viewer = new XrViewer($('xr-view'), hash, authHeaders);
+  viewer = new XrViewer($('xr-view'), hash);
   viewer.onMessage = (m) => { if (m) say(m, true); };
   button.hidden = false; button.disabled = true;
   say('Loading the panorama…');

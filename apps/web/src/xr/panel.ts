@@ -3,6 +3,7 @@
  * (camera layer 0), placed in front of the user along the direction that was picked.
  */
 import * as THREE from 'three';
+import { pickRows, type PickedPoint } from '../panorama/requests.ts';
 
 const W = 768, H = 384, LINE = 40;
 
@@ -51,15 +52,9 @@ export class TextPanel {
   hide(): void { this.mesh.visible = false; }
 }
 
-/** The lines a pick answer shows: where the point is, how far, then its attributes. */
-export function pickLines(point: { dataset: string; position: number[]; distance?: number; attributes: Record<string, number | null> } | null): string[] {
+/** The lines a pick answer shows: the dataset, then the phone viewer's rows (position, distance, attributes). */
+export function pickLines(point: PickedPoint | null): string[] {
   if (!point) return ['No point there'];
-  const f = (x: number) => (Number.isInteger(x) ? String(x) : x.toFixed(Math.abs(x) >= 1000 ? 2 : 3));
-  const lines = [`${point.dataset}`, `x ${f(point.position[0])}  y ${f(point.position[1])}  z ${f(point.position[2])}`];
-  if (typeof point.distance === 'number') lines.push(`${point.distance.toFixed(2)} m away`);
-  for (const [k, v] of Object.entries(point.attributes)) {
-    if (['X', 'Y', 'Z', 'x', 'y', 'z'].includes(k)) continue;
-    lines.push(`${k}: ${v === null ? '–' : f(v)}`);
-  }
-  return lines;
+  const [[, dataset], ...rest] = pickRows(point);
+  return [dataset, ...rest.map(([k, v]) => `${k}: ${v}`)];
 }

@@ -4,6 +4,7 @@
  * eye's camera layer (three.js's XR cameras see layer 1 on the left eye, 2 on the right).
  */
 import * as THREE from 'three';
+import { fetchPanorama } from '../panorama/requests.ts';
 
 export interface Panorama {
   url: string; width: number; height: number;
@@ -13,27 +14,11 @@ export interface Panorama {
   blob: Blob;
 }
 
-/** The API's error message (`{ error: { message } }`) or the status line. */
-async function httpError(res: Response, what: string): Promise<Error> {
-  let msg = `HTTP ${res.status}`;
-  try { const j = await res.json() as { error?: { message?: string } }; if (j?.error?.message) msg = j.error.message; } catch { /* not JSON */ }
-  return new Error(`${what}: ${msg}`);
-}
-
-/** fetch() (so a share link's header goes along; the 303 to the content-addressed image is followed) + decode. */
-export async function loadPanorama(url: string, headers: Record<string, string>, signal?: AbortSignal): Promise<Panorama> {
-  const res = await fetch(url, { headers, signal });
-  if (!res.ok) throw await httpError(res, 'panorama');
-  const blob = await res.blob();
-  const bitmap = await createImageBitmap(blob);
-  if (bitmap.height % 2) { bitmap.close(); throw new Error(`panorama: ${bitmap.width}×${bitmap.height} is not a top-bottom stereo image (odd height)`); }
-  return { url: res.url, width: bitmap.width, height: bitmap.height, bitmap, blob };
-}
-
-export async function getJson<T>(url: string, headers: Record<string, string>, what: string): Promise<T> {
-  const res = await fetch(url, { headers });
-  if (!res.ok) throw await httpError(res, what);
-  return res.json() as Promise<T>;
+/** An ODS panorama, fetched and decoded (../panorama/requests.ts), checked to hold two eyes. */
+export async function loadPanorama(url: string, signal?: AbortSignal): Promise<Panorama> {
+  const { image: bitmap, blob, url: at } = await fetchPanorama(url, signal);
+  if (bitmap.height % 2) { bitmap.close(); throw new Error(`Panorama: ${bitmap.width}×${bitmap.height} is not a top-bottom stereo image (odd height)`); }
+  return { url: at, width: bitmap.width, height: bitmap.height, bitmap, blob };
 }
 
 /** The panorama sphere's radius (m): far beyond the text panel, well inside the XR camera's far plane. */

@@ -5,7 +5,7 @@
  */
 import * as THREE from 'three';
 import { azEl, xrToWorld } from './frame.ts';
-import type { Vec3 } from './params.ts';
+import type { Vec3 } from '../api.ts';
 
 /** Normalised device coordinates sampled in each eye (a 5 × 5 grid over the middle of the view). */
 const NDC = [-0.5, -0.25, 0, 0.25, 0.5];

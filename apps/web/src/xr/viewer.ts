@@ -5,14 +5,13 @@
  */
 import * as THREE from 'three';
 import { DEFAULT_IPD, type PanoramaView } from '@vantage/panorama/projection';
-import { EquirectLayerView, EyeSpheres, getJson, layersAvailable, loadPanorama, type Panorama } from './panorama.ts';
+import type { Vec3 } from '../api.ts';
+import { panoramaUrl, viewSearch, type PanoramaLink } from '../panorama/link.ts';
+import { fetchPick, fetchViewpoints, type PickedPoint, type Viewpoint } from '../panorama/requests.ts';
+import { EquirectLayerView, EyeSpheres, layersAvailable, loadPanorama, type Panorama } from './panorama.ts';
 import { TextPanel, pickLines } from './panel.ts';
 import { leftEyePixel, worldToXr, xrToWorld } from './frame.ts';
 import { readEyeSamples, type EyeSamples } from './samples.ts';
-import { panoramaUrl, pickUrl, viewQuery, viewpointsUrl, type Vec3, type XrHash } from './params.ts';
-
-export interface PickPoint { dataset: string; node: string; index: number; position: Vec3; distance?: number; attributes: Record<string, number | null> }
-export interface Viewpoint { position: Vec3; ground: number }
 
 /** A teleport goes to the nearest viewpoint within this angle (degrees) of where the controller points. */
 const TELEPORT_CONE = 60;
@@ -35,12 +34,12 @@ export class XrViewer {
   session: XRSession | null = null;
   /** 'layer': an equirect composition layer; 'spheres': the two eye spheres; null before a session. */
   path: 'layer' | 'spheres' | null = null;
-  lastPick: { u: number; v: number; point: PickPoint | null } | null = null;
+  lastPick: { u: number; v: number; point: PickedPoint | null } | null = null;
   loadedPanoramas = 0;
   error: string | null = null;
   onMessage: (text: string | null) => void = () => {};
 
-  constructor(container: HTMLElement, private hash: XrHash, private headers: () => Record<string, string>) {
+  constructor(container: HTMLElement, private hash: PanoramaLink) {
     // no MSAA: the scene is a textured sphere and one panel; a weak headset's fill rate goes to the panorama
     this.renderer = new THREE.WebGLRenderer({ antialias: false, alpha: true });
     this.renderer.outputColorSpace = THREE.LinearSRGBColorSpace;
@@ -74,7 +73,9 @@ export class XrViewer {
   }
 
   /** The view parameters at a position (default: the shown panorama's, what picks must be asked with). */
-  private query(at: Vec3 = this.position!) { return viewQuery(this.datasets, at, this.heading, this.hash.style); }
+  private search(at: Vec3 = this.position!): string {
+    return viewSearch({ datasets: this.datasets, position: at, heading: this.heading, projection: 'ods', style: this.hash.style });
+  }
 
   /** Datasets and the first viewpoint, then its panorama (shown in the flat preview until a session starts). */
   async open(datasets: string[]): Promise<void> {
@@ -94,7 +95,7 @@ export class XrViewer {
   private viewpointBounds: [number, number, number, number] | null = null;
   private async loadViewpoints(): Promise<Viewpoint[]> {
     if (this.viewpoints) return this.viewpoints;
-    const r = await getJson<{ bounds: [number, number, number, number]; viewpoints: Viewpoint[] }>(viewpointsUrl(this.datasets), this.headers(), 'viewpoints');
+    const r = await fetchViewpoints(this.datasets);
     this.viewpointBounds = r.bounds;
     this.viewpoints = r.viewpoints;
     return r.viewpoints;
@@ -110,7 +111,7 @@ export class XrViewer {
     this.loading = ctrl;
     let p: Panorama;
     try {
-      p = await loadPanorama(panoramaUrl(this.query(position)), this.headers(), ctrl.signal);
+      p = await loadPanorama(panoramaUrl(this.search(position)), ctrl.signal);
     } catch (e) {
       if (ctrl.signal.aborted) return;
       throw e;
@@ -227,9 +228,9 @@ export class XrViewer {
     if (!this.panorama || !this.position) return;
     const view = this.view();
     const px = leftEyePixel(view, xrToWorld([dirXr.x, dirXr.y, dirXr.z], this.heading));
-    const r = await getJson<{ point: PickPoint | null }>(pickUrl(this.query(), px.u, px.v), this.headers(), 'pick');
-    this.lastPick = { u: px.u, v: px.v, point: r.point };
-    this.showPanel(pickLines(r.point), dirXr);
+    const point = await fetchPick(this.search(), px.u, px.v);
+    this.lastPick = { u: px.u, v: px.v, point };
+    this.showPanel(pickLines(point), dirXr);
   }
 
   /** To the nearest other viewpoint where the controller points (else the nearest one); its panorama streams in. */
