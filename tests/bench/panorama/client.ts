@@ -13,7 +13,7 @@ import path from 'node:path';
 import type { Page } from 'playwright-core';
 import { launchChromium } from '../../../playwright/support/launch.ts';
 import { buildWebIfStale, startServer } from '../../../playwright/support/fixture.ts';
-import { panoramaSearch } from '../../../packages/panorama/src/params.ts';
+import { panoramaSearch } from '@vantage/panorama/names';
 
 type V3 = [number, number, number];
 export interface HttpRow { what: string; projection: string; width: number; height: number; status: number; seconds: number; bytes: number; stats: string | null }

@@ -1,6 +1,6 @@
 /**
  * The panorama figures of the engine itself: PanoramaRenderer (@vantage/panorama) called directly on the bench
- * store, with the API's defaults (params.ts: round splats of size 1, EDL 1 / 1.4, the viewer's background, the
+ * store, with the API's defaults (@vantage/panorama/names: round splats of size 1, EDL 1 / 1.4, the viewer's background, the
  * engine's default budget unless BENCH_PANORAMA_BUDGET), and the colour image encoded to JPEG through sharp as
  * the API does (quality 85, the API's default).
  *
@@ -11,7 +11,7 @@
 import sharp from 'sharp';
 import { DEFAULT_BUDGET, PanoramaRenderer, selectNodes, type PanoramaDataset, type RenderRequest, type Rendered } from '@vantage/panorama';
 import { pixelAngle } from '@vantage/panorama/projection';
-import { PANORAMA_DEFAULTS, PANORAMA_LIMITS } from '../../../packages/panorama/src/params.ts';
+import { PANORAMA_DEFAULTS, PANORAMA_LIMITS } from '@vantage/panorama/names';
 import type { Store } from '@vantage/store';
 
 export type Stage = 'select' | 'load' | 'colour' | 'raster' | 'edl' | 'encode' | 'total';
