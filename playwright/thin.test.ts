@@ -359,7 +359,7 @@ describe('phone viewer (/thin)', () => {
     await page.goto('about:blank');
     await page.goto(`${server.url}/thin#ds=site&pos=1,2&heading=abc`);
     await page.waitForFunction(() => window.__vantage?.thin?.error(), null, { timeout: 60_000 });
-    expect(await page.textContent('#thin-message')).toBe('Left out of the address: pos: three numbers x,y,z are needed; heading: not a number');
+    expect(await page.textContent('#thin-message')).toBe('Left out of the address: pos: expected three numbers x,y,z; heading: expected a number of degrees');
     expect(await hook(page, (t) => t.view().position)).toEqual(vps.viewpoints[0].position);
     expect(await hook(page, (t) => t.loadedImages())).toBeGreaterThan(0);
     await page.tap('#thin-message');
@@ -432,6 +432,39 @@ describe('phone viewer (/thin)', () => {
       expect(p.url()).not.toContain('ws=');
     } finally { await ctx.close(); }
   });
+
+  it('the main viewer\'s Panorama link (top bar) opens /thin where its camera is, looking the same way, in its style', async () => {
+    // a desktop context of its own: the main viewer loads point payloads, which the phone contexts must not see
+    const ctx = await browser.newContext({ viewport: { width: 1100, height: 700 } });
+    try {
+      const p = await ctx.newPage();
+      const off = Math.min(20, (vps.bounds[2] - vps.bounds[0]) / 6);
+      // south-west of the middle viewpoint, a little higher, looking at it: compass heading 45°
+      const eye: V3 = [centre[0] - off, centre[1] - off, centre[2] + 2];
+      await p.goto(`${server.url}/#ds=site&style=elevation&ramp=turbo&cam=${[...eye, ...centre].join(',')}`);
+      await p.evaluate('window.__vantage.ready');
+      const href = () => p.getAttribute('#nav-panorama', 'href').then((h) => new URLSearchParams(h!.replace(/^\/thin#/, '')));
+      const at = (pos: string) => p.waitForFunction((x) => document.querySelector('#nav-panorama')?.getAttribute('href')?.includes(`&pos=${x}&`), pos, { timeout: 30_000 });
+      await at(eye.map((x) => x.toFixed(2)).join(','));
+      let q = await href();
+      expect((await p.getAttribute('#nav-panorama', 'href'))!.startsWith('/thin#ds=site&pos=')).toBe(true);
+      expect(Number(q.get('heading'))).toBeCloseTo(45, 1);
+      expect([q.get('style'), q.get('ramp')]).toEqual(['elevation', 'turbo']);
+      // it follows the camera: due south of the viewpoint, looking north
+      const south: V3 = [centre[0], centre[1] - off, centre[2]];
+      await p.evaluate(`window.__vantage.camera.set(${JSON.stringify(south)}, ${JSON.stringify(centre)})`);
+      await at(south.map((x) => x.toFixed(2)).join(','));
+      q = await href();
+      expect(Number(q.get('heading'))).toBe(0);
+      await p.click('#nav-panorama');
+      await p.waitForFunction(() => window.__vantage?.thin && (window.__vantage.thin.loadedImages() > 0 || window.__vantage.thin.error()), null, { timeout: 60_000 });
+      expect(await hook(p, (t) => t.error())).toBeNull();
+      const v = await hook(p, (t) => t.view());
+      expect(v.position!.map((x) => x.toFixed(2))).toEqual(south.map((x) => x.toFixed(2)));
+      expect(v.heading).toBe(0);
+      expect(new URL((await hook(p, (t) => t.panoramaUrl()))!).searchParams.get('ramp')).toBe('turbo');
+    } finally { await ctx.close(); }
+  }, 90_000);
 
   it('never asks for a point payload; no page error escaped', async () => {
     expect(pageErrors).toEqual([]);

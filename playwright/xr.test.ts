@@ -282,7 +282,7 @@ describe('headset viewer (/xr)', () => {
       await p.waitForFunction(() => window.__vantage?.xr, null, { timeout: 30_000 });
       await hook(p, (t) => t.ready);
       expect(await hook(p, (t) => t.loadedPanoramas())).toBe(0);
-      expect(await p.locator('#xr-status').textContent()).toMatch(/^panorama: .*(not found|no dataset)/i);
+      expect(await p.locator('#xr-status').textContent()).toMatch(/^panorama: (.*not found|no such dataset)/i);
       await p.close();
     } finally {
       server.access.datasets.set('site', { public: true });
