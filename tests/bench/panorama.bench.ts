@@ -145,8 +145,12 @@ if (ods.length && mono.length && bare2 && bare1) {
 
 if (e2e) {
   console.log('\n### End to end on loopback: GET /api/panoramas (303 followed, to the last byte)');
-  console.log('| request | size | s | bytes |\n|---|---|---|---|');
-  for (const r of e2e.http) console.log(`| ${r.projection} ${r.what} | ${r.width}×${r.height} | ${f(r.seconds)} | ${int(r.bytes)} |`);
+  // The server's own figure for its render (X-Vantage-Panorama: the renderer's stats), so the rest is the API's part.
+  const rendered = (h: string | null): string => {
+    try { const t = (JSON.parse(h ?? 'null') as { seconds?: { total?: number }; cached?: boolean } | null); return t?.cached ? 'cached' : t?.seconds?.total !== undefined ? f(t.seconds.total) : 'n/a'; } catch { return 'n/a'; }
+  };
+  console.log('| request | size | s (request → last byte) | render s (server stats) | bytes |\n|---|---|---|---|---|');
+  for (const r of e2e.http) console.log(`| ${r.projection} ${r.what} | ${r.width}×${r.height} | ${f(r.seconds)} | ${rendered(r.stats)} | ${int(r.bytes)} |`);
   console.log('\n### Phone viewer (/thin, Chromium 390×844 @2x, SwiftShader): viewpoint change, goTo → full panorama on screen');
   console.log(`first image after navigation: ${e2e.firstImageMs === null ? 'n/a' : `${int(e2e.firstImageMs)} ms`}`);
   console.log('| step | ms | image asked for | images loaded so far | point payload requests |\n|---|---|---|---|---|');
