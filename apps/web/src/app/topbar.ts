@@ -4,7 +4,7 @@
  * change password / users / sign out).
  */
 import { VIEWER_STYLE_PARAMS } from '@vantage/panorama/names';
-import { formatLink, thinUrl, wrap360 } from '../panorama/link.ts';
+import { compassLook, formatLink, thinUrl } from '../panorama/link.ts';
 import { formatView } from '../state.ts';
 import type { Viewer } from '../viewer.ts';
 import { changePasswordDialog, signInDialog } from './account.ts';
@@ -18,8 +18,6 @@ import { uploadDialog } from './upload.ts';
 import { onUploadsChange, uploadJobs } from './uploader.ts';
 import { usersDialog } from './users.ts';
 
-const DEG = 180 / Math.PI;
-
 /**
  * The phone viewer (/thin) where the viewer's camera is: its position (real coordinates), the compass heading
  * (clockwise from +y) and pitch it looks along, its vertical field of view, and the style parameters the
@@ -27,12 +25,12 @@ const DEG = 180 / Math.PI;
  */
 export function panoramaHref(viewer: Viewer): string {
   const v = viewer.view, { position: p, target: t } = viewer.getCamera();
-  const d = [t[0] - p[0], t[1] - p[1], t[2] - p[2]], flat = Math.hypot(d[0], d[1]);
+  const look = compassLook([t[0] - p[0], t[1] - p[1], t[2] - p[2]]);
   const hash = new URLSearchParams(formatView(v).slice(1)), style: Record<string, string> = {};
   for (const k of VIEWER_STYLE_PARAMS) { const s = hash.get(k); if (s !== null) style[k] = s; }
   return thinUrl(formatLink(
-    { ds: v.ds ? v.ds.split(',') : [], ws: v.ws, share: v.share, pos: p, heading: flat > 1e-9 ? wrap360(Math.atan2(d[0], d[1]) * DEG) : 0, style },
-    { pitch: Math.atan2(d[2], flat) * DEG, fov: viewer.camera.fov },
+    { ds: v.ds ? v.ds.split(',') : [], ws: v.ws, share: v.share, pos: p, heading: look.heading, style },
+    { pitch: look.pitch, fov: viewer.camera.fov },
   ));
 }
 

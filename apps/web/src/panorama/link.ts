@@ -22,6 +22,11 @@ export interface PanoramaLink {
 /** Degrees into [0, 360). */
 export const wrap360 = (d: number): number => (d >= 0 && d < 360 ? d : ((d % 360) + 360) % 360);
 
+/** The compass heading ([0, 360), clockwise from +y) and the elevation (degrees, + up) a world direction looks along. */
+export function compassLook(d: readonly number[]): { heading: number; pitch: number } {
+  return { heading: wrap360((Math.atan2(d[0], d[1]) * 180) / Math.PI), pitch: (Math.atan2(d[2], Math.hypot(d[0], d[1])) * 180) / Math.PI };
+}
+
 /** Numbers of a comma list, or null when there are not `n` or any is not a finite number. */
 function numbers(s: string | null, n: number): number[] | null {
   if (s === null) return null;

@@ -5,7 +5,7 @@
  * projection.ts (the shader in display.ts is their GPU form for the equirect image).
  */
 import type { Vec3 } from '../api.ts';
-import { wrap360 } from '../panorama/link.ts';
+import { compassLook } from '../panorama/link.ts';
 
 export type V3 = Vec3;
 
@@ -70,5 +70,6 @@ export function orientationLook(alpha: number, beta: number, gamma: number): { h
   const x = -Math.cos(a) * Math.sin(g) - Math.sin(a) * Math.sin(b) * Math.cos(g);
   const y = -Math.sin(a) * Math.sin(g) + Math.cos(a) * Math.sin(b) * Math.cos(g);
   const z = -Math.cos(b) * Math.cos(g);
-  return { heading: wrap360(Math.atan2(x, y) / RAD), pitch: clampPitch(Math.asin(Math.max(-1, Math.min(1, z))) / RAD) };
+  const l = compassLook([x, y, z]);
+  return { heading: l.heading, pitch: clampPitch(l.pitch) };
 }

@@ -3,7 +3,7 @@
  * screen (what picks and labels are measured against), progressive loading (a small image first, then one
  * sized to the screen), picks, walking, and the hash.
  */
-import { pixelRay, projectPoint, type PanoramaView } from '@vantage/panorama/projection';
+import { headingAxes, pixelRay, projectPoint, type PanoramaView } from '@vantage/panorama/projection';
 import { panoramaUrl, viewSearch, wrap360 } from '../panorama/link.ts';
 import { ApiError, fetchPanorama, fetchPick, fetchViewpoints, type PickedPoint, type Viewpoints } from '../panorama/requests.ts';
 import { directionToScreen, panoramaWidth, screenRay, type Look, type V3 } from './camera.ts';
@@ -180,8 +180,8 @@ export class ThinViewer {
   async walkForward(): Promise<void> {
     const from = this.state.pos;
     if (!from) return;
-    const h = (this.state.heading * Math.PI) / 180, s = this.stepLength();
-    const x = from[0] + Math.sin(h) * s, y = from[1] + Math.cos(h) * s;
+    const { f } = headingAxes(this.state.heading), s = this.stepLength();
+    const x = from[0] + f[0] * s, y = from[1] + f[1] * s;
     // Beyond the data the server answers 400 (the position must lie near some dataset): the user reads that as "no further".
     const got = await fetchViewpoints(this.datasets, [x, y]).catch((e: unknown) => {
       throw e instanceof ApiError && e.status === 400 ? new ApiError(400, e.code, `No data ahead to walk to (${e.message})`) : e;

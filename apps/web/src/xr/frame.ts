@@ -5,29 +5,19 @@
  * (x east, y north, z up): x·right + y·up − z·forward, with forward the heading's horizontal unit vector and
  * right that turned 90° clockwise.
  */
-import { directionToPixel, type PanoramaView } from '@vantage/panorama/projection';
+import { directionToPixel, headingAxes, type PanoramaView } from '@vantage/panorama/projection';
 import type { Vec3 } from '../api.ts';
-
-const RAD = Math.PI / 180;
 
 /** XR-space direction → world direction (unit when the input is). */
 export function xrToWorld(d: Vec3, headingDeg: number): Vec3 {
-  const h = headingDeg * RAD;
-  const f: Vec3 = [Math.sin(h), Math.cos(h), 0], r: Vec3 = [Math.cos(h), -Math.sin(h), 0];
+  const { f, r } = headingAxes(headingDeg);
   return [d[0] * r[0] - d[2] * f[0], d[0] * r[1] - d[2] * f[1], d[1]];
 }
 
 /** World direction → XR-space direction (the inverse of xrToWorld). */
 export function worldToXr(w: Vec3, headingDeg: number): Vec3 {
-  const h = headingDeg * RAD;
-  const f: Vec3 = [Math.sin(h), Math.cos(h), 0], r: Vec3 = [Math.cos(h), -Math.sin(h), 0];
+  const { f, r } = headingAxes(headingDeg);
   return [w[0] * r[0] + w[1] * r[1], w[2], -(w[0] * f[0] + w[1] * f[1])];
-}
-
-/** Compass azimuth (degrees clockwise from grid north, [0, 360)) and elevation (degrees) of a world direction. */
-export function azEl(w: Vec3): { az: number; el: number } {
-  const az = Math.atan2(w[0], w[1]) / RAD;
-  return { az: (az + 360) % 360, el: Math.atan2(w[2], Math.hypot(w[0], w[1])) / RAD };
 }
 
 /**

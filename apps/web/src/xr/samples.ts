@@ -4,7 +4,8 @@
  * A sample costs a synchronous readPixels, so it is only taken on the frame after a request.
  */
 import * as THREE from 'three';
-import { azEl, xrToWorld } from './frame.ts';
+import { compassLook } from '../panorama/link.ts';
+import { xrToWorld } from './frame.ts';
 import type { Vec3 } from '../api.ts';
 
 /** Normalised device coordinates sampled in each eye (a 5 × 5 grid over the middle of the view). */
@@ -36,7 +37,7 @@ export function readEyeSamples(gl: WebGL2RenderingContext, framebuffer: WebGLFra
         // the centre of that pixel, back through the eye's projection
         const cx = ((x + 0.5 - vp.x) / vp.z) * 2 - 1, cy = ((y + 0.5 - vp.y) / vp.w) * 2 - 1;
         v.set(cx, cy, 0.5).applyMatrix4(cam.projectionMatrixInverse).applyMatrix4(cam.matrixWorld).sub(o).normalize();
-        const { az, el } = azEl(xrToWorld([v.x, v.y, v.z] as Vec3, heading));
+        const { heading: az, pitch: el } = compassLook(xrToWorld([v.x, v.y, v.z] as Vec3, heading));
         (i === 0 ? out.left : out.right).push([px[0], px[1], px[2]]);
         (i === 0 ? out.leftDirs : out.rightDirs).push([az, el]);
       }
