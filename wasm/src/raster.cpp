@@ -158,29 +158,50 @@ inline void plot(int i, int j, uint64_t key, uint32_t col) {
   }
 }
 
-// One splat centred at (x, y) (fractional pixels of the whole image), half extents hwx, hwy (>= 0.5),
-// clipped to rows [rowLo, rowHi) and, without wrap, to columns [colLo, colHi); with wrap, columns are
-// taken modulo W. A pixel is covered when its centre is inside the splat (round: the ellipse), and the
-// pixel containing the point always is (so a 1-px splat is exactly that pixel).
+// One splat centred at (x, y) (fractional pixels of an eye, of the whole image for equirect and cube), half
+// extents hwx, hwy (>= 0.5), clipped to rows [rowLo, rowHi) and, without wrap, to columns [colLo, colHi);
+// with wrap, columns are taken modulo W. A pixel is covered when its centre is inside the splat (round: the
+// ellipse), and the pixel containing the point always is (so a 1-px splat is exactly that pixel). Rows are
+// plotted at row + rowOff: the right ODS eye is splatted in its own rows (y + eyeH in float would round
+// differently from y, and IPD 0 would not give identical eyes).
 __attribute__((noinline)) void splatBox(float x, float y, float hwx, float hwy, uint64_t key, uint32_t col, int rowLo, int rowHi, int colLo, int colHi, bool wrap,
-                                        int i0, int i1, int j0, int j1);
+                                        int i0, int i1, int j0, int j1, int rowOff);
 
-inline void splat(float x, float y, float hwx, float hwy, uint64_t key, uint32_t col, int rowLo, int rowHi, int colLo, int colHi, bool wrap) {
-  const int j0 = int(std::floor(y - hwy + 0.5f)), j1 = int(std::floor(y + hwy - 0.5f));
+inline int wrapColumn(int i) { return i < 0 ? i + fr.W : i >= fr.W ? i - fr.W : i; }
+
+inline void splat(float x, float y, float hwx, float hwy, uint64_t key, uint32_t col, int rowLo, int rowHi, int colLo, int colHi, bool wrap, int rowOff = 0) {
+  int j0 = int(std::floor(y - hwy + 0.5f)), j1 = int(std::floor(y + hwy - 0.5f));
   int i0 = int(std::floor(x - hwx + 0.5f));
   const int i1 = int(std::floor(x + hwx - 0.5f));
   if (i0 == i1 && j0 == j1) {  // the common case: one pixel (the one containing the point)
     if (j0 < rowLo || j0 >= rowHi) return;
-    if (wrap) i0 = i0 < 0 ? i0 + fr.W : i0 >= fr.W ? i0 - fr.W : i0;
+    if (wrap) i0 = wrapColumn(i0);
     else if (i0 < colLo || i0 >= colHi) return;
-    plot(i0, j0, key, col);
+    plot(i0, j0 + rowOff, key, col);
     return;
   }
-  splatBox(x, y, hwx, hwy, key, col, rowLo, rowHi, colLo, colHi, wrap, i0, i1, j0, j1);
+  if (i1 - i0 <= 2 && j1 - j0 <= 2 && (wrap || (i0 >= colLo && i1 < colHi))) {
+    // Splats up to 3 × 3 pixels (diameters up to 2-3 px: 70-85 % of the points of a 4 M-point ODS eye of
+    // the demo store): the centre test per pixel, no square root, no call. Measured (that eye, size 1, round,
+    // EDL, min of 5 runs, machine load 4.4): draw 0.35 → 0.28-0.30 CPU s.
+    const int cx = int(std::floor(x)), cy = int(std::floor(y));
+    const float ihx2 = 1.0f / (hwx * hwx), ihy2 = 1.0f / (hwy * hwy);
+    if (j0 < rowLo) j0 = rowLo;
+    if (j1 >= rowHi) j1 = rowHi - 1;
+    for (int j = j0; j <= j1; j++) {
+      const float dy = float(j) + 0.5f - y, ry = dy * dy * ihy2;
+      for (int i = i0; i <= i1; i++) {
+        const float dx = float(i) + 0.5f - x;
+        if (!fr.round || dx * dx * ihx2 + ry <= 1.0f || (i == cx && j == cy)) plot(wrap ? wrapColumn(i) : i, j + rowOff, key, col);
+      }
+    }
+    return;
+  }
+  splatBox(x, y, hwx, hwy, key, col, rowLo, rowHi, colLo, colHi, wrap, i0, i1, j0, j1, rowOff);
 }
 
 void splatBox(float x, float y, float hwx, float hwy, uint64_t key, uint32_t col, int rowLo, int rowHi, int colLo, int colHi, bool wrap,
-              int i0, int i1, int j0, int j1) {
+              int i0, int i1, int j0, int j1, int rowOff) {
   if (j0 < rowLo) j0 = rowLo;
   if (j1 >= rowHi) j1 = rowHi - 1;
   if (j0 > j1) return;
@@ -208,17 +229,17 @@ void splatBox(float x, float y, float hwx, float hwy, uint64_t key, uint32_t col
       if (j == cy && (cx < a || cx > b)) {  // the containing pixel, when the ellipse test missed its centre
         int c = cx;
         if (wrap) c = c < 0 ? c + W : c >= W ? c - W : c;
-        if (wrap || (c >= colLo && c < colHi)) plot(c, j, key, col);
+        if (wrap || (c >= colLo && c < colHi)) plot(c, j + rowOff, key, col);
       }
     }
     if (a > b) continue;
     if (wrap && b - a + 1 >= W) a = 0, b = W - 1;  // a row around the whole image (near the poles)
     if (!wrap) {
-      for (int i = a; i <= b; i++) plot(i, j, key, col);
+      for (int i = a; i <= b; i++) plot(i, j + rowOff, key, col);
     } else if (a >= 0 && b < W) {
-      for (int i = a; i <= b; i++) plot(i, j, key, col);
+      for (int i = a; i <= b; i++) plot(i, j + rowOff, key, col);
     } else {
-      for (int i = a; i <= b; i++) plot(i < 0 ? i + W : i >= W ? i - W : i, j, key, col);
+      for (int i = a; i <= b; i++) plot(i < 0 ? i + W : i >= W ? i - W : i, j + rowOff, key, col);
     }
   }
 }
@@ -248,6 +269,7 @@ struct Batch {
   float ox, oy, oz;  // the batch origin relative to the view position
   float K;           // splat diameter (px) · depth
   uint32_t idBase;
+  const float* Kp;   // per point K (a batch with spacing codes), else nullptr: K for every point
 };
 
 
@@ -327,7 +349,7 @@ __attribute__((target("simd128"))) uint32_t drawOds4(const Batch& b, bool left, 
     const v128_t t2 = wasm_f32x4_sub(d2, R2), t = wasm_f32x4_sqrt(t2);
     const v128_t dep = wasm_f32x4_sqrt(wasm_f32x4_add(t2, wasm_f32x4_mul(Z, Z)));
     const v128_t ok4 = wasm_v128_and(valid, wasm_f32x4_lt(dep, wasm_f32x4_splat(INF_F)));
-    const v128_t hw = wasm_f32x4_mul(half, vclampSplat(wasm_f32x4_div(K, dep)));
+    const v128_t hw = wasm_f32x4_mul(half, vclampSplat(wasm_f32x4_div(b.Kp ? wasm_v128_load(b.Kp + i) : K, dep)));
     const v128_t row = vrowOf(vatan2(Z, t));
     // A band of rows (a worker's share): no azimuth for 4 points whose splats all miss it.
     const v128_t top = wasm_f32x4_add(wasm_f32x4_add(row, hw), half), bottom = wasm_f32x4_sub(wasm_f32x4_sub(row, hw), half);
@@ -344,8 +366,8 @@ __attribute__((target("simd128"))) uint32_t drawOds4(const Batch& b, bool left, 
       const uint64_t key = keyOf(dd[k], b.idBase + i + k + 1);
       const uint32_t c = b.col[i + k];
       if (inL && rw + w + 0.5f >= float(lLo) && rw - w - 0.5f <= float(lHi)) splat(xl[k], rw, hx[k], w, key, c, lLo, lHi, 0, fr.W, true);
-      if (inR && rw + float(eh) + w + 0.5f >= float(rLo) && rw + float(eh) - w - 0.5f <= float(rHi))
-        splat(xr[k], rw + float(eh), hx[k], w, key, c, rLo, rHi, 0, fr.W, true);
+      if (inR && rw + w + 0.5f >= float(rLo - eh) && rw - w - 0.5f <= float(rHi - eh))
+        splat(xr[k], rw, hx[k], w, key, c, rLo - eh, rHi - eh, 0, fr.W, true, eh);
     }
   }
   return i;
@@ -370,7 +392,7 @@ __attribute__((target("simd128"))) uint32_t drawEquirect4(const Batch& b) {
     const v128_t valid = wasm_v128_and(visible, wasm_v128_and(wasm_f32x4_gt(dep, zero), wasm_f32x4_lt(dep, wasm_f32x4_splat(INF_F))));
     if (!wasm_v128_any_true(valid)) continue;
     const v128_t h = wasm_f32x4_sqrt(d2);
-    const v128_t hw = wasm_f32x4_mul(half, vclampSplat(wasm_f32x4_div(K, dep)));
+    const v128_t hw = wasm_f32x4_mul(half, vclampSplat(wasm_f32x4_div(b.Kp ? wasm_v128_load(b.Kp + i) : K, dep)));
     const v128_t row = vrowOf(vatan2(Z, h));
     const v128_t top = wasm_f32x4_add(wasm_f32x4_add(row, hw), half), bottom = wasm_f32x4_sub(wasm_f32x4_sub(row, hw), half);
     if (!wasm_v128_any_true(wasm_v128_and(valid, wasm_v128_and(wasm_f32x4_ge(top, lo4), wasm_f32x4_le(bottom, hi4))))) continue;
@@ -404,7 +426,7 @@ void drawEquirect(const Batch& b) {
     const float dep = std::sqrt(d2 + z * z);
     if (!(dep > 0.0f && dep < INF_F)) continue;  // at the position, or not finite (would trap in int conversions)
     const float h = std::sqrt(d2);
-    const float hw = 0.5f * clampSplat(b.K / dep);
+    const float hw = 0.5f * clampSplat((b.Kp ? b.Kp[i] : b.K) / dep);
     const float row = rowOf(fast_atan2(z, h), 0);
     if (row + hw + 0.5f < float(rowLo) || row - hw - 0.5f > float(rowHi)) continue;
     float hwx = h > 0.0f ? hw * dep / h : W2;
@@ -433,7 +455,7 @@ void drawOds(const Batch& b) {
     const float t2 = d2 - r2, t = std::sqrt(t2);
     const float dep = std::sqrt(t2 + z * z);
     if (!(dep < INF_F)) continue;
-    const float hw = 0.5f * clampSplat(b.K / dep);
+    const float hw = 0.5f * clampSplat((b.Kp ? b.Kp[i] : b.K) / dep);
     const float row = rowOf(fast_atan2(z, t), 0);  // row within an eye
     float hwx = hw * dep / t;
     if (hwx > W2) hwx = W2;
@@ -441,8 +463,8 @@ void drawOds(const Batch& b) {
     // The tangent rays: P.xy turned by ∓γ (cos γ = t/d, sin γ = r/d; atan2 ignores the common 1/d).
     if (left && row + hw + 0.5f >= float(lLo) && row - hw - 0.5f <= float(lHi))
       splat(columnOf(fast_atan2(y * t - x * r, x * t + y * r)), row, hwx, hw, key, c, lLo, lHi, 0, fr.W, true);
-    if (right && row + float(eh) + hw + 0.5f >= float(rLo) && row + float(eh) - hw - 0.5f <= float(rHi))
-      splat(columnOf(fast_atan2(y * t + x * r, x * t - y * r)), row + float(eh), hwx, hw, key, c, rLo, rHi, 0, fr.W, true);
+    if (right && row + hw + 0.5f >= float(rLo - eh) && row - hw - 0.5f <= float(rHi - eh))
+      splat(columnOf(fast_atan2(y * t + x * r, x * t - y * r)), row, hwx, hw, key, c, rLo - eh, rHi - eh, 0, fr.W, true, eh);
   }
 }
 
@@ -502,7 +524,7 @@ void drawCube(const Batch& b) {
     if (rowLo >= rowHi) continue;
     // Perspective face: a splat covers the same world size at any place of the face when measured
     // against the depth along the face's look axis (what GL point sizes do).
-    const float hw = 0.5f * clampSplat(b.K / Z);
+    const float hw = 0.5f * clampSplat((b.Kp ? b.Kp[i] : b.K) / Z);
     if (py + hw + 0.5f < float(rowLo) || py - hw - 0.5f > float(rowHi)) continue;
     const int left = FACE_COL[f] * F;
     splat(px, py, hw, hw, keyOf(dep, b.idBase + i + 1), c, rowLo, rowHi, left, left + F, false);
@@ -801,19 +823,39 @@ KEXPORT uint32_t raster_begin(uint32_t projection, uint32_t W, uint32_t H, doubl
   return OK;
 }
 
-// A scratch area for n points: 3n float32 positions, then n uint32 RGBA8 colours. Grows, never shrinks
-// (no malloc churn per batch). Returns its address (0: out of memory).
+// A scratch area for n points: 3n float32 positions, then n uint32 RGBA8 colours, then n spacing codes
+// (uint8) and a table of up to 256 float32 spacings. Grows, never shrinks (no malloc churn per batch).
+// Returns its address (0: out of memory).
 KEXPORT uint8_t* raster_scratch(uint32_t n) {
-  if (!scratch.ensure(size_t(n) * 16 + 16)) return nullptr;
+  if (!scratch.ensure(size_t(n) * 17 + 16 + 4 * 256 + 16)) return nullptr;
   return scratch.p;
 }
 
+Grow<float> pointK;  // per point K of a batch with spacing codes
+
 // Splats n points: xyz float32 (relative to the origin ox, oy, oz, real coordinates), RGBA8 colours
-// (alpha 0: not drawn), ids idBase + i + 1. spacing: the node's point spacing (metres).
-KEXPORT uint32_t raster_draw(const float* pos, const uint32_t* colors, uint32_t n, double ox, double oy, double oz, double spacing, uint32_t idBase) {
+// (alpha 0: not drawn), ids idBase + i + 1. spacing: the node's point spacing (metres). codes (or null):
+// point i's splat is sized from table[codes[i]] instead (codes < tableLen <= 256): the engine gives a
+// node's points the spacing of the finest drawn level where they are (a node drawn with its children
+// is as dense there as the children: sized from its own spacing, its splats were 2-4x too wide).
+KEXPORT uint32_t raster_draw(const float* pos, const uint32_t* colors, uint32_t n, double ox, double oy, double oz, double spacing, uint32_t idBase,
+                             const uint8_t* codes, const float* table, uint32_t tableLen) {
   if (!fr.begun) return ERR_ARGS;
   if (!(spacing >= 0)) return ERR_ARGS;
-  Batch b{pos, colors, n, float(ox - fr.px), float(oy - fr.py), float(oz - fr.pz), float(double(fr.size) * spacing / double(fr.pixelAngle)), idBase};
+  const double k = double(fr.size) / double(fr.pixelAngle);
+  Batch b{pos, colors, n, float(ox - fr.px), float(oy - fr.py), float(oz - fr.pz), float(k * spacing), idBase, nullptr};
+  if (codes) {
+    if (tableLen == 0 || tableLen > 256) return ERR_ARGS;
+    float kt[256];
+    for (uint32_t j = 0; j < tableLen; j++) {
+      if (!(table[j] >= 0.0f)) return ERR_ARGS;
+      kt[j] = float(k * double(table[j]));
+    }
+    for (uint32_t j = tableLen; j < 256; j++) kt[j] = b.K;  // codes past the table: the node's own spacing
+    if (!pointK.ensure(size_t(n) + 4)) return ERR_OOM;
+    for (uint32_t i = 0; i < n; i++) pointK.p[i] = kt[codes[i]];
+    b.Kp = pointK.p;
+  }
   switch (fr.proj) {
     case EQUIRECT: drawEquirect(b); break;
     case ODS: drawOds(b); break;

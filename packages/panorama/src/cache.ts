@@ -19,6 +19,7 @@
 import type { DatasetSource } from '@vantage/export/source';
 import type { DatasetMeta, LayerMeta, LayerNodeRecord, NodeRecord } from '@vantage/store';
 import type { Column, LayerLoadResult, LayerLoadTask, NodeLoadResult, NodeLoadTask } from './decode.ts';
+import { cellBoxes, codeCounts } from './levels.ts';
 
 export type { Column };
 
@@ -33,6 +34,10 @@ export interface NodeData {
   readonly centre: [number, number, number];
   /** xyz Float32 relative to `centre`. */
   readonly positions: Float32Array;
+  /** Per point: which child's and grandchild's box holds it (levels.ts); null for a leaf. */
+  readonly codes: Uint8Array | null;
+  /** Points per code (levels.ts codeCounts). */
+  readonly codeCounts: Uint32Array | null;
   /**
    * 'rgb' (Uint8 × 3, already shifted to 8 bits), dimensions by name, layer columns as
    * '<layer>.<attr>@<layer version>' (a layer changes without a new dataset version).
@@ -184,6 +189,7 @@ export class NodeCache {
       kind: 'node', file: h.source.files.nodesFile, byteOffset: rec.byteOffset, byteSize: rec.byteSize, numPoints: rec.numPoints,
       scale: h.meta.scale, offset: h.meta.offset, centre: [0, 1, 2].map((k) => (rec.min[k] + rec.max[k]) / 2) as [number, number, number],
       dimensions, rgbShift: h.rgbShift, positions, what: `node ${rec.key} of dataset ${h.meta.id}`,
+      cells: positions ? cellBoxes(h.nodes, rec) : undefined,
     };
   }
 
@@ -193,8 +199,8 @@ export class NodeCache {
     const t = this.nodeTask(h, rec, dims, true);
     const r = await this.loader.node(t);
     const columns = new Map(Object.entries(r.columns));
-    const d: NodeData = { key, count: r.count, centre: t.centre, positions: r.positions!, columns, colours: new Map(), placed: new Map(), bytes: 0 };
-    d.bytes = d.positions.byteLength + columnBytes(columns);
+    const d: NodeData = { key, count: r.count, centre: t.centre, positions: r.positions!, codes: r.codes ?? null, codeCounts: r.codes ? codeCounts(r.codes) : null, columns, colours: new Map(), placed: new Map(), bytes: 0 };
+    d.bytes = d.positions.byteLength + (d.codes?.byteLength ?? 0) + columnBytes(columns);
     return d;
   }
 

@@ -14,6 +14,7 @@ import zlib from 'node:zlib';
 import { allocLayerColumn, decodeLayerNode, decodeNode } from '@vantage/codec';
 import type { TypedArray } from '@vantage/las/types';
 import type { LayerType } from '@vantage/codec';
+import { coder, type CellBoxes } from './levels.ts';
 
 /** A column as kept: small integers in their own type; 64-bit ones as Float64 (GPS time keeps its digits). */
 export type Column = Exclude<TypedArray, BigInt64Array | BigUint64Array>;
@@ -26,10 +27,12 @@ export interface NodeLoadTask {
   dimensions: string[]; rgbShift: number;
   /** Whether to make the positions (false: only add columns to a node already loaded). */
   positions: boolean;
+  /** With the positions: the boxes the points' spacing codes are made against (levels.ts); none for a leaf. */
+  cells?: CellBoxes;
   /** Names the node in errors. */
   what: string;
 }
-export interface NodeLoadResult { count: number; positions: Float32Array | null; columns: Record<string, Column> }
+export interface NodeLoadResult { count: number; positions: Float32Array | null; columns: Record<string, Column>; codes: Uint8Array | null }
 
 /** Load one layer's attribute of one node (a missing record: every point without value). */
 export interface LayerLoadTask {
@@ -105,7 +108,7 @@ export async function loadNode(t: NodeLoadTask): Promise<NodeLoadResult> {
       columns.rgb = rgb;
     } else if (a[d]) columns[d] = toShared(a[d]);
   }
-  if (!t.positions) return { count: n, positions: null, columns };
+  if (!t.positions) return { count: n, positions: null, columns, codes: null };
   const positions = sharedOf(Float32Array, n * 3);
   const [sx, sy, sz] = t.scale;
   const ox = t.offset[0] - t.centre[0], oy = t.offset[1] - t.centre[1], oz = t.offset[2] - t.centre[2];
@@ -115,7 +118,13 @@ export async function loadNode(t: NodeLoadTask): Promise<NodeLoadResult> {
     positions[j + 1] = Y[i] * sy + oy;
     positions[j + 2] = Z[i] * sz + oz;
   }
-  return { count: n, positions, columns };
+  let codes: Uint8Array | null = null;
+  if (t.cells) {
+    const code = coder(t.cells), [px, py, pz] = t.offset;
+    codes = sharedOf(Uint8Array, n);
+    for (let i = 0; i < n; i++) codes[i] = code(X[i] * sx + px, Y[i] * sy + py, Z[i] * sz + pz);
+  }
+  return { count: n, positions, columns, codes };
 }
 
 export async function loadLayer(t: LayerLoadTask): Promise<LayerLoadResult> {

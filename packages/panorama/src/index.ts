@@ -10,6 +10,7 @@ import { colourNode, resolveStyles } from './colour.ts';
 import { DatasetHandles } from './datasets.ts';
 import { boxToFrame, framePlacements, placePositions, type FrameAffine } from './frame.ts';
 import { pixelAngle } from './projection.ts';
+import { spacingTable } from './levels.ts';
 import { selectNodes } from './select.ts';
 import { PanoramaInputError, type PanoramaDataset, type RenderRequest, type Rendered, type Stage } from './types.ts';
 import { RasterPool, type RasterBatch } from './workers.ts';
@@ -110,13 +111,18 @@ export class PanoramaRenderer {
       const batches: Rendered['batches'] = [];
       const raster: RasterBatch[] = [];
       let idBase = 0;
+      // Splats sized from the finest level drawn where each point is (levels.ts).
+      const drawn = handles.map(() => new Map<string, NodeData>());
+      sel.nodes.forEach((s, i) => drawn[s.tree].set(s.node.key, data[i]));
       sel.nodes.forEach((s, i) => {
         const d = data[i], st = styles[s.tree];
         const colors = this.cache.colours(d, st.key, () => colourNode(st, d, sharedWords(d.count)));
         const a = placements[s.tree];
         const at = a ? this.cache.placedPositions(d, a.key, () => placePositions(a, d.centre, d.positions)) : d;
         batches.push({ dataset: handles[s.tree].meta.id, node: s.node.key, idBase, count: d.count });
-        raster.push({ positions: at.positions, colors, origin: at.centre, spacing: s.node.spacing, idBase });
+        const dn = drawn[s.tree];
+        const table = d.codes ? spacingTable(handles[s.tree].nodes, s.node, dn, (k) => dn.get(k)?.codeCounts) : undefined;
+        raster.push({ positions: at.positions, colors, origin: at.centre, spacing: s.node.spacing, idBase, sizes: table && { codes: d.codes!, spacings: table } });
         idBase += d.count;
       });
       lap('colour');

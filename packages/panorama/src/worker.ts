@@ -16,7 +16,7 @@ async function raster(t: RasterTask): Promise<RasterResult> {
   r.begin(t.frame);
   const n = t.positions.length;
   for (let i = 0; i < n; i++) {
-    r.draw({ positions: t.positions[i], colors: t.colors[i], origin: [t.origins[i * 3], t.origins[i * 3 + 1], t.origins[i * 3 + 2]], spacing: t.spacings[i], idBase: t.idBases[i] });
+    r.draw({ positions: t.positions[i], colors: t.colors[i], origin: [t.origins[i * 3], t.origins[i * 3 + 1], t.origins[i * 3 + 2]], spacing: t.spacings[i], idBase: t.idBases[i], sizes: t.sizes[i] ?? undefined });
   }
   const t1 = performance.now();
   const band = r.finish(t.out);

@@ -11,7 +11,11 @@ import { WorkerPool } from '@vantage/workers';
 import type { NodeLoader } from './cache.ts';
 import type { LayerLoadResult, LayerLoadTask, NodeLoadResult, NodeLoadTask } from './decode.ts';
 
-export interface RasterBatch { positions: Float32Array; colors: Uint32Array; origin: [number, number, number]; spacing: number; idBase: number }
+export interface RasterBatch {
+  positions: Float32Array; colors: Uint32Array; origin: [number, number, number]; spacing: number; idBase: number;
+  /** Spacing per point (levels.ts): codes shared, the table copied with the message (73 floats). */
+  sizes?: { codes: Uint8Array; spacings: Float32Array };
+}
 
 export interface RasterTask {
   kind: 'raster';
@@ -22,6 +26,7 @@ export interface RasterTask {
   origins: Float64Array;
   spacings: Float64Array;
   idBases: Float64Array;
+  sizes: (RasterBatch['sizes'] | null)[];
   /** The whole image's buffers (SharedArrayBuffers): the thread writes its band's rows in place. */
   out: { color: Uint8Array; depth: Float32Array; id: Uint32Array };
 }
@@ -52,13 +57,13 @@ export class RasterPool implements NodeLoader {
     const n = batches.length;
     const origins = new Float64Array(n * 3), spacings = new Float64Array(n), idBases = new Float64Array(n);
     batches.forEach((b, i) => { origins.set(b.origin, i * 3); spacings[i] = b.spacing; idBases[i] = b.idBase; });
-    const positions = batches.map((b) => b.positions), colors = batches.map((b) => b.colors);
+    const positions = batches.map((b) => b.positions), colors = batches.map((b) => b.colors), sizes = batches.map((b) => b.sizes ?? null);
     const { width: W, height: H } = frame.view;
     const out = {
       color: new Uint8Array(new SharedArrayBuffer(W * H * 3)), depth: new Float32Array(new SharedArrayBuffer(W * H * 4)), id: new Uint32Array(new SharedArrayBuffer(W * H * 4)),
     };
     const parts = await Promise.all(bands(H, this.size).map((region) =>
-      this.pool.run({ kind: 'raster', frame: { ...frame, region }, positions, colors, origins, spacings, idBases, out }) as Promise<RasterResult>));
+      this.pool.run({ kind: 'raster', frame: { ...frame, region }, positions, colors, origins, spacings, idBases, sizes, out }) as Promise<RasterResult>));
     // The stages run side by side in the threads: the slowest one's time is the stage's.
     const seconds = { raster: Math.max(...parts.map((p) => p.seconds.raster)), edl: Math.max(...parts.map((p) => p.seconds.edl)) };
     return { ...out, seconds };

@@ -18,7 +18,7 @@ function loader(n: number) {
       await new Promise((r) => setTimeout(r, 5));
       const columns: Record<string, Uint8Array> = {};
       for (const d of t.dimensions) columns[d] = new Uint8Array(new SharedArrayBuffer(d === 'rgb' ? n * 3 : n));
-      return { count: n, positions: t.positions ? new Float32Array(new SharedArrayBuffer(n * 12)) : null, columns };
+      return { count: n, positions: t.positions ? new Float32Array(new SharedArrayBuffer(n * 12)) : null, columns, codes: null };
     },
     async layer() { throw new Error('no layers here'); },
   };

@@ -45,6 +45,12 @@ export interface RasterBatch {
   spacing: number;
   /** Point i gets id idBase + i + 1. */
   idBase: number;
+  /**
+   * Spacing per point instead of `spacing`: point i's splat is sized from spacings[codes[i]] (a code past
+   * the table: `spacing`). The engine gives a node's points the spacing of the finest level drawn where
+   * they are (packages/panorama/src/levels.ts).
+   */
+  sizes?: { codes: Uint8Array; spacings: Float32Array };
 }
 
 export interface RasterResult {
@@ -65,7 +71,7 @@ export interface RasterExports extends BaseExports {
     y0: number, y1: number, bgRgb: number, shape: number, size: number, maxSplat: number, edl: number, strength: number, radius: number,
   ): number;
   raster_scratch(n: number): number;
-  raster_draw(pos: number, colors: number, n: number, ox: number, oy: number, oz: number, spacing: number, idBase: number): number;
+  raster_draw(pos: number, colors: number, n: number, ox: number, oy: number, oz: number, spacing: number, idBase: number, codes: number, table: number, tableLen: number): number;
   raster_project(pos: number, n: number, ox: number, oy: number, oz: number, spacing: number, out: number): number;
   raster_finish(): number;
   raster_out(which: number): number;
@@ -155,7 +161,16 @@ export class PointRasterizer {
     const n = this.#checkBatch(batch);
     if (n === 0) return;
     const ptr = this.#copyIn(batch.positions, n, batch.colors);
-    const rc = this.raw.raster_draw(ptr, ptr + 12 * n, n, batch.origin[0], batch.origin[1], batch.origin[2], batch.spacing, batch.idBase >>> 0);
+    let codes = 0, table = 0, tableLen = 0;
+    if (batch.sizes) {
+      const buf = this.heap.buffer;
+      codes = ptr + 16 * n;
+      table = (codes + n + 15) & ~15;
+      tableLen = batch.sizes.spacings.length;
+      new Uint8Array(buf, codes, n).set(batch.sizes.codes);
+      new Float32Array(buf, table, tableLen).set(batch.sizes.spacings);
+    }
+    const rc = this.raw.raster_draw(ptr, ptr + 12 * n, n, batch.origin[0], batch.origin[1], batch.origin[2], batch.spacing, batch.idBase >>> 0, codes, table, tableLen);
     if (rc !== 0) throw new RangeError(`raster: the kernel refused the batch (code ${rc})`);
   }
 
@@ -218,6 +233,12 @@ export class PointRasterizer {
     b.origin.forEach((c, i) => finite(c, `origin[${i}]`));
     if (!(finite(b.spacing, 'spacing') >= 0)) fail('spacing', `must be >= 0, got ${b.spacing}`);
     if (!Number.isInteger(b.idBase) || b.idBase < 0 || b.idBase + n > 0xffffffff) fail('idBase', `must be an integer with idBase + count <= 2^32 - 1, got ${b.idBase}`);
+    if (b.sizes) {
+      if (!(b.sizes.codes instanceof Uint8Array) || b.sizes.codes.length !== n) fail('sizes.codes', `must be a Uint8Array of ${n} codes (one per point)`);
+      const t = b.sizes.spacings;
+      if (!(t instanceof Float32Array) || t.length < 1 || t.length > 256) fail('sizes.spacings', 'must be a Float32Array of 1 to 256 spacings');
+      for (let i = 0; i < t.length; i++) if (!(t[i] >= 0 && t[i] < Infinity)) fail('sizes.spacings', `must be finite spacings >= 0, got ${t[i]} at ${i}`);
+    }
     return n;
   }
 

@@ -411,6 +411,26 @@ describe.skipIf(!!unavailable)('PointRasterizer', () => {
     expect(ids.size).toBeGreaterThan(20);
   });
 
+  it.each(VIEWS)('sizes each point by its spacing code as a batch of that spacing would (%s)', (_name, v) => {
+    const rand = rng(23);
+    const pts = randomPoints(500, 29, 30);
+    const spacings = Float32Array.from([0.02, 0.08, 0.3, 0.005]);
+    // Code 9 is past the table: the batch's own spacing (0.15).
+    const codes = Uint8Array.from(pts, () => [0, 1, 2, 3, 9][Math.floor(rand() * 5)]!);
+    const b = { ...batch(pts, RED, 0.15), sizes: { codes, spacings } };
+    for (const shape of ['round', 'square'] as const) {
+      const f = frame(v, { shape, edl: { strength: 1, radius: 1.4 } });
+      const coded = render(f, [b]);
+      // The same points one batch each, with the spacing their code names (same ids).
+      const single = render(f, pts.map((p, i) => batch([p], RED, codes[i]! < 4 ? spacings[codes[i]!]! : 0.15, i)));
+      expect(Buffer.from(coded.id.buffer).equals(Buffer.from(single.id.buffer))).toBe(true);
+      expect(Buffer.from(coded.color).equals(Buffer.from(single.color))).toBe(true);
+      // ... and not what the batch's own spacing gives.
+      const plain = render(f, [batch(pts, RED, 0.15)]);
+      expect(Buffer.from(plain.id.buffer).equals(Buffer.from(coded.id.buffer))).toBe(false);
+    }
+  });
+
   it('refuses bad frames and batches with the field named', () => {
     expect(() => raster.begin(frame({ projection: 'ods', height: 513 }))).toThrow(/view.height/);
     expect(() => raster.begin(frame({ projection: 'cube', width: 1000, height: 600 }))).toThrow(/cube/);
@@ -423,6 +443,8 @@ describe.skipIf(!!unavailable)('PointRasterizer', () => {
     expect(() => raster.draw({ ...batch([POS], RED), colors: new Uint32Array(2) })).toThrow(/colors/);
     expect(() => raster.draw({ ...batch([POS], RED), spacing: -1 })).toThrow(/spacing/);
     expect(() => raster.draw({ ...batch([POS], RED), idBase: 0xffffffff })).toThrow(/idBase/);
+    expect(() => raster.draw({ ...batch([POS], RED), sizes: { codes: new Uint8Array(2), spacings: new Float32Array(1) } })).toThrow(/sizes.codes/);
+    expect(() => raster.draw({ ...batch([POS], RED), sizes: { codes: new Uint8Array(1), spacings: Float32Array.of(NaN) } })).toThrow(/sizes.spacings/);
     expect(() => raster.finish({ color: new Uint8Array(3), depth: new Float32Array(1), id: new Uint32Array(1) })).toThrow(/into.color/);
     raster.finish();
     expect(() => raster.finish()).toThrow(/before begin/);
