@@ -1,8 +1,12 @@
 /**
  * Viewpoints for the thin clients: a grid over the drawn datasets' footprint, one viewpoint per cell that holds
- * points, at the cell's ground + eye height. The ground is a low percentile of the z of the points in the cell,
- * from the coarse nodes (a uniform subsample of each dataset): low because what stands on the ground
- * (vegetation, buildings) is above it, a percentile rather than the minimum because of low noise returns.
+ * points, at the ground + eye height where the viewpoint is. The ground comes from the coarse nodes (a uniform
+ * subsample of each dataset) binned into small squares of about 4 sample points: each square's lowest z
+ * (what stands on the ground, vegetation and buildings, is above it), and the ground at a place is the median
+ * of the squares' lows around it (3 × 3, widened while empty): a low noise return moves one square, not the
+ * median. Before, the ground was the 5th percentile of a whole grid cell (1/8 of the footprint): on a slope
+ * that is the foot of the slope, and the viewpoint over the demo store's centre stood 2.3 m under the ground
+ * there (every point within 20 m was above the eye).
  */
 import type { NodeRecord } from '@vantage/store';
 import type { DatasetHandle, NodeData } from './cache.ts';
@@ -14,18 +18,18 @@ export interface Viewpoint { position: [number, number, number]; ground: number 
 
 /** Points read to find the ground (the coarsest levels up to this many, the roots always). */
 const SAMPLE_POINTS = 300_000;
-/** The ground percentile (see above). */
-const GROUND_PERCENTILE = 0.05;
 /** A cell with fewer sample points has no viewpoint (too little to tell the ground). */
 const MIN_POINTS = 3;
+/** Sample points per ground square, on average (see above). */
+const PER_SQUARE = 4;
 /** Default grid: this many cells along the footprint's longer side, at least MIN_SPACING metres apart. */
 const DEFAULT_CELLS = 8;
 const MIN_SPACING = 10;
 const MAX_CELLS = 10_000;
 
-const percentile = (a: number[], q: number): number => {
+const median = (a: number[]): number => {
   a.sort((x, y) => x - y);
-  return a[Math.min(a.length - 1, Math.floor(q * a.length))];
+  return a[a.length >> 1];
 };
 
 export async function findViewpoints(
@@ -63,32 +67,60 @@ export async function findViewpoints(
     }
   }
 
+  const groundAt = groundModel(xs, ys, zs, min, max);
   if (opts.at) {
     const [ax, ay] = opts.at;
     if (!Number.isFinite(ax) || !Number.isFinite(ay)) throw new PanoramaInputError('at', 'at must be two numbers x,y');
-    // The points near `at`: within half a spacing, widened until there are enough (or none at all).
-    for (let r = spacing / 2; r <= 2 * side + spacing; r *= 2) {
-      const near: number[] = [];
-      for (let i = 0; i < xs.length; i++) if (Math.hypot(xs[i] - ax, ys[i] - ay) <= r) near.push(zs[i]);
-      if (near.length >= MIN_POINTS) {
-        const g = percentile(near, GROUND_PERCENTILE);
-        return [{ position: [ax, ay, g + eye], ground: g }];
-      }
-    }
-    return [];
+    const g = groundAt(ax, ay, 2 * side + spacing);
+    return g === null ? [] : [{ position: [ax, ay, g + eye], ground: g }];
   }
-  const cells: number[][] = Array.from({ length: nx * ny }, () => []);
+  const cells = new Uint32Array(nx * ny);
   for (let i = 0; i < xs.length; i++) {
     const cx = Math.min(nx - 1, Math.max(0, Math.floor((xs[i] - min[0]) / spacing)));
     const cy = Math.min(ny - 1, Math.max(0, Math.floor((ys[i] - min[1]) / spacing)));
-    cells[cy * nx + cx].push(zs[i]);
+    cells[cy * nx + cx]++;
   }
   const out: Viewpoint[] = [];
-  cells.forEach((zc, k) => {
-    if (zc.length < MIN_POINTS) return;
-    const g = percentile(zc, GROUND_PERCENTILE);
-    const x = min[0] + ((k % nx) + 0.5) * spacing, y = min[1] + (Math.floor(k / nx) + 0.5) * spacing;
-    out.push({ position: [Math.min(x, max[0]), Math.min(y, max[1]), g + eye], ground: g });
+  cells.forEach((count, k) => {
+    if (count < MIN_POINTS) return;
+    const x = Math.min(min[0] + ((k % nx) + 0.5) * spacing, max[0]), y = Math.min(min[1] + (Math.floor(k / nx) + 0.5) * spacing, max[1]);
+    const g = groundAt(x, y, spacing);
+    if (g !== null) out.push({ position: [x, y, g + eye], ground: g });
   });
   return out;
+}
+
+/**
+ * The ground at x, y (see the header): the median of the lowest z of each sample square within the 3 × 3
+ * squares around it, widened ring by ring while there are none, up to `reach` metres; null past that.
+ */
+function groundModel(xs: number[], ys: number[], zs: number[], min: number[], max: number[]): (x: number, y: number, reach: number) => number | null {
+  const n = xs.length;
+  const w = Math.max(max[0] - min[0], 1e-9), h = Math.max(max[1] - min[1], 1e-9);
+  const size = Math.max(Math.sqrt((w * h * PER_SQUARE) / Math.max(n, 1)), 1e-6);
+  const bx = Math.min(4096, Math.max(1, Math.ceil(w / size))), by = Math.min(4096, Math.max(1, Math.ceil(h / size)));
+  const cw = w / bx, ch = h / by;
+  const low = new Float64Array(bx * by).fill(Infinity);
+  for (let i = 0; i < n; i++) {
+    const u = Math.min(bx - 1, Math.max(0, Math.floor((xs[i] - min[0]) / cw))), v = Math.min(by - 1, Math.max(0, Math.floor((ys[i] - min[1]) / ch)));
+    if (zs[i] < low[v * bx + u]) low[v * bx + u] = zs[i];
+  }
+  return (x, y, reach) => {
+    const u = Math.floor((x - min[0]) / cw), v = Math.floor((y - min[1]) / ch);
+    const lows: number[] = [];
+    for (let r = 1; r <= Math.max(bx, by) + Math.abs(u) + Math.abs(v); r++) {
+      lows.length = 0;
+      for (let j = Math.max(0, v - r); j <= Math.min(by - 1, v + r); j++) {
+        for (let i = Math.max(0, u - r); i <= Math.min(bx - 1, u + r); i++) {
+          const z = low[j * bx + i];
+          if (z === Infinity) continue;
+          const dx = Math.max(0, Math.abs(min[0] + (i + 0.5) * cw - x) - cw / 2), dy = Math.max(0, Math.abs(min[1] + (j + 0.5) * ch - y) - ch / 2);
+          if (Math.hypot(dx, dy) <= reach) lows.push(z);
+        }
+      }
+      if (lows.length) return median(lows);
+      if ((r - 1) * Math.min(cw, ch) > reach) return null;
+    }
+    return null;
+  };
 }
