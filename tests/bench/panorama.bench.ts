@@ -150,7 +150,8 @@ if (e2e) {
     try { const t = (JSON.parse(h ?? 'null') as { seconds?: { total?: number }; cached?: boolean } | null); return t?.cached ? 'cached' : t?.seconds?.total !== undefined ? f(t.seconds.total) : 'n/a'; } catch { return 'n/a'; }
   };
   console.log('| request | size | s (request → last byte) | render s (server stats) | bytes |\n|---|---|---|---|---|');
-  for (const r of e2e.http) console.log(`| ${r.projection} ${r.what} | ${r.width}×${r.height} | ${f(r.seconds)} | ${rendered(r.stats)} | ${int(r.bytes)} |`);
+  // A disk-cache hit's header repeats the stats of the render that made the file: say so.
+  for (const r of e2e.http) console.log(`| ${r.projection} ${r.what} | ${r.width}×${r.height} | ${f(r.seconds)} | ${r.what.includes('disk cache') ? `cache hit (its render: ${rendered(r.stats)})` : rendered(r.stats)} | ${int(r.bytes)} |`);
   console.log('\n### Phone viewer (/thin, Chromium 390×844 @2x, SwiftShader): viewpoint change, goTo → full panorama on screen');
   console.log(`first image after navigation: ${e2e.firstImageMs === null ? 'n/a' : `${int(e2e.firstImageMs)} ms`}`);
   console.log('| step | ms | image asked for | images loaded so far | point payload requests |\n|---|---|---|---|---|');
