@@ -98,13 +98,20 @@ export class PanoramaRenderer {
     this.cache.pin(keys);
     try {
       const data: NodeData[] = new Array(sel.nodes.length);
+      const colours: Uint32Array[] = new Array(sel.nodes.length);
       let loadedNodes = 0;
       const order = sel.nodes.map((_, i) => i);
+      // Each node is coloured as soon as it is in: on a cold render the main thread colours while the worker
+      // threads read and decode the others (measured: the colour stage was 0.10-0.17 s after every load).
+      const colour = (i: number): void => {
+        const d = data[i], st = styles[sel.nodes[i].tree];
+        colours[i] = this.cache.colours(d, st.key, () => colourNode(st, d, sharedWords(d.count)));
+      };
       await eachLimited(order, LOAD_CONCURRENCY, async (i) => {
         const s = sel.nodes[i];
         const r = await this.cache.node(handles[s.tree], s.node, styles[s.tree].columns);
         data[i] = r.data;
-        if (r.loaded) loadedNodes++;
+        if (r.loaded) { loadedNodes++; colour(i); }
       }, signal);
       lap('load');
 
@@ -115,8 +122,9 @@ export class PanoramaRenderer {
       const drawn = handles.map(() => new Map<string, NodeData>());
       sel.nodes.forEach((s, i) => drawn[s.tree].set(s.node.key, data[i]));
       sel.nodes.forEach((s, i) => {
-        const d = data[i], st = styles[s.tree];
-        const colors = this.cache.colours(d, st.key, () => colourNode(st, d, sharedWords(d.count)));
+        const d = data[i];
+        if (!colours[i]) colour(i);
+        const colors = colours[i];
         const a = placements[s.tree];
         const at = a ? this.cache.placedPositions(d, a.key, () => placePositions(a, d.centre, d.positions)) : d;
         batches.push({ dataset: handles[s.tree].meta.id, node: s.node.key, idBase, count: d.count });
