@@ -124,13 +124,35 @@ struct Frame {
 };
 
 Frame fr;
-// Per rendered pixel: the winning key and its point's RGBA8, side by side (one cache line per splat
-// pixel instead of two: measured 15 % faster on the whole draw than separate arrays).
+// Per rendered pixel: the winning key only (8 bytes); its point's colour is looked up by id when the frame
+// is finished (colById). Key and colour side by side (16 bytes) halved the cache lines of separate arrays,
+// but a splat pixel then still wrote 16 bytes of a 60 MB buffer per ODS eye; keys alone are 30 MB, and a
+// pixel a nearer point overwrites costs no colour write. Measured (one ODS eye of the demo store, 4 M
+// points, size 1, EDL, CPU s, min of 5, load 2): draw 0.275 → 0.25, finish 0.064 → 0.067.
 struct Px {
   uint64_t key;
-  uint32_t col, pad;
 };
 Grow<Px> pix;
+// RGBA8 by point id (ids are unique in a frame: the batch's idBase + i + 1); kept between frames, grown by
+// doubling with its contents (realloc).
+struct ColourById {
+  uint32_t* p = nullptr;
+  size_t cap = 0;
+  bool ensure(size_t n) {
+    if (n <= cap) return true;
+    size_t c = cap ? cap : 1024;
+    while (c < n) c *= 2;
+    void* q = std::realloc(p, c * 4);
+    if (!q) return false;
+    p = static_cast<uint32_t*>(q), cap = c;
+    return true;
+  }
+} colById;
+
+inline uint32_t colourOf(uint64_t key) {
+  const uint32_t id = uint32_t(key);
+  return id < colById.cap ? colById.p[id] : 0u;
+}
 Grow<float> logd;     // EDL: log depth of the rendered rows
 Grow<uint8_t> scratch, outColor;
 Grow<float> outDepth;
@@ -152,10 +174,7 @@ inline uint64_t keyOf(float depth, uint32_t id) {
 inline void plot(int i, int j, uint64_t key, uint32_t col) {
   const size_t k = size_t(j - fr.ry0) * size_t(fr.W) + size_t(i);
   Px& p = pix.p[k];
-  if (key < p.key) {
-    p.key = key;
-    p.col = col;
-  }
+  if (key < p.key) p.key = key;
 }
 
 // One splat centred at (x, y) (fractional pixels of an eye, of the whole image for equirect and cube), half
@@ -605,22 +624,19 @@ SIMD_FN v128_t vexp_neg(v128_t v) {
   return wasm_v128_andnot(wasm_f32x4_mul(p, sc), under);
 }
 
-// Lanes of 4 consecutive pixels: key high words (depth bits), key low words (ids), colours.
-SIMD_FN void gather4(const Px* p, v128_t& hi, v128_t& lo, v128_t& col) {
-  const v128_t a = wasm_v128_load(p), b = wasm_v128_load(p + 1), c = wasm_v128_load(p + 2), d = wasm_v128_load(p + 3);
-  const v128_t ab0 = wasm_i32x4_shuffle(a, b, 0, 4, 1, 5), cd0 = wasm_i32x4_shuffle(c, d, 0, 4, 1, 5);
-  const v128_t ab1 = wasm_i32x4_shuffle(a, b, 2, 6, 3, 7), cd1 = wasm_i32x4_shuffle(c, d, 2, 6, 3, 7);
-  lo = wasm_i32x4_shuffle(ab0, cd0, 0, 1, 4, 5);
-  hi = wasm_i32x4_shuffle(ab0, cd0, 2, 3, 6, 7);
-  col = wasm_i32x4_shuffle(ab1, cd1, 0, 1, 4, 5);
+// Lanes of 4 consecutive pixels: key high words (depth bits), key low words (ids).
+SIMD_FN void keys4(const Px* p, v128_t& hi, v128_t& lo) {
+  const v128_t a = wasm_v128_load(p), b = wasm_v128_load(p + 2);
+  lo = wasm_i32x4_shuffle(a, b, 0, 2, 4, 6);
+  hi = wasm_i32x4_shuffle(a, b, 1, 3, 5, 7);
 }
 
 __attribute__((target("simd128"))) size_t logRun4(const Px* src, float* dst, size_t n) {
   size_t k = 0;
   const v128_t emptyHi = wasm_i32x4_splat(-1), floor4 = wasm_f32x4_splat(1e-4f), emptyLog = wasm_f32x4_splat(EMPTY_LOG);
   for (; k + 4 <= n; k += 4) {
-    v128_t hi, lo, col;
-    gather4(src + k, hi, lo, col);
+    v128_t hi, lo;
+    keys4(src + k, hi, lo);
     const v128_t l = wasm_f32x4_pmax(vlog2(hi), floor4);  // = l < 1e-4 ? 1e-4 : l
     wasm_v128_store(dst + k, wasm_v128_bitselect(emptyLog, l, wasm_i32x4_eq(hi, emptyHi)));
   }
@@ -657,8 +673,10 @@ __attribute__((target("simd128"))) int edlRun4(const EdlRow& r, int a, int b) {
     const v128_t empty = wasm_f32x4_eq(c, emptyLog);
     const v128_t sum = wasm_v128_bitselect(sumB, sumA, empty);
     const v128_t shade = vexp_neg(wasm_f32x4_mul(wasm_f32x4_neg(sum), gain));
-    v128_t hi, lo, col;
-    gather4(r.prow + x, hi, lo, col);
+    v128_t hi, lo;
+    keys4(r.prow + x, hi, lo);
+    const Px* q = r.prow + x;
+    const v128_t col = wasm_i32x4_make(int32_t(colourOf(q[0].key)), int32_t(colourOf(q[1].key)), int32_t(colourOf(q[2].key)), int32_t(colourOf(q[3].key)));
     const v128_t rgb = wasm_v128_bitselect(bg, col, empty);
     const v128_t cr = wasm_i32x4_trunc_sat_f32x4(wasm_f32x4_add(wasm_f32x4_mul(wasm_f32x4_convert_i32x4(wasm_v128_and(rgb, ff)), shade), half));
     const v128_t cg = wasm_i32x4_trunc_sat_f32x4(wasm_f32x4_add(wasm_f32x4_mul(wasm_f32x4_convert_i32x4(wasm_v128_and(wasm_u32x4_shr(rgb, 8), ff)), shade), half));
@@ -758,7 +776,8 @@ uint32_t edlFinish() {
         shadeOut(o, bg, shade);
         outDepth.p[ob + x] = 0.0f, outId.p[ob + x] = 0;
       } else {
-        const uint8_t rgb[3] = {uint8_t(p.col), uint8_t(p.col >> 8), uint8_t(p.col >> 16)};
+        const uint32_t pc = colourOf(p.key);
+        const uint8_t rgb[3] = {uint8_t(pc), uint8_t(pc >> 8), uint8_t(pc >> 16)};
         shadeOut(o, rgb, shade);
         outDepth.p[ob + x] = depthOf(p.key), outId.p[ob + x] = uint32_t(p.key);
       }
@@ -818,7 +837,7 @@ KEXPORT uint32_t raster_begin(uint32_t projection, uint32_t W, uint32_t H, doubl
   fr.ry1 = fr.y1 + edlMargin > fr.H ? fr.H : fr.y1 + edlMargin;
   const size_t n = size_t(fr.W) * size_t(fr.ry1 - fr.ry0);
   if (!pix.ensure(n)) return ERR_OOM;
-  for (size_t k = 0; k < n; k++) pix.p[k] = Px{EMPTY, 0, 0};
+  for (size_t k = 0; k < n; k++) pix.p[k] = Px{EMPTY};
   fr.begun = true;
   return OK;
 }
@@ -844,6 +863,9 @@ KEXPORT uint32_t raster_draw(const float* pos, const uint32_t* colors, uint32_t 
   if (!(spacing >= 0)) return ERR_ARGS;
   const double k = double(fr.size) / double(fr.pixelAngle);
   Batch b{pos, colors, n, float(ox - fr.px), float(oy - fr.py), float(oz - fr.pz), float(k * spacing), idBase, nullptr};
+  if (uint64_t(idBase) + n + 1 > 0xffffffffull) return ERR_ARGS;
+  if (!colById.ensure(size_t(idBase) + n + 1)) return ERR_OOM;
+  std::memcpy(colById.p + size_t(idBase) + 1, colors, size_t(n) * 4);
   if (codes) {
     if (tableLen == 0 || tableLen > 256) return ERR_ARGS;
     float kt[256];
@@ -919,7 +941,7 @@ KEXPORT uint32_t raster_finish() {
         c[0] = bg[0], c[1] = bg[1], c[2] = bg[2];
         outDepth.p[k] = 0.0f, outId.p[k] = 0;
       } else {
-        const uint32_t col = pix.p[base + k].col;
+        const uint32_t col = colourOf(key);
         c[0] = uint8_t(col), c[1] = uint8_t(col >> 8), c[2] = uint8_t(col >> 16);
         outDepth.p[k] = depthOf(key), outId.p[k] = uint32_t(key);
       }

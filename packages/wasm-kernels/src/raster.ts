@@ -43,7 +43,7 @@ export interface RasterBatch {
   origin: [number, number, number];
   /** The node's point spacing (metres). */
   spacing: number;
-  /** Point i gets id idBase + i + 1. */
+  /** Point i gets id idBase + i + 1 (ids are unique within a frame: a pixel's colour is looked up by its id). */
   idBase: number;
   /**
    * Spacing per point instead of `spacing`: point i's splat is sized from spacings[codes[i]] (a code past
