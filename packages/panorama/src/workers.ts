@@ -49,7 +49,11 @@ export class RasterPool implements NodeLoader {
   private readonly pool: WorkerPool<Task, TaskResult>;
 
   constructor(readonly size: number) {
-    this.pool = new WorkerPool<Task, TaskResult>({ source: new URL('./worker.ts', import.meta.url), size, name: 'panorama raster', unref: true });
+    // --no-liftoff: raster.wasm compiled by the optimising compiler up front. With V8's default (baseline code
+    // first, optimised code once a function is hot) the first renders of a process ran on baseline code:
+    // measured (ODS 2360 × 3200, demo store, warm, machine load 2.6): 0.69-0.76 s → 0.49-0.55 s wall. The flag
+    // is V8's, process-wide: other wasm kernels in the process (all under 70 KB) compile a little slower too.
+    this.pool = new WorkerPool<Task, TaskResult>({ source: new URL('./worker.ts', import.meta.url), size, name: 'panorama raster', unref: true, v8Flags: ['--no-liftoff'] });
   }
 
   /** Renders `frame` (its region ignored: the bands are the pool's) from `batches` into whole-image buffers. */
