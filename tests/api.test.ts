@@ -11,6 +11,7 @@ import { ingest } from '@vantage/lod';
 import { createServer, type RunningServer } from '@vantage/server';
 import { Store, type DatasetMeta, type NodeRecord } from '@vantage/store';
 import { REPO_ROOT, sharedData } from './data.ts';
+import { json, rawGet, type RawResponse } from './http.ts';
 import { sourceRecords } from './records.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-api-'));
@@ -22,22 +23,8 @@ let server: RunningServer;
 let port = 0;
 let store: Store;
 
-interface Res { status: number; headers: http.IncomingHttpHeaders; body: Buffer }
-
-/** Raw HTTP (no client-side decoding, no path normalisation: the path goes on the wire as written). */
-function get(p: string, headers: Record<string, string> = {}, method = 'GET', atPort = port): Promise<Res> {
-  return new Promise((resolve, reject) => {
-    const req = http.request({ host: '127.0.0.1', port: atPort, path: p, method, headers, agent }, (res) => {
-      const chunks: Buffer[] = [];
-      res.on('data', (c: Buffer) => chunks.push(c));
-      res.on('end', () => resolve({ status: res.statusCode!, headers: res.headers, body: Buffer.concat(chunks) }));
-      res.on('error', reject);
-    });
-    req.on('error', reject);
-    req.end();
-  });
-}
-const json = (r: Res): any => JSON.parse(r.body.toString('utf8'));
+type Res = RawResponse;
+const get = (p: string, headers: Record<string, string> = {}, method = 'GET', atPort = port): Promise<Res> => rawGet(atPort, p, headers, { method, agent });
 
 
 const meta = (id: string): DatasetMeta => store.getDataset(id)!;

@@ -21,6 +21,7 @@ import { DatasetExport } from '@vantage/export';
 import type { DatasetMeta, LayerMeta, Store } from '@vantage/store';
 import { sharedData } from './data.ts';
 import { writeLayer } from './export-fixture.ts';
+import { rawGet, type RawResponse } from './http.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-export-'));
 const storeDir = path.join(tmp, 'store');
@@ -31,19 +32,9 @@ const tokens: Record<string, string> = {};
 let viewLink = '', revokedLink = '';
 
 // ------------------------------------------------------------------ HTTP
-interface Res { status: number; headers: http.IncomingHttpHeaders; body: Buffer }
+type Res = RawResponse;
 function get(p: string, who?: string, headers: Record<string, string> = {}): Promise<Res> {
-  const h = { ...headers, ...(who ? { authorization: `Bearer ${tokens[who]}` } : {}) };
-  return new Promise((resolve, reject) => {
-    const req = http.request({ host: '127.0.0.1', port: srv.port, path: p, method: 'GET', headers: h, agent: false }, (res) => {
-      const chunks: Buffer[] = [];
-      res.on('data', (c: Buffer) => chunks.push(c));
-      res.on('end', () => resolve({ status: res.statusCode!, headers: res.headers, body: Buffer.concat(chunks) }));
-      res.on('error', reject);
-    });
-    req.on('error', reject);
-    req.end();
-  });
+  return rawGet(srv.port, p, { ...headers, ...(who ? { authorization: `Bearer ${tokens[who]}` } : {}) });
 }
 async function api(method: string, p: string, who: string, json?: unknown): Promise<any> {
   const payload = json === undefined ? undefined : Buffer.from(JSON.stringify(json));

@@ -24,6 +24,7 @@ import { createTileRouter } from '@vantage/tiles';
 import express from 'express';
 import { Store, type DatasetMeta } from '@vantage/store';
 import { REPO_ROOT } from './data.ts';
+import { json, rawGet, type RawResponse } from './http.ts';
 import { writeLayer } from './export-fixture.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-panorama-api-'));
@@ -33,20 +34,8 @@ const sceneFile = path.join(tmp, 'scene.las');
 let vs: VantageServer, srv: RunningServer, store: Store;
 let ownerToken = '';
 
-interface Res { status: number; headers: http.IncomingHttpHeaders; body: Buffer }
-function get(p: string, headers: Record<string, string> = {}, port = srv.port): Promise<Res> {
-  return new Promise((resolve, reject) => {
-    const req = http.request({ host: '127.0.0.1', port, path: p, method: 'GET', headers, agent: false }, (res) => {
-      const chunks: Buffer[] = [];
-      res.on('data', (c: Buffer) => chunks.push(c));
-      res.on('end', () => resolve({ status: res.statusCode!, headers: res.headers, body: Buffer.concat(chunks) }));
-      res.on('error', reject);
-    });
-    req.on('error', reject);
-    req.end();
-  });
-}
-const json = (r: Res): any => JSON.parse(r.body.toString('utf8'));
+type Res = RawResponse;
+const get = (p: string, headers: Record<string, string> = {}, port = srv.port): Promise<Res> => rawGet(port, p, headers);
 const meta = (id: string): DatasetMeta => store.getDataset(id)!;
 const centre = (id: string): [number, number, number] => {
   const m = meta(id);
