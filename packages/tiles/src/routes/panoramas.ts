@@ -36,10 +36,22 @@ const ContentParams = z.object({ key: z.string(), ext: z.string() }).transform((
 
 const STATS_HEADER = 'X-Vantage-Panorama';
 
-/** Sends the 503 with Retry-After, everything else as thrown. */
-function rethrow(res: Response, e: unknown): never {
-  if (e instanceof HttpError && e.code === 'busy') res.setHeader('Retry-After', '5');
-  throw e;
+/**
+ * Runs `work` with a signal that aborts when the client hangs up: resolves undefined then (nothing is left to
+ * answer), and sends a 503 with Retry-After; everything else as thrown.
+ */
+async function forClient<T>(res: Response, work: (signal: AbortSignal) => Promise<T>): Promise<T | undefined> {
+  const gone = clientGone(res);
+  try {
+    const out = await work(gone.signal);
+    return gone.signal.aborted ? undefined : out;
+  } catch (e) {
+    if (gone.signal.aborted) return undefined;
+    if (e instanceof HttpError && e.code === 'busy') res.setHeader('Retry-After', '5');
+    throw e;
+  } finally {
+    gone.done();
+  }
 }
 
 export function panoramaRoutes(t: TileContext): AnyRoute[] {
@@ -59,22 +71,14 @@ export function panoramaRoutes(t: TileContext): AnyRoute[] {
       async handler({ req, res, query: q }) {
         const r = svc.resolve(req, q);
         const ext = panoramaExt(q.layer, q.format);
-        const gone = clientGone(res);
-        try {
-          const { stats, cached } = await svc.ensure(r, ext, gone.signal);
-          if (gone.signal.aborted) return;
-          res.statusCode = 303;
-          res.setHeader('Location', `/api/panoramas/v/${r.key}.${ext}`);
-          res.setHeader('Cache-Control', r.revalidate);
-          res.setHeader(STATS_HEADER, JSON.stringify({ key: r.key, cached, ...(stats as object) }));
-          res.setHeader('Content-Length', 0);
-          res.end();
-        } catch (e) {
-          if (gone.signal.aborted) return;
-          rethrow(res, e);
-        } finally {
-          gone.done();
-        }
+        const done = await forClient(res, (signal) => svc.ensure(r, ext, signal));
+        if (!done) return;
+        res.statusCode = 303;
+        res.setHeader('Location', `/api/panoramas/v/${r.key}.${ext}`);
+        res.setHeader('Cache-Control', r.revalidate);
+        res.setHeader(STATS_HEADER, JSON.stringify({ key: r.key, cached: done.cached, ...(done.stats as object) }));
+        res.setHeader('Content-Length', 0);
+        res.end();
       },
     }),
     route({
@@ -92,21 +96,16 @@ export function panoramaRoutes(t: TileContext): AnyRoute[] {
         if (r.key !== key) throw new HttpError(404, 'stale_version', `panorama ${key} was made by another server revision; ask GET /api/panoramas again`);
         const etag = `"${key}.${ext}"`;
         if (cachedImmutable(req, res, etag, r.immutable)) return;
-        const gone = clientGone(res);
-        let body: Buffer;
-        try {
-          const { stats } = await svc.ensure(r, ext, gone.signal);
+        const read = await forClient(res, async (signal) => {
+          const { stats } = await svc.ensure(r, ext, signal);
           const file = svc.cache.path(key, ext);
           const dropped = () => new HttpError(404, 'not_found', `panorama ${key} was just dropped from the cache; ask GET /api/panoramas again`);
           if (!file) throw dropped();
-          body = await fs.promises.readFile(file).catch((e: NodeJS.ErrnoException) => { throw e.code === 'ENOENT' ? dropped() : e; });
-          res.setHeader(STATS_HEADER, JSON.stringify({ key, ...(stats as object) }));
-        } catch (e) {
-          if (gone.signal.aborted) return;
-          rethrow(res, e);
-        } finally {
-          gone.done();
-        }
+          return { stats, body: await fs.promises.readFile(file).catch((e: NodeJS.ErrnoException) => { throw e.code === 'ENOENT' ? dropped() : e; }) };
+        });
+        if (!read) return;
+        let body: Buffer = read.body;
+        res.setHeader(STATS_HEADER, JSON.stringify({ key, ...(read.stats as object) }));
         const what = PANORAMA_EXTS[ext];
         res.statusCode = 200;
         res.setHeader('X-Vantage-Width', String(side.width));
@@ -134,9 +133,8 @@ export function panoramaRoutes(t: TileContext): AnyRoute[] {
       },
       async handler({ req, res, query: q }) {
         const r = svc.resolve(req, q);
-        const gone = clientGone(res);
-        try {
-          const { id, batches } = await svc.ids(r, gone.signal);
+        return forClient(res, async (signal) => {
+          const { id, batches } = await svc.ids(r, signal);
           const hit = idLookup(batches, id[q.v * q.width + q.u]);
           if (!hit) return { point: null };
           const ds = r.datasets.find((d) => d.meta.id === hit.dataset);
@@ -147,12 +145,7 @@ export function panoramaRoutes(t: TileContext): AnyRoute[] {
           const proj = projectPoint(view, pt.position).find((x) => x.eye === eye);
           const distance = proj ? proj.depth : Math.hypot(...pt.position.map((v, i) => v - q.position[i]));
           return { point: { dataset: hit.dataset, node: hit.node, index: hit.index, position: pt.position, distance, attributes: pt.attributes } };
-        } catch (e) {
-          if (gone.signal.aborted) return undefined;
-          rethrow(res, e);
-        } finally {
-          gone.done();
-        }
+        });
       },
     }),
     route({
