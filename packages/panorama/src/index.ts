@@ -24,13 +24,14 @@ export type { Viewpoint, ViewpointOptions } from './viewpoints.ts';
 /**
  * Default point budget: 4 M points. Measured on the 20 M-point demo scene (H6's bench store) at eye height over
  * its centre, ODS 2360 × 3200 (pixel angle 1.96 mrad): the angular criterion with points at most one pixel apart
- * (REFINE_FACTOR 1) wants 11.6 M points, at most two pixels apart 4.2 M (a splat sized from the spacing then
- * covers the gaps); mono equirect 4096 × 2048 wants 15.6 M / 6.1 M. One eye's raster (size 1, round, EDL) took,
- * in CPU seconds on this machine (single thread, cached nodes): 0.45–0.69 s at 1 M points, 0.52 s at 2 M,
- * 0.62 s at 4 M, 1.0 s at 8 M — about 0.4 s of it is the splat fill and EDL whatever the budget, the points
- * themselves cost 0.09 µs each. 4 M keeps the two-pixel criterion within 5 % for a tenth of a second more
- * than 2 M; the selection spends it nearest first (largest angular error first), so what a budget cuts is
- * the far field's finest levels.
+ * (REFINE_FACTOR 1) wants 11.7 M points, at most two pixels apart 4.29 M (a splat sized from the spacing then
+ * covers the gaps); mono equirect 4096 × 2048 wants 15.7 M / 6.1 M. 4 M is 93 % of the two-pixel figure for
+ * the ODS pair: the selection spends the budget largest angular error first, so what it cuts is the far field's
+ * finest level, drawn instead at its parent's spacing (levels.ts sizes the splats: no holes). One ODS eye's
+ * raster (size 1, round, EDL, splats from levels.ts; CPU seconds, single thread, cached nodes, min of 3,
+ * test/measure-draw.ts): draw 0.28 s at 3 M, 0.33 s at 4 M, 0.38 s at 6 M (+ 0.07 s EDL and output); the whole
+ * warm ODS render with two raster threads is 0.40-0.52 s wall at 4 M on this machine while others load it to
+ * 2-4. A larger budget is a request parameter (`budget`, at most 30 M).
  */
 export const DEFAULT_BUDGET = 4_000_000;
 /** Decoded nodes kept in memory. */
