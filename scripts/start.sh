@@ -80,6 +80,8 @@ Open the viewer:
   classes of epoch 2:  ${BASE}#ds=${E2}&style=classification&cls=classes.classification
   changes epoch 1->2:  ${BASE}#ds=${E1}&style=attribute&attr=change.change_distance&ramp=diverging&regions=change
 The web app (library, upload, workspaces, measuring, sharing): ${BASE}#library, ${SIGNIN}.
+On a phone (server-rendered panoramas, no point downloads): ${BASE}thin#ds=${E2}&style=classification&cls=classes.classification
+In a WebXR headset (stereo panoramas): ${BASE}xr#ds=${E2}
 
 EOF
 # Serve the store and the viewer; open one of the URLs above in a browser (the panel's "Significant only"
