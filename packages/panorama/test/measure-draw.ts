@@ -25,13 +25,17 @@ const [st] = resolveStyles({ style: 'rgb', ramp: 'viridis', hidden: [] }, [h], (
 const colors = data.map((d) => colourNode(st, d));
 const drawn = new Map(sel.nodes.map((s, i) => [s.node.key, data[i]]));
 const tables = sel.nodes.map((s, i) => (data[i].codes ? spacingTable(h.nodes, s.node, drawn, (k) => drawn.get(k)?.codeCounts) : undefined));
+for (const f of [1, 2]) {
+  const w = selectNodes([{ nodes: h.nodes }], { position: vp.position, pixelAngle: pixelAngle(view), budget: Infinity, factor: f });
+  console.log(`the angular criterion at ${f} px between points wants ${w.points} points, ${w.nodes.length} nodes`);
+}
 console.log(`budget ${budget}: ${sel.points} points, ${sel.nodes.length} nodes`);
 for (const levels of (process.env.LEVELS ?? '0,1').split(',').map(Number)) {
   for (const [what, size, edl] of [['size1+edl', 1, { strength: 1, radius: 1.4 }], ['1px no edl', 1e-6, null]] as const) {
     let best = [Infinity, Infinity];
     for (let rep = 0; rep < repeat; rep++) {
       let c = cpu();
-      k.begin({ view, region: { y0: 0, y1: 1600 }, background: [0, 0, 0], shape: 'round', size, edl });
+      k.begin({ view, region: { y0: 0, y1: 1600 }, background: [0, 0, 0], shape: 'round', size, edl, maxSplat: Number(process.env.MAXSPLAT ?? 32) });
       let idBase = 0;
       data.forEach((d, i) => {
         const t = levels ? tables[i] : undefined;
@@ -49,7 +53,7 @@ await r.close();
 if (process.env.JPEG) {
   const sharp = (await import('sharp')).default;
   for (const levels of [0, 1]) {
-    k.begin({ view, region: { y0: 0, y1: 1600 }, background: [0, 0, 0], shape: 'round', size: 1, edl: { strength: 1, radius: 1.4 } });
+    k.begin({ view, region: { y0: 0, y1: 1600 }, background: [0, 0, 0], shape: 'round', size: 1, edl: { strength: 1, radius: 1.4 }, maxSplat: Number(process.env.MAXSPLAT ?? 32) });
     let idBase = 0;
     data.forEach((d, i) => {
       const t = levels ? tables[i] : undefined;
