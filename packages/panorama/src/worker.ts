@@ -1,5 +1,6 @@
 /**
- * A raster worker thread: one PointRasterizer (its own WASM instance), made on the first task and kept.
+ * A raster worker thread: one PointRasterizer (its own WASM instance), made when the thread starts (compiling
+ * raster.wasm with the optimising compiler takes 13 ms: not on the first render's path) and kept.
  * A task is one region of rows of a frame and every batch drawn; positions and colours are views of
  * SharedArrayBuffers (the renderer's node cache), read in place.
  */
@@ -8,10 +9,16 @@ import { PointRasterizer } from '@vantage/wasm-kernels';
 import { loadLayer, loadNode } from './decode.ts';
 import type { RasterResult, RasterTask, Task, TaskResult } from './workers.ts';
 
-let rasterizer: Promise<PointRasterizer> | undefined;
+/** A failed creation is retried by the next raster task, which reports the error. */
+function make(): Promise<PointRasterizer> {
+  const p = PointRasterizer.create();
+  p.catch(() => { if (rasterizer === p) rasterizer = undefined; });
+  return p;
+}
+let rasterizer: Promise<PointRasterizer> | undefined = make();
 
 async function raster(t: RasterTask): Promise<RasterResult> {
-  const r = await (rasterizer ??= PointRasterizer.create());
+  const r = await (rasterizer ??= make());
   const t0 = performance.now();
   r.begin(t.frame);
   const n = t.positions.length;
