@@ -74,6 +74,20 @@ function bestDiff(sample: V3, around: V3[]): number {
   return Math.min(...around.map((c) => Math.max(Math.abs(c[0] - sample[0]), Math.abs(c[1] - sample[1]), Math.abs(c[2] - sample[2]))));
 }
 
+/**
+ * How far a sample is outside the per-channel range of the 3 × 3 pixels around where it should be (0 inside):
+ * a bilinearly filtered (or mipmapped) texel is a blend of its neighbours, so it lies within their range even
+ * at an edge, where it can equal none of them.
+ */
+function rangeDiff(sample: V3, around: V3[]): number {
+  let worst = 0;
+  for (let c = 0; c < 3; c++) {
+    const lo = Math.min(...around.map((p) => p[c])), hi = Math.max(...around.map((p) => p[c]));
+    worst = Math.max(worst, lo - sample[c], sample[c] - hi);
+  }
+  return worst;
+}
+
 /** The 3 × 3 pixels around each (x, y) of the image at `url`, decoded in the page (the same decoder as the texture). */
 function neighbourhoods(p: Page, url: string, pts: [number, number][]): Promise<V3[][]> {
   return p.evaluate(async ({ url, pts }) => {
@@ -109,15 +123,18 @@ async function expectEyeHalves(page: Page, s: Samples, v: PanoramaView): Promise
     neighbourhoods(page, url, at(s.rightDirs, 'right')), neighbourhoods(page, url, at(s.rightDirs, 'left')),
   ]);
   const own = { left: s.left.map((c, i) => bestDiff(c, lTop[i])), right: s.right.map((c, i) => bestDiff(c, rBottom[i])) };
+  const blend = { left: s.left.map((c, i) => rangeDiff(c, lTop[i])), right: s.right.map((c, i) => rangeDiff(c, rBottom[i])) };
   const cross = { left: s.left.map((c, i) => bestDiff(c, lBottom[i])), right: s.right.map((c, i) => bestDiff(c, rTop[i])) };
   const sum = (a: number[]) => a.reduce((x, y) => x + y, 0);
   console.log(`[xr] per-sample max channel difference, own half: left ${own.left.join(' ')} | right ${own.right.join(' ')}`);
+  console.log(`[xr] outside the blend range of the own half: left ${blend.left.join(' ')} | right ${blend.right.join(' ')}`);
   console.log(`[xr] against the other eye's half: left ${cross.left.join(' ')} | right ${cross.right.join(' ')}`);
   // the scene is in view: some samples see points, some the sky (not one flat colour)
   expect(new Set(s.left.map((c) => c.join(','))).size).toBeGreaterThan(3);
-  // Each eye shows its own half: bilinear filtering between texels can make a colour that is in none of the
-  // nine pixels at an edge, so most (not all) samples match to 8 levels...
-  for (const eye of ['left', 'right'] as const) expect(own[eye].filter((d) => d <= 8).length).toBeGreaterThanOrEqual(20);
+  // Each eye shows its own half: every sample is a blend of the nine pixels around where it should be (to 8
+  // levels; 23 of 25 leave room for a sample on a splat's rim, where filtering over two texture levels mixes
+  // pixels farther away)...
+  for (const eye of ['left', 'right'] as const) expect(blend[eye].filter((d) => d <= 8).length).toBeGreaterThanOrEqual(23);
   // ...and each eye is closer to its own half than to the other eye's (a swapped pair fails this)
   expect(sum(own.left)).toBeLessThan(sum(cross.left));
   expect(sum(own.right)).toBeLessThan(sum(cross.right));
