@@ -27,7 +27,8 @@ export interface DatasetFiles {
   layers: { meta: LayerMeta; file: string; records: LayerNodeRecord[] }[];
 }
 
-async function readRange(fh: FileHandle, offset: number, size: number, what: string): Promise<Buffer> {
+/** `size` bytes at `offset` of an open file, however many reads it takes; a file that ends before is an error naming `what`. */
+export async function readRange(fh: FileHandle, offset: number, size: number, what: string): Promise<Buffer> {
   const buf = Buffer.allocUnsafe(size);
   let done = 0;
   while (done < size) {

@@ -14,6 +14,7 @@ import zlib from 'node:zlib';
 import { allocLayerColumn, decodeLayerNode, decodeNode } from '@vantage/codec';
 import type { TypedArray } from '@vantage/las/types';
 import type { LayerType } from '@vantage/codec';
+import { readRange } from '@vantage/export/source';
 import { coder, type CellBoxes } from './levels.ts';
 
 /** A column as kept: small integers in their own type; 64-bit ones as Float64 (GPS time keeps its digits). */
@@ -80,21 +81,14 @@ function handleOf(file: string, what: string): Promise<FileHandle> {
   return h;
 }
 
-async function readRange(file: string, offset: number, size: number, what: string): Promise<Uint8Array> {
-  const fh = await handleOf(file, what);
-  const buf = Buffer.allocUnsafe(size);
-  let done = 0;
-  while (done < size) {
-    const { bytesRead } = await fh.read(buf, done, size - done, offset + done);
-    if (bytesRead === 0) throw new Error(`${what} is truncated on disk`);
-    done += bytesRead;
-  }
+async function readPayload(file: string, offset: number, size: number, what: string): Promise<Uint8Array> {
+  const buf = await readRange(await handleOf(file, what), offset, size, what);
   // In a worker thread a synchronous decompression blocks only this thread (and skips a hop to libuv's pool).
   return new Uint8Array(zlib.brotliDecompressSync(buf));
 }
 
 export async function loadNode(t: NodeLoadTask): Promise<NodeLoadResult> {
-  const p = decodeNode(await readRange(t.file, t.byteOffset, t.byteSize, t.what), new Set(t.dimensions.flatMap((d) => (d === 'rgb' ? ['red', 'green', 'blue'] : [d]))));
+  const p = decodeNode(await readPayload(t.file, t.byteOffset, t.byteSize, t.what), new Set(t.dimensions.flatMap((d) => (d === 'rgb' ? ['red', 'green', 'blue'] : [d]))));
   if (p.count !== t.numPoints) throw new Error(`${t.what} holds ${p.count} points, the catalog says ${t.numPoints}`);
   const n = p.count;
   const columns: Record<string, Column> = {};
@@ -129,7 +123,7 @@ export async function loadNode(t: NodeLoadTask): Promise<NodeLoadResult> {
 
 export async function loadLayer(t: LayerLoadTask): Promise<LayerLoadResult> {
   if (t.byteSize > 0) {
-    const d = decodeLayerNode(await readRange(t.file, t.byteOffset, t.byteSize, t.what));
+    const d = decodeLayerNode(await readPayload(t.file, t.byteOffset, t.byteSize, t.what));
     if (d.count !== t.numPoints) throw new Error(`${t.what} holds ${d.count} values for ${t.numPoints} points`);
     const c = d.attributes[t.attribute];
     if (!c) throw new Error(`${t.what} has no attribute ${t.attribute}`);
