@@ -3,6 +3,8 @@
 set -euo pipefail
 cd "$(dirname "$0")/.."
 bash scripts/setup.sh
+# PostgreSQL, Redis, nginx and SeaweedFS for the cluster tests (tests/cluster.test.ts and the suites that also run on PostgreSQL).
+bash scripts/setup-cluster.sh
 echo "== type check" >&2
 npx tsc -p tsconfig.json --noEmit
 echo "== package manifests" >&2

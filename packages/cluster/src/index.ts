@@ -1,0 +1,1 @@
+export { freePort, httpAnswers, spawnService, stopPid, tcpOpen, waitReady, type RunningService, type ServiceProcess, type SpawnOptions } from './services/process.ts';
