@@ -15,6 +15,22 @@ export interface ResourceOptions {
   /** Bytes all plans may hold in packages and node buffers (default: a quarter of the RAM, at most 8 GiB). */
   memoryBudget?: number;
   rebalanceMs?: number;
+  /**
+   * Cluster mode: where the tasks it accepts run instead of this process's threads (queue jobs that any
+   * `vantage worker` executes, see cluster/remote.ts). The kernels are pure functions of their arguments,
+   * so a task gives the same result wherever it runs; the nodes, the scheduling of what stays local and the
+   * order of results are this process's as without it.
+   */
+  remote?: RemoteKernels;
+}
+
+/** Kernel tasks run elsewhere (cluster/remote.ts `ClusterKernels`). */
+export interface RemoteKernels {
+  /** Whether this task goes remote (its operation can, and it is coarse enough to pay for the trip). */
+  accepts(task: KernelTask): boolean;
+  run<O extends KernelOp>(task: KernelTask<O>): Promise<KernelResult<O>>;
+  /** Tasks it keeps in flight at most: nodes size their lanes by it (NodeShare.maxWorkers). */
+  readonly slots: number;
 }
 
 interface Pending { task: KernelTask; resolve: (r: unknown) => void; reject: (e: Error) => void; gate: () => Promise<void> }
@@ -26,6 +42,8 @@ export class NodeShare implements KernelRunner {
   workerMs = 0;
   /** Worker time per task (ms), exponentially smoothed. */
   msPerTask = 0;
+  /** Tasks sent to the cluster (ResourceOptions.remote). */
+  remoteTasks = 0;
   readonly queue: Pending[] = [];
   private closed = false;
 
@@ -36,15 +54,25 @@ export class NodeShare implements KernelRunner {
   }
 
   get maxWorkers(): number {
-    return this.cap;
+    return this.cap + (this.rm.remote?.slots ?? 0);
   }
 
   run<O extends KernelOp>(task: KernelTask<O>): Promise<KernelResult<O>> {
     if (this.closed) return Promise.reject(new Error(`kernel share ${this.name} is closed`));
+    const remote = this.rm.remote;
+    if (remote?.accepts(task)) return this.runRemote(remote, task);
     return new Promise<KernelResult<O>>((resolve, reject) => {
       this.queue.push({ task, resolve: resolve as (r: unknown) => void, reject, gate: this.gate });
       this.rm.pump();
     });
+  }
+
+  /** A task for the cluster: held while the run is paused, like a local one, but on no local thread. */
+  private async runRemote<O extends KernelOp>(remote: RemoteKernels, task: KernelTask<O>): Promise<KernelResult<O>> {
+    await this.gate();
+    if (this.closed) throw new Error(`kernel share ${this.name} is closed`);
+    this.remoteTasks++;
+    return remote.run(task);
   }
 
   /** Reject what is still queued (the run stopped or failed) and leave the pool. */
@@ -64,6 +92,7 @@ export class NodeShare implements KernelRunner {
 export class ResourceManager {
   readonly threads: number;
   readonly memoryBudget: number;
+  readonly remote: RemoteKernels | null;
   private pool: KernelPool | null = null;
   private shares: NodeShare[] = [];
   private busy = 0;
@@ -73,6 +102,7 @@ export class ResourceManager {
   constructor(opts: ResourceOptions = {}) {
     this.threads = Math.max(1, opts.threads ?? (os.availableParallelism?.() ?? os.cpus().length));
     this.memoryBudget = opts.memoryBudget ?? Math.min(8 * 2 ** 30, Math.floor(os.totalmem() / 4));
+    this.remote = opts.remote ?? null;
     const ms = opts.rebalanceMs ?? 250;
     this.timer = setInterval(() => this.rebalance(), ms);
     this.timer.unref();

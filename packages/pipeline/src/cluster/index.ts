@@ -1,0 +1,37 @@
+/**
+ * @vantage/pipeline/cluster: the pipeline's kernel tasks through the cluster's queue (remote.ts, the
+ * coordinator side; handlers.ts, what `vantage worker` runs; codec.ts, the objects between them). Nothing
+ * here is loaded by the embedded default: the engine only sees `ResourceOptions.remote`.
+ */
+import type { BlobStore } from '@vantage/storage';
+import { ClusterKernels, type ClusterKernelOptions } from './remote.ts';
+
+export { decodeObject, encodeObject } from './codec.ts';
+export { ClusterKernels, KERNEL_JOB, REMOTE_OPS, TASK_PREFIX, taskPoints, type ClusterKernelOptions, type ClusterKernelStats, type KernelJob, type KernelJobReply, type TaskRunner } from './remote.ts';
+export { pipelineHandlers, pipelineWorker, type PipelineWorker, type PipelineWorkerContext, type QueueHandler } from './handlers.ts';
+
+export interface ClusterConnection extends ClusterKernels {
+  /** Closes the kernels (removing their leftover objects), then the queue and the storage opened here. */
+  close(): Promise<void>;
+}
+
+/**
+ * Kernels for `new Engine({ registry, remote })` from the configuration (`--redis` / VANTAGE_REDIS,
+ * `--storage` / VANTAGE_STORAGE): opens the queue (@vantage/queue TaskQueue) and the storage.
+ */
+export async function connectClusterKernels(o: { redis: string; storage: string | BlobStore; queueName?: string } & Omit<ClusterKernelOptions, 'queue' | 'storage'>): Promise<ClusterConnection> {
+  if (!o.redis) throw new Error('cluster pipeline: --redis (VANTAGE_REDIS) is needed');
+  if (!o.storage) throw new Error('cluster pipeline: --storage (VANTAGE_STORAGE) is needed: the workers read the tasks from it, so it must be shared (s3://…)');
+  const { TaskQueue } = await import('@vantage/queue');
+  const storage = typeof o.storage === 'string' ? (await import('@vantage/storage')).openBlobStore(o.storage) : o.storage;
+  const queue = await TaskQueue.open(o.redis, o.queueName);
+  const k = new ClusterKernels({ ...o, queue, storage }) as ClusterConnection;
+  const close = k.close.bind(k);
+  k.close = async () => {
+    try { await close(); } finally {
+      await queue.close();
+      if (typeof o.storage === 'string') await storage.close();
+    }
+  };
+  return k;
+}
