@@ -1,0 +1,6 @@
+export { BlobNotFoundError, type BlobStore } from './types.ts';
+export { checkKey, checkPrefix } from './keys.ts';
+export { LocalBlobStore } from './local.ts';
+export { S3BlobStore, listBuckets, type S3BlobStoreOptions, type S3Credentials } from './s3.ts';
+export { cachedBlobStore, type BlobCacheStats, type CachedBlobStore } from './cache.ts';
+export { openBlobStore, parseStorageUrl, type StorageTarget } from './url.ts';
