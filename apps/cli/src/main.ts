@@ -6,6 +6,7 @@ import { Command, CommanderError, InvalidArgumentError } from 'commander';
 import { ASPRS_CLASS_NAMES, openPointFile, createPointWriter, type LasHeader } from '@vantage/las';
 import { DEFAULT_MEMORY, datasetIdFrom, ingest, type IngestProgress } from '@vantage/lod';
 import { Store, resolveCrsOverride } from '@vantage/store';
+import { CLUSTER_FLAGS, clusterSettings, describeClusterSettings, isClusterMode } from '@vantage/cluster/config';
 import { Progress } from './progress.ts';
 import { nodesCmd, runCmd, validateCmd } from './run.ts';
 import { exportCmd } from './export.ts';
@@ -281,18 +282,24 @@ function serveStore(dir: string): boolean {
   return true;
 }
 
-async function serveCmd(o: { store: string; port: number; host: string; workers?: number; open?: boolean; json?: boolean; maxJobsPerUser?: number; quotaBytes?: number; maxUploadBytes?: number }): Promise<void> {
+async function serveCmd(o: { store: string; port: number; host: string; workers?: number; open?: boolean; json?: boolean; maxJobsPerUser?: number; quotaBytes?: number; maxUploadBytes?: number; storage?: string; db?: string; redis?: string }): Promise<void> {
   if (o.port < 0 || o.port > 65535) throw new Error(`--port must be 0…65535, got ${o.port}`);
   if (o.maxJobsPerUser !== undefined && o.maxJobsPerUser < 1) throw new Error(`--max-jobs-per-user must be at least 1, got ${o.maxJobsPerUser}`);
-  const workers = o.workers ?? Math.min(os.availableParallelism(), 4);
+  // Cluster mode (--storage/--db/--redis or their variables): the store folder is this replica's local cache, the
+  // shared state is in the services, and the replicas (one process each) scale behind a load balancer.
+  const shared = await clusterSettings({ storage: o.storage, db: o.db, redis: o.redis });
+  const clustered = isClusterMode(shared);
+  if (clustered && o.workers !== undefined && o.workers !== 1) throw new Error(`--workers ${o.workers}: in cluster mode a server is one process; run more replicas behind the load balancer instead (README "Cluster mode")`);
+  const workers = o.workers ?? (clustered ? 1 : Math.min(os.availableParallelism(), 4));
   if (!Number.isInteger(workers) || workers < 1 || workers > 64) throw new Error(`--workers must be 1…64, got ${o.workers}`);
   const cluster = (await import('node:cluster')).default;
   // Check (or create) the store before forking, so a bad --store fails once, clearly.
-  const created = cluster.isPrimary && serveStore(o.store);
+  const created = cluster.isPrimary && !clustered && serveStore(o.store);
   if (created) process.stderr.write(`created an empty store at ${path.resolve(o.store)}\n`);
   if (workers > 1 && cluster.isPrimary) return servePrimary(o, workers, cluster, created);
-  const { createServer } = await import('@vantage/server');
-  const server = createServer({ storeDir: o.store, maxJobsPerUser: o.maxJobsPerUser, quotaBytes: o.quotaBytes, maxUploadBytes: o.maxUploadBytes });
+  if (clustered && !o.json) process.stderr.write(`cluster mode: ${describeClusterSettings(shared)}\n`);
+  const { openServer } = await import('@vantage/server');
+  const server = await openServer({ storeDir: o.store, maxJobsPerUser: o.maxJobsPerUser, quotaBytes: o.quotaBytes, maxUploadBytes: o.maxUploadBytes, ...shared });
   let running;
   try {
     running = await server.listen(o.port, o.host);
@@ -433,6 +440,9 @@ export function program(): Command {
     .option('--max-jobs-per-user <n>', 'processing jobs a user (not an administrator) may run or queue at once; more get 429 (default 2)', parseIntOpt)
     .option('--quota-bytes <size>', "bytes a user's folder <store>/files/<user> (and, for uploads, their unfinished uploads) may hold before their jobs and uploads get 413 (e.g. 500G; default 10G)", parseBytes)
     .option('--max-upload-bytes <size>', 'largest single upload to /api/uploads (e.g. 200G; default 100G)', parseBytes)
+    .option(CLUSTER_FLAGS.storage.flag, CLUSTER_FLAGS.storage.help)
+    .option(CLUSTER_FLAGS.db.flag, CLUSTER_FLAGS.db.help)
+    .option(CLUSTER_FLAGS.redis.flag, CLUSTER_FLAGS.redis.help)
     .option('--open', 'open the viewer in the default browser')
     .option('--json', 'machine-readable output: prints {"url": …} once listening')
     .action(serveCmd);

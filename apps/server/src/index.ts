@@ -57,6 +57,47 @@ export interface ServerOptions {
   syncLimitPoints?: number;
   /** Synchronous executions still running after this long answer asynchronously (201). Default 30 s. */
   syncTimeoutMs?: number;
+  /** An opened store (openServer's, in cluster mode); the server closes it. Default: `Store.open(storeDir)`. */
+  store?: Store;
+  /** Bring the store's catalog up to date with a shared one this often (cluster mode: CATALOG_REFRESH_MS). */
+  catalogRefreshMs?: number;
+}
+
+/** Cluster mode (README "Cluster mode"): the shared services instead of the store folder's files. */
+export interface ClusterServerOptions {
+  /** Payloads: `s3://bucket[/prefix]?endpoint=…` or a folder (@vantage/storage). */
+  storage?: string;
+  /** Catalog, users, jobs and uploads: `postgres://…`. */
+  db?: string;
+  /** Change streams and presence across replicas: `redis://…`. */
+  redis?: string;
+}
+
+/**
+ * How often a replica brings its catalog up to date with the shared one (a publication or deletion made through
+ * another replica or by an ingest elsewhere): one `SELECT version` when nothing changed (@vantage/store replica.ts), so
+ * a second costs nothing, and a client sees another host's new dataset within about a second.
+ */
+export const CATALOG_REFRESH_MS = 1000;
+
+/**
+ * The server in any configuration. Without storage/db/redis it is `createServer` (the embedded default,
+ * unchanged); with them it opens the shared parts first (they are asynchronous) and hands them to createServer.
+ * Every piece of state a request needs lives in those shared services, so any number of these servers may run
+ * behind a load balancer, and any of them may die at any time.
+ */
+export async function openServer(opts: ServerOptions & ClusterServerOptions): Promise<VantageServer> {
+  if (!opts.storage && !opts.db && !opts.redis) return createServer(opts);
+  // The cluster parts opened before createServer.
+  const store = opts.store ?? await Store.connect(opts.storeDir, { create: true, storage: opts.storage, db: opts.db });
+  let server: VantageServer;
+  try {
+    server = createServer({ ...opts, store, catalogRefreshMs: opts.db ? CATALOG_REFRESH_MS : undefined });
+  } catch (e) {
+    await store.close();
+    throw e;
+  }
+  return server;
 }
 
 /** How long a stopping server lets the requests in flight finish before it cuts their connections. */
@@ -133,7 +174,7 @@ function authorizePlan(access: AccessControl, registry: NodeRegistry, storeDir: 
 }
 
 export function createServer(opts: ServerOptions): VantageServer {
-  const store = Store.open(opts.storeDir, { create: false });
+  const store = opts.store ?? Store.open(opts.storeDir, { create: false });
   const webRoot = path.resolve(opts.webRoot ?? DEFAULT_WEB_ROOT);
   const storeDir = path.resolve(opts.storeDir);
   const access = new AccessControl({
@@ -248,9 +289,19 @@ export function createServer(opts: ServerOptions): VantageServer {
     res.status(500).type('text/plain').send('Internal server error\n');
   });
 
+  // Cluster mode: publications and deletions made elsewhere become visible here (store.refresh is one read when
+  // nothing changed); a failed refresh is retried at the next tick.
+  let refreshing: Promise<unknown> | null = null;
+  const refreshTimer = opts.catalogRefreshMs ? setInterval(() => {
+    if (refreshing || closing) return;
+    refreshing = store.refresh().catch((e) => console.error(`vantage server: catalog refresh failed (retrying): ${(e as Error).message}`)).finally(() => { refreshing = null; });
+  }, opts.catalogRefreshMs) : null;
+  refreshTimer?.unref();
   let closing: Promise<void> | null = null;
   const close = (): Promise<void> => {
     closing ??= (async () => {
+      if (refreshTimer) clearInterval(refreshTimer);
+      await refreshing;
       processes.close();
       tiles.close();
       try {

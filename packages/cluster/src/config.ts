@@ -5,7 +5,8 @@
  * their help text, so the commands cannot drift apart. A flag wins over its variable; none of them set is the
  * embedded default (files and sqlite in the store folder, exactly as without cluster mode).
  */
-import { parseStorageUrl } from '@vantage/storage';
+// No import of @vantage/storage here: it loads the AWS SDK (~0.3 s), which the embedded default must not pay at
+// every command's start; the storage URL's check imports it only when a storage URL is given.
 
 export interface ClusterSettings {
   /** `s3://bucket[/prefix]?endpoint=…` or a folder / file:// URL; unset: the store folder itself. */
@@ -75,7 +76,8 @@ function checkRedis(v: string): string {
   return v;
 }
 
-function checkStorage(v: string): string {
+async function checkStorage(v: string): Promise<string> {
+  const { parseStorageUrl } = await import('@vantage/storage');
   try {
     parseStorageUrl(v);
   } catch (e) {
@@ -84,20 +86,20 @@ function checkStorage(v: string): string {
   return v;
 }
 
-const CHECK: Record<ClusterSetting, (v: string) => string> = { storage: checkStorage, db: checkDb, redis: checkRedis };
+const CHECK: Record<ClusterSetting, (v: string) => string | Promise<string>> = { storage: checkStorage, db: checkDb, redis: checkRedis };
 
 /**
  * The settings of this process: each flag, else its environment variable, checked (an error names the flag and
  * the problem). `need` lists settings the command cannot do without (a worker needs all three).
  */
-export function clusterSettings(flags: Partial<ClusterSettings>, o: { env?: NodeJS.ProcessEnv; need?: ClusterSetting[] } = {}): ClusterSettings {
+export async function clusterSettings(flags: Partial<ClusterSettings>, o: { env?: NodeJS.ProcessEnv; need?: ClusterSetting[] } = {}): Promise<ClusterSettings> {
   const env = o.env ?? process.env;
   const out: ClusterSettings = {};
   for (const k of Object.keys(CLUSTER_FLAGS) as ClusterSetting[]) {
     const raw = flags[k] ?? env[CLUSTER_FLAGS[k].env];
     const v = raw?.trim();
     if (raw !== undefined && !v) throw new Error(`${name(k)}: empty`);
-    if (v) out[k] = CHECK[k](v);
+    if (v) out[k] = await CHECK[k](v);
     else if (o.need?.includes(k)) throw new Error(`${name(k)} is required: ${CLUSTER_FLAGS[k].help}`);
   }
   return out;
