@@ -2,6 +2,7 @@ import fs from 'node:fs';
 import path from 'node:path';
 import { openPointFile, type Bounds3, type LasHeader } from '@vantage/las';
 import type { DatasetLayout } from './layout.ts';
+import { distributeScenePart } from './scene-source.ts';
 
 /**
  * Out-of-core distribution of raw point records into cells of one octree level ("chunks").
@@ -43,7 +44,8 @@ export function regrid(records: Uint8Array, count: number, rl: number, from: Pic
 export interface DistributeTask {
   kind: 'distribute';
   file: string;
-  part: { points: [number, number] } | { lazChunks: [number, number] };
+  /** A range of LAS records or LAZ chunks of `file`, or a part of a generated scene (`file` a scene input: scene-source.ts). */
+  part: { points: [number, number] } | { lazChunks: [number, number] } | { scene: number };
   level: number;
   dir: string;
   maxBuffered: number;
@@ -63,6 +65,7 @@ export interface DistributeResult {
 export interface OutsideFile { path: string; count: number; grid: number[] }
 
 export async function distributePart(task: DistributeTask): Promise<DistributeResult> {
+  if ('scene' in task.part) return distributeScenePart({ ...task, part: task.part });
   const r = await openPointFile(task.file);
   try {
     const h = r.header;

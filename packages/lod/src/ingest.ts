@@ -12,6 +12,8 @@ import { distributeOutside, growCube, joinCells, splitCell, type CellFiles, type
 import type { WorkerPool } from '@vantage/workers';
 import { defaultKernelUrl } from '@vantage/wasm-kernels';
 import { fileURLToPath } from 'node:url';
+import { isSceneInput, openSceneInput, sceneDistributionParts } from './scene-source.ts';
+import { checkSpace } from './space.ts';
 
 export interface IngestProgress {
   phase: 'scan' | 'distribute' | 'split' | 'build' | 'top' | 'thumbnail' | 'publish';
@@ -43,6 +45,8 @@ export interface IngestOptions {
   signal?: AbortSignal;
   /** Called with each warning as it arises (they are also in the result). */
   onWarning?: (message: string) => void;
+  /** Free bytes of the store's file system instead of asking it (tests of the space check, space.ts). */
+  freeBytes?: number;
 }
 
 export interface IngestResult {
@@ -57,6 +61,9 @@ export interface IngestResult {
 const mib = (b: number): string => `${Math.round(b / 2 ** 20)} MiB`;
 
 export const DEFAULT_MEMORY = Math.min(8 * 2 ** 30, Math.floor(os.totalmem() / 4));
+
+/** An input as the job and the dataset name their sources: a file's absolute path, a scene input's name. */
+const sourceOf = (f: string): string => (isSceneInput(f) ? f : path.resolve(f));
 
 export function datasetIdFrom(file: string): string {
   const base = path.basename(file).replace(/\.(copc\.)?(las|laz)$/i, '');
@@ -285,9 +292,9 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
 
 /** The input files opened (headers read), the store's job and work folder; files of one dataset must share their layout. */
 async function openInputs(run: IngestRun, storeDir: string): Promise<void> {
-  for (const f of run.files) run.readers.push(await openPointFile(f, { onWarning: run.warn }));
+  for (const f of run.files) run.readers.push(isSceneInput(f) ? openSceneInput(f) : await openPointFile(f, { onWarning: run.warn }));
   run.store = Store.open(storeDir);
-  run.jobId = run.store.beginJob(run.id, run.files.map((f) => path.resolve(f)));
+  run.jobId = run.store.beginJob(run.id, run.files.map(sourceOf));
   run.work = run.store.makeWorkDir(`ingest-${run.id}`);
   const h0 = run.readers[0].header;
   for (const r of run.readers.slice(1)) {
@@ -314,6 +321,7 @@ async function planDataset(run: IngestRun): Promise<IngestPlan> {
   const planned = planBounds.length ? unionBounds(planBounds) : { min: [0, 0, 0] as [number, number, number], max: [0, 0, 0] as [number, number, number] };
   const { cubeMin, cubeBits } = cubeFor(planned, scale, offset);
 
+  checkSpace(run.work!, totalPoints, h0.recordLength, run.opts.freeBytes);
   // Chunks must fit the budget with every worker busy, and be small enough to keep all workers busy.
   const mem = memoryPlan(run.memory, workers, h0.recordLength);
   if (run.memory < mem.minimum) {
@@ -353,6 +361,13 @@ async function distributeOnce(run: IngestRun, plan: IngestPlan): Promise<{ cells
   for (const r of run.readers) {
     const h = r.header;
     if (!h.pointCount) continue;
+    if (isSceneInput(h.path)) {
+      // a scene's parts are the scene's own (each generated where it is distributed), not the pool's
+      for (const part of sceneDistributionParts(h.path)) {
+        parts.push({ kind: 'distribute', file: h.path, part, level, dir: path.join(plan.spillDir, `part${parts.length}`), maxBuffered: Math.floor(plan.maxBuffered / workers), layout });
+      }
+      continue;
+    }
     const units = r.lazChunks?.length ?? h.pointCount;
     const n = Math.max(1, Math.min(units, Math.ceil(h.pointCount / partPoints)));
     for (let i = 0; i < n; i++) {
@@ -567,7 +582,7 @@ function publish(run: IngestRun, plan: IngestPlan, bounds: Bounds3, thumbnail: D
     return { ...d, ...(r ? { min: r[0], max: r[1] } : {}) };
   });
   const meta: DatasetMeta = {
-    id: run.id, name: run.opts.name ?? path.basename(run.files[0]), sources: run.files.map((f) => path.resolve(f)),
+    id: run.id, name: run.opts.name ?? path.basename(run.files[0]), sources: run.files.map(sourceOf),
     pointCount: totalPoints, nodeCount: records.length, depth: Math.max(...records.map((r) => r.level)),
     bytes: nodes.bytes, min: min as [number, number, number], max: max as [number, number, number],
     scale: layout.scale, offset: layout.offset, cubeMin: layout.cubeMin, cubeBits: layout.cubeBits, gridSize: layout.gridSize, dimensions: dims,

@@ -587,19 +587,51 @@ function copyInto(ch: PointChunk, off: number, st: Stage, a: number, n: number):
   (A.blue as Uint16Array).set(st.blue.subarray(a, b), off);
 }
 
-/** Blocks of the acquisition in order; each call returns the simulator's stage, filled. */
-function* blocks(plan: Plan, sim: Simulator): Generator<Stage> {
-  const N = plan.N;
+/**
+ * A run of the acquisition's blocks (numbered across the strips in flight order) and the exact number of
+ * points it yields. The whole scene is one run; scenePartition cuts it into runs that can be generated
+ * independently (each on its own thread or host) and give the same points wherever they are generated.
+ */
+export interface BlockRun {
+  /** First block and the block after the last. */
+  from: number;
+  to: number;
+  points: number;
+}
+
+/** Number of blocks of the whole acquisition. */
+export function blockCount(plan: Plan): number {
+  let n = 0;
+  for (const sp of plan.strips) n += sp.blocks;
+  return n;
+}
+
+/**
+ * Blocks of a run in order; each call returns the simulator's stage, filled. The sampling rate adapts to
+ * what the run's earlier blocks gave, so that the run ends on exactly its number of points; its last block
+ * is topped up or thinned to that number. The default run is the whole scene.
+ */
+function* blocks(plan: Plan, sim: Simulator, run: BlockRun = { from: 0, to: blockCount(plan), points: plan.N }): Generator<Stage> {
+  const N = run.points;
   let emitted = 0;
-  let remainingCand = plan.totalCandidates;
+  let remainingCand = 0;
   const nStrips = plan.strips.length;
-  for (let si = 0; si < nStrips; si++) {
+  for (let si = 0, g = 0; si < nStrips; si++) {
+    const sp = plan.strips[si];
+    for (let b = 0; b < sp.blocks; b++, g++) {
+      if (g < run.from || g >= run.to) continue;
+      remainingCand += (Math.min(sp.lines, (b + 1) * sp.blockLines) - b * sp.blockLines) * (sp.c1 - sp.c0);
+    }
+  }
+  for (let si = 0, g = 0; si < nStrips; si++) {
     const sp = plan.strips[si];
     const cols = sp.c1 - sp.c0;
-    for (let b = 0; b < sp.blocks; b++) {
+    for (let b = 0; b < sp.blocks; b++, g++) {
+      if (g < run.from) continue;
+      if (g >= run.to) return;
       const l0 = b * sp.blockLines, l1 = Math.min(sp.lines, l0 + sp.blockLines);
       const cand = (l1 - l0) * cols;
-      const last = si === nStrips - 1 && b === sp.blocks - 1;
+      const last = g === run.to - 1;
       const need = N - emitted;
       let keep = last ? 1 : need / (plan.rho * remainingCand);
       if (keep > 1) keep = 1; else if (keep < 0) keep = 0;
@@ -621,14 +653,41 @@ function* blocks(plan: Plan, sim: Simulator): Generator<Stage> {
   }
 }
 
-/** Stream the scene as PointChunks of `chunkSize` points (the last one may be smaller). */
-export function* streamChunks(plan: Plan, sim: Simulator, chunkSize: number): Generator<PointChunk> {
-  const N = plan.N;
+/**
+ * The scene cut into `parts` runs of about equal numbers of candidate pulses (so of points), each with its
+ * share of the points (rounded so that the shares add up to N exactly). One part is the whole scene.
+ */
+export function scenePartition(plan: Plan, parts: number): BlockRun[] {
+  const total = blockCount(plan);
+  const n = Math.max(1, Math.min(parts, total));
+  if (n === 1) return [{ from: 0, to: total, points: plan.N }];
+  const runs: BlockRun[] = [];
+  let cum = 0, from = 0, g = 0, start = 0;
+  for (const sp of plan.strips) {
+    const cols = sp.c1 - sp.c0;
+    for (let b = 0; b < sp.blocks; b++, g++) {
+      cum += (Math.min(sp.lines, (b + 1) * sp.blockLines) - b * sp.blockLines) * cols;
+      const k = runs.length;
+      if (k < n - 1 && cum >= (plan.totalCandidates * (k + 1)) / n) {
+        const end = Math.round((plan.N * cum) / plan.totalCandidates);
+        runs.push({ from, to: g + 1, points: end - start });
+        from = g + 1;
+        start = end;
+      }
+    }
+  }
+  runs.push({ from, to: total, points: plan.N - start });
+  return runs.filter((r) => r.to > r.from);
+}
+
+/** Stream the scene (or one run of its blocks) as PointChunks of `chunkSize` points (the last one may be smaller). */
+export function* streamChunks(plan: Plan, sim: Simulator, chunkSize: number, run?: BlockRun): Generator<PointChunk> {
+  const N = run ? run.points : plan.N;
   if (N <= 0) return;
   let emitted = 0;
   let chunk: PointChunk | null = null;
   let off = 0;
-  for (const st of blocks(plan, sim)) {
+  for (const st of blocks(plan, sim, run)) {
     let a = 0;
     while (a < st.count) {
       if (!chunk) { chunk = allocChunk(Math.min(chunkSize, N - emitted)); off = 0; }

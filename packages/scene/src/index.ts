@@ -7,7 +7,7 @@
  * as struct-of-arrays PointChunks in acquisition order, so memory stays bounded at any size.
  */
 import type { PointChunk } from '@vantage/las';
-import { makePlan, streamChunks, CLASS, NOISE_FRACTION } from './generate.ts';
+import { Simulator, makePlan, scenePartition, streamChunks, CLASS, NOISE_FRACTION, type Plan } from './generate.ts';
 import {
   CELL, MAX_OBJECT_HEIGHT, SceneModel, buildingPolygon, defaultExtent, insideBuilding, stockpilePolygons,
   type Building,
@@ -178,6 +178,64 @@ export function* generateScene(opts: SceneOptions, chunkSize: number = 1 << 20):
   const model = new SceneModel(r.seed, r.extent, r.epoch);
   const { plan, sim } = makePlan(model, r.points);
   yield* streamChunks(plan, sim, chunkSize);
+}
+
+/**
+ * Points per part of a scene generated in parts (sceneParts / generateScenePart): about 1.5 s of
+ * generation on one core here, small enough that two threads end within a part of each other and large
+ * enough that the parts' fixed costs (the plan, the spill files each part writes) stay small.
+ */
+export const SCENE_PART_POINTS = 1 << 22;
+
+/** One part of a scene generated in parts: its number, its first point's index in the whole and its count. */
+export interface ScenePart {
+  index: number;
+  first: number;
+  points: number;
+}
+
+/** The plan of the scene last generated in parts in this thread (made once per thread and scene, not per part). */
+let partPlan: { key: string; plan: Plan; runs: ReturnType<typeof scenePartition> } | undefined;
+
+function planInParts(opts: SceneOptions, partPoints: number): NonNullable<typeof partPlan> {
+  const r = resolve(opts);
+  if (!Number.isInteger(partPoints) || partPoints < 1) throw new RangeError(`partPoints must be a positive integer, got ${partPoints}`);
+  const key = `${r.points}|${r.seed}|${r.epoch}|${r.extent}|${r.origin}|${partPoints}`;
+  if (partPlan?.key !== key) {
+    const { plan } = makePlan(new SceneModel(r.seed, r.extent, r.epoch), r.points);
+    partPlan = { key, plan, runs: r.points ? scenePartition(plan, Math.ceil(r.points / partPoints)) : [] };
+  }
+  return partPlan;
+}
+
+/**
+ * The scene cut into parts of about `partPoints` points that can be generated independently, in any
+ * order, on any thread or host (generateScenePart): each part is a run of the scanner's blocks with its
+ * own exact share of the points. The parts depend on the options and `partPoints` only. A scene of at most
+ * `partPoints` points is one part, the same points as generateScene; a larger one is the same world and
+ * scanner, its sampling adjusted to the count per part instead of over the whole acquisition.
+ */
+export function sceneParts(opts: SceneOptions, partPoints: number = SCENE_PART_POINTS): ScenePart[] {
+  let first = 0;
+  return planInParts(opts, partPoints).runs.map((run, index) => {
+    const p = { index, first, points: run.points };
+    first += run.points;
+    return p;
+  });
+}
+
+/**
+ * One part of a scene generated in parts (see sceneParts), as PointChunks of `chunkSize` points in
+ * acquisition order. The parts one after the other are the whole scene, exactly `opts.points` points.
+ */
+export function* generateScenePart(opts: SceneOptions, index: number, partPoints: number = SCENE_PART_POINTS, chunkSize: number = 1 << 20): Generator<PointChunk> {
+  if (!Number.isInteger(chunkSize) || chunkSize < 1) throw new RangeError(`chunkSize must be a positive integer, got ${chunkSize}`);
+  const { plan, runs } = planInParts(opts, partPoints);
+  const run = runs[index];
+  if (!run) throw new RangeError(`part must be 0…${runs.length - 1}, got ${index}`);
+  // The plan is shared by the parts of this thread (its model's caches only remember pure results);
+  // each part gets a simulator of its own.
+  yield* streamChunks(plan, new Simulator(plan.model, 1024, 256), chunkSize, run);
 }
 
 function toReal(poly: [number, number][], ox: number, oy: number): [number, number][] {
