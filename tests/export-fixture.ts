@@ -36,7 +36,7 @@ export function exportJson(...args: string[]): { points: number; bytes: number; 
 export { laspyPython } from './python.ts';
 
 /** A layer written by hand into `store` (the export tests' layers): the given columns for the nodes down to `maxLevel` (deeper nodes: no values). */
-export function writeLayer(store: Store, ds: string, name: string, attrs: { name: string; type: 'u16' | 'f32' | 'i32'; value: (i: number, key: string) => number }[], maxLevel: number): void {
+export async function writeLayer(store: Store, ds: string, name: string, attrs: { name: string; type: 'u16' | 'f32' | 'i32'; value: (i: number, key: string) => number }[], maxLevel: number): Promise<void> {
   const m = store.getDataset(ds)!;
   const { version, workDir } = store.beginLayer(name);
   const fd = fs.openSync(path.join(workDir, 'layer.bin'), 'w');
@@ -54,7 +54,7 @@ export function writeLayer(store: Store, ds: string, name: string, attrs: { name
     at += br.length; points += n.numPoints;
   }
   fs.closeSync(fd);
-  store.publishLayer(workDir, {
+  await store.publishLayer(workDir, {
     datasetId: ds, name, version, datasetDir: m.dir,
     attributes: attrs.map((a) => ({ name: a.name, type: a.type, noData: a.type === 'u16' ? 65535 : a.type === 'i32' ? -0x80000000 : 'NaN', min: 0, max: 1e6 })),
     pointCount: points, nodeCount: recs.length, bytes: at, selection: { maxLevel }, runId: null, createdAt: new Date().toISOString(),
@@ -130,7 +130,7 @@ export async function prepareScene(prefix: string): Promise<void> {
   await ingest(storeDir, [scene], { id: 'site', maxLeafPoints: 8_000, workers: 1 });
   store = Store.open(storeDir, { create: false });
   // A layer covering the top two levels (deeper points: no-data, NaN in the float column).
-  writeLayer(store, 'site', 'marks', [{ name: 'rank', type: 'u16', value: (i) => i }, { name: 'half', type: 'f32', value: (i) => i / 2 }], 1);
+  await writeLayer(store, 'site', 'marks', [{ name: 'rank', type: 'u16', value: (i) => i }, { name: 'half', type: 'f32', value: (i) => i / 2 }], 1);
   meta = store.getDataset('site')!;
 }
 

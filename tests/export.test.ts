@@ -175,8 +175,8 @@ beforeAll(async () => {
   meta = store.getDataset('site')!;
   // Two layers: one covering the top levels only (the rest no-data), one with names longer than 32 bytes
   // whose first 32 bytes are equal (the second gets "~2").
-  writeLayer(store, 'site', 'marks', [{ name: 'rank', type: 'u16', value: (i) => i }, { name: 'half', type: 'f32', value: (i) => i / 2 }], 1);
-  writeLayer(store, 'site', 'change-detection', [
+  await writeLayer(store, 'site', 'marks', [{ name: 'rank', type: 'u16', value: (i) => i }, { name: 'half', type: 'f32', value: (i) => i / 2 }], 1);
+  await writeLayer(store, 'site', 'change-detection', [
     { name: 'distance_to_reference_a', type: 'f32', value: (i, k) => k.length + i / 8 },
     { name: 'distance_to_reference_b', type: 'i32', value: (i) => -i },
   ], 30);

@@ -67,7 +67,7 @@ beforeAll(async () => {
   await ingest(storeDir, [sceneFile], { id: 'secret', maxLeafPoints: 8_000, workers: 1 });
   await ingest(storeDir, [sceneFile], { id: 'again', maxLeafPoints: 8_000, workers: 1 });
   store = Store.open(storeDir, { create: false });
-  writeLayer(store, 'site', 'marks', [{ name: 'rank', type: 'u16', value: (i) => i }], 1);
+  await writeLayer(store, 'site', 'marks', [{ name: 'rank', type: 'u16', value: (i) => i }], 1);
   vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web') });
   const u = await vs.access.users.create({ username: 'owner', password: 'owner password 42', role: 'user' });
   ownerToken = vs.access.users.createToken(u.id, 'panoramas').token;

@@ -115,7 +115,7 @@ describe('pipelines/context.json on a stored dataset', () => {
       if (!cls.has(key)) cls.set(key, store.readNodePoints('site', store.node('site', key)!).attributes.classification as Uint8Array);
       return cls.get(key)![i]!;
     };
-    writeLayer(store, 'site', 'classes', [{ name: 'classification', type: 'u16', value: classOf }], 99);
+    await writeLayer(store, 'site', 'classes', [{ name: 'classification', type: 'u16', value: classOf }], 99);
     const srv = await server();
     try {
       const list = await (await srv.get('/api/datasets/site/rasters')).json();
@@ -146,7 +146,7 @@ describe('pipelines/context.json on a stored dataset', () => {
 
   it('no ground points: one clear line, the stored rasters untouched, no work folder left', async () => {
     // A named layer without class 2.
-    writeLayer(store, 'site', 'flat', [{ name: 'classification', type: 'u16', value: () => 1 }], 99);
+    await writeLayer(store, 'site', 'flat', [{ name: 'classification', type: 'u16', value: () => 1 }], 99);
     const meta = store.getDataset('site')!;
     const before = JSON.stringify(readRasterIndex(store, meta));
     const r = context('site', 'write.ground=layer:flat');

@@ -330,9 +330,13 @@ describe('readers.dataset → filter → writers.attributes', () => {
       const n = s.nodes(DS).find((x) => x.numPoints > 0)!;
       const c = decodeStoredNode(s, n.key);
       expect(Array.from(s.layerNode(DS, 'cls', n.key)!.attributes.classification)).toEqual(Array.from(c.attributes.classification));
-      expect(s.deleteLayer(DS, 'cls')).toBe(true);
-      expect(s.getLayer(DS, 'cls')).toBeUndefined();
     });
+    // The store's writes are async (a storage backend uploads/removes objects): outside withStore's sync callback.
+    const s = Store.open(storeDir, { create: false });
+    try {
+      expect(await s.deleteLayer(DS, 'cls')).toBe(true);
+      expect(s.getLayer(DS, 'cls')).toBeUndefined();
+    } finally { await s.close(); }
     expect(layerFolders(meta)).toEqual([`heights@${withStore((s) => s.getLayer(DS, 'heights'))!.version}`]);
   });
 

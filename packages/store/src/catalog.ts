@@ -5,9 +5,15 @@ import { z } from 'zod';
 import type { TypedArray } from '@vantage/las/types';
 import { allocLayerColumn } from '@vantage/codec';
 import type { PointChunk } from '@vantage/las/types';
-import { StoreLayout, decodeStoredLayer, decodeStoredNode, decodeStoredNodeAsync, layerFileIn, layerProductIn, nodesFileIn } from './files.ts';
+import { BlobNotFoundError, type BlobStore } from '@vantage/storage';
+import { downloadFolder, moveInto, uploadFolder } from './blobs.ts';
+import { StoreKeys, StoreLayout, decodeStoredLayer, decodeStoredNode, decodeStoredNodeAsync, layerFileIn, layerProductIn, nodesFileIn } from './files.ts';
+import { openBackends, type ConnectOptions } from './connect.ts';
+import type { RemoteCatalog } from './remote.ts';
+import { syncReplica } from './replica.ts';
+import { migrateSqliteCatalog } from './schema.ts';
 import { DATASET_DIR_RE, DATASET_ID_RE } from './ids.ts';
-import { LAYER_MIGRATION, LAYER_NAME_RE, LayerMetaSchema, layerFolderName, type LayerMeta, type LayerNodeRecord } from './layers.ts';
+import { LAYER_NAME_RE, LayerMetaSchema, layerFolderName, type LayerMeta, type LayerNodeRecord } from './layers.ts';
 import { cellRect, intersects, type Frame, type Rect } from './quadtree.ts';
 
 /** Per-node metadata row of a dataset's LOD tree. */
@@ -80,71 +86,57 @@ export const DatasetMetaSchema = z.object({
 });
 export type DatasetMeta = z.infer<typeof DatasetMetaSchema>;
 
-const MIGRATIONS: string[] = [
-  `CREATE TABLE datasets (
-     id TEXT PRIMARY KEY,
-     name TEXT NOT NULL,
-     meta TEXT NOT NULL,
-     point_count INTEGER NOT NULL,
-     node_count INTEGER NOT NULL,
-     bytes INTEGER NOT NULL,
-     frame TEXT NOT NULL,
-     quad_key TEXT NOT NULL,
-     fp_minx REAL NOT NULL, fp_miny REAL NOT NULL, fp_maxx REAL NOT NULL, fp_maxy REAL NOT NULL,
-     created_at TEXT NOT NULL
-   );
-   CREATE INDEX datasets_quad ON datasets(frame, quad_key);
-   CREATE TABLE nodes (
-     dataset_id TEXT NOT NULL REFERENCES datasets(id) ON DELETE CASCADE,
-     key TEXT NOT NULL,
-     level INTEGER NOT NULL,
-     num_points INTEGER NOT NULL,
-     byte_offset INTEGER NOT NULL,
-     byte_size INTEGER NOT NULL,
-     minx REAL NOT NULL, miny REAL NOT NULL, minz REAL NOT NULL,
-     maxx REAL NOT NULL, maxy REAL NOT NULL, maxz REAL NOT NULL,
-     spacing REAL NOT NULL,
-     geometric_error REAL NOT NULL,
-     child_mask INTEGER NOT NULL,
-     PRIMARY KEY (dataset_id, key)
-   ) WITHOUT ROWID;
-   CREATE TABLE ingest_jobs (
-     id TEXT PRIMARY KEY,
-     dataset_id TEXT NOT NULL,
-     inputs TEXT NOT NULL,
-     state TEXT NOT NULL CHECK (state IN ('running','done','failed')),
-     started_at TEXT NOT NULL,
-     finished_at TEXT,
-     error TEXT
-   );`,
-  // 2: attribute layers (pipeline results stored against a dataset version's nodes).
-  LAYER_MIGRATION,
-];
-
 /**
  * A store is a folder: `catalog.sqlite` plus `datasets/<id>@<build>/nodes.bin` (the layout: files.ts).
  * A dataset becomes visible only when its folder is in place *and* its catalog rows commit,
  * so a killed ingest leaves at most an orphan folder that `open` cleans up.
+ *
+ * `Store.connect` opens the other configurations (cluster mode): payload files in a storage backend
+ * (`storage`: their objects are uploaded before the catalog commit and removed after it) and/or the catalog in
+ * PostgreSQL (`db`). The metadata reads stay synchronous: with PostgreSQL they read `catalog-replica.sqlite`,
+ * a local copy of the shared catalog that `refresh()` brings up to date (replica.ts) — after each of this
+ * store's own writes, and whenever the caller asks (a change notification, an interval). The synchronous
+ * payload readers and the paths (`layout.nodesFile(dir)`, `layerFile`, …) need the version's files in the
+ * store folder: `materialize(id)` downloads them there once.
  */
 export class Store {
   readonly root: string;
   readonly layout: StoreLayout;
+  /** The embedded catalog, or in cluster mode the local replica of the PostgreSQL catalog (same schema). */
   readonly db: Database.Database;
+  /** Where the payload files are: null for the store folder itself (the embedded default). */
+  readonly storage: BlobStore | null;
   /** Catalog writes made through this connection (sqlite's data_version only counts other connections'). */
   localWrites = 0;
+  /** The shared catalog, when in PostgreSQL (then `db` is its replica). */
+  private readonly remote: RemoteCatalog | null;
+  private readonly ownsStorage: boolean;
+  /** Versions (`DatasetMeta.dir`) whose files are known to be in the store folder (storage mode). */
+  private readonly local = new Set<string>();
+  private readonly materializing = new Map<string, Promise<void>>();
+  private refreshing: Promise<boolean> | null = null;
+  private refreshAgain = false;
 
-  private constructor(root: string, db: Database.Database) {
+  private constructor(root: string, db: Database.Database, o: { storage?: BlobStore | null; remote?: RemoteCatalog | null; ownsStorage?: boolean } = {}) {
     this.root = root;
     this.layout = new StoreLayout(root);
     this.db = db;
+    this.storage = o.storage ?? null;
+    this.remote = o.remote ?? null;
+    this.ownsStorage = o.ownsStorage ?? false;
   }
 
   static open(root: string, opts: { create?: boolean } = {}): Store {
-    const create = opts.create ?? true;
+    const store = new Store(root, Store.openCatalogFile(root, new StoreLayout(root).catalog, opts.create ?? true));
+    store.cleanup();
+    return store;
+  }
+
+  /** A sqlite catalog file opened and migrated (the embedded catalog, or a replica). */
+  private static openCatalogFile(root: string, dbPath: string, create: boolean): Database.Database {
     const layout = new StoreLayout(root);
-    const dbPath = layout.catalog;
     if (!create && !fs.existsSync(dbPath)) {
-      throw new Error(`No Vantage store at ${root} (missing catalog.sqlite); create one with "vantage ingest … --into ${root}"`);
+      throw new Error(`No Vantage store at ${root} (missing ${path.basename(dbPath)}); create one with "vantage ingest … --into ${root}"`);
     }
     fs.mkdirSync(layout.datasets, { recursive: true });
     fs.mkdirSync(layout.tmp, { recursive: true });
@@ -153,14 +145,71 @@ export class Store {
     db.pragma('synchronous = NORMAL');
     db.pragma('foreign_keys = ON');
     db.pragma('busy_timeout = 5000');
-    migrate(db);
-    const store = new Store(root, db);
-    store.cleanup();
-    return store;
+    migrateSqliteCatalog(db);
+    return db;
   }
 
-  close(): void {
+  /**
+   * Opens any configuration: `storage` (a URL for `@vantage/storage`'s `openBlobStore`, or a BlobStore; an S3
+   * URL is wrapped in its in-memory cache of immutable objects) and `db` (a `postgres://` URL: the shared
+   * catalog, schema `catalog`, replicated into the store folder). Without either, the same as `open`.
+   */
+  static async connect(root: string, opts: ConnectOptions = {}): Promise<Store> {
+    const create = opts.create ?? true;
+    const b = await openBackends(root, opts);
+    try {
+      if (!b.remote) {
+        const store = new Store(root, Store.openCatalogFile(root, b.catalogFile, create), { storage: b.storage, ownsStorage: b.ownsStorage });
+        store.cleanup();
+        return store;
+      }
+      const store = new Store(root, Store.openCatalogFile(root, new StoreLayout(root).replica, true), { storage: b.storage, remote: b.remote, ownsStorage: b.ownsStorage });
+      await store.refresh();
+      store.cleanup();
+      return store;
+    } catch (e) {
+      await b.close();
+      throw e;
+    }
+  }
+
+  /** Closes the catalog (and, in cluster mode, the shared catalog's pool and the storage opened from a URL). */
+  close(): Promise<void> {
     this.db.close();
+    if (!this.remote && !this.ownsStorage) return Promise.resolve();
+    return Promise.all([this.remote?.sql.close(), this.ownsStorage ? this.storage?.close() : undefined]).then(() => {});
+  }
+
+  /**
+   * Brings the metadata reads up to date with the shared catalog (cluster mode; one read when nothing changed):
+   * another host's publication becomes visible whole, removed versions go, with their local copies. True when
+   * something changed. The embedded catalog needs none (sqlite shows other processes' commits): false.
+   */
+  async refresh(): Promise<boolean> {
+    if (!this.remote) return false;
+    if (this.refreshing) {
+      // A sync in flight may have read the catalog before the caller's write: one more after it.
+      this.refreshAgain = true;
+      return this.refreshing;
+    }
+    const run = async (): Promise<boolean> => {
+      let changed = false;
+      do {
+        this.refreshAgain = false;
+        const r = await syncReplica(this.db, this.remote!);
+        if (!r.changed) continue;
+        changed = true;
+        this.localWrites++;
+        for (const dir of r.droppedDatasets) {
+          this.local.delete(dir);
+          fs.rmSync(this.layout.dataset(dir), { recursive: true, force: true });
+        }
+        for (const l of r.droppedLayers) fs.rmSync(this.layout.layer(l.datasetDir, l.name, l.version), { recursive: true, force: true });
+      } while (this.refreshAgain);
+      return changed;
+    };
+    this.refreshing = run().finally(() => { this.refreshing = null; });
+    return this.refreshing;
   }
 
   /** Folder of the published version of a dataset. */
@@ -234,15 +283,24 @@ export class Store {
     return row ? DatasetMetaSchema.parse(JSON.parse(row.meta)) : undefined;
   }
 
-  /** Job ids start with the pid, so a dead job is recognised; they double as the build folder suffix. */
-  beginJob(datasetId: string, inputs: string[]): string {
+  /**
+   * Job ids start with the pid, so a dead job is recognised; they double as the build folder suffix. (In
+   * cluster mode the job rows are in the shared catalog and `cleanup` leaves them be: a pid means nothing on
+   * another host.)
+   */
+  async beginJob(datasetId: string, inputs: string[]): Promise<string> {
     const id = `${process.pid}-${Date.now().toString(36)}-${Math.random().toString(36).slice(2, 8)}`;
+    if (this.remote) {
+      await this.remote.beginJob(id, datasetId, inputs);
+      return id;
+    }
     this.db.prepare("INSERT INTO ingest_jobs (id, dataset_id, inputs, state, started_at) VALUES (?, ?, ?, 'running', ?)")
       .run(id, datasetId, JSON.stringify(inputs), new Date().toISOString());
     return id;
   }
 
-  finishJob(jobId: string, error?: string): void {
+  async finishJob(jobId: string, error?: string): Promise<void> {
+    if (this.remote) return this.remote.finishJob(jobId, error);
     this.db.prepare('UPDATE ingest_jobs SET state = ?, error = ?, finished_at = ? WHERE id = ?')
       .run(error ? 'failed' : 'done', error ?? null, new Date().toISOString(), jobId);
   }
@@ -250,12 +308,50 @@ export class Store {
   /**
    * Publishes a finished dataset: moves its built folder into place, then commits the catalog rows
    * in one transaction. An existing dataset of the same id is replaced only after the new one is complete.
+   * With a storage backend the folder's files are uploaded first (a failed upload publishes nothing), the
+   * folder becomes this host's local copy after the commit, and the replaced version's objects go last.
    */
-  publishDataset(builtDir: string, meta: DatasetMeta, nodes: NodeRecord[]): void {
+  async publishDataset(builtDir: string, meta: DatasetMeta, nodes: NodeRecord[]): Promise<void> {
     DatasetMetaSchema.parse(meta);
+    if (this.storage) return this.publishDatasetObjects(builtDir, meta, nodes);
     const finalDir = this.layout.dataset(meta.dir);
     const previous = this.getDataset(meta.id);
     fs.renameSync(builtDir, finalDir);
+    this.commitDataset(meta, nodes);
+    // Only after the commit: the replaced version's files go.
+    if (previous && previous.dir !== meta.dir) fs.rmSync(this.layout.dataset(previous.dir), { recursive: true, force: true });
+  }
+
+  private async publishDatasetObjects(builtDir: string, meta: DatasetMeta, nodes: NodeRecord[]): Promise<void> {
+    const storage = this.storage!;
+    const prefix = StoreKeys.dataset(meta.dir);
+    await uploadFolder(storage, builtDir, prefix);
+    let previous: DatasetMeta | undefined;
+    try {
+      if (this.remote) {
+        previous = await this.remote.publishDataset(meta, nodes);
+      } else {
+        previous = this.getDataset(meta.id);
+        this.commitDataset(meta, nodes);
+      }
+    } catch (e) {
+      await storage.deletePrefix(prefix).catch(() => {});
+      throw e;
+    }
+    if (moveInto(builtDir, this.layout.dataset(meta.dir))) this.local.add(meta.dir);
+    await this.refresh();
+    if (previous && previous.dir !== meta.dir) await this.removeVersion(previous.dir);
+  }
+
+  /** A removed version's objects and local copy (after the commit that removed its rows). */
+  private async removeVersion(dir: string): Promise<void> {
+    this.local.delete(dir);
+    fs.rmSync(this.layout.dataset(dir), { recursive: true, force: true });
+    await this.storage?.deletePrefix(StoreKeys.dataset(dir));
+  }
+
+  /** The embedded catalog's rows of a publication, in one transaction. */
+  private commitDataset(meta: DatasetMeta, nodes: NodeRecord[]): void {
     const insertNode = this.db.prepare(
       `INSERT INTO nodes (dataset_id, key, level, num_points, byte_offset, byte_size, minx, miny, minz, maxx, maxy, maxz, spacing, geometric_error, child_mask)
        VALUES (@ds, @key, @level, @numPoints, @byteOffset, @byteSize, @minx, @miny, @minz, @maxx, @maxy, @maxz, @spacing, @geometricError, @childMask)`,
@@ -277,8 +373,6 @@ export class Store {
     });
     tx();
     this.localWrites++;
-    // Only after the commit: the replaced version's files go.
-    if (previous && previous.dir !== meta.dir) fs.rmSync(this.layout.dataset(previous.dir), { recursive: true, force: true });
   }
 
   nodes(datasetId: string, opts: { prefix?: string; maxLevel?: number } = {}): NodeRecord[] {
@@ -296,9 +390,11 @@ export class Store {
     return row ? rowToNode(row) : undefined;
   }
 
-  /** Compressed payload of one node, as stored. */
+  /** Compressed payload of one node, as stored (with a storage backend: from the version's local copy, `materialize`). */
   readNodePayload(datasetId: string, node: NodeRecord): Buffer {
-    const fd = fs.openSync(this.nodesFile(datasetId), 'r');
+    const file = this.nodesFile(datasetId);
+    if (this.storage) this.assertLocal(file, datasetId);
+    const fd = fs.openSync(file, 'r');
     try {
       const buf = Buffer.allocUnsafe(node.byteSize);
       const n = fs.readSync(fd, buf, 0, node.byteSize, node.byteOffset);
@@ -315,8 +411,78 @@ export class Store {
   }
 
   /** The same, decompressed on libuv's thread pool (a server keeps answering meanwhile). */
-  readNodePointsAsync(datasetId: string, node: NodeRecord): Promise<PointChunk> {
-    return decodeStoredNodeAsync(this.readNodePayload(datasetId, node));
+  async readNodePointsAsync(datasetId: string, node: NodeRecord): Promise<PointChunk> {
+    return decodeStoredNodeAsync(this.storage ? await this.readNodePayloadAsync(datasetId, node) : this.readNodePayload(datasetId, node));
+  }
+
+  /** Compressed payload of one node, through the storage backend (the store folder's file without one). */
+  async readNodePayloadAsync(datasetId: string, node: NodeRecord): Promise<Buffer> {
+    const meta = this.getDataset(datasetId);
+    if (!meta) throw new Error(`No dataset "${datasetId}" in store ${this.root}`);
+    const what = `Node ${node.key} of dataset ${datasetId}`;
+    if (this.storage && !this.local.has(meta.dir)) return this.storage.getRange(StoreKeys.nodes(meta.dir), node.byteOffset, node.byteSize);
+    return readRange(this.layout.nodesFile(meta.dir), node.byteOffset, node.byteSize, what);
+  }
+
+  /** A layer's node payload as stored (brotli-compressed vpl1), through the storage backend. */
+  async readLayerPayloadAsync(layer: LayerMeta, rec: LayerNodeRecord): Promise<Buffer> {
+    if (this.storage && !this.local.has(layer.datasetDir)) {
+      return this.storage.getRange(StoreKeys.layerFile(layer.datasetDir, layer.name, layer.version), rec.byteOffset, rec.byteSize);
+    }
+    return readRange(this.layerFile(layer), rec.byteOffset, rec.byteSize, `Layer ${layer.name} node ${rec.key} of dataset ${layer.datasetId}`);
+  }
+
+  /** The dataset version's thumbnail (`DatasetMeta.thumbnail`); null when it has none. */
+  async readThumbnailAsync(datasetId: string): Promise<Buffer | null> {
+    const meta = this.getDataset(datasetId);
+    if (!meta?.thumbnail) return null;
+    try {
+      if (this.storage && !this.local.has(meta.dir)) return await this.storage.get(StoreKeys.thumbnail(meta.dir));
+      return await fs.promises.readFile(this.layout.thumbnailFile(meta.dir));
+    } catch (e) {
+      if (e instanceof BlobNotFoundError || (e as NodeJS.ErrnoException).code === 'ENOENT') return null;
+      throw e;
+    }
+  }
+
+  /**
+   * Makes the current version of a dataset local (storage mode): its files and its layers' downloaded into the
+   * store folder's layout (`datasets/<id>@<build>/…`), each folder whole or not at all, once; after it the
+   * synchronous readers and paths (`openNodeReader`, `readNodePayload`, `layerFile`, `layout.nodesFile(dir)`)
+   * work as on the embedded store. Without a storage backend the files are local already.
+   */
+  async materialize(datasetId: string): Promise<void> {
+    if (!this.storage) return;
+    const meta = this.getDataset(datasetId);
+    if (!meta) throw new Error(`No dataset "${datasetId}" in store ${this.root}`);
+    const layers = this.listLayers(datasetId);
+    const key = `${meta.dir}\n${layers.map((l) => `${l.name}@${l.version}`).join(',')}`;
+    let p = this.materializing.get(key);
+    if (!p) {
+      p = this.materializeVersion(meta, layers).finally(() => this.materializing.delete(key));
+      this.materializing.set(key, p);
+    }
+    return p;
+  }
+
+  private async materializeVersion(meta: DatasetMeta, layers: LayerMeta[]): Promise<void> {
+    const storage = this.storage!;
+    const dest = this.layout.dataset(meta.dir);
+    const work = (what: string): string => this.layout.ingestWork(`materialize-${what}`);
+    if (!fs.existsSync(dest)) await downloadFolder(storage, StoreKeys.dataset(meta.dir), work(meta.id), dest, StoreKeys.layers(meta.dir));
+    for (const l of layers) {
+      const ldest = this.layerDir(l);
+      if (!fs.existsSync(ldest)) await downloadFolder(storage, StoreKeys.layer(l.datasetDir, l.name, l.version), work(`${meta.id}-${l.name}`), ldest);
+    }
+    // Still current (a refresh meanwhile may have dropped the version and its folder)?
+    if (this.getDataset(meta.id)?.dir === meta.dir && fs.existsSync(dest)) this.local.add(meta.dir);
+  }
+
+  /** A clear error where a synchronous reader wants a version's file that was not materialised on this host. */
+  private assertLocal(file: string, datasetId: string): void {
+    if (!fs.existsSync(file)) {
+      throw new Error(`Dataset "${datasetId}" is not on this host yet (its files are in ${this.storage!.url}): await store.materialize("${datasetId}") before reading it synchronously`);
+    }
   }
 
   /**
@@ -359,11 +525,26 @@ export class Store {
     });
   }
 
-  deleteDataset(id: string): void {
+  /** Removes a dataset: its rows (nodes and layers cascade) in one transaction, then its files. */
+  async deleteDataset(id: string): Promise<void> {
+    if (this.remote) await this.refresh();
     const dir = this.datasetDir(id);
-    this.db.prepare('DELETE FROM datasets WHERE id = ?').run(id);
-    this.localWrites++;
-    fs.rmSync(dir, { recursive: true, force: true });
+    if (!this.storage) {
+      this.db.prepare('DELETE FROM datasets WHERE id = ?').run(id);
+      this.localWrites++;
+      fs.rmSync(dir, { recursive: true, force: true });
+      return;
+    }
+    let removed: DatasetMeta | undefined;
+    if (this.remote) {
+      removed = await this.remote.deleteDataset(id);
+      await this.refresh();
+    } else {
+      removed = this.getDataset(id);
+      this.db.prepare('DELETE FROM datasets WHERE id = ?').run(id);
+      this.localWrites++;
+    }
+    if (removed) await this.removeVersion(removed.dir);
   }
 
   /**
@@ -371,6 +552,7 @@ export class Store {
    * this version even if the dataset is re-ingested meanwhile (the unlinked file stays readable).
    */
   openNodeReader(meta: DatasetMeta): { read(node: NodeRecord): Buffer; points(node: NodeRecord): PointChunk; close(): void } {
+    if (this.storage) this.assertLocal(this.layout.nodesFile(meta.dir), meta.id);
     const fd = fs.openSync(this.layout.nodesFile(meta.dir), 'r');
     let open = true;
     const read = (node: NodeRecord): Buffer => {
@@ -409,32 +591,23 @@ export class Store {
    * same name; the replaced layer's folder is removed only after the commit. Fails (and leaves the store as
    * it was) when the dataset is gone or was re-ingested since the layer was computed.
    */
-  publishLayer(builtDir: string, meta: LayerMeta, nodes: LayerNodeRecord[]): void {
+  async publishLayer(builtDir: string, meta: LayerMeta, nodes: LayerNodeRecord[]): Promise<void> {
     LayerMetaSchema.parse(meta);
-    const current = (): DatasetMeta => {
-      const ds = this.getDataset(meta.datasetId);
+    const check = (ds: DatasetMeta | undefined): DatasetMeta => {
       if (!ds) throw new Error(`No dataset "${meta.datasetId}" in store ${this.root} (deleted while the layer was computed?)`);
       if (ds.dir !== meta.datasetDir) {
         throw new Error(`Dataset "${meta.datasetId}" was re-ingested while layer "${meta.name}" was computed (version ${meta.datasetDir.split('@')[1]} is no longer current); the layer was not stored`);
       }
       return ds;
     };
-    current();
+    if (this.storage) return this.publishLayerObjects(builtDir, meta, nodes, check);
+    check(this.getDataset(meta.datasetId));
     fs.mkdirSync(this.layout.layers(meta.datasetDir), { recursive: true });
     const finalDir = this.layout.layer(meta.datasetDir, meta.name, meta.version);
     fs.renameSync(builtDir, finalDir);
     let previous: LayerMeta | undefined;
     try {
-      const insertNode = this.db.prepare('INSERT INTO layer_nodes (dataset_id, layer, key, num_points, byte_offset, byte_size) VALUES (?, ?, ?, ?, ?, ?)');
-      this.db.transaction(() => {
-        current(); // again, under the write lock: a re-ingest cannot slip in between
-        previous = this.getLayer(meta.datasetId, meta.name);
-        this.db.prepare('DELETE FROM layers WHERE dataset_id = ? AND name = ?').run(meta.datasetId, meta.name);
-        this.db.prepare('INSERT INTO layers (dataset_id, name, version, dataset_dir, meta, run_id, created_at) VALUES (?, ?, ?, ?, ?, ?, ?)')
-          .run(meta.datasetId, meta.name, meta.version, meta.datasetDir, JSON.stringify(meta), meta.runId, meta.createdAt);
-        for (const n of nodes) insertNode.run(meta.datasetId, meta.name, n.key, n.numPoints, n.byteOffset, n.byteSize);
-      }).immediate();
-      this.localWrites++;
+      previous = this.commitLayer(meta, nodes, check);
     } catch (e) {
       fs.rmSync(finalDir, { recursive: true, force: true });
       throw e;
@@ -442,6 +615,57 @@ export class Store {
     if (previous && previous.version !== meta.version) {
       fs.rmSync(this.layout.layer(meta.datasetDir, previous.name, previous.version), { recursive: true, force: true });
     }
+  }
+
+  /** The embedded catalog's rows of a layer publication, in one transaction; returns the replaced layer. */
+  private commitLayer(meta: LayerMeta, nodes: LayerNodeRecord[], check: (ds: DatasetMeta | undefined) => DatasetMeta): LayerMeta | undefined {
+    let previous: LayerMeta | undefined;
+    const insertNode = this.db.prepare('INSERT INTO layer_nodes (dataset_id, layer, key, num_points, byte_offset, byte_size) VALUES (?, ?, ?, ?, ?, ?)');
+    this.db.transaction(() => {
+      check(this.getDataset(meta.datasetId)); // again, under the write lock: a re-ingest cannot slip in between
+      previous = this.getLayer(meta.datasetId, meta.name);
+      this.db.prepare('DELETE FROM layers WHERE dataset_id = ? AND name = ?').run(meta.datasetId, meta.name);
+      this.db.prepare('INSERT INTO layers (dataset_id, name, version, dataset_dir, meta, run_id, created_at) VALUES (?, ?, ?, ?, ?, ?, ?)')
+        .run(meta.datasetId, meta.name, meta.version, meta.datasetDir, JSON.stringify(meta), meta.runId, meta.createdAt);
+      for (const n of nodes) insertNode.run(meta.datasetId, meta.name, n.key, n.numPoints, n.byteOffset, n.byteSize);
+    }).immediate();
+    this.localWrites++;
+    return previous;
+  }
+
+  /** `publishLayer` with a storage backend: upload, commit (the dataset checked again under the write lock), local copy, old objects. */
+  private async publishLayerObjects(builtDir: string, meta: LayerMeta, nodes: LayerNodeRecord[], check: (ds: DatasetMeta | undefined) => DatasetMeta): Promise<void> {
+    const storage = this.storage!;
+    if (!this.remote) check(this.getDataset(meta.datasetId));
+    const prefix = StoreKeys.layer(meta.datasetDir, meta.name, meta.version);
+    let previous: LayerMeta | undefined;
+    try {
+      await uploadFolder(storage, builtDir, prefix);
+      try {
+        if (this.remote) {
+          previous = await this.remote.publishLayer(meta, nodes, check);
+        } else {
+          previous = this.commitLayer(meta, nodes, check);
+        }
+      } catch (e) {
+        await storage.deletePrefix(prefix).catch(() => {});
+        throw e;
+      }
+    } catch (e) {
+      fs.rmSync(builtDir, { recursive: true, force: true });
+      throw e;
+    }
+    // This host's copy of the dataset version (if it has one) gets the layer's folder; else it is not needed.
+    if (fs.existsSync(this.layout.dataset(meta.datasetDir))) moveInto(builtDir, this.layerDir(meta));
+    else fs.rmSync(builtDir, { recursive: true, force: true });
+    await this.refresh();
+    if (previous && previous.version !== meta.version) await this.removeLayerFiles(previous);
+  }
+
+  /** A removed layer publication's local copy and objects (after the commit that removed its rows). */
+  private async removeLayerFiles(layer: LayerMeta): Promise<void> {
+    fs.rmSync(this.layerDir(layer), { recursive: true, force: true });
+    await this.storage?.deletePrefix(StoreKeys.layer(layer.datasetDir, layer.name, layer.version));
   }
 
   /** The layers of a dataset's current version, by name. */
@@ -522,12 +746,20 @@ export class Store {
   }
 
   /** Removes a layer: its rows in one transaction, then its files. Returns false when there was none. */
-  deleteLayer(datasetId: string, name: string): boolean {
-    const layer = this.getLayer(datasetId, name);
-    if (!layer) return false;
-    this.db.prepare('DELETE FROM layers WHERE dataset_id = ? AND name = ?').run(datasetId, name);
-    this.localWrites++;
-    fs.rmSync(this.layerDir(layer), { recursive: true, force: true });
+  async deleteLayer(datasetId: string, name: string): Promise<boolean> {
+    let layer: LayerMeta | undefined;
+    if (this.remote) {
+      layer = await this.remote.deleteLayer(datasetId, name);
+      if (!layer) return false;
+      await this.refresh();
+    } else {
+      layer = this.getLayer(datasetId, name);
+      if (!layer) return false;
+      this.db.prepare('DELETE FROM layers WHERE dataset_id = ? AND name = ?').run(datasetId, name);
+      this.localWrites++;
+    }
+    if (this.storage) await this.removeLayerFiles(layer);
+    else fs.rmSync(this.layerDir(layer), { recursive: true, force: true });
     return true;
   }
 }
@@ -546,13 +778,16 @@ function rowToNode(r: NodeRow): NodeRecord {
   };
 }
 
-function migrate(db: Database.Database): void {
-  const version = db.pragma('user_version', { simple: true }) as number;
-  for (let v = version; v < MIGRATIONS.length; v++) {
-    db.transaction(() => {
-      db.exec(MIGRATIONS[v]);
-      db.pragma(`user_version = ${v + 1}`);
-    })();
+/** `length` bytes at `offset` of a local file (asynchronously); fewer is an error naming `what`. */
+async function readRange(file: string, offset: number, length: number, what: string): Promise<Buffer> {
+  const fh = await fs.promises.open(file, 'r');
+  try {
+    const buf = Buffer.allocUnsafe(length);
+    const { bytesRead } = await fh.read(buf, 0, length, offset);
+    if (bytesRead !== length) throw new Error(`${what} is truncated on disk`);
+    return buf;
+  } finally {
+    await fh.close();
   }
 }
 

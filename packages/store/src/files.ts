@@ -11,6 +11,11 @@
  *
  * A payload's byte range in its file is in the catalog (`NodeRecord`, `LayerNodeRecord`). Dataset and layer
  * folder names are checked by the catalog schema (ids.ts, layers.ts), so these paths stay inside the store.
+ *
+ * With a storage backend (`Store.connect(root, { storage })`, cluster mode) the published files are objects
+ * whose keys are the same relative paths (`StoreKeys`: `datasets/<id>@<build>/nodes.bin`, …); the store
+ * folder then holds `catalog-replica.sqlite` (a PostgreSQL catalog's local copy), `tmp/` and, under
+ * `datasets/`, the versions materialised on this host (the same layout, so every path below still holds).
  */
 import fs from 'node:fs';
 import path from 'node:path';
@@ -20,6 +25,8 @@ import { decodeLayerNode, decodeNode, encodeLayerNode } from '@vantage/codec';
 import type { PointChunk, TypedArray } from '@vantage/las/types';
 import { layerFolderName, type LayerNodeRecord } from './layers.ts';
 
+const DATASETS = 'datasets';
+const LAYERS = 'layers';
 const NODES_FILE = 'nodes.bin';
 const LAYER_FILE = 'layer.bin';
 const THUMBNAIL_FILE = 'thumbnail.webp';
@@ -46,9 +53,14 @@ export class StoreLayout {
     return path.join(this.root, 'catalog.sqlite');
   }
 
+  /** Local copy of a PostgreSQL catalog (cluster mode): the same schema as `catalog`, kept by `Store.refresh`. */
+  get replica(): string {
+    return path.join(this.root, 'catalog-replica.sqlite');
+  }
+
   /** Folder of all dataset version folders. */
   get datasets(): string {
-    return path.join(this.root, 'datasets');
+    return path.join(this.root, DATASETS);
   }
 
   /** Folder of the work folders. */
@@ -71,7 +83,7 @@ export class StoreLayout {
 
   /** Folder of the layers of a dataset version. */
   layers(datasetDir: string): string {
-    return path.join(this.dataset(datasetDir), 'layers');
+    return path.join(this.dataset(datasetDir), LAYERS);
   }
 
   /** Folder of one publication of a layer. */
@@ -89,6 +101,22 @@ export class StoreLayout {
     return path.join(this.tmp, `${version}-layer-${name}`);
   }
 }
+
+/**
+ * Object keys of the store's files in a storage backend (`BlobStore`): the local layout's relative paths,
+ * '/'-separated. Published objects are immutable (a new dataset or layer version gets new keys).
+ */
+export const StoreKeys = {
+  /** Prefix of a dataset version's objects (its files and its layers'), ending in '/'. */
+  dataset: (dir: string): string => `${DATASETS}/${dir}/`,
+  nodes: (dir: string): string => `${DATASETS}/${dir}/${NODES_FILE}`,
+  thumbnail: (dir: string): string => `${DATASETS}/${dir}/${THUMBNAIL_FILE}`,
+  /** Prefix of a dataset version's layers, ending in '/'. */
+  layers: (datasetDir: string): string => `${DATASETS}/${datasetDir}/${LAYERS}/`,
+  /** Prefix of one publication of a layer, ending in '/'. */
+  layer: (datasetDir: string, name: string, version: string): string => `${DATASETS}/${datasetDir}/${LAYERS}/${layerFolderName(name, version)}/`,
+  layerFile: (datasetDir: string, name: string, version: string): string => `${StoreKeys.layer(datasetDir, name, version)}${LAYER_FILE}`,
+} as const;
 
 /** A payload file written front to back: each payload appended where the last ended. */
 class PayloadFile {

@@ -8,6 +8,7 @@ import { ingest } from '@vantage/lod';
 import {
   Store, decodeLayerNode, encodeLayerNode, noDataFor, type DatasetMeta, type LayerMeta, type LayerNodeRecord,
 } from '../src/index.ts';
+import { CATALOG_MIGRATIONS } from '../src/schema.ts';
 import { sharedData } from '../../../tests/data.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-layers-'));
@@ -46,7 +47,7 @@ describe('vpl1 layer codec', () => {
 });
 
 /** Writes a layer by hand: `value` (f32) = index in node, for every node with points. */
-function writeLayer(store: Store, meta: DatasetMeta, name: string, opts: { datasetDir?: string } = {}): LayerMeta {
+async function writeLayer(store: Store, meta: DatasetMeta, name: string, opts: { datasetDir?: string } = {}): Promise<LayerMeta> {
   const { version, workDir } = store.beginLayer(name);
   const fd = fs.openSync(path.join(workDir, 'layer.bin'), 'w');
   const recs: LayerNodeRecord[] = [];
@@ -65,7 +66,7 @@ function writeLayer(store: Store, meta: DatasetMeta, name: string, opts: { datas
     attributes: [{ name: 'value', type: 'f32', noData: 'NaN', min: 0, max }],
     pointCount: meta.pointCount, nodeCount: recs.length, bytes: at, selection: {}, runId: 'test', createdAt: new Date().toISOString(),
   };
-  store.publishLayer(workDir, lm, recs);
+  await store.publishLayer(workDir, lm, recs);
   return lm;
 }
 
@@ -82,17 +83,17 @@ describe('layers in the store', () => {
     s.close();
     const s2 = Store.open(storeDir, { create: false });
     try {
-      expect(s2.db.pragma('user_version', { simple: true })).toBe(2);
+      expect(s2.db.pragma('user_version', { simple: true })).toBe(CATALOG_MIGRATIONS.length);
       expect(s2.getDataset('simple')!.pointCount).toBe(meta.pointCount);
       expect(s2.listLayers('simple')).toEqual([]);
     } finally { s2.close(); }
   });
 
-  it('publishes, lists, reads, replaces and deletes layers', () => {
+  it('publishes, lists, reads, replaces and deletes layers', async () => {
     const s = Store.open(storeDir, { create: false });
     try {
-      const a = writeLayer(s, meta, 'alpha');
-      writeLayer(s, meta, 'beta');
+      const a = await writeLayer(s, meta, 'alpha');
+      await writeLayer(s, meta, 'beta');
       expect(s.listLayers('simple').map((l) => l.name)).toEqual(['alpha', 'beta']);
       expect(s.listLayers('nope')).toEqual([]);
       const leaf = s.nodes('simple').filter((n) => n.numPoints > 0).at(-1)!;
@@ -102,23 +103,23 @@ describe('layers in the store', () => {
       expect(s.layerNode('simple', 'alpha', 'r7777777')).toBeUndefined();
       expect(() => s.layerNode('simple', 'gamma', 'r')).toThrow(/No layer "gamma"/);
       // Replacing: new version, old folder gone after the commit.
-      const a2 = writeLayer(s, meta, 'alpha');
+      const a2 = await writeLayer(s, meta, 'alpha');
       expect(a2.version).not.toBe(a.version);
       expect(s.getLayer('simple', 'alpha')!.version).toBe(a2.version);
       expect(fs.existsSync(s.layerDir(a))).toBe(false);
       expect(fs.existsSync(path.join(s.layerDir(a2), 'layer.bin'))).toBe(true);
-      expect(s.deleteLayer('simple', 'beta')).toBe(true);
-      expect(s.deleteLayer('simple', 'beta')).toBe(false);
+      expect(await s.deleteLayer('simple', 'beta')).toBe(true);
+      expect(await s.deleteLayer('simple', 'beta')).toBe(false);
       expect(s.listLayers('simple').map((l) => l.name)).toEqual(['alpha']);
       expect(s.db.prepare("SELECT count(*) AS n FROM layer_nodes WHERE layer = 'beta'").get()).toEqual({ n: 0 });
       expect(() => s.beginLayer('Bad')).toThrow(/Invalid layer name/);
     } finally { s.close(); }
   });
 
-  it('refuses a layer computed on another version, leaving nothing', () => {
+  it('refuses a layer computed on another version, leaving nothing', async () => {
     const s = Store.open(storeDir, { create: false });
     try {
-      expect(() => writeLayer(s, meta, 'stale', { datasetDir: 'simple@1-old-version' })).toThrow(/re-ingested/);
+      await expect(writeLayer(s, meta, 'stale', { datasetDir: 'simple@1-old-version' })).rejects.toThrow(/re-ingested/);
       expect(s.getLayer('simple', 'stale')).toBeUndefined();
       expect(fs.readdirSync(path.join(storeDir, 'datasets', meta.dir, 'layers')).filter((n) => n.startsWith('stale'))).toEqual([]);
     } finally { s.close(); }
@@ -147,8 +148,8 @@ describe('layers in the store', () => {
       expect(s.getLayer('simple', 'alpha')).toBeUndefined();
       expect(fs.existsSync(oldDir)).toBe(false);
       expect(s.db.prepare('SELECT count(*) AS n FROM layer_nodes').get()).toEqual({ n: 0 });
-      writeLayer(s, r.dataset, 'alpha');
-      s.deleteDataset('simple');
+      await writeLayer(s, r.dataset, 'alpha');
+      await s.deleteDataset('simple');
       expect(s.db.prepare('SELECT count(*) AS n FROM layers').get()).toEqual({ n: 0 });
     } finally { s.close(); }
   });

@@ -45,7 +45,7 @@ function expectApiError(r: Res, status: number, code: string): any {
 }
 
 /** A layer by hand: `rank` (u16) = index in node and `half` (f32) = index / 2, for nodes down to `maxLevel`. */
-function writeLayer(name: string, maxLevel: number): LayerMeta {
+async function writeLayer(name: string, maxLevel: number): Promise<LayerMeta> {
   const { version, workDir } = store.beginLayer(name);
   const fd = fs.openSync(path.join(workDir, 'layer.bin'), 'w');
   const recs: LayerNodeRecord[] = [];
@@ -63,7 +63,7 @@ function writeLayer(name: string, maxLevel: number): LayerMeta {
     attributes: [{ name: 'rank', type: 'u16', noData: 65535, min: 0, max }, { name: 'half', type: 'f32', noData: 'NaN', min: 0, max: max / 2, description: 'rank / 2' }],
     pointCount: points, nodeCount: recs.length, bytes: at, selection: { maxLevel }, runId: 'run-test', provenance: { by: 'test' }, createdAt: new Date().toISOString(),
   };
-  store.publishLayer(workDir, lm, recs);
+  await store.publishLayer(workDir, lm, recs);
   return lm;
 }
 
@@ -94,7 +94,7 @@ describe('layers in the tile API', () => {
     const r0 = await get('/api/datasets/simple');
     expect(json(r0).layers).toEqual([]);
     expect(r0.headers.etag).toBe(`"${version()}-meta"`);
-    layer = writeLayer('ranks', 1);
+    layer = await writeLayer('ranks', 1);
     const r1 = await get('/api/datasets/simple', { 'if-none-match': r0.headers.etag! });
     expect(r1.status).toBe(200);
     expect(r1.headers.etag).not.toBe(r0.headers.etag);
@@ -169,14 +169,14 @@ describe('layers in the tile API', () => {
 
   it('a replaced layer: old URLs are stale, the new version serves the new columns', async () => {
     const old = layer;
-    layer = writeLayer('ranks', 0);
+    layer = await writeLayer('ranks', 0);
     expect(layer.version).not.toBe(old.version);
     const e = expectApiError(await get(url(old, 'r')), 404, 'stale_version');
     expect(e.current).toBe(layer.version);
     expect((await get(url(layer, 'r'))).status).toBe(200);
     const child = store.nodes('simple', { maxLevel: 1 }).find((n) => n.level === 1 && n.numPoints > 0)!;
     expect((await get(url(layer, child.key))).status).toBe(204);
-    store.deleteLayer('simple', 'ranks');
+    await store.deleteLayer('simple', 'ranks');
     expectApiError(await get(url(layer, 'r')), 404, 'layer_not_found');
     expect(json(await get('/api/datasets/simple')).layers).toEqual([]);
   });

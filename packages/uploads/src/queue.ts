@@ -154,7 +154,7 @@ export class IngestQueue {
     }
     if (!this.published(row, dataset, r.warnings.map((w) => asUserFile(w, file, row.filename)), r.seconds)) {
       // Cancelled between the ingest's last progress step and its publication: take the dataset back.
-      this.o.store.deleteDataset(dataset);
+      await this.o.store.deleteDataset(dataset);
     }
     await this.o.removeFile(row.id).catch(() => {});
   }

@@ -248,7 +248,7 @@ class AttributesWriter implements NodeInstance {
   async commit(): Promise<void> {
     try {
       if (!this.pending || !this.work) throw new Error('writers.attributes: nothing to commit (the run did not finish)');
-      this.store!.publishLayer(this.work.workDir, this.pending.meta, this.pending.nodes);
+      await this.store!.publishLayer(this.work.workDir, this.pending.meta, this.pending.nodes);
       this.work = null;
     } finally {
       this.closeStore();

@@ -1,0 +1,121 @@
+/**
+ * The catalog's writes on a shared database (`@vantage/sql`, PostgreSQL in cluster mode): the same tables and
+ * rows as the embedded catalog's writes in catalog.ts, in portable SQL. Every write that changes what readers
+ * see first bumps `catalog_state.version` in its transaction: that row lock orders the catalog's writers
+ * (what sqlite's BEGIN IMMEDIATE does for the embedded catalog), and replicas see the change with one read.
+ */
+import type { Sql, SqlDb, SqlValue } from '@vantage/sql';
+import type { DatasetMeta, NodeRecord } from './catalog.ts';
+import type { LayerMeta, LayerNodeRecord } from './layers.ts';
+
+/** Node rows per INSERT: 15 values each, under PostgreSQL's 65535 parameters and sqlite's 32766. */
+const NODE_BATCH = 1000;
+const LAYER_NODE_BATCH = 2000;
+
+export const NODE_COLUMNS = ['dataset_id', 'key', 'level', 'num_points', 'byte_offset', 'byte_size', 'minx', 'miny', 'minz', 'maxx', 'maxy', 'maxz', 'spacing', 'geometric_error', 'child_mask'] as const;
+export const LAYER_COLUMNS = ['dataset_id', 'name', 'version', 'dataset_dir', 'meta', 'run_id', 'created_at'] as const;
+export const LAYER_NODE_COLUMNS = ['dataset_id', 'layer', 'key', 'num_points', 'byte_offset', 'byte_size'] as const;
+export const DATASET_COLUMNS = ['id', 'name', 'meta', 'point_count', 'node_count', 'bytes', 'frame', 'quad_key', 'fp_minx', 'fp_miny', 'fp_maxx', 'fp_maxy', 'created_at'] as const;
+
+export const nodeValues = (datasetId: string, n: NodeRecord): SqlValue[] => [datasetId, n.key, n.level, n.numPoints, n.byteOffset, n.byteSize,
+  n.min[0], n.min[1], n.min[2], n.max[0], n.max[1], n.max[2], n.spacing, n.geometricError, n.childMask];
+
+export const datasetValues = (meta: DatasetMeta): SqlValue[] => [meta.id, meta.name, JSON.stringify(meta), meta.pointCount, meta.nodeCount, meta.bytes,
+  meta.frame, meta.quadKey, meta.footprint[0], meta.footprint[1], meta.footprint[2], meta.footprint[3], meta.createdAt];
+
+/** `INSERT INTO table (cols) VALUES (?, …), (?, …)` for `rows` rows. */
+export function insertSql(table: string, columns: readonly string[], rows: number): string {
+  const one = `(${columns.map(() => '?').join(', ')})`;
+  return `INSERT INTO ${table} (${columns.join(', ')}) VALUES ${Array.from({ length: rows }, () => one).join(', ')}`;
+}
+
+/** Inserts rows in batches (one statement per batch: a round trip each, not one per row). */
+export async function insertRows(sql: Sql, table: string, columns: readonly string[], rows: SqlValue[][], batch: number): Promise<void> {
+  for (let i = 0; i < rows.length; i += batch) {
+    const part = rows.slice(i, i + batch);
+    await sql.run(insertSql(table, columns, part.length), part.flat());
+  }
+}
+
+async function bump(tx: Sql): Promise<void> {
+  await tx.run('UPDATE catalog_state SET version = version + 1 WHERE id = 1');
+}
+
+export class RemoteCatalog {
+  constructor(readonly sql: SqlDb) {}
+
+  async version(): Promise<number> {
+    const r = await this.sql.get<{ version: number | string }>('SELECT version FROM catalog_state WHERE id = 1');
+    return Number(r?.version ?? 0);
+  }
+
+  /** The dataset's current row, replaced by `meta` and its nodes in one transaction; returns the replaced version. */
+  async publishDataset(meta: DatasetMeta, nodes: NodeRecord[]): Promise<DatasetMeta | undefined> {
+    return this.sql.transaction(async (tx) => {
+      await bump(tx);
+      const previous = await currentDataset(tx, meta.id);
+      await tx.run('DELETE FROM datasets WHERE id = ?', [meta.id]);
+      await tx.run(insertSql('datasets', DATASET_COLUMNS, 1), datasetValues(meta));
+      await insertRows(tx, 'nodes', NODE_COLUMNS, nodes.map((n) => nodeValues(meta.id, n)), NODE_BATCH);
+      return previous;
+    });
+  }
+
+  /** Removes the dataset's rows (its nodes and layers cascade); returns the removed version. */
+  async deleteDataset(id: string): Promise<DatasetMeta | undefined> {
+    return this.sql.transaction(async (tx) => {
+      await bump(tx);
+      const previous = await currentDataset(tx, id);
+      await tx.run('DELETE FROM datasets WHERE id = ?', [id]);
+      return previous;
+    });
+  }
+
+  /**
+   * Replaces a layer of the same name; `check(current)` runs under the write lock (after the bump) and throws
+   * when the dataset is gone or was re-ingested. Returns the replaced layer.
+   */
+  async publishLayer(meta: LayerMeta, nodes: LayerNodeRecord[], check: (current: DatasetMeta | undefined) => void): Promise<LayerMeta | undefined> {
+    return this.sql.transaction(async (tx) => {
+      await bump(tx);
+      const ds = await currentDataset(tx, meta.datasetId);
+      check(ds);
+      const previous = await currentLayer(tx, ds!, meta.name);
+      await tx.run('DELETE FROM layers WHERE dataset_id = ? AND name = ?', [meta.datasetId, meta.name]);
+      await tx.run(insertSql('layers', LAYER_COLUMNS, 1), [meta.datasetId, meta.name, meta.version, meta.datasetDir, JSON.stringify(meta), meta.runId, meta.createdAt]);
+      await insertRows(tx, 'layer_nodes', LAYER_NODE_COLUMNS, nodes.map((n) => [meta.datasetId, meta.name, n.key, n.numPoints, n.byteOffset, n.byteSize]), LAYER_NODE_BATCH);
+      return previous;
+    });
+  }
+
+  /** Removes a layer of the dataset's current version; returns it, or undefined when there was none. */
+  async deleteLayer(datasetId: string, name: string): Promise<LayerMeta | undefined> {
+    return this.sql.transaction(async (tx) => {
+      await bump(tx);
+      const ds = await currentDataset(tx, datasetId);
+      const layer = ds && await currentLayer(tx, ds, name);
+      if (layer) await tx.run('DELETE FROM layers WHERE dataset_id = ? AND name = ?', [datasetId, name]);
+      return layer;
+    });
+  }
+
+  async beginJob(id: string, datasetId: string, inputs: string[]): Promise<void> {
+    await this.sql.run("INSERT INTO ingest_jobs (id, dataset_id, inputs, state, started_at) VALUES (?, ?, ?, 'running', ?)",
+      [id, datasetId, JSON.stringify(inputs), new Date().toISOString()]);
+  }
+
+  async finishJob(id: string, error?: string): Promise<void> {
+    await this.sql.run('UPDATE ingest_jobs SET state = ?, error = ?, finished_at = ? WHERE id = ?',
+      [error ? 'failed' : 'done', error ?? null, new Date().toISOString(), id]);
+  }
+}
+
+async function currentDataset(tx: Sql, id: string): Promise<DatasetMeta | undefined> {
+  const r = await tx.get<{ meta: string }>('SELECT meta FROM datasets WHERE id = ?', [id]);
+  return r ? JSON.parse(r.meta) as DatasetMeta : undefined;
+}
+
+async function currentLayer(tx: Sql, ds: DatasetMeta, name: string): Promise<LayerMeta | undefined> {
+  const r = await tx.get<{ meta: string }>('SELECT meta FROM layers WHERE dataset_id = ? AND name = ? AND dataset_dir = ?', [ds.id, name, ds.dir]);
+  return r ? JSON.parse(r.meta) as LayerMeta : undefined;
+}
