@@ -184,8 +184,8 @@ class IngestRun {
   }
 
   /** The job row records the failure. */
-  fail(e: Error): void {
-    if (this.store && this.jobId !== undefined) this.store.finishJob(this.jobId, e.message);
+  async fail(e: Error): Promise<void> {
+    if (this.store && this.jobId !== undefined) await this.store.finishJob(this.jobId, e.message).catch(() => {});
   }
 
   async release(): Promise<void> {
@@ -194,7 +194,7 @@ class IngestRun {
     await this.pool?.close().catch(() => {});
     for (const r of this.readers) await r.close().catch(() => {});
     if (this.work) fs.rmSync(this.work, { recursive: true, force: true });
-    this.store?.close();
+    await this.store?.close();
   }
 }
 
@@ -281,9 +281,9 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     const stored = run.nodes.records.reduce((s, r) => s + r.numPoints, 0);
     if (stored !== plan.totalPoints) throw new Error(`internal: ${stored} points stored in nodes for ${plan.totalPoints} read`);
     const thumbnail = await thumbnailOf(run, plan, bounds);
-    return publish(run, plan, bounds, thumbnail);
+    return await publish(run, plan, bounds, thumbnail);
   } catch (e) {
-    run.fail(e as Error);
+    await run.fail(e as Error);
     throw e;
   } finally {
     await run.release();
@@ -294,7 +294,7 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
 async function openInputs(run: IngestRun, storeDir: string): Promise<void> {
   for (const f of run.files) run.readers.push(isSceneInput(f) ? openSceneInput(f) : await openPointFile(f, { onWarning: run.warn }));
   run.store = Store.open(storeDir);
-  run.jobId = run.store.beginJob(run.id, run.files.map(sourceOf));
+  run.jobId = await run.store.beginJob(run.id, run.files.map(sourceOf));
   run.work = run.store.makeWorkDir(`ingest-${run.id}`);
   const h0 = run.readers[0].header;
   for (const r of run.readers.slice(1)) {
@@ -568,7 +568,7 @@ async function thumbnailOf(run: IngestRun, plan: IngestPlan, bounds: Bounds3): P
 }
 
 /** The dataset's metadata, and the dataset published into the store with its node rows. */
-function publish(run: IngestRun, plan: IngestPlan, bounds: Bounds3, thumbnail: DatasetMeta['thumbnail']): IngestResult {
+async function publish(run: IngestRun, plan: IngestPlan, bounds: Bounds3, thumbnail: DatasetMeta['thumbnail']): Promise<IngestResult> {
   const { h0, layout, totalPoints } = plan;
   const nodes = run.nodes!;
   const { records } = nodes;
@@ -592,8 +592,8 @@ function publish(run: IngestRun, plan: IngestPlan, bounds: Bounds3, thumbnail: D
     createdAt: new Date().toISOString(), dir: `${run.id}@${run.jobId}`,
     ...(thumbnail ? { thumbnail } : {}),
   };
-  run.store!.publishDataset(nodes.dir, meta, records);
-  run.store!.finishJob(run.jobId!);
+  await run.store!.publishDataset(nodes.dir, meta, records);
+  await run.store!.finishJob(run.jobId!);
   run.sampleRss();
   return { dataset: meta, seconds: (performance.now() - run.t0) / 1000, peakRss: run.peakRss, bytesPerPoint: nodes.bytes / Math.max(1, totalPoints), warnings: run.warnings };
 }
