@@ -94,7 +94,8 @@ export async function openServer(opts: ServerOptions & ClusterServerOptions): Pr
   try {
     server = createServer({ ...opts, store, catalogRefreshMs: opts.db ? CATALOG_REFRESH_MS : undefined });
   } catch (e) {
-    await store.close();
+    // createServer may have closed it already (a failure after the store was in use): the first error is the one to tell.
+    await store.close().catch(() => undefined);
     throw e;
   }
   return server;
