@@ -7,3 +7,6 @@ export * from './ingest.ts';
 export * from './thumbnail.ts';
 export { isSceneInput, parseSceneInput, sceneInputName, type SceneInput } from './scene-source.ts';
 export { checkSpace, spaceNeeded, type SpaceEstimate } from './space.ts';
+export { INGEST_TASK, RemoteTasks, ingestPrefix, type ClusterIngest, type RemoteReply, type RemoteTask, type TaskSubmitter } from './remote.ts';
+export { IngestWorker, type IngestWorkerOptions } from './remote-worker.ts';
+export { startWorkers } from './dispatch.ts';

@@ -12,6 +12,7 @@ import { distributeOutside, growCube, joinCells, splitCell, type CellFiles, type
 import type { WorkerPool } from '@vantage/workers';
 import { defaultKernelUrl } from '@vantage/wasm-kernels';
 import { fileURLToPath } from 'node:url';
+import { RemoteTasks, inKeyOrder, type ClusterIngest, type RemoteChunkResult } from './remote.ts';
 import { isSceneInput, openSceneInput, sceneDistributionParts } from './scene-source.ts';
 import { checkSpace } from './space.ts';
 
@@ -45,6 +46,14 @@ export interface IngestOptions {
   signal?: AbortSignal;
   /** Called with each warning as it arises (they are also in the result). */
   onWarning?: (message: string) => void;
+  /**
+   * Cluster mode: the tasks go to the work queue and their files through object storage (remote.ts), not to
+   * this process's worker threads; `workers` and `memory` still plan the chunks (so the nodes are the same as
+   * a local ingest's with the same settings, whatever the number of worker processes).
+   */
+  cluster?: ClusterIngest;
+  /** Opens the store the dataset is published into (cluster mode: Store.connect); default Store.open(storeDir). */
+  openStore?: (storeDir: string) => Promise<Store>;
   /** Free bytes of the store's file system instead of asking it (tests of the space check, space.ts). */
   freeBytes?: number;
 }
@@ -54,6 +63,8 @@ export interface IngestResult {
   seconds: number;
   peakRss: number;
   bytesPerPoint: number;
+  /** Seconds of each phase that ran (from its first progress report to the next phase's; the first from the start). */
+  phases: Partial<Record<IngestProgress['phase'], number>>;
   /** Things the user should know (a budget too small to keep). */
   warnings: string[];
 }
@@ -136,6 +147,8 @@ function sameLayout(a: LasHeader, b: LasHeader): boolean {
  */
 class IngestRun {
   readonly t0 = performance.now();
+  /** Seconds from the start to each phase's first progress report. */
+  readonly phaseStarts: Partial<Record<IngestProgress['phase'], number>> = {};
   peakRss = process.memoryUsage().rss;
   readonly warnings: string[] = [];
   readonly progress: (p: IngestProgress) => void;
@@ -148,6 +161,8 @@ class IngestRun {
   /** The ingest's folder in the store's work area (spill files, roots, the new dataset folder). */
   work: string | undefined;
   pool: WorkerPool<BuildTask, unknown> | undefined;
+  /** Cluster mode: where the tasks run instead of `pool`. */
+  remote: RemoteTasks | undefined;
   nodes: NodeFile | undefined;
   private rssTimer: NodeJS.Timeout | undefined;
 
@@ -155,6 +170,7 @@ class IngestRun {
     // Every phase reports progress often: the one place where a cancelled ingest notices it.
     this.progress = (p) => {
       opts.signal?.throwIfAborted();
+      this.phaseStarts[p.phase] ??= (performance.now() - this.t0) / 1000;
       opts.onProgress?.(p);
     };
     this.memory = opts.memory ?? DEFAULT_MEMORY;
@@ -173,6 +189,7 @@ class IngestRun {
 
   /** Runs a task in the worker pool, started on first use. */
   inPool<T extends BuildTask>(task: T): Promise<TaskResult<T>> {
+    if (this.remote) return this.remote.run(task);
     const p = (this.pool ??= startWorkers(this.workers));
     return p.run(task) as Promise<TaskResult<T>>;
   }
@@ -181,6 +198,11 @@ class IngestRun {
   take(r: ChunkResult): void {
     this.nodes!.take(r);
     this.sampleRss();
+  }
+
+  /** Cluster mode: a result's nodes come from the object its worker wrote. */
+  async takeRemote(r: RemoteChunkResult): Promise<void> {
+    this.take({ ...r, nodes: await this.remote!.nodes(r) });
   }
 
   /** The job row records the failure. */
@@ -193,6 +215,7 @@ class IngestRun {
     this.nodes?.abort();
     await this.pool?.close().catch(() => {});
     for (const r of this.readers) await r.close().catch(() => {});
+    await this.remote?.cleanup().catch((e: Error) => this.warn(`temporary objects of the ingest were not all deleted: ${e.message}`));
     if (this.work) fs.rmSync(this.work, { recursive: true, force: true });
     await this.store?.close();
   }
@@ -269,6 +292,7 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
     await openInputs(run, storeDir);
     const plan = await planDataset(run);
     const { cells, bounds } = await distributePoints(run, plan);
+    await run.remote?.fetch(cells.filter((c) => tooBig(plan, c)).flatMap((c) => c.files.map((f) => f.path)));
     const chunks = splitCells(run, plan, cells);
     run.nodes = new NodeFile(path.join(run.work!, 'out'));
     const roots = await buildChunks(run, plan, chunks);
@@ -293,9 +317,10 @@ export async function ingest(storeDir: string, files: string[], opts: IngestOpti
 /** The input files opened (headers read), the store's job and work folder; files of one dataset must share their layout. */
 async function openInputs(run: IngestRun, storeDir: string): Promise<void> {
   for (const f of run.files) run.readers.push(isSceneInput(f) ? openSceneInput(f) : await openPointFile(f, { onWarning: run.warn }));
-  run.store = Store.open(storeDir);
+  run.store = run.opts.openStore ? await run.opts.openStore(storeDir) : Store.open(storeDir);
   run.jobId = await run.store.beginJob(run.id, run.files.map(sourceOf));
   run.work = run.store.makeWorkDir(`ingest-${run.id}`);
+  if (run.opts.cluster) run.remote = new RemoteTasks(run.opts.cluster, run.work, `${run.id}@${run.jobId}`, `ingest of ${run.id}`);
   const h0 = run.readers[0].header;
   for (const r of run.readers.slice(1)) {
     if (!sameLayout(h0, r.header)) {
@@ -334,7 +359,7 @@ async function planDataset(run: IngestRun): Promise<IngestPlan> {
     scale, offset, cubeMin, cubeBits, gridSize: run.gridSize,
     maxLeafPoints: run.opts.maxLeafPoints ?? 60_000, compressionLevel: run.opts.compressionLevel ?? 2,
   };
-  if (workers > 1 && totalPoints > maxChunkPoints) run.pool = startWorkers(workers);
+  if (workers > 1 && totalPoints > maxChunkPoints && !run.remote) run.pool = startWorkers(workers);
   for (const r of readers) await r.close();
   return { h0, totalPoints, planned, maxChunkPoints, maxBuffered: mem.spillBytes, layout, spillDir: path.join(run.work!, 'spill') };
 }
@@ -346,8 +371,11 @@ async function planDataset(run: IngestRun): Promise<IngestPlan> {
  */
 async function distributeOnce(run: IngestRun, plan: IngestPlan): Promise<{ cells: CellFiles[]; outside: OutsideFile[]; seen: Map<string, Bounds3> }> {
   const { layout, totalPoints, planned } = plan;
-  const { pool, workers } = run;
+  const { workers } = run;
+  // Cluster mode shares the parts like the pool does (remote tasks in parallel)
+  const pool = run.pool ?? run.remote;
   fs.rmSync(plan.spillDir, { recursive: true, force: true });
+  run.progress({ phase: 'distribute', done: 0, total: totalPoints, unit: 'points' });
   // First distribution level: assume a surface (airborne data is ~2D), at most a chunk per cell.
   // The cube is a power of two and the data fills only part of its footprint.
   const side = 2 ** layout.cubeBits;
@@ -429,10 +457,16 @@ async function distributePoints(run: IngestRun, plan: IngestPlan): Promise<{ cel
     checkCubeBits(grown.cubeBits, run.files);
     plan.layout = { ...plan.layout, cubeMin: grown.cubeMin, cubeBits: grown.cubeBits };
     cells = cells.map((c) => ({ ...c, key: `r${grown.prefix}${c.key.slice(1)}` }));
+    await run.remote?.fetch(outside.map((o) => o.path));
     cells.push(...distributeOutside(plan.layout, grown.prefix, outside, path.join(plan.spillDir, 'outside')));
   }
   // The dataset's bounds are the points' own.
   return { cells, bounds: dist.seen.size ? unionBounds([...dist.seen.values()]) : plan.planned };
+}
+
+/** Whether a cell is too big for one worker and can be split. */
+function tooBig(plan: IngestPlan, c: CellFiles): boolean {
+  return c.count > plan.maxChunkPoints && plan.layout.cubeBits - (c.key.length - 1) > 1;
 }
 
 /** Cells too big for one worker split again from their spill files, until each is a chunk. */
@@ -443,7 +477,7 @@ function splitCells(run: IngestRun, plan: IngestPlan, cells: CellFiles[]): CellF
   while (pending.length) {
     const c = pending.pop()!;
     const bits = layout.cubeBits - (c.key.length - 1);
-    if (c.count <= maxChunkPoints || bits <= 1) { chunks.push(c); continue; }
+    if (!tooBig(plan, c)) { chunks.push(c); continue; }
     run.progress({ phase: 'split', done: 0, total: c.count, unit: 'points' });
     const levels = Math.min(bits - 1, Math.max(1, Math.ceil(Math.log(c.count / (maxChunkPoints / 2)) / Math.log(4))));
     pending.push(...splitCell(layout, c, levels, path.join(plan.spillDir, c.key), plan.maxBuffered, keyOrigin(layout, c.key)));
@@ -453,7 +487,7 @@ function splitCells(run: IngestRun, plan: IngestPlan, cells: CellFiles[]): CellF
 
 /** The worker pool when there is more than one chunk to share between workers, else this thread. */
 function builder(run: IngestRun, chunks: number): <T extends BuildTask>(task: T) => Promise<TaskResult<T>> {
-  return run.workers > 1 && chunks > 1 ? (t) => run.inPool(t) : runTask;
+  return run.remote || (run.workers > 1 && chunks > 1) ? (t) => run.inPool(t) : runTask;
 }
 
 /**
@@ -462,16 +496,20 @@ function builder(run: IngestRun, chunks: number): <T extends BuildTask>(task: T)
  */
 async function buildChunks(run: IngestRun, plan: IngestPlan, cells: CellFiles[]): Promise<ChunkResult[]> {
   const chunks = [...cells].sort((a, b) => b.count - a.count);
+  run.progress({ phase: 'build', done: 0, total: chunks.length, unit: 'chunks' });
   if (process.env.VANTAGE_DEBUG) console.error(`chunks ${chunks.length}, max ${chunks[0]?.count}, maxChunkPoints ${plan.maxChunkPoints}`);
   const build = builder(run, chunks.length);
   const rootsDir = path.join(run.work!, 'roots');
   fs.mkdirSync(rootsDir, { recursive: true });
   const roots: ChunkResult[] = [];
   let chunksDone = 0;
+  // Cluster mode: nodes.bin gets the chunks in key order (their nodes wait in object storage meanwhile), so
+  // its bytes do not depend on which worker finished first.
+  const ordered = run.remote ? inKeyOrder<ChunkResult>(chunks.map((c) => c.key), (r) => run.takeRemote(r)) : undefined;
   await Promise.all(chunks.map(async (c) => {
     const r = await build({ kind: 'chunk', key: c.key, files: c.files, count: c.count, rootPath: path.join(rootsDir, `${c.key}.bin`), layout: plan.layout });
     for (const f of c.files) fs.rmSync(f.path, { force: true });
-    run.take(r);
+    if (ordered) await ordered(r); else run.take(r);
     // Keep only what the upper levels need: the node payloads are on disk already.
     roots.push({ ...r, nodes: [] });
     chunksDone++;
@@ -506,16 +544,17 @@ async function buildUpperLevels(run: IngestRun, plan: IngestPlan, chunkRoots: Ch
       kind: 'merge', key: parent, inputs: rs.map((r) => ({ path: r.rootPath, count: r.rootCount })),
       rootPath: path.join(rootsDir, `${parent}.bin`), children: rs.map((r) => ({ key: r.key, childMask: r.rootChildMask })), layout,
     })));
-    for (const m of merged) run.take(m);
+    for (const m of merged) if (run.remote) await run.takeRemote(m); else run.take(m);
     if (process.env.VANTAGE_DEBUG) console.error(`level ${deepest - 1}: ${merged.length} merges, root points ${merged.reduce((s, m) => s + m.rootCount, 0)}, rss ${(process.memoryUsage().rss / 2 ** 20).toFixed(0)}`);
     roots = [...next, ...merged.map((m) => ({ ...m, nodes: [] }))];
   }
   const root = roots[0];
   if (root) {
-    run.take(await build({
+    const top = await build({
       kind: 'merge', key: 'r', inputs: [{ path: root.rootPath, count: root.rootCount }], rootPath: path.join(rootsDir, 'final.bin'),
       children: [], childMask: root.rootChildMask, layout,
-    }));
+    });
+    if (run.remote) await run.takeRemote(top); else run.take(top);
   } else {
     const side = 2 ** layout.cubeBits * layout.scale[0];
     run.nodes!.records.push({ key: 'r', level: 0, numPoints: 0, byteOffset: 0, byteSize: 0, min: bounds.min, max: bounds.max, spacing: side / layout.gridSize, geometricError: 0, childMask: 0 });
@@ -595,7 +634,8 @@ async function publish(run: IngestRun, plan: IngestPlan, bounds: Bounds3, thumbn
   await run.store!.publishDataset(nodes.dir, meta, records);
   await run.store!.finishJob(run.jobId!);
   run.sampleRss();
-  return { dataset: meta, seconds: (performance.now() - run.t0) / 1000, peakRss: run.peakRss, bytesPerPoint: nodes.bytes / Math.max(1, totalPoints), warnings: run.warnings };
+  const seconds = (performance.now() - run.t0) / 1000;
+  return { dataset: meta, seconds, peakRss: run.peakRss, bytesPerPoint: nodes.bytes / Math.max(1, totalPoints), phases: phaseSeconds(run.phaseStarts, seconds), warnings: run.warnings };
 }
 
 /** Reads a file once for the true bounds of its points (its header's are unusable). */
@@ -635,3 +675,8 @@ function partIndex(p: string): number {
   return Number(/part(\d+)/.exec(p)?.[1] ?? 0);
 }
 
+/** Each phase's seconds, from the phases' first reports (in the order they came) and the ingest's end. */
+function phaseSeconds(starts: Partial<Record<IngestProgress['phase'], number>>, end: number): Partial<Record<IngestProgress['phase'], number>> {
+  const list = (Object.entries(starts) as [IngestProgress['phase'], number][]).sort((a, b) => a[1] - b[1]);
+  return Object.fromEntries(list.map(([phase, t], i) => [phase, (i + 1 < list.length ? list[i + 1]![1] : end) - (i ? t : 0)]));
+}
