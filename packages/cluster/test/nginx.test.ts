@@ -64,6 +64,13 @@ describe('startNginx', () => {
     expect(fs.readFileSync(path.join(dir, 'nginx.conf'), 'utf8')).toContain('proxy_next_upstream error timeout http_502 http_503');
   });
 
+  it('sends one client\'s uploads and panoramas to one replica', async () => {
+    const seen = new Set<string>();
+    for (let i = 0; i < 6; i++) seen.add(await (await fetch(`${lb!.url}/api/uploads/u${i}`)).text());
+    for (let i = 0; i < 6; i++) seen.add(await (await fetch(`${lb!.url}/api/panoramas/v/k${i}.jpg`)).text());
+    expect(seen.size).toBe(1);
+  });
+
   it('passes change streams through as they are written, not at their end', async () => {
     const t0 = Date.now();
     const res = await fetch(`${lb!.url}/events`);
