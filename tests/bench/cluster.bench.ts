@@ -1,0 +1,121 @@
+/**
+ * npm run bench:cluster — tile throughput of cluster mode: node payload requests through nginx with 1 and 2
+ * `vantage serve` replicas, against the same requests sent straight to one replica (what the balancer costs).
+ *
+ * Starts a local cluster (packages/cluster/src/local.ts: SeaweedFS, PostgreSQL, Redis, 2 replicas, nginx) in a
+ * fresh folder under .tmp/, ingests a generated scene (BENCH_POINTS, default 3M; the LAS is kept under
+ * .tmp/bench-cluster and reused) into it (payloads in S3, catalog in PostgreSQL), makes it public, and drives
+ * autocannon with the same pseudo-random sequence of node URLs as bench:tiles (Accept-Encoding: br,
+ * BENCH_CONNECTIONS = 50 connections, BENCH_SECONDS = 10 s each, after a warm-up pass that also fills each
+ * replica's in-memory payload cache from S3). Prints requests/s, p50/p99 latency and MB/s of each setup.
+ * Everything runs on this machine: autocannon, nginx, the replicas and the engines share its CPUs.
+ */
+import { execFileSync } from 'node:child_process';
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import { createRequire } from 'node:module';
+import { freePort, startLocalCluster } from '@vantage/cluster';
+import { ingest } from '@vantage/lod';
+import { Store } from '@vantage/store';
+import { REPO_ROOT } from '../data.ts';
+
+interface CannonResult {
+  requests: { average: number }; latency: { p50: number; p99: number }; throughput: { average: number };
+  errors: number; timeouts: number; non2xx: number;
+}
+const require = createRequire(import.meta.url);
+const autocannon = require('autocannon') as (opts: Record<string, unknown>) => Promise<CannonResult>;
+// As in bench:tiles: autocannon 8 decodes every binary body as UTF-8 (caps it near 35 MB/s here); drop bodies.
+(require('autocannon/lib/pipelinedRequestsQueue.js') as { prototype: { addBody(d: unknown): void } }).prototype.addBody = () => {};
+
+const cli = path.join(REPO_ROOT, 'apps/cli/bin/vantage.js');
+const points = process.env.BENCH_POINTS ?? '3M';
+const connections = Number(process.env.BENCH_CONNECTIONS ?? 50);
+const seconds = Number(process.env.BENCH_SECONDS ?? 10);
+const keep = path.join(REPO_ROOT, '.tmp', 'bench-cluster');
+fs.mkdirSync(keep, { recursive: true });
+const sceneLas = path.join(keep, `scene-${points}.las`);
+if (!fs.existsSync(sceneLas)) {
+  console.error(`generating ${sceneLas} …`);
+  execFileSync(process.execPath, [cli, 'generate', '--points', points, '--out', sceneLas, '--json'], { stdio: ['ignore', 'ignore', 'inherit'] });
+}
+
+const work = fs.mkdtempSync(path.join(keep, 'run-'));
+console.error('starting the cluster (SeaweedFS, PostgreSQL, Redis, 2 replicas, nginx) …');
+const t0 = Date.now();
+const c = await startLocalCluster({ dir: path.join(work, 'cluster'), port: await freePort(), servers: 2, workers: 0 });
+console.error(`cluster up in ${((Date.now() - t0) / 1000).toFixed(1)} s: ${c.url}`);
+const stop = async (): Promise<void> => {
+  await c.stop().catch((e) => console.error(`stopping: ${(e as Error).message}`));
+  fs.rmSync(work, { recursive: true, force: true });
+};
+process.once('SIGINT', () => void stop().then(() => process.exit(130)));
+
+interface Row { setup: string; reqPerS: number; p50: number; p99: number; mbPerS: number; errors: number; non2xx: number }
+const rows: Row[] = [];
+try {
+  Object.assign(process.env, c.env);
+  const t1 = Date.now();
+  await ingest(path.join(work, 'coordinator'), [sceneLas], { id: 'scene', openStore: (d) => Store.connect(d, { create: true, storage: c.storage, db: c.db }) });
+  console.error(`ingested into S3 + PostgreSQL in ${((Date.now() - t1) / 1000).toFixed(1)} s`);
+  // Public, on every replica's view of the access rights (one shared database in cluster mode: the same row).
+  for (const s of c.servers) {
+    execFileSync(process.execPath, [cli, 'access', 'scene', '--store', path.join(s.dir, 'store'), '--public', '--json'], { env: { ...process.env, ...c.env }, stdio: ['ignore', 'ignore', 'inherit'] });
+  }
+  const reader = await Store.connect(path.join(work, 'reader'), { create: true, storage: c.storage, db: c.db });
+  const meta = reader.getDataset('scene')!;
+  const version = meta.dir.split('@')[1];
+  const nodes = reader.nodes('scene').filter((n) => n.byteSize > 0);
+  const totalBytes = nodes.reduce((s, n) => s + n.byteSize, 0);
+  await reader.close();
+  console.error(`${meta.pointCount.toLocaleString('en-US')} points, ${nodes.length} node payloads, ${(totalBytes / 2 ** 20).toFixed(1)} MiB, mean ${(totalBytes / nodes.length / 1024).toFixed(1)} KiB`);
+
+  let seed = 0x9e3779b9;
+  const rand = (): number => {
+    seed ^= seed << 13; seed ^= seed >>> 17; seed ^= seed << 5;
+    return (seed >>> 0) / 2 ** 32;
+  };
+  const urls = Array.from({ length: 4096 }, () => `/api/datasets/scene/v/${version}/nodes/${nodes[Math.floor(rand() * nodes.length)].key}`);
+  // Every replica must answer before it is measured (the catalog refresh is 1 s).
+  for (const s of c.servers) {
+    for (let i = 0; ; i++) {
+      const r = await fetch(`${s.url}${urls[0]}`, { headers: { 'accept-encoding': 'br' } });
+      await r.arrayBuffer();
+      if (r.status === 200) break;
+      if (i > 100) throw new Error(`${s.name} answers ${r.status} for ${urls[0]}`);
+      await new Promise((res) => setTimeout(res, 100));
+    }
+  }
+
+  const drive = async (setup: string, base: string): Promise<void> => {
+    const once = (duration: number) => {
+      let i = 0;
+      return autocannon({
+        url: base, connections, duration, pipelining: 1,
+        headers: { 'accept-encoding': 'br' },
+        requests: [{ method: 'GET', setupRequest: (req: any) => ({ ...req, path: urls[i++ % urls.length] }) }],
+      });
+    };
+    await once(3); // warm-up: JIT, keep-alive connections, each replica's payload cache from S3
+    const r = await once(seconds);
+    rows.push({ setup, reqPerS: r.requests.average, p50: r.latency.p50, p99: r.latency.p99, mbPerS: r.throughput.average / 1e6, errors: r.errors + r.timeouts, non2xx: r.non2xx });
+    console.error(`${setup}: ${Math.round(r.requests.average)} req/s`);
+  };
+  const host = (u: string) => new URL(u).host;
+  await drive('direct to one replica', c.servers[0].url);
+  await c.nginx.setUpstreams([host(c.servers[0].url)]);
+  await drive('nginx, 1 replica', c.url);
+  await c.nginx.setUpstreams(c.servers.map((s) => host(s.url)));
+  await drive('nginx, 2 replicas', c.url);
+} finally {
+  await stop();
+}
+
+const load = os.loadavg().map((l) => l.toFixed(1)).join(' ');
+console.log(`\ncluster serving: ${points} points, ${connections} connections, ${seconds} s each, ${os.availableParallelism()} cores, load ${load}\n`);
+console.log('| setup | req/s | p50 ms | p99 ms | MB/s | errors | non-2xx |');
+console.log('|---|---:|---:|---:|---:|---:|---:|');
+for (const r of rows) console.log(`| ${r.setup} | ${Math.round(r.reqPerS)} | ${r.p50} | ${r.p99} | ${r.mbPerS.toFixed(1)} | ${r.errors} | ${r.non2xx} |`);
+fs.writeFileSync(path.join(keep, 'last.json'), JSON.stringify({ points, connections, seconds, cores: os.availableParallelism(), load, rows }, null, 2));
+process.exit(rows.every((r) => r.errors === 0 && r.non2xx === 0) ? 0 : 1);
