@@ -455,6 +455,8 @@ export function program(): Command {
     .option('--memory <size>', 'memory budget for packages and buffers (e.g. 2G, 25%)', parseBytes)
     .option('--package-points <n>', 'largest package in points (default: from the memory budget)', parseCount)
     .option('--store <dir>', 'record the run as a job in <dir>/jobs.sqlite (resumable, listed by the server)')
+    .option(CLUSTER_FLAGS.redis.flag, `cluster mode: the kernel tasks (neighbourhood tiles, voxel packages) go to \`vantage worker\` processes through this queue; needs --storage. ${CLUSTER_FLAGS.redis.help}`)
+    .option(CLUSTER_FLAGS.storage.flag, `with --redis: where the tasks' data goes (shared with the workers). ${CLUSTER_FLAGS.storage.help}`)
     .option('--no-progress', 'no live progress view')
     .option('--json', 'machine-readable summary')
     .action(runCmd);

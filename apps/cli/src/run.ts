@@ -4,6 +4,7 @@ import path from 'node:path';
 import {
   Engine, JobManager, PlanError, applySettings, builtinRegistry, type NodeDescription, type RunProgress, type RunSummary,
 } from '@vantage/pipeline';
+import { clusterSettings } from '@vantage/cluster/config';
 import { StoppedError, onStop } from './lifecycle.ts';
 
 const fmt = (n: number): string => Math.round(n).toLocaleString('en-US');
@@ -17,6 +18,9 @@ export interface RunOptions {
   store?: string;
   json?: boolean;
   progress?: boolean;
+  /** Cluster mode: kernel tasks as queue jobs for `vantage worker` processes (both needed; see @vantage/pipeline/cluster). */
+  redis?: string;
+  storage?: string;
 }
 
 function readPlan(file: string): unknown {
@@ -96,9 +100,13 @@ export async function runCmd(planFile: string, o: RunOptions): Promise<void> {
   const showProgress = !o.json && o.progress !== false;
   // Everything made here is closed in `finally`, whatever fails first.
   let engine: Engine | undefined, jobs: JobManager | null = null;
+  let remote: { close(): Promise<void>; stats: { tasks: number; byWorker: Record<string, number> } } | null = null;
   let offStop = () => {};
   try {
-    engine = new Engine({ registry: builtinRegistry(), threads: o.workers, memoryBudget: o.memory });
+    const shared = await clusterSettings({ redis: o.redis, storage: o.storage });
+    // Loaded only in cluster mode: the embedded default does not pay for BullMQ and the AWS SDK.
+    remote = shared.redis ? await (await import('@vantage/pipeline/cluster')).clusterKernelsFor(shared) : null;
+    engine = new Engine({ registry: builtinRegistry(), threads: o.workers, memoryBudget: o.memory, remote: remote ?? undefined });
     jobs = o.store ? new JobManager({ engine, dbPath: path.join(o.store, 'jobs.sqlite') }) : null;
     const valid = engine.validate(raw, planFile);
     let summary: RunSummary;
@@ -136,6 +144,7 @@ export async function runCmd(planFile: string, o: RunOptions): Promise<void> {
         view.clear();
       }
     }
+    if (remote) summary.results.cluster = { kernelTasks: remote.stats.tasks, workers: Object.keys(remote.stats.byWorker).length };
     if (o.json) process.stdout.write(`${JSON.stringify({ ...(jobId ? { job: jobId } : {}), ...summary }, null, 2)}\n`);
     else process.stdout.write(`${summaryText(summary)}\n`);
   } catch (e) {
@@ -145,6 +154,7 @@ export async function runCmd(planFile: string, o: RunOptions): Promise<void> {
     offStop();
     await jobs?.close();
     await engine?.close();
+    await remote?.close();
   }
 }
 

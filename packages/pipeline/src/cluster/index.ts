@@ -16,6 +16,18 @@ export interface ClusterConnection extends ClusterKernels {
 }
 
 /**
+ * What a process that runs plans (`vantage run`, the server's OGC jobs) gives its Engine as `remote` from its
+ * cluster settings (@vantage/cluster clusterSettings): null without a queue (the embedded default: every
+ * kernel on this process's threads), else the cluster's kernels. A queue without a shared storage is an error
+ * naming both settings: the workers, on other hosts, read the tasks from it.
+ */
+export async function clusterKernelsFor(s: { redis?: string; storage?: string }, opts: Omit<ClusterKernelOptions, 'queue' | 'storage'> = {}): Promise<ClusterConnection | null> {
+  if (!s.redis) return null;
+  if (!s.storage) throw new Error('--redis (VANTAGE_REDIS) sends pipeline kernels to the workers, which read them from the shared storage: give --storage (VANTAGE_STORAGE) too, e.g. s3://bucket?endpoint=http://host:8333');
+  return connectClusterKernels({ redis: s.redis, storage: s.storage, ...opts });
+}
+
+/**
  * Kernels for `new Engine({ registry, remote })` from the configuration (`--redis` / VANTAGE_REDIS,
  * `--storage` / VANTAGE_STORAGE): opens the queue (@vantage/queue TaskQueue) and the storage.
  */

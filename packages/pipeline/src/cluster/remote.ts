@@ -44,8 +44,12 @@ export interface ClusterKernelOptions {
   queue: TaskRunner;
   storage: BlobStore;
   /**
-   * Smallest task (points in its xyz / query + reference) sent to the cluster. Default 50 k: a neighbourhood
-   * tile of the filters is 20 k–250 k points (n / 16), so every tile of a stream of 0.8 M points or more goes.
+   * Smallest task (points in its xyz / query + reference) sent to the cluster. Default 20 k, the smallest
+   * whole tile of the neighbourhood filters (their tiles are n / 16 points, 20 k–250 k, plus halo): whole
+   * tiles go, the pilot (~8 k points) and the second passes over a tile's unsure points stay here. A task
+   * costs ~4 storage requests and a queue round trip (~40 ms here, docs/benchmarks.md "Cluster pipeline"),
+   * a 20 k-point k-NN tile ~30 ms of kernel: small streams gain nothing from a cluster, large ones have
+   * large tiles (250 k points from 4 M).
    */
   minTaskPoints?: number;
   /** Tasks in flight at most (each holds its arguments in memory until its result is back). Default 8. */
@@ -87,7 +91,7 @@ export class ClusterKernels implements RemoteKernels {
 
   constructor(private readonly o: ClusterKernelOptions) {
     this.slots = Math.max(1, o.slots ?? 8);
-    this.minPoints = o.minTaskPoints ?? 50_000;
+    this.minPoints = o.minTaskPoints ?? 20_000;
     this.ops = new Set(o.ops ?? REMOTE_OPS);
     for (const op of this.ops) if (!REMOTE_OPS.includes(op)) throw new Error(`kernel operation "${op}" cannot run on a worker (it can: ${REMOTE_OPS.join(', ')})`);
   }
