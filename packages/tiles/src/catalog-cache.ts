@@ -6,9 +6,16 @@
  * sqlite's `PRAGMA data_version` changes whenever another connection commits, so every request costs one
  * cheap pragma call and metadata is re-read only after a commit. A replaced version is retired: its fd is
  * closed once no read is in flight (the file may already be unlinked; the open fd keeps it readable).
+ *
+ * With payloads in object storage (cluster mode: `store.storage` an S3 bucket, wrapped by the store in its
+ * in-memory cache of immutable objects) a payload is a range read of the version's `nodes.bin` object by its
+ * own key (the entry's version, never whatever is current by the time the read starts); a folder given as
+ * storage keeps the fd path on that folder's file.
  */
 import fs from 'node:fs';
-import type { DatasetMeta, LayerMeta, NodeRecord, Store } from '@vantage/store';
+import { HttpError } from '@vantage/access/http';
+import { BlobNotFoundError, LocalBlobStore, type BlobStore } from '@vantage/storage';
+import { StoreKeys, type DatasetMeta, type LayerMeta, type NodeRecord, type Store } from '@vantage/store';
 
 const MAX_CACHED_NODES = 500_000;
 
@@ -60,9 +67,13 @@ export class VersionEntry {
   /** The version's layers, re-read after every catalog commit (layers change without a new dataset version). */
   private layerList: LayerMeta[] | undefined;
 
+  /** The object store payloads are read from, or null: one fd on the local `nodes.bin` (the embedded default). */
+  private readonly remote: BlobStore | null;
+
   constructor(private readonly store: Store, public meta: DatasetMeta, dataVersion: number, private readonly pool: BufferPool) {
     this.version = meta.dir.slice(meta.dir.indexOf('@') + 1);
     this.checkedAt = dataVersion;
+    this.remote = store.storage && !(store.storage instanceof LocalBlobStore) ? store.storage : null;
   }
 
   /** The node record, cached (a version's nodes never change). */
@@ -96,11 +107,16 @@ export class VersionEntry {
    * the buffer back once the caller no longer needs it (after the response is written).
    */
   read(node: NodeRecord, cb: (err: Error | null, buf?: Buffer, done?: () => void) => void): void {
+    if (this.remote) {
+      this.readRemote(this.remote, node, cb);
+      return;
+    }
     let fd: number;
     try {
       if (this.fd === undefined) {
         // meta.dir matches /^[a-z0-9-]+@[a-z0-9-]+$/ (catalog schema): the path stays inside the store.
-        this.fd = fs.openSync(this.store.layout.nodesFile(this.meta.dir), 'r');
+        const storage = this.store.storage;
+        this.fd = fs.openSync(storage instanceof LocalBlobStore ? storage.file(StoreKeys.nodes(this.meta.dir)) : this.store.layout.nodesFile(this.meta.dir), 'r');
       }
       fd = this.fd;
     } catch (e) {
@@ -118,6 +134,19 @@ export class VersionEntry {
         cb(null, whole.subarray(0, n), () => this.pool.give(whole));
       }
     });
+  }
+
+  /**
+   * A range read of the version's object (a cache hit when the store wraps it in cachedBlobStore). The buffer
+   * may be the cache's: no `done`, it never goes to the pool. The callback runs outside the promise chain, as
+   * an fs callback would (an exception in it is not swallowed as a rejection). A version whose objects were
+   * removed (replaced, deleted) since the lookup is the client's stale version: 404 as the route documents.
+   */
+  private readRemote(storage: BlobStore, node: NodeRecord, cb: (err: Error | null, buf?: Buffer) => void): void {
+    storage.getRange(StoreKeys.nodes(this.meta.dir), node.byteOffset, node.byteSize).then(
+      (buf) => process.nextTick(cb, null, buf),
+      (err) => process.nextTick(cb, staleOr(this.store, this.meta.id, this.meta.dir, err as Error)),
+    );
   }
 
   retire(): void {
@@ -138,6 +167,21 @@ export class VersionEntry {
       fs.close(fd, () => {});
     }
   }
+}
+
+/**
+ * A read of a dataset version's payload failed with `err`: when the version is no longer the current one
+ * (replaced or deleted since the lookup, its objects removed), the client's version is stale (404, as the routes
+ * document); otherwise (the current version's object missing) it stays a server error.
+ */
+export function staleOr(store: Store, id: string, dir: string, err: Error): Error {
+  if (!(err instanceof BlobNotFoundError) && (err as NodeJS.ErrnoException).code !== 'ENOENT') return err;
+  const now = store.getDataset(id);
+  if (now?.dir === dir) return err;
+  const version = dir.slice(dir.indexOf('@') + 1);
+  return now
+    ? new HttpError(404, 'stale_version', `version ${version} of dataset "${id}" was replaced; reload its metadata`, { current: now.dir.slice(now.dir.indexOf('@') + 1) })
+    : new HttpError(404, 'dataset_not_found', `no dataset "${id}"`);
 }
 
 export class CatalogCache {

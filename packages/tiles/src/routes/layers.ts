@@ -9,6 +9,11 @@ import { IMMUTABLE, type TileContext } from '../context.ts';
 import { LAYER_CONTENT_TYPE } from '../documents.ts';
 import { cachedImmutable, chooseCoding } from '../http.ts';
 import { LayerNodeParams, LayerParams, described } from '../schemas.ts';
+import { BlobNotFoundError } from '@vantage/storage';
+import { StoreKeys } from '@vantage/store';
+
+/** A file (or object) removed since the lookup: ENOENT in the store folder, BlobNotFoundError in object storage. */
+const isGone = (err: Error): boolean => err instanceof BlobNotFoundError || (err as NodeJS.ErrnoException).code === 'ENOENT';
 
 
 export function layerRoutes(t: TileContext): AnyRoute[] {
@@ -57,11 +62,16 @@ export function layerRoutes(t: TileContext): AnyRoute[] {
         const cacheKey = `${e.version}/L/${layer.version}/${coding}/${p.key}`;
         const hit = coding === 'br' ? undefined : t.transcoded.get(cacheKey);
         if (hit) return send(hit, coding === 'gzip' ? 'gzip' : undefined);
-        readRange(store.layerFile(layer), rec.byteOffset, rec.byteSize, (err, stored) => {
+        const read = (cb: (err: Error | null, buf?: Buffer) => void): void => {
+          if (!store.storage) return readRange(store.layerFile(layer), rec.byteOffset, rec.byteSize, cb);
+          // Object storage (cluster mode): the layer version's own object, through the store's cache.
+          store.readLayerPayloadAsync(layer, rec).then((buf) => process.nextTick(cb, null, buf), (err) => process.nextTick(cb, err));
+        };
+        read((err, stored) => {
           if (err) {
             // Replaced (and its files removed) since the lookup: the client's version is stale now.
             const now = store.getLayer(p.id, p.layer);
-            if ((err as NodeJS.ErrnoException).code === 'ENOENT' && now?.version !== layer.version) {
+            if (isGone(err) && now?.version !== layer.version) {
               return next(new HttpError(404, now ? 'stale_version' : 'layer_not_found', `layer "${p.layer}" of dataset "${p.id}" was replaced; reload the dataset metadata`, now ? { current: now.version } : {}));
             }
             return next(err);
@@ -83,17 +93,22 @@ export function layerRoutes(t: TileContext): AnyRoute[] {
         const product = store.layerProductFile(layer, 'regions');
         if (!product) throw new HttpError(404, 'regions_not_found', `layer "${p.layer}" of dataset "${p.id}" has no change regions (its plan had no filters.changeregions)`);
         if (cachedImmutable(req, res, `"${layer.version}-${layer.name}-regions"`, t.scoped(p.id, IMMUTABLE))) return;
-        fs.readFile(product.file, (err, buf) => {
+        const readProduct = (cb: (err: Error | null, buf?: Buffer) => void): void => {
+          if (!store.storage) return fs.readFile(product.file, cb);
+          const key = `${StoreKeys.layer(layer.datasetDir, layer.name, layer.version)}${path.basename(product.file)}`;
+          store.storage.get(key).then((buf) => process.nextTick(cb, null, buf), (err) => process.nextTick(cb, err));
+        };
+        readProduct((err, buf) => {
           if (err) {
             const now = store.getLayer(p.id, p.layer);
-            if (err.code === 'ENOENT' && now?.version !== layer.version) {
+            if (isGone(err) && now?.version !== layer.version) {
               return next(new HttpError(404, now ? 'stale_version' : 'layer_not_found', `layer "${p.layer}" of dataset "${p.id}" was replaced; reload the dataset metadata`, now ? { current: now.version } : {}));
             }
             return next(err);
           }
           res.statusCode = 200;
           res.setHeader('Content-Type', product.mediaType);
-          res.setHeader('Content-Length', buf.length);
+          res.setHeader('Content-Length', buf!.length);
           res.end(buf);
         });
       },
