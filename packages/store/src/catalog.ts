@@ -113,6 +113,8 @@ export class Store {
   private readonly ownsStorage: boolean;
   /** Versions (`DatasetMeta.dir`) whose files are known to be in the store folder (storage mode). */
   private readonly local = new Set<string>();
+  /** Layer folders (`layerDir`) known to be in the store folder (storage mode). */
+  private readonly localLayers = new Set<string>();
   private readonly materializing = new Map<string, Promise<void>>();
   private refreshing: Promise<boolean> | null = null;
   private refreshAgain = false;
@@ -161,15 +163,27 @@ export class Store {
       if (!b.remote) {
         const store = new Store(root, Store.openCatalogFile(root, b.catalogFile, create), { storage: b.storage, ownsStorage: b.ownsStorage });
         store.cleanup();
+        store.noteLocalCopies();
         return store;
       }
       const store = new Store(root, Store.openCatalogFile(root, new StoreLayout(root).replica, true), { storage: b.storage, remote: b.remote, ownsStorage: b.ownsStorage });
       await store.refresh();
       store.cleanup();
+      store.noteLocalCopies();
       return store;
     } catch (e) {
       await b.close();
       throw e;
+    }
+  }
+
+  /** Storage mode: the versions and layers a previous process materialised here (cleanup kept the current ones). */
+  private noteLocalCopies(): void {
+    if (!this.storage) return;
+    for (const d of this.listDatasets()) {
+      if (!fs.existsSync(this.layout.dataset(d.dir))) continue;
+      this.local.add(d.dir);
+      for (const l of this.listLayers(d.id)) if (fs.existsSync(this.layerDir(l))) this.localLayers.add(this.layerDir(l));
     }
   }
 
@@ -200,11 +214,11 @@ export class Store {
         if (!r.changed) continue;
         changed = true;
         this.localWrites++;
-        for (const dir of r.droppedDatasets) {
-          this.local.delete(dir);
-          fs.rmSync(this.layout.dataset(dir), { recursive: true, force: true });
+        for (const dir of r.droppedDatasets) this.dropLocalCopy(dir);
+        for (const l of r.droppedLayers) {
+          this.localLayers.delete(this.layerDir(l));
+          fs.rmSync(this.layerDir(l), { recursive: true, force: true });
         }
-        for (const l of r.droppedLayers) fs.rmSync(this.layout.layer(l.datasetDir, l.name, l.version), { recursive: true, force: true });
       } while (this.refreshAgain);
       return changed;
     };
@@ -338,16 +352,24 @@ export class Store {
       await storage.deletePrefix(prefix).catch(() => {});
       throw e;
     }
-    if (moveInto(builtDir, this.layout.dataset(meta.dir))) this.local.add(meta.dir);
+    moveInto(builtDir, this.layout.dataset(meta.dir));
+    this.local.add(meta.dir);
     await this.refresh();
     if (previous && previous.dir !== meta.dir) await this.removeVersion(previous.dir);
   }
 
   /** A removed version's objects and local copy (after the commit that removed its rows). */
   private async removeVersion(dir: string): Promise<void> {
-    this.local.delete(dir);
-    fs.rmSync(this.layout.dataset(dir), { recursive: true, force: true });
+    this.dropLocalCopy(dir);
     await this.storage?.deletePrefix(StoreKeys.dataset(dir));
+  }
+
+  /** A version's local copy (its layers' included) removed, and forgotten. */
+  private dropLocalCopy(dir: string): void {
+    this.local.delete(dir);
+    const folder = this.layout.dataset(dir);
+    for (const l of this.localLayers) if (l.startsWith(folder + path.sep)) this.localLayers.delete(l);
+    fs.rmSync(folder, { recursive: true, force: true });
   }
 
   /** The embedded catalog's rows of a publication, in one transaction. */
@@ -415,26 +437,29 @@ export class Store {
     return decodeStoredNodeAsync(this.storage ? await this.readNodePayloadAsync(datasetId, node) : this.readNodePayload(datasetId, node));
   }
 
-  /** Compressed payload of one node, through the storage backend (the store folder's file without one). */
-  async readNodePayloadAsync(datasetId: string, node: NodeRecord): Promise<Buffer> {
-    const meta = this.getDataset(datasetId);
-    if (!meta) throw new Error(`No dataset "${datasetId}" in store ${this.root}`);
-    const what = `Node ${node.key} of dataset ${datasetId}`;
+  /**
+   * Compressed payload of one node, through the storage backend (the store folder's file without one; this
+   * host's copy once materialised). `dataset`: an id, or the version's meta a caller holds (no catalog read:
+   * the tile server's hot path). With an S3 cache the buffer is shared with the cache: do not modify it.
+   */
+  async readNodePayloadAsync(dataset: string | DatasetMeta, node: NodeRecord): Promise<Buffer> {
+    const meta = this.metaOf(dataset);
+    const what = `Node ${node.key} of dataset ${meta.id}`;
     if (this.storage && !this.local.has(meta.dir)) return this.storage.getRange(StoreKeys.nodes(meta.dir), node.byteOffset, node.byteSize);
     return readRange(this.layout.nodesFile(meta.dir), node.byteOffset, node.byteSize, what);
   }
 
   /** A layer's node payload as stored (brotli-compressed vpl1), through the storage backend. */
   async readLayerPayloadAsync(layer: LayerMeta, rec: LayerNodeRecord): Promise<Buffer> {
-    if (this.storage && !this.local.has(layer.datasetDir)) {
+    if (this.storage && !this.localLayers.has(this.layerDir(layer))) {
       return this.storage.getRange(StoreKeys.layerFile(layer.datasetDir, layer.name, layer.version), rec.byteOffset, rec.byteSize);
     }
     return readRange(this.layerFile(layer), rec.byteOffset, rec.byteSize, `Layer ${layer.name} node ${rec.key} of dataset ${layer.datasetId}`);
   }
 
-  /** The dataset version's thumbnail (`DatasetMeta.thumbnail`); null when it has none. */
-  async readThumbnailAsync(datasetId: string): Promise<Buffer | null> {
-    const meta = this.getDataset(datasetId);
+  /** The dataset version's thumbnail (`DatasetMeta.thumbnail`); null when it has none (or there is no such dataset). */
+  async readThumbnailAsync(dataset: string | DatasetMeta): Promise<Buffer | null> {
+    const meta = typeof dataset === 'string' ? this.getDataset(dataset) : dataset;
     if (!meta?.thumbnail) return null;
     try {
       if (this.storage && !this.local.has(meta.dir)) return await this.storage.get(StoreKeys.thumbnail(meta.dir));
@@ -475,7 +500,16 @@ export class Store {
       if (!fs.existsSync(ldest)) await downloadFolder(storage, StoreKeys.layer(l.datasetDir, l.name, l.version), work(`${meta.id}-${l.name}`), ldest);
     }
     // Still current (a refresh meanwhile may have dropped the version and its folder)?
-    if (this.getDataset(meta.id)?.dir === meta.dir && fs.existsSync(dest)) this.local.add(meta.dir);
+    if (this.getDataset(meta.id)?.dir !== meta.dir || !fs.existsSync(dest)) return;
+    this.local.add(meta.dir);
+    for (const l of layers) if (fs.existsSync(this.layerDir(l))) this.localLayers.add(this.layerDir(l));
+  }
+
+  private metaOf(dataset: string | DatasetMeta): DatasetMeta {
+    if (typeof dataset !== 'string') return dataset;
+    const meta = this.getDataset(dataset);
+    if (!meta) throw new Error(`No dataset "${dataset}" in store ${this.root}`);
+    return meta;
   }
 
   /** A clear error where a synchronous reader wants a version's file that was not materialised on this host. */
@@ -656,14 +690,19 @@ export class Store {
       throw e;
     }
     // This host's copy of the dataset version (if it has one) gets the layer's folder; else it is not needed.
-    if (fs.existsSync(this.layout.dataset(meta.datasetDir))) moveInto(builtDir, this.layerDir(meta));
-    else fs.rmSync(builtDir, { recursive: true, force: true });
+    if (fs.existsSync(this.layout.dataset(meta.datasetDir))) {
+      moveInto(builtDir, this.layerDir(meta));
+      this.localLayers.add(this.layerDir(meta));
+    } else {
+      fs.rmSync(builtDir, { recursive: true, force: true });
+    }
     await this.refresh();
     if (previous && previous.version !== meta.version) await this.removeLayerFiles(previous);
   }
 
   /** A removed layer publication's local copy and objects (after the commit that removed its rows). */
   private async removeLayerFiles(layer: LayerMeta): Promise<void> {
+    this.localLayers.delete(this.layerDir(layer));
     fs.rmSync(this.layerDir(layer), { recursive: true, force: true });
     await this.storage?.deletePrefix(StoreKeys.layer(layer.datasetDir, layer.name, layer.version));
   }

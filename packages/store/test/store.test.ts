@@ -198,7 +198,7 @@ describe('cluster mode: two hosts on one PostgreSQL catalog and one bucket', () 
 
   it('one host publishes, the other sees it after refresh, reads the same bytes, materialises it', async () => {
     const a = await cluster.open('two', 'a');
-    const b = await cluster.open('two', 'b');
+    let b = await cluster.open('two', 'b');
     try {
       expect(b.listDatasets()).toEqual([]);
       const { dir, meta } = builtCopy(a, 'shared', '1-aaa');
@@ -224,6 +224,11 @@ describe('cluster mode: two hosts on one PostgreSQL catalog and one bucket', () 
       const key = l.nodes[0].key;
       expect(b.layerNode('shared', 'marks', key)).toEqual(a.layerNode('shared', 'marks', key));
       expect(fs.readdirSync(b.layout.tmp)).toEqual([]);
+      // The host's copy outlives its process: a new store on the folder reads it without downloading again.
+      await b.close();
+      b = await cluster.open('two', 'b');
+      expect(b.readNodePayload('shared', srcNodes[1]).equals(srcPayload(srcNodes[1]))).toBe(true);
+      expect((await b.readLayerPayloadAsync(l.meta, l.nodes[0])).equals(await a.readLayerPayloadAsync(l.meta, l.nodes[0]))).toBe(true);
       // A deletion on one host: the other's refresh drops the rows and its local copy.
       await a.deleteDataset('shared');
       expect(await b.refresh()).toBe(true);
