@@ -4,7 +4,7 @@ import path from 'node:path';
 import {
   Engine, JobManager, PlanError, applySettings, builtinRegistry, type NodeDescription, type RunProgress, type RunSummary,
 } from '@vantage/pipeline';
-import { clusterSettings } from '@vantage/cluster/config';
+import { clusterSettings, redactUrl } from '@vantage/cluster/config';
 import { StoppedError, onStop } from './lifecycle.ts';
 
 const fmt = (n: number): string => Math.round(n).toLocaleString('en-US');
@@ -105,21 +105,23 @@ export async function runCmd(planFile: string, o: RunOptions): Promise<void> {
   try {
     const shared = await clusterSettings({ redis: o.redis, storage: o.storage });
     // Loaded only in cluster mode: the embedded default does not pay for BullMQ and the AWS SDK.
-    remote = shared.redis ? await (await import('@vantage/pipeline/cluster')).clusterKernelsFor(shared) : null;
+    const cluster = shared.redis ? await (await import('@vantage/pipeline/cluster')).clusterKernelsFor(shared) : null;
+    remote = cluster;
+    if (cluster && (await cluster.workers()) === 0) process.stderr.write(`vantage: no \`vantage worker\` is connected to ${redactUrl(shared.redis!)} yet; the plan's kernel tasks wait for one\n`);
     engine = new Engine({ registry: builtinRegistry(), threads: o.workers, memoryBudget: o.memory, remote: remote ?? undefined });
-    jobs = o.store ? new JobManager({ engine, dbPath: path.join(o.store, 'jobs.sqlite') }) : null;
+    jobs = o.store ? await JobManager.open({ engine, dbPath: path.join(o.store, 'jobs.sqlite') }) : null;
     const valid = engine.validate(raw, planFile);
     let summary: RunSummary;
     let jobId: string | undefined;
     if (jobs) {
-      const job = jobs.submit(raw, { processId: path.basename(planFile, '.json'), inputs: Object.fromEntries((o.set ?? []).map((s) => s.split(/=(.*)/s).slice(0, 2))) });
+      const job = await jobs.submit(raw, { processId: path.basename(planFile, '.json'), inputs: Object.fromEntries((o.set ?? []).map((s) => s.split(/=(.*)/s).slice(0, 2))) });
       jobId = job.id;
       // Stopped, the job stays "running" in the jobs database, as when a server stops: the next server
       // on the store resumes it.
       const stopped = new Promise<never>((_, reject) => {
         offStop = onStop((sig) => reject(new StoppedError(sig, `job ${job.id}`, `a server on ${o.store} resumes it`)));
       });
-      const timer = showProgress ? setInterval(() => { const d = jobs!.get(job.id)?.detail; if (d) view.draw(d); }, 250) : null;
+      const timer = showProgress ? setInterval(() => void jobs!.get(job.id).then((j) => { if (j?.detail) view.draw(j.detail); }, () => undefined), 250) : null;
       try {
         const done = await Promise.race([jobs.wait(job.id), stopped]);
         if (done.state !== 'successful') throw new Error(done.message);

@@ -13,6 +13,8 @@ export { pipelineHandlers, pipelineWorker, type PipelineWorker, type PipelineWor
 export interface ClusterConnection extends ClusterKernels {
   /** Closes the kernels (removing their leftover objects), then the queue and the storage opened here. */
   close(): Promise<void>;
+  /** Worker processes connected to the queue now. */
+  workers(): Promise<number>;
 }
 
 /**
@@ -38,6 +40,7 @@ export async function connectClusterKernels(o: { redis: string; storage: string 
   const storage = typeof o.storage === 'string' ? (await import('@vantage/storage')).openBlobStore(o.storage) : o.storage;
   const queue = await TaskQueue.open(o.redis, o.queueName);
   const k = new ClusterKernels({ ...o, queue, storage }) as ClusterConnection;
+  k.workers = () => queue.workers();
   const close = k.close.bind(k);
   k.close = async () => {
     try { await close(); } finally {
