@@ -1,22 +1,52 @@
 /**
  * Cluster mode end to end, every part a real process started by the test (packages/cluster/src/local.ts) in a
  * fresh temp folder on free loopback ports: SeaweedFS (S3), PostgreSQL, Redis, two `vantage serve` replicas
- * behind nginx. An ingest coordinated here publishes into S3 + PostgreSQL and must give the same nodes, byte
- * for byte, as a single-host ingest of the same file into a plain store folder; a replica SIGKILLed in the middle
- * of a request burst must cost the clients nothing (nginx passes its requests to the other replica).
+ * behind nginx and two `vantage worker` processes. `vantage ingest --storage --db --redis` (the coordinator) sends
+ * its tasks through the queue to the workers and publishes into S3 + PostgreSQL; the nodes must be the same, byte
+ * for byte, as a single-host ingest of the same file into a plain store folder, also when a worker is SIGKILLed in
+ * the middle of the job. A replica SIGKILLed in the middle of a request burst must cost the clients nothing (nginx
+ * passes its requests to the other replica).
  */
-import { spawnSync } from 'node:child_process';
+import { spawn, spawnSync } from 'node:child_process';
 import fs from 'node:fs';
+import net from 'node:net';
 import os from 'node:os';
 import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { freePort, startLocalCluster, type LocalCluster } from '@vantage/cluster';
-import { ingest } from '@vantage/lod';
 import { Store } from '@vantage/store';
 import { REPO_ROOT, sharedData } from './data.ts';
 
 const CLI = path.join(REPO_ROOT, 'apps/cli/bin/vantage.js');
 const REAL = sharedData('pdal/autzen_trim.laz');
+/** The ingest settings of both sides (they plan the chunks: the same settings, the same nodes). */
+const PLAN = ['--workers', '2', '--memory', '256M'];
+
+/** One Redis command over a raw socket (RESP), for the queue's state: the test's own probe, not a client library. */
+function redisCommand(port: number, ...args: string[]): Promise<string> {
+  return new Promise((resolve, reject) => {
+    const c = net.connect({ port, host: '127.0.0.1' });
+    let got = '';
+    c.setTimeout(2000, () => { c.destroy(); reject(new Error('redis: no answer')); });
+    c.once('connect', () => c.write(`*${args.length}\r\n${args.map((a) => `$${Buffer.byteLength(a)}\r\n${a}\r\n`).join('')}`));
+    c.on('data', (d) => {
+      got += d.toString('latin1');
+      if (got.endsWith('\r\n')) { c.destroy(); resolve(got.trim()); }
+    });
+    c.once('error', reject);
+  });
+}
+
+/** `vantage ingest` of one file into the cluster (this process is the coordinator's host); resolves with its JSON. */
+function clusterIngest(env: Record<string, string>, file: string, id: string, into: string): { child: ReturnType<typeof spawn>; done: Promise<any> } {
+  const child = spawn(process.execPath, [CLI, 'ingest', file, '--into', into, '--dataset', id, ...PLAN, '--json'], { cwd: REPO_ROOT, env: { ...process.env, ...env }, stdio: ['ignore', 'pipe', 'pipe'] });
+  let out = '';
+  let err = '';
+  child.stdout!.on('data', (d) => (out += d));
+  child.stderr!.on('data', (d) => (err += d));
+  const done = new Promise<any>((resolve, reject) => child.once('exit', (code) => (code === 0 ? resolve(JSON.parse(out)) : reject(new Error(`vantage ingest ${id} exited with ${code}: ${err.trim().split('\n').slice(-5).join(' | ')}`)))));
+  return { child, done };
+}
 
 describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () => {
   let tmp: string;
@@ -26,10 +56,10 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
   beforeAll(async () => {
     tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-cluster-'));
     scene = path.join(tmp, 'scene.laz');
-    const g = spawnSync(process.execPath, [CLI, 'generate', '--points', '150k', '--seed', '7', '--out', scene, '--json'], { encoding: 'utf8', cwd: REPO_ROOT, timeout: 60_000 });
+    const g = spawnSync(process.execPath, [CLI, 'generate', '--points', '1M', '--seed', '7', '--out', scene, '--json'], { encoding: 'utf8', cwd: REPO_ROOT, timeout: 60_000 });
     expect(g.status, g.stderr).toBe(0);
-    c = await startLocalCluster({ dir: path.join(tmp, 'cluster'), port: await freePort(), servers: 2, workers: 0 });
-    // This process is the ingest's coordinator host: it joins the cluster as any host does, by its environment.
+    c = await startLocalCluster({ dir: path.join(tmp, 'cluster'), port: await freePort(), servers: 2, workers: 2 });
+    // This process reads the cluster as any host does: by its environment (the S3 credentials).
     Object.assign(process.env, c.env);
   }, 150_000);
 
@@ -48,17 +78,33 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
     expect(r.status).toBe(200);
   });
 
-  it('an ingest into S3 + PostgreSQL gives the nodes of a single-host ingest, byte for byte', async () => {
-    const opts = { workers: 2, memory: 256 * 2 ** 20 };
+  it('ingests through the queue on 2 workers (one SIGKILLed mid-job) into S3 + PostgreSQL: the nodes of a single-host ingest, byte for byte', async () => {
+    // The reference: the same files and settings into a plain store folder, in this one process.
     for (const [id, file] of [['autzen', REAL], ['scene', scene]] as const) {
-      const ref = await ingest(path.join(tmp, 'single'), [file], { id, ...opts });
-      const got = await ingest(path.join(tmp, 'coordinator'), [file], {
-        id, ...opts,
-        openStore: (dir) => Store.connect(dir, { create: true, storage: c!.storage, db: c!.db }),
-      });
-      expect(got.dataset.pointCount).toBe(ref.dataset.pointCount);
-      expect(got.dataset.nodeCount).toBe(ref.dataset.nodeCount);
+      const r = spawnSync(process.execPath, [CLI, 'ingest', file, '--into', path.join(tmp, 'single'), '--dataset', id, ...PLAN, '--json'], { encoding: 'utf8', cwd: REPO_ROOT, timeout: 120_000 });
+      expect(r.status, r.stderr).toBe(0);
     }
+    const autzen = clusterIngest(c!.env, REAL, 'autzen', path.join(tmp, 'coordinator'));
+    await autzen.done;
+    // The scene's job: once both workers hold a task, one of them is SIGKILLed; its task is taken over once its
+    // lock expires, and the job completes with the same nodes.
+    const scenes = clusterIngest(c!.env, scene, 'scene', path.join(tmp, 'coordinator'));
+    const redisPort = Number(new URL(c!.redis).port);
+    const victim = c!.workers[0];
+    let killed = false;
+    const until = Date.now() + 60_000;
+    while (!killed && Date.now() < until && scenes.child.exitCode === null) {
+      if (Number((await redisCommand(redisPort, 'LLEN', 'bull:vantage:active')).replace(/^:/, '')) >= 2) {
+        process.kill(victim.pid, 'SIGKILL');
+        killed = true;
+      } else await new Promise((r) => setTimeout(r, 50));
+    }
+    expect(killed, 'both workers never held a task at once').toBe(true);
+    const result = await scenes.done;
+    expect(result.datasets[0].id).toBe('scene');
+    // A worker in the dead one's place (the later checks want two).
+    await c!.addWorker();
+
     // A reader of its own (another host's view): catalog from PostgreSQL, payloads from S3.
     const single = Store.open(path.join(tmp, 'single'), { create: false });
     const reader = await Store.connect(path.join(tmp, 'reader'), { create: true, storage: c!.storage, db: c!.db });
@@ -68,6 +114,7 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
       for (const id of ['autzen', 'scene']) {
         const want = single.nodes(id);
         const have = reader.nodes(id);
+        expect(have.length).toBeGreaterThan(id === 'scene' ? 20 : 1);
         expect(have.map((n) => [n.key, n.numPoints, n.byteSize])).toEqual(want.map((n) => [n.key, n.numPoints, n.byteSize]));
         for (let i = 0; i < want.length; i++) {
           const a = single.readNodePayload(id, want[i]);
@@ -82,7 +129,7 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
       single.close();
       await reader.close();
     }
-  }, 150_000);
+  }, 200_000);
 
   it('a replica SIGKILLed in the middle of a request burst: every request of the burst succeeds through nginx', async () => {
     const victim = c!.servers[1];
