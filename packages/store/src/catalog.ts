@@ -5,7 +5,7 @@ import { z } from 'zod';
 import type { TypedArray } from '@vantage/las/types';
 import { allocLayerColumn } from '@vantage/codec';
 import type { PointChunk } from '@vantage/las/types';
-import { BlobNotFoundError, type BlobStore } from '@vantage/storage';
+import type { BlobStore } from '@vantage/storage';
 import { downloadFolder, moveInto, uploadFolder } from './blobs.ts';
 import { StoreKeys, StoreLayout, decodeStoredLayer, decodeStoredNode, decodeStoredNodeAsync, layerFileIn, layerProductIn, nodesFileIn } from './files.ts';
 import { openBackends, type ConnectOptions } from './connect.ts';
@@ -465,7 +465,8 @@ export class Store {
       if (this.storage && !this.local.has(meta.dir)) return await this.storage.get(StoreKeys.thumbnail(meta.dir));
       return await fs.promises.readFile(this.layout.thumbnailFile(meta.dir));
     } catch (e) {
-      if (e instanceof BlobNotFoundError || (e as NodeJS.ErrnoException).code === 'ENOENT') return null;
+      // By name: @vantage/storage (and the AWS SDK under it) is loaded only by a store that has a backend.
+      if ((e as Error).name === 'BlobNotFoundError' || (e as NodeJS.ErrnoException).code === 'ENOENT') return null;
       throw e;
     }
   }

@@ -5,8 +5,7 @@
  */
 import path from 'node:path';
 import { pathToFileURL } from 'node:url';
-import { isPostgresUrl, migrate, openSql } from '@vantage/sql';
-import { cachedBlobStore, openBlobStore, type BlobStore } from '@vantage/storage';
+import type { BlobStore } from '@vantage/storage';
 import { StoreLayout } from './files.ts';
 import { RemoteCatalog } from './remote.ts';
 import { CATALOG_MIGRATIONS } from './schema.ts';
@@ -32,11 +31,19 @@ export interface Backends {
   close(): Promise<void>;
 }
 
+/** `postgres://` or `postgresql://` (as @vantage/sql's isPostgresUrl, without loading pg for the embedded default). */
+const POSTGRES_URL = /^postgres(ql)?:\/\//i;
+
+/**
+ * The engines' clients are imported here, when asked for: the AWS SDK and pg cost a process that uses neither
+ * (the embedded default: the CLI, ingest workers, the tests) a few hundred ms of start-up.
+ */
 export async function openBackends(root: string, opts: ConnectOptions): Promise<Backends> {
   const layout = new StoreLayout(root);
   let storage: BlobStore | null = null;
   let ownsStorage = false;
   if (typeof opts.storage === 'string' && opts.storage !== '') {
+    const { cachedBlobStore, openBlobStore } = await import('@vantage/storage');
     const blob = openBlobStore(opts.storage);
     if (blob.kind === 'file' && blob.url === pathToFileURL(path.resolve(root)).href) {
       await blob.close(); // the store folder itself: the embedded layout, files read in place
@@ -50,13 +57,14 @@ export async function openBackends(root: string, opts: ConnectOptions): Promise<
   }
   const closeStorage = async (): Promise<void> => { if (ownsStorage) await storage?.close(); };
   const db = opts.db ?? '';
-  if (!isPostgresUrl(db)) {
+  if (!POSTGRES_URL.test(db)) {
     return { storage, ownsStorage, remote: null, catalogFile: db ? path.resolve(db) : layout.catalog, close: closeStorage };
   }
   if (!storage) {
     await closeStorage();
     throw new Error('db: a PostgreSQL catalog is shared by hosts, so the payload files must be too: give storage (an s3:// URL or a shared folder), not the store folder');
   }
+  const { migrate, openSql } = await import('@vantage/sql');
   const sql = await openSql(db, { schema: 'catalog' });
   try {
     await migrate(sql, 'catalog', CATALOG_MIGRATIONS);
