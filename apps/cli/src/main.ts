@@ -4,7 +4,7 @@ import path from 'node:path';
 import { spawn } from 'node:child_process';
 import { Command, CommanderError, InvalidArgumentError } from 'commander';
 import { ASPRS_CLASS_NAMES, openPointFile, createPointWriter, type LasHeader } from '@vantage/las';
-import { DEFAULT_MEMORY, datasetIdFrom, ingest, type IngestProgress } from '@vantage/lod';
+import { DEFAULT_MEMORY, datasetIdFrom, ingest, sceneInputName, type IngestProgress } from '@vantage/lod';
 import { Store, resolveCrsOverride } from '@vantage/store';
 import { CLUSTER_FLAGS, clusterSettings, describeClusterSettings, isClusterMode } from '@vantage/cluster/config';
 import { Progress } from './progress.ts';
@@ -178,8 +178,13 @@ async function generate(o: { points: number; seed: number; epochs: number; out: 
 /** How long a stopped ingest may take to end on its own before the process ends. */
 const INGEST_STOP_MS = 2000;
 
-async function ingestCmd(files: string[], o: { into: string; memory?: number; workers?: number; dataset?: string; public?: boolean; owner?: string; compression?: number; crs?: string; json?: boolean }): Promise<void> {
+async function ingestCmd(files: string[], o: { into: string; memory?: number; workers?: number; dataset?: string; public?: boolean; owner?: string; compression?: number; crs?: string; json?: boolean; scene?: number; seed?: number }): Promise<void> {
+  if (o.scene !== undefined && files.length) throw new Error('--scene generates the input: give it or LAS/LAZ files, not both');
+  if (o.scene === undefined && o.seed !== undefined) throw new Error('--seed is an option of --scene');
+  if (o.scene === undefined && !files.length) throw new Error('give the LAS/LAZ files to ingest, or --scene <points> for a generated scene');
   for (const f of files) if (!fs.existsSync(f)) throw new Error(`${f}: no such file`);
+  // A generated scene streams from the generator into the ingest's workers: no input file (1 B points would be 36 GB).
+  if (o.scene !== undefined) files = [sceneInputName({ points: o.scene, seed: o.seed })];
   if (o.crs !== undefined) {
     try { resolveCrsOverride(o.crs, '--crs'); } catch (e) { throw new Error((e as Error).message); }
   }
@@ -189,7 +194,7 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
   const groups = o.dataset ? [{ id: o.dataset, files }] : files.map((f) => ({ id: datasetIdFrom(f), files: [f] }));
   const results: {
     id: string; points: number; nodes: number; depth: number; bytes: number; bytesPerPoint: number; seconds: number;
-    pointsPerSecond: number; peakRss: number; frame: string; quadKey: string; crsWarning?: string; warnings?: string[];
+    pointsPerSecond: number; peakRss: number; phases: Record<string, number>; frame: string; quadKey: string; crsWarning?: string; warnings?: string[];
   }[] = [];
   for (const g of groups) {
     const what = `ingest of ${g.id}`;
@@ -228,7 +233,7 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
     results.push({
       id: r.dataset.id, points: r.dataset.pointCount, nodes: r.dataset.nodeCount, depth: r.dataset.depth,
       bytes: r.dataset.bytes, bytesPerPoint: r.bytesPerPoint, seconds: r.seconds,
-      pointsPerSecond: r.dataset.pointCount / r.seconds, peakRss: r.peakRss, frame: r.dataset.frame, quadKey: r.dataset.quadKey,
+      pointsPerSecond: r.dataset.pointCount / r.seconds, peakRss: r.peakRss, phases: r.phases, frame: r.dataset.frame, quadKey: r.dataset.quadKey,
       ...(r.dataset.crs.warning ? { crsWarning: r.dataset.crs.warning } : {}),
       ...(r.warnings.length ? { warnings: r.warnings } : {}),
     });
@@ -404,8 +409,10 @@ export function program(): Command {
     .action(generate);
   p.command('ingest')
     .description('build the level-of-detail index of LAS/LAZ files into a store (one dataset per file unless --dataset)')
-    .argument('<files...>', 'LAS/LAZ files')
+    .argument('[files...]', 'LAS/LAZ files')
     .requiredOption('--into <store>', 'store folder (created if missing)')
+    .option('--scene <points>', 'instead of files: a generated scene of this many points (as vantage generate --points, e.g. 1B), streamed from the generator', parseCount)
+    .option('--seed <n>', 'random seed of the --scene (default 1)', parseIntOpt)
     .option('--dataset <id>', 'put all files into one dataset with this id')
     .option('--memory <size>', `memory budget of the whole process (e.g. 2G, 25%); default ${mib(DEFAULT_MEMORY)}`, parseBytes)
     .option('--workers <n>', 'worker threads (default: all cores)', parseIntOpt)

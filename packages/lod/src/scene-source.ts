@@ -105,13 +105,60 @@ function gridToReal(h: Pick<LasHeader, 'scale' | 'offset'>, grid: number[]): Bou
 /** Points per batch a part generates and distributes at a time (9 MiB of records). */
 const BATCH = 1 << 18;
 
-/** The records of one part of a scene, batch by batch (each batch a fresh buffer), and the part's grid bounds. */
+/**
+ * PDRF 7 records (36 bytes, what the generator's points are) written through aligned typed views into a
+ * reused buffer: the same bytes as encodeRecords, which goes through a DataView field by field and
+ * allocates each batch (measured on a 100 M scene's parts: 75-106 ns per point, a fifth of the
+ * generator's own 400-450; this takes ~20).
+ */
+export function encodePdrf7(c: PointChunk, out: Uint8Array): Uint8Array {
+  const n = c.count;
+  if (out.length < n * 36 || out.byteOffset % 8) throw new RangeError(`encodePdrf7: a buffer of ${n * 36} bytes at an 8-byte boundary is needed`);
+  const i32 = new Int32Array(out.buffer, out.byteOffset, n * 9);
+  const u16 = new Uint16Array(out.buffer, out.byteOffset, n * 18);
+  const u8 = out;
+  // Concrete array types (a missing attribute is zeros of its own type): loads from a mix of typed-array
+  // types in one loop were polymorphic and took half the time saved.
+  const A = c.attributes;
+  const b8 = (k: string): Uint8Array => (A[k] as Uint8Array | undefined) ?? new Uint8Array(n);
+  const w16 = (k: string): Uint16Array => (A[k] as Uint16Array | undefined) ?? new Uint16Array(n);
+  const { X, Y, Z } = c;
+  const intensity = w16('intensity'), rn = b8('returnNumber'), nr = b8('numberOfReturns');
+  const syn = b8('synthetic'), key = b8('keyPoint'), wh = b8('withheld'), ovl = b8('overlap'), ch = b8('scannerChannel');
+  const sdf = b8('scanDirectionFlag'), eof = b8('edgeOfFlightLine'), cls = b8('classification'), ud = b8('userData');
+  const sa = A.scanAngle as Int16Array | undefined;
+  const angle = sa ? new Uint16Array(sa.buffer, sa.byteOffset, n) : new Uint16Array(n);
+  const psid = w16('pointSourceId'), red = w16('red'), green = w16('green'), blue = w16('blue');
+  const g = A.gpsTime as Float64Array | undefined;
+  const gps = g ? new Uint16Array(g.buffer, g.byteOffset, n * 4) : new Uint16Array(n * 4);
+  for (let i = 0, w = 0, h = 0, b = 0; i < n; i++, w += 9, h += 18, b += 36) {
+    i32[w] = X[i]!; i32[w + 1] = Y[i]!; i32[w + 2] = Z[i]!;
+    u16[h + 6] = intensity[i]!;
+    u8[b + 14] = (rn[i]! & 15) | ((nr[i]! & 15) << 4);
+    u8[b + 15] = (syn[i]! & 1) | ((key[i]! & 1) << 1) | ((wh[i]! & 1) << 2) | ((ovl[i]! & 1) << 3) | ((ch[i]! & 3) << 4) | ((sdf[i]! & 1) << 6) | ((eof[i]! & 1) << 7);
+    u8[b + 16] = cls[i]!; u8[b + 17] = ud[i]!;
+    u16[h + 9] = angle[i]!; u16[h + 10] = psid[i]!;
+    // GPS time at byte 22: not 8-aligned, so its bit pattern goes as four 16-bit words
+    const q = i * 4;
+    u16[h + 11] = gps[q]!; u16[h + 12] = gps[q + 1]!; u16[h + 13] = gps[q + 2]!; u16[h + 14] = gps[q + 3]!;
+    u16[h + 15] = red[i]!; u16[h + 16] = green[i]!; u16[h + 17] = blue[i]!;
+  }
+  return out.subarray(0, n * 36);
+}
+
+/**
+ * The records of one part of a scene, batch by batch, and the part's grid bounds. Each batch is the same
+ * buffer, valid until the next (the distribution copies what it keeps).
+ */
 function* partRecords(name: string, part: number, grid: number[]): Generator<{ count: number; data: Uint8Array }> {
   const s = parseSceneInput(name);
   const h = sceneHeader(name);
-  for (const c of generateScenePart(sceneOptions(s), part, s.partPoints, BATCH)) {
+  const fast = h.pointFormat === 7 && h.recordLength === 36;
+  let out: Uint8Array | undefined;
+  for (const c of generateScenePart(sceneOptions(s), part, s.partPoints, BATCH, true)) {
     widen(grid, c);
-    yield { count: c.count, data: encodeRecords(h, c) };
+    out ??= new Uint8Array(BATCH * h.recordLength);
+    yield { count: c.count, data: fast ? encodePdrf7(c, out) : encodeRecords(h, c) };
   }
 }
 

@@ -680,17 +680,27 @@ export function scenePartition(plan: Plan, parts: number): BlockRun[] {
   return runs.filter((r) => r.to > r.from);
 }
 
-/** Stream the scene (or one run of its blocks) as PointChunks of `chunkSize` points (the last one may be smaller). */
-export function* streamChunks(plan: Plan, sim: Simulator, chunkSize: number, run?: BlockRun): Generator<PointChunk> {
+/**
+ * Stream the scene (or one run of its blocks) as PointChunks of `chunkSize` points (the last one may be
+ * smaller). With `reuse`, every chunk is the same object and arrays, valid until the next one is asked for,
+ * and the last one's arrays may be longer than its count (a consumer that encodes each chunk at once
+ * spares the allocation: 11 MB of arrays per chunk of 256 k points).
+ */
+export function* streamChunks(plan: Plan, sim: Simulator, chunkSize: number, run?: BlockRun, reuse = false): Generator<PointChunk> {
   const N = run ? run.points : plan.N;
   if (N <= 0) return;
   let emitted = 0;
   let chunk: PointChunk | null = null;
   let off = 0;
+  let spare: PointChunk | undefined;
   for (const st of blocks(plan, sim, run)) {
     let a = 0;
     while (a < st.count) {
-      if (!chunk) { chunk = allocChunk(Math.min(chunkSize, N - emitted)); off = 0; }
+      if (!chunk) {
+        const n = Math.min(chunkSize, N - emitted);
+        if (reuse) { spare ??= allocChunk(n); spare.count = n; chunk = spare; } else chunk = allocChunk(n);
+        off = 0;
+      }
       const n = Math.min(st.count - a, chunk.count - off);
       copyInto(chunk, off, st, a, n);
       a += n; off += n;

@@ -227,15 +227,16 @@ export function sceneParts(opts: SceneOptions, partPoints: number = SCENE_PART_P
 /**
  * One part of a scene generated in parts (see sceneParts), as PointChunks of `chunkSize` points in
  * acquisition order. The parts one after the other are the whole scene, exactly `opts.points` points.
+ * `reuse`: one chunk object refilled each time (see streamChunks).
  */
-export function* generateScenePart(opts: SceneOptions, index: number, partPoints: number = SCENE_PART_POINTS, chunkSize: number = 1 << 20): Generator<PointChunk> {
+export function* generateScenePart(opts: SceneOptions, index: number, partPoints: number = SCENE_PART_POINTS, chunkSize: number = 1 << 20, reuse = false): Generator<PointChunk> {
   if (!Number.isInteger(chunkSize) || chunkSize < 1) throw new RangeError(`chunkSize must be a positive integer, got ${chunkSize}`);
   const { plan, runs } = planInParts(opts, partPoints);
   const run = runs[index];
   if (!run) throw new RangeError(`part must be 0…${runs.length - 1}, got ${index}`);
   // The plan is shared by the parts of this thread (its model's caches only remember pure results);
   // each part gets a simulator of its own.
-  yield* streamChunks(plan, new Simulator(plan.model, 1024, 256), chunkSize, run);
+  yield* streamChunks(plan, new Simulator(plan.model, 1024, 256), chunkSize, run, reuse);
 }
 
 function toReal(poly: [number, number][], ox: number, oy: number): [number, number][] {
