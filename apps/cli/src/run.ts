@@ -4,6 +4,7 @@ import path from 'node:path';
 import {
   Engine, JobManager, PlanError, applySettings, builtinRegistry, type NodeDescription, type RunProgress, type RunSummary,
 } from '@vantage/pipeline';
+import type { ClusterConnection } from '@vantage/pipeline/cluster';
 import { clusterSettings, redactUrl } from '@vantage/cluster/config';
 import { StoppedError, onStop } from './lifecycle.ts';
 
@@ -100,14 +101,13 @@ export async function runCmd(planFile: string, o: RunOptions): Promise<void> {
   const showProgress = !o.json && o.progress !== false;
   // Everything made here is closed in `finally`, whatever fails first.
   let engine: Engine | undefined, jobs: JobManager | null = null;
-  let remote: { close(): Promise<void>; stats: { tasks: number; byWorker: Record<string, number> } } | null = null;
+  let remote: ClusterConnection | null = null;
   let offStop = () => {};
   try {
     const shared = await clusterSettings({ redis: o.redis, storage: o.storage });
     // Loaded only in cluster mode: the embedded default does not pay for BullMQ and the AWS SDK.
-    const cluster = shared.redis ? await (await import('@vantage/pipeline/cluster')).clusterKernelsFor(shared) : null;
-    remote = cluster;
-    if (cluster && (await cluster.workers()) === 0) process.stderr.write(`vantage: no \`vantage worker\` is connected to ${redactUrl(shared.redis!)} yet; the plan's kernel tasks wait for one\n`);
+    remote = shared.redis ? await (await import('@vantage/pipeline/cluster')).clusterKernelsFor(shared) : null;
+    if (remote && (await remote.workers()) === 0) process.stderr.write(`vantage: no \`vantage worker\` is connected to ${redactUrl(shared.redis!)} yet; the plan's kernel tasks wait for one\n`);
     engine = new Engine({ registry: builtinRegistry(), threads: o.workers, memoryBudget: o.memory, remote: remote ?? undefined });
     jobs = o.store ? await JobManager.open({ engine, dbPath: path.join(o.store, 'jobs.sqlite') }) : null;
     const valid = engine.validate(raw, planFile);

@@ -131,6 +131,29 @@ describe('kernel tasks through a queue (in-process doubles)', () => {
     expect([...blobs.objects.keys()]).toEqual([]);
   }, 120_000);
 
+  it('normals with eigen-features and the voxel grid (named in `ops`) through the queue: the same files', async () => {
+    const k = new ClusterKernels({ queue: directQueue(worker.handlers), storage: blobs, minTaskPoints: 10_000, ops: ['normals', 'voxel'] });
+    const engine = new Engine({ registry, threads: 2, remote: k });
+    try {
+      for (const [id, filter] of [['normals', { type: 'filters.normals', options: { k: 12, features: true } }], ['voxel', { type: 'filters.voxel', options: { leaf: 2 } }]] as const) {
+        const p = (out: string) => ({
+          settings: { maxPackagePoints: 30_000 },
+          nodes: [{ id: 'read', type: 'readers.las', options: { path: scene } }, { id, ...filter }, { id: 'write', type: 'writers.las', options: { path: out } }],
+          connections: [{ from: 'read', to: id }, { from: id, to: 'write' }],
+        });
+        const a = path.join(tmp, `${id}-local.las`), b = path.join(tmp, `${id}-cluster.las`);
+        const before = k.stats.tasks;
+        await local.start(p(a)).done;
+        await engine.start(p(b)).done;
+        expect(k.stats.tasks - before, id).toBeGreaterThanOrEqual(3);
+        expect(fs.readFileSync(b).equals(fs.readFileSync(a)), id).toBe(true);
+      }
+    } finally {
+      await engine.close();
+      await k.close();
+    }
+  }, 120_000);
+
   it('a task of an operation a worker does not run is refused by the worker, naming it', async () => {
     await expect(worker.handlers[KERNEL_JOB]({ v: 1, input: 'work/pipeline/x.in', output: 'work/pipeline/x.out', op: 'lazDecode', points: 1 }, { attempt: 1 }))
       .rejects.toThrow('op "lazDecode" is not one a worker runs');

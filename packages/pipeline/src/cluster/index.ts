@@ -7,7 +7,7 @@ import type { BlobStore } from '@vantage/storage';
 import { ClusterKernels, type ClusterKernelOptions } from './remote.ts';
 
 export { decodeObject, encodeObject } from './codec.ts';
-export { ClusterKernels, KERNEL_JOB, REMOTE_OPS, TASK_PREFIX, taskPoints, type ClusterKernelOptions, type ClusterKernelStats, type KernelJob, type KernelJobReply, type TaskRunner } from './remote.ts';
+export { ClusterKernels, DEFAULT_REMOTE_OPS, KERNEL_JOB, REMOTE_OPS, TASK_PREFIX, taskPoints, type ClusterKernelOptions, type ClusterKernelStats, type KernelJob, type KernelJobReply, type TaskRunner } from './remote.ts';
 export { pipelineHandlers, pipelineWorker, type PipelineWorker, type PipelineWorkerContext, type QueueHandler } from './handlers.ts';
 
 export interface ClusterConnection extends ClusterKernels {

@@ -30,6 +30,14 @@ export const TASK_PREFIX = 'work/pipeline/';
  */
 export const REMOTE_OPS: readonly KernelOp[] = ['knnMean', 'radiusCount', 'normals', 'eigenScales', 'voxel', 'c2c'];
 
+/**
+ * What goes by default: the tiles of the neighbourhood filters and of filters.c2c, which keep several in
+ * flight. filters.voxel awaits each package's task before the next (its sums are accumulated in stream
+ * order), so more workers cannot speed it up and each package would pay a round trip on top of its
+ * ~200 ms of kernel (256 k points; `ops` can still name it, to take its CPU off the coordinating host).
+ */
+export const DEFAULT_REMOTE_OPS: readonly KernelOp[] = ['knnMean', 'radiusCount', 'normals', 'eigenScales', 'c2c'];
+
 /** The part of @vantage/queue's TaskQueue this side uses. */
 export interface TaskRunner {
   run<R>(kind: string, payload: unknown, opts?: { attempts?: number; backoffMs?: number }): Promise<R>;
@@ -54,7 +62,7 @@ export interface ClusterKernelOptions {
   minTaskPoints?: number;
   /** Tasks in flight at most (each holds its arguments in memory until its result is back). Default 8. */
   slots?: number;
-  /** Default REMOTE_OPS. */
+  /** Default DEFAULT_REMOTE_OPS; any of REMOTE_OPS. */
   ops?: readonly KernelOp[];
   /** Queue attempts per task (default 5) and first backoff (ms). */
   attempts?: number;
@@ -92,7 +100,7 @@ export class ClusterKernels implements RemoteKernels {
   constructor(private readonly o: ClusterKernelOptions) {
     this.slots = Math.max(1, o.slots ?? 8);
     this.minPoints = o.minTaskPoints ?? 20_000;
-    this.ops = new Set(o.ops ?? REMOTE_OPS);
+    this.ops = new Set(o.ops ?? DEFAULT_REMOTE_OPS);
     for (const op of this.ops) if (!REMOTE_OPS.includes(op)) throw new Error(`kernel operation "${op}" cannot run on a worker (it can: ${REMOTE_OPS.join(', ')})`);
   }
 
