@@ -10,6 +10,7 @@ import { CLUSTER_FLAGS, clusterSettings, describeClusterSettings, isClusterMode 
 import { Progress } from './progress.ts';
 import { nodesCmd, runCmd, validateCmd } from './run.ts';
 import { exportCmd } from './export.ts';
+import { clusterIngest, workerCmd } from './worker.ts';
 import { accessCmd, checkUser, setIngestAccess, tokenCreate, userAdd, userList } from './access.ts';
 import {
   StoppedError, commandEnded, commandStarted, exitWhenDone, installFatalHandlers, installSignalHandlers, onStop, reportError,
@@ -178,7 +179,7 @@ async function generate(o: { points: number; seed: number; epochs: number; out: 
 /** How long a stopped ingest may take to end on its own before the process ends. */
 const INGEST_STOP_MS = 2000;
 
-async function ingestCmd(files: string[], o: { into: string; memory?: number; workers?: number; dataset?: string; public?: boolean; owner?: string; compression?: number; crs?: string; json?: boolean; scene?: number; seed?: number }): Promise<void> {
+async function ingestCmd(files: string[], o: { into: string; memory?: number; workers?: number; dataset?: string; public?: boolean; owner?: string; compression?: number; crs?: string; json?: boolean; scene?: number; seed?: number; storage?: string; db?: string; redis?: string }): Promise<void> {
   if (o.scene !== undefined && files.length) throw new Error('--scene generates the input: give it or LAS/LAZ files, not both');
   if (o.scene === undefined && o.seed !== undefined) throw new Error('--seed is an option of --scene');
   if (o.scene === undefined && !files.length) throw new Error('give the LAS/LAZ files to ingest, or --scene <points> for a generated scene');
@@ -189,7 +190,11 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
     try { resolveCrsOverride(o.crs, '--crs'); } catch (e) { throw new Error((e as Error).message); }
   }
   if (o.compression !== undefined && !(o.compression >= 0 && o.compression <= 11)) throw new Error(`--compression must be 0…11, got ${o.compression}`);
+  const shared = await clusterSettings({ storage: o.storage, db: o.db, redis: o.redis });
+  if (shared.db && (o.public || o.owner)) throw new Error('--public / --owner: with --db the rights live in the shared database; set them through the server (PUT /api/datasets/:id/access) after the ingest');
   if (o.owner) checkUser(o.into, o.owner);
+  // Cluster mode (--redis): the tasks go to `vantage worker` processes; --storage / --db: published into them.
+  const cl = await clusterIngest(shared);
   // One dataset per file, unless --dataset joins them.
   const groups = o.dataset ? [{ id: o.dataset, files }] : files.map((f) => ({ id: datasetIdFrom(f), files: [f] }));
   const results: {
@@ -224,7 +229,8 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
     }, INGEST_STOP_MS).unref());
     let r;
     try {
-      r = await ingest(o.into, g.files, { id: g.id, memory: o.memory, workers: o.workers, compressionLevel: o.compression, crs: o.crs, onProgress, onWarning });
+      r = await ingest(o.into, g.files, { id: g.id, memory: o.memory, workers: o.workers, compressionLevel: o.compression, crs: o.crs, onProgress, onWarning, cluster: cl.cluster, openStore: cl.openStore })
+        .catch(async (e) => { await cl.close(); throw e; });
     } finally {
       stopSoon();
       bar?.stop();
@@ -238,6 +244,7 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
       ...(r.warnings.length ? { warnings: r.warnings } : {}),
     });
   }
+  await cl.close();
   out(!!o.json, { store: path.resolve(o.into), datasets: results }, () => results.map((r) =>
     `${r.id}: ${fmt(r.points)} points, ${fmt(r.nodes)} nodes, depth ${r.depth}, ${mib(r.bytes)} (${r.bytesPerPoint.toFixed(2)} B/pt) ` +
     `in ${r.seconds.toFixed(1)} s (${fmt(Math.round(r.pointsPerSecond))} pts/s, peak RSS ${mib(r.peakRss)})` +
@@ -420,8 +427,21 @@ export function program(): Command {
     .option('--public', 'anyone may view the dataset (default: private, visible to administrators and whoever gets rights)')
     .option('--owner <user>', 'the user who owns the dataset (and may grant rights on it)')
     .option('--crs <crs>', "the dataset's CRS instead of the files' own: EPSG:<code> (e.g. EPSG:25832) or a WKT")
+    .option(CLUSTER_FLAGS.redis.flag, `cluster mode: the ingest's tasks go to \`vantage worker\` processes through this queue (--workers and --memory still plan the chunks); needs --storage. ${CLUSTER_FLAGS.redis.help}`)
+    .option(CLUSTER_FLAGS.storage.flag, `publish the dataset's payloads there (with --redis: the tasks' files go through it too). ${CLUSTER_FLAGS.storage.help}`)
+    .option(CLUSTER_FLAGS.db.flag, `publish the dataset into this catalog. ${CLUSTER_FLAGS.db.help}`)
     .option('--json', 'machine-readable output')
     .action(ingestCmd);
+  p.command('worker')
+    .description('take tasks of ingests and pipelines from the work queue (--redis) and run them, files through the shared storage (--storage); stops after its running tasks on SIGTERM')
+    .option('--store <dir>', 'local folder for task files and cached inputs (default: the system temp folder)')
+    .option('--concurrency <n>', 'tasks at once, each in a worker thread (default: all cores, at most 8)', parseIntOpt)
+    .option('--queue <name>', 'queue name (default vantage)')
+    .option(CLUSTER_FLAGS.redis.flag, CLUSTER_FLAGS.redis.help)
+    .option(CLUSTER_FLAGS.storage.flag, CLUSTER_FLAGS.storage.help)
+    .option(CLUSTER_FLAGS.db.flag, `${CLUSTER_FLAGS.db.help} (accepted for the tasks that need it; the ingest's do not)`)
+    .option('--json', 'machine-readable output: prints {"ready": true, …} once it takes tasks')
+    .action(workerCmd);
   p.command('datasets')
     .description("list a store's datasets: points, nodes, depth, bytes on disk, bytes per point")
     .argument('<store>', 'store folder')

@@ -10,6 +10,7 @@
  * outside the cube) first fetch those files into the same place in its work folder (`fetch`); files it writes
  * itself are uploaded when a task first needs them. Everything under the prefix is deleted at the end.
  */
+import { setMaxListeners } from 'node:events';
 import fs from 'node:fs';
 import path from 'node:path';
 import v8 from 'node:v8';
@@ -19,7 +20,7 @@ import type { BuildTask, ChunkResult, ChunkTask, EncodedNode, MergeTask, TaskRes
 
 /** The part of @vantage/queue's TaskQueue the ingest uses (lod does not depend on BullMQ). */
 export interface TaskSubmitter {
-  run<R>(kind: string, payload: unknown, opts?: { attempts?: number; backoffMs?: number; label?: string }): Promise<R>;
+  run<R>(kind: string, payload: unknown, opts?: { attempts?: number; backoffMs?: number; label?: string; signal?: AbortSignal }): Promise<R>;
 }
 
 /** An ingest in cluster mode: where its tasks go and where their files are staged. */
@@ -62,9 +63,14 @@ export class RemoteTasks {
   private readonly stored = new Set<string>();
   private readonly uploads = new Map<string, Promise<void>>();
   private readonly inputs = new Map<string, string>();
+  /** Tasks sent and not settled; `cleanup` cancels the queued ones and waits for the running ones. */
+  private readonly inflight = new Set<Promise<unknown>>();
+  private readonly stop = new AbortController();
 
   constructor(private readonly cluster: ClusterIngest, private readonly work: string, build: string, private readonly label: string) {
     this.prefix = ingestPrefix(build);
+    // One listener per task in flight (hundreds at once): not a leak.
+    setMaxListeners(Infinity, this.stop.signal);
   }
 
   private rel(p: string): string {
@@ -130,7 +136,10 @@ export class RemoteTasks {
       const inputs = await Promise.all(t.inputs.map(async (f) => ({ path: await this.needed(f.path), count: f.count })));
       sent = { ...t, inputs, rootPath: this.rel(t.rootPath) } satisfies MergeTask;
     }
-    const reply = await this.cluster.queue.run<RemoteReply>(INGEST_TASK, { prefix: this.prefix, task: sent } satisfies RemoteTask, { label: this.describe(t) });
+    if (this.stop.signal.aborted) throw new Error(`${this.label}: stopped`);
+    const sending = this.cluster.queue.run<RemoteReply>(INGEST_TASK, { prefix: this.prefix, task: sent } satisfies RemoteTask, { label: this.describe(t), signal: this.stop.signal });
+    this.inflight.add(sending);
+    const reply = await sending.finally(() => this.inflight.delete(sending));
     const result = v8.deserialize(Buffer.from(reply.result, 'base64')) as DistributeResult | ChunkResult;
     if (t.kind === 'distribute') {
       const r = result as DistributeResult;
@@ -168,7 +177,9 @@ export class RemoteTasks {
 
   /** Every object of the ingest deleted (at its end, whatever happened). */
   async cleanup(): Promise<void> {
-    await Promise.allSettled(this.uploads.values());
+    // A failed ingest may still have tasks queued or running: nothing of theirs may land after the deletion.
+    this.stop.abort();
+    await Promise.allSettled([...this.inflight, ...this.uploads.values()]);
     await this.cluster.blobs.deletePrefix(`${this.prefix}/`);
   }
 }

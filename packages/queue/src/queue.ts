@@ -24,6 +24,11 @@ export interface RunOptions {
   backoffMs?: number;
   /** What the task is, for error messages (default: the kind). */
   label?: string;
+  /**
+   * Aborting takes the job out of the queue if no worker has it yet (the run rejects at once); a job already
+   * running cannot be taken back: the run settles when it ends, so the caller knows nothing writes for it after.
+   */
+  signal?: AbortSignal;
 }
 
 /** What a job carries: the handler's payload and how to name the task in errors. */
@@ -86,8 +91,24 @@ export class TaskQueue {
         jobId, attempts, backoff: { type: 'exponential', delay: opts.backoffMs ?? 1000 },
         // Results are read from the completion event; the job's hash stays a while for `sweep`.
         removeOnComplete: { age: 3600 }, removeOnFail: { age: 24 * 3600 },
-      }).catch((e: Error) => this.settle(jobId, `could not be queued: ${e.message}`));
+      }).then(() => {
+        opts.signal?.addEventListener('abort', () => void this.cancel(jobId), { once: true });
+        if (opts.signal?.aborted) void this.cancel(jobId);
+      }, (e: Error) => this.settle(jobId, `could not be queued: ${e.message}`));
     });
+  }
+
+  /** Removes a job that no worker holds (BullMQ refuses to remove a locked, running one: it is waited for). */
+  private async cancel(jobId: string): Promise<void> {
+    if (!this.waiting.has(jobId)) return;
+    try {
+      const job = await this.queue.getJob(jobId);
+      if (job && (await job.getState()) === 'active') return;
+      await job?.remove();
+      this.settle(jobId, 'cancelled before a worker took it');
+    } catch {
+      /* taken by a worker meanwhile: it settles when that worker is done */
+    }
   }
 
   private settle(jobId: string, failure: string | undefined, value?: unknown): void {
