@@ -44,7 +44,10 @@ if (!fs.existsSync(sceneLas)) {
 const work = fs.mkdtempSync(path.join(keep, 'run-'));
 console.error('starting the cluster (SeaweedFS, PostgreSQL, Redis, 2 replicas, nginx) …');
 const t0 = Date.now();
-const c = await startLocalCluster({ dir: path.join(work, 'cluster'), port: await freePort(), servers: 2, workers: 0 });
+const c = await startLocalCluster({ dir: path.join(work, 'cluster'), port: await freePort(), servers: 2, workers: 0 }).catch((e) => {
+  fs.rmSync(work, { recursive: true, force: true });
+  throw e;
+});
 console.error(`cluster up in ${((Date.now() - t0) / 1000).toFixed(1)} s: ${c.url}`);
 const stop = async (): Promise<void> => {
   await c.stop().catch((e) => console.error(`stopping: ${(e as Error).message}`));
@@ -59,10 +62,11 @@ try {
   const t1 = Date.now();
   await ingest(path.join(work, 'coordinator'), [sceneLas], { id: 'scene', openStore: (d) => Store.connect(d, { create: true, storage: c.storage, db: c.db }) });
   console.error(`ingested into S3 + PostgreSQL in ${((Date.now() - t1) / 1000).toFixed(1)} s`);
-  // Public, on every replica's view of the access rights (one shared database in cluster mode: the same row).
-  for (const s of c.servers) {
-    execFileSync(process.execPath, [cli, 'access', 'scene', '--store', path.join(s.dir, 'store'), '--public', '--json'], { env: { ...process.env, ...c.env }, stdio: ['ignore', 'ignore', 'inherit'] });
-  }
+  // Public: one row in the shared access database, which every replica reads.
+  const { AccessControl } = await import('@vantage/access');
+  const access = await AccessControl.open({ db: c.db, datasetExists: () => true });
+  await access.datasets.set('scene', { public: true });
+  await access.close();
   const reader = await Store.connect(path.join(work, 'reader'), { create: true, storage: c.storage, db: c.db });
   const meta = reader.getDataset('scene')!;
   const version = meta.dir.split('@')[1];
