@@ -354,14 +354,26 @@ export class Store {
     }
     moveInto(builtDir, this.layout.dataset(meta.dir));
     this.local.add(meta.dir);
-    await this.refresh();
+    await this.afterCommit();
     if (previous && previous.dir !== meta.dir) await this.removeVersion(previous.dir);
   }
 
-  /** A removed version's objects and local copy (after the commit that removed its rows). */
+  /**
+   * After a committed write: the replica catches up. A failure here does not undo the write (others see it),
+   * so it is reported, not thrown; the next refresh shows it.
+   */
+  private async afterCommit(): Promise<void> {
+    await this.refresh().catch((e: Error) => console.warn(`vantage store: committed, but the catalog copy of ${this.root} did not refresh (the next refresh will): ${e.message}`));
+  }
+
+  /**
+   * A removed version's objects and local copy (after the commit that removed its rows). A failure leaves
+   * unreferenced objects (reported): the write itself stands.
+   */
   private async removeVersion(dir: string): Promise<void> {
     this.dropLocalCopy(dir);
-    await this.storage?.deletePrefix(StoreKeys.dataset(dir));
+    await this.storage?.deletePrefix(StoreKeys.dataset(dir))
+      .catch((e: Error) => console.warn(`vantage store: objects under ${StoreKeys.dataset(dir)} in ${this.storage!.url} were not all removed (nothing refers to them): ${e.message}`));
   }
 
   /** A version's local copy (its layers' included) removed, and forgotten. */
@@ -573,7 +585,7 @@ export class Store {
     let removed: DatasetMeta | undefined;
     if (this.remote) {
       removed = await this.remote.deleteDataset(id);
-      await this.refresh();
+      await this.afterCommit();
     } else {
       removed = this.getDataset(id);
       this.db.prepare('DELETE FROM datasets WHERE id = ?').run(id);
@@ -697,7 +709,7 @@ export class Store {
     } else {
       fs.rmSync(builtDir, { recursive: true, force: true });
     }
-    await this.refresh();
+    await this.afterCommit();
     if (previous && previous.version !== meta.version) await this.removeLayerFiles(previous);
   }
 
@@ -705,7 +717,9 @@ export class Store {
   private async removeLayerFiles(layer: LayerMeta): Promise<void> {
     this.localLayers.delete(this.layerDir(layer));
     fs.rmSync(this.layerDir(layer), { recursive: true, force: true });
-    await this.storage?.deletePrefix(StoreKeys.layer(layer.datasetDir, layer.name, layer.version));
+    const prefix = StoreKeys.layer(layer.datasetDir, layer.name, layer.version);
+    await this.storage?.deletePrefix(prefix)
+      .catch((e: Error) => console.warn(`vantage store: objects under ${prefix} in ${this.storage!.url} were not all removed (nothing refers to them): ${e.message}`));
   }
 
   /** The layers of a dataset's current version, by name. */
@@ -791,7 +805,7 @@ export class Store {
     if (this.remote) {
       layer = await this.remote.deleteLayer(datasetId, name);
       if (!layer) return false;
-      await this.refresh();
+      await this.afterCommit();
     } else {
       layer = this.getLayer(datasetId, name);
       if (!layer) return false;
