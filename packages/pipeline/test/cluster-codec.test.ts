@@ -11,14 +11,15 @@ import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { createPointWriter } from '@vantage/las';
 import { describeScene, generateScene } from '@vantage/scene';
-import type { BlobStore } from '@vantage/storage';
+import { UnrecoverableError } from '@vantage/queue';
+import { BlobNotFoundError, type BlobStore } from '@vantage/storage';
 import { Engine, applySettings, builtinRegistry } from '../src/index.ts';
 import { ClusterKernels, KERNEL_JOB, decodeObject, encodeObject, pipelineWorker, type TaskRunner } from '../src/cluster/index.ts';
 
 /** Test double of a BlobStore: a Map (no other test or module uses it). */
 function memoryBlobs(): BlobStore & { objects: Map<string, Buffer>; puts: number } {
   const objects = new Map<string, Buffer>();
-  const get = async (k: string) => { const b = objects.get(k); if (!b) throw new Error(`no object "${k}"`); return Buffer.from(b); };
+  const get = async (k: string) => { const b = objects.get(k); if (!b) throw new BlobNotFoundError(k, 'memory'); return Buffer.from(b); };
   return {
     url: 'memory://', kind: 'file', objects, puts: 0,
     get, async getRange(k, o, l) { return (await get(k)).subarray(o, o + l); },
@@ -159,5 +160,9 @@ describe('kernel tasks through a queue (in-process doubles)', () => {
       .rejects.toThrow('op "lazDecode" is not one a worker runs');
     await expect(worker.handlers[KERNEL_JOB]({ v: 1, input: '../../etc/passwd', output: 'work/pipeline/x.out', op: 'knnMean', points: 1 }, { attempt: 1 }))
       .rejects.toThrow('input must be a key under work/pipeline/');
+    // A task whose object its coordinator removed (a stopped run) fails at once: no retry can help.
+    const gone = worker.handlers[KERNEL_JOB]({ v: 1, input: 'work/pipeline/s/1.in', output: 'work/pipeline/s/1.out', op: 'knnMean', points: 1 }, { attempt: 1 });
+    await expect(gone).rejects.toThrow('task work/pipeline/s/1.in is gone (its run was stopped or its coordinator closed)');
+    await expect(gone).rejects.toBeInstanceOf(UnrecoverableError);
   });
 });

@@ -6,7 +6,8 @@
  * the same key, so a task run twice is harmless.
  */
 import os from 'node:os';
-import type { BlobStore } from '@vantage/storage';
+import { UnrecoverableError } from '@vantage/queue';
+import { BlobNotFoundError, type BlobStore } from '@vantage/storage';
 import { transferablesOf, type KernelOp, type KernelTask } from '../kernel-ops.ts';
 import { KernelPool } from '../pool.ts';
 import { decodeObject, encodeObject } from './codec.ts';
@@ -38,7 +39,15 @@ export function pipelineWorker(ctx: PipelineWorkerContext): PipelineWorker {
   const kernel: QueueHandler = async (payload: KernelJob) => {
     checkJob(payload);
     const blobs = await store();
-    const input = decodeObject<{ op: KernelOp; args: KernelTask['args'] }>(await blobs.get(payload.input), `task ${payload.input}`);
+    let bytes: Buffer;
+    try {
+      bytes = await blobs.get(payload.input);
+    } catch (e) {
+      // Its coordinator removed it (the run was stopped, or it closed): no retry can bring it back.
+      if (e instanceof BlobNotFoundError) throw new UnrecoverableError(`task ${payload.input} is gone (its run was stopped or its coordinator closed)`);
+      throw e;
+    }
+    const input = decodeObject<{ op: KernelOp; args: KernelTask['args'] }>(bytes, `task ${payload.input}`);
     if (input.op !== payload.op) throw new Error(`task ${payload.input} holds a ${input.op} task, the job says ${payload.op}`);
     pool ??= new KernelPool(Math.max(1, ctx.threads ?? (os.availableParallelism?.() ?? os.cpus().length)));
     const t0 = performance.now();
