@@ -191,11 +191,11 @@ export async function jobKills(o: { kills: number; seed: number; dir: string; lo
         const n = await pointsIn(out);
         if (n !== 60_000) s.violations.push(`${where}: ${out} exists before the job finished and holds ${n} points`);
       }
-      const mine = jobs.list({ limit: 1000 }).filter((j) => (j.inputs as Record<string, string>)['write.path'] === out);
+      const mine = (await jobs.list({ limit: 1000 })).filter((j) => (j.inputs as Record<string, string>)['write.path'] === out);
       if (!mine.length) continue; // killed before the job was recorded: nothing to resume
       const job = mine[0]!;
       if (job.state === 'successful') continue; // killed between the job's end and the process exit
-      const rec = jobs.recover();
+      const rec = await jobs.recover();
       if (!rec.resumed.includes(job.id)) { s.violations.push(`${where}: job ${job.id} (${job.state}) was not resumed (${JSON.stringify(rec)})`); continue; }
       const done = await Promise.race([jobs.wait(job.id), sleep(120_000).then(() => undefined)]);
       if (!done) { s.violations.push(`${where}: resumed job ${job.id} did not finish within 120 s`); continue; }

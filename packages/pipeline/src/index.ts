@@ -8,5 +8,5 @@ export { ResourceManager, type ResourceOptions } from './resources.ts';
 export { PackageSpool } from './spool.ts';
 export { TileGrid, runNeighbourhood, localXyz, defaultOrigin } from './spatial.ts';
 export { builtinRegistry } from './nodes/index.ts';
-export { JobManager, FINAL_STATES, type JobRecord, type JobState, type JobManagerOptions, type SubmitOptions } from './jobs.ts';
+export { JobManager, TooManyJobsError, openJobsDb, FINAL_STATES, type JobRecord, type JobState, type JobManagerOptions, type SubmitOptions } from './jobs.ts';
 export { deferredProduct, productPaths } from './products.ts';

@@ -66,7 +66,7 @@ export interface OgcContext extends UserRules {
   send(res: Response, status: number, body: unknown, headers?: Record<string, string>): void;
   parse<S extends z.ZodType>(schema: S, value: unknown, kind: 'invalid-parameter-value' | 'invalid-body', prefix?: string): z.output<S>;
   processOf(req: Request): SavedProcess;
-  jobOf(req: Request): JobRecord;
+  jobOf(req: Request): Promise<JobRecord>;
   waitFor(id: string, ms: number): Promise<JobRecord | null>;
   /** The 405 handler of a path that answers only `allow`. */
   notAllowed(allow: string): (req: Request, res: Response) => void;
@@ -148,9 +148,9 @@ export function createOgcContext(opts: ProcessesRouterOptions): OgcContext {
     return p;
   }
 
-  function jobOf(req: Request): JobRecord {
+  async function jobOf(req: Request): Promise<JobRecord> {
     const id = String(req.params.jobId ?? '');
-    const j = UUID_RE.test(id) ? jobs.get(id.toLowerCase()) : undefined;
+    const j = UUID_RE.test(id) ? await jobs.get(id.toLowerCase()) : undefined;
     const scope = jobScope(req);
     if (!j || (scope.owner !== undefined && j.owner !== scope.owner)) throw new OgcException(404, 'no-such-job', UUID_RE.test(id) ? `there is no job ${id}` : 'a job id is a UUID');
     return j;

@@ -6,7 +6,7 @@ import type { Request } from 'express';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
-import type { JobManager, JobRecord } from '@vantage/pipeline';
+import { TooManyJobsError, type JobManager, type JobRecord } from '@vantage/pipeline';
 import { OgcException, clientMessage } from './errors.ts';
 import { DEFAULT_MAX_JOBS_PER_USER, DEFAULT_QUOTA_BYTES, type ProcessesRouterOptions } from './options.ts';
 import { folderBytes, type PathPolicy } from './paths.ts';
@@ -32,7 +32,8 @@ export interface UserRules {
   /** Where the caller's file inputs may lie: their folder (administrators: every data root too). */
   policyFor(req: Request): PathPolicy;
   /** Records a job unless the caller is over a quota (413: folder bytes, 429: jobs at once). */
-  submitWithinQuota(req: Request, plan: unknown, submit: () => JobRecord): JobRecord;
+  /** `submit` gets the most jobs the owner may have at once (undefined: no limit) and records the job within it. */
+  submitWithinQuota(req: Request, plan: unknown, submit: (maxActive?: number) => Promise<JobRecord>): Promise<JobRecord>;
   /** Jobs the request may see: all without access control; its own (administrators: all) with it. */
   jobScope(req: Request): { owner?: string };
   /** A failed job's message as the caller may read it: first lines, no stack, paths relative to their roots. */
@@ -74,7 +75,7 @@ export function userRules(opts: ProcessesRouterOptions, jobs: JobManager): UserR
    * records the job, so parallel requests — to this or another server process on the store — cannot both
    * take the last place.
    */
-  function submitWithinQuota(req: Request, plan: unknown, submit: () => JobRecord): JobRecord {
+  async function submitWithinQuota(req: Request, plan: unknown, submit: (maxActive?: number) => Promise<JobRecord>): Promise<JobRecord> {
     const u = opts.access?.user(req);
     if (!u || u.admin) return submit();
     const home = homeOf(req);
@@ -87,15 +88,15 @@ export function userRules(opts: ProcessesRouterOptions, jobs: JobManager): UserR
       }
     }
     if (maxJobsPerUser === Infinity) return submit();
-    return jobs.db.transaction(() => {
-      const active = jobs.list({ owner: u.id, states: ['accepted', 'running', 'paused'], limit: maxJobsPerUser }).length;
-      if (active >= maxJobsPerUser) {
-        throw new OgcException(429, 'too-many-jobs',
-          `you already have ${active} jobs accepted, running or paused, the most a user may have (${maxJobsPerUser}): wait for one to finish, or dismiss one with DELETE /jobs/{jobId}`,
-          { limit: maxJobsPerUser, running: active });
-      }
-      return submit();
-    }).immediate();
+    try {
+      // The job manager counts and records in one transaction (see SubmitOptions.maxActive).
+      return await submit(maxJobsPerUser);
+    } catch (e) {
+      if (!(e instanceof TooManyJobsError)) throw e;
+      throw new OgcException(429, 'too-many-jobs',
+        `you already have ${e.active} jobs accepted, running or paused, the most a user may have (${maxJobsPerUser}): wait for one to finish, or dismiss one with DELETE /jobs/{jobId}`,
+        { limit: maxJobsPerUser, running: e.active });
+    }
   }
 
   /** Jobs the request may see: all without access control; its own (administrators: all) with it. */

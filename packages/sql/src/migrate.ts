@@ -8,6 +8,7 @@
  */
 import { migrationSql } from './dialect.ts';
 import { PostgresDb } from './postgres.ts';
+import type { SqliteDb } from './sqlite.ts';
 import type { Migration, Sql, SqlDb } from './types.ts';
 
 const newer = (db: SqlDb, component: string, current: number, known: number): Error =>
@@ -63,4 +64,23 @@ export async function schemaVersion(db: SqlDb, component: string): Promise<numbe
   if (db.dialect === 'sqlite') return Number((await db.get<{ user_version: number }>('PRAGMA user_version'))?.user_version ?? 0);
   const has = await db.get("SELECT 1 AS x FROM information_schema.tables WHERE table_schema = current_schema() AND table_name = 'vantage_migrations'");
   return has ? version(db, component) : 0;
+}
+
+/**
+ * sqlite only, synchronous: for the embedded default's synchronous constructors (Store.open, createServer's
+ * parts), which open their file without awaiting. The same steps and user_version as `migrate`.
+ */
+export function migrateSync(db: SqliteDb, component: string, steps: Migration[]): void {
+  const raw = db.raw;
+  for (;;) {
+    const done = raw.transaction(() => {
+      const current = raw.pragma('user_version', { simple: true }) as number;
+      if (current > steps.length) throw newer(db, component, current, steps.length);
+      if (current === steps.length) return true;
+      raw.exec(migrationSql(steps[current], 'sqlite', `${component} migration ${current + 1}`));
+      raw.pragma(`user_version = ${current + 1}`);
+      return false;
+    }).immediate();
+    if (done) return;
+  }
 }

@@ -39,7 +39,7 @@ export class SqliteDb implements SqlDb {
   private readonly lock: FileLock;
   private closed = false;
 
-  constructor(file: string, opts: { readonly?: boolean } = {}) {
+  constructor(file: string, opts: { readonly?: boolean; synchronous?: 'full' | 'normal' } = {}) {
     this.target = path.resolve(file);
     if (!opts.readonly) fs.mkdirSync(path.dirname(this.target), { recursive: true });
     try {
@@ -47,7 +47,7 @@ export class SqliteDb implements SqlDb {
       if (!opts.readonly) {
         this.raw.pragma('journal_mode = WAL');
         // FULL: an acknowledged write survives a power cut, not only a process kill.
-        this.raw.pragma('synchronous = FULL');
+        this.raw.pragma(opts.synchronous === 'normal' ? 'synchronous = NORMAL' : 'synchronous = FULL');
       }
       this.raw.pragma('foreign_keys = ON');
       this.raw.pragma('busy_timeout = 5000');

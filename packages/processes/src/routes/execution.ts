@@ -89,9 +89,9 @@ export function executionRoutes(router: Router, c: OgcContext): void {
       let job: JobRecord;
       try {
         plan = catalog.planWith(p, checked.inputs);
-        opts.access?.authorizePlan(req, plan);
+        await opts.access?.authorizePlan(req, plan);
         const owner = opts.access?.user(req)?.id ?? opts.owner?.(req) ?? null;
-        job = submitWithinQuota(req, plan, () => jobs.submit(plan, { processId: p.id, inputs: checked.inputs, owner }));
+        job = await submitWithinQuota(req, plan, (maxActive) => jobs.submit(plan, { processId: p.id, inputs: checked.inputs, owner, maxActive }));
       } catch (e) {
         if (e instanceof PlanError) {
           const list = planIssues(e, desc);
@@ -99,9 +99,9 @@ export function executionRoutes(router: Router, c: OgcContext): void {
         }
         throw e;
       }
-      const accepted = (reason: 'requested' | 'large-input' | 'timeout') => {
+      const accepted = async (reason: 'requested' | 'large-input' | 'timeout') => {
         let j = job;
-        try { j = jobs.get(job.id) ?? job; } catch { /* closing: the database is gone, answer with what we have */ }
+        try { j = (await jobs.get(job.id)) ?? job; } catch { /* closing: the database is gone, answer with what we have */ }
         send(res, 201, { ...statusInfo(req, j), 'vantage:async': reason }, {
           Location: `${base(req)}/jobs/${job.id}`,
           'Preference-Applied': 'respond-async',

@@ -12,9 +12,9 @@ const STATES_OF: Record<OgcStatus, JobState[]> = {
 export function jobRoutes(router: Router, c: OgcContext): void {
   const { jobs, dismissWaitMs, parse, send, link, base, statusInfo, results, failure, jobOf, jobScope, waitFor, notAllowed } = c;
   router.route('/jobs')
-    .get((req, res) => {
+    .get(async (req, res) => {
       const q = parse(JobListQuery, req.query, 'invalid-parameter-value');
-      const rows = jobs.list({ limit: q.limit + 1, offset: q.offset, processId: q.processID, states: q.status ? STATES_OF[q.status] : undefined, ...jobScope(req) });
+      const rows = await jobs.list({ limit: q.limit + 1, offset: q.offset, processId: q.processID, states: q.status ? STATES_OF[q.status] : undefined, ...jobScope(req) });
       const page = rows.slice(0, q.limit);
       const b = base(req);
       const qs = (offset: number) => {
@@ -33,26 +33,26 @@ export function jobRoutes(router: Router, c: OgcContext): void {
     .all(notAllowed('GET'));
 
   router.route('/jobs/:jobId')
-    .get((req, res) => {
+    .get(async (req, res) => {
       parse(FormatQuery, req.query, 'invalid-parameter-value');
-      send(res, 200, statusInfo(req, jobOf(req)));
+      send(res, 200, statusInfo(req, await jobOf(req)));
     })
     .delete(async (req, res) => {
       parse(FormatQuery, req.query, 'invalid-parameter-value');
-      const j = jobOf(req);
-      let r = jobs.dismiss(j.id) ?? j;
-      if (!FINAL_STATES.includes(r.state)) r = (await waitFor(j.id, dismissWaitMs)) ?? jobs.get(j.id) ?? r;
+      const j = await jobOf(req);
+      let r = (await jobs.dismiss(j.id)) ?? j;
+      if (!FINAL_STATES.includes(r.state)) r = (await waitFor(j.id, dismissWaitMs)) ?? (await jobs.get(j.id)) ?? r;
       // It may have finished on its own in the meantime: a finished job is dismissed at once.
-      if (r.state !== 'dismissed' && FINAL_STATES.includes(r.state)) r = jobs.dismiss(j.id) ?? r;
+      if (r.state !== 'dismissed' && FINAL_STATES.includes(r.state)) r = (await jobs.dismiss(j.id)) ?? r;
       const info = statusInfo(req, r);
       send(res, 200, { ...info, status: 'dismissed', message: r.state === 'dismissed' ? r.message : 'dismissing' });
     })
     .all(notAllowed('GET, DELETE'));
 
   router.route('/jobs/:jobId/results')
-    .get((req, res) => {
+    .get(async (req, res) => {
       parse(FormatQuery, req.query, 'invalid-parameter-value');
-      const j = jobOf(req);
+      const j = await jobOf(req);
       if (j.state === 'successful') return send(res, 200, results(req, j));
       if (j.state === 'failed') throw new OgcException(500, 'job-failed', failure(req, j), { jobID: j.id });
       if (j.state === 'dismissed') throw new OgcException(404, 'no-such-job', `job ${j.id} was dismissed; it has no results`, { jobID: j.id });
@@ -62,11 +62,11 @@ export function jobRoutes(router: Router, c: OgcContext): void {
 
   for (const action of ['pause', 'resume'] as const) {
     router.route(`/jobs/:jobId/${action}`)
-      .post((req, res) => {
+      .post(async (req, res) => {
         parse(FormatQuery, req.query, 'invalid-parameter-value');
-        const j = jobOf(req);
+        const j = await jobOf(req);
         if (FINAL_STATES.includes(j.state)) throw new OgcException(409, 'job-not-controllable', `job ${j.id} is ${j.state}; only accepted, running or paused jobs can be ${action}d`, { jobID: j.id });
-        const r = (action === 'pause' ? jobs.pause(j.id) : jobs.resume(j.id)) ?? j;
+        const r = (await (action === 'pause' ? jobs.pause(j.id) : jobs.resume(j.id))) ?? j;
         send(res, 200, statusInfo(req, r));
       })
       .all(notAllowed('POST'));
