@@ -13,6 +13,7 @@ import net from 'node:net';
 import os from 'node:os';
 import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
+import { AccessControl } from '@vantage/access';
 import { freePort, startLocalCluster, type LocalCluster } from '@vantage/cluster';
 import { Store } from '@vantage/store';
 import { REPO_ROOT, sharedData } from './data.ts';
@@ -21,6 +22,7 @@ const CLI = path.join(REPO_ROOT, 'apps/cli/bin/vantage.js');
 const REAL = sharedData('pdal/autzen_trim.laz');
 /** The ingest settings of both sides (they plan the chunks: the same settings, the same nodes). */
 const PLAN = ['--workers', '2', '--memory', '256M'];
+const PASSWORD = 'ann cluster password 42';
 
 /** One Redis command over a raw socket (RESP), for the queue's state: the test's own probe, not a client library. */
 function redisCommand(port: number, ...args: string[]): Promise<string> {
@@ -52,6 +54,8 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
   let tmp: string;
   let c: LocalCluster | null = null;
   let scene: string;
+  let token = '';
+  let workspace = '';
 
   beforeAll(async () => {
     tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-cluster-'));
@@ -61,6 +65,14 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
     c = await startLocalCluster({ dir: path.join(tmp, 'cluster'), port: await freePort(), servers: 2, workers: 2 });
     // This process reads the cluster as any host does: by its environment (the S3 credentials).
     Object.assign(process.env, c.env);
+    // A user, in the shared access database (every replica's).
+    const access = await AccessControl.open({ db: c.db, datasetExists: () => true });
+    try {
+      const ann = await access.users.create({ username: 'ann', password: PASSWORD, role: 'admin' });
+      token = (await access.users.createToken(ann.id, 'cluster test')).token;
+    } finally {
+      await access.close();
+    }
   }, 150_000);
 
   afterAll(async () => {
@@ -131,27 +143,69 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
     }
   }, 200_000);
 
-  it('a replica SIGKILLed in the middle of a request burst: every request of the burst succeeds through nginx', async () => {
+  it('a session made through one replica works through the other', async () => {
+    const [a, b] = c!.servers;
+    const login = await fetch(`${a.url}/api/auth/login`, { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify({ username: 'ann', password: PASSWORD }) });
+    expect(login.status).toBe(200);
+    const cookie = String(login.headers.get('set-cookie')).split(';')[0];
+    const { csrfToken } = await login.json() as { csrfToken: string };
+    const me = await (await fetch(`${b.url}/api/auth/me`, { headers: { cookie } })).json() as { user: { username: string } | null };
+    expect(me.user?.username).toBe('ann');
+    const ws = await fetch(`${b.url}/api/workspaces`, { method: 'POST', headers: { cookie, 'x-csrf-token': csrfToken, 'content-type': 'application/json' }, body: JSON.stringify({ name: 'Cluster', datasets: ['autzen'] }) });
+    expect(ws.status).toBe(201);
+    workspace = (await ws.json() as { id: string }).id;
+    // The other replica sees it at once (the same database), and the dataset ingested elsewhere.
+    expect((await fetch(`${a.url}/api/workspaces/${workspace}`, { headers: { cookie } })).status).toBe(200);
+    expect((await fetch(`${a.url}/api/datasets/autzen`, { headers: { cookie } })).status).toBe(200);
+  });
+
+  it('a replica SIGKILLed in the middle of a request burst: every read succeeds through nginx, no acknowledged write is lost', async () => {
     const victim = c!.servers[1];
-    const N = 300;
-    let done = 0;
+    const auth = { authorization: `Bearer ${token}` };
+    const reader = await Store.connect(path.join(tmp, 'reader'), { create: true, storage: c!.storage, db: c!.db });
+    const meta = reader.getDataset('scene')!;
+    const urls = reader.nodes('scene').map((n) => `/api/datasets/scene/v/${meta.dir.split('@')[1]}/nodes/${n.key}`);
+    await reader.close();
+    const N = 400;
+    let started = 0;
     let killed = false;
-    const statuses: number[] = [];
-    const one = async (): Promise<void> => {
-      const r = await fetch(`${c!.url}/api/datasets`);
-      await r.arrayBuffer();
-      statuses.push(r.status);
-      if (++done === N / 3 && !killed) {
-        killed = true;
-        process.kill(victim.pid, 'SIGKILL');
+    const reads: number[] = [];
+    const acknowledged: string[] = [];
+    const writes: number[] = [];
+    const one = async (i: number): Promise<void> => {
+      if (i % 8 === 0) {
+        // A write: an annotation. 201 is an acknowledgement; a 502 (the replica died with it) is not one.
+        const r = await fetch(`${c!.url}/api/workspaces/${workspace}/elements`, {
+          method: 'POST', headers: { ...auth, 'content-type': 'application/json' },
+          body: JSON.stringify({ kind: 'annotation', data: { title: `burst ${i}`, target: { type: 'point', position: meta.min } } }),
+        });
+        writes.push(r.status);
+        if (r.status === 201) acknowledged.push((await r.json() as { id: string }).id);
+        else await r.arrayBuffer();
+      } else {
+        const r = await fetch(`${c!.url}${urls[i % urls.length]}`, { headers: { ...auth, 'accept-encoding': 'br' } });
+        await r.arrayBuffer();
+        reads.push(r.status);
       }
     };
     const lanes = Array.from({ length: 12 }, async () => {
-      while (statuses.length + 12 <= N) await one();
+      while (started < N) {
+        const i = started++;
+        if (i === N / 3 && !killed) {
+          killed = true;
+          process.kill(victim.pid, 'SIGKILL');
+        }
+        await one(i);
+      }
     });
     await Promise.all(lanes);
     expect(killed).toBe(true);
-    expect(statuses.filter((s) => s !== 200)).toEqual([]);
+    expect(reads.filter((s) => s !== 200)).toEqual([]);
+    expect(writes.filter((s) => s !== 201 && s !== 502)).toEqual([]);
+    expect(acknowledged.length).toBeGreaterThan(N / 8 / 2);
+    const listed = await (await fetch(`${c!.url}/api/workspaces/${workspace}/elements`, { headers: auth })).json() as { elements: { id: string }[] };
+    const have = new Set(listed.elements.map((e) => e.id));
+    expect(acknowledged.filter((id) => !have.has(id))).toEqual([]);
     // A replica in its place, and nginx pointed at the replicas that answer.
     const fresh = await c!.addServer();
     expect(c!.nginx.upstreams).toContain(new URL(fresh.url).host);
