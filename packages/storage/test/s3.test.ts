@@ -7,6 +7,7 @@ import os from 'node:os';
 import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { startSeaweedfs, type SeaweedfsService } from '@vantage/cluster';
+import { ListMultipartUploadsCommand, UploadPartCommand, type S3Client } from '@aws-sdk/client-s3';
 import { S3BlobStore, openBlobStore } from '@vantage/storage';
 import { blobStoreContract } from './contract.ts';
 
@@ -39,6 +40,26 @@ describe('S3BlobStore specifics', () => {
     expect(a.url).toBe(`s3://shared-bucket/a?endpoint=${sw.endpoint}&region=us-east-1`);
     expect((await openBlobStore(a.url).head('k.bin'))).toBeNull();
     await Promise.all([a.close(), b.close(), root.close()]);
+  });
+
+  it('aborts a multipart upload that fails: no object, no parts left behind', async () => {
+    const b = new S3BlobStore({ bucket: 'multipart-abort', endpoint: sw.endpoint });
+    // The store's client, with its second part upload failing as a dropped connection would.
+    const client = (b as unknown as { client: S3Client }).client;
+    const send = client.send.bind(client);
+    let parts = 0;
+    client.send = ((cmd: unknown, ...rest: unknown[]) => {
+      if (cmd instanceof UploadPartCommand && ++parts === 2) return Promise.reject(Object.assign(new Error('socket hang up'), { code: 'ECONNRESET' }));
+      return (send as (...a: unknown[]) => Promise<unknown>)(cmd, ...rest);
+    }) as typeof client.send;
+    const file = path.join(dir, 'abort.bin');
+    fs.writeFileSync(file, Buffer.alloc(17 * 1024 * 1024, 1));
+    const err = await b.putFile('big/abort.bin', file).then(() => null, (e: Error) => e);
+    expect(err!.message).toMatch(/UploadPart [1-3]\/3 of "big\/abort\.bin" in bucket "multipart-abort" at http:\/\/127\.0\.0\.1:\d+ failed: .*socket hang up/);
+    expect(await b.head('big/abort.bin')).toBeNull();
+    const pending = await send(new ListMultipartUploadsCommand({ Bucket: 'multipart-abort' }));
+    expect(pending.Uploads ?? []).toEqual([]);
+    await b.close();
   });
 
   it('is really authenticated: wrong keys fail with an error naming the key, bucket and endpoint, not an SDK stack', async () => {
