@@ -12,7 +12,7 @@ import { startRedis, startSeaweedfs } from '@vantage/cluster';
 import { Engine, applySettings, builtinRegistry } from '../src/index.ts';
 import { KernelPool } from '../src/pool.ts';
 import { connectClusterKernels } from '../src/cluster/index.ts';
-import { spawnPipelineWorker, writeScene } from './cluster-helpers.ts';
+import { spawnVantageWorker, writeScene } from './cluster-helpers.ts';
 
 const POINTS = Number(process.argv[2] ?? 1_000_000);
 const PLANS = (process.argv[3] ?? 'outliers,classify').split(',');
@@ -39,9 +39,9 @@ try {
     await local.close();
     rows.push(`| ${name} | local, 2 threads | ${localMs} | | | |`);
     console.log(name, 'local', localMs, 'ms');
-    // 1 worker with 2 threads, 2 workers with 1 each: the same 2 kernel threads as the local run.
+    // 1 worker with 2 threads (--concurrency 2), 2 workers with 1 each: the same 2 kernel threads as the local run.
     for (const [count, threads] of [[1, 2], [2, 1]]) {
-      const ws = Array.from({ length: count }, () => spawnPipelineWorker(redis.url, storage, s3.env, threads, threads));
+      const ws = Array.from({ length: count }, () => spawnVantageWorker({ redis: redis.url, storage, env: s3.env, dir: tmp, concurrency: threads }));
       await Promise.all(ws.map((w) => w.ready));
       const k = await connectClusterKernels({ redis: redis.url, storage, slots: 2 * count * threads });
       const engine = new Engine({ registry, threads: 1, remote: k });
@@ -66,7 +66,7 @@ try {
   for (let i = 0; i < 50; i++) await pool.run({ op: 'knnMean', args: { xyz: xyz.slice(), nCore: 2000, k: 8 } });
   const poolMs = (performance.now() - t0) / 50;
   await pool.close();
-  const w = spawnPipelineWorker(redis.url, storage, s3.env, 1, 4);
+  const w = spawnVantageWorker({ redis: redis.url, storage, env: s3.env, dir: tmp, concurrency: 4 });
   await w.ready;
   const k = await connectClusterKernels({ redis: redis.url, storage, minTaskPoints: 0, slots: 1 });
   await k.run({ op: 'knnMean', args: { xyz: xyz.slice(), nCore: 2000, k: 8 } });
@@ -82,7 +82,7 @@ try {
   const perSecond = 200 / ((performance.now() - t0) / 1000);
   await k8.close();
   await w.stop();
-  rows.push('', `one 2 k-point task: local pool ${poolMs.toFixed(2)} ms, through the queue ${queueMs.toFixed(1)} ms one at a time (${split}), ${perSecond.toFixed(0)} tasks/s with 8 in flight (1 worker, concurrency 4)`);
+  rows.push('', `one 2 k-point task: local pool ${poolMs.toFixed(2)} ms, through the queue ${queueMs.toFixed(1)} ms one at a time (${split}), ${perSecond.toFixed(0)} tasks/s with 8 in flight (1 worker, --concurrency 4)`);
 } finally {
   await Promise.allSettled([redis.stop(), s3.stop()]);
   fs.rmSync(tmp, { recursive: true, force: true });

@@ -1,28 +1,36 @@
-/** Worker processes of the cluster pipeline tests and benchmark (cluster-worker-child.ts), and a scene file. */
+/** `vantage worker` processes for the cluster pipeline tests and benchmark, and a scene file. */
 import { spawn, type ChildProcess } from 'node:child_process';
+import fs from 'node:fs';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { createPointWriter } from '@vantage/las';
 import { describeScene, generateScene } from '@vantage/scene';
 
-const here = path.dirname(fileURLToPath(import.meta.url));
+export const REPO = fileURLToPath(new URL('../../..', import.meta.url));
+const CLI = path.join(REPO, 'apps/cli/bin/vantage.js');
 
 export interface WorkerChild {
   child: ChildProcess;
+  /** The process that runs the tasks (the launcher bin/vantage.js starts it): what a test SIGKILLs. */
+  pid(): number;
   /** Every stdout line so far. */
   lines: string[];
   ready: Promise<void>;
   /** Resolves on the next line matching `re`. */
   waitLine(re: RegExp, timeoutMs?: number): Promise<string>;
-  /** Job ids this worker started and did not finish. */
+  /** Labels of the tasks it started and did not finish. */
   unfinished(): string[];
+  /** Labels of the tasks it finished. */
   done(): string[];
+  exited: Promise<void>;
   stop(): Promise<void>;
 }
 
-export function spawnPipelineWorker(redis: string, storage: string, env: Record<string, string>, threads = 1, concurrency = 1): WorkerChild {
-  const child = spawn(process.execPath, ['--import', 'tsx', path.join(here, 'cluster-worker-child.ts'), redis, storage, String(threads), String(concurrency)], {
-    stdio: ['ignore', 'pipe', 'inherit'], env: { ...process.env, ...env },
+/** `vantage worker --redis … --storage … --concurrency n` with a local folder of its own under `dir`. */
+export function spawnVantageWorker(o: { redis: string; storage: string; env: Record<string, string>; dir: string; concurrency?: number }): WorkerChild {
+  const store = fs.mkdtempSync(path.join(o.dir, 'worker-'));
+  const child = spawn(process.execPath, [CLI, 'worker', '--redis', o.redis, '--storage', o.storage, '--store', store, '--concurrency', String(o.concurrency ?? 1)], {
+    stdio: ['ignore', 'pipe', 'inherit'], env: { ...process.env, ...o.env }, cwd: REPO,
   });
   const lines: string[] = [];
   const waiters: { re: RegExp; resolve: (l: string) => void }[] = [];
@@ -39,20 +47,22 @@ export function spawnPipelineWorker(redis: string, storage: string, env: Record<
   });
   const exited = new Promise<void>((r) => child.once('exit', () => r()));
   const waitLine = (re: RegExp, timeoutMs = 60_000) => new Promise<string>((resolve, reject) => {
-    const t = setTimeout(() => reject(new Error(`worker ${child.pid}: no line matching ${re} in ${timeoutMs} ms (got: ${lines.slice(-5).join(' | ')})`)), timeoutMs);
+    const t = setTimeout(() => reject(new Error(`vantage worker ${child.pid}: no line matching ${re} in ${timeoutMs} ms (got: ${lines.slice(-5).join(' | ')})`)), timeoutMs);
     waiters.push({ re, resolve: (l) => { clearTimeout(t); resolve(l); } });
-    void exited.then(() => { clearTimeout(t); reject(new Error(`worker ${child.pid} exited before a line matching ${re}`)); });
+    void exited.then(() => { clearTimeout(t); reject(new Error(`vantage worker ${child.pid} exited before a line matching ${re}`)); });
   });
-  const ids = (kind: string) => lines.filter((l) => l.startsWith(`${kind} `)).map((l) => l.split(' ')[1]);
+  // "task start: <label> (attempt n)" / "task done: <label> in <ms> ms" (apps/cli/src/worker.ts)
+  const labels = (re: RegExp) => lines.map((l) => re.exec(l)?.[1]).filter((x): x is string => !!x);
+  const done = () => labels(/^task done: (.*) in \d+ ms$/);
   return {
-    child, lines, waitLine,
-    ready: waitLine(/^worker ready$/).then(() => undefined),
-    unfinished: () => { const d = new Set(ids('done')); return ids('start').filter((i) => !d.has(i)); },
-    done: () => ids('done'),
+    child, lines, waitLine, exited, done,
+    ready: waitLine(/^worker ready: /).then(() => undefined),
+    pid: () => Number(/pid (\d+)/.exec(lines.find((l) => l.startsWith('worker ready: ')) ?? '')?.[1] ?? child.pid),
+    unfinished: () => { const d = new Set(done()); return labels(/^task start: (.*) \(attempt \d+\)$/).filter((l) => !d.has(l)); },
     async stop() {
       if (child.exitCode !== null || child.signalCode !== null) return;
       child.kill('SIGTERM');
-      const t = setTimeout(() => child.kill('SIGKILL'), 10_000);
+      const t = setTimeout(() => child.kill('SIGKILL'), 15_000);
       await exited;
       clearTimeout(t);
     },

@@ -1,6 +1,6 @@
 /**
  * Cluster mode of the pipeline over the real engines: Redis (BullMQ, @vantage/queue), SeaweedFS (S3,
- * @vantage/storage) and two worker processes (cluster-worker-child.ts: what `vantage worker` runs). A plan
+ * @vantage/storage) and two `vantage worker` processes. A plan
  * of pipelines/ writes the same file byte for byte locally and with its kernel tasks run by the workers,
  * and again when one worker is SIGKILLed in the middle of a task (the task is taken over by the other).
  */
@@ -13,7 +13,7 @@ import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { startRedis, startSeaweedfs, type RunningService, type SeaweedfsService } from '@vantage/cluster';
 import { Engine, applySettings, builtinRegistry } from '../src/index.ts';
 import { connectClusterKernels, type ClusterConnection } from '../src/cluster/index.ts';
-import { spawnPipelineWorker, writeScene, type WorkerChild } from './cluster-helpers.ts';
+import { REPO, spawnVantageWorker, writeScene, type WorkerChild } from './cluster-helpers.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-pipeline-cluster-'));
 const scene = path.join(tmp, 'scene.las');
@@ -29,7 +29,7 @@ let localFile = '';
 /** The CLI as a child process, asynchronously (the worker children's output is read meanwhile). */
 function vantage(args: string[], env: NodeJS.ProcessEnv): Promise<{ status: number; stdout: string; stderr: string }> {
   return new Promise((resolve) => {
-    execFile(process.execPath, [cli, ...args], { encoding: 'utf8', env, cwd: fileURLToPath(new URL('../../..', import.meta.url)), timeout: 100_000, killSignal: 'SIGKILL', maxBuffer: 1 << 24 },
+    execFile(process.execPath, [cli, ...args], { encoding: 'utf8', env, cwd: REPO, timeout: 100_000, killSignal: 'SIGKILL', maxBuffer: 1 << 24 },
       (e, stdout, stderr) => resolve({ status: e ? (typeof e.code === 'number' ? e.code : -1) : 0, stdout, stderr }));
   });
 }
@@ -43,7 +43,7 @@ beforeAll(async () => {
   [redis, s3] = await Promise.all([startRedis({ dir: path.join(tmp, 'redis') }), startSeaweedfs({ dir: path.join(tmp, 's3') }), writeScene(scene, POINTS, 23)]) as [RunningService, SeaweedfsService, void];
   Object.assign(process.env, s3.env);
   storage = s3.storageUrl('pipeline-test');
-  workers = [0, 1].map(() => spawnPipelineWorker(redis.url, storage, s3.env, 1, 1));
+  workers = [0, 1].map(() => spawnVantageWorker({ redis: redis.url, storage, env: s3.env, dir: tmp, concurrency: 1 }));
   localFile = path.join(tmp, 'local.las');
   const local = new Engine({ registry, threads: 2 });
   try { await runPlan(local, localFile); } finally { await local.close(); }
@@ -68,7 +68,7 @@ describe('a plan of pipelines/ through two queue workers', () => {
     const st = kernels.stats;
     expect(st.tasks).toBeGreaterThanOrEqual(20);
     expect(Object.keys(st.byWorker)).toHaveLength(2);
-    expect(workers.reduce((a, w) => a + w.done().length, 0)).toBe(st.tasks);
+    expect(workers.reduce((a, w) => a + w.done().filter((l) => l.startsWith('pipeline ')).length, 0)).toBe(st.tasks);
     expect(fs.readFileSync(out).equals(fs.readFileSync(localFile))).toBe(true);
   }, 120_000);
 
@@ -79,14 +79,15 @@ describe('a plan of pipelines/ through two queue workers', () => {
     const before = doomed.lines.length;
     const run = runPlan(engine, out);
     // Its second task of this run: by then it is in the middle of the plan's first neighbourhood filter.
-    await doomed.waitLine(/^start /);
-    await doomed.waitLine(/^start /);
-    doomed.child.kill('SIGKILL');
-    await new Promise((r) => doomed.child.once('exit', r));
+    await doomed.waitLine(/^task start: /);
+    await doomed.waitLine(/^task start: /);
+    // The process that runs the tasks, not its launcher (which would let it finish the task before it notices).
+    process.kill(doomed.pid(), 'SIGKILL');
+    await doomed.exited;
     const lost = doomed.unfinished();
     try { await run; } finally { await engine.close(); }
     expect(doomed.lines.length).toBeGreaterThan(before);
-    // The job it had started and not finished was finished by the survivor (a job keeps its id when taken over).
+    // The task it had started and not finished was finished by the survivor.
     expect(lost).toHaveLength(1);
     expect(survivor.done()).toContain(lost[0]);
     expect(fs.readFileSync(out).equals(fs.readFileSync(localFile))).toBe(true);

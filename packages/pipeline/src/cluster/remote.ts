@@ -40,7 +40,7 @@ export const DEFAULT_REMOTE_OPS: readonly KernelOp[] = ['knnMean', 'radiusCount'
 
 /** The part of @vantage/queue's TaskQueue this side uses. */
 export interface TaskRunner {
-  run<R>(kind: string, payload: unknown, opts?: { attempts?: number; backoffMs?: number }): Promise<R>;
+  run<R>(kind: string, payload: unknown, opts?: { attempts?: number; backoffMs?: number; label?: string }): Promise<R>;
 }
 
 /** A job's payload: where its arguments are and where its result goes. */
@@ -119,7 +119,9 @@ export class ClusterKernels implements RemoteKernels {
       const body = encodeObject({ op: task.op, args: task.args });
       await this.o.storage.put(job.input, body);
       const t1 = performance.now();
-      const reply = await this.o.queue.run<KernelJobReply>(KERNEL_JOB, job, { attempts: this.o.attempts ?? 5, backoffMs: this.o.backoffMs ?? 1000 });
+      // The label names the task in the workers' logs and in the error after the last attempt.
+      const label = `pipeline ${task.op} task ${id} (${job.points} points)`;
+      const reply = await this.o.queue.run<KernelJobReply>(KERNEL_JOB, job, { attempts: this.o.attempts ?? 5, backoffMs: this.o.backoffMs ?? 1000, label });
       const t2 = performance.now();
       const bytes = await this.o.storage.get(reply.output);
       const result = decodeObject<KernelResult<O>>(bytes, `result of ${task.op} task ${id}`);
