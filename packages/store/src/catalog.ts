@@ -6,7 +6,8 @@ import type { TypedArray } from '@vantage/las/types';
 import { allocLayerColumn } from '@vantage/codec';
 import type { PointChunk } from '@vantage/las/types';
 import type { BlobStore } from '@vantage/storage';
-import { downloadFolder, moveInto, uploadFolder } from './blobs.ts';
+import { moveInto, uploadFolder } from './blobs.ts';
+import { LocalCopies } from './copies.ts';
 import { StoreKeys, StoreLayout, decodeStoredLayer, decodeStoredNode, decodeStoredNodeAsync, layerFileIn, layerProductIn, nodesFileIn } from './files.ts';
 import { openBackends, type ConnectOptions } from './connect.ts';
 import type { RemoteCatalog } from './remote.ts';
@@ -111,11 +112,8 @@ export class Store {
   /** The shared catalog, when in PostgreSQL (then `db` is its replica). */
   private readonly remote: RemoteCatalog | null;
   private readonly ownsStorage: boolean;
-  /** Versions (`DatasetMeta.dir`) whose files are known to be in the store folder (storage mode). */
-  private readonly local = new Set<string>();
-  /** Layer folders (`layerDir`) known to be in the store folder (storage mode). */
-  private readonly localLayers = new Set<string>();
-  private readonly materializing = new Map<string, Promise<void>>();
+  /** Storage mode: the versions and layers whose files are in the store folder. */
+  private readonly copies: LocalCopies | null;
   private refreshing: Promise<boolean> | null = null;
   private refreshAgain = false;
 
@@ -126,6 +124,7 @@ export class Store {
     this.storage = o.storage ?? null;
     this.remote = o.remote ?? null;
     this.ownsStorage = o.ownsStorage ?? false;
+    this.copies = this.storage && new LocalCopies(this.layout, this.storage);
   }
 
   static open(root: string, opts: { create?: boolean } = {}): Store {
@@ -163,27 +162,17 @@ export class Store {
       if (!b.remote) {
         const store = new Store(root, Store.openCatalogFile(root, b.catalogFile, create), { storage: b.storage, ownsStorage: b.ownsStorage });
         store.cleanup();
-        store.noteLocalCopies();
+        store.copies?.note(store.listDatasets(), (id) => store.listLayers(id));
         return store;
       }
       const store = new Store(root, Store.openCatalogFile(root, new StoreLayout(root).replica, true), { storage: b.storage, remote: b.remote, ownsStorage: b.ownsStorage });
       await store.refresh();
       store.cleanup();
-      store.noteLocalCopies();
+      store.copies?.note(store.listDatasets(), (id) => store.listLayers(id));
       return store;
     } catch (e) {
       await b.close();
       throw e;
-    }
-  }
-
-  /** Storage mode: the versions and layers a previous process materialised here (cleanup kept the current ones). */
-  private noteLocalCopies(): void {
-    if (!this.storage) return;
-    for (const d of this.listDatasets()) {
-      if (!fs.existsSync(this.layout.dataset(d.dir))) continue;
-      this.local.add(d.dir);
-      for (const l of this.listLayers(d.id)) if (fs.existsSync(this.layerDir(l))) this.localLayers.add(this.layerDir(l));
     }
   }
 
@@ -214,11 +203,8 @@ export class Store {
         if (!r.changed) continue;
         changed = true;
         this.localWrites++;
-        for (const dir of r.droppedDatasets) this.dropLocalCopy(dir);
-        for (const l of r.droppedLayers) {
-          this.localLayers.delete(this.layerDir(l));
-          fs.rmSync(this.layerDir(l), { recursive: true, force: true });
-        }
+        for (const dir of r.droppedDatasets) this.copies?.dropVersion(dir);
+        for (const l of r.droppedLayers) this.copies?.dropLayer(l);
       } while (this.refreshAgain);
       return changed;
     };
@@ -353,7 +339,7 @@ export class Store {
       throw e;
     }
     moveInto(builtDir, this.layout.dataset(meta.dir));
-    this.local.add(meta.dir);
+    this.copies!.addVersion(meta.dir);
     await this.afterCommit();
     if (previous && previous.dir !== meta.dir) await this.removeVersion(previous.dir);
   }
@@ -371,18 +357,11 @@ export class Store {
    * unreferenced objects (reported): the write itself stands.
    */
   private async removeVersion(dir: string): Promise<void> {
-    this.dropLocalCopy(dir);
+    this.copies?.dropVersion(dir);
     await this.storage?.deletePrefix(StoreKeys.dataset(dir))
       .catch((e: Error) => console.warn(`vantage store: objects under ${StoreKeys.dataset(dir)} in ${this.storage!.url} were not all removed (nothing refers to them): ${e.message}`));
   }
 
-  /** A version's local copy (its layers' included) removed, and forgotten. */
-  private dropLocalCopy(dir: string): void {
-    this.local.delete(dir);
-    const folder = this.layout.dataset(dir);
-    for (const l of this.localLayers) if (l.startsWith(folder + path.sep)) this.localLayers.delete(l);
-    fs.rmSync(folder, { recursive: true, force: true });
-  }
 
   /** The embedded catalog's rows of a publication, in one transaction. */
   private commitDataset(meta: DatasetMeta, nodes: NodeRecord[]): void {
@@ -457,13 +436,13 @@ export class Store {
   async readNodePayloadAsync(dataset: string | DatasetMeta, node: NodeRecord): Promise<Buffer> {
     const meta = this.metaOf(dataset);
     const what = `Node ${node.key} of dataset ${meta.id}`;
-    if (this.storage && !this.local.has(meta.dir)) return this.storage.getRange(StoreKeys.nodes(meta.dir), node.byteOffset, node.byteSize);
+    if (this.storage && !this.copies!.hasVersion(meta.dir)) return this.storage.getRange(StoreKeys.nodes(meta.dir), node.byteOffset, node.byteSize);
     return readRange(this.layout.nodesFile(meta.dir), node.byteOffset, node.byteSize, what);
   }
 
   /** A layer's node payload as stored (brotli-compressed vpl1), through the storage backend. */
   async readLayerPayloadAsync(layer: LayerMeta, rec: LayerNodeRecord): Promise<Buffer> {
-    if (this.storage && !this.localLayers.has(this.layerDir(layer))) {
+    if (this.storage && !this.copies!.hasLayer(layer)) {
       return this.storage.getRange(StoreKeys.layerFile(layer.datasetDir, layer.name, layer.version), rec.byteOffset, rec.byteSize);
     }
     return readRange(this.layerFile(layer), rec.byteOffset, rec.byteSize, `Layer ${layer.name} node ${rec.key} of dataset ${layer.datasetId}`);
@@ -474,7 +453,7 @@ export class Store {
     const meta = typeof dataset === 'string' ? this.getDataset(dataset) : dataset;
     if (!meta?.thumbnail) return null;
     try {
-      if (this.storage && !this.local.has(meta.dir)) return await this.storage.get(StoreKeys.thumbnail(meta.dir));
+      if (this.storage && !this.copies!.hasVersion(meta.dir)) return await this.storage.get(StoreKeys.thumbnail(meta.dir));
       return await fs.promises.readFile(this.layout.thumbnailFile(meta.dir));
     } catch (e) {
       // By name: @vantage/storage (and the AWS SDK under it) is loaded only by a store that has a backend.
@@ -490,32 +469,10 @@ export class Store {
    * work as on the embedded store. Without a storage backend the files are local already.
    */
   async materialize(datasetId: string): Promise<void> {
-    if (!this.storage) return;
+    if (!this.copies) return;
     const meta = this.getDataset(datasetId);
     if (!meta) throw new Error(`No dataset "${datasetId}" in store ${this.root}`);
-    const layers = this.listLayers(datasetId);
-    const key = `${meta.dir}\n${layers.map((l) => `${l.name}@${l.version}`).join(',')}`;
-    let p = this.materializing.get(key);
-    if (!p) {
-      p = this.materializeVersion(meta, layers).finally(() => this.materializing.delete(key));
-      this.materializing.set(key, p);
-    }
-    return p;
-  }
-
-  private async materializeVersion(meta: DatasetMeta, layers: LayerMeta[]): Promise<void> {
-    const storage = this.storage!;
-    const dest = this.layout.dataset(meta.dir);
-    const work = (what: string): string => this.layout.ingestWork(`materialize-${what}`);
-    if (!fs.existsSync(dest)) await downloadFolder(storage, StoreKeys.dataset(meta.dir), work(meta.id), dest, StoreKeys.layers(meta.dir));
-    for (const l of layers) {
-      const ldest = this.layerDir(l);
-      if (!fs.existsSync(ldest)) await downloadFolder(storage, StoreKeys.layer(l.datasetDir, l.name, l.version), work(`${meta.id}-${l.name}`), ldest);
-    }
-    // Still current (a refresh meanwhile may have dropped the version and its folder)?
-    if (this.getDataset(meta.id)?.dir !== meta.dir || !fs.existsSync(dest)) return;
-    this.local.add(meta.dir);
-    for (const l of layers) if (fs.existsSync(this.layerDir(l))) this.localLayers.add(this.layerDir(l));
+    return this.copies.materialize(meta, this.listLayers(datasetId), () => this.getDataset(meta.id)?.dir === meta.dir);
   }
 
   private metaOf(dataset: string | DatasetMeta): DatasetMeta {
@@ -705,7 +662,7 @@ export class Store {
     // This host's copy of the dataset version (if it has one) gets the layer's folder; else it is not needed.
     if (fs.existsSync(this.layout.dataset(meta.datasetDir))) {
       moveInto(builtDir, this.layerDir(meta));
-      this.localLayers.add(this.layerDir(meta));
+      this.copies!.addLayer(meta);
     } else {
       fs.rmSync(builtDir, { recursive: true, force: true });
     }
@@ -715,8 +672,8 @@ export class Store {
 
   /** A removed layer publication's local copy and objects (after the commit that removed its rows). */
   private async removeLayerFiles(layer: LayerMeta): Promise<void> {
-    this.localLayers.delete(this.layerDir(layer));
-    fs.rmSync(this.layerDir(layer), { recursive: true, force: true });
+    if (this.copies) this.copies.dropLayer(layer);
+    else fs.rmSync(this.layerDir(layer), { recursive: true, force: true });
     const prefix = StoreKeys.layer(layer.datasetDir, layer.name, layer.version);
     await this.storage?.deletePrefix(prefix)
       .catch((e: Error) => console.warn(`vantage store: objects under ${prefix} in ${this.storage!.url} were not all removed (nothing refers to them): ${e.message}`));
