@@ -39,9 +39,12 @@ function redisCommand(port: number, ...args: string[]): Promise<string> {
   });
 }
 
+/** The environment of a single-host command: none of the cluster settings, whatever the caller's. */
+const SINGLE = Object.fromEntries(Object.entries(process.env).filter(([k]) => !/^VANTAGE_(STORAGE|DB|REDIS)$/.test(k))) as Record<string, string>;
+
 /** `vantage ingest` of one file into the cluster (this process is the coordinator's host); resolves with its JSON. */
 function clusterIngest(env: Record<string, string>, file: string, id: string, into: string): { child: ReturnType<typeof spawn>; done: Promise<any> } {
-  const child = spawn(process.execPath, [CLI, 'ingest', file, '--into', into, '--dataset', id, ...PLAN, '--json'], { cwd: REPO_ROOT, env: { ...process.env, ...env }, stdio: ['ignore', 'pipe', 'pipe'] });
+  const child = spawn(process.execPath, [CLI, 'ingest', file, '--into', into, '--dataset', id, ...PLAN, '--json'], { cwd: REPO_ROOT, env: { ...SINGLE, ...env }, stdio: ['ignore', 'pipe', 'pipe'] });
   let out = '';
   let err = '';
   child.stdout!.on('data', (d) => (out += d));
@@ -60,11 +63,12 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
   beforeAll(async () => {
     tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-cluster-'));
     scene = path.join(tmp, 'scene.laz');
-    const g = spawnSync(process.execPath, [CLI, 'generate', '--points', '1M', '--seed', '7', '--out', scene, '--json'], { encoding: 'utf8', cwd: REPO_ROOT, timeout: 60_000 });
+    const g = spawnSync(process.execPath, [CLI, 'generate', '--points', '1M', '--seed', '7', '--out', scene, '--json'], { encoding: 'utf8', cwd: REPO_ROOT, env: SINGLE, timeout: 60_000 });
     expect(g.status, g.stderr).toBe(0);
     c = await startLocalCluster({ dir: path.join(tmp, 'cluster'), port: await freePort(), servers: 2, workers: 2 });
-    // This process reads the cluster as any host does: by its environment (the S3 credentials).
-    Object.assign(process.env, c.env);
+    // This process reads the cluster's objects as any host does: with the S3 credentials in its environment. The
+    // cluster's VANTAGE_* settings go only to the commands meant to run in the cluster (cluster()).
+    for (const [k, v] of Object.entries(c.env)) if (k.startsWith('AWS_')) process.env[k] = v;
     // A user, in the shared access database (every replica's).
     const access = await AccessControl.open({ db: c.db, datasetExists: () => true });
     try {
@@ -93,7 +97,7 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
   it('ingests through the queue on 2 workers (one SIGKILLed mid-job) into S3 + PostgreSQL: the nodes of a single-host ingest, byte for byte', async () => {
     // The reference: the same files and settings into a plain store folder, in this one process.
     for (const [id, file] of [['autzen', REAL], ['scene', scene]] as const) {
-      const r = spawnSync(process.execPath, [CLI, 'ingest', file, '--into', path.join(tmp, 'single'), '--dataset', id, ...PLAN, '--json'], { encoding: 'utf8', cwd: REPO_ROOT, timeout: 120_000 });
+      const r = spawnSync(process.execPath, [CLI, 'ingest', file, '--into', path.join(tmp, 'single'), '--dataset', id, ...PLAN, '--json'], { encoding: 'utf8', cwd: REPO_ROOT, env: SINGLE, timeout: 120_000 });
       expect(r.status, r.stderr).toBe(0);
     }
     const autzen = clusterIngest(c!.env, REAL, 'autzen', path.join(tmp, 'coordinator'));
@@ -141,6 +145,20 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
       single.close();
       await reader.close();
     }
+  }, 200_000);
+
+  it('a pipeline job across the workers writes the same file as a single-host run', async () => {
+    const run = (out: string, env: Record<string, string>) => spawnSync(process.execPath,
+      [CLI, 'run', 'pipelines/classify.json', '--set', `read.path=${REAL}`, '--set', `write.path=${out}`, '--no-progress', '--json'],
+      { encoding: 'utf8', cwd: REPO_ROOT, env, timeout: 150_000 });
+    const single = run(path.join(tmp, 'classified-single.laz'), SINGLE);
+    expect(single.status, single.stderr).toBe(0);
+    const clustered = run(path.join(tmp, 'classified-cluster.laz'), { ...SINGLE, ...c!.env });
+    expect(clustered.status, clustered.stderr).toBe(0);
+    const a = fs.readFileSync(path.join(tmp, 'classified-single.laz'));
+    const b = fs.readFileSync(path.join(tmp, 'classified-cluster.laz'));
+    expect(b.length).toBe(a.length);
+    expect(b.equals(a)).toBe(true);
   }, 200_000);
 
   it('a session made through one replica works through the other', async () => {
