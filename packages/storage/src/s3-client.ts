@@ -3,7 +3,13 @@
  * and timeouts), its credentials from the agreed configuration, and the one translation of SDK failures into
  * one-line messages (name, HTTP status, first line of the message: never an SDK stack).
  */
-import { ListBucketsCommand, S3Client, type S3ClientConfig } from '@aws-sdk/client-s3';
+import type { S3ClientConfig } from '@aws-sdk/client-s3';
+
+/** The SDK module. Imported on first use: loading it costs a process ~0.3 s (measured here), which the embedded
+ * default (no S3 configured), and every importer of this package for its types and LocalBlobStore, must not pay. */
+export type S3Sdk = typeof import('@aws-sdk/client-s3');
+let sdkP: Promise<S3Sdk> | null = null;
+export const loadSdk = (): Promise<S3Sdk> => (sdkP ??= import('@aws-sdk/client-s3'));
 
 // The project runs on Node 20 on purpose; the SDK's notice that its 2027 releases need Node 22 is noise on every
 // process start (and in every test's output). Only the notice is switched off, never an error.
@@ -24,7 +30,7 @@ export function credentialsFromEnv(where: string): S3Credentials | undefined {
   throw new Error(`storage ${where}: no S3 credentials: set AWS_ACCESS_KEY_ID and AWS_SECRET_ACCESS_KEY (or AWS_PROFILE)`);
 }
 
-export function makeClient(o: { endpoint?: string; region?: string; credentials?: S3Credentials }): S3Client {
+export function clientConfig(o: { endpoint?: string; region?: string; credentials?: S3Credentials }): S3ClientConfig {
   const config: S3ClientConfig = {
     region: o.region ?? 'us-east-1',
     endpoint: o.endpoint,
@@ -37,7 +43,7 @@ export function makeClient(o: { endpoint?: string; region?: string; credentials?
     maxAttempts: 3,
     requestHandler: { connectionTimeout: 5000, requestTimeout: 120_000 },
   };
-  return new S3Client(config);
+  return config;
 }
 
 interface SdkError {
@@ -63,9 +69,10 @@ export const describe = (e: unknown): string => {
 
 /** The buckets an endpoint lists with these credentials (the SeaweedFS service's readiness check). */
 export async function listBuckets(o: { endpoint: string; region?: string; credentials: S3Credentials }): Promise<string[]> {
-  const client = makeClient({ ...o, region: o.region ?? 'us-east-1' });
+  const m = await loadSdk();
+  const client = new m.S3Client(clientConfig({ ...o, region: o.region ?? 'us-east-1' }));
   try {
-    const r = await client.send(new ListBucketsCommand({}));
+    const r = await client.send(new m.ListBucketsCommand({}));
     return (r.Buckets ?? []).map((b) => b.Name ?? '');
   } catch (e) {
     throw new Error(`S3 ListBuckets at ${o.endpoint} failed: ${describe(e)}`);

@@ -4,21 +4,7 @@
  * on first use when missing. Failures become one-line errors naming the operation, the key, the bucket and the
  * endpoint (never an SDK stack); a missing key is a BlobNotFoundError like a missing file.
  */
-import {
-  AbortMultipartUploadCommand,
-  CompleteMultipartUploadCommand,
-  CreateBucketCommand,
-  CreateMultipartUploadCommand,
-  DeleteObjectCommand,
-  DeleteObjectsCommand,
-  GetObjectCommand,
-  HeadBucketCommand,
-  HeadObjectCommand,
-  ListObjectsV2Command,
-  PutObjectCommand,
-  type S3Client,
-  UploadPartCommand,
-} from '@aws-sdk/client-s3';
+import type { S3Client, S3ClientConfig } from '@aws-sdk/client-s3';
 import { randomBytes } from 'node:crypto';
 import fs from 'node:fs';
 import path from 'node:path';
@@ -27,7 +13,7 @@ import { pipeline } from 'node:stream/promises';
 import { checkKey, checkPrefix } from './keys.ts';
 import { checkRange } from './local.ts';
 import { BlobNotFoundError, type BlobStore } from './types.ts';
-import { credentialsFromEnv, describe, isNotFound, makeClient, nameOf, statusOf, type S3Credentials } from './s3-client.ts';
+import { clientConfig, credentialsFromEnv, describe, isNotFound, loadSdk, nameOf, statusOf, type S3Credentials, type S3Sdk } from './s3-client.ts';
 
 export { listBuckets, type S3Credentials } from './s3-client.ts';
 
@@ -59,7 +45,10 @@ export class S3BlobStore implements BlobStore {
   readonly prefix: string;
   readonly endpoint: string | undefined;
   readonly region: string;
-  private readonly client: S3Client;
+  private readonly config: S3ClientConfig;
+  /** Set by ensureBucket, which every operation awaits first (the SDK is loaded then, not at import). */
+  private client: S3Client | undefined;
+  private m!: S3Sdk;
   private readonly pageSize: number;
   private readonly threshold: number;
   private readonly partSize: number;
@@ -78,7 +67,7 @@ export class S3BlobStore implements BlobStore {
     this.threshold = o.multipartThreshold ?? 16 * MiB;
     this.partSize = Math.max(5 * MiB, o.partSize ?? 8 * MiB);
     const where = `s3://${this.bucket}`;
-    this.client = makeClient({ endpoint: this.endpoint, region: this.region, credentials: o.credentials ?? credentialsFromEnv(where) });
+    this.config = clientConfig({ endpoint: this.endpoint, region: this.region, credentials: o.credentials ?? credentialsFromEnv(where) });
   }
 
   /** Where, in errors: the bucket (and prefix) and the endpoint. */
@@ -99,14 +88,18 @@ export class S3BlobStore implements BlobStore {
   /** Makes the bucket when it is missing (once per instance; a failure is retried by the next call). */
   private ensureBucket(): Promise<void> {
     this.ready ??= (async () => {
+      if (!this.client) {
+        this.m = await loadSdk();
+        this.client = new this.m.S3Client(this.config);
+      }
       try {
-        await this.client.send(new HeadBucketCommand({ Bucket: this.bucket }));
+        await this.client!.send(new this.m.HeadBucketCommand({ Bucket: this.bucket }));
         return;
       } catch (e) {
         if (statusOf(e) !== 404 && nameOf(e) !== 'NotFound' && nameOf(e) !== 'NoSuchBucket') throw this.fail('HeadBucket', '', e);
       }
       try {
-        await this.client.send(new CreateBucketCommand({ Bucket: this.bucket }));
+        await this.client!.send(new this.m.CreateBucketCommand({ Bucket: this.bucket }));
       } catch (e) {
         const n = nameOf(e);
         if (n !== 'BucketAlreadyOwnedByYou' && n !== 'BucketAlreadyExists') throw this.fail('CreateBucket', '', e);
@@ -122,7 +115,7 @@ export class S3BlobStore implements BlobStore {
     const Key = this.full(key);
     await this.ensureBucket();
     try {
-      const r = await this.client.send(new GetObjectCommand({ Bucket: this.bucket, Key }));
+      const r = await this.client!.send(new this.m.GetObjectCommand({ Bucket: this.bucket, Key }));
       const bytes = await r.Body!.transformToByteArray();
       return Buffer.from(bytes.buffer, bytes.byteOffset, bytes.byteLength);
     } catch (e) {
@@ -144,7 +137,7 @@ export class S3BlobStore implements BlobStore {
     }
     let out: Buffer;
     try {
-      const r = await this.client.send(new GetObjectCommand({ Bucket: this.bucket, Key, Range: `bytes=${offset}-${offset + length - 1}` }));
+      const r = await this.client!.send(new this.m.GetObjectCommand({ Bucket: this.bucket, Key, Range: `bytes=${offset}-${offset + length - 1}` }));
       const bytes = await r.Body!.transformToByteArray();
       out = Buffer.from(bytes.buffer, bytes.byteOffset, bytes.byteLength);
     } catch (e) {
@@ -163,7 +156,7 @@ export class S3BlobStore implements BlobStore {
     const Key = this.full(key);
     await this.ensureBucket();
     try {
-      await this.client.send(new PutObjectCommand({ Bucket: this.bucket, Key, Body: body, ContentLength: body.byteLength }));
+      await this.client!.send(new this.m.PutObjectCommand({ Bucket: this.bucket, Key, Body: body, ContentLength: body.byteLength }));
     } catch (e) {
       throw this.fail('PUT', key, e);
     }
@@ -175,7 +168,7 @@ export class S3BlobStore implements BlobStore {
     await this.ensureBucket();
     if (size <= this.threshold) {
       try {
-        await this.client.send(new PutObjectCommand({ Bucket: this.bucket, Key, Body: await fs.promises.readFile(file), ContentLength: size }));
+        await this.client!.send(new this.m.PutObjectCommand({ Bucket: this.bucket, Key, Body: await fs.promises.readFile(file), ContentLength: size }));
       } catch (e) {
         throw this.fail('PUT', key, e);
       }
@@ -191,7 +184,7 @@ export class S3BlobStore implements BlobStore {
   private async multipart(key: string, Key: string, file: string, size: number): Promise<void> {
     let uploadId: string;
     try {
-      const r = await this.client.send(new CreateMultipartUploadCommand({ Bucket: this.bucket, Key }));
+      const r = await this.client!.send(new this.m.CreateMultipartUploadCommand({ Bucket: this.bucket, Key }));
       uploadId = r.UploadId!;
     } catch (e) {
       throw this.fail('CreateMultipartUpload', key, e);
@@ -214,7 +207,7 @@ export class S3BlobStore implements BlobStore {
             got += bytesRead;
           }
           try {
-            const r = await this.client.send(new UploadPartCommand({ Bucket: this.bucket, Key, UploadId: uploadId, PartNumber: i + 1, Body: buf, ContentLength: len }));
+            const r = await this.client!.send(new this.m.UploadPartCommand({ Bucket: this.bucket, Key, UploadId: uploadId, PartNumber: i + 1, Body: buf, ContentLength: len }));
             etags[i] = r.ETag!;
           } catch (e) {
             throw this.fail(`UploadPart ${i + 1}/${count}`, key, e);
@@ -223,14 +216,14 @@ export class S3BlobStore implements BlobStore {
       };
       await Promise.all(Array.from({ length: Math.min(PART_CONCURRENCY, count) }, lane));
       try {
-        await this.client.send(
-          new CompleteMultipartUploadCommand({ Bucket: this.bucket, Key, UploadId: uploadId, MultipartUpload: { Parts: etags.map((ETag, i) => ({ ETag, PartNumber: i + 1 })) } }),
+        await this.client!.send(
+          new this.m.CompleteMultipartUploadCommand({ Bucket: this.bucket, Key, UploadId: uploadId, MultipartUpload: { Parts: etags.map((ETag, i) => ({ ETag, PartNumber: i + 1 })) } }),
         );
       } catch (e) {
         throw this.fail('CompleteMultipartUpload', key, e);
       }
     } catch (e) {
-      await this.client.send(new AbortMultipartUploadCommand({ Bucket: this.bucket, Key, UploadId: uploadId })).catch(() => undefined);
+      await this.client!.send(new this.m.AbortMultipartUploadCommand({ Bucket: this.bucket, Key, UploadId: uploadId })).catch(() => undefined);
       throw e;
     } finally {
       await fh.close();
@@ -244,7 +237,7 @@ export class S3BlobStore implements BlobStore {
     await fs.promises.mkdir(path.dirname(target), { recursive: true });
     const tmp = path.join(path.dirname(target), `.${path.basename(target)}.tmp-${randomBytes(6).toString('hex')}`);
     try {
-      const r = await this.client.send(new GetObjectCommand({ Bucket: this.bucket, Key }));
+      const r = await this.client!.send(new this.m.GetObjectCommand({ Bucket: this.bucket, Key }));
       await pipeline(r.Body as Readable, fs.createWriteStream(tmp));
       await fs.promises.rename(tmp, target);
     } catch (e) {
@@ -258,7 +251,7 @@ export class S3BlobStore implements BlobStore {
     const Key = this.full(key);
     await this.ensureBucket();
     try {
-      const r = await this.client.send(new HeadObjectCommand({ Bucket: this.bucket, Key }));
+      const r = await this.client!.send(new this.m.HeadObjectCommand({ Bucket: this.bucket, Key }));
       return { size: r.ContentLength ?? 0 };
     } catch (e) {
       if (isNotFound(e)) return null;
@@ -275,7 +268,7 @@ export class S3BlobStore implements BlobStore {
     do {
       let page;
       try {
-        page = await this.client.send(new ListObjectsV2Command({ Bucket: this.bucket, Prefix: Prefix || undefined, MaxKeys: this.pageSize, ContinuationToken: token }));
+        page = await this.client!.send(new this.m.ListObjectsV2Command({ Bucket: this.bucket, Prefix: Prefix || undefined, MaxKeys: this.pageSize, ContinuationToken: token }));
       } catch (e) {
         throw this.fail('LIST', prefix || '(all keys)', e);
       }
@@ -291,7 +284,7 @@ export class S3BlobStore implements BlobStore {
     const Key = this.full(key);
     await this.ensureBucket();
     try {
-      await this.client.send(new DeleteObjectCommand({ Bucket: this.bucket, Key }));
+      await this.client!.send(new this.m.DeleteObjectCommand({ Bucket: this.bucket, Key }));
     } catch (e) {
       if (isNotFound(e)) return; // deleting what is not there is done, as with a file
       throw this.fail('DELETE', key, e);
@@ -306,7 +299,7 @@ export class S3BlobStore implements BlobStore {
       const batch = keys.slice(i, i + 1000);
       let r;
       try {
-        r = await this.client.send(new DeleteObjectsCommand({ Bucket: this.bucket, Delete: { Objects: batch.map((k) => ({ Key: this.full(k) })), Quiet: true } }));
+        r = await this.client!.send(new this.m.DeleteObjectsCommand({ Bucket: this.bucket, Delete: { Objects: batch.map((k) => ({ Key: this.full(k) })), Quiet: true } }));
       } catch (e) {
         throw this.fail('DeleteObjects', `${prefix}*`, e);
       }
@@ -317,6 +310,6 @@ export class S3BlobStore implements BlobStore {
   }
 
   async close(): Promise<void> {
-    this.client.destroy();
+    this.client?.destroy();
   }
 }

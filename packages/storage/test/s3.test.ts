@@ -44,7 +44,8 @@ describe('S3BlobStore specifics', () => {
 
   it('aborts a multipart upload that fails: no object, no parts left behind', async () => {
     const b = new S3BlobStore({ bucket: 'multipart-abort', endpoint: sw.endpoint });
-    // The store's client, with its second part upload failing as a dropped connection would.
+    // The store's client (made by its first request), with its second part upload failing as a dropped connection would.
+    await b.head('none');
     const client = (b as unknown as { client: S3Client }).client;
     const send = client.send.bind(client);
     let parts = 0;
