@@ -7,7 +7,8 @@
  * .tmp/bench-cluster and reused) into it (payloads in S3, catalog in PostgreSQL), makes it public, and drives
  * autocannon with the same pseudo-random sequence of node URLs as bench:tiles (Accept-Encoding: br,
  * BENCH_CONNECTIONS = 50 connections, BENCH_SECONDS = 10 s each, after a warm-up pass that also fills each
- * replica's in-memory payload cache from S3). Prints requests/s, p50/p99 latency and MB/s of each setup.
+ * replica's in-memory payload cache from S3), the three setups interleaved BENCH_ROUNDS (3) times. Prints the
+ * median requests/s (and range), p50/p99 latency and MB/s of each setup.
  * Everything runs on this machine: autocannon, nginx, the replicas and the engines share its CPUs.
  */
 import { execFileSync } from 'node:child_process';
@@ -33,6 +34,7 @@ const cli = path.join(REPO_ROOT, 'apps/cli/bin/vantage.js');
 const points = process.env.BENCH_POINTS ?? '3M';
 const connections = Number(process.env.BENCH_CONNECTIONS ?? 50);
 const seconds = Number(process.env.BENCH_SECONDS ?? 10);
+const rounds = Number(process.env.BENCH_ROUNDS ?? 3);
 const keep = path.join(REPO_ROOT, '.tmp', 'bench-cluster');
 fs.mkdirSync(keep, { recursive: true });
 const sceneLas = path.join(keep, `scene-${points}.las`);
@@ -55,7 +57,7 @@ const stop = async (): Promise<void> => {
 };
 process.once('SIGINT', () => void stop().then(() => process.exit(130)));
 
-interface Row { setup: string; reqPerS: number; p50: number; p99: number; mbPerS: number; errors: number; non2xx: number }
+interface Row { setup: string; reqPerS: number; p50: number; p99: number; mbPerS: number; errors: number; non2xx: number; range: [number, number] }
 const rows: Row[] = [];
 try {
   Object.assign(process.env, c.env);
@@ -92,7 +94,7 @@ try {
     }
   }
 
-  const drive = async (setup: string, base: string): Promise<void> => {
+  const drive = async (base: string): Promise<CannonResult> => {
     const once = (duration: number) => {
       let i = 0;
       return autocannon({
@@ -101,25 +103,42 @@ try {
         requests: [{ method: 'GET', setupRequest: (req: any) => ({ ...req, path: urls[i++ % urls.length] }) }],
       });
     };
-    await once(3); // warm-up: JIT, keep-alive connections, each replica's payload cache from S3
-    const r = await once(seconds);
-    rows.push({ setup, reqPerS: r.requests.average, p50: r.latency.p50, p99: r.latency.p99, mbPerS: r.throughput.average / 1e6, errors: r.errors + r.timeouts, non2xx: r.non2xx });
-    console.error(`${setup}: ${Math.round(r.requests.average)} req/s`);
+    await once(2); // warm-up: JIT, keep-alive connections, each replica's payload cache from S3
+    return once(seconds);
   };
+  // The setups interleaved, BENCH_ROUNDS times (default 3), each figure the median of its rounds: on a machine
+  // whose load moves (other processes), one run of each would measure the load as much as the setup.
   const host = (u: string) => new URL(u).host;
-  await drive('direct to one replica', c.servers[0].url);
-  await c.nginx.setUpstreams([host(c.servers[0].url)]);
-  await drive('nginx, 1 replica', c.url);
-  await c.nginx.setUpstreams(c.servers.map((s) => host(s.url)));
-  await drive('nginx, 2 replicas', c.url);
+  const setups: { name: string; prepare: () => Promise<void>; base: string }[] = [
+    { name: 'direct to one replica', prepare: async () => undefined, base: c.servers[0].url },
+    { name: 'nginx, 1 replica', prepare: () => c.nginx.setUpstreams([host(c.servers[0].url)]), base: c.url },
+    { name: 'nginx, 2 replicas', prepare: () => c.nginx.setUpstreams(c.servers.map((s) => host(s.url))), base: c.url },
+  ];
+  const results = new Map<string, CannonResult[]>(setups.map((s) => [s.name, []]));
+  for (let round = 1; round <= rounds; round++) {
+    for (const s of setups) {
+      await s.prepare();
+      const r = await drive(s.base);
+      results.get(s.name)!.push(r);
+      console.error(`round ${round}, ${s.name}: ${Math.round(r.requests.average)} req/s (load ${os.loadavg()[0].toFixed(1)})`);
+    }
+  }
+  const median = (xs: number[]): number => { const v = [...xs].sort((a, b) => a - b); return v[Math.floor(v.length / 2)]; };
+  for (const [setup, rs] of results) {
+    rows.push({
+      setup, reqPerS: median(rs.map((r) => r.requests.average)), p50: median(rs.map((r) => r.latency.p50)), p99: median(rs.map((r) => r.latency.p99)),
+      mbPerS: median(rs.map((r) => r.throughput.average)) / 1e6, errors: rs.reduce((n, r) => n + r.errors + r.timeouts, 0), non2xx: rs.reduce((n, r) => n + r.non2xx, 0),
+      range: [Math.min(...rs.map((r) => r.requests.average)), Math.max(...rs.map((r) => r.requests.average))],
+    });
+  }
 } finally {
   await stop();
 }
 
 const load = os.loadavg().map((l) => l.toFixed(1)).join(' ');
-console.log(`\ncluster serving: ${points} points, ${connections} connections, ${seconds} s each, ${os.availableParallelism()} cores, load ${load}\n`);
-console.log('| setup | req/s | p50 ms | p99 ms | MB/s | errors | non-2xx |');
-console.log('|---|---:|---:|---:|---:|---:|---:|');
-for (const r of rows) console.log(`| ${r.setup} | ${Math.round(r.reqPerS)} | ${r.p50} | ${r.p99} | ${r.mbPerS.toFixed(1)} | ${r.errors} | ${r.non2xx} |`);
-fs.writeFileSync(path.join(keep, 'last.json'), JSON.stringify({ points, connections, seconds, cores: os.availableParallelism(), load, rows }, null, 2));
+console.log(`\ncluster serving: ${points} points, ${connections} connections, ${seconds} s x ${rounds} rounds each (medians), ${os.availableParallelism()} cores, load at the end ${load}\n`);
+console.log('| setup | req/s (median) | req/s range | p50 ms | p99 ms | MB/s | errors | non-2xx |');
+console.log('|---|---:|---:|---:|---:|---:|---:|---:|');
+for (const r of rows) console.log(`| ${r.setup} | ${Math.round(r.reqPerS)} | ${Math.round(r.range[0])}–${Math.round(r.range[1])} | ${r.p50} | ${r.p99} | ${r.mbPerS.toFixed(1)} | ${r.errors} | ${r.non2xx} |`);
+fs.writeFileSync(path.join(keep, 'last.json'), JSON.stringify({ points, connections, seconds, rounds, cores: os.availableParallelism(), load, rows }, null, 2));
 process.exit(rows.every((r) => r.errors === 0 && r.non2xx === 0) ? 0 : 1);
