@@ -87,6 +87,9 @@ export const DatasetMetaSchema = z.object({
 });
 export type DatasetMeta = z.infer<typeof DatasetMetaSchema>;
 
+/** Stores this process connected to a storage backend or a shared catalog, by resolved root (see `Store.open`). */
+const connected = new Map<string, Store>();
+
 /**
  * A store is a folder: `catalog.sqlite` plus `datasets/<id>@<build>/nodes.bin` (the layout: files.ts).
  * A dataset becomes visible only when its folder is in place *and* its catalog rows commit,
@@ -112,22 +115,34 @@ export class Store {
   /** The shared catalog, when in PostgreSQL (then `db` is its replica). */
   private readonly remote: RemoteCatalog | null;
   private readonly ownsStorage: boolean;
+  /** False for a view (`open` on a connected root): the connected store closes the shared parts. */
+  private readonly ownsRemote: boolean;
   /** Storage mode: the versions and layers whose files are in the store folder. */
   private readonly copies: LocalCopies | null;
   private refreshing: Promise<boolean> | null = null;
   private refreshAgain = false;
 
-  private constructor(root: string, db: Database.Database, o: { storage?: BlobStore | null; remote?: RemoteCatalog | null; ownsStorage?: boolean } = {}) {
+  private constructor(root: string, db: Database.Database, o: { storage?: BlobStore | null; remote?: RemoteCatalog | null; ownsStorage?: boolean; ownsRemote?: boolean; copies?: LocalCopies | null } = {}) {
     this.root = root;
     this.layout = new StoreLayout(root);
     this.db = db;
     this.storage = o.storage ?? null;
     this.remote = o.remote ?? null;
     this.ownsStorage = o.ownsStorage ?? false;
-    this.copies = this.storage && new LocalCopies(this.layout, this.storage);
+    this.ownsRemote = o.ownsRemote ?? true;
+    this.copies = o.copies !== undefined ? o.copies : this.storage && new LocalCopies(this.layout, this.storage);
   }
 
+  /**
+   * The embedded store (synchronous). On a folder this process has `connect`ed to a storage backend or a shared
+   * catalog it is a view of that store instead (its own catalog connection; the backends shared, closed by the
+   * connected store): the pipeline's stages and other synchronous callers open stores by folder.
+   */
   static open(root: string, opts: { create?: boolean } = {}): Store {
+    const c = connected.get(path.resolve(root));
+    if (c) {
+      return new Store(root, Store.openCatalogFile(root, c.db.name, false), { storage: c.storage, remote: c.remote, copies: c.copies, ownsRemote: false });
+    }
     const store = new Store(root, Store.openCatalogFile(root, new StoreLayout(root).catalog, opts.create ?? true));
     store.cleanup();
     return store;
@@ -163,12 +178,14 @@ export class Store {
         const store = new Store(root, Store.openCatalogFile(root, b.catalogFile, create), { storage: b.storage, ownsStorage: b.ownsStorage });
         store.cleanup();
         store.copies?.note(store.listDatasets(), (id) => store.listLayers(id));
+        if (store.storage) connected.set(path.resolve(root), store);
         return store;
       }
       const store = new Store(root, Store.openCatalogFile(root, new StoreLayout(root).replica, true), { storage: b.storage, remote: b.remote, ownsStorage: b.ownsStorage });
       await store.refresh();
       store.cleanup();
       store.copies?.note(store.listDatasets(), (id) => store.listLayers(id));
+      connected.set(path.resolve(root), store);
       return store;
     } catch (e) {
       await b.close();
@@ -179,8 +196,9 @@ export class Store {
   /** Closes the catalog (and, in cluster mode, the shared catalog's pool and the storage opened from a URL). */
   close(): Promise<void> {
     this.db.close();
-    if (!this.remote && !this.ownsStorage) return Promise.resolve();
-    return Promise.all([this.remote?.sql.close(), this.ownsStorage ? this.storage?.close() : undefined]).then(() => {});
+    if (connected.get(path.resolve(this.root)) === this) connected.delete(path.resolve(this.root));
+    if (!(this.remote && this.ownsRemote) && !this.ownsStorage) return Promise.resolve();
+    return Promise.all([this.ownsRemote ? this.remote?.sql.close() : undefined, this.ownsStorage ? this.storage?.close() : undefined]).then(() => {});
   }
 
   /**

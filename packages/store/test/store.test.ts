@@ -229,6 +229,19 @@ describe('cluster mode: two hosts on one PostgreSQL catalog and one bucket', () 
       b = await cluster.open('two', 'b');
       expect(b.readNodePayload('shared', srcNodes[1]).equals(srcPayload(srcNodes[1]))).toBe(true);
       expect((await b.readLayerPayloadAsync(l.meta, l.nodes[0])).equals(await a.readLayerPayloadAsync(l.meta, l.nodes[0]))).toBe(true);
+      // Synchronous callers that open the store by folder (the pipeline's stages) get a view of the connected one:
+      // the replica's reads, this host's copies, writes to the shared catalog; closing it leaves the store open.
+      const view = Store.open(b.root, { create: false });
+      try {
+        expect(view.getDataset('shared')).toEqual(meta);
+        expect(view.readNodePayload('shared', srcNodes[0]).equals(srcPayload(srcNodes[0]))).toBe(true);
+        const vl = buildLayer(view, meta, 'fromview', 1);
+        await view.publishLayer(vl.workDir, vl.meta, vl.nodes);
+      } finally { await view.close(); }
+      expect(fs.existsSync(b.layout.catalog)).toBe(false);
+      await Promise.all([a.refresh(), b.refresh()]);
+      expect(a.getLayer('shared', 'fromview')).toBeDefined();
+      expect(b.getLayer('shared', 'fromview')).toBeDefined();
       // A deletion on one host: the other's refresh drops the rows and its local copy.
       await a.deleteDataset('shared');
       expect(await b.refresh()).toBe(true);
