@@ -192,7 +192,7 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
   if (o.compression !== undefined && !(o.compression >= 0 && o.compression <= 11)) throw new Error(`--compression must be 0…11, got ${o.compression}`);
   const shared = await clusterSettings({ storage: o.storage, db: o.db, redis: o.redis });
   if (shared.db && (o.public || o.owner)) throw new Error('--public / --owner: with --db the rights live in the shared database; set them through the server (PUT /api/datasets/:id/access) after the ingest');
-  if (o.owner) checkUser(o.into, o.owner);
+  if (o.owner) await checkUser(o.into, o.owner);
   // Cluster mode (--redis): the tasks go to `vantage worker` processes; --storage / --db: published into them.
   const cl = await clusterIngest(shared);
   // One dataset per file, unless --dataset joins them.
@@ -235,7 +235,7 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
       stopSoon();
       bar?.stop();
     }
-    setIngestAccess(o.into, [r.dataset.id], { public: o.public, owner: o.owner });
+    await setIngestAccess(o.into, [r.dataset.id], { public: o.public, owner: o.owner });
     results.push({
       id: r.dataset.id, points: r.dataset.pointCount, nodes: r.dataset.nodeCount, depth: r.dataset.depth,
       bytes: r.dataset.bytes, bytesPerPoint: r.bytesPerPoint, seconds: r.seconds,

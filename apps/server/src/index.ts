@@ -9,7 +9,8 @@ import type { AddressInfo } from 'node:net';
 import http from 'node:http';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
-import { AccessControl, HttpError, atLeast, sendHttpError } from '@vantage/access';
+import { AccessControl, HttpError, atLeast, openAccessDb, sendHttpError, type PubSub } from '@vantage/access';
+import type { SqlDb } from '@vantage/sql';
 import { MeasureError, measure } from '@vantage/measure';
 import { Engine, JobManager, builtinRegistry, type NodeRegistry } from '@vantage/pipeline';
 import { OgcException, ProcessCatalog, createProcessesRouter, type ProcessesRouter } from '@vantage/processes';
@@ -61,6 +62,13 @@ export interface ServerOptions {
   store?: Store;
   /** Bring the store's catalog up to date with a shared one this often (cluster mode: CATALOG_REFRESH_MS). */
   catalogRefreshMs?: number;
+  /**
+   * The access database instead of <storeDir>/access.sqlite: a postgres:// URL (schema `access`) or an open
+   * SqlDb (openServer's, from --db; the server closes it).
+   */
+  accessDb?: string | SqlDb;
+  /** Pub-sub between replicas for change streams and presence (openServer's, from --redis; the server closes it). */
+  pubsub?: PubSub | Promise<PubSub>;
 }
 
 /** Cluster mode (README "Cluster mode"): the shared services instead of the store folder's files. */
@@ -144,8 +152,10 @@ function securityHeaders(_req: Request, res: Response, next: NextFunction): void
 const escapeHtml = (s: string): string =>
   s.replace(/[&<>"']/g, (c) => ({ '&': '&amp;', '<': '&lt;', '>': '&gt;', '"': '&quot;', "'": '&#39;' })[c]!);
 
-function notBuiltPage(store: Store, visible: (id: string) => boolean): string {
-  const rows = store.listDatasets().filter((d) => visible(d.id)).map((d) =>
+async function notBuiltPage(store: Store, visible: (id: string) => Promise<boolean>): Promise<string> {
+  const shown = [];
+  for (const d of store.listDatasets()) if (await visible(d.id)) shown.push(d);
+  const rows = shown.map((d) =>
     `<tr><td><a href="/api/datasets/${escapeHtml(d.id)}">${escapeHtml(d.id)}</a></td><td>${escapeHtml(d.name)}</td>` +
     `<td style="text-align:right">${d.pointCount.toLocaleString('en-US')}</td><td style="text-align:right">${d.nodeCount.toLocaleString('en-US')}</td>` +
     `<td>${escapeHtml(d.crs.epsg ? `EPSG:${d.crs.epsg}` : d.crs.source)}</td></tr>`).join('\n');
@@ -167,10 +177,16 @@ ${rows ? `<table><tr><th>id</th><th>name</th><th>points</th><th>nodes</th><th>CR
  * option and which right, `NodeDefinition.store`) uses this server's store; reading a dataset needs view
  * rights (else it does not exist for the caller), writing into it (a layer) needs edit rights.
  */
-function authorizePlan(access: AccessControl, registry: NodeRegistry, storeDir: string, req: Request, plan: unknown): void {
+/**
+ * Where the processes router answers (OGC API - Processes, and / for API clients): the principal is resolved
+ * ahead of it (its rules read it synchronously), and only there (a static file needs no user).
+ */
+const PROCESS_PATHS = ['/processes', '/jobs', '/conformance', /^\/$/];
+
+async function authorizePlan(access: AccessControl, registry: NodeRegistry, storeDir: string, req: Request, plan: unknown): Promise<void> {
   for (const { dataset: id, level } of registry.bindStore(plan, storeDir)) {
-    if (level === 'view' && !access.canView(req, id)) throw new OgcException(404, 'invalid-input', `no dataset "${id}"`);
-    if (level === 'edit' && !atLeast(access.datasetLevel(req, id), 'edit')) throw new OgcException(403, 'forbidden', `storing a layer into dataset "${id}" needs edit rights on it`);
+    if (level === 'view' && !(await access.canView(req, id))) throw new OgcException(404, 'invalid-input', `no dataset "${id}"`);
+    if (level === 'edit' && !atLeast(await access.datasetLevel(req, id), 'edit')) throw new OgcException(403, 'forbidden', `storing a layer into dataset "${id}" needs edit rights on it`);
   }
 }
 
@@ -178,8 +194,10 @@ export function createServer(opts: ServerOptions): VantageServer {
   const store = opts.store ?? Store.open(opts.storeDir, { create: false });
   const webRoot = path.resolve(opts.webRoot ?? DEFAULT_WEB_ROOT);
   const storeDir = path.resolve(opts.storeDir);
+  const accessDb = opts.accessDb ?? path.join(storeDir, 'access.sqlite');
   const access = new AccessControl({
-    file: path.join(storeDir, 'access.sqlite'),
+    ...(typeof accessDb === 'string' ? { db: accessDb } : { sql: accessDb }),
+    pubsub: opts.pubsub,
     datasetExists: (id) => store.hasDataset(id),
     datasetCrs: (id) => store.getDataset(id)?.crs ?? null,
     documentedRoutes: () => [...tiles.routes, ...uploads.routes],
@@ -194,10 +212,10 @@ export function createServer(opts: ServerOptions): VantageServer {
   });
   const tiles = createTileRouter(store, {
     access: {
-      canView: (req, id) => access.canView(req, id), isPublic: (id) => access.datasets.isPublic(id),
-      owner: (id) => { const o = access.datasets.acl(id).owner; const u = o ? access.users.get(o) : undefined; return u ? { id: u.id, name: u.displayName } : null; },
+      view: async (req, id) => { const v = await access.datasetView(req, id); return { canView: atLeast(v.level, 'view'), public: v.public }; },
+      owner: async (id) => { const o = (await access.datasets.acl(id)).owner; const u = o ? await access.users.get(o) : undefined; return u ? { id: u.id, name: u.displayName } : null; },
       canViewWithLink: (req, id, token) => access.canViewWithLink(req, id, token),
-      workspaceDatasets: (req, id) => access.workspaces.require(access.principal(req), id, 'view').ws.datasets,
+      workspaceDatasets: async (req, id) => (await access.workspaces.require(await access.principal(req), id, 'view')).ws.datasets,
     },
   });
   const pipelineDirs = (opts.pipelineDirs ?? [DEFAULT_PIPELINE_DIR, path.join(storeDir, 'pipelines')]).map((d) => path.resolve(d));
@@ -210,7 +228,8 @@ export function createServer(opts: ServerOptions): VantageServer {
     processes = createProcessesRouter({
       catalog, jobs,
       access: {
-        user: (req) => { const u = access.principal(req).user; return u ? { id: u.id, name: u.username, admin: u.role === 'admin' } : null; },
+        // Resolved by access.identify() ahead of the processes router (its rules are synchronous).
+        user: (req) => { const u = access.known(req).user; return u ? { id: u.id, name: u.username, admin: u.role === 'admin' } : null; },
         authorizePlan: (req, plan) => authorizePlan(access, registry, storeDir, req, plan),
       },
       syncLimitPoints: opts.syncLimitPoints,
@@ -232,7 +251,7 @@ export function createServer(opts: ServerOptions): VantageServer {
     if (up.resumed.length) console.error(`vantage server: restarted the ingest of ${up.resumed.length} upload(s): ${up.resumed.join(', ')}`);
   } catch (e) {
     tiles.close();
-    access.close();
+    void access.close();
     store.close();
     throw e;
   }
@@ -251,6 +270,7 @@ export function createServer(opts: ServerOptions): VantageServer {
   app.use('/api', apiErrorHandler);
   // OGC API - Processes: /conformance, /processes…, /jobs…, and / for API clients (the landing page; browsers
   // fall through to the viewer), before the static files and the SPA fallback.
+  app.use(PROCESS_PATHS, access.identify());
   app.use(processes);
 
   const THIN_PAGES: Record<string, string> = { '/thin': 'thin.html', '/xr': 'xr.html' };
@@ -277,7 +297,7 @@ export function createServer(opts: ServerOptions): VantageServer {
     }
     if (req.path !== '/' && req.path !== '/index.html') return next();
     res.setHeader('Cache-Control', 'no-store');
-    res.type('html').send(notBuiltPage(store, (id) => access.canView(req, id)));
+    notBuiltPage(store, (id) => access.canView(req, id)).then((page) => res.type('html').send(page), next);
   });
   app.use((_req: Request, res: Response) => {
     res.status(404).type('text/plain').send('Not found\n');
@@ -310,7 +330,7 @@ export function createServer(opts: ServerOptions): VantageServer {
         await jobs.close();
         await engine.close();
       } finally {
-        access.close();
+        await access.close();
         store.close();
       }
     })();

@@ -23,7 +23,7 @@ import { workspaceRoutes } from './api/workspaces.ts';
  * Derived values of a measurement (lengths, areas, volumes, profiles). `canView` says whether the caller may
  * read a dataset's points; volume and profile read them.
  */
-export type MeasureFn = (data: unknown, ctx: { canView: (datasetId: string) => boolean; workspaceDatasets: string[] }) => Promise<unknown>;
+export type MeasureFn = (data: unknown, ctx: { canView: (datasetId: string) => Promise<boolean>; workspaceDatasets: string[] }) => Promise<unknown>;
 
 /** The table, in the order routes are matched and documented. */
 export function buildRoutes(ac: AccessControl): ApiRoutes {

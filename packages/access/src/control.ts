@@ -7,14 +7,15 @@ import express, { type NextFunction, type Request, type Response, type Router } 
 import { isUtf8 } from 'node:buffer';
 import type { IncomingMessage } from 'node:http';
 import { SESSION_COOKIE, cookie } from './cookies.ts';
-import { openAccessDb, type AccessDb } from './db.ts';
+import type { SqlDb } from '@vantage/sql';
+import { deferredDb, openAccessDb, type AccessDb } from './db.ts';
 import { DatasetRights } from './datasets.ts';
 import { HttpError, sendHttpError } from './errors.ts';
-import { ChangeHub } from './hub.ts';
+import { ChangeHub, type PubSub } from './hub.ts';
 import { Presence } from './presence.ts';
 import { ChangeStreams } from './streams.ts';
 import { ANONYMOUS, type Principal } from './principal.ts';
-import { atLeast, datasetLevel, type Level } from './rights.ts';
+import { atLeast, datasetView, type DatasetView, type Level } from './rights.ts';
 import type { ApiRoutes, RouteDef } from './routes.ts';
 import { buildRoutes, type MeasureFn } from './api.ts';
 import { ContextFiles, DEFAULT_CONTEXT_LIMITS, type ContextFileLimits } from './context/files.ts';
@@ -27,8 +28,19 @@ export const CSRF_HEADER = 'x-csrf-token';
 const UNSAFE = new Set(['POST', 'PUT', 'PATCH', 'DELETE']);
 
 export interface AccessOptions {
-  /** The access database file (e.g. <store>/access.sqlite). */
-  file: string;
+  /**
+   * The access database: a sqlite file (e.g. <store>/access.sqlite) or a postgres:// URL (schema `access`);
+   * or `sql`, one already open (migrated here).
+   */
+  file?: string;
+  db?: string;
+  sql?: SqlDb;
+  /**
+   * Pub-sub between server processes (cluster mode: `openPubSub(redisUrl)` of @vantage/queue): change streams
+   * wake at once on another process's write, presence is shared. Without it: this process only (the change
+   * feed still reaches every process on the database, by polling). Closed with the AccessControl.
+   */
+  pubsub?: PubSub | Promise<PubSub>;
   /** Datasets that exist (for listing rights of unknown ids as 404). */
   datasetExists: (id: string) => boolean;
   /** Computes measurement results that need point data (volume, profile). */
@@ -51,6 +63,8 @@ export interface AccessOptions {
 }
 
 const CACHE = Symbol('vantage.principal');
+/** The principal once resolved (what `known` answers synchronously). */
+const RESOLVED = Symbol('vantage.principal.resolved');
 
 const CHARSET_RE = /;\s*charset\s*=\s*"?([^";\s]*)"?/i;
 const NOT_UTF8 = 'vantage.json.not_utf8', BAD_UTF8 = 'vantage.json.bad_utf8';
@@ -78,32 +92,87 @@ export class AccessControl {
   readonly hub: ChangeHub;
   /** The open change streams (SSE); `streams.closeAll()` ends them, telling the clients why. */
   readonly streams: ChangeStreams;
-  /** Who is in which workspace now (heartbeats in memory; events through the hub). */
+  /** Who is in which workspace now (heartbeats in memory, shared over pub-sub; events through the hub). */
   readonly presence: Presence;
   /** Failed logins: 5 per user name, 50 per client address in 15 minutes. */
   readonly logins: LoginLimiter;
   readonly api: ApiRoutes;
+  /**
+   * Resolves once the database is open and migrated (and the pub-sub subscribed); rejects with why it could
+   * not be. Every service call waits for it, so the object is usable at once; `AccessControl.open` awaits it.
+   */
+  readonly ready: Promise<void>;
+  private bus: PubSub | null = null;
 
+  /** Open the access services: the database migrated, the feed's position taken, pub-sub subscribed. */
+  static async open(opts: AccessOptions): Promise<AccessControl> {
+    const ac = new AccessControl(opts);
+    try {
+      await ac.ready;
+    } catch (e) {
+      await ac.close().catch(() => {});
+      throw e;
+    }
+    return ac;
+  }
+
+  /** Prefer `AccessControl.open` (errors at once); this one reports them through `ready` and every call. */
   constructor(readonly opts: AccessOptions) {
-    this.db = openAccessDb(opts.file);
+    const target = opts.sql?.target ?? opts.db ?? opts.file;
+    if (!target) throw new Error('AccessControl: give the database (file, db or sql)');
+    const opened = opts.sql ? openAccessDb(opts.sql) : openAccessDb(target);
+    this.db = deferredDb(opened, target);
     this.users = new Users(this.db);
     this.datasets = new DatasetRights(this.db);
     this.workspaces = new Workspaces(this.db);
     this.contextFiles = new ContextFiles(this.db, this.workspaces, { ...DEFAULT_CONTEXT_LIMITS, ...opts.contextFileLimits });
-    this.hub = new ChangeHub(this.workspaces);
-    this.presence = new Presence(this.hub, opts.presenceTtlMs ?? 15_000);
+    // The bus is known synchronously when given as an object; a promise of one is waited for in `ready`.
+    const bus: PubSub | null = opts.pubsub && !(opts.pubsub instanceof Promise) ? opts.pubsub : null;
+    let busReady: Promise<PubSub | null> = Promise.resolve(bus);
+    let hubBus: PubSub | null = bus;
+    if (opts.pubsub instanceof Promise) {
+      // A forwarding bus: the hub and presence subscribe through it once the connection is there.
+      const p = opts.pubsub;
+      busReady = p;
+      hubBus = {
+        publish: async (c, m) => (await p).publish(c, m),
+        subscribe: async (c, fn) => (await p).subscribe(c, fn),
+        close: async () => (await p).close(),
+      };
+    }
+    this.hub = new ChangeHub(this.workspaces, hubBus);
+    this.presence = new Presence(this.hub, opts.presenceTtlMs ?? 15_000, Date.now, hubBus);
     this.streams = new ChangeStreams({ hub: this.hub, workspaces: this.workspaces, users: this.users, resolve: (req) => this.resolve(req) });
     this.logins = new LoginLimiter(this.db, 5, 50, 15 * 60_000);
     this.api = buildRoutes(this);
+    const hub = this.hub, presence = this.presence;
+    this.ready = (async () => {
+      await opened;
+      this.bus = await busReady;
+      await hub.start();
+      await presence.start();
+    })();
+    this.ready.catch(() => { /* reported to whoever awaits `ready` or calls a service */ });
   }
 
-  /** Who is asking; cached on the request. A bad credential counts as none (the routes then answer 401/404). */
-  principal(req: IncomingMessage): Principal {
-    const cached = (req as unknown as Record<symbol, Principal>)[CACHE];
-    if (cached) return cached;
-    const p = this.resolve(req);
-    (req as unknown as Record<symbol, Principal>)[CACHE] = p;
-    return p;
+  /** Who is asking; cached on the request (the promise). A bad credential counts as none (the routes then answer 401/404). */
+  principal(req: IncomingMessage): Promise<Principal> {
+    const bag = req as unknown as Record<symbol, unknown>;
+    return (bag[CACHE] ??= this.resolve(req).then((p) => (bag[RESOLVED] = p))) as Promise<Principal>;
+  }
+
+  /**
+   * The principal `principal(req)` (or the `identify` middleware) resolved for this request; anonymous when
+   * it was not asked for yet, so a caller that forgot to get it first refuses rather than grants. For the
+   * synchronous rules of other routers (the processes' job scopes), behind `identify`.
+   */
+  known(req: IncomingMessage): Principal {
+    return ((req as unknown as Record<symbol, Principal | undefined>)[RESOLVED]) ?? ANONYMOUS;
+  }
+
+  /** Middleware: resolves the request's principal (for `known`) before the routers behind it. */
+  identify(): (req: Request, res: Response, next: NextFunction) => void {
+    return (req, _res, next) => { this.principal(req).then(() => next(), next); };
   }
 
   /** The credentials the request presents, as sent: a bearer token, else the session cookie; a share link. */
@@ -116,29 +185,38 @@ export class AccessControl {
   }
 
   /** Who the request's credentials name now, without the cache (change streams re-check with it). */
-  resolve(req: IncomingMessage): Principal {
+  async resolve(req: IncomingMessage): Promise<Principal> {
     const c = this.credentials(req);
     let p: Principal = ANONYMOUS;
     if (c.token !== undefined) {
-      const user = this.users.tokenUser(c.token);
+      const user = await this.users.tokenUser(c.token);
       if (user) p = { user, link: null, via: 'token' };
     } else if (c.session) {
-      const s = this.users.session(c.session);
+      const s = await this.users.session(c.session);
       if (s) p = { user: s.user, link: null, via: 'session', csrf: s.csrf };
     }
     if (c.link) {
-      const l = this.workspaces.resolveLink(c.link);
+      const l = await this.workspaces.resolveLink(c.link);
       if (l) p = { ...p, link: { id: l.id, workspaceId: l.workspaceId, scope: l.scope, createdBy: l.createdBy } };
     }
     return p;
   }
 
-  datasetLevel(req: IncomingMessage, datasetId: string): Level {
-    return datasetLevel(this.db, this.principal(req), datasetId);
+  async datasetLevel(req: IncomingMessage, datasetId: string): Promise<Level> {
+    return (await datasetView(this.db, await this.principal(req), datasetId)).level;
   }
 
-  canView(req: IncomingMessage, datasetId: string): boolean {
-    return atLeast(this.datasetLevel(req, datasetId), 'view');
+  /**
+   * The request's level on a dataset and whether the dataset is public, in one check (the tile routes: the
+   * level decides the answer, the flag its Cache-Control). Nothing is cached past the request: a revoke
+   * counts from the next request on.
+   */
+  async datasetView(req: IncomingMessage, datasetId: string): Promise<DatasetView> {
+    return datasetView(this.db, await this.principal(req), datasetId);
+  }
+
+  async canView(req: IncomingMessage, datasetId: string): Promise<boolean> {
+    return atLeast(await this.datasetLevel(req, datasetId), 'view');
   }
 
   /**
@@ -146,11 +224,11 @@ export class AccessControl {
    * `share` query parameter of a download URL: a link in a page cannot send headers). The token is resolved
    * exactly as the header's would be: a revoked or expired link gives nothing.
    */
-  canViewWithLink(req: IncomingMessage, datasetId: string, token: string): boolean {
-    const l = this.workspaces.resolveLink(token);
+  async canViewWithLink(req: IncomingMessage, datasetId: string, token: string): Promise<boolean> {
+    const l = await this.workspaces.resolveLink(token);
     if (!l) return false;
-    const p: Principal = { ...this.principal(req), link: { id: l.id, workspaceId: l.workspaceId, scope: l.scope, createdBy: l.createdBy } };
-    return atLeast(datasetLevel(this.db, p, datasetId), 'view');
+    const p: Principal = { ...(await this.principal(req)), link: { id: l.id, workspaceId: l.workspaceId, scope: l.scope, createdBy: l.createdBy } };
+    return atLeast((await datasetView(this.db, p, datasetId)).level, 'view');
   }
 
   /**
@@ -159,7 +237,7 @@ export class AccessControl {
    * browsers on their own, so they need no CSRF token.
    */
   guard(): (req: Request, res: Response, next: NextFunction) => void {
-    return (req, res, next) => {
+    return async (req, res, next) => {
       try {
         if (UNSAFE.has(req.method)) {
           const origin = req.headers.origin;
@@ -169,7 +247,7 @@ export class AccessControl {
             if (host !== req.headers.host) throw new HttpError(403, 'csrf', `cross-origin request from ${origin} refused`);
           }
           if (req.headers['sec-fetch-site'] === 'cross-site') throw new HttpError(403, 'csrf', 'cross-site request refused');
-          const p = this.principal(req);
+          const p = await this.principal(req);
           if (p.via === 'session' && req.headers[CSRF_HEADER] !== p.csrf) {
             throw new HttpError(403, 'csrf', 'missing or wrong X-CSRF-Token header (GET /api/auth/me gives it)');
           }
@@ -220,10 +298,13 @@ export class AccessControl {
     res.setHeader('Set-Cookie', `${SESSION_COOKIE}=${v}; Path=/; HttpOnly; SameSite=Strict; Max-Age=${token === null ? 0 : maxAgeS}${secure ? '; Secure' : ''}`);
   }
 
-  close(): void {
+  /** Ends the streams, stops listening, closes the pub-sub connection it was given and the database. */
+  async close(): Promise<void> {
     this.presence.close();
     this.streams.closeAll();
-    this.hub.close();
-    this.db.close();
+    await this.hub.close();
+    const bus = this.bus ?? (this.opts.pubsub ? await Promise.resolve(this.opts.pubsub).catch(() => null) : null);
+    await bus?.close().catch(() => {});
+    await this.db.close().catch(() => {});
   }
 }

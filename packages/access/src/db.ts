@@ -1,14 +1,17 @@
 /**
- * The access database (`<storeDir>/access.sqlite`, WAL): users, sessions, API tokens, dataset rights,
- * workspaces and their elements, share links and the change feed. Migrations run in order at open; the
- * schema version is sqlite's user_version, so an older database is upgraded in place, inside one
- * transaction per step.
+ * The access database: users, sessions, API tokens, dataset rights, workspaces and their elements, share
+ * links and the change feed. On sqlite (`<storeDir>/access.sqlite`, the embedded default) or PostgreSQL
+ * (schema `access`) through @vantage/sql: one migration set for both, run in order at open (`migrate`:
+ * sqlite's user_version stays the schema version, so existing files are upgraded in place). Where the two
+ * must differ (case-insensitive names, the feed's sequence, ms times as BIGINT, JSON functions, bytea) a step
+ * is written once per dialect; the service code is the same SQL for both.
  */
-import Database from 'better-sqlite3';
+import { isPostgresUrl, isUniqueViolation, migrate, openSql, type Migration, type SqlDb } from '@vantage/sql';
 import fs from 'node:fs';
 import path from 'node:path';
 
-export const MIGRATIONS: string[] = [
+/** The sqlite texts of the steps as they shipped (existing files ran them); PostgreSQL has its own where they differ. */
+const SQLITE: string[] = [
   `CREATE TABLE users (
      id TEXT PRIMARY KEY,
      username TEXT NOT NULL UNIQUE COLLATE NOCASE,
@@ -136,42 +139,195 @@ export const MIGRATIONS: string[] = [
    CREATE INDEX context_files_ws ON context_files(workspace_id, created);`,
 ];
 
-export type AccessDb = Database.Database;
 
-/** Open (creating the folder and file when missing) and migrate. */
-export function openAccessDb(file: string): AccessDb {
-  fs.mkdirSync(path.dirname(path.resolve(file)), { recursive: true });
-  const db = new Database(file);
-  db.pragma('journal_mode = WAL');
-  // FULL: an acknowledged write survives a power cut, not only a process kill.
-  db.pragma('synchronous = FULL');
-  db.pragma('foreign_keys = ON');
-  db.pragma('busy_timeout = 5000');
-  migrate(db);
+/**
+ * PostgreSQL texts of the steps that cannot be the same: ms times are BIGINT (INTEGER is 32-bit there);
+ * usernames are CITEXT (sqlite's COLLATE NOCASE: unique and matched regardless of case); the feed's seq is
+ * a BIGINT the writers take from `counters` (see step 6); JSON through jsonb; bytes as bytea.
+ */
+const PG1 = `CREATE EXTENSION IF NOT EXISTS citext;
+   CREATE TABLE users (
+     id TEXT PRIMARY KEY,
+     username CITEXT NOT NULL UNIQUE,
+     display_name TEXT NOT NULL,
+     password_hash TEXT NOT NULL,
+     role TEXT NOT NULL CHECK (role IN ('user','admin')),
+     disabled INTEGER NOT NULL DEFAULT 0,
+     created TEXT NOT NULL,
+     updated TEXT NOT NULL
+   );
+   CREATE TABLE sessions (
+     id_hash TEXT PRIMARY KEY,
+     user_id TEXT NOT NULL REFERENCES users(id) ON DELETE CASCADE,
+     csrf_token TEXT NOT NULL,
+     created BIGINT NOT NULL,
+     expires BIGINT NOT NULL,
+     last_seen BIGINT NOT NULL
+   );
+   CREATE INDEX sessions_user ON sessions(user_id);
+   CREATE TABLE api_tokens (
+     id TEXT PRIMARY KEY,
+     user_id TEXT NOT NULL REFERENCES users(id) ON DELETE CASCADE,
+     name TEXT NOT NULL,
+     token_hash TEXT NOT NULL UNIQUE,
+     created TEXT NOT NULL,
+     expires BIGINT,
+     last_used BIGINT
+   );
+   CREATE TABLE dataset_acl (
+     dataset_id TEXT PRIMARY KEY,
+     owner_id TEXT REFERENCES users(id) ON DELETE SET NULL,
+     public INTEGER NOT NULL DEFAULT 0,
+     updated TEXT NOT NULL
+   );
+   CREATE TABLE dataset_grants (
+     dataset_id TEXT NOT NULL,
+     user_id TEXT NOT NULL REFERENCES users(id) ON DELETE CASCADE,
+     level TEXT NOT NULL CHECK (level IN ('view','edit','admin')),
+     granted_by TEXT,
+     created TEXT NOT NULL,
+     PRIMARY KEY (dataset_id, user_id)
+   );
+   CREATE TABLE workspaces (
+     id TEXT PRIMARY KEY,
+     owner_id TEXT NOT NULL REFERENCES users(id) ON DELETE CASCADE,
+     name TEXT NOT NULL,
+     description TEXT NOT NULL DEFAULT '',
+     render_config TEXT NOT NULL DEFAULT '{}',
+     version INTEGER NOT NULL DEFAULT 1,
+     created TEXT NOT NULL,
+     updated TEXT NOT NULL
+   );
+   CREATE INDEX workspaces_owner ON workspaces(owner_id);
+   CREATE TABLE workspace_datasets (
+     workspace_id TEXT NOT NULL REFERENCES workspaces(id) ON DELETE CASCADE,
+     dataset_id TEXT NOT NULL,
+     PRIMARY KEY (workspace_id, dataset_id)
+   );
+   CREATE TABLE workspace_members (
+     workspace_id TEXT NOT NULL REFERENCES workspaces(id) ON DELETE CASCADE,
+     user_id TEXT NOT NULL REFERENCES users(id) ON DELETE CASCADE,
+     level TEXT NOT NULL CHECK (level IN ('view','edit')),
+     via_link TEXT,
+     created TEXT NOT NULL,
+     PRIMARY KEY (workspace_id, user_id)
+   );
+   CREATE TABLE elements (
+     id TEXT PRIMARY KEY,
+     workspace_id TEXT NOT NULL REFERENCES workspaces(id) ON DELETE CASCADE,
+     kind TEXT NOT NULL CHECK (kind IN ('annotation','measurement','selection','view')),
+     data TEXT NOT NULL,
+     version INTEGER NOT NULL DEFAULT 1,
+     created_by TEXT,
+     updated_by TEXT,
+     created TEXT NOT NULL,
+     updated TEXT NOT NULL
+   );
+   CREATE INDEX elements_ws ON elements(workspace_id, kind);
+   CREATE TABLE share_links (
+     id TEXT PRIMARY KEY,
+     workspace_id TEXT NOT NULL REFERENCES workspaces(id) ON DELETE CASCADE,
+     token_hash TEXT NOT NULL UNIQUE,
+     scope TEXT NOT NULL CHECK (scope IN ('view','edit')),
+     created_by TEXT NOT NULL REFERENCES users(id) ON DELETE CASCADE,
+     created TEXT NOT NULL,
+     expires BIGINT,
+     revoked INTEGER NOT NULL DEFAULT 0
+   );
+   CREATE TABLE changes (
+     seq BIGINT PRIMARY KEY,
+     workspace_id TEXT NOT NULL,
+     event TEXT NOT NULL,
+     created BIGINT NOT NULL
+   );
+   CREATE INDEX changes_ws ON changes(workspace_id, seq);`;
+
+const PG3 = `CREATE TABLE login_failures (key TEXT NOT NULL, at BIGINT NOT NULL);
+   CREATE INDEX login_failures_key ON login_failures(key, at);`;
+
+const PG4 = `UPDATE workspace_members SET via_link = NULL WHERE via_link IS NOT NULL AND EXISTS (
+     SELECT 1 FROM changes c WHERE c.workspace_id = workspace_members.workspace_id
+       AND (c.event::jsonb ->> 'type') = 'member.set' AND (c.event::jsonb ->> 'user') = workspace_members.user_id
+       AND c.seq > coalesce((SELECT max(j.seq) FROM changes j WHERE j.workspace_id = workspace_members.workspace_id
+         AND (j.event::jsonb ->> 'type') = 'member.joined' AND (j.event::jsonb ->> 'user') = workspace_members.user_id), 0));
+   DELETE FROM workspace_members WHERE via_link IN (SELECT id FROM share_links WHERE revoked = 1);`;
+
+const PG5 = SQLITE[4].replace('data BLOB NOT NULL', 'data BYTEA NOT NULL');
+
+/**
+ * 6: what lets several server processes share one database safely. `counters` row 'changes' is the feed's
+ * last seq: a write takes it first (the row lock orders the writers of the feed, so on PostgreSQL seqs become
+ * visible in commit order and a reader never skips one committed late; sqlite's writes are serial anyway) and
+ * each event takes the next number. Row 'logins' serialises login reservations (count, then insert).
+ * login_failures.attempt names an attempt's rows (it was sqlite's rowid).
+ */
+const STEP6: Migration = {
+  sqlite: `CREATE TABLE counters (name TEXT PRIMARY KEY, value INTEGER NOT NULL);
+   INSERT INTO counters (name, value) VALUES ('changes', max(coalesce((SELECT seq FROM sqlite_sequence WHERE name = 'changes'), 0), coalesce((SELECT max(seq) FROM changes), 0)));
+   INSERT INTO counters (name, value) VALUES ('logins', 0);
+   ALTER TABLE login_failures ADD COLUMN attempt TEXT;`,
+  postgres: `CREATE TABLE counters (name TEXT PRIMARY KEY, value BIGINT NOT NULL);
+   INSERT INTO counters (name, value) VALUES ('changes', coalesce((SELECT max(seq) FROM changes), 0));
+   INSERT INTO counters (name, value) VALUES ('logins', 0);
+   ALTER TABLE login_failures ADD COLUMN attempt TEXT;`,
+};
+
+export const MIGRATIONS: Migration[] = [
+  { sqlite: SQLITE[0], postgres: PG1 },
+  SQLITE[1],
+  { sqlite: SQLITE[2], postgres: PG3 },
+  { sqlite: SQLITE[3], postgres: PG4 },
+  { sqlite: SQLITE[4], postgres: PG5 },
+  STEP6,
+];
+
+export type AccessDb = SqlDb;
+
+export { isPostgresUrl, isUniqueViolation };
+
+/**
+ * Open (a sqlite file: creating its folder when missing; a postgres:// URL: schema `access`) and migrate;
+ * given an open SqlDb, migrate that one.
+ */
+export async function openAccessDb(target: string | SqlDb): Promise<AccessDb> {
+  if (typeof target !== 'string') {
+    await migrate(target, 'access', MIGRATIONS);
+    return target;
+  }
+  if (!isPostgresUrl(target)) fs.mkdirSync(path.dirname(path.resolve(target)), { recursive: true });
+  const db = await openSql(target, { schema: 'access' });
+  try {
+    await migrate(db, 'access', MIGRATIONS);
+  } catch (e) {
+    await db.close();
+    throw e;
+  }
   return db;
 }
 
-/** Apply the missing migrations, each in its own write transaction (safe when several processes open the file at once). */
-export function migrate(db: AccessDb): void {
-  for (;;) {
-    const done = db.transaction(() => {
-      const current = db.pragma('user_version', { simple: true }) as number;
-      if (current > MIGRATIONS.length) throw new Error(`access database has schema version ${current}, newer than this Vantage (${MIGRATIONS.length})`);
-      if (current === MIGRATIONS.length) return true;
-      db.exec(MIGRATIONS[current]);
-      db.pragma(`user_version = ${current + 1}`);
-      return false;
-    }).immediate();
-    if (done) return;
-  }
-}
 
-const statements = new WeakMap<AccessDb, Map<string, Database.Statement>>();
-/** A prepared statement, prepared once per database (the rights checks run on every tile request). */
-export function stmt(db: AccessDb, sql: string): Database.Statement {
-  let m = statements.get(db);
-  if (!m) statements.set(db, (m = new Map()));
-  let st = m.get(sql);
-  if (!st) m.set(sql, (st = db.prepare(sql)));
-  return st;
+/**
+ * A SqlDb usable before the database is open: each call waits for `opened` (and fails as it did). Once it is
+ * open the calls go straight to it, without the extra await (the rights check of every tile request).
+ */
+export function deferredDb(opened: Promise<SqlDb>, target: string): SqlDb {
+  let real: SqlDb | null = null;
+  const dialect: SqlDb['dialect'] = isPostgresUrl(target) ? 'postgres' : 'sqlite';
+  const d: SqlDb = {
+    dialect,
+    target,
+    get: async (sql, params) => (real ?? await opened).get(sql, params),
+    all: async (sql, params) => (real ?? await opened).all(sql, params),
+    run: async (sql, params) => (real ?? await opened).run(sql, params),
+    exec: async (sql) => (real ?? await opened).exec(sql),
+    transaction: async (fn) => (real ?? await opened).transaction(fn),
+    close: async () => { await (real ?? await opened).close(); },
+  } as SqlDb;
+  opened.then((db) => {
+    real = db;
+    const m = d as unknown as Record<string, unknown>;
+    m.get = db.get.bind(db); m.all = db.all.bind(db); m.run = db.run.bind(db); m.exec = db.exec.bind(db);
+    m.transaction = db.transaction.bind(db); m.close = db.close.bind(db);
+  }, () => { /* every call reports it */ });
+  return d;
 }

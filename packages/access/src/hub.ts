@@ -1,6 +1,9 @@
 /**
- * Pushes workspace changes to subscribers (the SSE streams). It polls the `changes` table, so writes made by
- * any process on the same database reach every client, in commit order, within one polling interval.
+ * Pushes workspace changes to subscribers (the SSE streams). The `changes` table is the feed: the hub reads
+ * what was committed after its position, so writes made by any process on the same database reach every
+ * client, in commit order. It reads when told (a write of this process, or a message on the pub-sub channel
+ * from another server process: cluster mode, Redis) and on a timer while anyone listens: every 100 ms without
+ * pub-sub, every second with it (then only a safety net for messages lost while Redis reconnected).
  */
 import type { Workspaces } from './workspaces.ts';
 
@@ -11,20 +14,42 @@ import type { Workspaces } from './workspaces.ts';
 export interface Change { seq: number; workspaceId: string; event: Record<string, unknown>; ephemeral?: boolean }
 type Listener = (c: Change) => void;
 
+/** Publish / subscribe between server processes (`openPubSub` of @vantage/queue: Redis). */
+export interface PubSub {
+  publish(channel: string, message: string): Promise<void>;
+  subscribe(channel: string, fn: (message: string) => void): Promise<() => Promise<void>>;
+  close(): Promise<void>;
+}
+
+/** The channel on which a process says "the feed moved" (the message is the seq it wrote up to). */
+export const CHANGES_CHANNEL = 'vantage:access:changes';
+
 export class ChangeHub {
   private subs = new Map<string, Set<Listener>>();
-  private seq: number;
+  private seq = 0;
   private timer: NodeJS.Timeout | null = null;
+  private started: Promise<void> | null = null;
+  private running: Promise<void> | null = null;
+  private again = false;
+  private unsubscribeBus: (() => Promise<void>) | null = null;
+  private closed = false;
 
-  constructor(private readonly ws: Workspaces, private readonly intervalMs = 100) {
-    this.seq = ws.lastSeq();
+  constructor(private readonly ws: Workspaces, private readonly bus: PubSub | null = null, private readonly intervalMs = bus ? 1000 : 100) {}
+
+  /** Take the feed's current end as the position; with pub-sub, listen to the other processes' writes. */
+  start(): Promise<void> {
+    this.started ??= (async () => {
+      this.seq = await this.ws.lastSeq();
+      if (this.bus) this.unsubscribeBus = await this.bus.subscribe(CHANGES_CHANNEL, () => { void this.poll(); });
+    })();
+    return this.started;
   }
 
   subscribe(workspaceId: string, fn: Listener): () => void {
     let set = this.subs.get(workspaceId);
     if (!set) this.subs.set(workspaceId, (set = new Set()));
     set.add(fn);
-    this.timer ??= setInterval(() => this.poll(), this.intervalMs);
+    this.timer ??= setInterval(() => { void this.poll(); }, this.intervalMs);
     return () => {
       set!.delete(fn);
       if (!set!.size) this.subs.delete(workspaceId);
@@ -32,10 +57,32 @@ export class ChangeHub {
     };
   }
 
-  /** Deliver everything committed since the last poll (also called right after local writes). */
-  poll(): void {
+  /**
+   * Deliver everything committed since the last read. Reads do not overlap: a call while one runs makes it
+   * read once more, and resolves when that is done. Never rejects (a failed read is retried by the next call).
+   */
+  poll(): Promise<void> {
+    if (this.running) { this.again = true; return this.running; }
+    this.running = (async () => {
+      do {
+        this.again = false;
+        try { await this.drain(); } catch { /* the database went away (closing): the next poll tries again */ }
+      } while (this.again && !this.closed);
+    })().finally(() => { this.running = null; });
+    return this.running;
+  }
+
+  /** After a write of this process: deliver it here now, and tell the other processes. */
+  async changed(): Promise<void> {
+    await this.poll();
+    if (this.bus) await this.bus.publish(CHANGES_CHANNEL, String(this.seq)).catch(() => { /* their timer catches up */ });
+  }
+
+  private async drain(): Promise<void> {
+    await this.start();
     for (;;) {
-      const batch = this.ws.changesSince(this.seq);
+      if (this.closed) return;
+      const batch = await this.ws.changesSince(this.seq);
       if (!batch.length) return;
       for (const c of batch) {
         this.seq = c.seq;
@@ -55,9 +102,13 @@ export class ChangeHub {
     }
   }
 
-  close(): void {
+  async close(): Promise<void> {
+    this.closed = true;
     if (this.timer) clearInterval(this.timer);
     this.timer = null;
     this.subs.clear();
+    const u = this.unsubscribeBus;
+    this.unsubscribeBus = null;
+    await u?.().catch(() => {});
   }
 }

@@ -119,13 +119,13 @@ export class ApiRoutes {
    * next error handler. Without `getPrincipal` every request is anonymous (a router of public routes);
    * with `into`, the routes are added to that router.
    */
-  router(getPrincipal: (req: Request) => Principal = () => ANONYMOUS, into: Router = express.Router(), only: (d: RouteDef) => boolean = () => true): Router {
+  router(getPrincipal: (req: Request) => Principal | Promise<Principal> = () => ANONYMOUS, into: Router = express.Router(), only: (d: RouteDef) => boolean = () => true): Router {
     const r = into;
     const invalid = this.opts.invalid ?? invalidInput;
     for (const d of this.routes.filter(only)) {
       r[d.method](d.path, async (req: Request, res: Response, next: NextFunction) => {
         try {
-          const principal = getPrincipal(req);
+          const principal = await getPrincipal(req);
           if (d.auth !== 'public' && !principal.user) throw new HttpError(401, 'unauthorized', 'log in first (session cookie or Authorization: Bearer <token>)');
           if (d.auth === 'admin' && principal.user?.role !== 'admin') throw new HttpError(403, 'forbidden', 'only an administrator may do this');
           const parse = <S extends z.ZodType | undefined>(s: S, v: unknown, where: InputPart) => {

@@ -10,6 +10,9 @@
  * delivery (each live event, each replayed page) and every few seconds without events: a logged-out or
  * expired session, a revoked token, a disabled user, a revoked or expired share link, or lost workspace
  * access ends the stream with an `access.ended` event that says why.
+ *
+ * Those checks read the database (async): what a stream writes goes through one promise chain per stream, so
+ * its events keep their order whatever the checks' timing.
  */
 import type { IncomingMessage, ServerResponse } from 'node:http';
 import type { Change, ChangeHub } from './hub.ts';
@@ -36,7 +39,7 @@ export interface StreamDeps {
   workspaces: Workspaces;
   users: Users;
   /** Who the request's credentials name now (not cached). */
-  resolve(req: IncomingMessage): Principal;
+  resolve(req: IncomingMessage): Promise<Principal>;
 }
 
 interface Stream {
@@ -51,6 +54,8 @@ interface Stream {
   held: Change[] | null;
   lastWrite: number;
   closed: boolean;
+  /** What the stream does next waits for what it does now (writes in order). */
+  chain: Promise<void>;
   unsubscribe(): void;
 }
 
@@ -74,13 +79,13 @@ export class ChangeStreams {
   serve(req: IncomingMessage, res: ServerResponse, opened: Principal, workspaceId: string, from: number): void {
     res.writeHead(200, { 'Content-Type': 'text/event-stream; charset=utf-8', 'Cache-Control': 'no-store', Connection: 'keep-alive', 'X-Accel-Buffering': 'no' });
     res.write(`retry: 1000\n: stream of workspace ${workspaceId} from change ${from}\n\n`);
-    const s: Stream = { req, res, opened, workspaceId, last: from, held: [], lastWrite: Date.now(), closed: false, unsubscribe: () => {} };
+    const s: Stream = { req, res, opened, workspaceId, last: from, held: [], lastWrite: Date.now(), closed: false, chain: Promise.resolve(), unsubscribe: () => {} };
     this.streams.add(s);
     s.unsubscribe = this.deps.hub.subscribe(workspaceId, (c) => {
       // Presence is about now: it does not wait for the replay (and has no place in the sequence).
-      if (c.ephemeral) this.deliverEphemeral(s, c.event);
+      if (c.ephemeral) void this.then(s, () => this.deliverEphemeral(s, c.event));
       else if (s.held) s.held.push(c);
-      else this.deliver(s, [c]);
+      else void this.then(s, () => this.deliver(s, [c]));
     });
     if (!this.timer) {
       this.timer = setInterval(() => this.tick(), this.checkMs);
@@ -92,8 +97,8 @@ export class ChangeStreams {
   }
 
   /** Re-check every stream now (after a logout, a revocation, a disabled user… in this process). */
-  recheck(): void {
-    for (const s of [...this.streams]) this.check(s);
+  recheck(): Promise<void> {
+    return Promise.all([...this.streams].map((s) => this.then(s, async () => { await this.check(s); }))).then(() => {});
   }
 
   /** End every stream, telling the clients why (e.g. the server stops). */
@@ -103,11 +108,29 @@ export class ChangeStreams {
     this.timer = null;
   }
 
+  /** Run `step` after what the stream is doing; a failure (the database went away) cuts the stream. */
+  private then(s: Stream, step: () => Promise<unknown>): Promise<void> {
+    s.chain = s.chain.then(async () => {
+      if (s.closed) return;
+      try { await step(); } catch { this.drop(s); s.res.destroy(); } // no answer is better than a wrong one
+    });
+    return s.chain;
+  }
+
   private async replay(s: Stream): Promise<void> {
     for (;;) {
       if (s.closed) return;
-      const page = this.deps.workspaces.changesSince(s.last, s.workspaceId, this.pageSize);
-      if (!this.deliver(s, page)) return;
+      let page: Awaited<ReturnType<Workspaces['changesSince']>>;
+      try {
+        page = await this.deps.workspaces.changesSince(s.last, s.workspaceId, this.pageSize);
+      } catch {
+        this.drop(s);
+        s.res.destroy();
+        return;
+      }
+      let ok = false;
+      await this.then(s, async () => { ok = await this.deliver(s, page); });
+      if (!ok) return;
       if (page.length < this.pageSize) break;
       // Let the client drain (and the server do other work) before the next page.
       if (s.res.writableNeedDrain) {
@@ -116,18 +139,20 @@ export class ChangeStreams {
         await new Promise<void>((resolve) => setImmediate(resolve));
       }
     }
-    // Caught up, and no await since the last read: what the hub held follows (replayed ones are skipped by seq).
+    // Caught up: what the hub delivered meanwhile follows (replayed ones are skipped by seq); the hub's later
+    // deliveries queue behind it on the stream's chain.
     const held = s.held ?? [];
     s.held = null;
-    this.deliver(s, held);
+    void this.then(s, () => this.deliver(s, held));
   }
 
   /** Send the changes after the stream's position; false when the stream has ended. */
-  private deliver(s: Stream, changes: readonly { seq: number; event: Record<string, unknown> }[]): boolean {
+  private async deliver(s: Stream, changes: readonly { seq: number; event: Record<string, unknown> }[]): Promise<boolean> {
     if (s.closed) return false;
+    if (!changes.some((c) => c.seq > s.last)) return true;
+    if (!(await this.check(s))) return false;
     const fresh = changes.filter((c) => c.seq > s.last);
     if (!fresh.length) return true;
-    if (!this.check(s)) return false;
     let out = '';
     for (const c of fresh) out += `id: ${c.seq}\nevent: ${String(c.event.type)}\ndata: ${JSON.stringify(c.event)}\n\n`;
     s.last = fresh[fresh.length - 1].seq;
@@ -137,30 +162,31 @@ export class ChangeStreams {
   }
 
   /** An event that is not stored (presence): no SSE id, so a resume's position is not moved by it. */
-  private deliverEphemeral(s: Stream, event: Record<string, unknown>): void {
-    if (s.closed || !this.check(s)) return;
+  private async deliverEphemeral(s: Stream, event: Record<string, unknown>): Promise<void> {
+    if (s.closed || !(await this.check(s))) return;
     s.res.write(`event: ${String(event.type)}\ndata: ${JSON.stringify(event)}\n\n`);
     s.lastWrite = Date.now();
   }
 
   /** Whether the stream's credentials still give access; ends it (and returns false) when not. */
-  private check(s: Stream): boolean {
+  private async check(s: Stream): Promise<boolean> {
     if (s.res.writableEnded || s.res.destroyed) this.drop(s); // ended by someone else (e.g. a stopping server)
     if (s.closed) return false;
-    const why = this.reason(s);
+    const why = await this.reason(s);
+    if (s.closed) return false;
     if (why) this.finish(s, why);
     return !why;
   }
 
-  private reason(s: Stream): StreamEnd | null {
+  private async reason(s: Stream): Promise<StreamEnd | null> {
     const was = s.opened;
-    const now = this.deps.resolve(s.req);
+    const now = await this.deps.resolve(s.req);
     if (was.user && now.user?.id !== was.user.id) {
-      if (!this.deps.users.get(was.user.id)) return end('user_disabled');
+      if (!(await this.deps.users.get(was.user.id))) return end('user_disabled');
       return end(was.via === 'session' ? 'session_ended' : 'token_revoked');
     }
     if (was.link && now.link?.id !== was.link.id) return end('link_revoked');
-    if (this.deps.workspaces.level(now, s.workspaceId) === 'none') return end('access_removed');
+    if ((await this.deps.workspaces.level(now, s.workspaceId)) === 'none') return end('access_removed');
     return null;
   }
 
@@ -181,12 +207,10 @@ export class ChangeStreams {
   private tick(): void {
     const t = Date.now();
     for (const s of [...this.streams]) {
-      try {
-        if (!this.check(s)) continue;
+      void this.then(s, async () => {
+        if (!(await this.check(s))) return;
         if (t - s.lastWrite >= KEEP_ALIVE_MS) { s.res.write(': keep-alive\n\n'); s.lastWrite = t; }
-      } catch {
-        s.res.destroy(); // the database went away under the stream: no answer is better than a wrong one
-      }
+      });
     }
   }
 }

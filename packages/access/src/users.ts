@@ -1,5 +1,6 @@
 /** Users, login sessions, API tokens and the login rate limit. */
-import { stmt, type AccessDb } from './db.ts';
+import { isUniqueViolation, type AccessDb } from './db.ts';
+import type { Sql } from '@vantage/sql';
 import { HttpError } from './errors.ts';
 import type { UserInfo } from './principal.ts';
 import { dummyHash, hashPassword, newId, newSecret, sha256, verifyPassword } from './secrets.ts';
@@ -23,41 +24,41 @@ export class Users {
   async create(o: { username: string; password: string; displayName?: string; role?: 'user' | 'admin' }): Promise<UserInfo> {
     if (!USERNAME_RE.test(o.username)) throw new HttpError(400, 'bad_request', 'a username is 2-64 letters, digits, ".", "_" or "-", starting with a letter or digit');
     checkPassword(o.password);
-    if (this.byName(o.username)) throw new HttpError(409, 'conflict', `user "${o.username}" exists`);
+    if (await this.byName(o.username)) throw new HttpError(409, 'conflict', `user "${o.username}" exists`);
     const hash = await hashPassword(o.password);
     const id = newId('u');
     try {
-      this.db.prepare('INSERT INTO users (id, username, display_name, password_hash, role, created, updated) VALUES (?, ?, ?, ?, ?, ?, ?)')
-        .run(id, o.username, (o.displayName ?? o.username).slice(0, 200), hash, o.role ?? 'user', iso(), iso());
+      await this.db.run('INSERT INTO users (id, username, display_name, password_hash, role, created, updated) VALUES (?, ?, ?, ?, ?, ?, ?)',
+        [id, o.username, (o.displayName ?? o.username).slice(0, 200), hash, o.role ?? 'user', iso(), iso()]);
     } catch (e) {
-      if ((e as { code?: string }).code === 'SQLITE_CONSTRAINT_UNIQUE') throw new HttpError(409, 'conflict', `user "${o.username}" exists`);
+      if (isUniqueViolation(e)) throw new HttpError(409, 'conflict', `user "${o.username}" exists`);
       throw e;
     }
-    return this.get(id)!;
+    return (await this.get(id))!;
   }
 
-  get(id: string): UserInfo | undefined {
-    const r = this.db.prepare('SELECT * FROM users WHERE id = ? AND disabled = 0').get(id) as UserRow | undefined;
+  async get(id: string, q: Sql = this.db): Promise<UserInfo | undefined> {
+    const r = await q.get<UserRow>('SELECT * FROM users WHERE id = ? AND disabled = 0', [id]);
     return r && info(r);
   }
 
-  byName(username: string): UserInfo | undefined {
-    const r = this.db.prepare('SELECT * FROM users WHERE username = ? AND disabled = 0').get(username) as UserRow | undefined;
+  async byName(username: string): Promise<UserInfo | undefined> {
+    const r = await this.db.get<UserRow>('SELECT * FROM users WHERE username = ? AND disabled = 0', [username]);
     return r && info(r);
   }
 
-  list(): UserInfo[] {
-    return (this.db.prepare('SELECT * FROM users WHERE disabled = 0 ORDER BY username').all() as UserRow[]).map(info);
+  async list(): Promise<UserInfo[]> {
+    return (await this.db.all<UserRow>('SELECT * FROM users WHERE disabled = 0 ORDER BY username')).map(info);
   }
 
-  count(): number {
-    return (this.db.prepare('SELECT count(*) AS n FROM users').get() as { n: number }).n;
+  async count(): Promise<number> {
+    return Number((await this.db.get<{ n: number }>('SELECT count(*) AS n FROM users'))!.n);
   }
 
   /** The user when the password is right (constant work whether or not the user exists). */
   async authenticate(username: string, password: string): Promise<UserInfo | null> {
     const r = typeof username === 'string' && USERNAME_RE.test(username)
-      ? this.db.prepare('SELECT * FROM users WHERE username = ? AND disabled = 0').get(username) as UserRow | undefined
+      ? await this.db.get<UserRow>('SELECT * FROM users WHERE username = ? AND disabled = 0', [username])
       : undefined;
     const ok = await verifyPassword(String(password ?? ''), r?.password_hash ?? await dummyHash());
     return r && ok ? info(r) : null;
@@ -71,77 +72,77 @@ export class Users {
     checkPassword(password);
     const hash = await hashPassword(password);
     const keepSession = keep.session ? sha256(keep.session) : '', keepToken = keep.token ? sha256(keep.token) : '';
-    this.db.transaction(() => {
-      this.db.prepare('UPDATE users SET password_hash = ?, updated = ? WHERE id = ?').run(hash, iso(), id);
-      this.db.prepare('DELETE FROM sessions WHERE user_id = ? AND id_hash <> ?').run(id, keepSession);
-      this.db.prepare('DELETE FROM api_tokens WHERE user_id = ? AND token_hash <> ?').run(id, keepToken);
-    })();
+    await this.db.transaction(async (tx) => {
+      await tx.run('UPDATE users SET password_hash = ?, updated = ? WHERE id = ?', [hash, iso(), id]);
+      await tx.run('DELETE FROM sessions WHERE user_id = ? AND id_hash <> ?', [id, keepSession]);
+      await tx.run('DELETE FROM api_tokens WHERE user_id = ? AND token_hash <> ?', [id, keepToken]);
+    });
   }
 
-  setRole(id: string, role: 'user' | 'admin'): void {
-    this.db.prepare('UPDATE users SET role = ?, updated = ? WHERE id = ?').run(role, iso(), id);
+  async setRole(id: string, role: 'user' | 'admin'): Promise<void> {
+    await this.db.run('UPDATE users SET role = ?, updated = ? WHERE id = ?', [role, iso(), id]);
   }
 
   /** Disabling keeps the user's data (ownership, elements) but ends every session and token. */
-  disable(id: string): void {
-    this.db.transaction(() => {
-      this.db.prepare('UPDATE users SET disabled = 1, updated = ? WHERE id = ?').run(iso(), id);
-      this.db.prepare('DELETE FROM sessions WHERE user_id = ?').run(id);
-      this.db.prepare('DELETE FROM api_tokens WHERE user_id = ?').run(id);
-    })();
+  async disable(id: string): Promise<void> {
+    await this.db.transaction(async (tx) => {
+      await tx.run('UPDATE users SET disabled = 1, updated = ? WHERE id = ?', [iso(), id]);
+      await tx.run('DELETE FROM sessions WHERE user_id = ?', [id]);
+      await tx.run('DELETE FROM api_tokens WHERE user_id = ?', [id]);
+    });
   }
 
   // --- sessions
 
-  createSession(userId: string): { token: string; csrf: string; expires: number } {
+  async createSession(userId: string): Promise<{ token: string; csrf: string; expires: number }> {
     const token = newSecret('vs'), csrf = newSecret('vc');
     const t = now();
-    this.db.prepare('INSERT INTO sessions (id_hash, user_id, csrf_token, created, expires, last_seen) VALUES (?, ?, ?, ?, ?, ?)')
-      .run(sha256(token), userId, csrf, t, t + SESSION_MS, t);
-    this.db.prepare('DELETE FROM sessions WHERE expires < ?').run(t);
+    await this.db.run('INSERT INTO sessions (id_hash, user_id, csrf_token, created, expires, last_seen) VALUES (?, ?, ?, ?, ?, ?)',
+      [sha256(token), userId, csrf, t, t + SESSION_MS, t]);
+    await this.db.run('DELETE FROM sessions WHERE expires < ?', [t]);
     return { token, csrf, expires: t + SESSION_MS };
   }
 
-  session(token: string): { user: UserInfo; csrf: string } | null {
+  async session(token: string): Promise<{ user: UserInfo; csrf: string } | null> {
     if (!token.startsWith('vs_')) return null;
-    const r = stmt(this.db, `SELECT s.csrf_token, s.expires, u.* FROM sessions s JOIN users u ON u.id = s.user_id
-      WHERE s.id_hash = ? AND u.disabled = 0`).get(sha256(token)) as (UserRow & { csrf_token: string; expires: number }) | undefined;
+    const r = await this.db.get<UserRow & { csrf_token: string; expires: number }>(`SELECT s.csrf_token, s.expires, u.* FROM sessions s JOIN users u ON u.id = s.user_id
+      WHERE s.id_hash = ? AND u.disabled = 0`, [sha256(token)]);
     if (!r || r.expires < now()) return null;
     return { user: info(r), csrf: r.csrf_token };
   }
 
-  endSession(token: string): void {
-    this.db.prepare('DELETE FROM sessions WHERE id_hash = ?').run(sha256(token));
+  async endSession(token: string): Promise<void> {
+    await this.db.run('DELETE FROM sessions WHERE id_hash = ?', [sha256(token)]);
   }
 
   // --- API tokens
 
-  createToken(userId: string, name: string, days?: number): { id: string; token: string; name: string; expires: number | null } {
+  async createToken(userId: string, name: string, days?: number): Promise<{ id: string; token: string; name: string; expires: number | null }> {
     const token = newSecret('vt'), id = newId('t');
     const expires = days ? now() + days * 86400_000 : null;
-    this.db.prepare('INSERT INTO api_tokens (id, user_id, name, token_hash, created, expires) VALUES (?, ?, ?, ?, ?, ?)')
-      .run(id, userId, name.slice(0, 100), sha256(token), iso(), expires);
+    await this.db.run('INSERT INTO api_tokens (id, user_id, name, token_hash, created, expires) VALUES (?, ?, ?, ?, ?, ?)',
+      [id, userId, name.slice(0, 100), sha256(token), iso(), expires]);
     return { id, token, name, expires };
   }
 
-  tokenUser(token: string): UserInfo | null {
+  async tokenUser(token: string): Promise<UserInfo | null> {
     if (!token.startsWith('vt_')) return null;
-    const r = stmt(this.db, `SELECT t.id AS token_id, t.expires, t.last_used, u.* FROM api_tokens t JOIN users u ON u.id = t.user_id
-      WHERE t.token_hash = ? AND u.disabled = 0`).get(sha256(token)) as (UserRow & { token_id: string; expires: number | null; last_used: number | null }) | undefined;
+    const r = await this.db.get<UserRow & { token_id: string; expires: number | null; last_used: number | null }>(`SELECT t.id AS token_id, t.expires, t.last_used, u.* FROM api_tokens t JOIN users u ON u.id = t.user_id
+      WHERE t.token_hash = ? AND u.disabled = 0`, [sha256(token)]);
     if (!r || (r.expires !== null && r.expires < now())) return null;
     // At most one write a minute per token: a (synchronous, fsynced) write per request would cost more than the request.
-    if (r.last_used === null || r.last_used < now() - 60_000) stmt(this.db, 'UPDATE api_tokens SET last_used = ? WHERE id = ?').run(now(), r.token_id);
+    if (r.last_used === null || r.last_used < now() - 60_000) await this.db.run('UPDATE api_tokens SET last_used = ? WHERE id = ?', [now(), r.token_id]);
     return info(r);
   }
 
-  tokens(userId: string): { id: string; name: string; created: string; expires: number | null; lastUsed: number | null }[] {
-    return (this.db.prepare('SELECT id, name, created, expires, last_used FROM api_tokens WHERE user_id = ? ORDER BY created').all(userId) as
-      { id: string; name: string; created: string; expires: number | null; last_used: number | null }[])
+  async tokens(userId: string): Promise<{ id: string; name: string; created: string; expires: number | null; lastUsed: number | null }[]> {
+    return (await this.db.all<{ id: string; name: string; created: string; expires: number | null; last_used: number | null }>(
+      'SELECT id, name, created, expires, last_used FROM api_tokens WHERE user_id = ? ORDER BY created', [userId]))
       .map((t) => ({ id: t.id, name: t.name, created: t.created, expires: t.expires, lastUsed: t.last_used }));
   }
 
-  revokeToken(userId: string, id: string): boolean {
-    return this.db.prepare('DELETE FROM api_tokens WHERE id = ? AND user_id = ?').run(id, userId).changes > 0;
+  async revokeToken(userId: string, id: string): Promise<boolean> {
+    return (await this.db.run('DELETE FROM api_tokens WHERE id = ? AND user_id = ?', [id, userId])).changes > 0;
   }
 }
 
@@ -149,41 +150,43 @@ export class Users {
 export interface LoginAttempt {
   retryAfter: number;
   /** The password was right: the name's failures are forgotten and this attempt's reservations released. */
-  succeeded(): void;
+  succeeded(): Promise<void>;
 }
 
 /**
  * Login attempts per user name and per client address: after `perName` (`perAddress`) failures within
  * `windowMs`, further attempts are refused until the oldest leaves the window. Kept in the database, so
- * every server process of the store (vantage serve runs several) counts the same attempts. An attempt is
- * reserved — counted and recorded in one write transaction — before the slow password hash: parallel
- * attempts cannot all read the count before any failure is written. A row stays as a failure unless the
- * login succeeds.
+ * every server process on the database (several replicas in cluster mode) counts the same attempts. An
+ * attempt is reserved — counted and recorded in one write transaction that first takes the 'logins' counter
+ * row (the lock that orders reservations across processes on PostgreSQL; sqlite's writes are serial) —
+ * before the slow password hash: parallel attempts cannot all read the count before any failure is written.
+ * A row stays as a failure unless the login succeeds.
  */
 export class LoginLimiter {
   constructor(private readonly db: AccessDb, private readonly perName = 5, private readonly perAddress = 50, private readonly windowMs = 15 * 60_000) {}
 
-  reserve(username: string, address: string): LoginAttempt {
+  reserve(username: string, address: string): Promise<LoginAttempt> {
     const name = `u:${username.toLowerCase()}`, addr = `a:${address}`;
-    return this.db.transaction((): LoginAttempt => {
+    return this.db.transaction(async (tx): Promise<LoginAttempt> => {
+      await tx.run("UPDATE counters SET value = value + 1 WHERE name = 'logins'");
       const t = now();
-      stmt(this.db, 'DELETE FROM login_failures WHERE at < ?').run(t - this.windowMs);
+      await tx.run('DELETE FROM login_failures WHERE at < ?', [t - this.windowMs]);
       let wait = 0;
       for (const [key, max] of [[name, this.perName], [addr, this.perAddress]] as const) {
-        const r = stmt(this.db, 'SELECT count(*) AS n, min(at) AS first FROM login_failures WHERE key = ?').get(key) as { n: number; first: number | null };
-        if (r.n >= max && r.first !== null) wait = Math.max(wait, 1, Math.ceil((r.first + this.windowMs - t) / 1000));
+        const r = (await tx.get<{ n: number; first: number | null }>('SELECT count(*) AS n, min(at) AS first FROM login_failures WHERE key = ?', [key]))!;
+        if (Number(r.n) >= max && r.first !== null) wait = Math.max(wait, 1, Math.ceil((Number(r.first) + this.windowMs - t) / 1000));
       }
-      if (wait > 0) return { retryAfter: wait, succeeded: () => {} };
-      const ins = stmt(this.db, 'INSERT INTO login_failures (key, at) VALUES (?, ?)');
-      ins.run(name, t);
-      const addrRow = ins.run(addr, t).lastInsertRowid;
+      if (wait > 0) return { retryAfter: wait, succeeded: async () => {} };
+      const attempt = newId('a');
+      await tx.run('INSERT INTO login_failures (key, at, attempt) VALUES (?, ?, ?)', [name, t, attempt]);
+      await tx.run('INSERT INTO login_failures (key, at, attempt) VALUES (?, ?, ?)', [addr, t, attempt]);
       return {
         retryAfter: 0,
-        succeeded: () => this.db.transaction(() => {
-          stmt(this.db, 'DELETE FROM login_failures WHERE key = ?').run(name);
-          stmt(this.db, 'DELETE FROM login_failures WHERE rowid = ?').run(addrRow);
-        })(),
+        succeeded: () => this.db.transaction(async (tx2) => {
+          await tx2.run('DELETE FROM login_failures WHERE key = ?', [name]);
+          await tx2.run('DELETE FROM login_failures WHERE attempt = ?', [attempt]);
+        }),
       };
-    }).immediate(); // the write lock from the start: the count and the insert are one step across processes
+    });
   }
 }

@@ -150,14 +150,14 @@ type MeasurementInput =
   | { type: 'profile'; dataset: string; line: V3[]; width: number };
 
 /** A measurement's result: geometry alone for distance and area, the dataset's points for volume and profile. */
-export async function measure(store: Store, data: unknown, ctx: { canView: (datasetId: string) => boolean; workspaceDatasets: string[] }): Promise<unknown> {
+export async function measure(store: Store, data: unknown, ctx: { canView: (datasetId: string) => boolean | Promise<boolean>; workspaceDatasets: string[] }): Promise<unknown> {
   const m = data as MeasurementInput;
   if (m.type === 'point') return { position: m.position };
   if (m.type === 'height') return heightDifference(m.points[0], m.points[1]);
   if (m.type === 'angle') return angleAt(m.points[0], m.points[1], m.points[2]);
   if (m.type === 'distance') return polylineLength(m.points);
   if (m.type === 'area') return polygonArea(m.polygon);
-  const meta = ctx.canView(m.dataset) ? store.getDataset(m.dataset) : undefined;
+  const meta = (await ctx.canView(m.dataset)) ? store.getDataset(m.dataset) : undefined;
   if (!meta) throw new MeasureError(404, 'not_found', `no dataset ${m.dataset}`);
   if (!ctx.workspaceDatasets.includes(m.dataset)) throw new MeasureError(400, 'bad_request', `dataset ${m.dataset} is not in this workspace`);
   if (m.type === 'volume') return { ...(await volume(store, meta, m.polygon, m.base, m.cellSize)), ...polygonArea(m.polygon), datasetVersion: meta.dir };

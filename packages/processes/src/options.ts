@@ -55,7 +55,7 @@ export interface ProcessesRouterOptions {
    */
   access?: {
     user(req: Request): { id: string; name: string; admin: boolean } | null;
-    authorizePlan(req: Request, plan: unknown): void;
+    authorizePlan(req: Request, plan: unknown): void | Promise<void>;
   };
 }
 

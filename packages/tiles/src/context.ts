@@ -18,22 +18,30 @@ export const REVALIDATE = 'no-cache';
 
 /** Dataset rights, as the server's access control answers them (see TileRouterOptions.access). */
 export interface TileAccess {
-  canView(req: IncomingMessage, datasetId: string): boolean;
-  isPublic(datasetId: string): boolean;
+  /**
+   * Whether the request may view the dataset, and whether the dataset is public (what decides the answers'
+   * Cache-Control), in one awaited check per request: nothing of it is kept past the request, so a revoke
+   * counts from the next one.
+   */
+  view(req: IncomingMessage, datasetId: string): Promise<{ canView: boolean; public: boolean }>;
   /** The dataset's owner (the library's `owner`), or null when it has none. */
-  owner?(datasetId: string): { id: string; name: string } | null;
+  owner?(datasetId: string): Promise<{ id: string; name: string } | null>;
   /**
    * Whether a share link token the request presents outside the X-Vantage-Share header (the `share` query
    * parameter of a download URL: a link in a page cannot send headers) gives view on the dataset.
    */
-  canViewWithLink?(req: IncomingMessage, datasetId: string, token: string): boolean;
+  canViewWithLink?(req: IncomingMessage, datasetId: string, token: string): Promise<boolean>;
   /**
    * The datasets of a workspace the request may view (the workspace's own view right); throws the access
    * package's 404 HttpError when the workspace does not exist for the caller. Without it, the workspace
    * routes of the tile API answer 404.
    */
-  workspaceDatasets?(req: IncomingMessage, workspaceId: string): string[];
+  workspaceDatasets?(req: IncomingMessage, workspaceId: string): Promise<string[]>;
 }
+
+/** Per request: the public flag of each dataset its rights check found (what `scoped` reads). */
+const PUBLIC = Symbol('vantage.tiles.public');
+type WithPublic = { [PUBLIC]?: Map<string, boolean> };
 
 export interface TileContextOptions {
   transcodeCacheBytes?: number;
@@ -82,23 +90,34 @@ export class TileContext {
   }
 
   /** The current version of a dataset the caller may view; otherwise the same 404 as for no dataset at all. */
-  dataset(id: string, req: IncomingMessage): VersionEntry {
+  async dataset(id: string, req: IncomingMessage): Promise<VersionEntry> {
     const e = this.catalog.get(id);
-    if (!e || (this.access && !this.access.canView(req, id))) throw new HttpError(404, 'dataset_not_found', `no dataset "${id}"`);
+    if (!e || (this.access && !(await this.checkView(req, id)))) throw new HttpError(404, 'dataset_not_found', `no dataset "${id}"`);
     return e;
   }
 
   /** The same, the caller's rights or a share link token (`TileAccess.canViewWithLink`) letting it view the dataset. */
-  datasetWithLink(id: string, req: IncomingMessage, token: string): VersionEntry {
+  async datasetWithLink(id: string, req: IncomingMessage, token: string): Promise<VersionEntry> {
     const e = this.catalog.get(id);
     const a = this.access;
-    if (!e || (a && !a.canView(req, id) && !a.canViewWithLink?.(req, id, token))) throw new HttpError(404, 'dataset_not_found', `no dataset "${id}"`);
+    if (!e || (a && !(await this.checkView(req, id)) && !(await a.canViewWithLink?.(req, id, token)))) throw new HttpError(404, 'dataset_not_found', `no dataset "${id}"`);
     return e;
   }
 
-  /** Cache-Control for an answer about one dataset: shared caches only for public ones. */
-  scoped(id: string, policy: string): string {
-    return !this.access || this.access.isPublic(id) ? policy : policy.replace(/^public\b/, 'private').replace(/^no-cache$/, 'private, no-cache');
+  /** Whether the request may view the dataset (the access hook), noting the public flag on the request. */
+  async checkView(req: IncomingMessage, id: string): Promise<boolean> {
+    if (!this.access) return true;
+    const v = await this.access.view(req, id);
+    ((req as WithPublic)[PUBLIC] ??= new Map()).set(id, v.public);
+    return v.canView;
+  }
+
+  /**
+   * Cache-Control for an answer about one dataset: shared caches only for public ones. What is public is what
+   * the request's rights check (`dataset`, `checkView`) found; a dataset it did not check counts as private.
+   */
+  scoped(id: string, policy: string, req: IncomingMessage): string {
+    return !this.access || (req as WithPublic)[PUBLIC]?.get(id) === true ? policy : policy.replace(/^public\b/, 'private').replace(/^no-cache$/, 'private, no-cache');
   }
 
   /** A stored (brotli) payload for a client without brotli: decompressed, gzipped if it takes gzip, cached. */

@@ -70,9 +70,10 @@ export class PanoramaService {
   }
 
   /** Rights (404 as every tile route), then the checks that need the datasets, then the key. */
-  resolve(req: IncomingMessage, q: PanoramaParams): Resolved {
+  async resolve(req: IncomingMessage, q: PanoramaParams): Promise<Resolved> {
     const t = this.t;
-    const entries = q.datasets.map((id) => t.dataset(id, req));
+    const entries: Awaited<ReturnType<TileContext['dataset']>>[] = [];
+    for (const id of q.datasets) entries.push(await t.dataset(id, req));
     const style = q.style ?? defaultStyle(entries);
     if (style === 'attribute') checkAttribute(entries, 'attr', q.attr);
     if (style === 'classification' && q.cls !== 'classification') checkAttribute(entries, 'cls', q.cls);
@@ -89,7 +90,7 @@ export class PanoramaService {
     const hash = (v: unknown) => createHash('sha256').update(canonicalJson(v)).digest('hex').slice(0, 32);
     const renderKey = hash({ rev: RENDER_REVISION, datasets: drawn, view });
     const key = hash({ rev: RENDER_REVISION, datasets: drawn, view, quality });
-    const anyPrivate = entries.some((e) => t.scoped(e.meta.id, IMMUTABLE) !== IMMUTABLE);
+    const anyPrivate = entries.some((e) => t.scoped(e.meta.id, IMMUTABLE, req) !== IMMUTABLE);
     return {
       p, entries, key, renderKey,
       datasets: entries.map((e) => ({ meta: e.meta, layers: e.layers() })),
@@ -103,13 +104,13 @@ export class PanoramaService {
     const side = await this.cache.sidecar(key);
     if (!side) throw new HttpError(404, 'not_found', `no panorama ${key} on this server (not rendered, or dropped from its cache); ask GET /api/panoramas again`);
     for (const d of side.datasets) {
-      const e = this.t.dataset(d.id, req);
+      const e = await this.t.dataset(d.id, req);
       const layers = e.layers().map((l) => `${l.name}@${l.version}`);
       if (e.version !== d.version || layers.join() !== d.layers.join()) {
         throw new HttpError(404, 'stale_version', `panorama ${key} shows an older version of dataset "${d.id}"; ask GET /api/panoramas again`, { current: e.version });
       }
     }
-    return { side, r: this.resolve(req, side.params as unknown as PanoramaParams) };
+    return { side, r: await this.resolve(req, side.params as unknown as PanoramaParams) };
   }
 
   view(p: PanoramaParams): PanoramaView {

@@ -152,7 +152,7 @@ export class IngestQueue {
     } finally {
       signal.removeEventListener('abort', onAbort);
     }
-    if (!this.published(row, dataset, r.warnings.map((w) => asUserFile(w, file, row.filename)), r.seconds)) {
+    if (!(await this.published(row, dataset, r.warnings.map((w) => asUserFile(w, file, row.filename)), r.seconds))) {
       // Cancelled between the ingest's last progress step and its publication: take the dataset back.
       await this.o.store.deleteDataset(dataset);
     }
@@ -163,17 +163,17 @@ export class IngestQueue {
    * The published dataset becomes the uploader's (private), joins the workspace asked for, and the upload
    * ends. False when the upload was cancelled meanwhile (nothing is changed then).
    */
-  published(row: UploadRow, dataset: string, warnings: string[], seconds?: number): boolean {
+  async published(row: UploadRow, dataset: string, warnings: string[], seconds?: number): Promise<boolean> {
     const { access } = this.o;
     if (this.o.db.get(row.id)?.status === 'cancelled') return false;
-    access.datasets.set(dataset, { owner: row.userId, public: false });
+    await access.datasets.set(dataset, { owner: row.userId, public: false });
     const extra: string[] = [];
     if (row.workspace) {
-      const user = access.users.get(row.userId);
+      const user = await access.users.get(row.userId);
       const p: Principal = { user: user ?? null, link: null, via: 'token' };
       try {
-        access.workspaces.addDataset(p, row.workspace, dataset, () => true);
-        access.hub.poll();
+        await access.workspaces.addDataset(p, row.workspace, dataset, () => true);
+        await access.hub.changed();
       } catch (e) {
         extra.push(`workspace ${row.workspace}: the dataset was not added (${(e as Error).message})`);
       }
@@ -201,7 +201,7 @@ export class IngestQueue {
       if (!this.set(row.id, { worker: process.pid }, ['verifying', 'queued', 'ingesting'], row.worker)) continue;
       const meta = row.dataset ? this.o.store.getDataset(row.dataset) : undefined;
       if (meta && meta.sources.includes(path.resolve(this.o.fileOf(row.id)))) {
-        this.published(row, row.dataset!, []);
+        this.published(row, row.dataset!, []).catch((e) => console.error(`vantage uploads: upload ${row.id}: publishing its dataset failed:`, e));
         void this.o.removeFile(row.id).catch(() => {});
         completed.push(row.id);
         continue;

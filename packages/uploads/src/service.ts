@@ -188,7 +188,7 @@ export class Uploads {
     const workspace = text('workspace');
     if (workspace) {
       try {
-        this.o.access.workspaces.require(p, workspace, 'owner');
+        await this.o.access.workspaces.require(p, workspace, 'owner');
       } catch (e) {
         if (e instanceof HttpError) throw new HttpError(e.status, e.code, `Upload-Metadata workspace: ${e.message} (adding datasets to a workspace needs its owner)`);
         throw e;

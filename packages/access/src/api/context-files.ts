@@ -20,7 +20,7 @@ export function contextFileRoutes(d: ApiDeps): AnyRoute[] {
       method: 'get', path: '/api/workspaces/:id/context-files', summary: 'The GeoJSON / KML files uploaded to a workspace', tags: ['context'], auth: 'public',
       params: WsParams,
       responses: { 200: { description: 'the files, oldest first', schema: z.object({ files: z.array(FileOut) }) } },
-      handler: ({ principal, params }) => ({ files: files.list(principal, params.id) }),
+      handler: async ({ principal, params }) => ({ files: await files.list(principal, params.id) }),
     }),
     route({
       method: 'post', path: '/api/workspaces/:id/context-files', summary: 'Upload a GeoJSON or KML file as the body (editors); it is checked first', tags: ['context'], auth: 'public',
@@ -34,13 +34,13 @@ export function contextFileRoutes(d: ApiDeps): AnyRoute[] {
       },
       async handler({ req, principal, params, query, raw, status }) {
         // Rights before reading: a refused upload is not read.
-        ac.workspaces.require(principal, params.id, 'edit');
+        await ac.workspaces.require(principal, params.id, 'edit');
         const data = await raw();
         const kind = kindOfType(req.headers['content-type']);
         if (!kind) throw new HttpError(415, 'unsupported_media_type', 'send GeoJSON or KML');
-        const out = files.add(principal, params.id, { name: query.name, kind, data });
+        const out = await files.add(principal, params.id, { name: query.name, kind, data });
         status(201);
-        changed();
+        await changed();
         return out;
       },
     }),
@@ -48,8 +48,8 @@ export function contextFileRoutes(d: ApiDeps): AnyRoute[] {
       method: 'get', path: '/api/workspaces/:id/context-files/:file', summary: 'An uploaded GeoJSON / KML file', tags: ['context'], auth: 'public',
       params: FileParams,
       responses: { 200: { description: 'the file as uploaded (application/geo+json or application/vnd.google-earth.kml+xml)' }, 404: Err('no such file in this workspace') },
-      handler({ req, res, principal, params }) {
-        const f = files.get(principal, params.id, params.file);
+      async handler({ req, res, principal, params }) {
+        const f = await files.get(principal, params.id, params.file);
         const etag = `"${f.id}"`;
         // Private: the rights may change, so a cache asks again each time (an unchanged file is a 304).
         res.setHeader('Cache-Control', 'private, no-cache');
@@ -68,9 +68,9 @@ export function contextFileRoutes(d: ApiDeps): AnyRoute[] {
       method: 'delete', path: '/api/workspaces/:id/context-files/:file', summary: 'Delete an uploaded file (editors) and the context layers that draw it', tags: ['context'], auth: 'public',
       params: FileParams,
       responses: { 200: { description: 'deleted; `layersRemoved`: layers of the render configuration that drew it', schema: z.object({ ok: z.literal(true), layersRemoved: z.number() }) } },
-      handler({ principal, params }) {
-        const out = files.delete(principal, params.id, params.file);
-        changed();
+      async handler({ principal, params }) {
+        const out = await files.delete(principal, params.id, params.file);
+        await changed();
         return { ok: true as const, ...out };
       },
     }),

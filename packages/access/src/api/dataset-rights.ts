@@ -17,8 +17,8 @@ export function datasetRightsRoutes(d: ApiDeps): AnyRoute[] {
     route({
       method: 'get', path: '/api/datasets/:id/access', summary: 'Owner, public flag and grants of a dataset (its admins)', tags: ['datasets'], auth: 'user',
       params: DsParams, responses: { 200: { description: 'rights', schema: AclOut }, 404: Err('no such dataset (or not visible)') },
-      handler({ principal, params }) {
-        needDatasetAdmin(principal, params.id);
+      async handler({ principal, params }) {
+        await needDatasetAdmin(principal, params.id);
         return datasets.acl(params.id);
       },
     }),
@@ -26,10 +26,10 @@ export function datasetRightsRoutes(d: ApiDeps): AnyRoute[] {
       method: 'patch', path: '/api/datasets/:id/access', summary: 'Make a dataset public or private; change its owner (administrators)', tags: ['datasets'], auth: 'user',
       params: DsParams, body: z.object({ public: z.boolean().optional(), owner: Id.nullable().optional() }).strict(),
       responses: { 200: { description: 'rights', schema: AclOut }, 403: Err('not allowed'), 404: Err('no such dataset') },
-      handler({ principal, params, body }) {
-        needDatasetAdmin(principal, params.id);
+      async handler({ principal, params, body }) {
+        await needDatasetAdmin(principal, params.id);
         if (body.owner !== undefined && principal.user!.role !== 'admin') throw new HttpError(403, 'forbidden', 'only an administrator may change the owner of a dataset');
-        const r = datasets.set(params.id, body);
+        const r = await datasets.set(params.id, body);
         return r;
       },
     }),
@@ -37,8 +37,8 @@ export function datasetRightsRoutes(d: ApiDeps): AnyRoute[] {
       method: 'put', path: '/api/datasets/:id/grants/:user', summary: 'Give a user view, edit or admin rights on a dataset', tags: ['datasets'], auth: 'user',
       params: z.object({ id: DatasetId, user: Id }).strict(), body: z.object({ level: z.enum(['view', 'edit', 'admin']) }).strict(),
       responses: { 200: { description: 'rights', schema: AclOut }, 404: Err('no such dataset or user') },
-      handler({ principal, params, body }) {
-        needDatasetAdmin(principal, params.id);
+      async handler({ principal, params, body }) {
+        await needDatasetAdmin(principal, params.id);
         return datasets.grant(params.id, params.user, body.level, principal.user!.id);
       },
     }),
@@ -46,8 +46,8 @@ export function datasetRightsRoutes(d: ApiDeps): AnyRoute[] {
       method: 'delete', path: '/api/datasets/:id/grants/:user', summary: 'Take a user\'s grant on a dataset away', tags: ['datasets'], auth: 'user',
       params: z.object({ id: DatasetId, user: Id }).strict(),
       responses: { 200: { description: 'rights', schema: AclOut }, 404: Err('no such dataset') },
-      handler({ principal, params }) {
-        needDatasetAdmin(principal, params.id);
+      async handler({ principal, params }) {
+        await needDatasetAdmin(principal, params.id);
         return datasets.revoke(params.id, params.user);
       },
     }),

@@ -10,10 +10,10 @@ export function eventRoutes(d: ApiDeps): AnyRoute[] {
       method: 'get', path: '/api/workspaces/:id/events', summary: 'Server-sent events of every change in the workspace (resume with Last-Event-ID); the last event is access.ended when the credentials end', tags: ['elements'], auth: 'public',
       params: WsParams, query: z.object({ since: z.coerce.number().int().min(0).optional() }).strict(),
       responses: { 200: { description: 'text/event-stream of change events' } },
-      handler({ req, res, principal, params, query }) {
-        ws.require(principal, params.id, 'view');
+      async handler({ req, res, principal, params, query }) {
+        await ws.require(principal, params.id, 'view');
         const lastHeader = Number(req.headers['last-event-id']);
-        const from = Number.isInteger(lastHeader) && lastHeader >= 0 ? lastHeader : query.since ?? ws.lastSeq();
+        const from = Number.isInteger(lastHeader) && lastHeader >= 0 ? lastHeader : query.since ?? await ws.lastSeq();
         ac.streams.serve(req, res, principal, params.id, from);
         return undefined;
       },

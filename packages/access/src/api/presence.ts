@@ -24,8 +24,8 @@ export function presenceRoutes(d: ApiDeps): AnyRoute[] {
       params: WsParams,
       body: z.object({ camera: Camera, color: z.string().regex(/^#[0-9a-fA-F]{6}$/, 'a colour is #rrggbb').optional() }).strict(),
       responses: { 200: { description: 'my entry', schema: Entry } },
-      handler({ principal, params, body }) {
-        ws.require(principal, params.id, 'view');
+      async handler({ principal, params, body }) {
+        await ws.require(principal, params.id, 'view');
         const w = who(principal);
         return ac.presence.beat(params.id, w.key, w.name, body.camera, body.color?.toLowerCase());
       },
@@ -34,8 +34,8 @@ export function presenceRoutes(d: ApiDeps): AnyRoute[] {
       method: 'get', path: '/api/workspaces/:id/presence', summary: 'Who is in the workspace now, with their cameras', tags: ['presence'], auth: 'public',
       params: WsParams,
       responses: { 200: { description: 'users present', schema: z.object({ users: z.array(Entry) }) } },
-      handler({ principal, params }) {
-        ws.require(principal, params.id, 'view');
+      async handler({ principal, params }) {
+        await ws.require(principal, params.id, 'view');
         return { users: ac.presence.list(params.id) };
       },
     }),
@@ -43,8 +43,8 @@ export function presenceRoutes(d: ApiDeps): AnyRoute[] {
       method: 'delete', path: '/api/workspaces/:id/presence', summary: 'I left the workspace (else I am gone 15 s after my last heartbeat)', tags: ['presence'], auth: 'public',
       params: WsParams,
       responses: { 200: { description: 'left', schema: Ok } },
-      handler({ principal, params }) {
-        ws.require(principal, params.id, 'view');
+      async handler({ principal, params }) {
+        await ws.require(principal, params.id, 'view');
         ac.presence.leave(params.id, who(principal).key);
         return { ok: true as const };
       },

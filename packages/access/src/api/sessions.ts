@@ -14,15 +14,15 @@ export function sessionRoutes(d: ApiDeps): AnyRoute[] {
       responses: { 200: { description: 'logged in', schema: z.object({ user: User, csrfToken: z.string() }) }, 401: Err('wrong username or password'), 429: Err('too many failed attempts') },
       async handler({ req, res, body }) {
         // Reserved before the hash: an attempt counts from the start, so parallel ones cannot pass the limit.
-        const attempt = ac.logins.reserve(body.username, req.socket.remoteAddress ?? '?');
+        const attempt = await ac.logins.reserve(body.username, req.socket.remoteAddress ?? '?');
         if (attempt.retryAfter > 0) {
           res.setHeader('Retry-After', String(attempt.retryAfter));
           throw new HttpError(429, 'rate_limited', `too many failed logins; try again in ${attempt.retryAfter} s`);
         }
         const user = await users.authenticate(body.username, body.password);
         if (!user) throw new HttpError(401, 'unauthorized', 'wrong username or password');
-        attempt.succeeded();
-        const s = users.createSession(user.id);
+        await attempt.succeeded();
+        const s = await users.createSession(user.id);
         ac.setSessionCookie(req, res, s.token);
         return { user, csrfToken: s.csrf };
       },
@@ -30,10 +30,10 @@ export function sessionRoutes(d: ApiDeps): AnyRoute[] {
     route({
       method: 'post', path: '/api/auth/logout', summary: 'End this session', tags: ['auth'], auth: 'user',
       responses: { 200: { description: 'logged out', schema: Ok } },
-      handler({ req, res, principal }) {
+      async handler({ req, res, principal }) {
         const sid = cookie(req, SESSION_COOKIE);
-        if (principal.via === 'session' && sid) users.endSession(sid);
-        credentialsEnded();
+        if (principal.via === 'session' && sid) await users.endSession(sid);
+        await credentialsEnded();
         ac.setSessionCookie(req, res, null);
         return { ok: true as const };
       },

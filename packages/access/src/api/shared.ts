@@ -36,31 +36,32 @@ export interface ApiDeps {
   ws: AccessControl['workspaces'];
   datasets: AccessControl['datasets'];
   /** Whether the principal may view a dataset (it exists and they have view rights). */
-  canSee(p: Principal): (datasetId: string) => boolean;
+  canSee(p: Principal): (datasetId: string) => Promise<boolean>;
   /** 404 unless the principal sees the dataset, 403 unless they are its admin. */
-  needDatasetAdmin(p: Principal, id: string): void;
+  needDatasetAdmin(p: Principal, id: string): Promise<void>;
   /** The derived values of a measurement element (undefined for other kinds, or without a measure function). */
   measured(p: Principal, w: WorkspaceRecord, kind: ElementKind, data: unknown): Promise<unknown>;
-  /** Push local writes to the change streams at once. */
-  changed(): void;
+  /** Push local writes to the change streams at once (this process's, and the others' over pub-sub). */
+  changed(): Promise<void>;
   /** A credential or a right ended here: the open streams re-check at once (others within streams.checkMs). */
-  credentialsEnded(): void;
+  credentialsEnded(): Promise<void>;
 }
 
 export function apiDeps(ac: AccessControl): ApiDeps {
   const { users, workspaces: ws, datasets } = ac;
-  const canSee = (p: Principal) => (d: string) => ac.opts.datasetExists(d) && atLeast(datasetLevel(ac.db, p, d), 'view');
+  const canSee = (p: Principal) => async (d: string) => ac.opts.datasetExists(d) && atLeast(await datasetLevel(ac.db, p, d), 'view');
   return {
     ac, users, ws, datasets, canSee,
-    needDatasetAdmin(p, id) {
-      if (!ac.opts.datasetExists(id) || !atLeast(datasetLevel(ac.db, p, id), 'view')) throw new HttpError(404, 'not_found', `no dataset ${id}`);
-      if (!atLeast(datasetLevel(ac.db, p, id), 'admin')) throw new HttpError(403, 'forbidden', `managing the rights of dataset ${id} needs admin rights on it`);
+    async needDatasetAdmin(p, id) {
+      const level = ac.opts.datasetExists(id) ? await datasetLevel(ac.db, p, id) : 'none';
+      if (!atLeast(level, 'view')) throw new HttpError(404, 'not_found', `no dataset ${id}`);
+      if (!atLeast(level, 'admin')) throw new HttpError(403, 'forbidden', `managing the rights of dataset ${id} needs admin rights on it`);
     },
     async measured(p, w, kind, data) {
       if (kind !== 'measurement' || !ac.opts.measure) return undefined;
       return ac.opts.measure(data, { canView: canSee(p), workspaceDatasets: w.datasets });
     },
-    changed: () => ac.hub.poll(),
+    changed: () => ac.hub.changed(),
     credentialsEnded: () => ac.streams.recheck(),
   };
 }

@@ -11,13 +11,13 @@ export function tokenRoutes(d: ApiDeps): AnyRoute[] {
     route({
       method: 'get', path: '/api/tokens', summary: 'My API tokens (without their secrets)', tags: ['users'], auth: 'user',
       responses: { 200: { description: 'tokens', schema: z.object({ tokens: z.array(z.unknown()) }) } },
-      handler: ({ principal }) => ({ tokens: users.tokens(principal.user!.id) }),
+      handler: async ({ principal }) => ({ tokens: await users.tokens(principal.user!.id) }),
     }),
     route({
       method: 'post', path: '/api/tokens', summary: 'Create an API token (shown once) for scripts and the CLI', tags: ['users'], auth: 'user',
       body: z.object({ name: Name, expiresInDays: z.number().int().min(1).max(3650).optional() }).strict(),
       responses: { 201: { description: 'the token (Authorization: Bearer <token>)', schema: z.object({ id: z.string(), token: z.string(), name: z.string(), expires: z.number().nullable() }) } },
-      handler({ principal, body, status }) {
+      async handler({ principal, body, status }) {
         status(201);
         return users.createToken(principal.user!.id, body.name, body.expiresInDays);
       },
@@ -26,9 +26,9 @@ export function tokenRoutes(d: ApiDeps): AnyRoute[] {
       method: 'delete', path: '/api/tokens/:token', summary: 'Revoke one of my API tokens', tags: ['users'], auth: 'user',
       params: z.object({ token: Id }).strict(),
       responses: { 200: { description: 'revoked', schema: Ok }, 404: Err('no such token') },
-      handler({ principal, params }) {
-        if (!users.revokeToken(principal.user!.id, params.token)) throw new HttpError(404, 'not_found', `no token ${params.token}`);
-        credentialsEnded();
+      async handler({ principal, params }) {
+        if (!(await users.revokeToken(principal.user!.id, params.token))) throw new HttpError(404, 'not_found', `no token ${params.token}`);
+        await credentialsEnded();
         return { ok: true as const };
       },
     }),

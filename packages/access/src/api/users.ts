@@ -15,14 +15,14 @@ export function userRoutes(d: ApiDeps): AnyRoute[] {
     route({
       method: 'get', path: '/api/users', summary: 'All users (admins)', tags: ['users'], auth: 'admin',
       responses: { 200: { description: 'users', schema: z.object({ users: z.array(User) }) } },
-      handler: () => ({ users: users.list() }),
+      handler: async () => ({ users: await users.list() }),
     }),
     route({
       method: 'get', path: '/api/users/by-name/:username', summary: 'Find an active user by username (to grant rights or add a member): id, username, display name', tags: ['users'], auth: 'user',
       params: z.object({ username: z.string().regex(USERNAME_RE, 'a username is 2-64 letters, digits, ".", "_" or "-"') }).strict(),
       responses: { 200: { description: 'the user', schema: UserRef }, 404: Err('no active user of that name') },
-      handler({ params }) {
-        const u = users.byName(params.username);
+      async handler({ params }) {
+        const u = await users.byName(params.username);
         if (!u) throw new HttpError(404, 'not_found', `no user named ${params.username}`);
         return { id: u.id, username: u.username, displayName: u.displayName };
       },
@@ -43,11 +43,11 @@ export function userRoutes(d: ApiDeps): AnyRoute[] {
       method: 'delete', path: '/api/users/:user', summary: 'Disable a user (admins): sessions and tokens end, what they made stays', tags: ['users'], auth: 'admin',
       params: z.object({ user: Id }).strict(),
       responses: { 200: { description: 'disabled', schema: Ok }, 404: Err('no such user') },
-      handler({ principal, params }) {
-        if (!users.get(params.user)) throw new HttpError(404, 'not_found', `no user ${params.user}`);
+      async handler({ principal, params }) {
+        if (!(await users.get(params.user))) throw new HttpError(404, 'not_found', `no user ${params.user}`);
         if (params.user === principal.user!.id) throw new HttpError(400, 'bad_request', 'you cannot disable yourself');
-        users.disable(params.user);
-        credentialsEnded();
+        await users.disable(params.user);
+        await credentialsEnded();
         return { ok: true as const };
       },
     }),
@@ -55,14 +55,14 @@ export function userRoutes(d: ApiDeps): AnyRoute[] {
       method: 'put', path: '/api/users/:user/role', summary: 'Make a user an administrator or a plain user (admins; not oneself)', tags: ['users'], auth: 'admin',
       params: z.object({ user: Id }).strict(), body: z.object({ role: z.enum(['user', 'admin']) }).strict(),
       responses: { 200: { description: 'the user', schema: User }, 400: Err('one\'s own role'), 404: Err('no such user') },
-      handler({ principal, params, body }) {
-        if (!users.get(params.user)) throw new HttpError(404, 'not_found', `no user ${params.user}`);
+      async handler({ principal, params, body }) {
+        if (!(await users.get(params.user))) throw new HttpError(404, 'not_found', `no user ${params.user}`);
         // Oneself: an administrator who demotes themself by mistake could leave the server without one.
         if (params.user === principal.user!.id) throw new HttpError(400, 'bad_request', 'you cannot change your own role');
-        users.setRole(params.user, body.role);
+        await users.setRole(params.user, body.role);
         // A former administrator's open change streams re-check what they may still see.
-        credentialsEnded();
-        return users.get(params.user)!;
+        await credentialsEnded();
+        return (await users.get(params.user))!;
       },
     }),
     route({
@@ -72,7 +72,7 @@ export function userRoutes(d: ApiDeps): AnyRoute[] {
       async handler({ req, principal, body }) {
         if (!await users.authenticate(principal.user!.username, body.current)) throw new HttpError(401, 'unauthorized', 'the current password is wrong');
         await users.setPassword(principal.user!.id, body.password, ac.credentials(req));
-        credentialsEnded();
+        await credentialsEnded();
         return { ok: true as const };
       },
     }),

@@ -4,7 +4,7 @@
  * transaction. Deleting a file also drops the render configuration's layers that draw it, in the same
  * transaction, so no layer points at a file that is gone.
  */
-import { stmt, type AccessDb } from '../db.ts';
+import type { AccessDb } from '../db.ts';
 import { HttpError } from '../errors.ts';
 import type { Principal } from '../principal.ts';
 import { newId } from '../secrets.ts';
@@ -57,57 +57,58 @@ export function checkContextFile(kind: ContextFileKind, data: Buffer, name: stri
 export class ContextFiles {
   constructor(private readonly db: AccessDb, private readonly ws: Workspaces, readonly limits: ContextFileLimits = DEFAULT_CONTEXT_LIMITS) {}
 
-  list(p: Principal, wsId: string): ContextFileInfo[] {
-    this.ws.require(p, wsId, 'view');
-    return (stmt(this.db, 'SELECT id, workspace_id, name, kind, bytes, features, created FROM context_files WHERE workspace_id = ? ORDER BY created, id').all(wsId) as Row[]).map(info);
+  async list(p: Principal, wsId: string): Promise<ContextFileInfo[]> {
+    await this.ws.require(p, wsId, 'view');
+    return (await this.db.all<Row>('SELECT id, workspace_id, name, kind, bytes, features, created FROM context_files WHERE workspace_id = ? ORDER BY created, id', [wsId])).map(info);
   }
 
   /** The file and its bytes (view right on the workspace); 404 when it is not in this workspace. */
-  get(p: Principal, wsId: string, id: string): ContextFileInfo & { data: Buffer } {
-    this.ws.require(p, wsId, 'view');
-    const r = stmt(this.db, 'SELECT * FROM context_files WHERE id = ? AND workspace_id = ?').get(id, wsId) as (Row & { data: Buffer }) | undefined;
+  async get(p: Principal, wsId: string, id: string): Promise<ContextFileInfo & { data: Buffer }> {
+    await this.ws.require(p, wsId, 'view');
+    const r = await this.db.get<Row & { data: Uint8Array }>('SELECT * FROM context_files WHERE id = ? AND workspace_id = ?', [id, wsId]);
     if (!r) throw new HttpError(404, 'not_found', `no context file ${id} in workspace ${wsId}`);
-    return { ...info(r), data: r.data };
+    const data = Buffer.isBuffer(r.data) ? r.data : Buffer.from(r.data.buffer, r.data.byteOffset, r.data.byteLength);
+    return { ...info(r), data };
   }
 
   /** Store a checked file (edit right). The checks run before the write transaction: it holds only the insert. */
-  add(p: Principal, wsId: string, o: { name: string; kind: ContextFileKind; data: Buffer }): ContextFileInfo {
-    this.ws.require(p, wsId, 'edit');
+  async add(p: Principal, wsId: string, o: { name: string; kind: ContextFileKind; data: Buffer }): Promise<ContextFileInfo> {
+    await this.ws.require(p, wsId, 'edit');
     const { features } = checkContextFile(o.kind, o.data, o.name);
     const id = newId('f'), by = p.user?.id ?? null;
-    return this.db.transaction(() => {
-      this.ws.require(p, wsId, 'edit'); // again, inside the transaction: the rights may have moved meanwhile
-      const used = stmt(this.db, 'SELECT coalesce(sum(bytes), 0) AS b FROM context_files WHERE workspace_id = ?').pluck().get(wsId) as number;
+    return this.ws.write(async (tx) => {
+      await this.ws.require(p, wsId, 'edit', tx); // again, inside the transaction: the rights may have moved meanwhile
+      const used = Number((await tx.get<{ b: number }>('SELECT CAST(coalesce(sum(bytes), 0) AS BIGINT) AS b FROM context_files WHERE workspace_id = ?', [wsId]))!.b);
       if (used + o.data.length > this.limits.workspaceBytes) {
         throw new HttpError(413, 'payload_too_large', `the workspace's context files would take ${used + o.data.length} bytes, more than the ${this.limits.workspaceBytes} allowed: delete some first`);
       }
-      this.db.prepare('INSERT INTO context_files (id, workspace_id, name, kind, bytes, features, data, created_by, created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)')
-        .run(id, wsId, o.name, o.kind, o.data.length, features, o.data, by, new Date().toISOString());
-      const out = info(stmt(this.db, 'SELECT id, workspace_id, name, kind, bytes, features, created FROM context_files WHERE id = ?').get(id) as Row);
-      this.ws.event(wsId, 'context-file.added', { file: out }, by);
+      await tx.run('INSERT INTO context_files (id, workspace_id, name, kind, bytes, features, data, created_by, created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?)',
+        [id, wsId, o.name, o.kind, o.data.length, features, o.data, by, new Date().toISOString()]);
+      const out = info((await tx.get<Row>('SELECT id, workspace_id, name, kind, bytes, features, created FROM context_files WHERE id = ?', [id]))!);
+      await this.ws.event(tx, wsId, 'context-file.added', { file: out }, by);
       return out;
-    }).immediate();
+    });
   }
 
   /** Delete a file (edit right) and the layers of the render configuration that draw it; answers how many went. */
-  delete(p: Principal, wsId: string, id: string): { layersRemoved: number } {
-    return this.db.transaction(() => {
-      const { ws } = this.ws.require(p, wsId, 'edit');
-      if (!this.db.prepare('DELETE FROM context_files WHERE id = ? AND workspace_id = ?').run(id, wsId).changes) {
+  delete(p: Principal, wsId: string, id: string): Promise<{ layersRemoved: number }> {
+    return this.ws.write(async (tx) => {
+      const { ws } = await this.ws.require(p, wsId, 'edit', tx);
+      if (!(await tx.run('DELETE FROM context_files WHERE id = ? AND workspace_id = ?', [id, wsId])).changes) {
         throw new HttpError(404, 'not_found', `no context file ${id} in workspace ${wsId}`);
       }
       const by = p.user?.id ?? null;
-      this.ws.event(wsId, 'context-file.deleted', { file: { id } }, by);
+      await this.ws.event(tx, wsId, 'context-file.deleted', { file: { id } }, by);
       const layers = Array.isArray(ws.renderConfig.contextLayers) ? ws.renderConfig.contextLayers as { file?: string }[] : [];
       const kept = layers.filter((l) => l.file !== id);
-      if (kept.length !== layers.length) this.ws.update(p, wsId, { version: ws.version, renderConfig: { ...ws.renderConfig, contextLayers: kept } });
+      if (kept.length !== layers.length) await this.ws.updateIn(tx, p, wsId, { version: ws.version, renderConfig: { ...ws.renderConfig, contextLayers: kept } });
       return { layersRemoved: layers.length - kept.length };
-    }).immediate();
+    });
   }
 
   /** The files layers name that are not in the workspace (a PATCH naming one is refused). */
-  missing(wsId: string, ids: string[]): string[] {
-    const have = new Set(stmt(this.db, 'SELECT id FROM context_files WHERE workspace_id = ?').pluck().all(wsId) as string[]);
+  async missing(wsId: string, ids: string[]): Promise<string[]> {
+    const have = new Set((await this.db.all<{ id: string }>('SELECT id FROM context_files WHERE workspace_id = ?', [wsId])).map((r) => r.id));
     return ids.filter((i) => !have.has(i));
   }
 }

@@ -66,7 +66,7 @@ export function exportRoutes(t: TileContext): AnyRoute[] {
         503: described('busy: as many exports running and waiting as the server takes (Retry-After)'),
       },
       async handler({ req, res, params: { id }, query: q }) {
-        const e = q.share ? t.datasetWithLink(id, req, q.share) : t.dataset(id, req);
+        const e = await (q.share ? t.datasetWithLink(id, req, q.share) : t.dataset(id, req));
         const filter: ExportFilter = { bbox: q.bbox, polygon: q.polygon, classes: q.classes, ranges: q.range };
         const ac = new AbortController();
         const onClose = () => { if (!res.writableFinished) ac.abort(new Error('the client closed the connection')); };

@@ -19,8 +19,8 @@ const isGone = (err: Error): boolean => err instanceof BlobNotFoundError || (err
 export function layerRoutes(t: TileContext): AnyRoute[] {
   const { store } = t;
   /** The layer of a dataset the caller may see, at the version asked for (404s name what is missing). */
-  const layerAt = (req: Parameters<TileContext['dataset']>[1], p: { id: string; version: string; layer: string }) => {
-    const e = t.dataset(p.id, req);
+  const layerAt = async (req: Parameters<TileContext['dataset']>[1], p: { id: string; version: string; layer: string }) => {
+    const e = await t.dataset(p.id, req);
     const layer = e.layer(p.layer);
     if (!layer) {
       const names = e.layers().map((l) => l.name);
@@ -39,11 +39,11 @@ export function layerRoutes(t: TileContext): AnyRoute[] {
         200: described('the columns'), 204: described('the layer holds no values for this node'), 304: described('not modified'), 400: described('invalid parameter'),
         404: described('no such dataset, layer or node, or not visible to the caller; stale_version: not the layer\'s current version (error.current)'),
       },
-      handler({ req, res, params: p, next }) {
-        const { e, layer } = layerAt(req, p);
+      async handler({ req, res, params: p, next }) {
+        const { e, layer } = await layerAt(req, p);
         const node = e.node(p.key);
         if (!node) throw new HttpError(404, 'node_not_found', `dataset "${p.id}" has no node ${p.key}`);
-        if (cachedImmutable(req, res, `"${layer.version}-${layer.name}-${p.key}"`, t.scoped(p.id, IMMUTABLE))) return;
+        if (cachedImmutable(req, res, `"${layer.version}-${layer.name}-${p.key}"`, t.scoped(p.id, IMMUTABLE, req))) return;
         const rec = store.layerNodeRecord(layer, p.key);
         if (!rec || rec.byteSize === 0) {
           // The layer holds no values for this node (outside its bbox / maxLevel, or a node without points).
@@ -88,11 +88,11 @@ export function layerRoutes(t: TileContext): AnyRoute[] {
         200: described('the regions (application/geo+json)'), 304: described('not modified'), 400: described('invalid parameter'),
         404: described('no such dataset or layer, not visible to the caller, or a layer without regions (regions_not_found); stale_version: not the layer\'s current version (error.current)'),
       },
-      handler({ req, res, params: p, next }) {
-        const { layer } = layerAt(req, p);
+      async handler({ req, res, params: p, next }) {
+        const { layer } = await layerAt(req, p);
         const product = store.layerProductFile(layer, 'regions');
         if (!product) throw new HttpError(404, 'regions_not_found', `layer "${p.layer}" of dataset "${p.id}" has no change regions (its plan had no filters.changeregions)`);
-        if (cachedImmutable(req, res, `"${layer.version}-${layer.name}-regions"`, t.scoped(p.id, IMMUTABLE))) return;
+        if (cachedImmutable(req, res, `"${layer.version}-${layer.name}-regions"`, t.scoped(p.id, IMMUTABLE, req))) return;
         const readProduct = (cb: (err: Error | null, buf?: Buffer) => void): void => {
           if (!store.storage) return fs.readFile(product.file, cb);
           const key = `${StoreKeys.layer(layer.datasetDir, layer.name, layer.version)}${path.basename(product.file)}`;

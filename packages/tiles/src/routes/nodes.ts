@@ -12,15 +12,18 @@ import type { z } from 'zod';
 
 const NODE_PATH_RE = /^\/api\/datasets\/([^/?#]+)\/v\/([^/?#]+)\/nodes\/([^/?#]+)$/;
 
-/** One node payload, framework-free so that the server can answer it before express's routing (the hot path). */
-function serveNode(t: TileContext, req: IncomingMessage, res: ServerResponse, p: z.output<typeof NodeParams>, next: (err?: unknown) => void): void {
-  const e = t.dataset(p.id, req);
+/**
+ * One node payload, framework-free so that the server can answer it before express's routing (the hot path).
+ * One awaited rights check (`t.dataset`); the rest runs as before.
+ */
+async function serveNode(t: TileContext, req: IncomingMessage, res: ServerResponse, p: z.output<typeof NodeParams>, next: (err?: unknown) => void): Promise<void> {
+  const e = await t.dataset(p.id, req);
   if (p.version !== e.version) {
     throw new HttpError(404, 'stale_version', `version ${p.version} of dataset "${p.id}" is not the current one; reload its metadata`, { current: e.version });
   }
   const node = e.node(p.key);
   if (!node) throw new HttpError(404, 'node_not_found', `dataset "${p.id}" has no node ${p.key}`);
-  if (cachedImmutable(req, res, `"${e.version}-${p.key}"`, t.scoped(p.id, IMMUTABLE))) return;
+  if (cachedImmutable(req, res, `"${e.version}-${p.key}"`, t.scoped(p.id, IMMUTABLE, req))) return;
   if (node.byteSize === 0) {
     // An inner node whose points all went to its parent: nothing to send (documented: 204).
     res.statusCode = 204;
@@ -93,7 +96,7 @@ export function fastNodeHandler(t: TileContext): (req: IncomingMessage, res: Ser
       } catch {
         throw new HttpError(400, 'bad_request', 'invalid path: bad percent-encoding');
       }
-      serveNode(t, req, res, parse(NodeParams, params, 'path'), (err) => { if (err) fail(err); });
+      serveNode(t, req, res, parse(NodeParams, params, 'path'), (err) => { if (err) fail(err); }).catch(fail);
     } catch (e) {
       fail(e);
     }

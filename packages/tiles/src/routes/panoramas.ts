@@ -69,7 +69,7 @@ export function panoramaRoutes(t: TileContext): AnyRoute[] {
         503: described('busy: as many renders running and waiting as the server takes (Retry-After)'),
       },
       async handler({ req, res, query: q }) {
-        const r = svc.resolve(req, q);
+        const r = await svc.resolve(req, q);
         const ext = panoramaExt(q.layer, q.format);
         const done = await forClient(res, (signal) => svc.ensure(r, ext, signal));
         if (!done) return;
@@ -132,7 +132,7 @@ export function panoramaRoutes(t: TileContext): AnyRoute[] {
         503: described('busy (Retry-After)'),
       },
       async handler({ req, res, query: q }) {
-        const r = svc.resolve(req, q);
+        const r = await svc.resolve(req, q);
         return forClient(res, async (signal) => {
           const { id, batches } = await svc.ids(r, signal);
           const hit = idLookup(batches, id[q.v * q.width + q.u]);
@@ -158,7 +158,8 @@ export function panoramaRoutes(t: TileContext): AnyRoute[] {
         404: described('dataset_not_found: a dataset does not exist or is not visible to the caller'),
       },
       async handler({ req, query: q }) {
-        const entries = q.datasets.map((id) => t.dataset(id, req));
+        const entries: Awaited<ReturnType<TileContext['dataset']>>[] = [];
+        for (const id of q.datasets) entries.push(await t.dataset(id, req));
         const bounds = [Infinity, Infinity, -Infinity, -Infinity];
         for (const e of entries) {
           bounds[0] = Math.min(bounds[0], e.meta.min[0]); bounds[1] = Math.min(bounds[1], e.meta.min[1]);

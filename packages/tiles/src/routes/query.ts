@@ -13,11 +13,11 @@ export function queryRoutes(t: TileContext): AnyRoute[] {
       method: 'get', path: '/api/query', summary: 'Nodes of every visible dataset meeting a box (WGS 84 or local frame)', tags: ['tiles'], auth: 'public',
       query: QueryParams,
       responses: { 200: described('`{ datasets: [{ id, version, nodes }] }`'), 400: described('invalid parameter') },
-      handler({ req, res, query: q }) {
+      async handler({ req, res, query: q }) {
         const out: { id: string; version: string; nodes: ApiNode[] }[] = [];
         for (const meta of store.queryDatasets(q.frame, q.bbox)) {
           const e = catalog.get(meta.id);
-          if (!e || (access && !access.canView(req, meta.id))) continue;
+          if (!e || (access && !(await t.checkView(req, meta.id)))) continue;
           const box = q.frame === 'local'
             ? { min: [q.bbox[0], q.bbox[1]], max: [q.bbox[2], q.bbox[3]] }
             : lonLatBoxToDataset(e.meta, q.bbox);

@@ -54,9 +54,9 @@ export function rasterRoutes(t: TileContext, pngCacheBytes = 32 * 2 ** 20): AnyR
       summary: 'The context rasters of a dataset (DTM, DSM, orthophoto): size, resolution, CRS, bounds, WGS84 box, height range, and the URLs of the GeoTIFF, the XYZ tiles and (DTM) the terrain tiles; an empty list when none were built',
       tags: ['tiles'], auth: 'public', params: DatasetParams,
       responses: { 200: described('{ rasters: [...], source?: { ground } }'), 404: described('no such dataset, or not visible to the caller') },
-      handler({ req, res, params: { id } }) {
-        const e = t.dataset(id, req);
-        res.setHeader('Cache-Control', t.scoped(id, REVALIDATE));
+      async handler({ req, res, params: { id } }) {
+        const e = await t.dataset(id, req);
+        res.setHeader('Cache-Control', t.scoped(id, REVALIDATE, req));
         return rasters.list(e.meta);
       },
     }),
@@ -65,11 +65,11 @@ export function rasterRoutes(t: TileContext, pngCacheBytes = 32 * 2 ** 20): AnyR
       summary: 'A context raster of the dataset as GeoTIFF (current version; Float32 heights with GDAL_NODATA, or RGBA bytes; deflate), as a download',
       tags: ['tiles'], auth: 'public', params: FileParams,
       responses: { 200: described('the GeoTIFF (image/tiff, attachment)'), 304: described('not modified'), 404: described('no such dataset or raster, or not visible to the caller') },
-      handler({ req, res, params: p, next }) {
-        const meta = t.dataset(p.id, req).meta;
+      async handler({ req, res, params: p, next }) {
+        const meta = (await t.dataset(p.id, req)).meta;
         const e = rasters.entry(meta, p.name);
         if (!e) throw new HttpError(404, 'raster_not_found', `dataset "${p.id}" has no ${p.name} raster (build it with pipelines/context.json)`);
-        if (cachedImmutable(req, res, `"${e.version}-${e.name}-tif"`, t.scoped(p.id, REVALIDATE))) return;
+        if (cachedImmutable(req, res, `"${e.version}-${e.name}-tif"`, t.scoped(p.id, REVALIDATE, req))) return;
         const file = rasters.file(meta, e);
         const s = fs.createReadStream(file);
         s.once('open', () => {
@@ -93,10 +93,10 @@ export function rasterRoutes(t: TileContext, pngCacheBytes = 32 * 2 ** 20): AnyR
         404: described('no such dataset or raster, or not visible to the caller; stale_version: not the current version (error.current)'),
       },
       async handler({ req, res, params: p }) {
-        const meta = t.dataset(p.id, req).meta;
+        const meta = (await t.dataset(p.id, req)).meta;
         if (p.x >= 2 ** p.z || p.y >= 2 ** p.z) throw new HttpError(400, 'bad_request', `invalid path: tile ${p.x}/${p.y} is outside zoom level ${p.z} (x and y below ${2 ** p.z})`);
         const e = entryAt(meta, p.name, p.version);
-        if (cachedImmutable(req, res, `"${e.version}-${e.name}-${p.z}-${p.x}-${p.y}"`, t.scoped(p.id, IMMUTABLE))) return;
+        if (cachedImmutable(req, res, `"${e.version}-${e.name}-${p.z}-${p.x}-${p.y}"`, t.scoped(p.id, IMMUTABLE, req))) return;
         const key = `${meta.id}/${e.name}/${e.version}/${p.z}/${p.x}/${p.y}`;
         let png = pngs.get(key);
         if (!png) {
@@ -119,7 +119,7 @@ export function rasterRoutes(t: TileContext, pngCacheBytes = 32 * 2 ** 20): AnyR
         404: described('no_data: the tile does not meet the DTM; no such dataset or DTM, or not visible to the caller; stale_version (error.current)'),
       },
       async handler({ req, res, params: p }) {
-        const meta = t.dataset(p.id, req).meta;
+        const meta = (await t.dataset(p.id, req)).meta;
         if (p.x >= 2 ** (p.z + 1) || p.y >= 2 ** p.z) throw new HttpError(400, 'bad_request', `invalid path: terrain tile ${p.x}/${p.y} is outside level ${p.z} (x below ${2 ** (p.z + 1)}, y below ${2 ** p.z})`);
         const e = entryAt(meta, 'dtm', p.version);
         const key = `${meta.id}/${e.version}/${p.z}/${p.x}/${p.y}`;
@@ -131,7 +131,7 @@ export function rasterRoutes(t: TileContext, pngCacheBytes = 32 * 2 ** 20): AnyR
           if (os.endianness() === 'BE') buf.swap32(); // the format is little-endian whatever the server's CPU
           terrain.set(key, buf);
         }
-        if (cachedImmutable(req, res, `"${e.version}-terrain-${p.z}-${p.x}-${p.y}"`, t.scoped(p.id, IMMUTABLE))) return;
+        if (cachedImmutable(req, res, `"${e.version}-terrain-${p.z}-${p.x}-${p.y}"`, t.scoped(p.id, IMMUTABLE, req))) return;
         res.statusCode = 200;
         res.setHeader('Content-Type', 'application/octet-stream');
         res.setHeader('Content-Length', buf.length);

@@ -68,7 +68,7 @@ export function tiles3dRoutes(t: TileContext, cacheBytes = 64 * 2 ** 20): AnyRou
     open.set(id, n);
     return n;
   };
-  const entry = (id: string, req: IncomingMessage): VersionEntry => t.dataset(id, req);
+  const entry = (id: string, req: IncomingMessage): Promise<VersionEntry> => t.dataset(id, req);
 
   return [
     route({
@@ -77,9 +77,9 @@ export function tiles3dRoutes(t: TileContext, cacheBytes = 64 * 2 ** 20): AnyRou
       tags: ['tiles'], auth: 'public', params: DatasetParams,
       responses: { 200: described('tileset.json'), 304: described('not modified'), 404: described('no such dataset, or not visible to the caller') },
       async handler({ req, res, params: { id } }) {
-        const e = entry(id, req);
+        const e = await entry(id, req);
         const o = exportOf(id, e);
-        if (cachedImmutable(req, res, `"3dt-${o.token}"`, t.scoped(id, REVALIDATE))) return;
+        if (cachedImmutable(req, res, `"3dt-${o.token}"`, t.scoped(id, REVALIDATE, req))) return;
         const ex = await o.ex;
         if (!ex.contentKeys().length) throw new HttpError(404, 'node_not_found', `dataset "${id}" has no points to tile`);
         // Relative to this URL: ../v/<token>/3dtiles/tiles/<key>.glb (works behind any path prefix).
@@ -98,12 +98,12 @@ export function tiles3dRoutes(t: TileContext, cacheBytes = 64 * 2 ** 20): AnyRou
         404: described('no such dataset or tile, or not visible to the caller; stale_version: not the current version (error.current)'),
       },
       async handler({ req, res, params: p }) {
-        const e = entry(p.id, req);
+        const e = await entry(p.id, req);
         const o = exportOf(p.id, e);
         if (p.version !== o.token) throw new HttpError(404, 'stale_version', `version ${p.version} of dataset "${p.id}"'s 3D tiles is not the current one; reload tileset.json`, { current: o.token });
         const ex = await o.ex;
         if (!ex.hasContent(p.key)) throw new HttpError(404, 'node_not_found', `dataset "${p.id}" has no tile ${p.key}`);
-        if (cachedImmutable(req, res, `"${o.token}-${p.key}"`, t.scoped(p.id, IMMUTABLE))) return;
+        if (cachedImmutable(req, res, `"${o.token}-${p.key}"`, t.scoped(p.id, IMMUTABLE, req))) return;
         const coding = chooseCoding(req.headers['accept-encoding']);
         const ck = `${o.token}/${p.key}/${coding}`;
         let g = glbs.get(ck);
@@ -126,10 +126,10 @@ export function tiles3dRoutes(t: TileContext, cacheBytes = 64 * 2 ** 20): AnyRou
       async handler({ req, res, params: { id } }) {
         if (!t.access?.workspaceDatasets) throw new HttpError(404, 'not_found', `no workspace ${id}`);
         const items: WorkspaceItem[] = [];
-        for (const ds of t.access.workspaceDatasets(req, id)) {
+        for (const ds of await t.access.workspaceDatasets(req, id)) {
           // Datasets the caller may not view (or no longer in the store, or without points) are left out.
           const e = t.catalog.get(ds);
-          if (!e || !t.access.canView(req, ds)) continue;
+          if (!e || !(await t.checkView(req, ds))) continue;
           const ex = await exportOf(ds, e).ex;
           if (!ex.contentKeys().length) continue;
           // Relative to /api/workspaces/<id>/3dtiles/tileset.json.
