@@ -160,6 +160,14 @@ describe('kernel tasks through a queue (in-process doubles)', () => {
       .rejects.toThrow('op "lazDecode" is not one a worker runs');
     await expect(worker.handlers[KERNEL_JOB]({ v: 1, input: '../../etc/passwd', output: 'work/pipeline/x.out', op: 'knnMean', points: 1 }, { attempt: 1 }))
       .rejects.toThrow('input must be a key under work/pipeline/');
+    // A task object whose arrays do not fit the operation is refused before a kernel reads them.
+    await blobs.put('work/pipeline/s/2.in', encodeObject({ op: 'knnMean', args: { xyz: new Float32Array(9), nCore: 4, k: 2 } }));
+    await expect(worker.handlers[KERNEL_JOB]({ v: 1, input: 'work/pipeline/s/2.in', output: 'work/pipeline/s/2.out', op: 'knnMean', points: 3 }, { attempt: 1 }))
+      .rejects.toThrow('task work/pipeline/s/2.in (knnMean): args.nCore must be an integer from 0 to the 3 points of xyz');
+    await blobs.put('work/pipeline/s/3.in', encodeObject({ op: 'normals', args: { xyz: new Float64Array(9), nCore: 1, k: 3 } }));
+    await expect(worker.handlers[KERNEL_JOB]({ v: 1, input: 'work/pipeline/s/3.in', output: 'work/pipeline/s/3.out', op: 'normals', points: 3 }, { attempt: 1 }))
+      .rejects.toThrow('args.xyz must be a Float32Array');
+    await blobs.deletePrefix('work/pipeline/s/');
     // A task whose object its coordinator removed (a stopped run) fails at once: no retry can help.
     const gone = worker.handlers[KERNEL_JOB]({ v: 1, input: 'work/pipeline/s/1.in', output: 'work/pipeline/s/1.out', op: 'knnMean', points: 1 }, { attempt: 1 });
     await expect(gone).rejects.toThrow('task work/pipeline/s/1.in is gone (its run was stopped or its coordinator closed)');

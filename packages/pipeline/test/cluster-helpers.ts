@@ -26,10 +26,11 @@ export interface WorkerChild {
   stop(): Promise<void>;
 }
 
-/** `vantage worker --redis … --storage … --concurrency n` with a local folder of its own under `dir`. */
-export function spawnVantageWorker(o: { redis: string; storage: string; env: Record<string, string>; dir: string; concurrency?: number }): WorkerChild {
+/** `vantage worker --redis … --storage … --concurrency n [--queue name]` with a local folder of its own under `dir`. */
+export function spawnVantageWorker(o: { redis: string; storage: string; env: Record<string, string>; dir: string; concurrency?: number; queue?: string }): WorkerChild {
   const store = fs.mkdtempSync(path.join(o.dir, 'worker-'));
-  const child = spawn(process.execPath, [CLI, 'worker', '--redis', o.redis, '--storage', o.storage, '--store', store, '--concurrency', String(o.concurrency ?? 1)], {
+  const args = [CLI, 'worker', '--redis', o.redis, '--storage', o.storage, '--store', store, '--concurrency', String(o.concurrency ?? 1), ...(o.queue ? ['--queue', o.queue] : [])];
+  const child = spawn(process.execPath, args, {
     stdio: ['ignore', 'pipe', 'inherit'], env: { ...process.env, ...o.env }, cwd: REPO,
   });
   const lines: string[] = [];

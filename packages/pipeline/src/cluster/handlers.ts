@@ -49,6 +49,7 @@ export function pipelineWorker(ctx: PipelineWorkerContext): PipelineWorker {
     }
     const input = decodeObject<{ op: KernelOp; args: KernelTask['args'] }>(bytes, `task ${payload.input}`);
     if (input.op !== payload.op) throw new Error(`task ${payload.input} holds a ${input.op} task, the job says ${payload.op}`);
+    checkArgs(input.op, input.args as unknown as Record<string, unknown>, payload.input);
     pool ??= new KernelPool(Math.max(1, ctx.threads ?? (os.availableParallelism?.() ?? os.cpus().length)));
     const t0 = performance.now();
     const result = await pool.run({ op: input.op, args: input.args, transfer: transferablesOf(input.args) } as KernelTask);
@@ -81,4 +82,27 @@ function checkJob(p: KernelJob): void {
     if (typeof p[k] !== 'string' || !p[k].startsWith(TASK_PREFIX) || p[k].includes('..')) throw new Error(`${KERNEL_JOB} job: ${k} must be a key under ${TASK_PREFIX}`);
   }
   if (!REMOTE_OPS.includes(p.op)) throw new Error(`${KERNEL_JOB} job: op "${String(p.op)}" is not one a worker runs (${REMOTE_OPS.join(', ')})`);
+}
+
+/**
+ * The arguments' shapes, before a kernel reads them: what a wrong task object (another version's, a damaged
+ * one) gets instead of a kernel reading past its arrays. The kernels check their scalars themselves.
+ */
+function checkArgs(op: KernelOp, a: Record<string, unknown>, where: string): void {
+  const bad = (field: string, problem: string): never => { throw new Error(`task ${where} (${op}): args.${field} ${problem}`); };
+  const coords = (field: string, Ctor: typeof Float32Array | typeof Float64Array): number => {
+    const v = a[field];
+    if (!(v instanceof Ctor)) bad(field, `must be a ${Ctor.name}`);
+    if ((v as Float32Array).length % 3) bad(field, `must hold x, y, z triples (length ${(v as Float32Array).length})`);
+    return (v as Float32Array).length / 3;
+  };
+  if (op === 'c2c') {
+    coords('reference', Float64Array);
+    coords('query', Float64Array);
+    return;
+  }
+  const n = coords('xyz', Float32Array);
+  if (op === 'voxel') return;
+  const nCore = a.nCore;
+  if (typeof nCore !== 'number' || !Number.isInteger(nCore) || nCore < 0 || nCore > n) bad('nCore', `must be an integer from 0 to the ${n} points of xyz`);
 }
