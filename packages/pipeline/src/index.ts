@@ -4,7 +4,7 @@ export { NodeRegistry, defineNode, optionsJsonSchema, type DatasetRight, type No
 export { Vec3Schema, fileOption, fileOptionsOf, type FileRole } from './options.ts';
 export { PlanError, PlanSchema, applySettings, parseSetting, validatePlan, type Plan, type PlanInput, type PlanIssue, type ValidPlan } from './plan.ts';
 export { Engine, PipelineRun, RunStoppedError, clonePackage, type EngineOptions, type NodeProgress, type RunProgress, type RunState, type RunSummary } from './engine.ts';
-export { ResourceManager, type ResourceOptions } from './resources.ts';
+export { ResourceManager, type RemoteKernels, type ResourceOptions } from './resources.ts';
 export { PackageSpool } from './spool.ts';
 export { TileGrid, runNeighbourhood, localXyz, defaultOrigin } from './spatial.ts';
 export { builtinRegistry } from './nodes/index.ts';
