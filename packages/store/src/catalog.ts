@@ -183,6 +183,7 @@ export class Store {
       }
       const store = new Store(root, Store.openCatalogFile(root, new StoreLayout(root).replica, true), { storage: b.storage, remote: b.remote, ownsStorage: b.ownsStorage });
       await store.refresh();
+      await b.remote.failDeadJobs(processAlive);
       store.cleanup();
       store.copies?.note(store.listDatasets(), (id) => store.listLayers(id));
       connected.set(path.resolve(root), store);
@@ -303,8 +304,7 @@ export class Store {
 
   /**
    * Job ids start with the pid, so a dead job is recognised; they double as the build folder suffix. (In
-   * cluster mode the job rows are in the shared catalog and `cleanup` leaves them be: a pid means nothing on
-   * another host.)
+   * cluster mode the job rows are in the shared catalog with their host: `connect` fails this host's dead ones.)
    */
   async beginJob(datasetId: string, inputs: string[]): Promise<string> {
     const id = `${process.pid}-${Date.now().toString(36)}-${Math.random().toString(36).slice(2, 8)}`;

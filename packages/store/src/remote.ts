@@ -4,6 +4,7 @@
  * see first bumps `catalog_state.version` in its transaction: that row lock orders the catalog's writers
  * (what sqlite's BEGIN IMMEDIATE does for the embedded catalog), and replicas see the change with one read.
  */
+import os from 'node:os';
 import type { Sql, SqlDb, SqlValue } from '@vantage/sql';
 import type { DatasetMeta, NodeRecord } from './catalog.ts';
 import type { LayerMeta, LayerNodeRecord } from './layers.ts';
@@ -100,8 +101,21 @@ export class RemoteCatalog {
   }
 
   async beginJob(id: string, datasetId: string, inputs: string[]): Promise<void> {
-    await this.sql.run("INSERT INTO ingest_jobs (id, dataset_id, inputs, state, started_at) VALUES (?, ?, ?, 'running', ?)",
-      [id, datasetId, JSON.stringify(inputs), new Date().toISOString()]);
+    await this.sql.run("INSERT INTO ingest_jobs (id, dataset_id, inputs, state, started_at, host) VALUES (?, ?, ?, 'running', ?, ?)",
+      [id, datasetId, JSON.stringify(inputs), new Date().toISOString(), os.hostname()]);
+  }
+
+  /** Running jobs of this host whose process is gone are failed (the embedded catalog's `cleanup` rule, per host). */
+  async failDeadJobs(alive: (pid: number) => boolean): Promise<number> {
+    const rows = await this.sql.all<{ id: string }>("SELECT id FROM ingest_jobs WHERE state = 'running' AND host = ?", [os.hostname()]);
+    let n = 0;
+    for (const j of rows) {
+      const pid = Number(/^(\d+)-/.exec(j.id)?.[1]);
+      if (pid && alive(pid)) continue;
+      n += (await this.sql.run("UPDATE ingest_jobs SET state = 'failed', error = 'process ended before the ingest finished', finished_at = ? WHERE id = ? AND state = 'running'",
+        [new Date().toISOString(), j.id])).changes;
+    }
+    return n;
   }
 
   async finishJob(id: string, error?: string): Promise<void> {

@@ -63,6 +63,8 @@ export const CATALOG_MIGRATIONS: Migration[] = [
   // 2: attribute layers (pipeline results stored against a dataset version's nodes).
   { sqlite: LAYER_MIGRATION, postgres: toPostgres(LAYER_MIGRATION) },
   V3,
+  // 4: the host of an ingest job (a shared catalog's job ids carry a pid, which means something on its host only).
+  'ALTER TABLE ingest_jobs ADD COLUMN host TEXT',
 ];
 
 /**

@@ -78,7 +78,8 @@ describe('layers in the store', () => {
 
   it('migrates a store made before layers existed', () => {
     const s = Store.open(storeDir);
-    s.db.exec('DROP TABLE layer_nodes; DROP TABLE layers;');
+    // As a version-1 file is: no layer tables, nor what later versions added.
+    s.db.exec('DROP TABLE layer_nodes; DROP TABLE layers; DROP TABLE catalog_state; ALTER TABLE ingest_jobs DROP COLUMN host;');
     s.db.pragma('user_version = 1');
     s.close();
     const s2 = Store.open(storeDir, { create: false });

@@ -9,9 +9,11 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import zlib from 'node:zlib';
+import Database from 'better-sqlite3';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { startPostgres, startSeaweedfs, type RunningPostgres, type SeaweedfsService } from '@vantage/cluster';
 import { ingest } from '@vantage/lod';
+import { openSql } from '@vantage/sql';
 import { openBlobStore, type BlobStore } from '@vantage/storage';
 import { Store, StoreKeys, encodeLayerNode, type DatasetMeta, type LayerMeta, type LayerNodeRecord, type NodeRecord } from '../src/index.ts';
 import { CATALOG_MIGRATIONS } from '../src/schema.ts';
@@ -309,14 +311,45 @@ describe('cluster mode: two hosts on one PostgreSQL catalog and one bucket', () 
   }, 90_000);
 });
 
+describe('cluster mode: ingest jobs', () => {
+  it('jobs go to the shared catalog with their host; connecting fails this host\'s dead ones, not others\'', async () => {
+    const t = await clusterTargets('jobs');
+    const s = await configs[1].open('jobs', 'a');
+    const sql = await openSql(t.db, { schema: 'catalog' });
+    try {
+      const live = await s.beginJob('x', ['/in.las']);
+      await sql.run("INSERT INTO ingest_jobs (id, dataset_id, inputs, state, started_at, host) VALUES ('999999-dead-a', 'x', '[]', 'running', 'now', ?), ('999998-dead-b', 'x', '[]', 'running', 'now', 'another-host')", [os.hostname()]);
+      const s2 = await configs[1].open('jobs', 'b');
+      await s2.close();
+      const state = async (id: string) => (await sql.get<{ state: string }>('SELECT state FROM ingest_jobs WHERE id = ?', [id]))?.state;
+      expect(await state('999999-dead-a')).toBe('failed');
+      expect(await state('999998-dead-b')).toBe('running');
+      expect(await state(live)).toBe('running');
+      await s.finishJob(live);
+      expect(await state(live)).toBe('done');
+      expect(s.db.prepare('SELECT count(*) AS n FROM ingest_jobs').get()).toEqual({ n: 0 }); // not in the replica
+    } finally {
+      await sql.close();
+      await s.close();
+    }
+  }, 60_000);
+});
+
 describe('catalog.sqlite files made before', () => {
   it('a catalog at schema version 2 opens, migrates on and keeps its datasets', async () => {
     const root = path.join(tmp, 'old');
     fs.cpSync(srcDir, root, { recursive: true });
-    const s0 = Store.open(root, { create: false });
-    s0.db.exec('DROP TABLE catalog_state');
-    s0.db.pragma('user_version = 2');
-    await s0.close();
+    // A catalog.sqlite as the store wrote it before cluster mode: the first two migrations' text, user_version 2.
+    fs.rmSync(path.join(root, 'catalog.sqlite'));
+    fs.rmSync(path.join(root, 'catalog.sqlite-wal'), { force: true });
+    fs.rmSync(path.join(root, 'catalog.sqlite-shm'), { force: true });
+    const old = new Database(path.join(root, 'catalog.sqlite'));
+    for (const m of CATALOG_MIGRATIONS.slice(0, 2)) old.exec(typeof m === 'string' ? m : m.sqlite);
+    old.pragma('user_version = 2');
+    old.prepare('ATTACH DATABASE ? AS src').run(src.layout.catalog);
+    old.exec('INSERT INTO datasets SELECT * FROM src.datasets; INSERT INTO nodes SELECT * FROM src.nodes; INSERT INTO ingest_jobs SELECT id, dataset_id, inputs, state, started_at, finished_at, error FROM src.ingest_jobs;');
+    old.exec('DETACH DATABASE src');
+    old.close();
     const s = await Store.connect(root, { create: false });
     try {
       expect(s.storage).toBeNull();
