@@ -275,8 +275,8 @@ describe('uploads', () => {
     expect(part3.status).toBe(201);
     // Abandoned uploads are given up after a week without bytes, and free their quota.
     const id3 = String(part3.headers.location).split('/').pop()!;
-    expect(vs.uploads.uploads.expire(Date.now() + 6 * 86_400_000)).toEqual([]);
-    expect(vs.uploads.uploads.expire(Date.now() + 8 * 86_400_000)).toContain(id3);
+    expect(await vs.uploads.uploads.expire(Date.now() + 6 * 86_400_000)).toEqual([]);
+    expect(await vs.uploads.uploads.expire(Date.now() + 8 * 86_400_000)).toContain(id3);
     const gone = (await request('GET', `/api/uploads/${id3}`, { headers: bearer('bob') })).body;
     expect(gone).toMatchObject({ status: 'cancelled', error: { code: 'expired', message: 'part3.laz: no bytes arrived for 7 days: the upload was given up; start it again' } });
     expect((await create(bearer('bob'), 3 * 2 ** 20, { filename: 'part4.laz' })).status).toBe(201);
@@ -312,7 +312,7 @@ describe('uploads', () => {
     // is given up, not run into the ground at every start.
     const b = await request('POST', '/api/uploads', { headers: { ...bearer('alice'), 'tus-resumable': '1.0.0', 'upload-length': String(data.length), 'upload-metadata': metadataHeader({ filename: 'crashes.las' }) } });
     const crash = String(b.headers.location).split('/').pop()!;
-    vs.uploads.uploads.db.update(crash, { status: 'ingesting', worker: 2 ** 22 + 1, attempts: 2 });
+    await vs.uploads.uploads.db.update(crash, { status: 'ingesting', worker: 2 ** 22 + 1, attempts: 2 });
     await srv.close();
     await start();
     expect(await settled(crash)).toMatchObject({ status: 'failed', error: { code: 'interrupted', message: expect.stringMatching(/^crashes\.las: the server stopped during its verification or ingest 3 times/) } });
@@ -340,23 +340,26 @@ describe('ingest options behind uploads', () => {
 
 describe('ingest progress', () => {
   it('is one pointsDone figure over the phases with points/s and ETA, and a cancel in the database stops the next step', async () => {
-    const db = new UploadsDb(path.join(tmp, 'progress.sqlite'));
-    db.insert({ id: 'p1', userId: 'u', username: 'u', filename: 'a.las', size: 1, name: null, crs: null, sha256: null, workspace: null });
-    db.update('p1', { status: 'ingesting' });
+    const db = UploadsDb.openFile(path.join(tmp, 'progress.sqlite'));
+    await db.insert({ id: 'p1', userId: 'u', username: 'u', filename: 'a.las', size: 1, name: null, crs: null, sha256: null, workspace: null });
+    await db.update('p1', { status: 'ingesting' });
     const report = progressWriter(db, 'p1', 1000);
     report({ phase: 'distribute', done: 500, total: 1000, unit: 'points' });
+    await report.flush();
     // Half of the distribution (5 % to 55 % of the whole): 30 %; too early for a rate.
-    expect(db.get('p1')).toMatchObject({ stage: 'distribute', pointsDone: 300, pointsTotal: 1000, pointsPerSecond: null, etaSeconds: null });
+    expect(await db.get('p1')).toMatchObject({ stage: 'distribute', pointsDone: 300, pointsTotal: 1000, pointsPerSecond: null, etaSeconds: null });
     report({ phase: 'distribute', done: 600, total: 1000, unit: 'points' }); // within half a second: not written
-    expect(db.get('p1')!.pointsDone).toBe(300);
+    await report.flush();
+    expect((await db.get('p1'))!.pointsDone).toBe(300);
     await new Promise((r) => setTimeout(r, 300));
     report({ phase: 'build', done: 1, total: 2, unit: 'chunks' }); // half the build (60 % to 95 %)
-    const row = db.get('p1')!;
+    await report.flush();
+    const row = (await db.get('p1'))!;
     expect(row).toMatchObject({ stage: 'build', pointsDone: 775 });
     expect(row.pointsPerSecond).toBeGreaterThan(0);
     expect(row.etaSeconds).toBeCloseTo(225 / row.pointsPerSecond!, 0);
-    db.update('p1', { status: 'cancelled' });
+    await db.update('p1', { status: 'cancelled' });
     expect(() => report({ phase: 'top', done: 0, total: 1, unit: 'chunks' })).toThrow('cancelled by the user');
-    db.close();
+    await db.close();
   });
 });

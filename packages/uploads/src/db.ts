@@ -1,10 +1,11 @@
 /**
- * The uploads database (`<storeDir>/uploads.sqlite`, WAL): one row per upload with who made it, what the
+ * The uploads database (`<storeDir>/uploads.sqlite`, WAL; or the schema `uploads` of a PostgreSQL database
+ * in cluster mode, through @vantage/sql): one row per upload with who made it, what the
  * client said about it (Upload-Metadata) and where it stands (the status API). The bytes themselves are the
  * tus file store's (`files/.uploads/<id>` and its `<id>.json`), so an upload survives a restart twice over:
  * tus resumes the bytes, this row resumes the verification and the ingest.
  */
-import Database from 'better-sqlite3';
+import { SqliteDb, migrate, migrateSync, openSql, openSqliteSync, type SqlDb, type SqlValue } from '@vantage/sql';
 
 export const UPLOAD_STATUSES = ['uploading', 'verifying', 'queued', 'ingesting', 'published', 'failed', 'cancelled'] as const;
 export type UploadStatus = (typeof UPLOAD_STATUSES)[number];
@@ -58,6 +59,10 @@ const SCHEMA = `CREATE TABLE IF NOT EXISTS uploads (
 );
 CREATE INDEX IF NOT EXISTS uploads_user ON uploads(user_id, created);
 CREATE INDEX IF NOT EXISTS uploads_status ON uploads(status);`;
+/** IF NOT EXISTS: files made before migrations (user_version 0) already have the table; step 1 leaves them as they are. */
+const MIGRATIONS = [SCHEMA];
+/** NORMAL as uploads.sqlite always had (progress rows twice a second). */
+const OPEN = { schema: 'uploads', synchronous: 'normal' } as const;
 
 const COLUMNS: Record<keyof Omit<UploadRow, 'warnings'>, string> = {
   id: 'id', userId: 'user_id', username: 'username', filename: 'filename', size: 'size', name: 'name', crs: 'crs', sha256: 'sha256',
@@ -74,85 +79,137 @@ function fromRow(r: Record<string, unknown>): UploadRow {
 }
 
 export class UploadsDb {
-  readonly db: Database.Database;
+  /**
+   * What another connection opens (the ingest thread's): the sqlite file, or the postgres:// URL. A URL
+   * carries its password: pass it to threads of this process only, never show it (`sql.target` is shown).
+   */
+  readonly file: string;
 
-  constructor(readonly file: string) {
-    this.db = new Database(file);
-    this.db.pragma('journal_mode = WAL');
-    this.db.pragma('synchronous = NORMAL');
-    this.db.pragma('busy_timeout = 5000');
-    this.db.exec(SCHEMA);
+  private constructor(readonly sql: SqlDb, target: string) {
+    this.file = target;
   }
 
-  insert(u: Pick<UploadRow, 'id' | 'userId' | 'username' | 'filename' | 'size' | 'name' | 'crs' | 'sha256' | 'workspace'>): UploadRow {
+  /** Any database (a sqlite file or a postgres:// URL), migrated. */
+  static async open(target: string): Promise<UploadsDb> {
+    const sql = await openSql(target, OPEN);
+    try {
+      await migrate(sql, 'uploads', MIGRATIONS);
+    } catch (e) {
+      await sql.close();
+      throw e;
+    }
+    return new UploadsDb(sql, target);
+  }
+
+  /** The embedded default, synchronous: a sqlite file, migrated now. */
+  static openFile(file: string): UploadsDb {
+    const sql = openSqliteSync(file, OPEN);
+    try {
+      migrateSync(sql, 'uploads', MIGRATIONS);
+    } catch (e) {
+      void sql.close();
+      throw e;
+    }
+    return new UploadsDb(sql, file);
+  }
+
+  async insert(u: Pick<UploadRow, 'id' | 'userId' | 'username' | 'filename' | 'size' | 'name' | 'crs' | 'sha256' | 'workspace'>): Promise<UploadRow> {
     const now = new Date().toISOString();
-    this.db.prepare(`INSERT INTO uploads (id, user_id, username, filename, size, name, crs, sha256, workspace, status, created, updated)
-      VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'uploading', ?, ?)`)
-      .run(u.id, u.userId, u.username, u.filename, u.size, u.name, u.crs, u.sha256, u.workspace, now, now);
-    return this.get(u.id)!;
+    await this.sql.run(`INSERT INTO uploads (id, user_id, username, filename, size, name, crs, sha256, workspace, status, created, updated)
+      VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'uploading', ?, ?)`,
+    [u.id, u.userId, u.username, u.filename, u.size, u.name, u.crs, u.sha256, u.workspace, now, now]);
+    return (await this.get(u.id))!;
   }
 
-  get(id: string): UploadRow | undefined {
-    const r = this.db.prepare('SELECT * FROM uploads WHERE id = ?').get(id) as Record<string, unknown> | undefined;
+  async get(id: string): Promise<UploadRow | undefined> {
+    const r = await this.sql.get('SELECT * FROM uploads WHERE id = ?', [id]);
     return r && fromRow(r);
   }
 
   /** A user's uploads (all users' for `userId` null), newest first. */
-  list(userId: string | null, limit = 200): UploadRow[] {
+  async list(userId: string | null, limit = 200): Promise<UploadRow[]> {
     const rows = userId === null
-      ? this.db.prepare('SELECT * FROM uploads ORDER BY created DESC, id LIMIT ?').all(limit)
-      : this.db.prepare('SELECT * FROM uploads WHERE user_id = ? ORDER BY created DESC, id LIMIT ?').all(userId, limit);
-    return (rows as Record<string, unknown>[]).map(fromRow);
+      ? await this.sql.all('SELECT * FROM uploads ORDER BY created DESC, id LIMIT ?', [limit])
+      : await this.sql.all('SELECT * FROM uploads WHERE user_id = ? ORDER BY created DESC, id LIMIT ?', [userId, limit]);
+    return rows.map(fromRow);
   }
 
-  withStatus(statuses: readonly UploadStatus[]): UploadRow[] {
-    const rows = this.db.prepare(`SELECT * FROM uploads WHERE status IN (${statuses.map(() => '?').join(',')}) ORDER BY created, id`).all(...statuses);
-    return (rows as Record<string, unknown>[]).map(fromRow);
+  async withStatus(statuses: readonly UploadStatus[]): Promise<UploadRow[]> {
+    const rows = await this.sql.all(`SELECT * FROM uploads WHERE status IN (${statuses.map(() => '?').join(',')}) ORDER BY created, id`, statuses);
+    return rows.map(fromRow);
   }
 
   /** Bytes the user's uploads that have not ended announced (Upload-Length): what they hold or will hold. */
-  activeBytes(userId: string): number {
-    return Number(this.db.prepare(`SELECT COALESCE(SUM(size), 0) FROM uploads WHERE user_id = ? AND status IN (${ACTIVE.map(() => '?').join(',')})`).pluck().get(userId, ...ACTIVE));
+  async activeBytes(userId: string): Promise<number> {
+    const r = await this.sql.get<{ n: number }>(`SELECT COALESCE(SUM(size), 0) AS n FROM uploads WHERE user_id = ? AND status IN (${ACTIVE.map(() => '?').join(',')})`, [userId, ...ACTIVE]);
+    return Number(r?.n ?? 0);
   }
 
   /**
    * Gives the upload the first dataset id of `candidates` that `taken` does not refuse and no other upload on
-   * its way holds, in one immediate transaction: two server processes cannot reserve the same id.
+   * its way holds, in one write transaction: two server processes cannot reserve the same id.
    */
-  reserveDataset(id: string, candidates: Iterable<string>, taken: (dataset: string) => boolean): string {
-    return this.db.transaction(() => {
-      const held = new Set(this.db.prepare(`SELECT dataset FROM uploads WHERE id != ? AND dataset IS NOT NULL AND status IN ('verifying','queued','ingesting')`).pluck().all(id) as string[]);
-      for (const c of candidates) {
+  reserveDataset(id: string, candidates: Iterable<string>, taken: (dataset: string) => boolean): Promise<string> {
+    // The candidates are a generator: a retried (PostgreSQL) transaction must see them from the start.
+    const list: string[] = [];
+    const it = candidates[Symbol.iterator]();
+    const at = (i: number): string | undefined => {
+      while (list.length <= i) {
+        const n = it.next();
+        if (n.done) return undefined;
+        list.push(n.value);
+      }
+      return list[i];
+    };
+    return this.sql.transaction(async (tx) => {
+      const rows = await tx.all<{ dataset: string }>(`SELECT dataset FROM uploads WHERE id != ? AND dataset IS NOT NULL AND status IN ('verifying','queued','ingesting')`, [id]);
+      const held = new Set(rows.map((r) => r.dataset));
+      for (let i = 0; ; i++) {
+        const c = at(i);
+        if (c === undefined) break;
         if (held.has(c) || taken(c)) continue;
-        this.db.prepare('UPDATE uploads SET dataset = ? WHERE id = ?').run(c, id);
+        await tx.run('UPDATE uploads SET dataset = ? WHERE id = ?', [c, id]);
         return c;
       }
       throw new Error('no dataset id left');
-    }).immediate();
+    });
   }
 
   /**
    * Sets fields; only while the status is one of `from` when given, and only while `worker` is that pid
    * (or null) when given: false when the row did not match.
    */
-  update(id: string, fields: Partial<Omit<UploadRow, 'id' | 'created'>>, from?: readonly UploadStatus[], worker?: number | null): boolean {
+  async update(id: string, fields: Partial<Omit<UploadRow, 'id' | 'created'>>, from?: readonly UploadStatus[], worker?: number | null): Promise<boolean> {
     const sets: string[] = [];
-    const vals: unknown[] = [];
+    const vals: SqlValue[] = [];
     for (const [k, v] of Object.entries(fields)) {
       if (k === 'warnings') { sets.push('warnings = ?'); vals.push(JSON.stringify(v)); continue; }
       const c = COLUMNS[k as keyof typeof COLUMNS];
       if (!c) continue;
       sets.push(`${c} = ?`);
-      vals.push(v);
+      vals.push(v as SqlValue);
     }
     sets.push('updated = ?');
     vals.push(new Date().toISOString());
     let where = from ? ` AND status IN (${from.map(() => '?').join(',')})` : '';
-    if (worker !== undefined) where += ' AND worker IS ?';
-    return this.db.prepare(`UPDATE uploads SET ${sets.join(', ')} WHERE id = ?${where}`).run(...vals, id, ...(from ?? []), ...(worker !== undefined ? [worker] : [])).changes > 0;
+    // IS NOT DISTINCT FROM: sqlite's `IS`, in both dialects (a null worker matches a null one).
+    if (worker !== undefined) where += ' AND worker IS NOT DISTINCT FROM ?';
+    const r = await this.sql.run(`UPDATE uploads SET ${sets.join(', ')} WHERE id = ?${where}`, [...vals, id, ...(from ?? []), ...(worker !== undefined ? [worker] : [])]);
+    return r.changes > 0;
   }
 
-  close(): void {
-    this.db.close();
+  /**
+   * An upload's status now, synchronously, where the database can answer so (sqlite: the ingest's progress
+   * callback, which is synchronous, stops at the very step after a cancel, as it always has); `undefined`
+   * where it cannot (PostgreSQL: progressWriter finds the cancel with its next write instead). null: no row.
+   */
+  statusNow(id: string): UploadStatus | null | undefined {
+    if (!(this.sql instanceof SqliteDb)) return undefined;
+    const r = this.sql.raw.prepare('SELECT status FROM uploads WHERE id = ?').get(id) as { status: UploadStatus } | undefined;
+    return r ? r.status : null;
+  }
+
+  close(): Promise<void> {
+    return this.sql.close();
   }
 }

@@ -20,7 +20,7 @@ export interface UploadsService {
   /** The route table (for the OpenAPI document). */
   routes: readonly RouteDef[];
   /** Resumes the verifications and ingests a previous server left unfinished. */
-  recover(): { resumed: string[]; completed: string[] };
+  recover(): Promise<{ resumed: string[]; completed: string[] }>;
   /** Aborts the ingest in flight (resumed by the next server) and closes the database. */
   close(): Promise<void>;
 }

@@ -31,10 +31,10 @@ export interface IngestReply {
 }
 
 serveTasks(async (t: IngestTask): Promise<IngestReply> => {
-  const db = new UploadsDb(t.dbFile);
+  const db = await UploadsDb.open(t.dbFile);
+  const stop = new Int32Array(t.stop);
+  const report = progressWriter(db, t.uploadId, t.total);
   try {
-    const stop = new Int32Array(t.stop);
-    const report = progressWriter(db, t.uploadId, t.total);
     const r = await ingest(t.storeDir, [t.file], {
       id: t.dataset, name: t.name, ...(t.crs ? { crs: t.crs } : {}), workers: t.workers, memory: t.memory,
       onProgress: (p) => {
@@ -44,6 +44,7 @@ serveTasks(async (t: IngestTask): Promise<IngestReply> => {
     });
     return { warnings: r.warnings, seconds: r.seconds };
   } finally {
-    db.close();
+    await report.flush();
+    await db.close();
   }
 });

@@ -57,8 +57,8 @@ export class IngestQueue {
    * Cancels an upload that has not ended: a waiting one leaves the queue, a running one is aborted (its
    * ingest stops at its next progress step and publishes nothing). False when it had ended already.
    */
-  cancel(id: string): boolean {
-    const ok = this.o.db.update(id, { status: 'cancelled', stage: null, errorCode: 'cancelled', errorMessage: 'cancelled by the user' }, ['uploading', 'verifying', 'queued', 'ingesting']);
+  async cancel(id: string): Promise<boolean> {
+    const ok = await this.o.db.update(id, { status: 'cancelled', stage: null, errorCode: 'cancelled', errorMessage: 'cancelled by the user' }, ['uploading', 'verifying', 'queued', 'ingesting']);
     if (!ok) return false;
     const i = this.waiting.indexOf(id);
     if (i >= 0) this.waiting.splice(i, 1);
@@ -84,27 +84,35 @@ export class IngestQueue {
     this.running = { id, abort, done };
   }
 
-  private set(id: string, fields: Partial<UploadRow>, from?: readonly UploadStatus[], worker?: number | null): boolean {
+  private set(id: string, fields: Partial<UploadRow>, from?: readonly UploadStatus[], worker?: number | null): Promise<boolean> {
     return this.o.db.update(id, fields, from, worker);
   }
 
   private async process(id: string, signal: AbortSignal): Promise<void> {
-    const row = this.o.db.get(id);
+    const row = await this.o.db.get(id);
     // Another server process on the store took it (see recover): it is theirs.
     if (!row || !['verifying', 'queued', 'ingesting'].includes(row.status) || row.worker !== process.pid) return;
     const file = this.o.fileOf(id);
     try {
       if (!fs.existsSync(file)) throw new UploadError('interrupted', `${row.filename}: the uploaded file is gone (removed while the server was stopped?); upload it again`);
-      this.set(id, { status: 'verifying', stage: 'verify' });
+      await this.set(id, { status: 'verifying', stage: 'verify' });
       if (row.sha256) {
-        this.set(id, { stage: 'checksum' });
-        const got = await sha256Of(file, () => this.cancelled.has(id) || this.closed || this.o.db.get(id)?.status === 'cancelled');
+        await this.set(id, { stage: 'checksum' });
+        // The hash loop asks synchronously: a cancel made through another server process is seen by a poll.
+        let cancelledElsewhere = false;
+        const poll = setInterval(() => void this.o.db.get(id).then((r) => { if (r?.status === 'cancelled') cancelledElsewhere = true; }, () => undefined), 200);
+        let got: string;
+        try {
+          got = await sha256Of(file, () => this.cancelled.has(id) || this.closed || cancelledElsewhere);
+        } finally {
+          clearInterval(poll);
+        }
         if (got !== row.sha256) throw new UploadError('checksum_mismatch', `${row.filename}: sha256: the file received hashes to ${got}, not ${row.sha256} as announced (Upload-Metadata sha256): it was damaged on the way; upload it again`);
       }
       const v = await verifyPointFile(file, row.filename);
       signal.throwIfAborted();
-      const dataset = row.dataset ?? this.reserveDatasetId(id, row.filename);
-      if (!this.set(id, { status: 'queued', stage: 'queued', pointsTotal: v.pointCount, pointsDone: 0, warnings: v.warnings }, ['verifying'])) {
+      const dataset = row.dataset ?? await this.reserveDatasetId(id, row.filename);
+      if (!await this.set(id, { status: 'queued', stage: 'queued', pointsTotal: v.pointCount, pointsDone: 0, warnings: v.warnings }, ['verifying'])) {
         throw new UploadError('cancelled', 'cancelled');
       }
       await this.ingest(row, dataset, file, signal);
@@ -115,13 +123,13 @@ export class IngestQueue {
         return;
       }
       const err = e instanceof UploadError ? e : new UploadError('ingest_failed', `${row.filename}: ${asUserFile((e as Error).message, file, row.filename)}`);
-      this.set(id, { status: 'failed', stage: null, errorCode: err.code, errorMessage: err.message, pointsPerSecond: null, etaSeconds: null }, ['verifying', 'queued', 'ingesting']);
+      await this.set(id, { status: 'failed', stage: null, errorCode: err.code, errorMessage: err.message, pointsPerSecond: null, etaSeconds: null }, ['verifying', 'queued', 'ingesting']);
       await this.o.removeFile(id).catch(() => {});
     }
   }
 
   /** A dataset id from the file name (base, base-2, base-3…), unique in the store and among the uploads on their way. */
-  private reserveDatasetId(uploadId: string, filename: string): string {
+  private reserveDatasetId(uploadId: string, filename: string): Promise<string> {
     const base = datasetIdFrom(filename).slice(0, 56).replace(/-+$/, '') || 'dataset';
     function* candidates(): Generator<string> {
       yield base;
@@ -132,8 +140,8 @@ export class IngestQueue {
 
   /** The ingest, in the ingest thread; a cancel (this process's or another's) or a stop ends it unpublished. */
   private async ingest(row: UploadRow, dataset: string, file: string, signal: AbortSignal): Promise<void> {
-    const total = this.o.db.get(row.id)?.pointsTotal ?? 0;
-    this.set(row.id, { status: 'ingesting', stage: 'scan' }, ['queued']);
+    const total = (await this.o.db.get(row.id))?.pointsTotal ?? 0;
+    await this.set(row.id, { status: 'ingesting', stage: 'scan' }, ['queued']);
     Atomics.store(this.stop, 0, 0);
     const onAbort = (): void => { Atomics.store(this.stop, 0, 1); };
     signal.addEventListener('abort', onAbort, { once: true });
@@ -146,7 +154,7 @@ export class IngestQueue {
       });
     } catch (e) {
       // A cancel made through another server process shows in the database only.
-      if (this.o.db.get(row.id)?.status === 'cancelled') throw new UploadError('cancelled', 'cancelled by the user');
+      if ((await this.o.db.get(row.id))?.status === 'cancelled') throw new UploadError('cancelled', 'cancelled by the user');
       signal.throwIfAborted();
       throw e;
     } finally {
@@ -165,7 +173,7 @@ export class IngestQueue {
    */
   async published(row: UploadRow, dataset: string, warnings: string[], seconds?: number): Promise<boolean> {
     const { access } = this.o;
-    if (this.o.db.get(row.id)?.status === 'cancelled') return false;
+    if ((await this.o.db.get(row.id))?.status === 'cancelled') return false;
     await access.datasets.set(dataset, { owner: row.userId, public: false });
     const extra: string[] = [];
     if (row.workspace) {
@@ -178,11 +186,12 @@ export class IngestQueue {
         extra.push(`workspace ${row.workspace}: the dataset was not added (${(e as Error).message})`);
       }
     }
-    const total = this.o.db.get(row.id)?.pointsTotal ?? null;
-    this.set(row.id, {
+    const cur = await this.o.db.get(row.id);
+    const total = cur?.pointsTotal ?? null;
+    await this.set(row.id, {
       status: 'published', stage: null, dataset, pointsDone: total, etaSeconds: 0,
       ...(seconds && total ? { pointsPerSecond: Math.round(total / seconds) } : {}),
-      warnings: [...(this.o.db.get(row.id)?.warnings ?? []), ...warnings, ...extra],
+      warnings: [...(cur?.warnings ?? []), ...warnings, ...extra],
     });
     return true;
   }
@@ -192,27 +201,31 @@ export class IngestQueue {
    * dataset was published before the server died (its sources name the upload's file) is completed; the
    * others are verified and ingested again from the start (the store published nothing of them).
    */
-  recover(): { resumed: string[]; completed: string[] } {
+  async recover(): Promise<{ resumed: string[]; completed: string[] }> {
     const resumed: string[] = [], completed: string[] = [];
-    for (const row of this.o.db.withStatus(['verifying', 'queued', 'ingesting'])) {
+    for (const row of await this.o.db.withStatus(['verifying', 'queued', 'ingesting'])) {
       // Uploads of a live server process (another of this cluster) are theirs; a dead one's are claimed
       // by one process only (the update matches the old pid).
       if (row.worker !== null && row.worker !== process.pid && processAlive(row.worker)) continue;
-      if (!this.set(row.id, { worker: process.pid }, ['verifying', 'queued', 'ingesting'], row.worker)) continue;
+      if (!await this.set(row.id, { worker: process.pid }, ['verifying', 'queued', 'ingesting'], row.worker)) continue;
       const meta = row.dataset ? this.o.store.getDataset(row.dataset) : undefined;
       if (meta && meta.sources.includes(path.resolve(this.o.fileOf(row.id)))) {
-        this.published(row, row.dataset!, []).catch((e) => console.error(`vantage uploads: upload ${row.id}: publishing its dataset failed:`, e));
+        try {
+          await this.published(row, row.dataset!, []);
+        } catch (e) {
+          console.error(`vantage uploads: upload ${row.id}: publishing its dataset failed: ${(e as Error).message}`);
+        }
         void this.o.removeFile(row.id).catch(() => {});
         completed.push(row.id);
         continue;
       }
       if (row.attempts + 1 >= MAX_ATTEMPTS) {
         // A file whose ingest takes the server down with it must not do so at every start.
-        this.set(row.id, { status: 'failed', stage: null, errorCode: 'interrupted', errorMessage: `${row.filename}: the server stopped during its verification or ingest ${MAX_ATTEMPTS} times; it was given up (upload it again, or ask an administrator to look at the server's log)` });
+        await this.set(row.id, { status: 'failed', stage: null, errorCode: 'interrupted', errorMessage: `${row.filename}: the server stopped during its verification or ingest ${MAX_ATTEMPTS} times; it was given up (upload it again, or ask an administrator to look at the server's log)` });
         void this.o.removeFile(row.id).catch(() => {});
         continue;
       }
-      this.set(row.id, { status: 'verifying', stage: 'verify', pointsDone: 0, pointsPerSecond: null, etaSeconds: null, attempts: row.attempts + 1 });
+      await this.set(row.id, { status: 'verifying', stage: 'verify', pointsDone: 0, pointsPerSecond: null, etaSeconds: null, attempts: row.attempts + 1 });
       resumed.push(row.id);
       this.push(row.id);
     }

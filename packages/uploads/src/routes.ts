@@ -79,7 +79,7 @@ export function uploadRoutes(u: Uploads): RouteDef[] {
     route({
       method: 'get', path: '/api/uploads', summary: 'My uploads (newest first) with their verification and ingest state', tags: ['uploads'], auth: 'user',
       responses: { 200: { description: 'the uploads', schema: z.object({ uploads: z.array(UploadOut) }) } },
-      handler: ({ principal }) => ({ uploads: u.db.list(principal.user!.id).map((r) => uploadView(u, r)) }),
+      handler: async ({ principal }) => ({ uploads: (await u.db.list(principal.user!.id)).map((r) => uploadView(u, r)) }),
     }),
     route({
       method: 'get', path: '/api/uploads/:id', summary: 'One upload: bytes received, status, ingest stage and progress (points/s, ETA), the dataset once published, the error. HEAD (tus): Upload-Offset and Upload-Length, where to resume', tags: ['uploads'], auth: 'user',
@@ -89,22 +89,22 @@ export function uploadRoutes(u: Uploads): RouteDef[] {
           await u.transfer(req, res, principal, params.id);
           return undefined;
         }
-        return uploadView(u, u.visible(principal, params.id));
+        return uploadView(u, await u.visible(principal, params.id));
       },
     }),
     route({
       method: 'delete', path: '/api/uploads/:id', summary: 'Cancel an upload that has not ended (uploading, verifying, queued or ingesting): its bytes are removed, nothing is published (tus termination)', tags: ['uploads'], auth: 'user',
       params: Params,
       responses: { 200: { description: 'cancelled (204 for tus clients, who send Tus-Resumable)', schema: UploadOut }, 404: Err('no such upload of the caller'), 409: Err('the upload has ended already') },
-      handler({ req, res, principal, params }) {
-        const row = u.visible(principal, params.id);
-        if (!u.queue.cancel(row.id)) throw new HttpError(409, 'conflict', `upload ${row.id} (${row.filename}) has ended (${row.status}): nothing to cancel`);
+      async handler({ req, res, principal, params }) {
+        const row = await u.visible(principal, params.id);
+        if (!await u.queue.cancel(row.id)) throw new HttpError(409, 'conflict', `upload ${row.id} (${row.filename}) has ended (${row.status}): nothing to cancel`);
         if (req.headers['tus-resumable']) {
           res.status(204).setHeader('Tus-Resumable', '1.0.0');
           res.end();
           return undefined;
         }
-        return uploadView(u, u.db.get(row.id)!);
+        return uploadView(u, (await u.db.get(row.id))!);
       },
     }),
   );

@@ -43,6 +43,8 @@ export interface UploadsOptions {
    * bytes are removed and its quota freed. Checked at start and every hour. Default 7 days.
    */
   expireAfterMs?: number;
+  /** The uploads database, opened (UploadsDb.open: PostgreSQL in cluster mode); closed with the service. Default `<storeDir>/uploads.sqlite`. */
+  db?: UploadsDb;
 }
 
 /** What the client said at creation, checked, waiting for tus to name the upload. */
@@ -83,7 +85,7 @@ export class Uploads {
     fs.mkdirSync(this.directory, { recursive: true });
     this.quotaBytes = o.quotaBytes ?? DEFAULT_UPLOAD_QUOTA_BYTES;
     this.maxUploadBytes = o.maxUploadBytes ?? DEFAULT_MAX_UPLOAD_BYTES;
-    this.db = new UploadsDb(path.join(o.storeDir, 'uploads.sqlite'));
+    this.db = o.db ?? UploadsDb.openFile(path.join(o.storeDir, 'uploads.sqlite'));
     this.queue = new IngestQueue({
       db: this.db, store: o.store, storeDir: o.storeDir, access: o.access,
       fileOf: (id) => this.fileOf(id), removeFile: async (id) => this.removeFile(id),
@@ -107,11 +109,11 @@ export class Uploads {
           const node = nodeRequest(req);
           const p = node && this.pending.get(node);
           if (!p) throw { status_code: 500, body: 'upload created outside the API\n' };
-          this.db.insert({ id: upload.id, userId: p.user.id, username: p.user.username, filename: p.filename, size: p.size, name: p.name, crs: p.crs, sha256: p.sha256, workspace: p.workspace });
+          await this.db.insert({ id: upload.id, userId: p.user.id, username: p.user.username, filename: p.filename, size: p.size, name: p.name, crs: p.crs, sha256: p.sha256, workspace: p.workspace });
           return { metadata: upload.metadata };
         },
         onUploadFinish: async (_req, upload: Upload) => {
-          if (this.db.update(upload.id, { status: 'verifying', stage: 'verify', worker: process.pid }, ['uploading'])) this.queue.push(upload.id);
+          if (await this.db.update(upload.id, { status: 'verifying', stage: 'verify', worker: process.pid }, ['uploading'])) this.queue.push(upload.id);
           return {};
         },
       });
@@ -140,13 +142,13 @@ export class Uploads {
   }
 
   /** Bytes that count against the user's quota: their folder and their unfinished uploads. */
-  usedBytes(user: Pending['user']): number {
-    return folderBytes(path.join(this.o.storeDir, 'files', user.username), this.quotaBytes) + this.db.activeBytes(user.id);
+  async usedBytes(user: Pending['user']): Promise<number> {
+    return folderBytes(path.join(this.o.storeDir, 'files', user.username), this.quotaBytes) + (await this.db.activeBytes(user.id));
   }
 
   /** The upload as its uploader (or an administrator) may see it; otherwise the same 404 as for none. */
-  visible(p: Principal, id: string): UploadRow {
-    const row = UPLOAD_ID_RE.test(id) ? this.db.get(id) : undefined;
+  async visible(p: Principal, id: string): Promise<UploadRow> {
+    const row = UPLOAD_ID_RE.test(id) ? await this.db.get(id) : undefined;
     if (!row || !p.user || (row.userId !== p.user.id && p.user.role !== 'admin')) throw new HttpError(404, 'not_found', `no upload ${id}`);
     return row;
   }
@@ -194,15 +196,15 @@ export class Uploads {
         throw e;
       }
     }
-    this.checkQuota(user, size);
+    await this.checkQuota(user, size);
     this.pending.set(req, { user, size, filename, name, crs, sha256, workspace });
     await (await this.tus()).handle(req, res);
   }
 
   /** 413 when `extra` more bytes would take a user (not an administrator) over the quota. */
-  checkQuota(user: Pending['user'], extra: number): void {
+  async checkQuota(user: Pending['user'], extra: number): Promise<void> {
     if (user.role === 'admin' || this.quotaBytes === Infinity) return;
-    const used = this.usedBytes(user);
+    const used = await this.usedBytes(user);
     if (used + extra > this.quotaBytes) {
       const what = extra ? `uploading ${extra} bytes would take you over your quota of ${this.quotaBytes} bytes: your files and unfinished uploads hold ${used}`
         : `your files and unfinished uploads hold ${used} bytes, over your quota of ${this.quotaBytes}`;
@@ -212,7 +214,7 @@ export class Uploads {
 
   /** PATCH and HEAD /api/uploads/:id: the uploader's own upload only, still receiving bytes (PATCH), within the quota. */
   async transfer(req: IncomingMessage, res: ServerResponse, p: Principal, id: string): Promise<void> {
-    const row = this.visible(p, id);
+    const row = await this.visible(p, id);
     if (row.userId !== p.user!.id) throw new HttpError(404, 'not_found', `no upload ${id}`);
     if (req.method === 'HEAD' && row.status !== 'uploading' && !fs.existsSync(this.fileOf(id))) {
       // Its bytes are gone with its end. Published: every byte had arrived (a client resuming it is done,
@@ -227,28 +229,28 @@ export class Uploads {
     if (req.method === 'PATCH') {
       if (row.status !== 'uploading') throw new HttpError(409, 'conflict', `upload ${id} (${row.filename}) is ${row.status}: it takes no more bytes`);
       // Reserved at creation; checked again in case the user's folder grew meanwhile.
-      this.checkQuota(p.user!, 0);
+      await this.checkQuota(p.user!, 0);
     }
     await (await this.tus()).handle(req, res);
   }
 
   /** Uploads a previous server left unfinished: verified and ingested again (see IngestQueue.recover). */
-  recover(): { resumed: string[]; completed: string[] } {
-    this.expire();
-    this.expiryTimer ??= setInterval(() => this.expire(), 3600_000).unref();
+  async recover(): Promise<{ resumed: string[]; completed: string[] }> {
+    await this.expire();
+    this.expiryTimer ??= setInterval(() => void this.expire().catch((e: Error) => console.error(`vantage uploads: expiring old uploads failed: ${e.message}`)), 3600_000).unref();
     return this.queue.recover();
   }
 
   /** Gives up uploads that received no bytes for `expireAfterMs` (their file's last write); returns their ids. */
-  expire(now = Date.now()): string[] {
+  async expire(now = Date.now()): Promise<string[]> {
     const after = this.o.expireAfterMs ?? DEFAULT_EXPIRE_AFTER_MS;
     const out: string[] = [];
-    for (const row of this.db.withStatus(['uploading'])) {
+    for (const row of await this.db.withStatus(['uploading'])) {
       let last: number;
       try { last = fs.statSync(this.fileOf(row.id)).mtimeMs; } catch { last = Date.parse(row.created); }
       if (now - last <= after) continue;
       const days = Math.round((after / 86_400_000) * 10) / 10;
-      if (!this.db.update(row.id, { status: 'cancelled', errorCode: 'expired', errorMessage: `${row.filename}: no bytes arrived for ${days} days: the upload was given up; start it again` }, ['uploading'])) continue;
+      if (!await this.db.update(row.id, { status: 'cancelled', errorCode: 'expired', errorMessage: `${row.filename}: no bytes arrived for ${days} days: the upload was given up; start it again` }, ['uploading'])) continue;
       this.removeFile(row.id);
       out.push(row.id);
     }
@@ -258,6 +260,6 @@ export class Uploads {
   async close(): Promise<void> {
     clearInterval(this.expiryTimer);
     await this.queue.close();
-    this.db.close();
+    await this.db.close();
   }
 }
