@@ -3,6 +3,7 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
+import Database from 'better-sqlite3';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { startPostgres, type RunningPostgres } from '@vantage/cluster';
 import { openPointFile } from '@vantage/las';
@@ -153,5 +154,29 @@ describe.each(backends)('jobs on %s', (backend, dbFor) => {
     for (const j of await jobs.list({ states: ['running'] })) await jobs.stop(j.id);
     await jobs.wait(other.id);
     await jobs.close();
+  });
+});
+
+describe('jobs.sqlite of earlier versions', () => {
+  it('opens unchanged: its rows stay, the host column is added, the schema version is set', async () => {
+    // The table exactly as Vantage created it before @vantage/sql (no user_version), with a finished job.
+    const file = path.join(tmp, 'old-jobs.sqlite');
+    const old = new Database(file);
+    old.exec(`CREATE TABLE IF NOT EXISTS pipeline_jobs (id TEXT PRIMARY KEY, process_id TEXT NOT NULL,
+      state TEXT NOT NULL CHECK (state IN ('accepted','running','paused','successful','failed','dismissed')),
+      message TEXT NOT NULL DEFAULT '', progress REAL NOT NULL DEFAULT 0, plan TEXT NOT NULL, inputs TEXT NOT NULL DEFAULT '{}',
+      detail TEXT, results TEXT, created TEXT NOT NULL, started TEXT, finished TEXT, updated TEXT NOT NULL,
+      attempts INTEGER NOT NULL DEFAULT 0, owner TEXT, pid INTEGER, heartbeat INTEGER, control TEXT);
+      CREATE INDEX IF NOT EXISTS pipeline_jobs_state ON pipeline_jobs(state);`);
+    old.prepare(`INSERT INTO pipeline_jobs (id, process_id, state, message, progress, plan, created, updated, attempts)
+      VALUES ('old-1', 'p', 'successful', 'done', 100, '{}', '2026-01-01T00:00:00.000Z', '2026-01-01T00:00:00.000Z', 1)`).run();
+    old.close();
+    const jobs = new JobManager({ engine, dbPath: file });
+    expect(await jobs.get('old-1')).toMatchObject({ state: 'successful', progress: 100, attempts: 1, processId: 'p' });
+    await jobs.close();
+    const check = new Database(file);
+    expect(check.pragma('user_version', { simple: true })).toBe(2);
+    expect((check.prepare('PRAGMA table_info(pipeline_jobs)').all() as { name: string }[]).map((c) => c.name)).toContain('host');
+    check.close();
   });
 });

@@ -8,7 +8,8 @@
  *   identifiers, comments and dollar quotes, so `'what?'` stays a literal.
  * - Parameters: booleans are bound as 1/0 (columns are INTEGER 0/1 in both), Uint8Array as Buffer (BLOB /
  *   bytea), bigint as its decimal text. PostgreSQL infers a parameter's type from where it stands: a bare
- *   `? IS NULL` cannot be typed — write `CAST(? AS TEXT) IS NULL`.
+ *   `? IS NULL` cannot be typed — write `CAST(? AS TEXT) IS NULL`. sqlite's `x IS ?` (null-safe equality)
+ *   is `x IS NOT DISTINCT FROM ?` in both.
  * - Upserts: `INSERT … ON CONFLICT (cols) DO NOTHING` / `DO UPDATE SET c = excluded.c` and `RETURNING` are
  *   valid in both; `INSERT OR IGNORE` / `INSERT OR REPLACE` are sqlite only — do not write them.
  *   (sqlite: an `INSERT … SELECT … ON CONFLICT` needs `WHERE true` before ON CONFLICT to parse.)
