@@ -209,7 +209,7 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
     const lanes = Array.from({ length: 12 }, async () => {
       while (started < N) {
         const i = started++;
-        if (i === N / 3 && !killed) {
+        if (i === Math.floor(N / 3) && !killed) {
           killed = true;
           process.kill(victim.pid, 'SIGKILL');
         }
