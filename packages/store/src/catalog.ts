@@ -143,6 +143,11 @@ export class Store {
     if (c) {
       return new Store(root, Store.openCatalogFile(root, c.db.name, false), { storage: c.storage, remote: c.remote, copies: c.copies, ownsRemote: false });
     }
+    const layout = new StoreLayout(root);
+    if (!fs.existsSync(layout.catalog) && fs.existsSync(layout.replica)) {
+      // A cluster host's folder: an embedded catalog made here would be a second, diverging one.
+      throw new Error(`Store folder ${root} belongs to a cluster host (it holds catalog-replica.sqlite, a copy of a PostgreSQL catalog): open it with Store.connect(root, { storage, db }) (--storage and --db)`);
+    }
     const store = new Store(root, Store.openCatalogFile(root, new StoreLayout(root).catalog, opts.create ?? true));
     store.cleanup();
     return store;

@@ -241,6 +241,11 @@ describe('cluster mode: two hosts on one PostgreSQL catalog and one bucket', () 
         await view.publishLayer(vl.workDir, vl.meta, vl.nodes);
       } finally { await view.close(); }
       expect(fs.existsSync(b.layout.catalog)).toBe(false);
+      // Another process (or thread) opening the folder as an embedded store would make a second catalog: refused.
+      const c = await cluster.open('two', 'c');
+      await c.close();
+      expect(() => Store.open(c.root)).toThrow(/belongs to a cluster host.*Store\.connect/);
+      expect(fs.existsSync(c.layout.catalog)).toBe(false);
       await Promise.all([a.refresh(), b.refresh()]);
       expect(a.getLayer('shared', 'fromview')).toBeDefined();
       expect(b.getLayer('shared', 'fromview')).toBeDefined();
