@@ -141,6 +141,20 @@ describe.each(backends)('jobs on %s', (backend, dbFor) => {
     await b.close();
   });
 
+  it("a job of another host is left alone while its heartbeat is fresh, taken once it is stale", async () => {
+    const db = await dbFor('hosts');
+    const a = await JobManager.open({ engine, db, maxAttempts: 1 });
+    const job = await a.submit(linePlan([{ id: 'src', type: 'test.source', options: { points: 1e6, delayMs: 5 } }, { id: 'out', type: 'test.sink' }], { maxPackagePoints: 100 }), { processId: 'p' });
+    await a.close(); // the row stays "running"
+    const b = await JobManager.open({ engine, db, maxAttempts: 1, staleMs: 10_000 });
+    // As if a manager on another machine ran it (its pid means nothing here) and beat a moment ago.
+    await b.db.run('UPDATE pipeline_jobs SET host = ?, pid = ?, heartbeat = ? WHERE id = ?', ['another-host', 1, Date.now(), job.id]);
+    expect(await b.recover()).toEqual({ resumed: [], failed: [] });
+    await b.db.run('UPDATE pipeline_jobs SET heartbeat = ? WHERE id = ?', [Date.now() - 11_000, job.id]);
+    expect(await b.recover()).toEqual({ resumed: [], failed: [job.id] });
+    await b.close();
+  });
+
   it('maxActive: parallel submissions of one owner cannot both take the last place', async () => {
     const jobs = await JobManager.open({ engine, db: await dbFor('quota'), persistMs: 50 });
     const plan = linePlan([{ id: 'src', type: 'test.source', options: { points: 1e6, delayMs: 5 } }, { id: 'out', type: 'test.sink' }], { maxPackagePoints: 100 });
