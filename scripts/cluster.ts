@@ -124,7 +124,9 @@ async function up(): Promise<void> {
   // Environment a shell can source to run `vantage ingest|worker|serve` against this cluster.
   fs.writeFileSync(path.join(dir, 'env'), Object.entries(c.env).map(([k, v]) => `export ${k}='${v.replace(/'/g, `'\\''`)}'\n`).join(''), { mode: 0o600 });
   console.log(`the cluster is up: ${c.url} (${c.servers.length} servers, ${c.workers.length} workers)`);
-  console.log(`join it from a shell: source ${path.relative(process.cwd(), path.join(dir, 'env')) || path.join(dir, 'env')}`);
+  const envFile = path.join(dir, 'env');
+  const shown = path.relative(process.cwd(), envFile);
+  console.log(`join it from a shell: source ${shown.startsWith('..') ? envFile : shown}`);
   await status(state);
 }
 
