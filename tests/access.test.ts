@@ -13,11 +13,14 @@ import { ingest } from '@vantage/lod';
 import { buildRasters } from '@vantage/rasters';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { REPO_ROOT, sharedData } from './data.ts';
+import { accessDbFor, closeDbFixture, dbVariant } from './db-fixture.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-access-'));
 const storeDir = path.join(tmp, 'store');
 const plansDir = path.join(tmp, 'plans');
 let vs: VantageServer, srv: RunningServer;
+/** The access database of this run: PostgreSQL in the pg variant (tests/access.pg.test.ts), else <store>/access.sqlite. */
+let accessDb: string | undefined;
 
 interface Res { status: number; headers: http.IncomingHttpHeaders; text: string; body: any }
 
@@ -90,14 +93,15 @@ beforeAll(async () => {
     connections: [{ from: 'read', to: 'sor' }, { from: 'sor', to: 'write' }],
   }));
   // The matrix starts many jobs per user: above the default per-user job quota (tests/processes.test.ts tests it).
-  vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), pipelineDirs: [plansDir], pipelineThreads: 2, maxJobsPerUser: 1000 });
+  accessDb = await accessDbFor('access_matrix');
+  vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), pipelineDirs: [plansDir], pipelineThreads: 2, maxJobsPerUser: 1000, accessDb });
   srv = await vs.listen(0, '127.0.0.1');
   const a = vs.access;
   for (const [name, role] of [['owner', 'user'], ['viewer', 'user'], ['editor', 'user'], ['stranger', 'user'], ['admin', 'admin']] as const) {
     const u = await a.users.create({ username: name, password: `${name} password 42`, role });
-    users[name] = { id: u.id, token: a.users.createToken(u.id, 'matrix').token };
+    users[name] = { id: u.id, token: (await a.users.createToken(u.id, 'matrix')).token };
   }
-  a.datasets.set(DS, { owner: users.owner.id, public: false });
+  await a.datasets.set(DS, { owner: users.owner.id, public: false });
   a.datasets.grant(DS, users.viewer.id, 'view', null);
   a.datasets.grant(DS, users.editor.id, 'edit', null);
   a.datasets.set(PUB, { public: true });
@@ -112,19 +116,20 @@ beforeAll(async () => {
     expect(l.status).toBe(201);
     expect(l.body.token).toMatch(/^vl_[A-Za-z0-9_-]{43}$/); // 256 random bits
     links[name] = l.body.token;
-    if (name === 'expiredLink') vs.access.db.prepare('UPDATE share_links SET expires = ? WHERE id = ?').run(Date.now() - 1000, l.body.id);
+    if (name === 'expiredLink') await vs.access.db.run('UPDATE share_links SET expires = ? WHERE id = ?', [Date.now() - 1000, l.body.id]);
     if (name === 'revokedLink') expect((await as('owner', 'DELETE', `/api/workspaces/${W}/links/${l.body.id}`)).status).toBe(200);
   }
 }, 120_000);
 
 afterAll(async () => {
   await srv?.close();
+  await closeDbFixture();
   fs.rmSync(tmp, { recursive: true, force: true });
 });
 
 // ------------------------------------------------------------------ the matrix
 type Expect = number | number[];
-interface Case { url: (who: Who) => string | Promise<string>; body?: (who: Who) => unknown; headers?: Record<string, string>; expect: Record<Who, Expect> }
+interface Case { url: (who: Who) => string | Promise<string>; body?: (who: Who) => unknown | Promise<unknown>; headers?: Record<string, string>; expect: Record<Who, Expect> }
 
 const all = (s: Expect): Record<Who, Expect> => Object.fromEntries(WHO.map((w) => [w, s])) as Record<Who, Expect>;
 const by = (m: Partial<Record<Who, Expect>>, rest: Expect): Record<Who, Expect> => ({ ...all(rest), ...m });
@@ -180,7 +185,7 @@ const MATRIX: Record<string, Case> = {
   'get /api/workspaces/:id': { url: () => `/api/workspaces/${W}`, expect: wsRead(200) },
   'patch /api/workspaces/:id': {
     url: () => `/api/workspaces/${W}`,
-    body: () => ({ version: Number(vs.access.db.prepare('SELECT version FROM workspaces WHERE id = ?').pluck().get(W)), renderConfig: { style: 'classification' } }),
+    body: async () => ({ version: Number((await vs.access.db.get<{ version: number }>('SELECT version FROM workspaces WHERE id = ?', [W]))!.version), renderConfig: { style: 'classification' } }),
     expect: wsWrite(200),
   },
   'delete /api/workspaces/:id': { url: async (w) => `/api/workspaces/${['owner', 'admin'].includes(w) ? await freshWs() : W}`, expect: by({ owner: 200, admin: 200, viewer: 403, editor: 403, stranger: 404 }, 401) },
@@ -323,7 +328,7 @@ describe('authorization matrix', () => {
       for (const who of WHO) {
         const url = await c.url(who);
         const verb = method === 'all' ? 'PATCH' : method.toUpperCase();
-        const body = c.body?.(who);
+        const body = await c.body?.(who);
         const r = await as(who, verb, url, { ...(body !== undefined ? { json: body } : {}), headers: c.headers });
         const want = [c.expect[who]].flat();
         if (!want.includes(r.status)) wrong.push(`${key} as ${who}: ${r.status} (want ${want.join('/')}) ${r.text.slice(0, 160)}`);
@@ -356,7 +361,7 @@ describe('authorization matrix', () => {
     const ws2 = await freshWs();
     const l = (await as('owner', 'POST', `/api/workspaces/${ws2}/links`, { json: { scope: 'view' } })).body.token;
     expect((await request('GET', `/api/workspaces/${ws2}`, { headers: { 'x-vantage-share': l } })).status).toBe(200);
-    vs.access.db.prepare('UPDATE workspaces SET owner_id = ? WHERE id = ?').run(users.admin.id, ws2); // ownership moved on
+    await vs.access.db.run('UPDATE workspaces SET owner_id = ? WHERE id = ?', [users.admin.id, ws2]); // ownership moved on
     expect((await request('GET', `/api/workspaces/${ws2}`, { headers: { 'x-vantage-share': l } })).status).toBe(404);
     // And a link's dataset rights follow its creator's: the editor shares a workspace over the dataset, then
     // loses the grant: the link no longer shows the dataset (the workspace itself stays visible).
@@ -366,12 +371,12 @@ describe('authorization matrix', () => {
     expect((await viaLink(`/api/datasets/${DS}`)).status).toBe(200);
     // Links give viewing of datasets only, even edit links: a layer cannot be written through one.
     expect((await request('POST', '/processes/sor-layer/execution', { json: { inputs: {} }, headers: { 'x-vantage-share': el } })).status).toBe(401);
-    vs.access.datasets.revoke(DS, users.editor.id);
+    await vs.access.datasets.revoke(DS, users.editor.id);
     try {
       expect((await viaLink(`/api/datasets/${DS}`)).status).toBe(404);
       expect((await viaLink(`/api/workspaces/${ews}`)).status).toBe(200);
     } finally {
-      vs.access.datasets.grant(DS, users.editor.id, 'edit', null);
+      await vs.access.datasets.grant(DS, users.editor.id, 'edit', null);
     }
   });
 });
@@ -404,7 +409,7 @@ describe('sessions, CSRF and login', () => {
     const u = await vs.access.users.create({ username: 'changer', password: 'first password 1' });
     const first = await login('changer', 'first password 1');
     const elsewhere = await login('changer', 'first password 1');
-    const token = vs.access.users.createToken(u.id, 'x').token;
+    const token = (await vs.access.users.createToken(u.id, 'x')).token;
     const me = async (h: Record<string, string>) => (await request('GET', '/api/auth/me', { headers: h })).body.user?.username ?? null;
     expect(await me({ authorization: `Bearer ${token}` })).toBe('changer');
     const r = await request('PUT', '/api/auth/password', { json: { current: 'first password 1', password: 'second password 2' }, headers: { cookie: first.cookie, 'x-csrf-token': first.csrf } });
@@ -413,10 +418,10 @@ describe('sessions, CSRF and login', () => {
     expect(await me({ cookie: first.cookie })).toBe('changer');
     expect(await me({ cookie: elsewhere.cookie })).toBeNull();
     expect(await me({ authorization: `Bearer ${token}` })).toBeNull();
-    expect(vs.access.users.tokens(u.id)).toEqual([]);
+    expect(await vs.access.users.tokens(u.id)).toEqual([]);
     // A change made with an API token keeps that token, and ends the sessions.
-    const t2 = vs.access.users.createToken(u.id, 'script');
-    const t3 = vs.access.users.createToken(u.id, 'other');
+    const t2 = await vs.access.users.createToken(u.id, 'script');
+    const t3 = await vs.access.users.createToken(u.id, 'other');
     const viaToken = await request('PUT', '/api/auth/password', { json: { current: 'second password 2', password: 'third password 3' }, headers: { authorization: `Bearer ${t2.token}` } });
     expect(viaToken.status).toBe(200);
     expect(await me({ authorization: `Bearer ${t2.token}` })).toBe('changer');
@@ -444,7 +449,7 @@ describe('sessions, CSRF and login', () => {
   it('200 parallel wrong passwords for one name, over two server processes: at most 5 are checked, the rest get 429', async () => {
     await vs.access.users.create({ username: 'racer', password: 'racer password 1' });
     // A second server process on the same access database.
-    const child = (await import('node:child_process')).spawn(process.execPath, ['--import', 'tsx', path.join(REPO_ROOT, 'tests/fixtures/access-server.ts'), path.join(storeDir, 'access.sqlite')], { stdio: ['ignore', 'pipe', 'inherit'], cwd: REPO_ROOT });
+    const child = (await import('node:child_process')).spawn(process.execPath, ['--import', 'tsx', path.join(REPO_ROOT, 'tests/fixtures/access-server.ts'), accessDb ?? path.join(storeDir, 'access.sqlite')], { stdio: ['ignore', 'pipe', 'inherit'], cwd: REPO_ROOT });
     try {
       const other = await new Promise<number>((resolve, reject) => {
         child.stdout!.once('data', (d: Buffer) => resolve(Number(d.toString().trim())));
@@ -457,7 +462,7 @@ describe('sessions, CSRF and login', () => {
       // A 401 is an attempt that reached the password hash: no more than the limit, whatever the timing.
       expect(n(401)).toBeLessThanOrEqual(5);
       expect(n(429)).toBeGreaterThanOrEqual(195);
-      expect(vs.access.db.prepare("SELECT count(*) FROM login_failures WHERE key = 'u:racer'").pluck().get()).toBe(n(401));
+      expect(Number((await vs.access.db.get<{ n: number }>("SELECT count(*) AS n FROM login_failures WHERE key = 'u:racer'"))!.n)).toBe(n(401));
       // The right password is refused too now (the name is locked), on both processes.
       for (const port of [srv.port, other]) expect((await request('POST', '/api/auth/login', { json: { username: 'racer', password: 'racer password 1' }, port })).status).toBe(429);
     } finally {
@@ -465,11 +470,11 @@ describe('sessions, CSRF and login', () => {
     }
   });
 
-  it('stores passwords as salted scrypt hashes and tokens only as hashes', () => {
-    const rows = vs.access.db.prepare('SELECT password_hash FROM users').pluck().all() as string[];
+  it('stores passwords as salted scrypt hashes and tokens only as hashes', async () => {
+    const rows = (await vs.access.db.all<{ password_hash: string }>('SELECT password_hash FROM users')).map((r) => r.password_hash);
     expect(rows.every((h) => /^scrypt\$32768\$8\$1\$[A-Za-z0-9_-]{22}\$[A-Za-z0-9_-]{43}$/.test(h))).toBe(true);
     expect(new Set(rows.map((h) => h.split('$')[4])).size).toBe(rows.length);
-    const stored = vs.access.db.prepare('SELECT token_hash FROM api_tokens').pluck().all() as string[];
+    const stored = (await vs.access.db.all<{ token_hash: string }>('SELECT token_hash FROM api_tokens')).map((r) => r.token_hash);
     expect(stored.some((h) => h === users.owner.token)).toBe(false);
     expect(stored.every((h) => /^[0-9a-f]{64}$/.test(h))).toBe(true);
   });
@@ -492,7 +497,7 @@ describe('finding users to share with', () => {
     const r = await as('admin', 'PUT', `/api/users/${u.id}/role`, { json: { role: 'admin' } });
     expect(r.status).toBe(200);
     expect(r.body).toMatchObject({ id: u.id, role: 'admin' });
-    expect(vs.access.users.get(u.id)!.role).toBe('admin');
+    expect((await vs.access.users.get(u.id))!.role).toBe('admin');
     expect((await as('admin', 'PUT', `/api/users/${u.id}/role`, { json: { role: 'root' } })).status).toBe(400);
     const self = await as('admin', 'PUT', `/api/users/${users.admin.id}/role`, { json: { role: 'user' } });
     expect(self.status).toBe(400);
@@ -519,7 +524,7 @@ describe('workspaces', () => {
     for (let i = 0; i < 10; i++) {
       const u = await vs.access.users.create({ username: `crowd${i}`, password: `crowd password ${i}` });
       await as('owner', 'PUT', `/api/workspaces/${ws10}/members/${u.id}`, { json: { level: 'edit' } });
-      ten.push({ token: vs.access.users.createToken(u.id, 'crowd').token, i });
+      ten.push({ token: (await vs.access.users.createToken(u.id, 'crowd')).token, i });
     }
     const shared = (await as('owner', 'POST', `/api/workspaces/${ws10}/elements`, { json: { kind: 'annotation', data: { title: 'count 0', target: { type: 'point', position: [0, 0, 0] } } } })).body.id;
     // Each client subscribes to the change stream, then adds 5 own elements and increments a shared counter
@@ -579,25 +584,30 @@ describe('workspaces', () => {
   it('a replay of 2,500 missed changes sends them all, then goes live: changes made during the replay come once, in order', async () => {
     const ws4 = await freshWs();
     const owner = { user: { id: users.owner.id, username: 'owner', displayName: 'owner', role: 'user' as const }, link: null, via: 'token' as const };
-    // 2,500 changes before the client connects (one transaction, so that it is quick).
-    vs.access.db.transaction(() => {
-      for (let i = 0; i < 2_500; i++) vs.access.workspaces.createElement(owner, ws4, 'annotation', { title: `old ${i}`, target: { type: 'point', position: [i, 0, 0] } });
-    })();
-    vs.access.hub.poll(); // the hub moves past them (it does whenever anyone follows any workspace)
+    // 2,500 changes before the client connects (one write transaction of rows and their events, so that it is quick).
+    const wsv = vs.access.workspaces;
+    await wsv.write(async (tx) => {
+      for (let i = 0; i < 2_500; i++) {
+        const t = new Date().toISOString(), id = `eold${i}`, data = { title: `old ${i}`, target: { type: 'point', position: [i, 0, 0] } };
+        await tx.run("INSERT INTO elements (id, workspace_id, kind, data, version, created_by, updated_by, created, updated) VALUES (?, ?, 'annotation', ?, 1, ?, ?, ?, ?)", [id, ws4, JSON.stringify(data), owner.user.id, owner.user.id, t, t]);
+        await wsv.event(tx, ws4, 'element.created', { element: { id, workspaceId: ws4, kind: 'annotation', data, version: 1, createdBy: owner.user.id, updatedBy: owner.user.id, created: t, updated: t } }, owner.user.id);
+      }
+    });
+    await vs.access.hub.poll(); // the hub moves past them (it does whenever anyone follows any workspace)
     const s = openStream(`/api/workspaces/${ws4}/events?since=0`, headersOf('owner'));
     await s.ready;
     // While the replay runs: more changes, over HTTP and straight into the database (as another process).
     const during = Promise.all(Array.from({ length: 10 }, (_, i) => as('owner', 'POST', `/api/workspaces/${ws4}/elements`, { json: note(`during ${i}`) })));
-    for (let i = 0; i < 10; i++) vs.access.workspaces.createElement(owner, ws4, 'annotation', { title: `other process ${i}`, target: { type: 'point', position: [i, 1, 0] } });
+    for (let i = 0; i < 10; i++) await vs.access.workspaces.createElement(owner, ws4, 'annotation', { title: `other process ${i}`, target: { type: 'point', position: [i, 1, 0] } });
     await during;
-    const want = vs.access.db.prepare('SELECT seq FROM changes WHERE workspace_id = ? ORDER BY seq').pluck().all(ws4) as number[];
+    const want = (await vs.access.db.all<{ seq: number }>('SELECT seq FROM changes WHERE workspace_id = ? ORDER BY seq', [ws4])).map((r) => Number(r.seq));
     expect(want.length).toBe(1 + 2_500 + 20);
     await s.until(() => s.seqs.length >= want.length, 10_000).catch(() => {});
     // And live afterwards.
     const after = (await as('owner', 'POST', `/api/workspaces/${ws4}/elements`, { json: note('after') })).body;
     await s.until((st) => st.has(after.id), 3_000);
     s.close();
-    const all = [...want, vs.access.db.prepare('SELECT max(seq) FROM changes WHERE workspace_id = ?').pluck().get(ws4) as number];
+    const all = [...want, Number((await vs.access.db.get<{ s: number }>('SELECT max(seq) AS s FROM changes WHERE workspace_id = ?', [ws4]))!.s)];
     expect(s.seqs).toEqual(all); // every change, once, in order
     expect(s.state.size).toBe(2_521);
   });
@@ -649,7 +659,7 @@ describe('change streams end with the credential', () => {
   async function member(): Promise<{ id: string; name: string; token: string; tokenId: string; ws: string }> {
     const name = `streamer${++seq}`;
     const u = await vs.access.users.create({ username: name, password: `${name} password` });
-    const t = vs.access.users.createToken(u.id, 'stream');
+    const t = await vs.access.users.createToken(u.id, 'stream');
     const ws = await freshWs();
     expect((await as('owner', 'PUT', `/api/workspaces/${ws}/members/${u.id}`, { json: { level: 'view' } })).status).toBe(200);
     return { id: u.id, name, token: t.token, tokenId: t.id, ws };
@@ -708,8 +718,8 @@ describe('change streams end with the credential', () => {
     const byLink = openStream(`/api/workspaces/${lws}/events`, { 'x-vantage-share': link.token });
     await Promise.all([byToken.ready, byLink.ready]);
     // Straight into the database, as another server process (or time passing: the link expires) would.
-    vs.access.db.prepare('DELETE FROM api_tokens WHERE id = ?').run(t.tokenId);
-    vs.access.db.prepare('UPDATE share_links SET expires = ? WHERE id = ?').run(Date.now() - 1, link.id);
+    await vs.access.db.run('DELETE FROM api_tokens WHERE id = ?', [t.tokenId]);
+    await vs.access.db.run('UPDATE share_links SET expires = ? WHERE id = ?', [Date.now() - 1, link.id]);
     const ms = vs.access.streams.checkMs * 2 + 500;
     await Promise.all([endsWith(byToken, 'token_revoked', ms), endsWith(byLink, 'link_revoked', ms)]);
   });
@@ -719,7 +729,7 @@ describe('memberships through share links', () => {
   async function someone(): Promise<{ id: string; h: Record<string, string> }> {
     const name = `joiner${++seq}`;
     const u = await vs.access.users.create({ username: name, password: `${name} password` });
-    return { id: u.id, h: { authorization: `Bearer ${vs.access.users.createToken(u.id, 'join').token}` } };
+    return { id: u.id, h: { authorization: `Bearer ${(await vs.access.users.createToken(u.id, 'join')).token}` } };
   }
   const open = (token: string, u: { h: Record<string, string> }) => request('POST', '/api/share/open', { json: { token }, headers: u.h });
   const write = (ws: string, u: { h: Record<string, string> }) => request('POST', `/api/workspaces/${ws}/elements`, { json: note('member'), headers: u.h });
@@ -750,14 +760,14 @@ describe('memberships through share links', () => {
     expect(await members()).toEqual([`${b.id} edit direct`, `${d.id} view direct`].sort());
     await s.ended;
     expect(s.endedWith()?.code).toBe('access_removed');
-    const removed = vs.access.db.prepare("SELECT event FROM changes WHERE workspace_id = ? AND event LIKE '%member.removed%'").pluck().all(ws) as string[];
+    const removed = (await vs.access.db.all<{ event: string }>("SELECT event FROM changes WHERE workspace_id = ? AND event LIKE '%member.removed%'", [ws])).map((r) => r.event);
     expect(removed.map((e) => JSON.parse(e))).toEqual([{ type: 'member.removed', by: users.owner.id, user: a.id, reason: 'link_revoked' }]);
 
     // An expiring link: its members go when it expires (no one has to do anything), and can join again by a new link.
     const soon = (await as('owner', 'POST', `/api/workspaces/${ws}/links`, { json: { scope: 'edit', expiresInDays: 1 } })).body;
     expect((await open(soon.token, c)).body.joined).toBe(true);
     expect((await write(ws, c)).status).toBe(201);
-    vs.access.db.prepare('UPDATE share_links SET expires = ? WHERE id = ?').run(Date.now() - 1, soon.id);
+    await vs.access.db.run('UPDATE share_links SET expires = ? WHERE id = ?', [Date.now() - 1, soon.id]);
     expect((await write(ws, c)).status).toBe(404);
     expect((await request('GET', '/api/workspaces', { headers: c.h })).body.workspaces).toEqual([]);
     expect(await members()).toEqual([`${b.id} edit direct`, `${d.id} view direct`].sort());
@@ -766,12 +776,12 @@ describe('memberships through share links', () => {
     expect((await write(ws, c)).status).toBe(201);
   });
 
-  it('the migration to schema 4 tells direct members from link members in an older database', async () => {
+  it.skipIf(dbVariant() !== 'sqlite')('the migration to schema 4 tells direct members from link members in an older database', async () => {
     const { MIGRATIONS, openAccessDb } = await import('@vantage/access');
     const Database = (await import('better-sqlite3')).default;
     const file = path.join(tmp, 'schema3.sqlite');
     const old = new Database(file);
-    for (const m of MIGRATIONS.slice(0, 3)) old.exec(m);
+    for (const m of MIGRATIONS.slice(0, 3)) old.exec(typeof m === 'string' ? m : m.sqlite);
     old.pragma('user_version = 3');
     const t = new Date().toISOString();
     for (const u of ['uo', 'ux', 'uy', 'uz']) old.prepare("INSERT INTO users VALUES (?, ?, ?, 'x', 'user', 0, ?, ?)").run(u, u, u, t, t);
@@ -784,20 +794,22 @@ describe('memberships through share links', () => {
     mem.run('uy', 'view', 'l1', t); ev.run(JSON.stringify({ type: 'member.joined', by: 'uy', user: 'uy' })); ev.run(JSON.stringify({ type: 'member.set', by: 'uo', user: 'uy', level: 'view' }));
     mem.run('uz', 'edit', 'l2', t); ev.run(JSON.stringify({ type: 'member.joined', by: 'uz', user: 'uz' }));
     old.close();
-    const db = openAccessDb(file);
+    const db = await openAccessDb(file);
     try {
-      expect(db.pragma('user_version', { simple: true })).toBe(MIGRATIONS.length);
-      expect(db.prepare('SELECT user_id, via_link FROM workspace_members ORDER BY user_id').all()).toEqual([{ user_id: 'ux', via_link: 'l1' }, { user_id: 'uy', via_link: null }]);
+      expect((await db.get<{ user_version: number }>('PRAGMA user_version'))!.user_version).toBe(MIGRATIONS.length);
+      expect(await db.all('SELECT user_id, via_link FROM workspace_members ORDER BY user_id')).toEqual([{ user_id: 'ux', via_link: 'l1' }, { user_id: 'uy', via_link: null }]);
+      // The feed goes on after the old file's last change (step 6 took its end from the table).
+      expect((await db.get<{ value: number }>("SELECT value FROM counters WHERE name = 'changes'"))!.value).toBe(4);
     } finally {
-      db.close();
+      await db.close();
     }
   });
 });
 
 describe('bad input', () => {
   it('oversized bodies, wrong types, injection strings and unicode: clear 4xx, nothing stored', async () => {
-    const count = () => vs.access.db.prepare('SELECT (SELECT count(*) FROM workspaces) + (SELECT count(*) FROM elements) + (SELECT count(*) FROM users)').pluck().get();
-    const before = count();
+    const count = async () => Number((await vs.access.db.get<{ n: number }>('SELECT (SELECT count(*) FROM workspaces) + (SELECT count(*) FROM elements) + (SELECT count(*) FROM users) AS n'))!.n);
+    const before = await count();
     const big = await as('owner', 'POST', `/api/workspaces/${W}/elements`, { json: { kind: 'annotation', data: { title: 'x', text: 'y'.repeat(300_000), target: { type: 'point', position: [0, 0, 0] } } } });
     expect(big.status).toBe(413);
     expect(big.body.error.code).toBe('payload_too_large');
@@ -824,7 +836,7 @@ describe('bad input', () => {
     const bad = await request('POST', `/api/workspaces/${W}/elements`, { raw: '{"kind": "annotation", ', headers: { ...headersOf('owner'), 'content-type': 'application/json' } });
     expect(bad.status).toBe(400);
     expect((await request('POST', `/api/workspaces/${W}/elements`, { raw: 'kind=annotation', headers: { ...headersOf('owner'), 'content-type': 'application/x-www-form-urlencoded' } })).status).toBe(415);
-    expect(count()).toBe(before);
+    expect(await count()).toBe(before);
     // Malformed or forged credentials count as none.
     const forged: Record<string, string>[] = [{ cookie: 'vantage_session=%E0%A4%A' }, { cookie: 'vantage_session=vs_forged' }, { authorization: 'Bearer vt_forged' }, { 'x-vantage-share': 'vl_forged' }];
     for (const h of forged) {
@@ -840,8 +852,8 @@ describe('bad input', () => {
   });
 
   it('accepts only UTF-8 JSON: other charsets and UTF-16/32 bodies get 415 unsupported_media_type', async () => {
-    const count = () => vs.access.db.prepare('SELECT count(*) FROM workspaces').pluck().get();
-    const before = count();
+    const count = async () => Number((await vs.access.db.get<{ n: number }>('SELECT count(*) AS n FROM workspaces'))!.n);
+    const before = await count();
     const text = JSON.stringify({ name: 'encoded' });
     const le16 = Buffer.from(text, 'utf16le');
     const be16 = Buffer.from(le16).swap16();
@@ -869,7 +881,7 @@ describe('bad input', () => {
     const b = await request('POST', '/api/workspaces', { raw: broken, headers: { ...headersOf('owner'), 'content-type': 'application/json' } });
     expect(b.status, b.text).toBe(400);
     expect(b.body.error.code).toBe('bad_request');
-    expect(count()).toBe(before);
+    expect(await count()).toBe(before);
     for (const type of ['application/json', 'application/json; charset=utf-8', 'application/json; charset="UTF-8"']) {
       const ok = await request('POST', '/api/workspaces', { raw: Buffer.from(JSON.stringify({ name: 'Zürich 測量' })), headers: { ...headersOf('owner'), 'content-type': type } });
       expect(ok.status, `${type}: ${ok.text}`).toBe(201);
@@ -909,7 +921,7 @@ describe('durability', () => {
   it('a restart keeps users, rights, workspaces and elements; a killed writer loses nothing acknowledged', async () => {
     const before = (await as('owner', 'GET', `/api/workspaces/${W}`)).body;
     // A child process writes elements and prints each acknowledged id; it is SIGKILLed mid-stream.
-    const child = (await import('node:child_process')).spawn(process.execPath, ['--import', 'tsx', path.join(REPO_ROOT, 'tests/fixtures/access-writer.ts'), path.join(storeDir, 'access.sqlite'), W, users.owner.id], { stdio: ['ignore', 'pipe', 'inherit'], cwd: REPO_ROOT });
+    const child = (await import('node:child_process')).spawn(process.execPath, ['--import', 'tsx', path.join(REPO_ROOT, 'tests/fixtures/access-writer.ts'), accessDb ?? path.join(storeDir, 'access.sqlite'), W, users.owner.id], { stdio: ['ignore', 'pipe', 'inherit'], cwd: REPO_ROOT });
     const acked: string[] = [];
     await new Promise<void>((resolve) => {
       child.stdout!.on('data', (d: Buffer) => {
@@ -920,7 +932,7 @@ describe('durability', () => {
     });
     expect(acked.length).toBeGreaterThanOrEqual(30);
     await srv.close();
-    vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), pipelineDirs: [plansDir], pipelineThreads: 2 });
+    vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), pipelineDirs: [plansDir], pipelineThreads: 2, accessDb });
     srv = await vs.listen(0, '127.0.0.1');
     const after = (await as('owner', 'GET', `/api/workspaces/${W}`)).body;
     const ids = new Set(after.elements.map((e: { id: string }) => e.id));
@@ -928,7 +940,7 @@ describe('durability', () => {
     for (const id of acked) expect(ids.has(id), `acknowledged ${id}`).toBe(true);
     expect((await as('viewer', 'GET', `/api/datasets/${DS}`)).status).toBe(200);
     expect((await as('stranger', 'GET', `/api/datasets/${DS}`)).status).toBe(404);
-    expect(vs.access.db.pragma('journal_mode', { simple: true })).toBe('wal');
+    if (dbVariant() === 'sqlite') expect((await vs.access.db.get<{ journal_mode: string }>('PRAGMA journal_mode'))!.journal_mode).toBe('wal');
   }, 60_000);
 });
 

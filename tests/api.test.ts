@@ -40,7 +40,7 @@ beforeAll(async () => {
   store = Store.open(storeDir, { create: false });
   const vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web-build') });
   // The tile API of public datasets (rights are tested in access.test.ts).
-  for (const id of ['autzen', 'scene']) vs.access.datasets.set(id, { public: true });
+  for (const id of ['autzen', 'scene']) await vs.access.datasets.set(id, { public: true });
   server = await vs.listen(0, '127.0.0.1');
   port = Number(new URL(server.url).port);
 });

@@ -12,6 +12,7 @@ import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { ContextFiles, HttpError, RenderConfig } from '@vantage/access';
 import { Store } from '@vantage/store';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
+import { accessDbFor, closeDbFixture } from './db-fixture.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-context-'));
 const storeDir = path.join(tmp, 'store');
@@ -50,9 +51,9 @@ const GEO = 'application/geo+json', KML = 'application/vnd.google-earth.kml+xml'
 const point = (lon: number, lat: number) => ({ type: 'Feature', properties: { name: `p ${lon}` }, geometry: { type: 'Point', coordinates: [lon, lat] } });
 const collection = (features: unknown[]) => JSON.stringify({ type: 'FeatureCollection', features });
 const upload = (who: Who, name: string, body: string | Buffer, type = GEO, ws = W) => as(who, 'POST', `/api/workspaces/${ws}/context-files?name=${encodeURIComponent(name)}`, { raw: body, type });
-const version = () => Number(vs.access.db.prepare('SELECT version FROM workspaces WHERE id = ?').pluck().get(W));
-const patchLayers = (who: Who, contextLayers: unknown[]) => as(who, 'PATCH', `/api/workspaces/${W}`, { json: { version: version(), renderConfig: { contextLayers } } });
-const fileCount = () => Number(vs.access.db.prepare('SELECT count(*) FROM context_files').pluck().get());
+const version = async () => Number((await vs.access.db.get<{ version: number }>('SELECT version FROM workspaces WHERE id = ?', [W]))!.version);
+const patchLayers = async (who: Who, contextLayers: unknown[]) => as(who, 'PATCH', `/api/workspaces/${W}`, { json: { version: await version(), renderConfig: { contextLayers } } });
+const fileCount = async () => Number((await vs.access.db.get<{ n: number }>('SELECT count(*) AS n FROM context_files'))!.n);
 
 const KML_OK = `<?xml version="1.0" encoding="UTF-8"?>
 <kml xmlns="http://www.opengis.net/kml/2.2">
@@ -65,11 +66,11 @@ const KML_OK = `<?xml version="1.0" encoding="UTF-8"?>
 
 beforeAll(async () => {
   Store.open(storeDir, { create: true }).close();
-  vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web') });
+  vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), accessDb: await accessDbFor('context_layers') });
   srv = await vs.listen(0, '127.0.0.1');
   for (const name of ['owner', 'editor', 'viewer', 'stranger']) {
     const u = await vs.access.users.create({ username: name, password: `${name} password 42`, role: 'user' });
-    users[name] = { id: u.id, token: vs.access.users.createToken(u.id, 'context').token };
+    users[name] = { id: u.id, token: (await vs.access.users.createToken(u.id, 'context')).token };
   }
   W = (await as('owner', 'POST', '/api/workspaces', { json: { name: 'Context' } })).body.id;
   expect((await as('owner', 'PUT', `/api/workspaces/${W}/members/${users.viewer.id}`, { json: { level: 'view' } })).status).toBe(200);
@@ -79,6 +80,7 @@ beforeAll(async () => {
 
 afterAll(async () => {
   await srv?.close();
+  await closeDbFixture();
   fs.rmSync(tmp, { recursive: true, force: true });
 });
 
@@ -161,7 +163,7 @@ describe('context files', () => {
     const other = { id: 'osm', name: 'OSM', kind: 'xyz', url: 'https://tile.example.org/{z}/{x}/{y}.png' };
     expect((await patchLayers('editor', [layer, other])).status).toBe(200);
     expect((await as('viewer', 'DELETE', r.body.url)).status).toBe(403);
-    const v = version();
+    const v = await version();
     const del = await as('editor', 'DELETE', r.body.url);
     expect(del.status).toBe(200);
     expect(del.body).toEqual({ ok: true, layersRemoved: 1 });
@@ -190,12 +192,12 @@ describe('context files', () => {
     const body = collection([point(10, 50)]);
     expect((await upload('editor', 'e', body)).status).toBe(201);
     expect((await upload('owner', 'o', body)).status).toBe(201);
-    const before = fileCount();
+    const before = await fileCount();
     for (const [who, status] of [['viewer', 403], ['viewLink', 403], ['stranger', 404], ['anonymous', 404]] as const) {
       const r = await upload(who, 'refused', body);
       expect(r.status, who).toBe(status);
     }
-    expect(fileCount()).toBe(before);
+    expect(await fileCount()).toBe(before);
     const f = (await upload('owner', 'shared', body)).body;
     for (const [who, status] of [['owner', 200], ['editor', 200], ['viewer', 200], ['viewLink', 200], ['stranger', 404], ['anonymous', 404]] as const) {
       expect((await as(who, 'GET', f.url)).status, who).toBe(status);
@@ -211,11 +213,11 @@ describe('context files', () => {
     expect((await as('owner', 'GET', `/api/workspaces/${W2}/context-files/${theirs.id}`)).status).toBe(404);
     // Deleting the workspace deletes its files.
     expect((await as('stranger', 'DELETE', `/api/workspaces/${W2}`)).status).toBe(200);
-    expect(vs.access.db.prepare('SELECT count(*) FROM context_files WHERE workspace_id = ?').pluck().get(W2)).toBe(0);
+    expect(Number((await vs.access.db.get<{ n: number }>('SELECT count(*) AS n FROM context_files WHERE workspace_id = ?', [W2]))!.n)).toBe(0);
   });
 
   it('refuses a bad GeoJSON file with its first problem and where it is; nothing is stored', async () => {
-    const before = fileCount();
+    const before = await fileCount();
     const cases: [string, string][] = [
       [collection([point(1, 2), point(3, 4), point(5, 6), { type: 'Feature', properties: {}, geometry: { type: 'LineString', coordinates: [['a', 2], [3, 4]] } }]),
         'features[3].geometry.coordinates[0][0]: "a" is not a finite number'],
@@ -242,11 +244,11 @@ describe('context files', () => {
     }
     const utf16 = Buffer.from(`\ufeff${collection([])}`, 'utf16le');
     expect((await upload('editor', 'u16', utf16)).body.error.message).toBe('u16: not a valid GeoJSON file: the file is UTF-16: GeoJSON is UTF-8');
-    expect(fileCount()).toBe(before);
+    expect(await fileCount()).toBe(before);
   });
 
   it('refuses bad KML, and any DOCTYPE (XXE, entity expansion), with line and column', async () => {
-    const before = fileCount();
+    const before = await fileCount();
     const xxe = `<?xml version="1.0"?>\n<!DOCTYPE kml [<!ENTITY xxe SYSTEM "file:///etc/passwd">]>\n<kml><Document><name>&xxe;</name></Document></kml>`;
     const bomb = `<?xml version="1.0"?>\n<!DOCTYPE lolz [<!ENTITY lol "lol"><!ENTITY lol2 "&lol;&lol;&lol;&lol;">]>\n<kml>&lol2;</kml>`;
     const cases: [string, string][] = [
@@ -268,11 +270,11 @@ describe('context files', () => {
       expect(r.status, message).toBe(400);
       expect(r.body.error.message.startsWith(`bad: not a valid KML file: ${message}`), `${r.body.error.message} ≠ ${message}`).toBe(true);
     }
-    expect(fileCount()).toBe(before);
+    expect(await fileCount()).toBe(before);
   });
 
   it('refuses files past the size limit (413) and other media types (415)', async () => {
-    const before = fileCount();
+    const before = await fileCount();
     // 21 MiB of valid GeoJSON: refused for its size alone.
     const big = Buffer.alloc(21 * 1024 * 1024, 0x20);
     Buffer.from(collection([])).copy(big);
@@ -285,24 +287,24 @@ describe('context files', () => {
     const noName = await as('editor', 'POST', `/api/workspaces/${W}/context-files`, { raw: collection([]), type: GEO });
     expect(noName.status).toBe(400);
     expect(noName.body.error.message).toMatch(/^query\.name: /);
-    expect(fileCount()).toBe(before);
+    expect(await fileCount()).toBe(before);
     // The server still answers normally after the refused upload.
     expect((await upload('editor', 'after', collection([point(0, 0)]))).status).toBe(201);
   });
 
-  it('keeps a workspace within its total: the file past it is refused (413) and nothing is stored', () => {
+  it('keeps a workspace within its total: the file past it is refused (413) and nothing is stored', async () => {
     const owner = { user: { id: users.owner.id, username: 'owner', displayName: 'owner', role: 'user' as const }, link: null, via: 'token' as const };
     const small = new ContextFiles(vs.access.db, vs.access.workspaces, { fileBytes: 10_000, workspaceBytes: 600 });
-    const ws = vs.access.workspaces.create(owner, { name: 'small', description: '', datasets: [], renderConfig: {} }, () => true).id;
+    const ws = (await vs.access.workspaces.create(owner, { name: 'small', description: '', datasets: [], renderConfig: {} }, () => true)).id;
     const data = Buffer.from(collection([point(1, 1), point(2, 2), point(3, 3), point(4, 4)]));
     expect(data.length).toBeGreaterThan(300);
-    expect(small.add(owner, ws, { name: 'first', kind: 'geojson', data }).features).toBe(4);
+    expect((await small.add(owner, ws, { name: 'first', kind: 'geojson', data })).features).toBe(4);
     let err: unknown;
-    try { small.add(owner, ws, { name: 'second', kind: 'geojson', data }); } catch (e) { err = e; }
+    try { await small.add(owner, ws, { name: 'second', kind: 'geojson', data }); } catch (e) { err = e; }
     expect(err).toBeInstanceOf(HttpError);
     expect((err as HttpError).status).toBe(413);
     expect((err as HttpError).message).toBe(`the workspace's context files would take ${2 * data.length} bytes, more than the 600 allowed: delete some first`);
-    expect(small.list(owner, ws).map((f) => f.name)).toEqual(['first']);
+    expect((await small.list(owner, ws)).map((f) => f.name)).toEqual(['first']);
   });
 
   it('documents the routes in the OpenAPI document', async () => {

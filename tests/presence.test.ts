@@ -12,6 +12,7 @@ import { ingest } from '@vantage/lod';
 import { Presence, colorOf } from '@vantage/access';
 import { polygonArea, polylineLength } from '@vantage/measure';
 import { createServer, type RunningServer, type VantageServer } from '@vantage/server';
+import { accessDbFor, closeDbFixture } from './db-fixture.ts';
 import { sharedData } from './data.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-presence-'));
@@ -88,14 +89,14 @@ const cam = (x: number) => ({ position: [x, 200_000, 900] as [number, number, nu
 
 beforeAll(async () => {
   await ingest(storeDir, [sharedData('pdal/mvk-thin.las')], { id: DS, workers: 1 });
-  vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web') });
+  vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), accessDb: await accessDbFor('presence') });
   srv = await vs.listen(0, '127.0.0.1');
   for (const [name, display] of [['ann', 'Ann Surveyor'], ['bob', 'Bob'], ['eve', 'Eve']] as const) {
     const u = await vs.access.users.create({ username: name, password: `${name} password 42`, displayName: display });
     ids[name] = u.id;
-    tok[name] = vs.access.users.createToken(u.id, 'test').token;
+    tok[name] = (await vs.access.users.createToken(u.id, 'test')).token;
   }
-  vs.access.datasets.set(DS, { owner: ids.ann, public: false });
+  await vs.access.datasets.set(DS, { owner: ids.ann, public: false });
   const r = await request('POST', '/api/workspaces', 'ann', { name: 'Quarry', datasets: [DS] });
   expect(r.status).toBe(201);
   W = r.body.id;
@@ -105,6 +106,7 @@ beforeAll(async () => {
 
 afterAll(async () => {
   await srv?.close();
+  await closeDbFixture();
   fs.rmSync(tmp, { recursive: true, force: true });
 });
 
@@ -223,14 +225,14 @@ describe('workspace GeoJSON export', () => {
     expect(prof.properties.result.station).toBeUndefined(); // per-point arrays stay in the API
     expect((await request('GET', `/api/workspaces/${W}/elements.geojson`, 'eve')).status).toBe(404);
     // A workspace frame named by the render configuration is the one named (the viewer places datasets in it).
-    const rc = vs.access.db.prepare('SELECT render_config FROM workspaces WHERE id = ?').pluck().get(W) as string;
-    vs.access.db.prepare('UPDATE workspaces SET render_config = ? WHERE id = ?').run(JSON.stringify({ crs: 'EPSG:32632' }), W);
+    const rc = (await vs.access.db.get<{ render_config: string }>('SELECT render_config FROM workspaces WHERE id = ?', [W]))!.render_config;
+    await vs.access.db.run('UPDATE workspaces SET render_config = ? WHERE id = ?', [JSON.stringify({ crs: 'EPSG:32632' }), W]);
     try {
       const named = (await request('GET', `/api/workspaces/${W}/elements.geojson`, 'bob')).body;
       expect(named.crs).toEqual({ type: 'name', properties: { name: 'urn:ogc:def:crs:EPSG::32632' } });
       expect(named.crsDataset).toBeNull();
     } finally {
-      vs.access.db.prepare('UPDATE workspaces SET render_config = ? WHERE id = ?').run(rc, W);
+      await vs.access.db.run('UPDATE workspaces SET render_config = ? WHERE id = ?', [rc, W]);
     }
     expect((await request('GET', `/api/workspaces/${W}/elements.geojson`, 'bob')).body.crsDataset).toBe(DS);
   });

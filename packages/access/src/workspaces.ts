@@ -151,10 +151,13 @@ export class Workspaces {
     });
   }
 
-  addDataset(p: Principal, id: string, datasetId: string, canSee: (datasetId: string) => boolean | Promise<boolean>): Promise<WorkspaceRecord> {
+  async addDataset(p: Principal, id: string, datasetId: string, canSee: (datasetId: string) => boolean | Promise<boolean>): Promise<WorkspaceRecord> {
+    // The dataset's rights are read before the transaction (`canSee` reads the database itself); the owner
+    // right is checked in it. Rights given by mistake are taken back by removing the dataset.
+    await this.require(p, id, 'owner');
+    if (!(await canSee(datasetId))) throw new HttpError(404, 'not_found', `no dataset ${datasetId}`);
     return this.write(async (tx) => {
       await this.require(p, id, 'owner', tx);
-      if (!(await canSee(datasetId))) throw new HttpError(404, 'not_found', `no dataset ${datasetId}`);
       const added = (await tx.run('INSERT INTO workspace_datasets (workspace_id, dataset_id) VALUES (?, ?) ON CONFLICT DO NOTHING', [id, datasetId])).changes;
       if (added) await this.event(tx, id, 'dataset.added', { dataset: datasetId }, p.user?.id ?? null);
       return this.record((await this.row(id, tx))!, tx);
