@@ -10,13 +10,14 @@ import http from 'node:http';
 import path from 'node:path';
 import { fileURLToPath } from 'node:url';
 import { AccessControl, HttpError, atLeast, openAccessDb, sendHttpError, type PubSub } from '@vantage/access';
+import { openPubSub } from '@vantage/queue';
 import type { SqlDb } from '@vantage/sql';
 import { MeasureError, measure } from '@vantage/measure';
-import { Engine, JobManager, builtinRegistry, type NodeRegistry } from '@vantage/pipeline';
+import { Engine, JobManager, builtinRegistry, openJobsDb, type NodeRegistry } from '@vantage/pipeline';
 import { OgcException, ProcessCatalog, createProcessesRouter, type ProcessesRouter } from '@vantage/processes';
 import { Store } from '@vantage/store';
 import { CSP, apiErrorHandler, createTileRouter, setSecurityHeaders } from '@vantage/tiles';
-import { createUploads, type UploadsService } from '@vantage/uploads';
+import { UploadsDb, createUploads, type UploadsService } from '@vantage/uploads';
 
 const here = path.dirname(fileURLToPath(import.meta.url));
 export const DEFAULT_WEB_ROOT = path.resolve(here, '../../web/dist');
@@ -60,6 +61,10 @@ export interface ServerOptions {
   syncTimeoutMs?: number;
   /** An opened store (openServer's, in cluster mode); the server closes it. Default: `Store.open(storeDir)`. */
   store?: Store;
+  /** The jobs database (openServer's `openJobsDb(db)` in cluster mode); the server closes it. Default: `<storeDir>/jobs.sqlite`. */
+  jobsDb?: SqlDb;
+  /** The uploads database (openServer's `UploadsDb.open(db)` in cluster mode); the server closes it. Default: `<storeDir>/uploads.sqlite`. */
+  uploadsDb?: UploadsDb;
   /** Bring the store's catalog up to date with a shared one this often (cluster mode: CATALOG_REFRESH_MS). */
   catalogRefreshMs?: number;
   /**
@@ -99,10 +104,25 @@ export async function openServer(opts: ServerOptions & ClusterServerOptions): Pr
   // The cluster parts opened before createServer.
   const store = opts.store ?? await Store.connect(opts.storeDir, { create: true, storage: opts.storage, db: opts.db });
   let server: VantageServer;
+  let jobsDb: SqlDb | undefined;
+  let uploadsDb: UploadsDb | undefined;
+  let accessDb: SqlDb | undefined;
+  let pubsub: PubSub | undefined;
   try {
-    server = createServer({ ...opts, store, catalogRefreshMs: opts.db ? CATALOG_REFRESH_MS : undefined });
+    // Users, rights, workspaces and the change feed in the schema `access`; change streams and presence of
+    // every replica through Redis pub-sub.
+    accessDb = typeof opts.accessDb === 'object' ? opts.accessDb : opts.db ? await openAccessDb(opts.db) : undefined;
+    pubsub = opts.pubsub ? await opts.pubsub : opts.redis ? await openPubSub(opts.redis) : undefined;
+    // Jobs in the schema `jobs` of the shared database: any replica can list and steer them.
+    jobsDb = opts.jobsDb ?? (opts.db ? await openJobsDb(opts.db) : undefined);
+    uploadsDb = opts.uploadsDb ?? (opts.db ? await UploadsDb.open(opts.db) : undefined);
+    server = createServer({ ...opts, store, jobsDb, uploadsDb, accessDb, pubsub, catalogRefreshMs: opts.db ? CATALOG_REFRESH_MS : undefined });
   } catch (e) {
     // createServer may have closed it already (a failure after the store was in use): the first error is the one to tell.
+    await jobsDb?.close().catch(() => undefined);
+    await uploadsDb?.close().catch(() => undefined);
+    await accessDb?.close().catch(() => undefined);
+    await pubsub?.close().catch(() => undefined);
     await store.close().catch(() => undefined);
     throw e;
   }
@@ -223,7 +243,7 @@ export function createServer(opts: ServerOptions): VantageServer {
   try {
     const registry = opts.registry ?? builtinRegistry();
     engine = new Engine({ registry, threads: opts.pipelineThreads });
-    jobs = new JobManager({ engine, dbPath: path.join(storeDir, 'jobs.sqlite') });
+    jobs = new JobManager({ engine, db: opts.jobsDb, dbPath: path.join(storeDir, 'jobs.sqlite') });
     catalog = new ProcessCatalog(pipelineDirs, registry);
     processes = createProcessesRouter({
       catalog, jobs,
@@ -242,13 +262,16 @@ export function createServer(opts: ServerOptions): VantageServer {
       landing: { links: [{ href: '/api/openapi.json', rel: 'service-desc', type: 'application/vnd.oai.openapi+json;version=3.1', title: 'the Vantage REST API: tiles, users, rights, workspaces (OpenAPI 3.1)' }] },
     });
     // Jobs a previous server on this store left running (it died or was stopped): rerun or give up.
-    const recovered = jobs.recover();
-    if (recovered.resumed.length) console.error(`vantage server: resumed ${recovered.resumed.length} interrupted job(s): ${recovered.resumed.join(', ')}`);
-    if (recovered.failed.length) console.error(`vantage server: marked ${recovered.failed.length} interrupted job(s) failed: ${recovered.failed.join(', ')}`);
-    uploads = createUploads({ store, storeDir, access, quotaBytes: opts.quotaBytes, maxUploadBytes: opts.maxUploadBytes, ingestWorkers: opts.ingestWorkers });
+    // (sqlite: done within this tick's microtasks, before listen() answers.)
+    void jobs.recover().then((recovered) => {
+      if (recovered.resumed.length) console.error(`vantage server: resumed ${recovered.resumed.length} interrupted job(s): ${recovered.resumed.join(', ')}`);
+      if (recovered.failed.length) console.error(`vantage server: marked ${recovered.failed.length} interrupted job(s) failed: ${recovered.failed.join(', ')}`);
+    }, (e: Error) => console.error(`vantage server: recovering interrupted jobs failed: ${e.message}`));
+    uploads = createUploads({ store, storeDir, access, db: opts.uploadsDb, quotaBytes: opts.quotaBytes, maxUploadBytes: opts.maxUploadBytes, ingestWorkers: opts.ingestWorkers });
     // Uploads whose verification or ingest a previous server left unfinished start again.
-    const up = uploads.recover();
-    if (up.resumed.length) console.error(`vantage server: restarted the ingest of ${up.resumed.length} upload(s): ${up.resumed.join(', ')}`);
+    void uploads.recover().then((up) => {
+      if (up.resumed.length) console.error(`vantage server: restarted the ingest of ${up.resumed.length} upload(s): ${up.resumed.join(', ')}`);
+    }, (e: Error) => console.error(`vantage server: resuming interrupted uploads failed: ${e.message}`));
   } catch (e) {
     tiles.close();
     void access.close();
