@@ -85,11 +85,17 @@ interface Config {
 const dbs = new Map<string, string>();
 async function clusterTargets(shared: string): Promise<{ db: string; storage: string }> {
   if (!dbs.has(shared)) dbs.set(shared, await pg!.database(`store${++dbSeq}`));
-  return { db: dbs.get(shared)!, storage: sw!.storageUrl(`store-${shared}`, 'vantage') };
+  // One bucket, a prefix per store (SeaweedFS gives each bucket its own volumes: many buckets exhaust them).
+  return { db: dbs.get(shared)!, storage: sw!.storageUrl('stores', `cluster/${shared}`) };
 }
 
 const configs: Config[] = [
   { name: 'embedded (files + catalog.sqlite)', cluster: false, open: async (shared) => Store.open(path.join(tmp, `emb-${shared}`)) },
+  {
+    // Payloads in a bucket, the catalog a local sqlite file (no replica: sqlite shows the commits).
+    name: 'catalog.sqlite + SeaweedFS', cluster: true,
+    open: async (shared, host, o = {}) => Store.connect(path.join(tmp, `mix-${shared}-${host}`), { storage: o.storage ?? sw!.storageUrl('stores', `mix/${shared}/${host}`) }),
+  },
   {
     name: 'cluster (SeaweedFS + PostgreSQL)', cluster: true,
     open: async (shared, host, o = {}) => {
@@ -196,7 +202,7 @@ function failingNodesUpload(inner: BlobStore): BlobStore {
 }
 
 describe('cluster mode: two hosts on one PostgreSQL catalog and one bucket', () => {
-  const cluster = configs[1];
+  const cluster = configs[2];
 
   it('one host publishes, the other sees it after refresh, reads the same bytes, materialises it', async () => {
     const a = await cluster.open('two', 'a');
@@ -284,13 +290,14 @@ describe('cluster mode: two hosts on one PostgreSQL catalog and one bucket', () 
   it("a reader refreshing during publications never sees half of one", async () => {
     const a = await cluster.open('race', 'a');
     const b = await cluster.open('race', 'b');
+    let done = false;
+    let watch: Promise<void> = Promise.resolve();
     try {
       // Many node rows (several INSERT batches in the writer's transaction): the same payloads under more keys.
       const many: NodeRecord[] = [];
       for (let i = 0; i < 4_500; i++) many.push({ ...srcNodes[i % srcNodes.length], key: `r${i.toString(8)}` });
       const seen: number[] = [];
-      let done = false;
-      const watch = (async () => {
+      watch = (async () => {
         while (!done) {
           await b.refresh();
           const m = b.getDataset('big');
@@ -310,6 +317,8 @@ describe('cluster mode: two hosts on one PostgreSQL catalog and one bucket', () 
       expect(seen.filter((n) => n < 0)).toEqual([]);
       expect(new Set(seen).size).toBeLessThanOrEqual(3);
     } finally {
+      done = true;
+      await watch.catch(() => {});
       await a.close();
       await b.close();
     }
@@ -319,12 +328,12 @@ describe('cluster mode: two hosts on one PostgreSQL catalog and one bucket', () 
 describe('cluster mode: ingest jobs', () => {
   it('jobs go to the shared catalog with their host; connecting fails this host\'s dead ones, not others\'', async () => {
     const t = await clusterTargets('jobs');
-    const s = await configs[1].open('jobs', 'a');
+    const s = await configs[2].open('jobs', 'a');
     const sql = await openSql(t.db, { schema: 'catalog' });
     try {
       const live = await s.beginJob('x', ['/in.las']);
       await sql.run("INSERT INTO ingest_jobs (id, dataset_id, inputs, state, started_at, host) VALUES ('999999-dead-a', 'x', '[]', 'running', 'now', ?), ('999998-dead-b', 'x', '[]', 'running', 'now', 'another-host')", [os.hostname()]);
-      const s2 = await configs[1].open('jobs', 'b');
+      const s2 = await configs[2].open('jobs', 'b');
       await s2.close();
       const state = async (id: string) => (await sql.get<{ state: string }>('SELECT state FROM ingest_jobs WHERE id = ?', [id]))?.state;
       expect(await state('999999-dead-a')).toBe('failed');
