@@ -7,7 +7,8 @@ import os from 'node:os';
 import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { startPostgres, type RunningPostgres } from '@vantage/cluster';
-import { migrate, openSql, schemaVersion, sqlErrorKind, toPostgresPlaceholders, type SqlDb } from '@vantage/sql';
+import Database from 'better-sqlite3';
+import { migrate, migrateSync, openSql, openSqliteSync, schemaVersion, sqlErrorKind, toPostgresPlaceholders, type SqlDb } from '@vantage/sql';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-sql-'));
 let pg: RunningPostgres;
@@ -210,5 +211,26 @@ describe.each(drivers)('%s', (dialect, open) => {
       expect(e2.message).toMatch(/127\.0\.0\.1:1/);
       expect(e2.message).not.toContain(decodeURIComponent(new URL(pg.url).password));
     }
+  });
+});
+
+describe('sqlite files of earlier versions', () => {
+  it('carry on from their user_version, asynchronously and synchronously', async () => {
+    // As access.sqlite has been kept: better-sqlite3 directly, user_version = steps applied.
+    const file = path.join(tmp, 'earlier.sqlite');
+    const old = new Database(file);
+    old.exec("CREATE TABLE a (id INTEGER PRIMARY KEY, v TEXT); INSERT INTO a (v) VALUES ('kept'); PRAGMA user_version = 1");
+    old.close();
+    const steps = ['CREATE TABLE a (id INTEGER PRIMARY KEY, v TEXT)', 'ALTER TABLE a ADD COLUMN w TEXT', "UPDATE a SET w = 'step 3'"];
+    const db = await openSql(file);
+    await migrate(db, 'earlier', steps.slice(0, 2));
+    expect(await schemaVersion(db, 'earlier')).toBe(2);
+    await db.close();
+    const sync = openSqliteSync(file);
+    migrateSync(sync, 'earlier', steps);
+    expect(sync.raw.pragma('user_version', { simple: true })).toBe(3);
+    expect(await sync.all('SELECT v, w FROM a')).toEqual([{ v: 'kept', w: 'step 3' }]);
+    expect(() => migrateSync(sync, 'earlier', steps.slice(0, 1))).toThrow(/schema version 3, newer than this Vantage knows \(1\)/);
+    await sync.close();
   });
 });
