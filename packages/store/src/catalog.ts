@@ -361,8 +361,13 @@ export class Store {
       await storage.deletePrefix(prefix).catch(() => {});
       throw e;
     }
-    moveInto(builtDir, this.layout.dataset(meta.dir));
-    this.copies!.addVersion(meta.dir);
+    // The built folder becomes this host's copy (committed already: a failure here only costs the copy).
+    try {
+      moveInto(builtDir, this.layout.dataset(meta.dir));
+      this.copies!.addVersion(meta.dir);
+    } catch {
+      fs.rmSync(builtDir, { recursive: true, force: true });
+    }
     await this.afterCommit();
     if (previous && previous.dir !== meta.dir) await this.removeVersion(previous.dir);
   }
@@ -384,7 +389,6 @@ export class Store {
     await this.storage?.deletePrefix(StoreKeys.dataset(dir))
       .catch((e: Error) => console.warn(`vantage store: objects under ${StoreKeys.dataset(dir)} in ${this.storage!.url} were not all removed (nothing refers to them): ${e.message}`));
   }
-
 
   /** The embedded catalog's rows of a publication, in one transaction. */
   private commitDataset(meta: DatasetMeta, nodes: NodeRecord[]): void {
