@@ -161,7 +161,7 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
     expect(b.equals(a)).toBe(true);
   }, 200_000);
 
-  it('a session made through one replica works through the other', async () => {
+  it('a session made through one replica works through the other; its change stream gets the other replica\'s changes', async () => {
     const [a, b] = c!.servers;
     const login = await fetch(`${a.url}/api/auth/login`, { method: 'POST', headers: { 'content-type': 'application/json' }, body: JSON.stringify({ username: 'ann', password: PASSWORD }) });
     expect(login.status).toBe(200);
@@ -175,6 +175,28 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
     // The other replica sees it at once (the same database), and the dataset ingested elsewhere.
     expect((await fetch(`${a.url}/api/workspaces/${workspace}`, { headers: { cookie } })).status).toBe(200);
     expect((await fetch(`${a.url}/api/datasets/autzen`, { headers: { cookie } })).status).toBe(200);
+    // A change stream on one replica gets the change made through the other.
+    const ac = new AbortController();
+    const stream = await fetch(`${a.url}/api/workspaces/${workspace}/events`, { headers: { cookie }, signal: ac.signal });
+    expect(stream.status).toBe(200);
+    const reader = stream.body!.getReader();
+    let text = '';
+    const created = (async () => {
+      for (;;) {
+        const { value, done } = await reader.read();
+        if (done) return false;
+        text += new TextDecoder().decode(value);
+        if (/event: element\.created\ndata: .*"title":"from b"/.test(text)) return true;
+      }
+    })();
+    const el = await fetch(`${b.url}/api/workspaces/${workspace}/elements`, {
+      method: 'POST', headers: { cookie, 'x-csrf-token': csrfToken, 'content-type': 'application/json' },
+      body: JSON.stringify({ kind: 'annotation', data: { title: 'from b', target: { type: 'point', position: [0, 0, 0] } } }),
+    });
+    expect(el.status).toBe(201);
+    const seen = await Promise.race([created, new Promise<boolean>((r) => setTimeout(() => r(false), 5000))]);
+    ac.abort();
+    expect(seen, `the stream on ${a.name} got: ${text.slice(0, 400)}`).toBe(true);
   });
 
   it('a replica SIGKILLed in the middle of a request burst: every read succeeds through nginx, no acknowledged write is lost', async () => {
