@@ -63,6 +63,7 @@ export interface AccessOptions {
 }
 
 const CACHE = Symbol('vantage.principal');
+const NOBODY: Promise<Principal> = Promise.resolve(ANONYMOUS);
 /** The principal once resolved (what `known` answers synchronously). */
 const RESOLVED = Symbol('vantage.principal.resolved');
 
@@ -158,7 +159,15 @@ export class AccessControl {
   /** Who is asking; cached on the request (the promise). A bad credential counts as none (the routes then answer 401/404). */
   principal(req: IncomingMessage): Promise<Principal> {
     const bag = req as unknown as Record<symbol, unknown>;
-    return (bag[CACHE] ??= this.resolve(req).then((p) => (bag[RESOLVED] = p))) as Promise<Principal>;
+    const cached = bag[CACHE] as Promise<Principal> | undefined;
+    if (cached) return cached;
+    const h = req.headers;
+    if (h.authorization === undefined && h.cookie === undefined && h[SHARE_HEADER] === undefined) {
+      // No credentials at all (most tile requests of public datasets): nobody, without a database read.
+      bag[RESOLVED] = ANONYMOUS;
+      return (bag[CACHE] = NOBODY);
+    }
+    return (bag[CACHE] = this.resolve(req).then((p) => (bag[RESOLVED] = p))) as Promise<Principal>;
   }
 
   /**
@@ -216,7 +225,7 @@ export class AccessControl {
   }
 
   async canView(req: IncomingMessage, datasetId: string): Promise<boolean> {
-    return atLeast(await this.datasetLevel(req, datasetId), 'view');
+    return atLeast((await datasetView(this.db, await this.principal(req), datasetId)).level, 'view');
   }
 
   /**
