@@ -182,8 +182,8 @@ async function start(storeDir: string, extra: Partial<Parameters<typeof createSe
   const running = await server.listen(0, '127.0.0.1');
   // Executing processes needs a user: every request of these tests carries an API token of one.
   const users = server.access.users;
-  const u = users.byName(USER) ?? await users.create({ username: USER, password: 'a long test password', role: 'user' });
-  tokens.set(running.port, users.createToken(u.id, 'processes test').token);
+  const u = (await users.byName(USER)) ?? await users.create({ username: USER, password: 'a long test password', role: 'user' });
+  tokens.set(running.port, (await users.createToken(u.id, 'processes test')).token);
   return { server, running, port: running.port };
 }
 
@@ -636,7 +636,7 @@ describe('asynchronous by size or time', () => {
     expect(gen.body['vantage:async']).toBe('large-input');
     // readers.dataset: a stored dataset of 110 000 points.
     await ingest(srv.server.store.root, [lasSource], { id: 'autzen', workers: 1 });
-    srv.server.access.datasets.set('autzen', { public: true });
+    await srv.server.access.datasets.set('autzen', { public: true });
     const r = await request(srv.port, 'POST', '/processes/dataset-points/execution', { json: { inputs: { 'write.path': 'd.json' } } });
     expect(r.status, r.text).toBe(201);
     expect(r.body['vantage:async']).toBe('large-input');
@@ -677,7 +677,7 @@ describe('per-user folders and quotas', () => {
     const users = srv.server.access.users;
     for (const [name, role] of [['alice', 'user'], ['bob', 'user'], ['boss', 'admin']] as const) {
       const u = await users.create({ username: name, password: `${name} has a long password`, role });
-      token[name] = users.createToken(u.id, 'quota test').token;
+      token[name] = (await users.createToken(u.id, 'quota test')).token;
     }
   });
   afterAll(async () => {

@@ -99,7 +99,7 @@ beforeAll(async () => {
   await start();
   for (const [name, role] of [['alice', 'user'], ['bob', 'user'], ['admin', 'admin']] as const) {
     const u = await vs.access.users.create({ username: name, password: `${name} password 42`, role });
-    users[name] = { id: u.id, token: vs.access.users.createToken(u.id, 'uploads').token };
+    users[name] = { id: u.id, token: (await vs.access.users.createToken(u.id, 'uploads')).token };
   }
   // A generated file without a CRS: 200 m × 100 m of points in UTM-like coordinates.
   generated = path.join(tmp, 'generated-site.las');
@@ -148,7 +148,7 @@ describe('uploads', () => {
     expect(done.pointsPerSecond).toBeGreaterThan(0);
     expect(done.error).toBeUndefined();
     const id = done.dataset;
-    expect(vs.access.datasets.acl(id)).toMatchObject({ owner: users.alice.id, public: false });
+    expect(await vs.access.datasets.acl(id)).toMatchObject({ owner: users.alice.id, public: false });
     const mine = await request('GET', `/api/datasets/${id}`, { headers: bearer('alice') });
     expect(mine.status).toBe(200);
     expect(mine.body.pointCount).toBe((await readHeader(REAL)).pointCount);
@@ -307,7 +307,7 @@ describe('uploads', () => {
     const done = await settled(id);
     expect(done).toMatchObject({ status: 'published', dataset: 'restart' });
     expect(vs.store.getDataset('restart')!.pointCount).toBe(30_000);
-    expect(vs.access.datasets.acl('restart').owner).toBe(users.alice.id);
+    expect((await vs.access.datasets.acl('restart')).owner).toBe(users.alice.id);
     // One that a dead server process (pid 2^22 + 1 is never alive on Linux) left ingesting for the third time
     // is given up, not run into the ground at every start.
     const b = await request('POST', '/api/uploads', { headers: { ...bearer('alice'), 'tus-resumable': '1.0.0', 'upload-length': String(data.length), 'upload-metadata': metadataHeader({ filename: 'crashes.las' }) } });
@@ -328,7 +328,7 @@ describe('ingest options behind uploads', () => {
     const r = await ingest(storeDir, [generated], { id: 'no-thumb', thumbnail: false, workers: 1 });
     expect(r.dataset.thumbnail).toBeUndefined();
     expect(fs.existsSync(path.join(storeDir, 'datasets', r.dataset.dir, 'thumbnail.webp'))).toBe(false);
-    vs.access.datasets.set('no-thumb', { public: true });
+    await vs.access.datasets.set('no-thumb', { public: true });
     const item = (await request('GET', '/api/datasets')).body.datasets.find((d: any) => d.id === 'no-thumb');
     expect(item).toMatchObject({ thumbnail: null, owner: null, crs: { name: null } });
     expect(item.areaM2).toBeNull(); // no CRS: no unit to measure it in
