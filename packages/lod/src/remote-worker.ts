@@ -81,7 +81,7 @@ export class IngestWorker {
     const relOf = (p: string): string => path.relative(here, p).split(path.sep).join('/');
     const download = async (files: { path: string; count: number }[]): Promise<{ path: string; count: number }[]> => {
       const out = files.map((f) => ({ path: local(f.path), count: f.count }));
-      await Promise.all(files.map((f, i) => this.o.blobs.getFile(keyOf(prefix, f.path), out[i].path)));
+      await eightAtATime(files.map((f, i) => () => this.o.blobs.getFile(keyOf(prefix, f.path), out[i].path)));
       return out;
     };
     try {
@@ -117,17 +117,22 @@ export class IngestWorker {
     if (!fs.existsSync(dir)) return;
     const files = (fs.readdirSync(dir, { recursive: true, withFileTypes: true }) as fs.Dirent[])
       .filter((d) => d.isFile()).map((d) => path.join(d.parentPath ?? (d as unknown as { path: string }).path, d.name));
-    let next = 0;
-    const one = async (): Promise<void> => {
-      while (next < files.length) {
-        const f = files[next++];
-        await this.o.blobs.putFile(keyOf(prefix, path.relative(here, f)), f);
-      }
-    };
-    await Promise.all(Array.from({ length: 8 }, one));
+    await eightAtATime(files.map((f) => () => this.o.blobs.putFile(keyOf(prefix, path.relative(here, f)), f)));
   }
 
   close(): void {
     fs.rmSync(this.o.dir, { recursive: true, force: true });
   }
+}
+
+/**
+ * Runs transfers eight at a time: a distribution part writes a spill file per cell (hundreds), and a chunk may
+ * read one per part; all at once would open that many connections to the storage.
+ */
+async function eightAtATime(jobs: (() => Promise<void>)[]): Promise<void> {
+  let next = 0;
+  const one = async (): Promise<void> => {
+    while (next < jobs.length) await jobs[next++]();
+  };
+  await Promise.all(Array.from({ length: Math.min(8, jobs.length) }, one));
 }
