@@ -191,7 +191,7 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
   }
   if (o.compression !== undefined && !(o.compression >= 0 && o.compression <= 11)) throw new Error(`--compression must be 0…11, got ${o.compression}`);
   const shared = await clusterSettings({ storage: o.storage, db: o.db, redis: o.redis });
-  if (shared.db && (o.public || o.owner)) throw new Error('--public / --owner: with --db the rights live in the shared database; set them through the server (PUT /api/datasets/:id/access) after the ingest');
+  if (shared.db && (o.public || o.owner)) throw new Error('--public / --owner: with --db the rights live in the shared database; set them through the server (PATCH /api/datasets/:id/access) after the ingest');
   if (o.owner) await checkUser(o.into, o.owner);
   // Cluster mode (--redis): the tasks go to `vantage worker` processes; --storage / --db: published into them.
   const cl = await clusterIngest(shared);
