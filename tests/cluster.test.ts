@@ -240,6 +240,9 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
     });
     await Promise.all(lanes);
     expect(killed).toBe(true);
+    // nginx did meet the dead replica (refused or cut connections) and passed those requests on.
+    const met = new RegExp(`(connect\\(\\) failed|upstream prematurely closed|recv\\(\\) failed).*upstream: "http://${new URL(victim.url).host.replace(/\./g, '\\.')}`);
+    expect(fs.readFileSync(path.join(c!.nginx.dir, 'error.log'), 'utf8')).toMatch(met);
     expect(reads.filter((s) => s !== 200)).toEqual([]);
     expect(writes.filter((s) => s !== 201 && s !== 502)).toEqual([]);
     expect(acknowledged.length).toBeGreaterThan(N / 8 / 2);
