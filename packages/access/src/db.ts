@@ -6,7 +6,7 @@
  * must differ (case-insensitive names, the feed's sequence, ms times as BIGINT, JSON functions, bytea) a step
  * is written once per dialect; the service code is the same SQL for both.
  */
-import { isPostgresUrl, isUniqueViolation, migrate, openSql, type Migration, type SqlDb } from '@vantage/sql';
+import { isPostgresUrl, isUniqueViolation, migrate, openSql, type Migration, type Sql, type SqlDb } from '@vantage/sql';
 import fs from 'node:fs';
 import path from 'node:path';
 
@@ -310,6 +310,18 @@ export async function openAccessDb(target: string | SqlDb): Promise<AccessDb> {
  * A SqlDb usable before the database is open: each call waits for `opened` (and fails as it did). Once it is
  * open the calls go straight to it, without the extra await (the rights check of every tile request).
  */
+/**
+ * A write transaction that orders itself behind the others by the row lock its first statement takes (the
+ * `counters` rows of step 6), then reads what they committed: on PostgreSQL at READ COMMITTED (each statement
+ * sees the latest commits; the default SERIALIZABLE would abort every writer but one on that hot row and retry
+ * them), on sqlite its BEGIN IMMEDIATE transaction (one writer at a time anyway). The same SQL either way.
+ */
+export function lockingTransaction<T>(db: SqlDb, fn: (tx: Sql) => Promise<T>): Promise<T> {
+  const at = (db as SqlDb & { transactionAt?: TransactionAt }).transactionAt;
+  return at ? at.call(db, 'READ COMMITTED', fn) as Promise<T> : db.transaction(fn);
+}
+type TransactionAt = <T>(isolation: 'SERIALIZABLE' | 'READ COMMITTED', fn: (tx: Sql) => Promise<T>) => Promise<T>;
+
 export function deferredDb(opened: Promise<SqlDb>, target: string): SqlDb {
   let real: SqlDb | null = null;
   const dialect: SqlDb['dialect'] = isPostgresUrl(target) ? 'postgres' : 'sqlite';
@@ -321,6 +333,11 @@ export function deferredDb(opened: Promise<SqlDb>, target: string): SqlDb {
     run: async (sql, params) => (real ?? await opened).run(sql, params),
     exec: async (sql) => (real ?? await opened).exec(sql),
     transaction: async (fn) => (real ?? await opened).transaction(fn),
+    // What lockingTransaction asks of a PostgreSQL database (sqlite's has none: its plain transaction).
+    transactionAt: async (isolation: 'SERIALIZABLE' | 'READ COMMITTED', fn: (tx: Sql) => Promise<unknown>) => {
+      const db = (real ?? await opened) as SqlDb & { transactionAt?: TransactionAt };
+      return db.transactionAt ? db.transactionAt(isolation, fn) : db.transaction(fn);
+    },
     close: async () => { await (real ?? await opened).close(); },
   } as SqlDb;
   opened.then((db) => {
@@ -328,6 +345,8 @@ export function deferredDb(opened: Promise<SqlDb>, target: string): SqlDb {
     const m = d as unknown as Record<string, unknown>;
     m.get = db.get.bind(db); m.all = db.all.bind(db); m.run = db.run.bind(db); m.exec = db.exec.bind(db);
     m.transaction = db.transaction.bind(db); m.close = db.close.bind(db);
+    const at = (db as SqlDb & { transactionAt?: TransactionAt }).transactionAt;
+    m.transactionAt = at ? at.bind(db) : (_i: string, fn: (tx: Sql) => Promise<unknown>) => db.transaction(fn);
   }, () => { /* every call reports it */ });
   return d;
 }

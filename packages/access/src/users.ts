@@ -1,5 +1,5 @@
 /** Users, login sessions, API tokens and the login rate limit. */
-import { isUniqueViolation, type AccessDb } from './db.ts';
+import { isUniqueViolation, lockingTransaction, type AccessDb } from './db.ts';
 import type { Sql } from '@vantage/sql';
 import { HttpError } from './errors.ts';
 import type { UserInfo } from './principal.ts';
@@ -167,7 +167,7 @@ export class LoginLimiter {
 
   reserve(username: string, address: string): Promise<LoginAttempt> {
     const name = `u:${username.toLowerCase()}`, addr = `a:${address}`;
-    return this.db.transaction(async (tx): Promise<LoginAttempt> => {
+    return lockingTransaction(this.db, async (tx): Promise<LoginAttempt> => {
       await tx.run("UPDATE counters SET value = value + 1 WHERE name = 'logins'");
       const t = now();
       await tx.run('DELETE FROM login_failures WHERE at < ?', [t - this.windowMs]);

@@ -10,7 +10,7 @@
  * a transaction, the transaction's (a sqlite SqlDb waits for its open transaction: a query on it would hang).
  */
 import type { Sql } from '@vantage/sql';
-import type { AccessDb } from './db.ts';
+import { lockingTransaction, type AccessDb } from './db.ts';
 import { HttpError } from './errors.ts';
 import type { Principal } from './principal.ts';
 import { newId, newSecret, sha256 } from './secrets.ts';
@@ -56,7 +56,7 @@ export class Workspaces {
 
   /** A write transaction of the feed (see the header): takes the 'changes' counter row first. */
   write<T>(fn: (tx: Sql) => Promise<T>): Promise<T> {
-    return this.db.transaction(async (tx) => {
+    return lockingTransaction(this.db, async (tx) => {
       await tx.run("UPDATE counters SET value = value WHERE name = 'changes'");
       return fn(tx);
     });
