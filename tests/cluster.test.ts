@@ -4,8 +4,10 @@
  * behind nginx and two `vantage worker` processes. `vantage ingest --storage --db --redis` (the coordinator) sends
  * its tasks through the queue to the workers and publishes into S3 + PostgreSQL; the nodes must be the same, byte
  * for byte, as a single-host ingest of the same file into a plain store folder, also when a worker is SIGKILLed in
- * the middle of the job. A replica SIGKILLed in the middle of a request burst must cost the clients nothing (nginx
- * passes its requests to the other replica).
+ * the middle of the job. A pipeline run (`vantage run --redis --storage`) across the workers writes the same file as
+ * a single-host run. A session made through one replica works through the other, and a change stream on one gets
+ * the other's changes. A replica SIGKILLed in the middle of a burst of reads and writes through nginx costs the
+ * clients nothing: every read succeeds (nginx passes it on), and every write the API acknowledged is there after.
  */
 import { spawn, spawnSync } from 'node:child_process';
 import fs from 'node:fs';
