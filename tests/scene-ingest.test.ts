@@ -10,7 +10,7 @@ import path from 'node:path';
 import { afterAll, describe, expect, it } from 'vitest';
 import { createPointWriter, encodeRecords } from '@vantage/las';
 import { ingest, parseSceneInput, sceneInputName, spaceNeeded } from '@vantage/lod';
-import { describeScene, generateScenePart, sceneParts } from '@vantage/scene';
+import { describeScene, generateScenePart, sceneParts, sceneTruth } from '@vantage/scene';
 import { Store } from '@vantage/store';
 import { encodePdrf7, sceneHeader } from '../packages/lod/src/scene-source.ts';
 import { REPO_ROOT, sharedData } from './data.ts';
@@ -53,6 +53,26 @@ describe('ingest of a generated scene, streamed from the generator', () => {
     expect(() => parseSceneInput('scene:100,colour=red')).toThrow(/unknown scene option "colour"/);
   });
 
+  it("plans heights that hold every point: the ground's dips and peaks between the model's samples, and the noise", () => {
+    // The 300 M-point scene's lowest point lay 5.4 m under describeScene's minimum (the terrain sampled on a
+    // 49 x 49 grid); the ingest warned of "stale header bounds" and grew its cube. The ground on a 10 m grid
+    // (the truth the generator samples), with the noise's reach (15.5 m under, 120 m over), must lie inside.
+    const scene = { points: 300_000_000 };
+    const truth = sceneTruth(scene);
+    const { min, max } = sceneHeader(sceneInputName(scene));
+    const [x0, y0] = truth.info.origin, e = truth.info.extent;
+    let lo = Infinity, hi = -Infinity;
+    for (let x = x0; x <= x0 + e; x += 10) {
+      for (let y = y0; y <= y0 + e; y += 10) {
+        const z = truth.groundZ(x, y);
+        if (z < lo) lo = z;
+        if (z > hi) hi = z;
+      }
+    }
+    expect(lo - 15.5).toBeGreaterThan(min[2]);
+    expect(hi + 120).toBeLessThan(max[2]);
+  }, 60_000);
+
   it('writes the records encodeRecords writes (PDRF 7)', () => {
     const h = sceneHeader('scene:50000');
     const out = new Uint8Array(50_000 * 36);
@@ -67,6 +87,7 @@ describe('ingest of a generated scene, streamed from the generator', () => {
       const dir = path.join(tmp, `workers-${workers}`);
       const r = await ingest(dir, [sceneInputName(SCENE)], { ...OPTS, workers });
       expect(r.dataset.pointCount).toBe(SCENE.points);
+      expect(r.warnings).toEqual([]);
       expect(Object.keys(r.phases)).toEqual(expect.arrayContaining(['distribute', 'build', 'publish']));
       runs.push(nodesOf(dir).nodes);
     }
@@ -77,9 +98,10 @@ describe('ingest of a generated scene, streamed from the generator', () => {
 
   it('gives the nodes and metadata the same points ingested from a LAS file give', async () => {
     // The file `vantage generate` would write of these points, with the header bounds the scene input plans
-    // its cube with (the scene model's, a little wider than the points'): the same cube, so the same nodes.
+    // its cube with (the scene model's, wider than the points'): the same cube, so the same nodes.
     const file = path.join(tmp, 'scene.las');
     const info = describeScene(SCENE);
+    const { min, max } = sceneHeader(sceneInputName(SCENE));
     const w = await createPointWriter(file, {
       pointFormat: info.pointFormat, version: '1.4', scale: info.scale, offset: info.offset, crs: { ...info.crs, source: 'wkt' },
       generatingSoftware: 'vantage generate', systemIdentifier: 'vantage scene seed 3 epoch 1',
@@ -88,7 +110,6 @@ describe('ingest of a generated scene, streamed from the generator', () => {
     await w.close();
     const fd = fs.openSync(file, 'r+');
     const b = Buffer.alloc(48);
-    const { min, max } = info.bounds;
     [max[0], min[0], max[1], min[1], max[2], min[2]].forEach((v, i) => b.writeDoubleLE(v, i * 8));
     fs.writeSync(fd, b, 0, 48, 179); // LAS 1.4 header: max X, min X, max Y, min Y, max Z, min Z
     fs.closeSync(fd);

@@ -16,7 +16,7 @@ import os from 'node:os';
 import path from 'node:path';
 import { spaceNeeded } from '@vantage/lod';
 import { REPO_ROOT } from '../data.ts';
-import { diskUsage, startSampling, type Peaks } from './scale/sample.ts';
+import { cpuBetween, diskUsage, startSampling, type Peaks } from './scale/sample.ts';
 
 const cli = path.join(REPO_ROOT, 'apps/cli/bin/vantage.js');
 const dir = path.resolve(REPO_ROOT, process.env.SCALE_DIR ?? '.vantage/bench/scale');
@@ -99,7 +99,9 @@ async function bench(size: string): Promise<Row> {
   };
 }
 
-function print(rows: Row[]): void {
+function print(unsorted: Row[]): void {
+  // smallest first: the growth table compares each size with it
+  const rows = [...unsorted].sort((a, b) => a.points - b.points);
   const lines: string[] = [];
   lines.push(`Machine: ${rows[0]?.before.cores} cores (${rows[0]?.before.cpus}), Node ${process.version}, --memory ${memory}${workers ? `, --workers ${workers}` : ''}`);
   lines.push('');
@@ -110,9 +112,21 @@ function print(rows: Row[]): void {
   }
   lines.push('');
   const phases = [...new Set(rows.flatMap((r) => Object.keys(r.phases)))];
-  lines.push(`| points | ${phases.join(' s | ')} s |`);
+  lines.push('Phases: wall seconds / CPU seconds of the process tree (start-up before the ingest: in the first phase)');
+  lines.push('');
+  lines.push(`| points | ${phases.join(' | ')} |`);
   lines.push(`|---:|${phases.map(() => '---:').join('|')}|`);
-  for (const r of rows) lines.push(`| ${fmt(r.points)} | ${phases.map((p) => (r.phases[p] ?? 0).toFixed(1)).join(' | ')} |`);
+  for (const r of rows) {
+    // the ingest's clock starts after the process's start-up, which the first phase takes here
+    let t = 0;
+    const cells = phases.map((p, i) => {
+      const wall = (r.phases[p] ?? 0) + (i === 0 ? r.commandS - r.ingestS : 0);
+      const cpu = cpuBetween(r.peaks.cpuSeries, t, t + wall);
+      t += wall;
+      return `${wall.toFixed(1)} / ${cpu.toFixed(1)}`;
+    });
+    lines.push(`| ${fmt(r.points)} | ${cells.join(' | ')} |`);
+  }
   if (rows.length > 1) {
     lines.push('');
     lines.push('Growth against the smallest size (1.00 = linear: the cost per point stays the same):');

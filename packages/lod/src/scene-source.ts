@@ -61,7 +61,16 @@ export function parseSceneInput(name: string): SceneInput {
 
 const sceneOptions = (s: SceneInput): SceneOptions => ({ points: s.points, seed: s.seed, epoch: s.epoch });
 
-/** The header a `vantage generate` file of the scene would have (its bounds: the scene model's, a little wider than the points'). */
+/**
+ * How far the planned heights reach past the scene model's estimate (describeScene samples the terrain on a
+ * 49 × 49 grid, so a dip between samples, with the low noise 15.5 m under the ground, can lie below it: the
+ * lowest point of the 300 M scene was 5.4 m under it). Points outside the planned cube are taken all the
+ * same (the cube grows), but one level more of octree and a warning about "stale header bounds" of a
+ * generated scene are avoidable; the cube's side comes from the horizontal extent, so the margin costs nothing.
+ */
+const Z_MARGIN = 100;
+
+/** The header a `vantage generate` file of the scene would have, with the planned bounds (the scene model's, heights widened by Z_MARGIN). */
 export function sceneHeader(name: string): LasHeader {
   const s = parseSceneInput(name);
   const info = describeScene(sceneOptions(s));
@@ -72,7 +81,8 @@ export function sceneHeader(name: string): LasHeader {
   return {
     path: name, versionMajor: 1, versionMinor: 4, pointFormat, recordLength,
     pointCount: s.points, headerPointCount: s.points, pointsByReturn: new Array(15).fill(0),
-    scale: info.scale, offset: info.offset, min: info.bounds.min, max: info.bounds.max,
+    scale: info.scale, offset: info.offset,
+    min: [info.bounds.min[0], info.bounds.min[1], info.bounds.min[2] - Z_MARGIN], max: [info.bounds.max[0], info.bounds.max[1], info.bounds.max[2] + Z_MARGIN],
     compressed: false, copc: false, systemIdentifier: `vantage scene seed ${s.seed} epoch ${s.epoch}`, generatingSoftware: 'vantage ingest --scene',
     creationDay: 0, creationYear: 0, globalEncoding: 0, fileSourceId: 0, offsetToPointData: 0, headerSize: 0,
     vlrs: [], evlrs: [], crs, dimensions: dimensionsFor(pointFormat, [], recordLength), extraBytes: [],

@@ -15,14 +15,16 @@ export interface SpaceEstimate {
 
 /**
  * Spill: every record is written once by the distribution (splits rewrite one cell at a time, removing
- * what they read) and chunk roots keep a sample for the upper levels: 1.1 × the records. Output: nodes.bin
- * took 8.1 B/pt on the generated scene (PDRF 7, 36 B: 0.22 of the record) and 6.0 B/pt on the real sample
- * copies (0.18) in the ingest benchmark; half the record length leaves room for data that compresses
- * worse. The output grows while the spill files shrink, so the sum is an upper bound.
+ * what they read) and chunk roots keep a sample for the upper levels. Measured on a generated scene of
+ * 100 M points (PDRF 7, 36 B, npm run bench:scale): the store's work folder peaked at 1.00 × the records
+ * (at the end of the distribution; the chunks' spill files go as their nodes are written), so 1.05 × is
+ * asked for. Output: nodes.bin took 8.07 B/pt there (0.22 of the record) and 6.0 B/pt on the real sample
+ * copies (0.18, npm run bench:ingest); 0.3 of the record leaves room for data that compresses worse. The
+ * dataset grows while the spill files shrink, so the sum is an upper bound.
  */
 export function spaceNeeded(points: number, recordLength: number): SpaceEstimate {
-  const spill = Math.ceil(points * recordLength * 1.1);
-  const output = Math.ceil(points * recordLength * 0.5);
+  const spill = Math.ceil(points * recordLength * 1.05);
+  const output = Math.ceil(points * recordLength * 0.3);
   return { spill, output, total: spill + output };
 }
 

@@ -83,11 +83,14 @@ export interface Peaks {
   store: number;
   /** CPU seconds of the tree's processes (each process's last sample: up to one interval of its end is missed). */
   cpu: number;
+  /** [seconds since the sampling started, CPU seconds so far] once a second: the CPU of each phase. */
+  cpuSeries: [number, number][];
 }
 
 /** Samples the tree's memory every `memoryMs` and the store's folders every `diskMs` until stopped. */
 export function startSampling(root: number, storeDir: string, memoryMs = 200, diskMs = 2000): { stop(): Peaks } {
-  const peaks: Peaks = { treeRss: 0, processHwm: 0, work: 0, store: 0, cpu: 0 };
+  const t0 = performance.now();
+  const peaks: Peaks = { treeRss: 0, processHwm: 0, work: 0, store: 0, cpu: 0, cpuSeries: [] };
   const cpu = new Map<number, number>();
   const memory = (): void => {
     let sum = 0;
@@ -101,6 +104,9 @@ export function startSampling(root: number, storeDir: string, memoryMs = 200, di
     }
     peaks.treeRss = Math.max(peaks.treeRss, sum);
     peaks.cpu = [...cpu.values()].reduce((t, c) => t + c, 0);
+    const t = (performance.now() - t0) / 1000;
+    const last = peaks.cpuSeries[peaks.cpuSeries.length - 1];
+    if (!last || t - last[0] >= 1) peaks.cpuSeries.push([t, peaks.cpu]);
   };
   const disk = (): void => {
     peaks.work = Math.max(peaks.work, diskUsage(path.join(storeDir, 'tmp')));
@@ -117,4 +123,16 @@ export function startSampling(root: number, storeDir: string, memoryMs = 200, di
       return peaks;
     },
   };
+}
+
+/** CPU seconds between two moments of a series (linear between its samples). */
+export function cpuBetween(series: [number, number][], from: number, to: number): number {
+  const at = (t: number): number => {
+    if (!series.length) return 0;
+    let i = 0;
+    while (i + 1 < series.length && series[i + 1]![0] < t) i++;
+    const [t0, c0] = series[i]!, [t1, c1] = series[Math.min(i + 1, series.length - 1)]!;
+    return t1 > t0 ? c0 + ((c1 - c0) * Math.min(1, Math.max(0, (t - t0) / (t1 - t0)))) : c0;
+  };
+  return at(to) - at(from);
 }
