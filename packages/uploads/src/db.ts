@@ -5,6 +5,7 @@
  * tus file store's (`files/.uploads/<id>` and its `<id>.json`), so an upload survives a restart twice over:
  * tus resumes the bytes, this row resumes the verification and the ingest.
  */
+import os from 'node:os';
 import { SqliteDb, migrate, migrateSync, openSql, openSqliteSync, type SqlDb, type SqlValue } from '@vantage/sql';
 
 export const UPLOAD_STATUSES = ['uploading', 'verifying', 'queued', 'ingesting', 'published', 'failed', 'cancelled'] as const;
@@ -36,6 +37,12 @@ export interface UploadRow {
   worker: number | null;
   /** Times a server started its verification and ingest over after a stop (at most MAX_ATTEMPTS). */
   attempts: number;
+  /**
+   * The host whose server took the upload: its bytes are in that server's store folder, and its `worker` pid
+   * means something there only. With PostgreSQL, replicas on several hosts share the table; only a server of
+   * this host resumes or expires it. null: rows made before hosts were kept (this host's).
+   */
+  host: string | null;
   created: string;
   updated: string;
 }
@@ -60,7 +67,11 @@ const SCHEMA = `CREATE TABLE IF NOT EXISTS uploads (
 CREATE INDEX IF NOT EXISTS uploads_user ON uploads(user_id, created);
 CREATE INDEX IF NOT EXISTS uploads_status ON uploads(status);`;
 /** IF NOT EXISTS: files made before migrations (user_version 0) already have the table; step 1 leaves them as they are. */
-const MIGRATIONS = [SCHEMA];
+const MIGRATIONS = [SCHEMA, 'ALTER TABLE uploads ADD COLUMN host TEXT'];
+
+export const UPLOAD_HOST = os.hostname();
+/** Whether a server of this host may resume, expire or ingest the upload (see UploadRow.host). */
+export const onThisHost = (row: Pick<UploadRow, 'host'>): boolean => row.host === null || row.host === UPLOAD_HOST;
 /** NORMAL as uploads.sqlite always had (progress rows twice a second). */
 const OPEN = { schema: 'uploads', synchronous: 'normal' } as const;
 
@@ -68,7 +79,7 @@ const COLUMNS: Record<keyof Omit<UploadRow, 'warnings'>, string> = {
   id: 'id', userId: 'user_id', username: 'username', filename: 'filename', size: 'size', name: 'name', crs: 'crs', sha256: 'sha256',
   workspace: 'workspace', status: 'status', stage: 'stage', pointsDone: 'points_done', pointsTotal: 'points_total',
   pointsPerSecond: 'points_per_second', etaSeconds: 'eta_seconds', dataset: 'dataset', errorCode: 'error_code',
-  errorMessage: 'error_message', worker: 'worker', attempts: 'attempts', created: 'created', updated: 'updated',
+  errorMessage: 'error_message', worker: 'worker', attempts: 'attempts', host: 'host', created: 'created', updated: 'updated',
 };
 
 function fromRow(r: Record<string, unknown>): UploadRow {
@@ -115,9 +126,9 @@ export class UploadsDb {
 
   async insert(u: Pick<UploadRow, 'id' | 'userId' | 'username' | 'filename' | 'size' | 'name' | 'crs' | 'sha256' | 'workspace'>): Promise<UploadRow> {
     const now = new Date().toISOString();
-    await this.sql.run(`INSERT INTO uploads (id, user_id, username, filename, size, name, crs, sha256, workspace, status, created, updated)
-      VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'uploading', ?, ?)`,
-    [u.id, u.userId, u.username, u.filename, u.size, u.name, u.crs, u.sha256, u.workspace, now, now]);
+    await this.sql.run(`INSERT INTO uploads (id, user_id, username, filename, size, name, crs, sha256, workspace, status, host, created, updated)
+      VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, 'uploading', ?, ?, ?)`,
+    [u.id, u.userId, u.username, u.filename, u.size, u.name, u.crs, u.sha256, u.workspace, UPLOAD_HOST, now, now]);
     return (await this.get(u.id))!;
   }
 

@@ -8,7 +8,7 @@ import { uploadRoutes, uploadsRouter } from './routes.ts';
 import { Uploads, type UploadsOptions } from './service.ts';
 
 export { Uploads, DEFAULT_EXPIRE_AFTER_MS, DEFAULT_MAX_UPLOAD_BYTES, DEFAULT_UPLOAD_QUOTA_BYTES, UPLOADS_FOLDER, type UploadsOptions } from './service.ts';
-export { UploadsDb, UPLOAD_STATUSES, type UploadRow, type UploadStatus } from './db.ts';
+export { UploadsDb, UPLOAD_HOST, UPLOAD_STATUSES, onThisHost, type UploadRow, type UploadStatus } from './db.ts';
 export { UploadError, verifyPointFile, sha256Of, type UploadErrorCode } from './verify.ts';
 export { uploadView, UploadOut, type UploadView } from './routes.ts';
 export { progressWriter } from './progress.ts';

@@ -11,7 +11,7 @@ import type { AccessControl, Principal } from '@vantage/access';
 import { datasetIdFrom } from '@vantage/lod';
 import { DATASET_ID_RE, processAlive, type Store } from '@vantage/store';
 import { WorkerPool } from '@vantage/workers';
-import type { UploadRow, UploadsDb, UploadStatus } from './db.ts';
+import { onThisHost, type UploadRow, type UploadsDb, type UploadStatus } from './db.ts';
 import type { IngestReply, IngestTask } from './ingest-worker.ts';
 import { UploadError, asUserFile, sha256Of, verifyPointFile } from './verify.ts';
 
@@ -91,7 +91,7 @@ export class IngestQueue {
   private async process(id: string, signal: AbortSignal): Promise<void> {
     const row = await this.o.db.get(id);
     // Another server process on the store took it (see recover): it is theirs.
-    if (!row || !['verifying', 'queued', 'ingesting'].includes(row.status) || row.worker !== process.pid) return;
+    if (!row || !['verifying', 'queued', 'ingesting'].includes(row.status) || row.worker !== process.pid || !onThisHost(row)) return;
     const file = this.o.fileOf(id);
     try {
       if (!fs.existsSync(file)) throw new UploadError('interrupted', `${row.filename}: the uploaded file is gone (removed while the server was stopped?); upload it again`);
@@ -206,6 +206,8 @@ export class IngestQueue {
     for (const row of await this.o.db.withStatus(['verifying', 'queued', 'ingesting'])) {
       // Uploads of a live server process (another of this cluster) are theirs; a dead one's are claimed
       // by one process only (the update matches the old pid).
+      // Another host's (a shared PostgreSQL): its bytes and its server are there.
+      if (!onThisHost(row)) continue;
       if (row.worker !== null && row.worker !== process.pid && processAlive(row.worker)) continue;
       if (!await this.set(row.id, { worker: process.pid }, ['verifying', 'queued', 'ingesting'], row.worker)) continue;
       const meta = row.dataset ? this.o.store.getDataset(row.dataset) : undefined;

@@ -15,7 +15,7 @@ import type { Server, Upload } from '@tus/server';
 import { HttpError, type AccessControl, type Principal } from '@vantage/access';
 import { folderBytes } from '@vantage/processes';
 import { CrsOverrideError, resolveCrsOverride, type Store } from '@vantage/store';
-import { UploadsDb, type UploadRow } from './db.ts';
+import { UploadsDb, onThisHost, type UploadRow } from './db.ts';
 import { IngestQueue } from './queue.ts';
 
 export const DEFAULT_MAX_UPLOAD_BYTES = 100 * 2 ** 30;
@@ -246,6 +246,7 @@ export class Uploads {
     const after = this.o.expireAfterMs ?? DEFAULT_EXPIRE_AFTER_MS;
     const out: string[] = [];
     for (const row of await this.db.withStatus(['uploading'])) {
+      if (!onThisHost(row)) continue; // its bytes are in another host's server folder
       let last: number;
       try { last = fs.statSync(this.fileOf(row.id)).mtimeMs; } catch { last = Date.parse(row.created); }
       if (now - last <= after) continue;

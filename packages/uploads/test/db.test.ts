@@ -8,7 +8,8 @@ import os from 'node:os';
 import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { startPostgres, type RunningPostgres } from '@vantage/cluster';
-import { UploadsDb, progressWriter } from '../src/index.ts';
+import { UPLOAD_HOST, UploadsDb, progressWriter } from '../src/index.ts';
+import { IngestQueue } from '../src/queue.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-uploads-db-'));
 let pg: RunningPostgres | undefined;
@@ -96,6 +97,33 @@ describe.each(backends)('uploads database on %s', (backend, dbFor) => {
       }
       expect(threw).toBe(1);
       expect((await db.get('p'))!.stage).toBe('distribute'); // nothing written after the cancel
+    } finally {
+      await db.close();
+    }
+  });
+
+  it("a restart resumes this host's interrupted uploads only, never another host's", async () => {
+    const db = await UploadsDb.open(await dbFor(`hosts_${backend}`));
+    const dead = 2 ** 22 + 1; // never a live pid on Linux
+    try {
+      expect((await db.insert(row('mine'))).host).toBe(UPLOAD_HOST);
+      await db.insert(row('theirs'));
+      for (const id of ['mine', 'theirs']) await db.update(id, { status: 'ingesting', worker: dead });
+      // As if a replica on another machine had taken it (a shared PostgreSQL): its pid is dead *here* only.
+      await db.update('theirs', { host: 'another-host' });
+      const removed: string[] = [];
+      const queue = new IngestQueue({
+        db, storeDir: tmp, fileOf: (id) => path.join(tmp, 'no-such-dir', id), removeFile: async (id) => void removed.push(id),
+        // Neither is reached for these rows (no dataset reserved; the file is missing): the queue's own paths only.
+        store: { getDataset: () => undefined, hasDataset: () => false } as never, access: {} as never,
+      });
+      expect(await queue.recover()).toEqual({ resumed: ['mine'], completed: [] });
+      // Ours: its file is gone, so it ends failed with the reason; theirs: untouched.
+      for (let i = 0; i < 100 && (await db.get('mine'))!.status !== 'failed'; i++) await new Promise((r) => setTimeout(r, 20));
+      expect(await db.get('mine')).toMatchObject({ status: 'failed', errorCode: 'interrupted', worker: process.pid });
+      expect(await db.get('theirs')).toMatchObject({ status: 'ingesting', worker: dead, host: 'another-host', attempts: 0 });
+      expect(removed).toEqual(['mine']);
+      await queue.close();
     } finally {
       await db.close();
     }
