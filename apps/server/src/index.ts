@@ -100,7 +100,7 @@ export const CATALOG_REFRESH_MS = 1000;
  * behind a load balancer, and any of them may die at any time.
  */
 export async function openServer(opts: ServerOptions & ClusterServerOptions): Promise<VantageServer> {
-  if (!opts.storage && !opts.db && !opts.redis) return createServer(opts);
+  if (!opts.storage && !opts.db && !opts.redis) return ready(createServer(opts));
   // The cluster parts opened before createServer.
   const store = opts.store ?? await Store.connect(opts.storeDir, { create: true, storage: opts.storage, db: opts.db });
   let server: VantageServer;
@@ -111,7 +111,8 @@ export async function openServer(opts: ServerOptions & ClusterServerOptions): Pr
   try {
     // Users, rights, workspaces and the change feed in the schema `access`; change streams and presence of
     // every replica through Redis pub-sub.
-    accessDb = typeof opts.accessDb === 'object' ? opts.accessDb : opts.db ? await openAccessDb(opts.db) : undefined;
+    const accessTarget = opts.accessDb ?? opts.db;
+    accessDb = typeof accessTarget === 'string' ? await openAccessDb(accessTarget) : accessTarget;
     pubsub = opts.pubsub ? await opts.pubsub : opts.redis ? await openPubSub(opts.redis) : undefined;
     // Jobs in the schema `jobs` of the shared database: any replica can list and steer them.
     jobsDb = opts.jobsDb ?? (opts.db ? await openJobsDb(opts.db) : undefined);
@@ -124,6 +125,17 @@ export async function openServer(opts: ServerOptions & ClusterServerOptions): Pr
     await accessDb?.close().catch(() => undefined);
     await pubsub?.close().catch(() => undefined);
     await store.close().catch(() => undefined);
+    throw e;
+  }
+  return ready(server);
+}
+
+/** The server once its access database is open and migrated: a bad one is an error at start, not 500s later. */
+async function ready(server: VantageServer): Promise<VantageServer> {
+  try {
+    await server.access.ready;
+  } catch (e) {
+    await server.close().catch(() => undefined);
     throw e;
   }
   return server;
