@@ -45,8 +45,9 @@ export interface NginxOptions {
   /** Address to listen on (default 127.0.0.1; 0.0.0.0 across hosts). */
   host?: string;
   /**
-   * nginx worker processes. Default 1: on the 2-core machine the replicas are the bottleneck and a second nginx
-   * worker only takes CPU from them (docs/benchmarks.md "Cluster serving").
+   * nginx worker processes. Default 1: in a local cluster nginx shares the machine's cores with the replicas and
+   * the engines, and the replicas do the work per request (not measured against 2 here); a balancer host of
+   * its own would run one per core.
    */
   workers?: number;
   detached?: boolean;
