@@ -118,8 +118,8 @@ const BATCH = 1 << 18;
 /**
  * PDRF 7 records (36 bytes, what the generator's points are) written through aligned typed views into a
  * reused buffer: the same bytes as encodeRecords, which goes through a DataView field by field and
- * allocates each batch (measured on a 100 M scene's parts: 75-106 ns per point, a fifth of the
- * generator's own 400-450; this takes ~20).
+ * allocates 9 MiB per batch. Best of 10 on a batch of 256 k scene points (machine load 5): encodeRecords
+ * 50-69 ns per point, this 33 (the generator itself takes 400-450).
  */
 export function encodePdrf7(c: PointChunk, out: Uint8Array): Uint8Array {
   const n = c.count;
