@@ -173,10 +173,15 @@ export async function startLocalCluster(o: LocalClusterOptions): Promise<LocalCl
       workers.push(w);
       return w;
     };
-    // The replicas one after the other: the first applies the migrations, the others find them done (they
-    // would wait on the migration lock anyway), and two cores compile one server's code at a time best.
-    for (let i = 0; i < nServers; i++) await addServerProcess();
+    // The first replica alone: it applies every component's migrations (the others would only wait on the
+    // migration lock); then the rest side by side.
+    await addServerProcess();
+    await Promise.all(Array.from({ length: nServers - 1 }, addServerProcess));
     await Promise.all(Array.from({ length: nWorkers }, addWorker));
+    // In name order, whichever answered first.
+    const byNumber = (a: RunningService, b: RunningService) => Number(a.name.split('-')[1]) - Number(b.name.split('-')[1]);
+    servers.sort(byNumber);
+    workers.sort(byNumber);
     const upstream = (s: RunningService) => new URL(s.url).host;
     const nginx = await startNginx({ dir: path.join(dir, 'nginx'), port, upstreams: servers.map(upstream), detached: o.detached });
     const services = [s3, pg, redis, nginx];
