@@ -139,6 +139,13 @@ function print(unsorted: Row[]): void {
       lines.push(`| ${fmt(r.points)} | ${k.toFixed(1)} | ${(r.commandS / b.commandS).toFixed(2)} | ${(r.commandS / b.commandS / k).toFixed(2)} | ${(r.peaks.cpu / b.peaks.cpu / k).toFixed(2)} | ${(r.peaks.work / b.peaks.work / k).toFixed(2)} | ${(r.storeBytes / b.storeBytes / k).toFixed(2)} | ${(r.peaks.treeRss / b.peaks.treeRss).toFixed(2)} |`);
     }
   }
+  const billion = rows.find((r) => r.points >= 1e9);
+  if (billion) {
+    lines.push('');
+    lines.push(`Goal (issue 17): 1 B points in under 20 minutes with peak RSS under 4 GiB: ${(billion.commandS / 60).toFixed(1)} min ` +
+      `(${billion.commandS < 1200 ? 'met' : 'not met'}), peak RSS of the tree ${gib(billion.peaks.treeRss)} GiB (${billion.peaks.treeRss < 4 * 2 ** 30 ? 'met' : 'not met'}), ` +
+      `machine load ${billion.before.load[0]} before and ${billion.after.load[0]} after`);
+  }
   lines.push('');
   for (const r of rows) lines.push(`- ${r.size}: \`${r.command.replace(dir, '<SCALE_DIR>')}\``);
   process.stdout.write(`${lines.join('\n')}\n`);
