@@ -93,8 +93,8 @@ beforeAll(async () => {
   server = await startServer(store, { registry: builtinRegistry().register(slowFilter as never), pipelineDirs: [path.join(REPO, 'pipelines'), procDir] });
   alice = await server.access.users.create({ username: 'alice', password: PASSWORD, displayName: 'Alice' });
   // harbour: Alice's and private; quarry: public (what a visitor sees before signing in).
-  server.access.datasets.set('harbour', { owner: alice.id, public: false });
-  server.access.datasets.set('quarry', { public: true });
+  await server.access.datasets.set('harbour', { owner: alice.id, public: false });
+  await server.access.datasets.set('quarry', { public: true });
   browser = await launchChromium();
   ctx = await browser.newContext({ viewport: { width: 1100, height: 760 } });
   page = await ctx.newPage();
@@ -235,11 +235,11 @@ describe('web app', () => {
     await page.selectOption('#grant-level', 'view');
     await page.click('#grant-add');
     await page.waitForSelector('#rights-grants li[data-user="carol"]');
-    const carol = server.access.users.byName('carol')!.id;
-    expect(server.access.datasets.acl('harbour').grants).toEqual([{ user: carol, username: 'carol', level: 'view' }]);
+    const carol = (await server.access.users.byName('carol'))!.id;
+    expect((await server.access.datasets.acl('harbour')).grants).toEqual([{ user: carol, username: 'carol', level: 'view' }]);
     await page.click('#rights-grants li[data-user="carol"] button');
     await page.waitForSelector('#rights-grants li[data-user="carol"]', { state: 'detached' });
-    expect(server.access.datasets.acl('harbour').grants).toEqual([]);
+    expect((await server.access.datasets.acl('harbour')).grants).toEqual([]);
     await page.keyboard.press('Escape');
     await page.waitForSelector('#rights-dialog', { state: 'detached' });
   });
@@ -488,7 +488,7 @@ describe('web app', () => {
       expect(await p.isDisabled('#users-table tr[data-user="root"] select.vt-role')).toBe(true); // not one's own
       await p.selectOption('#users-table tr[data-user="carol"] select.vt-role', 'admin');
       await p.waitForSelector('.vt-toast:has-text("carol is now an administrator")');
-      expect(server.access.users.byName('carol')!.role).toBe('admin');
+      expect((await server.access.users.byName('carol'))!.role).toBe('admin');
       await p.click('#users-table tr[data-user="bob"] button');
       await p.click('#confirm-yes');
       await p.waitForSelector('#users-table tr[data-user="bob"]', { state: 'detached' }); // the list holds active users

@@ -120,7 +120,7 @@ beforeAll(async () => {
   s.close();
   server = await startServer(storeDir);
   const u = await server.access.users.create({ username: 'cora', password: 'cora password 42', displayName: 'Cora' });
-  token = server.access.users.createToken(u.id, 'test').token;
+  token = (await server.access.users.createToken(u.id, 'test')).token;
   W = (await api('POST', '/api/workspaces', { name: 'Context site', datasets: [ds.id] })).body.id;
   // The XYZ layer's tiles: one magenta 256 × 256 PNG for every tile, from another origin (CORS allowed).
   const png = await sharp({ create: { width: 256, height: 256, channels: 4, background: { r: 255, g: 0, b: 255, alpha: 1 } } }).png().toBuffer();

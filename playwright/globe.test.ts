@@ -155,7 +155,7 @@ beforeAll(async () => {
   groundZ = groundNear(storeDir, DS, centre, 3);
   server = await startServer(storeDir);
   const u = await server.access.users.create({ username: 'gil', password: 'gil password 42', displayName: 'Gil' });
-  token = server.access.users.createToken(u.id, 'test').token;
+  token = (await server.access.users.createToken(u.id, 'test')).token;
   W = (await api('POST', '/api/workspaces', { name: 'Globe site', datasets: [DS] })).body.id as string;
   MARK.splice(0, 3, centre[0] + 10, centre[1] - 5, centre[2]);
   const el = await api('POST', `/api/workspaces/${W}/elements`, { kind: 'annotation', data: { title: 'Mast <b>', text: 'check', target: { type: 'point', position: MARK } } });

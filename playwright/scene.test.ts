@@ -110,12 +110,12 @@ beforeAll(async () => {
   const a = server.access;
   const owner = await a.users.create({ username: 'scener', password: 'scene password 1' });
   const me = { user: owner, link: null, via: 'token' as const };
-  const w = a.workspaces.create(me, { name: 'Two sites', description: '', datasets: [ids.a, ids.b], renderConfig: {} }, () => true);
+  const w = await a.workspaces.create(me, { name: 'Two sites', description: '', datasets: [ids.a, ids.b], renderConfig: {} }, () => true);
   wsId = w.id;
-  token = a.workspaces.createLink(me, w.id, 'view').token;
+  token = (await a.workspaces.createLink(me, w.id, 'view')).token;
   // the same two sites in B's frame (the render configuration names it), and the dataset without a CRS
-  const w2 = a.workspaces.create(me, { name: 'In 33N', description: '', datasets: [ids.a, ids.b, ids.c], renderConfig: { crs: 'EPSG:32633' } }, () => true);
-  token2 = a.workspaces.createLink(me, w2.id, 'view').token;
+  const w2 = await a.workspaces.create(me, { name: 'In 33N', description: '', datasets: [ids.a, ids.b, ids.c], renderConfig: { crs: 'EPSG:32633' } }, () => true);
+  token2 = (await a.workspaces.createLink(me, w2.id, 'view')).token;
   browser = await launchChromium();
   page = await browser.newPage({ viewport: { width: 960, height: 640 } });
   page.on('pageerror', (e) => console.error('[pageerror]', e.message));

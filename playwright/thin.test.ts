@@ -107,9 +107,9 @@ beforeAll(async () => {
   }
   server = await startServer(store);
   const u = await server.access.users.create({ username: 'tess', password: 'tess password 42', displayName: 'Tess' });
-  token = server.access.users.createToken(u.id, 'test').token;
-  server.access.datasets.set('site', { public: true });
-  server.access.datasets.set('secret', { owner: u.id, public: false });
+  token = (await server.access.users.createToken(u.id, 'test')).token;
+  await server.access.datasets.set('site', { public: true });
+  await server.access.datasets.set('secret', { owner: u.id, public: false });
   const got = await apiRequest(server.url, token, 'GET', '/api/panoramas/viewpoints?datasets=site');
   expect(got.status).toBe(200);
   vps = got.body;

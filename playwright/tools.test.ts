@@ -106,7 +106,7 @@ beforeAll(async () => {
   const a = server.access;
   for (const name of ['ann', 'bob']) {
     const u = await a.users.create({ username: name, password: `${name} password 42`, displayName: name === 'ann' ? 'Ann' : 'Bob Builder' });
-    users[name] = { id: u.id, token: a.users.createToken(u.id, 'test').token };
+    users[name] = { id: u.id, token: (await a.users.createToken(u.id, 'test')).token };
   }
   W = (await apiAs('ann', 'POST', '/api/workspaces', { name: 'Site', datasets: [DS] })).body.id;
   expect((await apiAs('ann', 'PUT', `/api/workspaces/${W}/members/${users.bob.id}`, { level: 'edit' })).status).toBe(200);

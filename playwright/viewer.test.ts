@@ -270,17 +270,17 @@ describe('viewer', () => {
   it('a share link opens a private dataset\'s workspace as its owner left it; without the link it stays hidden', async () => {
     const a = server.access;
     const ds = (() => { const st = Store.open(path.join(tmp, 'store'), { create: false }); try { return st.listDatasets()[0].id; } finally { st.close(); } })();
-    const owner = a.users.byName('surveyor') ?? await a.users.create({ username: 'surveyor', password: 'surveyor password 1' });
-    a.datasets.set(ds, { public: false, owner: owner.id });
+    const owner = (await a.users.byName('surveyor')) ?? await a.users.create({ username: 'surveyor', password: 'surveyor password 1' });
+    await a.datasets.set(ds, { public: false, owner: owner.id });
     const p3 = await browser.newPage({ viewport: { width: 960, height: 640 } });
     try {
       const me = { user: owner, link: null, via: 'token' as const };
-      const w = a.workspaces.create(me, { name: 'Roof survey', description: '', datasets: [ds], renderConfig: { style: 'classification', edl: false, pointBudget: 1_000_000, maxSSE: 3 } }, () => true);
+      const w = await a.workspaces.create(me, { name: 'Roof survey', description: '', datasets: [ds], renderConfig: { style: 'classification', edl: false, pointBudget: 1_000_000, maxSSE: 3 } }, () => true);
       const c = building.centre;
       const cam = { position: [c[0] + 30, c[1] - 30, c[2] + 25], target: [c[0], c[1], c[2]] };
-      a.workspaces.createElement(me, w.id, 'annotation', { title: 'Leaking roof <b>here</b>', text: 'seen on 2026-11-02', target: { type: 'point', position: c }, camera: cam });
-      a.workspaces.createElement(me, w.id, 'measurement', { type: 'distance', points: [c, [c[0] + 3, c[1] + 4, c[2]]] }, { length3d: 5, lengthXY: 5, segments: [5], heightDifference: 0 });
-      const link = a.workspaces.createLink(me, w.id, 'view');
+      await a.workspaces.createElement(me, w.id, 'annotation', { title: 'Leaking roof <b>here</b>', text: 'seen on 2026-11-02', target: { type: 'point', position: c }, camera: cam });
+      await a.workspaces.createElement(me, w.id, 'measurement', { type: 'distance', points: [c, [c[0] + 3, c[1] + 4, c[2]]] }, { length3d: 5, lengthXY: 5, segments: [5], heightDifference: 0 });
+      const link = await a.workspaces.createLink(me, w.id, 'view');
       const streams: string[] = [];
       p3.on('request', (r) => { if (r.url().includes('/events')) streams.push(r.url()); });
       await openViewer(p3, `${server.url}/#share=${link.token}`);
@@ -307,7 +307,7 @@ describe('viewer', () => {
       await shot(p3, 'shared-workspace.png');
       // Someone adds an annotation: it is pushed to this viewer (SSE) and appears within a second or two.
       const t0 = Date.now();
-      a.workspaces.createElement(me, w.id, 'annotation', { title: 'Second look', text: '', target: { type: 'point', position: [c[0] + 1, c[1], c[2]] } });
+      await a.workspaces.createElement(me, w.id, 'annotation', { title: 'Second look', text: '', target: { type: 'point', position: [c[0] + 1, c[1], c[2]] } });
       await p3.waitForFunction(() => document.querySelectorAll('#annotations .annotation').length === 3, null, { timeout: 10_000 });
       expect(Date.now() - t0).toBeLessThan(3_000);
       await p3.waitForFunction(() => Array.from(document.querySelectorAll('#element-list .vt-item-title')).some((x) => x.textContent === 'Second look'), null, { timeout: 5_000 });
@@ -318,7 +318,7 @@ describe('viewer', () => {
       expect(await p3.evaluate(() => window.__vantage.url())).toContain(`share=${link.token}`);
       // The owner revokes the link: the viewer says so in one line and stops following (no reconnects).
       expect(await p3.evaluate(() => window.__vantage.notice)).toBeNull();
-      a.workspaces.revokeLink(me, w.id, link.id);
+      await a.workspaces.revokeLink(me, w.id, link.id);
       await p3.waitForSelector('#notice', { timeout: 10_000 });
       expect(await p3.textContent('#notice')).toBe('This share link was revoked or has expired');
       // readable: nothing of the app (its top bar, the tools) lies over the line
@@ -339,7 +339,7 @@ describe('viewer', () => {
         expect(await p4.evaluate(() => window.__vantage.error)).toMatch(/404/);
       } finally { await p4.close(); }
     } finally {
-      a.datasets.set(ds, { public: true });
+      await a.datasets.set(ds, { public: true });
       await p3.close();
     }
   });

@@ -48,7 +48,7 @@ beforeAll(async () => {
   vantage(['generate', '--points', '150000', '--seed', '5', '--out', scene]);
   vantage(['ingest', scene, '--into', store, '--dataset', 'site', '--workers', '1']);
   server = await startServer(store);
-  server.access.datasets.set('site', { public: true });
+  await server.access.datasets.set('site', { public: true });
   const res = await fetch(`${server.url}/api/panoramas/viewpoints?datasets=site`);
   expect(res.status).toBe(200);
   vps = await res.json() as typeof vps;
@@ -281,8 +281,8 @@ describe('headset viewer (/xr)', () => {
 
   it('opens a share link of a private dataset (its header goes along with the panorama requests); anonymous is refused', async () => {
     const u = await server.access.users.create({ username: 'vera', password: 'vera password 42', displayName: 'Vera' });
-    const token = server.access.users.createToken(u.id, 'test').token;
-    server.access.datasets.set('site', { owner: u.id, public: false });
+    const token = (await server.access.users.createToken(u.id, 'test')).token;
+    await server.access.datasets.set('site', { owner: u.id, public: false });
     try {
       const ws = (await apiRequest(server.url, token, 'POST', '/api/workspaces', { name: 'Headset', datasets: ['site'] })).body.id;
       const link = await apiRequest(server.url, token, 'POST', `/api/workspaces/${ws}/links`, { scope: 'view' });
@@ -302,7 +302,7 @@ describe('headset viewer (/xr)', () => {
       expect(await p.locator('#xr-status').textContent()).toMatch(/^panorama: (.*not found|no such dataset)/i);
       await p.close();
     } finally {
-      server.access.datasets.set('site', { public: true });
+      await server.access.datasets.set('site', { public: true });
     }
   }, 60_000);
 });

@@ -406,8 +406,8 @@ describe('change-detection.json as an OGC process on stored datasets', () => {
     const srv = await vs.listen(0, '127.0.0.1');
     try {
       const owner = await vs.access.users.create({ username: 'owner', password: 'owner password 42', role: 'user' });
-      const token = vs.access.users.createToken(owner.id, 'test').token;
-      for (const id of ['epoch1', 'epoch2']) vs.access.datasets.set(id, { owner: owner.id, public: false });
+      const token = (await vs.access.users.createToken(owner.id, 'test')).token;
+      for (const id of ['epoch1', 'epoch2']) await vs.access.datasets.set(id, { owner: owner.id, public: false });
       const req = (method: string, p: string, body?: unknown, auth = true) => httpJson(srv.port, method, p, auth ? token : undefined, body);
       const exec = await req('POST', '/processes/change-detection/execution', {
         inputs: { 'before.dataset': 'epoch1', 'after.dataset': 'epoch2', 'write.layer': 'change' },
@@ -447,11 +447,11 @@ describe('change-detection.json as an OGC process on stored datasets', () => {
       const owner = await a.users.create({ username: 'owner', password: 'owner password 42', role: 'user' });
       const analyst = await a.users.create({ username: 'analyst', password: 'analyst password 42', role: 'user' });
       const viewer = await a.users.create({ username: 'viewer', password: 'viewer password 42', role: 'user' });
-      for (const id of ['epoch1', 'epoch2']) a.datasets.set(id, { owner: owner.id, public: false });
-      a.datasets.grant('epoch1', analyst.id, 'edit', owner.id);
-      a.datasets.grant('epoch2', analyst.id, 'view', owner.id);
-      for (const id of ['epoch1', 'epoch2']) a.datasets.grant(id, viewer.id, 'view', owner.id);
-      const exec = (user: { id: string }, layer: string) => httpJson(srv.port, 'POST', '/processes/change-detection/execution', a.users.createToken(user.id, 'test').token, {
+      for (const id of ['epoch1', 'epoch2']) await a.datasets.set(id, { owner: owner.id, public: false });
+      await a.datasets.grant('epoch1', analyst.id, 'edit', owner.id);
+      await a.datasets.grant('epoch2', analyst.id, 'view', owner.id);
+      for (const id of ['epoch1', 'epoch2']) await a.datasets.grant(id, viewer.id, 'view', owner.id);
+      const exec = async (user: { id: string }, layer: string) => httpJson(srv.port, 'POST', '/processes/change-detection/execution', (await a.users.createToken(user.id, 'test')).token, {
         inputs: { 'before.dataset': 'epoch1', 'after.dataset': 'epoch2', 'write.layer': layer },
       });
       const ok = await exec(analyst, 'change');

@@ -34,8 +34,8 @@ beforeAll(async () => {
   vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), pipelineDirs: [], pipelineThreads: 1 });
   srv = await vs.listen(0, '127.0.0.1');
   const u = await vs.access.users.create({ username: 'owner', password: 'owner password 42', role: 'user' });
-  token = vs.access.users.createToken(u.id, 'test').token;
-  vs.access.datasets.set('site', { owner: u.id, public: false });
+  token = (await vs.access.users.createToken(u.id, 'test')).token;
+  await vs.access.datasets.set('site', { owner: u.id, public: false });
 }, 240_000);
 afterAll(async () => {
   await srv?.close();
@@ -422,11 +422,11 @@ describe('vantage export --format 3dtiles', () => {
 
   it('a workspace tileset: the datasets the caller may view, as external tilesets by relative links that resolve', async () => {
     // 'site' is private to its owner; 'plain' (ingested by the test above) is public.
-    vs.access.datasets.set('plain', { public: true });
+    await vs.access.datasets.set('plain', { public: true });
     const owner = { authorization: `Bearer ${token}`, 'content-type': 'application/json' };
     const ws = await (await fetch(`${srv.url}/api/workspaces`, { method: 'POST', headers: owner, body: JSON.stringify({ name: 'globe', datasets: ['site', 'plain'] }) })).json() as { id: string };
     const other = await vs.access.users.create({ username: 'member', password: 'member password 42', role: 'user' });
-    const otherToken = vs.access.users.createToken(other.id, 'test').token;
+    const otherToken = (await vs.access.users.createToken(other.id, 'test')).token;
     expect((await fetch(`${srv.url}/api/workspaces/${ws.id}/members/${other.id}`, { method: 'PUT', headers: owner, body: JSON.stringify({ level: 'view' }) })).status).toBe(200);
     const wsUrl = `${srv.url}/api/workspaces/${ws.id}/3dtiles/tileset.json`;
     const read = async (auth: Record<string, string>) => {

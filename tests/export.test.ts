@@ -183,9 +183,9 @@ beforeAll(async () => {
   const a = vs.access;
   for (const name of ['owner', 'viewer', 'stranger']) {
     const u = await a.users.create({ username: name, password: `${name} password 42`, role: 'user' });
-    tokens[name] = a.users.createToken(u.id, 'test').token;
-    if (name === 'owner') { a.datasets.set('site', { owner: u.id, public: false }); a.datasets.set('real', { owner: u.id, public: false }); }
-    if (name === 'viewer') a.datasets.grant('site', u.id, 'view', null);
+    tokens[name] = (await a.users.createToken(u.id, 'test')).token;
+    if (name === 'owner') { await a.datasets.set('site', { owner: u.id, public: false }); await a.datasets.set('real', { owner: u.id, public: false }); }
+    if (name === 'viewer') await a.datasets.grant('site', u.id, 'view', null);
   }
   const ws = await api('POST', '/api/workspaces', 'owner', { name: 'export', datasets: ['site'] });
   viewLink = (await api('POST', `/api/workspaces/${ws.body.id}/links`, 'owner', { scope: 'view', expiresInDays: 1 })).body.token;

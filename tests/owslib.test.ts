@@ -53,7 +53,7 @@ describe('OWSLib drives the processes API', () => {
     server = createServer({ storeDir, webRoot: path.join(tmp, 'no-web'), pipelineDirs: [path.join(REPO_ROOT, 'pipelines')], pipelineThreads: 2 });
     running = await server.listen(0, '127.0.0.1');
     const u = await server.access.users.create({ username: 'surveyor', password: 'a long surveyor password', role: 'user' });
-    token = server.access.users.createToken(u.id, 'owslib').token;
+    token = (await server.access.users.createToken(u.id, 'owslib')).token;
     fs.mkdirSync(path.join(storeDir, 'files', 'surveyor'), { recursive: true });
     points = await writeCloud(path.join(storeDir, 'files', 'surveyor', 'cloud.las'));
   });

@@ -70,10 +70,10 @@ beforeAll(async () => {
   await writeLayer(store, 'site', 'marks', [{ name: 'rank', type: 'u16', value: (i) => i }], 1);
   vs = createServer({ storeDir, webRoot: path.join(tmp, 'no-web') });
   const u = await vs.access.users.create({ username: 'owner', password: 'owner password 42', role: 'user' });
-  ownerToken = vs.access.users.createToken(u.id, 'panoramas').token;
-  vs.access.datasets.set('site', { public: true });
-  vs.access.datasets.set('again', { public: true });
-  vs.access.datasets.set('secret', { owner: u.id, public: false });
+  ownerToken = (await vs.access.users.createToken(u.id, 'panoramas')).token;
+  await vs.access.datasets.set('site', { public: true });
+  await vs.access.datasets.set('again', { public: true });
+  await vs.access.datasets.set('secret', { owner: u.id, public: false });
   srv = await vs.listen(0, '127.0.0.1');
 }, 180_000);
 

@@ -189,11 +189,11 @@ async function server(): Promise<{ get(p: string, who?: 'owner' | 'other' | 'ano
   const srv: RunningServer = await vs.listen(0, '127.0.0.1');
   const tokens: Record<string, string> = {};
   for (const name of ['owner', 'other']) {
-    const u = vs.access.users.byName(name) ?? await vs.access.users.create({ username: name, password: `${name} password 42`, role: 'user' });
-    tokens[name] = vs.access.users.createToken(u.id, 'test').token;
-    if (name === 'owner') vs.access.datasets.set('site', { owner: u.id, public: false });
+    const u = (await vs.access.users.byName(name)) ?? await vs.access.users.create({ username: name, password: `${name} password 42`, role: 'user' });
+    tokens[name] = (await vs.access.users.createToken(u.id, 'test')).token;
+    if (name === 'owner') await vs.access.datasets.set('site', { owner: u.id, public: false });
   }
-  vs.access.datasets.set('noground', { public: true });
+  await vs.access.datasets.set('noground', { public: true });
   return {
     get: (p, who = 'owner', headers = {}) => fetch(`${srv.url}${p}`, { headers: { ...(who === 'anonymous' ? {} : { authorization: `Bearer ${tokens[who]}` }), ...headers } }),
     close: () => srv.close(),
