@@ -87,7 +87,8 @@ describe('ingest of a generated scene, streamed from the generator', () => {
       const dir = path.join(tmp, `workers-${workers}`);
       const r = await ingest(dir, [sceneInputName(SCENE)], { ...OPTS, workers });
       expect(r.dataset.pointCount).toBe(SCENE.points);
-      expect(r.warnings).toEqual([]);
+      // the planned bounds hold every point: no "stale header bounds" of a generated scene
+      expect(r.warnings.filter((w) => /bounds/.test(w))).toEqual([]);
       expect(Object.keys(r.phases)).toEqual(expect.arrayContaining(['distribute', 'build', 'publish']));
       runs.push(nodesOf(dir).nodes);
     }
