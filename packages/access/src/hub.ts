@@ -72,10 +72,14 @@ export class ChangeHub {
     return this.running;
   }
 
-  /** After a write of this process: deliver it here now, and tell the other processes. */
+  /**
+   * After a write of this process: deliver it here now, and tell the other processes. The message is not
+   * waited for: with Redis away, ioredis retries a publish for seconds, and the write's answer must not wait
+   * (the other processes' timer catches up).
+   */
   async changed(): Promise<void> {
     await this.poll();
-    if (this.bus) await this.bus.publish(CHANGES_CHANNEL, String(this.seq)).catch(() => { /* their timer catches up */ });
+    this.bus?.publish(CHANGES_CHANNEL, String(this.seq)).catch(() => { /* their timer catches up */ });
   }
 
   private async drain(): Promise<void> {
