@@ -10,7 +10,13 @@ import { isPostgresUrl, isUniqueViolation, migrate, openSql, type Migration, typ
 import fs from 'node:fs';
 import path from 'node:path';
 
-/** The sqlite texts of the steps as they shipped (existing files ran them); PostgreSQL has its own where they differ. */
+/**
+ * The steps as they shipped for sqlite (existing files ran them). Step 1 is one portable text (dialect.ts):
+ * on PostgreSQL its INTEGER ms times are BIGINT, its INT32 flags and versions stay 4-byte integers, the
+ * username is CITEXT (COLLATE NOCASE: unique and matched regardless of case) and the feed's seq is a plain
+ * BIGINT key the writers take from `counters` (step 6); sqlite gets exactly the text it always had.
+ * PostgreSQL has its own text where a later step differs.
+ */
 const SQLITE: string[] = [
   `CREATE TABLE users (
      id TEXT PRIMARY KEY,
@@ -18,7 +24,7 @@ const SQLITE: string[] = [
      display_name TEXT NOT NULL,
      password_hash TEXT NOT NULL,
      role TEXT NOT NULL CHECK (role IN ('user','admin')),
-     disabled INTEGER NOT NULL DEFAULT 0,
+     disabled INT32 NOT NULL DEFAULT 0,
      created TEXT NOT NULL,
      updated TEXT NOT NULL
    );
@@ -43,7 +49,7 @@ const SQLITE: string[] = [
    CREATE TABLE dataset_acl (
      dataset_id TEXT PRIMARY KEY,
      owner_id TEXT REFERENCES users(id) ON DELETE SET NULL,
-     public INTEGER NOT NULL DEFAULT 0,
+     public INT32 NOT NULL DEFAULT 0,
      updated TEXT NOT NULL
    );
    CREATE TABLE dataset_grants (
@@ -60,7 +66,7 @@ const SQLITE: string[] = [
      name TEXT NOT NULL,
      description TEXT NOT NULL DEFAULT '',
      render_config TEXT NOT NULL DEFAULT '{}',
-     version INTEGER NOT NULL DEFAULT 1,
+     version INT32 NOT NULL DEFAULT 1,
      created TEXT NOT NULL,
      updated TEXT NOT NULL
    );
@@ -83,7 +89,7 @@ const SQLITE: string[] = [
      workspace_id TEXT NOT NULL REFERENCES workspaces(id) ON DELETE CASCADE,
      kind TEXT NOT NULL CHECK (kind IN ('annotation','measurement','selection','view')),
      data TEXT NOT NULL,
-     version INTEGER NOT NULL DEFAULT 1,
+     version INT32 NOT NULL DEFAULT 1,
      created_by TEXT,
      updated_by TEXT,
      created TEXT NOT NULL,
@@ -98,10 +104,10 @@ const SQLITE: string[] = [
      created_by TEXT NOT NULL REFERENCES users(id) ON DELETE CASCADE,
      created TEXT NOT NULL,
      expires INTEGER,
-     revoked INTEGER NOT NULL DEFAULT 0
+     revoked INT32 NOT NULL DEFAULT 0
    );
    CREATE TABLE changes (
-     seq INTEGER PRIMARY KEY AUTOINCREMENT,
+     seq /*sqlite:INTEGER PRIMARY KEY AUTOINCREMENT*//*postgres:BIGINT PRIMARY KEY*/,
      workspace_id TEXT NOT NULL,
      event TEXT NOT NULL,
      created INTEGER NOT NULL
@@ -140,108 +146,6 @@ const SQLITE: string[] = [
 ];
 
 
-/**
- * PostgreSQL texts of the steps that cannot be the same: ms times are BIGINT (INTEGER is 32-bit there);
- * usernames are CITEXT (sqlite's COLLATE NOCASE: unique and matched regardless of case); the feed's seq is
- * a BIGINT the writers take from `counters` (see step 6); JSON through jsonb; bytes as bytea.
- */
-const PG1 = `CREATE EXTENSION IF NOT EXISTS citext;
-   CREATE TABLE users (
-     id TEXT PRIMARY KEY,
-     username CITEXT NOT NULL UNIQUE,
-     display_name TEXT NOT NULL,
-     password_hash TEXT NOT NULL,
-     role TEXT NOT NULL CHECK (role IN ('user','admin')),
-     disabled INTEGER NOT NULL DEFAULT 0,
-     created TEXT NOT NULL,
-     updated TEXT NOT NULL
-   );
-   CREATE TABLE sessions (
-     id_hash TEXT PRIMARY KEY,
-     user_id TEXT NOT NULL REFERENCES users(id) ON DELETE CASCADE,
-     csrf_token TEXT NOT NULL,
-     created BIGINT NOT NULL,
-     expires BIGINT NOT NULL,
-     last_seen BIGINT NOT NULL
-   );
-   CREATE INDEX sessions_user ON sessions(user_id);
-   CREATE TABLE api_tokens (
-     id TEXT PRIMARY KEY,
-     user_id TEXT NOT NULL REFERENCES users(id) ON DELETE CASCADE,
-     name TEXT NOT NULL,
-     token_hash TEXT NOT NULL UNIQUE,
-     created TEXT NOT NULL,
-     expires BIGINT,
-     last_used BIGINT
-   );
-   CREATE TABLE dataset_acl (
-     dataset_id TEXT PRIMARY KEY,
-     owner_id TEXT REFERENCES users(id) ON DELETE SET NULL,
-     public INTEGER NOT NULL DEFAULT 0,
-     updated TEXT NOT NULL
-   );
-   CREATE TABLE dataset_grants (
-     dataset_id TEXT NOT NULL,
-     user_id TEXT NOT NULL REFERENCES users(id) ON DELETE CASCADE,
-     level TEXT NOT NULL CHECK (level IN ('view','edit','admin')),
-     granted_by TEXT,
-     created TEXT NOT NULL,
-     PRIMARY KEY (dataset_id, user_id)
-   );
-   CREATE TABLE workspaces (
-     id TEXT PRIMARY KEY,
-     owner_id TEXT NOT NULL REFERENCES users(id) ON DELETE CASCADE,
-     name TEXT NOT NULL,
-     description TEXT NOT NULL DEFAULT '',
-     render_config TEXT NOT NULL DEFAULT '{}',
-     version INTEGER NOT NULL DEFAULT 1,
-     created TEXT NOT NULL,
-     updated TEXT NOT NULL
-   );
-   CREATE INDEX workspaces_owner ON workspaces(owner_id);
-   CREATE TABLE workspace_datasets (
-     workspace_id TEXT NOT NULL REFERENCES workspaces(id) ON DELETE CASCADE,
-     dataset_id TEXT NOT NULL,
-     PRIMARY KEY (workspace_id, dataset_id)
-   );
-   CREATE TABLE workspace_members (
-     workspace_id TEXT NOT NULL REFERENCES workspaces(id) ON DELETE CASCADE,
-     user_id TEXT NOT NULL REFERENCES users(id) ON DELETE CASCADE,
-     level TEXT NOT NULL CHECK (level IN ('view','edit')),
-     via_link TEXT,
-     created TEXT NOT NULL,
-     PRIMARY KEY (workspace_id, user_id)
-   );
-   CREATE TABLE elements (
-     id TEXT PRIMARY KEY,
-     workspace_id TEXT NOT NULL REFERENCES workspaces(id) ON DELETE CASCADE,
-     kind TEXT NOT NULL CHECK (kind IN ('annotation','measurement','selection','view')),
-     data TEXT NOT NULL,
-     version INTEGER NOT NULL DEFAULT 1,
-     created_by TEXT,
-     updated_by TEXT,
-     created TEXT NOT NULL,
-     updated TEXT NOT NULL
-   );
-   CREATE INDEX elements_ws ON elements(workspace_id, kind);
-   CREATE TABLE share_links (
-     id TEXT PRIMARY KEY,
-     workspace_id TEXT NOT NULL REFERENCES workspaces(id) ON DELETE CASCADE,
-     token_hash TEXT NOT NULL UNIQUE,
-     scope TEXT NOT NULL CHECK (scope IN ('view','edit')),
-     created_by TEXT NOT NULL REFERENCES users(id) ON DELETE CASCADE,
-     created TEXT NOT NULL,
-     expires BIGINT,
-     revoked INTEGER NOT NULL DEFAULT 0
-   );
-   CREATE TABLE changes (
-     seq BIGINT PRIMARY KEY,
-     workspace_id TEXT NOT NULL,
-     event TEXT NOT NULL,
-     created BIGINT NOT NULL
-   );
-   CREATE INDEX changes_ws ON changes(workspace_id, seq);`;
-
 const PG3 = `CREATE TABLE login_failures (key TEXT NOT NULL, at BIGINT NOT NULL);
    CREATE INDEX login_failures_key ON login_failures(key, at);`;
 
@@ -273,7 +177,7 @@ const STEP6: Migration = {
 };
 
 export const MIGRATIONS: Migration[] = [
-  { sqlite: SQLITE[0], postgres: PG1 },
+  SQLITE[0],
   SQLITE[1],
   { sqlite: SQLITE[2], postgres: PG3 },
   { sqlite: SQLITE[3], postgres: PG4 },

@@ -8,7 +8,7 @@ import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { startPostgres, type RunningPostgres } from '@vantage/cluster';
 import Database from 'better-sqlite3';
-import { migrate, migrateSync, openSql, openSqliteSync, schemaVersion, sqlErrorKind, toPostgresPlaceholders, type SqlDb } from '@vantage/sql';
+import { migrate, migrateSync, migrationSql, openSql, openSqliteSync, schemaVersion, sqlErrorKind, toPostgresPlaceholders, type SqlDb } from '@vantage/sql';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-sql-'));
 let pg: RunningPostgres;
@@ -37,6 +37,13 @@ const TABLE = `CREATE TABLE items (
 )`;
 
 describe('dialect', () => {
+  it('translates migration text: NOCASE columns, INT32, one-dialect fragments', () => {
+    const step = `CREATE TABLE t (id /*sqlite:INTEGER PRIMARY KEY AUTOINCREMENT*//*postgres:BIGINT PRIMARY KEY*/, name TEXT NOT NULL UNIQUE COLLATE NOCASE, f INT32 NOT NULL, at INTEGER, note TEXT DEFAULT 'INT32 /*sqlite:x*/')`;
+    expect(migrationSql(step, 'sqlite')).toBe(`CREATE TABLE t (id INTEGER PRIMARY KEY AUTOINCREMENT, name TEXT NOT NULL UNIQUE COLLATE NOCASE, f INTEGER NOT NULL, at INTEGER, note TEXT DEFAULT 'INT32 /*sqlite:x*/')`);
+    expect(migrationSql(step, 'postgres')).toBe(`CREATE EXTENSION IF NOT EXISTS citext;\nCREATE TABLE t (id BIGINT PRIMARY KEY, name CITEXT NOT NULL UNIQUE, f INTEGER NOT NULL, at BIGINT, note TEXT DEFAULT 'INT32 /*sqlite:x*/')`);
+    expect(() => migrationSql('SELECT name FROM t ORDER BY name COLLATE NOCASE', 'postgres')).toThrow(/COLLATE NOCASE/);
+  });
+
   it('turns ? into $n outside literals, identifiers and comments', () => {
     expect(toPostgresPlaceholders(`SELECT ? , 'a?''b?' , "c?" -- d?\n, ? /* ? */ , $x$ ? $x$, ?`)).toEqual({
       text: `SELECT $1 , 'a?''b?' , "c?" -- d?\n, $2 /* ? */ , $x$ ? $x$, $3`,
@@ -183,7 +190,18 @@ describe.each(drivers)('%s', (dialect, open) => {
       const row = await db.get<{ id: number; v: number }>('SELECT id, v FROM t');
       expect(row).toEqual({ id: 1, v: 0.5 });
       if (dialect === 'postgres')
-        await expect(migrate(db, 'other', ['CREATE TABLE u (name TEXT COLLATE NOCASE)'])).rejects.toThrow(/COLLATE NOCASE.*\{ sqlite, postgres \}/);
+        await expect(migrate(db, 'other', ['CREATE TABLE u (name TEXT); CREATE INDEX u_name ON u (name COLLATE NOCASE)'])).rejects.toThrow(/COLLATE NOCASE.*\{ sqlite, postgres \}/);
+    }));
+
+  it('a TEXT … COLLATE NOCASE column is unique and matched regardless of case in both', () =>
+    withDb(async (db) => {
+      await migrate(db, 'nocase', ['CREATE TABLE u (name TEXT NOT NULL UNIQUE COLLATE NOCASE, n INT32 NOT NULL DEFAULT 0)']);
+      await db.run('INSERT INTO u (name) VALUES (?)', ['Alice']);
+      expect(await db.get('SELECT name FROM u WHERE name = ?', ['aLICE'])).toEqual({ name: 'Alice' });
+      expect(sqlErrorKind(await db.run('INSERT INTO u (name) VALUES (?)', ['ALICE']).catch((e) => e))).toBe('unique');
+      if (dialect === 'postgres')
+        expect(await db.all("SELECT column_name, udt_name FROM information_schema.columns WHERE table_name = 'u' AND table_schema = current_schema() ORDER BY ordinal_position"))
+          .toEqual([{ column_name: 'name', udt_name: 'citext' }, { column_name: 'n', udt_name: 'int4' }]);
     }));
 
   it('errors name the statement and the database, never the password', async () => {

@@ -1,0 +1,60 @@
+/**
+ * Step 1 of the access migrations is one portable text now (dialect.ts translates it): the schema it makes
+ * must be the one the two texts that shipped made — sqlite byte for byte (sqlite_master), PostgreSQL column
+ * for column, constraint for constraint, index for index (what `\d` shows, from the catalogs).
+ */
+import fs from 'node:fs';
+import os from 'node:os';
+import path from 'node:path';
+import { afterAll, beforeAll, expect, it } from 'vitest';
+import { startPostgres, type RunningPostgres } from '@vantage/cluster';
+import { migrate, migrationSql, openSql, type Migration, type SqlDb } from '@vantage/sql';
+import { MIGRATIONS } from '../src/db.ts';
+import { SHIPPED_POSTGRES_1, SHIPPED_SQLITE_1 } from './step1-as-shipped.ts';
+
+const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-access-schema-'));
+let pg: RunningPostgres;
+const SHIPPED: Migration[] = [{ sqlite: SHIPPED_SQLITE_1, postgres: SHIPPED_POSTGRES_1 }, ...MIGRATIONS.slice(1)];
+
+beforeAll(async () => {
+  pg = await startPostgres({ dir: path.join(tmp, 'pg') });
+});
+afterAll(async () => {
+  await pg?.stop();
+  fs.rmSync(tmp, { recursive: true, force: true });
+});
+
+async function schemaOf(target: string, steps: Migration[], describe: (db: SqlDb) => Promise<unknown>): Promise<unknown> {
+  const db = await openSql(target, { schema: 'access' });
+  try {
+    await migrate(db, 'access', steps);
+    return await describe(db);
+  } finally {
+    await db.close();
+  }
+}
+
+it('sqlite gets the text that shipped, so new files are made as before', async () => {
+  expect(migrationSql(MIGRATIONS[0], 'sqlite')).toBe(SHIPPED_SQLITE_1);
+  const master = (db: SqlDb) => db.all('SELECT type, name, tbl_name, sql FROM sqlite_master ORDER BY name');
+  const before = await schemaOf(path.join(tmp, 'shipped.sqlite'), SHIPPED, master);
+  const now = await schemaOf(path.join(tmp, 'now.sqlite'), MIGRATIONS, master);
+  expect((before as unknown[]).length).toBeGreaterThan(10);
+  expect(now).toEqual(before);
+});
+
+it('PostgreSQL gets the schema the shipped text made', async () => {
+  const describe = async (db: SqlDb) => ({
+    columns: await db.all(`SELECT table_name, column_name, ordinal_position, data_type, udt_name, is_nullable, column_default, is_identity, identity_generation
+      FROM information_schema.columns WHERE table_schema = 'access' ORDER BY table_name, ordinal_position`),
+    constraints: await db.all(`SELECT cl.relname AS tbl, co.conname, pg_get_constraintdef(co.oid) AS def
+      FROM pg_constraint co JOIN pg_class cl ON cl.oid = co.conrelid JOIN pg_namespace n ON n.oid = cl.relnamespace
+      WHERE n.nspname = 'access' ORDER BY cl.relname, co.conname`),
+    indexes: await db.all(`SELECT tablename, indexname, indexdef FROM pg_indexes WHERE schemaname = 'access' ORDER BY tablename, indexname`),
+    extensions: await db.all(`SELECT e.extname, n.nspname FROM pg_extension e JOIN pg_namespace n ON n.oid = e.extnamespace ORDER BY e.extname`),
+  });
+  const before = (await schemaOf(await pg.database('shipped'), SHIPPED, describe)) as { columns: { udt_name: string }[] };
+  const now = await schemaOf(await pg.database('now'), MIGRATIONS, describe);
+  expect(before.columns.map((c) => c.udt_name)).toEqual(expect.arrayContaining(['citext', 'int4', 'int8']));
+  expect(now).toEqual(before);
+});
