@@ -1,29 +1,45 @@
 /**
  * `vantage user …`, `vantage token create`, `vantage access …`: users and dataset rights of a store
- * (<store>/access.sqlite), or of a cluster's shared database when VANTAGE_DB names one (postgres://…, schema
- * `access`, as `vantage serve --db`).
+ * (<store>/access.sqlite), or of a cluster's shared database when --db (VANTAGE_DB) names one (postgres://…,
+ * schema `access`, as `vantage serve --db`); `vantage access` then checks the dataset id against the shared
+ * catalog (Store.connect with --storage and --db, the store folder being this host's local copy).
  */
 import fs from 'node:fs';
 import path from 'node:path';
 import { DatasetRights, Users, openAccessDb, type AccessDb, type GrantLevel } from '@vantage/access/store';
+import { clusterSettings } from '@vantage/cluster/config';
 import { Store } from '@vantage/store';
 
+/** Where the users and rights are: --db / VANTAGE_DB (the one home of the flag: @vantage/cluster/config), else the store folder. */
+export interface AccessTarget {
+  store?: string;
+  db?: string;
+}
+
+/** The shared database's URL when --db / VANTAGE_DB is set; else the store folder, which is then required. */
+async function sharedDb(o: AccessTarget): Promise<string | undefined> {
+  const { db } = await clusterSettings({ db: o.db });
+  if (!db && !o.store) throw new Error('--store <dir> is required (the store whose users and rights these are), or --db (VANTAGE_DB) for a cluster\'s shared database');
+  return db;
+}
+
 /**
- * The store's access database. `create`: made with the folder when missing (users may come before the first
- * ingest); otherwise a store without one has no users, and a lookup must not leave a database behind.
+ * The store's access database (or the shared one, `db`). `create`: made with the folder when missing (users
+ * may come before the first ingest); otherwise a store without one has no users, and a lookup must not leave a
+ * database behind.
  */
-async function openDb(storeDir: string, create = true): Promise<AccessDb | null> {
-  const shared = process.env.VANTAGE_DB;
-  if (shared) return openAccessDb(shared);
+async function openDb(storeDir: string | undefined, create = true, db?: string): Promise<AccessDb | null> {
+  if (db) return openAccessDb(db);
+  if (!storeDir) throw new Error('--store <dir> is required');
   if (fs.existsSync(storeDir) && !fs.statSync(storeDir).isDirectory()) throw new Error(`${storeDir} is not a folder`);
   const file = path.join(storeDir, 'access.sqlite');
   if (!create && !fs.existsSync(file)) return null;
   return openAccessDb(file);
 }
 
-/** Fails (before any work) when --owner names no user of the store. */
-export async function checkUser(storeDir: string, who: string): Promise<void> {
-  const db = await openDb(storeDir, false);
+/** Fails (before any work) when --owner names no user of the store (or of the shared database `shared`). */
+export async function checkUser(storeDir: string, who: string, shared?: string): Promise<void> {
+  const db = await openDb(storeDir, false, shared);
   if (!db) throw new Error(`no user "${who}" (${storeDir} has no users yet)`);
   try {
     await userId(new Users(db), who);
@@ -42,8 +58,8 @@ async function readPassword(o: { passwordStdin?: boolean }): Promise<string> {
 
 const print = (json: boolean | undefined, value: unknown, text: () => string) => process.stdout.write(`${json ? JSON.stringify(value, null, 2) : text()}\n`);
 
-export async function userAdd(username: string, o: { store: string; admin?: boolean; displayName?: string; passwordStdin?: boolean; json?: boolean }): Promise<void> {
-  const db = (await openDb(o.store))!;
+export async function userAdd(username: string, o: AccessTarget & { admin?: boolean; displayName?: string; passwordStdin?: boolean; json?: boolean }): Promise<void> {
+  const db = (await openDb(o.store, true, await sharedDb(o)))!;
   try {
     const password = await readPassword(o);
     const u = await new Users(db).create({ username, password, displayName: o.displayName, role: o.admin ? 'admin' : 'user' }).catch((e: Error) => { throw new Error(e.message); });
@@ -53,8 +69,8 @@ export async function userAdd(username: string, o: { store: string; admin?: bool
   }
 }
 
-export async function userList(o: { store: string; json?: boolean }): Promise<void> {
-  const db = await openDb(o.store, false);
+export async function userList(o: AccessTarget & { json?: boolean }): Promise<void> {
+  const db = await openDb(o.store, false, await sharedDb(o));
   try {
     const list = db ? await new Users(db).list() : [];
     print(o.json, { users: list }, () => (list.length ? list.map((u) => `${u.username.padEnd(24)} ${u.role.padEnd(6)} ${u.id}`).join('\n') : 'no users'));
@@ -63,8 +79,8 @@ export async function userList(o: { store: string; json?: boolean }): Promise<vo
   }
 }
 
-export async function tokenCreate(username: string, o: { store: string; name?: string; days?: number; json?: boolean }): Promise<void> {
-  const db = await openDb(o.store, false);
+export async function tokenCreate(username: string, o: AccessTarget & { name?: string; days?: number; json?: boolean }): Promise<void> {
+  const db = await openDb(o.store, false, await sharedDb(o));
   if (!db) throw new Error(`no user "${username}" (${o.store} has no users yet)`);
   try {
     const users = new Users(db);
@@ -84,13 +100,11 @@ async function userId(users: Users, who: string): Promise<string> {
   return u.id;
 }
 
-export async function accessCmd(datasetId: string, o: { store: string; public?: boolean; private?: boolean; owner?: string; grant?: string[]; revoke?: string[]; json?: boolean }): Promise<void> {
+export async function accessCmd(datasetId: string, o: AccessTarget & { storage?: string; public?: boolean; private?: boolean; owner?: string; grant?: string[]; revoke?: string[]; json?: boolean }): Promise<void> {
   if (o.public && o.private) throw new Error('--public and --private contradict each other');
-  const store = Store.open(o.store, { create: false });
-  const known = store.hasDataset(datasetId);
-  store.close();
-  if (!known) throw new Error(`no dataset "${datasetId}" in ${o.store}`);
-  const db = (await openDb(o.store))!;
+  const shared = await sharedDb(o);
+  if (!(await knownDataset(datasetId, o, shared))) throw new Error(`no dataset "${datasetId}" in ${shared ? 'the shared catalog' : o.store}`);
+  const db = (await openDb(o.store, true, shared))!;
   try {
     const users = new Users(db), rights = new DatasetRights(db);
     await applyAccess(users, rights, datasetId, o);
@@ -102,6 +116,32 @@ export async function accessCmd(datasetId: string, o: { store: string; public?: 
       ...acl.grants.map((g) => `  ${name(g.user)}: ${g.level}`)].join('\n'));
   } finally {
     await db.close();
+  }
+}
+
+/**
+ * Whether the dataset exists: in the store folder's catalog, or with a shared database in the cluster's catalog
+ * (Store.connect: the local folder `--store` keeps its copy of it; a PostgreSQL catalog needs the storage of
+ * its payloads too, --storage / VANTAGE_STORAGE).
+ */
+async function knownDataset(datasetId: string, o: AccessTarget & { storage?: string }, shared: string | undefined): Promise<boolean> {
+  if (!shared) {
+    const store = Store.open(o.store!, { create: false });
+    try {
+      return store.hasDataset(datasetId);
+    } finally {
+      store.close();
+    }
+  }
+  const { storage } = await clusterSettings({ db: shared, storage: o.storage });
+  if (!storage) throw new Error('--db: the dataset is looked up in the cluster\'s catalog, which is opened with the storage of its payloads: give --storage (or VANTAGE_STORAGE) too');
+  if (!o.store) throw new Error('--store <dir> is required: with --db, this host\'s local folder (it keeps a copy of the shared catalog, as `vantage serve --store`)');
+  // Only a lookup: no payload cache.
+  const store = await Store.connect(o.store, { create: true, storage, db: shared, cacheBytes: 0 });
+  try {
+    return store.hasDataset(datasetId);
+  } finally {
+    await store.close();
   }
 }
 
@@ -117,10 +157,10 @@ export async function applyAccess(users: Users, rights: DatasetRights, datasetId
   for (const r of o.revoke ?? []) await rights.revoke(datasetId, await userId(users, r));
 }
 
-/** After an ingest: --public / --owner for the new datasets. */
-export async function setIngestAccess(storeDir: string, ids: string[], o: { public?: boolean; owner?: string }): Promise<void> {
+/** After an ingest (once published): --public / --owner for the new datasets, in the store's access database or the shared one. */
+export async function setIngestAccess(storeDir: string, ids: string[], o: { public?: boolean; owner?: string }, shared?: string): Promise<void> {
   if (!o.public && !o.owner) return;
-  const db = (await openDb(storeDir))!;
+  const db = (await openDb(storeDir, true, shared))!;
   try {
     const users = new Users(db), rights = new DatasetRights(db);
     for (const id of ids) await applyAccess(users, rights, id, { public: o.public, owner: o.owner });

@@ -191,8 +191,8 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
   }
   if (o.compression !== undefined && !(o.compression >= 0 && o.compression <= 11)) throw new Error(`--compression must be 0…11, got ${o.compression}`);
   const shared = await clusterSettings({ storage: o.storage, db: o.db, redis: o.redis });
-  if (shared.db && (o.public || o.owner)) throw new Error('--public / --owner: with --db the rights live in the shared database; set them through the server (PATCH /api/datasets/:id/access) after the ingest');
-  if (o.owner) await checkUser(o.into, o.owner);
+  // With --db the users and rights are the shared database's (schema `access`), as the servers'.
+  if (o.owner) await checkUser(o.into, o.owner, shared.db);
   // Cluster mode (--redis): the tasks go to `vantage worker` processes; --storage / --db: published into them.
   const cl = await clusterIngest(shared);
   // One dataset per file, unless --dataset joins them.
@@ -235,7 +235,7 @@ async function ingestCmd(files: string[], o: { into: string; memory?: number; wo
       stopSoon();
       bar?.stop();
     }
-    await setIngestAccess(o.into, [r.dataset.id], { public: o.public, owner: o.owner });
+    await setIngestAccess(o.into, [r.dataset.id], { public: o.public, owner: o.owner }, shared.db);
     results.push({
       id: r.dataset.id, points: r.dataset.pointCount, nodes: r.dataset.nodeCount, depth: r.dataset.depth,
       bytes: r.dataset.bytes, bytesPerPoint: r.bytesPerPoint, seconds: r.seconds,
@@ -429,7 +429,7 @@ export function program(): Command {
     .option('--crs <crs>', "the dataset's CRS instead of the files' own: EPSG:<code> (e.g. EPSG:25832) or a WKT")
     .option(CLUSTER_FLAGS.redis.flag, `cluster mode: the ingest's tasks go to \`vantage worker\` processes through this queue (--workers and --memory still plan the chunks); needs --storage. ${CLUSTER_FLAGS.redis.help}`)
     .option(CLUSTER_FLAGS.storage.flag, `publish the dataset's payloads there (with --redis: the tasks' files go through it too). ${CLUSTER_FLAGS.storage.help}`)
-    .option(CLUSTER_FLAGS.db.flag, `publish the dataset into this catalog. ${CLUSTER_FLAGS.db.help}`)
+    .option(CLUSTER_FLAGS.db.flag, `publish the dataset into this catalog (and --public / --owner into its users and rights). ${CLUSTER_FLAGS.db.help}`)
     .option('--json', 'machine-readable output')
     .action(ingestCmd);
   p.command('worker')
@@ -487,11 +487,15 @@ export function program(): Command {
     .option('--no-progress', 'no live progress view')
     .option('--json', 'machine-readable summary')
     .action(runCmd);
-  const user = p.command('user').description("users of a store's server (<store>/access.sqlite)");
+  const user = p.command('user').description("users of a store's server (<store>/access.sqlite), or of a cluster's shared database (--db)");
+  // With --db (VANTAGE_DB) the users and rights are the cluster's (schema `access`): --store is then not needed.
+  const STORE_OR_DB = 'store folder (not needed with --db)';
+  const ACCESS_DB = `the cluster's shared database of users and rights instead of <store>/access.sqlite. ${CLUSTER_FLAGS.db.help}`;
   user.command('add')
     .description('create a user; the password comes from standard input (--password-stdin) or VANTAGE_PASSWORD')
     .argument('<username>', 'login name')
-    .requiredOption('--store <dir>', 'store folder')
+    .option('--store <dir>', STORE_OR_DB)
+    .option(CLUSTER_FLAGS.db.flag, ACCESS_DB)
     .option('--admin', 'an administrator (sees and manages everything)')
     .option('--display-name <name>', 'name shown to others')
     .option('--password-stdin', 'read the password from standard input')
@@ -499,7 +503,8 @@ export function program(): Command {
     .action(userAdd);
   user.command('list')
     .description('list the users')
-    .requiredOption('--store <dir>', 'store folder')
+    .option('--store <dir>', STORE_OR_DB)
+    .option(CLUSTER_FLAGS.db.flag, ACCESS_DB)
     .option('--json', 'machine-readable output')
     .action(userList);
   p.command('token')
@@ -507,7 +512,8 @@ export function program(): Command {
     .command('create')
     .description('create an API token for a user (printed once)')
     .argument('<username>', 'the user')
-    .requiredOption('--store <dir>', 'store folder')
+    .option('--store <dir>', STORE_OR_DB)
+    .option(CLUSTER_FLAGS.db.flag, ACCESS_DB)
     .option('--name <name>', 'what the token is for', 'cli')
     .option('--days <n>', 'expire after n days', parseIntOpt)
     .option('--json', 'machine-readable output')
@@ -515,7 +521,9 @@ export function program(): Command {
   p.command('access')
     .description("show or change a dataset's rights: public flag, owner, grants")
     .argument('<dataset>', 'dataset id')
-    .requiredOption('--store <dir>', 'store folder')
+    .requiredOption('--store <dir>', 'store folder (with --db: this host\'s local folder, which keeps a copy of the shared catalog)')
+    .option(CLUSTER_FLAGS.db.flag, `${ACCESS_DB}; the dataset is looked up in the shared catalog (needs --storage)`)
+    .option(CLUSTER_FLAGS.storage.flag, `with --db: the storage of the shared catalog's payloads. ${CLUSTER_FLAGS.storage.help}`)
     .option('--public', 'anyone may view it')
     .option('--private', 'only its owner, grantees and administrators')
     .option('--owner <user>', 'set the owner')

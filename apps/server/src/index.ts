@@ -13,7 +13,7 @@ import { AccessControl, HttpError, atLeast, openAccessDb, sendHttpError, type Pu
 import { openPubSub } from '@vantage/queue';
 import type { SqlDb } from '@vantage/sql';
 import { MeasureError, measure } from '@vantage/measure';
-import { Engine, JobManager, builtinRegistry, openJobsDb, type NodeRegistry } from '@vantage/pipeline';
+import { Engine, JobManager, builtinRegistry, openJobsDb, type NodeRegistry, type RemoteKernels } from '@vantage/pipeline';
 import { OgcException, ProcessCatalog, createProcessesRouter, type ProcessesRouter } from '@vantage/processes';
 import { Store } from '@vantage/store';
 import { CSP, apiErrorHandler, createTileRouter, setSecurityHeaders } from '@vantage/tiles';
@@ -74,6 +74,13 @@ export interface ServerOptions {
   accessDb?: string | SqlDb;
   /** Pub-sub between replicas for change streams and presence (openServer's, from --redis; the server closes it). */
   pubsub?: PubSub | Promise<PubSub>;
+  /**
+   * The pipeline engine's kernel tasks on the cluster's workers (openServer's `clusterKernelsFor`, from --redis
+   * and --storage); the server closes it after the engine. Default: every kernel on this process's threads.
+   */
+  remote?: RemoteKernels & { close(): Promise<void> };
+  /** The settings an upload's ingest thread publishes with (openServer's --storage / --db; see @vantage/uploads). */
+  uploadsCluster?: { storage?: string; db?: string };
 }
 
 /** Cluster mode (README "Cluster mode"): the shared services instead of the store folder's files. */
@@ -108,6 +115,7 @@ export async function openServer(opts: ServerOptions & ClusterServerOptions): Pr
   let uploadsDb: UploadsDb | undefined;
   let accessDb: SqlDb | undefined;
   let pubsub: PubSub | undefined;
+  let remote: ServerOptions['remote'] | undefined;
   try {
     // Users, rights, workspaces and the change feed in the schema `access`; change streams and presence of
     // every replica through Redis pub-sub.
@@ -117,13 +125,17 @@ export async function openServer(opts: ServerOptions & ClusterServerOptions): Pr
     // Jobs in the schema `jobs` of the shared database: any replica can list and steer them.
     jobsDb = opts.jobsDb ?? (opts.db ? await openJobsDb(opts.db) : undefined);
     uploadsDb = opts.uploadsDb ?? (opts.db ? await UploadsDb.open(opts.db) : undefined);
-    server = createServer({ ...opts, store, jobsDb, uploadsDb, accessDb, pubsub, catalogRefreshMs: opts.db ? CATALOG_REFRESH_MS : undefined });
+    // OGC jobs' kernel tasks on the cluster's workers (through the queue, their data in the shared storage);
+    // loaded only here: the embedded default does not pay for BullMQ and the AWS SDK.
+    remote = opts.remote ?? (opts.redis && opts.storage ? (await (await import('@vantage/pipeline/cluster')).clusterKernelsFor({ redis: opts.redis, storage: opts.storage })) ?? undefined : undefined);
+    server = createServer({ ...opts, store, jobsDb, uploadsDb, accessDb, pubsub, remote, catalogRefreshMs: opts.db ? CATALOG_REFRESH_MS : undefined, uploadsCluster: { storage: opts.storage, db: opts.db } });
   } catch (e) {
     // createServer may have closed it already (a failure after the store was in use): the first error is the one to tell.
     await jobsDb?.close().catch(() => undefined);
     await uploadsDb?.close().catch(() => undefined);
     await accessDb?.close().catch(() => undefined);
     await pubsub?.close().catch(() => undefined);
+    await remote?.close().catch(() => undefined);
     await store.close().catch(() => undefined);
     throw e;
   }
@@ -222,6 +234,17 @@ async function authorizePlan(access: AccessControl, registry: NodeRegistry, stor
   }
 }
 
+/**
+ * The datasets a plan bound to this store reads or writes, made local (cluster mode: `store.materialize`), so
+ * that readers.dataset, writers.attributes and the processes' point estimates find their files on this host.
+ * `plan`: raw, or as the engine validated it (`.plan`); the datasets are those `bindStore` names.
+ */
+async function materializePlan(store: Store, registry: NodeRegistry, storeDir: string, plan: unknown): Promise<void> {
+  const raw = structuredClone((plan as { order?: unknown }).order ? (plan as { plan: unknown }).plan : plan);
+  const ids = new Set(registry.bindStore(raw, storeDir).map((r) => r.dataset));
+  for (const id of ids) if (store.hasDataset(id)) await store.materialize(id);
+}
+
 export function createServer(opts: ServerOptions): VantageServer {
   const store = opts.store ?? Store.open(opts.storeDir, { create: false });
   const webRoot = path.resolve(opts.webRoot ?? DEFAULT_WEB_ROOT);
@@ -254,8 +277,13 @@ export function createServer(opts: ServerOptions): VantageServer {
   let engine: Engine, jobs: JobManager, catalog: ProcessCatalog, processes: ProcessesRouter, uploads: UploadsService;
   try {
     const registry = opts.registry ?? builtinRegistry();
-    engine = new Engine({ registry, threads: opts.pipelineThreads });
-    jobs = new JobManager({ engine, db: opts.jobsDb, dbPath: path.join(storeDir, 'jobs.sqlite') });
+    engine = new Engine({ registry, threads: opts.pipelineThreads, remote: opts.remote });
+    jobs = new JobManager({
+      engine, db: opts.jobsDb, dbPath: path.join(storeDir, 'jobs.sqlite'),
+      // Cluster mode: the datasets a plan reads or writes are downloaded to this host before it runs (its
+      // stages open them through the store's synchronous paths); the embedded store has them: no hook.
+      prepare: store.storage ? (plan) => materializePlan(store, registry, storeDir, plan) : undefined,
+    });
     catalog = new ProcessCatalog(pipelineDirs, registry);
     processes = createProcessesRouter({
       catalog, jobs,
@@ -279,7 +307,7 @@ export function createServer(opts: ServerOptions): VantageServer {
       if (recovered.resumed.length) console.error(`vantage server: resumed ${recovered.resumed.length} interrupted job(s): ${recovered.resumed.join(', ')}`);
       if (recovered.failed.length) console.error(`vantage server: marked ${recovered.failed.length} interrupted job(s) failed: ${recovered.failed.join(', ')}`);
     }, (e: Error) => console.error(`vantage server: recovering interrupted jobs failed: ${e.message}`));
-    uploads = createUploads({ store, storeDir, access, db: opts.uploadsDb, quotaBytes: opts.quotaBytes, maxUploadBytes: opts.maxUploadBytes, ingestWorkers: opts.ingestWorkers });
+    uploads = createUploads({ store, storeDir, access, db: opts.uploadsDb, quotaBytes: opts.quotaBytes, maxUploadBytes: opts.maxUploadBytes, ingestWorkers: opts.ingestWorkers, cluster: opts.uploadsCluster });
     // Uploads whose verification or ingest a previous server left unfinished start again.
     void uploads.recover().then((up) => {
       if (up.resumed.length) console.error(`vantage server: restarted the ingest of ${up.resumed.length} upload(s): ${up.resumed.join(', ')}`);
@@ -364,6 +392,7 @@ export function createServer(opts: ServerOptions): VantageServer {
         await uploads.close();
         await jobs.close();
         await engine.close();
+        await opts.remote?.close();
       } finally {
         await access.close();
         store.close();

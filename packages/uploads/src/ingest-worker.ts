@@ -6,6 +6,7 @@
  */
 import { serveTasks } from '@vantage/workers';
 import { ingest } from '@vantage/lod';
+import { Store } from '@vantage/store';
 import { UploadsDb } from './db.ts';
 import { progressWriter } from './progress.ts';
 
@@ -23,6 +24,12 @@ export interface IngestTask {
   total: number;
   /** Int32 flag: non-zero asks the ingest to stop. */
   stop: SharedArrayBuffer;
+  /**
+   * Cluster mode: the server's storage and database. The server's `Store.connect` is its thread's only (a
+   * store is not shared across threads, and `Store.open` refuses a cluster host's folder), so this thread
+   * connects its own, on the same folder, and publishes through it into the shared storage and catalog.
+   */
+  cluster?: { storage?: string; db?: string };
 }
 
 export interface IngestReply {
@@ -37,6 +44,8 @@ serveTasks(async (t: IngestTask): Promise<IngestReply> => {
   try {
     const r = await ingest(t.storeDir, [t.file], {
       id: t.dataset, name: t.name, ...(t.crs ? { crs: t.crs } : {}), workers: t.workers, memory: t.memory,
+      // No payload cache: this store only publishes (the server's own store serves).
+      ...(t.cluster ? { openStore: (dir: string) => Store.connect(dir, { create: true, storage: t.cluster!.storage, db: t.cluster!.db, cacheBytes: 0 }) } : {}),
       onProgress: (p) => {
         if (Atomics.load(stop, 0)) throw new Error('server stopping');
         report(p);

@@ -28,6 +28,12 @@ export interface QueueOptions {
   workers?: number;
   /** Memory budget of each ingest in bytes (default: the ingest's own default). */
   memory?: number;
+  /**
+   * Cluster mode (openServer's --storage / --db): the ingest thread publishes through `Store.connect` with these
+   * (payloads into the shared storage, catalog rows into PostgreSQL), so every replica serves the upload; the S3
+   * credentials come from the environment, as the server's. Unset: `Store.open` of the store folder, as always.
+   */
+  cluster?: { storage?: string; db?: string };
 }
 
 /** Runs of an upload's verification and ingest in all, counting the first: then a restart gives it up. */
@@ -111,6 +117,8 @@ export class IngestQueue {
       }
       const v = await verifyPointFile(file, row.filename);
       signal.throwIfAborted();
+      // Cluster mode: ids taken elsewhere in the last second are in this replica's copy too.
+      if (!row.dataset && this.o.cluster?.db) await this.o.store.refresh();
       const dataset = row.dataset ?? await this.reserveDatasetId(id, row.filename);
       if (!await this.set(id, { status: 'queued', stage: 'queued', pointsTotal: v.pointCount, pointsDone: 0, warnings: v.warnings }, ['verifying'])) {
         throw new UploadError('cancelled', 'cancelled');
@@ -151,6 +159,7 @@ export class IngestQueue {
       r = await this.pool.run({
         storeDir: this.o.storeDir, dbFile: this.o.db.file, uploadId: row.id, file, dataset, name: row.name ?? row.filename,
         ...(row.crs ? { crs: row.crs } : {}), workers: this.o.workers, memory: this.o.memory, total, stop: this.stop.buffer as SharedArrayBuffer,
+        ...(this.o.cluster?.storage || this.o.cluster?.db ? { cluster: { storage: this.o.cluster.storage, db: this.o.cluster.db } } : {}),
       });
     } catch (e) {
       // A cancel made through another server process shows in the database only.
@@ -160,6 +169,8 @@ export class IngestQueue {
     } finally {
       signal.removeEventListener('abort', onAbort);
     }
+    // Cluster mode: the thread committed to the shared catalog; this replica's copy shows it now (not at its next tick).
+    if (this.o.cluster?.db) await this.o.store.refresh();
     if (!(await this.published(row, dataset, r.warnings.map((w) => asUserFile(w, file, row.filename)), r.seconds))) {
       // Cancelled between the ingest's last progress step and its publication: take the dataset back.
       await this.o.store.deleteDataset(dataset);

@@ -45,6 +45,12 @@ export interface UploadsOptions {
   expireAfterMs?: number;
   /** The uploads database, opened (UploadsDb.open: PostgreSQL in cluster mode); closed with the service. Default `<storeDir>/uploads.sqlite`. */
   db?: UploadsDb;
+  /**
+   * Cluster mode (openServer's --storage / --db): the ingest thread publishes through `Store.connect` with these
+   * (payloads into the shared storage, catalog rows into PostgreSQL), so every replica serves the upload; the S3
+   * credentials come from the environment, as the server's. Unset: `Store.open` of the store folder, as always.
+   */
+  cluster?: { storage?: string; db?: string };
 }
 
 /** What the client said at creation, checked, waiting for tus to name the upload. */
@@ -89,7 +95,7 @@ export class Uploads {
     this.queue = new IngestQueue({
       db: this.db, store: o.store, storeDir: o.storeDir, access: o.access,
       fileOf: (id) => this.fileOf(id), removeFile: async (id) => this.removeFile(id),
-      workers: o.ingestWorkers, memory: o.ingestMemory,
+      workers: o.ingestWorkers, memory: o.ingestMemory, cluster: o.cluster,
     });
   }
 
