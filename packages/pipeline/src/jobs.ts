@@ -114,6 +114,12 @@ export interface JobManagerOptions {
   persistMs?: number;
   /** A job of another host whose heartbeat is older than this is taken as interrupted (ms). Default 30 000. */
   staleMs?: number;
+  /**
+   * Awaited before each run of a job (the first and every resumption), with its plan (raw, or as validated):
+   * what the plan needs on this host first (the server in cluster mode: the datasets it reads and writes,
+   * downloaded by the store). Its failure fails the run with its message. Default: none.
+   */
+  prepare?: (plan: unknown) => Promise<void>;
 }
 
 export interface SubmitOptions {
@@ -143,6 +149,7 @@ export class JobManager {
   private readonly engine: Engine;
   private readonly maxAttempts: number;
   private readonly staleMs: number;
+  private readonly prepare: JobManagerOptions['prepare'];
   private readonly runs = new Map<string, PipelineRun>();
   private readonly waiters = new Map<string, ((r: JobRecord) => void)[]>();
   /** Writes in flight (finishes, ticks): close() waits for them before closing the database. */
@@ -166,6 +173,7 @@ export class JobManager {
     this.engine = opts.engine;
     this.maxAttempts = opts.maxAttempts ?? 3;
     this.staleMs = opts.staleMs ?? 30_000;
+    this.prepare = opts.prepare;
     if (typeof opts.db === 'object') this.db = opts.db;
     else {
       const file = opts.db ?? opts.dbPath;
@@ -242,6 +250,7 @@ export class JobManager {
       attempts = attempts + 1, pid = ?, host = ?, heartbeat = ?, control = NULL WHERE id = ?`, [t, t, process.pid, HOST, Date.now(), id]);
     let run: PipelineRun;
     try {
+      if (this.prepare) await this.prepare(plan);
       run = this.engine.start(plan, { id, source: id });
     } catch (e) {
       await this.finish(id, 'failed', (e as Error).message, null, null);

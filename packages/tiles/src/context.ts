@@ -72,6 +72,8 @@ export class TileContext {
   readonly renderSlots: Slots;
   readonly panoramaOptions: NonNullable<TileContextOptions['panoramas']>;
   private panoramaRenderer: PanoramaRenderer | undefined;
+  /** `local`'s downloads by version and layer set (cluster mode). */
+  private readonly materialized = new Map<string, Promise<void>>();
   private readonly gzipLevel: number;
 
   constructor(readonly store: Store, opts: TileContextOptions = {}) {
@@ -102,6 +104,26 @@ export class TileContext {
     const a = this.access;
     if (!e || (a && !(await this.checkView(req, id)) && !(await a.canViewWithLink?.(req, id, token)))) throw new HttpError(404, 'dataset_not_found', `no dataset "${id}"`);
     return e;
+  }
+
+  /**
+   * The version's files on this host before a route reads them through the store's synchronous paths
+   * (exports, 3D Tiles, panoramas: `layout.nodesFile`, `layerFile`, worker threads opening them). With a
+   * storage backend (cluster mode) that is `store.materialize` (one download per version and layer set, shared
+   * by concurrent requests; remembered here so later requests skip even its file checks); on the embedded
+   * store the files are there already: nothing to wait for.
+   */
+  local(e: VersionEntry): Promise<void> | undefined {
+    if (!this.store.storage) return undefined;
+    const key = `${e.meta.dir}/${e.layers().map((l) => `${l.name}@${l.version}`).join(',')}`;
+    let p = this.materialized.get(key);
+    if (!p) {
+      if (this.materialized.size >= 10_000) this.materialized.clear();
+      p = this.store.materialize(e.meta.id);
+      p.catch(() => this.materialized.delete(key));
+      this.materialized.set(key, p);
+    }
+    return p;
   }
 
   /** Whether the request may view the dataset (the access hook), noting the public flag on the request. */

@@ -82,6 +82,9 @@ export class PanoramaService {
       const fmt = (v: number[]) => v.map((x) => Math.round(x * 100) / 100).join(',');
       throw bad('position', `${q.position.join(',')} is outside every dataset drawn (each box grown by max(10 m, 10 % of its largest side): ${boxes.slice(0, 4).map((b, i) => `${entries[i].meta.id} ${fmt(b.min)} to ${fmt(b.max)}`).join('; ')})`);
     }
+    // Cluster mode: the render workers read the versions' files on this host (after the checks: a bad request
+    // downloads nothing; nothing to wait for on the embedded store).
+    for (const e of entries) await t.local(e);
     const p = { ...q, style };
     const drawn = entries.map((e) => ({ id: e.meta.id, version: e.version, layers: e.layers().map((l) => `${l.name}@${l.version}`) }));
     // The key: every parameter that changes the picture or its encoding, and the versions of what is drawn.

@@ -94,6 +94,9 @@ class RastersWriter implements NodeInstance {
     this.sel = inputSelection(info, this.o.store);
     const store = (this.store = Store.open(path.resolve(this.o.store), { create: false }));
     try {
+      // Rasters are files beside the dataset version in the folder of the host that builds them
+      // (@vantage/rasters stored.ts), not objects of the shared storage: other hosts would never see them.
+      if (store.storage) throw new Error(`writers.rasters: context rasters are not available on a store with a storage backend (cluster mode, ${store.storage.url}): they would stay on this host only; build them on an embedded store`);
       const meta = store.getDataset(this.sel.meta.id);
       if (!meta || meta.dir !== this.sel.meta.dir) throw new Error(`writers.rasters: dataset "${this.sel.meta.id}" changed since it was opened for reading`);
       // Clear errors before a point is read: a product the data cannot give, a ground source that is not there.

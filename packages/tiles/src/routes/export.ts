@@ -81,6 +81,7 @@ export function exportRoutes(t: TileContext): AnyRoute[] {
             res.setHeader('Retry-After', '30');
             throw new HttpError(503, 'busy', `${b.running} exports are running and ${b.waiting} waiting on this server; try again in a minute`);
           }
+          await t.local(e);
           ex = await DatasetExport.open(t.store, id, { format: q.format, filter, meta: e.meta, layers: e.layers(), signal: ac.signal, lazPool: t.lazPool });
           const start = (o: { points: number; bytes: number | undefined }) => {
             res.statusCode = 200;

@@ -160,6 +160,7 @@ export function panoramaRoutes(t: TileContext): AnyRoute[] {
       async handler({ req, query: q }) {
         const entries: Awaited<ReturnType<TileContext['dataset']>>[] = [];
         for (const id of q.datasets) entries.push(await t.dataset(id, req));
+        for (const e of entries) await t.local(e); // cluster mode: the viewpoints read the nodes on this host
         const bounds = [Infinity, Infinity, -Infinity, -Infinity];
         for (const e of entries) {
           bounds[0] = Math.min(bounds[0], e.meta.min[0]); bounds[1] = Math.min(bounds[1], e.meta.min[1]);

@@ -63,7 +63,10 @@ export function tiles3dRoutes(t: TileContext, cacheBytes = 64 * 2 ** 20): AnyRou
       setTimeout(() => void o.ex.then((x) => x.close(), () => undefined), 60_000).unref();
       glbs.dropPrefix(`${o.token}/`);
     }
-    const n: Open = { token, ex: Tiles3dExport.open(t.store, id, { meta: e.meta, layers: e.layers() }) };
+    // Cluster mode: the version's files downloaded to this host first (t.local); nothing on the embedded store.
+    const opened = () => Tiles3dExport.open(t.store, id, { meta: e.meta, layers: e.layers() });
+    const local = t.local(e);
+    const n: Open = { token, ex: local ? local.then(opened) : opened() };
     n.ex.catch(() => open.delete(id));
     open.set(id, n);
     return n;
