@@ -781,7 +781,8 @@ describe('memberships through share links', () => {
     const Database = (await import('better-sqlite3')).default;
     const file = path.join(tmp, 'schema3.sqlite');
     const old = new Database(file);
-    for (const m of MIGRATIONS.slice(0, 3)) old.exec(typeof m === 'string' ? m : m.sqlite);
+    const { migrationSql } = await import('@vantage/sql');
+    for (const m of MIGRATIONS.slice(0, 3)) old.exec(migrationSql(m, 'sqlite'));
     old.pragma('user_version = 3');
     const t = new Date().toISOString();
     for (const u of ['uo', 'ux', 'uy', 'uz']) old.prepare("INSERT INTO users VALUES (?, ?, ?, 'x', 'user', 0, ?, ?)").run(u, u, u, t, t);
