@@ -7,7 +7,8 @@
  *
  * Options: SCALE_SIZES (default 100M,300M,1B), SCALE_MEMORY (default 4G), SCALE_WORKERS (default: the
  * CLI's, all cores), SCALE_DIR (default .vantage/bench/scale; each size's store is deleted after it is
- * measured unless SCALE_KEEP=1), SCALE_TIMEOUT_S (default 1800: a run past it is stopped and reported).
+ * measured unless SCALE_KEEP=1), SCALE_TIMEOUT_S (default 1800: a run past it is stopped and reported),
+ * SCALE_UNTIL=HH:MM (UTC: no run goes on past it, none starts within a minute of it).
  * Results also go to <SCALE_DIR>/results.json.
  */
 import { spawn } from 'node:child_process';
@@ -25,6 +26,14 @@ const memory = process.env.SCALE_MEMORY ?? '4G';
 const workers = process.env.SCALE_WORKERS;
 const keep = process.env.SCALE_KEEP === '1';
 const timeoutS = Number(process.env.SCALE_TIMEOUT_S ?? 1800);
+/** SCALE_UNTIL=HH:MM (UTC, today): no run goes on past it (on a shared machine, the end of one's slot). */
+const until = ((): number => {
+  const m = /^(\d\d):(\d\d)$/.exec(process.env.SCALE_UNTIL ?? '');
+  if (!m) return Infinity;
+  const d = new Date();
+  d.setUTCHours(Number(m[1]), Number(m[2]), 0, 0);
+  return d.getTime();
+})();
 /** PDRF 7, what the scene generator writes. */
 const RECORD_LENGTH = 36;
 
@@ -60,10 +69,11 @@ function ingestScene(points: number, store: string, id: string): Promise<{ out: 
     const sampling = startSampling(child.pid!, store);
     let stdout = '';
     child.stdout.on('data', (d: Buffer) => { stdout += d; });
+    const limitS = Math.min(timeoutS, (until - Date.now()) / 1000);
     const stop = setTimeout(() => {
-      process.stderr.write(`scale: ${command} still running after ${timeoutS} s: stopped\n`);
+      process.stderr.write(`scale: ${command} still running after ${limitS.toFixed(0)} s (SCALE_TIMEOUT_S / SCALE_UNTIL): stopped\n`);
       child.kill('SIGTERM');
-    }, timeoutS * 1000);
+    }, limitS * 1000);
     child.once('error', reject);
     child.once('exit', (code, signal) => {
       clearTimeout(stop);
@@ -153,7 +163,19 @@ function print(unsorted: Row[]): void {
 
 const rows: Row[] = [];
 for (const s of sizes) {
-  rows.push(await bench(s));
+  if (until - Date.now() < 60_000) {
+    process.stderr.write(`scale: ${s} not started: SCALE_UNTIL ${process.env.SCALE_UNTIL} is less than a minute away\n`);
+    break;
+  }
+  try {
+    rows.push(await bench(s));
+  } catch (e) {
+    // a run stopped or failed: what was measured is printed, its store goes
+    process.stderr.write(`scale: ${s}: ${(e as Error).message}\n`);
+    if (!keep) fs.rmSync(path.join(dir, `store-${s.toLowerCase()}`), { recursive: true, force: true });
+    process.exitCode = 1;
+    break;
+  }
   fs.writeFileSync(path.join(dir, 'results.json'), JSON.stringify(rows, null, 2));
   print(rows);
 }
