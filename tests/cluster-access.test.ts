@@ -8,7 +8,7 @@
  *   nobody fails before any work.
  * - A tus upload through nginx lands on one replica (its bytes on that replica's disk); its ingest thread
  *   publishes through the shared storage and catalog, so the other replica serves the dataset: its node bytes
- *   equal the receiving replica's.
+ *   equal the receiving replica's. With a `vantage worker` connected, the upload's ingest tasks run on it.
  */
 import { spawnSync } from 'node:child_process';
 import fs from 'node:fs';
@@ -123,13 +123,17 @@ describe('cluster mode: users, rights and uploads on the shared database', () =>
     expect(noStorage.stderr).toMatch(/--storage \(or VANTAGE_STORAGE\)/);
   }, 120_000);
 
-  it('an upload through nginx becomes a dataset the other replica serves (payloads in S3, catalog in PostgreSQL)', async () => {
-    const tok = json(vantage(['token', 'create', 'ann', '--db', c!.db, '--name', 'upload test', '--json']));
+  /**
+   * Uploads the real file through nginx as ann and waits for its end; then checks the other replica serves the
+   * dataset with the receiving replica's node bytes. Returns the dataset id.
+   */
+  async function uploadAndServe(filename: string): Promise<string> {
+    const tok = json(vantage(['token', 'create', 'ann', '--db', c!.db, '--name', filename, '--json']));
     const auth = { authorization: `Bearer ${tok.token}` };
     const data = fs.readFileSync(REAL);
     const id = await new Promise<string>((resolve, reject) => {
       const up = new tus.Upload(data, {
-        endpoint: `${c!.url}/api/uploads`, metadata: { filename: 'uploaded-autzen.laz' }, headers: auth, chunkSize: 256 * 1024, retryDelays: [],
+        endpoint: `${c!.url}/api/uploads`, metadata: { filename }, headers: auth, chunkSize: 256 * 1024, retryDelays: [],
         onSuccess: () => resolve(up.url!.split('/').pop()!),
         onError: reject,
       });
@@ -155,14 +159,9 @@ describe('cluster mode: users, rights and uploads on the shared database', () =>
     await withAccess(async (a) => expect((await a.datasets.acl(dataset)).owner).toBe((await a.users.byName('ann'))!.id));
 
     // The other replica sees it within its catalog refresh (about a second).
-    let h: any;
-    const t1 = Date.now();
-    for (;;) {
-      const r = await fetch(`${other.url}/api/datasets/${dataset}/hierarchy?depth=3`, { headers: auth });
-      if (r.status === 200) { h = await r.json(); break; }
-      if (Date.now() - t1 > 10_000) throw new Error(`${other.name}: ${dataset} not served after 10 s (${r.status})`);
-      await new Promise((res) => setTimeout(res, 200));
-    }
+    const hUrl = `${other.url}/api/datasets/${dataset}/hierarchy?depth=3`;
+    expect(await statusWithin(hUrl, 200, auth), `${other.name}: ${dataset} not served`).toBe(200);
+    const h = await (await fetch(hUrl, { headers: auth })).json();
     expect(h.nodes.length).toBeGreaterThan(1);
     for (const n of h.nodes.slice(0, 4) as { key: string }[]) {
       const u = `/api/datasets/${dataset}/v/${h.version}/nodes/${n.key}`;
@@ -174,5 +173,20 @@ describe('cluster mode: users, rights and uploads on the shared database', () =>
       expect(b.length).toBeGreaterThan(0);
       expect(b.equals(a)).toBe(true);
     }
+    return dataset;
+  }
+
+  it('an upload through nginx becomes a dataset the other replica serves (payloads in S3, catalog in PostgreSQL)', async () => {
+    // No `vantage worker` connected: the receiving replica builds it itself.
+    expect(await uploadAndServe('uploaded-autzen.laz')).toBe('uploaded-autzen');
+  }, 120_000);
+
+  it('with a `vantage worker` connected, an upload\'s ingest tasks run on it', async () => {
+    const w = await c!.addWorker();
+    const log = path.join(w.dir, `${w.name}.log`);
+    expect(fs.readFileSync(log, 'utf8')).not.toMatch(/task done/);
+    expect(await uploadAndServe('queued-autzen.laz')).toBe('queued-autzen');
+    // The worker ran the ingest's tasks (distribution parts, chunks, merges), one line per task in its log.
+    expect(fs.readFileSync(log, 'utf8')).toMatch(/task done: /);
   }, 120_000);
 });

@@ -80,7 +80,7 @@ export interface ServerOptions {
    */
   remote?: RemoteKernels & { close(): Promise<void> };
   /** The settings an upload's ingest thread publishes with (openServer's --storage / --db; see @vantage/uploads). */
-  uploadsCluster?: { storage?: string; db?: string };
+  uploadsCluster?: { storage?: string; db?: string; redis?: string };
 }
 
 /** Cluster mode (README "Cluster mode"): the shared services instead of the store folder's files. */
@@ -128,7 +128,7 @@ export async function openServer(opts: ServerOptions & ClusterServerOptions): Pr
     // OGC jobs' kernel tasks on the cluster's workers (through the queue, their data in the shared storage);
     // loaded only here: the embedded default does not pay for BullMQ and the AWS SDK.
     remote = opts.remote ?? (opts.redis && opts.storage ? (await (await import('@vantage/pipeline/cluster')).clusterKernelsFor({ redis: opts.redis, storage: opts.storage })) ?? undefined : undefined);
-    server = createServer({ ...opts, store, jobsDb, uploadsDb, accessDb, pubsub, remote, catalogRefreshMs: opts.db ? CATALOG_REFRESH_MS : undefined, uploadsCluster: { storage: opts.storage, db: opts.db } });
+    server = createServer({ ...opts, store, jobsDb, uploadsDb, accessDb, pubsub, remote, catalogRefreshMs: opts.db ? CATALOG_REFRESH_MS : undefined, uploadsCluster: { storage: opts.storage, db: opts.db, redis: opts.redis } });
   } catch (e) {
     // createServer may have closed it already (a failure after the store was in use): the first error is the one to tell.
     await jobsDb?.close().catch(() => undefined);

@@ -31,9 +31,10 @@ export interface QueueOptions {
   /**
    * Cluster mode (openServer's --storage / --db): the ingest thread publishes through `Store.connect` with these
    * (payloads into the shared storage, catalog rows into PostgreSQL), so every replica serves the upload; the S3
-   * credentials come from the environment, as the server's. Unset: `Store.open` of the store folder, as always.
+   * credentials come from the environment, as the server's. With `redis` too, its tasks go to the `vantage
+   * worker` processes when one is connected (ingest-worker.ts). Unset: `Store.open` of the store folder, as always.
    */
-  cluster?: { storage?: string; db?: string };
+  cluster?: { storage?: string; db?: string; redis?: string };
 }
 
 /** Runs of an upload's verification and ingest in all, counting the first: then a restart gives it up. */
@@ -159,7 +160,7 @@ export class IngestQueue {
       r = await this.pool.run({
         storeDir: this.o.storeDir, dbFile: this.o.db.file, uploadId: row.id, file, dataset, name: row.name ?? row.filename,
         ...(row.crs ? { crs: row.crs } : {}), workers: this.o.workers, memory: this.o.memory, total, stop: this.stop.buffer as SharedArrayBuffer,
-        ...(this.o.cluster?.storage || this.o.cluster?.db ? { cluster: { storage: this.o.cluster.storage, db: this.o.cluster.db } } : {}),
+        ...(this.o.cluster?.storage || this.o.cluster?.db ? { cluster: { storage: this.o.cluster.storage, db: this.o.cluster.db, redis: this.o.cluster.redis } } : {}),
       });
     } catch (e) {
       // A cancel made through another server process shows in the database only.

@@ -50,7 +50,7 @@ export interface UploadsOptions {
    * (payloads into the shared storage, catalog rows into PostgreSQL), so every replica serves the upload; the S3
    * credentials come from the environment, as the server's. Unset: `Store.open` of the store folder, as always.
    */
-  cluster?: { storage?: string; db?: string };
+  cluster?: { storage?: string; db?: string; redis?: string };
 }
 
 /** What the client said at creation, checked, waiting for tus to name the upload. */
