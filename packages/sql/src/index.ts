@@ -10,6 +10,7 @@ import type { SqlDb } from './types.ts';
 
 export type { Migration, Row, Sql, SqlDb, SqlValue } from './types.ts';
 export { migrate, migrateSync, schemaVersion } from './migrate.ts';
+export { insertMany, insertValuesSql } from './bulk.ts';
 export { isPostgresUrl, isUniqueViolation, migrationSql, redactUrl, sqlErrorKind, toPostgresPlaceholders, type Dialect, type SqlErrorKind } from './dialect.ts';
 export { PostgresDb } from './postgres.ts';
 export { SqliteDb } from './sqlite.ts';

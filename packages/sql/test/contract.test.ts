@@ -8,7 +8,7 @@ import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { startPostgres, type RunningPostgres } from '@vantage/cluster';
 import Database from 'better-sqlite3';
-import { migrate, migrateSync, migrationSql, openSql, openSqliteSync, schemaVersion, sqlErrorKind, toPostgresPlaceholders, type SqlDb } from '@vantage/sql';
+import { insertMany, migrate, migrateSync, migrationSql, openSql, openSqliteSync, schemaVersion, sqlErrorKind, toPostgresPlaceholders, type SqlDb } from '@vantage/sql';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-sql-'));
 let pg: RunningPostgres;
@@ -80,6 +80,18 @@ describe.each(drivers)('%s', (dialect, open) => {
       const dup = await db.run('INSERT INTO items (name) VALUES (?)', ['a']).catch((e) => e);
       expect(sqlErrorKind(dup)).toBe('unique');
       expect(String(dup.message)).toContain('INSERT INTO items (name) VALUES');
+    }));
+
+  it('insertMany keeps every value as it was (quotes, braces, NULL, floats, big integers, bytes)', () =>
+    withDb(async (db) => {
+      await migrate(db, 'bulk', ['CREATE TABLE b (id INTEGER NOT NULL, name TEXT, v REAL, f INT32 NOT NULL, data BLOB)']);
+      const names = ['plain', 'a "quoted", {braced} \\ back\\slash', 'NULL', '', 'ünï ✓', null];
+      const rows = Array.from({ length: 1203 }, (_v, i) => [2 ** 50 + i, names[i % names.length], i % 7 ? i / 3 : null, i % 2 === 0, i % 5 ? Buffer.from([i & 255, 0, 92, 34]) : null]);
+      expect(await insertMany(db, 'b', ['id', 'name', 'v', 'f', 'data'], rows)).toBe(rows.length);
+      const back = await db.all<{ id: number; name: string | null; v: number | null; f: number; data: Buffer | null }>('SELECT id, name, v, f, data FROM b ORDER BY id');
+      expect(back.map((r) => [r.id, r.name, r.v, r.f, r.data])).toEqual(rows.map((r) => [r[0], r[1], r[2], r[3] ? 1 : 0, r[4]]));
+      await expect(insertMany(db, 'b', ['id', 'nope'], [[1, 2]])).rejects.toThrow(/nope/);
+      await expect(insertMany(db, 'b', ['id'], [[1, 2]])).rejects.toThrow(/row 0 has 2 values for 1 columns/);
     }));
 
   it("keeps '?' inside string literals", () =>

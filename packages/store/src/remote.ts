@@ -5,13 +5,9 @@
  * (what sqlite's BEGIN IMMEDIATE does for the embedded catalog), and replicas see the change with one read.
  */
 import os from 'node:os';
-import type { Sql, SqlDb, SqlValue } from '@vantage/sql';
+import { insertMany, insertValuesSql, type Sql, type SqlDb, type SqlValue } from '@vantage/sql';
 import type { DatasetMeta, NodeRecord } from './catalog.ts';
 import type { LayerMeta, LayerNodeRecord } from './layers.ts';
-
-/** Node rows per INSERT: 15 values each, under PostgreSQL's 65535 parameters and sqlite's 32766. */
-const NODE_BATCH = 1000;
-const LAYER_NODE_BATCH = 2000;
 
 export const NODE_COLUMNS = ['dataset_id', 'key', 'level', 'num_points', 'byte_offset', 'byte_size', 'minx', 'miny', 'minz', 'maxx', 'maxy', 'maxz', 'spacing', 'geometric_error', 'child_mask'] as const;
 export const LAYER_COLUMNS = ['dataset_id', 'name', 'version', 'dataset_dir', 'meta', 'run_id', 'created_at'] as const;
@@ -24,19 +20,8 @@ export const nodeValues = (datasetId: string, n: NodeRecord): SqlValue[] => [dat
 export const datasetValues = (meta: DatasetMeta): SqlValue[] => [meta.id, meta.name, JSON.stringify(meta), meta.pointCount, meta.nodeCount, meta.bytes,
   meta.frame, meta.quadKey, meta.footprint[0], meta.footprint[1], meta.footprint[2], meta.footprint[3], meta.createdAt];
 
-/** `INSERT INTO table (cols) VALUES (?, …), (?, …)` for `rows` rows. */
-export function insertSql(table: string, columns: readonly string[], rows: number): string {
-  const one = `(${columns.map(() => '?').join(', ')})`;
-  return `INSERT INTO ${table} (${columns.join(', ')}) VALUES ${Array.from({ length: rows }, () => one).join(', ')}`;
-}
-
-/** Inserts rows in batches (one statement per batch: a round trip each, not one per row). */
-export async function insertRows(sql: Sql, table: string, columns: readonly string[], rows: SqlValue[][], batch: number): Promise<void> {
-  for (let i = 0; i < rows.length; i += batch) {
-    const part = rows.slice(i, i + batch);
-    await sql.run(insertSql(table, columns, part.length), part.flat());
-  }
-}
+/** One row's INSERT (the replica's prepared statements); many rows go through insertMany. */
+export const insertSql = insertValuesSql;
 
 async function bump(tx: Sql): Promise<void> {
   await tx.run('UPDATE catalog_state SET version = version + 1 WHERE id = 1');
@@ -57,7 +42,8 @@ export class RemoteCatalog {
       const previous = await currentDataset(tx, meta.id);
       await tx.run('DELETE FROM datasets WHERE id = ?', [meta.id]);
       await tx.run(insertSql('datasets', DATASET_COLUMNS, 1), datasetValues(meta));
-      await insertRows(tx, 'nodes', NODE_COLUMNS, nodes.map((n) => nodeValues(meta.id, n)), NODE_BATCH);
+      // One unnest statement per 50 000 rows on PostgreSQL (bulk.ts: ~2× the multi-row VALUES it replaced).
+      await insertMany(tx, 'nodes', NODE_COLUMNS, nodes.map((n) => nodeValues(meta.id, n)));
       return previous;
     });
   }
@@ -84,7 +70,7 @@ export class RemoteCatalog {
       const previous = await currentLayer(tx, ds!, meta.name);
       await tx.run('DELETE FROM layers WHERE dataset_id = ? AND name = ?', [meta.datasetId, meta.name]);
       await tx.run(insertSql('layers', LAYER_COLUMNS, 1), [meta.datasetId, meta.name, meta.version, meta.datasetDir, JSON.stringify(meta), meta.runId, meta.createdAt]);
-      await insertRows(tx, 'layer_nodes', LAYER_NODE_COLUMNS, nodes.map((n) => [meta.datasetId, meta.name, n.key, n.numPoints, n.byteOffset, n.byteSize]), LAYER_NODE_BATCH);
+      await insertMany(tx, 'layer_nodes', LAYER_NODE_COLUMNS, nodes.map((n) => [meta.datasetId, meta.name, n.key, n.numPoints, n.byteOffset, n.byteSize]));
       return previous;
     });
   }
