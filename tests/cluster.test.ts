@@ -157,6 +157,8 @@ describe('cluster mode: S3 + PostgreSQL + Redis, 2 replicas behind nginx', () =>
     expect(single.status, single.stderr).toBe(0);
     const clustered = run(path.join(tmp, 'classified-cluster.laz'), { ...SINGLE, ...c!.env });
     expect(clustered.status, clustered.stderr).toBe(0);
+    // Its kernel tasks did go to the workers (not this host's threads).
+    expect(JSON.parse(clustered.stdout).results.cluster.kernelTasks).toBeGreaterThan(0);
     const a = fs.readFileSync(path.join(tmp, 'classified-single.laz'));
     const b = fs.readFileSync(path.join(tmp, 'classified-cluster.laz'));
     expect(b.length).toBe(a.length);
