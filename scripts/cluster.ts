@@ -13,7 +13,7 @@
  */
 import fs from 'node:fs';
 import path from 'node:path';
-import { NGINX_STATUS_PATH, clusterPort, httpAnswers, redisPing, startLocalCluster, stopPid, stopPostgres, stopRedis, tcpOpen } from '@vantage/cluster';
+import { NGINX_STATUS_PATH, alive, clusterPort, httpAnswers, redisPing, startLocalCluster, stopPid, stopPostgres, stopRedis, tcpOpen } from '@vantage/cluster';
 
 type Kind = 'seaweedfs' | 'postgres' | 'redis' | 'nginx' | 'server' | 'worker';
 interface Part { name: string; kind: Kind; url: string; pid: number; dir: string }
@@ -28,15 +28,6 @@ const count = (name: string, dflt: number, min: number): number => {
   const n = Number(v);
   if (!Number.isInteger(n) || n < min || n > 32) throw new Error(`${name} must be a whole number ${min}…32, got "${v}"`);
   return n;
-};
-
-const alive = (pid: number): boolean => {
-  try {
-    process.kill(pid, 0);
-    return true;
-  } catch {
-    return false;
-  }
 };
 
 const portOf = (url: string): number => Number(new URL(url.replace(/^(postgres|redis)/, 'http')).port);

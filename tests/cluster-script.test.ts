@@ -9,21 +9,12 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { afterAll, describe, expect, it } from 'vitest';
-import { freePort } from '@vantage/cluster';
+import { alive, freePort } from '@vantage/cluster';
 import { REPO_ROOT } from './data.ts';
 
 const dir = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-cluster-sh-'));
 
 interface Part { name: string; pid: number; url: string }
-const alive = (pid: number): boolean => {
-  try {
-    process.kill(pid, 0);
-    return true;
-  } catch {
-    return false;
-  }
-};
-
 describe('scripts/cluster.sh', () => {
   let env: NodeJS.ProcessEnv;
   const sh = (cmd: string) => spawnSync('bash', ['scripts/cluster.sh', cmd], { cwd: REPO_ROOT, env, encoding: 'utf8', timeout: 150_000 });

@@ -20,6 +20,7 @@ import { freePort, startLocalCluster } from '@vantage/cluster';
 import { ingest } from '@vantage/lod';
 import { Store } from '@vantage/store';
 import { REPO_ROOT } from '../data.ts';
+import { describePayloads, nodeUrls } from './node-urls.ts';
 
 interface CannonResult {
   requests: { average: number }; latency: { p50: number; p99: number }; throughput: { average: number };
@@ -73,16 +74,10 @@ try {
   const meta = reader.getDataset('scene')!;
   const version = meta.dir.split('@')[1];
   const nodes = reader.nodes('scene').filter((n) => n.byteSize > 0);
-  const totalBytes = nodes.reduce((s, n) => s + n.byteSize, 0);
   await reader.close();
-  console.error(`${meta.pointCount.toLocaleString('en-US')} points, ${nodes.length} node payloads, ${(totalBytes / 2 ** 20).toFixed(1)} MiB, mean ${(totalBytes / nodes.length / 1024).toFixed(1)} KiB`);
+  console.error(describePayloads(meta.pointCount, nodes));
 
-  let seed = 0x9e3779b9;
-  const rand = (): number => {
-    seed ^= seed << 13; seed ^= seed >>> 17; seed ^= seed << 5;
-    return (seed >>> 0) / 2 ** 32;
-  };
-  const urls = Array.from({ length: 4096 }, () => `/api/datasets/scene/v/${version}/nodes/${nodes[Math.floor(rand() * nodes.length)].key}`);
+  const urls = nodeUrls('scene', version, nodes);
   // Every replica must answer before it is measured (the catalog refresh is 1 s).
   for (const s of c.servers) {
     for (let i = 0; ; i++) {

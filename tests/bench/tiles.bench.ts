@@ -18,6 +18,7 @@ import path from 'node:path';
 import { createRequire } from 'node:module';
 import { Store } from '@vantage/store';
 import { REPO_ROOT } from '../data.ts';
+import { describePayloads, nodeUrls } from './node-urls.ts';
 
 // autocannon ships no type declarations: the few result fields used here.
 interface CannonResult {
@@ -125,15 +126,10 @@ const payload = fs.readFileSync(store.nodesFile('scene'));
 for (const n of nodes) fs.writeFileSync(path.join(nodeDir, n.key), payload.subarray(n.byteOffset, n.byteOffset + n.byteSize));
 store.close();
 const totalBytes = nodes.reduce((s, n) => s + n.byteSize, 0);
-console.error(`${meta.pointCount.toLocaleString('en-US')} points, ${nodes.length} node payloads, ${(totalBytes / 2 ** 20).toFixed(1)} MiB, mean ${(totalBytes / nodes.length / 1024).toFixed(1)} KiB`);
+console.error(describePayloads(meta.pointCount, nodes));
 
 // The same pseudo-random sequence of node URLs for both servers (xorshift, fixed seed).
-let seed = 0x9e3779b9;
-const rand = (): number => {
-  seed ^= seed << 13; seed ^= seed >>> 17; seed ^= seed << 5;
-  return (seed >>> 0) / 2 ** 32;
-};
-const urls = Array.from({ length: 4096 }, () => `/api/datasets/scene/v/${version}/nodes/${nodes[Math.floor(rand() * nodes.length)].key}`);
+const urls = nodeUrls('scene', version, nodes);
 
 // ---- servers ----
 let nginx: ChildProcess | undefined;

@@ -9,7 +9,7 @@ export { decodeRecords, encodeRecords, recordFields, type RecordField, type Reco
 export { readHeader } from './read-header.ts';
 export { boundsUsable, type LasHeader, type LaszipInfo, type LaszipItem } from './header.ts';
 export { crsFromVlrs, parseWkt, wktInfo, parseGeoKeys } from './crs.ts';
-export { openPointFile, boundsWarnings, type PointFileReader, type ReadOptions, type OpenOptions } from './reader.ts';
+export { openPointFile, boundsWarnings, gridToReal, type PointFileReader, type ReadOptions, type OpenOptions } from './reader.ts';
 export { createPointWriter, RecordStats, type PointWriter, type WriterOptions } from './writer.ts';
 // For writers of other layouts on the same header and VLR rules (@vantage/export's COPC writer).
 export { buildHeader, prepareFile, vlrBytes, type FileLayout, type PreparedFile } from './writer.ts';

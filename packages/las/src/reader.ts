@@ -146,7 +146,8 @@ function recordBounds(data: Uint8Array, count: number, rl: number, grid: number[
   grid[0] = x0; grid[1] = y0; grid[2] = z0; grid[3] = x1; grid[4] = y1; grid[5] = z1;
 }
 
-function gridToReal(h: Pick<LasHeader, 'scale' | 'offset'>, grid: number[]): Bounds3 | undefined {
+/** Real bounds of X/Y/Z grid bounds (minima then maxima), undefined for none: what a file reader reports (the generated-scene source too). */
+export function gridToReal(h: Pick<LasHeader, 'scale' | 'offset'>, grid: number[]): Bounds3 | undefined {
   if (!(grid[0]! <= grid[3]!)) return undefined;
   const real = (k: number, v: number): number => v * h.scale[k]! + h.offset[k]!;
   // a negative scale turns the grid's minimum into the real maximum

@@ -6,7 +6,7 @@
  * own part of the scene (sceneParts): generation runs on the workers, in parallel, and a part's points are
  * the same whichever worker generates it, so the nodes are the same whatever the number of workers.
  */
-import { crsFromVlrs, dimensionsFor, encodeRecords, pointFormatSize, type Bounds3, type LasHeader, type PointChunk, type PointFileReader } from '@vantage/las';
+import { crsFromVlrs, dimensionsFor, encodeRecords, gridToReal, pointFormatSize, type Bounds3, type LasHeader, type PointChunk, type PointFileReader } from '@vantage/las';
 import { SCENE_PART_POINTS, describeScene, generateScenePart, sceneParts, type SceneOptions } from '@vantage/scene';
 import { Distributor, regrid, type DistributeResult, type DistributeTask } from './distribute.ts';
 
@@ -101,15 +101,6 @@ function widen(grid: number[], c: PointChunk): void {
     if (z < z0) z0 = z; if (z > z1) z1 = z;
   }
   grid[0] = x0; grid[1] = y0; grid[2] = z0; grid[3] = x1; grid[4] = y1; grid[5] = z1;
-}
-
-/** Real bounds of grid bounds, computed as a file reader computes them (the same doubles). */
-function gridToReal(h: Pick<LasHeader, 'scale' | 'offset'>, grid: number[]): Bounds3 | undefined {
-  if (!(grid[0]! <= grid[3]!)) return undefined;
-  const real = (k: number, v: number): number => v * h.scale[k]! + h.offset[k]!;
-  const lo = [0, 1, 2].map((k) => Math.min(real(k, grid[k]!), real(k, grid[k + 3]!)));
-  const hi = [0, 1, 2].map((k) => Math.max(real(k, grid[k]!), real(k, grid[k + 3]!)));
-  return { min: lo as [number, number, number], max: hi as [number, number, number] };
 }
 
 /** Points per batch a part generates and distributes at a time (9 MiB of records). */

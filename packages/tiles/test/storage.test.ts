@@ -18,6 +18,7 @@ import type { CachedBlobStore } from '@vantage/storage';
 import { Store, encodeLayerNode, type DatasetMeta, type LayerMeta, type LayerNodeRecord, type NodeRecord } from '@vantage/store';
 import { createTileRouter, type TileRouter } from '../src/index.ts';
 import { sharedData } from '../../../tests/data.ts';
+import { rawGet, type RawResponse } from '../../../tests/http.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-tiles-storage-'));
 let sw: SeaweedfsService;
@@ -25,19 +26,8 @@ let local: Store, publisher: Store, remote: Store;
 let meta: DatasetMeta, layer: LayerMeta;
 const servers: { server: http.Server; router: TileRouter; port: number }[] = [];
 
-interface Res { status: number; headers: http.IncomingHttpHeaders; body: Buffer }
-function get(port: number, p: string, headers: Record<string, string> = {}): Promise<Res> {
-  return new Promise((resolve, reject) => {
-    const req = http.request({ host: '127.0.0.1', port, path: p, headers }, (res) => {
-      const chunks: Buffer[] = [];
-      res.on('data', (c: Buffer) => chunks.push(c));
-      res.on('end', () => resolve({ status: res.statusCode!, headers: res.headers, body: Buffer.concat(chunks) }));
-      res.on('error', reject);
-    });
-    req.on('error', reject);
-    req.end();
-  });
-}
+type Res = RawResponse;
+const get = (port: number, p: string, headers: Record<string, string> = {}): Promise<Res> => rawGet(port, p, headers);
 
 /** A server as apps/server runs it: the node fast path ahead of express. */
 async function serve(store: Store): Promise<number> {

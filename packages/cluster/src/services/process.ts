@@ -112,7 +112,8 @@ export function spawnService(o: SpawnOptions): ServiceProcess {
   };
 }
 
-const alive = (pid: number): boolean => {
+/** Whether a process of this pid exists (signal 0: nothing is sent). */
+export const alive = (pid: number): boolean => {
   try {
     process.kill(pid, 0);
     return true;
