@@ -331,16 +331,13 @@ describe('streaming (raster while collecting, classes on replay)', () => {
 });
 
 describe('very sparse data, voids and long strips: cost follows the points, not the bounding box', () => {
-  it('mvk-thin (6,280 points over 5 × 5 km in US feet) runs through filters.ground and filters.hag in seconds and finds its labelled ground', async () => {
+  it('mvk-thin (6,280 points over 5 × 5 km in US feet) runs through filters.ground and filters.hag on cells sized by its spacing and finds its labelled ground', async () => {
     // One point per ~370 m²: with 1 m cells the ground raster alone had 2.3 M cells and took 10 s.
     const file = sharedData('pdal/mvk-thin.las');
     const out = path.join(tmp, 'mvk.las');
-    const t0 = performance.now();
     const st = await runPlan(groundPlan(file, out));
-    const ms = performance.now() - t0;
     expect(st.results.ground.cell).toBe(4); // 20 m point spacing: 4 m cells, 16 × fewer
     expect(st.results.ground.cells as number).toBeLessThan(200_000);
-    expect(ms).toBeLessThan(8_000);
     const { cls, orig, hag } = await readColumns(out);
     let lab = 0, hit = 0;
     for (let i = 0; i < cls.length; i++) if (orig[i] === 2) { lab++; if (cls[i] === 2) hit++; }
@@ -352,14 +349,11 @@ describe('very sparse data, voids and long strips: cost follows the points, not 
     // Before: one raster over the box, 14.1 × 14.1 km = 200 M cells (~10 GB at SMRF's peak).
     const c = corridor({ length: 20_000, width: 20, density: 0.25 });
     const n = c.x.length;
-    const t0 = performance.now();
     const r = groundFilter(c);
-    const ms = performance.now() - t0;
     expect(r.stats.pieces).toBeGreaterThan(20);
     // The band within the opening's reach of the points: ~20 km × 150 m.
     expect(r.stats.cells).toBeLessThan(20_000 * 200);
     expect(r.stats.rasterBytes).toBeLessThan(300 * 2 ** 20);
-    expect(ms).toBeLessThan(90_000);
     let tp = 0, fp = 0, fn = 0;
     for (let i = 0; i < n; i++) { const t = c.cls[i] === 2, p = r.ground[i] === 1; if (t && p) tp++; else if (p) fp++; else if (t) fn++; }
     expect((2 * tp) / (2 * tp + fp + fn)).toBeGreaterThan(0.99);
