@@ -15,21 +15,12 @@ import { execFileSync } from 'node:child_process';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
-import { createRequire } from 'node:module';
 import { freePort, startLocalCluster } from '@vantage/cluster';
 import { ingest } from '@vantage/lod';
 import { Store } from '@vantage/store';
 import { REPO_ROOT } from '../data.ts';
-import { describePayloads, nodeUrls } from './node-urls.ts';
+import { describePayloads, driveUrls, nodeUrls, type CannonResult } from './node-urls.ts';
 
-interface CannonResult {
-  requests: { average: number }; latency: { p50: number; p99: number }; throughput: { average: number };
-  errors: number; timeouts: number; non2xx: number;
-}
-const require = createRequire(import.meta.url);
-const autocannon = require('autocannon') as (opts: Record<string, unknown>) => Promise<CannonResult>;
-// As in bench:tiles: autocannon 8 decodes every binary body as UTF-8 (caps it near 35 MB/s here); drop bodies.
-(require('autocannon/lib/pipelinedRequestsQueue.js') as { prototype: { addBody(d: unknown): void } }).prototype.addBody = () => {};
 
 const cli = path.join(REPO_ROOT, 'apps/cli/bin/vantage.js');
 const points = process.env.BENCH_POINTS ?? '3M';
@@ -89,18 +80,7 @@ try {
     }
   }
 
-  const drive = async (base: string): Promise<CannonResult> => {
-    const once = (duration: number) => {
-      let i = 0;
-      return autocannon({
-        url: base, connections, duration, pipelining: 1,
-        headers: { 'accept-encoding': 'br' },
-        requests: [{ method: 'GET', setupRequest: (req: any) => ({ ...req, path: urls[i++ % urls.length] }) }],
-      });
-    };
-    await once(2); // warm-up: JIT, keep-alive connections, each replica's payload cache from S3
-    return once(seconds);
-  };
+  const drive = (base: string): Promise<CannonResult> => driveUrls(base, urls, connections, seconds);
   // The setups interleaved, BENCH_ROUNDS times (default 3), each figure the median of its rounds: on a machine
   // whose load moves (other processes), one run of each would measure the load as much as the setup.
   const host = (u: string) => new URL(u).host;

@@ -15,22 +15,10 @@ import http from 'node:http';
 import net from 'node:net';
 import os from 'node:os';
 import path from 'node:path';
-import { createRequire } from 'node:module';
 import { Store } from '@vantage/store';
 import { REPO_ROOT } from '../data.ts';
-import { describePayloads, nodeUrls } from './node-urls.ts';
+import { describePayloads, driveUrls, nodeUrls } from './node-urls.ts';
 
-// autocannon ships no type declarations: the few result fields used here.
-interface CannonResult {
-  requests: { average: number }; latency: { p50: number; p99: number }; throughput: { average: number };
-  errors: number; timeouts: number; non2xx: number;
-}
-const require = createRequire(import.meta.url);
-const autocannon = require('autocannon') as (opts: Record<string, unknown>) => Promise<CannonResult>;
-// autocannon 8 appends every response body to a string (`req.body += chunk`): a UTF-8 decode of each binary
-// payload that caps it near 35 MB/s on this machine, far below either server. Bodies are not checked here
-// (bytes are still counted from the socket, and the payloads were compared above), so drop them.
-(require('autocannon/lib/pipelinedRequestsQueue.js') as { prototype: { addBody(d: unknown): void } }).prototype.addBody = () => {};
 
 const dir = path.join(REPO_ROOT, '.tmp', 'bench');
 fs.mkdirSync(dir, { recursive: true });
@@ -151,16 +139,7 @@ process.once('SIGTERM', onSignal);
 interface Row { server: string; reqPerS: number; p50: number; p99: number; mbPerS: number; errors: number; non2xx: number }
 
 async function drive(label: string, base: string): Promise<Row> {
-  const once = (duration: number) => {
-    let i = 0;
-    return autocannon({
-      url: base, connections, duration, pipelining: 1,
-      headers: { 'accept-encoding': 'br' },
-      requests: [{ method: 'GET', setupRequest: (req: any) => ({ ...req, path: urls[i++ % urls.length] }) }],
-    });
-  };
-  await once(2); // warm-up: JIT, page cache, fd and catalog caches
-  const r = await once(seconds);
+  const r = await driveUrls(base, urls, connections, seconds);
   return {
     server: label, reqPerS: r.requests.average, p50: r.latency.p50, p99: r.latency.p99,
     mbPerS: r.throughput.average / 1e6, errors: r.errors + r.timeouts, non2xx: r.non2xx,
