@@ -12,7 +12,11 @@
  * access ends the stream with an `access.ended` event that says why.
  *
  * Those checks read the database (async): what a stream writes goes through one promise chain per stream, so
- * its events keep their order whatever the checks' timing.
+ * its events keep their order whatever the checks' timing. A check whose reads began after a change reached
+ * this process sees every commit before that change, a revocation included: changes that arrive during one
+ * delivery share the next check instead of one check each (a burst of N changes costs a stream two checks,
+ * not N). Ten editors on one workspace, each with a stream (tests/access.test.ts "ten users"): see the
+ * figures in the commit that made this.
  */
 import type { IncomingMessage, ServerResponse } from 'node:http';
 import type { Change, ChangeHub } from './hub.ts';
@@ -56,6 +60,8 @@ interface Stream {
   closed: boolean;
   /** What the stream does next waits for what it does now (writes in order). */
   chain: Promise<void>;
+  /** The latest check: when its reads began (performance.now()) and its outcome. */
+  checked: { at: number; ok: Promise<boolean> } | null;
   unsubscribe(): void;
 }
 
@@ -79,13 +85,15 @@ export class ChangeStreams {
   serve(req: IncomingMessage, res: ServerResponse, opened: Principal, workspaceId: string, from: number): void {
     res.writeHead(200, { 'Content-Type': 'text/event-stream; charset=utf-8', 'Cache-Control': 'no-store', Connection: 'keep-alive', 'X-Accel-Buffering': 'no' });
     res.write(`retry: 1000\n: stream of workspace ${workspaceId} from change ${from}\n\n`);
-    const s: Stream = { req, res, opened, workspaceId, last: from, held: [], lastWrite: Date.now(), closed: false, chain: Promise.resolve(), unsubscribe: () => {} };
+    const s: Stream = { req, res, opened, workspaceId, last: from, held: [], lastWrite: Date.now(), closed: false, chain: Promise.resolve(), checked: null, unsubscribe: () => {} };
     this.streams.add(s);
     s.unsubscribe = this.deps.hub.subscribe(workspaceId, (c) => {
+      // Committed before now: a check that begins from now on sees what was committed before it.
+      const at = performance.now();
       // Presence is about now: it does not wait for the replay (and has no place in the sequence).
-      if (c.ephemeral) void this.then(s, () => this.deliverEphemeral(s, c.event));
+      if (c.ephemeral) void this.then(s, () => this.deliverEphemeral(s, c.event, at));
       else if (s.held) s.held.push(c);
-      else void this.then(s, () => this.deliver(s, [c]));
+      else void this.then(s, () => this.deliver(s, [c], at));
     });
     if (!this.timer) {
       this.timer = setInterval(() => this.tick(), this.checkMs);
@@ -98,7 +106,8 @@ export class ChangeStreams {
 
   /** Re-check every stream now (after a logout, a revocation, a disabled user… in this process). */
   recheck(): Promise<void> {
-    return Promise.all([...this.streams].map((s) => this.then(s, async () => { await this.check(s); }))).then(() => {});
+    const at = performance.now();
+    return Promise.all([...this.streams].map((s) => this.then(s, async () => { await this.check(s, at); }))).then(() => {});
   }
 
   /** End every stream, telling the clients why (e.g. the server stops). */
@@ -121,6 +130,7 @@ export class ChangeStreams {
     for (;;) {
       if (s.closed) return;
       let page: Awaited<ReturnType<Workspaces['changesSince']>>;
+      const at = performance.now();
       try {
         page = await this.deps.workspaces.changesSince(s.last, s.workspaceId, this.pageSize);
       } catch {
@@ -129,7 +139,7 @@ export class ChangeStreams {
         return;
       }
       let ok = false;
-      await this.then(s, async () => { ok = await this.deliver(s, page); });
+      await this.then(s, async () => { ok = await this.deliver(s, page, at); });
       if (!ok) return;
       if (page.length < this.pageSize) break;
       // Let the client drain (and the server do other work) before the next page.
@@ -143,14 +153,15 @@ export class ChangeStreams {
     // deliveries queue behind it on the stream's chain.
     const held = s.held ?? [];
     s.held = null;
-    void this.then(s, () => this.deliver(s, held));
+    const at = performance.now();
+    void this.then(s, () => this.deliver(s, held, at));
   }
 
-  /** Send the changes after the stream's position; false when the stream has ended. */
-  private async deliver(s: Stream, changes: readonly { seq: number; event: Record<string, unknown> }[]): Promise<boolean> {
+  /** Send the changes (known here at `at`) after the stream's position; false when the stream has ended. */
+  private async deliver(s: Stream, changes: readonly { seq: number; event: Record<string, unknown> }[], at: number): Promise<boolean> {
     if (s.closed) return false;
     if (!changes.some((c) => c.seq > s.last)) return true;
-    if (!(await this.check(s))) return false;
+    if (!(await this.check(s, at))) return false;
     const fresh = changes.filter((c) => c.seq > s.last);
     if (!fresh.length) return true;
     let out = '';
@@ -162,20 +173,31 @@ export class ChangeStreams {
   }
 
   /** An event that is not stored (presence): no SSE id, so a resume's position is not moved by it. */
-  private async deliverEphemeral(s: Stream, event: Record<string, unknown>): Promise<void> {
-    if (s.closed || !(await this.check(s))) return;
+  private async deliverEphemeral(s: Stream, event: Record<string, unknown>, at: number): Promise<void> {
+    if (s.closed || !(await this.check(s, at))) return;
     s.res.write(`event: ${String(event.type)}\ndata: ${JSON.stringify(event)}\n\n`);
     s.lastWrite = Date.now();
   }
 
-  /** Whether the stream's credentials still give access; ends it (and returns false) when not. */
-  private async check(s: Stream): Promise<boolean> {
+  /**
+   * Whether the stream's credentials still give access as of `since` (a check whose reads began at or after
+   * it is reused; otherwise one begins now); ends the stream (and returns false) when not.
+   */
+  private async check(s: Stream, since: number): Promise<boolean> {
     if (s.res.writableEnded || s.res.destroyed) this.drop(s); // ended by someone else (e.g. a stopping server)
     if (s.closed) return false;
-    const why = await this.reason(s);
-    if (s.closed) return false;
-    if (why) this.finish(s, why);
-    return !why;
+    if (!s.checked || s.checked.at < since) {
+      const at = performance.now();
+      const ok = this.reason(s).then((why) => {
+        if (why) this.finish(s, why);
+        return !why;
+      });
+      s.checked = { at, ok };
+      // A failed check is not reused: the next delivery asks again (this one cuts the stream through then()).
+      ok.catch(() => { if (s.checked?.ok === ok) s.checked = null; });
+    }
+    const ok = await s.checked.ok;
+    return ok && !s.closed;
   }
 
   private async reason(s: Stream): Promise<StreamEnd | null> {
@@ -206,9 +228,10 @@ export class ChangeStreams {
 
   private tick(): void {
     const t = Date.now();
+    const at = performance.now();
     for (const s of [...this.streams]) {
       void this.then(s, async () => {
-        if (!(await this.check(s))) return;
+        if (!(await this.check(s, at))) return;
         if (t - s.lastWrite >= KEEP_ALIVE_MS) { s.res.write(': keep-alive\n\n'); s.lastWrite = t; }
       });
     }

@@ -10,8 +10,12 @@ import { afterAll, beforeAll, expect, it } from 'vitest';
 import { startPostgres, type RunningPostgres } from '@vantage/cluster';
 import { migrate, migrationSql, openSql, type Migration, type SqlDb } from '@vantage/sql';
 import { MIGRATIONS } from '../src/db.ts';
-import { SHIPPED_POSTGRES_1, SHIPPED_SQLITE_1 } from './step1-as-shipped.ts';
 
+// Step 1 exactly as it shipped before it was one portable text (commit 492af1f: a sqlite and a PostgreSQL
+// text). Existing databases ran these; the portable text must give the same schema.
+const shipped = (dialect: string) => fs.readFileSync(new URL(`./step1-shipped.${dialect}.sql`, import.meta.url), 'utf8');
+const SHIPPED_SQLITE_1 = shipped('sqlite');
+const SHIPPED_POSTGRES_1 = shipped('postgres');
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-access-schema-'));
 let pg: RunningPostgres;
 const SHIPPED: Migration[] = [{ sqlite: SHIPPED_SQLITE_1, postgres: SHIPPED_POSTGRES_1 }, ...MIGRATIONS.slice(1)];
