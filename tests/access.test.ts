@@ -723,6 +723,22 @@ describe('change streams end with the credential', () => {
     const ms = vs.access.streams.checkMs * 2 + 500;
     await Promise.all([endsWith(byToken, 'token_revoked', ms), endsWith(byLink, 'link_revoked', ms)]);
   });
+
+  it('in a burst of changes, a token revoked by another process ends the stream at the next change: nothing committed after it is sent', async () => {
+    const t = await member();
+    const s = openStream(`/api/workspaces/${t.ws}/events`, { authorization: `Bearer ${t.token}` });
+    await s.ready;
+    const burst = (n: number, tag: string) => Promise.all(Array.from({ length: n }, (_, i) => as('owner', 'POST', `/api/workspaces/${t.ws}/elements`, { json: note(`${tag} ${i}`) })));
+    // Checks are shared by the changes that arrive during one delivery: the revocation lands mid-burst.
+    const before = burst(20, 'before');
+    await new Promise((r) => setTimeout(r, 20));
+    await vs.access.db.run('DELETE FROM api_tokens WHERE id = ?', [t.tokenId]);
+    const after = await burst(5, 'after');
+    await before;
+    await endsWith(s, 'token_revoked', vs.access.streams.checkMs * 2 + 500);
+    expect(after.every((r) => r.status === 201)).toBe(true);
+    for (const r of after) expect(s.state.has(r.body.id)).toBe(false);
+  });
 });
 
 describe('memberships through share links', () => {
