@@ -3,6 +3,7 @@
  * (started here in a temp folder, through @vantage/cluster), by the catalog's previous insert (multi-row
  * VALUES, 1 000 rows = 15 000 parameters per statement) and by @vantage/sql `insertMany` (unnest of one
  * array per column), then `RemoteCatalog.publishDataset` end to end. Also sqlite's insertMany for scale.
+ * Figures (2-core VM, load 9–13): see packages/sql/src/bulk.ts.
  *   node --import tsx tests/bench/sql-insert.bench.ts [nodes=200000]
  */
 import fs from 'node:fs';

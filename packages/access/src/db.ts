@@ -2,9 +2,10 @@
  * The access database: users, sessions, API tokens, dataset rights, workspaces and their elements, share
  * links and the change feed. On sqlite (`<storeDir>/access.sqlite`, the embedded default) or PostgreSQL
  * (schema `access`) through @vantage/sql: one migration set for both, run in order at open (`migrate`:
- * sqlite's user_version stays the schema version, so existing files are upgraded in place). Where the two
- * must differ (case-insensitive names, the feed's sequence, ms times as BIGINT, JSON functions, bytea) a step
- * is written once per dialect; the service code is the same SQL for both.
+ * sqlite's user_version stays the schema version, so existing files are upgraded in place). Step 1 is one
+ * portable text that @vantage/sql's dialect translates (CITEXT names, BIGINT ms times, the feed's seq); where a
+ * later step differs (JSON functions, bytea) it is written once per dialect; the service code is the same SQL
+ * for both.
  */
 import { isPostgresUrl, isUniqueViolation, migrate, openSql, type Migration, type Sql, type SqlDb } from '@vantage/sql';
 import fs from 'node:fs';

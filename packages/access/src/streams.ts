@@ -15,8 +15,8 @@
  * its events keep their order whatever the checks' timing. A check whose reads began after a change reached
  * this process sees every commit before that change, a revocation included: changes that arrive during one
  * delivery share the next check instead of one check each (a burst of N changes costs a stream two checks,
- * not N). Ten editors on one workspace, each with a stream (tests/access.test.ts "ten users"): see the
- * figures in the commit that made this.
+ * not N). Ten editors on one workspace, each with a stream (tests/access.pg.test.ts -t "ten users", the
+ * 2-core VM at load ~10): 38.7 s with a check per change, 13.7–17.4 s with shared checks (sqlite 12 s).
  */
 import type { IncomingMessage, ServerResponse } from 'node:http';
 import type { Change, ChangeHub } from './hub.ts';

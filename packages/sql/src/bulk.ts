@@ -3,8 +3,11 @@
  *
  * PostgreSQL: one `INSERT … SELECT * FROM unnest($1::type[], $2::type[], …)` per 50 000 rows — a column's
  * values travel as one array parameter, so the statement is short and parsed once, instead of a VALUES list
- * of 15 000 placeholders per 1 000 rows. Measured on the catalog's node rows (15 columns, one local server,
- * `node --import tsx tests/bench/sql-insert.bench.ts`): see that file's header for the figures.
+ * of 15 000 placeholders per 1 000 rows, and the array literals are written here (pg's own serialiser cost 2.9
+ * s per 200 000 rows). Catalog node rows (15 columns), 200 000 per transaction, one local server, on the
+ * 2-core VM at load 9–13 (`node --import tsx tests/bench/sql-insert.bench.ts`): VALUES ×1000 13.7–19.4 k
+ * rows/s, insertMany 21–23 k rows/s, publishDataset end to end 27–33 k rows/s (the rest is the server's
+ * index and foreign-key work per row).
  * sqlite: multi-row VALUES statements (kept prepared by the driver: the same text for every full batch),
  * under its 32 766-parameter limit.
  */
