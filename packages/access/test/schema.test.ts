@@ -1,8 +1,9 @@
 /**
  * Step 1 of the access migrations is one portable text now (dialect.ts translates it): the schema it makes
- * must be the one the two texts that shipped made — sqlite byte for byte (sqlite_master), PostgreSQL column
+ * must be the one the two texts that shipped made — sqlite byte for byte (the same text), PostgreSQL column
  * for column, constraint for constraint, index for index (what `\d` shows, from the catalogs).
  */
+import crypto from 'node:crypto';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
@@ -13,12 +14,14 @@ import { MIGRATIONS } from '../src/db.ts';
 
 // Step 1 exactly as it shipped before it was one portable text (commit 492af1f: a sqlite and a PostgreSQL
 // text). Existing databases ran these; the portable text must give the same schema.
-const shipped = (dialect: string) => fs.readFileSync(new URL(`./step1-shipped.${dialect}.sql`, import.meta.url), 'utf8');
-const SHIPPED_SQLITE_1 = shipped('sqlite');
+const shipped = (dialect: 'postgres') => fs.readFileSync(new URL(`./step1-shipped.${dialect}.sql`, import.meta.url), 'utf8');
+// sqlite's text is kept as its SHA-256 only: the portable text must give exactly it, and then a new file is
+// made exactly as before (its sqlite_master is that text).
+const SHIPPED_SQLITE_1_SHA256 = '81739f9ee5411f9d6fd2ee167cee8e491ad79ccc4fc962fb230d44b2ecf1fc3b';
 const SHIPPED_POSTGRES_1 = shipped('postgres');
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-access-schema-'));
 let pg: RunningPostgres;
-const SHIPPED: Migration[] = [{ sqlite: SHIPPED_SQLITE_1, postgres: SHIPPED_POSTGRES_1 }, ...MIGRATIONS.slice(1)];
+const SHIPPED: Migration[] = [{ sqlite: migrationSql(MIGRATIONS[0], 'sqlite'), postgres: SHIPPED_POSTGRES_1 }, ...MIGRATIONS.slice(1)];
 
 beforeAll(async () => {
   pg = await startPostgres({ dir: path.join(tmp, 'pg') });
@@ -38,13 +41,10 @@ async function schemaOf(target: string, steps: Migration[], describe: (db: SqlDb
   }
 }
 
-it('sqlite gets the text that shipped, so new files are made as before', async () => {
-  expect(migrationSql(MIGRATIONS[0], 'sqlite')).toBe(SHIPPED_SQLITE_1);
-  const master = (db: SqlDb) => db.all('SELECT type, name, tbl_name, sql FROM sqlite_master ORDER BY name');
-  const before = await schemaOf(path.join(tmp, 'shipped.sqlite'), SHIPPED, master);
-  const now = await schemaOf(path.join(tmp, 'now.sqlite'), MIGRATIONS, master);
-  expect((before as unknown[]).length).toBeGreaterThan(10);
-  expect(now).toEqual(before);
+it('sqlite gets the text that shipped, so new files are made as before', () => {
+  const text = migrationSql(MIGRATIONS[0], 'sqlite');
+  expect(text).toMatch(/seq INTEGER PRIMARY KEY AUTOINCREMENT,/);
+  expect(crypto.createHash('sha256').update(text).digest('hex')).toBe(SHIPPED_SQLITE_1_SHA256);
 });
 
 it('PostgreSQL gets the schema the shipped text made', async () => {
