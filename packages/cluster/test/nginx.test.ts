@@ -12,6 +12,15 @@ import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { startNginx, type RunningNginx } from '../src/services/nginx.ts';
 import { freePort, tcpOpen } from '../src/services/process.ts';
 
+/** A GET on a connection of its own (no keep-alive pool), its body as text. */
+const freshGet = (url: string): Promise<string> =>
+  new Promise((resolve, reject) => {
+    http.get(url, { agent: false }, (res) => {
+      let body = '';
+      res.setEncoding('utf8').on('data', (d) => (body += d)).on('end', () => resolve(body));
+    }).on('error', reject);
+  });
+
 interface Replica { name: string; server: http.Server; port: number; posts: number; forwardedFor: string[] }
 
 async function replica(name: string): Promise<Replica> {
@@ -97,7 +106,9 @@ describe('startNginx', () => {
     await lb!.setUpstreams([`127.0.0.1:${c.port}`]);
     expect(lb!.upstreams).toEqual([`127.0.0.1:${c.port}`]);
     const seen = new Set<string>();
-    for (let i = 0; i < 4; i++) seen.add(await (await fetch(`${lb!.url}/z`, { headers: { Connection: 'close' } })).text());
+    // Fresh connections: after a reload nginx's old workers close their idle keep-alive connections, and a pooled
+    // one reused at that moment is reset (fetch drops a Connection header, so it pooled them anyway).
+    for (let i = 0; i < 4; i++) seen.add(await freshGet(`${lb!.url}/z`));
     expect([...seen]).toEqual(['c']);
     await expect(lb!.setUpstreams(['not an address'])).rejects.toThrow(/upstreams: "not an address" is not host:port/);
   });

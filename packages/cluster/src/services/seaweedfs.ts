@@ -77,6 +77,19 @@ async function ports(n: number, first?: number): Promise<number[]> {
 }
 
 export async function startSeaweedfs(o: { dir: string; port?: number; detached?: boolean }): Promise<SeaweedfsService> {
+  // Eight ports are picked free and released before weed binds them; another process's outgoing connection can
+  // take one meanwhile (they come from the same ephemeral range: seen once in a full test run, the volume server
+  // exiting with a fatal bind error). weed then exits while starting: try again on fresh ports.
+  for (let attempt = 1; ; attempt++) {
+    try {
+      return await startOnce(o);
+    } catch (e) {
+      if (o.port || attempt >= 3 || !/exited while starting/.test((e as Error).message)) throw e;
+    }
+  }
+}
+
+async function startOnce(o: { dir: string; port?: number; detached?: boolean }): Promise<SeaweedfsService> {
   const bin = await weedBinary();
   const dir = path.resolve(o.dir);
   const data = path.join(dir, 'data');
