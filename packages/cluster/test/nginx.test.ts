@@ -9,7 +9,7 @@ import http from 'node:http';
 import os from 'node:os';
 import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
-import { startNginx, type RunningNginx } from '../src/services/nginx.ts';
+import { startNginx, workerPids, type RunningNginx } from '../src/services/nginx.ts';
 import { freePort, tcpOpen } from '../src/services/process.ts';
 
 /** A GET on a connection of its own (no keep-alive pool), its body as text. */
@@ -102,11 +102,19 @@ describe('startNginx', () => {
     expect(a.posts).toBe(before + 1);
   });
 
-  // Skipped until its flake is understood: in 2 of 3 full CI runs (load 4-19) the requests right after the reload
-  // were reset (pooled connection) or answered 502 by nginx although replica c was up; alone it passes. The
-  // cluster test's replacement replica (tests/cluster.test.ts) still goes through setUpstreams.
-  it.skip('setUpstreams reloads with the new replicas', async () => {
-    await lb!.setUpstreams([`127.0.0.1:${c.port}`]);
+  // Regression: setUpstreams used to resolve on the first answer of the new generation while nginx's old workers
+  // still accepted connections with the old replicas (a dead, b marked failed): 502 in 2 of 3 full runs.
+  it('setUpstreams reloads with the new replicas', async () => {
+    // nginx's master starts the new workers, sleeps 100 ms, then tells the old ones to quit: whenever
+    // setUpstreams resolves, no worker of an older configuration may accept connections any more (each has left
+    // or is shutting down). Several reloads, since one lands in that window only sometimes.
+    const serving = (pids: number[]) => pids.filter((p) => { try { return !fs.readFileSync(`/proc/${p}/cmdline`, 'utf8').includes('shutting down'); } catch { return false; } });
+    for (let i = 0; i < 6; i++) {
+      const oldWorkers = workerPids(lb!.pid);
+      expect(oldWorkers.length).toBeGreaterThan(0);
+      await lb!.setUpstreams([`127.0.0.1:${c.port}`]);
+      expect(serving(oldWorkers)).toEqual([]);
+    }
     expect(lb!.upstreams).toEqual([`127.0.0.1:${c.port}`]);
     const seen = new Set<string>();
     // Fresh connections: after a reload nginx's old workers close their idle keep-alive connections, and a pooled

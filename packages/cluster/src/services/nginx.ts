@@ -160,6 +160,31 @@ function generationAnswered(host: string, port: number): Promise<number | null> 
   });
 }
 
+/** The worker processes of the nginx master `pid` (children in /proc; Linux). */
+export function workerPids(pid: number): number[] {
+  const out: number[] = [];
+  for (const e of fs.readdirSync('/proc')) {
+    if (!/^\d+$/.test(e)) continue;
+    try {
+      // Fields after the parenthesised command (which may hold spaces): state, then the parent's pid.
+      const stat = fs.readFileSync(`/proc/${e}/stat`, 'utf8');
+      if (Number(stat.slice(stat.lastIndexOf(')') + 2).split(' ')[1]) === pid) out.push(Number(e));
+    } catch {
+      // The process left while we looked.
+    }
+  }
+  return out;
+}
+
+/** True once an old worker has exited or renamed itself "worker process is shutting down" (listeners closed). */
+function oldWorkerLeft(pid: number): boolean {
+  try {
+    return fs.readFileSync(`/proc/${pid}/cmdline`, 'utf8').includes('shutting down');
+  } catch {
+    return true;
+  }
+}
+
 export async function startNginx(o: NginxOptions): Promise<RunningNginx> {
   checkUpstreams(o.upstreams);
   if (!fs.existsSync(NGINX_BIN)) throw new Error(`nginx: ${NGINX_BIN} is missing (bash scripts/setup-cluster.sh installs Debian's nginx-light)`);
@@ -203,10 +228,14 @@ export async function startNginx(o: NginxOptions): Promise<RunningNginx> {
         write();
         throw new Error(`nginx: the configuration with upstreams ${u.join(', ')} is refused: ${String((e as { stderr?: string }).stderr ?? e).trim()}`);
       }
-      // SIGHUP (what `nginx -s reload` sends): new workers with the new configuration, old ones finish their
-      // requests and leave. Done once a new connection is answered with the new generation.
+      // SIGHUP (what `nginx -s reload` sends): the master starts new workers with the new configuration, then
+      // tells the old ones to shut down gracefully. Between the two, old workers still accept connections and
+      // proxy them with the old replicas — one answer of the new generation is not enough: that race answered
+      // 502 (the old replicas were dead) in 2 of 3 full test runs. Done when a new connection gets the new
+      // generation and every old worker has left or is "shutting down" (it has closed its listening sockets).
+      const old = workerPids(proc.pid);
       process.kill(proc.pid, 'SIGHUP');
-      await waitReady('nginx (reload)', proc, async () => (await generationAnswered(host, o.port)) === generation, 15_000);
+      await waitReady('nginx (reload)', proc, async () => old.every(oldWorkerLeft) && (await generationAnswered(host, o.port)) === generation, 15_000);
     },
     stop: async () => {
       await proc.stop(5000);
