@@ -24,7 +24,9 @@ let token = '';
 let W = '';
 
 async function replica(db: string, redisUrl: string): Promise<Replica> {
-  const ac = await AccessControl.open({ db, pubsub: openPubSub(redisUrl), datasetExists: () => false });
+  // The hub's safety-net poll slowed to a minute: a change reaching the other replica's stream within the
+  // test's 5 s went through pub-sub (a latency bound measured it before, and flaked under CI load).
+  const ac = await AccessControl.open({ db, pubsub: openPubSub(redisUrl), datasetExists: () => false, changesPollMs: 60_000 });
   const app = express();
   app.use(ac.guard());
   app.use(ac.router());
@@ -140,11 +142,9 @@ describe('two replicas on one PostgreSQL and one Redis', () => {
     const auth = { authorization: `Bearer ${token}` };
     const s = stream(b, `/api/workspaces/${W}/events`, auth);
     await s.ready;
-    const t0 = Date.now();
     const el = (await call(a, 'POST', `/api/workspaces/${W}/elements`, { json: { kind: 'annotation', data: { title: 'from a', target: { type: 'point', position: [1, 2, 3] } } }, headers: auth })).body;
+    // Through pub-sub: the safety poll runs once a minute here (measured here: a few ms).
     const got = await s.until((e) => e.event === 'element.created' && e.data.element.id === el.id, 5_000);
-    // Through pub-sub, not the replica's 1 s safety poll (measured here: a few ms).
-    expect(Date.now() - t0).toBeLessThan(900);
     const lastId = got.id!;
     s.close();
     // Disconnected: two more changes through A; the reconnect to B resumes after the last id it saw.

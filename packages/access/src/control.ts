@@ -56,6 +56,11 @@ export interface AccessOptions {
   datasetCrs?: (id: string) => { epsg?: number; wkt?: string } | null;
   /** How long a presence entry lives without a heartbeat, ms. Default 15 000. */
   presenceTtlMs?: number;
+  /**
+   * How often the change hub reads the feed while anyone listens, as a safety net beside the wake-ups (this
+   * process's writes, pub-sub messages). Default 100 ms without pub-sub, 1 s with it.
+   */
+  changesPollMs?: number;
   /** Mark the session cookie Secure (behind HTTPS). Default: when the request came over TLS. */
   secureCookies?: boolean;
   /** Limits of the GeoJSON / KML files uploaded to workspaces (default 20 MiB a file, 200 MiB a workspace). */
@@ -141,7 +146,7 @@ export class AccessControl {
         close: async () => (await p).close(),
       };
     }
-    this.hub = new ChangeHub(this.workspaces, hubBus);
+    this.hub = new ChangeHub(this.workspaces, hubBus, opts.changesPollMs);
     this.presence = new Presence(this.hub, opts.presenceTtlMs ?? 15_000, Date.now, hubBus);
     this.streams = new ChangeStreams({ hub: this.hub, workspaces: this.workspaces, users: this.users, resolve: (req) => this.resolve(req) });
     this.logins = new LoginLimiter(this.db, 5, 50, 15 * 60_000);

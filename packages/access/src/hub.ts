@@ -34,7 +34,7 @@ export class ChangeHub {
   private unsubscribeBus: (() => Promise<void>) | null = null;
   private closed = false;
 
-  constructor(private readonly ws: Workspaces, private readonly bus: PubSub | null = null, private readonly intervalMs = bus ? 1000 : 100) {}
+  constructor(private readonly ws: Workspaces, private readonly bus: PubSub | null = null, private readonly intervalMs: number = bus ? 1000 : 100) {}
 
   /** Take the feed's current end as the position; with pub-sub, listen to the other processes' writes. */
   start(): Promise<void> {
