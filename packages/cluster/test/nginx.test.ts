@@ -31,7 +31,7 @@ async function replica(name: string): Promise<Replica> {
     if (req.url === '/events') {
       res.writeHead(200, { 'Content-Type': 'text/event-stream', 'X-Accel-Buffering': 'no' });
       res.write('data: first\n\n');
-      setTimeout(() => res.end('data: second\n\n'), 1500);
+      setTimeout(() => res.end('data: second\n\n'), 6000);
       return;
     }
     if (req.method === 'POST' && req.url === '/hang') {
@@ -86,7 +86,8 @@ describe('startNginx', () => {
     const reader = res.body!.getReader();
     const first = new TextDecoder().decode((await reader.read()).value);
     expect(first).toContain('first');
-    expect(Date.now() - t0).toBeLessThan(1200);
+    // Buffered, it would arrive with the stream's end, 6 s after the start; the margin is for a loaded machine.
+    expect(Date.now() - t0).toBeLessThan(4000);
     await reader.cancel();
   });
 
