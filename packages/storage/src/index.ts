@@ -1,4 +1,4 @@
-export { BlobNotFoundError, type BlobStore } from './types.ts';
+export { BlobNotFoundError, type BlobListing, type BlobStore } from './types.ts';
 export { checkKey, checkPrefix } from './keys.ts';
 export { LocalBlobStore } from './local.ts';
 export { S3BlobStore, listBuckets, type S3BlobStoreOptions, type S3Credentials } from './s3.ts';

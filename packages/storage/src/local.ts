@@ -8,7 +8,7 @@ import fs from 'node:fs';
 import path from 'node:path';
 import { pathToFileURL } from 'node:url';
 import { checkKey, checkPrefix } from './keys.ts';
-import { BlobNotFoundError, type BlobStore } from './types.ts';
+import { BlobNotFoundError, type BlobListing, type BlobStore } from './types.ts';
 
 /** Temporary names: `.<name>.tmp-<hex>`, skipped by list() (a crashed writer's leftovers are not objects). */
 const TEMP = /^\..*\.tmp-[0-9a-f]{12}$/;
@@ -101,11 +101,11 @@ export class LocalBlobStore implements BlobStore {
     }
   }
 
-  async *list(prefix: string): AsyncIterable<{ key: string; size: number }> {
+  async *list(prefix: string): AsyncIterable<BlobListing> {
     checkPrefix(prefix);
     // Walk only the folder the prefix names (`datasets/ab` walks `datasets/`), in S3's order (sorted keys).
     const base = prefix.includes('/') ? prefix.slice(0, prefix.lastIndexOf('/')) : '';
-    const found: { key: string; size: number }[] = [];
+    const found: BlobListing[] = [];
     const walk = async (rel: string): Promise<void> => {
       let entries: fs.Dirent[];
       try {
@@ -120,7 +120,7 @@ export class LocalBlobStore implements BlobStore {
           if ((key + '/').startsWith(prefix) || prefix.startsWith(key + '/')) await walk(key);
         } else if (ent.isFile() && !TEMP.test(ent.name) && key.startsWith(prefix)) {
           const st = await fs.promises.stat(path.join(this.folder, ...key.split('/')));
-          found.push({ key, size: st.size });
+          found.push({ key, size: st.size, modified: st.mtimeMs });
         }
       }
     };

@@ -12,7 +12,7 @@ import { Readable } from 'node:stream';
 import { pipeline } from 'node:stream/promises';
 import { checkKey, checkPrefix } from './keys.ts';
 import { checkRange } from './local.ts';
-import { BlobNotFoundError, type BlobStore } from './types.ts';
+import { BlobNotFoundError, type BlobListing, type BlobStore } from './types.ts';
 import { clientConfig, credentialsFromEnv, describe, isNotFound, loadSdk, nameOf, statusOf, type S3Credentials, type S3Sdk } from './s3-client.ts';
 
 export { listBuckets, type S3Credentials } from './s3-client.ts';
@@ -259,7 +259,7 @@ export class S3BlobStore implements BlobStore {
     }
   }
 
-  async *list(prefix: string): AsyncIterable<{ key: string; size: number }> {
+  async *list(prefix: string): AsyncIterable<BlobListing> {
     checkPrefix(prefix);
     await this.ensureBucket();
     const strip = this.prefix ? this.prefix.length + 1 : 0;
@@ -274,7 +274,7 @@ export class S3BlobStore implements BlobStore {
       }
       for (const o of page.Contents ?? []) {
         if (o.Key === undefined || o.Key.endsWith('/')) continue; // folder markers some servers keep
-        yield { key: o.Key.slice(strip), size: o.Size ?? 0 };
+        yield { key: o.Key.slice(strip), size: o.Size ?? 0, ...(o.LastModified ? { modified: o.LastModified.getTime() } : {}) };
       }
       token = page.IsTruncated ? page.NextContinuationToken : undefined;
     } while (token);

@@ -17,11 +17,23 @@ export interface BlobStore {
   /** Downloads to a local file, atomically (a temporary name, then rename). */
   getFile(key: string, file: string): Promise<void>;
   head(key: string): Promise<{ size: number } | null>;
-  list(prefix: string): AsyncIterable<{ key: string; size: number }>;
+  /**
+   * Keys under `prefix`, sorted, with their size and when they were last written (ms since the epoch: S3's
+   * LastModified, whole seconds on some servers; a file's mtime). S3 keeps no access time.
+   */
+  list(prefix: string): AsyncIterable<BlobListing>;
   delete(key: string): Promise<void>;
   /** Deletes every key under `prefix`; returns how many. */
   deletePrefix(prefix: string): Promise<number>;
   close(): Promise<void>;
+}
+
+/** One object of a listing. */
+export interface BlobListing {
+  key: string;
+  size: number;
+  /** Last write, ms since the epoch (absent when the backend does not say). */
+  modified?: number;
 }
 
 export class BlobNotFoundError extends Error {

@@ -7,10 +7,10 @@ import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
-import { BlobNotFoundError, type BlobStore } from '@vantage/storage';
+import { BlobNotFoundError, type BlobListing, type BlobStore } from '@vantage/storage';
 
-const collect = async (it: AsyncIterable<{ key: string; size: number }>) => {
-  const out: { key: string; size: number }[] = [];
+const collect = async (it: AsyncIterable<BlobListing>) => {
+  const out: BlobListing[] = [];
   for await (const o of it) out.push(o);
   return out;
 };
@@ -73,12 +73,17 @@ export function blobStoreContract(name: string, open: () => Promise<BlobStore>):
       }
     });
 
-    it('lists by prefix in key order, over several pages, with sizes', async () => {
+    it('lists by prefix in key order, over several pages, with sizes and write times', async () => {
       const keys = Array.from({ length: 8 }, (_, i) => `list/p/k${String(i).padStart(2, '0')}`);
+      // Whole seconds: S3 servers give LastModified to the second.
+      const before = Math.floor(Date.now() / 1000) * 1000;
       for (const [i, k] of keys.entries()) await b.put(k, Buffer.alloc(i + 1));
       await b.put('list/pq', Buffer.alloc(3));
       await b.put('list/other/z', Buffer.alloc(2));
-      expect(await collect(b.list('list/p/'))).toEqual(keys.map((key, i) => ({ key, size: i + 1 })));
+      const after = Date.now() + 1000;
+      const listed = await collect(b.list('list/p/'));
+      expect(listed.map(({ key, size }) => ({ key, size }))).toEqual(keys.map((key, i) => ({ key, size: i + 1 })));
+      for (const o of listed) expect(o.modified! >= before && o.modified! <= after, `${o.key} modified ${o.modified}`).toBe(true);
       expect((await collect(b.list('list/p'))).map((o) => o.key)).toEqual([...keys, 'list/pq']);
       expect((await collect(b.list('list/'))).map((o) => o.key)).toEqual(['list/other/z', ...keys, 'list/pq']);
       expect(await collect(b.list('list/none/'))).toEqual([]);
@@ -92,7 +97,7 @@ export function blobStoreContract(name: string, open: () => Promise<BlobStore>):
       for (let i = 0; i < 7; i++) await b.put(`del/set/${i}/f.bin`, Buffer.from([i]));
       await b.put('del/settle', Buffer.from('stays'));
       expect(await b.deletePrefix('del/set/')).toBe(7);
-      expect(await collect(b.list('del/'))).toEqual([{ key: 'del/settle', size: 5 }]);
+      expect((await collect(b.list('del/'))).map(({ key, size }) => ({ key, size }))).toEqual([{ key: 'del/settle', size: 5 }]);
       expect(await b.deletePrefix('del/set/')).toBe(0);
     });
 
