@@ -11,7 +11,7 @@ import { rasterCrs, wgs84Bounds } from './crs.ts';
 import { encodeGeoTiff } from './geotiff.ts';
 import { NoGroundError, PRODUCTS, RasterAccumulator, gridFor, type ProductName, type RasterGrid } from './grid.ts';
 import { autoResolution, pointDensity } from './resolution.ts';
-import { beginRasters, publishRasters, workFile, type GroundSource, type RasterEntry, type RasterIndex } from './stored.ts';
+import { beginRasters, publishRasters, publishRastersAsync, workFile, type GroundSource, type RasterEntry, type RasterIndex } from './stored.ts';
 
 /** Where the DTM's ground points come from: 'auto' (the "classes" layer when the dataset has one, else class 2). */
 export type GroundOption = 'auto' | 'class2' | `layer:${string}`;
@@ -131,10 +131,16 @@ export function prepareRasters(acc: RasterAccumulator, o: WriteRastersOptions): 
   }
 }
 
-/** prepareRasters, then published at once. */
+/** prepareRasters, then published at once (embedded store; writeRastersAsync on any). */
 export function writeRasters(acc: RasterAccumulator, o: WriteRastersOptions): { index: RasterIndex; entries: RasterEntry[] } {
   const p = prepareRasters(acc, o);
   return { index: publishRasters(o.store, o.meta, p.workDir, p.entries), entries: p.entries };
+}
+
+/** writeRasters on any store (with a storage backend: uploaded, then the shared index replaced). */
+export async function writeRastersAsync(acc: RasterAccumulator, o: WriteRastersOptions): Promise<{ index: RasterIndex; entries: RasterEntry[] }> {
+  const p = prepareRasters(acc, o);
+  return { index: await publishRastersAsync(o.store, o.meta, p.workDir, p.entries), entries: p.entries };
 }
 
 function range(z: Float32Array): [number, number] {
@@ -178,6 +184,8 @@ export async function buildRasters(o: BuildRastersOptions): Promise<BuildRasters
     if (!meta) throw new Error(`no dataset "${o.dataset}" in store ${store.root}`);
     const products = resolveProducts(meta, o.products ?? 'auto');
     const ground = resolveGround(store, meta, o.ground ?? 'auto');
+    // A storage backend (cluster mode): the version's files (and its layers') downloaded to this host first.
+    await store.materialize(meta.id);
     const nodes = store.nodes(meta.id);
     const grid = planRasters(nodes, meta.pointCount, meta.min, meta.max, o.resolution);
     const t0 = performance.now();
@@ -196,7 +204,7 @@ export async function buildRasters(o: BuildRastersOptions): Promise<BuildRasters
       reader.close();
     }
     const readMs = performance.now() - t0;
-    const { entries } = writeRasters(acc, { store, meta, products, ground, readMs, log: o.log });
+    const { entries } = store.storage ? await writeRastersAsync(acc, { store, meta, products, ground, readMs, log: o.log }) : writeRasters(acc, { store, meta, products, ground, readMs, log: o.log });
     const unit = rasterCrs(meta).heightUnit;
     return { dataset: meta.id, entries, readMs, areaKm2: (grid.nx * grid.cell * unit) * (grid.ny * grid.cell * unit) / 1e6, points: acc.stats.points };
   } finally {

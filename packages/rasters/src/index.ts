@@ -16,13 +16,15 @@
  *       readMs (reading + rasterising, shared by the products), areaKm2 (the grid's area), points }
  *
  * It reads every node, builds the products, and publishes them atomically (stored.ts); errors (no ground
- * points, no RGB for an orthophoto) are thrown before anything is stored.
+ * points, no RGB for an orthophoto) are thrown before anything is stored. On a store with a storage backend
+ * (cluster mode, `Store.connect`) it materialises the version first and publishes into the shared storage,
+ * where every host's RasterService (readRasterIndexAsync, listAsync, …) finds the products.
  */
-export { buildRasters, resolveGround, resolveProducts, planRasters, writeRasters, prepareRasters, groundIsStale, CLASSES_LAYER, type BuildRastersOptions, type BuildRastersResult, type GroundOption, type ResolvedGround, type PreparedRasters, type WriteRastersOptions } from './build.ts';
+export { buildRasters, resolveGround, resolveProducts, planRasters, writeRasters, writeRastersAsync, prepareRasters, groundIsStale, CLASSES_LAYER, type BuildRastersOptions, type BuildRastersResult, type GroundOption, type ResolvedGround, type PreparedRasters, type WriteRastersOptions } from './build.ts';
 export { RasterAccumulator, NoGroundError, gridFor, closing, PRODUCTS, GROUND_CLASS, DTM_REACH, SURFACE_REACH, MAX_CELLS, type ProductName, type RasterGrid, type PointBatch, type FinishedRasters } from './grid.ts';
 export { encodeGeoTiff, decodeGeoTiff, NO_DATA, type GeoReference, type RasterData } from './geotiff.ts';
 export { autoResolution, pointDensity, niceStep } from './resolution.ts';
 export { rasterCrs, wgs84Bounds, type RasterCrs } from './crs.ts';
-export { publishRasters, readRasterIndex, rastersDir, rasterFile, RasterEntrySchema, RasterIndexSchema, type RasterEntry, type RasterIndex, type GroundSource } from './stored.ts';
+export { publishRasters, publishRastersAsync, readRasterIndex, readRasterIndexAsync, readRasterFile, uncached, rastersDir, rasterFile, RasterEntrySchema, RasterIndexSchema, type RasterEntry, type RasterIndex, type GroundSource } from './stored.ts';
 export { renderTile, terrainTile, tilePng, hillshade, nearestFill, mercatorTileBounds, geographicTileBounds, tileMeetsRaster, TILE_SIZE, TERRAIN_SIZE, type LoadedRaster } from './tiles.ts';
-export { RasterService, type RasterList, type RasterListing } from './serve.ts';
+export { RasterService, INDEX_TTL_MS, type RasterList, type RasterListing } from './serve.ts';

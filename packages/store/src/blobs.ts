@@ -48,13 +48,14 @@ export async function uploadFolder(storage: BlobStore, dir: string, prefix: stri
 }
 
 /**
- * Downloads the objects under `prefix` (except those under `skip`) into a fresh folder `work`, then renames it
- * to `dest`: a version's local copy appears whole or not at all. Another process that put `dest` in place
- * first wins (its copy is of the same immutable objects).
+ * Downloads the objects under `prefix` (except those under the `skip` prefixes) into a fresh folder `work`, then
+ * renames it to `dest`: a version's local copy appears whole or not at all. Another process that put `dest` in
+ * place first wins (its copy is of the same immutable objects).
  */
-export async function downloadFolder(storage: BlobStore, prefix: string, work: string, dest: string, skip?: string): Promise<void> {
+export async function downloadFolder(storage: BlobStore, prefix: string, work: string, dest: string, skip: string | readonly string[] = []): Promise<void> {
+  const skips = typeof skip === 'string' ? [skip] : skip;
   const keys: string[] = [];
-  for await (const o of storage.list(prefix)) if (!skip || !o.key.startsWith(skip)) keys.push(o.key);
+  for await (const o of storage.list(prefix)) if (!skips.some((s) => o.key.startsWith(s))) keys.push(o.key);
   if (!keys.length) throw new Error(`no objects under "${prefix}" in ${storage.url}: the version was removed, or its upload never completed`);
   fs.mkdirSync(work, { recursive: true });
   try {

@@ -81,7 +81,9 @@ export class LocalCopies {
   private async download(meta: DatasetMeta, layers: LayerMeta[], current: () => boolean): Promise<void> {
     const dest = this.layout.dataset(meta.dir);
     const work = (what: string): string => this.layout.ingestWork(`materialize-${what}`);
-    if (!fs.existsSync(dest)) await downloadFolder(this.storage, StoreKeys.dataset(meta.dir), work(meta.id), dest, StoreKeys.layers(meta.dir));
+    // The layers come one by one below; the context rasters are read from the storage where they are served
+    // (@vantage/rasters), and their index changes: a copy here would be stale.
+    if (!fs.existsSync(dest)) await downloadFolder(this.storage, StoreKeys.dataset(meta.dir), work(meta.id), dest, [StoreKeys.layers(meta.dir), StoreKeys.rasters(meta.dir)]);
     for (const l of layers) {
       const ldest = this.layerDir(l);
       if (!fs.existsSync(ldest)) await downloadFolder(this.storage, StoreKeys.layer(l.datasetDir, l.name, l.version), work(`${meta.id}-${l.name}`), ldest);

@@ -7,7 +7,11 @@
  *   datasets/<id>@<build>/thumbnail.webp                     top-down thumbnail rendered at ingest (DatasetMeta.thumbnail)
  *   datasets/<id>@<build>/layers/<name>@<version>/layer.bin  layer payloads (vpl1, brotli), one after the other
  *   datasets/<id>@<build>/layers/<name>@<version>/<product>  side products of the layer's plan (regions.geojson, …)
+ *   datasets/<id>@<build>/rasters/index.json                 context rasters (@vantage/rasters): the current products
+ *   datasets/<id>@<build>/rasters/<name>@<version>/<name>.tif  one build of a product
  *   tmp/<pid>-…                                              work folders of ingests and layer writers
+ *   uploads/<id>, <id>.info, <id>.part                       objects only (cluster mode): tus uploads' bytes (@tus/s3-store), removed when the upload ends
+ *   panoramas/<key>.json, <key>.<ext>                        objects only (cluster mode): rendered panoramas shared by the servers
  *
  * A payload's byte range in its file is in the catalog (`NodeRecord`, `LayerNodeRecord`). Dataset and layer
  * folder names are checked by the catalog schema (ids.ts, layers.ts), so these paths stay inside the store.
@@ -26,10 +30,14 @@ import type { PointChunk, TypedArray } from '@vantage/las/types';
 import { layerFolderName, type LayerNodeRecord } from './layers.ts';
 
 const DATASETS = 'datasets';
+const PANORAMAS = 'panoramas';
+const UPLOADS = 'uploads';
 const LAYERS = 'layers';
 const NODES_FILE = 'nodes.bin';
 const LAYER_FILE = 'layer.bin';
 const THUMBNAIL_FILE = 'thumbnail.webp';
+const RASTERS = 'rasters';
+const RASTERS_INDEX = 'index.json';
 /** Brotli quality of layer payloads (part of the format as written: a change changes every layer file's bytes). */
 const LAYER_BROTLI_QUALITY = 4;
 
@@ -116,6 +124,32 @@ export const StoreKeys = {
   /** Prefix of one publication of a layer, ending in '/'. */
   layer: (datasetDir: string, name: string, version: string): string => `${DATASETS}/${datasetDir}/${LAYERS}/${layerFolderName(name, version)}/`,
   layerFile: (datasetDir: string, name: string, version: string): string => `${StoreKeys.layer(datasetDir, name, version)}${LAYER_FILE}`,
+  /**
+   * Prefixes of transient objects, each written and removed by one run: `tmp/ingest/<id>@<job>/` (a
+   * distributed ingest's staged files, @vantage/lod remote.ts `ingestPrefix`) and `work/pipeline/<session>/`
+   * (pipeline kernel tasks, @vantage/pipeline cluster `TASK_PREFIX`). What a dead run left there is swept
+   * once it is a day old (gc.ts `ORPHAN_AGE_MS`): nothing else may be kept under them.
+   */
+  scratch: ['tmp/', 'work/'] as readonly string[],
+  /**
+   * An unfinished tus upload's object (cluster mode, @vantage/uploads shared-bytes.ts): @tus/s3-store's multipart
+   * upload completes into this key and keeps `<key>.info` (the upload's tus info) and `<key>.part` (bytes short of a
+   * part) beside it; all three start with this key, which is the prefix the upload's removal deletes.
+   */
+  upload: (id: string): string => `${UPLOADS}/${id}`,
+  /**
+   * Prefix of the rendered panoramas shared by the servers (cluster mode, @vantage/panorama shared-cache.ts):
+   * not versioned objects but a cache, bounded by its own sweep.
+   */
+  panoramas: `${PANORAMAS}/`,
+  /** A panorama file: `<key>.json` (its sidecar) or `<key>.<layer extension>` (jpg, webp, png, depth.gz, id.gz). */
+  panorama: (key: string, ext: string): string => `${PANORAMAS}/${key}.${ext}`,
+  /** Prefix of a dataset version's context rasters (@vantage/rasters stored.ts), ending in '/': removed with the version. */
+  rasters: (datasetDir: string): string => `${DATASETS}/${datasetDir}/${RASTERS}/`,
+  /** The rasters' index: the one mutable object (replaced whole by each raster build; read past any cache). */
+  rastersIndex: (datasetDir: string): string => `${DATASETS}/${datasetDir}/${RASTERS}/${RASTERS_INDEX}`,
+  /** A file of one build of a raster product (`<name>@<version>`, immutable). */
+  rasterFile: (datasetDir: string, product: string, file: string): string => `${DATASETS}/${datasetDir}/${RASTERS}/${product}/${file}`,
 } as const;
 
 /** A payload file written front to back: each payload appended where the last ended. */

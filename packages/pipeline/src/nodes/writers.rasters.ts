@@ -5,13 +5,14 @@
  * of the dataset ('layer:<name>'; 'auto': the classifier's "classes" layer when the dataset has it), whose
  * values are matched to the points through the reader's selection (stream order = node order). The products
  * are encoded while the run lasts and published on commit, all at once; a failed or stopped run leaves the
- * stored rasters as they were.
+ * stored rasters as they were. On a store with a storage backend (cluster mode) the commit uploads them into
+ * the shared storage and replaces the shared index (@vantage/rasters stored.ts): every replica serves them.
  */
 import fs from 'node:fs';
 import path from 'node:path';
 import { z } from 'zod';
 import {
-  PRODUCTS, RasterAccumulator, planRasters, prepareRasters, publishRasters, resolveGround, resolveProducts,
+  PRODUCTS, RasterAccumulator, planRasters, prepareRasters, publishRastersAsync, resolveGround, resolveProducts,
   type PreparedRasters, type ProductName, type ResolvedGround,
 } from '@vantage/rasters';
 import { Store } from '@vantage/store';
@@ -94,9 +95,6 @@ class RastersWriter implements NodeInstance {
     this.sel = inputSelection(info, this.o.store);
     const store = (this.store = Store.open(path.resolve(this.o.store), { create: false }));
     try {
-      // Rasters are files beside the dataset version in the folder of the host that builds them
-      // (@vantage/rasters stored.ts), not objects of the shared storage: other hosts would never see them.
-      if (store.storage) throw new Error(`writers.rasters: context rasters are not available on a store with a storage backend (cluster mode, ${store.storage.url}): they would stay on this host only; build them on an embedded store`);
       const meta = store.getDataset(this.sel.meta.id);
       if (!meta || meta.dir !== this.sel.meta.dir) throw new Error(`writers.rasters: dataset "${this.sel.meta.id}" changed since it was opened for reading`);
       // Clear errors before a point is read: a product the data cannot give, a ground source that is not there.
@@ -145,7 +143,7 @@ class RastersWriter implements NodeInstance {
   async commit(): Promise<void> {
     try {
       if (!this.prepared) throw new Error('writers.rasters: nothing to commit (the run did not finish)');
-      publishRasters(this.store!, this.sel.meta, this.prepared.workDir, this.prepared.entries);
+      await publishRastersAsync(this.store!, this.sel.meta, this.prepared.workDir, this.prepared.entries);
       this.prepared = null;
     } finally {
       this.closeStore();

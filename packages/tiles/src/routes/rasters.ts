@@ -6,7 +6,9 @@
  * that is no longer current answers 404 `stale_version` with the current one.
  *
  * Drawn tiles are cached in memory, LRU by bytes (PNG 32 MiB; terrain 16 KiB each, 8 MiB); the decoded
- * rasters they are drawn from are kept by the RasterService (256 MiB).
+ * rasters they are drawn from are kept by the RasterService (256 MiB). In cluster mode (a store with a storage
+ * backend) the index and the GeoTIFFs are objects of the shared storage (RasterService's `…Async` reads): the
+ * same answers, bytes and headers on every replica.
  */
 import fs from 'node:fs';
 import os from 'node:os';
@@ -35,16 +37,16 @@ export function rasterRoutes(t: TileContext, pngCacheBytes = 32 * 2 ** 20): AnyR
   let transparent: Promise<Buffer> | null = null;
 
   /** The current entry of a product at the version a URL names (404s otherwise). */
-  const entryAt = (meta: DatasetMeta, name: string, version: string): RasterEntry => {
-    const e = rasters.entry(meta, name, version);
+  const entryAt = async (meta: DatasetMeta, name: string, version: string): Promise<RasterEntry> => {
+    const e = await rasters.entryAsync(meta, name, version);
     if (e === undefined) throw new HttpError(404, 'raster_not_found', `dataset "${meta.id}" has no ${name} raster (build it with pipelines/context.json)`);
-    if (e === null) throw new HttpError(404, 'stale_version', `version ${version} of the ${name} raster of dataset "${meta.id}" is not the current one; reload the rasters list`, { current: rasters.entry(meta, name)!.version });
+    if (e === null) throw new HttpError(404, 'stale_version', `version ${version} of the ${name} raster of dataset "${meta.id}" is not the current one; reload the rasters list`, { current: (await rasters.entryAsync(meta, name))!.version });
     return e;
   };
 
   /** The decoded raster; one replaced between the index read and the file read is a 404 (the next request finds the new one). */
-  const load = (meta: DatasetMeta, e: RasterEntry) => rasters.load(meta, e).catch((err: NodeJS.ErrnoException) => {
-    if (err.code === 'ENOENT') throw new HttpError(404, 'stale_version', `the ${e.name} raster of dataset "${meta.id}" was just replaced; reload the rasters list`, { current: rasters.entry(meta, e.name)?.version ?? null });
+  const load = (meta: DatasetMeta, e: RasterEntry) => rasters.load(meta, e).catch(async (err: NodeJS.ErrnoException) => {
+    if (err.code === 'ENOENT') throw new HttpError(404, 'stale_version', `the ${e.name} raster of dataset "${meta.id}" was just replaced; reload the rasters list`, { current: (await rasters.entryAsync(meta, e.name))?.version ?? null });
     throw err;
   });
 
@@ -57,7 +59,7 @@ export function rasterRoutes(t: TileContext, pngCacheBytes = 32 * 2 ** 20): AnyR
       async handler({ req, res, params: { id } }) {
         const e = await t.dataset(id, req);
         res.setHeader('Cache-Control', t.scoped(id, REVALIDATE, req));
-        return rasters.list(e.meta);
+        return rasters.listAsync(e.meta);
       },
     }),
     route({
@@ -67,16 +69,29 @@ export function rasterRoutes(t: TileContext, pngCacheBytes = 32 * 2 ** 20): AnyR
       responses: { 200: described('the GeoTIFF (image/tiff, attachment)'), 304: described('not modified'), 404: described('no such dataset or raster, or not visible to the caller') },
       async handler({ req, res, params: p, next }) {
         const meta = (await t.dataset(p.id, req)).meta;
-        const e = rasters.entry(meta, p.name);
+        const e = await rasters.entryAsync(meta, p.name);
         if (!e) throw new HttpError(404, 'raster_not_found', `dataset "${p.id}" has no ${p.name} raster (build it with pipelines/context.json)`);
         if (cachedImmutable(req, res, `"${e.version}-${e.name}-tif"`, t.scoped(p.id, REVALIDATE, req))) return;
-        const file = rasters.file(meta, e);
-        const s = fs.createReadStream(file);
-        s.once('open', () => {
+        const attachment = (): void => {
           res.statusCode = 200;
           res.setHeader('Content-Type', 'image/tiff');
           res.setHeader('Content-Length', e.bytes);
           res.setHeader('Content-Disposition', `attachment; filename="${meta.id}-${e.name}.tif"`);
+        };
+        if (rasters.shared) {
+          // Cluster mode: the product's object, whole (a replaced one: as the embedded server's ENOENT below).
+          const buf = await rasters.bytesOf(meta, e).catch((err: NodeJS.ErrnoException) => {
+            if (err.code === 'ENOENT') throw new HttpError(404, 'raster_not_found', `the ${p.name} raster of dataset "${p.id}" was just replaced; ask again`);
+            throw err;
+          });
+          attachment();
+          res.end(buf);
+          return undefined;
+        }
+        const file = rasters.file(meta, e);
+        const s = fs.createReadStream(file);
+        s.once('open', () => {
+          attachment();
           s.pipe(res);
         });
         // Replaced between the index read and the open: the caller asks again and gets the new one.
@@ -95,7 +110,7 @@ export function rasterRoutes(t: TileContext, pngCacheBytes = 32 * 2 ** 20): AnyR
       async handler({ req, res, params: p }) {
         const meta = (await t.dataset(p.id, req)).meta;
         if (p.x >= 2 ** p.z || p.y >= 2 ** p.z) throw new HttpError(400, 'bad_request', `invalid path: tile ${p.x}/${p.y} is outside zoom level ${p.z} (x and y below ${2 ** p.z})`);
-        const e = entryAt(meta, p.name, p.version);
+        const e = await entryAt(meta, p.name, p.version);
         if (cachedImmutable(req, res, `"${e.version}-${e.name}-${p.z}-${p.x}-${p.y}"`, t.scoped(p.id, IMMUTABLE, req))) return;
         const key = `${meta.id}/${e.name}/${e.version}/${p.z}/${p.x}/${p.y}`;
         let png = pngs.get(key);
@@ -121,7 +136,7 @@ export function rasterRoutes(t: TileContext, pngCacheBytes = 32 * 2 ** 20): AnyR
       async handler({ req, res, params: p }) {
         const meta = (await t.dataset(p.id, req)).meta;
         if (p.x >= 2 ** (p.z + 1) || p.y >= 2 ** p.z) throw new HttpError(400, 'bad_request', `invalid path: terrain tile ${p.x}/${p.y} is outside level ${p.z} (x below ${2 ** (p.z + 1)}, y below ${2 ** p.z})`);
-        const e = entryAt(meta, 'dtm', p.version);
+        const e = await entryAt(meta, 'dtm', p.version);
         const key = `${meta.id}/${e.version}/${p.z}/${p.x}/${p.y}`;
         let buf = terrain.get(key);
         if (!buf) {
