@@ -12,7 +12,9 @@ export type HttpErrorCode =
   // context rasters: a product not built, a terrain tile that does not meet the DTM
   | 'raster_not_found' | 'no_data'
   // a server at its limit of concurrent exports (503, Retry-After)
-  | 'busy';
+  | 'busy'
+  // cluster mode: the shared object storage failed under the request (503)
+  | 'storage_unavailable';
 /** The codes the collaborative API answers with (the name it had before the tile API shared this class). */
 export type AccessErrorCode = HttpErrorCode;
 

@@ -210,6 +210,25 @@ export class UploadsDb {
   }
 
   /**
+   * Takes over an upload another server process left (cluster mode, recover): its worker and host become the caller's,
+   * only while the row is still exactly as read (status one of `from`, the same worker, host and last update), so of
+   * two processes that try at once one wins, and a row its owner touched since (a heartbeat, a progress write) stays
+   * its owner's. False when the row had changed.
+   */
+  async claim(row: Pick<UploadRow, 'id' | 'worker' | 'host' | 'updated'>, from: readonly UploadStatus[], worker: number, host: string): Promise<boolean> {
+    const r = await this.sql.run(`UPDATE uploads SET worker = ?, host = ?, updated = ? WHERE id = ? AND status IN (${from.map(() => '?').join(',')})
+      AND worker IS NOT DISTINCT FROM ? AND host IS NOT DISTINCT FROM ? AND updated = ?`,
+    [worker, host, new Date().toISOString(), row.id, ...from, row.worker, row.host, row.updated]);
+    return r.changes > 0;
+  }
+
+  /** Marks the uploads a server process is verifying or ingesting as alive (cluster mode: `updated` is their heartbeat). */
+  async heartbeat(worker: number, host: string): Promise<number> {
+    const r = await this.sql.run(`UPDATE uploads SET updated = ? WHERE worker = ? AND host = ? AND status IN ('verifying','queued','ingesting')`, [new Date().toISOString(), worker, host]);
+    return r.changes;
+  }
+
+  /**
    * An upload's status now, synchronously, where the database can answer so (sqlite: the ingest's progress
    * callback, which is synchronous, stops at the very step after a cancel, as it always has); `undefined`
    * where it cannot (PostgreSQL: progressWriter finds the cancel with its next write instead). null: no row.

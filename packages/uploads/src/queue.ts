@@ -11,7 +11,7 @@ import type { AccessControl, Principal } from '@vantage/access';
 import { datasetIdFrom } from '@vantage/lod';
 import { DATASET_ID_RE, processAlive, type Store } from '@vantage/store';
 import { WorkerPool } from '@vantage/workers';
-import { onThisHost, type UploadRow, type UploadsDb, type UploadStatus } from './db.ts';
+import { UPLOAD_HOST, onThisHost, type UploadRow, type UploadsDb, type UploadStatus } from './db.ts';
 import type { IngestReply, IngestTask } from './ingest-worker.ts';
 import { UploadError, asUserFile, sha256Of, verifyPointFile } from './verify.ts';
 
@@ -22,6 +22,21 @@ export interface QueueOptions {
   access: AccessControl;
   /** Path of an upload's bytes. */
   fileOf(id: string): string;
+  /**
+   * Cluster mode with the bytes in the shared storage (shared-bytes.ts): makes a finished upload's bytes a local
+   * file and returns its path, or null when its object is gone; `removeFile` removes that copy too. Unset: the
+   * bytes are `fileOf(id)` on this host, as always.
+   */
+  fetch?(id: string): Promise<string | null>;
+  /** With `fetch`: removes this host's copy only (the upload goes on elsewhere, or after a restart). */
+  removeCopy?(id: string): Promise<void>;
+  /** With `fetch`: whether `file` (a dataset's source) is the local copy of upload `id` made on any replica. */
+  isCopyOf?(file: string, id: string): boolean;
+  /**
+   * With `fetch`: an upload in verification or ingest whose server process is on another host is taken over
+   * when its row was not touched (heartbeat, progress) for this long. Default STALE_AFTER_MS.
+   */
+  staleAfterMs?: number;
   /** Removes an upload's bytes and its tus info file. */
   removeFile(id: string): Promise<void>;
   /** Worker threads of each ingest (default: the ingest's own default). */
@@ -39,6 +54,28 @@ export interface QueueOptions {
 
 /** Runs of an upload's verification and ingest in all, counting the first: then a restart gives it up. */
 export const MAX_ATTEMPTS = 3;
+/**
+ * Cluster mode: how often a server marks the uploads it verifies or ingests as alive, and how long another host's
+ * servers wait without a mark before they take one over (six heartbeats missed: a stopped process, a lost host).
+ */
+export const HEARTBEAT_MS = 10_000;
+export const STALE_AFTER_MS = 60_000;
+
+/**
+ * Uploads some IngestQueue of this process has in hand (waiting, verifying, ingesting): another instance in the
+ * same process (two servers in one test process share the pid) never takes them over as a dead process's.
+ */
+const inHand = new Set<string>();
+/** Marks an upload as this process's before the database says so (onUploadFinish); `release` if that failed. */
+export const holdUpload = (id: string): void => void inHand.add(id);
+export const releaseUpload = (id: string): void => void inHand.delete(id);
+
+/** The upload's row is another server's now (see IngestQueue.lost). */
+class TakenOver extends Error {
+  constructor(id: string) {
+    super(`upload ${id} was taken over by another server`);
+  }
+}
 
 export class IngestQueue {
   private readonly waiting: string[] = [];
@@ -55,7 +92,12 @@ export class IngestQueue {
 
   /** Queues a finished upload (its row is 'verifying'). */
   push(id: string): void {
-    if (this.closed || this.waiting.includes(id) || this.running?.id === id) return;
+    if (this.closed) {
+      inHand.delete(id);
+      return;
+    }
+    if (this.waiting.includes(id) || this.running?.id === id) return;
+    inHand.add(id);
     this.waiting.push(id);
     this.next();
   }
@@ -68,7 +110,10 @@ export class IngestQueue {
     const ok = await this.o.db.update(id, { status: 'cancelled', stage: null, errorCode: 'cancelled', errorMessage: 'cancelled by the user' }, ['uploading', 'verifying', 'queued', 'ingesting']);
     if (!ok) return false;
     const i = this.waiting.indexOf(id);
-    if (i >= 0) this.waiting.splice(i, 1);
+    if (i >= 0) {
+      this.waiting.splice(i, 1);
+      inHand.delete(id);
+    }
     if (this.running?.id === id) {
       this.cancelled.add(id);
       this.running.abort.abort(new UploadError('cancelled', 'cancelled by the user'));
@@ -84,6 +129,7 @@ export class IngestQueue {
     if (!id) return;
     const abort = new AbortController();
     const done = this.process(id, abort.signal).finally(() => {
+      inHand.delete(id);
       this.running = null;
       this.cancelled.delete(id);
       this.next();
@@ -99,9 +145,20 @@ export class IngestQueue {
     const row = await this.o.db.get(id);
     // Another server process on the store took it (see recover): it is theirs.
     if (!row || !['verifying', 'queued', 'ingesting'].includes(row.status) || row.worker !== process.pid || !onThisHost(row)) return;
-    const file = this.o.fileOf(id);
+    let file = this.o.fileOf(id);
+    // Cluster mode: the transitions below hold only while the row is still this process's (see recover).
+    const mine = this.o.fetch ? process.pid : undefined;
     try {
-      if (!fs.existsSync(file)) throw new UploadError('interrupted', `${row.filename}: the uploaded file is gone (removed while the server was stopped?); upload it again`);
+      if (this.o.fetch) {
+        // The finished object, streamed to this host's disk (shared-bytes.ts says why a local copy).
+        if (!await this.set(id, { status: 'verifying', stage: 'download' }, ['verifying'], mine)) await this.lost(id);
+        const copy = await this.o.fetch(id);
+        if (!copy) throw new UploadError('interrupted', `${row.filename}: the uploaded file is gone from the shared storage (upload ${id}); upload it again`);
+        file = copy;
+        signal.throwIfAborted();
+      } else if (!fs.existsSync(file)) {
+        throw new UploadError('interrupted', `${row.filename}: the uploaded file is gone (removed while the server was stopped?); upload it again`);
+      }
       await this.set(id, { status: 'verifying', stage: 'verify' });
       if (row.sha256) {
         await this.set(id, { stage: 'checksum' });
@@ -121,12 +178,21 @@ export class IngestQueue {
       // Cluster mode: ids taken elsewhere in the last second are in this replica's copy too.
       if (!row.dataset && this.o.cluster?.db) await this.o.store.refresh();
       const dataset = row.dataset ?? await this.reserveDatasetId(id, row.filename);
-      if (!await this.set(id, { status: 'queued', stage: 'queued', pointsTotal: v.pointCount, pointsDone: 0, warnings: v.warnings }, ['verifying'])) {
+      if (!await this.set(id, { status: 'queued', stage: 'queued', pointsTotal: v.pointCount, pointsDone: 0, warnings: v.warnings }, ['verifying'], mine)) {
+        if (mine !== undefined) await this.lost(id);
         throw new UploadError('cancelled', 'cancelled');
       }
-      await this.ingest(row, dataset, file, signal);
+      await this.ingest(row, dataset, file, signal, mine);
     } catch (e) {
-      if (this.closed && !this.cancelled.has(id)) return; // the server is stopping: the next one resumes this upload
+      if (e instanceof TakenOver) {
+        // Its bytes are the new owner's now: only this host's copy goes.
+        await this.o.removeCopy?.(id).catch(() => {});
+        return;
+      }
+      if (this.closed && !this.cancelled.has(id)) {
+        await this.o.removeCopy?.(id).catch(() => {});
+        return; // the server is stopping: the next one resumes this upload
+      }
       if (this.cancelled.has(id) || (e instanceof UploadError && e.code === 'cancelled')) {
         await this.o.removeFile(id).catch(() => {});
         return;
@@ -135,6 +201,15 @@ export class IngestQueue {
       await this.set(id, { status: 'failed', stage: null, errorCode: err.code, errorMessage: err.message, pointsPerSecond: null, etaSeconds: null }, ['verifying', 'queued', 'ingesting']);
       await this.o.removeFile(id).catch(() => {});
     }
+  }
+
+  /**
+   * Cluster mode: a conditional step found the row changed: cancelled (through any replica), or taken over by
+   * another server that thought this one dead (then that one goes on with it, and this one leaves it alone).
+   */
+  private async lost(id: string): Promise<never> {
+    if ((await this.o.db.get(id))?.status === 'cancelled') throw new UploadError('cancelled', 'cancelled by the user');
+    throw new TakenOver(id);
   }
 
   /** A dataset id from the file name (base, base-2, base-3…), unique in the store and among the uploads on their way. */
@@ -148,9 +223,10 @@ export class IngestQueue {
   }
 
   /** The ingest, in the ingest thread; a cancel (this process's or another's) or a stop ends it unpublished. */
-  private async ingest(row: UploadRow, dataset: string, file: string, signal: AbortSignal): Promise<void> {
+  private async ingest(row: UploadRow, dataset: string, file: string, signal: AbortSignal, mine?: number): Promise<void> {
     const total = (await this.o.db.get(row.id))?.pointsTotal ?? 0;
-    await this.set(row.id, { status: 'ingesting', stage: 'scan' }, ['queued']);
+    // Cluster mode: taken over meanwhile (this process was thought dead): the new owner ingests it, not this one.
+    if (!await this.set(row.id, { status: 'ingesting', stage: 'scan' }, ['queued'], mine) && mine !== undefined) await this.lost(row.id);
     Atomics.store(this.stop, 0, 0);
     const onAbort = (): void => { Atomics.store(this.stop, 0, 1); };
     signal.addEventListener('abort', onAbort, { once: true });
@@ -215,15 +291,33 @@ export class IngestQueue {
    */
   async recover(): Promise<{ resumed: string[]; completed: string[] }> {
     const resumed: string[] = [], completed: string[] = [];
-    for (const row of await this.o.db.withStatus(['verifying', 'queued', 'ingesting'])) {
+    const steps: UploadStatus[] = ['verifying', 'queued', 'ingesting'];
+    let refreshed = false;
+    for (const row of await this.o.db.withStatus(steps)) {
+      if (this.closed) break;
+      if (inHand.has(row.id)) continue; // this process's, in hand
       // Uploads of a live server process (another of this cluster) are theirs; a dead one's are claimed
       // by one process only (the update matches the old pid).
-      // Another host's (a shared PostgreSQL): its bytes and its server are there.
-      if (!onThisHost(row)) continue;
-      if (row.worker !== null && row.worker !== process.pid && processAlive(row.worker)) continue;
-      if (!await this.set(row.id, { worker: process.pid }, ['verifying', 'queued', 'ingesting'], row.worker)) continue;
+      if (!this.o.fetch) {
+        // Another host's (a shared PostgreSQL): its bytes and its server are there.
+        if (!onThisHost(row)) continue;
+        if (row.worker !== null && row.worker !== process.pid && processAlive(row.worker)) continue;
+        if (!await this.set(row.id, { worker: process.pid }, steps, row.worker)) continue;
+      } else {
+        // The bytes are in the shared storage: any replica may take it over, one only (the claim matches the row
+        // as read). A pid means something on its host only: another host's server is judged by its heartbeat.
+        if (onThisHost(row) ? row.worker !== null && row.worker !== process.pid && processAlive(row.worker)
+          : Date.now() - Date.parse(row.updated) < (this.o.staleAfterMs ?? STALE_AFTER_MS)) continue;
+        if (!await this.o.db.claim(row, steps, process.pid, UPLOAD_HOST)) continue;
+      }
+      // Cluster mode: a dataset the dead server published a moment ago is in this replica's copy too.
+      if (row.dataset && this.o.fetch && !refreshed) {
+        await this.o.store.refresh();
+        refreshed = true;
+      }
       const meta = row.dataset ? this.o.store.getDataset(row.dataset) : undefined;
-      if (meta && meta.sources.includes(path.resolve(this.o.fileOf(row.id)))) {
+      const isSource = (f: string): boolean => (this.o.isCopyOf ? this.o.isCopyOf(f, row.id) : f === path.resolve(this.o.fileOf(row.id)));
+      if (meta && meta.sources.some(isSource)) {
         try {
           await this.published(row, row.dataset!, []);
         } catch (e) {
@@ -249,6 +343,7 @@ export class IngestQueue {
   /** Stops taking work and aborts the ingest in flight (its upload stays where it was: the next server resumes it). */
   async close(): Promise<void> {
     this.closed = true;
+    for (const id of this.waiting) inHand.delete(id);
     this.waiting.length = 0;
     const r = this.running;
     if (r) {

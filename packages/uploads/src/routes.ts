@@ -36,11 +36,11 @@ export const UploadOut = z.object({
 });
 export type UploadView = z.infer<typeof UploadOut>;
 
-/** An upload as the status API shows it: fields without a value are left out. */
-export function uploadView(u: Uploads, r: UploadRow): UploadView {
+/** An upload as the status API shows it (`offset`: Uploads.offsetOf): fields without a value are left out. */
+export function uploadView(r: UploadRow, offset: number): UploadView {
   const opt = <K extends string, V>(k: K, v: V | null): { [P in K]?: V } => (v === null || v === undefined ? {} : { [k]: v }) as { [P in K]?: V };
   return {
-    id: r.id, url: `/api/uploads/${r.id}`, filename: r.filename, size: r.size, offset: u.offsetOf(r), status: r.status,
+    id: r.id, url: `/api/uploads/${r.id}`, filename: r.filename, size: r.size, offset, status: r.status,
     ...opt('stage', r.stage), ...opt('pointsDone', r.pointsDone), ...opt('pointsTotal', r.pointsTotal),
     ...opt('pointsPerSecond', r.pointsPerSecond), ...opt('etaSeconds', r.etaSeconds),
     // The dataset id is shown once it is published (before, it is only reserved).
@@ -52,6 +52,7 @@ export function uploadView(u: Uploads, r: UploadRow): UploadView {
 }
 
 export function uploadRoutes(u: Uploads): RouteDef[] {
+  const view = async (r: UploadRow): Promise<UploadView> => uploadView(r, await u.offsetOf(r));
   const table = new ApiRoutes().add(
     route({
       method: 'post', path: '/api/uploads', summary: 'Start a resumable upload of a LAS/LAZ file (tus 1.0.0 creation; Upload-Length, Upload-Metadata: filename, name, crs, sha256, workspace)', tags: ['uploads'], auth: 'user',
@@ -79,7 +80,7 @@ export function uploadRoutes(u: Uploads): RouteDef[] {
     route({
       method: 'get', path: '/api/uploads', summary: 'My uploads (newest first) with their verification and ingest state', tags: ['uploads'], auth: 'user',
       responses: { 200: { description: 'the uploads', schema: z.object({ uploads: z.array(UploadOut) }) } },
-      handler: async ({ principal }) => ({ uploads: (await u.db.list(principal.user!.id)).map((r) => uploadView(u, r)) }),
+      handler: async ({ principal }) => ({ uploads: await Promise.all((await u.db.list(principal.user!.id)).map(view)) }),
     }),
     route({
       method: 'get', path: '/api/uploads/:id', summary: 'One upload: bytes received, status, ingest stage and progress (points/s, ETA), the dataset once published, the error. HEAD (tus): Upload-Offset and Upload-Length, where to resume', tags: ['uploads'], auth: 'user',
@@ -89,7 +90,7 @@ export function uploadRoutes(u: Uploads): RouteDef[] {
           await u.transfer(req, res, principal, params.id);
           return undefined;
         }
-        return uploadView(u, await u.visible(principal, params.id));
+        return view(await u.visible(principal, params.id));
       },
     }),
     route({
@@ -104,7 +105,7 @@ export function uploadRoutes(u: Uploads): RouteDef[] {
           res.end();
           return undefined;
         }
-        return uploadView(u, (await u.db.get(row.id))!);
+        return view((await u.db.get(row.id))!);
       },
     }),
   );

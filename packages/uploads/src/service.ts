@@ -15,8 +15,9 @@ import type { Server, Upload } from '@tus/server';
 import { HttpError, type AccessControl, type Principal } from '@vantage/access';
 import { folderBytes } from '@vantage/processes';
 import { CrsOverrideError, resolveCrsOverride, type Store } from '@vantage/store';
-import { UploadsDb, onThisHost, type UploadRow } from './db.ts';
-import { IngestQueue } from './queue.ts';
+import { ACTIVE, UPLOAD_HOST, UploadsDb, onThisHost, type UploadRow } from './db.ts';
+import { HEARTBEAT_MS, IngestQueue, holdUpload, releaseUpload } from './queue.ts';
+import { SharedUploadBytes, sharedStorageTarget } from './shared-bytes.ts';
 
 export const DEFAULT_MAX_UPLOAD_BYTES = 100 * 2 ** 30;
 export const DEFAULT_UPLOAD_QUOTA_BYTES = 10 * 2 ** 30;
@@ -51,6 +52,11 @@ export interface UploadsOptions {
    * credentials come from the environment, as the server's. Unset: `Store.open` of the store folder, as always.
    */
   cluster?: { storage?: string; db?: string; redis?: string };
+  /**
+   * Cluster mode with an s3:// storage: an upload being verified or ingested by a server of another host is taken
+   * over when its row was not touched for this long (the servers mark theirs every HEARTBEAT_MS). Default STALE_AFTER_MS.
+   */
+  staleAfterMs?: number;
 }
 
 /** What the client said at creation, checked, waiting for tus to name the upload. */
@@ -73,6 +79,13 @@ function nodeRequest(req: unknown): IncomingMessage | undefined {
   return r.runtime?.node?.req ?? r.node?.req;
 }
 
+/** The shared storage failed under a request about an upload: 503, naming it and what the storage said (one line). */
+function storageUnavailable(row: Pick<UploadRow, 'id' | 'filename'> | null, e: unknown, what = row ? `upload ${row.id} (${row.filename})` : 'the upload'): HttpError {
+  const err = e as { name?: string; message?: string; code?: string };
+  const said = `${err?.name && err.name !== 'Error' ? `${err.name}: ` : ''}${String(err?.message || err?.code || e).split('\n')[0]}`;
+  return new HttpError(503, 'storage_unavailable', `${what}: the shared storage failed (${said}); nothing was lost of what it had: try again, resuming at the offset HEAD gives`, row ? { upload: row.id } : {});
+}
+
 const meta = (field: string, problem: string) => new HttpError(400, 'bad_request', `Upload-Metadata ${field}: ${problem}`);
 
 export class Uploads {
@@ -84,29 +97,54 @@ export class Uploads {
   readonly quotaBytes: number;
   readonly maxUploadBytes: number;
   private readonly pending = new WeakMap<IncomingMessage, Pending>();
+  /** The upload a PATCH or HEAD is for (its errors name it). */
+  private readonly transfers = new WeakMap<IncomingMessage, UploadRow>();
   private expiryTimer: NodeJS.Timeout | undefined;
+  private heartbeatTimer: NodeJS.Timeout | undefined;
+  /**
+   * Cluster mode with an s3:// storage: the bytes in the shared object storage (shared-bytes.ts), so any replica
+   * serves any upload. null: `files/.uploads` of this store folder, as always.
+   */
+  readonly shared: SharedUploadBytes | null;
 
   constructor(readonly o: UploadsOptions) {
     this.directory = path.join(o.storeDir, 'files', UPLOADS_FOLDER);
     fs.mkdirSync(this.directory, { recursive: true });
     this.quotaBytes = o.quotaBytes ?? DEFAULT_UPLOAD_QUOTA_BYTES;
     this.maxUploadBytes = o.maxUploadBytes ?? DEFAULT_MAX_UPLOAD_BYTES;
+    const target = sharedStorageTarget(o.cluster?.storage);
+    this.shared = target ? new SharedUploadBytes(o.cluster!.storage!, target, o.storeDir) : null;
     this.db = o.db ?? UploadsDb.openFile(path.join(o.storeDir, 'uploads.sqlite'));
+    const shared = this.shared;
     this.queue = new IngestQueue({
       db: this.db, store: o.store, storeDir: o.storeDir, access: o.access,
-      fileOf: (id) => this.fileOf(id), removeFile: async (id) => this.removeFile(id),
+      fileOf: (id) => this.fileOf(id), removeFile: (id) => this.removeFile(id),
       workers: o.ingestWorkers, memory: o.ingestMemory, cluster: o.cluster,
+      ...(shared ? {
+        fetch: (id: string) => shared.download(id), removeCopy: async (id: string) => shared.removeCopy(id),
+        isCopyOf: (f: string, id: string) => shared.isCopyOf(f, id), staleAfterMs: o.staleAfterMs,
+      } : {}),
     });
+  }
+
+  /** The API's upload id of a tus id (cluster mode: the datastore's ids are object keys). */
+  private apiId(tusId: string): string {
+    return this.shared?.idOf(tusId) ?? tusId;
   }
 
   /** The @tus/server instance over the file store in files/.uploads (made once, on first use). */
   private tus(): Promise<Server> {
     this.tusServer ??= (async () => {
-      const [{ Server }, { FileStore }] = await Promise.all([import('@tus/server'), import('@tus/file-store')]);
+      const shared = this.shared;
+      const [{ Server }, datastore] = await Promise.all([
+        import('@tus/server'),
+        shared ? shared.datastore() : import('@tus/file-store').then(({ FileStore }) => new FileStore({ directory: this.directory })),
+      ]);
       return new Server({
         path: '/api/uploads',
-        datastore: new FileStore({ directory: this.directory }),
+        datastore,
         relativeLocation: true,
+        ...(shared ? { ...shared.tusOptions(), onResponseError: (req, err) => this.storageError(req, err) } : {}),
         // Same origin only: no CORS headers (the server's guard refuses cross-origin writes anyway).
         allowedOrigins: [],
         maxSize: this.maxUploadBytes,
@@ -115,11 +153,15 @@ export class Uploads {
           const node = nodeRequest(req);
           const p = node && this.pending.get(node);
           if (!p) throw { status_code: 500, body: 'upload created outside the API\n' };
-          await this.db.insert({ id: upload.id, userId: p.user.id, username: p.user.username, filename: p.filename, size: p.size, name: p.name, crs: p.crs, sha256: p.sha256, workspace: p.workspace });
+          await this.db.insert({ id: this.apiId(upload.id), userId: p.user.id, username: p.user.username, filename: p.filename, size: p.size, name: p.name, crs: p.crs, sha256: p.sha256, workspace: p.workspace });
           return { metadata: upload.metadata };
         },
         onUploadFinish: async (_req, upload: Upload) => {
-          if (await this.db.update(upload.id, { status: 'verifying', stage: 'verify', worker: process.pid }, ['uploading'])) this.queue.push(upload.id);
+          const id = this.apiId(upload.id);
+          // Cluster mode: the replica that received the last byte takes it, whichever made it (host: its pid is this host's).
+          holdUpload(id);
+          if (await this.db.update(id, { status: 'verifying', stage: 'verify', worker: process.pid, ...(shared ? { host: UPLOAD_HOST } : {}) }, ['uploading'])) this.queue.push(id);
+          else releaseUpload(id);
           return {};
         },
       });
@@ -131,9 +173,16 @@ export class Uploads {
     return path.join(this.directory, id);
   }
 
-  /** Bytes received so far (the file's size: what tus reports as the offset). */
-  offsetOf(row: UploadRow): number {
+  /** Bytes received so far (the file's size: what tus reports as the offset; cluster mode: what the storage holds). */
+  async offsetOf(row: UploadRow): Promise<number> {
     if (row.status !== 'uploading') return row.size;
+    if (this.shared) {
+      try {
+        return await this.shared.offset(row.id);
+      } catch (e) {
+        throw storageUnavailable(row, e);
+      }
+    }
     try {
       return fs.statSync(this.fileOf(row.id)).size;
     } catch {
@@ -141,10 +190,29 @@ export class Uploads {
     }
   }
 
-  removeFile(id: string): void {
+  /** Removes an upload's bytes (cluster mode: its objects in the shared storage and this host's copy). */
+  async removeFile(id: string): Promise<void> {
     if (!UPLOAD_ID_RE.test(id)) return;
+    if (this.shared) return this.shared.remove(id);
     fs.rmSync(this.fileOf(id), { force: true });
     fs.rmSync(`${this.fileOf(id)}.json`, { force: true });
+  }
+
+  /**
+   * Cluster mode: what tus answers when the shared storage failed under a request (unreachable, refusing): a 503
+   * with the API's JSON error naming the upload, instead of tus's 500 text. tus's own answers (404, 409, 413…) stay.
+   */
+  private storageError(req: unknown, err: Error | { status_code: number; body: string }): { status_code: number; body: string } | undefined {
+    if (typeof (err as { status_code?: unknown }).status_code === 'number') return undefined;
+    const node = nodeRequest(req);
+    const row = node && this.transfers.get(node);
+    const p = node && this.pending.get(node);
+    const what = row ? `upload ${row.id} (${row.filename})` : p ? `the new upload of ${p.filename}` : 'the upload';
+    const e = storageUnavailable(row ?? null, err, what);
+    const res = (req as { runtime?: { node?: { res?: ServerResponse } } }).runtime?.node?.res;
+    res?.setHeader('Content-Type', 'application/json; charset=utf-8');
+    res?.setHeader('Cache-Control', 'no-store');
+    return { status_code: e.status, body: JSON.stringify({ error: { code: e.code, message: e.message, ...e.extra } }) };
   }
 
   /** Bytes that count against the user's quota: their folder and their unfinished uploads. */
@@ -222,13 +290,15 @@ export class Uploads {
   async transfer(req: IncomingMessage, res: ServerResponse, p: Principal, id: string): Promise<void> {
     const row = await this.visible(p, id);
     if (row.userId !== p.user!.id) throw new HttpError(404, 'not_found', `no upload ${id}`);
-    if (req.method === 'HEAD' && row.status !== 'uploading' && !fs.existsSync(this.fileOf(id))) {
+    if (req.method === 'HEAD' && row.status !== 'uploading' && (this.shared || !fs.existsSync(this.fileOf(id)))) {
       // Its bytes are gone with its end. Published: every byte had arrived (a client resuming it is done,
       // and must not start it again); failed or cancelled: gone (a tus client then starts a new upload).
-      res.statusCode = row.status === 'published' ? 200 : 404;
+      // Cluster mode: answered from the row whatever the storage holds (one answer on every replica).
+      const whole = row.status === 'published' || (this.shared !== null && ACTIVE.includes(row.status));
+      res.statusCode = whole ? 200 : 404;
       res.setHeader('Tus-Resumable', '1.0.0');
       res.setHeader('Cache-Control', 'no-store');
-      if (row.status === 'published') { res.setHeader('Upload-Offset', String(row.size)); res.setHeader('Upload-Length', String(row.size)); }
+      if (whole) { res.setHeader('Upload-Offset', String(row.size)); res.setHeader('Upload-Length', String(row.size)); }
       res.end();
       return;
     }
@@ -237,13 +307,29 @@ export class Uploads {
       // Reserved at creation; checked again in case the user's folder grew meanwhile.
       await this.checkQuota(p.user!, 0);
     }
+    this.transfers.set(req, row);
     await (await this.tus()).handle(req, res);
+    // Cluster mode: the row's last update is the upload's last write (expiry reads it; no replica's disk has it).
+    if (this.shared && req.method === 'PATCH') await this.db.update(id, {}, ['uploading']).catch(() => false);
   }
 
   /** Uploads a previous server left unfinished: verified and ingested again (see IngestQueue.recover). */
   async recover(): Promise<{ resumed: string[]; completed: string[] }> {
     await this.expire();
     this.expiryTimer ??= setInterval(() => void this.expire().catch((e: Error) => console.error(`vantage uploads: expiring old uploads failed: ${e.message}`)), 3600_000).unref();
+    if (this.shared && !this.heartbeatTimer) {
+      // Cluster mode: this server's uploads in hand are marked alive, and those of a server that died (on any host:
+      // the bytes are shared) are taken over while this one runs, not only at its next start.
+      let beats = 0;
+      this.heartbeatTimer = setInterval(() => {
+        void this.db.heartbeat(process.pid, UPLOAD_HOST).catch((e: Error) => console.error(`vantage uploads: heartbeat failed: ${e.message}`));
+        if (++beats % 3 === 0) {
+          void this.queue.recover().then((r) => {
+            if (r.resumed.length || r.completed.length) console.error(`vantage uploads: took over the upload(s) of a stopped server: ${[...r.resumed, ...r.completed].join(', ')}`);
+          }, (e: Error) => console.error(`vantage uploads: taking over stopped servers' uploads failed: ${e.message}`));
+        }
+      }, HEARTBEAT_MS).unref();
+    }
     return this.queue.recover();
   }
 
@@ -252,13 +338,18 @@ export class Uploads {
     const after = this.o.expireAfterMs ?? DEFAULT_EXPIRE_AFTER_MS;
     const out: string[] = [];
     for (const row of await this.db.withStatus(['uploading'])) {
-      if (!onThisHost(row)) continue; // its bytes are in another host's server folder
       let last: number;
-      try { last = fs.statSync(this.fileOf(row.id)).mtimeMs; } catch { last = Date.parse(row.created); }
+      if (this.shared) {
+        // The bytes are shared: any replica expires it; its row's last update is its last PATCH (transfer).
+        last = Date.parse(row.updated);
+      } else {
+        if (!onThisHost(row)) continue; // its bytes are in another host's server folder
+        try { last = fs.statSync(this.fileOf(row.id)).mtimeMs; } catch { last = Date.parse(row.created); }
+      }
       if (now - last <= after) continue;
       const days = Math.round((after / 86_400_000) * 10) / 10;
       if (!await this.db.update(row.id, { status: 'cancelled', errorCode: 'expired', errorMessage: `${row.filename}: no bytes arrived for ${days} days: the upload was given up; start it again` }, ['uploading'])) continue;
-      this.removeFile(row.id);
+      await this.removeFile(row.id).catch((e: Error) => console.error(`vantage uploads: removing expired upload ${row.id} failed: ${e.message}`));
       out.push(row.id);
     }
     return out;
@@ -266,7 +357,9 @@ export class Uploads {
 
   async close(): Promise<void> {
     clearInterval(this.expiryTimer);
+    clearInterval(this.heartbeatTimer);
     await this.queue.close();
+    await this.shared?.close();
     await this.db.close();
   }
 }
