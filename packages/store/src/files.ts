@@ -11,6 +11,7 @@
  *   datasets/<id>@<build>/rasters/<name>@<version>/<name>.tif  one build of a product
  *   tmp/<pid>-…                                              work folders of ingests and layer writers
  *   uploads/<id>, <id>.info, <id>.part                       objects only (cluster mode): tus uploads' bytes (@tus/s3-store), removed when the upload ends
+ *   uploads/<id>, <id>.info, <id>.part                       objects only (cluster mode): tus uploads' bytes (@tus/s3-store), removed when the upload ends
  *   panoramas/<key>.json, <key>.<ext>                        objects only (cluster mode): rendered panoramas shared by the servers
  *
  * A payload's byte range in its file is in the catalog (`NodeRecord`, `LayerNodeRecord`). Dataset and layer
@@ -30,6 +31,7 @@ import type { PointChunk, TypedArray } from '@vantage/las/types';
 import { layerFolderName, type LayerNodeRecord } from './layers.ts';
 
 const DATASETS = 'datasets';
+const UPLOADS = 'uploads';
 const PANORAMAS = 'panoramas';
 const UPLOADS = 'uploads';
 const LAYERS = 'layers';
@@ -124,6 +126,12 @@ export const StoreKeys = {
   /** Prefix of one publication of a layer, ending in '/'. */
   layer: (datasetDir: string, name: string, version: string): string => `${DATASETS}/${datasetDir}/${LAYERS}/${layerFolderName(name, version)}/`,
   layerFile: (datasetDir: string, name: string, version: string): string => `${StoreKeys.layer(datasetDir, name, version)}${LAYER_FILE}`,
+  /**
+   * An unfinished tus upload's object (cluster mode, @vantage/uploads shared-bytes.ts): @tus/s3-store's multipart
+   * upload completes into this key and keeps `<key>.info` (the upload's tus info) and `<key>.part` (bytes short of a
+   * part) beside it; all three start with this key, which is the prefix the upload's removal deletes.
+   */
+  upload: (id: string): string => `${UPLOADS}/${id}`,
   /**
    * Prefixes of transient objects, each written and removed by one run: `tmp/ingest/<id>@<job>/` (a
    * distributed ingest's staged files, @vantage/lod remote.ts `ingestPrefix`) and `work/pipeline/<session>/`
