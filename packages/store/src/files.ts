@@ -11,7 +11,6 @@
  *   datasets/<id>@<build>/rasters/<name>@<version>/<name>.tif  one build of a product
  *   tmp/<pid>-…                                              work folders of ingests and layer writers
  *   uploads/<id>, <id>.info, <id>.part                       objects only (cluster mode): tus uploads' bytes (@tus/s3-store), removed when the upload ends
- *   uploads/<id>, <id>.info, <id>.part                       objects only (cluster mode): tus uploads' bytes (@tus/s3-store), removed when the upload ends
  *   panoramas/<key>.json, <key>.<ext>                        objects only (cluster mode): rendered panoramas shared by the servers
  *
  * A payload's byte range in its file is in the catalog (`NodeRecord`, `LayerNodeRecord`). Dataset and layer
@@ -33,7 +32,6 @@ import { layerFolderName, type LayerNodeRecord } from './layers.ts';
 const DATASETS = 'datasets';
 const UPLOADS = 'uploads';
 const PANORAMAS = 'panoramas';
-const UPLOADS = 'uploads';
 const LAYERS = 'layers';
 const NODES_FILE = 'nodes.bin';
 const LAYER_FILE = 'layer.bin';
@@ -139,12 +137,6 @@ export const StoreKeys = {
    * once it is a day old (gc.ts `ORPHAN_AGE_MS`): nothing else may be kept under them.
    */
   scratch: ['tmp/', 'work/'] as readonly string[],
-  /**
-   * An unfinished tus upload's object (cluster mode, @vantage/uploads shared-bytes.ts): @tus/s3-store's multipart
-   * upload completes into this key and keeps `<key>.info` (the upload's tus info) and `<key>.part` (bytes short of a
-   * part) beside it; all three start with this key, which is the prefix the upload's removal deletes.
-   */
-  upload: (id: string): string => `${UPLOADS}/${id}`,
   /**
    * Prefix of the rendered panoramas shared by the servers (cluster mode, @vantage/panorama shared-cache.ts):
    * not versioned objects but a cache, bounded by its own sweep.
