@@ -52,9 +52,11 @@ export interface TileContextOptions {
   /**
    * Server-rendered panoramas (routes/panoramas.ts): decoded nodes kept in memory (default 1 GiB), render
    * workers (default 2), the disk cache's bound (`<store>/cache/panoramas/`, default 2 GiB), renders at once
-   * (default 1) and waiting (default 8; more: 503).
+   * (default 1) and waiting (default 8; more: 503). With a storage backend (cluster mode) the renders are shared
+   * through it too: `sharedBytes` bounds them there (default: the disk cache's bound), swept at most every
+   * `sharedSweepMs` (default 60 s) per server (@vantage/panorama/shared-cache).
    */
-  panoramas?: { cacheBytes?: number; workers?: number; diskBytes?: number; concurrent?: number; queued?: number };
+  panoramas?: { cacheBytes?: number; workers?: number; diskBytes?: number; concurrent?: number; queued?: number; sharedBytes?: number; sharedSweepMs?: number };
 }
 
 export class TileContext {

@@ -1,7 +1,9 @@
 /**
  * What the panorama routes share: a request's view resolved against the datasets it draws (rights, default
  * style, attributes, position), its content key, renders (one flight per key, in the context's render slots,
- * left when every client waiting for it has gone), the renders kept in memory and the disk cache.
+ * left when every client waiting for it has gone), the renders kept in memory and the disk cache; in cluster
+ * mode (the store has a storage backend) behind the disk cache the shared tier in object storage
+ * (@vantage/panorama/shared-cache), so a key rendered by one replica is answered by every other one.
  */
 import { createHash } from 'node:crypto';
 import type { IncomingMessage, ServerResponse } from 'node:http';
@@ -9,9 +11,11 @@ import path from 'node:path';
 import { HttpError } from '@vantage/access/http';
 import { DEFAULT_BUDGET, PanoramaInputError, type PanoramaDataset, type PanoramaStyle, type Rendered, type RenderRequest } from '@vantage/panorama';
 import { PanoramaDiskCache, type PanoramaSidecar } from '@vantage/panorama/disk-cache';
+import { PanoramaSharedCache } from '@vantage/panorama/shared-cache';
 import { decodeGBufferAsync, encodeColor, encodeGBufferAsync } from '@vantage/panorama/encode';
 import { PANORAMA_EXTS, canonicalJson, grownBox, insideBox, type PanoramaParams } from '@vantage/panorama/params';
 import type { PanoramaView } from '@vantage/panorama/projection';
+import type { CachedBlobStore } from '@vantage/storage';
 import type { StyleName } from '@vantage/styles';
 import type { VersionEntry } from './catalog-cache.ts';
 import { IMMUTABLE, type TileContext } from './context.ts';
@@ -57,6 +61,7 @@ function checkAttribute(entries: readonly VersionEntry[], param: 'attr' | 'cls',
 
 export class PanoramaService {
   private disk: PanoramaDiskCache | undefined;
+  private sharedTier: PanoramaSharedCache | null | undefined;
   /** Recent renders (all three buffers), by key: a second layer or a pick of the same view needs no render. */
   private readonly recent: ByteLru<{ length: number; r: Rendered }>;
   private readonly flights = new Map<string, { waiters: number; ac: AbortController; done: Promise<Rendered> }>();
@@ -67,6 +72,31 @@ export class PanoramaService {
 
   get cache(): PanoramaDiskCache {
     return (this.disk ??= new PanoramaDiskCache(path.join(this.t.store.root, 'cache', 'panoramas'), this.t.panoramaOptions.diskBytes));
+  }
+
+  /** The shared tier: null on the embedded store (nothing changes there). */
+  get shared(): PanoramaSharedCache | null {
+    if (this.sharedTier === undefined) {
+      const storage = this.t.store.storage;
+      const o = this.t.panoramaOptions;
+      // Past the store's in-memory cache of immutable payloads: panorama files are read once per replica (then
+      // from its disk) and would only push hot nodes out of it.
+      const blobs = storage && 'inner' in storage ? (storage as CachedBlobStore).inner : storage;
+      this.sharedTier = blobs ? new PanoramaSharedCache(blobs, { maxBytes: o.sharedBytes ?? o.diskBytes, sweepEveryMs: o.sharedSweepMs }) : null;
+    }
+    return this.sharedTier;
+  }
+
+  /** The disk cache has the layer file of a key, copied from the shared tier when only that one had it. */
+  private async local(key: string, ext: string): Promise<boolean> {
+    return this.cache.path(key, ext) !== null || ((await this.shared?.fetchInto(this.cache, key, ext)) ?? false);
+  }
+
+  /** A render's layer file into the disk cache, and (write behind) into the shared tier. */
+  private async keep(r: Resolved, out: Rendered, ext: string, bytes: Uint8Array): Promise<void> {
+    const side = this.sidecarOf(r, out);
+    await this.cache.put(r.key, ext, bytes, side);
+    this.shared?.write(r.key, ext, bytes, side);
   }
 
   /** Rights (404 as every tile route), then the checks that need the datasets, then the key. */
@@ -85,7 +115,10 @@ export class PanoramaService {
     // Cluster mode: the render workers read the versions' files on this host (after the checks: a bad request
     // downloads nothing; nothing to wait for on the embedded store).
     for (const e of entries) await t.local(e);
-    const p = { ...q, style };
+    // A pick's pixel (u, v) is not part of the view: the pick reads the id buffer of the image's own key (left in
+    // the key, every pick at another pixel rendered the view again under a key of its own).
+    const { u: _u, v: _v, ...viewQuery } = q as PanoramaParams & { u?: number; v?: number };
+    const p = { ...viewQuery, style };
     const drawn = entries.map((e) => ({ id: e.meta.id, version: e.version, layers: e.layers().map((l) => `${l.name}@${l.version}`) }));
     // The key: every parameter that changes the picture or its encoding, and the versions of what is drawn.
     // The layer and format are not in it: they are the content URL's extension, so one render serves all.
@@ -104,8 +137,8 @@ export class PanoramaService {
 
   /** A content URL's sidecar, its datasets' rights checked again (and their versions still current). */
   async recorded(req: IncomingMessage, key: string): Promise<{ side: PanoramaSidecar; r: Resolved }> {
-    const side = await this.cache.sidecar(key);
-    if (!side) throw new HttpError(404, 'not_found', `no panorama ${key} on this server (not rendered, or dropped from its cache); ask GET /api/panoramas again`);
+    const side = (await this.cache.sidecar(key)) ?? (await this.shared?.sidecar(key)) ?? null;
+    if (!side) throw new HttpError(404, 'not_found', `no panorama ${key} on this server${this.shared ? ' or in the shared cache' : ''} (not rendered, or dropped from its cache); ask GET /api/panoramas again`);
     for (const d of side.datasets) {
       const e = await this.t.dataset(d.id, req);
       const layers = e.layers().map((l) => `${l.name}@${l.version}`);
@@ -177,12 +210,11 @@ export class PanoramaService {
     }
   }
 
-  /** The layer file of a key on disk, rendered and encoded first when it is not there. */
+  /** The layer file of a key on disk (from the shared tier when only it has it), rendered and encoded first when it is not there. */
   async ensure(r: Resolved, ext: string, signal: AbortSignal): Promise<{ stats: unknown; cached: boolean }> {
-    if (this.cache.path(r.key, ext)) return { stats: (await this.cache.sidecar(r.key))?.stats ?? null, cached: true };
+    if (await this.local(r.key, ext)) return { stats: (await this.cache.sidecar(r.key))?.stats ?? null, cached: true };
     const out = await this.rendered(r, signal);
-    const bytes = await encodeLayer(out, ext, r.p);
-    await this.cache.put(r.key, ext, bytes, this.sidecarOf(r, out));
+    await this.keep(r, out, ext, await encodeLayer(out, ext, r.p));
     return { stats: out.stats, cached: false };
   }
 
@@ -194,15 +226,16 @@ export class PanoramaService {
     };
   }
 
-  /** The id buffer and batches of a key: memory, then the disk cache, else a render (whose id buffer is then cached). */
+  /** The id buffer and batches of a key: memory, then the disk cache (then the shared tier), else a render (whose id buffer is then cached). */
   async ids(r: Resolved, signal: AbortSignal): Promise<{ id: Uint32Array; batches: Rendered['batches'] }> {
     const hit = this.recent.get(r.renderKey);
     if (hit) return hit.r;
-    const gz = await this.cache.read(r.key, 'id.gz');
+    let gz = await this.cache.read(r.key, 'id.gz');
+    if (!gz && (await this.shared?.fetchInto(this.cache, r.key, 'id.gz'))) gz = await this.cache.read(r.key, 'id.gz');
     const side = gz && (await this.cache.sidecar(r.key));
     if (gz && side) return { id: (await decodeGBufferAsync(gz, 'id', r.p.width * r.p.height)) as Uint32Array, batches: side.batches };
     const out = await this.rendered(r, signal);
-    await this.cache.put(r.key, 'id.gz', await encodeGBufferAsync(out.id), this.sidecarOf(r, out));
+    await this.keep(r, out, 'id.gz', await encodeGBufferAsync(out.id));
     return out;
   }
 }
