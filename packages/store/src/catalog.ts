@@ -10,7 +10,8 @@ import { moveInto, uploadFolder } from './blobs.ts';
 import { LocalCopies } from './copies.ts';
 import { StoreKeys, StoreLayout, decodeStoredLayer, decodeStoredNode, decodeStoredNodeAsync, layerFileIn, layerProductIn, nodesFileIn } from './files.ts';
 import { openBackends, type ConnectOptions } from './connect.ts';
-import type { RemoteCatalog } from './remote.ts';
+import { Collector, RECORD_GARBAGE, gcGraceSeconds, sqliteGc, sweepEverySeconds, type SweepOptions, type SweepResult } from './gc.ts';
+import { layerPrefix, type RemoteCatalog } from './remote.ts';
 import { syncReplica } from './replica.ts';
 import { migrateSqliteCatalog } from './schema.ts';
 import { DATASET_DIR_RE, DATASET_ID_RE } from './ids.ts';
@@ -96,7 +97,8 @@ const connected = new Map<string, Store>();
  * so a killed ingest leaves at most an orphan folder that `open` cleans up.
  *
  * `Store.connect` opens the other configurations (cluster mode): payload files in a storage backend
- * (`storage`: their objects are uploaded before the catalog commit and removed after it) and/or the catalog in
+ * (`storage`: their objects are uploaded before the catalog commit; an unpublished version's are removed a
+ * grace period after it, by a sweep: gc.ts) and/or the catalog in
  * PostgreSQL (`db`). The metadata reads stay synchronous: with PostgreSQL they read `catalog-replica.sqlite`,
  * a local copy of the shared catalog that `refresh()` brings up to date (replica.ts) — after each of this
  * store's own writes, and whenever the caller asks (a change notification, an interval). The synchronous
@@ -121,8 +123,15 @@ export class Store {
   private readonly copies: LocalCopies | null;
   private refreshing: Promise<boolean> | null = null;
   private refreshAgain = false;
+  /**
+   * Storage mode: ms an unpublished version's objects stay readable (recorded as garbage at the commit, deleted
+   * by a sweep once due: gc.ts); 0: removed right after the commit (always so without a storage backend).
+   */
+  readonly gcGraceMs: number;
+  /** The sweeper of this store's garbage (a connected storage-backed store; a view has none). */
+  private readonly collector: Collector | null;
 
-  private constructor(root: string, db: Database.Database, o: { storage?: BlobStore | null; remote?: RemoteCatalog | null; ownsStorage?: boolean; ownsRemote?: boolean; copies?: LocalCopies | null } = {}) {
+  private constructor(root: string, db: Database.Database, o: { storage?: BlobStore | null; remote?: RemoteCatalog | null; ownsStorage?: boolean; ownsRemote?: boolean; copies?: LocalCopies | null; gcGraceMs?: number; collector?: Collector | null } = {}) {
     this.root = root;
     this.layout = new StoreLayout(root);
     this.db = db;
@@ -131,6 +140,8 @@ export class Store {
     this.ownsStorage = o.ownsStorage ?? false;
     this.ownsRemote = o.ownsRemote ?? true;
     this.copies = o.copies !== undefined ? o.copies : this.storage && new LocalCopies(this.layout, this.storage);
+    this.gcGraceMs = this.storage ? o.gcGraceMs ?? 0 : 0;
+    this.collector = o.collector ?? null;
   }
 
   /**
@@ -141,7 +152,7 @@ export class Store {
   static open(root: string, opts: { create?: boolean } = {}): Store {
     const c = connected.get(path.resolve(root));
     if (c) {
-      return new Store(root, Store.openCatalogFile(root, c.db.name, false), { storage: c.storage, remote: c.remote, copies: c.copies, ownsRemote: false });
+      return new Store(root, Store.openCatalogFile(root, c.db.name, false), { storage: c.storage, remote: c.remote, copies: c.copies, ownsRemote: false, gcGraceMs: c.gcGraceMs });
     }
     const layout = new StoreLayout(root);
     if (!fs.existsSync(layout.catalog) && fs.existsSync(layout.replica)) {
@@ -173,25 +184,32 @@ export class Store {
   /**
    * Opens any configuration: `storage` (a URL for `@vantage/storage`'s `openBlobStore`, or a BlobStore; an S3
    * URL is wrapped in its in-memory cache of immutable objects) and `db` (a `postgres://` URL: the shared
-   * catalog, schema `catalog`, replicated into the store folder). Without either, the same as `open`.
+   * catalog, schema `catalog`, replicated into the store folder). Without either, the same as `open`. With a
+   * storage backend the store sweeps due garbage and dead runs' leftovers now and every `sweepEveryS` (gc.ts).
    */
   static async connect(root: string, opts: ConnectOptions = {}): Promise<Store> {
     const create = opts.create ?? true;
     const b = await openBackends(root, opts);
     try {
+      const gc = b.storage && { graceMs: gcGraceSeconds(opts.gcGraceS) * 1000, everyS: sweepEverySeconds(opts.sweepEveryS) };
       if (!b.remote) {
-        const store = new Store(root, Store.openCatalogFile(root, b.catalogFile, create), { storage: b.storage, ownsStorage: b.ownsStorage });
+        const db = Store.openCatalogFile(root, b.catalogFile, create);
+        const collector = b.storage && new Collector(sqliteGc(db), b.storage);
+        const store = new Store(root, db, { storage: b.storage, ownsStorage: b.ownsStorage, gcGraceMs: gc?.graceMs, collector });
         store.cleanup();
         store.copies?.note(store.listDatasets(), (id) => store.listLayers(id));
         if (store.storage) connected.set(path.resolve(root), store);
+        collector?.start(gc!.everyS);
         return store;
       }
-      const store = new Store(root, Store.openCatalogFile(root, new StoreLayout(root).replica, true), { storage: b.storage, remote: b.remote, ownsStorage: b.ownsStorage });
+      const collector = new Collector(b.remote.sql, b.storage!);
+      const store = new Store(root, Store.openCatalogFile(root, new StoreLayout(root).replica, true), { storage: b.storage, remote: b.remote, ownsStorage: b.ownsStorage, gcGraceMs: gc!.graceMs, collector });
       await store.refresh();
       await b.remote.failDeadJobs(processAlive);
       store.cleanup();
       store.copies?.note(store.listDatasets(), (id) => store.listLayers(id));
       connected.set(path.resolve(root), store);
+      collector.start(gc!.everyS);
       return store;
     } catch (e) {
       await b.close();
@@ -199,8 +217,20 @@ export class Store {
     }
   }
 
-  /** Closes the catalog (and, in cluster mode, the shared catalog's pool and the storage opened from a URL). */
+  /**
+   * Closes the catalog (and, in cluster mode, the shared catalog's pool and the storage opened from a URL);
+   * a connected storage-backed store first stops its sweeps (one in flight ends after its current prefix).
+   */
   close(): Promise<void> {
+    if (this.collector) {
+      if (connected.get(path.resolve(this.root)) === this) connected.delete(path.resolve(this.root));
+      const collector = this.collector;
+      return collector.stop().then(() => this.closeNow());
+    }
+    return this.closeNow();
+  }
+
+  private closeNow(): Promise<void> {
     this.db.close();
     if (connected.get(path.resolve(this.root)) === this) connected.delete(path.resolve(this.root));
     if (!(this.remote && this.ownsRemote) && !this.ownsStorage) return Promise.resolve();
@@ -234,6 +264,21 @@ export class Store {
     };
     this.refreshing = run().finally(() => { this.refreshing = null; });
     return this.refreshing;
+  }
+
+  /**
+   * Deletes what is due (storage mode, gc.ts): unpublished versions' and layers' objects whose grace has passed,
+   * then objects under the scratch prefixes older than a day. Safe beside other processes' sweeps (a prefix is
+   * taken by one). A connected store runs it by itself every `sweepEveryS`; nothing to do without a backend.
+   */
+  async sweep(o: SweepOptions = {}): Promise<SweepResult> {
+    if (!this.collector) return { deleted: [], kept: [], failed: [], orphans: 0 };
+    return this.collector.sweep(o);
+  }
+
+  /** When an unpublication's objects are due (ms since the epoch), or 0: removed right after the commit. */
+  private garbageDue(): number {
+    return this.gcGraceMs > 0 ? Date.now() + this.gcGraceMs : 0;
   }
 
   /** Folder of the published version of a dataset. */
@@ -350,12 +395,13 @@ export class Store {
     const prefix = StoreKeys.dataset(meta.dir);
     await uploadFolder(storage, builtDir, prefix);
     let previous: DatasetMeta | undefined;
+    const due = this.garbageDue();
     try {
       if (this.remote) {
-        previous = await this.remote.publishDataset(meta, nodes);
+        previous = await this.remote.publishDataset(meta, nodes, due);
       } else {
         previous = this.getDataset(meta.id);
-        this.commitDataset(meta, nodes);
+        this.commitDataset(meta, nodes, due);
       }
     } catch (e) {
       await storage.deletePrefix(prefix).catch(() => {});
@@ -369,7 +415,7 @@ export class Store {
       fs.rmSync(builtDir, { recursive: true, force: true });
     }
     await this.afterCommit();
-    if (previous && previous.dir !== meta.dir) await this.removeVersion(previous.dir);
+    if (previous && previous.dir !== meta.dir) await this.removeVersion(previous.dir, due > 0);
   }
 
   /**
@@ -381,22 +427,31 @@ export class Store {
   }
 
   /**
-   * A removed version's objects and local copy (after the commit that removed its rows). A failure leaves
+   * A removed version's local copy and objects (after the commit that removed its rows). `deferred`: the
+   * commit recorded the objects as garbage, a sweep deletes them once due (gc.ts). A failure leaves
    * unreferenced objects (reported): the write itself stands.
    */
-  private async removeVersion(dir: string): Promise<void> {
+  private async removeVersion(dir: string, deferred = false): Promise<void> {
     this.copies?.dropVersion(dir);
+    if (deferred) return;
     await this.storage?.deletePrefix(StoreKeys.dataset(dir))
       .catch((e: Error) => console.warn(`vantage store: objects under ${StoreKeys.dataset(dir)} in ${this.storage!.url} were not all removed (nothing refers to them): ${e.message}`));
   }
 
-  /** The embedded catalog's rows of a publication, in one transaction. */
-  private commitDataset(meta: DatasetMeta, nodes: NodeRecord[]): void {
+  /**
+   * The embedded catalog's rows of a publication, in one transaction. `due` (storage mode): the replaced
+   * version's objects are recorded as garbage due then, in the same transaction.
+   */
+  private commitDataset(meta: DatasetMeta, nodes: NodeRecord[], due = 0): void {
     const insertNode = this.db.prepare(
       `INSERT INTO nodes (dataset_id, key, level, num_points, byte_offset, byte_size, minx, miny, minz, maxx, maxy, maxz, spacing, geometric_error, child_mask)
        VALUES (@ds, @key, @level, @numPoints, @byteOffset, @byteSize, @minx, @miny, @minz, @maxx, @maxy, @maxz, @spacing, @geometricError, @childMask)`,
     );
     const tx = this.db.transaction(() => {
+      if (due) {
+        const previous = this.getDataset(meta.id);
+        if (previous && previous.dir !== meta.dir) this.db.prepare(RECORD_GARBAGE).run(StoreKeys.dataset(previous.dir), due);
+      }
       this.db.prepare('DELETE FROM datasets WHERE id = ?').run(meta.id);
       this.db.prepare(
         `INSERT INTO datasets (id, name, meta, point_count, node_count, bytes, frame, quad_key, fp_minx, fp_miny, fp_maxx, fp_maxy, created_at)
@@ -567,15 +622,20 @@ export class Store {
       return;
     }
     let removed: DatasetMeta | undefined;
+    const due = this.garbageDue();
     if (this.remote) {
-      removed = await this.remote.deleteDataset(id);
+      removed = await this.remote.deleteDataset(id, due);
       await this.afterCommit();
     } else {
-      removed = this.getDataset(id);
-      this.db.prepare('DELETE FROM datasets WHERE id = ?').run(id);
+      removed = this.db.transaction(() => {
+        const r = this.getDataset(id);
+        this.db.prepare('DELETE FROM datasets WHERE id = ?').run(id);
+        if (due && r) this.db.prepare(RECORD_GARBAGE).run(StoreKeys.dataset(r.dir), due);
+        return r;
+      }).immediate();
       this.localWrites++;
     }
-    if (removed) await this.removeVersion(removed.dir);
+    if (removed) await this.removeVersion(removed.dir, due > 0);
   }
 
   /**
@@ -648,13 +708,17 @@ export class Store {
     }
   }
 
-  /** The embedded catalog's rows of a layer publication, in one transaction; returns the replaced layer. */
-  private commitLayer(meta: LayerMeta, nodes: LayerNodeRecord[], check: (ds: DatasetMeta | undefined) => DatasetMeta): LayerMeta | undefined {
+  /**
+   * The embedded catalog's rows of a layer publication, in one transaction; returns the replaced layer. `due`
+   * (storage mode): the replaced layer's objects are recorded as garbage due then, in the same transaction.
+   */
+  private commitLayer(meta: LayerMeta, nodes: LayerNodeRecord[], check: (ds: DatasetMeta | undefined) => DatasetMeta, due = 0): LayerMeta | undefined {
     let previous: LayerMeta | undefined;
     const insertNode = this.db.prepare('INSERT INTO layer_nodes (dataset_id, layer, key, num_points, byte_offset, byte_size) VALUES (?, ?, ?, ?, ?, ?)');
     this.db.transaction(() => {
       check(this.getDataset(meta.datasetId)); // again, under the write lock: a re-ingest cannot slip in between
       previous = this.getLayer(meta.datasetId, meta.name);
+      if (due && previous && previous.version !== meta.version) this.db.prepare(RECORD_GARBAGE).run(layerPrefix(previous), due);
       this.db.prepare('DELETE FROM layers WHERE dataset_id = ? AND name = ?').run(meta.datasetId, meta.name);
       this.db.prepare('INSERT INTO layers (dataset_id, name, version, dataset_dir, meta, run_id, created_at) VALUES (?, ?, ?, ?, ?, ?, ?)')
         .run(meta.datasetId, meta.name, meta.version, meta.datasetDir, JSON.stringify(meta), meta.runId, meta.createdAt);
@@ -670,13 +734,14 @@ export class Store {
     if (!this.remote) check(this.getDataset(meta.datasetId));
     const prefix = StoreKeys.layer(meta.datasetDir, meta.name, meta.version);
     let previous: LayerMeta | undefined;
+    const due = this.garbageDue();
     try {
       await uploadFolder(storage, builtDir, prefix);
       try {
         if (this.remote) {
-          previous = await this.remote.publishLayer(meta, nodes, check);
+          previous = await this.remote.publishLayer(meta, nodes, check, due);
         } else {
-          previous = this.commitLayer(meta, nodes, check);
+          previous = this.commitLayer(meta, nodes, check, due);
         }
       } catch (e) {
         await storage.deletePrefix(prefix).catch(() => {});
@@ -694,14 +759,18 @@ export class Store {
       fs.rmSync(builtDir, { recursive: true, force: true });
     }
     await this.afterCommit();
-    if (previous && previous.version !== meta.version) await this.removeLayerFiles(previous);
+    if (previous && previous.version !== meta.version) await this.removeLayerFiles(previous, due > 0);
   }
 
-  /** A removed layer publication's local copy and objects (after the commit that removed its rows). */
-  private async removeLayerFiles(layer: LayerMeta): Promise<void> {
+  /**
+   * A removed layer publication's local copy and objects (after the commit that removed its rows; `deferred`:
+   * the commit recorded them as garbage, a sweep deletes them once due).
+   */
+  private async removeLayerFiles(layer: LayerMeta, deferred = false): Promise<void> {
     if (this.copies) this.copies.dropLayer(layer);
     else fs.rmSync(this.layerDir(layer), { recursive: true, force: true });
-    const prefix = StoreKeys.layer(layer.datasetDir, layer.name, layer.version);
+    if (deferred) return;
+    const prefix = layerPrefix(layer);
     await this.storage?.deletePrefix(prefix)
       .catch((e: Error) => console.warn(`vantage store: objects under ${prefix} in ${this.storage!.url} were not all removed (nothing refers to them): ${e.message}`));
   }
@@ -786,17 +855,29 @@ export class Store {
   /** Removes a layer: its rows in one transaction, then its files. Returns false when there was none. */
   async deleteLayer(datasetId: string, name: string): Promise<boolean> {
     let layer: LayerMeta | undefined;
+    const due = this.garbageDue();
     if (this.remote) {
-      layer = await this.remote.deleteLayer(datasetId, name);
+      layer = await this.remote.deleteLayer(datasetId, name, due);
       if (!layer) return false;
       await this.afterCommit();
+    } else if (due) {
+      layer = this.db.transaction(() => {
+        const l = this.getLayer(datasetId, name);
+        if (l) {
+          this.db.prepare('DELETE FROM layers WHERE dataset_id = ? AND name = ?').run(datasetId, name);
+          this.db.prepare(RECORD_GARBAGE).run(layerPrefix(l), due);
+        }
+        return l;
+      }).immediate();
+      if (!layer) return false;
+      this.localWrites++;
     } else {
       layer = this.getLayer(datasetId, name);
       if (!layer) return false;
       this.db.prepare('DELETE FROM layers WHERE dataset_id = ? AND name = ?').run(datasetId, name);
       this.localWrites++;
     }
-    if (this.storage) await this.removeLayerFiles(layer);
+    if (this.storage) await this.removeLayerFiles(layer, due > 0);
     else fs.rmSync(this.layerDir(layer), { recursive: true, force: true });
     return true;
   }

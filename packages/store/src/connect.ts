@@ -18,6 +18,14 @@ export interface ConnectOptions {
   db?: string;
   /** Bytes of S3 objects kept in memory when `storage` is an `s3://` URL (0: none). Default 256 MiB. */
   cacheBytes?: number;
+  /**
+   * With a storage backend: seconds a replaced or deleted version's (or layer's) objects stay readable after
+   * the commit, for hosts that have not refreshed yet and clients holding its URLs (gc.ts). Default
+   * `VANTAGE_GC_GRACE_S`, else 600; 0: deleted at the commit.
+   */
+  gcGraceS?: number;
+  /** With a storage backend: seconds between this process's sweeps of due garbage (gc.ts). Default 60; 0: none (call `store.sweep()`). */
+  sweepEveryS?: number;
 }
 
 const DEFAULT_CACHE_BYTES = 256 * 2 ** 20;

@@ -10,6 +10,7 @@
  *   datasets/<id>@<build>/rasters/index.json                 context rasters (@vantage/rasters): the current products
  *   datasets/<id>@<build>/rasters/<name>@<version>/<name>.tif  one build of a product
  *   tmp/<pid>-…                                              work folders of ingests and layer writers
+ *   tmp/ingest/<id>@<job>/…, work/pipeline/<session>/…       objects only (cluster mode): a run's staged files (StoreKeys.scratch), swept a day old
  *   uploads/<id>, <id>.info, <id>.part                       objects only (cluster mode): tus uploads' bytes (@tus/s3-store), removed when the upload ends
  *   panoramas/<key>.json, <key>.<ext>                        objects only (cluster mode): rendered panoramas shared by the servers
  *

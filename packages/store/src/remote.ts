@@ -7,6 +7,8 @@
 import os from 'node:os';
 import { insertMany, insertValuesSql, type Sql, type SqlDb, type SqlValue } from '@vantage/sql';
 import type { DatasetMeta, NodeRecord } from './catalog.ts';
+import { StoreKeys } from './files.ts';
+import { RECORD_GARBAGE } from './gc.ts';
 import type { LayerMeta, LayerNodeRecord } from './layers.ts';
 
 export const NODE_COLUMNS = ['dataset_id', 'key', 'level', 'num_points', 'byte_offset', 'byte_size', 'minx', 'miny', 'minz', 'maxx', 'maxy', 'maxz', 'spacing', 'geometric_error', 'child_mask'] as const;
@@ -35,11 +37,15 @@ export class RemoteCatalog {
     return Number(r?.version ?? 0);
   }
 
-  /** The dataset's current row, replaced by `meta` and its nodes in one transaction; returns the replaced version. */
-  async publishDataset(meta: DatasetMeta, nodes: NodeRecord[]): Promise<DatasetMeta | undefined> {
+  /**
+   * The dataset's current row, replaced by `meta` and its nodes in one transaction; returns the replaced version.
+   * `due` (ms since the epoch; 0: none): the replaced version's objects are recorded as garbage due then (gc.ts).
+   */
+  async publishDataset(meta: DatasetMeta, nodes: NodeRecord[], due = 0): Promise<DatasetMeta | undefined> {
     return this.sql.transaction(async (tx) => {
       await bump(tx);
       const previous = await currentDataset(tx, meta.id);
+      if (due && previous && previous.dir !== meta.dir) await tx.run(RECORD_GARBAGE, [StoreKeys.dataset(previous.dir), due]);
       await tx.run('DELETE FROM datasets WHERE id = ?', [meta.id]);
       await tx.run(insertSql('datasets', DATASET_COLUMNS, 1), datasetValues(meta));
       // One unnest statement per 50 000 rows on PostgreSQL (bulk.ts: ~2× the multi-row VALUES it replaced).
@@ -49,11 +55,12 @@ export class RemoteCatalog {
   }
 
   /** Removes the dataset's rows (its nodes and layers cascade); returns the removed version. */
-  async deleteDataset(id: string): Promise<DatasetMeta | undefined> {
+  async deleteDataset(id: string, due = 0): Promise<DatasetMeta | undefined> {
     return this.sql.transaction(async (tx) => {
       await bump(tx);
       const previous = await currentDataset(tx, id);
       await tx.run('DELETE FROM datasets WHERE id = ?', [id]);
+      if (due && previous) await tx.run(RECORD_GARBAGE, [StoreKeys.dataset(previous.dir), due]);
       return previous;
     });
   }
@@ -62,12 +69,13 @@ export class RemoteCatalog {
    * Replaces a layer of the same name; `check(current)` runs under the write lock (after the bump) and throws
    * when the dataset is gone or was re-ingested. Returns the replaced layer.
    */
-  async publishLayer(meta: LayerMeta, nodes: LayerNodeRecord[], check: (current: DatasetMeta | undefined) => void): Promise<LayerMeta | undefined> {
+  async publishLayer(meta: LayerMeta, nodes: LayerNodeRecord[], check: (current: DatasetMeta | undefined) => void, due = 0): Promise<LayerMeta | undefined> {
     return this.sql.transaction(async (tx) => {
       await bump(tx);
       const ds = await currentDataset(tx, meta.datasetId);
       check(ds);
       const previous = await currentLayer(tx, ds!, meta.name);
+      if (due && previous && previous.version !== meta.version) await tx.run(RECORD_GARBAGE, [layerPrefix(previous), due]);
       await tx.run('DELETE FROM layers WHERE dataset_id = ? AND name = ?', [meta.datasetId, meta.name]);
       await tx.run(insertSql('layers', LAYER_COLUMNS, 1), [meta.datasetId, meta.name, meta.version, meta.datasetDir, JSON.stringify(meta), meta.runId, meta.createdAt]);
       await insertMany(tx, 'layer_nodes', LAYER_NODE_COLUMNS, nodes.map((n) => [meta.datasetId, meta.name, n.key, n.numPoints, n.byteOffset, n.byteSize]));
@@ -76,12 +84,13 @@ export class RemoteCatalog {
   }
 
   /** Removes a layer of the dataset's current version; returns it, or undefined when there was none. */
-  async deleteLayer(datasetId: string, name: string): Promise<LayerMeta | undefined> {
+  async deleteLayer(datasetId: string, name: string, due = 0): Promise<LayerMeta | undefined> {
     return this.sql.transaction(async (tx) => {
       await bump(tx);
       const ds = await currentDataset(tx, datasetId);
       const layer = ds && await currentLayer(tx, ds, name);
       if (layer) await tx.run('DELETE FROM layers WHERE dataset_id = ? AND name = ?', [datasetId, name]);
+      if (due && layer) await tx.run(RECORD_GARBAGE, [layerPrefix(layer), due]);
       return layer;
     });
   }
@@ -109,6 +118,9 @@ export class RemoteCatalog {
       [error ? 'failed' : 'done', error ?? null, new Date().toISOString(), id]);
   }
 }
+
+/** The object prefix of one layer publication. */
+export const layerPrefix = (l: LayerMeta): string => StoreKeys.layer(l.datasetDir, l.name, l.version);
 
 async function currentDataset(tx: Sql, id: string): Promise<DatasetMeta | undefined> {
   const r = await tx.get<{ meta: string }>('SELECT meta FROM datasets WHERE id = ?', [id]);

@@ -58,6 +58,14 @@ const toPostgres = (sql: string): string => sql
 const V3 = `CREATE TABLE IF NOT EXISTS catalog_state (id INTEGER PRIMARY KEY CHECK (id = 1), version BIGINT NOT NULL);
    INSERT INTO catalog_state (id, version) VALUES (1, 0) ON CONFLICT (id) DO NOTHING;`;
 
+/**
+ * 5: object prefixes of unpublished versions and layers, deleted once due (gc.ts: a storage-backed store keeps
+ * them readable for a grace period). Written by the commit that unpublishes them; never copied to a replica
+ * (it stays empty there, as in the embedded catalog, whose files go at the commit).
+ */
+const V5 = `CREATE TABLE IF NOT EXISTS garbage (prefix TEXT PRIMARY KEY, due_at BIGINT NOT NULL);
+   CREATE INDEX IF NOT EXISTS garbage_due ON garbage(due_at);`;
+
 export const CATALOG_MIGRATIONS: Migration[] = [
   { sqlite: V1_SQLITE, postgres: toPostgres(V1_SQLITE) },
   // 2: attribute layers (pipeline results stored against a dataset version's nodes).
@@ -65,6 +73,7 @@ export const CATALOG_MIGRATIONS: Migration[] = [
   V3,
   // 4: the host of an ingest job (a shared catalog's job ids carry a pid, which means something on its host only).
   'ALTER TABLE ingest_jobs ADD COLUMN host TEXT',
+  V5,
 ];
 
 /**

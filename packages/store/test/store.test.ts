@@ -94,13 +94,14 @@ const configs: Config[] = [
   {
     // Payloads in a bucket, the catalog a local sqlite file (no replica: sqlite shows the commits).
     name: 'catalog.sqlite + SeaweedFS', cluster: true,
-    open: async (shared, host, o = {}) => Store.connect(path.join(tmp, `mix-${shared}-${host}`), { storage: o.storage ?? sw!.storageUrl('stores', `mix/${shared}/${host}`) }),
+    // gcGraceS 0: objects go at the commit (the deferred deletion of the default grace: gc.test.ts).
+    open: async (shared, host, o = {}) => Store.connect(path.join(tmp, `mix-${shared}-${host}`), { storage: o.storage ?? sw!.storageUrl('stores', `mix/${shared}/${host}`), gcGraceS: 0 }),
   },
   {
     name: 'cluster (SeaweedFS + PostgreSQL)', cluster: true,
     open: async (shared, host, o = {}) => {
       const t = await clusterTargets(shared);
-      return Store.connect(path.join(tmp, `cl-${shared}-${host}`), { db: t.db, storage: o.storage ?? t.storage });
+      return Store.connect(path.join(tmp, `cl-${shared}-${host}`), { db: t.db, storage: o.storage ?? t.storage, gcGraceS: 0 });
     },
   },
 ];
