@@ -8,6 +8,7 @@
  * never sees half a file; the sidecar is renamed in before its first layer file, so no layer file exists
  * without the record that says whose data it shows. Bounded: least recently used keys are deleted (all their
  * files) once the total passes `maxBytes`. Use is kept as the sidecar's mtime, so the order survives restarts.
+ * In cluster mode this is each server's first tier; shared-cache.ts keeps the same files in object storage.
  */
 import fs from 'node:fs';
 import path from 'node:path';
