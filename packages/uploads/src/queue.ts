@@ -60,6 +60,8 @@ export const MAX_ATTEMPTS = 3;
  */
 export const HEARTBEAT_MS = 10_000;
 export const STALE_AFTER_MS = 60_000;
+/** Cluster mode: how often a server looks for uploads of stopped servers to take over (besides at its start). */
+export const TAKE_OVER_EVERY_MS = 30_000;
 
 /**
  * Uploads some IngestQueue of this process has in hand (waiting, verifying, ingesting): another instance in the

@@ -16,7 +16,7 @@ import { HttpError, type AccessControl, type Principal } from '@vantage/access';
 import { folderBytes } from '@vantage/processes';
 import { CrsOverrideError, resolveCrsOverride, type Store } from '@vantage/store';
 import { ACTIVE, UPLOAD_HOST, UploadsDb, onThisHost, type UploadRow } from './db.ts';
-import { HEARTBEAT_MS, IngestQueue, holdUpload, releaseUpload } from './queue.ts';
+import { HEARTBEAT_MS, IngestQueue, TAKE_OVER_EVERY_MS, holdUpload, releaseUpload } from './queue.ts';
 import { SharedUploadBytes, sharedStorageTarget } from './shared-bytes.ts';
 
 export const DEFAULT_MAX_UPLOAD_BYTES = 100 * 2 ** 30;
@@ -57,6 +57,11 @@ export interface UploadsOptions {
    * over when its row was not touched for this long (the servers mark theirs every HEARTBEAT_MS). Default STALE_AFTER_MS.
    */
   staleAfterMs?: number;
+  /**
+   * Cluster mode with an s3:// storage: how often this server looks for uploads a stopped server left in
+   * verification or ingest and takes them over (besides at start). Default TAKE_OVER_EVERY_MS; 0: at start only.
+   */
+  takeOverEveryMs?: number;
 }
 
 /** What the client said at creation, checked, waiting for tus to name the upload. */
@@ -77,6 +82,21 @@ export const UPLOAD_ID_RE = /^[0-9a-f]{32}$/;
 function nodeRequest(req: unknown): IncomingMessage | undefined {
   const r = req as { runtime?: { node?: { req?: IncomingMessage } }; node?: { req?: IncomingMessage } };
   return r.runtime?.node?.req ?? r.node?.req;
+}
+
+/**
+ * tus writes its error bodies as a web Response with a text body (text/plain) and no hook for its headers: the
+ * JSON error's Content-Type (and no-store) are put in where the response's head is written.
+ */
+function jsonHeaders(res: ServerResponse): void {
+  const writeHead = res.writeHead.bind(res) as (...a: unknown[]) => ServerResponse;
+  const fix = (h: unknown): unknown => {
+    if (!Array.isArray(h)) return h;
+    const out: string[] = [];
+    for (let i = 0; i + 1 < h.length; i += 2) if (!/^(content-type|cache-control)$/i.test(String(h[i]))) out.push(String(h[i]), String(h[i + 1]));
+    return [...out, 'Content-Type', 'application/json; charset=utf-8', 'Cache-Control', 'no-store'];
+  };
+  res.writeHead = ((...args: unknown[]) => writeHead(...args.map(fix))) as ServerResponse['writeHead'];
 }
 
 /** The shared storage failed under a request about an upload: 503, naming it and what the storage said (one line). */
@@ -210,8 +230,7 @@ export class Uploads {
     const what = row ? `upload ${row.id} (${row.filename})` : p ? `the new upload of ${p.filename}` : 'the upload';
     const e = storageUnavailable(row ?? null, err, what);
     const res = (req as { runtime?: { node?: { res?: ServerResponse } } }).runtime?.node?.res;
-    res?.setHeader('Content-Type', 'application/json; charset=utf-8');
-    res?.setHeader('Cache-Control', 'no-store');
+    if (res) jsonHeaders(res);
     return { status_code: e.status, body: JSON.stringify({ error: { code: e.code, message: e.message, ...e.extra } }) };
   }
 
@@ -320,10 +339,12 @@ export class Uploads {
     if (this.shared && !this.heartbeatTimer) {
       // Cluster mode: this server's uploads in hand are marked alive, and those of a server that died (on any host:
       // the bytes are shared) are taken over while this one runs, not only at its next start.
-      let beats = 0;
+      const every = this.o.takeOverEveryMs ?? TAKE_OVER_EVERY_MS;
+      let last = Date.now();
       this.heartbeatTimer = setInterval(() => {
         void this.db.heartbeat(process.pid, UPLOAD_HOST).catch((e: Error) => console.error(`vantage uploads: heartbeat failed: ${e.message}`));
-        if (++beats % 3 === 0) {
+        if (every > 0 && Date.now() - last >= every) {
+          last = Date.now();
           void this.queue.recover().then((r) => {
             if (r.resumed.length || r.completed.length) console.error(`vantage uploads: took over the upload(s) of a stopped server: ${[...r.resumed, ...r.completed].join(', ')}`);
           }, (e: Error) => console.error(`vantage uploads: taking over stopped servers' uploads failed: ${e.message}`));
