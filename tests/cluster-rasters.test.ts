@@ -266,6 +266,29 @@ describe('context rasters in cluster mode', () => {
     await blobs.put(key, body);
   }, 60_000);
 
+  it('an upload that fails midway publishes nothing: the current rasters stay, the build\'s objects are removed, the error names the key', async () => {
+    // Host C: the cluster's storage, but every upload of a DSM fails (what a full bucket or a lost connection gives).
+    const inner = openBlobStore(sw!.storageUrl('rasters'));
+    const failing: BlobStore = Object.assign(Object.create(inner) as BlobStore, {
+      putFile: async (key: string, file: string) => {
+        if (key.endsWith('/dsm.tif')) throw new Error(`upload of ${key} failed: connection reset`);
+        return inner.putFile(key, file);
+      },
+    });
+    const c = await Store.connect(path.join(tmp, 'host-c'), { create: true, storage: failing, db: pg!.url });
+    try {
+      const before = await rasterKeys(clusterDir);
+      const index = (await blobs.get(StoreKeys.rastersIndex(clusterDir))).toString();
+      await expect(buildRasters({ store: c, dataset: 'site' })).rejects.toThrow(/upload of datasets\/site@[^/]+\/rasters\/dsm@[^/]+\/dsm\.tif failed/);
+      expect(await rasterKeys(clusterDir)).toEqual(before);
+      expect((await blobs.get(StoreKeys.rastersIndex(clusterDir))).toString()).toBe(index);
+      expect(fs.readdirSync(path.join(tmp, 'host-c', 'tmp')).filter((n) => n.endsWith('-rasters'))).toEqual([]);
+    } finally {
+      await c.close();
+      await inner.close();
+    }
+  }, 60_000);
+
   it('deleting the dataset removes its raster objects; its rasters are then a 404 on every host', async () => {
     expect((await rasterKeys(clusterDir)).length).toBe(4);
     await a.vs.store.deleteDataset('site');

@@ -250,7 +250,9 @@ export async function publishRastersAsync(store: Store, meta: DatasetMeta, workD
     };
     await uncached(storage).put(StoreKeys.rastersIndex(meta.dir), Buffer.from(JSON.stringify(index, null, 1)));
   } catch (e) {
-    await Promise.all(uploaded.map((k) => storage.delete(k).catch(() => {})));
+    // A PUT whose answer was lost may have replaced the index all the same: then the objects are named, and stay.
+    const named = await readRasterIndexAsync(store, meta).then((i) => i.products.some((p) => entries.some((x) => x.version === p.version)), () => true);
+    if (!named) await Promise.all(uploaded.map((k) => storage.delete(k).catch(() => {})));
     throw e;
   } finally {
     fs.rmSync(workDir, { recursive: true, force: true });
