@@ -141,6 +141,9 @@ export class Collector {
     const r: SweepResult = { deleted: [], kept: [], failed: [], orphans: 0 };
     for (;;) {
       if (this.stopped) break;
+      // A read first: most sweeps find nothing due, and an UPDATE takes sqlite's write lock (waiting, on this
+      // thread, for a writer of catalog.sqlite) even when it matches no row.
+      if (!(await this.sql.all('SELECT prefix FROM garbage WHERE due_at <= ? LIMIT 1', [now])).length) break;
       const claimed = await this.sql.all<{ prefix: string }>(
         `UPDATE garbage SET due_at = ? WHERE prefix IN (SELECT prefix FROM garbage WHERE due_at <= ? ORDER BY due_at LIMIT ${CLAIM_BATCH}) AND due_at <= ? RETURNING prefix`,
         [now + CLAIM_LEASE_MS, now, now],
