@@ -5,7 +5,9 @@
  * (nothing in A's folder); host B's server, with its own local folder, lists them and serves the downloads, map
  * tiles and terrain tiles with the embedded server's bytes and headers. A rebuild through host B's store
  * replaces them (A sees the new index within ~1 s; the replaced objects are gone), a rebuild of one product
- * keeps the others, and deleting the dataset removes every raster object.
+ * keeps the others, a classes layer published on one host makes them stale on the other (and a rebuild takes
+ * its ground from it), an upload failing midway publishes nothing, and deleting the dataset removes every
+ * raster object.
  */
 import fs from 'node:fs';
 import os from 'node:os';
@@ -19,6 +21,7 @@ import { describeScene, generateScene } from '@vantage/scene';
 import { createServer, openServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { openBlobStore, type BlobStore } from '@vantage/storage';
 import { Store, StoreKeys } from '@vantage/store';
+import { writeLayer } from './export-fixture.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-cluster-rasters-'));
 const SCENE = { points: 60_000, seed: 21 };
@@ -248,6 +251,29 @@ describe('context rasters in cluster mode', () => {
     await sameAsEmbedded(b);
   }, 120_000);
 
+  it('a classifier\'s "classes" layer published on host A makes them stale on host B; a rebuild there takes its ground from it', async () => {
+    // The layer the classifier would write: here every point ground, on both sides.
+    const classes = [{ name: 'classification', type: 'u16' as const, value: () => 2 }];
+    await writeLayer(emb.vs.store, 'site', 'classes', classes, 99);
+    await writeLayer(a.vs.store, 'site', 'classes', classes, 99);
+    const t0 = Date.now();
+    let l = await listing(b);
+    while (!l.rasters.every((r) => (r as Listing & { stale: boolean }).stale) && Date.now() - t0 < 5000) {
+      await new Promise((res) => setTimeout(res, 100));
+      l = await listing(b);
+    }
+    expect(l.rasters.map((r) => (r as Listing & { stale: boolean }).stale)).toEqual([true, true, true]);
+    expect(normalised(l)).toBe(normalised(await listing(emb)));
+    await buildRasters({ store: emb.vs.store, dataset: 'site' });
+    await buildRasters({ store: b.vs.store, dataset: 'site' });
+    await new Promise((res) => setTimeout(res, INDEX_TTL_MS + 100));
+    const after = await listing(a);
+    expect(after.source).toEqual({ ground: 'layer:classes' });
+    expect(after.rasters.map((r) => (r as Listing & { stale: boolean }).stale)).toEqual([false, false, false]);
+    await sameAsEmbedded(a);
+    expect(await rasterKeys(clusterDir)).toHaveLength(4);
+  }, 120_000);
+
   it('an index object that is not one reads as no rasters (as the embedded store\'s); a missing product object is a clear 404', async () => {
     const meta = a.vs.store.getDataset('site')!;
     const other = { ...meta, dir: `${meta.id}@not-this-one` };
@@ -280,6 +306,8 @@ describe('context rasters in cluster mode', () => {
       const before = await rasterKeys(clusterDir);
       const index = (await blobs.get(StoreKeys.rastersIndex(clusterDir))).toString();
       await expect(buildRasters({ store: c, dataset: 'site' })).rejects.toThrow(/upload of datasets\/site@[^/]+\/rasters\/dsm@[^/]+\/dsm\.tif failed/);
+      // Nothing lands later either (the other products' uploads were in flight when the DSM's failed).
+      await new Promise((res) => setTimeout(res, 500));
       expect(await rasterKeys(clusterDir)).toEqual(before);
       expect((await blobs.get(StoreKeys.rastersIndex(clusterDir))).toString()).toBe(index);
       expect(fs.readdirSync(path.join(tmp, 'host-c', 'tmp')).filter((n) => n.endsWith('-rasters'))).toEqual([]);

@@ -236,11 +236,14 @@ export async function publishRastersAsync(store: Store, meta: DatasetMeta, workD
   try {
     await assertCurrent(store, meta);
     old = await readRasterIndexAsync(store, meta);
-    await Promise.all(entries.map(async (e) => {
+    // Every upload ended before any clean-up: a failed one must not leave the others landing after it.
+    const puts = await Promise.allSettled(entries.map(async (e) => {
       const key = StoreKeys.rasterFile(meta.dir, folderName(e), e.file);
       uploaded.push(key);
       await storage.putFile(key, path.join(workDir, folderName(e), e.file));
     }));
+    const failed = puts.find((p): p is PromiseRejectedResult => p.status === 'rejected');
+    if (failed) throw failed.reason;
     // Deleted or re-ingested during the upload: its objects are going (or gone); ours with them.
     await assertCurrent(store, meta);
     const built = new Set(entries.map((e) => e.name));
