@@ -235,6 +235,21 @@ describe('tus uploads across replicas (bytes in the shared object storage)', () 
     }
   }, 120_000);
 
+  it('two PATCHes of one upload at once through A and B: the lock is the row\'s, so one writes and the other is refused', async () => {
+    const data = fs.readFileSync(REAL);
+    const c = await create(A(), data.length, { filename: 'raced.laz', sha256: createHash('sha256').update(data).digest('hex') });
+    const id = c.id!;
+    const half = 300_000;
+    const [x, y] = await Promise.all([patch(A(), id, 0, data.subarray(0, half)), patch(B(), id, 0, data.subarray(0, half))]);
+    expect([x.status, y.status].sort(), `${x.text} ${y.text}`).toEqual([204, 409]);
+    for (const r of replicas) expect((await head(r, id)).headers['upload-offset']).toBe(String(half));
+    expect((await patch(B(), id, half, data.subarray(half))).status).toBe(204);
+    expect(await settled(A(), id)).toMatchObject({ status: 'published', dataset: 'raced' });
+    // The lock was given back (a lease in the row).
+    const row = await A().vs.uploads.uploads.db.sql.get<{ lock_owner: string | null }>('SELECT lock_owner FROM uploads WHERE id = ?', [id]);
+    expect(row?.lock_owner).toBeNull();
+  }, 60_000);
+
   it('size limit, quota, cancel and expiry from any replica; an upload\'s end removes its objects', async () => {
     expect((await create(A(), MAX + 1, { filename: 'big.laz' })).status).toBe(413);
     const a = await create(A(), 25 * 2 ** 20, { filename: 'part.laz' });

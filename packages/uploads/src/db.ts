@@ -67,7 +67,11 @@ const SCHEMA = `CREATE TABLE IF NOT EXISTS uploads (
 CREATE INDEX IF NOT EXISTS uploads_user ON uploads(user_id, created);
 CREATE INDEX IF NOT EXISTS uploads_status ON uploads(status);`;
 /** IF NOT EXISTS: files made before migrations (user_version 0) already have the table; step 1 leaves them as they are. */
-const MIGRATIONS = [SCHEMA, 'ALTER TABLE uploads ADD COLUMN host TEXT'];
+const MIGRATIONS = [
+  SCHEMA, 'ALTER TABLE uploads ADD COLUMN host TEXT',
+  // The tus lock across replicas (cluster mode, row-lock.ts): who holds it and until when (ms since the epoch).
+  'ALTER TABLE uploads ADD COLUMN lock_owner TEXT; ALTER TABLE uploads ADD COLUMN lock_until INTEGER',
+];
 
 export const UPLOAD_HOST = os.hostname();
 /** Whether a server of this host may resume, expire or ingest the upload (see UploadRow.host). */
@@ -220,6 +224,22 @@ export class UploadsDb {
       AND worker IS NOT DISTINCT FROM ? AND host IS NOT DISTINCT FROM ? AND updated = ?`,
     [worker, host, new Date().toISOString(), row.id, ...from, row.worker, row.host, row.updated]);
     return r.changes > 0;
+  }
+
+  /**
+   * Takes or renews the tus lock of an upload for `leaseMs` (row-lock.ts): true when `owner` holds it now (it was
+   * free, ran out, or was `owner`'s already). An upload without a row has nothing to share: taken.
+   */
+  async lock(id: string, owner: string, leaseMs: number): Promise<boolean> {
+    const now = Date.now();
+    const r = await this.sql.run('UPDATE uploads SET lock_owner = ?, lock_until = ? WHERE id = ? AND (lock_owner IS NULL OR lock_owner = ? OR lock_until < ?)', [owner, now + leaseMs, id, owner, now]);
+    if (r.changes > 0) return true;
+    return !(await this.sql.get('SELECT 1 AS x FROM uploads WHERE id = ?', [id]));
+  }
+
+  /** Gives the tus lock back (only `owner`'s). */
+  async unlock(id: string, owner: string): Promise<void> {
+    await this.sql.run('UPDATE uploads SET lock_owner = NULL, lock_until = NULL WHERE id = ? AND lock_owner = ?', [id, owner]);
   }
 
   /** Marks the uploads a server process is verifying or ingesting as alive (cluster mode: `updated` is their heartbeat). */

@@ -17,6 +17,7 @@ import { folderBytes } from '@vantage/processes';
 import { CrsOverrideError, resolveCrsOverride, type Store } from '@vantage/store';
 import { ACTIVE, UPLOAD_HOST, UploadsDb, onThisHost, type UploadRow } from './db.ts';
 import { HEARTBEAT_MS, IngestQueue, TAKE_OVER_EVERY_MS, holdUpload, releaseUpload } from './queue.ts';
+import { UploadRowLocker } from './row-lock.ts';
 import { SharedUploadBytes, sharedStorageTarget } from './shared-bytes.ts';
 
 export const DEFAULT_MAX_UPLOAD_BYTES = 100 * 2 ** 30;
@@ -156,7 +157,7 @@ export class Uploads {
   private tus(): Promise<Server> {
     this.tusServer ??= (async () => {
       const shared = this.shared;
-      const [{ Server }, datastore] = await Promise.all([
+      const [{ Server, ERRORS }, datastore] = await Promise.all([
         import('@tus/server'),
         shared ? shared.datastore() : import('@tus/file-store').then(({ FileStore }) => new FileStore({ directory: this.directory })),
       ]);
@@ -164,7 +165,8 @@ export class Uploads {
         path: '/api/uploads',
         datastore,
         relativeLocation: true,
-        ...(shared ? { ...shared.tusOptions(), onResponseError: (req, err) => this.storageError(req, err) } : {}),
+        // Cluster mode: the lock of an upload is its row's (any replica may get its next request).
+        ...(shared ? { ...shared.tusOptions(), locker: new UploadRowLocker(this.db, (t) => this.apiId(t), ERRORS.ERR_LOCK_TIMEOUT), onResponseError: (req, err) => this.storageError(req, err) } : {}),
         // Same origin only: no CORS headers (the server's guard refuses cross-origin writes anyway).
         allowedOrigins: [],
         maxSize: this.maxUploadBytes,
