@@ -157,6 +157,32 @@ describe('panoramas across replicas (shared tier in object storage)', () => {
     expect(diskFiles(B(), key)).toEqual([`${key}.id.gz`, `${key}.json`]);
   }, 60_000);
 
+  // The upload's window is narrow on an idle loopback (this passes without the waits too, mostly): the waits
+  // themselves are shown on a slow storage below.
+  it('the redirect followed at once on the other replica answers 200 (the upload behind A\'s answer)', async () => {
+    // How long the upload behind an answer takes (the figure behind SIDECAR_WAITS_MS).
+    const q1 = { ...view(45), width: 1024, height: 512 };
+    const r1 = await get(A(), `/api/panoramas?${panoramaSearch(q1)}`);
+    const t0 = performance.now();
+    const key1 = String(r1.headers.location).split('/').pop()!.split('.')[0];
+    while ((await bucket.head(StoreKeys.panorama(key1, 'jpg'))) === null) {
+      if (performance.now() - t0 > 10_000) throw new Error(`no object ${StoreKeys.panorama(key1, 'jpg')} 10 s after the answer`);
+      await sleep(5);
+    }
+    console.log(`upload behind a 1024×512 render's answer: visible ${Math.round(performance.now() - t0)} ms after the 303 (${(await bucket.head(StoreKeys.panorama(key1, 'jpg')))!.size} B jpg)`);
+    const rendered = renders.mock.calls.length;
+    for (const heading of [135, 315]) {
+      const q = { ...view(heading), width: 1024, height: 512 };
+      const r = await get(A(), `/api/panoramas?${panoramaSearch(q)}`);
+      expect(r.status).toBe(303);
+      const loc = String(r.headers.location);
+      const b = await get(B(), loc);
+      expect(b.status, `${loc} on B at once: ${b.body.toString().slice(0, 300)}`).toBe(200);
+      expect(b.body.equals((await get(A(), loc)).body)).toBe(true);
+    }
+    expect(renders.mock.calls.length).toBe(rendered + 2); // A's two renders, none on B
+  }, 60_000);
+
   it('a key no replica rendered is 404 not_found on B, saying where it looked', async () => {
     const r = await get(B(), `/api/panoramas/v/${'0'.repeat(32)}.jpg`);
     expect(r.status).toBe(404);
@@ -233,6 +259,33 @@ describe('the shared tier (@vantage/panorama/shared-cache)', () => {
       await blobs.close();
     }
   }, 60_000);
+
+  it('a reader on another replica waits a moment for an upload under way: the sidecar (content URL) and a layer after its sidecar', async () => {
+    const local = new LocalBlobStore(path.join(tmp, 'slow'));
+    // A slow object storage: each PUT takes 200 ms (a busy one; the upload on SeaweedFS here took 11-87 ms).
+    const slow: BlobStore = Object.assign(Object.create(local) as BlobStore, {
+      async put(key: string, body: Uint8Array) {
+        await sleep(200);
+        return local.put(key, body);
+      },
+    });
+    const writer = new PanoramaSharedCache(slow, { sweepEveryMs: 60_000 });
+    const reader = new PanoramaSharedCache(local);
+    writer.write(keyN(7), 'jpg', Buffer.from('seven'), sidecar(keyN(7)));
+    expect(await reader.sidecar(keyN(7))).toBeNull(); // not there yet
+    const t0 = performance.now();
+    expect((await reader.sidecar(keyN(7), { wait: true }))?.key).toBe(keyN(7));
+    expect(performance.now() - t0).toBeGreaterThan(100);
+    // The sidecar is there, its layer 200 ms behind it: the copy waits for it rather than report a miss.
+    const disk = new PanoramaDiskCache(path.join(tmp, 'slow-disk'));
+    expect(await reader.fetchInto(disk, keyN(7), 'jpg')).toBe(true);
+    expect((await disk.read(keyN(7), 'jpg'))!.toString()).toBe('seven');
+    await writer.idle();
+    // A key nobody uploads: null after the waits (about 1.5 s), not at once and not forever.
+    const t1 = performance.now();
+    expect(await reader.sidecar(keyN(8), { wait: true })).toBeNull();
+    expect(performance.now() - t1).toBeGreaterThan(1000);
+  }, 30_000);
 
   it('uploads are write behind: a failing storage fails no caller and is logged once per run of failures; reads fail as misses', async () => {
     let failing = true;

@@ -15,7 +15,10 @@
  *   shared tier, and the next replica to miss it renders it).
  * - Reads: a missing object is a miss; an unreadable one (storage down, a sidecar that does not parse) is a
  *   miss too, logged once: the shared tier is a cache, the request renders or answers "ask again" as it would
- *   without it.
+ *   without it. Because uploads come after the answer, a client following a redirect to another replica can ask
+ *   for a key whose upload is still under way: a content URL's sidecar is looked for again for a moment
+ *   (`SIDECAR_WAITS_MS`) before the 404, and a layer whose sidecar is there (uploaded just before it) too
+ *   (`LAYER_WAITS_MS`) before it is rendered on demand.
  * - Bounded: a sweep lists the prefix and deletes whole keys, oldest written first, until the total fits
  *   `maxBytes`. S3 keeps no access time (and a COPY per hit to refresh one would cost a write per read), so
  *   "oldest" is the last write of any of the key's objects (LastModified, whole seconds on SeaweedFS): a key
@@ -58,7 +61,17 @@ export interface SharedCacheStats {
 /** An object of the prefix: `<key>.json` or `<key>.<layer ext>`. */
 const OBJECT_RE = /^([0-9a-f]{32})\.(json|jpg|webp|png|depth\.gz|id\.gz)$/;
 const SIDECARS_KEPT = 512;
+/**
+ * The looks again for a sidecar not there yet (1.55 s in all), and for a layer whose sidecar is (0.35 s): the
+ * upload behind the answer of a 1024×512 render (66 KB jpg) was visible 11 and 87 ms after the 303 on SeaweedFS
+ * here in two runs on the shared 2 cores (tests/cluster-panoramas.test.ts prints it), so these cover a queue of
+ * uploads on a busy replica 18 to 140 times longer; a key that never comes pays its 404 that late, which only a
+ * URL no fresh redirect gave meets.
+ */
+export const SIDECAR_WAITS_MS = [50, 100, 200, 400, 800];
+export const LAYER_WAITS_MS = [50, 100, 200];
 
+const sleep = (ms: number) => new Promise((r) => setTimeout(r, ms));
 const isNotFound = (e: unknown): boolean => (e as Error)?.name === 'BlobNotFoundError';
 const oneLine = (e: unknown): string => String((e as Error)?.message ?? e).split('\n')[0].slice(0, 300);
 
@@ -94,8 +107,21 @@ export class PanoramaSharedCache {
     return { ...this.st };
   }
 
-  /** The sidecar of a key in the shared tier, or null (not there, or unreadable: logged once). */
-  async sidecar(key: string): Promise<PanoramaSidecar | null> {
+  /**
+   * The sidecar of a key in the shared tier, or null (not there, or unreadable: logged once). `wait`: looked for
+   * again over SIDECAR_WAITS_MS when not there (an upload under way on the replica that rendered it).
+   */
+  async sidecar(key: string, o: { wait?: boolean } = {}): Promise<PanoramaSidecar | null> {
+    let side = await this.sidecarNow(key);
+    for (const ms of o.wait ? SIDECAR_WAITS_MS : []) {
+      if (side) break;
+      await sleep(ms);
+      side = await this.sidecarNow(key);
+    }
+    return side;
+  }
+
+  private async sidecarNow(key: string): Promise<PanoramaSidecar | null> {
     if (!PANORAMA_KEY_RE.test(key)) return null;
     const kept = this.sidecars.get(key);
     if (kept) return kept;
@@ -133,14 +159,20 @@ export class PanoramaSharedCache {
     const side = await this.sidecar(key);
     if (!side) return this.st.misses++, false;
     const objectKey = StoreKeys.panorama(key, ext);
-    let bytes: Buffer;
-    try {
-      bytes = await this.blobs.get(objectKey);
-    } catch (e) {
-      if (!isNotFound(e)) this.readFailed(objectKey, e);
-      this.st.misses++;
-      return false;
+    let bytes: Buffer | null = null;
+    for (const ms of [0, ...LAYER_WAITS_MS]) {
+      if (ms) await sleep(ms);
+      try {
+        bytes = await this.blobs.get(objectKey);
+        break;
+      } catch (e) {
+        if (!isNotFound(e)) {
+          this.readFailed(objectKey, e);
+          break;
+        }
+      }
     }
+    if (!bytes) return this.st.misses++, false;
     await disk.put(key, ext, bytes, side);
     this.st.hits++;
     return true;

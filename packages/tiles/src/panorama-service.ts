@@ -137,7 +137,8 @@ export class PanoramaService {
 
   /** A content URL's sidecar, its datasets' rights checked again (and their versions still current). */
   async recorded(req: IncomingMessage, key: string): Promise<{ side: PanoramaSidecar; r: Resolved }> {
-    const side = (await this.cache.sidecar(key)) ?? (await this.shared?.sidecar(key)) ?? null;
+    // The shared tier waits a moment for a key it lacks: the replica that rendered it may be uploading it.
+    const side = (await this.cache.sidecar(key)) ?? (await this.shared?.sidecar(key, { wait: true })) ?? null;
     if (!side) throw new HttpError(404, 'not_found', `no panorama ${key} on this server${this.shared ? ' or in the shared cache' : ''} (not rendered, or dropped from its cache); ask GET /api/panoramas again`);
     for (const d of side.datasets) {
       const e = await this.t.dataset(d.id, req);
