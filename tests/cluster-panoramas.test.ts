@@ -181,6 +181,17 @@ describe('panoramas across replicas (shared tier in object storage)', () => {
       expect(b.body.equals((await get(A(), loc)).body)).toBe(true);
     }
     expect(renders.mock.calls.length).toBe(rendered + 2); // A's two renders, none on B
+    // The view itself asked of B (not its content URL): the same key, "cached", from the shared tier.
+    const q = view(60);
+    const ra = await get(A(), `/api/panoramas?${panoramaSearch(q)}`);
+    const key = String(ra.headers.location).split('/').pop()!.split('.')[0];
+    await until('the objects of the render', async () => (await objectsOf(key)).includes(`${key}.jpg`));
+    expect(diskFiles(B(), key)).toEqual([]);
+    const rb = await get(B(), `/api/panoramas?${panoramaSearch(q)}`);
+    expect([rb.status, rb.headers.location]).toEqual([303, ra.headers.location]);
+    expect(JSON.parse(String(rb.headers['x-vantage-panorama']))).toMatchObject({ key, cached: true });
+    expect(diskFiles(B(), key)).toEqual([`${key}.jpg`, `${key}.json`]);
+    expect(renders.mock.calls.length).toBe(rendered + 3);
   }, 60_000);
 
   it('a key no replica rendered is 404 not_found on B, saying where it looked', async () => {
