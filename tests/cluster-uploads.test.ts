@@ -15,6 +15,7 @@ import http from 'node:http';
 import net from 'node:net';
 import os from 'node:os';
 import path from 'node:path';
+import { Readable } from 'node:stream';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { startPostgres, startSeaweedfs, startServer, type RunningPostgres, type RunningService, type SeaweedfsService } from '@vantage/cluster';
 import { createPointWriter } from '@vantage/las';
@@ -311,6 +312,34 @@ describe('tus uploads across replicas (bytes in the shared object storage)', () 
     for (const r of replicas) await until(`${r.name} serves autzen`, async () => (await request(url(r), 'GET', '/api/datasets/autzen')).status === 200);
   }, 120_000);
 
+  it('bytes complete but never taken (the receiving server died first) are taken at the next sweep; leftovers of ended uploads are swept', async () => {
+    const data = fs.readFileSync(REAL);
+    const u = B().vs.uploads.uploads;
+    const c = await create(A(), data.length, { filename: 'untaken.laz' });
+    const id = c.id!;
+    // Every byte written to the storage without tus's hooks: the row still says 'uploading'.
+    const store = await u.shared!.datastore();
+    expect(await store.write(Readable.from([data]), u.shared!.keyOf(id), 0)).toBe(data.length);
+    expect((await u.db.get(id))!.status).toBe('uploading');
+    // Recent: it may still be its server's, finishing the request.
+    expect((await u.recover()).resumed).not.toContain(id);
+    await u.db.sql.run('UPDATE uploads SET updated = ? WHERE id = ?', [new Date(Date.now() - 5 * 60_000).toISOString(), id]);
+    expect((await u.recover()).resumed).toEqual([id]);
+    expect(await settled(A(), id)).toMatchObject({ status: 'published', dataset: 'untaken', pointsTotal: 110_000 });
+
+    // An upload that ended with its objects left (its removal failed) is swept once they are an hour old; an
+    // unfinished one's objects are kept.
+    const left = await create(A(), data.length, { filename: 'left.laz' });
+    const live = await create(A(), data.length, { filename: 'live.laz' });
+    for (const x of [left, live]) expect((await patch(A(), x.id!, 0, data.subarray(0, 1000))).status).toBe(204);
+    await u.db.update(left.id!, { status: 'failed', errorCode: 'interrupted', errorMessage: 'test' });
+    expect(await u.sweepLeftovers()).toEqual([]);
+    expect(await u.sweepLeftovers(Date.now() + 2 * 3600_000)).toEqual([left.id]);
+    expect(await leftOf(left.id!)).toEqual([]);
+    expect((await leftOf(live.id!)).length).toBeGreaterThan(0);
+    expect((await request(url(A()), 'DELETE', `/api/uploads/${live.id}`)).status).toBe(200);
+  }, 60_000);
+
   it('the storage unreachable mid-PATCH: a 503 JSON error naming the upload; resumed once it is back', async () => {
     const data = fs.readFileSync(REAL);
     const c = await create(B(), data.length, { filename: 'cut.laz' });
@@ -326,6 +355,12 @@ describe('tus uploads across replicas (bytes in the shared object storage)', () 
     // The status API says the same (it asks the storage for the offset), as JSON.
     const s = await request(url(B()), 'GET', `/api/uploads/${id}`);
     expect([s.status, s.body.error?.code]).toEqual([503, 'storage_unavailable']);
+    // A creation meanwhile: 503 too, and the upload it had begun ends failed (holding no quota).
+    const during = await create(B(), data.length, { filename: 'during.laz' });
+    expect([during.status, during.body.error?.code]).toEqual([503, 'storage_unavailable']);
+    expect(during.body.error.message).toMatch(/^upload [0-9a-f]{32} \(during\.laz\): the shared storage failed/);
+    const mine = (await request(url(A()), 'GET', '/api/uploads')).body.uploads.find((x: any) => x.filename === 'during.laz');
+    expect(mine).toMatchObject({ status: 'failed', error: { code: 'interrupted', message: expect.stringMatching(/^during\.laz: the shared storage failed when the upload was created/) } });
     await proxy.restore();
     // Back: the client asks where to resume (@tus/s3-store had taken the short part back for the failed PATCH)…
     const offset = Number((await head(B(), id)).headers['upload-offset']);

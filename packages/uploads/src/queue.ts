@@ -13,6 +13,7 @@ import { DATASET_ID_RE, processAlive, type Store } from '@vantage/store';
 import { WorkerPool } from '@vantage/workers';
 import { UPLOAD_HOST, onThisHost, type UploadRow, type UploadsDb, type UploadStatus } from './db.ts';
 import type { IngestReply, IngestTask } from './ingest-worker.ts';
+import { LOCK_LEASE_MS } from './row-lock.ts';
 import { UploadError, asUserFile, sha256Of, verifyPointFile } from './verify.ts';
 
 export interface QueueOptions {
@@ -28,6 +29,8 @@ export interface QueueOptions {
    * bytes are `fileOf(id)` on this host, as always.
    */
   fetch?(id: string): Promise<string | null>;
+  /** With `fetch`: whether every byte of an upload is in the storage (see recover). */
+  finished?(id: string): Promise<boolean>;
   /** With `fetch`: removes this host's copy only (the upload goes on elsewhere, or after a restart). */
   removeCopy?(id: string): Promise<void>;
   /** With `fetch`: whether `file` (a dataset's source) is the local copy of upload `id` made on any replica. */
@@ -291,8 +294,9 @@ export class IngestQueue {
    * dataset was published before the server died (its sources name the upload's file) is completed; the
    * others are verified and ingested again from the start (the store published nothing of them).
    */
-  async recover(): Promise<{ resumed: string[]; completed: string[] }> {
+  async recover(o: { everyUploading?: boolean } = {}): Promise<{ resumed: string[]; completed: string[] }> {
     const resumed: string[] = [], completed: string[] = [];
+    if (this.o.finished) resumed.push(...await this.finishedElsewhere(o.everyUploading ?? false));
     const steps: UploadStatus[] = ['verifying', 'queued', 'ingesting'];
     let refreshed = false;
     for (const row of await this.o.db.withStatus(steps)) {
@@ -340,6 +344,38 @@ export class IngestQueue {
       this.push(row.id);
     }
     return { resumed, completed };
+  }
+
+  /**
+   * Cluster mode: uploads whose every byte is in the storage while their row still says 'uploading' (the server
+   * that received the last byte died before it took the upload): taken like onUploadFinish does (a conditional
+   * update from 'uploading': one server only), under the upload's tus lock (a PATCH in flight holds it: its
+   * server finishes the upload). Rows untouched for `staleAfterMs`, and at most a day old unless `every` (at
+   * start): a sweep every 30 s asks the storage about recent ones only, not about every abandoned upload.
+   */
+  private async finishedElsewhere(every: boolean): Promise<string[]> {
+    const out: string[] = [];
+    const now = Date.now(), stale = this.o.staleAfterMs ?? STALE_AFTER_MS;
+    for (const row of await this.o.db.withStatus(['uploading'])) {
+      if (this.closed) break;
+      const age = now - Date.parse(row.updated);
+      if (inHand.has(row.id) || age < stale || (!every && age > 86_400_000)) continue;
+      const owner = `recover-${process.pid}-${Math.random().toString(36).slice(2)}`;
+      if (!await this.o.db.lock(row.id, owner, LOCK_LEASE_MS)) continue;
+      try {
+        if (!await this.o.finished!(row.id).catch(() => false)) continue;
+        inHand.add(row.id);
+        if (await this.o.db.update(row.id, { status: 'verifying', stage: 'verify', worker: process.pid, host: UPLOAD_HOST }, ['uploading'])) {
+          out.push(row.id);
+          this.push(row.id);
+        } else {
+          inHand.delete(row.id);
+        }
+      } finally {
+        await this.o.db.unlock(row.id, owner);
+      }
+    }
+    return out;
   }
 
   /** Stops taking work and aborts the ingest in flight (its upload stays where it was: the next server resumes it). */

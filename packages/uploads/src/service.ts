@@ -25,6 +25,8 @@ export const DEFAULT_UPLOAD_QUOTA_BYTES = 10 * 2 ** 30;
 export const DEFAULT_EXPIRE_AFTER_MS = 7 * 24 * 3600_000;
 /** The folder of the uploads' bytes inside the store's files/. */
 export const UPLOADS_FOLDER = '.uploads';
+/** Cluster mode: an ended upload's objects still in the storage after this long are removed (sweepLeftovers). */
+export const LEFTOVER_AGE_MS = 3600_000;
 
 export interface UploadsOptions {
   store: Store;
@@ -74,6 +76,8 @@ interface Pending {
   crs: string | null;
   sha256: string | null;
   workspace: string | null;
+  /** Its id, once tus named it (onUploadCreate). */
+  id?: string;
 }
 
 const FILENAME_RE = /\.(las|laz)$/i;
@@ -102,9 +106,13 @@ function jsonHeaders(res: ServerResponse): void {
 
 /** The shared storage failed under a request about an upload: 503, naming it and what the storage said (one line). */
 function storageUnavailable(row: Pick<UploadRow, 'id' | 'filename'> | null, e: unknown, what = row ? `upload ${row.id} (${row.filename})` : 'the upload'): HttpError {
+  return new HttpError(503, 'storage_unavailable', `${what}: the shared storage failed (${storageSaid(e)}); try again: resume at the offset HEAD gives`, row ? { upload: row.id } : {});
+}
+
+/** What the storage (the AWS SDK) said, on one line: never its stack. */
+function storageSaid(e: unknown): string {
   const err = e as { name?: string; message?: string; code?: string };
-  const said = `${err?.name && err.name !== 'Error' ? `${err.name}: ` : ''}${String(err?.message || err?.code || e).split('\n')[0]}`;
-  return new HttpError(503, 'storage_unavailable', `${what}: the shared storage failed (${said}); nothing was lost of what it had: try again, resuming at the offset HEAD gives`, row ? { upload: row.id } : {});
+  return `${err?.name && err.name !== 'Error' ? `${err.name}: ` : ''}${String(err?.message || err?.code || e).split('\n')[0]}`;
 }
 
 const meta = (field: string, problem: string) => new HttpError(400, 'bad_request', `Upload-Metadata ${field}: ${problem}`);
@@ -142,7 +150,7 @@ export class Uploads {
       fileOf: (id) => this.fileOf(id), removeFile: (id) => this.removeFile(id),
       workers: o.ingestWorkers, memory: o.ingestMemory, cluster: o.cluster,
       ...(shared ? {
-        fetch: (id: string) => shared.download(id), removeCopy: async (id: string) => shared.removeCopy(id),
+        fetch: (id: string) => shared.download(id), finished: (id: string) => shared.finished(id), removeCopy: async (id: string) => shared.removeCopy(id),
         isCopyOf: (f: string, id: string) => shared.isCopyOf(f, id), staleAfterMs: o.staleAfterMs,
       } : {}),
     });
@@ -175,6 +183,7 @@ export class Uploads {
           const node = nodeRequest(req);
           const p = node && this.pending.get(node);
           if (!p) throw { status_code: 500, body: 'upload created outside the API\n' };
+          p.id = this.apiId(upload.id);
           await this.db.insert({ id: this.apiId(upload.id), userId: p.user.id, username: p.user.username, filename: p.filename, size: p.size, name: p.name, crs: p.crs, sha256: p.sha256, workspace: p.workspace });
           return { metadata: upload.metadata };
         },
@@ -224,13 +233,18 @@ export class Uploads {
    * Cluster mode: what tus answers when the shared storage failed under a request (unreachable, refusing): a 503
    * with the API's JSON error naming the upload, instead of tus's 500 text. tus's own answers (404, 409, 413…) stay.
    */
-  private storageError(req: unknown, err: Error | { status_code: number; body: string }): { status_code: number; body: string } | undefined {
+  private async storageError(req: unknown, err: Error | { status_code: number; body: string }): Promise<{ status_code: number; body: string } | undefined> {
     if (typeof (err as { status_code?: unknown }).status_code === 'number') return undefined;
     const node = nodeRequest(req);
     const row = node && this.transfers.get(node);
     const p = node && this.pending.get(node);
-    const what = row ? `upload ${row.id} (${row.filename})` : p ? `the new upload of ${p.filename}` : 'the upload';
-    const e = storageUnavailable(row ?? null, err, what);
+    const what = row ? `upload ${row.id} (${row.filename})` : p?.id ? `upload ${p.id} (${p.filename})` : p ? `the new upload of ${p.filename}` : 'the upload';
+    const e = storageUnavailable(row ?? (p?.id ? { id: p.id, filename: p.filename } : null), err, what);
+    if (p?.id && !row) {
+      // The creation failed after its row was made (tus makes the objects after onUploadCreate): it ends here,
+      // holding no quota, rather than waiting a week for its expiry.
+      await this.db.update(p.id, { status: 'failed', errorCode: 'interrupted', errorMessage: `${p.filename}: the shared storage failed when the upload was created (${storageSaid(err)}); start it again` }, ['uploading']).catch(() => false);
+    }
     const res = (req as { runtime?: { node?: { res?: ServerResponse } } }).runtime?.node?.res;
     if (res) jsonHeaders(res);
     return { status_code: e.status, body: JSON.stringify({ error: { code: e.code, message: e.message, ...e.extra } }) };
@@ -353,7 +367,7 @@ export class Uploads {
         }
       }, HEARTBEAT_MS).unref();
     }
-    return this.queue.recover();
+    return this.queue.recover({ everyUploading: true });
   }
 
   /** Gives up uploads that received no bytes for `expireAfterMs` (their file's last write); returns their ids. */
@@ -374,6 +388,24 @@ export class Uploads {
       if (!await this.db.update(row.id, { status: 'cancelled', errorCode: 'expired', errorMessage: `${row.filename}: no bytes arrived for ${days} days: the upload was given up; start it again` }, ['uploading'])) continue;
       await this.removeFile(row.id).catch((e: Error) => console.error(`vantage uploads: removing expired upload ${row.id} failed: ${e.message}`));
       out.push(row.id);
+    }
+    if (this.shared) await this.sweepLeftovers(now);
+    return out;
+  }
+
+  /**
+   * Cluster mode: objects of uploads that have ended (or have no row) left in the storage by a removal that failed
+   * (the storage was down when the upload ended) are removed once an hour old; returns their upload ids.
+   */
+  async sweepLeftovers(now = Date.now()): Promise<string[]> {
+    if (!this.shared) return [];
+    const out: string[] = [];
+    for (const [id, modified] of await this.shared.stored()) {
+      if (now - modified < LEFTOVER_AGE_MS) continue;
+      const row = await this.db.get(id);
+      if (row && ACTIVE.includes(row.status)) continue;
+      await this.shared.remove(id);
+      out.push(id);
     }
     return out;
   }

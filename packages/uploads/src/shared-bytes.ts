@@ -86,6 +86,28 @@ export class SharedUploadBytes {
           }
           await this.clearCache(key);
         }
+        /**
+         * Whether every byte of the upload is in the storage as its object: a multipart upload whose parts are
+         * all there is completed (a server died between its last part and the completion). False while bytes
+         * are missing, or some wait in the .part object.
+         */
+        async complete(key: string): Promise<boolean> {
+          let u;
+          try {
+            u = await this.getUpload(key);
+          } catch (e) {
+            if ((e as { status_code?: number }).status_code === 404) return false;
+            throw e;
+          }
+          if (u.size === undefined || u.offset !== u.size || await this.getIncompletePartSize(key)) return false;
+          try {
+            await this.finishMultipartUpload(await this.getMetadata(key), await this.retrieveParts(key));
+          } catch (e) {
+            if (!isMissing(e)) throw e; // completed already
+          }
+          await this.clearCache(key);
+          return true;
+        }
         shutdown(): void {
           this.client.destroy();
         }
@@ -118,6 +140,29 @@ export class SharedUploadBytes {
       if ((e as { status_code?: number }).status_code === 404) return 0;
       throw e;
     }
+  }
+
+  /** Whether the upload's bytes are all in the storage as its object (completing it when its parts are all there). */
+  async finished(id: string): Promise<boolean> {
+    return (await this.datastore()).complete(this.keyOf(id));
+  }
+
+  /**
+   * The ids of uploads with objects or an open multipart upload in the storage, each with its last write (ms):
+   * what the sweep of leftovers (Uploads.expire) compares with the uploads table.
+   */
+  async stored(): Promise<Map<string, number>> {
+    const out = new Map<string, number>();
+    const head = StoreKeys.upload('');
+    for await (const o of this.blobs().list(head)) {
+      const id = o.key.slice(head.length).split('.')[0];
+      if (HEX_ID.test(id)) out.set(id, Math.max(out.get(id) ?? 0, o.modified ?? Date.now()));
+    }
+    for (const key of await (await this.datastore()).openUploads(this.keyOf(''))) {
+      const id = this.idOf(key);
+      if (id && !out.has(id)) out.set(id, 0);
+    }
+    return out;
   }
 
   /** Where an upload's local copy lives while it is verified and ingested (this process's, under the store's tmp/). */
@@ -163,6 +208,7 @@ export class SharedUploadBytes {
 }
 
 export interface SharedS3Store extends S3Store {
+  complete(key: string): Promise<boolean>;
   abort(key: string): Promise<void>;
   openUploads(prefix: string): Promise<string[]>;
   shutdown(): void;
