@@ -2,8 +2,9 @@
  * The uploads database (`<storeDir>/uploads.sqlite`, WAL; or the schema `uploads` of a PostgreSQL database
  * in cluster mode, through @vantage/sql): one row per upload with who made it, what the
  * client said about it (Upload-Metadata) and where it stands (the status API). The bytes themselves are the
- * tus file store's (`files/.uploads/<id>` and its `<id>.json`), so an upload survives a restart twice over:
- * tus resumes the bytes, this row resumes the verification and the ingest.
+ * tus file store's (`files/.uploads/<id>` and its `<id>.json`; in cluster mode with an s3:// storage the shared
+ * bucket's, shared-bytes.ts), so an upload survives a restart twice over: tus resumes the bytes, this row resumes
+ * the verification and the ingest.
  */
 import os from 'node:os';
 import { SqliteDb, migrate, migrateSync, openSql, openSqliteSync, type SqlDb, type SqlValue } from '@vantage/sql';
@@ -40,7 +41,9 @@ export interface UploadRow {
   /**
    * The host whose server took the upload: its bytes are in that server's store folder, and its `worker` pid
    * means something there only. With PostgreSQL, replicas on several hosts share the table; only a server of
-   * this host resumes or expires it. null: rows made before hosts were kept (this host's).
+   * this host resumes or expires it. With the bytes in the shared storage (cluster mode, s3://), any host's
+   * server may: the host then only says where `worker` lives (another host's is judged by its heartbeat, the
+   * row's `updated`). null: rows made before hosts were kept (this host's).
    */
   host: string | null;
   created: string;

@@ -1,5 +1,6 @@
 /**
- * Resumable uploads (tus at /api/uploads) into the store's files/, and the ingest jobs they start:
+ * Resumable uploads (tus at /api/uploads) into the store's files/ (cluster mode with an s3:// storage: into the
+ * shared bucket, so any replica serves any upload: shared-bytes.ts), and the ingest jobs they start:
  * verified (checksum, LAS/LAZ header), ingested one at a time, published as the uploader's private dataset.
  */
 import type { Router } from 'express';
