@@ -132,6 +132,10 @@ describe('panoramas across replicas (shared tier in object storage)', () => {
       expect(fs.readFileSync(path.join(B().dir, 'cache', 'panoramas', f)).equals(fs.readFileSync(path.join(A().dir, 'cache', 'panoramas', f))), f).toBe(true);
     }
     expect(renders.mock.calls.length).toBe(rendered);
+    // Nor did B download the dataset to answer them (only a render, or a pick's point, reads its files); A did.
+    const versionsOn = (s: { dir: string }) => (fs.existsSync(path.join(s.dir, 'datasets')) ? fs.readdirSync(path.join(s.dir, 'datasets')).filter((n) => n.startsWith('site@')) : []);
+    expect(versionsOn(A())).toHaveLength(1);
+    expect(versionsOn(B())).toEqual([]);
   }, 120_000);
 
   it('pick on B reads the id buffer A rendered (no render on B), the same point as A', async () => {

@@ -112,9 +112,6 @@ export class PanoramaService {
       const fmt = (v: number[]) => v.map((x) => Math.round(x * 100) / 100).join(',');
       throw bad('position', `${q.position.join(',')} is outside every dataset drawn (each box grown by max(10 m, 10 % of its largest side): ${boxes.slice(0, 4).map((b, i) => `${entries[i].meta.id} ${fmt(b.min)} to ${fmt(b.max)}`).join('; ')})`);
     }
-    // Cluster mode: the render workers read the versions' files on this host (after the checks: a bad request
-    // downloads nothing; nothing to wait for on the embedded store).
-    for (const e of entries) await t.local(e);
     // A pick's pixel (u, v) is not part of the view: the pick reads the id buffer of the image's own key (left in
     // the key, every pick at another pixel rendered the view again under a key of its own).
     const { u: _u, v: _v, ...viewQuery } = q as PanoramaParams & { u?: number; v?: number };
@@ -172,6 +169,10 @@ export class PanoramaService {
   async rendered(r: Resolved, signal: AbortSignal): Promise<Rendered> {
     const hit = this.recent.get(r.renderKey);
     if (hit) return hit.r;
+    // Cluster mode: the render workers read the versions' files on this host. Here, not in resolve: a bad request
+    // downloads nothing, nor does a key answered from a cache tier (a replica serving another one's render need
+    // not download the dataset); nothing to wait for on the embedded store.
+    for (const e of r.entries) await this.t.local(e);
     let f = this.flights.get(r.renderKey);
     if (!f) {
       const ac = new AbortController();

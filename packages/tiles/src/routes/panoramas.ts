@@ -139,6 +139,7 @@ export function panoramaRoutes(t: TileContext): AnyRoute[] {
           if (!hit) return { point: null };
           const ds = r.datasets.find((d) => d.meta.id === hit.dataset);
           if (!ds) return { point: null };
+          await t.local(r.entries.find((e) => e.meta.id === hit.dataset)!); // cluster mode: the point is read on this host
           const pt = await t.panoramas.point(ds, hit.node, hit.index);
           const view = svc.view(r.p);
           const eye = eyeOfRow(view, q.v + 0.5);
