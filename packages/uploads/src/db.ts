@@ -194,10 +194,10 @@ export class UploadsDb {
   }
 
   /**
-   * Sets fields; only while the status is one of `from` when given, and only while `worker` is that pid
-   * (or null) when given: false when the row did not match.
+   * Sets fields; only while the status is one of `from` when given, only while `worker` is that pid (or null)
+   * when given, and only while `host` is that host when given: false when the row did not match.
    */
-  async update(id: string, fields: Partial<Omit<UploadRow, 'id' | 'created'>>, from?: readonly UploadStatus[], worker?: number | null): Promise<boolean> {
+  async update(id: string, fields: Partial<Omit<UploadRow, 'id' | 'created'>>, from?: readonly UploadStatus[], worker?: number | null, host?: string): Promise<boolean> {
     const sets: string[] = [];
     const vals: SqlValue[] = [];
     for (const [k, v] of Object.entries(fields)) {
@@ -212,7 +212,8 @@ export class UploadsDb {
     let where = from ? ` AND status IN (${from.map(() => '?').join(',')})` : '';
     // IS NOT DISTINCT FROM: sqlite's `IS`, in both dialects (a null worker matches a null one).
     if (worker !== undefined) where += ' AND worker IS NOT DISTINCT FROM ?';
-    const r = await this.sql.run(`UPDATE uploads SET ${sets.join(', ')} WHERE id = ?${where}`, [...vals, id, ...(from ?? []), ...(worker !== undefined ? [worker] : [])]);
+    if (host !== undefined) where += ' AND host = ?';
+    const r = await this.sql.run(`UPDATE uploads SET ${sets.join(', ')} WHERE id = ?${where}`, [...vals, id, ...(from ?? []), ...(worker !== undefined ? [worker] : []), ...(host !== undefined ? [host] : [])]);
     return r.changes > 0;
   }
 

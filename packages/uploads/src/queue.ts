@@ -142,8 +142,9 @@ export class IngestQueue {
     this.running = { id, abort, done };
   }
 
+  /** `worker` given (cluster mode: `mine`): only while the row names that pid, and this host with a pid (pids repeat across hosts). */
   private set(id: string, fields: Partial<UploadRow>, from?: readonly UploadStatus[], worker?: number | null): Promise<boolean> {
-    return this.o.db.update(id, fields, from, worker);
+    return this.o.db.update(id, fields, from, worker, worker !== undefined && worker !== null && this.o.fetch ? UPLOAD_HOST : undefined);
   }
 
   private async process(id: string, signal: AbortSignal): Promise<void> {
