@@ -9,6 +9,7 @@
  * its ground from it), an upload failing midway publishes nothing, and deleting the dataset removes every
  * raster object.
  */
+import { spawnSync } from 'node:child_process';
 import fs from 'node:fs';
 import os from 'node:os';
 import path from 'node:path';
@@ -21,7 +22,10 @@ import { describeScene, generateScene } from '@vantage/scene';
 import { createServer, openServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { openBlobStore, type BlobStore } from '@vantage/storage';
 import { Store, StoreKeys } from '@vantage/store';
+import { REPO_ROOT } from './data.ts';
 import { writeLayer } from './export-fixture.ts';
+
+const CLI = path.join(REPO_ROOT, 'apps/cli/bin/vantage.js');
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-cluster-rasters-'));
 const SCENE = { points: 60_000, seed: 21 };
@@ -316,6 +320,29 @@ describe('context rasters in cluster mode', () => {
       await inner.close();
     }
   }, 60_000);
+
+  it('`vantage run pipelines/context.json --db --storage --store` on a third host rebuilds the DTM of the cluster\'s dataset; every host serves it and lists the job', async () => {
+    const before = Object.fromEntries((await listing(b)).rasters.map((r) => [r.name, r.version]));
+    const hostC = path.join(tmp, 'host-c');
+    const r = spawnSync(process.execPath, [CLI, 'run', 'pipelines/context.json', '--store', hostC, '--db', pg!.url, '--storage', sw!.storageUrl('rasters'),
+      '--set', 'read.dataset=site', '--set', 'write.products=["dtm"]', '--json'], { cwd: REPO_ROOT, encoding: 'utf8', timeout: 90_000, env: { ...process.env, ...sw!.env } });
+    expect(r.status, r.stderr).toBe(0);
+    const out = JSON.parse(r.stdout) as { job: string; results: { write: { products: string } } };
+    await new Promise((res) => setTimeout(res, INDEX_TTL_MS + 100));
+    const after = Object.fromEntries((await listing(b)).rasters.map((x) => [x.name, x.version]));
+    expect(after.dtm).not.toBe(before.dtm);
+    expect([after.dsm, after.ortho]).toEqual([before.dsm, before.ortho]);
+    const tif = await get(b, '/api/datasets/site/rasters/dtm.tif');
+    expect(tif.status).toBe(200);
+    expect((await bytes(tif)).length).toBeGreaterThan(1000);
+    // The run is a job of the shared database: host B's server lists it as done.
+    const job = await (await get(b, `/jobs/${out.job}`)).json() as { status: string };
+    expect(job.status).toBe('successful');
+    // Without --storage, the cluster's catalog cannot be opened: one clear line.
+    const bad = spawnSync(process.execPath, [CLI, 'run', 'pipelines/context.json', '--store', hostC, '--db', pg!.url, '--set', 'read.dataset=site'], { cwd: REPO_ROOT, encoding: 'utf8', timeout: 30_000, env: Object.fromEntries(Object.entries(process.env).filter(([k]) => k !== 'VANTAGE_STORAGE')) });
+    expect(bad.status).not.toBe(0);
+    expect(bad.stderr.trim()).toMatch(/^vantage: --db: .*give --storage/);
+  }, 120_000);
 
   it('deleting the dataset removes its raster objects; its rasters are then a 404 on every host', async () => {
     expect((await rasterKeys(clusterDir)).length).toBe(4);

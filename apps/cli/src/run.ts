@@ -2,8 +2,9 @@
 import fs from 'node:fs';
 import path from 'node:path';
 import {
-  Engine, JobManager, PlanError, applySettings, builtinRegistry, type NodeDescription, type RunProgress, type RunSummary,
+  Engine, JobManager, PlanError, applySettings, builtinRegistry, materializePlan, type NodeDescription, type RunProgress, type RunSummary,
 } from '@vantage/pipeline';
+import { Store } from '@vantage/store';
 import type { ClusterConnection } from '@vantage/pipeline/cluster';
 import { clusterSettings, redactUrl } from '@vantage/cluster/config';
 import { StoppedError, onStop } from './lifecycle.ts';
@@ -22,6 +23,12 @@ export interface RunOptions {
   /** Cluster mode: kernel tasks as queue jobs for `vantage worker` processes (both needed; see @vantage/pipeline/cluster). */
   redis?: string;
   storage?: string;
+  /**
+   * Cluster mode: the shared database (catalog and jobs). The plan's stores are then the cluster's, reached
+   * through this host's folder `store` (Store.connect with `storage`): every store option of the plan is bound
+   * to it, as a server binds them to its own, and the datasets the plan uses are made local before it runs.
+   */
+  db?: string;
 }
 
 function readPlan(file: string): unknown {
@@ -96,20 +103,31 @@ class LiveView {
 export async function runCmd(planFile: string, o: RunOptions): Promise<void> {
   const raw = applySettings(readPlan(planFile), o.set ?? [], planFile, builtinRegistry());
   if (o.packagePoints) (raw as { settings?: Record<string, unknown> }).settings = { ...(raw as { settings?: Record<string, unknown> }).settings, maxPackagePoints: o.packagePoints };
-  if (o.store && !(fs.existsSync(o.store) && fs.statSync(o.store).isDirectory())) throw new Error(`--store ${o.store}: no such folder`);
   const view = new LiveView(!!process.stderr.isTTY);
   const showProgress = !o.json && o.progress !== false;
   // Everything made here is closed in `finally`, whatever fails first.
   let engine: Engine | undefined, jobs: JobManager | null = null;
   let remote: ClusterConnection | null = null;
+  let store: Store | null = null;
   let offStop = () => {};
   try {
-    const shared = await clusterSettings({ redis: o.redis, storage: o.storage });
+    const shared = await clusterSettings({ redis: o.redis, storage: o.storage, db: o.db });
+    // Embedded, the store is the folder the jobs database lives in; with --db, this host's folder is made.
+    if (!shared.db && o.store && !(fs.existsSync(o.store) && fs.statSync(o.store).isDirectory())) throw new Error(`--store ${o.store}: no such folder`);
+    if (shared.db) {
+      if (!o.store) throw new Error('--db: give --store <dir> too, this host\'s local folder of the cluster\'s store (it keeps a copy of the shared catalog and the datasets the plan reads, as `vantage serve --store`)');
+      if (!shared.storage) throw new Error('--db: the cluster\'s catalog is opened with the storage of its payloads: give --storage (or VANTAGE_STORAGE) too');
+      store = await Store.connect(o.store, { create: true, storage: shared.storage, db: shared.db });
+      // The plan's stores are the cluster's: its nodes' store options name this host's folder, which the
+      // stages' Store.open resolves to the connected store.
+      builtinRegistry().bindStore(raw, o.store);
+    }
     // Loaded only in cluster mode: the embedded default does not pay for BullMQ and the AWS SDK.
     remote = shared.redis ? await (await import('@vantage/pipeline/cluster')).clusterKernelsFor(shared) : null;
     if (remote && (await remote.workers()) === 0) process.stderr.write(`vantage: no \`vantage worker\` is connected to ${redactUrl(shared.redis!)} yet; the plan's kernel tasks wait for one\n`);
     engine = new Engine({ registry: builtinRegistry(), threads: o.workers, memoryBudget: o.memory, remote: remote ?? undefined });
-    jobs = o.store ? await JobManager.open({ engine, dbPath: path.join(o.store, 'jobs.sqlite') }) : null;
+    const prepare = store ? (plan: unknown) => materializePlan(store!, builtinRegistry(), o.store!, plan) : undefined;
+    jobs = o.store ? await JobManager.open({ engine, ...(shared.db ? { db: shared.db } : { dbPath: path.join(o.store, 'jobs.sqlite') }), prepare }) : null;
     const valid = engine.validate(raw, planFile);
     let summary: RunSummary;
     let jobId: string | undefined;
@@ -157,6 +175,7 @@ export async function runCmd(planFile: string, o: RunOptions): Promise<void> {
     await jobs?.close();
     await engine?.close();
     await remote?.close();
+    await store?.close();
   }
 }
 

@@ -10,3 +10,4 @@ export { TileGrid, runNeighbourhood, localXyz, defaultOrigin } from './spatial.t
 export { builtinRegistry } from './nodes/index.ts';
 export { JobManager, TooManyJobsError, openJobsDb, FINAL_STATES, type JobRecord, type JobState, type JobManagerOptions, type SubmitOptions } from './jobs.ts';
 export { deferredProduct, productPaths } from './products.ts';
+export { materializePlan } from './materialize.ts';
