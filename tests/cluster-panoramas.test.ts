@@ -138,11 +138,14 @@ describe('panoramas across replicas (shared tier in object storage)', () => {
     expect(versionsOn(B())).toEqual([]);
   }, 120_000);
 
-  it('pick on B reads the id buffer A rendered (no render on B), the same point as A', async () => {
+  it('pick on B reads the id buffer of A\'s render of the image (uploaded behind it; no render on B), the same point as A', async () => {
     const q = view(90);
-    expect((await get(A(), `/api/panoramas?${panoramaSearch({ ...q, layer: 'id' })}`)).status).toBe(303);
-    const key = String((await get(A(), `/api/panoramas?${panoramaSearch({ ...q, layer: 'id' })}`)).headers.location).split('/').pop()!.split('.')[0];
+    const r = await get(A(), `/api/panoramas?${panoramaSearch(q)}`);
+    expect(r.status).toBe(303);
+    const key = String(r.headers.location).split('/').pop()!.split('.')[0];
     await until('the id buffer object', async () => (await objectsOf(key)).includes(`${key}.id.gz`));
+    expect(await objectsOf(key)).toEqual([`${key}.id.gz`, `${key}.jpg`, `${key}.json`]);
+    expect(diskFiles(A(), key)).toEqual([`${key}.jpg`, `${key}.json`]); // the disk cache keeps what was asked for
     const rendered = renders.mock.calls.length;
     let points = 0;
     for (const [u, v] of [[256, 128], [100, 140], [400, 120], [10, 250]]) {

@@ -186,12 +186,14 @@ export class PanoramaSharedCache {
 
   /**
    * Queues the upload of a layer file of a key (its sidecar first) and returns at once: the answer of the
-   * render that made it does not wait for the object storage.
+   * render that made it does not wait for the object storage. `body` is the file's bytes, or a function making
+   * them when the upload's turn comes (an encoding nobody waits for) with the bytes it holds meanwhile (`size`,
+   * what the queue's bound counts).
    */
-  write(key: string, ext: string, bytes: Uint8Array, side: PanoramaSidecar): void {
+  write(key: string, ext: string, body: Uint8Array | { size: number; make: () => Promise<Uint8Array> }, side: PanoramaSidecar): void {
     if (!PANORAMA_KEY_RE.test(key) || !(ext in PANORAMA_EXTS)) throw new Error(`panorama shared cache: bad name ${key}.${ext}`);
     const sideBytes = Buffer.from(JSON.stringify(side));
-    const n = bytes.length + sideBytes.length;
+    const n = (body instanceof Uint8Array ? body.length : body.size) + sideBytes.length;
     if (this.queuedBytes + n > this.maxQueuedBytes) {
       this.st.dropped++;
       return;
@@ -199,6 +201,7 @@ export class PanoramaSharedCache {
     this.queuedBytes += n;
     this.tail = this.tail.then(async () => {
       try {
+        const bytes = body instanceof Uint8Array ? body : await body.make();
         await this.blobs.put(StoreKeys.panorama(key, 'json'), sideBytes);
         await this.blobs.put(StoreKeys.panorama(key, ext), bytes);
         this.st.writes++;

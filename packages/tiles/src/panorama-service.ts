@@ -62,6 +62,8 @@ function checkAttribute(entries: readonly VersionEntry[], param: 'attr' | 'cls',
 export class PanoramaService {
   private disk: PanoramaDiskCache | undefined;
   private sharedTier: PanoramaSharedCache | null | undefined;
+  /** Renders whose id buffer went to the shared tier (or is on its way). */
+  private readonly idsShared = new WeakSet<Rendered>();
   /** Recent renders (all three buffers), by key: a second layer or a pick of the same view needs no render. */
   private readonly recent: ByteLru<{ length: number; r: Rendered }>;
   private readonly flights = new Map<string, { waiters: number; ac: AbortController; done: Promise<Rendered> }>();
@@ -87,16 +89,21 @@ export class PanoramaService {
     return this.sharedTier;
   }
 
-  /** The disk cache has the layer file of a key, copied from the shared tier when only that one had it. */
-  private async local(key: string, ext: string): Promise<boolean> {
-    return this.cache.path(key, ext) !== null || ((await this.shared?.fetchInto(this.cache, key, ext)) ?? false);
-  }
-
-  /** A render's layer file into the disk cache, and (write behind) into the shared tier. */
+  /**
+   * A render's layer file into the disk cache, and (write behind) into the shared tier; there also, once per
+   * render, its id buffer: a client's picks after its image may go to any replica, and one that finds no id
+   * buffer renders the view again (the gzip runs in the upload's turn, on the worker thread: no answer waits).
+   */
   private async keep(r: Resolved, out: Rendered, ext: string, bytes: Uint8Array): Promise<void> {
     const side = this.sidecarOf(r, out);
     await this.cache.put(r.key, ext, bytes, side);
-    this.shared?.write(r.key, ext, bytes, side);
+    const shared = this.shared;
+    if (!shared) return;
+    const idsQueued = this.idsShared.has(out);
+    this.idsShared.add(out);
+    if (ext === 'id.gz' && idsQueued) return;
+    shared.write(r.key, ext, bytes, side);
+    if (ext !== 'id.gz' && !idsQueued) shared.write(r.key, 'id.gz', { size: out.id.byteLength, make: () => encodeGBufferAsync(out.id) }, side);
   }
 
   /** Rights (404 as every tile route), then the checks that need the datasets, then the key. */
@@ -214,7 +221,10 @@ export class PanoramaService {
 
   /** The layer file of a key on disk (from the shared tier when only it has it), rendered and encoded first when it is not there. */
   async ensure(r: Resolved, ext: string, signal: AbortSignal): Promise<{ stats: unknown; cached: boolean }> {
-    if (await this.local(r.key, ext)) return { stats: (await this.cache.sidecar(r.key))?.stats ?? null, cached: true };
+    const onDisk = async () => ({ stats: (await this.cache.sidecar(r.key))?.stats ?? null, cached: true });
+    if (this.cache.path(r.key, ext)) return onDisk();
+    // A render still in memory is encoded here rather than fetched (the shared copy may still be on its way).
+    if (this.shared && !this.recent.get(r.renderKey) && (await this.shared.fetchInto(this.cache, r.key, ext))) return onDisk();
     const out = await this.rendered(r, signal);
     await this.keep(r, out, ext, await encodeLayer(out, ext, r.p));
     return { stats: out.stats, cached: false };
