@@ -1,12 +1,14 @@
 /**
  * Rendered panoramas shared through object storage (cluster mode), on a real SeaweedFS and PostgreSQL: two
  * servers (openServer, as `vantage serve --storage --db` runs it) with their own local folders share the bucket
- * and the catalog. A panorama rendered on A is answered by B from its content URL (every layer), with A's bytes
- * and caching headers, and picked on B, without any render on B (the renderer's calls are counted); after a
- * re-ingest of the dataset, B answers a key of the old version with 404 stale_version, also for a key only the
- * shared tier has. The shared tier's own rules, on the same SeaweedFS: its sweep deletes the oldest-written keys
- * past the budget (whole keys, orphaned layer objects too) and runs at most once per interval, not per write;
- * uploads are write behind (a failing storage fails no caller and is logged once per run of failures).
+ * and the catalog. A panorama rendered on A is answered by B from its content URL (every layer, also when asked
+ * right after A's redirect), with A's bytes and caching headers, and picked on B (the id buffer uploaded behind
+ * A's image), without any render on B (the renderer's calls are counted) and without B downloading the dataset;
+ * after a re-ingest of the dataset, B answers a key of the old version with 404 stale_version, also for a key only
+ * the shared tier has. The shared tier's own rules: its sweep deletes the oldest-written keys past the budget
+ * (whole keys, orphaned layer objects too) and runs at most once per interval, not per write; a reader waits a
+ * moment for an upload under way; uploads are write behind (a failing storage fails no caller and is logged once
+ * per run of failures).
  */
 import fs from 'node:fs';
 import os from 'node:os';
