@@ -153,7 +153,7 @@ beforeAll(async () => {
   for (const [name, st] of [['a', storage], ['b', viaProxy]] as const) {
     const vs = await openServer({ storeDir: path.join(tmp, name), storage: st, db, webRoot: path.join(tmp, 'no-web'), quotaBytes: QUOTA, maxUploadBytes: MAX, ingestWorkers: INGEST.workers, pipelineThreads: 1,
       // Take-overs when this test calls recover(), not on a timer in the middle of its steps.
-      uploadsTakeOverMs: 0 });
+      uploadsTiming: { takeOverEveryMs: 0 } });
     replicas.push({ vs, srv: await vs.listen(0, '127.0.0.1'), name });
   }
   const ann = await A().vs.access.users.create({ username: 'ann', password: 'ann cluster uploads password 9', role: 'user' });
@@ -338,6 +338,38 @@ describe('tus uploads across replicas (bytes in the shared object storage)', () 
     expect(await leftOf(left.id!)).toEqual([]);
     expect((await leftOf(live.id!)).length).toBeGreaterThan(0);
     expect((await request(url(A()), 'DELETE', `/api/uploads/${live.id}`)).status).toBe(200);
+  }, 60_000);
+
+  it('a replica\'s own timers: it takes over a dead server\'s upload without being asked; the heartbeat marks only its own rows', async () => {
+    const data = fs.readFileSync(REAL);
+    const u = A().vs.uploads.uploads;
+    // A and B sweep only when called; C sweeps every 200 ms (after the sweep of its start, which finds nothing).
+    const vs = await openServer({ storeDir: path.join(tmp, 'c'), storage, db, webRoot: path.join(tmp, 'no-web'), pipelineThreads: 1, uploadsTiming: { heartbeatMs: 200, takeOverEveryMs: 200 } });
+    const srv = await vs.listen(0, '127.0.0.1');
+    await sleep(1000);
+    try {
+      const c = await create(A(), data.length, { filename: 'orphaned.laz' });
+      const id = c.id!;
+      const store = await u.shared!.datastore();
+      expect(await store.write(Readable.from([data]), u.shared!.keyOf(id), 0)).toBe(data.length);
+      // A server of this host (pid 2^22 + 1 is never alive on Linux) took it and died.
+      expect(await u.db.update(id, { status: 'verifying', stage: 'verify', worker: 2 ** 22 + 1, host: os.hostname() }, ['uploading'])).toBe(true);
+      expect(await settled(A(), id, 30_000)).toMatchObject({ status: 'published', dataset: 'orphaned' });
+      expect((await u.db.get(id))!.attempts).toBe(1);
+    } finally {
+      await srv.close({ graceMs: 100 });
+    }
+    // The heartbeat: the active rows of that worker on that host, nothing else.
+    const rows = await Promise.all(['hb1', 'hb2', 'hb3'].map((n) => create(A(), 1000, { filename: `${n}.laz` })));
+    const old = new Date(Date.now() - 60_000).toISOString();
+    const set = (i: number, status: string, worker: number, host: string) => u.db.sql.run('UPDATE uploads SET status = ?, worker = ?, host = ?, updated = ? WHERE id = ?', [status, worker, host, old, rows[i].id!]);
+    await set(0, 'ingesting', 4242, 'hb-host');
+    await set(1, 'ingesting', 4242, 'other-host');
+    await set(2, 'failed', 4242, 'hb-host');
+    expect(await u.db.heartbeat(4242, 'hb-host')).toBe(1);
+    expect((await u.db.get(rows[0].id!))!.updated > old).toBe(true);
+    for (const i of [1, 2]) expect((await u.db.get(rows[i].id!))!.updated).toBe(old);
+    await u.db.sql.run('UPDATE uploads SET status = ? WHERE id IN (?, ?)', ['failed', rows[0].id!, rows[1].id!]);
   }, 60_000);
 
   it('the storage unreachable mid-PATCH: a 503 JSON error naming the upload; resumed once it is back', async () => {

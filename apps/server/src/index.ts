@@ -81,8 +81,11 @@ export interface ServerOptions {
   remote?: RemoteKernels & { close(): Promise<void> };
   /** The settings an upload's ingest thread publishes with (openServer's --storage / --db; see @vantage/uploads). */
   uploadsCluster?: { storage?: string; db?: string; redis?: string };
-  /** Cluster mode: how often the uploads of a stopped server are looked for and taken over (see @vantage/uploads; 0: at start only). */
-  uploadsTakeOverMs?: number;
+  /**
+   * Cluster mode: the uploads' heartbeat, how often a stopped server's uploads are looked for and taken over (0: at
+   * start only) and when another host's count as stopped (see @vantage/uploads UploadsOptions; defaults there).
+   */
+  uploadsTiming?: { heartbeatMs?: number; takeOverEveryMs?: number; staleAfterMs?: number };
 }
 
 /** Cluster mode (README "Cluster mode"): the shared services instead of the store folder's files. */
@@ -309,7 +312,7 @@ export function createServer(opts: ServerOptions): VantageServer {
       if (recovered.resumed.length) console.error(`vantage server: resumed ${recovered.resumed.length} interrupted job(s): ${recovered.resumed.join(', ')}`);
       if (recovered.failed.length) console.error(`vantage server: marked ${recovered.failed.length} interrupted job(s) failed: ${recovered.failed.join(', ')}`);
     }, (e: Error) => console.error(`vantage server: recovering interrupted jobs failed: ${e.message}`));
-    uploads = createUploads({ store, storeDir, access, db: opts.uploadsDb, quotaBytes: opts.quotaBytes, maxUploadBytes: opts.maxUploadBytes, ingestWorkers: opts.ingestWorkers, cluster: opts.uploadsCluster, takeOverEveryMs: opts.uploadsTakeOverMs });
+    uploads = createUploads({ store, storeDir, access, db: opts.uploadsDb, quotaBytes: opts.quotaBytes, maxUploadBytes: opts.maxUploadBytes, ingestWorkers: opts.ingestWorkers, cluster: opts.uploadsCluster, ...opts.uploadsTiming });
     // Uploads whose verification or ingest a previous server left unfinished start again.
     void uploads.recover().then((up) => {
       if (up.resumed.length) console.error(`vantage server: restarted the ingest of ${up.resumed.length} upload(s): ${up.resumed.join(', ')}`);

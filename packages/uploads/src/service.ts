@@ -65,6 +65,8 @@ export interface UploadsOptions {
    * verification or ingest and takes them over (besides at start). Default TAKE_OVER_EVERY_MS; 0: at start only.
    */
   takeOverEveryMs?: number;
+  /** Cluster mode with an s3:// storage: how often this server marks the uploads it holds as alive. Default HEARTBEAT_MS. */
+  heartbeatMs?: number;
 }
 
 /** What the client said at creation, checked, waiting for tus to name the upload. */
@@ -356,16 +358,19 @@ export class Uploads {
       // Cluster mode: this server's uploads in hand are marked alive, and those of a server that died (on any host:
       // the bytes are shared) are taken over while this one runs, not only at its next start.
       const every = this.o.takeOverEveryMs ?? TAKE_OVER_EVERY_MS;
-      let last = Date.now();
+      let last = Date.now(), sweeping = false;
       this.heartbeatTimer = setInterval(() => {
         void this.db.heartbeat(process.pid, UPLOAD_HOST).catch((e: Error) => console.error(`vantage uploads: heartbeat failed: ${e.message}`));
-        if (every > 0 && Date.now() - last >= every) {
-          last = Date.now();
-          void this.queue.recover().then((r) => {
+        if (every > 0 && !sweeping && Date.now() - last >= every) {
+          sweeping = true;
+          void this.queue.recover().finally(() => {
+            sweeping = false;
+            last = Date.now();
+          }).then((r) => {
             if (r.resumed.length || r.completed.length) console.error(`vantage uploads: took over the upload(s) of a stopped server: ${[...r.resumed, ...r.completed].join(', ')}`);
           }, (e: Error) => console.error(`vantage uploads: taking over stopped servers' uploads failed: ${e.message}`));
         }
-      }, HEARTBEAT_MS).unref();
+      }, this.o.heartbeatMs ?? HEARTBEAT_MS).unref();
     }
     return this.queue.recover({ everyUploading: true });
   }
