@@ -4,10 +4,12 @@
  * (@tus/s3-store under StoreKeys.upload), so an upload made through A is resumed through B (HEAD, PATCH), finished,
  * verified (sha256), ingested and published by whichever replica took its last byte, with the nodes of an ingest
  * of the same file. Quota, size limit, cancel and expiry work from any replica, and an upload's end removes its
- * objects (the file, .info, .part, the multipart upload's parts). A `vantage serve` process killed right after it
- * received an upload's last byte leaves it to another replica (one only: the take-over is a conditional update;
- * another host's upload only once its heartbeat is stale). A storage that stops answering mid-PATCH gives a 503
- * JSON error naming the upload, and the upload resumes once it is back.
+ * objects (the file, .info, .part, the multipart upload's parts). Two PATCHes of one upload at once on two replicas:
+ * the tus lock is a lease in the row, one writes and the other gets 409. A `vantage serve` process killed right
+ * after it received an upload's last byte leaves it to another replica (one only: the take-over is a conditional
+ * update; another host's upload only once its heartbeat is stale), also through a replica's own timer; complete
+ * bytes whose server died before taking them are taken; leftovers of ended uploads are swept. A storage that stops
+ * answering mid-PATCH gives a 503 JSON error naming the upload, and the upload resumes once it is back.
  */
 import { createHash } from 'node:crypto';
 import fs from 'node:fs';

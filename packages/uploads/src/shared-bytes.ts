@@ -121,6 +121,7 @@ export class SharedUploadBytes {
         // 8 MiB parts, as the store's own multipart uploads (S3BlobStore): 4 in flight bound memory and temp space.
         partSize: 8 * 2 ** 20,
         maxConcurrentPartUploads: 4,
+        cache: boundedCache(INFO_CACHE_ENTRIES),
         s3ClientConfig: { ...config, bucket: t.bucket },
       });
     })();
@@ -212,6 +213,27 @@ export interface SharedS3Store extends S3Store {
   abort(key: string): Promise<void>;
   openUploads(prefix: string): Promise<string[]>;
   shutdown(): void;
+}
+
+/**
+ * Uploads whose tus info (.info: size, metadata, the multipart upload's id; unchanging once made) a replica keeps
+ * in memory. @tus/s3-store's default cache is unbounded and cleared only by the replica that finishes an upload:
+ * every other replica that served a request of it would keep its entry for good.
+ */
+const INFO_CACHE_ENTRIES = 10_000;
+
+/** A KvStore that forgets its oldest entries past `max` (a Map keeps insertion order). */
+function boundedCache<T>(max: number): { get(k: string): Promise<T | undefined>; set(k: string, v: T): Promise<void>; delete(k: string): Promise<void> } {
+  const m = new Map<string, T>();
+  return {
+    get: async (k) => m.get(k),
+    set: async (k, v) => {
+      m.delete(k);
+      m.set(k, v);
+      while (m.size > max) m.delete(m.keys().next().value!);
+    },
+    delete: async (k) => void m.delete(k),
+  };
 }
 
 /** An S3 answer that there is no such key or multipart upload. */
