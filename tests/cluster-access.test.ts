@@ -6,9 +6,9 @@
  *   write the shared access database (what every replica reads), checked through `AccessControl.open({ db })`;
  *   `vantage access` looks the dataset up in the shared catalog (an unknown id is refused), `--owner` naming
  *   nobody fails before any work.
- * - A tus upload through nginx lands on one replica (its bytes on that replica's disk); its ingest thread
- *   publishes through the shared storage and catalog, so the other replica serves the dataset: its node bytes
- *   equal the receiving replica's. With a `vantage worker` connected, the upload's ingest tasks run on it.
+ * - A tus upload through nginx (its requests round robin over the replicas, its bytes in the shared storage); the
+ *   replica that gets the last byte ingests it and publishes through the shared storage and catalog, so both
+ *   serve the dataset with the same node bytes. With a `vantage worker` connected, the upload's ingest tasks run on it.
  */
 import { spawnSync } from 'node:child_process';
 import fs from 'node:fs';
@@ -124,8 +124,8 @@ describe('cluster mode: users, rights and uploads on the shared database', () =>
   }, 120_000);
 
   /**
-   * Uploads the real file through nginx as ann and waits for its end; then checks the other replica serves the
-   * dataset with the receiving replica's node bytes. Returns the dataset id.
+   * Uploads the real file through nginx as ann and waits for its end; then checks both replicas serve the
+   * dataset with the same node bytes. Returns the dataset id.
    */
   async function uploadAndServe(filename: string): Promise<string> {
     const tok = json(vantage(['token', 'create', 'ann', '--db', c!.db, '--name', filename, '--json']));
@@ -177,7 +177,7 @@ describe('cluster mode: users, rights and uploads on the shared database', () =>
   }
 
   it('an upload through nginx becomes a dataset the other replica serves (payloads in S3, catalog in PostgreSQL)', async () => {
-    // No `vantage worker` connected: the receiving replica builds it itself.
+    // No `vantage worker` connected: the replica that got the last byte builds it itself.
     expect(await uploadAndServe('uploaded-autzen.laz')).toBe('uploaded-autzen');
   }, 120_000);
 

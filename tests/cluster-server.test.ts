@@ -130,7 +130,7 @@ describe('cluster mode: the routes that read dataset files and OGC jobs, on any 
     const [a, b] = await both(`/api/panoramas?datasets=scene&position=${position}&width=512&height=256&format=png`, { redirect: 'manual' });
     expect(a.status, await a.clone().text().then((t) => t.slice(0, 300))).toBe(303);
     expect(b.status).toBe(303);
-    // The same client address: nginx sends the content request to the replica that rendered it.
+    // Round robin: the content request may reach the other replica, which answers from the shared tier.
     const ia = await fetch(`${c!.url}${a.headers.get('location')}`, { headers: clusterAuth });
     const ib = await fetch(`${embedded!.url}${b.headers.get('location')}`, { headers: embeddedAuth });
     expect(ia.status).toBe(200);

@@ -13,7 +13,7 @@ import { AccessControl, HttpError, atLeast, openAccessDb, sendHttpError, type Pu
 import { openPubSub } from '@vantage/queue';
 import type { SqlDb } from '@vantage/sql';
 import { MeasureError, measure } from '@vantage/measure';
-import { Engine, JobManager, builtinRegistry, openJobsDb, type NodeRegistry, type RemoteKernels } from '@vantage/pipeline';
+import { Engine, JobManager, builtinRegistry, materializePlan, openJobsDb, type NodeRegistry, type RemoteKernels } from '@vantage/pipeline';
 import { OgcException, ProcessCatalog, createProcessesRouter, type ProcessesRouter } from '@vantage/processes';
 import { Store } from '@vantage/store';
 import { CSP, apiErrorHandler, createTileRouter, setSecurityHeaders } from '@vantage/tiles';
@@ -237,17 +237,6 @@ async function authorizePlan(access: AccessControl, registry: NodeRegistry, stor
     if (level === 'view' && !(await access.canView(req, id))) throw new OgcException(404, 'invalid-input', `no dataset "${id}"`);
     if (level === 'edit' && !atLeast(await access.datasetLevel(req, id), 'edit')) throw new OgcException(403, 'forbidden', `storing a layer into dataset "${id}" needs edit rights on it`);
   }
-}
-
-/**
- * The datasets a plan bound to this store reads or writes, made local (cluster mode: `store.materialize`), so
- * that readers.dataset, writers.attributes and the processes' point estimates find their files on this host.
- * `plan`: raw, or as the engine validated it (`.plan`); the datasets are those `bindStore` names.
- */
-async function materializePlan(store: Store, registry: NodeRegistry, storeDir: string, plan: unknown): Promise<void> {
-  const raw = structuredClone((plan as { order?: unknown }).order ? (plan as { plan: unknown }).plan : plan);
-  const ids = new Set(registry.bindStore(raw, storeDir).map((r) => r.dataset));
-  for (const id of ids) if (store.hasDataset(id)) await store.materialize(id);
 }
 
 export function createServer(opts: ServerOptions): VantageServer {

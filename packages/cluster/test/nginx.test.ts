@@ -73,11 +73,12 @@ describe('startNginx', () => {
     expect(fs.readFileSync(path.join(dir, 'nginx.conf'), 'utf8')).toContain('proxy_next_upstream error timeout http_502 http_503');
   });
 
-  it('sends one client\'s uploads and panoramas to one replica', async () => {
+  it('spreads uploads and panoramas too: no client affinity (their state is in the shared storage)', async () => {
     const seen = new Set<string>();
     for (let i = 0; i < 6; i++) seen.add(await (await fetch(`${lb!.url}/api/uploads/u${i}`)).text());
     for (let i = 0; i < 6; i++) seen.add(await (await fetch(`${lb!.url}/api/panoramas/v/k${i}.jpg`)).text());
-    expect(seen.size).toBe(1);
+    expect([...seen].sort()).toEqual(['a', 'b']);
+    expect(fs.readFileSync(path.join(dir, 'nginx.conf'), 'utf8')).not.toContain('hash ');
   });
 
   it('passes change streams through as they are written, not at their end', async () => {

@@ -18,10 +18,9 @@
  * - tus uploads: no body size limit at the balancer (the server enforces its own upload and quota limits with
  *   clear errors) and request bodies streamed to the replica, not spooled to the balancer's disk first.
  * - X-Forwarded-For / X-Forwarded-Proto / X-Real-IP, so the replicas see who is asking.
- * - client affinity (a hash of the client's address) for the two things a replica keeps on its own disk between
- *   requests: a tus upload's bytes until it completes (/api/uploads) and rendered panoramas fetched afterwards by
- *   their key (/api/panoramas/v/<key>; another replica answers 404 "ask again" and renders it anew). Every other
- *   path is round robin over the replicas. Should that replica die, the hash picks another.
+ * - every path round robin over the replicas, with no client affinity: what one request leaves for a later one
+ *   is shared — a tus upload's bytes are in the object storage (@vantage/uploads shared-bytes.ts, any replica
+ *   resumes it) and a rendered panorama in its shared tier (@vantage/panorama shared-cache.ts).
  */
 import { execFile } from 'node:child_process';
 import fs from 'node:fs';
@@ -97,15 +96,6 @@ ${servers}
     keepalive_requests 10000;
   }
 
-  # The same replicas, chosen by the client's address: what a replica keeps on its own disk between two requests
-  # of one client (a tus upload's bytes, a rendered panorama fetched by its key) is found again.
-  upstream vantage_affinity {
-    hash $binary_remote_addr consistent;
-${servers}
-    keepalive 16;
-    keepalive_timeout 60s;
-  }
-
   server {
     listen ${listen} backlog=4096;
     client_max_body_size 0;
@@ -133,12 +123,6 @@ ${servers}
 
     location / {
       proxy_pass http://vantage;
-    }
-    location /api/uploads {
-      proxy_pass http://vantage_affinity;
-    }
-    location /api/panoramas {
-      proxy_pass http://vantage_affinity;
     }
   }
 }
