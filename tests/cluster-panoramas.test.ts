@@ -15,17 +15,16 @@ import os from 'node:os';
 import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it, vi } from 'vitest';
 import { startPostgres, startSeaweedfs, type RunningPostgres, type SeaweedfsService } from '@vantage/cluster';
-import { createPointWriter } from '@vantage/las';
 import { ingest } from '@vantage/lod';
 import { PanoramaRenderer } from '@vantage/panorama';
 import { PanoramaDiskCache, type PanoramaSidecar } from '@vantage/panorama/disk-cache';
 import { panoramaSearch } from '@vantage/panorama/params';
 import { PanoramaSharedCache } from '@vantage/panorama/shared-cache';
-import { describeScene, generateScene } from '@vantage/scene';
 import { openServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { LocalBlobStore, openBlobStore, type BlobStore } from '@vantage/storage';
 import { Store, StoreKeys } from '@vantage/store';
 import { json, rawGet, type RawResponse } from './http.ts';
+import { writeSceneLas } from './scene-file.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-cluster-panoramas-'));
 const sceneFile = path.join(tmp, 'scene.las');
@@ -73,11 +72,7 @@ beforeAll(async () => {
   storage = sw.storageUrl('panoramas-test', 'cluster');
   db = await pg.database('vantage');
   bucket = openBlobStore(storage);
-  const opts = { points: 60_000, seed: 11 };
-  const sc = describeScene(opts);
-  const w = await createPointWriter(sceneFile, { pointFormat: sc.pointFormat, version: '1.4', scale: sc.scale, offset: sc.offset, crs: { ...sc.crs, source: 'wkt' } });
-  for (const c of generateScene(opts)) await w.writeChunk(c);
-  await w.close();
+  await writeSceneLas(sceneFile, { points: 60_000, seed: 11 });
   const { dataset: m } = await ingestSite();
   centre = [0, 1, 2].map((i) => Math.round(((m.min[i] + m.max[i]) / 2) * 1000) / 1000) as [number, number, number];
   for (const name of ['a', 'b']) {

@@ -15,15 +15,14 @@ import os from 'node:os';
 import path from 'node:path';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { startPostgres, startSeaweedfs, type RunningPostgres, type SeaweedfsService } from '@vantage/cluster';
-import { createPointWriter } from '@vantage/las';
 import { ingest } from '@vantage/lod';
 import { buildRasters, INDEX_TTL_MS, readRasterIndexAsync } from '@vantage/rasters';
-import { describeScene, generateScene } from '@vantage/scene';
 import { createServer, openServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { openBlobStore, type BlobStore } from '@vantage/storage';
 import { Store, StoreKeys } from '@vantage/store';
 import { REPO_ROOT } from './data.ts';
 import { writeLayer } from './export-fixture.ts';
+import { writeSceneLas } from './scene-file.ts';
 
 const CLI = path.join(REPO_ROOT, 'apps/cli/bin/vantage.js');
 
@@ -45,13 +44,6 @@ let pg: RunningPostgres | undefined;
 let blobs: BlobStore;
 let emb: Host, a: Host, b: Host;
 const hosts: Host[] = [];
-
-async function writeScene(file: string): Promise<void> {
-  const sc = describeScene(SCENE);
-  const w = await createPointWriter(file, { pointFormat: 7, version: '1.4', scale: sc.scale, offset: sc.offset, crs: { ...sc.crs, source: 'wkt' } });
-  for (const c of generateScene(SCENE)) await w.writeChunk(c);
-  await w.close();
-}
 
 async function host(vs: VantageServer, dir: string, user: string): Promise<Host> {
   await vs.access.ready;
@@ -159,7 +151,7 @@ let clusterDir: string;
 
 beforeAll(async () => {
   const las = path.join(tmp, 'site.las');
-  await writeScene(las);
+  await writeSceneLas(las, SCENE);
   [sw, pg] = await Promise.all([startSeaweedfs({ dir: path.join(tmp, 'sw') }), startPostgres({ dir: path.join(tmp, 'pg') })]);
   // Credentials for the S3 client; unpublished versions' objects go at the commit (no grace: the deletion is checked below).
   Object.assign(process.env, sw.env, { VANTAGE_GC_GRACE_S: '0' });

@@ -20,13 +20,12 @@ import path from 'node:path';
 import { Readable } from 'node:stream';
 import { afterAll, beforeAll, describe, expect, it } from 'vitest';
 import { startPostgres, startSeaweedfs, startServer, type RunningPostgres, type RunningService, type SeaweedfsService } from '@vantage/cluster';
-import { createPointWriter } from '@vantage/las';
 import { ingest } from '@vantage/lod';
-import { describeScene, generateScene } from '@vantage/scene';
 import { createServer, openServer, type RunningServer, type VantageServer } from '@vantage/server';
 import { openBlobStore, type BlobStore } from '@vantage/storage';
 import { StoreKeys } from '@vantage/store';
 import { sharedData } from './data.ts';
+import { writeSceneLas } from './scene-file.ts';
 
 const tmp = fs.mkdtempSync(path.join(os.tmpdir(), 'vantage-cluster-uploads-'));
 const REAL = sharedData('pdal/autzen_trim.laz');
@@ -143,11 +142,7 @@ beforeAll(async () => {
   db = await pg.database('vantage');
   bucket = openBlobStore(storage);
   // A scene of ~11 MB: more than one 8 MiB part of a multipart upload.
-  const opts = { points: 320_000, seed: 5 };
-  const sc = describeScene(opts);
-  const w = await createPointWriter(sceneFile, { pointFormat: sc.pointFormat, version: '1.4', scale: sc.scale, offset: sc.offset, crs: { ...sc.crs, source: 'wkt' } });
-  for (const c of generateScene(opts)) await w.writeChunk(c);
-  await w.close();
+  await writeSceneLas(sceneFile, { points: 320_000, seed: 5 });
   // B reaches the storage through a proxy the last test cuts.
   proxy = await cuttableProxy(Number(new URL(sw.endpoint).port));
   const viaProxy = storage.replace(sw.endpoint, `http://127.0.0.1:${proxy.port}`);

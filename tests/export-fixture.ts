@@ -8,12 +8,12 @@ import os from 'node:os';
 import path from 'node:path';
 import zlib from 'node:zlib';
 import { expect } from 'vitest';
-import { createPointWriter, openPointFile, standardDimensions, type LasHeader } from '@vantage/las';
+import { openPointFile, standardDimensions, type LasHeader } from '@vantage/las';
 import type { PointChunk } from '@vantage/las/types';
 import { ingest } from '@vantage/lod';
-import { describeScene, generateScene } from '@vantage/scene';
 import { Store, encodeLayerNode, type DatasetMeta, type LayerNodeRecord } from '@vantage/store';
 import { REPO_ROOT } from './data.ts';
+import { writeSceneLas } from './scene-file.ts';
 
 const cli = path.join(REPO_ROOT, 'apps/cli/bin/vantage.js');
 /** The scene's folder, store and dataset (set by prepareScene). */
@@ -121,12 +121,8 @@ export async function fileRows(file: string): Promise<{ rows: string[]; header: 
 export async function prepareScene(prefix: string): Promise<void> {
   tmp = fs.mkdtempSync(path.join(os.tmpdir(), prefix));
   storeDir = path.join(tmp, 'store');
-  const opts = { points: 60_000, seed: 11 };
-  const sc = describeScene(opts);
   const scene = path.join(tmp, 'scene.las');
-  const w = await createPointWriter(scene, { pointFormat: sc.pointFormat, version: '1.4', scale: sc.scale, offset: sc.offset, crs: { ...sc.crs, source: 'wkt' } });
-  for (const c of generateScene(opts)) await w.writeChunk(c);
-  await w.close();
+  await writeSceneLas(scene, { points: 60_000, seed: 11 });
   await ingest(storeDir, [scene], { id: 'site', maxLeafPoints: 8_000, workers: 1 });
   store = Store.open(storeDir, { create: false });
   // A layer covering the top two levels (deeper points: no-data, NaN in the float column).

@@ -317,34 +317,50 @@ export class IngestQueue {
           : Date.now() - Date.parse(row.updated) < (this.o.staleAfterMs ?? STALE_AFTER_MS)) continue;
         if (!await this.o.db.claim(row, steps, process.pid, UPLOAD_HOST)) continue;
       }
-      // Cluster mode: a dataset the dead server published a moment ago is in this replica's copy too.
-      if (row.dataset && this.o.fetch && !refreshed) {
-        await this.o.store.refresh();
-        refreshed = true;
-      }
-      const meta = row.dataset ? this.o.store.getDataset(row.dataset) : undefined;
-      const isSource = (f: string): boolean => (this.o.isCopyOf ? this.o.isCopyOf(f, row.id) : f === path.resolve(this.o.fileOf(row.id)));
-      if (meta && meta.sources.some(isSource)) {
-        try {
-          await this.published(row, row.dataset!, []);
-        } catch (e) {
-          console.error(`vantage uploads: upload ${row.id}: publishing its dataset failed: ${(e as Error).message}`);
+      // Two instances in one process (one pid: the second's claim matches the row the first just wrote) both
+      // "win": the first to get here has it. Checked and marked in one synchronous step after the claim.
+      if (inHand.has(row.id)) continue;
+      inHand.add(row.id);
+      let outcome: 'resumed' | 'completed' | 'failed';
+      try {
+        // Cluster mode: a dataset the dead server published a moment ago is in this replica's copy too.
+        if (row.dataset && this.o.fetch && !refreshed) {
+          await this.o.store.refresh();
+          refreshed = true;
         }
-        void this.o.removeFile(row.id).catch(() => {});
-        completed.push(row.id);
-        continue;
+        outcome = await this.takeOver(row);
+      } finally {
+        // Still in hand only when queued again (push marks it; the queue releases it at its end).
+        if (!this.waiting.includes(row.id) && this.running?.id !== row.id) inHand.delete(row.id);
       }
-      if (row.attempts + 1 >= MAX_ATTEMPTS) {
-        // A file whose ingest takes the server down with it must not do so at every start.
-        await this.set(row.id, { status: 'failed', stage: null, errorCode: 'interrupted', errorMessage: `${row.filename}: the server stopped during its verification or ingest ${MAX_ATTEMPTS} times; it was given up (upload it again, or ask an administrator to look at the server's log)` });
-        void this.o.removeFile(row.id).catch(() => {});
-        continue;
-      }
-      await this.set(row.id, { status: 'verifying', stage: 'verify', pointsDone: 0, pointsPerSecond: null, etaSeconds: null, attempts: row.attempts + 1 });
-      resumed.push(row.id);
-      this.push(row.id);
+      if (outcome === 'resumed') resumed.push(row.id);
+      else if (outcome === 'completed') completed.push(row.id);
     }
     return { resumed, completed };
+  }
+
+  /** A dead server's upload, claimed: published already (its dataset names the upload), given up, or verified and ingested again. */
+  private async takeOver(row: UploadRow): Promise<'resumed' | 'completed' | 'failed'> {
+    const meta = row.dataset ? this.o.store.getDataset(row.dataset) : undefined;
+    const isSource = (f: string): boolean => (this.o.isCopyOf ? this.o.isCopyOf(f, row.id) : f === path.resolve(this.o.fileOf(row.id)));
+    if (meta && meta.sources.some(isSource)) {
+      try {
+        await this.published(row, row.dataset!, []);
+      } catch (e) {
+        console.error(`vantage uploads: upload ${row.id}: publishing its dataset failed: ${(e as Error).message}`);
+      }
+      void this.o.removeFile(row.id).catch(() => {});
+      return 'completed';
+    }
+    if (row.attempts + 1 >= MAX_ATTEMPTS) {
+      // A file whose ingest takes the server down with it must not do so at every start.
+      await this.set(row.id, { status: 'failed', stage: null, errorCode: 'interrupted', errorMessage: `${row.filename}: the server stopped during its verification or ingest ${MAX_ATTEMPTS} times; it was given up (upload it again, or ask an administrator to look at the server's log)` });
+      void this.o.removeFile(row.id).catch(() => {});
+      return 'failed';
+    }
+    await this.set(row.id, { status: 'verifying', stage: 'verify', pointsDone: 0, pointsPerSecond: null, etaSeconds: null, attempts: row.attempts + 1 });
+    this.push(row.id);
+    return 'resumed';
   }
 
   /**
