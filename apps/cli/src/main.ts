@@ -484,7 +484,7 @@ export function program(): Command {
     .option('--store <dir>', 'record the run as a job in <dir>/jobs.sqlite (resumable, listed by the server)')
     .option(CLUSTER_FLAGS.redis.flag, `cluster mode: the kernel tasks (neighbourhood tiles, voxel packages) go to \`vantage worker\` processes through this queue; needs --storage. ${CLUSTER_FLAGS.redis.help}`)
     .option(CLUSTER_FLAGS.storage.flag, `with --redis: where the tasks' data goes (shared with the workers); with --db: the cluster store's payloads. ${CLUSTER_FLAGS.storage.help}`)
-    .option(CLUSTER_FLAGS.db.flag, `cluster mode: the plan runs on the cluster's store (its store options bound to --store, this host's folder; needs --storage) and is recorded as a job in the shared database. ${CLUSTER_FLAGS.db.help}`)
+    .option(CLUSTER_FLAGS.db.flag, `cluster mode, with --store: the plan runs on the cluster's store (its store options bound to --store, this host's folder; needs --storage) and is recorded as a job in the shared database. ${CLUSTER_FLAGS.db.help}`)
     .option('--no-progress', 'no live progress view')
     .option('--json', 'machine-readable summary')
     .action(runCmd);

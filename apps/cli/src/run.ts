@@ -114,8 +114,9 @@ export async function runCmd(planFile: string, o: RunOptions): Promise<void> {
     const shared = await clusterSettings({ redis: o.redis, storage: o.storage, db: o.db });
     // Embedded, the store is the folder the jobs database lives in; with --db, this host's folder is made.
     if (!shared.db && o.store && !(fs.existsSync(o.store) && fs.statSync(o.store).isDirectory())) throw new Error(`--store ${o.store}: no such folder`);
-    if (shared.db) {
-      if (!o.store) throw new Error('--db: give --store <dir> too, this host\'s local folder of the cluster\'s store (it keeps a copy of the shared catalog and the datasets the plan reads, as `vantage serve --store`)');
+    // A plan on files needs no store (VANTAGE_DB set for a cluster's processes does not make it one); with
+    // --store, the cluster's store through this host's folder.
+    if (shared.db && o.store) {
       if (!shared.storage) throw new Error('--db: the cluster\'s catalog is opened with the storage of its payloads: give --storage (or VANTAGE_STORAGE) too');
       store = await Store.connect(o.store, { create: true, storage: shared.storage, db: shared.db });
       // The plan's stores are the cluster's: its nodes' store options name this host's folder, which the
