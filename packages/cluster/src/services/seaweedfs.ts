@@ -89,6 +89,22 @@ export async function startSeaweedfs(o: { dir: string; port?: number; detached?:
   }
 }
 
+/**
+ * True once the master's topology has a volume server holding at least `volumes` volumes (`/dir/status`): before
+ * that, objects stored earlier cannot be read and new ones cannot be written.
+ */
+async function volumesRegistered(masterPort: number, volumes: number): Promise<boolean> {
+  try {
+    const r = await fetch(`http://127.0.0.1:${masterPort}/dir/status`, { signal: AbortSignal.timeout(2000) });
+    if (!r.ok) return false;
+    const t = (await r.json()) as { Topology?: { DataCenters?: { Racks?: { DataNodes?: { Volumes?: number }[] }[] }[] } };
+    const nodes = (t.Topology?.DataCenters ?? []).flatMap((d) => (d.Racks ?? []).flatMap((k) => k.DataNodes ?? []));
+    return nodes.length > 0 && nodes.reduce((n, d) => n + (d.Volumes ?? 0), 0) >= volumes;
+  } catch {
+    return false;
+  }
+}
+
 async function startOnce(o: { dir: string; port?: number; detached?: boolean }): Promise<SeaweedfsService> {
   const bin = await weedBinary();
   const dir = path.resolve(o.dir);
@@ -121,11 +137,14 @@ async function startOnce(o: { dir: string; port?: number; detached?: boolean }):
     '-s3.port.lance=0',
     `-s3.config=${config}`,
   ];
+  // The volumes already on disk (a restart on the same folder): S3 answers before the volume server has told the
+  // master about them, and a GET of an existing object is a 500 until it has (seen in a full test run).
+  const volumes = fs.readdirSync(data).filter((f) => f.endsWith('.dat')).length;
   const started = Date.now();
   const proc = spawnService({ name: 'seaweedfs', command: bin, args, dir, detached: o.detached });
   const endpoint = `http://127.0.0.1:${s3}`;
   const credentials = { accessKeyId: keys.accessKey, secretAccessKey: keys.secretKey };
-  await waitReady('SeaweedFS', proc, () => listBuckets({ endpoint, credentials }).then(() => true, () => false), 60_000);
+  await waitReady('SeaweedFS', proc, async () => await volumesRegistered(master, volumes) && listBuckets({ endpoint, credentials }).then(() => true, () => false), 60_000);
   const readyMs = Date.now() - started;
   const env = { AWS_ACCESS_KEY_ID: keys.accessKey, AWS_SECRET_ACCESS_KEY: keys.secretKey };
   return {
